@@ -1,0 +1,15 @@
+// The primctl._core extension: one bind_<stage>() per C++ module, nothing else here.
+#include <pybind11/pybind11.h>
+
+#include "primctl/common/error.hpp"
+
+namespace py = pybind11;
+
+void bind_segmentation(py::module_& m);
+
+PYBIND11_MODULE(_core, m) {
+    m.doc() = "primctl's C++ core (segmentation, ...); use it through the primctl package.";
+    m.attr("__version__") = PRIMCTL_VERSION;
+    py::register_exception<primctl::Error>(m, "CoreError", PyExc_ValueError);
+    bind_segmentation(m);
+}

@@ -1,0 +1,117 @@
+#pragma once
+// Streaming segmentation of a joint-angle (or any feature) stream into candidate motion primitives:
+// preprocessing (channel selection, scaling, block-average downsampling, invalid-frame policy), time-delay
+// embedding, Gaussian kernel densities of sliding windows, and the online Viterbi over window-states.
+// One step(frame) per input frame; a boundary is reported, in input frame numbers, once it is final.
+#include <string>
+#include <vector>
+
+#include "primctl/common/types.hpp"
+#include "primctl/segmentation/online_viterbi.hpp"
+#include "primctl/segmentation/window_distances.hpp"
+
+namespace primctl::segmentation {
+
+// What happens to a frame with a non-finite value in a selected channel (an occluded marker upstream, a
+// dropped packet): kSkip leaves it out (the stream is shorter, nothing is invented); kHold repeats the last
+// valid frame in its place. Either way the frame is counted, and no non-finite value reaches the kernels.
+enum class InvalidFramePolicy { kSkip, kHold };
+
+struct SegmenterSettings {
+    int input_width = 0;                // values per input frame
+    std::vector<int> channels;          // input columns used, in order; empty: all of them
+    std::vector<double> channel_scale;  // one factor per used channel; empty: all 1
+    int downsample = 1;                 // input frames averaged into one processed frame
+    int embedding_dimension = 2;        // m
+    int embedding_delay = 1;            // tau, in processed frames
+    int window_length = 30;             // W, embedded points per window
+    int kept_windows = 300;             // N, window-states kept by the online Viterbi
+    double kernel_width = 0.0;          // sigma; 0: rule of thumb from the first points
+    double kernel_width_scale = 1.0;    // rule of thumb: sigma = scale * mean distance to the k nearest points
+    int kernel_width_neighbours = 0;    // k; 0: the embedding dimension D (Kohlmorgen & Lemm)
+    int kernel_width_warmup = 200;      // points the rule of thumb looks at before the first window is formed
+    double switch_cost = 1.0;           // C = 2 varsigma^2 log k, in units of the normalised window distance
+    int max_decision_lag = 600;         // windows a switch may stay undecided before it is forced
+    InvalidFramePolicy invalid_frames = InvalidFramePolicy::kSkip;
+};
+
+// Field names of SegmenterSettings, in declaration order (the Python configuration mirrors them).
+const std::vector<std::string>& segmenter_setting_names();
+
+struct SegmenterCounters {
+    Index frames = 0;            // input frames given to step()
+    Index invalid_frames = 0;    // of those, with a non-finite selected value
+    Index processed_frames = 0;  // after downsampling
+    Index points = 0;            // embedded points
+    Index windows = 0;           // windows (and Viterbi steps)
+    Index boundaries = 0;        // final boundaries reported
+    Index forced_decisions = 0;  // decisions forced by max_decision_lag or the path pool
+};
+
+enum class StepStatus { kAccepted, kInvalidSkipped, kInvalidHeld };
+
+struct SegmenterOutput {
+    // Input frame numbers (0-based) at which a new segment starts, decided during this call, increasing.
+    std::vector<Index> boundaries;
+    // Every boundary before this input frame number has been reported.
+    Index decided_until = 0;
+};
+
+class Segmenter {
+public:
+    explicit Segmenter(const SegmenterSettings& settings);
+
+    // Feeds one input frame of settings.input_width values; throws primctl::Error on a wrong width.
+    StepStatus step(const double* frame, int width, SegmenterOutput& output);
+    // End of stream: reports the remaining boundaries of the best path. The segmenter accepts no more frames.
+    void finish(SegmenterOutput& output);
+
+    const SegmenterSettings& settings() const { return settings_; }
+    const SegmenterCounters& counters() const { return counters_; }
+    int point_dimension() const { return point_dimension_; }
+    // sigma in use, 0 until the rule of thumb has run.
+    double kernel_width() const { return kernel_width_; }
+    // Window distances after the last Viterbi step (diagnostics and tests): lag 0 .. available-1.
+    const WindowDistances& window_distances() const { return distances_; }
+    // Processed frames a boundary is placed before the end of the window that reveals it.
+    int boundary_shift() const { return boundary_shift_; }
+
+private:
+    void accept_processed(const double* values, Index source_frame, SegmenterOutput& output);
+    void accept_point(const double* point, SegmenterOutput& output);
+    void estimate_kernel_width();
+    void run_point(const double* point, SegmenterOutput& output);
+    void report(const std::vector<Index>& windows, SegmenterOutput& output);
+    Index source_of_window_end(Index point) const;
+    Index first_window_point() const { return settings_.window_length - 1; }
+
+    SegmenterSettings settings_;
+    int channel_count_;
+    int point_dimension_;
+    int history_length_;
+    int boundary_shift_;
+    bool finished_ = false;
+    double kernel_width_ = 0.0;
+    SegmenterCounters counters_;
+
+    Vector selected_;          // the current frame's used channels, scaled
+    Vector last_valid_;        // for InvalidFramePolicy::kHold
+    bool have_last_valid_ = false;
+    Vector block_sum_;
+    int block_frames_ = 0;     // input frames in the current block
+    int block_valid_ = 0;      // of those, valid
+    Index block_first_ = 0;    // input frame number of the block's first frame
+    Matrix history_;           // channel_count x history_length ring of processed frames
+    Vector point_;
+    Matrix warmup_;            // D x warmup points waiting for the kernel width
+    Index warmup_count_ = 0;
+    Vector warmup_distances_;
+    Index last_boundary_ = 0;
+    std::vector<Index> source_frames_;  // ring: processed frame number -> first input frame of its block
+    WindowDistances distances_;
+    OnlineViterbi viterbi_;
+    std::vector<double> window_distance_buffer_;
+    std::vector<Index> decided_windows_;
+};
+
+}  // namespace primctl::segmentation

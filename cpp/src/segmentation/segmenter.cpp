@@ -1,0 +1,245 @@
+#include "primctl/segmentation/segmenter.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "primctl/common/error.hpp"
+
+namespace primctl::segmentation {
+
+const std::vector<std::string>& segmenter_setting_names() {
+    static const std::vector<std::string> names = {
+        "input_width",      "channels",           "channel_scale",          "downsample",
+        "embedding_dimension", "embedding_delay", "window_length",          "kept_windows",
+        "kernel_width",     "kernel_width_scale", "kernel_width_neighbours", "kernel_width_warmup",
+        "switch_cost",      "max_decision_lag",   "invalid_frames"};
+    return names;
+}
+
+namespace {
+
+const SegmenterSettings& validated(const SegmenterSettings& s) {
+    require(s.input_width >= 1, "input_width must be >= 1, got ", s.input_width);
+    for (size_t i = 0; i < s.channels.size(); ++i) {
+        require(s.channels[i] >= 0 && s.channels[i] < s.input_width, "channels[", i, "] = ", s.channels[i],
+                " is outside the input frame of width ", s.input_width);
+    }
+    const size_t used = s.channels.empty() ? size_t(s.input_width) : s.channels.size();
+    require(s.channel_scale.empty() || s.channel_scale.size() == used, "channel_scale has ",
+            s.channel_scale.size(), " values for ", used, " channels");
+    for (size_t i = 0; i < s.channel_scale.size(); ++i) {
+        require(std::isfinite(s.channel_scale[i]), "channel_scale[", i, "] is not finite: ", s.channel_scale[i]);
+    }
+    require(s.downsample >= 1, "downsample must be >= 1, got ", s.downsample);
+    require(s.embedding_dimension >= 1, "embedding_dimension must be >= 1, got ", s.embedding_dimension);
+    require(s.embedding_delay >= 1, "embedding_delay must be >= 1, got ", s.embedding_delay);
+    require(s.window_length >= 2, "window_length must be >= 2, got ", s.window_length);
+    require(s.kept_windows >= 1, "kept_windows must be >= 1, got ", s.kept_windows);
+    require(std::isfinite(s.kernel_width) && s.kernel_width >= 0,
+            "kernel_width must be >= 0 (0: rule of thumb), got ", s.kernel_width);
+    require(std::isfinite(s.kernel_width_scale) && s.kernel_width_scale > 0,
+            "kernel_width_scale must be > 0, got ", s.kernel_width_scale);
+    require(s.kernel_width_neighbours >= 0, "kernel_width_neighbours must be >= 0, got ", s.kernel_width_neighbours);
+    require(s.kernel_width_warmup >= 2, "kernel_width_warmup must be >= 2, got ", s.kernel_width_warmup);
+    require(std::isfinite(s.switch_cost) && s.switch_cost >= 0, "switch_cost must be >= 0, got ", s.switch_cost);
+    require(s.max_decision_lag >= 1, "max_decision_lag must be >= 1, got ", s.max_decision_lag);
+    return s;
+}
+
+int used_channels(const SegmenterSettings& s) {
+    return s.channels.empty() ? s.input_width : static_cast<int>(s.channels.size());
+}
+
+WindowDistancesSettings distance_settings(const SegmenterSettings& s) {
+    WindowDistancesSettings d;
+    d.dimension = used_channels(s) * s.embedding_dimension;
+    d.window_length = s.window_length;
+    d.kept_windows = s.kept_windows;
+    d.kernel_width = s.kernel_width > 0 ? s.kernel_width : 1.0;  // replaced by the rule of thumb
+    return d;
+}
+
+OnlineViterbiSettings viterbi_settings(const SegmenterSettings& s) {
+    OnlineViterbiSettings v;
+    v.kept_windows = s.kept_windows;
+    v.switch_cost = s.switch_cost;
+    v.max_decision_lag = s.max_decision_lag;
+    return v;
+}
+
+}  // namespace
+
+Segmenter::Segmenter(const SegmenterSettings& settings)
+    : settings_(validated(settings)),
+      channel_count_(used_channels(settings)),
+      point_dimension_(channel_count_ * settings.embedding_dimension),
+      history_length_((settings.embedding_dimension - 1) * settings.embedding_delay + 1),
+      distances_(distance_settings(settings)),
+      viterbi_(viterbi_settings(settings)) {
+    // A window ending at point t spans processed frames up to t + history - 1; a change of regime is revealed
+    // when about half of the window (and half of the delay span) lies past it.
+    boundary_shift_ = settings.window_length / 2 + (history_length_ - 1) / 2;
+    selected_ = Vector::Zero(channel_count_);
+    last_valid_ = Vector::Zero(channel_count_);
+    block_sum_ = Vector::Zero(channel_count_);
+    history_ = Matrix::Zero(channel_count_, history_length_);
+    point_ = Vector::Zero(point_dimension_);
+    if (settings.kernel_width > 0) {
+        kernel_width_ = settings.kernel_width;
+    } else {
+        warmup_ = Matrix::Zero(point_dimension_, settings.kernel_width_warmup);
+        warmup_distances_ = Vector::Zero(settings.kernel_width_warmup);
+    }
+    // Decisions reach back at most max_decision_lag windows (plus a window and the warm-up burst).
+    const Index ring = Index(settings.max_decision_lag) + settings.window_length + history_length_ +
+                       (settings.kernel_width > 0 ? 0 : settings.kernel_width_warmup) + 16;
+    source_frames_.assign(static_cast<size_t>(ring), 0);
+    window_distance_buffer_.assign(settings.kept_windows, 0.0);
+    decided_windows_.reserve(static_cast<size_t>(settings.kept_windows) * 8 + 64);
+}
+
+StepStatus Segmenter::step(const double* frame, int width, SegmenterOutput& output) {
+    require(!finished_, "the segmenter has finished; create a new one for a new stream");
+    require(width == settings_.input_width, "frame has ", width, " values, the segmenter expects ",
+            settings_.input_width);
+    output.boundaries.clear();
+    const Index frame_number = counters_.frames++;
+
+    bool valid = true;
+    for (int c = 0; c < channel_count_; ++c) {
+        const int column = settings_.channels.empty() ? c : settings_.channels[c];
+        const double scale = settings_.channel_scale.empty() ? 1.0 : settings_.channel_scale[c];
+        const double value = frame[column] * scale;
+        valid = valid && std::isfinite(value);
+        selected_[c] = value;
+    }
+    StepStatus status = StepStatus::kAccepted;
+    if (!valid) {
+        ++counters_.invalid_frames;
+        if (settings_.invalid_frames == InvalidFramePolicy::kHold && have_last_valid_) {
+            selected_ = last_valid_;
+            status = StepStatus::kInvalidHeld;
+        } else {
+            status = StepStatus::kInvalidSkipped;
+        }
+    } else {
+        last_valid_ = selected_;
+        have_last_valid_ = true;
+    }
+
+    if (block_frames_ == 0) block_first_ = frame_number;
+    ++block_frames_;
+    if (status != StepStatus::kInvalidSkipped) {
+        block_sum_ += selected_;
+        ++block_valid_;
+    }
+    if (block_frames_ == settings_.downsample) {
+        if (block_valid_ > 0) {
+            selected_ = block_sum_ / double(block_valid_);
+            accept_processed(selected_.data(), block_first_, output);
+        }
+        block_sum_.setZero();
+        block_frames_ = 0;
+        block_valid_ = 0;
+    }
+    output.decided_until = std::max(last_boundary_, source_of_window_end(first_window_point() + viterbi_.decided_until()));
+    return status;
+}
+
+void Segmenter::accept_processed(const double* values, Index source_frame, SegmenterOutput& output) {
+    const Index p = counters_.processed_frames++;
+    source_frames_[static_cast<size_t>(p % Index(source_frames_.size()))] = source_frame;
+    history_.col(static_cast<int>(p % history_length_)) = Eigen::Map<const Vector>(values, channel_count_);
+    if (p + 1 < history_length_) return;
+    // Embedded point: the newest processed frame, then the ones tau, 2 tau, ... before it.
+    for (int k = 0; k < settings_.embedding_dimension; ++k) {
+        const Index q = p - Index(k) * settings_.embedding_delay;
+        point_.segment(k * channel_count_, channel_count_) = history_.col(static_cast<int>(q % history_length_));
+    }
+    accept_point(point_.data(), output);
+}
+
+void Segmenter::accept_point(const double* point, SegmenterOutput& output) {
+    ++counters_.points;
+    if (kernel_width_ > 0) {
+        run_point(point, output);
+        return;
+    }
+    warmup_.col(static_cast<int>(warmup_count_++)) = Eigen::Map<const Vector>(point, point_dimension_);
+    if (warmup_count_ < warmup_.cols()) return;
+    estimate_kernel_width();
+    for (Index i = 0; i < warmup_count_; ++i) run_point(warmup_.col(static_cast<int>(i)).data(), output);
+}
+
+void Segmenter::estimate_kernel_width() {
+    // Kohlmorgen & Lemm's rule of thumb: sigma proportional to the mean distance of each point to its k nearest
+    // neighbours, k = D unless set.
+    const Index n = warmup_count_;
+    const Index k = std::min<Index>(n - 1, settings_.kernel_width_neighbours > 0 ? settings_.kernel_width_neighbours
+                                                                                  : point_dimension_);
+    double total = 0.0;
+    Vector& squared = warmup_distances_;
+    for (Index i = 0; i < n; ++i) {
+        squared.head(n) = (warmup_.leftCols(n).colwise() - warmup_.col(i)).colwise().squaredNorm().transpose();
+        squared[i] = std::numeric_limits<double>::infinity();
+        std::nth_element(squared.data(), squared.data() + (k - 1), squared.data() + n);
+        std::sort(squared.data(), squared.data() + k);
+        total += squared.head(k).cwiseSqrt().sum() / double(k);
+    }
+    double sigma = settings_.kernel_width_scale * total / double(n);
+    // A stream that does not move at all still needs a positive width.
+    if (!(sigma > 1e-9)) sigma = 1e-9;
+    kernel_width_ = sigma;
+    distances_.set_kernel_width(sigma);
+}
+
+void Segmenter::run_point(const double* point, SegmenterOutput& output) {
+    distances_.push(point);
+    if (distances_.windows_seen() == 0) return;
+    ++counters_.windows;
+    const int count = distances_.available();
+    distances_.distances(window_distance_buffer_.data());
+    decided_windows_.clear();
+    viterbi_.step(window_distance_buffer_.data(), count, decided_windows_);
+    report(decided_windows_, output);
+    counters_.forced_decisions = viterbi_.forced_decisions();
+}
+
+Index Segmenter::source_of_window_end(Index point) const {
+    // Embedded point p ends at processed frame p + history - 1; the boundary sits boundary_shift_ earlier.
+    Index processed = point + history_length_ - 1 - boundary_shift_;
+    if (processed < 0) processed = 0;
+    if (processed >= counters_.processed_frames) return counters_.frames;
+    const Index ring = static_cast<Index>(source_frames_.size());
+    if (processed < counters_.processed_frames - ring) processed = counters_.processed_frames - ring;
+    return source_frames_[static_cast<size_t>(processed % ring)];
+}
+
+void Segmenter::report(const std::vector<Index>& windows, SegmenterOutput& output) {
+    for (Index w : windows) {
+        const Index frame = source_of_window_end(first_window_point() + w);
+        // A switch so early that its boundary falls on the first frame (or onto the previous boundary after
+        // downsampling) starts no new segment.
+        if (frame <= last_boundary_) continue;
+        last_boundary_ = frame;
+        output.boundaries.push_back(frame);
+        ++counters_.boundaries;
+    }
+}
+
+void Segmenter::finish(SegmenterOutput& output) {
+    output.boundaries.clear();
+    if (finished_) return;
+    finished_ = true;
+    if (kernel_width_ == 0 && warmup_count_ >= 2) {
+        estimate_kernel_width();
+        for (Index i = 0; i < warmup_count_; ++i) run_point(warmup_.col(static_cast<int>(i)).data(), output);
+    }
+    decided_windows_.clear();
+    viterbi_.finish(decided_windows_);
+    report(decided_windows_, output);
+    output.decided_until = counters_.frames;
+}
+
+}  // namespace primctl::segmentation

@@ -1,0 +1,127 @@
+#include "primctl/segmentation/online_viterbi.hpp"
+
+#include <gtest/gtest.h>
+
+#include <random>
+#include <vector>
+
+#include "primctl/common/error.hpp"
+#include "primctl/segmentation/window_distances.hpp"
+#include "reference/batch_viterbi.hpp"
+#include "reference/naive_kde.hpp"
+
+using namespace primctl;
+using namespace primctl::segmentation;
+
+namespace {
+
+// Points from a few regimes (means) with noise, so that the optimal path has real switches.
+Matrix regime_points(int dimension, int n, int regime_length, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> noise(0.0, 0.4);
+    std::uniform_real_distribution<double> mean(-2.0, 2.0);
+    Matrix points(dimension, n);
+    Vector centre(dimension);
+    for (int i = 0; i < n; ++i) {
+        if (i % regime_length == 0)
+            for (int d = 0; d < dimension; ++d) centre[d] = mean(rng);
+        for (int d = 0; d < dimension; ++d) points(d, i) = centre[d] + noise(rng);
+    }
+    return points;
+}
+
+struct BothRuns {
+    std::vector<Index> online;
+    std::vector<Index> batch;
+    Index forced = 0;
+};
+
+BothRuns run_both(int dimension, int W, int N, double sigma, double C, int n, int regime, unsigned seed, int lag) {
+    const Matrix points = regime_points(dimension, n, regime, seed);
+    WindowDistances distances({dimension, W, N, sigma});
+    OnlineViterbi viterbi({N, C, lag});
+    std::vector<double> d(N);
+    BothRuns run;
+    for (int t = 0; t < n; ++t) {
+        distances.push(points.col(t).data());
+        if (distances.available() == 0) continue;
+        distances.distances(d.data());
+        viterbi.step(d.data(), distances.available(), run.online);
+    }
+    viterbi.finish(run.online);
+    run.forced = viterbi.forced_decisions();
+    const Index T = n - W + 1;
+    run.batch = reference::batch_viterbi(T, N, C, [&](Index s, Index t) {
+        return reference::normalised_distance(points, s + W - 1, t + W - 1, W, sigma);
+    });
+    return run;
+}
+
+}  // namespace
+
+TEST(OnlineViterbi, MatchesBatchWhenLagCoversSequence) {
+    for (unsigned seed = 1; seed <= 6; ++seed) {
+        const BothRuns run = run_both(2, 6, 15, 0.6, 0.3, 160, 25, seed, 100000);
+        EXPECT_EQ(run.online, run.batch) << "seed " << seed;
+        EXPECT_FALSE(run.batch.empty()) << "seed " << seed << ": the data should have switches";
+        EXPECT_EQ(run.forced, 0);
+    }
+}
+
+TEST(OnlineViterbi, MatchesBatchWithManyCheapSwitches) {
+    for (unsigned seed = 7; seed <= 10; ++seed) {
+        const BothRuns run = run_both(3, 4, 10, 0.4, 0.02, 140, 9, seed, 100000);
+        EXPECT_EQ(run.online, run.batch) << "seed " << seed;
+        EXPECT_GT(run.batch.size(), 3u);
+    }
+}
+
+TEST(OnlineViterbi, DecidesSwitchesLongBeforeTheEndOfTheStream) {
+    // With regimes of 40 windows the paths meet soon after each switch: decisions must not wait for finish().
+    const int N = 30;
+    const Matrix points = regime_points(2, 600, 40, 11);
+    WindowDistances distances({2, 8, N, 0.6});
+    OnlineViterbi viterbi({N, 0.5, 100000});
+    std::vector<double> d(N);
+    std::vector<Index> decided;
+    Index worst_delay = 0;
+    for (int t = 0; t < 600; ++t) {
+        distances.push(points.col(t).data());
+        if (distances.available() == 0) continue;
+        distances.distances(d.data());
+        const size_t before = decided.size();
+        viterbi.step(d.data(), distances.available(), decided);
+        for (size_t i = before; i < decided.size(); ++i) worst_delay = std::max(worst_delay, viterbi.windows_seen() - 1 - decided[i]);
+    }
+    EXPECT_GE(decided.size(), 8u);
+    EXPECT_LT(worst_delay, 3 * N);
+}
+
+TEST(OnlineViterbi, ForcedDecisionsKeepMemoryBoundedAndSwitchesIncreasing) {
+    const int N = 20;
+    const int lag = 15;
+    const Matrix points = regime_points(2, 3000, 7, 12);
+    WindowDistances distances({2, 3, N, 0.3});
+    OnlineViterbi viterbi({N, 0.01, lag});
+    std::vector<double> d(N);
+    std::vector<Index> decided;
+    int most_nodes = 0;
+    for (int t = 0; t < 3000; ++t) {
+        distances.push(points.col(t).data());
+        if (distances.available() == 0) continue;
+        distances.distances(d.data());
+        viterbi.step(d.data(), distances.available(), decided);
+        most_nodes = std::max(most_nodes, viterbi.live_nodes());
+        ASSERT_LE(viterbi.windows_seen() - 1 - viterbi.decided_until(), lag + 2);
+    }
+    viterbi.finish(decided);
+    for (size_t i = 1; i < decided.size(); ++i) ASSERT_LT(decided[i - 1], decided[i]);
+    EXPECT_LE(most_nodes, 8 * (N + 1) + 16);
+}
+
+TEST(OnlineViterbi, RejectsWrongNumberOfDistances) {
+    OnlineViterbi viterbi({5, 1.0, 10});
+    std::vector<Index> decided;
+    const double d[3] = {0, 0, 0};
+    EXPECT_THROW(viterbi.step(d, 2, decided), primctl::Error);
+}

@@ -1,0 +1,178 @@
+#include "primctl/segmentation/segmenter.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+#include <vector>
+
+#include "primctl/common/error.hpp"
+
+using namespace primctl;
+using namespace primctl::segmentation;
+
+namespace {
+
+// Three channels; every `length` frames the motion changes (frequency and amplitude of sinusoids): a crude
+// stand-in for successive movements.
+RowMatrix piecewise_motion(int n, int length, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> noise(0.0, 0.02);
+    RowMatrix frames(n, 3);
+    const double freq[4] = {0.35, 0.8, 0.5, 1.2};  // radians per frame: periods of 5 to 18 frames
+    const double amp[4] = {1.0, 0.4, 1.6, 0.8};
+    for (int i = 0; i < n; ++i) {
+        const int r = (i / length) % 4;
+        for (int c = 0; c < 3; ++c) frames(i, c) = amp[r] * std::sin(freq[r] * i * (c + 1) + c) + noise(rng);
+    }
+    return frames;
+}
+
+SegmenterSettings small_settings(int width) {
+    SegmenterSettings s;
+    s.input_width = width;
+    s.window_length = 20;
+    s.kept_windows = 120;
+    s.embedding_dimension = 2;
+    s.embedding_delay = 2;
+    s.kernel_width_warmup = 60;
+    s.switch_cost = 0.5;
+    return s;
+}
+
+std::vector<Index> run(Segmenter& segmenter, const RowMatrix& frames) {
+    std::vector<Index> all;
+    SegmenterOutput output;
+    for (Index i = 0; i < frames.rows(); ++i) {
+        segmenter.step(frames.row(i).data(), static_cast<int>(frames.cols()), output);
+        all.insert(all.end(), output.boundaries.begin(), output.boundaries.end());
+    }
+    segmenter.finish(output);
+    all.insert(all.end(), output.boundaries.begin(), output.boundaries.end());
+    return all;
+}
+
+}  // namespace
+
+TEST(Segmenter, FindsEveryChangeOfMotion) {
+    const int length = 200;
+    const RowMatrix frames = piecewise_motion(1200, length, 1);
+    Segmenter segmenter(small_settings(3));
+    const std::vector<Index> boundaries = run(segmenter, frames);
+    for (int change = length; change < 1200; change += length) {
+        bool found = false;
+        for (Index b : boundaries) found = found || std::abs(b - change) <= 25;
+        EXPECT_TRUE(found) << "no boundary near frame " << change;
+    }
+    EXPECT_LE(boundaries.size(), 12u) << "a boundary every few frames is no segmentation";
+    EXPECT_GT(segmenter.kernel_width(), 0.0);
+}
+
+TEST(Segmenter, BoundariesAreInInputFramesWhenDownsampling) {
+    const RowMatrix frames = piecewise_motion(1200, 200, 2);
+    // The same motion at four times the frame rate, segmented with downsample = 4.
+    RowMatrix fast(4800, 3);
+    for (int i = 0; i < 4800; ++i) fast.row(i) = frames.row(i / 4);
+    SegmenterSettings settings = small_settings(3);
+    Segmenter plain(settings);
+    settings.downsample = 4;
+    Segmenter downsampled(settings);
+    const std::vector<Index> a = run(plain, frames);
+    const std::vector<Index> b = run(downsampled, fast);
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(b[i], 4 * a[i]);
+}
+
+TEST(Segmenter, SkippedInvalidFramesDoNotChangeTheSegmentation) {
+    const RowMatrix clean = piecewise_motion(900, 150, 3);
+    std::vector<Index> inserted_before;  // clean frame index before which a NaN frame is inserted
+    for (Index i = 37; i < 900; i += 53) inserted_before.push_back(i);
+    RowMatrix dirty(900 + inserted_before.size(), 3);
+    std::vector<Index> dirty_of_clean(900);
+    size_t k = 0;
+    Index row = 0;
+    for (Index i = 0; i < 900; ++i) {
+        if (k < inserted_before.size() && inserted_before[k] == i) {
+            dirty.row(row++) << 1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity();
+            ++k;
+        }
+        dirty_of_clean[i] = row;
+        dirty.row(row++) = clean.row(i);
+    }
+    Segmenter a(small_settings(3));
+    Segmenter b(small_settings(3));
+    const std::vector<Index> expected = run(a, clean);
+    const std::vector<Index> got = run(b, dirty);
+    ASSERT_FALSE(expected.empty());
+    ASSERT_EQ(got.size(), expected.size());
+    for (size_t i = 0; i < got.size(); ++i) EXPECT_EQ(got[i], dirty_of_clean[expected[i]]);
+    EXPECT_EQ(b.counters().invalid_frames, Index(inserted_before.size()));
+    EXPECT_EQ(b.counters().processed_frames, 900);
+}
+
+TEST(Segmenter, HoldPolicyRepeatsTheLastValidFrame) {
+    SegmenterSettings settings = small_settings(3);
+    settings.invalid_frames = InvalidFramePolicy::kHold;
+    Segmenter segmenter(settings);
+    RowMatrix frames = piecewise_motion(400, 100, 4);
+    frames(50, 1) = std::numeric_limits<double>::quiet_NaN();
+    SegmenterOutput output;
+    for (Index i = 0; i < frames.rows(); ++i) {
+        const StepStatus status = segmenter.step(frames.row(i).data(), 3, output);
+        EXPECT_EQ(status, i == 50 ? StepStatus::kInvalidHeld : StepStatus::kAccepted);
+    }
+    EXPECT_EQ(segmenter.counters().processed_frames, 400);
+    EXPECT_EQ(segmenter.counters().invalid_frames, 1);
+}
+
+TEST(Segmenter, UnusedChannelsMayBeInvalid) {
+    SegmenterSettings settings = small_settings(4);
+    settings.channels = {0, 2, 3};
+    Segmenter segmenter(settings);
+    const double frame[4] = {0.1, std::numeric_limits<double>::quiet_NaN(), 0.2, 0.3};
+    SegmenterOutput output;
+    EXPECT_EQ(segmenter.step(frame, 4, output), StepStatus::kAccepted);
+    EXPECT_EQ(segmenter.counters().invalid_frames, 0);
+}
+
+TEST(Segmenter, WrongFrameWidthNamesBothSizes) {
+    Segmenter segmenter(small_settings(3));
+    const double frame[2] = {0, 0};
+    SegmenterOutput output;
+    try {
+        segmenter.step(frame, 2, output);
+        FAIL() << "expected an error";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("frame has 2 values, the segmenter expects 3"), std::string::npos)
+            << e.what();
+    }
+}
+
+TEST(Segmenter, StreamShorterThanAWindowGivesNoBoundary) {
+    for (int n : {0, 1, 5, 19, 25}) {
+        Segmenter segmenter(small_settings(3));
+        const RowMatrix frames = piecewise_motion(n, 100, 5);
+        EXPECT_TRUE(run(segmenter, frames).empty()) << n << " frames";
+    }
+}
+
+TEST(Segmenter, RejectsInvalidSettings) {
+    SegmenterSettings s = small_settings(3);
+    s.channels = {0, 5};
+    EXPECT_THROW(Segmenter{s}, Error);
+    s = small_settings(3);
+    s.channel_scale = {1.0};
+    EXPECT_THROW(Segmenter{s}, Error);
+    s = small_settings(3);
+    s.downsample = 0;
+    EXPECT_THROW(Segmenter{s}, Error);
+}
+
+TEST(Segmenter, FinishedSegmenterRefusesFrames) {
+    Segmenter segmenter(small_settings(3));
+    SegmenterOutput output;
+    segmenter.finish(output);
+    const double frame[3] = {0, 0, 0};
+    EXPECT_THROW(segmenter.step(frame, 3, output), Error);
+}
