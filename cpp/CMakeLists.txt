@@ -10,7 +10,12 @@ endif()
 project(primctl VERSION ${primctl_version} LANGUAGES CXX)
 
 option(PRIMCTL_BUILD_TESTS "Build the GoogleTest suite (tests/cpp) for ctest" OFF)
-option(PRIMCTL_BUILD_PYTHON "Build the pybind11 module" ${SKBUILD})
+if(DEFINED SKBUILD)
+  set(primctl_python_default ON)
+else()
+  set(primctl_python_default OFF)
+endif()
+option(PRIMCTL_BUILD_PYTHON "Build the pybind11 module" ${primctl_python_default})
 option(PRIMCTL_BUILD_BENCHMARKS "Build the C++ benchmarks (benchmarks/)" ON)
 
 set(CMAKE_CXX_STANDARD 17)
@@ -26,6 +31,7 @@ add_library(primctl_warnings INTERFACE)
 target_compile_options(primctl_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
 
 add_library(primctl_core STATIC
+  src/segmentation/preprocessor.cpp
   src/segmentation/window_distances.cpp
   src/segmentation/online_viterbi.cpp
   src/segmentation/segmenter.cpp

@@ -47,4 +47,5 @@ fi
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -r requirements.txt
 bash scripts/build.sh
-echo "setup: done. The command line is .venv/bin/primctl"
+echo "setup: done. The command line is .venv/bin/primctl; running the main job (primctl demo):"
+if [ "${PRIMCTL_SETUP_NO_DEMO:-0}" != 1 ]; then .venv/bin/primctl demo; fi

@@ -52,6 +52,33 @@ void bind_segmentation(py::module_& m) {
         .def_readwrite("switch_cost", &SegmenterSettings::switch_cost)
         .def_readwrite("max_decision_lag", &SegmenterSettings::max_decision_lag)
         .def_readwrite("invalid_frames", &SegmenterSettings::invalid_frames);
+    m.def(
+        "preprocess",
+        [](FrameArray frames, const SegmenterSettings& settings) {
+            require(frames.ndim() == 2, "preprocess() takes frames as a 2-D array (n, input_width), got ",
+                    frames.ndim(), " dimensions");
+            Preprocessor preprocessor(preprocessor_settings(settings));
+            std::vector<double> values;
+            std::vector<Index> sources;
+            {
+                py::gil_scoped_release release;
+                StepStatus status;
+                for (py::ssize_t i = 0; i < frames.shape(0); ++i) {
+                    if (!preprocessor.step(frames.data(i, 0), static_cast<int>(frames.shape(1)), status)) continue;
+                    const Vector& out = preprocessor.processed();
+                    values.insert(values.end(), out.data(), out.data() + out.size());
+                    sources.push_back(preprocessor.source_frame());
+                }
+            }
+            const py::ssize_t width = preprocessor.output_width();
+            py::array_t<double> processed({static_cast<py::ssize_t>(sources.size()), width});
+            std::copy(values.begin(), values.end(), processed.mutable_data());
+            return py::make_tuple(processed, to_array(sources));
+        },
+        py::arg("frames"), py::arg("settings"),
+        "What the segmenter sees: frames (float64, (n, input_width)) after channel selection, scaling, the "
+        "invalid-frame policy and downsampling. Returns (processed (k, channels) float64, source frame of each "
+        "processed frame int64).");
     m.def("segmenter_setting_names", &segmenter_setting_names,
           "Field names of SegmenterSettings in C++ declaration order.");
 

@@ -120,27 +120,42 @@ void OnlineViterbi::step(const double* distances, int count, std::vector<Index>&
     offset_ += best_previous;
 
     // The state leaving the kept set (t-N) could still be the best predecessor, so it is released only after
-    // the new nodes hang below it; the new state t reuses its slot.
+    // the new nodes hang below it; the new state t reuses its slot. A path sitting in it carries on in the
+    // next oldest state, t-N+1, without paying C: a prototype expiring is no change of motion, so that is no
+    // boundary either.
     const int leaving = t >= N ? head_[t % N] : -1;
+    const double leaving_cost = leaving >= 0 ? cost_[t % N] : kInfinity;
+    const Index heir = t - N + 1;
 
+    auto enter = [&](int slot, Index state, double distance) {
+        const int previous_head = head_[slot];
+        const double carry_on = state == heir ? leaving_cost : kInfinity;
+        if (carry_on <= switch_from_best) {
+            head_[slot] = allocate(state, t, leaving);
+            nodes_[head_[slot]].continuation = true;
+            cost_[slot] = carry_on - best_previous + distance;
+        } else {
+            head_[slot] = allocate(state, t, best_node);
+            cost_[slot] = settings_.switch_cost + distance;
+        }
+        if (previous_head >= 0) {
+            nodes_[previous_head].head = false;
+            release_if_unused(previous_head);
+        }
+    };
     for (Index L = 1; L < count; ++L) {
         const int slot = static_cast<int>((t - L) % N);
         const double stay = cost_[slot];
-        if (stay <= switch_from_best) {
+        const double carry_on = t - L == heir ? leaving_cost : kInfinity;
+        if (stay <= switch_from_best && stay <= carry_on) {
             cost_[slot] = stay - best_previous + distances[L];
         } else {
-            const int previous_head = head_[slot];
-            head_[slot] = allocate(t - L, t, best_node);
-            if (previous_head >= 0) {
-                nodes_[previous_head].head = false;
-                release_if_unused(previous_head);
-            }
-            cost_[slot] = settings_.switch_cost + distances[L];
+            enter(slot, t - L, distances[L]);
         }
     }
     const int new_slot = static_cast<int>(t % N);
-    head_[new_slot] = allocate(t, t, best_node);
-    cost_[new_slot] = settings_.switch_cost + distances[0];
+    head_[new_slot] = -1;  // the leaving state's node stays alive through `leaving` until released below
+    enter(new_slot, t, distances[0]);
     if (leaving >= 0) {
         nodes_[leaving].head = false;
         release_if_unused(leaving);
@@ -200,7 +215,7 @@ void OnlineViterbi::force_decisions() {
 void OnlineViterbi::advance_root(std::vector<Index>& decided) {
     while (root_ >= 0 && !nodes_[root_].head && nodes_[root_].children == 1) {
         const int child = nodes_[root_].first_child;
-        decided.push_back(nodes_[child].entry);
+        if (!nodes_[child].continuation) decided.push_back(nodes_[child].entry);
         const int old_root = root_;
         // Detach the old root: the child becomes the oldest undecided node.
         nodes_[child].parent = -1;
@@ -229,7 +244,8 @@ void OnlineViterbi::finish(std::vector<Index>& decided) {
     const int best = best_slot();
     // Collect the best path's chain below the root, oldest switch first.
     std::vector<Index> chain;
-    for (int node = head_[best]; node >= 0 && node != root_; node = nodes_[node].parent) chain.push_back(nodes_[node].entry);
+    for (int node = head_[best]; node >= 0 && node != root_; node = nodes_[node].parent)
+        if (!nodes_[node].continuation) chain.push_back(nodes_[node].entry);
     decided.insert(decided.end(), chain.rbegin(), chain.rend());
 }
 

@@ -20,18 +20,6 @@ const std::vector<std::string>& segmenter_setting_names() {
 namespace {
 
 const SegmenterSettings& validated(const SegmenterSettings& s) {
-    require(s.input_width >= 1, "input_width must be >= 1, got ", s.input_width);
-    for (size_t i = 0; i < s.channels.size(); ++i) {
-        require(s.channels[i] >= 0 && s.channels[i] < s.input_width, "channels[", i, "] = ", s.channels[i],
-                " is outside the input frame of width ", s.input_width);
-    }
-    const size_t used = s.channels.empty() ? size_t(s.input_width) : s.channels.size();
-    require(s.channel_scale.empty() || s.channel_scale.size() == used, "channel_scale has ",
-            s.channel_scale.size(), " values for ", used, " channels");
-    for (size_t i = 0; i < s.channel_scale.size(); ++i) {
-        require(std::isfinite(s.channel_scale[i]), "channel_scale[", i, "] is not finite: ", s.channel_scale[i]);
-    }
-    require(s.downsample >= 1, "downsample must be >= 1, got ", s.downsample);
     require(s.embedding_dimension >= 1, "embedding_dimension must be >= 1, got ", s.embedding_dimension);
     require(s.embedding_delay >= 1, "embedding_delay must be >= 1, got ", s.embedding_delay);
     require(s.window_length >= 2, "window_length must be >= 2, got ", s.window_length);
@@ -50,6 +38,20 @@ const SegmenterSettings& validated(const SegmenterSettings& s) {
 int used_channels(const SegmenterSettings& s) {
     return s.channels.empty() ? s.input_width : static_cast<int>(s.channels.size());
 }
+
+}  // namespace
+
+PreprocessorSettings preprocessor_settings(const SegmenterSettings& s) {
+    PreprocessorSettings p;
+    p.input_width = s.input_width;
+    p.channels = s.channels;
+    p.channel_scale = s.channel_scale;
+    p.downsample = s.downsample;
+    p.invalid_frames = s.invalid_frames;
+    return p;
+}
+
+namespace {
 
 WindowDistancesSettings distance_settings(const SegmenterSettings& s) {
     WindowDistancesSettings d;
@@ -73,6 +75,7 @@ OnlineViterbiSettings viterbi_settings(const SegmenterSettings& s) {
 Segmenter::Segmenter(const SegmenterSettings& settings)
     : settings_(validated(settings)),
       channel_count_(used_channels(settings)),
+      preprocessor_(preprocessor_settings(settings)),
       point_dimension_(channel_count_ * settings.embedding_dimension),
       history_length_((settings.embedding_dimension - 1) * settings.embedding_delay + 1),
       distances_(distance_settings(settings)),
@@ -80,9 +83,6 @@ Segmenter::Segmenter(const SegmenterSettings& settings)
     // A window ending at point t spans processed frames up to t + history - 1; a change of regime is revealed
     // when about half of the window (and half of the delay span) lies past it.
     boundary_shift_ = settings.window_length / 2 + (history_length_ - 1) / 2;
-    selected_ = Vector::Zero(channel_count_);
-    last_valid_ = Vector::Zero(channel_count_);
-    block_sum_ = Vector::Zero(channel_count_);
     history_ = Matrix::Zero(channel_count_, history_length_);
     point_ = Vector::Zero(point_dimension_);
     if (settings.kernel_width > 0) {
@@ -101,56 +101,20 @@ Segmenter::Segmenter(const SegmenterSettings& settings)
 
 StepStatus Segmenter::step(const double* frame, int width, SegmenterOutput& output) {
     require(!finished_, "the segmenter has finished; create a new one for a new stream");
-    require(width == settings_.input_width, "frame has ", width, " values, the segmenter expects ",
-            settings_.input_width);
     output.boundaries.clear();
-    const Index frame_number = counters_.frames++;
-
-    bool valid = true;
-    for (int c = 0; c < channel_count_; ++c) {
-        const int column = settings_.channels.empty() ? c : settings_.channels[c];
-        const double scale = settings_.channel_scale.empty() ? 1.0 : settings_.channel_scale[c];
-        const double value = frame[column] * scale;
-        valid = valid && std::isfinite(value);
-        selected_[c] = value;
-    }
-    StepStatus status = StepStatus::kAccepted;
-    if (!valid) {
-        ++counters_.invalid_frames;
-        if (settings_.invalid_frames == InvalidFramePolicy::kHold && have_last_valid_) {
-            selected_ = last_valid_;
-            status = StepStatus::kInvalidHeld;
-        } else {
-            status = StepStatus::kInvalidSkipped;
-        }
-    } else {
-        last_valid_ = selected_;
-        have_last_valid_ = true;
-    }
-
-    if (block_frames_ == 0) block_first_ = frame_number;
-    ++block_frames_;
-    if (status != StepStatus::kInvalidSkipped) {
-        block_sum_ += selected_;
-        ++block_valid_;
-    }
-    if (block_frames_ == settings_.downsample) {
-        if (block_valid_ > 0) {
-            selected_ = block_sum_ / double(block_valid_);
-            accept_processed(selected_.data(), block_first_, output);
-        }
-        block_sum_.setZero();
-        block_frames_ = 0;
-        block_valid_ = 0;
-    }
-    output.decided_until = std::max(last_boundary_, source_of_window_end(first_window_point() + viterbi_.decided_until()));
+    StepStatus status;
+    if (preprocessor_.step(frame, width, status)) accept_processed(preprocessor_.processed(), preprocessor_.source_frame(), output);
+    counters_.frames = preprocessor_.frames();
+    counters_.invalid_frames = preprocessor_.invalid_frames();
+    output.decided_until =
+        std::max(last_boundary_, source_of_window_end(first_window_point() + viterbi_.decided_until()));
     return status;
 }
 
-void Segmenter::accept_processed(const double* values, Index source_frame, SegmenterOutput& output) {
+void Segmenter::accept_processed(const Vector& values, Index source_frame, SegmenterOutput& output) {
     const Index p = counters_.processed_frames++;
     source_frames_[static_cast<size_t>(p % Index(source_frames_.size()))] = source_frame;
-    history_.col(static_cast<int>(p % history_length_)) = Eigen::Map<const Vector>(values, channel_count_);
+    history_.col(static_cast<int>(p % history_length_)) = values;
     if (p + 1 < history_length_) return;
     // Embedded point: the newest processed frame, then the ones tau, 2 tau, ... before it.
     for (int k = 0; k < settings_.embedding_dimension; ++k) {

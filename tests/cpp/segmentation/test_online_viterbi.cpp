@@ -125,3 +125,24 @@ TEST(OnlineViterbi, RejectsWrongNumberOfDistances) {
     const double d[3] = {0, 0, 0};
     EXPECT_THROW(viterbi.step(d, 2, decided), primctl::Error);
 }
+
+TEST(OnlineViterbi, LongMotionIsNotCutWhenItsStateExpires) {
+    // One stationary regime lasting 200 times the kept set: the state a path sits in expires every N windows,
+    // which must not cut the motion every N windows.
+    const int N = 10;
+    const int n = 2000;
+    const Matrix points = regime_points(2, n, 100000, 13);
+    WindowDistances distances({2, 20, N, 0.8});
+    OnlineViterbi viterbi({N, 1.0, 100000});
+    std::vector<double> d(N);
+    std::vector<Index> decided;
+    for (int t = 0; t < n; ++t) {
+        distances.push(points.col(t).data());
+        if (distances.available() == 0) continue;
+        distances.distances(d.data());
+        viterbi.step(d.data(), distances.available(), decided);
+    }
+    viterbi.finish(decided);
+    // Noise alone may justify a switch now and then, but not one every N windows (that would be ~200).
+    EXPECT_LT(decided.size(), 10u) << decided.size() << " boundaries in a single regime";
+}

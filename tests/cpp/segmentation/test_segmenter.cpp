@@ -32,12 +32,12 @@ RowMatrix piecewise_motion(int n, int length, unsigned seed) {
 SegmenterSettings small_settings(int width) {
     SegmenterSettings s;
     s.input_width = width;
-    s.window_length = 20;
-    s.kept_windows = 120;
+    s.window_length = 30;
+    s.kept_windows = 150;
     s.embedding_dimension = 2;
     s.embedding_delay = 2;
-    s.kernel_width_warmup = 60;
-    s.switch_cost = 0.5;
+    s.kernel_width_warmup = 80;
+    s.switch_cost = 2.0;
     return s;
 }
 
@@ -56,16 +56,16 @@ std::vector<Index> run(Segmenter& segmenter, const RowMatrix& frames) {
 }  // namespace
 
 TEST(Segmenter, FindsEveryChangeOfMotion) {
-    const int length = 200;
-    const RowMatrix frames = piecewise_motion(1200, length, 1);
+    const int length = 300;
+    const RowMatrix frames = piecewise_motion(1500, length, 1);
     Segmenter segmenter(small_settings(3));
     const std::vector<Index> boundaries = run(segmenter, frames);
-    for (int change = length; change < 1200; change += length) {
+    for (int change = length; change < 1500; change += length) {
         bool found = false;
-        for (Index b : boundaries) found = found || std::abs(b - change) <= 25;
+        for (Index b : boundaries) found = found || std::abs(b - change) <= 30;
         EXPECT_TRUE(found) << "no boundary near frame " << change;
     }
-    EXPECT_LE(boundaries.size(), 12u) << "a boundary every few frames is no segmentation";
+    EXPECT_LE(boundaries.size(), 8u) << "4 changes of motion; a boundary every few frames is no segmentation";
     EXPECT_GT(segmenter.kernel_width(), 0.0);
 }
 

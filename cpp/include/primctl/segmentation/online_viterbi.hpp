@@ -5,7 +5,10 @@
 // windows s = t-N+1 .. t. The path cost is the sum over time of d(p_s, p_t) for the state s occupied at t, plus
 // C for every switch of state, C = 2 varsigma^2 log k (eq. 3 of the paper: staying is k times likelier than
 // any particular switch, emissions proportional to exp(-d / (2 varsigma^2))). A state entered at time t starts
-// from the best path at t-1 plus C; an old state stays or is re-entered the same way.
+// from the best path at t-1 plus C; an old state stays or is re-entered the same way. When the state a path
+// sits in leaves the kept set (it is N windows old), the path may carry on in the next oldest state at no cost:
+// with a bounded state set a long motion would otherwise be cut every N windows. Such a hand-over is no
+// boundary; the prototype of a long segment thus slides along N windows behind the present.
 //
 // Each state's best path is a chain of path nodes (state, entry time) shared with the paths it branched from,
 // so the paths of all states form a tree. The switch into a node is final once every surviving path passes
@@ -53,6 +56,7 @@ private:
         int previous_sibling = -1;
         int children = 0;
         bool head = false;
+        bool continuation = false;  // entered because the previous state left the kept set: no boundary
     };
 
     int allocate(Index state, Index entry, int parent);

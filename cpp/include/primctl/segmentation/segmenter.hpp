@@ -8,14 +8,10 @@
 
 #include "primctl/common/types.hpp"
 #include "primctl/segmentation/online_viterbi.hpp"
+#include "primctl/segmentation/preprocessor.hpp"
 #include "primctl/segmentation/window_distances.hpp"
 
 namespace primctl::segmentation {
-
-// What happens to a frame with a non-finite value in a selected channel (an occluded marker upstream, a
-// dropped packet): kSkip leaves it out (the stream is shorter, nothing is invented); kHold repeats the last
-// valid frame in its place. Either way the frame is counted, and no non-finite value reaches the kernels.
-enum class InvalidFramePolicy { kSkip, kHold };
 
 struct SegmenterSettings {
     int input_width = 0;                // values per input frame
@@ -35,6 +31,9 @@ struct SegmenterSettings {
     InvalidFramePolicy invalid_frames = InvalidFramePolicy::kSkip;
 };
 
+// The preprocessing part of the settings.
+PreprocessorSettings preprocessor_settings(const SegmenterSettings& settings);
+
 // Field names of SegmenterSettings, in declaration order (the Python configuration mirrors them).
 const std::vector<std::string>& segmenter_setting_names();
 
@@ -47,8 +46,6 @@ struct SegmenterCounters {
     Index boundaries = 0;        // final boundaries reported
     Index forced_decisions = 0;  // decisions forced by max_decision_lag or the path pool
 };
-
-enum class StepStatus { kAccepted, kInvalidSkipped, kInvalidHeld };
 
 struct SegmenterOutput {
     // Input frame numbers (0-based) at which a new segment starts, decided during this call, increasing.
@@ -77,7 +74,7 @@ public:
     int boundary_shift() const { return boundary_shift_; }
 
 private:
-    void accept_processed(const double* values, Index source_frame, SegmenterOutput& output);
+    void accept_processed(const Vector& values, Index source_frame, SegmenterOutput& output);
     void accept_point(const double* point, SegmenterOutput& output);
     void estimate_kernel_width();
     void run_point(const double* point, SegmenterOutput& output);
@@ -87,6 +84,7 @@ private:
 
     SegmenterSettings settings_;
     int channel_count_;
+    Preprocessor preprocessor_;
     int point_dimension_;
     int history_length_;
     int boundary_shift_;
@@ -94,13 +92,6 @@ private:
     double kernel_width_ = 0.0;
     SegmenterCounters counters_;
 
-    Vector selected_;          // the current frame's used channels, scaled
-    Vector last_valid_;        // for InvalidFramePolicy::kHold
-    bool have_last_valid_ = false;
-    Vector block_sum_;
-    int block_frames_ = 0;     // input frames in the current block
-    int block_valid_ = 0;      // of those, valid
-    Index block_first_ = 0;    // input frame number of the block's first frame
     Matrix history_;           // channel_count x history_length ring of processed frames
     Vector point_;
     Matrix warmup_;            // D x warmup points waiting for the kernel width

@@ -1,0 +1,139 @@
+"""Configuration: defined once, read from TOML.
+
+`SegmenterConfig` mirrors the C++ `SegmenterSettings` field by field (tests/py/test_config.py checks that the
+two lists agree) and takes its defaults from the C++ struct, so the defaults live in one place
+(cpp/include/primctl/segmentation/segmenter.hpp, where they are explained). `InputConfig` says how a
+recording becomes the segmenter's input: which channels, in which units, at which rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from typing import Any
+
+from primctl import _core
+
+_SEGMENTER_DEFAULTS = _core.SegmenterSettings()
+_POLICIES = {"skip": _core.InvalidFramePolicy.skip, "hold": _core.InvalidFramePolicy.hold}
+
+
+class ConfigError(ValueError):
+    """A configuration file or value is wrong; the message names the file and the field."""
+
+
+def _default(name):
+    value = getattr(_SEGMENTER_DEFAULTS, name)
+    if isinstance(value, list):
+        return dataclasses.field(default_factory=lambda v=value: list(v))
+    if name == "invalid_frames":
+        return value.name
+    return value
+
+
+@dataclasses.dataclass
+class SegmenterConfig:
+    input_width: int = _default("input_width")
+    channels: list[int] = _default("channels")
+    channel_scale: list[float] = _default("channel_scale")
+    downsample: int = _default("downsample")
+    embedding_dimension: int = _default("embedding_dimension")
+    embedding_delay: int = _default("embedding_delay")
+    window_length: int = _default("window_length")
+    kept_windows: int = _default("kept_windows")
+    kernel_width: float = _default("kernel_width")
+    kernel_width_scale: float = _default("kernel_width_scale")
+    kernel_width_neighbours: int = _default("kernel_width_neighbours")
+    kernel_width_warmup: int = _default("kernel_width_warmup")
+    switch_cost: float = _default("switch_cost")
+    max_decision_lag: int = _default("max_decision_lag")
+    invalid_frames: str = _default("invalid_frames")
+
+    def to_core(self) -> _core.SegmenterSettings:
+        settings = _core.SegmenterSettings()
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if field.name == "invalid_frames":
+                if value not in _POLICIES:
+                    raise ConfigError(f"segmentation.invalid_frames must be one of {sorted(_POLICIES)}, got {value!r}")
+                value = _POLICIES[value]
+            setattr(settings, field.name, value)
+        return settings
+
+
+# Joints left out of the segmenter's input by default: the root (global position and heading say where the
+# person is, not what they do) and the small end joints whose angles are mostly marker noise in CMU data.
+DEFAULT_EXCLUDED_JOINTS = ["root", "rfingers", "rthumb", "lfingers", "lthumb", "rtoes", "ltoes", "rhand", "lhand"]
+
+
+@dataclasses.dataclass
+class InputConfig:
+    exclude_joints: list[str] = dataclasses.field(default_factory=lambda: list(DEFAULT_EXCLUDED_JOINTS))
+    exclude_channels: list[str] = dataclasses.field(default_factory=list)  # "<joint>.<dof>" names
+    angle_scale: float = math.pi / 180.0  # AMC angles are degrees; the kernels see radians
+    processing_rate: float = 30.0         # Hz after downsampling (unless segmentation.downsample is set)
+
+
+@dataclasses.dataclass
+class Config:
+    input: InputConfig = dataclasses.field(default_factory=InputConfig)
+    segmentation: SegmenterConfig = dataclasses.field(default_factory=SegmenterConfig)
+    # Fields the file set explicitly, per table (a default is not an explicit choice).
+    explicit: dict[str, set[str]] = dataclasses.field(default_factory=dict)
+
+
+# Filled from the recording and the [input] table, never written by hand.
+_DERIVED_SEGMENTER_FIELDS = {"input_width", "channels", "channel_scale"}
+_TABLES = {"input": InputConfig, "segmentation": SegmenterConfig}
+
+
+def _check_type(where: str, value: Any, annotation: str) -> Any:
+    expected = {"int": int, "float": (int, float), "str": str, "list[str]": list, "list[int]": list,
+                "list[float]": list}[annotation]
+    if isinstance(value, bool) or not isinstance(value, expected):
+        raise ConfigError(f"{where} must be {annotation}, got {value!r}")
+    if annotation == "float":
+        return float(value)
+    if annotation.startswith("list["):
+        item = {"list[str]": str, "list[int]": int, "list[float]": (int, float)}[annotation]
+        for k, entry in enumerate(value):
+            if isinstance(entry, bool) or not isinstance(entry, item):
+                raise ConfigError(f"{where}[{k}] must be {annotation[5:-1]}, got {entry!r}")
+    return value
+
+
+def config_from_dict(data: dict, source: str = "<config>") -> Config:
+    config = Config()
+    for table, values in data.items():
+        if table not in _TABLES:
+            raise ConfigError(f"{source}: unknown table [{table}] (known: {', '.join(sorted(_TABLES))})")
+        if not isinstance(values, dict):
+            raise ConfigError(f"{source}: {table} must be a table")
+        target = getattr(config, table)
+        fields = {f.name: f for f in dataclasses.fields(target)}
+        for key, value in values.items():
+            where = f"{source}: {table}.{key}"
+            if key not in fields:
+                raise ConfigError(f"{where} is not a setting (known: {', '.join(sorted(fields))})")
+            if table == "segmentation" and key in _DERIVED_SEGMENTER_FIELDS:
+                raise ConfigError(f"{where} is derived from the recording and [input]; set [input] instead")
+            setattr(target, key, _check_type(where, value, fields[key].type))
+            config.explicit.setdefault(table, set()).add(key)
+    return config
+
+
+def load_config(path: str | os.PathLike | None) -> Config:
+    """Reads a TOML configuration; None gives the defaults."""
+    if path is None:
+        return Config()
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as handle:
+            data = tomllib.load(handle)
+    except OSError as error:
+        raise ConfigError(f"{path}: cannot read ({error.strerror or error})") from error
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"{path}: not valid TOML ({error})") from error
+    return config_from_dict(data, source=path)

@@ -1,0 +1,119 @@
+"""Human ground truth for recordings: behaviour-level segments with acceptable boundary windows.
+
+Two formats (see data/cmu/README.md): ACA/HACA segment files (`86.segments.txt`, blocks `subject trial` then
+`label a b c`, 1-based inclusive ends) and per-12-frame label files (`13_29.labels12.txt`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+
+import numpy as np
+
+from primctl.mocap.errors import MocapFormatError
+from primctl.mocap.textfile import read_lines
+
+LABELS12_NAMES = {1: "JumpJack", 2: "Jog", 3: "Squat", 4: "KneeRaise", 5: "ArmCircle", 6: "Twist",
+                  7: "SideReach", 8: "Box", 9: "UpDown", 10: "ToeTouchOneHand", 11: "SideBend",
+                  12: "ToeTouchTwoHands"}
+
+
+@dataclasses.dataclass
+class GroundTruth:
+    recording: str                  # recording name, e.g. "86_01"
+    frame_count: int                # frames covered by the labels
+    labels: list[str]               # one per segment
+    starts: np.ndarray              # segment starts (0-based), starts[0] == 0
+    boundary_windows: np.ndarray    # (k, 2) inclusive [low, high] of acceptable positions of each boundary
+    path: str = ""
+
+    def frame_labels(self, frame_count: int | None = None) -> np.ndarray:
+        """Label of every frame (object array); frames past the labels get None."""
+        n = self.frame_count if frame_count is None else frame_count
+        out = np.full(n, None, dtype=object)
+        ends = list(self.starts[1:]) + [self.frame_count]
+        for label, start, end in zip(self.labels, self.starts, ends):
+            out[start:min(end, n)] = label
+        return out
+
+    @property
+    def boundaries(self) -> np.ndarray:
+        return self.starts[1:]
+
+
+def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
+    path = os.fspath(path)
+    blocks: list[list[tuple[int, str]]] = [[]]
+    for number, line in enumerate(read_lines(path), start=1):
+        if line.strip():
+            blocks[-1].append((number, line.strip()))
+        elif blocks[-1]:
+            blocks.append([])
+    truths = []
+    for block in blocks:
+        if not block:
+            continue
+        number, head = block[0]
+        words = head.split()
+        if len(words) != 2 or not all(w.isdigit() for w in words):
+            raise MocapFormatError(path, number, f"a block starts with 'subject trial', got '{head}'")
+        recording = f"{int(words[0]):02d}_{int(words[1]):02d}"
+        labels, ends, windows = [], [], []
+        for number, line in block[1:]:
+            parts = line.split()
+            if len(parts) != 4:
+                raise MocapFormatError(path, number, f"a segment line is 'label a b c', got '{line}'")
+            try:
+                a, b, c = (int(p) for p in parts[1:])
+            except ValueError:
+                raise MocapFormatError(path, number, f"a, b, c must be frame numbers, got '{line}'") from None
+            if not a <= b <= c:
+                raise MocapFormatError(path, number, f"needs a <= b <= c, got {a} {b} {c}")
+            if ends and b <= ends[-1]:
+                raise MocapFormatError(path, number, f"segment end {b} is not after the previous one {ends[-1]}")
+            labels.append(parts[0])
+            ends.append(b)
+            windows.append((a, c))
+        if not labels:
+            raise MocapFormatError(path, number, f"block {recording} has no segments")
+        # A segment ending at 1-based frame b is followed by one starting at 0-based frame b.
+        starts = np.array([0] + ends[:-1], dtype=np.int64)
+        truths.append(GroundTruth(recording=recording, frame_count=ends[-1], labels=labels, starts=starts,
+                                  boundary_windows=np.array(windows[:-1], dtype=np.int64).reshape(-1, 2),
+                                  path=path))
+    return truths
+
+
+def read_labels12(path: str | os.PathLike, block: int = 12) -> GroundTruth:
+    path = os.fspath(path)
+    ids = []
+    for number, line in enumerate(read_lines(path), start=1):
+        for word in line.split():
+            if not word.lstrip("-").isdigit():
+                raise MocapFormatError(path, number, f"labels are integers, got '{word}'")
+            ids.append(int(word))
+    if not ids:
+        raise MocapFormatError(path, None, "no labels")
+    per_frame = np.repeat(np.array(ids), block)
+    change = np.flatnonzero(per_frame[1:] != per_frame[:-1]) + 1
+    starts = np.concatenate([[0], change]).astype(np.int64)
+    labels = [LABELS12_NAMES.get(int(per_frame[s]), str(int(per_frame[s]))) for s in starts]
+    recording = os.path.basename(path).split(".")[0]
+    return GroundTruth(recording=recording, frame_count=len(per_frame), labels=labels, starts=starts,
+                       boundary_windows=np.stack([change, change], axis=1).astype(np.int64).reshape(-1, 2),
+                       path=path)
+
+
+def read_ground_truth(path: str | os.PathLike) -> list[GroundTruth]:
+    """Either format, by content: a labels12 file holds only integers."""
+    path = os.fspath(path)
+    if re.search(r"labels\d*\.txt$", os.path.basename(path)):
+        return [read_labels12(path)]
+    return read_segment_labels(path)
+
+
+def recording_name(source: str) -> str:
+    """'…/86_01.amc.gz' -> '86_01'."""
+    return os.path.basename(source).split(".")[0]

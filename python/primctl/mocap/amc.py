@@ -1,0 +1,174 @@
+"""Acclaim AMC motion files: one joint-angle frame per time step.
+
+An AMC file alone is a complete joint-angle stream: after the `:FULLY-SPECIFIED` / `:DEGREES` header, every
+frame is its number on a line of its own, then one line per joint, `name v1 v2 ...`. The joint order and the
+number of values per joint are taken from the first frame and must be the same in every frame. An ASF skeleton,
+given or found beside the file (`86.asf` for `86_01.amc`), adds the names of the degrees of freedom and the
+joint limits.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+
+from primctl.mocap.asf import AsfSkeleton, read_asf
+from primctl.mocap.errors import MocapFormatError
+from primctl.mocap.textfile import read_lines
+
+CMU_FRAME_RATE = 120.0
+
+
+@dataclasses.dataclass
+class Motion:
+    """A joint-angle stream: frames[i] is frame i (0-based) of the source file."""
+
+    path: str
+    joints: list[str]
+    joint_widths: list[int]
+    channel_names: list[str]  # "<joint>.<dof>" (dof from the ASF, or 0, 1, ... without one)
+    frames: np.ndarray        # (n, channels) float64, angles in degrees as in the file
+    frame_rate: float
+    first_frame_number: int   # the file's own number of frames[0]
+    skeleton: AsfSkeleton | None = None
+
+    @property
+    def name(self) -> str:
+        base = os.path.basename(self.path)
+        for suffix in (".gz", ".amc"):
+            if base.lower().endswith(suffix):
+                base = base[: -len(suffix)]
+        return base
+
+    def __len__(self) -> int:
+        return self.frames.shape[0]
+
+    def joint_of_channel(self) -> list[str]:
+        return [joint for joint, width in zip(self.joints, self.joint_widths) for _ in range(width)]
+
+
+def find_skeleton(amc_path: str | os.PathLike) -> str | None:
+    """The ASF that belongs to an AMC: same stem, or the CMU subject's (`86.asf` for `86_01.amc`)."""
+    amc_path = os.fspath(amc_path)
+    folder = os.path.dirname(amc_path)
+    base = os.path.basename(amc_path).split(".")[0]
+    candidates = [base + ".asf", base.split("_")[0] + ".asf"]
+    for candidate in candidates:
+        full = os.path.join(folder, candidate)
+        if os.path.isfile(full):
+            return full
+    return None
+
+
+def _is_frame_number(line: str) -> bool:
+    return line.isdigit()
+
+
+def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike | None = None,
+             frame_rate: float = CMU_FRAME_RATE, find_asf: bool = True) -> Motion:
+    """Reads an AMC file (optionally .gz). `skeleton` is an AsfSkeleton or a path; with none given and
+    find_asf, an ASF beside the file is used when there is one."""
+    path = os.fspath(path)
+    if skeleton is None and find_asf:
+        found = find_skeleton(path)
+        skeleton = found
+    if skeleton is not None and not isinstance(skeleton, AsfSkeleton):
+        skeleton = read_asf(skeleton)
+    lines = read_lines(path)
+
+    index = 0
+    while index < len(lines):
+        stripped = lines[index].strip()
+        if stripped and not stripped.startswith("#") and not stripped.startswith(":"):
+            break
+        index += 1
+    if index == len(lines):
+        raise MocapFormatError(path, None, "no frames (an AMC file has a frame number, then one line per joint)")
+
+    joints: list[str] = []
+    widths: list[int] = []
+    rows: list[list[float]] = []
+    first_number = None
+    expected_number = None
+    current: list[float] | None = None
+    joint_position = 0
+    frame_line = 0
+
+    def close_frame(at_line: int):
+        if current is not None and joint_position != len(joints):
+            missing = joints[joint_position] if joint_position < len(joints) else "?"
+            raise MocapFormatError(path, at_line, f"frame {expected_number - 1} (line {frame_line}) ends after "
+                                   f"{joint_position} of {len(joints)} joints; '{missing}' is missing")
+
+    for number in range(index + 1, len(lines) + 1):
+        stripped = lines[number - 1].strip()
+        if not stripped:
+            continue
+        if _is_frame_number(stripped):
+            frame_number = int(stripped)
+            if current is None and not rows:
+                first_number = frame_number
+                expected_number = frame_number
+            else:
+                if not joints:
+                    raise MocapFormatError(path, frame_line, "the first frame has no joint lines")
+                close_frame(number)
+                rows.append(current)
+            if frame_number != expected_number:
+                raise MocapFormatError(path, number, f"frame number {frame_number}, expected {expected_number}")
+            expected_number = frame_number + 1
+            current = []
+            joint_position = 0
+            frame_line = number
+            continue
+        if current is None:
+            raise MocapFormatError(path, number, f"'{stripped[:40]}' before the first frame number")
+        words = stripped.split()
+        joint = words[0]
+        try:
+            values = [float(w) for w in words[1:]]
+        except ValueError:
+            raise MocapFormatError(path, number, f"joint '{joint}': a value is not a number") from None
+        if not rows:  # the first frame defines the layout
+            if joint in joints:
+                raise MocapFormatError(path, number, f"joint '{joint}' appears twice in frame {first_number}")
+            joints.append(joint)
+            widths.append(len(values))
+        else:
+            if joint_position >= len(joints) or joints[joint_position] != joint:
+                wanted = joints[joint_position] if joint_position < len(joints) else "a frame number"
+                raise MocapFormatError(path, number, f"expected joint '{wanted}', got '{joint}'")
+            if len(values) != widths[joint_position]:
+                raise MocapFormatError(path, number, f"joint '{joint}' has {len(values)} values, "
+                                       f"frame {first_number} gave it {widths[joint_position]}")
+        current.extend(values)
+        joint_position += 1
+    if current is not None:
+        if not joints:
+            raise MocapFormatError(path, frame_line, "the first frame has no joint lines")
+        close_frame(len(lines))
+        rows.append(current)
+    if not rows:
+        raise MocapFormatError(path, None, "no frames")
+
+    frames = np.array(rows, dtype=np.float64)
+    channel_names = _channel_names(path, joints, widths, skeleton)
+    return Motion(path=path, joints=joints, joint_widths=widths, channel_names=channel_names, frames=frames,
+                  frame_rate=float(frame_rate), first_frame_number=int(first_number), skeleton=skeleton)
+
+
+def _channel_names(path, joints, widths, skeleton: AsfSkeleton | None) -> list[str]:
+    names = []
+    for joint, width in zip(joints, widths):
+        dofs = None
+        if skeleton is not None:
+            if joint != "root" and joint not in skeleton.bones:
+                raise MocapFormatError(path, None, f"joint '{joint}' is not a bone of skeleton {skeleton.path}")
+            dofs = skeleton.dof_names(joint)
+            if len(dofs) != width:
+                raise MocapFormatError(path, None, f"joint '{joint}' has {width} values per frame but "
+                                       f"{skeleton.path} gives it {len(dofs)} dofs ({' '.join(dofs)})")
+        names.extend(f"{joint}.{dofs[k] if dofs else k}" for k in range(width))
+    return names

@@ -1,0 +1,177 @@
+"""Acclaim ASF skeleton files (as used by the CMU motion capture database).
+
+An ASF gives, per bone, its direction and length (in the file's length unit, scaled by `:units length`), its
+local axis orientation, the degrees of freedom in the order the AMC lists them, and joint limits; the
+`:hierarchy` section gives the tree. Angles are degrees unless `:units angle rad`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+
+from primctl.mocap.errors import MocapFormatError
+from primctl.mocap.textfile import read_lines
+
+ROOT = "root"
+
+
+@dataclasses.dataclass
+class AsfBone:
+    name: str
+    direction: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    length: float = 0.0
+    axis: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))  # degrees
+    axis_order: str = "XYZ"
+    dofs: list[str] = dataclasses.field(default_factory=list)  # e.g. ["rx", "ry", "rz"]
+    limits: list[tuple[float, float]] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class AsfSkeleton:
+    path: str
+    name: str
+    length_scale: float          # `:units length`: file length units per ... (CMU: 0.45)
+    angles_in_degrees: bool
+    root_order: list[str]        # root channel order, e.g. ["tx", "ty", "tz", "rx", "ry", "rz"]
+    root_axis_order: str
+    root_position: np.ndarray
+    root_orientation: np.ndarray
+    bones: dict[str, AsfBone]
+    children: dict[str, list[str]]
+
+    def dof_names(self, joint: str) -> list[str]:
+        if joint == ROOT:
+            return list(self.root_order)
+        return list(self.bones[joint].dofs)
+
+    def limits(self, joint: str) -> list[tuple[float, float]]:
+        if joint == ROOT:
+            return [(-np.inf, np.inf)] * len(self.root_order)
+        return list(self.bones[joint].limits)
+
+    def parent_of(self) -> dict[str, str]:
+        return {child: parent for parent, kids in self.children.items() for child in kids}
+
+
+def _floats(path, number, words, count, what):
+    if len(words) != count:
+        raise MocapFormatError(path, number, f"{what} needs {count} numbers, got {len(words)}")
+    try:
+        return np.array([float(w) for w in words])
+    except ValueError as error:
+        raise MocapFormatError(path, number, f"{what}: not a number ({error})") from None
+
+
+def _parse_limit(path, number, text):
+    inner = text.strip().strip("()").split()
+    if len(inner) != 2:
+        raise MocapFormatError(path, number, f"a limit is '(low high)', got '{text.strip()}'")
+    values = []
+    for word in inner:
+        lowered = word.lower()
+        if lowered in ("-inf", "inf", "+inf"):
+            values.append(float(lowered))
+        else:
+            try:
+                values.append(float(word))
+            except ValueError:
+                raise MocapFormatError(path, number, f"limit value '{word}' is not a number") from None
+    return (values[0], values[1])
+
+
+def read_asf(path: str | os.PathLike) -> AsfSkeleton:
+    path = os.fspath(path)
+    lines = read_lines(path)
+    section = None
+    name = os.path.splitext(os.path.basename(path))[0]
+    length_scale = 1.0
+    degrees = True
+    root_order: list[str] = []
+    root_axis_order = "XYZ"
+    root_position = np.zeros(3)
+    root_orientation = np.zeros(3)
+    bones: dict[str, AsfBone] = {}
+    children: dict[str, list[str]] = {}
+    bone: AsfBone | None = None
+    in_limits = False
+    for number, line in enumerate(lines, start=1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        if stripped.startswith(":"):
+            words = stripped.split()
+            section = words[0][1:]
+            if section == "name" and len(words) > 1:
+                name = words[1]
+            continue
+        words = stripped.split()
+        key = words[0].lower()
+        if section == "units":
+            if key == "length" and len(words) == 2:
+                length_scale = float(_floats(path, number, words[1:], 1, "length unit")[0])
+            elif key == "angle" and len(words) == 2:
+                degrees = words[1].lower().startswith("deg")
+        elif section == "root":
+            if key == "order":
+                root_order = [w.lower() for w in words[1:]]
+            elif key == "axis" and len(words) == 2:
+                root_axis_order = words[1].upper()
+            elif key == "position":
+                root_position = _floats(path, number, words[1:], 3, "root position")
+            elif key == "orientation":
+                root_orientation = _floats(path, number, words[1:], 3, "root orientation")
+        elif section == "bonedata":
+            if key == "begin":
+                bone = AsfBone(name="")
+                in_limits = False
+                continue
+            if bone is None:
+                raise MocapFormatError(path, number, f"'{stripped}' outside a begin/end bone block")
+            if key == "end":
+                if not bone.name:
+                    raise MocapFormatError(path, number, "bone without a name")
+                if bone.limits and len(bone.limits) != len(bone.dofs):
+                    raise MocapFormatError(path, number, f"bone {bone.name}: {len(bone.dofs)} dofs but "
+                                           f"{len(bone.limits)} limits")
+                bones[bone.name] = bone
+                bone = None
+                in_limits = False
+            elif key == "name":
+                bone.name = words[1]
+            elif key == "direction":
+                bone.direction = _floats(path, number, words[1:], 3, "direction")
+            elif key == "length":
+                bone.length = float(_floats(path, number, words[1:], 1, "length")[0])
+            elif key == "axis":
+                bone.axis = _floats(path, number, words[1:4], 3, "axis")
+                if len(words) > 4:
+                    bone.axis_order = words[4].upper()
+            elif key == "dof":
+                bone.dofs = [w.lower() for w in words[1:]]
+            elif key == "limits":
+                in_limits = True
+                bone.limits.append(_parse_limit(path, number, stripped[len("limits"):]))
+            elif in_limits and stripped.startswith("("):
+                bone.limits.append(_parse_limit(path, number, stripped))
+            elif key in ("id", "bodymass", "cofmass"):
+                pass
+            else:
+                raise MocapFormatError(path, number, f"unknown bone field '{words[0]}'")
+        elif section == "hierarchy":
+            if key in ("begin", "end"):
+                continue
+            parent, kids = words[0], words[1:]
+            for joint in [parent] + kids:
+                if joint != ROOT and joint not in bones:
+                    raise MocapFormatError(path, number, f"hierarchy names unknown bone '{joint}'")
+            children.setdefault(parent, []).extend(kids)
+    if not bones:
+        raise MocapFormatError(path, None, "no :bonedata bones found (is this an ASF file?)")
+    if not root_order:
+        raise MocapFormatError(path, None, "no ':root order' line")
+    return AsfSkeleton(path=path, name=name, length_scale=length_scale, angles_in_degrees=degrees,
+                       root_order=root_order, root_axis_order=root_axis_order, root_position=root_position,
+                       root_orientation=root_orientation, bones=bones, children=children)

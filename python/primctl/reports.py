@@ -1,0 +1,74 @@
+"""Segment reports: the JSON contract other tools read.
+
+    {"segments": [{"source": "<file>", "start": s, "end": e, ...}, ...], ...}
+
+frames [s, e) in the input file's own frame numbering (0-based, before any downsampling), covering each file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import OrderedDict
+
+from primctl.segmentation import Segmentation
+
+
+class ReportError(ValueError):
+    pass
+
+
+def segmentation_report(results: list[Segmentation], sources: list[str]) -> dict:
+    segments = []
+    for result, source in zip(results, sources):
+        for start, end in result.segments():
+            segments.append({"source": source, "start": start, "end": end})
+    return {"segments": segments}
+
+
+def write_report(report: dict, path: str | os.PathLike) -> None:
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    temporary = path + ".tmp"
+    with open(temporary, "w") as handle:
+        json.dump(report, handle, indent=1)
+        handle.write("\n")
+    os.replace(temporary, path)
+
+
+def read_report(path: str | os.PathLike) -> "OrderedDict[str, list[tuple[int, int]]]":
+    """Segments per source, in file order; checks the contract."""
+    path = os.fspath(path)
+    try:
+        with open(path) as handle:
+            data = json.load(handle)
+    except OSError as error:
+        raise ReportError(f"{path}: cannot read ({error.strerror or error})") from error
+    except json.JSONDecodeError as error:
+        raise ReportError(f"{path}: not JSON ({error})") from error
+    if not isinstance(data, dict) or not isinstance(data.get("segments"), list):
+        raise ReportError(f"{path}: a report is an object with a 'segments' list")
+    by_source: OrderedDict[str, list[tuple[int, int]]] = OrderedDict()
+    for k, segment in enumerate(data["segments"]):
+        where = f"{path}: segments[{k}]"
+        if not isinstance(segment, dict):
+            raise ReportError(f"{where} is not an object")
+        for key in ("source", "start", "end"):
+            if key not in segment:
+                raise ReportError(f"{where} has no '{key}'")
+        start, end = segment["start"], segment["end"]
+        if not (isinstance(start, int) and isinstance(end, int)) or not 0 <= start < end:
+            raise ReportError(f"{where}: needs integers 0 <= start < end, got {start!r}, {end!r}")
+        spans = by_source.setdefault(str(segment["source"]), [])
+        if spans and start != spans[-1][1]:
+            raise ReportError(f"{where}: starts at {start}, the previous segment of {segment['source']} "
+                              f"ended at {spans[-1][1]}")
+        if not spans and start != 0:
+            raise ReportError(f"{where}: the first segment of {segment['source']} starts at {start}, not 0")
+        spans.append((start, end))
+    return by_source
+
+
+def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:
+    return [start for start, _ in spans[1:]]

@@ -1,0 +1,25 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from primctl import data
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="session")
+def cmu():
+    return data.CMU
+
+
+def run_primctl(*args, cwd=None, check=True):
+    """Runs the installed command line in a fresh process, as a user would."""
+    result = subprocess.run([sys.executable, "-m", "primctl.cli", *map(os.fspath, args)], cwd=cwd,
+                            capture_output=True, text=True)
+    if check and result.returncode != 0:
+        raise AssertionError(f"primctl {' '.join(map(str, args))} failed ({result.returncode}):\n"
+                             f"{result.stdout}\n{result.stderr}")
+    return result

@@ -1,0 +1,51 @@
+import numpy as np
+import pytest
+
+from primctl.labels import read_ground_truth, read_labels12, read_segment_labels
+from primctl.metrics import boundary_score
+from primctl.mocap import MocapFormatError
+
+
+def test_segment_labels_of_subject_86(cmu):
+    truths = {t.recording: t for t in read_segment_labels(cmu / "86.segments.txt")}
+    first = truths["86_01"]
+    assert first.labels == ["walk", "jump", "walk", "punch", "walk", "leg_kick", "punch"]
+    assert list(first.boundaries) == [550, 1150, 1980, 2500, 3200, 4065]
+    assert first.boundary_windows[0].tolist() == [500, 600]
+    assert first.frame_count == 4579
+    labels = first.frame_labels()
+    assert labels[549] == "walk" and labels[550] == "jump"
+
+
+def test_labels12_blocks(cmu):
+    truth = read_labels12(cmu / "13_29.labels12.txt")
+    assert truth.recording == "13_29"
+    assert truth.labels[0] == "JumpJack"
+    assert truth.starts[0] == 0 and all(b % 12 == 0 for b in truth.boundaries)
+    assert truth.frame_labels()[truth.boundaries[0]] != truth.frame_labels()[truth.boundaries[0] - 1]
+
+
+def test_read_ground_truth_picks_the_format(cmu):
+    assert len(read_ground_truth(cmu / "86.segments.txt")) == 2
+    assert read_ground_truth(cmu / "13_30.labels12.txt")[0].recording == "13_30"
+
+
+def test_malformed_segment_file_names_line(tmp_path):
+    path = tmp_path / "x.segments.txt"
+    path.write_text("86 01\nwalk 500 550 600\njump 1100 1000 1200\n")
+    with pytest.raises(MocapFormatError, match=r"x.segments.txt:3: needs a <= b <= c"):
+        read_segment_labels(path)
+
+
+def test_boundary_score_counts_hits_in_widened_windows(cmu):
+    truth = {t.recording: t for t in read_segment_labels(cmu / "86.segments.txt")}["86_01"]
+    # windows [500,600] [1100,1200] [1980-50..] ...; widened by 60 frames at 120 fps
+    predicted = [445, 1270, 1500, 2500, 4579]
+    score = boundary_score(predicted, truth, frame_rate=120)
+    assert score.true_boundaries == 6
+    assert score.predicted == 4            # 4579 is the end of the labels, not a boundary
+    assert score.recalled == 2             # 550 (445 within 440..660) and 2500
+    assert score.precise == 2
+    assert score.recall == pytest.approx(2 / 6) and score.precision == pytest.approx(0.5)
+    empty = boundary_score([], truth, frame_rate=120)
+    assert empty.recalled == 0 and np.isnan(empty.precision)

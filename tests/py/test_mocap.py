@@ -1,0 +1,90 @@
+import gzip
+
+import numpy as np
+import pytest
+
+from primctl.mocap import MocapFormatError, read_amc, read_asf
+
+
+def test_reads_bundled_recordings_with_their_frame_counts(cmu):
+    for name, frames in [("86_01", 4579), ("86_09", 4794), ("13_29", 4592), ("13_30", 2465)]:
+        motion = read_amc(cmu / f"{name}.amc.gz")
+        assert len(motion) == frames
+        assert motion.frames.shape == (frames, 62)
+        assert np.isfinite(motion.frames).all()
+        assert motion.joints[0] == "root" and motion.joint_widths[0] == 6
+
+
+def test_asf_beside_the_amc_names_the_dofs(cmu):
+    motion = read_amc(cmu / "86_01.amc.gz")
+    assert motion.skeleton is not None
+    assert motion.channel_names[:6] == ["root.tx", "root.ty", "root.tz", "root.rx", "root.ry", "root.rz"]
+    assert "lfemur.rz" in motion.channel_names and "rtibia.rx" in motion.channel_names
+    # first frame of the file, as printed in it
+    assert motion.frames[0, :3] == pytest.approx([17.3866, 18.0959, 0.17894])
+
+
+def test_amc_without_skeleton_is_still_a_stream(cmu):
+    motion = read_amc(cmu / "13_29.amc.gz")
+    assert motion.skeleton is None
+    assert motion.channel_names[:2] == ["root.0", "root.1"]
+    assert sum(motion.joint_widths) == 62
+
+
+def test_asf_limits_and_hierarchy(cmu):
+    skeleton = read_asf(cmu / "86.asf")
+    assert skeleton.length_scale == pytest.approx(0.45)
+    assert skeleton.bones["ltibia"].dofs == ["rx"]
+    assert skeleton.bones["ltibia"].limits == [(-10.0, 170.0)]
+    assert skeleton.bones["lfemur"].limits[0] == (-160.0, 20.0)
+    assert skeleton.parent_of()["ltibia"] == "lfemur"
+    assert len(skeleton.bones) == 30
+
+
+def _write(tmp_path, name, text, crlf=False):
+    path = tmp_path / name
+    data = text.replace("\n", "\r\n") if crlf else text
+    path.write_bytes(data.encode())
+    return path
+
+
+GOOD = ":FULLY-SPECIFIED\n:DEGREES\n1\nroot 1 2 3 4 5 6\nlhumerus 1 2 3\n2\nroot 1 2 3 4 5 7\nlhumerus 1 2 4\n"
+
+
+def test_crlf_and_gzip_read_the_same(tmp_path):
+    plain = read_amc(_write(tmp_path, "a.amc", GOOD), find_asf=False)
+    crlf = read_amc(_write(tmp_path, "b.amc", GOOD, crlf=True), find_asf=False)
+    zipped = tmp_path / "c.amc.gz"
+    zipped.write_bytes(gzip.compress(GOOD.encode()))
+    packed = read_amc(zipped, find_asf=False)
+    for other in (crlf, packed):
+        np.testing.assert_array_equal(other.frames, plain.frames)
+    assert plain.frames.shape == (2, 9)
+    assert plain.channel_names[6:] == ["lhumerus.0", "lhumerus.1", "lhumerus.2"]
+
+
+@pytest.mark.parametrize("text, line, needle", [
+    (GOOD.replace("lhumerus 1 2 4", "lhumerus 1 2"), 8, "joint 'lhumerus' has 2 values"),
+    (GOOD.replace("lhumerus 1 2 4", "lhumerus 1 x 4"), 8, "a value is not a number"),
+    (GOOD.replace("2\nroot", "3\nroot"), 6, "frame number 3, expected 2"),
+    (GOOD.replace("root 1 2 3 4 5 7", "lhumerus 1 2 3 4 5 7"), 7, "expected joint 'root', got 'lhumerus'"),
+    (GOOD.rsplit("lhumerus", 1)[0], 7, "ends after 1 of 2 joints; 'lhumerus' is missing"),
+])
+def test_malformed_amc_names_file_and_line(tmp_path, text, line, needle):
+    path = _write(tmp_path, "bad.amc", text, crlf=True)
+    with pytest.raises(MocapFormatError) as error:
+        read_amc(path, find_asf=False)
+    assert f"{path}:{line}:" in str(error.value)
+    assert needle in str(error.value)
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(MocapFormatError, match="nothere.amc: cannot read"):
+        read_amc(tmp_path / "nothere.amc")
+
+
+def test_amc_that_does_not_fit_its_skeleton_is_refused(tmp_path, cmu):
+    path = _write(tmp_path, "x.amc", GOOD.replace("lhumerus 1 2 3\n", "lhumerus 1 2\n").replace(
+        "lhumerus 1 2 4", "lhumerus 1 2"))
+    with pytest.raises(MocapFormatError, match="joint 'lhumerus' has 2 values per frame but .*86.asf gives it 3"):
+        read_amc(path, skeleton=cmu / "86.asf")
