@@ -30,7 +30,8 @@ if [ "${PRIMCTL_SKIP_APT:-0}" != 1 ]; then
     chosen=""
     IFS='|' read -r -a alternatives <<< "$entry"
     for name in "${alternatives[@]}"; do
-      if apt-cache policy "$name" 2>/dev/null | grep -q 'Candidate: [0-9]'; then chosen="$name"; break; fi
+      policy="$(apt-cache policy "$name" 2>/dev/null || true)"
+      if [[ "$policy" == *"Candidate: "[0-9]* ]]; then chosen="$name"; break; fi
     done
     if [ -z "$chosen" ]; then
       echo "setup: no Debian package found for '$entry' (looked up with apt-cache policy)" >&2; exit 1

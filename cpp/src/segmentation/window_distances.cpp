@@ -14,7 +14,11 @@ WindowDistances::WindowDistances(const WindowDistancesSettings& settings) : sett
     capacity_ = settings.kept_windows + settings.window_length;
     points_ = Matrix::Zero(settings.dimension, capacity_);
     kernel_row_ = Vector::Zero(capacity_);
-    row_prefix_.assign(static_cast<size_t>(capacity_) * 2 * capacity_, 0.0);
+    // A row's running sums span fewer than 2B columns; a power-of-two width turns the column ring into a mask.
+    row_width_ = 1;
+    while (row_width_ < 2 * capacity_) row_width_ *= 2;
+    column_mask_ = row_width_ - 1;
+    row_prefix_.assign(static_cast<size_t>(capacity_) * row_width_, 0.0);
     diagonal_sums_.assign(settings.kept_windows, 0.0);
     self_sums_.assign(settings.kept_windows, 0.0);
     set_kernel_width(settings.kernel_width);
@@ -39,9 +43,8 @@ double WindowDistances::log_density_scale() const {
 
 double WindowDistances::row_prefix(Index row, Index column) const {
     // Columns before the row's first kept column (or before the stream) contribute nothing.
-    if (column < std::max<Index>(0, row - capacity_ + 1)) return 0.0;
-    const Index width = 2 * capacity_;
-    return row_prefix_[static_cast<size_t>((row % capacity_) * width + (column % width))];
+    if (column < 0 || column <= row - capacity_) return 0.0;
+    return row_prefix_[static_cast<size_t>((row % capacity_) * row_width_ + (column & column_mask_))];
 }
 
 double WindowDistances::row_range_sum(Index row, Index first, Index last) const {
@@ -59,7 +62,6 @@ double WindowDistances::direct_block_sum(Index window_a, Index window_b) const {
 void WindowDistances::push(const double* point) {
     const Index t = points_seen_;
     const Index B = capacity_;
-    const Index width = 2 * B;
     const int slot = static_cast<int>(t % B);
     points_.col(slot) = Eigen::Map<const Vector>(point, settings_.dimension);
 
@@ -70,15 +72,17 @@ void WindowDistances::push(const double* point) {
     // Row t: cumulative sums over its kept columns max(0, t-B+1) .. t.
     const Index first_column = std::max<Index>(0, t - B + 1);
     double running = 0.0;
-    double* own_row = row_prefix_.data() + static_cast<size_t>(slot) * width;
+    double* own_row = row_prefix_.data() + static_cast<size_t>(slot) * row_width_;
     for (Index j = first_column; j <= t; ++j) {
         running += kernel_row_[j % B];
-        own_row[j % width] = running;
+        own_row[j & column_mask_] = running;
     }
     // Earlier rows grow by one column: K(i, t) = K(t, i).
+    const Index column = t & column_mask_, previous_column = (t - 1) & column_mask_;
     for (Index i = first_column; i < t; ++i) {
-        double* row = row_prefix_.data() + static_cast<size_t>(i % B) * width;
-        row[t % width] = row[(t - 1) % width] + kernel_row_[i % B];
+        const Index row_slot = i % B;
+        double* row = row_prefix_.data() + static_cast<size_t>(row_slot) * row_width_;
+        row[column] = row[previous_column] + kernel_row_[row_slot];
     }
     points_seen_ = t + 1;
 
@@ -86,6 +90,9 @@ void WindowDistances::push(const double* point) {
     const Index first_window = W - 1;
     if (t < first_window) return;
 
+    // Windows t and s = t - L each gain their newest point and lose their oldest one (see the header):
+    // S(t, s) - S(t-1, s-1) = K(t, s-W+1..s) + K(s, t-W+1..t-1) - K(t-W, s-W..s-1) - K(s-W, t-W+1..t-1),
+    // each term the difference of two entries of one row's running sums.
     const int lags = available();
     for (int L = 0; L < lags; ++L) {
         const Index s = t - L;
@@ -93,12 +100,10 @@ void WindowDistances::push(const double* point) {
             diagonal_sums_[L] = direct_block_sum(t, s);
             continue;
         }
-        // Windows t and s each gain their newest point and lose their oldest one (see the header).
-        const double entering = row_range_sum(t, s - W + 1, s - 1) + row_range_sum(s, t - W + 1, t - 1) +
-                                row_range_sum(t, s, s);
-        const double leaving = row_range_sum(t - W, s - W + 1, s - 1) + row_range_sum(s - W, t - W + 1, t - 1) +
-                               row_range_sum(t - W, s - W, s - W);
-        diagonal_sums_[L] += entering - leaving;
+        diagonal_sums_[L] += (row_prefix(t, s) - row_prefix(t, s - W)) +
+                             (row_prefix(s, t - 1) - row_prefix(s, t - W)) -
+                             (row_prefix(t - W, s - 1) - row_prefix(t - W, s - W - 1)) -
+                             (row_prefix(s - W, t - 1) - row_prefix(s - W, t - W));
     }
     self_sums_[t % settings_.kept_windows] = diagonal_sums_[0];
 }

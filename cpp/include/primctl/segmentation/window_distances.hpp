@@ -63,7 +63,10 @@ private:
     Index points_seen_ = 0;
     Matrix points_;              // D x B, column p % B is point p
     Vector kernel_row_;          // K(t, p) for the newest t, by ring column
-    // row_prefix_[(i % B) * 2B + (j % 2B)] = sum of K(i, j') for j' from max(0, i-B+1) to j, for |i - j| < B.
+    // row_prefix_[(i % B) * row_width_ + (j & column_mask_)] = sum of K(i, j') for j' from max(0, i-B+1) to j,
+    // for |i - j| < B.
+    Index row_width_ = 0;
+    Index column_mask_ = 0;
     std::vector<double> row_prefix_;
     std::vector<double> diagonal_sums_;   // [L] = S(t, t-L) for the newest window t
     std::vector<double> self_sums_;       // [s % N] = S(s, s)
