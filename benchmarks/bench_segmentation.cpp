@@ -41,14 +41,11 @@ RowMatrix synthetic_motion(Index n, unsigned seed) {
 }
 
 SegmenterSettings benchmark_settings() {
+    // The defaults (as for mocap), with the dimensions the goal is stated for.
     SegmenterSettings s;
     s.input_width = kChannels;
     s.embedding_dimension = 2;
-    s.embedding_delay = 2;
-    s.window_length = 30;
     s.kept_windows = 300;
-    s.kernel_width_warmup = 200;
-    s.switch_cost = 0.5;
     return s;
 }
 
