@@ -2,6 +2,7 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 add_executable(primctl_tests
+  segmentation/test_preprocessor.cpp
   segmentation/test_window_distances.cpp
   segmentation/test_online_viterbi.cpp
   segmentation/test_segmenter.cpp

@@ -30,6 +30,24 @@ Matrix regime_points(int dimension, int n, int regime_length, unsigned seed) {
     return points;
 }
 
+// Streams the points through the distances and the Viterbi; after_step() runs after every Viterbi step.
+template <typename AfterStep>
+void feed(const Matrix& points, WindowDistances& distances, OnlineViterbi& viterbi, std::vector<Index>& decided,
+          AfterStep after_step) {
+    std::vector<double> d(distances.settings().kept_windows);
+    for (Index t = 0; t < points.cols(); ++t) {
+        distances.push(points.col(t).data());
+        if (distances.available() == 0) continue;
+        distances.distances(d.data());
+        viterbi.step(d.data(), distances.available(), decided);
+        after_step();
+    }
+}
+
+void feed(const Matrix& points, WindowDistances& distances, OnlineViterbi& viterbi, std::vector<Index>& decided) {
+    feed(points, distances, viterbi, decided, [] {});
+}
+
 struct BothRuns {
     std::vector<Index> online;
     std::vector<Index> batch;
@@ -40,14 +58,8 @@ BothRuns run_both(int dimension, int W, int N, double sigma, double C, int n, in
     const Matrix points = regime_points(dimension, n, regime, seed);
     WindowDistances distances({dimension, W, N, sigma});
     OnlineViterbi viterbi({N, C, lag});
-    std::vector<double> d(N);
     BothRuns run;
-    for (int t = 0; t < n; ++t) {
-        distances.push(points.col(t).data());
-        if (distances.available() == 0) continue;
-        distances.distances(d.data());
-        viterbi.step(d.data(), distances.available(), run.online);
-    }
+    feed(points, distances, viterbi, run.online);
     viterbi.finish(run.online);
     run.forced = viterbi.forced_decisions();
     const Index T = n - W + 1;
@@ -82,17 +94,12 @@ TEST(OnlineViterbi, DecidesSwitchesLongBeforeTheEndOfTheStream) {
     const Matrix points = regime_points(2, 600, 40, 11);
     WindowDistances distances({2, 8, N, 0.6});
     OnlineViterbi viterbi({N, 0.5, 100000});
-    std::vector<double> d(N);
     std::vector<Index> decided;
     Index worst_delay = 0;
-    for (int t = 0; t < 600; ++t) {
-        distances.push(points.col(t).data());
-        if (distances.available() == 0) continue;
-        distances.distances(d.data());
-        const size_t before = decided.size();
-        viterbi.step(d.data(), distances.available(), decided);
-        for (size_t i = before; i < decided.size(); ++i) worst_delay = std::max(worst_delay, viterbi.windows_seen() - 1 - decided[i]);
-    }
+    size_t seen = 0;
+    feed(points, distances, viterbi, decided, [&] {
+        for (; seen < decided.size(); ++seen) worst_delay = std::max(worst_delay, viterbi.windows_seen() - 1 - decided[seen]);
+    });
     EXPECT_GE(decided.size(), 8u);
     EXPECT_LT(worst_delay, 3 * N);
 }
@@ -103,17 +110,14 @@ TEST(OnlineViterbi, ForcedDecisionsKeepMemoryBoundedAndSwitchesIncreasing) {
     const Matrix points = regime_points(2, 3000, 7, 12);
     WindowDistances distances({2, 3, N, 0.3});
     OnlineViterbi viterbi({N, 0.01, lag});
-    std::vector<double> d(N);
     std::vector<Index> decided;
     int most_nodes = 0;
-    for (int t = 0; t < 3000; ++t) {
-        distances.push(points.col(t).data());
-        if (distances.available() == 0) continue;
-        distances.distances(d.data());
-        viterbi.step(d.data(), distances.available(), decided);
+    Index worst_undecided = 0;
+    feed(points, distances, viterbi, decided, [&] {
         most_nodes = std::max(most_nodes, viterbi.live_nodes());
-        ASSERT_LE(viterbi.windows_seen() - 1 - viterbi.decided_until(), lag + 2);
-    }
+        worst_undecided = std::max(worst_undecided, viterbi.windows_seen() - 1 - viterbi.decided_until());
+    });
+    EXPECT_LE(worst_undecided, lag + 2);
     viterbi.finish(decided);
     for (size_t i = 1; i < decided.size(); ++i) ASSERT_LT(decided[i - 1], decided[i]);
     EXPECT_LE(most_nodes, 8 * (N + 1) + 16);
@@ -134,14 +138,8 @@ TEST(OnlineViterbi, LongMotionIsNotCutWhenItsStateExpires) {
     const Matrix points = regime_points(2, n, 100000, 13);
     WindowDistances distances({2, 20, N, 0.8});
     OnlineViterbi viterbi({N, 1.0, 100000});
-    std::vector<double> d(N);
     std::vector<Index> decided;
-    for (int t = 0; t < n; ++t) {
-        distances.push(points.col(t).data());
-        if (distances.available() == 0) continue;
-        distances.distances(d.data());
-        viterbi.step(d.data(), distances.available(), decided);
-    }
+    feed(points, distances, viterbi, decided);
     viterbi.finish(decided);
     // Noise alone may justify a switch now and then, but not one every N windows (that would be ~200).
     EXPECT_LT(decided.size(), 10u) << decided.size() << " boundaries in a single regime";
