@@ -35,6 +35,7 @@ add_library(primctl_core STATIC
   src/segmentation/window_distances.cpp
   src/segmentation/online_viterbi.cpp
   src/segmentation/segmenter.cpp
+  src/hmm/gaussian_hmm.cpp
 )
 add_library(primctl::core ALIAS primctl_core)
 target_include_directories(primctl_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
@@ -47,6 +48,7 @@ if(PRIMCTL_BUILD_PYTHON)
   pybind11_add_module(_core MODULE
     bindings/module.cpp
     bindings/bind_segmentation.cpp
+    bindings/bind_hmm.cpp
   )
   target_link_libraries(_core PRIVATE primctl::core primctl_warnings)
   target_compile_definitions(_core PRIVATE PRIMCTL_VERSION="${PROJECT_VERSION}")

@@ -6,10 +6,12 @@
 namespace py = pybind11;
 
 void bind_segmentation(py::module_& m);
+void bind_hmm(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
     m.doc() = "primctl's C++ core (segmentation, ...); use it through the primctl package.";
     m.attr("__version__") = PRIMCTL_VERSION;
     py::register_exception<primctl::Error>(m, "CoreError", PyExc_ValueError);
     bind_segmentation(m);
+    bind_hmm(m);
 }

@@ -1,0 +1,80 @@
+"""HMM training speed: primctl's C++ Baum-Welch against hmmlearn on the same data, in the same run.
+
+    .venv/bin/python benchmarks/bench_hmm.py [--repeats 5]
+
+Data: real segments of the bundled CMU recordings (the segmenter's input features: joint angles in radians at
+30 Hz, without the channels that do not move in this recording), cut into 2 s pieces; 10-state left-to-right
+models as the primitive tree trains them. Both fit from the same initial model, same iteration budget, both
+maximum likelihood (hmmlearn's priors off, a negligible variance floor), so both compute the same EM steps:
+the log-likelihoods printed must agree, and the ratio compares equal work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from hmmlearn import hmm as hmmlearn_hmm
+
+from primctl import _core, data
+from primctl.config import Config
+from primctl.hmm import GaussianHMM
+from primctl.mocap import read_amc
+from primctl.segmentation import segmenter_settings
+
+
+def pieces(seconds: float = 2.0, count: int = 6) -> list[np.ndarray]:
+    motion = read_amc(data.recording("86_01"))
+    settings = segmenter_settings(motion, Config())
+    processed, _ = _core.preprocess(np.ascontiguousarray(motion.frames), settings)
+    processed = processed[:, processed.std(axis=0) > 1e-3]
+    length = int(seconds * motion.frame_rate / settings.downsample)
+    return [processed[i * length:(i + 1) * length] for i in range(count)]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--iterations", type=int, default=20)
+    args = parser.parse_args()
+    sequences = pieces()
+    X = np.vstack(sequences)
+    lengths = [len(s) for s in sequences]
+    K = 10
+    floor = 1e-12
+    ours = GaussianHMM(n_states=K, n_iter=args.iterations, tol=-np.inf, variance_floor=floor)
+    start = _core.hmm_initial_model(sequences, ours._settings())
+
+    def run_ours():
+        return GaussianHMM(n_states=K, n_iter=args.iterations, tol=-np.inf, variance_floor=floor).fit(
+            X, lengths, init=start)
+
+    def run_reference():
+        ref = hmmlearn_hmm.GaussianHMM(n_components=K, covariance_type="diag", init_params="", params="stmc",
+                                       n_iter=args.iterations, tol=-np.inf, min_covar=floor, covars_prior=0.0,
+                                       covars_weight=1.0, implementation="log")
+        ref.startprob_, ref.transmat_, ref.means_ = start.start, start.transition, start.means
+        ref.covars_ = start.variances
+        return ref.fit(X, lengths)
+
+    timings = {}
+    for name, run in (("primctl", run_ours), ("hmmlearn", run_reference)):
+        best = float("inf")
+        for _ in range(args.repeats):
+            began = time.perf_counter()
+            model = run()
+            best = min(best, time.perf_counter() - began)
+        timings[name] = (best, model.score(X, lengths))
+    print(f"fit: {len(sequences)} sequences, {len(X)} frames x {X.shape[1]} dims, {K} left-to-right states, "
+          f"{args.iterations} iterations (best of {args.repeats})")
+    for name, (seconds, score) in timings.items():
+        print(f"  {name:<9} {seconds * 1e3:8.1f} ms   log-likelihood {score:12.1f}")
+    ratio = timings["hmmlearn"][0] / timings["primctl"][0]
+    equal_or_better = timings["primctl"][1] >= timings["hmmlearn"][1] - 1e-9 * abs(timings["hmmlearn"][1])
+    print(f"ratio hmmlearn/primctl: {ratio:.1f}x  (primctl log-likelihood {'>=' if equal_or_better else '<'} "
+          f"hmmlearn's; goal >= 5x)")
+
+
+if __name__ == "__main__":
+    main()

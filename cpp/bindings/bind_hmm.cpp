@@ -1,0 +1,137 @@
+// Bindings of primctl/hmm: conversion only. Sequences cross as float64 (T, D) arrays.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "primctl/common/error.hpp"
+#include "primctl/hmm/gaussian_hmm.hpp"
+
+namespace py = pybind11;
+using namespace primctl;
+using namespace primctl::hmm;
+
+namespace {
+
+using SequenceArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+// Keeps the numpy arrays alive while the core reads them through Eigen maps.
+struct Sequences {
+    std::vector<SequenceArray> arrays;
+    std::vector<ConstSequence> views;
+    explicit Sequences(const std::vector<SequenceArray>& input) : arrays(input) {
+        views.reserve(arrays.size());
+        for (size_t i = 0; i < arrays.size(); ++i) {
+            const auto& a = arrays[i];
+            require(a.ndim() == 2, "sequence ", i, " must be a 2-D array (frames, dimension), got ", a.ndim(),
+                    " dimensions");
+            views.emplace_back(Eigen::Map<const RowMatrix>(a.data(), a.shape(0), a.shape(1)));
+        }
+    }
+};
+
+ConstSequence view(const SequenceArray& a) {
+    require(a.ndim() == 2, "a sequence must be a 2-D array (frames, dimension), got ", a.ndim(), " dimensions");
+    return Eigen::Map<const RowMatrix>(a.data(), a.shape(0), a.shape(1));
+}
+
+}  // namespace
+
+void bind_hmm(py::module_& m) {
+    py::enum_<Topology>(m, "Topology")
+        .value("left_to_right", Topology::kLeftToRight)
+        .value("ergodic", Topology::kErgodic);
+
+    py::class_<GaussianHmm>(m, "GaussianHmmModel", "Parameters of a diagonal-Gaussian HMM.")
+        .def(py::init<>())
+        .def(py::init([](Vector start, Matrix transition, RowMatrix means, RowMatrix variances) {
+                 GaussianHmm model{std::move(start), std::move(transition), std::move(means), std::move(variances)};
+                 model.validate();
+                 return model;
+             }),
+             py::arg("start"), py::arg("transition"), py::arg("means"), py::arg("variances"),
+             "start (K,), transition (K, K), means (K, D), variances (K, D), all float64; validated.")
+        .def_readwrite("start", &GaussianHmm::start)
+        .def_readwrite("transition", &GaussianHmm::transition)
+        .def_readwrite("means", &GaussianHmm::means)
+        .def_readwrite("variances", &GaussianHmm::variances)
+        .def_property_readonly("states", &GaussianHmm::states)
+        .def_property_readonly("dimension", &GaussianHmm::dimension)
+        .def("validate", &GaussianHmm::validate);
+
+    py::class_<TrainingSettings>(m, "HmmTrainingSettings")
+        .def(py::init<>())
+        .def_readwrite("states", &TrainingSettings::states)
+        .def_readwrite("topology", &TrainingSettings::topology)
+        .def_readwrite("max_iterations", &TrainingSettings::max_iterations)
+        .def_readwrite("tolerance", &TrainingSettings::tolerance)
+        .def_readwrite("variance_floor", &TrainingSettings::variance_floor);
+
+    py::class_<FitResult>(m, "HmmFitResult")
+        .def_readonly("model", &FitResult::model)
+        .def_readonly("log_likelihoods", &FitResult::log_likelihoods)
+        .def_readonly("iterations", &FitResult::iterations)
+        .def_readonly("converged", &FitResult::converged);
+
+    m.def(
+        "hmm_fit",
+        [](const std::vector<SequenceArray>& sequences, const TrainingSettings& settings,
+           const GaussianHmm* initial) {
+            Sequences data(sequences);
+            py::gil_scoped_release release;
+            return fit(data.views, settings, initial);
+        },
+        py::arg("sequences"), py::arg("settings"), py::arg("initial") = nullptr,
+        "Baum-Welch on a list of (T, D) float64 sequences, from `initial` or the default initial model.");
+    m.def(
+        "hmm_initial_model",
+        [](const std::vector<SequenceArray>& sequences, const TrainingSettings& settings) {
+            Sequences data(sequences);
+            return initial_model(data.views, settings);
+        },
+        py::arg("sequences"), py::arg("settings"));
+    m.def(
+        "hmm_log_likelihood",
+        [](const GaussianHmm& model, const SequenceArray& sequence) { return log_likelihood(model, view(sequence)); },
+        py::arg("model"), py::arg("sequence"), "log P(sequence | model) for a (T, D) float64 sequence.");
+    m.def(
+        "hmm_log_emission",
+        [](const GaussianHmm& model, const SequenceArray& sequence) {
+            Matrix out;
+            log_emission(model, view(sequence), out);
+            return out;
+        },
+        py::arg("model"), py::arg("sequence"), "(T, K) float64 log densities of each frame under each state.");
+    m.def(
+        "hmm_viterbi",
+        [](const GaussianHmm& model, const SequenceArray& sequence) {
+            const Decoding d = viterbi(model, view(sequence));
+            return py::make_tuple(d.log_probability, py::array_t<int>(d.states.size(), d.states.data()));
+        },
+        py::arg("model"), py::arg("sequence"), "(log probability of the best path, int32 states (T,)).");
+    py::class_<GenerationSettings>(m, "GenerationSettings")
+        .def(py::init<>())
+        .def_readwrite("smoothing", &GenerationSettings::smoothing)
+        .def_readwrite("max_length", &GenerationSettings::max_length);
+    m.def(
+        "hmm_generate", [](const GaussianHmm& model, const GenerationSettings& settings) { return generate(model, settings); },
+        py::arg("model"), py::arg("settings") = GenerationSettings{},
+        "Deterministic generation: (T, D) float64 low-pass-filtered state means.");
+    m.def(
+        "hmm_sample",
+        [](const GaussianHmm& model, int length, std::uint64_t seed) {
+            std::vector<int> states;
+            RowMatrix x = sample(model, length, seed, &states);
+            return py::make_tuple(x, py::array_t<int>(states.size(), states.data()));
+        },
+        py::arg("model"), py::arg("length"), py::arg("seed"), "(frames (length, D) float64, states int32).");
+    m.def(
+        "hmm_distance",
+        [](const GaussianHmm& model_1, const std::vector<SequenceArray>& data_1, const GaussianHmm& model_2,
+           const std::vector<SequenceArray>& data_2) {
+            Sequences a(data_1), b(data_2);
+            return distance(model_1, a.views, model_2, b.views);
+        },
+        py::arg("model_1"), py::arg("data_1"), py::arg("model_2"), py::arg("data_2"),
+        "Symmetric per-frame log-likelihood distance between two models, each with its own data.");
+}

@@ -1,0 +1,99 @@
+#pragma once
+// Hidden Markov models with diagonal-Gaussian outputs: the encoding of motion primitives (Kulic, Takano &
+// Nakamura, IJRR 2008). Observation sequences are T x D row-major matrices (one frame per row).
+//
+// Forward and backward work with per-frame scaling in linear probability space, each frame's emissions shifted
+// by the largest among the states it can be in, so that minutes of data neither underflow nor lose precision;
+// Viterbi works in log space. Transition zeros (the left-to-right structure) stay exact zeros in training.
+#include <cstdint>
+#include <vector>
+
+#include "primctl/common/types.hpp"
+
+namespace primctl::hmm {
+
+using ConstSequence = Eigen::Ref<const RowMatrix>;
+
+struct GaussianHmm {
+    Vector start;          // K, initial state probabilities
+    Matrix transition;     // K x K, rows sum to 1
+    RowMatrix means;       // K x D
+    RowMatrix variances;   // K x D, diagonal covariances
+
+    int states() const { return static_cast<int>(start.size()); }
+    int dimension() const { return static_cast<int>(means.cols()); }
+    // Throws primctl::Error naming the first inconsistency (shapes, negative or non-normalised probabilities,
+    // non-positive variances).
+    void validate() const;
+};
+
+enum class Topology { kLeftToRight, kErgodic };
+
+struct TrainingSettings {
+    int states = 10;
+    Topology topology = Topology::kLeftToRight;
+    int max_iterations = 30;
+    double tolerance = 1e-4;          // stop when the mean log-likelihood per frame improves by less
+    double variance_floor = 1e-4;     // lower bound of every variance (data units squared)
+};
+
+struct FitResult {
+    GaussianHmm model;
+    std::vector<double> log_likelihoods;  // total log-likelihood of the data before each re-estimation
+    int iterations = 0;
+    bool converged = false;
+};
+
+// Buffers reused across calls (they only grow), so that scoring on the hot path does not allocate.
+struct Workspace {
+    Matrix log_emission;   // T x K
+    Matrix emission;       // T x K, emissions scaled by each frame's predictive probability
+    Matrix alpha;          // T x K, filtered state probabilities
+    Matrix beta;           // T x K, scaled backward variables
+    Matrix gamma;          // T x K, state posteriors (training)
+    Vector scale;          // T, log P(o_t | o_0..o_t-1)
+    Vector predicted;      // K
+};
+
+// Per-frame log densities log N(x_t | mean_k, var_k), T x K.
+void log_emission(const GaussianHmm& model, const ConstSequence& sequence, Matrix& out);
+
+double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence, Workspace& workspace);
+double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence);
+
+struct Decoding {
+    double log_probability = 0;
+    std::vector<int> states;
+};
+Decoding viterbi(const GaussianHmm& model, const ConstSequence& sequence);
+
+// The initial model training starts from: for left-to-right, each sequence cut into K equal parts, state k
+// estimated from the k-th parts, expected durations equal; for ergodic, the same means with uniform
+// transitions.
+GaussianHmm initial_model(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings);
+
+// Baum-Welch on one or several sequences, from `initial` (or initial_model() when null).
+FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings,
+              const GaussianHmm* initial = nullptr);
+
+struct GenerationSettings {
+    double smoothing = 2.0;   // standard deviation (frames) of the Gaussian low-pass filter; 0: none
+    int max_length = 100000;  // frames
+};
+// Deterministic generation: from the most likely initial state, each state held for its expected duration
+// 1 / (1 - a_kk) (rounded, at least one frame), then the likeliest other state, until a state that cannot
+// be left (the end of a left-to-right model) has been held for the mean duration of the others, or the walk
+// would return to a visited state; output the state means, low-pass filtered.
+RowMatrix generate(const GaussianHmm& model, const GenerationSettings& settings = {});
+
+// A random draw of `length` frames; `states` (if given) receives the state sequence.
+RowMatrix sample(const GaussianHmm& model, int length, std::uint64_t seed, std::vector<int>* states = nullptr);
+
+// D(l1, l2) = (1/T) [log P(O2 | l2) - log P(O2 | l1)], O2 the data of model 2 (averaged over its sequences).
+double directed_distance(const GaussianHmm& model_1, const GaussianHmm& model_2,
+                         const std::vector<ConstSequence>& data_2);
+// The symmetric distance: the mean of both directions.
+double distance(const GaussianHmm& model_1, const std::vector<ConstSequence>& data_1, const GaussianHmm& model_2,
+                const std::vector<ConstSequence>& data_2);
+
+}  // namespace primctl::hmm

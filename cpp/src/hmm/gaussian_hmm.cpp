@@ -1,0 +1,416 @@
+#include "primctl/hmm/gaussian_hmm.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "primctl/common/error.hpp"
+
+namespace primctl::hmm {
+
+namespace {
+
+constexpr double kNegativeInfinity = -std::numeric_limits<double>::infinity();
+constexpr double kLogTwoPi = 1.8378770664093453;
+
+// The non-zero entries of the transition matrix, by destination and by origin: the passes only visit these
+// (two per state for a left-to-right model).
+struct Transition {
+    int state;
+    double probability;
+    double log_probability;
+};
+struct SparseTransitions {
+    std::vector<std::vector<Transition>> into;  // into[k]: (j, a_jk)
+    std::vector<std::vector<Transition>> from;  // from[j]: (k, a_jk)
+    explicit SparseTransitions(const Matrix& a) : into(a.rows()), from(a.rows()) {
+        for (int j = 0; j < a.rows(); ++j)
+            for (int k = 0; k < a.cols(); ++k)
+                if (a(j, k) > 0) {
+                    into[k].push_back({j, a(j, k), std::log(a(j, k))});
+                    from[j].push_back({k, a(j, k), std::log(a(j, k))});
+                }
+    }
+};
+
+void check_sequence(const GaussianHmm& model, const ConstSequence& sequence) {
+    require(sequence.cols() == model.dimension(), "sequence has ", sequence.cols(), " values per frame, the model ",
+            model.dimension());
+    require(sequence.allFinite(), "sequence contains non-finite values");
+}
+
+// Scaled quantities stay far from overflow; only states the forward pass cannot reach ever get near it, and
+// their terms are multiplied by zero.
+constexpr double kLargest = 1e300;
+constexpr double kLargestExponent = 690.0;
+
+// Scaled forward pass: alpha(t) = P(s_t | o_0..o_t), scale(t) = log P(o_t | o_0..o_t-1), and the scaled
+// emissions e(t, k) = P(o_t | s_t = k) / P(o_t | o_0..o_t-1) the backward pass reuses. Each frame's emissions
+// are shifted by the largest one among the states the frame can be in, so nothing underflows where it
+// matters, whatever the dimension or the distance of the data from the model. Returns log P(O).
+double forward(const GaussianHmm& model, const SparseTransitions& sparse, const ConstSequence& sequence,
+               Workspace& w) {
+    const Index T = sequence.rows();
+    const int K = model.states();
+    log_emission(model, sequence, w.log_emission);
+    w.alpha.resize(T, K);
+    w.emission.resize(T, K);
+    w.scale.resize(T);
+    w.predicted.resize(K);
+    double total = 0.0;
+    for (Index t = 0; t < T; ++t) {
+        if (t == 0) {
+            w.predicted = model.start;
+        } else {
+            for (int k = 0; k < K; ++k) {
+                double sum = 0.0;
+                for (const Transition& in : sparse.into[k]) sum += w.alpha(t - 1, in.state) * in.probability;
+                w.predicted[k] = sum;
+            }
+        }
+        double shift = kNegativeInfinity;
+        for (int k = 0; k < K; ++k)
+            if (w.predicted[k] > 0) shift = std::max(shift, w.log_emission(t, k));
+        if (shift == kNegativeInfinity) return kNegativeInfinity;  // no state can produce this frame
+        double sum = 0.0;
+        for (int k = 0; k < K; ++k) {
+            const double e = std::exp(std::min(w.log_emission(t, k) - shift, kLargestExponent));
+            w.emission(t, k) = e;
+            w.alpha(t, k) = w.predicted[k] * e;
+            sum += w.alpha(t, k);
+        }
+        w.alpha.row(t) /= sum;
+        w.emission.row(t) = (w.emission.row(t) / sum).cwiseMin(kLargest);
+        w.scale[t] = shift + std::log(sum);
+        total += w.scale[t];
+    }
+    return total;
+}
+
+// Scaled backward pass matching forward(): beta(t, j) = P(o_t+1..o_T-1 | s_t = j) / P(o_t+1..o_T-1 | o_0..o_t).
+void backward(const GaussianHmm& model, const SparseTransitions& sparse, Index T, Workspace& w) {
+    const int K = model.states();
+    w.beta.resize(T, K);
+    w.beta.row(T - 1).setOnes();
+    for (Index t = T - 2; t >= 0; --t) {
+        for (int j = 0; j < K; ++j) {
+            double sum = 0.0;
+            for (const Transition& out : sparse.from[j]) sum += out.probability * w.emission(t + 1, out.state) * w.beta(t + 1, out.state);
+            w.beta(t, j) = std::min(sum, kLargest);
+        }
+    }
+}
+
+}  // namespace
+
+void GaussianHmm::validate() const {
+    const int K = states();
+    require(K >= 1, "an HMM needs at least one state");
+    require(transition.rows() == K && transition.cols() == K, "transition is ", transition.rows(), " x ",
+            transition.cols(), ", expected ", K, " x ", K);
+    require(means.rows() == K && variances.rows() == K && variances.cols() == means.cols(), "means are ",
+            means.rows(), " x ", means.cols(), " and variances ", variances.rows(), " x ", variances.cols(),
+            " for ", K, " states");
+    require(means.cols() >= 1, "an HMM needs at least one output dimension");
+    require((start.array() >= 0).all() && std::abs(start.sum() - 1.0) < 1e-6, "start probabilities must be >= 0 and sum to 1");
+    for (int k = 0; k < K; ++k)
+        require((transition.row(k).array() >= 0).all() && std::abs(transition.row(k).sum() - 1.0) < 1e-6,
+                "transition row ", k, " must be >= 0 and sum to 1, sums to ", transition.row(k).sum());
+    require(means.allFinite(), "means are not finite");
+    require(variances.allFinite() && (variances.array() > 0).all(), "variances must be positive and finite");
+}
+
+void log_emission(const GaussianHmm& model, const ConstSequence& sequence, Matrix& out) {
+    // log N(x | mu, diag(v)) = -1/2 [sum log(2 pi v) + sum x^2 / v - 2 sum x mu / v + sum mu^2 / v]
+    const RowMatrix inverse = model.variances.cwiseInverse();
+    const Vector constant = -0.5 * ((model.variances.array().log() + kLogTwoPi).rowwise().sum() +
+                                    (model.means.array().square() * inverse.array()).rowwise().sum());
+    const RowMatrix scaled_means = model.means.cwiseProduct(inverse);
+    out.noalias() = sequence.array().square().matrix() * inverse.transpose() * -0.5;
+    out.noalias() += sequence * scaled_means.transpose();
+    out.rowwise() += constant.transpose();
+}
+
+double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence, Workspace& workspace) {
+    check_sequence(model, sequence);
+    if (sequence.rows() == 0) return 0.0;
+    return forward(model, SparseTransitions(model.transition), sequence, workspace);
+}
+
+double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence) {
+    Workspace workspace;
+    return log_likelihood(model, sequence, workspace);
+}
+
+Decoding viterbi(const GaussianHmm& model, const ConstSequence& sequence) {
+    check_sequence(model, sequence);
+    Decoding result;
+    const Index T = sequence.rows();
+    if (T == 0) return result;
+    const int K = model.states();
+    const SparseTransitions sparse(model.transition);
+    Matrix emission;
+    log_emission(model, sequence, emission);
+    Matrix delta(T, K);
+    std::vector<int> back(static_cast<size_t>(T * K), -1);
+    for (int k = 0; k < K; ++k)
+        delta(0, k) = model.start[k] > 0 ? std::log(model.start[k]) + emission(0, k) : kNegativeInfinity;
+    for (Index t = 1; t < T; ++t) {
+        for (int k = 0; k < K; ++k) {
+            double best = kNegativeInfinity;
+            int arg = -1;
+            for (const Transition& in : sparse.into[k]) {
+                const double v = delta(t - 1, in.state) + in.log_probability;
+                if (v > best) { best = v; arg = in.state; }
+            }
+            delta(t, k) = best + emission(t, k);
+            back[static_cast<size_t>(t * K + k)] = arg;
+        }
+    }
+    int state = 0;
+    for (int k = 1; k < K; ++k)
+        if (delta(T - 1, k) > delta(T - 1, state)) state = k;
+    result.log_probability = delta(T - 1, state);
+    result.states.assign(static_cast<size_t>(T), 0);
+    for (Index t = T - 1; t >= 0; --t) {
+        result.states[static_cast<size_t>(t)] = state;
+        if (t > 0) state = back[static_cast<size_t>(t * K + state)];
+        if (state < 0) break;  // impossible sequence: log_probability is -inf
+    }
+    return result;
+}
+
+GaussianHmm initial_model(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings) {
+    require(settings.states >= 1, "states must be >= 1, got ", settings.states);
+    require(!sequences.empty(), "training needs at least one sequence");
+    const int K = settings.states;
+    const Index D = sequences.front().cols();
+    Index total = 0;
+    for (const auto& s : sequences) {
+        require(s.cols() == D, "sequences have ", D, " and ", s.cols(), " values per frame");
+        require(s.allFinite(), "a training sequence contains non-finite values");
+        total += s.rows();
+    }
+    require(total >= 1, "training sequences are empty");
+    RowMatrix sum = RowMatrix::Zero(K, D), square = RowMatrix::Zero(K, D);
+    Vector count = Vector::Zero(K);
+    for (const auto& s : sequences) {
+        const Index T = s.rows();
+        for (Index t = 0; t < T; ++t) {
+            const int k = static_cast<int>(std::min<Index>(K - 1, (t * K) / std::max<Index>(T, 1)));
+            sum.row(k) += s.row(t);
+            square.row(k) += s.row(t).cwiseAbs2();
+            count[k] += 1;
+        }
+    }
+    // A state no frame fell into (sequences shorter than K) borrows the overall statistics.
+    const RowMatrix overall_mean = sum.colwise().sum() / double(total);
+    const RowMatrix overall_square = square.colwise().sum() / double(total);
+    GaussianHmm model;
+    model.means.resize(K, D);
+    model.variances.resize(K, D);
+    for (int k = 0; k < K; ++k) {
+        const RowMatrix mean = count[k] > 0 ? RowMatrix(sum.row(k) / count[k]) : overall_mean;
+        const RowMatrix second = count[k] > 0 ? RowMatrix(square.row(k) / count[k]) : overall_square;
+        model.means.row(k) = mean;
+        model.variances.row(k) = (second - mean.cwiseAbs2()).cwiseMax(settings.variance_floor);
+    }
+    model.start = Vector::Zero(K);
+    model.transition = Matrix::Zero(K, K);
+    if (settings.topology == Topology::kLeftToRight) {
+        model.start[0] = 1.0;
+        const double duration = std::max(1.0, double(total) / double(sequences.size()) / K);
+        const double stay = K == 1 ? 1.0 : 1.0 - 1.0 / std::max(duration, 1.0 + 1e-9);
+        for (int k = 0; k < K - 1; ++k) {
+            model.transition(k, k) = stay;
+            model.transition(k, k + 1) = 1.0 - stay;
+        }
+        model.transition(K - 1, K - 1) = 1.0;
+    } else {
+        model.start.setConstant(1.0 / K);
+        model.transition.setConstant(1.0 / K);
+    }
+    return model;
+}
+
+FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings, const GaussianHmm* initial) {
+    require(settings.max_iterations >= 0, "max_iterations must be >= 0, got ", settings.max_iterations);
+    require(settings.variance_floor > 0, "variance_floor must be > 0, got ", settings.variance_floor);
+    FitResult result;
+    result.model = initial ? *initial : initial_model(sequences, settings);
+    GaussianHmm& model = result.model;
+    model.validate();
+    Index frames = 0;
+    for (const auto& s : sequences) {
+        check_sequence(model, s);
+        frames += s.rows();
+    }
+    require(frames > 0, "training sequences are empty");
+    const int K = model.states();
+    const Index D = model.dimension();
+    Workspace w;
+    double previous = kNegativeInfinity;
+    for (int iteration = 0; iteration <= settings.max_iterations; ++iteration) {
+        const SparseTransitions sparse(model.transition);
+        Vector start_acc = Vector::Zero(K);
+        Matrix transition_acc = Matrix::Zero(K, K);
+        Vector occupancy = Vector::Zero(K);
+        RowMatrix first = RowMatrix::Zero(K, D), second = RowMatrix::Zero(K, D);
+        double total = 0.0;
+        for (const auto& s : sequences) {
+            const Index T = s.rows();
+            if (T == 0) continue;
+            const double ll = forward(model, sparse, s, w);
+            require(std::isfinite(ll), "a training sequence is impossible under the current model");
+            total += ll;
+            if (iteration == settings.max_iterations) continue;
+            backward(model, sparse, T, w);
+            // gamma(t, k) = P(s_t = k | O)
+            Matrix& gamma = w.gamma;
+            gamma = w.alpha.cwiseProduct(w.beta);
+            gamma.array().colwise() /= gamma.rowwise().sum().array();
+            start_acc += gamma.row(0).transpose();
+            occupancy += gamma.colwise().sum().transpose();
+            first.noalias() += gamma.transpose() * s;
+            second.noalias() += gamma.transpose() * s.array().square().matrix();
+            // xi(t, j, k) = alpha(t, j) a_jk e(t+1, k) beta(t+1, k), summed over t
+            for (int j = 0; j < K; ++j)
+                for (const Transition& out : sparse.from[j]) {
+                    const int k = out.state;
+                    double acc = 0.0;
+                    for (Index t = 0; t + 1 < T; ++t) acc += w.alpha(t, j) * w.emission(t + 1, k) * w.beta(t + 1, k);
+                    transition_acc(j, k) += acc * out.probability;
+                }
+        }
+        result.log_likelihoods.push_back(total);
+        if (iteration == settings.max_iterations) break;
+        if (iteration > 0 && (total - previous) / double(frames) < settings.tolerance) {
+            result.converged = true;
+            break;
+        }
+        previous = total;
+        // Re-estimation. States nobody visits keep their parameters.
+        model.start = start_acc / start_acc.sum();
+        for (int j = 0; j < K; ++j) {
+            const double row = transition_acc.row(j).sum();
+            if (row > 0) model.transition.row(j) = transition_acc.row(j) / row;
+        }
+        for (int k = 0; k < K; ++k) {
+            if (occupancy[k] <= 1e-12) continue;
+            const RowMatrix mean = first.row(k) / occupancy[k];
+            model.means.row(k) = mean;
+            model.variances.row(k) = (second.row(k) / occupancy[k] - mean.cwiseAbs2()).cwiseMax(settings.variance_floor);
+        }
+        result.iterations = iteration + 1;
+    }
+    return result;
+}
+
+RowMatrix generate(const GaussianHmm& model, const GenerationSettings& settings) {
+    model.validate();
+    require(settings.smoothing >= 0, "smoothing must be >= 0, got ", settings.smoothing);
+    require(settings.max_length >= 1, "max_length must be >= 1, got ", settings.max_length);
+    const int K = model.states();
+    std::vector<int> path;
+    int state = 0;
+    for (int k = 1; k < K; ++k)
+        if (model.start[k] > model.start[state]) state = k;
+    std::vector<int> visits(K, 0);
+    int held = 0, held_states = 0;  // to size the final state
+    while (static_cast<int>(path.size()) < settings.max_length) {
+        const double stay = model.transition(state, state);
+        int duration;
+        if (stay < 1.0) {
+            duration = std::max(1, static_cast<int>(std::lround(1.0 / (1.0 - stay))));
+            held += duration;
+            ++held_states;
+        } else {
+            // A state that cannot be left has no expected duration: hold it as long as the others on average.
+            duration = held_states > 0 ? std::max(1, static_cast<int>(std::lround(double(held) / held_states))) : 1;
+        }
+        for (int i = 0; i < duration && static_cast<int>(path.size()) < settings.max_length; ++i) path.push_back(state);
+        ++visits[state];
+        // Next: the likeliest other state; stop at a state that cannot be left or when the walk would loop.
+        int next = -1;
+        double best = 0.0;
+        for (int k = 0; k < K; ++k)
+            if (k != state && model.transition(state, k) > best) { best = model.transition(state, k); next = k; }
+        if (next < 0 || visits[next] > 0) break;
+        state = next;
+    }
+    const Index T = static_cast<Index>(path.size());
+    RowMatrix raw(T, model.dimension());
+    for (Index t = 0; t < T; ++t) raw.row(t) = model.means.row(path[static_cast<size_t>(t)]);
+    if (settings.smoothing <= 0 || T < 2) return raw;
+    // Zero-phase Gaussian low-pass; the kernel is renormalised at the ends so the endpoints do not sag.
+    const int radius = static_cast<int>(std::ceil(3.0 * settings.smoothing));
+    Vector kernel(2 * radius + 1);
+    for (int i = -radius; i <= radius; ++i) kernel[i + radius] = std::exp(-0.5 * i * i / (settings.smoothing * settings.smoothing));
+    RowMatrix smooth = RowMatrix::Zero(T, model.dimension());
+    for (Index t = 0; t < T; ++t) {
+        double weight = 0.0;
+        for (int i = -radius; i <= radius; ++i) {
+            const Index u = t + i;
+            if (u < 0 || u >= T) continue;
+            smooth.row(t) += kernel[i + radius] * raw.row(u);
+            weight += kernel[i + radius];
+        }
+        smooth.row(t) /= weight;
+    }
+    return smooth;
+}
+
+RowMatrix sample(const GaussianHmm& model, int length, std::uint64_t seed, std::vector<int>* states) {
+    model.validate();
+    require(length >= 0, "length must be >= 0, got ", length);
+    std::mt19937_64 rng(seed);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    const int K = model.states();
+    auto draw = [&](const auto& probabilities) {
+        std::discrete_distribution<int> d(probabilities.data(), probabilities.data() + K);
+        return d(rng);
+    };
+    RowMatrix out(length, model.dimension());
+    if (states) states->assign(static_cast<size_t>(length), 0);
+    int state = 0;
+    for (int t = 0; t < length; ++t) {
+        if (t == 0) {
+            const Vector start = model.start;
+            state = draw(start);
+        } else {
+            const Vector row = model.transition.row(state).transpose();
+            state = draw(row);
+        }
+        if (states) (*states)[static_cast<size_t>(t)] = state;
+        for (int d = 0; d < model.dimension(); ++d)
+            out(t, d) = model.means(state, d) + std::sqrt(model.variances(state, d)) * normal(rng);
+    }
+    return out;
+}
+
+double directed_distance(const GaussianHmm& model_1, const GaussianHmm& model_2, const std::vector<ConstSequence>& data_2) {
+    require(!data_2.empty(), "the distance needs the second model's data");
+    Workspace w;
+    double sum = 0.0;
+    int used = 0;
+    const SparseTransitions sparse_1(model_1.transition), sparse_2(model_2.transition);
+    for (const auto& o : data_2) {
+        if (o.rows() == 0) continue;
+        check_sequence(model_1, o);
+        check_sequence(model_2, o);
+        const double own = forward(model_2, sparse_2, o, w);
+        const double other = forward(model_1, sparse_1, o, w);
+        sum += (own - other) / double(o.rows());
+        ++used;
+    }
+    require(used > 0, "the second model's data is empty");
+    return sum / used;
+}
+
+double distance(const GaussianHmm& model_1, const std::vector<ConstSequence>& data_1, const GaussianHmm& model_2,
+                const std::vector<ConstSequence>& data_2) {
+    return 0.5 * (directed_distance(model_1, model_2, data_2) + directed_distance(model_2, model_1, data_1));
+}
+
+}  // namespace primctl::hmm

@@ -1,0 +1,182 @@
+#include "primctl/hmm/gaussian_hmm.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+
+#include "primctl/common/error.hpp"
+
+using namespace primctl;
+using namespace primctl::hmm;
+
+namespace {
+
+GaussianHmm two_state_model() {
+    GaussianHmm m;
+    m.start = Vector(2);
+    m.start << 0.6, 0.4;
+    m.transition = Matrix(2, 2);
+    m.transition << 0.7, 0.3, 0.2, 0.8;
+    m.means = RowMatrix(2, 2);
+    m.means << 0.0, 1.0, 2.0, -1.0;
+    m.variances = RowMatrix(2, 2);
+    m.variances << 0.5, 1.0, 2.0, 0.3;
+    return m;
+}
+
+double log_gauss(const GaussianHmm& m, int k, const RowMatrix& x, Index t) {
+    double s = 0;
+    for (int d = 0; d < m.dimension(); ++d) {
+        const double v = m.variances(k, d), e = x(t, d) - m.means(k, d);
+        s += -0.5 * (std::log(2 * M_PI * v) + e * e / v);
+    }
+    return s;
+}
+
+// Brute force over all K^T paths: log P(O) and the best path's log probability.
+std::pair<double, double> enumerate_paths(const GaussianHmm& m, const RowMatrix& x) {
+    const int K = m.states();
+    const Index T = x.rows();
+    std::vector<int> path(T, 0);
+    double total = 0.0, best = -INFINITY;
+    std::function<void(Index)> rec = [&](Index t) {
+        if (t == T) {
+            double lp = std::log(m.start[path[0]]) + log_gauss(m, path[0], x, 0);
+            for (Index u = 1; u < T; ++u) lp += std::log(m.transition(path[u - 1], path[u])) + log_gauss(m, path[u], x, u);
+            total += std::exp(lp);
+            best = std::max(best, lp);
+            return;
+        }
+        for (int k = 0; k < K; ++k) { path[t] = k; rec(t + 1); }
+    };
+    rec(0);
+    return {std::log(total), best};
+}
+
+RowMatrix some_frames(Index T) {
+    RowMatrix x(T, 2);
+    for (Index t = 0; t < T; ++t) x.row(t) << std::sin(0.7 * t), std::cos(0.3 * t) - 0.5;
+    return x;
+}
+
+}  // namespace
+
+TEST(GaussianHmm, ForwardMatchesEnumerationOfAllPaths) {
+    const GaussianHmm m = two_state_model();
+    const RowMatrix x = some_frames(7);
+    const auto [log_p, best] = enumerate_paths(m, x);
+    EXPECT_NEAR(log_likelihood(m, x), log_p, 1e-10);
+    EXPECT_NEAR(viterbi(m, x).log_probability, best, 1e-10);
+}
+
+TEST(GaussianHmm, ViterbiPathScoresItsLogProbability) {
+    const GaussianHmm m = two_state_model();
+    const RowMatrix x = some_frames(9);
+    const Decoding d = viterbi(m, x);
+    double lp = std::log(m.start[d.states[0]]) + log_gauss(m, d.states[0], x, 0);
+    for (Index t = 1; t < x.rows(); ++t)
+        lp += std::log(m.transition(d.states[t - 1], d.states[t])) + log_gauss(m, d.states[t], x, t);
+    EXPECT_NEAR(lp, d.log_probability, 1e-10);
+}
+
+TEST(GaussianHmm, LongSequencesDoNotUnderflow) {
+    GaussianHmm m = two_state_model();
+    const RowMatrix x = sample(m, 50000, 3);
+    const double ll = log_likelihood(m, x);
+    EXPECT_TRUE(std::isfinite(ll));
+    EXPECT_LT(ll, -1000.0);
+    // Far-away frames: every emission underflows in linear space, not in log space.
+    RowMatrix far = x.array() + 500.0;
+    EXPECT_TRUE(std::isfinite(log_likelihood(m, far)));
+}
+
+TEST(GaussianHmm, BaumWelchNeverDecreasesTheLikelihood) {
+    const GaussianHmm truth = two_state_model();
+    const RowMatrix a = sample(truth, 400, 1), b = sample(truth, 250, 2);
+    TrainingSettings settings;
+    settings.states = 3;
+    settings.topology = Topology::kErgodic;
+    settings.max_iterations = 25;
+    settings.tolerance = 0;
+    GaussianHmm start = initial_model({a, b}, settings);
+    start.means(0, 0) += 0.5;  // break the symmetry of the uniform start
+    const FitResult r = fit({a, b}, settings, &start);
+    ASSERT_GE(r.log_likelihoods.size(), 2u);
+    for (size_t i = 1; i < r.log_likelihoods.size(); ++i)
+        EXPECT_GE(r.log_likelihoods[i], r.log_likelihoods[i - 1] - 1e-7) << "iteration " << i;
+    EXPECT_GT(r.log_likelihoods.back(), r.log_likelihoods.front());
+}
+
+TEST(GaussianHmm, LeftToRightStructureSurvivesTraining) {
+    RowMatrix x(90, 1);
+    for (Index t = 0; t < 90; ++t) x(t, 0) = t < 30 ? 0.0 : (t < 60 ? 5.0 : 10.0);
+    x.col(0) += 0.1 * some_frames(90).col(0);
+    TrainingSettings settings;
+    settings.states = 3;
+    const FitResult r = fit({x}, settings);
+    for (int j = 0; j < 3; ++j)
+        for (int k = 0; k < 3; ++k) {
+            if (k < j || k > j + 1) {
+                EXPECT_EQ(r.model.transition(j, k), 0.0) << j << "," << k;
+            }
+        }
+    EXPECT_NEAR(r.model.means(0, 0), 0.0, 0.2);
+    EXPECT_NEAR(r.model.means(1, 0), 5.0, 0.2);
+    EXPECT_NEAR(r.model.means(2, 0), 10.0, 0.2);
+    const Decoding d = viterbi(r.model, x);
+    EXPECT_EQ(d.states[10], 0);
+    EXPECT_EQ(d.states[45], 1);
+    EXPECT_EQ(d.states[80], 2);
+}
+
+TEST(GaussianHmm, GenerationHoldsEachStateForItsExpectedDuration) {
+    GaussianHmm m;
+    m.start = Vector::Unit(3, 0);
+    m.transition = Matrix(3, 3);
+    m.transition << 0.9, 0.1, 0, 0, 0.75, 0.25, 0, 0, 1;
+    m.means = RowMatrix(3, 1);
+    m.means << 1, 2, 3;
+    m.variances = RowMatrix::Ones(3, 1);
+    GenerationSettings raw;
+    raw.smoothing = 0;
+    const RowMatrix g = generate(m, raw);
+    ASSERT_EQ(g.rows(), 10 + 4 + 7);  // 1/(1-0.9), 1/(1-0.75), the absorbing state as long as their mean
+    EXPECT_EQ(g(0, 0), 1);
+    EXPECT_EQ(g(9, 0), 1);
+    EXPECT_EQ(g(10, 0), 2);
+    EXPECT_EQ(g(14, 0), 3);
+    EXPECT_EQ(g(20, 0), 3);
+    const RowMatrix smooth = generate(m, GenerationSettings{});
+    ASSERT_EQ(smooth.rows(), g.rows());
+    EXPECT_GT(smooth(10, 0), 1.0);
+    EXPECT_LT(smooth(10, 0), 2.0);
+    for (Index t = 1; t < smooth.rows(); ++t) EXPECT_GE(smooth(t, 0), smooth(t - 1, 0) - 1e-12);
+}
+
+TEST(GaussianHmm, DistanceIsZeroToItselfSymmetricAndGrowsWithDifference) {
+    const GaussianHmm a = two_state_model();
+    GaussianHmm b = a, c = a;
+    b.means.array() += 0.5;
+    c.means.array() += 3.0;
+    const RowMatrix xa = sample(a, 300, 4), xb = sample(b, 300, 5), xc = sample(c, 300, 6);
+    EXPECT_NEAR(distance(a, {xa}, a, {xa}), 0.0, 1e-12);
+    EXPECT_NEAR(distance(a, {xa}, b, {xb}), distance(b, {xb}, a, {xa}), 1e-12);
+    EXPECT_GT(distance(a, {xa}, b, {xb}), 0.0);
+    EXPECT_GT(distance(a, {xa}, c, {xc}), distance(a, {xa}, b, {xb}));
+}
+
+TEST(GaussianHmm, InvalidModelsAndDataAreRefused) {
+    GaussianHmm m = two_state_model();
+    m.variances(1, 0) = 0.0;
+    EXPECT_THROW(m.validate(), Error);
+    const GaussianHmm good = two_state_model();
+    RowMatrix wrong(5, 3);
+    wrong.setZero();
+    try {
+        log_likelihood(good, wrong);
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("sequence has 3 values per frame, the model 2"), std::string::npos);
+    }
+}
