@@ -36,6 +36,9 @@ add_library(primctl_core STATIC
   src/segmentation/online_viterbi.cpp
   src/segmentation/segmenter.cpp
   src/hmm/gaussian_hmm.cpp
+  src/clustering/primitive_tree.cpp
+  src/graph/primitive_graph.cpp
+  src/engine/learner.cpp
 )
 add_library(primctl::core ALIAS primctl_core)
 target_include_directories(primctl_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
@@ -49,6 +52,9 @@ if(PRIMCTL_BUILD_PYTHON)
     bindings/module.cpp
     bindings/bind_segmentation.cpp
     bindings/bind_hmm.cpp
+    bindings/bind_clustering.cpp
+    bindings/bind_graph.cpp
+    bindings/bind_engine.cpp
   )
   target_link_libraries(_core PRIVATE primctl::core primctl_warnings)
   target_compile_definitions(_core PRIVATE PRIMCTL_VERSION="${PROJECT_VERSION}")

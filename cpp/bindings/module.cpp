@@ -7,6 +7,9 @@ namespace py = pybind11;
 
 void bind_segmentation(py::module_& m);
 void bind_hmm(py::module_& m);
+void bind_clustering(py::module_& m);
+void bind_graph(py::module_& m);
+void bind_engine(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
     m.doc() = "primctl's C++ core (segmentation, ...); use it through the primctl package.";
@@ -14,4 +17,7 @@ PYBIND11_MODULE(_core, m) {
     py::register_exception<primctl::Error>(m, "CoreError", PyExc_ValueError);
     bind_segmentation(m);
     bind_hmm(m);
+    bind_clustering(m);
+    bind_graph(m);
+    bind_engine(m);
 }

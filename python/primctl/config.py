@@ -17,6 +17,8 @@ from typing import Any
 from primctl import _core
 
 _SEGMENTER_DEFAULTS = _core.SegmenterSettings()
+_TREE_DEFAULTS = _core.TreeSettings()
+_LEARNER_DEFAULTS = _core.LearnerSettings()
 _POLICIES = {"skip": _core.InvalidFramePolicy.skip, "hold": _core.InvalidFramePolicy.hold}
 
 
@@ -24,8 +26,8 @@ class ConfigError(ValueError):
     """A configuration file or value is wrong; the message names the file and the field."""
 
 
-def _default(name):
-    value = getattr(_SEGMENTER_DEFAULTS, name)
+def _default(name, defaults=_SEGMENTER_DEFAULTS):
+    value = getattr(defaults, name)
     if isinstance(value, list):
         return dataclasses.field(default_factory=lambda v=value: list(v))
     if name == "invalid_frames":
@@ -63,6 +65,38 @@ class SegmenterConfig:
         return settings
 
 
+def _copy_to(config, core):
+    for field in dataclasses.fields(config):
+        setattr(core, field.name, getattr(config, field.name))
+    return core
+
+
+@dataclasses.dataclass
+class TreeConfig:
+    """Mirrors the C++ clustering::TreeSettings (cpp/include/primctl/clustering/primitive_tree.hpp)."""
+
+    segment_states: int = _default("segment_states", _TREE_DEFAULTS)
+    group_states: int = _default("group_states", _TREE_DEFAULTS)
+    min_frames_per_state: int = _default("min_frames_per_state", _TREE_DEFAULTS)
+    min_segment_frames: int = _default("min_segment_frames", _TREE_DEFAULTS)
+    max_iterations: int = _default("max_iterations", _TREE_DEFAULTS)
+    variance_floor: float = _default("variance_floor", _TREE_DEFAULTS)
+    accept_factor: float = _default("accept_factor", _TREE_DEFAULTS)
+    tightness: float = _default("tightness", _TREE_DEFAULTS)
+    min_group_size: int = _default("min_group_size", _TREE_DEFAULTS)
+    max_exemplars: int = _default("max_exemplars", _TREE_DEFAULTS)
+
+    def to_core(self) -> _core.TreeSettings:
+        return _copy_to(self, _core.TreeSettings())
+
+
+@dataclasses.dataclass
+class LearnerConfig:
+    """Mirrors the scalar fields of the C++ engine::LearnerSettings."""
+
+    max_segment_frames: int = _default("max_segment_frames", _LEARNER_DEFAULTS)
+
+
 # Joints left out of the segmenter's input by default: the root (global position and heading say where the
 # person is, not what they do) and the small end joints whose angles are mostly marker noise in CMU data.
 DEFAULT_EXCLUDED_JOINTS = ["root", "rfingers", "rthumb", "lfingers", "lthumb", "rtoes", "ltoes", "rhand", "lhand"]
@@ -80,13 +114,15 @@ class InputConfig:
 class Config:
     input: InputConfig = dataclasses.field(default_factory=InputConfig)
     segmentation: SegmenterConfig = dataclasses.field(default_factory=SegmenterConfig)
+    tree: TreeConfig = dataclasses.field(default_factory=TreeConfig)
+    learner: LearnerConfig = dataclasses.field(default_factory=LearnerConfig)
     # Fields the file set explicitly, per table (a default is not an explicit choice).
     explicit: dict[str, set[str]] = dataclasses.field(default_factory=dict)
 
 
 # Filled from the recording and the [input] table, never written by hand.
 _DERIVED_SEGMENTER_FIELDS = {"input_width", "channels", "channel_scale"}
-_TABLES = {"input": InputConfig, "segmentation": SegmenterConfig}
+_TABLES = {"input": InputConfig, "segmentation": SegmenterConfig, "tree": TreeConfig, "learner": LearnerConfig}
 
 
 def _check_type(where: str, value: Any, annotation: str) -> Any:

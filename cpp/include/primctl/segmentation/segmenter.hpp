@@ -77,6 +77,8 @@ public:
 
     const SegmenterSettings& settings() const { return settings_; }
     const SegmenterCounters& counters() const { return counters_; }
+    // The input stage; its processed() frame is the newest one whenever counters().processed_frames grew.
+    const Preprocessor& preprocessor() const { return preprocessor_; }
     int point_dimension() const { return point_dimension_; }
     // sigma in use, 0 until the rule of thumb has run.
     double kernel_width() const { return kernel_width_; }

@@ -1,0 +1,100 @@
+// Bindings of primctl/engine: conversion only.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "primctl/common/error.hpp"
+#include "primctl/engine/learner.hpp"
+
+namespace py = pybind11;
+using namespace primctl;
+using namespace primctl::engine;
+
+namespace {
+using FrameArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
+}
+
+void bind_engine(py::module_& m) {
+    py::class_<LearnerSettings>(m, "LearnerSettings")
+        .def(py::init<>())
+        .def_readwrite("segmentation", &LearnerSettings::segmentation)
+        .def_readwrite("tree", &LearnerSettings::tree)
+        .def_readwrite("max_segment_frames", &LearnerSettings::max_segment_frames);
+
+    py::enum_<EventKind>(m, "EventKind")
+        .value("segment", EventKind::kSegment)
+        .value("primitive_formed", EventKind::kPrimitiveFormed)
+        .value("recognized", EventKind::kRecognized)
+        .value("transition", EventKind::kTransition);
+
+    py::class_<Event>(m, "Event")
+        .def_readonly("kind", &Event::kind)
+        .def_readonly("segment", &Event::segment)
+        .def_readonly("start", &Event::start)
+        .def_readonly("end", &Event::end)
+        .def_readonly("node", &Event::node)
+        .def_readonly("parent", &Event::parent)
+        .def_readonly("distance", &Event::distance)
+        .def_readonly("recognized", &Event::recognized)
+        .def_readonly("learned", &Event::learned)
+        .def_readonly("from_", &Event::from)
+        .def_readonly("to", &Event::to)
+        .def_readonly("count", &Event::count)
+        .def_readonly("members", &Event::members);
+
+    py::class_<Learner>(m, "Learner", "Segmentation -> primitive tree -> primitive graph over one stream.")
+        .def(py::init<const LearnerSettings&>(), py::arg("settings"))
+        .def(py::init<const LearnerSettings&, clustering::PrimitiveTree, graph::PrimitiveGraph, int, Index>(),
+             py::arg("settings"), py::arg("tree"), py::arg("graph"), py::arg("last_primitive"),
+             py::arg("first_segment"))
+        .def(
+            "step",
+            [](Learner& self, FrameArray frame) {
+                require(frame.ndim() == 1, "step() takes one frame (1-D array), got ", frame.ndim(), " dimensions");
+                LearnerOutput out;
+                py::gil_scoped_release release;
+                self.step(frame.data(), static_cast<int>(frame.shape(0)), out);
+                return out.events;
+            },
+            py::arg("frame"), "Feeds one frame (float64, (input_width,)); returns the events it completed.")
+        .def(
+            "run",
+            [](Learner& self, FrameArray frames, py::object on_events) {
+                require(frames.ndim() == 2, "run() takes frames as a 2-D array (n, input_width), got ",
+                        frames.ndim(), " dimensions");
+                std::vector<Event> all;
+                LearnerOutput out;
+                const int width = static_cast<int>(frames.shape(1));
+                for (py::ssize_t i = 0; i < frames.shape(0); ++i) {
+                    {
+                        py::gil_scoped_release release;
+                        self.step(frames.data(i, 0), width, out);
+                    }
+                    if (out.events.empty()) continue;
+                    if (on_events.is_none()) {
+                        all.insert(all.end(), out.events.begin(), out.events.end());
+                    } else {
+                        on_events(static_cast<Index>(i), out.events);
+                    }
+                }
+                return all;
+            },
+            py::arg("frames"), py::arg("on_events") = py::none(),
+            "Feeds (n, input_width) float64 frames. With on_events(frame_index, events) the events are handed over "
+            "as they happen (and none returned); otherwise all are returned.")
+        .def(
+            "finish",
+            [](Learner& self) {
+                LearnerOutput out;
+                py::gil_scoped_release release;
+                self.finish(out);
+                return out.events;
+            },
+            "Ends the stream and places the last segments; returns their events.")
+        .def_property_readonly("tree", &Learner::tree, py::return_value_policy::reference_internal)
+        .def_property_readonly("graph", &Learner::graph, py::return_value_policy::reference_internal)
+        .def_property_readonly("segmenter", &Learner::segmenter, py::return_value_policy::reference_internal)
+        .def_property_readonly("last_primitive", &Learner::last_primitive)
+        .def_property_readonly("next_segment", &Learner::next_segment);
+}

@@ -1,0 +1,291 @@
+#include "primctl/clustering/primitive_tree.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "primctl/common/error.hpp"
+
+namespace primctl::clustering {
+
+const std::vector<std::string>& tree_setting_names() {
+    static const std::vector<std::string> names = {
+        "segment_states", "group_states", "min_frames_per_state", "min_segment_frames", "max_iterations",
+        "variance_floor", "accept_factor", "tightness",     "min_group_size",       "max_exemplars"};
+    return names;
+}
+
+namespace {
+
+const TreeSettings& validated(const TreeSettings& s) {
+    require(s.segment_states >= 1, "segment_states must be >= 1, got ", s.segment_states);
+    require(s.group_states >= 1, "group_states must be >= 1, got ", s.group_states);
+    require(s.min_frames_per_state >= 1, "min_frames_per_state must be >= 1, got ", s.min_frames_per_state);
+    require(s.min_segment_frames >= 2, "min_segment_frames must be >= 2, got ", s.min_segment_frames);
+    require(s.max_iterations >= 0, "max_iterations must be >= 0, got ", s.max_iterations);
+    require(s.variance_floor > 0, "variance_floor must be > 0, got ", s.variance_floor);
+    require(s.accept_factor > 0, "accept_factor must be > 0, got ", s.accept_factor);
+    require(s.tightness > 0 && s.tightness < 1, "tightness must be in (0, 1), got ", s.tightness);
+    require(s.min_group_size >= 2, "min_group_size must be >= 2, got ", s.min_group_size);
+    require(s.max_exemplars >= s.min_group_size, "max_exemplars (", s.max_exemplars,
+            ") must be >= min_group_size (", s.min_group_size, ")");
+    return s;
+}
+
+std::vector<hmm::ConstSequence> data_of(const std::vector<ExemplarPtr>& exemplars) {
+    std::vector<hmm::ConstSequence> out;
+    out.reserve(exemplars.size());
+    for (const auto& e : exemplars) out.emplace_back(e->data);
+    return out;
+}
+
+double per_frame_log_likelihood(const hmm::GaussianHmm& model, const RowMatrix& data, hmm::Workspace& workspace) {
+    return hmm::log_likelihood(model, data, workspace) / double(data.rows());
+}
+
+void erase_index(Matrix& m, Index i) {
+    const Index n = m.rows();
+    Matrix out(n - 1, n - 1);
+    for (Index r = 0, rr = 0; r < n; ++r) {
+        if (r == i) continue;
+        for (Index c = 0, cc = 0; c < n; ++c) {
+            if (c == i) continue;
+            out(rr, cc++) = m(r, c);
+        }
+        ++rr;
+    }
+    m = std::move(out);
+}
+
+double median_of_pairs(const Matrix& d) {
+    std::vector<double> values;
+    for (Index i = 0; i < d.rows(); ++i)
+        for (Index j = i + 1; j < d.cols(); ++j) values.push_back(d(i, j));
+    if (values.empty()) return 0.0;
+    std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+    return values[values.size() / 2];
+}
+
+}  // namespace
+
+PrimitiveTree::PrimitiveTree(const TreeSettings& settings) : settings_(validated(settings)) {
+    Node root;
+    root.id = 0;
+    nodes_.push_back(std::move(root));
+}
+
+const Node& PrimitiveTree::node(int id) const {
+    require(id >= 0 && id < static_cast<int>(nodes_.size()), "no node ", id, " (the tree has ", nodes_.size(), ")");
+    return nodes_[id];
+}
+
+hmm::TrainingSettings PrimitiveTree::training(int states) const {
+    hmm::TrainingSettings t;
+    t.states = states;
+    t.topology = hmm::Topology::kLeftToRight;
+    t.max_iterations = settings_.max_iterations;
+    t.variance_floor = settings_.variance_floor;
+    return t;
+}
+
+ExemplarPtr PrimitiveTree::encode(Index segment, const RowMatrix& data) const {
+    const Index T = data.rows();
+    const int states = static_cast<int>(
+        std::clamp<Index>(T / settings_.min_frames_per_state, 1, settings_.segment_states));
+    auto exemplar = std::make_shared<Exemplar>();
+    exemplar->segment = segment;
+    exemplar->data = data;
+    exemplar->model = hmm::fit({exemplar->data}, training(states)).model;
+    hmm::Workspace w;
+    exemplar->own_log_likelihood = per_frame_log_likelihood(exemplar->model, exemplar->data, w);
+    return exemplar;
+}
+
+double PrimitiveTree::distance_between(const Exemplar& a, const Exemplar& b) const {
+    return hmm::distance(a.model, {a.data}, b.model, {b.data});
+}
+
+double PrimitiveTree::distance_to_group(const Exemplar& e, const Node& group) const {
+    require(group.has_model, "node ", group.id, " has no group model");
+    hmm::Workspace w;
+    const double towards_group = e.own_log_likelihood - per_frame_log_likelihood(group.model, e.data, w);
+    double towards_segment = 0.0;
+    for (size_t m = 0; m < group.members.size(); ++m)
+        towards_segment += group.member_fit[m] - per_frame_log_likelihood(e.model, group.members[m]->data, w);
+    towards_segment /= double(std::max<size_t>(1, group.members.size()));
+    return 0.5 * (towards_group + towards_segment);
+}
+
+void PrimitiveTree::add_to_pool(Node& node, const ExemplarPtr& exemplar) {
+    ++node.revision;
+    const Index n = static_cast<Index>(node.pool.size());
+    Matrix grown = Matrix::Zero(n + 1, n + 1);
+    grown.topLeftCorner(n, n) = node.pool_distances;
+    for (Index i = 0; i < n; ++i) grown(i, n) = grown(n, i) = distance_between(*node.pool[i], *exemplar);
+    node.pool_distances = std::move(grown);
+    node.pool.push_back(exemplar);
+    if (static_cast<int>(node.pool.size()) > settings_.max_exemplars) {
+        node.pool.erase(node.pool.begin());
+        erase_index(node.pool_distances, 0);
+    }
+}
+
+void PrimitiveTree::add_member(Node& node, const ExemplarPtr& exemplar) {
+    ++node.revision;
+    node.members.push_back(exemplar);
+    hmm::Workspace w;
+    node.member_fit.push_back(node.has_model ? per_frame_log_likelihood(node.model, exemplar->data, w) : 0.0);
+    if (static_cast<int>(node.members.size()) > settings_.max_exemplars) {
+        node.members.erase(node.members.begin());
+        node.member_fit.erase(node.member_fit.begin());
+    }
+}
+
+void PrimitiveTree::recompute_caches(Node& node) {
+    const Index n = static_cast<Index>(node.pool.size());
+    node.pool_distances = Matrix::Zero(n, n);
+    for (Index i = 0; i < n; ++i)
+        for (Index j = i + 1; j < n; ++j)
+            node.pool_distances(i, j) = node.pool_distances(j, i) = distance_between(*node.pool[i], *node.pool[j]);
+    node.member_fit.clear();
+    hmm::Workspace w;
+    for (const auto& m : node.members)
+        node.member_fit.push_back(node.has_model ? per_frame_log_likelihood(node.model, m->data, w) : 0.0);
+}
+
+void PrimitiveTree::retrain(Node& node) {
+    const hmm::GaussianHmm* start = node.has_model ? &node.model : nullptr;
+    node.model = hmm::fit(data_of(node.members), training(settings_.group_states), start).model;
+    node.has_model = true;
+    recompute_caches(node);
+    node.radius = 0.0;
+    for (const auto& m : node.members) node.radius = std::max(node.radius, distance_to_group(*m, node));
+}
+
+int PrimitiveTree::form_child(int parent_id) {
+    const Node& parent = nodes_[parent_id];
+    const int n = static_cast<int>(parent.pool.size());
+    if (n < settings_.min_group_size) return -1;
+    const double cutoff = settings_.tightness * median_of_pairs(parent.pool_distances);
+    // Complete linkage: merge the two clusters whose farthest members are closest, while that stays tight.
+    std::vector<std::vector<int>> clusters;
+    for (int i = 0; i < n; ++i) clusters.push_back({i});
+    auto linkage = [&](const std::vector<int>& a, const std::vector<int>& b) {
+        double worst = 0.0;
+        for (int i : a)
+            for (int j : b) worst = std::max(worst, parent.pool_distances(i, j));
+        return worst;
+    };
+    while (clusters.size() > 1) {
+        double best = std::numeric_limits<double>::infinity();
+        size_t bi = 0, bj = 0;
+        for (size_t i = 0; i < clusters.size(); ++i)
+            for (size_t j = i + 1; j < clusters.size(); ++j) {
+                const double d = linkage(clusters[i], clusters[j]);
+                if (d < best) { best = d; bi = i; bj = j; }
+            }
+        if (best > cutoff) break;
+        clusters[bi].insert(clusters[bi].end(), clusters[bj].begin(), clusters[bj].end());
+        clusters.erase(clusters.begin() + static_cast<long>(bj));
+    }
+    int chosen = -1;
+    for (size_t c = 0; c < clusters.size(); ++c) {
+        if (static_cast<int>(clusters[c].size()) < settings_.min_group_size) continue;
+        if (chosen < 0 || clusters[c].size() > clusters[chosen].size()) chosen = static_cast<int>(c);
+    }
+    if (chosen < 0) return -1;
+    std::vector<int> picked = clusters[chosen];
+    std::sort(picked.begin(), picked.end());  // keep arrival order
+
+    Node child;
+    child.id = static_cast<int>(nodes_.size());
+    child.parent = parent_id;
+    child.depth = parent.depth + 1;
+    for (int i : picked) {
+        child.pool.push_back(parent.pool[i]);
+        child.members.push_back(parent.pool[i]);
+    }
+    child.model = hmm::fit(data_of(child.members), training(settings_.group_states)).model;
+    child.has_model = true;
+    recompute_caches(child);
+    for (const auto& m : child.members) child.radius = std::max(child.radius, distance_to_group(*m, child));
+
+    Node& p = nodes_[parent_id];
+    ++p.revision;
+    for (auto it = picked.rbegin(); it != picked.rend(); ++it) {
+        p.pool.erase(p.pool.begin() + *it);
+        erase_index(p.pool_distances, *it);
+    }
+    p.children.push_back(child.id);
+    nodes_.push_back(std::move(child));
+    return nodes_.back().id;
+}
+
+Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
+    require(data.allFinite(), "segment ", segment, " contains non-finite values");
+    if (dimension_ < 0 && data.rows() > 0) dimension_ = static_cast<int>(data.cols());
+    require(data.rows() == 0 || data.cols() == dimension_, "segment ", segment, " has ", data.cols(),
+            " values per frame, the tree ", dimension_);
+    Placement placement;
+    placement.segment = segment;
+    if (data.rows() < settings_.min_segment_frames) return placement;
+    placement.learned = true;
+    const ExemplarPtr exemplar = encode(segment, data);
+
+    // Descend to the closest accepting child, level by level.
+    int at = 0;
+    double at_distance = 0.0;
+    for (;;) {
+        int best = -1;
+        double best_distance = std::numeric_limits<double>::infinity();
+        for (int c : nodes_[at].children) {
+            const double d = distance_to_group(*exemplar, nodes_[c]);
+            if (d <= settings_.accept_factor * nodes_[c].radius && d < best_distance) {
+                best = c;
+                best_distance = d;
+            }
+        }
+        if (best < 0) break;
+        at = best;
+        at_distance = best_distance;
+    }
+    placement.node = at;
+    placement.distance = at_distance;
+    placement.recognized = at != 0;
+
+    Node& target = nodes_[at];
+    ++target.placements;
+    add_to_pool(target, exemplar);
+    if (at != 0) {
+        add_member(target, exemplar);
+        retrain(target);
+        for (int a = target.parent; a > 0; a = nodes_[a].parent) add_member(nodes_[a], exemplar);
+    }
+    // New groups from the pool; the segment's node is the deepest one it ends up in.
+    for (int formed = form_child(at); formed >= 0; formed = form_child(at)) {
+        placement.new_nodes.push_back(formed);
+        const auto& pool = nodes_[formed].pool;
+        if (std::find(pool.begin(), pool.end(), exemplar) != pool.end()) placement.node = formed;
+    }
+    return placement;
+}
+
+PrimitiveTree PrimitiveTree::restore(const TreeSettings& settings, int dimension, std::vector<Node> nodes) {
+    PrimitiveTree tree(settings);
+    require(!nodes.empty() && nodes[0].parent == -1 && !nodes[0].has_model, "a saved tree starts with its root");
+    for (size_t i = 0; i < nodes.size(); ++i) {
+        require(nodes[i].id == static_cast<int>(i), "saved node ", i, " has id ", nodes[i].id);
+        if (i > 0) {
+            require(nodes[i].parent >= 0 && nodes[i].parent < static_cast<int>(i), "saved node ", i,
+                    " has parent ", nodes[i].parent, " (parents come first)");
+            require(nodes[i].has_model, "saved node ", i, " has no group model");
+            nodes[i].model.validate();
+        }
+    }
+    tree.dimension_ = dimension;
+    tree.nodes_ = std::move(nodes);
+    for (Node& n : tree.nodes_) tree.recompute_caches(n);
+    return tree;
+}
+
+}  // namespace primctl::clustering
