@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 import time
 
@@ -47,60 +48,149 @@ def cmd_segment(args) -> int:
     return 0
 
 
+def cmd_learn(args) -> int:
+    from primctl.config import load_config
+    from primctl.learn_command import learn_files, learning_report
+    from primctl.reports import write_report
+
+    config = load_config(args.config)
+    command = "primctl learn " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    started = time.perf_counter()
+    run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf)
+    elapsed = time.perf_counter() - started
+    report = learning_report(run, segments)
+    if args.report:
+        write_report(report, args.report)
+    frames = sum(s.end - s.start for s in segments)
+    primitives = sum(1 for n in report["nodes"] if n["primitive"])
+    _progress(f"learned {len(segments)} segments ({frames} frames in {elapsed:.1f} s, {frames / max(elapsed, 1e-9):,.0f} "
+              f"frames/s): {len(report['nodes']) - 1} groups, {primitives} primitives, {len(report['edges'])} "
+              f"transitions" + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
+    if kb is not None:
+        kb.close()
+    return 0
+
+
 def _print_segment_table(predicted, truths, config, baselines, penalty, frame_rate):
     from primctl.evaluation import evaluate_segmentations
 
     table = evaluate_segmentations(predicted, truths, config, frame_rate, baselines=baselines,
                                    kernel_cpd_penalty=penalty)
     print(f"boundary recall / precision (ground-truth windows widened by 0.5 s; {frame_rate:g} fps)")
-    print(table.format())
+    print(table.format(), flush=True)
     return table
 
 
-def cmd_eval(args) -> int:
-    from primctl.config import load_config
-    from primctl.evaluation import load_truths, resolve_source
+def _collect(reports, truths):
     from primctl.labels import recording_name
-    from primctl.reports import boundaries_of, read_report
+    from primctl.reports import read_report_segments
+    from primctl.evaluation import resolve_source
 
-    if args.what != "segments":
-        raise CommandError(f"unknown evaluation '{args.what}' (known: segments)")
-    truths = load_truths(args.labels)
-    predicted = {}
-    for report_path in args.reports:
-        for source, spans in read_report(report_path).items():
+    by_recording, sources, node_ids = {}, {}, set()
+    for report_path in reports:
+        segments, whole = read_report_segments(report_path)
+        node_ids |= {n["id"] for n in whole.get("nodes", []) if isinstance(n, dict) and "id" in n}
+        for source, spans in segments.items():
             name = recording_name(source)
             if name not in truths:
                 _progress(f"note: no labels for {source} (labels know {', '.join(sorted(truths))}); skipped")
                 continue
-            predicted[name] = (resolve_source(source, report_path), boundaries_of(spans))
-    if not predicted:
+            by_recording[name] = spans
+            sources[name] = resolve_source(source, report_path)
+    if not by_recording:
         raise CommandError("no recording of the reports has labels")
-    _print_segment_table(predicted, truths, load_config(args.config), not args.no_baselines, args.kernel_cpd_penalty,
-                         args.frame_rate)
+    return by_recording, sources, node_ids
+
+
+def cmd_eval(args) -> int:
+    from primctl.config import load_config
+    from primctl.evaluation import evaluate_learning, load_truths
+
+    reports = list(args.reports)
+    segments_only = reports and reports[0] == "segments"
+    if segments_only:
+        reports = reports[1:]
+    if not reports:
+        raise CommandError("eval needs at least one report")
+    truths = load_truths(args.labels)
+    by_recording, sources, node_ids = _collect(reports, truths)
+    if segments_only:
+        predicted = {name: (sources[name], [s["start"] for s in spans[1:]]) for name, spans in by_recording.items()}
+        _print_segment_table(predicted, truths, load_config(args.config), not args.no_baselines,
+                             args.kernel_cpd_penalty, args.frame_rate)
+        return 0
+    has_nodes = all("node" in s for spans in by_recording.values() for s in spans)
+    if not has_nodes:
+        raise CommandError("the reports have no nodes (written by primctl segment?): use 'primctl eval segments'")
+    evaluation = evaluate_learning(by_recording, truths, args.frame_rate, node_count=max(1, len(node_ids)))
+    print(f"learned primitives against labels (frames labelled by the tree node of their segment; {len(node_ids)} "
+          f"nodes; baseline: fixed {2:g} s segments, random nodes)")
+    print(evaluation.format(), flush=True)
     return 0
 
 
+def cmd_kb(args) -> int:
+    from primctl.kb_view import describe
+
+    if args.action != "info":
+        raise CommandError(f"unknown kb action '{args.action}' (known: info)")
+    print(describe(args.kb))
+    return 0
+
+
+def cmd_generate(args) -> int:
+    from primctl.generation import generate_primitive, write_motion_csv
+
+    motion = generate_primitive(args.kb, args.primitive, smoothing=args.smoothing)
+    write_motion_csv(motion, args.output)
+    _progress(f"wrote {args.output}: primitive {args.primitive}, {len(motion.frames)} frames "
+              f"({len(motion.frames) / motion.rate:.2f} s at {motion.rate:g} Hz), {len(motion.channels)} joints channels")
+    return 0
+
+
+def cmd_sequence(args) -> int:
+    from primctl.generation import format_sequence, primitive_sequence
+
+    if args.to is None and args.sample is None:
+        raise CommandError("sequence needs --to B (most likely path) or --sample K (random walk of K steps)")
+    path = primitive_sequence(args.kb, args.from_, to=args.to, sample=args.sample, seed=args.seed)
+    print(format_sequence(args.kb, path))
+    return 0 if path else 1
+
+
 def cmd_demo(args) -> int:
-    """Segments the bundled CMU recordings and evaluates them: the README's main job."""
+    """Learns the bundled CMU recordings and evaluates what was learned: the README's main job."""
     from primctl import data
     from primctl.config import load_config
-    from primctl.evaluation import load_truths
-    from primctl.reports import segmentation_report, write_report
+    from primctl.evaluation import evaluate_learning, load_truths
+    from primctl.learn_command import learn_files, learning_report
+    from primctl.labels import recording_name
+    from primctl.reports import write_report
 
     config = load_config(args.config)
     paths = [str(data.recording(name)) for name in data.DEMO_RECORDINGS]
-    _progress(f"primctl {__version__}: segmenting {len(paths)} bundled CMU recordings")
-    results = _segment_files(paths, config)
     os.makedirs(args.output, exist_ok=True)
-    report_path = os.path.join(args.output, "segments.json")
-    write_report(segmentation_report(results, paths), report_path)
-    _progress(f"wrote {report_path}")
+    kb_path = os.path.join(args.output, "kb.sqlite")
+    if os.path.exists(kb_path) and not args.keep:
+        for suffix in ("", "-wal", "-shm"):
+            if os.path.exists(kb_path + suffix):
+                os.remove(kb_path + suffix)
+    _progress(f"primctl {__version__}: learning {len(paths)} bundled CMU recordings into {kb_path}")
+    run, segments, kb = learn_files(paths, config, kb_path=kb_path, command="primctl demo")
+    kb.close()
+    report = learning_report(run, segments)
+    report_path = os.path.join(args.output, "report.json")
+    write_report(report, report_path)
     truths = load_truths(data.label_files())
-    predicted = {name: (path, list(result.boundaries)) for name, path, result in
-                 zip(data.DEMO_RECORDINGS, paths, results)}
-    from primctl.baselines import KERNEL_CPD_PENALTY
-    _print_segment_table(predicted, truths, config, True, KERNEL_CPD_PENALTY, 120.0)
+    by_recording = {}
+    for s in report["segments"]:
+        by_recording.setdefault(recording_name(s["source"]), []).append(s)
+    evaluation = evaluate_learning(by_recording, truths, 120.0, node_count=len(report["nodes"]))
+    primitives = sum(1 for n in report["nodes"] if n["primitive"])
+    print(f"learned {len(segments)} segments into {len(report['nodes']) - 1} groups ({primitives} primitives) and "
+          f"{len(report['edges'])} transitions; report {report_path}, knowledge base {kb_path}")
+    print(evaluation.format(), flush=True)
+    print(f"next: primctl kb info {kb_path}; primctl generate --kb {kb_path} --primitive 1 -o out/p1.csv")
     return 0
 
 
@@ -116,9 +206,18 @@ def build_parser() -> argparse.ArgumentParser:
     segment.add_argument("--report", required=True, help="JSON report to write")
     segment.set_defaults(handler=cmd_segment)
 
-    evaluate = sub.add_parser("eval", help="evaluate reports against human labels")
-    evaluate.add_argument("what", choices=["segments"], help="what to evaluate")
-    evaluate.add_argument("reports", nargs="+", help="JSON reports written by primctl segment")
+    learn = sub.add_parser("learn", help="segment recordings and learn primitives, their tree and graph")
+    learn.add_argument("files", nargs="+", help="AMC files, learned in this order")
+    learn.add_argument("--kb", help="knowledge base (SQLite) to resume from and save to")
+    learn.add_argument("--config", help="TOML configuration ([input], [segmentation], [tree], [learner])")
+    learn.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
+    learn.add_argument("--report", help="JSON report to write")
+    learn.set_defaults(handler=cmd_learn)
+
+    evaluate = sub.add_parser("eval", help="evaluate reports against human labels",
+                              description="primctl eval [segments] REPORT... --labels FILE...: boundaries and "
+                                          "learned labelling; with 'segments', boundaries only (with KernelCPD)")
+    evaluate.add_argument("reports", nargs="+", help="[segments] then JSON reports of primctl segment / learn")
     evaluate.add_argument("--labels", nargs="+", required=True, help="label files (*.segments.txt, *.labels12.txt)")
     evaluate.add_argument("--config", help="configuration the baselines preprocess with (default: defaults)")
     evaluate.add_argument("--frame-rate", type=float, default=120.0, help="frame rate of the recordings (CMU: 120)")
@@ -126,16 +225,39 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--kernel-cpd-penalty", type=float, default=None, help="KernelCPD penalty (default: 10)")
     evaluate.set_defaults(handler=cmd_eval)
 
-    demo = sub.add_parser("demo", help="segment and evaluate the bundled CMU recordings")
+    kb = sub.add_parser("kb", help="inspect a knowledge base")
+    kb.add_argument("action", choices=["info"])
+    kb.add_argument("kb", help="knowledge base file")
+    kb.set_defaults(handler=cmd_kb)
+
+    generate = sub.add_parser("generate", help="generate the motion of a learned primitive")
+    generate.add_argument("--kb", required=True)
+    generate.add_argument("--primitive", type=int, required=True, help="node id of the primitive")
+    generate.add_argument("-o", "--output", required=True, help="CSV file: time, then one column per joint channel")
+    generate.add_argument("--smoothing", type=float, default=None, help="low-pass width in frames (default 2)")
+    generate.set_defaults(handler=cmd_generate)
+
+    sequence = sub.add_parser("sequence", help="sequences of primitives from the learned graph")
+    sequence.add_argument("--kb", required=True)
+    sequence.add_argument("--from", dest="from_", type=int, required=True, help="start primitive")
+    sequence.add_argument("--to", type=int, help="target primitive: print the most likely path")
+    sequence.add_argument("--sample", type=int, help="print a random walk of this many transitions")
+    sequence.add_argument("--seed", type=int, default=0)
+    sequence.set_defaults(handler=cmd_sequence)
+
+    demo = sub.add_parser("demo", help="learn and evaluate the bundled CMU recordings")
     demo.add_argument("--config", help="TOML configuration")
-    demo.add_argument("--output", default="out/demo", help="folder for the report (default: out/demo)")
+    demo.add_argument("--output", default="out/demo", help="folder for the report and knowledge base")
+    demo.add_argument("--keep", action="store_true", help="continue the demo knowledge base instead of a new one")
     demo.set_defaults(handler=cmd_demo)
     return parser
 
 
 def main(argv=None) -> int:
     from primctl.config import ConfigError
+    from primctl.knowledge import KnowledgeBaseError
     from primctl.mocap import MocapFormatError
+    from primctl import _core
     from primctl.reports import ReportError
 
     args = build_parser().parse_args(argv)
@@ -144,7 +266,7 @@ def main(argv=None) -> int:
         args.kernel_cpd_penalty = KERNEL_CPD_PENALTY
     try:
         return args.handler(args)
-    except (CommandError, ConfigError, MocapFormatError, ReportError) as error:
+    except (CommandError, ConfigError, MocapFormatError, ReportError, KnowledgeBaseError, _core.CoreError) as error:
         print(f"primctl: {error}", file=sys.stderr)
         return 2
 

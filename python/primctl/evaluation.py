@@ -1,15 +1,21 @@
-"""Evaluation of segmentations against ground truth, next to baselines computed in the same run."""
+"""Evaluation of segmentations and learned labellings against ground truth, next to baselines computed in the
+same run (definitions of the metrics: DESIGN.md)."""
 
 from __future__ import annotations
 
 import dataclasses
 import os
 
+import numpy as np
+
 from primctl.baselines import FIXED_SEGMENT_SECONDS, KERNEL_CPD_PENALTY, fixed_length_boundaries, kernel_cpd_boundaries
 from primctl.config import Config
+from primctl.labelling import LabellingScore, score_labelling
 from primctl.labels import GroundTruth, read_ground_truth, recording_name
 from primctl.metrics import BoundaryScore, boundary_score
 from primctl.mocap import read_amc
+
+UNLEARNED = -1  # label of frames whose segment was too short to learn from
 
 
 @dataclasses.dataclass
@@ -69,6 +75,70 @@ def evaluate_segmentations(predicted: dict[str, tuple[str, list[int]]], truths: 
                                                 frame_rate)
         rows[name] = scores
     return SegmentationTable(methods=methods, rows=rows)
+
+
+@dataclasses.dataclass
+class LearningEvaluation:
+    per_file: dict[str, tuple[BoundaryScore, LabellingScore]]
+    total: tuple[BoundaryScore, LabellingScore]
+    baseline_per_file: dict[str, tuple[BoundaryScore, LabellingScore]]
+    baseline_total: tuple[BoundaryScore, LabellingScore]
+    nodes: int
+
+    def format(self) -> str:
+        head = (f"{'recording':<10} {'method':<16} {'recall':>6} {'prec.':>6} {'homog.':>6} {'compl.':>6} "
+                f"{'V':>5} {'purity':>6}  types learned")
+        lines = [head]
+
+        def row(name, method, pair):
+            b, s = pair
+            types = f"{len(s.types_learned)}/{len(s.types)} {', '.join(map(str, s.types_learned))}"
+            lines.append(f"{name:<10} {method:<16} {b.recall:>6.2f} {b.precision:>6.2f} {s.homogeneity:>6.2f} "
+                         f"{s.completeness:>6.2f} {s.v_measure:>5.2f} {s.purity:>6.2f}  {types}")
+
+        for name in self.per_file:
+            row(name, "primctl", self.per_file[name])
+            row("", f"fixed {FIXED_SEGMENT_SECONDS:g} s, random", self.baseline_per_file[name])
+        row("total", "primctl", self.total)
+        row("", f"fixed {FIXED_SEGMENT_SECONDS:g} s, random", self.baseline_total)
+        return "\n".join(lines)
+
+
+def frame_nodes(frame_count: int, segments, key: str = "final_node") -> np.ndarray:
+    labels = np.full(frame_count, UNLEARNED, dtype=np.int64)
+    for s in segments:
+        node = s.get(key, s.get("node"))
+        labels[s["start"]:min(s["end"], frame_count)] = UNLEARNED if node is None else node
+    return labels
+
+
+def evaluate_learning(by_recording: dict[str, list[dict]], truths: dict[str, GroundTruth], frame_rate: float,
+                      node_count: int, seed: int = 0) -> LearningEvaluation:
+    """by_recording: recording name -> its report segments. The baseline cuts every recording into fixed 2 s
+    segments and gives each a node drawn at random among as many nodes as the tree has."""
+    rng = np.random.default_rng(seed)
+    per_file, baseline = {}, {}
+    all_truth, all_pred, all_base = [], [], []
+    b_total, bb_total = BoundaryScore(0, 0, 0, 0), BoundaryScore(0, 0, 0, 0)
+    for name, segments in by_recording.items():
+        truth = truths[name]
+        n = max(truth.frame_count, max(s["end"] for s in segments))
+        labels = list(truth.frame_labels(n))
+        predicted = frame_nodes(n, segments)
+        fixed = fixed_length_boundaries(n, frame_rate)
+        random_nodes = np.repeat(rng.integers(0, max(1, node_count), size=len(fixed) + 1),
+                                 np.diff(np.concatenate([[0], fixed, [n]])))
+        boundaries = [s["start"] for s in segments[1:]]
+        bs, bb = boundary_score(boundaries, truth, frame_rate), boundary_score(fixed, truth, frame_rate)
+        per_file[name] = (bs, score_labelling(labels, predicted))
+        baseline[name] = (bb, score_labelling(labels, random_nodes))
+        b_total, bb_total = b_total + bs, bb_total + bb
+        all_truth += labels
+        all_pred += list(predicted)
+        all_base += list(random_nodes + 0)
+    return LearningEvaluation(per_file=per_file, total=(b_total, score_labelling(all_truth, all_pred)),
+                              baseline_per_file=baseline, baseline_total=(bb_total, score_labelling(all_truth, all_base)),
+                              nodes=node_count)
 
 
 def match_recordings(sources, truths: dict[str, GroundTruth]) -> tuple[dict, list[str]]:

@@ -47,7 +47,8 @@ class SegmentRecord:
     node: int            # node it was placed in
     recognized: bool
     learned: bool
-    final_node: int      # node it belongs to at the end (moved when a group formed from it)
+    final_node: int      # node it belongs to now (it moves when a group forms from it)
+    distance: float = 0.0
 
 
 class LearningRun:
@@ -67,30 +68,40 @@ class LearningRun:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
         return _core.Learner(settings, self.tree, self.graph, self.last_primitive, self.next_segment)
 
-    def learn(self, motion: Motion, source: str, on_event=None) -> list[dict]:
-        """Runs one recording; on_event(event_dict, learner) is called for every event as it happens."""
+    def learn(self, motion: Motion, source: str, on_step=None, on_progress=None, chunk: int = 2000) -> list[dict]:
+        """Runs one recording. on_step(events, changed_segments, learner) is called after every frame that
+        completed events (the unit of persistence); on_progress(frames_done) between chunks of frames."""
         learner = self.learner_for(motion)
         new_events: list[dict] = []
+        by_number = {s.number: s for s in self.segments}
 
         def handle(events):
+            records, changed = [], []
             for event in events:
                 record = event_dict(event, source)
                 if record["kind"] == "segment":
-                    self.segments.append(SegmentRecord(source, record["segment"], record["start"], record["end"],
-                                                       record["node"], record["recognized"], record["learned"],
-                                                       record["node"]))
+                    segment = SegmentRecord(source, record["segment"], record["start"], record["end"],
+                                            record["node"], record["recognized"], record["learned"], record["node"],
+                                            record["distance"])
+                    self.segments.append(segment)
+                    by_number[segment.number] = segment
+                    changed.append(segment)
                 elif record["kind"] == "primitive_formed":
-                    moved = set(record["members"])
-                    for segment in self.segments:
-                        if segment.number in moved:
-                            segment.final_node = record["node"]
-                new_events.append(record)
-                self.events.append(record)
-                if on_event is not None:
-                    on_event(record, learner)
+                    for number in record["members"]:
+                        if number in by_number:
+                            by_number[number].final_node = record["node"]
+                            changed.append(by_number[number])
+                records.append(record)
+            new_events.extend(records)
+            self.events.extend(records)
+            if on_step is not None and records:
+                on_step(records, changed, learner)
 
         frames = np.ascontiguousarray(motion.frames, dtype=np.float64)
-        learner.run(frames, lambda index, events: handle(events))
+        for start in range(0, len(frames), chunk):
+            learner.run(frames[start:start + chunk], lambda index, events: handle(events))
+            if on_progress is not None:
+                on_progress(min(len(frames), start + chunk))
         handle(learner.finish())
         self.tree, self.graph, self.last_primitive = learner.tree, learner.graph, learner.last_primitive
         self.next_segment = learner.next_segment

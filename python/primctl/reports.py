@@ -38,7 +38,13 @@ def write_report(report: dict, path: str | os.PathLike) -> None:
 
 
 def read_report(path: str | os.PathLike) -> "OrderedDict[str, list[tuple[int, int]]]":
-    """Segments per source, in file order; checks the contract."""
+    """[start, end) spans per source, in file order; checks the contract."""
+    return OrderedDict((source, [(s["start"], s["end"]) for s in segments])
+                       for source, segments in read_report_segments(path)[0].items())
+
+
+def read_report_segments(path: str | os.PathLike) -> tuple["OrderedDict[str, list[dict]]", dict]:
+    """The segments (whole objects) per source, in file order, and the whole report; checks the contract."""
     path = os.fspath(path)
     try:
         with open(path) as handle:
@@ -49,7 +55,7 @@ def read_report(path: str | os.PathLike) -> "OrderedDict[str, list[tuple[int, in
         raise ReportError(f"{path}: not JSON ({error})") from error
     if not isinstance(data, dict) or not isinstance(data.get("segments"), list):
         raise ReportError(f"{path}: a report is an object with a 'segments' list")
-    by_source: OrderedDict[str, list[tuple[int, int]]] = OrderedDict()
+    by_source: OrderedDict[str, list[dict]] = OrderedDict()
     for k, segment in enumerate(data["segments"]):
         where = f"{path}: segments[{k}]"
         if not isinstance(segment, dict):
@@ -60,14 +66,17 @@ def read_report(path: str | os.PathLike) -> "OrderedDict[str, list[tuple[int, in
         start, end = segment["start"], segment["end"]
         if not (isinstance(start, int) and isinstance(end, int)) or not 0 <= start < end:
             raise ReportError(f"{where}: needs integers 0 <= start < end, got {start!r}, {end!r}")
+        node = segment.get("node")
+        if node is not None and not isinstance(node, int):
+            raise ReportError(f"{where}: node must be an integer or null, got {node!r}")
         spans = by_source.setdefault(str(segment["source"]), [])
-        if spans and start != spans[-1][1]:
+        if spans and start != spans[-1]["end"]:
             raise ReportError(f"{where}: starts at {start}, the previous segment of {segment['source']} "
-                              f"ended at {spans[-1][1]}")
+                              f"ended at {spans[-1]['end']}")
         if not spans and start != 0:
             raise ReportError(f"{where}: the first segment of {segment['source']} starts at {start}, not 0")
-        spans.append((start, end))
-    return by_source
+        spans.append(segment)
+    return by_source, data
 
 
 def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:

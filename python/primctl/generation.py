@@ -1,0 +1,92 @@
+"""Motion and primitive sequences from a knowledge base: deterministic generation from a primitive's HMM,
+most likely paths and random walks over the primitive graph."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+
+import numpy as np
+
+from primctl import _core
+from primctl.knowledge import KnowledgeBaseError, open_knowledge_base
+
+
+@dataclasses.dataclass
+class GeneratedMotion:
+    primitive: int
+    channels: list[str]   # "<joint>.<dof>"
+    rate: float           # Hz
+    frames: np.ndarray    # (T, channels), in the recording's units (degrees for AMC)
+
+
+def _restored(path):
+    kb = open_knowledge_base(path)
+    try:
+        restored = kb.restore()
+        if restored is None:
+            raise KnowledgeBaseError(f"{path}: nothing learned yet")
+        return kb, restored
+    except Exception:
+        kb.close()
+        raise
+
+
+def generate_primitive(path, primitive: int, smoothing: float | None = None) -> GeneratedMotion:
+    kb, restored = _restored(path)
+    try:
+        nodes = restored.tree.nodes
+        if not 0 < primitive < len(nodes):
+            raise KnowledgeBaseError(f"{path}: no primitive {primitive} (primitives are 1..{len(nodes) - 1})")
+        settings = _core.GenerationSettings()
+        if smoothing is not None:
+            settings.smoothing = smoothing
+        frames = np.asarray(_core.hmm_generate(restored.tree.node(primitive).model, settings))
+        scale = float(kb.meta("angle_scale", 1.0))
+        return GeneratedMotion(primitive=primitive, channels=list(kb.meta("channels") or []),
+                               rate=float(kb.meta("processing_rate", 30.0)), frames=frames / scale)
+    finally:
+        kb.close()
+
+
+def write_motion_csv(motion: GeneratedMotion, output) -> None:
+    folder = os.path.dirname(os.path.abspath(os.fspath(output)))
+    os.makedirs(folder, exist_ok=True)
+    channels = motion.channels or [f"channel{k}" for k in range(motion.frames.shape[1])]
+    with open(output, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["time"] + channels)
+        for t, row in enumerate(motion.frames):
+            writer.writerow([f"{t / motion.rate:.4f}"] + [f"{v:.5f}" for v in row])
+
+
+def primitive_sequence(path, start: int, to: int | None = None, sample: int | None = None, seed: int = 0) -> list[int]:
+    kb, restored = _restored(path)
+    try:
+        graph = restored.graph
+        for node in (start, to):
+            if node is not None and not graph.has_node(node):
+                raise KnowledgeBaseError(f"{path}: no primitive {node} in the graph (it has {graph.nodes})")
+        if to is not None:
+            return list(graph.most_likely_path(start, to))
+        return list(graph.sample_walk(start, int(sample), int(seed)))
+    finally:
+        kb.close()
+
+
+def format_sequence(path, sequence: list[int]) -> str:
+    if not sequence:
+        return "no path: the target cannot be reached from the start in the learned graph"
+    kb, restored = _restored(path)
+    try:
+        graph = restored.graph
+        probability = 1.0
+        parts = [str(sequence[0])]
+        for a, b in zip(sequence[:-1], sequence[1:]):
+            p = graph.probability(a, b)
+            probability *= p
+            parts.append(f"-({p:.2f})-> {b}")
+        return " ".join(parts) + f"   (probability {probability:.3g})"
+    finally:
+        kb.close()

@@ -1,0 +1,136 @@
+"""`primctl learn`: the whole offline pipeline over recordings, resuming from and saving to a knowledge base."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+
+from primctl.config import Config
+from primctl.knowledge import KnowledgeBase, KnowledgeBaseError, open_knowledge_base
+from primctl.learning import LearningRun
+from primctl.mocap import read_amc
+from primctl.segmentation import select_channels, segmenter_settings
+
+# Tables whose settings must not change while a knowledge base grows: they decide what the learned models mean.
+FROZEN_TABLES = ("input", "tree")
+
+
+def config_dict(config: Config) -> dict:
+    return {table: dataclasses.asdict(getattr(config, table)) for table in ("input", "segmentation", "tree", "learner")}
+
+
+def check_compatible(kb: KnowledgeBase, config: Config) -> None:
+    saved = kb.meta("config") or {}
+    current = config_dict(config)
+    for table in FROZEN_TABLES:
+        for key, value in current[table].items():
+            if table in saved and key in saved[table] and saved[table][key] != value:
+                raise KnowledgeBaseError(
+                    f"{kb.path}: was built with {table}.{key} = {saved[table][key]!r}, the configuration says "
+                    f"{value!r}; learn into a new knowledge base to change it")
+
+
+class Progress:
+    """A one-line progress bar on stderr (a plain line per file when stderr is not a terminal)."""
+
+    def __init__(self, label: str, total: int, stream=sys.stderr):
+        self.label, self.total, self.stream = label, max(1, total), stream
+        self.tty = stream.isatty()
+        self.started = time.perf_counter()
+        self.last = 0.0
+
+    def update(self, done: int, note: str = "") -> None:
+        now = time.perf_counter()
+        if not self.tty and done < self.total:
+            if now - self.last < 5.0:
+                return
+        self.last = now
+        width = 30
+        filled = int(width * done / self.total)
+        bar = "#" * filled + "-" * (width - filled)
+        rate = done / max(now - self.started, 1e-9)
+        line = f"{self.label} [{bar}] {100 * done / self.total:5.1f}% {done}/{self.total} frames {rate:,.0f}/s {note}"
+        if self.tty:
+            self.stream.write("\r" + line[:200])
+            if done >= self.total:
+                self.stream.write("\n")
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def learn_files(paths, config: Config, kb_path: str | None = None, command: str = "primctl learn",
+                asf=None, quiet: bool = False):
+    """Learns the recordings in order; returns (run, segments of this run, kb or None)."""
+    kb = None
+    run = None
+    if kb_path is not None:
+        kb = open_knowledge_base(kb_path, create=True)
+        check_compatible(kb, config)
+        restored = kb.restore(config.tree.to_core())
+        if restored is not None:
+            run = LearningRun(config, tree=restored.tree, graph=restored.graph,
+                              last_primitive=restored.last_primitive, first_segment=restored.next_segment)
+        kb.begin_session(command)
+    if run is None:
+        run = LearningRun(config)
+    first_new = len(run.segments)
+    for index, path in enumerate(paths, start=1):
+        motion = read_amc(path, skeleton=asf)
+        source = os.fspath(path)
+        settings = segmenter_settings(motion, config)
+        if kb is not None:
+            saved_dimension = kb.meta("dimension")
+            if saved_dimension is not None and saved_dimension != len(settings.channels):
+                raise KnowledgeBaseError(f"{kb.path}: holds primitives of {saved_dimension} channels, {source} gives "
+                                         f"{len(settings.channels)} with this [input]; it cannot be learned into it")
+            if kb.meta("channels") is None:
+                with kb.db:
+                    kb._set_meta("channels", [motion.channel_names[k] for k in select_channels(motion, config)])
+                    kb._set_meta("angle_scale", config.input.angle_scale)
+                    kb._set_meta("processing_rate", motion.frame_rate / settings.downsample)
+            kb.begin_file(source, len(motion))
+        progress = None if quiet else Progress(f"[{index}/{len(paths)}] {motion.name}", len(motion))
+        primitives = [0]
+
+        def on_step(events, changed, learner):
+            primitives[0] += sum(1 for e in events if e["kind"] == "primitive_formed")
+            if kb is not None:
+                formed = [(e["node"], e["members"]) for e in events if e["kind"] == "primitive_formed"]
+                kb.save(learner.tree, learner.graph, learner.last_primitive, learner.next_segment, changed,
+                        config=config_dict(config), formed=formed)
+
+        def on_progress(done):
+            if progress is not None:
+                count = sum(1 for s in run.segments if s.source == source)
+                progress.update(done, f"{count} segments, {len(run.tree.nodes) - 1 if run.tree else 0} groups")
+
+        before = len(run.segments)
+        run.learn(motion, source, on_step=on_step, on_progress=on_progress)
+        if progress is not None:
+            progress.update(len(motion), f"{len(run.segments) - before} segments, {len(run.tree.nodes) - 1} groups")
+        if kb is not None:
+            kb.end_file(len(run.segments) - before)
+    if kb is not None:
+        kb.end_session()
+    return run, run.segments[first_new:], kb
+
+
+def learning_report(run: LearningRun, segments) -> dict:
+    tree, graph = run.tree, run.graph
+    nodes = []
+    if tree is not None:
+        for node in tree.nodes:
+            nodes.append({"id": node.id, "parent": None if node.parent < 0 else node.parent,
+                          "exemplars": len(node.members) if node.id != 0 else len(node.pool),
+                          "primitive": node.id != 0 and not node.children, "placements": node.placements,
+                          "depth": node.depth})
+    edges = [{"from": e.from_, "to": e.to, "count": e.count, "probability": graph.probability(e.from_, e.to)}
+             for e in (graph.edges if graph is not None else [])]
+    return {"segments": [{"source": s.source, "start": s.start, "end": s.end,
+                          "node": s.node if s.learned else None, "recognized": bool(s.recognized),
+                          "final_node": s.final_node if s.learned else None, "distance": s.distance}
+                         for s in segments],
+            "nodes": nodes, "edges": edges}
