@@ -23,7 +23,8 @@ void bind_clustering(py::module_& m) {
         .def_readwrite("accept_factor", &TreeSettings::accept_factor)
         .def_readwrite("tightness", &TreeSettings::tightness)
         .def_readwrite("min_group_size", &TreeSettings::min_group_size)
-        .def_readwrite("max_exemplars", &TreeSettings::max_exemplars);
+        .def_readwrite("max_exemplars", &TreeSettings::max_exemplars)
+        .def_readwrite("distance_history", &TreeSettings::distance_history);
     m.def("tree_setting_names", &tree_setting_names);
 
     py::class_<Exemplar, ExemplarPtr>(m, "Exemplar", "A learned segment: its data (T, D) and its HMM.")
@@ -53,10 +54,12 @@ void bind_clustering(py::module_& m) {
         .def_readwrite("has_model", &Node::has_model)
         .def_readwrite("model", &Node::model)
         .def_readwrite("radius", &Node::radius)
+        .def_readwrite("formation_cutoff", &Node::formation_cutoff)
         .def_readwrite("placements", &Node::placements)
         .def_readwrite("revision", &Node::revision)
         .def_readwrite("pool", &Node::pool)
-        .def_readwrite("members", &Node::members);
+        .def_readwrite("members", &Node::members)
+        .def_readwrite("distance_history", &Node::distance_history);
 
     py::class_<Placement>(m, "Placement")
         .def_readonly("segment", &Placement::segment)

@@ -85,6 +85,7 @@ class TreeConfig:
     tightness: float = _default("tightness", _TREE_DEFAULTS)
     min_group_size: int = _default("min_group_size", _TREE_DEFAULTS)
     max_exemplars: int = _default("max_exemplars", _TREE_DEFAULTS)
+    distance_history: int = _default("distance_history", _TREE_DEFAULTS)
 
     def to_core(self) -> _core.TreeSettings:
         return _copy_to(self, _core.TreeSettings())

@@ -33,8 +33,9 @@ CREATE TABLE session_files (session INTEGER NOT NULL REFERENCES sessions(id), po
 CREATE TABLE exemplars (segment INTEGER PRIMARY KEY, frames INTEGER NOT NULL, dimension INTEGER NOT NULL,
                         data BLOB NOT NULL, model BLOB NOT NULL, own_log_likelihood REAL NOT NULL);
 CREATE TABLE nodes (id INTEGER PRIMARY KEY, parent INTEGER NOT NULL, depth INTEGER NOT NULL,
-                    has_model INTEGER NOT NULL, model BLOB, radius REAL NOT NULL, placements INTEGER NOT NULL,
-                    revision INTEGER NOT NULL, children TEXT NOT NULL, pool TEXT NOT NULL, members TEXT NOT NULL);
+                    has_model INTEGER NOT NULL, model BLOB, radius REAL NOT NULL, formation_cutoff REAL NOT NULL,
+                    placements INTEGER NOT NULL, revision INTEGER NOT NULL, children TEXT NOT NULL,
+                    pool TEXT NOT NULL, members TEXT NOT NULL, distance_history BLOB NOT NULL);
 CREATE TABLE edges (source INTEGER NOT NULL, target INTEGER NOT NULL, count INTEGER NOT NULL,
                     PRIMARY KEY (source, target));
 CREATE TABLE segments (number INTEGER PRIMARY KEY, session INTEGER NOT NULL, source TEXT NOT NULL,
@@ -154,11 +155,12 @@ class KnowledgeBase:
                          model_to_bytes(exemplar.model), exemplar.own_log_likelihood))
                     self._saved_exemplars.add(exemplar.segment)
                 self.db.execute(
-                    "INSERT OR REPLACE INTO nodes VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    "INSERT OR REPLACE INTO nodes VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     (node.id, node.parent, node.depth, int(node.has_model),
-                     model_to_bytes(node.model) if node.has_model else None, node.radius, node.placements,
-                     node.revision, json.dumps(list(node.children)), json.dumps([e.segment for e in node.pool]),
-                     json.dumps([e.segment for e in node.members])))
+                     model_to_bytes(node.model) if node.has_model else None, node.radius, node.formation_cutoff,
+                     node.placements, node.revision, json.dumps(list(node.children)),
+                     json.dumps([e.segment for e in node.pool]), json.dumps([e.segment for e in node.members]),
+                     np.asarray(node.distance_history, dtype="<f8").tobytes()))
                 self._saved_revisions[node.id] = node.revision
             for edge in graph.edges:
                 key = (edge.from_, edge.to)
@@ -192,13 +194,15 @@ class KnowledgeBase:
             self._saved_exemplars.add(segment)
         nodes = []
         rows = self.db.execute("SELECT * FROM nodes ORDER BY id").fetchall()
-        for (node_id, parent, depth, has_model, model, radius, placements, revision, children, pool,
-             members) in rows:
+        for (node_id, parent, depth, has_model, model, radius, cutoff, placements, revision, children, pool,
+             members, history) in rows:
             node = _core.TreeNode()
             node.id, node.parent, node.depth, node.has_model = node_id, parent, depth, bool(has_model)
             if has_model:
                 node.model = model_from_bytes(model, f"{where}: node {node_id}")
-            node.radius, node.placements, node.revision = radius, placements, revision
+            node.radius, node.formation_cutoff = radius, cutoff
+            node.placements, node.revision = placements, revision
+            node.distance_history = list(np.frombuffer(history, dtype="<f8"))
             node.children = json.loads(children)
             try:
                 node.pool = [exemplars[s] for s in json.loads(pool)]

@@ -7,6 +7,9 @@ add_executable(primctl_tests
   segmentation/test_online_viterbi.cpp
   segmentation/test_segmenter.cpp
   hmm/test_gaussian_hmm.cpp
+  clustering/test_primitive_tree.cpp
+  graph/test_primitive_graph.cpp
+  engine/test_learner.cpp
 )
 target_link_libraries(primctl_tests PRIVATE primctl::core primctl_reference primctl_warnings GTest::gtest GTest::gtest_main)
 gtest_discover_tests(primctl_tests DISCOVERY_MODE PRE_TEST)

@@ -11,7 +11,8 @@ namespace primctl::clustering {
 const std::vector<std::string>& tree_setting_names() {
     static const std::vector<std::string> names = {
         "segment_states", "group_states", "min_frames_per_state", "min_segment_frames", "max_iterations",
-        "variance_floor", "accept_factor", "tightness",     "min_group_size",       "max_exemplars"};
+        "variance_floor", "accept_factor", "tightness",     "min_group_size",       "max_exemplars",
+        "distance_history"};
     return names;
 }
 
@@ -29,6 +30,7 @@ const TreeSettings& validated(const TreeSettings& s) {
     require(s.min_group_size >= 2, "min_group_size must be >= 2, got ", s.min_group_size);
     require(s.max_exemplars >= s.min_group_size, "max_exemplars (", s.max_exemplars,
             ") must be >= min_group_size (", s.min_group_size, ")");
+    require(s.distance_history >= 1, "distance_history must be >= 1, got ", s.distance_history);
     return s;
 }
 
@@ -57,10 +59,7 @@ void erase_index(Matrix& m, Index i) {
     m = std::move(out);
 }
 
-double median_of_pairs(const Matrix& d) {
-    std::vector<double> values;
-    for (Index i = 0; i < d.rows(); ++i)
-        for (Index j = i + 1; j < d.cols(); ++j) values.push_back(d(i, j));
+double median(std::vector<double> values) {
     if (values.empty()) return 0.0;
     std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
     return values[values.size() / 2];
@@ -116,13 +115,22 @@ double PrimitiveTree::distance_to_group(const Exemplar& e, const Node& group) co
     return 0.5 * (towards_group + towards_segment);
 }
 
+void PrimitiveTree::grow(Matrix& distances, const std::vector<double>& to_new) {
+    const Index n = distances.rows();
+    Matrix grown = Matrix::Zero(n + 1, n + 1);
+    grown.topLeftCorner(n, n) = distances;
+    for (Index i = 0; i < n; ++i) grown(i, n) = grown(n, i) = to_new[static_cast<size_t>(i)];
+    distances = std::move(grown);
+}
+
 void PrimitiveTree::add_to_pool(Node& node, const ExemplarPtr& exemplar) {
     ++node.revision;
-    const Index n = static_cast<Index>(node.pool.size());
-    Matrix grown = Matrix::Zero(n + 1, n + 1);
-    grown.topLeftCorner(n, n) = node.pool_distances;
-    for (Index i = 0; i < n; ++i) grown(i, n) = grown(n, i) = distance_between(*node.pool[i], *exemplar);
-    node.pool_distances = std::move(grown);
+    std::vector<double> to_new;
+    for (const auto& e : node.pool) to_new.push_back(distance_between(*e, *exemplar));
+    grow(node.pool_distances, to_new);
+    node.distance_history.insert(node.distance_history.end(), to_new.begin(), to_new.end());
+    const auto excess = static_cast<long>(node.distance_history.size()) - settings_.distance_history;
+    if (excess > 0) node.distance_history.erase(node.distance_history.begin(), node.distance_history.begin() + excess);
     node.pool.push_back(exemplar);
     if (static_cast<int>(node.pool.size()) > settings_.max_exemplars) {
         node.pool.erase(node.pool.begin());
@@ -132,21 +140,30 @@ void PrimitiveTree::add_to_pool(Node& node, const ExemplarPtr& exemplar) {
 
 void PrimitiveTree::add_member(Node& node, const ExemplarPtr& exemplar) {
     ++node.revision;
+    std::vector<double> to_new;
+    for (const auto& e : node.members) to_new.push_back(distance_between(*e, *exemplar));
+    grow(node.member_distances, to_new);
     node.members.push_back(exemplar);
     hmm::Workspace w;
     node.member_fit.push_back(node.has_model ? per_frame_log_likelihood(node.model, exemplar->data, w) : 0.0);
     if (static_cast<int>(node.members.size()) > settings_.max_exemplars) {
         node.members.erase(node.members.begin());
         node.member_fit.erase(node.member_fit.begin());
+        erase_index(node.member_distances, 0);
     }
+    node.radius = node.member_distances.size() ? node.member_distances.maxCoeff() : 0.0;
 }
 
 void PrimitiveTree::recompute_caches(Node& node) {
-    const Index n = static_cast<Index>(node.pool.size());
-    node.pool_distances = Matrix::Zero(n, n);
-    for (Index i = 0; i < n; ++i)
-        for (Index j = i + 1; j < n; ++j)
-            node.pool_distances(i, j) = node.pool_distances(j, i) = distance_between(*node.pool[i], *node.pool[j]);
+    auto pairwise = [this](const std::vector<ExemplarPtr>& exemplars) {
+        const Index n = static_cast<Index>(exemplars.size());
+        Matrix d = Matrix::Zero(n, n);
+        for (Index i = 0; i < n; ++i)
+            for (Index j = i + 1; j < n; ++j) d(i, j) = d(j, i) = distance_between(*exemplars[i], *exemplars[j]);
+        return d;
+    };
+    node.pool_distances = pairwise(node.pool);
+    node.member_distances = pairwise(node.members);
     node.member_fit.clear();
     hmm::Workspace w;
     for (const auto& m : node.members)
@@ -157,16 +174,17 @@ void PrimitiveTree::retrain(Node& node) {
     const hmm::GaussianHmm* start = node.has_model ? &node.model : nullptr;
     node.model = hmm::fit(data_of(node.members), training(settings_.group_states), start).model;
     node.has_model = true;
-    recompute_caches(node);
-    node.radius = 0.0;
-    for (const auto& m : node.members) node.radius = std::max(node.radius, distance_to_group(*m, node));
+    // The model changed: only the members' fits need recomputing (their pairwise distances did not change).
+    node.member_fit.clear();
+    hmm::Workspace w;
+    for (const auto& m : node.members) node.member_fit.push_back(per_frame_log_likelihood(node.model, m->data, w));
 }
 
 int PrimitiveTree::form_child(int parent_id) {
     const Node& parent = nodes_[parent_id];
     const int n = static_cast<int>(parent.pool.size());
     if (n < settings_.min_group_size) return -1;
-    const double cutoff = settings_.tightness * median_of_pairs(parent.pool_distances);
+    const double cutoff = settings_.tightness * median(parent.distance_history);
     // Complete linkage: merge the two clusters whose farthest members are closest, while that stays tight.
     std::vector<std::vector<int>> clusters;
     for (int i = 0; i < n; ++i) clusters.push_back({i});
@@ -205,10 +223,19 @@ int PrimitiveTree::form_child(int parent_id) {
         child.pool.push_back(parent.pool[i]);
         child.members.push_back(parent.pool[i]);
     }
+    const Index k = static_cast<Index>(picked.size());
+    child.pool_distances = Matrix(k, k);
+    for (Index a = 0; a < k; ++a)
+        for (Index b = 0; b < k; ++b) child.pool_distances(a, b) = parent.pool_distances(picked[a], picked[b]);
+    child.member_distances = child.pool_distances;
+    for (Index a = 0; a < k; ++a)
+        for (Index b = a + 1; b < k; ++b) child.distance_history.push_back(child.pool_distances(a, b));
+    child.radius = child.member_distances.maxCoeff();
+    child.formation_cutoff = cutoff;
     child.model = hmm::fit(data_of(child.members), training(settings_.group_states)).model;
     child.has_model = true;
-    recompute_caches(child);
-    for (const auto& m : child.members) child.radius = std::max(child.radius, distance_to_group(*m, child));
+    hmm::Workspace w;
+    for (const auto& m : child.members) child.member_fit.push_back(per_frame_log_likelihood(child.model, m->data, w));
 
     Node& p = nodes_[parent_id];
     ++p.revision;
@@ -240,7 +267,8 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
         double best_distance = std::numeric_limits<double>::infinity();
         for (int c : nodes_[at].children) {
             const double d = distance_to_group(*exemplar, nodes_[c]);
-            if (d <= settings_.accept_factor * nodes_[c].radius && d < best_distance) {
+            const double reach = std::max(nodes_[c].radius, nodes_[c].formation_cutoff);
+            if (d <= settings_.accept_factor * reach && d < best_distance) {
                 best = c;
                 best_distance = d;
             }

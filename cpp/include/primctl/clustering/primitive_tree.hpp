@@ -4,12 +4,15 @@
 // patterns using adaptive hidden Markov chains", IJRR 2008).
 //
 // Every segment is encoded as a left-to-right HMM. A new segment descends the tree from the root: at each node
-// it moves to the closest child whose distance is within that child's acceptance radius, and stops where no
-// child accepts it; it is then placed there. Placement in a non-root node is recognition of that primitive
+// it moves to the closest child whose distance is within accept_factor x that child's intra-node distance (the
+// largest distance between two of its members, but no less than the cutoff the group was formed with, which a
+// group of three similar members would otherwise undercut), and stops where no child accepts it; it is then
+// placed there. Placement in a non-root node is recognition of that primitive
 // (the node's group model is retrained with it). After each insertion the node's pool of unassigned
 // exemplars is clustered agglomeratively (complete linkage); a sub-cluster with at least min_group_size members
-// whose diameter is below tightness x the median pairwise distance of the pool becomes a child group, with a
-// group HMM trained on its members' raw sequences. Leaf groups are the motion primitives.
+// whose diameter is below tightness x the median distance between exemplars that have been in the pool (the
+// node's distance history) becomes a child group, with a group HMM trained on its members' raw sequences. Leaf
+// groups are the motion primitives.
 //
 // Distances are the symmetric per-frame log-likelihood distance of hmm::distance, a model's data being its
 // segment (for a segment) or its member segments (for a group). Cost and memory are bounded: pools and member
@@ -31,10 +34,11 @@ struct TreeSettings {
     int min_segment_frames = 12;     // shorter segments are not learned from
     int max_iterations = 20;         // Baum-Welch iterations (segment and group models)
     double variance_floor = 0.01;    // of every state's variance, data units squared
-    double accept_factor = 1.5;      // a child accepts a segment within accept_factor x its radius
+    double accept_factor = 0.5;      // a child accepts a segment within accept_factor x its intra-node distance
     double tightness = 0.5;          // a new group's diameter must be below tightness x the pool's median distance
     int min_group_size = 3;
     int max_exemplars = 20;          // pool and member list of a node
+    int distance_history = 400;      // distances a node remembers for its median
 };
 
 // Field names of TreeSettings in declaration order (mirrored by the Python configuration).
@@ -55,12 +59,18 @@ struct Node {
     std::vector<int> children;
     bool has_model = false;         // false only for the root
     hmm::GaussianHmm model;
-    double radius = 0;              // largest distance of a founding or later member to the group model
+    double radius = 0;              // intra-node distance: the largest distance between two members
+    double formation_cutoff = 0;    // the tightness the group was formed with: it accepts at least as far
     Index placements = 0;           // segments ever placed here
     Index revision = 0;             // grows with every change (persistence writes changed nodes only)
     std::vector<ExemplarPtr> pool;      // placed here and not moved to a child: what clustering looks at
     std::vector<ExemplarPtr> members;   // what the group model is trained on (this node and those formed from it)
     Matrix pool_distances;              // symmetric distances between pool exemplars
+    Matrix member_distances;            // symmetric distances between members
+    // The last distances measured between exemplars arriving in the pool and those already there, including
+    // exemplars since moved to children: the contrast a new group's tightness is judged against, which a pool
+    // left with one kind of movement would otherwise lose.
+    std::vector<double> distance_history;
     std::vector<double> member_fit;     // log P(member | group model) / T, per member
 };
 
@@ -102,6 +112,7 @@ private:
     void add_member(Node& node, const ExemplarPtr& exemplar);
     int form_child(int parent);
     void recompute_caches(Node& node);
+    static void grow(Matrix& distances, const std::vector<double>& to_new);
 
     TreeSettings settings_;
     int dimension_ = -1;

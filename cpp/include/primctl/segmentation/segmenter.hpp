@@ -13,17 +13,17 @@
 
 namespace primctl::segmentation {
 
-// Defaults are chosen for human motion capture (joint angles in radians, processed at about 30 Hz; see
-// docs/segmentation.md for the measurements behind them):
-// - window_length 60 (2 s): a window must hold at least one cycle of the slowest repeated movement (a walking
-//   stride, a jumping jack, an arm circle: 1-2 s) so that windows within one movement look alike.
+// Defaults are chosen for human motion capture (joint angles in radians, processed at about 30 Hz), for
+// primitives rather than behaviours; docs/segmentation.md has the measurements behind them:
+// - window_length 30 (1 s): a window must hold about one cycle of a movement (a stride, a jumping jack, an arm
+//   circle) for windows within one movement to look alike; 2 s windows find behaviour changes more precisely
+//   but give the primitive tree too few segments per movement to learn from.
 // - embedding 2 x 3 frames (0.1 s): adds velocity information, so that raising and lowering an arm through the
 //   same angles are told apart.
 // - kept_windows 300 (10 s): how far back a movement may be recognised as the same; the prototype of a longer
 //   movement slides along (online_viterbi.hpp).
-// - switch_cost 5: a new segment must improve the fit by 5 (normalised distances, each in [0, 2]) summed over its
-//   windows, e.g. 0.1 per window for 50 windows (1.7 s). Recall and precision against behaviour labels
-//   change little between 3 and 12 (docs/segmentation.md).
+// - switch_cost 2.5: a new segment must improve the fit by 2.5 (normalised distances, each in [0, 2]) summed over
+//   its windows, e.g. 0.1 per window for 25 windows (0.8 s).
 // - kernel width by the rule of thumb of Kohlmorgen & Lemm from the first 200 points (about 7 s).
 struct SegmenterSettings {
     int input_width = 0;                // values per input frame
@@ -32,13 +32,13 @@ struct SegmenterSettings {
     int downsample = 1;                 // input frames averaged into one processed frame
     int embedding_dimension = 2;        // m
     int embedding_delay = 3;            // tau, in processed frames
-    int window_length = 60;             // W, embedded points per window
+    int window_length = 30;             // W, embedded points per window
     int kept_windows = 300;             // N, window-states kept by the online Viterbi
     double kernel_width = 0.0;          // sigma; 0: rule of thumb from the first points
     double kernel_width_scale = 1.0;    // rule of thumb: sigma = scale * mean distance to the k nearest points
     int kernel_width_neighbours = 0;    // k; 0: the embedding dimension D (Kohlmorgen & Lemm)
     int kernel_width_warmup = 200;      // points the rule of thumb looks at before the first window is formed
-    double switch_cost = 5.0;           // C = 2 varsigma^2 log k, in units of the normalised window distance
+    double switch_cost = 2.5;           // C = 2 varsigma^2 log k, in units of the normalised window distance
     int max_decision_lag = 600;         // windows a switch may stay undecided before it is forced
     InvalidFramePolicy invalid_frames = InvalidFramePolicy::kSkip;
 };

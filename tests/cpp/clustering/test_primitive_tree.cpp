@@ -1,0 +1,137 @@
+#include "primctl/clustering/primitive_tree.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <random>
+#include <set>
+
+#include "primctl/common/error.hpp"
+
+using namespace primctl;
+using namespace primctl::clustering;
+
+namespace {
+
+// Three kinds of movement in 3 channels, each a smooth trajectory with its own shape; every repetition has
+// its own length, amplitude jitter and noise.
+RowMatrix movement(int kind, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> noise(0.0, 0.03);
+    std::uniform_int_distribution<int> length(36, 48);
+    std::uniform_real_distribution<double> jitter(0.9, 1.1);
+    const int T = length(rng);
+    const double a = jitter(rng);
+    RowMatrix x(T, 3);
+    for (int t = 0; t < T; ++t) {
+        const double u = double(t) / (T - 1);
+        switch (kind) {
+            case 0: x.row(t) << a * std::sin(M_PI * u), 0.2 * u, -0.5; break;           // raise and lower
+            case 1: x.row(t) << -0.5, a * std::sin(2 * M_PI * u), a * std::cos(2 * M_PI * u); break;  // circle
+            default: x.row(t) << a * (1 - 2 * u), a * (2 * u - 1), 0.8 * std::sin(4 * M_PI * u); break;
+        }
+        for (int d = 0; d < 3; ++d) x(t, d) += noise(rng);
+    }
+    return x;
+}
+
+TreeSettings settings() {
+    TreeSettings s;
+    s.segment_states = 6;
+    s.group_states = 6;
+    s.min_segment_frames = 10;
+    s.variance_floor = 1e-3;
+    return s;
+}
+
+}  // namespace
+
+TEST(PrimitiveTree, FormsOnePureGroupPerKindAndRecognisesLaterRepetitions) {
+    PrimitiveTree tree(settings());
+    std::map<int, int> kind_of_segment;
+    std::vector<Placement> placements;
+    for (int i = 0; i < 24; ++i) {
+        const int kind = i % 3;
+        kind_of_segment[i] = kind;
+        placements.push_back(tree.insert(i, movement(kind, 100 + i)));
+    }
+    // Every non-root node holds one kind only.
+    std::set<int> kinds_with_group;
+    for (const Node& n : tree.nodes()) {
+        if (n.id == 0) continue;
+        std::set<int> kinds;
+        for (const auto& m : n.members) kinds.insert(kind_of_segment[m->segment]);
+        EXPECT_EQ(kinds.size(), 1u) << "node " << n.id << " mixes kinds";
+        kinds_with_group.insert(*kinds.begin());
+    }
+    EXPECT_EQ(kinds_with_group.size(), 3u);
+    // Once groups exist, repetitions are recognised as the group of their kind.
+    int recognised = 0, late = 0;
+    for (int i = 12; i < 24; ++i) {
+        ++late;
+        if (!placements[i].recognized) continue;
+        ++recognised;
+        std::set<int> kinds;
+        for (const auto& m : tree.node(placements[i].node).members) kinds.insert(kind_of_segment[m->segment]);
+        EXPECT_EQ(kinds, std::set<int>{kind_of_segment[i]}) << "segment " << i;
+    }
+    EXPECT_GE(recognised, late * 3 / 4);
+}
+
+TEST(PrimitiveTree, ShortSegmentsAreNotLearned) {
+    PrimitiveTree tree(settings());
+    const Placement p = tree.insert(0, movement(0, 1).topRows(5));
+    EXPECT_FALSE(p.learned);
+    EXPECT_EQ(p.node, 0);
+    EXPECT_TRUE(tree.node(0).pool.empty());
+}
+
+TEST(PrimitiveTree, PoolsAndMembersStayCapped) {
+    TreeSettings s = settings();
+    s.max_exemplars = 5;
+    PrimitiveTree tree(s);
+    for (int i = 0; i < 30; ++i) tree.insert(i, movement(i % 3, 200 + i));
+    for (const Node& n : tree.nodes()) {
+        EXPECT_LE(n.pool.size(), 5u);
+        EXPECT_LE(n.members.size(), 5u);
+        EXPECT_EQ(n.pool_distances.rows(), static_cast<Index>(n.pool.size()));
+    }
+}
+
+TEST(PrimitiveTree, RestoredTreePlacesTheNextSegmentsIdentically) {
+    PrimitiveTree tree(settings());
+    for (int i = 0; i < 15; ++i) tree.insert(i, movement(i % 3, 300 + i));
+    PrimitiveTree restored = PrimitiveTree::restore(settings(), tree.dimension(), tree.nodes());
+    for (int i = 15; i < 24; ++i) {
+        const RowMatrix x = movement((i * 7) % 3, 300 + i);
+        const Placement a = tree.insert(i, x);
+        const Placement b = restored.insert(i, x);
+        EXPECT_EQ(a.node, b.node);
+        EXPECT_EQ(a.distance, b.distance);  // bit for bit
+        EXPECT_EQ(a.new_nodes, b.new_nodes);
+    }
+    ASSERT_EQ(tree.nodes().size(), restored.nodes().size());
+    for (size_t n = 0; n < tree.nodes().size(); ++n)
+        EXPECT_EQ(tree.nodes()[n].model.means, restored.nodes()[n].model.means);
+}
+
+TEST(PrimitiveTree, SegmentsOfTheWrongWidthAreRefused) {
+    PrimitiveTree tree(settings());
+    tree.insert(0, movement(0, 1));
+    try {
+        tree.insert(1, RowMatrix::Zero(40, 4));
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("segment 1 has 4 values per frame, the tree 3"), std::string::npos);
+    }
+}
+
+TEST(PrimitiveTree, RestoreRefusesInconsistentNodes) {
+    PrimitiveTree tree(settings());
+    for (int i = 0; i < 9; ++i) tree.insert(i, movement(i % 3, 400 + i));
+    std::vector<Node> nodes = tree.nodes();
+    ASSERT_GT(nodes.size(), 1u);
+    nodes[1].parent = 5;
+    EXPECT_THROW(PrimitiveTree::restore(settings(), 3, nodes), Error);
+}

@@ -1,0 +1,101 @@
+#include "primctl/engine/learner.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+using namespace primctl;
+using namespace primctl::engine;
+
+namespace {
+
+// A stream alternating three movements (distinct frequencies and amplitudes), each held for a few seconds.
+RowMatrix alternating_stream(int blocks, int block_length, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> noise(0.0, 0.02);
+    const double freq[3] = {0.4, 0.9, 0.6};
+    const double amp[3] = {1.0, 0.5, 1.5};
+    RowMatrix x(blocks * block_length, 3);
+    for (int i = 0; i < x.rows(); ++i) {
+        const int r = (i / block_length) % 3;
+        for (int c = 0; c < 3; ++c) x(i, c) = amp[r] * std::sin(freq[r] * i * (c + 1) + c) + noise(rng);
+    }
+    return x;
+}
+
+LearnerSettings settings() {
+    LearnerSettings s;
+    s.segmentation.input_width = 3;
+    s.segmentation.window_length = 30;
+    s.segmentation.kept_windows = 150;
+    s.segmentation.kernel_width_warmup = 80;
+    s.segmentation.switch_cost = 2.0;
+    s.tree.segment_states = 5;
+    s.tree.group_states = 5;
+    s.tree.variance_floor = 1e-3;
+    return s;
+}
+
+}  // namespace
+
+TEST(Learner, SegmentsCoverTheStreamAndRepeatedMovementsBecomePrimitives) {
+    const RowMatrix x = alternating_stream(18, 240, 1);
+    Learner learner(settings());
+    std::vector<Event> events;
+    LearnerOutput out;
+    for (Index i = 0; i < x.rows(); ++i) {
+        learner.step(x.row(i).data(), 3, out);
+        events.insert(events.end(), out.events.begin(), out.events.end());
+    }
+    learner.finish(out);
+    events.insert(events.end(), out.events.begin(), out.events.end());
+
+    Index expected_start = 0;
+    int segments = 0, formed = 0, recognized = 0, transitions = 0;
+    for (const Event& e : events) {
+        switch (e.kind) {
+            case EventKind::kSegment:
+                EXPECT_EQ(e.start, expected_start);
+                EXPECT_GT(e.end, e.start);
+                expected_start = e.end;
+                ++segments;
+                break;
+            case EventKind::kPrimitiveFormed:
+                EXPECT_GE(e.members.size(), 3u);
+                ++formed;
+                break;
+            case EventKind::kRecognized:
+                EXPECT_GT(e.node, 0);
+                ++recognized;
+                break;
+            case EventKind::kTransition:
+                EXPECT_EQ(e.count, learner.graph().count(e.from, e.to) > 0 ? e.count : -1);
+                ++transitions;
+                break;
+        }
+    }
+    EXPECT_EQ(expected_start, x.rows());
+    EXPECT_GE(segments, 12);
+    EXPECT_GE(formed, 3);
+    EXPECT_GE(recognized, 3);
+    EXPECT_GE(transitions, 2);
+    EXPECT_EQ(static_cast<int>(learner.graph().nodes().size()), formed);
+    Index counted = 0;
+    for (const auto& edge : learner.graph().edges()) counted += edge.count;
+    EXPECT_EQ(counted, transitions);
+}
+
+TEST(Learner, ContinuesFromASavedTreeWithItsSegmentNumbers) {
+    const RowMatrix x = alternating_stream(9, 240, 2);
+    Learner first(settings());
+    LearnerOutput out;
+    for (Index i = 0; i < x.rows(); ++i) first.step(x.row(i).data(), 3, out);
+    first.finish(out);
+    const Index next = first.next_segment();
+    Learner second(settings(), first.tree(), first.graph(), first.last_primitive(), next);
+    for (Index i = 0; i < 1000; ++i) {
+        second.step(x.row(i).data(), 3, out);
+        for (const Event& e : out.events) EXPECT_GE(e.segment, next);
+    }
+}
