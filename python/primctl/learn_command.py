@@ -86,9 +86,14 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
             if saved_dimension is not None and saved_dimension != len(settings.channels):
                 raise KnowledgeBaseError(f"{kb.path}: holds primitives of {saved_dimension} channels, {source} gives "
                                          f"{len(settings.channels)} with this [input]; it cannot be learned into it")
-            if kb.meta("channels") is None:
+            names = [motion.channel_names[k] for k in select_channels(motion, config)]
+            saved_names = kb.meta("channels")
+            if saved_names is not None and [n.split(".")[0] for n in saved_names] != [n.split(".")[0] for n in names]:
+                raise KnowledgeBaseError(f"{kb.path}: holds primitives of the joints {sorted(set(n.split('.')[0] for n in saved_names))}"
+                                         f" in another order or layout than {source}; it cannot be learned into it")
+            if saved_names is None:
                 with kb.db:
-                    kb._set_meta("channels", [motion.channel_names[k] for k in select_channels(motion, config)])
+                    kb._set_meta("channels", names)
                     kb._set_meta("angle_scale", config.input.angle_scale)
                     kb._set_meta("processing_rate", motion.frame_rate / settings.downsample)
             kb.begin_file(source, len(motion))

@@ -17,7 +17,7 @@ def cmu():
 
 def run_primctl(*args, cwd=None, check=True):
     """Runs the installed command line in a fresh process, as a user would."""
-    result = subprocess.run([sys.executable, "-m", "primctl.cli", *map(os.fspath, args)], cwd=cwd,
+    result = subprocess.run([sys.executable, "-m", "primctl.cli", *(str(a) for a in args)], cwd=cwd,
                             capture_output=True, text=True)
     if check and result.returncode != 0:
         raise AssertionError(f"primctl {' '.join(map(str, args))} failed ({result.returncode}):\n"

@@ -44,3 +44,56 @@ def test_segment_reports_a_malformed_file(tmp_path):
     assert result.returncode == 2
     assert f"{bad}:3:" in result.stderr
     assert not (tmp_path / "r.json").exists()
+
+
+def test_learn_then_inspect_generate_and_sequence(tmp_path, cmu):
+    import csv
+
+    kb = tmp_path / "kb.sqlite"
+    report = tmp_path / "learn.json"
+    result = run_primctl("learn", cmu / "13_30.amc.gz", cmu / "86_09.amc.gz", "--kb", kb, "--report", report)
+    assert "[2/2] 86_09" in result.stderr and "saved in" in result.stderr
+    data = json.loads(report.read_text())
+    assert {"segments", "nodes", "edges"} <= set(data)
+    segment = data["segments"][0]
+    assert {"source", "start", "end", "node", "recognized"} <= set(segment)
+    primitives = [n["id"] for n in data["nodes"] if n["primitive"]]
+    assert primitives
+
+    info = run_primctl("kb", "info", kb).stdout
+    assert "tree (id, exemplars" in info and "graph:" in info and "13_30.amc.gz: 2465 frames" in info
+
+    out = tmp_path / "motion.csv"
+    run_primctl("generate", "--kb", kb, "--primitive", primitives[0], "-o", out)
+    rows = list(csv.reader(out.open()))
+    assert rows[0][0] == "time" and ("lfemur.rx" in rows[0] or "lfemur.0" in rows[0])
+    assert len(rows) > 10
+    assert all(len(r) == len(rows[0]) for r in rows)
+
+    if data["edges"]:
+        edge = data["edges"][0]
+        path = run_primctl("sequence", "--kb", kb, "--from", edge["from"], "--to", edge["to"]).stdout
+        assert path.startswith(str(edge["from"])) and "probability" in path
+        walk = run_primctl("sequence", "--kb", kb, "--from", edge["from"], "--sample", 3).stdout
+        assert walk.startswith(str(edge["from"]))
+
+    evaluation = run_primctl("eval", report, "--labels", cmu / "86.segments.txt", cmu / "13_30.labels12.txt")
+    lines = evaluation.stdout.splitlines()
+    assert "V" in lines[1] and "types learned" in lines[1]
+    total = [l for l in lines if l.startswith("total")][0].split()
+    assert 0.0 <= float(total[-7]) <= 1.0  # V-measure column
+
+
+def test_generate_refuses_an_unknown_primitive(tmp_path, cmu):
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", cmu / "13_30.amc.gz", "--kb", kb)
+    result = run_primctl("generate", "--kb", kb, "--primitive", 999, "-o", tmp_path / "x.csv", check=False)
+    assert result.returncode == 2 and "no primitive 999" in result.stderr
+
+
+def test_learn_refuses_a_corrupt_knowledge_base_without_touching_it(tmp_path, cmu):
+    kb = tmp_path / "kb.sqlite"
+    kb.write_bytes(b"\x00" * 5000)
+    result = run_primctl("learn", cmu / "13_30.amc.gz", "--kb", kb, check=False)
+    assert result.returncode == 2 and "not a primctl knowledge base" in result.stderr
+    assert kb.read_bytes() == b"\x00" * 5000

@@ -1,0 +1,61 @@
+"""Learning through the bindings and the labelling metrics."""
+
+import numpy as np
+import pytest
+
+from primctl import _core, data
+from primctl.config import Config, TreeConfig
+from primctl.labelling import score_labelling
+from primctl.learning import LearningRun
+from primctl.mocap import read_amc
+
+sklearn_metrics = pytest.importorskip("sklearn.metrics")
+
+
+def test_tree_config_mirrors_the_cpp_settings():
+    import dataclasses
+    assert [f.name for f in dataclasses.fields(TreeConfig)] == list(_core.tree_setting_names())
+    core = _core.TreeSettings()
+    for name in _core.tree_setting_names():
+        assert getattr(TreeConfig(), name) == getattr(core, name)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_homogeneity_completeness_v_measure_match_scikit_learn(seed):
+    rng = np.random.default_rng(seed)
+    truth = rng.choice(["walk", "jump", "kick"], size=500)
+    predicted = np.where(rng.random(500) < 0.7, np.searchsorted(["jump", "kick", "walk"], truth),
+                         rng.integers(0, 6, 500))
+    score = score_labelling(list(truth), list(predicted), excluded_nodes=())
+    h, c, v = sklearn_metrics.homogeneity_completeness_v_measure(truth, predicted)
+    assert score.homogeneity == pytest.approx(h, abs=1e-12)
+    assert score.completeness == pytest.approx(c, abs=1e-12)
+    assert score.v_measure == pytest.approx(v, abs=1e-12)
+
+
+def test_types_learned_needs_purity_and_coverage():
+    # walk: nodes 1 and 2, pure, cover all of it; jump: node 3 is 70 % jump (not pure enough); kick in the root
+    truth = ["walk"] * 50 + ["walk"] * 50 + ["jump"] * 70 + ["kick"] * 30 + ["kick"] * 40
+    nodes = [1] * 50 + [2] * 50 + [3] * 70 + [3] * 30 + [0] * 40
+    score = score_labelling(truth, nodes)
+    assert score.types_learned == ["walk"]
+    assert score.purity == pytest.approx((100 + 70 + 40) / 240)
+
+
+def test_learning_run_events_are_consistent_with_the_tree_and_graph():
+    run = LearningRun(Config())
+    motion = read_amc(data.recording("13_29"))
+    events = run.learn(motion, "13_29")
+    segments = [e for e in events if e["kind"] == "segment"]
+    assert segments[0]["start"] == 0 and segments[-1]["end"] == len(motion)
+    formed = [e["node"] for e in events if e["kind"] == "primitive_formed"]
+    assert formed and sorted(formed) == list(range(1, len(run.tree.nodes)))
+    transitions = [e for e in events if e["kind"] == "transition"]
+    assert sum(edge.count for edge in run.graph.edges) == len(transitions)
+    for e in events:
+        if e["kind"] == "recognized":
+            assert e["node"] > 0
+    # A segment recorded as moved into a new group is one of that group's members.
+    for s in run.segments:
+        if s.final_node > 0:
+            assert s.number in [m.segment for m in run.tree.node(s.final_node).members]
