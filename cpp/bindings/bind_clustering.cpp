@@ -19,6 +19,7 @@ void bind_clustering(py::module_& m) {
         .def_readwrite("min_frames_per_state", &TreeSettings::min_frames_per_state)
         .def_readwrite("min_segment_frames", &TreeSettings::min_segment_frames)
         .def_readwrite("max_iterations", &TreeSettings::max_iterations)
+        .def_readwrite("retrain_iterations", &TreeSettings::retrain_iterations)
         .def_readwrite("variance_floor", &TreeSettings::variance_floor)
         .def_readwrite("accept_factor", &TreeSettings::accept_factor)
         .def_readwrite("tightness", &TreeSettings::tightness)

@@ -80,6 +80,7 @@ class TreeConfig:
     min_frames_per_state: int = _default("min_frames_per_state", _TREE_DEFAULTS)
     min_segment_frames: int = _default("min_segment_frames", _TREE_DEFAULTS)
     max_iterations: int = _default("max_iterations", _TREE_DEFAULTS)
+    retrain_iterations: int = _default("retrain_iterations", _TREE_DEFAULTS)
     variance_floor: float = _default("variance_floor", _TREE_DEFAULTS)
     accept_factor: float = _default("accept_factor", _TREE_DEFAULTS)
     tightness: float = _default("tightness", _TREE_DEFAULTS)

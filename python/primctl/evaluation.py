@@ -84,6 +84,8 @@ class LearningEvaluation:
     baseline_per_file: dict[str, tuple[BoundaryScore, LabellingScore]]
     baseline_total: tuple[BoundaryScore, LabellingScore]
     nodes: int
+    online_per_file: dict[str, tuple[BoundaryScore, LabellingScore]] = dataclasses.field(default_factory=dict)
+    online_total: tuple[BoundaryScore, LabellingScore] | None = None
 
     def format(self) -> str:
         head = (f"{'recording':<10} {'method':<16} {'recall':>6} {'prec.':>6} {'homog.':>6} {'compl.':>6} "
@@ -98,9 +100,15 @@ class LearningEvaluation:
 
         for name in self.per_file:
             row(name, "primctl", self.per_file[name])
+            if name in self.online_per_file:
+                row("", "primctl, online", self.online_per_file[name])
             row("", f"fixed {FIXED_SEGMENT_SECONDS:g} s, random", self.baseline_per_file[name])
         row("total", "primctl", self.total)
+        if self.online_total is not None:
+            row("", "primctl, online", self.online_total)
         row("", f"fixed {FIXED_SEGMENT_SECONDS:g} s, random", self.baseline_total)
+        lines.append("(primctl: frames labelled by the node their segment belongs to at the end; online: by the node "
+                     "it was placed in when it ended)")
         return "\n".join(lines)
 
 
@@ -117,28 +125,32 @@ def evaluate_learning(by_recording: dict[str, list[dict]], truths: dict[str, Gro
     """by_recording: recording name -> its report segments. The baseline cuts every recording into fixed 2 s
     segments and gives each a node drawn at random among as many nodes as the tree has."""
     rng = np.random.default_rng(seed)
-    per_file, baseline = {}, {}
-    all_truth, all_pred, all_base = [], [], []
+    per_file, baseline, online = {}, {}, {}
+    all_truth, all_pred, all_base, all_online = [], [], [], []
     b_total, bb_total = BoundaryScore(0, 0, 0, 0), BoundaryScore(0, 0, 0, 0)
     for name, segments in by_recording.items():
         truth = truths[name]
         n = max(truth.frame_count, max(s["end"] for s in segments))
         labels = list(truth.frame_labels(n))
         predicted = frame_nodes(n, segments)
+        placed = frame_nodes(n, segments, key="node")
         fixed = fixed_length_boundaries(n, frame_rate)
         random_nodes = np.repeat(rng.integers(0, max(1, node_count), size=len(fixed) + 1),
                                  np.diff(np.concatenate([[0], fixed, [n]])))
         boundaries = [s["start"] for s in segments[1:]]
         bs, bb = boundary_score(boundaries, truth, frame_rate), boundary_score(fixed, truth, frame_rate)
         per_file[name] = (bs, score_labelling(labels, predicted))
+        online[name] = (bs, score_labelling(labels, placed))
         baseline[name] = (bb, score_labelling(labels, random_nodes))
         b_total, bb_total = b_total + bs, bb_total + bb
         all_truth += labels
         all_pred += list(predicted)
+        all_online += list(placed)
         all_base += list(random_nodes + 0)
     return LearningEvaluation(per_file=per_file, total=(b_total, score_labelling(all_truth, all_pred)),
                               baseline_per_file=baseline, baseline_total=(bb_total, score_labelling(all_truth, all_base)),
-                              nodes=node_count)
+                              nodes=node_count, online_per_file=online,
+                              online_total=(b_total, score_labelling(all_truth, all_online)))
 
 
 def match_recordings(sources, truths: dict[str, GroundTruth]) -> tuple[dict, list[str]]:

@@ -11,6 +11,7 @@ namespace primctl::clustering {
 const std::vector<std::string>& tree_setting_names() {
     static const std::vector<std::string> names = {
         "segment_states", "group_states", "min_frames_per_state", "min_segment_frames", "max_iterations",
+        "retrain_iterations",
         "variance_floor", "accept_factor", "tightness",     "min_group_size",       "max_exemplars",
         "distance_history"};
     return names;
@@ -24,6 +25,7 @@ const TreeSettings& validated(const TreeSettings& s) {
     require(s.min_frames_per_state >= 1, "min_frames_per_state must be >= 1, got ", s.min_frames_per_state);
     require(s.min_segment_frames >= 2, "min_segment_frames must be >= 2, got ", s.min_segment_frames);
     require(s.max_iterations >= 0, "max_iterations must be >= 0, got ", s.max_iterations);
+    require(s.retrain_iterations >= 0, "retrain_iterations must be >= 0, got ", s.retrain_iterations);
     require(s.variance_floor > 0, "variance_floor must be > 0, got ", s.variance_floor);
     require(s.accept_factor > 0, "accept_factor must be > 0, got ", s.accept_factor);
     require(s.tightness > 0 && s.tightness < 1, "tightness must be in (0, 1), got ", s.tightness);
@@ -78,11 +80,11 @@ const Node& PrimitiveTree::node(int id) const {
     return nodes_[id];
 }
 
-hmm::TrainingSettings PrimitiveTree::training(int states) const {
+hmm::TrainingSettings PrimitiveTree::training(int states, int iterations) const {
     hmm::TrainingSettings t;
     t.states = states;
     t.topology = hmm::Topology::kLeftToRight;
-    t.max_iterations = settings_.max_iterations;
+    t.max_iterations = iterations;
     t.variance_floor = settings_.variance_floor;
     return t;
 }
@@ -94,7 +96,7 @@ ExemplarPtr PrimitiveTree::encode(Index segment, const RowMatrix& data) const {
     auto exemplar = std::make_shared<Exemplar>();
     exemplar->segment = segment;
     exemplar->data = data;
-    exemplar->model = hmm::fit({exemplar->data}, training(states)).model;
+    exemplar->model = hmm::fit({exemplar->data}, training(states, settings_.max_iterations)).model;
     hmm::Workspace w;
     exemplar->own_log_likelihood = per_frame_log_likelihood(exemplar->model, exemplar->data, w);
     return exemplar;
@@ -172,7 +174,8 @@ void PrimitiveTree::recompute_caches(Node& node) {
 
 void PrimitiveTree::retrain(Node& node) {
     const hmm::GaussianHmm* start = node.has_model ? &node.model : nullptr;
-    node.model = hmm::fit(data_of(node.members), training(settings_.group_states), start).model;
+    const int iterations = start ? settings_.retrain_iterations : settings_.max_iterations;
+    node.model = hmm::fit(data_of(node.members), training(settings_.group_states, iterations), start).model;
     node.has_model = true;
     // The model changed: only the members' fits need recomputing (their pairwise distances did not change).
     node.member_fit.clear();
@@ -209,6 +212,8 @@ int PrimitiveTree::form_child(int parent_id) {
     int chosen = -1;
     for (size_t c = 0; c < clusters.size(); ++c) {
         if (static_cast<int>(clusters[c].size()) < settings_.min_group_size) continue;
+        // Below a group, a child holding the whole pool would only repeat its parent.
+        if (parent_id != 0 && static_cast<int>(clusters[c].size()) == n) continue;
         if (chosen < 0 || clusters[c].size() > clusters[chosen].size()) chosen = static_cast<int>(c);
     }
     if (chosen < 0) return -1;
@@ -232,7 +237,7 @@ int PrimitiveTree::form_child(int parent_id) {
         for (Index b = a + 1; b < k; ++b) child.distance_history.push_back(child.pool_distances(a, b));
     child.radius = child.member_distances.maxCoeff();
     child.formation_cutoff = cutoff;
-    child.model = hmm::fit(data_of(child.members), training(settings_.group_states)).model;
+    child.model = hmm::fit(data_of(child.members), training(settings_.group_states, settings_.max_iterations)).model;
     child.has_model = true;
     hmm::Workspace w;
     for (const auto& m : child.members) child.member_fit.push_back(per_frame_log_likelihood(child.model, m->data, w));

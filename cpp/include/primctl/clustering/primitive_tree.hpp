@@ -32,7 +32,8 @@ struct TreeSettings {
     int group_states = 8;            // HMM states per group model
     int min_frames_per_state = 4;
     int min_segment_frames = 12;     // shorter segments are not learned from
-    int max_iterations = 20;         // Baum-Welch iterations (segment and group models)
+    int max_iterations = 20;         // Baum-Welch iterations for new models (segments and new groups)
+    int retrain_iterations = 5;      // for a group model retrained after a placement, from its previous model
     double variance_floor = 0.01;    // of every state's variance, data units squared
     double accept_factor = 0.5;      // a child accepts a segment within accept_factor x its intra-node distance
     double tightness = 0.5;          // a new group's diameter must be below tightness x the pool's median distance
@@ -106,7 +107,7 @@ public:
     double distance_between(const Exemplar& a, const Exemplar& b) const;
 
 private:
-    hmm::TrainingSettings training(int states) const;
+    hmm::TrainingSettings training(int states, int iterations) const;
     void retrain(Node& node);
     void add_to_pool(Node& node, const ExemplarPtr& exemplar);
     void add_member(Node& node, const ExemplarPtr& exemplar);
