@@ -1,5 +1,5 @@
 // Throughput of the streaming segmenter against the naive window distance, and memory over a 1-hour stream.
-//   build/editable/benchmarks/bench_segmentation [--frames N] [--naive-frames N] [--hour-frames N]
+//   build/editable/benchmarks/bench_segmentation [--window W] [--frames N] [--naive-frames N] [--hour-frames N]
 // Prints frames/s of the fast path (D = 40 channels, m = 2, 300 kept window-states), the naive path's time per
 // frame in the same run, their ratio, and peak resident memory after 10 and 60 minutes of a 30 Hz stream.
 #include <sys/resource.h>
@@ -40,12 +40,13 @@ RowMatrix synthetic_motion(Index n, unsigned seed) {
     return frames;
 }
 
-SegmenterSettings benchmark_settings() {
+SegmenterSettings benchmark_settings(int window) {
     // The defaults (as for mocap), with the dimensions the goal is stated for.
     SegmenterSettings s;
     s.input_width = kChannels;
     s.embedding_dimension = 2;
     s.kept_windows = 300;
+    if (window > 0) s.window_length = window;
     return s;
 }
 
@@ -67,7 +68,7 @@ int main(int argc, char** argv) {
     const Index frames_fast = arg(argc, argv, "--frames", 30000);
     const Index frames_naive = arg(argc, argv, "--naive-frames", 20);
     const Index hour_frames = arg(argc, argv, "--hour-frames", 30 * 3600);
-    const SegmenterSettings settings = benchmark_settings();
+    const SegmenterSettings settings = benchmark_settings(static_cast<int>(arg(argc, argv, "--window", 0)));
     std::printf("segmenter: D = %d channels, m = %d, W = %d, %d kept window-states\n", kChannels,
                 settings.embedding_dimension, settings.window_length, settings.kept_windows);
 
