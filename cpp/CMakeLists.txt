@@ -26,6 +26,9 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+# KDL's config file gives variables, not a target.
+find_package(orocos_kdl REQUIRED)
+find_package(urdfdom REQUIRED)
 
 add_library(primctl_warnings INTERFACE)
 target_compile_options(primctl_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
@@ -39,10 +42,14 @@ add_library(primctl_core STATIC
   src/clustering/primitive_tree.cpp
   src/graph/primitive_graph.cpp
   src/engine/learner.cpp
+  src/kinematics/body_model.cpp
+  src/kinematics/marker_ik.cpp
 )
 add_library(primctl::core ALIAS primctl_core)
 target_include_directories(primctl_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(primctl_core PUBLIC Eigen3::Eigen PRIVATE primctl_warnings)
+target_include_directories(primctl_core SYSTEM PUBLIC ${orocos_kdl_INCLUDE_DIRS})
+target_link_libraries(primctl_core PUBLIC Eigen3::Eigen ${orocos_kdl_LIBRARIES} urdfdom::urdfdom_model
+                      PRIVATE primctl_warnings)
 target_compile_options(primctl_core PRIVATE -O3)
 
 if(PRIMCTL_BUILD_PYTHON)
@@ -55,6 +62,7 @@ if(PRIMCTL_BUILD_PYTHON)
     bindings/bind_clustering.cpp
     bindings/bind_graph.cpp
     bindings/bind_engine.cpp
+    bindings/bind_kinematics.cpp
   )
   target_link_libraries(_core PRIVATE primctl::core primctl_warnings)
   target_compile_definitions(_core PRIVATE PRIMCTL_VERSION="${PROJECT_VERSION}")

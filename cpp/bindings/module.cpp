@@ -10,6 +10,7 @@ void bind_hmm(py::module_& m);
 void bind_clustering(py::module_& m);
 void bind_graph(py::module_& m);
 void bind_engine(py::module_& m);
+void bind_kinematics(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
     m.doc() = "primctl's C++ core (segmentation, ...); use it through the primctl package.";
@@ -20,4 +21,5 @@ PYBIND11_MODULE(_core, m) {
     bind_clustering(m);
     bind_graph(m);
     bind_engine(m);
+    bind_kinematics(m);
 }

@@ -1,0 +1,190 @@
+// Bindings of primctl/kinematics: conversion only. Marker arrays cross as (M, 3) (one frame) or (n, M, 3).
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "primctl/common/error.hpp"
+#include "primctl/kinematics/body_model.hpp"
+#include "primctl/kinematics/marker_ik.hpp"
+
+namespace py = pybind11;
+using namespace primctl;
+using namespace primctl::kinematics;
+
+namespace {
+
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+Eigen::Matrix3Xd markers_of(const Array& a, size_t expected) {
+    require(a.ndim() == 2 && a.shape(1) == 3, "markers must have shape (M, 3), got ndim ", a.ndim());
+    require(static_cast<size_t>(a.shape(0)) == expected, "markers: got ", a.shape(0), " rows, the marker set has ",
+            expected);
+    Eigen::Matrix3Xd m(3, a.shape(0));
+    for (py::ssize_t i = 0; i < a.shape(0); ++i)
+        for (int r = 0; r < 3; ++r) m(r, i) = a.at(i, r);
+    return m;
+}
+
+}  // namespace
+
+void bind_kinematics(py::module_& m) {
+    py::class_<Marker>(m, "Marker")
+        .def(py::init([](std::string name, std::string link, Eigen::Vector3d offset, double weight) {
+                 return Marker{std::move(name), std::move(link), offset, weight};
+             }),
+             py::arg("name"), py::arg("link"), py::arg("offset"), py::arg("weight") = 1.0)
+        .def_readonly("name", &Marker::name)
+        .def_readonly("link", &Marker::link)
+        .def_readonly("offset", &Marker::offset)
+        .def_readonly("weight", &Marker::weight);
+
+    py::class_<Configuration>(m, "Configuration", "Floating-base pose and joint values.")
+        .def(py::init<>())
+        .def_property(
+            "base_position", [](const Configuration& c) { return c.base.position; },
+            [](Configuration& c, const Eigen::Vector3d& p) { c.base.position = p; })
+        .def_property(
+            "base_rotation", [](const Configuration& c) { return c.base.rotation; },
+            [](Configuration& c, const Eigen::Matrix3d& r) { c.base.rotation = r; })
+        .def_readwrite("joints", &Configuration::joints);
+
+    py::class_<BodyModel>(m, "BodyModel", "A URDF body (floating base at the root link) with its marker set.")
+        .def_static("from_urdf", &BodyModel::from_urdf, py::arg("urdf_xml"), py::arg("source") = "<urdf>")
+        .def_static("from_urdf_file", &BodyModel::from_urdf_file, py::arg("path"))
+        .def_property_readonly("name", &BodyModel::name)
+        .def_property_readonly("root_link", &BodyModel::root_link)
+        .def_property_readonly("joint_names", &BodyModel::joint_names)
+        .def_property_readonly("lower_limits", &BodyModel::lower_limits)
+        .def_property_readonly("upper_limits", &BodyModel::upper_limits)
+        .def_property_readonly("link_names", &BodyModel::link_names)
+        .def("parent_link", &BodyModel::parent_link, py::arg("link"))
+        .def("set_markers", &BodyModel::set_markers, py::arg("markers"))
+        .def_property_readonly("markers", &BodyModel::markers)
+        .def("neutral", &BodyModel::neutral);
+
+    m.def(
+        "forward_kinematics",
+        [](const BodyModel& model, const Array& base_positions, const Array& base_rotations, const Array& joints) {
+            require(joints.ndim() == 2 && joints.shape(1) == model.joint_count(), "joints must have shape (n, ",
+                    model.joint_count(), ")");
+            const auto n = joints.shape(0);
+            require(base_positions.ndim() == 2 && base_positions.shape(0) == n && base_positions.shape(1) == 3,
+                    "base_positions must have shape (n, 3)");
+            require(base_rotations.ndim() == 3 && base_rotations.shape(0) == n && base_rotations.shape(1) == 3 &&
+                        base_rotations.shape(2) == 3,
+                    "base_rotations must have shape (n, 3, 3)");
+            const auto L = static_cast<py::ssize_t>(model.link_names().size());
+            const auto M = static_cast<py::ssize_t>(model.markers().size());
+            py::array_t<double> frames({n, L, py::ssize_t(4), py::ssize_t(4)});
+            py::array_t<double> markers({n, M, py::ssize_t(3)});
+            auto f = frames.mutable_unchecked<4>();
+            auto mk = markers.mutable_unchecked<3>();
+            {
+                py::gil_scoped_release release;
+                ForwardKinematics fk(model);
+                Configuration c = model.neutral();
+                for (py::ssize_t i = 0; i < n; ++i) {
+                    for (int r = 0; r < 3; ++r) {
+                        c.base.position[r] = base_positions.at(i, r);
+                        for (int k = 0; k < 3; ++k) c.base.rotation(r, k) = base_rotations.at(i, r, k);
+                    }
+                    for (int j = 0; j < model.joint_count(); ++j) c.joints[j] = joints.at(i, j);
+                    fk.compute(c);
+                    for (py::ssize_t l = 0; l < L; ++l) {
+                        const Eigen::Matrix4d t = fk.link_frame(static_cast<int>(l)).matrix();
+                        for (int r = 0; r < 4; ++r)
+                            for (int k = 0; k < 4; ++k) f(i, l, r, k) = t(r, k);
+                    }
+                    for (py::ssize_t q = 0; q < M; ++q)
+                        for (int r = 0; r < 3; ++r) mk(i, q, r) = fk.markers()(r, q);
+                }
+            }
+            return py::make_tuple(frames, markers);
+        },
+        py::arg("model"), py::arg("base_positions"), py::arg("base_rotations"), py::arg("joints"),
+        "World frames of every link (n, links, 4, 4) and marker positions (n, markers, 3) for n configurations.");
+
+    py::enum_<IkStatus>(m, "IkStatus")
+        .value("converged", IkStatus::kConverged)
+        .value("max_iterations", IkStatus::kMaxIterations)
+        .value("too_few_markers", IkStatus::kTooFewMarkers);
+
+    py::class_<IkSettings>(m, "IkSettings")
+        .def(py::init<>())
+        .def_readwrite("max_iterations", &IkSettings::max_iterations)
+        .def_readwrite("tolerance", &IkSettings::tolerance)
+        .def_readwrite("absolute_tolerance", &IkSettings::absolute_tolerance)
+        .def_readwrite("initial_damping", &IkSettings::initial_damping)
+        .def_readwrite("regularisation", &IkSettings::regularisation)
+        .def_readwrite("min_markers", &IkSettings::min_markers);
+
+    py::class_<IkResult>(m, "IkResult")
+        .def_readonly("status", &IkResult::status)
+        .def_readonly("iterations", &IkResult::iterations)
+        .def_readonly("markers_used", &IkResult::markers_used)
+        .def_readonly("rms", &IkResult::rms);
+
+    py::class_<MarkerIk>(m, "MarkerIk", "Levenberg-Marquardt marker IK, warm-started frame to frame.")
+        .def(py::init<const BodyModel&, const IkSettings&>(), py::arg("model"), py::arg("settings") = IkSettings{},
+             py::keep_alive<1, 2>())
+        .def(
+            "solve",
+            [](MarkerIk& self, const Array& observed, Configuration& state) {
+                const Eigen::Matrix3Xd o = markers_of(observed, self.model().markers().size());
+                return self.solve(o, state);
+            },
+            py::arg("observed"), py::arg("state"), "observed (M, 3) float64, NaN rows occluded; updates state.")
+        .def(
+            "initialize",
+            [](MarkerIk& self, const Array& observed, Configuration& state) {
+                return self.initialize(markers_of(observed, self.model().markers().size()), state);
+            },
+            py::arg("observed"), py::arg("state"))
+        .def(
+            "solve_sequence",
+            [](MarkerIk& self, const Array& observed, Configuration& state) {
+                require(observed.ndim() == 3 && observed.shape(2) == 3, "observed must have shape (n, M, 3)");
+                const auto n = observed.shape(0), M = observed.shape(1);
+                require(static_cast<size_t>(M) == self.model().markers().size(), "observed has ", M,
+                        " markers per frame, the marker set ", self.model().markers().size());
+                const int J = self.model().joint_count();
+                py::array_t<double> joints({n, py::ssize_t(J)}), positions({n, py::ssize_t(3)}),
+                    rotations({n, py::ssize_t(3), py::ssize_t(3)}), rms(n);
+                py::array_t<int> status(n), iterations(n), used(n);
+                auto jo = joints.mutable_unchecked<2>();
+                auto po = positions.mutable_unchecked<2>();
+                auto ro = rotations.mutable_unchecked<3>();
+                {
+                    py::gil_scoped_release release;
+                    Eigen::Matrix3Xd frame(3, M);
+                    for (py::ssize_t i = 0; i < n; ++i) {
+                        for (py::ssize_t q = 0; q < M; ++q)
+                            for (int r = 0; r < 3; ++r) frame(r, q) = observed.at(i, q, r);
+                        const IkResult res = self.solve(frame, state);
+                        status.mutable_at(i) = static_cast<int>(res.status);
+                        iterations.mutable_at(i) = res.iterations;
+                        used.mutable_at(i) = res.markers_used;
+                        rms.mutable_at(i) = res.rms;
+                        for (int j = 0; j < J; ++j) jo(i, j) = state.joints[j];
+                        for (int r = 0; r < 3; ++r) {
+                            po(i, r) = state.base.position[r];
+                            for (int k = 0; k < 3; ++k) ro(i, r, k) = state.base.rotation(r, k);
+                        }
+                    }
+                }
+                py::dict out;
+                out["joints"] = joints;
+                out["base_positions"] = positions;
+                out["base_rotations"] = rotations;
+                out["status"] = status;
+                out["iterations"] = iterations;
+                out["markers_used"] = used;
+                out["rms"] = rms;
+                return out;
+            },
+            py::arg("observed"), py::arg("state"),
+            "Solves n frames (n, M, 3) in order from `state` (updated); returns a dict of arrays.")
+        .def("jacobian", &MarkerIk::jacobian, py::arg("state"),
+             "3M x (6 + joints) marker Jacobian: base translation, base rotation vector, joints.");
+}

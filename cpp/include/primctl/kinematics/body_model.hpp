@@ -1,0 +1,95 @@
+#pragma once
+// A body model: a URDF kinematic tree (read with urdfdom, converted to a KDL::Tree by our own small converter:
+// Debian's kdl_parser is ROS's) with a floating base at its root link, and a marker set attached to its links.
+// Nothing here is specific to the CMU skeleton: any URDF and marker set work (a robot's, for retargeting).
+#include <Eigen/Geometry>
+#include <kdl/tree.hpp>
+#include <string>
+#include <vector>
+
+#include "primctl/common/types.hpp"
+
+namespace primctl::kinematics {
+
+struct Marker {
+    std::string name;
+    std::string link;
+    Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // in the link frame, metres
+    double weight = 1.0;
+};
+
+// The floating base: where the root link is and how it is turned, in the world.
+struct BasePose {
+    Eigen::Vector3d position = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
+};
+
+// What IK estimates and FK takes: the base pose and one value per movable joint (radians or metres).
+struct Configuration {
+    BasePose base;
+    Vector joints;
+};
+
+class BodyModel {
+public:
+    // Parses URDF text; `source` names it in error messages. Throws primctl::Error on unsupported or broken
+    // models (floating or planar joints inside the tree, links reached twice, no links).
+    static BodyModel from_urdf(const std::string& urdf_xml, const std::string& source = "<urdf>");
+    static BodyModel from_urdf_file(const std::string& path);
+
+    const std::string& name() const { return name_; }
+    const std::string& root_link() const { return root_link_; }
+    const KDL::Tree& tree() const { return tree_; }
+    int joint_count() const { return static_cast<int>(joint_names_.size()); }
+    // Movable joints in KDL's q order.
+    const std::vector<std::string>& joint_names() const { return joint_names_; }
+    int joint_index(const std::string& name) const;  // -1 if absent
+    const Vector& lower_limits() const { return lower_; }
+    const Vector& upper_limits() const { return upper_; }
+    const std::vector<std::string>& link_names() const { return link_names_; }  // parents before children
+    int link_index(const std::string& name) const;   // -1 if absent
+    int parent_link(int link) const { return parents_[static_cast<size_t>(link)]; }
+    // Index in q of the joint that moves `link` relative to its parent, -1 for a fixed joint.
+    int joint_of_link(int link) const { return joint_of_link_[static_cast<size_t>(link)]; }
+
+    // Attaches a marker set (checked against the links); markers keep their order.
+    void set_markers(const std::vector<Marker>& markers);
+    const std::vector<Marker>& markers() const { return markers_; }
+    const std::vector<int>& marker_links() const { return marker_links_; }
+
+    Configuration neutral() const;  // base at the origin, joints at 0 clamped into their limits
+
+private:
+    std::string name_;
+    std::string root_link_;
+    KDL::Tree tree_{"root"};
+    std::vector<std::string> joint_names_;
+    Vector lower_, upper_;
+    std::vector<std::string> link_names_;
+    std::vector<int> parents_;
+    std::vector<Marker> markers_;
+    std::vector<int> marker_links_;
+    friend class ForwardKinematics;
+    // Per link: the KDL segment reaching it and the index of its joint in q (-1 for fixed).
+    std::vector<KDL::Segment> segments_;  // copies: the model may be moved, the tree with it
+    std::vector<int> joint_of_link_;
+};
+
+// Forward kinematics: world frames of every link and world positions of the markers. Buffers are allocated
+// once; compute() does not allocate.
+class ForwardKinematics {
+public:
+    explicit ForwardKinematics(const BodyModel& model);
+    void compute(const Configuration& configuration);
+    const Eigen::Isometry3d& link_frame(int link) const { return frames_[static_cast<size_t>(link)]; }
+    const std::vector<Eigen::Isometry3d>& link_frames() const { return frames_; }
+    // 3 x M, after compute().
+    const Eigen::Matrix3Xd& markers() const { return markers_; }
+
+private:
+    const BodyModel& model_;
+    std::vector<Eigen::Isometry3d> frames_;
+    Eigen::Matrix3Xd markers_;
+};
+
+}  // namespace primctl::kinematics

@@ -1,0 +1,79 @@
+#pragma once
+// Online inverse kinematics from 3-D marker positions: Levenberg-Marquardt on the stacked, weighted marker
+// residuals, with KDL Jacobians (TreeJntToJacSolver, moved to each marker with changeRefPoint). The floating
+// base turns by a rotation vector applied to its current rotation at every step, so no pose (lying, bending,
+// upside down) meets a gimbal lock; joints are kept inside their limits. Occluded markers (NaN) are left out of
+// the system. One solve() per frame, warm-started from the previous solution; nothing is allocated per frame.
+#include <Eigen/Cholesky>
+#include <kdl/jacobian.hpp>
+#include <kdl/jntarray.hpp>
+#include <kdl/treejnttojacsolver.hpp>
+#include <memory>
+
+#include "primctl/kinematics/body_model.hpp"
+
+namespace primctl::kinematics {
+
+struct IkSettings {
+    int max_iterations = 30;
+    double tolerance = 1e-3;        // stop when an accepted step lowers the cost by less than this fraction,
+    double absolute_tolerance = 1e-5;  // or the RMS marker error is below this (metres), or falls by less
+    double initial_damping = 1e-3;  // Levenberg-Marquardt lambda, relative to the diagonal of J^T J
+    double regularisation = 1e-4;   // added to the diagonal: joints no marker pins down (the split of a head
+                                    // turn between three neck joints) stay where they were
+    int min_markers = 4;            // fewer visible markers: no solve
+};
+
+enum class IkStatus { kConverged, kMaxIterations, kTooFewMarkers };
+
+struct IkResult {
+    IkStatus status = IkStatus::kTooFewMarkers;
+    int iterations = 0;
+    int markers_used = 0;
+    double rms = 0.0;  // root mean square distance of the used markers to the model's, metres
+};
+
+class MarkerIk {
+public:
+    MarkerIk(const BodyModel& model, const IkSettings& settings = {});
+
+    // observed: 3 x M marker positions in the model's marker order, a column with a NaN is an occluded marker.
+    // state: the previous solution in, the new one out (unchanged when too few markers are visible).
+    IkResult solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
+    // Places the base by a rigid fit (Kabsch) of the model's markers, joints as they are, to the observed ones:
+    // a start for the first frame. Returns false when fewer than 3 markers are visible.
+    bool initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
+
+    // Marker Jacobian at `state` (3M x (6 + joints); columns: base translation, base rotation vector in the base
+    // frame, joints), for tests against finite differences.
+    const Matrix& jacobian(const Configuration& state);
+
+    const BodyModel& model() const { return model_; }
+
+private:
+    double evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state);
+    void build_jacobian(const Configuration& state);
+
+    const BodyModel& model_;
+    IkSettings settings_;
+    ForwardKinematics fk_;
+    KDL::TreeJntToJacSolver jacobian_solver_;
+    KDL::JntArray q_;
+    std::vector<int> jacobian_links_;      // distinct marker links
+    std::vector<int> marker_slot_;         // marker -> index into jacobian_links_
+    std::vector<KDL::Jacobian> link_jacobians_;
+    std::vector<std::vector<int>> ancestor_joints_;  // per distinct marker link: the joints that move it
+    std::vector<char> visible_;
+    Matrix jacobian_;                      // 3M x (6 + n)
+    Vector residual_;                      // 3M, weighted
+    Vector weights_;                       // M, square roots of the marker weights
+    Matrix normal_;
+    Vector gradient_, step_;
+    Eigen::LDLT<Matrix> solver_;
+    Matrix reduced_;                       // the system with joints held at their limits
+    Vector reduced_gradient_;
+    std::vector<char> held_;
+    Configuration candidate_;
+};
+
+}  // namespace primctl::kinematics

@@ -1,0 +1,169 @@
+#include "primctl/kinematics/body_model.hpp"
+
+#include <fstream>
+#include <functional>
+#include <map>
+#include <sstream>
+#include <urdf_parser/urdf_parser.h>
+
+#include "primctl/common/error.hpp"
+
+namespace primctl::kinematics {
+
+namespace {
+
+KDL::Frame to_kdl(const urdf::Pose& pose) {
+    double x, y, z, w;
+    pose.rotation.getQuaternion(x, y, z, w);
+    return KDL::Frame(KDL::Rotation::Quaternion(x, y, z, w), KDL::Vector(pose.position.x, pose.position.y, pose.position.z));
+}
+
+// As a segment of the KDL tree: the joint's axis and origin in the parent link frame, its tip the child link.
+KDL::Segment to_segment(const urdf::Link& link, const std::string& source) {
+    const urdf::Joint& joint = *link.parent_joint;
+    const KDL::Frame origin = to_kdl(joint.parent_to_joint_origin_transform);
+    const KDL::Vector axis(joint.axis.x, joint.axis.y, joint.axis.z);
+    switch (joint.type) {
+        case urdf::Joint::REVOLUTE:
+        case urdf::Joint::CONTINUOUS:
+            return KDL::Segment(link.name, KDL::Joint(joint.name, origin.p, origin.M * axis, KDL::Joint::RotAxis), origin);
+        case urdf::Joint::PRISMATIC:
+            return KDL::Segment(link.name, KDL::Joint(joint.name, origin.p, origin.M * axis, KDL::Joint::TransAxis), origin);
+        case urdf::Joint::FIXED:
+            return KDL::Segment(link.name, KDL::Joint(joint.name, KDL::Joint::Fixed), origin);
+        default:
+            throw Error(source + ": joint '" + joint.name + "' is floating or planar; only the root link may float");
+    }
+}
+
+}  // namespace
+
+BodyModel BodyModel::from_urdf(const std::string& urdf_xml, const std::string& source) {
+    const urdf::ModelInterfaceSharedPtr parsed = urdf::parseURDF(urdf_xml);
+    require(parsed != nullptr, source, ": not a valid URDF (urdfdom could not parse it)");
+    const urdf::LinkConstSharedPtr root = parsed->getRoot();
+    require(root != nullptr, source, ": the URDF has no root link");
+    BodyModel model;
+    model.name_ = parsed->getName();
+    model.root_link_ = root->name;
+    model.tree_ = KDL::Tree(root->name);
+    model.link_names_.push_back(root->name);
+    model.parents_.push_back(-1);
+    model.joint_of_link_.push_back(-1);
+    std::vector<double> lower, upper;
+    // Depth-first, children in URDF order: the order in which KDL numbers joints when it copies a tree (as
+    // TreeJntToJacSolver does), so q indices agree everywhere. Parents come before children.
+    std::function<void(const urdf::LinkConstSharedPtr&, int)> visit = [&](const urdf::LinkConstSharedPtr& link,
+                                                                          int parent_index) {
+        for (const auto& child : link->child_links) {
+            require(model.link_index(child->name) < 0, source, ": link '", child->name, "' is reached twice");
+            const KDL::Segment segment = to_segment(*child, source);
+            require(model.tree_.addSegment(segment, link->name), source, ": cannot attach link '", child->name,
+                    "' to '", link->name, "'");
+            model.link_names_.push_back(child->name);
+            model.parents_.push_back(parent_index);
+            int joint_index = -1;
+            if (segment.getJoint().getType() != KDL::Joint::Fixed) {
+                joint_index = static_cast<int>(model.joint_names_.size());
+                model.joint_names_.push_back(child->parent_joint->name);
+                const auto& limits = child->parent_joint->limits;
+                const bool bounded = limits && child->parent_joint->type != urdf::Joint::CONTINUOUS &&
+                                     limits->upper > limits->lower;
+                lower.push_back(bounded ? limits->lower : -1e9);
+                upper.push_back(bounded ? limits->upper : 1e9);
+            }
+            model.joint_of_link_.push_back(joint_index);
+            visit(child, static_cast<int>(model.link_names_.size()) - 1);
+        }
+    };
+    visit(root, 0);
+    require(model.link_names_.size() == parsed->links_.size(), source, ": ",
+            parsed->links_.size() - model.link_names_.size(), " links are not connected to the root");
+    model.lower_ = Eigen::Map<Vector>(lower.data(), static_cast<Index>(lower.size()));
+    model.upper_ = Eigen::Map<Vector>(upper.data(), static_cast<Index>(upper.size()));
+    // Check that KDL's numbering, in this tree and in a copy of it, is ours.
+    const KDL::Tree copy = model.tree_;
+    const auto& segments = model.tree_.getSegments();
+    const auto& copied = copy.getSegments();
+    for (size_t l = 0; l < model.link_names_.size(); ++l) {
+        const auto& element = segments.at(model.link_names_[l]);
+        model.segments_.push_back(GetTreeElementSegment(element));
+        if (model.joint_of_link_[l] >= 0) {
+            const int q = model.joint_of_link_[l];
+            require(static_cast<int>(GetTreeElementQNr(element)) == q &&
+                        static_cast<int>(GetTreeElementQNr(copied.at(model.link_names_[l]))) == q,
+                    source, ": KDL joint numbering differs from the model's at '", model.link_names_[l], "'");
+        }
+    }
+    return model;
+}
+
+BodyModel BodyModel::from_urdf_file(const std::string& path) {
+    std::ifstream in(path);
+    require(in.good(), path, ": cannot read the URDF file");
+    std::stringstream text;
+    text << in.rdbuf();
+    return from_urdf(text.str(), path);
+}
+
+int BodyModel::joint_index(const std::string& name) const {
+    for (size_t i = 0; i < joint_names_.size(); ++i)
+        if (joint_names_[i] == name) return static_cast<int>(i);
+    return -1;
+}
+
+int BodyModel::link_index(const std::string& name) const {
+    for (size_t i = 0; i < link_names_.size(); ++i)
+        if (link_names_[i] == name) return static_cast<int>(i);
+    return -1;
+}
+
+void BodyModel::set_markers(const std::vector<Marker>& markers) {
+    std::vector<int> links;
+    for (size_t m = 0; m < markers.size(); ++m) {
+        const int link = link_index(markers[m].link);
+        require(link >= 0, "marker '", markers[m].name, "' is on link '", markers[m].link, "', which model '", name_,
+                "' does not have");
+        require(markers[m].offset.allFinite(), "marker '", markers[m].name, "' has a non-finite offset");
+        require(markers[m].weight >= 0 && std::isfinite(markers[m].weight), "marker '", markers[m].name,
+                "' has weight ", markers[m].weight, " (must be >= 0)");
+        for (size_t k = 0; k < m; ++k)
+            require(markers[k].name != markers[m].name, "marker '", markers[m].name, "' is defined twice");
+        links.push_back(link);
+    }
+    markers_ = markers;
+    marker_links_ = links;
+}
+
+Configuration BodyModel::neutral() const {
+    Configuration c;
+    c.joints = Vector::Zero(joint_count()).cwiseMax(lower_).cwiseMin(upper_);
+    return c;
+}
+
+ForwardKinematics::ForwardKinematics(const BodyModel& model)
+    : model_(model), frames_(model.link_names().size(), Eigen::Isometry3d::Identity()),
+      markers_(3, static_cast<Index>(model.markers().size())) {}
+
+void ForwardKinematics::compute(const Configuration& configuration) {
+    require(configuration.joints.size() == model_.joint_count(), "configuration has ", configuration.joints.size(),
+            " joint values, model '", model_.name(), "' has ", model_.joint_count(), " joints");
+    Eigen::Isometry3d base = Eigen::Isometry3d::Identity();
+    base.linear() = configuration.base.rotation;
+    base.translation() = configuration.base.position;
+    frames_[0] = base;
+    for (size_t l = 1; l < frames_.size(); ++l) {
+        const int j = model_.joint_of_link_[l];
+        const KDL::Frame f = model_.segments_[l].pose(j >= 0 ? configuration.joints[j] : 0.0);
+        Eigen::Isometry3d local = Eigen::Isometry3d::Identity();
+        for (int r = 0; r < 3; ++r) {
+            local.translation()[r] = f.p(r);
+            for (int c = 0; c < 3; ++c) local.linear()(r, c) = f.M(r, c);
+        }
+        frames_[l] = frames_[static_cast<size_t>(model_.parents_[l])] * local;
+    }
+    for (size_t m = 0; m < model_.markers().size(); ++m)
+        markers_.col(static_cast<Index>(m)) = frames_[static_cast<size_t>(model_.marker_links()[m])] * model_.markers()[m].offset;
+}
+
+}  // namespace primctl::kinematics

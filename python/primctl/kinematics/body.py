@@ -1,0 +1,98 @@
+"""A body model in Python: the C++ BodyModel with its marker set, and joint-angle recordings as its
+configurations (AMC channels -> URDF joints, degrees -> radians, the root as the floating base)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+
+from primctl import _core
+from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, skeleton_to_urdf
+from primctl.kinematics.markerset import default_marker_set, read_marker_set
+from primctl.kinematics.rotations import euler
+from primctl.mocap import Motion, read_asf
+from primctl.mocap.asf import ROOT, AsfSkeleton
+
+MODELS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "models")
+
+
+@dataclasses.dataclass
+class Body:
+    model: _core.BodyModel
+    source: str
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.model.joint_names)
+
+    @property
+    def marker_names(self) -> list[str]:
+        return [m.name for m in self.model.markers]
+
+
+def load_body(urdf_path, marker_set_path=None) -> Body:
+    model = _core.BodyModel.from_urdf_file(os.fspath(urdf_path))
+    if marker_set_path is not None:
+        model.set_markers(read_marker_set(marker_set_path))
+    return Body(model=model, source=os.fspath(urdf_path))
+
+
+def body_from_skeleton(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONES, markers=None) -> Body:
+    model = _core.BodyModel.from_urdf(skeleton_to_urdf(skeleton, excluded_bones), skeleton.path)
+    model.set_markers(markers if markers is not None else default_marker_set(skeleton))
+    return Body(model=model, source=skeleton.path)
+
+
+def default_body() -> Body:
+    """The shipped model of CMU subject 86 (reduced, 48 joints + floating base) with its 34 markers."""
+    return load_body(os.path.join(MODELS, "cmu86.urdf"), os.path.join(MODELS, "cmu86_markers.toml"))
+
+
+@dataclasses.dataclass
+class Configurations:
+    base_positions: np.ndarray  # (n, 3) metres
+    base_rotations: np.ndarray  # (n, 3, 3)
+    joints: np.ndarray          # (n, J) radians
+
+
+def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> Configurations:
+    """The model configurations of every frame of a joint-angle recording. Channels are matched by name
+    (`<bone>.<dof>` to joint `<bone>_<dof>`); for an AMC without its own skeleton the given skeleton's DoF names
+    are used in AMC order. Joints the model has but the recording does not stay at 0."""
+    names = list(motion.channel_names)
+    if motion.skeleton is None:
+        names = []
+        for joint, width in zip(motion.joints, motion.joint_widths):
+            dofs = skeleton.dof_names(joint)
+            if len(dofs) != width:
+                raise ValueError(f"{motion.path}: joint '{joint}' has {width} values, {skeleton.path} gives it "
+                                 f"{len(dofs)} dofs")
+            names += [f"{joint}.{d}" for d in dofs]
+    column = {name: k for k, name in enumerate(names)}
+    frames = np.deg2rad(motion.frames) if skeleton.angles_in_degrees else motion.frames.copy()
+    n = len(motion)
+    joints = np.zeros((n, len(body.joint_names)))
+    for j, joint in enumerate(body.joint_names):
+        bone, dof = joint.rsplit("_", 1)
+        k = column.get(f"{bone}.{dof}")
+        if k is not None:
+            joints[:, j] = frames[:, k]
+    unit = metres_per_unit(skeleton)
+    order = skeleton.root_order
+    translation = np.stack([motion.frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
+                            for a in ("tx", "ty", "tz")], axis=1) * unit
+    C = axis_frame(skeleton, ROOT)
+    angles = np.stack([frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
+                       for a in ("rx", "ry", "rz")], axis=1)
+    rotations = np.stack([C @ euler(a, "XYZ") for a in angles])
+    del order
+    return Configurations(base_positions=translation + skeleton.root_position * unit, base_rotations=rotations,
+                          joints=joints)
+
+
+def forward(body: Body, configurations: Configurations) -> tuple[np.ndarray, np.ndarray]:
+    """(link frames (n, links, 4, 4), markers (n, M, 3))."""
+    return _core.forward_kinematics(body.model, configurations.base_positions, configurations.base_rotations,
+                                    configurations.joints)

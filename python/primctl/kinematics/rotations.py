@@ -1,0 +1,49 @@
+"""Elementary rotations and the Acclaim (ASF/AMC) Euler convention."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rx(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def ry(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def rz(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+_AXES = {"X": rx, "Y": ry, "Z": rz}
+
+
+def euler(angles_radians, order: str = "XYZ") -> np.ndarray:
+    """Rotation applying the axes in `order` (first letter first): XYZ gives Rz @ Ry @ Rx."""
+    rotation = np.eye(3)
+    for axis, angle in zip(order.upper(), angles_radians):
+        rotation = _AXES[axis](angle) @ rotation
+    return rotation
+
+
+def rpy_of(rotation: np.ndarray) -> tuple[float, float, float]:
+    """URDF roll-pitch-yaw (R = Rz(yaw) Ry(pitch) Rx(roll)) of a rotation matrix."""
+    r = np.asarray(rotation)
+    pitch = np.arctan2(-r[2, 0], np.hypot(r[0, 0], r[1, 0]))
+    if abs(np.cos(pitch)) < 1e-9:  # gimbal: put everything in yaw
+        return 0.0, float(pitch), float(np.arctan2(-r[0, 1], r[1, 1]))
+    return float(np.arctan2(r[2, 1], r[2, 2])), float(pitch), float(np.arctan2(r[1, 0], r[0, 0]))
+
+
+def rotation_taking_z_to(v: np.ndarray) -> np.ndarray:
+    """A rotation whose z axis points along v."""
+    z = np.asarray(v, dtype=float) / np.linalg.norm(v)
+    helper = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)
