@@ -158,6 +158,30 @@ def cmd_sequence(args) -> int:
     return 0 if path else 1
 
 
+def cmd_model(args) -> int:
+    from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
+    from primctl.kinematics.markerset import default_marker_set, write_marker_set
+    from primctl.mocap import read_asf
+
+    if args.action != "from-asf":
+        raise CommandError(f"unknown model action '{args.action}' (known: from-asf)")
+    skeleton = read_asf(args.skeleton)
+    excluded = () if args.full else REDUCED_EXCLUDED_BONES
+    folder = os.path.dirname(os.path.abspath(args.output))
+    os.makedirs(folder, exist_ok=True)
+    with open(args.output, "w") as handle:
+        handle.write(skeleton_to_urdf(skeleton, excluded, name=args.name))
+    dofs = count_dofs(skeleton, excluded)
+    _progress(f"wrote {args.output}: {len(skeleton.bones)} bones, {dofs} joints + a 6-DoF floating base = {dofs + 6} DoF"
+              + ("" if args.full else f" (fixed: {', '.join(excluded)}; --full keeps them)"))
+    if args.markers:
+        write_marker_set(default_marker_set(skeleton), args.markers,
+                         f"34 markers for {os.path.basename(args.output)}, placed like a standard full-body set.\n"
+                         "Offsets in link frames, metres.")
+        _progress(f"wrote {args.markers}: 34 markers")
+    return 0
+
+
 def cmd_demo(args) -> int:
     """Learns the bundled CMU recordings and evaluates what was learned: the README's main job."""
     from primctl import data
@@ -244,6 +268,16 @@ def build_parser() -> argparse.ArgumentParser:
     sequence.add_argument("--sample", type=int, help="print a random walk of this many transitions")
     sequence.add_argument("--seed", type=int, default=0)
     sequence.set_defaults(handler=cmd_sequence)
+
+    model = sub.add_parser("model", help="body models: convert an ASF skeleton to URDF")
+    model.add_argument("action", choices=["from-asf"])
+    model.add_argument("skeleton", help="ASF file")
+    model.add_argument("-o", "--output", required=True, help="URDF file to write")
+    model.add_argument("--full", action="store_true", help="keep every DoF (62 with the base) instead of the "
+                                                           "reduced default (54: fingers, thumbs, toes fixed)")
+    model.add_argument("--markers", help="also write the default 34-marker set (TOML) for the model here")
+    model.add_argument("--name", help="robot name in the URDF (default: the file name)")
+    model.set_defaults(handler=cmd_model)
 
     demo = sub.add_parser("demo", help="learn and evaluate the bundled CMU recordings")
     demo.add_argument("--config", help="TOML configuration")

@@ -10,6 +10,8 @@ add_executable(primctl_tests
   clustering/test_primitive_tree.cpp
   graph/test_primitive_graph.cpp
   engine/test_learner.cpp
+  kinematics/test_marker_ik.cpp
 )
 target_link_libraries(primctl_tests PRIVATE primctl::core primctl_reference primctl_warnings GTest::gtest GTest::gtest_main)
+target_compile_definitions(primctl_tests PRIVATE PRIMCTL_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../python/primctl/data/models")
 gtest_discover_tests(primctl_tests DISCOVERY_MODE PRE_TEST)

@@ -97,3 +97,20 @@ def test_learn_refuses_a_corrupt_knowledge_base_without_touching_it(tmp_path, cm
     result = run_primctl("learn", cmu / "13_30.amc.gz", "--kb", kb, check=False)
     assert result.returncode == 2 and "not a primctl knowledge base" in result.stderr
     assert kb.read_bytes() == b"\x00" * 5000
+
+
+def test_model_from_asf_writes_a_urdf_check_urdf_accepts(tmp_path, cmu):
+    import subprocess
+
+    urdf, markers = tmp_path / "m.urdf", tmp_path / "m.toml"
+    result = run_primctl("model", "from-asf", cmu / "86.asf", "-o", urdf, "--markers", markers)
+    assert "48 joints + a 6-DoF floating base = 54 DoF" in result.stderr
+    check = subprocess.run(["check_urdf", str(urdf)], capture_output=True, text=True)
+    assert check.returncode == 0 and "Successfully Parsed XML" in check.stdout
+    assert markers.read_text().count("[[marker]]") == 34
+    full = run_primctl("model", "from-asf", cmu / "86.asf", "-o", tmp_path / "f.urdf", "--full")
+    assert "= 62 DoF" in full.stderr
+    bad = tmp_path / "bad.asf"
+    bad.write_text(":bonedata\n  begin\n    id 1\n    name x\n    direction 1 0\n  end\n")
+    failed = run_primctl("model", "from-asf", bad, "-o", tmp_path / "x.urdf", check=False)
+    assert failed.returncode == 2 and f"{bad}:5: direction needs 3 numbers, got 2" in failed.stderr

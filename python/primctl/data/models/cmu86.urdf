@@ -13,15 +13,15 @@
   </joint>
   <link name="lhipjoint">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="0.0390257331 -0.0554776794 0.0153604818" rpy="-0.595768892 1.30068612 -1.57079633"/><geometry><cylinder radius="0.025" length="0.139093"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="0.0390257330919 -0.0554776794164 0.0153604818097" rpy="-0.59576889219 1.30068611749 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.139093"/></geometry><material name="bone"/></visual>
   </link>
   <link name="lfemur_rz_link"/>
   <joint name="lfemur_rz" type="revolute">
     <parent link="lhipjoint"/>
     <child link="lfemur_rz_link"/>
-    <origin xyz="0.0780514662 -0.110955359 0.0307209636" rpy="0 -0 0.34906585"/>
+    <origin xyz="0.0780514661839 -0.110955358833 0.0307209636193" rpy="0 -0 0.349065850399"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.04719755" upper="1.22173048" effort="100" velocity="20"/>
+    <limit lower="-1.0471975512" upper="1.2217304764" effort="100" velocity="20"/>
   </joint>
   <link name="lfemur_ry_link"/>
   <joint name="lfemur_ry" type="revolute">
@@ -29,63 +29,63 @@
     <child link="lfemur_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.22173048" upper="1.22173048" effort="100" velocity="20"/>
+    <limit lower="-1.2217304764" upper="1.2217304764" effort="100" velocity="20"/>
   </joint>
   <joint name="lfemur_rx" type="revolute">
     <parent link="lfemur_ry_link"/>
     <child link="lfemur"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-2.7925268" upper="0.34906585" effort="100" velocity="20"/>
+    <limit lower="-2.79252680319" upper="0.349065850399" effort="100" velocity="20"/>
   </joint>
   <link name="lfemur">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-5.93597537e-08 -0.224523651 0" rpy="0 1.57079633 -1.57079659"/><geometry><cylinder radius="0.025" length="0.449047"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-5.93597537448e-08 -0.224523651224 0" rpy="0 1.57079632679 -1.57079659118"/><geometry><cylinder radius="0.025" length="0.449047"/></geometry><material name="bone"/></visual>
   </link>
   <joint name="ltibia_rx" type="revolute">
     <parent link="lfemur"/>
     <child link="ltibia"/>
-    <origin xyz="-1.18719507e-07 -0.449047302 0" rpy="0 -0 -2.22218033e-17"/>
+    <origin xyz="-1.1871950749e-07 -0.449047302448 0" rpy="0 -0 -2.22218033187e-17"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.174532925" upper="2.96705973" effort="100" velocity="20"/>
+    <limit lower="-0.174532925199" upper="2.96705972839" effort="100" velocity="20"/>
   </joint>
   <link name="ltibia">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-5.95659873e-08 -0.225303714 0" rpy="0 1.57079633 -1.57079659"/><geometry><cylinder radius="0.025" length="0.450607"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-5.95659873163e-08 -0.225303713686 0" rpy="0 1.57079632679 -1.57079659118"/><geometry><cylinder radius="0.025" length="0.450607"/></geometry><material name="bone"/></visual>
   </link>
   <link name="lfoot_rz_link"/>
   <joint name="lfoot_rz" type="revolute">
     <parent link="ltibia"/>
     <child link="lfoot_rz_link"/>
-    <origin xyz="-1.19131975e-07 -0.450607427 0" rpy="-1.57079633 1.33142791e-17 -2.22218033e-17"/>
+    <origin xyz="-1.19131974633e-07 -0.450607427372 0" rpy="-1.57079632679 1.33142791054e-17 -2.22218033187e-17"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.22173048" upper="0.34906585" effort="100" velocity="20"/>
+    <limit lower="-1.2217304764" upper="0.349065850399" effort="100" velocity="20"/>
   </joint>
   <joint name="lfoot_rx" type="revolute">
     <parent link="lfoot_rz_link"/>
     <child link="lfoot"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.785398163" upper="1.57079633" effort="100" velocity="20"/>
+    <limit lower="-0.785398163397" upper="1.57079632679" effort="100" velocity="20"/>
   </joint>
   <link name="lfoot">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="6.64485877e-09 -0.06153307 -0.0133261308" rpy="3.14159255 1.35752136 1.57079633"/><geometry><cylinder radius="0.025" length="0.125919"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="6.64485876854e-09 -0.061533070046 -0.0133261308081" rpy="3.14159254805 1.35752135635 1.57079632679"/><geometry><cylinder radius="0.025" length="0.125919"/></geometry><material name="bone"/></visual>
   </link>
   <joint name="ltoes_fixed" type="fixed">
     <parent link="lfoot"/>
     <child link="ltoes"/>
-    <origin xyz="1.32897175e-08 -0.12306614 -0.0266522616" rpy="0 2.22218033e-17 -1.54074396e-33"/>
+    <origin xyz="1.32897175371e-08 -0.123066140092 -0.0266522616163" rpy="0 2.22218033187e-17 -1.54074395551e-33"/>
   </joint>
   <link name="ltoes">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="6.98170426e-16 -0.0316447311 -1.42132306e-12" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0632895"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="6.9817042583e-16 -0.0316447311111 -1.42132305958e-12" rpy="0 1.57079632675 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0632895"/></geometry><material name="bone"/></visual>
   </link>
   <link name="ltoes_end"/>
   <joint name="ltoes_end_fixed" type="fixed">
     <parent link="ltoes"/>
     <child link="ltoes_end"/>
-    <origin xyz="1.39634085e-15 -0.0632894622 -2.84264612e-12" rpy="0 -0 0"/>
+    <origin xyz="1.39634085166e-15 -0.0632894622222 -2.84264611916e-12" rpy="0 -0 0"/>
   </joint>
   <joint name="rhipjoint_fixed" type="fixed">
     <parent link="root"/>
@@ -94,15 +94,15 @@
   </joint>
   <link name="rhipjoint">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-0.0443720048 -0.0554777434 0.0153605157" rpy="0.656690865 1.30068585 -1.57079633"/><geometry><cylinder radius="0.025" length="0.145363"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-0.0443720047751 -0.055477743408 0.0153605157243" rpy="0.656690865047 1.30068584632 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.145363"/></geometry><material name="bone"/></visual>
   </link>
   <link name="rfemur_rz_link"/>
   <joint name="rfemur_rz" type="revolute">
     <parent link="rhipjoint"/>
     <child link="rfemur_rz_link"/>
-    <origin xyz="-0.0887440096 -0.110955487 0.0307210314" rpy="0 -0 -0.34906585"/>
+    <origin xyz="-0.0887440095503 -0.110955486816 0.0307210314486" rpy="0 -0 -0.349065850399"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.22173048" upper="1.04719755" effort="100" velocity="20"/>
+    <limit lower="-1.2217304764" upper="1.0471975512" effort="100" velocity="20"/>
   </joint>
   <link name="rfemur_ry_link"/>
   <joint name="rfemur_ry" type="revolute">
@@ -110,63 +110,63 @@
     <child link="rfemur_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.22173048" upper="1.22173048" effort="100" velocity="20"/>
+    <limit lower="-1.2217304764" upper="1.2217304764" effort="100" velocity="20"/>
   </joint>
   <joint name="rfemur_rx" type="revolute">
     <parent link="rfemur_ry_link"/>
     <child link="rfemur"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-2.7925268" upper="0.34906585" effort="100" velocity="20"/>
+    <limit lower="-2.79252680319" upper="0.349065850399" effort="100" velocity="20"/>
   </joint>
   <link name="rfemur">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="6.45604363e-08 -0.244194828 0" rpy="0 1.57079633 -1.57079606"/><geometry><cylinder radius="0.025" length="0.48839"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="6.45604362837e-08 -0.24419482838 0" rpy="0 1.57079632679 -1.57079606241"/><geometry><cylinder radius="0.025" length="0.48839"/></geometry><material name="bone"/></visual>
   </link>
   <joint name="rtibia_rx" type="revolute">
     <parent link="rfemur"/>
     <child link="rtibia"/>
-    <origin xyz="1.29120873e-07 -0.488389657 0" rpy="0 -0 2.22218033e-17"/>
+    <origin xyz="1.29120872567e-07 -0.488389656761 0" rpy="0 -0 2.22218033187e-17"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.174532925" upper="2.96705973" effort="100" velocity="20"/>
+    <limit lower="-0.174532925199" upper="2.96705972839" effort="100" velocity="20"/>
   </joint>
   <link name="rtibia">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-2.11834461e-07 -0.208225471 0" rpy="0 1.57079633 -1.57079734"/><geometry><cylinder radius="0.025" length="0.416451"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-2.11834461232e-07 -0.208225470653 0" rpy="0 1.57079632679 -1.57079734413"/><geometry><cylinder radius="0.025" length="0.416451"/></geometry><material name="bone"/></visual>
   </link>
   <link name="rfoot_rz_link"/>
   <joint name="rfoot_rz" type="revolute">
     <parent link="rtibia"/>
     <child link="rfoot_rz_link"/>
-    <origin xyz="-4.23668922e-07 -0.416450941 0" rpy="-1.57079633 -1.33142791e-17 2.22218033e-17"/>
+    <origin xyz="-4.23668922463e-07 -0.416450941306 0" rpy="-1.57079632679 -1.33142791054e-17 2.22218033187e-17"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.34906585" upper="1.22173048" effort="100" velocity="20"/>
+    <limit lower="-0.349065850399" upper="1.2217304764" effort="100" velocity="20"/>
   </joint>
   <joint name="rfoot_rx" type="revolute">
     <parent link="rfoot_rz_link"/>
     <child link="rfoot"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.785398163" upper="1.57079633" effort="100" velocity="20"/>
+    <limit lower="-0.785398163397" upper="1.57079632679" effort="100" velocity="20"/>
   </joint>
   <link name="rfoot">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-0.000205125944 -0.0526873722 -0.00312936652" rpy="-3.13770626 1.51147102 1.57079633"/><geometry><cylinder radius="0.025" length="0.105561"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-0.000205125943872 -0.0526873721725 -0.00312936651889" rpy="-3.13770625651 1.5114710223 1.57079632679"/><geometry><cylinder radius="0.025" length="0.105561"/></geometry><material name="bone"/></visual>
   </link>
   <joint name="rtoes_fixed" type="fixed">
     <parent link="rfoot"/>
     <child link="rtoes"/>
-    <origin xyz="-0.000410251888 -0.105374744 -0.00625873304" rpy="0 -2.22218033e-17 1.54074396e-33"/>
+    <origin xyz="-0.000410251887744 -0.105374744345 -0.00625873303779" rpy="0 -2.22218033187e-17 1.54074395551e-33"/>
   </joint>
   <link name="rtoes">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="4.14997586e-16 -0.0268553636 -1.20707653e-12" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0537107"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="4.1499758634e-16 -0.0268553635556 -1.20707652879e-12" rpy="0 1.57079632675 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0537107"/></geometry><material name="bone"/></visual>
   </link>
   <link name="rtoes_end"/>
   <joint name="rtoes_end_fixed" type="fixed">
     <parent link="rtoes"/>
     <child link="rtoes_end"/>
-    <origin xyz="8.29995173e-16 -0.0537107271 -2.41415306e-12" rpy="0 -0 0"/>
+    <origin xyz="8.2999517268e-16 -0.0537107271111 -2.41415305758e-12" rpy="0 -0 0"/>
   </joint>
   <link name="lowerback_rz_link"/>
   <joint name="lowerback_rz" type="revolute">
@@ -174,7 +174,7 @@
     <child link="lowerback_rz_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <link name="lowerback_ry_link"/>
   <joint name="lowerback_ry" type="revolute">
@@ -182,26 +182,26 @@
     <child link="lowerback_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <joint name="lowerback_rx" type="revolute">
     <parent link="lowerback_ry_link"/>
     <child link="lowerback"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.34906585" upper="0.785398163" effort="100" velocity="20"/>
+    <limit lower="-0.349065850399" upper="0.785398163397" effort="100" velocity="20"/>
   </joint>
   <link name="lowerback">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="0.00018868071 0.0585236551 0.0025692559" rpy="-0.00322089413 -1.52692335 -1.57079633"/><geometry><cylinder radius="0.025" length="0.117161"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="0.000188680709625 0.05852365507 0.00256925590107" rpy="-0.003220894128 -1.52692334554 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.117161"/></geometry><material name="bone"/></visual>
   </link>
   <link name="upperback_rz_link"/>
   <joint name="upperback_rz" type="revolute">
     <parent link="lowerback"/>
     <child link="upperback_rz_link"/>
-    <origin xyz="0.000377361419 0.11704731 0.0051385118" rpy="0 -0 0"/>
+    <origin xyz="0.000377361419249 0.11704731014 0.00513851180215" rpy="0 -0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <link name="upperback_ry_link"/>
   <joint name="upperback_ry" type="revolute">
@@ -209,26 +209,26 @@
     <child link="upperback_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <joint name="upperback_rx" type="revolute">
     <parent link="upperback_ry_link"/>
     <child link="upperback"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.34906585" upper="0.785398163" effort="100" velocity="20"/>
+    <limit lower="-0.349065850399" upper="0.785398163397" effort="100" velocity="20"/>
   </joint>
   <link name="upperback">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-0.000187393977 0.0581935799 -0.00133533605" rpy="-3.13837333 -1.5478539 1.57079633"/><geometry><cylinder radius="0.025" length="0.116418"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-0.000187393977358 0.0581935799398 -0.00133533605195" rpy="-3.13837332914 -1.54785390328 1.57079632679"/><geometry><cylinder radius="0.025" length="0.116418"/></geometry><material name="bone"/></visual>
   </link>
   <link name="thorax_rz_link"/>
   <joint name="thorax_rz" type="revolute">
     <parent link="upperback"/>
     <child link="thorax_rz_link"/>
-    <origin xyz="-0.000374787955 0.11638716 -0.0026706721" rpy="0 -0 0"/>
+    <origin xyz="-0.000374787954715 0.11638715988 -0.00267067210391" rpy="0 -0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <link name="thorax_ry_link"/>
   <joint name="thorax_ry" type="revolute">
@@ -236,26 +236,26 @@
     <child link="thorax_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <joint name="thorax_rx" type="revolute">
     <parent link="thorax_ry_link"/>
     <child link="thorax"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.34906585" upper="0.785398163" effort="100" velocity="20"/>
+    <limit lower="-0.349065850399" upper="0.785398163397" effort="100" velocity="20"/>
   </joint>
   <link name="thorax">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-0.000313991189 0.0583519029 -0.00265146869" rpy="-3.13621726 -1.52538828 1.57079633"/><geometry><cylinder radius="0.025" length="0.116826"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-0.000313991189178 0.0583519029175 -0.00265146869163" rpy="-3.13621725878 -1.52538827732 1.57079632679"/><geometry><cylinder radius="0.025" length="0.116826"/></geometry><material name="bone"/></visual>
   </link>
   <link name="lowerneck_rz_link"/>
   <joint name="lowerneck_rz" type="revolute">
     <parent link="thorax"/>
     <child link="lowerneck_rz_link"/>
-    <origin xyz="-0.000627982378 0.116703806 -0.00530293738" rpy="0 -0 0"/>
+    <origin xyz="-0.000627982378357 0.116703805835 -0.00530293738327" rpy="0 -0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <link name="lowerneck_ry_link"/>
   <joint name="lowerneck_ry" type="revolute">
@@ -263,26 +263,26 @@
     <child link="lowerneck_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <joint name="lowerneck_rx" type="revolute">
     <parent link="lowerneck_ry_link"/>
     <child link="lowerneck"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.34906585" upper="0.785398163" effort="100" velocity="20"/>
+    <limit lower="-0.349065850399" upper="0.785398163397" effort="100" velocity="20"/>
   </joint>
   <link name="lowerneck">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-5.79112364e-06 0.0423185807 0.00461293393" rpy="0.000136040052 -1.46222008 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0851385"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-5.79112364196e-06 0.0423185806735 0.00461293392541" rpy="0.00013604005221 -1.46222007961 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0851385"/></geometry><material name="bone"/></visual>
   </link>
   <link name="upperneck_rz_link"/>
   <joint name="upperneck_rz" type="revolute">
     <parent link="lowerneck"/>
     <child link="upperneck_rz_link"/>
-    <origin xyz="-1.15822473e-05 0.0846371613 0.00922586785" rpy="0 -0 0"/>
+    <origin xyz="-1.15822472839e-05 0.0846371613471 0.00922586785083" rpy="0 -0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <link name="upperneck_ry_link"/>
   <joint name="upperneck_ry" type="revolute">
@@ -290,26 +290,26 @@
     <child link="upperneck_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <joint name="upperneck_rx" type="revolute">
     <parent link="upperneck_ry_link"/>
     <child link="upperneck"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.34906585" upper="0.785398163" effort="100" velocity="20"/>
+    <limit lower="-0.349065850399" upper="0.785398163397" effort="100" velocity="20"/>
   </joint>
   <link name="upperneck">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="0.00171579215 0.0424933053 -0.00753595474" rpy="3.10185601 -1.39527672 1.57079633"/><geometry><cylinder radius="0.025" length="0.0863809"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="0.00171579214581 0.0424933052943 -0.00753595473982" rpy="3.10185601038 -1.39527671895 1.57079632679"/><geometry><cylinder radius="0.025" length="0.0863809"/></geometry><material name="bone"/></visual>
   </link>
   <link name="head_rz_link"/>
   <joint name="head_rz" type="revolute">
     <parent link="upperneck"/>
     <child link="head_rz_link"/>
-    <origin xyz="0.00343158429 0.0849866106 -0.0150719095" rpy="0 -0 0"/>
+    <origin xyz="0.00343158429162 0.0849866105886 -0.0150719094796" rpy="0 -0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <link name="head_ry_link"/>
   <joint name="head_ry" type="revolute">
@@ -317,51 +317,51 @@
     <child link="head_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.523598776" upper="0.523598776" effort="100" velocity="20"/>
+    <limit lower="-0.523598775598" upper="0.523598775598" effort="100" velocity="20"/>
   </joint>
   <joint name="head_rx" type="revolute">
     <parent link="head_ry_link"/>
     <child link="head"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.34906585" upper="0.785398163" effort="100" velocity="20"/>
+    <limit lower="-0.349065850399" upper="0.785398163397" effort="100" velocity="20"/>
   </joint>
   <link name="head">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="0.000487134398 0.0441593348 -0.00334546106" rpy="3.13059333 -1.4951819 1.57079633"/><geometry><cylinder radius="0.025" length="0.0885771"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="0.000487134398066 0.0441593348449 -0.00334546105902" rpy="3.1305933288 -1.4951819023 1.57079632679"/><geometry><cylinder radius="0.025" length="0.0885771"/></geometry><material name="bone"/></visual>
   </link>
   <link name="head_end"/>
   <joint name="head_end_fixed" type="fixed">
     <parent link="head"/>
     <child link="head_end"/>
-    <origin xyz="0.000974268796 0.0883186697 -0.00669092212" rpy="0 -0 0"/>
+    <origin xyz="0.000974268796132 0.0883186696897 -0.00669092211803" rpy="0 -0 0"/>
   </joint>
   <link name="lclavicle_rz_link"/>
   <joint name="lclavicle_rz" type="revolute">
     <parent link="thorax"/>
     <child link="lclavicle_rz_link"/>
-    <origin xyz="-0.000627982378 0.116703806 -0.00530293738" rpy="0 -0 0"/>
+    <origin xyz="-0.000627982378357 0.116703805835 -0.00530293738327" rpy="0 -0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="0" upper="0.34906585" effort="100" velocity="20"/>
+    <limit lower="0" upper="0.349065850399" effort="100" velocity="20"/>
   </joint>
   <joint name="lclavicle_ry" type="revolute">
     <parent link="lclavicle_rz_link"/>
     <child link="lclavicle"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.34906585" upper="0.174532925" effort="100" velocity="20"/>
+    <limit lower="-0.349065850399" upper="0.174532925199" effort="100" velocity="20"/>
   </joint>
   <link name="lclavicle">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="0.0888981494 0.0234051862 -0.00634649131" rpy="2.88477903 1.49952665 3.14159265"/><geometry><cylinder radius="0.025" length="0.184293"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="0.0888981493975 0.0234051861644 -0.00634649130665" rpy="2.88477903304 1.49952665106 3.14159265359"/><geometry><cylinder radius="0.025" length="0.184293"/></geometry><material name="bone"/></visual>
   </link>
   <link name="lhumerus_rz_link"/>
   <joint name="lhumerus_rz" type="revolute">
     <parent link="lclavicle"/>
     <child link="lhumerus_rz_link"/>
-    <origin xyz="0.177796299 0.0468103723 -0.0126929826" rpy="3.14159265 -0.523598776 -1.57079633"/>
+    <origin xyz="0.177796298795 0.0468103723289 -0.0126929826133" rpy="3.14159265359 -0.523598775598 -1.57079632679"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.57079633" upper="1.57079633" effort="100" velocity="20"/>
+    <limit lower="-1.57079632679" upper="1.57079632679" effort="100" velocity="20"/>
   </joint>
   <link name="lhumerus_ry_link"/>
   <joint name="lhumerus_ry" type="revolute">
@@ -369,116 +369,116 @@
     <child link="lhumerus_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.57079633" upper="1.57079633" effort="100" velocity="20"/>
+    <limit lower="-1.57079632679" upper="1.57079632679" effort="100" velocity="20"/>
   </joint>
   <joint name="lhumerus_rx" type="revolute">
     <parent link="lhumerus_ry_link"/>
     <child link="lhumerus"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-1.04719755" upper="1.57079633" effort="100" velocity="20"/>
+    <limit lower="-1.0471975512" upper="1.57079632679" effort="100" velocity="20"/>
   </joint>
   <link name="lhumerus">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="6.23505725e-12 -0.160368827 3.59979234e-12" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.320738"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="6.23505724793e-12 -0.160368826667 3.59979234099e-12" rpy="0 1.57079632677 -1.57079632676"/><geometry><cylinder radius="0.025" length="0.320738"/></geometry><material name="bone"/></visual>
   </link>
   <joint name="lradius_rx" type="revolute">
     <parent link="lhumerus"/>
     <child link="lradius"/>
-    <origin xyz="1.24701145e-11 -0.320737653 7.19958468e-12" rpy="-1.96289465e-33 7.43708407e-18 6.4385764e-33"/>
+    <origin xyz="1.24701144959e-11 -0.320737653333 7.19958468198e-12" rpy="-1.96289464978e-33 7.43708407167e-18 6.43857639718e-33"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.174532925" upper="2.96705973" effort="100" velocity="20"/>
+    <limit lower="-0.174532925199" upper="2.96705972839" effort="100" velocity="20"/>
   </joint>
   <link name="lradius">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="3.47967664e-12 -0.0894960533 2.00898129e-12" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.178992"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="3.47967664216e-12 -0.0894960533333 2.00898128594e-12" rpy="0 1.57079632677 -1.57079632676"/><geometry><cylinder radius="0.025" length="0.178992"/></geometry><material name="bone"/></visual>
   </link>
   <joint name="lwrist_ry" type="revolute">
     <parent link="lradius"/>
     <child link="lwrist"/>
-    <origin xyz="6.95935328e-12 -0.178992107 4.01796257e-12" rpy="3.14159265 -1.04719755 -3.14159265"/>
+    <origin xyz="6.95935328431e-12 -0.178992106667 4.01796257187e-12" rpy="3.14159265359 -1.0471975512 -3.14159265359"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159265" upper="0" effort="100" velocity="20"/>
+    <limit lower="-3.14159265359" upper="0" effort="100" velocity="20"/>
   </joint>
   <link name="lwrist">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-8.98151696e-28 -0.0447480267 -2.00925448e-12" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0894961"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-8.98151695895e-28 -0.0447480266667 -2.00925448349e-12" rpy="0 1.57079632675 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0894961"/></geometry><material name="bone"/></visual>
   </link>
   <link name="lhand_rz_link"/>
   <joint name="lhand_rz" type="revolute">
     <parent link="lwrist"/>
     <child link="lhand_rz_link"/>
-    <origin xyz="-1.79630339e-27 -0.0894960533 -4.01850897e-12" rpy="-2.03039388e-16 -0 1.36845553e-48"/>
+    <origin xyz="-1.79630339179e-27 -0.0894960533333 -4.01850896699e-12" rpy="-2.03039387872e-16 -0 1.36845553157e-48"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.785398163" upper="0.785398163" effort="100" velocity="20"/>
+    <limit lower="-0.785398163397" upper="0.785398163397" effort="100" velocity="20"/>
   </joint>
   <joint name="lhand_rx" type="revolute">
     <parent link="lhand_rz_link"/>
     <child link="lhand"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-1.57079633" upper="1.57079633" effort="100" velocity="20"/>
+    <limit lower="-1.57079632679" upper="1.57079632679" effort="100" velocity="20"/>
   </joint>
   <link name="lhand">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-6.67723793e-28 -0.017855946 -8.02294877e-13" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0357119"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-6.67723792832e-28 -0.017855946 -8.02294876686e-13" rpy="0 1.57079632675 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0357119"/></geometry><material name="bone"/></visual>
   </link>
   <joint name="lfingers_fixed" type="fixed">
     <parent link="lhand"/>
     <child link="lfingers"/>
-    <origin xyz="-1.33544759e-27 -0.035711892 -1.60458975e-12" rpy="-3.85817248e-16 -0 0"/>
+    <origin xyz="-1.33544758566e-27 -0.035711892 -1.60458975337e-12" rpy="-3.85817248458e-16 -0 0"/>
   </joint>
   <link name="lfingers">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-1.03702718e-27 -0.0143959016 -6.4623361e-13" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0287918"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-1.03702718454e-27 -0.0143959015556 -6.46233610167e-13" rpy="0 1.57079632675 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0287918"/></geometry><material name="bone"/></visual>
   </link>
   <link name="lfingers_end"/>
   <joint name="lfingers_end_fixed" type="fixed">
     <parent link="lfingers"/>
     <child link="lfingers_end"/>
-    <origin xyz="-2.07405437e-27 -0.0287918031 -1.29246722e-12" rpy="0 -0 0"/>
+    <origin xyz="-2.07405436908e-27 -0.0287918031111 -1.29246722033e-12" rpy="0 -0 0"/>
   </joint>
   <joint name="lthumb_fixed" type="fixed">
     <parent link="lwrist"/>
     <child link="lthumb"/>
-    <origin xyz="-1.79630339e-27 -0.0894960533 -4.01850897e-12" rpy="6.86704751e-17 9.40337408e-17 -0.785398163"/>
+    <origin xyz="-1.79630339179e-27 -0.0894960533333 -4.01850896699e-12" rpy="6.86704751334e-17 9.40337407995e-17 -0.785398163397"/>
   </joint>
   <link name="lthumb">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="2.4306955e-18 -0.0206697362 -1.31191755e-12" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0413395"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="2.43069549691e-18 -0.020669736174 -1.31191754598e-12" rpy="0 1.57079632673 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0413395"/></geometry><material name="bone"/></visual>
   </link>
   <link name="lthumb_end"/>
   <joint name="lthumb_end_fixed" type="fixed">
     <parent link="lthumb"/>
     <child link="lthumb_end"/>
-    <origin xyz="4.86139099e-18 -0.0413394723 -2.62383509e-12" rpy="0 -0 0"/>
+    <origin xyz="4.86139099382e-18 -0.041339472348 -2.62383509196e-12" rpy="0 -0 0"/>
   </joint>
   <link name="rclavicle_rz_link"/>
   <joint name="rclavicle_rz" type="revolute">
     <parent link="thorax"/>
     <child link="rclavicle_rz_link"/>
-    <origin xyz="-0.000627982378 0.116703806 -0.00530293738" rpy="0 -0 0"/>
+    <origin xyz="-0.000627982378357 0.116703805835 -0.00530293738327" rpy="0 -0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.34906585" upper="0" effort="100" velocity="20"/>
+    <limit lower="-0.349065850399" upper="0" effort="100" velocity="20"/>
   </joint>
   <joint name="rclavicle_ry" type="revolute">
     <parent link="rclavicle_rz_link"/>
     <child link="rclavicle"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.174532925" upper="0.34906585" effort="100" velocity="20"/>
+    <limit lower="-0.174532925199" upper="0.349065850399" effort="100" velocity="20"/>
   </joint>
   <link name="rclavicle">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-0.0876501599 0.0257608854 -0.00940767889" rpy="2.85728194 -1.46387353 3.14159265"/><geometry><cylinder radius="0.025" length="0.183681"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-0.087650159897 0.0257608854081 -0.0094076788859" rpy="2.85728193623 -1.46387352719 3.14159265359"/><geometry><cylinder radius="0.025" length="0.183681"/></geometry><material name="bone"/></visual>
   </link>
   <link name="rhumerus_rz_link"/>
   <joint name="rhumerus_rz" type="revolute">
     <parent link="rclavicle"/>
     <child link="rhumerus_rz_link"/>
-    <origin xyz="-0.17530032 0.0515217708 -0.0188153578" rpy="3.14159265 0.523598776 1.57079633"/>
+    <origin xyz="-0.175300319794 0.0515217708162 -0.0188153577718" rpy="3.14159265359 0.523598775598 1.57079632679"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.57079633" upper="1.57079633" effort="100" velocity="20"/>
+    <limit lower="-1.57079632679" upper="1.57079632679" effort="100" velocity="20"/>
   </joint>
   <link name="rhumerus_ry_link"/>
   <joint name="rhumerus_ry" type="revolute">
@@ -486,88 +486,88 @@
     <child link="rhumerus_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.57079633" upper="1.57079633" effort="100" velocity="20"/>
+    <limit lower="-1.57079632679" upper="1.57079632679" effort="100" velocity="20"/>
   </joint>
   <joint name="rhumerus_rx" type="revolute">
     <parent link="rhumerus_ry_link"/>
     <child link="rhumerus"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-1.57079633" upper="1.04719755" effort="100" velocity="20"/>
+    <limit lower="-1.57079632679" upper="1.0471975512" effort="100" velocity="20"/>
   </joint>
   <link name="rhumerus">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-6.44302451e-12 -0.165698311 3.71986369e-12" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.331397"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-6.44302450994e-12 -0.165698311111 3.71986369417e-12" rpy="0 1.57079632677 -1.57079632683"/><geometry><cylinder radius="0.025" length="0.331397"/></geometry><material name="bone"/></visual>
   </link>
   <joint name="rradius_rx" type="revolute">
     <parent link="rhumerus"/>
     <child link="rradius"/>
-    <origin xyz="-1.2886049e-11 -0.331396622 7.43972739e-12" rpy="-1.96289465e-33 -7.43708407e-18 -6.4385764e-33"/>
+    <origin xyz="-1.28860490199e-11 -0.331396622222 7.43972738835e-12" rpy="-1.96289464978e-33 -7.43708407167e-18 -6.43857639718e-33"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-0.174532925" upper="2.96705973" effort="100" velocity="20"/>
+    <limit lower="-0.174532925199" upper="2.96705972839" effort="100" velocity="20"/>
   </joint>
   <link name="rradius">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-3.70450321e-12 -0.0952751178 2.13878426e-12" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.19055"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-3.70450321069e-12 -0.0952751177778 2.13878425807e-12" rpy="0 1.57079632677 -1.57079632683"/><geometry><cylinder radius="0.025" length="0.19055"/></geometry><material name="bone"/></visual>
   </link>
   <joint name="rwrist_ry" type="revolute">
     <parent link="rradius"/>
     <child link="rwrist"/>
-    <origin xyz="-7.40900642e-12 -0.190550236 4.27756852e-12" rpy="3.14159265 1.04719755 3.14159265"/>
+    <origin xyz="-7.40900642138e-12 -0.190550235556 4.27756851614e-12" rpy="3.14159265359 1.0471975512 3.14159265359"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159265" upper="0" effort="100" velocity="20"/>
+    <limit lower="-3.14159265359" upper="0" effort="100" velocity="20"/>
   </joint>
   <link name="rwrist">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="9.5612457e-28 -0.0476374178 -2.13864955e-12" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0952748"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="9.56124570227e-28 -0.0476374177778 -2.13864955131e-12" rpy="0 1.57079632675 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0952748"/></geometry><material name="bone"/></visual>
   </link>
   <link name="rhand_rz_link"/>
   <joint name="rhand_rz" type="revolute">
     <parent link="rwrist"/>
     <child link="rhand_rz_link"/>
-    <origin xyz="1.91224914e-27 -0.0952748356 -4.2772991e-12" rpy="-2.03039388e-16 -0 -1.36845553e-48"/>
+    <origin xyz="1.91224914045e-27 -0.0952748355556 -4.27729910263e-12" rpy="-2.03039387872e-16 -0 -1.36845553157e-48"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.785398163" upper="0.785398163" effort="100" velocity="20"/>
+    <limit lower="-0.785398163397" upper="0.785398163397" effort="100" velocity="20"/>
   </joint>
   <joint name="rhand_rx" type="revolute">
     <parent link="rhand_rz_link"/>
     <child link="rhand"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-1.57079633" upper="1.57079633" effort="100" velocity="20"/>
+    <limit lower="-1.57079632679" upper="1.57079632679" effort="100" velocity="20"/>
   </joint>
   <link name="rhand">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="6.36576809e-28 -0.0170252531 -7.63611964e-13" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0340505"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="6.36576808864e-28 -0.0170252531111 -7.63611963528e-13" rpy="0 1.57079632675 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0340505"/></geometry><material name="bone"/></visual>
   </link>
   <joint name="rfingers_fixed" type="fixed">
     <parent link="rhand"/>
     <child link="rfingers"/>
-    <origin xyz="1.27315362e-27 -0.0340505062 -1.52722393e-12" rpy="-3.85817248e-16 -0 0"/>
+    <origin xyz="1.27315361773e-27 -0.0340505062222 -1.52722392706e-12" rpy="-3.85817248458e-16 -0 0"/>
   </joint>
   <link name="rfingers">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="9.88880872e-28 -0.0137262164 -6.17727925e-13" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0274524"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="9.88880872243e-28 -0.0137262164444 -6.1772792454e-13" rpy="0 1.57079632675 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0274524"/></geometry><material name="bone"/></visual>
   </link>
   <link name="rfingers_end"/>
   <joint name="rfingers_end_fixed" type="fixed">
     <parent link="rfingers"/>
     <child link="rfingers_end"/>
-    <origin xyz="1.97776174e-27 -0.0274524329 -1.23545585e-12" rpy="0 -0 0"/>
+    <origin xyz="1.97776174449e-27 -0.0274524328889 -1.23545584908e-12" rpy="0 -0 0"/>
   </joint>
   <joint name="rthumb_fixed" type="fixed">
     <parent link="rwrist"/>
     <child link="rthumb"/>
-    <origin xyz="1.91224914e-27 -0.0952748356 -4.2772991e-12" rpy="6.86704751e-17 -9.40337408e-17 0.785398163"/>
+    <origin xyz="1.91224914045e-27 -0.0952748355556 -4.27729910263e-12" rpy="6.86704751334e-17 -9.40337407995e-17 0.785398163397"/>
   </joint>
   <link name="rthumb">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <visual><origin xyz="-1.34958807e-18 -0.0197081765 -1.25132247e-12" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.025" length="0.0394164"/></geometry><material name="bone"/></visual>
+    <visual><origin xyz="-1.3495880654e-18 -0.0197081765431 -1.2513224699e-12" rpy="0 1.57079632673 -1.57079632679"/><geometry><cylinder radius="0.025" length="0.0394164"/></geometry><material name="bone"/></visual>
   </link>
   <link name="rthumb_end"/>
   <joint name="rthumb_end_fixed" type="fixed">
     <parent link="rthumb"/>
     <child link="rthumb_end"/>
-    <origin xyz="-2.69917613e-18 -0.0394163531 -2.50264494e-12" rpy="0 -0 0"/>
+    <origin xyz="-2.69917613081e-18 -0.0394163530862 -2.50264493981e-12" rpy="0 -0 0"/>
   </joint>
 </robot>

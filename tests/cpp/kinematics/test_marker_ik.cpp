@@ -1,0 +1,126 @@
+#include "primctl/kinematics/marker_ik.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "primctl/common/error.hpp"
+#include "primctl/kinematics/body_model.hpp"
+
+using namespace primctl;
+using namespace primctl::kinematics;
+
+namespace {
+
+BodyModel shipped_body() {
+    BodyModel model = BodyModel::from_urdf_file(std::string(PRIMCTL_MODELS_DIR) + "/cmu86.urdf");
+    // A few markers on every limb end and the trunk (the shipped TOML set is read by Python).
+    std::vector<Marker> markers;
+    const char* links[] = {"root", "lowerback", "thorax", "head", "lclavicle", "lhumerus", "lradius", "lhand",
+                           "rclavicle", "rhumerus", "rradius", "rhand", "lfemur", "ltibia", "lfoot",
+                           "rfemur", "rtibia", "rfoot", "ltoes", "rtoes"};
+    int k = 0;
+    for (const char* link : links) {
+        for (int side = -1; side <= 1; side += 2)
+            markers.push_back({std::string(link) + std::to_string(k++), link, Eigen::Vector3d(0.04 * side, 0.05, 0.03 * side), 1.0});
+    }
+    model.set_markers(markers);
+    return model;
+}
+
+Configuration random_configuration(const BodyModel& model, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> angle(-0.5, 0.5);
+    Configuration c = model.neutral();
+    for (int j = 0; j < model.joint_count(); ++j)
+        c.joints[j] = std::clamp(angle(rng), model.lower_limits()[j], model.upper_limits()[j]);
+    c.base.position = Eigen::Vector3d(0.3, 0.95, -0.2);
+    c.base.rotation = Eigen::AngleAxisd(1.1, Eigen::Vector3d(0.3, 0.8, -0.5).normalized()).toRotationMatrix();
+    return c;
+}
+
+}  // namespace
+
+TEST(BodyModel, ReadsTheShippedModelWithItsLimits) {
+    const BodyModel model = shipped_body();
+    EXPECT_EQ(model.joint_count(), 48);
+    EXPECT_EQ(model.root_link(), "root");
+    const int knee = model.joint_index("ltibia_rx");
+    ASSERT_GE(knee, 0);
+    EXPECT_NEAR(model.lower_limits()[knee], -10.0 * M_PI / 180, 1e-9);
+    EXPECT_NEAR(model.upper_limits()[knee], 170.0 * M_PI / 180, 1e-9);
+    for (int l = 1; l < static_cast<int>(model.link_names().size()); ++l) EXPECT_LT(model.parent_link(l), l);
+}
+
+TEST(BodyModel, RefusesFloatingJointsInsideTheTree) {
+    const std::string urdf = R"(<robot name="x"><link name="a"/><link name="b"/>
+        <joint name="j" type="floating"><parent link="a"/><child link="b"/></joint></robot>)";
+    try {
+        BodyModel::from_urdf(urdf, "x.urdf");
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("x.urdf: joint 'j' is floating or planar"), std::string::npos);
+    }
+}
+
+TEST(MarkerIk, JacobianMatchesFiniteDifferences) {
+    const BodyModel model = shipped_body();
+    MarkerIk ik(model);
+    const Configuration c = random_configuration(model, 1);
+    const Matrix analytic = ik.jacobian(c);
+    ForwardKinematics fk(model);
+    fk.compute(c);
+    const Eigen::Matrix3Xd base = fk.markers();
+    const double h = 1e-6;
+    double worst = 0.0;
+    for (int col = 0; col < analytic.cols(); ++col) {
+        Configuration moved = c;
+        if (col < 3) moved.base.position[col] += h;
+        else if (col < 6) moved.base.rotation = c.base.rotation * Eigen::AngleAxisd(h, Eigen::Vector3d::Unit(col - 3)).toRotationMatrix();
+        else moved.joints[col - 6] += h;
+        fk.compute(moved);
+        const Eigen::Matrix3Xd diff = (fk.markers() - base) / h;
+        for (Index m = 0; m < diff.cols(); ++m)
+            worst = std::max(worst, (diff.col(m) - analytic.block<3, 1>(3 * m, col)).cwiseAbs().maxCoeff());
+    }
+    EXPECT_LT(worst, 2e-6);
+}
+
+TEST(MarkerIk, RecoversAConfigurationFromANearbyStart) {
+    const BodyModel model = shipped_body();
+    MarkerIk ik(model);
+    const Configuration truth = random_configuration(model, 2);
+    ForwardKinematics fk(model);
+    fk.compute(truth);
+    const Eigen::Matrix3Xd observed = fk.markers();
+    Configuration state = truth;
+    std::mt19937 rng(3);
+    std::normal_distribution<double> nudge(0.0, 0.05);
+    for (int j = 0; j < model.joint_count(); ++j)
+        state.joints[j] = std::clamp(truth.joints[j] + nudge(rng), model.lower_limits()[j], model.upper_limits()[j]);
+    state.base.position += Eigen::Vector3d(0.02, -0.01, 0.015);
+    IkResult r;
+    for (int frame = 0; frame < 10 && (frame == 0 || r.rms > 1e-5); ++frame) r = ik.solve(observed, state);
+    EXPECT_EQ(r.status, IkStatus::kConverged);
+    EXPECT_LT(r.rms, 1e-4);
+    EXPECT_EQ(r.markers_used, 40);
+    for (int j = 0; j < model.joint_count(); ++j) {
+        EXPECT_GE(state.joints[j], model.lower_limits()[j]);
+        EXPECT_LE(state.joints[j], model.upper_limits()[j]);
+    }
+}
+
+TEST(MarkerIk, KeepsTheStateWhenTooFewMarkersAreVisible) {
+    const BodyModel model = shipped_body();
+    MarkerIk ik(model);
+    Configuration state = random_configuration(model, 4);
+    const Configuration before = state;
+    Eigen::Matrix3Xd observed = Eigen::Matrix3Xd::Constant(3, 40, std::nan(""));
+    observed.col(0) = Eigen::Vector3d(0, 1, 0);
+    const IkResult r = ik.solve(observed, state);
+    EXPECT_EQ(r.status, IkStatus::kTooFewMarkers);
+    EXPECT_EQ(r.markers_used, 1);
+    EXPECT_EQ(state.joints, before.joints);
+    EXPECT_EQ(state.base.position, before.base.position);
+}
