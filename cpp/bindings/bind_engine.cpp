@@ -6,6 +6,7 @@
 
 #include "primctl/common/error.hpp"
 #include "primctl/engine/learner.hpp"
+#include "primctl/engine/marker_learner.hpp"
 
 namespace py = pybind11;
 using namespace primctl;
@@ -97,4 +98,52 @@ void bind_engine(py::module_& m) {
         .def_property_readonly("segmenter", &Learner::segmenter, py::return_value_policy::reference_internal)
         .def_property_readonly("last_primitive", &Learner::last_primitive)
         .def_property_readonly("next_segment", &Learner::next_segment);
+
+    py::class_<MarkerLearner>(m, "MarkerLearner", "Marker frames -> IK -> Learner.")
+        .def(py::init<const kinematics::BodyModel&, const kinematics::IkSettings&, const LearnerSettings&>(),
+             py::arg("model"), py::arg("ik"), py::arg("settings"), py::keep_alive<1, 2>())
+        .def(py::init<const kinematics::BodyModel&, const kinematics::IkSettings&, const LearnerSettings&,
+                      clustering::PrimitiveTree, graph::PrimitiveGraph, int, Index>(),
+             py::arg("model"), py::arg("ik"), py::arg("settings"), py::arg("tree"), py::arg("graph"),
+             py::arg("last_primitive"), py::arg("first_segment"), py::keep_alive<1, 2>())
+        .def(
+            "run",
+            [](MarkerLearner& self, FrameArray markers, py::object on_events) {
+                require(markers.ndim() == 3 && markers.shape(2) == 3, "run() takes markers as (n, M, 3), got ndim ",
+                        markers.ndim());
+                const auto n = markers.shape(0), M = markers.shape(1);
+                std::vector<Event> all;
+                LearnerOutput out;
+                Eigen::Matrix3Xd frame(3, M);
+                py::array_t<double> rms(n);
+                py::array_t<int> status(n);
+                for (py::ssize_t i = 0; i < n; ++i) {
+                    MarkerStepResult r;
+                    {
+                        py::gil_scoped_release release;
+                        for (py::ssize_t q = 0; q < M; ++q)
+                            for (int c = 0; c < 3; ++c) frame(c, q) = markers.at(i, q, c);
+                        r = self.step(frame, out);
+                    }
+                    rms.mutable_at(i) = r.ik.rms;
+                    status.mutable_at(i) = static_cast<int>(r.ik.status);
+                    if (out.events.empty()) continue;
+                    if (on_events.is_none()) all.insert(all.end(), out.events.begin(), out.events.end());
+                    else on_events(static_cast<Index>(i), out.events);
+                }
+                return py::make_tuple(all, rms, status);
+            },
+            py::arg("markers"), py::arg("on_events") = py::none(),
+            "Feeds (n, M, 3) marker frames; returns (events unless on_events, IK rms per frame, IK status per frame).")
+        .def(
+            "finish",
+            [](MarkerLearner& self) {
+                LearnerOutput out;
+                py::gil_scoped_release release;
+                self.finish(out);
+                return out.events;
+            })
+        .def_property_readonly("learner", &MarkerLearner::learner, py::return_value_policy::reference_internal)
+        .def_property_readonly("configuration", &MarkerLearner::configuration)
+        .def_property_readonly("tracking", &MarkerLearner::tracking);
 }

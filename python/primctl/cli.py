@@ -8,6 +8,8 @@ import shlex
 import sys
 import time
 
+import numpy as np
+
 from primctl import __version__
 
 
@@ -53,10 +55,15 @@ def cmd_learn(args) -> int:
     from primctl.learn_command import learn_files, learning_report
     from primctl.reports import write_report
 
+    from primctl.learn_command import MarkerOptions
+
     config = load_config(args.config)
     command = "primctl learn " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    markers = MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
+                            noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed)
     started = time.perf_counter()
-    run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf)
+    run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf,
+                                    markers=markers)
     elapsed = time.perf_counter() - started
     report = learning_report(run, segments)
     if args.report:
@@ -66,6 +73,9 @@ def cmd_learn(args) -> int:
     _progress(f"learned {len(segments)} segments ({frames} frames in {elapsed:.1f} s, {frames / max(elapsed, 1e-9):,.0f} "
               f"frames/s): {len(report['nodes']) - 1} groups, {primitives} primitives, {len(report['edges'])} "
               f"transitions" + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
+    for source, rms in run.ik_rms.items():
+        _progress(f"IK on {os.path.basename(source)}: marker RMS median {1e3 * float(np.median(rms)):.2f} mm, "
+                  f"95th percentile {1e3 * float(np.percentile(rms, 95)):.2f} mm")
     if kb is not None:
         kb.close()
     return 0
@@ -231,11 +241,19 @@ def build_parser() -> argparse.ArgumentParser:
     segment.set_defaults(handler=cmd_segment)
 
     learn = sub.add_parser("learn", help="segment recordings and learn primitives, their tree and graph")
-    learn.add_argument("files", nargs="+", help="AMC files, learned in this order")
+    learn.add_argument("files", nargs="+", help="recordings, learned in this order: AMC (.amc, .amc.gz) or BVH joint "
+                                                "angles, C3D markers (through IK)")
     learn.add_argument("--kb", help="knowledge base (SQLite) to resume from and save to")
     learn.add_argument("--config", help="TOML configuration ([input], [segmentation], [tree], [learner])")
     learn.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     learn.add_argument("--report", help="JSON report to write")
+    learn.add_argument("--virtual-markers", action="store_true",
+                       help="turn joint-angle files into markers of the body model first and learn through IK")
+    learn.add_argument("--noise-mm", type=float, default=0.0, help="virtual markers: Gaussian noise (mm)")
+    learn.add_argument("--dropout", type=float, default=0.0, help="virtual markers: share of occluded markers")
+    learn.add_argument("--seed", type=int, default=0, help="virtual markers: random seed")
+    learn.add_argument("--model", help="URDF body model for marker input (default: shipped CMU subject 86)")
+    learn.add_argument("--marker-set", help="marker set (TOML) of the model for marker input")
     learn.set_defaults(handler=cmd_learn)
 
     evaluate = sub.add_parser("eval", help="evaluate reports against human labels",

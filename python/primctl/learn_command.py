@@ -10,8 +10,8 @@ import time
 from primctl.config import Config
 from primctl.knowledge import KnowledgeBase, KnowledgeBaseError, open_knowledge_base
 from primctl.learning import LearningRun
-from primctl.mocap import read_amc
-from primctl.segmentation import select_channels, segmenter_settings
+from primctl.mocap import read_motion
+from primctl.segmentation import ik_channel_names, select_channel_indices, settings_for_channels, segmenter_settings
 
 # Tables whose settings must not change while a knowledge base grows: they decide what the learned models mean.
 FROZEN_TABLES = ("input", "tree")
@@ -61,9 +61,81 @@ class Progress:
         self.stream.flush()
 
 
+@dataclasses.dataclass
+class MarkerOptions:
+    """How marker input is made and solved: C3D files always are markers; with virtual=True joint-angle files
+    become virtual markers of the body first (with noise, occlusion), to exercise the IK path."""
+
+    model: str | None = None        # URDF (default: the shipped CMU subject 86 model)
+    marker_set: str | None = None   # TOML (default: the model's shipped 34 markers)
+    virtual: bool = False
+    noise_mm: float = 0.0
+    dropout: float = 0.0
+    occlusion_frames: int = 10
+    seed: int = 0
+
+    def body(self):
+        from primctl.kinematics.body import default_body, load_body
+        if self.model is None and self.marker_set is None:
+            return default_body()
+        if self.model is None or self.marker_set is None:
+            raise KnowledgeBaseError("marker input needs both --model and --marker-set (or neither: the shipped "
+                                     "CMU model)")
+        return load_body(self.model, self.marker_set)
+
+
+class Recording:
+    """One input file, as the learner will see it: joint angles, or markers (for IK)."""
+
+    def __init__(self, path, markers: MarkerOptions, asf=None, body=None):
+        self.path = os.fspath(path)
+        self.markers = None
+        lower = self.path.lower()
+        if lower.endswith(".c3d"):
+            from primctl.mocap.c3d_file import read_c3d
+            self.body = body
+            recording = read_c3d(self.path, self.body.marker_names)
+            self.markers, self.frame_rate, self.frames = recording.positions, recording.frame_rate, len(recording)
+            self.name = recording.name
+            self.channel_names = ik_channel_names(self.body.joint_names)
+            return
+        motion = read_motion(self.path, skeleton=asf)
+        self.name, self.frame_rate, self.frames = motion.name, motion.frame_rate, len(motion)
+        if markers.virtual:
+            from primctl.data import CMU
+            from primctl.kinematics.body import motion_configurations
+            from primctl.kinematics.virtual import Imperfections, virtual_markers
+            from primctl.mocap import read_asf
+            self.body = body
+            skeleton = motion.skeleton or read_asf(CMU / "86.asf")
+            configurations = motion_configurations(motion, self.body, skeleton)
+            stream = virtual_markers(self.body, configurations, motion.frame_rate,
+                                     Imperfections(noise_mm=markers.noise_mm, dropout=markers.dropout,
+                                                   occlusion_frames=markers.occlusion_frames, seed=markers.seed))
+            self.markers = stream.positions
+            self.channel_names = ik_channel_names(self.body.joint_names)
+        else:
+            self.motion = motion
+            self.channel_names = list(motion.channel_names)
+        self.root_joint = getattr(motion, "root_joint", "root")
+
+    def segmenter_settings(self, config: Config):
+        if self.markers is not None:
+            return settings_for_channels(self.channel_names, self.frame_rate, config, 1.0, self.name)
+        return segmenter_settings(self.motion, config)
+
+    def kept_channels(self, config: Config) -> list[str]:
+        root = "root" if self.markers is not None else self.root_joint
+        return [self.channel_names[k] for k in select_channel_indices(self.channel_names, config, self.name, root)]
+
+
 def learn_files(paths, config: Config, kb_path: str | None = None, command: str = "primctl learn",
-                asf=None, quiet: bool = False):
+                asf=None, quiet: bool = False, markers: MarkerOptions | None = None):
     """Learns the recordings in order; returns (run, segments of this run, kb or None)."""
+    markers = markers or MarkerOptions()
+    body = None
+    if markers.virtual or any(os.fspath(p).lower().endswith(".c3d") for p in paths):
+        body = markers.body()
     kb = None
     run = None
     if kb_path is not None:
@@ -78,15 +150,15 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
         run = LearningRun(config)
     first_new = len(run.segments)
     for index, path in enumerate(paths, start=1):
-        motion = read_amc(path, skeleton=asf)
+        recording = Recording(path, markers, asf=asf, body=body)
         source = os.fspath(path)
-        settings = segmenter_settings(motion, config)
+        settings = recording.segmenter_settings(config)
+        names = recording.kept_channels(config)
         if kb is not None:
             saved_dimension = kb.meta("dimension")
             if saved_dimension is not None and saved_dimension != len(settings.channels):
                 raise KnowledgeBaseError(f"{kb.path}: holds primitives of {saved_dimension} channels, {source} gives "
                                          f"{len(settings.channels)} with this [input]; it cannot be learned into it")
-            names = [motion.channel_names[k] for k in select_channels(motion, config)]
             saved_names = kb.meta("channels")
             if saved_names is not None and [n.split(".")[0] for n in saved_names] != [n.split(".")[0] for n in names]:
                 raise KnowledgeBaseError(f"{kb.path}: holds primitives of the joints {sorted(set(n.split('.')[0] for n in saved_names))}"
@@ -94,14 +166,13 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
             if saved_names is None:
                 with kb.db:
                     kb._set_meta("channels", names)
-                    kb._set_meta("angle_scale", config.input.angle_scale)
-                    kb._set_meta("processing_rate", motion.frame_rate / settings.downsample)
-            kb.begin_file(source, len(motion))
-        progress = None if quiet else Progress(f"[{index}/{len(paths)}] {motion.name}", len(motion))
-        primitives = [0]
+                    kb._set_meta("angle_scale", 1.0 if recording.markers is not None else config.input.angle_scale)
+                    kb._set_meta("processing_rate", recording.frame_rate / settings.downsample)
+            kb.begin_file(source + (" (markers)" if recording.markers is not None else ""), recording.frames)
+        label = f"[{index}/{len(paths)}] {recording.name}" + (" (IK)" if recording.markers is not None else "")
+        progress = None if quiet else Progress(label, recording.frames)
 
         def on_step(events, changed, learner):
-            primitives[0] += sum(1 for e in events if e["kind"] == "primitive_formed")
             if kb is not None:
                 formed = [(e["node"], e["members"]) for e in events if e["kind"] == "primitive_formed"]
                 kb.save(learner.tree, learner.graph, learner.last_primitive, learner.next_segment, changed,
@@ -113,9 +184,14 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
                 progress.update(done, f"{count} segments, {len(run.tree.nodes) - 1 if run.tree else 0} groups")
 
         before = len(run.segments)
-        run.learn(motion, source, on_step=on_step, on_progress=on_progress)
+        if recording.markers is not None:
+            _, rms = run.learn_markers(recording.body, recording.markers, recording.frame_rate, source,
+                                       on_step=on_step, on_progress=on_progress)
+            run.ik_rms[source] = rms
+        else:
+            run.learn(recording.motion, source, on_step=on_step, on_progress=on_progress)
         if progress is not None:
-            progress.update(len(motion), f"{len(run.segments) - before} segments, {len(run.tree.nodes) - 1} groups")
+            progress.update(recording.frames, f"{len(run.segments) - before} segments, {len(run.tree.nodes) - 1} groups")
         if kb is not None:
             kb.end_file(len(run.segments) - before)
     if kb is not None:

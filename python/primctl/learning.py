@@ -9,15 +9,15 @@ import numpy as np
 from primctl import _core
 from primctl.config import Config
 from primctl.mocap import Motion
-from primctl.segmentation import segmenter_settings
+from primctl.segmentation import ik_channel_names, segmenter_settings, settings_for_channels
 
 EVENT_NAMES = {_core.EventKind.segment: "segment", _core.EventKind.primitive_formed: "primitive_formed",
                _core.EventKind.recognized: "recognized", _core.EventKind.transition: "transition"}
 
 
-def learner_settings(motion: Motion, config: Config) -> _core.LearnerSettings:
+def learner_settings(motion: Motion, config: Config, segmentation=None) -> _core.LearnerSettings:
     settings = _core.LearnerSettings()
-    settings.segmentation = segmenter_settings(motion, config)
+    settings.segmentation = segmentation if segmentation is not None else segmenter_settings(motion, config)
     settings.tree = config.tree.to_core()
     settings.max_segment_frames = config.learner.max_segment_frames
     return settings
@@ -61,6 +61,7 @@ class LearningRun:
         self.segments: list[SegmentRecord] = []
         self.events: list[dict] = []
         self.next_segment = first_segment
+        self.ik_rms: dict[str, np.ndarray] = {}  # per marker source: IK marker RMS of every frame (metres)
 
     def learner_for(self, motion: Motion) -> _core.Learner:
         settings = learner_settings(motion, self.config)
@@ -68,14 +69,10 @@ class LearningRun:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
         return _core.Learner(settings, self.tree, self.graph, self.last_primitive, self.next_segment)
 
-    def learn(self, motion: Motion, source: str, on_step=None, on_progress=None, chunk: int = 2000) -> list[dict]:
-        """Runs one recording. on_step(events, changed_segments, learner) is called after every frame that
-        completed events (the unit of persistence); on_progress(frames_done) between chunks of frames."""
-        learner = self.learner_for(motion)
-        new_events: list[dict] = []
+    def _handler(self, source: str, on_step, new_events: list[dict]):
         by_number = {s.number: s for s in self.segments}
 
-        def handle(events):
+        def handle(events, learner):
             records, changed = [], []
             for event in events:
                 record = event_dict(event, source)
@@ -97,12 +94,48 @@ class LearningRun:
             if on_step is not None and records:
                 on_step(records, changed, learner)
 
-        frames = np.ascontiguousarray(motion.frames, dtype=np.float64)
-        for start in range(0, len(frames), chunk):
-            learner.run(frames[start:start + chunk], lambda index, events: handle(events))
-            if on_progress is not None:
-                on_progress(min(len(frames), start + chunk))
-        handle(learner.finish())
+        return handle
+
+    def _finish(self, learner) -> None:
         self.tree, self.graph, self.last_primitive = learner.tree, learner.graph, learner.last_primitive
         self.next_segment = learner.next_segment
+
+    def learn(self, motion: Motion, source: str, on_step=None, on_progress=None, chunk: int = 2000) -> list[dict]:
+        """Runs one joint-angle recording. on_step(events, changed_segments, learner) is called after every frame
+        that completed events (the unit of persistence); on_progress(frames_done) between chunks of frames."""
+        learner = self.learner_for(motion)
+        new_events: list[dict] = []
+        handle = self._handler(source, on_step, new_events)
+        frames = np.ascontiguousarray(motion.frames, dtype=np.float64)
+        for start in range(0, len(frames), chunk):
+            learner.run(frames[start:start + chunk], lambda index, events: handle(events, learner))
+            if on_progress is not None:
+                on_progress(min(len(frames), start + chunk))
+        handle(learner.finish(), learner)
+        self._finish(learner)
         return new_events
+
+    def learn_markers(self, body, positions: np.ndarray, frame_rate: float, source: str, on_step=None,
+                      on_progress=None, ik_settings=None, chunk: int = 2000) -> tuple[list[dict], np.ndarray]:
+        """Runs a marker recording (n, M, 3) through IK and the learner. Returns (events, IK rms per frame)."""
+        names = ik_channel_names(body.joint_names)
+        segmentation = settings_for_channels(names, frame_rate, self.config, 1.0, source)
+        settings = learner_settings(None, self.config, segmentation)
+        ik = ik_settings or _core.IkSettings()
+        if self.tree is None:
+            self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
+        markers = _core.MarkerLearner(body.model, ik, settings, self.tree, self.graph, self.last_primitive,
+                                      self.next_segment)
+        learner = markers.learner
+        new_events: list[dict] = []
+        handle = self._handler(source, on_step, new_events)
+        rms = []
+        positions = np.ascontiguousarray(positions, dtype=np.float64)
+        for start in range(0, len(positions), chunk):
+            _, frame_rms, _ = markers.run(positions[start:start + chunk], lambda index, events: handle(events, learner))
+            rms.append(np.asarray(frame_rms))
+            if on_progress is not None:
+                on_progress(min(len(positions), start + chunk))
+        handle(markers.finish(), learner)
+        self._finish(learner)
+        return new_events, np.concatenate(rms) if rms else np.zeros(0)

@@ -25,28 +25,48 @@ class Segmentation:
         return [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
-def select_channels(motion: Motion, config: Config) -> list[int]:
-    joint_of = motion.joint_of_channel()
-    unknown = [name for name in config.input.exclude_channels if name not in motion.channel_names]
+def select_channel_indices(channel_names: list[str], config: Config, what: str, root_joint: str = "root") -> list[int]:
+    """The channels (named `<joint>.<dof>`) the [input] table keeps; "root" in input.exclude_joints stands for
+    the stream's root joint whatever its name (a BVH's Hips)."""
+    excluded = set(config.input.exclude_joints)
+    if "root" in excluded:
+        excluded.add(root_joint)
+    unknown = [name for name in config.input.exclude_channels if name not in channel_names]
     if unknown:
-        raise ConfigError(f"input.exclude_channels names channels {motion.name} does not have: {unknown} "
-                          f"(it has e.g. {motion.channel_names[:4]})")
-    chosen = [k for k, name in enumerate(motion.channel_names)
-              if joint_of[k] not in config.input.exclude_joints and name not in config.input.exclude_channels]
+        raise ConfigError(f"input.exclude_channels names channels {what} does not have: {unknown} "
+                          f"(it has e.g. {channel_names[:4]})")
+    chosen = [k for k, name in enumerate(channel_names)
+              if name.split(".")[0] not in excluded and name not in config.input.exclude_channels]
     if not chosen:
-        raise ConfigError(f"input.exclude_joints / exclude_channels leave no channel of {motion.name}")
+        raise ConfigError(f"input.exclude_joints / exclude_channels leave no channel of {what}")
     return chosen
 
 
-def segmenter_settings(motion: Motion, config: Config) -> _core.SegmenterSettings:
-    """The C++ settings for one recording: configured values plus what the recording itself decides."""
+def select_channels(motion: Motion, config: Config) -> list[int]:
+    return select_channel_indices(list(motion.channel_names), config, motion.name, motion.root_joint)
+
+
+def settings_for_channels(channel_names: list[str], frame_rate: float, config: Config, scale: float,
+                          what: str, root_joint: str = "root") -> _core.SegmenterSettings:
+    """The C++ settings for a stream of these channels: configured values plus what the stream decides."""
     segmentation = dataclasses.replace(config.segmentation)
-    segmentation.input_width = motion.frames.shape[1]
-    segmentation.channels = select_channels(motion, config)
-    segmentation.channel_scale = [config.input.angle_scale] * len(segmentation.channels)
+    segmentation.input_width = len(channel_names)
+    segmentation.channels = select_channel_indices(channel_names, config, what, root_joint)
+    segmentation.channel_scale = [scale] * len(segmentation.channels)
     if "downsample" not in config.explicit.get("segmentation", set()):
-        segmentation.downsample = max(1, int(round(motion.frame_rate / config.input.processing_rate)))
+        segmentation.downsample = max(1, int(round(frame_rate / config.input.processing_rate)))
     return segmentation.to_core()
+
+
+def segmenter_settings(motion: Motion, config: Config) -> _core.SegmenterSettings:
+    """The C++ settings for one joint-angle recording (AMC angles are scaled by input.angle_scale)."""
+    return settings_for_channels(list(motion.channel_names), motion.frame_rate, config, config.input.angle_scale,
+                                 motion.name, motion.root_joint)
+
+
+def ik_channel_names(joint_names: list[str]) -> list[str]:
+    """IK output channels as `<joint>.<dof>` (URDF joints `<bone>_<dof>` as primctl model from-asf names them)."""
+    return [name.replace("_", ".", 1) if name.count("_") == 1 else name for name in joint_names]
 
 
 def segment_motion(motion: Motion, config: Config) -> Segmentation:

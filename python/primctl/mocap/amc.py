@@ -33,11 +33,12 @@ class Motion:
     frame_rate: float
     first_frame_number: int   # the file's own number of frames[0]
     skeleton: AsfSkeleton | None = None
+    root_joint: str = "root"  # the joint that carries the global position and heading
 
     @property
     def name(self) -> str:
         base = os.path.basename(self.path)
-        for suffix in (".gz", ".amc"):
+        for suffix in (".gz", ".amc", ".bvh"):
             if base.lower().endswith(suffix):
                 base = base[: -len(suffix)]
         return base

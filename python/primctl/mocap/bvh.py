@@ -1,0 +1,87 @@
+"""BVH joint-angle files as Motions: channels `<joint>.<rx|ry|rz|tx|ty|tz>` in file order, degrees, the
+frame rate from `Frame Time`. The first joint is the root (`Motion.root_joint`)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from primctl.mocap.amc import Motion
+from primctl.mocap.errors import MocapFormatError
+from primctl.mocap.textfile import read_lines
+
+_CHANNEL = {"xrotation": "rx", "yrotation": "ry", "zrotation": "rz",
+            "xposition": "tx", "yposition": "ty", "zposition": "tz"}
+
+
+def read_bvh(path) -> Motion:
+    path = os.fspath(path)
+    lines = read_lines(path)
+    joints, widths, names = [], [], []
+    number = 0
+    if not lines or lines[0].strip().upper() != "HIERARCHY":
+        raise MocapFormatError(path, 1, "a BVH file starts with HIERARCHY")
+    current = None
+    for number in range(2, len(lines) + 1):
+        words = lines[number - 1].split()
+        if not words:
+            continue
+        key = words[0].upper()
+        if key in ("ROOT", "JOINT"):
+            if len(words) < 2:
+                raise MocapFormatError(path, number, f"{words[0]} without a name")
+            current = words[1]
+        elif key == "CHANNELS":
+            if current is None:
+                raise MocapFormatError(path, number, "CHANNELS before any ROOT or JOINT")
+            try:
+                count = int(words[1])
+            except (IndexError, ValueError):
+                raise MocapFormatError(path, number, "CHANNELS needs a count") from None
+            kinds = words[2:]
+            if len(kinds) != count:
+                raise MocapFormatError(path, number, f"CHANNELS says {count} but lists {len(kinds)}")
+            for kind in kinds:
+                if kind.lower() not in _CHANNEL:
+                    raise MocapFormatError(path, number, f"unknown channel '{kind}'")
+            joints.append(current)
+            widths.append(count)
+            names += [f"{current}.{_CHANNEL[k.lower()]}" for k in kinds]
+        elif key == "MOTION":
+            break
+    else:
+        raise MocapFormatError(path, number, "no MOTION section")
+    header = {}
+    at = number + 1
+    while at <= len(lines) and len(header) < 2:
+        text = lines[at - 1].strip()
+        if text:
+            label, _, value = text.partition(":")
+            header[label.strip().lower()] = (at, value.strip())
+        at += 1
+    try:
+        frame_count = int(header["frames"][1])
+        frame_time = float(header["frame time"][1])
+    except (KeyError, ValueError):
+        raise MocapFormatError(path, at - 1, "expected 'Frames: N' and 'Frame Time: T' after MOTION") from None
+    if frame_time <= 0:
+        raise MocapFormatError(path, header["frame time"][0], f"frame time must be positive, got {frame_time}")
+    rows = []
+    for k in range(at, len(lines) + 1):
+        text = lines[k - 1].split()
+        if not text:
+            continue
+        if len(text) != len(names):
+            raise MocapFormatError(path, k, f"{len(text)} values, the hierarchy declares {len(names)} channels")
+        try:
+            rows.append([float(v) for v in text])
+        except ValueError:
+            raise MocapFormatError(path, k, "a value is not a number") from None
+    if len(rows) != frame_count:
+        raise MocapFormatError(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)}")
+    motion = Motion(path=path, joints=joints, joint_widths=widths, channel_names=names,
+                    frames=np.array(rows, dtype=np.float64).reshape(len(rows), len(names)),
+                    frame_rate=1.0 / frame_time, first_frame_number=0, skeleton=None)
+    motion.root_joint = joints[0] if joints else "root"
+    return motion
