@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import struct
 
 import numpy as np
 
@@ -52,7 +53,7 @@ def read_c3d(path, marker_names: list[str], label_map: dict[str, str] | None = N
             frames = [points[:, :4].copy() for _, points, _ in reader.read_frames()]
     except OSError as error:
         raise MocapFormatError(path, None, f"cannot read ({error.strerror or error})") from error
-    except (ValueError, KeyError, IndexError, AssertionError, TypeError) as error:
+    except (ValueError, KeyError, IndexError, AssertionError, TypeError, EOFError, struct.error) as error:
         raise MocapFormatError(path, None, f"not a readable C3D file ({error})") from None
     if units not in UNIT_SCALE:
         raise MocapFormatError(path, None, f"POINT:UNITS is '{units}', expected one of {sorted(UNIT_SCALE)}")
