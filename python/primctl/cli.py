@@ -60,7 +60,7 @@ def cmd_learn(args) -> int:
     config = load_config(args.config)
     command = "primctl learn " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     markers = MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
-                            noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed)
+                            noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed, label_map=args.label_map)
     started = time.perf_counter()
     run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf,
                                     markers=markers)
@@ -254,6 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--seed", type=int, default=0, help="virtual markers: random seed")
     learn.add_argument("--model", help="URDF body model for marker input (default: shipped CMU subject 86)")
     learn.add_argument("--marker-set", help="marker set (TOML) of the model for marker input")
+    learn.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
     learn.set_defaults(handler=cmd_learn)
 
     evaluate = sub.add_parser("eval", help="evaluate reports against human labels",

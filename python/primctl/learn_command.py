@@ -73,6 +73,20 @@ class MarkerOptions:
     dropout: float = 0.0
     occlusion_frames: int = 10
     seed: int = 0
+    label_map: str | None = None    # TOML with a [labels] table {"C3D label" = "marker name"}
+
+    def labels(self) -> dict[str, str]:
+        if self.label_map is None:
+            return {}
+        import tomllib
+        try:
+            with open(self.label_map, "rb") as handle:
+                table = tomllib.load(handle).get("labels")
+        except (OSError, tomllib.TOMLDecodeError) as error:
+            raise KnowledgeBaseError(f"{self.label_map}: cannot read the label map ({error})") from None
+        if not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
+            raise KnowledgeBaseError(f"{self.label_map}: a label map is a [labels] table of \"C3D label\" = \"marker\"")
+        return table
 
     def body(self):
         from primctl.kinematics.body import default_body, load_body
@@ -94,7 +108,7 @@ class Recording:
         if lower.endswith(".c3d"):
             from primctl.mocap.c3d_file import read_c3d
             self.body = body
-            recording = read_c3d(self.path, self.body.marker_names)
+            recording = read_c3d(self.path, self.body.marker_names, markers.labels())
             self.markers, self.frame_rate, self.frames = recording.positions, recording.frame_rate, len(recording)
             self.name = recording.name
             self.channel_names = ik_channel_names(self.body.joint_names)

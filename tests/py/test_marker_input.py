@@ -119,3 +119,16 @@ def test_learn_command_on_a_c3d_file(tmp_path, markers):
     assert "take (IK)" in result.stderr and "IK on take.c3d: marker RMS median" in result.stderr
     segments = json.loads(report.read_text())["segments"]
     assert segments[-1]["end"] == len(stream.positions)
+
+
+def test_label_map_renames_c3d_labels(tmp_path, markers):
+    body, stream = markers
+    names = body.marker_names
+    path = tmp_path / "renamed.c3d"
+    write_c3d(path, [f"M{k:02d}" for k in range(len(names))], stream.positions[:50], 120.0)
+    mapping = tmp_path / "labels.toml"
+    mapping.write_text("[labels]\n" + "\n".join(f'M{k:02d} = "{n}"' for k, n in enumerate(names)) + "\n")
+    result = run_primctl("learn", path, "--label-map", mapping, check=False)
+    assert result.returncode == 0, result.stderr
+    unmapped = run_primctl("learn", path, check=False)
+    assert unmapped.returncode == 2 and "none of its 34 labels" in unmapped.stderr

@@ -1,0 +1,64 @@
+"""IK speed and accuracy on a real recording, and KDL's tree IK in the same run.
+
+    .venv/bin/python benchmarks/bench_ik.py [--recording 86_01] [--noise-mm 0] [--frames N]
+
+Turns the recording into virtual markers of the shipped body model (34 markers, 48 joints + floating base),
+writes them with the true configurations for the C++ benchmark `bench_ik`, runs it on one core and prints its
+figures (time per frame, iterations, marker RMS; KDL's TreeIkSolverPos_NR_JL on endpoint frames as reference).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+from primctl import data
+from primctl.kinematics.body import MODELS, default_body, motion_configurations
+from primctl.kinematics.virtual import Imperfections, virtual_markers
+from primctl.mocap import read_amc, read_asf
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+BUILD = os.path.join(os.path.dirname(HERE), "build", "editable", "benchmarks", "bench_ik")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--recording", default="86_01")
+    parser.add_argument("--noise-mm", type=float, default=0.0)
+    parser.add_argument("--dropout", type=float, default=0.0)
+    parser.add_argument("--frames", type=int, default=0, help="first N frames only")
+    args = parser.parse_args()
+    if not os.path.exists(BUILD):
+        sys.exit(f"{BUILD} is missing: run bash scripts/build.sh first")
+    body = default_body()
+    motion = read_amc(data.recording(args.recording))
+    truth = motion_configurations(motion, body, read_asf(data.CMU / "86.asf"))
+    stream = virtual_markers(body, truth, motion.frame_rate,
+                             Imperfections(noise_mm=args.noise_mm, dropout=args.dropout, occlusion_frames=12, seed=1))
+    n = args.frames or len(motion)
+    c = stream.truth
+    with tempfile.TemporaryDirectory() as folder:
+        marker_path, frames_path = os.path.join(folder, "markers.txt"), os.path.join(folder, "frames.bin")
+        with open(marker_path, "w") as handle:
+            for m in body.model.markers:
+                offset = ", ".join(repr(float(v)) for v in m.offset).replace(",", "")
+                handle.write(f"{m.name} {m.link} {offset} {float(m.weight)!r}\n")
+        with open(frames_path, "wb") as handle:
+            handle.write(np.array([n, len(body.marker_names), len(body.joint_names)], dtype="<i8").tobytes())
+            for i in range(n):
+                handle.write(np.ascontiguousarray(stream.positions[i].T, dtype="<f8").tobytes(order="F"))
+                handle.write(np.concatenate([c.base_positions[i], c.base_rotations[i].ravel()]).astype("<f8").tobytes())
+                handle.write(c.joints[i].astype("<f8").tobytes())
+        print(f"{args.recording}: {n} frames at {motion.frame_rate:g} fps, virtual markers with {args.noise_mm:g} mm "
+              f"noise, {100 * args.dropout:g} % occlusion", flush=True)
+        subprocess.run(["taskset", "-c", "0", BUILD, os.path.join(MODELS, "cmu86.urdf"), marker_path, frames_path],
+                       check=True)
+
+
+if __name__ == "__main__":
+    main()
