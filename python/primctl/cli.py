@@ -140,11 +140,17 @@ def cmd_eval(args) -> int:
 
 
 def cmd_kb(args) -> int:
-    from primctl.kb_view import describe
+    from primctl.kb_view import describe, report_of
+    from primctl.reports import write_report
 
-    if args.action != "info":
-        raise CommandError(f"unknown kb action '{args.action}' (known: info)")
-    print(describe(args.kb))
+    if args.action == "info":
+        print(describe(args.kb))
+        return 0
+    if args.output is None:
+        raise CommandError("kb report needs -o FILE.json")
+    report = report_of(args.kb)
+    write_report(report, args.output)
+    _progress(f"wrote {args.output}: {len(report['segments'])} segments of every session, {len(report['nodes'])} nodes")
     return 0
 
 
@@ -269,8 +275,10 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.set_defaults(handler=cmd_eval)
 
     kb = sub.add_parser("kb", help="inspect a knowledge base")
-    kb.add_argument("action", choices=["info"])
+    kb.add_argument("action", choices=["info", "report"],
+                    help="info: the tree, graph and sessions as text; report: the learn report of every session")
     kb.add_argument("kb", help="knowledge base file")
+    kb.add_argument("-o", "--output", help="report: the JSON file to write")
     kb.set_defaults(handler=cmd_kb)
 
     generate = sub.add_parser("generate", help="generate the motion of a learned primitive")

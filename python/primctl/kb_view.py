@@ -49,3 +49,23 @@ def describe(path) -> str:
         return "\n".join(lines)
     finally:
         kb.close()
+
+
+def report_of(path) -> dict:
+    """The learn report (segments of every session, nodes, edges) as the knowledge base holds it now: each
+    segment with the node it was placed in and the node it belongs to today."""
+    from primctl.learn_command import learning_report
+    from primctl.learning import LearningRun, SegmentRecord
+    from primctl.config import Config
+
+    kb = open_knowledge_base(path)
+    try:
+        restored = kb.restore()
+        run = LearningRun(Config())
+        if restored is not None:
+            run.tree, run.graph = restored.tree, restored.graph
+        segments = [SegmentRecord(r["source"], r["number"], r["start"], r["end"], r["node"], bool(r["recognized"]),
+                                  bool(r["learned"]), r["final_node"], r["distance"]) for r in kb.segment_rows()]
+        return learning_report(run, segments)
+    finally:
+        kb.close()

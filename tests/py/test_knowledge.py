@@ -144,3 +144,19 @@ def test_killed_learning_run_leaves_a_knowledge_base_that_resumes(tmp_path):
     kb = open_knowledge_base(path)
     assert len(kb.segment_rows()) == saved_segments + len(segments)
     kb.close()
+
+
+def test_kb_report_after_learning_file_by_file_equals_one_run(tmp_path):
+    from primctl.kb_view import report_of
+
+    files = [data.recording("13_30"), data.recording("86_09")]
+    run, segments, _ = learn_files(files, Config(), quiet=True)
+    together = learning_report(run, segments)
+    kb_path = tmp_path / "kb.sqlite"
+    for f in files:
+        _, _, kb = learn_files([f], Config(), kb_path=str(kb_path), quiet=True)
+        kb.close()
+    from_kb = report_of(kb_path)
+    key = lambda r: [(s["source"], s["start"], s["end"], s["node"], s["final_node"]) for s in r["segments"]]
+    assert key(from_kb) == key(together)
+    assert from_kb["nodes"] == together["nodes"] and from_kb["edges"] == together["edges"]
