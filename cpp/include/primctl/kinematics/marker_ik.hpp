@@ -16,8 +16,8 @@ namespace primctl::kinematics {
 
 struct IkSettings {
     int max_iterations = 30;
-    double tolerance = 1e-3;        // stop when an accepted step lowers the cost by less than this fraction,
-    double absolute_tolerance = 1e-5;  // or the RMS marker error is below this (metres), or falls by less
+    double tolerance = 1e-2;        // stop when an accepted step lowers the cost by less than this fraction,
+    double absolute_tolerance = 1e-4;  // or the RMS marker error is below this (metres), or falls by less
     double initial_damping = 1e-3;  // Levenberg-Marquardt lambda, relative to the diagonal of J^T J
     double regularisation = 1e-4;   // added to the diagonal: joints no marker pins down (the split of a head
                                     // turn between three neck joints) stay where they were
