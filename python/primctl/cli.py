@@ -319,6 +319,7 @@ def main(argv=None) -> int:
     from primctl.knowledge import KnowledgeBaseError
     from primctl.mocap import MocapFormatError
     from primctl import _core
+    from primctl.kinematics.markerset import MarkerSetError
     from primctl.reports import ReportError
 
     args = build_parser().parse_args(argv)
@@ -327,7 +328,8 @@ def main(argv=None) -> int:
         args.kernel_cpd_penalty = KERNEL_CPD_PENALTY
     try:
         return args.handler(args)
-    except (CommandError, ConfigError, MocapFormatError, ReportError, KnowledgeBaseError, _core.CoreError) as error:
+    except (CommandError, ConfigError, MocapFormatError, ReportError, KnowledgeBaseError, MarkerSetError,
+            _core.CoreError) as error:
         print(f"primctl: {error}", file=sys.stderr)
         return 2
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tomllib
 from typing import Any
 
 from primctl import _core
+from primctl.tomlfile import read_toml
 
 _SEGMENTER_DEFAULTS = _core.SegmenterSettings()
 _TREE_DEFAULTS = _core.TreeSettings()
@@ -167,11 +167,4 @@ def load_config(path: str | os.PathLike | None) -> Config:
     if path is None:
         return Config()
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as handle:
-            data = tomllib.load(handle)
-    except OSError as error:
-        raise ConfigError(f"{path}: cannot read ({error.strerror or error})") from error
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigError(f"{path}: not valid TOML ({error})") from error
-    return config_from_dict(data, source=path)
+    return config_from_dict(read_toml(path, ConfigError), source=path)

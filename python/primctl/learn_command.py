@@ -78,14 +78,11 @@ class MarkerOptions:
     def labels(self) -> dict[str, str]:
         if self.label_map is None:
             return {}
-        import tomllib
-        try:
-            with open(self.label_map, "rb") as handle:
-                table = tomllib.load(handle).get("labels")
-        except (OSError, tomllib.TOMLDecodeError) as error:
-            raise KnowledgeBaseError(f"{self.label_map}: cannot read the label map ({error})") from None
+        from primctl.config import ConfigError
+        from primctl.tomlfile import read_toml
+        table = read_toml(self.label_map, ConfigError).get("labels")
         if not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
-            raise KnowledgeBaseError(f"{self.label_map}: a label map is a [labels] table of \"C3D label\" = \"marker\"")
+            raise ConfigError(f"{self.label_map}: a label map is a [labels] table of \"C3D label\" = \"marker\"")
         return table
 
     def body(self):

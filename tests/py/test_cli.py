@@ -114,3 +114,12 @@ def test_model_from_asf_writes_a_urdf_check_urdf_accepts(tmp_path, cmu):
     bad.write_text(":bonedata\n  begin\n    id 1\n    name x\n    direction 1 0\n  end\n")
     failed = run_primctl("model", "from-asf", bad, "-o", tmp_path / "x.urdf", check=False)
     assert failed.returncode == 2 and f"{bad}:5: direction needs 3 numbers, got 2" in failed.stderr
+
+
+def test_bad_marker_set_is_reported_with_its_name(tmp_path, cmu):
+    bad = tmp_path / "markers.toml"
+    bad.write_text('[[marker]]\nname = "A"\nlink = "root"\noffset = [1, 2]\n')
+    result = run_primctl("learn", cmu / "13_30.amc.gz", "--virtual-markers", "--model",
+                         cmu.parent / "models" / "cmu86.urdf", "--marker-set", bad, check=False)
+    assert result.returncode == 2
+    assert f"{bad}: marker[0] (A): offset must be three numbers" in result.stderr

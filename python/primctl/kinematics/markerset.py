@@ -12,11 +12,11 @@ File format (TOML):
 from __future__ import annotations
 
 import os
-import tomllib
 
 import numpy as np
 
 from primctl import _core
+from primctl.tomlfile import read_toml
 from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
 from primctl.mocap.asf import ROOT, AsfSkeleton
 
@@ -27,13 +27,7 @@ class MarkerSetError(ValueError):
 
 def read_marker_set(path) -> list[_core.Marker]:
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as handle:
-            data = tomllib.load(handle)
-    except OSError as error:
-        raise MarkerSetError(f"{path}: cannot read ({error.strerror or error})") from error
-    except tomllib.TOMLDecodeError as error:
-        raise MarkerSetError(f"{path}: not valid TOML ({error})") from error
+    data = read_toml(path, MarkerSetError)
     entries = data.get("marker")
     if not isinstance(entries, list) or not entries:
         raise MarkerSetError(f"{path}: a marker set is a list of [[marker]] tables, found none")
