@@ -17,6 +17,7 @@ else()
 endif()
 option(PRIMCTL_BUILD_PYTHON "Build the pybind11 module" ${primctl_python_default})
 option(PRIMCTL_BUILD_BENCHMARKS "Build the C++ benchmarks (benchmarks/)" ON)
+option(PRIMCTL_BUILD_ENGINE "Build primd (the LCM engine process) and the LCM message types" ON)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -26,6 +27,11 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+if(PRIMCTL_BUILD_PYTHON)
+  find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+else()
+  find_package(Python 3.9 COMPONENTS Interpreter)
+endif()
 # KDL's config file gives variables, not a target.
 find_package(orocos_kdl REQUIRED)
 find_package(urdfdom REQUIRED)
@@ -54,7 +60,6 @@ target_link_libraries(primctl_core PUBLIC Eigen3::Eigen ${orocos_kdl_LIBRARIES} 
 target_compile_options(primctl_core PRIVATE -O3)
 
 if(PRIMCTL_BUILD_PYTHON)
-  find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
   find_package(pybind11 2.12 CONFIG REQUIRED)
   pybind11_add_module(_core MODULE
     bindings/module.cpp
@@ -68,6 +73,74 @@ if(PRIMCTL_BUILD_PYTHON)
   target_link_libraries(_core PRIVATE primctl::core primctl_warnings)
   target_compile_definitions(_core PRIVATE PRIMCTL_VERSION="${PROJECT_VERSION}")
   install(TARGETS _core LIBRARY DESTINATION primctl)
+endif()
+
+if(PRIMCTL_BUILD_ENGINE)
+  # LCM messages are defined once in lcmtypes/*.lcm and generated here for C++ (primd), Python (primctl_msgs)
+  # and Java (the jar lcm-spy decodes them with). lcm-gen comes from the lcm wheel: Debian's 1.3 emits broken
+  # Python for boolean arrays.
+  get_filename_component(primctl_python_bin "${Python_EXECUTABLE}" DIRECTORY)
+  find_program(PRIMCTL_LCM_GEN lcm-gen HINTS "${primctl_python_bin}" "${CMAKE_CURRENT_SOURCE_DIR}/../.venv/bin"
+               NO_DEFAULT_PATH)
+  find_program(PRIMCTL_LCM_GEN lcm-gen)
+  if(NOT PRIMCTL_LCM_GEN)
+    message(FATAL_ERROR "lcm-gen not found: install the lcm wheel (pip install 'lcm>=1.5') or set PRIMCTL_LCM_GEN")
+  endif()
+  execute_process(COMMAND "${PRIMCTL_LCM_GEN}" --version OUTPUT_VARIABLE lcm_gen_version)
+  if(NOT lcm_gen_version MATCHES "lcm-gen 1\\.([5-9]|[1-9][0-9])")
+    message(FATAL_ERROR "${PRIMCTL_LCM_GEN} is '${lcm_gen_version}': primctl needs lcm-gen >= 1.5 (the lcm wheel)")
+  endif()
+  get_filename_component(lcm_gen_dir "${PRIMCTL_LCM_GEN}" DIRECTORY)
+  # The wheel keeps lcm.jar in site-packages/share/java.
+  execute_process(COMMAND "${Python_EXECUTABLE}" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+                  OUTPUT_VARIABLE python_site OUTPUT_STRIP_TRAILING_WHITESPACE)
+  find_file(PRIMCTL_LCM_JAR lcm.jar HINTS "${python_site}/share/java" "${lcm_gen_dir}/../share/java" /usr/share/java
+            NO_DEFAULT_PATH)
+  if(NOT PRIMCTL_LCM_JAR)
+    message(FATAL_ERROR "lcm.jar not found (looked in ${python_site}/share/java): install the lcm wheel")
+  endif()
+  find_package(Java 11 COMPONENTS Development REQUIRED)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(LCM REQUIRED IMPORTED_TARGET lcm)
+
+  file(GLOB primctl_lcm_types CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/../lcmtypes/*.lcm)
+  set(lcm_out ${CMAKE_CURRENT_BINARY_DIR}/lcmtypes)
+  set(lcm_cpp_headers "")
+  set(lcm_java_sources "")
+  set(lcm_python_sources ${lcm_out}/python/primctl_msgs/__init__.py)
+  foreach(type_file ${primctl_lcm_types})
+    get_filename_component(type_name "${type_file}" NAME_WE)
+    string(REGEX REPLACE "^primctl_msgs_" "" type_name "${type_name}")
+    list(APPEND lcm_cpp_headers ${lcm_out}/cpp/primctl_msgs/${type_name}.hpp)
+    list(APPEND lcm_java_sources ${lcm_out}/java/primctl_msgs/${type_name}.java)
+    list(APPEND lcm_python_sources ${lcm_out}/python/primctl_msgs/${type_name}.py)
+  endforeach()
+  add_custom_command(
+    OUTPUT ${lcm_cpp_headers} ${lcm_java_sources} ${lcm_python_sources}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${lcm_out}/cpp ${lcm_out}/java ${lcm_out}/python
+    COMMAND "${PRIMCTL_LCM_GEN}" --cpp --cpp-hpath ${lcm_out}/cpp --java --jpath ${lcm_out}/java
+            --python --ppath ${lcm_out}/python ${primctl_lcm_types}
+    DEPENDS ${primctl_lcm_types}
+    COMMENT "Generating LCM types (C++, Java, Python)")
+  set(lcm_jar ${lcm_out}/primctl_msgs.jar)
+  add_custom_command(
+    OUTPUT ${lcm_jar}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${lcm_out}/classes
+    COMMAND ${Java_JAVAC_EXECUTABLE} -nowarn -cp "${PRIMCTL_LCM_JAR}" -d ${lcm_out}/classes ${lcm_java_sources}
+    COMMAND ${Java_JAR_EXECUTABLE} cf ${lcm_jar} -C ${lcm_out}/classes .
+    DEPENDS ${lcm_java_sources}
+    COMMENT "Packing the LCM types for lcm-spy")
+  add_custom_target(primctl_lcmtypes ALL DEPENDS ${lcm_cpp_headers} ${lcm_jar} ${lcm_python_sources})
+
+  add_executable(primd primd/main.cpp primd/config.cpp)
+  add_dependencies(primd primctl_lcmtypes)
+  target_include_directories(primd PRIVATE ${lcm_out}/cpp)
+  target_link_libraries(primd PRIVATE primctl::core PkgConfig::LCM primctl_warnings)
+  if(DEFINED SKBUILD)
+    install(TARGETS primd DESTINATION ${SKBUILD_SCRIPTS_DIR})
+    install(DIRECTORY ${lcm_out}/python/primctl_msgs DESTINATION .)
+    install(FILES ${lcm_jar} DESTINATION ${SKBUILD_DATA_DIR}/share/primctl)
+  endif()
 endif()
 
 if(PRIMCTL_BUILD_TESTS OR PRIMCTL_BUILD_BENCHMARKS)

@@ -1,0 +1,27 @@
+#pragma once
+// primd's configuration file, written by the controller (primctl start): one `key = value` per line, `#`
+// comments; repeated keys accumulate (markers, channels). Every setting is written out by the controller, so
+// defaults live in one place (the Python configuration mirrored from the core's settings structs).
+#include <map>
+#include <string>
+#include <vector>
+
+namespace primd {
+
+class ConfigFile {
+public:
+    static ConfigFile read(const std::string& path);
+
+    std::string text(const std::string& key) const;
+    std::string text(const std::string& key, const std::string& fallback) const;
+    double number(const std::string& key) const;
+    long integer(const std::string& key) const;
+    std::vector<std::string> all(const std::string& key) const;
+    bool has(const std::string& key) const { return values_.count(key) > 0; }
+
+private:
+    std::string path_;
+    std::map<std::string, std::vector<std::pair<int, std::string>>> values_;  // key -> (line, value)
+};
+
+}  // namespace primd

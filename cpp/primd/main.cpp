@@ -1,0 +1,327 @@
+// primd: the primctl engine as a process on LCM. Subscribes to marker frames (IK first) or joint frames, runs
+// segmentation -> primitive tree -> graph, publishes the IK joints, the learning events and a status about once
+// a second. Configured by a file the controller writes (primd CONFIG); stops cleanly on SIGINT, SIGTERM or a
+// "shutdown" command, after placing the last segment.
+#include <lcm/lcm-cpp.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <limits>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <string>
+
+#include "config.hpp"
+#include "primctl/common/error.hpp"
+#include "primctl/engine/marker_learner.hpp"
+#include "primctl_msgs/command_t.hpp"
+#include "primctl_msgs/engine_status_t.hpp"
+#include "primctl_msgs/joint_frame_t.hpp"
+#include "primctl_msgs/marker_frame_t.hpp"
+#include "primctl_msgs/primitive_event_t.hpp"
+#include "primctl_msgs/segment_event_t.hpp"
+#include "primctl_msgs/transition_event_t.hpp"
+
+using namespace primctl;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+std::atomic<bool> stop_requested{false};
+void on_signal(int) { stop_requested = true; }
+
+int64_t now_us() {
+    return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+std::vector<std::string> split(const std::string& s, char sep = ',') {
+    std::vector<std::string> out;
+    std::stringstream in(s);
+    for (std::string item; std::getline(in, item, sep);)
+        if (!item.empty()) out.push_back(item);
+    return out;
+}
+
+engine::LearnerSettings learner_settings(const primd::ConfigFile& c) {
+    engine::LearnerSettings s;
+    auto& g = s.segmentation;
+    g.input_width = static_cast<int>(c.integer("segmentation.input_width"));
+    for (const auto& v : split(c.text("segmentation.channels", ""))) g.channels.push_back(std::stoi(v));
+    for (const auto& v : split(c.text("segmentation.channel_scale", ""))) g.channel_scale.push_back(std::stod(v));
+    g.downsample = static_cast<int>(c.integer("segmentation.downsample"));
+    g.embedding_dimension = static_cast<int>(c.integer("segmentation.embedding_dimension"));
+    g.embedding_delay = static_cast<int>(c.integer("segmentation.embedding_delay"));
+    g.window_length = static_cast<int>(c.integer("segmentation.window_length"));
+    g.kept_windows = static_cast<int>(c.integer("segmentation.kept_windows"));
+    g.kernel_width = c.number("segmentation.kernel_width");
+    g.kernel_width_scale = c.number("segmentation.kernel_width_scale");
+    g.kernel_width_neighbours = static_cast<int>(c.integer("segmentation.kernel_width_neighbours"));
+    g.kernel_width_warmup = static_cast<int>(c.integer("segmentation.kernel_width_warmup"));
+    g.switch_cost = c.number("segmentation.switch_cost");
+    g.max_decision_lag = static_cast<int>(c.integer("segmentation.max_decision_lag"));
+    g.invalid_frames = c.text("segmentation.invalid_frames") == "hold" ? segmentation::InvalidFramePolicy::kHold
+                                                                        : segmentation::InvalidFramePolicy::kSkip;
+    auto& t = s.tree;
+    t.segment_states = static_cast<int>(c.integer("tree.segment_states"));
+    t.group_states = static_cast<int>(c.integer("tree.group_states"));
+    t.min_frames_per_state = static_cast<int>(c.integer("tree.min_frames_per_state"));
+    t.min_segment_frames = static_cast<int>(c.integer("tree.min_segment_frames"));
+    t.max_iterations = static_cast<int>(c.integer("tree.max_iterations"));
+    t.retrain_iterations = static_cast<int>(c.integer("tree.retrain_iterations"));
+    t.variance_floor = c.number("tree.variance_floor");
+    t.accept_factor = c.number("tree.accept_factor");
+    t.tightness = c.number("tree.tightness");
+    t.min_group_size = static_cast<int>(c.integer("tree.min_group_size"));
+    t.max_exemplars = static_cast<int>(c.integer("tree.max_exemplars"));
+    t.distance_history = static_cast<int>(c.integer("tree.distance_history"));
+    s.max_segment_frames = static_cast<int>(c.integer("learner.max_segment_frames"));
+    return s;
+}
+
+class Engine {
+public:
+    Engine(const primd::ConfigFile& config, lcm::LCM& lcm) : lcm_(lcm) {
+        const std::string prefix = config.text("channel_prefix", "PRIMCTL_");
+        channel_events_segment_ = prefix + "SEGMENT";
+        channel_events_primitive_ = prefix + "PRIMITIVE";
+        channel_events_transition_ = prefix + "TRANSITION";
+        channel_status_ = prefix + "STATUS";
+        channel_joints_out_ = prefix + "JOINTS";
+        const std::string input = config.text("input");
+        const engine::LearnerSettings settings = learner_settings(config);
+        if (input == "markers") {
+            model_ = std::make_unique<kinematics::BodyModel>(kinematics::BodyModel::from_urdf_file(config.text("model")));
+            std::vector<kinematics::Marker> markers;
+            for (const auto& line : config.all("marker")) {
+                std::istringstream in(line);
+                kinematics::Marker m;
+                in >> m.name >> m.link >> m.offset.x() >> m.offset.y() >> m.offset.z() >> m.weight;
+                require(!in.fail(), "marker line '", line, "' is not 'name link x y z weight'");
+                markers.push_back(m);
+            }
+            model_->set_markers(markers);
+            for (size_t k = 0; k < markers.size(); ++k) marker_index_[markers[k].name] = static_cast<int>(k);
+            markers_ = std::make_unique<engine::MarkerLearner>(*model_, kinematics::IkSettings{}, settings);
+            observed_ = Eigen::Matrix3Xd::Constant(3, static_cast<Index>(markers.size()), std::nan(""));
+            lcm_.subscribe(prefix + "MARKERS", &Engine::on_markers, this);
+        } else {
+            require(input == "joints", "input must be 'markers' or 'joints', got '", input, "'");
+            learner_ = std::make_unique<engine::Learner>(settings);
+            lcm_.subscribe(prefix + "JOINTS_IN", &Engine::on_joints, this);
+        }
+        lcm_.subscribe(prefix + "COMMAND", &Engine::on_command, this);
+    }
+
+    const engine::Learner& learner() const { return markers_ ? markers_->learner() : *learner_; }
+
+    void finish() {
+        engine::LearnerOutput out;
+        if (markers_) markers_->finish(out);
+        else learner_->finish(out);
+        publish(out);
+    }
+
+    void publish_status(const char* state) {
+        primctl_msgs::engine_status_t s;
+        s.utime = now_us();
+        s.state = state;
+        s.frames = frames_;
+        s.invalid_frames = learner().segmenter().counters().invalid_frames;
+        s.dropped_messages = dropped_;
+        s.out_of_order = out_of_order_;
+        s.missing_frames = missing_;
+        s.ik_failures = ik_failures_;
+        s.segments = learner().next_segment();
+        s.nodes = static_cast<int32_t>(learner().tree().nodes().size());
+        s.transitions = static_cast<int32_t>(learner().graph().edges().size());
+        s.mean_step_ms = frames_ ? 1e3 * step_seconds_ / double(frames_) : 0.0;
+        s.max_step_ms = 1e3 * max_step_seconds_;
+        s.ik_rms_mm = 1e3 * last_rms_;
+        lcm_.publish(channel_status_, &s);
+    }
+
+    bool shutdown_requested() const { return shutdown_; }
+
+private:
+    bool in_order(int64_t frame) {
+        if (frame <= last_frame_) {
+            ++out_of_order_;
+            return false;
+        }
+        if (last_frame_ != std::numeric_limits<int64_t>::min()) missing_ += frame - last_frame_ - 1;
+        last_frame_ = frame;
+        return true;
+    }
+
+    void on_markers(const lcm::ReceiveBuffer* buffer, const std::string&) {
+        primctl_msgs::marker_frame_t msg;
+        if (msg.decode(buffer->data, 0, buffer->data_size) < 0) {
+            ++dropped_;
+            return;
+        }
+        if (!in_order(msg.frame)) return;
+        observed_.setConstant(std::nan(""));
+        for (int32_t i = 0; i < msg.num_markers; ++i) {
+            const auto it = marker_index_.find(msg.names[i]);
+            if (it == marker_index_.end() || !msg.valid[i]) continue;
+            for (int c = 0; c < 3; ++c) observed_(c, it->second) = msg.positions[i][c];
+        }
+        const auto start = Clock::now();
+        engine::LearnerOutput out;
+        const engine::MarkerStepResult r = markers_->step(observed_, out);
+        account(start);
+        if (r.ik.status == kinematics::IkStatus::kTooFewMarkers) ++ik_failures_;
+        last_rms_ = r.ik.rms;
+        if (markers_->tracking()) publish_joints(msg.utime, msg.frame, markers_->configuration(), true);
+        publish(out);
+    }
+
+    void on_joints(const lcm::ReceiveBuffer* buffer, const std::string&) {
+        primctl_msgs::joint_frame_t msg;
+        if (msg.decode(buffer->data, 0, buffer->data_size) < 0) {
+            ++dropped_;
+            return;
+        }
+        if (msg.num_joints != learner_->segmenter().settings().input_width) {
+            ++dropped_;  // a frame of another body: counted, not learned from
+            return;
+        }
+        if (!in_order(msg.frame)) return;
+        const auto start = Clock::now();
+        engine::LearnerOutput out;
+        learner_->step(msg.positions.data(), msg.num_joints, out);
+        account(start);
+        publish(out);
+    }
+
+    void on_command(const lcm::ReceiveBuffer* buffer, const std::string&) {
+        primctl_msgs::command_t msg;
+        if (msg.decode(buffer->data, 0, buffer->data_size) < 0) {
+            ++dropped_;
+            return;
+        }
+        if (msg.command == "shutdown") shutdown_ = true;
+        else if (msg.command == "ping") publish_status("running");
+    }
+
+    void account(Clock::time_point start) {
+        const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+        ++frames_;
+        step_seconds_ += seconds;
+        max_step_seconds_ = std::max(max_step_seconds_, seconds);
+    }
+
+    void publish_joints(int64_t utime, int64_t frame, const kinematics::Configuration& c, bool base_valid) {
+        primctl_msgs::joint_frame_t msg;
+        msg.utime = utime;
+        msg.frame = frame;
+        msg.num_joints = static_cast<int32_t>(c.joints.size());
+        msg.names = model_->joint_names();
+        msg.positions.assign(c.joints.data(), c.joints.data() + c.joints.size());
+        for (int i = 0; i < 3; ++i) msg.base_position[i] = c.base.position[i];
+        const Eigen::Quaterniond q(c.base.rotation);
+        msg.base_orientation[0] = q.w();
+        msg.base_orientation[1] = q.x();
+        msg.base_orientation[2] = q.y();
+        msg.base_orientation[3] = q.z();
+        msg.base_valid = base_valid;
+        lcm_.publish(channel_joints_out_, &msg);
+    }
+
+    void publish(const engine::LearnerOutput& out) {
+        for (const engine::Event& e : out.events) {
+            if (e.kind == engine::EventKind::kSegment) {
+                primctl_msgs::segment_event_t m;
+                m.utime = now_us();
+                m.segment = e.segment;
+                m.start_frame = e.start;
+                m.end_frame = e.end;
+                m.node = e.node;
+                m.distance = e.distance;
+                m.recognized = e.recognized;
+                m.learned = e.learned;
+                lcm_.publish(channel_events_segment_, &m);
+            } else if (e.kind == engine::EventKind::kTransition) {
+                primctl_msgs::transition_event_t m;
+                m.utime = now_us();
+                m.from_node = e.from;
+                m.to_node = e.to;
+                m.count = e.count;
+                m.probability = learner().graph().probability(e.from, e.to);
+                lcm_.publish(channel_events_transition_, &m);
+            } else {
+                primctl_msgs::primitive_event_t m;
+                m.utime = now_us();
+                m.kind = e.kind == engine::EventKind::kPrimitiveFormed ? primctl_msgs::primitive_event_t::FORMED
+                                                                       : primctl_msgs::primitive_event_t::RECOGNIZED;
+                m.node = e.node;
+                m.parent = e.parent;
+                m.segment = e.segment;
+                m.distance = e.distance;
+                m.num_members = static_cast<int32_t>(e.members.size());
+                m.members.assign(e.members.begin(), e.members.end());
+                lcm_.publish(channel_events_primitive_, &m);
+            }
+        }
+    }
+
+    lcm::LCM& lcm_;
+    std::string channel_events_segment_, channel_events_primitive_, channel_events_transition_, channel_status_,
+        channel_joints_out_;
+    std::unique_ptr<kinematics::BodyModel> model_;
+    std::unique_ptr<engine::MarkerLearner> markers_;
+    std::unique_ptr<engine::Learner> learner_;
+    std::map<std::string, int> marker_index_;
+    Eigen::Matrix3Xd observed_;
+    int64_t last_frame_ = std::numeric_limits<int64_t>::min();
+    int64_t frames_ = 0, dropped_ = 0, out_of_order_ = 0, missing_ = 0, ik_failures_ = 0;
+    double step_seconds_ = 0, max_step_seconds_ = 0, last_rms_ = 0;
+    bool shutdown_ = false;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    std::string path;
+    for (int i = 1; i < argc; ++i) {
+        const std::string a = argv[i];
+        if (a == "--config" && i + 1 < argc) path = argv[++i];
+        else if (path.empty()) path = a;
+    }
+    if (path.empty()) {
+        std::fprintf(stderr, "usage: primd CONFIG\n");
+        return 2;
+    }
+    try {
+        const primd::ConfigFile config = primd::ConfigFile::read(path);
+        lcm::LCM lcm(config.text("lcm_url", ""));
+        if (!lcm.good()) {
+            std::fprintf(stderr, "primd: cannot open LCM at '%s'\n", config.text("lcm_url", "").c_str());
+            return 1;
+        }
+        Engine engine(config, lcm);
+        std::signal(SIGINT, on_signal);
+        std::signal(SIGTERM, on_signal);
+        std::fprintf(stderr, "primd: running (input %s, LCM '%s')\n", config.text("input").c_str(),
+                     config.text("lcm_url", "").c_str());
+        auto last_status = Clock::now();
+        while (!stop_requested && !engine.shutdown_requested()) {
+            lcm.handleTimeout(100);
+            if (Clock::now() - last_status > std::chrono::seconds(1)) {
+                engine.publish_status("running");
+                last_status = Clock::now();
+            }
+        }
+        engine.finish();
+        engine.publish_status("stopped");
+        std::fprintf(stderr, "primd: stopped\n");
+        return 0;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "primd: %s\n", e.what());
+        return 2;
+    }
+}

@@ -1,0 +1,68 @@
+"""The configuration file of the engine process (primd): written by the controller from the same settings
+objects the offline pipeline uses, every field spelled out (primd has no defaults of its own)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+
+from primctl import _core
+
+DEFAULT_URL = ""  # LCM's default: udpm://239.255.76.67:7667?ttl=0 on a lab network
+DEFAULT_PREFIX = "PRIMCTL_"
+
+
+def _fields(prefix: str, settings, names) -> list[str]:
+    lines = []
+    for name in names:
+        value = getattr(settings, name)
+        if isinstance(value, list):
+            value = ",".join(repr(float(v)) if isinstance(v, float) else str(v) for v in value)
+        elif hasattr(value, "name") and not isinstance(value, (int, float, str)):
+            value = value.name
+        elif isinstance(value, float):
+            value = repr(value)
+        lines.append(f"{prefix}.{name} = {value}")
+    return lines
+
+
+def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: str = DEFAULT_URL,
+                       prefix: str = DEFAULT_PREFIX, body=None) -> str:
+    if input_kind not in ("joints", "markers"):
+        raise ValueError(f"input must be 'joints' or 'markers', got {input_kind!r}")
+    lines = ["# primd configuration, written by primctl", f"lcm_url = {url}", f"channel_prefix = {prefix}",
+             f"input = {input_kind}"]
+    lines += _fields("segmentation", settings.segmentation, _core.segmenter_setting_names())
+    lines += _fields("tree", settings.tree, _core.tree_setting_names())
+    lines.append(f"learner.max_segment_frames = {settings.max_segment_frames}")
+    if input_kind == "markers":
+        if body is None:
+            raise ValueError("marker input needs the body model")
+        lines.append(f"model = {body.source}")
+        for m in body.model.markers:
+            x, y, z = (repr(float(v)) for v in m.offset)
+            lines.append(f"marker = {m.name} {m.link} {x} {y} {z} {float(m.weight)!r}")
+    return "\n".join(lines) + "\n"
+
+
+def primd_executable() -> str:
+    """The engine binary: $PRIMCTL_PRIMD, else the one installed beside this Python, else on PATH."""
+    explicit = os.environ.get("PRIMCTL_PRIMD")
+    if explicit:
+        return explicit
+    beside = os.path.join(os.path.dirname(sys.executable), "primd")
+    if os.path.exists(beside):
+        return beside
+    found = shutil.which("primd")
+    if found:
+        return found
+    raise FileNotFoundError("primd (the engine) is not installed: run bash scripts/build.sh")
+
+
+def lcm_types_jar() -> str:
+    """The jar of primctl's LCM types, for lcm-spy's classpath."""
+    path = os.path.join(sys.prefix, "share", "primctl", "primctl_msgs.jar")
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{path} is missing: run bash scripts/build.sh")
+    return path

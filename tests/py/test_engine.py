@@ -1,0 +1,49 @@
+"""The engine process on real LCM: primd started for real, a real recording replayed into it over UDP
+multicast inside a private network namespace (never on the host's network)."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+HELPER = Path(__file__).parent / "helpers" / "engine_roundtrip.py"
+NAMESPACE = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec \"$@\""
+
+
+def in_namespace(*command, timeout=240):
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", *map(str, command)],
+                            capture_output=True, text=True, timeout=timeout)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def check_run(summary, frames):
+    assert summary["exit"] == 0, summary["stderr"]
+    segments = summary["segment"]
+    assert segments, "no segment event came back"
+    assert segments[0]["start"] == 0
+    assert all(a["end"] == b["start"] for a, b in zip(segments, segments[1:]))
+    final = summary["status"][-1]
+    assert final["state"] == "stopped"
+    assert final["frames"] + final["missing"] == frames  # every frame processed or counted as lost
+    assert final["missing"] < frames // 50
+    assert final["dropped"] == 4  # the junk packets
+    assert final["segments"] == len(segments)
+    assert 1 in summary["primitive"], "no primitive formed"
+
+
+def test_engine_learns_a_joint_stream_over_udpm_and_drops_junk():
+    summary = in_namespace(sys.executable, HELPER, "joints", "13_30", 2465)
+    check_run(summary, 2465)
+
+
+def test_engine_learns_a_marker_stream_through_ik_over_udpm():
+    summary = in_namespace(sys.executable, HELPER, "markers", "13_30", 2465)
+    check_run(summary, 2465)
+    assert summary["joints"] > 2400  # the IK output is published frame by frame
