@@ -146,7 +146,7 @@ def evaluate_learning(by_recording: dict[str, list[dict]], truths: dict[str, Gro
         all_truth += labels
         all_pred += list(predicted)
         all_online += list(placed)
-        all_base += list(random_nodes + 0)
+        all_base += list(random_nodes)
     return LearningEvaluation(per_file=per_file, total=(b_total, score_labelling(all_truth, all_pred)),
                               baseline_per_file=baseline, baseline_total=(bb_total, score_labelling(all_truth, all_base)),
                               nodes=node_count, online_per_file=online,

@@ -143,7 +143,7 @@ class KnowledgeBase:
                 self._set_meta("config", config)
                 self._set_meta("dimension", tree.dimension)
             for node in nodes:
-                if self._saved_revisions.get(node.id) == node.revision and node.id in self._saved_revisions:
+                if self._saved_revisions.get(node.id) == node.revision:
                     continue
                 for exemplar in list(node.pool) + list(node.members):
                     if exemplar.segment in self._saved_exemplars:

@@ -50,8 +50,6 @@ def asf_bone_ends(skeleton, frame_values: dict) -> dict:
     C = axis_matrix("root")
     matrices = {"root": C @ motion_matrix("root") @ C.T}
     ends = {"root": np.array([root_values["tx"], root_values["ty"], root_values["tz"]]) * unit}
-    parent_of = skeleton.parent_of()
-
     def visit(node):
         for child in skeleton.children.get(node, []):
             Cb = axis_matrix(child)
@@ -60,7 +58,6 @@ def asf_bone_ends(skeleton, frame_values: dict) -> dict:
             ends[child] = ends[node] + b.length * unit * (matrices[child] @ b.direction)
             visit(child)
 
-    del parent_of
     visit("root")
     return ends
 

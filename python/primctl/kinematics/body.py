@@ -80,14 +80,12 @@ def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> 
         if k is not None:
             joints[:, j] = frames[:, k]
     unit = metres_per_unit(skeleton)
-    order = skeleton.root_order
     translation = np.stack([motion.frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
                             for a in ("tx", "ty", "tz")], axis=1) * unit
     C = axis_frame(skeleton, ROOT)
     angles = np.stack([frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
                        for a in ("rx", "ry", "rz")], axis=1)
     rotations = np.stack([C @ euler(a, "XYZ") for a in angles])
-    del order
     return Configurations(base_positions=translation + skeleton.root_position * unit, base_rotations=rotations,
                           joints=joints)
 
