@@ -9,6 +9,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <deque>
 #include <limits>
 #include <map>
 #include <memory>
@@ -172,6 +173,7 @@ private:
         }
         const auto start = Clock::now();
         engine::LearnerOutput out;
+        source_frames_.push_back(msg.frame);
         const engine::MarkerStepResult r = markers_->step(observed_, out);
         account(start);
         if (r.ik.status == kinematics::IkStatus::kTooFewMarkers) ++ik_failures_;
@@ -193,6 +195,7 @@ private:
         if (!in_order(msg.frame)) return;
         const auto start = Clock::now();
         engine::LearnerOutput out;
+        source_frames_.push_back(msg.frame);
         learner_->step(msg.positions.data(), msg.num_joints, out);
         account(start);
         publish(out);
@@ -232,14 +235,27 @@ private:
         lcm_.publish(channel_joints_out_, &msg);
     }
 
+    // The source's frame number of the learner's input frame `index` (the source may skip numbers when frames
+    // are lost on the way); one past the last frame for the end of the stream.
+    int64_t source_frame(Index index) const {
+        const Index offset = index - first_index_;
+        if (offset >= 0 && offset < static_cast<Index>(source_frames_.size())) return source_frames_[static_cast<size_t>(offset)];
+        return source_frames_.empty() ? index : source_frames_.back() + 1;
+    }
+
     void publish(const engine::LearnerOutput& out) {
         for (const engine::Event& e : out.events) {
             if (e.kind == engine::EventKind::kSegment) {
                 primctl_msgs::segment_event_t m;
                 m.utime = now_us();
                 m.segment = e.segment;
-                m.start_frame = e.start;
-                m.end_frame = e.end;
+                m.start_frame = source_frame(e.start);
+                m.end_frame = source_frame(e.end);
+                // Frames before the segment's end are no longer needed for the mapping.
+                while (first_index_ < e.end && !source_frames_.empty()) {
+                    source_frames_.pop_front();
+                    ++first_index_;
+                }
                 m.node = e.node;
                 m.distance = e.distance;
                 m.recognized = e.recognized;
@@ -277,6 +293,8 @@ private:
     std::unique_ptr<engine::Learner> learner_;
     std::map<std::string, int> marker_index_;
     Eigen::Matrix3Xd observed_;
+    std::deque<int64_t> source_frames_;  // source frame numbers of the learner's frames from first_index_ on
+    Index first_index_ = 0;
     int64_t last_frame_ = std::numeric_limits<int64_t>::min();
     int64_t frames_ = 0, dropped_ = 0, out_of_order_ = 0, missing_ = 0, ik_failures_ = 0;
     double step_seconds_ = 0, max_step_seconds_ = 0, last_rms_ = 0;

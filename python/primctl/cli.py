@@ -174,6 +174,55 @@ def cmd_sequence(args) -> int:
     return 0 if path else 1
 
 
+def cmd_start(args) -> int:
+    import signal
+
+    from primctl import data
+    from primctl.config import load_config
+    from primctl.learn_command import MarkerOptions, Recording
+    from primctl.live.controller import Console, run_session
+
+    config = load_config(args.config)
+    markers = MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
+                            noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed)
+    stopping = {"now": False}
+
+    def on_signal(signum, frame):
+        stopping["now"] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    source = args.source or str(data.recording("86_01"))
+    body = markers.body() if (source == "lcm" or markers.virtual or source.lower().endswith(".c3d")) else None
+    recording = None if source == "lcm" else Recording(source, markers, body=body)
+    summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
+                          console=Console(quiet=args.quiet), stop=lambda: stopping["now"], rate=args.rate)
+    print(f"session: {summary.frames_sent or summary.frames} frames sent, {summary.frames} processed "
+          f"({summary.missing} lost, {summary.dropped} malformed messages dropped), {summary.segments} segments, "
+          f"{len(summary.formed)} primitives formed, {len(summary.recognized)} recognitions, "
+          f"{sum(1 for t in summary.transitions if t[2] == 1)} new transitions; engine {summary.mean_step_ms:.3f} ms "
+          f"per frame (max {summary.max_step_ms:.2f}); engine exit {summary.engine_exit}")
+    return 0 if summary.engine_exit == 0 else 1
+
+
+def cmd_spy(args) -> int:
+    from primctl.engine_config import lcm_types_jar
+
+    jar = lcm_types_jar()
+    environment = dict(os.environ)
+    environment["CLASSPATH"] = jar + (os.pathsep + environment["CLASSPATH"] if environment.get("CLASSPATH") else "")
+    spy = os.path.join(os.path.dirname(sys.executable), "lcm-spy")
+    command = [spy] + (["--lcm-url", args.url] if args.url else [])
+    _progress(f"lcm-spy with {jar} on its classpath")
+    return subprocess_call(command, environment)
+
+
+def subprocess_call(command, environment) -> int:
+    import subprocess
+
+    return subprocess.call(command, env=environment)
+
+
 def cmd_model(args) -> int:
     from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
     from primctl.kinematics.markerset import default_marker_set, write_marker_set
@@ -295,6 +344,26 @@ def build_parser() -> argparse.ArgumentParser:
     sequence.add_argument("--sample", type=int, help="print a random walk of this many transitions")
     sequence.add_argument("--seed", type=int, default=0)
     sequence.set_defaults(handler=cmd_sequence)
+
+    start = sub.add_parser("start", help="run the live engine on LCM: replay a file into it, or listen to the lab")
+    start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
+                                        "BVH, C3D); default: the bundled CMU recording 86_01")
+    start.add_argument("--url", default="", help="LCM URL (default: LCM's own, UDP multicast on the lab network)")
+    start.add_argument("--config", help="TOML configuration")
+    start.add_argument("--speed", type=float, default=1.0, help="replay speed (1: real time, 0: as fast as possible)")
+    start.add_argument("--rate", type=float, default=120.0, help="--source lcm: the marker frame rate (Hz)")
+    start.add_argument("--virtual-markers", action="store_true", help="replay a joint-angle file as markers")
+    start.add_argument("--noise-mm", type=float, default=0.0)
+    start.add_argument("--dropout", type=float, default=0.0)
+    start.add_argument("--seed", type=int, default=0)
+    start.add_argument("--model", help="URDF body model for marker input (default: shipped CMU subject 86)")
+    start.add_argument("--marker-set", help="marker set (TOML) of the model")
+    start.add_argument("--quiet", action="store_true", help="only the closing summary")
+    start.set_defaults(handler=cmd_start)
+
+    spy = sub.add_parser("spy", help="lcm-spy with primctl's message types, so every channel decodes")
+    spy.add_argument("--url", default="", help="LCM URL")
+    spy.set_defaults(handler=cmd_spy)
 
     model = sub.add_parser("model", help="body models: convert an ASF skeleton to URDF")
     model.add_argument("action", choices=["from-asf"])

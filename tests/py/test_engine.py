@@ -29,6 +29,8 @@ def check_run(summary, frames):
     assert segments, "no segment event came back"
     assert segments[0]["start"] == 0
     assert all(a["end"] == b["start"] for a, b in zip(segments, segments[1:]))
+    assert segments[-1]["end"] == frames  # in the source's own frame numbers, lost frames or not
+    assert all(a["end"] == b["start"] for a, b in zip(segments, segments[1:]))
     final = summary["status"][-1]
     assert final["state"] == "stopped"
     assert final["frames"] + final["missing"] == frames  # every frame processed or counted as lost
@@ -47,3 +49,30 @@ def test_engine_learns_a_marker_stream_through_ik_over_udpm():
     summary = in_namespace(sys.executable, HELPER, "markers", "13_30", 2465)
     check_run(summary, 2465)
     assert summary["joints"] > 2400  # the IK output is published frame by frame
+
+
+def test_primctl_start_replays_a_file_through_the_engine_and_shows_the_notices():
+    from primctl import data
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", str(data.recording("13_30")),
+               "--speed", "6", "--url", "udpm://239.255.76.67:7667?ttl=0"]
+    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", *command], capture_output=True,
+                            text=True, timeout=240)
+    assert result.returncode == 0, result.stdout + result.stderr
+    out = result.stdout
+    assert "replaying 13_30" in out and "*** new primitive" in out
+    summary = [l for l in out.splitlines() if l.startswith("session:")][0]
+    assert "2465 frames sent" in summary and "engine exit 0" in summary
+
+
+def test_the_lcm_spy_jar_holds_every_message_type():
+    import zipfile
+
+    from primctl.engine_config import lcm_types_jar
+
+    names = set(zipfile.ZipFile(lcm_types_jar()).namelist())
+    for lcm_file in (Path(__file__).parents[2] / "lcmtypes").glob("*.lcm"):
+        type_name = lcm_file.stem.replace("primctl_msgs_", "")
+        assert f"primctl_msgs/{type_name}.class" in names

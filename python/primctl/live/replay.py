@@ -1,0 +1,62 @@
+"""Publishing recordings on LCM as the engine's input: joint frames (AMC, BVH) or marker frames (C3D, or
+virtual markers of a joint-angle recording), at the recording's rate times `speed` (0: as fast as the bus takes
+them, paced so the kernel's socket buffers do not overflow)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+import primctl_msgs
+
+PACE_SECONDS = 0.001  # between frames when speed is 0
+
+
+def joint_message(frame: int, utime: int, names, values) -> bytes:
+    msg = primctl_msgs.joint_frame_t()
+    msg.utime, msg.frame, msg.num_joints = utime, frame, len(names)
+    msg.names = list(names)
+    msg.positions = [float(v) for v in values]
+    msg.base_valid = False
+    return msg.encode()
+
+
+def marker_message(frame: int, utime: int, names, positions: np.ndarray) -> bytes:
+    msg = primctl_msgs.marker_frame_t()
+    msg.utime, msg.frame, msg.num_markers = utime, frame, len(names)
+    msg.names = list(names)
+    seen = np.isfinite(positions).all(axis=1)
+    msg.valid = [bool(v) for v in seen]
+    msg.positions = [[float(v) for v in row] for row in np.where(seen[:, None], positions, 0.0)]
+    return msg.encode()
+
+
+def replay(bus, recording, prefix: str = "PRIMCTL_", speed: float = 1.0, stop=None, on_frame=None) -> int:
+    """Publishes every frame of a learn_command.Recording; returns the number of frames sent. `stop()` ends it
+    early; `on_frame(i)` is called after each frame."""
+    rate = recording.frame_rate
+    start = time.monotonic()
+    if recording.markers is not None:
+        names, channel = recording.body.marker_names, prefix + "MARKERS"
+        frames = recording.markers
+        encode = lambda i: marker_message(i, int(i * 1e6 / rate), names, frames[i])
+    else:
+        names, channel = recording.channel_names, prefix + "JOINTS_IN"
+        frames = recording.motion.frames
+        encode = lambda i: joint_message(i, int(i * 1e6 / rate), names, frames[i])
+    sent = 0
+    for i in range(len(frames)):
+        if stop is not None and stop():
+            break
+        bus.publish(channel, encode(i))
+        sent += 1
+        if on_frame is not None:
+            on_frame(i)
+        if speed > 0:
+            delay = start + (i + 1) / (rate * speed) - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        else:
+            time.sleep(PACE_SECONDS)
+    return sent
