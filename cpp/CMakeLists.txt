@@ -49,6 +49,7 @@ add_library(primctl_core STATIC
   src/graph/primitive_graph.cpp
   src/engine/learner.cpp
   src/engine/marker_learner.cpp
+  src/engine/snapshot.cpp
   src/kinematics/body_model.cpp
   src/kinematics/marker_ik.cpp
 )
@@ -91,8 +92,13 @@ if(PRIMCTL_BUILD_ENGINE)
     message(FATAL_ERROR "${PRIMCTL_LCM_GEN} is '${lcm_gen_version}': primctl needs lcm-gen >= 1.5 (the lcm wheel)")
   endif()
   get_filename_component(lcm_gen_dir "${PRIMCTL_LCM_GEN}" DIRECTORY)
-  # The wheel keeps lcm.jar in site-packages/share/java.
-  execute_process(COMMAND "${Python_EXECUTABLE}" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+  # The wheel keeps lcm.jar in the site-packages/share/java of the Python it was installed for (the one beside
+  # lcm-gen when there is one).
+  set(lcm_python "${Python_EXECUTABLE}")
+  if(EXISTS "${lcm_gen_dir}/python")
+    set(lcm_python "${lcm_gen_dir}/python")
+  endif()
+  execute_process(COMMAND "${lcm_python}" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])"
                   OUTPUT_VARIABLE python_site OUTPUT_STRIP_TRAILING_WHITESPACE)
   find_file(PRIMCTL_LCM_JAR lcm.jar HINTS "${python_site}/share/java" "${lcm_gen_dir}/../share/java" /usr/share/java
             NO_DEFAULT_PATH)

@@ -7,6 +7,7 @@
 #include "primctl/common/error.hpp"
 #include "primctl/engine/learner.hpp"
 #include "primctl/engine/marker_learner.hpp"
+#include "primctl/engine/snapshot.hpp"
 
 namespace py = pybind11;
 using namespace primctl;
@@ -98,6 +99,37 @@ void bind_engine(py::module_& m) {
         .def_property_readonly("segmenter", &Learner::segmenter, py::return_value_policy::reference_internal)
         .def_property_readonly("last_primitive", &Learner::last_primitive)
         .def_property_readonly("next_segment", &Learner::next_segment);
+
+    m.def(
+        "write_snapshot",
+        [](const clustering::PrimitiveTree& tree, const graph::PrimitiveGraph& graph, int last_primitive,
+           Index next_segment) {
+            SnapshotDelta delta;
+            const auto bytes = write_snapshot(tree, graph, last_primitive, next_segment, delta);
+            return py::bytes(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+        },
+        py::arg("tree"), py::arg("graph"), py::arg("last_primitive"), py::arg("next_segment"),
+        "The whole learned state as bytes (the engine's snapshot format).");
+
+    struct SnapshotReader {
+        std::map<Index, clustering::ExemplarPtr> exemplars;
+    };
+    py::class_<SnapshotReader>(m, "SnapshotReader", "Reads a stream of snapshots, sharing exemplars between them.")
+        .def(py::init<>())
+        .def(
+            "read",
+            [](SnapshotReader& self, const py::bytes& data) {
+                const std::string raw = data;
+                State s = read_snapshot(reinterpret_cast<const std::uint8_t*>(raw.data()), raw.size(), self.exemplars);
+                py::dict out;
+                out["dimension"] = s.dimension;
+                out["last_primitive"] = s.last_primitive;
+                out["next_segment"] = s.next_segment;
+                out["nodes"] = s.nodes;
+                out["edges"] = s.edges;
+                return out;
+            },
+            py::arg("data"), "Decodes one snapshot: dict with dimension, last_primitive, next_segment, nodes, edges.");
 
     py::class_<MarkerLearner>(m, "MarkerLearner", "Marker frames -> IK -> Learner.")
         .def(py::init<const kinematics::BodyModel&, const kinematics::IkSettings&, const LearnerSettings&>(),

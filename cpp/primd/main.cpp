@@ -10,6 +10,8 @@
 #include <csignal>
 #include <cstdio>
 #include <deque>
+#include <fstream>
+#include <iterator>
 #include <limits>
 #include <map>
 #include <memory>
@@ -19,12 +21,14 @@
 #include "config.hpp"
 #include "primctl/common/error.hpp"
 #include "primctl/engine/marker_learner.hpp"
+#include "primctl/engine/snapshot.hpp"
 #include "primctl_msgs/command_t.hpp"
 #include "primctl_msgs/engine_status_t.hpp"
 #include "primctl_msgs/joint_frame_t.hpp"
 #include "primctl_msgs/marker_frame_t.hpp"
 #include "primctl_msgs/primitive_event_t.hpp"
 #include "primctl_msgs/segment_event_t.hpp"
+#include "primctl_msgs/state_t.hpp"
 #include "primctl_msgs/transition_event_t.hpp"
 
 using namespace primctl;
@@ -83,6 +87,34 @@ engine::LearnerSettings learner_settings(const primd::ConfigFile& c) {
     return s;
 }
 
+// The learned state to start from: a snapshot file the controller wrote from its knowledge base.
+struct Start {
+    clustering::PrimitiveTree tree;
+    graph::PrimitiveGraph graph;
+    int last_primitive = -1;
+    Index next_segment = 0;
+};
+
+Start start_state(const primd::ConfigFile& config, const engine::LearnerSettings& settings) {
+    Start start{clustering::PrimitiveTree(settings.tree), graph::PrimitiveGraph(), -1, 0};
+    const std::string path = config.text("state_file", "");
+    if (path.empty()) return start;
+    std::ifstream in(path, std::ios::binary);
+    require(in.good(), path, ": cannot read the state file");
+    const std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::map<Index, clustering::ExemplarPtr> exemplars;
+    engine::State s = engine::read_snapshot(bytes.data(), bytes.size(), exemplars);
+    if (s.nodes.empty()) return start;
+    std::vector<int> graph_nodes;
+    for (const auto& n : s.nodes)
+        if (n.id != 0) graph_nodes.push_back(n.id);
+    start.tree = clustering::PrimitiveTree::restore(settings.tree, s.dimension, std::move(s.nodes));
+    start.graph = graph::PrimitiveGraph::restore(graph_nodes, s.edges);
+    start.last_primitive = s.last_primitive;
+    start.next_segment = s.next_segment;
+    return start;
+}
+
 class Engine {
 public:
     Engine(const primd::ConfigFile& config, lcm::LCM& lcm) : lcm_(lcm) {
@@ -92,8 +124,10 @@ public:
         channel_events_transition_ = prefix + "TRANSITION";
         channel_status_ = prefix + "STATUS";
         channel_joints_out_ = prefix + "JOINTS";
+        channel_state_ = prefix + "STATE";
         const std::string input = config.text("input");
         const engine::LearnerSettings settings = learner_settings(config);
+        Start start = start_state(config, settings);
         if (input == "markers") {
             model_ = std::make_unique<kinematics::BodyModel>(kinematics::BodyModel::from_urdf_file(config.text("model")));
             std::vector<kinematics::Marker> markers;
@@ -106,12 +140,15 @@ public:
             }
             model_->set_markers(markers);
             for (size_t k = 0; k < markers.size(); ++k) marker_index_[markers[k].name] = static_cast<int>(k);
-            markers_ = std::make_unique<engine::MarkerLearner>(*model_, kinematics::IkSettings{}, settings);
+            markers_ = std::make_unique<engine::MarkerLearner>(*model_, kinematics::IkSettings{}, settings,
+                                                               std::move(start.tree), std::move(start.graph),
+                                                               start.last_primitive, start.next_segment);
             observed_ = Eigen::Matrix3Xd::Constant(3, static_cast<Index>(markers.size()), std::nan(""));
             lcm_.subscribe(prefix + "MARKERS", &Engine::on_markers, this);
         } else {
             require(input == "joints", "input must be 'markers' or 'joints', got '", input, "'");
-            learner_ = std::make_unique<engine::Learner>(settings);
+            learner_ = std::make_unique<engine::Learner>(settings, std::move(start.tree), std::move(start.graph),
+                                                         start.last_primitive, start.next_segment);
             lcm_.subscribe(prefix + "JOINTS_IN", &Engine::on_joints, this);
         }
         lcm_.subscribe(prefix + "COMMAND", &Engine::on_command, this);
@@ -124,6 +161,20 @@ public:
         if (markers_) markers_->finish(out);
         else learner_->finish(out);
         publish(out);
+    }
+
+    // The changes since the last state message (everything when full).
+    void publish_state(bool full) {
+        if (full) delta_ = engine::SnapshotDelta{};
+        const engine::Learner& l = learner();
+        const auto bytes = engine::write_snapshot(l.tree(), l.graph(), l.last_primitive(), l.next_segment(), delta_);
+        primctl_msgs::state_t m;
+        m.utime = now_us();
+        m.sequence = ++state_sequence_;
+        m.full = full;
+        m.size = static_cast<int32_t>(bytes.size());
+        m.data.assign(bytes.begin(), bytes.end());
+        lcm_.publish(channel_state_, &m);
     }
 
     void publish_status(const char* state) {
@@ -209,6 +260,7 @@ private:
         }
         if (msg.command == "shutdown") shutdown_ = true;
         else if (msg.command == "ping") publish_status("running");
+        else if (msg.command == "snapshot") publish_state(true);
     }
 
     void account(Clock::time_point start) {
@@ -244,6 +296,11 @@ private:
     }
 
     void publish(const engine::LearnerOutput& out) {
+        publish_events(out);
+        if (!out.events.empty()) publish_state(false);
+    }
+
+    void publish_events(const engine::LearnerOutput& out) {
         for (const engine::Event& e : out.events) {
             if (e.kind == engine::EventKind::kSegment) {
                 primctl_msgs::segment_event_t m;
@@ -287,7 +344,9 @@ private:
 
     lcm::LCM& lcm_;
     std::string channel_events_segment_, channel_events_primitive_, channel_events_transition_, channel_status_,
-        channel_joints_out_;
+        channel_joints_out_, channel_state_;
+    engine::SnapshotDelta delta_;
+    int64_t state_sequence_ = 0;
     std::unique_ptr<kinematics::BodyModel> model_;
     std::unique_ptr<engine::MarkerLearner> markers_;
     std::unique_ptr<engine::Learner> learner_;

@@ -195,13 +195,16 @@ def cmd_start(args) -> int:
     source = args.source or str(data.recording("86_01"))
     body = markers.body() if (source == "lcm" or markers.virtual or source.lower().endswith(".c3d")) else None
     recording = None if source == "lcm" else Recording(source, markers, body=body)
+    command = "primctl start " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
-                          console=Console(quiet=args.quiet), stop=lambda: stopping["now"], rate=args.rate)
+                          console=Console(quiet=args.quiet), stop=lambda: stopping["now"], rate=args.rate,
+                          kb_path=args.kb, command=command)
     print(f"session: {summary.frames_sent or summary.frames} frames sent, {summary.frames} processed "
           f"({summary.missing} lost, {summary.dropped} malformed messages dropped), {summary.segments} segments, "
           f"{len(summary.formed)} primitives formed, {len(summary.recognized)} recognitions, "
           f"{sum(1 for t in summary.transitions if t[2] == 1)} new transitions; engine {summary.mean_step_ms:.3f} ms "
-          f"per frame (max {summary.max_step_ms:.2f}); engine exit {summary.engine_exit}")
+          f"per frame (max {summary.max_step_ms:.2f}); engine exit {summary.engine_exit}"
+          + (f"; {summary.saved_segments} segments saved in {args.kb}" if args.kb else ""))
     return 0 if summary.engine_exit == 0 else 1
 
 
@@ -350,6 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
                                         "BVH, C3D); default: the bundled CMU recording 86_01")
     start.add_argument("--url", default="", help="LCM URL (default: LCM's own, UDP multicast on the lab network)")
     start.add_argument("--config", help="TOML configuration")
+    start.add_argument("--kb", help="knowledge base to continue from and to save every change in")
     start.add_argument("--speed", type=float, default=1.0, help="replay speed (1: real time, 0: as fast as possible)")
     start.add_argument("--rate", type=float, default=120.0, help="--source lcm: the marker frame rate (Hz)")
     start.add_argument("--virtual-markers", action="store_true", help="replay a joint-angle file as markers")

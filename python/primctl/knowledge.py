@@ -137,11 +137,17 @@ class KnowledgeBase:
         """Writes what changed since the last save, in one transaction. `segments` are SegmentRecords to
         insert or update; `formed` are (node, member segment numbers) of new groups, whose members (of this
         or earlier sessions) now belong to them."""
-        nodes = tree.nodes
+        self.save_state(tree.nodes, graph.edges, tree.dimension, last_primitive, next_segment, segments, config,
+                        formed)
+
+    def save_state(self, nodes, edges, dimension: int, last_primitive: int, next_segment: int, segments=(),
+                   config: dict | None = None, formed=()) -> None:
+        """save() for nodes and edges as they come (from a live tree, or from the engine's state snapshots):
+        nodes whose revision was saved already are skipped."""
         with self.db:
             if config is not None:
                 self._set_meta("config", config)
-                self._set_meta("dimension", tree.dimension)
+                self._set_meta("dimension", dimension)
             for node in nodes:
                 if self._saved_revisions.get(node.id) == node.revision:
                     continue
@@ -162,7 +168,7 @@ class KnowledgeBase:
                      json.dumps([e.segment for e in node.pool]), json.dumps([e.segment for e in node.members]),
                      np.asarray(node.distance_history, dtype="<f8").tobytes()))
                 self._saved_revisions[node.id] = node.revision
-            for edge in graph.edges:
+            for edge in edges:
                 key = (edge.from_, edge.to)
                 if self._saved_edges.get(key) != edge.count:
                     self.db.execute("INSERT OR REPLACE INTO edges VALUES (?, ?, ?)", (edge.from_, edge.to, edge.count))
@@ -245,7 +251,8 @@ class KnowledgeBase:
         self.db.close()
 
 
-def open_knowledge_base(path: str | os.PathLike, create: bool = False) -> KnowledgeBase:
+def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: bool = False) -> KnowledgeBase:
+    """shared: the connection may be used from another thread (the caller serialises the use)."""
     path = os.fspath(path)
     exists = os.path.exists(path)
     if not exists and not create:
@@ -256,7 +263,7 @@ def open_knowledge_base(path: str | os.PathLike, create: bool = False) -> Knowle
         if head and head != b"SQLite format 3\x00":
             raise KnowledgeBaseError(f"{path}: not a primctl knowledge base (not an SQLite file); left untouched")
     try:
-        db = sqlite3.connect(path)
+        db = sqlite3.connect(path, check_same_thread=not shared)
         db.execute("PRAGMA foreign_keys = ON")
         if exists and os.path.getsize(path) > 0:
             app = db.execute("PRAGMA application_id").fetchone()[0]

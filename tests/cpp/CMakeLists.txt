@@ -10,6 +10,7 @@ add_executable(primctl_tests
   clustering/test_primitive_tree.cpp
   graph/test_primitive_graph.cpp
   engine/test_learner.cpp
+  engine/test_snapshot.cpp
   kinematics/test_marker_ik.cpp
 )
 target_link_libraries(primctl_tests PRIVATE primctl::core primctl_reference primctl_warnings GTest::gtest GTest::gtest_main)

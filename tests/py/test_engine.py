@@ -76,3 +76,29 @@ def test_the_lcm_spy_jar_holds_every_message_type():
     for lcm_file in (Path(__file__).parents[2] / "lcmtypes").glob("*.lcm"):
         type_name = lcm_file.stem.replace("primctl_msgs_", "")
         assert f"primctl_msgs/{type_name}.class" in names
+
+
+def test_live_sessions_persist_to_the_knowledge_base_and_continue(tmp_path):
+    from primctl import data
+    from primctl.knowledge import open_knowledge_base
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    kb = tmp_path / "live.sqlite"
+    counts = []
+    for name in ("13_30", "86_09"):
+        command = [sys.executable, "-m", "primctl.cli", "start", "--source", str(data.recording(name)), "--speed", "6",
+                   "--url", "udpm://239.255.76.67:7667?ttl=0", "--kb", str(kb), "--quiet"]
+        result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", *command], capture_output=True,
+                                text=True, timeout=240)
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert "segments saved in" in result.stdout
+        handle = open_knowledge_base(kb)
+        restored = handle.restore()
+        counts.append((restored.next_segment, len(restored.tree.nodes), len(handle.segment_rows())))
+        sessions = handle.sessions()
+        handle.close()
+    assert counts[0][0] > 5 and counts[1][0] > counts[0][0]       # segment numbers continue
+    assert counts[1][1] >= counts[0][1]                            # the tree only grows
+    assert counts[1][2] == counts[1][0]                            # every segment's record was saved
+    assert [s["finished"] is not None for s in sessions] == [True, True]

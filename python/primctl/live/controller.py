@@ -12,9 +12,10 @@ import threading
 import time
 
 import primctl_msgs
+from primctl import _core
 from primctl.config import Config
 from primctl.engine_config import DEFAULT_PREFIX, engine_config_text, primd_executable
-from primctl.learning import learner_settings
+from primctl.learning import SegmentRecord, learner_settings
 from primctl.live.replay import replay
 from primctl.segmentation import ik_channel_names, settings_for_channels
 
@@ -32,6 +33,7 @@ class SessionSummary:
     engine_exit: int | None = None
     mean_step_ms: float = 0.0
     max_step_ms: float = 0.0
+    saved_segments: int = 0
 
 
 class Console:
@@ -56,11 +58,59 @@ def engine_settings(recording, config: Config, body=None, rate: float = 120.0):
     return learner_settings(recording.motion, config), "joints", None
 
 
+class Persistence:
+    """Writes what the engine learns into the knowledge base: the segments it reports and its state deltas,
+    one transaction per delta. A gap in the deltas' numbering (a message lost on the bus) asks the engine
+    for a full snapshot."""
+
+    def __init__(self, kb, config: Config, source: str, ask_for_snapshot):
+        from primctl.learn_command import config_dict
+        self.kb, self.config, self.source = kb, config_dict(config), source
+        self.reader = _core.SnapshotReader()
+        self.pending_segments, self.pending_formed = [], []
+        self.sequence = 0
+        self.ask_for_snapshot = ask_for_snapshot
+        self.lock = threading.Lock()
+        self.saved = 0
+
+    def segment(self, m) -> None:
+        with self.lock:
+            self.pending_segments.append(SegmentRecord(self.source, m.segment, m.start_frame, m.end_frame, m.node,
+                                                       m.recognized, m.learned, m.node, m.distance))
+
+    def formed(self, m) -> None:
+        with self.lock:
+            self.pending_formed.append((m.node, list(m.members)))
+
+    def state(self, m) -> None:
+        with self.lock:
+            if not m.full and m.sequence != self.sequence + 1:
+                self.sequence = m.sequence
+                self.ask_for_snapshot()
+                return
+            self.sequence = m.sequence
+            try:
+                state = self.reader.read(bytes(m.data))
+            except ValueError:
+                self.ask_for_snapshot()  # a delta referring to what a lost one carried
+                return
+            for node, members in self.pending_formed:
+                for s in self.pending_segments:
+                    if s.number in members:
+                        s.final_node = node
+            self.kb.save_state(state["nodes"], state["edges"], state["dimension"], state["last_primitive"],
+                               state["next_segment"], self.pending_segments, config=self.config,
+                               formed=self.pending_formed)
+            self.saved += len(self.pending_segments)
+            self.pending_segments, self.pending_formed = [], []
+
+
 def run_session(bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
                 prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None,
-                rate: float = 120.0) -> SessionSummary:
-    """Starts primd, replays `recording` into it (or, without one, lets it listen until stop() is true), shows
-    the notices, shuts the engine down and returns what happened."""
+                rate: float = 120.0, kb_path: str | None = None, command: str = "primctl start") -> SessionSummary:
+    """Starts primd (from the knowledge base's state, if given), replays `recording` into it (or, without one,
+    lets it listen until stop() is true), shows the notices, persists every change, shuts the engine down and
+    returns what happened."""
     import lcm
 
     console = console or Console()
@@ -68,15 +118,52 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
     summary = SessionSummary()
     with tempfile.TemporaryDirectory() as folder:
         config_path = os.path.join(folder, "primd.conf")
+        text = engine_config_text(settings, kind, bus_url, prefix, body=body)
+        kb = None
+        if kb_path is not None:
+            from primctl.learn_command import check_compatible
+            from primctl.knowledge import open_knowledge_base
+            kb = open_knowledge_base(kb_path, create=True, shared=True)
+            check_compatible(kb, config)
+            restored = kb.restore(settings.tree)
+            if restored is not None:
+                state_path = os.path.join(folder, "start.state")
+                with open(state_path, "wb") as handle:
+                    handle.write(_core.write_snapshot(restored.tree, restored.graph, restored.last_primitive,
+                                                      restored.next_segment))
+                text += f"state_file = {state_path}\n"
+                console.say(f"continuing from {kb_path}: {len(restored.tree.nodes) - 1} groups, "
+                            f"{restored.next_segment} segments learned before")
+            kb.begin_session(command)
+            names = ik_channel_names(body.joint_names) if kind == "markers" else list(recording.channel_names)
+            if kb.meta("channels") is None:
+                with kb.db:
+                    kept = [names[k] for k in settings.segmentation.channels]
+                    kb._set_meta("channels", kept)
+                    kb._set_meta("angle_scale", 1.0 if kind == "markers" else config.input.angle_scale)
+                    kb._set_meta("processing_rate", (recording.frame_rate if recording else rate) /
+                                 settings.segmentation.downsample)
+            kb.begin_file(recording.path if recording is not None else f"lcm {bus_url or 'default'}",
+                          recording.frames if recording is not None else 0)
         with open(config_path, "w") as handle:
-            handle.write(engine_config_text(settings, kind, bus_url, prefix, body=body))
+            handle.write(text)
         bus = lcm.LCM(bus_url)
+
+        def ask_for_snapshot():
+            request = primctl_msgs.command_t()
+            request.command = "snapshot"
+            bus.publish(prefix + "COMMAND", request.encode())
+
+        source_name = recording.path if recording is not None else "lcm"
+        persistence = Persistence(kb, config, source_name, ask_for_snapshot) if kb is not None else None
         listening = threading.Event()
         listening.set()
 
         def on_segment(channel, data):
             m = primctl_msgs.segment_event_t.decode(data)
             summary.segments += 1
+            if persistence is not None:
+                persistence.segment(m)
             where = f"primitive {m.node}" if m.node else "no primitive yet"
             console.say(f"segment {m.segment}: frames {m.start_frame}-{m.end_frame} -> {where}"
                         + ("" if m.learned else " (too short to learn)"))
@@ -85,6 +172,8 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
             m = primctl_msgs.primitive_event_t.decode(data)
             if m.kind == primctl_msgs.primitive_event_t.FORMED:
                 summary.formed.append(m.node)
+                if persistence is not None:
+                    persistence.formed(m)
                 console.say(f"*** new primitive {m.node} (under {m.parent}, from {m.num_members} segments)")
             else:
                 summary.recognized.append(m.node)
@@ -105,8 +194,12 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
                             f"{m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; dropped {m.dropped_messages}, "
                             f"lost {m.missing_frames}, IK failures {m.ik_failures}")
 
+        def on_state(channel, data):
+            if persistence is not None:
+                persistence.state(primctl_msgs.state_t.decode(data))
+
         for name, handler in (("SEGMENT", on_segment), ("PRIMITIVE", on_primitive), ("TRANSITION", on_transition),
-                              ("STATUS", on_status)):
+                              ("STATUS", on_status), ("STATE", on_state)):
             bus.subscribe(prefix + name, handler)
 
         def listen():
@@ -139,7 +232,12 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
             except subprocess.TimeoutExpired:
                 engine.kill()
                 summary.engine_exit = engine.wait()
-            time.sleep(0.3)
+            time.sleep(0.5)
             listening.clear()
             listener.join(timeout=2)
+            if kb is not None:
+                kb.end_file(summary.segments)
+                kb.end_session()
+                summary.saved_segments = persistence.saved
+                kb.close()
     return summary

@@ -1,0 +1,92 @@
+#include "primctl/engine/snapshot.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "primctl/common/error.hpp"
+#include "primctl/engine/learner.hpp"
+
+using namespace primctl;
+using namespace primctl::engine;
+
+namespace {
+
+LearnerSettings settings() {
+    LearnerSettings s;
+    s.segmentation.input_width = 3;
+    s.segmentation.kept_windows = 150;
+    s.segmentation.kernel_width_warmup = 80;
+    s.segmentation.switch_cost = 2.0;
+    s.tree.segment_states = 5;
+    s.tree.group_states = 5;
+    s.tree.variance_floor = 1e-3;
+    return s;
+}
+
+void feed(Learner& learner, int blocks, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> noise(0.0, 0.02);
+    const double freq[3] = {0.4, 0.9, 0.6}, amp[3] = {1.0, 0.5, 1.5};
+    LearnerOutput out;
+    for (int i = 0; i < blocks * 240; ++i) {
+        const int r = (i / 240) % 3;
+        double x[3];
+        for (int c = 0; c < 3; ++c) x[c] = amp[r] * std::sin(freq[r] * i * (c + 1) + c) + noise(rng);
+        learner.step(x, 3, out);
+    }
+}
+
+}  // namespace
+
+TEST(Snapshot, DeltasAppliedInOrderRestoreTheLearnerExactly) {
+    Learner live(settings());
+    SnapshotDelta delta;
+    std::map<Index, clustering::ExemplarPtr> exemplars;
+    std::map<int, clustering::Node> nodes;
+    State last;
+    for (int round = 0; round < 4; ++round) {
+        feed(live, 5, 10 + round);
+        const auto bytes = write_snapshot(live.tree(), live.graph(), live.last_primitive(), live.next_segment(), delta);
+        last = read_snapshot(bytes.data(), bytes.size(), exemplars);
+        for (auto& n : last.nodes) nodes[n.id] = n;
+    }
+    ASSERT_GT(live.tree().nodes().size(), 2u);
+    std::vector<clustering::Node> all;
+    for (auto& [id, n] : nodes) all.push_back(n);
+    ASSERT_EQ(all.size(), live.tree().nodes().size());
+    std::vector<int> graph_nodes;
+    for (const auto& n : all)
+        if (n.id) graph_nodes.push_back(n.id);
+    // The learner rebuilt from the deltas and one continuing the live tree must agree event for event.
+    Learner c(settings(), clustering::PrimitiveTree::restore(settings().tree, last.dimension, all),
+              graph::PrimitiveGraph::restore(graph_nodes, last.edges), last.last_primitive, last.next_segment);
+    Learner d(settings(), live.tree(), live.graph(), live.last_primitive(), live.next_segment());
+    LearnerOutput oa, ob;
+    std::mt19937 rng(99);
+    std::normal_distribution<double> noise(0.0, 0.02);
+    for (int i = 0; i < 2400; ++i) {
+        double x[3];
+        for (int k = 0; k < 3; ++k) x[k] = std::sin(0.9 * i * (k + 1) + k) * 0.5 + noise(rng);
+        c.step(x, 3, oa);
+        d.step(x, 3, ob);
+        ASSERT_EQ(oa.events.size(), ob.events.size()) << "frame " << i;
+        for (size_t e = 0; e < oa.events.size(); ++e) {
+            EXPECT_EQ(oa.events[e].kind, ob.events[e].kind);
+            EXPECT_EQ(oa.events[e].node, ob.events[e].node);
+            EXPECT_EQ(oa.events[e].distance, ob.events[e].distance);
+        }
+    }
+}
+
+TEST(Snapshot, DamagedBytesAreRefused) {
+    Learner live(settings());
+    feed(live, 4, 1);
+    SnapshotDelta delta;
+    auto bytes = write_snapshot(live.tree(), live.graph(), live.last_primitive(), live.next_segment(), delta);
+    std::map<Index, clustering::ExemplarPtr> exemplars;
+    EXPECT_THROW(read_snapshot(bytes.data(), bytes.size() / 2, exemplars), Error);
+    bytes[0] = 'X';
+    EXPECT_THROW(read_snapshot(bytes.data(), bytes.size(), exemplars), Error);
+}
