@@ -115,6 +115,17 @@ Start start_state(const primd::ConfigFile& config, const engine::LearnerSettings
     return start;
 }
 
+// Decodes a message; false for anything malformed. LCM's generated decoders trust the array sizes they read,
+// so a damaged size can throw (a huge or negative allocation): that is a malformed packet too.
+template <typename Message>
+bool decode(const lcm::ReceiveBuffer* buffer, Message& msg) {
+    try {
+        return msg.decode(buffer->data, 0, buffer->data_size) >= 0;
+    } catch (const std::exception&) {
+        return false;
+    }
+}
+
 class Engine {
 public:
     Engine(const primd::ConfigFile& config, lcm::LCM& lcm) : lcm_(lcm) {
@@ -211,7 +222,7 @@ private:
 
     void on_markers(const lcm::ReceiveBuffer* buffer, const std::string&) {
         primctl_msgs::marker_frame_t msg;
-        if (msg.decode(buffer->data, 0, buffer->data_size) < 0) {
+        if (!decode(buffer, msg)) {
             ++dropped_;
             return;
         }
@@ -235,7 +246,7 @@ private:
 
     void on_joints(const lcm::ReceiveBuffer* buffer, const std::string&) {
         primctl_msgs::joint_frame_t msg;
-        if (msg.decode(buffer->data, 0, buffer->data_size) < 0) {
+        if (!decode(buffer, msg)) {
             ++dropped_;
             return;
         }
@@ -254,7 +265,7 @@ private:
 
     void on_command(const lcm::ReceiveBuffer* buffer, const std::string&) {
         primctl_msgs::command_t msg;
-        if (msg.decode(buffer->data, 0, buffer->data_size) < 0) {
+        if (!decode(buffer, msg)) {
             ++dropped_;
             return;
         }

@@ -192,9 +192,20 @@ def cmd_start(args) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    from primctl.live.logs import LogSource
+
     source = args.source or str(data.recording("86_01"))
-    body = markers.body() if (source == "lcm" or markers.virtual or source.lower().endswith(".c3d")) else None
-    recording = None if source == "lcm" else Recording(source, markers, body=body)
+    is_log = source.lower().endswith((".mcap", ".lcmlog"))
+    body = markers.body() if (source == "lcm" or markers.virtual or source.lower().endswith(".c3d") or is_log) else None
+    if source == "lcm":
+        recording = None
+    elif is_log:
+        try:
+            recording = LogSource(source, body=body)
+        except ValueError as error:
+            raise CommandError(str(error)) from None
+    else:
+        recording = Recording(source, markers, body=body)
     command = "primctl start " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
                           console=Console(quiet=args.quiet), stop=lambda: stopping["now"], rate=args.rate,
@@ -206,6 +217,50 @@ def cmd_start(args) -> int:
           f"per frame (max {summary.max_step_ms:.2f}); engine exit {summary.engine_exit}"
           + (f"; {summary.saved_segments} segments saved in {args.kb}" if args.kb else ""))
     return 0 if summary.engine_exit == 0 else 1
+
+
+def cmd_replay(args) -> int:
+    import lcm
+
+    from primctl.config import load_config
+    from primctl.learn_command import MarkerOptions, Recording
+    from primctl.live.logs import replay_log
+    from primctl.live.replay import replay
+
+    bus = lcm.LCM(args.url)
+    started = time.perf_counter()
+    if args.file.lower().endswith((".mcap", ".lcmlog", ".log")) or ".lcmlog" in args.file.lower():
+        sent = replay_log(bus, args.file, args.speed)
+    else:
+        config = load_config(args.config)
+        markers = MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
+                                noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed)
+        body = markers.body() if (markers.virtual or args.file.lower().endswith(".c3d")) else None
+        sent = replay(bus, Recording(args.file, markers, body=body), args.prefix, args.speed,
+                      angle_scale=config.input.angle_scale)
+    _progress(f"published {sent} messages in {time.perf_counter() - started:.1f} s on {args.url or 'the default LCM URL'}")
+    return 0
+
+
+def cmd_record(args) -> int:
+    import signal
+
+    import lcm
+
+    from primctl.live.logs import McapRecorder
+
+    bus = lcm.LCM(args.url)
+    stopping = {"now": False}
+    signal.signal(signal.SIGINT, lambda *a: stopping.__setitem__("now", True))
+    signal.signal(signal.SIGTERM, lambda *a: stopping.__setitem__("now", True))
+    recorder = McapRecorder(bus, args.output)
+    _progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
+    started = time.monotonic()
+    while not stopping["now"] and (args.duration is None or time.monotonic() - started < args.duration):
+        bus.handle_timeout(100)
+    recorder.close()
+    _progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels")
+    return 0
 
 
 def cmd_spy(args) -> int:
@@ -364,6 +419,26 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--marker-set", help="marker set (TOML) of the model")
     start.add_argument("--quiet", action="store_true", help="only the closing summary")
     start.set_defaults(handler=cmd_start)
+
+    replay_cmd = sub.add_parser("replay", help="publish a recording on LCM (AMC, BVH, C3D, MCAP, LCM log)")
+    replay_cmd.add_argument("file")
+    replay_cmd.add_argument("--url", default="", help="LCM URL")
+    replay_cmd.add_argument("--speed", type=float, default=1.0, help="1: real time, 0: as fast as possible")
+    replay_cmd.add_argument("--prefix", default="PRIMCTL_", help="channel name prefix")
+    replay_cmd.add_argument("--config", help="TOML configuration ([input].angle_scale)")
+    replay_cmd.add_argument("--virtual-markers", action="store_true", help="publish a joint-angle file as markers")
+    replay_cmd.add_argument("--noise-mm", type=float, default=0.0)
+    replay_cmd.add_argument("--dropout", type=float, default=0.0)
+    replay_cmd.add_argument("--seed", type=int, default=0)
+    replay_cmd.add_argument("--model", help="URDF body model for marker output")
+    replay_cmd.add_argument("--marker-set", help="marker set (TOML) of the model")
+    replay_cmd.set_defaults(handler=cmd_replay)
+
+    record = sub.add_parser("record", help="record every LCM channel to MCAP (raw payloads + JSON for Foxglove)")
+    record.add_argument("-o", "--output", required=True, help="MCAP file")
+    record.add_argument("--url", default="", help="LCM URL")
+    record.add_argument("--duration", type=float, help="seconds (default: until Ctrl-C)")
+    record.set_defaults(handler=cmd_record)
 
     spy = sub.add_parser("spy", help="lcm-spy with primctl's message types, so every channel decodes")
     spy.add_argument("--url", default="", help="LCM URL")

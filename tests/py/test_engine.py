@@ -102,3 +102,31 @@ def test_live_sessions_persist_to_the_knowledge_base_and_continue(tmp_path):
     assert counts[1][1] >= counts[0][1]                            # the tree only grows
     assert counts[1][2] == counts[1][0]                            # every segment's record was saved
     assert [s["finished"] is not None for s in sessions] == [True, True]
+
+
+def test_thousands_of_malformed_packets_are_dropped_and_counted_and_learning_goes_on():
+    summary = in_namespace(sys.executable, HELPER.parent / "faults.py", "fuzz")
+    assert summary["alive_after_fuzz"] and summary["exit"] == 0
+    # every packet that arrives is refused and counted (input and command channels)
+    assert summary["dropped"] >= 0.5 * summary["packets"]  # measured about 0.63: UDP loses some of a burst
+    assert summary["frames"] > 1100 and summary["segments"] >= 3
+
+
+def test_kill_9_of_engine_and_controller_leaves_a_knowledge_base_that_opens_and_resumes(tmp_path):
+    from primctl.knowledge import open_knowledge_base
+
+    kb = tmp_path / "kill.sqlite"
+    summary = in_namespace(sys.executable, HELPER.parent / "faults.py", "kill", kb)
+    assert summary["killed"] >= 1 and summary["committed_primitives"] >= 2
+    handle = open_knowledge_base(kb)
+    restored = handle.restore()
+    assert restored is not None and len(restored.tree.nodes) - 1 >= summary["committed_primitives"]
+    assert handle.sessions()[0]["finished"] is None  # the interrupted session is marked so
+    handle.close()
+    # Learning resumes from it, offline or live.
+    from primctl import data
+    from primctl.config import Config
+    from primctl.learn_command import learn_files
+    _, segments, handle = learn_files([data.recording("13_30")], Config(), kb_path=str(kb), quiet=True)
+    handle.close()
+    assert segments[0].number >= restored.next_segment

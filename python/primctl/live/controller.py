@@ -51,11 +51,14 @@ def engine_settings(recording, config: Config, body=None, rate: float = 120.0):
     """(learner settings, input kind, body) for a recording or, with recording None, a live marker stream of
     `body` at `rate` Hz."""
     if recording is None or recording.markers is not None:
-        body = body if recording is None else recording.body
+        body = body if recording is None or recording.body is None else recording.body
         rate = recording.frame_rate if recording is not None else rate
         segmentation = settings_for_channels(ik_channel_names(body.joint_names), rate, config, 1.0, "markers")
         return learner_settings(None, config, segmentation), "markers", body
-    return learner_settings(recording.motion, config), "joints", None
+    # Joint frames travel in radians (replay() converts the file's degrees), so the engine scales by 1.
+    segmentation = settings_for_channels(recording.channel_names, recording.frame_rate, config, 1.0,
+                                         recording.name, recording.root_joint)
+    return learner_settings(None, config, segmentation), "joints", None
 
 
 class Persistence:
@@ -216,7 +219,12 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
             if recording is not None:
                 console.say(f"replaying {recording.name} ({recording.frames} frames at {recording.frame_rate:g} Hz, "
                             f"speed {speed:g}) as {kind} on {bus_url or 'the default LCM URL'}")
-                summary.frames_sent = replay(bus, recording, prefix, speed, stop=stop)
+                from primctl.live.logs import LogSource, replay_log
+                if isinstance(recording, LogSource):
+                    summary.frames_sent = replay_log(bus, recording.path, speed, stop, channels={recording.channel})
+                else:
+                    summary.frames_sent = replay(bus, recording, prefix, speed, stop=stop,
+                                                 angle_scale=config.input.angle_scale)
                 time.sleep(0.5)
             else:
                 console.say(f"listening for {kind} on {prefix}{'MARKERS' if kind == 'markers' else 'JOINTS_IN'} "

@@ -32,9 +32,11 @@ def marker_message(frame: int, utime: int, names, positions: np.ndarray) -> byte
     return msg.encode()
 
 
-def replay(bus, recording, prefix: str = "PRIMCTL_", speed: float = 1.0, stop=None, on_frame=None) -> int:
-    """Publishes every frame of a learn_command.Recording; returns the number of frames sent. `stop()` ends it
-    early; `on_frame(i)` is called after each frame."""
+def replay(bus, recording, prefix: str = "PRIMCTL_", speed: float = 1.0, stop=None, on_frame=None,
+           angle_scale: float = 1.0) -> int:
+    """Publishes every frame of a learn_command.Recording; returns the number of frames sent. Joint angles go
+    out in radians (file values times angle_scale: pi/180 for AMC and BVH degrees). `stop()` ends it early;
+    `on_frame(i)` is called after each frame."""
     rate = recording.frame_rate
     start = time.monotonic()
     if recording.markers is not None:
@@ -43,7 +45,7 @@ def replay(bus, recording, prefix: str = "PRIMCTL_", speed: float = 1.0, stop=No
         encode = lambda i: marker_message(i, int(i * 1e6 / rate), names, frames[i])
     else:
         names, channel = recording.channel_names, prefix + "JOINTS_IN"
-        frames = recording.motion.frames
+        frames = recording.motion.frames * angle_scale
         encode = lambda i: joint_message(i, int(i * 1e6 / rate), names, frames[i])
     sent = 0
     for i in range(len(frames)):

@@ -1,0 +1,114 @@
+"""Runs inside a private network namespace: hostile input and kills against the real engine.
+  faults.py fuzz          thousands of malformed, truncated, foreign and random packets, then a real stream
+  faults.py kill KB       kill -9 of primd in the middle of `primctl start --kb KB`; prints what the KB holds
+Prints one JSON line."""
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import lcm
+
+import primctl_msgs
+from primctl import data
+from primctl.config import Config
+from primctl.engine_config import engine_config_text, primd_executable
+from primctl.learning import learner_settings
+from primctl.mocap import read_amc
+
+URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+def fuzz():
+    motion = read_amc(data.recording("13_30"))
+    settings = learner_settings(motion, Config())
+    with tempfile.NamedTemporaryFile("w", suffix=".conf", delete=False) as handle:
+        handle.write(engine_config_text(settings, "joints", URL))
+    bus = lcm.LCM(URL)
+    statuses = []
+    bus.subscribe("PRIMCTL_STATUS", lambda c, d: statuses.append(primctl_msgs.engine_status_t.decode(d)))
+    listening = [True]
+    threading.Thread(target=lambda: [bus.handle_timeout(50) for _ in iter(lambda: listening[0], False)],
+                     daemon=True).start()
+    engine = subprocess.Popen([primd_executable(), handle.name], stderr=subprocess.PIPE, text=True)
+    time.sleep(0.5)
+    rng = random.Random(1)
+    good = primctl_msgs.joint_frame_t()
+    good.num_joints, good.names, good.positions = 3, ["a", "b", "c"], [0.0, 1.0, 2.0]  # a foreign body
+    valid = good.encode()
+    packets = 0
+    for i in range(3000):
+        choice = i % 5
+        if choice == 0:
+            payload = bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 300)))
+        elif choice == 1:
+            payload = valid[: rng.randrange(0, len(valid))]                      # truncated
+        elif choice == 2:
+            payload = bytes([valid[0] ^ 0xFF]) + valid[1:]                       # wrong fingerprint
+        elif choice == 3:
+            payload = bytearray(valid)
+            payload[rng.randrange(8, len(payload))] ^= 0xFF                       # a flipped byte
+            payload = bytes(payload)
+        else:
+            payload = valid                                                       # well formed, wrong width
+        for channel in ("PRIMCTL_JOINTS_IN", "PRIMCTL_COMMAND"):
+            bus.publish(channel, payload)
+            packets += 1
+        time.sleep(0.0005)  # paced, so that the kernel does not drop them before the engine sees them
+    alive_after_fuzz = engine.poll() is None
+    # Then a real stream: learning still works.
+    for i in range(1200):
+        msg = primctl_msgs.joint_frame_t()
+        msg.utime, msg.frame, msg.num_joints = int(i * 1e6 / 120), i, motion.frames.shape[1]
+        msg.names, msg.positions = list(motion.channel_names), list(motion.frames[i] * 0.017453292519943295)
+        bus.publish("PRIMCTL_JOINTS_IN", msg.encode())
+        time.sleep(0.0008)
+    time.sleep(1.5)
+    command = primctl_msgs.command_t()
+    command.command = "shutdown"
+    bus.publish("PRIMCTL_COMMAND", command.encode())
+    code = engine.wait(timeout=30)
+    time.sleep(0.3)
+    listening[0] = False
+    last = statuses[-1]
+    print(json.dumps({"alive_after_fuzz": alive_after_fuzz, "exit": code, "packets": packets,
+                      "dropped": last.dropped_messages, "frames": last.frames, "segments": last.segments}))
+
+
+def kill(kb):
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", str(data.recording("86_09")),
+               "--speed", "3", "--url", URL, "--kb", kb, "--quiet"]
+    controller = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    primitives = 0
+    import sqlite3
+    while time.time() < deadline:
+        time.sleep(0.2)
+        try:
+            db = sqlite3.connect(f"file:{kb}?mode=ro", uri=True, timeout=0.2)
+            primitives = db.execute("SELECT COUNT(*) FROM nodes WHERE id > 0").fetchone()[0]
+            db.close()
+        except sqlite3.Error:
+            continue
+        if primitives >= 2:
+            break
+    engines = subprocess.run(["pgrep", "-f", "primd"], capture_output=True, text=True).stdout.split()
+    for pid in engines:
+        os.kill(int(pid), signal.SIGKILL)
+    time.sleep(0.5)
+    controller.send_signal(signal.SIGKILL)
+    controller.wait()
+    print(json.dumps({"committed_primitives": primitives, "killed": len(engines)}))
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "fuzz":
+        fuzz()
+    else:
+        kill(sys.argv[2])
