@@ -17,6 +17,8 @@ debian_packages=(
   liblcm-dev libglib2.0-dev
   libosmesa6-dev graphviz
   openjdk-17-jdk-headless\|openjdk-21-jdk-headless
+  openjdk-17-jre\|openjdk-21-jre
+  xvfb xauth
   iproute2 util-linux
 )
 

@@ -130,3 +130,17 @@ def test_kill_9_of_engine_and_controller_leaves_a_knowledge_base_that_opens_and_
     _, segments, handle = learn_files([data.recording("13_30")], Config(), kb_path=str(kb), quiet=True)
     handle.close()
     assert segments[0].number >= restored.next_segment
+
+
+def test_lcm_spy_under_xvfb_finds_every_primctl_type():
+    if shutil.which("xvfb-run") is None:
+        pytest.skip("needs xvfb-run (Debian's xvfb)")
+    lcm_types = len(list((Path(__file__).parents[2] / "lcmtypes").glob("*.lcm")))
+    # primctl spy runs lcm-spy with the types jar; timeout ends the GUI after it has scanned its classpath.
+    script = (f"timeout 10 xvfb-run -a {sys.executable} -m primctl.cli spy --url 'udpm://239.255.76.67:7667?ttl=0' "
+              "2>&1; true")
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", "sh", "-c", script], capture_output=True,
+                            text=True, timeout=120)
+    assert f"Found {lcm_types} LCM types" in result.stdout, result.stdout[-2000:]
