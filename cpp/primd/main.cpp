@@ -319,6 +319,7 @@ private:
                 m.segment = e.segment;
                 m.start_frame = source_frame(e.start);
                 m.end_frame = source_frame(e.end);
+                m.decided_frame = source_frames_.empty() ? m.end_frame : source_frames_.back();
                 // Frames before the segment's end are no longer needed for the mapping.
                 while (first_index_ < e.end && !source_frames_.empty()) {
                     source_frames_.pop_front();

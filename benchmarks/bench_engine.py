@@ -1,0 +1,174 @@
+"""The live engine on LCM: end-to-end latency and memory over a long stream.
+
+    .venv/bin/python benchmarks/bench_engine.py [--minutes 60] [--speed 20]
+
+Runs itself inside a private network namespace (UDP multicast never leaves it), starts the real primd and:
+1. replays the bundled 86_01 as 34 virtual markers at 200 Hz (the paper's rate, resampled) in real time and
+   measures marker frame published -> IK joint frame received, and segment decided -> segment event received
+   (the frame that made a decision final, to the event's arrival), plus how long after a segment's end its
+   decision came (in stream time);
+2. feeds --minutes of joint-angle stream (the dev recordings looped) at --speed times real time and samples the
+   engine's resident memory, which must not grow with the stream's length.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+URL = "udpm://239.255.76.67:7667?ttl=0"
+NAMESPACE = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec \"$@\""
+
+
+def rss_mib(pid: int) -> float:
+    with open(f"/proc/{pid}/status") as handle:
+        for line in handle:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def start_engine(settings, kind, body=None):
+    from primctl.engine_config import engine_config_text, primd_executable
+
+    handle = tempfile.NamedTemporaryFile("w", suffix=".conf", delete=False)
+    handle.write(engine_config_text(settings, kind, URL, body=body))
+    handle.close()
+    engine = subprocess.Popen([primd_executable(), handle.name], stderr=subprocess.DEVNULL)
+    time.sleep(0.5)
+    return engine
+
+
+def latency():
+    import lcm
+    import numpy as np
+
+    import primctl_msgs
+    from primctl import data
+    from primctl.config import Config
+    from primctl.kinematics.body import Configurations, default_body, motion_configurations
+    from primctl.kinematics.virtual import Imperfections, virtual_markers
+    from primctl.learning import learner_settings
+    from primctl.live.replay import marker_message
+    from primctl.mocap import read_amc, read_asf
+    from primctl.segmentation import ik_channel_names, settings_for_channels
+
+    rate = 200.0
+    body = default_body()
+    motion = read_amc(data.recording("86_01"))
+    c = motion_configurations(motion, body, read_asf(data.CMU / "86.asf"))
+    # 120 fps -> 200 Hz by nearest frames (the markers then move as at 200 Hz capture)
+    index = np.minimum((np.arange(int(len(motion) * rate / motion.frame_rate)) * motion.frame_rate / rate).astype(int),
+                       len(motion) - 1)
+    c = Configurations(c.base_positions[index], c.base_rotations[index], c.joints[index])
+    stream = virtual_markers(body, c, rate, Imperfections(noise_mm=1.0, seed=1))
+    config = Config()
+    segmentation = settings_for_channels(ik_channel_names(body.joint_names), rate, config, 1.0, "markers")
+    engine = start_engine(learner_settings(None, config, segmentation), "markers", body)
+    bus = lcm.LCM(URL)
+    sent, joint_latency, decision_latency, decision_delay = {}, [], [], []
+
+    def on_joints(channel, payload):
+        m = primctl_msgs.joint_frame_t.decode(payload)
+        if m.frame in sent:
+            joint_latency.append(time.perf_counter() - sent[m.frame])
+
+    def on_segment(channel, payload):
+        m = primctl_msgs.segment_event_t.decode(payload)
+        if m.decided_frame in sent:
+            decision_latency.append(time.perf_counter() - sent[m.decided_frame])
+            decision_delay.append((m.decided_frame - m.end_frame) / rate)
+
+    bus.subscribe("PRIMCTL_JOINTS", on_joints)
+    bus.subscribe("PRIMCTL_SEGMENT", on_segment)
+    running = [True]
+    listener = threading.Thread(target=lambda: [bus.handle_timeout(20) for _ in iter(lambda: running[0], False)],
+                                daemon=True)
+    listener.start()
+    begin = time.perf_counter()
+    names = body.marker_names
+    for i in range(len(stream.positions)):
+        payload = marker_message(i, int(i * 1e6 / rate), names, stream.positions[i])
+        sent[i] = time.perf_counter()
+        bus.publish("PRIMCTL_MARKERS", payload)
+        delay = begin + (i + 1) / rate - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+    time.sleep(1.0)
+    running[0] = False
+    engine.terminate()
+    engine.wait()
+    ms = lambda values, q: 1e3 * float(np.percentile(values, q)) if values else float("nan")
+    return {"frames": len(stream.positions), "joint_frames": len(joint_latency),
+            "joint_ms": [ms(joint_latency, 50), ms(joint_latency, 95), ms(joint_latency, 100)],
+            "segments": len(decision_latency), "decision_ms": [ms(decision_latency, 50), ms(decision_latency, 95),
+                                                                ms(decision_latency, 100)],
+            "decision_delay_s": [float(np.median(decision_delay)) if decision_delay else float("nan"),
+                                 float(np.max(decision_delay)) if decision_delay else float("nan")]}
+
+
+def soak(minutes: float, speed: float):
+    import lcm
+    import numpy as np
+
+    from primctl import data
+    from primctl.config import Config
+    from primctl.learning import learner_settings
+    from primctl.live.replay import joint_message
+    from primctl.mocap import read_amc
+
+    motions = [read_amc(data.recording(n)) for n in data.DEMO_RECORDINGS]
+    names = motions[0].channel_names
+    frames = np.vstack([m.frames for m in motions]) * np.pi / 180
+    rate = 120.0
+    engine = start_engine(learner_settings(motions[0], Config()), "joints")
+    bus = lcm.LCM(URL)
+    total = int(minutes * 60 * rate)
+    samples = []
+    begin = time.perf_counter()
+    for i in range(total):
+        bus.publish("PRIMCTL_JOINTS_IN", joint_message(i, int(i * 1e6 / rate), names, frames[i % len(frames)]))
+        if i % int(rate * 60) == 0:
+            samples.append((i / rate / 60, rss_mib(engine.pid)))
+        delay = begin + (i + 1) / (rate * speed) - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+    time.sleep(1.0)
+    samples.append((total / rate / 60, rss_mib(engine.pid)))
+    engine.terminate()
+    engine.wait()
+    return {"stream_minutes": minutes, "wall_seconds": time.perf_counter() - begin, "rss_mib": samples}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=60.0, help="length of the soak stream")
+    parser.add_argument("--speed", type=float, default=20.0, help="soak speed (times real time)")
+    parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if not args.inside:
+        command = [sys.executable, os.path.abspath(__file__), "--inside", "--minutes", str(args.minutes),
+                   "--speed", str(args.speed)]
+        sys.exit(subprocess.call(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", *command]))
+    result = latency()
+    print(f"latency, {result['frames']} marker frames at 200 Hz in real time (34 markers, IK + learning):")
+    j, d = result["joint_ms"], result["decision_ms"]
+    print(f"  marker frame -> joint frame: median {j[0]:.2f} ms, p95 {j[1]:.2f} ms, max {j[2]:.2f} ms "
+          f"({result['joint_frames']} frames came back)")
+    print(f"  deciding frame -> segment event: median {d[0]:.2f} ms, p95 {d[1]:.2f} ms, max {d[2]:.2f} ms "
+          f"({result['segments']} segments)")
+    print(f"  a segment's decision came {result['decision_delay_s'][0]:.2f} s (median), at most "
+          f"{result['decision_delay_s'][1]:.2f} s, after its end (stream time)", flush=True)
+    s = soak(args.minutes, args.speed)
+    print(f"soak: {s['stream_minutes']:g} minutes of 120 Hz joint stream at {args.speed:g}x in {s['wall_seconds']:.0f} s;"
+          f" engine RSS (stream minute: MiB): " + ", ".join(f"{m:.0f}: {r:.1f}" for m, r in s["rss_mib"]))
+
+
+if __name__ == "__main__":
+    main()
