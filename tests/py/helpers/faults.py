@@ -60,7 +60,16 @@ def fuzz():
         for channel in ("PRIMCTL_JOINTS_IN", "PRIMCTL_COMMAND"):
             bus.publish(channel, payload)
             packets += 1
-        time.sleep(0.0005)  # paced, so that the kernel does not drop them before the engine sees them
+        if i % 50 == 49:
+            # Flow control: wait until the engine has taken the batch (it answers a ping with its status), so the
+            # kernel's socket buffer never overflows whatever else the machine is doing.
+            seen = len(statuses)
+            ping = primctl_msgs.command_t()
+            ping.command = "ping"
+            bus.publish("PRIMCTL_COMMAND", ping.encode())
+            deadline = time.time() + 5
+            while len(statuses) == seen and time.time() < deadline:
+                time.sleep(0.002)
     alive_after_fuzz = engine.poll() is None
     # Then a real stream: learning still works.
     for i in range(1200):
