@@ -144,3 +144,38 @@ def test_lcm_spy_under_xvfb_finds_every_primctl_type():
     result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", "sh", "-c", script], capture_output=True,
                             text=True, timeout=120)
     assert f"Found {lcm_types} LCM types" in result.stdout, result.stdout[-2000:]
+
+
+def test_logs_written_by_lcm_logger_and_mcap_recordings_replay_into_the_engine(tmp_path):
+    from primctl import data
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    import lcm
+
+    logger = Path(lcm.LCM_BIN_DIR) / "lcm-logger"  # the binary itself: the Python wrapper does not pass signals on
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    log, mcap = tmp_path / "take.lcmlog", tmp_path / "take.mcap"
+    script = f"""
+set -e
+{logger} --lcm-url='{url}' {log} > /dev/null 2>&1 &
+LOGGER=$!
+{sys.executable} -m primctl.cli record -o {mcap} --url '{url}' --duration 8 &
+RECORDER=$!
+sleep 1
+{sys.executable} -m primctl.cli replay {data.recording('13_30')} --url '{url}' --speed 0
+sleep 1
+kill -INT $LOGGER; wait $LOGGER || true
+wait $RECORDER
+for f in {log} {mcap}; do
+  {sys.executable} -m primctl.cli start --source $f --url '{url}' --speed 8 --quiet
+done
+"""
+    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", "sh", "-c", script], capture_output=True,
+                            text=True, timeout=240)
+    assert result.returncode == 0, result.stdout + result.stderr
+    sessions = [l for l in result.stdout.splitlines() if l.startswith("session:")]
+    assert len(sessions) == 2
+    for line in sessions:
+        sent = int(line.split()[1])
+        assert sent > 2300 and "engine exit 0" in line and " segments, " in line
