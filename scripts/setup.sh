@@ -50,5 +50,13 @@ fi
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -r requirements.txt
 bash scripts/build.sh
-echo "setup: done. The command line is .venv/bin/primctl; running the main job (primctl demo):"
-if [ "${PRIMCTL_SETUP_NO_DEMO:-0}" != 1 ]; then .venv/bin/primctl demo; fi
+echo "setup: done. The command line is .venv/bin/primctl; running the main job (primctl demo, then the live engine):"
+if [ "${PRIMCTL_SETUP_NO_DEMO:-0}" != 1 ]; then
+  .venv/bin/primctl demo
+  # The same recording through the live engine process on LCM (multicast kept inside a network namespace).
+  if [ "$(id -u)" = 0 ] && command -v unshare >/dev/null; then
+    bash scripts/live-demo.sh --quiet
+  else
+    echo "setup: run 'bash scripts/live-demo.sh' (needs sudo) to see the live engine on the bundled recording"
+  fi
+fi
