@@ -197,8 +197,12 @@ def cmd_start(args) -> int:
     source = args.source or str(data.recording("86_01"))
     is_log = source.lower().endswith((".mcap", ".lcmlog"))
     body = markers.body() if (source == "lcm" or markers.virtual or source.lower().endswith(".c3d") or is_log) else None
+    template = None
     if source == "lcm":
         recording = None
+        if args.joints_like:
+            template = Recording(args.joints_like, MarkerOptions())
+            body = None
     elif is_log:
         try:
             recording = LogSource(source, body=body)
@@ -209,7 +213,7 @@ def cmd_start(args) -> int:
     command = "primctl start " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
                           console=Console(quiet=args.quiet), stop=lambda: stopping["now"], rate=args.rate,
-                          kb_path=args.kb, command=command)
+                          kb_path=args.kb, command=command, template=template)
     print(f"session: {summary.frames_sent or summary.frames} frames sent, {summary.frames} processed "
           f"({summary.missing} lost, {summary.dropped} malformed messages dropped), {summary.segments} segments, "
           f"{len(summary.formed)} primitives formed, {len(summary.recognized)} recognitions, "
@@ -411,6 +415,8 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--kb", help="knowledge base to continue from and to save every change in")
     start.add_argument("--speed", type=float, default=1.0, help="replay speed (1: real time, 0: as fast as possible)")
     start.add_argument("--rate", type=float, default=120.0, help="--source lcm: the marker frame rate (Hz)")
+    start.add_argument("--joints-like", help="--source lcm: listen to joint frames laid out (and timed) like this "
+                                             "recording (AMC, BVH) instead of marker frames")
     start.add_argument("--virtual-markers", action="store_true", help="replay a joint-angle file as markers")
     start.add_argument("--noise-mm", type=float, default=0.0)
     start.add_argument("--dropout", type=float, default=0.0)

@@ -179,3 +179,28 @@ done
     for line in sessions:
         sent = int(line.split()[1])
         assert sent > 2300 and "engine exit 0" in line and " segments, " in line
+
+
+def test_start_listens_to_joint_frames_laid_out_like_a_recording(tmp_path):
+    from primctl import data
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    take = data.recording("13_30")
+    script = f"""
+{sys.executable} -m primctl.cli start --source lcm --joints-like {take} --url '{url}' --quiet > listen.out &
+LISTENER=$!
+sleep 2
+{sys.executable} -m primctl.cli replay {take} --url '{url}' --speed 0
+sleep 2
+kill -INT $LISTENER
+wait $LISTENER
+cat listen.out
+"""
+    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", "sh", "-c", script], capture_output=True,
+                            text=True, timeout=240, cwd=tmp_path)
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = [l for l in result.stdout.splitlines() if l.startswith("session:")][0]
+    processed = int(summary.split(" processed")[0].split()[-1])
+    assert processed > 2300 and "engine exit 0" in summary and "primitives formed" in summary

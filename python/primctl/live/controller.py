@@ -110,14 +110,16 @@ class Persistence:
 
 def run_session(bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
                 prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None,
-                rate: float = 120.0, kb_path: str | None = None, command: str = "primctl start") -> SessionSummary:
+                rate: float = 120.0, kb_path: str | None = None, command: str = "primctl start",
+                template=None) -> SessionSummary:
     """Starts primd (from the knowledge base's state, if given), replays `recording` into it (or, without one,
     lets it listen until stop() is true), shows the notices, persists every change, shuts the engine down and
-    returns what happened."""
+    returns what happened. Listening to joint frames needs a `template`: a recording with the stream's channel
+    layout and rate."""
     import lcm
 
     console = console or Console()
-    settings, kind, body = engine_settings(recording, config, body, rate)
+    settings, kind, body = engine_settings(recording if recording is not None else template, config, body, rate)
     summary = SessionSummary()
     with tempfile.TemporaryDirectory() as folder:
         config_path = os.path.join(folder, "primd.conf")
@@ -138,13 +140,14 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
                 console.say(f"continuing from {kb_path}: {len(restored.tree.nodes) - 1} groups, "
                             f"{restored.next_segment} segments learned before")
             kb.begin_session(command)
-            names = ik_channel_names(body.joint_names) if kind == "markers" else list(recording.channel_names)
+            layout = recording if recording is not None else template
+            names = ik_channel_names(body.joint_names) if kind == "markers" else list(layout.channel_names)
             if kb.meta("channels") is None:
                 with kb.db:
                     kept = [names[k] for k in settings.segmentation.channels]
                     kb._set_meta("channels", kept)
                     kb._set_meta("angle_scale", 1.0 if kind == "markers" else config.input.angle_scale)
-                    kb._set_meta("processing_rate", (recording.frame_rate if recording else rate) /
+                    kb._set_meta("processing_rate", (layout.frame_rate if layout is not None else rate) /
                                  settings.segmentation.downsample)
             kb.begin_file(recording.path if recording is not None else f"lcm {bus_url or 'default'}",
                           recording.frames if recording is not None else 0)
