@@ -16,7 +16,7 @@ from primctl import _core
 from primctl.config import Config
 from primctl.engine_config import DEFAULT_PREFIX, engine_config_text, primd_executable
 from primctl.learning import SegmentRecord, learner_settings
-from primctl.live.replay import replay
+from primctl.live.replay import command_message, replay
 from primctl.segmentation import ik_channel_names, settings_for_channels
 
 
@@ -156,9 +156,7 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
         bus = lcm.LCM(bus_url)
 
         def ask_for_snapshot():
-            request = primctl_msgs.command_t()
-            request.command = "snapshot"
-            bus.publish(prefix + "COMMAND", request.encode())
+            bus.publish(prefix + "COMMAND", command_message("snapshot"))
 
         source_name = recording.path if recording is not None else "lcm"
         persistence = Persistence(kb, config, source_name, ask_for_snapshot) if kb is not None else None
@@ -235,9 +233,7 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
                 while stop is None or not stop():
                     time.sleep(0.1)
         finally:
-            command = primctl_msgs.command_t()
-            command.command = "shutdown"
-            bus.publish(prefix + "COMMAND", command.encode())
+            bus.publish(prefix + "COMMAND", command_message("shutdown"))
             try:
                 summary.engine_exit = engine.wait(timeout=30)
             except subprocess.TimeoutExpired:

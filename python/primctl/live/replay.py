@@ -32,11 +32,18 @@ def marker_message(frame: int, utime: int, names, positions: np.ndarray) -> byte
     return msg.encode()
 
 
+def command_message(command: str, argument: str = "") -> bytes:
+    msg = primctl_msgs.command_t()
+    msg.utime = int(time.time() * 1e6)
+    msg.command, msg.argument = command, argument
+    return msg.encode()
+
+
 def replay(bus, recording, prefix: str = "PRIMCTL_", speed: float = 1.0, stop=None, on_frame=None,
-           angle_scale: float = 1.0) -> int:
+           angle_scale: float = 1.0, limit: int | None = None) -> int:
     """Publishes every frame of a learn_command.Recording; returns the number of frames sent. Joint angles go
     out in radians (file values times angle_scale: pi/180 for AMC and BVH degrees). `stop()` ends it early;
-    `on_frame(i)` is called after each frame."""
+    `on_frame(i)` is called after each frame; `limit` stops after that many frames."""
     rate = recording.frame_rate
     start = time.monotonic()
     if recording.markers is not None:
@@ -48,7 +55,7 @@ def replay(bus, recording, prefix: str = "PRIMCTL_", speed: float = 1.0, stop=No
         frames = recording.motion.frames * angle_scale
         encode = lambda i: joint_message(i, int(i * 1e6 / rate), names, frames[i])
     sent = 0
-    for i in range(len(frames)):
+    for i in range(len(frames) if limit is None else min(limit, len(frames))):
         if stop is not None and stop():
             break
         bus.publish(channel, encode(i))

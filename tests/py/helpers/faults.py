@@ -9,7 +9,6 @@ import random
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 
@@ -18,26 +17,24 @@ import lcm
 import primctl_msgs
 from primctl import data
 from primctl.config import Config
-from primctl.engine_config import engine_config_text, primd_executable
-from primctl.learning import learner_settings
-from primctl.mocap import read_amc
+from primctl.learn_command import MarkerOptions, Recording
+from primctl.live.replay import command_message, replay
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
 def fuzz():
-    motion = read_amc(data.recording("13_30"))
-    settings = learner_settings(motion, Config())
-    with tempfile.NamedTemporaryFile("w", suffix=".conf", delete=False) as handle:
-        handle.write(engine_config_text(settings, "joints", URL))
+    from engine_roundtrip import start_engine
+
+    config = Config()
+    recording = Recording(data.recording("13_30"), MarkerOptions())
     bus = lcm.LCM(URL)
     statuses = []
     bus.subscribe("PRIMCTL_STATUS", lambda c, d: statuses.append(primctl_msgs.engine_status_t.decode(d)))
     listening = [True]
     threading.Thread(target=lambda: [bus.handle_timeout(50) for _ in iter(lambda: listening[0], False)],
                      daemon=True).start()
-    engine = subprocess.Popen([primd_executable(), handle.name], stderr=subprocess.PIPE, text=True)
-    time.sleep(0.5)
+    engine, _ = start_engine(recording, config)
     rng = random.Random(1)
     good = primctl_msgs.joint_frame_t()
     good.num_joints, good.names, good.positions = 3, ["a", "b", "c"], [0.0, 1.0, 2.0]  # a foreign body
@@ -64,24 +61,15 @@ def fuzz():
             # Flow control: wait until the engine has taken the batch (it answers a ping with its status), so the
             # kernel's socket buffer never overflows whatever else the machine is doing.
             seen = len(statuses)
-            ping = primctl_msgs.command_t()
-            ping.command = "ping"
-            bus.publish("PRIMCTL_COMMAND", ping.encode())
+            bus.publish("PRIMCTL_COMMAND", command_message("ping"))
             deadline = time.time() + 5
             while len(statuses) == seen and time.time() < deadline:
                 time.sleep(0.002)
     alive_after_fuzz = engine.poll() is None
     # Then a real stream: learning still works.
-    for i in range(1200):
-        msg = primctl_msgs.joint_frame_t()
-        msg.utime, msg.frame, msg.num_joints = int(i * 1e6 / 120), i, motion.frames.shape[1]
-        msg.names, msg.positions = list(motion.channel_names), list(motion.frames[i] * 0.017453292519943295)
-        bus.publish("PRIMCTL_JOINTS_IN", msg.encode())
-        time.sleep(0.0008)
+    replay(bus, recording, speed=0, angle_scale=config.input.angle_scale, limit=1200)
     time.sleep(1.5)
-    command = primctl_msgs.command_t()
-    command.command = "shutdown"
-    bus.publish("PRIMCTL_COMMAND", command.encode())
+    bus.publish("PRIMCTL_COMMAND", command_message("shutdown"))
     code = engine.wait(timeout=30)
     time.sleep(0.3)
     listening[0] = False
@@ -107,7 +95,8 @@ def kill(kb):
             continue
         if primitives >= 2:
             break
-    engines = subprocess.run(["pgrep", "-f", "primd"], capture_output=True, text=True).stdout.split()
+    # Only this controller's engine: other tests may run engines of their own at the same time.
+    engines = subprocess.run(["pgrep", "-P", str(controller.pid), "primd"], capture_output=True, text=True).stdout.split()
     for pid in engines:
         os.kill(int(pid), signal.SIGKILL)
     time.sleep(0.5)
