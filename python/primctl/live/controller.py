@@ -189,12 +189,17 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
             if m.count == 1:
                 console.say(f"*** new transition {m.from_node} -> {m.to_node}")
 
+        last_status = {"frames": 0, "time": time.monotonic()}
+
         def on_status(channel, data):
             m = primctl_msgs.engine_status_t.decode(data)
+            now = time.monotonic()
+            rate_now = (m.frames - last_status["frames"]) / max(now - last_status["time"], 1e-9)
+            last_status.update(frames=m.frames, time=now)
             summary.frames, summary.missing, summary.dropped = m.frames, m.missing_frames, m.dropped_messages
             summary.mean_step_ms, summary.max_step_ms = m.mean_step_ms, m.max_step_ms
             if m.state == "running":
-                console.say(f"[engine] {m.frames} frames, {m.segments} segments, {m.nodes - 1} groups, "
+                console.say(f"[engine] {m.frames} frames ({rate_now:,.0f}/s), {m.segments} segments, {m.nodes - 1} groups, "
                             f"{m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; dropped {m.dropped_messages}, "
                             f"lost {m.missing_frames}, IK failures {m.ik_failures}")
 
