@@ -131,6 +131,25 @@ class KnowledgeBase:
         with self.db:
             self.db.execute("UPDATE sessions SET finished = ? WHERE id = ?", (_now(), self.session))
 
+    # -- what the primitives are made of
+    def record_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> None:
+        """Checks that a stream of these channels (`<joint>.<dof>`, the learner's input after [input]) fits what
+        the knowledge base holds; the first stream sets it. Refuses another width or joint layout."""
+        saved_dimension = self.meta("dimension")
+        if saved_dimension is not None and saved_dimension != len(channels):
+            raise KnowledgeBaseError(f"{self.path}: holds primitives of {saved_dimension} channels, {source} gives "
+                                     f"{len(channels)} with this [input]; it cannot be learned into it")
+        saved = self.meta("channels")
+        joints = lambda names: [n.split(".")[0] for n in names]
+        if saved is not None and joints(saved) != joints(channels):
+            raise KnowledgeBaseError(f"{self.path}: holds primitives of the joints {sorted(set(joints(saved)))} in "
+                                     f"another order or layout than {source}; it cannot be learned into it")
+        if saved is None:
+            with self.db:
+                self._set_meta("channels", list(channels))
+                self._set_meta("angle_scale", angle_scale)
+                self._set_meta("processing_rate", processing_rate)
+
     # -- learning state
     def save(self, tree: _core.PrimitiveTree, graph: _core.PrimitiveGraph, last_primitive: int, next_segment: int,
              segments=(), config: dict | None = None, formed=()) -> None:

@@ -166,19 +166,8 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
         settings = recording.segmenter_settings(config)
         names = recording.kept_channels(config)
         if kb is not None:
-            saved_dimension = kb.meta("dimension")
-            if saved_dimension is not None and saved_dimension != len(settings.channels):
-                raise KnowledgeBaseError(f"{kb.path}: holds primitives of {saved_dimension} channels, {source} gives "
-                                         f"{len(settings.channels)} with this [input]; it cannot be learned into it")
-            saved_names = kb.meta("channels")
-            if saved_names is not None and [n.split(".")[0] for n in saved_names] != [n.split(".")[0] for n in names]:
-                raise KnowledgeBaseError(f"{kb.path}: holds primitives of the joints {sorted(set(n.split('.')[0] for n in saved_names))}"
-                                         f" in another order or layout than {source}; it cannot be learned into it")
-            if saved_names is None:
-                with kb.db:
-                    kb._set_meta("channels", names)
-                    kb._set_meta("angle_scale", 1.0 if recording.markers is not None else config.input.angle_scale)
-                    kb._set_meta("processing_rate", recording.frame_rate / settings.downsample)
+            kb.record_input(source, names, 1.0 if recording.markers is not None else config.input.angle_scale,
+                            recording.frame_rate / settings.downsample)
             kb.begin_file(source + (" (markers)" if recording.markers is not None else ""), recording.frames)
         label = f"[{index}/{len(paths)}] {recording.name}" + (" (IK)" if recording.markers is not None else "")
         progress = None if quiet else Progress(label, recording.frames)

@@ -125,6 +125,7 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
         config_path = os.path.join(folder, "primd.conf")
         text = engine_config_text(settings, kind, bus_url, prefix, body=body)
         kb = None
+        source_label = recording.path if recording is not None else f"lcm {bus_url or 'default'}"
         if kb_path is not None:
             from primctl.learn_command import check_compatible
             from primctl.knowledge import open_knowledge_base
@@ -139,17 +140,13 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
                 text += f"state_file = {state_path}\n"
                 console.say(f"continuing from {kb_path}: {len(restored.tree.nodes) - 1} groups, "
                             f"{restored.next_segment} segments learned before")
-            kb.begin_session(command)
             layout = recording if recording is not None else template
             names = ik_channel_names(body.joint_names) if kind == "markers" else list(layout.channel_names)
-            if kb.meta("channels") is None:
-                with kb.db:
-                    kept = [names[k] for k in settings.segmentation.channels]
-                    kb._set_meta("channels", kept)
-                    kb._set_meta("angle_scale", 1.0 if kind == "markers" else config.input.angle_scale)
-                    kb._set_meta("processing_rate", (layout.frame_rate if layout is not None else rate) /
-                                 settings.segmentation.downsample)
-            kb.begin_file(recording.path if recording is not None else f"lcm {bus_url or 'default'}",
+            kb.record_input(source_label, [names[k] for k in settings.segmentation.channels],
+                            1.0 if kind == "markers" else config.input.angle_scale,
+                            (layout.frame_rate if layout is not None else rate) / settings.segmentation.downsample)
+            kb.begin_session(command)
+            kb.begin_file(source_label,
                           recording.frames if recording is not None else 0)
         with open(config_path, "w") as handle:
             handle.write(text)
