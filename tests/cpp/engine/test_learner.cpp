@@ -2,41 +2,15 @@
 
 #include <gtest/gtest.h>
 
-#include <cmath>
-#include <random>
+#include "synthetic_stream.hpp"
 
 using namespace primctl;
 using namespace primctl::engine;
 
+using primctl::test_streams::alternating_stream;
+
 namespace {
-
-// A stream alternating three movements (distinct frequencies and amplitudes), each held for a few seconds.
-RowMatrix alternating_stream(int blocks, int block_length, unsigned seed) {
-    std::mt19937 rng(seed);
-    std::normal_distribution<double> noise(0.0, 0.02);
-    const double freq[3] = {0.4, 0.9, 0.6};
-    const double amp[3] = {1.0, 0.5, 1.5};
-    RowMatrix x(blocks * block_length, 3);
-    for (int i = 0; i < x.rows(); ++i) {
-        const int r = (i / block_length) % 3;
-        for (int c = 0; c < 3; ++c) x(i, c) = amp[r] * std::sin(freq[r] * i * (c + 1) + c) + noise(rng);
-    }
-    return x;
-}
-
-LearnerSettings settings() {
-    LearnerSettings s;
-    s.segmentation.input_width = 3;
-    s.segmentation.window_length = 30;
-    s.segmentation.kept_windows = 150;
-    s.segmentation.kernel_width_warmup = 80;
-    s.segmentation.switch_cost = 2.0;
-    s.tree.segment_states = 5;
-    s.tree.group_states = 5;
-    s.tree.variance_floor = 1e-3;
-    return s;
-}
-
+LearnerSettings settings() { return primctl::test_streams::small_learner_settings(); }
 }  // namespace
 
 TEST(Learner, SegmentsCoverTheStreamAndRepeatedMovementsBecomePrimitives) {

@@ -2,40 +2,23 @@
 
 #include <gtest/gtest.h>
 
-#include <cmath>
 #include <random>
 
 #include "primctl/common/error.hpp"
 #include "primctl/engine/learner.hpp"
+#include "synthetic_stream.hpp"
 
 using namespace primctl;
 using namespace primctl::engine;
 
 namespace {
 
-LearnerSettings settings() {
-    LearnerSettings s;
-    s.segmentation.input_width = 3;
-    s.segmentation.kept_windows = 150;
-    s.segmentation.kernel_width_warmup = 80;
-    s.segmentation.switch_cost = 2.0;
-    s.tree.segment_states = 5;
-    s.tree.group_states = 5;
-    s.tree.variance_floor = 1e-3;
-    return s;
-}
+LearnerSettings settings() { return primctl::test_streams::small_learner_settings(); }
 
 void feed(Learner& learner, int blocks, unsigned seed) {
-    std::mt19937 rng(seed);
-    std::normal_distribution<double> noise(0.0, 0.02);
-    const double freq[3] = {0.4, 0.9, 0.6}, amp[3] = {1.0, 0.5, 1.5};
+    const RowMatrix x = primctl::test_streams::alternating_stream(blocks, 240, seed);
     LearnerOutput out;
-    for (int i = 0; i < blocks * 240; ++i) {
-        const int r = (i / 240) % 3;
-        double x[3];
-        for (int c = 0; c < 3; ++c) x[c] = amp[r] * std::sin(freq[r] * i * (c + 1) + c) + noise(rng);
-        learner.step(x, 3, out);
-    }
+    for (Index i = 0; i < x.rows(); ++i) learner.step(x.row(i).data(), 3, out);
 }
 
 }  // namespace
