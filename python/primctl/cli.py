@@ -6,6 +6,7 @@ import argparse
 import os
 import shlex
 import sys
+import threading
 import time
 
 import numpy as np
@@ -174,9 +175,17 @@ def cmd_sequence(args) -> int:
     return 0 if path else 1
 
 
-def cmd_start(args) -> int:
+def _stop_on_signals():
+    """A function telling whether SIGINT or SIGTERM arrived since the call: long-running commands stop cleanly."""
     import signal
 
+    stopping = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stopping.set())
+    return stopping.is_set
+
+
+def cmd_start(args) -> int:
     from primctl import data
     from primctl.config import load_config
     from primctl.learn_command import MarkerOptions, Recording
@@ -185,13 +194,7 @@ def cmd_start(args) -> int:
     config = load_config(args.config)
     markers = MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
                             noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed)
-    stopping = {"now": False}
-
-    def on_signal(signum, frame):
-        stopping["now"] = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = _stop_on_signals()
     from primctl.live.logs import LogSource
 
     source = args.source or str(data.recording("86_01"))
@@ -212,7 +215,7 @@ def cmd_start(args) -> int:
         recording = Recording(source, markers, body=body)
     command = "primctl start " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
-                          console=Console(quiet=args.quiet), stop=lambda: stopping["now"], rate=args.rate,
+                          console=Console(quiet=args.quiet), stop=stop, rate=args.rate,
                           kb_path=args.kb, command=command, template=template)
     print(f"session: {summary.frames_sent or summary.frames} frames sent, {summary.frames} processed "
           f"({summary.missing} lost, {summary.dropped} malformed messages dropped), {summary.segments} segments, "
@@ -247,20 +250,16 @@ def cmd_replay(args) -> int:
 
 
 def cmd_record(args) -> int:
-    import signal
-
     import lcm
 
     from primctl.live.logs import McapRecorder
 
     bus = lcm.LCM(args.url)
-    stopping = {"now": False}
-    signal.signal(signal.SIGINT, lambda *a: stopping.__setitem__("now", True))
-    signal.signal(signal.SIGTERM, lambda *a: stopping.__setitem__("now", True))
+    stop = _stop_on_signals()
     recorder = McapRecorder(bus, args.output)
     _progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
     started = time.monotonic()
-    while not stopping["now"] and (args.duration is None or time.monotonic() - started < args.duration):
+    while not stop() and (args.duration is None or time.monotonic() - started < args.duration):
         bus.handle_timeout(100)
     recorder.close()
     _progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels")
