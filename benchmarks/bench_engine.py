@@ -117,6 +117,7 @@ def soak(minutes: float, speed: float):
     import lcm
     import numpy as np
 
+    import primctl_msgs
     from primctl import data
     from primctl.config import Config
     from primctl.learning import learner_settings
@@ -129,21 +130,37 @@ def soak(minutes: float, speed: float):
     rate = 120.0
     engine = start_engine(learner_settings(motions[0], Config()), "joints")
     bus = lcm.LCM(URL)
+    status = {"nodes": 0, "kept": 0}
+
+    def on_status(channel, payload):
+        m = primctl_msgs.engine_status_t.decode(payload)
+        status.update(nodes=m.nodes, kept=m.kept_segments)
+
+    bus.subscribe("PRIMCTL_STATUS", on_status)
     total = int(minutes * 60 * rate)
     samples = []
+
+    def sample(minute):
+        while bus.handle_timeout(0) > 0:
+            pass
+        samples.append((minute, rss_mib(engine.pid), status["nodes"], status["kept"]))
+
     begin = time.perf_counter()
     for i in range(total):
         bus.publish("PRIMCTL_JOINTS_IN", joint_message(i, int(i * 1e6 / rate), names, frames[i % len(frames)]))
         if i % int(rate * 60) == 0:
-            samples.append((i / rate / 60, rss_mib(engine.pid)))
+            sample(i / rate / 60)
+        elif i % 200 == 0:
+            while bus.handle_timeout(0) > 0:
+                pass
         delay = begin + (i + 1) / (rate * speed) - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
-    time.sleep(1.0)
-    samples.append((total / rate / 60, rss_mib(engine.pid)))
+    time.sleep(1.5)
+    sample(total / rate / 60)
     engine.terminate()
     engine.wait()
-    return {"stream_minutes": minutes, "wall_seconds": time.perf_counter() - begin, "rss_mib": samples}
+    return {"stream_minutes": minutes, "wall_seconds": time.perf_counter() - begin, "samples": samples}
 
 
 def main() -> None:
@@ -167,7 +184,11 @@ def main() -> None:
           f"{result['decision_delay_s'][1]:.2f} s, after its end (stream time)", flush=True)
     s = soak(args.minutes, args.speed)
     print(f"soak: {s['stream_minutes']:g} minutes of 120 Hz joint stream at {args.speed:g}x in {s['wall_seconds']:.0f} s;"
-          f" engine RSS (stream minute: MiB): " + ", ".join(f"{m:.0f}: {r:.1f}" for m, r in s["rss_mib"]))
+          " engine RSS by stream minute (nodes, kept segments):")
+    for minute, rss, nodes, kept in s["samples"]:
+        print(f"  {minute:5.0f} min: {rss:6.1f} MiB ({nodes} nodes, {kept} segments kept)")
+    first = next((r for m, r, _, _ in s["samples"] if m >= s["stream_minutes"] / 3), s["samples"][0][1])
+    print(f"  RSS at the end / at a third of the stream: {s['samples'][-1][1] / first:.2f}")
 
 
 if __name__ == "__main__":

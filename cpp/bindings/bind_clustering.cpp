@@ -25,6 +25,8 @@ void bind_clustering(py::module_& m) {
         .def_readwrite("tightness", &TreeSettings::tightness)
         .def_readwrite("min_group_size", &TreeSettings::min_group_size)
         .def_readwrite("max_exemplars", &TreeSettings::max_exemplars)
+        .def_readwrite("max_kept_exemplars", &TreeSettings::max_kept_exemplars)
+        .def_readwrite("max_nodes", &TreeSettings::max_nodes)
         .def_readwrite("distance_history", &TreeSettings::distance_history);
     m.def("tree_setting_names", &tree_setting_names);
 
@@ -88,6 +90,8 @@ void bind_clustering(py::module_& m) {
         .def("node", &PrimitiveTree::node, py::arg("id"))
         .def("is_leaf", &PrimitiveTree::is_leaf, py::arg("id"))
         .def_property_readonly("dimension", &PrimitiveTree::dimension)
+        .def_property_readonly("kept_exemplars", &PrimitiveTree::kept_exemplars,
+                               "Distinct segments held by the tree's pools and member lists.")
         .def_property_readonly("settings", &PrimitiveTree::settings)
         .def_static("restore", &PrimitiveTree::restore, py::arg("settings"), py::arg("dimension"), py::arg("nodes"),
                     "Rebuilds a saved tree from its nodes (ids in order, root first).");

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <deque>
 #include <fstream>
 #include <iterator>
@@ -83,6 +84,8 @@ engine::LearnerSettings learner_settings(const primd::ConfigFile& c) {
     t.min_group_size = static_cast<int>(c.integer("tree.min_group_size"));
     t.max_exemplars = static_cast<int>(c.integer("tree.max_exemplars"));
     t.distance_history = static_cast<int>(c.integer("tree.distance_history"));
+    t.max_kept_exemplars = static_cast<int>(c.integer("tree.max_kept_exemplars"));
+    t.max_nodes = static_cast<int>(c.integer("tree.max_nodes"));
     s.max_segment_frames = static_cast<int>(c.integer("learner.max_segment_frames"));
     return s;
 }
@@ -167,7 +170,10 @@ public:
 
     const engine::Learner& learner() const { return markers_ ? markers_->learner() : *learner_; }
 
+    // Ends the stream once: places the last segments and publishes them.
     void finish() {
+        if (finished_) return;
+        finished_ = true;
         engine::LearnerOutput out;
         if (markers_) markers_->finish(out);
         else learner_->finish(out);
@@ -186,6 +192,24 @@ public:
         m.size = static_cast<int32_t>(bytes.size());
         m.data.assign(bytes.begin(), bytes.end());
         lcm_.publish(channel_state_, &m);
+        // Kept for "resend": a controller that missed a message asks for everything from it on.
+        if (full) recent_.clear();
+        recent_bytes_ += m.data.size();
+        recent_.push_back(std::move(m));
+        while (recent_.size() > 1 && (recent_.size() > kRecentStates || recent_bytes_ > kRecentBytes)) {
+            recent_bytes_ -= recent_.front().data.size();
+            recent_.pop_front();
+        }
+    }
+
+    // Republishes the state messages from `first` on, or a full snapshot when they are no longer kept.
+    void resend(int64_t first) {
+        if (recent_.empty() || first < recent_.front().sequence || first > state_sequence_) {
+            publish_state(true);
+            return;
+        }
+        for (const auto& m : recent_)
+            if (m.sequence >= first) lcm_.publish(channel_state_, &m);
     }
 
     void publish_status(const char* state) {
@@ -200,6 +224,8 @@ public:
         s.ik_failures = ik_failures_;
         s.segments = learner().next_segment();
         s.nodes = static_cast<int32_t>(learner().tree().nodes().size());
+        s.kept_segments = static_cast<int32_t>(learner().tree().kept_exemplars());
+        s.state_sequence = state_sequence_;
         s.transitions = static_cast<int32_t>(learner().graph().edges().size());
         s.mean_step_ms = frames_ ? 1e3 * step_seconds_ / double(frames_) : 0.0;
         s.max_step_ms = 1e3 * max_step_seconds_;
@@ -208,6 +234,7 @@ public:
     }
 
     bool shutdown_requested() const { return shutdown_; }
+    bool finished() const { return finished_; }
 
 private:
     bool in_order(int64_t frame) {
@@ -270,8 +297,17 @@ private:
             return;
         }
         if (msg.command == "shutdown") shutdown_ = true;
-        else if (msg.command == "ping") publish_status("running");
+        else if (msg.command == "ping") publish_status(finished_ ? "finished" : "running");
         else if (msg.command == "snapshot") publish_state(true);
+        else if (msg.command == "finish") {
+            finish();
+            publish_status("finished");
+        } else if (msg.command == "resend") {
+            char* end = nullptr;
+            const long long first = std::strtoll(msg.argument.c_str(), &end, 10);
+            if (end == msg.argument.c_str() || *end != '\0') ++dropped_;
+            else resend(first);
+        }
     }
 
     void account(Clock::time_point start) {
@@ -370,6 +406,11 @@ private:
     int64_t frames_ = 0, dropped_ = 0, out_of_order_ = 0, missing_ = 0, ik_failures_ = 0;
     double step_seconds_ = 0, max_step_seconds_ = 0, last_rms_ = 0;
     bool shutdown_ = false;
+    bool finished_ = false;
+    static constexpr size_t kRecentStates = 256;
+    static constexpr size_t kRecentBytes = size_t(16) << 20;
+    std::deque<primctl_msgs::state_t> recent_;  // the last state messages, oldest first
+    size_t recent_bytes_ = 0;
 };
 
 }  // namespace
@@ -401,7 +442,7 @@ int main(int argc, char** argv) {
         while (!stop_requested && !engine.shutdown_requested()) {
             lcm.handleTimeout(100);
             if (Clock::now() - last_status > std::chrono::seconds(1)) {
-                engine.publish_status("running");
+                engine.publish_status(engine.finished() ? "finished" : "running");
                 last_status = Clock::now();
             }
         }

@@ -87,6 +87,8 @@ class TreeConfig:
     min_group_size: int = _default("min_group_size", _TREE_DEFAULTS)
     max_exemplars: int = _default("max_exemplars", _TREE_DEFAULTS)
     distance_history: int = _default("distance_history", _TREE_DEFAULTS)
+    max_kept_exemplars: int = _default("max_kept_exemplars", _TREE_DEFAULTS)
+    max_nodes: int = _default("max_nodes", _TREE_DEFAULTS)
 
     def to_core(self) -> _core.TreeSettings:
         return _copy_to(self, _core.TreeSettings())

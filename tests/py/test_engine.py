@@ -132,6 +132,15 @@ def test_kill_9_of_engine_and_controller_leaves_a_knowledge_base_that_opens_and_
     assert segments[0].number >= restored.next_segment
 
 
+def test_lost_state_messages_are_sent_again_and_every_segment_is_saved(tmp_path):
+    summary = in_namespace(sys.executable, HELPER.parent / "faults.py", "lose", tmp_path / "lose.sqlite")
+    assert summary["exit"] == 0
+    assert len(summary["lost"]) >= 3, summary                  # the fault really happened
+    assert summary["saved_segments"] == summary["segments"] > 10
+    assert summary["next_segment"] == summary["segments"]      # the saved state is the engine's last one
+    assert summary["rows"] == summary["segments"] and summary["nodes"] > 2
+
+
 def test_lcm_spy_under_xvfb_finds_every_primctl_type():
     if shutil.which("xvfb-run") is None:
         pytest.skip("needs xvfb-run (Debian's xvfb)")

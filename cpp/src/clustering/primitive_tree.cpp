@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <unordered_map>
+#include <unordered_set>
 
 #include "primctl/common/error.hpp"
 
@@ -13,7 +15,7 @@ const std::vector<std::string>& tree_setting_names() {
         "segment_states", "group_states", "min_frames_per_state", "min_segment_frames", "max_iterations",
         "retrain_iterations",
         "variance_floor", "accept_factor", "tightness",     "min_group_size",       "max_exemplars",
-        "distance_history"};
+        "distance_history", "max_kept_exemplars", "max_nodes"};
     return names;
 }
 
@@ -33,6 +35,9 @@ const TreeSettings& validated(const TreeSettings& s) {
     require(s.max_exemplars >= s.min_group_size, "max_exemplars (", s.max_exemplars,
             ") must be >= min_group_size (", s.min_group_size, ")");
     require(s.distance_history >= 1, "distance_history must be >= 1, got ", s.distance_history);
+    require(s.max_kept_exemplars >= s.max_exemplars, "max_kept_exemplars (", s.max_kept_exemplars,
+            ") must be >= max_exemplars (", s.max_exemplars, ")");
+    require(s.max_nodes >= 1, "max_nodes must be >= 1, got ", s.max_nodes);
     return s;
 }
 
@@ -184,6 +189,7 @@ void PrimitiveTree::retrain(Node& node) {
 }
 
 int PrimitiveTree::form_child(int parent_id) {
+    if (static_cast<int>(nodes_.size()) >= settings_.max_nodes) return -1;
     const Node& parent = nodes_[parent_id];
     const int n = static_cast<int>(parent.pool.size());
     if (n < settings_.min_group_size) return -1;
@@ -263,6 +269,7 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
     if (data.rows() < settings_.min_segment_frames) return placement;
     placement.learned = true;
     const ExemplarPtr exemplar = encode(segment, data);
+    keep(exemplar);
 
     // Descend to the closest accepting child, level by level.
     int at = 0;
@@ -300,7 +307,64 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
         const auto& pool = nodes_[formed].pool;
         if (std::find(pool.begin(), pool.end(), exemplar) != pool.end()) placement.node = formed;
     }
+    enforce_budget();
     return placement;
+}
+
+void PrimitiveTree::keep(const ExemplarPtr& exemplar) { kept_.push_back(exemplar); }
+
+void PrimitiveTree::remove_everywhere(const ExemplarPtr& exemplar) {
+    for (Node& n : nodes_) {
+        const auto in_pool = std::find(n.pool.begin(), n.pool.end(), exemplar);
+        if (in_pool != n.pool.end()) {
+            erase_index(n.pool_distances, in_pool - n.pool.begin());
+            n.pool.erase(in_pool);
+            ++n.revision;
+        }
+        const auto in_members = std::find(n.members.begin(), n.members.end(), exemplar);
+        if (in_members != n.members.end()) {
+            const auto i = in_members - n.members.begin();
+            erase_index(n.member_distances, i);
+            n.member_fit.erase(n.member_fit.begin() + i);
+            n.members.erase(in_members);
+            n.radius = n.member_distances.size() ? n.member_distances.maxCoeff() : 0.0;
+            ++n.revision;
+        }
+    }
+}
+
+void PrimitiveTree::enforce_budget() {
+    // Forget exemplars the per-node caps dropped from every list.
+    std::unordered_set<const Exemplar*> held;
+    for (const Node& n : nodes_)
+        for (const auto* list : {&n.pool, &n.members})
+            for (const auto& e : *list) held.insert(e.get());
+    kept_.erase(std::remove_if(kept_.begin(), kept_.end(), [&](const ExemplarPtr& e) { return !held.count(e.get()); }),
+                kept_.end());
+    while (static_cast<int>(kept_.size()) > settings_.max_kept_exemplars) {
+        // Take from the best-populated groups: the exemplar whose smallest member list is largest (the oldest
+        // among equals), never one a group of min_group_size members needs.
+        std::unordered_map<const Exemplar*, size_t> smallest_list;
+        for (const Node& n : nodes_)
+            for (const auto& e : n.members) {
+                auto [it, fresh] = smallest_list.try_emplace(e.get(), n.members.size());
+                if (!fresh) it->second = std::min(it->second, n.members.size());
+            }
+        auto chosen = kept_.end();
+        size_t chosen_size = 0;
+        for (auto it = kept_.begin(); it != kept_.end(); ++it) {
+            const auto found = smallest_list.find(it->get());
+            const size_t size = found == smallest_list.end() ? std::numeric_limits<size_t>::max() : found->second;
+            if (size <= static_cast<size_t>(settings_.min_group_size)) continue;
+            if (chosen == kept_.end() || size > chosen_size) {
+                chosen = it;
+                chosen_size = size;
+            }
+        }
+        if (chosen == kept_.end()) return;  // every kept segment is needed by a smallest group
+        remove_everywhere(*chosen);
+        kept_.erase(chosen);
+    }
 }
 
 PrimitiveTree PrimitiveTree::restore(const TreeSettings& settings, int dimension, std::vector<Node> nodes) {
@@ -317,7 +381,15 @@ PrimitiveTree PrimitiveTree::restore(const TreeSettings& settings, int dimension
     }
     tree.dimension_ = dimension;
     tree.nodes_ = std::move(nodes);
-    for (Node& n : tree.nodes_) tree.recompute_caches(n);
+    std::unordered_set<const Exemplar*> seen;
+    for (Node& n : tree.nodes_) {
+        tree.recompute_caches(n);
+        for (const auto* list : {&n.pool, &n.members})
+            for (const auto& e : *list)
+                if (seen.insert(e.get()).second) tree.kept_.push_back(e);
+    }
+    std::sort(tree.kept_.begin(), tree.kept_.end(),
+              [](const ExemplarPtr& a, const ExemplarPtr& b) { return a->segment < b->segment; });
     return tree;
 }
 

@@ -63,16 +63,20 @@ def engine_settings(recording, config: Config, body=None, rate: float = 120.0):
 
 class Persistence:
     """Writes what the engine learns into the knowledge base: the segments it reports and its state deltas,
-    one transaction per delta. A gap in the deltas' numbering (a message lost on the bus) asks the engine
-    for a full snapshot."""
+    one transaction per delta, in order. A gap in the deltas' numbering (a message lost on the bus) asks the
+    engine to send them again from the first missing one (it keeps the last ones, or answers with a full
+    snapshot); deltas already saved are skipped."""
 
-    def __init__(self, kb, config: Config, source: str, ask_for_snapshot):
+    RETRY_SECONDS = 1.0
+
+    def __init__(self, kb, config: Config, source: str, ask_for_states):
         from primctl.learn_command import config_dict
         self.kb, self.config, self.source = kb, config_dict(config), source
         self.reader = _core.SnapshotReader()
         self.pending_segments, self.pending_formed = [], []
         self.sequence = 0
-        self.ask_for_snapshot = ask_for_snapshot
+        self.ask_for_states = ask_for_states
+        self.asked = (None, 0.0)  # (first sequence asked for, when)
         self.lock = threading.Lock()
         self.saved = 0
 
@@ -85,18 +89,34 @@ class Persistence:
         with self.lock:
             self.pending_formed.append((m.node, list(m.members)))
 
-    def state(self, m) -> None:
+    def _ask(self, first: int) -> None:
+        now = time.monotonic()
+        if self.asked[0] != first or now - self.asked[1] > self.RETRY_SECONDS:
+            self.asked = (first, now)
+            self.ask_for_states(first)
+
+    def catch_up(self, last: int) -> bool:
+        """True once every state message up to `last` is saved; otherwise asks for the missing ones again."""
         with self.lock:
+            if self.sequence >= last:
+                return True
+            self._ask(self.sequence + 1)
+            return False
+
+    def state(self, m):
+        """Saves one state message; returns the decoded state (None when it was skipped)."""
+        with self.lock:
+            if not m.full and m.sequence <= self.sequence:
+                return None  # saved already (sent again)
             if not m.full and m.sequence != self.sequence + 1:
-                self.sequence = m.sequence
-                self.ask_for_snapshot()
-                return
-            self.sequence = m.sequence
+                self._ask(self.sequence + 1)
+                return None
             try:
                 state = self.reader.read(bytes(m.data))
             except ValueError:
-                self.ask_for_snapshot()  # a delta referring to what a lost one carried
-                return
+                self._ask(self.sequence + 1)  # a delta referring to what a lost one carried
+                return None
+            self.sequence = m.sequence
             for node, members in self.pending_formed:
                 for s in self.pending_segments:
                     if s.number in members:
@@ -106,6 +126,27 @@ class Persistence:
                                formed=self.pending_formed)
             self.saved += len(self.pending_segments)
             self.pending_segments, self.pending_formed = [], []
+            return state
+
+
+def _finish_engine(bus, prefix, engine, last_status, persistence, console, timeout: float = 20.0) -> None:
+    """Ends the stream in the engine and waits until every state message it published is saved (asking again
+    for lost ones), so that shutting it down loses nothing."""
+    deadline = time.monotonic() + timeout
+    asked = 0.0
+    while time.monotonic() < deadline and engine.poll() is None and last_status.get("state") != "finished":
+        if time.monotonic() - asked > 1.0:
+            bus.publish(prefix + "COMMAND", command_message("finish"))
+            asked = time.monotonic()
+        time.sleep(0.02)
+    if persistence is None or last_status.get("state") != "finished":
+        return
+    last = last_status["state_sequence"]
+    while time.monotonic() < deadline and not persistence.catch_up(last):
+        time.sleep(0.05)
+    if persistence.sequence < last:
+        console.say(f"warning: the engine's state messages {persistence.sequence + 1}..{last} did not arrive; "
+                    f"the knowledge base holds the state up to message {persistence.sequence}")
 
 
 def run_session(bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
@@ -152,11 +193,11 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
             handle.write(text)
         bus = lcm.LCM(bus_url)
 
-        def ask_for_snapshot():
-            bus.publish(prefix + "COMMAND", command_message("snapshot"))
+        def ask_for_states(first):
+            bus.publish(prefix + "COMMAND", command_message("resend", str(first)))
 
         source_name = recording.path if recording is not None else "lcm"
-        persistence = Persistence(kb, config, source_name, ask_for_snapshot) if kb is not None else None
+        persistence = Persistence(kb, config, source_name, ask_for_states) if kb is not None else None
         listening = threading.Event()
         listening.set()
 
@@ -192,7 +233,7 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
             m = primctl_msgs.engine_status_t.decode(data)
             now = time.monotonic()
             rate_now = (m.frames - last_status["frames"]) / max(now - last_status["time"], 1e-9)
-            last_status.update(frames=m.frames, time=now)
+            last_status.update(frames=m.frames, time=now, state=m.state, state_sequence=m.state_sequence)
             summary.frames, summary.missing, summary.dropped = m.frames, m.missing_frames, m.dropped_messages
             summary.mean_step_ms, summary.max_step_ms = m.mean_step_ms, m.max_step_ms
             if m.state == "running":
@@ -235,6 +276,7 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
                 while stop is None or not stop():
                     time.sleep(0.1)
         finally:
+            _finish_engine(bus, prefix, engine, last_status, persistence, console)
             bus.publish(prefix + "COMMAND", command_message("shutdown"))
             try:
                 summary.engine_exit = engine.wait(timeout=30)

@@ -99,6 +99,50 @@ TEST(PrimitiveTree, PoolsAndMembersStayCapped) {
     }
 }
 
+TEST(PrimitiveTree, TheWholeTreeKeepsAtMostItsBudgetOfSegments) {
+    TreeSettings s = settings();
+    s.max_exemplars = 8;
+    s.max_kept_exemplars = 10;
+    PrimitiveTree tree(s);
+    PrimitiveTree unbounded(settings());
+    std::map<int, size_t> smallest_group;
+    for (int i = 0; i < 45; ++i) {
+        const RowMatrix x = movement(i % 3, 500 + i);
+        tree.insert(i, x);
+        unbounded.insert(i, x);
+        EXPECT_LE(tree.kept_exemplars(), 10) << "after segment " << i;
+    }
+    EXPECT_GT(unbounded.kept_exemplars(), 30);
+    std::set<const Exemplar*> distinct;
+    for (const Node& n : tree.nodes()) {
+        for (const auto& e : n.pool) distinct.insert(e.get());
+        for (const auto& e : n.members) distinct.insert(e.get());
+        EXPECT_EQ(n.member_distances.rows(), static_cast<Index>(n.members.size()));
+        EXPECT_EQ(n.pool_distances.rows(), static_cast<Index>(n.pool.size()));
+        EXPECT_EQ(n.member_fit.size(), n.members.size());
+        if (n.id != 0) {
+            EXPECT_GE(n.members.size(), static_cast<size_t>(s.min_group_size)) << "node " << n.id;
+        }
+    }
+    EXPECT_EQ(static_cast<Index>(distinct.size()), tree.kept_exemplars());
+    // Later repetitions are still recognised with the budget.
+    int recognised = 0;
+    for (int i = 45; i < 54; ++i) recognised += tree.insert(i, movement(i % 3, 500 + i)).recognized;
+    EXPECT_GE(recognised, 6);
+    // A restored tree counts the same segments.
+    EXPECT_EQ(PrimitiveTree::restore(s, 3, tree.nodes()).kept_exemplars(), tree.kept_exemplars());
+}
+
+TEST(PrimitiveTree, NoGroupFormsBeyondMaxNodes) {
+    TreeSettings s = settings();
+    s.max_nodes = 2;
+    PrimitiveTree tree(s);
+    int recognised = 0;
+    for (int i = 0; i < 30; ++i) recognised += tree.insert(i, movement(i % 3, 600 + i)).recognized;
+    EXPECT_EQ(tree.nodes().size(), 2u);
+    EXPECT_GT(recognised, 0);
+}
+
 TEST(PrimitiveTree, RestoredTreePlacesTheNextSegmentsIdentically) {
     PrimitiveTree tree(settings());
     for (int i = 0; i < 15; ++i) tree.insert(i, movement(i % 3, 300 + i));

@@ -1,6 +1,7 @@
 """Runs inside a private network namespace: hostile input and kills against the real engine.
   faults.py fuzz          thousands of malformed, truncated, foreign and random packets, then a real stream
   faults.py kill KB       kill -9 of primd in the middle of `primctl start --kb KB`; prints what the KB holds
+  faults.py lose KB       a live session that loses every third state message the first time it arrives
 Prints one JSON line."""
 
 import json
@@ -105,8 +106,30 @@ def kill(kb):
     print(json.dumps({"committed_primitives": primitives, "killed": len(engines)}))
 
 
+def lose(kb):
+    """The bus loses state messages (fault injected in the controller's receiving end, the only place a test can
+    choose which ones): the session must ask for them again and save everything."""
+    from primctl.knowledge import open_knowledge_base
+    from primctl.live import controller
+
+    lost = []
+
+    class LossyPersistence(controller.Persistence):
+        def state(self, m):
+            if m.sequence % 3 == 0 and m.sequence not in lost:
+                lost.append(m.sequence)
+                return None
+            return super().state(m)
+
+    controller.Persistence = LossyPersistence
+    summary = controller.run_session(URL, Config(), recording=Recording(data.recording("86_09"), MarkerOptions()),
+                                     speed=4, console=controller.Console(quiet=True), kb_path=kb)
+    handle = open_knowledge_base(kb)
+    restored = handle.restore()
+    print(json.dumps({"lost": lost, "segments": summary.segments, "saved_segments": summary.saved_segments,
+                      "next_segment": restored.next_segment, "nodes": len(restored.tree.nodes),
+                      "rows": len(handle.segment_rows()), "exit": summary.engine_exit}))
+
+
 if __name__ == "__main__":
-    if sys.argv[1] == "fuzz":
-        fuzz()
-    else:
-        kill(sys.argv[2])
+    {"fuzz": lambda: fuzz(), "kill": lambda: kill(sys.argv[2]), "lose": lambda: lose(sys.argv[2])}[sys.argv[1]]()

@@ -16,7 +16,9 @@
 //
 // Distances are the symmetric per-frame log-likelihood distance of hmm::distance, a model's data being its
 // segment (for a segment) or its member segments (for a group). Cost and memory are bounded: pools and member
-// lists are capped at max_exemplars per node (oldest dropped first).
+// lists are capped at max_exemplars per node (oldest dropped first), the whole tree keeps at most
+// max_kept_exemplars distinct segments (taken from the best-populated groups, oldest first, never below
+// min_group_size members), and no group is formed once the tree has max_nodes nodes (segments are still placed).
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -40,6 +42,8 @@ struct TreeSettings {
     int min_group_size = 3;
     int max_exemplars = 20;          // pool and member list of a node
     int distance_history = 400;      // distances a node remembers for its median
+    int max_kept_exemplars = 1000;   // distinct segments kept by the whole tree (pools and member lists)
+    int max_nodes = 500;             // nodes, root included: no group forms beyond it
 };
 
 // Field names of TreeSettings in declaration order (mirrored by the Python configuration).
@@ -96,6 +100,8 @@ public:
     const std::vector<Node>& nodes() const { return nodes_; }
     const Node& node(int id) const;
     bool is_leaf(int id) const { return node(id).children.empty(); }
+    // Distinct segments held by pools and member lists.
+    Index kept_exemplars() const { return static_cast<Index>(kept_.size()); }
 
     // Restoring a saved tree: nodes with their models, pools and members (exemplars shared by pointer);
     // caches (pool distances, member fits) are recomputed exactly as insert() computes them.
@@ -114,10 +120,14 @@ private:
     int form_child(int parent);
     void recompute_caches(Node& node);
     static void grow(Matrix& distances, const std::vector<double>& to_new);
+    void keep(const ExemplarPtr& exemplar);
+    void enforce_budget();
+    void remove_everywhere(const ExemplarPtr& exemplar);
 
     TreeSettings settings_;
     int dimension_ = -1;
     std::vector<Node> nodes_;
+    std::vector<ExemplarPtr> kept_;  // every exemplar some node holds, oldest first
 };
 
 }  // namespace primctl::clustering
