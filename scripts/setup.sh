@@ -19,6 +19,7 @@ debian_packages=(
   openjdk-17-jdk-headless\|openjdk-21-jdk-headless
   openjdk-17-jre\|openjdk-21-jre
   xvfb xauth
+  chromium fonts-dejavu-core
   iproute2 util-linux
 )
 

@@ -111,16 +111,14 @@ void bind_engine(py::module_& m) {
         py::arg("tree"), py::arg("graph"), py::arg("last_primitive"), py::arg("next_segment"),
         "The whole learned state as bytes (the engine's snapshot format).");
 
-    struct SnapshotReader {
-        std::map<Index, clustering::ExemplarPtr> exemplars;
-    };
-    py::class_<SnapshotReader>(m, "SnapshotReader", "Reads a stream of snapshots, sharing exemplars between them.")
+    py::class_<SnapshotFollower>(m, "SnapshotReader",
+                                 "Follows a stream of snapshots, sharing exemplars between them (engine::SnapshotFollower).")
         .def(py::init<>())
         .def(
             "read",
-            [](SnapshotReader& self, const py::bytes& data) {
+            [](SnapshotFollower& self, const py::bytes& data) {
                 const std::string raw = data;
-                State s = read_snapshot(reinterpret_cast<const std::uint8_t*>(raw.data()), raw.size(), self.exemplars);
+                State s = self.read(reinterpret_cast<const std::uint8_t*>(raw.data()), raw.size());
                 py::dict out;
                 out["dimension"] = s.dimension;
                 out["last_primitive"] = s.last_primitive;
@@ -129,7 +127,8 @@ void bind_engine(py::module_& m) {
                 out["edges"] = s.edges;
                 return out;
             },
-            py::arg("data"), "Decodes one snapshot: dict with dimension, last_primitive, next_segment, nodes, edges.");
+            py::arg("data"), "Decodes one snapshot: dict with dimension, last_primitive, next_segment, nodes, edges.")
+        .def_property_readonly("exemplars_held", &SnapshotFollower::exemplars_held);
 
     py::class_<MarkerLearner>(m, "MarkerLearner", "Marker frames -> IK -> Learner.")
         .def(py::init<const kinematics::BodyModel&, const kinematics::IkSettings&, const LearnerSettings&>(),

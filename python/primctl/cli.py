@@ -185,7 +185,39 @@ def _stop_on_signals():
     return stopping.is_set
 
 
+NAMESPACE_RECIPE = 'ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec "$@"'
+
+
+def _start_isolated(args) -> int:
+    """primctl start --isolated: the same session inside a private network namespace (LCM's multicast stays on
+    this machine), its live view served on this machine's 127.0.0.1 through a socket made before entering it."""
+    import shutil
+    import subprocess
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        raise CommandError("--isolated makes a private network namespace: it needs root (run it with sudo) and "
+                           "unshare (util-linux)")
+    argv = [a for a in sys.argv[1:] if a != "--isolated"]
+    command = ["unshare", "-n", "sh", "-c", NAMESPACE_RECIPE, "sh", sys.executable, "-m", "primctl.cli", *argv]
+    sock = None
+    if not args.no_view:
+        from primctl.view.live import listening_socket, open_in_browser
+        sock = listening_socket(args.view_port)
+        host, port = sock.getsockname()[:2]
+        url = f"http://{host}:{port}/"
+        command += ["--view-fd", str(sock.fileno())]
+        opened = open_in_browser(url)
+        print(f"live view: {url}" + (" (opened in the browser)" if opened else ""), flush=True)
+    try:
+        return subprocess.call(command, pass_fds=(sock.fileno(),) if sock else ())
+    finally:
+        if sock is not None:
+            sock.close()
+
+
 def cmd_start(args) -> int:
+    if args.isolated:
+        return _start_isolated(args)
     from primctl import data
     from primctl.config import load_config
     from primctl.learn_command import MarkerOptions, Recording
@@ -214,9 +246,26 @@ def cmd_start(args) -> int:
     else:
         recording = Recording(source, markers, body=body)
     command = "primctl start " + " ".join(shlex.quote(a) for a in sys.argv[2:])
-    summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
-                          console=Console(quiet=args.quiet), stop=stop, rate=args.rate,
-                          kb_path=args.kb, command=command, template=template)
+    console = Console(quiet=args.quiet)
+    view = None
+    if not args.no_view:
+        from primctl.kinematics.body import default_body
+        from primctl.view.live import LiveView, open_in_browser
+        view = LiveView(body or default_body(), port=args.view_port, listening_fd=args.view_fd)
+        if args.view_fd is None:  # with a socket handed over, the command that made it told the address
+            opened = open_in_browser(view.url)
+            print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
+    try:
+        summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
+                              console=console, stop=stop, rate=args.rate,
+                              kb_path=args.kb, command=command, template=template, view=view)
+    finally:
+        if view is not None:
+            rates = view.rates()
+            view.close()
+    if view is not None:
+        print(f"live view: drew {rates['frames_drawn']} of {rates['frames_in']} poses ({rates['skeleton_ms']:.1f} ms "
+              f"each), the tree and graph {rates['graph_draws']} times ({rates['graph_ms']:.0f} ms each)")
     print(f"session: {summary.frames_sent or summary.frames} frames sent, {summary.frames} processed "
           f"({summary.missing} lost, {summary.dropped} malformed messages dropped), {summary.segments} segments, "
           f"{len(summary.formed)} primitives formed, {len(summary.recognized)} recognitions, "
@@ -305,6 +354,39 @@ def cmd_model(args) -> int:
                          f"34 markers for {os.path.basename(args.output)}, placed like a standard full-body set.\n"
                          "Offsets in link frames, metres.")
         _progress(f"wrote {args.markers}: 34 markers")
+    return 0
+
+
+def cmd_show(args) -> int:
+    from primctl.view import show
+
+    body = None
+    if args.model:
+        from primctl.kinematics.body import load_body
+        body = load_body(args.model, args.marker_set)
+    try:
+        if args.what in ("tree", "graph", "primitive") and not args.kb:
+            raise CommandError(f"show {args.what} needs --kb kb.sqlite")
+        if args.what == "tree":
+            _progress(f"wrote {show.show_tree(args.kb, args.output)}")
+        elif args.what == "graph":
+            _progress(f"wrote {show.show_graph(args.kb, args.output)}")
+        elif args.what == "primitive":
+            if args.target is None:
+                raise CommandError("show primitive needs the primitive's number: primctl show primitive N --kb ...")
+            try:
+                number = int(args.target)
+            except ValueError:
+                raise CommandError(f"show primitive: {args.target!r} is not a primitive number") from None
+            path, figures = show.show_primitive(args.kb, number, args.output, body)
+            _progress(f"wrote {path}: {figures['frames']} frames ({figures['seconds']:.2f} s of motion), rendered at "
+                      f"{figures['render_fps']:.0f} frames/s")
+        else:
+            if args.target is None:
+                raise CommandError("show pose needs FILE@FRAME, e.g. primctl show pose 86_01.amc@120 -o pose.png")
+            _progress(f"wrote {show.show_pose(args.target, args.output, body)}")
+    except ValueError as error:  # bad files, numbers, formats; knowledge base errors
+        raise CommandError(str(error)) from None
     return 0
 
 
@@ -423,6 +505,13 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--model", help="URDF body model for marker input (default: shipped CMU subject 86)")
     start.add_argument("--marker-set", help="marker set (TOML) of the model")
     start.add_argument("--quiet", action="store_true", help="only the closing summary")
+    start.add_argument("--no-view", action="store_true", help="do not serve the live view")
+    start.add_argument("--view-port", type=int, default=8765,
+                       help="port of the live view on 127.0.0.1 (default 8765; a free one if it is taken)")
+    start.add_argument("--view-fd", type=int, help=argparse.SUPPRESS)  # a listening socket made by --isolated
+    start.add_argument("--isolated", action="store_true",
+                       help="run inside a private network namespace (needs root), so that LCM's multicast stays "
+                            "on this machine; the live view is still served here")
     start.set_defaults(handler=cmd_start)
 
     replay_cmd = sub.add_parser("replay", help="publish a recording on LCM (AMC, BVH, C3D, MCAP, LCM log)")
@@ -458,6 +547,18 @@ def build_parser() -> argparse.ArgumentParser:
     model.add_argument("--markers", help="also write the default 34-marker set (TOML) for the model here")
     model.add_argument("--name", help="robot name in the URDF (default: the file name)")
     model.set_defaults(handler=cmd_model)
+
+    show_cmd = sub.add_parser("show", help="draw the tree, the graph, a primitive's motion or a recording's pose",
+                              description="tree/graph: GraphViz drawing (.svg or .png) of a knowledge base; "
+                                          "primitive N: its generated motion on the body (.gif, or .png strip); "
+                                          "pose FILE@FRAME: one frame of an AMC or C3D file (.png)")
+    show_cmd.add_argument("what", choices=["tree", "graph", "primitive", "pose"])
+    show_cmd.add_argument("target", nargs="?", help="primitive number, or FILE@FRAME for pose")
+    show_cmd.add_argument("--kb", help="knowledge base")
+    show_cmd.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png, .gif)")
+    show_cmd.add_argument("--model", help="URDF body model (default: shipped CMU subject 86)")
+    show_cmd.add_argument("--marker-set", help="marker set (TOML) of the model, for C3D poses")
+    show_cmd.set_defaults(handler=cmd_show)
 
     demo = sub.add_parser("demo", help="learn and evaluate the bundled CMU recordings")
     demo.add_argument("--config", help="TOML configuration")

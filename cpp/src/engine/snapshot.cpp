@@ -199,4 +199,19 @@ State read_snapshot(const std::uint8_t* data, size_t size, std::map<Index, clust
     return s;
 }
 
+State SnapshotFollower::read(const std::uint8_t* data, size_t size) {
+    State s = read_snapshot(data, size, exemplars_);
+    for (const auto& n : s.nodes) {
+        auto& list = held_[n.id];
+        list.clear();
+        for (const auto* l : {&n.pool, &n.members})
+            for (const auto& e : *l) list.push_back(e->segment);
+    }
+    std::set<Index> referenced;
+    for (const auto& [_, list] : held_) referenced.insert(list.begin(), list.end());
+    for (auto it = exemplars_.begin(); it != exemplars_.end();)
+        it = referenced.count(it->first) ? std::next(it) : exemplars_.erase(it);
+    return s;
+}
+
 }  // namespace primctl::engine

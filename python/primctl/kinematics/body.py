@@ -22,6 +22,7 @@ MODELS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))
 class Body:
     model: _core.BodyModel
     source: str
+    urdf: str = ""  # the model's URDF text (its visuals are what the skeleton view draws)
 
     @property
     def joint_names(self) -> list[str]:
@@ -36,13 +37,16 @@ def load_body(urdf_path, marker_set_path=None) -> Body:
     model = _core.BodyModel.from_urdf_file(os.fspath(urdf_path))
     if marker_set_path is not None:
         model.set_markers(read_marker_set(marker_set_path))
-    return Body(model=model, source=os.fspath(urdf_path))
+    with open(urdf_path, encoding="utf-8") as handle:
+        urdf = handle.read()
+    return Body(model=model, source=os.fspath(urdf_path), urdf=urdf)
 
 
 def body_from_skeleton(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONES, markers=None) -> Body:
-    model = _core.BodyModel.from_urdf(skeleton_to_urdf(skeleton, excluded_bones), skeleton.path)
+    urdf = skeleton_to_urdf(skeleton, excluded_bones)
+    model = _core.BodyModel.from_urdf(urdf, skeleton.path)
     model.set_markers(markers if markers is not None else default_marker_set(skeleton))
-    return Body(model=model, source=skeleton.path)
+    return Body(model=model, source=skeleton.path, urdf=urdf)
 
 
 def default_body() -> Body:
@@ -71,21 +75,33 @@ def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> 
                                  f"{len(dofs)} dofs")
             names += [f"{joint}.{d}" for d in dofs]
     column = {name: k for k, name in enumerate(names)}
-    frames = np.deg2rad(motion.frames) if skeleton.angles_in_degrees else motion.frames.copy()
+    angles = np.deg2rad(motion.frames) if skeleton.angles_in_degrees else motion.frames.copy()
     n = len(motion)
+    translation = np.stack([motion.frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
+                            for a in ("tx", "ty", "tz")], axis=1) * metres_per_unit(skeleton)
+    return channel_configurations(names, angles, body, skeleton, translation)
+
+
+def channel_configurations(names, angles: np.ndarray, body: Body, skeleton: AsfSkeleton,
+                           translation: np.ndarray | None = None) -> Configurations:
+    """Configurations from joint channels `<bone>.<dof>` with rotations in radians (n, channels); the root's
+    translation (n, 3) in metres from the skeleton's root position, or none (the root stays there)."""
+    column = {name: k for k, name in enumerate(names)}
+    angles = np.atleast_2d(angles)
+    n = len(angles)
     joints = np.zeros((n, len(body.joint_names)))
     for j, joint in enumerate(body.joint_names):
         bone, dof = joint.rsplit("_", 1)
         k = column.get(f"{bone}.{dof}")
         if k is not None:
-            joints[:, j] = frames[:, k]
+            joints[:, j] = angles[:, k]
     unit = metres_per_unit(skeleton)
-    translation = np.stack([motion.frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
-                            for a in ("tx", "ty", "tz")], axis=1) * unit
+    if translation is None:
+        translation = np.zeros((n, 3))
     C = axis_frame(skeleton, ROOT)
-    angles = np.stack([frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
-                       for a in ("rx", "ry", "rz")], axis=1)
-    rotations = np.stack([C @ euler(a, "XYZ") for a in angles])
+    root = np.stack([angles[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
+                     for a in ("rx", "ry", "rz")], axis=1)
+    rotations = np.stack([C @ euler(a, "XYZ") for a in root])
     return Configurations(base_positions=translation + skeleton.root_position * unit, base_rotations=rotations,
                           joints=joints)
 

@@ -70,6 +70,7 @@ class Persistence:
     RETRY_SECONDS = 1.0
 
     def __init__(self, kb, config: Config, source: str, ask_for_states):
+        """kb None: only follows the engine's state (for the live view), saving nothing."""
         from primctl.learn_command import config_dict
         self.kb, self.config, self.source = kb, config_dict(config), source
         self.reader = _core.SnapshotReader()
@@ -117,6 +118,8 @@ class Persistence:
                 self._ask(self.sequence + 1)  # a delta referring to what a lost one carried
                 return None
             self.sequence = m.sequence
+            if self.kb is None:  # following the state for the live view only
+                return state
             for node, members in self.pending_formed:
                 for s in self.pending_segments:
                     if s.number in members:
@@ -152,11 +155,11 @@ def _finish_engine(bus, prefix, engine, last_status, persistence, console, timeo
 def run_session(bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
                 prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None,
                 rate: float = 120.0, kb_path: str | None = None, command: str = "primctl start",
-                template=None) -> SessionSummary:
+                template=None, view=None) -> SessionSummary:
     """Starts primd (from the knowledge base's state, if given), replays `recording` into it (or, without one,
     lets it listen until stop() is true), shows the notices, persists every change, shuts the engine down and
     returns what happened. Listening to joint frames needs a `template`: a recording with the stream's channel
-    layout and rate."""
+    layout and rate. `view` (a primctl.view.live.LiveView) is shown everything as it happens."""
     import lcm
 
     console = console or Console()
@@ -197,7 +200,8 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
             bus.publish(prefix + "COMMAND", command_message("resend", str(first)))
 
         source_name = recording.path if recording is not None else "lcm"
-        persistence = Persistence(kb, config, source_name, ask_for_states) if kb is not None else None
+        persistence = Persistence(kb, config, source_name, ask_for_states) \
+            if kb is not None or view is not None else None
         listening = threading.Event()
         listening.set()
 
@@ -206,6 +210,8 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
             summary.segments += 1
             if persistence is not None:
                 persistence.segment(m)
+            if view is not None:
+                view.segment(m)
             where = f"primitive {m.node}" if m.node else "no primitive yet"
             console.say(f"segment {m.segment}: frames {m.start_frame}-{m.end_frame} -> {where}"
                         + ("" if m.learned else " (too short to learn)"))
@@ -216,14 +222,20 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
                 summary.formed.append(m.node)
                 if persistence is not None:
                     persistence.formed(m)
+                if view is not None:
+                    view.formed(m)
                 console.say(f"*** new primitive {m.node} (under {m.parent}, from {m.num_members} segments)")
             else:
                 summary.recognized.append(m.node)
+                if view is not None:
+                    view.recognized(m)
                 console.say(f"*** recognized primitive {m.node} (distance {m.distance:.1f})")
 
         def on_transition(channel, data):
             m = primctl_msgs.transition_event_t.decode(data)
             summary.transitions.append((m.from_node, m.to_node, m.count))
+            if view is not None:
+                view.transition(m)
             if m.count == 1:
                 console.say(f"*** new transition {m.from_node} -> {m.to_node}")
 
@@ -236,6 +248,8 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
             last_status.update(frames=m.frames, time=now, state=m.state, state_sequence=m.state_sequence)
             summary.frames, summary.missing, summary.dropped = m.frames, m.missing_frames, m.dropped_messages
             summary.mean_step_ms, summary.max_step_ms = m.mean_step_ms, m.max_step_ms
+            if view is not None:
+                view.status(m, rate_now)
             if m.state == "running":
                 console.say(f"[engine] {m.frames} frames ({rate_now:,.0f}/s), {m.segments} segments, {m.nodes - 1} groups, "
                             f"{m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; dropped {m.dropped_messages}, "
@@ -243,10 +257,17 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
 
         def on_state(channel, data):
             if persistence is not None:
-                persistence.state(primctl_msgs.state_t.decode(data))
+                state = persistence.state(primctl_msgs.state_t.decode(data))
+                if state is not None and view is not None:
+                    view.state(state)
 
-        for name, handler in (("SEGMENT", on_segment), ("PRIMITIVE", on_primitive), ("TRANSITION", on_transition),
-                              ("STATUS", on_status), ("STATE", on_state)):
+        handlers = [("SEGMENT", on_segment), ("PRIMITIVE", on_primitive), ("TRANSITION", on_transition),
+                    ("STATUS", on_status), ("STATE", on_state)]
+        if view is not None:  # the pose: the engine's IK output for markers, the input itself for joint frames
+            handlers.append(("JOINTS" if kind == "markers" else "JOINTS_IN", lambda c, d: view.joint_frame(d)))
+            if kind == "markers":
+                handlers.append(("MARKERS", lambda c, d: view.marker_frame(d)))
+        for name, handler in handlers:
             bus.subscribe(prefix + name, handler)
 
         def listen():

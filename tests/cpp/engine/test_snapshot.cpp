@@ -73,3 +73,24 @@ TEST(Snapshot, DamagedBytesAreRefused) {
     bytes[0] = 'X';
     EXPECT_THROW(read_snapshot(bytes.data(), bytes.size(), exemplars), Error);
 }
+
+TEST(Snapshot, AFollowerForgetsExemplarsTheTreeNoLongerHolds) {
+    LearnerSettings s = settings();
+    s.tree.max_exemplars = 4;
+    s.tree.max_kept_exemplars = 8;
+    Learner live(s);
+    SnapshotDelta delta;
+    SnapshotFollower follower;
+    std::map<Index, clustering::ExemplarPtr> everything;  // a reader that never forgets, for comparison
+    Index most = 0;
+    for (int round = 0; round < 8; ++round) {
+        feed(live, 4, 40 + round);
+        const auto bytes = write_snapshot(live.tree(), live.graph(), live.last_primitive(), live.next_segment(), delta);
+        follower.read(bytes.data(), bytes.size());
+        read_snapshot(bytes.data(), bytes.size(), everything);
+        EXPECT_EQ(static_cast<Index>(follower.exemplars_held()), live.tree().kept_exemplars()) << "round " << round;
+        most = std::max<Index>(most, static_cast<Index>(follower.exemplars_held()));
+    }
+    EXPECT_LE(most, 8);
+    EXPECT_GT(everything.size(), 12u);  // the stream did carry more than the budget
+}

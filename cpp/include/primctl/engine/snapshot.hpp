@@ -39,4 +39,16 @@ std::vector<std::uint8_t> write_snapshot(const clustering::PrimitiveTree& tree, 
 // them as the live tree does. Throws primctl::Error on damaged input.
 State read_snapshot(const std::uint8_t* data, size_t size, std::map<Index, clustering::ExemplarPtr>& exemplars);
 
+// Follows the engine's stream of snapshots: exemplars are shared between them and forgotten once no node holds
+// them any more (the tree never takes an exemplar back), so following an hour's stream stays bounded.
+class SnapshotFollower {
+public:
+    State read(const std::uint8_t* data, size_t size);
+    size_t exemplars_held() const { return exemplars_.size(); }
+
+private:
+    std::map<Index, clustering::ExemplarPtr> exemplars_;
+    std::map<int, std::vector<Index>> held_;  // node -> the exemplars its pool and members hold
+};
+
 }  // namespace primctl::engine

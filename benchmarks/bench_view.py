@@ -1,0 +1,148 @@
+"""Rendering rates of the views, and what the live view costs the live session.
+
+    .venv/bin/python benchmarks/bench_view.py [--speed 2] [--no-session]
+
+1. The skeleton (OSMesa, the shipped 54-DoF model, 480 x 360): frames per second drawn, with 2x supersampling
+   (what `primctl show` and the live view use) and without, and with the PNG encoding the live view adds.
+2. The tree and graph (GraphViz dot, SVG): milliseconds per drawing for the demo's size and for a 200-node tree.
+3. The live session (`primctl start` on 86_01 as virtual markers, in a private network namespace) with the view
+   and with --no-view: the engine's time per frame, frames lost, what was learned, and how many poses the view
+   drew of those it was sent (it drops frames rather than lag). Needs root for the namespace.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import subprocess
+import sys
+import time
+
+NAMESPACE = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec \"$@\""
+URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+def skeleton_rates(frames_to_draw: int = 120) -> dict:
+    from primctl import data
+    from primctl.kinematics.body import default_body, forward, motion_configurations
+    from primctl.mocap import read_amc, read_asf
+    from primctl.view.skeleton import SkeletonRenderer, png_bytes
+
+    body = default_body()
+    motion = read_amc(data.recording("86_01"))
+    frames, markers = forward(body, motion_configurations(motion, body, read_asf(data.CMU / "86.asf")))
+    out = {}
+    for label, supersample, with_markers, encode in (("2x supersampled", 2, False, False),
+                                                     ("no supersampling", 1, False, False),
+                                                     ("2x + markers", 2, True, False),
+                                                     ("2x + markers + PNG (live view)", 2, True, True)):
+        renderer = SkeletonRenderer(body, 480, 360, supersample=supersample)
+        renderer.render(frames[0])
+        started = time.perf_counter()
+        for k in range(frames_to_draw):
+            i = (k * 17) % len(frames)
+            picture = renderer.render(frames[i], markers[i] if with_markers else None, caption=f"frame {i}")
+            if encode:
+                png_bytes(picture)
+        out[label] = frames_to_draw / (time.perf_counter() - started)
+        renderer.close()
+    return out
+
+
+def random_state(nodes: int, seed: int = 1):
+    from primctl.view.graphs import LearnedState, NodeView
+
+    rng = random.Random(seed)
+    s = LearnedState()
+    s.nodes[0] = NodeView(0, -1, [], 0, 5, 0)
+    for i in range(1, nodes):
+        parent = rng.choice([0] + list(range(max(1, i - 30), i)))
+        s.nodes[i] = NodeView(i, parent, [], rng.randint(3, 20), rng.randint(0, 20), rng.randint(0, 40))
+        s.nodes[parent].children.append(i)
+    leaves = [n for n in s.nodes.values() if n.id and n.leaf]
+    for _ in range(nodes * 2):
+        a, b = rng.choice(leaves).id, rng.choice(leaves).id
+        s.edges[(a, b)] = s.edges.get((a, b), 0) + rng.randint(1, 5)
+    s.recognized = leaves[0].id
+    return s
+
+
+def graph_rates() -> dict:
+    from primctl.view import graphs
+
+    out = {}
+    for nodes in (8, 200):
+        state = random_state(nodes)
+        for what, dot in (("tree", graphs.tree_dot), ("graph", graphs.graph_dot)):
+            runs = 5 if nodes > 50 else 20
+            started = time.perf_counter()
+            for _ in range(runs):
+                graphs.render(dot(state), "svg")
+            out[f"{what}, {nodes} nodes"] = 1e3 * (time.perf_counter() - started) / runs
+    return out
+
+
+def session(speed: float, view: bool) -> dict:
+    from primctl import data
+    from primctl.config import Config
+    from primctl.kinematics.body import default_body
+    from primctl.learn_command import MarkerOptions, Recording
+    from primctl.live.controller import Console, run_session
+
+    body = default_body()
+    recording = Recording(data.recording("86_01"), MarkerOptions(virtual=True, noise_mm=1.0, seed=1), body=body)
+    live_view = None
+    if view:
+        from primctl.view.live import LiveView
+        live_view = LiveView(body, port=0)
+    started = time.perf_counter()
+    summary = run_session(URL, Config(), recording=recording, body=body, speed=speed, console=Console(quiet=True),
+                          view=live_view)
+    result = {"wall_s": time.perf_counter() - started, "ms_per_frame": summary.mean_step_ms,
+              "max_step_ms": summary.max_step_ms, "frames": summary.frames, "lost": summary.missing,
+              "segments": summary.segments, "formed": summary.formed, "recognized": summary.recognized}
+    if live_view is not None:
+        result.update(live_view.rates())
+        live_view.close()
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--speed", type=float, default=2.0, help="replay speed of the live sessions")
+    parser.add_argument("--no-session", action="store_true", help="only the rendering rates")
+    parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.inside:
+        off, on = session(args.speed, False), session(args.speed, True)
+        print(f"live session, 86_01 as 34 virtual markers at 120 Hz, {args.speed:g}x (IK + learning in primd):")
+        for label, r in (("--no-view", off), ("with view", on)):
+            print(f"  {label:10s}: engine {r['ms_per_frame']:.3f} ms/frame (max {r['max_step_ms']:.1f}), "
+                  f"{r['frames']} frames processed, {r['lost']} lost, {r['segments']} segments, "
+                  f"{len(r['formed'])} primitives formed, {len(r['recognized'])} recognitions")
+        print(f"  engine time per frame with the view / without: {on['ms_per_frame'] / off['ms_per_frame']:.2f}; "
+              f"same primitives formed: {on['formed'] == off['formed']}, same recognitions: "
+              f"{on['recognized'] == off['recognized']}")
+        print(f"  the view drew {on['frames_drawn']} of {on['frames_in']} poses sent "
+              f"({on['frames_drawn'] / max(on['wall_s'], 1e-9):.1f} per second of session, {on['skeleton_ms']:.1f} ms "
+              f"each incl. FK and PNG) and the tree + graph {on['graph_draws']} times ({on['graph_ms']:.0f} ms each)")
+        return
+    print("skeleton, 480 x 360, shipped model (frames per second, one core):")
+    for label, fps in skeleton_rates().items():
+        print(f"  {label:32s} {fps:6.1f} fps")
+    print("tree and graph, GraphViz dot to SVG (ms per drawing):")
+    for label, ms in graph_rates().items():
+        print(f"  {label:32s} {ms:6.1f} ms")
+    if args.no_session:
+        return
+    if os.geteuid() != 0:
+        print("live session: skipped (needs root for a private network namespace)")
+        return
+    sys.stdout.flush()
+    command = [sys.executable, os.path.abspath(__file__), "--inside", "--speed", str(args.speed)]
+    sys.exit(subprocess.call(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", *command]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,132 @@
+"""The primitive tree and the primitive graph drawn with GraphViz (dot): node ids, exemplar counts, primitive
+vs inner group, edge counts and transition probabilities; "just formed" and "recognized now" in their own
+colours. The drawings are built from a LearnedState, which a saved knowledge base or the engine's state
+deltas fill in."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import graphviz
+
+from primctl import _core
+
+FORMED = "#7bc96f"      # just formed
+RECOGNIZED = "#ffa64d"  # recognized now
+PRIMITIVE = "#cfe2f3"   # a leaf group: a motion primitive
+GROUP = "#e6e6e6"       # an inner group
+FORMATS = ("svg", "png")
+
+
+@dataclasses.dataclass
+class NodeView:
+    id: int
+    parent: int
+    children: list
+    members: int
+    pool: int
+    placements: int
+
+    @property
+    def leaf(self) -> bool:
+        return not self.children
+
+
+@dataclasses.dataclass
+class LearnedState:
+    """What the drawings show: the tree's nodes, the graph's edge counts and what just happened."""
+
+    nodes: dict = dataclasses.field(default_factory=dict)   # id -> NodeView
+    edges: dict = dataclasses.field(default_factory=dict)   # (from, to) -> count
+    formed: set = dataclasses.field(default_factory=set)    # nodes formed by the latest segment
+    recognized: int | None = None                           # node the latest segment was recognized as
+    transition: tuple | None = None                         # the latest transition
+    formed_by: int | None = None                            # the segment whose placement formed `formed`
+
+    def apply(self, nodes, edges) -> None:
+        """Takes in changed nodes (_core.TreeNode) and the edges (_core.GraphEdge) of a snapshot or delta."""
+        for n in nodes:
+            self.nodes[n.id] = NodeView(n.id, n.parent, list(n.children), len(n.members), len(n.pool),
+                                        n.placements)
+        for e in edges:
+            self.edges[(e.from_, e.to)] = e.count
+
+    @classmethod
+    def from_restored(cls, restored) -> "LearnedState":
+        state = cls()
+        state.apply(restored.tree.nodes, restored.graph.edges)
+        return state
+
+    def graph(self) -> _core.PrimitiveGraph:
+        """The primitive graph (the core's, for its probabilities)."""
+        edges = [_core.GraphEdge(a, b, c) for (a, b), c in sorted(self.edges.items())]
+        return _core.PrimitiveGraph.restore(sorted(n for n in self.nodes if n != 0), edges)
+
+
+def _fill(state: LearnedState, node: NodeView) -> str:
+    if node.id in state.formed:
+        return FORMED
+    if node.id == state.recognized:
+        return RECOGNIZED
+    return PRIMITIVE if node.leaf else GROUP
+
+
+def _legend(dot: graphviz.Digraph, what: str) -> None:
+    dot.attr(label=f"{what}   green: just formed   orange: recognized now   blue: primitive   grey: inner group",
+             labelloc="b", fontsize="10", fontname="Helvetica")
+
+
+def tree_dot(state: LearnedState) -> graphviz.Digraph:
+    dot = graphviz.Digraph("tree", graph_attr={"rankdir": "TB", "bgcolor": "white", "nodesep": "0.15"},
+                           node_attr={"fontname": "Helvetica", "fontsize": "10", "style": "filled"},
+                           edge_attr={"arrowhead": "none", "color": "#777777"})
+    root = state.nodes.get(0)
+    dot.node("n0", f"root\n{root.pool if root else 0} unassigned", shape="box", fillcolor="white", id="tree-node-0")
+    for node in sorted(state.nodes.values(), key=lambda n: n.id):
+        if node.id == 0:
+            continue
+        kind = "primitive" if node.leaf else "group"
+        dot.node(f"n{node.id}", f"{node.id}\n{kind}\n{node.members} ex. / {node.placements} placed",
+                 shape="ellipse" if node.leaf else "box", fillcolor=_fill(state, node), id=f"tree-node-{node.id}",
+                 penwidth="3" if node.id in state.formed or node.id == state.recognized else "1")
+        dot.edge(f"n{node.parent}", f"n{node.id}")
+    _legend(dot, f"primitive tree: {len(state.nodes) - 1 if state.nodes else 0} groups")
+    return dot
+
+
+def graph_dot(state: LearnedState) -> graphviz.Digraph:
+    dot = graphviz.Digraph("graph", graph_attr={"rankdir": "LR", "bgcolor": "white"},
+                           node_attr={"fontname": "Helvetica", "fontsize": "10", "style": "filled",
+                                      "shape": "circle"},
+                           edge_attr={"fontname": "Helvetica", "fontsize": "9"})
+    graph = state.graph()
+    in_graph = {n for edge in state.edges for n in edge}
+    for node in sorted(state.nodes.values(), key=lambda n: n.id):
+        if node.id != 0 and (node.leaf or node.id in in_graph):
+            dot.node(f"p{node.id}", str(node.id), fillcolor=_fill(state, node), id=f"graph-node-{node.id}",
+                     shape="circle" if node.leaf else "box")
+    for (a, b), count in sorted(state.edges.items()):
+        p = graph.probability(a, b)
+        latest = state.transition == (a, b)
+        dot.edge(f"p{a}", f"p{b}", label=f"{count} ({p:.2f})", penwidth=f"{0.8 + 3 * p:.2f}",
+                 color=RECOGNIZED if latest else "#555555", id=f"graph-edge-{a}-{b}")
+    _legend(dot, f"primitive graph: {len(state.edges)} transitions (count (probability))")
+    return dot
+
+
+def render(dot: graphviz.Digraph, fmt: str) -> bytes:
+    """SVG or PNG bytes from dot."""
+    if fmt not in FORMATS:
+        raise ValueError(f"cannot draw a {fmt!r} file: use one of {', '.join(FORMATS)}")
+    return dot.pipe(format=fmt)
+
+
+def write(dot: graphviz.Digraph, output) -> str:
+    fmt = os.path.splitext(os.fspath(output))[1].lstrip(".").lower()
+    data = render(dot, fmt)
+    folder = os.path.dirname(os.path.abspath(os.fspath(output)))
+    os.makedirs(folder, exist_ok=True)
+    with open(output, "wb") as handle:
+        handle.write(data)
+    return os.fspath(output)

@@ -1,0 +1,320 @@
+"""The live view `primctl start` serves on 127.0.0.1: the current pose on the body (OSMesa), the tree and the
+graph (GraphViz, SVG inline so the highlighted node can be seen and checked), the stream of notices, the engine's
+counters. The page is updated by server-sent events, without reloading.
+
+Nothing here is on the engine's path: the engine is its own process; the controller's LCM thread only hands
+messages over (the latest frame replaces the one before: the view drops frames rather than lag), and drawing
+happens in two worker threads of their own."""
+
+from __future__ import annotations
+
+import collections
+import json
+import os
+import queue
+import threading
+import time
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from importlib import resources
+
+from primctl.view import graphs
+
+NOTICE_BACKLOG = 200
+
+
+class LiveView:
+    def __init__(self, body, port: int = 8765, host: str = "127.0.0.1", skeleton_fps: float = 12.0,
+                 width: int = 480, height: int = 360, listening_fd: int | None = None):
+        """Serves on host:port (a free port if it is taken), or on an already listening socket (listening_fd:
+        made by `primctl start --isolated` outside the network namespace the session runs in)."""
+        self.body, self.skeleton_fps, self.size = body, skeleton_fps, (width, height)
+        self.learned = graphs.LearnedState()
+        self.lock = threading.Lock()
+        self.notices = collections.deque(maxlen=NOTICE_BACKLOG)
+        self.clients: list[queue.Queue] = []
+        self.status_fields: dict = {}
+        self.drawings = {"tree.svg": b"", "graph.svg": b"", "skeleton.png": b""}
+        self.versions = {"drawings": 0, "skeleton": 0}
+        self.counters = {"frames_in": 0, "frames_drawn": 0, "draw_seconds": 0.0, "graph_draws": 0,
+                         "graph_seconds": 0.0}
+        self._frame = None        # latest joint frame payload (bytes)
+        self._markers = None      # latest marker frame payload (bytes)
+        self._frame_ready = threading.Event()
+        self._dirty = threading.Event()
+        self._running = True
+        self.error = None
+        if listening_fd is not None:
+            import socket
+            self.server = ThreadingHTTPServer((host, port), _handler(self), bind_and_activate=False)
+            self.server.socket.close()
+            self.server.socket = socket.socket(fileno=listening_fd)
+            self.server.server_address = self.server.socket.getsockname()
+        else:
+            try:
+                self.server = ThreadingHTTPServer((host, port), _handler(self))
+            except OSError:
+                self.server = ThreadingHTTPServer((host, 0), _handler(self))  # the port is taken: any free one
+        self.server.daemon_threads = True
+        self.threads = [threading.Thread(target=self.server.serve_forever, name="view-http", daemon=True),
+                        threading.Thread(target=self._draw_skeletons, name="view-skeleton", daemon=True),
+                        threading.Thread(target=self._draw_graphs, name="view-graphs", daemon=True)]
+        for t in self.threads:
+            t.start()
+        self._dirty.set()
+
+    @property
+    def url(self) -> str:
+        host, port = self.server.server_address[:2]
+        return f"http://{host}:{port}/"
+
+    # -- input, from the controller's LCM thread: cheap, never waits for drawing
+    def joint_frame(self, payload: bytes) -> None:
+        self._frame = payload
+        self.counters["frames_in"] += 1
+        self._frame_ready.set()
+
+    def marker_frame(self, payload: bytes) -> None:
+        self._markers = payload
+
+    def segment(self, m) -> None:
+        where = f"primitive {m.node}" if m.node else "no primitive yet"
+        self._notice("segment", f"segment {m.segment}: frames {m.start_frame}-{m.end_frame} -> {where}", m.node)
+
+    def formed(self, m) -> None:
+        with self.lock:
+            if self.learned.formed_by != m.segment:
+                self.learned.formed, self.learned.formed_by = set(), m.segment
+            self.learned.formed.add(m.node)
+            self.learned.recognized = None
+            self.learned.nodes.setdefault(m.node, graphs.NodeView(m.node, m.parent, [], m.num_members, 0, 0))
+            parent = self.learned.nodes.get(m.parent)
+            if parent is not None and m.node not in parent.children:
+                parent.children.append(m.node)
+        self._notice("new-primitive", f"new primitive {m.node} (under {m.parent}, from {m.num_members} segments)",
+                     m.node)
+        self._dirty.set()
+
+    def recognized(self, m) -> None:
+        with self.lock:
+            self.learned.recognized, self.learned.formed = m.node, set()
+        self._notice("recognized", f"recognized primitive {m.node} (distance {m.distance:.1f})", m.node)
+        self._dirty.set()
+
+    def transition(self, m) -> None:
+        with self.lock:
+            self.learned.edges[(m.from_node, m.to_node)] = m.count
+            self.learned.transition = (m.from_node, m.to_node)
+        if m.count == 1:
+            self._notice("new-transition", f"new transition {m.from_node} -> {m.to_node}", m.to_node)
+        self._dirty.set()
+
+    def state(self, decoded) -> None:
+        with self.lock:
+            self.learned.apply(decoded["nodes"], decoded["edges"])
+        self._dirty.set()
+
+    def status(self, m, rate: float) -> None:
+        fields = {"state": m.state, "frames": m.frames, "rate": round(rate), "segments": m.segments,
+                  "groups": max(0, m.nodes - 1), "transitions": m.transitions, "lost": m.missing_frames,
+                  "dropped": m.dropped_messages, "ms_per_frame": round(m.mean_step_ms, 3),
+                  "view_frames_in": self.counters["frames_in"], "view_frames_drawn": self.counters["frames_drawn"]}
+        self.status_fields = fields
+        self._broadcast("status", fields)
+
+    def close(self) -> None:
+        self._running = False
+        self._frame_ready.set()
+        self._dirty.set()
+        self.server.shutdown()
+        self.server.server_close()
+
+    def rates(self) -> dict:
+        c = self.counters
+        return {"frames_in": c["frames_in"], "frames_drawn": c["frames_drawn"],
+                "skeleton_ms": 1e3 * c["draw_seconds"] / max(1, c["frames_drawn"]),
+                "graph_draws": c["graph_draws"], "graph_ms": 1e3 * c["graph_seconds"] / max(1, c["graph_draws"])}
+
+    # -- events to the pages
+    def _notice(self, kind: str, text: str, node) -> None:
+        notice = {"kind": kind, "text": text, "node": node, "time": time.time()}
+        with self.lock:
+            self.notices.append(notice)
+        self._broadcast("notice", notice)
+
+    def _broadcast(self, event: str, data) -> None:
+        message = f"event: {event}\ndata: {json.dumps(data)}\n\n".encode()
+        with self.lock:
+            clients = list(self.clients)
+        for q in clients:
+            try:
+                q.put_nowait(message)
+            except queue.Full:
+                pass  # a page that stopped reading misses events rather than holding anything up
+
+    def _subscribe(self) -> queue.Queue:
+        q = queue.Queue(maxsize=1000)
+        with self.lock:
+            backlog = list(self.notices)
+            self.clients.append(q)
+        for notice in backlog:
+            q.put_nowait(f"event: notice\ndata: {json.dumps(notice)}\n\n".encode())
+        for event in ("drawings", "skeleton"):
+            if self.versions[event]:
+                q.put_nowait(f"event: {event}\ndata: {json.dumps({'version': self.versions[event]})}\n\n".encode())
+        if self.status_fields:
+            q.put_nowait(f"event: status\ndata: {json.dumps(self.status_fields)}\n\n".encode())
+        return q
+
+    def _unsubscribe(self, q) -> None:
+        with self.lock:
+            if q in self.clients:
+                self.clients.remove(q)
+
+    # -- workers
+    def _draw_graphs(self) -> None:
+        while self._running:
+            self._dirty.wait()
+            self._dirty.clear()
+            if not self._running:
+                return
+            with self.lock:
+                snapshot = graphs.LearnedState(
+                    nodes={k: graphs.NodeView(v.id, v.parent, list(v.children), v.members, v.pool, v.placements)
+                           for k, v in self.learned.nodes.items()},
+                    edges=dict(self.learned.edges), formed=set(self.learned.formed),
+                    recognized=self.learned.recognized, transition=self.learned.transition)
+            started = time.perf_counter()
+            try:
+                tree = graphs.render(graphs.tree_dot(snapshot), "svg")
+                graph = graphs.render(graphs.graph_dot(snapshot), "svg")
+            except Exception as error:  # dot failing must not end the session; the page says so
+                self.error = f"drawing the tree and graph failed: {error}"
+                self._broadcast("notice", {"kind": "error", "text": self.error, "node": None, "time": time.time()})
+                continue
+            self.counters["graph_seconds"] += time.perf_counter() - started
+            self.counters["graph_draws"] += 1
+            self.drawings["tree.svg"], self.drawings["graph.svg"] = tree, graph
+            self.versions["drawings"] += 1
+            self._broadcast("drawings", {"version": self.versions["drawings"]})
+
+    def _draw_skeletons(self) -> None:
+        import numpy as np
+
+        import primctl_msgs
+        from primctl.view.poses import JointFramePoser
+        from primctl.view.skeleton import SkeletonRenderer, png_bytes
+
+        try:
+            renderer = SkeletonRenderer(self.body, *self.size)
+        except Exception as error:
+            self.error = f"the skeleton view is off: {error}"
+            self._broadcast("notice", {"kind": "error", "text": self.error, "node": None, "time": time.time()})
+            return
+        poser = JointFramePoser(self.body)
+        marker_index = None
+        try:
+            while self._running:
+                if not self._frame_ready.wait(timeout=0.5):
+                    continue
+                self._frame_ready.clear()
+                if not self._running:
+                    return
+                started = time.perf_counter()
+                m = primctl_msgs.joint_frame_t.decode(self._frame)
+                base = (m.base_position, m.base_orientation) if m.base_valid else (None, None)
+                frames = poser.link_frames(m.names, m.positions, *base)
+                markers = None
+                if self._markers is not None:
+                    mk = primctl_msgs.marker_frame_t.decode(self._markers)
+                    if marker_index is None:
+                        marker_index = list(mk.names)
+                    markers = np.array(mk.positions, dtype=float)
+                    markers[~np.array(mk.valid, dtype=bool)] = np.nan
+                picture = renderer.render(frames, markers, caption=f"frame {m.frame}")
+                self.drawings["skeleton.png"] = png_bytes(picture)
+                self.counters["draw_seconds"] += time.perf_counter() - started
+                self.counters["frames_drawn"] += 1
+                self.versions["skeleton"] += 1
+                self._broadcast("skeleton", {"version": self.versions["skeleton"], "frame": m.frame})
+                pause = 1.0 / self.skeleton_fps - (time.perf_counter() - started)
+                if pause > 0:
+                    time.sleep(pause)
+        finally:
+            renderer.close()
+
+
+def _handler(view: LiveView):
+    page = resources.files("primctl.view").joinpath("live.html").read_bytes()
+
+    class Handler(BaseHTTPRequestHandler):
+        def log_message(self, *args):  # the console belongs to the notices
+            pass
+
+        def _send(self, body: bytes, content_type: str) -> None:
+            self.send_response(HTTPStatus.OK)
+            self.send_header("Content-Type", content_type)
+            self.send_header("Content-Length", str(len(body)))
+            self.send_header("Cache-Control", "no-store")
+            self.end_headers()
+            self.wfile.write(body)
+
+        def do_GET(self):
+            path = self.path.split("?", 1)[0]
+            if path in ("/", "/index.html"):
+                return self._send(page, "text/html; charset=utf-8")
+            if path == "/events":
+                return self._events()
+            if path == "/status.json":
+                return self._send(json.dumps({**view.status_fields, **view.rates(), "error": view.error}).encode(),
+                                  "application/json")
+            name = path.lstrip("/")
+            if name in view.drawings:
+                kind = "image/svg+xml" if name.endswith(".svg") else "image/png"
+                return self._send(view.drawings[name], kind)
+            self.send_error(HTTPStatus.NOT_FOUND)
+
+        def _events(self):
+            self.send_response(HTTPStatus.OK)
+            self.send_header("Content-Type", "text/event-stream")
+            self.send_header("Cache-Control", "no-store")
+            self.end_headers()
+            q = view._subscribe()
+            try:
+                while view._running:
+                    try:
+                        message = q.get(timeout=1.0)
+                    except queue.Empty:
+                        message = b": keep-alive\n\n"
+                    self.wfile.write(message)
+                    self.wfile.flush()
+            except (BrokenPipeError, ConnectionResetError):
+                pass
+            finally:
+                view._unsubscribe(q)
+
+    return Handler
+
+
+def listening_socket(port: int, host: str = "127.0.0.1"):
+    """A listening TCP socket for the view (port taken: any free one)."""
+    import socket
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError:
+        sock.bind((host, 0))
+    sock.listen(16)
+    return sock
+
+
+def open_in_browser(url: str) -> bool:
+    """Opens the page when there is a display to show it on; never waits for the browser."""
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return False
+    import webbrowser
+
+    threading.Thread(target=webbrowser.open, args=(url,), daemon=True).start()
+    return True

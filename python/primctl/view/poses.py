@@ -1,0 +1,137 @@
+"""Poses to draw: a frame of a recording (AMC, or C3D through the IK), a learned primitive's generated motion,
+a live joint frame. Everything goes through the core's forward kinematics of one body model."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+
+from primctl import _core
+from primctl.kinematics.body import Body, Configurations, channel_configurations, default_body, forward, \
+    motion_configurations
+
+
+@dataclasses.dataclass
+class Poses:
+    link_frames: np.ndarray        # (n, links, 4, 4)
+    markers: np.ndarray | None     # (n, M, 3), NaN where occluded; None when markers were not the input
+    rate: float
+    label: str
+
+
+def default_skeleton():
+    from primctl import data
+    from primctl.mocap import read_asf
+
+    return read_asf(data.CMU / "86.asf")
+
+
+def on_floor(configurations: Configurations, body: Body) -> Configurations:
+    """The same motion lifted or lowered so that its lowest point over the whole clip touches the floor (y = 0):
+    generated motion and root-less joint frames carry no height of their own."""
+    frames, _ = forward(body, configurations)
+    lowest = float(frames[:, :, 1, 3].min())
+    moved = configurations.base_positions.copy()
+    moved[:, 1] -= lowest - 0.02
+    return Configurations(moved, configurations.base_rotations, configurations.joints)
+
+
+def parse_frame_spec(spec: str) -> tuple[str, int]:
+    """'FILE@FRAME' (frames counted from 0)."""
+    path, at, frame = spec.rpartition("@")
+    if not at or not path:
+        raise ValueError(f"{spec!r}: give the pose as FILE@FRAME, e.g. 86_01.amc@120")
+    try:
+        number = int(frame)
+    except ValueError:
+        raise ValueError(f"{spec!r}: the frame after '@' must be a number, got {frame!r}") from None
+    if number < 0:
+        raise ValueError(f"{spec!r}: frames are counted from 0")
+    return path, number
+
+
+def recording_pose(spec: str, body: Body | None = None, asf=None) -> Poses:
+    """One frame of a recording: AMC angles directly, C3D markers through the IK (warm-started over the frames
+    before it), with the markers drawn."""
+    path, frame = parse_frame_spec(spec)
+    if not os.path.exists(path):
+        raise ValueError(f"{path}: no such file")
+    body = body or default_body()
+    lower = path.lower()
+    if lower.endswith(".c3d"):
+        from primctl.mocap.c3d_file import read_c3d
+
+        recording = read_c3d(path, body.marker_names)
+        _check_frame(path, frame, len(recording))
+        first = max(0, frame - 120)
+        observed = np.ascontiguousarray(recording.positions[first:frame + 1], dtype=np.float64)
+        solved = _core.MarkerIk(body.model).solve_sequence(observed)
+        c = Configurations(solved["base_positions"][-1:], solved["base_rotations"][-1:], solved["joints"][-1:])
+        frames, _ = forward(body, c)
+        return Poses(frames, observed[-1:], recording.frame_rate, f"{os.path.basename(path)} frame {frame} (IK)")
+    from primctl.mocap import read_motion
+
+    skeleton_file = asf
+    motion = read_motion(path, skeleton=skeleton_file)
+    if lower.endswith(".bvh"):
+        raise ValueError(f"{path}: poses are drawn on the URDF body model from AMC or C3D files; BVH has its own "
+                         f"skeleton (convert it, or give the AMC)")
+    _check_frame(path, frame, len(motion))
+    skeleton = motion.skeleton or default_skeleton()
+    c = motion_configurations(motion, body, skeleton)
+    pick = Configurations(c.base_positions[frame:frame + 1], c.base_rotations[frame:frame + 1], c.joints[frame:frame + 1])
+    frames, _ = forward(body, pick)
+    return Poses(frames, None, motion.frame_rate, f"{motion.name} frame {frame}")
+
+
+def _check_frame(path, frame, count) -> None:
+    if frame >= count:
+        raise ValueError(f"{path}: has {count} frames (0..{count - 1}), asked for frame {frame}")
+
+
+def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
+    """The generated motion of a learned primitive (deterministic generation from its HMM) on the body."""
+    from primctl.generation import generate_primitive
+    from primctl.knowledge import open_knowledge_base
+
+    motion = generate_primitive(kb_path, primitive)
+    kb = open_knowledge_base(kb_path)
+    try:
+        scale = float(kb.meta("angle_scale", 1.0))
+    finally:
+        kb.close()
+    body = body or default_body()
+    names = motion.channels
+    if not any(f"{n.replace('.', '_', 1)}" in body.joint_names for n in names):
+        raise ValueError(f"{kb_path}: its channels ({', '.join(names[:4])}, ...) are not joints of the body model "
+                         f"{body.source}")
+    c = on_floor(channel_configurations(names, motion.frames * scale, body, default_skeleton()), body)
+    frames, _ = forward(body, c)
+    return Poses(frames, None, motion.rate, f"primitive {primitive}")
+
+
+class JointFramePoser:
+    """Live joint frames (primctl_msgs.joint_frame_t: names, radians, an optional base pose) to link frames."""
+
+    def __init__(self, body: Body):
+        self.body = body
+        self.skeleton = default_skeleton()
+        self.height = None
+
+    def link_frames(self, names, positions, base_position=None, base_orientation=None) -> np.ndarray:
+        names = [n if "." in n else n.replace("_", ".", 1) for n in names]
+        c = channel_configurations(names, np.asarray(positions, float)[None, :], self.body, self.skeleton)
+        if base_position is not None:
+            w, x, y, z = base_orientation
+            rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+            c = Configurations(np.asarray(base_position, float)[None, :], rotation[None], c.joints)
+        elif self.height is None:
+            self.height = on_floor(c, self.body).base_positions[0, 1]  # root-less input: stand it on the floor once
+        if base_position is None:
+            c.base_positions[:, 1] = self.height
+        frames, _ = forward(self.body, c)
+        return frames[0]

@@ -1,0 +1,100 @@
+"""`primctl show tree|graph|primitive N|pose FILE@FRAME`: pictures of a saved knowledge base and of recordings."""
+
+from __future__ import annotations
+
+import os
+import time
+
+from primctl.view import graphs
+
+
+def _extension(output) -> str:
+    return os.path.splitext(os.fspath(output))[1].lstrip(".").lower()
+
+
+def _require(output, allowed, what) -> str:
+    ext = _extension(output)
+    if ext not in allowed:
+        raise ValueError(f"{output}: {what} is written as {' or '.join('.' + a for a in allowed)}")
+    return ext
+
+
+def learned_state(kb_path) -> graphs.LearnedState:
+    """The knowledge base's tree and graph, with its last segment's primitive marked recognized (if it was) and
+    its newest group marked just formed."""
+    from primctl.knowledge import KnowledgeBaseError, open_knowledge_base
+
+    kb = open_knowledge_base(kb_path)
+    try:
+        restored = kb.restore()
+        if restored is None:
+            raise KnowledgeBaseError(f"{kb_path}: nothing learned yet")
+        state = graphs.LearnedState.from_restored(restored)
+        rows = kb.segment_rows()
+    finally:
+        kb.close()
+    learned = [r for r in rows if r["learned"]]
+    if learned and learned[-1]["recognized"]:
+        state.recognized = learned[-1]["node"]
+    if len(state.nodes) > 1:
+        state.formed = {max(state.nodes)}
+    return state
+
+
+def show_tree(kb_path, output) -> str:
+    _require(output, graphs.FORMATS, "a tree")
+    return graphs.write(graphs.tree_dot(learned_state(kb_path)), output)
+
+
+def show_graph(kb_path, output) -> str:
+    _require(output, graphs.FORMATS, "a graph")
+    return graphs.write(graphs.graph_dot(learned_state(kb_path)), output)
+
+
+def _renderer(body):
+    from primctl.view.skeleton import SkeletonRenderer
+
+    return SkeletonRenderer(body)
+
+
+def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dict]:
+    """An animated GIF (.gif) or a strip of six frames (.png) of the primitive's generated motion."""
+    from primctl.kinematics.body import default_body
+    from primctl.view.poses import primitive_poses
+    from primctl.view.skeleton import save_gif, save_png, strip
+
+    ext = _require(output, ("gif", "png"), "a primitive")
+    body = body or default_body()
+    poses = primitive_poses(kb_path, primitive, body)
+    renderer = _renderer(body)
+    try:
+        target = poses.link_frames[:, 0, :3, 3].mean(axis=0)
+        started = time.perf_counter()
+        n = len(poses.link_frames)
+        pictures = [renderer.render(f, target=target, caption=f"{poses.label}  {k / poses.rate:4.2f} s")
+                    for k, f in enumerate(poses.link_frames)]
+        elapsed = time.perf_counter() - started
+    finally:
+        renderer.close()
+    if ext == "gif":
+        save_gif(pictures, output, poses.rate)
+    else:
+        save_png(strip(pictures), output)
+    return os.fspath(output), {"frames": n, "seconds": n / poses.rate, "render_fps": n / max(elapsed, 1e-9)}
+
+
+def show_pose(spec: str, output, body=None) -> str:
+    from primctl.kinematics.body import default_body
+    from primctl.view.poses import recording_pose
+    from primctl.view.skeleton import save_png
+
+    _require(output, ("png",), "a pose")
+    body = body or default_body()
+    poses = recording_pose(spec, body)
+    renderer = _renderer(body)
+    try:
+        picture = renderer.render(poses.link_frames[0], None if poses.markers is None else poses.markers[0],
+                                  caption=poses.label)
+    finally:
+        renderer.close()
+    return save_png(picture, output)

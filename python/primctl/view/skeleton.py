@@ -1,0 +1,339 @@
+"""The body drawn offscreen with OSMesa (no display needed): the URDF's visuals (cylinders as capsules, spheres,
+boxes) placed by the core's forward kinematics, a floor grid, a camera that follows the pelvis, markers on top
+when they are the input. Pictures come out as numpy RGB arrays, PNG files, GIFs or strips of frames."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+if os.environ.get("PYOPENGL_PLATFORM", "osmesa") != "osmesa":
+    raise ImportError(f"primctl draws with OSMesa; PYOPENGL_PLATFORM is {os.environ['PYOPENGL_PLATFORM']!r}")
+os.environ["PYOPENGL_PLATFORM"] = "osmesa"
+
+from OpenGL import GL, arrays, osmesa  # noqa: E402
+
+from primctl.kinematics.rotations import euler  # noqa: E402
+
+BONE = (0.86, 0.80, 0.70)
+JOINT = (0.55, 0.60, 0.72)
+MARKER = (0.90, 0.10, 0.10)
+BACKGROUND = (0.97, 0.97, 0.98)
+
+
+@dataclasses.dataclass
+class Visual:
+    link: int              # index into the model's link_names
+    origin: np.ndarray     # 4 x 4, in the link's frame
+    kind: str              # "cylinder", "sphere" or "box"
+    size: np.ndarray       # cylinder (radius, length), sphere (radius,), box (x, y, z)
+
+
+def urdf_visuals(urdf: str, link_names) -> list[Visual]:
+    """The visuals of the links the model has (URDF text)."""
+    index = {name: k for k, name in enumerate(link_names)}
+    out = []
+    for link in ET.fromstring(urdf).iter("link"):
+        k = index.get(link.get("name"))
+        if k is None:
+            continue
+        for visual in link.iter("visual"):
+            origin = np.eye(4)
+            o = visual.find("origin")
+            if o is not None:
+                origin[:3, 3] = [float(v) for v in o.get("xyz", "0 0 0").split()]
+                origin[:3, :3] = euler([float(v) for v in o.get("rpy", "0 0 0").split()], "XYZ")  # URDF rpy
+            geometry = visual.find("geometry")
+            if geometry is None:
+                continue
+            for shape in geometry:
+                if shape.tag == "cylinder":
+                    out.append(Visual(k, origin, "cylinder", np.array([float(shape.get("radius")),
+                                                                       float(shape.get("length"))])))
+                elif shape.tag == "sphere":
+                    out.append(Visual(k, origin, "sphere", np.array([float(shape.get("radius"))])))
+                elif shape.tag == "box":
+                    out.append(Visual(k, origin, "box", np.array([float(v) for v in shape.get("size").split()])))
+    return out
+
+
+def _sphere_mesh(stacks=10, slices=14):
+    tris = []
+    for i in range(stacks):
+        a0, a1 = np.pi * i / stacks, np.pi * (i + 1) / stacks
+        for j in range(slices):
+            b0, b1 = 2 * np.pi * j / slices, 2 * np.pi * (j + 1) / slices
+            p = [np.array([np.sin(a) * np.cos(b), np.sin(a) * np.sin(b), np.cos(a)])
+                 for a, b in ((a0, b0), (a1, b0), (a1, b1), (a0, b1))]
+            tris += [p[0], p[1], p[2], p[0], p[2], p[3]]
+    v = np.array(tris, dtype=np.float32)
+    return v, v.copy()
+
+
+def _cylinder_mesh(slices=16):
+    verts, normals = [], []
+    for j in range(slices):
+        b0, b1 = 2 * np.pi * j / slices, 2 * np.pi * (j + 1) / slices
+        c0, c1 = np.array([np.cos(b0), np.sin(b0), 0]), np.array([np.cos(b1), np.sin(b1), 0])
+        lo, hi = np.array([0, 0, -0.5]), np.array([0, 0, 0.5])
+        verts += [c0 + lo, c1 + lo, c1 + hi, c0 + lo, c1 + hi, c0 + hi]
+        normals += [c0, c1, c1, c0, c1, c0]
+    return np.array(verts, dtype=np.float32), np.array(normals, dtype=np.float32)
+
+
+def _box_mesh():
+    verts, normals = [], []
+    for axis in range(3):
+        for sign in (-1, 1):
+            n = np.zeros(3)
+            n[axis] = sign
+            u, w = np.zeros(3), np.zeros(3)
+            u[(axis + 1) % 3], w[(axis + 2) % 3] = 0.5, 0.5
+            c = n * 0.5
+            quad = [c - u - w, c + u - w, c + u + w, c - u + w]
+            verts += [quad[0], quad[1], quad[2], quad[0], quad[2], quad[3]]
+            normals += [n] * 6
+    return np.array(verts, dtype=np.float32), np.array(normals, dtype=np.float32)
+
+
+def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
+    f = np.asarray(target, float) - np.asarray(eye, float)
+    f /= np.linalg.norm(f)
+    s = np.cross(f, up)
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ np.asarray(eye, float)
+    return m
+
+
+def perspective(fov_y_deg, aspect, near, far) -> np.ndarray:
+    f = 1.0 / np.tan(np.radians(fov_y_deg) / 2)
+    m = np.zeros((4, 4))
+    m[0, 0], m[1, 1] = f / aspect, f
+    m[2, 2], m[2, 3] = (far + near) / (near - far), 2 * far * near / (near - far)
+    m[3, 2] = -1.0
+    return m
+
+
+class SkeletonRenderer:
+    """Draws one body model. Not thread-safe: use it from one thread (it owns an OSMesa context)."""
+
+    def __init__(self, body, width: int = 480, height: int = 360, supersample: int = 2,
+                 azimuth_deg: float = 35.0, elevation_deg: float = 12.0, distance: float = 3.2,
+                 thickness: float = 1.6):
+        self.body = body
+        self.width, self.height, self.scale = width, height, max(1, int(supersample))
+        self.azimuth, self.elevation, self.distance = np.radians(azimuth_deg), np.radians(elevation_deg), distance
+        self.thickness = thickness  # bones are drawn this many times their URDF radius, to be seen
+        self.visuals = urdf_visuals(body.urdf, body.model.link_names) if body.urdf else []
+        self.parents = [body.model.parent_link(k) for k in range(len(body.model.link_names))]
+        w, h = self.width * self.scale, self.height * self.scale
+        self.context = osmesa.OSMesaCreateContextExt(osmesa.OSMESA_RGBA, 24, 0, 0, None)
+        if not self.context:
+            raise RuntimeError("OSMesa could not create a context (is libosmesa6 installed?)")
+        self.buffer = arrays.GLubyteArray.zeros((h, w, 4))
+        self._current()
+        self.meshes = {"sphere": _sphere_mesh(), "cylinder": _cylinder_mesh(), "box": _box_mesh()}
+        self._instances = {}
+
+    def _current(self) -> None:
+        w, h = self.width * self.scale, self.height * self.scale
+        if not osmesa.OSMesaMakeCurrent(self.context, self.buffer, GL.GL_UNSIGNED_BYTE, w, h):
+            raise RuntimeError("OSMesa could not make its context current")
+
+    def close(self) -> None:
+        if self.context:
+            osmesa.OSMesaDestroyContext(self.context)
+            self.context = None
+
+    # -- drawing: every shape of a frame is collected, transformed on the CPU and drawn with one call
+    def _draw(self, kind: str, model: np.ndarray, color) -> None:
+        self._instances.setdefault(kind, []).append((model, color))
+
+    def _flush(self) -> None:
+        chunks_v, chunks_n, chunks_c = [], [], []
+        for kind, items in self._instances.items():
+            verts, normals = self.meshes[kind]
+            models = np.array([m for m, _ in items])                      # (K, 4, 4)
+            linear = models[:, :3, :3]
+            v = np.matmul(verts, linear.transpose(0, 2, 1)) + models[:, None, :3, 3]
+            n = np.matmul(normals, np.linalg.inv(linear))  # rows times the inverse: the inverse transpose
+            n /= np.linalg.norm(n, axis=2, keepdims=True) + 1e-12
+            c = np.repeat(np.array([col for _, col in items], dtype=np.float32)[:, None, :], len(verts), axis=1)
+            chunks_v.append(v.reshape(-1, 3))
+            chunks_n.append(n.reshape(-1, 3))
+            chunks_c.append(c.reshape(-1, 3))
+        self._instances = {}
+        if not chunks_v:
+            return
+        v = np.ascontiguousarray(np.concatenate(chunks_v), dtype=np.float32)
+        n = np.ascontiguousarray(np.concatenate(chunks_n), dtype=np.float32)
+        c = np.ascontiguousarray(np.concatenate(chunks_c), dtype=np.float32)
+        GL.glLoadMatrixd(np.ascontiguousarray(self.view.T))
+        GL.glEnableClientState(GL.GL_VERTEX_ARRAY)
+        GL.glEnableClientState(GL.GL_NORMAL_ARRAY)
+        GL.glEnableClientState(GL.GL_COLOR_ARRAY)
+        GL.glVertexPointer(3, GL.GL_FLOAT, 0, v)
+        GL.glNormalPointer(GL.GL_FLOAT, 0, n)
+        GL.glColorPointer(3, GL.GL_FLOAT, 0, c)
+        GL.glDrawArrays(GL.GL_TRIANGLES, 0, len(v))
+        GL.glDisableClientState(GL.GL_VERTEX_ARRAY)
+        GL.glDisableClientState(GL.GL_NORMAL_ARRAY)
+        GL.glDisableClientState(GL.GL_COLOR_ARRAY)
+
+    @staticmethod
+    def _scaled(transform, sx, sy, sz):
+        return transform @ np.diag([sx, sy, sz, 1.0])
+
+    def _floor(self, centre, floor_y) -> None:
+        GL.glDisable(GL.GL_LIGHTING)
+        GL.glLoadMatrixd(np.ascontiguousarray(self.view.T))
+        step, half = 0.5, 4.0
+        cx, cz = np.floor(centre[0] / step) * step, np.floor(centre[2] / step) * step
+        GL.glColor3f(0.90, 0.91, 0.93)
+        GL.glBegin(GL.GL_QUADS)
+        for x, z in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+            GL.glVertex3f(cx + x * half, floor_y - 0.002, cz + z * half)
+        GL.glEnd()
+        GL.glColor3f(0.70, 0.72, 0.76)
+        GL.glBegin(GL.GL_LINES)
+        for k in np.arange(-half, half + 1e-9, step):
+            GL.glVertex3f(cx + k, floor_y, cz - half)
+            GL.glVertex3f(cx + k, floor_y, cz + half)
+            GL.glVertex3f(cx - half, floor_y, cz + k)
+            GL.glVertex3f(cx + half, floor_y, cz + k)
+        GL.glEnd()
+        GL.glEnable(GL.GL_LIGHTING)
+
+    def render(self, link_frames: np.ndarray, markers: np.ndarray | None = None, target=None,
+               floor_y: float = 0.0, caption: str | None = None) -> np.ndarray:
+        """RGB image (height, width, 3) of one pose: link frames (links, 4, 4) from forward kinematics,
+        markers (M, 3) (NaN rows not drawn), the camera aimed at target (default: the first link, the pelvis)."""
+        self._current()
+        w, h = self.width * self.scale, self.height * self.scale
+        target = np.asarray(link_frames[0, :3, 3] if target is None else target, float)
+        aim = np.array([target[0], max(target[1], floor_y + 0.9), target[2]])
+        eye = aim + self.distance * np.array([np.sin(self.azimuth) * np.cos(self.elevation), np.sin(self.elevation),
+                                              np.cos(self.azimuth) * np.cos(self.elevation)])
+        self.view = look_at(eye, aim)
+        GL.glViewport(0, 0, w, h)
+        GL.glClearColor(*BACKGROUND, 1.0)
+        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glEnable(GL.GL_NORMALIZE)
+        GL.glMatrixMode(GL.GL_PROJECTION)
+        GL.glLoadMatrixd(np.ascontiguousarray(perspective(40.0, w / h, 0.05, 50.0).T))
+        GL.glMatrixMode(GL.GL_MODELVIEW)
+        GL.glEnable(GL.GL_LIGHTING)
+        GL.glEnable(GL.GL_LIGHT0)
+        GL.glLoadIdentity()  # the light is fixed to the camera: upper left, in front
+        GL.glLightfv(GL.GL_LIGHT0, GL.GL_POSITION, (-0.4, 0.8, 1.0, 0.0))
+        GL.glLightfv(GL.GL_LIGHT0, GL.GL_DIFFUSE, (0.75, 0.75, 0.75, 1.0))
+        GL.glLightModelfv(GL.GL_LIGHT_MODEL_AMBIENT, (0.35, 0.35, 0.35, 1.0))
+        GL.glEnable(GL.GL_COLOR_MATERIAL)
+        GL.glColorMaterial(GL.GL_FRONT_AND_BACK, GL.GL_AMBIENT_AND_DIFFUSE)
+        GL.glLineWidth(float(self.scale))
+        self._floor(target, floor_y)
+        if self.visuals:
+            for v in self.visuals:
+                t = link_frames[v.link] @ v.origin
+                if v.kind == "cylinder":
+                    r, length = v.size[0] * self.thickness, v.size[1]
+                    self._draw("cylinder", self._scaled(t, r, r, length), BONE)
+                    for end in (-0.5, 0.5):  # capsule ends
+                        cap = t.copy()
+                        cap[:3, 3] = t[:3, 3] + t[:3, 2] * end * length
+                        self._draw("sphere", self._scaled(cap, r, r, r), BONE)
+                elif v.kind == "sphere":
+                    self._draw("sphere", self._scaled(t, *([v.size[0] * self.thickness] * 3)), JOINT)
+                else:
+                    self._draw("box", self._scaled(t, *v.size), BONE)
+        else:  # no visuals: sticks between link origins
+            for k, p in enumerate(self.parents):
+                if p < 0:
+                    continue
+                a, b = link_frames[p, :3, 3], link_frames[k, :3, 3]
+                self._draw_stick(a, b, 0.02, BONE)
+        self._flush()
+        if markers is not None:
+            GL.glDisable(GL.GL_DEPTH_TEST)  # markers over the body, unlit: plain red dots
+            GL.glDisable(GL.GL_LIGHTING)
+            for m in np.asarray(markers, float):
+                if np.all(np.isfinite(m)):
+                    t = np.eye(4)
+                    t[:3, 3] = m
+                    self._draw("sphere", self._scaled(t, 0.018, 0.018, 0.018), MARKER)
+            self._flush()
+            GL.glEnable(GL.GL_LIGHTING)
+            GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glFinish()
+        image = np.ascontiguousarray(np.asarray(self.buffer).reshape(h, w, 4)[::-1, :, :3])  # OSMesa: bottom-up
+        if self.scale > 1:
+            from PIL import Image
+            image = np.asarray(Image.fromarray(image).reduce(self.scale))
+        return _caption(image, caption) if caption else image
+
+    def _draw_stick(self, a, b, radius, color) -> None:
+        axis = b - a
+        length = float(np.linalg.norm(axis))
+        if length < 1e-6:
+            return
+        z = axis / length
+        x = np.cross(z, [0.0, 0.0, 1.0] if abs(z[2]) < 0.9 else [1.0, 0.0, 0.0])
+        x /= np.linalg.norm(x)
+        t = np.eye(4)
+        t[:3, 0], t[:3, 1], t[:3, 2], t[:3, 3] = x, np.cross(z, x), z, (a + b) / 2
+        self._draw("cylinder", self._scaled(t, radius, radius, length), color)
+
+
+_FONTS = {}
+
+
+def _caption(image: np.ndarray, text: str) -> np.ndarray:
+    from PIL import Image, ImageDraw, ImageFont
+
+    picture = Image.fromarray(image)
+    draw = ImageDraw.Draw(picture)
+    size = max(12, image.shape[0] // 24)
+    font = _FONTS.get(size) or _FONTS.setdefault(size, ImageFont.load_default(size=size))
+    draw.text((10, 8), text, fill=(40, 40, 40), font=font)
+    return np.asarray(picture)
+
+
+def save_png(image: np.ndarray, output) -> str:
+    from PIL import Image
+
+    os.makedirs(os.path.dirname(os.path.abspath(os.fspath(output))), exist_ok=True)
+    Image.fromarray(image).save(output)
+    return os.fspath(output)
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    import io
+
+    from PIL import Image
+
+    out = io.BytesIO()
+    Image.fromarray(image).save(out, format="PNG", compress_level=1)
+    return out.getvalue()
+
+
+def save_gif(frames: list, output, rate: float) -> str:
+    from PIL import Image
+
+    os.makedirs(os.path.dirname(os.path.abspath(os.fspath(output))), exist_ok=True)
+    pictures = [Image.fromarray(f) for f in frames]
+    pictures[0].save(output, save_all=True, append_images=pictures[1:], duration=int(round(1000 / rate)), loop=0,
+                     optimize=False)
+    return os.fspath(output)
+
+
+def strip(frames: list, count: int = 6) -> np.ndarray:
+    """count frames spread over the motion, side by side."""
+    picks = np.linspace(0, len(frames) - 1, min(count, len(frames))).round().astype(int)
+    return np.concatenate([frames[k] for k in picks], axis=1)

@@ -1,0 +1,116 @@
+"""Runs inside a private network namespace: `primctl start` on the bundled recording with its live view, and
+Debian's Chromium (headless) showing the page, driven over the DevTools protocol. Every 100 ms it reads from the
+page the notices shown and the fill colour of every tree node; it saves screenshots. Prints one JSON line.
+
+    live_view.py ARTIFACT_FOLDER
+"""
+
+import base64
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+
+import websocket
+
+URL = "udpm://239.255.76.67:7667?ttl=0"
+DEBUG_PORT = 9229
+READ_PAGE = """JSON.stringify({
+  notices: [...document.querySelectorAll('#notices li')].map(li => li.className),
+  fills: Object.fromEntries([...document.querySelectorAll('#tree g.node')].map(g => {
+      const shape = g.querySelector('ellipse, polygon');
+      return [g.id, shape ? shape.getAttribute('fill') : null]; })),
+  skeleton: document.getElementById('skeleton').dataset.version || null,
+  status: document.getElementById('status').textContent})"""
+
+
+class Page:
+    def __init__(self, ws_url):
+        self.ws = websocket.create_connection(ws_url, timeout=30, suppress_origin=True)
+        self.next_id = 0
+
+    def call(self, method, **params):
+        self.next_id += 1
+        self.ws.send(json.dumps({"id": self.next_id, "method": method, "params": params}))
+        while True:
+            reply = json.loads(self.ws.recv())
+            if reply.get("id") == self.next_id:
+                if "error" in reply:
+                    raise RuntimeError(f"{method}: {reply['error']}")
+                return reply["result"]
+
+    def evaluate(self, expression):
+        return self.call("Runtime.evaluate", expression=expression, returnByValue=True)["result"].get("value")
+
+    def screenshot(self, path):
+        data = self.call("Page.captureScreenshot", format="png")["data"]
+        with open(path, "wb") as handle:
+            handle.write(base64.b64decode(data))
+        return path
+
+
+def main():
+    artifacts = sys.argv[1]
+    os.makedirs(artifacts, exist_ok=True)
+    engine = subprocess.Popen([sys.executable, "-m", "primctl.cli", "start", "--speed", "2", "--url", URL,
+                               "--quiet", "--view-port", "8765"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = engine.stdout.readline()
+    match = re.search(r"live view: (http://127\.0\.0\.1:\d+/)", first)
+    if not match:
+        engine.kill()
+        raise SystemExit(f"no live view address in {first!r}: {engine.stderr.read()}")
+    page_url = match.group(1)
+    profile = tempfile.mkdtemp(prefix="chromium-")
+    browser = subprocess.Popen(["chromium", "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                                f"--user-data-dir={profile}", f"--remote-debugging-port={DEBUG_PORT}",
+                                "--window-size=1400,1000", "about:blank"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    history, shots = [], []
+    try:
+        deadline = time.time() + 30
+        targets = None
+        while time.time() < deadline:
+            try:
+                targets = json.load(urllib.request.urlopen(f"http://127.0.0.1:{DEBUG_PORT}/json/list", timeout=2))
+                if any(t["type"] == "page" for t in targets):
+                    break
+            except OSError:
+                time.sleep(0.2)
+        target = next(t for t in targets if t["type"] == "page")
+        page = Page(target["webSocketDebuggerUrl"])
+        page.call("Page.enable")
+        page.call("Page.navigate", url=page_url)
+        recognized_shot = False
+        while engine.poll() is None:
+            time.sleep(0.1)
+            value = page.evaluate(READ_PAGE)
+            if not value:
+                continue
+            seen = json.loads(value)
+            seen["t"] = time.time()
+            history.append(seen)
+            if not recognized_shot and "recognized" in seen["notices"]:
+                time.sleep(0.3)  # let the drawings that came with it arrive
+                shots.append(page.screenshot(os.path.join(artifacts, "live-view-recognized.png")))
+                recognized_shot = True
+        time.sleep(1.0)
+        final = json.loads(page.evaluate(READ_PAGE))
+        history.append(final)
+        shots.append(page.screenshot(os.path.join(artifacts, "live-view-end.png")))
+    finally:
+        if engine.poll() is None:
+            engine.terminate()
+        browser.terminate()
+        browser.wait(timeout=10)
+    out = engine.stdout.read()
+    print(json.dumps({"page": page_url, "history": history, "screenshots": shots, "exit": engine.wait(),
+                      "stdout": out[-2000:]}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,215 @@
+"""Visualization: GraphViz drawings of the tree and graph, the OSMesa skeleton, `primctl show`, and the live
+view served by `primctl start`, checked in Debian's headless Chromium."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import types
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import REPO, run_primctl
+
+ARTIFACTS = Path(os.environ.get("PRIMCTL_TEST_ARTIFACTS", REPO / "out" / "test-artifacts"))
+NAMESPACE = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec \"$@\""
+
+
+@pytest.fixture(scope="module")
+def learned_kb(tmp_path_factory):
+    from primctl import data
+    from primctl.config import Config
+    from primctl.learn_command import learn_files
+
+    kb = tmp_path_factory.mktemp("view") / "kb.sqlite"
+    _, segments, handle = learn_files([data.recording("86_01"), data.recording("86_09")], Config(),
+                                      kb_path=str(kb), quiet=True)
+    handle.close()
+    return kb
+
+
+def _state():
+    from primctl.view.graphs import LearnedState, NodeView
+
+    s = LearnedState()
+    s.nodes = {0: NodeView(0, -1, [1, 3], 0, 4, 9), 1: NodeView(1, 0, [2], 8, 2, 3), 2: NodeView(2, 1, [], 4, 4, 1),
+               3: NodeView(3, 0, [], 3, 3, 2)}
+    s.edges = {(2, 3): 3, (2, 2): 1, (3, 2): 2}
+    return s
+
+
+def _fill_of(svg: str, element_id: str) -> str:
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(svg)
+    for g in root.iter("{http://www.w3.org/2000/svg}g"):
+        if g.get("id") == element_id:
+            for shape in g:
+                if shape.tag.split("}")[1] in ("ellipse", "polygon"):
+                    return shape.get("fill")
+    raise AssertionError(f"no {element_id} in the drawing")
+
+
+def test_tree_drawing_colours_the_formed_and_the_recognized_node():
+    from primctl.view import graphs
+
+    s = _state()
+    s.recognized, s.formed = 2, {3}
+    svg = graphs.render(graphs.tree_dot(s), "svg").decode()
+    assert _fill_of(svg, "tree-node-2") == graphs.RECOGNIZED
+    assert _fill_of(svg, "tree-node-3") == graphs.FORMED
+    assert _fill_of(svg, "tree-node-1") == graphs.GROUP          # inner group
+    s.recognized, s.formed = None, set()
+    svg = graphs.render(graphs.tree_dot(s), "svg").decode()
+    assert _fill_of(svg, "tree-node-2") == graphs.PRIMITIVE
+    assert "8 ex. / 3 placed" in svg
+    assert graphs.render(graphs.tree_dot(s), "png")[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError, match="jpg"):
+        graphs.render(graphs.tree_dot(s), "jpg")
+
+
+def test_graph_drawing_labels_edges_with_counts_and_the_cores_probabilities():
+    from primctl.view import graphs
+
+    s = _state()
+    svg = graphs.render(graphs.graph_dot(s), "svg").decode()
+    # 2 -> 3 three times out of four departures from 2
+    assert "3 (0.75)" in svg and "1 (0.25)" in svg and "2 (1.00)" in svg
+    assert 'id="graph&#45;edge&#45;2&#45;3"' in svg or 'id="graph-edge-2-3"' in svg
+
+
+def _default_frames(frame):
+    from primctl import data
+    from primctl.kinematics.body import default_body, forward, motion_configurations
+    from primctl.mocap import read_amc, read_asf
+
+    body = default_body()
+    motion = read_amc(data.recording("86_01"))
+    c = motion_configurations(motion, body, read_asf(data.CMU / "86.asf"))
+    frames, markers = forward(body, c)
+    return body, frames[frame], markers[frame]
+
+
+def test_skeleton_is_drawn_where_the_camera_sees_the_pelvis_and_markers_only_when_given():
+    from primctl.view.skeleton import BACKGROUND, SkeletonRenderer, look_at, perspective
+
+    body, frames, markers = _default_frames(300)
+    renderer = SkeletonRenderer(body, 320, 240, supersample=1)
+    try:
+        plain = renderer.render(frames).astype(int)
+        with_markers = renderer.render(frames, markers).astype(int)
+        empty_markers = renderer.render(frames, np.full_like(markers, np.nan)).astype(int)
+    finally:
+        renderer.close()
+    assert plain.shape == (240, 320, 3)
+    background = np.array(BACKGROUND) * 255
+    # The pelvis projects onto a pixel of the body (not background): camera and forward kinematics agree.
+    view = renderer.view
+    pelvis = view @ np.append(frames[0, :3, 3], 1.0)
+    clip = perspective(40.0, 320 / 240, 0.05, 50.0) @ pelvis
+    x, y = clip[:2] / clip[3]
+    col, row = int((x + 1) / 2 * 320), int((1 - y) / 2 * 240)
+    patch = plain[row - 2:row + 3, col - 2:col + 3].reshape(-1, 3)
+    assert np.abs(patch - background).sum(axis=1).max() > 60
+    # Body pixels: a figure, not a blank or full image.
+    body_pixels = (np.abs(plain - background).sum(axis=2) > 60).mean()
+    assert 0.01 < body_pixels < 0.5
+    red = lambda img: ((img[:, :, 0] > 180) & (img[:, :, 1] < 60) & (img[:, :, 2] < 60)).sum()
+    assert red(with_markers) > 30 and red(plain) == 0 and red(empty_markers) == 0
+    assert look_at((0, 0, 5), (0, 0, 0)).shape == (4, 4)
+
+
+def test_show_writes_tree_graph_primitive_gif_and_pose(learned_kb, tmp_path):
+    from PIL import Image
+
+    run_primctl("show", "tree", "--kb", learned_kb, "-o", tmp_path / "tree.svg")
+    assert "tree-node-1" in (tmp_path / "tree.svg").read_text().replace("&#45;", "-")
+    run_primctl("show", "graph", "--kb", learned_kb, "-o", tmp_path / "graph.png")
+    assert Image.open(tmp_path / "graph.png").size[0] > 100
+    result = run_primctl("show", "primitive", "1", "--kb", learned_kb, "-o", tmp_path / "p1.gif")
+    gif = Image.open(tmp_path / "p1.gif")
+    frames = int(result.stderr.split(": ", 1)[1].split(" frames")[0])
+    assert gif.n_frames == frames > 10
+    run_primctl("show", "primitive", "1", "--kb", learned_kb, "-o", tmp_path / "p1.png")
+    strip = Image.open(tmp_path / "p1.png")
+    assert strip.size[0] == 6 * strip.size[1] * 4 // 3
+    run_primctl("show", "pose", f"{REPO / 'python/primctl/data/cmu/86_01.amc.gz'}@120", "-o", tmp_path / "pose.png")
+    assert Image.open(tmp_path / "pose.png").size == (480, 360)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["tree", "-o", "t.jpg"], "needs --kb"),
+    (["tree", "--kb", "{kb}", "-o", "t.jpg"], "written as .svg or .png"),
+    (["primitive", "99", "--kb", "{kb}", "-o", "p.gif"], "no primitive 99"),
+    (["primitive", "one", "--kb", "{kb}", "-o", "p.gif"], "'one' is not a primitive number"),
+    (["pose", "missing.amc@3", "-o", "p.png"], "missing.amc: no such file"),
+    (["pose", "{amc}", "-o", "p.png"], "FILE@FRAME"),
+    (["pose", "{amc}@99999", "-o", "p.png"], "has 4579 frames"),
+])
+def test_show_refuses_bad_requests_clearly(learned_kb, tmp_path, args, message):
+    amc = REPO / "python/primctl/data/cmu/86_01.amc.gz"
+    args = [a.format(kb=learned_kb, amc=amc) for a in args]
+    result = run_primctl("show", *args, cwd=tmp_path, check=False)
+    assert result.returncode == 2 and message in result.stderr, result.stderr
+
+
+def test_live_view_serves_the_page_events_and_drawings_without_lcm():
+    from primctl.kinematics.body import default_body
+    from primctl.view import graphs
+    from primctl.view.live import LiveView
+
+    view = LiveView(default_body(), port=0)
+    try:
+        page = urllib.request.urlopen(view.url, timeout=5).read().decode()
+        assert "EventSource" in page
+        stream = urllib.request.urlopen(view.url + "events", timeout=5)
+        got = []
+        reader = threading.Thread(target=lambda: got.extend(stream.readline() for _ in range(8)), daemon=True)
+        reader.start()
+        view.formed(types.SimpleNamespace(node=1, parent=0, num_members=3, segment=4))
+        reader.join(timeout=10)
+        assert any(b"new primitive 1" in line for line in got), got
+        deadline = __import__("time").time() + 10
+        svg = ""
+        while "tree-node-1" not in svg and __import__("time").time() < deadline:
+            svg = urllib.request.urlopen(view.url + "tree.svg", timeout=5).read().decode().replace("&#45;", "-")
+        assert _fill_of(svg, "tree-node-1") == graphs.FORMED
+    finally:
+        view.close()
+
+
+def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recognized_node():
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    if shutil.which("chromium") is None:
+        if os.environ.get("CI"):
+            pytest.fail("Debian's chromium is missing: scripts/setup.sh installs it")
+        pytest.skip("needs Debian's chromium")
+    from primctl.view import graphs
+
+    helper = Path(__file__).parent / "helpers" / "live_view.py"
+    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", sys.executable, str(helper),
+                             str(ARTIFACTS)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    summary = json.loads(result.stdout.strip().splitlines()[-1])
+    assert summary["exit"] == 0
+    history = summary["history"]
+    final = history[-1]
+    assert "new-primitive" in final["notices"] and "recognized" in final["notices"]
+    # Some node turned orange while a recognition was shown, having had another colour before.
+    changed = set()
+    for earlier, later in zip(history, history[1:]):
+        for node, fill in later["fills"].items():
+            if fill == graphs.RECOGNIZED and earlier["fills"].get(node) not in (None, graphs.RECOGNIZED):
+                changed.add(node)
+    assert changed, "no node changed to the recognized colour"
+    # The pose was redrawn many times while the recording played.
+    versions = [int(h["skeleton"]) for h in history if h["skeleton"]]
+    assert versions and versions[-1] - versions[0] > 20
+    for shot in summary["screenshots"]:
+        assert Path(shot).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and Path(shot).stat().st_size > 20000
