@@ -23,7 +23,6 @@ import threading
 import time
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
-NAMESPACE = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec \"$@\""
 
 
 def rss_mib(pid: int) -> float:
@@ -137,30 +136,45 @@ def soak(minutes: float, speed: float):
         status.update(nodes=m.nodes, kept=m.kept_segments)
 
     bus.subscribe("PRIMCTL_STATUS", on_status)
+    # The controller's own follower of the engine's state (primctl start's Persistence, saving nothing here):
+    # in order, asking for lost messages again.
+    from primctl.live.controller import Persistence
+    from primctl.live.replay import command_message
+    asked = [0]
+
+    def ask(first):
+        asked[0] += 1
+        bus.publish("PRIMCTL_COMMAND", command_message("resend", str(first)))
+
+    follower = Persistence(None, Config(), "soak", ask)
+    bus.subscribe("PRIMCTL_STATE", lambda channel, payload: follower.state(primctl_msgs.state_t.decode(payload)))
+    running = [True]
+    listener = threading.Thread(target=lambda: [bus.handle_timeout(20) for _ in iter(lambda: running[0], False)],
+                                daemon=True)
+    listener.start()
     total = int(minutes * 60 * rate)
     samples = []
 
     def sample(minute):
-        while bus.handle_timeout(0) > 0:
-            pass
-        samples.append((minute, rss_mib(engine.pid), status["nodes"], status["kept"]))
+        samples.append((minute, rss_mib(engine.pid), status["nodes"], status["kept"],
+                        follower.reader.exemplars_held))
 
     begin = time.perf_counter()
     for i in range(total):
         bus.publish("PRIMCTL_JOINTS_IN", joint_message(i, int(i * 1e6 / rate), names, frames[i % len(frames)]))
         if i % int(rate * 60) == 0:
             sample(i / rate / 60)
-        elif i % 200 == 0:
-            while bus.handle_timeout(0) > 0:
-                pass
         delay = begin + (i + 1) / (rate * speed) - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
     time.sleep(1.5)
     sample(total / rate / 60)
+    running[0] = False
+    listener.join()
     engine.terminate()
     engine.wait()
-    return {"stream_minutes": minutes, "wall_seconds": time.perf_counter() - begin, "samples": samples}
+    return {"stream_minutes": minutes, "wall_seconds": time.perf_counter() - begin, "samples": samples,
+            "states": {"followed": follower.sequence, "asked_again": asked[0]}}
 
 
 def main() -> None:
@@ -172,7 +186,8 @@ def main() -> None:
     if not args.inside:
         command = [sys.executable, os.path.abspath(__file__), "--inside", "--minutes", str(args.minutes),
                    "--speed", str(args.speed)]
-        sys.exit(subprocess.call(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", *command]))
+        from primctl.live.netns import in_namespace
+        sys.exit(subprocess.call(in_namespace(command)))
     result = latency()
     print(f"latency, {result['frames']} marker frames at 200 Hz in real time (34 markers, IK + learning):")
     j, d = result["joint_ms"], result["decision_ms"]
@@ -184,10 +199,13 @@ def main() -> None:
           f"{result['decision_delay_s'][1]:.2f} s, after its end (stream time)", flush=True)
     s = soak(args.minutes, args.speed)
     print(f"soak: {s['stream_minutes']:g} minutes of 120 Hz joint stream at {args.speed:g}x in {s['wall_seconds']:.0f} s;"
-          " engine RSS by stream minute (nodes, kept segments):")
-    for minute, rss, nodes, kept in s["samples"]:
-        print(f"  {minute:5.0f} min: {rss:6.1f} MiB ({nodes} nodes, {kept} segments kept)")
-    first = next((r for m, r, _, _ in s["samples"] if m >= s["stream_minutes"] / 3), s["samples"][0][1])
+          " engine RSS by stream minute (nodes, segments the tree keeps, segments a controller following the"
+          " state holds):")
+    for minute, rss, nodes, kept, held in s["samples"]:
+        print(f"  {minute:5.0f} min: {rss:6.1f} MiB ({nodes} nodes, {kept} kept, {held} held)")
+    print(f"  state messages followed in order: {s['states']['followed']}; asked to send again "
+          f"{s['states']['asked_again']} times")
+    first = next((r for m, r, *_ in s["samples"] if m >= s["stream_minutes"] / 3), s["samples"][0][1])
     print(f"  RSS at the end / at a third of the stream: {s['samples'][-1][1] / first:.2f}")
 
 

@@ -19,7 +19,6 @@ import subprocess
 import sys
 import time
 
-NAMESPACE = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec \"$@\""
 URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
@@ -27,7 +26,7 @@ def skeleton_rates(frames_to_draw: int = 120) -> dict:
     from primctl import data
     from primctl.kinematics.body import default_body, forward, motion_configurations
     from primctl.mocap import read_amc, read_asf
-    from primctl.view.skeleton import SkeletonRenderer, png_bytes
+    from primctl.view.skeleton import SkeletonRenderer, jpeg_bytes, png_bytes
 
     body = default_body()
     motion = read_amc(data.recording("86_01"))
@@ -36,7 +35,8 @@ def skeleton_rates(frames_to_draw: int = 120) -> dict:
     for label, supersample, with_markers, encode in (("2x supersampled", 2, False, False),
                                                      ("no supersampling", 1, False, False),
                                                      ("2x + markers", 2, True, False),
-                                                     ("2x + markers + PNG (live view)", 2, True, True)):
+                                                     ("2x + markers + PNG", 2, True, "png"),
+                                                     ("2x + markers + JPEG (live view)", 2, True, "jpeg")):
         renderer = SkeletonRenderer(body, 480, 360, supersample=supersample)
         renderer.render(frames[0])
         started = time.perf_counter()
@@ -44,7 +44,7 @@ def skeleton_rates(frames_to_draw: int = 120) -> dict:
             i = (k * 17) % len(frames)
             picture = renderer.render(frames[i], markers[i] if with_markers else None, caption=f"frame {i}")
             if encode:
-                png_bytes(picture)
+                (png_bytes if encode == "png" else jpeg_bytes)(picture)
         out[label] = frames_to_draw / (time.perf_counter() - started)
         renderer.close()
     return out
@@ -72,7 +72,7 @@ def graph_rates() -> dict:
     from primctl.view import graphs
 
     out = {}
-    for nodes in (8, 200):
+    for nodes in (8, 30, 200):
         state = random_state(nodes)
         for what, dot in (("tree", graphs.tree_dot), ("graph", graphs.graph_dot)):
             runs = 5 if nodes > 50 else 20
@@ -141,7 +141,8 @@ def main() -> None:
         return
     sys.stdout.flush()
     command = [sys.executable, os.path.abspath(__file__), "--inside", "--speed", str(args.speed)]
-    sys.exit(subprocess.call(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", *command]))
+    from primctl.live.netns import in_namespace
+    sys.exit(subprocess.call(in_namespace(command)))
 
 
 if __name__ == "__main__":

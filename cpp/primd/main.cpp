@@ -407,8 +407,8 @@ private:
     double step_seconds_ = 0, max_step_seconds_ = 0, last_rms_ = 0;
     bool shutdown_ = false;
     bool finished_ = false;
-    static constexpr size_t kRecentStates = 256;
-    static constexpr size_t kRecentBytes = size_t(16) << 20;
+    static constexpr size_t kRecentStates = 128;
+    static constexpr size_t kRecentBytes = size_t(4) << 20;
     std::deque<primctl_msgs::state_t> recent_;  // the last state messages, oldest first
     size_t recent_bytes_ = 0;
 };

@@ -185,9 +185,6 @@ def _stop_on_signals():
     return stopping.is_set
 
 
-NAMESPACE_RECIPE = 'ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec "$@"'
-
-
 def _start_isolated(args) -> int:
     """primctl start --isolated: the same session inside a private network namespace (LCM's multicast stays on
     this machine), its live view served on this machine's 127.0.0.1 through a socket made before entering it."""
@@ -198,7 +195,8 @@ def _start_isolated(args) -> int:
         raise CommandError("--isolated makes a private network namespace: it needs root (run it with sudo) and "
                            "unshare (util-linux)")
     argv = [a for a in sys.argv[1:] if a != "--isolated"]
-    command = ["unshare", "-n", "sh", "-c", NAMESPACE_RECIPE, "sh", sys.executable, "-m", "primctl.cli", *argv]
+    from primctl.live.netns import in_namespace
+    command = in_namespace([sys.executable, "-m", "primctl.cli", *argv])
     sock = None
     if not args.no_view:
         from primctl.view.live import listening_socket, open_in_browser
@@ -259,6 +257,11 @@ def cmd_start(args) -> int:
         summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
                               console=console, stop=stop, rate=args.rate,
                               kb_path=args.kb, command=command, template=template, view=view)
+        if view is not None and args.linger:
+            print(f"live view: still at {view.url} (click a node to play its primitive back); Ctrl-C to stop",
+                  flush=True)
+            while not stop():
+                time.sleep(0.2)
     finally:
         if view is not None:
             rates = view.rates()
@@ -508,6 +511,9 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--no-view", action="store_true", help="do not serve the live view")
     start.add_argument("--view-port", type=int, default=8765,
                        help="port of the live view on 127.0.0.1 (default 8765; a free one if it is taken)")
+    start.add_argument("--linger", action="store_true",
+                       help="keep serving the live view after the session, until Ctrl-C (to look at what was "
+                            "learned and play primitives back)")
     start.add_argument("--view-fd", type=int, help=argparse.SUPPRESS)  # a listening socket made by --isolated
     start.add_argument("--isolated", action="store_true",
                        help="run inside a private network namespace (needs root), so that LCM's multicast stays "

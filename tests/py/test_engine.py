@@ -10,14 +10,15 @@ from pathlib import Path
 
 import pytest
 
+from primctl.live.netns import in_namespace
+
 HELPER = Path(__file__).parent / "helpers" / "engine_roundtrip.py"
-NAMESPACE = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec \"$@\""
 
 
-def in_namespace(*command, timeout=240):
+def run_in_namespace(*command, timeout=240):
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")
-    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", *map(str, command)],
+    result = subprocess.run(in_namespace(command),
                             capture_output=True, text=True, timeout=timeout)
     assert result.returncode == 0, result.stdout + result.stderr
     return json.loads(result.stdout.strip().splitlines()[-1])
@@ -41,12 +42,12 @@ def check_run(summary, frames):
 
 
 def test_engine_learns_a_joint_stream_over_udpm_and_drops_junk():
-    summary = in_namespace(sys.executable, HELPER, "joints", "13_30", 2465)
+    summary = run_in_namespace(sys.executable, HELPER, "joints", "13_30", 2465)
     check_run(summary, 2465)
 
 
 def test_engine_learns_a_marker_stream_through_ik_over_udpm():
-    summary = in_namespace(sys.executable, HELPER, "markers", "13_30", 2465)
+    summary = run_in_namespace(sys.executable, HELPER, "markers", "13_30", 2465)
     check_run(summary, 2465)
     assert summary["joints"] > 2400  # the IK output is published frame by frame
 
@@ -58,7 +59,7 @@ def test_primctl_start_replays_a_file_through_the_engine_and_shows_the_notices()
         pytest.skip("needs root and unshare to make a private network namespace")
     command = [sys.executable, "-m", "primctl.cli", "start", "--source", str(data.recording("13_30")),
                "--speed", "6", "--url", "udpm://239.255.76.67:7667?ttl=0"]
-    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", *command], capture_output=True,
+    result = subprocess.run(in_namespace(command), capture_output=True,
                             text=True, timeout=240)
     assert result.returncode == 0, result.stdout + result.stderr
     out = result.stdout
@@ -89,7 +90,7 @@ def test_live_sessions_persist_to_the_knowledge_base_and_continue(tmp_path):
     for name in ("13_30", "86_09"):
         command = [sys.executable, "-m", "primctl.cli", "start", "--source", str(data.recording(name)), "--speed", "6",
                    "--url", "udpm://239.255.76.67:7667?ttl=0", "--kb", str(kb), "--quiet"]
-        result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", *command], capture_output=True,
+        result = subprocess.run(in_namespace(command), capture_output=True,
                                 text=True, timeout=240)
         assert result.returncode == 0, result.stdout + result.stderr
         assert "segments saved in" in result.stdout
@@ -105,7 +106,7 @@ def test_live_sessions_persist_to_the_knowledge_base_and_continue(tmp_path):
 
 
 def test_thousands_of_malformed_packets_are_dropped_and_counted_and_learning_goes_on():
-    summary = in_namespace(sys.executable, HELPER.parent / "faults.py", "fuzz")
+    summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "fuzz")
     assert summary["alive_after_fuzz"] and summary["exit"] == 0
     # every packet that arrives is refused and counted (input and command channels)
     assert summary["dropped"] >= 0.9 * summary["packets"]  # 96 % measured: UDP may still lose a few
@@ -116,7 +117,7 @@ def test_kill_9_of_engine_and_controller_leaves_a_knowledge_base_that_opens_and_
     from primctl.knowledge import open_knowledge_base
 
     kb = tmp_path / "kill.sqlite"
-    summary = in_namespace(sys.executable, HELPER.parent / "faults.py", "kill", kb)
+    summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "kill", kb)
     assert summary["killed"] >= 1 and summary["committed_primitives"] >= 2
     handle = open_knowledge_base(kb)
     restored = handle.restore()
@@ -133,7 +134,7 @@ def test_kill_9_of_engine_and_controller_leaves_a_knowledge_base_that_opens_and_
 
 
 def test_lost_state_messages_are_sent_again_and_every_segment_is_saved(tmp_path):
-    summary = in_namespace(sys.executable, HELPER.parent / "faults.py", "lose", tmp_path / "lose.sqlite")
+    summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "lose", tmp_path / "lose.sqlite")
     assert summary["exit"] == 0
     assert len(summary["lost"]) >= 3, summary                  # the fault really happened
     assert summary["saved_segments"] == summary["segments"] > 10
@@ -150,7 +151,7 @@ def test_lcm_spy_under_xvfb_finds_every_primctl_type():
               "2>&1; true")
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")
-    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", "sh", "-c", script], capture_output=True,
+    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True,
                             text=True, timeout=120)
     assert f"Found {lcm_types} LCM types" in result.stdout, result.stdout[-2000:]
 
@@ -180,7 +181,7 @@ for f in {log} {mcap}; do
   {sys.executable} -m primctl.cli start --source $f --url '{url}' --speed 8 --quiet
 done
 """
-    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", "sh", "-c", script], capture_output=True,
+    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True,
                             text=True, timeout=240)
     assert result.returncode == 0, result.stdout + result.stderr
     sessions = [l for l in result.stdout.splitlines() if l.startswith("session:")]
@@ -207,7 +208,7 @@ kill -INT $LISTENER
 wait $LISTENER
 cat listen.out
 """
-    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", "sh", "-c", script], capture_output=True,
+    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True,
                             text=True, timeout=240, cwd=tmp_path)
     assert result.returncode == 0, result.stdout + result.stderr
     summary = [l for l in result.stdout.splitlines() if l.startswith("session:")][0]

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import types
+import urllib.error
 import urllib.request
 from pathlib import Path
 
@@ -15,9 +16,9 @@ import numpy as np
 import pytest
 
 from conftest import REPO, run_primctl
+from primctl.live.netns import in_namespace
 
 ARTIFACTS = Path(os.environ.get("PRIMCTL_TEST_ARTIFACTS", REPO / "out" / "test-artifacts"))
-NAMESPACE = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; exec \"$@\""
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +82,22 @@ def test_graph_drawing_labels_edges_with_counts_and_the_cores_probabilities():
     # 2 -> 3 three times out of four departures from 2
     assert "3 (0.75)" in svg and "1 (0.25)" in svg and "2 (1.00)" in svg
     assert 'id="graph&#45;edge&#45;2&#45;3"' in svg or 'id="graph-edge-2-3"' in svg
+
+
+def test_a_large_graph_is_laid_out_force_directed_with_every_edge():
+    from primctl.view import graphs
+    from primctl.view.graphs import LearnedState, NodeView
+
+    s = LearnedState()
+    s.nodes[0] = NodeView(0, -1, list(range(1, 41)), 0, 0, 0)
+    for i in range(1, 41):
+        s.nodes[i] = NodeView(i, 0, [], 3, 3, 1)
+    s.edges = {(a, b): 1 + (a * b) % 4 for a in range(1, 41) for b in range(1, 41) if (a * 7 + b) % 13 == 0}
+    assert len(s.edges) > graphs.DOT_EDGE_LIMIT
+    dot = graphs.graph_dot(s)
+    assert dot.engine == "sfdp"
+    svg = graphs.render(dot, "svg").decode().replace("&#45;", "-")
+    assert all(f'id="graph-edge-{a}-{b}"' in svg for a, b in s.edges)
 
 
 def _default_frames(frame):
@@ -183,6 +200,36 @@ def test_live_view_serves_the_page_events_and_drawings_without_lcm():
         view.close()
 
 
+def test_live_view_plays_a_learned_primitive_back_as_a_gif(learned_kb):
+    from PIL import Image
+
+    from primctl.kinematics.body import default_body
+    from primctl.knowledge import open_knowledge_base
+    from primctl.view.live import LiveView
+
+    kb = open_knowledge_base(learned_kb)
+    restored, channels, rate = kb.restore(), kb.meta("channels"), float(kb.meta("processing_rate"))
+    kb.close()
+    view = LiveView(default_body(), port=0)
+    try:
+        view.configure(channels, rate)
+        view.start_from(restored)
+        gif = urllib.request.urlopen(view.url + "primitive/1.gif", timeout=60).read()
+        picture = Image.open(__import__("io").BytesIO(gif))
+        assert picture.format == "GIF" and picture.n_frames > 10
+        assert urllib.request.urlopen(view.url + "primitive/1.gif", timeout=60).read() == gif  # kept
+        with pytest.raises(urllib.error.HTTPError, match="404"):
+            urllib.request.urlopen(view.url + f"primitive/{len(restored.tree.nodes) + 5}.gif", timeout=10)
+        # the tree it continues from is drawn before the engine sends anything
+        deadline = __import__("time").time() + 10
+        svg = ""
+        while "tree-node-1" not in svg and __import__("time").time() < deadline:
+            svg = urllib.request.urlopen(view.url + "tree.svg", timeout=5).read().decode().replace("&#45;", "-")
+        assert all(f"tree-node-{n.id}" in svg for n in restored.tree.nodes)
+    finally:
+        view.close()
+
+
 def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recognized_node():
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")
@@ -193,8 +240,7 @@ def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recogniz
     from primctl.view import graphs
 
     helper = Path(__file__).parent / "helpers" / "live_view.py"
-    result = subprocess.run(["unshare", "-n", "sh", "-c", NAMESPACE, "sh", sys.executable, str(helper),
-                             str(ARTIFACTS)], capture_output=True, text=True, timeout=300)
+    result = subprocess.run(in_namespace([sys.executable, helper, ARTIFACTS]), capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     summary = json.loads(result.stdout.strip().splitlines()[-1])
     assert summary["exit"] == 0

@@ -170,6 +170,12 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
         text = engine_config_text(settings, kind, bus_url, prefix, body=body)
         kb = None
         source_label = recording.path if recording is not None else f"lcm {bus_url or 'default'}"
+        layout = recording if recording is not None else template
+        names = ik_channel_names(body.joint_names) if kind == "markers" else list(layout.channel_names)
+        learned_channels = [names[k] for k in settings.segmentation.channels]
+        learned_rate = (layout.frame_rate if layout is not None else rate) / settings.segmentation.downsample
+        if view is not None:
+            view.configure(learned_channels, learned_rate)
         if kb_path is not None:
             from primctl.learn_command import check_compatible
             from primctl.knowledge import open_knowledge_base
@@ -182,13 +188,12 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
                     handle.write(_core.write_snapshot(restored.tree, restored.graph, restored.last_primitive,
                                                       restored.next_segment))
                 text += f"state_file = {state_path}\n"
+                if view is not None:
+                    view.start_from(restored)
                 console.say(f"continuing from {kb_path}: {len(restored.tree.nodes) - 1} groups, "
                             f"{restored.next_segment} segments learned before")
-            layout = recording if recording is not None else template
-            names = ik_channel_names(body.joint_names) if kind == "markers" else list(layout.channel_names)
-            kb.record_input(source_label, [names[k] for k in settings.segmentation.channels],
-                            1.0 if kind == "markers" else config.input.angle_scale,
-                            (layout.frame_rate if layout is not None else rate) / settings.segmentation.downsample)
+            kb.record_input(source_label, learned_channels, 1.0 if kind == "markers" else config.input.angle_scale,
+                            learned_rate)
             kb.begin_session(command)
             kb.begin_file(source_label,
                           recording.frames if recording is not None else 0)

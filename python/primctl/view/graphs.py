@@ -17,6 +17,7 @@ RECOGNIZED = "#ffa64d"  # recognized now
 PRIMITIVE = "#cfe2f3"   # a leaf group: a motion primitive
 GROUP = "#e6e6e6"       # an inner group
 FORMATS = ("svg", "png")
+DOT_EDGE_LIMIT = 60     # larger graphs are laid out by sfdp (force-directed) instead of dot
 
 
 @dataclasses.dataclass
@@ -112,6 +113,9 @@ def graph_dot(state: LearnedState) -> graphviz.Digraph:
         dot.edge(f"p{a}", f"p{b}", label=f"{count} ({p:.2f})", penwidth=f"{0.8 + 3 * p:.2f}",
                  color=RECOGNIZED if latest else "#555555", id=f"graph-edge-{a}-{b}")
     _legend(dot, f"primitive graph: {len(state.edges)} transitions (count (probability))")
+    if len(state.edges) > DOT_EDGE_LIMIT:  # dot's layout of many labelled edges takes seconds to minutes
+        dot.engine = "sfdp"
+        dot.graph_attr.update(overlap="prism")
     return dot
 
 

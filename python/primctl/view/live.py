@@ -34,10 +34,14 @@ class LiveView:
         self.notices = collections.deque(maxlen=NOTICE_BACKLOG)
         self.clients: list[queue.Queue] = []
         self.status_fields: dict = {}
-        self.drawings = {"tree.svg": b"", "graph.svg": b"", "skeleton.png": b""}
+        self.drawings = {"tree.svg": b"", "graph.svg": b"", "skeleton.jpg": b""}
         self.versions = {"drawings": 0, "skeleton": 0}
         self.counters = {"frames_in": 0, "frames_drawn": 0, "draw_seconds": 0.0, "graph_draws": 0,
                          "graph_seconds": 0.0}
+        self.models = {}          # node -> its group HMM (for playing primitives back)
+        self.channels, self.rate = [], 30.0
+        self._playback_lock = threading.Lock()
+        self._playbacks = {}      # node -> (model, GIF bytes)
         self._frame = None        # latest joint frame payload (bytes)
         self._markers = None      # latest marker frame payload (bytes)
         self._frame_ready = threading.Event()
@@ -109,10 +113,41 @@ class LiveView:
             self._notice("new-transition", f"new transition {m.from_node} -> {m.to_node}", m.to_node)
         self._dirty.set()
 
+    def configure(self, channels, rate: float) -> None:
+        """What the engine learns from: its channels (radians) and their rate, to play primitives back."""
+        self.channels, self.rate = list(channels), float(rate)
+
+    def start_from(self, restored) -> None:
+        """The state a session continues from (a knowledge base's): the engine sends only what changes."""
+        self.state({"nodes": restored.tree.nodes, "edges": restored.graph.edges})
+
     def state(self, decoded) -> None:
         with self.lock:
             self.learned.apply(decoded["nodes"], decoded["edges"])
+            for n in decoded["nodes"]:
+                if n.has_model:
+                    self.models[n.id] = n.model
         self._dirty.set()
+
+    def primitive_gif(self, node: int) -> bytes | None:
+        """The node's generated motion on the body as a GIF (drawn on request, one at a time, kept until the
+        node's model changes); None when the node has no model yet."""
+        from primctl.view.poses import model_poses
+        from primctl.view.show import animate
+        from primctl.view.skeleton import gif_bytes
+
+        with self.lock:
+            model = self.models.get(node)
+        if model is None or not self.channels:
+            return None
+        with self._playback_lock:
+            cached = self._playbacks.get(node)
+            if cached is not None and cached[0] is model:
+                return cached[1]
+            poses = model_poses(model, self.channels, self.rate, f"primitive {node}", self.body)
+            pictures, figures = animate(poses, self.body)
+            self._playbacks[node] = (model, gif_bytes(pictures, figures["rate"]))
+            return self._playbacks[node][1]
 
     def status(self, m, rate: float) -> None:
         fields = {"state": m.state, "frames": m.frames, "rate": round(rate), "segments": m.segments,
@@ -203,7 +238,7 @@ class LiveView:
 
         import primctl_msgs
         from primctl.view.poses import JointFramePoser
-        from primctl.view.skeleton import SkeletonRenderer, png_bytes
+        from primctl.view.skeleton import SkeletonRenderer, jpeg_bytes
 
         try:
             renderer = SkeletonRenderer(self.body, *self.size)
@@ -232,7 +267,7 @@ class LiveView:
                     markers = np.array(mk.positions, dtype=float)
                     markers[~np.array(mk.valid, dtype=bool)] = np.nan
                 picture = renderer.render(frames, markers, caption=f"frame {m.frame}")
-                self.drawings["skeleton.png"] = png_bytes(picture)
+                self.drawings["skeleton.jpg"] = jpeg_bytes(picture)
                 self.counters["draw_seconds"] += time.perf_counter() - started
                 self.counters["frames_drawn"] += 1
                 self.versions["skeleton"] += 1
@@ -269,10 +304,21 @@ def _handler(view: LiveView):
                 return self._send(json.dumps({**view.status_fields, **view.rates(), "error": view.error}).encode(),
                                   "application/json")
             name = path.lstrip("/")
+            if name.startswith("primitive/") and name.endswith(".gif"):
+                return self._primitive(name[len("primitive/"):-len(".gif")])
             if name in view.drawings:
-                kind = "image/svg+xml" if name.endswith(".svg") else "image/png"
+                kind = "image/svg+xml" if name.endswith(".svg") else "image/jpeg"
                 return self._send(view.drawings[name], kind)
             self.send_error(HTTPStatus.NOT_FOUND)
+
+        def _primitive(self, number: str):
+            try:
+                gif = view.primitive_gif(int(number))
+            except ValueError as error:  # not a number, or channels the body model does not have
+                return self.send_error(HTTPStatus.BAD_REQUEST, str(error))
+            if gif is None:
+                return self.send_error(HTTPStatus.NOT_FOUND, f"no primitive {number} learned yet")
+            return self._send(gif, "image/gif")
 
         def _events(self):
             self.send_response(HTTPStatus.OK)

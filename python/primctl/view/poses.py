@@ -102,14 +102,25 @@ def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
         scale = float(kb.meta("angle_scale", 1.0))
     finally:
         kb.close()
+    return motion_poses(motion.channels, motion.frames * scale, motion.rate, f"primitive {primitive}", body,
+                        where=str(kb_path))
+
+
+def model_poses(model, channels, rate: float, label: str, body: Body | None = None) -> Poses:
+    """The motion generated from an HMM (values in radians by channel) on the body."""
+    frames = np.asarray(_core.hmm_generate(model, _core.GenerationSettings()))
+    return motion_poses(channels, frames, rate, label, body)
+
+
+def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: Body | None = None,
+                 where: str = "the engine") -> Poses:
     body = body or default_body()
-    names = motion.channels
-    if not any(f"{n.replace('.', '_', 1)}" in body.joint_names for n in names):
-        raise ValueError(f"{kb_path}: its channels ({', '.join(names[:4])}, ...) are not joints of the body model "
-                         f"{body.source}")
-    c = on_floor(channel_configurations(names, motion.frames * scale, body, default_skeleton()), body)
+    if not any(n.replace(".", "_", 1) in body.joint_names for n in channels):
+        raise ValueError(f"{where}: its channels ({', '.join(list(channels)[:4])}, ...) are not joints of the body "
+                         f"model {body.source}")
+    c = on_floor(channel_configurations(list(channels), radians, body, default_skeleton()), body)
     frames, _ = forward(body, c)
-    return Poses(frames, None, motion.rate, f"primitive {primitive}")
+    return Poses(frames, None, rate, label)
 
 
 class JointFramePoser:

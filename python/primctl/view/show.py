@@ -65,8 +65,18 @@ def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dic
 
     ext = _require(output, ("gif", "png"), "a primitive")
     body = body or default_body()
-    poses = primitive_poses(kb_path, primitive, body)
-    renderer = _renderer(body)
+    pictures, figures = animate(primitive_poses(kb_path, primitive, body), body)
+    if ext == "gif":
+        save_gif(pictures, output, figures["rate"])
+    else:
+        save_png(strip(pictures), output)
+    return os.fspath(output), figures
+
+
+def animate(poses, body, renderer=None) -> tuple[list, dict]:
+    """Every frame of a motion drawn, the camera fixed on its mean pelvis position."""
+    own = renderer is None
+    renderer = renderer or _renderer(body)
     try:
         target = poses.link_frames[:, 0, :3, 3].mean(axis=0)
         started = time.perf_counter()
@@ -75,12 +85,10 @@ def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dic
                     for k, f in enumerate(poses.link_frames)]
         elapsed = time.perf_counter() - started
     finally:
-        renderer.close()
-    if ext == "gif":
-        save_gif(pictures, output, poses.rate)
-    else:
-        save_png(strip(pictures), output)
-    return os.fspath(output), {"frames": n, "seconds": n / poses.rate, "render_fps": n / max(elapsed, 1e-9)}
+        if own:
+            renderer.close()
+    return pictures, {"frames": n, "seconds": n / poses.rate, "render_fps": n / max(elapsed, 1e-9),
+                      "rate": poses.rate}
 
 
 def show_pose(spec: str, output, body=None) -> str:

@@ -323,13 +323,34 @@ def png_bytes(image: np.ndarray) -> bytes:
     return out.getvalue()
 
 
-def save_gif(frames: list, output, rate: float) -> str:
+def jpeg_bytes(image: np.ndarray, quality: int = 85) -> bytes:
+    """The live view's frames: JPEG encodes in about 1 ms where PNG takes about 20."""
+    import io
+
     from PIL import Image
 
-    os.makedirs(os.path.dirname(os.path.abspath(os.fspath(output))), exist_ok=True)
+    out = io.BytesIO()
+    Image.fromarray(image).save(out, format="JPEG", quality=quality)
+    return out.getvalue()
+
+
+def gif_bytes(frames: list, rate: float) -> bytes:
+    """An animated GIF playing the frames at `rate` per second, looping."""
+    import io
+
+    from PIL import Image
+
+    out = io.BytesIO()
     pictures = [Image.fromarray(f) for f in frames]
-    pictures[0].save(output, save_all=True, append_images=pictures[1:], duration=int(round(1000 / rate)), loop=0,
-                     optimize=False)
+    pictures[0].save(out, format="GIF", save_all=True, append_images=pictures[1:], duration=int(round(1000 / rate)),
+                     loop=0)
+    return out.getvalue()
+
+
+def save_gif(frames: list, output, rate: float) -> str:
+    os.makedirs(os.path.dirname(os.path.abspath(os.fspath(output))), exist_ok=True)
+    with open(output, "wb") as handle:
+        handle.write(gif_bytes(frames, rate))
     return os.fspath(output)
 
 
