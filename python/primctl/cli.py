@@ -425,7 +425,8 @@ def cmd_demo(args) -> int:
     print(f"learned {len(segments)} segments into {len(report['nodes']) - 1} groups ({primitives} primitives) and "
           f"{len(report['edges'])} transitions; report {report_path}, knowledge base {kb_path}")
     print(evaluation.format(), flush=True)
-    print(f"next: primctl kb info {kb_path}; primctl generate --kb {kb_path} --primitive 1 -o out/p1.csv")
+    print(f"next: primctl kb info {kb_path}; primctl show tree --kb {kb_path} -o out/tree.svg; "
+          f"primctl show primitive 1 --kb {kb_path} -o out/p1.gif")
     return 0
 
 

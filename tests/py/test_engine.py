@@ -109,7 +109,7 @@ def test_thousands_of_malformed_packets_are_dropped_and_counted_and_learning_goe
     summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "fuzz")
     assert summary["alive_after_fuzz"] and summary["exit"] == 0
     # every packet that arrives is refused and counted (input and command channels)
-    assert summary["dropped"] >= 0.9 * summary["packets"]  # 96 % measured: UDP may still lose a few
+    assert summary["dropped"] >= 0.98 * summary["packets"]  # 100 % measured with batches of 20 packets
     assert summary["frames"] > 1100 and summary["segments"] >= 3
 
 

@@ -58,14 +58,21 @@ def fuzz():
         for channel in ("PRIMCTL_JOINTS_IN", "PRIMCTL_COMMAND"):
             bus.publish(channel, payload)
             packets += 1
-        if i % 50 == 49:
-            # Flow control: wait until the engine has taken the batch (it answers a ping with its status), so the
-            # kernel's socket buffer never overflows whatever else the machine is doing.
-            seen = len(statuses)
-            bus.publish("PRIMCTL_COMMAND", command_message("ping"))
-            deadline = time.time() + 5
-            while len(statuses) == seen and time.time() < deadline:
-                time.sleep(0.002)
+        if i % 10 == 9:
+            # Flow control: wait until the engine has taken the batch, so the kernel's socket buffer never
+            # overflows whatever else the machine is doing: ping (it answers with its status) until two answers
+            # in a row show the same count (the 1 Hz status alone could come in the middle of a batch).
+            previous, deadline = None, time.time() + 5
+            while time.time() < deadline:
+                seen = len(statuses)
+                bus.publish("PRIMCTL_COMMAND", command_message("ping"))
+                answer = time.time() + 0.5
+                while len(statuses) == seen and time.time() < answer:
+                    time.sleep(0.002)
+                count = statuses[-1].dropped_messages if statuses else None
+                if count is not None and count == previous:
+                    break
+                previous = count
     alive_after_fuzz = engine.poll() is None
     # Then a real stream: learning still works.
     replay(bus, recording, speed=0, angle_scale=config.input.angle_scale, limit=1200)
