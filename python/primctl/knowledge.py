@@ -276,6 +276,8 @@ def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: b
     exists = os.path.exists(path)
     if not exists and not create:
         raise KnowledgeBaseError(f"{path}: no such knowledge base")
+    if not exists:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     if exists:
         with open(path, "rb") as handle:
             head = handle.read(16)
