@@ -200,6 +200,45 @@ def test_live_view_serves_the_page_events_and_drawings_without_lcm():
         view.close()
 
 
+def test_live_view_draws_the_newest_pose_with_its_markers():
+    import io
+    import time
+
+    from PIL import Image
+
+    import primctl_msgs
+    from primctl import data
+    from primctl.live.replay import marker_message
+    from primctl.view.live import LiveView
+
+    body, frames, markers = _default_frames(300)
+    # The engine's IK output for that pose: joint frame with the base pose (quaternion w, x, y, z).
+    from primctl.kinematics.body import motion_configurations
+    from primctl.mocap import read_amc, read_asf
+    c = motion_configurations(read_amc(data.recording("86_01")), body, read_asf(data.CMU / "86.asf"))
+    r = c.base_rotations[300]
+    w = np.sqrt(max(1e-12, 1 + r[0, 0] + r[1, 1] + r[2, 2])) / 2
+    q = [w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w), (r[1, 0] - r[0, 1]) / (4 * w)]
+    m = primctl_msgs.joint_frame_t()
+    m.frame, m.num_joints, m.names, m.positions = 300, len(body.joint_names), body.joint_names, list(c.joints[300])
+    m.base_position, m.base_orientation, m.base_valid = list(c.base_positions[300]), q, True
+    view = LiveView(body, port=0)
+    try:
+        view.marker_frame(marker_message(300, 0, body.marker_names, markers))
+        for _ in range(5):  # several frames in a burst: the newest is drawn, the others dropped
+            view.joint_frame(m.encode())
+        deadline = time.time() + 20
+        while view.versions["skeleton"] == 0 and time.time() < deadline:
+            time.sleep(0.05)
+        picture = np.asarray(Image.open(io.BytesIO(urllib.request.urlopen(view.url + "skeleton.jpg").read())))
+        assert picture.shape == (360, 480, 3)
+        red = ((picture[:, :, 0] > 170) & (picture[:, :, 1] < 80) & (picture[:, :, 2] < 80)).sum()
+        assert red > 30  # the markers are drawn over the body
+        assert view.counters["frames_in"] == 5 and 1 <= view.counters["frames_drawn"] < 5
+    finally:
+        view.close()
+
+
 def test_live_view_plays_a_learned_primitive_back_as_a_gif(learned_kb):
     from PIL import Image
 
