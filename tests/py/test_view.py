@@ -235,6 +235,8 @@ def test_live_view_draws_the_newest_pose_with_its_markers():
         red = ((picture[:, :, 0] > 170) & (picture[:, :, 1] < 80) & (picture[:, :, 2] < 80)).sum()
         assert red > 30  # the markers are drawn over the body
         assert view.counters["frames_in"] == 5 and 1 <= view.counters["frames_drawn"] < 5
+        snapshot = urllib.request.urlopen(view.url + "skeleton.png").read()
+        assert Image.open(io.BytesIO(snapshot)).format == "PNG"
     finally:
         view.close()
 

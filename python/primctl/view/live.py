@@ -39,6 +39,7 @@ class LiveView:
         self.counters = {"frames_in": 0, "frames_drawn": 0, "draw_seconds": 0.0, "graph_draws": 0,
                          "graph_seconds": 0.0}
         self.models = {}          # node -> its group HMM (for playing primitives back)
+        self.last_picture = None  # the newest pose drawn (numpy RGB)
         self.channels, self.rate = [], 30.0
         self._playback_lock = threading.Lock()
         self._playbacks = {}      # node -> (model, GIF bytes)
@@ -268,6 +269,7 @@ class LiveView:
                     markers[~np.array(mk.valid, dtype=bool)] = np.nan
                 picture = renderer.render(frames, markers, caption=f"frame {m.frame}")
                 self.drawings["skeleton.jpg"] = jpeg_bytes(picture)
+                self.last_picture = picture  # /skeleton.png encodes it on request (a lossless snapshot)
                 self.counters["draw_seconds"] += time.perf_counter() - started
                 self.counters["frames_drawn"] += 1
                 self.versions["skeleton"] += 1
@@ -304,6 +306,11 @@ def _handler(view: LiveView):
                 return self._send(json.dumps({**view.status_fields, **view.rates(), "error": view.error}).encode(),
                                   "application/json")
             name = path.lstrip("/")
+            if name == "skeleton.png":
+                if view.last_picture is None:
+                    return self.send_error(HTTPStatus.NOT_FOUND, "no pose drawn yet")
+                from primctl.view.skeleton import png_bytes
+                return self._send(png_bytes(view.last_picture), "image/png")
             if name.startswith("primitive/") and name.endswith(".gif"):
                 return self._primitive(name[len("primitive/"):-len(".gif")])
             if name in view.drawings:

@@ -73,11 +73,10 @@ def recording_pose(spec: str, body: Body | None = None, asf=None) -> Poses:
         return Poses(frames, observed[-1:], recording.frame_rate, f"{os.path.basename(path)} frame {frame} (IK)")
     from primctl.mocap import read_motion
 
-    skeleton_file = asf
-    motion = read_motion(path, skeleton=skeleton_file)
     if lower.endswith(".bvh"):
         raise ValueError(f"{path}: poses are drawn on the URDF body model from AMC or C3D files; BVH has its own "
                          f"skeleton (convert it, or give the AMC)")
+    motion = read_motion(path, skeleton=asf)
     _check_frame(path, frame, len(motion))
     skeleton = motion.skeleton or default_skeleton()
     c = motion_configurations(motion, body, skeleton)
