@@ -206,8 +206,15 @@ def _start_isolated(args) -> int:
         command += ["--view-fd", str(sock.fileno())]
         opened = open_in_browser(url)
         print(f"live view: {url}" + (" (opened in the browser)" if opened else ""), flush=True)
+    import signal
+
     try:
-        return subprocess.call(command, pass_fds=(sock.fileno(),) if sock else ())
+        session = subprocess.Popen(command, pass_fds=(sock.fileno(),) if sock else ())
+        # Ctrl-C or a kill ends the session inside the namespace cleanly (it saves what it learned), not this
+        # process alone.
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, lambda number, _: session.send_signal(number))
+        return session.wait()
     finally:
         if sock is not None:
             sock.close()

@@ -300,3 +300,30 @@ def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recogniz
     assert versions and versions[-1] - versions[0] > 20
     for shot in summary["screenshots"]:
         assert Path(shot).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and Path(shot).stat().st_size > 20000
+
+
+def test_an_isolated_session_serves_its_live_view_on_this_machines_loopback():
+    import re
+    import time
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    session = subprocess.Popen([sys.executable, "-m", "primctl.cli", "start", "--isolated", "--speed", "4",
+                                "--url", "udpm://239.255.76.67:7667?ttl=0", "--quiet", "--view-port", "0"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = re.search(r"live view: (http://127\.0\.0\.1:\d+/)", session.stdout.readline()).group(1)
+        seen, deadline = {}, time.time() + 60
+        while session.poll() is None and time.time() < deadline and seen.get("segments", 0) < 3:
+            try:  # from outside the namespace the session runs in
+                seen = json.load(urllib.request.urlopen(url + "status.json", timeout=2))
+            except OSError:
+                pass
+            time.sleep(0.3)
+        assert seen.get("segments", 0) >= 3 and seen["state"] == "running", seen
+        out, err = session.communicate(timeout=120)
+    finally:
+        if session.poll() is None:
+            session.kill()
+    assert session.returncode == 0, err[-2000:]
+    assert "session: 4579 frames sent" in out
