@@ -294,7 +294,8 @@ def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recogniz
         for node, fill in later["fills"].items():
             if fill == graphs.RECOGNIZED and earlier["fills"].get(node) not in (None, graphs.RECOGNIZED):
                 changed.add(node)
-    assert changed, "no node changed to the recognized colour"
+    assert any(n.startswith("tree-node-") for n in changed), f"no tree node turned orange: {changed}"
+    assert any(n.startswith("graph-node-") for n in changed), f"no graph node turned orange: {changed}"
     # The pose was redrawn many times while the recording played.
     versions = [int(h["skeleton"]) for h in history if h["skeleton"]]
     assert versions and versions[-1] - versions[0] > 20
