@@ -166,6 +166,11 @@ public:
             lcm_.subscribe(prefix + "JOINTS_IN", &Engine::on_joints, this);
         }
         lcm_.subscribe(prefix + "COMMAND", &Engine::on_command, this);
+        // The controller holds the state it started this engine from (it wrote the file): the deltas leave it out,
+        // so the first one after a restart is as small as any (sending the whole start state is large enough to be
+        // lost on a busy machine, and then asked for again and again).
+        const engine::Learner& l = learner();
+        engine::write_snapshot(l.tree(), l.graph(), l.last_primitive(), l.next_segment(), delta_);
     }
 
     const engine::Learner& learner() const { return markers_ ? markers_->learner() : *learner_; }

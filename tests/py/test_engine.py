@@ -142,6 +142,16 @@ def test_lost_state_messages_are_sent_again_and_every_segment_is_saved(tmp_path)
     assert summary["rows"] == summary["segments"] and summary["nodes"] > 2
 
 
+def test_a_continued_session_sends_only_what_changes_on_the_state_it_started_from(tmp_path):
+    summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "continue", tmp_path / "continue.sqlite")
+    assert summary["exit"] == 0
+    first_sequence, full, first_bytes = summary["states"][0]
+    assert first_sequence == 1 and not full
+    # a delta, not the whole start state again
+    assert first_bytes < 0.5 * summary["start_state_bytes"], summary
+    assert summary["after"] == summary["before"] + summary["segments"] and summary["rows"] == summary["after"]
+
+
 def test_lcm_spy_under_xvfb_finds_every_primctl_type():
     if shutil.which("xvfb-run") is None:
         pytest.skip("needs xvfb-run (Debian's xvfb)")

@@ -169,6 +169,7 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
         config_path = os.path.join(folder, "primd.conf")
         text = engine_config_text(settings, kind, bus_url, prefix, body=body)
         kb = None
+        start_state = None  # the snapshot the engine starts from, when it continues a knowledge base
         source_label = recording.path if recording is not None else f"lcm {bus_url or 'default'}"
         layout = recording if recording is not None else template
         names = ik_channel_names(body.joint_names) if kind == "markers" else list(layout.channel_names)
@@ -184,9 +185,10 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
             restored = kb.restore(settings.tree)
             if restored is not None:
                 state_path = os.path.join(folder, "start.state")
+                start_state = _core.write_snapshot(restored.tree, restored.graph, restored.last_primitive,
+                                                   restored.next_segment)
                 with open(state_path, "wb") as handle:
-                    handle.write(_core.write_snapshot(restored.tree, restored.graph, restored.last_primitive,
-                                                      restored.next_segment))
+                    handle.write(start_state)
                 text += f"state_file = {state_path}\n"
                 if view is not None:
                     view.start_from(restored)
@@ -207,6 +209,8 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
         source_name = recording.path if recording is not None else "lcm"
         persistence = Persistence(kb, config, source_name, ask_for_states) \
             if kb is not None or view is not None else None
+        if persistence is not None and start_state is not None:
+            persistence.reader.read(start_state)  # the engine's deltas build on it
         listening = threading.Event()
         listening.set()
 

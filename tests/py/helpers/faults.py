@@ -2,6 +2,7 @@
   faults.py fuzz          thousands of malformed, truncated, foreign and random packets, then a real stream
   faults.py kill KB       kill -9 of primd in the middle of `primctl start --kb KB`; prints what the KB holds
   faults.py lose KB       a live session that loses every third state message the first time it arrives
+  faults.py continue KB   two sessions into KB; sizes of the second one's state messages and of its start state
 Prints one JSON line."""
 
 import json
@@ -138,5 +139,37 @@ def lose(kb):
                       "rows": len(handle.segment_rows()), "exit": summary.engine_exit}))
 
 
+def continue_(kb):
+    """A session continuing a knowledge base: its engine's deltas must build on the state it was started from,
+    not send it all again (a large message is easily lost on a busy machine)."""
+    from primctl import _core
+    from primctl.knowledge import open_knowledge_base
+    from primctl.live import controller
+
+    quiet = controller.Console(quiet=True)
+    controller.run_session(URL, Config(), recording=Recording(data.recording("13_30"), MarkerOptions()), speed=6,
+                           console=quiet, kb_path=kb)
+    handle = open_knowledge_base(kb)
+    before = handle.restore()
+    start = len(_core.write_snapshot(before.tree, before.graph, before.last_primitive, before.next_segment))
+    handle.close()
+    sizes = []
+
+    class Measuring(controller.Persistence):
+        def state(self, m):
+            sizes.append((m.sequence, m.full, len(m.data)))
+            return super().state(m)
+
+    controller.Persistence = Measuring
+    summary = controller.run_session(URL, Config(), recording=Recording(data.recording("86_09"), MarkerOptions()),
+                                     speed=6, console=quiet, kb_path=kb)
+    handle = open_knowledge_base(kb)
+    after = handle.restore()
+    print(json.dumps({"start_state_bytes": start, "states": sizes, "before": before.next_segment,
+                      "after": after.next_segment, "segments": summary.segments, "rows": len(handle.segment_rows()),
+                      "exit": summary.engine_exit}))
+
+
 if __name__ == "__main__":
-    {"fuzz": lambda: fuzz(), "kill": lambda: kill(sys.argv[2]), "lose": lambda: lose(sys.argv[2])}[sys.argv[1]]()
+    {"fuzz": lambda: fuzz(), "kill": lambda: kill(sys.argv[2]), "lose": lambda: lose(sys.argv[2]),
+     "continue": lambda: continue_(sys.argv[2])}[sys.argv[1]]()
