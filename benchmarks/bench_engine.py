@@ -14,7 +14,6 @@ Runs itself inside a private network namespace (UDP multicast never leaves it), 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys

@@ -9,10 +9,7 @@ and scores the final labelling (frames labelled by the node their segment belong
 
 from __future__ import annotations
 
-import dataclasses
 import time
-
-import numpy as np
 
 from primctl import data
 from primctl.config import Config

@@ -5,7 +5,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from primctl import _core, data
+from primctl import _core
 from primctl.kinematics.asf_urdf import count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import Configurations, body_from_skeleton, default_body, forward, motion_configurations
 from primctl.kinematics.rotations import euler

@@ -1,7 +1,5 @@
 """The knowledge base: exact restoration, refusal of bad files without touching them, survival of a kill."""
 
-import json
-import os
 import signal
 import sqlite3
 import subprocess

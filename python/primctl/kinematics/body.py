@@ -12,7 +12,7 @@ from primctl import _core
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, skeleton_to_urdf
 from primctl.kinematics.markerset import default_marker_set, read_marker_set
 from primctl.kinematics.rotations import euler
-from primctl.mocap import Motion, read_asf
+from primctl.mocap import Motion
 from primctl.mocap.asf import ROOT, AsfSkeleton
 
 MODELS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "models")

@@ -248,7 +248,6 @@ class LiveView:
             self._broadcast("notice", {"kind": "error", "text": self.error, "node": None, "time": time.time()})
             return
         poser = JointFramePoser(self.body)
-        marker_index = None
         try:
             while self._running:
                 if not self._frame_ready.wait(timeout=0.5):
@@ -263,8 +262,6 @@ class LiveView:
                 markers = None
                 if self._markers is not None:
                     mk = primctl_msgs.marker_frame_t.decode(self._markers)
-                    if marker_index is None:
-                        marker_index = list(mk.names)
                     markers = np.array(mk.positions, dtype=float)
                     markers[~np.array(mk.valid, dtype=bool)] = np.nan
                 picture = renderer.render(frames, markers, caption=f"frame {m.frame}")
