@@ -128,11 +128,11 @@ def soak(minutes: float, speed: float):
     rate = 120.0
     engine = start_engine(learner_settings(motions[0], Config()), "joints")
     bus = lcm.LCM(URL)
-    status = {"nodes": 0, "kept": 0}
+    status = {"nodes": 0, "kept": 0, "lost": 0}
 
     def on_status(channel, payload):
         m = primctl_msgs.engine_status_t.decode(payload)
-        status.update(nodes=m.nodes, kept=m.kept_segments)
+        status.update(nodes=m.nodes, kept=m.kept_segments, lost=m.missing_frames)
 
     bus.subscribe("PRIMCTL_STATUS", on_status)
     # The controller's own follower of the engine's state (primctl start's Persistence, saving nothing here):
@@ -156,7 +156,7 @@ def soak(minutes: float, speed: float):
 
     def sample(minute):
         samples.append((minute, rss_mib(engine.pid), status["nodes"], status["kept"],
-                        follower.reader.exemplars_held))
+                        follower.reader.exemplars_held, status["lost"]))
 
     begin = time.perf_counter()
     for i in range(total):
@@ -199,9 +199,9 @@ def main() -> None:
     s = soak(args.minutes, args.speed)
     print(f"soak: {s['stream_minutes']:g} minutes of 120 Hz joint stream at {args.speed:g}x in {s['wall_seconds']:.0f} s;"
           " engine RSS by stream minute (nodes, segments the tree keeps, segments a controller following the"
-          " state holds):")
-    for minute, rss, nodes, kept, held in s["samples"]:
-        print(f"  {minute:5.0f} min: {rss:6.1f} MiB ({nodes} nodes, {kept} kept, {held} held)")
+          " state holds, input frames lost so far):")
+    for minute, rss, nodes, kept, held, lost in s["samples"]:
+        print(f"  {minute:5.0f} min: {rss:6.1f} MiB ({nodes} nodes, {kept} kept, {held} held, {lost} lost)")
     print(f"  state messages followed in order: {s['states']['followed']}; asked to send again "
           f"{s['states']['asked_again']} times")
     first = next((r for m, r, *_ in s["samples"] if m >= s["stream_minutes"] / 3), s["samples"][0][1])
