@@ -56,12 +56,9 @@ def cmd_learn(args) -> int:
     from primctl.learn_command import learn_files, learning_report
     from primctl.reports import write_report
 
-    from primctl.learn_command import MarkerOptions
-
     config = load_config(args.config)
     command = "primctl learn " + " ".join(shlex.quote(a) for a in sys.argv[2:])
-    markers = MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
-                            noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed, label_map=args.label_map)
+    markers = _marker_options(args, label_map=args.label_map)
     started = time.perf_counter()
     run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf,
                                     markers=markers)
@@ -229,8 +226,7 @@ def cmd_start(args) -> int:
     from primctl.live.controller import Console, run_session
 
     config = load_config(args.config)
-    markers = MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
-                            noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed)
+    markers = _marker_options(args)
     stop = _stop_on_signals()
     from primctl.live.logs import LogSource
 
@@ -289,7 +285,7 @@ def cmd_replay(args) -> int:
     import lcm
 
     from primctl.config import load_config
-    from primctl.learn_command import MarkerOptions, Recording
+    from primctl.learn_command import Recording
     from primctl.live.logs import replay_log
     from primctl.live.replay import replay
 
@@ -299,8 +295,7 @@ def cmd_replay(args) -> int:
         sent = replay_log(bus, args.file, args.speed)
     else:
         config = load_config(args.config)
-        markers = MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
-                                noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed)
+        markers = _marker_options(args)
         body = markers.body() if (markers.virtual or args.file.lower().endswith(".c3d")) else None
         sent = replay(bus, Recording(args.file, markers, body=body), args.prefix, args.speed,
                       angle_scale=config.input.angle_scale)
@@ -437,6 +432,23 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _add_marker_options(parser, virtual_help: str) -> None:
+    """The options of marker input (learn, start, replay): the body model and virtual markers."""
+    parser.add_argument("--virtual-markers", action="store_true", help=virtual_help)
+    parser.add_argument("--noise-mm", type=float, default=0.0, help="virtual markers: Gaussian noise (mm)")
+    parser.add_argument("--dropout", type=float, default=0.0, help="virtual markers: share of occluded markers")
+    parser.add_argument("--seed", type=int, default=0, help="virtual markers: random seed")
+    parser.add_argument("--model", help="URDF body model for markers (default: shipped CMU subject 86)")
+    parser.add_argument("--marker-set", help="marker set (TOML) of the model")
+
+
+def _marker_options(args, label_map=None):
+    from primctl.learn_command import MarkerOptions
+
+    return MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
+                         noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed, label_map=label_map)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="primctl", description="Online acquisition of motion primitives.")
     parser.add_argument("--version", action="version", version=f"primctl {__version__}")
@@ -456,13 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--config", help="TOML configuration ([input], [segmentation], [tree], [learner])")
     learn.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     learn.add_argument("--report", help="JSON report to write")
-    learn.add_argument("--virtual-markers", action="store_true",
-                       help="turn joint-angle files into markers of the body model first and learn through IK")
-    learn.add_argument("--noise-mm", type=float, default=0.0, help="virtual markers: Gaussian noise (mm)")
-    learn.add_argument("--dropout", type=float, default=0.0, help="virtual markers: share of occluded markers")
-    learn.add_argument("--seed", type=int, default=0, help="virtual markers: random seed")
-    learn.add_argument("--model", help="URDF body model for marker input (default: shipped CMU subject 86)")
-    learn.add_argument("--marker-set", help="marker set (TOML) of the model for marker input")
+    _add_marker_options(learn, "turn joint-angle files into markers of the body model first and learn through IK")
     learn.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
     learn.set_defaults(handler=cmd_learn)
 
@@ -509,12 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--rate", type=float, default=120.0, help="--source lcm: the marker frame rate (Hz)")
     start.add_argument("--joints-like", help="--source lcm: listen to joint frames laid out (and timed) like this "
                                              "recording (AMC, BVH) instead of marker frames")
-    start.add_argument("--virtual-markers", action="store_true", help="replay a joint-angle file as markers")
-    start.add_argument("--noise-mm", type=float, default=0.0)
-    start.add_argument("--dropout", type=float, default=0.0)
-    start.add_argument("--seed", type=int, default=0)
-    start.add_argument("--model", help="URDF body model for marker input (default: shipped CMU subject 86)")
-    start.add_argument("--marker-set", help="marker set (TOML) of the model")
+    _add_marker_options(start, "replay a joint-angle file as markers")
     start.add_argument("--quiet", action="store_true", help="only the closing summary")
     start.add_argument("--no-view", action="store_true", help="do not serve the live view")
     start.add_argument("--view-port", type=int, default=8765,
@@ -534,12 +535,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay_cmd.add_argument("--speed", type=float, default=1.0, help="1: real time, 0: as fast as possible")
     replay_cmd.add_argument("--prefix", default="PRIMCTL_", help="channel name prefix")
     replay_cmd.add_argument("--config", help="TOML configuration ([input].angle_scale)")
-    replay_cmd.add_argument("--virtual-markers", action="store_true", help="publish a joint-angle file as markers")
-    replay_cmd.add_argument("--noise-mm", type=float, default=0.0)
-    replay_cmd.add_argument("--dropout", type=float, default=0.0)
-    replay_cmd.add_argument("--seed", type=int, default=0)
-    replay_cmd.add_argument("--model", help="URDF body model for marker output")
-    replay_cmd.add_argument("--marker-set", help="marker set (TOML) of the model")
+    _add_marker_options(replay_cmd, "publish a joint-angle file as markers")
     replay_cmd.set_defaults(handler=cmd_replay)
 
     record = sub.add_parser("record", help="record every LCM channel to MCAP (raw payloads + JSON for Foxglove)")
