@@ -7,6 +7,8 @@ import pytest
 from primctl import data
 
 REPO = Path(__file__).resolve().parents[2]
+# The helpers (scripts the tests also run in their own processes) are importable from the tests too.
+sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 
 
 @pytest.fixture(scope="session")

@@ -4,9 +4,9 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import time
 
 import pytest
+from kb_poll import wait_for_count
 
 from primctl import data
 from primctl.config import Config, config_from_dict
@@ -113,18 +113,7 @@ def test_killed_learning_run_leaves_a_knowledge_base_that_resumes(tmp_path):
     process = subprocess.Popen([sys.executable, "-m", "primctl.cli", "learn", *files, "--kb", str(path)],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     # Wait until something has been committed, then kill without warning.
-    deadline = time.time() + 60
-    committed = 0
-    while time.time() < deadline and process.poll() is None:
-        time.sleep(0.05)
-        try:
-            db = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=0.1)
-            committed = db.execute("SELECT COUNT(*) FROM segments").fetchone()[0]
-            db.close()
-        except sqlite3.Error:
-            continue
-        if committed >= 5:
-            break
+    committed = wait_for_count(path, "SELECT COUNT(*) FROM segments", 5, lambda: process.poll() is None)
     process.send_signal(signal.SIGKILL)
     process.wait()
     assert committed >= 5, "the run finished or committed nothing before it could be killed"

@@ -91,19 +91,10 @@ def kill(kb):
     command = [sys.executable, "-m", "primctl.cli", "start", "--source", str(data.recording("86_09")),
                "--speed", "3", "--url", URL, "--kb", kb, "--quiet"]
     controller = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    primitives = 0
-    import sqlite3
-    while time.time() < deadline:
-        time.sleep(0.2)
-        try:
-            db = sqlite3.connect(f"file:{kb}?mode=ro", uri=True, timeout=0.2)
-            primitives = db.execute("SELECT COUNT(*) FROM nodes WHERE id > 0").fetchone()[0]
-            db.close()
-        except sqlite3.Error:
-            continue
-        if primitives >= 2:
-            break
+    from kb_poll import wait_for_count
+
+    primitives = wait_for_count(kb, "SELECT COUNT(*) FROM nodes WHERE id > 0", 2, lambda: controller.poll() is None,
+                                every=0.2)
     # Only this controller's engine: other tests may run engines of their own at the same time.
     engines = subprocess.run(["pgrep", "-P", str(controller.pid), "primd"], capture_output=True, text=True).stdout.split()
     for pid in engines:
