@@ -1,12 +1,14 @@
 """Visualization: GraphViz drawings of the tree and graph, the OSMesa skeleton, `primctl show`, and the live
 view served by `primctl start`, checked in Debian's headless Chromium."""
 
+import io
 import json
 import os
 import shutil
 import subprocess
 import sys
 import threading
+import time
 import types
 import urllib.error
 import urllib.request
@@ -175,6 +177,14 @@ def test_show_refuses_bad_requests_clearly(learned_kb, tmp_path, args, message):
     assert result.returncode == 2 and message in result.stderr, result.stderr
 
 
+def _tree_svg_showing(view, element_id: str, timeout: float = 10.0) -> str:
+    """The view's tree drawing once it shows element_id (it is redrawn in its own thread)."""
+    deadline, svg = time.time() + timeout, ""
+    while element_id not in svg and time.time() < deadline:
+        svg = urllib.request.urlopen(view.url + "tree.svg", timeout=5).read().decode().replace("&#45;", "-")
+    return svg
+
+
 def test_live_view_serves_the_page_events_and_drawings_without_lcm():
     from primctl.kinematics.body import default_body
     from primctl.view import graphs
@@ -191,18 +201,13 @@ def test_live_view_serves_the_page_events_and_drawings_without_lcm():
         view.formed(types.SimpleNamespace(node=1, parent=0, num_members=3, segment=4))
         reader.join(timeout=10)
         assert any(b"new primitive 1" in line for line in got), got
-        deadline = __import__("time").time() + 10
-        svg = ""
-        while "tree-node-1" not in svg and __import__("time").time() < deadline:
-            svg = urllib.request.urlopen(view.url + "tree.svg", timeout=5).read().decode().replace("&#45;", "-")
+        svg = _tree_svg_showing(view, "tree-node-1")
         assert _fill_of(svg, "tree-node-1") == graphs.FORMED
     finally:
         view.close()
 
 
 def test_live_view_draws_the_newest_pose_with_its_markers():
-    import io
-    import time
 
     from PIL import Image
 
@@ -256,16 +261,13 @@ def test_live_view_plays_a_learned_primitive_back_as_a_gif(learned_kb):
         view.configure(channels, rate)
         view.start_from(restored)
         gif = urllib.request.urlopen(view.url + "primitive/1.gif", timeout=60).read()
-        picture = Image.open(__import__("io").BytesIO(gif))
+        picture = Image.open(io.BytesIO(gif))
         assert picture.format == "GIF" and picture.n_frames > 10
         assert urllib.request.urlopen(view.url + "primitive/1.gif", timeout=60).read() == gif  # kept
         with pytest.raises(urllib.error.HTTPError, match="404"):
             urllib.request.urlopen(view.url + f"primitive/{len(restored.tree.nodes) + 5}.gif", timeout=10)
         # the tree it continues from is drawn before the engine sends anything
-        deadline = __import__("time").time() + 10
-        svg = ""
-        while "tree-node-1" not in svg and __import__("time").time() < deadline:
-            svg = urllib.request.urlopen(view.url + "tree.svg", timeout=5).read().decode().replace("&#45;", "-")
+        svg = _tree_svg_showing(view, "tree-node-1")
         assert all(f"tree-node-{n.id}" in svg for n in restored.tree.nodes)
     finally:
         view.close()
@@ -305,7 +307,6 @@ def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recogniz
 
 def test_an_isolated_session_serves_its_live_view_on_this_machines_loopback():
     import re
-    import time
 
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")

@@ -9,6 +9,7 @@ happens in two worker threads of their own."""
 from __future__ import annotations
 
 import collections
+import copy
 import json
 import os
 import queue
@@ -179,7 +180,7 @@ class LiveView:
         self._broadcast("notice", notice)
 
     def _broadcast(self, event: str, data) -> None:
-        message = f"event: {event}\ndata: {json.dumps(data)}\n\n".encode()
+        message = _event(event, data)
         with self.lock:
             clients = list(self.clients)
         for q in clients:
@@ -194,12 +195,12 @@ class LiveView:
             backlog = list(self.notices)
             self.clients.append(q)
         for notice in backlog:
-            q.put_nowait(f"event: notice\ndata: {json.dumps(notice)}\n\n".encode())
+            q.put_nowait(_event("notice", notice))
         for event in ("drawings", "skeleton"):
             if self.versions[event]:
-                q.put_nowait(f"event: {event}\ndata: {json.dumps({'version': self.versions[event]})}\n\n".encode())
+                q.put_nowait(_event(event, {"version": self.versions[event]}))
         if self.status_fields:
-            q.put_nowait(f"event: status\ndata: {json.dumps(self.status_fields)}\n\n".encode())
+            q.put_nowait(_event("status", self.status_fields))
         return q
 
     def _unsubscribe(self, q) -> None:
@@ -215,18 +216,14 @@ class LiveView:
             if not self._running:
                 return
             with self.lock:
-                snapshot = graphs.LearnedState(
-                    nodes={k: graphs.NodeView(v.id, v.parent, list(v.children), v.members, v.pool, v.placements)
-                           for k, v in self.learned.nodes.items()},
-                    edges=dict(self.learned.edges), formed=set(self.learned.formed),
-                    recognized=self.learned.recognized, transition=self.learned.transition)
+                snapshot = copy.deepcopy(self.learned)
             started = time.perf_counter()
             try:
                 tree = graphs.render(graphs.tree_dot(snapshot), "svg")
                 graph = graphs.render(graphs.graph_dot(snapshot), "svg")
             except Exception as error:  # dot failing must not end the session; the page says so
                 self.error = f"drawing the tree and graph failed: {error}"
-                self._broadcast("notice", {"kind": "error", "text": self.error, "node": None, "time": time.time()})
+                self._notice("error", self.error, None)
                 continue
             self.counters["graph_seconds"] += time.perf_counter() - started
             self.counters["graph_draws"] += 1
@@ -245,7 +242,7 @@ class LiveView:
             renderer = SkeletonRenderer(self.body, *self.size)
         except Exception as error:
             self.error = f"the skeleton view is off: {error}"
-            self._broadcast("notice", {"kind": "error", "text": self.error, "node": None, "time": time.time()})
+            self._notice("error", self.error, None)
             return
         poser = JointFramePoser(self.body)
         try:
@@ -276,6 +273,11 @@ class LiveView:
                     time.sleep(pause)
         finally:
             renderer.close()
+
+
+def _event(event: str, data) -> bytes:
+    """One server-sent event."""
+    return f"event: {event}\ndata: {json.dumps(data)}\n\n".encode()
 
 
 def _handler(view: LiveView):
