@@ -82,11 +82,15 @@ class Persistence:
         self.saved = 0
 
     def segment(self, m) -> None:
+        if self.kb is None:  # following the state only: nothing to save them with (they would pile up)
+            return
         with self.lock:
             self.pending_segments.append(SegmentRecord(self.source, m.segment, m.start_frame, m.end_frame, m.node,
                                                        m.recognized, m.learned, m.node, m.distance))
 
     def formed(self, m) -> None:
+        if self.kb is None:
+            return
         with self.lock:
             self.pending_formed.append((m.node, list(m.members)))
 
