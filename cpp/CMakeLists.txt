@@ -124,7 +124,7 @@ if(PRIMCTL_BUILD_ENGINE)
   add_custom_command(
     OUTPUT ${lcm_cpp_headers} ${lcm_java_sources} ${lcm_python_sources}
     COMMAND ${CMAKE_COMMAND} -E make_directory ${lcm_out}/cpp ${lcm_out}/java ${lcm_out}/python
-    COMMAND "${PRIMCTL_LCM_GEN}" --cpp --cpp-hpath ${lcm_out}/cpp --java --jpath ${lcm_out}/java
+    COMMAND "${PRIMCTL_LCM_GEN}" --cpp --cpp-std=c++11 --cpp-hpath ${lcm_out}/cpp --java --jpath ${lcm_out}/java
             --python --ppath ${lcm_out}/python ${primctl_lcm_types}
     DEPENDS ${primctl_lcm_types}
     COMMENT "Generating LCM types (C++, Java, Python)")

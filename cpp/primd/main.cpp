@@ -139,6 +139,11 @@ public:
         channel_status_ = prefix + "STATUS";
         channel_joints_out_ = prefix + "JOINTS";
         channel_state_ = prefix + "STATE";
+        // Messages carry the session they belong to: this engine obeys only its controller's commands, stamps
+        // everything it publishes, and learns from its own session's frames (and, listening to a lab's stream,
+        // from sources outside any session: session 0). Others on the same bus are counted and ignored.
+        session_ = std::stoll(config.text("session", "0"));
+        accept_outside_frames_ = config.text("input_sessions", "any") == "any";
         const std::string input = config.text("input");
         const engine::LearnerSettings settings = learner_settings(config);
         Start start = start_state(config, settings);
@@ -192,6 +197,7 @@ public:
         const auto bytes = engine::write_snapshot(l.tree(), l.graph(), l.last_primitive(), l.next_segment(), delta_);
         primctl_msgs::state_t m;
         m.utime = now_us();
+        m.session = session_;
         m.sequence = ++state_sequence_;
         m.full = full;
         m.size = static_cast<int32_t>(bytes.size());
@@ -220,10 +226,16 @@ public:
     void publish_status(const char* state) {
         primctl_msgs::engine_status_t s;
         s.utime = now_us();
+        s.session = session_;
         s.state = state;
         s.frames = frames_;
         s.invalid_frames = learner().segmenter().counters().invalid_frames;
         s.dropped_messages = dropped_;
+        s.foreign_messages = foreign_;
+        s.rejected_frames = rejected_;
+        s.stream_restarts = 0;
+        s.handler_errors = 0;
+        s.last_error = "";
         s.out_of_order = out_of_order_;
         s.missing_frames = missing_;
         s.ik_failures = ik_failures_;
@@ -242,6 +254,12 @@ public:
     bool finished() const { return finished_; }
 
 private:
+    bool own_frame(int64_t session) {
+        if (session == session_ || (session == 0 && accept_outside_frames_)) return true;
+        ++foreign_;
+        return false;
+    }
+
     bool in_order(int64_t frame) {
         if (frame <= last_frame_) {
             ++out_of_order_;
@@ -258,6 +276,7 @@ private:
             ++dropped_;
             return;
         }
+        if (!own_frame(msg.session)) return;
         if (!in_order(msg.frame)) return;
         observed_.setConstant(std::nan(""));
         for (int32_t i = 0; i < msg.num_markers; ++i) {
@@ -282,8 +301,9 @@ private:
             ++dropped_;
             return;
         }
+        if (!own_frame(msg.session)) return;
         if (msg.num_joints != learner_->segmenter().settings().input_width) {
-            ++dropped_;  // a frame of another body: counted, not learned from
+            ++rejected_;  // a frame of another body: counted, not learned from
             return;
         }
         if (!in_order(msg.frame)) return;
@@ -299,6 +319,10 @@ private:
         primctl_msgs::command_t msg;
         if (!decode(buffer, msg)) {
             ++dropped_;
+            return;
+        }
+        if (msg.session != session_) {
+            ++foreign_;  // another session's controller
             return;
         }
         if (msg.command == "shutdown") shutdown_ = true;
@@ -325,6 +349,7 @@ private:
     void publish_joints(int64_t utime, int64_t frame, const kinematics::Configuration& c, bool base_valid) {
         primctl_msgs::joint_frame_t msg;
         msg.utime = utime;
+        msg.session = session_;
         msg.frame = frame;
         msg.num_joints = static_cast<int32_t>(c.joints.size());
         msg.names = model_->joint_names();
@@ -357,6 +382,7 @@ private:
             if (e.kind == engine::EventKind::kSegment) {
                 primctl_msgs::segment_event_t m;
                 m.utime = now_us();
+                m.session = session_;
                 m.segment = e.segment;
                 m.start_frame = source_frame(e.start);
                 m.end_frame = source_frame(e.end);
@@ -374,6 +400,7 @@ private:
             } else if (e.kind == engine::EventKind::kTransition) {
                 primctl_msgs::transition_event_t m;
                 m.utime = now_us();
+                m.session = session_;
                 m.from_node = e.from;
                 m.to_node = e.to;
                 m.count = e.count;
@@ -382,6 +409,7 @@ private:
             } else {
                 primctl_msgs::primitive_event_t m;
                 m.utime = now_us();
+                m.session = session_;
                 m.kind = e.kind == engine::EventKind::kPrimitiveFormed ? primctl_msgs::primitive_event_t::FORMED
                                                                        : primctl_msgs::primitive_event_t::RECOGNIZED;
                 m.node = e.node;
@@ -408,6 +436,9 @@ private:
     std::deque<int64_t> source_frames_;  // source frame numbers of the learner's frames from first_index_ on
     Index first_index_ = 0;
     int64_t last_frame_ = std::numeric_limits<int64_t>::min();
+    int64_t session_ = 0;
+    bool accept_outside_frames_ = true;
+    int64_t foreign_ = 0, rejected_ = 0;
     int64_t frames_ = 0, dropped_ = 0, out_of_order_ = 0, missing_ = 0, ik_failures_ = 0;
     double step_seconds_ = 0, max_step_seconds_ = 0, last_rms_ = 0;
     bool shutdown_ = false;

@@ -28,11 +28,17 @@ def _fields(prefix: str, settings, names) -> list[str]:
 
 
 def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: str = DEFAULT_URL,
-                       prefix: str = DEFAULT_PREFIX, body=None) -> str:
+                       prefix: str = DEFAULT_PREFIX, body=None, session: int = 0,
+                       input_sessions: str = "any") -> str:
+    """`session`: the id every message of this engine carries (it obeys only commands with it);
+    `input_sessions`: "own" learns only from frames of its session (a file the controller replays), "any" also
+    from sources outside any session (session 0: a lab's stream, `primctl replay`)."""
     if input_kind not in ("joints", "markers"):
         raise ValueError(f"input must be 'joints' or 'markers', got {input_kind!r}")
+    if input_sessions not in ("own", "any"):
+        raise ValueError(f"input_sessions must be 'own' or 'any', got {input_sessions!r}")
     lines = ["# primd configuration, written by primctl", f"lcm_url = {url}", f"channel_prefix = {prefix}",
-             f"input = {input_kind}"]
+             f"input = {input_kind}", f"session = {int(session)}", f"input_sessions = {input_sessions}"]
     lines += _fields("segmentation", settings.segmentation, _core.segmenter_setting_names())
     lines += _fields("tree", settings.tree, _core.tree_setting_names())
     lines.append(f"learner.max_segment_frames = {settings.max_segment_frames}")

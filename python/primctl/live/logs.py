@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import json
+import struct
 import threading
 import time
 
@@ -121,9 +122,23 @@ def log_events(path):
         yield event.channel, event.data, event.timestamp / 1e6
 
 
-def replay_log(bus, path, speed: float = 1.0, stop=None, channels=None) -> int:
+def _restamped(data: bytes, session: int) -> bytes:
+    """An input frame of a recording as a frame of `session` (other messages, and undecodable ones, as they are)."""
+    for kind in (primctl_msgs.marker_frame_t, primctl_msgs.joint_frame_t):
+        if data[:8] == kind._get_packed_fingerprint():
+            try:
+                msg = kind.decode(data)
+            except (ValueError, struct.error, UnicodeDecodeError):
+                return data
+            msg.session = session
+            return msg.encode()
+    return data
+
+
+def replay_log(bus, path, speed: float = 1.0, stop=None, channels=None, session: int | None = None) -> int:
     """Publishes a recording's raw messages again, with their original spacing divided by speed (0: paced as
-    fast as the bus takes them). Returns the number of messages."""
+    fast as the bus takes them). Returns the number of messages. With `session`, the input frames are sent as
+    that session's (the session they were recorded in is over)."""
     start_wall, start_log, sent = time.monotonic(), None, 0
     for channel, data, stamp in log_events(path):
         if stop is not None and stop():
@@ -138,7 +153,7 @@ def replay_log(bus, path, speed: float = 1.0, stop=None, channels=None) -> int:
                 time.sleep(delay)
         else:
             time.sleep(0.001)
-        bus.publish(channel, data)
+        bus.publish(channel, data if session is None else _restamped(data, session))
         sent += 1
     return sent
 

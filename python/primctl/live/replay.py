@@ -4,6 +4,7 @@ them, paced so the kernel's socket buffers do not overflow)."""
 
 from __future__ import annotations
 
+import secrets
 import time
 
 import numpy as np
@@ -13,18 +14,24 @@ import primctl_msgs
 PACE_SECONDS = 0.001  # between frames when speed is 0
 
 
-def joint_message(frame: int, utime: int, names, values) -> bytes:
+def new_session_id() -> int:
+    """A session id (never 0, which stands for sources outside any session), random so that sessions started
+    on one bus at the same moment are told apart."""
+    return secrets.randbits(62) | 1
+
+
+def joint_message(frame: int, utime: int, names, values, session: int = 0) -> bytes:
     msg = primctl_msgs.joint_frame_t()
-    msg.utime, msg.frame, msg.num_joints = utime, frame, len(names)
+    msg.utime, msg.session, msg.frame, msg.num_joints = utime, session, frame, len(names)
     msg.names = list(names)
     msg.positions = [float(v) for v in values]
     msg.base_valid = False
     return msg.encode()
 
 
-def marker_message(frame: int, utime: int, names, positions: np.ndarray) -> bytes:
+def marker_message(frame: int, utime: int, names, positions: np.ndarray, session: int = 0) -> bytes:
     msg = primctl_msgs.marker_frame_t()
-    msg.utime, msg.frame, msg.num_markers = utime, frame, len(names)
+    msg.utime, msg.session, msg.frame, msg.num_markers = utime, session, frame, len(names)
     msg.names = list(names)
     seen = np.isfinite(positions).all(axis=1)
     msg.valid = [bool(v) for v in seen]
@@ -32,28 +39,29 @@ def marker_message(frame: int, utime: int, names, positions: np.ndarray) -> byte
     return msg.encode()
 
 
-def command_message(command: str, argument: str = "") -> bytes:
+def command_message(command: str, argument: str = "", session: int = 0) -> bytes:
     msg = primctl_msgs.command_t()
-    msg.utime = int(time.time() * 1e6)
+    msg.utime, msg.session = int(time.time() * 1e6), session
     msg.command, msg.argument = command, argument
     return msg.encode()
 
 
 def replay(bus, recording, prefix: str = "PRIMCTL_", speed: float = 1.0, stop=None, on_frame=None,
-           angle_scale: float = 1.0, limit: int | None = None) -> int:
+           angle_scale: float = 1.0, limit: int | None = None, session: int = 0) -> int:
     """Publishes every frame of a learn_command.Recording; returns the number of frames sent. Joint angles go
     out in radians (file values times angle_scale: pi/180 for AMC and BVH degrees). `stop()` ends it early;
-    `on_frame(i)` is called after each frame; `limit` stops after that many frames."""
+    `on_frame(i)` is called after each frame; `limit` stops after that many frames; the frames carry
+    `session` (0: outside any session)."""
     rate = recording.frame_rate
     start = time.monotonic()
     if recording.markers is not None:
         names, channel = recording.body.marker_names, prefix + "MARKERS"
         frames = recording.markers
-        encode = lambda i: marker_message(i, int(i * 1e6 / rate), names, frames[i])
+        encode = lambda i: marker_message(i, int(i * 1e6 / rate), names, frames[i], session)
     else:
         names, channel = recording.channel_names, prefix + "JOINTS_IN"
         frames = recording.motion.frames * angle_scale
-        encode = lambda i: joint_message(i, int(i * 1e6 / rate), names, frames[i])
+        encode = lambda i: joint_message(i, int(i * 1e6 / rate), names, frames[i], session)
     sent = 0
     for i in range(len(frames) if limit is None else min(limit, len(frames))):
         if stop is not None and stop():

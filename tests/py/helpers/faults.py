@@ -25,6 +25,11 @@ from primctl.live.replay import command_message, replay
 URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
+def counted(status) -> int:
+    """Input messages the engine did not learn from, whatever the reason."""
+    return status.dropped_messages + status.rejected_frames + status.foreign_messages
+
+
 def fuzz():
     from engine_roundtrip import start_engine
 
@@ -70,7 +75,7 @@ def fuzz():
                 answer = time.time() + 0.5
                 while len(statuses) == seen and time.time() < answer:
                     time.sleep(0.002)
-                count = statuses[-1].dropped_messages if statuses else None
+                count = counted(statuses[-1]) if statuses else None
                 if count is not None and count == previous:
                     break
                 previous = count
@@ -84,7 +89,7 @@ def fuzz():
     listening[0] = False
     last = statuses[-1]
     print(json.dumps({"alive_after_fuzz": alive_after_fuzz, "exit": code, "packets": packets,
-                      "dropped": last.dropped_messages, "frames": last.frames, "segments": last.segments}))
+                      "dropped": counted(last), "frames": last.frames, "segments": last.segments}))
 
 
 def kill(kb):
