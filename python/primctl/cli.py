@@ -408,12 +408,9 @@ def cmd_demo(args) -> int:
     paths = [str(data.recording(name)) for name in data.DEMO_RECORDINGS]
     os.makedirs(args.output, exist_ok=True)
     kb_path = os.path.join(args.output, "kb.sqlite")
-    if os.path.exists(kb_path) and not args.keep:
-        for suffix in ("", "-wal", "-shm"):
-            if os.path.exists(kb_path + suffix):
-                os.remove(kb_path + suffix)
     _progress(f"primctl {__version__}: learning {len(paths)} bundled CMU recordings into {kb_path}")
-    run, segments, kb = learn_files(paths, config, kb_path=kb_path, command="primctl demo")
+    # Without --keep the old knowledge base is emptied once its lock is held (not under another writer's feet).
+    run, segments, kb = learn_files(paths, config, kb_path=kb_path, command="primctl demo", fresh=not args.keep)
     kb.close()
     report = learning_report(run, segments)
     report_path = os.path.join(args.output, "report.json")

@@ -6,15 +6,32 @@ Every change is written in one transaction, so an interrupted run loses at most 
 restores the learner exactly: the same next input gives the same placements. A file that is not a primctl
 knowledge base, is damaged, or was written by a newer schema is refused with a clear message and never
 written to.
+
+One writer at a time: a writer (open_knowledge_base(..., create=True)) holds an exclusive lock on the sidecar
+file `<kb>.lock` (flock; it records the holder's pid and command) from opening to close(); a second writer is
+refused at once, naming the holder. The kernel releases the lock when the holder dies, so a killed run leaves no
+stale lock (only, possibly, the sidecar file, which the next writer reuses). Readers take no lock: they open the
+file read-only and read in one transaction (`reading()`), so they see one committed state however a writer
+goes on. Segments and exemplars are history: they are inserted, and a segment number that is saved already is
+an error, never a replacement; nodes, edges, meta and a segment's current group are state, updated in place.
+A write that fails (full disk, I/O error, read-only file) is a KnowledgeBaseError naming the file; its
+transaction is rolled back and everything committed before stays.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
+import errno
+import fcntl
 import json
 import os
+import shlex
 import sqlite3
+import sys
+import time
+import urllib.parse
 
 import numpy as np
 
@@ -47,6 +64,101 @@ CREATE TABLE segments (number INTEGER PRIMARY KEY, session INTEGER NOT NULL, sou
 
 class KnowledgeBaseError(ValueError):
     """The knowledge base file cannot be used; the message names it and says why."""
+
+
+LOCK_SUFFIX = ".lock"
+_READ_ONLY_ERRNOS = (errno.EACCES, errno.EPERM, errno.EROFS)
+
+
+def _this_command() -> str:
+    argv = list(sys.argv) or ["python"]
+    name = os.path.basename(argv[0])
+    if name.startswith("primctl") or name in ("cli.py", "__main__.py"):
+        name = "primctl"
+    command = " ".join([name] + [shlex.quote(a) for a in argv[1:]])
+    return command if len(command) <= 200 else command[:197] + "..."
+
+
+def _cause(error: sqlite3.Error) -> str:
+    """What an SQLite write error means, for the message."""
+    text = str(error)
+    lower = text.lower()
+    if "full" in lower:
+        return f"the disk is full ({text})"
+    if "readonly" in lower or "read-only" in lower:
+        return f"the file is read-only ({text})"
+    if "i/o" in lower:
+        return f"the disk failed ({text})"
+    return text
+
+
+class WriterLock:
+    """The one-writer lock of a knowledge base: an exclusive flock on the sidecar `<kb>.lock`, which records the
+    holder ("pid N: command"). Held from acquire() to release(), or until the holder dies (the kernel releases
+    flocks of a dead process). release() removes the sidecar; a writer that locked a sidecar removed meanwhile
+    locks the new one instead, so two writers never both hold the lock."""
+
+    def __init__(self, kb_path: str):
+        self.kb_path = kb_path
+        self.path = kb_path + LOCK_SUFFIX
+        self.fd: int | None = None
+
+    def _holder(self, fd: int) -> str:
+        for _ in range(20):  # the holder writes its name just after locking
+            text = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip()
+            if text:
+                return text
+            time.sleep(0.01)
+        return "a process that did not say which"
+
+    def acquire(self) -> "WriterLock":
+        folder = os.path.dirname(os.path.abspath(self.path))
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            except OSError as error:
+                if error.errno in _READ_ONLY_ERRNOS:
+                    raise KnowledgeBaseError(f"{self.kb_path}: read-only ({folder}: {error.strerror}); primctl cannot "
+                                             f"learn into it (its folder must be writable: the journal and the "
+                                             f"lock live beside it)") from None
+                raise KnowledgeBaseError(f"{self.kb_path}: cannot be written ({self.path}: "
+                                         f"{error.strerror or error})") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = self._holder(fd)
+                os.close(fd)
+                raise KnowledgeBaseError(f"{self.kb_path}: in use by another writer ({holder}); one process at a "
+                                         f"time learns into a knowledge base: wait for it to end or use another "
+                                         f"file") from None
+            except OSError as error:
+                os.close(fd)
+                raise KnowledgeBaseError(f"{self.kb_path}: cannot lock {self.path} ({error.strerror or error})") \
+                    from None
+            try:
+                current = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                current = False
+            if current:
+                break
+            os.close(fd)  # its holder removed it while we waited for it: lock the one there now
+        self.fd = fd
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"pid {os.getpid()}: {_this_command()}\n".encode(), 0)
+        except OSError:
+            pass  # a full disk: the lock holds all the same, only its holder goes unnamed
+        return self
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        try:
+            os.unlink(self.path)  # while still holding it: see acquire()
+        except OSError:
+            pass
+        os.close(self.fd)
+        self.fd = None
 
 
 # -- HMM parameters as bytes: int64 K, D, then float64 start, transition, means, variances
@@ -88,14 +200,47 @@ def _now() -> str:
 class KnowledgeBase:
     """An open knowledge base. Use `open_knowledge_base(path, create=...)`."""
 
-    def __init__(self, path: str, connection: sqlite3.Connection):
+    def __init__(self, path: str, connection: sqlite3.Connection, lock: WriterLock | None = None):
         self.path = path
         self.db = connection
+        self.lock = lock  # None: a reader
         self.session: int | None = None
         self._saved_revisions: dict[int, int] = {}
         self._saved_exemplars: set[int] = set()
         self._saved_edges: dict[tuple[int, int], int] = {}
+        self._saved_segments: set[int] = set()  # the segments this writer inserted (their group may change)
         self._segment_position = 0
+
+    @property
+    def writable(self) -> bool:
+        return self.lock is not None
+
+    @contextlib.contextmanager
+    def reading(self):
+        """Every read inside sees the same committed state of the file: one read transaction (WAL: a snapshot),
+        whatever a writer commits meanwhile. Nests (the outermost one decides)."""
+        if self.db.in_transaction:
+            yield self
+            return
+        self.db.execute("BEGIN")
+        try:
+            yield self
+        finally:
+            if self.db.in_transaction:
+                self.db.rollback()  # nothing was written: ends the read transaction
+
+    @contextlib.contextmanager
+    def _writing(self, what: str):
+        """One write transaction; an SQLite failure (full disk, I/O error, read-only file) is a KnowledgeBaseError
+        naming the file. The transaction is rolled back: everything committed before stays."""
+        if self.lock is None:
+            raise KnowledgeBaseError(f"{self.path}: opened for reading; {what} cannot be saved")
+        try:
+            with self.db:
+                yield
+        except sqlite3.Error as error:
+            raise KnowledgeBaseError(f"{self.path}: could not save {what}: {_cause(error)}; everything saved before "
+                                     f"is kept") from None
 
     # -- metadata
     def meta(self, key: str, default=None):
@@ -105,12 +250,12 @@ class KnowledgeBase:
     def is_empty(self) -> bool:
         return self.db.execute("SELECT COUNT(*) FROM nodes").fetchone()[0] == 0
 
-    def _set_meta(self, key: str, value) -> None:
+    def _set_meta(self, key: str, value) -> None:  # state: replaced
         self.db.execute("INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)", (key, json.dumps(value)))
 
     # -- sessions
     def begin_session(self, command: str) -> int:
-        with self.db:
+        with self._writing("the session"):
             cursor = self.db.execute("INSERT INTO sessions (started, command, primctl_version) VALUES (?, ?, ?)",
                                      (_now(), command, __version__))
         self.session = cursor.lastrowid
@@ -118,17 +263,17 @@ class KnowledgeBase:
 
     def begin_file(self, source: str, frames: int) -> None:
         self._segment_position += 1
-        with self.db:
+        with self._writing(f"the start of {source}"):
             self.db.execute("INSERT INTO session_files (session, position, source, frames) VALUES (?, ?, ?, ?)",
                             (self.session, self._segment_position, source, frames))
 
     def end_file(self, segments: int) -> None:
-        with self.db:
+        with self._writing("the end of the file"):
             self.db.execute("UPDATE session_files SET segments = ?, finished = 1 WHERE session = ? AND position = ?",
                             (segments, self.session, self._segment_position))
 
     def end_session(self) -> None:
-        with self.db:
+        with self._writing("the end of the session"):
             self.db.execute("UPDATE sessions SET finished = ? WHERE id = ?", (_now(), self.session))
 
     # -- what the primitives are made of
@@ -145,7 +290,7 @@ class KnowledgeBase:
             raise KnowledgeBaseError(f"{self.path}: holds primitives of the joints {sorted(set(joints(saved)))} in "
                                      f"another order or layout than {source}; it cannot be learned into it")
         if saved is None:
-            with self.db:
+            with self._writing("the input's channels"):
                 self._set_meta("channels", list(channels))
                 self._set_meta("angle_scale", angle_scale)
                 self._set_meta("processing_rate", processing_rate)
@@ -162,8 +307,12 @@ class KnowledgeBase:
     def save_state(self, nodes, edges, dimension: int, last_primitive: int, next_segment: int, segments=(),
                    config: dict | None = None, formed=()) -> None:
         """save() for nodes and edges as they come (from a live tree, or from the engine's state snapshots):
-        nodes whose revision was saved already are skipped."""
-        with self.db:
+        nodes whose revision was saved already are skipped. Exemplars and segments are history, inserted once
+        (a number saved already, not by this writer, is an error); nodes, edges and a segment's group are state."""
+        segments = list(segments)
+        revisions, exemplars, edge_counts, inserted = {}, set(), {}, set()
+        what = f"segment {segments[-1].number}" if segments else "the learned state"
+        with self._writing(what):
             if config is not None:
                 self._set_meta("config", config)
                 self._set_meta("dimension", dimension)
@@ -171,14 +320,18 @@ class KnowledgeBase:
                 if self._saved_revisions.get(node.id) == node.revision:
                     continue
                 for exemplar in list(node.pool) + list(node.members):
-                    if exemplar.segment in self._saved_exemplars:
+                    if exemplar.segment in self._saved_exemplars or exemplar.segment in exemplars:
                         continue
                     data = np.ascontiguousarray(exemplar.data, dtype="<f8")
-                    self.db.execute(
-                        "INSERT OR REPLACE INTO exemplars VALUES (?, ?, ?, ?, ?, ?)",
-                        (exemplar.segment, data.shape[0], data.shape[1], data.tobytes(),
-                         model_to_bytes(exemplar.model), exemplar.own_log_likelihood))
-                    self._saved_exemplars.add(exemplar.segment)
+                    try:
+                        self.db.execute(
+                            "INSERT INTO exemplars VALUES (?, ?, ?, ?, ?, ?)",
+                            (exemplar.segment, data.shape[0], data.shape[1], data.tobytes(),
+                             model_to_bytes(exemplar.model), exemplar.own_log_likelihood))
+                    except sqlite3.IntegrityError:
+                        raise KnowledgeBaseError(f"{self.path}: the exemplar of segment {exemplar.segment} is saved "
+                                                 f"already (by another run?); it is not overwritten") from None
+                    exemplars.add(exemplar.segment)
                 self.db.execute(
                     "INSERT OR REPLACE INTO nodes VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     (node.id, node.parent, node.depth, int(node.has_model),
@@ -186,25 +339,49 @@ class KnowledgeBase:
                      node.placements, node.revision, json.dumps(list(node.children)),
                      json.dumps([e.segment for e in node.pool]), json.dumps([e.segment for e in node.members]),
                      np.asarray(node.distance_history, dtype="<f8").tobytes()))
-                self._saved_revisions[node.id] = node.revision
+                revisions[node.id] = node.revision
             for edge in edges:
                 key = (edge.from_, edge.to)
                 if self._saved_edges.get(key) != edge.count:
                     self.db.execute("INSERT OR REPLACE INTO edges VALUES (?, ?, ?)", (edge.from_, edge.to, edge.count))
-                    self._saved_edges[key] = edge.count
+                    edge_counts[key] = edge.count
             for s in segments:
-                self.db.execute(
-                    "INSERT OR REPLACE INTO segments VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                    (s.number, self.session or 0, s.source, s.start, s.end, s.node, s.final_node, int(s.recognized),
-                     int(s.learned), float(s.distance)))
+                if s.number in self._saved_segments or s.number in inserted:  # its group changed since
+                    self.db.execute("UPDATE segments SET final_node = ? WHERE number = ?", (s.final_node, s.number))
+                    continue
+                try:
+                    self.db.execute(
+                        "INSERT INTO segments VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                        (s.number, self.session or 0, s.source, s.start, s.end, s.node, s.final_node,
+                         int(s.recognized), int(s.learned), float(s.distance)))
+                except sqlite3.IntegrityError:
+                    raise KnowledgeBaseError(self._segment_taken(s.number)) from None
+                inserted.add(s.number)
             for node_id, members in formed:
                 self.db.executemany("UPDATE segments SET final_node = ? WHERE number = ?",
                                     [(node_id, m) for m in members])
             self._set_meta("last_primitive", last_primitive)
             self._set_meta("next_segment", next_segment)
+        # Only what was committed counts as saved (a failed transaction is written again next time).
+        self._saved_revisions.update(revisions)
+        self._saved_exemplars |= exemplars
+        self._saved_edges.update(edge_counts)
+        self._saved_segments |= inserted
+
+    def _segment_taken(self, number: int) -> str:
+        row = self.db.execute("SELECT session, source, start, \"end\" FROM segments WHERE number = ?",
+                              (number,)).fetchone()
+        where = f" (session {row[0]}, {row[1]} frames {row[2]}-{row[3]})" if row else ""
+        return (f"{self.path}: segment {number} is saved already{where}; it is not overwritten (was the knowledge "
+                f"base changed by another run?)")
 
     def restore(self, tree_settings: _core.TreeSettings | None = None) -> Restored | None:
-        """The saved learner state, or None for a knowledge base with nothing learned yet."""
+        """The saved learner state, or None for a knowledge base with nothing learned yet: one consistent state,
+        read in one transaction while a writer may go on."""
+        with self.reading():
+            return self._restore(tree_settings)
+
+    def _restore(self, tree_settings: _core.TreeSettings | None) -> Restored | None:
         if self.is_empty():
             return None
         where = self.path
@@ -216,7 +393,6 @@ class KnowledgeBase:
                                          f"{frames} x {dimension})")
             exemplars[segment] = _core.Exemplar(segment, values.reshape(frames, dimension).copy(),
                                                 model_from_bytes(model, f"{where}: exemplar {segment}"), own)
-            self._saved_exemplars.add(segment)
         nodes = []
         rows = self.db.execute("SELECT * FROM nodes ORDER BY id").fetchall()
         for (node_id, parent, depth, has_model, model, radius, cutoff, placements, revision, children, pool,
@@ -235,7 +411,6 @@ class KnowledgeBase:
             except KeyError as missing:
                 raise KnowledgeBaseError(f"{where}: node {node_id} refers to missing exemplar {missing}") from None
             nodes.append(node)
-            self._saved_revisions[node_id] = revision
         config = self.meta("config", {})
         if tree_settings is None:
             from primctl.config import config_from_dict
@@ -246,12 +421,18 @@ class KnowledgeBase:
             graph = _core.PrimitiveGraph.restore([n.id for n in nodes if n.id != 0], edges)
         except ValueError as error:
             raise KnowledgeBaseError(f"{where}: inconsistent ({error})") from None
+        self._saved_exemplars |= set(exemplars)
+        self._saved_revisions.update({node.id: node.revision for node in nodes})
         self._saved_edges = {(e.from_, e.to): e.count for e in edges}
         return Restored(tree=tree, graph=graph, last_primitive=int(self.meta("last_primitive", -1)),
                         next_segment=int(self.meta("next_segment", 0)), config=config)
 
     # -- reading for people
     def sessions(self) -> list[dict]:
+        with self.reading():
+            return self._sessions()
+
+    def _sessions(self) -> list[dict]:
         out = []
         for sid, started, finished, command, version in self.db.execute("SELECT * FROM sessions ORDER BY id"):
             files = [dict(source=s, frames=f, segments=n, finished=bool(done)) for s, f, n, done in self.db.execute(
@@ -267,24 +448,88 @@ class KnowledgeBase:
         return [dict(zip(columns, row)) for row in self.db.execute('SELECT * FROM segments ORDER BY number')]
 
     def close(self) -> None:
-        self.db.close()
+        """Closes the file; a writer lets go of its lock (after the connection, so that the next writer finds
+        the file complete)."""
+        try:
+            self.db.close()
+        finally:
+            if self.lock is not None:
+                self.lock.release()
 
 
-def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: bool = False) -> KnowledgeBase:
-    """shared: the connection may be used from another thread (the caller serialises the use)."""
+def _read_only_uri(path: str, immutable: bool = False) -> str:
+    return "file:" + urllib.parse.quote(os.path.abspath(path)) + "?mode=ro" + ("&immutable=1" if immutable else "")
+
+
+def _connect_reader(path: str, shared: bool) -> sqlite3.Connection:
+    """A read-only connection. In a folder that cannot be written (so no -shm can be made there) and with no
+    journal left beside the file, the file is read as immutable: nobody can be writing it there."""
+    db = sqlite3.connect(_read_only_uri(path), uri=True, check_same_thread=not shared)
+    try:
+        db.execute("PRAGMA schema_version").fetchone()
+        return db
+    except sqlite3.OperationalError:
+        db.close()
+        folder = os.path.dirname(os.path.abspath(path))
+        if os.access(folder, os.W_OK) or os.path.exists(path + "-wal"):
+            raise
+    return sqlite3.connect(_read_only_uri(path, immutable=True), uri=True, check_same_thread=not shared)
+
+
+def _check_writable(path: str) -> None:
+    try:
+        os.close(os.open(path, os.O_WRONLY | os.O_CLOEXEC))
+    except OSError as error:
+        if error.errno in _READ_ONLY_ERRNOS:
+            raise KnowledgeBaseError(f"{path}: read-only ({error.strerror}); primctl cannot learn into it") from None
+        raise KnowledgeBaseError(f"{path}: cannot be written ({error.strerror or error})") from None
+
+
+def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: bool = False,
+                        fresh: bool = False) -> KnowledgeBase:
+    """create=True opens it for writing (making it if needed): the one writer, holding the lock until close();
+    otherwise a reader (read-only, no lock). shared: the connection may be used from another thread (the caller
+    serialises the use). fresh (a writer): what the file held is removed first, under the lock."""
     path = os.fspath(path)
+    lock = None
+    if create:
+        folder = os.path.dirname(os.path.abspath(path))
+        try:
+            os.makedirs(folder, exist_ok=True)
+        except OSError as error:
+            raise KnowledgeBaseError(f"{path}: cannot make its folder ({error.strerror or error})") from None
+        lock = WriterLock(path).acquire()
+    try:
+        if fresh and lock is not None:
+            for suffix in ("", "-wal", "-shm"):
+                if os.path.exists(path + suffix):
+                    os.remove(path + suffix)
+        return _open(path, create, shared, lock)
+    except BaseException:
+        if lock is not None:
+            lock.release()
+        raise
+
+
+def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> KnowledgeBase:
     exists = os.path.exists(path)
     if not exists and not create:
         raise KnowledgeBaseError(f"{path}: no such knowledge base")
-    if not exists:
-        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     if exists:
-        with open(path, "rb") as handle:
-            head = handle.read(16)
+        try:
+            with open(path, "rb") as handle:
+                head = handle.read(16)
+        except OSError as error:
+            raise KnowledgeBaseError(f"{path}: cannot be read ({error.strerror or error})") from None
         if head and head != b"SQLite format 3\x00":
             raise KnowledgeBaseError(f"{path}: not a primctl knowledge base (not an SQLite file); left untouched")
+        if not head and not create:
+            raise KnowledgeBaseError(f"{path}: empty, nothing learned yet (its first writer has not written it)")
+        if create:
+            _check_writable(path)
+    db = None
     try:
-        db = sqlite3.connect(path, check_same_thread=not shared)
+        db = sqlite3.connect(path, check_same_thread=not shared) if create else _connect_reader(path, shared)
         db.execute("PRAGMA foreign_keys = ON")
         if exists and os.path.getsize(path) > 0:
             app = db.execute("PRAGMA application_id").fetchone()[0]
@@ -309,8 +554,26 @@ def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: b
                 db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
                 db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
                 db.execute("INSERT INTO meta (key, value) VALUES ('created', ?)", (json.dumps(_now()),))
+        if create:
+            db.execute("PRAGMA journal_mode = WAL")
+            db.execute("PRAGMA synchronous = NORMAL")
     except sqlite3.DatabaseError as error:
-        raise KnowledgeBaseError(f"{path}: not a usable knowledge base ({error}); left untouched") from None
-    db.execute("PRAGMA journal_mode = WAL")
-    db.execute("PRAGMA synchronous = NORMAL")
-    return KnowledgeBase(path, db)
+        if db is not None:
+            db.close()
+        raise _explained(path, error, create) from None
+    except BaseException:
+        if db is not None:
+            db.close()
+        raise
+    return KnowledgeBase(path, db, lock)
+
+
+def _explained(path: str, error: sqlite3.DatabaseError, writing: bool) -> KnowledgeBaseError:
+    text = str(error)
+    if isinstance(error, sqlite3.OperationalError):
+        if "readonly" in text or "read-only" in text:
+            return KnowledgeBaseError(f"{path}: read-only ({text}); primctl cannot learn into it")
+        if "full" in text or "i/o" in text.lower():
+            return KnowledgeBaseError(f"{path}: cannot be {'written' if writing else 'read'}: {_cause(error)}; left "
+                                      f"as it was")
+    return KnowledgeBaseError(f"{path}: not a usable knowledge base ({text}); left untouched")

@@ -141,16 +141,29 @@ class Recording:
 
 
 def learn_files(paths, config: Config, kb_path: str | None = None, command: str = "primctl learn",
-                asf=None, quiet: bool = False, markers: MarkerOptions | None = None):
-    """Learns the recordings in order; returns (run, segments of this run, kb or None)."""
+                asf=None, quiet: bool = False, markers: MarkerOptions | None = None, fresh: bool = False):
+    """Learns the recordings in order; returns (run, segments of this run, kb or None). With kb_path, the
+    knowledge base is open for writing (its one writer) until the caller closes it, or until a failure, which
+    closes it (what was saved before stays). fresh: it is emptied first (under its lock)."""
     markers = markers or MarkerOptions()
     body = None
     if markers.virtual or any(os.fspath(p).lower().endswith(".c3d") for p in paths):
         body = markers.body()
     kb = None
-    run = None
     if kb_path is not None:
-        kb = open_knowledge_base(kb_path, create=True)
+        kb = open_knowledge_base(kb_path, create=True, fresh=fresh)
+    try:
+        return _learn_files(paths, config, kb, command, asf, quiet, markers, body)
+    except BaseException:
+        if kb is not None:
+            kb.close()
+        raise
+
+
+def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, asf, quiet: bool,
+                 markers: MarkerOptions, body):
+    run = None
+    if kb is not None:
         check_compatible(kb, config)
         restored = kb.restore(config.tree.to_core())
         if restored is not None:

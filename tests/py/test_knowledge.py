@@ -1,17 +1,25 @@
 """The knowledge base: exact restoration, refusal of bad files without touching them, survival of a kill."""
 
+import json
+import os
+import shutil
 import signal
 import sqlite3
 import subprocess
 import sys
 
 import pytest
-from kb_poll import wait_for_count
+from conftest import REPO, run_primctl
+from kb_poll import poll_restores, wait_for_count
 
 from primctl import data
 from primctl.config import Config, config_from_dict
 from primctl.knowledge import KnowledgeBaseError, SCHEMA_VERSION, open_knowledge_base
 from primctl.learn_command import learn_files, learning_report
+from primctl.learning import SegmentRecord
+
+PRIMCTL = str(REPO / ".venv" / "bin" / "primctl")
+LONG_LEARN = [str(data.recording(n)) for n in ("86_01", "86_09", "13_29", "13_30")]
 
 
 def _placements(report):
@@ -147,3 +155,263 @@ def test_kb_report_after_learning_file_by_file_equals_one_run(tmp_path):
     key = lambda r: [(s["source"], s["start"], s["end"], s["node"], s["final_node"]) for s in r["segments"]]
     assert key(from_kb) == key(together)
     assert from_kb["nodes"] == together["nodes"] and from_kb["edges"] == together["edges"]
+
+
+# -- one writer at a time
+
+
+def test_a_second_writer_is_refused_at_once_naming_the_holder_and_readers_are_not(tmp_path):
+    path = tmp_path / "kb.sqlite"
+    writer = open_knowledge_base(path, create=True)
+    try:
+        with pytest.raises(KnowledgeBaseError) as refused:
+            open_knowledge_base(path, create=True)
+        message = str(refused.value)
+        assert str(path) in message and f"pid {os.getpid()}" in message and "\n" not in message
+        reader = open_knowledge_base(path)  # readers need no lock
+        assert reader.restore() is None
+        reader.close()
+    finally:
+        writer.close()
+    open_knowledge_base(path, create=True).close()  # released on close
+    assert not os.path.exists(f"{path}.lock")  # and the sidecar is gone with it
+
+
+def test_two_learns_into_one_knowledge_base_the_second_is_refused_and_the_first_keeps_every_segment(tmp_path):
+    path, report = tmp_path / "kb.sqlite", tmp_path / "first.json"
+    first = subprocess.Popen([PRIMCTL, "learn", *LONG_LEARN, "--kb", str(path), "--report", str(report)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    committed = wait_for_count(path, "SELECT COUNT(*) FROM segments", 3, lambda: first.poll() is None)
+    first.send_signal(signal.SIGSTOP)  # the first stays in the middle of its run while the second tries
+    try:
+        second = subprocess.run([PRIMCTL, "learn", str(data.recording("13_30")), "--kb", str(path)],
+                                capture_output=True, text=True, timeout=300)
+    finally:
+        first.send_signal(signal.SIGCONT)
+    _, first_errors = first.communicate(timeout=600)
+    assert committed >= 3, "the first run finished or committed nothing before the second started"
+    assert first.returncode == 0, first_errors
+    assert second.returncode not in (0, 1), second.stderr  # refused (a known error), not a crash
+    message = second.stderr.strip()
+    assert message.count("\n") == 0 and str(path) in message
+    assert f"pid {first.pid}" in message and "primctl learn" in message
+    learned = json.loads(report.read_text())["segments"]
+    kb = open_knowledge_base(path)
+    rows, sessions = kb.segment_rows(), kb.sessions()
+    kb.close()
+    assert len(sessions) == 1 and sessions[0]["finished"] is not None
+    assert [(r["source"], r["start"], r["end"]) for r in rows] == [(s["source"], s["start"], s["end"])
+                                                                   for s in learned]
+
+
+def test_a_killed_learn_leaves_no_stale_lock(tmp_path):
+    path = tmp_path / "kb.sqlite"
+    process = subprocess.Popen([PRIMCTL, "learn", *LONG_LEARN, "--kb", str(path)], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    committed = wait_for_count(path, "SELECT COUNT(*) FROM segments", 3, lambda: process.poll() is None)
+    with open(f"{path}.lock") as lock:  # the run holds the lock: its sidecar names it
+        holder = lock.read()
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert committed >= 3
+    assert f"pid {process.pid}" in holder
+    assert os.path.exists(f"{path}.lock")  # the killed run could not remove it, but the kernel released the lock
+    result = run_primctl("learn", data.recording("13_30"), "--kb", path)
+    assert "saved in" in result.stderr
+
+
+# -- segments are history
+
+
+def test_a_segment_number_already_saved_is_refused_not_replaced(tmp_path):
+    path = tmp_path / "kb.sqlite"
+    _, _, kb = learn_files([data.recording("13_30")], Config(), kb_path=str(path), quiet=True)
+    kb.close()
+    kb = open_knowledge_base(path, create=True)
+    try:
+        restored = kb.restore()
+        before = kb.segment_rows()
+        kb.begin_session("test")
+        taken = before[3]["number"]
+        clash = SegmentRecord("other.amc", taken, 0, 10, 1, False, True, 1, 0.0)
+        with pytest.raises(KnowledgeBaseError, match=f"{path}: segment {taken} is saved already"):
+            kb.save(restored.tree, restored.graph, restored.last_primitive, restored.next_segment, [clash])
+    finally:
+        kb.close()
+    kb = open_knowledge_base(path)
+    assert kb.segment_rows() == before
+    kb.close()
+
+
+def test_a_continued_knowledge_base_updates_the_groups_of_older_segments(tmp_path):
+    """Nodes, edges and the group a segment belongs to now are state, updated as learning goes on; learning
+    into a continued knowledge base moves segments of the first session into groups formed in the second."""
+    path = tmp_path / "kb.sqlite"
+    for f in (data.recording("86_01"), data.recording("86_09")):
+        _, _, kb = learn_files([f], Config(), kb_path=str(path), quiet=True)
+        kb.close()
+    kb = open_knowledge_base(path)
+    rows = kb.segment_rows()
+    kb.close()
+    first = [r for r in rows if r["session"] == 1]
+    assert any(r["final_node"] != r["node"] for r in first)
+
+
+# -- reads see one state
+
+
+class _CommitsBetweenReads:
+    """A connection that lets another connection commit just before the first query that names `table`."""
+
+    def __init__(self, db, table, commit):
+        self.db, self.table, self.commit = db, table, commit
+
+    def execute(self, sql, *args):
+        if self.commit is not None and f"FROM {self.table}" in sql:
+            self.commit, commit = None, self.commit
+            commit()
+        return self.db.execute(sql, *args)
+
+    def __getattr__(self, name):
+        return getattr(self.db, name)
+
+
+def test_restore_reads_one_snapshot_while_a_writer_commits(tmp_path):
+    path = tmp_path / "kb.sqlite"
+    _, _, kb = learn_files([data.recording("13_30")], Config(), kb_path=str(path), quiet=True)
+    nodes = len(kb.restore().tree.nodes)
+    kb.close()
+
+    def a_learner_commits():  # a new group of a new exemplar, as a learn writes them: both in one transaction
+        other = sqlite3.connect(path)
+        with other:
+            other.execute("INSERT INTO exemplars SELECT 100000, frames, dimension, data, model, own_log_likelihood "
+                          "FROM exemplars LIMIT 1")
+            other.execute("INSERT INTO nodes SELECT 1000, 0, 1, has_model, model, radius, formation_cutoff, 1, 1, "
+                          "'[]', '[]', '[100000]', distance_history FROM nodes WHERE id = 1")
+        other.close()
+
+    reader = open_knowledge_base(path)
+    reader.db = _CommitsBetweenReads(reader.db, "nodes ORDER BY id", a_learner_commits)
+    try:
+        restored = reader.restore()  # read exemplars, then nodes: the commit came between them
+    finally:
+        reader.close()
+    assert reader.db.commit is None  # the commit happened
+    assert len(restored.tree.nodes) == nodes
+
+
+def test_kb_info_while_a_learn_writes_always_sees_a_consistent_state(tmp_path):
+    path = tmp_path / "kb.sqlite"
+    writer = subprocess.Popen([PRIMCTL, "learn", *LONG_LEARN, "--kb", str(path)], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    try:
+        polls, errors = poll_restores(path, lambda: writer.poll() is None)
+    finally:
+        writer.wait(timeout=600)
+    assert writer.returncode == 0
+    assert polls >= 5, "the learn finished before the reader could look"
+    assert errors == []
+
+
+# -- a knowledge base that cannot be written
+
+
+def _knowledge_base_with_one_recording(folder):
+    path = folder / "kb.sqlite"
+    _, _, kb = learn_files([data.recording("13_30")], Config(), kb_path=str(path), quiet=True)
+    kb.close()
+    return path
+
+
+def _files_of(path):
+    return {p.name: p.read_bytes() for p in path.parent.iterdir() if p.name.startswith(path.name)}
+
+
+def _can_unshare_mounts() -> bool:
+    return os.geteuid() == 0 and shutil.which("unshare") is not None and \
+        subprocess.run(["unshare", "-m", "true"], capture_output=True).returncode == 0
+
+
+def _read_only(folder, command):
+    """command run with `folder` read-only: a read-only bind mount in a private mount namespace for root (whom
+    file permissions do not stop), the folder's and its files' permissions for anybody else."""
+    if os.geteuid() == 0:
+        script = 'mount --bind "$0" "$0" && mount -o remount,bind,ro "$0" "$0" && exec "$@"'
+        return subprocess.run(["unshare", "-m", "sh", "-c", script, str(folder), *map(str, command)],
+                              capture_output=True, text=True)
+    modes = {p: p.stat().st_mode for p in [folder, *folder.iterdir()]}
+    for p in modes:
+        p.chmod(0o555 if p.is_dir() else 0o444)
+    try:
+        return subprocess.run(list(map(str, command)), capture_output=True, text=True)
+    finally:
+        for p, mode in modes.items():
+            p.chmod(mode)
+
+
+@pytest.mark.skipif(os.geteuid() == 0 and not _can_unshare_mounts(), reason="root needs a mount namespace")
+def test_learning_into_a_read_only_knowledge_base_is_refused_with_one_clear_line(tmp_path):
+    path = _knowledge_base_with_one_recording(tmp_path)
+    before = _files_of(path)
+    result = _read_only(tmp_path, [PRIMCTL, "learn", data.recording("86_09"), "--kb", path])
+    assert result.returncode not in (0, 1), result.stderr
+    message = result.stderr.strip()
+    assert message.count("\n") == 0 and str(path) in message and "read-only" in message, message
+    assert _files_of(path) == before
+    info = _read_only(tmp_path, [PRIMCTL, "kb", "info", path])  # reading it still works
+    assert info.returncode == 0 and "13_30" in info.stdout, info.stderr
+
+
+def test_a_full_knowledge_base_is_a_clear_error_and_keeps_what_was_saved(tmp_path, monkeypatch):
+    import primctl.learn_command
+
+    path = _knowledge_base_with_one_recording(tmp_path)
+    kb = open_knowledge_base(path)
+    saved = kb.segment_rows()
+    kb.close()
+
+    def with_little_room(where, **options):
+        kb = open_knowledge_base(where, **options)
+        pages = kb.db.execute("PRAGMA page_count").fetchone()[0]
+        kb.db.execute(f"PRAGMA max_page_count = {pages + 4}")  # then SQLite's "database or disk is full"
+        return kb
+
+    monkeypatch.setattr(primctl.learn_command, "open_knowledge_base", with_little_room)
+    with pytest.raises(KnowledgeBaseError) as full:
+        learn_files([data.recording("86_09")], Config(), kb_path=str(path), quiet=True)
+    message = str(full.value)
+    assert message.startswith(f"{path}: ") and "full" in message and "\n" not in message
+    kb = open_knowledge_base(path, create=True)  # the failed run let go of it
+    try:
+        assert kb.restore() is not None
+        rows = kb.segment_rows()
+    finally:
+        kb.close()
+    assert rows[:len(saved)] == saved and len(rows) < len(saved) + 20
+
+
+@pytest.mark.skipif(not _can_unshare_mounts(), reason="needs root and a mount namespace for a small file system")
+def test_learning_onto_a_full_disk_stops_with_one_clear_line_and_keeps_what_was_saved(tmp_path):
+    disk, kept = tmp_path / "disk", tmp_path / "kept"
+    disk.mkdir()
+    kept.mkdir()
+    script = ('mount -t tmpfs -o size=320k tmpfs "$0" && "$1" learn "$2" --kb "$0/kb.sqlite" 2> "$3/stderr"; '
+              'echo $? > "$3/rc"; cp "$0"/kb.sqlite* "$3"/')
+    subprocess.run(["unshare", "-m", "sh", "-c", script, str(disk), PRIMCTL, str(data.recording("86_01")),
+                    str(kept)], check=True)
+    message = (kept / "stderr").read_text().strip()
+    assert (kept / "rc").read_text().strip() not in ("0", "1"), message
+    assert message.count("\n") == 0 and f"{disk}/kb.sqlite" in message and "full" in message, message
+    path = kept / "kb.sqlite"
+    kb = open_knowledge_base(path)
+    assert kb.restore() is not None
+    rows = kb.segment_rows()
+    session = kb.sessions()[0]
+    kb.close()
+    assert rows and session["finished"] is None
+    run, segments, _ = learn_files([data.recording("86_01")], Config(), quiet=True)
+    assert [(r["start"], r["end"]) for r in rows] == [(s.start, s.end) for s in segments[:len(rows)]]
+    _, more, kb = learn_files([data.recording("86_09")], Config(), kb_path=str(path), quiet=True)  # resumes
+    kb.close()
+    assert more and more[0].number >= len(rows)

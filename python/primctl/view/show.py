@@ -26,11 +26,12 @@ def learned_state(kb_path) -> graphs.LearnedState:
 
     kb = open_knowledge_base(kb_path)
     try:
-        restored = kb.restore()
+        with kb.reading():  # the tree and the segments of one state
+            restored = kb.restore()
+            rows = kb.segment_rows()
         if restored is None:
             raise KnowledgeBaseError(f"{kb_path}: nothing learned yet")
         state = graphs.LearnedState.from_restored(restored)
-        rows = kb.segment_rows()
     finally:
         kb.close()
     learned = [r for r in rows if r["learned"]]
