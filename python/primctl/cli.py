@@ -18,6 +18,19 @@ class CommandError(Exception):
     """A user-facing failure: printed as 'primctl: <message>' with exit status 2."""
 
 
+def _refuse_overwriting_inputs(inputs, outputs) -> None:
+    """Before any work: an output that is one of the inputs (or another output), named in any way (links, `..`,
+    not made yet), is refused; writing it would destroy that file. inputs, outputs: (option, path) pairs."""
+    from primctl.outputs import overlapping
+
+    clash = overlapping(inputs, outputs)
+    if clash is not None:
+        label, output, other_label, other, kind = clash
+        same = "" if output == other else f" ({other})"
+        raise CommandError(f"{output} is both the output {label} and the {kind} {other_label}{same}; choose "
+                           f"another file for {label}")
+
+
 def _progress(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
@@ -43,6 +56,8 @@ def cmd_segment(args) -> int:
     from primctl.config import load_config
     from primctl.reports import segmentation_report, write_report
 
+    _refuse_overwriting_inputs([("recording", f) for f in args.files] + [("--config", args.config), ("--asf", args.asf)],
+                               [("--report", args.report)])
     config = load_config(args.config)
     results = _segment_files(args.files, config, asf=args.asf)
     report = segmentation_report(results, [os.fspath(p) for p in args.files])
@@ -56,6 +71,9 @@ def cmd_learn(args) -> int:
     from primctl.learn_command import learn_files, learning_report
     from primctl.reports import write_report
 
+    _refuse_overwriting_inputs([("recording", f) for f in args.files] + [
+        ("--config", args.config), ("--asf", args.asf), ("--model", args.model), ("--marker-set", args.marker_set),
+        ("--label-map", args.label_map)], [("--report", args.report), ("--kb", args.kb)])
     config = load_config(args.config)
     command = "primctl learn " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     markers = _marker_options(args, label_map=args.label_map)
@@ -146,6 +164,7 @@ def cmd_kb(args) -> int:
         return 0
     if args.output is None:
         raise CommandError("kb report needs -o FILE.json")
+    _refuse_overwriting_inputs([("knowledge base", args.kb)], [("-o", args.output)])
     report = report_of(args.kb)
     write_report(report, args.output)
     _progress(f"wrote {args.output}: {len(report['segments'])} segments of every session, {len(report['nodes'])} nodes")
@@ -155,6 +174,7 @@ def cmd_kb(args) -> int:
 def cmd_generate(args) -> int:
     from primctl.generation import generate_primitive, write_motion_csv
 
+    _refuse_overwriting_inputs([("--kb", args.kb)], [("-o", args.output)])
     motion = generate_primitive(args.kb, args.primitive, smoothing=args.smoothing)
     write_motion_csv(motion, args.output)
     _progress(f"wrote {args.output}: primitive {args.primitive}, {len(motion.frames)} frames "
@@ -218,6 +238,9 @@ def _start_isolated(args) -> int:
 
 
 def cmd_start(args) -> int:
+    _refuse_overwriting_inputs([("--source", args.source if args.source != "lcm" else None),
+                                ("--config", args.config), ("--model", args.model), ("--marker-set", args.marker_set),
+                                ("--joints-like", args.joints_like)], [("--kb", args.kb)])
     if args.isolated:
         return _start_isolated(args)
     from primctl import data
@@ -308,14 +331,28 @@ def cmd_record(args) -> int:
 
     from primctl.live.logs import McapRecorder
 
+    from primctl.outputs import atomic_output
+
     bus = lcm.LCM(args.url)
     stop = _stop_on_signals()
-    recorder = McapRecorder(bus, args.output)
-    _progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
-    started = time.monotonic()
-    while not stop() and (args.duration is None or time.monotonic() - started < args.duration):
-        bus.handle_timeout(100)
-    recorder.close()
+    # The recording is written under a temporary name beside args.output and takes its name when it ends: by
+    # --duration, Ctrl-C or a kill (the normal ends, so what was recorded is kept), or by an error, after which
+    # what was recorded until then is kept too (it is the user's data) unless nothing was; a kill -9 leaves the
+    # hidden temporary file.
+    failure = None
+    with atomic_output(args.output, None) as temporary:
+        recorder = McapRecorder(bus, temporary)
+        _progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
+        started = time.monotonic()
+        try:
+            while not stop() and (args.duration is None or time.monotonic() - started < args.duration):
+                bus.handle_timeout(100)
+        except Exception as error:
+            if not stop():  # (Ctrl-C interrupts LCM's wait, which then fails: that is the normal end)
+                failure = error
+        recorder.close()
+        if failure is not None and recorder.count == 0:
+            raise failure
     _progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels")
     return 0
 
@@ -343,19 +380,22 @@ def cmd_model(args) -> int:
     from primctl.kinematics.markerset import default_marker_set, write_marker_set
     from primctl.mocap import read_asf
 
+    from primctl.outputs import atomic_output
+
     if args.action != "from-asf":
         raise CommandError(f"unknown model action '{args.action}' (known: from-asf)")
+    _refuse_overwriting_inputs([("skeleton", args.skeleton)], [("-o", args.output), ("--markers", args.markers)])
     skeleton = read_asf(args.skeleton)
     excluded = () if args.full else REDUCED_EXCLUDED_BONES
-    folder = os.path.dirname(os.path.abspath(args.output))
-    os.makedirs(folder, exist_ok=True)
-    with open(args.output, "w") as handle:
-        handle.write(skeleton_to_urdf(skeleton, excluded, name=args.name))
+    urdf = skeleton_to_urdf(skeleton, excluded, name=args.name)  # whole before anything is written
+    markers = default_marker_set(skeleton) if args.markers else None
+    with atomic_output(args.output) as handle:
+        handle.write(urdf)
     dofs = count_dofs(skeleton, excluded)
     _progress(f"wrote {args.output}: {len(skeleton.bones)} bones, {dofs} joints + a 6-DoF floating base = {dofs + 6} DoF"
               + ("" if args.full else f" (fixed: {', '.join(excluded)}; --full keeps them)"))
     if args.markers:
-        write_marker_set(default_marker_set(skeleton), args.markers,
+        write_marker_set(markers, args.markers,
                          f"34 markers for {os.path.basename(args.output)}, placed like a standard full-body set.\n"
                          "Offsets in link frames, metres.")
         _progress(f"wrote {args.markers}: 34 markers")
@@ -365,6 +405,9 @@ def cmd_model(args) -> int:
 def cmd_show(args) -> int:
     from primctl.view import show
 
+    pose_file = args.target.rpartition("@")[0] or args.target if args.what == "pose" and args.target else None
+    _refuse_overwriting_inputs([("--kb", args.kb), ("--model", args.model), ("--marker-set", args.marker_set),
+                                ("recording", pose_file)], [("-o", args.output)])
     body = None
     if args.model:
         from primctl.kinematics.body import load_body
@@ -404,10 +447,12 @@ def cmd_demo(args) -> int:
     from primctl.labels import recording_name
     from primctl.reports import write_report
 
+    kb_path = os.path.join(args.output, "kb.sqlite")
+    _refuse_overwriting_inputs([("--config", args.config)],
+                               [("knowledge base", kb_path), ("report", os.path.join(args.output, "report.json"))])
     config = load_config(args.config)
     paths = [str(data.recording(name)) for name in data.DEMO_RECORDINGS]
     os.makedirs(args.output, exist_ok=True)
-    kb_path = os.path.join(args.output, "kb.sqlite")
     _progress(f"primctl {__version__}: learning {len(paths)} bundled CMU recordings into {kb_path}")
     # Without --keep the old knowledge base is emptied once its lock is held (not under another writer's feet).
     run, segments, kb = learn_files(paths, config, kb_path=kb_path, command="primctl demo", fresh=not args.keep)

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import os
 
 import numpy as np
 
 from primctl import _core
 from primctl.knowledge import KnowledgeBaseError, open_knowledge_base
+from primctl.outputs import atomic_output
 
 
 @dataclasses.dataclass
@@ -51,10 +51,8 @@ def generate_primitive(path, primitive: int, smoothing: float | None = None) -> 
 
 
 def write_motion_csv(motion: GeneratedMotion, output) -> None:
-    folder = os.path.dirname(os.path.abspath(os.fspath(output)))
-    os.makedirs(folder, exist_ok=True)
     channels = motion.channels or [f"channel{k}" for k in range(motion.frames.shape[1])]
-    with open(output, "w", newline="") as handle:
+    with atomic_output(output, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["time"] + channels)
         for t, row in enumerate(motion.frames):

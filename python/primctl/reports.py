@@ -11,6 +11,7 @@ import json
 import os
 from collections import OrderedDict
 
+from primctl.outputs import atomic_output
 from primctl.segmentation import Segmentation
 
 
@@ -27,14 +28,9 @@ def segmentation_report(results: list[Segmentation], sources: list[str]) -> dict
 
 
 def write_report(report: dict, path: str | os.PathLike) -> None:
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    temporary = path + ".tmp"
-    with open(temporary, "w") as handle:
-        json.dump(report, handle, indent=1)
-        handle.write("\n")
-    os.replace(temporary, path)
+    text = json.dumps(report, indent=1) + "\n"
+    with atomic_output(path) as handle:
+        handle.write(text)
 
 
 def read_report(path: str | os.PathLike) -> "OrderedDict[str, list[tuple[int, int]]]":

@@ -54,7 +54,9 @@ def write_marker_set(markers, path, comment: str = "") -> None:
         offset = ", ".join(f"{v:.5f}" for v in m.offset)
         lines += ["[[marker]]", f'name = "{m.name}"', f'link = "{m.link}"', f"offset = [{offset}]",
                   f"weight = {m.weight:g}", ""]
-    with open(path, "w") as handle:
+    from primctl.outputs import atomic_output
+
+    with atomic_output(path) as handle:
         handle.write("\n".join(lines))
 
 

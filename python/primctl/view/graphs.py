@@ -129,8 +129,7 @@ def render(dot: graphviz.Digraph, fmt: str) -> bytes:
 def write(dot: graphviz.Digraph, output) -> str:
     fmt = os.path.splitext(os.fspath(output))[1].lstrip(".").lower()
     data = render(dot, fmt)
-    folder = os.path.dirname(os.path.abspath(os.fspath(output)))
-    os.makedirs(folder, exist_ok=True)
-    with open(output, "wb") as handle:
+    from primctl.outputs import atomic_output
+    with atomic_output(output, "wb") as handle:
         handle.write(data)
     return os.fspath(output)

@@ -308,8 +308,11 @@ def _caption(image: np.ndarray, text: str) -> np.ndarray:
 def save_png(image: np.ndarray, output) -> str:
     from PIL import Image
 
-    os.makedirs(os.path.dirname(os.path.abspath(os.fspath(output))), exist_ok=True)
-    Image.fromarray(image).save(output)
+    from primctl.outputs import atomic_output
+
+    picture = Image.fromarray(image)
+    with atomic_output(output, "wb") as handle:
+        picture.save(handle, format="PNG")
     return os.fspath(output)
 
 
@@ -348,9 +351,11 @@ def gif_bytes(frames: list, rate: float) -> bytes:
 
 
 def save_gif(frames: list, output, rate: float) -> str:
-    os.makedirs(os.path.dirname(os.path.abspath(os.fspath(output))), exist_ok=True)
-    with open(output, "wb") as handle:
-        handle.write(gif_bytes(frames, rate))
+    from primctl.outputs import atomic_output
+
+    data = gif_bytes(frames, rate)
+    with atomic_output(output, "wb") as handle:
+        handle.write(data)
     return os.fspath(output)
 
 

@@ -1,0 +1,137 @@
+"""Files primctl writes appear whole or not at all.
+
+`atomic_output(path)` writes to a temporary file in the destination's folder (`.<name>.<random>.tmp.<ext>`) and renames
+it over the destination (os.replace, atomic on one file system) only when the block ends without an error. On
+an error (or Ctrl-C) the temporary file is removed, the destination is untouched (an existing one keeps its old
+content, a new one does not appear) and folders made for it are removed again if they stayed empty. A reader
+never sees a half-written file. The new file gets the old one's permissions, or the usual ones (0666 less the
+umask) for a new one; a symbolic link as destination is followed (its target is replaced, not the link).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import tempfile
+
+
+class OutputError(OSError):
+    """An output cannot be written; the message names it and says why (nothing was written)."""
+
+    def __init__(self, path: str, error: OSError):
+        super().__init__(f"{path}: cannot be written ({error.strerror or error}); nothing was written")
+        self.path, self.cause = path, error  # (errno and filename stay unset: str() is the message above)
+
+
+# Errors of the writes themselves, inside the block: the output's fault, not the caller's.
+_WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO, errno.EROFS)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _make_folders(folder: str) -> list[str]:
+    """Makes the missing folders of `folder`; returns those it made, deepest first."""
+    made = []
+    while folder and not os.path.isdir(folder):
+        made.append(folder)
+        parent = os.path.dirname(folder)
+        if parent == folder:
+            break
+        folder = parent
+    for f in reversed(made):
+        os.mkdir(f)
+    return made
+
+
+@contextlib.contextmanager
+def atomic_output(path, mode: str | None = "w", **open_options):
+    """Yields a file open for writing (`mode` "w" or "wb", open_options such as newline= go to open()), or with
+    mode=None the temporary file's name, for writers that open it themselves; see the module's docstring."""
+    path = os.fspath(path)
+    if mode is not None and ("r" in mode or "a" in mode or "+" in mode):
+        raise ValueError(f"atomic_output writes new files, not mode {mode!r}")
+    destination = os.path.realpath(path) if os.path.islink(path) else path
+    folder = os.path.dirname(os.path.abspath(destination))
+    name = os.path.basename(destination)
+    made = []
+    try:
+        made = _make_folders(folder)
+        # The destination's extension last, for writers that choose the format by the name.
+        fd, temporary = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp" + os.path.splitext(name)[1], dir=folder)
+    except OSError as error:
+        _remove_folders(made)
+        raise OutputError(path, error) from None
+    ours = True  # whether a failure now is of the output's own steps (not of the caller's block)
+    try:
+        try:
+            permissions = os.stat(destination).st_mode & 0o7777
+        except FileNotFoundError:
+            permissions = 0o666 & ~_umask()
+        os.fchmod(fd, permissions)
+        if mode is None:
+            os.close(fd)
+            fd = -1
+            ours = False
+            yield temporary
+            ours = True
+        else:
+            with os.fdopen(fd, mode, **open_options) as handle:
+                fd = -1
+                ours = False
+                yield handle
+                ours = True
+                handle.flush()
+                os.fsync(handle.fileno())
+        if mode is None:
+            with open(temporary, "rb+") as written:
+                os.fsync(written.fileno())
+        os.replace(temporary, destination)
+    except BaseException as error:
+        if fd >= 0:
+            os.close(fd)
+        with contextlib.suppress(OSError):
+            os.unlink(temporary)
+        _remove_folders(made)
+        if isinstance(error, OSError) and not isinstance(error, OutputError) and \
+                (ours or error.errno in _WRITE_ERRNOS):
+            raise OutputError(path, error) from None
+        raise
+
+
+def _remove_folders(made: list[str]) -> None:
+    for f in made:  # deepest first; only those that stayed empty
+        with contextlib.suppress(OSError):
+            os.rmdir(f)
+
+
+def same_file(a, b) -> bool:
+    """Whether paths a and b name one file, existing or not (symbolic links and `..` resolved; hard links and
+    bind mounts of an existing file found by comparing device and inode)."""
+    a, b = os.fspath(a), os.fspath(b)
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def overlapping(inputs, outputs) -> tuple[str, str, str, str, str] | None:
+    """The first clash of an output with an input or with another output, as (output's label, output, other's
+    label, other, "input" or "output"); None if there is none. inputs and outputs are (label, path) pairs, a
+    None path is skipped."""
+    inputs = [(label, os.fspath(p)) for label, p in inputs if p is not None]
+    outputs = [(label, os.fspath(p)) for label, p in outputs if p is not None]
+    for k, (label, out) in enumerate(outputs):
+        for other_label, source in inputs:
+            if same_file(out, source):
+                return label, out, other_label, source, "input"
+        for other_label, other in outputs[k + 1:]:
+            if same_file(out, other):
+                return label, out, other_label, other, "output"
+    return None
