@@ -12,10 +12,135 @@ import time
 import numpy as np
 
 from primctl import __version__
+from primctl.printable import shown
+
+
+# Exit statuses (the --help epilog and the README list them): one per kind of failure.
+EXIT_OK = 0
+EXIT_NOTHING = 1           # the command ran but found nothing (sequence: no path; start: the engine failed)
+EXIT_USAGE = 2             # bad arguments or options (argparse's own errors too)
+EXIT_INPUT = 3             # an input file is malformed: recording, skeleton, labels, report, marker set, log
+EXIT_SETTINGS = 4          # a settings (TOML) file or value is wrong
+EXIT_KNOWLEDGE_BASE = 5    # the knowledge base cannot be used or written
+EXIT_ENGINE = 6            # the C++ core refused its input, or the live engine failed
+EXIT_FILE = 7              # the operating system refused a file: missing, unreadable, read-only, disk full
+EXIT_INTERNAL = 70         # a bug: the traceback is in the log file the message names
+EXIT_INTERRUPTED = 130     # Ctrl-C
+
+EXIT_CODES_TEXT = """exit status:
+  0 done   1 nothing found (sequence) or the engine ended badly (start)   2 bad arguments
+  3 malformed input file   4 bad settings   5 knowledge base   6 engine (core or live)
+  7 file system (missing, unreadable, read-only, disk full)   70 internal error (traceback in
+  $XDG_STATE_HOME/primctl/, default ~/.local/state/primctl/)   130 interrupted (Ctrl-C)"""
 
 
 class CommandError(Exception):
-    """A user-facing failure: printed as 'primctl: <message>' with exit status 2."""
+    """A user-facing failure of the command's arguments: printed as 'primctl: <message>', exit status 2."""
+
+
+class Interrupted(Exception):
+    """Ctrl-C ended a command; the message says what was saved. Exit status 130."""
+
+
+class LiveError(Exception):
+    """The LCM bus cannot be used (a URL LCM refuses, a server that does not answer). Exit status 6."""
+
+
+# The transports LCM (1.5) knows, as URL schemes.
+LCM_SCHEMES = ("udpm", "mpudpm", "tcpq", "memq", "file")
+
+
+def lcm_url(text: str) -> str:
+    """argparse type of --url: empty (LCM's default) or '<scheme>://...' with a scheme LCM knows and, where the
+    URL has one, a port in 1..65535. Refused before anything starts."""
+    if text == "":
+        return text
+    scheme, sep, rest = text.partition("://")
+    if not sep or not scheme:
+        raise argparse.ArgumentTypeError(f"{shown(text)!s} is not an LCM URL (like udpm://239.255.76.67:7667?ttl=0, "
+                                         f"tcpq://host:port, memq://, file:///path.log?mode=r)")
+    if scheme not in LCM_SCHEMES:
+        raise argparse.ArgumentTypeError(f"LCM knows no transport '{shown(scheme)}' (known: {', '.join(LCM_SCHEMES)})")
+    address = rest.split("?", 1)[0]
+    if scheme in ("udpm", "mpudpm", "tcpq") and ":" in address:
+        port = address.rsplit(":", 1)[1]
+        if not (port.isascii() and port.isdigit() and 1 <= int(port) <= 65535):
+            raise argparse.ArgumentTypeError(f"{shown(text)}: the port must be a number in 1..65535, got "
+                                             f"'{shown(port)}'")
+    if scheme == "file" and not address:
+        raise argparse.ArgumentTypeError(f"{shown(text)}: a file:// URL needs the log's path")
+    return text
+
+
+def port_number(text: str) -> int:
+    """argparse type of --view-port: 0 (any free port) to 65535."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{shown(text)}' is not a port number") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port {port} is out of range [0, 65535] (0: any free port)")
+    return port
+
+
+def _number_in(low: float, high: float):
+    """argparse type: a finite number in [low, high]."""
+    import math
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"'{shown(text)}' is not a number") from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(f"{shown(text)} is out of range [{low:g}, {high:g}]")
+        return value
+    return parse
+
+
+def _lcm_bus(url: str):
+    import lcm
+
+    try:
+        return lcm.LCM(url)
+    except RuntimeError as error:
+        raise LiveError(f"LCM cannot use {shown(url) or 'its default URL'} ({error}; LCM says why above)") from None
+
+
+def _log_reading(path, action):
+    """Runs action() that reads an MCAP file or LCM log (primctl.live.logs); what a damaged file makes its reader
+    raise becomes one MocapFormatError naming the file."""
+    from primctl.mocap import MocapFormatError
+
+    try:
+        return action()
+    except (KeyboardInterrupt, MocapFormatError):
+        raise
+    except OSError as error:
+        if error.filename is not None or error.strerror is None:
+            raise
+        raise MocapFormatError(path, None, f"not a readable bus recording ({type(error).__name__}: {error})") from None
+    except Exception as error:  # noqa: BLE001 - mcap's McapError family, struct.error, ValueError, ...: the
+        # readers of primctl.live.logs let the parsers' own exceptions through
+        raise MocapFormatError(path, None, f"not a readable bus recording ({type(error).__name__}: {error})") from None
+
+
+def _saved_note(kb_path) -> str:
+    """What an interrupted learning run left in its knowledge base (read without touching it)."""
+    if not kb_path:
+        return "nothing was saved (no --kb)"
+    import sqlite3
+
+    try:
+        db = sqlite3.connect(f"file:{os.path.abspath(kb_path)}?mode=ro", uri=True, timeout=5)
+        try:
+            count = db.execute("SELECT COUNT(*) FROM segments").fetchone()[0]
+        finally:
+            db.close()
+    except sqlite3.Error:
+        return f"{shown(kb_path)} is as it was before (nothing learned was saved yet)"
+    return (f"{shown(kb_path)} keeps what was learned up to the last finished segment ({count} segments in all); "
+            f"the segment in progress was not saved, and no report was written")
 
 
 def _refuse_overwriting_inputs(inputs, outputs) -> None:
@@ -32,17 +157,17 @@ def _refuse_overwriting_inputs(inputs, outputs) -> None:
 
 
 def _progress(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
+    print(shown(message), file=sys.stderr, flush=True)  # it quotes file names and names read from files
 
 
 def _segment_files(paths, config, asf=None):
-    from primctl.mocap import read_amc
+    from primctl.mocap import read_motion
     from primctl.segmentation import segment_motion
 
     results = []
     for index, path in enumerate(paths, start=1):
         started = time.perf_counter()
-        motion = read_amc(path, skeleton=asf)
+        motion = read_motion(path, skeleton=asf)
         result = segment_motion(motion, config)
         elapsed = time.perf_counter() - started
         _progress(f"[{index}/{len(paths)}] {motion.name}: {len(motion)} frames -> {len(result.segments())} segments "
@@ -78,8 +203,16 @@ def cmd_learn(args) -> int:
     command = "primctl learn " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     markers = _marker_options(args, label_map=args.label_map)
     started = time.perf_counter()
-    run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf,
-                                    markers=markers)
+    if args.kb:
+        for path in args.files:
+            if shown(path) != path:
+                raise CommandError(f"{shown(path)}: a file learned into a knowledge base is recorded by its name, "
+                                   f"which must be printable UTF-8 text; rename the file")
+    try:
+        run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf,
+                                        markers=markers)
+    except KeyboardInterrupt:
+        raise Interrupted(f"interrupted: {_saved_note(args.kb)}") from None
     elapsed = time.perf_counter() - started
     report = learning_report(run, segments)
     if args.report:
@@ -263,10 +396,7 @@ def cmd_start(args) -> int:
             template = Recording(args.joints_like, MarkerOptions())
             body = None
     elif is_log:
-        try:
-            recording = LogSource(source, body=body)
-        except ValueError as error:
-            raise CommandError(str(error)) from None
+        recording = _log_reading(source, lambda: LogSource(source, body=body))  # its errors: MocapFormatError
     else:
         recording = Recording(source, markers, body=body)
     command = "primctl start " + " ".join(shlex.quote(a) for a in sys.argv[2:])
@@ -294,7 +424,8 @@ def cmd_start(args) -> int:
             view.close()
     if view is not None:
         print(f"live view: drew {rates['frames_drawn']} of {rates['frames_in']} poses ({rates['skeleton_ms']:.1f} ms "
-              f"each), the tree and graph {rates['graph_draws']} times ({rates['graph_ms']:.0f} ms each)")
+              f"each), the tree and graph {rates['graph_draws']} times ({rates['graph_ms']:.0f} ms each)"
+              + (f"; {rates['disconnects']} requests of pages closed early" if rates.get("disconnects") else ""))
     print(f"session: {summary.frames_sent or summary.frames} frames sent, {summary.frames} processed "
           f"({summary.missing} lost, {summary.dropped} malformed messages dropped), {summary.segments} segments, "
           f"{len(summary.formed)} primitives formed, {len(summary.recognized)} recognitions, "
@@ -305,17 +436,18 @@ def cmd_start(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    import lcm
-
     from primctl.config import load_config
     from primctl.learn_command import Recording
     from primctl.live.logs import replay_log
     from primctl.live.replay import replay
 
-    bus = lcm.LCM(args.url)
+    bus = _lcm_bus(args.url)
     started = time.perf_counter()
     if args.file.lower().endswith((".mcap", ".lcmlog", ".log")) or ".lcmlog" in args.file.lower():
-        sent = replay_log(bus, args.file, args.speed)
+        sent = _log_reading(args.file, lambda: replay_log(bus, args.file, args.speed))
+        if sent == 0:  # an LCM log reader skips what it cannot read: a file of junk replays nothing
+            from primctl.mocap import MocapFormatError
+            raise MocapFormatError(args.file, None, "no LCM message in it (not a bus recording?); nothing published")
     else:
         config = load_config(args.config)
         markers = _marker_options(args)
@@ -327,13 +459,11 @@ def cmd_replay(args) -> int:
 
 
 def cmd_record(args) -> int:
-    import lcm
-
     from primctl.live.logs import McapRecorder
 
     from primctl.outputs import atomic_output
 
-    bus = lcm.LCM(args.url)
+    bus = _lcm_bus(args.url)
     stop = _stop_on_signals()
     # The recording is written under a temporary name beside args.output and takes its name when it ends: by
     # --duration, Ctrl-C or a kill (the normal ends, so what was recorded is kept), or by an error, after which
@@ -353,6 +483,9 @@ def cmd_record(args) -> int:
         recorder.close()
         if failure is not None and recorder.count == 0:
             raise failure
+    if failure is not None:
+        _progress(f"kept {args.output}: the {recorder.count} messages recorded before the error")
+        raise failure
     _progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels")
     return 0
 
@@ -455,7 +588,10 @@ def cmd_demo(args) -> int:
     os.makedirs(args.output, exist_ok=True)
     _progress(f"primctl {__version__}: learning {len(paths)} bundled CMU recordings into {kb_path}")
     # Without --keep the old knowledge base is emptied once its lock is held (not under another writer's feet).
-    run, segments, kb = learn_files(paths, config, kb_path=kb_path, command="primctl demo", fresh=not args.keep)
+    try:
+        run, segments, kb = learn_files(paths, config, kb_path=kb_path, command="primctl demo", fresh=not args.keep)
+    except KeyboardInterrupt:
+        raise Interrupted(f"interrupted: {_saved_note(kb_path)}") from None
     kb.close()
     report = learning_report(run, segments)
     report_path = os.path.join(args.output, "report.json")
@@ -491,8 +627,18 @@ def _marker_options(args, label_map=None):
                          noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed, label_map=label_map)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line, like every other failure (exit status 2)."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f"{shown(self.prog)}: {shown(message)} (see {shown(self.prog)} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="primctl", description="Online acquisition of motion primitives.")
+    from primctl.generation import SMOOTHING_RANGE
+
+    parser = _Parser(prog="primctl", description="Online acquisition of motion primitives.",
+                                     epilog=EXIT_CODES_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"primctl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -536,7 +682,8 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--kb", required=True)
     generate.add_argument("--primitive", type=int, required=True, help="node id of the primitive")
     generate.add_argument("-o", "--output", required=True, help="CSV file: time, then one column per joint channel")
-    generate.add_argument("--smoothing", type=float, default=None, help="low-pass width in frames (default 2)")
+    generate.add_argument("--smoothing", type=_number_in(*SMOOTHING_RANGE), default=None,
+                          help="low-pass width in frames, 0 to 1000 (default 2)")
     generate.set_defaults(handler=cmd_generate)
 
     sequence = sub.add_parser("sequence", help="sequences of primitives from the learned graph")
@@ -550,7 +697,7 @@ def build_parser() -> argparse.ArgumentParser:
     start = sub.add_parser("start", help="run the live engine on LCM: replay a file into it, or listen to the lab")
     start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
                                         "BVH, C3D); default: the bundled CMU recording 86_01")
-    start.add_argument("--url", default="", help="LCM URL (default: LCM's own, UDP multicast on the lab network)")
+    start.add_argument("--url", default="", type=lcm_url, help="LCM URL (default: LCM's own, UDP multicast on the lab network)")
     start.add_argument("--config", help="TOML configuration")
     start.add_argument("--kb", help="knowledge base to continue from and to save every change in")
     start.add_argument("--speed", type=float, default=1.0, help="replay speed (1: real time, 0: as fast as possible)")
@@ -560,7 +707,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_marker_options(start, "replay a joint-angle file as markers")
     start.add_argument("--quiet", action="store_true", help="only the closing summary")
     start.add_argument("--no-view", action="store_true", help="do not serve the live view")
-    start.add_argument("--view-port", type=int, default=8765,
+    start.add_argument("--view-port", type=port_number, default=8765,
                        help="port of the live view on 127.0.0.1 (default 8765; a free one if it is taken)")
     start.add_argument("--linger", action="store_true",
                        help="keep serving the live view after the session, until Ctrl-C (to look at what was "
@@ -573,7 +720,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     replay_cmd = sub.add_parser("replay", help="publish a recording on LCM (AMC, BVH, C3D, MCAP, LCM log)")
     replay_cmd.add_argument("file")
-    replay_cmd.add_argument("--url", default="", help="LCM URL")
+    replay_cmd.add_argument("--url", default="", type=lcm_url, help="LCM URL")
     replay_cmd.add_argument("--speed", type=float, default=1.0, help="1: real time, 0: as fast as possible")
     replay_cmd.add_argument("--prefix", default="PRIMCTL_", help="channel name prefix")
     replay_cmd.add_argument("--config", help="TOML configuration ([input].angle_scale)")
@@ -582,12 +729,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     record = sub.add_parser("record", help="record every LCM channel to MCAP (raw payloads + JSON for Foxglove)")
     record.add_argument("-o", "--output", required=True, help="MCAP file")
-    record.add_argument("--url", default="", help="LCM URL")
+    record.add_argument("--url", default="", type=lcm_url, help="LCM URL")
     record.add_argument("--duration", type=float, help="seconds (default: until Ctrl-C)")
     record.set_defaults(handler=cmd_record)
 
     spy = sub.add_parser("spy", help="lcm-spy with primctl's message types, so every channel decodes")
-    spy.add_argument("--url", default="", help="LCM URL")
+    spy.add_argument("--url", default="", type=lcm_url, help="LCM URL")
     spy.set_defaults(handler=cmd_spy)
 
     model = sub.add_parser("model", help="body models: convert an ASF skeleton to URDF")
@@ -620,7 +767,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
+def _error_kind(error: BaseException) -> int | None:
+    """The exit status of a known error, None for an unexpected one (a bug)."""
     from primctl.config import ConfigError
     from primctl.knowledge import KnowledgeBaseError
     from primctl.mocap import MocapFormatError
@@ -628,16 +776,126 @@ def main(argv=None) -> int:
     from primctl.kinematics.markerset import MarkerSetError
     from primctl.reports import ReportError
 
-    args = build_parser().parse_args(argv)
-    if getattr(args, "kernel_cpd_penalty", 0) is None:
-        from primctl.baselines import KERNEL_CPD_PENALTY
-        args.kernel_cpd_penalty = KERNEL_CPD_PENALTY
+    if isinstance(error, (KeyboardInterrupt, Interrupted)):
+        return EXIT_INTERRUPTED
+    if isinstance(error, CommandError):
+        return EXIT_USAGE
+    if isinstance(error, (MocapFormatError, ReportError, MarkerSetError)):
+        return EXIT_INPUT
+    if isinstance(error, ConfigError):
+        return EXIT_SETTINGS
+    if isinstance(error, KnowledgeBaseError):
+        return EXIT_KNOWLEDGE_BASE
+    controller = sys.modules.get("primctl.live.controller")  # only imported by the live commands
+    if controller is not None and isinstance(error, getattr(controller, "SaveError", ())):
+        return EXIT_KNOWLEDGE_BASE
+    if isinstance(error, _core.CoreError) or (
+            controller is not None and isinstance(error, getattr(controller, "EngineError", ()))):
+        return EXIT_ENGINE
+    if isinstance(error, OSError):
+        return EXIT_FILE
+    return None
+
+
+def _os_error_text(error: OSError) -> str:
+    """'<file>: <reason>' for an operating system error, whichever way it was made."""
+    import errno
+
+    if error.strerror is None:
+        return str(error)
+    reason = error.strerror
+    if error.errno in (errno.ENOSPC, errno.EDQUOT):
+        reason += " (the disk is full: free some space and run the command again)"
+    if error.filename is None:
+        return reason
+    text = f"{shown(error.filename)}: {reason}"
+    return text + (f" (and {shown(error.filename2)})" if error.filename2 is not None else "")
+
+
+def _error_message(error: BaseException) -> str:
+    if isinstance(error, KeyboardInterrupt):
+        return "interrupted"
+    if isinstance(error, OSError):
+        return _os_error_text(error)
+    return str(error)
+
+
+def internal_error_log_folder() -> str:
+    """Where the tracebacks of internal errors go: $XDG_STATE_HOME/primctl (default ~/.local/state/primctl)."""
+    state = os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"), ".local", "state")
+    return os.path.join(state, "primctl")
+
+
+def _write_internal_error_log(error: BaseException, argv) -> str | None:
+    """Writes the traceback of an unexpected error to a new log file; its path, or None if none could be written."""
+    import datetime
+    import platform
+    import tempfile
+    import traceback
+
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    text = (f"primctl {__version__}, Python {platform.python_version()}, {platform.platform()}\n"
+            f"command: primctl {' '.join(shlex.quote(shown(a)) for a in argv)}\n\n"
+            + "".join(traceback.format_exception(type(error), error, error.__traceback__)))
+    for folder in (internal_error_log_folder(), tempfile.gettempdir()):
+        try:
+            os.makedirs(folder, exist_ok=True)
+            path = os.path.join(folder, f"internal-error-{stamp}-{os.getpid()}.log")
+            with open(path, "w", encoding="utf-8", errors="backslashreplace") as handle:
+                handle.write(text)
+            return path
+        except OSError:
+            continue
+    return None
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one line each: 'primctl: warning: ...' (input warnings say the file and what was left out)."""
+    from primctl.mocap.errors import InputWarning
+
+    text = str(message) if issubclass(category, InputWarning) else f"{category.__name__}: {message}"
     try:
+        print(f"primctl: warning: {shown(text)}", file=file or sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
+def _report(line: str) -> None:
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except (OSError, ValueError):  # stderr closed: the exit status still says it
+        pass
+
+
+def main(argv=None) -> int:
+    """Runs one command. Every failure ends with one line on stderr, 'primctl: <what went wrong>', and the exit
+    status of its kind (EXIT_*); an unexpected one also writes its traceback to a log file and says where."""
+    import warnings
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    warnings.showwarning = _show_warning
+    try:
+        args = build_parser().parse_args(argv)
+        if getattr(args, "kernel_cpd_penalty", 0) is None:
+            from primctl.baselines import KERNEL_CPD_PENALTY
+            args.kernel_cpd_penalty = KERNEL_CPD_PENALTY
         return args.handler(args)
-    except (CommandError, ConfigError, MocapFormatError, ReportError, KnowledgeBaseError, MarkerSetError,
-            _core.CoreError) as error:
-        print(f"primctl: {error}", file=sys.stderr)
-        return 2
+    except SystemExit:
+        raise
+    except BaseException as error:  # noqa: BLE001 - the one place every failure ends up
+        try:
+            status = _error_kind(error)
+        except Exception:  # noqa: BLE001 - a module that cannot even be imported: reported as internal below
+            status = None
+        if status is not None:
+            _report(f"primctl: {shown(_error_message(error))}")
+            return status
+        if not isinstance(error, Exception):  # GeneratorExit and the like: not ours to swallow
+            raise
+        log = _write_internal_error_log(error, argv)
+        where = f"details in {log}" if log else "the details could not be written to a log file"
+        _report(f"primctl: internal error ({type(error).__name__}); {where}")
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -26,34 +26,63 @@ class ConfigError(ValueError):
     """A configuration file or value is wrong; the message names the file and the field."""
 
 
-def _default(name, defaults=_SEGMENTER_DEFAULTS):
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """The values a numeric setting may take: generous for research, but excluding sizes that would exhaust
+    memory or time (and NaN, infinities). An open end excludes the bound itself."""
+
+    low: float
+    high: float
+    low_open: bool = False
+    high_open: bool = False
+
+    def __contains__(self, value) -> bool:
+        if isinstance(value, float) and not math.isfinite(value):
+            return False
+        above = value > self.low if self.low_open else value >= self.low
+        below = value < self.high if self.high_open else value <= self.high
+        return above and below
+
+    def __str__(self) -> str:
+        return (f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}{')' if self.high_open else ']'}")
+
+
+def _default(name, defaults=_SEGMENTER_DEFAULTS, allowed: Range | None = None):
+    """A field with the C++ struct's default; `allowed` is the range of a numeric setting (for a list, of each
+    entry)."""
     value = getattr(defaults, name)
+    metadata = {"range": allowed} if allowed is not None else {}
     if isinstance(value, list):
-        return dataclasses.field(default_factory=lambda v=value: list(v))
+        return dataclasses.field(default_factory=lambda v=value: list(v), metadata=metadata)
     if name == "invalid_frames":
-        return value.name
-    return value
+        return dataclasses.field(default=value.name, metadata=metadata)
+    return dataclasses.field(default=value, metadata=metadata)
+
+
+def _ranged(default, allowed: Range):
+    return dataclasses.field(default=default, metadata={"range": allowed})
 
 
 @dataclasses.dataclass
 class SegmenterConfig:
-    input_width: int = _default("input_width")
-    channels: list[int] = _default("channels")
-    channel_scale: list[float] = _default("channel_scale")
-    downsample: int = _default("downsample")
-    embedding_dimension: int = _default("embedding_dimension")
-    embedding_delay: int = _default("embedding_delay")
-    window_length: int = _default("window_length")
-    kept_windows: int = _default("kept_windows")
-    kernel_width: float = _default("kernel_width")
-    kernel_width_scale: float = _default("kernel_width_scale")
-    kernel_width_neighbours: int = _default("kernel_width_neighbours")
-    kernel_width_warmup: int = _default("kernel_width_warmup")
-    switch_cost: float = _default("switch_cost")
-    max_decision_lag: int = _default("max_decision_lag")
+    input_width: int = _default("input_width", allowed=Range(1, 100000))
+    channels: list[int] = _default("channels", allowed=Range(0, 99999))
+    channel_scale: list[float] = _default("channel_scale", allowed=Range(0, 1e6, low_open=True))
+    downsample: int = _default("downsample", allowed=Range(1, 1000))
+    embedding_dimension: int = _default("embedding_dimension", allowed=Range(1, 20))
+    embedding_delay: int = _default("embedding_delay", allowed=Range(1, 1000))
+    window_length: int = _default("window_length", allowed=Range(2, 3000))
+    kept_windows: int = _default("kept_windows", allowed=Range(1, 3000))
+    kernel_width: float = _default("kernel_width", allowed=Range(0, 1e6))
+    kernel_width_scale: float = _default("kernel_width_scale", allowed=Range(0, 1000, low_open=True))
+    kernel_width_neighbours: int = _default("kernel_width_neighbours", allowed=Range(0, 1000))
+    kernel_width_warmup: int = _default("kernel_width_warmup", allowed=Range(2, 100000))
+    switch_cost: float = _default("switch_cost", allowed=Range(0, 1e6))
+    max_decision_lag: int = _default("max_decision_lag", allowed=Range(1, 100000))
     invalid_frames: str = _default("invalid_frames")
 
     def to_core(self) -> _core.SegmenterSettings:
+        check_ranges(self, "segmentation")
         settings = _core.SegmenterSettings()
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
@@ -63,6 +92,41 @@ class SegmenterConfig:
                 value = _POLICIES[value]
             setattr(settings, field.name, value)
         return settings
+
+
+def _value_text(value) -> str:
+    return repr(value) if isinstance(value, (float, str)) else str(value)
+
+
+def check_ranges(section, table: str, source: str | None = None, skip=()) -> None:
+    """ConfigError for the first field of `section` (a table's dataclass) outside its allowed range, e.g.
+    "segmentation.window_length = 1000000000 is out of range [2, 3000]"; the fields in `skip` are not checked."""
+    prefix = f"{source}: " if source else ""
+    for field in dataclasses.fields(section):
+        allowed = field.metadata.get("range")
+        if allowed is None or field.name in skip:
+            continue
+        value = getattr(section, field.name)
+        entries = list(enumerate(value)) if isinstance(value, list) else [(None, value)]
+        for k, entry in entries:
+            if isinstance(entry, bool) or not isinstance(entry, (int, float)) or entry not in allowed:
+                where = f"{table}.{field.name}" + (f"[{k}]" if k is not None else "")
+                raise ConfigError(f"{prefix}{where} = {_value_text(entry)} is out of range {allowed}")
+
+
+def check_config(config: "Config", source: str | None = None) -> None:
+    """Every setting in its range, and the settings that bound each other in order (as the core requires)."""
+    prefix = f"{source}: " if source else ""
+    for table in _TABLES:  # the derived fields are filled (and checked) when a recording is known: to_core()
+        check_ranges(getattr(config, table), table, source,
+                     skip=_DERIVED_SEGMENTER_FIELDS if table == "segmentation" else ())
+    tree = config.tree
+    if tree.max_exemplars < tree.min_group_size:
+        raise ConfigError(f"{prefix}tree.max_exemplars = {tree.max_exemplars} must be >= tree.min_group_size = "
+                          f"{tree.min_group_size}")
+    if tree.max_kept_exemplars < tree.max_exemplars:
+        raise ConfigError(f"{prefix}tree.max_kept_exemplars = {tree.max_kept_exemplars} must be >= "
+                          f"tree.max_exemplars = {tree.max_exemplars}")
 
 
 def _copy_to(config, core):
@@ -75,22 +139,23 @@ def _copy_to(config, core):
 class TreeConfig:
     """Mirrors the C++ clustering::TreeSettings (cpp/include/primctl/clustering/primitive_tree.hpp)."""
 
-    segment_states: int = _default("segment_states", _TREE_DEFAULTS)
-    group_states: int = _default("group_states", _TREE_DEFAULTS)
-    min_frames_per_state: int = _default("min_frames_per_state", _TREE_DEFAULTS)
-    min_segment_frames: int = _default("min_segment_frames", _TREE_DEFAULTS)
-    max_iterations: int = _default("max_iterations", _TREE_DEFAULTS)
-    retrain_iterations: int = _default("retrain_iterations", _TREE_DEFAULTS)
-    variance_floor: float = _default("variance_floor", _TREE_DEFAULTS)
-    accept_factor: float = _default("accept_factor", _TREE_DEFAULTS)
-    tightness: float = _default("tightness", _TREE_DEFAULTS)
-    min_group_size: int = _default("min_group_size", _TREE_DEFAULTS)
-    max_exemplars: int = _default("max_exemplars", _TREE_DEFAULTS)
-    distance_history: int = _default("distance_history", _TREE_DEFAULTS)
-    max_kept_exemplars: int = _default("max_kept_exemplars", _TREE_DEFAULTS)
-    max_nodes: int = _default("max_nodes", _TREE_DEFAULTS)
+    segment_states: int = _default("segment_states", _TREE_DEFAULTS, Range(1, 100))
+    group_states: int = _default("group_states", _TREE_DEFAULTS, Range(1, 100))
+    min_frames_per_state: int = _default("min_frames_per_state", _TREE_DEFAULTS, Range(1, 1000))
+    min_segment_frames: int = _default("min_segment_frames", _TREE_DEFAULTS, Range(2, 100000))
+    max_iterations: int = _default("max_iterations", _TREE_DEFAULTS, Range(0, 1000))
+    retrain_iterations: int = _default("retrain_iterations", _TREE_DEFAULTS, Range(0, 1000))
+    variance_floor: float = _default("variance_floor", _TREE_DEFAULTS, Range(0, 1e6, low_open=True))
+    accept_factor: float = _default("accept_factor", _TREE_DEFAULTS, Range(0, 100, low_open=True))
+    tightness: float = _default("tightness", _TREE_DEFAULTS, Range(0, 1, low_open=True, high_open=True))
+    min_group_size: int = _default("min_group_size", _TREE_DEFAULTS, Range(2, 1000))
+    max_exemplars: int = _default("max_exemplars", _TREE_DEFAULTS, Range(2, 1000))
+    distance_history: int = _default("distance_history", _TREE_DEFAULTS, Range(1, 100000))
+    max_kept_exemplars: int = _default("max_kept_exemplars", _TREE_DEFAULTS, Range(2, 100000))
+    max_nodes: int = _default("max_nodes", _TREE_DEFAULTS, Range(1, 100000))
 
     def to_core(self) -> _core.TreeSettings:
+        check_ranges(self, "tree")
         return _copy_to(self, _core.TreeSettings())
 
 
@@ -98,7 +163,7 @@ class TreeConfig:
 class LearnerConfig:
     """Mirrors the scalar fields of the C++ engine::LearnerSettings."""
 
-    max_segment_frames: int = _default("max_segment_frames", _LEARNER_DEFAULTS)
+    max_segment_frames: int = _default("max_segment_frames", _LEARNER_DEFAULTS, Range(2, 100000))
 
 
 # Joints left out of the segmenter's input by default: the root (global position and heading say where the
@@ -110,8 +175,10 @@ DEFAULT_EXCLUDED_JOINTS = ["root", "rfingers", "rthumb", "lfingers", "lthumb", "
 class InputConfig:
     exclude_joints: list[str] = dataclasses.field(default_factory=lambda: list(DEFAULT_EXCLUDED_JOINTS))
     exclude_channels: list[str] = dataclasses.field(default_factory=list)  # "<joint>.<dof>" names
-    angle_scale: float = math.pi / 180.0  # AMC angles are degrees; the kernels see radians
-    processing_rate: float = 30.0         # Hz after downsampling (unless segmentation.downsample is set)
+    # AMC angles are degrees; the kernels see radians.
+    angle_scale: float = _ranged(math.pi / 180.0, Range(0, 1000, low_open=True))
+    # Hz after downsampling (unless segmentation.downsample is set).
+    processing_rate: float = _ranged(30.0, Range(1, 10000))
 
 
 @dataclasses.dataclass
@@ -161,6 +228,7 @@ def config_from_dict(data: dict, source: str = "<config>") -> Config:
                 raise ConfigError(f"{where} is derived from the recording and [input]; set [input] instead")
             setattr(target, key, _check_type(where, value, fields[key].type))
             config.explicit.setdefault(table, set()).add(key)
+    check_config(config, source)
     return config
 
 

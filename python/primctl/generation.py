@@ -5,12 +5,29 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import math
 
 import numpy as np
 
 from primctl import _core
 from primctl.knowledge import KnowledgeBaseError, open_knowledge_base
 from primctl.outputs import atomic_output
+
+
+# The low-pass width (frames) generation accepts: 0 (none) up to far beyond any primitive's length. The core
+# sizes its filter from it (3 widths each side), so an unbounded or non-finite value must not reach it.
+SMOOTHING_RANGE = (0.0, 1000.0)
+
+
+def check_smoothing(smoothing: float) -> float:
+    low, high = SMOOTHING_RANGE
+    try:
+        value = float(smoothing)
+    except (TypeError, ValueError):
+        raise ValueError(f"smoothing must be a number of frames, got {smoothing!r}") from None
+    if not (math.isfinite(value) and low <= value <= high):
+        raise ValueError(f"smoothing = {value!r} frames is out of range [{low:g}, {high:g}]")
+    return value
 
 
 @dataclasses.dataclass
@@ -34,6 +51,8 @@ def _restored(path):
 
 
 def generate_primitive(path, primitive: int, smoothing: float | None = None) -> GeneratedMotion:
+    if smoothing is not None:
+        smoothing = check_smoothing(smoothing)
     kb, restored = _restored(path)
     try:
         nodes = restored.tree.nodes

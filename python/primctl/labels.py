@@ -13,7 +13,7 @@ import re
 import numpy as np
 
 from primctl.mocap.errors import MocapFormatError
-from primctl.mocap.textfile import read_lines
+from primctl.mocap.textfile import checked_name, read_lines
 
 LABELS12_NAMES = {1: "JumpJack", 2: "Jog", 3: "Squat", 4: "KneeRaise", 5: "ArmCircle", 6: "Twist",
                   7: "SideReach", 8: "Box", 9: "UpDown", 10: "ToeTouchOneHand", 11: "SideBend",
@@ -43,6 +43,11 @@ class GroundTruth:
         return self.starts[1:]
 
 
+def _is_count(word: str) -> bool:
+    """A plain decimal integer of sane size (not '²', not 5000 digits)."""
+    return word.isascii() and word.isdigit() and len(word) <= 18
+
+
 def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
     path = os.fspath(path)
     blocks: list[list[tuple[int, str]]] = [[]]
@@ -57,7 +62,7 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
             continue
         number, head = block[0]
         words = head.split()
-        if len(words) != 2 or not all(w.isdigit() for w in words):
+        if len(words) != 2 or not all(_is_count(w) for w in words):
             raise MocapFormatError(path, number, f"a block starts with 'subject trial', got '{head}'")
         recording = f"{int(words[0]):02d}_{int(words[1]):02d}"
         labels, ends, windows = [], [], []
@@ -66,6 +71,8 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
             if len(parts) != 4:
                 raise MocapFormatError(path, number, f"a segment line is 'label a b c', got '{line}'")
             try:
+                if not all(_is_count(p.lstrip("-")) for p in parts[1:]):
+                    raise ValueError
                 a, b, c = (int(p) for p in parts[1:])
             except ValueError:
                 raise MocapFormatError(path, number, f"a, b, c must be frame numbers, got '{line}'") from None
@@ -73,7 +80,7 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
                 raise MocapFormatError(path, number, f"needs a <= b <= c, got {a} {b} {c}")
             if ends and b <= ends[-1]:
                 raise MocapFormatError(path, number, f"segment end {b} is not after the previous one {ends[-1]}")
-            labels.append(parts[0])
+            labels.append(checked_name(path, number, parts[0], "label"))
             ends.append(b)
             windows.append((a, c))
         if not labels:
@@ -91,7 +98,7 @@ def read_labels12(path: str | os.PathLike, block: int = 12) -> GroundTruth:
     ids = []
     for number, line in enumerate(read_lines(path), start=1):
         for word in line.split():
-            if not word.lstrip("-").isdigit():
+            if not _is_count(word.lstrip("-")):
                 raise MocapFormatError(path, number, f"labels are integers, got '{word}'")
             ids.append(int(word))
     if not ids:

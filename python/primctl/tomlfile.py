@@ -5,14 +5,30 @@ from __future__ import annotations
 import os
 import tomllib
 
+from primctl.printable import shown
+
+# Larger settings, marker-set or label-map files are not what these readers are for.
+MAX_TOML_BYTES = 16 * 1024 * 1024
+
 
 def read_toml(path, error: type[Exception]) -> dict:
     """The parsed file; an unreadable or invalid file raises `error` with the path and the reason."""
     path = os.fspath(path)
     try:
         with open(path, "rb") as handle:
-            return tomllib.load(handle)
+            raw = handle.read(MAX_TOML_BYTES + 1)
     except OSError as failure:
-        raise error(f"{path}: cannot read ({failure.strerror or failure})") from failure
+        raise error(f"{shown(path)}: cannot read ({failure.strerror or failure})") from failure
+    if len(raw) > MAX_TOML_BYTES:
+        raise error(f"{shown(path)}: larger than {MAX_TOML_BYTES // 1024 ** 2} MiB; not a settings file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as failure:
+        raise error(f"{shown(path)}: not valid TOML (not UTF-8 text: byte 0x{raw[failure.start]:02x} at offset "
+                    f"{failure.start})") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as failure:
-        raise error(f"{path}: not valid TOML ({failure})") from failure
+        raise error(f"{shown(path)}: not valid TOML ({shown(str(failure))})") from None
+    except RecursionError:
+        raise error(f"{shown(path)}: not valid TOML (nested too deeply)") from None

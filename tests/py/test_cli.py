@@ -33,7 +33,7 @@ def test_eval_rejects_a_broken_report(tmp_path, cmu):
     report.write_text(json.dumps({"segments": [{"source": "a.amc", "start": 0, "end": 10},
                                                {"source": "a.amc", "start": 12, "end": 20}]}))
     result = run_primctl("eval", "segments", report, "--labels", cmu / "86.segments.txt", check=False)
-    assert result.returncode == 2
+    assert result.returncode == 3
     assert "segments[1]: starts at 12, the previous segment of a.amc ended at 10" in result.stderr
 
 
@@ -41,7 +41,7 @@ def test_segment_reports_a_malformed_file(tmp_path):
     bad = tmp_path / "bad.amc"
     bad.write_text(":FULLY-SPECIFIED\n1\nroot 1 2 x\n")
     result = run_primctl("segment", bad, "--report", tmp_path / "r.json", check=False)
-    assert result.returncode == 2
+    assert result.returncode == 3
     assert f"{bad}:3:" in result.stderr
     assert not (tmp_path / "r.json").exists()
 
@@ -88,14 +88,14 @@ def test_generate_refuses_an_unknown_primitive(tmp_path, cmu):
     kb = tmp_path / "kb.sqlite"
     run_primctl("learn", cmu / "13_30.amc.gz", "--kb", kb)
     result = run_primctl("generate", "--kb", kb, "--primitive", 999, "-o", tmp_path / "x.csv", check=False)
-    assert result.returncode == 2 and "no primitive 999" in result.stderr
+    assert result.returncode == 5 and "no primitive 999" in result.stderr
 
 
 def test_learn_refuses_a_corrupt_knowledge_base_without_touching_it(tmp_path, cmu):
     kb = tmp_path / "kb.sqlite"
     kb.write_bytes(b"\x00" * 5000)
     result = run_primctl("learn", cmu / "13_30.amc.gz", "--kb", kb, check=False)
-    assert result.returncode == 2 and "not a primctl knowledge base" in result.stderr
+    assert result.returncode == 5 and "not a primctl knowledge base" in result.stderr
     assert kb.read_bytes() == b"\x00" * 5000
 
 
@@ -113,7 +113,7 @@ def test_model_from_asf_writes_a_urdf_check_urdf_accepts(tmp_path, cmu):
     bad = tmp_path / "bad.asf"
     bad.write_text(":bonedata\n  begin\n    id 1\n    name x\n    direction 1 0\n  end\n")
     failed = run_primctl("model", "from-asf", bad, "-o", tmp_path / "x.urdf", check=False)
-    assert failed.returncode == 2 and f"{bad}:5: direction needs 3 numbers, got 2" in failed.stderr
+    assert failed.returncode == 3 and f"{bad}:5: direction needs 3 numbers, got 2" in failed.stderr
 
 
 def test_bad_marker_set_is_reported_with_its_name(tmp_path, cmu):
@@ -121,5 +121,5 @@ def test_bad_marker_set_is_reported_with_its_name(tmp_path, cmu):
     bad.write_text('[[marker]]\nname = "A"\nlink = "root"\noffset = [1, 2]\n')
     result = run_primctl("learn", cmu / "13_30.amc.gz", "--virtual-markers", "--model",
                          cmu.parent / "models" / "cmu86.urdf", "--marker-set", bad, check=False)
-    assert result.returncode == 2
+    assert result.returncode == 3
     assert f"{bad}: marker[0] (A): offset must be three numbers" in result.stderr

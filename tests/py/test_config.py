@@ -58,6 +58,12 @@ def test_bad_configuration_names_file_and_field(tmp_path, text, needle):
 
 
 def test_invalid_value_is_reported_by_the_core_with_the_number():
-    config = SegmenterConfig(input_width=3, window_length=1)
+    settings = _core.SegmenterSettings()  # built directly: SegmenterConfig.to_core() refuses it first
+    settings.input_width, settings.window_length = 3, 1
     with pytest.raises(ValueError, match="window_length must be >= 2, got 1"):
-        _core.Segmenter(config.to_core())
+        _core.Segmenter(settings)
+
+
+def test_to_core_refuses_a_value_out_of_range_before_the_core_sees_it():
+    with pytest.raises(ConfigError, match=r"segmentation.window_length = 1 is out of range \[2, 3000\]"):
+        SegmenterConfig(input_width=3, window_length=1).to_core()

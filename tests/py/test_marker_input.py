@@ -88,8 +88,8 @@ def test_bvh_reads_channels_rate_and_root(tmp_path):
 
 
 @pytest.mark.parametrize("change, line, needle", [
-    (("1 2 3 0 0 0 12 22 32", "1 2 3 0 0 0 12 22"), 21, "8 values, the hierarchy declares 9 channels"),
-    (("Frames: 3", "Frames: 4"), 21, "Frames says 4, the file has 3"),
+    (("1 2 3 0 0 0 11 21 31", "1 2 3 0 0 0 11 21"), 20, "8 values, the hierarchy declares 9 channels"),
+    (("Frames: 3", "Frames: 2"), 21, "Frames says 2, the file has 3"),
     (("CHANNELS 3 Zrotation", "CHANNELS 4 Zrotation"), 9, "CHANNELS says 4 but lists 3"),
 ])
 def test_bvh_errors_name_file_and_line(tmp_path, change, line, needle):
@@ -131,4 +131,4 @@ def test_label_map_renames_c3d_labels(tmp_path, markers):
     result = run_primctl("learn", path, "--label-map", mapping, check=False)
     assert result.returncode == 0, result.stderr
     unmapped = run_primctl("learn", path, check=False)
-    assert unmapped.returncode == 2 and "none of its 34 labels" in unmapped.stderr
+    assert unmapped.returncode == 3 and "none of its 34 labels" in unmapped.stderr

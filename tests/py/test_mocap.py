@@ -49,6 +49,7 @@ def _write(tmp_path, name, text, crlf=False):
 
 
 GOOD = ":FULLY-SPECIFIED\n:DEGREES\n1\nroot 1 2 3 4 5 6\nlhumerus 1 2 3\n2\nroot 1 2 3 4 5 7\nlhumerus 1 2 4\n"
+THIRD = "3\nroot 1 2 3 4 5 8\nlhumerus 1 2 5\n"  # a frame after a broken one: the break is not a truncated end
 
 
 def test_crlf_and_gzip_read_the_same(tmp_path):
@@ -64,11 +65,11 @@ def test_crlf_and_gzip_read_the_same(tmp_path):
 
 
 @pytest.mark.parametrize("text, line, needle", [
-    (GOOD.replace("lhumerus 1 2 4", "lhumerus 1 2"), 8, "joint 'lhumerus' has 2 values"),
+    (GOOD.replace("lhumerus 1 2 4", "lhumerus 1 2") + THIRD, 8, "joint 'lhumerus' has 2 values"),
     (GOOD.replace("lhumerus 1 2 4", "lhumerus 1 x 4"), 8, "a value is not a number"),
     (GOOD.replace("2\nroot", "3\nroot"), 6, "frame number 3, expected 2"),
     (GOOD.replace("root 1 2 3 4 5 7", "lhumerus 1 2 3 4 5 7"), 7, "expected joint 'root', got 'lhumerus'"),
-    (GOOD.rsplit("lhumerus", 1)[0], 7, "ends after 1 of 2 joints; 'lhumerus' is missing"),
+    (GOOD.rsplit("lhumerus", 1)[0] + THIRD, 8, "ends after 1 of 2 joints; 'lhumerus' is missing"),
 ])
 def test_malformed_amc_names_file_and_line(tmp_path, text, line, needle):
     path = _write(tmp_path, "bad.amc", text, crlf=True)

@@ -23,6 +23,7 @@ import numpy as np
 
 from primctl.kinematics.rotations import euler, rotation_taking_z_to, rpy_of
 from primctl.mocap.asf import ROOT, AsfSkeleton
+from primctl.printable import shown
 
 INCH = 0.0254
 # The reduced default body: the small end joints whose CMU angles are mostly marker noise stay fixed.
@@ -72,14 +73,15 @@ def skeleton_to_urdf(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONE
              '    <inertial><mass value="10"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial>',
              f'    <visual><geometry><sphere radius="{2 * bone_radius:.4g}"/></geometry><material name="bone"/></visual>',
              '  </link>']
-    order = []  # bones parents first
-
-    def visit(node):
-        for child in skeleton.children.get(node, []):
-            order.append(child)
-            visit(child)
-
-    visit(ROOT)
+    order = []  # bones parents first (depth first, without recursion: a deep chain is no problem)
+    pending = list(reversed(skeleton.children.get(ROOT, [])))
+    while pending:
+        bone = pending.pop()
+        if bone in order or bone == ROOT:  # read_asf refuses such hierarchies; a skeleton built by hand may not
+            raise ValueError(f"{shown(skeleton.path)}: the hierarchy reaches bone '{shown(bone)}' twice (a cycle or "
+                             "two parents)")
+        order.append(bone)
+        pending.extend(reversed(skeleton.children.get(bone, [])))
     for bone in order:
         b = skeleton.bones[bone]
         parent = parent_of[bone]

@@ -15,8 +15,8 @@ import os
 import numpy as np
 
 from primctl.mocap.asf import AsfSkeleton, read_asf
-from primctl.mocap.errors import MocapFormatError
-from primctl.mocap.textfile import read_lines
+from primctl.mocap.errors import MocapFormatError, warn_input, warn_unusable_channels
+from primctl.mocap.textfile import checked_name, read_lines
 
 CMU_FRAME_RATE = 120.0
 
@@ -63,8 +63,21 @@ def find_skeleton(amc_path: str | os.PathLike) -> str | None:
     return None
 
 
+def _is_number(word: str) -> bool:
+    try:
+        float(word)
+        return True
+    except ValueError:
+        return False
+
+
+def _is_number_prefix(word: str) -> bool:
+    """The start of a number cut short ('1.5e', '-')."""
+    return all(c in "0123456789+-.eE" for c in word)
+
+
 def _is_frame_number(line: str) -> bool:
-    return line.isdigit()
+    return line.isascii() and line.isdigit()
 
 
 def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike | None = None,
@@ -103,11 +116,20 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
             raise MocapFormatError(path, at_line, f"frame {expected_number - 1} (line {frame_line}) ends after "
                                    f"{joint_position} of {len(joints)} joints; '{missing}' is missing")
 
+    # The last line with content: a frame cut there (a recording that stopped mid-write) is dropped with a
+    # warning instead of refusing the whole file.
+    last_line = len(lines)
+    while last_line > index and not lines[last_line - 1].strip():
+        last_line -= 1
+    truncated = None  # (line, what) of a last frame cut short
+
     for number in range(index + 1, len(lines) + 1):
         stripped = lines[number - 1].strip()
         if not stripped:
             continue
         if _is_frame_number(stripped):
+            if len(stripped) > 18:
+                raise MocapFormatError(path, number, f"frame number '{stripped[:20]}...' is too large")
             frame_number = int(stripped)
             if current is None and not rows:
                 first_number = frame_number
@@ -118,6 +140,9 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
                 close_frame(number)
                 rows.append(current)
             if frame_number != expected_number:
+                if rows and number == last_line and str(expected_number).startswith(stripped):
+                    truncated = (number, f"its last line, frame number {expected_number}, is cut short")
+                    break
                 raise MocapFormatError(path, number, f"frame number {frame_number}, expected {expected_number}")
             expected_number = frame_number + 1
             current = []
@@ -127,10 +152,14 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         if current is None:
             raise MocapFormatError(path, number, f"'{stripped[:40]}' before the first frame number")
         words = stripped.split()
-        joint = words[0]
+        joint = checked_name(path, number, words[0], "joint")
         try:
             values = [float(w) for w in words[1:]]
         except ValueError:
+            if rows and number == last_line and _is_number_prefix(words[-1]) and all(
+                    _is_number(w) for w in words[1:-1]):
+                truncated = (number, f"its last line (joint '{joint}') is cut short")
+                break
             raise MocapFormatError(path, number, f"joint '{joint}': a value is not a number") from None
         if not rows:  # the first frame defines the layout
             if joint in joints:
@@ -139,23 +168,38 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
             widths.append(len(values))
         else:
             if joint_position >= len(joints) or joints[joint_position] != joint:
+                if (number == last_line and joint_position < len(joints) and len(words) == 1
+                        and joints[joint_position].startswith(joint)):
+                    truncated = (number, f"its last line (joint '{joints[joint_position]}') is cut short")
+                    break
                 wanted = joints[joint_position] if joint_position < len(joints) else "a frame number"
                 raise MocapFormatError(path, number, f"expected joint '{wanted}', got '{joint}'")
             if len(values) != widths[joint_position]:
+                if number == last_line and len(values) < widths[joint_position]:
+                    truncated = (number, f"its last line (joint '{joint}') has {len(values)} of "
+                                         f"{widths[joint_position]} values")
+                    break
                 raise MocapFormatError(path, number, f"joint '{joint}' has {len(values)} values, "
                                        f"frame {first_number} gave it {widths[joint_position]}")
         current.extend(values)
         joint_position += 1
-    if current is not None:
+    if current is not None and truncated is None:
         if not joints:
             raise MocapFormatError(path, frame_line, "the first frame has no joint lines")
-        close_frame(len(lines))
-        rows.append(current)
+        if rows and joint_position < len(joints):
+            truncated = (frame_line, f"frame {expected_number - 1} has {joint_position} of {len(joints)} joints")
+        else:
+            close_frame(len(lines))
+            rows.append(current)
     if not rows:
         raise MocapFormatError(path, None, "no frames")
+    if truncated is not None:
+        warn_input(path, truncated[0], f"cut mid-frame: {truncated[1]}; read the {len(rows)} complete frames "
+                                       f"before it")
 
     frames = np.array(rows, dtype=np.float64)
     channel_names = _channel_names(path, joints, widths, skeleton)
+    warn_unusable_channels(path, channel_names, frames)
     return Motion(path=path, joints=joints, joint_widths=widths, channel_names=channel_names, frames=frames,
                   frame_rate=float(frame_rate), first_frame_number=int(first_number), skeleton=skeleton)
 

@@ -13,7 +13,8 @@ import os
 import numpy as np
 
 from primctl.mocap.errors import MocapFormatError
-from primctl.mocap.textfile import read_lines
+from primctl.printable import shown
+from primctl.mocap.textfile import checked_name, read_lines
 
 ROOT = "root"
 
@@ -82,6 +83,39 @@ def _parse_limit(path, number, text):
     return (values[0], values[1])
 
 
+def _check_hierarchy(path, children: dict[str, list[str]]) -> None:
+    """A tree below the root: no bone is its own ancestor (a cycle would send every walk of the skeleton round it
+    for ever), every bone has one parent at most and the root none."""
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    for start in children:
+        if state.get(start):
+            continue
+        path_nodes, stack = [start], [iter(children.get(start, []))]
+        state[start] = 1
+        while stack:
+            kid = next(stack[-1], None)
+            if kid is None:
+                state[path_nodes.pop()] = 2
+                stack.pop()
+                continue
+            if state.get(kid) == 1:
+                cycle = path_nodes[path_nodes.index(kid):] + [kid]
+                raise MocapFormatError(path, None, f":hierarchy has a cycle: {' -> '.join(cycle)}")
+            if not state.get(kid):
+                state[kid] = 1
+                path_nodes.append(kid)
+                stack.append(iter(children.get(kid, [])))
+    parent: dict[str, str] = {}
+    for above, kids in children.items():
+        for kid in kids:
+            if kid == ROOT:
+                raise MocapFormatError(path, None, f":hierarchy makes the root a child of '{above}'")
+            if kid in parent:
+                raise MocapFormatError(path, None, f":hierarchy gives bone '{kid}' two parents ('{parent[kid]}' "
+                                                   f"and '{above}')")
+            parent[kid] = above
+
+
 def read_asf(path: str | os.PathLike) -> AsfSkeleton:
     path = os.fspath(path)
     lines = read_lines(path)
@@ -105,7 +139,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
             words = stripped.split()
             section = words[0][1:]
             if section == "name" and len(words) > 1:
-                name = words[1]
+                name = shown(words[1])
             continue
         words = stripped.split()
         key = words[0].lower()
@@ -140,7 +174,9 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
                 bone = None
                 in_limits = False
             elif key == "name":
-                bone.name = words[1]
+                if len(words) != 2:
+                    raise MocapFormatError(path, number, f"a bone's name line is 'name <bone>', got '{stripped}'")
+                bone.name = checked_name(path, number, words[1], "bone name")
             elif key == "direction":
                 bone.direction = _floats(path, number, words[1:], 3, "direction")
             elif key == "length":
@@ -150,7 +186,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
                 if len(words) > 4:
                     bone.axis_order = words[4].upper()
             elif key == "dof":
-                bone.dofs = [w.lower() for w in words[1:]]
+                bone.dofs = [checked_name(path, number, w, "dof").lower() for w in words[1:]]
             elif key == "limits":
                 in_limits = True
                 bone.limits.append(_parse_limit(path, number, stripped[len("limits"):]))
@@ -172,6 +208,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
         raise MocapFormatError(path, None, "no :bonedata bones found (is this an ASF file?)")
     if not root_order:
         raise MocapFormatError(path, None, "no ':root order' line")
+    _check_hierarchy(path, children)
     return AsfSkeleton(path=path, name=name, length_scale=length_scale, angles_in_degrees=degrees,
                        root_order=root_order, root_axis_order=root_axis_order, root_position=root_position,
                        root_orientation=root_orientation, bones=bones, children=children)

@@ -8,8 +8,8 @@ import os
 import numpy as np
 
 from primctl.mocap.amc import Motion
-from primctl.mocap.errors import MocapFormatError
-from primctl.mocap.textfile import read_lines
+from primctl.mocap.errors import MocapFormatError, check_frame_rate, warn_input, warn_unusable_channels
+from primctl.mocap.textfile import checked_name, read_lines
 
 _CHANNEL = {"xrotation": "rx", "yrotation": "ry", "zrotation": "rz",
             "xposition": "tx", "yposition": "ty", "zposition": "tz"}
@@ -31,7 +31,7 @@ def read_bvh(path) -> Motion:
         if key in ("ROOT", "JOINT"):
             if len(words) < 2:
                 raise MocapFormatError(path, number, f"{words[0]} without a name")
-            current = words[1]
+            current = checked_name(path, number, words[1], "joint")
         elif key == "CHANNELS":
             if current is None:
                 raise MocapFormatError(path, number, "CHANNELS before any ROOT or JOINT")
@@ -65,23 +65,43 @@ def read_bvh(path) -> Motion:
         frame_time = float(header["frame time"][1])
     except (KeyError, ValueError):
         raise MocapFormatError(path, at - 1, "expected 'Frames: N' and 'Frame Time: T' after MOTION") from None
-    if frame_time <= 0:
+    if not frame_time > 0:  # also NaN
         raise MocapFormatError(path, header["frame time"][0], f"frame time must be positive, got {frame_time}")
+    if frame_count < 0:
+        raise MocapFormatError(path, header["frames"][0], f"Frames must be >= 0, got {frame_count}")
+    rate = check_frame_rate(path, header["frame time"][0], 1.0 / frame_time, "Frame Time gives a frame rate; it")
+    last = len(lines)
+    while last >= at and not lines[last - 1].strip():
+        last -= 1
     rows = []
+    truncated = None
     for k in range(at, len(lines) + 1):
         text = lines[k - 1].split()
         if not text:
             continue
         if len(text) != len(names):
+            if k == last and rows and len(text) < len(names):
+                truncated = f"its last line has {len(text)} of {len(names)} values"
+                break
             raise MocapFormatError(path, k, f"{len(text)} values, the hierarchy declares {len(names)} channels")
         try:
             rows.append([float(v) for v in text])
         except ValueError:
+            if k == last and rows:
+                truncated = "its last line is cut short"
+                break
             raise MocapFormatError(path, k, "a value is not a number") from None
-    if len(rows) != frame_count:
+    if truncated is not None:
+        warn_input(path, last, f"cut mid-frame: {truncated}; read the {len(rows)} complete frames before it"
+                   + (f" (Frames says {frame_count})" if frame_count != len(rows) else ""))
+    elif len(rows) < frame_count and rows:
+        warn_input(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)} (cut short?); read "
+                                     f"those {len(rows)}")
+    elif len(rows) != frame_count:
         raise MocapFormatError(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)}")
-    motion = Motion(path=path, joints=joints, joint_widths=widths, channel_names=names,
-                    frames=np.array(rows, dtype=np.float64).reshape(len(rows), len(names)),
-                    frame_rate=1.0 / frame_time, first_frame_number=0, skeleton=None)
+    frames = np.array(rows, dtype=np.float64).reshape(len(rows), len(names))
+    warn_unusable_channels(path, names, frames)
+    motion = Motion(path=path, joints=joints, joint_widths=widths, channel_names=names, frames=frames,
+                    frame_rate=rate, first_frame_number=0, skeleton=None)
     motion.root_joint = joints[0] if joints else "root"
     return motion

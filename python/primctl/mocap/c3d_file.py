@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import struct
+import warnings
 
 import numpy as np
 
-from primctl.mocap.errors import MocapFormatError
+from primctl.mocap.errors import MocapFormatError, check_frame_rate, warn_input
 
 UNIT_SCALE = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "dm": 0.1}
 
@@ -44,17 +44,26 @@ def read_c3d(path, marker_names: list[str], label_map: dict[str, str] | None = N
     import c3d  # a reader dependency only
 
     path = os.fspath(path)
+    expected = None
     try:
-        with open(path, "rb") as handle:
+        with open(path, "rb") as handle, warnings.catch_warnings(record=True) as noted:
+            warnings.simplefilter("always")  # the package's own warnings: said once, below, in our words
             reader = c3d.Reader(handle)
             labels = [str(label) for label in reader.point_labels]
             units = reader.get("POINT:UNITS").string_value.strip().lower() if reader.get("POINT:UNITS") else "mm"
-            rate = float(reader.point_rate)
+            rate = reader.point_rate
+            expected = int(reader.last_frame) - int(reader.first_frame) + 1
             frames = [points[:, :4].copy() for _, points, _ in reader.read_frames()]
     except OSError as error:
         raise MocapFormatError(path, None, f"cannot read ({error.strerror or error})") from error
-    except (ValueError, KeyError, IndexError, AssertionError, TypeError, EOFError, struct.error) as error:
-        raise MocapFormatError(path, None, f"not a readable C3D file ({error})") from None
+    except MemoryError:
+        raise MocapFormatError(path, None, "not a readable C3D file (its header claims sizes too large to read)") from None
+    except Exception as error:  # noqa: BLE001 - any failure of the third-party parser on these bytes
+        # (ValueError, KeyError, struct.error, EOFError, but also AttributeError, UnboundLocalError,
+        # OverflowError on damaged parameter sections) means the same thing: the file cannot be read.
+        raise MocapFormatError(path, None, f"not a readable C3D file ({type(error).__name__}: {error})") from None
+    del noted
+    rate = check_frame_rate(path, None, rate, "POINT:RATE")
     if units not in UNIT_SCALE:
         raise MocapFormatError(path, None, f"POINT:UNITS is '{units}', expected one of {sorted(UNIT_SCALE)}")
     if not frames:
@@ -81,6 +90,15 @@ def read_c3d(path, marker_names: list[str], label_map: dict[str, str] | None = N
         unseen = data[:, k, 3] < 0
         xyz[unseen] = np.nan
         positions[:, m] = xyz
+    if expected is not None and len(frames) < expected:
+        warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds {len(frames)}; "
+                               f"read those {len(frames)}")
+    seen = np.isfinite(positions).all(axis=2).any(axis=0)
+    unseen = [name for name, ok in zip(marker_names, seen) if not ok]
+    if unseen:
+        listed = ", ".join(unseen[:8]) + (f" and {len(unseen) - 8} more" if len(unseen) > 8 else "")
+        warn_input(path, None, f"{len(unseen)} marker{'s' if len(unseen) > 1 else ''} of the set without a position "
+                               f"in any of the {len(frames)} frames: {listed}")
     return MarkerRecording(path=path, names=list(marker_names), positions=positions, frame_rate=rate,
                            unmatched_labels=unmatched)
 

@@ -1,13 +1,56 @@
-"""The error raised for malformed motion files: it names the file and the line."""
+"""The error raised for malformed motion files (it names the file and the line), and the warning issued where
+a file is read only in part (a truncated recording, a channel with no usable value)."""
 
 from __future__ import annotations
 
+import math
 import os
+import warnings
+
+from primctl.printable import shown
+
+# Frame rates a recording may declare (Hz): anything outside is a damaged header, not a capture.
+FRAME_RATE_RANGE = (0.1, 100000.0)
 
 
 class MocapFormatError(ValueError):
     def __init__(self, path: str | os.PathLike, line: int | None, message: str):
         self.path = os.fspath(path)
         self.line = line
-        where = f"{self.path}:{line}" if line is not None else self.path
-        super().__init__(f"{where}: {message}")
+        where = f"{shown(self.path)}:{line}" if line is not None else shown(self.path)
+        super().__init__(f"{where}: {shown(message)}")
+
+
+class InputWarning(UserWarning):
+    """A file was usable only in part; the message names it and says what was left out. The command line
+    prints these as 'primctl: warning: ...' and goes on."""
+
+
+def warn_input(path, line: int | None, message: str) -> None:
+    where = f"{shown(os.fspath(path))}:{line}" if line is not None else shown(os.fspath(path))
+    warnings.warn(InputWarning(f"{where}: {shown(message)}"), stacklevel=3)
+
+
+def check_frame_rate(path, line: int | None, rate: float, what: str = "frame rate") -> float:
+    """The rate as a float, or MocapFormatError when it is not a finite number in FRAME_RATE_RANGE."""
+    low, high = FRAME_RATE_RANGE
+    try:
+        rate = float(rate)
+    except (TypeError, ValueError, OverflowError):
+        raise MocapFormatError(path, line, f"{what} {rate!r} is not a number") from None
+    if not (math.isfinite(rate) and low <= rate <= high):
+        raise MocapFormatError(path, line, f"{what} {rate:g} Hz is out of range [{low:g}, {high:g}] Hz")
+    return rate
+
+
+def warn_unusable_channels(path, names, frames) -> None:
+    """One warning naming the channels that have no finite value in any frame (frames: (n, channels))."""
+    import numpy as np
+
+    if len(frames) == 0:
+        return
+    dead = [name for name, ok in zip(names, np.isfinite(frames).any(axis=0)) if not ok]
+    if dead:
+        listed = ", ".join(dead[:8]) + (f" and {len(dead) - 8} more" if len(dead) > 8 else "")
+        warn_input(path, None, f"{len(dead)} channel{'s' if len(dead) > 1 else ''} without a number in any of "
+                               f"the {len(frames)} frames: {listed}")

@@ -4,23 +4,48 @@ from __future__ import annotations
 
 import gzip
 import os
+import zlib
 
 from primctl.mocap.errors import MocapFormatError
+from primctl.printable import shown
+
+# A text recording larger than this (after decompression) is refused rather than read into memory.
+MAX_TEXT_BYTES = 2 * 1024 ** 3
+
+
+def _read_gzip(path: str) -> bytes:
+    with gzip.open(path, "rb") as handle:
+        raw = handle.read(MAX_TEXT_BYTES + 1)
+    return raw
 
 
 def read_lines(path: str | os.PathLike) -> list[str]:
+    """The file's lines. Bytes that are not UTF-8 are kept as surrogate escapes (errors show them as \\xNN;
+    names made of them are refused by the readers, see checked_name)."""
     path = os.fspath(path)
     try:
         if path.endswith(".gz"):
-            with gzip.open(path, "rb") as handle:
-                raw = handle.read()
+            raw = _read_gzip(path)
         else:
             with open(path, "rb") as handle:
-                raw = handle.read()
+                raw = handle.read(MAX_TEXT_BYTES + 1)
+    except gzip.BadGzipFile as error:
+        raise MocapFormatError(path, None, f"not a gzip file ({error})") from None
+    except EOFError:
+        raise MocapFormatError(path, None, "the gzip stream is cut short (the file is truncated)") from None
+    except zlib.error as error:
+        raise MocapFormatError(path, None, f"damaged gzip data ({error})") from None
     except OSError as error:
         raise MocapFormatError(path, None, f"cannot read: {error.strerror or error}") from error
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    return text.splitlines()
+    if len(raw) > MAX_TEXT_BYTES:
+        raise MocapFormatError(path, None, f"larger than {MAX_TEXT_BYTES // 1024 ** 3} GiB of text")
+    return raw.decode("utf-8", "surrogateescape").splitlines()
+
+
+def checked_name(path, line: int | None, word: str, what: str) -> str:
+    """A name taken from a file (joint, bone, channel): refused when it holds bytes that are not UTF-8 or control
+    characters, since it becomes a channel name in reports and knowledge bases."""
+    if shown(word) != word:
+        raise MocapFormatError(path, line, f"{what} '{word}' is not plain text (non-UTF-8 bytes or control "
+                                           f"characters)")
+    return word

@@ -13,6 +13,7 @@ import copy
 import json
 import os
 import queue
+import sys
 import threading
 import time
 from http import HTTPStatus
@@ -22,6 +23,34 @@ from importlib import resources
 from primctl.view import graphs
 
 NOTICE_BACKLOG = 200
+
+# A browser that closes its page (or reloads it) while an answer is on its way: nothing to report.
+_DISCONNECTS = (BrokenPipeError, ConnectionResetError, ConnectionAbortedError, TimeoutError)
+
+
+class _ViewServer(ThreadingHTTPServer):
+    """The HTTP server of the view: a client gone before its answer was written is counted, not printed (the
+    standard server prints a traceback for each: 93 of them in one run); any other failure of a request is one
+    warning line."""
+
+    daemon_threads = True
+
+    def __init__(self, *args, **kwargs):
+        self.disconnects = 0
+        self.request_errors = 0
+        super().__init__(*args, **kwargs)
+
+    def handle_error(self, request, client_address):
+        error = sys.exc_info()[1]
+        if isinstance(error, _DISCONNECTS):
+            self.disconnects += 1
+            return
+        self.request_errors += 1
+        try:
+            print(f"primctl: warning: live view: a request failed ({type(error).__name__}: {error})", file=sys.stderr,
+                  flush=True)
+        except (OSError, ValueError):
+            pass
 
 
 class LiveView:
@@ -52,15 +81,15 @@ class LiveView:
         self.error = None
         if listening_fd is not None:
             import socket
-            self.server = ThreadingHTTPServer((host, port), _handler(self), bind_and_activate=False)
+            self.server = _ViewServer((host, port), _handler(self), bind_and_activate=False)
             self.server.socket.close()
             self.server.socket = socket.socket(fileno=listening_fd)
             self.server.server_address = self.server.socket.getsockname()
         else:
             try:
-                self.server = ThreadingHTTPServer((host, port), _handler(self))
+                self.server = _ViewServer((host, port), _handler(self))
             except OSError:
-                self.server = ThreadingHTTPServer((host, 0), _handler(self))  # the port is taken: any free one
+                self.server = _ViewServer((host, 0), _handler(self))  # the port is taken: any free one
         self.server.daemon_threads = True
         self.threads = [threading.Thread(target=self.server.serve_forever, name="view-http", daemon=True),
                         threading.Thread(target=self._draw_skeletons, name="view-skeleton", daemon=True),
@@ -170,7 +199,8 @@ class LiveView:
         c = self.counters
         return {"frames_in": c["frames_in"], "frames_drawn": c["frames_drawn"],
                 "skeleton_ms": 1e3 * c["draw_seconds"] / max(1, c["frames_drawn"]),
-                "graph_draws": c["graph_draws"], "graph_ms": 1e3 * c["graph_seconds"] / max(1, c["graph_draws"])}
+                "graph_draws": c["graph_draws"], "graph_ms": 1e3 * c["graph_seconds"] / max(1, c["graph_draws"]),
+                "disconnects": self.server.disconnects, "request_errors": self.server.request_errors}
 
     # -- events to the pages
     def _notice(self, kind: str, text: str, node) -> None:
@@ -340,8 +370,8 @@ def _handler(view: LiveView):
                         message = b": keep-alive\n\n"
                     self.wfile.write(message)
                     self.wfile.flush()
-            except (BrokenPipeError, ConnectionResetError):
-                pass
+            except _DISCONNECTS:
+                self.server.disconnects += 1
             finally:
                 view._unsubscribe(q)
 

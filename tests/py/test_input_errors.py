@@ -1,0 +1,488 @@
+"""Issue 10: no input kills the command line with a traceback, silences it or loses what was learned.
+
+Every known failure ends with one line 'primctl: ...' and the exit status of its kind (cli.EXIT_*); anything
+else says 'internal error' and leaves its traceback in a log file; file names and file contents are shown
+escaped; partly unusable input gives one warning line and the command goes on."""
+
+import errno
+import gzip
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+from conftest import REPO, run_primctl
+
+from primctl import cli
+from primctl.config import ConfigError, load_config
+from primctl.mocap import MocapFormatError, read_amc, read_asf, read_bvh
+from primctl.printable import shown
+
+CMU = REPO / "python/primctl/data/cmu"
+
+BVH = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Chest
+  {
+    OFFSET 0 5 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 5 0
+    }
+  }
+}
+MOTION
+Frames: 3
+Frame Time: 0.01
+1 2 3 0 0 0 10 20 30
+1 2 3 0 0 0 11 21 31
+1 2 3 0 0 0 12 22 32
+"""
+
+
+def _console_lines(result):
+    return [line for line in result.stderr.splitlines() if line.strip()]
+
+
+def _assert_one_error_line(result, status, *needles):
+    assert result.returncode == status, result.stderr
+    assert "Traceback" not in result.stderr and "Traceback" not in result.stdout, result.stderr
+    errors = [line for line in _console_lines(result) if line.startswith("primctl") and "warning:" not in line]
+    assert len(errors) == 1, result.stderr
+    for needle in needles:
+        assert needle in errors[0], errors[0]
+    return errors[0]
+
+
+def run_env(*args, env=None, cwd=None):
+    """primctl in its own process with extra environment variables (bytes arguments are kept as bytes)."""
+    environment = dict(os.environ, **(env or {}))
+    command = [os.fsencode(sys.executable), b"-m", b"primctl.cli",
+               *(a if isinstance(a, bytes) else os.fsencode(str(a)) for a in args)]
+    result = subprocess.run(command, capture_output=True, env=environment, cwd=cwd)
+    result.stdout = result.stdout.decode("utf-8", "replace")
+    result.stderr = result.stderr.decode("utf-8", "replace")
+    return result
+
+
+# -- the escaping helper
+
+def test_shown_escapes_controls_and_bytes_that_are_not_utf8():
+    assert shown("86_01.amc.gz") == "86_01.amc.gz"
+    assert shown("é ü 日本") == "é ü 日本"
+    assert shown("\x1b[31mred\x07") == "\\x1b[31mred\\x07"
+    assert shown(b"a\xffb") == "a\\xffb"
+    assert shown(os.fsdecode(b"x\xff.amc")) == "x\\xff.amc"
+    assert shown("a\u202eb\nc") == "a\\u202eb\\x0ac"
+    assert shown(shown("\x1b")) == shown("\x1b")  # already shown text is left as it is
+    assert shown("abcdef", limit=3) == "abc..."
+
+
+# -- B: inputs that gave tracebacks
+
+def test_gzip_stream_cut_short_is_a_format_error(tmp_path):
+    whole = (CMU / "86_01.amc.gz").read_bytes()
+    cut = tmp_path / "cut.amc.gz"
+    cut.write_bytes(whole[: len(whole) // 3])
+    with pytest.raises(MocapFormatError, match="cut.amc.gz: the gzip stream is cut short"):
+        read_amc(cut, find_asf=False)
+    result = run_primctl("segment", cut, "--report", tmp_path / "r.json", check=False)
+    _assert_one_error_line(result, cli.EXIT_INPUT, f"{cut}: the gzip stream is cut short")
+
+
+def test_damaged_gzip_data_is_a_format_error(tmp_path):
+    whole = bytearray((CMU / "86_01.amc.gz").read_bytes())
+    whole[5000:5100] = bytes(100)
+    bad = tmp_path / "bad.amc.gz"
+    bad.write_bytes(bytes(whole))
+    with pytest.raises(MocapFormatError, match="bad.amc.gz: "):
+        read_amc(bad, find_asf=False)
+
+
+def test_asf_name_without_a_value_names_file_and_line(tmp_path):
+    text = (CMU / "86.asf").read_text()
+    bad = tmp_path / "noname.asf"
+    bad.write_text(text.replace("name lfemur", "name", 1))
+    line = text[: text.index("name lfemur")].count("\n") + 1
+    with pytest.raises(MocapFormatError, match=f"noname.asf:{line}: a bone's name line is 'name <bone>'"):
+        read_asf(bad)
+
+
+@pytest.mark.parametrize("frame_time", ["nan", "0", "-0.01", "inf", "1e-300"])
+def test_bvh_frame_time_must_give_a_usable_rate(tmp_path, frame_time):
+    path = tmp_path / "t.bvh"
+    path.write_text(BVH.replace("Frame Time: 0.01", f"Frame Time: {frame_time}"))
+    with pytest.raises(MocapFormatError, match="t.bvh:18: "):
+        read_bvh(path)
+
+
+def _small_c3d(path, frames=40):
+    from primctl.mocap.c3d_file import write_c3d
+
+    names = [f"M{k}" for k in range(4)]
+    positions = np.random.default_rng(1).normal(size=(frames, len(names), 3))
+    write_c3d(path, names, positions, 120.0)
+    return names
+
+
+def _read_c3d_quietly(path, names):
+    from primctl.mocap.c3d_file import read_c3d
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        recording = read_c3d(path, names)
+    return recording, [str(w.message) for w in caught]
+
+
+@pytest.mark.parametrize("mutation", ["labels renamed", "labels type", "rate nan"])
+def test_corrupt_c3d_parameters_are_a_format_error(tmp_path, mutation):
+    import struct
+
+    path = tmp_path / "take.c3d"
+    names = _small_c3d(path)
+    data = bytearray(path.read_bytes())
+    if mutation == "labels renamed":  # POINT:LABELS missing: the c3d package fails with AttributeError
+        at = data.index(b"LABELS")
+        data[at:at + 6] = b"LABELX"
+    elif mutation == "labels type":  # the LABELS parameter's element size made absurd
+        at = data.index(b"LABELS")
+        data[at + 8] = 0x7F
+    else:  # the header's frame rate (float at word 11) as NaN
+        data[20:24] = struct.pack("<f", float("nan"))
+    path.write_bytes(bytes(data))
+    with pytest.raises(MocapFormatError, match="take.c3d: "):
+        _read_c3d_quietly(path, names)
+
+
+def test_settings_out_of_range_are_refused_with_key_value_and_range(tmp_path):
+    path = tmp_path / "big.toml"
+    path.write_text("[segmentation]\nwindow_length = 1000000000\n")
+    with pytest.raises(ConfigError) as error:
+        load_config(path)
+    assert f"{path}: segmentation.window_length = 1000000000 is out of range [2, 3000]" == str(error.value)
+    result = run_primctl("segment", CMU / "86_01.amc.gz", "--config", path, "--report", tmp_path / "r.json",
+                         check=False)
+    _assert_one_error_line(result, cli.EXIT_SETTINGS, "segmentation.window_length = 1000000000 is out of range")
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("[input]\nprocessing_rate = 0\n", "input.processing_rate = 0.0 is out of range [1, 10000]"),
+    ("[input]\nprocessing_rate = -30\n", "input.processing_rate = -30.0 is out of range [1, 10000]"),
+    ("[input]\nprocessing_rate = nan\n", "input.processing_rate = nan is out of range"),
+    ("[input]\nangle_scale = inf\n", "input.angle_scale = inf is out of range (0, 1000]"),
+    ("[segmentation]\nkept_windows = 4000000000\n", "segmentation.kept_windows = 4000000000 is out of range"),
+    ("[segmentation]\nembedding_dimension = 0\n", "segmentation.embedding_dimension = 0 is out of range"),
+    ("[segmentation]\nswitch_cost = 1e308\n", "segmentation.switch_cost = 1e+308 is out of range"),
+    ("[tree]\ntightness = 1.0\n", "tree.tightness = 1.0 is out of range (0, 1)"),
+    ("[tree]\nsegment_states = 1000000\n", "tree.segment_states = 1000000 is out of range [1, 100]"),
+    ("[tree]\nmax_nodes = 0\n", "tree.max_nodes = 0 is out of range [1, 100000]"),
+    ("[tree]\nmin_group_size = 30\n", "tree.max_exemplars = 20 must be >= tree.min_group_size = 30"),
+    ("[learner]\nmax_segment_frames = -1\n", "learner.max_segment_frames = -1 is out of range"),
+])
+def test_absurd_settings_are_refused_at_load_time(tmp_path, text, needle):
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as error:
+        load_config(path)
+    assert str(path) in str(error.value) and needle in str(error.value)
+
+
+def test_every_numeric_setting_has_a_range():
+    import dataclasses
+
+    from primctl.config import Config
+
+    for table in ("input", "segmentation", "tree", "learner"):
+        for field in dataclasses.fields(getattr(Config(), table)):
+            if field.type in ("int", "float", "list[int]", "list[float]"):
+                assert field.metadata.get("range") is not None, f"{table}.{field.name}"
+
+
+def test_processing_rate_zero_used_to_divide_by_zero(tmp_path):
+    path = tmp_path / "z.toml"
+    path.write_text("[input]\nprocessing_rate = 0\n")
+    result = run_primctl("segment", CMU / "86_01.amc.gz", "--config", path, "--report", tmp_path / "r.json",
+                         check=False)
+    _assert_one_error_line(result, cli.EXIT_SETTINGS, "input.processing_rate = 0.0 is out of range")
+
+
+def test_binary_settings_file_is_a_settings_error(tmp_path):
+    path = tmp_path / "bin.toml"
+    path.write_bytes(b"\x88\x00\xff\xfe binary")
+    with pytest.raises(ConfigError, match="bin.toml: not valid TOML \\(not UTF-8 text: byte 0x88 at offset 0\\)"):
+        load_config(path)
+    result = run_primctl("segment", CMU / "86_01.amc.gz", "--config", path, "--report", tmp_path / "r.json",
+                         check=False)
+    _assert_one_error_line(result, cli.EXIT_SETTINGS, "not UTF-8 text")
+
+
+def test_settings_nested_too_deeply_are_a_settings_error(tmp_path):
+    path = tmp_path / "deep.toml"
+    path.write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
+    with pytest.raises(ConfigError, match="nested too deeply"):
+        load_config(path)
+
+
+def test_file_names_that_are_not_utf8(tmp_path):
+    name = os.fsencode(tmp_path) + b"/take\xff\x1b[2J.amc.gz"
+    with open(name, "wb") as handle:
+        handle.write((CMU / "86_01.amc.gz").read_bytes())
+    report = tmp_path / "r.json"
+    segmented = run_env("segment", name, "--report", report)
+    assert segmented.returncode == 0, segmented.stderr
+    assert "take\\xff\\x1b[2J" in segmented.stderr and "\x1b" not in segmented.stderr
+    learned = run_env("learn", name, "--kb", tmp_path / "kb.sqlite")
+    _assert_one_error_line(learned, cli.EXIT_USAGE, "take\\xff\\x1b[2J.amc.gz: a file learned into a knowledge base")
+    missing = run_env("segment", os.fsencode(tmp_path) + b"/gone\xfe.amc", "--report", report)
+    _assert_one_error_line(missing, cli.EXIT_INPUT, "gone\\xfe.amc: cannot read")
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["start", "--view-port", "99999"], "port 99999 is out of range [0, 65535]"),
+    (["start", "--view-port", "-1"], "port -1 is out of range"),
+    (["start", "--url", "bogus://x"], "LCM knows no transport 'bogus'"),
+    (["start", "--url", "239.255.76.67:7667"], "is not an LCM URL"),
+    (["start", "--url", "udpm://239.255.76.67:99999"], "the port must be a number in 1..65535"),
+    (["replay", "x.amc", "--url", "http://x"], "LCM knows no transport 'http'"),
+    (["generate", "--kb", "kb.sqlite", "--primitive", "1", "-o", "m.csv", "--smoothing", "1e9"],
+     "1e9 is out of range [0, 1000]"),
+    (["generate", "--kb", "kb.sqlite", "--primitive", "1", "-o", "m.csv", "--smoothing", "inf"], "out of range"),
+    (["generate", "--kb", "kb.sqlite", "--primitive", "1", "-o", "m.csv", "--smoothing", "nan"], "out of range"),
+])
+def test_bad_options_are_refused_before_anything_starts(tmp_path, args, needle):
+    result = run_primctl(*args, cwd=tmp_path, check=False)
+    _assert_one_error_line(result, cli.EXIT_USAGE, needle)
+    assert os.listdir(tmp_path) == []
+
+
+def test_generation_refuses_a_smoothing_the_core_cannot_take():
+    from primctl.generation import generate_primitive
+
+    for value in (1e9, float("inf"), float("nan"), -1.0):
+        with pytest.raises(ValueError, match="smoothing"):
+            generate_primitive("does-not-matter.sqlite", 1, smoothing=value)
+
+
+@pytest.mark.parametrize("junk", [b"", b"\x89MCAP0\r\n" + bytes(range(256)) * 4, os.urandom(3000)])
+def test_junk_bus_recordings_are_format_errors(tmp_path, junk):
+    for suffix in (".mcap", ".lcmlog"):
+        path = tmp_path / f"junk{suffix}"
+        path.write_bytes(junk)
+        replayed = run_primctl("replay", path, "--url", "memq://", check=False)
+        _assert_one_error_line(replayed, cli.EXIT_INPUT, str(path))
+        started = run_primctl("start", "--source", path, "--url", "memq://", "--no-view", check=False)
+        _assert_one_error_line(started, cli.EXIT_INPUT, str(path))
+
+
+def test_segment_reads_bvh_and_shows_file_content_escaped(tmp_path):
+    good = tmp_path / "take.bvh"
+    good.write_text(BVH.replace("Frames: 3", "Frames: 240") + "1 2 3 0 0 0 12 22 32\n" * 237)
+    run_primctl("segment", good, "--report", tmp_path / "r.json")
+    assert json.loads((tmp_path / "r.json").read_text())["segments"][-1]["end"] == 240
+    evil = tmp_path / "evil.bvh"
+    evil.write_bytes(b"HIERARCHY\nROOT \x1b]0;pwned\x07\x1b[2J\xff\nMOTION\n")
+    result = run_primctl("segment", evil, "--report", tmp_path / "e.json", check=False)
+    line = _assert_one_error_line(result, cli.EXIT_INPUT, "evil.bvh:2:")
+    assert "\x1b" not in result.stderr and "\x07" not in result.stderr
+    assert "\\x1b]0;pwned\\x07\\x1b[2J\\xff" in line
+
+
+def test_amc_content_in_messages_is_escaped(tmp_path):
+    bad = tmp_path / "bad.amc"
+    bad.write_bytes(b":FULLY-SPECIFIED\n\x1b[31mjunk\xff\n1\nroot 1 2 3\n")
+    with pytest.raises(MocapFormatError) as error:
+        read_amc(bad, find_asf=False)
+    assert "\x1b" not in str(error.value) and "\\x1b[31mjunk\\xff" in str(error.value)
+
+
+def test_asf_hierarchy_with_a_cycle_is_named(tmp_path):
+    text = (CMU / "86.asf").read_text()
+    bad = tmp_path / "cycle.asf"
+    bad.write_text(text.replace(":hierarchy\n  begin\n", ":hierarchy\n  begin\n    ltibia lfemur\n"))
+    with pytest.raises(MocapFormatError, match="cycle.asf: :hierarchy has a cycle: ltibia -> lfemur -> ltibia"):
+        read_asf(bad)
+    result = run_primctl("model", "from-asf", bad, "-o", tmp_path / "x.urdf", check=False)
+    _assert_one_error_line(result, cli.EXIT_INPUT, f"{bad}: :hierarchy has a cycle: ltibia -> lfemur -> ltibia")
+
+
+def test_asf_hierarchy_self_loop_and_second_parent(tmp_path):
+    text = (CMU / "86.asf").read_text()
+    for extra, needle in (("    lfemur lfemur\n", "cycle: lfemur -> lfemur"),
+                          ("    rfemur ltibia\n", "gives bone 'ltibia' two parents"),
+                          ("    lfemur root\n", "cycle: lfemur -> root -> lhipjoint -> lfemur")):
+        bad = tmp_path / "h.asf"
+        bad.write_text(text.replace(":hierarchy\n  begin\n", ":hierarchy\n  begin\n" + extra))
+        with pytest.raises(MocapFormatError, match=needle):
+            read_asf(bad)
+
+
+def test_live_view_is_quiet_when_a_browser_leaves_early(capsys):
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+
+    view = LiveView(default_body(), port=0)
+    try:
+        for error in (BrokenPipeError(errno.EPIPE, "Broken pipe"), ConnectionResetError(errno.ECONNRESET, "reset")):
+            try:
+                raise error
+            except OSError:
+                view.server.handle_error(None, ("127.0.0.1", 1))
+        assert view.rates()["disconnects"] == 2
+    finally:
+        view.close()
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err and "Broken pipe" not in captured.err, captured.err
+
+
+# -- A: one error path, distinct statuses
+
+@pytest.mark.parametrize("error, status, needle", [
+    (OSError(errno.ENOSPC, "No space left on device", "out/learn.json"), cli.EXIT_FILE,
+     "out/learn.json: No space left on device (the disk is full"),
+    (PermissionError(errno.EACCES, "Permission denied", "/ro/r.json"), cli.EXIT_FILE, "/ro/r.json: Permission denied"),
+    (OSError(errno.EROFS, "Read-only file system", "/mnt/x\udcff.json"), cli.EXIT_FILE,
+     "/mnt/x\\xff.json: Read-only file system"),
+    (KeyboardInterrupt(), cli.EXIT_INTERRUPTED, "primctl: interrupted"),
+    (cli.CommandError("bad\x1b[2J"), cli.EXIT_USAGE, "primctl: bad\\x1b[2J"),
+])
+def test_known_errors_print_one_line_and_their_status(monkeypatch, capsys, error, status, needle):
+    def failing(args):
+        raise error
+
+    monkeypatch.setattr(cli, "cmd_kb", failing)
+    monkeypatch.setattr(sys, "argv", ["primctl", "kb", "info", "x.sqlite"])
+    assert cli.main(["kb", "info", "x.sqlite"]) == status
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and needle in err, err
+
+
+def test_distinct_statuses_per_kind():
+    statuses = [cli.EXIT_USAGE, cli.EXIT_INPUT, cli.EXIT_SETTINGS, cli.EXIT_KNOWLEDGE_BASE, cli.EXIT_ENGINE,
+                cli.EXIT_FILE, cli.EXIT_INTERNAL, cli.EXIT_INTERRUPTED]
+    assert len(set(statuses)) == len(statuses)
+    help_text = cli.build_parser().format_help()
+    for status in statuses:
+        assert f" {status} " in help_text.replace("\n", " ")
+
+
+def test_an_unexpected_error_goes_to_a_log_file_not_the_console(monkeypatch, capsys, tmp_path):
+    def buggy(args):
+        return {}["missing"]
+
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    monkeypatch.setattr(cli, "cmd_kb", buggy)
+    assert cli.main(["kb", "info", "x.sqlite"]) == cli.EXIT_INTERNAL
+    err = capsys.readouterr().err
+    logs = list((tmp_path / "state" / "primctl").iterdir())
+    assert len(logs) == 1
+    assert err == f"primctl: internal error (KeyError); details in {logs[0]}\n"
+    text = logs[0].read_text()
+    assert "Traceback (most recent call last)" in text and "buggy" in text and "kb info x.sqlite" in text
+
+
+def test_an_unexpected_error_in_a_process_leaves_the_console_one_line(tmp_path):
+    code = ("import sys; from primctl import cli\n"
+            "def buggy(args):\n    raise RuntimeError('boom')\n"
+            "cli.cmd_kb = buggy\nsys.exit(cli.main(['kb', 'info', 'x.sqlite']))\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            env=dict(os.environ, XDG_STATE_HOME=str(tmp_path / "state")))
+    line = _assert_one_error_line(result, cli.EXIT_INTERNAL, "primctl: internal error (RuntimeError); details in ")
+    log = line.rsplit("details in ", 1)[1]
+    assert log.startswith(str(tmp_path / "state" / "primctl")) and "RuntimeError: boom" in open(log).read()
+
+
+# -- D: warnings for partly unusable input
+
+def test_amc_cut_mid_frame_warns_and_goes_on(tmp_path):
+    lines = gzip.decompress((CMU / "86_01.amc.gz").read_bytes()).decode().splitlines()
+    end = lines.index("301") + 5  # frame 301 has its number and four joint lines
+    path = tmp_path / "cut.amc"
+    path.write_text("\n".join(lines[:end]) + "\n" + lines[end][:7] + "\n")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        motion = read_amc(path, skeleton=CMU / "86.asf")
+    assert len(motion) == 300
+    assert any("cut mid-frame" in str(w.message) and "300 complete frames" in str(w.message) for w in caught)
+    result = run_primctl("segment", path, "--asf", CMU / "86.asf", "--report", tmp_path / "r.json")
+    warned = [line for line in _console_lines(result) if line.startswith("primctl: warning:")]
+    assert len(warned) == 1 and str(path) in warned[0] and "cut mid-frame" in warned[0], result.stderr
+
+
+def test_bvh_cut_mid_frame_warns_and_goes_on(tmp_path):
+    path = tmp_path / "cut.bvh"
+    path.write_text(BVH[: BVH.rindex("22 32")])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        motion = read_bvh(path)
+    assert len(motion) == 2
+    assert [str(w.message) for w in caught] == [f"{path}:21: cut mid-frame: its last line has 7 of 9 values; read "
+                                                "the 2 complete frames before it (Frames says 3)"]
+
+
+def test_a_channel_without_numbers_is_named(tmp_path):
+    path = tmp_path / "nan.bvh"
+    path.write_text("\n".join(line if not line.startswith("1 2 3") else "1 2 3 0 nan 0 " + line[12:]
+                              for line in BVH.splitlines()) + "\n")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        read_bvh(path)
+    assert len(caught) == 1 and "1 channel without a number in any of the 3 frames: Hips.rx" in str(caught[0].message)
+
+
+def test_c3d_cut_in_half_warns_with_frames_expected_and_read(tmp_path):
+    path = tmp_path / "take.c3d"
+    names = _small_c3d(path, frames=100)
+    data = path.read_bytes()
+    half = tmp_path / "half.c3d"
+    half.write_bytes(data[: len(data) // 2])
+    recording, messages = _read_c3d_quietly(half, names)
+    assert 0 < len(recording) < 100
+    assert messages == [f"{half}: cut short: the header announces 100 frames, the file holds {len(recording)}; "
+                        f"read those {len(recording)}"]
+
+
+# -- A: Ctrl-C during learn keeps everything up to the last finished segment
+
+def test_ctrl_c_during_learn_saves_up_to_the_last_finished_segment(tmp_path):
+    from kb_poll import wait_for_count
+
+    from primctl.config import Config
+    from primctl.knowledge import open_knowledge_base
+
+    kb = tmp_path / "kb.sqlite"
+    process = subprocess.Popen([sys.executable, "-m", "primctl.cli", "learn", str(CMU / "86_01.amc.gz"),
+                                str(CMU / "13_30.amc.gz"), "--kb", str(kb), "--report", str(tmp_path / "r.json")],
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        seen = wait_for_count(kb, "SELECT COUNT(*) FROM segments", 5, lambda: process.poll() is None)
+        assert process.poll() is None, "learn ended before it could be interrupted"
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == cli.EXIT_INTERRUPTED, err
+    assert "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(f"primctl: interrupted: {kb} keeps what was learned up to the last finished segment")
+    assert not (tmp_path / "r.json").exists()
+    saved = sqlite3.connect(kb).execute("SELECT COUNT(*) FROM segments").fetchone()[0]
+    assert saved >= seen and f"({saved} segments in all)" in last
+    base = open_knowledge_base(kb)
+    try:
+        restored = base.restore(Config().tree.to_core())
+        assert restored is not None and restored.next_segment >= saved
+    finally:
+        base.close()
+    # ... and learning goes on from it
+    run_primctl("learn", CMU / "86_09.amc.gz", "--kb", kb)
