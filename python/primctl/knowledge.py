@@ -10,10 +10,10 @@ written to.
 One writer at a time: a writer (open_knowledge_base(..., create=True)) holds an exclusive lock on the sidecar
 file `<kb>.lock` (flock; it records the holder's pid and command) from opening to close(); a second writer is
 refused at once, naming the holder. The kernel releases the lock when the holder dies, so a killed run leaves no
-stale lock (only, possibly, the sidecar file, which the next writer reuses). Readers take no lock: they open the
-file read-only and read in one transaction (`reading()`), so they see one committed state however a writer
-goes on. Segments and exemplars are history: they are inserted, and a segment number that is saved already is
-an error, never a replacement; nodes, edges, meta and a segment's current group are state, updated in place.
+stale lock (only, possibly, the sidecar file, which the next writer reuses). Readers take no lock and write
+nothing; they read in one transaction (`reading()`), so they see one committed state however a writer goes on.
+Segments and exemplars are history: they are inserted, and a segment number that is saved already is an error,
+never a replacement; nodes, edges, meta and a segment's current group are state, updated in place.
 A write that fails (full disk, I/O error, read-only file) is a KnowledgeBaseError naming the file; its
 transaction is rolled back and everything committed before stays.
 """
@@ -462,8 +462,13 @@ def _read_only_uri(path: str, immutable: bool = False) -> str:
 
 
 def _connect_reader(path: str, shared: bool) -> sqlite3.Connection:
-    """A read-only connection. In a folder that cannot be written (so no -shm can be made there) and with no
-    journal left beside the file, the file is read as immutable: nobody can be writing it there."""
+    """A connection for reading. Nothing is written through it (KnowledgeBase refuses to), but where the file
+    and its folder can be written it is an ordinary one, so that the last connection to close tidies the
+    journal files away as usual. Otherwise it is read-only; and in a folder that cannot be written (so no -shm
+    can be made there) with no journal left beside the file, the file is read as immutable: nobody can be
+    writing it there."""
+    if os.access(path, os.W_OK) and os.access(os.path.dirname(os.path.abspath(path)), os.W_OK):
+        return sqlite3.connect(path, check_same_thread=not shared)
     db = sqlite3.connect(_read_only_uri(path), uri=True, check_same_thread=not shared)
     try:
         db.execute("PRAGMA schema_version").fetchone()
@@ -548,12 +553,11 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
             if version < 1:
                 db.close()
                 raise KnowledgeBaseError(f"{path}: schema version {version} is unknown; left untouched")
-        else:
-            with db:
-                db.executescript(_SCHEMA)
-                db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
-                db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-                db.execute("INSERT INTO meta (key, value) VALUES ('created', ?)", (json.dumps(_now()),))
+        else:  # one transaction: a reader meanwhile sees an empty file or a whole new knowledge base
+            created = json.dumps(_now()).replace("'", "''")
+            db.executescript(f"BEGIN; {_SCHEMA} PRAGMA application_id = {APPLICATION_ID}; "
+                             f"PRAGMA user_version = {SCHEMA_VERSION}; "
+                             f"INSERT INTO meta (key, value) VALUES ('created', '{created}'); COMMIT;")
         if create:
             db.execute("PRAGMA journal_mode = WAL")
             db.execute("PRAGMA synchronous = NORMAL")
