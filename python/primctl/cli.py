@@ -379,7 +379,7 @@ def cmd_start(args) -> int:
     from primctl import data
     from primctl.config import load_config
     from primctl.learn_command import MarkerOptions, Recording
-    from primctl.live.controller import Console, run_session
+    from primctl.live.controller import Console, SessionFailed, run_session, session_report
 
     config = load_config(args.config)
     markers = _marker_options(args)
@@ -411,7 +411,7 @@ def cmd_start(args) -> int:
             print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
     try:
         summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
-                              console=console, stop=stop, rate=args.rate,
+                              prefix=args.prefix, console=console, stop=stop, rate=args.rate,
                               kb_path=args.kb, command=command, template=template, view=view)
         if view is not None and args.linger:
             print(f"live view: still at {view.url} (click a node to play its primitive back); Ctrl-C to stop",
@@ -426,12 +426,12 @@ def cmd_start(args) -> int:
         print(f"live view: drew {rates['frames_drawn']} of {rates['frames_in']} poses ({rates['skeleton_ms']:.1f} ms "
               f"each), the tree and graph {rates['graph_draws']} times ({rates['graph_ms']:.0f} ms each)"
               + (f"; {rates['disconnects']} requests of pages closed early" if rates.get("disconnects") else ""))
-    print(f"session: {summary.frames_sent or summary.frames} frames sent, {summary.frames} processed "
-          f"({summary.missing} lost, {summary.dropped} malformed messages dropped), {summary.segments} segments, "
-          f"{len(summary.formed)} primitives formed, {len(summary.recognized)} recognitions, "
-          f"{sum(1 for t in summary.transitions if t[2] == 1)} new transitions; engine {summary.mean_step_ms:.3f} ms "
-          f"per frame (max {summary.max_step_ms:.2f}); engine exit {summary.engine_exit}"
-          + (f"; {summary.saved_segments} segments saved in {args.kb}" if args.kb else ""))
+    print(session_report(summary, args.kb))
+    if summary.failure is not None:
+        raise SessionFailed(summary.failure + (f"; {args.kb} holds {summary.saved_segments} of the session's "
+                                               f"{summary.segments} segments and the engine's state up to message "
+                                               f"{summary.saved_state} of {summary.published_state}"
+                                               if args.kb else ""))
     return 0 if summary.engine_exit == 0 else 1
 
 
@@ -698,6 +698,9 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
                                         "BVH, C3D); default: the bundled CMU recording 86_01")
     start.add_argument("--url", default="", type=lcm_url, help="LCM URL (default: LCM's own, UDP multicast on the lab network)")
+    start.add_argument("--prefix", default="PRIMCTL_",
+                       help="channel name prefix: sessions with different prefixes share a bus without seeing "
+                            "each other's messages (default PRIMCTL_)")
     start.add_argument("--config", help="TOML configuration")
     start.add_argument("--kb", help="knowledge base to continue from and to save every change in")
     start.add_argument("--speed", type=float, default=1.0, help="replay speed (1: real time, 0: as fast as possible)")

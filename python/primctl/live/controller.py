@@ -3,21 +3,36 @@ and shows the demonstrator what is learned as it happens."""
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import os
+import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 
+import lcm
+
 import primctl_msgs
 from primctl import _core
 from primctl.config import Config
 from primctl.engine_config import DEFAULT_PREFIX, engine_config_text, primd_executable
+from primctl.knowledge import open_knowledge_base
+from primctl.learn_command import check_compatible, config_dict
 from primctl.learning import SegmentRecord, learner_settings
-from primctl.live.replay import command_message, replay
+from primctl.live.logs import LogSource, replay_log
+from primctl.live.replay import command_message, new_session_id, replay
 from primctl.segmentation import ik_channel_names, settings_for_channels
+
+
+class EngineError(RuntimeError):
+    """The engine process could not be started or died."""
+
+
+class SessionFailed(EngineError):
+    """A live session ended early or did not save everything; the message says what was saved."""
 
 
 @dataclasses.dataclass
@@ -34,6 +49,30 @@ class SessionSummary:
     mean_step_ms: float = 0.0
     max_step_ms: float = 0.0
     saved_segments: int = 0
+    saved_state: int = 0          # last state message saved in the knowledge base
+    published_state: int = 0      # last state message the engine said it published
+    undecodable: int = 0          # messages on the engine's channels that did not decode (dropped)
+    foreign: int = 0              # messages of another session (ignored)
+    view_errors: int = 0          # messages the live view could not show
+    engine_status: object = None  # the engine's last status message
+    failure: str | None = None    # why the session ended early or did not save everything
+
+
+def session_report(summary: SessionSummary, kb_path: str | None) -> str:
+    """The closing line of a session: what was sent, processed, dropped, learned and saved."""
+    status = summary.engine_status
+    engine = (f"{summary.frames_sent or (status.frames if status else 0)} frames sent, "
+              f"{status.frames} processed ({status.missing_frames} lost, {status.dropped_messages} malformed, "
+              f"{status.foreign_messages} of other sessions, {status.rejected_frames} rejected, "
+              f"{status.stream_restarts} stream restarts, {status.handler_errors} failed)"
+              if status is not None else f"{summary.frames_sent} frames sent, no status from the engine")
+    return (f"session: {engine}, {summary.segments} segments, {len(summary.formed)} primitives formed, "
+            f"{len(summary.recognized)} recognitions, {sum(1 for t in summary.transitions if t[2] == 1)} new "
+            f"transitions; engine {status.mean_step_ms if status else 0.0:.3f} ms per frame (max "
+            f"{status.max_step_ms if status else 0.0:.2f}); engine exit {summary.engine_exit}"
+            + (f"; {summary.undecodable} undecodable and {summary.foreign} foreign messages ignored"
+               if summary.undecodable or summary.foreign else "")
+            + (f"; {summary.saved_segments} segments saved in {kb_path}" if kb_path else ""))
 
 
 class Console:
@@ -71,7 +110,6 @@ class Persistence:
 
     def __init__(self, kb, config: Config, source: str, ask_for_states):
         """kb None: only follows the engine's state (for the live view), saving nothing."""
-        from primctl.learn_command import config_dict
         self.kb, self.config, self.source = kb, config_dict(config), source
         self.reader = _core.SnapshotReader()
         self.pending_segments, self.pending_formed = [], []
@@ -80,6 +118,7 @@ class Persistence:
         self.asked = (None, 0.0)  # (first sequence asked for, when)
         self.lock = threading.Lock()
         self.saved = 0
+        self.failure = None  # why saving stopped
 
     def segment(self, m) -> None:
         if self.kb is None:  # following the state only: nothing to save them with (they would pile up)
@@ -109,9 +148,12 @@ class Persistence:
             return False
 
     def state(self, m):
-        """Saves one state message; returns the decoded state (None when it was skipped)."""
+        """Saves one state message; returns the decoded state (None when it was skipped). Raises SaveError when
+        the knowledge base cannot be written."""
         with self.lock:
-            if not m.full and m.sequence <= self.sequence:
+            if self.failure is not None:
+                return None  # saving stopped at the first failure: a later delta saved without it would not fit
+            if m.sequence <= self.sequence:
                 return None  # saved already (sent again)
             if not m.full and m.sequence != self.sequence + 1:
                 self._ask(self.sequence + 1)
@@ -121,39 +163,384 @@ class Persistence:
             except ValueError:
                 self._ask(self.sequence + 1)  # a delta referring to what a lost one carried
                 return None
-            self.sequence = m.sequence
             if self.kb is None:  # following the state for the live view only
+                self.sequence = m.sequence
                 return state
             for node, members in self.pending_formed:
                 for s in self.pending_segments:
                     if s.number in members:
                         s.final_node = node
-            self.kb.save_state(state["nodes"], state["edges"], state["dimension"], state["last_primitive"],
-                               state["next_segment"], self.pending_segments, config=self.config,
-                               formed=self.pending_formed)
+            try:
+                self.kb.save_state(state["nodes"], state["edges"], state["dimension"], state["last_primitive"],
+                                   state["next_segment"], self.pending_segments, config=self.config,
+                                   formed=self.pending_formed)
+            except Exception as error:  # a full disk, a read-only file, a damaged knowledge base
+                self.failure = f"saving the engine's state message {m.sequence} failed: {error}"
+                raise SaveError(self.failure) from error
+            self.sequence = m.sequence
             self.saved += len(self.pending_segments)
             self.pending_segments, self.pending_formed = [], []
             return state
 
 
-def _finish_engine(bus, prefix, engine, last_status, persistence, console, timeout: float = 20.0) -> None:
-    """Ends the stream in the engine and waits until every state message it published is saved (asking again
-    for lost ones), so that shutting it down loses nothing."""
-    deadline = time.monotonic() + timeout
-    asked = 0.0
-    while time.monotonic() < deadline and engine.poll() is None and last_status.get("state") != "finished":
-        if time.monotonic() - asked > 1.0:
-            bus.publish(prefix + "COMMAND", command_message("finish"))
-            asked = time.monotonic()
-        time.sleep(0.02)
-    if persistence is None or last_status.get("state") != "finished":
-        return
-    last = last_status["state_sequence"]
-    while time.monotonic() < deadline and not persistence.catch_up(last):
-        time.sleep(0.05)
-    if persistence.sequence < last:
-        console.say(f"warning: the engine's state messages {persistence.sequence + 1}..{last} did not arrive; "
-                    f"the knowledge base holds the state up to message {persistence.sequence}")
+class SaveError(Exception):
+    """Writing to the knowledge base failed: the session cannot go on saving."""
+
+
+class EngineProcess:
+    """primd as a supervised child process: its stderr read line by line (shown on the console, the last lines
+    kept for the report when it fails), its death noticed by `alive()`."""
+
+    KEPT_LINES = 20
+
+    def __init__(self, config_path: str, console: Console):
+        self.console = console
+        self.lines = collections.deque(maxlen=self.KEPT_LINES)
+        self.process = subprocess.Popen([primd_executable(), config_path], stdin=subprocess.DEVNULL,
+                                        stderr=subprocess.PIPE, text=True, errors="replace")
+        self.reader = threading.Thread(target=self._read, name="primd-stderr", daemon=True)
+        self.reader.start()
+
+    def _read(self) -> None:
+        for line in self.process.stderr:
+            line = line.rstrip("\n")
+            self.lines.append(line)
+            self.console.say(f"[engine] {line}")
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def how_it_ended(self) -> str:
+        code = self.process.poll()
+        if code is None:
+            return "still running"
+        if code < 0:
+            try:
+                return f"killed by signal {-code} ({signal.Signals(-code).name})"
+            except ValueError:
+                return f"killed by signal {-code}"
+        return f"exit code {code}"
+
+    def last_words(self) -> str:
+        self.reader.join(timeout=1.0)
+        return " | ".join(self.lines) if self.lines else "nothing on stderr"
+
+    def stop(self, timeout: float = 30.0) -> int:
+        try:
+            code = self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            code = self.process.wait()
+        self.reader.join(timeout=2.0)
+        return code
+
+
+class Session:
+    """One live session: the engine process, the bus, what is shown and what is saved. `run()` replays the
+    recording (or listens until stop() is true), then ends the stream, waits until everything the engine
+    published is saved, and shuts the engine down.
+
+    Nothing on the bus can end the session or stop saving silently: every message goes through one barrier
+    (`_receiver`) that drops and counts what does not decode or belongs to another session; a failed write ends
+    the session at once with what was and was not saved; the engine's death is noticed within a second."""
+
+    def __init__(self, bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
+                 prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None, rate: float = 120.0,
+                 kb_path: str | None = None, command: str = "primctl start", template=None, view=None):
+        self.bus_url, self.config, self.recording, self.speed = bus_url, config, recording, speed
+        self.prefix, self.stop_requested, self.kb_path, self.command, self.view = prefix, stop, kb_path, command, view
+        self.console = console or Console()
+        self.settings, self.kind, self.body = engine_settings(recording if recording is not None else template,
+                                                              config, body, rate)
+        self.layout = recording if recording is not None else template
+        self.rate = rate
+        self.session_id = new_session_id()
+        self.summary = SessionSummary()
+        self.failed = threading.Event()
+        self.last_status = {"frames": 0, "time": time.monotonic()}
+        self.kb = self.persistence = self.engine = self.bus = None
+        self.start_state = None
+        self._next_check = 0.0
+
+    # -- what the engine learns from and how it is shown
+    def _learned_channels(self):
+        names = (ik_channel_names(self.body.joint_names) if self.kind == "markers"
+                 else list(self.layout.channel_names))
+        channels = [names[k] for k in self.settings.segmentation.channels]
+        rate = (self.layout.frame_rate if self.layout is not None else self.rate) / self.settings.segmentation.downsample
+        return channels, rate
+
+    def _source_label(self) -> str:
+        return self.recording.path if self.recording is not None else f"lcm {self.bus_url or 'default'}"
+
+    def _open_knowledge_base(self, folder: str) -> str:
+        """Opens the knowledge base, records this session in it; returns the engine configuration lines for the
+        state to start from."""
+        self.kb = open_knowledge_base(self.kb_path, create=True, shared=True)
+        check_compatible(self.kb, self.config)
+        channels, rate = self._learned_channels()
+        restored = self.kb.restore(self.settings.tree)
+        extra = ""
+        if restored is not None:
+            state_path = os.path.join(folder, "start.state")
+            self.start_state = _core.write_snapshot(restored.tree, restored.graph, restored.last_primitive,
+                                                    restored.next_segment)
+            with open(state_path, "wb") as handle:
+                handle.write(self.start_state)
+            extra = f"state_file = {state_path}\n"
+            if self.view is not None:
+                self.view.start_from(restored)
+            self.console.say(f"continuing from {self.kb_path}: {len(restored.tree.nodes) - 1} groups, "
+                             f"{restored.next_segment} segments learned before")
+        self.kb.record_input(self._source_label(), channels,
+                             1.0 if self.kind == "markers" else self.config.input.angle_scale, rate)
+        self.kb.begin_session(self.command)
+        self.kb.begin_file(self._source_label(), self.recording.frames if self.recording is not None else 0)
+        return extra
+
+    def _command(self, command: str, argument: str = "") -> None:
+        self.bus.publish(self.prefix + "COMMAND", command_message(command, argument, self.session_id))
+
+    # -- the barrier every message goes through
+    def _receiver(self, kind, handlers):
+        """An LCM handler for messages of `kind`: undecodable ones and other sessions' are counted and dropped;
+        the others go to each (handler, fatal) in turn. An error in a fatal handler (saving) ends the session;
+        in another (the view) it is shown once and counted."""
+        def receive(channel, data):
+            try:
+                message = kind.decode(data)
+            except Exception:  # whatever a damaged packet makes the generated decoder raise
+                self.summary.undecodable += 1
+                return
+            if message.session != self.session_id:
+                self.summary.foreign += 1
+                return
+            for handler, fatal in handlers:
+                try:
+                    handler(message)
+                except Exception as error:  # the listener thread must outlive any message
+                    self._handler_failed(channel, error, fatal)
+                    if fatal:
+                        return
+        return receive
+
+    def _handler_failed(self, channel: str, error: Exception, fatal: bool) -> None:
+        if fatal:
+            self.fail(str(error) if isinstance(error, SaveError)
+                      else f"handling a {channel} message failed ({type(error).__name__}: {error})")
+            return
+        self.summary.view_errors += 1
+        if self.summary.view_errors == 1:
+            self.console.say(f"warning: showing a {channel} message failed ({type(error).__name__}: {error}); "
+                             f"learning and saving go on")
+
+    def fail(self, reason: str) -> None:
+        if not self.failed.is_set():
+            self.summary.failure = reason
+            self.failed.set()
+            self.console.say(f"error: {reason}")
+
+    # -- handlers (run on the listener thread)
+    def on_segment(self, m) -> None:
+        self.summary.segments += 1
+        if self.persistence is not None:
+            self.persistence.segment(m)
+        where = f"primitive {m.node}" if m.node else "no primitive yet"
+        self.console.say(f"segment {m.segment}: frames {m.start_frame}-{m.end_frame} -> {where}"
+                         + ("" if m.learned else " (too short to learn)"))
+
+    def on_primitive(self, m) -> None:
+        if m.kind == primctl_msgs.primitive_event_t.FORMED:
+            self.summary.formed.append(m.node)
+            if self.persistence is not None:
+                self.persistence.formed(m)
+            self.console.say(f"*** new primitive {m.node} (under {m.parent}, from {m.num_members} segments)")
+        else:
+            self.summary.recognized.append(m.node)
+            self.console.say(f"*** recognized primitive {m.node} (distance {m.distance:.1f})")
+
+    def on_transition(self, m) -> None:
+        self.summary.transitions.append((m.from_node, m.to_node, m.count))
+        if m.count == 1:
+            self.console.say(f"*** new transition {m.from_node} -> {m.to_node}")
+
+    def on_status(self, m) -> None:
+        now = time.monotonic()
+        last = self.last_status
+        rate_now = (m.frames - last["frames"]) / max(now - last["time"], 1e-9)
+        last.update(frames=m.frames, time=now, state=m.state, state_sequence=m.state_sequence, rate=rate_now)
+        summary = self.summary
+        summary.engine_status = m
+        summary.frames, summary.missing, summary.dropped = m.frames, m.missing_frames, m.dropped_messages
+        summary.mean_step_ms, summary.max_step_ms = m.mean_step_ms, m.max_step_ms
+        if m.state == "running":
+            self.console.say(f"[engine] {m.frames} frames ({rate_now:,.0f}/s), {m.segments} segments, "
+                             f"{m.nodes - 1} groups, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
+                             f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
+                             f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
+                             f"errors {m.handler_errors}, IK failures {m.ik_failures}")
+
+    def on_state(self, m) -> None:
+        state = self.persistence.state(m) if self.persistence is not None else None
+        if state is not None and self.view is not None:
+            try:
+                self.view.state(state)
+            except Exception as error:
+                self._handler_failed("STATE", error, fatal=False)
+
+    def _subscribe(self) -> None:
+        view = self.view
+        formed = primctl_msgs.primitive_event_t.FORMED
+        channels = {
+            "SEGMENT": (primctl_msgs.segment_event_t, [self.on_segment] + ([view.segment] if view else [])),
+            "PRIMITIVE": (primctl_msgs.primitive_event_t, [self.on_primitive] + (
+                [lambda m: (view.formed if m.kind == formed else view.recognized)(m)] if view else [])),
+            "TRANSITION": (primctl_msgs.transition_event_t, [self.on_transition] + ([view.transition] if view else [])),
+            "STATUS": (primctl_msgs.engine_status_t, [self.on_status] + (
+                [lambda m: view.status(m, self.last_status.get("rate", 0.0))] if view else [])),
+            "STATE": (primctl_msgs.state_t, [self.on_state]),
+        }
+        for name, (kind, handlers) in channels.items():
+            # The first handler of each channel saves or counts (fatal when it fails); the view's come after.
+            self.bus.subscribe(self.prefix + name,
+                               self._receiver(kind, [(h, k == 0) for k, h in enumerate(handlers)]))
+        if view is None:
+            return
+        # The pose: the engine's IK output for markers, the input itself for joint frames. These go to the view
+        # as raw bytes (it decodes the newest only).
+        self.bus.subscribe(self.prefix + ("JOINTS" if self.kind == "markers" else "JOINTS_IN"),
+                           lambda c, d: self._guarded(c, view.joint_frame, d))
+        if self.kind == "markers":
+            self.bus.subscribe(self.prefix + "MARKERS", lambda c, d: self._guarded(c, view.marker_frame, d))
+
+    def _guarded(self, channel, handler, data) -> None:
+        try:
+            handler(data)
+        except Exception as error:
+            self._handler_failed(channel, error, fatal=False)
+
+    # -- the session's course
+    def should_stop(self) -> bool:
+        """True when the user asked to stop, saving failed or the engine died (checked at most every 0.1 s)."""
+        if self.failed.is_set() or (self.stop_requested is not None and self.stop_requested()):
+            return True
+        now = time.monotonic()
+        if now >= self._next_check:
+            self._next_check = now + 0.1
+            if self.engine is not None and not self.engine.alive():
+                self.fail(f"the engine stopped unexpectedly ({self.engine.how_it_ended()}): "
+                          f"{self.engine.last_words()}")
+                return True
+        return False
+
+    def _feed(self) -> None:
+        recording = self.recording
+        if recording is None:
+            self.console.say(f"listening for {self.kind} on {self.prefix}"
+                             f"{'MARKERS' if self.kind == 'markers' else 'JOINTS_IN'} "
+                             f"({self.bus_url or 'the default LCM URL'}); Ctrl-C to stop")
+            while not self.should_stop():
+                time.sleep(0.05)
+            return
+        self.console.say(f"replaying {recording.name} ({recording.frames} frames at {recording.frame_rate:g} Hz, "
+                         f"speed {self.speed:g}) as {self.kind} on {self.bus_url or 'the default LCM URL'}")
+        if isinstance(recording, LogSource):
+            self.summary.frames_sent = replay_log(self.bus, recording.path, self.speed, self.should_stop,
+                                                  channels={recording.channel}, session=self.session_id)
+        else:
+            self.summary.frames_sent = replay(self.bus, recording, self.prefix, self.speed, stop=self.should_stop,
+                                              angle_scale=self.config.input.angle_scale, session=self.session_id)
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline and not self.should_stop():
+            time.sleep(0.05)
+
+    def _finish_engine(self, timeout: float = 20.0) -> None:
+        """Ends the stream in the engine and waits until every state message it published is saved (asking again
+        for lost ones), so that shutting it down loses nothing."""
+        deadline = time.monotonic() + timeout
+        asked = 0.0
+        while (time.monotonic() < deadline and self.engine.alive() and not self.failed.is_set()
+               and self.last_status.get("state") != "finished"):
+            if time.monotonic() - asked > 1.0:
+                self._command("finish")
+                asked = time.monotonic()
+            time.sleep(0.02)
+        persistence = self.persistence
+        if persistence is None or self.last_status.get("state") != "finished":
+            return
+        last = self.last_status["state_sequence"]
+        while time.monotonic() < deadline and not self.failed.is_set() and not persistence.catch_up(last):
+            time.sleep(0.05)
+        if persistence.sequence < last and not self.failed.is_set():
+            self.fail(f"the engine's state messages {persistence.sequence + 1}..{last} did not arrive; the "
+                      f"knowledge base holds the state up to message {persistence.sequence}")
+
+    def _listen(self, listening: threading.Event) -> None:
+        while listening.is_set():
+            try:
+                self.bus.handle_timeout(50)
+            except Exception as error:  # handlers catch their own errors: this is LCM itself failing
+                self.fail(f"receiving from LCM failed: {error}")
+                return
+
+    def run(self) -> SessionSummary:
+        summary, view = self.summary, self.view
+        with tempfile.TemporaryDirectory() as folder:
+            config_path = os.path.join(folder, "primd.conf")
+            text = engine_config_text(self.settings, self.kind, self.bus_url, self.prefix, body=self.body,
+                                      session=self.session_id,
+                                      input_sessions="own" if self.recording is not None else "any")
+            text += "exit_with_parent = true\n"
+            if view is not None:
+                view.configure(*self._learned_channels())
+            if self.kb_path is not None:
+                text += self._open_knowledge_base(folder)
+            with open(config_path, "w") as handle:
+                handle.write(text)
+            self.bus = lcm.LCM(self.bus_url)
+            if self.kb is not None or view is not None:
+                self.persistence = Persistence(self.kb, self.config, self.recording.path if self.recording is not None
+                                               else "lcm", lambda first: self._command("resend", str(first)))
+                if self.start_state is not None:
+                    self.persistence.reader.read(self.start_state)  # the engine's deltas build on it
+            self._subscribe()
+            listening = threading.Event()
+            listening.set()
+            listener = threading.Thread(target=self._listen, args=(listening,), name="lcm-listener", daemon=True)
+            listener.start()
+            self.engine = EngineProcess(config_path, self.console)
+            try:
+                time.sleep(0.3)
+                if not self.engine.alive():
+                    raise EngineError(f"the engine stopped at once ({self.engine.how_it_ended()}): "
+                                      f"{self.engine.last_words()}")
+                self._feed()
+            finally:
+                if self.engine.alive():
+                    self._finish_engine()
+                    self._command("shutdown")
+                summary.engine_exit = self.engine.stop()
+                time.sleep(0.3)
+                listening.clear()
+                listener.join(timeout=2)
+                self._close_knowledge_base()
+        return summary
+
+    def _close_knowledge_base(self) -> None:
+        if self.kb is None:
+            return
+        summary = self.summary
+        summary.saved_segments = self.persistence.saved
+        summary.saved_state = self.persistence.sequence
+        summary.published_state = self.last_status.get("state_sequence", 0)
+        try:
+            if summary.failure is None:  # a failed session stays marked unfinished, like an interrupted one
+                self.kb.end_file(summary.segments)
+                self.kb.end_session()
+        except Exception as error:
+            self.fail(f"closing the session in {self.kb_path} failed: {error}")
+        finally:
+            self.kb.close()
 
 
 def run_session(bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
@@ -162,167 +549,8 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
                 template=None, view=None) -> SessionSummary:
     """Starts primd (from the knowledge base's state, if given), replays `recording` into it (or, without one,
     lets it listen until stop() is true), shows the notices, persists every change, shuts the engine down and
-    returns what happened. Listening to joint frames needs a `template`: a recording with the stream's channel
-    layout and rate. `view` (a primctl.view.live.LiveView) is shown everything as it happens."""
-    import lcm
-
-    console = console or Console()
-    settings, kind, body = engine_settings(recording if recording is not None else template, config, body, rate)
-    summary = SessionSummary()
-    with tempfile.TemporaryDirectory() as folder:
-        config_path = os.path.join(folder, "primd.conf")
-        text = engine_config_text(settings, kind, bus_url, prefix, body=body)
-        kb = None
-        start_state = None  # the snapshot the engine starts from, when it continues a knowledge base
-        source_label = recording.path if recording is not None else f"lcm {bus_url or 'default'}"
-        layout = recording if recording is not None else template
-        names = ik_channel_names(body.joint_names) if kind == "markers" else list(layout.channel_names)
-        learned_channels = [names[k] for k in settings.segmentation.channels]
-        learned_rate = (layout.frame_rate if layout is not None else rate) / settings.segmentation.downsample
-        if view is not None:
-            view.configure(learned_channels, learned_rate)
-        if kb_path is not None:
-            from primctl.learn_command import check_compatible
-            from primctl.knowledge import open_knowledge_base
-            kb = open_knowledge_base(kb_path, create=True, shared=True)
-            check_compatible(kb, config)
-            restored = kb.restore(settings.tree)
-            if restored is not None:
-                state_path = os.path.join(folder, "start.state")
-                start_state = _core.write_snapshot(restored.tree, restored.graph, restored.last_primitive,
-                                                   restored.next_segment)
-                with open(state_path, "wb") as handle:
-                    handle.write(start_state)
-                text += f"state_file = {state_path}\n"
-                if view is not None:
-                    view.start_from(restored)
-                console.say(f"continuing from {kb_path}: {len(restored.tree.nodes) - 1} groups, "
-                            f"{restored.next_segment} segments learned before")
-            kb.record_input(source_label, learned_channels, 1.0 if kind == "markers" else config.input.angle_scale,
-                            learned_rate)
-            kb.begin_session(command)
-            kb.begin_file(source_label,
-                          recording.frames if recording is not None else 0)
-        with open(config_path, "w") as handle:
-            handle.write(text)
-        bus = lcm.LCM(bus_url)
-
-        def ask_for_states(first):
-            bus.publish(prefix + "COMMAND", command_message("resend", str(first)))
-
-        source_name = recording.path if recording is not None else "lcm"
-        persistence = Persistence(kb, config, source_name, ask_for_states) \
-            if kb is not None or view is not None else None
-        if persistence is not None and start_state is not None:
-            persistence.reader.read(start_state)  # the engine's deltas build on it
-        listening = threading.Event()
-        listening.set()
-
-        def on_segment(channel, data):
-            m = primctl_msgs.segment_event_t.decode(data)
-            summary.segments += 1
-            if persistence is not None:
-                persistence.segment(m)
-            if view is not None:
-                view.segment(m)
-            where = f"primitive {m.node}" if m.node else "no primitive yet"
-            console.say(f"segment {m.segment}: frames {m.start_frame}-{m.end_frame} -> {where}"
-                        + ("" if m.learned else " (too short to learn)"))
-
-        def on_primitive(channel, data):
-            m = primctl_msgs.primitive_event_t.decode(data)
-            if m.kind == primctl_msgs.primitive_event_t.FORMED:
-                summary.formed.append(m.node)
-                if persistence is not None:
-                    persistence.formed(m)
-                if view is not None:
-                    view.formed(m)
-                console.say(f"*** new primitive {m.node} (under {m.parent}, from {m.num_members} segments)")
-            else:
-                summary.recognized.append(m.node)
-                if view is not None:
-                    view.recognized(m)
-                console.say(f"*** recognized primitive {m.node} (distance {m.distance:.1f})")
-
-        def on_transition(channel, data):
-            m = primctl_msgs.transition_event_t.decode(data)
-            summary.transitions.append((m.from_node, m.to_node, m.count))
-            if view is not None:
-                view.transition(m)
-            if m.count == 1:
-                console.say(f"*** new transition {m.from_node} -> {m.to_node}")
-
-        last_status = {"frames": 0, "time": time.monotonic()}
-
-        def on_status(channel, data):
-            m = primctl_msgs.engine_status_t.decode(data)
-            now = time.monotonic()
-            rate_now = (m.frames - last_status["frames"]) / max(now - last_status["time"], 1e-9)
-            last_status.update(frames=m.frames, time=now, state=m.state, state_sequence=m.state_sequence)
-            summary.frames, summary.missing, summary.dropped = m.frames, m.missing_frames, m.dropped_messages
-            summary.mean_step_ms, summary.max_step_ms = m.mean_step_ms, m.max_step_ms
-            if view is not None:
-                view.status(m, rate_now)
-            if m.state == "running":
-                console.say(f"[engine] {m.frames} frames ({rate_now:,.0f}/s), {m.segments} segments, {m.nodes - 1} groups, "
-                            f"{m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; dropped {m.dropped_messages}, "
-                            f"lost {m.missing_frames}, IK failures {m.ik_failures}")
-
-        def on_state(channel, data):
-            if persistence is not None:
-                state = persistence.state(primctl_msgs.state_t.decode(data))
-                if state is not None and view is not None:
-                    view.state(state)
-
-        handlers = [("SEGMENT", on_segment), ("PRIMITIVE", on_primitive), ("TRANSITION", on_transition),
-                    ("STATUS", on_status), ("STATE", on_state)]
-        if view is not None:  # the pose: the engine's IK output for markers, the input itself for joint frames
-            handlers.append(("JOINTS" if kind == "markers" else "JOINTS_IN", lambda c, d: view.joint_frame(d)))
-            if kind == "markers":
-                handlers.append(("MARKERS", lambda c, d: view.marker_frame(d)))
-        for name, handler in handlers:
-            bus.subscribe(prefix + name, handler)
-
-        def listen():
-            while listening.is_set():
-                bus.handle_timeout(50)
-
-        listener = threading.Thread(target=listen, daemon=True)
-        listener.start()
-        engine = subprocess.Popen([primd_executable(), config_path], stderr=subprocess.PIPE, text=True)
-        try:
-            time.sleep(0.3)
-            if engine.poll() is not None:
-                raise RuntimeError(f"the engine stopped at once: {engine.stderr.read().strip()}")
-            if recording is not None:
-                console.say(f"replaying {recording.name} ({recording.frames} frames at {recording.frame_rate:g} Hz, "
-                            f"speed {speed:g}) as {kind} on {bus_url or 'the default LCM URL'}")
-                from primctl.live.logs import LogSource, replay_log
-                if isinstance(recording, LogSource):
-                    summary.frames_sent = replay_log(bus, recording.path, speed, stop, channels={recording.channel})
-                else:
-                    summary.frames_sent = replay(bus, recording, prefix, speed, stop=stop,
-                                                 angle_scale=config.input.angle_scale)
-                time.sleep(0.5)
-            else:
-                console.say(f"listening for {kind} on {prefix}{'MARKERS' if kind == 'markers' else 'JOINTS_IN'} "
-                            f"({bus_url or 'the default LCM URL'}); Ctrl-C to stop")
-                while stop is None or not stop():
-                    time.sleep(0.1)
-        finally:
-            _finish_engine(bus, prefix, engine, last_status, persistence, console)
-            bus.publish(prefix + "COMMAND", command_message("shutdown"))
-            try:
-                summary.engine_exit = engine.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                engine.kill()
-                summary.engine_exit = engine.wait()
-            time.sleep(0.5)
-            listening.clear()
-            listener.join(timeout=2)
-            if kb is not None:
-                kb.end_file(summary.segments)
-                kb.end_session()
-                summary.saved_segments = persistence.saved
-                kb.close()
-    return summary
+    returns what happened (`failure` says why it ended early). Listening to joint frames needs a `template`: a
+    recording with the stream's channel layout and rate. `view` (a primctl.view.live.LiveView) is shown
+    everything as it happens."""
+    return Session(bus_url, config, recording, body, speed, prefix, console, stop, rate, kb_path, command,
+                   template, view).run()

@@ -1,0 +1,70 @@
+"""Live sessions (`primctl start`: the controller and primd, both real, on real LCM in a private network
+namespace) against a hostile or crowded bus, dying processes and a full disk. Nothing may stop saving silently:
+a session either saves everything it reports or ends non-zero saying what was saved."""
+
+import re
+import sys
+from pathlib import Path
+
+from test_engine import run_in_namespace
+
+HELPER = Path(__file__).parent / "helpers" / "session_faults.py"
+
+
+def saved_in_summary(line: str) -> int:
+    found = re.search(r"(\d+) segments saved in", line)
+    assert found, line
+    return int(found.group(1))
+
+
+def test_junk_and_forged_messages_on_every_channel_change_nothing_that_is_saved(tmp_path):
+    # One junk packet on STATUS used to kill the controller's listener: "0 segments saved", exit 0.
+    result = run_in_namespace(sys.executable, HELPER, "junk", tmp_path / "junk.sqlite")
+    assert result["exit"] == 0, result["stderr"]
+    assert sum(result["published"].values()) > 1000
+    segments = int(re.search(r", (\d+) segments,", result["session"]).group(1))
+    assert segments >= 10
+    kb = result["kb"]
+    # Everything the session reported is saved; no forged segment, state or shutdown was taken.
+    assert saved_in_summary(result["session"]) == segments == kb["rows"] == kb["next_segment"]
+    assert kb["numbers_unique"] and kb["finished"] == [True]
+    ignored = re.search(r"(\d+) undecodable and (\d+) foreign messages ignored", result["session"])
+    assert ignored and int(ignored.group(1)) > 0 and int(ignored.group(2)) > 0
+
+
+def test_two_sessions_on_one_bus_each_save_only_their_own(tmp_path):
+    # They used to cross-talk: each knowledge base held about half of what its summary claimed.
+    result = run_in_namespace(sys.executable, HELPER, "two", tmp_path / "a.sqlite", tmp_path / "b.sqlite")
+    assert result["exits"] == [0, 0], result["stderr"]
+    for line, kb, name in zip(result["sessions"], result["kb"], ("13_30", "86_09")):
+        assert saved_in_summary(line) == kb["rows"] == kb["next_segment"] > 5
+        assert len(kb["sources"]) == 1 and name in kb["sources"][0]
+        # Each engine learned its own recording only, and ignored the other session's frames.
+        assert int(re.search(r"(\d+) of other sessions", line).group(1)) > 1000
+
+
+def test_a_killed_engine_is_noticed_within_a_second_and_reported(tmp_path):
+    # Under --source lcm the controller used to listen forever to an engine that was gone.
+    result = run_in_namespace(sys.executable, HELPER, "engine-dies")
+    assert result["noticed_after_s"] is not None and result["noticed_after_s"] < 1.5, result
+    assert result["exit"] != 0
+    assert "the engine stopped unexpectedly (killed by signal 9" in result["stdout"] + result["stderr"]
+    assert "Traceback" not in result["stderr"]
+
+
+def test_a_full_disk_ends_the_session_saying_what_was_saved_and_the_knowledge_base_stays_usable(tmp_path):
+    # A full disk used to stop saving silently, and the session exited 0.
+    result = run_in_namespace(sys.executable, HELPER, "full-disk", tmp_path)
+    assert result["exit"] != 0, result["stdout"][-1500:]
+    message = result["stderr"]
+    assert "the disk is full" in message and "Traceback" not in message
+    held = re.search(r"holds (\d+) of the session's (\d+) segments and the engine's state up to message (\d+) of (\d+)",
+                     message)
+    assert held, message
+    saved, reported, state, published = map(int, held.groups())
+    assert 0 < saved < reported and state < published
+    kb = result["kb"]
+    assert "error" not in kb, kb
+    # What the message says is what the file holds, and it opens and restores consistently.
+    assert kb["rows"] == saved == kb["next_segment"]
+    assert kb["finished"] == [False]  # the session is marked as not finished
