@@ -100,7 +100,7 @@ class WriterLock:
 
     def __init__(self, kb_path: str):
         self.kb_path = kb_path
-        self.path = kb_path + LOCK_SUFFIX
+        self.path = os.path.realpath(kb_path) + LOCK_SUFFIX  # one lock whichever link or spelling names the file
         self.fd: int | None = None
 
     def _holder(self, fd: int) -> str:

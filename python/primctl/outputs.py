@@ -1,11 +1,12 @@
 """Files primctl writes appear whole or not at all.
 
-`atomic_output(path)` writes to a temporary file in the destination's folder (`.<name>.<random>.tmp.<ext>`) and renames
-it over the destination (os.replace, atomic on one file system) only when the block ends without an error. On
-an error (or Ctrl-C) the temporary file is removed, the destination is untouched (an existing one keeps its old
-content, a new one does not appear) and folders made for it are removed again if they stayed empty. A reader
-never sees a half-written file. The new file gets the old one's permissions, or the usual ones (0666 less the
-umask) for a new one; a symbolic link as destination is followed (its target is replaced, not the link).
+`atomic_output(path)` writes to a temporary file in the destination's folder (`.<name>.<random>.tmp.<ext>`) and
+renames it over the destination (os.replace, atomic on one file system) only when the block ends without an
+error. On an error (or Ctrl-C) the temporary file is removed, the destination is untouched (an existing one keeps
+its old content, a new one does not appear) and folders made for it are removed again if they stayed empty. A
+reader never sees a half-written file. The new file gets the old one's permissions, or the usual ones (0666 less
+the umask) for a new one; a symbolic link as destination is followed (its target is replaced, not the link).
+`overlapping()` finds an output that is also an input (the CLI refuses those before any work).
 """
 
 from __future__ import annotations
@@ -43,9 +44,19 @@ def _make_folders(folder: str) -> list[str]:
         if parent == folder:
             break
         folder = parent
-    for f in reversed(made):
-        os.mkdir(f)
-    return made
+    mine = []
+    try:
+        for f in reversed(made):
+            try:
+                os.mkdir(f)
+                mine.insert(0, f)
+            except FileExistsError:  # another process made it meanwhile: not ours to remove
+                if not os.path.isdir(f):
+                    raise
+    except OSError:
+        _remove_folders(mine)
+        raise
+    return mine
 
 
 @contextlib.contextmanager

@@ -175,6 +175,13 @@ def test_a_second_writer_is_refused_at_once_naming_the_holder_and_readers_are_no
         writer.close()
     open_knowledge_base(path, create=True).close()  # released on close
     assert not os.path.exists(f"{path}.lock")  # and the sidecar is gone with it
+    (tmp_path / "link.sqlite").symlink_to(path)
+    writer = open_knowledge_base(path, create=True)
+    try:
+        with pytest.raises(KnowledgeBaseError, match="in use by another writer"):
+            open_knowledge_base(tmp_path / "sub" / ".." / "link.sqlite", create=True)  # the same file
+    finally:
+        writer.close()
 
 
 def test_two_learns_into_one_knowledge_base_the_second_is_refused_and_the_first_keeps_every_segment(tmp_path):
@@ -415,3 +422,26 @@ def test_learning_onto_a_full_disk_stops_with_one_clear_line_and_keeps_what_was_
     _, more, kb = learn_files([data.recording("86_09")], Config(), kb_path=str(path), quiet=True)  # resumes
     kb.close()
     assert more and more[0].number >= len(rows)
+
+
+def test_a_knowledge_base_that_turns_read_only_while_learning_is_a_clear_error(tmp_path, monkeypatch):
+    import primctl.learn_command
+
+    path = _knowledge_base_with_one_recording(tmp_path)
+    kb = open_knowledge_base(path)
+    saved = kb.segment_rows()
+    kb.close()
+
+    def turning_read_only(where, **options):
+        kb = open_knowledge_base(where, **options)
+        kb.db.execute("PRAGMA query_only = ON")  # every write now fails: "attempt to write a readonly database"
+        return kb
+
+    monkeypatch.setattr(primctl.learn_command, "open_knowledge_base", turning_read_only)
+    with pytest.raises(KnowledgeBaseError) as refused:
+        learn_files([data.recording("86_09")], Config(), kb_path=str(path), quiet=True)
+    message = str(refused.value)
+    assert message.startswith(f"{path}: could not save") and "read-only" in message
+    kb = open_knowledge_base(path)
+    assert kb.segment_rows() == saved and kb.restore() is not None
+    kb.close()
