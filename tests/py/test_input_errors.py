@@ -486,3 +486,15 @@ def test_ctrl_c_during_learn_saves_up_to_the_last_finished_segment(tmp_path):
         base.close()
     # ... and learning goes on from it
     run_primctl("learn", CMU / "86_09.amc.gz", "--kb", kb)
+
+
+def test_asf_length_unit_zero_is_refused_before_the_urdf_divides_by_it(tmp_path):
+    # Found by benchmarks/fuzz_readers.py (seed 7): ':units length 0' reached skeleton_to_urdf's division.
+    text = (CMU / "86.asf").read_text()
+    bad = tmp_path / "zero.asf"
+    bad.write_text(text.replace("length 0.45", "length 0", 1))
+    with pytest.raises(MocapFormatError, match="zero.asf:[0-9]+: the length unit must be positive, got 0"):
+        read_asf(bad)
+    bad.write_text(text.replace("direction 0.561145 -0.797705 0.220866", "direction nan 0 1", 1))
+    with pytest.raises(MocapFormatError, match="direction: nan 0 1 is not finite"):
+        read_asf(bad)

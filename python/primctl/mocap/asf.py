@@ -61,9 +61,12 @@ def _floats(path, number, words, count, what):
     if len(words) != count:
         raise MocapFormatError(path, number, f"{what} needs {count} numbers, got {len(words)}")
     try:
-        return np.array([float(w) for w in words])
+        values = np.array([float(w) for w in words])
     except ValueError as error:
         raise MocapFormatError(path, number, f"{what}: not a number ({error})") from None
+    if not np.isfinite(values).all():
+        raise MocapFormatError(path, number, f"{what}: {' '.join(words)} is not finite")
+    return values
 
 
 def _parse_limit(path, number, text):
@@ -146,6 +149,8 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
         if section == "units":
             if key == "length" and len(words) == 2:
                 length_scale = float(_floats(path, number, words[1:], 1, "length unit")[0])
+                if not length_scale > 0:
+                    raise MocapFormatError(path, number, f"the length unit must be positive, got {words[1]}")
             elif key == "angle" and len(words) == 2:
                 degrees = words[1].lower().startswith("deg")
         elif section == "root":
@@ -181,6 +186,8 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
                 bone.direction = _floats(path, number, words[1:], 3, "direction")
             elif key == "length":
                 bone.length = float(_floats(path, number, words[1:], 1, "length")[0])
+                if bone.length < 0:
+                    raise MocapFormatError(path, number, f"bone length must be >= 0, got {words[1]}")
             elif key == "axis":
                 bone.axis = _floats(path, number, words[1:4], 3, "axis")
                 if len(words) > 4:

@@ -1,0 +1,59 @@
+"""Seeded, bounded mutation fuzzing of every file reader (the mutations: tests/py/helpers/fuzzing.py, shared with
+benchmarks/fuzz_readers.py): each case parses, or raises the reader's documented error naming the file (and the
+line, where the error says one). Never another exception type."""
+
+import pytest
+
+import fuzzing
+
+SEED = 20240610
+# Cases per reader: thousands in all (the AMC reader gets both the plain and the gzip file), about a minute on
+# two cores for the whole file.
+CASES = {"amc": 1500, "amc.gz": 1000, "asf": 1500, "bvh": 2500, "c3d": 2000, "settings": 2500,
+         "segments labels": 2500, "labels12": 2500}
+LOG_CASES = 1000
+
+
+@pytest.fixture(scope="module")
+def targets():
+    return fuzzing.targets()
+
+
+def _describe(findings):
+    return "\n".join(f"case {case} ({outcome.mutation}): {outcome.error} {outcome.problem}"
+                     for case, outcome in findings[:10])
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_reader_parses_or_refuses_with_its_error(targets, tmp_path, name):
+    counts, findings, done, _ = fuzzing.run(targets[name], CASES[name], SEED, tmp_path)
+    assert done == CASES[name]
+    assert not findings, f"{name}: {len(findings)} findings (seed {SEED}):\n{_describe(findings)}"
+    # The mutations reach both sides of the reader.
+    assert counts["parsed"] > 0 and counts["refused"] > CASES[name] // 10, counts
+
+
+@pytest.mark.parametrize("name", ["mcap", "lcmlog", "mcap source"])
+def test_bus_recordings_are_refused_at_the_command_line_boundary(targets, tmp_path, name):
+    """primctl.live.logs lets its parsers' exceptions through (mcap's EndOfFile, InvalidMagic,
+    RecordLengthLimitExceeded, ZstdError, UnicodeDecodeError, KeyError, ...: see benchmarks/fuzz_readers.py);
+    the command line turns every one into a format error naming the file."""
+    from primctl import cli
+    from primctl.mocap import MocapFormatError
+
+    target = targets[name]
+    wrapped = fuzzing.Target(name, target.filename, target.seed_input,
+                             lambda path: cli._log_reading(path, lambda: target.read(path)), (MocapFormatError,))
+    counts, findings, done, _ = fuzzing.run(wrapped, LOG_CASES, SEED, tmp_path)
+    assert done == LOG_CASES
+    assert not findings, f"{name}: {len(findings)} findings (seed {SEED}):\n{_describe(findings)}"
+    assert counts["parsed"] > 0 and counts["refused"] > 0, counts
+
+
+def test_the_same_seed_gives_the_same_cases(tmp_path, targets):
+    import random
+
+    raw = targets["bvh"].seed_input
+    first = [fuzzing.mutate(raw, random.Random(f"{SEED}/bvh/{k}")) for k in range(50)]
+    again = [fuzzing.mutate(raw, random.Random(f"{SEED}/bvh/{k}")) for k in range(50)]
+    assert first == again and len({m for _, m in first}) > 40
