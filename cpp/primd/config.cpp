@@ -1,5 +1,6 @@
 #include "config.hpp"
 
+#include <cmath>
 #include <fstream>
 #include <stdexcept>
 
@@ -56,7 +57,11 @@ double ConfigFile::number(const std::string& key) const {
 
 long ConfigFile::integer(const std::string& key) const {
     const double v = number(key);
-    primctl::require(v == static_cast<double>(static_cast<long>(v)), path_, ": ", key, " = ", v, " is not an integer");
+    // Range first: converting a double beyond long's range (1e300, inf, nan) is undefined behaviour.
+    constexpr double kLimit = 9007199254740992.0;  // 2^53: every integer up to it is exact in a double
+    primctl::require(std::isfinite(v) && std::fabs(v) <= kLimit, path_, ": ", key, " = ", text(key),
+                     " is out of range for an integer setting [-2^53, 2^53]");
+    primctl::require(v == std::floor(v), path_, ": ", key, " = ", v, " is not an integer");
     return static_cast<long>(v);
 }
 

@@ -1,10 +1,17 @@
 // primd: the primctl engine as a process on LCM. Subscribes to marker frames (IK first) or joint frames, runs
 // segmentation -> primitive tree -> graph, publishes the IK joints, the learning events and a status about once
-// a second. Configured by a file the controller writes (primd CONFIG); stops cleanly on SIGINT, SIGTERM or a
-// "shutdown" command, after placing the last segment.
+// a second. Configured by a file the controller writes (primd CONFIG); stops cleanly on SIGINT, SIGTERM, a
+// "shutdown" command or (exit_with_parent) when the process that started it is gone, after placing the last
+// segment.
+//
+// No input stops it: every packet is walked against its type's wire layout before it is decoded
+// (wire.hpp), frames with unusable values are refused (frame_check.hpp), frame numbers that restart or jump
+// start a new stream (frame_clock.hpp), and whatever still throws while one message is handled is caught
+// there, counted and reported (anomalies.hpp): the message is dropped, the engine goes on.
 #include <lcm/lcm-cpp.hpp>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -19,7 +26,13 @@
 #include <sstream>
 #include <string>
 
+#include <unistd.h>
+
+#include "anomalies.hpp"
+#include "barrier.hpp"
 #include "config.hpp"
+#include "frame_check.hpp"
+#include "frame_clock.hpp"
 #include "primctl/common/error.hpp"
 #include "primctl/engine/marker_learner.hpp"
 #include "primctl/engine/snapshot.hpp"
@@ -31,6 +44,7 @@
 #include "primctl_msgs/segment_event_t.hpp"
 #include "primctl_msgs/state_t.hpp"
 #include "primctl_msgs/transition_event_t.hpp"
+#include "primd_wire_layouts.hpp"
 
 using namespace primctl;
 using Clock = std::chrono::steady_clock;
@@ -52,41 +66,49 @@ std::vector<std::string> split(const std::string& s, char sep = ',') {
     return out;
 }
 
+// An int setting: values beyond int's range would otherwise wrap into something that looks valid.
+int int_setting(const primd::ConfigFile& c, const std::string& key) {
+    const long v = c.integer(key);
+    require(v >= std::numeric_limits<int>::min() && v <= std::numeric_limits<int>::max(), key, " = ", v,
+            " is out of range [", std::numeric_limits<int>::min(), ", ", std::numeric_limits<int>::max(), "]");
+    return static_cast<int>(v);
+}
+
 engine::LearnerSettings learner_settings(const primd::ConfigFile& c) {
     engine::LearnerSettings s;
     auto& g = s.segmentation;
-    g.input_width = static_cast<int>(c.integer("segmentation.input_width"));
+    g.input_width = int_setting(c, "segmentation.input_width");
     for (const auto& v : split(c.text("segmentation.channels", ""))) g.channels.push_back(std::stoi(v));
     for (const auto& v : split(c.text("segmentation.channel_scale", ""))) g.channel_scale.push_back(std::stod(v));
-    g.downsample = static_cast<int>(c.integer("segmentation.downsample"));
-    g.embedding_dimension = static_cast<int>(c.integer("segmentation.embedding_dimension"));
-    g.embedding_delay = static_cast<int>(c.integer("segmentation.embedding_delay"));
-    g.window_length = static_cast<int>(c.integer("segmentation.window_length"));
-    g.kept_windows = static_cast<int>(c.integer("segmentation.kept_windows"));
+    g.downsample = int_setting(c, "segmentation.downsample");
+    g.embedding_dimension = int_setting(c, "segmentation.embedding_dimension");
+    g.embedding_delay = int_setting(c, "segmentation.embedding_delay");
+    g.window_length = int_setting(c, "segmentation.window_length");
+    g.kept_windows = int_setting(c, "segmentation.kept_windows");
     g.kernel_width = c.number("segmentation.kernel_width");
     g.kernel_width_scale = c.number("segmentation.kernel_width_scale");
-    g.kernel_width_neighbours = static_cast<int>(c.integer("segmentation.kernel_width_neighbours"));
-    g.kernel_width_warmup = static_cast<int>(c.integer("segmentation.kernel_width_warmup"));
+    g.kernel_width_neighbours = int_setting(c, "segmentation.kernel_width_neighbours");
+    g.kernel_width_warmup = int_setting(c, "segmentation.kernel_width_warmup");
     g.switch_cost = c.number("segmentation.switch_cost");
-    g.max_decision_lag = static_cast<int>(c.integer("segmentation.max_decision_lag"));
+    g.max_decision_lag = int_setting(c, "segmentation.max_decision_lag");
     g.invalid_frames = c.text("segmentation.invalid_frames") == "hold" ? segmentation::InvalidFramePolicy::kHold
                                                                         : segmentation::InvalidFramePolicy::kSkip;
     auto& t = s.tree;
-    t.segment_states = static_cast<int>(c.integer("tree.segment_states"));
-    t.group_states = static_cast<int>(c.integer("tree.group_states"));
-    t.min_frames_per_state = static_cast<int>(c.integer("tree.min_frames_per_state"));
-    t.min_segment_frames = static_cast<int>(c.integer("tree.min_segment_frames"));
-    t.max_iterations = static_cast<int>(c.integer("tree.max_iterations"));
-    t.retrain_iterations = static_cast<int>(c.integer("tree.retrain_iterations"));
+    t.segment_states = int_setting(c, "tree.segment_states");
+    t.group_states = int_setting(c, "tree.group_states");
+    t.min_frames_per_state = int_setting(c, "tree.min_frames_per_state");
+    t.min_segment_frames = int_setting(c, "tree.min_segment_frames");
+    t.max_iterations = int_setting(c, "tree.max_iterations");
+    t.retrain_iterations = int_setting(c, "tree.retrain_iterations");
     t.variance_floor = c.number("tree.variance_floor");
     t.accept_factor = c.number("tree.accept_factor");
     t.tightness = c.number("tree.tightness");
-    t.min_group_size = static_cast<int>(c.integer("tree.min_group_size"));
-    t.max_exemplars = static_cast<int>(c.integer("tree.max_exemplars"));
-    t.distance_history = static_cast<int>(c.integer("tree.distance_history"));
-    t.max_kept_exemplars = static_cast<int>(c.integer("tree.max_kept_exemplars"));
-    t.max_nodes = static_cast<int>(c.integer("tree.max_nodes"));
-    s.max_segment_frames = static_cast<int>(c.integer("learner.max_segment_frames"));
+    t.min_group_size = int_setting(c, "tree.min_group_size");
+    t.max_exemplars = int_setting(c, "tree.max_exemplars");
+    t.distance_history = int_setting(c, "tree.distance_history");
+    t.max_kept_exemplars = int_setting(c, "tree.max_kept_exemplars");
+    t.max_nodes = int_setting(c, "tree.max_nodes");
+    s.max_segment_frames = int_setting(c, "learner.max_segment_frames");
     return s;
 }
 
@@ -118,20 +140,20 @@ Start start_state(const primd::ConfigFile& config, const engine::LearnerSettings
     return start;
 }
 
-// Decodes a message; false for anything malformed. LCM's generated decoders trust the array sizes they read,
-// so a damaged size can throw (a huge or negative allocation): that is a malformed packet too.
-template <typename Message>
-bool decode(const lcm::ReceiveBuffer* buffer, Message& msg) {
-    try {
-        return msg.decode(buffer->data, 0, buffer->data_size) >= 0;
-    } catch (const std::exception&) {
-        return false;
-    }
+// Reads the optional integer setting `key` within [low, high].
+std::int64_t setting_in(const primd::ConfigFile& c, const std::string& key, std::int64_t fallback, std::int64_t low,
+                        std::int64_t high) {
+    const std::int64_t v = c.has(key) ? c.integer(key) : fallback;
+    require(v >= low && v <= high, key, " = ", v, " is out of range [", low, ", ", high, "]");
+    return v;
 }
 
 class Engine {
 public:
-    Engine(const primd::ConfigFile& config, lcm::LCM& lcm) : lcm_(lcm) {
+    Engine(const primd::ConfigFile& config, lcm::LCM& lcm)
+        : lcm_(lcm),
+          clock_(primd::FrameClockSettings{setting_in(config, "frames.reorder_tolerance", 32, 0, 1000000),
+                                           setting_in(config, "frames.max_gap", 10000, 0, 100000000)}) {
         const std::string prefix = config.text("channel_prefix", "PRIMCTL_");
         channel_events_segment_ = prefix + "SEGMENT";
         channel_events_primitive_ = prefix + "PRIMITIVE";
@@ -143,7 +165,10 @@ public:
         // everything it publishes, and learns from its own session's frames (and, listening to a lab's stream,
         // from sources outside any session: session 0). Others on the same bus are counted and ignored.
         session_ = std::stoll(config.text("session", "0"));
-        accept_outside_frames_ = config.text("input_sessions", "any") == "any";
+        const std::string input_sessions = config.text("input_sessions", "any");
+        require(input_sessions == "any" || input_sessions == "own", "input_sessions must be 'own' or 'any', got '",
+                input_sessions, "'");
+        accept_outside_frames_ = input_sessions == "any";
         const std::string input = config.text("input");
         const engine::LearnerSettings settings = learner_settings(config);
         Start start = start_state(config, settings);
@@ -200,6 +225,8 @@ public:
         m.session = session_;
         m.sequence = ++state_sequence_;
         m.full = full;
+        require(bytes.size() <= size_t(primctl_msgs::state_t::MAX_SIZE), "the state snapshot of ", bytes.size(),
+                " bytes is over state_t::MAX_SIZE (", primctl_msgs::state_t::MAX_SIZE, ")");
         m.size = static_cast<int32_t>(bytes.size());
         m.data.assign(bytes.begin(), bytes.end());
         lcm_.publish(channel_state_, &m);
@@ -233,11 +260,13 @@ public:
         s.dropped_messages = dropped_;
         s.foreign_messages = foreign_;
         s.rejected_frames = rejected_;
-        s.stream_restarts = 0;
-        s.handler_errors = 0;
-        s.last_error = "";
-        s.out_of_order = out_of_order_;
-        s.missing_frames = missing_;
+        s.stream_restarts = clock_.counters().restarts;
+        s.handler_errors = handler_errors_;
+        s.last_error = barrier_.last_error();
+        s.command_messages = command_messages_;
+        s.refused_commands = refused_commands_;
+        s.out_of_order = clock_.counters().out_of_order;
+        s.missing_frames = clock_.counters().missing;
         s.ik_failures = ik_failures_;
         s.segments = learner().next_segment();
         s.nodes = static_cast<int32_t>(learner().tree().nodes().size());
@@ -250,100 +279,172 @@ public:
         lcm_.publish(channel_status_, &s);
     }
 
+    // One line for stderr when primd stops: what came in and what became of it.
+    std::string summary() const {
+        std::ostringstream out;
+        out << "frames " << frames_ << ", dropped " << dropped_ << ", foreign " << foreign_ << ", rejected "
+            << rejected_ << ", out of order " << clock_.counters().out_of_order << ", handler errors "
+            << handler_errors_ << "; missing " << clock_.counters().missing << ", stream restarts "
+            << clock_.counters().restarts << ", invalid " << learner().segmenter().counters().invalid_frames
+            << ", ik failures " << ik_failures_ << "; commands " << command_messages_ << " (refused "
+            << refused_commands_ << "); segments " << learner().next_segment() << ", nodes "
+            << learner().tree().nodes().size() << ", state messages " << state_sequence_;
+        return out.str();
+    }
+
     bool shutdown_requested() const { return shutdown_; }
     bool finished() const { return finished_; }
 
 private:
-    bool own_frame(int64_t session) {
-        if (session == session_ || (session == 0 && accept_outside_frames_)) return true;
-        ++foreign_;
+    // Runs one message's handling behind the exception barrier; a failure before the message was counted
+    // counts it as a handler error (input) or a refused command.
+    template <typename Handle>
+    void guarded(const char* channel, bool input, Handle handle) {
+        if (barrier_.run(channel, handle) == primd::Barrier::Outcome::kFailed) {
+            if (input) ++handler_errors_;
+            else ++refused_commands_;
+        }
+    }
+
+    // Counts the current message once (see barrier.hpp).
+    void count(int64_t& counter) {
+        ++counter;
+        barrier_.mark_counted();
+    }
+
+    template <typename Message>
+    bool decoded(const lcm::ReceiveBuffer* buffer, const char* channel, Message& msg, int64_t& counter) {
+        const primd::wire::Verdict v = primd::wire::decode(buffer->data, buffer->data_size, msg);
+        if (v) return true;
+        count(counter);
+        anomalies_.report("malformed packet", std::string(channel) + ": " + v.reason);
         return false;
     }
 
-    bool in_order(int64_t frame) {
-        if (frame <= last_frame_) {
-            ++out_of_order_;
+    bool own_frame(const char* channel, int64_t session) {
+        if (session == session_ || (session == 0 && accept_outside_frames_)) return true;
+        count(foreign_);
+        anomalies_.report("foreign frame", std::string(channel) + " of session " + std::to_string(session) +
+                                               " (this engine: " + std::to_string(session_) + ")");
+        return false;
+    }
+
+    bool usable(const char* channel, const std::string& problem) {
+        if (problem.empty()) return true;
+        count(rejected_);
+        anomalies_.report("rejected frame", std::string(channel) + ": " + problem);
+        return false;
+    }
+
+    bool in_order(const char* channel, int64_t frame) {
+        const int64_t last = clock_.last();
+        const primd::FrameVerdict v = clock_.observe(frame);
+        if (v == primd::FrameVerdict::kLate) {
+            barrier_.mark_counted();  // in the clock's out_of_order
+            anomalies_.report("out of order frame", std::string(channel) + ": frame " + std::to_string(frame) +
+                                                        " after " + std::to_string(last));
             return false;
         }
-        if (last_frame_ != std::numeric_limits<int64_t>::min()) missing_ += frame - last_frame_ - 1;
-        last_frame_ = frame;
+        if (v == primd::FrameVerdict::kRestart)
+            anomalies_.report("stream restart", std::string(channel) + ": frame " + std::to_string(frame) +
+                                                    " after " + std::to_string(last) + ": a new stream");
         return true;
     }
 
-    void on_markers(const lcm::ReceiveBuffer* buffer, const std::string&) {
-        primctl_msgs::marker_frame_t msg;
-        if (!decode(buffer, msg)) {
-            ++dropped_;
-            return;
-        }
-        if (!own_frame(msg.session)) return;
-        if (!in_order(msg.frame)) return;
-        observed_.setConstant(std::nan(""));
-        for (int32_t i = 0; i < msg.num_markers; ++i) {
-            const auto it = marker_index_.find(msg.names[i]);
-            if (it == marker_index_.end() || !msg.valid[i]) continue;
-            for (int c = 0; c < 3; ++c) observed_(c, it->second) = msg.positions[i][c];
-        }
+    // Steps the learner on one frame; the source frame number is kept for the learner's input frame exactly
+    // when the learner took the frame (also when it threw after taking it).
+    template <typename Step>
+    void step_learner(int64_t frame, Step step) {
+        const Index before = learner().segmenter().counters().frames;
+        source_frames_.push_back(frame);
         const auto start = Clock::now();
-        engine::LearnerOutput out;
-        source_frames_.push_back(msg.frame);
-        const engine::MarkerStepResult r = markers_->step(observed_, out);
-        account(start);
-        if (r.ik.status == kinematics::IkStatus::kTooFewMarkers) ++ik_failures_;
-        last_rms_ = r.ik.rms;
-        if (markers_->tracking()) publish_joints(msg.utime, msg.frame, markers_->configuration(), true);
-        publish(out);
+        try {
+            step();
+        } catch (...) {
+            if (learner().segmenter().counters().frames == before) source_frames_.pop_back();
+            throw;
+        }
+        const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+        count(frames_);
+        step_seconds_ += seconds;
+        max_step_seconds_ = std::max(max_step_seconds_, seconds);
+    }
+
+    void on_markers(const lcm::ReceiveBuffer* buffer, const std::string&) {
+        guarded("MARKERS", true, [&] {
+            primctl_msgs::marker_frame_t msg;
+            if (!decoded(buffer, "MARKERS", msg, dropped_)) return;
+            if (!own_frame("MARKERS", msg.session)) return;
+            if (!usable("MARKERS", primd::value_problem(msg))) return;
+            if (!in_order("MARKERS", msg.frame)) return;
+            observed_.setConstant(std::nan(""));
+            for (int32_t i = 0; i < msg.num_markers; ++i) {
+                const auto it = marker_index_.find(msg.names[i]);
+                if (it == marker_index_.end() || !msg.valid[i]) continue;
+                for (int c = 0; c < 3; ++c) observed_(c, it->second) = msg.positions[i][c];
+            }
+            engine::LearnerOutput out;
+            engine::MarkerStepResult r;
+            step_learner(msg.frame, [&] { r = markers_->step(observed_, out); });
+            if (r.ik.status == kinematics::IkStatus::kTooFewMarkers) ++ik_failures_;
+            last_rms_ = r.ik.rms;
+            if (markers_->tracking()) publish_joints(msg.utime, msg.frame, markers_->configuration(), true);
+            publish(out);
+        });
     }
 
     void on_joints(const lcm::ReceiveBuffer* buffer, const std::string&) {
-        primctl_msgs::joint_frame_t msg;
-        if (!decode(buffer, msg)) {
-            ++dropped_;
-            return;
-        }
-        if (!own_frame(msg.session)) return;
-        if (msg.num_joints != learner_->segmenter().settings().input_width) {
-            ++rejected_;  // a frame of another body: counted, not learned from
-            return;
-        }
-        if (!in_order(msg.frame)) return;
-        const auto start = Clock::now();
-        engine::LearnerOutput out;
-        source_frames_.push_back(msg.frame);
-        learner_->step(msg.positions.data(), msg.num_joints, out);
-        account(start);
-        publish(out);
+        guarded("JOINTS_IN", true, [&] {
+            primctl_msgs::joint_frame_t msg;
+            if (!decoded(buffer, "JOINTS_IN", msg, dropped_)) return;
+            if (!own_frame("JOINTS_IN", msg.session)) return;
+            const int width = learner_->segmenter().settings().input_width;
+            if (!usable("JOINTS_IN", msg.num_joints == width ? primd::value_problem(msg)
+                                                             : "a frame of " + std::to_string(msg.num_joints) +
+                                                                   " joints, this engine's body has " +
+                                                                   std::to_string(width)))
+                return;
+            if (!in_order("JOINTS_IN", msg.frame)) return;
+            engine::LearnerOutput out;
+            step_learner(msg.frame, [&] { learner_->step(msg.positions.data(), msg.num_joints, out); });
+            publish(out);
+        });
     }
 
     void on_command(const lcm::ReceiveBuffer* buffer, const std::string&) {
-        primctl_msgs::command_t msg;
-        if (!decode(buffer, msg)) {
-            ++dropped_;
-            return;
-        }
-        if (msg.session != session_) {
-            ++foreign_;  // another session's controller
-            return;
-        }
-        if (msg.command == "shutdown") shutdown_ = true;
-        else if (msg.command == "ping") publish_status(finished_ ? "finished" : "running");
-        else if (msg.command == "snapshot") publish_state(true);
-        else if (msg.command == "finish") {
-            finish();
-            publish_status("finished");
-        } else if (msg.command == "resend") {
-            char* end = nullptr;
-            const long long first = std::strtoll(msg.argument.c_str(), &end, 10);
-            if (end == msg.argument.c_str() || *end != '\0') ++dropped_;
-            else resend(first);
-        }
-    }
-
-    void account(Clock::time_point start) {
-        const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
-        ++frames_;
-        step_seconds_ += seconds;
-        max_step_seconds_ = std::max(max_step_seconds_, seconds);
+        ++command_messages_;
+        guarded("COMMAND", false, [&] {
+            primctl_msgs::command_t msg;
+            if (!decoded(buffer, "COMMAND", msg, refused_commands_)) return;
+            if (msg.session != session_) {
+                count(refused_commands_);  // another session's controller
+                anomalies_.report("foreign command", "'" + msg.command + "' of session " +
+                                                         std::to_string(msg.session) + " (this engine: " +
+                                                         std::to_string(session_) + ")");
+                return;
+            }
+            if (msg.command == "shutdown") shutdown_ = true;
+            else if (msg.command == "ping") publish_status(finished_ ? "finished" : "running");
+            else if (msg.command == "snapshot") publish_state(true);
+            else if (msg.command == "finish") {
+                finish();
+                publish_status("finished");
+            } else if (msg.command == "resend") {
+                char* end = nullptr;
+                errno = 0;
+                const long long first = std::strtoll(msg.argument.c_str(), &end, 10);
+                if (end == msg.argument.c_str() || *end != '\0' || errno == ERANGE) {
+                    count(refused_commands_);
+                    anomalies_.report("refused command", "resend needs a state sequence number, got '" +
+                                                             msg.argument + "'");
+                } else {
+                    resend(first);
+                }
+            } else {
+                count(refused_commands_);
+                anomalies_.report("refused command", "unknown command '" + msg.command + "'");
+            }
+        });
     }
 
     void publish_joints(int64_t utime, int64_t frame, const kinematics::Configuration& c, bool base_valid) {
@@ -365,11 +466,11 @@ private:
     }
 
     // The source's frame number of the learner's input frame `index` (the source may skip numbers when frames
-    // are lost on the way); one past the last frame for the end of the stream.
+    // are lost on the way, or start again); one past the last frame for the end of the stream.
     int64_t source_frame(Index index) const {
         const Index offset = index - first_index_;
         if (offset >= 0 && offset < static_cast<Index>(source_frames_.size())) return source_frames_[static_cast<size_t>(offset)];
-        return source_frames_.empty() ? index : source_frames_.back() + 1;
+        return source_frames_.empty() ? index : primd::saturating_add(source_frames_.back(), 1);
     }
 
     void publish(const engine::LearnerOutput& out) {
@@ -435,11 +536,16 @@ private:
     Eigen::Matrix3Xd observed_;
     std::deque<int64_t> source_frames_;  // source frame numbers of the learner's frames from first_index_ on
     Index first_index_ = 0;
-    int64_t last_frame_ = std::numeric_limits<int64_t>::min();
+    primd::FrameClock clock_;
     int64_t session_ = 0;
     bool accept_outside_frames_ = true;
-    int64_t foreign_ = 0, rejected_ = 0;
-    int64_t frames_ = 0, dropped_ = 0, out_of_order_ = 0, missing_ = 0, ik_failures_ = 0;
+    // Input messages, each counted once (engine_status_t): frames + dropped + foreign + rejected + the clock's
+    // out_of_order + handler errors.
+    int64_t frames_ = 0, dropped_ = 0, foreign_ = 0, rejected_ = 0, handler_errors_ = 0;
+    int64_t command_messages_ = 0, refused_commands_ = 0;
+    primd::Anomalies anomalies_;
+    primd::Barrier barrier_{anomalies_, size_t(primctl_msgs::engine_status_t::MAX_TEXT)};
+    int64_t ik_failures_ = 0;
     double step_seconds_ = 0, max_step_seconds_ = 0, last_rms_ = 0;
     bool shutdown_ = false;
     bool finished_ = false;
@@ -448,6 +554,13 @@ private:
     std::deque<primctl_msgs::state_t> recent_;  // the last state messages, oldest first
     size_t recent_bytes_ = 0;
 };
+
+// "true" or "false" (optional setting).
+bool flag(const primd::ConfigFile& c, const std::string& key, bool fallback) {
+    const std::string v = c.text(key, fallback ? "true" : "false");
+    require(v == "true" || v == "false", key, " = '", v, "' is not true or false");
+    return v == "true";
+}
 
 }  // namespace
 
@@ -462,8 +575,14 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "usage: primd CONFIG\n");
         return 2;
     }
+    // The process that started primd (the controller): with exit_with_parent, primd stops when it is gone.
+    // getppid() is polled rather than prctl(PR_SET_PDEATHSIG) used, because the death signal comes when the
+    // parent *thread* that forked ends, and a Python controller may start primd from a thread that ends long
+    // before the controller does.
+    const pid_t parent = getppid();
     try {
         const primd::ConfigFile config = primd::ConfigFile::read(path);
+        const bool exit_with_parent = flag(config, "exit_with_parent", false);
         lcm::LCM lcm(config.text("lcm_url", ""));
         if (!lcm.good()) {
             std::fprintf(stderr, "primd: cannot open LCM at '%s'\n", config.text("lcm_url", "").c_str());
@@ -472,19 +591,27 @@ int main(int argc, char** argv) {
         Engine engine(config, lcm);
         std::signal(SIGINT, on_signal);
         std::signal(SIGTERM, on_signal);
-        std::fprintf(stderr, "primd: running (input %s, LCM '%s')\n", config.text("input").c_str(),
-                     config.text("lcm_url", "").c_str());
+        std::fprintf(stderr, "primd: running (input %s, LCM '%s'%s)\n", config.text("input").c_str(),
+                     config.text("lcm_url", "").c_str(), exit_with_parent ? ", exits with its parent" : "");
         auto last_status = Clock::now();
+        const char* reason = "stopped";
         while (!stop_requested && !engine.shutdown_requested()) {
             lcm.handleTimeout(100);
             if (Clock::now() - last_status > std::chrono::seconds(1)) {
                 engine.publish_status(engine.finished() ? "finished" : "running");
                 last_status = Clock::now();
             }
+            if (exit_with_parent && getppid() != parent) {
+                std::fprintf(stderr, "primd: the process that started it (pid %d) is gone: stopping\n", int(parent));
+                reason = "parent gone";
+                break;
+            }
         }
+        if (stop_requested) reason = "signal";
+        else if (engine.shutdown_requested()) reason = "shutdown command";
         engine.finish();
         engine.publish_status("stopped");
-        std::fprintf(stderr, "primd: stopped\n");
+        std::fprintf(stderr, "primd: stopped (%s): %s\n", reason, engine.summary().c_str());
         return 0;
     } catch (const std::exception& e) {
         std::fprintf(stderr, "primd: %s\n", e.what());

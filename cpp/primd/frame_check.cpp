@@ -1,0 +1,55 @@
+#include "frame_check.hpp"
+
+#include <cmath>
+#include <sstream>
+
+namespace primd {
+
+namespace {
+
+// NaN passes (the caller decides what it means), +-inf and |value| > limit do not.
+bool usable(double value, double limit) { return std::isnan(value) || std::fabs(value) <= limit; }
+
+template <typename... Parts>
+std::string text(const Parts&... parts) {
+    std::ostringstream out;
+    out.precision(17);
+    (out << ... << parts);
+    return out.str();
+}
+
+}  // namespace
+
+std::string value_problem(const primctl_msgs::marker_frame_t& frame) {
+    const double limit = primctl_msgs::marker_frame_t::MAX_ABS_POSITION;
+    for (int32_t i = 0; i < frame.num_markers; ++i) {
+        if (!frame.valid[size_t(i)]) continue;
+        for (int c = 0; c < 3; ++c) {
+            const double v = frame.positions[size_t(i)][size_t(c)];
+            if (!usable(v, limit))
+                return text("marker ", i, " ('", frame.names[size_t(i)], "') position[", c, "] = ", v,
+                            " is outside [-", limit, ", ", limit, "]");
+        }
+    }
+    return "";
+}
+
+std::string value_problem(const primctl_msgs::joint_frame_t& frame) {
+    const double limit = primctl_msgs::joint_frame_t::MAX_ABS_POSITION;
+    for (int32_t i = 0; i < frame.num_joints; ++i) {
+        const double v = frame.positions[size_t(i)];
+        if (!usable(v, limit))
+            return text("joint ", i, " ('", frame.names[size_t(i)], "') = ", v, " is outside [-", limit, ", ", limit, "]");
+    }
+    if (frame.base_valid) {
+        for (int c = 0; c < 3; ++c)
+            if (!std::isfinite(frame.base_position[c]) || std::fabs(frame.base_position[c]) > limit)
+                return text("base_position[", c, "] = ", frame.base_position[c], " is outside [-", limit, ", ", limit, "]");
+        for (int c = 0; c < 4; ++c)
+            if (!std::isfinite(frame.base_orientation[c]) || std::fabs(frame.base_orientation[c]) > 1.0 + 1e-6)
+                return text("base_orientation[", c, "] = ", frame.base_orientation[c], " is outside [-1, 1]");
+    }
+    return "";
+}
+
+}  // namespace primd

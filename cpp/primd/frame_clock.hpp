@@ -1,0 +1,73 @@
+#pragma once
+// The source's frame numbering, as primd sees it: which frame to use, which to drop, and what the numbers say
+// about the stream (frames lost on the way, packets arriving late, a source that started again).
+//
+// A frame number must only grow, but a source's counter is not to be trusted: a second `primctl replay` into
+// the same listening session starts again at 0, a bridge restarted on the lab network starts wherever it
+// likes, and one damaged or absurd number (2^63 - 1) must not make every later frame look old. So:
+// - a frame one to max_gap + 1 after the last one is next in the stream (the numbers in between were lost);
+// - a frame up to reorder_tolerance at or before the last one is late (a reordered or repeated packet): dropped;
+// - any other number (further back, or further ahead than any plausible loss) starts a new stream: the frame is
+//   used and numbering continues from it. The learner sees it as it sees lost frames: the next frame in its
+//   input (the segmenter has no notion of time between its frames, lost frames simply are not there).
+// All arithmetic is on the full int64 range without overflow: a difference that does not fit is a restart,
+// counters saturate.
+#include <cstdint>
+#include <string>
+
+namespace primd {
+
+struct FrameClockSettings {
+    // A reordered packet is a few frames late: UDP on one switch or host reorders packets sent within a few
+    // milliseconds of each other. 32 frames is 32 ms at 1 kHz, the fastest capture primctl is set up for, and a
+    // quarter of a second at 120 Hz; a counter that went back further than that restarted.
+    std::int64_t reorder_tolerance = 32;
+    // The longest plausible loss: 10 s of frames at 1 kHz. The engine's socket holds about 90 frames and a busy
+    // engine was measured losing runs of hundreds (docs/live.md); a network outage of more than 10 s, or a jump
+    // of more than 10,000 numbers at slower rates (83 s at 120 Hz), is treated as another stream rather than as
+    // millions of lost frames.
+    std::int64_t max_gap = 10000;
+};
+
+// Throws primctl::Error naming a setting outside its range.
+void validate(const FrameClockSettings& settings);
+
+enum class FrameVerdict {
+    kFirst,    // the first frame: used
+    kNext,     // in order, possibly after a gap (counted in missing): used
+    kLate,     // at or shortly before the last frame: dropped (counted in out_of_order)
+    kRestart,  // far back or far ahead: a new stream starts with it: used (counted in restarts)
+};
+
+struct FrameClockCounters {
+    std::int64_t used = 0;          // frames the engine should process (first, next, restart)
+    std::int64_t out_of_order = 0;  // late frames (dropped)
+    std::int64_t missing = 0;       // numbers skipped within a stream
+    std::int64_t restarts = 0;      // new streams after the first
+};
+
+class FrameClock {
+public:
+    explicit FrameClock(const FrameClockSettings& settings = {});
+
+    FrameVerdict observe(std::int64_t frame);
+
+    const FrameClockCounters& counters() const { return counters_; }
+    const FrameClockSettings& settings() const { return settings_; }
+    bool started() const { return started_; }
+    // The last used frame number (meaningful once started).
+    std::int64_t last() const { return last_; }
+
+private:
+    FrameClockSettings settings_;
+    FrameClockCounters counters_;
+    bool started_ = false;
+    std::int64_t last_ = 0;
+};
+
+const char* to_string(FrameVerdict verdict);
+
+// a + b without overflow, clamped to the int64 range.
+std::int64_t saturating_add(std::int64_t a, std::int64_t b);
+
+}  // namespace primd
