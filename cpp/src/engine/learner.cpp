@@ -48,12 +48,13 @@ void Learner::close_segment(Index end, LearnerOutput& output) {
         ++count;
     }
     RowMatrix data(count, segmenter_.preprocessor().output_width());
-    for (Index i = 0; i < count; ++i) {
-        data.row(i) = frames_.front().second.transpose();
-        frames_.pop_front();
-    }
-    const Index number = next_segment_++;
+    for (Index i = 0; i < count; ++i) data.row(i) = frames_[static_cast<size_t>(i)].second.transpose();
+    // The tree first: should it throw (it refuses non-finite data before changing anything), the learner is
+    // as it was, the segment still open and its frames kept, and the next boundary closes it with them.
+    const Index number = next_segment_;
     const clustering::Placement placement = tree_.insert(number, data);
+    ++next_segment_;
+    frames_.erase(frames_.begin(), frames_.begin() + count);
 
     Event segment;
     segment.kind = EventKind::kSegment;

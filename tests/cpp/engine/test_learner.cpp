@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "primctl/common/error.hpp"
 #include "synthetic_stream.hpp"
 
 using namespace primctl;
@@ -72,4 +73,36 @@ TEST(Learner, ContinuesFromASavedTreeWithItsSegmentNumbers) {
         second.step(x.row(i).data(), 3, out);
         for (const Event& e : out.events) EXPECT_GE(e.segment, next);
     }
+}
+
+TEST(Learner, APlacementThatThrowsLeavesTheSegmentOpenAndTheNumberingIntact) {
+    // Finite but absurd values (primd refuses them now; the learner must still not be left half-updated):
+    // the tree throws on the segment that holds them.
+    RowMatrix x = alternating_stream(9, 240, 3);
+    x.middleRows(1000, 60) *= 1e300;
+    Learner learner(settings());
+    std::vector<Event> events;
+    LearnerOutput out;
+    int throws = 0;
+    for (Index i = 0; i < x.rows(); ++i) {
+        try {
+            learner.step(x.row(i).data(), 3, out);
+        } catch (const Error&) {
+            ++throws;
+            continue;
+        }
+        events.insert(events.end(), out.events.begin(), out.events.end());
+    }
+    learner.finish(out);
+    events.insert(events.end(), out.events.begin(), out.events.end());
+    ASSERT_GT(throws, 0);
+    Index expected_start = 0, expected_number = 0;
+    for (const Event& e : events) {
+        if (e.kind != EventKind::kSegment) continue;
+        EXPECT_EQ(e.segment, expected_number++);  // no number lost to a failed placement
+        EXPECT_EQ(e.start, expected_start);       // the failed segment's frames went into the next one
+        expected_start = e.end;
+    }
+    EXPECT_EQ(learner.next_segment(), expected_number);
+    EXPECT_EQ(expected_start, x.rows());
 }
