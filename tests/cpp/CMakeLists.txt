@@ -1,6 +1,9 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+# Both test binaries replace the global operator new (support/allocation_counter.cpp) to measure what decoding
+# a damaged packet or snapshot allocates.
+
 add_executable(primctl_tests
   segmentation/test_preprocessor.cpp
   segmentation/test_window_distances.cpp
@@ -12,21 +15,22 @@ add_executable(primctl_tests
   engine/test_learner.cpp
   engine/test_snapshot.cpp
   kinematics/test_marker_ik.cpp
+  support/allocation_counter.cpp
 )
 target_link_libraries(primctl_tests PRIVATE primctl::core primctl_reference primctl_warnings GTest::gtest GTest::gtest_main)
 target_compile_definitions(primctl_tests PRIVATE PRIMCTL_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../python/primctl/data/models")
 gtest_discover_tests(primctl_tests DISCOVERY_MODE PRE_TEST)
 
 # primd's input handling (wire walker, value checks, frame numbering, anomaly reports, the handler barrier):
-# without LCM sockets. A test binary of its own: it replaces operator new to measure what decoding allocates.
+# without LCM sockets.
 if(TARGET primd_support)
   add_executable(primd_tests
-    primd/allocation_counter.cpp
+    support/allocation_counter.cpp
     primd/test_wire.cpp
     primd/test_frame_check.cpp
     primd/test_frame_clock.cpp
     primd/test_anomalies.cpp
   )
-  target_link_libraries(primd_tests PRIVATE primd_support primctl::core primctl_warnings GTest::gtest GTest::gtest_main)
+  target_link_libraries(primd_tests PRIVATE primd_support primctl::core primctl_reference primctl_warnings GTest::gtest GTest::gtest_main)
   gtest_discover_tests(primd_tests DISCOVERY_MODE PRE_TEST)
 endif()

@@ -369,14 +369,47 @@ void PrimitiveTree::enforce_budget() {
 
 PrimitiveTree PrimitiveTree::restore(const TreeSettings& settings, int dimension, std::vector<Node> nodes) {
     PrimitiveTree tree(settings);
+    // Everything the tree later indexes by is checked here: a saved tree may come from a damaged file.
     require(!nodes.empty() && nodes[0].parent == -1 && !nodes[0].has_model, "a saved tree starts with its root");
-    for (size_t i = 0; i < nodes.size(); ++i) {
-        require(nodes[i].id == static_cast<int>(i), "saved node ", i, " has id ", nodes[i].id);
+    require(dimension == -1 || dimension >= 1, "a saved tree has dimension ", dimension);
+    require(nodes.size() <= static_cast<size_t>(std::numeric_limits<int>::max()), "a saved tree of ", nodes.size(),
+            " nodes");
+    const int count = static_cast<int>(nodes.size());
+    for (int i = 0; i < count; ++i) {
+        Node& node = nodes[static_cast<size_t>(i)];
+        require(node.id == i, "saved node ", i, " has id ", node.id);
         if (i > 0) {
-            require(nodes[i].parent >= 0 && nodes[i].parent < static_cast<int>(i), "saved node ", i,
-                    " has parent ", nodes[i].parent, " (parents come first)");
-            require(nodes[i].has_model, "saved node ", i, " has no group model");
-            nodes[i].model.validate();
+            require(node.parent >= 0 && node.parent < i, "saved node ", i, " has parent ", node.parent,
+                    " (parents come first)");
+            require(node.has_model, "saved node ", i, " has no group model");
+            node.model.validate();
+            require(node.model.dimension() == dimension, "saved node ", i, " has a model of dimension ",
+                    node.model.dimension(), " in a tree of dimension ", dimension);
+            const auto& siblings = nodes[static_cast<size_t>(node.parent)].children;
+            require(std::count(siblings.begin(), siblings.end(), i) == 1, "saved node ", i,
+                    " is not listed once among the children of its parent ", node.parent);
+        }
+        for (int c : node.children)
+            require(c > i && c < count && nodes[static_cast<size_t>(c)].parent == i, "saved node ", i, " lists child ", c,
+                    " which is not its child");
+        for (auto* list : {&node.pool, &node.members}) {
+            std::unordered_set<const Exemplar*> distinct;
+            for (const auto& e : *list) {
+                require(e && e->data.rows() >= 1 && e->data.cols() == dimension && e->model.dimension() == dimension,
+                        "saved node ", i, " holds a segment that does not fit a tree of dimension ", dimension);
+                require(distinct.insert(e.get()).second, "saved node ", i, " holds segment ", e->segment, " twice");
+            }
+            // Saved under larger caps than these settings: the newest ones are kept, as the tree's own caps do
+            // (and the caches restore recomputes stay as small as the settings say).
+            if (static_cast<int>(list->size()) > settings.max_exemplars) {
+                list->erase(list->begin(), list->end() - settings.max_exemplars);
+                ++node.revision;
+            }
+        }
+        if (static_cast<int>(node.distance_history.size()) > settings.distance_history) {
+            node.distance_history.erase(node.distance_history.begin(),
+                                        node.distance_history.end() - settings.distance_history);
+            ++node.revision;
         }
     }
     tree.dimension_ = dimension;

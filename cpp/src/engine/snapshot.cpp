@@ -1,6 +1,8 @@
 #include "primctl/engine/snapshot.hpp"
 
+#include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "primctl/common/error.hpp"
 
@@ -35,11 +37,15 @@ public:
     std::vector<std::uint8_t> bytes;
 };
 
+// Reads what write_snapshot wrote, trusting nothing: the bytes may be damaged or made up (the controller
+// reads what arrives on the bus, primd the file it is started from). Every count is checked against the bytes
+// left before anything is allocated for it, every number that becomes an int or an index against its range.
 class Reader {
 public:
     Reader(const std::uint8_t* d, size_t n) : data(d), size(n) {}
+    size_t left() const { return size - at; }
     void raw(void* p, size_t n) {
-        require(at + n <= size, "snapshot is truncated at byte ", at, " of ", size);
+        require(n <= left(), "snapshot is truncated at byte ", at, " of ", size);
         std::memcpy(p, data + at, n);
         at += n;
     }
@@ -53,22 +59,55 @@ public:
         raw(&v, sizeof v);
         return v;
     }
+    // An integer field within [low, high].
+    std::int64_t i64_in(const char* what, std::int64_t low, std::int64_t high) {
+        const size_t where = at;
+        const std::int64_t v = i64();
+        require(v >= low && v <= high, "state snapshot: ", what, " = ", v, " at byte ", where, " is outside [", low,
+                ", ", high, "]");
+        return v;
+    }
+    int int_in(const char* what, std::int64_t low, std::int64_t high = std::numeric_limits<int>::max()) {
+        return static_cast<int>(i64_in(what, low, high));
+    }
+    // A count of records each at least `min_bytes` long: no more than the bytes left could hold.
+    size_t count(const char* what, size_t min_bytes) {
+        const size_t where = at;
+        const std::int64_t n = i64();
+        require(n >= 0 && static_cast<std::uint64_t>(n) <= left() / min_bytes, "state snapshot: ", what, " count ", n,
+                " at byte ", where, " cannot fit in the ", left(), " bytes left");
+        return static_cast<size_t>(n);
+    }
+    // A double that must not be NaN (infinite distances are possible, NaN ones are damage).
+    double number(const char* what) {
+        const double v = f64();
+        require(!std::isnan(v), "state snapshot: ", what, " is NaN");
+        return v;
+    }
     template <typename M>
-    M matrix() {
+    M matrix(const char* what) {
+        const size_t where = at;
         const std::int64_t r = i64(), c = i64();
-        require(r >= 0 && c >= 0 && r * c <= std::int64_t(size / sizeof(double)), "snapshot has a damaged matrix (",
-                r, " x ", c, ")");
+        const std::uint64_t cells = left() / sizeof(double);
+        require(r >= 0 && c >= 0 && static_cast<std::uint64_t>(r) <= cells && static_cast<std::uint64_t>(c) <= cells &&
+                    (c == 0 || static_cast<std::uint64_t>(r) <= cells / static_cast<std::uint64_t>(c)),
+                "state snapshot: ", what, " at byte ", where, " is ", r, " x ", c, ", more than the ", left(),
+                " bytes left hold");
+        // A vector type takes one column only (Eigen would not check it in a release build).
+        require(M::ColsAtCompileTime != 1 || c == 1, "state snapshot: ", what, " is ", r, " x ", c, ", not a column");
         M m(r, c);
         for (Index i = 0; i < r; ++i)
             for (Index j = 0; j < c; ++j) m(i, j) = f64();
+        require(m.allFinite(), "state snapshot: ", what, " at byte ", where, " has values that are not finite");
         return m;
     }
-    hmm::GaussianHmm model() {
+    hmm::GaussianHmm model(const char* what) {
         hmm::GaussianHmm h;
-        h.start = matrix<Matrix>();
-        h.transition = matrix<Matrix>();
-        h.means = matrix<RowMatrix>();
-        h.variances = matrix<RowMatrix>();
+        h.start = matrix<Vector>(what);
+        h.transition = matrix<Matrix>(what);
+        h.means = matrix<RowMatrix>(what);
+        h.variances = matrix<RowMatrix>(what);
+        h.validate();
         return h;
     }
     bool done() const { return at == size; }
@@ -76,6 +115,13 @@ public:
     size_t size;
     size_t at = 0;
 };
+
+// Smallest records (bytes), for the counts: an empty matrix is its two sizes.
+constexpr size_t kMatrixBytes = 16;
+constexpr size_t kModelBytes = 4 * kMatrixBytes;
+constexpr size_t kExemplarBytes = 8 + kMatrixBytes + kModelBytes + 8;
+constexpr size_t kNodeBytes = 8 * 4 + 8 + 8 * 2 + 8 * 2 + 8 * 3;
+constexpr size_t kEdgeBytes = 8 * 3;
 
 }  // namespace
 
@@ -137,6 +183,7 @@ std::vector<std::uint8_t> write_snapshot(const clustering::PrimitiveTree& tree, 
 }
 
 State read_snapshot(const std::uint8_t* data, size_t size, std::map<Index, clustering::ExemplarPtr>& exemplars) {
+    constexpr std::int64_t kIndexMax = std::numeric_limits<Index>::max();
     Reader r(data, size);
     char magic[8];
     r.raw(magic, sizeof magic);
@@ -144,58 +191,75 @@ State read_snapshot(const std::uint8_t* data, size_t size, std::map<Index, clust
     const std::int64_t version = r.i64();
     require(version == kVersion, "state snapshot version ", version, ", this primctl reads ", kVersion);
     State s;
-    s.dimension = static_cast<int>(r.i64());
-    s.last_primitive = static_cast<int>(r.i64());
-    s.next_segment = r.i64();
-    const std::int64_t fresh = r.i64();
-    for (std::int64_t k = 0; k < fresh; ++k) {
+    s.dimension = r.int_in("dimension", -1);
+    require(s.dimension != 0, "state snapshot: dimension 0 (-1 for an empty tree, else at least 1)");
+    s.last_primitive = r.int_in("last primitive", -1);
+    s.next_segment = r.i64_in("next segment", 0, kIndexMax);
+    // The exemplars this snapshot brings are added to `exemplars` only once all of it has been read: a damaged
+    // snapshot changes nothing.
+    std::map<Index, clustering::ExemplarPtr> fresh;
+    const size_t fresh_count = r.count("exemplar", kExemplarBytes);
+    for (size_t k = 0; k < fresh_count; ++k) {
         auto e = std::make_shared<clustering::Exemplar>();
-        e->segment = r.i64();
-        e->data = r.matrix<RowMatrix>();
-        e->model = r.model();
-        e->model.validate();
-        e->own_log_likelihood = r.f64();
-        exemplars[e->segment] = e;
+        e->segment = r.i64_in("exemplar segment", 0, kIndexMax);
+        e->data = r.matrix<RowMatrix>("exemplar data");
+        e->model = r.model("exemplar model");
+        e->own_log_likelihood = r.number("exemplar log-likelihood");
+        require(e->data.rows() >= 1 && e->data.cols() == s.dimension && e->model.dimension() == s.dimension,
+                "state snapshot: exemplar ", e->segment, " has ", e->data.rows(), " x ", e->data.cols(),
+                " data and a model of dimension ", e->model.dimension(), " in a tree of dimension ", s.dimension);
+        fresh[e->segment] = e;
     }
-    const std::int64_t count = r.i64();
-    for (std::int64_t k = 0; k < count; ++k) {
+    const size_t count = r.count("node", kNodeBytes);
+    s.nodes.reserve(count);
+    for (size_t k = 0; k < count; ++k) {
         clustering::Node n;
-        n.id = static_cast<int>(r.i64());
-        n.parent = static_cast<int>(r.i64());
-        n.depth = static_cast<int>(r.i64());
-        const std::int64_t children = r.i64();
-        for (std::int64_t c = 0; c < children; ++c) n.children.push_back(static_cast<int>(r.i64()));
-        n.has_model = r.i64() != 0;
+        n.id = r.int_in("node id", 0);
+        n.parent = r.int_in("node parent", -1);
+        n.depth = r.int_in("node depth", 0);
+        const size_t children = r.count("child", 8);
+        n.children.reserve(children);
+        for (size_t c = 0; c < children; ++c) n.children.push_back(r.int_in("child id", 1));
+        n.has_model = r.i64_in("has model", 0, 1) != 0;
         if (n.has_model) {
-            n.model = r.model();
-            n.model.validate();
+            n.model = r.model("node model");
+            require(n.model.dimension() == s.dimension, "state snapshot: node ", n.id, " has a model of dimension ",
+                    n.model.dimension(), " in a tree of dimension ", s.dimension);
         }
-        n.radius = r.f64();
-        n.formation_cutoff = r.f64();
-        n.placements = r.i64();
-        n.revision = r.i64();
+        n.radius = r.number("node radius");
+        n.formation_cutoff = r.number("node formation cutoff");
+        n.placements = r.i64_in("node placements", 0, kIndexMax);
+        n.revision = r.i64_in("node revision", 0, kIndexMax);
         for (auto* list : {&n.pool, &n.members}) {
-            const std::int64_t m = r.i64();
-            for (std::int64_t i = 0; i < m; ++i) {
+            const size_t m = r.count("exemplar reference", 8);
+            list->reserve(m);
+            for (size_t i = 0; i < m; ++i) {
                 const Index segment = r.i64();
-                const auto it = exemplars.find(segment);
-                require(it != exemplars.end(), "state snapshot: node ", n.id, " refers to unknown exemplar ", segment);
+                auto it = fresh.find(segment);
+                if (it == fresh.end()) {
+                    it = exemplars.find(segment);
+                    require(it != exemplars.end(), "state snapshot: node ", n.id, " refers to unknown exemplar ",
+                            segment);
+                }
                 list->push_back(it->second);
             }
         }
-        const std::int64_t h = r.i64();
-        for (std::int64_t i = 0; i < h; ++i) n.distance_history.push_back(r.f64());
+        const size_t h = r.count("distance", 8);
+        n.distance_history.reserve(h);
+        for (size_t i = 0; i < h; ++i) n.distance_history.push_back(r.number("distance"));
         s.nodes.push_back(std::move(n));
     }
-    const std::int64_t edges = r.i64();
-    for (std::int64_t k = 0; k < edges; ++k) {
+    const size_t edges = r.count("edge", kEdgeBytes);
+    s.edges.reserve(edges);
+    for (size_t k = 0; k < edges; ++k) {
         graph::Edge e;
-        e.from = static_cast<int>(r.i64());
-        e.to = static_cast<int>(r.i64());
-        e.count = r.i64();
+        e.from = r.int_in("edge from", 0);
+        e.to = r.int_in("edge to", 0);
+        e.count = r.i64_in("edge count", 1, kIndexMax);
         s.edges.push_back(e);
     }
     require(r.done(), "state snapshot has ", size - r.at, " bytes after its end");
+    for (auto& [segment, e] : fresh) exemplars[segment] = std::move(e);
     return s;
 }
 

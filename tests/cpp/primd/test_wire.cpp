@@ -12,7 +12,7 @@
 #include <functional>
 #include <random>
 
-#include "allocation_counter.hpp"
+#include "support/allocation_counter.hpp"
 #include "frame_check.hpp"
 #include "primd_wire_layouts.hpp"
 
@@ -125,12 +125,12 @@ TEST(Wire, AHugeArrayCountIsRefusedBeforeAnythingIsAllocated) {
                                  be(1000000, 4), be(5, 4), {'a', 'b', 'c', 'd', 0}});
     {
         // Without the pre-check the decoder sizes its vectors first: 32 MB for a 44-byte packet.
-        test::AllocationCounter counter;
+        primctl::test::AllocationCounter counter;
         primctl_msgs::marker_frame_t m;
         EXPECT_LT(m.decode(packet.data(), 0, static_cast<int>(packet.size())), 0);
         EXPECT_GE(counter.seen().largest, size_t(1000000) * sizeof(std::string));
     }
-    test::AllocationCounter counter;
+    primctl::test::AllocationCounter counter;
     primctl_msgs::marker_frame_t m;
     const wire::Verdict v = wire::decode(packet.data(), packet.size(), m);
     EXPECT_FALSE(v);
@@ -320,9 +320,9 @@ TEST(WireFuzz, MutatedPacketsOfEveryTypeAreRefusedOrDecodedExactlyWithBoundedAll
         for (int i = 0; i < kMutations; ++i) {
             const Bytes& original = t.valid[size_t(i) % t.valid.size()];
             const Bytes b = mutate(t, rng, original);
-            test::AllocationCounter counter;
+            primctl::test::AllocationCounter counter;
             const bool ok = t.accept(b);
-            const test::Allocations seen = counter.seen();
+            const primctl::test::Allocations seen = counter.seen();
             accepted += ok;
             // Decoded strings and vectors hold at most what the packet holds, times the containers' overhead
             // (a 5-byte empty name is a 32-byte std::string, a 12-byte position a vector of 24 + 12 bytes).

@@ -3,7 +3,7 @@
 // the global operator new: allocation_counter.cpp).
 #include <cstddef>
 
-namespace primd::test {
+namespace primctl::test {
 
 struct Allocations {
     size_t total = 0;    // bytes requested
@@ -18,4 +18,4 @@ public:
     Allocations seen() const;
 };
 
-}  // namespace primd::test
+}  // namespace primctl::test

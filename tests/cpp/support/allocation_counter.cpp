@@ -1,11 +1,11 @@
-#include "allocation_counter.hpp"
+#include "support/allocation_counter.hpp"
 
 #include <cstdlib>
 #include <new>
 
 namespace {
 thread_local bool counting = false;
-thread_local primd::test::Allocations allocations;
+thread_local primctl::test::Allocations allocations;
 
 void* allocate(size_t n) {
     if (counting) {
@@ -39,11 +39,11 @@ void operator delete[](void* p) noexcept { std::free(p); }
 void operator delete(void* p, size_t) noexcept { std::free(p); }
 void operator delete[](void* p, size_t) noexcept { std::free(p); }
 
-namespace primd::test {
+namespace primctl::test {
 AllocationCounter::AllocationCounter() {
     allocations = Allocations{};
     counting = true;
 }
 AllocationCounter::~AllocationCounter() { counting = false; }
 Allocations AllocationCounter::seen() const { return allocations; }
-}  // namespace primd::test
+}  // namespace primctl::test
