@@ -18,6 +18,35 @@ using FrameArray = py::array_t<double, py::array::c_style | py::array::forcecast
 }
 
 void bind_engine(py::module_& m) {
+    py::class_<SettingRange>(m, "SettingRange", "The allowed range of a numeric setting (defined in the core).")
+        .def_readonly("name", &SettingRange::name)
+        .def_readonly("min", &SettingRange::min)
+        .def_readonly("max", &SettingRange::max)
+        .def_readonly("min_open", &SettingRange::min_open)
+        .def_readonly("max_open", &SettingRange::max_open)
+        .def("contains", &SettingRange::contains, py::arg("value"))
+        .def_property_readonly("text", &SettingRange::text)
+        .def("__repr__", [](const SettingRange& r) { return "<SettingRange " + r.name + " " + r.text() + ">"; });
+    m.def(
+        "setting_ranges",
+        [] {
+            py::dict out;
+            const std::pair<const char*, const std::vector<SettingRange>*> tables[] = {
+                {"segmentation", &segmentation::segmenter_setting_ranges()},
+                {"tree", &clustering::tree_setting_ranges()},
+                {"learner", &learner_setting_ranges()},
+                {"generation", &hmm::generation_setting_ranges()},
+            };
+            for (const auto& [name, ranges] : tables) {
+                py::dict table;
+                for (const auto& r : *ranges) table[py::str(r.name)] = r;
+                out[name] = table;
+            }
+            return out;
+        },
+        "The core's allowed ranges, {'segmentation' | 'tree' | 'learner' | 'generation': {setting: SettingRange}}: "
+        "the settings structs refuse values outside them (primctl::Error naming the setting, value and range).");
+
     py::class_<LearnerSettings>(m, "LearnerSettings")
         .def(py::init<>())
         .def_readwrite("segmentation", &LearnerSettings::segmentation)

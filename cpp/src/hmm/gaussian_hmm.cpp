@@ -307,10 +307,18 @@ FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSetting
     return result;
 }
 
+const std::vector<SettingRange>& generation_setting_ranges() {
+    static const std::vector<SettingRange> ranges = {
+        {"smoothing", 0, 1000},        // frames (standard deviation); 0: none
+        {"max_length", 1, 10000000},   // frames: under 3 hours at 1 kHz
+    };
+    return ranges;
+}
+
 RowMatrix generate(const GaussianHmm& model, const GenerationSettings& settings) {
     model.validate();
-    require(settings.smoothing >= 0, "smoothing must be >= 0, got ", settings.smoothing);
-    require(settings.max_length >= 1, "max_length must be >= 1, got ", settings.max_length);
+    require_in_range(generation_setting_ranges(), "smoothing", settings.smoothing);
+    require_in_range(generation_setting_ranges(), "max_length", settings.max_length);
     const int K = model.states();
     std::vector<int> path;
     int state = 0;
@@ -344,7 +352,9 @@ RowMatrix generate(const GaussianHmm& model, const GenerationSettings& settings)
     for (Index t = 0; t < T; ++t) raw.row(t) = model.means.row(path[static_cast<size_t>(t)]);
     if (settings.smoothing <= 0 || T < 2) return raw;
     // Zero-phase Gaussian low-pass; the kernel is renormalised at the ends so the endpoints do not sag.
-    const int radius = static_cast<int>(std::ceil(3.0 * settings.smoothing));
+    // Three standard deviations, but never wider than the sequence: beyond it the kernel meets no frame (and a
+    // radius from a huge smoothing would overflow int; 1e9 made the kernel's size negative and segfaulted).
+    const int radius = static_cast<int>(std::min<double>(std::ceil(3.0 * settings.smoothing), double(T - 1)));
     Vector kernel(2 * radius + 1);
     for (int i = -radius; i <= radius; ++i) kernel[i + radius] = std::exp(-0.5 * i * i / (settings.smoothing * settings.smoothing));
     RowMatrix smooth = RowMatrix::Zero(T, model.dimension());

@@ -17,21 +17,45 @@ const std::vector<std::string>& segmenter_setting_names() {
     return names;
 }
 
+const std::vector<SettingRange>& segmenter_setting_ranges() {
+    // Frames are input frames at up to 1 kHz, processed frames after downsampling; windows in embedded points.
+    static const std::vector<SettingRange> ranges = {
+        {"input_width", 1, 4096},              // values per frame (joint_frame_t::MAX_JOINTS is 1024)
+        {"downsample", 1, 1000},               // 1 kHz down to 1 Hz
+        {"embedding_dimension", 1, 100},
+        {"embedding_delay", 1, 10000},
+        {"window_length", 2, 100000},          // 100 s at 1 kHz processed
+        {"kept_windows", 1, 100000},
+        {"kernel_width", 0, 1e6},              // 0: the rule of thumb
+        {"kernel_width_scale", 0, 1e6, true},  // > 0
+        {"kernel_width_neighbours", 0, 10000},
+        {"kernel_width_warmup", 2, 100000},
+        {"switch_cost", 0, 1e6},
+        {"max_decision_lag", 1, 1000000},
+        {"channel_scale", -1e6, 1e6},          // each factor
+    };
+    return ranges;
+}
+
 namespace {
 
 const SegmenterSettings& validated(const SegmenterSettings& s) {
-    require(s.embedding_dimension >= 1, "embedding_dimension must be >= 1, got ", s.embedding_dimension);
-    require(s.embedding_delay >= 1, "embedding_delay must be >= 1, got ", s.embedding_delay);
-    require(s.window_length >= 2, "window_length must be >= 2, got ", s.window_length);
-    require(s.kept_windows >= 1, "kept_windows must be >= 1, got ", s.kept_windows);
-    require(std::isfinite(s.kernel_width) && s.kernel_width >= 0,
-            "kernel_width must be >= 0 (0: rule of thumb), got ", s.kernel_width);
-    require(std::isfinite(s.kernel_width_scale) && s.kernel_width_scale > 0,
-            "kernel_width_scale must be > 0, got ", s.kernel_width_scale);
-    require(s.kernel_width_neighbours >= 0, "kernel_width_neighbours must be >= 0, got ", s.kernel_width_neighbours);
-    require(s.kernel_width_warmup >= 2, "kernel_width_warmup must be >= 2, got ", s.kernel_width_warmup);
-    require(std::isfinite(s.switch_cost) && s.switch_cost >= 0, "switch_cost must be >= 0, got ", s.switch_cost);
-    require(s.max_decision_lag >= 1, "max_decision_lag must be >= 1, got ", s.max_decision_lag);
+    const auto& r = segmenter_setting_ranges();
+    require_in_range(r, "input_width", s.input_width);
+    require_in_range(r, "downsample", s.downsample);
+    require_in_range(r, "embedding_dimension", s.embedding_dimension);
+    require_in_range(r, "embedding_delay", s.embedding_delay);
+    require_in_range(r, "window_length", s.window_length);
+    require_in_range(r, "kept_windows", s.kept_windows);
+    require_in_range(r, "kernel_width", s.kernel_width);
+    require_in_range(r, "kernel_width_scale", s.kernel_width_scale);
+    require_in_range(r, "kernel_width_neighbours", s.kernel_width_neighbours);
+    require_in_range(r, "kernel_width_warmup", s.kernel_width_warmup);
+    require_in_range(r, "switch_cost", s.switch_cost);
+    require_in_range(r, "max_decision_lag", s.max_decision_lag);
+    for (size_t i = 0; i < s.channel_scale.size(); ++i)
+        require(range_named(r, "channel_scale").contains(s.channel_scale[i]), "channel_scale[", i, "] = ",
+                s.channel_scale[i], " is out of range ", range_named(r, "channel_scale").text());
     return s;
 }
 

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include <cmath>
 #include <map>
 #include <random>
@@ -178,4 +180,22 @@ TEST(PrimitiveTree, RestoreRefusesInconsistentNodes) {
     ASSERT_GT(nodes.size(), 1u);
     nodes[1].parent = 5;
     EXPECT_THROW(PrimitiveTree::restore(settings(), 3, nodes), Error);
+}
+
+TEST(PrimitiveTree, EverySettingHasARangeAndTheMessageNamesSettingValueAndRange) {
+    TreeSettings s = settings();
+    s.tightness = 1.0;
+    try {
+        PrimitiveTree{s};
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_STREQ(e.what(), "tightness = 1 is out of range (0, 1)");
+    }
+    s = settings();
+    s.max_nodes = 2000000000;
+    EXPECT_THROW(PrimitiveTree{s}, Error);
+    s = settings();
+    s.variance_floor = std::numeric_limits<double>::infinity();
+    EXPECT_THROW(PrimitiveTree{s}, Error);
+    for (const std::string& name : tree_setting_names()) EXPECT_NO_THROW(range_named(tree_setting_ranges(), name)) << name;
 }

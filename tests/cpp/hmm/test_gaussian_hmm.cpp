@@ -3,6 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
+
+#include <cmath>
 #include <functional>
 
 #include "primctl/common/error.hpp"
@@ -152,6 +155,35 @@ TEST(GaussianHmm, GenerationHoldsEachStateForItsExpectedDuration) {
     EXPECT_GT(smooth(10, 0), 1.0);
     EXPECT_LT(smooth(10, 0), 2.0);
     for (Index t = 1; t < smooth.rows(); ++t) EXPECT_GE(smooth(t, 0), smooth(t - 1, 0) - 1e-12);
+}
+
+TEST(GaussianHmm, GenerationRefusesSmoothingOutOfRangeAndStaysInsideItsFramesForAnyOther) {
+    GaussianHmm m;
+    m.start = Vector::Unit(2, 0);
+    m.transition = Matrix(2, 2);
+    m.transition << 0.5, 0.5, 0, 1;
+    m.means = RowMatrix(2, 1);
+    m.means << 1, 2;
+    m.variances = RowMatrix::Ones(2, 1);
+    // `primctl generate --smoothing 1e9` (or inf) segfaulted: the filter's radius overflowed int.
+    for (double bad : {1e9, std::numeric_limits<double>::infinity(), std::nan(""), -1.0, 1000.5}) {
+        GenerationSettings s;
+        s.smoothing = bad;
+        EXPECT_THROW(generate(m, s), Error) << bad;
+    }
+    try {
+        GenerationSettings s;
+        s.smoothing = 1e9;
+        generate(m, s);
+    } catch (const Error& e) {
+        EXPECT_STREQ(e.what(), "smoothing = 1e+09 is out of range [0, 1000]");
+    }
+    // A kernel much wider than the 4 generated frames: the mean of them all, everywhere.
+    GenerationSettings widest;
+    widest.smoothing = 1000;
+    const RowMatrix g = generate(m, widest);
+    ASSERT_EQ(g.rows(), 4);
+    for (Index t = 0; t < g.rows(); ++t) EXPECT_NEAR(g(t, 0), 1.5, 1e-3);
 }
 
 TEST(GaussianHmm, DistanceIsZeroToItselfSymmetricAndGrowsWithDifference) {

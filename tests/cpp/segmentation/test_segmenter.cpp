@@ -169,6 +169,36 @@ TEST(Segmenter, RejectsInvalidSettings) {
     EXPECT_THROW(Segmenter{s}, Error);
 }
 
+TEST(Segmenter, EveryNumericSettingHasARangeAndTheMessageNamesSettingValueAndRange) {
+    SegmenterSettings s = small_settings(3);
+    s.window_length = 1000000000;
+    try {
+        Segmenter{s};
+        FAIL() << "a window of a billion points was accepted";
+    } catch (const Error& e) {
+        EXPECT_STREQ(e.what(), "window_length = 1000000000 is out of range [2, 100000]");
+    }
+    s = small_settings(3);
+    s.switch_cost = std::nan("");
+    EXPECT_THROW(Segmenter{s}, Error);
+    s = small_settings(3);
+    s.kernel_width_scale = 0;
+    try {
+        Segmenter{s};
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_STREQ(e.what(), "kernel_width_scale = 0 is out of range (0, 1000000]");
+    }
+    s = small_settings(3);
+    s.channel_scale = {1.0, 1e300, 1.0};
+    EXPECT_THROW(Segmenter{s}, Error);
+    // Every numeric field but the derived ones has a range.
+    for (const std::string& name : segmenter_setting_names()) {
+        if (name == "channels" || name == "invalid_frames") continue;
+        EXPECT_NO_THROW(range_named(segmenter_setting_ranges(), name)) << name;
+    }
+}
+
 TEST(Segmenter, FinishedSegmenterRefusesFrames) {
     Segmenter segmenter(small_settings(3));
     SegmenterOutput output;

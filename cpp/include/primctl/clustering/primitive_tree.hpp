@@ -24,6 +24,7 @@
 #include <memory>
 #include <vector>
 
+#include "primctl/common/setting_range.hpp"
 #include "primctl/common/types.hpp"
 #include "primctl/hmm/gaussian_hmm.hpp"
 
@@ -48,6 +49,9 @@ struct TreeSettings {
 
 // Field names of TreeSettings in declaration order (mirrored by the Python configuration).
 const std::vector<std::string>& tree_setting_names();
+// The allowed range of each numeric setting; the tree refuses others (and max_exemplars < min_group_size,
+// max_kept_exemplars < max_exemplars).
+const std::vector<SettingRange>& tree_setting_ranges();
 
 struct Exemplar {
     Index segment = -1;       // caller's segment number

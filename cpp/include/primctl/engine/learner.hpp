@@ -18,6 +18,9 @@ struct LearnerSettings {
     int max_segment_frames = 900;  // processed frames kept for one segment (30 s at 30 Hz); older ones dropped
 };
 
+// The allowed range of LearnerSettings' own numeric settings (segmentation and tree have theirs).
+const std::vector<SettingRange>& learner_setting_ranges();
+
 enum class EventKind {
     kSegment,           // a segment ended and was placed: start, end, node, distance, recognized
     kPrimitiveFormed,   // node, parent

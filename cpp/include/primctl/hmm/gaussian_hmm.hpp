@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "primctl/common/setting_range.hpp"
 #include "primctl/common/types.hpp"
 
 namespace primctl::hmm {
@@ -80,6 +81,8 @@ struct GenerationSettings {
     double smoothing = 2.0;   // standard deviation (frames) of the Gaussian low-pass filter; 0: none
     int max_length = 100000;  // frames
 };
+// The allowed range of each setting; generate() refuses others.
+const std::vector<SettingRange>& generation_setting_ranges();
 // Deterministic generation: from the most likely initial state, each state held for its expected duration
 // 1 / (1 - a_kk) (rounded, at least one frame), then the likeliest other state, until a state that cannot
 // be left (the end of a left-to-right model) has been held for the mean duration of the others, or the walk

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "primctl/common/setting_range.hpp"
 #include "primctl/common/types.hpp"
 #include "primctl/segmentation/online_viterbi.hpp"
 #include "primctl/segmentation/preprocessor.hpp"
@@ -48,6 +49,8 @@ PreprocessorSettings preprocessor_settings(const SegmenterSettings& settings);
 
 // Field names of SegmenterSettings, in declaration order (the Python configuration mirrors them).
 const std::vector<std::string>& segmenter_setting_names();
+// The allowed range of each numeric setting (channel_scale: of each factor); the Segmenter refuses others.
+const std::vector<SettingRange>& segmenter_setting_ranges();
 
 struct SegmenterCounters {
     Index frames = 0;            // input frames given to step()
