@@ -109,7 +109,7 @@ def test_thousands_of_malformed_packets_are_dropped_and_counted_and_learning_goe
     summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "fuzz")
     assert summary["alive_after_fuzz"] and summary["exit"] == 0
     # every packet that arrives is refused and counted (input and command channels)
-    assert summary["dropped"] >= 0.98 * summary["packets"]  # 100 % measured with batches of 20 packets
+    assert summary["dropped"] >= 0.98 * summary["packets"]  # 100 % measured with batches of 10 packets
     assert summary["frames"] > 1100 and summary["segments"] >= 3
 
 
@@ -224,3 +224,28 @@ cat listen.out
     summary = [l for l in result.stdout.splitlines() if l.startswith("session:")][0]
     processed = int(summary.split(" processed")[0].split()[-1])
     assert processed > 2300 and "engine exit 0" in summary and "primitives formed" in summary
+
+
+def test_the_packets_and_frames_that_killed_the_engine_are_counted_and_learning_goes_on():
+    """Issue 10: each of these crashed primd or stopped its learning; now each is counted once, exactly."""
+    s = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "hostile")
+    assert s["alive_after_hostile"] and s["exit"] == 0, s["stderr"]
+    assert s["outcomes"] == s["sent_input"], s  # every input packet counted once, none lost on the way
+    assert s["dropped"] == 2                     # 50,000,000 joints; a name of length 0
+    assert s["rejected"] == 25                   # 1e300 and inf
+    assert s["handler_errors"] == 0 and s["out_of_order"] == 0 and s["foreign"] == 0
+    assert s["restarts"] == 2 and s["missing"] == 0  # 2^63 - 1, then the second replay's 0: no gap, no overflow
+    assert s["frames"] == 1 + (1200 - 26) + 1 + 1200 and s["invalid"] >= 1
+    assert s["commands"] == s["sent_commands"] and s["refused_commands"] == 3  # 0x80000000, bad resend, unknown
+    assert s["segments"] >= 6  # learned from both replays
+    err = s["stderr"]
+    assert "primd: malformed packet: COMMAND: command_t.command: string 0 has length -2147483648" in err, err
+    assert "primd: rejected frame: JOINTS_IN: joint 0" in err and "primd: stream restart: JOINTS_IN" in err
+    summary = [line for line in err.splitlines() if line.startswith("primd: stopped (shutdown command)")]
+    assert summary and "dropped 2, foreign 0, rejected 25" in summary[0], err
+
+
+def test_engine_exits_when_the_process_that_started_it_is_killed():
+    s = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "orphan")
+    assert s["with"]["alive_before"] and s["with"]["gone_after"] is not None and s["with"]["gone_after"] < 2.0, s
+    assert s["without"]["alive_before"] and s["without"]["gone_after"] is None, s  # the default: it runs on

@@ -1,5 +1,7 @@
 """Runs inside a private network namespace: hostile input and kills against the real engine.
   faults.py fuzz          thousands of malformed, truncated, foreign and random packets, then a real stream
+  faults.py hostile       the packets and frames that crashed primd (issue 10), restarted numbering; exact counts
+  faults.py orphan        primd started by a parent that is killed -9 (exit_with_parent true, then false)
   faults.py kill KB       kill -9 of primd in the middle of `primctl start --kb KB`; prints what the KB holds
   faults.py lose KB       a live session that loses every third state message the first time it arrives
   faults.py continue KB   two sessions into KB; sizes of the second one's state messages and of its start state
@@ -9,8 +11,10 @@ import json
 import os
 import random
 import signal
+import struct
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -26,8 +30,58 @@ URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
 def counted(status) -> int:
-    """Input messages the engine did not learn from, whatever the reason."""
-    return status.dropped_messages + status.rejected_frames + status.foreign_messages
+    """Messages the engine did not learn from or obey, whatever the reason (input and command channels)."""
+    return status.dropped_messages + status.rejected_frames + status.foreign_messages + status.refused_commands
+
+
+def input_outcomes(status) -> int:
+    """Every input message counted once, by its first outcome (engine_status_t)."""
+    return (status.frames + status.dropped_messages + status.foreign_messages + status.rejected_frames
+            + status.out_of_order + status.handler_errors)
+
+
+class Capture:
+    """A bus that keeps what is published on it (to turn a recording into packets to damage)."""
+
+    def __init__(self):
+        self.packets = []
+
+    def publish(self, channel, data):
+        self.packets.append((channel, data))
+
+
+class Listener:
+    """The engine's status messages, received on a thread of their own."""
+
+    def __init__(self, bus):
+        self.bus, self.statuses, self.running = bus, [], True
+        bus.subscribe("PRIMCTL_STATUS", lambda c, d: self.statuses.append(primctl_msgs.engine_status_t.decode(d)))
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        while self.running:
+            self.bus.handle_timeout(50)
+
+    def stop(self):
+        time.sleep(0.3)
+        self.running = False
+        self.thread.join()
+
+    def ping(self, until, timeout=5.0):
+        """Asks for the status until `until(status)` holds (flow control: the engine has taken what was sent);
+        returns the number of pings sent."""
+        pings, deadline = 0, time.time() + timeout
+        while time.time() < deadline:
+            seen = len(self.statuses)
+            self.bus.publish("PRIMCTL_COMMAND", command_message("ping"))
+            pings += 1
+            answer = time.time() + 0.5
+            while len(self.statuses) == seen and time.time() < answer:
+                time.sleep(0.002)
+            if self.statuses and until(self.statuses[-1]):
+                break
+        return pings
 
 
 def fuzz():
@@ -90,6 +144,123 @@ def fuzz():
     last = statuses[-1]
     print(json.dumps({"alive_after_fuzz": alive_after_fuzz, "exit": code, "packets": packets,
                       "dropped": counted(last), "frames": last.frames, "segments": last.segments}))
+
+
+def hostile():
+    """Issue 10's reproducers against a live engine, in batches it is given time to take (so that no packet is
+    lost on the way and the counts can be checked exactly): a COMMAND whose string length is 0x80000000, a
+    joint frame claiming 50,000,000 joints, a name of length 0, frames of 1e300 and inf, a frame of NaN (an
+    invalid frame, learned around), a frame numbered 2^63 - 1 and a second replay whose numbering restarts at 0.
+    The engine must stay up, count every input packet once and learn from both replays."""
+    from engine_roundtrip import start_engine
+
+    config = Config()
+    recording = Recording(data.recording("13_30"), MarkerOptions())
+    capture = Capture()
+    replay(capture, recording, speed=0, angle_scale=config.input.angle_scale, limit=1200)
+    real = [d for _, d in capture.packets]
+    bus = lcm.LCM(URL)
+    listener = Listener(bus)
+    engine, _ = start_engine(recording, config)
+    sent = {"input": 0, "commands": 0}
+
+    def frame(payload, number=None, values=None):
+        m = primctl_msgs.joint_frame_t.decode(payload)
+        if number is not None:
+            m.frame = number
+        if values is not None:
+            m.positions = [values] * m.num_joints
+        return m.encode()
+
+    def send(channel, payloads):
+        for p in payloads:
+            bus.publish(channel, p)
+            sent["input" if channel == "PRIMCTL_JOINTS_IN" else "commands"] += 1
+
+    def settle():
+        sent["commands"] += listener.ping(lambda st: input_outcomes(st) == sent["input"])
+
+    fingerprint = primctl_msgs.command_t._get_packed_fingerprint()
+    send("PRIMCTL_COMMAND", [fingerprint + struct.pack(">qqI", 0, 0, 0x80000000) + b"ab",
+                             command_message("resend", "not a number"), command_message("no such command")])
+    joint_fingerprint = primctl_msgs.joint_frame_t._get_packed_fingerprint()
+    zero_name = bytearray(real[0])
+    zero_name[8 + 8 + 8 + 8 + 4: 8 + 8 + 8 + 8 + 8] = struct.pack(">i", 0)  # the first name's length
+    send("PRIMCTL_JOINTS_IN", [joint_fingerprint + struct.pack(">qqqi", 0, 0, 0, 50_000_000) + b"\x00" * 16,
+                               bytes(zero_name)])
+    settle()
+    send("PRIMCTL_JOINTS_IN", [frame(real[i], values=1e300) for i in range(20)])
+    send("PRIMCTL_JOINTS_IN", [frame(real[i], values=float("inf")) for i in range(20, 25)])
+    settle()
+    alive_after_hostile = engine.poll() is None
+    send("PRIMCTL_JOINTS_IN", [frame(real[25], values=float("nan"))])  # the stream's first frame: invalid
+    for start in range(26, len(real), 20):
+        send("PRIMCTL_JOINTS_IN", real[start:start + 20])
+        settle()
+    send("PRIMCTL_JOINTS_IN", [frame(real[0], number=2**63 - 1)])
+    for start in range(0, len(real), 20):  # a second replay: numbering restarts at 0
+        send("PRIMCTL_JOINTS_IN", real[start:start + 20])
+        settle()
+    time.sleep(0.5)
+    bus.publish("PRIMCTL_COMMAND", command_message("shutdown"))
+    sent["commands"] += 1
+    code = engine.wait(timeout=30)
+    listener.stop()
+    last = listener.statuses[-1]
+    print(json.dumps({"alive_after_hostile": alive_after_hostile, "exit": code, "stderr": engine.stderr.read(),
+                      "sent_input": sent["input"], "sent_commands": sent["commands"],
+                      "outcomes": input_outcomes(last), "frames": last.frames, "dropped": last.dropped_messages,
+                      "rejected": last.rejected_frames, "foreign": last.foreign_messages,
+                      "out_of_order": last.out_of_order, "handler_errors": last.handler_errors,
+                      "missing": last.missing_frames, "restarts": last.stream_restarts,
+                      "invalid": last.invalid_frames, "commands": last.command_messages,
+                      "refused_commands": last.refused_commands, "segments": last.segments,
+                      "state": last.state}))
+
+
+def orphan():
+    """primd started by a parent process that is killed -9: with exit_with_parent it stops by itself (the
+    controller may die without a word), without it it runs on."""
+    from primctl.engine_config import engine_config_text, primd_executable
+    from primctl.live.controller import engine_settings
+
+    recording = Recording(data.recording("13_30"), MarkerOptions())
+    settings, kind, body = engine_settings(recording, Config())
+    result = {}
+    for exit_with_parent in (True, False):
+        with tempfile.NamedTemporaryFile("w", suffix=".conf", delete=False) as handle:
+            handle.write(engine_config_text(settings, kind, URL, body=body)
+                         + f"exit_with_parent = {'true' if exit_with_parent else 'false'}\n")
+        # The parent starts primd from a thread that ends at once (what PR_SET_PDEATHSIG would mistake for
+        # the parent's death), then waits.
+        parent_code = ("import subprocess, sys, threading, time\n"
+                       "t = threading.Thread(target=lambda: print(subprocess.Popen(sys.argv[1:], "
+                       "stderr=subprocess.DEVNULL).pid, flush=True))\n"
+                       "t.start(); t.join(); time.sleep(60)\n")
+        parent = subprocess.Popen([sys.executable, "-c", parent_code, primd_executable(), handle.name],
+                                  stdout=subprocess.PIPE, text=True)
+        pid = int(parent.stdout.readline())
+        time.sleep(1.0)
+        alive_before = running(pid)
+        parent.kill()
+        parent.wait()
+        killed = time.monotonic()
+        while running(pid) and time.monotonic() - killed < 5:
+            time.sleep(0.05)
+        gone_after = time.monotonic() - killed if not running(pid) else None
+        if running(pid):
+            os.kill(pid, signal.SIGTERM)
+        result["with" if exit_with_parent else "without"] = {"alive_before": alive_before, "gone_after": gone_after}
+    print(json.dumps(result))
+
+
+def running(pid) -> bool:
+    """Whether the process runs (a zombie nobody has reaped yet has ended)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 def kill(kb):
@@ -167,5 +338,5 @@ def continue_(kb):
 
 
 if __name__ == "__main__":
-    {"fuzz": lambda: fuzz(), "kill": lambda: kill(sys.argv[2]), "lose": lambda: lose(sys.argv[2]),
+    {"fuzz": lambda: fuzz(), "hostile": lambda: hostile(), "orphan": lambda: orphan(), "kill": lambda: kill(sys.argv[2]), "lose": lambda: lose(sys.argv[2]),
      "continue": lambda: continue_(sys.argv[2])}[sys.argv[1]]()
