@@ -91,8 +91,10 @@ engine::LearnerSettings learner_settings(const primd::ConfigFile& c) {
     g.kernel_width_warmup = int_setting(c, "segmentation.kernel_width_warmup");
     g.switch_cost = c.number("segmentation.switch_cost");
     g.max_decision_lag = int_setting(c, "segmentation.max_decision_lag");
-    g.invalid_frames = c.text("segmentation.invalid_frames") == "hold" ? segmentation::InvalidFramePolicy::kHold
-                                                                        : segmentation::InvalidFramePolicy::kSkip;
+    const std::string policy = c.text("segmentation.invalid_frames");
+    require(policy == "skip" || policy == "hold", "segmentation.invalid_frames must be 'skip' or 'hold', got '",
+            policy, "'");
+    g.invalid_frames = policy == "hold" ? segmentation::InvalidFramePolicy::kHold : segmentation::InvalidFramePolicy::kSkip;
     auto& t = s.tree;
     t.segment_states = int_setting(c, "tree.segment_states");
     t.group_states = int_setting(c, "tree.group_states");
@@ -140,20 +142,19 @@ Start start_state(const primd::ConfigFile& config, const engine::LearnerSettings
     return start;
 }
 
-// Reads the optional integer setting `key` within [low, high].
-std::int64_t setting_in(const primd::ConfigFile& c, const std::string& key, std::int64_t fallback, std::int64_t low,
-                        std::int64_t high) {
-    const std::int64_t v = c.has(key) ? c.integer(key) : fallback;
-    require(v >= low && v <= high, key, " = ", v, " is out of range [", low, ", ", high, "]");
-    return v;
+// The frame numbering rule's settings: optional keys (FrameClock checks their ranges).
+primd::FrameClockSettings frame_clock_settings(const primd::ConfigFile& c) {
+    primd::FrameClockSettings s;
+    if (c.has("frames.reorder_tolerance")) s.reorder_tolerance = c.integer("frames.reorder_tolerance");
+    if (c.has("frames.max_gap")) s.max_gap = c.integer("frames.max_gap");
+    return s;
 }
 
 class Engine {
 public:
     Engine(const primd::ConfigFile& config, lcm::LCM& lcm)
         : lcm_(lcm),
-          clock_(primd::FrameClockSettings{setting_in(config, "frames.reorder_tolerance", 32, 0, 1000000),
-                                           setting_in(config, "frames.max_gap", 10000, 0, 100000000)}) {
+          clock_(frame_clock_settings(config)) {
         const std::string prefix = config.text("channel_prefix", "PRIMCTL_");
         channel_events_segment_ = prefix + "SEGMENT";
         channel_events_primitive_ = prefix + "PRIMITIVE";

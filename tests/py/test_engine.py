@@ -249,3 +249,28 @@ def test_engine_exits_when_the_process_that_started_it_is_killed():
     s = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "orphan")
     assert s["with"]["alive_before"] and s["with"]["gone_after"] is not None and s["with"]["gone_after"] < 2.0, s
     assert s["without"]["alive_before"] and s["without"]["gone_after"] is None, s  # the default: it runs on
+
+
+def test_engine_refuses_settings_out_of_range_naming_the_setting_the_value_and_the_range(tmp_path):
+    from primctl import data
+    from primctl.config import Config
+    from primctl.engine_config import engine_config_text, primd_executable
+    from primctl.learn_command import MarkerOptions, Recording
+    from primctl.live.controller import engine_settings
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    settings, kind, body = engine_settings(Recording(data.recording("13_30"), MarkerOptions()), Config())
+    text = engine_config_text(settings, kind, "udpm://239.255.76.67:7667?ttl=0", body=body)
+    cases = {"segmentation.window_length = 1000000000": "window_length = 1000000000 is out of range [2, 100000]",
+             "segmentation.window_length = 1e300": "is out of range for an integer setting",
+             "tree.tightness = nan": "tightness = nan is out of range (0, 1)",
+             "frames.max_gap = -1": "frames.max_gap = -1 is out of range [0, 100000000]",
+             "exit_with_parent = yes": "exit_with_parent = 'yes' is not true or false"}
+    for line, message in cases.items():
+        key = line.split(" = ")[0]
+        kept = [l for l in text.splitlines() if not l.startswith(key + " = ")]
+        path = tmp_path / "primd.conf"
+        path.write_text("\n".join(kept + [line]) + "\n")
+        result = subprocess.run(in_namespace([primd_executable(), path]), capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2 and message in result.stderr, (line, result.stderr)
