@@ -610,7 +610,12 @@ int main(int argc, char** argv) {
         }
         if (stop_requested) reason = "signal";
         else if (engine.shutdown_requested()) reason = "shutdown command";
-        engine.finish();
+        try {
+            engine.finish();
+        } catch (const std::exception& e) {
+            // The last segment could not be placed: the rest is learned and published; stop as usual.
+            std::fprintf(stderr, "primd: finishing the stream failed: %s\n", e.what());
+        }
         engine.publish_status("stopped");
         std::fprintf(stderr, "primd: stopped (%s): %s\n", reason, engine.summary().c_str());
         return 0;
