@@ -109,7 +109,7 @@ def test_thousands_of_malformed_packets_are_dropped_and_counted_and_learning_goe
     summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "fuzz")
     assert summary["alive_after_fuzz"] and summary["exit"] == 0
     # every packet that arrives is refused and counted (input and command channels)
-    assert summary["dropped"] >= 0.98 * summary["packets"]  # 100 % measured with batches of 20 packets
+    assert summary["dropped"] >= 0.98 * summary["packets"]  # 100 % measured with batches of 10 packets
     assert summary["frames"] > 1100 and summary["segments"] >= 3
 
 
@@ -224,3 +224,53 @@ cat listen.out
     summary = [l for l in result.stdout.splitlines() if l.startswith("session:")][0]
     processed = int(summary.split(" processed")[0].split()[-1])
     assert processed > 2300 and "engine exit 0" in summary and "primitives formed" in summary
+
+
+def test_the_packets_and_frames_that_killed_the_engine_are_counted_and_learning_goes_on():
+    """Issue 10: each of these crashed primd or stopped its learning; now each is counted once, exactly."""
+    s = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "hostile")
+    assert s["alive_after_hostile"] and s["exit"] == 0, s["stderr"]
+    assert s["outcomes"] == s["sent_input"], s  # every input packet counted once, none lost on the way
+    assert s["dropped"] == 2                     # 50,000,000 joints; a name of length 0
+    assert s["rejected"] == 25                   # 1e300 and inf
+    assert s["handler_errors"] == 0 and s["out_of_order"] == 0 and s["foreign"] == 0
+    assert s["restarts"] == 2 and s["missing"] == 0  # 2^63 - 1, then the second replay's 0: no gap, no overflow
+    assert s["frames"] == 1 + (1200 - 26) + 1 + 1200 and s["invalid"] >= 1
+    assert s["commands"] == s["sent_commands"] and s["refused_commands"] == 3  # 0x80000000, bad resend, unknown
+    assert s["segments"] >= 6  # learned from both replays
+    err = s["stderr"]
+    assert "primd: malformed packet: COMMAND: command_t.command: string 0 has length -2147483648" in err, err
+    assert "primd: rejected frame: JOINTS_IN: joint 0" in err and "primd: stream restart: JOINTS_IN" in err
+    summary = [line for line in err.splitlines() if line.startswith("primd: stopped (shutdown command)")]
+    assert summary and "dropped 2, foreign 0, rejected 25" in summary[0], err
+
+
+def test_engine_exits_when_the_process_that_started_it_is_killed():
+    s = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "orphan")
+    assert s["with"]["alive_before"] and s["with"]["gone_after"] is not None and s["with"]["gone_after"] < 2.0, s
+    assert s["without"]["alive_before"] and s["without"]["gone_after"] is None, s  # the default: it runs on
+
+
+def test_engine_refuses_settings_out_of_range_naming_the_setting_the_value_and_the_range(tmp_path):
+    from primctl import data
+    from primctl.config import Config
+    from primctl.engine_config import engine_config_text, primd_executable
+    from primctl.learn_command import MarkerOptions, Recording
+    from primctl.live.controller import engine_settings
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    settings, kind, body = engine_settings(Recording(data.recording("13_30"), MarkerOptions()), Config())
+    text = engine_config_text(settings, kind, "udpm://239.255.76.67:7667?ttl=0", body=body)
+    cases = {"segmentation.window_length = 1000000000": "window_length = 1000000000 is out of range [2, 100000]",
+             "segmentation.window_length = 1e300": "is out of range for an integer setting",
+             "tree.tightness = nan": "tightness = nan is out of range (0, 1)",
+             "frames.max_gap = -1": "frames.max_gap = -1 is out of range [0, 100000000]",
+             "exit_with_parent = yes": "exit_with_parent = 'yes' is not true or false"}
+    for line, message in cases.items():
+        key = line.split(" = ")[0]
+        kept = [l for l in text.splitlines() if not l.startswith(key + " = ")]
+        path = tmp_path / "primd.conf"
+        path.write_text("\n".join(kept + [line]) + "\n")
+        result = subprocess.run(in_namespace([primd_executable(), path]), capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2 and message in result.stderr, (line, result.stderr)

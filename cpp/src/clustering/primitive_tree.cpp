@@ -19,25 +19,48 @@ const std::vector<std::string>& tree_setting_names() {
     return names;
 }
 
+const std::vector<SettingRange>& tree_setting_ranges() {
+    static const std::vector<SettingRange> ranges = {
+        {"segment_states", 1, 100},
+        {"group_states", 1, 100},
+        {"min_frames_per_state", 1, 10000},
+        {"min_segment_frames", 2, 1000000},
+        {"max_iterations", 0, 10000},
+        {"retrain_iterations", 0, 10000},
+        {"variance_floor", 0, 1e6, true},  // > 0
+        {"accept_factor", 0, 100, true},   // > 0
+        {"tightness", 0, 1, true, true},   // (0, 1)
+        {"min_group_size", 2, 10000},
+        {"max_exemplars", 2, 10000},        // and >= min_group_size; pairwise distances grow as its square
+        {"distance_history", 1, 1000000},
+        {"max_kept_exemplars", 2, 1000000}, // and >= max_exemplars
+        {"max_nodes", 1, 100000},
+    };
+    return ranges;
+}
+
 namespace {
 
 const TreeSettings& validated(const TreeSettings& s) {
-    require(s.segment_states >= 1, "segment_states must be >= 1, got ", s.segment_states);
-    require(s.group_states >= 1, "group_states must be >= 1, got ", s.group_states);
-    require(s.min_frames_per_state >= 1, "min_frames_per_state must be >= 1, got ", s.min_frames_per_state);
-    require(s.min_segment_frames >= 2, "min_segment_frames must be >= 2, got ", s.min_segment_frames);
-    require(s.max_iterations >= 0, "max_iterations must be >= 0, got ", s.max_iterations);
-    require(s.retrain_iterations >= 0, "retrain_iterations must be >= 0, got ", s.retrain_iterations);
-    require(s.variance_floor > 0, "variance_floor must be > 0, got ", s.variance_floor);
-    require(s.accept_factor > 0, "accept_factor must be > 0, got ", s.accept_factor);
-    require(s.tightness > 0 && s.tightness < 1, "tightness must be in (0, 1), got ", s.tightness);
-    require(s.min_group_size >= 2, "min_group_size must be >= 2, got ", s.min_group_size);
+    const auto& r = tree_setting_ranges();
+    require_in_range(r, "segment_states", s.segment_states);
+    require_in_range(r, "group_states", s.group_states);
+    require_in_range(r, "min_frames_per_state", s.min_frames_per_state);
+    require_in_range(r, "min_segment_frames", s.min_segment_frames);
+    require_in_range(r, "max_iterations", s.max_iterations);
+    require_in_range(r, "retrain_iterations", s.retrain_iterations);
+    require_in_range(r, "variance_floor", s.variance_floor);
+    require_in_range(r, "accept_factor", s.accept_factor);
+    require_in_range(r, "tightness", s.tightness);
+    require_in_range(r, "min_group_size", s.min_group_size);
+    require_in_range(r, "max_exemplars", s.max_exemplars);
+    require_in_range(r, "distance_history", s.distance_history);
+    require_in_range(r, "max_kept_exemplars", s.max_kept_exemplars);
+    require_in_range(r, "max_nodes", s.max_nodes);
     require(s.max_exemplars >= s.min_group_size, "max_exemplars (", s.max_exemplars,
             ") must be >= min_group_size (", s.min_group_size, ")");
-    require(s.distance_history >= 1, "distance_history must be >= 1, got ", s.distance_history);
     require(s.max_kept_exemplars >= s.max_exemplars, "max_kept_exemplars (", s.max_kept_exemplars,
             ") must be >= max_exemplars (", s.max_exemplars, ")");
-    require(s.max_nodes >= 1, "max_nodes must be >= 1, got ", s.max_nodes);
     return s;
 }
 
@@ -369,14 +392,47 @@ void PrimitiveTree::enforce_budget() {
 
 PrimitiveTree PrimitiveTree::restore(const TreeSettings& settings, int dimension, std::vector<Node> nodes) {
     PrimitiveTree tree(settings);
+    // Everything the tree later indexes by is checked here: a saved tree may come from a damaged file.
     require(!nodes.empty() && nodes[0].parent == -1 && !nodes[0].has_model, "a saved tree starts with its root");
-    for (size_t i = 0; i < nodes.size(); ++i) {
-        require(nodes[i].id == static_cast<int>(i), "saved node ", i, " has id ", nodes[i].id);
+    require(dimension == -1 || dimension >= 1, "a saved tree has dimension ", dimension);
+    require(nodes.size() <= static_cast<size_t>(std::numeric_limits<int>::max()), "a saved tree of ", nodes.size(),
+            " nodes");
+    const int count = static_cast<int>(nodes.size());
+    for (int i = 0; i < count; ++i) {
+        Node& node = nodes[static_cast<size_t>(i)];
+        require(node.id == i, "saved node ", i, " has id ", node.id);
         if (i > 0) {
-            require(nodes[i].parent >= 0 && nodes[i].parent < static_cast<int>(i), "saved node ", i,
-                    " has parent ", nodes[i].parent, " (parents come first)");
-            require(nodes[i].has_model, "saved node ", i, " has no group model");
-            nodes[i].model.validate();
+            require(node.parent >= 0 && node.parent < i, "saved node ", i, " has parent ", node.parent,
+                    " (parents come first)");
+            require(node.has_model, "saved node ", i, " has no group model");
+            node.model.validate();
+            require(node.model.dimension() == dimension, "saved node ", i, " has a model of dimension ",
+                    node.model.dimension(), " in a tree of dimension ", dimension);
+            const auto& siblings = nodes[static_cast<size_t>(node.parent)].children;
+            require(std::count(siblings.begin(), siblings.end(), i) == 1, "saved node ", i,
+                    " is not listed once among the children of its parent ", node.parent);
+        }
+        for (int c : node.children)
+            require(c > i && c < count && nodes[static_cast<size_t>(c)].parent == i, "saved node ", i, " lists child ", c,
+                    " which is not its child");
+        for (auto* list : {&node.pool, &node.members}) {
+            std::unordered_set<const Exemplar*> distinct;
+            for (const auto& e : *list) {
+                require(e && e->data.rows() >= 1 && e->data.cols() == dimension && e->model.dimension() == dimension,
+                        "saved node ", i, " holds a segment that does not fit a tree of dimension ", dimension);
+                require(distinct.insert(e.get()).second, "saved node ", i, " holds segment ", e->segment, " twice");
+            }
+            // Saved under larger caps than these settings: the newest ones are kept, as the tree's own caps do
+            // (and the caches restore recomputes stay as small as the settings say).
+            if (static_cast<int>(list->size()) > settings.max_exemplars) {
+                list->erase(list->begin(), list->end() - settings.max_exemplars);
+                ++node.revision;
+            }
+        }
+        if (static_cast<int>(node.distance_history.size()) > settings.distance_history) {
+            node.distance_history.erase(node.distance_history.begin(),
+                                        node.distance_history.end() - settings.distance_history);
+            ++node.revision;
         }
     }
     tree.dimension_ = dimension;

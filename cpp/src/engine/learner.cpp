@@ -4,6 +4,13 @@
 
 namespace primctl::engine {
 
+const std::vector<SettingRange>& learner_setting_ranges() {
+    static const std::vector<SettingRange> ranges = {
+        {"max_segment_frames", 2, 1000000},  // processed frames: 1000 s at 1 kHz
+    };
+    return ranges;
+}
+
 Learner::Learner(const LearnerSettings& settings)
     : Learner(settings, clustering::PrimitiveTree(settings.tree), graph::PrimitiveGraph(), -1, 0) {}
 
@@ -16,7 +23,7 @@ Learner::Learner(const LearnerSettings& settings, clustering::PrimitiveTree tree
       last_primitive_(last_primitive),
       next_segment_(first_segment) {
     require(first_segment >= 0, "first_segment must be >= 0, got ", first_segment);
-    require(settings.max_segment_frames >= 2, "max_segment_frames must be >= 2, got ", settings.max_segment_frames);
+    require_in_range(learner_setting_ranges(), "max_segment_frames", settings.max_segment_frames);
     require(last_primitive == -1 || graph_.has_node(last_primitive), "last primitive ", last_primitive,
             " is not in the graph");
 }
@@ -48,12 +55,13 @@ void Learner::close_segment(Index end, LearnerOutput& output) {
         ++count;
     }
     RowMatrix data(count, segmenter_.preprocessor().output_width());
-    for (Index i = 0; i < count; ++i) {
-        data.row(i) = frames_.front().second.transpose();
-        frames_.pop_front();
-    }
-    const Index number = next_segment_++;
+    for (Index i = 0; i < count; ++i) data.row(i) = frames_[static_cast<size_t>(i)].second.transpose();
+    // The tree first: should it throw (it refuses non-finite data before changing anything), the learner is
+    // as it was, the segment still open and its frames kept, and the next boundary closes it with them.
+    const Index number = next_segment_;
     const clustering::Placement placement = tree_.insert(number, data);
+    ++next_segment_;
+    frames_.erase(frames_.begin(), frames_.begin() + count);
 
     Event segment;
     segment.kind = EventKind::kSegment;
