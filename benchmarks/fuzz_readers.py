@@ -4,8 +4,7 @@ tests/py/helpers/fuzzing.py): cases per second and outcome counts per reader, an
     .venv/bin/python benchmarks/fuzz_readers.py --cases 20000 --seed 7 [--reader bvh ...]
 
 A finding is an exception other than the reader's documented error, or a refusal whose message does not name
-the file (or its line). The bus recordings (mcap, lcmlog, 'mcap source': primctl.live.logs) are read raw here,
-so their counts show what those readers let through; the command line catches those at its boundary.
+the file (or its line). The bus recordings (mcap, lcmlog, 'mcap source') are read by primctl.live.logs.
 """
 
 from __future__ import annotations
@@ -41,9 +40,8 @@ def main() -> int:
             print(f"{name:16s} {done:7d} cases {done / max(seconds, 1e-9):8.0f}/s  {outcome}", flush=True)
             for case, found in findings[:5]:
                 print(f"    case {case} ({found.mutation}): {found.error[:200]} {found.problem}")
-            documented = bool(targets[name].documented) and name != "mcap source"
-            total_findings += len(findings) if documented else 0
-    print(f"seed {args.seed}: {total_findings} findings in the readers with a documented error type")
+            total_findings += len(findings)
+    print(f"seed {args.seed}: {total_findings} findings")
     return 1 if total_findings else 0
 
 

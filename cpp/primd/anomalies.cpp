@@ -2,7 +2,25 @@
 
 namespace primd {
 
-bool Anomalies::report(const std::string& kind, const std::string& what) {
+std::string printable(const std::string& text) {
+    static const char digits[] = "0123456789abcdef";
+    std::string out;
+    out.reserve(text.size());
+    for (const char c : text) {
+        const auto byte = static_cast<unsigned char>(c);
+        if (byte >= 0x20 && byte < 0x7f && byte != '\\') {
+            out += c;
+        } else {
+            out += "\\x";
+            out += digits[byte >> 4];
+            out += digits[byte & 15];
+        }
+    }
+    return out;
+}
+
+bool Anomalies::report(const std::string& kind, const std::string& raw) {
+    const std::string what = printable(raw);
     const std::int64_t n = ++counts_[kind];
     if (n <= first_) {
         const std::string more =

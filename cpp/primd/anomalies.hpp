@@ -10,6 +10,10 @@
 
 namespace primd {
 
+// `text` with every byte outside printable ASCII as \xNN: what a packet carried (a command string, a name) is
+// shown in a terminal and decoded as UTF-8 by the controller, and must be neither raw bytes nor escapes.
+std::string printable(const std::string& text);
+
 class Anomalies {
 public:
     explicit Anomalies(std::FILE* out = stderr, std::int64_t first = 10, std::int64_t every = 1000)

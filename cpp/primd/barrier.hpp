@@ -46,7 +46,7 @@ public:
 private:
     void failed(const char* channel, const char* what) {
         ++failures_;
-        last_error_ = std::string(channel) + ": " + what;
+        last_error_ = printable(std::string(channel) + ": " + what);
         if (last_error_.size() > max_error_text_) last_error_.resize(max_error_text_);
         anomalies_.report("handler error", last_error_);
     }

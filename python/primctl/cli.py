@@ -107,24 +107,6 @@ def _lcm_bus(url: str):
         raise LiveError(f"LCM cannot use {shown(url) or 'its default URL'} ({error}; LCM says why above)") from None
 
 
-def _log_reading(path, action):
-    """Runs action() that reads an MCAP file or LCM log (primctl.live.logs); what a damaged file makes its reader
-    raise becomes one MocapFormatError naming the file."""
-    from primctl.mocap import MocapFormatError
-
-    try:
-        return action()
-    except (KeyboardInterrupt, MocapFormatError):
-        raise
-    except OSError as error:
-        if error.filename is not None or error.strerror is None:
-            raise
-        raise MocapFormatError(path, None, f"not a readable bus recording ({type(error).__name__}: {error})") from None
-    except Exception as error:  # noqa: BLE001 - mcap's McapError family, struct.error, ValueError, ...: the
-        # readers of primctl.live.logs let the parsers' own exceptions through
-        raise MocapFormatError(path, None, f"not a readable bus recording ({type(error).__name__}: {error})") from None
-
-
 def _saved_note(kb_path) -> str:
     """What an interrupted learning run left in its knowledge base (read without touching it)."""
     if not kb_path:
@@ -379,7 +361,7 @@ def cmd_start(args) -> int:
     from primctl import data
     from primctl.config import load_config
     from primctl.learn_command import MarkerOptions, Recording
-    from primctl.live.controller import Console, SessionFailed, run_session, session_report
+    from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
 
     config = load_config(args.config)
     markers = _marker_options(args)
@@ -396,7 +378,7 @@ def cmd_start(args) -> int:
             template = Recording(args.joints_like, MarkerOptions())
             body = None
     elif is_log:
-        recording = _log_reading(source, lambda: LogSource(source, body=body))  # its errors: MocapFormatError
+        recording = LogSource(source, body=body)  # a damaged recording: MocapFormatError naming it
     else:
         recording = Recording(source, markers, body=body)
     command = "primctl start " + " ".join(shlex.quote(a) for a in sys.argv[2:])
@@ -427,11 +409,10 @@ def cmd_start(args) -> int:
               f"each), the tree and graph {rates['graph_draws']} times ({rates['graph_ms']:.0f} ms each)"
               + (f"; {rates['disconnects']} requests of pages closed early" if rates.get("disconnects") else ""))
     print(session_report(summary, args.kb))
-    if summary.failure is not None:
-        raise SessionFailed(summary.failure + (f"; {args.kb} holds {summary.saved_segments} of the session's "
-                                               f"{summary.segments} segments and the engine's state up to message "
-                                               f"{summary.saved_state} of {summary.published_state}"
-                                               if args.kb else ""))
+    if summary.failure is not None:  # exit status 5 when saving failed, 6 when the engine or the bus did
+        held = (f"; {args.kb} holds {summary.saved_segments} of the session's {summary.segments} segments and the "
+                f"engine's state up to message {summary.saved_state} of {summary.published_state}" if args.kb else "")
+        raise (SaveError if summary.save_failed else SessionFailed)(summary.failure + held)
     return 0 if summary.engine_exit == 0 else 1
 
 
@@ -444,7 +425,7 @@ def cmd_replay(args) -> int:
     bus = _lcm_bus(args.url)
     started = time.perf_counter()
     if args.file.lower().endswith((".mcap", ".lcmlog", ".log")) or ".lcmlog" in args.file.lower():
-        sent = _log_reading(args.file, lambda: replay_log(bus, args.file, args.speed))
+        sent = replay_log(bus, args.file, args.speed)
         if sent == 0:  # an LCM log reader skips what it cannot read: a file of junk replays nothing
             from primctl.mocap import MocapFormatError
             raise MocapFormatError(args.file, None, "no LCM message in it (not a bus recording?); nothing published")

@@ -47,10 +47,21 @@ class Range:
         return (f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}{')' if self.high_open else ']'}")
 
 
-def _default(name, defaults=_SEGMENTER_DEFAULTS, allowed: Range | None = None):
-    """A field with the C++ struct's default; `allowed` is the range of a numeric setting (for a list, of each
-    entry)."""
+_CORE_RANGES = _core.setting_ranges()
+
+
+def _core_range(table: str, name: str) -> Range | None:
+    """The core's allowed range of a setting it defines (cpp/include/primctl/...: one definition, used by the
+    C++ settings checks and here, so that a file's value is refused with its key before anything runs)."""
+    found = _CORE_RANGES.get(table, {}).get(name)
+    return None if found is None else Range(found.min, found.max, found.min_open, found.max_open)
+
+
+def _default(name, defaults=_SEGMENTER_DEFAULTS, table: str = "segmentation"):
+    """A field with the C++ struct's default and the core's allowed range for a numeric setting (for a list, of
+    each entry)."""
     value = getattr(defaults, name)
+    allowed = _core_range(table, name)
     metadata = {"range": allowed} if allowed is not None else {}
     if isinstance(value, list):
         return dataclasses.field(default_factory=lambda v=value: list(v), metadata=metadata)
@@ -65,20 +76,20 @@ def _ranged(default, allowed: Range):
 
 @dataclasses.dataclass
 class SegmenterConfig:
-    input_width: int = _default("input_width", allowed=Range(1, 100000))
-    channels: list[int] = _default("channels", allowed=Range(0, 99999))
-    channel_scale: list[float] = _default("channel_scale", allowed=Range(0, 1e6, low_open=True))
-    downsample: int = _default("downsample", allowed=Range(1, 1000))
-    embedding_dimension: int = _default("embedding_dimension", allowed=Range(1, 20))
-    embedding_delay: int = _default("embedding_delay", allowed=Range(1, 1000))
-    window_length: int = _default("window_length", allowed=Range(2, 3000))
-    kept_windows: int = _default("kept_windows", allowed=Range(1, 3000))
-    kernel_width: float = _default("kernel_width", allowed=Range(0, 1e6))
-    kernel_width_scale: float = _default("kernel_width_scale", allowed=Range(0, 1000, low_open=True))
-    kernel_width_neighbours: int = _default("kernel_width_neighbours", allowed=Range(0, 1000))
-    kernel_width_warmup: int = _default("kernel_width_warmup", allowed=Range(2, 100000))
-    switch_cost: float = _default("switch_cost", allowed=Range(0, 1e6))
-    max_decision_lag: int = _default("max_decision_lag", allowed=Range(1, 100000))
+    input_width: int = _default("input_width")
+    channels: list[int] = _default("channels")
+    channel_scale: list[float] = _default("channel_scale")
+    downsample: int = _default("downsample")
+    embedding_dimension: int = _default("embedding_dimension")
+    embedding_delay: int = _default("embedding_delay")
+    window_length: int = _default("window_length")
+    kept_windows: int = _default("kept_windows")
+    kernel_width: float = _default("kernel_width")
+    kernel_width_scale: float = _default("kernel_width_scale")
+    kernel_width_neighbours: int = _default("kernel_width_neighbours")
+    kernel_width_warmup: int = _default("kernel_width_warmup")
+    switch_cost: float = _default("switch_cost")
+    max_decision_lag: int = _default("max_decision_lag")
     invalid_frames: str = _default("invalid_frames")
 
     def to_core(self) -> _core.SegmenterSettings:
@@ -139,20 +150,20 @@ def _copy_to(config, core):
 class TreeConfig:
     """Mirrors the C++ clustering::TreeSettings (cpp/include/primctl/clustering/primitive_tree.hpp)."""
 
-    segment_states: int = _default("segment_states", _TREE_DEFAULTS, Range(1, 100))
-    group_states: int = _default("group_states", _TREE_DEFAULTS, Range(1, 100))
-    min_frames_per_state: int = _default("min_frames_per_state", _TREE_DEFAULTS, Range(1, 1000))
-    min_segment_frames: int = _default("min_segment_frames", _TREE_DEFAULTS, Range(2, 100000))
-    max_iterations: int = _default("max_iterations", _TREE_DEFAULTS, Range(0, 1000))
-    retrain_iterations: int = _default("retrain_iterations", _TREE_DEFAULTS, Range(0, 1000))
-    variance_floor: float = _default("variance_floor", _TREE_DEFAULTS, Range(0, 1e6, low_open=True))
-    accept_factor: float = _default("accept_factor", _TREE_DEFAULTS, Range(0, 100, low_open=True))
-    tightness: float = _default("tightness", _TREE_DEFAULTS, Range(0, 1, low_open=True, high_open=True))
-    min_group_size: int = _default("min_group_size", _TREE_DEFAULTS, Range(2, 1000))
-    max_exemplars: int = _default("max_exemplars", _TREE_DEFAULTS, Range(2, 1000))
-    distance_history: int = _default("distance_history", _TREE_DEFAULTS, Range(1, 100000))
-    max_kept_exemplars: int = _default("max_kept_exemplars", _TREE_DEFAULTS, Range(2, 100000))
-    max_nodes: int = _default("max_nodes", _TREE_DEFAULTS, Range(1, 100000))
+    segment_states: int = _default("segment_states", _TREE_DEFAULTS, "tree")
+    group_states: int = _default("group_states", _TREE_DEFAULTS, "tree")
+    min_frames_per_state: int = _default("min_frames_per_state", _TREE_DEFAULTS, "tree")
+    min_segment_frames: int = _default("min_segment_frames", _TREE_DEFAULTS, "tree")
+    max_iterations: int = _default("max_iterations", _TREE_DEFAULTS, "tree")
+    retrain_iterations: int = _default("retrain_iterations", _TREE_DEFAULTS, "tree")
+    variance_floor: float = _default("variance_floor", _TREE_DEFAULTS, "tree")
+    accept_factor: float = _default("accept_factor", _TREE_DEFAULTS, "tree")
+    tightness: float = _default("tightness", _TREE_DEFAULTS, "tree")
+    min_group_size: int = _default("min_group_size", _TREE_DEFAULTS, "tree")
+    max_exemplars: int = _default("max_exemplars", _TREE_DEFAULTS, "tree")
+    distance_history: int = _default("distance_history", _TREE_DEFAULTS, "tree")
+    max_kept_exemplars: int = _default("max_kept_exemplars", _TREE_DEFAULTS, "tree")
+    max_nodes: int = _default("max_nodes", _TREE_DEFAULTS, "tree")
 
     def to_core(self) -> _core.TreeSettings:
         check_ranges(self, "tree")
@@ -163,7 +174,7 @@ class TreeConfig:
 class LearnerConfig:
     """Mirrors the scalar fields of the C++ engine::LearnerSettings."""
 
-    max_segment_frames: int = _default("max_segment_frames", _LEARNER_DEFAULTS, Range(2, 100000))
+    max_segment_frames: int = _default("max_segment_frames", _LEARNER_DEFAULTS, "learner")
 
 
 # Joints left out of the segmenter's input by default: the root (global position and heading say where the

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import math
 
 import numpy as np
 
@@ -14,19 +13,20 @@ from primctl.knowledge import KnowledgeBaseError, open_knowledge_base
 from primctl.outputs import atomic_output
 
 
-# The low-pass width (frames) generation accepts: 0 (none) up to far beyond any primitive's length. The core
-# sizes its filter from it (3 widths each side), so an unbounded or non-finite value must not reach it.
-SMOOTHING_RANGE = (0.0, 1000.0)
+# The low-pass width (frames) generation accepts, as the core defines it (hmm::generation_setting_ranges): the
+# core sizes its filter from it, so it refuses anything outside; checked here first for a message without a
+# traceback from the command line.
+_SMOOTHING = _core.setting_ranges()["generation"]["smoothing"]
+SMOOTHING_RANGE = (_SMOOTHING.min, _SMOOTHING.max)
 
 
 def check_smoothing(smoothing: float) -> float:
-    low, high = SMOOTHING_RANGE
     try:
         value = float(smoothing)
     except (TypeError, ValueError):
         raise ValueError(f"smoothing must be a number of frames, got {smoothing!r}") from None
-    if not (math.isfinite(value) and low <= value <= high):
-        raise ValueError(f"smoothing = {value!r} frames is out of range [{low:g}, {high:g}]")
+    if not _SMOOTHING.contains(value):
+        raise ValueError(f"smoothing = {value!r} frames is out of range {_SMOOTHING.text}")
     return value
 
 

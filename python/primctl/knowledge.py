@@ -36,6 +36,7 @@ import urllib.parse
 import numpy as np
 
 from primctl import __version__, _core
+from primctl.printable import shown
 
 SCHEMA_VERSION = 1
 APPLICATION_ID = 0x7072696D  # "prim": marks the file as a primctl knowledge base
@@ -75,7 +76,9 @@ def _this_command() -> str:
     name = os.path.basename(argv[0])
     if name.startswith("primctl") or name in ("cli.py", "__main__.py"):
         name = "primctl"
-    command = " ".join([name] + [shlex.quote(a) for a in argv[1:]])
+    # Shown escaped: an argument that is not UTF-8 (a file name in another encoding) or holds terminal escapes
+    # is written into the lock file and quoted in other writers' messages.
+    command = shown(" ".join([name] + [shlex.quote(a) for a in argv[1:]]))
     return command if len(command) <= 200 else command[:197] + "..."
 
 

@@ -60,10 +60,27 @@ def test_bad_configuration_names_file_and_field(tmp_path, text, needle):
 def test_invalid_value_is_reported_by_the_core_with_the_number():
     settings = _core.SegmenterSettings()  # built directly: SegmenterConfig.to_core() refuses it first
     settings.input_width, settings.window_length = 3, 1
-    with pytest.raises(ValueError, match="window_length must be >= 2, got 1"):
+    with pytest.raises(ValueError, match=r"window_length = 1 is out of range \[2, 3000\]"):
         _core.Segmenter(settings)
 
 
 def test_to_core_refuses_a_value_out_of_range_before_the_core_sees_it():
     with pytest.raises(ConfigError, match=r"segmentation.window_length = 1 is out of range \[2, 3000\]"):
         SegmenterConfig(input_width=3, window_length=1).to_core()
+
+
+def test_every_numeric_setting_mirrored_from_the_core_has_the_core_s_range():
+    # One definition: a field the C++ struct gains reaches the Python checks with its range, or this fails.
+    from primctl.config import LearnerConfig, TreeConfig
+
+    ranges = _core.setting_ranges()
+    for table, section in (("segmentation", SegmenterConfig), ("tree", TreeConfig), ("learner", LearnerConfig)):
+        for field in dataclasses.fields(section):
+            core = ranges[table].get(field.name)
+            if field.name in ("channels", "invalid_frames"):
+                assert core is None
+                continue
+            assert core is not None, f"{table}.{field.name} has no range in the core"
+            allowed = field.metadata["range"]
+            assert (allowed.low, allowed.high, allowed.low_open, allowed.high_open) == \
+                (core.min, core.max, core.min_open, core.max_open)

@@ -262,7 +262,7 @@ def test_engine_refuses_settings_out_of_range_naming_the_setting_the_value_and_t
         pytest.skip("needs root and unshare to make a private network namespace")
     settings, kind, body = engine_settings(Recording(data.recording("13_30"), MarkerOptions()), Config())
     text = engine_config_text(settings, kind, "udpm://239.255.76.67:7667?ttl=0", body=body)
-    cases = {"segmentation.window_length = 1000000000": "window_length = 1000000000 is out of range [2, 100000]",
+    cases = {"segmentation.window_length = 1000000000": "window_length = 1000000000 is out of range [2, 3000]",
              "segmentation.window_length = 1e300": "is out of range for an integer setting",
              "tree.tightness = nan": "tightness = nan is out of range (0, 1)",
              "frames.max_gap = -1": "frames.max_gap = -1 is out of range [0, 100000000]",

@@ -34,17 +34,11 @@ def test_reader_parses_or_refuses_with_its_error(targets, tmp_path, name):
 
 
 @pytest.mark.parametrize("name", ["mcap", "lcmlog", "mcap source"])
-def test_bus_recordings_are_refused_at_the_command_line_boundary(targets, tmp_path, name):
-    """primctl.live.logs lets its parsers' exceptions through (mcap's EndOfFile, InvalidMagic,
-    RecordLengthLimitExceeded, ZstdError, UnicodeDecodeError, KeyError, ...: see benchmarks/fuzz_readers.py);
-    the command line turns every one into a format error naming the file."""
-    from primctl import cli
-    from primctl.mocap import MocapFormatError
-
-    target = targets[name]
-    wrapped = fuzzing.Target(name, target.filename, target.seed_input,
-                             lambda path: cli._log_reading(path, lambda: target.read(path)), (MocapFormatError,))
-    counts, findings, done, _ = fuzzing.run(wrapped, LOG_CASES, SEED, tmp_path)
+def test_bus_recordings_parse_or_are_refused_naming_the_file(targets, tmp_path, name):
+    """The MCAP and LCM-log readers (primctl.live.logs) turn whatever their parsers raise (mcap's EndOfFile,
+    InvalidMagic, RecordLengthLimitExceeded, ZstdError, UnicodeDecodeError, KeyError, ... all escaped before) into
+    one format error naming the file."""
+    counts, findings, done, _ = fuzzing.run(targets[name], LOG_CASES, SEED, tmp_path)
     assert done == LOG_CASES
     assert not findings, f"{name}: {len(findings)} findings (seed {SEED}):\n{_describe(findings)}"
     assert counts["parsed"] > 0 and counts["refused"] > 0, counts

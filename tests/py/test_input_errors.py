@@ -204,6 +204,8 @@ def test_every_numeric_setting_has_a_range():
 
     for table in ("input", "segmentation", "tree", "learner"):
         for field in dataclasses.fields(getattr(Config(), table)):
+            if (table, field.name) == ("segmentation", "channels"):
+                continue  # indices chosen from the recording, never read from a file (the core checks each < width)
             if field.type in ("int", "float", "list[int]", "list[float]"):
                 assert field.metadata.get("range") is not None, f"{table}.{field.name}"
 

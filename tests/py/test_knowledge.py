@@ -211,6 +211,20 @@ def test_two_learns_into_one_knowledge_base_the_second_is_refused_and_the_first_
                                                                    for s in learned]
 
 
+def test_a_writer_started_with_arguments_that_are_not_utf8_names_itself_escaped(tmp_path, monkeypatch):
+    # The lock file records the holder's command line: a non-UTF-8 argument (demo --output in another
+    # encoding) crashed there as an internal error.
+    monkeypatch.setattr(sys, "argv", ["primctl", "demo", "--output", "out/\udcff\x1b[31m"])
+    path = tmp_path / "kb.sqlite"
+    writer = open_knowledge_base(path, create=True)
+    try:
+        with pytest.raises(KnowledgeBaseError) as refused:
+            open_knowledge_base(path, create=True)
+        assert "out/\\xff\\x1b[31m" in str(refused.value) and "\x1b" not in str(refused.value)
+    finally:
+        writer.close()
+
+
 def test_a_killed_learn_leaves_no_stale_lock(tmp_path):
     path = tmp_path / "kb.sqlite"
     process = subprocess.Popen([PRIMCTL, "learn", *LONG_LEARN, "--kb", str(path)], stdout=subprocess.DEVNULL,

@@ -157,7 +157,9 @@ def test_model_from_a_skeleton_it_cannot_convert_leaves_the_old_output_untouched
     asf.write_text(TINY_ASF)  # reads fine, but has none of the bones the reduced model fixes
     urdf.write_text("<robot name='the old one'/>")
     result = run_primctl("model", "from-asf", asf, "-o", urdf, check=False)
-    assert result.returncode != 0
+    # An input error naming the file and the missing bone (it was an internal error, exit 70).
+    assert result.returncode == 3, result.stderr
+    assert f"{asf}: has no bone" in result.stderr and "--full" in result.stderr
     assert urdf.read_text() == "<robot name='the old one'/>"
     assert _listing(tmp_path) == ["model.urdf", "tiny.asf"]
 

@@ -47,15 +47,36 @@ def test_a_killed_engine_is_noticed_within_a_second_and_reported(tmp_path):
     # Under --source lcm the controller used to listen forever to an engine that was gone.
     result = run_in_namespace(sys.executable, HELPER, "engine-dies")
     assert result["noticed_after_s"] is not None and result["noticed_after_s"] < 1.5, result
-    assert result["exit"] != 0
+    assert result["exit"] == 6  # the engine failed
     assert "the engine stopped unexpectedly (killed by signal 9" in result["stdout"] + result["stderr"]
     assert "Traceback" not in result["stderr"]
+
+
+def test_a_killed_controller_takes_its_engine_with_it():
+    # A killed controller used to leave primd running, orphaned.
+    result = run_in_namespace(sys.executable, HELPER, "controller-dies")
+    assert result["engine_found"]
+    assert result["engine_gone_after_s"] is not None and result["engine_gone_after_s"] < 3.0, result
+
+
+def test_a_second_replay_into_a_listening_session_is_a_new_stream_not_stale_frames(tmp_path):
+    # Its frame numbers start again at 0: every later frame used to be dropped as out of order, and the
+    # session learned nothing more.
+    result = run_in_namespace(sys.executable, HELPER, "twice", tmp_path / "twice.sqlite")
+    assert result["replays"] == [0, 0] and result["exit"] == 0, result["stderr"]
+    line = result["session"]
+    processed = int(re.search(r"(\d+) processed", line).group(1))
+    assert processed >= 2 * 2465 - 50, line  # both replays learned from (a few frames may be lost on the bus)
+    assert "1 stream restarts" in line, line
+    segments = int(re.search(r", (\d+) segments,", line).group(1))
+    assert segments >= 30
+    assert saved_in_summary(line) == segments == result["kb"]["rows"]
 
 
 def test_a_full_disk_ends_the_session_saying_what_was_saved_and_the_knowledge_base_stays_usable(tmp_path):
     # A full disk used to stop saving silently, and the session exited 0.
     result = run_in_namespace(sys.executable, HELPER, "full-disk", tmp_path)
-    assert result["exit"] != 0, result["stdout"][-1500:]
+    assert result["exit"] == 5, result["stdout"][-1500:]  # the knowledge base could not be written
     message = result["stderr"]
     assert "the disk is full" in message and "Traceback" not in message
     held = re.search(r"holds (\d+) of the session's (\d+) segments and the engine's state up to message (\d+) of (\d+)",

@@ -24,8 +24,10 @@ const std::vector<SettingRange>& segmenter_setting_ranges() {
         {"downsample", 1, 1000},               // 1 kHz down to 1 Hz
         {"embedding_dimension", 1, 100},
         {"embedding_delay", 1, 10000},
-        {"window_length", 2, 100000},          // 100 s at 1 kHz processed
-        {"kept_windows", 1, 100000},
+        // The distance tables grow with (window_length + kept_windows)^2: 3000 + 3000 takes about 0.8 GB,
+        // 10000 + 300 took 2.6 GB. 3000 processed frames are 100 s at the default 30 Hz.
+        {"window_length", 2, 3000},
+        {"kept_windows", 1, 3000},
         {"kernel_width", 0, 1e6},              // 0: the rule of thumb
         {"kernel_width_scale", 0, 1e6, true},  // > 0
         {"kernel_width_neighbours", 0, 10000},

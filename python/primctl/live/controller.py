@@ -56,6 +56,7 @@ class SessionSummary:
     view_errors: int = 0          # messages the live view could not show
     engine_status: object = None  # the engine's last status message
     failure: str | None = None    # why the session ended early or did not save everything
+    save_failed: bool = False     # ... because the knowledge base could not be written
 
 
 def session_report(summary: SessionSummary, kb_path: str | None) -> str:
@@ -326,8 +327,11 @@ class Session:
 
     def _handler_failed(self, channel: str, error: Exception, fatal: bool) -> None:
         if fatal:
-            self.fail(str(error) if isinstance(error, SaveError)
-                      else f"handling a {channel} message failed ({type(error).__name__}: {error})")
+            if isinstance(error, SaveError):
+                self.summary.save_failed = True
+                self.fail(str(error))
+            else:
+                self.fail(f"handling a {channel} message failed ({type(error).__name__}: {error})")
             return
         self.summary.view_errors += 1
         if self.summary.view_errors == 1:
@@ -538,6 +542,7 @@ class Session:
                 self.kb.end_file(summary.segments)
                 self.kb.end_session()
         except Exception as error:
+            self.summary.save_failed = True
             self.fail(f"closing the session in {self.kb_path} failed: {error}")
         finally:
             self.kb.close()

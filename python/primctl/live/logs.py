@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import base64
 import json
-import struct
+import os
 import threading
 import time
 
 import primctl_msgs
+from primctl.mocap import MocapFormatError
 
 _JSON_TYPES = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "int64_t": "integer",
                "float": "number", "double": "number", "boolean": "boolean", "string": "string"}
@@ -80,10 +81,7 @@ class McapRecorder:
             self.writer.add_message(channel_id=self.raw_channels[channel], log_time=now, data=data, publish_time=now)
             cls = self.types.get(bytes(data[:8]))
             if cls is not None:
-                try:
-                    decoded = cls.decode(data)
-                except ValueError:
-                    decoded = None
+                decoded = decoded_or_none(cls, data)
                 if decoded is not None:
                     fingerprint = bytes(data[:8])
                     if fingerprint not in self.schemas:
@@ -106,13 +104,33 @@ class McapRecorder:
 
 
 def log_events(path):
-    """(channel, payload, time in seconds) of every raw LCM message of an MCAP file or an LCM log, in order."""
+    """(channel, payload, time in seconds) of every raw LCM message of an MCAP file or an LCM log, in order. A
+    file that is not a readable bus recording raises MocapFormatError naming it (whatever its parser raised); a
+    missing or unreadable one, OSError."""
     path = str(path)
+    try:
+        yield from _raw_events(path)
+    except MocapFormatError:
+        raise
+    except OSError as error:
+        if error.filename is not None:  # the file itself: missing, unreadable
+            raise
+        # A damaged offset inside the file (a seek before its start: EINVAL), not the file system.
+        raise MocapFormatError(path, None, f"not a readable bus recording ({error.strerror or error})") from None
+    except Exception as error:  # mcap's McapError family, zstd/lz4 errors, struct.error, UnicodeDecodeError, ...
+        raise MocapFormatError(path, None, f"not a readable bus recording ({type(error).__name__}: {error})") \
+            from None
+
+
+def _raw_events(path: str):
     if path.lower().endswith(".mcap"):
-        from mcap.reader import make_reader
+        from mcap.reader import SeekingReader
 
         with open(path, "rb") as handle:
-            for schema, channel, message in make_reader(handle).iter_messages():
+            # No record can be longer than the file: a damaged length is refused before anything is allocated.
+            size = os.fstat(handle.fileno()).st_size
+            reader = SeekingReader(handle, record_size_limit=max(size, 1 << 16))
+            for schema, channel, message in reader.iter_messages():
                 if channel.message_encoding == "lcm":
                     yield channel.topic, message.data, message.log_time / 1e9
         return
@@ -122,13 +140,20 @@ def log_events(path):
         yield event.channel, event.data, event.timestamp / 1e6
 
 
+def decoded_or_none(kind, data: bytes):
+    """The message, or None for a damaged one (LCM's generated decoders raise ValueError, struct.error, ...)."""
+    try:
+        return kind.decode(data)
+    except Exception:  # noqa: BLE001 - whatever damaged bytes make the generated decoder raise
+        return None
+
+
 def _restamped(data: bytes, session: int) -> bytes:
     """An input frame of a recording as a frame of `session` (other messages, and undecodable ones, as they are)."""
     for kind in (primctl_msgs.marker_frame_t, primctl_msgs.joint_frame_t):
         if data[:8] == kind._get_packed_fingerprint():
-            try:
-                msg = kind.decode(data)
-            except (ValueError, struct.error, UnicodeDecodeError):
+            msg = decoded_or_none(kind, data)
+            if msg is None:
                 return data
             msg.session = session
             return msg.encode()
@@ -173,14 +198,14 @@ class LogSource:
             if channel in (prefix + "MARKERS", prefix + "JOINTS_IN") and (self.channel in (None, channel)):
                 self.channel = channel
                 kind = primctl_msgs.marker_frame_t if channel.endswith("MARKERS") else primctl_msgs.joint_frame_t
-                try:
-                    stamps.append(kind.decode(data).utime / 1e6)
-                except ValueError:
+                decoded = decoded_or_none(kind, data)
+                if decoded is None:
                     continue
+                stamps.append(decoded.utime / 1e6)
                 if first is None:
                     first = data
         if self.channel is None:
-            raise ValueError(f"{self.path}: no {prefix}MARKERS or {prefix}JOINTS_IN messages to replay")
+            raise MocapFormatError(self.path, None, f"no {prefix}MARKERS or {prefix}JOINTS_IN messages to replay")
         self.frames = len(stamps)
         steps = np.diff(stamps)
         self.frame_rate = float(1.0 / np.median(steps)) if len(steps) and np.median(steps) > 0 else 120.0

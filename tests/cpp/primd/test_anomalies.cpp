@@ -64,3 +64,16 @@ TEST(Barrier, CatchesEverythingKeepsTheTextAndSaysWhetherTheMessageStillNeedsCou
     EXPECT_EQ(b.run("COMMAND", [] {}), Barrier::Outcome::kDone);  // and the next message goes through
     std::fclose(f);
 }
+
+// A fuzzed command string reached primd's stderr as raw bytes, which the controller (reading it as UTF-8) and
+// the terminal choked on; and last_error travels in the status message, decoded as UTF-8 too.
+TEST(Anomalies, WhatAPacketCarriedIsShownAsPrintableAscii) {
+    std::FILE* f = std::tmpfile();
+    Anomalies a(f);
+    a.report("refused command", std::string("unknown command '\xc0\x1b[31m\n\\'"));
+    const std::string out = contents(f);
+    EXPECT_EQ(out, "primd: refused command: unknown command '\\xc0\\x1b[31m\\x0a\\x5c'\n");
+    Barrier barrier(a, 64);
+    barrier.run("PRIMCTL_COMMAND", [] { throw primctl::Error(std::string("bad \xff byte")); });
+    EXPECT_EQ(barrier.last_error(), "PRIMCTL_COMMAND: bad \\xff byte");
+}

@@ -176,7 +176,7 @@ TEST(Segmenter, EveryNumericSettingHasARangeAndTheMessageNamesSettingValueAndRan
         Segmenter{s};
         FAIL() << "a window of a billion points was accepted";
     } catch (const Error& e) {
-        EXPECT_STREQ(e.what(), "window_length = 1000000000 is out of range [2, 100000]");
+        EXPECT_STREQ(e.what(), "window_length = 1000000000 is out of range [2, 3000]");
     }
     s = small_settings(3);
     s.switch_cost = std::nan("");

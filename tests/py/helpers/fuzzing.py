@@ -289,10 +289,9 @@ def targets() -> dict[str, Target]:
         "segments labels": Target("segments labels", "86.segments.txt", (CMU / "86.segments.txt").read_bytes(),
                                   _read_labels, mocap),
         "labels12": Target("labels12", "13_30.labels12.txt", small_labels12(), _read_labels, mocap),
-        # primctl.live.logs belongs to the live engine: what escapes is reported, see run_case.
-        "mcap": Target("mcap", "bus.mcap", small_mcap, _read_log, (), names_file=False),
-        "lcmlog": Target("lcmlog", "bus.lcmlog", small_lcmlog, _read_log, (), names_file=False),
-        "mcap source": Target("mcap source", "bus.mcap", small_mcap, _read_log_source, (ValueError,)),
+        "mcap": Target("mcap", "bus.mcap", small_mcap, _read_log, mocap),
+        "lcmlog": Target("lcmlog", "bus.lcmlog", small_lcmlog, _read_log, mocap),
+        "mcap source": Target("mcap source", "bus.mcap", small_mcap, _read_log_source, mocap),
     }
 
 

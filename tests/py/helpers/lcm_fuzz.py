@@ -137,7 +137,8 @@ class EngineUnderTest:
         self.listening = True
         self.listener = threading.Thread(target=self._listen, daemon=True)
         self.listener.start()
-        self.process = subprocess.Popen([primd_executable(), handle.name], stderr=subprocess.PIPE, text=True)
+        self.process = subprocess.Popen([primd_executable(), handle.name], stderr=subprocess.PIPE, text=True,
+                                        errors="replace")
         time.sleep(0.5)
 
     def _listen(self):

@@ -4,6 +4,7 @@ hostile or crowded bus, and deaths of either process.
   session_faults.py two KB1 KB2      two sessions at once on one bus, each with its own knowledge base
   session_faults.py engine-dies      kill -9 of primd under `start --source lcm`: the controller must notice
   session_faults.py controller-dies  kill -9 of the controller: its primd must not be left running
+  session_faults.py twice KB         two replays into one listening session (frame numbers start again)
   session_faults.py full-disk DIR    the knowledge base's disk fills up in the middle of a session
 Prints one JSON line."""
 
@@ -17,6 +18,7 @@ import threading
 import time
 
 import lcm
+import numpy as np
 
 import primctl_msgs
 from primctl import data
@@ -24,45 +26,42 @@ from primctl.knowledge import open_knowledge_base
 from primctl.live.netns import TEST_URL as URL
 from primctl.live.replay import command_message
 
-CHANNELS = ("STATUS", "SEGMENT", "STATE", "PRIMITIVE", "TRANSITION", "COMMAND", "JOINTS_IN", "MARKERS", "JOINTS")
+from lcm_fuzz import MUTATIONS, mutate, templates
 
 
 def start_command(*args):
     return [sys.executable, "-m", "primctl.cli", "start", "--url", URL, "--no-view", *map(str, args)]
 
 
-def forged_messages(rng):
-    """Well-formed messages of every type, of no session the test's controller runs (random ids)."""
-    session = rng.getrandbits(62) | 2
-    status = primctl_msgs.engine_status_t()
-    status.session, status.state, status.frames = session, "finished", 10 ** 9
-    segment = primctl_msgs.segment_event_t()
-    segment.session, segment.segment, segment.node, segment.learned = session, 999_999, 7, True
-    state = primctl_msgs.state_t()
-    state.session, state.sequence, state.full = session, 1, True
-    state.data = b"\x00" * 64
-    state.size = len(state.data)
-    primitive = primctl_msgs.primitive_event_t()
-    primitive.session, primitive.kind, primitive.node = session, primitive.FORMED, 99
-    return {"STATUS": status.encode(), "SEGMENT": segment.encode(), "STATE": state.encode(),
-            "PRIMITIVE": primitive.encode(), "COMMAND": command_message("shutdown", session=session)}
+# The channel each message type travels on.
+CHANNEL_OF = {"engine_status_t": "STATUS", "segment_event_t": "SEGMENT", "state_t": "STATE",
+              "primitive_event_t": "PRIMITIVE", "transition_event_t": "TRANSITION", "command_t": "COMMAND",
+              "joint_frame_t": "JOINTS_IN", "marker_frame_t": "MARKERS"}
 
 
 def hostile_bus(stop, counts):
-    """Publishes junk, truncations and forged messages on every channel until stop is set."""
+    """Until stop is set: valid messages of every type from another session (a forged "finished" status,
+    segment, full state, formed primitive, "shutdown" command...), and seeded mutations of them, on their own
+    channel and on a random other one."""
+    from primctl.kinematics.body import default_body
+
     bus = lcm.LCM(URL)
     rng = random.Random(7)
-    forged = forged_messages(rng)
+    body = default_body()
+    session = rng.getrandbits(62) | 2
+    forged = templates("joints", 62, body.marker_names, np.zeros((len(body.marker_names), 3)), session)
+    status = primctl_msgs.engine_status_t.decode(forged["engine_status_t"])
+    status.state, status.frames, status.state_sequence = "finished", 10 ** 9, 10 ** 6
+    forged["engine_status_t"] = status.encode()
+    forged["command_t"] = command_message("shutdown", session=session)
+    names = list(CHANNEL_OF.values()) + ["JOINTS"]
     while not stop.is_set():
-        for name in CHANNELS:
-            channel = "PRIMCTL_" + name
-            valid = forged.get(name, forged["STATUS"])
-            for payload in (b"junk", valid[: rng.randrange(1, len(valid))], forged.get(name),
-                            bytes(rng.getrandbits(8) for _ in range(rng.randrange(1, 200)))):
-                if payload is not None:
-                    bus.publish(channel, payload)
+        for name, valid in forged.items():
+            for payload in (valid, mutate(valid, rng, rng.choice(MUTATIONS))):
+                for channel in (CHANNEL_OF[name], rng.choice(names)):
+                    bus.publish("PRIMCTL_" + channel, payload)
                     counts[name] = counts.get(name, 0) + 1
-        time.sleep(0.02)
+        time.sleep(0.01)
 
 
 def kb_contents(path):
@@ -87,7 +86,7 @@ def junk(kb):
     stop, counts = threading.Event(), {}
     noise = threading.Thread(target=hostile_bus, args=(stop, counts), daemon=True)
     noise.start()
-    result = subprocess.run(start_command("--source", data.recording("13_30"), "--speed", "4", "--kb", kb),
+    result = subprocess.run(start_command("--source", data.recording("13_30"), "--speed", "2", "--kb", kb),
                             capture_output=True, text=True, timeout=180)
     stop.set()
     noise.join()
@@ -163,6 +162,23 @@ def controller_dies():
     print(json.dumps({"engine_found": engine is not None, "engine_gone_after_s": gone_after}))
 
 
+def replayed_twice(kb):
+    """Two `primctl replay`s one after the other into one listening session: the second one's frame numbers
+    start again at 0 (every later frame used to be dropped as out of order, silently)."""
+    controller = subprocess.Popen(start_command("--source", "lcm", "--kb", kb), stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True)
+    wait_for_engine(controller)
+    time.sleep(1.0)
+    replay = [sys.executable, "-m", "primctl.cli", "replay", str(data.recording("13_30")), "--virtual-markers",
+              "--url", URL, "--speed", "4"]
+    sent = [subprocess.run(replay, capture_output=True, text=True, timeout=120).returncode for _ in range(2)]
+    time.sleep(1.0)
+    controller.send_signal(signal.SIGINT)
+    out, err = controller.communicate(timeout=60)
+    print(json.dumps({"replays": sent, "exit": controller.returncode, "session": last_json(out),
+                      "stderr": err[-1500:], "kb": kb_contents(kb)}))
+
+
 def full_disk(folder):
     """The knowledge base on a tmpfs too small for a session's segments (a private mount namespace, so the
     tmpfs is this run's alone); the session must stop saying what was saved, and the file must stay usable."""
@@ -189,5 +205,5 @@ def inspect(kb, folder):
 
 if __name__ == "__main__":
     {"junk": lambda: junk(sys.argv[2]), "two": lambda: two(sys.argv[2], sys.argv[3]),
-     "engine-dies": engine_dies, "controller-dies": controller_dies,
+     "engine-dies": engine_dies, "controller-dies": controller_dies, "twice": lambda: replayed_twice(sys.argv[2]),
      "full-disk": lambda: full_disk(sys.argv[2]), "inspect": lambda: inspect(sys.argv[2], sys.argv[3])}[sys.argv[1]]()
