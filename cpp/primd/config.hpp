@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "primctl/engine/learner.hpp"
+
 namespace primd {
 
 class ConfigFile {
@@ -23,5 +25,8 @@ private:
     std::string path_;
     std::map<std::string, std::vector<std::pair<int, std::string>>> values_;  // key -> (line, value)
 };
+
+// The learner's settings from the configuration file (every field spelled out by the controller).
+primctl::engine::LearnerSettings learner_settings(const ConfigFile& config);
 
 }  // namespace primd

@@ -58,62 +58,6 @@ int64_t now_us() {
     return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
-std::vector<std::string> split(const std::string& s, char sep = ',') {
-    std::vector<std::string> out;
-    std::stringstream in(s);
-    for (std::string item; std::getline(in, item, sep);)
-        if (!item.empty()) out.push_back(item);
-    return out;
-}
-
-// An int setting: values beyond int's range would otherwise wrap into something that looks valid.
-int int_setting(const primd::ConfigFile& c, const std::string& key) {
-    const long v = c.integer(key);
-    require(v >= std::numeric_limits<int>::min() && v <= std::numeric_limits<int>::max(), key, " = ", v,
-            " is out of range [", std::numeric_limits<int>::min(), ", ", std::numeric_limits<int>::max(), "]");
-    return static_cast<int>(v);
-}
-
-engine::LearnerSettings learner_settings(const primd::ConfigFile& c) {
-    engine::LearnerSettings s;
-    auto& g = s.segmentation;
-    g.input_width = int_setting(c, "segmentation.input_width");
-    for (const auto& v : split(c.text("segmentation.channels", ""))) g.channels.push_back(std::stoi(v));
-    for (const auto& v : split(c.text("segmentation.channel_scale", ""))) g.channel_scale.push_back(std::stod(v));
-    g.downsample = int_setting(c, "segmentation.downsample");
-    g.embedding_dimension = int_setting(c, "segmentation.embedding_dimension");
-    g.embedding_delay = int_setting(c, "segmentation.embedding_delay");
-    g.window_length = int_setting(c, "segmentation.window_length");
-    g.kept_windows = int_setting(c, "segmentation.kept_windows");
-    g.kernel_width = c.number("segmentation.kernel_width");
-    g.kernel_width_scale = c.number("segmentation.kernel_width_scale");
-    g.kernel_width_neighbours = int_setting(c, "segmentation.kernel_width_neighbours");
-    g.kernel_width_warmup = int_setting(c, "segmentation.kernel_width_warmup");
-    g.switch_cost = c.number("segmentation.switch_cost");
-    g.max_decision_lag = int_setting(c, "segmentation.max_decision_lag");
-    const std::string policy = c.text("segmentation.invalid_frames");
-    require(policy == "skip" || policy == "hold", "segmentation.invalid_frames must be 'skip' or 'hold', got '",
-            policy, "'");
-    g.invalid_frames = policy == "hold" ? segmentation::InvalidFramePolicy::kHold : segmentation::InvalidFramePolicy::kSkip;
-    auto& t = s.tree;
-    t.segment_states = int_setting(c, "tree.segment_states");
-    t.group_states = int_setting(c, "tree.group_states");
-    t.min_frames_per_state = int_setting(c, "tree.min_frames_per_state");
-    t.min_segment_frames = int_setting(c, "tree.min_segment_frames");
-    t.max_iterations = int_setting(c, "tree.max_iterations");
-    t.retrain_iterations = int_setting(c, "tree.retrain_iterations");
-    t.variance_floor = c.number("tree.variance_floor");
-    t.accept_factor = c.number("tree.accept_factor");
-    t.tightness = c.number("tree.tightness");
-    t.min_group_size = int_setting(c, "tree.min_group_size");
-    t.max_exemplars = int_setting(c, "tree.max_exemplars");
-    t.distance_history = int_setting(c, "tree.distance_history");
-    t.max_kept_exemplars = int_setting(c, "tree.max_kept_exemplars");
-    t.max_nodes = int_setting(c, "tree.max_nodes");
-    s.max_segment_frames = int_setting(c, "learner.max_segment_frames");
-    return s;
-}
-
 // The learned state to start from: a snapshot file the controller wrote from its knowledge base.
 struct Start {
     clustering::PrimitiveTree tree;
@@ -171,7 +115,7 @@ public:
                 input_sessions, "'");
         accept_outside_frames_ = input_sessions == "any";
         const std::string input = config.text("input");
-        const engine::LearnerSettings settings = learner_settings(config);
+        const engine::LearnerSettings settings = primd::learner_settings(config);
         Start start = start_state(config, settings);
         if (input == "markers") {
             model_ = std::make_unique<kinematics::BodyModel>(kinematics::BodyModel::from_urdf_file(config.text("model")));
