@@ -5,7 +5,8 @@ renames it over the destination (os.replace, atomic on one file system) only whe
 error. On an error (or Ctrl-C) the temporary file is removed, the destination is untouched (an existing one keeps
 its old content, a new one does not appear) and folders made for it are removed again if they stayed empty. A
 reader never sees a half-written file. The new file gets the old one's permissions, or the usual ones (0666 less
-the umask) for a new one; a symbolic link as destination is followed (its target is replaced, not the link).
+the umask) for a new one; a symbolic link as destination is followed (its target is replaced, not the link). A
+destination that is a device or a FIFO (/dev/null, a named pipe) is written to directly, never replaced.
 `overlapping()` finds an output that is also an input (the CLI refuses those before any work).
 """
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import stat
 import tempfile
 
 
@@ -67,6 +69,17 @@ def atomic_output(path, mode: str | None = "w", **open_options):
     if mode is not None and ("r" in mode or "a" in mode or "+" in mode):
         raise ValueError(f"atomic_output writes new files, not mode {mode!r}")
     destination = os.path.realpath(path) if os.path.islink(path) else path
+    try:
+        kind = os.stat(destination).st_mode
+    except OSError:
+        kind = None
+    if kind is not None and stat.S_ISDIR(kind):
+        raise OutputError(path, IsADirectoryError(errno.EISDIR, "it is a folder"))
+    if kind is not None and not stat.S_ISREG(kind):
+        # A device or a FIFO (/dev/null, /dev/stdout, a pipe a reader waits on) is written to as it is: replacing
+        # it by a regular file would destroy it (as root, /dev/null itself).
+        yield from _write_in_place(path, destination, mode, open_options)
+        return
     folder = os.path.dirname(os.path.abspath(destination))
     name = os.path.basename(destination)
     made = []
@@ -112,6 +125,18 @@ def atomic_output(path, mode: str | None = "w", **open_options):
                 (ours or error.errno in _WRITE_ERRNOS):
             raise OutputError(path, error) from None
         raise
+
+
+def _write_in_place(path: str, destination: str, mode: str | None, open_options):
+    if mode is None:
+        yield destination
+        return
+    try:
+        handle = open(destination, mode, **open_options)
+    except OSError as error:
+        raise OutputError(path, error) from None
+    with handle:
+        yield handle
 
 
 def _remove_folders(made: list[str]) -> None:

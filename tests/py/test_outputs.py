@@ -1,6 +1,7 @@
 """Outputs appear whole or not at all, never over an input: atomic_output (a temporary file beside the
 destination, renamed over it when complete) and the refusal of an output that is one of a command's inputs."""
 
+import json
 import os
 import shutil
 import signal
@@ -92,6 +93,31 @@ def test_a_symbolic_link_as_output_has_its_target_replaced(tmp_path):
     with atomic_output(link) as handle:
         handle.write("new")
     assert link.is_symlink() and target.read_text() == "new"
+
+
+def test_a_device_or_a_fifo_as_output_is_written_to_not_replaced(tmp_path, cmu):
+    # `--report /dev/null` as root replaced /dev/null by a regular file (and a FIFO by a file no reader saw).
+    import threading
+
+    fifo = tmp_path / "report.fifo"
+    os.mkfifo(fifo)
+    received = []
+    reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()), daemon=True)
+    reader.start()
+    run_primctl("segment", cmu / "86_01.amc.gz", "--report", fifo)
+    reader.join(timeout=60)
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert received and json.loads(received[0])["segments"]
+    if os.geteuid() == 0:  # a null device of this test's own (never the machine's /dev/null)
+        null = tmp_path / "null"
+        os.mknod(null, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+        run_primctl("segment", cmu / "86_01.amc.gz", "--report", null)
+        assert stat.S_ISCHR(os.stat(null).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["null", "report.fifo"] if os.geteuid() == 0
+                                                           else ["report.fifo"])
+    with pytest.raises(OutputError, match="it is a folder"):
+        with atomic_output(tmp_path) as handle:
+            handle.write("x")
 
 
 def test_an_output_that_cannot_be_written_is_an_error_naming_it(tmp_path):
