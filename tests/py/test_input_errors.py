@@ -500,3 +500,69 @@ def test_asf_length_unit_zero_is_refused_before_the_urdf_divides_by_it(tmp_path)
     bad.write_text(text.replace("direction 0.561145 -0.797705 0.220866", "direction nan 0 1", 1))
     with pytest.raises(MocapFormatError, match="direction: nan 0 1 is not finite"):
         read_asf(bad)
+
+
+# -- F8: absurd or infinite values are lost frames, as in the live engine
+
+def _amc_with_value(tmp_path, frame, joint, value):
+    lines = gzip.decompress((CMU / "86_01.amc.gz").read_bytes()).decode().splitlines()
+    at = lines.index(str(frame))
+    row = next(k for k in range(at + 1, len(lines)) if lines[k].split()[0] == joint)
+    words = lines[row].split()
+    words[1] = value
+    lines[row] = " ".join(words)
+    path = tmp_path / "big308.amc"
+    path.write_text("\n".join(lines) + "\n")
+    return path, row + 1
+
+
+@pytest.mark.parametrize("value", ["1e308", "-inf", "2e6"])
+def test_an_absurd_value_makes_its_frame_missing_with_one_warning(tmp_path, value):
+    path, line = _amc_with_value(tmp_path, 2000, "lhumerus", value)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        motion = read_amc(path, skeleton=CMU / "86.asf")
+    row = 2000 - motion.first_frame_number
+    assert np.isnan(motion.frames[row]).all()
+    assert np.isfinite(motion.frames[row - 1]).all() and np.isfinite(motion.frames[row + 1]).all()
+    messages = [str(w.message) for w in caught]
+    assert len(messages) == 1, messages
+    assert messages[0].startswith(f"{path}:{line}: 1 frame") and "frame 2000" in messages[0] \
+        and "lhumerus.rx" in messages[0], messages[0]
+
+
+def test_learn_takes_an_absurd_value_as_a_lost_frame(tmp_path):
+    path, _ = _amc_with_value(tmp_path, 2000, "lhumerus", "1e308")
+    clean = tmp_path / "clean.amc"
+    clean.write_bytes(gzip.decompress((CMU / "86_01.amc.gz").read_bytes()))
+    run_primctl("learn", clean, "--kb", tmp_path / "c.sqlite", "--report", tmp_path / "c.json")
+    expected = json.loads((tmp_path / "c.json").read_text())
+    result = run_primctl("learn", path, "--kb", tmp_path / "l.sqlite", "--report", tmp_path / "l.json",
+                         check=False)
+    assert result.returncode == 0, result.stderr
+    warned = [line for line in _console_lines(result) if line.startswith("primctl: warning:")]
+    assert len(warned) == 1 and str(path) in warned[0] and "frame 2000" in warned[0], result.stderr
+    learned = json.loads((tmp_path / "l.json").read_text())
+    assert len(learned["segments"]) == len(expected["segments"])
+
+
+def test_bvh_absurd_values_are_missing_frames(tmp_path):
+    path = tmp_path / "big.bvh"
+    path.write_text(BVH.replace("1 2 3 0 0 0 11 21 31", "1 2 3 0 0 0 11 1e300 inf"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        motion = read_bvh(path)
+    assert np.isnan(motion.frames[1]).all() and np.isfinite(motion.frames[[0, 2]]).all()
+    assert [str(w.message) for w in caught] == [
+        f"{path}:20: 1 frame with a value that is infinite or beyond ±1e+06 taken as missing (as a lost frame): "
+        f"the first is frame 1, channel Chest.rx (1e+300)"]
+
+
+def test_nan_values_keep_their_treatment(tmp_path):
+    path = tmp_path / "nan.bvh"
+    path.write_text(BVH.replace("1 2 3 0 0 0 11 21 31", "1 2 3 0 0 0 11 nan 31"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        motion = read_bvh(path)
+    assert not caught
+    assert np.isnan(motion.frames[1, 7]) and np.isfinite(np.delete(motion.frames[1], 7)).all()

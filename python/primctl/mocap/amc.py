@@ -15,7 +15,7 @@ import os
 import numpy as np
 
 from primctl.mocap.asf import AsfSkeleton, read_asf
-from primctl.mocap.errors import MocapFormatError, warn_input, warn_unusable_channels
+from primctl.mocap.errors import MocapFormatError, frames_array, warn_input
 from primctl.mocap.textfile import checked_name, read_lines
 
 CMU_FRAME_RATE = 120.0
@@ -104,6 +104,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
     joints: list[str] = []
     widths: list[int] = []
     rows: list[list[float]] = []
+    frame_lines: list[int] = []  # the line of each row's frame number
     first_number = None
     expected_number = None
     current: list[float] | None = None
@@ -139,6 +140,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
                     raise MocapFormatError(path, frame_line, "the first frame has no joint lines")
                 close_frame(number)
                 rows.append(current)
+                frame_lines.append(frame_line)
             if frame_number != expected_number:
                 if rows and number == last_line and str(expected_number).startswith(stripped):
                     truncated = (number, f"its last line, frame number {expected_number}, is cut short")
@@ -191,15 +193,25 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         else:
             close_frame(len(lines))
             rows.append(current)
+            frame_lines.append(frame_line)
     if not rows:
         raise MocapFormatError(path, None, "no frames")
     if truncated is not None:
         warn_input(path, truncated[0], f"cut mid-frame: {truncated[1]}; read the {len(rows)} complete frames "
                                        f"before it")
 
-    frames = np.array(rows, dtype=np.float64)
     channel_names = _channel_names(path, joints, widths, skeleton)
-    warn_unusable_channels(path, channel_names, frames)
+    joint_of = [position for position, width in enumerate(widths) for _ in range(width)]
+
+    def line_of(row: int, channel: int) -> int:  # the line of a value: its joint's line in that frame
+        at, seen = frame_lines[row], -1
+        while seen < joint_of[channel]:
+            at += 1
+            text = lines[at - 1].strip()
+            seen += bool(text)
+        return at
+
+    frames = frames_array(path, channel_names, rows, int(first_number), line_of)
     return Motion(path=path, joints=joints, joint_widths=widths, channel_names=channel_names, frames=frames,
                   frame_rate=float(frame_rate), first_frame_number=int(first_number), skeleton=skeleton)
 

@@ -8,7 +8,7 @@ import os
 import numpy as np
 
 from primctl.mocap.amc import Motion
-from primctl.mocap.errors import MocapFormatError, check_frame_rate, warn_input, warn_unusable_channels
+from primctl.mocap.errors import MocapFormatError, check_frame_rate, frames_array, warn_input
 from primctl.mocap.textfile import checked_name, read_lines
 
 _CHANNEL = {"xrotation": "rx", "yrotation": "ry", "zrotation": "rz",
@@ -73,7 +73,7 @@ def read_bvh(path) -> Motion:
     last = len(lines)
     while last >= at and not lines[last - 1].strip():
         last -= 1
-    rows = []
+    rows, row_lines = [], []
     truncated = None
     for k in range(at, len(lines) + 1):
         text = lines[k - 1].split()
@@ -86,6 +86,7 @@ def read_bvh(path) -> Motion:
             raise MocapFormatError(path, k, f"{len(text)} values, the hierarchy declares {len(names)} channels")
         try:
             rows.append([float(v) for v in text])
+            row_lines.append(k)
         except ValueError:
             if k == last and rows:
                 truncated = "its last line is cut short"
@@ -99,8 +100,7 @@ def read_bvh(path) -> Motion:
                                      f"those {len(rows)}")
     elif len(rows) != frame_count:
         raise MocapFormatError(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)}")
-    frames = np.array(rows, dtype=np.float64).reshape(len(rows), len(names))
-    warn_unusable_channels(path, names, frames)
+    frames = frames_array(path, names, rows, 0, lambda row, _: row_lines[row])
     motion = Motion(path=path, joints=joints, joint_widths=widths, channel_names=names, frames=frames,
                     frame_rate=rate, first_frame_number=0, skeleton=None)
     motion.root_joint = joints[0] if joints else "root"

@@ -12,6 +12,12 @@ from primctl.printable import shown
 # Frame rates a recording may declare (Hz): anything outside is a damaged header, not a capture.
 FRAME_RATE_RANGE = (0.1, 100000.0)
 
+# A joint-angle value beyond this (in the file's units) is damage, not motion: angles in degrees, even unwrapped
+# over thousands of turns, and root positions in ASF length units, inches, cm or mm of a capture volume stay far
+# below it. Such a value, or an infinite one, makes its frame a missing frame (NaN), as the live engine drops a
+# frame with |value| > 1e4 or an infinite one as lost; the segmenter's invalid-frame policy takes it from there.
+ABSURD_VALUE = 1e6
+
 
 class MocapFormatError(ValueError):
     def __init__(self, path: str | os.PathLike, line: int | None, message: str):
@@ -54,3 +60,29 @@ def warn_unusable_channels(path, names, frames) -> None:
         listed = ", ".join(dead[:8]) + (f" and {len(dead) - 8} more" if len(dead) > 8 else "")
         warn_input(path, None, f"{len(dead)} channel{'s' if len(dead) > 1 else ''} without a number in any of "
                                f"the {len(frames)} frames: {listed}")
+
+
+def frames_array(path, names, rows, first_frame_number: int = 0, line_of=None):
+    """The (n, channels) float64 frames of a recording from its rows of values, as every text reader builds
+    them: a frame holding an infinite value or one beyond ±ABSURD_VALUE becomes a missing frame (all NaN), with
+    one warning naming how many, the first one's frame number (the file's numbering, from first_frame_number),
+    channel and value, and its line (line_of(row, channel): the line of that value in the file, if known). NaN values are kept as they
+    are. Then channels with no number in any frame are warned about (warn_unusable_channels)."""
+    import numpy as np
+
+    frames = np.array(rows, dtype=np.float64).reshape(len(rows), len(names))
+    with np.errstate(invalid="ignore"):
+        absurd = np.isinf(frames) | (np.abs(frames) > ABSURD_VALUE)
+    bad_rows = np.flatnonzero(absurd.any(axis=1))
+    if bad_rows.size:
+        first = int(bad_rows[0])
+        channel = int(np.flatnonzero(absurd[first])[0])
+        value = frames[first, channel]
+        line = line_of(first, channel) if line_of is not None else None
+        count = bad_rows.size
+        frames[bad_rows] = np.nan
+        warn_input(path, line, f"{count} frame{'s' if count > 1 else ''} with a value that is infinite or beyond "
+                               f"±{ABSURD_VALUE:g} taken as missing (as a lost frame): the first is frame "
+                               f"{first_frame_number + first}, channel {names[channel]} ({value:g})")
+    warn_unusable_channels(path, names, frames)
+    return frames
