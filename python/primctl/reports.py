@@ -12,6 +12,7 @@ import os
 from collections import OrderedDict
 
 from primctl.outputs import atomic_output
+from primctl.printable import shown
 from primctl.segmentation import Segmentation
 
 
@@ -43,12 +44,18 @@ def read_report_segments(path: str | os.PathLike) -> tuple["OrderedDict[str, lis
     """The segments (whole objects) per source, in file order, and the whole report; checks the contract."""
     path = os.fspath(path)
     try:
-        with open(path) as handle:
-            data = json.load(handle)
+        with open(path, "rb") as handle:
+            raw = handle.read()
     except OSError as error:
-        raise ReportError(f"{path}: cannot read ({error.strerror or error})") from error
-    except json.JSONDecodeError as error:
-        raise ReportError(f"{path}: not JSON ({error})") from error
+        raise ReportError(f"{shown(path)}: cannot read ({error.strerror or error})") from error
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except RecursionError:  # arrays or objects nested too deeply for the parser
+        raise ReportError(f"{shown(path)}: not JSON (nested too deeply to read)") from None
+    except UnicodeDecodeError as error:
+        raise ReportError(f"{shown(path)}: not JSON (not UTF-8 text: byte {error.start})") from None
+    except ValueError as error:  # JSONDecodeError, and integers too long to convert
+        raise ReportError(f"{shown(path)}: not JSON ({shown(error)})") from None
     if not isinstance(data, dict) or not isinstance(data.get("segments"), list):
         raise ReportError(f"{path}: a report is an object with a 'segments' list")
     by_source: OrderedDict[str, list[dict]] = OrderedDict()

@@ -566,3 +566,14 @@ def test_nan_values_keep_their_treatment(tmp_path):
         motion = read_bvh(path)
     assert not caught
     assert np.isnan(motion.frames[1, 7]) and np.isfinite(np.delete(motion.frames[1], 7)).all()
+
+
+# -- F10: a report file that json cannot take (nested too deeply, a huge number, not UTF-8) is a ReportError
+
+@pytest.mark.parametrize("content", [b"[" * 100000 + b"]" * 100000, b'{"segments": [{"start": ' + b"9" * 5000 + b"}]}",
+                                     b'{"segments": "\xff\xfe"}'])
+def test_a_report_json_cannot_read_is_a_report_error(tmp_path, content):
+    path = tmp_path / "deep.json"
+    path.write_bytes(content)
+    result = run_primctl("eval", path, "--labels", CMU / "86.segments.txt", check=False)
+    _assert_one_error_line(result, cli.EXIT_INPUT, f"primctl: {path}: not JSON")
