@@ -26,6 +26,7 @@ import datetime
 import errno
 import fcntl
 import json
+import math
 import os
 import shlex
 import sqlite3
@@ -65,6 +66,35 @@ CREATE TABLE segments (number INTEGER PRIMARY KEY, session INTEGER NOT NULL, sou
 
 class KnowledgeBaseError(ValueError):
     """The knowledge base file cannot be used; the message names it and says why."""
+
+
+# Counts (transitions, placements) and segment numbers beyond this cannot come from learning, which adds one per
+# segment (2^53 segments are centuries of capture): a saved one is damage, and refusing it keeps the core's int64
+# counters (PrimitiveGraph::observe adds one without a check) far from overflowing. No count beyond it is saved.
+MAX_COUNT = 2 ** 53
+
+
+def _is_int(value, low: int, high: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and low <= value <= high
+
+
+def _is_positive_number(value) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+            and value > 0)
+
+
+# What each meta value must be, checked wherever it is read (a file edited by hand is refused as damaged).
+_META_CHECKS = {
+    "created": (lambda v: isinstance(v, str), "a date"),
+    "channels": (lambda v: isinstance(v, list) and all(isinstance(c, str) for c in v), "a list of channel names"),
+    "dimension": (lambda v: _is_int(v, 1, 1_000_000), "a channel count"),
+    "angle_scale": (_is_positive_number, "a positive number"),
+    "processing_rate": (_is_positive_number, "a positive rate"),
+    "config": (lambda v: isinstance(v, dict) and all(isinstance(t, dict) for t in v.values()),
+               "an object of settings tables"),
+    "last_primitive": (lambda v: _is_int(v, -1, 2 ** 31 - 1), "-1 or a primitive"),
+    "next_segment": (lambda v: _is_int(v, 0, MAX_COUNT), "a segment number in 0..2^53"),
+}
 
 
 LOCK_SUFFIX = ".lock"
@@ -213,6 +243,7 @@ class KnowledgeBase:
         self._saved_edges: dict[tuple[int, int], int] = {}
         self._saved_segments: set[int] = set()  # the segments this writer inserted (their group may change)
         self._segment_position = 0
+        self._reading_part: str | None = None  # what a read is at (for the message if the file is damaged)
 
     @property
     def writable(self) -> bool:
@@ -221,16 +252,38 @@ class KnowledgeBase:
     @contextlib.contextmanager
     def reading(self):
         """Every read inside sees the same committed state of the file: one read transaction (WAL: a snapshot),
-        whatever a writer commits meanwhile. Nests (the outermost one decides)."""
+        whatever a writer commits meanwhile. Nests (the outermost one decides). Whatever fails inside that is not
+        a KnowledgeBaseError (a table missing, a value of the wrong type, a blob of the wrong size: a file edited
+        by hand) is one, "<kb>: damaged (<what>)"."""
         if self.db.in_transaction:
             yield self
             return
-        self.db.execute("BEGIN")
+        self._reading_part = None
         try:
-            yield self
+            self.db.execute("BEGIN")
+            try:
+                yield self
+            finally:
+                if self.db.in_transaction:
+                    self.db.rollback()  # nothing was written: ends the read transaction
+        except KnowledgeBaseError:
+            raise
+        except Exception as error:  # noqa: BLE001 - every other failure of a read is the file's
+            raise self._damaged(error) from None
         finally:
-            if self.db.in_transaction:
-                self.db.rollback()  # nothing was written: ends the read transaction
+            self._reading_part = None
+
+    def _damaged(self, what) -> KnowledgeBaseError:
+        """The error for a file that cannot be read as a knowledge base: `what` is a failure or a description."""
+        if isinstance(what, sqlite3.OperationalError) and any(
+                word in str(what).lower() for word in ("locked", "busy", "i/o", "full")):
+            return KnowledgeBaseError(f"{self.path}: cannot be read now ({_cause(what)}); left as it was")
+        if isinstance(what, BaseException):
+            lines = str(what).strip().splitlines()
+            what = f"{type(what).__name__}: {lines[0]}" if lines else type(what).__name__
+            if self._reading_part:
+                what = f"{self._reading_part}: {what}"
+        return KnowledgeBaseError(f"{self.path}: damaged ({shown(what, 300)}); left untouched")
 
     @contextlib.contextmanager
     def _writing(self, what: str):
@@ -247,8 +300,26 @@ class KnowledgeBase:
 
     # -- metadata
     def meta(self, key: str, default=None):
-        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
-        return json.loads(row[0]) if row else default
+        """A meta value (JSON), checked: one that does not parse or is not what `key` holds (_META_CHECKS) is a
+        KnowledgeBaseError saying the file is damaged."""
+        with self.reading():
+            row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        if row is None:
+            return default
+        try:
+            value = json.loads(row[0])
+        except (TypeError, ValueError, RecursionError):
+            raise self._damaged(f"meta '{key}' = {shown(row[0], 40)!s} is not JSON") from None
+        check = _META_CHECKS.get(key)
+        if check is not None and not check[0](value):
+            raise self._damaged(f"meta '{key}' = {shown(row[0], 40)} is not {check[1]}")
+        return value
+
+    def _required_meta(self, key: str):
+        value = self.meta(key)
+        if value is None:
+            raise self._damaged(f"meta '{key}' is missing")
+        return value
 
     def is_empty(self) -> bool:
         return self.db.execute("SELECT COUNT(*) FROM nodes").fetchone()[0] == 0
@@ -345,6 +416,10 @@ class KnowledgeBase:
                 revisions[node.id] = node.revision
             for edge in edges:
                 key = (edge.from_, edge.to)
+                if not _is_int(edge.count, 1, MAX_COUNT):
+                    raise KnowledgeBaseError(f"{self.path}: transition {edge.from_} -> {edge.to} has count "
+                                             f"{edge.count}, out of range 1..2^53 (an overflowing counter?); "
+                                             f"not saved, everything saved before is kept")
                 if self._saved_edges.get(key) != edge.count:
                     self.db.execute("INSERT OR REPLACE INTO edges VALUES (?, ?, ?)", (edge.from_, edge.to, edge.count))
                     edge_counts[key] = edge.count
@@ -388,8 +463,12 @@ class KnowledgeBase:
         if self.is_empty():
             return None
         where = self.path
+        for key in _META_CHECKS:  # every meta value checked, whichever this command goes on to use
+            self.meta(key)
+        dimension_saved = int(self._required_meta("dimension"))
         exemplars = {}
         for segment, frames, dimension, blob, model, own in self.db.execute("SELECT * FROM exemplars"):
+            self._reading_part = f"exemplar {segment}"
             values = np.frombuffer(blob, dtype="<f8")
             if values.size != frames * dimension:
                 raise KnowledgeBaseError(f"{where}: exemplar {segment} is damaged ({values.size} values for "
@@ -400,6 +479,10 @@ class KnowledgeBase:
         rows = self.db.execute("SELECT * FROM nodes ORDER BY id").fetchall()
         for (node_id, parent, depth, has_model, model, radius, cutoff, placements, revision, children, pool,
              members, history) in rows:
+            self._reading_part = f"node {node_id}"
+            if not (_is_int(placements, 0, MAX_COUNT) and _is_int(revision, 0, MAX_COUNT)):
+                raise self._damaged(f"node {node_id}: placements {shown(placements, 40)}, revision "
+                                    f"{shown(revision, 40)} are not counts in 0..2^53")
             node = _core.TreeNode()
             node.id, node.parent, node.depth, node.has_model = node_id, parent, depth, bool(has_model)
             if has_model:
@@ -414,20 +497,32 @@ class KnowledgeBase:
             except KeyError as missing:
                 raise KnowledgeBaseError(f"{where}: node {node_id} refers to missing exemplar {missing}") from None
             nodes.append(node)
+        self._reading_part = "meta 'config'"
         config = self.meta("config", {})
         if tree_settings is None:
             from primctl.config import config_from_dict
             tree_settings = config_from_dict({"tree": config.get("tree", {})}).tree.to_core()
+        self._reading_part = "edges"
+        edges, totals = [], {}
+        for a, b, c in self.db.execute("SELECT * FROM edges"):
+            totals[a] = totals.get(a, 0) + c if _is_int(c, 1, MAX_COUNT) else None
+            if totals[a] is None or totals[a] > MAX_COUNT:
+                raise self._damaged(f"transition {a} -> {b}: count {shown(c, 40)} is out of range 1..2^53 (with "
+                                    f"the other transitions from {a})")
+            edges.append(_core.GraphEdge(a, b, c))
+        self._reading_part = None
         try:
-            tree = _core.PrimitiveTree.restore(tree_settings, int(self.meta("dimension")), nodes)
-            edges = [_core.GraphEdge(a, b, c) for a, b, c in self.db.execute("SELECT * FROM edges")]
+            tree = _core.PrimitiveTree.restore(tree_settings, dimension_saved, nodes)
             graph = _core.PrimitiveGraph.restore([n.id for n in nodes if n.id != 0], edges)
         except ValueError as error:
             raise KnowledgeBaseError(f"{where}: inconsistent ({error})") from None
+        last_primitive = int(self.meta("last_primitive", -1))
+        if last_primitive != -1 and last_primitive not in set(graph.nodes):
+            raise self._damaged(f"meta 'last_primitive' = {last_primitive} is not a primitive of the graph")
         self._saved_exemplars |= set(exemplars)
         self._saved_revisions.update({node.id: node.revision for node in nodes})
         self._saved_edges = {(e.from_, e.to): e.count for e in edges}
-        return Restored(tree=tree, graph=graph, last_primitive=int(self.meta("last_primitive", -1)),
+        return Restored(tree=tree, graph=graph, last_primitive=last_primitive,
                         next_segment=int(self.meta("next_segment", 0)), config=config)
 
     # -- reading for people
@@ -556,6 +651,10 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
             if version < 1:
                 db.close()
                 raise KnowledgeBaseError(f"{path}: schema version {version} is unknown; left untouched")
+            missing = _missing_schema(db)
+            if missing:
+                db.close()
+                raise KnowledgeBaseError(f"{path}: damaged ({missing}); left untouched")
         else:  # one transaction: a reader meanwhile sees an empty file or a whole new knowledge base
             created = json.dumps(_now()).replace("'", "''")
             db.executescript(f"BEGIN; {_SCHEMA} PRAGMA application_id = {APPLICATION_ID}; "
@@ -573,6 +672,31 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
             db.close()
         raise
     return KnowledgeBase(path, db, lock)
+
+
+def _schema_columns() -> dict[str, list[str]]:
+    """The columns of every table of _SCHEMA, as SQLite lists them."""
+    db = sqlite3.connect(":memory:")
+    try:
+        db.executescript(_SCHEMA)
+        tables = [row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        return {table: [row[1] for row in db.execute(f'PRAGMA table_info("{table}")')] for table in tables}
+    finally:
+        db.close()
+
+
+_SCHEMA_COLUMNS = _schema_columns()
+
+
+def _missing_schema(db: sqlite3.Connection) -> str | None:
+    """What of the schema a knowledge base lacks (a table dropped or changed by hand), or None."""
+    for table, columns in _SCHEMA_COLUMNS.items():
+        found = [row[1] for row in db.execute(f'PRAGMA table_info("{table}")')]
+        if not found:
+            return f"table {table} is missing"
+        if found != columns:
+            return f"table {table} has the columns {', '.join(found)}, not {', '.join(columns)}"
+    return None
 
 
 def _explained(path: str, error: sqlite3.DatabaseError, writing: bool) -> KnowledgeBaseError:

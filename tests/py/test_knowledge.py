@@ -459,3 +459,86 @@ def test_a_knowledge_base_that_turns_read_only_while_learning_is_a_clear_error(t
     kb = open_knowledge_base(path)
     assert kb.segment_rows() == saved and kb.restore() is not None
     kb.close()
+
+
+# -- F11: a knowledge base edited by hand is refused as damaged, by every command that reads it
+
+HAND_EDITS = {
+    "exemplar data cut": "UPDATE exemplars SET data = substr(data, 1, length(data) - 3) "
+                         "WHERE segment = (SELECT MIN(segment) FROM exemplars)",
+    "distance history": "UPDATE nodes SET distance_history = randomblob(7)",
+    "meta emptied": "DELETE FROM meta",
+    "edges dropped": "DROP TABLE edges",
+    "segments dropped": "DROP TABLE segments",
+    "sessions changed": "ALTER TABLE sessions DROP COLUMN command",
+    "placements text": "UPDATE nodes SET placements = 'many'",
+    "channels not json": "UPDATE meta SET value = 'not json' WHERE key = 'channels'",
+    "processing rate 0": "UPDATE meta SET value = '0' WHERE key = 'processing_rate'",
+    "angle scale negative": "UPDATE meta SET value = '-1' WHERE key = 'angle_scale'",
+    "last primitive huge": "UPDATE meta SET value = '9223372036854775807' WHERE key = 'last_primitive'",
+    "next segment negative": "UPDATE meta SET value = '-5' WHERE key = 'next_segment'",
+    "edge count near 2^63": "UPDATE edges SET count = 9223372036854775807",
+}
+
+
+def _knowledge_base_with_transitions(folder):
+    path = folder / "kb.sqlite"
+    _, _, kb = learn_files([data.recording("86_01")], Config(), kb_path=str(path), quiet=True)
+    kb.close()
+    assert sqlite3.connect(path).execute("SELECT COUNT(*) FROM edges").fetchone()[0] > 0
+    return path
+
+
+@pytest.fixture(scope="module")
+def learned_kb(tmp_path_factory):
+    return _knowledge_base_with_transitions(tmp_path_factory.mktemp("learned"))
+
+
+@pytest.mark.parametrize("edit", HAND_EDITS)
+def test_a_knowledge_base_edited_by_hand_is_refused_as_damaged_by_every_command(tmp_path, learned_kb, edit,
+                                                                                capsys, monkeypatch):
+    from primctl import cli
+
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))  # an internal error's log, if there is one
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)
+    db.execute(HAND_EDITS[edit])
+    db.commit()
+    db.close()
+    before = _files_of(path)
+    commands = [["kb", "info", path], ["kb", "report", path, "-o", tmp_path / "r.json"],
+                ["generate", "--kb", path, "--primitive", "1", "-o", tmp_path / "g.csv"],
+                ["sequence", "--kb", path, "--from", "1", "--sample", "3"],
+                ["learn", data.recording("86_09"), "--kb", path]]
+    for command in commands:
+        capsys.readouterr()
+        status = cli.main([str(a) for a in command])
+        err = capsys.readouterr().err
+        lines = [line for line in err.splitlines() if line.startswith("primctl:")]
+        assert status == cli.EXIT_KNOWLEDGE_BASE, (command[:2], err)
+        assert len(lines) == 1 and lines[0].startswith(f"primctl: {path}: damaged ("), (command[:2], err)
+        assert _files_of(path) == before, command[:2]
+    assert not (tmp_path / "r.json").exists() and not (tmp_path / "g.csv").exists()
+
+
+def test_an_edge_count_that_would_overflow_is_never_saved(tmp_path):
+    from primctl import _core
+    from primctl.knowledge import MAX_COUNT
+
+    path = _knowledge_base_with_transitions(tmp_path)
+    writer = open_knowledge_base(path, create=True)
+    try:
+        restored = writer.restore(Config().tree.to_core())
+        edge = restored.graph.edges[0]
+        wrapped = _core.GraphEdge(edge.from_, edge.to, -2 ** 63)
+        with pytest.raises(KnowledgeBaseError, match="count"):
+            writer.save_state(restored.tree.nodes, [wrapped], restored.tree.dimension, restored.last_primitive,
+                              restored.next_segment)
+        with pytest.raises(KnowledgeBaseError, match="count"):
+            writer.save_state(restored.tree.nodes, [_core.GraphEdge(edge.from_, edge.to, MAX_COUNT + 1)],
+                              restored.tree.dimension, restored.last_primitive, restored.next_segment)
+    finally:
+        writer.close()
+    assert sqlite3.connect(path).execute("SELECT count FROM edges WHERE source = ? AND target = ?",
+                                         (edge.from_, edge.to)).fetchone()[0] == edge.count
