@@ -543,7 +543,16 @@ class KnowledgeBase:
     def segment_rows(self) -> list[dict]:
         columns = ["number", "session", "source", "start", "end", "node", "final_node", "recognized", "learned",
                    "distance"]
-        return [dict(zip(columns, row)) for row in self.db.execute('SELECT * FROM segments ORDER BY number')]
+        with self.reading():
+            rows = [dict(zip(columns, row)) for row in self.db.execute('SELECT * FROM segments ORDER BY number')]
+        for row in rows:  # checked: a value of another type (a file edited by hand) would go into reports as is
+            counts = [row[k] for k in ("number", "session", "start", "end", "node", "final_node")]
+            if not (all(_is_int(v, 0, MAX_COUNT) for v in counts) and row["start"] <= row["end"]
+                    and row["recognized"] in (0, 1) and row["learned"] in (0, 1) and isinstance(row["source"], str)
+                    and isinstance(row["distance"], (int, float))):
+                raise self._damaged(f"segment {shown(row['number'], 40)}: "
+                                    f"{shown({k: v for k, v in row.items() if k != 'source'}, 200)}")
+        return rows
 
     def close(self) -> None:
         """Closes the file; a writer lets go of its lock (after the connection, so that the next writer finds

@@ -542,3 +542,16 @@ def test_an_edge_count_that_would_overflow_is_never_saved(tmp_path):
         writer.close()
     assert sqlite3.connect(path).execute("SELECT count FROM edges WHERE source = ? AND target = ?",
                                          (edge.from_, edge.to)).fetchone()[0] == edge.count
+
+
+def test_a_segment_row_edited_by_hand_is_refused_by_the_report(tmp_path, learned_kb):
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)
+    db.execute("UPDATE segments SET start = 'x' WHERE number = 3")
+    db.commit()
+    db.close()
+    result = run_primctl("kb", "report", path, "-o", tmp_path / "r.json", check=False)
+    assert result.returncode == 5 and result.stderr.startswith(f"primctl: {path}: damaged (segment 3: "), \
+        result.stderr
+    assert len(result.stderr.splitlines()) == 1 and not (tmp_path / "r.json").exists()
