@@ -26,12 +26,15 @@ EXIT_ENGINE = 6            # the C++ core refused its input, or the live engine 
 EXIT_FILE = 7              # the operating system refused a file: missing, unreadable, read-only, disk full
 EXIT_INTERNAL = 70         # a bug: the traceback is in the log file the message names
 EXIT_INTERRUPTED = 130     # Ctrl-C
+EXIT_BROKEN_PIPE = 141     # the output's reader left (as a shell reports SIGPIPE: `primctl kb info KB | head`)
 
 EXIT_CODES_TEXT = """exit status:
   0 done   1 nothing found (sequence) or the engine ended badly (start)   2 bad arguments
-  3 malformed input file   4 bad settings   5 knowledge base   6 engine (core or live)
-  7 file system (missing, unreadable, read-only, disk full)   70 internal error (traceback in
-  $XDG_STATE_HOME/primctl/, default ~/.local/state/primctl/)   130 interrupted (Ctrl-C)"""
+  3 malformed or missing input file (a missing settings file: 4)   4 bad settings   5 knowledge base
+  (start: saving failed)   6 engine (core or live; start: the engine or the bus failed)   7 file system
+  (an output or folder unreadable, read-only, disk full)   70 internal error (traceback in
+  $XDG_STATE_HOME/primctl/, default ~/.local/state/primctl/)   130 interrupted (Ctrl-C; start ends its
+  session cleanly on Ctrl-C and exits 0)   141 the output's reader left (`| head`)"""
 
 
 class CommandError(Exception):
@@ -72,6 +75,36 @@ def lcm_url(text: str) -> str:
     return text
 
 
+def replay_speed(text: str) -> float:
+    """argparse type of --speed: 0 (as fast as the bus takes them) or a factor of real time in [0.001, 1000]."""
+    value = _number_in(0.0, 1000.0)(text)
+    if 0 < value < 0.001:
+        raise argparse.ArgumentTypeError(f"{shown(text)} is too slow: 0 (as fast as possible) or [0.001, 1000]")
+    return value
+
+
+def frame_rate(text: str) -> float:
+    """argparse type of a stream's frame rate in Hz, the range of input.processing_rate."""
+    from primctl.config import InputConfig
+    import dataclasses
+
+    allowed = {f.name: f for f in dataclasses.fields(InputConfig)}["processing_rate"].metadata["range"]
+    return _number_in(allowed.low, allowed.high)(text)
+
+
+# LCM refuses channel names over 63 bytes ("channel name too long"); the longest name a prefix is put before is
+# TRANSITION (10 characters).
+MAX_PREFIX = 63 - len("TRANSITION")
+
+
+def channel_prefix(text: str) -> str:
+    """argparse type of --prefix: letters, digits and _ . - / only, at most MAX_PREFIX characters."""
+    if not text or len(text) > MAX_PREFIX or not all(c.isascii() and (c.isalnum() or c in "_.-/") for c in text):
+        raise argparse.ArgumentTypeError(f"'{shown(text)}' is not a channel prefix: 1 to {MAX_PREFIX} letters, "
+                                         f"digits or _ . - /")
+    return text
+
+
 def port_number(text: str) -> int:
     """argparse type of --view-port: 0 (any free port) to 65535."""
     try:
@@ -105,6 +138,28 @@ def _lcm_bus(url: str):
         return lcm.LCM(url)
     except RuntimeError as error:
         raise LiveError(f"LCM cannot use {shown(url) or 'its default URL'} ({error}; LCM says why above)") from None
+
+
+_handler_before_interrupt = None  # SIGINT's handler while a Ctrl-C is being reported (None: not ignoring)
+
+
+def _ignore_further_interrupts() -> None:
+    """A second Ctrl-C while the first is being reported would end in a traceback (it lands in whatever the
+    report runs): the user has said it, once is enough. main() restores the handler when it returns."""
+    global _handler_before_interrupt
+    import signal
+
+    if _handler_before_interrupt is None:
+        _handler_before_interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _restore_interrupts() -> None:
+    global _handler_before_interrupt
+    import signal
+
+    if _handler_before_interrupt is not None:
+        signal.signal(signal.SIGINT, _handler_before_interrupt)
+        _handler_before_interrupt = None
 
 
 def _saved_note(kb_path) -> str:
@@ -173,6 +228,19 @@ def cmd_segment(args) -> int:
     return 0
 
 
+def _command_line(name: str) -> str:
+    """This command line as the knowledge base records it: escaped (an argument that is not UTF-8, such as a
+    file name in another encoding, cannot be stored as text)."""
+    return shown(f"primctl {name} " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
+
+
+def _refuse_unrecordable_names(paths) -> None:
+    for path in paths:
+        if shown(path) != path:
+            raise CommandError(f"{shown(path)}: a file learned into a knowledge base is recorded by its name, "
+                               f"which must be printable UTF-8 text; rename the file")
+
+
 def cmd_learn(args) -> int:
     from primctl.config import load_config
     from primctl.learn_command import learn_files, learning_report
@@ -182,18 +250,16 @@ def cmd_learn(args) -> int:
         ("--config", args.config), ("--asf", args.asf), ("--model", args.model), ("--marker-set", args.marker_set),
         ("--label-map", args.label_map)], [("--report", args.report), ("--kb", args.kb)])
     config = load_config(args.config)
-    command = "primctl learn " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    command = _command_line("learn")
     markers = _marker_options(args, label_map=args.label_map)
     started = time.perf_counter()
     if args.kb:
-        for path in args.files:
-            if shown(path) != path:
-                raise CommandError(f"{shown(path)}: a file learned into a knowledge base is recorded by its name, "
-                                   f"which must be printable UTF-8 text; rename the file")
+        _refuse_unrecordable_names(args.files)
     try:
         run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf,
                                         markers=markers)
     except KeyboardInterrupt:
+        _ignore_further_interrupts()
         raise Interrupted(f"interrupted: {_saved_note(args.kb)}") from None
     elapsed = time.perf_counter() - started
     report = learning_report(run, segments)
@@ -381,7 +447,9 @@ def cmd_start(args) -> int:
         recording = LogSource(source, body=body)  # a damaged recording: MocapFormatError naming it
     else:
         recording = Recording(source, markers, body=body)
-    command = "primctl start " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    if args.kb and source != "lcm":
+        _refuse_unrecordable_names([source])
+    command = _command_line("start")
     console = Console(quiet=args.quiet)
     view = None
     if not args.no_view:
@@ -547,7 +615,9 @@ def cmd_show(args) -> int:
             if args.target is None:
                 raise CommandError("show pose needs FILE@FRAME, e.g. primctl show pose 86_01.amc@120 -o pose.png")
             _progress(f"wrote {show.show_pose(args.target, args.output, body)}")
-    except ValueError as error:  # bad files, numbers, formats; knowledge base errors
+    except ValueError as error:  # bad numbers and formats asked for; known errors keep their own exit status
+        if _error_kind(error) is not None:
+            raise
         raise CommandError(str(error)) from None
     return 0
 
@@ -572,6 +642,7 @@ def cmd_demo(args) -> int:
     try:
         run, segments, kb = learn_files(paths, config, kb_path=kb_path, command="primctl demo", fresh=not args.keep)
     except KeyboardInterrupt:
+        _ignore_further_interrupts()
         raise Interrupted(f"interrupted: {_saved_note(kb_path)}") from None
     kb.close()
     report = learning_report(run, segments)
@@ -679,13 +750,14 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
                                         "BVH, C3D); default: the bundled CMU recording 86_01")
     start.add_argument("--url", default="", type=lcm_url, help="LCM URL (default: LCM's own, UDP multicast on the lab network)")
-    start.add_argument("--prefix", default="PRIMCTL_",
+    start.add_argument("--prefix", default="PRIMCTL_", type=channel_prefix,
                        help="channel name prefix: sessions with different prefixes share a bus without seeing "
                             "each other's messages (default PRIMCTL_)")
     start.add_argument("--config", help="TOML configuration")
     start.add_argument("--kb", help="knowledge base to continue from and to save every change in")
-    start.add_argument("--speed", type=float, default=1.0, help="replay speed (1: real time, 0: as fast as possible)")
-    start.add_argument("--rate", type=float, default=120.0, help="--source lcm: the marker frame rate (Hz)")
+    start.add_argument("--speed", type=replay_speed, default=1.0,
+                       help="replay speed (1: real time, 0: as fast as possible; up to 1000)")
+    start.add_argument("--rate", type=frame_rate, default=120.0, help="--source lcm: the marker frame rate (Hz)")
     start.add_argument("--joints-like", help="--source lcm: listen to joint frames laid out (and timed) like this "
                                              "recording (AMC, BVH) instead of marker frames")
     _add_marker_options(start, "replay a joint-angle file as markers")
@@ -705,8 +777,9 @@ def build_parser() -> argparse.ArgumentParser:
     replay_cmd = sub.add_parser("replay", help="publish a recording on LCM (AMC, BVH, C3D, MCAP, LCM log)")
     replay_cmd.add_argument("file")
     replay_cmd.add_argument("--url", default="", type=lcm_url, help="LCM URL")
-    replay_cmd.add_argument("--speed", type=float, default=1.0, help="1: real time, 0: as fast as possible")
-    replay_cmd.add_argument("--prefix", default="PRIMCTL_", help="channel name prefix")
+    replay_cmd.add_argument("--speed", type=replay_speed, default=1.0,
+                            help="1: real time, 0: as fast as possible (up to 1000)")
+    replay_cmd.add_argument("--prefix", default="PRIMCTL_", type=channel_prefix, help="channel name prefix")
     replay_cmd.add_argument("--config", help="TOML configuration ([input].angle_scale)")
     _add_marker_options(replay_cmd, "publish a joint-angle file as markers")
     replay_cmd.set_defaults(handler=cmd_replay)
@@ -773,7 +846,7 @@ def _error_kind(error: BaseException) -> int | None:
     controller = sys.modules.get("primctl.live.controller")  # only imported by the live commands
     if controller is not None and isinstance(error, getattr(controller, "SaveError", ())):
         return EXIT_KNOWLEDGE_BASE
-    if isinstance(error, _core.CoreError) or (
+    if isinstance(error, (_core.CoreError, LiveError)) or (
             controller is not None and isinstance(error, getattr(controller, "EngineError", ()))):
         return EXIT_ENGINE
     if isinstance(error, OSError):
@@ -859,6 +932,13 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     warnings.showwarning = _show_warning
     try:
+        return _run(argv)
+    finally:
+        _restore_interrupts()  # for callers in the same process (tests); the command line exits now
+
+
+def _run(argv) -> int:
+    try:
         args = build_parser().parse_args(argv)
         if getattr(args, "kernel_cpd_penalty", 0) is None:
             from primctl.baselines import KERNEL_CPD_PENALTY
@@ -867,6 +947,11 @@ def main(argv=None) -> int:
     except SystemExit:
         raise
     except BaseException as error:  # noqa: BLE001 - the one place every failure ends up
+        if isinstance(error, (KeyboardInterrupt, Interrupted)):
+            _ignore_further_interrupts()
+        if isinstance(error, BrokenPipeError):  # `primctl kb info KB | head`: the reader has left, say nothing
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return EXIT_BROKEN_PIPE
         try:
             status = _error_kind(error)
         except Exception:  # noqa: BLE001 - a module that cannot even be imported: reported as internal below

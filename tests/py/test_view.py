@@ -161,20 +161,21 @@ def test_show_writes_tree_graph_primitive_gif_and_pose(learned_kb, tmp_path):
     assert Image.open(tmp_path / "pose.png").size == (480, 360)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["tree", "-o", "t.jpg"], "needs --kb"),
-    (["tree", "--kb", "{kb}", "-o", "t.jpg"], "written as .svg or .png"),
-    (["primitive", "99", "--kb", "{kb}", "-o", "p.gif"], "no primitive 99"),
-    (["primitive", "one", "--kb", "{kb}", "-o", "p.gif"], "'one' is not a primitive number"),
-    (["pose", "missing.amc@3", "-o", "p.png"], "missing.amc: no such file"),
-    (["pose", "{amc}", "-o", "p.png"], "FILE@FRAME"),
-    (["pose", "{amc}@99999", "-o", "p.png"], "has 4579 frames"),
+@pytest.mark.parametrize("args, message, status", [
+    (["tree", "-o", "t.jpg"], "needs --kb", 2),
+    (["tree", "--kb", "{kb}", "-o", "t.jpg"], "written as .svg or .png", 2),
+    # What the knowledge base does not hold: its exit status, as for generate (show made every error a 2).
+    (["primitive", "99", "--kb", "{kb}", "-o", "p.gif"], "no primitive 99", 5),
+    (["primitive", "one", "--kb", "{kb}", "-o", "p.gif"], "'one' is not a primitive number", 2),
+    (["pose", "missing.amc@3", "-o", "p.png"], "missing.amc: no such file", 2),
+    (["pose", "{amc}", "-o", "p.png"], "FILE@FRAME", 2),
+    (["pose", "{amc}@99999", "-o", "p.png"], "has 4579 frames", 2),
 ])
-def test_show_refuses_bad_requests_clearly(learned_kb, tmp_path, args, message):
+def test_show_refuses_bad_requests_clearly(learned_kb, tmp_path, args, message, status):
     amc = REPO / "python/primctl/data/cmu/86_01.amc.gz"
     args = [a.format(kb=learned_kb, amc=amc) for a in args]
     result = run_primctl("show", *args, cwd=tmp_path, check=False)
-    assert result.returncode == 2 and message in result.stderr, result.stderr
+    assert result.returncode == status and message in result.stderr, result.stderr
 
 
 def _tree_svg_showing(view, element_id: str, timeout: float = 10.0) -> str:

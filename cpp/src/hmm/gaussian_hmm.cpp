@@ -350,7 +350,10 @@ RowMatrix generate(const GaussianHmm& model, const GenerationSettings& settings)
     const Index T = static_cast<Index>(path.size());
     RowMatrix raw(T, model.dimension());
     for (Index t = 0; t < T; ++t) raw.row(t) = model.means.row(path[static_cast<size_t>(t)]);
-    if (settings.smoothing <= 0 || T < 2) return raw;
+    // Below a hundredth of a frame the Gaussian is a single sample to double precision (exp(-0.5 / 0.01^2) is 0),
+    // and a width that small squares to 0 (1e-200: the kernel became 0 / 0, every generated value NaN).
+    constexpr double kNoSmoothingBelow = 0.01;
+    if (settings.smoothing < kNoSmoothingBelow || T < 2) return raw;
     // Zero-phase Gaussian low-pass; the kernel is renormalised at the ends so the endpoints do not sag.
     // Three standard deviations, but never wider than the sequence: beyond it the kernel meets no frame (and a
     // radius from a huge smoothing would overflow int; 1e9 made the kernel's size negative and segfaulted).

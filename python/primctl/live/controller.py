@@ -501,7 +501,10 @@ class Session:
                 text += self._open_knowledge_base(folder)
             with open(config_path, "w") as handle:
                 handle.write(text)
-            self.bus = lcm.LCM(self.bus_url)
+            try:
+                self.bus = lcm.LCM(self.bus_url)
+            except RuntimeError as error:  # an address LCM cannot use (LCM says why on stderr)
+                raise EngineError(f"LCM cannot use {self.bus_url or 'its default URL'} ({error})") from None
             if self.kb is not None or view is not None:
                 self.persistence = Persistence(self.kb, self.config, self.recording.path if self.recording is not None
                                                else "lcm", lambda first: self._command("resend", str(first)))
@@ -536,7 +539,8 @@ class Session:
         summary = self.summary
         summary.saved_segments = self.persistence.saved
         summary.saved_state = self.persistence.sequence
-        summary.published_state = self.last_status.get("state_sequence", 0)
+        # The engine's last status can be older than its last state message.
+        summary.published_state = max(self.last_status.get("state_sequence", 0), summary.saved_state)
         try:
             if summary.failure is None:  # a failed session stays marked unfinished, like an interrupted one
                 self.kb.end_file(summary.segments)

@@ -184,6 +184,18 @@ TEST(GaussianHmm, GenerationRefusesSmoothingOutOfRangeAndStaysInsideItsFramesFor
     const RowMatrix g = generate(m, widest);
     ASSERT_EQ(g.rows(), 4);
     for (Index t = 0; t < g.rows(); ++t) EXPECT_NEAR(g(t, 0), 1.5, 1e-3);
+    // The narrowest widths in range filter nothing: `--smoothing 1e-200` generated NaN everywhere (its square
+    // is 0, the kernel 0 / 0).
+    GenerationSettings none;
+    none.smoothing = 0;
+    const RowMatrix raw = generate(m, none);
+    for (double tiny : {1e-200, 5e-324, 1e-3}) {
+        GenerationSettings s;
+        s.smoothing = tiny;
+        const RowMatrix out = generate(m, s);
+        EXPECT_TRUE(out.allFinite()) << tiny;
+        EXPECT_EQ(out, raw) << tiny;
+    }
 }
 
 TEST(GaussianHmm, DistanceIsZeroToItselfSymmetricAndGrowsWithDifference) {

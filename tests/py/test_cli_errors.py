@@ -1,0 +1,95 @@
+"""Command-line arguments and moments a hostile user found that still ended in a traceback or an internal error:
+each must be one line 'primctl ...' with its exit status, refused before anything starts."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import run_primctl
+
+from primctl import data
+from primctl.live.netns import in_namespace
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["replay", "x.amc", "--speed", "1e-300"], "--speed: 1e-300 is too slow"),   # OverflowError, exit 70
+    (["replay", "x.amc", "--speed", "-1"], "--speed: -1 is out of range [0, 1000]"),  # was accepted
+    (["replay", "x.amc", "--speed", "nan"], "--speed: nan is out of range"),     # was accepted
+    (["start", "--rate", "nan"], "--rate: nan is out of range [1, 10000]"),      # ValueError, exit 70
+    (["start", "--rate", "0"], "--rate: 0 is out of range [1, 10000]"),          # was accepted
+    (["start", "--prefix", "A" * 300], "is not a channel prefix: 1 to 53"),      # "LCM Error: channel name too long"
+    (["replay", "x.amc", "--prefix", "bad prefix"], "is not a channel prefix"),
+])
+def test_absurd_arguments_are_refused_before_anything_starts(args, needle):
+    result = run_primctl(*args, check=False)
+    assert result.returncode == 2, result.stderr
+    assert needle in result.stderr and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_an_address_lcm_cannot_use_is_an_engine_error_not_an_internal_one(tmp_path):
+    # udpm://999.1.1.1 passes the URL's form but LCM cannot open it: RuntimeError, exit 70 (start and replay).
+    if os.geteuid() != 0:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    url = "udpm://999.1.1.1:7667?ttl=0"
+    for args in (["start", "--url", url, "--no-view"], ["replay", str(data.recording("13_30")), "--url", url]):
+        result = subprocess.run(in_namespace([sys.executable, "-m", "primctl.cli", *args]), capture_output=True,
+                                text=True, timeout=120)
+        assert result.returncode == 6, result.stderr
+        assert "LCM cannot use udpm://999.1.1.1:7667?ttl=0" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_names_that_are_not_utf8_are_escaped_or_refused_not_an_internal_error(tmp_path):
+    # A --kb name in another encoding crashed recording the command line (UnicodeEncodeError, exit 70) and left
+    # the file behind; so did `start --source` of such a file.
+    kb = os.fsdecode(bytes(tmp_path) + b"/kb\xfe.sqlite")
+    result = run_primctl("learn", data.recording("13_30"), "--kb", kb, check=False)
+    assert result.returncode == 0, result.stderr
+    from primctl.knowledge import open_knowledge_base
+    handle = open_knowledge_base(kb)
+    assert "kb\\xfe.sqlite" in handle.sessions()[0]["command"]
+    handle.close()
+    odd = os.fsdecode(bytes(tmp_path) + b"/take\xff.amc.gz")
+    os.symlink(data.recording("13_30"), odd)
+    result = run_primctl("start", "--source", odd, "--no-view", "--kb", tmp_path / "live.sqlite", check=False)
+    assert result.returncode == 2 and "must be printable UTF-8 text" in result.stderr, result.stderr
+    assert not (tmp_path / "live.sqlite").exists()
+
+
+def test_ctrl_c_twice_while_learning_is_still_one_line(tmp_path):
+    # The second Ctrl-C landed while the first was being reported (in the error path's imports): a traceback.
+    recordings = [str(data.recording(name)) for name in data.DEMO_RECORDINGS]
+    for k, gap in enumerate((0.005, 0.01, 0.02)):
+        learn = subprocess.Popen([sys.executable, "-m", "primctl.cli", "learn", *recordings,
+                                  "--kb", str(tmp_path / f"kb{k}.sqlite")],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        first = learn.stderr.readline()  # the first progress line: learning is under way
+        assert first.startswith("[1/"), first
+        learn.send_signal(signal.SIGINT)
+        time.sleep(gap)
+        learn.send_signal(signal.SIGINT)
+        out, err = learn.communicate(timeout=60)
+        assert learn.returncode == 130, err
+        assert "Traceback" not in err and "interrupted" in err, err
+
+
+def test_a_reader_leaving_the_output_early_is_not_an_error_message(tmp_path):
+    # `primctl kb info KB | head -3` printed "primctl: Broken pipe" and exit 7.
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", data.recording("13_30"), "--kb", kb)
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader has left before the first line: every write fails (EPIPE)
+    result = subprocess.run([sys.executable, "-m", "primctl.cli", "kb", "info", str(kb)], stdout=write_end,
+                            stderr=subprocess.PIPE, text=True, timeout=60)
+    os.close(write_end)
+    assert result.returncode == 141, result.stderr
+    assert result.stderr == "", result.stderr
+
+
+def test_show_keeps_the_exit_status_of_a_knowledge_base_error(tmp_path):
+    # show turned every ValueError (a damaged or missing knowledge base included) into "bad arguments", exit 2.
+    result = run_primctl("show", "tree", "--kb", tmp_path / "none.sqlite", "-o", tmp_path / "t.svg", check=False)
+    assert result.returncode == 5, result.stderr
