@@ -160,8 +160,11 @@ if(PRIMCTL_BUILD_ENGINE)
 
   add_executable(primd primd/main.cpp)
   target_link_libraries(primd PRIVATE primd_support primctl::core PkgConfig::LCM primctl_warnings)
+  # The settings primd would run with, printed back from its configuration file (the round-trip test).
+  add_executable(primd-settings primd/print_settings.cpp)
+  target_link_libraries(primd-settings PRIVATE primd_support primctl::core primctl_warnings)
   if(DEFINED SKBUILD)
-    install(TARGETS primd DESTINATION ${SKBUILD_SCRIPTS_DIR})
+    install(TARGETS primd primd-settings DESTINATION ${SKBUILD_SCRIPTS_DIR})
     install(DIRECTORY ${lcm_out}/python/primctl_msgs DESTINATION .)
     install(FILES ${lcm_jar} DESTINATION ${SKBUILD_DATA_DIR}/share/primctl)
   endif()

@@ -6,28 +6,14 @@
 
 #include "primctl/clustering/primitive_tree.hpp"
 #include "primctl/common/error.hpp"
+#include "settings_binding.hpp"
 
 namespace py = pybind11;
 using namespace primctl;
 using namespace primctl::clustering;
 
 void bind_clustering(py::module_& m) {
-    py::class_<TreeSettings>(m, "TreeSettings", "Settings of the primitive tree (see primitive_tree.hpp).")
-        .def(py::init<>())
-        .def_readwrite("segment_states", &TreeSettings::segment_states)
-        .def_readwrite("group_states", &TreeSettings::group_states)
-        .def_readwrite("min_frames_per_state", &TreeSettings::min_frames_per_state)
-        .def_readwrite("min_segment_frames", &TreeSettings::min_segment_frames)
-        .def_readwrite("max_iterations", &TreeSettings::max_iterations)
-        .def_readwrite("retrain_iterations", &TreeSettings::retrain_iterations)
-        .def_readwrite("variance_floor", &TreeSettings::variance_floor)
-        .def_readwrite("accept_factor", &TreeSettings::accept_factor)
-        .def_readwrite("tightness", &TreeSettings::tightness)
-        .def_readwrite("min_group_size", &TreeSettings::min_group_size)
-        .def_readwrite("max_exemplars", &TreeSettings::max_exemplars)
-        .def_readwrite("max_kept_exemplars", &TreeSettings::max_kept_exemplars)
-        .def_readwrite("max_nodes", &TreeSettings::max_nodes)
-        .def_readwrite("distance_history", &TreeSettings::distance_history);
+    bindings::bind_settings<TreeSettings>(m, "TreeSettings", "Settings of the primitive tree (see primitive_tree.hpp).");
     m.def("tree_setting_names", &tree_setting_names);
 
     py::class_<Exemplar, ExemplarPtr>(m, "Exemplar", "A learned segment: its data (T, D) and its HMM.")

@@ -8,6 +8,7 @@
 #include "primctl/engine/learner.hpp"
 #include "primctl/engine/marker_learner.hpp"
 #include "primctl/engine/snapshot.hpp"
+#include "settings_binding.hpp"
 
 namespace py = pybind11;
 using namespace primctl;
@@ -15,7 +16,28 @@ using namespace primctl::engine;
 
 namespace {
 using FrameArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+// What spans the settings structs: their ranges by table, and their text for primd's configuration file.
+template <typename... Settings>
+void bind_setting_tables(py::module_& m) {
+    m.def(
+        "setting_ranges",
+        [] {
+            py::dict out;
+            (..., [&] {
+                py::dict table;
+                for (const auto& r : setting_ranges<Settings>()) table[py::str(r.name)] = r;
+                out[SettingsTable<Settings>::name] = table;
+            }());
+            return out;
+        },
+        "The core's allowed ranges, {'segmentation' | 'tree' | 'learner' | 'generation': {setting: SettingRange}}: "
+        "the settings structs refuse values outside them (primctl::Error naming the setting, value and range).");
+    (m.def("settings_text", [](const Settings& settings) { return settings_text(settings); }, py::arg("settings"),
+           "The settings as primd's configuration file takes them: one '<table>.<name> = <value>' line per field."),
+     ...);
 }
+}  // namespace
 
 void bind_engine(py::module_& m) {
     py::class_<SettingRange>(m, "SettingRange", "The allowed range of a numeric setting (defined in the core).")
@@ -27,31 +49,9 @@ void bind_engine(py::module_& m) {
         .def("contains", &SettingRange::contains, py::arg("value"))
         .def_property_readonly("text", &SettingRange::text)
         .def("__repr__", [](const SettingRange& r) { return "<SettingRange " + r.name + " " + r.text() + ">"; });
-    m.def(
-        "setting_ranges",
-        [] {
-            py::dict out;
-            const std::pair<const char*, const std::vector<SettingRange>*> tables[] = {
-                {"segmentation", &segmentation::segmenter_setting_ranges()},
-                {"tree", &clustering::tree_setting_ranges()},
-                {"learner", &learner_setting_ranges()},
-                {"generation", &hmm::generation_setting_ranges()},
-            };
-            for (const auto& [name, ranges] : tables) {
-                py::dict table;
-                for (const auto& r : *ranges) table[py::str(r.name)] = r;
-                out[name] = table;
-            }
-            return out;
-        },
-        "The core's allowed ranges, {'segmentation' | 'tree' | 'learner' | 'generation': {setting: SettingRange}}: "
-        "the settings structs refuse values outside them (primctl::Error naming the setting, value and range).");
-
-    py::class_<LearnerSettings>(m, "LearnerSettings")
-        .def(py::init<>())
-        .def_readwrite("segmentation", &LearnerSettings::segmentation)
-        .def_readwrite("tree", &LearnerSettings::tree)
-        .def_readwrite("max_segment_frames", &LearnerSettings::max_segment_frames);
+    bindings::bind_settings<LearnerSettings>(m, "LearnerSettings", "Settings of the learner (see learner.hpp).");
+    bind_setting_tables<segmentation::SegmenterSettings, clustering::TreeSettings, LearnerSettings,
+                        hmm::GenerationSettings>(m);
 
     py::enum_<EventKind>(m, "EventKind")
         .value("segment", EventKind::kSegment)

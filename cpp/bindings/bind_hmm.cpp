@@ -6,6 +6,7 @@
 
 #include "primctl/common/error.hpp"
 #include "primctl/hmm/gaussian_hmm.hpp"
+#include "settings_binding.hpp"
 
 namespace py = pybind11;
 using namespace primctl;
@@ -109,10 +110,7 @@ void bind_hmm(py::module_& m) {
             return py::make_tuple(d.log_probability, py::array_t<int>(d.states.size(), d.states.data()));
         },
         py::arg("model"), py::arg("sequence"), "(log probability of the best path, int32 states (T,)).");
-    py::class_<GenerationSettings>(m, "GenerationSettings")
-        .def(py::init<>())
-        .def_readwrite("smoothing", &GenerationSettings::smoothing)
-        .def_readwrite("max_length", &GenerationSettings::max_length);
+    bindings::bind_settings<GenerationSettings>(m, "GenerationSettings", "Settings of hmm_generate (see gaussian_hmm.hpp).");
     m.def(
         "hmm_generate", [](const GaussianHmm& model, const GenerationSettings& settings) { return generate(model, settings); },
         py::arg("model"), py::arg("settings") = GenerationSettings{},

@@ -8,6 +8,7 @@
 #include "primctl/segmentation/online_viterbi.hpp"
 #include "primctl/segmentation/segmenter.hpp"
 #include "primctl/segmentation/window_distances.hpp"
+#include "settings_binding.hpp"
 
 namespace py = pybind11;
 using namespace primctl;
@@ -26,32 +27,15 @@ py::array_t<Index> to_array(const std::vector<Index>& values) {
 }  // namespace
 
 void bind_segmentation(py::module_& m) {
-    py::enum_<InvalidFramePolicy>(m, "InvalidFramePolicy")
-        .value("skip", InvalidFramePolicy::kSkip)
-        .value("hold", InvalidFramePolicy::kHold);
+    bindings::bind_enum<InvalidFramePolicy>(m, "InvalidFramePolicy");
 
     py::enum_<StepStatus>(m, "StepStatus")
         .value("accepted", StepStatus::kAccepted)
         .value("invalid_skipped", StepStatus::kInvalidSkipped)
         .value("invalid_held", StepStatus::kInvalidHeld);
 
-    py::class_<SegmenterSettings>(m, "SegmenterSettings", "Settings of the streaming segmenter (see segmenter.hpp).")
-        .def(py::init<>())
-        .def_readwrite("input_width", &SegmenterSettings::input_width)
-        .def_readwrite("channels", &SegmenterSettings::channels)
-        .def_readwrite("channel_scale", &SegmenterSettings::channel_scale)
-        .def_readwrite("downsample", &SegmenterSettings::downsample)
-        .def_readwrite("embedding_dimension", &SegmenterSettings::embedding_dimension)
-        .def_readwrite("embedding_delay", &SegmenterSettings::embedding_delay)
-        .def_readwrite("window_length", &SegmenterSettings::window_length)
-        .def_readwrite("kept_windows", &SegmenterSettings::kept_windows)
-        .def_readwrite("kernel_width", &SegmenterSettings::kernel_width)
-        .def_readwrite("kernel_width_scale", &SegmenterSettings::kernel_width_scale)
-        .def_readwrite("kernel_width_neighbours", &SegmenterSettings::kernel_width_neighbours)
-        .def_readwrite("kernel_width_warmup", &SegmenterSettings::kernel_width_warmup)
-        .def_readwrite("switch_cost", &SegmenterSettings::switch_cost)
-        .def_readwrite("max_decision_lag", &SegmenterSettings::max_decision_lag)
-        .def_readwrite("invalid_frames", &SegmenterSettings::invalid_frames);
+    bindings::bind_settings<SegmenterSettings>(m, "SegmenterSettings",
+                                               "Settings of the streaming segmenter (see segmenter.hpp).");
     m.def(
         "preprocess",
         [](FrameArray frames, const SegmenterSettings& settings) {

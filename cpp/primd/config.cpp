@@ -5,8 +5,10 @@
 #include <limits>
 #include <sstream>
 #include <stdexcept>
+#include <type_traits>
 
 #include "primctl/common/error.hpp"
+#include "primctl/common/settings_table.hpp"
 
 namespace primd {
 
@@ -91,43 +93,53 @@ std::vector<std::string> ConfigFile::all(const std::string& key) const {
     return out;
 }
 
+namespace {
+
+// One field of a settings table by its type; lists may be absent (empty), everything else must be there.
+void read_value(const ConfigFile& c, const std::string& key, int& value) { value = int_setting(c, key); }
+void read_value(const ConfigFile& c, const std::string& key, double& value) { value = c.number(key); }
+template <typename T>
+void read_value(const ConfigFile& c, const std::string& key, std::vector<T>& values) {
+    values.clear();
+    for (const auto& item : split(c.text(key, ""))) {
+        size_t used = 0;
+        T v{};
+        try {
+            if constexpr (std::is_integral_v<T>) v = std::stoi(item, &used);
+            else v = std::stod(item, &used);
+        } catch (const std::logic_error&) {
+            used = 0;  // not a number, or beyond the type's range
+        }
+        primctl::require(used == item.size(), c.path(), ": ", key, " = '", c.text(key), "': '", item, "' is not ",
+                         std::is_integral_v<T> ? "an integer" : "a number");
+        values.push_back(v);
+    }
+}
+template <typename E>
+std::enable_if_t<std::is_enum_v<E>> read_value(const ConfigFile& c, const std::string& key, E& value) {
+    const std::string name = c.text(key);
+    const auto found = primctl::enum_value<E>(name);
+    primctl::require(found.has_value(), key, " must be one of ", primctl::enum_names_text<E>(), ", got '", name, "'");
+    value = *found;
+}
+
+// Every field of S from "<table>.<name>", nested tables under their own name.
+template <typename S>
+void read_table(const ConfigFile& c, S& settings) {
+    primctl::for_each_field<S>([&](const auto& f) {
+        auto& value = settings.*(f.member);
+        if constexpr (primctl::has_settings_table<std::decay_t<decltype(value)>>)
+            read_table(c, value);
+        else
+            read_value(c, std::string(primctl::SettingsTable<S>::name) + "." + f.name, value);
+    });
+}
+
+}  // namespace
+
 primctl::engine::LearnerSettings learner_settings(const ConfigFile& c) {
     primctl::engine::LearnerSettings s;
-    auto& g = s.segmentation;
-    g.input_width = int_setting(c, "segmentation.input_width");
-    for (const auto& v : split(c.text("segmentation.channels", ""))) g.channels.push_back(std::stoi(v));
-    for (const auto& v : split(c.text("segmentation.channel_scale", ""))) g.channel_scale.push_back(std::stod(v));
-    g.downsample = int_setting(c, "segmentation.downsample");
-    g.embedding_dimension = int_setting(c, "segmentation.embedding_dimension");
-    g.embedding_delay = int_setting(c, "segmentation.embedding_delay");
-    g.window_length = int_setting(c, "segmentation.window_length");
-    g.kept_windows = int_setting(c, "segmentation.kept_windows");
-    g.kernel_width = c.number("segmentation.kernel_width");
-    g.kernel_width_scale = c.number("segmentation.kernel_width_scale");
-    g.kernel_width_neighbours = int_setting(c, "segmentation.kernel_width_neighbours");
-    g.kernel_width_warmup = int_setting(c, "segmentation.kernel_width_warmup");
-    g.switch_cost = c.number("segmentation.switch_cost");
-    g.max_decision_lag = int_setting(c, "segmentation.max_decision_lag");
-    const std::string policy = c.text("segmentation.invalid_frames");
-    primctl::require(policy == "skip" || policy == "hold", "segmentation.invalid_frames must be 'skip' or 'hold', got '",
-            policy, "'");
-    g.invalid_frames = policy == "hold" ? primctl::segmentation::InvalidFramePolicy::kHold : primctl::segmentation::InvalidFramePolicy::kSkip;
-    auto& t = s.tree;
-    t.segment_states = int_setting(c, "tree.segment_states");
-    t.group_states = int_setting(c, "tree.group_states");
-    t.min_frames_per_state = int_setting(c, "tree.min_frames_per_state");
-    t.min_segment_frames = int_setting(c, "tree.min_segment_frames");
-    t.max_iterations = int_setting(c, "tree.max_iterations");
-    t.retrain_iterations = int_setting(c, "tree.retrain_iterations");
-    t.variance_floor = c.number("tree.variance_floor");
-    t.accept_factor = c.number("tree.accept_factor");
-    t.tightness = c.number("tree.tightness");
-    t.min_group_size = int_setting(c, "tree.min_group_size");
-    t.max_exemplars = int_setting(c, "tree.max_exemplars");
-    t.distance_history = int_setting(c, "tree.distance_history");
-    t.max_kept_exemplars = int_setting(c, "tree.max_kept_exemplars");
-    t.max_nodes = int_setting(c, "tree.max_nodes");
-    s.max_segment_frames = int_setting(c, "learner.max_segment_frames");
+    read_table(c, s);
     return s;
 }
 

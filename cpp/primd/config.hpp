@@ -1,7 +1,7 @@
 #pragma once
 // primd's configuration file, written by the controller (primctl start): one `key = value` per line, `#`
-// comments; repeated keys accumulate (markers, channels). Every setting is written out by the controller, so
-// defaults live in one place (the Python configuration mirrored from the core's settings structs).
+// comments; repeated keys accumulate (markers). Every setting is written out by the controller, so defaults
+// live in one place (the core's settings structs, which the Python configuration mirrors).
 #include <map>
 #include <string>
 #include <vector>
@@ -20,13 +20,15 @@ public:
     long integer(const std::string& key) const;
     std::vector<std::string> all(const std::string& key) const;
     bool has(const std::string& key) const { return values_.count(key) > 0; }
+    const std::string& path() const { return path_; }
 
 private:
     std::string path_;
     std::map<std::string, std::vector<std::pair<int, std::string>>> values_;  // key -> (line, value)
 };
 
-// The learner's settings from the configuration file (every field spelled out by the controller).
+// The learner's settings from the configuration file: every field of LearnerSettings' table (and its nested
+// tables) as "<table>.<name>", spelled out by the controller (primctl::settings_text). Lists may be absent.
 primctl::engine::LearnerSettings learner_settings(const ConfigFile& config);
 
 }  // namespace primd

@@ -1,9 +1,10 @@
 """Configuration: defined once, read from TOML.
 
-`SegmenterConfig` mirrors the C++ `SegmenterSettings` field by field (tests/py/test_config.py checks that the
-two lists agree) and takes its defaults from the C++ struct, so the defaults live in one place
-(cpp/include/primctl/segmentation/segmenter.hpp, where they are explained). `InputConfig` says how a
-recording becomes the segmenter's input: which channels, in which units, at which rate.
+`SegmenterConfig`, `TreeConfig` and `LearnerConfig` are made from the core's settings structs: each has one
+field per field of the struct's table (SettingsTable<S>, next to the struct in cpp/include/primctl/...: name,
+type, default, allowed range and meaning), which the bindings expose (fields()), so that a field the core gains
+reaches the configuration, its checks and primd without being written again. `InputConfig` says how a recording
+becomes the segmenter's input: which channels, in which units, at which rate.
 """
 
 from __future__ import annotations
@@ -15,11 +16,6 @@ from typing import Any
 
 from primctl import _core
 from primctl.tomlfile import read_toml
-
-_SEGMENTER_DEFAULTS = _core.SegmenterSettings()
-_TREE_DEFAULTS = _core.TreeSettings()
-_LEARNER_DEFAULTS = _core.LearnerSettings()
-_POLICIES = {"skip": _core.InvalidFramePolicy.skip, "hold": _core.InvalidFramePolicy.hold}
 
 
 class ConfigError(ValueError):
@@ -47,62 +43,76 @@ class Range:
         return (f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}{')' if self.high_open else ']'}")
 
 
-_CORE_RANGES = _core.setting_ranges()
-
-
-def _core_range(table: str, name: str) -> Range | None:
-    """The core's allowed range of a setting it defines (cpp/include/primctl/...: one definition, used by the
-    C++ settings checks and here, so that a file's value is refused with its key before anything runs)."""
-    found = _CORE_RANGES.get(table, {}).get(name)
+def _core_range(found) -> Range | None:
     return None if found is None else Range(found.min, found.max, found.min_open, found.max_open)
 
 
-def _default(name, defaults=_SEGMENTER_DEFAULTS, table: str = "segmentation"):
-    """A field with the C++ struct's default and the core's allowed range for a numeric setting (for a list, of
-    each entry)."""
-    value = getattr(defaults, name)
-    allowed = _core_range(table, name)
-    metadata = {"range": allowed} if allowed is not None else {}
-    if isinstance(value, list):
-        return dataclasses.field(default_factory=lambda v=value: list(v), metadata=metadata)
-    if name == "invalid_frames":
-        return dataclasses.field(default=value.name, metadata=metadata)
-    return dataclasses.field(default=value, metadata=metadata)
+def _mirrors(settings_class):
+    """Makes the decorated class a dataclass with the fields of a core settings struct (settings_class.fields():
+    name, type, default, allowed range, choices and doc, in declaration order; nested tables are tables of their
+    own here), and to_core(). The range (for a list, of each entry) goes in the field's metadata."""
+
+    def make(cls):
+        annotations = {}
+        for f in settings_class.fields():
+            if f["type"] == "table":
+                continue
+            annotations[f["name"]] = f["type"]
+            metadata = {"doc": f["doc"]}
+            if f["range"] is not None:
+                metadata["range"] = _core_range(f["range"])
+            if f["choices"] is not None:
+                metadata["choices"] = dict(f["choices"])
+            default = f["default"]
+            if isinstance(default, list):
+                setattr(cls, f["name"], dataclasses.field(default_factory=lambda v=default: list(v), metadata=metadata))
+            else:
+                setattr(cls, f["name"], dataclasses.field(default=default, metadata=metadata))
+        cls.__annotations__ = annotations
+        cls.core_settings = settings_class
+        cls.to_core = _to_core
+        return dataclasses.dataclass(cls)
+
+    return make
+
+
+def _to_core(self, **tables):
+    """The core's settings struct of these values, after the range checks; `tables` gives the nested tables
+    (LearnerConfig: segmentation=, tree=)."""
+    table = self.core_settings.table
+    check_ranges(self, table)
+    settings = self.core_settings()
+    for field in dataclasses.fields(self):
+        value = getattr(self, field.name)
+        choices = field.metadata.get("choices")
+        if choices is not None:
+            if value not in choices:
+                raise ConfigError(f"{table}.{field.name} must be one of {sorted(choices)}, got {value!r}")
+            value = choices[value]
+        setattr(settings, field.name, value)
+    for name, value in tables.items():
+        setattr(settings, name, value)
+    return settings
 
 
 def _ranged(default, allowed: Range):
     return dataclasses.field(default=default, metadata={"range": allowed})
 
 
-@dataclasses.dataclass
+@_mirrors(_core.SegmenterSettings)
 class SegmenterConfig:
-    input_width: int = _default("input_width")
-    channels: list[int] = _default("channels")
-    channel_scale: list[float] = _default("channel_scale")
-    downsample: int = _default("downsample")
-    embedding_dimension: int = _default("embedding_dimension")
-    embedding_delay: int = _default("embedding_delay")
-    window_length: int = _default("window_length")
-    kept_windows: int = _default("kept_windows")
-    kernel_width: float = _default("kernel_width")
-    kernel_width_scale: float = _default("kernel_width_scale")
-    kernel_width_neighbours: int = _default("kernel_width_neighbours")
-    kernel_width_warmup: int = _default("kernel_width_warmup")
-    switch_cost: float = _default("switch_cost")
-    max_decision_lag: int = _default("max_decision_lag")
-    invalid_frames: str = _default("invalid_frames")
+    """The C++ segmentation::SegmenterSettings (cpp/include/primctl/segmentation/segmenter.hpp)."""
 
-    def to_core(self) -> _core.SegmenterSettings:
-        check_ranges(self, "segmentation")
-        settings = _core.SegmenterSettings()
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if field.name == "invalid_frames":
-                if value not in _POLICIES:
-                    raise ConfigError(f"segmentation.invalid_frames must be one of {sorted(_POLICIES)}, got {value!r}")
-                value = _POLICIES[value]
-            setattr(settings, field.name, value)
-        return settings
+
+@_mirrors(_core.TreeSettings)
+class TreeConfig:
+    """The C++ clustering::TreeSettings (cpp/include/primctl/clustering/primitive_tree.hpp)."""
+
+
+@_mirrors(_core.LearnerSettings)
+class LearnerConfig:
+    """The C++ engine::LearnerSettings' own fields (cpp/include/primctl/engine/learner.hpp); its segmentation and
+    tree are the tables above: to_core(segmentation=..., tree=...)."""
 
 
 def _value_text(value) -> str:
@@ -138,43 +148,6 @@ def check_config(config: "Config", source: str | None = None) -> None:
     if tree.max_kept_exemplars < tree.max_exemplars:
         raise ConfigError(f"{prefix}tree.max_kept_exemplars = {tree.max_kept_exemplars} must be >= "
                           f"tree.max_exemplars = {tree.max_exemplars}")
-
-
-def _copy_to(config, core):
-    for field in dataclasses.fields(config):
-        setattr(core, field.name, getattr(config, field.name))
-    return core
-
-
-@dataclasses.dataclass
-class TreeConfig:
-    """Mirrors the C++ clustering::TreeSettings (cpp/include/primctl/clustering/primitive_tree.hpp)."""
-
-    segment_states: int = _default("segment_states", _TREE_DEFAULTS, "tree")
-    group_states: int = _default("group_states", _TREE_DEFAULTS, "tree")
-    min_frames_per_state: int = _default("min_frames_per_state", _TREE_DEFAULTS, "tree")
-    min_segment_frames: int = _default("min_segment_frames", _TREE_DEFAULTS, "tree")
-    max_iterations: int = _default("max_iterations", _TREE_DEFAULTS, "tree")
-    retrain_iterations: int = _default("retrain_iterations", _TREE_DEFAULTS, "tree")
-    variance_floor: float = _default("variance_floor", _TREE_DEFAULTS, "tree")
-    accept_factor: float = _default("accept_factor", _TREE_DEFAULTS, "tree")
-    tightness: float = _default("tightness", _TREE_DEFAULTS, "tree")
-    min_group_size: int = _default("min_group_size", _TREE_DEFAULTS, "tree")
-    max_exemplars: int = _default("max_exemplars", _TREE_DEFAULTS, "tree")
-    distance_history: int = _default("distance_history", _TREE_DEFAULTS, "tree")
-    max_kept_exemplars: int = _default("max_kept_exemplars", _TREE_DEFAULTS, "tree")
-    max_nodes: int = _default("max_nodes", _TREE_DEFAULTS, "tree")
-
-    def to_core(self) -> _core.TreeSettings:
-        check_ranges(self, "tree")
-        return _copy_to(self, _core.TreeSettings())
-
-
-@dataclasses.dataclass
-class LearnerConfig:
-    """Mirrors the scalar fields of the C++ engine::LearnerSettings."""
-
-    max_segment_frames: int = _default("max_segment_frames", _LEARNER_DEFAULTS, "learner")
 
 
 # Joints left out of the segmenter's input by default: the root (global position and heading say where the

@@ -13,20 +13,6 @@ DEFAULT_URL = ""  # LCM's default: udpm://239.255.76.67:7667?ttl=0 on a lab netw
 DEFAULT_PREFIX = "PRIMCTL_"
 
 
-def _fields(prefix: str, settings, names) -> list[str]:
-    lines = []
-    for name in names:
-        value = getattr(settings, name)
-        if isinstance(value, list):
-            value = ",".join(repr(float(v)) if isinstance(v, float) else str(v) for v in value)
-        elif hasattr(value, "name") and not isinstance(value, (int, float, str)):
-            value = value.name
-        elif isinstance(value, float):
-            value = repr(value)
-        lines.append(f"{prefix}.{name} = {value}")
-    return lines
-
-
 def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: str = DEFAULT_URL,
                        prefix: str = DEFAULT_PREFIX, body=None, session: int = 0,
                        input_sessions: str = "any") -> str:
@@ -39,9 +25,7 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
         raise ValueError(f"input_sessions must be 'own' or 'any', got {input_sessions!r}")
     lines = ["# primd configuration, written by primctl", f"lcm_url = {url}", f"channel_prefix = {prefix}",
              f"input = {input_kind}", f"session = {int(session)}", f"input_sessions = {input_sessions}"]
-    lines += _fields("segmentation", settings.segmentation, _core.segmenter_setting_names())
-    lines += _fields("tree", settings.tree, _core.tree_setting_names())
-    lines.append(f"learner.max_segment_frames = {settings.max_segment_frames}")
+    lines += _core.settings_text(settings).splitlines()  # every field of every table, by the core's field tables
     if input_kind == "markers":
         if body is None:
             raise ValueError("marker input needs the body model")

@@ -16,11 +16,9 @@ EVENT_NAMES = {_core.EventKind.segment: "segment", _core.EventKind.primitive_for
 
 
 def learner_settings(motion: Motion, config: Config, segmentation=None) -> _core.LearnerSettings:
-    settings = _core.LearnerSettings()
-    settings.segmentation = segmentation if segmentation is not None else segmenter_settings(motion, config)
-    settings.tree = config.tree.to_core()
-    settings.max_segment_frames = config.learner.max_segment_frames
-    return settings
+    return config.learner.to_core(
+        segmentation=segmentation if segmentation is not None else segmenter_settings(motion, config),
+        tree=config.tree.to_core())
 
 
 def event_dict(event: _core.Event, source: str) -> dict:

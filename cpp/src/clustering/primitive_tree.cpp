@@ -10,53 +10,10 @@
 
 namespace primctl::clustering {
 
-const std::vector<std::string>& tree_setting_names() {
-    static const std::vector<std::string> names = {
-        "segment_states", "group_states", "min_frames_per_state", "min_segment_frames", "max_iterations",
-        "retrain_iterations",
-        "variance_floor", "accept_factor", "tightness",     "min_group_size",       "max_exemplars",
-        "distance_history", "max_kept_exemplars", "max_nodes"};
-    return names;
-}
-
-const std::vector<SettingRange>& tree_setting_ranges() {
-    static const std::vector<SettingRange> ranges = {
-        {"segment_states", 1, 100},
-        {"group_states", 1, 100},
-        {"min_frames_per_state", 1, 10000},
-        {"min_segment_frames", 2, 1000000},
-        {"max_iterations", 0, 10000},
-        {"retrain_iterations", 0, 10000},
-        {"variance_floor", 0, 1e6, true},  // > 0
-        {"accept_factor", 0, 100, true},   // > 0
-        {"tightness", 0, 1, true, true},   // (0, 1)
-        {"min_group_size", 2, 10000},
-        {"max_exemplars", 2, 10000},        // and >= min_group_size; pairwise distances grow as its square
-        {"distance_history", 1, 1000000},
-        {"max_kept_exemplars", 2, 1000000}, // and >= max_exemplars
-        {"max_nodes", 1, 100000},
-    };
-    return ranges;
-}
-
 namespace {
 
 const TreeSettings& validated(const TreeSettings& s) {
-    const auto& r = tree_setting_ranges();
-    require_in_range(r, "segment_states", s.segment_states);
-    require_in_range(r, "group_states", s.group_states);
-    require_in_range(r, "min_frames_per_state", s.min_frames_per_state);
-    require_in_range(r, "min_segment_frames", s.min_segment_frames);
-    require_in_range(r, "max_iterations", s.max_iterations);
-    require_in_range(r, "retrain_iterations", s.retrain_iterations);
-    require_in_range(r, "variance_floor", s.variance_floor);
-    require_in_range(r, "accept_factor", s.accept_factor);
-    require_in_range(r, "tightness", s.tightness);
-    require_in_range(r, "min_group_size", s.min_group_size);
-    require_in_range(r, "max_exemplars", s.max_exemplars);
-    require_in_range(r, "distance_history", s.distance_history);
-    require_in_range(r, "max_kept_exemplars", s.max_kept_exemplars);
-    require_in_range(r, "max_nodes", s.max_nodes);
+    validate(s);
     require(s.max_exemplars >= s.min_group_size, "max_exemplars (", s.max_exemplars,
             ") must be >= min_group_size (", s.min_group_size, ")");
     require(s.max_kept_exemplars >= s.max_exemplars, "max_kept_exemplars (", s.max_kept_exemplars,

@@ -4,13 +4,6 @@
 
 namespace primctl::engine {
 
-const std::vector<SettingRange>& learner_setting_ranges() {
-    static const std::vector<SettingRange> ranges = {
-        {"max_segment_frames", 2, 1000000},  // processed frames: 1000 s at 1 kHz
-    };
-    return ranges;
-}
-
 Learner::Learner(const LearnerSettings& settings)
     : Learner(settings, clustering::PrimitiveTree(settings.tree), graph::PrimitiveGraph(), -1, 0) {}
 
@@ -23,7 +16,7 @@ Learner::Learner(const LearnerSettings& settings, clustering::PrimitiveTree tree
       last_primitive_(last_primitive),
       next_segment_(first_segment) {
     require(first_segment >= 0, "first_segment must be >= 0, got ", first_segment);
-    require_in_range(learner_setting_ranges(), "max_segment_frames", settings.max_segment_frames);
+    validate(settings);
     require(last_primitive == -1 || graph_.has_node(last_primitive), "last primitive ", last_primitive,
             " is not in the graph");
 }

@@ -307,18 +307,9 @@ FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSetting
     return result;
 }
 
-const std::vector<SettingRange>& generation_setting_ranges() {
-    static const std::vector<SettingRange> ranges = {
-        {"smoothing", 0, 1000},        // frames (standard deviation); 0: none
-        {"max_length", 1, 10000000},   // frames: under 3 hours at 1 kHz
-    };
-    return ranges;
-}
-
 RowMatrix generate(const GaussianHmm& model, const GenerationSettings& settings) {
     model.validate();
-    require_in_range(generation_setting_ranges(), "smoothing", settings.smoothing);
-    require_in_range(generation_setting_ranges(), "max_length", settings.max_length);
+    validate(settings);
     const int K = model.states();
     std::vector<int> path;
     int state = 0;

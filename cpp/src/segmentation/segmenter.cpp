@@ -8,58 +8,7 @@
 
 namespace primctl::segmentation {
 
-const std::vector<std::string>& segmenter_setting_names() {
-    static const std::vector<std::string> names = {
-        "input_width",      "channels",           "channel_scale",          "downsample",
-        "embedding_dimension", "embedding_delay", "window_length",          "kept_windows",
-        "kernel_width",     "kernel_width_scale", "kernel_width_neighbours", "kernel_width_warmup",
-        "switch_cost",      "max_decision_lag",   "invalid_frames"};
-    return names;
-}
-
-const std::vector<SettingRange>& segmenter_setting_ranges() {
-    // Frames are input frames at up to 1 kHz, processed frames after downsampling; windows in embedded points.
-    static const std::vector<SettingRange> ranges = {
-        {"input_width", 1, 4096},              // values per frame (joint_frame_t::MAX_JOINTS is 1024)
-        {"downsample", 1, 1000},               // 1 kHz down to 1 Hz
-        {"embedding_dimension", 1, 100},
-        {"embedding_delay", 1, 10000},
-        // The distance tables grow with (window_length + kept_windows)^2: 3000 + 3000 takes about 0.8 GB,
-        // 10000 + 300 took 2.6 GB. 3000 processed frames are 100 s at the default 30 Hz.
-        {"window_length", 2, 3000},
-        {"kept_windows", 1, 3000},
-        {"kernel_width", 0, 1e6},              // 0: the rule of thumb
-        {"kernel_width_scale", 0, 1e6, true},  // > 0
-        {"kernel_width_neighbours", 0, 10000},
-        {"kernel_width_warmup", 2, 100000},
-        {"switch_cost", 0, 1e6},
-        {"max_decision_lag", 1, 1000000},
-        {"channel_scale", -1e6, 1e6},          // each factor
-    };
-    return ranges;
-}
-
 namespace {
-
-const SegmenterSettings& validated(const SegmenterSettings& s) {
-    const auto& r = segmenter_setting_ranges();
-    require_in_range(r, "input_width", s.input_width);
-    require_in_range(r, "downsample", s.downsample);
-    require_in_range(r, "embedding_dimension", s.embedding_dimension);
-    require_in_range(r, "embedding_delay", s.embedding_delay);
-    require_in_range(r, "window_length", s.window_length);
-    require_in_range(r, "kept_windows", s.kept_windows);
-    require_in_range(r, "kernel_width", s.kernel_width);
-    require_in_range(r, "kernel_width_scale", s.kernel_width_scale);
-    require_in_range(r, "kernel_width_neighbours", s.kernel_width_neighbours);
-    require_in_range(r, "kernel_width_warmup", s.kernel_width_warmup);
-    require_in_range(r, "switch_cost", s.switch_cost);
-    require_in_range(r, "max_decision_lag", s.max_decision_lag);
-    for (size_t i = 0; i < s.channel_scale.size(); ++i)
-        require(range_named(r, "channel_scale").contains(s.channel_scale[i]), "channel_scale[", i, "] = ",
-                s.channel_scale[i], " is out of range ", range_named(r, "channel_scale").text());
-    return s;
-}
 
 int used_channels(const SegmenterSettings& s) {
     return s.channels.empty() ? s.input_width : static_cast<int>(s.channels.size());
@@ -99,7 +48,7 @@ OnlineViterbiSettings viterbi_settings(const SegmenterSettings& s) {
 }  // namespace
 
 Segmenter::Segmenter(const SegmenterSettings& settings)
-    : settings_(validated(settings)),
+    : settings_(validate(settings)),
       channel_count_(used_channels(settings)),
       preprocessor_(preprocessor_settings(settings)),
       point_dimension_(channel_count_ * settings.embedding_dimension),

@@ -1,6 +1,6 @@
 #pragma once
-// The allowed range of a numeric setting, defined once next to its settings struct and used both to validate
-// it (here) and by the Python configuration (the bindings expose the tables: setting_ranges()). Ranges are
+// The allowed range of a numeric setting, defined once in its settings struct's field table (settings_table.hpp)
+// and used both to validate it and by the Python configuration (the bindings expose them: setting_ranges()). Ranges are
 // generous but sane: what a human-motion stream at up to 1 kHz could need, not what the type could hold;
 // beyond them a setting is a typo or an attack on memory (window_length = 1e9 allocates gigabytes).
 #include <cmath>
@@ -46,16 +46,6 @@ inline const SettingRange& range_named(const std::vector<SettingRange>& ranges, 
     for (const auto& r : ranges)
         if (r.name == name) return r;
     throw Error("no range is defined for the setting '" + name + "'");
-}
-
-// Throws primctl::Error "window_length = 1000000000 is out of range [2, 100000]".
-template <typename T>
-void require_in_range(const std::vector<SettingRange>& ranges, const std::string& name, T value) {
-    const SettingRange& r = range_named(ranges, name);
-    if (r.contains(static_cast<double>(value))) return;
-    std::ostringstream out;
-    out << name << " = " << value << " is out of range " << r.text();
-    throw Error(out.str());
 }
 
 }  // namespace primctl

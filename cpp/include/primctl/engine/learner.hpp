@@ -12,14 +12,34 @@
 
 namespace primctl::engine {
 
-struct LearnerSettings {
+struct LearnerSettings {  // each field's meaning and range: SettingsTable<LearnerSettings> below
     segmentation::SegmenterSettings segmentation;
     clustering::TreeSettings tree;
-    int max_segment_frames = 900;  // processed frames kept for one segment (30 s at 30 Hz); older ones dropped
+    int max_segment_frames = 900;
 };
 
+}  // namespace primctl::engine
+
+namespace primctl {
+template <>
+struct SettingsTable<engine::LearnerSettings> {
+    using S = engine::LearnerSettings;
+    static constexpr const char* name = "learner";
+    static const auto& fields() {
+        static const auto table = std::make_tuple(
+            field("segmentation", &S::segmentation, "the segmenter's settings: the [segmentation] table"),
+            field("tree", &S::tree, "the primitive tree's settings: the [tree] table"),
+            field("max_segment_frames", &S::max_segment_frames, {2, 1000000},  // 1000 s at 1 kHz
+                  "processed frames kept for one segment (30 s at 30 Hz); older ones dropped"));
+        return table;
+    }
+};
+}  // namespace primctl
+
+namespace primctl::engine {
+
 // The allowed range of LearnerSettings' own numeric settings (segmentation and tree have theirs).
-const std::vector<SettingRange>& learner_setting_ranges();
+inline const std::vector<SettingRange>& learner_setting_ranges() { return setting_ranges<LearnerSettings>(); }
 
 enum class EventKind {
     kSegment,           // a segment ended and was placed: start, end, node, distance, recognized
@@ -60,6 +80,7 @@ public:
     // End of stream: the last segments are placed. The learner accepts no more frames.
     void finish(LearnerOutput& output);
 
+    const LearnerSettings& settings() const { return settings_; }
     const clustering::PrimitiveTree& tree() const { return tree_; }
     const graph::PrimitiveGraph& graph() const { return graph_; }
     const segmentation::Segmenter& segmenter() const { return segmenter_; }

@@ -8,7 +8,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "primctl/common/setting_range.hpp"
+#include "primctl/common/settings_table.hpp"
 #include "primctl/common/types.hpp"
 
 namespace primctl::hmm {
@@ -77,12 +77,32 @@ GaussianHmm initial_model(const std::vector<ConstSequence>& sequences, const Tra
 FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings,
               const GaussianHmm* initial = nullptr);
 
-struct GenerationSettings {
-    double smoothing = 2.0;   // standard deviation (frames) of the Gaussian low-pass filter; 0: none
-    int max_length = 100000;  // frames
+struct GenerationSettings {  // each field's meaning and range: SettingsTable<GenerationSettings> below
+    double smoothing = 2.0;
+    int max_length = 100000;
 };
+
+}  // namespace primctl::hmm
+
+namespace primctl {
+template <>
+struct SettingsTable<hmm::GenerationSettings> {
+    using S = hmm::GenerationSettings;
+    static constexpr const char* name = "generation";
+    static const auto& fields() {
+        static const auto table = std::make_tuple(
+            field("smoothing", &S::smoothing, {0, 1000},
+                  "standard deviation (frames) of the Gaussian low-pass filter; 0: none"),
+            field("max_length", &S::max_length, {1, 10000000}, "frames (under 3 hours at 1 kHz)"));
+        return table;
+    }
+};
+}  // namespace primctl
+
+namespace primctl::hmm {
+
 // The allowed range of each setting; generate() refuses others.
-const std::vector<SettingRange>& generation_setting_ranges();
+inline const std::vector<SettingRange>& generation_setting_ranges() { return setting_ranges<GenerationSettings>(); }
 // Deterministic generation: from the most likely initial state, each state held for its expected duration
 // 1 / (1 - a_kk) (rounded, at least one frame), then the likeliest other state, until a state that cannot
 // be left (the end of a left-to-right model) has been held for the mean duration of the others, or the walk

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "primctl/common/setting_range.hpp"
+#include "primctl/common/settings_table.hpp"
 #include "primctl/common/types.hpp"
 #include "primctl/segmentation/online_viterbi.hpp"
 #include "primctl/segmentation/preprocessor.hpp"
@@ -26,31 +26,73 @@ namespace primctl::segmentation {
 // - switch_cost 2.5: a new segment must improve the fit by 2.5 (normalised distances, each in [0, 2]) summed over
 //   its windows, e.g. 0.1 per window for 25 windows (0.8 s).
 // - kernel width by the rule of thumb of Kohlmorgen & Lemm from the first 200 points (about 7 s).
-struct SegmenterSettings {
-    int input_width = 0;                // values per input frame
-    std::vector<int> channels;          // input columns used, in order; empty: all of them
-    std::vector<double> channel_scale;  // one factor per used channel; empty: all 1
-    int downsample = 1;                 // input frames averaged into one processed frame
-    int embedding_dimension = 2;        // m
-    int embedding_delay = 3;            // tau, in processed frames
-    int window_length = 30;             // W, embedded points per window
-    int kept_windows = 300;             // N, window-states kept by the online Viterbi
-    double kernel_width = 0.0;          // sigma; 0: rule of thumb from the first points
-    double kernel_width_scale = 1.0;    // rule of thumb: sigma = scale * mean distance to the k nearest points
-    int kernel_width_neighbours = 0;    // k; 0: the embedding dimension D (Kohlmorgen & Lemm)
-    int kernel_width_warmup = 200;      // points the rule of thumb looks at before the first window is formed
-    double switch_cost = 2.5;           // C = 2 varsigma^2 log k, in units of the normalised window distance
-    int max_decision_lag = 600;         // windows a switch may stay undecided before it is forced
+struct SegmenterSettings {  // each field's meaning and range: SettingsTable<SegmenterSettings> below
+    int input_width = 0;
+    std::vector<int> channels;
+    std::vector<double> channel_scale;
+    int downsample = 1;
+    int embedding_dimension = 2;
+    int embedding_delay = 3;
+    int window_length = 30;
+    int kept_windows = 300;
+    double kernel_width = 0.0;
+    double kernel_width_scale = 1.0;
+    int kernel_width_neighbours = 0;
+    int kernel_width_warmup = 200;
+    double switch_cost = 2.5;
+    int max_decision_lag = 600;
     InvalidFramePolicy invalid_frames = InvalidFramePolicy::kSkip;
 };
+
+}  // namespace primctl::segmentation
+
+namespace primctl {
+// Frames are input frames at up to 1 kHz, processed frames after downsampling; windows in embedded points.
+template <>
+struct SettingsTable<segmentation::SegmenterSettings> {
+    using S = segmentation::SegmenterSettings;
+    static constexpr const char* name = "segmentation";
+    static const auto& fields() {
+        static const auto table = std::make_tuple(
+            // joint_frame_t::MAX_JOINTS is 1024
+            field("input_width", &S::input_width, {1, 4096}, "values per input frame"),
+            field("channels", &S::channels, "input columns used, in order; empty: all of them"),
+            field("channel_scale", &S::channel_scale, {-1e6, 1e6}, "one factor per used channel; empty: all 1"),
+            field("downsample", &S::downsample, {1, 1000},  // 1 kHz down to 1 Hz
+                  "input frames averaged into one processed frame"),
+            field("embedding_dimension", &S::embedding_dimension, {1, 100}, "m"),
+            field("embedding_delay", &S::embedding_delay, {1, 10000}, "tau, in processed frames"),
+            // The distance tables grow with (window_length + kept_windows)^2: 3000 + 3000 takes about 0.8 GB,
+            // 10000 + 300 took 2.6 GB. 3000 processed frames are 100 s at the default 30 Hz.
+            field("window_length", &S::window_length, {2, 3000}, "W, embedded points per window"),
+            field("kept_windows", &S::kept_windows, {1, 3000}, "N, window-states kept by the online Viterbi"),
+            field("kernel_width", &S::kernel_width, {0, 1e6}, "sigma; 0: rule of thumb from the first points"),
+            field("kernel_width_scale", &S::kernel_width_scale, {0, 1e6, true},
+                  "rule of thumb: sigma = scale * mean distance to the k nearest points"),
+            field("kernel_width_neighbours", &S::kernel_width_neighbours, {0, 10000},
+                  "k; 0: the embedding dimension D (Kohlmorgen & Lemm)"),
+            field("kernel_width_warmup", &S::kernel_width_warmup, {2, 100000},
+                  "points the rule of thumb looks at before the first window is formed"),
+            field("switch_cost", &S::switch_cost, {0, 1e6},
+                  "C = 2 varsigma^2 log k, in units of the normalised window distance"),
+            field("max_decision_lag", &S::max_decision_lag, {1, 1000000},
+                  "windows a switch may stay undecided before it is forced"),
+            field("invalid_frames", &S::invalid_frames,
+                  "what happens to a frame with a non-finite selected value: skip or hold (preprocessor.hpp)"));
+        return table;
+    }
+};
+}  // namespace primctl
+
+namespace primctl::segmentation {
 
 // The preprocessing part of the settings.
 PreprocessorSettings preprocessor_settings(const SegmenterSettings& settings);
 
-// Field names of SegmenterSettings, in declaration order (the Python configuration mirrors them).
-const std::vector<std::string>& segmenter_setting_names();
-// The allowed range of each numeric setting (channel_scale: of each factor); the Segmenter refuses others.
-const std::vector<SettingRange>& segmenter_setting_ranges();
+// Field names of SegmenterSettings, in declaration order, and the allowed range of each numeric setting
+// (channel_scale: of each factor); the Segmenter refuses others.
+inline const std::vector<std::string>& segmenter_setting_names() { return setting_names<SegmenterSettings>(); }
+inline const std::vector<SettingRange>& segmenter_setting_ranges() { return setting_ranges<SegmenterSettings>(); }
 
 struct SegmenterCounters {
     Index frames = 0;            // input frames given to step()
