@@ -27,7 +27,7 @@ void bind_setting_tables(py::module_& m) {
             (..., [&] {
                 py::dict table;
                 for (const auto& r : setting_ranges<Settings>()) table[py::str(r.name)] = r;
-                out[SettingsTable<Settings>::name] = table;
+                out[table_of<Settings>().name] = table;
             }());
             return out;
         },

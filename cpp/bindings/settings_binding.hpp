@@ -41,7 +41,7 @@ py::class_<S> bind_settings(py::module_& m, const char* name, const char* doc) {
     py::class_<S> out(m, name, doc);
     out.def(py::init<>());
     for_each_field<S>([&](const auto& f) { out.def_readwrite(f.name, f.member, f.doc); });
-    out.attr("table") = SettingsTable<S>::name;
+    out.attr("table") = table_of<S>().name;
     out.def_static("fields", [] {
         const S defaults{};
         py::list fields;
@@ -57,7 +57,7 @@ py::class_<S> bind_settings(py::module_& m, const char* name, const char* doc) {
             d["table"] = py::none();
             d["doc"] = f.doc;
             if constexpr (has_settings_table<T>) {
-                d["table"] = SettingsTable<T>::name;
+                d["table"] = table_of<T>().name;
             } else if constexpr (std::is_enum_v<T>) {
                 d["default"] = enum_name(value);
                 py::dict choices;

@@ -131,7 +131,7 @@ void read_table(const ConfigFile& c, S& settings) {
         if constexpr (primctl::has_settings_table<std::decay_t<decltype(value)>>)
             read_table(c, value);
         else
-            read_value(c, std::string(primctl::SettingsTable<S>::name) + "." + f.name, value);
+            read_value(c, std::string(primctl::table_of<S>().name) + "." + f.name, value);
     });
 }
 

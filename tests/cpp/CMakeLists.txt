@@ -5,6 +5,7 @@ include(GoogleTest)
 # a damaged packet or snapshot allocates.
 
 add_executable(primctl_tests
+  common/test_settings_table.cpp
   segmentation/test_preprocessor.cpp
   segmentation/test_window_distances.cpp
   segmentation/test_online_viterbi.cpp
@@ -30,6 +31,7 @@ if(TARGET primd_support)
     primd/test_frame_check.cpp
     primd/test_frame_clock.cpp
     primd/test_anomalies.cpp
+    primd/test_config.cpp
   )
   target_link_libraries(primd_tests PRIVATE primd_support primctl::core primctl_reference primctl_warnings GTest::gtest GTest::gtest_main)
   gtest_discover_tests(primd_tests DISCOVERY_MODE PRE_TEST)

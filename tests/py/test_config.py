@@ -1,4 +1,6 @@
 import dataclasses
+import os
+import subprocess
 
 import pytest
 
@@ -84,3 +86,170 @@ def test_every_numeric_setting_mirrored_from_the_core_has_the_core_s_range():
             allowed = field.metadata["range"]
             assert (allowed.low, allowed.high, allowed.low_open, allowed.high_open) == \
                 (core.min, core.max, core.min_open, core.max_open)
+
+
+# --- One field table per settings struct (PRIMCTL_SETTINGS_TABLE next to each C++ struct): everything below follows
+# from it, and these tests check that it does, so that a field cannot reach one place and miss another.
+
+SETTINGS_CLASSES = (_core.SegmenterSettings, _core.TreeSettings, _core.LearnerSettings, _core.GenerationSettings)
+
+
+def _walk(settings_class):
+    """(key "<table>.<name>", field) for every field of a core settings struct, nested tables under their own
+    name, in the order primd's configuration lists them."""
+    for field in settings_class.fields():
+        if field["type"] == "table":
+            yield from _walk(type(getattr(settings_class(), field["name"])))
+        else:
+            yield f"{settings_class.table}.{field['name']}", field
+
+
+def test_the_bindings_expose_exactly_the_field_table():
+    for settings_class in SETTINGS_CLASSES:
+        properties = [name for name, value in vars(settings_class).items() if isinstance(value, property)]
+        assert properties == [f["name"] for f in settings_class.fields()], settings_class.table
+        defaults = settings_class()
+        for f in settings_class.fields():
+            value = getattr(defaults, f["name"])
+            if f["choices"] is not None:
+                assert f["choices"][f["default"]] == value
+            elif f["type"] != "table":
+                assert f["default"] == value, f["name"]
+        ranges = _core.setting_ranges()[settings_class.table]
+        assert sorted(ranges) == sorted(f["name"] for f in settings_class.fields() if f["range"] is not None)
+
+
+def test_the_dataclasses_are_the_field_tables():
+    from primctl.config import LearnerConfig, TreeConfig
+
+    for section in (SegmenterConfig, TreeConfig, LearnerConfig):
+        table = [f for f in section.core_settings.fields() if f["type"] != "table"]
+        fields = dataclasses.fields(section)
+        assert [f.name for f in fields] == [f["name"] for f in table]
+        for field, core in zip(fields, table):
+            assert field.type == core["type"]
+            default = field.default_factory() if field.default is dataclasses.MISSING else field.default
+            assert default == core["default"], field.name
+            assert field.metadata["doc"] == core["doc"]
+            assert ("range" in field.metadata) == (core["range"] is not None), field.name
+
+
+def test_the_engine_configuration_spells_out_every_field_of_every_table():
+    from primctl.engine_config import engine_config_text
+
+    text = engine_config_text(_core.LearnerSettings(), "joints")
+    tables = ("segmentation", "tree", "learner")
+    keys = [line.split(" = ")[0] for line in text.splitlines() if line.split(".")[0] in tables]
+    assert keys == [key for key, _ in _walk(_core.LearnerSettings)]
+
+
+def _other_value(field):
+    """An allowed value other than the dataclass field's default (floats without a short binary form, so that
+    they are seen to cross the files exactly)."""
+    default = field.default_factory() if field.default is dataclasses.MISSING else field.default
+    if "choices" in field.metadata:
+        return next(name for name in sorted(field.metadata["choices"]) if name != default)
+    allowed = field.metadata["range"]
+    if field.type == "int":
+        candidates = [default + 1, default - 1]
+    else:
+        candidates = [default * 1.1 + 0.1, (allowed.low + allowed.high) / 3]
+    return next(value for value in candidates if value in allowed)
+
+
+def _primd_settings(config_text, tmp_path):
+    from primctl.engine_config import primd_executable
+
+    program = os.path.join(os.path.dirname(primd_executable()), "primd-settings")
+    if not os.path.exists(program):
+        pytest.skip("primd-settings is not built (PRIMCTL_BUILD_ENGINE=OFF)")
+    path = tmp_path / "primd.conf"
+    path.write_text(config_text)
+    return subprocess.run([program, str(path)], capture_output=True, text=True, timeout=60)
+
+
+def _parsed(text: str, kind: str):
+    if kind.startswith("list["):
+        return [_parsed(item, kind[5:-1]) for item in text.split(",") if item]
+    return {"int": int, "float": float, "str": str}[kind](text)
+
+
+def _non_default_config(tmp_path):
+    """A TOML file that sets every settable field of every table to an allowed value other than its default,
+    and the Config it reads as."""
+    from primctl.config import _DERIVED_SEGMENTER_FIELDS, _TABLES
+
+    lines, values = [], {}
+    for table, section in _TABLES.items():
+        lines.append(f"[{table}]")
+        for field in dataclasses.fields(section):
+            if table == "input":
+                continue  # below: they decide the derived segmentation fields
+            if table == "segmentation" and field.name in _DERIVED_SEGMENTER_FIELDS:
+                continue
+            value = _other_value(field)
+            values[f"{table}.{field.name}"] = value
+            lines.append(f"{field.name} = {value!r}" if not isinstance(value, str) else f"{field.name} = '{value}'")
+        if table == "input":
+            lines.append("exclude_joints = ['root', 'lhand', 'rhand']")
+    path = tmp_path / "every.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return load_config(path), values
+
+
+def test_every_field_of_a_toml_file_arrives_unchanged_in_the_engine_primd_runs(tmp_path):
+    # TOML -> Config -> the settings `primctl start` gives primd -> primd's configuration file -> primd's reader
+    # -> its learner -> printed back (primd-settings): every field, none left at its default.
+    from primctl import data
+    from primctl.engine_config import engine_config_text
+    from primctl.learn_command import MarkerOptions, Recording
+    from primctl.live.controller import engine_settings
+
+    config, values = _non_default_config(tmp_path)
+    settings, kind, body = engine_settings(Recording(data.recording("86_01"), MarkerOptions()), config)
+    result = _primd_settings(engine_config_text(settings, kind, body=body), tmp_path)
+    assert result.returncode == 0, result.stderr
+    printed = dict(line.split(" = ", 1) for line in result.stdout.splitlines())
+    fields = dict(_walk(_core.LearnerSettings))
+    assert list(printed) == list(fields)  # every field of every table, nothing else
+    derived = {f"segmentation.{name}": getattr(settings.segmentation, name)
+               for name in ("input_width", "channels", "channel_scale")}
+    assert 0 < len(derived["segmentation.channels"]) < derived["segmentation.input_width"]
+    assert set(values) | set(derived) == set(fields)
+    for key, expected in {**values, **derived}.items():
+        got = _parsed(printed[key], fields[key]["type"])
+        assert got == expected and type(got) is type(expected), (key, printed[key], expected)
+        assert got != fields[key]["default"], key
+
+
+def test_primd_reads_every_field_it_is_given(tmp_path):
+    # Without one of its lines primd refuses the configuration, naming the setting (lists may be left out: empty).
+    from primctl.engine_config import engine_config_text
+
+    settings = _core.LearnerSettings()
+    settings.segmentation.input_width = 4
+    text = engine_config_text(settings, "joints")
+    assert _primd_settings(text, tmp_path).returncode == 0
+    for key, field in _walk(_core.LearnerSettings):
+        if field["type"].startswith("list["):
+            continue
+        kept = "".join(line + "\n" for line in text.splitlines() if not line.startswith(key + " = "))
+        result = _primd_settings(kept, tmp_path)
+        assert result.returncode == 2 and f"the setting '{key}' is missing" in result.stderr, (key, result.stderr)
+
+
+@pytest.mark.parametrize("line, message", [
+    ("segmentation.window_length = 1", "window_length = 1 is out of range [2, 3000]"),
+    ("segmentation.invalid_frames = sometimes",
+     "segmentation.invalid_frames must be one of 'skip', 'hold', got 'sometimes'"),
+    ("segmentation.channels = 0,x", "segmentation.channels = '0,x': 'x' is not an integer"),
+    ("segmentation.channel_scale = 1.5,2e", "segmentation.channel_scale = '1.5,2e': '2e' is not a number"),
+    ("tree.max_exemplars = 2", "max_exemplars (2) must be >= min_group_size (3)"),
+])
+def test_primd_refuses_a_bad_setting_naming_it(tmp_path, line, message):
+    from primctl.engine_config import engine_config_text
+
+    settings = _core.LearnerSettings()
+    settings.segmentation.input_width = 4
+    result = _primd_settings(engine_config_text(settings, "joints") + line + "\n", tmp_path)
+    assert result.returncode == 2 and message in result.stderr, result.stderr

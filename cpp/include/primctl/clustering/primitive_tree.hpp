@@ -30,7 +30,7 @@
 
 namespace primctl::clustering {
 
-struct TreeSettings {  // each field's meaning and range: SettingsTable<TreeSettings> below
+struct TreeSettings {  // each field's meaning and range: its table below
     int segment_states = 8;
     int group_states = 8;
     int min_frames_per_state = 4;
@@ -47,43 +47,27 @@ struct TreeSettings {  // each field's meaning and range: SettingsTable<TreeSett
     int max_nodes = 500;
 };
 
-}  // namespace primctl::clustering
-
-namespace primctl {
 // Besides its range, the tree refuses max_exemplars < min_group_size and max_kept_exemplars < max_exemplars.
-template <>
-struct SettingsTable<clustering::TreeSettings> {
-    using S = clustering::TreeSettings;
-    static constexpr const char* name = "tree";
-    static const auto& fields() {
-        static const auto table = std::make_tuple(
-            field("segment_states", &S::segment_states, {1, 100},
-                  "HMM states per segment (fewer for short segments: one per min_frames_per_state)"),
-            field("group_states", &S::group_states, {1, 100}, "HMM states per group model"),
-            field("min_frames_per_state", &S::min_frames_per_state, {1, 10000}, "segment frames per HMM state"),
-            field("min_segment_frames", &S::min_segment_frames, {2, 1000000}, "shorter segments are not learned from"),
-            field("max_iterations", &S::max_iterations, {0, 10000},
-                  "Baum-Welch iterations for new models (segments and new groups)"),
-            field("retrain_iterations", &S::retrain_iterations, {0, 10000},
-                  "for a group model retrained after a placement, from its previous model"),
-            field("variance_floor", &S::variance_floor, {0, 1e6, true}, "of every state's variance, data units squared"),
-            field("accept_factor", &S::accept_factor, {0, 100, true},
-                  "a child accepts a segment within accept_factor x its intra-node distance"),
-            field("tightness", &S::tightness, {0, 1, true, true},
-                  "a new group's diameter must be below tightness x the pool's median distance"),
-            field("min_group_size", &S::min_group_size, {2, 10000}, "members a new group needs at least"),
-            // Pairwise distances grow as its square.
-            field("max_exemplars", &S::max_exemplars, {2, 10000}, "pool and member list of a node"),
-            field("distance_history", &S::distance_history, {1, 1000000}, "distances a node remembers for its median"),
-            field("max_kept_exemplars", &S::max_kept_exemplars, {2, 1000000},
-                  "distinct segments kept by the whole tree (pools and member lists)"),
-            field("max_nodes", &S::max_nodes, {1, 100000}, "nodes, root included: no group forms beyond it"));
-        return table;
-    }
-};
-}  // namespace primctl
-
-namespace primctl::clustering {
+PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
+    PRIMCTL_SETTING(segment_states, {1, 100},
+                    "HMM states per segment (fewer for short segments: one per min_frames_per_state)"),
+    PRIMCTL_SETTING(group_states, {1, 100}, "HMM states per group model"),
+    PRIMCTL_SETTING(min_frames_per_state, {1, 10000}, "segment frames per HMM state, at least"),
+    PRIMCTL_SETTING(min_segment_frames, {2, 1000000}, "shorter segments are not learned from"),
+    PRIMCTL_SETTING(max_iterations, {0, 10000}, "Baum-Welch iterations for new models (segments and new groups)"),
+    PRIMCTL_SETTING(retrain_iterations, {0, 10000},
+                    "for a group model retrained after a placement, from its previous model"),
+    PRIMCTL_SETTING(variance_floor, {0, 1e6, true}, "of every state's variance, data units squared"),
+    PRIMCTL_SETTING(accept_factor, {0, 100, true},
+                    "a child accepts a segment within accept_factor x its intra-node distance"),
+    PRIMCTL_SETTING(tightness, {0, 1, true, true},
+                    "a new group's diameter must be below tightness x the pool's median distance"),
+    PRIMCTL_SETTING(min_group_size, {2, 10000}, "members a new group has at least"),
+    // Pairwise distances grow as its square.
+    PRIMCTL_SETTING(max_exemplars, {2, 10000}, "pool and member list of a node"),
+    PRIMCTL_SETTING(distance_history, {1, 1000000}, "distances a node remembers for its median"),
+    PRIMCTL_SETTING(max_kept_exemplars, {2, 1000000}, "distinct segments kept by the whole tree (pools and members)"),
+    PRIMCTL_SETTING(max_nodes, {1, 100000}, "nodes, root included: no group forms beyond it"))
 
 // Field names of TreeSettings in declaration order, and the allowed range of each; the tree refuses others.
 inline const std::vector<std::string>& tree_setting_names() { return setting_names<TreeSettings>(); }

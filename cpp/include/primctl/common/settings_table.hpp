@@ -1,5 +1,5 @@
 #pragma once
-// A settings struct's fields, listed once in a table next to the struct (SettingsTable<S>): each field's name,
+// A settings struct's fields, listed once in a table next to the struct (PRIMCTL_SETTINGS_TABLE): each field's name,
 // member, allowed range and meaning. Everything else that lists a struct's fields follows from that table: the
 // names and ranges (setting_names, setting_ranges), the validation (validate), the text form primd's
 // configuration file takes (settings_text, read back by cpp/primd/config.cpp), the Python bindings' properties
@@ -43,14 +43,36 @@ Field<S, T> field(const char* name, T S::*member, const char* doc) {
     return {name, member, std::nullopt, doc};
 }
 
-// Specialised next to each settings struct S:
-//   template <> struct SettingsTable<S> {
-//       static constexpr const char* name = "segmentation";   // its table in configuration files
-//       static const auto& fields();                          // std::tuple of field(...), in declaration order
-//   };
-// A field whose type has a table of its own (LearnerSettings::tree) is that table, nested.
+// A settings struct's table: its name in configuration files ("segmentation") and its fields in declaration
+// order. Written next to the struct, in its namespace, with the two macros below; found by argument-dependent
+// lookup as settings_table(TableOf<S>{}), through table_of<S>(). A field whose type has a table of its own
+// (LearnerSettings::tree) is that table, nested.
 template <typename S>
-struct SettingsTable {};
+struct TableOf {};
+template <typename... Fields>
+struct Table {
+    const char* name;
+    std::tuple<Fields...> fields;
+};
+template <typename... Fields>
+Table<Fields...> make_table(const char* name, Fields... fields) {
+    return {name, {fields...}};
+}
+
+// PRIMCTL_SETTINGS_TABLE(Struct, "name", PRIMCTL_SETTING(member, [bounds,] doc), ...): the table of Struct, each
+// field named as its member is.
+#define PRIMCTL_SETTINGS_TABLE(Struct, table_name, ...)                            \
+    inline const auto& settings_table(::primctl::TableOf<Struct>) {                \
+        using S = Struct;                                                          \
+        static const auto table = ::primctl::make_table(table_name, __VA_ARGS__);  \
+        return table;                                                              \
+    }
+#define PRIMCTL_SETTING(member, ...) ::primctl::field(#member, &S::member, __VA_ARGS__)
+
+template <typename S>
+const auto& table_of() {
+    return settings_table(TableOf<S>{});
+}
 
 // The names of an enum's values, specialised next to the enum: static constexpr std::pair<E, const char*>
 // values[] = {...}. Configuration files and Python spell the values so.
@@ -62,7 +84,7 @@ namespace detail {
 template <typename T, typename = void>
 struct HasTable : std::false_type {};
 template <typename T>
-struct HasTable<T, std::void_t<decltype(SettingsTable<T>::fields())>> : std::true_type {};
+struct HasTable<T, std::void_t<decltype(settings_table(TableOf<T>{}))>> : std::true_type {};
 
 template <typename T>
 struct IsList : std::false_type {};
@@ -99,9 +121,9 @@ constexpr bool is_setting_list = detail::IsList<T>::value;
 template <typename S, typename Visit>
 void for_each_field(Visit&& visit) {
     static_assert(std::is_aggregate_v<S>, "a settings struct is a plain aggregate: its fields are counted");
-    const auto& fields = SettingsTable<S>::fields();
+    const auto& fields = table_of<S>().fields;
     static_assert(std::tuple_size_v<std::decay_t<decltype(fields)>> == detail::aggregate_field_count<S>(),
-                  "every field of a settings struct must be in its SettingsTable<S>::fields()");
+                  "every field of a settings struct must be in its table (PRIMCTL_SETTINGS_TABLE)");
     std::apply([&](const auto&... each) { (visit(each), ...); }, fields);
 }
 
@@ -199,7 +221,7 @@ void append_settings_text(const S& settings, std::string& out) {
         const auto& value = settings.*(f.member);
         using T = std::decay_t<decltype(value)>;
         if constexpr (has_settings_table<T>) append_settings_text(value, out);
-        else out += std::string(SettingsTable<S>::name) + "." + f.name + " = " + value_text(value) + "\n";
+        else out += std::string(table_of<S>().name) + "." + f.name + " = " + value_text(value) + "\n";
     });
 }
 }  // namespace detail

@@ -12,31 +12,17 @@
 
 namespace primctl::engine {
 
-struct LearnerSettings {  // each field's meaning and range: SettingsTable<LearnerSettings> below
+struct LearnerSettings {  // each field's meaning and range: its table below
     segmentation::SegmenterSettings segmentation;
     clustering::TreeSettings tree;
     int max_segment_frames = 900;
 };
 
-}  // namespace primctl::engine
-
-namespace primctl {
-template <>
-struct SettingsTable<engine::LearnerSettings> {
-    using S = engine::LearnerSettings;
-    static constexpr const char* name = "learner";
-    static const auto& fields() {
-        static const auto table = std::make_tuple(
-            field("segmentation", &S::segmentation, "the segmenter's settings: the [segmentation] table"),
-            field("tree", &S::tree, "the primitive tree's settings: the [tree] table"),
-            field("max_segment_frames", &S::max_segment_frames, {2, 1000000},  // 1000 s at 1 kHz
-                  "processed frames kept for one segment (30 s at 30 Hz); older ones dropped"));
-        return table;
-    }
-};
-}  // namespace primctl
-
-namespace primctl::engine {
+PRIMCTL_SETTINGS_TABLE(LearnerSettings, "learner",
+    PRIMCTL_SETTING(segmentation, "the segmenter's settings: the [segmentation] table"),
+    PRIMCTL_SETTING(tree, "the primitive tree's settings: the [tree] table"),
+    PRIMCTL_SETTING(max_segment_frames, {2, 1000000},  // 1000 s at 1 kHz
+                    "processed frames kept for one segment (30 s at 30 Hz); older ones dropped"))
 
 // The allowed range of LearnerSettings' own numeric settings (segmentation and tree have theirs).
 inline const std::vector<SettingRange>& learner_setting_ranges() { return setting_ranges<LearnerSettings>(); }

@@ -77,29 +77,14 @@ GaussianHmm initial_model(const std::vector<ConstSequence>& sequences, const Tra
 FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings,
               const GaussianHmm* initial = nullptr);
 
-struct GenerationSettings {  // each field's meaning and range: SettingsTable<GenerationSettings> below
+struct GenerationSettings {  // each field's meaning and range: its table below
     double smoothing = 2.0;
     int max_length = 100000;
 };
 
-}  // namespace primctl::hmm
-
-namespace primctl {
-template <>
-struct SettingsTable<hmm::GenerationSettings> {
-    using S = hmm::GenerationSettings;
-    static constexpr const char* name = "generation";
-    static const auto& fields() {
-        static const auto table = std::make_tuple(
-            field("smoothing", &S::smoothing, {0, 1000},
-                  "standard deviation (frames) of the Gaussian low-pass filter; 0: none"),
-            field("max_length", &S::max_length, {1, 10000000}, "frames (under 3 hours at 1 kHz)"));
-        return table;
-    }
-};
-}  // namespace primctl
-
-namespace primctl::hmm {
+PRIMCTL_SETTINGS_TABLE(GenerationSettings, "generation",
+    PRIMCTL_SETTING(smoothing, {0, 1000}, "standard deviation (frames) of the Gaussian low-pass filter; 0: none"),
+    PRIMCTL_SETTING(max_length, {1, 10000000}, "frames (under 3 hours at 1 kHz)"))
 
 // The allowed range of each setting; generate() refuses others.
 inline const std::vector<SettingRange>& generation_setting_ranges() { return setting_ranges<GenerationSettings>(); }

@@ -26,7 +26,7 @@ namespace primctl::segmentation {
 // - switch_cost 2.5: a new segment must improve the fit by 2.5 (normalised distances, each in [0, 2]) summed over
 //   its windows, e.g. 0.1 per window for 25 windows (0.8 s).
 // - kernel width by the rule of thumb of Kohlmorgen & Lemm from the first 200 points (about 7 s).
-struct SegmenterSettings {  // each field's meaning and range: SettingsTable<SegmenterSettings> below
+struct SegmenterSettings {  // each field's meaning and range: its table below
     int input_width = 0;
     std::vector<int> channels;
     std::vector<double> channel_scale;
@@ -44,47 +44,28 @@ struct SegmenterSettings {  // each field's meaning and range: SettingsTable<Seg
     InvalidFramePolicy invalid_frames = InvalidFramePolicy::kSkip;
 };
 
-}  // namespace primctl::segmentation
-
-namespace primctl {
 // Frames are input frames at up to 1 kHz, processed frames after downsampling; windows in embedded points.
-template <>
-struct SettingsTable<segmentation::SegmenterSettings> {
-    using S = segmentation::SegmenterSettings;
-    static constexpr const char* name = "segmentation";
-    static const auto& fields() {
-        static const auto table = std::make_tuple(
-            // joint_frame_t::MAX_JOINTS is 1024
-            field("input_width", &S::input_width, {1, 4096}, "values per input frame"),
-            field("channels", &S::channels, "input columns used, in order; empty: all of them"),
-            field("channel_scale", &S::channel_scale, {-1e6, 1e6}, "one factor per used channel; empty: all 1"),
-            field("downsample", &S::downsample, {1, 1000},  // 1 kHz down to 1 Hz
-                  "input frames averaged into one processed frame"),
-            field("embedding_dimension", &S::embedding_dimension, {1, 100}, "m"),
-            field("embedding_delay", &S::embedding_delay, {1, 10000}, "tau, in processed frames"),
-            // The distance tables grow with (window_length + kept_windows)^2: 3000 + 3000 takes about 0.8 GB,
-            // 10000 + 300 took 2.6 GB. 3000 processed frames are 100 s at the default 30 Hz.
-            field("window_length", &S::window_length, {2, 3000}, "W, embedded points per window"),
-            field("kept_windows", &S::kept_windows, {1, 3000}, "N, window-states kept by the online Viterbi"),
-            field("kernel_width", &S::kernel_width, {0, 1e6}, "sigma; 0: rule of thumb from the first points"),
-            field("kernel_width_scale", &S::kernel_width_scale, {0, 1e6, true},
-                  "rule of thumb: sigma = scale * mean distance to the k nearest points"),
-            field("kernel_width_neighbours", &S::kernel_width_neighbours, {0, 10000},
-                  "k; 0: the embedding dimension D (Kohlmorgen & Lemm)"),
-            field("kernel_width_warmup", &S::kernel_width_warmup, {2, 100000},
-                  "points the rule of thumb looks at before the first window is formed"),
-            field("switch_cost", &S::switch_cost, {0, 1e6},
-                  "C = 2 varsigma^2 log k, in units of the normalised window distance"),
-            field("max_decision_lag", &S::max_decision_lag, {1, 1000000},
-                  "windows a switch may stay undecided before it is forced"),
-            field("invalid_frames", &S::invalid_frames,
-                  "what happens to a frame with a non-finite selected value: skip or hold (preprocessor.hpp)"));
-        return table;
-    }
-};
-}  // namespace primctl
-
-namespace primctl::segmentation {
+PRIMCTL_SETTINGS_TABLE(SegmenterSettings, "segmentation",
+    // joint_frame_t::MAX_JOINTS is 1024
+    PRIMCTL_SETTING(input_width, {1, 4096}, "values per input frame"),
+    PRIMCTL_SETTING(channels, "input columns used, in order; empty: all of them"),
+    PRIMCTL_SETTING(channel_scale, {-1e6, 1e6}, "one factor per used channel; empty: all 1"),
+    PRIMCTL_SETTING(downsample, {1, 1000}, "input frames averaged into one processed frame"),  // 1 kHz to 1 Hz
+    PRIMCTL_SETTING(embedding_dimension, {1, 100}, "m"),
+    PRIMCTL_SETTING(embedding_delay, {1, 10000}, "tau, in processed frames"),
+    // The distance tables grow with (window_length + kept_windows)^2: 3000 + 3000 takes about 0.8 GB,
+    // 10000 + 300 took 2.6 GB. 3000 processed frames are 100 s at the default 30 Hz.
+    PRIMCTL_SETTING(window_length, {2, 3000}, "W, embedded points per window"),
+    PRIMCTL_SETTING(kept_windows, {1, 3000}, "N, window-states kept by the online Viterbi"),
+    PRIMCTL_SETTING(kernel_width, {0, 1e6}, "sigma; 0: rule of thumb from the first points"),
+    PRIMCTL_SETTING(kernel_width_scale, {0, 1e6, true},
+                    "rule of thumb: sigma = scale * mean distance to the k nearest points"),
+    PRIMCTL_SETTING(kernel_width_neighbours, {0, 10000}, "k; 0: the embedding dimension D (Kohlmorgen & Lemm)"),
+    PRIMCTL_SETTING(kernel_width_warmup, {2, 100000},
+                    "points the rule of thumb looks at before the first window is formed"),
+    PRIMCTL_SETTING(switch_cost, {0, 1e6}, "C = 2 varsigma^2 log k, in units of the normalised window distance"),
+    PRIMCTL_SETTING(max_decision_lag, {1, 1000000}, "windows a switch may stay undecided before it is forced"),
+    PRIMCTL_SETTING(invalid_frames, "a frame with a non-finite selected value: skip or hold (preprocessor.hpp)"))
 
 // The preprocessing part of the settings.
 PreprocessorSettings preprocessor_settings(const SegmenterSettings& settings);

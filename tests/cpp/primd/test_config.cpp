@@ -1,0 +1,117 @@
+// primd's configuration reader (cpp/primd/config.cpp): every field of the learner's settings read back from the
+// text the controller writes (primctl::settings_text), and a bad or missing one refused by name.
+#include "config.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "primctl/common/error.hpp"
+#include "primctl/common/settings_table.hpp"
+
+namespace {
+
+primd::ConfigFile config_of(const std::string& text) {
+    const std::string path = ::testing::TempDir() + "primd_config_test.conf";
+    std::ofstream(path) << text;
+    primd::ConfigFile config = primd::ConfigFile::read(path);
+    std::remove(path.c_str());
+    return config;
+}
+
+std::string refusal(const std::string& text) {
+    try {
+        primd::learner_settings(config_of(text));
+    } catch (const primctl::Error& e) {
+        return e.what();
+    }
+    return "";
+}
+
+// Every field of S (and its nested tables) away from its default, whatever fields S has.
+template <typename S>
+void move_off_defaults(S& settings) {
+    primctl::for_each_field<S>([&](const auto& f) {
+        auto& v = settings.*(f.member);
+        using T = std::decay_t<decltype(v)>;
+        if constexpr (primctl::has_settings_table<T>) move_off_defaults(v);
+        else if constexpr (std::is_same_v<T, int>) v += 3;
+        else if constexpr (std::is_same_v<T, double>) v = v * 1.1 + 1.0 / 3.0;  // no short binary form
+        else if constexpr (std::is_same_v<T, std::vector<int>>) v = {6, 0, 3};
+        else if constexpr (std::is_same_v<T, std::vector<double>>) v = {0.1, 1.0 / 3.0, -2.5e-7};
+        else if constexpr (std::is_enum_v<T>) {
+            for (const auto& [value, name] : primctl::EnumNames<T>::values)
+                if (value != v) {
+                    v = value;
+                    break;
+                }
+        } else static_assert(sizeof(T) == 0, "a settings field of a type this test cannot move");
+    });
+}
+
+primctl::engine::LearnerSettings unusual_settings() {
+    primctl::engine::LearnerSettings s;
+    move_off_defaults(s);
+    return s;
+}
+
+std::vector<std::string> lines_of(const std::string& text) {
+    std::vector<std::string> out;
+    for (size_t at = 0; at < text.size();) {
+        const size_t end = text.find('\n', at);
+        out.push_back(text.substr(at, end - at));
+        at = end + 1;
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST(PrimdConfig, ReadsBackEveryFieldOfTheTextTheControllerWrites) {
+    const primctl::engine::LearnerSettings s = unusual_settings();
+    const std::string text = primctl::settings_text(s);
+    const primctl::engine::LearnerSettings read = primd::learner_settings(config_of(text));
+    EXPECT_EQ(primctl::settings_text(read), text);
+    // And none of them at its default: the comparison covers every field.
+    const auto moved = lines_of(text), defaults = lines_of(primctl::settings_text(primctl::engine::LearnerSettings{}));
+    ASSERT_EQ(moved.size(), defaults.size());
+    for (size_t i = 0; i < moved.size(); ++i) EXPECT_NE(moved[i], defaults[i]);
+}
+
+TEST(PrimdConfig, ListsMayBeLeftOutEverythingElseMustBeThere) {
+    const std::string text = primctl::settings_text(unusual_settings());
+    const auto without = [&](const std::string& key) {
+        std::string out;
+        for (size_t at = 0; at < text.size();) {
+            const size_t end = text.find('\n', at) + 1;
+            if (text.compare(at, key.size() + 3, key + " = ") != 0) out += text.substr(at, end - at);
+            at = end;
+        }
+        return out;
+    };
+    EXPECT_TRUE(primd::learner_settings(config_of(without("segmentation.channels"))).segmentation.channels.empty());
+    for (const std::string key : {"segmentation.window_length", "segmentation.invalid_frames", "tree.tightness",
+                                  "learner.max_segment_frames"})
+        EXPECT_NE(refusal(without(key)).find("the setting '" + key + "' is missing"), std::string::npos) << key;
+}
+
+TEST(PrimdConfig, ABadValueIsRefusedNamingTheSetting) {
+    const std::string text = primctl::settings_text(unusual_settings());
+    const std::pair<const char*, const char*> cases[] = {
+        {"segmentation.invalid_frames = Hold", "segmentation.invalid_frames must be one of 'skip', 'hold', got 'Hold'"},
+        {"segmentation.channels = 1,2.5", "segmentation.channels = '1,2.5': '2.5' is not an integer"},
+        {"segmentation.channels = 1,99999999999", "'99999999999' is not an integer"},
+        {"segmentation.channel_scale = 0.5,x", "segmentation.channel_scale = '0.5,x': 'x' is not a number"},
+        {"tree.max_nodes = 2.5", "tree.max_nodes = 2.5 is not an integer"},
+        {"tree.max_nodes = 4294967296", "tree.max_nodes = 4294967296 is out of range"},
+    };
+    for (const auto& [line, message] : cases) {
+        const std::string got = refusal(text + line + "\n");
+        EXPECT_NE(got.find(message), std::string::npos) << line << ": " << got;
+    }
+}
