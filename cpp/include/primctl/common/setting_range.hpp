@@ -1,8 +1,8 @@
 #pragma once
 // The allowed range of a numeric setting, defined once in its settings struct's field table (settings_table.hpp)
-// and used both to validate it and by the Python configuration (the bindings expose them: setting_ranges()). Ranges are
-// generous but sane: what a human-motion stream at up to 1 kHz could need, not what the type could hold;
-// beyond them a setting is a typo or an attack on memory (window_length = 1e9 allocates gigabytes).
+// and used both to validate it and by the Python configuration (the bindings expose them: setting_ranges()).
+// Ranges are generous but sane: what a human-motion stream at up to 1 kHz could need, not what the type could
+// hold; beyond them a setting is a typo or an attack on memory (window_length = 1e9 allocates gigabytes).
 #include <cmath>
 #include <sstream>
 #include <string>
