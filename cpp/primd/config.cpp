@@ -143,4 +143,13 @@ primctl::engine::LearnerSettings learner_settings(const ConfigFile& c) {
     return s;
 }
 
+std::string running_settings_text(const ConfigFile& config) {
+    const primctl::engine::Learner learner(learner_settings(config));
+    // What the learner's parts run with, not only what it was given.
+    primctl::engine::LearnerSettings running = learner.settings();
+    running.segmentation = learner.segmenter().settings();
+    running.tree = learner.tree().settings();
+    return primctl::settings_text(running);
+}
+
 }  // namespace primd

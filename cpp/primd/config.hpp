@@ -31,4 +31,9 @@ private:
 // tables) as "<table>.<name>", spelled out by the controller (primctl::settings_text). Lists may be absent.
 primctl::engine::LearnerSettings learner_settings(const ConfigFile& config);
 
+// The settings a learner made from the configuration file runs with (its segmenter's, its tree's, its own), in
+// the file's own "<table>.<name> = <value>" form: what `primd-settings CONFIG` prints, for the round-trip test.
+// Throws primctl::Error, as primd would, for a setting it refuses.
+std::string running_settings_text(const ConfigFile& config);
+
 }  // namespace primd

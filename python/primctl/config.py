@@ -78,8 +78,11 @@ def _mirrors(settings_class):
 
 def _to_core(self, **tables):
     """The core's settings struct of these values, after the range checks; `tables` gives the nested tables
-    (LearnerConfig: segmentation=, tree=)."""
+    (LearnerConfig: segmentation=, tree=), every one of them."""
     table = self.core_settings.table
+    nested = {f["name"] for f in self.core_settings.fields() if f["type"] == "table"}
+    if set(tables) != nested:
+        raise TypeError(f"{type(self).__name__}.to_core() takes the tables {sorted(nested)}, got {sorted(tables)}")
     check_ranges(self, table)
     settings = self.core_settings()
     for field in dataclasses.fields(self):

@@ -22,14 +22,26 @@ def test_defaults_come_from_the_cpp_struct():
 
 
 def test_to_core_round_trips_every_field():
-    config = SegmenterConfig(input_width=7, channels=[1, 3], channel_scale=[2.0, 0.5], downsample=3,
-                             embedding_dimension=3, embedding_delay=2, window_length=11, kept_windows=50,
-                             kernel_width=0.7, kernel_width_scale=1.5, kernel_width_neighbours=4,
-                             kernel_width_warmup=90, switch_cost=3.25, max_decision_lag=77, invalid_frames="hold")
-    core = config.to_core()
-    for field in dataclasses.fields(config):
-        got = getattr(core, field.name)
-        assert (got.name if field.name == "invalid_frames" else got) == getattr(config, field.name)
+    from primctl.config import TreeConfig
+
+    for section in (SegmenterConfig, TreeConfig):
+        config = section(**{f.name: _other_value(f) for f in dataclasses.fields(section) if "list" not in f.type})
+        if section is SegmenterConfig:
+            config.input_width, config.channels, config.channel_scale = 7, [1, 3], [2.0, 0.5]
+        core = config.to_core()
+        for field in dataclasses.fields(config):
+            got = getattr(core, field.name)
+            assert (got.name if "choices" in field.metadata else got) == getattr(config, field.name), field.name
+
+
+def test_learner_config_to_core_takes_its_nested_tables():
+    from primctl.config import LearnerConfig, TreeConfig
+
+    segmentation, tree = SegmenterConfig(input_width=3).to_core(), TreeConfig(tightness=0.3).to_core()
+    core = LearnerConfig(max_segment_frames=77).to_core(segmentation=segmentation, tree=tree)
+    assert (core.max_segment_frames, core.segmentation.input_width, core.tree.tightness) == (77, 3, 0.3)
+    with pytest.raises(TypeError, match=r"takes the tables \['segmentation', 'tree'\], got \['tree'\]"):
+        LearnerConfig().to_core(tree=tree)
 
 
 def test_toml_values_are_applied(tmp_path):

@@ -115,3 +115,16 @@ TEST(PrimdConfig, ABadValueIsRefusedNamingTheSetting) {
         EXPECT_NE(got.find(message), std::string::npos) << line << ": " << got;
     }
 }
+
+TEST(PrimdConfig, TheLearnerRunsWithWhatTheFileSays) {
+    primctl::engine::LearnerSettings s = unusual_settings();
+    s.segmentation.input_width = 7;  // channels 6, 0, 3 are columns of it
+    const std::string text = primctl::settings_text(s);
+    EXPECT_EQ(primd::running_settings_text(config_of(text)), text);
+    try {
+        primd::running_settings_text(config_of(text + "tree.max_exemplars = 3\n"));
+        FAIL();
+    } catch (const primctl::Error& e) {
+        EXPECT_STREQ(e.what(), "max_exemplars (3) must be >= min_group_size (6)");
+    }
+}
