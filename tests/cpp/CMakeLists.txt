@@ -22,6 +22,15 @@ target_link_libraries(primctl_tests PRIVATE primctl::core primctl_reference prim
 target_compile_definitions(primctl_tests PRIVATE PRIMCTL_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../python/primctl/data/models")
 gtest_discover_tests(primctl_tests DISCOVERY_MODE PRE_TEST)
 
+# A field a settings struct has and its table lacks is a compile error (settings_table.hpp): built on demand
+# by the test, which expects the build to fail with the table's message.
+add_executable(settings_missing_field EXCLUDE_FROM_ALL common/missing_field.cpp)
+target_link_libraries(settings_missing_field PRIVATE primctl::core)
+add_test(NAME SettingsTable.AFieldMissingFromItsTableDoesNotCompile
+         COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target settings_missing_field)
+set_tests_properties(SettingsTable.AFieldMissingFromItsTableDoesNotCompile PROPERTIES
+                     PASS_REGULAR_EXPRESSION "every field of a settings struct must be in its table")
+
 # primd's input handling (wire walker, value checks, frame numbering, anomaly reports, the handler barrier):
 # without LCM sockets.
 if(TARGET primd_support)
