@@ -20,7 +20,7 @@ const char* python_type_name() {
     else if constexpr (std::is_same_v<T, double>) return "float";
     else if constexpr (std::is_same_v<T, std::vector<int>>) return "list[int]";
     else if constexpr (std::is_same_v<T, std::vector<double>>) return "list[float]";
-    else if constexpr (std::is_enum_v<T>) return "str";  // by name (EnumNames)
+    else if constexpr (std::is_enum_v<T>) return "str";  // by name (PRIMCTL_ENUM_NAMES)
     else if constexpr (has_settings_table<T>) return "table";
     else static_assert(sizeof(T) == 0, "a settings field of a type Python has no name for");
 }
@@ -28,7 +28,7 @@ const char* python_type_name() {
 template <typename E>
 py::enum_<E> bind_enum(py::module_& m, const char* name) {
     py::enum_<E> out(m, name);
-    for (const auto& [value, value_name] : EnumNames<E>::values) out.value(value_name, value);
+    for (const auto& [value, value_name] : enum_names(E{})) out.value(value_name, value);
     return out;
 }
 
@@ -61,7 +61,7 @@ py::class_<S> bind_settings(py::module_& m, const char* name, const char* doc) {
             } else if constexpr (std::is_enum_v<T>) {
                 d["default"] = enum_name(value);
                 py::dict choices;
-                for (const auto& [v, n] : EnumNames<T>::values) choices[n] = v;
+                for (const auto& [v, n] : enum_names(T{})) choices[n] = v;
                 d["choices"] = choices;
             } else {
                 d["default"] = value;

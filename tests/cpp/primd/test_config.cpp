@@ -45,7 +45,7 @@ void move_off_defaults(S& settings) {
         else if constexpr (std::is_same_v<T, std::vector<int>>) v = {6, 0, 3};
         else if constexpr (std::is_same_v<T, std::vector<double>>) v = {0.1, 1.0 / 3.0, -2.5e-7};
         else if constexpr (std::is_enum_v<T>) {
-            for (const auto& [value, name] : primctl::EnumNames<T>::values)
+            for (const auto& [value, name] : enum_names(T{}))
                 if (value != v) {
                     v = value;
                     break;

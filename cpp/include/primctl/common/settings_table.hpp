@@ -74,10 +74,13 @@ const auto& table_of() {
     return settings_table(TableOf<S>{});
 }
 
-// The names of an enum's values, specialised next to the enum: static constexpr std::pair<E, const char*>
-// values[] = {...}. Configuration files and Python spell the values so.
-template <typename E>
-struct EnumNames {};
+// PRIMCTL_ENUM_NAMES(Enum, {Enum::kA, "a"}, ...): the names of an enum's values, written next to the enum in
+// its namespace and found as enum_names(Enum{}). Configuration files and Python spell the values so.
+#define PRIMCTL_ENUM_NAMES(Enum, ...)                                               \
+    inline const auto& enum_names(Enum) {                                           \
+        static constexpr std::pair<Enum, const char*> names[] = {__VA_ARGS__};     \
+        return names;                                                               \
+    }
 
 namespace detail {
 
@@ -174,16 +177,16 @@ const S& validate(const S& settings) {
     return settings;
 }
 
-// The name of an enum value (EnumNames), and the value of a name (nullopt for none).
+// The name of an enum value (PRIMCTL_ENUM_NAMES), and the value of a name (nullopt for none).
 template <typename E>
 const char* enum_name(E value) {
-    for (const auto& [v, name] : EnumNames<E>::values)
+    for (const auto& [v, name] : enum_names(E{}))
         if (v == value) return name;
-    throw Error("an enum value has no name in its EnumNames table");
+    throw Error("an enum value has no name in its PRIMCTL_ENUM_NAMES");
 }
 template <typename E>
 std::optional<E> enum_value(const std::string& name) {
-    for (const auto& [v, n] : EnumNames<E>::values)
+    for (const auto& [v, n] : enum_names(E{}))
         if (name == n) return v;
     return std::nullopt;
 }
@@ -191,7 +194,7 @@ std::optional<E> enum_value(const std::string& name) {
 template <typename E>
 std::string enum_names_text() {
     std::string out;
-    for (const auto& [v, name] : EnumNames<E>::values) out += std::string(out.empty() ? "'" : ", '") + name + "'";
+    for (const auto& [v, name] : enum_names(E{})) out += std::string(out.empty() ? "'" : ", '") + name + "'";
     return out;
 }
 

@@ -13,18 +13,7 @@ namespace primctl::segmentation {
 // dropped packet): kSkip leaves it out (the stream is shorter, nothing is invented); kHold repeats the last
 // valid frame in its place. Either way the frame is counted, and no non-finite value reaches the kernels.
 enum class InvalidFramePolicy { kSkip, kHold };
-
-}  // namespace primctl::segmentation
-
-namespace primctl {
-template <>
-struct EnumNames<segmentation::InvalidFramePolicy> {
-    static constexpr std::pair<segmentation::InvalidFramePolicy, const char*> values[] = {
-        {segmentation::InvalidFramePolicy::kSkip, "skip"}, {segmentation::InvalidFramePolicy::kHold, "hold"}};
-};
-}  // namespace primctl
-
-namespace primctl::segmentation {
+PRIMCTL_ENUM_NAMES(InvalidFramePolicy, {InvalidFramePolicy::kSkip, "skip"}, {InvalidFramePolicy::kHold, "hold"})
 
 enum class StepStatus { kAccepted, kInvalidSkipped, kInvalidHeld };
 
