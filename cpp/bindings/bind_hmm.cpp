@@ -110,7 +110,8 @@ void bind_hmm(py::module_& m) {
             return py::make_tuple(d.log_probability, py::array_t<int>(d.states.size(), d.states.data()));
         },
         py::arg("model"), py::arg("sequence"), "(log probability of the best path, int32 states (T,)).");
-    bindings::bind_settings<GenerationSettings>(m, "GenerationSettings", "Settings of hmm_generate (see gaussian_hmm.hpp).");
+    bindings::bind_settings<GenerationSettings>(m, "GenerationSettings",
+                                                "Settings of hmm_generate (see gaussian_hmm.hpp).");
     m.def(
         "hmm_generate", [](const GaussianHmm& model, const GenerationSettings& settings) { return generate(model, settings); },
         py::arg("model"), py::arg("settings") = GenerationSettings{},
