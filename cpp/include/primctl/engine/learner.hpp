@@ -12,14 +12,20 @@
 
 namespace primctl::engine {
 
-struct LearnerSettings {
+struct LearnerSettings {  // each field's meaning and range: its table below
     segmentation::SegmenterSettings segmentation;
     clustering::TreeSettings tree;
-    int max_segment_frames = 900;  // processed frames kept for one segment (30 s at 30 Hz); older ones dropped
+    int max_segment_frames = 900;
 };
 
+PRIMCTL_SETTINGS_TABLE(LearnerSettings, "learner",
+    PRIMCTL_SETTING(segmentation, "the segmenter's settings: the [segmentation] table"),
+    PRIMCTL_SETTING(tree, "the primitive tree's settings: the [tree] table"),
+    PRIMCTL_SETTING(max_segment_frames, {2, 1000000},  // 1000 s at 1 kHz
+                    "processed frames kept for one segment (30 s at 30 Hz); older ones dropped"))
+
 // The allowed range of LearnerSettings' own numeric settings (segmentation and tree have theirs).
-const std::vector<SettingRange>& learner_setting_ranges();
+inline const std::vector<SettingRange>& learner_setting_ranges() { return setting_ranges<LearnerSettings>(); }
 
 enum class EventKind {
     kSegment,           // a segment ended and was placed: start, end, node, distance, recognized
@@ -60,6 +66,7 @@ public:
     // End of stream: the last segments are placed. The learner accepts no more frames.
     void finish(LearnerOutput& output);
 
+    const LearnerSettings& settings() const { return settings_; }
     const clustering::PrimitiveTree& tree() const { return tree_; }
     const graph::PrimitiveGraph& graph() const { return graph_; }
     const segmentation::Segmenter& segmenter() const { return segmenter_; }

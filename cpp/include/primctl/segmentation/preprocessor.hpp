@@ -4,6 +4,7 @@
 // (baselines, diagnostics).
 #include <vector>
 
+#include "primctl/common/settings_table.hpp"
 #include "primctl/common/types.hpp"
 
 namespace primctl::segmentation {
@@ -12,6 +13,7 @@ namespace primctl::segmentation {
 // dropped packet): kSkip leaves it out (the stream is shorter, nothing is invented); kHold repeats the last
 // valid frame in its place. Either way the frame is counted, and no non-finite value reaches the kernels.
 enum class InvalidFramePolicy { kSkip, kHold };
+PRIMCTL_ENUM_NAMES(InvalidFramePolicy, {InvalidFramePolicy::kSkip, "skip"}, {InvalidFramePolicy::kHold, "hold"})
 
 enum class StepStatus { kAccepted, kInvalidSkipped, kInvalidHeld };
 
