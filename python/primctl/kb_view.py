@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from primctl.knowledge import open_knowledge_base
+import datetime
+
+from primctl.knowledge import open_knowledge_base, writer_of
 
 
 def describe(path) -> str:
@@ -46,14 +48,49 @@ def _describe(kb, path) -> str:
         lines.append(f"  {edge.from_} -> {edge.to}: {edge.count}, p = {graph.probability(edge.from_, edge.to):.2f}")
     lines.append("")
     lines.append("sessions:")
-    for session in kb.sessions():
-        lines.append(f"  {session['id']}: {session['started']} .. {session['finished'] or 'interrupted'}  "
-                     f"{session['command']}  (primctl {session['version']})")
+    sessions = kb.sessions()
+    running = _session_being_written(sessions, writer_of(path))
+    for session in sessions:
+        if session["finished"]:
+            end = session["finished"]
+        elif running is not None and session["id"] == running[0]:
+            end = f"in progress ({running[1]})"
+        else:
+            end = "interrupted"
+        lines.append(f"  {session['id']}: {session['started']} .. {end}  {session['command']}  "
+                     f"(primctl {session['version']})")
         for f in session["files"]:
-            state = "" if f["finished"] else "  (interrupted)"
-            lines.append(f"      {f['source']}: {f['frames']} frames, {f['segments'] if f['segments'] is not None else '?'}"
-                         f" segments{state}")
+            if f["finished"]:
+                state, count = "", f["segments"]
+            elif running is not None and session["id"] == running[0]:
+                state, count = "  (in progress)", f"{_segments_so_far(kb, session['id'], f['source'])}"
+                count += " segments so far"
+            else:
+                state, count = "  (interrupted)", None
+            count = count if isinstance(count, str) else f"{count if count is not None else '?'} segments"
+            lines.append(f"      {f['source']}: {f['frames']} frames, {count}{state}")
     return "\n".join(lines)
+
+
+def _session_being_written(sessions, writer) -> tuple[int, str] | None:
+    """(id, "pid N: command") of the session the writer holding the lock is writing: the last one, unfinished
+    and started since the writer took the lock (an older unfinished one was interrupted), or None."""
+    if writer is None or not sessions or sessions[-1]["finished"]:
+        return None
+    try:
+        started = datetime.datetime.fromisoformat(str(sessions[-1]["started"])).timestamp()
+    except (TypeError, ValueError, OverflowError):
+        return None
+    if started < int(writer.since):  # the session's start is saved to the second
+        return None
+    return sessions[-1]["id"], writer.holder
+
+
+def _segments_so_far(kb, session: int, source) -> int:
+    """The segments a running session has saved of a file (a marker file's name carries ' (markers)')."""
+    sources = {source, str(source).removesuffix(" (markers)")}
+    return sum(kb.db.execute("SELECT COUNT(*) FROM segments WHERE session = ? AND source = ?",
+                             (session, s)).fetchone()[0] for s in sources)
 
 
 def report_of(path) -> dict:

@@ -137,12 +137,7 @@ class WriterLock:
         self.fd: int | None = None
 
     def _holder(self, fd: int) -> str:
-        for _ in range(20):  # the holder writes its name just after locking
-            text = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip()
-            if text:
-                return text
-            time.sleep(0.01)
-        return "a process that did not say which"
+        return _lock_holder(fd)
 
     def acquire(self) -> "WriterLock":
         folder = os.path.dirname(os.path.abspath(self.path))
@@ -157,7 +152,7 @@ class WriterLock:
                 raise KnowledgeBaseError(f"{self.kb_path}: cannot be written ({self.path}: "
                                          f"{error.strerror or error})") from None
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                _flock_soon(fd, fcntl.LOCK_EX)
             except BlockingIOError:
                 holder = self._holder(fd)
                 os.close(fd)
@@ -192,6 +187,62 @@ class WriterLock:
             pass
         os.close(self.fd)
         self.fd = None
+
+
+def _lock_holder(fd: int) -> str:
+    for _ in range(20):  # the holder writes its name just after locking
+        text = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip()
+        if text:
+            return text
+        time.sleep(0.01)
+    return "a process that did not say which"
+
+
+# A reader asking whether a writer holds the lock (writer_of) holds a shared lock for an instant; a writer that
+# finds the lock taken tries again for this long before it takes it as held by another writer.
+_READER_PROBE_GRACE = 0.05
+
+
+def _flock_soon(fd: int, operation: int) -> None:
+    """flock(operation | LOCK_NB), tried again for _READER_PROBE_GRACE seconds while it would block (a reader's
+    probe); BlockingIOError if it still would."""
+    deadline = time.monotonic() + _READER_PROBE_GRACE
+    while True:
+        try:
+            fcntl.flock(fd, operation | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            if time.monotonic() >= deadline:
+                raise
+            time.sleep(0.002)
+
+
+@dataclasses.dataclass
+class Writer:
+    holder: str     # "pid N: command", as the writer recorded it
+    since: float    # when it took the lock (epoch seconds, the sidecar's modification time)
+
+
+def writer_of(kb_path) -> Writer | None:
+    """The writer learning into the knowledge base now (holding its lock), or None. Asked without waiting: a
+    shared flock on the sidecar tried at once and released at once (a writer starting in that instant waits
+    for it, see _flock_soon); nothing is written."""
+    path = os.path.realpath(os.fspath(kb_path)) + LOCK_SUFFIX
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return None  # no sidecar (no writer), or one this reader cannot open: nobody is known to write
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return Writer(holder=shown(_lock_holder(fd), 200), since=os.fstat(fd).st_mtime)
+        except OSError:
+            return None
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None  # a sidecar left by a writer that was killed: nobody holds it
+    finally:
+        os.close(fd)
 
 
 # -- HMM parameters as bytes: int64 K, D, then float64 start, transition, means, variances

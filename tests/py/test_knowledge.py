@@ -555,3 +555,52 @@ def test_a_segment_row_edited_by_hand_is_refused_by_the_report(tmp_path, learned
     assert result.returncode == 5 and result.stderr.startswith(f"primctl: {path}: damaged (segment 3: "), \
         result.stderr
     assert len(result.stderr.splitlines()) == 1 and not (tmp_path / "r.json").exists()
+
+
+# -- F15: kb info tells the session a writer is still writing from one that was interrupted
+
+_HOLDING_WRITER = """
+import sys
+from primctl.knowledge import open_knowledge_base
+kb = open_knowledge_base(sys.argv[1], create=True)
+kb.begin_session("primctl learn still.amc --kb kb.sqlite")
+kb.begin_file("still.amc", 100)
+print("writing", flush=True)
+sys.stdin.read()  # holds the lock until the test closes stdin or kills it
+"""
+
+
+def _session_lines(info: str) -> dict:
+    """kb info's session lines by session number."""
+    listed = info.split("\nsessions:\n", 1)[1].splitlines()
+    return {line.split(":")[0].strip(): line for line in listed if line.startswith("  ") and line[2] != " "}
+
+
+def test_kb_info_shows_the_session_being_written_in_progress_not_interrupted(tmp_path, learned_kb):
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)  # an earlier run that was killed: its session never finished
+    db.execute("INSERT INTO sessions (started, command, primctl_version) VALUES "
+               "('2020-01-01T00:00:00+00:00', 'primctl learn old.amc', '0')")
+    db.execute("INSERT INTO session_files (session, position, source, frames) VALUES (2, 1, 'old.amc', 50)")
+    db.commit()
+    db.close()
+    writer = subprocess.Popen([sys.executable, "-c", _HOLDING_WRITER, str(path)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert writer.stdout.readline() == "writing\n"
+        info = run_primctl("kb", "info", path).stdout
+        lines = _session_lines(info)
+        assert "interrupted" in lines["2"] and "in progress" not in lines["2"], info
+        assert f"in progress (pid {writer.pid}: " in lines["3"] and "interrupted" not in lines["3"], info
+        assert "still.amc: 100 frames, 0 segments so far  (in progress)" in info, info
+        assert "old.amc: 50 frames, ? segments  (interrupted)" in info, info
+        # a second writer is still refused while readers look, and readers leave the lock as it was
+        with pytest.raises(KnowledgeBaseError, match=f"in use by another writer \\(pid {writer.pid}: "):
+            open_knowledge_base(path, create=True)
+    finally:
+        writer.kill()
+        writer.wait()
+    info = run_primctl("kb", "info", path).stdout
+    lines = _session_lines(info)
+    assert "interrupted" in lines["3"] and "in progress" not in info, info  # killed: the lock went with it
