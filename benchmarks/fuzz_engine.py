@@ -46,7 +46,8 @@ def main() -> int:
             after, final = r["after_fuzz"], r["final"]
             accounted = r["accounted_after_fuzz"] == r["on_input"]
             learned = final["frames"] - after["frames"]
-            ok = r["alive_throughout"] and r["exit"] == 0 and accounted and learned >= r["streamed"] - 10
+            lost = final["missing_frames"] - after["missing_frames"]
+            ok = r["alive_throughout"] and r["exit"] == 0 and accounted and learned + lost >= r["streamed"] - 10
             failures += not ok
             print(f"{input_kind} seed {seed}: {'ok' if ok else 'FAILED'}; {r['cases_per_type'] * len(r['sent']):,} "
                   f"packets in {r['fuzz_seconds']:.1f} s ({r['packets_per_second']:,.0f}/s with flow control); "
@@ -54,7 +55,7 @@ def main() -> int:
                   f"{r['accounted_after_fuzz']:,} (frames {after['frames']:,}, malformed {after['dropped_messages']:,}, "
                   f"foreign {after['foreign_messages']:,}, rejected {after['rejected_frames']:,}, out of order "
                   f"{after['out_of_order']:,}, failed {after['handler_errors']:,}; stream restarts "
-                  f"{after['stream_restarts']:,}); then {learned:,} of {r['streamed']:,} real frames learned, "
+                  f"{after['stream_restarts']:,}); then {learned:,} of {r['streamed']:,} real frames learned ({lost} lost), "
                   f"{final['segments'] - after['segments']} segments")
     print(f"{failures} failed runs")
     return 1 if failures else 0

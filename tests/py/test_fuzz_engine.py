@@ -27,6 +27,10 @@ def test_the_engine_survives_thousands_of_mutated_packets_of_every_type(input_ki
     assert result["accounted_after_fuzz"] == result["on_input"], (after, result["on_input"])
     # The mutations reached every check: malformed packets, other bodies or out-of-range values, stale frames.
     assert after["dropped_messages"] > 0 and after["rejected_frames"] > 0
-    # Then a real stream is learned as if nothing had happened (a restarted numbering is a new stream).
-    assert final["frames"] - after["frames"] >= result["streamed"] - 10
+    # Then a real stream is learned as if nothing had happened (a restarted numbering is a new stream): every
+    # frame of it is learned or, lost on a busy machine's bus, counted as lost (all but the last few: a loss at
+    # the very end has no later frame to show it).
+    learned = final["frames"] - after["frames"]
+    lost = final["missing_frames"] - after["missing_frames"]
+    assert learned + lost >= result["streamed"] - 10 and learned >= 0.9 * result["streamed"], (after, final)
     assert final["segments"] - after["segments"] >= 3

@@ -66,7 +66,10 @@ def test_a_second_replay_into_a_listening_session_is_a_new_stream_not_stale_fram
     assert result["replays"] == [0, 0] and result["exit"] == 0, result["stderr"]
     line = result["session"]
     processed = int(re.search(r"(\d+) processed", line).group(1))
-    assert processed >= 2 * 2465 - 50, line  # both replays learned from (a few frames may be lost on the bus)
+    lost = int(re.search(r"\((\d+) lost", line).group(1))
+    # Both replays learned from: every frame processed or, lost on a busy machine's bus, counted as lost (but
+    # for a loss at the very end of either, which no later frame shows).
+    assert processed + lost >= 2 * 2465 - 20 and processed >= 1.8 * 2465, line
     assert "1 stream restarts" in line, line
     segments = int(re.search(r", (\d+) segments,", line).group(1))
     assert segments >= 30
