@@ -85,11 +85,9 @@ def replay_speed(text: str) -> float:
 
 def frame_rate(text: str) -> float:
     """argparse type of a stream's frame rate in Hz, the range of input.processing_rate."""
-    from primctl.config import InputConfig
-    import dataclasses
+    from primctl.config import STREAM_RATES
 
-    allowed = {f.name: f for f in dataclasses.fields(InputConfig)}["processing_rate"].metadata["range"]
-    return _number_in(allowed.low, allowed.high)(text)
+    return _number_in(STREAM_RATES.low, STREAM_RATES.high)(text)
 
 
 # LCM refuses channel names over 63 bytes ("channel name too long"); the longest name a prefix is put before is

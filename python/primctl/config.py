@@ -98,6 +98,10 @@ def _to_core(self, **tables):
     return settings
 
 
+# Frame rates of a stream or a recording (Hz), and the rate it is processed at.
+STREAM_RATES = Range(1, 10000)
+
+
 def _ranged(default, allowed: Range):
     return dataclasses.field(default=default, metadata={"range": allowed})
 
@@ -165,7 +169,7 @@ class InputConfig:
     # AMC angles are degrees; the kernels see radians.
     angle_scale: float = _ranged(math.pi / 180.0, Range(0, 1000, low_open=True))
     # Hz after downsampling (unless segmentation.downsample is set).
-    processing_rate: float = _ranged(30.0, Range(1, 10000))
+    processing_rate: float = _ranged(30.0, STREAM_RATES)
 
 
 @dataclasses.dataclass

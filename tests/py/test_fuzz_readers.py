@@ -51,3 +51,13 @@ def test_the_same_seed_gives_the_same_cases(tmp_path, targets):
     first = [fuzzing.mutate(raw, random.Random(f"{SEED}/bvh/{k}")) for k in range(50)]
     again = [fuzzing.mutate(raw, random.Random(f"{SEED}/bvh/{k}")) for k in range(50)]
     assert first == again and len({m for _, m in first}) > 40
+
+
+def test_the_cases_longer_runs_found_stay_fixed(targets, tmp_path):
+    """`benchmarks/fuzz_readers.py --cases 3000 --seed 7` found these: an MCAP whose joint frames all fail to
+    decode made LogSource raise LCM's bare ValueError('Decode error')."""
+    target = targets["mcap source"]
+    raw = fuzzing.seed_bytes(target, tmp_path)
+    for case in (896, 1185, 1340, 1571, 2433):
+        outcome = fuzzing.run_case(target, raw, case, 7, tmp_path)
+        assert outcome.kind in ("parsed", "refused") and not outcome.problem, (case, outcome)

@@ -15,6 +15,7 @@ import threading
 import time
 
 import primctl_msgs
+from primctl.config import STREAM_RATES
 from primctl.mocap import MocapFormatError
 
 _JSON_TYPES = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "int64_t": "integer",
@@ -206,9 +207,14 @@ class LogSource:
                     first = data
         if self.channel is None:
             raise MocapFormatError(self.path, None, f"no {prefix}MARKERS or {prefix}JOINTS_IN messages to replay")
+        if first is None:
+            raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
         self.frames = len(stamps)
         steps = np.diff(stamps)
         self.frame_rate = float(1.0 / np.median(steps)) if len(steps) and np.median(steps) > 0 else 120.0
+        if self.frame_rate not in STREAM_RATES:
+            raise MocapFormatError(self.path, None, f"its capture times give {self.frame_rate:.3g} frames per second "
+                                                    f"(a stream's rate is in {STREAM_RATES} Hz)")
         self.root_joint = "root"
         if self.channel.endswith("MARKERS"):
             self.markers = True
