@@ -8,7 +8,10 @@ Runs itself inside a private network namespace (UDP multicast never leaves it), 
    (the frame that made a decision final, to the event's arrival), plus how long after a segment's end its
    decision came (in stream time);
 2. feeds --minutes of joint-angle stream (the dev recordings looped) at --speed times real time and samples the
-   engine's resident memory, which must not grow with the stream's length.
+   engine's resident memory, which must not grow with the stream's length; counts the input frames the engine
+   lost (sent, not learned from) and compares its tree's size with the same stream learned offline.
+
+PRIMCTL_PRIMD=path runs another primd (e.g. an older build, for a before/after comparison).
 """
 
 from __future__ import annotations
@@ -20,6 +23,9 @@ import sys
 import tempfile
 import threading
 import time
+
+from primctl.live import names as bus_names
+from primctl.live.names import DEFAULT_PREFIX as PREFIX
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 
@@ -83,8 +89,8 @@ def latency():
             decision_latency.append(time.perf_counter() - sent[m.decided_frame])
             decision_delay.append((m.decided_frame - m.end_frame) / rate)
 
-    bus.subscribe("PRIMCTL_JOINTS", on_joints)
-    bus.subscribe("PRIMCTL_SEGMENT", on_segment)
+    bus.subscribe(PREFIX + bus_names.JOINTS, on_joints)
+    bus.subscribe(PREFIX + bus_names.SEGMENT, on_segment)
     running = [True]
     listener = threading.Thread(target=lambda: [bus.handle_timeout(20) for _ in iter(lambda: running[0], False)],
                                 daemon=True)
@@ -94,7 +100,7 @@ def latency():
     for i in range(len(stream.positions)):
         payload = marker_message(i, int(i * 1e6 / rate), names, stream.positions[i])
         sent[i] = time.perf_counter()
-        bus.publish("PRIMCTL_MARKERS", payload)
+        bus.publish(PREFIX + bus_names.MARKERS, payload)
         delay = begin + (i + 1) / rate - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
@@ -104,7 +110,7 @@ def latency():
     engine.wait()
     ms = lambda values, q: 1e3 * float(np.percentile(values, q)) if values else float("nan")
     return {"frames": len(stream.positions), "joint_frames": len(joint_latency),
-            "joint_ms": [ms(joint_latency, 50), ms(joint_latency, 95), ms(joint_latency, 100)],
+            "joint_ms": [ms(joint_latency, 50), ms(joint_latency, 95), ms(joint_latency, 99), ms(joint_latency, 100)],
             "segments": len(decision_latency), "decision_ms": [ms(decision_latency, 50), ms(decision_latency, 95),
                                                                 ms(decision_latency, 100)],
             "decision_delay_s": [float(np.median(decision_delay)) if decision_delay else float("nan"),
@@ -128,13 +134,13 @@ def soak(minutes: float, speed: float):
     rate = 120.0
     engine = start_engine(learner_settings(motions[0], Config()), "joints")
     bus = lcm.LCM(URL)
-    status = {"nodes": 0, "kept": 0, "lost": 0}
+    status = {"nodes": 0, "kept": 0, "lost": 0, "frames": 0}
 
     def on_status(channel, payload):
         m = primctl_msgs.engine_status_t.decode(payload)
-        status.update(nodes=m.nodes, kept=m.kept_segments, lost=m.missing_frames)
+        status.update(nodes=m.nodes, kept=m.kept_segments, lost=m.missing_frames, frames=m.frames)
 
-    bus.subscribe("PRIMCTL_STATUS", on_status)
+    bus.subscribe(PREFIX + bus_names.STATUS, on_status)
     # The controller's own follower of the engine's state (primctl start's Persistence, saving nothing here):
     # in order, asking for lost messages again.
     from primctl.live.controller import Persistence
@@ -143,10 +149,11 @@ def soak(minutes: float, speed: float):
 
     def ask(first):
         asked[0] += 1
-        bus.publish("PRIMCTL_COMMAND", command_message("resend", str(first)))
+        bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.RESEND, str(first)))
 
     follower = Persistence(None, Config(), "soak", ask)
-    bus.subscribe("PRIMCTL_STATE", lambda channel, payload: follower.state(primctl_msgs.state_t.decode(payload)))
+    bus.subscribe(PREFIX + bus_names.STATE,
+                  lambda channel, payload: follower.state(primctl_msgs.state_t.decode(payload)))
     running = [True]
     listener = threading.Thread(target=lambda: [bus.handle_timeout(20) for _ in iter(lambda: running[0], False)],
                                 daemon=True)
@@ -160,20 +167,43 @@ def soak(minutes: float, speed: float):
 
     begin = time.perf_counter()
     for i in range(total):
-        bus.publish("PRIMCTL_JOINTS_IN", joint_message(i, int(i * 1e6 / rate), names, frames[i % len(frames)]))
+        bus.publish(PREFIX + bus_names.JOINTS_IN, joint_message(i, int(i * 1e6 / rate), names, frames[i % len(frames)]))
         if i % int(rate * 60) == 0:
             sample(i / rate / 60)
         delay = begin + (i + 1) / (rate * speed) - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
     time.sleep(1.5)
+    bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.PING))  # the counters as they are now
+    time.sleep(0.5)
     sample(total / rate / 60)
     running[0] = False
     listener.join()
     engine.terminate()
     engine.wait()
-    return {"stream_minutes": minutes, "wall_seconds": time.perf_counter() - begin, "samples": samples,
-            "states": {"followed": follower.sequence, "asked_again": asked[0]}}
+    wall = time.perf_counter() - begin
+    return {"stream_minutes": minutes, "wall_seconds": wall, "samples": samples, "sent": total,
+            "learned_from": status["frames"], "states": {"followed": follower.sequence, "asked_again": asked[0]},
+            "offline_nodes": offline_nodes(motions, frames, total, rate)}
+
+
+def offline_nodes(motions, frames, total, rate):
+    """The soak's stream learned offline (the Python bindings' Learner, no loss): tree nodes by stream minute."""
+    import numpy as np
+
+    from primctl import _core
+    from primctl.config import Config
+    from primctl.learning import learner_settings
+
+    learner = _core.Learner(learner_settings(motions[0], Config()))
+    per_minute = int(rate * 60)
+    nodes = {0: len(learner.tree.nodes)}
+    for begin in range(0, total, per_minute):
+        end = min(begin + per_minute, total)
+        index = np.arange(begin, end) % len(frames)
+        learner.run(np.ascontiguousarray(frames[index]))
+        nodes[end / per_minute] = len(learner.tree.nodes)
+    return nodes
 
 
 def main() -> None:
@@ -190,7 +220,8 @@ def main() -> None:
     result = latency()
     print(f"latency, {result['frames']} marker frames at 200 Hz in real time (34 markers, IK + learning):")
     j, d = result["joint_ms"], result["decision_ms"]
-    print(f"  marker frame -> joint frame: median {j[0]:.2f} ms, p95 {j[1]:.2f} ms, max {j[2]:.2f} ms "
+    print(f"  marker frame -> joint frame: median {j[0]:.2f} ms, p95 {j[1]:.2f} ms, p99 {j[2]:.2f} ms, "
+          f"max {j[3]:.2f} ms "
           f"({result['joint_frames']} frames came back)")
     print(f"  deciding frame -> segment event: median {d[0]:.2f} ms, p95 {d[1]:.2f} ms, max {d[2]:.2f} ms "
           f"({result['segments']} segments)")
@@ -204,6 +235,12 @@ def main() -> None:
         print(f"  {minute:5.0f} min: {rss:6.1f} MiB ({nodes} nodes, {kept} kept, {held} held, {lost} lost)")
     print(f"  state messages followed in order: {s['states']['followed']}; asked to send again "
           f"{s['states']['asked_again']} times")
+    lost = s["sent"] - s["learned_from"]
+    print(f"  input frames: {s['sent']:,} sent, {s['learned_from']:,} learned from, {lost:,} lost by the engine "
+          f"({100.0 * lost / max(s['sent'], 1):.1f} %)")
+    offline = s["offline_nodes"]
+    print("  tree nodes, live soak vs the same stream offline (no loss), by stream minute: " + ", ".join(
+        f"{minute:g}: {nodes} vs {offline.get(minute, float('nan'))}" for minute, _, nodes, *_ in s["samples"]))
     first = next((r for m, r, *_ in s["samples"] if m >= s["stream_minutes"] / 3), s["samples"][0][1])
     print(f"  RSS at the end / at a third of the stream: {s['samples'][-1][1] / first:.2f}")
 

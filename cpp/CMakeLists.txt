@@ -148,12 +148,20 @@ if(PRIMCTL_BUILD_ENGINE)
     COMMAND "${Python_EXECUTABLE}" ${CMAKE_CURRENT_SOURCE_DIR}/primd/wire_layouts.py ${wire_layouts} ${primctl_lcm_types}
     DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/primd/wire_layouts.py ${primctl_lcm_types}
     COMMENT "Generating the LCM wire layouts (primd_wire_layouts.hpp)")
-  add_custom_target(primd_wire_layouts DEPENDS ${wire_layouts} ${lcm_cpp_headers})
+  # The channel and command names, defined once in python/primctl/live/names.py, as C++ constants.
+  set(names_source ${CMAKE_CURRENT_SOURCE_DIR}/../python/primctl/live/names.py)
+  set(primd_names ${lcm_out}/cpp/primd_names.hpp)
+  add_custom_command(
+    OUTPUT ${primd_names}
+    COMMAND "${Python_EXECUTABLE}" ${CMAKE_CURRENT_SOURCE_DIR}/primd/names_header.py ${primd_names} ${names_source}
+    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/primd/names_header.py ${names_source}
+    COMMENT "Generating the channel and command names (primd_names.hpp)")
+  add_custom_target(primd_wire_layouts DEPENDS ${wire_layouts} ${primd_names} ${lcm_cpp_headers})
 
-  # What primd does with a packet before the engine sees it (wire check, value checks, frame numbering,
-  # anomaly reports): a library of its own so that gtest can drive it without LCM sockets.
+  # primd without LCM sockets (the engine node and what it does with a packet: wire check, value checks, frame
+  # numbering, anomaly reports): a library of its own so that gtest can drive it.
   add_library(primd_support STATIC primd/wire.cpp primd/frame_check.cpp primd/frame_clock.cpp primd/anomalies.cpp
-              primd/config.cpp)
+              primd/config.cpp primd/engine_node.cpp)
   add_dependencies(primd_support primd_wire_layouts primctl_lcmtypes)
   target_include_directories(primd_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/primd ${lcm_out}/cpp)
   target_link_libraries(primd_support PUBLIC primctl::core PkgConfig::LCM PRIVATE primctl_warnings)

@@ -21,8 +21,8 @@ target_link_libraries(primctl_tests PRIVATE primctl::core primctl_reference prim
 target_compile_definitions(primctl_tests PRIVATE PRIMCTL_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../python/primctl/data/models")
 gtest_discover_tests(primctl_tests DISCOVERY_MODE PRE_TEST)
 
-# primd's input handling (wire walker, value checks, frame numbering, anomaly reports, the handler barrier):
-# without LCM sockets.
+# primd without LCM sockets: its input handling (wire walker, value checks, frame numbering, anomaly reports,
+# the handler barrier) and the engine node.
 if(TARGET primd_support)
   add_executable(primd_tests
     support/allocation_counter.cpp
@@ -30,7 +30,9 @@ if(TARGET primd_support)
     primd/test_frame_check.cpp
     primd/test_frame_clock.cpp
     primd/test_anomalies.cpp
+    primd/test_engine_node.cpp
   )
   target_link_libraries(primd_tests PRIVATE primd_support primctl::core primctl_reference primctl_warnings GTest::gtest GTest::gtest_main)
+  target_compile_definitions(primd_tests PRIVATE PRIMCTL_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../python/primctl/data/models")
   gtest_discover_tests(primd_tests DISCOVERY_MODE PRE_TEST)
 endif()

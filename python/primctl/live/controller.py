@@ -22,6 +22,7 @@ from primctl.engine_config import DEFAULT_PREFIX, engine_config_text, primd_exec
 from primctl.knowledge import open_knowledge_base
 from primctl.learn_command import check_compatible, config_dict
 from primctl.learning import SegmentRecord, learner_settings
+from primctl.live import names
 from primctl.live.logs import LogSource, replay_log
 from primctl.live.replay import command_message, new_session_id, replay
 from primctl.segmentation import ik_channel_names, settings_for_channels
@@ -300,7 +301,7 @@ class Session:
         return extra
 
     def _command(self, command: str, argument: str = "") -> None:
-        self.bus.publish(self.prefix + "COMMAND", command_message(command, argument, self.session_id))
+        self.bus.publish(self.prefix + names.COMMAND, command_message(command, argument, self.session_id))
 
     # -- the barrier every message goes through
     def _receiver(self, kind, handlers):
@@ -390,19 +391,20 @@ class Session:
             try:
                 self.view.state(state)
             except Exception as error:
-                self._handler_failed("STATE", error, fatal=False)
+                self._handler_failed(names.STATE, error, fatal=False)
 
     def _subscribe(self) -> None:
         view = self.view
         formed = primctl_msgs.primitive_event_t.FORMED
         channels = {
-            "SEGMENT": (primctl_msgs.segment_event_t, [self.on_segment] + ([view.segment] if view else [])),
-            "PRIMITIVE": (primctl_msgs.primitive_event_t, [self.on_primitive] + (
+            names.SEGMENT: (primctl_msgs.segment_event_t, [self.on_segment] + ([view.segment] if view else [])),
+            names.PRIMITIVE: (primctl_msgs.primitive_event_t, [self.on_primitive] + (
                 [lambda m: (view.formed if m.kind == formed else view.recognized)(m)] if view else [])),
-            "TRANSITION": (primctl_msgs.transition_event_t, [self.on_transition] + ([view.transition] if view else [])),
-            "STATUS": (primctl_msgs.engine_status_t, [self.on_status] + (
+            names.TRANSITION: (primctl_msgs.transition_event_t,
+                               [self.on_transition] + ([view.transition] if view else [])),
+            names.STATUS: (primctl_msgs.engine_status_t, [self.on_status] + (
                 [lambda m: view.status(m, self.last_status.get("rate", 0.0))] if view else [])),
-            "STATE": (primctl_msgs.state_t, [self.on_state]),
+            names.STATE: (primctl_msgs.state_t, [self.on_state]),
         }
         for name, (kind, handlers) in channels.items():
             # The first handler of each channel saves or counts (fatal when it fails); the view's come after.
@@ -412,10 +414,10 @@ class Session:
             return
         # The pose: the engine's IK output for markers, the input itself for joint frames. These go to the view
         # as raw bytes (it decodes the newest only).
-        self.bus.subscribe(self.prefix + ("JOINTS" if self.kind == "markers" else "JOINTS_IN"),
+        self.bus.subscribe(self.prefix + (names.JOINTS if self.kind == "markers" else names.JOINTS_IN),
                            lambda c, d: self._guarded(c, view.joint_frame, d))
         if self.kind == "markers":
-            self.bus.subscribe(self.prefix + "MARKERS", lambda c, d: self._guarded(c, view.marker_frame, d))
+            self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(c, view.marker_frame, d))
 
     def _guarded(self, channel, handler, data) -> None:
         try:
@@ -441,7 +443,7 @@ class Session:
         recording = self.recording
         if recording is None:
             self.console.say(f"listening for {self.kind} on {self.prefix}"
-                             f"{'MARKERS' if self.kind == 'markers' else 'JOINTS_IN'} "
+                             f"{names.MARKERS if self.kind == 'markers' else names.JOINTS_IN} "
                              f"({self.bus_url or 'the default LCM URL'}); Ctrl-C to stop")
             while not self.should_stop():
                 time.sleep(0.05)
@@ -466,7 +468,7 @@ class Session:
         while (time.monotonic() < deadline and self.engine.alive() and not self.failed.is_set()
                and self.last_status.get("state") != "finished"):
             if time.monotonic() - asked > 1.0:
-                self._command("finish")
+                self._command(names.FINISH)
                 asked = time.monotonic()
             time.sleep(0.02)
         persistence = self.persistence
@@ -504,7 +506,7 @@ class Session:
             self.bus = lcm.LCM(self.bus_url)
             if self.kb is not None or view is not None:
                 self.persistence = Persistence(self.kb, self.config, self.recording.path if self.recording is not None
-                                               else "lcm", lambda first: self._command("resend", str(first)))
+                                               else "lcm", lambda first: self._command(names.RESEND, str(first)))
                 if self.start_state is not None:
                     self.persistence.reader.read(self.start_state)  # the engine's deltas build on it
             self._subscribe()
@@ -522,7 +524,7 @@ class Session:
             finally:
                 if self.engine.alive():
                     self._finish_engine()
-                    self._command("shutdown")
+                    self._command(names.SHUTDOWN)
                 summary.engine_exit = self.engine.stop()
                 time.sleep(0.3)
                 listening.clear()

@@ -15,6 +15,7 @@ import threading
 import time
 
 import primctl_msgs
+from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
 from primctl.mocap import MocapFormatError
 
 _JSON_TYPES = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "int64_t": "integer",
@@ -187,7 +188,7 @@ class LogSource:
     """A recording of the bus (MCAP or LCM log) as the engine's input: which input channel it carries (markers
     or joint frames), how many frames, at what rate."""
 
-    def __init__(self, path, prefix: str = "PRIMCTL_", body=None):
+    def __init__(self, path, prefix: str = DEFAULT_PREFIX, body=None):
         import numpy as np
 
         self.path, self.body = str(path), body
@@ -195,9 +196,9 @@ class LogSource:
         # The rate is the source's (from the messages' capture times), not the one the log was recorded at.
         self.channel, stamps, first = None, [], None
         for channel, data, stamp in log_events(self.path):
-            if channel in (prefix + "MARKERS", prefix + "JOINTS_IN") and (self.channel in (None, channel)):
+            if channel in (prefix + MARKERS, prefix + JOINTS_IN) and (self.channel in (None, channel)):
                 self.channel = channel
-                kind = primctl_msgs.marker_frame_t if channel.endswith("MARKERS") else primctl_msgs.joint_frame_t
+                kind = primctl_msgs.marker_frame_t if channel == prefix + MARKERS else primctl_msgs.joint_frame_t
                 decoded = decoded_or_none(kind, data)
                 if decoded is None:
                     continue
@@ -205,12 +206,12 @@ class LogSource:
                 if first is None:
                     first = data
         if self.channel is None:
-            raise MocapFormatError(self.path, None, f"no {prefix}MARKERS or {prefix}JOINTS_IN messages to replay")
+            raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay")
         self.frames = len(stamps)
         steps = np.diff(stamps)
         self.frame_rate = float(1.0 / np.median(steps)) if len(steps) and np.median(steps) > 0 else 120.0
         self.root_joint = "root"
-        if self.channel.endswith("MARKERS"):
+        if self.channel == prefix + MARKERS:
             self.markers = True
             self.channel_names = None
         else:

@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 import primctl_msgs
+from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
 
 PACE_SECONDS = 0.001  # between frames when speed is 0
 
@@ -46,7 +47,7 @@ def command_message(command: str, argument: str = "", session: int = 0) -> bytes
     return msg.encode()
 
 
-def replay(bus, recording, prefix: str = "PRIMCTL_", speed: float = 1.0, stop=None, on_frame=None,
+def replay(bus, recording, prefix: str = DEFAULT_PREFIX, speed: float = 1.0, stop=None, on_frame=None,
            angle_scale: float = 1.0, limit: int | None = None, session: int = 0) -> int:
     """Publishes every frame of a learn_command.Recording; returns the number of frames sent. Joint angles go
     out in radians (file values times angle_scale: pi/180 for AMC and BVH degrees). `stop()` ends it early;
@@ -55,11 +56,11 @@ def replay(bus, recording, prefix: str = "PRIMCTL_", speed: float = 1.0, stop=No
     rate = recording.frame_rate
     start = time.monotonic()
     if recording.markers is not None:
-        names, channel = recording.body.marker_names, prefix + "MARKERS"
+        names, channel = recording.body.marker_names, prefix + MARKERS
         frames = recording.markers
         encode = lambda i: marker_message(i, int(i * 1e6 / rate), names, frames[i], session)
     else:
-        names, channel = recording.channel_names, prefix + "JOINTS_IN"
+        names, channel = recording.channel_names, prefix + JOINTS_IN
         frames = recording.motion.frames * angle_scale
         encode = lambda i: joint_message(i, int(i * 1e6 / rate), names, frames[i], session)
     sent = 0

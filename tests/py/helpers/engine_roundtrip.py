@@ -16,6 +16,8 @@ from primctl import data
 from primctl.config import Config
 from primctl.engine_config import engine_config_text, primd_executable
 from primctl.learn_command import MarkerOptions, Recording
+from primctl.live import names as bus_names
+from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.live.controller import engine_settings
 from primctl.live.replay import command_message, replay
 
@@ -38,15 +40,15 @@ def main():
     recording = Recording(data.recording(name), options, body=options.body() if options.virtual else None)
     received = {"segment": [], "primitive": [], "transition": [], "status": [], "joints": 0}
     bus = lcm.LCM(URL)
-    bus.subscribe("PRIMCTL_SEGMENT", lambda c, d: received["segment"].append(
+    bus.subscribe(PREFIX + bus_names.SEGMENT, lambda c, d: received["segment"].append(
         {"start": (m := primctl_msgs.segment_event_t.decode(d)).start_frame, "end": m.end_frame, "node": m.node}))
-    bus.subscribe("PRIMCTL_PRIMITIVE", lambda c, d: received["primitive"].append(
+    bus.subscribe(PREFIX + bus_names.PRIMITIVE, lambda c, d: received["primitive"].append(
         primctl_msgs.primitive_event_t.decode(d).kind))
-    bus.subscribe("PRIMCTL_TRANSITION", lambda c, d: received["transition"].append(1))
-    bus.subscribe("PRIMCTL_STATUS", lambda c, d: received["status"].append(
+    bus.subscribe(PREFIX + bus_names.TRANSITION, lambda c, d: received["transition"].append(1))
+    bus.subscribe(PREFIX + bus_names.STATUS, lambda c, d: received["status"].append(
         {"state": (s := primctl_msgs.engine_status_t.decode(d)).state, "frames": s.frames,
          "dropped": s.dropped_messages, "segments": s.segments, "missing": s.missing_frames}))
-    bus.subscribe("PRIMCTL_JOINTS", lambda c, d: received.__setitem__("joints", received["joints"] + 1))
+    bus.subscribe(PREFIX + bus_names.JOINTS, lambda c, d: received.__setitem__("joints", received["joints"] + 1))
     running = True
 
     def listen():
@@ -58,10 +60,10 @@ def main():
     engine, kind = start_engine(recording, config)
     # Junk first: the engine must drop it, count it, and keep running.
     for junk in (b"", b"\x00" * 7, b"not an lcm message at all", bytes(range(256))):
-        bus.publish("PRIMCTL_JOINTS_IN" if kind == "joints" else "PRIMCTL_MARKERS", junk)
+        bus.publish(PREFIX + bus_names.JOINTS_IN if kind == "joints" else PREFIX + bus_names.MARKERS, junk)
     n = replay(bus, recording, speed=0, angle_scale=config.input.angle_scale, limit=frames_to_send)
     time.sleep(1.5)
-    bus.publish("PRIMCTL_COMMAND", command_message("shutdown"))
+    bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.SHUTDOWN))
     code = engine.wait(timeout=30)
     time.sleep(0.3)
     running = False

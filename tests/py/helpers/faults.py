@@ -24,6 +24,8 @@ import primctl_msgs
 from primctl import data
 from primctl.config import Config
 from primctl.learn_command import MarkerOptions, Recording
+from primctl.live import names as bus_names
+from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.live.replay import command_message, replay
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -55,7 +57,8 @@ class Listener:
 
     def __init__(self, bus):
         self.bus, self.statuses, self.running = bus, [], True
-        bus.subscribe("PRIMCTL_STATUS", lambda c, d: self.statuses.append(primctl_msgs.engine_status_t.decode(d)))
+        bus.subscribe(PREFIX + bus_names.STATUS,
+                      lambda c, d: self.statuses.append(primctl_msgs.engine_status_t.decode(d)))
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
 
@@ -74,7 +77,7 @@ class Listener:
         pings, deadline = 0, time.time() + timeout
         while time.time() < deadline:
             seen = len(self.statuses)
-            self.bus.publish("PRIMCTL_COMMAND", command_message("ping"))
+            self.bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.PING))
             pings += 1
             answer = time.time() + 0.5
             while len(self.statuses) == seen and time.time() < answer:
@@ -91,7 +94,7 @@ def fuzz():
     recording = Recording(data.recording("13_30"), MarkerOptions())
     bus = lcm.LCM(URL)
     statuses = []
-    bus.subscribe("PRIMCTL_STATUS", lambda c, d: statuses.append(primctl_msgs.engine_status_t.decode(d)))
+    bus.subscribe(PREFIX + bus_names.STATUS, lambda c, d: statuses.append(primctl_msgs.engine_status_t.decode(d)))
     listening = [True]
     threading.Thread(target=lambda: [bus.handle_timeout(50) for _ in iter(lambda: listening[0], False)],
                      daemon=True).start()
@@ -115,7 +118,7 @@ def fuzz():
             payload = bytes(payload)
         else:
             payload = valid                                                       # well formed, wrong width
-        for channel in ("PRIMCTL_JOINTS_IN", "PRIMCTL_COMMAND"):
+        for channel in (PREFIX + bus_names.JOINTS_IN, PREFIX + bus_names.COMMAND):
             bus.publish(channel, payload)
             packets += 1
         if i % 10 == 9:
@@ -125,7 +128,7 @@ def fuzz():
             previous, deadline = None, time.time() + 5
             while time.time() < deadline:
                 seen = len(statuses)
-                bus.publish("PRIMCTL_COMMAND", command_message("ping"))
+                bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.PING))
                 answer = time.time() + 0.5
                 while len(statuses) == seen and time.time() < answer:
                     time.sleep(0.002)
@@ -137,7 +140,7 @@ def fuzz():
     # Then a real stream: learning still works.
     replay(bus, recording, speed=0, angle_scale=config.input.angle_scale, limit=1200)
     time.sleep(1.5)
-    bus.publish("PRIMCTL_COMMAND", command_message("shutdown"))
+    bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.SHUTDOWN))
     code = engine.wait(timeout=30)
     time.sleep(0.3)
     listening[0] = False
@@ -175,34 +178,34 @@ def hostile():
     def send(channel, payloads):
         for p in payloads:
             bus.publish(channel, p)
-            sent["input" if channel == "PRIMCTL_JOINTS_IN" else "commands"] += 1
+            sent["input" if channel == PREFIX + bus_names.JOINTS_IN else "commands"] += 1
 
     def settle():
         sent["commands"] += listener.ping(lambda st: input_outcomes(st) == sent["input"])
 
     fingerprint = primctl_msgs.command_t._get_packed_fingerprint()
-    send("PRIMCTL_COMMAND", [fingerprint + struct.pack(">qqI", 0, 0, 0x80000000) + b"ab",
-                             command_message("resend", "not a number"), command_message("no such command")])
+    send(PREFIX + bus_names.COMMAND, [fingerprint + struct.pack(">qqI", 0, 0, 0x80000000) + b"ab",
+                             command_message(bus_names.RESEND, "not a number"), command_message("no such command")])
     joint_fingerprint = primctl_msgs.joint_frame_t._get_packed_fingerprint()
     zero_name = bytearray(real[0])
     zero_name[8 + 8 + 8 + 8 + 4: 8 + 8 + 8 + 8 + 8] = struct.pack(">i", 0)  # the first name's length
-    send("PRIMCTL_JOINTS_IN", [joint_fingerprint + struct.pack(">qqqi", 0, 0, 0, 50_000_000) + b"\x00" * 16,
+    send(PREFIX + bus_names.JOINTS_IN, [joint_fingerprint + struct.pack(">qqqi", 0, 0, 0, 50_000_000) + b"\x00" * 16,
                                bytes(zero_name)])
     settle()
-    send("PRIMCTL_JOINTS_IN", [frame(real[i], values=1e300) for i in range(20)])
-    send("PRIMCTL_JOINTS_IN", [frame(real[i], values=float("inf")) for i in range(20, 25)])
+    send(PREFIX + bus_names.JOINTS_IN, [frame(real[i], values=1e300) for i in range(20)])
+    send(PREFIX + bus_names.JOINTS_IN, [frame(real[i], values=float("inf")) for i in range(20, 25)])
     settle()
     alive_after_hostile = engine.poll() is None
-    send("PRIMCTL_JOINTS_IN", [frame(real[25], values=float("nan"))])  # the stream's first frame: invalid
+    send(PREFIX + bus_names.JOINTS_IN, [frame(real[25], values=float("nan"))])  # the stream's first frame: invalid
     for start in range(26, len(real), 20):
-        send("PRIMCTL_JOINTS_IN", real[start:start + 20])
+        send(PREFIX + bus_names.JOINTS_IN, real[start:start + 20])
         settle()
-    send("PRIMCTL_JOINTS_IN", [frame(real[0], number=2**63 - 1)])
+    send(PREFIX + bus_names.JOINTS_IN, [frame(real[0], number=2**63 - 1)])
     for start in range(0, len(real), 20):  # a second replay: numbering restarts at 0
-        send("PRIMCTL_JOINTS_IN", real[start:start + 20])
+        send(PREFIX + bus_names.JOINTS_IN, real[start:start + 20])
         settle()
     time.sleep(0.5)
-    bus.publish("PRIMCTL_COMMAND", command_message("shutdown"))
+    bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.SHUTDOWN))
     sent["commands"] += 1
     code = engine.wait(timeout=30)
     listener.stop()

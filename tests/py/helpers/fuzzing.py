@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from primctl import data
+from primctl.live import names as bus_names
+from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.printable import shown
 
 CMU = data.CMU
@@ -187,7 +189,7 @@ def small_mcap(path) -> None:
         writer = Writer(handle)
         writer.start("lcm", "primctl")
         schema = writer.register_schema("primctl_msgs.joint_frame_t", "lcm", b"")
-        channel = writer.register_channel("PRIMCTL_JOINTS_IN", "lcm", schema)
+        channel = writer.register_channel(PREFIX + bus_names.JOINTS_IN, "lcm", schema)
         for k in range(8):
             writer.add_message(channel, log_time=int(1e9 + k * 8.3e6), data=_joint_frame(primctl_msgs, k),
                                publish_time=int(1e9 + k * 8.3e6))
@@ -211,7 +213,7 @@ def small_lcmlog(path) -> None:
 
     log = lcm.EventLog(str(path), "w", overwrite=True)
     for k in range(8):
-        log.write_event(int(1e6 + k * 8333), "PRIMCTL_JOINTS_IN", _joint_frame(primctl_msgs, k))
+        log.write_event(int(1e6 + k * 8333), PREFIX + bus_names.JOINTS_IN, _joint_frame(primctl_msgs, k))
     log.close()
 
 

@@ -24,6 +24,8 @@ import time
 import numpy as np
 
 import primctl_msgs
+from primctl.live import names as bus_names
+from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.live.netns import TEST_URL as URL
 
 SMALL_INT32 = range(0, 4097)  # the sizes of strings and arrays in these messages: where lengths are read
@@ -92,7 +94,7 @@ def templates(input_kind: str, width: int, marker_names, marker_positions, sessi
     else:
         out["joint_frame_t"] = joint_message(5, 5000, ["a", "b", "c"], [0.1, 0.2, 0.3], session)
     out["marker_frame_t"] = marker_message(5, 5000, marker_names, marker_positions, session)
-    out["command_t"] = command_message("resend", "1", session)
+    out["command_t"] = command_message(bus_names.RESEND, "1", session)
     status = primctl_msgs.engine_status_t()
     status.session, status.state, status.last_error = session, "running", "x"
     out["engine_status_t"] = status.encode()
@@ -128,12 +130,13 @@ class EngineUnderTest:
         self.recording = Recording(data.recording("13_30"), options, body=options.body() if options.virtual else None)
         settings, kind, body = engine_settings(self.recording, self.config)
         self.kind, self.body, self.settings = kind, body, settings
-        self.channel = "PRIMCTL_" + ("MARKERS" if kind == "markers" else "JOINTS_IN")
+        self.channel = PREFIX + (bus_names.MARKERS if kind == "markers" else bus_names.JOINTS_IN)
         with tempfile.NamedTemporaryFile("w", suffix=".conf", delete=False) as handle:
             handle.write(engine_config_text(settings, kind, URL, body=body))
         self.bus = lcm.LCM(URL)
         self.statuses = []
-        self.bus.subscribe("PRIMCTL_STATUS", lambda c, d: self.statuses.append(primctl_msgs.engine_status_t.decode(d)))
+        self.bus.subscribe(PREFIX + bus_names.STATUS,
+                           lambda c, d: self.statuses.append(primctl_msgs.engine_status_t.decode(d)))
         self.listening = True
         self.listener = threading.Thread(target=self._listen, daemon=True)
         self.listener.start()
@@ -157,7 +160,7 @@ class EngineUnderTest:
     def ping(self):
         from primctl.live.replay import command_message
 
-        self.bus.publish("PRIMCTL_COMMAND", command_message("ping"))
+        self.bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.PING))
 
     def drain(self, counted) -> None:
         """Waits until the engine has taken everything sent: pings until two answers in a row agree on
@@ -177,7 +180,7 @@ class EngineUnderTest:
     def stop(self) -> int:
         from primctl.live.replay import command_message
 
-        self.bus.publish("PRIMCTL_COMMAND", command_message("shutdown"))
+        self.bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.SHUTDOWN))
         try:
             code = self.process.wait(timeout=30)
         except subprocess.TimeoutExpired:
@@ -219,7 +222,7 @@ def _fuzz(engine, rng, cases, seed, input_kind, batch):
             payload = mutate(valid, rng, mutation)
             # Commands go where commands are read; everything else onto the input channel (a damaged frame, or
             # a message of another type where frames are expected).
-            engine.bus.publish("PRIMCTL_COMMAND" if name == "command_t" else engine.channel, payload)
+            engine.bus.publish(PREFIX + bus_names.COMMAND if name == "command_t" else engine.channel, payload)
             if name != "command_t":
                 on_input += 1
             sent[name][mutation] = sent[name].get(mutation, 0) + 1

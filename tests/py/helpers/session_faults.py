@@ -23,6 +23,8 @@ import numpy as np
 import primctl_msgs
 from primctl import data
 from primctl.knowledge import open_knowledge_base
+from primctl.live import names as bus_names
+from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.live.netns import TEST_URL as URL
 from primctl.live.replay import command_message
 
@@ -34,9 +36,9 @@ def start_command(*args):
 
 
 # The channel each message type travels on.
-CHANNEL_OF = {"engine_status_t": "STATUS", "segment_event_t": "SEGMENT", "state_t": "STATE",
-              "primitive_event_t": "PRIMITIVE", "transition_event_t": "TRANSITION", "command_t": "COMMAND",
-              "joint_frame_t": "JOINTS_IN", "marker_frame_t": "MARKERS"}
+CHANNEL_OF = {"engine_status_t": bus_names.STATUS, "segment_event_t": bus_names.SEGMENT, "state_t": bus_names.STATE,
+              "primitive_event_t": bus_names.PRIMITIVE, "transition_event_t": bus_names.TRANSITION,
+              "command_t": bus_names.COMMAND, "joint_frame_t": bus_names.JOINTS_IN, "marker_frame_t": bus_names.MARKERS}
 
 
 def hostile_bus(stop, counts):
@@ -53,13 +55,13 @@ def hostile_bus(stop, counts):
     status = primctl_msgs.engine_status_t.decode(forged["engine_status_t"])
     status.state, status.frames, status.state_sequence = "finished", 10 ** 9, 10 ** 6
     forged["engine_status_t"] = status.encode()
-    forged["command_t"] = command_message("shutdown", session=session)
-    names = list(CHANNEL_OF.values()) + ["JOINTS"]
+    forged["command_t"] = command_message(bus_names.SHUTDOWN, session=session)
+    names = list(CHANNEL_OF.values()) + [bus_names.JOINTS]
     while not stop.is_set():
         for name, valid in forged.items():
             for payload in (valid, mutate(valid, rng, rng.choice(MUTATIONS))):
                 for channel in (CHANNEL_OF[name], rng.choice(names)):
-                    bus.publish("PRIMCTL_" + channel, payload)
+                    bus.publish(PREFIX + channel, payload)
                     counts[name] = counts.get(name, 0) + 1
         time.sleep(0.01)
 

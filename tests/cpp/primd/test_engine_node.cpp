@@ -1,0 +1,343 @@
+// The engine node (cpp/primd/engine_node.hpp) without LCM: packets and decoded messages in, a recording
+// Publisher out. What each kind of bad input costs, the frame numbering, sessions, resending, the status
+// counters and the end of a stream.
+#include "engine_node.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include "engine/synthetic_stream.hpp"
+#include "primd_names.hpp"
+
+using namespace primd;
+using primctl::Index;
+using primctl::RowMatrix;
+
+namespace {
+
+// Keeps every message the node publishes, by type, with its channel.
+class RecordingPublisher final : public Publisher {
+public:
+    template <typename Message>
+    struct Sent {
+        std::string channel;
+        Message message;
+    };
+    std::vector<Sent<primctl_msgs::joint_frame_t>> joints;
+    std::vector<Sent<primctl_msgs::segment_event_t>> segments;
+    std::vector<Sent<primctl_msgs::primitive_event_t>> primitives;
+    std::vector<Sent<primctl_msgs::transition_event_t>> transitions;
+    std::vector<Sent<primctl_msgs::state_t>> states;
+    std::vector<Sent<primctl_msgs::engine_status_t>> statuses;
+
+    void publish(const std::string& c, const primctl_msgs::joint_frame_t& m) override { joints.push_back({c, m}); }
+    void publish(const std::string& c, const primctl_msgs::segment_event_t& m) override { segments.push_back({c, m}); }
+    void publish(const std::string& c, const primctl_msgs::primitive_event_t& m) override {
+        primitives.push_back({c, m});
+    }
+    void publish(const std::string& c, const primctl_msgs::transition_event_t& m) override {
+        transitions.push_back({c, m});
+    }
+    void publish(const std::string& c, const primctl_msgs::state_t& m) override { states.push_back({c, m}); }
+    void publish(const std::string& c, const primctl_msgs::engine_status_t& m) override { statuses.push_back({c, m}); }
+};
+
+constexpr std::int64_t kSession = 7;
+
+EngineNodeSettings joint_settings() {
+    EngineNodeSettings s;
+    s.input = "joints";
+    s.channel_prefix = names::kDefaultPrefix;
+    s.session = kSession;
+    s.accept_outside_frames = false;
+    s.learner = primctl::test_streams::small_learner_settings();
+    return s;
+}
+
+primctl_msgs::joint_frame_t joint_frame(std::int64_t frame, const double* values, int width = 3,
+                                        std::int64_t session = kSession) {
+    primctl_msgs::joint_frame_t m;
+    m.utime = frame * 1000;
+    m.session = session;
+    m.frame = frame;
+    m.num_joints = width;
+    for (int i = 0; i < width; ++i) {
+        m.names.push_back("j" + std::to_string(i));
+        m.positions.push_back(values[i % 3]);
+    }
+    m.base_valid = false;
+    return m;
+}
+
+primctl_msgs::command_t command(const std::string& text, const std::string& argument = "",
+                                std::int64_t session = kSession) {
+    primctl_msgs::command_t m;
+    m.utime = 1;
+    m.session = session;
+    m.command = text;
+    m.argument = argument;
+    return m;
+}
+
+template <typename Message>
+std::vector<std::uint8_t> encoded(const Message& m) {
+    std::vector<std::uint8_t> out(static_cast<size_t>(m.getEncodedSize()));
+    m.encode(out.data(), 0, static_cast<int>(out.size()));
+    return out;
+}
+
+// Stderr of the node's anomaly reports goes to a temporary file.
+struct Quiet {
+    std::FILE* file = std::tmpfile();
+    Anomalies anomalies{file};
+    ~Quiet() { std::fclose(file); }
+};
+
+// The input messages the status accounts for (engine_status_t: each counted once, by its first outcome).
+std::int64_t accounted(const primctl_msgs::engine_status_t& s) {
+    return s.frames + s.dropped_messages + s.foreign_messages + s.rejected_frames + s.out_of_order + s.handler_errors;
+}
+
+}  // namespace
+
+TEST(EngineNode, ChannelsAreThePrefixAndTheSharedNames) {
+    const Channels c("LAB2_");
+    EXPECT_EQ(c.markers, "LAB2_MARKERS");
+    EXPECT_EQ(c.joints_in, "LAB2_JOINTS_IN");
+    EXPECT_EQ(c.joints, "LAB2_JOINTS");
+    EXPECT_EQ(c.segment, "LAB2_SEGMENT");
+    EXPECT_EQ(c.primitive, "LAB2_PRIMITIVE");
+    EXPECT_EQ(c.transition, "LAB2_TRANSITION");
+    EXPECT_EQ(c.state, "LAB2_STATE");
+    EXPECT_EQ(c.status, "LAB2_STATUS");
+    EXPECT_EQ(c.command, "LAB2_COMMAND");
+}
+
+TEST(EngineNode, MalformedPacketsAreCountedAndDropped) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, q.anomalies);
+    const double v[3] = {0.1, 0.2, 0.3};
+    auto good = encoded(joint_frame(0, v));
+    node.receive_joints(good.data(), good.size());
+    auto truncated = good;
+    truncated.resize(good.size() - 5);
+    node.receive_joints(truncated.data(), truncated.size());
+    const std::uint8_t garbage[] = {1, 2, 3};
+    node.receive_joints(garbage, sizeof garbage);
+    auto trailing = good;
+    trailing.push_back(0);
+    node.receive_joints(trailing.data(), trailing.size());
+    node.receive_command(garbage, sizeof garbage);
+
+    const auto s = node.status();
+    EXPECT_EQ(s.frames, 1);
+    EXPECT_EQ(s.dropped_messages, 3);
+    EXPECT_EQ(accounted(s), 4);
+    EXPECT_EQ(s.command_messages, 1);
+    EXPECT_EQ(s.refused_commands, 1);
+    EXPECT_EQ(s.handler_errors, 0);
+    EXPECT_EQ(q.anomalies.count("malformed packet"), 4);
+}
+
+TEST(EngineNode, LateFramesAreDroppedAndGapsCounted) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, q.anomalies);
+    const double v[3] = {0.1, 0.2, 0.3};
+    for (int f = 0; f < 10; ++f) node.on_joints(joint_frame(f, v));
+    node.on_joints(joint_frame(5, v));   // late: dropped
+    node.on_joints(joint_frame(9, v));   // repeated: dropped
+    node.on_joints(joint_frame(20, v));  // 10 frames lost on the way
+    const auto s = node.status();
+    EXPECT_EQ(s.frames, 11);
+    EXPECT_EQ(s.out_of_order, 2);
+    EXPECT_EQ(s.missing_frames, 10);
+    EXPECT_EQ(s.stream_restarts, 0);
+    EXPECT_EQ(node.learner().segmenter().counters().frames, 11);
+    EXPECT_EQ(accounted(s), 13);
+}
+
+TEST(EngineNode, ARestartedStreamIsUsedAndCountedOnce) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, q.anomalies);
+    const double v[3] = {0.1, 0.2, 0.3};
+    for (int f = 1000; f < 1010; ++f) node.on_joints(joint_frame(f, v));
+    for (int f = 0; f < 10; ++f) node.on_joints(joint_frame(f, v));  // a second replay: numbering from 0
+    node.on_joints(joint_frame(std::numeric_limits<std::int64_t>::max(), v));
+    node.on_joints(joint_frame(3, v));
+    const auto s = node.status();
+    EXPECT_EQ(s.frames, 22);
+    EXPECT_EQ(s.stream_restarts, 3);
+    EXPECT_EQ(s.out_of_order, 0);
+    EXPECT_EQ(s.missing_frames, 0);
+    EXPECT_EQ(q.anomalies.count("stream restart"), 3);
+}
+
+TEST(EngineNode, AnotherSessionsFramesAndCommandsAreIgnored) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, q.anomalies);
+    const double v[3] = {0.1, 0.2, 0.3};
+    node.on_joints(joint_frame(0, v, 3, 99));
+    node.on_joints(joint_frame(1, v, 3, 0));  // outside any session: this engine learns from its own only
+    node.on_joints(joint_frame(2, v));
+    node.on_command(command(names::kShutdown, "", 99));
+    node.on_command(command(names::kPing, "", 99));
+    EXPECT_FALSE(node.shutdown_requested());
+    EXPECT_TRUE(out.statuses.empty());
+    const auto s = node.status();
+    EXPECT_EQ(s.frames, 1);
+    EXPECT_EQ(s.foreign_messages, 2);
+    EXPECT_EQ(s.refused_commands, 2);
+    EXPECT_EQ(s.command_messages, 2);
+
+    // Listening to a lab's stream: session 0 is learned from too.
+    EngineNodeSettings any = joint_settings();
+    any.accept_outside_frames = true;
+    EngineNode listening(any, out, q.anomalies);
+    listening.on_joints(joint_frame(1, v, 3, 0));
+    listening.on_joints(joint_frame(2, v, 3, 99));
+    EXPECT_EQ(listening.status().frames, 1);
+    EXPECT_EQ(listening.status().foreign_messages, 1);
+}
+
+TEST(EngineNode, UnusableFramesAreRejectedAndFailuresCountedAsHandlerErrors) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, q.anomalies);
+    const double v[3] = {0.1, 0.2, 0.3};
+    const double inf[3] = {0.1, std::numeric_limits<double>::infinity(), 0.3};
+    const double nan[3] = {0.1, std::nan(""), 0.3};
+    node.on_joints(joint_frame(0, v, 4));  // another body
+    node.on_joints(joint_frame(1, inf));
+    node.on_joints(joint_frame(2, nan));   // an invalid frame for the segmenter: used
+    primctl_msgs::marker_frame_t markers;  // this engine has no marker input: its handling throws
+    markers.session = kSession;
+    node.on_markers(markers);
+    const auto s = node.status();
+    EXPECT_EQ(s.rejected_frames, 2);
+    EXPECT_EQ(s.frames, 1);
+    EXPECT_EQ(s.invalid_frames, 1);
+    EXPECT_EQ(s.handler_errors, 1);
+    EXPECT_NE(s.last_error.find("marker frames"), std::string::npos) << s.last_error;
+    EXPECT_EQ(accounted(s), 4);
+}
+
+TEST(EngineNode, SegmentsAreNumberedByTheSourcesFramesAndFollowedByStateDeltas) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, q.anomalies);
+    const RowMatrix x = primctl::test_streams::alternating_stream(9, 240, 1);
+    // Every other frame is lost on the way: the learner sees consecutive frames, the events the source's
+    // numbers.
+    for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(1000 + 2 * i, x.row(i).data()));
+    node.on_command(command(names::kFinish));
+    ASSERT_GE(out.segments.size(), 4u);
+    std::int64_t start = 1000;
+    for (const auto& [channel, m] : out.segments) {
+        EXPECT_EQ(channel, "PRIMCTL_SEGMENT");
+        EXPECT_EQ(m.session, kSession);
+        EXPECT_EQ(m.start_frame, start);
+        EXPECT_EQ(m.start_frame % 2, 0);
+        EXPECT_GT(m.end_frame, m.start_frame);
+        EXPECT_GE(m.decided_frame, m.end_frame - 2);
+        start = m.end_frame;
+    }
+    EXPECT_EQ(start, 1000 + 2 * (x.rows() - 1) + 1);  // one past the last frame
+    // One delta per step that produced events, numbered from 1.
+    ASSERT_FALSE(out.states.empty());
+    for (size_t k = 0; k < out.states.size(); ++k) {
+        EXPECT_EQ(out.states[k].channel, "PRIMCTL_STATE");
+        EXPECT_EQ(out.states[k].message.sequence, std::int64_t(k + 1));
+        EXPECT_FALSE(out.states[k].message.full);
+    }
+    EXPECT_FALSE(out.primitives.empty());
+    const auto s = node.status();
+    EXPECT_EQ(s.segments, std::int64_t(out.segments.size()));
+    EXPECT_EQ(s.state_sequence, std::int64_t(out.states.size()));
+    EXPECT_EQ(s.missing_frames, x.rows() - 1);
+    ASSERT_FALSE(out.statuses.empty());
+    EXPECT_EQ(out.statuses.back().message.state, "finished");
+    EXPECT_EQ(out.statuses.back().message.state_sequence, std::int64_t(out.states.size()));
+}
+
+TEST(EngineNode, ResendRepeatsKeptStatesAndSendsAFullSnapshotForOlderOnes) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNodeSettings settings = joint_settings();
+    settings.recent_states = 3;
+    EngineNode node(settings, out, q.anomalies);
+    const RowMatrix x = primctl::test_streams::alternating_stream(9, 240, 1);
+    for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(i, x.row(i).data()));
+    node.finish();
+    const auto sent = out.states;
+    const auto n = static_cast<std::int64_t>(sent.size());
+    ASSERT_GE(n, 4);
+
+    out.states.clear();
+    node.on_command(command(names::kResend, std::to_string(n - 1)));  // kept: sent again as they were
+    ASSERT_EQ(out.states.size(), 2u);
+    EXPECT_EQ(out.states[0].message.sequence, n - 1);
+    EXPECT_EQ(out.states[1].message.sequence, n);
+    EXPECT_EQ(out.states[0].message.data, sent[size_t(n - 2)].message.data);
+    EXPECT_EQ(out.states[1].message.data, sent[size_t(n - 1)].message.data);
+
+    out.states.clear();
+    node.on_command(command(names::kResend, "1"));  // no longer kept: the whole state, numbered on
+    ASSERT_EQ(out.states.size(), 1u);
+    EXPECT_TRUE(out.states[0].message.full);
+    EXPECT_EQ(out.states[0].message.sequence, n + 1);
+    // The full snapshot holds what the deltas held together.
+    primctl::engine::SnapshotFollower deltas, full;
+    primctl::engine::State from_deltas;
+    for (const auto& [_, m] : sent) from_deltas = deltas.read(m.data.data(), m.data.size());
+    const auto whole = full.read(out.states[0].message.data.data(), out.states[0].message.data.size());
+    EXPECT_EQ(whole.next_segment, from_deltas.next_segment);
+    EXPECT_EQ(whole.last_primitive, from_deltas.last_primitive);
+    EXPECT_EQ(whole.nodes.size(), node.learner().tree().nodes().size());
+    EXPECT_EQ(full.exemplars_held(), deltas.exemplars_held());
+
+    node.on_command(command(names::kResend, "12x"));  // refused
+    node.on_command(command(names::kResend, std::to_string(n + 5)));  // ahead of what was sent: full
+    EXPECT_EQ(out.states.size(), 2u);
+    EXPECT_TRUE(out.states[1].message.full);
+    EXPECT_EQ(node.status().refused_commands, 1);
+}
+
+TEST(EngineNode, FinishPlacesTheLastSegmentOnceAndShutdownIsOnlyAFlag) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, q.anomalies);
+    const RowMatrix x = primctl::test_streams::alternating_stream(6, 240, 2);
+    for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(i, x.row(i).data()));
+    const size_t before = out.segments.size();
+    node.on_command(command(names::kFinish));
+    EXPECT_TRUE(node.finished());
+    EXPECT_GT(out.segments.size(), before);
+    EXPECT_EQ(out.segments.back().message.end_frame, x.rows());
+    const size_t segments = out.segments.size();
+    node.on_command(command(names::kFinish));  // a second finish (the controller repeats it) changes nothing
+    EXPECT_EQ(out.segments.size(), segments);
+    EXPECT_EQ(out.statuses.back().message.state, "finished");
+
+    node.on_joints(joint_frame(x.rows(), x.row(0).data()));  // after the end: the learner refuses it
+    EXPECT_EQ(node.status().handler_errors, 1);
+    node.on_command(command(names::kPing));
+    EXPECT_EQ(out.statuses.back().message.state, "finished");
+    EXPECT_EQ(accounted(out.statuses.back().message), x.rows() + 1);
+
+    EXPECT_FALSE(node.shutdown_requested());
+    node.on_command(command(names::kShutdown));
+    EXPECT_TRUE(node.shutdown_requested());
+    node.on_command(command("reboot"));
+    const auto s = node.status("stopped");
+    EXPECT_EQ(s.state, "stopped");
+    EXPECT_EQ(s.command_messages, 5);
+    EXPECT_EQ(s.refused_commands, 1);
+    EXPECT_EQ(q.anomalies.count("refused command"), 1);
+}
