@@ -161,10 +161,11 @@ if(PRIMCTL_BUILD_ENGINE)
   # primd without LCM sockets (the engine node and what it does with a packet: wire check, value checks, frame
   # numbering, anomaly reports): a library of its own so that gtest can drive it.
   add_library(primd_support STATIC primd/wire.cpp primd/frame_check.cpp primd/frame_clock.cpp primd/anomalies.cpp
-              primd/config.cpp primd/engine_node.cpp)
+              primd/config.cpp primd/segment_queue.cpp primd/learning_thread.cpp primd/engine_node.cpp)
   add_dependencies(primd_support primd_wire_layouts primctl_lcmtypes)
   target_include_directories(primd_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/primd ${lcm_out}/cpp)
-  target_link_libraries(primd_support PUBLIC primctl::core PkgConfig::LCM PRIVATE primctl_warnings)
+  find_package(Threads REQUIRED)
+  target_link_libraries(primd_support PUBLIC primctl::core PkgConfig::LCM Threads::Threads PRIVATE primctl_warnings)
 
   add_executable(primd primd/main.cpp)
   target_link_libraries(primd PRIVATE primd_support primctl::core PkgConfig::LCM primctl_warnings)

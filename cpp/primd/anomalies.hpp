@@ -24,6 +24,7 @@ public:
     bool report(const std::string& kind, const std::string& what);
 
     std::int64_t count(const std::string& kind) const;
+    std::FILE* out() const { return out_; }
     // "kind: n, kind: n" for the exit summary ("none" when nothing happened).
     std::string summary() const;
 

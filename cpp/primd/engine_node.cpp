@@ -8,10 +8,12 @@
 #include <iterator>
 #include <limits>
 #include <sstream>
+#include <thread>
 
 #include "config.hpp"
 #include "frame_check.hpp"
 #include "primctl/common/error.hpp"
+#include "primctl/engine/snapshot.hpp"
 #include "primd_names.hpp"
 #include "primd_wire_layouts.hpp"
 
@@ -93,44 +95,97 @@ EngineNodeSettings node_settings(const ConfigFile& config) {
         }
     }
     s.state_file = config.text("state_file", "");
+    if (config.has("queue.segments")) {
+        const long n = config.integer("queue.segments");
+        require(n >= 1 && n <= 100000, "queue.segments = ", n, " is out of range [1, 100000]");
+        s.queue_segments = static_cast<std::size_t>(n);
+    }
     return s;
 }
 
-EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& publisher, Anomalies& anomalies)
+SourceFrames::SourceFrames(std::size_t capacity) : ring_(std::max<std::size_t>(capacity, 1), 0) {}
+
+void SourceFrames::push(std::int64_t frame) {
+    const Index capacity = static_cast<Index>(ring_.size());
+    if (count_ == capacity) {
+        ++first_;
+        --count_;
+    }
+    ring_[static_cast<size_t>((first_ + count_) % capacity)] = frame;
+    ++count_;
+}
+
+void SourceFrames::pop() {
+    if (count_ > 0) --count_;
+}
+
+std::int64_t SourceFrames::newest() const {
+    return ring_[static_cast<size_t>((first_ + count_ - 1) % static_cast<Index>(ring_.size()))];
+}
+
+std::int64_t SourceFrames::at(Index index) const {
+    if (count_ == 0) return index;
+    if (index >= first_ + count_) return saturating_add(newest(), 1);
+    const std::int64_t oldest = ring_[static_cast<size_t>(first_ % static_cast<Index>(ring_.size()))];
+    if (index < first_) return saturating_add(oldest, -(first_ - index));
+    return ring_[static_cast<size_t>(index % static_cast<Index>(ring_.size()))];
+}
+
+void SourceFrames::drop_before(Index index) {
+    const Index drop = std::min(std::max<Index>(index - first_, 0), count_);
+    first_ += drop;
+    count_ -= drop;
+}
+
+namespace {
+LearningSettings learning_settings(const EngineNodeSettings& s, const Channels& c) {
+    LearningSettings l;
+    l.session = s.session;
+    l.segment_channel = c.segment;
+    l.primitive_channel = c.primitive;
+    l.transition_channel = c.transition;
+    l.state_channel = c.state;
+    l.recent_states = s.recent_states;
+    l.recent_bytes = s.recent_bytes;
+    l.before_placement = s.before_placement;
+    return l;
+}
+}  // namespace
+
+EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, Publisher& learning,
+                       Anomalies& anomalies)
     : settings_(settings),
-      publisher_(publisher),
+      publisher_(realtime),
       anomalies_(anomalies),
       channels_(settings.channel_prefix),
       barrier_(anomalies, size_t(primctl_msgs::engine_status_t::MAX_TEXT)),
-      clock_(settings.frames) {
+      clock_(settings.frames),
+      cutter_(settings.learner),
+      source_frames_(settings.source_frames),
+      queue_(settings.queue_segments, settings.learner.max_segment_frames, cutter_.width()) {
     require(settings.input == "markers" || settings.input == "joints", "input must be 'markers' or 'joints', got '",
             settings.input, "'");
     Start start = start_state(settings);
     if (settings.input == "markers") {
         model_ = std::make_unique<kinematics::BodyModel>(kinematics::BodyModel::from_urdf_file(settings.model_file));
         model_->set_markers(settings.markers);
+        engine::require_joint_width(*model_, settings.learner);
         for (size_t k = 0; k < settings.markers.size(); ++k) marker_index_[settings.markers[k].name] = static_cast<int>(k);
-        markers_ = std::make_unique<engine::MarkerLearner>(*model_, kinematics::IkSettings{}, settings.learner,
-                                                           std::move(start.tree), std::move(start.graph),
-                                                           start.last_primitive, start.next_segment);
+        tracker_ = std::make_unique<engine::MarkerTracker>(*model_, kinematics::IkSettings{});
         observed_ = Eigen::Matrix3Xd::Constant(3, static_cast<Index>(settings.markers.size()), std::nan(""));
         joints_out_.session = settings.session;
         joints_out_.num_joints = model_->joint_count();
         joints_out_.names = model_->joint_names();
         joints_out_.positions.assign(static_cast<size_t>(model_->joint_count()), 0.0);
         joints_out_.base_valid = true;
-    } else {
-        learner_ = std::make_unique<engine::Learner>(settings.learner, std::move(start.tree), std::move(start.graph),
-                                                     start.last_primitive, start.next_segment);
     }
-    // The controller holds the state it started this engine from (it wrote the file): the deltas leave it out,
-    // so the first one after a restart is as small as any (sending the whole start state is large enough to be
-    // lost on a busy machine, and then asked for again and again).
-    const engine::Learner& l = learner();
-    engine::write_snapshot(l.tree(), l.graph(), l.last_primitive(), l.next_segment(), delta_);
+    engine::SegmentPlacer placer(settings.learner, std::move(start.tree), std::move(start.graph), start.last_primitive,
+                                 start.next_segment);
+    learning_ = std::make_unique<LearningThread>(learning_settings(settings, channels_), std::move(placer), queue_,
+                                                 learning, anomalies.out());
 }
 
-const engine::Learner& EngineNode::learner() const { return markers_ ? markers_->learner() : *learner_; }
+EngineNode::~EngineNode() = default;
 
 // -- entry points
 
@@ -227,29 +282,62 @@ bool EngineNode::in_order(const char* channel, std::int64_t frame) {
     return true;
 }
 
-// -- frames
+// -- frames (the receiving thread's real-time path: nothing here allocates once warmed up)
 
-// Steps the learner on one frame; the source frame number is kept for the learner's input frame exactly when
-// the learner took the frame (also when it threw after taking it).
-template <typename Step>
-void EngineNode::step_learner(std::int64_t frame, Step step) {
-    const Index before = learner().segmenter().counters().frames;
-    source_frames_.push_back(frame);
+// Segments one input frame; the source frame number is kept for the learner's input frame exactly when the
+// cutter took the frame (also when it threw after taking it).
+void EngineNode::step(std::int64_t frame, const double* values, int width) {
+    const Index before = cutter_.segmenter().counters().frames;
+    source_frames_.push(frame);
     const auto start = Clock::now();
     try {
-        step();
+        cutter_.step(values, width);
     } catch (...) {
-        if (learner().segmenter().counters().frames == before) source_frames_.pop_back();
+        if (cutter_.segmenter().counters().frames == before) source_frames_.pop();
         throw;
     }
+    for (Index boundary : cutter_.boundaries()) close_segment(boundary, false);
     const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
     count(frames_);
     step_seconds_ += seconds;
     max_step_seconds_ = std::max(max_step_seconds_, seconds);
 }
 
+// Hands the open segment, up to `end`, to the learning thread. A full queue: the segment is not learned (or,
+// with `wait`, at the end of the stream, its turn is waited for).
+void EngineNode::close_segment(Index end, bool wait) {
+    ClosedSegment* slot = queue_.claim();
+    while (slot == nullptr && wait) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        slot = queue_.claim();
+    }
+    if (slot == nullptr) {
+        ++unlearned_segments_;
+        after_gap_ = true;
+        anomalies_.report("segment not learned", "frames " + std::to_string(source_frames_.at(cutter_.segment_start())) +
+                                                     " to " + std::to_string(source_frames_.at(end)) +
+                                                     ": the learning thread is " +
+                                                     std::to_string(queue_.capacity()) + " segments behind");
+    } else {
+        slot->start = cutter_.segment_start();
+        slot->end = end;
+        slot->start_frame = source_frames_.at(slot->start);
+        slot->end_frame = source_frames_.at(end);
+        slot->decided_frame = source_frames_.empty() ? slot->end_frame : source_frames_.newest();
+        slot->after_gap = after_gap_;
+        slot->rows = cutter_.frames_before(end);
+        cutter_.collect(end, slot->data);
+        queue_.push();
+        learning_->segment_pushed();
+        after_gap_ = false;
+    }
+    cutter_.close(end);
+    // Frames before the segment's end are no longer needed for the mapping.
+    source_frames_.drop_before(end);
+}
+
 void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
-    require(markers_ != nullptr, "this engine learns from joint frames (input = joints), not marker frames");
+    require(tracker_ != nullptr, "this engine learns from joint frames (input = joints), not marker frames");
     if (!own_frame(names::kMarkers, msg.session)) return;
     if (!usable(names::kMarkers, value_problem(msg))) return;
     if (!in_order(names::kMarkers, msg.frame)) return;
@@ -259,26 +347,26 @@ void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
         if (it == marker_index_.end() || !msg.valid[static_cast<size_t>(i)]) continue;
         for (int c = 0; c < 3; ++c) observed_(c, it->second) = msg.positions[static_cast<size_t>(i)][static_cast<size_t>(c)];
     }
-    engine::MarkerStepResult r;
-    step_learner(msg.frame, [&] { r = markers_->step(observed_, output_); });
-    if (r.ik.status == kinematics::IkStatus::kTooFewMarkers) ++ik_failures_;
-    last_rms_ = r.ik.rms;
-    if (markers_->tracking()) publish_joints(msg.utime, msg.frame, markers_->configuration());
-    publish(output_);
+    const kinematics::IkResult ik = tracker_->track(observed_);
+    if (ik.status == kinematics::IkStatus::kTooFewMarkers) ++ik_failures_;
+    last_rms_ = ik.rms;
+    // The pose goes out before segmentation: its latency is the IK's alone.
+    if (tracker_->tracking()) publish_joints(msg.utime, msg.frame, tracker_->configuration());
+    const Vector& frame = tracker_->frame();
+    step(msg.frame, frame.data(), static_cast<int>(frame.size()));
 }
 
 void EngineNode::joints_frame(const primctl_msgs::joint_frame_t& msg) {
-    require(learner_ != nullptr, "this engine learns from marker frames (input = markers), not joint frames");
+    require(tracker_ == nullptr, "this engine learns from marker frames (input = markers), not joint frames");
     if (!own_frame(names::kJointsIn, msg.session)) return;
-    const int width = learner_->segmenter().settings().input_width;
+    const int width = cutter_.segmenter().settings().input_width;
     if (!usable(names::kJointsIn, msg.num_joints == width ? value_problem(msg)
                                                           : "a frame of " + std::to_string(msg.num_joints) +
                                                                 " joints, this engine's body has " +
                                                                 std::to_string(width)))
         return;
     if (!in_order(names::kJointsIn, msg.frame)) return;
-    step_learner(msg.frame, [&] { learner_->step(msg.positions.data(), msg.num_joints, output_); });
-    publish(output_);
+    step(msg.frame, msg.positions.data(), msg.num_joints);
 }
 
 void EngineNode::publish_joints(std::int64_t utime, std::int64_t frame, const kinematics::Configuration& c) {
@@ -309,10 +397,12 @@ void EngineNode::command(const primctl_msgs::command_t& msg) {
     } else if (msg.command == names::kPing) {
         publish_status();
     } else if (msg.command == names::kSnapshot) {
-        publish_state(true);
+        learning_->request(LearningThread::Request::kSnapshot);
     } else if (msg.command == names::kFinish) {
+        // The status says "finished" once the learning thread has placed and published the last segments
+        // (poll()); a controller repeating `finish` is told again.
+        if (finished_published_) publish_status();
         finish();
-        publish_status();
     } else if (msg.command == names::kResend) {
         char* end = nullptr;
         errno = 0;
@@ -321,7 +411,7 @@ void EngineNode::command(const primctl_msgs::command_t& msg) {
             count(refused_commands_);
             anomalies_.report("refused command", "resend needs a state sequence number, got '" + msg.argument + "'");
         } else {
-            resend(first);
+            learning_->request(LearningThread::Request::kResend, first);
         }
     } else {
         count(refused_commands_);
@@ -330,155 +420,75 @@ void EngineNode::command(const primctl_msgs::command_t& msg) {
 }
 
 void EngineNode::finish() {
-    if (finished_) return;
-    finished_ = true;
-    if (markers_) markers_->finish(output_);
-    else learner_->finish(output_);
-    publish(output_);
+    if (finish_requested_) return;
+    finish_requested_ = true;
+    cutter_.finish();
+    for (Index boundary : cutter_.boundaries()) close_segment(boundary, true);
+    const Index frames = cutter_.segmenter().counters().frames;
+    if (frames > cutter_.segment_start()) close_segment(frames, true);
+    learning_->request(LearningThread::Request::kFinish);
 }
 
-// -- what goes out
-
-// The source's frame number of the learner's input frame `index` (the source may skip numbers when frames are
-// lost on the way, or start again); one past the last frame for the end of the stream.
-std::int64_t EngineNode::source_frame(Index index) const {
-    const Index offset = index - first_index_;
-    if (offset >= 0 && offset < static_cast<Index>(source_frames_.size()))
-        return source_frames_[static_cast<size_t>(offset)];
-    return source_frames_.empty() ? index : saturating_add(source_frames_.back(), 1);
+void EngineNode::poll() {
+    if (!finish_requested_ || finished_published_) return;
+    if (!learning_->counters().finished) return;
+    finished_published_ = true;
+    publish_status();
 }
 
-void EngineNode::publish(const engine::LearnerOutput& out) {
-    publish_events(out);
-    if (!out.events.empty()) publish_state(false);
-}
-
-void EngineNode::publish_events(const engine::LearnerOutput& out) {
-    for (const engine::Event& e : out.events) {
-        if (e.kind == engine::EventKind::kSegment) {
-            primctl_msgs::segment_event_t m;
-            m.utime = now_us();
-            m.session = settings_.session;
-            m.segment = e.segment;
-            m.start_frame = source_frame(e.start);
-            m.end_frame = source_frame(e.end);
-            m.decided_frame = source_frames_.empty() ? m.end_frame : source_frames_.back();
-            // Frames before the segment's end are no longer needed for the mapping.
-            while (first_index_ < e.end && !source_frames_.empty()) {
-                source_frames_.pop_front();
-                ++first_index_;
-            }
-            m.node = e.node;
-            m.distance = e.distance;
-            m.recognized = e.recognized;
-            m.learned = e.learned;
-            publisher_.publish(channels_.segment, m);
-        } else if (e.kind == engine::EventKind::kTransition) {
-            primctl_msgs::transition_event_t m;
-            m.utime = now_us();
-            m.session = settings_.session;
-            m.from_node = e.from;
-            m.to_node = e.to;
-            m.count = e.count;
-            m.probability = learner().graph().probability(e.from, e.to);
-            publisher_.publish(channels_.transition, m);
-        } else {
-            primctl_msgs::primitive_event_t m;
-            m.utime = now_us();
-            m.session = settings_.session;
-            m.kind = e.kind == engine::EventKind::kPrimitiveFormed ? primctl_msgs::primitive_event_t::FORMED
-                                                                   : primctl_msgs::primitive_event_t::RECOGNIZED;
-            m.node = e.node;
-            m.parent = e.parent;
-            m.segment = e.segment;
-            m.distance = e.distance;
-            m.num_members = static_cast<std::int32_t>(e.members.size());
-            m.members.assign(e.members.begin(), e.members.end());
-            publisher_.publish(channels_.primitive, m);
-        }
-    }
-}
-
-// The changes since the last state message (everything when full).
-void EngineNode::publish_state(bool full) {
-    if (full) delta_ = engine::SnapshotDelta{};
-    const engine::Learner& l = learner();
-    const auto bytes = engine::write_snapshot(l.tree(), l.graph(), l.last_primitive(), l.next_segment(), delta_);
-    primctl_msgs::state_t m;
-    m.utime = now_us();
-    m.session = settings_.session;
-    m.sequence = ++state_sequence_;
-    m.full = full;
-    require(bytes.size() <= size_t(primctl_msgs::state_t::MAX_SIZE), "the state snapshot of ", bytes.size(),
-            " bytes is over state_t::MAX_SIZE (", primctl_msgs::state_t::MAX_SIZE, ")");
-    m.size = static_cast<std::int32_t>(bytes.size());
-    m.data.assign(bytes.begin(), bytes.end());
-    publisher_.publish(channels_.state, m);
-    // Kept for "resend": a controller that missed a message asks for everything from it on.
-    if (full) {
-        recent_.clear();
-        recent_bytes_ = 0;
-    }
-    recent_bytes_ += m.data.size();
-    recent_.push_back(std::move(m));
-    while (recent_.size() > 1 && (recent_.size() > settings_.recent_states || recent_bytes_ > settings_.recent_bytes)) {
-        recent_bytes_ -= recent_.front().data.size();
-        recent_.pop_front();
-    }
-}
-
-// Republishes the state messages from `first` on, or a full snapshot when they are no longer kept.
-void EngineNode::resend(std::int64_t first) {
-    if (recent_.empty() || first < recent_.front().sequence || first > state_sequence_) {
-        publish_state(true);
-        return;
-    }
-    for (const auto& m : recent_)
-        if (m.sequence >= first) publisher_.publish(channels_.state, m);
-}
+void EngineNode::drain() { learning_->drain(); }
 
 // -- status
 
 primctl_msgs::engine_status_t EngineNode::status(const char* state) const {
+    const LearningCounters learned = learning_->counters();
     primctl_msgs::engine_status_t s;
     s.utime = now_us();
     s.session = settings_.session;
-    s.state = state ? state : finished_ ? "finished" : "running";
+    s.state = state ? state : learned.finished ? "finished" : "running";
     s.frames = frames_;
-    s.invalid_frames = learner().segmenter().counters().invalid_frames;
+    s.invalid_frames = cutter_.segmenter().counters().invalid_frames;
     s.dropped_messages = dropped_;
     s.foreign_messages = foreign_;
     s.rejected_frames = rejected_;
     s.stream_restarts = clock_.counters().restarts;
     s.handler_errors = handler_errors_;
+    // The receiving thread's last failure and the learning thread's.
     s.last_error = barrier_.last_error();
+    if (!learned.last_error.empty()) s.last_error += (s.last_error.empty() ? "" : "; ") + learned.last_error;
+    if (s.last_error.size() > size_t(primctl_msgs::engine_status_t::MAX_TEXT))
+        s.last_error.resize(size_t(primctl_msgs::engine_status_t::MAX_TEXT));
     s.command_messages = command_messages_;
     s.refused_commands = refused_commands_;
     s.out_of_order = clock_.counters().out_of_order;
     s.missing_frames = clock_.counters().missing;
     s.ik_failures = ik_failures_;
-    s.segments = learner().next_segment();
-    s.nodes = static_cast<std::int32_t>(learner().tree().nodes().size());
-    s.kept_segments = static_cast<std::int32_t>(learner().tree().kept_exemplars());
-    s.state_sequence = state_sequence_;
-    s.transitions = static_cast<std::int32_t>(learner().graph().edges().size());
+    s.segments = learned.segments;
+    s.nodes = learned.nodes;
+    s.kept_segments = learned.kept_segments;
+    s.state_sequence = learned.state_sequence;
+    s.transitions = learned.transitions;
     s.mean_step_ms = frames_ ? 1e3 * step_seconds_ / double(frames_) : 0.0;
     s.max_step_ms = 1e3 * max_step_seconds_;
     s.ik_rms_mm = 1e3 * last_rms_;
+    s.unlearned_segments = unlearned_segments_;
+    s.queued_segments = static_cast<std::int32_t>(queue_.size());
+    s.learning_errors = learned.learning_errors;
     return s;
 }
 
 void EngineNode::publish_status(const char* state) { publisher_.publish(channels_.status, status(state)); }
 
 std::string EngineNode::summary() const {
+    const LearningCounters learned = learning_->counters();
     std::ostringstream out;
     out << "frames " << frames_ << ", dropped " << dropped_ << ", foreign " << foreign_ << ", rejected " << rejected_
         << ", out of order " << clock_.counters().out_of_order << ", handler errors " << handler_errors_
         << "; missing " << clock_.counters().missing << ", stream restarts " << clock_.counters().restarts
-        << ", invalid " << learner().segmenter().counters().invalid_frames << ", ik failures " << ik_failures_
+        << ", invalid " << cutter_.segmenter().counters().invalid_frames << ", ik failures " << ik_failures_
         << "; commands " << command_messages_ << " (refused " << refused_commands_ << "); segments "
-        << learner().next_segment() << ", nodes " << learner().tree().nodes().size() << ", state messages "
-        << state_sequence_;
+        << learned.segments << " (not learned: queue full " << unlearned_segments_ << ", failed "
+        << learned.learning_errors << "), nodes " << learned.nodes << ", state messages " << learned.state_sequence;
     return out.str();
 }
 

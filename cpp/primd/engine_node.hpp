@@ -1,14 +1,20 @@
 #pragma once
-// primd's engine without its transport: packets or decoded messages in, messages out through a Publisher.
-// It holds everything between LCM and the learner: the wire check and decoding, the session filter, the
-// frame numbering (frame_clock.hpp), the value checks (frame_check.hpp), the counters of engine_status_t, the
-// exception barrier (barrier.hpp), the state deltas and the ring of recent state messages for `resend`.
+// primd's engine without its transport: packets or decoded messages in, messages out through Publishers.
 // main.cpp binds it to LCM; tests drive it with a recording Publisher (tests/cpp/primd/test_engine_node.cpp).
+//
+// Two threads. The receiving thread (the caller of the entry points: LCM's handler in primd) does the real-time
+// part of every frame: the wire check and decoding, the session filter, the value checks (frame_check.hpp), the
+// frame numbering (frame_clock.hpp), IK for marker frames (and publishes the joint frame), segmentation, and the
+// counters of engine_status_t; after warm-up it allocates nothing per frame and never waits for learning. A
+// segment the segmenter closed goes into a bounded queue (segment_queue.hpp) to the learning thread
+// (learning_thread.hpp), which owns the tree and graph, places it and publishes the events and state deltas.
+// When the queue is full the segment is not learned: it is counted (unlearned_segments), the next one does not
+// follow the last primitive, and the frames go on (docs/live.md, "Real time and learning").
 //
 // Every entry point runs behind the barrier: whatever still throws while one message is handled is caught,
 // counted (handler_errors or refused_commands) and reported; the node goes on.
 #include <cstdint>
-#include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -17,39 +23,16 @@
 #include "anomalies.hpp"
 #include "barrier.hpp"
 #include "frame_clock.hpp"
+#include "learning_thread.hpp"
 #include "primctl/engine/marker_learner.hpp"
-#include "primctl/engine/snapshot.hpp"
 #include "primctl_msgs/command_t.hpp"
-#include "primctl_msgs/engine_status_t.hpp"
-#include "primctl_msgs/joint_frame_t.hpp"
 #include "primctl_msgs/marker_frame_t.hpp"
-#include "primctl_msgs/primitive_event_t.hpp"
-#include "primctl_msgs/segment_event_t.hpp"
-#include "primctl_msgs/state_t.hpp"
-#include "primctl_msgs/transition_event_t.hpp"
+#include "publisher.hpp"
+#include "segment_queue.hpp"
 
 namespace primd {
 
 class ConfigFile;
-
-// Where the node's messages go: one call per message type. main.cpp's implementation encodes into a buffer
-// it keeps and hands the bytes to LCM; tests record them.
-class Publisher {
-public:
-    virtual ~Publisher() = default;
-    virtual void publish(const std::string& channel, const primctl_msgs::joint_frame_t& message) = 0;
-    virtual void publish(const std::string& channel, const primctl_msgs::segment_event_t& message) = 0;
-    virtual void publish(const std::string& channel, const primctl_msgs::primitive_event_t& message) = 0;
-    virtual void publish(const std::string& channel, const primctl_msgs::transition_event_t& message) = 0;
-    virtual void publish(const std::string& channel, const primctl_msgs::state_t& message) = 0;
-    virtual void publish(const std::string& channel, const primctl_msgs::engine_status_t& message) = 0;
-};
-
-// The full channel names of one session (prefix + the names of python/primctl/live/names.py).
-struct Channels {
-    explicit Channels(const std::string& prefix);
-    std::string markers, joints_in, joints, segment, primitive, transition, state, status, command;
-};
 
 struct EngineNodeSettings {
     std::string input = "joints";   // "joints" (JOINTS_IN) or "markers" (MARKERS, IK first)
@@ -70,22 +53,55 @@ struct EngineNodeSettings {
     // always kept).
     std::size_t recent_states = 128;
     std::size_t recent_bytes = std::size_t(4) << 20;
+    // Closed segments waiting for the learning thread, at most (each slot holds learner.max_segment_frames
+    // processed frames; only the rows a segment uses are touched). 32 segments are a minute of typical
+    // movement at real time and two seconds at 30 times real time: enough to ride out a group's training
+    // (tens of milliseconds to a second), not a backlog to fall behind into.
+    std::size_t queue_segments = 32;
+    // The source frame numbers kept to map the learner's input frames back (segments longer than this get an
+    // estimated start frame: the oldest kept number minus the frames before it).
+    std::size_t source_frames = std::size_t(1) << 16;
+    // Tests: called on the learning thread before each segment is placed.
+    std::function<void(const ClosedSegment&)> before_placement;
 };
 
 // The node's settings from primd's configuration file (docs/live.md; the controller writes every learner
-// setting, the frame numbering keys are optional).
+// setting; the frame numbering keys and queue.segments are optional).
 EngineNodeSettings node_settings(const ConfigFile& config);
+
+// The source's frame numbers of the learner's recent input frames, in a ring allocated once.
+class SourceFrames {
+public:
+    explicit SourceFrames(std::size_t capacity);
+    void push(std::int64_t frame);  // the learner took its next input frame
+    void pop();                     // ... or did not after all
+    // The source's number of input frame `index`: exact while kept; one past the newest for the end of the
+    // stream; estimated (counting back from the oldest kept) for older ones; `index` itself before any frame.
+    std::int64_t at(primctl::Index index) const;
+    std::int64_t newest() const;
+    bool empty() const { return count_ == 0; }
+    // Frames before `index` are no longer needed.
+    void drop_before(primctl::Index index);
+
+private:
+    std::vector<std::int64_t> ring_;
+    primctl::Index first_ = 0;  // the input frame of the oldest kept number
+    primctl::Index count_ = 0;
+};
 
 class EngineNode {
 public:
-    // Reads the model and the start state; throws primctl::Error when they are unusable. Messages go to
-    // `publisher`, which must outlive the node.
-    EngineNode(const EngineNodeSettings& settings, Publisher& publisher, Anomalies& anomalies);
+    // Reads the model and the start state (throws primctl::Error when they are unusable) and starts the
+    // learning thread. `realtime` gets the joint frames and the status (the receiving thread), `learning` the
+    // events and state messages (the learning thread); they may be one object if it is thread-safe. Both, and
+    // `anomalies` (the receiving thread's), must outlive the node.
+    EngineNode(const EngineNodeSettings& settings, Publisher& realtime, Publisher& learning, Anomalies& anomalies);
+    ~EngineNode();  // the learning thread finishes what it was given, and stops
     EngineNode(const EngineNode&) = delete;
     EngineNode& operator=(const EngineNode&) = delete;
 
     // Packets as they came off the bus: checked against the type's wire layout (wire.hpp) and decoded here,
-    // behind the barrier (a malformed packet is counted in dropped_messages or refused_commands).
+    // into messages kept between calls (a malformed packet is counted in dropped_messages or refused_commands).
     void receive_markers(const void* data, std::size_t size);
     void receive_joints(const void* data, std::size_t size);
     void receive_command(const void* data, std::size_t size);
@@ -95,19 +111,23 @@ public:
     void on_joints(const primctl_msgs::joint_frame_t& message);
     void on_command(const primctl_msgs::command_t& message);
 
-    // Ends the stream once: places the last segments and publishes them (a failure is reported and the
-    // stream still counts as ended).
+    // Ends the stream once: the last segments go to the learning thread (waiting for room in the queue: nothing
+    // is dropped at the end), which places and publishes them and then counts as finished.
     void finish();
-    // Publishes the status ("running", "finished" once the stream ended, or `state` when given).
+    // Call regularly (primd: after every message and at least every 0.1 s): publishes the status once the
+    // learning thread has finished the stream.
+    void poll();
+    // Waits until the learning thread has done everything given to it so far (tests; the end of a run).
+    void drain();
+    // Publishes the status ("running"; "finished" once the learning thread finished the stream; or `state`).
     void publish_status(const char* state = nullptr);
     primctl_msgs::engine_status_t status(const char* state = nullptr) const;
     // One line for stderr when primd stops: what came in and what became of it.
     std::string summary() const;
 
     bool shutdown_requested() const { return shutdown_; }
-    bool finished() const { return finished_; }
+    bool finish_requested() const { return finish_requested_; }
     const Channels& channels() const { return channels_; }
-    const primctl::engine::Learner& learner() const;
 
 private:
     template <typename Handle>
@@ -118,17 +138,12 @@ private:
     bool own_frame(const char* channel, std::int64_t session);
     bool usable(const char* channel, const std::string& problem);
     bool in_order(const char* channel, std::int64_t frame);
-    template <typename Step>
-    void step_learner(std::int64_t frame, Step step);
+    void step(std::int64_t frame, const double* values, int width);
+    void close_segment(primctl::Index end, bool wait);
     void markers_frame(const primctl_msgs::marker_frame_t& message);
     void joints_frame(const primctl_msgs::joint_frame_t& message);
     void command(const primctl_msgs::command_t& message);
     void publish_joints(std::int64_t utime, std::int64_t frame, const primctl::kinematics::Configuration& c);
-    std::int64_t source_frame(primctl::Index index) const;
-    void publish(const primctl::engine::LearnerOutput& out);
-    void publish_events(const primctl::engine::LearnerOutput& out);
-    void publish_state(bool full);
-    void resend(std::int64_t first);
 
     EngineNodeSettings settings_;
     Publisher& publisher_;
@@ -137,30 +152,29 @@ private:
     Barrier barrier_;
     FrameClock clock_;
     std::unique_ptr<primctl::kinematics::BodyModel> model_;
-    std::unique_ptr<primctl::engine::MarkerLearner> markers_;
-    std::unique_ptr<primctl::engine::Learner> learner_;
+    std::unique_ptr<primctl::engine::MarkerTracker> tracker_;
+    primctl::engine::SegmentCutter cutter_;
     std::map<std::string, int> marker_index_;
     Eigen::Matrix3Xd observed_;
-    std::deque<std::int64_t> source_frames_;  // source frame numbers of the learner's frames from first_index_ on
-    primctl::Index first_index_ = 0;
+    SourceFrames source_frames_;
     // Decoded into again and again: their strings and arrays keep their capacity.
     primctl_msgs::marker_frame_t marker_message_;
     primctl_msgs::joint_frame_t joint_message_;
     primctl_msgs::command_t command_message_;
     primctl_msgs::joint_frame_t joints_out_;
-    primctl::engine::LearnerOutput output_;
     // Input messages, each counted once (engine_status_t): frames + dropped + foreign + rejected + the clock's
     // out_of_order + handler errors.
     std::int64_t frames_ = 0, dropped_ = 0, foreign_ = 0, rejected_ = 0, handler_errors_ = 0;
     std::int64_t command_messages_ = 0, refused_commands_ = 0;
     std::int64_t ik_failures_ = 0;
+    std::int64_t unlearned_segments_ = 0;
+    bool after_gap_ = false;  // a segment was not learned since the last one pushed
     double step_seconds_ = 0, max_step_seconds_ = 0, last_rms_ = 0;
     bool shutdown_ = false;
-    bool finished_ = false;
-    primctl::engine::SnapshotDelta delta_;
-    std::int64_t state_sequence_ = 0;
-    std::deque<primctl_msgs::state_t> recent_;  // the last state messages, oldest first
-    std::size_t recent_bytes_ = 0;
+    bool finish_requested_ = false;
+    bool finished_published_ = false;
+    SegmentQueue queue_;
+    std::unique_ptr<LearningThread> learning_;  // last: stopped before what it uses goes
 };
 
 }  // namespace primd

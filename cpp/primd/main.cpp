@@ -5,8 +5,14 @@
 // segment.
 //
 // Everything between the bus and the learner (checking and decoding packets, sessions, frame numbering,
-// counting, state deltas, resending) is the EngineNode (engine_node.hpp); this file binds it to LCM and runs
-// the loop.
+// counting, the learning thread, state deltas, resending) is the EngineNode (engine_node.hpp); this file binds
+// it to LCM and runs the loop.
+//
+// Two LCM instances: the receiving thread's (subscriptions, joint frames, status) and one the learning thread
+// publishes its events and state on. lcm_publish is thread-safe for udpm (lcm_udpm_publish holds the
+// provider's transmit_lock while it sends a message's fragments), but one instance would make a joint frame
+// wait behind a state snapshot of megabytes being sent; with its own instance (a publish-only udpm instance
+// opens no receive socket or thread) it waits for nothing.
 #include <lcm/lcm-cpp.hpp>
 
 #include <atomic>
@@ -89,19 +95,27 @@ int main(int argc, char** argv) {
         const bool exit_with_parent = flag(config, "exit_with_parent", false);
         const std::string url = config.text("lcm_url", "");
         lcm::LCM lcm(url);
-        if (!lcm.good()) {
+        lcm::LCM learning_lcm(url);
+        if (!lcm.good() || !learning_lcm.good()) {
             std::fprintf(stderr, "primd: cannot open LCM at '%s'\n", url.c_str());
             return 1;
         }
         const primd::EngineNodeSettings settings = primd::node_settings(config);
+        // Input messages LCM queues for the receiving thread before it drops them (lcm's default is 30: 8 ms of
+        // a 120 Hz stream replayed at 30 times real time; a moment's descheduling on a busy machine lost frames).
+        const long input_queue = config.has("lcm.input_queue") ? config.integer("lcm.input_queue") : 2000;
+        primctl::require(input_queue >= 1 && input_queue <= 1000000, "lcm.input_queue = ", input_queue,
+                         " is out of range [1, 1000000]");
         primd::Anomalies anomalies;
-        LcmPublisher publisher(lcm);
-        primd::EngineNode node(settings, publisher, anomalies);
+        LcmPublisher realtime(lcm), learning(learning_lcm);
+        primd::EngineNode node(settings, realtime, learning, anomalies);
         Handler<&primd::EngineNode::receive_markers> markers{&node};
         Handler<&primd::EngineNode::receive_joints> joints{&node};
         Handler<&primd::EngineNode::receive_command> commands{&node};
-        if (settings.input == "markers") lcm.subscribe(node.channels().markers, &decltype(markers)::handle, &markers);
-        else lcm.subscribe(node.channels().joints_in, &decltype(joints)::handle, &joints);
+        lcm::Subscription* input =
+            settings.input == "markers" ? lcm.subscribe(node.channels().markers, &decltype(markers)::handle, &markers)
+                                        : lcm.subscribe(node.channels().joints_in, &decltype(joints)::handle, &joints);
+        input->setQueueCapacity(static_cast<int>(input_queue));
         lcm.subscribe(node.channels().command, &decltype(commands)::handle, &commands);
         std::signal(SIGINT, on_signal);
         std::signal(SIGTERM, on_signal);
@@ -112,6 +126,7 @@ int main(int argc, char** argv) {
         const char* reason = "stopped";
         while (!stop_requested && !node.shutdown_requested()) {
             lcm.handleTimeout(100);
+            node.poll();
             if (Clock::now() - last_status > std::chrono::seconds(1)) {
                 node.publish_status();
                 last_status = Clock::now();
@@ -127,9 +142,10 @@ int main(int argc, char** argv) {
         try {
             node.finish();
         } catch (const std::exception& e) {
-            // The last segment could not be placed: the rest is learned and published; stop as usual.
+            // The last segment could not be closed: the rest is learned and published; stop as usual.
             std::fprintf(stderr, "primd: finishing the stream failed: %s\n", e.what());
         }
+        node.drain();
         node.publish_status("stopped");
         std::fprintf(stderr, "primd: stopped (%s): %s\n", reason, node.summary().c_str());
         return 0;

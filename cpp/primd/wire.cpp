@@ -38,9 +38,10 @@ std::int64_t read_int(const std::uint8_t* p, int width) {
 class Walk {
 public:
     Walk(const Layout& layout, const std::uint8_t* data, size_t size, std::vector<SizeAt>* sizes)
-        : layout_(layout), data_(data), size_(size), sizes_(sizes), values_(size_t(layout.field_count), 0) {}
+        : layout_(layout), data_(data), size_(size), sizes_(sizes) {}
 
     Verdict run() {
+        if (layout_.field_count > kMaxFields) return fail("a layout of ", layout_.field_count, " fields");
         if (size_ > size_t(std::numeric_limits<int>::max())) return fail("packet of ", size_, " bytes");
         if (left() < 8) return fail("packet of ", size_, " bytes has no fingerprint");
         const std::int64_t fingerprint = read_int(data_, 8);
@@ -115,7 +116,10 @@ private:
     const std::uint8_t* data_;
     size_t size_;
     std::vector<SizeAt>* sizes_;
-    std::vector<std::int64_t> values_;  // integer scalars read so far, by field index (array sizes)
+    // Integer scalars read so far, by field index (array sizes): on the stack, as a packet's walk is on primd's
+    // real-time path and must not allocate (wire_layouts.py refuses types with more fields).
+    static constexpr int kMaxFields = 64;
+    std::int64_t values_[kMaxFields] = {};
     size_t at_ = 0;
     int field_ = -1;
 };

@@ -27,6 +27,7 @@ PRIMITIVES = {
 }
 INTEGERS = {"int8_t", "int16_t", "int32_t", "int64_t"}
 MAX_DIMS = 4
+MAX_FIELDS = 64  # the walker keeps the integers it read on the stack (wire.cpp, Walk::kMaxFields)
 
 
 def fail(path, message):
@@ -62,6 +63,8 @@ def parse(path):
         if len(dims) > MAX_DIMS:
             fail(path, f"field '{field}' has {len(dims)} dimensions, at most {MAX_DIMS}")
         fields.append((type_, field, dims))
+    if len(fields) > MAX_FIELDS:
+        fail(path, f"{len(fields)} fields, the walker takes at most {MAX_FIELDS}")
     return package, name, constants, fields
 
 

@@ -11,69 +11,80 @@ const std::vector<SettingRange>& learner_setting_ranges() {
     return ranges;
 }
 
-Learner::Learner(const LearnerSettings& settings)
-    : Learner(settings, clustering::PrimitiveTree(settings.tree), graph::PrimitiveGraph(), -1, 0) {}
-
-Learner::Learner(const LearnerSettings& settings, clustering::PrimitiveTree tree, graph::PrimitiveGraph graph,
-                 int last_primitive, Index first_segment)
-    : settings_(settings),
-      segmenter_(settings.segmentation),
-      tree_(std::move(tree)),
-      graph_(std::move(graph)),
-      last_primitive_(last_primitive),
-      next_segment_(first_segment) {
-    require(first_segment >= 0, "first_segment must be >= 0, got ", first_segment);
+SegmentCutter::SegmentCutter(const LearnerSettings& settings) : segmenter_(settings.segmentation) {
     require_in_range(learner_setting_ranges(), "max_segment_frames", settings.max_segment_frames);
+    ring_.resize(settings.max_segment_frames, segmenter_.preprocessor().output_width());
+    ring_sources_.assign(static_cast<size_t>(settings.max_segment_frames), 0);
+    // As many as the segmenter decides in one step at most (it reserves as much for its decided windows), so
+    // that reporting boundaries never grows the vector on the real-time path.
+    output_.boundaries.reserve(static_cast<size_t>(settings.segmentation.kept_windows) * 8 + 64);
+}
+
+segmentation::StepStatus SegmentCutter::step(const double* frame, int width) {
+    const Index processed_before = segmenter_.counters().processed_frames;
+    const auto status = segmenter_.step(frame, width, output_);
+    if (segmenter_.counters().processed_frames > processed_before) {
+        // The newest max_segment_frames of the open segment are kept: a full ring drops its oldest frame.
+        const Index capacity = ring_.rows();
+        if (kept_ == capacity) {
+            oldest_ = (oldest_ + 1) % capacity;
+            --kept_;
+        }
+        const Index at = (oldest_ + kept_) % capacity;
+        ring_.row(at) = segmenter_.preprocessor().processed().transpose();
+        ring_sources_[static_cast<size_t>(at)] = segmenter_.preprocessor().source_frame();
+        ++kept_;
+    }
+    return status;
+}
+
+void SegmentCutter::finish() { segmenter_.finish(output_); }
+
+Index SegmentCutter::frames_before(Index end) const {
+    Index count = 0;
+    while (count < kept_ && ring_sources_[static_cast<size_t>((oldest_ + count) % ring_.rows())] < end) ++count;
+    return count;
+}
+
+void SegmentCutter::collect(Index end, Eigen::Ref<RowMatrix> rows) const {
+    const Index count = frames_before(end);
+    require(rows.rows() >= count && rows.cols() == ring_.cols(), "collect() needs ", count, " x ", ring_.cols(),
+            " rows, got ", rows.rows(), " x ", rows.cols());
+    for (Index i = 0; i < count; ++i) rows.row(i) = ring_.row((oldest_ + i) % ring_.rows());
+}
+
+void SegmentCutter::close(Index end) {
+    const Index count = frames_before(end);
+    oldest_ = (oldest_ + count) % ring_.rows();
+    kept_ -= count;
+    segment_start_ = end;
+}
+
+SegmentPlacer::SegmentPlacer(const LearnerSettings&, clustering::PrimitiveTree tree, graph::PrimitiveGraph graph,
+                             int last_primitive, Index first_segment)
+    : tree_(std::move(tree)), graph_(std::move(graph)), last_primitive_(last_primitive), next_segment_(first_segment) {
+    require(first_segment >= 0, "first_segment must be >= 0, got ", first_segment);
     require(last_primitive == -1 || graph_.has_node(last_primitive), "last primitive ", last_primitive,
             " is not in the graph");
 }
 
-segmentation::StepStatus Learner::step(const double* frame, int width, LearnerOutput& output) {
-    output.events.clear();
-    const Index processed_before = segmenter_.counters().processed_frames;
-    const auto status = segmenter_.step(frame, width, segmenter_output_);
-    if (segmenter_.counters().processed_frames > processed_before) {
-        frames_.emplace_back(segmenter_.preprocessor().source_frame(), segmenter_.preprocessor().processed());
-        if (static_cast<int>(frames_.size()) > settings_.max_segment_frames) frames_.pop_front();
-    }
-    for (Index boundary : segmenter_output_.boundaries) close_segment(boundary, output);
-    return status;
-}
-
-void Learner::finish(LearnerOutput& output) {
-    output.events.clear();
-    segmenter_.finish(segmenter_output_);
-    for (Index boundary : segmenter_output_.boundaries) close_segment(boundary, output);
-    if (segmenter_.counters().frames > segment_start_) close_segment(segmenter_.counters().frames, output);
-}
-
-void Learner::close_segment(Index end, LearnerOutput& output) {
-    // The segment is [segment_start_, end) in input frames; its data are the processed frames inside.
-    Index count = 0;
-    for (const auto& [source, _] : frames_) {
-        if (source >= end) break;
-        ++count;
-    }
-    RowMatrix data(count, segmenter_.preprocessor().output_width());
-    for (Index i = 0; i < count; ++i) data.row(i) = frames_[static_cast<size_t>(i)].second.transpose();
-    // The tree first: should it throw (it refuses non-finite data before changing anything), the learner is
-    // as it was, the segment still open and its frames kept, and the next boundary closes it with them.
+void SegmentPlacer::place(Index start, Index end, const RowMatrix& data, LearnerOutput& output) {
+    // The tree first: should it throw (it refuses non-finite data before changing anything), the placer is as
+    // it was.
     const Index number = next_segment_;
     const clustering::Placement placement = tree_.insert(number, data);
     ++next_segment_;
-    frames_.erase(frames_.begin(), frames_.begin() + count);
 
     Event segment;
     segment.kind = EventKind::kSegment;
     segment.segment = number;
-    segment.start = segment_start_;
+    segment.start = start;
     segment.end = end;
     segment.node = placement.node;
     segment.distance = placement.distance;
     segment.recognized = placement.recognized;
     segment.learned = placement.learned;
     output.events.push_back(segment);
-    segment_start_ = end;
 
     for (int formed : placement.new_nodes) {
         graph_.add_node(formed);
@@ -108,6 +119,38 @@ void Learner::close_segment(Index end, LearnerOutput& output) {
         output.events.push_back(e);
     }
     last_primitive_ = placement.node;
+}
+
+Learner::Learner(const LearnerSettings& settings)
+    : Learner(settings, clustering::PrimitiveTree(settings.tree), graph::PrimitiveGraph(), -1, 0) {}
+
+Learner::Learner(const LearnerSettings& settings, clustering::PrimitiveTree tree, graph::PrimitiveGraph graph,
+                 int last_primitive, Index first_segment)
+    : cutter_(settings), placer_(settings, std::move(tree), std::move(graph), last_primitive, first_segment) {}
+
+segmentation::StepStatus Learner::step(const double* frame, int width, LearnerOutput& output) {
+    output.events.clear();
+    const auto status = cutter_.step(frame, width);
+    for (Index boundary : cutter_.boundaries()) close_segment(boundary, output);
+    return status;
+}
+
+void Learner::finish(LearnerOutput& output) {
+    output.events.clear();
+    cutter_.finish();
+    for (Index boundary : cutter_.boundaries()) close_segment(boundary, output);
+    if (cutter_.segmenter().counters().frames > cutter_.segment_start())
+        close_segment(cutter_.segmenter().counters().frames, output);
+}
+
+void Learner::close_segment(Index end, LearnerOutput& output) {
+    // The segment is [segment_start, end) in input frames; its data are the processed frames inside. Placed
+    // before the cutter closes it: should the tree throw, the segment stays open, its frames kept, and the
+    // next boundary closes it with them.
+    RowMatrix data(cutter_.frames_before(end), cutter_.width());
+    cutter_.collect(end, data);
+    placer_.place(cutter_.segment_start(), end, data, output);
+    cutter_.close(end);
 }
 
 }  // namespace primctl::engine

@@ -106,3 +106,64 @@ TEST(Learner, APlacementThatThrowsLeavesTheSegmentOpenAndTheNumberingIntact) {
     EXPECT_EQ(learner.next_segment(), expected_number);
     EXPECT_EQ(expected_start, x.rows());
 }
+
+TEST(Learner, IsItsTwoHalvesRunTogether) {
+    // The live engine runs SegmentCutter and SegmentPlacer on two threads; driven by hand in one they give the
+    // Learner's events exactly, and break_chain() (a segment the engine could not learn) only drops the
+    // transition into the next segment.
+    const RowMatrix x = alternating_stream(12, 240, 1);
+    Learner learner(settings());
+    std::vector<Event> expected;
+    LearnerOutput out;
+    for (Index i = 0; i < x.rows(); ++i) {
+        learner.step(x.row(i).data(), 3, out);
+        expected.insert(expected.end(), out.events.begin(), out.events.end());
+    }
+    learner.finish(out);
+    expected.insert(expected.end(), out.events.begin(), out.events.end());
+
+    Index first_transition = -1;
+    for (const Event& e : expected)
+        if (e.kind == EventKind::kTransition && first_transition < 0) first_transition = e.segment;
+    ASSERT_GE(first_transition, 0);
+    for (const Index broken : {Index(-1), first_transition}) {
+        SegmentCutter cutter(settings());
+        SegmentPlacer placer(settings(), clustering::PrimitiveTree(settings().tree), graph::PrimitiveGraph(), -1, 0);
+        std::vector<Event> events;
+        auto close = [&](Index end) {
+            RowMatrix data(cutter.frames_before(end), cutter.width());
+            cutter.collect(end, data);
+            if (placer.next_segment() == broken) placer.break_chain();
+            LearnerOutput o;
+            placer.place(cutter.segment_start(), end, data, o);
+            cutter.close(end);
+            events.insert(events.end(), o.events.begin(), o.events.end());
+        };
+        for (Index i = 0; i < x.rows(); ++i) {
+            cutter.step(x.row(i).data(), 3);
+            for (Index b : cutter.boundaries()) close(b);
+        }
+        cutter.finish();
+        for (Index b : cutter.boundaries()) close(b);
+        if (cutter.segmenter().counters().frames > cutter.segment_start()) close(cutter.segmenter().counters().frames);
+
+        size_t k = 0, dropped = 0;
+        for (const Event& e : expected) {
+            if (e.kind == EventKind::kTransition && e.segment == broken) {
+                ++dropped;
+                continue;
+            }
+            ASSERT_LT(k, events.size());
+            EXPECT_EQ(events[k].kind, e.kind);
+            EXPECT_EQ(events[k].segment, e.segment);
+            EXPECT_EQ(events[k].start, e.start);
+            EXPECT_EQ(events[k].end, e.end);
+            EXPECT_EQ(events[k].node, e.node);
+            EXPECT_EQ(events[k].distance, e.distance);
+            if (e.kind == EventKind::kTransition && !(broken >= 0 && e.segment > broken)) EXPECT_EQ(events[k].count, e.count);
+            ++k;
+        }
+        EXPECT_EQ(k, events.size());
+        EXPECT_EQ(dropped, broken >= 0 ? 1u : 0u);
+    }
+}

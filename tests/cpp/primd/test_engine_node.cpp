@@ -7,9 +7,16 @@
 
 #include <cmath>
 #include <cstdio>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
 #include <limits>
+#include <mutex>
 
 #include "engine/synthetic_stream.hpp"
+#include "primctl/kinematics/body_model.hpp"
+#include "support/allocation_counter.hpp"
 #include "primd_names.hpp"
 
 using namespace primd;
@@ -18,7 +25,8 @@ using primctl::RowMatrix;
 
 namespace {
 
-// Keeps every message the node publishes, by type, with its channel.
+// Keeps every message the node publishes, by type, with its channel. Both of the node's threads publish into
+// it: a test reads it after drain().
 class RecordingPublisher final : public Publisher {
 public:
     template <typename Message>
@@ -33,16 +41,22 @@ public:
     std::vector<Sent<primctl_msgs::state_t>> states;
     std::vector<Sent<primctl_msgs::engine_status_t>> statuses;
 
-    void publish(const std::string& c, const primctl_msgs::joint_frame_t& m) override { joints.push_back({c, m}); }
-    void publish(const std::string& c, const primctl_msgs::segment_event_t& m) override { segments.push_back({c, m}); }
-    void publish(const std::string& c, const primctl_msgs::primitive_event_t& m) override {
-        primitives.push_back({c, m});
-    }
+    void publish(const std::string& c, const primctl_msgs::joint_frame_t& m) override { add(joints, c, m); }
+    void publish(const std::string& c, const primctl_msgs::segment_event_t& m) override { add(segments, c, m); }
+    void publish(const std::string& c, const primctl_msgs::primitive_event_t& m) override { add(primitives, c, m); }
     void publish(const std::string& c, const primctl_msgs::transition_event_t& m) override {
-        transitions.push_back({c, m});
+        add(transitions, c, m);
     }
-    void publish(const std::string& c, const primctl_msgs::state_t& m) override { states.push_back({c, m}); }
-    void publish(const std::string& c, const primctl_msgs::engine_status_t& m) override { statuses.push_back({c, m}); }
+    void publish(const std::string& c, const primctl_msgs::state_t& m) override { add(states, c, m); }
+    void publish(const std::string& c, const primctl_msgs::engine_status_t& m) override { add(statuses, c, m); }
+
+private:
+    template <typename Message>
+    void add(std::vector<Sent<Message>>& to, const std::string& channel, const Message& m) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        to.push_back({channel, m});
+    }
+    std::mutex mutex_;
 };
 
 constexpr std::int64_t kSession = 7;
@@ -119,7 +133,7 @@ TEST(EngineNode, ChannelsAreThePrefixAndTheSharedNames) {
 TEST(EngineNode, MalformedPacketsAreCountedAndDropped) {
     Quiet q;
     RecordingPublisher out;
-    EngineNode node(joint_settings(), out, q.anomalies);
+    EngineNode node(joint_settings(), out, out, q.anomalies);
     const double v[3] = {0.1, 0.2, 0.3};
     auto good = encoded(joint_frame(0, v));
     node.receive_joints(good.data(), good.size());
@@ -146,7 +160,7 @@ TEST(EngineNode, MalformedPacketsAreCountedAndDropped) {
 TEST(EngineNode, LateFramesAreDroppedAndGapsCounted) {
     Quiet q;
     RecordingPublisher out;
-    EngineNode node(joint_settings(), out, q.anomalies);
+    EngineNode node(joint_settings(), out, out, q.anomalies);
     const double v[3] = {0.1, 0.2, 0.3};
     for (int f = 0; f < 10; ++f) node.on_joints(joint_frame(f, v));
     node.on_joints(joint_frame(5, v));   // late: dropped
@@ -157,14 +171,13 @@ TEST(EngineNode, LateFramesAreDroppedAndGapsCounted) {
     EXPECT_EQ(s.out_of_order, 2);
     EXPECT_EQ(s.missing_frames, 10);
     EXPECT_EQ(s.stream_restarts, 0);
-    EXPECT_EQ(node.learner().segmenter().counters().frames, 11);
     EXPECT_EQ(accounted(s), 13);
 }
 
 TEST(EngineNode, ARestartedStreamIsUsedAndCountedOnce) {
     Quiet q;
     RecordingPublisher out;
-    EngineNode node(joint_settings(), out, q.anomalies);
+    EngineNode node(joint_settings(), out, out, q.anomalies);
     const double v[3] = {0.1, 0.2, 0.3};
     for (int f = 1000; f < 1010; ++f) node.on_joints(joint_frame(f, v));
     for (int f = 0; f < 10; ++f) node.on_joints(joint_frame(f, v));  // a second replay: numbering from 0
@@ -181,7 +194,7 @@ TEST(EngineNode, ARestartedStreamIsUsedAndCountedOnce) {
 TEST(EngineNode, AnotherSessionsFramesAndCommandsAreIgnored) {
     Quiet q;
     RecordingPublisher out;
-    EngineNode node(joint_settings(), out, q.anomalies);
+    EngineNode node(joint_settings(), out, out, q.anomalies);
     const double v[3] = {0.1, 0.2, 0.3};
     node.on_joints(joint_frame(0, v, 3, 99));
     node.on_joints(joint_frame(1, v, 3, 0));  // outside any session: this engine learns from its own only
@@ -199,7 +212,7 @@ TEST(EngineNode, AnotherSessionsFramesAndCommandsAreIgnored) {
     // Listening to a lab's stream: session 0 is learned from too.
     EngineNodeSettings any = joint_settings();
     any.accept_outside_frames = true;
-    EngineNode listening(any, out, q.anomalies);
+    EngineNode listening(any, out, out, q.anomalies);
     listening.on_joints(joint_frame(1, v, 3, 0));
     listening.on_joints(joint_frame(2, v, 3, 99));
     EXPECT_EQ(listening.status().frames, 1);
@@ -209,7 +222,7 @@ TEST(EngineNode, AnotherSessionsFramesAndCommandsAreIgnored) {
 TEST(EngineNode, UnusableFramesAreRejectedAndFailuresCountedAsHandlerErrors) {
     Quiet q;
     RecordingPublisher out;
-    EngineNode node(joint_settings(), out, q.anomalies);
+    EngineNode node(joint_settings(), out, out, q.anomalies);
     const double v[3] = {0.1, 0.2, 0.3};
     const double inf[3] = {0.1, std::numeric_limits<double>::infinity(), 0.3};
     const double nan[3] = {0.1, std::nan(""), 0.3};
@@ -231,12 +244,14 @@ TEST(EngineNode, UnusableFramesAreRejectedAndFailuresCountedAsHandlerErrors) {
 TEST(EngineNode, SegmentsAreNumberedByTheSourcesFramesAndFollowedByStateDeltas) {
     Quiet q;
     RecordingPublisher out;
-    EngineNode node(joint_settings(), out, q.anomalies);
+    EngineNode node(joint_settings(), out, out, q.anomalies);
     const RowMatrix x = primctl::test_streams::alternating_stream(9, 240, 1);
     // Every other frame is lost on the way: the learner sees consecutive frames, the events the source's
     // numbers.
     for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(1000 + 2 * i, x.row(i).data()));
     node.on_command(command(names::kFinish));
+    node.drain();
+    node.poll();  // the status of the finished stream
     ASSERT_GE(out.segments.size(), 4u);
     std::int64_t start = 1000;
     for (const auto& [channel, m] : out.segments) {
@@ -249,7 +264,7 @@ TEST(EngineNode, SegmentsAreNumberedByTheSourcesFramesAndFollowedByStateDeltas) 
         start = m.end_frame;
     }
     EXPECT_EQ(start, 1000 + 2 * (x.rows() - 1) + 1);  // one past the last frame
-    // One delta per step that produced events, numbered from 1.
+    // One delta per segment, numbered from 1.
     ASSERT_FALSE(out.states.empty());
     for (size_t k = 0; k < out.states.size(); ++k) {
         EXPECT_EQ(out.states[k].channel, "PRIMCTL_STATE");
@@ -271,16 +286,18 @@ TEST(EngineNode, ResendRepeatsKeptStatesAndSendsAFullSnapshotForOlderOnes) {
     RecordingPublisher out;
     EngineNodeSettings settings = joint_settings();
     settings.recent_states = 3;
-    EngineNode node(settings, out, q.anomalies);
+    EngineNode node(settings, out, out, q.anomalies);
     const RowMatrix x = primctl::test_streams::alternating_stream(9, 240, 1);
     for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(i, x.row(i).data()));
     node.finish();
+    node.drain();
     const auto sent = out.states;
     const auto n = static_cast<std::int64_t>(sent.size());
     ASSERT_GE(n, 4);
 
     out.states.clear();
     node.on_command(command(names::kResend, std::to_string(n - 1)));  // kept: sent again as they were
+    node.drain();
     ASSERT_EQ(out.states.size(), 2u);
     EXPECT_EQ(out.states[0].message.sequence, n - 1);
     EXPECT_EQ(out.states[1].message.sequence, n);
@@ -289,6 +306,7 @@ TEST(EngineNode, ResendRepeatsKeptStatesAndSendsAFullSnapshotForOlderOnes) {
 
     out.states.clear();
     node.on_command(command(names::kResend, "1"));  // no longer kept: the whole state, numbered on
+    node.drain();
     ASSERT_EQ(out.states.size(), 1u);
     EXPECT_TRUE(out.states[0].message.full);
     EXPECT_EQ(out.states[0].message.sequence, n + 1);
@@ -299,11 +317,12 @@ TEST(EngineNode, ResendRepeatsKeptStatesAndSendsAFullSnapshotForOlderOnes) {
     const auto whole = full.read(out.states[0].message.data.data(), out.states[0].message.data.size());
     EXPECT_EQ(whole.next_segment, from_deltas.next_segment);
     EXPECT_EQ(whole.last_primitive, from_deltas.last_primitive);
-    EXPECT_EQ(whole.nodes.size(), node.learner().tree().nodes().size());
+    EXPECT_EQ(std::int32_t(whole.nodes.size()), node.status().nodes);
     EXPECT_EQ(full.exemplars_held(), deltas.exemplars_held());
 
     node.on_command(command(names::kResend, "12x"));  // refused
     node.on_command(command(names::kResend, std::to_string(n + 5)));  // ahead of what was sent: full
+    node.drain();
     EXPECT_EQ(out.states.size(), 2u);
     EXPECT_TRUE(out.states[1].message.full);
     EXPECT_EQ(node.status().refused_commands, 1);
@@ -312,17 +331,24 @@ TEST(EngineNode, ResendRepeatsKeptStatesAndSendsAFullSnapshotForOlderOnes) {
 TEST(EngineNode, FinishPlacesTheLastSegmentOnceAndShutdownIsOnlyAFlag) {
     Quiet q;
     RecordingPublisher out;
-    EngineNode node(joint_settings(), out, q.anomalies);
+    EngineNode node(joint_settings(), out, out, q.anomalies);
     const RowMatrix x = primctl::test_streams::alternating_stream(6, 240, 2);
     for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(i, x.row(i).data()));
+    node.drain();
     const size_t before = out.segments.size();
     node.on_command(command(names::kFinish));
-    EXPECT_TRUE(node.finished());
+    EXPECT_TRUE(node.finish_requested());
+    node.drain();
+    node.poll();
+    EXPECT_EQ(out.statuses.back().message.state, "finished");
     EXPECT_GT(out.segments.size(), before);
     EXPECT_EQ(out.segments.back().message.end_frame, x.rows());
     const size_t segments = out.segments.size();
+    const size_t statuses = out.statuses.size();
     node.on_command(command(names::kFinish));  // a second finish (the controller repeats it) changes nothing
+    node.drain();
     EXPECT_EQ(out.segments.size(), segments);
+    EXPECT_EQ(out.statuses.size(), statuses + 1);  // but is answered
     EXPECT_EQ(out.statuses.back().message.state, "finished");
 
     node.on_joints(joint_frame(x.rows(), x.row(0).data()));  // after the end: the learner refuses it
@@ -340,4 +366,257 @@ TEST(EngineNode, FinishPlacesTheLastSegmentOnceAndShutdownIsOnlyAFlag) {
     EXPECT_EQ(s.command_messages, 5);
     EXPECT_EQ(s.refused_commands, 1);
     EXPECT_EQ(q.anomalies.count("refused command"), 1);
+}
+
+namespace {
+
+// Holds the learning thread before each placement until opened (a learner that cannot keep up).
+class Gate {
+public:
+    void wait() {
+        std::unique_lock<std::mutex> lock(mutex_);
+        ++waiting_;
+        changed_.notify_all();
+        changed_.wait(lock, [&] { return open_; });
+    }
+    void open() {
+        std::lock_guard<std::mutex> lock(mutex_);
+        open_ = true;
+        changed_.notify_all();
+    }
+    // Until the learning thread waits at the gate for the n-th time.
+    void until_waiting(int n) {
+        std::unique_lock<std::mutex> lock(mutex_);
+        changed_.wait(lock, [&] { return waiting_ >= n; });
+    }
+
+private:
+    std::mutex mutex_;
+    std::condition_variable changed_;
+    bool open_ = false;
+    int waiting_ = 0;
+};
+
+}  // namespace
+
+TEST(EngineNode, AFullQueueCostsSegmentsNotFramesAndNothingElse) {
+    // The same stream twice: once with a learner that keeps up, once with one held until the stream is over
+    // and a queue of two segments.
+    const RowMatrix x = primctl::test_streams::alternating_stream(18, 240, 1);
+    Quiet q;
+    RecordingPublisher fast_out;
+    EngineNode fast(joint_settings(), fast_out, fast_out, q.anomalies);
+    for (Index i = 0; i < x.rows(); ++i) fast.on_joints(joint_frame(i, x.row(i).data()));
+    fast.drain();
+    const auto during = static_cast<std::int64_t>(fast_out.segments.size());  // closed by the stream's frames
+    fast.finish();
+    fast.drain();
+    const auto at_end = static_cast<std::int64_t>(fast_out.segments.size()) - during;  // closed by finish
+    ASSERT_GE(during, 8);
+    ASSERT_GE(at_end, 1);
+
+    Gate gate;
+    EngineNodeSettings settings = joint_settings();
+    settings.queue_segments = 2;
+    settings.before_placement = [&](const ClosedSegment&) { gate.wait(); };
+    RecordingPublisher out;
+    EngineNode node(settings, out, out, q.anomalies);
+    const auto begin = std::chrono::steady_clock::now();
+    for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(i, x.row(i).data()));
+    // The receiving thread went through the whole stream while the learner was held: it never waited.
+    EXPECT_LT(std::chrono::steady_clock::now() - begin, std::chrono::seconds(20));
+    gate.until_waiting(1);
+    auto s = node.status();
+    EXPECT_EQ(s.frames, x.rows());
+    EXPECT_EQ(accounted(s), x.rows());
+    EXPECT_EQ(s.segments, 0);
+    EXPECT_EQ(s.queued_segments, 2);  // the one held at the gate is still in its slot
+    // Of the segments closed so far two are queued, the others are not learned.
+    EXPECT_EQ(s.unlearned_segments, during - 2);
+    EXPECT_EQ(q.anomalies.count("segment not learned"), during - 2);
+
+    gate.open();
+    node.finish();  // the last segment waits for room: nothing is dropped at the end
+    node.drain();
+    node.poll();
+    s = node.status();
+    EXPECT_EQ(s.state, "finished");
+    EXPECT_EQ(s.segments, 2 + at_end);
+    EXPECT_EQ(s.unlearned_segments, during - 2);
+    EXPECT_EQ(s.learning_errors, 0);
+    EXPECT_EQ(s.queued_segments, 0);
+    ASSERT_EQ(std::int64_t(out.segments.size()), 2 + at_end);
+    // Numbered on without holes, each with its own frames: the first two as the fast learner's, the last ones
+    // as its last ones.
+    for (size_t k = 0; k < out.segments.size(); ++k) EXPECT_EQ(out.segments[k].message.segment, std::int64_t(k));
+    for (size_t k = 0; k < 2; ++k) {
+        EXPECT_EQ(out.segments[k].message.start_frame, fast_out.segments[k].message.start_frame);
+        EXPECT_EQ(out.segments[k].message.end_frame, fast_out.segments[k].message.end_frame);
+    }
+    for (std::int64_t k = 0; k < at_end; ++k) {
+        const auto& mine = out.segments[size_t(2 + k)].message;
+        const auto& theirs = fast_out.segments[size_t(during + k)].message;
+        EXPECT_EQ(mine.start_frame, theirs.start_frame);
+        EXPECT_EQ(mine.end_frame, theirs.end_frame);
+    }
+    EXPECT_EQ(out.segments.back().message.end_frame, x.rows());
+    // The state deltas are whole and in order: a follower reads every one.
+    primctl::engine::SnapshotFollower follower;
+    primctl::engine::State state;
+    for (size_t k = 0; k < out.states.size(); ++k) {
+        EXPECT_EQ(out.states[k].message.sequence, std::int64_t(k + 1));
+        state = follower.read(out.states[k].message.data.data(), out.states[k].message.data.size());
+    }
+    EXPECT_EQ(state.next_segment, 2 + at_end);
+    EXPECT_EQ(s.state_sequence, std::int64_t(out.states.size()));
+}
+
+TEST(EngineNode, TheStatusAlwaysAddsUpWhileTheLearnerWorks) {
+    // Statuses taken while the learning thread places segments: every input message counted once, the
+    // learning thread's figures never ahead of each other (state messages <= segments placed).
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, out, q.anomalies);
+    const RowMatrix x = primctl::test_streams::alternating_stream(18, 240, 3);
+    const std::uint8_t garbage[] = {9, 9, 9};
+    std::int64_t sent = 0;
+    for (Index i = 0; i < x.rows(); ++i) {
+        node.on_joints(joint_frame(i, x.row(i).data()));
+        ++sent;
+        if (i % 97 == 0) {
+            node.receive_joints(garbage, sizeof garbage);
+            node.on_joints(joint_frame(i, x.row(i).data()));  // repeated: late
+            sent += 2;
+        }
+        if (i % 50 == 0) {
+            const auto s = node.status();
+            EXPECT_EQ(accounted(s), sent);
+            EXPECT_LE(s.state_sequence, s.segments);
+            EXPECT_GE(s.queued_segments, 0);
+        }
+    }
+    node.finish();
+    node.drain();
+    const auto s = node.status();
+    EXPECT_EQ(accounted(s), sent);
+    EXPECT_EQ(s.segments, std::int64_t(out.segments.size()));
+    EXPECT_EQ(s.state_sequence, std::int64_t(out.states.size()));
+}
+
+namespace {
+
+// Counts what the node publishes and keeps nothing: publishing costs the real-time path no allocation here.
+class CountingPublisher final : public Publisher {
+public:
+    std::atomic<long> joints{0}, others{0};
+    void publish(const std::string&, const primctl_msgs::joint_frame_t&) override { ++joints; }
+    void publish(const std::string&, const primctl_msgs::segment_event_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::primitive_event_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::transition_event_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::state_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::engine_status_t&) override { ++others; }
+};
+
+// The shipped body with two markers on each of 17 links (34, the default set's size), as in the IK tests.
+EngineNodeSettings marker_settings(primctl::kinematics::BodyModel& model) {
+    EngineNodeSettings s;
+    s.input = "markers";
+    s.channel_prefix = names::kDefaultPrefix;
+    s.session = kSession;
+    s.model_file = std::string(PRIMCTL_MODELS_DIR) + "/cmu86.urdf";
+    const char* links[] = {"root", "lowerback", "thorax", "head", "lhumerus", "lradius", "lhand", "rhumerus",
+                           "rradius", "rhand", "lfemur", "ltibia", "lfoot", "rfemur", "rtibia", "rfoot", "ltoes"};
+    int k = 0;
+    for (const char* link : links)
+        for (int side = -1; side <= 1; side += 2)
+            s.markers.push_back({"M" + std::to_string(k++), link, Eigen::Vector3d(0.04 * side, 0.05, 0.03 * side), 1.0});
+    model = primctl::kinematics::BodyModel::from_urdf_file(s.model_file);
+    model.set_markers(s.markers);
+    s.learner = primctl::test_streams::small_learner_settings();
+    s.learner.segmentation.input_width = model.joint_count();
+    return s;
+}
+
+// Encoded marker frames of the body moving through `frames` poses (three movements taking turns, like the
+// joint streams), each marker flagged valid.
+std::vector<std::vector<std::uint8_t>> marker_packets(const primctl::kinematics::BodyModel& model, Index frames) {
+    primctl::kinematics::ForwardKinematics fk(model);
+    const RowMatrix x = primctl::test_streams::alternating_stream(int(frames / 240) + 1, 240, 5);
+    std::vector<std::vector<std::uint8_t>> out;
+    primctl::kinematics::Configuration c = model.neutral();
+    c.base.position = Eigen::Vector3d(0.1, 0.9, 0.2);
+    for (Index f = 0; f < frames; ++f) {
+        for (int j = 0; j < model.joint_count(); ++j)
+            c.joints[j] = std::clamp(0.3 * x(f, j % 3), model.lower_limits()[j], model.upper_limits()[j]);
+        fk.compute(c);
+        primctl_msgs::marker_frame_t m;
+        m.utime = f * 5000;
+        m.session = kSession;
+        m.frame = f;
+        m.num_markers = static_cast<std::int32_t>(model.markers().size());
+        for (Index i = 0; i < fk.markers().cols(); ++i) {
+            m.names.push_back(model.markers()[size_t(i)].name);
+            m.positions.push_back({float(fk.markers()(0, i)), float(fk.markers()(1, i)), float(fk.markers()(2, i))});
+            m.valid.push_back(1);
+        }
+        out.push_back(encoded(m));
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST(EngineNode, TheRealTimePathAllocatesNothingOnceWarmedUp) {
+    // Joint frames: decoding, checks, numbering, segmentation and handing closed segments over, on this
+    // (the receiving) thread; the counter counts this thread's allocations only, not the learning thread's.
+    Quiet q;
+    CountingPublisher out;
+    EngineNode node(joint_settings(), out, out, q.anomalies);
+    const RowMatrix x = primctl::test_streams::alternating_stream(30, 240, 4);
+    std::vector<std::vector<std::uint8_t>> packets;
+    for (Index i = 0; i < x.rows(); ++i) packets.push_back(encoded(joint_frame(i, x.row(i).data())));
+    const size_t warm = 3000;
+    for (size_t i = 0; i < warm; ++i) node.receive_joints(packets[i].data(), packets[i].size());
+    primctl::test::Allocations seen;
+    std::int64_t closed_before = 0;
+    {
+        closed_before = node.status().unlearned_segments;  // (outside the count: the status allocates)
+        primctl::test::AllocationCounter counter;
+        for (size_t i = warm; i < packets.size(); ++i) node.receive_joints(packets[i].data(), packets[i].size());
+        seen = counter.seen();
+    }
+    node.drain();
+    const auto s = node.status();
+    EXPECT_EQ(s.frames, x.rows());
+    EXPECT_EQ(s.unlearned_segments, closed_before);
+    EXPECT_GE(s.segments, 10);  // segments were closed (and handed over) while counting
+    EXPECT_EQ(seen.count, 0u) << seen.total << " bytes in " << seen.count << " allocations, the largest "
+                              << seen.largest;
+}
+
+TEST(EngineNode, TheMarkerPathAllocatesNothingOnceWarmedUpAndPublishesEveryPose) {
+    // Marker frames: the same plus matching names, IK and the joint frame going out.
+    primctl::kinematics::BodyModel model = primctl::kinematics::BodyModel::from_urdf_file(
+        std::string(PRIMCTL_MODELS_DIR) + "/cmu86.urdf");
+    const EngineNodeSettings settings = marker_settings(model);
+    Quiet q;
+    CountingPublisher out;
+    EngineNode node(settings, out, out, q.anomalies);
+    const auto packets = marker_packets(model, 4000);
+    const size_t warm = 1000;
+    for (size_t i = 0; i < warm; ++i) node.receive_markers(packets[i].data(), packets[i].size());
+    primctl::test::Allocations seen;
+    {
+        primctl::test::AllocationCounter counter;
+        for (size_t i = warm; i < packets.size(); ++i) node.receive_markers(packets[i].data(), packets[i].size());
+        seen = counter.seen();
+    }
+    node.drain();
+    const auto s = node.status();
+    EXPECT_EQ(s.frames, Index(packets.size()));
+    EXPECT_EQ(s.ik_failures, 0);
+    EXPECT_EQ(out.joints.load(), long(packets.size()));
+    EXPECT_LT(s.ik_rms_mm, 5.0);
+    EXPECT_EQ(seen.count, 0u) << seen.total << " bytes in " << seen.count << " allocations, the largest "
+                              << seen.largest;
 }

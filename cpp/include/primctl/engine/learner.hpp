@@ -1,8 +1,8 @@
 #pragma once
-// The learning pipeline of one stream: segmentation -> primitive tree -> primitive graph. One step() per input
-// frame; events come out as the segmenter's decisions become final. The engine process (primd) and the
-// offline `primctl learn` both drive this class.
-#include <deque>
+// The learning pipeline of one stream: segmentation -> primitive tree -> primitive graph, in two halves that
+// the live engine (primd) runs on two threads (SegmentCutter: real time; SegmentPlacer: learning) and the
+// Learner runs together, synchronously: one step() per input frame, events as the segmenter's decisions become
+// final (the offline `primctl learn` and the Python bindings).
 #include <string>
 #include <vector>
 
@@ -48,6 +48,71 @@ struct LearnerOutput {
     std::vector<Event> events;
 };
 
+// The real-time half of the pipeline: segmentation, and the processed frames of the open segment, kept in a
+// ring of max_segment_frames rows allocated once (nothing is allocated per frame once the segmenter's own
+// buffers have grown). A boundary closes the open segment: its frames are copied out (collect) and dropped
+// (close). The live engine runs this on its receiving thread and hands closed segments to a learning thread.
+class SegmentCutter {
+public:
+    explicit SegmentCutter(const LearnerSettings& settings);
+
+    // One input frame; the boundaries it made final are in boundaries() until the next call.
+    segmentation::StepStatus step(const double* frame, int width);
+    // End of stream: the remaining boundaries are in boundaries(). The cutter accepts no more frames.
+    void finish();
+    const std::vector<Index>& boundaries() const { return output_.boundaries; }
+
+    // The open segment runs from input frame segment_start() on; its processed frames before input frame
+    // `end` (the newest max_segment_frames of them): how many, and a copy into the first rows of `rows`
+    // (at least that many rows, width() columns).
+    Index frames_before(Index end) const;
+    void collect(Index end, Eigen::Ref<RowMatrix> rows) const;
+    // Closes the open segment at `end`: its frames are dropped, the next segment starts there.
+    void close(Index end);
+    Index segment_start() const { return segment_start_; }
+
+    int width() const { return segmenter_.preprocessor().output_width(); }
+    int capacity() const { return static_cast<int>(ring_.rows()); }
+    const segmentation::Segmenter& segmenter() const { return segmenter_; }
+
+private:
+    segmentation::Segmenter segmenter_;
+    segmentation::SegmenterOutput output_;
+    RowMatrix ring_;                   // capacity x width, the open segment's processed frames
+    std::vector<Index> ring_sources_;  // the input frame of each
+    Index oldest_ = 0;                 // ring position of the oldest kept frame
+    Index kept_ = 0;
+    Index segment_start_ = 0;
+};
+
+// The learning half: the primitive tree and graph, fed closed segments in order. Segments are numbered as
+// they are placed.
+class SegmentPlacer {
+public:
+    SegmentPlacer(const LearnerSettings& settings, clustering::PrimitiveTree tree, graph::PrimitiveGraph graph,
+                  int last_primitive, Index first_segment);
+
+    // Places the segment of input frames [start, end) with its processed frames; appends its events to
+    // output. Throws (the tree refuses non-finite data) before anything changed.
+    void place(Index start, Index end, const RowMatrix& data, LearnerOutput& output);
+    // A segment between the last placed one and the next was not learned: the next one does not follow the
+    // last primitive (no transition is counted across it).
+    void break_chain() { last_primitive_ = -1; }
+
+    const clustering::PrimitiveTree& tree() const { return tree_; }
+    const graph::PrimitiveGraph& graph() const { return graph_; }
+    int last_primitive() const { return last_primitive_; }
+    Index next_segment() const { return next_segment_; }
+
+private:
+    clustering::PrimitiveTree tree_;
+    graph::PrimitiveGraph graph_;
+    int last_primitive_ = -1;
+    Index next_segment_ = 0;
+};
+
+// Both halves in one thread, one step() per input frame, each closed segment placed at once: offline
+// learning (`primctl learn`, the Python bindings) and the tests.
 class Learner {
 public:
     explicit Learner(const LearnerSettings& settings);
@@ -60,25 +125,18 @@ public:
     // End of stream: the last segments are placed. The learner accepts no more frames.
     void finish(LearnerOutput& output);
 
-    const clustering::PrimitiveTree& tree() const { return tree_; }
-    const graph::PrimitiveGraph& graph() const { return graph_; }
-    const segmentation::Segmenter& segmenter() const { return segmenter_; }
-    int last_primitive() const { return last_primitive_; }
+    const clustering::PrimitiveTree& tree() const { return placer_.tree(); }
+    const graph::PrimitiveGraph& graph() const { return placer_.graph(); }
+    const segmentation::Segmenter& segmenter() const { return cutter_.segmenter(); }
+    int last_primitive() const { return placer_.last_primitive(); }
     // The number the next segment will get.
-    Index next_segment() const { return next_segment_; }
+    Index next_segment() const { return placer_.next_segment(); }
 
 private:
     void close_segment(Index end, LearnerOutput& output);
 
-    LearnerSettings settings_;
-    segmentation::Segmenter segmenter_;
-    clustering::PrimitiveTree tree_;
-    graph::PrimitiveGraph graph_;
-    int last_primitive_ = -1;
-    Index next_segment_ = 0;
-    Index segment_start_ = 0;
-    std::deque<std::pair<Index, Vector>> frames_;  // (input frame, processed frame) of the open segment
-    segmentation::SegmenterOutput segmenter_output_;
+    SegmentCutter cutter_;
+    SegmentPlacer placer_;
 };
 
 }  // namespace primctl::engine

@@ -12,6 +12,29 @@ struct MarkerStepResult {
     segmentation::StepStatus segmentation = segmentation::StepStatus::kAccepted;
 };
 
+// The IK half: follows the body from marker frame to marker frame (warm-started), and gives the learner's
+// input frame (the joint angles, or NaN when the frame could not be solved). Allocates nothing per frame.
+class MarkerTracker {
+public:
+    MarkerTracker(const kinematics::BodyModel& model, const kinematics::IkSettings& ik);
+
+    // markers: 3 x M in the model's marker order, NaN columns occluded.
+    kinematics::IkResult track(const Eigen::Ref<const Eigen::Matrix3Xd>& markers);
+    // The learner's input frame after the last track(): the joint angles when solved, else NaN.
+    const Vector& frame() const { return solved_ ? state_.joints : invalid_frame_; }
+
+    // The body's pose after the last frame (valid once a frame was solved).
+    const kinematics::Configuration& configuration() const { return state_; }
+    bool tracking() const { return tracking_; }
+
+private:
+    kinematics::MarkerIk ik_;
+    kinematics::Configuration state_;
+    bool tracking_ = false;
+    bool solved_ = false;
+    Vector invalid_frame_;
+};
+
 class MarkerLearner {
 public:
     // settings.segmentation.input_width must be the model's joint count (the IK output is the learner's input).
@@ -25,16 +48,15 @@ public:
 
     const Learner& learner() const { return learner_; }
     // The body's pose after the last step (valid once a frame was solved).
-    const kinematics::Configuration& configuration() const { return state_; }
-    bool tracking() const { return tracking_; }
+    const kinematics::Configuration& configuration() const { return tracker_.configuration(); }
+    bool tracking() const { return tracker_.tracking(); }
 
 private:
-    const kinematics::BodyModel& model_;
-    kinematics::MarkerIk ik_;
+    MarkerTracker tracker_;
     Learner learner_;
-    kinematics::Configuration state_;
-    bool tracking_ = false;
-    Vector invalid_frame_;
 };
+
+// Throws primctl::Error unless the learner's input width is the model's joint count.
+void require_joint_width(const kinematics::BodyModel& model, const LearnerSettings& settings);
 
 }  // namespace primctl::engine
