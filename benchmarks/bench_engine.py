@@ -17,6 +17,7 @@ PRIMCTL_PRIMD=path runs another primd (e.g. an older build, for a before/after c
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -38,11 +39,14 @@ def rss_mib(pid: int) -> float:
     return float("nan")
 
 
+EXTRA_CONFIG = []  # lines added to primd's configuration (--input-queue)
+
+
 def start_engine(settings, kind, body=None):
     from primctl.engine_config import engine_config_text, primd_executable
 
     handle = tempfile.NamedTemporaryFile("w", suffix=".conf", delete=False)
-    handle.write(engine_config_text(settings, kind, URL, body=body))
+    handle.write(engine_config_text(settings, kind, URL, body=body) + "".join(f"{line}\n" for line in EXTRA_CONFIG))
     handle.close()
     engine = subprocess.Popen([primd_executable(), handle.name], stderr=subprocess.DEVNULL)
     time.sleep(0.5)
@@ -76,45 +80,79 @@ def latency():
     segmentation = settings_for_channels(ik_channel_names(body.joint_names), rate, config, 1.0, "markers")
     engine = start_engine(learner_settings(None, config, segmentation), "markers", body)
     bus = lcm.LCM(URL)
-    sent, joint_latency, decision_latency, decision_delay = {}, [], [], []
-
-    def on_joints(channel, payload):
-        m = primctl_msgs.joint_frame_t.decode(payload)
-        if m.frame in sent:
-            joint_latency.append(time.perf_counter() - sent[m.frame])
-
-    def on_segment(channel, payload):
-        m = primctl_msgs.segment_event_t.decode(payload)
-        if m.decided_frame in sent:
-            decision_latency.append(time.perf_counter() - sent[m.decided_frame])
-            decision_delay.append((m.decided_frame - m.end_frame) / rate)
-
-    bus.subscribe(PREFIX + bus_names.JOINTS, on_joints)
-    bus.subscribe(PREFIX + bus_names.SEGMENT, on_segment)
-    running = [True]
-    listener = threading.Thread(target=lambda: [bus.handle_timeout(20) for _ in iter(lambda: running[0], False)],
-                                daemon=True)
-    listener.start()
-    begin = time.perf_counter()
+    # The replies are received by a process of their own, so that neither process waits for the other's GIL
+    # (a listener thread beside the sender measured Python's 5 ms thread switch interval, not the engine);
+    # both read CLOCK_MONOTONIC (time.perf_counter), so their times compare.
+    received_path = tempfile.NamedTemporaryFile(suffix=".json", delete=False).name
     names = body.marker_names
-    for i in range(len(stream.positions)):
-        payload = marker_message(i, int(i * 1e6 / rate), names, stream.positions[i])
+    payloads = [marker_message(i, int(i * 1e6 / rate), names, stream.positions[i]) for i in range(len(stream.positions))]
+    until = time.perf_counter() + 2.0 + len(payloads) / rate + 2.0  # CLOCK_MONOTONIC, as the listener reads it
+    listener = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--listen", received_path,
+                                 "--until", repr(until)])
+    time.sleep(2.0)
+    sent = {}
+    begin = time.perf_counter()
+    for i, payload in enumerate(payloads):
         sent[i] = time.perf_counter()
         bus.publish(PREFIX + bus_names.MARKERS, payload)
         delay = begin + (i + 1) / rate - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
-    time.sleep(1.0)
-    running[0] = False
+    listener.wait()
     engine.terminate()
     engine.wait()
+    with open(received_path) as handle:
+        received = json.load(handle)
+    os.unlink(received_path)
+    joint_latency = [t - sent[f] for f, t in received["joints"] if f in sent]
+    decision_latency = [t - sent[f] for f, t, _ in received["segments"] if f in sent]
+    decision_delay = [(f - end) / rate for f, _, end in received["segments"] if f in sent]
     ms = lambda values, q: 1e3 * float(np.percentile(values, q)) if values else float("nan")
     return {"frames": len(stream.positions), "joint_frames": len(joint_latency),
             "joint_ms": [ms(joint_latency, 50), ms(joint_latency, 95), ms(joint_latency, 99), ms(joint_latency, 100)],
+            "engine": received.get("status", {}),
+            "over_2ms": sum(1 for v in joint_latency if v > 2e-3), "over_10ms": sum(1 for v in joint_latency if v > 1e-2),
             "segments": len(decision_latency), "decision_ms": [ms(decision_latency, 50), ms(decision_latency, 95),
                                                                 ms(decision_latency, 100)],
             "decision_delay_s": [float(np.median(decision_delay)) if decision_delay else float("nan"),
                                  float(np.max(decision_delay)) if decision_delay else float("nan")]}
+
+
+def listen(path: str, until: float) -> None:
+    """The latency benchmark's receiver: the arrival time of every joint frame and segment event, until `until`
+    (time.perf_counter)."""
+    import lcm
+
+    import primctl_msgs
+
+    bus = lcm.LCM(URL)
+    joints, segments = [], []
+
+    def on_joints(channel, payload):
+        now = time.perf_counter()
+        joints.append((primctl_msgs.joint_frame_t.decode(payload).frame, now))
+
+    def on_segment(channel, payload):
+        now = time.perf_counter()
+        m = primctl_msgs.segment_event_t.decode(payload)
+        segments.append((m.decided_frame, now, m.end_frame))
+
+    status = {}
+
+    def on_status(channel, payload):
+        try:
+            m = primctl_msgs.engine_status_t.decode(payload)
+        except Exception:  # another build's status type (PRIMCTL_PRIMD): its timings are not shown
+            return
+        status.update(mean_step_ms=m.mean_step_ms, max_step_ms=m.max_step_ms)
+
+    bus.subscribe(PREFIX + bus_names.JOINTS, on_joints)
+    bus.subscribe(PREFIX + bus_names.SEGMENT, on_segment)
+    bus.subscribe(PREFIX + bus_names.STATUS, on_status)
+    while time.perf_counter() < until:
+        bus.handle_timeout(50)
+    with open(path, "w") as handle:
+        json.dump({"joints": joints, "segments": segments, "status": status}, handle)
 
 
 def soak(minutes: float, speed: float):
@@ -134,11 +172,12 @@ def soak(minutes: float, speed: float):
     rate = 120.0
     engine = start_engine(learner_settings(motions[0], Config()), "joints")
     bus = lcm.LCM(URL)
-    status = {"nodes": 0, "kept": 0, "lost": 0, "frames": 0}
+    status = {"nodes": 0, "kept": 0, "lost": 0, "frames": 0, "unlearned": 0, "segments": 0}
 
     def on_status(channel, payload):
         m = primctl_msgs.engine_status_t.decode(payload)
-        status.update(nodes=m.nodes, kept=m.kept_segments, lost=m.missing_frames, frames=m.frames)
+        status.update(nodes=m.nodes, kept=m.kept_segments, lost=m.missing_frames, frames=m.frames,
+                      unlearned=m.unlearned_segments, segments=m.segments)
 
     bus.subscribe(PREFIX + bus_names.STATUS, on_status)
     # The controller's own follower of the engine's state (primctl start's Persistence, saving nothing here):
@@ -183,7 +222,8 @@ def soak(minutes: float, speed: float):
     engine.wait()
     wall = time.perf_counter() - begin
     return {"stream_minutes": minutes, "wall_seconds": wall, "samples": samples, "sent": total,
-            "learned_from": status["frames"], "states": {"followed": follower.sequence, "asked_again": asked[0]},
+            "learned_from": status["frames"], "segments": status["segments"], "unlearned": status["unlearned"],
+            "states": {"followed": follower.sequence, "asked_again": asked[0]},
             "offline_nodes": offline_nodes(motions, frames, total, rate)}
 
 
@@ -206,27 +246,48 @@ def offline_nodes(motions, frames, total, rate):
     return nodes
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--minutes", type=float, default=60.0, help="length of the soak stream")
-    parser.add_argument("--speed", type=float, default=20.0, help="soak speed (times real time)")
-    parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
-    args = parser.parse_args()
-    if not args.inside:
-        command = [sys.executable, os.path.abspath(__file__), "--inside", "--minutes", str(args.minutes),
-                   "--speed", str(args.speed)]
-        from primctl.live.netns import in_namespace
-        sys.exit(subprocess.call(in_namespace(command)))
-    result = latency()
+def print_latency(result) -> None:
     print(f"latency, {result['frames']} marker frames at 200 Hz in real time (34 markers, IK + learning):")
     j, d = result["joint_ms"], result["decision_ms"]
     print(f"  marker frame -> joint frame: median {j[0]:.2f} ms, p95 {j[1]:.2f} ms, p99 {j[2]:.2f} ms, "
-          f"max {j[3]:.2f} ms "
-          f"({result['joint_frames']} frames came back)")
+          f"max {j[3]:.2f} ms ({result['joint_frames']} frames came back; {result['over_2ms']} over 2 ms, "
+          f"{result['over_10ms']} over 10 ms)")
+    if result["engine"]:
+        print(f"  the engine's own time per frame (decoding to segmentation, IK included): mean "
+              f"{result['engine']['mean_step_ms']:.3f} ms, max {result['engine']['max_step_ms']:.2f} ms")
     print(f"  deciding frame -> segment event: median {d[0]:.2f} ms, p95 {d[1]:.2f} ms, max {d[2]:.2f} ms "
           f"({result['segments']} segments)")
     print(f"  a segment's decision came {result['decision_delay_s'][0]:.2f} s (median), at most "
           f"{result['decision_delay_s'][1]:.2f} s, after its end (stream time)", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=60.0, help="length of the soak stream")
+    parser.add_argument("--speed", type=float, default=20.0, help="soak speed (times real time)")
+    parser.add_argument("--input-queue", type=int, help="primd's lcm.input_queue (input messages LCM holds)")
+    parser.add_argument("--skip-latency", action="store_true", help="the soak only")
+    parser.add_argument("--skip-soak", action="store_true", help="the latency only")
+    parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--listen", help=argparse.SUPPRESS)
+    parser.add_argument("--until", type=float, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.listen:
+        listen(args.listen, args.until)
+        return
+    if args.input_queue is not None:
+        EXTRA_CONFIG.append(f"lcm.input_queue = {args.input_queue}")
+    if not args.inside:
+        command = [sys.executable, os.path.abspath(__file__), "--inside", "--minutes", str(args.minutes),
+                   "--speed", str(args.speed)] + (["--skip-latency"] if args.skip_latency else []) + (
+                   ["--skip-soak"] if args.skip_soak else []) + (
+                   ["--input-queue", str(args.input_queue)] if args.input_queue is not None else [])
+        from primctl.live.netns import in_namespace
+        sys.exit(subprocess.call(in_namespace(command)))
+    if not args.skip_latency:
+        print_latency(latency())
+    if args.skip_soak:
+        return
     s = soak(args.minutes, args.speed)
     print(f"soak: {s['stream_minutes']:g} minutes of 120 Hz joint stream at {args.speed:g}x in {s['wall_seconds']:.0f} s;"
           " engine RSS by stream minute (nodes, segments the tree keeps, segments a controller following the"
@@ -238,6 +299,8 @@ def main() -> None:
     lost = s["sent"] - s["learned_from"]
     print(f"  input frames: {s['sent']:,} sent, {s['learned_from']:,} learned from, {lost:,} lost by the engine "
           f"({100.0 * lost / max(s['sent'], 1):.1f} %)")
+    print(f"  segments learned: {s['segments']:,}; not learned because the learning thread was behind (queue full): "
+          f"{s['unlearned']:,}")
     offline = s["offline_nodes"]
     print("  tree nodes, live soak vs the same stream offline (no loss), by stream minute: " + ", ".join(
         f"{minute:g}: {nodes} vs {offline.get(minute, float('nan'))}" for minute, _, nodes, *_ in s["samples"]))

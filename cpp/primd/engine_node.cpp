@@ -285,11 +285,11 @@ bool EngineNode::in_order(const char* channel, std::int64_t frame) {
 // -- frames (the receiving thread's real-time path: nothing here allocates once warmed up)
 
 // Segments one input frame; the source frame number is kept for the learner's input frame exactly when the
-// cutter took the frame (also when it threw after taking it).
-void EngineNode::step(std::int64_t frame, const double* values, int width) {
+// cutter took the frame (also when it threw after taking it). `start`: when the frame's processing (IK
+// included) began, for the status' timings.
+void EngineNode::step(std::int64_t frame, const double* values, int width, Clock::time_point start) {
     const Index before = cutter_.segmenter().counters().frames;
     source_frames_.push(frame);
-    const auto start = Clock::now();
     try {
         cutter_.step(values, width);
     } catch (...) {
@@ -347,13 +347,14 @@ void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
         if (it == marker_index_.end() || !msg.valid[static_cast<size_t>(i)]) continue;
         for (int c = 0; c < 3; ++c) observed_(c, it->second) = msg.positions[static_cast<size_t>(i)][static_cast<size_t>(c)];
     }
+    const auto start = Clock::now();
     const kinematics::IkResult ik = tracker_->track(observed_);
     if (ik.status == kinematics::IkStatus::kTooFewMarkers) ++ik_failures_;
     last_rms_ = ik.rms;
     // The pose goes out before segmentation: its latency is the IK's alone.
     if (tracker_->tracking()) publish_joints(msg.utime, msg.frame, tracker_->configuration());
     const Vector& frame = tracker_->frame();
-    step(msg.frame, frame.data(), static_cast<int>(frame.size()));
+    step(msg.frame, frame.data(), static_cast<int>(frame.size()), start);
 }
 
 void EngineNode::joints_frame(const primctl_msgs::joint_frame_t& msg) {
@@ -366,7 +367,7 @@ void EngineNode::joints_frame(const primctl_msgs::joint_frame_t& msg) {
                                                                 std::to_string(width)))
         return;
     if (!in_order(names::kJointsIn, msg.frame)) return;
-    step(msg.frame, msg.positions.data(), msg.num_joints);
+    step(msg.frame, msg.positions.data(), msg.num_joints, Clock::now());
 }
 
 void EngineNode::publish_joints(std::int64_t utime, std::int64_t frame, const kinematics::Configuration& c) {

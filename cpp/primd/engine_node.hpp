@@ -13,6 +13,7 @@
 //
 // Every entry point runs behind the barrier: whatever still throws while one message is handled is caught,
 // counted (handler_errors or refused_commands) and reported; the node goes on.
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -138,7 +139,7 @@ private:
     bool own_frame(const char* channel, std::int64_t session);
     bool usable(const char* channel, const std::string& problem);
     bool in_order(const char* channel, std::int64_t frame);
-    void step(std::int64_t frame, const double* values, int width);
+    void step(std::int64_t frame, const double* values, int width, std::chrono::steady_clock::time_point start);
     void close_segment(primctl::Index end, bool wait);
     void markers_frame(const primctl_msgs::marker_frame_t& message);
     void joints_frame(const primctl_msgs::joint_frame_t& message);

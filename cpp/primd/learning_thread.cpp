@@ -1,5 +1,9 @@
 #include "learning_thread.hpp"
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <chrono>
 
@@ -70,6 +74,10 @@ LearningCounters LearningThread::counters() const {
 // -- the learning thread
 
 void LearningThread::run() {
+    // Below the receiving thread: on a machine with fewer free cores than primd has busy threads, a group's
+    // training must not take the core the next frame needs (Linux: a thread's nice value is its own). Failing
+    // to lower it costs nothing but that.
+    setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 10);
     for (;;) {
         while (sem_wait(&work_) != 0 && errno == EINTR) {
         }
