@@ -569,9 +569,13 @@ std::vector<std::vector<std::uint8_t>> marker_packets(const primctl::kinematics:
 TEST(EngineNode, TheRealTimePathAllocatesNothingOnceWarmedUp) {
     // Joint frames: decoding, checks, numbering, segmentation and handing closed segments over, on this
     // (the receiving) thread; the counter counts this thread's allocations only, not the learning thread's.
+    // A queue the learner cannot fall behind (this thread feeds frames as fast as it can, and a full queue's
+    // report of the segment it could not take is text, allocated): the path measured is the normal one.
     Quiet q;
     CountingPublisher out;
-    EngineNode node(joint_settings(), out, out, q.anomalies);
+    EngineNodeSettings settings = joint_settings();
+    settings.queue_segments = 1000;
+    EngineNode node(settings, out, out, q.anomalies);
     const RowMatrix x = primctl::test_streams::alternating_stream(30, 240, 4);
     std::vector<std::vector<std::uint8_t>> packets;
     for (Index i = 0; i < x.rows(); ++i) packets.push_back(encoded(joint_frame(i, x.row(i).data())));
@@ -598,7 +602,8 @@ TEST(EngineNode, TheMarkerPathAllocatesNothingOnceWarmedUpAndPublishesEveryPose)
     // Marker frames: the same plus matching names, IK and the joint frame going out.
     primctl::kinematics::BodyModel model = primctl::kinematics::BodyModel::from_urdf_file(
         std::string(PRIMCTL_MODELS_DIR) + "/cmu86.urdf");
-    const EngineNodeSettings settings = marker_settings(model);
+    EngineNodeSettings settings = marker_settings(model);
+    settings.queue_segments = 1000;  // as above
     Quiet q;
     CountingPublisher out;
     EngineNode node(settings, out, out, q.anomalies);
