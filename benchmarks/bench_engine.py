@@ -39,7 +39,8 @@ def rss_mib(pid: int) -> float:
     return float("nan")
 
 
-EXTRA_CONFIG = []  # lines added to primd's configuration (--input-queue)
+EXTRA_CONFIG = []  # lines added to primd's configuration (--input-queue, --realtime-priority)
+REALTIME = []  # the listener's --realtime-priority
 
 
 def start_engine(settings, kind, body=None):
@@ -88,7 +89,7 @@ def latency():
     payloads = [marker_message(i, int(i * 1e6 / rate), names, stream.positions[i]) for i in range(len(stream.positions))]
     until = time.perf_counter() + 2.0 + len(payloads) / rate + 2.0  # CLOCK_MONOTONIC, as the listener reads it
     listener = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--listen", received_path,
-                                 "--until", repr(until)])
+                                 "--until", repr(until)] + REALTIME)
     time.sleep(2.0)
     sent = {}
     begin = time.perf_counter()
@@ -266,22 +267,31 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=60.0, help="length of the soak stream")
     parser.add_argument("--speed", type=float, default=20.0, help="soak speed (times real time)")
     parser.add_argument("--input-queue", type=int, help="primd's lcm.input_queue (input messages LCM holds)")
+    parser.add_argument("--realtime-priority", type=int, help="primd's realtime_priority (SCHED_FIFO, 1-99)")
     parser.add_argument("--skip-latency", action="store_true", help="the soak only")
     parser.add_argument("--skip-soak", action="store_true", help="the latency only")
     parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--listen", help=argparse.SUPPRESS)
     parser.add_argument("--until", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.realtime_priority:
+        # The sender and the listener at the engine's priority too: their own waits for a core are not the
+        # engine's latency.
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
     if args.listen:
         listen(args.listen, args.until)
         return
     if args.input_queue is not None:
         EXTRA_CONFIG.append(f"lcm.input_queue = {args.input_queue}")
+    if args.realtime_priority is not None:
+        EXTRA_CONFIG.append(f"realtime_priority = {args.realtime_priority}")
+        REALTIME.extend(["--realtime-priority", str(args.realtime_priority)])
     if not args.inside:
         command = [sys.executable, os.path.abspath(__file__), "--inside", "--minutes", str(args.minutes),
                    "--speed", str(args.speed)] + (["--skip-latency"] if args.skip_latency else []) + (
                    ["--skip-soak"] if args.skip_soak else []) + (
-                   ["--input-queue", str(args.input_queue)] if args.input_queue is not None else [])
+                   ["--input-queue", str(args.input_queue)] if args.input_queue is not None else []) + (
+                   ["--realtime-priority", str(args.realtime_priority)] if args.realtime_priority is not None else [])
         from primctl.live.netns import in_namespace
         sys.exit(subprocess.call(in_namespace(command)))
     if not args.skip_latency:

@@ -1,5 +1,7 @@
 #include "learning_thread.hpp"
 
+#include <pthread.h>
+#include <sched.h>
 #include <sys/resource.h>
 #include <sys/syscall.h>
 #include <unistd.h>
@@ -75,8 +77,12 @@ LearningCounters LearningThread::counters() const {
 
 void LearningThread::run() {
     // Below the receiving thread: on a machine with fewer free cores than primd has busy threads, a group's
-    // training must not take the core the next frame needs (Linux: a thread's nice value is its own). Failing
-    // to lower it costs nothing but that.
+    // training must not take the core the next frame needs. Normal scheduling (the receiving thread may run at
+    // a real-time priority, which this thread would inherit) at nice 10 (Linux: a thread's nice value is its
+    // own). Failing to lower it costs nothing but that.
+    sched_param normal{};
+    normal.sched_priority = 0;
+    pthread_setschedparam(pthread_self(), SCHED_OTHER, &normal);
     setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 10);
     for (;;) {
         while (sem_wait(&work_) != 0 && errno == EINTR) {

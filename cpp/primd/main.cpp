@@ -22,7 +22,11 @@
 #include <string>
 #include <vector>
 
+#include <pthread.h>
+#include <sched.h>
 #include <unistd.h>
+
+#include <cstring>
 
 #include "anomalies.hpp"
 #include "config.hpp"
@@ -94,6 +98,20 @@ int main(int argc, char** argv) {
         const primd::ConfigFile config = primd::ConfigFile::read(path);
         const bool exit_with_parent = flag(config, "exit_with_parent", false);
         const std::string url = config.text("lcm_url", "");
+        // Optionally the receiving thread at a real-time priority (SCHED_FIFO), before LCM's receive thread is
+        // made (it inherits it) and the learning thread (which goes back to normal scheduling, below it): on a
+        // machine busier than its cores, frames then wait for nothing but each other. It blocks in LCM between
+        // frames, so it cannot take a core from anyone for longer than a frame's work.
+        const long priority = config.has("realtime_priority") ? config.integer("realtime_priority") : 0;
+        primctl::require(priority >= 0 && priority <= 99, "realtime_priority = ", priority,
+                         " is out of range [0 (off), 99]");
+        if (priority > 0) {
+            sched_param p{};
+            p.sched_priority = static_cast<int>(priority);
+            if (const int e = pthread_setschedparam(pthread_self(), SCHED_FIFO, &p))
+                std::fprintf(stderr, "primd: cannot run at real-time priority %ld (%s): running without\n", priority,
+                             std::strerror(e));
+        }
         lcm::LCM lcm(url);
         lcm::LCM learning_lcm(url);
         if (!lcm.good() || !learning_lcm.good()) {
