@@ -383,7 +383,10 @@ class Session:
                              f"{m.nodes - 1} groups, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
                              f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
                              f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
-                             f"errors {m.handler_errors}, IK failures {m.ik_failures}")
+                             f"errors {m.handler_errors}, IK failures {m.ik_failures}"
+                             + (f", segments not learned {m.unlearned_segments + m.learning_errors} (learner behind "
+                                f"{m.unlearned_segments}, failed {m.learning_errors})"
+                                if m.unlearned_segments or m.learning_errors else ""))
 
     def on_state(self, m) -> None:
         state = self.persistence.state(m) if self.persistence is not None else None
