@@ -31,8 +31,8 @@ add_test(NAME SettingsTable.AFieldMissingFromItsTableDoesNotCompile
 set_tests_properties(SettingsTable.AFieldMissingFromItsTableDoesNotCompile PROPERTIES
                      PASS_REGULAR_EXPRESSION "every field of a settings struct must be in its table")
 
-# primd's input handling (wire walker, value checks, frame numbering, anomaly reports, the handler barrier):
-# without LCM sockets.
+# primd without LCM sockets: its input handling (wire walker, value checks, frame numbering, anomaly reports,
+# the handler barrier), its configuration and the engine node.
 if(TARGET primd_support)
   add_executable(primd_tests
     support/allocation_counter.cpp
@@ -41,7 +41,10 @@ if(TARGET primd_support)
     primd/test_frame_clock.cpp
     primd/test_anomalies.cpp
     primd/test_config.cpp
+    primd/test_segment_queue.cpp
+    primd/test_engine_node.cpp
   )
   target_link_libraries(primd_tests PRIVATE primd_support primctl::core primctl_reference primctl_warnings GTest::gtest GTest::gtest_main)
+  target_compile_definitions(primd_tests PRIVATE PRIMCTL_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../python/primctl/data/models")
   gtest_discover_tests(primd_tests DISCOVERY_MODE PRE_TEST)
 endif()

@@ -1,0 +1,496 @@
+#include "engine_node.hpp"
+
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <iterator>
+#include <limits>
+#include <sstream>
+#include <thread>
+
+#include "config.hpp"
+#include "frame_check.hpp"
+#include "primctl/common/error.hpp"
+#include "primctl/engine/snapshot.hpp"
+#include "primd_names.hpp"
+#include "primd_wire_layouts.hpp"
+
+using namespace primctl;
+using Clock = std::chrono::steady_clock;
+
+namespace primd {
+
+namespace {
+
+std::int64_t now_us() {
+    return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch())
+        .count();
+}
+
+// The learned state to start from.
+struct Start {
+    clustering::PrimitiveTree tree;
+    graph::PrimitiveGraph graph;
+    int last_primitive = -1;
+    Index next_segment = 0;
+};
+
+Start start_state(const EngineNodeSettings& settings) {
+    Start start{clustering::PrimitiveTree(settings.learner.tree), graph::PrimitiveGraph(), -1, 0};
+    const std::string& path = settings.state_file;
+    if (path.empty()) return start;
+    std::ifstream in(path, std::ios::binary);
+    require(in.good(), path, ": cannot read the state file");
+    const std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::map<Index, clustering::ExemplarPtr> exemplars;
+    engine::State s = engine::read_snapshot(bytes.data(), bytes.size(), exemplars);
+    if (s.nodes.empty()) return start;
+    std::vector<int> graph_nodes;
+    for (const auto& n : s.nodes)
+        if (n.id != 0) graph_nodes.push_back(n.id);
+    start.tree = clustering::PrimitiveTree::restore(settings.learner.tree, s.dimension, std::move(s.nodes));
+    start.graph = graph::PrimitiveGraph::restore(graph_nodes, s.edges);
+    start.last_primitive = s.last_primitive;
+    start.next_segment = s.next_segment;
+    return start;
+}
+
+}  // namespace
+
+Channels::Channels(const std::string& prefix)
+    : markers(prefix + names::kMarkers),
+      joints_in(prefix + names::kJointsIn),
+      joints(prefix + names::kJoints),
+      segment(prefix + names::kSegment),
+      primitive(prefix + names::kPrimitive),
+      transition(prefix + names::kTransition),
+      state(prefix + names::kState),
+      status(prefix + names::kStatus),
+      command(prefix + names::kCommand) {}
+
+EngineNodeSettings node_settings(const ConfigFile& config) {
+    EngineNodeSettings s;
+    s.input = config.text("input");
+    require(s.input == "markers" || s.input == "joints", "input must be 'markers' or 'joints', got '", s.input, "'");
+    s.channel_prefix = config.text("channel_prefix", names::kDefaultPrefix);
+    s.session = std::stoll(config.text("session", "0"));
+    const std::string input_sessions = config.text("input_sessions", "any");
+    require(input_sessions == "any" || input_sessions == "own", "input_sessions must be 'own' or 'any', got '",
+            input_sessions, "'");
+    s.accept_outside_frames = input_sessions == "any";
+    // The frame numbering rule's settings: optional keys (FrameClock checks their ranges).
+    if (config.has("frames.reorder_tolerance")) s.frames.reorder_tolerance = config.integer("frames.reorder_tolerance");
+    if (config.has("frames.max_gap")) s.frames.max_gap = config.integer("frames.max_gap");
+    s.learner = learner_settings(config);
+    if (s.input == "markers") {
+        s.model_file = config.text("model");
+        for (const auto& line : config.all("marker")) {
+            std::istringstream in(line);
+            kinematics::Marker m;
+            in >> m.name >> m.link >> m.offset.x() >> m.offset.y() >> m.offset.z() >> m.weight;
+            require(!in.fail(), "marker line '", line, "' is not 'name link x y z weight'");
+            s.markers.push_back(m);
+        }
+    }
+    s.state_file = config.text("state_file", "");
+    if (config.has("queue.segments")) {
+        const long n = config.integer("queue.segments");
+        require(n >= 1 && n <= 100000, "queue.segments = ", n, " is out of range [1, 100000]");
+        s.queue_segments = static_cast<std::size_t>(n);
+    }
+    return s;
+}
+
+SourceFrames::SourceFrames(std::size_t capacity) : ring_(std::max<std::size_t>(capacity, 1), 0) {}
+
+void SourceFrames::push(std::int64_t frame) {
+    const Index capacity = static_cast<Index>(ring_.size());
+    if (count_ == capacity) {
+        ++first_;
+        --count_;
+    }
+    ring_[static_cast<size_t>((first_ + count_) % capacity)] = frame;
+    ++count_;
+}
+
+void SourceFrames::pop() {
+    if (count_ > 0) --count_;
+}
+
+std::int64_t SourceFrames::newest() const {
+    return ring_[static_cast<size_t>((first_ + count_ - 1) % static_cast<Index>(ring_.size()))];
+}
+
+std::int64_t SourceFrames::at(Index index) const {
+    if (count_ == 0) return index;
+    if (index >= first_ + count_) return saturating_add(newest(), 1);
+    const std::int64_t oldest = ring_[static_cast<size_t>(first_ % static_cast<Index>(ring_.size()))];
+    if (index < first_) return saturating_add(oldest, -(first_ - index));
+    return ring_[static_cast<size_t>(index % static_cast<Index>(ring_.size()))];
+}
+
+void SourceFrames::drop_before(Index index) {
+    const Index drop = std::min(std::max<Index>(index - first_, 0), count_);
+    first_ += drop;
+    count_ -= drop;
+}
+
+namespace {
+LearningSettings learning_settings(const EngineNodeSettings& s, const Channels& c) {
+    LearningSettings l;
+    l.session = s.session;
+    l.segment_channel = c.segment;
+    l.primitive_channel = c.primitive;
+    l.transition_channel = c.transition;
+    l.state_channel = c.state;
+    l.recent_states = s.recent_states;
+    l.recent_bytes = s.recent_bytes;
+    l.before_placement = s.before_placement;
+    return l;
+}
+}  // namespace
+
+EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, Publisher& learning,
+                       Anomalies& anomalies)
+    : settings_(settings),
+      publisher_(realtime),
+      anomalies_(anomalies),
+      channels_(settings.channel_prefix),
+      barrier_(anomalies, size_t(primctl_msgs::engine_status_t::MAX_TEXT)),
+      clock_(settings.frames),
+      cutter_(settings.learner),
+      source_frames_(settings.source_frames),
+      queue_(settings.queue_segments, settings.learner.max_segment_frames, cutter_.width()) {
+    require(settings.input == "markers" || settings.input == "joints", "input must be 'markers' or 'joints', got '",
+            settings.input, "'");
+    Start start = start_state(settings);
+    if (settings.input == "markers") {
+        model_ = std::make_unique<kinematics::BodyModel>(kinematics::BodyModel::from_urdf_file(settings.model_file));
+        model_->set_markers(settings.markers);
+        engine::require_joint_width(*model_, settings.learner);
+        for (size_t k = 0; k < settings.markers.size(); ++k) marker_index_[settings.markers[k].name] = static_cast<int>(k);
+        tracker_ = std::make_unique<engine::MarkerTracker>(*model_, kinematics::IkSettings{});
+        observed_ = Eigen::Matrix3Xd::Constant(3, static_cast<Index>(settings.markers.size()), std::nan(""));
+        joints_out_.session = settings.session;
+        joints_out_.num_joints = model_->joint_count();
+        joints_out_.names = model_->joint_names();
+        joints_out_.positions.assign(static_cast<size_t>(model_->joint_count()), 0.0);
+        joints_out_.base_valid = true;
+    }
+    engine::SegmentPlacer placer(settings.learner, std::move(start.tree), std::move(start.graph), start.last_primitive,
+                                 start.next_segment);
+    learning_ = std::make_unique<LearningThread>(learning_settings(settings, channels_), std::move(placer), queue_,
+                                                 learning, anomalies.out());
+}
+
+EngineNode::~EngineNode() = default;
+
+// -- entry points
+
+void EngineNode::receive_markers(const void* data, std::size_t size) {
+    guarded(names::kMarkers, true, [&] {
+        if (!decoded(data, size, names::kMarkers, marker_message_, dropped_)) return;
+        markers_frame(marker_message_);
+    });
+}
+
+void EngineNode::receive_joints(const void* data, std::size_t size) {
+    guarded(names::kJointsIn, true, [&] {
+        if (!decoded(data, size, names::kJointsIn, joint_message_, dropped_)) return;
+        joints_frame(joint_message_);
+    });
+}
+
+void EngineNode::receive_command(const void* data, std::size_t size) {
+    ++command_messages_;
+    guarded(names::kCommand, false, [&] {
+        if (!decoded(data, size, names::kCommand, command_message_, refused_commands_)) return;
+        command(command_message_);
+    });
+}
+
+void EngineNode::on_markers(const primctl_msgs::marker_frame_t& message) {
+    guarded(names::kMarkers, true, [&] { markers_frame(message); });
+}
+
+void EngineNode::on_joints(const primctl_msgs::joint_frame_t& message) {
+    guarded(names::kJointsIn, true, [&] { joints_frame(message); });
+}
+
+void EngineNode::on_command(const primctl_msgs::command_t& message) {
+    ++command_messages_;
+    guarded(names::kCommand, false, [&] { command(message); });
+}
+
+// -- the barrier and the counting
+
+// Runs one message's handling behind the exception barrier; a failure before the message was counted counts
+// it as a handler error (input) or a refused command.
+template <typename Handle>
+void EngineNode::guarded(const char* channel, bool input, Handle handle) {
+    if (barrier_.run(channel, handle) == Barrier::Outcome::kFailed) {
+        if (input) ++handler_errors_;
+        else ++refused_commands_;
+    }
+}
+
+// Counts the current message once (see barrier.hpp).
+void EngineNode::count(std::int64_t& counter) {
+    ++counter;
+    barrier_.mark_counted();
+}
+
+template <typename Message>
+bool EngineNode::decoded(const void* data, std::size_t size, const char* channel, Message& message,
+                         std::int64_t& counter) {
+    const wire::Verdict v = wire::decode(data, size, message);
+    if (v) return true;
+    count(counter);
+    anomalies_.report("malformed packet", std::string(channel) + ": " + v.reason);
+    return false;
+}
+
+bool EngineNode::own_frame(const char* channel, std::int64_t session) {
+    if (session == settings_.session || (session == 0 && settings_.accept_outside_frames)) return true;
+    count(foreign_);
+    anomalies_.report("foreign frame", std::string(channel) + " of session " + std::to_string(session) +
+                                           " (this engine: " + std::to_string(settings_.session) + ")");
+    return false;
+}
+
+bool EngineNode::usable(const char* channel, const std::string& problem) {
+    if (problem.empty()) return true;
+    count(rejected_);
+    anomalies_.report("rejected frame", std::string(channel) + ": " + problem);
+    return false;
+}
+
+bool EngineNode::in_order(const char* channel, std::int64_t frame) {
+    const std::int64_t last = clock_.last();
+    const FrameVerdict v = clock_.observe(frame);
+    if (v == FrameVerdict::kLate) {
+        barrier_.mark_counted();  // in the clock's out_of_order
+        anomalies_.report("out of order frame", std::string(channel) + ": frame " + std::to_string(frame) +
+                                                    " after " + std::to_string(last));
+        return false;
+    }
+    if (v == FrameVerdict::kRestart)
+        anomalies_.report("stream restart", std::string(channel) + ": frame " + std::to_string(frame) + " after " +
+                                                std::to_string(last) + ": a new stream");
+    return true;
+}
+
+// -- frames (the receiving thread's real-time path: nothing here allocates once warmed up)
+
+// Segments one input frame; the source frame number is kept for the learner's input frame exactly when the
+// cutter took the frame (also when it threw after taking it). `start`: when the frame's processing (IK
+// included) began, for the status' timings.
+void EngineNode::step(std::int64_t frame, const double* values, int width, Clock::time_point start) {
+    const Index before = cutter_.segmenter().counters().frames;
+    source_frames_.push(frame);
+    try {
+        cutter_.step(values, width);
+    } catch (...) {
+        if (cutter_.segmenter().counters().frames == before) source_frames_.pop();
+        throw;
+    }
+    for (Index boundary : cutter_.boundaries()) close_segment(boundary, false);
+    const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    count(frames_);
+    step_seconds_ += seconds;
+    max_step_seconds_ = std::max(max_step_seconds_, seconds);
+}
+
+// Hands the open segment, up to `end`, to the learning thread. A full queue: the segment is not learned (or,
+// with `wait`, at the end of the stream, its turn is waited for).
+void EngineNode::close_segment(Index end, bool wait) {
+    ClosedSegment* slot = queue_.claim();
+    while (slot == nullptr && wait) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        slot = queue_.claim();
+    }
+    if (slot == nullptr) {
+        ++unlearned_segments_;
+        after_gap_ = true;
+        anomalies_.report("segment not learned", "frames " + std::to_string(source_frames_.at(cutter_.segment_start())) +
+                                                     " to " + std::to_string(source_frames_.at(end)) +
+                                                     ": the learning thread is " +
+                                                     std::to_string(queue_.capacity()) + " segments behind");
+    } else {
+        slot->start = cutter_.segment_start();
+        slot->end = end;
+        slot->start_frame = source_frames_.at(slot->start);
+        slot->end_frame = source_frames_.at(end);
+        slot->decided_frame = source_frames_.empty() ? slot->end_frame : source_frames_.newest();
+        slot->after_gap = after_gap_;
+        slot->rows = cutter_.frames_before(end);
+        cutter_.collect(end, slot->data);
+        queue_.push();
+        learning_->segment_pushed();
+        after_gap_ = false;
+    }
+    cutter_.close(end);
+    // Frames before the segment's end are no longer needed for the mapping.
+    source_frames_.drop_before(end);
+}
+
+void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
+    require(tracker_ != nullptr, "this engine learns from joint frames (input = joints), not marker frames");
+    if (!own_frame(names::kMarkers, msg.session)) return;
+    if (!usable(names::kMarkers, value_problem(msg))) return;
+    if (!in_order(names::kMarkers, msg.frame)) return;
+    observed_.setConstant(std::nan(""));
+    for (std::int32_t i = 0; i < msg.num_markers; ++i) {
+        const auto it = marker_index_.find(msg.names[static_cast<size_t>(i)]);
+        if (it == marker_index_.end() || !msg.valid[static_cast<size_t>(i)]) continue;
+        for (int c = 0; c < 3; ++c) observed_(c, it->second) = msg.positions[static_cast<size_t>(i)][static_cast<size_t>(c)];
+    }
+    const auto start = Clock::now();
+    const kinematics::IkResult ik = tracker_->track(observed_);
+    if (ik.status == kinematics::IkStatus::kTooFewMarkers) ++ik_failures_;
+    last_rms_ = ik.rms;
+    // The pose goes out before segmentation: its latency is the IK's alone.
+    if (tracker_->tracking()) publish_joints(msg.utime, msg.frame, tracker_->configuration());
+    const Vector& frame = tracker_->frame();
+    step(msg.frame, frame.data(), static_cast<int>(frame.size()), start);
+}
+
+void EngineNode::joints_frame(const primctl_msgs::joint_frame_t& msg) {
+    require(tracker_ == nullptr, "this engine learns from marker frames (input = markers), not joint frames");
+    if (!own_frame(names::kJointsIn, msg.session)) return;
+    const int width = cutter_.segmenter().settings().input_width;
+    if (!usable(names::kJointsIn, msg.num_joints == width ? value_problem(msg)
+                                                          : "a frame of " + std::to_string(msg.num_joints) +
+                                                                " joints, this engine's body has " +
+                                                                std::to_string(width)))
+        return;
+    if (!in_order(names::kJointsIn, msg.frame)) return;
+    step(msg.frame, msg.positions.data(), msg.num_joints, Clock::now());
+}
+
+void EngineNode::publish_joints(std::int64_t utime, std::int64_t frame, const kinematics::Configuration& c) {
+    primctl_msgs::joint_frame_t& msg = joints_out_;
+    msg.utime = utime;
+    msg.frame = frame;
+    for (Index j = 0; j < c.joints.size(); ++j) msg.positions[static_cast<size_t>(j)] = c.joints[j];
+    for (int i = 0; i < 3; ++i) msg.base_position[i] = c.base.position[i];
+    const Eigen::Quaterniond q(c.base.rotation);
+    msg.base_orientation[0] = q.w();
+    msg.base_orientation[1] = q.x();
+    msg.base_orientation[2] = q.y();
+    msg.base_orientation[3] = q.z();
+    publisher_.publish(channels_.joints, msg);
+}
+
+// -- commands
+
+void EngineNode::command(const primctl_msgs::command_t& msg) {
+    if (msg.session != settings_.session) {
+        count(refused_commands_);  // another session's controller
+        anomalies_.report("foreign command", "'" + msg.command + "' of session " + std::to_string(msg.session) +
+                                                 " (this engine: " + std::to_string(settings_.session) + ")");
+        return;
+    }
+    if (msg.command == names::kShutdown) {
+        shutdown_ = true;
+    } else if (msg.command == names::kPing) {
+        publish_status();
+    } else if (msg.command == names::kSnapshot) {
+        learning_->request(LearningThread::Request::kSnapshot);
+    } else if (msg.command == names::kFinish) {
+        // The status says "finished" once the learning thread has placed and published the last segments
+        // (poll()); a controller repeating `finish` is told again.
+        if (finished_published_) publish_status();
+        finish();
+    } else if (msg.command == names::kResend) {
+        char* end = nullptr;
+        errno = 0;
+        const long long first = std::strtoll(msg.argument.c_str(), &end, 10);
+        if (end == msg.argument.c_str() || *end != '\0' || errno == ERANGE) {
+            count(refused_commands_);
+            anomalies_.report("refused command", "resend needs a state sequence number, got '" + msg.argument + "'");
+        } else {
+            learning_->request(LearningThread::Request::kResend, first);
+        }
+    } else {
+        count(refused_commands_);
+        anomalies_.report("refused command", "unknown command '" + msg.command + "'");
+    }
+}
+
+void EngineNode::finish() {
+    if (finish_requested_) return;
+    finish_requested_ = true;
+    cutter_.finish();
+    for (Index boundary : cutter_.boundaries()) close_segment(boundary, true);
+    const Index frames = cutter_.segmenter().counters().frames;
+    if (frames > cutter_.segment_start()) close_segment(frames, true);
+    learning_->request(LearningThread::Request::kFinish);
+}
+
+void EngineNode::poll() {
+    if (!finish_requested_ || finished_published_) return;
+    if (!learning_->counters().finished) return;
+    finished_published_ = true;
+    publish_status();
+}
+
+void EngineNode::drain() { learning_->drain(); }
+
+// -- status
+
+primctl_msgs::engine_status_t EngineNode::status(const char* state) const {
+    const LearningCounters learned = learning_->counters();
+    primctl_msgs::engine_status_t s;
+    s.utime = now_us();
+    s.session = settings_.session;
+    s.state = state ? state : learned.finished ? "finished" : "running";
+    s.frames = frames_;
+    s.invalid_frames = cutter_.segmenter().counters().invalid_frames;
+    s.dropped_messages = dropped_;
+    s.foreign_messages = foreign_;
+    s.rejected_frames = rejected_;
+    s.stream_restarts = clock_.counters().restarts;
+    s.handler_errors = handler_errors_;
+    // The receiving thread's last failure and the learning thread's.
+    s.last_error = barrier_.last_error();
+    if (!learned.last_error.empty()) s.last_error += (s.last_error.empty() ? "" : "; ") + learned.last_error;
+    if (s.last_error.size() > size_t(primctl_msgs::engine_status_t::MAX_TEXT))
+        s.last_error.resize(size_t(primctl_msgs::engine_status_t::MAX_TEXT));
+    s.command_messages = command_messages_;
+    s.refused_commands = refused_commands_;
+    s.out_of_order = clock_.counters().out_of_order;
+    s.missing_frames = clock_.counters().missing;
+    s.ik_failures = ik_failures_;
+    s.segments = learned.segments;
+    s.nodes = learned.nodes;
+    s.kept_segments = learned.kept_segments;
+    s.state_sequence = learned.state_sequence;
+    s.transitions = learned.transitions;
+    s.mean_step_ms = frames_ ? 1e3 * step_seconds_ / double(frames_) : 0.0;
+    s.max_step_ms = 1e3 * max_step_seconds_;
+    s.ik_rms_mm = 1e3 * last_rms_;
+    s.unlearned_segments = unlearned_segments_;
+    s.queued_segments = static_cast<std::int32_t>(queue_.size());
+    s.learning_errors = learned.learning_errors;
+    return s;
+}
+
+void EngineNode::publish_status(const char* state) { publisher_.publish(channels_.status, status(state)); }
+
+std::string EngineNode::summary() const {
+    const LearningCounters learned = learning_->counters();
+    std::ostringstream out;
+    out << "frames " << frames_ << ", dropped " << dropped_ << ", foreign " << foreign_ << ", rejected " << rejected_
+        << ", out of order " << clock_.counters().out_of_order << ", handler errors " << handler_errors_
+        << "; missing " << clock_.counters().missing << ", stream restarts " << clock_.counters().restarts
+        << ", invalid " << cutter_.segmenter().counters().invalid_frames << ", ik failures " << ik_failures_
+        << "; commands " << command_messages_ << " (refused " << refused_commands_ << "); segments "
+        << learned.segments << " (not learned: queue full " << unlearned_segments_ << ", failed "
+        << learned.learning_errors << "), nodes " << learned.nodes << ", state messages " << learned.state_sequence;
+    return out.str();
+}
+
+}  // namespace primd
