@@ -276,10 +276,26 @@ bool EngineNode::in_order(const char* channel, std::int64_t frame) {
                                                     " after " + std::to_string(last));
         return false;
     }
-    if (v == FrameVerdict::kRestart)
+    if (v == FrameVerdict::kRestart) {
         anomalies_.report("stream restart", std::string(channel) + ": frame " + std::to_string(frame) + " after " +
                                                 std::to_string(last) + ": a new stream");
+        // The old stream's segments end with it (a segment across two streams would have frame numbers from
+        // both, its end before its start); the new one is segmented afresh, as a new file is offline.
+        if (cutter_.frames() > 0) {
+            end_stream(false);
+            cutter_.start_stream();
+        }
+    }
     return true;
+}
+
+// Places the stream's last segments: the boundaries the segmenter still held, then the open segment. `wait`:
+// for room in the queue (at the end of the session); otherwise a full queue costs them, as any segment.
+void EngineNode::end_stream(bool wait) {
+    cutter_.finish();
+    for (Index boundary : cutter_.boundaries()) close_segment(boundary, wait);
+    const Index frames = cutter_.frames();
+    if (frames > cutter_.segment_start()) close_segment(frames, wait);
 }
 
 // -- frames (the receiving thread's real-time path: nothing here allocates once warmed up)
@@ -288,12 +304,12 @@ bool EngineNode::in_order(const char* channel, std::int64_t frame) {
 // cutter took the frame (also when it threw after taking it). `start`: when the frame's processing (IK
 // included) began, for the status' timings.
 void EngineNode::step(std::int64_t frame, const double* values, int width, Clock::time_point start) {
-    const Index before = cutter_.segmenter().counters().frames;
+    const Index before = cutter_.frames();
     source_frames_.push(frame);
     try {
         cutter_.step(values, width);
     } catch (...) {
-        if (cutter_.segmenter().counters().frames == before) source_frames_.pop();
+        if (cutter_.frames() == before) source_frames_.pop();
         throw;
     }
     for (Index boundary : cutter_.boundaries()) close_segment(boundary, false);
@@ -423,10 +439,7 @@ void EngineNode::command(const primctl_msgs::command_t& msg) {
 void EngineNode::finish() {
     if (finish_requested_) return;
     finish_requested_ = true;
-    cutter_.finish();
-    for (Index boundary : cutter_.boundaries()) close_segment(boundary, true);
-    const Index frames = cutter_.segmenter().counters().frames;
-    if (frames > cutter_.segment_start()) close_segment(frames, true);
+    end_stream(true);
     learning_->request(LearningThread::Request::kFinish);
 }
 
@@ -448,7 +461,7 @@ primctl_msgs::engine_status_t EngineNode::status(const char* state) const {
     s.session = settings_.session;
     s.state = state ? state : learned.finished ? "finished" : "running";
     s.frames = frames_;
-    s.invalid_frames = cutter_.segmenter().counters().invalid_frames;
+    s.invalid_frames = cutter_.invalid_frames();
     s.dropped_messages = dropped_;
     s.foreign_messages = foreign_;
     s.rejected_frames = rejected_;
@@ -486,7 +499,7 @@ std::string EngineNode::summary() const {
     out << "frames " << frames_ << ", dropped " << dropped_ << ", foreign " << foreign_ << ", rejected " << rejected_
         << ", out of order " << clock_.counters().out_of_order << ", handler errors " << handler_errors_
         << "; missing " << clock_.counters().missing << ", stream restarts " << clock_.counters().restarts
-        << ", invalid " << cutter_.segmenter().counters().invalid_frames << ", ik failures " << ik_failures_
+        << ", invalid " << cutter_.invalid_frames() << ", ik failures " << ik_failures_
         << "; commands " << command_messages_ << " (refused " << refused_commands_ << "); segments "
         << learned.segments << " (not learned: queue full " << unlearned_segments_ << ", failed "
         << learned.learning_errors << "), nodes " << learned.nodes << ", state messages " << learned.state_sequence;

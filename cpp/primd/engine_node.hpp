@@ -141,6 +141,7 @@ private:
     bool in_order(const char* channel, std::int64_t frame);
     void step(std::int64_t frame, const double* values, int width, std::chrono::steady_clock::time_point start);
     void close_segment(primctl::Index end, bool wait);
+    void end_stream(bool wait);
     void markers_frame(const primctl_msgs::marker_frame_t& message);
     void joints_frame(const primctl_msgs::joint_frame_t& message);
     void command(const primctl_msgs::command_t& message);

@@ -16,6 +16,7 @@ SegmentCutter::SegmentCutter(const LearnerSettings& settings) : segmenter_(setti
 segmentation::StepStatus SegmentCutter::step(const double* frame, int width) {
     const Index processed_before = segmenter_.counters().processed_frames;
     const auto status = segmenter_.step(frame, width, output_);
+    for (Index& boundary : output_.boundaries) boundary += offset_;
     if (segmenter_.counters().processed_frames > processed_before) {
         // The newest max_segment_frames of the open segment are kept: a full ring drops its oldest frame.
         const Index capacity = ring_.rows();
@@ -25,13 +26,25 @@ segmentation::StepStatus SegmentCutter::step(const double* frame, int width) {
         }
         const Index at = (oldest_ + kept_) % capacity;
         ring_.row(at) = segmenter_.preprocessor().processed().transpose();
-        ring_sources_[static_cast<size_t>(at)] = segmenter_.preprocessor().source_frame();
+        ring_sources_[static_cast<size_t>(at)] = offset_ + segmenter_.preprocessor().source_frame();
         ++kept_;
     }
     return status;
 }
 
-void SegmentCutter::finish() { segmenter_.finish(output_); }
+void SegmentCutter::finish() {
+    segmenter_.finish(output_);
+    for (Index& boundary : output_.boundaries) boundary += offset_;
+}
+
+void SegmentCutter::start_stream() {
+    invalid_before_ = invalid_frames();
+    offset_ = frames();
+    segment_start_ = offset_;
+    oldest_ = kept_ = 0;
+    segmenter_ = segmentation::Segmenter(segmenter_.settings());
+    output_.boundaries.clear();
+}
 
 Index SegmentCutter::frames_before(Index end) const {
     Index count = 0;
@@ -134,8 +147,7 @@ void Learner::finish(LearnerOutput& output) {
     output.events.clear();
     cutter_.finish();
     for (Index boundary : cutter_.boundaries()) close_segment(boundary, output);
-    if (cutter_.segmenter().counters().frames > cutter_.segment_start())
-        close_segment(cutter_.segmenter().counters().frames, output);
+    if (cutter_.frames() > cutter_.segment_start()) close_segment(cutter_.frames(), output);
 }
 
 void Learner::close_segment(Index end, LearnerOutput& output) {

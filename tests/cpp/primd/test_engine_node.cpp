@@ -281,6 +281,38 @@ TEST(EngineNode, SegmentsAreNumberedByTheSourcesFramesAndFollowedByStateDeltas) 
     EXPECT_EQ(out.statuses.back().message.state_sequence, std::int64_t(out.states.size()));
 }
 
+// A second replay into a listening session starts its numbering again: its segment across the two streams had
+// frame numbers from both, its end before its start (a knowledge base holding it is refused as damaged).
+TEST(EngineNode, NoSegmentSpansAStreamRestart) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, out, q.anomalies);
+    const RowMatrix x = primctl::test_streams::alternating_stream(9, 240, 1);
+    for (int pass = 0; pass < 2; ++pass)
+        for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(5000 * (1 - pass) + i, x.row(i).data()));
+    node.on_command(command(names::kFinish));
+    node.drain();
+    ASSERT_GE(out.segments.size(), 8u);
+    const std::int64_t first_stream_end = 5000 + x.rows();
+    bool first_stream = true;
+    std::int64_t start = 5000;
+    for (const auto& [channel, m] : out.segments) {
+        EXPECT_LT(m.start_frame, m.end_frame);
+        if (first_stream && m.end_frame == first_stream_end) {
+            first_stream = false;  // the first stream's last segment ends with it; the second starts at 0
+            EXPECT_EQ(m.start_frame, start);
+            start = 0;
+            continue;
+        }
+        EXPECT_EQ(m.start_frame, start);
+        start = m.end_frame;
+    }
+    EXPECT_FALSE(first_stream) << "no segment ended where the first stream did";
+    EXPECT_EQ(start, x.rows());  // one past the second stream's last frame
+    EXPECT_EQ(node.status().stream_restarts, 1);
+    EXPECT_EQ(node.status().frames, 2 * x.rows());
+}
+
 TEST(EngineNode, ResendRepeatsKeptStatesAndSendsAFullSnapshotForOlderOnes) {
     Quiet q;
     RecordingPublisher out;

@@ -64,9 +64,17 @@ public:
 
     // One input frame; the boundaries it made final are in boundaries() until the next call.
     segmentation::StepStatus step(const double* frame, int width);
-    // End of stream: the remaining boundaries are in boundaries(). The cutter accepts no more frames.
+    // End of stream: the remaining boundaries are in boundaries(). The cutter accepts no more frames, until
+    // start_stream().
     void finish();
+    // After finish() and the last segment's close(): a new stream (a source whose frame numbering started
+    // again) is segmented afresh, so that no segment spans two streams; input frames keep counting on.
+    // Allocates (a new segmenter): streams restart rarely.
+    void start_stream();
     const std::vector<Index>& boundaries() const { return output_.boundaries; }
+    // Input frames taken so far, over every stream, and those the segmenter could not use.
+    Index frames() const { return offset_ + segmenter_.counters().frames; }
+    Index invalid_frames() const { return invalid_before_ + segmenter_.counters().invalid_frames; }
 
     // The open segment runs from input frame segment_start() on; its processed frames before input frame
     // `end` (the newest max_segment_frames of them): how many, and a copy into the first rows of `rows`
@@ -89,6 +97,8 @@ private:
     Index oldest_ = 0;                 // ring position of the oldest kept frame
     Index kept_ = 0;
     Index segment_start_ = 0;
+    Index offset_ = 0;                 // input frames of the streams before this one (segmenter_ counts its own)
+    Index invalid_before_ = 0;
 };
 
 // The learning half: the primitive tree and graph, fed closed segments in order. Segments are numbered as
