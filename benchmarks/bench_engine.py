@@ -44,12 +44,11 @@ REALTIME = []  # the listener's --realtime-priority
 
 
 def start_engine(settings, kind, body=None):
-    from primctl.engine_config import engine_config_text, primd_executable
+    from primctl.engine_config import engine_config_text
+    from primctl.live.engine_process import EngineProcess
 
-    handle = tempfile.NamedTemporaryFile("w", suffix=".conf", delete=False)
-    handle.write(engine_config_text(settings, kind, URL, body=body) + "".join(f"{line}\n" for line in EXTRA_CONFIG))
-    handle.close()
-    engine = subprocess.Popen([primd_executable(), handle.name], stderr=subprocess.DEVNULL)
+    engine = EngineProcess(engine_config_text(settings, kind, URL, body=body)
+                           + "".join(f"{line}\n" for line in EXTRA_CONFIG))
     time.sleep(0.5)
     return engine
 
@@ -101,7 +100,6 @@ def latency():
             time.sleep(delay)
     listener.wait()
     engine.terminate()
-    engine.wait()
     with open(received_path) as handle:
         received = json.load(handle)
     os.unlink(received_path)
@@ -220,7 +218,6 @@ def soak(minutes: float, speed: float):
     running[0] = False
     listener.join()
     engine.terminate()
-    engine.wait()
     wall = time.perf_counter() - begin
     return {"stream_minutes": minutes, "wall_seconds": wall, "samples": samples, "sent": total,
             "learned_from": status["frames"], "segments": status["segments"], "unlearned": status["unlearned"],

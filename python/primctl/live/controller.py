@@ -3,11 +3,8 @@ and shows the demonstrator what is learned as it happens."""
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -18,18 +15,15 @@ import lcm
 import primctl_msgs
 from primctl import _core
 from primctl.config import Config
-from primctl.engine_config import DEFAULT_PREFIX, engine_config_text, primd_executable
+from primctl.engine_config import DEFAULT_PREFIX, engine_config_text
 from primctl.knowledge import open_knowledge_base
 from primctl.learn_command import check_compatible, config_dict
 from primctl.learning import SegmentRecord, learner_settings
 from primctl.live import names
+from primctl.live.engine_process import EngineError, EngineProcess
 from primctl.live.logs import LogSource, replay_log
 from primctl.live.replay import command_message, new_session_id, replay
 from primctl.segmentation import ik_channel_names, settings_for_channels
-
-
-class EngineError(RuntimeError):
-    """The engine process could not be started or died."""
 
 
 class SessionFailed(EngineError):
@@ -187,54 +181,6 @@ class Persistence:
 
 class SaveError(Exception):
     """Writing to the knowledge base failed: the session cannot go on saving."""
-
-
-class EngineProcess:
-    """primd as a supervised child process: its stderr read line by line (shown on the console, the last lines
-    kept for the report when it fails), its death noticed by `alive()`."""
-
-    KEPT_LINES = 20
-
-    def __init__(self, config_path: str, console: Console):
-        self.console = console
-        self.lines = collections.deque(maxlen=self.KEPT_LINES)
-        self.process = subprocess.Popen([primd_executable(), config_path], stdin=subprocess.DEVNULL,
-                                        stderr=subprocess.PIPE, text=True, errors="replace")
-        self.reader = threading.Thread(target=self._read, name="primd-stderr", daemon=True)
-        self.reader.start()
-
-    def _read(self) -> None:
-        for line in self.process.stderr:
-            line = line.rstrip("\n")
-            self.lines.append(line)
-            self.console.say(f"[engine] {line}")
-
-    def alive(self) -> bool:
-        return self.process.poll() is None
-
-    def how_it_ended(self) -> str:
-        code = self.process.poll()
-        if code is None:
-            return "still running"
-        if code < 0:
-            try:
-                return f"killed by signal {-code} ({signal.Signals(-code).name})"
-            except ValueError:
-                return f"killed by signal {-code}"
-        return f"exit code {code}"
-
-    def last_words(self) -> str:
-        self.reader.join(timeout=1.0)
-        return " | ".join(self.lines) if self.lines else "nothing on stderr"
-
-    def stop(self, timeout: float = 30.0) -> int:
-        try:
-            code = self.process.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            code = self.process.wait()
-        self.reader.join(timeout=2.0)
-        return code
 
 
 class Session:
@@ -494,8 +440,7 @@ class Session:
 
     def run(self) -> SessionSummary:
         summary, view = self.summary, self.view
-        with tempfile.TemporaryDirectory() as folder:
-            config_path = os.path.join(folder, "primd.conf")
+        with tempfile.TemporaryDirectory() as folder:  # the state file the engine starts from
             text = engine_config_text(self.settings, self.kind, self.bus_url, self.prefix, body=self.body,
                                       session=self.session_id,
                                       input_sessions="own" if self.recording is not None else "any")
@@ -504,8 +449,6 @@ class Session:
                 view.configure(*self._learned_channels())
             if self.kb_path is not None:
                 text += self._open_knowledge_base(folder)
-            with open(config_path, "w") as handle:
-                handle.write(text)
             try:
                 self.bus = lcm.LCM(self.bus_url)
             except RuntimeError as error:  # an address LCM cannot use (LCM says why on stderr)
@@ -520,7 +463,7 @@ class Session:
             listening.set()
             listener = threading.Thread(target=self._listen, args=(listening,), name="lcm-listener", daemon=True)
             listener.start()
-            self.engine = EngineProcess(config_path, self.console)
+            self.engine = EngineProcess(text, on_line=lambda line: self.console.say(f"[engine] {line}"))
             try:
                 time.sleep(0.3)
                 if not self.engine.alive():

@@ -3,9 +3,7 @@ the settings `primctl start` would give it, replays a real recording into it as 
 markers, collects what it publishes, shuts it down, and prints a JSON summary."""
 
 import json
-import subprocess
 import sys
-import tempfile
 import threading
 import time
 
@@ -14,7 +12,8 @@ import lcm
 import primctl_msgs
 from primctl import data
 from primctl.config import Config
-from primctl.engine_config import engine_config_text, primd_executable
+from primctl.engine_config import engine_config_text
+from primctl.live.engine_process import EngineProcess
 from primctl.learn_command import MarkerOptions, Recording
 from primctl.live import names as bus_names
 from primctl.live.names import DEFAULT_PREFIX as PREFIX
@@ -25,10 +24,9 @@ URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
 def start_engine(recording, config):
+    """The real primd with the settings `primctl start` would give it, keeping all it writes on stderr."""
     settings, kind, body = engine_settings(recording, config)
-    with tempfile.NamedTemporaryFile("w", suffix=".conf", delete=False) as handle:
-        handle.write(engine_config_text(settings, kind, URL, body=body))
-    engine = subprocess.Popen([primd_executable(), handle.name], stderr=subprocess.PIPE, text=True)
+    engine = EngineProcess(engine_config_text(settings, kind, URL, body=body), kept_lines=100000)
     time.sleep(0.5)
     return engine, kind
 
@@ -64,11 +62,11 @@ def main():
     n = replay(bus, recording, speed=0, angle_scale=config.input.angle_scale, limit=frames_to_send)
     time.sleep(1.5)
     bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.SHUTDOWN))
-    code = engine.wait(timeout=30)
+    code = engine.stop(timeout=30)
     time.sleep(0.3)
     running = False
     listener.join(timeout=2)
-    print(json.dumps({"exit": code, "stderr": engine.stderr.read(), "frames": n, **received}))
+    print(json.dumps({"exit": code, "stderr": engine.stderr_text(), "frames": n, **received}))
 
 
 if __name__ == "__main__":

@@ -136,12 +136,12 @@ def fuzz():
                 if count is not None and count == previous:
                     break
                 previous = count
-    alive_after_fuzz = engine.poll() is None
+    alive_after_fuzz = engine.alive()
     # Then a real stream: learning still works.
     replay(bus, recording, speed=0, angle_scale=config.input.angle_scale, limit=1200)
     time.sleep(1.5)
     bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.SHUTDOWN))
-    code = engine.wait(timeout=30)
+    code = engine.stop(timeout=30)
     time.sleep(0.3)
     listening[0] = False
     last = statuses[-1]
@@ -195,7 +195,7 @@ def hostile():
     send(PREFIX + bus_names.JOINTS_IN, [frame(real[i], values=1e300) for i in range(20)])
     send(PREFIX + bus_names.JOINTS_IN, [frame(real[i], values=float("inf")) for i in range(20, 25)])
     settle()
-    alive_after_hostile = engine.poll() is None
+    alive_after_hostile = engine.alive()
     send(PREFIX + bus_names.JOINTS_IN, [frame(real[25], values=float("nan"))])  # the stream's first frame: invalid
     for start in range(26, len(real), 20):
         send(PREFIX + bus_names.JOINTS_IN, real[start:start + 20])
@@ -207,10 +207,10 @@ def hostile():
     time.sleep(0.5)
     bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.SHUTDOWN))
     sent["commands"] += 1
-    code = engine.wait(timeout=30)
+    code = engine.stop(timeout=30)
     listener.stop()
     last = listener.statuses[-1]
-    print(json.dumps({"alive_after_hostile": alive_after_hostile, "exit": code, "stderr": engine.stderr.read(),
+    print(json.dumps({"alive_after_hostile": alive_after_hostile, "exit": code, "stderr": engine.stderr_text(),
                       "sent_input": sent["input"], "sent_commands": sent["commands"],
                       "outcomes": input_outcomes(last), "frames": last.frames, "dropped": last.dropped_messages,
                       "rejected": last.rejected_frames, "foreign": last.foreign_messages,

@@ -15,9 +15,7 @@ import json
 import math
 import random
 import struct
-import subprocess
 import sys
-import tempfile
 import threading
 import time
 
@@ -121,7 +119,8 @@ class EngineUnderTest:
 
         from primctl import data
         from primctl.config import Config
-        from primctl.engine_config import engine_config_text, primd_executable
+        from primctl.engine_config import engine_config_text
+        from primctl.live.engine_process import EngineProcess
         from primctl.learn_command import MarkerOptions, Recording
         from primctl.live.controller import engine_settings
 
@@ -131,8 +130,6 @@ class EngineUnderTest:
         settings, kind, body = engine_settings(self.recording, self.config)
         self.kind, self.body, self.settings = kind, body, settings
         self.channel = PREFIX + (bus_names.MARKERS if kind == "markers" else bus_names.JOINTS_IN)
-        with tempfile.NamedTemporaryFile("w", suffix=".conf", delete=False) as handle:
-            handle.write(engine_config_text(settings, kind, URL, body=body))
         self.bus = lcm.LCM(URL)
         self.statuses = []
         self.bus.subscribe(PREFIX + bus_names.STATUS,
@@ -140,8 +137,7 @@ class EngineUnderTest:
         self.listening = True
         self.listener = threading.Thread(target=self._listen, daemon=True)
         self.listener.start()
-        self.process = subprocess.Popen([primd_executable(), handle.name], stderr=subprocess.PIPE, text=True,
-                                        errors="replace")
+        self.process = EngineProcess(engine_config_text(settings, kind, URL, body=body), kept_lines=200)
         time.sleep(0.5)
 
     def _listen(self):
@@ -166,7 +162,7 @@ class EngineUnderTest:
         """Waits until the engine has taken everything sent: pings until two answers in a row agree on
         counted(status) (its 1 Hz status alone could come in the middle of a batch)."""
         previous, deadline = None, time.time() + 10
-        while time.time() < deadline and self.process.poll() is None:
+        while time.time() < deadline and self.process.alive():
             seen = len(self.statuses)
             self.ping()
             answer = time.time() + 0.5
@@ -181,11 +177,7 @@ class EngineUnderTest:
         from primctl.live.replay import command_message
 
         self.bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.SHUTDOWN))
-        try:
-            code = self.process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            code = self.process.wait()
+        code = self.process.stop(timeout=30)
         time.sleep(0.3)
         self.listening = False
         return code
@@ -203,8 +195,9 @@ def fuzz_engine(cases: int, seed: int, input_kind: str, batch: int = 20) -> dict
     try:
         return _fuzz(engine, rng, cases, seed, input_kind, batch)
     finally:
-        if engine.process.poll() is None:
-            engine.process.kill()
+        if engine.process.alive():
+            engine.process.process.kill()
+            engine.process.stop()
 
 
 def _fuzz(engine, rng, cases, seed, input_kind, batch):
@@ -230,19 +223,19 @@ def _fuzz(engine, rng, cases, seed, input_kind, batch):
         if pending >= batch:
             engine.drain(input_accounted)
             pending = 0
-            if engine.process.poll() is not None:
+            if not engine.process.alive():
                 alive_throughout = False
                 break
     engine.drain(input_accounted)
     fuzz_seconds = time.perf_counter() - started
     after_fuzz = engine.statuses[-1] if engine.statuses else None
-    alive_after_fuzz = engine.process.poll() is None
+    alive_after_fuzz = engine.process.alive()
     # Then a real stream: the engine still learns.
     streamed = replay(engine.bus, engine.recording, speed=0, angle_scale=engine.config.input.angle_scale, limit=1500)
     engine.drain(input_accounted)
     final = engine.statuses[-1] if engine.statuses else None
     code = engine.stop()
-    _, stderr = engine.process.communicate()
+    stderr = engine.process.stderr_text()
     fields = ("frames", "dropped_messages", "foreign_messages", "rejected_frames", "out_of_order", "missing_frames",
               "stream_restarts", "handler_errors", "segments")
     return {"input": input_kind, "seed": seed, "cases_per_type": cases, "sent": sent, "on_input": on_input,
