@@ -1,6 +1,7 @@
 """Reference segmenters that primctl's segmentation is judged against, computed in the same evaluation run.
 
-- Fixed-length segments: a boundary every `seconds` (2 s by default; DESIGN.md's trivial baseline).
+- Fixed-length segments: a boundary every `seconds` (2 s by default; the trivial baseline of
+  docs/architecture.md, "Judging results").
 - ruptures' KernelCPD with the rbf kernel, offline and with knowledge of the whole recording (a strong
   change-point baseline), on exactly the frames the segmenter sees (same channels, scale and downsampling:
   primctl._core.preprocess). Penalty: KERNEL_CPD_PENALTY per change point, rbf gamma by the median heuristic,

@@ -1,5 +1,5 @@
 """Evaluation of segmentations and learned labellings against ground truth, next to baselines computed in the
-same run (definitions of the metrics: DESIGN.md)."""
+same run (definitions of the metrics: docs/architecture.md, "Judging results")."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Scores of a frame labelling (each frame gets the tree node of its segment) against ground-truth labels:
 homogeneity, completeness, V-measure (Rosenberg & Hirschberg 2007), purity, and motion types learned
-(DESIGN.md: a ground-truth type counts when the nodes whose majority is that type are >= 75 % pure and cover
->= 60 % of its frames)."""
+(docs/architecture.md, "Judging results": a ground-truth type counts when the nodes whose majority is that type
+are >= 75 % pure and cover >= 60 % of its frames)."""
 
 from __future__ import annotations
 

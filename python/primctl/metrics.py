@@ -1,4 +1,5 @@
-"""Quality metrics of segmentations and labellings against human ground truth (definitions: DESIGN.md)."""
+"""Quality metrics of segmentations and labellings against human ground truth (definitions: docs/architecture.md,
+"Judging results")."""
 
 from __future__ import annotations
 
