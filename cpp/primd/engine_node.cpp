@@ -260,9 +260,10 @@ bool EngineNode::own_frame(const char* channel, std::int64_t session) {
     return false;
 }
 
-bool EngineNode::usable(const char* channel, const std::string& problem) {
+bool EngineNode::usable(const char* channel, std::int64_t frame, const std::string& problem) {
     if (problem.empty()) return true;
     count(rejected_);
+    clock_.pass_over(frame);  // it arrived: not a lost frame
     anomalies_.report("rejected frame", std::string(channel) + ": " + problem);
     return false;
 }
@@ -355,7 +356,7 @@ void EngineNode::close_segment(Index end, bool wait) {
 void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
     require(tracker_ != nullptr, "this engine learns from joint frames (input = joints), not marker frames");
     if (!own_frame(names::kMarkers, msg.session)) return;
-    if (!usable(names::kMarkers, value_problem(msg))) return;
+    if (!usable(names::kMarkers, msg.frame, value_problem(msg))) return;
     if (!in_order(names::kMarkers, msg.frame)) return;
     observed_.setConstant(std::nan(""));
     for (std::int32_t i = 0; i < msg.num_markers; ++i) {
@@ -377,7 +378,7 @@ void EngineNode::joints_frame(const primctl_msgs::joint_frame_t& msg) {
     require(tracker_ == nullptr, "this engine learns from marker frames (input = markers), not joint frames");
     if (!own_frame(names::kJointsIn, msg.session)) return;
     const int width = cutter_.segmenter().settings().input_width;
-    if (!usable(names::kJointsIn, msg.num_joints == width ? value_problem(msg)
+    if (!usable(names::kJointsIn, msg.frame, msg.num_joints == width ? value_problem(msg)
                                                           : "a frame of " + std::to_string(msg.num_joints) +
                                                                 " joints, this engine's body has " +
                                                                 std::to_string(width)))

@@ -137,7 +137,7 @@ private:
     template <typename Message>
     bool decoded(const void* data, std::size_t size, const char* channel, Message& message, std::int64_t& counter);
     bool own_frame(const char* channel, std::int64_t session);
-    bool usable(const char* channel, const std::string& problem);
+    bool usable(const char* channel, std::int64_t frame, const std::string& problem);
     bool in_order(const char* channel, std::int64_t frame);
     void step(std::int64_t frame, const double* values, int width, std::chrono::steady_clock::time_point start);
     void close_segment(primctl::Index end, bool wait);

@@ -47,6 +47,13 @@ FrameVerdict FrameClock::observe(std::int64_t frame) {
     return FrameVerdict::kRestart;
 }
 
+void FrameClock::pass_over(std::int64_t frame) {
+    std::int64_t step = 0;
+    if (!started_ || __builtin_sub_overflow(frame, last_, &step) || step < 1 || step - 1 > settings_.max_gap) return;
+    counters_.missing = saturating_add(counters_.missing, step - 1);
+    last_ = frame;
+}
+
 const char* to_string(FrameVerdict verdict) {
     switch (verdict) {
         case FrameVerdict::kFirst: return "first";

@@ -51,6 +51,10 @@ public:
     explicit FrameClock(const FrameClockSettings& settings = {});
 
     FrameVerdict observe(std::int64_t frame);
+    // A frame that arrived but is not used (another body, values out of range): when it is the next in the
+    // stream, its number is passed over, so that the frame after it is not counted as following a lost one.
+    // Any other number (late, far away) changes nothing: a rejected frame never starts a stream.
+    void pass_over(std::int64_t frame);
 
     const FrameClockCounters& counters() const { return counters_; }
     const FrameClockSettings& settings() const { return settings_; }

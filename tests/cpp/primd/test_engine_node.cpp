@@ -241,6 +241,28 @@ TEST(EngineNode, UnusableFramesAreRejectedAndFailuresCountedAsHandlerErrors) {
     EXPECT_EQ(accounted(s), 4);
 }
 
+// A rejected frame arrived: the frame after it was counted as following a lost one too (the probe's
+// "4579 sent, 4578 processed, 1 lost, 1 rejected").
+TEST(EngineNode, ARejectedFrameIsNotAlsoCountedAsLost) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, out, q.anomalies);
+    const double v[3] = {0.1, 0.2, 0.3};
+    const double inf[3] = {0.1, std::numeric_limits<double>::infinity(), 0.3};
+    node.on_joints(joint_frame(10, v));
+    node.on_joints(joint_frame(11, inf));
+    node.on_joints(joint_frame(12, v));
+    node.on_joints(joint_frame(15, v));                  // 13 and 14 were lost
+    node.on_joints(joint_frame(9000000000, inf));        // rejected far away: no new stream
+    node.on_joints(joint_frame(16, v));
+    const auto s = node.status();
+    EXPECT_EQ(s.rejected_frames, 2);
+    EXPECT_EQ(s.frames, 4);
+    EXPECT_EQ(s.missing_frames, 2);
+    EXPECT_EQ(s.stream_restarts, 0);
+    EXPECT_EQ(s.out_of_order, 0);
+}
+
 TEST(EngineNode, SegmentsAreNumberedByTheSourcesFramesAndFollowedByStateDeltas) {
     Quiet q;
     RecordingPublisher out;
