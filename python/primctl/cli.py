@@ -416,7 +416,16 @@ def _start_isolated(args) -> int:
             sock.close()
 
 
+# The transports two processes can share both ways (the engine runs in a process of its own): memq stays inside
+# one process, and a file:// log only plays back or records.
+SHARED_BUS_SCHEMES = ("udpm", "mpudpm", "tcpq")
+
+
 def cmd_start(args) -> int:
+    scheme = args.url.partition("://")[0] if args.url else "udpm"
+    if scheme not in SHARED_BUS_SCHEMES:
+        raise CommandError(f"start runs the engine as a process of its own, so it needs a bus both share "
+                           f"({', '.join(SHARED_BUS_SCHEMES)}), not {scheme}://")
     _refuse_overwriting_inputs([("--source", args.source if args.source != "lcm" else None),
                                 ("--config", args.config), ("--model", args.model), ("--marker-set", args.marker_set),
                                 ("--joints-like", args.joints_like)], [("--kb", args.kb)])

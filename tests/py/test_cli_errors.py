@@ -22,6 +22,9 @@ from primctl.live.netns import in_namespace
     (["start", "--rate", "0"], "--rate: 0 is out of range [1, 10000]"),          # was accepted
     (["start", "--prefix", "A" * 300], "is not a channel prefix: 1 to 53"),      # "LCM Error: channel name too long"
     (["replay", "x.amc", "--prefix", "bad prefix"], "is not a channel prefix"),
+    # a log file or memq cannot carry the engine's messages back: 57 s, then "no status from the engine", exit 1
+    (["start", "--url", "file:///tmp/x.log", "--no-view"], "needs a bus both share (udpm, mpudpm, tcpq), not file://"),
+    (["start", "--url", "memq://", "--no-view"], "not memq://"),
 ])
 def test_absurd_arguments_are_refused_before_anything_starts(args, needle):
     result = run_primctl(*args, check=False)
