@@ -422,10 +422,6 @@ SHARED_BUS_SCHEMES = ("udpm", "mpudpm", "tcpq")
 
 
 def cmd_start(args) -> int:
-    scheme = args.url.partition("://")[0] if args.url else "udpm"
-    if scheme not in SHARED_BUS_SCHEMES:
-        raise CommandError(f"start runs the engine as a process of its own, so it needs a bus both share "
-                           f"({', '.join(SHARED_BUS_SCHEMES)}), not {scheme}://")
     _refuse_overwriting_inputs([("--source", args.source if args.source != "lcm" else None),
                                 ("--config", args.config), ("--model", args.model), ("--marker-set", args.marker_set),
                                 ("--joints-like", args.joints_like)], [("--kb", args.kb)])
@@ -454,6 +450,10 @@ def cmd_start(args) -> int:
         recording = LogSource(source, body=body)  # a damaged recording: MocapFormatError naming it
     else:
         recording = Recording(source, markers, body=body)
+    scheme = args.url.partition("://")[0] if args.url else "udpm"
+    if scheme not in SHARED_BUS_SCHEMES:  # (after the source is read: what is wrong with it is said first)
+        raise CommandError(f"start runs the engine as a process of its own, so it needs a bus both share "
+                           f"({', '.join(SHARED_BUS_SCHEMES)}), not {scheme}://")
     if args.kb and source != "lcm":
         _refuse_unrecordable_names([source])
     command = _command_line("start")
