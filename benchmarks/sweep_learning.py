@@ -14,7 +14,8 @@ import time
 from primctl import data
 from primctl.config import Config
 from primctl.evaluation import evaluate_learning, load_truths
-from primctl.learn_command import learn_files, learning_report
+from primctl.learn_command import learn_files
+from primctl.reports import learning_report
 from primctl.labels import recording_name
 
 GRID = [

@@ -241,7 +241,8 @@ def _refuse_unrecordable_names(paths) -> None:
 
 def cmd_learn(args) -> int:
     from primctl.config import load_config
-    from primctl.learn_command import learn_files, learning_report
+    from primctl.learn_command import learn_files
+    from primctl.reports import learning_report
     from primctl.reports import write_report
 
     _refuse_overwriting_inputs([("recording", f) for f in args.files] + [
@@ -634,7 +635,8 @@ def cmd_demo(args) -> int:
     from primctl import data
     from primctl.config import load_config
     from primctl.evaluation import evaluate_learning, load_truths
-    from primctl.learn_command import learn_files, learning_report
+    from primctl.learn_command import learn_files
+    from primctl.reports import learning_report
     from primctl.labels import recording_name
     from primctl.reports import write_report
 

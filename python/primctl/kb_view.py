@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import datetime
 
+from primctl.config import Config
 from primctl.knowledge import open_knowledge_base, writer_of
+from primctl.learning import LearningRun, SegmentRecord
+from primctl.reports import learning_report
 
 
 def describe(path) -> str:
@@ -96,9 +99,6 @@ def _segments_so_far(kb, session: int, source) -> int:
 def report_of(path) -> dict:
     """The learn report (segments of every session, nodes, edges) as the knowledge base holds it now: each
     segment with the node it was placed in and the node it belongs to today."""
-    from primctl.learn_command import learning_report
-    from primctl.learning import LearningRun, SegmentRecord
-    from primctl.config import Config
 
     kb = open_knowledge_base(path)
     try:

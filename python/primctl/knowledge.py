@@ -37,6 +37,7 @@ import urllib.parse
 import numpy as np
 
 from primctl import __version__, _core
+from primctl.config import Config
 from primctl.printable import shown
 
 SCHEMA_VERSION = 1
@@ -768,3 +769,24 @@ def _explained(path: str, error: sqlite3.DatabaseError, writing: bool) -> Knowle
             return KnowledgeBaseError(f"{path}: cannot be {'written' if writing else 'read'}: {_cause(error)}; left "
                                       f"as it was")
     return KnowledgeBaseError(f"{path}: not a usable knowledge base ({text}); left untouched")
+
+
+# Tables whose settings must not change while a knowledge base grows: they decide what the learned models mean.
+FROZEN_TABLES = ("input", "tree")
+
+
+def config_dict(config: Config) -> dict:
+    """The settings a knowledge base records (meta `config`)."""
+    return {table: dataclasses.asdict(getattr(config, table)) for table in ("input", "segmentation", "tree", "learner")}
+
+
+def check_compatible(kb: KnowledgeBase, config: Config) -> None:
+    """KnowledgeBaseError when `config` changes a frozen setting the knowledge base was built with."""
+    saved = kb.meta("config") or {}
+    current = config_dict(config)
+    for table in FROZEN_TABLES:
+        for key, value in current[table].items():
+            if table in saved and key in saved[table] and saved[table][key] != value:
+                raise KnowledgeBaseError(
+                    f"{kb.path}: was built with {table}.{key} = {saved[table][key]!r}, the configuration says "
+                    f"{value!r}; learn into a new knowledge base to change it")

@@ -8,29 +8,11 @@ import sys
 import time
 
 from primctl.config import Config
-from primctl.knowledge import KnowledgeBase, KnowledgeBaseError, open_knowledge_base
+from primctl.knowledge import KnowledgeBase, KnowledgeBaseError, check_compatible, config_dict, open_knowledge_base
 from primctl.learning import LearningRun
 from primctl.mocap import read_motion
+from primctl.reports import learning_report
 from primctl.segmentation import ik_channel_names, select_channel_indices, settings_for_channels, segmenter_settings
-
-# Tables whose settings must not change while a knowledge base grows: they decide what the learned models mean.
-FROZEN_TABLES = ("input", "tree")
-
-
-def config_dict(config: Config) -> dict:
-    return {table: dataclasses.asdict(getattr(config, table)) for table in ("input", "segmentation", "tree", "learner")}
-
-
-def check_compatible(kb: KnowledgeBase, config: Config) -> None:
-    saved = kb.meta("config") or {}
-    current = config_dict(config)
-    for table in FROZEN_TABLES:
-        for key, value in current[table].items():
-            if table in saved and key in saved[table] and saved[table][key] != value:
-                raise KnowledgeBaseError(
-                    f"{kb.path}: was built with {table}.{key} = {saved[table][key]!r}, the configuration says "
-                    f"{value!r}; learn into a new knowledge base to change it")
-
 
 class Progress:
     """A one-line progress bar on stderr (a plain line per file when stderr is not a terminal)."""
@@ -210,21 +192,3 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
     if kb is not None:
         kb.end_session()
     return run, run.segments[first_new:], kb
-
-
-def learning_report(run: LearningRun, segments) -> dict:
-    tree, graph = run.tree, run.graph
-    nodes = []
-    if tree is not None:
-        for node in tree.nodes:
-            nodes.append({"id": node.id, "parent": None if node.parent < 0 else node.parent,
-                          "exemplars": len(node.members) if node.id != 0 else len(node.pool),
-                          "primitive": node.id != 0 and not node.children, "placements": node.placements,
-                          "depth": node.depth})
-    edges = [{"from": e.from_, "to": e.to, "count": e.count, "probability": graph.probability(e.from_, e.to)}
-             for e in (graph.edges if graph is not None else [])]
-    return {"segments": [{"source": s.source, "start": s.start, "end": s.end,
-                          "node": s.node if s.learned else None, "recognized": bool(s.recognized),
-                          "final_node": s.final_node if s.learned else None, "distance": s.distance}
-                         for s in segments],
-            "nodes": nodes, "edges": edges}

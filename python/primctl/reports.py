@@ -84,3 +84,22 @@ def read_report_segments(path: str | os.PathLike) -> tuple["OrderedDict[str, lis
 
 def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:
     return [start for start, _ in spans[1:]]
+
+
+def learning_report(run, segments) -> dict:
+    """The report of a learning run (a primctl.learning.LearningRun) and its segments: segments, nodes, edges."""
+    tree, graph = run.tree, run.graph
+    nodes = []
+    if tree is not None:
+        for node in tree.nodes:
+            nodes.append({"id": node.id, "parent": None if node.parent < 0 else node.parent,
+                          "exemplars": len(node.members) if node.id != 0 else len(node.pool),
+                          "primitive": node.id != 0 and not node.children, "placements": node.placements,
+                          "depth": node.depth})
+    edges = [{"from": e.from_, "to": e.to, "count": e.count, "probability": graph.probability(e.from_, e.to)}
+             for e in (graph.edges if graph is not None else [])]
+    return {"segments": [{"source": s.source, "start": s.start, "end": s.end,
+                          "node": s.node if s.learned else None, "recognized": bool(s.recognized),
+                          "final_node": s.final_node if s.learned else None, "distance": s.distance}
+                         for s in segments],
+            "nodes": nodes, "edges": edges}

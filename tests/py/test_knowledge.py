@@ -15,7 +15,8 @@ from kb_poll import poll_restores, wait_for_count
 from primctl import data
 from primctl.config import Config, config_from_dict
 from primctl.knowledge import KnowledgeBaseError, SCHEMA_VERSION, open_knowledge_base
-from primctl.learn_command import learn_files, learning_report
+from primctl.learn_command import learn_files
+from primctl.reports import learning_report
 from primctl.learning import SegmentRecord
 
 PRIMCTL = str(REPO / ".venv" / "bin" / "primctl")

@@ -16,8 +16,7 @@ import primctl_msgs
 from primctl import _core
 from primctl.config import Config
 from primctl.engine_config import DEFAULT_PREFIX, engine_config_text
-from primctl.knowledge import open_knowledge_base
-from primctl.learn_command import check_compatible, config_dict
+from primctl.knowledge import check_compatible, config_dict, open_knowledge_base
 from primctl.learning import SegmentRecord, learner_settings
 from primctl.live import names
 from primctl.live.engine_process import EngineError, EngineProcess
