@@ -105,12 +105,15 @@ int main(int argc, char** argv) {
         const long priority = config.has("realtime_priority") ? config.integer("realtime_priority") : 0;
         primctl::require(priority >= 0 && priority <= 99, "realtime_priority = ", priority,
                          " is out of range [0 (off), 99]");
+        std::string scheduling;  // for the "running" line
         if (priority > 0) {
             sched_param p{};
             p.sched_priority = static_cast<int>(priority);
             if (const int e = pthread_setschedparam(pthread_self(), SCHED_FIFO, &p))
                 std::fprintf(stderr, "primd: cannot run at real-time priority %ld (%s): running without\n", priority,
                              std::strerror(e));
+            else
+                scheduling = ", real-time priority " + std::to_string(priority);
         }
         lcm::LCM lcm(url);
         lcm::LCM learning_lcm(url);
@@ -137,8 +140,8 @@ int main(int argc, char** argv) {
         lcm.subscribe(node.channels().command, &decltype(commands)::handle, &commands);
         std::signal(SIGINT, on_signal);
         std::signal(SIGTERM, on_signal);
-        std::fprintf(stderr, "primd: running (input %s, LCM '%s'%s)\n", settings.input.c_str(), url.c_str(),
-                     exit_with_parent ? ", exits with its parent" : "");
+        std::fprintf(stderr, "primd: running (input %s, LCM '%s'%s%s)\n", settings.input.c_str(), url.c_str(),
+                     exit_with_parent ? ", exits with its parent" : "", scheduling.c_str());
         using Clock = std::chrono::steady_clock;
         auto last_status = Clock::now();
         const char* reason = "stopped";

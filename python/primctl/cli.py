@@ -75,6 +75,19 @@ def lcm_url(text: str) -> str:
     return text
 
 
+def _integer_in(low: int, high: int):
+    """argparse type: a whole number in [low, high]."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"'{shown(text)}' is not a whole number") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{value} is out of range [{low}, {high}]")
+        return value
+    return parse
+
+
 def replay_speed(text: str) -> float:
     """argparse type of --speed: 0 (as fast as the bus takes them) or a factor of real time in [0.001, 1000]."""
     value = _number_in(0.0, 1000.0)(text)
@@ -470,7 +483,8 @@ def cmd_start(args) -> int:
     try:
         summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
                               prefix=args.prefix, console=console, stop=stop, rate=args.rate,
-                              kb_path=args.kb, command=command, template=template, view=view)
+                              kb_path=args.kb, command=command, template=template, view=view,
+                              realtime_priority=args.realtime_priority)
         if view is not None and args.linger:
             print(f"live view: still at {view.url} (click a node to play its primitive back); Ctrl-C to stop",
                   flush=True)
@@ -767,6 +781,9 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--speed", type=replay_speed, default=1.0,
                        help="replay speed (1: real time, 0: as fast as possible; up to 1000)")
     start.add_argument("--rate", type=frame_rate, default=120.0, help="--source lcm: the marker frame rate (Hz)")
+    start.add_argument("--realtime-priority", type=_integer_in(0, 99), default=0,
+                       help="run the engine's receiving thread at this SCHED_FIFO priority (1-99; needs root or "
+                            "CAP_SYS_NICE): no frame lost on a busy machine (docs/live.md); default 0, off")
     start.add_argument("--joints-like", help="--source lcm: listen to joint frames laid out (and timed) like this "
                                              "recording (AMC, BVH) instead of marker frames")
     _add_marker_options(start, "replay a joint-angle file as markers")

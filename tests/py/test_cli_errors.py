@@ -25,6 +25,7 @@ from primctl.live.netns import in_namespace
     # a log file or memq cannot carry the engine's messages back: 57 s, then "no status from the engine", exit 1
     (["start", "--url", "file:///tmp/x.log", "--no-view"], "needs a bus both share (udpm, mpudpm, tcpq), not file://"),
     (["start", "--url", "memq://", "--no-view"], "not memq://"),
+    (["start", "--realtime-priority", "150"], "--realtime-priority: 150 is out of range [0, 99]"),
 ])
 def test_absurd_arguments_are_refused_before_anything_starts(args, needle):
     result = run_primctl(*args, check=False)
@@ -96,3 +97,15 @@ def test_show_keeps_the_exit_status_of_a_knowledge_base_error(tmp_path):
     # show turned every ValueError (a damaged or missing knowledge base included) into "bad arguments", exit 2.
     result = run_primctl("show", "tree", "--kb", tmp_path / "none.sqlite", "-o", tmp_path / "t.svg", check=False)
     assert result.returncode == 5, result.stderr
+
+
+def test_start_runs_its_engine_at_the_real_time_priority_asked_for(tmp_path):
+    # The engine's receiving thread at SCHED_FIFO: what keeps a busy machine from losing frames (docs/live.md).
+    if os.geteuid() != 0:
+        pytest.skip("needs root: a private network namespace, and SCHED_FIFO")
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", str(data.recording("13_30")), "--speed", "0",
+               "--no-view", "--url", "udpm://239.255.76.67:7667?ttl=0", "--realtime-priority", "10"]
+    result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "real-time priority 10" in result.stdout and "cannot run at real-time priority" not in result.stdout, \
+        result.stdout[-2000:]

@@ -193,8 +193,10 @@ class Session:
 
     def __init__(self, bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
                  prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None, rate: float = 120.0,
-                 kb_path: str | None = None, command: str = "primctl start", template=None, view=None):
+                 kb_path: str | None = None, command: str = "primctl start", template=None, view=None,
+                 realtime_priority: int = 0):
         self.bus_url, self.config, self.recording, self.speed = bus_url, config, recording, speed
+        self.realtime_priority = realtime_priority
         self.prefix, self.stop_requested, self.kb_path, self.command, self.view = prefix, stop, kb_path, command, view
         self.console = console or Console()
         self.settings, self.kind, self.body = engine_settings(recording if recording is not None else template,
@@ -444,6 +446,8 @@ class Session:
                                       session=self.session_id,
                                       input_sessions="own" if self.recording is not None else "any")
             text += "exit_with_parent = true\n"
+            if self.realtime_priority:
+                text += f"realtime_priority = {int(self.realtime_priority)}\n"
             if view is not None:
                 view.configure(*self._learned_channels())
             if self.kb_path is not None:
@@ -502,11 +506,12 @@ class Session:
 def run_session(bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
                 prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None,
                 rate: float = 120.0, kb_path: str | None = None, command: str = "primctl start",
-                template=None, view=None) -> SessionSummary:
+                template=None, view=None, realtime_priority: int = 0) -> SessionSummary:
     """Starts primd (from the knowledge base's state, if given), replays `recording` into it (or, without one,
     lets it listen until stop() is true), shows the notices, persists every change, shuts the engine down and
     returns what happened (`failure` says why it ended early). Listening to joint frames needs a `template`: a
     recording with the stream's channel layout and rate. `view` (a primctl.view.live.LiveView) is shown
-    everything as it happens."""
+    everything as it happens. `realtime_priority` (1-99, 0: off) runs the engine's receiving thread at that
+    SCHED_FIFO priority (it needs root or CAP_SYS_NICE; primd says when it cannot)."""
     return Session(bus_url, config, recording, body, speed, prefix, console, stop, rate, kb_path, command,
-                   template, view).run()
+                   template, view, realtime_priority).run()
