@@ -44,7 +44,7 @@ REALTIME = []  # the listener's --realtime-priority
 
 
 def start_engine(settings, kind, body=None):
-    from primctl.engine_config import engine_config_text
+    from primctl.live.engine_config import engine_config_text
     from primctl.live.engine_process import EngineProcess
 
     engine = EngineProcess(engine_config_text(settings, kind, URL, body=body)
@@ -62,10 +62,10 @@ def latency():
     from primctl.config import Config
     from primctl.kinematics.body import Configurations, default_body, motion_configurations
     from primctl.kinematics.virtual import Imperfections, virtual_markers
-    from primctl.learning import learner_settings
+    from primctl.pipeline.learning import learner_settings
     from primctl.live.replay import marker_message
     from primctl.mocap import read_amc, read_asf
-    from primctl.segmentation import ik_channel_names, settings_for_channels
+    from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
 
     rate = 200.0
     body = default_body()
@@ -161,7 +161,7 @@ def soak(minutes: float, speed: float):
     import primctl_msgs
     from primctl import data
     from primctl.config import Config
-    from primctl.learning import learner_settings
+    from primctl.pipeline.learning import learner_settings
     from primctl.live.replay import joint_message
     from primctl.mocap import read_amc
 
@@ -231,7 +231,7 @@ def offline_nodes(motions, frames, total, rate):
 
     from primctl import _core
     from primctl.config import Config
-    from primctl.learning import learner_settings
+    from primctl.pipeline.learning import learner_settings
 
     learner = _core.Learner(learner_settings(motions[0], Config()))
     per_minute = int(rate * 60)

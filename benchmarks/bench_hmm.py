@@ -19,9 +19,9 @@ from hmmlearn import hmm as hmmlearn_hmm
 
 from primctl import _core, data
 from primctl.config import Config
-from primctl.hmm import GaussianHMM
+from primctl.pipeline.hmm import GaussianHMM
 from primctl.mocap import read_amc
-from primctl.segmentation import segmenter_settings
+from primctl.pipeline.segmentation import segmenter_settings
 
 
 def pieces(seconds: float = 2.0, count: int = 6) -> list[np.ndarray]:

@@ -22,9 +22,9 @@ import numpy as np
 
 from primctl import _core, data
 from primctl.config import Config
-from primctl.learn_command import learn_files
+from primctl.pipeline.runs import learn_files
 from primctl.mocap import read_amc
-from primctl.segmentation import segment_motion, segmenter_settings
+from primctl.pipeline.segmentation import segment_motion, segmenter_settings
 
 
 def real_segments(config: Config) -> tuple[list[np.ndarray], list[str]]:

@@ -13,10 +13,10 @@ import time
 
 from primctl import data
 from primctl.config import Config
-from primctl.evaluation import evaluate_learning, load_truths
-from primctl.learn_command import learn_files
-from primctl.reports import learning_report
-from primctl.labels import recording_name
+from primctl.evaluation.evaluate import evaluate_learning, load_truths
+from primctl.pipeline.runs import learn_files
+from primctl.kb.reports import learning_report
+from primctl.evaluation.labels import recording_name
 
 GRID = [
     {},

@@ -15,10 +15,10 @@ import time
 
 from primctl import data
 from primctl.config import Config
-from primctl.evaluation import load_truths
-from primctl.metrics import BoundaryScore, boundary_score
+from primctl.evaluation.evaluate import load_truths
+from primctl.evaluation.metrics import BoundaryScore, boundary_score
 from primctl.mocap import read_amc
-from primctl.segmentation import segment_motion
+from primctl.pipeline.segmentation import segment_motion
 
 
 def score(motions, truths, **changes) -> BoundaryScore:

@@ -210,7 +210,7 @@ def _progress(message: str) -> None:
 
 def _segment_files(paths, config, asf=None):
     from primctl.mocap import read_motion
-    from primctl.segmentation import segment_motion
+    from primctl.pipeline.segmentation import segment_motion
 
     results = []
     for index, path in enumerate(paths, start=1):
@@ -227,7 +227,7 @@ def _segment_files(paths, config, asf=None):
 
 def cmd_segment(args) -> int:
     from primctl.config import load_config
-    from primctl.reports import segmentation_report, write_report
+    from primctl.kb.reports import segmentation_report, write_report
 
     _refuse_overwriting_inputs([("recording", f) for f in args.files] + [("--config", args.config), ("--asf", args.asf)],
                                [("--report", args.report)])
@@ -254,9 +254,9 @@ def _refuse_unrecordable_names(paths) -> None:
 
 def cmd_learn(args) -> int:
     from primctl.config import load_config
-    from primctl.learn_command import learn_files
-    from primctl.reports import learning_report
-    from primctl.reports import write_report
+    from primctl.pipeline.runs import learn_files
+    from primctl.kb.reports import learning_report
+    from primctl.kb.reports import write_report
 
     _refuse_overwriting_inputs([("recording", f) for f in args.files] + [
         ("--config", args.config), ("--asf", args.asf), ("--model", args.model), ("--marker-set", args.marker_set),
@@ -291,7 +291,7 @@ def cmd_learn(args) -> int:
 
 
 def _print_segment_table(predicted, truths, config, baselines, penalty, frame_rate):
-    from primctl.evaluation import evaluate_segmentations
+    from primctl.evaluation.evaluate import evaluate_segmentations
 
     table = evaluate_segmentations(predicted, truths, config, frame_rate, baselines=baselines,
                                    kernel_cpd_penalty=penalty)
@@ -301,9 +301,9 @@ def _print_segment_table(predicted, truths, config, baselines, penalty, frame_ra
 
 
 def _collect(reports, truths):
-    from primctl.labels import recording_name
-    from primctl.reports import read_report_segments
-    from primctl.evaluation import resolve_source
+    from primctl.evaluation.labels import recording_name
+    from primctl.kb.reports import read_report_segments
+    from primctl.evaluation.evaluate import resolve_source
 
     by_recording, sources, node_ids = {}, {}, set()
     for report_path in reports:
@@ -323,7 +323,7 @@ def _collect(reports, truths):
 
 def cmd_eval(args) -> int:
     from primctl.config import load_config
-    from primctl.evaluation import evaluate_learning, load_truths
+    from primctl.evaluation.evaluate import evaluate_learning, load_truths
 
     reports = list(args.reports)
     segments_only = reports and reports[0] == "segments"
@@ -349,8 +349,8 @@ def cmd_eval(args) -> int:
 
 
 def cmd_kb(args) -> int:
-    from primctl.kb_view import describe, report_of
-    from primctl.reports import write_report
+    from primctl.kb.view import describe, report_of
+    from primctl.kb.reports import write_report
 
     if args.action == "info":
         print(describe(args.kb))
@@ -365,7 +365,7 @@ def cmd_kb(args) -> int:
 
 
 def cmd_generate(args) -> int:
-    from primctl.generation import generate_primitive, write_motion_csv
+    from primctl.kb.generation import generate_primitive, write_motion_csv
 
     _refuse_overwriting_inputs([("--kb", args.kb)], [("-o", args.output)])
     motion = generate_primitive(args.kb, args.primitive, smoothing=args.smoothing)
@@ -376,7 +376,7 @@ def cmd_generate(args) -> int:
 
 
 def cmd_sequence(args) -> int:
-    from primctl.generation import format_sequence, primitive_sequence
+    from primctl.kb.generation import format_sequence, primitive_sequence
 
     if args.to is None and args.sample is None:
         raise CommandError("sequence needs --to B (most likely path) or --sample K (random walk of K steps)")
@@ -443,7 +443,7 @@ def cmd_start(args) -> int:
         return _start_isolated(args)
     from primctl import data
     from primctl.config import load_config
-    from primctl.learn_command import MarkerOptions, Recording
+    from primctl.pipeline.runs import MarkerOptions, Recording
     from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
 
     config = load_config(args.config)
@@ -508,7 +508,7 @@ def cmd_start(args) -> int:
 
 def cmd_replay(args) -> int:
     from primctl.config import load_config
-    from primctl.learn_command import Recording
+    from primctl.pipeline.runs import Recording
     from primctl.live.logs import replay_log
     from primctl.live.replay import replay
 
@@ -562,7 +562,7 @@ def cmd_record(args) -> int:
 
 
 def cmd_spy(args) -> int:
-    from primctl.engine_config import lcm_types_jar
+    from primctl.live.engine_config import lcm_types_jar
 
     jar = lcm_types_jar()
     environment = dict(os.environ)
@@ -648,11 +648,11 @@ def cmd_demo(args) -> int:
     """Learns the bundled CMU recordings and evaluates what was learned: the README's main job."""
     from primctl import data
     from primctl.config import load_config
-    from primctl.evaluation import evaluate_learning, load_truths
-    from primctl.learn_command import learn_files
-    from primctl.reports import learning_report
-    from primctl.labels import recording_name
-    from primctl.reports import write_report
+    from primctl.evaluation.evaluate import evaluate_learning, load_truths
+    from primctl.pipeline.runs import learn_files
+    from primctl.kb.reports import learning_report
+    from primctl.evaluation.labels import recording_name
+    from primctl.kb.reports import write_report
 
     kb_path = os.path.join(args.output, "kb.sqlite")
     _refuse_overwriting_inputs([("--config", args.config)],
@@ -696,7 +696,7 @@ def _add_marker_options(parser, virtual_help: str) -> None:
 
 
 def _marker_options(args, label_map=None):
-    from primctl.learn_command import MarkerOptions
+    from primctl.pipeline.runs import MarkerOptions
 
     return MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
                          noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed, label_map=label_map)
@@ -710,7 +710,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from primctl.generation import SMOOTHING_RANGE
+    from primctl.kb.generation import SMOOTHING_RANGE
 
     parser = _Parser(prog="primctl", description="Online acquisition of motion primitives.",
                                      epilog=EXIT_CODES_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -853,11 +853,11 @@ def build_parser() -> argparse.ArgumentParser:
 def _error_kind(error: BaseException) -> int | None:
     """The exit status of a known error, None for an unexpected one (a bug)."""
     from primctl.config import ConfigError
-    from primctl.knowledge import KnowledgeBaseError
+    from primctl.kb.store import KnowledgeBaseError
     from primctl.mocap import MocapFormatError
     from primctl import _core
     from primctl.kinematics.markerset import MarkerSetError
-    from primctl.reports import ReportError
+    from primctl.kb.reports import ReportError
 
     if isinstance(error, (KeyboardInterrupt, Interrupted)):
         return EXIT_INTERRUPTED
@@ -967,7 +967,7 @@ def _run(argv) -> int:
     try:
         args = build_parser().parse_args(argv)
         if getattr(args, "kernel_cpd_penalty", 0) is None:
-            from primctl.baselines import KERNEL_CPD_PENALTY
+            from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
             args.kernel_cpd_penalty = KERNEL_CPD_PENALTY
         return args.handler(args)
     except SystemExit:

@@ -52,7 +52,7 @@ def test_names_that_are_not_utf8_are_escaped_or_refused_not_an_internal_error(tm
     kb = os.fsdecode(bytes(tmp_path) + b"/kb\xfe.sqlite")
     result = run_primctl("learn", data.recording("13_30"), "--kb", kb, check=False)
     assert result.returncode == 0, result.stderr
-    from primctl.knowledge import open_knowledge_base
+    from primctl.kb.store import open_knowledge_base
     handle = open_knowledge_base(kb)
     assert "kb\\xfe.sqlite" in handle.sessions()[0]["command"]
     handle.close()

@@ -147,7 +147,7 @@ def test_the_dataclasses_are_the_field_tables():
 
 
 def test_the_engine_configuration_spells_out_every_field_of_every_table():
-    from primctl.engine_config import engine_config_text
+    from primctl.live.engine_config import engine_config_text
 
     text = engine_config_text(_core.LearnerSettings(), "joints")
     tables = ("segmentation", "tree", "learner")
@@ -170,7 +170,7 @@ def _other_value(field):
 
 
 def _primd_settings(config_text, tmp_path):
-    from primctl.engine_config import primd_executable
+    from primctl.live.engine_config import primd_executable
 
     program = os.path.join(os.path.dirname(primd_executable()), "primd-settings")
     if not os.path.exists(program):
@@ -213,8 +213,8 @@ def test_every_field_of_a_toml_file_arrives_unchanged_in_the_engine_primd_runs(t
     # TOML -> Config -> the settings `primctl start` gives primd -> primd's configuration file -> primd's reader
     # -> its learner -> printed back (primd-settings): every field, none left at its default.
     from primctl import data
-    from primctl.engine_config import engine_config_text
-    from primctl.learn_command import MarkerOptions, Recording
+    from primctl.live.engine_config import engine_config_text
+    from primctl.pipeline.runs import MarkerOptions, Recording
     from primctl.live.controller import engine_settings
 
     config, values = _non_default_config(tmp_path)
@@ -236,7 +236,7 @@ def test_every_field_of_a_toml_file_arrives_unchanged_in_the_engine_primd_runs(t
 
 def test_primd_reads_every_field_it_is_given(tmp_path):
     # Without one of its lines primd refuses the configuration, naming the setting (lists may be left out: empty).
-    from primctl.engine_config import engine_config_text
+    from primctl.live.engine_config import engine_config_text
 
     settings = _core.LearnerSettings()
     settings.segmentation.input_width = 4
@@ -259,7 +259,7 @@ def test_primd_reads_every_field_it_is_given(tmp_path):
     ("tree.max_exemplars = 2", "max_exemplars (2) must be >= min_group_size (3)"),
 ])
 def test_primd_refuses_a_bad_setting_naming_it(tmp_path, line, message):
-    from primctl.engine_config import engine_config_text
+    from primctl.live.engine_config import engine_config_text
 
     settings = _core.LearnerSettings()
     settings.segmentation.input_width = 4

@@ -71,7 +71,7 @@ def test_primctl_start_replays_a_file_through_the_engine_and_shows_the_notices()
 def test_the_lcm_spy_jar_holds_every_message_type():
     import zipfile
 
-    from primctl.engine_config import lcm_types_jar
+    from primctl.live.engine_config import lcm_types_jar
 
     names = set(zipfile.ZipFile(lcm_types_jar()).namelist())
     for lcm_file in (Path(__file__).parents[2] / "lcmtypes").glob("*.lcm"):
@@ -81,7 +81,7 @@ def test_the_lcm_spy_jar_holds_every_message_type():
 
 def test_live_sessions_persist_to_the_knowledge_base_and_continue(tmp_path):
     from primctl import data
-    from primctl.knowledge import open_knowledge_base
+    from primctl.kb.store import open_knowledge_base
 
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")
@@ -114,7 +114,7 @@ def test_thousands_of_malformed_packets_are_dropped_and_counted_and_learning_goe
 
 
 def test_kill_9_of_engine_and_controller_leaves_a_knowledge_base_that_opens_and_resumes(tmp_path):
-    from primctl.knowledge import open_knowledge_base
+    from primctl.kb.store import open_knowledge_base
 
     kb = tmp_path / "kill.sqlite"
     summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "kill", kb)
@@ -127,7 +127,7 @@ def test_kill_9_of_engine_and_controller_leaves_a_knowledge_base_that_opens_and_
     # Learning resumes from it, offline or live.
     from primctl import data
     from primctl.config import Config
-    from primctl.learn_command import learn_files
+    from primctl.pipeline.runs import learn_files
     _, segments, handle = learn_files([data.recording("13_30")], Config(), kb_path=str(kb), quiet=True)
     handle.close()
     assert segments[0].number >= restored.next_segment
@@ -254,8 +254,8 @@ def test_engine_exits_when_the_process_that_started_it_is_killed():
 def test_engine_refuses_settings_out_of_range_naming_the_setting_the_value_and_the_range(tmp_path):
     from primctl import data
     from primctl.config import Config
-    from primctl.engine_config import engine_config_text, primd_executable
-    from primctl.learn_command import MarkerOptions, Recording
+    from primctl.live.engine_config import engine_config_text, primd_executable
+    from primctl.pipeline.runs import MarkerOptions, Recording
     from primctl.live.controller import engine_settings
 
     if os.geteuid() != 0 or shutil.which("unshare") is None:

@@ -7,7 +7,7 @@ import pytest
 hmmlearn = pytest.importorskip("hmmlearn.hmm")
 
 from primctl import _core
-from primctl.hmm import GaussianHMM
+from primctl.pipeline.hmm import GaussianHMM
 
 
 def random_model(rng, K=4, D=3, left_to_right=False):

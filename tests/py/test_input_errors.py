@@ -268,7 +268,7 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path, args, needle):
 
 
 def test_generation_refuses_a_smoothing_the_core_cannot_take():
-    from primctl.generation import generate_primitive
+    from primctl.kb.generation import generate_primitive
 
     for value in (1e9, float("inf"), float("nan"), -1.0):
         with pytest.raises(ValueError, match="smoothing"):
@@ -459,7 +459,7 @@ def test_ctrl_c_during_learn_saves_up_to_the_last_finished_segment(tmp_path):
     from kb_poll import wait_for_count
 
     from primctl.config import Config
-    from primctl.knowledge import open_knowledge_base
+    from primctl.kb.store import open_knowledge_base
 
     kb = tmp_path / "kb.sqlite"
     process = subprocess.Popen([sys.executable, "-m", "primctl.cli", "learn", str(CMU / "86_01.amc.gz"),

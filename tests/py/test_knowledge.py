@@ -14,10 +14,10 @@ from kb_poll import poll_restores, wait_for_count
 
 from primctl import data
 from primctl.config import Config, config_from_dict
-from primctl.knowledge import KnowledgeBaseError, SCHEMA_VERSION, open_knowledge_base
-from primctl.learn_command import learn_files
-from primctl.reports import learning_report
-from primctl.learning import SegmentRecord
+from primctl.kb.store import KnowledgeBaseError, SCHEMA_VERSION, open_knowledge_base
+from primctl.pipeline.runs import learn_files
+from primctl.kb.reports import learning_report
+from primctl.pipeline.learning import SegmentRecord
 
 PRIMCTL = str(REPO / ".venv" / "bin" / "primctl")
 LONG_LEARN = [str(data.recording(n)) for n in ("86_01", "86_09", "13_29", "13_30")]
@@ -143,7 +143,7 @@ def test_killed_learning_run_leaves_a_knowledge_base_that_resumes(tmp_path):
 
 
 def test_kb_report_after_learning_file_by_file_equals_one_run(tmp_path):
-    from primctl.kb_view import report_of
+    from primctl.kb.view import report_of
 
     files = [data.recording("13_30"), data.recording("86_09")]
     run, segments, _ = learn_files(files, Config(), quiet=True)
@@ -386,7 +386,7 @@ def test_learning_into_a_read_only_knowledge_base_is_refused_with_one_clear_line
 
 
 def test_a_full_knowledge_base_is_a_clear_error_and_keeps_what_was_saved(tmp_path, monkeypatch):
-    import primctl.learn_command
+    import primctl.pipeline.runs
 
     path = _knowledge_base_with_one_recording(tmp_path)
     kb = open_knowledge_base(path)
@@ -399,7 +399,7 @@ def test_a_full_knowledge_base_is_a_clear_error_and_keeps_what_was_saved(tmp_pat
         kb.db.execute(f"PRAGMA max_page_count = {pages + 4}")  # then SQLite's "database or disk is full"
         return kb
 
-    monkeypatch.setattr(primctl.learn_command, "open_knowledge_base", with_little_room)
+    monkeypatch.setattr(primctl.pipeline.runs, "open_knowledge_base", with_little_room)
     with pytest.raises(KnowledgeBaseError) as full:
         learn_files([data.recording("86_09")], Config(), kb_path=str(path), quiet=True)
     message = str(full.value)
@@ -440,7 +440,7 @@ def test_learning_onto_a_full_disk_stops_with_one_clear_line_and_keeps_what_was_
 
 
 def test_a_knowledge_base_that_turns_read_only_while_learning_is_a_clear_error(tmp_path, monkeypatch):
-    import primctl.learn_command
+    import primctl.pipeline.runs
 
     path = _knowledge_base_with_one_recording(tmp_path)
     kb = open_knowledge_base(path)
@@ -452,7 +452,7 @@ def test_a_knowledge_base_that_turns_read_only_while_learning_is_a_clear_error(t
         kb.db.execute("PRAGMA query_only = ON")  # every write now fails: "attempt to write a readonly database"
         return kb
 
-    monkeypatch.setattr(primctl.learn_command, "open_knowledge_base", turning_read_only)
+    monkeypatch.setattr(primctl.pipeline.runs, "open_knowledge_base", turning_read_only)
     with pytest.raises(KnowledgeBaseError) as refused:
         learn_files([data.recording("86_09")], Config(), kb_path=str(path), quiet=True)
     message = str(refused.value)
@@ -525,7 +525,7 @@ def test_a_knowledge_base_edited_by_hand_is_refused_as_damaged_by_every_command(
 
 def test_an_edge_count_that_would_overflow_is_never_saved(tmp_path):
     from primctl import _core
-    from primctl.knowledge import MAX_COUNT
+    from primctl.kb.store import MAX_COUNT
 
     path = _knowledge_base_with_transitions(tmp_path)
     writer = open_knowledge_base(path, create=True)
@@ -562,7 +562,7 @@ def test_a_segment_row_edited_by_hand_is_refused_by_the_report(tmp_path, learned
 
 _HOLDING_WRITER = """
 import sys
-from primctl.knowledge import open_knowledge_base
+from primctl.kb.store import open_knowledge_base
 kb = open_knowledge_base(sys.argv[1], create=True)
 kb.begin_session("primctl learn still.amc --kb kb.sqlite")
 kb.begin_file("still.amc", 100)

@@ -5,8 +5,8 @@ import pytest
 
 from primctl import _core, data
 from primctl.config import Config, TreeConfig
-from primctl.labelling import score_labelling
-from primctl.learning import LearningRun
+from primctl.evaluation.labelling import score_labelling
+from primctl.pipeline.learning import LearningRun
 from primctl.mocap import read_amc
 
 sklearn_metrics = pytest.importorskip("sklearn.metrics")

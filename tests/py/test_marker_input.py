@@ -10,7 +10,7 @@ from primctl import data
 from primctl.config import Config
 from primctl.kinematics.body import default_body, motion_configurations
 from primctl.kinematics.virtual import Imperfections, virtual_markers
-from primctl.learning import LearningRun
+from primctl.pipeline.learning import LearningRun
 from primctl.mocap import MocapFormatError, read_amc, read_asf, read_bvh
 from primctl.mocap.c3d_file import read_c3d, write_c3d
 

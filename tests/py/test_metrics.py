@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from primctl.labels import read_ground_truth, read_labels12, read_segment_labels
-from primctl.metrics import boundary_score
+from primctl.evaluation.labels import read_ground_truth, read_labels12, read_segment_labels
+from primctl.evaluation.metrics import boundary_score
 from primctl.mocap import MocapFormatError
 
 

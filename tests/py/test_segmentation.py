@@ -6,7 +6,7 @@ import pytest
 from primctl import _core
 from primctl.config import Config
 from primctl.mocap import read_amc
-from primctl.segmentation import segment_motion, segmenter_settings
+from primctl.pipeline.segmentation import segment_motion, segmenter_settings
 
 
 def naive_distance(points, a, b, window, sigma):

@@ -27,7 +27,7 @@ ARTIFACTS = Path(os.environ.get("PRIMCTL_TEST_ARTIFACTS", REPO / "out" / "test-a
 def learned_kb(tmp_path_factory):
     from primctl import data
     from primctl.config import Config
-    from primctl.learn_command import learn_files
+    from primctl.pipeline.runs import learn_files
 
     kb = tmp_path_factory.mktemp("view") / "kb.sqlite"
     _, segments, handle = learn_files([data.recording("86_01"), data.recording("86_09")], Config(),
@@ -251,7 +251,7 @@ def test_live_view_plays_a_learned_primitive_back_as_a_gif(learned_kb):
     from PIL import Image
 
     from primctl.kinematics.body import default_body
-    from primctl.knowledge import open_knowledge_base
+    from primctl.kb.store import open_knowledge_base
     from primctl.view.live import LiveView
 
     kb = open_knowledge_base(learned_kb)

@@ -15,14 +15,14 @@ import lcm
 import primctl_msgs
 from primctl import _core
 from primctl.config import Config
-from primctl.engine_config import DEFAULT_PREFIX, engine_config_text
-from primctl.knowledge import check_compatible, config_dict, open_knowledge_base
-from primctl.learning import SegmentRecord, learner_settings
+from primctl.live.engine_config import DEFAULT_PREFIX, engine_config_text
+from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
+from primctl.pipeline.learning import SegmentRecord, learner_settings
 from primctl.live import names
 from primctl.live.engine_process import EngineError, EngineProcess
 from primctl.live.logs import LogSource, replay_log
 from primctl.live.replay import command_message, new_session_id, replay
-from primctl.segmentation import ik_channel_names, settings_for_channels
+from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
 
 
 class SessionFailed(EngineError):

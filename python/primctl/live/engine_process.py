@@ -11,7 +11,7 @@ import subprocess
 import tempfile
 import threading
 
-from primctl.engine_config import primd_executable
+from primctl.live.engine_config import primd_executable
 
 
 class EngineError(RuntimeError):
@@ -20,7 +20,7 @@ class EngineError(RuntimeError):
 
 class EngineProcess:
     def __init__(self, config_text: str, on_line=None, kept_lines: int = 20):
-        """Starts primd with the configuration `config_text` (primctl.engine_config.engine_config_text and any
+        """Starts primd with the configuration `config_text` (primctl.live.engine_config.engine_config_text and any
         extra lines). on_line(text) is called from a reader thread for each line primd writes on stderr."""
         self.on_line = on_line
         self.lines = collections.deque(maxlen=kept_lines)

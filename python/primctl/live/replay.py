@@ -49,7 +49,7 @@ def command_message(command: str, argument: str = "", session: int = 0) -> bytes
 
 def replay(bus, recording, prefix: str = DEFAULT_PREFIX, speed: float = 1.0, stop=None, on_frame=None,
            angle_scale: float = 1.0, limit: int | None = None, session: int = 0) -> int:
-    """Publishes every frame of a learn_command.Recording; returns the number of frames sent. Joint angles go
+    """Publishes every frame of a pipeline.runs.Recording; returns the number of frames sent. Joint angles go
     out in radians (file values times angle_scale: pi/180 for AMC and BVH degrees). `stop()` ends it early;
     `on_frame(i)` is called after each frame; `limit` stops after that many frames; the frames carry
     `session` (0: outside any session)."""

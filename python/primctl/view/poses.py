@@ -92,8 +92,8 @@ def _check_frame(path, frame, count) -> None:
 
 def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
     """The generated motion of a learned primitive (deterministic generation from its HMM) on the body."""
-    from primctl.generation import generate_primitive
-    from primctl.knowledge import open_knowledge_base
+    from primctl.kb.generation import generate_primitive
+    from primctl.kb.store import open_knowledge_base
 
     motion = generate_primitive(kb_path, primitive)
     kb = open_knowledge_base(kb_path)

@@ -22,7 +22,7 @@ def _require(output, allowed, what) -> str:
 def learned_state(kb_path) -> graphs.LearnedState:
     """The knowledge base's tree and graph, with its last segment's primitive marked recognized (if it was) and
     its newest group marked just formed."""
-    from primctl.knowledge import KnowledgeBaseError, open_knowledge_base
+    from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 
     kb = open_knowledge_base(kb_path)
     try:

@@ -12,9 +12,9 @@ import lcm
 import primctl_msgs
 from primctl import data
 from primctl.config import Config
-from primctl.engine_config import engine_config_text
+from primctl.live.engine_config import engine_config_text
 from primctl.live.engine_process import EngineProcess
-from primctl.learn_command import MarkerOptions, Recording
+from primctl.pipeline.runs import MarkerOptions, Recording
 from primctl.live import names as bus_names
 from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.live.controller import engine_settings

@@ -23,7 +23,7 @@ import lcm
 import primctl_msgs
 from primctl import data
 from primctl.config import Config
-from primctl.learn_command import MarkerOptions, Recording
+from primctl.pipeline.runs import MarkerOptions, Recording
 from primctl.live import names as bus_names
 from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.live.replay import command_message, replay
@@ -224,7 +224,7 @@ def hostile():
 def orphan():
     """primd started by a parent process that is killed -9: with exit_with_parent it stops by itself (the
     controller may die without a word), without it it runs on."""
-    from primctl.engine_config import engine_config_text, primd_executable
+    from primctl.live.engine_config import engine_config_text, primd_executable
     from primctl.live.controller import engine_settings
 
     recording = Recording(data.recording("13_30"), MarkerOptions())
@@ -287,7 +287,7 @@ def kill(kb):
 def lose(kb):
     """The bus loses state messages (fault injected in the controller's receiving end, the only place a test can
     choose which ones): the session must ask for them again and save everything."""
-    from primctl.knowledge import open_knowledge_base
+    from primctl.kb.store import open_knowledge_base
     from primctl.live import controller
 
     lost = []
@@ -313,7 +313,7 @@ def continue_(kb):
     """A session continuing a knowledge base: its engine's deltas must build on the state it was started from,
     not send it all again (a large message is easily lost on a busy machine)."""
     from primctl import _core
-    from primctl.knowledge import open_knowledge_base
+    from primctl.kb.store import open_knowledge_base
     from primctl.live import controller
 
     quiet = controller.Console(quiet=True)

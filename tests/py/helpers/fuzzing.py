@@ -261,7 +261,7 @@ def _read_settings(path):
 
 
 def _read_labels(path):
-    from primctl.labels import read_ground_truth
+    from primctl.evaluation.labels import read_ground_truth
     return read_ground_truth(path)
 
 

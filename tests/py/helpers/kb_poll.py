@@ -26,7 +26,7 @@ def poll_restores(path, running, at_most: int = 400, every: float = 0.0) -> tupl
     """Restores the knowledge base another process is writing, over and over (as `primctl kb info` would), until
     running() turns false or at_most restores were done; returns (restores done, the errors they gave). A file
     not created yet, or one whose creation is under way, is polled again."""
-    from primctl.knowledge import KnowledgeBaseError, open_knowledge_base
+    from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 
     done, errors = 0, []
     while running() and done < at_most:

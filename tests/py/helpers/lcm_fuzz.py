@@ -119,9 +119,9 @@ class EngineUnderTest:
 
         from primctl import data
         from primctl.config import Config
-        from primctl.engine_config import engine_config_text
+        from primctl.live.engine_config import engine_config_text
         from primctl.live.engine_process import EngineProcess
-        from primctl.learn_command import MarkerOptions, Recording
+        from primctl.pipeline.runs import MarkerOptions, Recording
         from primctl.live.controller import engine_settings
 
         options = MarkerOptions(virtual=input_kind == "markers", noise_mm=1.0, seed=1)

@@ -22,7 +22,7 @@ import numpy as np
 
 import primctl_msgs
 from primctl import data
-from primctl.knowledge import open_knowledge_base
+from primctl.kb.store import open_knowledge_base
 from primctl.live import names as bus_names
 from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.live.netns import TEST_URL as URL

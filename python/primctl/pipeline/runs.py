@@ -8,11 +8,11 @@ import sys
 import time
 
 from primctl.config import Config
-from primctl.knowledge import KnowledgeBase, KnowledgeBaseError, check_compatible, config_dict, open_knowledge_base
-from primctl.learning import LearningRun
+from primctl.kb.store import KnowledgeBase, KnowledgeBaseError, check_compatible, config_dict, open_knowledge_base
+from primctl.pipeline.learning import LearningRun
 from primctl.mocap import read_motion
-from primctl.reports import learning_report
-from primctl.segmentation import ik_channel_names, select_channel_indices, settings_for_channels, segmenter_settings
+from primctl.kb.reports import learning_report
+from primctl.pipeline.segmentation import ik_channel_names, select_channel_indices, settings_for_channels, segmenter_settings
 
 class Progress:
     """A one-line progress bar on stderr (a plain line per file when stderr is not a terminal)."""

@@ -13,7 +13,7 @@ from collections import OrderedDict
 
 from primctl.outputs import atomic_output
 from primctl.printable import shown
-from primctl.segmentation import Segmentation
+from primctl.pipeline.segmentation import Segmentation
 
 
 class ReportError(ValueError):
@@ -87,7 +87,7 @@ def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:
 
 
 def learning_report(run, segments) -> dict:
-    """The report of a learning run (a primctl.learning.LearningRun) and its segments: segments, nodes, edges."""
+    """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes, edges."""
     tree, graph = run.tree, run.graph
     nodes = []
     if tree is not None:

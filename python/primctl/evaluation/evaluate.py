@@ -8,11 +8,11 @@ import os
 
 import numpy as np
 
-from primctl.baselines import FIXED_SEGMENT_SECONDS, KERNEL_CPD_PENALTY, fixed_length_boundaries, kernel_cpd_boundaries
+from primctl.evaluation.baselines import FIXED_SEGMENT_SECONDS, KERNEL_CPD_PENALTY, fixed_length_boundaries, kernel_cpd_boundaries
 from primctl.config import Config
-from primctl.labelling import LabellingScore, score_labelling
-from primctl.labels import GroundTruth, read_ground_truth, recording_name
-from primctl.metrics import BoundaryScore, boundary_score
+from primctl.evaluation.labelling import LabellingScore, score_labelling
+from primctl.evaluation.labels import GroundTruth, read_ground_truth, recording_name
+from primctl.evaluation.metrics import BoundaryScore, boundary_score
 from primctl.mocap import read_amc
 
 UNLEARNED = -1  # label of frames whose segment was too short to learn from

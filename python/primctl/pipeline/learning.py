@@ -9,7 +9,7 @@ import numpy as np
 from primctl import _core
 from primctl.config import Config
 from primctl.mocap import Motion
-from primctl.segmentation import ik_channel_names, segmenter_settings, settings_for_channels
+from primctl.pipeline.segmentation import ik_channel_names, segmenter_settings, settings_for_channels
 
 EVENT_NAMES = {_core.EventKind.segment: "segment", _core.EventKind.primitive_formed: "primitive_formed",
                _core.EventKind.recognized: "recognized", _core.EventKind.transition: "transition"}

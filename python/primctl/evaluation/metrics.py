@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 
-from primctl.labels import GroundTruth
+from primctl.evaluation.labels import GroundTruth
 
 
 @dataclasses.dataclass

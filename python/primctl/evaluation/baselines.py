@@ -17,7 +17,7 @@ import numpy as np
 from primctl import _core
 from primctl.config import Config
 from primctl.mocap import Motion
-from primctl.segmentation import segmenter_settings
+from primctl.pipeline.segmentation import segmenter_settings
 
 KERNEL_CPD_PENALTY = 10.0
 FIXED_SEGMENT_SECONDS = 2.0

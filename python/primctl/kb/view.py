@@ -5,9 +5,9 @@ from __future__ import annotations
 import datetime
 
 from primctl.config import Config
-from primctl.knowledge import open_knowledge_base, writer_of
-from primctl.learning import LearningRun, SegmentRecord
-from primctl.reports import learning_report
+from primctl.kb.store import open_knowledge_base, writer_of
+from primctl.pipeline.learning import LearningRun, SegmentRecord
+from primctl.kb.reports import learning_report
 
 
 def describe(path) -> str:

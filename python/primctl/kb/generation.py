@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 
 from primctl import _core
-from primctl.knowledge import KnowledgeBaseError, open_knowledge_base
+from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.outputs import atomic_output
 
 

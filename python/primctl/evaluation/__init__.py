@@ -1,0 +1,1 @@
+"""Evaluation against ground truth: boundary and labelling scores, the ground-truth files, and the baselines."""
