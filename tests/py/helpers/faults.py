@@ -86,6 +86,18 @@ class Listener:
                 break
         return pings
 
+    def settle(self, value, timeout=5.0):
+        """Flow control when what the engine should count is not known exactly: pings until two answers in a row
+        agree on value(status) (its 1 Hz status alone could come in the middle of a batch)."""
+        last = [None]
+
+        def agrees(status):
+            current, previous = value(status), last[0]
+            last[0] = current
+            return current == previous
+
+        return self.ping(agrees, timeout)
+
 
 def fuzz():
     from engine_roundtrip import start_engine
@@ -93,11 +105,7 @@ def fuzz():
     config = Config()
     recording = Recording(data.recording("13_30"), MarkerOptions())
     bus = lcm.LCM(URL)
-    statuses = []
-    bus.subscribe(PREFIX + bus_names.STATUS, lambda c, d: statuses.append(primctl_msgs.engine_status_t.decode(d)))
-    listening = [True]
-    threading.Thread(target=lambda: [bus.handle_timeout(50) for _ in iter(lambda: listening[0], False)],
-                     daemon=True).start()
+    listener = Listener(bus)
     engine, _ = start_engine(recording, config)
     rng = random.Random(1)
     good = primctl_msgs.joint_frame_t()
@@ -122,29 +130,17 @@ def fuzz():
             bus.publish(channel, payload)
             packets += 1
         if i % 10 == 9:
-            # Flow control: wait until the engine has taken the batch, so the kernel's socket buffer never
-            # overflows whatever else the machine is doing: ping (it answers with its status) until two answers
-            # in a row show the same count (the 1 Hz status alone could come in the middle of a batch).
-            previous, deadline = None, time.time() + 5
-            while time.time() < deadline:
-                seen = len(statuses)
-                bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.PING))
-                answer = time.time() + 0.5
-                while len(statuses) == seen and time.time() < answer:
-                    time.sleep(0.002)
-                count = counted(statuses[-1]) if statuses else None
-                if count is not None and count == previous:
-                    break
-                previous = count
+            # Flow control: the engine has taken the batch before the next, so the kernel's socket buffer never
+            # overflows whatever else the machine is doing.
+            listener.settle(counted)
     alive_after_fuzz = engine.alive()
     # Then a real stream: learning still works.
     replay(bus, recording, speed=0, angle_scale=config.input.angle_scale, limit=1200)
     time.sleep(1.5)
     bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.SHUTDOWN))
     code = engine.stop(timeout=30)
-    time.sleep(0.3)
-    listening[0] = False
-    last = statuses[-1]
+    listener.stop()
+    last = listener.statuses[-1]
     print(json.dumps({"alive_after_fuzz": alive_after_fuzz, "exit": code, "packets": packets,
                       "dropped": counted(last), "frames": last.frames, "segments": last.segments}))
 

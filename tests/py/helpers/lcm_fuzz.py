@@ -16,7 +16,6 @@ import math
 import random
 import struct
 import sys
-import threading
 import time
 
 import numpy as np
@@ -25,6 +24,8 @@ import primctl_msgs
 from primctl.live import names as bus_names
 from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.live.netns import TEST_URL as URL
+
+from faults import Listener, input_outcomes
 
 SMALL_INT32 = range(0, 4097)  # the sizes of strings and arrays in these messages: where lengths are read
 EXTREME_INT32 = (0, -1, 1, 0x7FFFFFFF, -0x80000000, 50_000_000, 4097, 1025, 257)
@@ -131,18 +132,9 @@ class EngineUnderTest:
         self.kind, self.body, self.settings = kind, body, settings
         self.channel = PREFIX + (bus_names.MARKERS if kind == "markers" else bus_names.JOINTS_IN)
         self.bus = lcm.LCM(URL)
-        self.statuses = []
-        self.bus.subscribe(PREFIX + bus_names.STATUS,
-                           lambda c, d: self.statuses.append(primctl_msgs.engine_status_t.decode(d)))
-        self.listening = True
-        self.listener = threading.Thread(target=self._listen, daemon=True)
-        self.listener.start()
+        self.listener = Listener(self.bus)  # the engine's status messages
         self.process = EngineProcess(engine_config_text(settings, kind, URL, body=body), kept_lines=200)
         time.sleep(0.5)
-
-    def _listen(self):
-        while self.listening:
-            self.bus.handle_timeout(50)
 
     def template_messages(self) -> dict[str, bytes]:
         width = self.settings.segmentation.input_width
@@ -153,40 +145,22 @@ class EngineUnderTest:
             names, positions = ["m0", "m1"], np.zeros((2, 3))
         return templates(self.kind, width, names, positions)
 
-    def ping(self):
-        from primctl.live.replay import command_message
+    @property
+    def statuses(self):
+        return self.listener.statuses
 
-        self.bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.PING))
-
-    def drain(self, counted) -> None:
-        """Waits until the engine has taken everything sent: pings until two answers in a row agree on
-        counted(status) (its 1 Hz status alone could come in the middle of a batch)."""
-        previous, deadline = None, time.time() + 10
-        while time.time() < deadline and self.process.alive():
-            seen = len(self.statuses)
-            self.ping()
-            answer = time.time() + 0.5
-            while len(self.statuses) == seen and time.time() < answer:
-                time.sleep(0.002)
-            count = counted(self.statuses[-1]) if self.statuses else None
-            if count is not None and count == previous:
-                return
-            previous = count
+    def drain(self) -> None:
+        """Waits until the engine has taken everything sent (its input counters settle)."""
+        if self.process.alive():
+            self.listener.settle(input_outcomes, timeout=10)
 
     def stop(self) -> int:
         from primctl.live.replay import command_message
 
         self.bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.SHUTDOWN))
         code = self.process.stop(timeout=30)
-        time.sleep(0.3)
-        self.listening = False
+        self.listener.stop()
         return code
-
-
-def input_accounted(status) -> int:
-    """Every input-channel message the engine received, by what became of it."""
-    return (status.frames + status.dropped_messages + status.foreign_messages + status.rejected_frames
-            + status.out_of_order + status.handler_errors)
 
 
 def fuzz_engine(cases: int, seed: int, input_kind: str, batch: int = 20) -> dict:
@@ -221,18 +195,18 @@ def _fuzz(engine, rng, cases, seed, input_kind, batch):
             sent[name][mutation] = sent[name].get(mutation, 0) + 1
             pending += 1
         if pending >= batch:
-            engine.drain(input_accounted)
+            engine.drain()
             pending = 0
             if not engine.process.alive():
                 alive_throughout = False
                 break
-    engine.drain(input_accounted)
+    engine.drain()
     fuzz_seconds = time.perf_counter() - started
     after_fuzz = engine.statuses[-1] if engine.statuses else None
     alive_after_fuzz = engine.process.alive()
     # Then a real stream: the engine still learns.
     streamed = replay(engine.bus, engine.recording, speed=0, angle_scale=engine.config.input.angle_scale, limit=1500)
-    engine.drain(input_accounted)
+    engine.drain()
     final = engine.statuses[-1] if engine.statuses else None
     code = engine.stop()
     stderr = engine.process.stderr_text()
@@ -243,7 +217,7 @@ def _fuzz(engine, rng, cases, seed, input_kind, batch):
             "fuzz_seconds": fuzz_seconds, "packets_per_second": (cases * len(messages)) / max(fuzz_seconds, 1e-9),
             "after_fuzz": {f: getattr(after_fuzz, f) for f in fields} if after_fuzz else None,
             "final": {f: getattr(final, f) for f in fields} if final else None,
-            "accounted_after_fuzz": input_accounted(after_fuzz) if after_fuzz else None,
+            "accounted_after_fuzz": input_outcomes(after_fuzz) if after_fuzz else None,
             "streamed": streamed, "last_error": final.last_error if final else None,
             "stderr_tail": stderr[-1500:]}
 
