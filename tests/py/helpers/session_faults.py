@@ -79,7 +79,7 @@ def kb_contents(path):
             "finished": [s["finished"] is not None for s in sessions]}
 
 
-def last_json(stdout):
+def session_line(stdout):
     lines = [line for line in stdout.splitlines() if line.startswith("session:")]
     return lines[-1] if lines else ""
 
@@ -92,7 +92,7 @@ def junk(kb):
                             capture_output=True, text=True, timeout=180)
     stop.set()
     noise.join()
-    print(json.dumps({"exit": result.returncode, "session": last_json(result.stdout), "stderr": result.stderr[-2000:],
+    print(json.dumps({"exit": result.returncode, "session": session_line(result.stdout), "stderr": result.stderr[-2000:],
                       "published": counts, "kb": kb_contents(kb)}))
 
 
@@ -101,7 +101,7 @@ def two(kb1, kb2):
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             for name, kb in (("13_30", kb1), ("86_09", kb2))]
     outputs = [run.communicate(timeout=240) for run in runs]
-    print(json.dumps({"exits": [run.returncode for run in runs], "sessions": [last_json(o[0]) for o in outputs],
+    print(json.dumps({"exits": [run.returncode for run in runs], "sessions": [session_line(o[0]) for o in outputs],
                       "stderr": [o[1][-1500:] for o in outputs], "kb": [kb_contents(kb1), kb_contents(kb2)]}))
 
 
@@ -177,7 +177,7 @@ def replayed_twice(kb):
     time.sleep(1.0)
     controller.send_signal(signal.SIGINT)
     out, err = controller.communicate(timeout=60)
-    print(json.dumps({"replays": sent, "exit": controller.returncode, "session": last_json(out),
+    print(json.dumps({"replays": sent, "exit": controller.returncode, "session": session_line(out),
                       "stderr": err[-1500:], "kb": kb_contents(kb)}))
 
 
