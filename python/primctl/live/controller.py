@@ -32,16 +32,11 @@ class SessionFailed(EngineError):
 @dataclasses.dataclass
 class SessionSummary:
     frames_sent: int = 0
-    frames: int = 0
-    missing: int = 0
-    dropped: int = 0
     segments: int = 0
     formed: list = dataclasses.field(default_factory=list)
     recognized: list = dataclasses.field(default_factory=list)
     transitions: list = dataclasses.field(default_factory=list)
     engine_exit: int | None = None
-    mean_step_ms: float = 0.0
-    max_step_ms: float = 0.0
     saved_segments: int = 0
     saved_state: int = 0          # last state message saved in the knowledge base
     published_state: int = 0      # last state message the engine said it published
@@ -52,19 +47,40 @@ class SessionSummary:
     failure: str | None = None    # why the session ended early or did not save everything
     save_failed: bool = False     # ... because the knowledge base could not be written
 
+    # The engine's figures, from its last status (0 before the first).
+    @property
+    def frames(self) -> int:
+        return self.engine_status.frames if self.engine_status else 0
+
+    @property
+    def missing(self) -> int:
+        return self.engine_status.missing_frames if self.engine_status else 0
+
+    @property
+    def dropped(self) -> int:
+        return self.engine_status.dropped_messages if self.engine_status else 0
+
+    @property
+    def mean_step_ms(self) -> float:
+        return self.engine_status.mean_step_ms if self.engine_status else 0.0
+
+    @property
+    def max_step_ms(self) -> float:
+        return self.engine_status.max_step_ms if self.engine_status else 0.0
+
 
 def session_report(summary: SessionSummary, kb_path: str | None) -> str:
     """The closing line of a session: what was sent, processed, dropped, learned and saved."""
     status = summary.engine_status
-    engine = (f"{summary.frames_sent or (status.frames if status else 0)} frames sent, "
+    engine = (f"{summary.frames_sent or summary.frames} frames sent, "
               f"{status.frames} processed ({status.missing_frames} lost, {status.dropped_messages} malformed, "
               f"{status.foreign_messages} of other sessions, {status.rejected_frames} rejected, "
               f"{status.stream_restarts} stream restarts, {status.handler_errors} failed)"
               if status is not None else f"{summary.frames_sent} frames sent, no status from the engine")
     return (f"session: {engine}, {summary.segments} segments, {len(summary.formed)} primitives formed, "
             f"{len(summary.recognized)} recognitions, {sum(1 for t in summary.transitions if t[2] == 1)} new "
-            f"transitions; engine {status.mean_step_ms if status else 0.0:.3f} ms per frame (max "
-            f"{status.max_step_ms if status else 0.0:.2f}); engine exit {summary.engine_exit}"
+            f"transitions; engine {summary.mean_step_ms:.3f} ms per frame (max {summary.max_step_ms:.2f}); "
+            f"engine exit {summary.engine_exit}"
             + (f"; {summary.undecodable} undecodable and {summary.foreign} foreign messages ignored"
                if summary.undecodable or summary.foreign else "")
             + (f"; {summary.saved_segments} segments saved in {kb_path}" if kb_path else ""))
@@ -206,7 +222,8 @@ class Session:
         self.session_id = new_session_id()
         self.summary = SessionSummary()
         self.failed = threading.Event()
-        self.last_status = {"frames": 0, "time": time.monotonic()}
+        self.engine_rate = 0.0  # input frames per second the engine processes, from its last two statuses
+        self._rate_mark = (0, time.monotonic())
         self.kb = self.persistence = self.engine = self.bus = None
         self.start_state = None
         self._next_check = 0.0
@@ -318,15 +335,12 @@ class Session:
 
     def on_status(self, m) -> None:
         now = time.monotonic()
-        last = self.last_status
-        rate_now = (m.frames - last["frames"]) / max(now - last["time"], 1e-9)
-        last.update(frames=m.frames, time=now, state=m.state, state_sequence=m.state_sequence, rate=rate_now)
-        summary = self.summary
-        summary.engine_status = m
-        summary.frames, summary.missing, summary.dropped = m.frames, m.missing_frames, m.dropped_messages
-        summary.mean_step_ms, summary.max_step_ms = m.mean_step_ms, m.max_step_ms
+        frames_before, then = self._rate_mark
+        self.engine_rate = (m.frames - frames_before) / max(now - then, 1e-9)
+        self._rate_mark = (m.frames, now)
+        self.summary.engine_status = m
         if m.state == "running":
-            self.console.say(f"[engine] {m.frames} frames ({rate_now:,.0f}/s), {m.segments} segments, "
+            self.console.say(f"[engine] {m.frames} frames ({self.engine_rate:,.0f}/s), {m.segments} segments, "
                              f"{m.nodes - 1} groups, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
                              f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
                              f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
@@ -353,7 +367,7 @@ class Session:
             names.TRANSITION: (primctl_msgs.transition_event_t,
                                [self.on_transition] + ([view.transition] if view else [])),
             names.STATUS: (primctl_msgs.engine_status_t, [self.on_status] + (
-                [lambda m: view.status(m, self.last_status.get("rate", 0.0))] if view else [])),
+                [lambda m: view.status(m, self.engine_rate)] if view else [])),
             names.STATE: (primctl_msgs.state_t, [self.on_state]),
         }
         for name, (kind, handlers) in channels.items():
@@ -416,20 +430,24 @@ class Session:
         deadline = time.monotonic() + timeout
         asked = 0.0
         while (time.monotonic() < deadline and self.engine.alive() and not self.failed.is_set()
-               and self.last_status.get("state") != "finished"):
+               and self._engine_state() != "finished"):
             if time.monotonic() - asked > 1.0:
                 self._command(names.FINISH)
                 asked = time.monotonic()
             time.sleep(0.02)
         persistence = self.persistence
-        if persistence is None or self.last_status.get("state") != "finished":
+        if persistence is None or self._engine_state() != "finished":
             return
-        last = self.last_status["state_sequence"]
+        last = self.summary.engine_status.state_sequence
         while time.monotonic() < deadline and not self.failed.is_set() and not persistence.catch_up(last):
             time.sleep(0.05)
         if persistence.sequence < last and not self.failed.is_set():
             self.fail(f"the engine's state messages {persistence.sequence + 1}..{last} did not arrive; the "
                       f"knowledge base holds the state up to message {persistence.sequence}")
+
+    def _engine_state(self) -> str | None:
+        status = self.summary.engine_status
+        return status.state if status is not None else None
 
     def _listen(self, listening: threading.Event) -> None:
         while listening.is_set():
@@ -491,7 +509,8 @@ class Session:
         summary.saved_segments = self.persistence.saved
         summary.saved_state = self.persistence.sequence
         # The engine's last status can be older than its last state message.
-        summary.published_state = max(self.last_status.get("state_sequence", 0), summary.saved_state)
+        published = summary.engine_status.state_sequence if summary.engine_status is not None else 0
+        summary.published_state = max(published, summary.saved_state)
         try:
             if summary.failure is None:  # a failed session stays marked unfinished, like an interrupted one
                 self.kb.end_file(summary.segments)
