@@ -75,15 +75,15 @@ def lcm_url(text: str) -> str:
     return text
 
 
-def _integer_in(low: int, high: int):
-    """argparse type: a whole number in [low, high]."""
+def _integer_in(low: int, high: int, what: str = "a whole number", name: str = "", note: str = ""):
+    """argparse type: a whole number in [low, high] ("'x' is not <what>", "<name>N is out of range [..]<note>")."""
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"'{shown(text)}' is not a whole number") from None
+            raise argparse.ArgumentTypeError(f"'{shown(text)}' is not {what}") from None
         if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"{value} is out of range [{low}, {high}]")
+            raise argparse.ArgumentTypeError(f"{name}{value} is out of range [{low}, {high}]{note}")
         return value
     return parse
 
@@ -116,15 +116,8 @@ def channel_prefix(text: str) -> str:
     return text
 
 
-def port_number(text: str) -> int:
-    """argparse type of --view-port: 0 (any free port) to 65535."""
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{shown(text)}' is not a port number") from None
-    if not 0 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"port {port} is out of range [0, 65535] (0: any free port)")
-    return port
+# argparse type of --view-port: 0 (any free port) to 65535.
+port_number = _integer_in(0, 65535, what="a port number", name="port ", note=" (0: any free port)")
 
 
 def _number_in(low: float, high: float):
