@@ -28,15 +28,13 @@ FrameVerdict FrameClock::observe(std::int64_t frame) {
         ++counters_.used;
         return FrameVerdict::kFirst;
     }
-    // A difference that overflows int64 (2^63 - 1 after -5) is a jump far beyond any gap: a restart.
-    std::int64_t step = 0;
-    const bool overflow = __builtin_sub_overflow(frame, last_, &step);
-    if (!overflow && step >= 1 && step - 1 <= settings_.max_gap) {
-        counters_.missing = saturating_add(counters_.missing, step - 1);
-        last_ = frame;
+    if (follow(frame)) {
         counters_.used = saturating_add(counters_.used, 1);
         return FrameVerdict::kNext;
     }
+    // A difference that overflows int64 (2^63 - 1 after -5) is a jump far beyond any gap: a restart.
+    std::int64_t step = 0;
+    const bool overflow = __builtin_sub_overflow(frame, last_, &step);
     if (!overflow && step <= 0 && step >= -settings_.reorder_tolerance) {
         counters_.out_of_order = saturating_add(counters_.out_of_order, 1);
         return FrameVerdict::kLate;
@@ -48,10 +46,15 @@ FrameVerdict FrameClock::observe(std::int64_t frame) {
 }
 
 void FrameClock::pass_over(std::int64_t frame) {
+    if (started_) follow(frame);
+}
+
+bool FrameClock::follow(std::int64_t frame) {
     std::int64_t step = 0;
-    if (!started_ || __builtin_sub_overflow(frame, last_, &step) || step < 1 || step - 1 > settings_.max_gap) return;
+    if (__builtin_sub_overflow(frame, last_, &step) || step < 1 || step - 1 > settings_.max_gap) return false;
     counters_.missing = saturating_add(counters_.missing, step - 1);
     last_ = frame;
+    return true;
 }
 
 const char* to_string(FrameVerdict verdict) {

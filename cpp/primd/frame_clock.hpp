@@ -63,6 +63,10 @@ public:
     std::int64_t last() const { return last_; }
 
 private:
+    // When `frame` is next in the stream (1 to max_gap + 1 after the last): counts the numbers skipped as missing,
+    // takes it as the last and returns true.
+    bool follow(std::int64_t frame);
+
     FrameClockSettings settings_;
     FrameClockCounters counters_;
     bool started_ = false;
