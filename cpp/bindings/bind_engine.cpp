@@ -64,6 +64,7 @@ void bind_engine(py::module_& m) {
         .def_readonly("segment", &Event::segment)
         .def_readonly("start", &Event::start)
         .def_readonly("end", &Event::end)
+        .def_readonly("decided", &Event::decided)
         .def_readonly("node", &Event::node)
         .def_readonly("parent", &Event::parent)
         .def_readonly("distance", &Event::distance)

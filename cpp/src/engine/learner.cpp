@@ -156,7 +156,11 @@ void Learner::close_segment(Index end, LearnerOutput& output) {
     // next boundary closes it with them.
     RowMatrix data(cutter_.frames_before(end), cutter_.width());
     cutter_.collect(end, data);
+    const size_t first = output.events.size();
     placer_.place(cutter_.segment_start(), end, data, output);
+    const Index decided = cutter_.frames() - 1;
+    for (size_t k = first; k < output.events.size(); ++k)
+        if (output.events[k].kind == EventKind::kSegment) output.events[k].decided = decided;
     cutter_.close(end);
 }
 

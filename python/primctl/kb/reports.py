@@ -100,6 +100,7 @@ def learning_report(run, segments) -> dict:
              for e in (graph.edges if graph is not None else [])]
     return {"segments": [{"source": s.source, "start": s.start, "end": s.end,
                           "node": s.node if s.learned else None, "recognized": bool(s.recognized),
-                          "final_node": s.final_node if s.learned else None, "distance": s.distance}
+                          "final_node": s.final_node if s.learned else None, "distance": s.distance,
+                          "decided": s.decided}
                          for s in segments],
             "nodes": nodes, "edges": edges}

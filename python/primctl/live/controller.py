@@ -136,7 +136,8 @@ class Persistence:
             return
         with self.lock:
             self.pending_segments.append(SegmentRecord(self.source, m.segment, m.start_frame, m.end_frame, m.node,
-                                                       m.recognized, m.learned, m.node, m.distance))
+                                                       m.recognized, m.learned, m.node, m.distance,
+                                                       m.decided_frame))
 
     def formed(self, m) -> None:
         if self.kb is None:

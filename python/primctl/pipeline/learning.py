@@ -26,7 +26,7 @@ def event_dict(event: _core.Event, source: str) -> dict:
     out = {"kind": kind, "source": source, "segment": event.segment}
     if kind == "segment":
         out.update(start=event.start, end=event.end, node=event.node, distance=event.distance,
-                   recognized=event.recognized, learned=event.learned)
+                   recognized=event.recognized, learned=event.learned, decided=event.decided)
     elif kind == "primitive_formed":
         out.update(node=event.node, parent=event.parent, members=list(event.members))
     elif kind == "recognized":
@@ -47,6 +47,7 @@ class SegmentRecord:
     learned: bool
     final_node: int      # node it belongs to now (it moves when a group forms from it)
     distance: float = 0.0
+    decided: int = -1    # input frame whose arrival made its placement final (-1: not known)
 
 
 class LearningRun:
@@ -77,7 +78,7 @@ class LearningRun:
                 if record["kind"] == "segment":
                     segment = SegmentRecord(source, record["segment"], record["start"], record["end"],
                                             record["node"], record["recognized"], record["learned"], record["node"],
-                                            record["distance"])
+                                            record["distance"], record["decided"])
                     self.segments.append(segment)
                     by_number[segment.number] = segment
                     changed.append(segment)

@@ -39,6 +39,7 @@ struct Event {
     Index segment = -1;      // segment number in this learner (0, 1, ...)
     Index start = 0;         // input frames [start, end)
     Index end = 0;
+    Index decided = -1;      // kSegment, offline (Learner): the input frame whose arrival made it final
     int node = 0;
     int parent = -1;
     double distance = 0;

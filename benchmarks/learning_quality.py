@@ -1,0 +1,145 @@
+"""What the demonstrator is told while learning, on the bundled recordings: recognition at segment end, how
+soon decisions come, the tree's stability over repeated passes and its dependence on the order of the input.
+
+    .venv/bin/python benchmarks/learning_quality.py [--set tree.accept_factor=0.7 ...] [--quick]
+
+- One pass in the default order: recognition rate and precision (evaluation/recognition.py), decision latency
+  (median, p95), final V-measure and types learned.
+- Three orders of the four recordings (default, reversed, interleaved): final V-measure and types learned of
+  each, mean and spread.
+- Three passes over the recordings in the default order, one tree: nodes after pass 1 and pass 3,
+  recognition in pass 3 (every segment of pass 3 is of a type seen before), final V-measure after pass 1 and 3.
+--quick leaves out the orders and the passes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import copy
+import time
+
+from primctl import data
+from primctl.config import Config, ConfigError, config_from_dict
+from primctl.evaluation.evaluate import evaluate_learning, load_truths
+from primctl.evaluation.recognition import decision_latency, recognition_score
+from primctl.mocap import read_amc
+from primctl.pipeline.learning import LearningRun
+
+FRAME_RATE = 120.0
+ORDERS = {"default": ["86_01", "86_09", "13_29", "13_30"], "reversed": ["13_30", "13_29", "86_09", "86_01"],
+          "interleaved": ["13_29", "86_01", "13_30", "86_09"]}
+
+
+def segment_dicts(run: LearningRun, recording: str, first: int) -> list[dict]:
+    return [{"recording": recording, "start": s.start, "end": s.end, "node": s.node if s.learned else None,
+             "recognized": s.recognized, "final_node": s.final_node if s.learned else None, "decided": s.decided}
+            for s in run.segments[first:]]
+
+
+class Session:
+    """One tree fed recordings one after another; the segments of each pass kept apart."""
+
+    def __init__(self, config: Config, motions: dict):
+        self.run = LearningRun(config)
+        self.motions = motions
+        self.passes: list[list[tuple[str, int, int]]] = []  # per pass: (recording, first, end) segment ranges
+
+    def learn_pass(self, order: list[str]) -> None:
+        spans = []
+        for name in order:
+            first = len(self.run.segments)
+            self.run.learn(self.motions[name], name)
+            spans.append((name, first, len(self.run.segments)))
+        self.passes.append(spans)
+
+    def segments(self, passes=None) -> list[dict]:
+        out = []
+        for spans in (self.passes if passes is None else [self.passes[p] for p in passes]):
+            for name, first, end in spans:
+                out += segment_dicts(self.run, name, first)[:end - first]
+        return out
+
+    def nodes(self) -> int:
+        return len(self.run.tree.nodes)
+
+
+def final_labelling(segments: list[dict], truths, nodes: int):
+    by_recording: dict[str, list[dict]] = {}
+    for s in segments:
+        by_recording.setdefault(s["recording"], []).append(s)
+    return evaluate_learning(by_recording, truths, FRAME_RATE, node_count=nodes).total[1]
+
+
+def configured(settings: list[str]) -> Config:
+    tables: dict[str, dict] = {}
+    for item in settings:
+        key, _, value = item.partition("=")
+        table, _, field = key.partition(".")
+        if not field or not value:
+            raise SystemExit(f"--set takes TABLE.FIELD=VALUE, got {item!r}")
+        tables.setdefault(table, {})[field] = ast.literal_eval(value)  # numbers and lists
+    try:
+        return config_from_dict(tables, "--set")
+    except ConfigError as error:
+        raise SystemExit(str(error))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--set", action="append", default=[], metavar="TABLE.FIELD=VALUE")
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    config = configured(args.set)
+    truths = load_truths(data.label_files())
+    motions = {name: read_amc(data.recording(name)) for name in data.DEMO_RECORDINGS}
+    started = time.perf_counter()
+
+    one = Session(config, motions)
+    one.learn_pass(ORDERS["default"])
+    segments = one.segments()
+    score = recognition_score(segments, truths)
+    labelling = final_labelling(segments, truths, one.nodes())
+    print("one pass, default order")
+    print(f"  {score.text()}")
+    print(f"  {decision_latency(segments, FRAME_RATE).text('decision latency')}")
+    print(f"  final V-measure {labelling.v_measure:.2f}, types learned {len(labelling.types_learned)} of "
+          f"{len(labelling.types)}, {one.nodes()} nodes", flush=True)
+    if args.quick:
+        print(f"({time.perf_counter() - started:.1f} s)")
+        return
+
+    print("three orders")
+    vs, types = [], []
+    for name, order in ORDERS.items():
+        session = Session(config, motions)
+        session.learn_pass(order)
+        got = final_labelling(session.segments(), truths, session.nodes())
+        vs.append(got.v_measure)
+        types.append(len(got.types_learned))
+        print(f"  {name:<12} V {got.v_measure:.2f}, types {len(got.types_learned)} of {len(got.types)}, "
+              f"{session.nodes()} nodes, {recognition_score(session.segments(), truths).text()}", flush=True)
+    print(f"  V mean {sum(vs) / len(vs):.2f}, spread {max(vs) - min(vs):.2f}; types min {min(types)}, "
+          f"max {max(types)}")
+
+    print("three passes, default order")
+    session = Session(config, motions)
+    session.learn_pass(ORDERS["default"])
+    after_one = copy.deepcopy(session.segments([0]))
+    nodes_one = session.nodes()
+    v_one = final_labelling(after_one, truths, nodes_one).v_measure
+    session.learn_pass(ORDERS["default"])
+    session.learn_pass(ORDERS["default"])
+    everything = session.segments()
+    last = len(session.segments([2]))
+    third = recognition_score(everything, truths, counted=slice(len(everything) - last, None))
+    v_three = final_labelling(session.segments([2]), truths, session.nodes()).v_measure
+    print(f"  nodes after pass 1: {nodes_one}, after pass 3: {session.nodes()} "
+          f"(x{session.nodes() / nodes_one:.2f})")
+    print(f"  pass 3: {third.text()}")
+    print(f"  final V-measure after pass 1 {v_one:.2f}, after pass 3 {v_three:.2f}")
+    print(f"({time.perf_counter() - started:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
