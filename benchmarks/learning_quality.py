@@ -22,7 +22,8 @@ import time
 from primctl import data
 from primctl.config import Config, ConfigError, config_from_dict
 from primctl.evaluation.evaluate import evaluate_learning, load_truths
-from primctl.evaluation.recognition import decision_latency, recognition_score
+from primctl.evaluation.recognition import (decision_latency, in_progress_latency, prediction_accuracy,
+                                            recognition_score)
 from primctl.mocap import read_amc
 from primctl.pipeline.learning import LearningRun
 
@@ -33,7 +34,8 @@ ORDERS = {"default": ["86_01", "86_09", "13_29", "13_30"], "reversed": ["13_30",
 
 def segment_dicts(run: LearningRun, recording: str, first: int) -> list[dict]:
     return [{"recording": recording, "start": s.start, "end": s.end, "node": s.node if s.learned else None,
-             "recognized": s.recognized, "final_node": s.final_node if s.learned else None, "decided": s.decided}
+             "recognized": s.recognized, "final_node": s.final_node if s.learned else None, "decided": s.decided,
+             "recognizing": s.recognizing, "predicted": s.predicted}
             for s in run.segments[first:]]
 
 
@@ -103,6 +105,9 @@ def main() -> None:
     print("one pass, default order")
     print(f"  {score.text()}")
     print(f"  {decision_latency(segments, FRAME_RATE).text('decision latency')}")
+    parents = {n.id: n.parent for n in one.run.tree.nodes}
+    print(f"  {in_progress_latency(segments, truths, FRAME_RATE, parents).text()}")
+    print(f"  {prediction_accuracy(segments).text()}")
     print(f"  final V-measure {labelling.v_measure:.2f}, types learned {len(labelling.types_learned)} of "
           f"{len(labelling.types)}, {one.nodes()} nodes", flush=True)
     if args.quick:

@@ -48,6 +48,7 @@ add_library(primctl_core STATIC
   src/clustering/primitive_tree.cpp
   src/graph/primitive_graph.cpp
   src/engine/learner.cpp
+  src/engine/recognizer.cpp
   src/engine/marker_learner.cpp
   src/engine/snapshot.cpp
   src/kinematics/body_model.cpp

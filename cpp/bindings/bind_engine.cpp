@@ -31,7 +31,7 @@ void bind_setting_tables(py::module_& m) {
             }());
             return out;
         },
-        "The core's allowed ranges, {'segmentation' | 'tree' | 'learner' | 'generation': {setting: SettingRange}}: "
+        "The core's allowed ranges, {'segmentation' | 'tree' | 'recognition' | 'learner' | 'generation': {setting: SettingRange}}: "
         "the settings structs refuse values outside them (primctl::Error naming the setting, value and range).");
     (m.def("settings_text", [](const Settings& settings) { return settings_text(settings); }, py::arg("settings"),
            "The settings as primd's configuration file takes them: one '<table>.<name> = <value>' line per field."),
@@ -49,15 +49,19 @@ void bind_engine(py::module_& m) {
         .def("contains", &SettingRange::contains, py::arg("value"))
         .def_property_readonly("text", &SettingRange::text)
         .def("__repr__", [](const SettingRange& r) { return "<SettingRange " + r.name + " " + r.text() + ">"; });
+    bindings::bind_settings<RecognitionSettings>(m, "RecognitionSettings",
+                                                 "Settings of recognition while moving (see recognizer.hpp).");
     bindings::bind_settings<LearnerSettings>(m, "LearnerSettings", "Settings of the learner (see learner.hpp).");
-    bind_setting_tables<segmentation::SegmenterSettings, clustering::TreeSettings, LearnerSettings,
-                        hmm::GenerationSettings>(m);
+    bind_setting_tables<segmentation::SegmenterSettings, clustering::TreeSettings, RecognitionSettings,
+                        LearnerSettings, hmm::GenerationSettings>(m);
 
     py::enum_<EventKind>(m, "EventKind")
         .value("segment", EventKind::kSegment)
         .value("primitive_formed", EventKind::kPrimitiveFormed)
         .value("recognized", EventKind::kRecognized)
-        .value("transition", EventKind::kTransition);
+        .value("transition", EventKind::kTransition)
+        .value("recognizing", EventKind::kRecognizing)
+        .value("prediction", EventKind::kPrediction);
 
     py::class_<Event>(m, "Event")
         .def_readonly("kind", &Event::kind)
@@ -73,7 +77,10 @@ void bind_engine(py::module_& m) {
         .def_readonly("from_", &Event::from)
         .def_readonly("to", &Event::to)
         .def_readonly("count", &Event::count)
-        .def_readonly("members", &Event::members);
+        .def_readonly("members", &Event::members)
+        .def_readonly("frame", &Event::frame)
+        .def_readonly("probability", &Event::probability)
+        .def_readonly("next", &Event::next);
 
     py::class_<Learner>(m, "Learner", "Segmentation -> primitive tree -> primitive graph over one stream.")
         .def(py::init<const LearnerSettings&>(), py::arg("settings"))

@@ -78,7 +78,7 @@ def _mirrors(settings_class):
 
 def _to_core(self, **tables):
     """The core's settings struct of these values, after the range checks; `tables` gives the nested tables
-    (LearnerConfig: segmentation=, tree=), every one of them."""
+    (LearnerConfig: segmentation=, tree=, recognition=), every one of them."""
     table = self.core_settings.table
     nested = {f["name"] for f in self.core_settings.fields() if f["type"] == "table"}
     if set(tables) != nested:
@@ -116,10 +116,15 @@ class TreeConfig:
     """The C++ clustering::TreeSettings (cpp/include/primctl/clustering/primitive_tree.hpp)."""
 
 
+@_mirrors(_core.RecognitionSettings)
+class RecognitionConfig:
+    """The C++ engine::RecognitionSettings (cpp/include/primctl/engine/recognizer.hpp): recognition while moving."""
+
+
 @_mirrors(_core.LearnerSettings)
 class LearnerConfig:
-    """The C++ engine::LearnerSettings' own fields (cpp/include/primctl/engine/learner.hpp); its segmentation and
-    tree are the tables above: to_core(segmentation=..., tree=...)."""
+    """The C++ engine::LearnerSettings' own fields (cpp/include/primctl/engine/learner.hpp); its segmentation, tree
+    and recognition are the tables above: to_core(segmentation=..., tree=..., recognition=...)."""
 
 
 def _value_text(value) -> str:
@@ -177,6 +182,7 @@ class Config:
     input: InputConfig = dataclasses.field(default_factory=InputConfig)
     segmentation: SegmenterConfig = dataclasses.field(default_factory=SegmenterConfig)
     tree: TreeConfig = dataclasses.field(default_factory=TreeConfig)
+    recognition: RecognitionConfig = dataclasses.field(default_factory=RecognitionConfig)
     learner: LearnerConfig = dataclasses.field(default_factory=LearnerConfig)
     # Fields the file set explicitly, per table (a default is not an explicit choice).
     explicit: dict[str, set[str]] = dataclasses.field(default_factory=dict)
@@ -184,7 +190,8 @@ class Config:
 
 # Filled from the recording and the [input] table, never written by hand.
 _DERIVED_SEGMENTER_FIELDS = {"input_width", "channels", "channel_scale"}
-_TABLES = {"input": InputConfig, "segmentation": SegmenterConfig, "tree": TreeConfig, "learner": LearnerConfig}
+_TABLES = {"input": InputConfig, "segmentation": SegmenterConfig, "tree": TreeConfig,
+           "recognition": RecognitionConfig, "learner": LearnerConfig}
 
 
 def _check_type(where: str, value: Any, annotation: str) -> Any:

@@ -35,12 +35,15 @@ def test_to_core_round_trips_every_field():
 
 
 def test_learner_config_to_core_takes_its_nested_tables():
-    from primctl.config import LearnerConfig, TreeConfig
+    from primctl.config import LearnerConfig, RecognitionConfig, TreeConfig
 
     segmentation, tree = SegmenterConfig(input_width=3).to_core(), TreeConfig(tightness=0.3).to_core()
-    core = LearnerConfig(max_segment_frames=77).to_core(segmentation=segmentation, tree=tree)
-    assert (core.max_segment_frames, core.segmentation.input_width, core.tree.tightness) == (77, 3, 0.3)
-    with pytest.raises(TypeError, match=r"takes the tables \['segmentation', 'tree'\], got \['tree'\]"):
+    recognition = RecognitionConfig(max_leaves=5).to_core()
+    core = LearnerConfig(max_segment_frames=77).to_core(segmentation=segmentation, tree=tree, recognition=recognition)
+    assert (core.max_segment_frames, core.segmentation.input_width, core.tree.tightness,
+            core.recognition.max_leaves) == (77, 3, 0.3, 5)
+    with pytest.raises(TypeError,
+                       match=r"takes the tables \['recognition', 'segmentation', 'tree'\], got \['tree'\]"):
         LearnerConfig().to_core(tree=tree)
 
 
@@ -85,10 +88,11 @@ def test_to_core_refuses_a_value_out_of_range_before_the_core_sees_it():
 
 def test_every_numeric_setting_mirrored_from_the_core_has_the_core_s_range():
     # One definition: a field the C++ struct gains reaches the Python checks with its range, or this fails.
-    from primctl.config import LearnerConfig, TreeConfig
+    from primctl.config import LearnerConfig, RecognitionConfig, TreeConfig
 
     ranges = _core.setting_ranges()
-    for table, section in (("segmentation", SegmenterConfig), ("tree", TreeConfig), ("learner", LearnerConfig)):
+    for table, section in (("segmentation", SegmenterConfig), ("tree", TreeConfig),
+                           ("recognition", RecognitionConfig), ("learner", LearnerConfig)):
         for field in dataclasses.fields(section):
             core = ranges[table].get(field.name)
             if field.name in ("channels", "invalid_frames"):
@@ -103,7 +107,8 @@ def test_every_numeric_setting_mirrored_from_the_core_has_the_core_s_range():
 # --- One field table per settings struct (PRIMCTL_SETTINGS_TABLE next to each C++ struct): everything below follows
 # from it, and these tests check that it does, so that a field cannot reach one place and miss another.
 
-SETTINGS_CLASSES = (_core.SegmenterSettings, _core.TreeSettings, _core.LearnerSettings, _core.GenerationSettings)
+SETTINGS_CLASSES = (_core.SegmenterSettings, _core.TreeSettings, _core.RecognitionSettings, _core.LearnerSettings,
+                    _core.GenerationSettings)
 
 
 def _walk(settings_class):
@@ -132,9 +137,9 @@ def test_the_bindings_expose_exactly_the_field_table():
 
 
 def test_the_dataclasses_are_the_field_tables():
-    from primctl.config import LearnerConfig, TreeConfig
+    from primctl.config import LearnerConfig, RecognitionConfig, TreeConfig
 
-    for section in (SegmenterConfig, TreeConfig, LearnerConfig):
+    for section in (SegmenterConfig, TreeConfig, RecognitionConfig, LearnerConfig):
         table = [f for f in section.core_settings.fields() if f["type"] != "table"]
         fields = dataclasses.fields(section)
         assert [f.name for f in fields] == [f["name"] for f in table]
@@ -150,7 +155,7 @@ def test_the_engine_configuration_spells_out_every_field_of_every_table():
     from primctl.live.engine_config import engine_config_text
 
     text = engine_config_text(_core.LearnerSettings(), "joints")
-    tables = ("segmentation", "tree", "learner")
+    tables = ("segmentation", "tree", "recognition", "learner")
     keys = [line.split(" = ")[0] for line in text.splitlines() if line.split(".")[0] in tables]
     assert keys == [key for key, _ in _walk(_core.LearnerSettings)]
 
@@ -165,7 +170,7 @@ def _other_value(field):
     if field.type == "int":
         candidates = [default + 1, default - 1]
     else:
-        candidates = [default * 1.1 + 0.1, (allowed.low + allowed.high) / 3]
+        candidates = [default * 1.1 + 0.1, (allowed.low + allowed.high) / 3, (allowed.low + default) / 2]
     return next(value for value in candidates if value in allowed)
 
 

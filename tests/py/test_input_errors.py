@@ -202,7 +202,7 @@ def test_every_numeric_setting_has_a_range():
 
     from primctl.config import Config
 
-    for table in ("input", "segmentation", "tree", "learner"):
+    for table in ("input", "segmentation", "tree", "recognition", "learner"):
         for field in dataclasses.fields(getattr(Config(), table)):
             if (table, field.name) == ("segmentation", "channels"):
                 continue  # indices chosen from the recording, never read from a file (the core checks each < width)

@@ -59,3 +59,33 @@ def test_learning_run_events_are_consistent_with_the_tree_and_graph():
     for s in run.segments:
         if s.final_node > 0:
             assert s.number in [m.segment for m in run.tree.node(s.final_node).members]
+
+
+def test_recognition_while_moving_and_predictions_reach_the_segments_and_the_report():
+    from primctl.kb.reports import learning_report
+
+    run = LearningRun(Config())
+    events = run.learn(read_amc(data.recording("86_01")), "86_01")
+    told = [e for e in events if e["kind"] == "recognizing"]
+    assert told, "nothing recognized while moving"
+    node_ids = {n.id for n in run.tree.nodes}
+    for e in told:
+        assert e["start"] <= e["frame"] and 0.5 < e["probability"] <= 1.0
+        assert e["node"] == -1 or e["node"] in node_ids
+    # Each report is kept by the segment it was told in, in order, none lost.
+    kept = [entry for s in run.segments for entry in s.recognizing]
+    assert kept == [[e["frame"], e["node"], e["probability"], e["start"]] for e in told]
+    for s in run.segments:
+        assert all(s.start <= entry[0] < s.end for entry in s.recognizing)
+    # A prediction after every segment placed in a primitive, from that primitive.
+    predictions = {e["segment"]: e for e in events if e["kind"] == "prediction"}
+    placed = [s for s in run.segments if s.learned and s.node > 0]
+    assert placed and sorted(predictions) == [s.number for s in placed]
+    for s in placed:
+        assert predictions[s.number]["node"] == s.node
+        assert s.predicted == predictions[s.number]["next"] and 1 <= len(s.predicted) <= 3
+        probabilities = [p for _, p in s.predicted]
+        assert probabilities == sorted(probabilities, reverse=True) and all(0 < p <= 1 for p in probabilities)
+    report = learning_report(run, run.segments)
+    assert [r["recognizing"] for r in report["segments"]] == [s.recognizing for s in run.segments]
+    assert [r["predicted"] for r in report["segments"]] == [s.predicted for s in run.segments]

@@ -66,3 +66,70 @@ def test_decision_latency_runs_from_a_segments_end_to_the_frame_that_decided_it(
     latency = decision_latency(segments, frame_rate=120.0)
     assert latency.seconds == [0.5, 1.0]
     assert latency.quantile(0.5) == 0.75
+
+
+def test_subtree_types_give_a_node_above_the_leaves_what_its_leaves_are():
+    from primctl.evaluation.recognition import subtree_types
+
+    segments = [seg(0, 2, True), seg(1, 3, True), seg(2, 3, True)]
+    parents = {1: 0, 2: 1, 3: 1}
+    got = subtree_types(segments, ["a", "b", "b"], parents)
+    assert got == {1: "b", 2: "a", 3: "b"}
+    assert subtree_types(segments, ["a", "b", "b"], None) == {2: "a", 3: "b"}
+
+
+def told(k, *entries):
+    """A segment told `entries` ((offset into it in frames, node), ...) while it went on."""
+    s = seg(k, 1, True)
+    s["recognizing"] = [[100 * k + offset, node, 0.95, 100 * k] for offset, node in entries]
+    return s
+
+
+def test_in_progress_latency_runs_from_a_segments_start_to_its_first_correct_report():
+    from primctl.evaluation.recognition import in_progress_latency
+
+    t = {"r": truth(["a"] * 6 + ["b"] * 3)}
+    # nodes 1 ("a") and 2 ("b"): segments 0-2 and 6-8 are the first of their type (not scored)
+    segments = [told(0), told(1), told(2), told(3, (59, 1)), told(4, (10, 2), (29, 1)), told(5),
+                told(6, (5, 1)), told(7), told(8)]
+    for s in segments[6:]:
+        s["node"] = s["final_node"] = 2
+    got = in_progress_latency(segments, t, frame_rate=100.0)
+    assert got.eligible == 3                  # segments 3, 4 and 5
+    assert got.latencies.seconds == [0.6, 0.3]  # (59 + 1) / 100, then the second report of segment 4
+    assert got.told == 2 and abs(got.share - 2 / 3) < 1e-12
+    assert (got.reports, got.correct_reports) == (3, 2)
+    assert got.shown == 3  # segment 5 told nothing: segment 4's last report ("a") still on show
+    assert (got.new, got.new_forced) == (6, 1)  # segment 6 ("b", not known yet) was told "a"
+    assert "median 0.45 s" in got.text()
+
+
+def test_a_report_of_no_known_primitive_is_no_recognition():
+    from primctl.evaluation.recognition import in_progress_latency
+
+    t = {"r": truth(["a"] * 5)}
+    segments = [told(k) for k in range(4)] + [told(4, (20, -1))]
+    got = in_progress_latency(segments, t, frame_rate=100.0)
+    assert (got.eligible, got.told, got.reports, got.shown) == (2, 0, 0, 0)
+
+
+def predicted(k, node, *next_nodes):
+    s = seg(k, node, True)
+    s["predicted"] = [[n, 0.5] for n in next_nodes]
+    return s
+
+
+def test_prediction_accuracy_compares_the_next_primitive_with_the_predicted_and_the_most_frequent():
+    from primctl.evaluation.recognition import prediction_accuracy
+
+    segments = [predicted(0, 1, 2), predicted(1, 2, 1, 3), predicted(2, 1, 3, 1), predicted(3, 1),
+                predicted(4, 0), predicted(5, 2, 2), seg(6, None, False), predicted(7, 2)]
+    got = prediction_accuracy(segments)
+    # pairs: 1->2 (predicted first), 2->1 (first), 1->1 (second), 2->2 (first; the blip passed over); 1 -> root
+    # ends a pair; the last segment has no next one
+    assert (got.pairs, got.top1, got.top3) == (4, 3, 4)
+    # most frequent so far (ties: the latest placed): [1] for 1->2 (missed), [2, 1] for 2->1, [1, 2] for 1->1 and
+    # [1, 2] for 2->2
+    assert (got.baseline_top1, got.baseline_top3) == (1, 3)
+    assert got.rate(got.top1) == 0.75
+    assert "top-1 0.75" in got.text() and "most frequent so far: 0.25" in got.text()

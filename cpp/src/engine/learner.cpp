@@ -1,5 +1,8 @@
 #include "primctl/engine/learner.hpp"
 
+#include <algorithm>
+#include <map>
+
 #include "primctl/common/error.hpp"
 
 namespace primctl::engine {
@@ -59,6 +62,16 @@ void SegmentCutter::collect(Index end, Eigen::Ref<RowMatrix> rows) const {
     for (Index i = 0; i < count; ++i) rows.row(i) = ring_.row((oldest_ + i) % ring_.rows());
 }
 
+Index SegmentCutter::first_kept_from(Index frame) const {
+    Index low = 0, high = kept_;  // input frames increase along the ring
+    while (low < high) {
+        const Index middle = low + (high - low) / 2;
+        if (kept_source(middle) < frame) low = middle + 1;
+        else high = middle;
+    }
+    return low;
+}
+
 void SegmentCutter::close(Index end) {
     const Index count = frames_before(end);
     oldest_ = (oldest_ + count) % ring_.rows();
@@ -66,12 +79,24 @@ void SegmentCutter::close(Index end) {
     segment_start_ = end;
 }
 
-SegmentPlacer::SegmentPlacer(const LearnerSettings&, clustering::PrimitiveTree tree, graph::PrimitiveGraph graph,
-                             int last_primitive, Index first_segment)
-    : tree_(std::move(tree)), graph_(std::move(graph)), last_primitive_(last_primitive), next_segment_(first_segment) {
+SegmentPlacer::SegmentPlacer(const LearnerSettings& settings, clustering::PrimitiveTree tree,
+                             graph::PrimitiveGraph graph, int last_primitive, Index first_segment)
+    : recognition_(validate(settings.recognition)),
+      max_states_(settings.tree.group_states),
+      tree_(std::move(tree)),
+      graph_(std::move(graph)),
+      last_primitive_(last_primitive),
+      next_segment_(first_segment) {
     require(first_segment >= 0, "first_segment must be >= 0, got ", first_segment);
     require(last_primitive == -1 || graph_.has_node(last_primitive), "last primitive ", last_primitive,
             " is not in the graph");
+    update_recognition_models();
+}
+
+void SegmentPlacer::update_recognition_models() {
+    if (recognition_.max_leaves == 0) return;
+    if (RecognitionModels::still_current(recognition_models_.get(), tree_, recognition_, max_states_)) return;
+    recognition_models_ = RecognitionModels::of_tree(tree_, recognition_, max_states_);
 }
 
 void SegmentPlacer::place(Index start, Index end, const RowMatrix& data, LearnerOutput& output) {
@@ -80,6 +105,7 @@ void SegmentPlacer::place(Index start, Index end, const RowMatrix& data, Learner
     const Index number = next_segment_;
     const clustering::Placement placement = tree_.insert(number, data);
     ++next_segment_;
+    update_recognition_models();
 
     Event segment;
     segment.kind = EventKind::kSegment;
@@ -125,6 +151,17 @@ void SegmentPlacer::place(Index start, Index end, const RowMatrix& data, Learner
         output.events.push_back(e);
     }
     last_primitive_ = placement.node;
+    Event prediction;
+    prediction.kind = EventKind::kPrediction;
+    prediction.segment = number;
+    prediction.node = placement.node;
+    // Backed off to how often each primitive was placed: the next one is often the same again, or one done
+    // lately, which the counted transitions of a new primitive do not tell yet.
+    std::map<int, double> placed;
+    for (const auto& n : tree_.nodes())
+        if (n.id != 0 && n.placements > 0) placed[n.id] = double(n.placements);
+    prediction.next = graph_.most_likely_next(placement.node, kPredictedPrimitives, 1.0, placed);
+    output.events.push_back(prediction);
 }
 
 Learner::Learner(const LearnerSettings& settings)
@@ -134,12 +171,41 @@ Learner::Learner(const LearnerSettings& settings, clustering::PrimitiveTree tree
                  int last_primitive, Index first_segment)
     : settings_(settings),
       cutter_(settings),
-      placer_(settings, std::move(tree), std::move(graph), last_primitive, first_segment) {}
+      placer_(settings, std::move(tree), std::move(graph), last_primitive, first_segment),
+      recognizer_(settings.recognition, settings.tree.group_states, cutter_.width()) {}
+
+namespace {
+// The placer's newest snapshot, held (in `held`) while the recognizer uses it.
+class PlacerModels final : public RecognitionModelsSource {
+public:
+    PlacerModels(const SegmentPlacer& placer, std::shared_ptr<const RecognitionModels>& held)
+        : placer_(placer), held_(held) {}
+    const RecognitionModels* acquire() override {
+        held_ = placer_.recognition_models();
+        return held_.get();
+    }
+
+private:
+    const SegmentPlacer& placer_;
+    std::shared_ptr<const RecognitionModels>& held_;
+};
+}  // namespace
 
 segmentation::StepStatus Learner::step(const double* frame, int width, LearnerOutput& output) {
     output.events.clear();
     const auto status = cutter_.step(frame, width);
     for (Index boundary : cutter_.boundaries()) close_segment(boundary, output);
+    PlacerModels models(placer_, recognizer_models_);
+    if (recognizer_.step(cutter_, models)) {
+        const Recognition& r = recognizer_.recognition();
+        Event e;
+        e.kind = EventKind::kRecognizing;
+        e.start = r.start;
+        e.frame = r.frame;
+        e.node = r.node;
+        e.probability = r.probability;
+        output.events.push_back(e);
+    }
     return status;
 }
 

@@ -1,5 +1,6 @@
 #include "primctl/graph/primitive_graph.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <queue>
@@ -14,6 +15,7 @@ void PrimitiveGraph::add_node(int node) { nodes_[node] = true; }
 Index PrimitiveGraph::observe(int from, int to) {
     require(has_node(from) && has_node(to), "transition ", from, " -> ", to, " between unknown primitives");
     ++out_total_[from];
+    ++in_total_[to];
     return ++out_[from][to];
 }
 
@@ -41,6 +43,35 @@ double PrimitiveGraph::probability(int from, int to) const {
     const auto total = out_total_.find(from);
     if (total == out_total_.end() || total->second == 0) return 0.0;
     return double(count(from, to)) / double(total->second);
+}
+
+std::vector<Successor> PrimitiveGraph::most_likely_next(int from, int count, double prior,
+                                                        const std::map<int, double>& base) const {
+    require(count >= 0, "count must be >= 0, got ", count);
+    require(prior >= 0 && std::isfinite(prior), "prior must be a finite number >= 0, got ", prior);
+    // q: the base given, else the share of the transitions that went to each node.
+    std::map<int, double> shares;
+    for (const auto& [node, weight] : base.empty() ? std::map<int, double>() : base)
+        if (has_node(node) && weight > 0 && std::isfinite(weight)) shares[node] = weight;
+    if (shares.empty())
+        for (const auto& [node, n] : in_total_) shares[node] = double(n);
+    double all = 0.0;
+    for (const auto& [_, weight] : shares) all += weight;
+    const auto total = out_total_.find(from);
+    const double from_count = total == out_total_.end() ? 0.0 : double(total->second);
+    std::vector<Successor> out;
+    if (from_count + prior * (all > 0) == 0.0) return out;
+    const auto targets = out_.find(from);
+    if (targets != out_.end())
+        for (const auto& [to, _] : targets->second) shares.emplace(to, 0.0);
+    for (const auto& [to, weight] : shares)  // by node number
+        out.push_back({to, (double(this->count(from, to)) + (all > 0 ? prior * weight / all : 0.0)) /
+                               (from_count + (all > 0 ? prior : 0.0))});
+    // Stable: equally likely ones stay in node order.
+    std::stable_sort(out.begin(), out.end(),
+                     [](const Successor& a, const Successor& b) { return a.probability > b.probability; });
+    if (static_cast<int>(out.size()) > count) out.resize(static_cast<size_t>(count));
+    return out;
 }
 
 std::vector<int> PrimitiveGraph::most_likely_path(int from, int to) const {
@@ -102,6 +133,7 @@ PrimitiveGraph PrimitiveGraph::restore(const std::vector<int>& nodes, const std:
         require(e.count >= 1, "saved edge ", e.from, " -> ", e.to, " has count ", e.count);
         g.out_[e.from][e.to] = e.count;
         g.out_total_[e.from] += e.count;
+        g.in_total_[e.to] += e.count;
     }
     return g;
 }

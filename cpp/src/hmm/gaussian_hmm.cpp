@@ -14,26 +14,6 @@ namespace {
 constexpr double kNegativeInfinity = -std::numeric_limits<double>::infinity();
 constexpr double kLogTwoPi = 1.8378770664093453;
 
-// The non-zero entries of the transition matrix, by destination and by origin: the passes only visit these
-// (two per state for a left-to-right model).
-struct Transition {
-    int state;
-    double probability;
-    double log_probability;
-};
-struct SparseTransitions {
-    std::vector<std::vector<Transition>> into;  // into[k]: (j, a_jk)
-    std::vector<std::vector<Transition>> from;  // from[j]: (k, a_jk)
-    explicit SparseTransitions(const Matrix& a) : into(a.rows()), from(a.rows()) {
-        for (int j = 0; j < a.rows(); ++j)
-            for (int k = 0; k < a.cols(); ++k)
-                if (a(j, k) > 0) {
-                    into[k].push_back({j, a(j, k), std::log(a(j, k))});
-                    from[j].push_back({k, a(j, k), std::log(a(j, k))});
-                }
-    }
-};
-
 void check_sequence(const GaussianHmm& model, const ConstSequence& sequence) {
     require(sequence.cols() == model.dimension(), "sequence has ", sequence.cols(), " values per frame, the model ",
             model.dimension());
@@ -45,10 +25,43 @@ void check_sequence(const GaussianHmm& model, const ConstSequence& sequence) {
 constexpr double kLargest = 1e300;
 constexpr double kLargestExponent = 690.0;
 
+// One frame of the scaled forward recursion: from the predicted state probabilities P(s_t | o_0..o_t-1) and the
+// frame's log emissions, alpha = P(s_t | o_0..o_t) and the scaled emissions e(k) = P(o_t | s_t = k) /
+// P(o_t | o_0..o_t-1) the backward pass reuses; returns log P(o_t | o_0..o_t-1). The emissions are shifted by the
+// largest one among the states the frame can be in, so nothing underflows where it matters, whatever the
+// dimension or the distance of the data from the model. `emission` may be `log_emission` itself (each entry is
+// read before it is written). forward() and ForwardFilter::step() both take their frames through here.
+template <typename Predicted, typename LogEmission, typename Alpha, typename Emission>
+double forward_update(const Predicted& predicted, const LogEmission& log_emission, Alpha alpha, Emission emission) {
+    const Index K = predicted.size();
+    double shift = kNegativeInfinity;
+    for (Index k = 0; k < K; ++k)
+        if (predicted[k] > 0) shift = std::max(shift, log_emission[k]);
+    if (shift == kNegativeInfinity) return kNegativeInfinity;  // no state can produce this frame
+    double sum = 0.0;
+    for (Index k = 0; k < K; ++k) {
+        const double e = std::exp(std::min(log_emission[k] - shift, kLargestExponent));
+        emission[k] = e;
+        alpha[k] = predicted[k] * e;
+        sum += alpha[k];
+    }
+    alpha /= sum;
+    emission = (emission / sum).cwiseMin(kLargest);
+    return shift + std::log(sum);
+}
+
+// P(s_t | o_0..o_t-1) from alpha(t-1).
+template <typename Alpha, typename Predicted>
+void forward_predict(const SparseTransitions& sparse, const Alpha& previous, Predicted& predicted) {
+    for (size_t k = 0; k < sparse.into.size(); ++k) {
+        double sum = 0.0;
+        for (const Transition& in : sparse.into[k]) sum += previous[in.state] * in.probability;
+        predicted[static_cast<Index>(k)] = sum;
+    }
+}
+
 // Scaled forward pass: alpha(t) = P(s_t | o_0..o_t), scale(t) = log P(o_t | o_0..o_t-1), and the scaled
-// emissions e(t, k) = P(o_t | s_t = k) / P(o_t | o_0..o_t-1) the backward pass reuses. Each frame's emissions
-// are shifted by the largest one among the states the frame can be in, so nothing underflows where it
-// matters, whatever the dimension or the distance of the data from the model. Returns log P(O).
+// emissions of forward_update(). Returns log P(O).
 double forward(const GaussianHmm& model, const SparseTransitions& sparse, const ConstSequence& sequence,
                Workspace& w) {
     const Index T = sequence.rows();
@@ -60,30 +73,12 @@ double forward(const GaussianHmm& model, const SparseTransitions& sparse, const 
     w.predicted.resize(K);
     double total = 0.0;
     for (Index t = 0; t < T; ++t) {
-        if (t == 0) {
-            w.predicted = model.start;
-        } else {
-            for (int k = 0; k < K; ++k) {
-                double sum = 0.0;
-                for (const Transition& in : sparse.into[k]) sum += w.alpha(t - 1, in.state) * in.probability;
-                w.predicted[k] = sum;
-            }
-        }
-        double shift = kNegativeInfinity;
-        for (int k = 0; k < K; ++k)
-            if (w.predicted[k] > 0) shift = std::max(shift, w.log_emission(t, k));
-        if (shift == kNegativeInfinity) return kNegativeInfinity;  // no state can produce this frame
-        double sum = 0.0;
-        for (int k = 0; k < K; ++k) {
-            const double e = std::exp(std::min(w.log_emission(t, k) - shift, kLargestExponent));
-            w.emission(t, k) = e;
-            w.alpha(t, k) = w.predicted[k] * e;
-            sum += w.alpha(t, k);
-        }
-        w.alpha.row(t) /= sum;
-        w.emission.row(t) = (w.emission.row(t) / sum).cwiseMin(kLargest);
-        w.scale[t] = shift + std::log(sum);
-        total += w.scale[t];
+        if (t == 0) w.predicted = model.start;
+        else forward_predict(sparse, w.alpha.row(t - 1), w.predicted);
+        const double scale = forward_update(w.predicted, w.log_emission.row(t), w.alpha.row(t), w.emission.row(t));
+        if (scale == kNegativeInfinity) return kNegativeInfinity;
+        w.scale[t] = scale;
+        total += scale;
     }
     return total;
 }
@@ -103,6 +98,40 @@ void backward(const GaussianHmm& model, const SparseTransitions& sparse, Index T
 }
 
 }  // namespace
+
+SparseTransitions::SparseTransitions(const Matrix& a) : into(a.rows()), from(a.rows()) {
+    for (int j = 0; j < a.rows(); ++j)
+        for (int k = 0; k < a.cols(); ++k)
+            if (a(j, k) > 0) {
+                into[k].push_back({j, a(j, k), std::log(a(j, k))});
+                from[j].push_back({k, a(j, k), std::log(a(j, k))});
+            }
+}
+
+ForwardFilter::ForwardFilter(const GaussianHmm& model) : start_(model.start), transitions_(model.transition) {
+    model.validate();
+    // The terms of log_emission().
+    inverse_variances_ = model.variances.cwiseInverse();
+    constant_ = -0.5 * ((model.variances.array().log() + kLogTwoPi).rowwise().sum() +
+                        (model.means.array().square() * inverse_variances_.array()).rowwise().sum());
+    means_over_variances_ = model.means.cwiseProduct(inverse_variances_);
+}
+
+double ForwardFilter::step(const double* frame, bool first, double* alpha, double* scratch) const {
+    const int K = states();
+    const Index D = dimension();
+    Eigen::Map<Vector> state(alpha, K), predicted(scratch, K), emission(scratch + K, K);
+    for (int k = 0; k < K; ++k) {
+        const double* inverse = inverse_variances_.row(k).data();
+        const double* mean = means_over_variances_.row(k).data();
+        double sum = constant_[k];
+        for (Index d = 0; d < D; ++d) sum += frame[d] * (mean[d] - 0.5 * frame[d] * inverse[d]);
+        emission[k] = sum;  // the log emission, replaced by the scaled one
+    }
+    if (first) predicted = start_;
+    else forward_predict(transitions_, state, predicted);
+    return forward_update(predicted, emission, state, emission);  // alpha untouched when it returns -inf
+}
 
 void GaussianHmm::validate() const {
     const int K = states();

@@ -111,3 +111,133 @@ def decision_latency(segments: list[dict], frame_rate: float) -> Latencies:
     """Stream time from a segment's end to the input frame that made its placement final."""
     return Latencies([(s["decided"] + 1 - s["end"]) / frame_rate for s in segments
                       if s.get("decided", -1) is not None and s.get("decided", -1) >= 0])
+
+
+def subtree_types(segments: list[dict], types: list[object], parents: dict[int, int] | None) -> dict[int, object]:
+    """The majority type of every node over the frames of the segments placed in it, ending in it or in a node
+    below it (each segment counted once per node): a node above the leaves, which recognition while moving may
+    name, is what the leaves under it are. Without `parents` (node -> parent): node_types."""
+    if not parents:
+        return node_types(segments, types)
+    frames: dict[int, Counter] = defaultdict(Counter)
+    for s, kind in zip(segments, types):
+        if kind is None:
+            continue
+        reached = set()
+        for node in {s.get("node"), s.get("final_node")} - {None, 0}:
+            while node is not None and node > 0 and node not in reached:
+                reached.add(node)
+                node = parents.get(node)
+        for node in reached:
+            frames[node][kind] += s["end"] - s["start"]
+    return {node: max(counts.items(), key=lambda item: (item[1], str(item[0])))[0] for node, counts in frames.items()}
+
+
+@dataclasses.dataclass
+class InProgress:
+    latencies: Latencies   # per known-type segment told correctly while it went on: its start to that report
+    eligible: int          # learned segments after the KNOWN_AFTER-th of their type
+    reports: int           # "recognizing N" during them (N a known node)
+    correct_reports: int   # of those, N's majority type is the segment's
+    new: int               # learned segments up to the KNOWN_AFTER-th of their type (a motion not known yet)
+    new_forced: int        # of those, told a known primitive at some point while they went on
+    shown: int = 0         # eligible segments whose type the last report up to their end names (a report is
+                           # made on a change: a repetition keeps the one before on show)
+
+    @property
+    def told(self) -> int:
+        return len(self.latencies.seconds)
+
+    @property
+    def share(self) -> float:
+        return self.told / self.eligible if self.eligible else 0.0
+
+    @property
+    def report_precision(self) -> float:
+        return self.correct_reports / self.reports if self.reports else 0.0
+
+    def text(self) -> str:
+        shown = self.shown / self.eligible if self.eligible else 0.0
+        return (f"{self.latencies.text('in-progress recognition')}; told correctly before their end "
+                f"{self.share:.2f} ({self.told} of {self.eligible} known-type segments), shown at their end "
+                f"{shown:.2f}; {self.report_precision:.2f} of {self.reports} reports right; new motions told a "
+                f"known one {self.new_forced} of {self.new}")
+
+
+def in_progress_latency(segments: list[dict], truths: dict[str, GroundTruth], frame_rate: float,
+                        parents: dict[int, int] | None = None, known_after: int = KNOWN_AFTER) -> InProgress:
+    """Recognition while moving, from each segment's "recognizing" entries ([input frame, node, probability,
+    ...], told during the segment): for the learned segments after the known_after-th of their type, stream
+    time from the segment's start to the first report whose node's majority type (subtree_types) is theirs, and
+    the share told so before they end, and the share whose type is on show at their end (the last report up to
+    then, in learning order); of the reports naming a known node, the share that are right; and how many of the
+    first segments of each type (motions not known yet) were told a known primitive."""
+    types = segment_types(segments, truths)
+    majority = subtree_types(segments, types, parents)
+    seen: Counter = Counter()
+    seconds, eligible, reports, correct, new, forced, shown = [], 0, 0, 0, 0, 0, 0
+    on_show = None  # the node of the last report
+    for s, kind in zip(segments, types):
+        for entry in s.get("recognizing") or []:
+            on_show = entry[1]
+        if s.get("node") is None or kind is None:
+            continue
+        seen[kind] += 1
+        told = [entry for entry in s.get("recognizing") or [] if entry[1] is not None and entry[1] > 0]
+        if seen[kind] <= known_after:
+            new += 1
+            forced += bool(told)
+            continue
+        eligible += 1
+        shown += on_show is not None and on_show > 0 and majority.get(on_show) == kind
+        reports += len(told)
+        right = [entry for entry in told if majority.get(entry[1]) == kind]
+        correct += len(right)
+        if right:
+            seconds.append((right[0][0] + 1 - s["start"]) / frame_rate)
+    return InProgress(Latencies(seconds), eligible, reports, correct, new, forced, shown)
+
+
+@dataclasses.dataclass
+class PredictionScore:
+    pairs: int           # a segment placed in a primitive, then the next learned one placed in a primitive too
+    top1: int            # the next one's node was the first predicted
+    top3: int            # ... among those predicted (up to three)
+    baseline_top1: int   # ... the most frequent primitive so far
+    baseline_top3: int   # ... among the three most frequent so far
+
+    def rate(self, hits: int) -> float:
+        return hits / self.pairs if self.pairs else 0.0
+
+    def text(self) -> str:
+        return (f"next-primitive prediction top-1 {self.rate(self.top1):.2f}, top-3 {self.rate(self.top3):.2f} "
+                f"(most frequent so far: {self.rate(self.baseline_top1):.2f}, "
+                f"{self.rate(self.baseline_top3):.2f}; of {self.pairs})")
+
+
+def prediction_accuracy(segments: list[dict]) -> PredictionScore:
+    """After each segment placed in a primitive, was the next learned segment's primitive predicted ("predicted":
+    [[node, probability], ...], most likely first) first, or at all; next to always predicting the primitives
+    placed most often so far (ties: the most recently placed first). Segments too short to learn from are passed
+    over, as the graph passes over them; a next segment placed in no primitive ends the pair (the graph counts
+    no transition into it)."""
+    learned = [s for s in segments if s.get("node") is not None]
+    placed: Counter = Counter()
+    last_placed: dict[int, int] = {}
+    pairs = top1 = top3 = base1 = base3 = 0
+    for k, s in enumerate(learned):
+        if s["node"] == 0:
+            continue
+        placed[s["node"]] += 1
+        last_placed[s["node"]] = k
+        if k + 1 >= len(learned) or learned[k + 1]["node"] == 0:
+            continue
+        actual = learned[k + 1]["node"]
+        predicted = [entry[0] for entry in s.get("predicted") or []]
+        frequent = sorted(placed, key=lambda node: (-placed[node], -last_placed[node]))
+        pairs += 1
+        top1 += predicted[:1] == [actual]
+        top3 += actual in predicted[:3]
+        base1 += frequent[:1] == [actual]
+        base3 += actual in frequent[:3]
+    return PredictionScore(pairs, top1, top3, base1, base3)

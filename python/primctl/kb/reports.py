@@ -101,6 +101,7 @@ def learning_report(run, segments) -> dict:
     return {"segments": [{"source": s.source, "start": s.start, "end": s.end,
                           "node": s.node if s.learned else None, "recognized": bool(s.recognized),
                           "final_node": s.final_node if s.learned else None, "distance": s.distance,
-                          "decided": s.decided}
+                          "decided": s.decided, "recognizing": [list(entry) for entry in s.recognizing],
+                          "predicted": [list(entry) for entry in s.predicted]}
                          for s in segments],
             "nodes": nodes, "edges": edges}

@@ -777,7 +777,8 @@ FROZEN_TABLES = ("input", "tree")
 
 def config_dict(config: Config) -> dict:
     """The settings a knowledge base records (meta `config`)."""
-    return {table: dataclasses.asdict(getattr(config, table)) for table in ("input", "segmentation", "tree", "learner")}
+    return {table: dataclasses.asdict(getattr(config, table))
+            for table in ("input", "segmentation", "tree", "recognition", "learner")}
 
 
 def check_compatible(kb: KnowledgeBase, config: Config) -> None:

@@ -12,13 +12,16 @@ from primctl.mocap import Motion
 from primctl.pipeline.segmentation import ik_channel_names, segmenter_settings, settings_for_channels
 
 EVENT_NAMES = {_core.EventKind.segment: "segment", _core.EventKind.primitive_formed: "primitive_formed",
-               _core.EventKind.recognized: "recognized", _core.EventKind.transition: "transition"}
+               _core.EventKind.recognized: "recognized", _core.EventKind.transition: "transition",
+               _core.EventKind.recognizing: "recognizing", _core.EventKind.prediction: "prediction"}
+# Events that only observe: nothing learned changed (no knowledge-base save).
+OBSERVATIONS = {"recognizing"}
 
 
 def learner_settings(motion: Motion, config: Config, segmentation=None) -> _core.LearnerSettings:
     return config.learner.to_core(
         segmentation=segmentation if segmentation is not None else segmenter_settings(motion, config),
-        tree=config.tree.to_core())
+        tree=config.tree.to_core(), recognition=config.recognition.to_core())
 
 
 def event_dict(event: _core.Event, source: str) -> dict:
@@ -31,6 +34,10 @@ def event_dict(event: _core.Event, source: str) -> dict:
         out.update(node=event.node, parent=event.parent, members=list(event.members))
     elif kind == "recognized":
         out.update(node=event.node, distance=event.distance)
+    elif kind == "recognizing":
+        out.update(start=event.start, frame=event.frame, node=event.node, probability=event.probability)
+    elif kind == "prediction":
+        out.update(node=event.node, next=[[s.node, s.probability] for s in event.next])
     else:
         out.update(**{"from": event.from_, "to": event.to, "count": event.count})
     return out
@@ -48,6 +55,11 @@ class SegmentRecord:
     final_node: int      # node it belongs to now (it moves when a group forms from it)
     distance: float = 0.0
     decided: int = -1    # input frame whose arrival made its placement final (-1: not known)
+    # While it went on: [input frame, node (-1: none known), probability, start of the motion followed] per
+    # "recognizing" told during it (offline runs).
+    recognizing: list = dataclasses.field(default_factory=list)
+    # After it was placed in a primitive: the likeliest next ones, [node, probability], most likely first.
+    predicted: list = dataclasses.field(default_factory=list)
 
 
 class LearningRun:
@@ -70,18 +82,25 @@ class LearningRun:
 
     def _handler(self, source: str, on_step, new_events: list[dict]):
         by_number = {s.number: s for s in self.segments}
+        told = []  # "recognizing" events not yet inside a closed segment
 
         def handle(events, learner):
             records, changed = [], []
             for event in events:
                 record = event_dict(event, source)
-                if record["kind"] == "segment":
+                if record["kind"] == "recognizing":
+                    told.append([record["frame"], record["node"], record["probability"], record["start"]])
+                elif record["kind"] == "segment":
                     segment = SegmentRecord(source, record["segment"], record["start"], record["end"],
                                             record["node"], record["recognized"], record["learned"], record["node"],
                                             record["distance"], record["decided"])
+                    segment.recognizing = [entry for entry in told if segment.start <= entry[0] < segment.end]
+                    told[:] = [entry for entry in told if entry[0] >= segment.end]
                     self.segments.append(segment)
                     by_number[segment.number] = segment
                     changed.append(segment)
+                elif record["kind"] == "prediction" and record["segment"] in by_number:
+                    by_number[record["segment"]].predicted = record["next"]
                 elif record["kind"] == "primitive_formed":
                     for number in record["members"]:
                         if number in by_number:
@@ -90,7 +109,7 @@ class LearningRun:
                 records.append(record)
             new_events.extend(records)
             self.events.extend(records)
-            if on_step is not None and records:
+            if on_step is not None and any(r["kind"] not in OBSERVATIONS for r in records):
                 on_step(records, changed, learner)
 
         return handle

@@ -46,13 +46,14 @@ void expect_table_in_declaration_order() {
 TEST(SettingsTable, CountsTheFieldsOfAnAggregateOfEveryShape) {
     EXPECT_EQ(detail::aggregate_field_count<Sample>(), 5u);
     EXPECT_EQ(detail::aggregate_field_count<clustering::TreeSettings>(), 14u);
-    EXPECT_EQ(detail::aggregate_field_count<engine::LearnerSettings>(), 3u);  // nested tables count once
+    EXPECT_EQ(detail::aggregate_field_count<engine::LearnerSettings>(), 4u);  // nested tables count once
 }
 
 TEST(SettingsTable, EveryTableListsItsStructInDeclarationOrder) {
     expect_table_in_declaration_order<segmentation::SegmenterSettings>();
     expect_table_in_declaration_order<clustering::TreeSettings>();
     expect_table_in_declaration_order<engine::LearnerSettings>();
+    expect_table_in_declaration_order<engine::RecognitionSettings>();
     expect_table_in_declaration_order<hmm::GenerationSettings>();
 }
 
@@ -68,6 +69,7 @@ TEST(SettingsTable, EveryNumberHasARangeThatAllowsItsDefault) {
     check(segmentation::SegmenterSettings{1});  // input_width has no usable default: the recording decides it
     check(clustering::TreeSettings{});
     check(engine::LearnerSettings{});
+    check(engine::RecognitionSettings{});
     check(hmm::GenerationSettings{});
 }
 
@@ -113,10 +115,12 @@ TEST(SettingsTable, TextHasEveryFieldUnderItsTableAndNumbersThatReadBackExactly)
     // A number that may have a fraction looks like one.
     EXPECT_NE(text.find("tree.variance_floor = 2.0\n"), std::string::npos) << text;
     EXPECT_NE(text.find("learner.max_segment_frames = 900\n"), std::string::npos) << text;
+    EXPECT_NE(text.find("recognition.max_leaves = 32\n"), std::string::npos) << text;
     const auto at = text.find("tree.accept_factor = ") + std::string("tree.accept_factor = ").size();
     EXPECT_EQ(std::strtod(text.c_str() + at, nullptr), 1.0 / 3.0);
     size_t lines = 0;
     for (char c : text) lines += c == '\n';
     EXPECT_EQ(lines, setting_names<segmentation::SegmenterSettings>().size() +
-                         setting_names<clustering::TreeSettings>().size() + 1);
+                         setting_names<clustering::TreeSettings>().size() +
+                         setting_names<engine::RecognitionSettings>().size() + 1);
 }

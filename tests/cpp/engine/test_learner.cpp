@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <map>
+#include <set>
+
 #include "primctl/common/error.hpp"
 #include "synthetic_stream.hpp"
 
@@ -48,6 +52,9 @@ TEST(Learner, SegmentsCoverTheStreamAndRepeatedMovementsBecomePrimitives) {
                 EXPECT_EQ(e.count, learner.graph().count(e.from, e.to) > 0 ? e.count : -1);
                 ++transitions;
                 break;
+            case EventKind::kRecognizing:
+            case EventKind::kPrediction:
+                break;  // their own tests below
         }
     }
     EXPECT_EQ(expected_start, x.rows());
@@ -71,7 +78,8 @@ TEST(Learner, ContinuesFromASavedTreeWithItsSegmentNumbers) {
     Learner second(settings(), first.tree(), first.graph(), first.last_primitive(), next);
     for (Index i = 0; i < 1000; ++i) {
         second.step(x.row(i).data(), 3, out);
-        for (const Event& e : out.events) EXPECT_GE(e.segment, next);
+        for (const Event& e : out.events)
+            if (e.kind != EventKind::kRecognizing) EXPECT_GE(e.segment, next);
     }
 }
 
@@ -149,6 +157,7 @@ TEST(Learner, IsItsTwoHalvesRunTogether) {
 
         size_t k = 0, dropped = 0;
         for (const Event& e : expected) {
+            if (e.kind == EventKind::kRecognizing) continue;  // the Learner's recognizer, not run here
             if (e.kind == EventKind::kTransition && e.segment == broken) {
                 ++dropped;
                 continue;
@@ -165,5 +174,138 @@ TEST(Learner, IsItsTwoHalvesRunTogether) {
         }
         EXPECT_EQ(k, events.size());
         EXPECT_EQ(dropped, broken >= 0 ? 1u : 0u);
+    }
+}
+
+namespace {
+
+std::vector<Event> learn_all(Learner& learner, const RowMatrix& x) {
+    std::vector<Event> events;
+    LearnerOutput out;
+    for (Index i = 0; i < x.rows(); ++i) {
+        learner.step(x.row(i).data(), 3, out);
+        events.insert(events.end(), out.events.begin(), out.events.end());
+    }
+    learner.finish(out);
+    events.insert(events.end(), out.events.begin(), out.events.end());
+    return events;
+}
+
+// The movement of the synthetic stream at input frame f, and each node's: the movement most of its members'
+// frames are.
+int movement_at(Index frame, int block) { return static_cast<int>((frame / block) % 3); }
+
+std::map<int, int> node_movements(const Learner& learner, const std::vector<Event>& events, int block) {
+    std::map<Index, std::pair<Index, Index>> spans;
+    for (const Event& e : events)
+        if (e.kind == EventKind::kSegment) spans[e.segment] = {e.start, e.end};
+    std::map<int, int> out;
+    for (const auto& node : learner.tree().nodes()) {
+        if (node.id == 0) continue;
+        Index frames[3] = {0, 0, 0};
+        for (const auto& m : node.members) {
+            const auto [start, end] = spans.at(m->segment);
+            for (Index f = start; f < end; ++f) ++frames[movement_at(f, block)];
+        }
+        out[node.id] = static_cast<int>(std::max_element(frames, frames + 3) - frames);
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST(Learner, RecognitionWhileMovingOnlyObserves) {
+    // The recognizer reads the open segment and the placer's snapshots; it changes nothing the learner decides.
+    const RowMatrix x = alternating_stream(15, 240, 4);
+    Learner with(settings());
+    LearnerSettings off = settings();
+    off.recognition.max_leaves = 0;
+    Learner without(off);
+    std::vector<Event> a = learn_all(with, x), b = learn_all(without, x);
+    size_t recognizing = 0;
+    a.erase(std::remove_if(a.begin(), a.end(), [&](const Event& e) {
+                return e.kind == EventKind::kRecognizing && ++recognizing;
+            }),
+            a.end());
+    EXPECT_GT(recognizing, 5u);
+    for (const Event& e : b) EXPECT_NE(e.kind, EventKind::kRecognizing);
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t k = 0; k < a.size(); ++k) {
+        EXPECT_EQ(a[k].kind, b[k].kind);
+        EXPECT_EQ(a[k].segment, b[k].segment);
+        EXPECT_EQ(a[k].start, b[k].start);
+        EXPECT_EQ(a[k].end, b[k].end);
+        EXPECT_EQ(a[k].node, b[k].node);
+        EXPECT_EQ(a[k].distance, b[k].distance);
+    }
+    EXPECT_EQ(with.tree().nodes().size(), without.tree().nodes().size());
+}
+
+TEST(Learner, KnownMovementsAreRecognizedWhileTheyGoOn) {
+    // Three movements taking turns every 240 frames: once their primitives exist, each later block is told
+    // while it lasts, mostly as a node of its own movement, a few reports per block at most.
+    const int block = 240;
+    const RowMatrix x = alternating_stream(24, block, 5);
+    Learner learner(settings());
+    const std::vector<Event> events = learn_all(learner, x);
+    const std::map<int, int> movement = node_movements(learner, events, block);
+    Index first_primitive = -1;
+    for (const Event& e : events)
+        if (e.kind == EventKind::kPrimitiveFormed && first_primitive < 0) first_primitive = e.segment;
+    ASSERT_GE(first_primitive, 0);
+    std::map<Index, int> per_block;
+    int known = 0, right = 0;
+    std::set<Index> told;
+    for (const Event& e : events) {
+        if (e.kind != EventKind::kRecognizing) continue;
+        EXPECT_LE(e.start, e.frame);
+        EXPECT_GT(e.probability, settings().recognition.report_probability - 1e-12);
+        EXPECT_LE(e.probability, 1.0 + 1e-12);
+        ++per_block[e.frame / block];
+        if (e.node < 0) continue;
+        ASSERT_TRUE(movement.count(e.node)) << e.node;
+        ++known;
+        right += movement.at(e.node) == movement_at(e.frame, block);
+        told.insert(e.frame / block);
+    }
+    EXPECT_GE(known, 12);
+    EXPECT_GE(right, 0.8 * known) << right << " of " << known;
+    for (const auto& [b, count] : per_block) EXPECT_LE(count, 4) << "block " << b;
+    // Most blocks of the second half (every movement known by then) are told.
+    int later = 0;
+    for (Index b = 12; b < 24; ++b) later += told.count(b) > 0;
+    EXPECT_GE(later, 9);
+}
+
+TEST(Learner, ASegmentPlacedInAPrimitiveIsFollowedByThePredictionOfTheNext) {
+    const RowMatrix x = alternating_stream(18, 240, 1);
+    Learner learner(settings());
+    const std::vector<Event> events = learn_all(learner, x);
+    int predictions = 0, named = 0;
+    for (size_t k = 0; k < events.size(); ++k) {
+        const Event& e = events[k];
+        if (e.kind != EventKind::kPrediction) continue;
+        ++predictions;
+        // After its segment's events, from the node the segment was placed in.
+        Index segment_at = -1;
+        for (size_t j = k; j-- > 0;)
+            if (events[j].kind == EventKind::kSegment) { segment_at = static_cast<Index>(j); break; }
+        ASSERT_GE(segment_at, 0);
+        EXPECT_EQ(events[segment_at].segment, e.segment);
+        EXPECT_EQ(events[segment_at].node, e.node);
+        EXPECT_GT(e.node, 0);
+        EXPECT_LE(e.next.size(), size_t(kPredictedPrimitives));
+        for (size_t i = 1; i < e.next.size(); ++i) EXPECT_GE(e.next[i - 1].probability, e.next[i].probability);
+        named += !e.next.empty();
+    }
+    EXPECT_GE(predictions, 8);
+    EXPECT_GE(named, 4);
+    // The last prediction is what the final graph says.
+    for (auto it = events.rbegin(); it != events.rend(); ++it) {
+        if (it->kind != EventKind::kPrediction) continue;
+        const auto expected = learner.graph().most_likely_next(it->node, kPredictedPrimitives);
+        ASSERT_EQ(it->next.size(), expected.size());
+        for (size_t i = 0; i < expected.size(); ++i) EXPECT_EQ(it->next[i].node, expected[i].node);
+        break;
     }
 }

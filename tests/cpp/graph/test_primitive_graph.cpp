@@ -76,3 +76,43 @@ TEST(PrimitiveGraph, RestoreKeepsCounts) {
     EXPECT_DOUBLE_EQ(r.probability(3, 4), 1.0);
     EXPECT_THROW(PrimitiveGraph::restore({1}, {{1, 2, 1}}), Error);
 }
+
+TEST(PrimitiveGraph, TheMostLikelyNextPrimitivesComeInOrderOfTheirProbability) {
+    PrimitiveGraph g = sample_graph();
+    g.observe(1, 4);
+    g.observe(1, 4);
+    g.observe(1, 5);
+    g.observe(1, 5);  // from 1: 2 (3x), 3 (1x), 4 (2x), 5 (2x); into: 1 (1), 2 (3), 3 (1), 4 (5), 5 (5) of 15
+    const auto counted = g.most_likely_next(1, 3, 0.0);  // no prior: the counts alone
+    ASSERT_EQ(counted.size(), 3u);
+    EXPECT_EQ(counted[0].node, 2);
+    EXPECT_DOUBLE_EQ(counted[0].probability, 3.0 / 8.0);
+    EXPECT_EQ(counted[1].node, 4);  // 4 and 5 equally likely: by node number
+    EXPECT_EQ(counted[2].node, 5);
+    EXPECT_DOUBLE_EQ(counted[2].probability, 2.0 / 8.0);
+    // With a prior of one transition: (count + q) / (8 + 1); the probabilities of every node add up to 1.
+    const auto all = g.most_likely_next(1, 10);
+    ASSERT_EQ(all.size(), 5u);
+    EXPECT_DOUBLE_EQ(all[0].probability, (3.0 + 3.0 / 15.0) / 9.0);
+    double sum = 0.0;
+    for (const auto& s : all) sum += s.probability;
+    EXPECT_NEAR(sum, 1.0, 1e-12);
+    EXPECT_EQ(all[1].node, 4);  // 4 and 5 equal again: by node number
+    // Nothing followed 5 yet: what follows anything, 4 and 5 first (5 each), then 2.
+    const auto from_five = g.most_likely_next(5, 3);
+    ASSERT_EQ(from_five.size(), 3u);
+    EXPECT_EQ(from_five[0].node, 4);
+    EXPECT_EQ(from_five[1].node, 5);
+    EXPECT_EQ(from_five[2].node, 2);
+    EXPECT_DOUBLE_EQ(from_five[0].probability, 5.0 / 15.0);
+    EXPECT_TRUE(g.most_likely_next(5, 3, 0.0).empty());  // no prior, no transition from 5
+    EXPECT_TRUE(g.most_likely_next(1, 0).empty());
+    EXPECT_TRUE(PrimitiveGraph().most_likely_next(1, 3).empty());  // no transition at all
+    EXPECT_THROW(g.most_likely_next(1, -1), Error);
+    EXPECT_THROW(g.most_likely_next(1, 3, -1.0), Error);
+    // Restored, the same.
+    const PrimitiveGraph r = PrimitiveGraph::restore(g.nodes(), g.edges());
+    const auto again = r.most_likely_next(5, 3);
+    ASSERT_EQ(again.size(), 3u);
+    EXPECT_DOUBLE_EQ(again[0].probability, from_five[0].probability);
+}

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "primctl/clustering/primitive_tree.hpp"
+#include "primctl/engine/recognizer.hpp"
 #include "primctl/graph/primitive_graph.hpp"
 #include "primctl/segmentation/segmenter.hpp"
 
@@ -15,23 +16,28 @@ namespace primctl::engine {
 struct LearnerSettings {  // each field's meaning and range: its table below
     segmentation::SegmenterSettings segmentation;
     clustering::TreeSettings tree;
+    RecognitionSettings recognition;
     int max_segment_frames = 900;
 };
 
 PRIMCTL_SETTINGS_TABLE(LearnerSettings, "learner",
     PRIMCTL_SETTING(segmentation, "the segmenter's settings: the [segmentation] table"),
     PRIMCTL_SETTING(tree, "the primitive tree's settings: the [tree] table"),
+    PRIMCTL_SETTING(recognition, "recognition while moving: the [recognition] table"),
     PRIMCTL_SETTING(max_segment_frames, {2, 1000000},  // 1000 s at 1 kHz
                     "processed frames kept for one segment (30 s at 30 Hz); older ones dropped"))
 
-// The allowed range of LearnerSettings' own numeric settings (segmentation and tree have theirs).
+// The allowed range of LearnerSettings' own numeric settings (segmentation, tree and recognition have theirs).
 inline const std::vector<SettingRange>& learner_setting_ranges() { return setting_ranges<LearnerSettings>(); }
 
 enum class EventKind {
     kSegment,           // a segment ended and was placed: start, end, node, distance, recognized
     kPrimitiveFormed,   // node, parent
     kRecognized,        // node, distance
-    kTransition         // from, to, count: primitive `to` followed `from`; count == 1 is a new transition
+    kTransition,        // from, to, count: primitive `to` followed `from`; count == 1 is a new transition
+    kRecognizing,       // while moving: node (-1: none known) has probability of the motion since input frame
+                        // start, as of input frame `frame` (recognizer.hpp)
+    kPrediction         // after a segment placed in primitive `node`: the likeliest next ones, `next`
 };
 
 struct Event {
@@ -49,7 +55,13 @@ struct Event {
     int to = -1;
     Index count = 0;
     std::vector<Index> members;  // kPrimitiveFormed: the segments the new group was formed from
+    Index frame = -1;            // kRecognizing
+    double probability = 0;      // kRecognizing
+    std::vector<graph::Successor> next;  // kPrediction, most likely first
 };
+
+// Primitives a prediction names, at most.
+constexpr int kPredictedPrimitives = 3;
 
 struct LearnerOutput {
     std::vector<Event> events;
@@ -85,6 +97,12 @@ public:
     // Closes the open segment at `end`: its frames are dropped, the next segment starts there.
     void close(Index end);
     Index segment_start() const { return segment_start_; }
+    // The open segment's kept processed frames, oldest first: how many, the i-th (width() values) and its
+    // input frame, and the first one at or after input frame `frame` (kept() if none).
+    Index kept() const { return kept_; }
+    const double* kept_frame(Index i) const { return ring_.row((oldest_ + i) % ring_.rows()).data(); }
+    Index kept_source(Index i) const { return ring_sources_[static_cast<size_t>((oldest_ + i) % ring_.rows())]; }
+    Index first_kept_from(Index frame) const;
 
     int width() const { return segmenter_.preprocessor().output_width(); }
     int capacity() const { return static_cast<int>(ring_.rows()); }
@@ -110,8 +128,12 @@ public:
                   int last_primitive, Index first_segment);
 
     // Places the segment of input frames [start, end) with its processed frames; appends its events to
-    // output. Throws (the tree refuses non-finite data) before anything changed.
+    // output (a segment placed in a primitive: the prediction of the next one last). Throws (the tree refuses
+    // non-finite data) before anything changed.
     void place(Index start, Index end, const RowMatrix& data, LearnerOutput& output);
+    // The leaves the recognizer follows: a new snapshot after each placement that changed them (null while
+    // the tree has none).
+    const std::shared_ptr<const RecognitionModels>& recognition_models() const { return recognition_models_; }
     // A segment between the last placed one and the next was not learned: the next one does not follow the
     // last primitive (no transition is counted across it).
     void break_chain() { last_primitive_ = -1; }
@@ -122,14 +144,20 @@ public:
     Index next_segment() const { return next_segment_; }
 
 private:
+    void update_recognition_models();
+
+    RecognitionSettings recognition_;
+    int max_states_;
     clustering::PrimitiveTree tree_;
     graph::PrimitiveGraph graph_;
     int last_primitive_ = -1;
     Index next_segment_ = 0;
+    std::shared_ptr<const RecognitionModels> recognition_models_;
 };
 
-// Both halves in one thread, one step() per input frame, each closed segment placed at once: offline
-// learning (`primctl learn`, the Python bindings) and the tests.
+// Both halves in one thread, one step() per input frame, each closed segment placed at once, and the recognizer
+// of the motion going on after each step (kRecognizing events; it only observes): offline learning (`primctl
+// learn`, the Python bindings) and the tests.
 class Learner {
 public:
     explicit Learner(const LearnerSettings& settings);
@@ -156,6 +184,8 @@ private:
     LearnerSettings settings_;
     SegmentCutter cutter_;
     SegmentPlacer placer_;
+    SegmentRecognizer recognizer_;
+    std::shared_ptr<const RecognitionModels> recognizer_models_;  // the snapshot the recognizer uses
 };
 
 }  // namespace primctl::engine

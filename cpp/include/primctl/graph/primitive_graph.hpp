@@ -16,6 +16,11 @@ struct Edge {
     Index count = 0;
 };
 
+struct Successor {
+    int node = 0;
+    double probability = 0;
+};
+
 class PrimitiveGraph {
 public:
     void add_node(int node);
@@ -28,6 +33,13 @@ public:
     Index count(int from, int to) const;
     double probability(int from, int to) const;
 
+    // The primitives most likely to follow `from`, at most `count`, most likely first (equal ones by node
+    // number): the prediction of what comes next. P(j | from) = (count(from, j) + prior x q(j)) /
+    // (count(from) + prior): what followed `from`, backed off, while it has been followed only a few times, to
+    // q, the share of `base` (node -> weight: how often each primitive was placed, say) or, without one, of
+    // the transitions that went to each node (prior: in transitions). Empty when there is nothing to go by.
+    std::vector<Successor> most_likely_next(int from, int count, double prior = 1.0,
+                                            const std::map<int, double>& base = {}) const;
     // The most likely path from `from` to `to` (product of transition probabilities), both included; empty when
     // `to` cannot be reached. from == to gives the single node.
     std::vector<int> most_likely_path(int from, int to) const;
@@ -40,6 +52,7 @@ public:
 private:
     std::map<int, std::map<int, Index>> out_;  // from -> to -> count
     std::map<int, Index> out_total_;
+    std::map<int, Index> in_total_;  // transitions into each node
     std::map<int, bool> nodes_;
 };
 

@@ -59,6 +59,41 @@ struct Workspace {
 // Per-frame log densities log N(x_t | mean_k, var_k), T x K.
 void log_emission(const GaussianHmm& model, const ConstSequence& sequence, Matrix& out);
 
+// The non-zero entries of a transition matrix, by destination and by origin: the forward and backward passes
+// visit only these (two per state for a left-to-right model).
+struct Transition {
+    int state;
+    double probability;
+    double log_probability;
+};
+struct SparseTransitions {
+    std::vector<std::vector<Transition>> into;  // into[k]: (j, a_jk)
+    std::vector<std::vector<Transition>> from;  // from[j]: (k, a_jk)
+    explicit SparseTransitions(const Matrix& a);
+};
+
+// Forward filtering one frame at a time (the recognizer of a segment still going on, engine/recognizer.hpp):
+// a model's terms are prepared once (allocating), then every step works in the caller's buffers, allocating
+// nothing. The recursion is forward()'s own (gaussian_hmm.cpp), so that log P(o_0..o_t) summed over the steps
+// is log_likelihood() of the frames so far.
+class ForwardFilter {
+public:
+    explicit ForwardFilter(const GaussianHmm& model);
+    int states() const { return static_cast<int>(start_.size()); }
+    int dimension() const { return static_cast<int>(means_over_variances_.cols()); }
+    // alpha (states() values): P(s_t-1 | o_0..o_t-1), ignored when `first`; replaced by P(s_t | o_0..o_t).
+    // scratch: 2 x states() values. Returns log P(o_t | o_0..o_t-1), -inf when no state the model can be in
+    // produces the frame (alpha is then left as it was).
+    double step(const double* frame, bool first, double* alpha, double* scratch) const;
+
+private:
+    Vector start_;
+    SparseTransitions transitions_;
+    RowMatrix inverse_variances_;     // K x D
+    RowMatrix means_over_variances_;  // K x D
+    Vector constant_;                 // K: -1/2 (sum log 2 pi v + sum mu^2 / v)
+};
+
 double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence, Workspace& workspace);
 double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence);
 
