@@ -35,7 +35,8 @@ py::enum_<E> bind_enum(py::module_& m, const char* name) {
 // One property per field (def_readwrite of its member), `table` (its name in configuration files) and
 // fields(): [{"name", "type" (int, float, list[int], list[float], str, table), "default" (an enum's by name),
 // "range" (SettingRange or None), "choices" ({name: enum value} or None), "table" (a nested table's name or
-// None), "doc"}] in declaration order.
+// None), "doc"}] in declaration order; rules(): [{"name", "at_least"}], the rules between its fields
+// (PRIMCTL_SETTINGS_RULES: name >= at_least), in order.
 template <typename S>
 py::class_<S> bind_settings(py::module_& m, const char* name, const char* doc) {
     py::class_<S> out(m, name, doc);
@@ -69,6 +70,16 @@ py::class_<S> bind_settings(py::module_& m, const char* name, const char* doc) {
             fields.append(d);
         });
         return fields;
+    });
+    out.def_static("rules", [] {
+        py::list rules;
+        for_each_rule<S>([&](const auto& rule) {
+            py::dict d;
+            d["name"] = rule.name;
+            d["at_least"] = rule.bound_name;
+            rules.append(d);
+        });
+        return rules;
     });
     return out;
 }

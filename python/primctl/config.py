@@ -142,19 +142,26 @@ def check_ranges(section, table: str, source: str | None = None, skip=()) -> Non
                 raise ConfigError(f"{prefix}{where} = {_value_text(entry)} is out of range {allowed}")
 
 
+def check_rules(section, table: str, source: str | None = None) -> None:
+    """ConfigError for the first rule between fields of `section` (a core table's dataclass) that it breaks: the
+    core's rules (PRIMCTL_SETTINGS_RULES, through rules()), e.g. "tree.max_exemplars = 3 must be >=
+    tree.min_group_size = 5"."""
+    prefix = f"{source}: " if source else ""
+    for rule in section.core_settings.rules():
+        value, bound = getattr(section, rule["name"]), getattr(section, rule["at_least"])
+        if not value >= bound:
+            raise ConfigError(f"{prefix}{table}.{rule['name']} = {_value_text(value)} must be >= "
+                              f"{table}.{rule['at_least']} = {_value_text(bound)}")
+
+
 def check_config(config: "Config", source: str | None = None) -> None:
     """Every setting in its range, and the settings that bound each other in order (as the core requires)."""
-    prefix = f"{source}: " if source else ""
     for table in _TABLES:  # the derived fields are filled (and checked) when a recording is known: to_core()
         check_ranges(getattr(config, table), table, source,
                      skip=_DERIVED_SEGMENTER_FIELDS if table == "segmentation" else ())
-    tree = config.tree
-    if tree.max_exemplars < tree.min_group_size:
-        raise ConfigError(f"{prefix}tree.max_exemplars = {tree.max_exemplars} must be >= tree.min_group_size = "
-                          f"{tree.min_group_size}")
-    if tree.max_kept_exemplars < tree.max_exemplars:
-        raise ConfigError(f"{prefix}tree.max_kept_exemplars = {tree.max_kept_exemplars} must be >= "
-                          f"tree.max_exemplars = {tree.max_exemplars}")
+    for table in _TABLES:
+        if hasattr(getattr(config, table), "core_settings"):
+            check_rules(getattr(config, table), table, source)
 
 
 # Joints left out of the segmenter's input by default: the root (global position and heading say where the

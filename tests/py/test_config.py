@@ -146,6 +146,28 @@ def test_the_dataclasses_are_the_field_tables():
             assert ("range" in field.metadata) == (core["range"] is not None), field.name
 
 
+def test_the_rules_between_fields_are_the_core_s_and_refused_at_load_time_naming_both_fields(tmp_path):
+    # Written once, beside TreeSettings' table (PRIMCTL_SETTINGS_RULES): each rule broken in a TOML file is refused
+    # naming both fields and their values, and the core refuses the same settings.
+    from primctl.config import TreeConfig
+
+    for settings_class in SETTINGS_CLASSES:
+        names = {f["name"] for f in settings_class.fields()}
+        for rule in settings_class.rules():
+            assert {rule["name"], rule["at_least"]} <= names, (settings_class.table, rule)
+    rules = [(rule["name"], rule["at_least"]) for rule in _core.TreeSettings.rules()]
+    assert rules == [("max_exemplars", "min_group_size"), ("max_kept_exemplars", "max_exemplars")]
+    for name, bound in rules:
+        values = {name: 30, bound: 40}  # each within its range, in the wrong order
+        path = tmp_path / f"{name}.toml"
+        path.write_text("[tree]\n" + "".join(f"{key} = {value}\n" for key, value in values.items()))
+        with pytest.raises(ConfigError) as error:
+            load_config(path)
+        assert str(error.value) == f"{path}: tree.{name} = 30 must be >= tree.{bound} = 40"
+        with pytest.raises(ValueError, match=rf"^{name} \(30\) must be >= {bound} \(40\)$"):
+            _core.PrimitiveTree(TreeConfig(**values).to_core())
+
+
 def test_the_engine_configuration_spells_out_every_field_of_every_table():
     from primctl.live.engine_config import engine_config_text
 

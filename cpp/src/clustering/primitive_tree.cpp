@@ -12,15 +12,6 @@ namespace primctl::clustering {
 
 namespace {
 
-const TreeSettings& validated(const TreeSettings& s) {
-    validate(s);
-    require(s.max_exemplars >= s.min_group_size, "max_exemplars (", s.max_exemplars,
-            ") must be >= min_group_size (", s.min_group_size, ")");
-    require(s.max_kept_exemplars >= s.max_exemplars, "max_kept_exemplars (", s.max_kept_exemplars,
-            ") must be >= max_exemplars (", s.max_exemplars, ")");
-    return s;
-}
-
 std::vector<hmm::ConstSequence> data_of(const std::vector<ExemplarPtr>& exemplars) {
     std::vector<hmm::ConstSequence> out;
     out.reserve(exemplars.size());
@@ -54,7 +45,7 @@ double median(std::vector<double> values) {
 
 }  // namespace
 
-PrimitiveTree::PrimitiveTree(const TreeSettings& settings) : settings_(validated(settings)) {
+PrimitiveTree::PrimitiveTree(const TreeSettings& settings) : settings_(validate(settings)) {
     Node root;
     root.id = 0;
     nodes_.push_back(std::move(root));

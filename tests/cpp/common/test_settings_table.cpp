@@ -91,6 +91,29 @@ TEST(SettingsTable, ValidateNamesTheFieldTheValueAndTheRange) {
     }
 }
 
+TEST(SettingsTable, ValidateChecksTheRulesBetweenFieldsAfterTheRanges) {
+    clustering::TreeSettings t;
+    t.max_kept_exemplars = 10;  // below max_exemplars = 20
+    try {
+        validate(t);
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_STREQ(e.what(), "max_kept_exemplars (10) must be >= max_exemplars (20)");
+    }
+    t.max_nodes = 0;
+    try {
+        validate(t);
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_STREQ(e.what(), "max_nodes = 0 is out of range [1, 100000]");
+    }
+    size_t rules = 0;
+    for_each_rule<clustering::TreeSettings>([&](const auto&) { ++rules; });
+    EXPECT_EQ(rules, 2u);
+    for_each_rule<engine::LearnerSettings>([&](const auto&) { ++rules; });  // none
+    EXPECT_EQ(rules, 2u);
+}
+
 TEST(SettingsTable, EnumValuesByName) {
     using segmentation::InvalidFramePolicy;
     EXPECT_STREQ(enum_name(InvalidFramePolicy::kHold), "hold");

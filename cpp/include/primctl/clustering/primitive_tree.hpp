@@ -47,7 +47,6 @@ struct TreeSettings {  // each field's meaning and range: its table below
     int max_nodes = 500;
 };
 
-// Besides its range, the tree refuses max_exemplars < min_group_size and max_kept_exemplars < max_exemplars.
 PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
     PRIMCTL_SETTING(segment_states, {1, 100},
                     "HMM states per segment (fewer for short segments: one per min_frames_per_state)"),
@@ -68,6 +67,10 @@ PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
     PRIMCTL_SETTING(distance_history, {1, 1000000}, "distances a node remembers for its median"),
     PRIMCTL_SETTING(max_kept_exemplars, {2, 1000000}, "distinct segments kept by the whole tree (pools and members)"),
     PRIMCTL_SETTING(max_nodes, {1, 100000}, "nodes, root included: no group forms beyond it"))
+// Besides its range: a node's pool must be able to hold a group, and the tree what one node holds.
+PRIMCTL_SETTINGS_RULES(TreeSettings,
+    PRIMCTL_AT_LEAST(max_exemplars, min_group_size),
+    PRIMCTL_AT_LEAST(max_kept_exemplars, max_exemplars))
 
 // Field names of TreeSettings in declaration order, and the allowed range of each; the tree refuses others.
 inline const std::vector<std::string>& tree_setting_names() { return setting_names<TreeSettings>(); }

@@ -74,6 +74,30 @@ const auto& table_of() {
     return settings_table(TableOf<S>{});
 }
 
+// A rule between two fields of one struct, beside their ranges: `name` >= `bound` ("max_exemplars" >=
+// "min_group_size"). Checked by validate() and, through the bindings' rules(), by python/primctl/config.py.
+template <typename S, typename T>
+struct AtLeast {
+    const char* name;
+    T S::*member;
+    const char* bound_name;
+    T S::*bound;
+};
+template <typename S, typename T>
+AtLeast<S, T> at_least(const char* name, T S::*member, const char* bound_name, T S::*bound) {
+    return {name, member, bound_name, bound};
+}
+
+// PRIMCTL_SETTINGS_RULES(Struct, PRIMCTL_AT_LEAST(member, bound), ...): the rules of Struct, written after its
+// table; a struct without them has none.
+#define PRIMCTL_SETTINGS_RULES(Struct, ...)                                  \
+    inline const auto& settings_rules(::primctl::TableOf<Struct>) {          \
+        using S = Struct;                                                    \
+        static const auto rules = std::make_tuple(__VA_ARGS__);              \
+        return rules;                                                        \
+    }
+#define PRIMCTL_AT_LEAST(member, bound) ::primctl::at_least(#member, &S::member, #bound, &S::bound)
+
 // PRIMCTL_ENUM_NAMES(Enum, {Enum::kA, "a"}, ...): the names of an enum's values, written next to the enum in
 // its namespace and found as enum_names(Enum{}). Configuration files and Python spell the values so.
 #define PRIMCTL_ENUM_NAMES(Enum, ...)                                               \
@@ -88,6 +112,10 @@ template <typename T, typename = void>
 struct HasTable : std::false_type {};
 template <typename T>
 struct HasTable<T, std::void_t<decltype(settings_table(TableOf<T>{}))>> : std::true_type {};
+template <typename T, typename = void>
+struct HasRules : std::false_type {};
+template <typename T>
+struct HasRules<T, std::void_t<decltype(settings_rules(TableOf<T>{}))>> : std::true_type {};
 
 template <typename T>
 struct IsList : std::false_type {};
@@ -130,6 +158,13 @@ void for_each_field(Visit&& visit) {
     std::apply([&](const auto&... each) { (visit(each), ...); }, fields);
 }
 
+// Calls visit(rule) for each rule of S (PRIMCTL_SETTINGS_RULES), in order; none for a struct without rules.
+template <typename S, typename Visit>
+void for_each_rule(Visit&& visit) {
+    if constexpr (detail::HasRules<S>::value)
+        std::apply([&](const auto&... each) { (visit(each), ...); }, settings_rules(TableOf<S>{}));
+}
+
 // Field names of S in declaration order (nested tables included, by their member name).
 template <typename S>
 const std::vector<std::string>& setting_names() {
@@ -155,7 +190,8 @@ const std::vector<SettingRange>& setting_ranges() {
 }
 
 // Throws primctl::Error for the first numeric field out of its range: "window_length = 1 is out of range [2,
-// 3000]", "channel_scale[2] = inf is out of range [-1000000, 1000000]". Nested tables are their owners' to check.
+// 3000]", "channel_scale[2] = inf is out of range [-1000000, 1000000]"; then for the first rule broken:
+// "max_exemplars (3) must be >= min_group_size (6)". Nested tables are their owners' to check.
 template <typename S>
 const S& validate(const S& settings) {
     for_each_field<S>([&](const auto& f) {
@@ -173,6 +209,10 @@ const S& validate(const S& settings) {
                         range.text());
             }
         }
+    });
+    for_each_rule<S>([&](const auto& rule) {
+        require(settings.*(rule.member) >= settings.*(rule.bound), rule.name, " (", settings.*(rule.member),
+                ") must be >= ", rule.bound_name, " (", settings.*(rule.bound), ")");
     });
     return settings;
 }
