@@ -137,21 +137,6 @@ void SourceFrames::drop_before(Index index) {
     count_ -= drop;
 }
 
-namespace {
-LearningSettings learning_settings(const EngineNodeSettings& s, const Channels& c) {
-    LearningSettings l;
-    l.session = s.session;
-    l.segment_channel = c.segment;
-    l.primitive_channel = c.primitive;
-    l.transition_channel = c.transition;
-    l.state_channel = c.state;
-    l.recent_states = s.recent_states;
-    l.recent_bytes = s.recent_bytes;
-    l.before_placement = s.before_placement;
-    return l;
-}
-}  // namespace
-
 EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, Publisher& learning,
                        Anomalies& anomalies)
     : settings_(settings),
@@ -181,8 +166,8 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
     }
     engine::SegmentPlacer placer(settings.learner, std::move(start.tree), std::move(start.graph), start.last_primitive,
                                  start.next_segment);
-    learning_ = std::make_unique<LearningThread>(learning_settings(settings, channels_), std::move(placer), queue_,
-                                                 learning, anomalies.out());
+    learning_ = std::make_unique<LearningThread>(settings.learning, settings.session, channels_, std::move(placer),
+                                                 queue_, learning, anomalies.out());
 }
 
 EngineNode::~EngineNode() = default;

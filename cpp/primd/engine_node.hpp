@@ -50,10 +50,6 @@ struct EngineNodeSettings {
     std::vector<primctl::kinematics::Marker> markers;
     // The learned state to start from: a snapshot the controller wrote from its knowledge base ("": none).
     std::string state_file;
-    // The state messages kept for `resend`: at most this many, and at most this many bytes (the newest one is
-    // always kept).
-    std::size_t recent_states = 128;
-    std::size_t recent_bytes = std::size_t(4) << 20;
     // Closed segments waiting for the learning thread, at most (each slot holds learner.max_segment_frames
     // processed frames; only the rows a segment uses are touched). 32 segments are a minute of typical
     // movement at real time and two seconds at 30 times real time: enough to ride out a group's training
@@ -62,8 +58,8 @@ struct EngineNodeSettings {
     // The source frame numbers kept to map the learner's input frames back (segments longer than this get an
     // estimated start frame: the oldest kept number minus the frames before it).
     std::size_t source_frames = std::size_t(1) << 16;
-    // Tests: called on the learning thread before each segment is placed.
-    std::function<void(const ClosedSegment&)> before_placement;
+    // The learning thread's: the states kept for `resend` (and, for tests, a call before each placement).
+    LearningSettings learning;
 };
 
 // The node's settings from primd's configuration file (docs/live.md; the controller writes every learner

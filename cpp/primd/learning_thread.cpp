@@ -23,9 +23,15 @@ std::int64_t now_us() {
 }
 }  // namespace
 
-LearningThread::LearningThread(const LearningSettings& settings, engine::SegmentPlacer placer, SegmentQueue& queue,
-                               Publisher& publisher, std::FILE* log)
-    : settings_(settings), placer_(std::move(placer)), queue_(queue), publisher_(publisher), anomalies_(log) {
+LearningThread::LearningThread(const LearningSettings& settings, std::int64_t session, const Channels& channels,
+                               engine::SegmentPlacer placer, SegmentQueue& queue, Publisher& publisher, std::FILE* log)
+    : settings_(settings),
+      session_(session),
+      channels_(channels),
+      placer_(std::move(placer)),
+      queue_(queue),
+      publisher_(publisher),
+      anomalies_(log) {
     require(sem_init(&work_, 0, 0) == 0, "cannot make the learning thread's semaphore");
     engine::write_snapshot(placer_.tree(), placer_.graph(), placer_.last_primitive(), placer_.next_segment(), delta_);
     update_counters();
@@ -176,7 +182,7 @@ void LearningThread::publish_events(const ClosedSegment& segment) {
         if (e.kind == engine::EventKind::kSegment) {
             primctl_msgs::segment_event_t m;
             m.utime = now_us();
-            m.session = settings_.session;
+            m.session = session_;
             m.segment = e.segment;
             m.start_frame = segment.start_frame;
             m.end_frame = segment.end_frame;
@@ -185,20 +191,20 @@ void LearningThread::publish_events(const ClosedSegment& segment) {
             m.distance = e.distance;
             m.recognized = e.recognized;
             m.learned = e.learned;
-            publisher_.publish(settings_.segment_channel, m);
+            publisher_.publish(channels_.segment, m);
         } else if (e.kind == engine::EventKind::kTransition) {
             primctl_msgs::transition_event_t m;
             m.utime = now_us();
-            m.session = settings_.session;
+            m.session = session_;
             m.from_node = e.from;
             m.to_node = e.to;
             m.count = e.count;
             m.probability = placer_.graph().probability(e.from, e.to);
-            publisher_.publish(settings_.transition_channel, m);
+            publisher_.publish(channels_.transition, m);
         } else {
             primctl_msgs::primitive_event_t m;
             m.utime = now_us();
-            m.session = settings_.session;
+            m.session = session_;
             m.kind = e.kind == engine::EventKind::kPrimitiveFormed ? primctl_msgs::primitive_event_t::FORMED
                                                                    : primctl_msgs::primitive_event_t::RECOGNIZED;
             m.node = e.node;
@@ -207,7 +213,7 @@ void LearningThread::publish_events(const ClosedSegment& segment) {
             m.distance = e.distance;
             m.num_members = static_cast<std::int32_t>(e.members.size());
             m.members.assign(e.members.begin(), e.members.end());
-            publisher_.publish(settings_.primitive_channel, m);
+            publisher_.publish(channels_.primitive, m);
         }
     }
 }
@@ -219,14 +225,14 @@ void LearningThread::publish_state(bool full) {
                                               placer_.next_segment(), delta_);
     primctl_msgs::state_t m;
     m.utime = now_us();
-    m.session = settings_.session;
+    m.session = session_;
     m.sequence = ++state_sequence_;
     m.full = full;
     require(bytes.size() <= size_t(primctl_msgs::state_t::MAX_SIZE), "the state snapshot of ", bytes.size(),
             " bytes is over state_t::MAX_SIZE (", primctl_msgs::state_t::MAX_SIZE, ")");
     m.size = static_cast<std::int32_t>(bytes.size());
     m.data.assign(bytes.begin(), bytes.end());
-    publisher_.publish(settings_.state_channel, m);
+    publisher_.publish(channels_.state, m);
     // Kept for "resend": a controller that missed a message asks for everything from it on.
     if (full) {
         recent_.clear();
@@ -247,7 +253,7 @@ void LearningThread::resend(std::int64_t first) {
         return;
     }
     for (const auto& m : recent_)
-        if (m.sequence >= first) publisher_.publish(settings_.state_channel, m);
+        if (m.sequence >= first) publisher_.publish(channels_.state, m);
 }
 
 }  // namespace primd

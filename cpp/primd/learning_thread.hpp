@@ -37,9 +37,10 @@ struct LearningCounters {
     std::int64_t done = 0;            // segments and requests handled
 };
 
+// The learning thread's own settings (EngineNodeSettings::learning).
 struct LearningSettings {
-    std::int64_t session = 0;
-    std::string segment_channel, primitive_channel, transition_channel, state_channel;
+    // The state messages kept for `resend`: at most this many, and at most this many bytes (the newest one is
+    // always kept).
     std::size_t recent_states = 128;
     std::size_t recent_bytes = std::size_t(4) << 20;
     // Tests: called on the learning thread before each segment is placed (to make the learner slow).
@@ -49,9 +50,10 @@ struct LearningSettings {
 class LearningThread {
 public:
     // Starts the thread. The placer is the learned state to start from; the first delta leaves it out (the
-    // controller holds it: it wrote the state file).
-    LearningThread(const LearningSettings& settings, primctl::engine::SegmentPlacer placer, SegmentQueue& queue,
-                   Publisher& publisher, std::FILE* log = stderr);
+    // controller holds it: it wrote the state file). Events and states go out on `channels`, stamped `session`.
+    LearningThread(const LearningSettings& settings, std::int64_t session, const Channels& channels,
+                   primctl::engine::SegmentPlacer placer, SegmentQueue& queue, Publisher& publisher,
+                   std::FILE* log = stderr);
     ~LearningThread();  // stops after what was pushed and requested, and joins
     LearningThread(const LearningThread&) = delete;
     LearningThread& operator=(const LearningThread&) = delete;
@@ -86,6 +88,8 @@ private:
     void post();
 
     LearningSettings settings_;
+    std::int64_t session_;
+    Channels channels_;
     primctl::engine::SegmentPlacer placer_;
     SegmentQueue& queue_;
     Publisher& publisher_;

@@ -339,7 +339,7 @@ TEST(EngineNode, ResendRepeatsKeptStatesAndSendsAFullSnapshotForOlderOnes) {
     Quiet q;
     RecordingPublisher out;
     EngineNodeSettings settings = joint_settings();
-    settings.recent_states = 3;
+    settings.learning.recent_states = 3;
     EngineNode node(settings, out, out, q.anomalies);
     const RowMatrix x = primctl::test_streams::alternating_stream(9, 240, 1);
     for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(i, x.row(i).data()));
@@ -472,7 +472,7 @@ TEST(EngineNode, AFullQueueCostsSegmentsNotFramesAndNothingElse) {
     Gate gate;
     EngineNodeSettings settings = joint_settings();
     settings.queue_segments = 2;
-    settings.before_placement = [&](const ClosedSegment&) { gate.wait(); };
+    settings.learning.before_placement = [&](const ClosedSegment&) { gate.wait(); };
     RecordingPublisher out;
     EngineNode node(settings, out, out, q.anomalies);
     const auto begin = std::chrono::steady_clock::now();
