@@ -37,24 +37,23 @@ struct Start {
     Index next_segment = 0;
 };
 
+// The tree is made once, fresh or restored (either validates its settings).
 Start start_state(const EngineNodeSettings& settings) {
-    Start start{clustering::PrimitiveTree(settings.learner.tree), graph::PrimitiveGraph(), -1, 0};
+    const clustering::TreeSettings& tree = settings.learner.tree;
+    const auto fresh = [&] { return Start{clustering::PrimitiveTree(tree), graph::PrimitiveGraph(), -1, 0}; };
     const std::string& path = settings.state_file;
-    if (path.empty()) return start;
+    if (path.empty()) return fresh();
     std::ifstream in(path, std::ios::binary);
     require(in.good(), path, ": cannot read the state file");
     const std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     std::map<Index, clustering::ExemplarPtr> exemplars;
     engine::State s = engine::read_snapshot(bytes.data(), bytes.size(), exemplars);
-    if (s.nodes.empty()) return start;
+    if (s.nodes.empty()) return fresh();
     std::vector<int> graph_nodes;
     for (const auto& n : s.nodes)
         if (n.id != 0) graph_nodes.push_back(n.id);
-    start.tree = clustering::PrimitiveTree::restore(settings.learner.tree, s.dimension, std::move(s.nodes));
-    start.graph = graph::PrimitiveGraph::restore(graph_nodes, s.edges);
-    start.last_primitive = s.last_primitive;
-    start.next_segment = s.next_segment;
-    return start;
+    return {clustering::PrimitiveTree::restore(tree, s.dimension, std::move(s.nodes)),
+            graph::PrimitiveGraph::restore(graph_nodes, s.edges), s.last_primitive, s.next_segment};
 }
 
 }  // namespace
