@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <limits>
 #include <set>
+#include <string>
 
 #include "primctl/engine/learner.hpp"
 #include "primctl/hmm/gaussian_hmm.hpp"
@@ -38,6 +39,17 @@ void expect_table_in_declaration_order() {
         EXPECT_GT(std::string(f.doc).size(), 0u) << f.name;
     });
     EXPECT_EQ(names.size(), setting_names<S>().size());
+}
+
+// What validate() says of the settings: its error, or "accepted".
+template <typename S>
+std::string refusal(const S& settings) {
+    try {
+        validate(settings);
+    } catch (const Error& e) {
+        return e.what();
+    }
+    return "accepted";
 }
 
 }  // namespace
@@ -74,39 +86,19 @@ TEST(SettingsTable, EveryNumberHasARangeThatAllowsItsDefault) {
 TEST(SettingsTable, ValidateNamesTheFieldTheValueAndTheRange) {
     clustering::TreeSettings t;
     t.tightness = 1.0;
-    try {
-        validate(t);
-        FAIL();
-    } catch (const Error& e) {
-        EXPECT_STREQ(e.what(), "tightness = 1 is out of range (0, 1)");
-    }
+    EXPECT_EQ(refusal(t), "tightness = 1 is out of range (0, 1)");
     segmentation::SegmenterSettings s;
     s.input_width = 2;
     s.channel_scale = {1.0, std::numeric_limits<double>::infinity()};
-    try {
-        validate(s);
-        FAIL();
-    } catch (const Error& e) {
-        EXPECT_STREQ(e.what(), "channel_scale[1] = inf is out of range [-1000000, 1000000]");
-    }
+    EXPECT_EQ(refusal(s), "channel_scale[1] = inf is out of range [-1000000, 1000000]");
 }
 
 TEST(SettingsTable, ValidateChecksTheRulesBetweenFieldsAfterTheRanges) {
     clustering::TreeSettings t;
     t.max_kept_exemplars = 10;  // below max_exemplars = 20
-    try {
-        validate(t);
-        FAIL();
-    } catch (const Error& e) {
-        EXPECT_STREQ(e.what(), "max_kept_exemplars (10) must be >= max_exemplars (20)");
-    }
+    EXPECT_EQ(refusal(t), "max_kept_exemplars (10) must be >= max_exemplars (20)");
     t.max_nodes = 0;
-    try {
-        validate(t);
-        FAIL();
-    } catch (const Error& e) {
-        EXPECT_STREQ(e.what(), "max_nodes = 0 is out of range [1, 100000]");
-    }
+    EXPECT_EQ(refusal(t), "max_nodes = 0 is out of range [1, 100000]");
     size_t rules = 0;
     for_each_rule<clustering::TreeSettings>([&](const auto&) { ++rules; });
     EXPECT_EQ(rules, 2u);
