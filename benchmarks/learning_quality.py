@@ -64,11 +64,15 @@ class Session:
         return len(self.run.tree.nodes)
 
 
-def final_labelling(segments: list[dict], truths, nodes: int):
+def evaluated(segments: list[dict], truths, nodes: int):
     by_recording: dict[str, list[dict]] = {}
     for s in segments:
         by_recording.setdefault(s["recording"], []).append(s)
-    return evaluate_learning(by_recording, truths, FRAME_RATE, node_count=nodes).total[1]
+    return evaluate_learning(by_recording, truths, FRAME_RATE, node_count=nodes)
+
+
+def final_labelling(segments: list[dict], truths, nodes: int):
+    return evaluated(segments, truths, nodes).total[1]
 
 
 def configured(settings: list[str]) -> Config:
@@ -99,10 +103,12 @@ def main() -> None:
     one.learn_pass(ORDERS["default"])
     segments = one.segments()
     score = recognition_score(segments, truths)
-    labelling = final_labelling(segments, truths, one.nodes())
+    boundaries, labelling = evaluated(segments, truths, one.nodes()).total
     print("one pass, default order")
     print(f"  {score.text()}")
     print(f"  {decision_latency(segments, FRAME_RATE).text('decision latency')}")
+    print(f"  boundaries: recall {boundaries.recall:.2f}, precision {boundaries.precision:.2f} "
+          f"({boundaries.predicted} predicted)")
     print(f"  final V-measure {labelling.v_measure:.2f}, types learned {len(labelling.types_learned)} of "
           f"{len(labelling.types)}, {one.nodes()} nodes", flush=True)
     if args.quick:

@@ -81,7 +81,8 @@ def test_learn_then_inspect_generate_and_sequence(tmp_path, cmu):
     lines = evaluation.stdout.splitlines()
     assert "V" in lines[1] and "types learned" in lines[1]
     total = [l for l in lines if l.startswith("total")][0].split()
-    assert 0.0 <= float(total[-7]) <= 1.0  # V-measure column
+    # total, primctl, recall, precision, homogeneity, completeness, V, purity, types learned ...
+    assert total[1] == "primctl" and 0.0 <= float(total[6]) <= 1.0
 
 
 def test_generate_refuses_an_unknown_primitive(tmp_path, cmu):

@@ -256,7 +256,7 @@ def test_primd_reads_every_field_it_is_given(tmp_path):
      "segmentation.invalid_frames must be one of 'skip', 'hold', got 'sometimes'"),
     ("segmentation.channels = 0,x", "segmentation.channels = '0,x': 'x' is not an integer"),
     ("segmentation.channel_scale = 1.5,2e", "segmentation.channel_scale = '1.5,2e': '2e' is not a number"),
-    ("tree.max_exemplars = 2", "max_exemplars (2) must be >= min_group_size (3)"),
+    ("tree.min_group_size = 25", "max_exemplars (20) must be >= min_group_size (25)"),
 ])
 def test_primd_refuses_a_bad_setting_naming_it(tmp_path, line, message):
     from primctl.live.engine_config import engine_config_text

@@ -52,6 +52,14 @@ double median(std::vector<double> values) {
     return values[values.size() / 2];
 }
 
+// The median of the distances above the diagonal of a symmetric matrix (0 without any).
+double median_pairwise(const Matrix& distances) {
+    std::vector<double> values;
+    for (Index i = 0; i < distances.rows(); ++i)
+        for (Index j = i + 1; j < distances.cols(); ++j) values.push_back(distances(i, j));
+    return median(std::move(values));
+}
+
 }  // namespace
 
 PrimitiveTree::PrimitiveTree(const TreeSettings& settings) : settings_(validated(settings)) {
@@ -125,7 +133,7 @@ void PrimitiveTree::add_to_pool(Node& node, const ExemplarPtr& exemplar) {
     }
 }
 
-void PrimitiveTree::add_member(Node& node, const ExemplarPtr& exemplar) {
+std::vector<double> PrimitiveTree::add_member(Node& node, const ExemplarPtr& exemplar) {
     ++node.revision;
     std::vector<double> to_new;
     for (const auto& e : node.members) to_new.push_back(distance_between(*e, *exemplar));
@@ -139,6 +147,7 @@ void PrimitiveTree::add_member(Node& node, const ExemplarPtr& exemplar) {
         erase_index(node.member_distances, 0);
     }
     node.radius = node.member_distances.size() ? node.member_distances.maxCoeff() : 0.0;
+    return to_new;
 }
 
 void PrimitiveTree::recompute_caches(Node& node) {
@@ -251,36 +260,51 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
     const ExemplarPtr exemplar = encode(segment, data);
     keep(exemplar);
 
-    // Descend to the closest accepting child, level by level.
-    int at = 0;
-    double at_distance = 0.0;
-    for (;;) {
-        int best = -1;
-        double best_distance = std::numeric_limits<double>::infinity();
-        for (int c : nodes_[at].children) {
-            const double d = distance_to_group(*exemplar, nodes_[c]);
-            const double reach = std::max(nodes_[c].radius, nodes_[c].formation_cutoff);
-            if (d <= settings_.accept_factor * reach && d < best_distance) {
-                best = c;
-                best_distance = d;
-            }
-        }
-        if (best < 0) break;
-        at = best;
-        at_distance = best_distance;
+    // Recognition: every group is a candidate, judged by its distance relative to what it accepts
+    // (accept_factor x its reach). The closest accepting group relative to its reach wins, then the segment moves
+    // down into the closest accepting child while one accepts: the most specific primitive that knows it.
+    std::vector<double> distance(nodes_.size(), 0.0), ratio(nodes_.size(), std::numeric_limits<double>::infinity());
+    for (size_t n = 1; n < nodes_.size(); ++n) {
+        distance[n] = distance_to_group(*exemplar, nodes_[n]);
+        const double reach = settings_.accept_factor * std::max(nodes_[n].radius, nodes_[n].formation_cutoff);
+        if (reach > 0 && distance[n] <= reach) ratio[n] = distance[n] / reach;
     }
+    int at = 0;
+    for (size_t n = 1; n < nodes_.size(); ++n)
+        if (ratio[n] < (at ? ratio[at] : std::numeric_limits<double>::infinity())) at = static_cast<int>(n);
+    while (at != 0) {
+        int next = -1;
+        for (int c : nodes_[at].children)
+            if (std::isfinite(ratio[c]) && (next < 0 || distance[c] < distance[next])) next = c;
+        if (next < 0) break;
+        at = next;
+    }
+    const double at_distance = distance[at];
     placement.node = at;
     placement.distance = at_distance;
     placement.recognized = at != 0;
 
     Node& target = nodes_[at];
     ++target.placements;
-    add_to_pool(target, exemplar);
+    // A segment recognized as a near copy of one of the primitive's members (closer to it than redundancy x the
+    // members' median distance) is absorbed: it trains the model as a member, but adds no evidence of a
+    // variant, so it does not join the pool that new child groups are formed from. Repeating a known motion
+    // thus refines its model without splitting it.
+    bool absorbed = false;
     if (at != 0) {
-        add_member(target, exemplar);
+        const double spread = median_pairwise(target.member_distances);
+        const std::vector<double> to_members = add_member(target, exemplar);
+        absorbed = !to_members.empty() &&
+                   *std::min_element(to_members.begin(), to_members.end()) < settings_.redundancy * spread;
         retrain(target);
         for (int a = target.parent; a > 0; a = nodes_[a].parent) add_member(nodes_[a], exemplar);
     }
+    if (absorbed) {
+        ++target.revision;
+        enforce_budget();
+        return placement;
+    }
+    add_to_pool(target, exemplar);
     // New groups from the pool; the segment's node is the deepest one it ends up in.
     for (int formed = form_child(at); formed >= 0; formed = form_child(at)) {
         placement.new_nodes.push_back(formed);

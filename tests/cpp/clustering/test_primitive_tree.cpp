@@ -81,6 +81,63 @@ TEST(PrimitiveTree, FormsOnePureGroupPerKindAndRecognisesLaterRepetitions) {
     EXPECT_GE(recognised, late * 3 / 4);
 }
 
+// The same 24 segments shown three times: the copies are recognized and absorbed, so the tree keeps the size
+// the first showing gave it; without absorption (redundancy 0) each showing splits groups into children of
+// copies.
+TEST(PrimitiveTree, RepeatingWhatWasShownRefinesModelsWithoutGrowingTheTree) {
+    auto nodes_after_three_showings = [](double redundancy, size_t& after_first, int& recognized_last) {
+        TreeSettings s = settings();
+        s.redundancy = redundancy;
+        PrimitiveTree tree(s);
+        recognized_last = 0;
+        for (int pass = 0; pass < 3; ++pass) {
+            for (int i = 0; i < 24; ++i) {
+                const Placement p = tree.insert(pass * 24 + i, movement(i % 3, 100 + i));
+                if (pass == 2) recognized_last += p.recognized;
+            }
+            if (pass == 0) after_first = tree.nodes().size();
+        }
+        return tree.nodes().size();
+    };
+    size_t first = 0;
+    int recognized = 0;
+    const size_t absorbed = nodes_after_three_showings(0.1, first, recognized);
+    EXPECT_EQ(absorbed, first);
+    EXPECT_EQ(recognized, 24);
+    size_t first_without = 0;
+    const size_t grown = nodes_after_three_showings(0.0, first_without, recognized);
+    EXPECT_GT(grown, first_without);
+}
+
+// A segment is compared with every group, not only along the descent from the root: a group of one kind
+// hung below a group of another kind (which never accepts that kind) still recognizes its repetitions.
+TEST(PrimitiveTree, PlacementComparesEveryGroupNotOnlyTheDescent) {
+    PrimitiveTree grown(settings());
+    for (int i = 0; i < 12; ++i) grown.insert(i, movement(i % 2, 300 + i));
+    std::vector<Node> nodes = grown.nodes();
+    ASSERT_EQ(nodes[0].children.size(), 2u) << nodes.size() << " nodes";
+    const int upper = nodes[0].children[0], lower = nodes[0].children[1];
+    ASSERT_LT(upper, lower);
+    const int lower_kind = static_cast<int>(nodes[lower].members.front()->segment % 2);
+    nodes[0].children = {upper};
+    nodes[upper].children.push_back(lower);
+    nodes[lower].parent = upper;
+    for (Node& n : nodes)  // the lower group's subtree moves one level down
+        for (int a = n.id; a > 0; a = nodes[a].parent)
+            if (a == lower) ++n.depth;
+    PrimitiveTree tree = PrimitiveTree::restore(settings(), grown.dimension(), nodes);
+    auto below_lower = [&](int node) {
+        for (int a = node; a > 0; a = tree.node(a).parent)
+            if (a == lower) return true;
+        return false;
+    };
+    for (int i = 12; i < 16; ++i) {
+        const Placement p = tree.insert(i, movement(lower_kind, 300 + 2 * i + lower_kind));
+        EXPECT_TRUE(p.recognized) << "segment " << i;
+        EXPECT_TRUE(below_lower(p.node)) << "segment " << i << " placed in " << p.node;
+    }
+}
+
 TEST(PrimitiveTree, ShortSegmentsAreNotLearned) {
     PrimitiveTree tree(settings());
     const Placement p = tree.insert(0, movement(0, 1).topRows(5));

@@ -45,7 +45,7 @@ void expect_table_in_declaration_order() {
 // A field the struct has and its table lacks is a compile error, through this count (for_each_field).
 TEST(SettingsTable, CountsTheFieldsOfAnAggregateOfEveryShape) {
     EXPECT_EQ(detail::aggregate_field_count<Sample>(), 5u);
-    EXPECT_EQ(detail::aggregate_field_count<clustering::TreeSettings>(), 14u);
+    EXPECT_EQ(detail::aggregate_field_count<clustering::TreeSettings>(), 15u);
     EXPECT_EQ(detail::aggregate_field_count<engine::LearnerSettings>(), 3u);  // nested tables count once
 }
 

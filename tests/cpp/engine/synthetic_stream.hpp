@@ -28,6 +28,7 @@ inline engine::LearnerSettings small_learner_settings() {
     s.segmentation.kept_windows = 150;
     s.segmentation.kernel_width_warmup = 80;
     s.segmentation.switch_cost = 2.0;
+    s.segmentation.max_decision_lag = 600;  // the synthetic movements' boundaries need no forced decisions
     s.tree.segment_states = 5;
     s.tree.group_states = 5;
     s.tree.variance_floor = 1e-3;

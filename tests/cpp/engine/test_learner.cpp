@@ -37,7 +37,7 @@ TEST(Learner, SegmentsCoverTheStreamAndRepeatedMovementsBecomePrimitives) {
                 ++segments;
                 break;
             case EventKind::kPrimitiveFormed:
-                EXPECT_GE(e.members.size(), 3u);
+                EXPECT_GE(e.members.size(), static_cast<size_t>(settings().tree.min_group_size));
                 ++formed;
                 break;
             case EventKind::kRecognized:

@@ -125,6 +125,8 @@ TEST(PrimdConfig, TheLearnerRunsWithWhatTheFileSays) {
         primd::running_settings_text(config_of(text + "tree.max_exemplars = 3\n"));
         FAIL();
     } catch (const primctl::Error& e) {
-        EXPECT_STREQ(e.what(), "max_exemplars (3) must be >= min_group_size (6)");
+        const std::string expected =
+            "max_exemplars (3) must be >= min_group_size (" + std::to_string(s.tree.min_group_size) + ")";
+        EXPECT_EQ(e.what(), expected);
     }
 }

@@ -40,7 +40,8 @@ struct TreeSettings {  // each field's meaning and range: its table below
     double variance_floor = 0.01;
     double accept_factor = 0.5;
     double tightness = 0.5;
-    int min_group_size = 3;
+    double redundancy = 0.1;
+    int min_group_size = 2;
     int max_exemplars = 20;
     int distance_history = 400;
     int max_kept_exemplars = 1000;
@@ -62,6 +63,9 @@ PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
                     "a child accepts a segment within accept_factor x its intra-node distance"),
     PRIMCTL_SETTING(tightness, {0, 1, true, true},
                     "a new group's diameter must be below tightness x the pool's median distance"),
+    PRIMCTL_SETTING(redundancy, {0, 1},
+                    "a recognized segment closer than redundancy x the members' median distance to one of them is "
+                    "absorbed: it trains the model but forms no child group"),
     PRIMCTL_SETTING(min_group_size, {2, 10000}, "members a new group has at least"),
     // Pairwise distances grow as its square.
     PRIMCTL_SETTING(max_exemplars, {2, 10000}, "pool and member list of a node"),
@@ -140,7 +144,8 @@ private:
     hmm::TrainingSettings training(int states, int iterations) const;
     void retrain(Node& node);
     void add_to_pool(Node& node, const ExemplarPtr& exemplar);
-    void add_member(Node& node, const ExemplarPtr& exemplar);
+    // Returns the new member's distances to the members before it.
+    std::vector<double> add_member(Node& node, const ExemplarPtr& exemplar);
     int form_child(int parent);
     void recompute_caches(Node& node);
     static void grow(Matrix& distances, const std::vector<double>& to_new);

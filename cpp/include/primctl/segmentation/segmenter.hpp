@@ -23,8 +23,11 @@ namespace primctl::segmentation {
 //   same angles are told apart.
 // - kept_windows 300 (10 s): how far back a movement may be recognised as the same; the prototype of a longer
 //   movement slides along (online_viterbi.hpp).
-// - switch_cost 2.5: a new segment must improve the fit by 2.5 (normalised distances, each in [0, 2]) summed over
-//   its windows, e.g. 0.1 per window for 25 windows (0.8 s).
+// - switch_cost 5: a new segment must improve the fit by 5 (normalised distances, each in [0, 2]) summed over
+//   its windows, e.g. 0.2 per window for 25 windows (0.8 s): segments of about 1.5 s (median), long enough for
+//   their HMMs to tell movements apart, with the boundary recall of 2.5.
+// - max_decision_lag 30 windows (1 s, one window length): a boundary is final at most about a window after it
+//   could first be seen, so that the demonstrator hears what was recognized while still at it.
 // - kernel width by the rule of thumb of Kohlmorgen & Lemm from the first 200 points (about 7 s).
 struct SegmenterSettings {  // each field's meaning and range: its table below
     int input_width = 0;
@@ -39,8 +42,8 @@ struct SegmenterSettings {  // each field's meaning and range: its table below
     double kernel_width_scale = 1.0;
     int kernel_width_neighbours = 0;
     int kernel_width_warmup = 200;
-    double switch_cost = 2.5;
-    int max_decision_lag = 600;
+    double switch_cost = 5.0;
+    int max_decision_lag = 30;
     InvalidFramePolicy invalid_frames = InvalidFramePolicy::kSkip;
 };
 
