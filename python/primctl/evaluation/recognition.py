@@ -111,3 +111,13 @@ def decision_latency(segments: list[dict], frame_rate: float) -> Latencies:
     """Stream time from a segment's end to the input frame that made its placement final."""
     return Latencies([(s["decided"] + 1 - s["end"]) / frame_rate for s in segments
                       if s.get("decided", -1) is not None and s.get("decided", -1) >= 0])
+
+
+def summary_lines(segments: list[dict], truths: dict[str, GroundTruth], frame_rate: float) -> list[str]:
+    """What `primctl eval` prints about what the demonstrator was told, for segments in learning order."""
+    known = [s for s in segments if s["recording"] in truths]
+    lines = [f"what the demonstrator is told (segments in learning order; a type is known after its "
+             f"{KNOWN_AFTER}rd segment):",
+             f"  {recognition_score(known, truths).text()}",
+             f"  {decision_latency(known, frame_rate).text('decision latency (segment end to decision)')}"]
+    return lines
