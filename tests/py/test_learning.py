@@ -83,9 +83,11 @@ def test_recognition_while_moving_and_predictions_reach_the_segments_and_the_rep
     assert placed and sorted(predictions) == [s.number for s in placed]
     for s in placed:
         assert predictions[s.number]["node"] == s.node
-        assert s.predicted == predictions[s.number]["next"] and 1 <= len(s.predicted) <= 3
+        assert s.predicted == predictions[s.number]["next"] and len(s.predicted) <= 3
         probabilities = [p for _, p in s.predicted]
         assert probabilities == sorted(probabilities, reverse=True) and all(0 < p <= 1 for p in probabilities)
+        assert all(node in node_ids and node > 0 for node, _ in s.predicted)
+    assert sum(bool(s.predicted) for s in placed) >= len(placed) / 2  # empty only with nothing to go by yet
     report = learning_report(run, run.segments)
     assert [r["recognizing"] for r in report["segments"]] == [s.recognizing for s in run.segments]
     assert [r["predicted"] for r in report["segments"]] == [s.predicted for s in run.segments]

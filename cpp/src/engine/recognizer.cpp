@@ -130,7 +130,8 @@ bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSourc
     if (!started_ || cutter.segment_start() != segment_start_) {
         started_ = true;
         segment_start_ = cutter.segment_start();
-        armed_ = true;
+        // A segment that began after the last report: the same primitive may be told again for it.
+        if (segment_start_ > last_frame_) armed_ = true;
         adopt(source.acquire());
     }
     // The newest processed frame, when this step made one (one per step at most).
@@ -278,6 +279,7 @@ bool SegmentRecognizer::report_due(Index frame) {
     const bool due = dominant_ == -1 ? last_node_ != -1 : dominant_ != last_node_ || armed_;
     if (!due) return false;
     last_node_ = dominant_;
+    last_frame_ = frame;
     armed_ = false;
     report_ = Recognition{segment_start_, frame, dominant_, dominant_probability_};
     return true;

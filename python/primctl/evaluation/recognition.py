@@ -113,6 +113,16 @@ def decision_latency(segments: list[dict], frame_rate: float) -> Latencies:
                       if s.get("decided", -1) is not None and s.get("decided", -1) >= 0])
 
 
+def summary_lines(segments: list[dict], truths: dict[str, GroundTruth], frame_rate: float) -> list[str]:
+    """What `primctl eval` prints about what the demonstrator was told, for segments in learning order."""
+    known = [s for s in segments if s["recording"] in truths]
+    lines = [f"what the demonstrator is told (segments in learning order; a type is known after its "
+             f"{KNOWN_AFTER}rd segment):",
+             f"  {recognition_score(known, truths).text()}",
+             f"  {decision_latency(known, frame_rate).text('decision latency (segment end to decision)')}"]
+    return lines
+
+
 def subtree_types(segments: list[dict], types: list[object], parents: dict[int, int] | None) -> dict[int, object]:
     """The majority type of every node over the frames of the segments placed in it, ending in it or in a node
     below it (each segment counted once per node): a node above the leaves, which recognition while moving may

@@ -41,7 +41,7 @@ TEST(Learner, SegmentsCoverTheStreamAndRepeatedMovementsBecomePrimitives) {
                 ++segments;
                 break;
             case EventKind::kPrimitiveFormed:
-                EXPECT_GE(e.members.size(), 3u);
+                EXPECT_GE(e.members.size(), static_cast<size_t>(settings().tree.min_group_size));
                 ++formed;
                 break;
             case EventKind::kRecognized:
@@ -191,10 +191,21 @@ std::vector<Event> learn_all(Learner& learner, const RowMatrix& x) {
     return events;
 }
 
-// The movement of the synthetic stream at input frame f, and each node's: the movement most of its members'
-// frames are.
+// Three movements taking turns every block_length frames, as alternating_stream's, each about a posture of
+// its own (an offset on one channel) so that the tree tells them apart whatever its settings: the
+// recognizer's tests are about the recognizer.
+RowMatrix distinct_stream(int blocks, int block_length, unsigned seed) {
+    RowMatrix x = alternating_stream(blocks, block_length, seed);
+    for (Index i = 0; i < x.rows(); ++i) {
+        const int r = static_cast<int>((i / block_length) % 3);
+        x(i, r) += 2.0;
+    }
+    return x;
+}
+
 int movement_at(Index frame, int block) { return static_cast<int>((frame / block) % 3); }
 
+// Each node's movement: the one most of its members' frames are.
 std::map<int, int> node_movements(const Learner& learner, const std::vector<Event>& events, int block) {
     std::map<Index, std::pair<Index, Index>> spans;
     for (const Event& e : events)
@@ -242,39 +253,38 @@ TEST(Learner, RecognitionWhileMovingOnlyObserves) {
 }
 
 TEST(Learner, KnownMovementsAreRecognizedWhileTheyGoOn) {
-    // Three movements taking turns every 240 frames: once their primitives exist, each later block is told
-    // while it lasts, mostly as a node of its own movement, a few reports per block at most.
+    // Three movements taking turns every 240 frames: once primitives exist, the later blocks are told while
+    // they go on (a movement the tree keeps in no leaf of its own as no known primitive), the known ones
+    // mostly as a node of their own movement, a few reports per segment at most.
     const int block = 240;
-    const RowMatrix x = alternating_stream(24, block, 5);
+    const RowMatrix x = distinct_stream(24, block, 5);
     Learner learner(settings());
     const std::vector<Event> events = learn_all(learner, x);
     const std::map<int, int> movement = node_movements(learner, events, block);
-    Index first_primitive = -1;
+    std::map<Index, Index> segment_of;  // a segment's end -> its start
     for (const Event& e : events)
-        if (e.kind == EventKind::kPrimitiveFormed && first_primitive < 0) first_primitive = e.segment;
-    ASSERT_GE(first_primitive, 0);
-    std::map<Index, int> per_block;
+        if (e.kind == EventKind::kSegment) segment_of[e.end] = e.start;
+    std::map<Index, int> per_segment;
     int known = 0, right = 0;
     std::set<Index> told;
     for (const Event& e : events) {
         if (e.kind != EventKind::kRecognizing) continue;
         EXPECT_LE(e.start, e.frame);
-        EXPECT_GT(e.probability, settings().recognition.report_probability - 1e-12);
+        EXPECT_GE(e.probability, settings().recognition.report_probability);
         EXPECT_LE(e.probability, 1.0 + 1e-12);
-        ++per_block[e.frame / block];
+        ++per_segment[segment_of.upper_bound(e.frame)->second];
+        told.insert(e.frame / block);
         if (e.node < 0) continue;
         ASSERT_TRUE(movement.count(e.node)) << e.node;
         ++known;
         right += movement.at(e.node) == movement_at(e.frame, block);
-        told.insert(e.frame / block);
     }
     EXPECT_GE(known, 12);
     EXPECT_GE(right, 0.8 * known) << right << " of " << known;
-    for (const auto& [b, count] : per_block) EXPECT_LE(count, 4) << "block " << b;
-    // Most blocks of the second half (every movement known by then) are told.
-    int later = 0;
+    for (const auto& [start, count] : per_segment) EXPECT_LE(count, 3) << "the segment from " << start;
+    int later = 0;  // of the second half, every movement seen three times by then
     for (Index b = 12; b < 24; ++b) later += told.count(b) > 0;
-    EXPECT_GE(later, 9);
+    EXPECT_GE(later, 10);
 }
 
 TEST(Learner, ASegmentPlacedInAPrimitiveIsFollowedByThePredictionOfTheNext) {

@@ -26,8 +26,8 @@
 // more general primitive).
 //
 // A report ("recognizing N (p)") is made when a node, or unknown, has held report_probability for hold_frames
-// frames in a row and differs from the last one reported, or is that one again in a segment started since
-// that report; unknown only after a known primitive was reported. The snapshot is taken when the
+// frames in a row and differs from the last one reported, or is that one again in a segment that began after
+// that report (the same primitive again); unknown only after a known primitive was reported. The snapshot is taken when the
 // open segment starts; leaves it still has go on where they were.
 #include <memory>
 #include <utility>
@@ -166,8 +166,9 @@ private:
     int dominant_ = 0;         // what dominates after the last frame: a node, -1 (unknown), 0 (nothing)
     double dominant_probability_ = 0;
     Index held_ = 0;           // frames in a row it has
-    int last_node_ = -1;       // the last node reported (-1: none, or unknown)
-    bool armed_ = true;        // a segment started since the last report
+    int last_node_ = -1;       // the last node reported (-1: none, or unknown), and when
+    Index last_frame_ = -1;
+    bool armed_ = true;        // a segment that began after the last report has started
     Recognition report_;
 };
 
