@@ -65,6 +65,8 @@ Channels::Channels(const std::string& prefix)
       segment(prefix + names::kSegment),
       primitive(prefix + names::kPrimitive),
       transition(prefix + names::kTransition),
+      recognition(prefix + names::kRecognition),
+      prediction(prefix + names::kPrediction),
       state(prefix + names::kState),
       status(prefix + names::kStatus),
       command(prefix + names::kCommand) {}
@@ -145,6 +147,7 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
       barrier_(anomalies, size_t(primctl_msgs::engine_status_t::MAX_TEXT)),
       clock_(settings.frames),
       cutter_(settings.learner),
+      recognizer_(settings.learner.recognition, settings.learner.tree.group_states, cutter_.width()),
       source_frames_(settings.source_frames),
       queue_(settings.queue_segments, settings.learner.max_segment_frames, cutter_.width()) {
     require(settings.input == "markers" || settings.input == "joints", "input must be 'markers' or 'joints', got '",
@@ -165,8 +168,9 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
     }
     engine::SegmentPlacer placer(settings.learner, std::move(start.tree), std::move(start.graph), start.last_primitive,
                                  start.next_segment);
+    recognition_out_.session = settings.session;
     learning_ = std::make_unique<LearningThread>(settings.learning, settings.session, channels_, std::move(placer),
-                                                 queue_, learning, anomalies.out());
+                                                 queue_, learning, models_, anomalies.out());
 }
 
 EngineNode::~EngineNode() = default;
@@ -298,6 +302,7 @@ void EngineNode::step(std::int64_t frame, const double* values, int width, Clock
         throw;
     }
     for (Index boundary : cutter_.boundaries()) close_segment(boundary, false);
+    if (recognizer_.step(cutter_, models_)) publish_recognition();
     const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
     count(frames_);
     step_seconds_ += seconds;
@@ -369,6 +374,17 @@ void EngineNode::joints_frame(const primctl_msgs::joint_frame_t& msg) {
         return;
     if (!in_order(names::kJointsIn, msg.frame)) return;
     step(msg.frame, msg.positions.data(), msg.num_joints, Clock::now());
+}
+
+void EngineNode::publish_recognition() {
+    const engine::Recognition& r = recognizer_.recognition();
+    primctl_msgs::recognition_event_t& msg = recognition_out_;
+    msg.utime = now_us();
+    msg.start_frame = source_frames_.at(r.start);
+    msg.frame = source_frames_.at(r.frame);
+    msg.node = r.node;
+    msg.probability = r.probability;
+    publisher_.publish(channels_.recognition, msg);
 }
 
 void EngineNode::publish_joints(std::int64_t utime, std::int64_t frame, const kinematics::Configuration& c) {

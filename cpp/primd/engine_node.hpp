@@ -4,10 +4,12 @@
 //
 // Two threads. The receiving thread (the caller of the entry points: LCM's handler in primd) does the real-time
 // part of every frame: the wire check and decoding, the session filter, the value checks (frame_check.hpp), the
-// frame numbering (frame_clock.hpp), IK for marker frames (and publishes the joint frame), segmentation, and the
-// counters of engine_status_t; after warm-up it allocates nothing per frame and never waits for learning. A
-// segment the segmenter closed goes into a bounded queue (segment_queue.hpp) to the learning thread
-// (learning_thread.hpp), which owns the tree and graph, places it and publishes the events and state deltas.
+// frame numbering (frame_clock.hpp), IK for marker frames (and publishes the joint frame), segmentation,
+// recognition while moving (engine/recognizer.hpp: publishes RECOGNITION) and the counters of engine_status_t;
+// after warm-up it allocates nothing per frame and never waits for learning. A segment the segmenter closed
+// goes into a bounded queue (segment_queue.hpp) to the learning thread (learning_thread.hpp), which owns the
+// tree and graph, places it and publishes the events (the prediction of the next primitive among them) and
+// state deltas, and hands the recognizer new models through an exchange without locks (model_exchange.hpp).
 // When the queue is full the segment is not learned: it is counted (unlearned_segments), the next one does not
 // follow the last primitive, and the frames go on (docs/live.md, "Real time and learning").
 //
@@ -25,7 +27,9 @@
 #include "barrier.hpp"
 #include "frame_clock.hpp"
 #include "learning_thread.hpp"
+#include "model_exchange.hpp"
 #include "primctl/engine/marker_learner.hpp"
+#include "primctl/engine/recognizer.hpp"
 #include "primctl_msgs/command_t.hpp"
 #include "primctl_msgs/marker_frame_t.hpp"
 #include "publisher.hpp"
@@ -142,6 +146,7 @@ private:
     void joints_frame(const primctl_msgs::joint_frame_t& message);
     void command(const primctl_msgs::command_t& message);
     void publish_joints(std::int64_t utime, std::int64_t frame, const primctl::kinematics::Configuration& c);
+    void publish_recognition();
 
     EngineNodeSettings settings_;
     Publisher& publisher_;
@@ -152,6 +157,7 @@ private:
     std::unique_ptr<primctl::kinematics::BodyModel> model_;
     std::unique_ptr<primctl::engine::MarkerTracker> tracker_;
     primctl::engine::SegmentCutter cutter_;
+    primctl::engine::SegmentRecognizer recognizer_;
     std::map<std::string, int> marker_index_;
     Eigen::Matrix3Xd observed_;
     SourceFrames source_frames_;
@@ -160,6 +166,7 @@ private:
     primctl_msgs::joint_frame_t joint_message_;
     primctl_msgs::command_t command_message_;
     primctl_msgs::joint_frame_t joints_out_;
+    primctl_msgs::recognition_event_t recognition_out_;
     // Input messages, each counted once (engine_status_t): frames + dropped + foreign + rejected + the clock's
     // out_of_order + handler errors.
     std::int64_t frames_ = 0, dropped_ = 0, foreign_ = 0, rejected_ = 0, handler_errors_ = 0;
@@ -172,6 +179,7 @@ private:
     bool finish_requested_ = false;
     bool finished_published_ = false;
     SegmentQueue queue_;
+    ModelExchange models_;  // the recognizer's models, from the learning thread
     std::unique_ptr<LearningThread> learning_;  // last: stopped before what it uses goes
 };
 

@@ -6,6 +6,7 @@
 #include <sys/syscall.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 
@@ -24,15 +25,18 @@ std::int64_t now_us() {
 }  // namespace
 
 LearningThread::LearningThread(const LearningSettings& settings, std::int64_t session, const Channels& channels,
-                               engine::SegmentPlacer placer, SegmentQueue& queue, Publisher& publisher, std::FILE* log)
+                               engine::SegmentPlacer placer, SegmentQueue& queue, Publisher& publisher,
+                               ModelExchange& models, std::FILE* log)
     : settings_(settings),
       session_(session),
       channels_(channels),
       placer_(std::move(placer)),
       queue_(queue),
       publisher_(publisher),
+      models_(models),
       anomalies_(log) {
     require(sem_init(&work_, 0, 0) == 0, "cannot make the learning thread's semaphore");
+    models_.publish(placer_.recognition_models());  // the start state's leaves
     engine::write_snapshot(placer_.tree(), placer_.graph(), placer_.last_primitive(), placer_.next_segment(), delta_);
     update_counters();
     thread_ = std::thread([this] { run(); });
@@ -129,6 +133,7 @@ void LearningThread::learn(ClosedSegment& segment) {
         const RowMatrix data = segment.data.topRows(segment.rows);
         output_.events.clear();
         placer_.place(segment.start, segment.end, data, output_);
+        models_.publish(placer_.recognition_models());  // (the same snapshot again is no change)
     } catch (const std::exception& e) {
         // Not learned: the receiving thread has moved on, so the segment cannot stay open as it does offline.
         // The next one does not follow the last primitive.
@@ -201,7 +206,20 @@ void LearningThread::publish_events(const ClosedSegment& segment) {
             m.count = e.count;
             m.probability = placer_.graph().probability(e.from, e.to);
             publisher_.publish(channels_.transition, m);
-        } else {
+        } else if (e.kind == engine::EventKind::kPrediction) {
+            primctl_msgs::prediction_event_t m;
+            m.utime = now_us();
+            m.session = session_;
+            m.segment = e.segment;
+            m.from_node = e.node;
+            const size_t count = std::min(e.next.size(), size_t(primctl_msgs::prediction_event_t::MAX_NEXT));
+            m.num_next = static_cast<std::int32_t>(count);
+            for (size_t k = 0; k < count; ++k) {
+                m.next_nodes.push_back(e.next[k].node);
+                m.probabilities.push_back(e.next[k].probability);
+            }
+            publisher_.publish(channels_.prediction, m);
+        } else if (e.kind == engine::EventKind::kPrimitiveFormed || e.kind == engine::EventKind::kRecognized) {
             primctl_msgs::primitive_event_t m;
             m.utime = now_us();
             m.session = session_;

@@ -17,6 +17,7 @@
 #include <thread>
 
 #include "anomalies.hpp"
+#include "model_exchange.hpp"
 #include "publisher.hpp"
 #include "primctl/engine/learner.hpp"
 #include "primctl/engine/snapshot.hpp"
@@ -50,10 +51,11 @@ struct LearningSettings {
 class LearningThread {
 public:
     // Starts the thread. The placer is the learned state to start from; the first delta leaves it out (the
-    // controller holds it: it wrote the state file). Events and states go out on `channels`, stamped `session`.
+    // controller holds it: it wrote the state file). Events and states go out on `channels`, stamped `session`;
+    // the recognizer's models, after each placement that changed them, into `models` (which must outlive it).
     LearningThread(const LearningSettings& settings, std::int64_t session, const Channels& channels,
                    primctl::engine::SegmentPlacer placer, SegmentQueue& queue, Publisher& publisher,
-                   std::FILE* log = stderr);
+                   ModelExchange& models, std::FILE* log = stderr);
     ~LearningThread();  // stops after what was pushed and requested, and joins
     LearningThread(const LearningThread&) = delete;
     LearningThread& operator=(const LearningThread&) = delete;
@@ -93,6 +95,7 @@ private:
     primctl::engine::SegmentPlacer placer_;
     SegmentQueue& queue_;
     Publisher& publisher_;
+    ModelExchange& models_;
     Anomalies anomalies_;  // the learning thread's own (Anomalies is not shared between threads)
     sem_t work_;           // one post per segment or request: sem_post neither blocks nor allocates
 

@@ -46,6 +46,8 @@ public:
     void publish(const std::string& c, const primctl_msgs::segment_event_t& m) override { send(c, m); }
     void publish(const std::string& c, const primctl_msgs::primitive_event_t& m) override { send(c, m); }
     void publish(const std::string& c, const primctl_msgs::transition_event_t& m) override { send(c, m); }
+    void publish(const std::string& c, const primctl_msgs::recognition_event_t& m) override { send(c, m); }
+    void publish(const std::string& c, const primctl_msgs::prediction_event_t& m) override { send(c, m); }
     void publish(const std::string& c, const primctl_msgs::state_t& m) override { send(c, m); }
     void publish(const std::string& c, const primctl_msgs::engine_status_t& m) override { send(c, m); }
 

@@ -5,7 +5,9 @@
 
 #include "primctl_msgs/engine_status_t.hpp"
 #include "primctl_msgs/joint_frame_t.hpp"
+#include "primctl_msgs/prediction_event_t.hpp"
 #include "primctl_msgs/primitive_event_t.hpp"
+#include "primctl_msgs/recognition_event_t.hpp"
 #include "primctl_msgs/segment_event_t.hpp"
 #include "primctl_msgs/state_t.hpp"
 #include "primctl_msgs/transition_event_t.hpp"
@@ -21,6 +23,8 @@ public:
     virtual void publish(const std::string& channel, const primctl_msgs::segment_event_t& message) = 0;
     virtual void publish(const std::string& channel, const primctl_msgs::primitive_event_t& message) = 0;
     virtual void publish(const std::string& channel, const primctl_msgs::transition_event_t& message) = 0;
+    virtual void publish(const std::string& channel, const primctl_msgs::recognition_event_t& message) = 0;
+    virtual void publish(const std::string& channel, const primctl_msgs::prediction_event_t& message) = 0;
     virtual void publish(const std::string& channel, const primctl_msgs::state_t& message) = 0;
     virtual void publish(const std::string& channel, const primctl_msgs::engine_status_t& message) = 0;
 };
@@ -28,7 +32,8 @@ public:
 // The full channel names of one session: the prefix and the names of python/primctl/live/names.py.
 struct Channels {
     explicit Channels(const std::string& prefix);
-    std::string markers, joints_in, joints, segment, primitive, transition, state, status, command;
+    std::string markers, joints_in, joints, segment, primitive, transition, recognition, prediction, state, status,
+        command;
 };
 
 }  // namespace primd

@@ -42,6 +42,7 @@ if(TARGET primd_support)
     primd/test_anomalies.cpp
     primd/test_config.cpp
     primd/test_segment_queue.cpp
+    primd/test_model_exchange.cpp
     primd/test_engine_node.cpp
   )
   target_link_libraries(primd_tests PRIVATE primd_support primctl::core primctl_reference primctl_warnings GTest::gtest GTest::gtest_main)

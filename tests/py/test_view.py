@@ -4,6 +4,7 @@ view served by `primctl start`, checked in Debian's headless Chromium."""
 import io
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -208,6 +209,35 @@ def test_live_view_serves_the_page_events_and_drawings_without_lcm():
         view.close()
 
 
+def test_live_view_shows_what_is_recognized_while_moving_and_the_next_primitives():
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+
+    view = LiveView(default_body(), port=0)
+    try:
+        page = urllib.request.urlopen(view.url, timeout=5).read().decode()
+        assert 'id="current"' in page and 'id="next"' in page
+        view.recognizing(types.SimpleNamespace(node=4, probability=0.973, frame=120, start_frame=60))
+        view.prediction(types.SimpleNamespace(from_node=4, num_next=2, next_nodes=[5, 2], probabilities=[0.62, 0.2]))
+        view.prediction(types.SimpleNamespace(from_node=2, num_next=0, next_nodes=[], probabilities=[]))  # nothing
+        # A page opened now is shown the current state at once, and the notices.
+        stream = urllib.request.urlopen(view.url + "events", timeout=5)
+        lines = []
+        reader = threading.Thread(target=lambda: lines.extend(stream.readline() for _ in range(12)), daemon=True)
+        reader.start()
+        reader.join(timeout=10)
+        events = [json.loads(line[len(b"data: "):]) for line in lines if line.startswith(b"data: ")]
+        current = [e for e in events if "recognizing" in e and "next" in e]
+        assert current and current[-1]["recognizing"] == "recognizing 4 (0.97)"
+        assert current[-1]["next"] == "next: 5 (0.62), 2 (0.20)" and current[-1]["node"] == 4
+        texts = [e.get("text") for e in events]
+        assert "recognizing 4 (0.97) at frame 120" in texts
+        assert "next: 5 (0.62), 2 (0.20) (after primitive 4)" in texts
+        assert not any("after primitive 2" in (t or "") for t in texts)
+    finally:
+        view.close()
+
+
 def test_live_view_draws_the_newest_pose_with_its_markers():
 
     from PIL import Image
@@ -291,6 +321,10 @@ def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recogniz
     history = summary["history"]
     final = history[-1]
     assert "new-primitive" in final["notices"] and "recognized" in final["notices"]
+    # Recognized while moving, and the next primitives predicted: shown large while the recording played.
+    assert any(re.fullmatch(r"recognizing \d+ \(\d\.\d\d\)", h["current"]) for h in history), final["current"]
+    assert any(re.match(r"next: \d+ \(\d\.\d\d\)", h["next"]) for h in history), final["next"]
+    assert "recognizing" in final["notices"] and "prediction" in final["notices"]
     # Some node turned orange while a recognition was shown, having had another colour before.
     changed = set()
     for earlier, later in zip(history, history[1:]):

@@ -246,7 +246,7 @@ void SegmentRecognizer::decide() {
     }
 
     // What dominates: the likeliest leaf, else the nearest node above it whose leaves together are likely
-    // enough, else unknown; 0 when nothing does.
+    // enough; 0 when none does (unknown, or nothing clearly).
     int node = 0;
     double probability = probability_[likeliest];
     if (probability >= settings_.report_probability) {
@@ -265,10 +265,6 @@ void SegmentRecognizer::decide() {
             }
         }
     }
-    if (node == 0 && unknown_ >= settings_.report_probability) {
-        node = -1;
-        probability = unknown_;
-    }
     held_ = node == dominant_ ? held_ + 1 : 1;
     dominant_ = node;
     dominant_probability_ = probability;
@@ -276,7 +272,7 @@ void SegmentRecognizer::decide() {
 
 bool SegmentRecognizer::report_due(Index frame) {
     if (dominant_ == 0 || held_ < settings_.hold_frames) return false;
-    const bool due = dominant_ == -1 ? last_node_ != -1 : dominant_ != last_node_ || armed_;
+    const bool due = dominant_ != last_node_ || armed_;
     if (!due) return false;
     last_node_ = dominant_;
     last_frame_ = frame;

@@ -21,6 +21,7 @@ from primctl.pipeline.learning import SegmentRecord, learner_settings
 from primctl.live import names
 from primctl.live.engine_process import EngineError, EngineProcess
 from primctl.live.logs import LogSource, replay_log
+from primctl.live.notices import next_text, recognizing_text
 from primctl.live.replay import command_message, new_session_id, replay
 from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
 
@@ -36,6 +37,8 @@ class SessionSummary:
     formed: list = dataclasses.field(default_factory=list)
     recognized: list = dataclasses.field(default_factory=list)
     transitions: list = dataclasses.field(default_factory=list)
+    recognizing: list = dataclasses.field(default_factory=list)  # (frame, node, probability) told while moving
+    predictions: int = 0          # predictions of the next primitive
     engine_exit: int | None = None
     saved_segments: int = 0
     saved_state: int = 0          # last state message saved in the knowledge base
@@ -78,7 +81,8 @@ def session_report(summary: SessionSummary, kb_path: str | None) -> str:
               f"{status.stream_restarts} stream restarts, {status.handler_errors} failed)"
               if status is not None else f"{summary.frames_sent} frames sent, no status from the engine")
     return (f"session: {engine}, {summary.segments} segments, {len(summary.formed)} primitives formed, "
-            f"{len(summary.recognized)} recognitions, {sum(1 for t in summary.transitions if t[2] == 1)} new "
+            f"{len(summary.recognized)} recognitions, {len(summary.recognizing)} told while moving, "
+            f"{sum(1 for t in summary.transitions if t[2] == 1)} new "
             f"transitions; engine {summary.mean_step_ms:.3f} ms per frame (max {summary.max_step_ms:.2f}); "
             f"engine exit {summary.engine_exit}"
             + (f"; {summary.undecodable} undecodable and {summary.foreign} foreign messages ignored"
@@ -329,6 +333,16 @@ class Session:
             self.summary.recognized.append(m.node)
             self.console.say(f"*** recognized primitive {m.node} (distance {m.distance:.1f})")
 
+    def on_recognition(self, m) -> None:
+        # The engine tells a primitive when it first holds during a segment and when it changes, not every frame.
+        self.summary.recognizing.append((m.frame, m.node, m.probability))
+        self.console.say(recognizing_text(m))
+
+    def on_prediction(self, m) -> None:
+        self.summary.predictions += 1
+        if m.num_next:
+            self.console.say(f"{next_text(m)} (after primitive {m.from_node})")
+
     def on_transition(self, m) -> None:
         self.summary.transitions.append((m.from_node, m.to_node, m.count))
         if m.count == 1:
@@ -367,6 +381,10 @@ class Session:
                 [lambda m: (view.formed if m.kind == formed else view.recognized)(m)] if view else [])),
             names.TRANSITION: (primctl_msgs.transition_event_t,
                                [self.on_transition] + ([view.transition] if view else [])),
+            names.RECOGNITION: (primctl_msgs.recognition_event_t,
+                                [self.on_recognition] + ([view.recognizing] if view else [])),
+            names.PREDICTION: (primctl_msgs.prediction_event_t,
+                               [self.on_prediction] + ([view.prediction] if view else [])),
             names.STATUS: (primctl_msgs.engine_status_t, [self.on_status] + (
                 [lambda m: view.status(m, self.engine_rate)] if view else [])),
             names.STATE: (primctl_msgs.state_t, [self.on_state]),

@@ -20,6 +20,7 @@ from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 
+from primctl.live.notices import next_text, recognizing_text
 from primctl.view import graphs
 
 NOTICE_BACKLOG = 200
@@ -64,6 +65,9 @@ class LiveView:
         self.notices = collections.deque(maxlen=NOTICE_BACKLOG)
         self.clients: list[queue.Queue] = []
         self.status_fields: dict = {}
+        # What is going on, shown large: the primitive recognized while moving, the last segment's, the next ones.
+        self.current: dict = {"recognizing": None, "node": None, "probability": None, "frame": None,
+                              "placed": None, "next": None}
         self.drawings = {"tree.svg": b"", "graph.svg": b"", "skeleton.jpg": b""}
         self.versions = {"drawings": 0, "skeleton": 0}
         self.counters = {"frames_in": 0, "frames_drawn": 0, "draw_seconds": 0.0, "graph_draws": 0,
@@ -115,6 +119,20 @@ class LiveView:
     def segment(self, m) -> None:
         where = f"primitive {m.node}" if m.node else "no primitive yet"
         self._notice("segment", f"segment {m.segment}: frames {m.start_frame}-{m.end_frame} -> {where}", m.node)
+        if m.learned:
+            self._show(placed=f"last segment: {where}")
+
+    def recognizing(self, m) -> None:
+        text = recognizing_text(m)
+        self._notice("recognizing", f"{text} at frame {m.frame}", m.node)
+        self._show(recognizing=text, node=m.node, probability=m.probability, frame=m.frame)
+
+    def prediction(self, m) -> None:
+        if not m.num_next:
+            return
+        text = next_text(m)
+        self._notice("prediction", f"{text} (after primitive {m.from_node})", m.from_node)
+        self._show(next=text)
 
     def formed(self, m) -> None:
         with self.lock:
@@ -203,6 +221,12 @@ class LiveView:
                 "disconnects": self.server.disconnects, "request_errors": self.server.request_errors}
 
     # -- events to the pages
+    def _show(self, **changes) -> None:
+        with self.lock:
+            self.current.update(changes)
+            current = dict(self.current)
+        self._broadcast("current", current)
+
     def _notice(self, kind: str, text: str, node) -> None:
         notice = {"kind": kind, "text": text, "node": node, "time": time.time()}
         with self.lock:
@@ -231,6 +255,9 @@ class LiveView:
                 q.put_nowait(_event(event, {"version": self.versions[event]}))
         if self.status_fields:
             q.put_nowait(_event("status", self.status_fields))
+        with self.lock:
+            current = dict(self.current)
+        q.put_nowait(_event("current", current))
         return q
 
     def _unsubscribe(self, q) -> None:

@@ -21,6 +21,16 @@ inline RowMatrix alternating_stream(int blocks, int block_length, unsigned seed)
     return x;
 }
 
+// The same three movements, each about a posture of its own (an offset on one channel), so that the tree tells
+// them apart whatever its settings: for the tests of what is done with its primitives (recognition while
+// moving). The movement at frame f: movement_at(f, block_length).
+inline RowMatrix distinct_stream(int blocks, int block_length, unsigned seed) {
+    RowMatrix x = alternating_stream(blocks, block_length, seed);
+    for (Index i = 0; i < x.rows(); ++i) x(i, (i / block_length) % 3) += 2.0;
+    return x;
+}
+inline int movement_at(Index frame, int block_length) { return static_cast<int>((frame / block_length) % 3); }
+
 inline engine::LearnerSettings small_learner_settings() {
     engine::LearnerSettings s;
     s.segmentation.input_width = 3;

@@ -191,19 +191,8 @@ std::vector<Event> learn_all(Learner& learner, const RowMatrix& x) {
     return events;
 }
 
-// Three movements taking turns every block_length frames, as alternating_stream's, each about a posture of
-// its own (an offset on one channel) so that the tree tells them apart whatever its settings: the
-// recognizer's tests are about the recognizer.
-RowMatrix distinct_stream(int blocks, int block_length, unsigned seed) {
-    RowMatrix x = alternating_stream(blocks, block_length, seed);
-    for (Index i = 0; i < x.rows(); ++i) {
-        const int r = static_cast<int>((i / block_length) % 3);
-        x(i, r) += 2.0;
-    }
-    return x;
-}
-
-int movement_at(Index frame, int block) { return static_cast<int>((frame / block) % 3); }
+using primctl::test_streams::distinct_stream;
+using primctl::test_streams::movement_at;
 
 // Each node's movement: the one most of its members' frames are.
 std::map<int, int> node_movements(const Learner& learner, const std::vector<Event>& events, int block) {
@@ -253,9 +242,9 @@ TEST(Learner, RecognitionWhileMovingOnlyObserves) {
 }
 
 TEST(Learner, KnownMovementsAreRecognizedWhileTheyGoOn) {
-    // Three movements taking turns every 240 frames: once primitives exist, the later blocks are told while
-    // they go on (a movement the tree keeps in no leaf of its own as no known primitive), the known ones
-    // mostly as a node of their own movement, a few reports per segment at most.
+    // Three movements taking turns every 240 frames: once primitives exist, most later blocks are told while
+    // they go on (not a movement the tree keeps in no leaf of its own), mostly as a node of their own
+    // movement, a few reports per segment at most.
     const int block = 240;
     const RowMatrix x = distinct_stream(24, block, 5);
     Learner learner(settings());
@@ -274,7 +263,6 @@ TEST(Learner, KnownMovementsAreRecognizedWhileTheyGoOn) {
         EXPECT_LE(e.probability, 1.0 + 1e-12);
         ++per_segment[segment_of.upper_bound(e.frame)->second];
         told.insert(e.frame / block);
-        if (e.node < 0) continue;
         ASSERT_TRUE(movement.count(e.node)) << e.node;
         ++known;
         right += movement.at(e.node) == movement_at(e.frame, block);
@@ -282,9 +270,18 @@ TEST(Learner, KnownMovementsAreRecognizedWhileTheyGoOn) {
     EXPECT_GE(known, 12);
     EXPECT_GE(right, 0.8 * known) << right << " of " << known;
     for (const auto& [start, count] : per_segment) EXPECT_LE(count, 3) << "the segment from " << start;
-    int later = 0;  // of the second half, every movement seen three times by then
-    for (Index b = 12; b < 24; ++b) later += told.count(b) > 0;
-    EXPECT_GE(later, 10);
+    // The later blocks (every movement seen four times by then) of the movements the tree has a leaf of.
+    std::set<int> in_leaves;
+    for (const auto& n : learner.tree().nodes())
+        if (n.id != 0 && n.children.empty()) in_leaves.insert(movement.at(n.id));
+    EXPECT_GE(in_leaves.size(), 2u);
+    int blocks = 0, later = 0;
+    for (Index b = 12; b < 24; ++b) {
+        if (!in_leaves.count(movement_at(b * block, block))) continue;
+        ++blocks;
+        later += told.count(b) > 0;
+    }
+    EXPECT_GE(later, blocks - 1) << later << " of " << blocks;
 }
 
 TEST(Learner, ASegmentPlacedInAPrimitiveIsFollowedByThePredictionOfTheNext) {

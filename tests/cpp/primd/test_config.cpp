@@ -6,6 +6,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <optional>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -33,15 +34,21 @@ std::string refusal(const std::string& text) {
     return "";
 }
 
-// Every field of S (and its nested tables) away from its default, whatever fields S has.
+bool allowed(const std::optional<primctl::Bounds>& b, double v) {
+    if (!b) return true;
+    return (b->min_open ? v > b->min : v >= b->min) && (b->max_open ? v < b->max : v <= b->max);
+}
+
+// Every field of S (and its nested tables) away from its default, to a value it allows, whatever fields S has.
 template <typename S>
 void move_off_defaults(S& settings) {
     primctl::for_each_field<S>([&](const auto& f) {
         auto& v = settings.*(f.member);
         using T = std::decay_t<decltype(v)>;
         if constexpr (primctl::has_settings_table<T>) move_off_defaults(v);
-        else if constexpr (std::is_same_v<T, int>) v += 3;
-        else if constexpr (std::is_same_v<T, double>) v = v * 1.1 + 1.0 / 3.0;  // no short binary form
+        else if constexpr (std::is_same_v<T, int>) v = allowed(f.bounds, v + 3) ? v + 3 : v - 1;
+        else if constexpr (std::is_same_v<T, double>)  // no short binary form; else halfway to the lower end
+            v = allowed(f.bounds, v * 1.1 + 1.0 / 3.0) ? v * 1.1 + 1.0 / 3.0 : (v + f.bounds->min) / 2;
         else if constexpr (std::is_same_v<T, std::vector<int>>) v = {6, 0, 3};
         else if constexpr (std::is_same_v<T, std::vector<double>>) v = {0.1, 1.0 / 3.0, -2.5e-7};
         else if constexpr (std::is_enum_v<T>) {

@@ -12,7 +12,9 @@
 #include <chrono>
 #include <condition_variable>
 #include <limits>
+#include <map>
 #include <mutex>
+#include <set>
 
 #include "engine/synthetic_stream.hpp"
 #include "primctl/kinematics/body_model.hpp"
@@ -38,6 +40,8 @@ public:
     std::vector<Sent<primctl_msgs::segment_event_t>> segments;
     std::vector<Sent<primctl_msgs::primitive_event_t>> primitives;
     std::vector<Sent<primctl_msgs::transition_event_t>> transitions;
+    std::vector<Sent<primctl_msgs::recognition_event_t>> recognitions;
+    std::vector<Sent<primctl_msgs::prediction_event_t>> predictions;
     std::vector<Sent<primctl_msgs::state_t>> states;
     std::vector<Sent<primctl_msgs::engine_status_t>> statuses;
 
@@ -46,6 +50,12 @@ public:
     void publish(const std::string& c, const primctl_msgs::primitive_event_t& m) override { add(primitives, c, m); }
     void publish(const std::string& c, const primctl_msgs::transition_event_t& m) override {
         add(transitions, c, m);
+    }
+    void publish(const std::string& c, const primctl_msgs::recognition_event_t& m) override {
+        add(recognitions, c, m);
+    }
+    void publish(const std::string& c, const primctl_msgs::prediction_event_t& m) override {
+        add(predictions, c, m);
     }
     void publish(const std::string& c, const primctl_msgs::state_t& m) override { add(states, c, m); }
     void publish(const std::string& c, const primctl_msgs::engine_status_t& m) override { add(statuses, c, m); }
@@ -125,6 +135,8 @@ TEST(EngineNode, ChannelsAreThePrefixAndTheSharedNames) {
     EXPECT_EQ(c.segment, "LAB2_SEGMENT");
     EXPECT_EQ(c.primitive, "LAB2_PRIMITIVE");
     EXPECT_EQ(c.transition, "LAB2_TRANSITION");
+    EXPECT_EQ(c.recognition, "LAB2_RECOGNITION");
+    EXPECT_EQ(c.prediction, "LAB2_PREDICTION");
     EXPECT_EQ(c.state, "LAB2_STATE");
     EXPECT_EQ(c.status, "LAB2_STATUS");
     EXPECT_EQ(c.command, "LAB2_COMMAND");
@@ -382,6 +394,103 @@ TEST(EngineNode, ResendRepeatsKeptStatesAndSendsAFullSnapshotForOlderOnes) {
     EXPECT_EQ(node.status().refused_commands, 1);
 }
 
+// Recognition while moving, on the receiving thread: the learning thread hands the recognizer its models,
+// the node publishes what it recognizes during the segments (not every frame), and after each segment placed
+// in a primitive the learning thread publishes the prediction of the next one.
+TEST(EngineNode, KnownPrimitivesAreRecognizedWhileTheirSegmentsGoOnAndNoneBefore) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, out, q.anomalies);
+    const int block = 240;
+    const RowMatrix x = primctl::test_streams::distinct_stream(24, block, 5);
+    // Frames numbered 500 on; the learner keeps up block by block (as at real time), so that the models of a
+    // placement reach the recognizer by the next segment.
+    const std::int64_t first = 500;
+    for (Index i = 0; i < x.rows(); ++i) {
+        node.on_joints(joint_frame(first + i, x.row(i).data()));
+        if ((i + 1) % block == 0) node.drain();
+    }
+    node.on_command(command(names::kFinish));
+    node.drain();
+    // The first primitive formed from a segment decided at some frame: nothing is recognized until then.
+    ASSERT_FALSE(out.primitives.empty());
+    const std::int64_t formed_by = out.primitives.front().message.segment;
+    std::int64_t known_from = -1;
+    std::map<std::int64_t, std::pair<std::int64_t, std::int64_t>> segments;  // end -> (start, node)
+    for (const auto& [channel, m] : out.segments) {
+        if (m.segment == formed_by) known_from = m.decided_frame;
+        segments[m.end_frame] = {m.start_frame, m.node};
+    }
+    ASSERT_GE(known_from, first);
+    std::set<int> formed;
+    for (const auto& [channel, m] : out.primitives)
+        if (m.kind == primctl_msgs::primitive_event_t::FORMED) formed.insert(m.node);
+    ASSERT_GE(out.recognitions.size(), 12u);
+    std::map<std::int64_t, int> per_segment;
+    int known = 0, right = 0;
+    std::map<int, std::map<int, Index>> frames_of;  // node -> movement -> frames recognized in it
+    for (const auto& [channel, m] : out.recognitions) {
+        EXPECT_EQ(channel, "PRIMCTL_RECOGNITION");
+        EXPECT_EQ(m.session, kSession);
+        EXPECT_GT(m.frame, known_from);
+        EXPECT_LE(m.start_frame, m.frame);
+        EXPECT_GE(m.probability, primctl::engine::RecognitionSettings{}.report_probability);
+        EXPECT_LE(m.probability, 1.0 + 1e-12);
+        const auto segment = segments.upper_bound(m.frame);  // the segment it was told in
+        ASSERT_NE(segment, segments.end());
+        // The open segment when it was told began there or before (a boundary decided later may lie between).
+        EXPECT_LE(m.start_frame, segment->second.first);
+        EXPECT_TRUE(std::any_of(out.segments.begin(), out.segments.end(),
+                                [&](const auto& sent) { return sent.message.start_frame == m.start_frame; }));
+        ++per_segment[segment->second.first];
+        EXPECT_TRUE(formed.count(m.node)) << m.node;
+        ++known;
+        ++frames_of[m.node][primctl::test_streams::movement_at(m.frame - first, block)];
+    }
+    for (const auto& [start, count] : per_segment) EXPECT_LE(count, 3) << "the segment from " << start;
+    // Each node is told mostly during one movement.
+    for (const auto& [n, by_movement] : frames_of) {
+        Index most = 0;
+        for (const auto& [movement, count] : by_movement) most = std::max(most, count);
+        right += static_cast<int>(most);
+    }
+    EXPECT_GE(known, 10);
+    EXPECT_GE(right, 0.8 * known) << right << " of " << known;
+    // A prediction after each segment placed in a primitive, from it.
+    std::map<std::int64_t, int> placed;
+    for (const auto& [channel, m] : out.segments)
+        if (m.learned && m.node > 0) placed[m.segment] = m.node;
+    ASSERT_FALSE(placed.empty());
+    ASSERT_EQ(out.predictions.size(), placed.size());
+    for (const auto& [channel, m] : out.predictions) {
+        EXPECT_EQ(channel, "PRIMCTL_PREDICTION");
+        EXPECT_EQ(m.session, kSession);
+        ASSERT_TRUE(placed.count(m.segment));
+        EXPECT_EQ(m.from_node, placed[m.segment]);
+        ASSERT_LE(m.num_next, primctl::engine::kPredictedPrimitives);
+        ASSERT_EQ(m.next_nodes.size(), size_t(m.num_next));
+        ASSERT_EQ(m.probabilities.size(), size_t(m.num_next));
+        for (int k = 1; k < m.num_next; ++k) EXPECT_GE(m.probabilities[k - 1], m.probabilities[k]);
+    }
+}
+
+TEST(EngineNode, NothingIsRecognizedBeforeThereIsAPrimitive) {
+    // A tree that forms no group (max_nodes: the root only): nothing is recognized, nothing predicted.
+    Quiet q;
+    RecordingPublisher out;
+    EngineNodeSettings settings = joint_settings();
+    settings.learner.tree.max_nodes = 1;
+    EngineNode node(settings, out, out, q.anomalies);
+    const RowMatrix x = primctl::test_streams::distinct_stream(12, 240, 6);
+    for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(i, x.row(i).data()));
+    node.on_command(command(names::kFinish));
+    node.drain();
+    ASSERT_GE(out.segments.size(), 8u);
+    EXPECT_TRUE(out.primitives.empty());
+    EXPECT_TRUE(out.recognitions.empty());
+    EXPECT_TRUE(out.predictions.empty());
+}
+
 TEST(EngineNode, FinishPlacesTheLastSegmentOnceAndShutdownIsOnlyAFlag) {
     Quiet q;
     RecordingPublisher out;
@@ -562,11 +671,13 @@ namespace {
 // Counts what the node publishes and keeps nothing: publishing costs the real-time path no allocation here.
 class CountingPublisher final : public Publisher {
 public:
-    std::atomic<long> joints{0}, others{0};
+    std::atomic<long> joints{0}, recognitions{0}, others{0};
     void publish(const std::string&, const primctl_msgs::joint_frame_t&) override { ++joints; }
     void publish(const std::string&, const primctl_msgs::segment_event_t&) override { ++others; }
     void publish(const std::string&, const primctl_msgs::primitive_event_t&) override { ++others; }
     void publish(const std::string&, const primctl_msgs::transition_event_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::recognition_event_t&) override { ++recognitions; }
+    void publish(const std::string&, const primctl_msgs::prediction_event_t&) override { ++others; }
     void publish(const std::string&, const primctl_msgs::state_t&) override { ++others; }
     void publish(const std::string&, const primctl_msgs::engine_status_t&) override { ++others; }
 };
@@ -621,7 +732,7 @@ std::vector<std::vector<std::uint8_t>> marker_packets(const primctl::kinematics:
 }  // namespace
 
 TEST(EngineNode, TheRealTimePathAllocatesNothingOnceWarmedUp) {
-    // Joint frames: decoding, checks, numbering, segmentation and handing closed segments over, on this
+    // Joint frames: decoding, checks, numbering, segmentation, recognition and handing closed segments over, on this
     // (the receiving) thread; the counter counts this thread's allocations only, not the learning thread's.
     // A queue the learner cannot fall behind (this thread feeds frames as fast as it can, and a full queue's
     // report of the segment it could not take is text, allocated): the path measured is the normal one.
@@ -635,8 +746,10 @@ TEST(EngineNode, TheRealTimePathAllocatesNothingOnceWarmedUp) {
     for (Index i = 0; i < x.rows(); ++i) packets.push_back(encoded(joint_frame(i, x.row(i).data())));
     const size_t warm = 3000;
     for (size_t i = 0; i < warm; ++i) node.receive_joints(packets[i].data(), packets[i].size());
+    node.drain();  // the recognizer has models by now
     primctl::test::Allocations seen;
     std::int64_t closed_before = 0;
+    const long recognized_before = out.recognitions.load();
     {
         closed_before = node.status().unlearned_segments;  // (outside the count: the status allocates)
         primctl::test::AllocationCounter counter;
@@ -648,6 +761,7 @@ TEST(EngineNode, TheRealTimePathAllocatesNothingOnceWarmedUp) {
     EXPECT_EQ(s.frames, x.rows());
     EXPECT_EQ(s.unlearned_segments, closed_before);
     EXPECT_GE(s.segments, 10);  // segments were closed (and handed over) while counting
+    EXPECT_GT(out.recognitions.load(), recognized_before);  // and motions recognized
     EXPECT_EQ(seen.count, 0u) << seen.total << " bytes in " << seen.count << " allocations, the largest "
                               << seen.largest;
 }

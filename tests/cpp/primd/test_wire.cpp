@@ -186,7 +186,7 @@ TEST(Wire, TrailingBytesAMissingNulAndAWrongFingerprintAreRefused) {
 
 TEST(Wire, EveryMessageTypeHasALayoutAndSizedFieldsHaveLimits) {
     const auto layouts = wire::all_layouts();
-    EXPECT_EQ(layouts.size(), 8u);  // one per lcmtypes/*.lcm
+    EXPECT_EQ(layouts.size(), 10u);  // one per lcmtypes/*.lcm
     for (const wire::Layout* l : layouts)
         for (int i = 0; i < l->field_count; ++i) {
             const wire::Field& f = l->fields[i];
@@ -262,6 +262,16 @@ std::vector<FuzzType> fuzz_types() {
     primctl_msgs::transition_event_t transition{};
     transition.count = 1;
     types.push_back(fuzz_type<primctl_msgs::transition_event_t>({transition}));
+    primctl_msgs::recognition_event_t recognition{};
+    recognition.node = 4;
+    recognition.probability = 0.93;
+    types.push_back(fuzz_type<primctl_msgs::recognition_event_t>({recognition}));
+    primctl_msgs::prediction_event_t prediction{}, no_prediction{};
+    prediction.from_node = 2;
+    prediction.num_next = 3;
+    prediction.next_nodes = {5, 2, 7};
+    prediction.probabilities = {0.5, 0.25, 0.125};
+    types.push_back(fuzz_type<primctl_msgs::prediction_event_t>({prediction, no_prediction}));
     return types;
 }
 

@@ -25,6 +25,8 @@ READ_PAGE = """JSON.stringify({
       const shape = g.querySelector('ellipse, polygon');
       return [g.id, shape ? shape.getAttribute('fill') : null]; })),
   skeleton: document.getElementById('skeleton').dataset.version || null,
+  current: document.getElementById('current').textContent,
+  next: document.getElementById('next').textContent,
   status: document.getElementById('status').textContent})"""
 
 
@@ -94,7 +96,7 @@ def main():
             seen = json.loads(value)
             seen["t"] = time.time()
             history.append(seen)
-            if not recognized_shot and "recognized" in seen["notices"]:
+            if not recognized_shot and "recognized" in seen["notices"] and seen["next"]:
                 time.sleep(0.3)  # let the drawings that came with it arrive
                 shots.append(page.screenshot(os.path.join(artifacts, "live-view-recognized.png")))
                 recognized_shot = True

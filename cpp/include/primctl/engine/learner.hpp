@@ -35,8 +35,8 @@ enum class EventKind {
     kPrimitiveFormed,   // node, parent
     kRecognized,        // node, distance
     kTransition,        // from, to, count: primitive `to` followed `from`; count == 1 is a new transition
-    kRecognizing,       // while moving: node (-1: none known) has probability of the motion since input frame
-                        // start, as of input frame `frame` (recognizer.hpp)
+    kRecognizing,       // while moving: primitive `node` has `probability`, as of input frame `frame`, in the
+                        // open segment from input frame `start` (recognizer.hpp)
     kPrediction         // after a segment placed in primitive `node`: the likeliest next ones, `next`
 };
 

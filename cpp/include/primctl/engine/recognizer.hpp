@@ -25,9 +25,9 @@
 // above the likeliest leaf whose leaves together do is taken (a motion may have several leaves: the tree's
 // more general primitive).
 //
-// A report ("recognizing N (p)") is made when a node, or unknown, has held report_probability for hold_frames
-// frames in a row and differs from the last one reported, or is that one again in a segment that began after
-// that report (the same primitive again); unknown only after a known primitive was reported. The snapshot is taken when the
+// A report ("recognizing N (p)") is made when a node has held report_probability for hold_frames frames in a
+// row and differs from the last one reported, or is that one again in a segment that began after that report
+// (the same primitive again). Unknown is not reported: it keeps a new motion from being told a known one. The snapshot is taken when the
 // open segment starts; leaves it still has go on where they were.
 #include <memory>
 #include <utility>
@@ -76,7 +76,7 @@ PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
     PRIMCTL_SETTING(start_every, {1, 100000}, "processed frames between candidate starts"),
     PRIMCTL_SETTING(min_frames, {1, 100000}, "processed frames since a start before its fit counts"),
     PRIMCTL_SETTING(hold_frames, {1, 100000}, "processed frames in a row a primitive must dominate to be reported"),
-    PRIMCTL_SETTING(report_probability, {0.5, 1, true}, "posterior a primitive (or unknown) needs"),
+    PRIMCTL_SETTING(report_probability, {0.5, 1, true}, "posterior a primitive needs to be reported"),
     PRIMCTL_SETTING(sharpness, {0, 1000, true}, "posterior = softmax(sharpness x score / unit)"),
     PRIMCTL_SETTING(unknown_margin, {0, 1e6},
                     "spreads below what the best leaf's members typically score that the unknown motion scores"),
@@ -113,12 +113,12 @@ public:
     virtual const RecognitionModels* acquire() = 0;
 };
 
-// A report: `node` (-1: none of the known primitives) has held `probability` for hold_frames frames, as of
+// A report: primitive `node` has held `probability` for hold_frames frames, as of
 // input frame `frame`, during the open segment that started at input frame `start`.
 struct Recognition {
     Index start = 0;
     Index frame = 0;
-    int node = -1;
+    int node = 0;
     double probability = 0;
 };
 
@@ -163,10 +163,10 @@ private:
     Pairs pairs_, spare_;      // spare_: for carrying the pairs over to a new snapshot
     std::vector<double> score_, probability_, scratch_;  // per pair, per leaf, 2 x max_states
     double unknown_ = 0;
-    int dominant_ = 0;         // what dominates after the last frame: a node, -1 (unknown), 0 (nothing)
+    int dominant_ = 0;         // the node that dominates after the last frame (0: none)
     double dominant_probability_ = 0;
     Index held_ = 0;           // frames in a row it has
-    int last_node_ = -1;       // the last node reported (-1: none, or unknown), and when
+    int last_node_ = 0;        // the last node reported (0: none yet), and when
     Index last_frame_ = -1;
     bool armed_ = true;        // a segment that began after the last report has started
     Recognition report_;

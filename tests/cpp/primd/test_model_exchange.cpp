@@ -1,0 +1,72 @@
+// The recognizer's models between primd's threads (cpp/primd/model_exchange.hpp): the newest is taken, what the
+// receiving thread uses stays alive until it takes another, the rest is freed by the learning thread.
+#include "model_exchange.hpp"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <thread>
+
+using primd::ModelExchange;
+using Models = primctl::engine::RecognitionModels;
+
+namespace {
+std::shared_ptr<const Models> models(double unit) {
+    auto m = std::make_shared<Models>();
+    m->unit = unit;
+    return m;
+}
+}  // namespace
+
+TEST(ModelExchange, TheNewestIsTakenAndWhatIsInUseOutlivesItsReplacement) {
+    ModelExchange exchange;
+    EXPECT_EQ(exchange.acquire(), nullptr);  // nothing published yet
+    exchange.publish(nullptr);               // the tree has no leaves: nothing to publish
+    EXPECT_EQ(exchange.held(), 0u);
+    auto a = models(1);
+    std::weak_ptr<const Models> watch_a = a;
+    exchange.publish(std::move(a));
+    const Models* used = exchange.acquire();
+    ASSERT_NE(used, nullptr);
+    EXPECT_EQ(used->unit, 1);
+    exchange.publish(models(2));
+    EXPECT_FALSE(watch_a.expired());  // in use
+    EXPECT_EQ(exchange.held(), 2u);
+    EXPECT_EQ(exchange.acquire()->unit, 2);
+    auto c = models(3);
+    const auto same = c;
+    exchange.publish(std::move(c));
+    EXPECT_TRUE(watch_a.expired());   // no longer in use: freed by the publishing side
+    EXPECT_EQ(exchange.held(), 2u);   // the one in use (2) and the newest (3)
+    exchange.publish(same);           // the newest again: no change
+    EXPECT_EQ(exchange.held(), 2u);
+    EXPECT_EQ(exchange.acquire()->unit, 3);
+}
+
+TEST(ModelExchange, TwoThreadsNeverSeeAFreedOrOlderSnapshot) {
+    // One thread publishes snapshots numbered 1, 2, ...; the other takes the newest again and again and reads
+    // it: the numbers it sees never go back (a freed snapshot would read garbage), and at the end only the
+    // newest and the one in use are held.
+    ModelExchange exchange;
+    constexpr int kSnapshots = 20000;
+    std::atomic<bool> done{false};
+    std::atomic<long> reads{0}, regressions{0};
+    std::thread reader([&] {
+        double last = 0;
+        while (!done.load()) {
+            const Models* m = exchange.acquire();
+            if (m == nullptr) continue;
+            const double unit = m->unit;
+            if (unit < last || unit > kSnapshots) ++regressions;
+            last = unit;
+            ++reads;
+        }
+    });
+    for (int k = 1; k <= kSnapshots; ++k) exchange.publish(models(k));
+    while (reads.load() < 1000) std::this_thread::yield();
+    done = true;
+    reader.join();
+    EXPECT_EQ(regressions.load(), 0);
+    EXPECT_LE(exchange.held(), 2u);
+    EXPECT_EQ(exchange.acquire()->unit, kSnapshots);
+}
