@@ -87,7 +87,7 @@ def session(speed: float, view: bool) -> dict:
     from primctl import data
     from primctl.config import Config
     from primctl.kinematics.body import default_body
-    from primctl.pipeline.runs import MarkerOptions, Recording
+    from primctl.sources import MarkerOptions, Recording
     from primctl.live.controller import Console, run_session
 
     body = default_body()

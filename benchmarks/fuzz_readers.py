@@ -4,7 +4,7 @@ tests/py/helpers/fuzzing.py): cases per second and outcome counts per reader, an
     .venv/bin/python benchmarks/fuzz_readers.py --cases 20000 --seed 7 [--reader bvh ...]
 
 A finding is an exception other than the reader's documented error, or a refusal whose message does not name
-the file (or its line). The bus recordings (mcap, lcmlog, 'mcap source') are read by primctl.live.logs.
+the file (or its line). The bus recordings (mcap, lcmlog, 'mcap source') are read by primctl.sources.logs.
 """
 
 from __future__ import annotations

@@ -436,13 +436,13 @@ def cmd_start(args) -> int:
         return _start_isolated(args)
     from primctl import data
     from primctl.config import load_config
-    from primctl.pipeline.runs import MarkerOptions, Recording
+    from primctl.sources import MarkerOptions, Recording
     from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
 
     config = load_config(args.config)
     markers = _marker_options(args)
     stop = _stop_on_signals()
-    from primctl.live.logs import LogSource
+    from primctl.sources import LogSource
 
     source = args.source or str(data.recording("86_01"))
     is_log = source.lower().endswith((".mcap", ".lcmlog"))
@@ -501,9 +501,8 @@ def cmd_start(args) -> int:
 
 def cmd_replay(args) -> int:
     from primctl.config import load_config
-    from primctl.pipeline.runs import Recording
-    from primctl.live.logs import replay_log
-    from primctl.live.replay import replay
+    from primctl.sources import Recording
+    from primctl.live.replay import replay, replay_log
 
     bus = _lcm_bus(args.url)
     started = time.perf_counter()
@@ -523,7 +522,7 @@ def cmd_replay(args) -> int:
 
 
 def cmd_record(args) -> int:
-    from primctl.live.logs import McapRecorder
+    from primctl.live.recorder import McapRecorder
 
     from primctl.outputs import atomic_output
 
@@ -689,7 +688,7 @@ def _add_marker_options(parser, virtual_help: str) -> None:
 
 
 def _marker_options(args, label_map=None):
-    from primctl.pipeline.runs import MarkerOptions
+    from primctl.sources import MarkerOptions
 
     return MarkerOptions(model=args.model, marker_set=args.marker_set, virtual=args.virtual_markers,
                          noise_mm=args.noise_mm, dropout=args.dropout, seed=args.seed, label_map=label_map)
@@ -945,15 +944,20 @@ def _report(line: str) -> None:
 
 def main(argv=None) -> int:
     """Runs one command. Every failure ends with one line on stderr, 'primctl: <what went wrong>', and the exit
-    status of its kind (EXIT_*); an unexpected one also writes its traceback to a log file and says where."""
+    status of its kind (EXIT_*); an unexpected one also writes its traceback to a log file and says where.
+    Called with `argv` (in the same process: tests) it leaves SIGINT's handler as it found it; the command line
+    (argv None) exits with a reported Ctrl-C's further ones still ignored, so that a second one arriving as it
+    exits does not end it by the signal instead of with status 130."""
     import warnings
 
+    command_line = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     warnings.showwarning = _show_warning
     try:
         return _run(argv)
     finally:
-        _restore_interrupts()  # for callers in the same process (tests); the command line exits now
+        if not command_line:
+            _restore_interrupts()
 
 
 def _run(argv) -> int:

@@ -214,7 +214,7 @@ def test_every_field_of_a_toml_file_arrives_unchanged_in_the_engine_primd_runs(t
     # -> its learner -> printed back (primd-settings): every field, none left at its default.
     from primctl import data
     from primctl.live.engine_config import engine_config_text
-    from primctl.pipeline.runs import MarkerOptions, Recording
+    from primctl.sources import MarkerOptions, Recording
     from primctl.live.controller import engine_settings
 
     config, values = _non_default_config(tmp_path)

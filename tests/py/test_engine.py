@@ -255,7 +255,7 @@ def test_engine_refuses_settings_out_of_range_naming_the_setting_the_value_and_t
     from primctl import data
     from primctl.config import Config
     from primctl.live.engine_config import engine_config_text, primd_executable
-    from primctl.pipeline.runs import MarkerOptions, Recording
+    from primctl.sources import MarkerOptions, Recording
     from primctl.live.controller import engine_settings
 
     if os.geteuid() != 0 or shutil.which("unshare") is None:

@@ -35,7 +35,7 @@ def test_reader_parses_or_refuses_with_its_error(targets, tmp_path, name):
 
 @pytest.mark.parametrize("name", ["mcap", "lcmlog", "mcap source"])
 def test_bus_recordings_parse_or_are_refused_naming_the_file(targets, tmp_path, name):
-    """The MCAP and LCM-log readers (primctl.live.logs) turn whatever their parsers raise (mcap's EndOfFile,
+    """The MCAP and LCM-log readers (primctl.sources.logs) turn whatever their parsers raise (mcap's EndOfFile,
     InvalidMagic, RecordLengthLimitExceeded, ZstdError, UnicodeDecodeError, KeyError, ... all escaped before) into
     one format error naming the file."""
     counts, findings, done, _ = fuzzing.run(targets[name], LOG_CASES, SEED, tmp_path)

@@ -1,2 +1,3 @@
-"""The live system: replaying recordings on LCM, and the controller that runs the engine process (primd) with the
-configuration it writes for it (engine_config)."""
+"""The live system: replaying recordings on LCM (replay), recording the bus to MCAP (recorder), and the
+controller that runs the engine process (primd) with the configuration it writes for it (engine_config). What
+is replayed is opened by primctl.sources."""

@@ -1,6 +1,7 @@
 """Publishing recordings on LCM as the engine's input: joint frames (AMC, BVH) or marker frames (C3D, or
 virtual markers of a joint-angle recording), at the recording's rate times `speed` (0: as fast as the bus takes
-them, paced so the kernel's socket buffers do not overflow)."""
+them, paced so the kernel's socket buffers do not overflow); and recordings of the bus (MCAP, LCM logs) again,
+as they were recorded. The recordings are opened by primctl.sources."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ import numpy as np
 
 import primctl_msgs
 from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
+from primctl.live.recorder import decoded_or_none
+from primctl.sources.logs import log_events
 
 PACE_SECONDS = 0.001  # between frames when speed is 0
 
@@ -49,7 +52,7 @@ def command_message(command: str, argument: str = "", session: int = 0) -> bytes
 
 def replay(bus, recording, prefix: str = DEFAULT_PREFIX, speed: float = 1.0, stop=None, on_frame=None,
            angle_scale: float = 1.0, limit: int | None = None, session: int = 0) -> int:
-    """Publishes every frame of a pipeline.runs.Recording; returns the number of frames sent. Joint angles go
+    """Publishes every frame of a sources.Recording; returns the number of frames sent. Joint angles go
     out in radians (file values times angle_scale: pi/180 for AMC and BVH degrees). `stop()` ends it early;
     `on_frame(i)` is called after each frame; `limit` stops after that many frames; the frames carry
     `session` (0: outside any session)."""
@@ -77,4 +80,39 @@ def replay(bus, recording, prefix: str = DEFAULT_PREFIX, speed: float = 1.0, sto
                 time.sleep(delay)
         else:
             time.sleep(PACE_SECONDS)
+    return sent
+
+
+def _restamped(data: bytes, session: int) -> bytes:
+    """An input frame of a recording as a frame of `session` (other messages, and undecodable ones, as they are)."""
+    for kind in (primctl_msgs.marker_frame_t, primctl_msgs.joint_frame_t):
+        if data[:8] == kind._get_packed_fingerprint():
+            msg = decoded_or_none(kind, data)
+            if msg is None:
+                return data
+            msg.session = session
+            return msg.encode()
+    return data
+
+
+def replay_log(bus, path, speed: float = 1.0, stop=None, channels=None, session: int | None = None) -> int:
+    """Publishes a recording's raw messages again, with their original spacing divided by speed (0: paced as
+    fast as the bus takes them). Returns the number of messages. With `session`, the input frames are sent as
+    that session's (the session they were recorded in is over)."""
+    start_wall, start_log, sent = time.monotonic(), None, 0
+    for channel, data, stamp in log_events(path):
+        if stop is not None and stop():
+            break
+        if channels is not None and channel not in channels:
+            continue
+        if start_log is None:
+            start_log = stamp
+        if speed > 0:
+            delay = start_wall + (stamp - start_log) / speed - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        else:
+            time.sleep(0.001)
+        bus.publish(channel, data if session is None else _restamped(data, session))
+        sent += 1
     return sent

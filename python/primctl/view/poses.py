@@ -8,9 +8,13 @@ import os
 
 import numpy as np
 
-from primctl import _core
+from primctl import _core, data
+from primctl.kb.generation import generate_primitive
+from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.body import Body, Configurations, channel_configurations, default_body, forward, \
     motion_configurations
+from primctl.mocap import read_asf
+from primctl.sources import MarkerOptions, Recording
 
 
 @dataclasses.dataclass
@@ -22,9 +26,6 @@ class Poses:
 
 
 def default_skeleton():
-    from primctl import data
-    from primctl.mocap import read_asf
-
     return read_asf(data.CMU / "86.asf")
 
 
@@ -59,25 +60,19 @@ def recording_pose(spec: str, body: Body | None = None, asf=None) -> Poses:
     if not os.path.exists(path):
         raise ValueError(f"{path}: no such file")
     body = body or default_body()
-    lower = path.lower()
-    if lower.endswith(".c3d"):
-        from primctl.mocap.c3d_file import read_c3d
-
-        recording = read_c3d(path, body.marker_names)
-        _check_frame(path, frame, len(recording))
+    if path.lower().endswith(".bvh"):
+        raise ValueError(f"{path}: poses are drawn on the URDF body model from AMC or C3D files; BVH has its own "
+                         f"skeleton (convert it, or give the AMC)")
+    recording = Recording(path, MarkerOptions(), asf=asf, body=body)
+    _check_frame(path, frame, recording.frames)
+    if recording.markers is not None:
         first = max(0, frame - 120)
-        observed = np.ascontiguousarray(recording.positions[first:frame + 1], dtype=np.float64)
+        observed = np.ascontiguousarray(recording.markers[first:frame + 1], dtype=np.float64)
         solved = _core.MarkerIk(body.model).solve_sequence(observed)
         c = Configurations(solved["base_positions"][-1:], solved["base_rotations"][-1:], solved["joints"][-1:])
         frames, _ = forward(body, c)
         return Poses(frames, observed[-1:], recording.frame_rate, f"{os.path.basename(path)} frame {frame} (IK)")
-    from primctl.mocap import read_motion
-
-    if lower.endswith(".bvh"):
-        raise ValueError(f"{path}: poses are drawn on the URDF body model from AMC or C3D files; BVH has its own "
-                         f"skeleton (convert it, or give the AMC)")
-    motion = read_motion(path, skeleton=asf)
-    _check_frame(path, frame, len(motion))
+    motion = recording.motion
     skeleton = motion.skeleton or default_skeleton()
     c = motion_configurations(motion, body, skeleton)
     pick = Configurations(c.base_positions[frame:frame + 1], c.base_rotations[frame:frame + 1], c.joints[frame:frame + 1])
@@ -92,9 +87,6 @@ def _check_frame(path, frame, count) -> None:
 
 def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
     """The generated motion of a learned primitive (deterministic generation from its HMM) on the body."""
-    from primctl.kb.generation import generate_primitive
-    from primctl.kb.store import open_knowledge_base
-
     motion = generate_primitive(kb_path, primitive)
     kb = open_knowledge_base(kb_path)
     try:

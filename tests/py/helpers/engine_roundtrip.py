@@ -14,7 +14,7 @@ from primctl import data
 from primctl.config import Config
 from primctl.live.engine_config import engine_config_text
 from primctl.live.engine_process import EngineProcess
-from primctl.pipeline.runs import MarkerOptions, Recording
+from primctl.sources import MarkerOptions, Recording
 from primctl.live import names as bus_names
 from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.live.controller import engine_settings

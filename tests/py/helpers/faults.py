@@ -23,7 +23,7 @@ import lcm
 import primctl_msgs
 from primctl import data
 from primctl.config import Config
-from primctl.pipeline.runs import MarkerOptions, Recording
+from primctl.sources import MarkerOptions, Recording
 from primctl.live import names as bus_names
 from primctl.live.names import DEFAULT_PREFIX as PREFIX
 from primctl.live.replay import command_message, replay

@@ -183,7 +183,7 @@ def small_mcap(path) -> None:
     """An MCAP of a few primctl joint frames (LCM-encoded), as `primctl record` writes them."""
     from mcap.writer import Writer
 
-    from primctl.live.logs import primctl_msgs
+    import primctl_msgs
 
     with open(path, "wb") as handle:
         writer = Writer(handle)
@@ -209,7 +209,7 @@ def _joint_frame(primctl_msgs, k: int) -> bytes:
 def small_lcmlog(path) -> None:
     import lcm
 
-    from primctl.live.logs import primctl_msgs
+    import primctl_msgs
 
     log = lcm.EventLog(str(path), "w", overwrite=True)
     for k in range(8):
@@ -266,12 +266,12 @@ def _read_labels(path):
 
 
 def _read_log(path):
-    from primctl.live.logs import log_events
+    from primctl.sources import log_events
     return list(log_events(path))
 
 
 def _read_log_source(path):
-    from primctl.live.logs import LogSource
+    from primctl.sources import LogSource
     return LogSource(path)
 
 

@@ -122,7 +122,7 @@ class EngineUnderTest:
         from primctl.config import Config
         from primctl.live.engine_config import engine_config_text
         from primctl.live.engine_process import EngineProcess
-        from primctl.pipeline.runs import MarkerOptions, Recording
+        from primctl.sources import MarkerOptions, Recording
         from primctl.live.controller import engine_settings
 
         options = MarkerOptions(virtual=input_kind == "markers", noise_mm=1.0, seed=1)

@@ -1,0 +1,38 @@
+"""Every input primctl learns from or replays, and one way to open it, `open_source`: a file of joint angles
+(AMC, BVH), C3D markers, the virtual markers of a joint-angle file on a body model (`files.Recording`, made as
+`markers.MarkerOptions` says), or a recording of the bus (MCAP, LCM log: `logs.LogSource`). The formats are
+parsed by primctl.mocap; the lab's live stream (`primctl start --source lcm`) is read by the engine itself."""
+
+from __future__ import annotations
+
+import os
+
+from primctl.mocap import MocapFormatError
+from primctl.sources.files import Recording
+from primctl.sources.logs import LogSource, is_bus_recording, log_events
+from primctl.sources.markers import MarkerOptions
+
+__all__ = ["LogSource", "MarkerOptions", "Recording", "is_bus_recording", "log_events", "needs_body", "open_source"]
+
+
+def needs_body(path, markers: MarkerOptions) -> bool:
+    """Whether the file at `path` is marker input, solved on a body model: a C3D file, or a joint-angle file
+    turned into virtual markers. (A recording of the bus may carry markers: it is given the body too.)"""
+    return markers.virtual or os.fspath(path).lower().endswith(".c3d")
+
+
+def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=None, bus: bool = True):
+    """The input at `path`, by its name: a recording of the bus as a LogSource (bus=False: refused, for the
+    offline pipeline, which learns from files), anything else as a Recording (`asf`: the skeleton of an AMC
+    file). Marker input is solved on `body`, by default markers.body(), loaded only when the input needs it."""
+    markers = markers or MarkerOptions()
+    log = is_bus_recording(path)
+    if log and not bus:
+        raise MocapFormatError(os.fspath(path), None, "a recording of the bus: offline learning reads AMC, BVH "
+                                                      "or C3D files; replay it into the engine with "
+                                                      "primctl start --source")
+    if body is None and (log or needs_body(path, markers)):
+        body = markers.body()
+    if log:
+        return LogSource(path, body=body)
+    return Recording(path, markers, asf=asf, body=body)

@@ -1,0 +1,100 @@
+"""Recordings of the bus as inputs: MCAP files (`primctl record`, live/recorder.py has their layout) and LCM
+logs (lcm-logger). Only the raw LCM payloads are read (an MCAP's `lcm`-encoded channels); log times are the
+receive times."""
+
+from __future__ import annotations
+
+import os
+
+import lcm
+import numpy as np
+from mcap.reader import SeekingReader
+
+import primctl_msgs
+from primctl.config import STREAM_RATES
+from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
+from primctl.live.recorder import decoded_or_none
+from primctl.mocap import MocapFormatError
+
+# The names a recording of the bus is opened by (anything else is a motion capture file).
+BUS_RECORDING_SUFFIXES = (".mcap", ".lcmlog")
+
+
+def is_bus_recording(path, *, any_log_name: bool = False) -> bool:
+    """Whether `path` names a recording of the bus (.mcap, .lcmlog). any_log_name: also the other names LCM
+    logs go by (.log, lcm-logger's numbered x.lcmlog.00), for `primctl replay`, which publishes any log as it is."""
+    lower = os.fspath(path).lower()
+    if any_log_name:
+        return lower.endswith((".mcap", ".log")) or ".lcmlog" in lower
+    return lower.endswith(BUS_RECORDING_SUFFIXES)
+
+
+def log_events(path):
+    """(channel, payload, time in seconds) of every raw LCM message of an MCAP file or an LCM log, in order. A
+    file that is not a readable bus recording raises MocapFormatError naming it (whatever its parser raised); a
+    missing or unreadable one, OSError."""
+    path = str(path)
+    try:
+        yield from _raw_events(path)
+    except MocapFormatError:
+        raise
+    except OSError as error:
+        if error.filename is not None:  # the file itself: missing, unreadable
+            raise
+        # A damaged offset inside the file (a seek before its start: EINVAL), not the file system.
+        raise MocapFormatError(path, None, f"not a readable bus recording ({error.strerror or error})") from None
+    except Exception as error:  # mcap's McapError family, zstd/lz4 errors, struct.error, UnicodeDecodeError, ...
+        raise MocapFormatError(path, None, f"not a readable bus recording ({type(error).__name__}: {error})") \
+            from None
+
+
+def _raw_events(path: str):
+    if path.lower().endswith(".mcap"):
+        with open(path, "rb") as handle:
+            # No record can be longer than the file: a damaged length is refused before anything is allocated.
+            size = os.fstat(handle.fileno()).st_size
+            reader = SeekingReader(handle, record_size_limit=max(size, 1 << 16))
+            for schema, channel, message in reader.iter_messages():
+                if channel.message_encoding == "lcm":
+                    yield channel.topic, message.data, message.log_time / 1e9
+        return
+    for event in lcm.EventLog(path, "r"):
+        yield event.channel, event.data, event.timestamp / 1e6
+
+
+class LogSource:
+    """A recording of the bus (MCAP or LCM log) as the engine's input: which input channel it carries (markers
+    or joint frames), how many frames, at what rate."""
+
+    def __init__(self, path, prefix: str = DEFAULT_PREFIX, body=None):
+        self.path, self.body = str(path), body
+        self.name = self.path.rsplit("/", 1)[-1].split(".")[0]
+        # The rate is the source's (from the messages' capture times), not the one the log was recorded at.
+        self.channel, stamps, first = None, [], None
+        for channel, data, stamp in log_events(self.path):
+            if channel in (prefix + MARKERS, prefix + JOINTS_IN) and (self.channel in (None, channel)):
+                self.channel = channel
+                kind = primctl_msgs.marker_frame_t if channel == prefix + MARKERS else primctl_msgs.joint_frame_t
+                decoded = decoded_or_none(kind, data)
+                if decoded is None:
+                    continue
+                stamps.append(decoded.utime / 1e6)
+                if first is None:
+                    first = data
+        if self.channel is None:
+            raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay")
+        if first is None:
+            raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
+        self.frames = len(stamps)
+        steps = np.diff(stamps)
+        self.frame_rate = float(1.0 / np.median(steps)) if len(steps) and np.median(steps) > 0 else 120.0
+        if self.frame_rate not in STREAM_RATES:
+            raise MocapFormatError(self.path, None, f"its capture times give {self.frame_rate:.3g} frames per second "
+                                                    f"(a stream's rate is in {STREAM_RATES} Hz)")
+        self.root_joint = "root"
+        if self.channel == prefix + MARKERS:
+            self.markers = True
+            self.channel_names = None
+        else:
+            self.markers = None
+            self.channel_names = list(primctl_msgs.joint_frame_t.decode(first).names)
