@@ -1,0 +1,83 @@
+"""The commands on the LCM bus besides the engine: `replay` (publish a recording), `record` (the bus to MCAP)
+and `spy` (lcm-spy with primctl's types)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import lcm
+
+from primctl.commands.common import progress, stop_on_signals
+from primctl.commands.errors import LiveError
+from primctl.commands.inputs import marker_options
+from primctl.config import load_config
+from primctl.live.engine_config import lcm_types_jar
+from primctl.live.recorder import McapRecorder
+from primctl.live.replay import replay, replay_log
+from primctl.mocap import MocapFormatError
+from primctl.outputs import atomic_output
+from primctl.printable import shown
+from primctl.sources import is_bus_recording, open_source
+
+
+def _lcm_bus(url: str):
+    try:
+        return lcm.LCM(url)
+    except RuntimeError as error:
+        raise LiveError(f"LCM cannot use {shown(url) or 'its default URL'} ({error}; LCM says why above)") from None
+
+
+def cmd_replay(args) -> int:
+    bus = _lcm_bus(args.url)
+    started = time.perf_counter()
+    if is_bus_recording(args.file, any_log_name=True):
+        sent = replay_log(bus, args.file, args.speed)
+        if sent == 0:  # an LCM log reader skips what it cannot read: a file of junk replays nothing
+            raise MocapFormatError(args.file, None, "no LCM message in it (not a bus recording?); nothing published")
+    else:
+        config = load_config(args.config)
+        sent = replay(bus, open_source(args.file, marker_options(args)), args.prefix, args.speed,
+                      angle_scale=config.input.angle_scale)
+    progress(f"published {sent} messages in {time.perf_counter() - started:.1f} s on {args.url or 'the default LCM URL'}")
+    return 0
+
+
+def cmd_record(args) -> int:
+    bus = _lcm_bus(args.url)
+    stop = stop_on_signals()
+    # The recording is written under a temporary name beside args.output and takes its name when it ends: by
+    # --duration, Ctrl-C or a kill (the normal ends, so what was recorded is kept), or by an error, after which
+    # what was recorded until then is kept too (it is the user's data) unless nothing was; a kill -9 leaves the
+    # hidden temporary file.
+    failure = None
+    with atomic_output(args.output, None) as temporary:
+        recorder = McapRecorder(bus, temporary)
+        progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
+        started = time.monotonic()
+        try:
+            while not stop() and (args.duration is None or time.monotonic() - started < args.duration):
+                bus.handle_timeout(100)
+        except Exception as error:
+            if not stop():  # (Ctrl-C interrupts LCM's wait, which then fails: that is the normal end)
+                failure = error
+        recorder.close()
+        if failure is not None and recorder.count == 0:
+            raise failure
+    if failure is not None:
+        progress(f"kept {args.output}: the {recorder.count} messages recorded before the error")
+        raise failure
+    progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels")
+    return 0
+
+
+def cmd_spy(args) -> int:
+    jar = lcm_types_jar()
+    environment = dict(os.environ)
+    environment["CLASSPATH"] = jar + (os.pathsep + environment["CLASSPATH"] if environment.get("CLASSPATH") else "")
+    spy = os.path.join(os.path.dirname(sys.executable), "lcm-spy")
+    command = [spy] + (["--lcm-url", args.url] if args.url else [])
+    progress(f"lcm-spy with {jar} on its classpath")
+    return subprocess.call(command, env=environment)

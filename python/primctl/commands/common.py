@@ -1,0 +1,49 @@
+"""What several commands do alike: progress lines, refusing to overwrite an input, the command line as the
+knowledge base records it, stopping on signals. (Light: `primctl record` starts listening at once.)"""
+
+from __future__ import annotations
+
+import shlex
+import signal
+import sys
+import threading
+
+from primctl.commands.errors import CommandError
+from primctl.outputs import overlapping
+from primctl.printable import shown
+
+
+def progress(message: str) -> None:
+    print(shown(message), file=sys.stderr, flush=True)  # it quotes file names and names read from files
+
+
+def refuse_overwriting_inputs(inputs, outputs) -> None:
+    """Before any work: an output that is one of the inputs (or another output), named in any way (links, `..`,
+    not made yet), is refused; writing it would destroy that file. inputs, outputs: (option, path) pairs."""
+    clash = overlapping(inputs, outputs)
+    if clash is not None:
+        label, output, other_label, other, kind = clash
+        same = "" if output == other else f" ({other})"
+        raise CommandError(f"{output} is both the output {label} and the {kind} {other_label}{same}; choose "
+                           f"another file for {label}")
+
+
+def command_line(name: str) -> str:
+    """This command line as the knowledge base records it: escaped (an argument that is not UTF-8, such as a
+    file name in another encoding, cannot be stored as text)."""
+    return shown(f"primctl {name} " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
+
+
+def refuse_unrecordable_names(paths) -> None:
+    for path in paths:
+        if shown(path) != path:
+            raise CommandError(f"{shown(path)}: a file learned into a knowledge base is recorded by its name, "
+                               f"which must be printable UTF-8 text; rename the file")
+
+
+def stop_on_signals():
+    """A function telling whether SIGINT or SIGTERM arrived since the call: long-running commands stop cleanly."""
+    stopping = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stopping.set())
+    return stopping.is_set

@@ -1,0 +1,114 @@
+"""`primctl start`: the live engine on LCM, fed a recording or listening to the lab, with its live view (the
+session itself is primctl.live.controller's)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+from primctl import data
+from primctl.commands.common import command_line, refuse_overwriting_inputs, refuse_unrecordable_names, \
+    stop_on_signals
+from primctl.commands.errors import CommandError
+from primctl.commands.inputs import marker_options
+from primctl.config import load_config
+from primctl.kinematics.body import default_body
+from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
+from primctl.live.netns import in_namespace
+from primctl.sources import MarkerOptions, Recording, open_source
+from primctl.view.live import LiveView, listening_socket, open_in_browser
+
+# The transports two processes can share both ways (the engine runs in a process of its own): memq stays inside
+# one process, and a file:// log only plays back or records.
+SHARED_BUS_SCHEMES = ("udpm", "mpudpm", "tcpq")
+
+
+def _start_isolated(args) -> int:
+    """primctl start --isolated: the same session inside a private network namespace (LCM's multicast stays on
+    this machine), its live view served on this machine's 127.0.0.1 through a socket made before entering it."""
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        raise CommandError("--isolated makes a private network namespace: it needs root (run it with sudo) and "
+                           "unshare (util-linux)")
+    argv = [a for a in sys.argv[1:] if a != "--isolated"]
+    command = in_namespace([sys.executable, "-m", "primctl.cli", *argv])
+    sock = None
+    if not args.no_view:
+        sock = listening_socket(args.view_port)
+        host, port = sock.getsockname()[:2]
+        url = f"http://{host}:{port}/"
+        command += ["--view-fd", str(sock.fileno())]
+        opened = open_in_browser(url)
+        print(f"live view: {url}" + (" (opened in the browser)" if opened else ""), flush=True)
+    try:
+        session = subprocess.Popen(command, pass_fds=(sock.fileno(),) if sock else ())
+        # Ctrl-C or a kill ends the session inside the namespace cleanly (it saves what it learned), not this
+        # process alone.
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, lambda number, _: session.send_signal(number))
+        return session.wait()
+    finally:
+        if sock is not None:
+            sock.close()
+
+
+def cmd_start(args) -> int:
+    refuse_overwriting_inputs([("--source", args.source if args.source != "lcm" else None),
+                               ("--config", args.config), ("--model", args.model), ("--marker-set", args.marker_set),
+                               ("--joints-like", args.joints_like)], [("--kb", args.kb)])
+    if args.isolated:
+        return _start_isolated(args)
+    config = load_config(args.config)
+    markers = marker_options(args)
+    stop = stop_on_signals()
+    source = args.source or str(data.recording("86_01"))
+    template = None
+    if source == "lcm":
+        recording, body = None, markers.body()
+        if args.joints_like:
+            template = Recording(args.joints_like, MarkerOptions())
+            body = None
+    else:
+        recording = open_source(source, markers)  # a damaged recording: MocapFormatError naming it
+        body = recording.body
+    scheme = args.url.partition("://")[0] if args.url else "udpm"
+    if scheme not in SHARED_BUS_SCHEMES:  # (after the source is read: what is wrong with it is said first)
+        raise CommandError(f"start runs the engine as a process of its own, so it needs a bus both share "
+                           f"({', '.join(SHARED_BUS_SCHEMES)}), not {scheme}://")
+    if args.kb and source != "lcm":
+        refuse_unrecordable_names([source])
+    command = command_line("start")
+    console = Console(quiet=args.quiet)
+    view = None
+    if not args.no_view:
+        view = LiveView(body or default_body(), port=args.view_port, listening_fd=args.view_fd)
+        if args.view_fd is None:  # with a socket handed over, the command that made it told the address
+            opened = open_in_browser(view.url)
+            print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
+    try:
+        summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
+                              prefix=args.prefix, console=console, stop=stop, rate=args.rate,
+                              kb_path=args.kb, command=command, template=template, view=view,
+                              realtime_priority=args.realtime_priority)
+        if view is not None and args.linger:
+            print(f"live view: still at {view.url} (click a node to play its primitive back); Ctrl-C to stop",
+                  flush=True)
+            while not stop():
+                time.sleep(0.2)
+    finally:
+        if view is not None:
+            rates = view.rates()
+            view.close()
+    if view is not None:
+        print(f"live view: drew {rates['frames_drawn']} of {rates['frames_in']} poses ({rates['skeleton_ms']:.1f} ms "
+              f"each), the tree and graph {rates['graph_draws']} times ({rates['graph_ms']:.0f} ms each)"
+              + (f"; {rates['disconnects']} requests of pages closed early" if rates.get("disconnects") else ""))
+    print(session_report(summary, args.kb))
+    if summary.failure is not None:  # exit status 5 when saving failed, 6 when the engine or the bus did
+        held = (f"; {args.kb} holds {summary.saved_segments} of the session's {summary.segments} segments and the "
+                f"engine's state up to message {summary.saved_state} of {summary.published_state}" if args.kb else "")
+        raise (SaveError if summary.save_failed else SessionFailed)(summary.failure + held)
+    return 0 if summary.engine_exit == 0 else 1

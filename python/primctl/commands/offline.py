@@ -1,0 +1,180 @@
+"""The offline commands: `segment`, `learn`, `eval` and `demo` (learn and evaluate the bundled recordings)."""
+
+from __future__ import annotations
+
+import os
+import sqlite3
+import time
+
+import numpy as np
+
+from primctl import __version__, data
+from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, refuse_unrecordable_names
+from primctl.commands.errors import CommandError, Interrupted, ignore_further_interrupts
+from primctl.commands.inputs import marker_options
+from primctl.config import load_config
+from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
+from primctl.evaluation.evaluate import evaluate_learning, evaluate_segmentations, load_truths, resolve_source
+from primctl.evaluation.labels import recording_name
+from primctl.kb.reports import learning_report, read_report_segments, segmentation_report, write_report
+from primctl.mocap import read_motion
+from primctl.pipeline.runs import learn_files
+from primctl.pipeline.segmentation import segment_motion
+from primctl.printable import shown
+
+
+def _saved_note(kb_path) -> str:
+    """What an interrupted learning run left in its knowledge base (read without touching it)."""
+    if not kb_path:
+        return "nothing was saved (no --kb)"
+    try:
+        db = sqlite3.connect(f"file:{os.path.abspath(kb_path)}?mode=ro", uri=True, timeout=5)
+        try:
+            count = db.execute("SELECT COUNT(*) FROM segments").fetchone()[0]
+        finally:
+            db.close()
+    except sqlite3.Error:
+        return f"{shown(kb_path)} is as it was before (nothing learned was saved yet)"
+    return (f"{shown(kb_path)} keeps what was learned up to the last finished segment ({count} segments in all); "
+            f"the segment in progress was not saved, and no report was written")
+
+
+def _segment_files(paths, config, asf=None):
+    results = []
+    for index, path in enumerate(paths, start=1):
+        started = time.perf_counter()
+        motion = read_motion(path, skeleton=asf)
+        result = segment_motion(motion, config)
+        elapsed = time.perf_counter() - started
+        progress(f"[{index}/{len(paths)}] {motion.name}: {len(motion)} frames -> {len(result.segments())} segments "
+                 f"in {elapsed:.2f} s ({len(motion) / max(elapsed, 1e-9):,.0f} frames/s, "
+                 f"sigma {result.kernel_width:.3f})")
+        results.append(result)
+    return results
+
+
+def cmd_segment(args) -> int:
+    refuse_overwriting_inputs([("recording", f) for f in args.files] + [("--config", args.config), ("--asf", args.asf)],
+                              [("--report", args.report)])
+    config = load_config(args.config)
+    results = _segment_files(args.files, config, asf=args.asf)
+    report = segmentation_report(results, [os.fspath(p) for p in args.files])
+    write_report(report, args.report)
+    progress(f"wrote {args.report} ({len(report['segments'])} segments)")
+    return 0
+
+
+def cmd_learn(args) -> int:
+    refuse_overwriting_inputs([("recording", f) for f in args.files] + [
+        ("--config", args.config), ("--asf", args.asf), ("--model", args.model), ("--marker-set", args.marker_set),
+        ("--label-map", args.label_map)], [("--report", args.report), ("--kb", args.kb)])
+    config = load_config(args.config)
+    command = command_line("learn")
+    markers = marker_options(args, label_map=args.label_map)
+    started = time.perf_counter()
+    if args.kb:
+        refuse_unrecordable_names(args.files)
+    try:
+        run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf,
+                                        markers=markers)
+    except KeyboardInterrupt:
+        ignore_further_interrupts()
+        raise Interrupted(f"interrupted: {_saved_note(args.kb)}") from None
+    elapsed = time.perf_counter() - started
+    report = learning_report(run, segments)
+    if args.report:
+        write_report(report, args.report)
+    frames = sum(s.end - s.start for s in segments)
+    primitives = sum(1 for n in report["nodes"] if n["primitive"])
+    progress(f"learned {len(segments)} segments ({frames} frames in {elapsed:.1f} s, {frames / max(elapsed, 1e-9):,.0f} "
+             f"frames/s): {len(report['nodes']) - 1} groups, {primitives} primitives, {len(report['edges'])} "
+             f"transitions" + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
+    for source, rms in run.ik_rms.items():
+        progress(f"IK on {os.path.basename(source)}: marker RMS median {1e3 * float(np.median(rms)):.2f} mm, "
+                 f"95th percentile {1e3 * float(np.percentile(rms, 95)):.2f} mm")
+    if kb is not None:
+        kb.close()
+    return 0
+
+
+def _print_segment_table(predicted, truths, config, baselines, penalty, frame_rate):
+    table = evaluate_segmentations(predicted, truths, config, frame_rate, baselines=baselines,
+                                   kernel_cpd_penalty=penalty)
+    print(f"boundary recall / precision (ground-truth windows widened by 0.5 s; {frame_rate:g} fps)")
+    print(table.format(), flush=True)
+    return table
+
+
+def _collect(reports, truths):
+    by_recording, sources, node_ids = {}, {}, set()
+    for report_path in reports:
+        segments, whole = read_report_segments(report_path)
+        node_ids |= {n["id"] for n in whole.get("nodes", []) if isinstance(n, dict) and "id" in n}
+        for source, spans in segments.items():
+            name = recording_name(source)
+            if name not in truths:
+                progress(f"note: no labels for {source} (labels know {', '.join(sorted(truths))}); skipped")
+                continue
+            by_recording[name] = spans
+            sources[name] = resolve_source(source, report_path)
+    if not by_recording:
+        raise CommandError("no recording of the reports has labels")
+    return by_recording, sources, node_ids
+
+
+def cmd_eval(args) -> int:
+    reports = list(args.reports)
+    segments_only = reports and reports[0] == "segments"
+    if segments_only:
+        reports = reports[1:]
+    if not reports:
+        raise CommandError("eval needs at least one report")
+    truths = load_truths(args.labels)
+    by_recording, sources, node_ids = _collect(reports, truths)
+    if segments_only:
+        predicted = {name: (sources[name], [s["start"] for s in spans[1:]]) for name, spans in by_recording.items()}
+        penalty = KERNEL_CPD_PENALTY if args.kernel_cpd_penalty is None else args.kernel_cpd_penalty
+        _print_segment_table(predicted, truths, load_config(args.config), not args.no_baselines, penalty,
+                             args.frame_rate)
+        return 0
+    has_nodes = all("node" in s for spans in by_recording.values() for s in spans)
+    if not has_nodes:
+        raise CommandError("the reports have no nodes (written by primctl segment?): use 'primctl eval segments'")
+    evaluation = evaluate_learning(by_recording, truths, args.frame_rate, node_count=max(1, len(node_ids)))
+    print(f"learned primitives against labels (frames labelled by the tree node of their segment; {len(node_ids)} "
+          f"nodes; baseline: fixed {2:g} s segments, random nodes)")
+    print(evaluation.format(), flush=True)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    """Learns the bundled CMU recordings and evaluates what was learned: the README's main job."""
+    kb_path = os.path.join(args.output, "kb.sqlite")
+    refuse_overwriting_inputs([("--config", args.config)],
+                              [("knowledge base", kb_path), ("report", os.path.join(args.output, "report.json"))])
+    config = load_config(args.config)
+    paths = [str(data.recording(name)) for name in data.DEMO_RECORDINGS]
+    os.makedirs(args.output, exist_ok=True)
+    progress(f"primctl {__version__}: learning {len(paths)} bundled CMU recordings into {kb_path}")
+    # Without --keep the old knowledge base is emptied once its lock is held (not under another writer's feet).
+    try:
+        run, segments, kb = learn_files(paths, config, kb_path=kb_path, command="primctl demo", fresh=not args.keep)
+    except KeyboardInterrupt:
+        ignore_further_interrupts()
+        raise Interrupted(f"interrupted: {_saved_note(kb_path)}") from None
+    kb.close()
+    report = learning_report(run, segments)
+    report_path = os.path.join(args.output, "report.json")
+    write_report(report, report_path)
+    truths = load_truths(data.label_files())
+    by_recording = {}
+    for s in report["segments"]:
+        by_recording.setdefault(recording_name(s["source"]), []).append(s)
+    evaluation = evaluate_learning(by_recording, truths, 120.0, node_count=len(report["nodes"]))
+    primitives = sum(1 for n in report["nodes"] if n["primitive"])
+    print(f"learned {len(segments)} segments into {len(report['nodes']) - 1} groups ({primitives} primitives) and "
+          f"{len(report['edges'])} transitions; report {report_path}, knowledge base {kb_path}")
+    print(evaluation.format(), flush=True)
+    print(f"next: primctl kb info {kb_path}; primctl show tree --kb {kb_path} -o out/tree.svg; "
+          f"primctl show primitive 1 --kb {kb_path} -o out/p1.gif")
+    return 0
