@@ -29,7 +29,7 @@ def fixed_length_boundaries(frame_count: int, frame_rate: float, seconds: float 
 
 
 def kernel_cpd_boundaries(motion: Motion, config: Config, penalty: float = KERNEL_CPD_PENALTY) -> np.ndarray:
-    import ruptures  # an evaluation dependency only
+    import ruptures  # heavy (seconds: its scientific stack): the KernelCPD baseline only
 
     settings = segmenter_settings(motion, config)
     processed, sources = _core.preprocess(np.ascontiguousarray(motion.frames, dtype=np.float64), settings)

@@ -37,7 +37,7 @@ import urllib.parse
 import numpy as np
 
 from primctl import __version__, _core
-from primctl.config import Config
+from primctl.config import Config, config_from_dict
 from primctl.printable import shown
 
 SCHEMA_VERSION = 1
@@ -552,7 +552,6 @@ class KnowledgeBase:
         self._reading_part = "meta 'config'"
         config = self.meta("config", {})
         if tree_settings is None:
-            from primctl.config import config_from_dict
             tree_settings = config_from_dict({"tree": config.get("tree", {})}).tree.to_core()
         self._reading_part = "edges"
         edges, totals = [], {}

@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 from primctl import _core
+from primctl.outputs import atomic_output
 from primctl.tomlfile import read_toml
 from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
 from primctl.mocap.asf import ROOT, AsfSkeleton
@@ -54,8 +55,6 @@ def write_marker_set(markers, path, comment: str = "") -> None:
         offset = ", ".join(f"{v:.5f}" for v in m.offset)
         lines += ["[[marker]]", f'name = "{m.name}"', f'link = "{m.link}"', f"offset = [{offset}]",
                   f"weight = {m.weight:g}", ""]
-    from primctl.outputs import atomic_output
-
     with atomic_output(path) as handle:
         handle.write("\n".join(lines))
 

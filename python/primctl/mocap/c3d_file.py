@@ -41,7 +41,7 @@ def _clean(label: str) -> str:
 
 
 def read_c3d(path, marker_names: list[str], label_map: dict[str, str] | None = None) -> MarkerRecording:
-    import c3d  # a reader dependency only
+    import c3d  # heavy (about 0.4 s): imported by C3D input only
 
     path = os.fspath(path)
     expected = None
@@ -105,7 +105,7 @@ def read_c3d(path, marker_names: list[str], label_map: dict[str, str] | None = N
 
 def write_c3d(path, names: list[str], positions_m: np.ndarray, frame_rate: float) -> None:
     """Writes markers (n, M, 3 metres, NaN = occluded) as a C3D file in millimetres (for tests and exports)."""
-    import c3d
+    import c3d  # heavy (about 0.4 s): imported by C3D output only
 
     writer = c3d.Writer(point_rate=float(frame_rate), point_units="mm  ")
     writer.set_point_labels(names)

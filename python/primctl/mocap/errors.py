@@ -7,6 +7,8 @@ import math
 import os
 import warnings
 
+import numpy as np
+
 from primctl.printable import shown
 
 # Frame rates a recording may declare (Hz): anything outside is a damaged header, not a capture.
@@ -51,8 +53,6 @@ def check_frame_rate(path, line: int | None, rate: float, what: str = "frame rat
 
 def warn_unusable_channels(path, names, frames) -> None:
     """One warning naming the channels that have no finite value in any frame (frames: (n, channels))."""
-    import numpy as np
-
     if len(frames) == 0:
         return
     dead = [name for name, ok in zip(names, np.isfinite(frames).any(axis=0)) if not ok]
@@ -68,8 +68,6 @@ def frames_array(path, names, rows, first_frame_number: int = 0, line_of=None):
     one warning naming how many, the first one's frame number (the file's numbering, from first_frame_number),
     channel and value, and its line (line_of(row, channel): the line of that value in the file, if known). NaN values are kept as they
     are. Then channels with no number in any frame are warned about (warn_unusable_channels)."""
-    import numpy as np
-
     frames = np.array(rows, dtype=np.float64).reshape(len(rows), len(names))
     with np.errstate(invalid="ignore"):
         absurd = np.isinf(frames) | (np.abs(frames) > ABSURD_VALUE)

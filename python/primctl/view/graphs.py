@@ -11,6 +11,7 @@ import os
 import graphviz
 
 from primctl import _core
+from primctl.outputs import atomic_output
 
 FORMED = "#7bc96f"      # just formed
 RECOGNIZED = "#ffa64d"  # recognized now
@@ -129,7 +130,6 @@ def render(dot: graphviz.Digraph, fmt: str) -> bytes:
 def write(dot: graphviz.Digraph, output) -> str:
     fmt = os.path.splitext(os.fspath(output))[1].lstrip(".").lower()
     data = render(dot, fmt)
-    from primctl.outputs import atomic_output
     with atomic_output(output, "wb") as handle:
         handle.write(data)
     return os.fspath(output)

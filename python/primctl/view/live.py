@@ -13,14 +13,21 @@ import copy
 import json
 import os
 import queue
+import socket
 import sys
 import threading
 import time
+import webbrowser
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 
+import numpy as np
+
+import primctl_msgs
 from primctl.view import graphs
+from primctl.view.poses import JointFramePoser, model_poses
+from primctl.view.show import animate
 
 NOTICE_BACKLOG = 200
 
@@ -80,7 +87,6 @@ class LiveView:
         self._running = True
         self.error = None
         if listening_fd is not None:
-            import socket
             self.server = _ViewServer((host, port), _handler(self), bind_and_activate=False)
             self.server.socket.close()
             self.server.socket = socket.socket(fileno=listening_fd)
@@ -163,9 +169,7 @@ class LiveView:
     def primitive_gif(self, node: int) -> bytes | None:
         """The node's generated motion on the body as a GIF (drawn on request, one at a time, kept until the
         node's model changes); None when the node has no model yet."""
-        from primctl.view.poses import model_poses
-        from primctl.view.show import animate
-        from primctl.view.skeleton import gif_bytes
+        from primctl.view.skeleton import gif_bytes  # OpenGL (OSMesa): imported where drawing happens only
 
         with self.lock:
             model = self.models.get(node)
@@ -262,11 +266,7 @@ class LiveView:
             self._broadcast("drawings", {"version": self.versions["drawings"]})
 
     def _draw_skeletons(self) -> None:
-        import numpy as np
-
-        import primctl_msgs
-        from primctl.view.poses import JointFramePoser
-        from primctl.view.skeleton import SkeletonRenderer, jpeg_bytes
+        from primctl.view.skeleton import SkeletonRenderer, jpeg_bytes  # OpenGL (OSMesa): on the drawing thread
 
         try:
             renderer = SkeletonRenderer(self.body, *self.size)
@@ -338,7 +338,7 @@ def _handler(view: LiveView):
             if name == "skeleton.png":
                 if view.last_picture is None:
                     return self.send_error(HTTPStatus.NOT_FOUND, "no pose drawn yet")
-                from primctl.view.skeleton import png_bytes
+                from primctl.view.skeleton import png_bytes  # OpenGL (OSMesa): where drawing happens only
                 return self._send(png_bytes(view.last_picture), "image/png")
             if name.startswith("primitive/") and name.endswith(".gif"):
                 return self._primitive(name[len("primitive/"):-len(".gif")])
@@ -380,8 +380,6 @@ def _handler(view: LiveView):
 
 def listening_socket(port: int, host: str = "127.0.0.1"):
     """A listening TCP socket for the view (port taken: any free one)."""
-    import socket
-
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
@@ -396,7 +394,5 @@ def open_in_browser(url: str) -> bool:
     """Opens the page when there is a display to show it on; never waits for the browser."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         return False
-    import webbrowser
-
     threading.Thread(target=webbrowser.open, args=(url,), daemon=True).start()
     return True

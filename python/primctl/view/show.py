@@ -5,7 +5,10 @@ from __future__ import annotations
 import os
 import time
 
+from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
+from primctl.kinematics.body import default_body
 from primctl.view import graphs
+from primctl.view.poses import primitive_poses, recording_pose
 
 
 def _extension(output) -> str:
@@ -22,8 +25,6 @@ def _require(output, allowed, what) -> str:
 def learned_state(kb_path) -> graphs.LearnedState:
     """The knowledge base's tree and graph, with its last segment's primitive marked recognized (if it was) and
     its newest group marked just formed."""
-    from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
-
     kb = open_knowledge_base(kb_path)
     try:
         with kb.reading():  # the tree and the segments of one state
@@ -53,16 +54,14 @@ def show_graph(kb_path, output) -> str:
 
 
 def _renderer(body):
-    from primctl.view.skeleton import SkeletonRenderer
+    from primctl.view.skeleton import SkeletonRenderer  # OpenGL (OSMesa): imported by the pictures of the body only
 
     return SkeletonRenderer(body)
 
 
 def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dict]:
     """An animated GIF (.gif) or a strip of six frames (.png) of the primitive's generated motion."""
-    from primctl.kinematics.body import default_body
-    from primctl.view.poses import primitive_poses
-    from primctl.view.skeleton import save_gif, save_png, strip
+    from primctl.view.skeleton import save_gif, save_png, strip  # OpenGL (OSMesa): as in _renderer
 
     ext = _require(output, ("gif", "png"), "a primitive")
     body = body or default_body()
@@ -93,9 +92,7 @@ def animate(poses, body, renderer=None) -> tuple[list, dict]:
 
 
 def show_pose(spec: str, output, body=None) -> str:
-    from primctl.kinematics.body import default_body
-    from primctl.view.poses import recording_pose
-    from primctl.view.skeleton import save_png
+    from primctl.view.skeleton import save_png  # OpenGL (OSMesa): as in _renderer
 
     _require(output, ("png",), "a pose")
     body = body or default_body()

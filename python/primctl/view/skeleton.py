@@ -5,10 +5,12 @@ when they are the input. Pictures come out as numpy RGB arrays, PNG files, GIFs 
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
 import xml.etree.ElementTree as ET
 
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
 if os.environ.get("PYOPENGL_PLATFORM", "osmesa") != "osmesa":
     raise ImportError(f"primctl draws with OSMesa; PYOPENGL_PLATFORM is {os.environ['PYOPENGL_PLATFORM']!r}")
@@ -17,6 +19,7 @@ os.environ["PYOPENGL_PLATFORM"] = "osmesa"
 from OpenGL import GL, arrays, osmesa  # noqa: E402
 
 from primctl.kinematics.rotations import euler  # noqa: E402
+from primctl.outputs import atomic_output  # noqa: E402
 
 BONE = (0.86, 0.80, 0.70)
 JOINT = (0.55, 0.60, 0.72)
@@ -274,7 +277,6 @@ class SkeletonRenderer:
         GL.glFinish()
         image = np.ascontiguousarray(np.asarray(self.buffer).reshape(h, w, 4)[::-1, :, :3])  # OSMesa: bottom-up
         if self.scale > 1:
-            from PIL import Image
             image = np.asarray(Image.fromarray(image).reduce(self.scale))
         return _caption(image, caption) if caption else image
 
@@ -295,8 +297,6 @@ _FONTS = {}
 
 
 def _caption(image: np.ndarray, text: str) -> np.ndarray:
-    from PIL import Image, ImageDraw, ImageFont
-
     picture = Image.fromarray(image)
     draw = ImageDraw.Draw(picture)
     size = max(12, image.shape[0] // 24)
@@ -306,10 +306,6 @@ def _caption(image: np.ndarray, text: str) -> np.ndarray:
 
 
 def save_png(image: np.ndarray, output) -> str:
-    from PIL import Image
-
-    from primctl.outputs import atomic_output
-
     picture = Image.fromarray(image)
     with atomic_output(output, "wb") as handle:
         picture.save(handle, format="PNG")
@@ -317,10 +313,6 @@ def save_png(image: np.ndarray, output) -> str:
 
 
 def png_bytes(image: np.ndarray) -> bytes:
-    import io
-
-    from PIL import Image
-
     out = io.BytesIO()
     Image.fromarray(image).save(out, format="PNG", compress_level=1)
     return out.getvalue()
@@ -328,10 +320,6 @@ def png_bytes(image: np.ndarray) -> bytes:
 
 def jpeg_bytes(image: np.ndarray, quality: int = 85) -> bytes:
     """The live view's frames: JPEG encodes in about 1 ms where PNG takes about 20."""
-    import io
-
-    from PIL import Image
-
     out = io.BytesIO()
     Image.fromarray(image).save(out, format="JPEG", quality=quality)
     return out.getvalue()
@@ -339,10 +327,6 @@ def jpeg_bytes(image: np.ndarray, quality: int = 85) -> bytes:
 
 def gif_bytes(frames: list, rate: float) -> bytes:
     """An animated GIF playing the frames at `rate` per second, looping."""
-    import io
-
-    from PIL import Image
-
     out = io.BytesIO()
     pictures = [Image.fromarray(f) for f in frames]
     pictures[0].save(out, format="GIF", save_all=True, append_images=pictures[1:], duration=int(round(1000 / rate)),
@@ -351,8 +335,6 @@ def gif_bytes(frames: list, rate: float) -> bytes:
 
 
 def save_gif(frames: list, output, rate: float) -> str:
-    from primctl.outputs import atomic_output
-
     data = gif_bytes(frames, rate)
     with atomic_output(output, "wb") as handle:
         handle.write(data)
