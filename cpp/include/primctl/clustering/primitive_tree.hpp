@@ -40,14 +40,14 @@ struct TreeSettings {  // each field's meaning and range: its table below
     double variance_floor = 0.01;
     double accept_factor = 0.5;
     double tightness = 0.5;
-    int min_group_size = 3;
+    double redundancy = 0.1;
+    int min_group_size = 2;
     int max_exemplars = 20;
     int distance_history = 400;
     int max_kept_exemplars = 1000;
     int max_nodes = 500;
 };
 
-// Besides its range, the tree refuses max_exemplars < min_group_size and max_kept_exemplars < max_exemplars.
 PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
     PRIMCTL_SETTING(segment_states, {1, 100},
                     "HMM states per segment (fewer for short segments: one per min_frames_per_state)"),
@@ -62,12 +62,19 @@ PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
                     "a child accepts a segment within accept_factor x its intra-node distance"),
     PRIMCTL_SETTING(tightness, {0, 1, true, true},
                     "a new group's diameter must be below tightness x the pool's median distance"),
+    PRIMCTL_SETTING(redundancy, {0, 1},
+                    "a recognized segment closer than redundancy x the members' median distance to one of them is "
+                    "absorbed: it trains the model but forms no child group"),
     PRIMCTL_SETTING(min_group_size, {2, 10000}, "members a new group has at least"),
     // Pairwise distances grow as its square.
     PRIMCTL_SETTING(max_exemplars, {2, 10000}, "pool and member list of a node"),
     PRIMCTL_SETTING(distance_history, {1, 1000000}, "distances a node remembers for its median"),
     PRIMCTL_SETTING(max_kept_exemplars, {2, 1000000}, "distinct segments kept by the whole tree (pools and members)"),
     PRIMCTL_SETTING(max_nodes, {1, 100000}, "nodes, root included: no group forms beyond it"))
+// Besides its range: a node's pool must be able to hold a group, and the tree what one node holds.
+PRIMCTL_SETTINGS_RULES(TreeSettings,
+    PRIMCTL_AT_LEAST(max_exemplars, min_group_size),
+    PRIMCTL_AT_LEAST(max_kept_exemplars, max_exemplars))
 
 // Field names of TreeSettings in declaration order, and the allowed range of each; the tree refuses others.
 inline const std::vector<std::string>& tree_setting_names() { return setting_names<TreeSettings>(); }
@@ -140,7 +147,8 @@ private:
     hmm::TrainingSettings training(int states, int iterations) const;
     void retrain(Node& node);
     void add_to_pool(Node& node, const ExemplarPtr& exemplar);
-    void add_member(Node& node, const ExemplarPtr& exemplar);
+    // Returns the new member's distances to the members before it.
+    std::vector<double> add_member(Node& node, const ExemplarPtr& exemplar);
     int form_child(int parent);
     void recompute_caches(Node& node);
     static void grow(Matrix& distances, const std::vector<double>& to_new);
