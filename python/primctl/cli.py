@@ -128,23 +128,18 @@ def _number_in(low: float, high: float):
     return parse
 
 
-# Each command's body, by (module, function): the module is imported when its command runs, so that
-# `primctl --help` and each command import only what they use.
-COMMANDS = {
-    "segment": ("primctl.commands.offline", "cmd_segment"),
-    "learn": ("primctl.commands.offline", "cmd_learn"),
-    "eval": ("primctl.commands.offline", "cmd_eval"),
-    "demo": ("primctl.commands.offline", "cmd_demo"),
-    "kb": ("primctl.commands.knowledge", "cmd_kb"),
-    "generate": ("primctl.commands.knowledge", "cmd_generate"),
-    "sequence": ("primctl.commands.knowledge", "cmd_sequence"),
-    "start": ("primctl.commands.live", "cmd_start"),
-    "replay": ("primctl.commands.bus", "cmd_replay"),
-    "record": ("primctl.commands.bus", "cmd_record"),
-    "spy": ("primctl.commands.bus", "cmd_spy"),
-    "model": ("primctl.commands.models", "cmd_model"),
-    "show": ("primctl.commands.models", "cmd_show"),
+# The commands by the module of their bodies in primctl/commands/ (each body is cmd_<command> there).
+COMMAND_MODULES = {
+    "offline": ("segment", "learn", "eval", "demo"),
+    "knowledge": ("kb", "generate", "sequence"),
+    "live": ("start",),
+    "bus": ("replay", "record", "spy"),
+    "models": ("model", "show"),
 }
+# Each command's body as (module, function): the module is imported when its command runs, so that
+# `primctl --help` and each command import only what they use.
+COMMANDS = {command: (f"primctl.commands.{module}", f"cmd_{command}")
+            for module, commands in COMMAND_MODULES.items() for command in commands}
 
 
 def _handler(command: str):
