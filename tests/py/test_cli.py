@@ -1,4 +1,5 @@
 import json
+import re
 import subprocess
 import sys
 
@@ -85,6 +86,11 @@ def test_learn_then_inspect_generate_and_sequence(tmp_path, cmu):
     total = [l for l in lines if l.startswith("total")][0].split()
     # total, primctl, recall, precision, homogeneity, completeness, V, purity, types learned ...
     assert total[1] == "primctl" and 0.0 <= float(total[6]) <= 1.0
+    # what the demonstrator was told, scored in learning order
+    told = evaluation.stdout[evaluation.stdout.index("what the demonstrator is told"):]
+    rate = re.search(r"recognition (\d\.\d\d) \((\d+) of (\d+) known-type segments\)", told)
+    assert rate and int(rate.group(2)) <= int(rate.group(3)) and int(rate.group(3)) > 0
+    assert re.search(r"decision latency \(segment end to decision\): median \d+\.\d\d s", told)
 
 
 def test_generate_refuses_an_unknown_primitive(tmp_path, cmu):

@@ -16,6 +16,7 @@ from primctl.config import load_config
 from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
 from primctl.evaluation.evaluate import evaluate_learning, evaluate_segmentations, load_truths, resolve_source
 from primctl.evaluation.labels import recording_name
+from primctl.evaluation.recognition import summary_lines as recognition_summary
 from primctl.kb.reports import learning_report, read_report_segments, segmentation_report, write_report
 from primctl.mocap import read_motion
 from primctl.pipeline.runs import learn_files
@@ -143,7 +144,9 @@ def cmd_eval(args) -> int:
     evaluation = evaluate_learning(by_recording, truths, args.frame_rate, node_count=max(1, len(node_ids)))
     print(f"learned primitives against labels (frames labelled by the tree node of their segment; {len(node_ids)} "
           f"nodes; baseline: fixed {2:g} s segments, random nodes)")
-    print(evaluation.format(), flush=True)
+    print(evaluation.format())
+    in_order = [dict(s, recording=name) for name, spans in by_recording.items() for s in spans]
+    print("\n".join(recognition_summary(in_order, truths, args.frame_rate)), flush=True)
     return 0
 
 
@@ -174,7 +177,9 @@ def cmd_demo(args) -> int:
     primitives = sum(1 for n in report["nodes"] if n["primitive"])
     print(f"learned {len(segments)} segments into {len(report['nodes']) - 1} groups ({primitives} primitives) and "
           f"{len(report['edges'])} transitions; report {report_path}, knowledge base {kb_path}")
-    print(evaluation.format(), flush=True)
+    print(evaluation.format())
+    in_order = [dict(s, recording=recording_name(s["source"])) for s in report["segments"]]
+    print("\n".join(recognition_summary(in_order, truths, 120.0)), flush=True)
     print(f"next: primctl kb info {kb_path}; primctl show tree --kb {kb_path} -o out/tree.svg; "
           f"primctl show primitive 1 --kb {kb_path} -o out/p1.gif")
     return 0
