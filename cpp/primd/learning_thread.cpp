@@ -17,12 +17,10 @@ using namespace primctl;
 
 namespace primd {
 
-namespace {
-std::int64_t now_us() {
+std::int64_t LearningThread::now_us() {
     return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch())
         .count();
 }
-}  // namespace
 
 LearningThread::LearningThread(const LearningSettings& settings, std::int64_t session, const Channels& channels,
                                engine::SegmentPlacer placer, SegmentQueue& queue, Publisher& publisher,
@@ -185,9 +183,7 @@ void LearningThread::update_counters() {
 void LearningThread::publish_events(const ClosedSegment& segment) {
     for (const engine::Event& e : output_.events) {
         if (e.kind == engine::EventKind::kSegment) {
-            primctl_msgs::segment_event_t m;
-            m.utime = now_us();
-            m.session = session_;
+            auto m = stamped<primctl_msgs::segment_event_t>();
             m.segment = e.segment;
             m.start_frame = segment.start_frame;
             m.end_frame = segment.end_frame;
@@ -198,18 +194,14 @@ void LearningThread::publish_events(const ClosedSegment& segment) {
             m.learned = e.learned;
             publisher_.publish(channels_.segment, m);
         } else if (e.kind == engine::EventKind::kTransition) {
-            primctl_msgs::transition_event_t m;
-            m.utime = now_us();
-            m.session = session_;
+            auto m = stamped<primctl_msgs::transition_event_t>();
             m.from_node = e.from;
             m.to_node = e.to;
             m.count = e.count;
             m.probability = placer_.graph().probability(e.from, e.to);
             publisher_.publish(channels_.transition, m);
         } else if (e.kind == engine::EventKind::kPrediction) {
-            primctl_msgs::prediction_event_t m;
-            m.utime = now_us();
-            m.session = session_;
+            auto m = stamped<primctl_msgs::prediction_event_t>();
             m.segment = e.segment;
             m.from_node = e.node;
             const size_t count = std::min(e.next.size(), size_t(primctl_msgs::prediction_event_t::MAX_NEXT));
@@ -220,9 +212,7 @@ void LearningThread::publish_events(const ClosedSegment& segment) {
             }
             publisher_.publish(channels_.prediction, m);
         } else if (e.kind == engine::EventKind::kPrimitiveFormed || e.kind == engine::EventKind::kRecognized) {
-            primctl_msgs::primitive_event_t m;
-            m.utime = now_us();
-            m.session = session_;
+            auto m = stamped<primctl_msgs::primitive_event_t>();
             m.kind = e.kind == engine::EventKind::kPrimitiveFormed ? primctl_msgs::primitive_event_t::FORMED
                                                                    : primctl_msgs::primitive_event_t::RECOGNIZED;
             m.node = e.node;
@@ -241,9 +231,7 @@ void LearningThread::publish_state(bool full) {
     if (full) delta_ = engine::SnapshotDelta{};
     const auto bytes = engine::write_snapshot(placer_.tree(), placer_.graph(), placer_.last_primitive(),
                                               placer_.next_segment(), delta_);
-    primctl_msgs::state_t m;
-    m.utime = now_us();
-    m.session = session_;
+    auto m = stamped<primctl_msgs::state_t>();
     m.sequence = ++state_sequence_;
     m.full = full;
     require(bytes.size() <= size_t(primctl_msgs::state_t::MAX_SIZE), "the state snapshot of ", bytes.size(),

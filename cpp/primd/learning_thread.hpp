@@ -82,6 +82,15 @@ private:
     void run();
     void learn(ClosedSegment& segment);
     void carry_out(const Pending& pending);
+    // A message of this engine's session, stamped now.
+    template <typename Message>
+    Message stamped() const {
+        Message m{};
+        m.utime = now_us();
+        m.session = session_;
+        return m;
+    }
+    static std::int64_t now_us();
     void publish_events(const ClosedSegment& segment);
     void publish_state(bool full);
     void resend(std::int64_t first);

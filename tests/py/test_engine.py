@@ -64,6 +64,7 @@ def test_primctl_start_replays_a_file_through_the_engine_and_shows_the_notices()
     assert result.returncode == 0, result.stdout + result.stderr
     out = result.stdout
     assert "replaying 13_30" in out and "*** new primitive" in out
+    assert "\nnext: " in out  # the primitives predicted to follow, after segments placed in one
     summary = [l for l in out.splitlines() if l.startswith("session:")][0]
     assert "2465 frames sent" in summary and "engine exit 0" in summary
 
@@ -77,6 +78,23 @@ def test_the_lcm_spy_jar_holds_every_message_type():
     for lcm_file in (Path(__file__).parents[2] / "lcmtypes").glob("*.lcm"):
         type_name = lcm_file.stem.replace("primctl_msgs_", "")
         assert f"primctl_msgs/{type_name}.class" in names
+
+
+def test_recordings_know_every_message_type_and_show_each_as_json():
+    # `primctl record` finds primctl's types by fingerprint: a new message type needs nothing there.
+    import primctl_msgs
+    from primctl.live.recorder import json_schema, message_types, to_json
+
+    known = {cls.__name__: cls for cls in message_types().values()}
+    for lcm_file in (Path(__file__).parents[2] / "lcmtypes").glob("*.lcm"):
+        assert lcm_file.stem.replace("primctl_msgs_", "") in known
+    m = primctl_msgs.prediction_event_t()
+    m.segment, m.from_node, m.num_next, m.next_nodes, m.probabilities = 7, 2, 2, [5, 3], [0.5, 0.25]
+    schema = json_schema(known["prediction_event_t"])
+    assert schema["properties"]["next_nodes"]["type"] == "array"
+    decoded = known["prediction_event_t"].decode(m.encode())
+    assert list(to_json(decoded)["next_nodes"]) == [5, 3]
+    assert list(to_json(decoded)["probabilities"]) == [0.5, 0.25]
 
 
 def test_live_sessions_persist_to_the_knowledge_base_and_continue(tmp_path):

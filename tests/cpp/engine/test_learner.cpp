@@ -16,11 +16,9 @@ using primctl::test_streams::alternating_stream;
 
 namespace {
 LearnerSettings settings() { return primctl::test_streams::small_learner_settings(); }
-}  // namespace
 
-TEST(Learner, SegmentsCoverTheStreamAndRepeatedMovementsBecomePrimitives) {
-    const RowMatrix x = alternating_stream(18, 240, 1);
-    Learner learner(settings());
+// Every event of the stream, its end included.
+std::vector<Event> learn_all(Learner& learner, const RowMatrix& x) {
     std::vector<Event> events;
     LearnerOutput out;
     for (Index i = 0; i < x.rows(); ++i) {
@@ -29,6 +27,14 @@ TEST(Learner, SegmentsCoverTheStreamAndRepeatedMovementsBecomePrimitives) {
     }
     learner.finish(out);
     events.insert(events.end(), out.events.begin(), out.events.end());
+    return events;
+}
+}  // namespace
+
+TEST(Learner, SegmentsCoverTheStreamAndRepeatedMovementsBecomePrimitives) {
+    const RowMatrix x = alternating_stream(18, 240, 1);
+    Learner learner(settings());
+    const std::vector<Event> events = learn_all(learner, x);
 
     Index expected_start = 0;
     int segments = 0, formed = 0, recognized = 0, transitions = 0;
@@ -121,14 +127,7 @@ TEST(Learner, IsItsTwoHalvesRunTogether) {
     // transition into the next segment.
     const RowMatrix x = alternating_stream(12, 240, 1);
     Learner learner(settings());
-    std::vector<Event> expected;
-    LearnerOutput out;
-    for (Index i = 0; i < x.rows(); ++i) {
-        learner.step(x.row(i).data(), 3, out);
-        expected.insert(expected.end(), out.events.begin(), out.events.end());
-    }
-    learner.finish(out);
-    expected.insert(expected.end(), out.events.begin(), out.events.end());
+    const std::vector<Event> expected = learn_all(learner, x);
 
     Index first_transition = -1;
     for (const Event& e : expected)
@@ -178,18 +177,6 @@ TEST(Learner, IsItsTwoHalvesRunTogether) {
 }
 
 namespace {
-
-std::vector<Event> learn_all(Learner& learner, const RowMatrix& x) {
-    std::vector<Event> events;
-    LearnerOutput out;
-    for (Index i = 0; i < x.rows(); ++i) {
-        learner.step(x.row(i).data(), 3, out);
-        events.insert(events.end(), out.events.begin(), out.events.end());
-    }
-    learner.finish(out);
-    events.insert(events.end(), out.events.begin(), out.events.end());
-    return events;
-}
 
 using primctl::test_streams::distinct_stream;
 using primctl::test_streams::movement_at;
