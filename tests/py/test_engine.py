@@ -180,13 +180,14 @@ def test_logs_written_by_lcm_logger_and_mcap_recordings_replay_into_the_engine(t
 set -e
 {logger} --lcm-url='{url}' {log} > /dev/null 2>&1 &
 LOGGER=$!
-{sys.executable} -m primctl.cli record -o {mcap} --url '{url}' --duration 8 &
+{sys.executable} -m primctl.cli record -o {mcap} --url '{url}' > {tmp_path}/record.out 2>&1 &
 RECORDER=$!
-sleep 1
+sleep 2
 {sys.executable} -m primctl.cli replay {data.recording('13_30')} --url '{url}' --speed 0
 sleep 1
+# Both end when told to, after the replay (a fixed duration ran out first on a loaded machine).
 kill -INT $LOGGER; wait $LOGGER || true
-wait $RECORDER
+kill -INT $RECORDER; wait $RECORDER || true
 for f in {log} {mcap}; do
   {sys.executable} -m primctl.cli start --source $f --url '{url}' --speed 8 --quiet
 done

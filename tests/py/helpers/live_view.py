@@ -21,6 +21,7 @@ URL = "udpm://239.255.76.67:7667?ttl=0"
 DEBUG_PORT = 9229
 READ_PAGE = """JSON.stringify({
   notices: [...document.querySelectorAll('#notices li')].map(li => li.className),
+  texts: [...document.querySelectorAll('#notices li')].map(li => li.textContent),
   fills: Object.fromEntries([...document.querySelectorAll('#tree g.node, #graph g.node')].map(g => {
       const shape = g.querySelector('ellipse, polygon');
       return [g.id, shape ? shape.getAttribute('fill') : null]; })),
