@@ -325,16 +325,19 @@ def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recogniz
     assert any(re.fullmatch(r"recognizing \d+ \(\d\.\d\d\)", h["current"]) for h in history), final["current"]
     assert any(re.match(r"next: \d+ \(\d\.\d\d\)", h["next"]) for h in history), final["next"]
     assert "recognizing" in final["notices"] and "prediction" in final["notices"]
-    # Some node was orange while a recognition was shown, and another colour at another time (a group may be
-    # recognized so soon after it formed that it is first drawn orange).
-    colours = {}
+    # While a recognition is shown, the node it names is drawn orange in the tree and in the graph, and their
+    # other nodes are not (a node may be formed and recognized within one sample of the page, so its colour
+    # before is not always seen).
+    recolored = {"tree": set(), "graph": set()}
     for seen in history:
-        for node, fill in seen["fills"].items():
-            if fill is not None:
-                colours.setdefault(node, set()).add(fill)
-    changed = {node for node, fills in colours.items() if graphs.RECOGNIZED in fills and len(fills) > 1}
-    assert any(n.startswith("tree-node-") for n in changed), f"no tree node turned orange: {changed}"
-    assert any(n.startswith("graph-node-") for n in changed), f"no graph node turned orange: {changed}"
+        named = {int(m.group(1)) for t in seen.get("texts", []) for m in [re.search(r"recognized primitive (\d+)", t)]
+                 if m}
+        for picture, nodes in recolored.items():
+            drawn = {n: fill for n, fill in seen["fills"].items() if n.startswith(f"{picture}-node-")}
+            orange = {n for n, fill in drawn.items() if fill == graphs.RECOGNIZED}
+            if len(orange) < len(drawn):
+                nodes |= {n for n in orange if int(n.rsplit("-", 1)[1]) in named}
+    assert recolored["tree"] and recolored["graph"], f"no node named by a recognition drawn orange: {recolored}"
     # The pose was redrawn many times while the recording played.
     versions = [int(h["skeleton"]) for h in history if h["skeleton"]]
     assert versions and versions[-1] - versions[0] > 20
