@@ -91,6 +91,9 @@ def test_learn_then_inspect_generate_and_sequence(tmp_path, cmu):
     rate = re.search(r"recognition (\d\.\d\d) \((\d+) of (\d+) known-type segments\)", told)
     assert rate and int(rate.group(2)) <= int(rate.group(3)) and int(rate.group(3)) > 0
     assert re.search(r"decision latency \(segment end to decision\): median \d+\.\d\d s", told)
+    assert "in-progress recognition" in told
+    prediction = re.search(r"next-primitive prediction top-1 (\d\.\d\d), top-3 (\d\.\d\d)", told)
+    assert prediction and float(prediction.group(1)) <= float(prediction.group(2))
 
 
 def test_generate_refuses_an_unknown_primitive(tmp_path, cmu):

@@ -106,11 +106,18 @@ def _print_segment_table(predicted, truths, config, baselines, penalty, frame_ra
     return table
 
 
+def _node_parents(nodes) -> dict[int, int]:
+    """node -> parent, of a report's nodes (those with an integer id and parent)."""
+    return {n["id"]: n["parent"] for n in nodes
+            if isinstance(n, dict) and isinstance(n.get("id"), int) and isinstance(n.get("parent"), int)}
+
+
 def _collect(reports, truths):
-    by_recording, sources, node_ids = {}, {}, set()
+    by_recording, sources, node_ids, parents = {}, {}, set(), {}
     for report_path in reports:
         segments, whole = read_report_segments(report_path)
         node_ids |= {n["id"] for n in whole.get("nodes", []) if isinstance(n, dict) and "id" in n}
+        parents.update(_node_parents(whole.get("nodes", [])))
         for source, spans in segments.items():
             name = recording_name(source)
             if name not in truths:
@@ -120,7 +127,7 @@ def _collect(reports, truths):
             sources[name] = resolve_source(source, report_path)
     if not by_recording:
         raise CommandError("no recording of the reports has labels")
-    return by_recording, sources, node_ids
+    return by_recording, sources, node_ids, parents
 
 
 def cmd_eval(args) -> int:
@@ -131,7 +138,7 @@ def cmd_eval(args) -> int:
     if not reports:
         raise CommandError("eval needs at least one report")
     truths = load_truths(args.labels)
-    by_recording, sources, node_ids = _collect(reports, truths)
+    by_recording, sources, node_ids, parents = _collect(reports, truths)
     if segments_only:
         predicted = {name: (sources[name], [s["start"] for s in spans[1:]]) for name, spans in by_recording.items()}
         penalty = KERNEL_CPD_PENALTY if args.kernel_cpd_penalty is None else args.kernel_cpd_penalty
@@ -146,7 +153,7 @@ def cmd_eval(args) -> int:
           f"nodes; baseline: fixed {2:g} s segments, random nodes)")
     print(evaluation.format())
     in_order = [dict(s, recording=name) for name, spans in by_recording.items() for s in spans]
-    print("\n".join(recognition_summary(in_order, truths, args.frame_rate)), flush=True)
+    print("\n".join(recognition_summary(in_order, truths, args.frame_rate, parents)), flush=True)
     return 0
 
 
@@ -179,7 +186,7 @@ def cmd_demo(args) -> int:
           f"{len(report['edges'])} transitions; report {report_path}, knowledge base {kb_path}")
     print(evaluation.format())
     in_order = [dict(s, recording=recording_name(s["source"])) for s in report["segments"]]
-    print("\n".join(recognition_summary(in_order, truths, 120.0)), flush=True)
+    print("\n".join(recognition_summary(in_order, truths, 120.0, _node_parents(report["nodes"]))), flush=True)
     print(f"next: primctl kb info {kb_path}; primctl show tree --kb {kb_path} -o out/tree.svg; "
           f"primctl show primitive 1 --kb {kb_path} -o out/p1.gif")
     return 0

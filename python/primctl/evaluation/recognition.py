@@ -113,13 +113,17 @@ def decision_latency(segments: list[dict], frame_rate: float) -> Latencies:
                       if s.get("decided", -1) is not None and s.get("decided", -1) >= 0])
 
 
-def summary_lines(segments: list[dict], truths: dict[str, GroundTruth], frame_rate: float) -> list[str]:
-    """What `primctl eval` prints about what the demonstrator was told, for segments in learning order."""
+def summary_lines(segments: list[dict], truths: dict[str, GroundTruth], frame_rate: float,
+                  parents: dict[int, int] | None = None) -> list[str]:
+    """What `primctl eval` prints about what the demonstrator was told, for segments in learning order;
+    parents: node -> parent, of the report's nodes."""
     known = [s for s in segments if s["recording"] in truths]
     lines = [f"what the demonstrator is told (segments in learning order; a type is known after its "
              f"{KNOWN_AFTER}rd segment):",
              f"  {recognition_score(known, truths).text()}",
-             f"  {decision_latency(known, frame_rate).text('decision latency (segment end to decision)')}"]
+             f"  {decision_latency(known, frame_rate).text('decision latency (segment end to decision)')}",
+             f"  {in_progress_latency(known, truths, frame_rate, parents).text()}",
+             f"  {prediction_accuracy(known).text()}"]
     return lines
 
 
