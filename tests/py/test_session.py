@@ -72,7 +72,15 @@ def test_a_second_replay_into_a_listening_session_is_a_new_stream_not_stale_fram
     assert processed + lost >= 2 * 2465 - 20 and processed >= 1.8 * 2465, line
     assert "1 stream restarts" in line, line
     segments = int(re.search(r", (\d+) segments,", line).group(1))
-    assert segments >= 30
+    # Each replay is segmented as a stream of its own, about as offline (markers through IK cut a little
+    # differently; a loss on a busy bus may merge a pair).
+    from primctl import data
+    from primctl.config import Config
+    from primctl.mocap import read_amc
+    from primctl.pipeline.segmentation import segment_motion
+
+    offline = len(segment_motion(read_amc(data.recording("13_30")), Config()).segments())
+    assert segments >= 2 * offline - 4, (segments, offline)
     assert saved_in_summary(line) == segments == result["kb"]["rows"]
 
 

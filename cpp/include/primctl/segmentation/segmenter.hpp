@@ -26,8 +26,10 @@ namespace primctl::segmentation {
 // - switch_cost 5: a new segment must improve the fit by 5 (normalised distances, each in [0, 2]) summed over
 //   its windows, e.g. 0.2 per window for 25 windows (0.8 s): segments of about 1.5 s (median), long enough for
 //   their HMMs to tell movements apart, with the boundary recall of 2.5.
-// - max_decision_lag 30 windows (1 s, one window length): a boundary is final at most about a window after it
-//   could first be seen, so that the demonstrator hears what was recognized while still at it.
+// - max_decision_lag 20 windows (0.67 s): a boundary is final at most about a window after it could first be
+//   seen, so that the demonstrator hears what was recognized while still at it. Between 20 and 30 windows what
+//   is learned and recognized only fluctuates; at 15 and below decisions are forced before the evidence is in
+//   and recognition falls (docs/segmentation.md).
 // - kernel width by the rule of thumb of Kohlmorgen & Lemm from the first 200 points (about 7 s).
 struct SegmenterSettings {  // each field's meaning and range: its table below
     int input_width = 0;
@@ -43,7 +45,7 @@ struct SegmenterSettings {  // each field's meaning and range: its table below
     int kernel_width_neighbours = 0;
     int kernel_width_warmup = 200;
     double switch_cost = 5.0;
-    int max_decision_lag = 30;
+    int max_decision_lag = 20;
     InvalidFramePolicy invalid_frames = InvalidFramePolicy::kSkip;
 };
 
