@@ -6,6 +6,10 @@ import re
 import sys
 from pathlib import Path
 
+from primctl import data
+from primctl.config import Config
+from primctl.mocap import read_amc
+from primctl.pipeline.segmentation import segment_motion
 from test_engine import run_in_namespace
 
 HELPER = Path(__file__).parent / "helpers" / "session_faults.py"
@@ -74,11 +78,6 @@ def test_a_second_replay_into_a_listening_session_is_a_new_stream_not_stale_fram
     segments = int(re.search(r", (\d+) segments,", line).group(1))
     # Each replay is segmented as a stream of its own, about as offline (markers through IK cut a little
     # differently; a loss on a busy bus may merge a pair).
-    from primctl import data
-    from primctl.config import Config
-    from primctl.mocap import read_amc
-    from primctl.pipeline.segmentation import segment_motion
-
     offline = len(segment_motion(read_amc(data.recording("13_30")), Config()).segments())
     assert segments >= 2 * offline - 4, (segments, offline)
     assert saved_in_summary(line) == segments == result["kb"]["rows"]
