@@ -24,7 +24,7 @@ namespace primctl::segmentation {
 // - kept_windows 300 (10 s): how far back a movement may be recognised as the same; the prototype of a longer
 //   movement slides along (online_viterbi.hpp).
 // - switch_cost 5: a new segment must improve the fit by 5 (normalised distances, each in [0, 2]) summed over
-//   its windows, e.g. 0.2 per window for 25 windows (0.8 s): segments of about 1.5 s (median), long enough for
+//   its windows, e.g. 0.2 per window for 25 windows (0.8 s): segments of about 1.3 s (median), long enough for
 //   their HMMs to tell movements apart, with the boundary recall of 2.5.
 // - max_decision_lag 20 windows (0.67 s): a boundary is final at most about a window after it could first be
 //   seen, so that the demonstrator hears what was recognized while still at it. Between 20 and 30 windows what
