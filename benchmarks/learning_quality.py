@@ -24,19 +24,13 @@ from primctl.config import Config, ConfigError, config_from_dict
 from primctl.evaluation.evaluate import evaluate_learning, load_truths
 from primctl.evaluation.recognition import (decision_latency, in_progress_latency, prediction_accuracy,
                                             recognition_score)
+from primctl.kb.reports import report_segment
 from primctl.mocap import read_amc
 from primctl.pipeline.learning import LearningRun
 
 FRAME_RATE = 120.0
 ORDERS = {"default": ["86_01", "86_09", "13_29", "13_30"], "reversed": ["13_30", "13_29", "86_09", "86_01"],
           "interleaved": ["13_29", "86_01", "13_30", "86_09"]}
-
-
-def segment_dicts(run: LearningRun, recording: str, first: int) -> list[dict]:
-    return [{"recording": recording, "start": s.start, "end": s.end, "node": s.node if s.learned else None,
-             "recognized": s.recognized, "final_node": s.final_node if s.learned else None, "decided": s.decided,
-             "recognizing": s.recognizing, "predicted": s.predicted}
-            for s in run.segments[first:]]
 
 
 class Session:
@@ -59,7 +53,7 @@ class Session:
         out = []
         for spans in (self.passes if passes is None else [self.passes[p] for p in passes]):
             for name, first, end in spans:
-                out += segment_dicts(self.run, name, first)[:end - first]
+                out += [dict(report_segment(s), recording=name) for s in self.run.segments[first:end]]
         return out
 
     def nodes(self) -> int:

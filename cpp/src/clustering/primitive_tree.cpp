@@ -260,9 +260,9 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
         const double reach = settings_.accept_factor * std::max(nodes_[n].radius, nodes_[n].formation_cutoff);
         if (reach > 0 && distance[n] <= reach) ratio[n] = distance[n] / reach;
     }
-    int at = 0;
+    int at = 0;  // the root's ratio is infinite: any accepting group wins over it
     for (size_t n = 1; n < nodes_.size(); ++n)
-        if (ratio[n] < (at ? ratio[at] : std::numeric_limits<double>::infinity())) at = static_cast<int>(n);
+        if (ratio[n] < ratio[at]) at = static_cast<int>(n);
     while (at != 0) {
         int next = -1;
         for (int c : nodes_[at].children)
@@ -270,9 +270,8 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
         if (next < 0) break;
         at = next;
     }
-    const double at_distance = distance[at];
     placement.node = at;
-    placement.distance = at_distance;
+    placement.distance = distance[at];
     placement.recognized = at != 0;
 
     Node& target = nodes_[at];
@@ -290,17 +289,14 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
         retrain(target);
         for (int a = target.parent; a > 0; a = nodes_[a].parent) add_member(nodes_[a], exemplar);
     }
-    if (absorbed) {
-        ++target.revision;
-        enforce_budget();
-        return placement;
-    }
-    add_to_pool(target, exemplar);
-    // New groups from the pool; the segment's node is the deepest one it ends up in.
-    for (int formed = form_child(at); formed >= 0; formed = form_child(at)) {
-        placement.new_nodes.push_back(formed);
-        const auto& pool = nodes_[formed].pool;
-        if (std::find(pool.begin(), pool.end(), exemplar) != pool.end()) placement.node = formed;
+    if (!absorbed) {
+        add_to_pool(target, exemplar);
+        // New groups from the pool; the segment's node is the deepest one it ends up in.
+        for (int formed = form_child(at); formed >= 0; formed = form_child(at)) {
+            placement.new_nodes.push_back(formed);
+            const auto& pool = nodes_[formed].pool;
+            if (std::find(pool.begin(), pool.end(), exemplar) != pool.end()) placement.node = formed;
+        }
     }
     enforce_budget();
     return placement;

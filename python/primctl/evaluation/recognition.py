@@ -21,6 +21,11 @@ from primctl.evaluation.labels import GroundTruth
 KNOWN_AFTER = 3
 
 
+def _majorities(frames: dict[int, Counter]) -> dict[int, object]:
+    """The type with the most frames of every node (ties: by name)."""
+    return {node: max(counts.items(), key=lambda item: (item[1], str(item[0])))[0] for node, counts in frames.items()}
+
+
 def segment_types(segments: list[dict], truths: dict[str, GroundTruth]) -> list[object]:
     """The labelled type of each segment: the label of most of its frames (None when it has no labelled frame)."""
     labels_of = {}
@@ -43,7 +48,7 @@ def node_types(segments: list[dict], types: list[object]) -> dict[int, object]:
             continue
         for node in {s.get("node"), s.get("final_node")} - {None, 0}:
             frames[node][kind] += s["end"] - s["start"]
-    return {node: max(counts.items(), key=lambda item: (item[1], str(item[0])))[0] for node, counts in frames.items()}
+    return _majorities(frames)
 
 
 @dataclasses.dataclass
@@ -144,7 +149,7 @@ def subtree_types(segments: list[dict], types: list[object], parents: dict[int, 
                 node = parents.get(node)
         for node in reached:
             frames[node][kind] += s["end"] - s["start"]
-    return {node: max(counts.items(), key=lambda item: (item[1], str(item[0])))[0] for node, counts in frames.items()}
+    return _majorities(frames)
 
 
 @dataclasses.dataclass
