@@ -578,3 +578,25 @@ def test_a_report_json_cannot_read_is_a_report_error(tmp_path, content):
     path.write_bytes(content)
     result = run_primctl("eval", path, "--labels", CMU / "86.segments.txt", check=False)
     _assert_one_error_line(result, cli.EXIT_INPUT, f"primctl: {path}: not JSON")
+
+
+# -- A report whose recognition fields are malformed is refused naming the segment and field (it used to be an
+#    internal error when primctl eval scored them)
+
+@pytest.mark.parametrize("field, value, message", [
+    ("decided", "soon", "segments[1]: decided must be an integer, got soon"),
+    ("recognized", 1, "segments[1]: recognized must be true or false, got 1"),
+    ("final_node", "x", "segments[1]: final_node must be an integer or null, got 'x'"),
+    ("recognizing", [[1]], "segments[1]: recognizing[0] must be [input frame, node, probability, ...], got [1]"),
+    ("recognizing", "yes", "segments[1]: recognizing must be a list of [input frame, node, probability, ...]"),
+    ("predicted", [[2, "high"]], "segments[1]: predicted[0] must be [node, probability], got [2, 'high']"),
+])
+def test_a_report_with_malformed_recognition_fields_names_them(tmp_path, field, value, message):
+    segments = [{"source": "86_01.amc", "start": 0, "end": 100, "node": 1, "recognized": False, "decided": 120,
+                 "recognizing": [[50, 1, 0.95, 0]], "predicted": [[1, 1.0]]},
+                {"source": "86_01.amc", "start": 100, "end": 200, "node": 1, "recognized": True, "decided": 230}]
+    segments[1][field] = value
+    path = tmp_path / "report.json"
+    path.write_text(json.dumps({"segments": segments, "nodes": [{"id": 0, "parent": None}, {"id": 1, "parent": 0}]}))
+    result = run_primctl("eval", path, "--labels", CMU / "86.segments.txt", check=False)
+    _assert_one_error_line(result, cli.EXIT_INPUT, f"primctl: {path}: {message}")

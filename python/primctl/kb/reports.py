@@ -69,9 +69,11 @@ def read_report_segments(path: str | os.PathLike) -> tuple["OrderedDict[str, lis
         start, end = segment["start"], segment["end"]
         if not (isinstance(start, int) and isinstance(end, int)) or not 0 <= start < end:
             raise ReportError(f"{where}: needs integers 0 <= start < end, got {start!r}, {end!r}")
-        node = segment.get("node")
-        if node is not None and not isinstance(node, int):
-            raise ReportError(f"{where}: node must be an integer or null, got {node!r}")
+        for key in ("node", "final_node"):
+            value = segment.get(key)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
+                raise ReportError(f"{where}: {key} must be an integer or null, got {value!r}")
+        _check_optional_fields(segment, where)
         spans = by_source.setdefault(str(segment["source"]), [])
         if spans and start != spans[-1]["end"]:
             raise ReportError(f"{where}: starts at {start}, the previous segment of {segment['source']} "
@@ -80,6 +82,34 @@ def read_report_segments(path: str | os.PathLike) -> tuple["OrderedDict[str, lis
             raise ReportError(f"{where}: the first segment of {segment['source']} starts at {start}, not 0")
         spans.append(segment)
     return by_source, data
+
+
+def _is_integer(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_optional_fields(segment: dict, where: str) -> None:
+    """What the scores of recognition read, when a report has it: decided an integer, recognizing a list of
+    [input frame, node or null, probability, ...], predicted a list of [node, probability]."""
+    if "decided" in segment and not _is_integer(segment["decided"]):
+        raise ReportError(f"{where}: decided must be an integer, got {shown(segment['decided'])}")
+    if "recognized" in segment and not isinstance(segment["recognized"], bool):
+        raise ReportError(f"{where}: recognized must be true or false, got {shown(segment['recognized'])}")
+    node_or_null = lambda value: value is None or _is_integer(value)  # noqa: E731
+    shapes = {"recognizing": ("[input frame, node, probability, ...]", 3, (_is_integer, node_or_null, _is_number)),
+              "predicted": ("[node, probability]", 2, (_is_integer, _is_number))}
+    for key, (shape, length, checks) in shapes.items():
+        entries = segment.get(key, [])
+        if not isinstance(entries, list):
+            raise ReportError(f"{where}: {key} must be a list of {shape}, got {shown(entries)}")
+        for k, entry in enumerate(entries):
+            if not (isinstance(entry, list) and len(entry) >= length and
+                    all(check(value) for check, value in zip(checks, entry))):
+                raise ReportError(f"{where}: {key}[{k}] must be {shape}, got {shown(entry)}")
 
 
 def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:
@@ -98,10 +128,12 @@ def learning_report(run, segments) -> dict:
                           "depth": node.depth})
     edges = [{"from": e.from_, "to": e.to, "count": e.count, "probability": graph.probability(e.from_, e.to)}
              for e in (graph.edges if graph is not None else [])]
-    return {"segments": [{"source": s.source, "start": s.start, "end": s.end,
-                          "node": s.node if s.learned else None, "recognized": bool(s.recognized),
-                          "final_node": s.final_node if s.learned else None, "distance": s.distance,
-                          "decided": s.decided, "recognizing": [list(entry) for entry in s.recognizing],
-                          "predicted": [list(entry) for entry in s.predicted]}
-                         for s in segments],
-            "nodes": nodes, "edges": edges}
+    return {"segments": [report_segment(s) for s in segments], "nodes": nodes, "edges": edges}
+
+
+def report_segment(s) -> dict:
+    """A segment of a report, from a SegmentRecord (a segment too short to learn from has node None)."""
+    return {"source": s.source, "start": s.start, "end": s.end, "node": s.node if s.learned else None,
+            "recognized": bool(s.recognized), "final_node": s.final_node if s.learned else None,
+            "distance": s.distance, "decided": s.decided, "recognizing": [list(entry) for entry in s.recognizing],
+            "predicted": [list(entry) for entry in s.predicted]}
