@@ -53,6 +53,7 @@ add_library(primctl_core STATIC
   src/engine/snapshot.cpp
   src/kinematics/body_model.cpp
   src/kinematics/marker_ik.cpp
+  src/kinematics/retarget.cpp
 )
 add_library(primctl::core ALIAS primctl_core)
 target_include_directories(primctl_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
@@ -71,6 +72,7 @@ if(PRIMCTL_BUILD_PYTHON)
     bindings/bind_graph.cpp
     bindings/bind_engine.cpp
     bindings/bind_kinematics.cpp
+    bindings/bind_retarget.cpp
   )
   target_link_libraries(_core PRIVATE primctl::core primctl_warnings)
   target_compile_definitions(_core PRIVATE PRIMCTL_VERSION="${PROJECT_VERSION}")

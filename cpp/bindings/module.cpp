@@ -11,6 +11,7 @@ void bind_clustering(py::module_& m);
 void bind_graph(py::module_& m);
 void bind_engine(py::module_& m);
 void bind_kinematics(py::module_& m);
+void bind_retarget(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
     m.doc() = "primctl's C++ core (segmentation, ...); use it through the primctl package.";
@@ -22,4 +23,5 @@ PYBIND11_MODULE(_core, m) {
     bind_graph(m);
     bind_engine(m);
     bind_kinematics(m);
+    bind_retarget(m);
 }

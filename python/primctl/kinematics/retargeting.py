@@ -1,0 +1,167 @@
+"""Human recordings as robot motion: the human model's configuration per frame (from joint angles through the CMU
+body, or the marker IK's result) retargeted by the core's Retargeter, the result's checks (position and velocity
+limits, floor contact, planted-foot sliding, key-body errors) and its files (CSV by URDF joint name in radians
+with a time column; JSON with the URDF's name and joint order)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+
+from primctl import _core
+from primctl.kinematics.body import Body, Configurations
+from primctl.kinematics.robots import Robot
+from primctl.outputs import atomic_output
+
+# A step counts as beyond a velocity limit only past this share of it (the bound itself is met to rounding).
+VELOCITY_SLACK = 1e-6
+
+
+@dataclasses.dataclass
+class RobotMotion:
+    robot: Robot
+    frame_rate: float
+    joints: np.ndarray            # (n, J) radians (metres for prismatic joints), mimic joints set
+    base_positions: np.ndarray    # (n, 3)
+    base_rotations: np.ndarray    # (n, 3, 3)
+    planted: np.ndarray           # (n, 2) bool: left, right foot pinned to the floor
+    position_errors: np.ndarray   # (n, key bodies) metres from the scaled human key body
+    iterations: np.ndarray        # (n,)
+
+    def configurations(self) -> Configurations:
+        return Configurations(self.base_positions, self.base_rotations, self.joints)
+
+
+def retarget_configurations(robot: Robot, human: Body, configurations: Configurations, frame_rate: float,
+                            settings: _core.RetargetSettings | None = None,
+                            retargeter: _core.Retargeter | None = None) -> RobotMotion:
+    """Retargets the human configurations (n frames at frame_rate) to the robot, in order (a given retargeter
+    continues from its last frame)."""
+    if settings is None:
+        settings = _core.RetargetSettings()
+    settings.frame_rate = float(frame_rate)
+    if retargeter is None:
+        retargeter = robot.retargeter(human.model, settings)
+    out = retargeter.run(np.ascontiguousarray(configurations.base_positions, dtype=np.float64),
+                         np.ascontiguousarray(configurations.base_rotations, dtype=np.float64),
+                         np.ascontiguousarray(configurations.joints, dtype=np.float64))
+    return RobotMotion(robot=robot, frame_rate=float(frame_rate), joints=robot.with_mimics(out["joints"]),
+                       base_positions=np.asarray(out["base_positions"]),
+                       base_rotations=np.asarray(out["base_rotations"]), planted=np.asarray(out["planted"]),
+                       position_errors=np.asarray(out["position_errors"]), iterations=np.asarray(out["iterations"]))
+
+
+def _sole_heights(motion: RobotMotion, frames: np.ndarray) -> np.ndarray:
+    """(n,) lowest sole point's height of either foot, from the robot's forward kinematics."""
+    names = list(motion.robot.model.link_names)
+    lowest = np.full(len(frames), np.inf)
+    for foot in motion.robot.map.feet:
+        body = next(b for b in motion.robot.map.bodies if b.name == foot.body)
+        link = frames[:, names.index(body.robot_link)]
+        for point in foot.sole:
+            z = link[:, 2, :3] @ np.asarray(point) + link[:, 2, 3]
+            lowest = np.minimum(lowest, z)
+    return lowest
+
+
+def planted_sliding(motion: RobotMotion, frames: np.ndarray) -> np.ndarray:
+    """Per planted interval (of either foot): how far (metres, horizontally) the robot's foot moved from where it
+    was planted, at most, while it stayed planted."""
+    names = list(motion.robot.model.link_names)
+    slides = []
+    for f, foot in enumerate(motion.robot.map.feet):
+        body = next(b for b in motion.robot.map.bodies if b.name == foot.body)
+        position = frames[:, names.index(body.robot_link), :2, 3]
+        planted = motion.planted[:, f]
+        start = None
+        for t in range(len(planted) + 1):
+            on = t < len(planted) and planted[t]
+            if on and start is None:
+                start = t
+            elif not on and start is not None:
+                slides.append(float(np.max(np.linalg.norm(position[start:t] - position[start], axis=1))))
+                start = None
+    return np.array(slides)
+
+
+@dataclasses.dataclass
+class RetargetQuality:
+    frames: int
+    position_violations: int     # joint values outside their limits (beyond 1e-9)
+    velocity_violations: int     # frame-to-frame steps beyond v * dt
+    worst_velocity_ratio: float  # largest |step| / (v dt)
+    floor_penetration: float     # metres the lowest sole point went below the floor, at most (>= 0)
+    sliding_mean: float          # metres, mean over planted intervals
+    sliding_max: float
+    planted_intervals: int
+    error_median: float          # key-body position error after scaling, metres
+    error_p95: float
+
+    def line(self) -> str:
+        return (f"{self.frames} frames: {self.position_violations} position / {self.velocity_violations} velocity limit "
+                f"violations, floor penetration {1e3 * self.floor_penetration:.1f} mm, planted-foot sliding "
+                f"{1e3 * self.sliding_mean:.1f} mm mean ({self.planted_intervals} contacts, max "
+                f"{1e3 * self.sliding_max:.1f} mm), key-body error {1e3 * self.error_median:.0f} mm median, "
+                f"{1e3 * self.error_p95:.0f} mm p95")
+
+
+def quality(motion: RobotMotion) -> RetargetQuality:
+    """The checks of a retargeted motion, from the joint values themselves (forward kinematics of the robot)."""
+    robot = motion.robot
+    lower, upper = robot.lower_limits, robot.upper_limits
+    q = motion.joints
+    position_violations = int(np.sum((q < lower - 1e-9) | (q > upper + 1e-9)))
+    steps = np.abs(np.diff(q, axis=0))
+    bounded = robot.velocity_limits > 0
+    allowed = robot.velocity_limits[bounded] / motion.frame_rate
+    ratios = steps[:, bounded] / allowed if len(steps) else np.zeros((0, int(bounded.sum())))
+    velocity_violations = int(np.sum(ratios > 1 + VELOCITY_SLACK))
+    frames, _ = _core.forward_kinematics(robot.model, motion.base_positions, motion.base_rotations, motion.joints)
+    lowest = _sole_heights(motion, frames)
+    slides = planted_sliding(motion, frames)
+    errors = motion.position_errors.ravel()
+    return RetargetQuality(
+        frames=len(q), position_violations=position_violations, velocity_violations=velocity_violations,
+        worst_velocity_ratio=float(ratios.max()) if ratios.size else 0.0,
+        floor_penetration=float(max(0.0, -lowest.min())) if len(lowest) else 0.0,
+        sliding_mean=float(slides.mean()) if len(slides) else 0.0,
+        sliding_max=float(slides.max()) if len(slides) else 0.0, planted_intervals=len(slides),
+        error_median=float(np.median(errors)), error_p95=float(np.percentile(errors, 95)))
+
+
+def write_robot_csv(path, joint_names, frame_rate: float, joints: np.ndarray) -> None:
+    """time (s), then one column per URDF joint (radians, metres for prismatic joints)."""
+    with atomic_output(path, "w", newline="") as handle:
+        handle.write(",".join(["time"] + list(joint_names)) + "\n")
+        for t, row in enumerate(joints):
+            handle.write(f"{t / frame_rate:.5f}," + ",".join(f"{v:.6f}" for v in row) + "\n")
+
+
+def write_robot_json(path, robot: Robot, frame_rate: float, joints: np.ndarray, base_positions=None,
+                     base_rotations=None, source: str = "") -> None:
+    """{"robot", "urdf", "joint_names", "units", "frame_rate", "time", "joints" (frames x joints),
+    ["base_positions", "base_quaternions" (w, x, y, z)], "source"}."""
+    document = {"robot": robot.name, "urdf": robot.urdf_path, "joint_names": robot.joint_names,
+                "units": "radians (metres for prismatic joints), seconds", "frame_rate": frame_rate,
+                "time": [round(t / frame_rate, 6) for t in range(len(joints))],
+                "joints": np.round(joints, 6).tolist(), "source": source}
+    if base_positions is not None:
+        document["base_positions"] = np.round(base_positions, 6).tolist()
+        document["base_quaternions"] = np.round(quaternions(base_rotations), 6).tolist()
+    with atomic_output(path, "w") as handle:
+        json.dump(document, handle)
+        handle.write("\n")
+
+
+def quaternions(rotations: np.ndarray) -> np.ndarray:
+    """(n, 4) unit quaternions (w, x, y, z) of rotation matrices (n, 3, 3)."""
+    out = np.empty((len(rotations), 4))
+    for k, r in enumerate(rotations):
+        w = np.sqrt(max(0.0, 1.0 + r[0, 0] + r[1, 1] + r[2, 2])) / 2
+        x = np.copysign(np.sqrt(max(0.0, 1.0 + r[0, 0] - r[1, 1] - r[2, 2])) / 2, r[2, 1] - r[1, 2])
+        y = np.copysign(np.sqrt(max(0.0, 1.0 - r[0, 0] + r[1, 1] - r[2, 2])) / 2, r[0, 2] - r[2, 0])
+        z = np.copysign(np.sqrt(max(0.0, 1.0 - r[0, 0] - r[1, 1] + r[2, 2])) / 2, r[1, 0] - r[0, 1])
+        out[k] = (w, x, y, z)
+    return out / np.linalg.norm(out, axis=1, keepdims=True)

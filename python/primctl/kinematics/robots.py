@@ -1,0 +1,273 @@
+"""Robots to retarget to: a URDF (of a package installed from PyPI, example-robot-data, or any file) with its
+meshes, and its retarget map (TOML: which human key body each robot link follows, with what weights, and the
+feet's sole points; docs/retargeting.md), loaded as a core BodyModel and RetargetMap.
+
+`load_robot("talos")` (or romeo, icub, g1: the maps shipped in primctl/data/robots/), `load_robot("MAP.toml")`,
+or `load_robot("FILE.urdf")` with its map beside it as FILE.toml."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from primctl import _core
+from primctl.kinematics.rotations import euler
+from primctl.printable import shown
+from primctl.tomlfile import read_toml
+
+ROBOT_MAPS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "robots")
+KNOWN_ROBOTS = ("talos", "romeo", "icub", "g1")
+# Where package://NAME/... URIs are looked for, beside $ROS_PACKAGE_PATH and $PRIMCTL_PACKAGE_PATH: the share
+# folder the cmeel wheels (example-robot-data) install into.
+CMEEL_SHARE = os.path.join("cmeel.prefix", "share")
+ALIGNMENTS = {"auto": _core.KeyBodyAlign.auto, "bone": _core.KeyBodyAlign.bone,
+              "parent": _core.KeyBodyAlign.parent, "rest": _core.KeyBodyAlign.rest}
+
+
+class RobotError(ValueError):
+    """A robot description or retarget map that cannot be used; the message names the file and field."""
+
+
+class UnknownRobot(RobotError):
+    """A robot name that is neither a known robot nor a file."""
+
+
+@dataclasses.dataclass
+class MeshVisual:
+    link: int             # index into the model's link_names
+    origin: np.ndarray    # 4 x 4 in the link's frame
+    path: str             # mesh file (STL, DAE, OBJ)
+    scale: np.ndarray     # (3,)
+    color: tuple | None   # RGB of the URDF material, if any
+
+
+@dataclasses.dataclass
+class Mimic:
+    master: int           # index of the joint it follows
+    multiplier: float
+    offset: float
+
+
+@dataclasses.dataclass
+class Robot:
+    name: str
+    urdf_path: str
+    urdf: str
+    map_path: str
+    model: _core.BodyModel
+    map: _core.RetargetMap
+    velocity_limits: np.ndarray      # per joint, rad/s (0: none given)
+    mimics: dict[int, Mimic]         # joint index -> what it follows
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.model.joint_names)
+
+    @property
+    def lower_limits(self) -> np.ndarray:
+        return np.asarray(self.model.lower_limits)
+
+    @property
+    def upper_limits(self) -> np.ndarray:
+        return np.asarray(self.model.upper_limits)
+
+    def with_mimics(self, joints: np.ndarray) -> np.ndarray:
+        """Joint values (n, J) with each mimic joint set from its master (multiplier * master + offset, within
+        its limits)."""
+        out = np.array(joints, dtype=np.float64, copy=True)
+        for j, mimic in self.mimics.items():
+            out[:, j] = np.clip(mimic.multiplier * out[:, mimic.master] + mimic.offset, self.lower_limits[j],
+                                self.upper_limits[j])
+        return out
+
+    def retargeter(self, human_model, settings=None) -> _core.Retargeter:
+        """A retargeter from `human_model` (a core BodyModel, e.g. the CMU body) to this robot."""
+        try:
+            return _core.Retargeter(human_model, self.model, self.map, settings or _core.RetargetSettings())
+        except _core.CoreError as error:
+            raise RobotError(f"{shown(self.map_path)}: {error}") from None
+
+    def visuals(self) -> list[MeshVisual]:
+        """The mesh visuals of the robot's links, their files resolved (a mesh that cannot be found is left out
+        with a warning naming it)."""
+        return mesh_visuals(self.urdf, list(self.model.link_names), os.path.dirname(self.urdf_path))
+
+
+def package_roots() -> list[str]:
+    """Folders that hold packages named in package:// URIs, in the order they are searched."""
+    roots = []
+    for variable in ("PRIMCTL_PACKAGE_PATH", "ROS_PACKAGE_PATH"):
+        roots += [p for p in os.environ.get(variable, "").split(os.pathsep) if p]
+    roots += [os.path.join(entry, CMEEL_SHARE) for entry in sys.path if entry]
+    return [r for r in dict.fromkeys(roots) if os.path.isdir(r)]
+
+
+def resolve_uri(uri: str, base: str) -> str | None:
+    """The file a URDF's mesh or robot URI names: package://NAME/PATH (in a package root), file://PATH, or a
+    path relative to `base`; None if it is not found."""
+    if uri.startswith("package://"):
+        rest = uri[len("package://"):].lstrip("/")
+        for root in package_roots():
+            candidate = os.path.join(root, rest)
+            if os.path.exists(candidate):
+                return candidate
+        return None
+    if uri.startswith("file://"):
+        uri = uri[len("file://"):]
+    path = uri if os.path.isabs(uri) else os.path.join(base, uri)
+    return path if os.path.exists(path) else None
+
+
+def _origin(element) -> np.ndarray:
+    origin = np.eye(4)
+    if element is not None:
+        origin[:3, 3] = [float(v) for v in element.get("xyz", "0 0 0").split()]
+        origin[:3, :3] = euler([float(v) for v in element.get("rpy", "0 0 0").split()], "XYZ")  # URDF rpy
+    return origin
+
+
+def mesh_visuals(urdf: str, link_names, base: str) -> list[MeshVisual]:
+    import warnings  # noqa: PLC0415 - only when meshes are drawn
+
+    root = ET.fromstring(urdf)
+    colors = {}
+    for material in root.findall("material"):
+        color = material.find("color")
+        if color is not None and material.get("name"):
+            colors[material.get("name")] = tuple(float(v) for v in color.get("rgba", "0.7 0.7 0.7 1").split()[:3])
+    index = {name: k for k, name in enumerate(link_names)}
+    out, missing = [], []
+    for link in root.iter("link"):
+        k = index.get(link.get("name"))
+        if k is None:
+            continue
+        for visual in link.findall("visual"):
+            mesh = visual.find("geometry/mesh")
+            if mesh is None:
+                continue
+            path = resolve_uri(mesh.get("filename", ""), base)
+            if path is None:
+                missing.append(mesh.get("filename", ""))
+                continue
+            scale = np.array([float(v) for v in mesh.get("scale", "1 1 1").split()])
+            material = visual.find("material")
+            color = None
+            if material is not None:
+                rgba = material.find("color")
+                color = (tuple(float(v) for v in rgba.get("rgba").split()[:3]) if rgba is not None
+                         else colors.get(material.get("name")))
+            out.append(MeshVisual(k, _origin(visual.find("origin")), path, scale, color))
+    if missing:
+        warnings.warn(f"{len(missing)} meshes of the URDF were not found (e.g. {shown(missing[0])})", stacklevel=2)
+    return out
+
+
+def mimic_joints(urdf: str, joint_names: list[str]) -> dict[int, Mimic]:
+    index = {name: k for k, name in enumerate(joint_names)}
+    out = {}
+    for joint in ET.fromstring(urdf).iter("joint"):
+        mimic = joint.find("mimic")
+        if mimic is None or joint.get("name") not in index or mimic.get("joint") not in index:
+            continue
+        out[index[joint.get("name")]] = Mimic(index[mimic.get("joint")], float(mimic.get("multiplier", 1.0)),
+                                              float(mimic.get("offset", 0.0)))
+    return out
+
+
+def map_path_of(spec: str) -> str:
+    """The retarget map a --robot value names: a known robot's shipped map, MAP.toml, or FILE.toml beside
+    FILE.urdf. UnknownRobot for anything else, naming the known robots."""
+    if spec in KNOWN_ROBOTS:
+        return os.path.join(ROBOT_MAPS, f"{spec}.toml")
+    lower = spec.lower()
+    if lower.endswith(".toml"):
+        return spec
+    if lower.endswith(".urdf"):
+        beside = spec[:-5] + ".toml"
+        if not os.path.exists(beside):
+            raise RobotError(f"{shown(spec)}: no retarget map beside it ({shown(beside)}); write one as "
+                             f"docs/retargeting.md describes (the shipped ones: {ROBOT_MAPS})")
+        return beside
+    raise UnknownRobot(f"unknown robot '{shown(spec)}' (known: {', '.join(KNOWN_ROBOTS)}; or a FILE.urdf with its "
+                       f"map FILE.toml beside it, or a MAP.toml)")
+
+
+def _require(condition: bool, path: str, message: str) -> None:
+    if not condition:
+        raise RobotError(f"{shown(path)}: {message}")
+
+
+def _number(table: dict, key: str, default: float, where: str, path: str) -> float:
+    value = table.get(key, default)
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value) and value >= 0,
+             path, f"{where}.{key} must be a number >= 0, got {value!r}")
+    return float(value)
+
+
+def _read_map(path: str) -> tuple[dict, list, list]:
+    data = read_toml(path, RobotError)
+    robot = data.get("robot")
+    _require(isinstance(robot, dict) and isinstance(robot.get("urdf"), str), path,
+             "needs a [robot] table with urdf = \"package://...\" or a path to the URDF")
+    unknown = set(data) - {"robot", "body", "foot"}
+    _require(not unknown, path, f"unknown table(s) {sorted(unknown)} (known: robot, body, foot)")
+    bodies, feet = data.get("body"), data.get("foot")
+    _require(isinstance(bodies, list) and len(bodies) >= 2, path, "needs [[body]] entries (at least the root and one more)")
+    _require(isinstance(feet, list) and len(feet) == 2, path, "needs exactly two [[foot]] entries (left, then right)")
+    key_bodies = []
+    for k, body in enumerate(bodies):
+        where = f"body[{k}]"
+        _require(isinstance(body, dict), path, f"{where} must be a table")
+        for key in ("name", "human", "robot"):
+            _require(isinstance(body.get(key), str) and body.get(key), path, f"{where}.{key} must be a name")
+        extra = set(body) - {"name", "human", "robot", "parent", "position_weight", "orientation_weight", "align"}
+        _require(not extra, path, f"{where} ({body['name']}): unknown field(s) {sorted(extra)}")
+        align = body.get("align", "auto")
+        _require(align in ALIGNMENTS, path, f"{where}.align must be one of {sorted(ALIGNMENTS)}, got {align!r}")
+        parent = body.get("parent", "")
+        _require(isinstance(parent, str), path, f"{where}.parent must be a key body's name")
+        key_bodies.append(_core.KeyBody(body["name"], body["human"], body["robot"], parent,
+                                        _number(body, "position_weight", 1.0, where, path),
+                                        _number(body, "orientation_weight", 0.0, where, path), ALIGNMENTS[align]))
+    soles = []
+    for k, foot in enumerate(feet):
+        where = f"foot[{k}]"
+        _require(isinstance(foot, dict) and isinstance(foot.get("body"), str), path, f"{where}.body must be a key body")
+        sole = foot.get("sole")
+        ok = isinstance(sole, list) and sole and all(
+            isinstance(p, list) and len(p) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                        for v in p) for p in sole)
+        _require(ok, path, f"{where}.sole must be a list of [x, y, z] points (metres, in the foot link's frame)")
+        soles.append(_core.Foot(foot["body"], [np.array(p, dtype=float) for p in sole]))
+    return robot, key_bodies, soles
+
+
+def load_robot(spec: str) -> Robot:
+    """The robot a --robot value names (see map_path_of), its URDF loaded by the core (urdfdom + KDL)."""
+    map_path = map_path_of(spec)
+    table, bodies, feet = _read_map(map_path)
+    urdf_path = resolve_uri(table["urdf"], os.path.dirname(os.path.abspath(map_path)))
+    if urdf_path is None:
+        hint = ""
+        if table["urdf"].startswith("package://example-robot-data"):
+            hint = " (install the PyPI package: pip install example-robot-data; scripts/setup.sh does)"
+        raise RobotError(f"{shown(map_path)}: robot.urdf {shown(table['urdf'])} is not found{hint}")
+    try:
+        with open(urdf_path, encoding="utf-8") as handle:
+            urdf = handle.read()
+    except (OSError, UnicodeDecodeError) as error:
+        raise RobotError(f"{shown(urdf_path)}: cannot read the URDF ({error})") from None
+    try:
+        model = _core.BodyModel.from_urdf(urdf, urdf_path)
+        velocity = np.asarray(_core.joint_velocity_limits(urdf, model, urdf_path))
+    except _core.CoreError as error:
+        raise RobotError(f"{error}") from None
+    name = table.get("name", model.name)
+    mimics = mimic_joints(urdf, list(model.joint_names))
+    robot = Robot(name=str(name), urdf_path=urdf_path, urdf=urdf, map_path=map_path, model=model,
+                  map=_core.RetargetMap(bodies, feet, velocity), velocity_limits=velocity, mimics=mimics)
+    return robot

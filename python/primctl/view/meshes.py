@@ -1,0 +1,67 @@
+"""A robot's visual meshes (STL, DAE, OBJ through trimesh) as triangle arrays in their link frames, cached per
+file. COLLADA files say which axis is up and what a unit is; trimesh's loader applies neither, so they are
+applied here (a Y_UP file is turned so that its Y becomes Z, as ROS viewers do)."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import re
+
+import numpy as np
+import trimesh
+
+# Y_UP -> Z_UP: (x, y, z) -> (x, -z, y).
+_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+_X_UP = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclasses.dataclass
+class LinkMesh:
+    link: int
+    vertices: np.ndarray    # (V, 3) in the link frame
+    normals: np.ndarray     # (V, 3) unit, in the link frame
+    faces: np.ndarray       # (F, 3) int32
+    color: tuple
+
+
+def _collada_frame(path: str) -> tuple[np.ndarray, float]:
+    with open(path, "rb") as handle:
+        head = handle.read(4096).decode("utf-8", "replace")
+    up = re.search(r"<up_axis>\s*([XYZ])_UP\s*</up_axis>", head)
+    unit = re.search(r"<unit[^>]*meter=\"([0-9.eE+-]+)\"", head)
+    turn = {"Y": _Y_UP, "X": _X_UP}.get(up.group(1) if up else "Z", np.eye(3))
+    return turn, float(unit.group(1)) if unit else 1.0
+
+
+@functools.lru_cache(maxsize=512)
+def _mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3), faces (F, 3)) of a mesh file, in its own frame (metres, z up)."""
+    loaded = trimesh.load(path, force="mesh", process=False)
+    vertices = np.asarray(loaded.vertices, dtype=np.float64)
+    faces = np.asarray(loaded.faces, dtype=np.int32)
+    if path.lower().endswith(".dae"):
+        turn, unit = _collada_frame(path)
+        vertices = unit * vertices @ turn.T
+    return vertices, faces
+
+
+def link_meshes(visuals, default_color=(0.75, 0.76, 0.80)) -> list[LinkMesh]:
+    """The meshes of robot visuals (primctl.kinematics.robots.MeshVisual), placed in their link frames with
+    per-vertex normals (faces flattened, so that edges stay sharp)."""
+    out = []
+    for visual in visuals:
+        vertices, faces = _mesh_file(visual.path)
+        if len(faces) == 0:
+            continue
+        placed = (vertices * visual.scale) @ visual.origin[:3, :3].T + visual.origin[:3, 3]
+        corners = placed[faces]                                # (F, 3, 3)
+        normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        length = np.linalg.norm(normal, axis=1, keepdims=True)
+        normal = np.where(length > 0, normal / np.maximum(length, 1e-30), 0.0)
+        if np.linalg.det(visual.origin[:3, :3] * visual.scale) < 0:  # a mirroring scale turns faces inside out
+            normal = -normal
+        color = visual.color if visual.color is not None and max(visual.color) > 0.05 else default_color
+        out.append(LinkMesh(visual.link, corners.reshape(-1, 3), np.repeat(normal, 3, axis=0),
+                            np.arange(3 * len(faces), dtype=np.int32).reshape(-1, 3), tuple(color)))
+    return out
