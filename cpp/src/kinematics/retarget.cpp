@@ -257,6 +257,8 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
     gradient_ = Vector::Zero(n);
     reduced_gradient_ = Vector::Zero(n);
     step_ = Vector::Zero(n);
+    position_weights_ = Vector::Zero(static_cast<Index>(B));
+    orientation_weights_ = position_weights_;
     lower_ = Vector::Zero(static_cast<Index>(active_.size()));
     upper_ = lower_;
     held_.assign(active_.size(), 0);
@@ -307,6 +309,10 @@ void Retargeter::targets_of(const Configuration& human) {
 
 void Retargeter::update_contacts() {
     const double rate = settings_.frame_rate;
+    for (size_t k = 0; k < map_.bodies.size(); ++k) {
+        position_weights_[static_cast<Index>(k)] = map_.bodies[k].position_weight;
+        orientation_weights_[static_cast<Index>(k)] = map_.bodies[k].orientation_weight;
+    }
     for (size_t f = 0; f < 2; ++f) {
         const Index k = foot_bodies_[f];
         const Eigen::Vector3d target = target_positions_.col(k);
@@ -335,6 +341,8 @@ void Retargeter::update_contacts() {
         }
         previous_targets_.col(k) = target;
         if (planted_[f]) {
+            position_weights_[k] *= settings_.planted_weight;
+            orientation_weights_[k] *= settings_.planted_weight;
             target_positions_.col(k) = pins_[f];
             target_rotations_[static_cast<size_t>(k)] = pin_rotations_[f];
         } else {
@@ -354,9 +362,9 @@ double Retargeter::evaluate(const Configuration& robot, const Configuration& pre
     Index row = 0;
     for (size_t k = 0; k < B; ++k, row += 6) {
         const Eigen::Isometry3d& frame = robot_fk_.link_frame(robot_links_[k]);
-        const KeyBody& body = map_.bodies[k];
-        residual_.segment<3>(row) = body.position_weight * (target_positions_.col(static_cast<Index>(k)) - frame.translation());
-        residual_.segment<3>(row + 3) = body.orientation_weight * log_of(target_rotations_[k] * frame.linear().transpose());
+        const Index i = static_cast<Index>(k);
+        residual_.segment<3>(row) = position_weights_[i] * (target_positions_.col(i) - frame.translation());
+        residual_.segment<3>(row + 3) = orientation_weights_[i] * log_of(target_rotations_[k] * frame.linear().transpose());
         cost += residual_.segment<6>(row).squaredNorm();
     }
     for (size_t f = 0; f < 2; ++f) {
@@ -400,16 +408,16 @@ void Retargeter::build_system(const Configuration& robot, const Configuration& p
         }
     };
     for (size_t k = 0; k < B; ++k, row += 6) {
-        const KeyBody& body = map_.bodies[k];
+        const double orientation_weight = orientation_weights_[static_cast<Index>(k)];
         const Eigen::Isometry3d& frame = robot_fk_.link_frame(robot_links_[k]);
-        point_rows(row, frame.translation(), chain_joints_[k], body.position_weight, 3);
-        if (body.orientation_weight > 0) {
-            jacobian_.block<3, 3>(row + 3, 3) = body.orientation_weight * Eigen::Matrix3d::Identity();
+        point_rows(row, frame.translation(), chain_joints_[k], position_weights_[static_cast<Index>(k)], 3);
+        if (orientation_weight > 0) {
+            jacobian_.block<3, 3>(row + 3, 3) = orientation_weight * Eigen::Matrix3d::Identity();
             for (int j : chain_joints_[k]) {
                 if (prismatic_[static_cast<size_t>(j)]) continue;
                 const int c = active_column_[static_cast<size_t>(j)];
                 const Eigen::Isometry3d& joint_frame = robot_fk_.link_frame(joint_links_[static_cast<size_t>(j)]);
-                jacobian_.block<3, 1>(row + 3, 6 + c) = body.orientation_weight * (joint_frame.linear() * joint_axes_[static_cast<size_t>(j)]);
+                jacobian_.block<3, 1>(row + 3, 6 + c) = orientation_weight * (joint_frame.linear() * joint_axes_[static_cast<size_t>(j)]);
             }
         }
     }
@@ -539,9 +547,20 @@ RetargetStatus Retargeter::step(const Configuration& human, RetargetOutput& outp
     previous_ = current_;
     solve(current_, previous_, started_ ? settings_.max_iterations : 10 * settings_.max_iterations, started_, output);
     started_ = true;
+    // No sole point below the floor: what the weighted floor residual leaves is removed by lifting the base,
+    // which no joint limit bounds (a planted foot rises by as much, it does not slide).
+    robot_fk_.compute(current_);
+    double lowest = 0.0;
+    for (size_t f = 0; f < 2; ++f) {
+        const Eigen::Isometry3d& frame = robot_fk_.link_frame(robot_links_[static_cast<size_t>(foot_bodies_[f])]);
+        for (const Eigen::Vector3d& point : map_.feet[f].sole) lowest = std::min(lowest, (frame * point).z());
+    }
+    if (lowest < 0) {
+        current_.base.position.z() -= lowest;
+        robot_fk_.compute(current_);
+    }
     output.robot.base = current_.base;
     output.robot.joints = current_.joints;
-    robot_fk_.compute(current_);
     output.floor_penetration = 0.0;
     for (size_t k = 0; k < map_.bodies.size(); ++k) {
         output.targets.col(static_cast<Index>(k)) = target_positions_.col(static_cast<Index>(k));

@@ -57,6 +57,7 @@ struct RetargetSettings {
     double contact_speed = 0.4;         // standing height (metres) and slower than this (m/s, horizontal)
     double release_factor = 1.5;        // a planted foot lifts at release_factor times either threshold
     double release_frames = 12.0;       // after a foot lifts, its pinned offset fades out over these frames
+    double planted_weight = 5.0;        // a planted foot's weights are multiplied by this (the pelvis yields)
 };
 
 PRIMCTL_SETTINGS_TABLE(RetargetSettings, "retarget",
@@ -70,7 +71,8 @@ PRIMCTL_SETTINGS_TABLE(RetargetSettings, "retarget",
     PRIMCTL_SETTING(contact_height, {0, 10}, "planted: scaled ankle at most this above its standing height (m)"),
     PRIMCTL_SETTING(contact_speed, {0, 100}, "planted: foot slower than this (m/s, horizontal)"),
     PRIMCTL_SETTING(release_factor, {1, 100}, "a planted foot lifts at this factor times either threshold"),
-    PRIMCTL_SETTING(release_frames, {0, 10000}, "frames over which a lifted foot's pinned offset fades out"))
+    PRIMCTL_SETTING(release_frames, {0, 10000}, "frames over which a lifted foot's pinned offset fades out"),
+    PRIMCTL_SETTING(planted_weight, {0, 1e6}, "factor on a planted foot's weights"))
 
 // The velocity limits of a URDF's joints in `model`'s joint order (0 where the URDF gives none).
 Vector joint_velocity_limits(const std::string& urdf_xml, const BodyModel& model, const std::string& source = "<urdf>");
@@ -149,6 +151,7 @@ private:
     std::vector<double> fade_left_;
     bool started_ = false;
     Configuration current_, previous_, candidate_;
+    Vector position_weights_, orientation_weights_;  // this frame's, per key body
     Vector lower_, upper_;                          // this frame's box per active joint
     Matrix jacobian_, normal_, reduced_;
     Vector residual_, gradient_, reduced_gradient_, step_;
