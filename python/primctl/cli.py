@@ -22,6 +22,7 @@ from primctl.commands.errors import CommandError, Interrupted, LiveError, ignore
 from primctl.config import STREAM_RATES, ConfigError
 from primctl.kb.generation import SMOOTHING_RANGE
 from primctl.kb.store import KnowledgeBaseError
+from primctl.kinematics.robots import KNOWN_ROBOTS
 from primctl.printable import shown
 
 # Exit statuses (the --help epilog and the README list them): one per kind of failure.
@@ -135,6 +136,7 @@ COMMAND_MODULES = {
     "live": ("start",),
     "bus": ("replay", "record", "spy"),
     "models": ("model", "show"),
+    "robot": ("retarget",),
 }
 # Each command's body as (module, function): the module is imported when its command runs, so that
 # `primctl --help` and each command import only what they use.
@@ -146,6 +148,18 @@ def _handler(command: str):
     """The function that runs `command` (its module imported now)."""
     module, function = COMMANDS[command]
     return getattr(importlib.import_module(module), function)
+
+
+def robot_spec(text: str) -> str:
+    """argparse type of --robot: a known robot, FILE.urdf (its map FILE.toml beside it) or a MAP.toml."""
+    if text in KNOWN_ROBOTS or text.lower().endswith((".urdf", ".toml")):
+        return text
+    raise argparse.ArgumentTypeError(f"unknown robot '{shown(text)}' (known: {', '.join(KNOWN_ROBOTS)}; or FILE.urdf "
+                                     f"with its retarget map FILE.toml beside it, or MAP.toml)")
+
+
+ROBOT_HELP = (f"retarget to this robot first ({', '.join(KNOWN_ROBOTS)}, FILE.urdf with FILE.toml beside it, or a "
+              f"MAP.toml; docs/retargeting.md)")
 
 
 def _add_marker_options(parser, virtual_help: str) -> None:
@@ -186,6 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--report", help="JSON report to write")
     _add_marker_options(learn, "turn joint-angle files into markers of the body model first and learn through IK")
     learn.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
+    learn.add_argument("--robot", type=robot_spec, help=ROBOT_HELP + ": learn in the robot's joint space")
 
     evaluate = sub.add_parser("eval", help="evaluate reports against human labels",
                               description="primctl eval [segments] REPORT... --labels FILE...: boundaries and "
@@ -206,7 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
     generate = sub.add_parser("generate", help="generate the motion of a learned primitive")
     generate.add_argument("--kb", required=True)
     generate.add_argument("--primitive", type=int, required=True, help="node id of the primitive")
-    generate.add_argument("-o", "--output", required=True, help="CSV file: time, then one column per joint channel")
+    generate.add_argument("-o", "--output", required=True,
+                          help="CSV file: time, then one column per joint channel (a robot knowledge base: per URDF "
+                               "joint, radians; or .json with the URDF's name and joint order)")
     generate.add_argument("--smoothing", type=_number_in(*SMOOTHING_RANGE), default=None,
                           help="low-pass width in frames, 0 to 1000 (default 2)")
 
@@ -216,6 +233,21 @@ def build_parser() -> argparse.ArgumentParser:
     sequence.add_argument("--to", type=int, help="target primitive: print the most likely path")
     sequence.add_argument("--sample", type=int, help="print a random walk of this many transitions")
     sequence.add_argument("--seed", type=int, default=0)
+    sequence.add_argument("--export", help="also write the sequence's generated motion (CSV; a robot knowledge "
+                                           "base's: URDF joints in radians, .csv or .json)")
+
+    retarget = sub.add_parser("retarget", help="retarget a recording to a robot: its joint trajectory (CSV, JSON)",
+                              description="The human body of a recording (AMC angles on the CMU body model, or "
+                                          "markers through IK) retargeted to a robot frame by frame; prints the "
+                                          "checks of the result.")
+    retarget.add_argument("source", help="recording: AMC (.amc, .amc.gz), C3D markers, or AMC with --virtual-markers")
+    retarget.add_argument("--robot", type=robot_spec, required=True, help=ROBOT_HELP)
+    retarget.add_argument("-o", "--output", required=True,
+                          help="motion.csv (time, then URDF joints in radians) or motion.json (with the URDF's name, "
+                               "joint order and the base's pose)")
+    retarget.add_argument("--config", help="TOML configuration ([retarget])")
+    retarget.add_argument("--asf", help="ASF skeleton (default: one found beside the AMC, if any)")
+    _add_marker_options(retarget, "turn the joint-angle file into markers first and retarget the IK's result")
 
     start = sub.add_parser("start", help="run the live engine on LCM: replay a file into it, or listen to the lab")
     start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
@@ -307,7 +339,8 @@ def _error_kind(error: BaseException) -> int | None:
         return EXIT_USAGE
     if isinstance(error, (_loaded("primctl.mocap.errors", "MocapFormatError"),
                           _loaded("primctl.kb.reports", "ReportError"),
-                          _loaded("primctl.kinematics.markerset", "MarkerSetError"))):
+                          _loaded("primctl.kinematics.markerset", "MarkerSetError"),
+                          _loaded("primctl.kinematics.robots", "RobotError"))):
         return EXIT_INPUT
     if isinstance(error, ConfigError):
         return EXIT_SETTINGS

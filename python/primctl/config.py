@@ -121,6 +121,12 @@ class RecognitionConfig:
     """The C++ engine::RecognitionSettings (cpp/include/primctl/engine/recognizer.hpp): recognition while moving."""
 
 
+@_mirrors(_core.RetargetSettings)
+class RetargetConfig:
+    """The C++ kinematics::RetargetSettings (cpp/include/primctl/kinematics/retarget.hpp): retargeting to a robot
+    (--robot); frame_rate is the recording's."""
+
+
 @_mirrors(_core.LearnerSettings)
 class LearnerConfig:
     """The C++ engine::LearnerSettings' own fields (cpp/include/primctl/engine/learner.hpp); its segmentation, tree
@@ -162,8 +168,7 @@ def check_rules(section, table: str, source: str | None = None) -> None:
 def check_config(config: "Config", source: str | None = None) -> None:
     """Every setting in its range, and the settings that bound each other in order (as the core requires)."""
     for table in _TABLES:  # the derived fields are filled (and checked) when a recording is known: to_core()
-        check_ranges(getattr(config, table), table, source,
-                     skip=_DERIVED_SEGMENTER_FIELDS if table == "segmentation" else ())
+        check_ranges(getattr(config, table), table, source, skip=_DERIVED_FIELDS.get(table, ()))
     for table in _TABLES:
         if hasattr(getattr(config, table), "core_settings"):
             check_rules(getattr(config, table), table, source)
@@ -191,14 +196,16 @@ class Config:
     tree: TreeConfig = dataclasses.field(default_factory=TreeConfig)
     recognition: RecognitionConfig = dataclasses.field(default_factory=RecognitionConfig)
     learner: LearnerConfig = dataclasses.field(default_factory=LearnerConfig)
+    retarget: RetargetConfig = dataclasses.field(default_factory=RetargetConfig)
     # Fields the file set explicitly, per table (a default is not an explicit choice).
     explicit: dict[str, set[str]] = dataclasses.field(default_factory=dict)
 
 
 # Filled from the recording and the [input] table, never written by hand.
 _DERIVED_SEGMENTER_FIELDS = {"input_width", "channels", "channel_scale"}
+_DERIVED_FIELDS = {"segmentation": _DERIVED_SEGMENTER_FIELDS, "retarget": {"frame_rate"}}
 _TABLES = {"input": InputConfig, "segmentation": SegmenterConfig, "tree": TreeConfig,
-           "recognition": RecognitionConfig, "learner": LearnerConfig}
+           "recognition": RecognitionConfig, "learner": LearnerConfig, "retarget": RetargetConfig}
 
 
 def _check_type(where: str, value: Any, annotation: str) -> Any:
@@ -229,7 +236,7 @@ def config_from_dict(data: dict, source: str = "<config>") -> Config:
             where = f"{source}: {table}.{key}"
             if key not in fields:
                 raise ConfigError(f"{where} is not a setting (known: {', '.join(sorted(fields))})")
-            if table == "segmentation" and key in _DERIVED_SEGMENTER_FIELDS:
+            if key in _DERIVED_FIELDS.get(table, ()):
                 raise ConfigError(f"{where} is derived from the recording and [input]; set [input] instead")
             setattr(target, key, _check_type(where, value, fields[key].type))
             config.explicit.setdefault(table, set()).add(key)

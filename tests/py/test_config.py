@@ -220,6 +220,8 @@ def _non_default_config(tmp_path):
 
     lines, values = [], {}
     for table, section in _TABLES.items():
+        if table == "retarget":
+            continue  # not the engine's: recordings are retargeted before the learner (tests/py/test_retarget.py)
         lines.append(f"[{table}]")
         for field in dataclasses.fields(section):
             if table == "input":

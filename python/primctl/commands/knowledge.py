@@ -5,7 +5,10 @@ from __future__ import annotations
 
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
-from primctl.kb.generation import format_sequence, generate_primitive, primitive_sequence, write_motion_csv
+from primctl.commands.robot import check_robot_output, write_robot_output
+from primctl.kb.generation import (format_sequence, generate_primitive, primitive_sequence, robot_of, sequence_motion,
+                                   write_motion_csv)
+from primctl.kinematics.retargeting import within_limits
 from primctl.kb.reports import write_report
 from primctl.kb.view import describe, report_of
 
@@ -23,18 +26,42 @@ def cmd_kb(args) -> int:
     return 0
 
 
+def _write_motion(kb_path, motion, output: str) -> str:
+    """Writes a generated motion: a robot knowledge base's as the robot's joint trajectory (every URDF joint,
+    radians, within its position and velocity limits; CSV or JSON), a human one's as joint channels (CSV, the
+    recording's units). Returns what was written, for the progress line."""
+    robot = robot_of(kb_path)
+    if robot is None:
+        if not output.lower().endswith(".csv"):
+            raise CommandError(f"{output}: the motion of a human-body knowledge base is written as CSV (JSON is for "
+                               f"robot knowledge bases: primctl learn --robot)")
+        write_motion_csv(motion, output)
+        return f"{len(motion.channels)} joint channels"
+    check_robot_output(output)
+    joints = within_limits(robot, motion.channels, motion.frames, motion.rate)
+    write_robot_output(output, robot, motion.rate, joints, source=f"{kb_path} primitive {motion.primitive}")
+    return f"{len(robot.joint_names)} joints of {robot.name} (radians, within limits)"
+
+
 def cmd_generate(args) -> int:
     refuse_overwriting_inputs([("--kb", args.kb)], [("-o", args.output)])
     motion = generate_primitive(args.kb, args.primitive, smoothing=args.smoothing)
-    write_motion_csv(motion, args.output)
+    what = _write_motion(args.kb, motion, args.output)
     progress(f"wrote {args.output}: primitive {args.primitive}, {len(motion.frames)} frames "
-             f"({len(motion.frames) / motion.rate:.2f} s at {motion.rate:g} Hz), {len(motion.channels)} joints channels")
+             f"({len(motion.frames) / motion.rate:.2f} s at {motion.rate:g} Hz), {what}")
     return 0
 
 
 def cmd_sequence(args) -> int:
     if args.to is None and args.sample is None:
         raise CommandError("sequence needs --to B (most likely path) or --sample K (random walk of K steps)")
+    if args.export:
+        refuse_overwriting_inputs([("--kb", args.kb)], [("--export", args.export)])
     path = primitive_sequence(args.kb, args.from_, to=args.to, sample=args.sample, seed=args.seed)
     print(format_sequence(args.kb, path))
+    if path and args.export:
+        motion = sequence_motion(args.kb, path)
+        what = _write_motion(args.kb, motion, args.export)
+        progress(f"wrote {args.export}: primitives {' '.join(map(str, path))}, {len(motion.frames)} frames "
+                 f"({len(motion.frames) / motion.rate:.2f} s at {motion.rate:g} Hz), {what}")
     return 0 if path else 1

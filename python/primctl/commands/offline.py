@@ -17,6 +17,7 @@ from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
 from primctl.evaluation.evaluate import evaluate_learning, evaluate_segmentations, load_truths, resolve_source
 from primctl.evaluation.labels import recording_name
 from primctl.evaluation.recognition import summary_lines as recognition_summary
+from primctl.kinematics.robots import load_robot
 from primctl.kb.reports import learning_report, read_report_segments, segmentation_report, write_report
 from primctl.mocap import read_motion
 from primctl.pipeline.runs import learn_files
@@ -70,6 +71,7 @@ def cmd_learn(args) -> int:
         ("--config", args.config), ("--asf", args.asf), ("--model", args.model), ("--marker-set", args.marker_set),
         ("--label-map", args.label_map)], [("--report", args.report), ("--kb", args.kb)])
     config = load_config(args.config)
+    robot = load_robot(args.robot) if args.robot else None
     command = command_line("learn")
     markers = marker_options(args, label_map=args.label_map)
     started = time.perf_counter()
@@ -77,7 +79,7 @@ def cmd_learn(args) -> int:
         refuse_unrecordable_names(args.files)
     try:
         run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf,
-                                        markers=markers)
+                                        markers=markers, robot=robot)
     except KeyboardInterrupt:
         ignore_further_interrupts()
         raise Interrupted(f"interrupted: {_saved_note(args.kb)}") from None

@@ -10,6 +10,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
+from primctl.kinematics.robots import load_robot
 from primctl.outputs import atomic_output
 
 
@@ -69,6 +70,16 @@ def generate_primitive(path, primitive: int, smoothing: float | None = None) -> 
         kb.close()
 
 
+def robot_of(path):
+    """The robot a knowledge base learned in the joint space of (kinematics.robots.Robot), or None."""
+    kb = open_knowledge_base(path)
+    try:
+        saved = kb.meta("robot")
+    finally:
+        kb.close()
+    return None if saved is None else load_robot(saved["spec"])
+
+
 def write_motion_csv(motion: GeneratedMotion, output) -> None:
     channels = motion.channels or [f"channel{k}" for k in range(motion.frames.shape[1])]
     with atomic_output(output, "w", newline="") as handle:
@@ -90,6 +101,13 @@ def primitive_sequence(path, start: int, to: int | None = None, sample: int | No
         return list(graph.sample_walk(start, int(sample), int(seed)))
     finally:
         kb.close()
+
+
+def sequence_motion(path, sequence: list[int], smoothing: float | None = None) -> GeneratedMotion:
+    """The primitives of a sequence generated one after the other (each deterministic, as generate_primitive),
+    as one motion."""
+    parts = [generate_primitive(path, node, smoothing=smoothing) for node in sequence]
+    return dataclasses.replace(parts[0], primitive=sequence[0], frames=np.concatenate([p.frames for p in parts]))
 
 
 def format_sequence(path, sequence: list[int]) -> str:

@@ -95,6 +95,8 @@ _META_CHECKS = {
                "an object of settings tables"),
     "last_primitive": (lambda v: _is_int(v, -1, 2 ** 31 - 1), "-1 or a primitive"),
     "next_segment": (lambda v: _is_int(v, 0, MAX_COUNT), "a segment number in 0..2^53"),
+    "robot": (lambda v: isinstance(v, dict) and all(isinstance(v.get(k), str) for k in ("name", "spec")),
+              "a robot ({\"name\", \"spec\"})"),
 }
 
 
@@ -403,6 +405,21 @@ class KnowledgeBase:
             self.db.execute("UPDATE sessions SET finished = ? WHERE id = ?", (_now(), self.session))
 
     # -- what the primitives are made of
+    def record_robot(self, robot) -> None:
+        """The robot whose joint space this knowledge base learns in (None: the human body's). The first input
+        decides; a later run in another joint space is refused."""
+        wanted = None if robot is None else {"name": robot.name, "spec": robot.spec}
+        if self.meta("channels") is None:
+            if wanted is not None:
+                with self._writing("the robot"):
+                    self._set_meta("robot", wanted)
+            return
+        saved = self.meta("robot")
+        if (saved or {}).get("name") != (wanted or {}).get("name"):
+            space = lambda r: f"robot {r['name']}'s" if r else "the human body's"
+            raise KnowledgeBaseError(f"{self.path}: holds primitives in {space(saved)} joint space, this run learns in "
+                                     f"{space(wanted)}; learn into another knowledge base")
+
     def record_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> None:
         """Checks that a stream of these channels (`<joint>.<dof>`, the learner's input after [input]) fits what
         the knowledge base holds; the first stream sets it. Refuses another width or joint layout."""

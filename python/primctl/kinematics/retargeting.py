@@ -165,3 +165,21 @@ def quaternions(rotations: np.ndarray) -> np.ndarray:
         z = np.copysign(np.sqrt(max(0.0, 1.0 - r[0, 0] - r[1, 1] + r[2, 2])) / 2, r[1, 0] - r[0, 1])
         out[k] = (w, x, y, z)
     return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def within_limits(robot: Robot, channel_names, frames: np.ndarray, frame_rate: float) -> np.ndarray:
+    """A robot trajectory (T, all joints) from values of some of its joints (T, channels; by URDF name): the
+    others at rest, every joint clamped into its position limits, each step limited to what its velocity limit
+    allows in one frame (from the first frame on), mimic joints following their masters."""
+    index = {name: j for j, name in enumerate(robot.joint_names)}
+    unknown = [name for name in channel_names if name not in index]
+    if unknown:
+        raise ValueError(f"robot {robot.name} has no joint(s) {unknown[:3]} (its joints: {robot.joint_names[:4]}...)")
+    rest = np.clip(np.zeros(len(index)), robot.lower_limits, robot.upper_limits)
+    out = np.tile(rest, (len(frames), 1))
+    out[:, [index[name] for name in channel_names]] = frames
+    out = np.clip(out, robot.lower_limits, robot.upper_limits)
+    step = np.where(robot.velocity_limits > 0, robot.velocity_limits / frame_rate, np.inf)
+    for t in range(1, len(out)):
+        out[t] = out[t - 1] + np.clip(out[t] - out[t - 1], -step, step)
+    return robot.with_mimics(out)

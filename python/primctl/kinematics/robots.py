@@ -55,6 +55,7 @@ class Mimic:
 @dataclasses.dataclass
 class Robot:
     name: str
+    spec: str                        # what names it for load_robot: a known robot's name, or its map's path
     urdf_path: str
     urdf: str
     map_path: str
@@ -184,6 +185,8 @@ def map_path_of(spec: str) -> str:
     if spec in KNOWN_ROBOTS:
         return os.path.join(ROBOT_MAPS, f"{spec}.toml")
     lower = spec.lower()
+    if lower.endswith((".toml", ".urdf")) and not os.path.exists(spec):
+        raise RobotError(f"{shown(spec)}: no such file")
     if lower.endswith(".toml"):
         return spec
     if lower.endswith(".urdf"):
@@ -268,6 +271,7 @@ def load_robot(spec: str) -> Robot:
         raise RobotError(f"{error}") from None
     name = table.get("name", model.name)
     mimics = mimic_joints(urdf, list(model.joint_names))
-    robot = Robot(name=str(name), urdf_path=urdf_path, urdf=urdf, map_path=map_path, model=model,
+    spec = spec if spec in KNOWN_ROBOTS else os.path.abspath(map_path)
+    robot = Robot(name=str(name), spec=spec, urdf_path=urdf_path, urdf=urdf, map_path=map_path, model=model,
                   map=_core.RetargetMap(bodies, feet, velocity), velocity_limits=velocity, mimics=mimics)
     return robot

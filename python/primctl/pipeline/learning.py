@@ -121,10 +121,22 @@ class LearningRun:
     def learn(self, motion: Motion, source: str, on_step=None, on_progress=None, chunk: int = 2000) -> list[dict]:
         """Runs one joint-angle recording. on_step(events, changed_segments, learner) is called after every frame
         that completed events (the unit of persistence); on_progress(frames_done) between chunks of frames."""
-        learner = self.learner_for(motion)
+        return self._learn_frames(self.learner_for(motion), motion.frames, source, on_step, on_progress, chunk)
+
+    def learn_channels(self, frames: np.ndarray, channel_names: list[str], frame_rate: float, source: str,
+                       on_step=None, on_progress=None, chunk: int = 2000) -> list[dict]:
+        """Runs a stream of named channels in the kernels' units (a robot's joints, radians), as learn() does."""
+        segmentation = settings_for_channels(channel_names, frame_rate, self.config, 1.0, source)
+        settings = learner_settings(None, self.config, segmentation)
+        if self.tree is None:
+            self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
+        learner = _core.Learner(settings, self.tree, self.graph, self.last_primitive, self.next_segment)
+        return self._learn_frames(learner, frames, source, on_step, on_progress, chunk)
+
+    def _learn_frames(self, learner, frames, source: str, on_step, on_progress, chunk: int) -> list[dict]:
         new_events: list[dict] = []
         handle = self._handler(source, on_step, new_events)
-        frames = np.ascontiguousarray(motion.frames, dtype=np.float64)
+        frames = np.ascontiguousarray(frames, dtype=np.float64)
         for start in range(0, len(frames), chunk):
             learner.run(frames[start:start + chunk], lambda index, events: handle(events, learner))
             if on_progress is not None:

@@ -10,6 +10,7 @@ import time
 from primctl.config import Config
 from primctl.kb.store import KnowledgeBase, check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import LearningRun
+from primctl.pipeline.retarget import learned_joints, retarget_recording
 from primctl.pipeline.segmentation import select_channel_indices, settings_for_channels, segmenter_settings
 from primctl.sources import MarkerOptions, needs_body, open_source
 
@@ -58,27 +59,44 @@ def _kept_channels(recording, config: Config) -> list[str]:
 
 
 def learn_files(paths, config: Config, kb_path: str | None = None, command: str = "primctl learn",
-                asf=None, quiet: bool = False, markers: MarkerOptions | None = None, fresh: bool = False):
+                asf=None, quiet: bool = False, markers: MarkerOptions | None = None, fresh: bool = False,
+                robot=None):
     """Learns the recordings in order; returns (run, segments of this run, kb or None). With kb_path, the
     knowledge base is open for writing (its one writer) until the caller closes it, or until a failure, which
-    closes it (what was saved before stays). fresh: it is emptied first (under its lock)."""
+    closes it (what was saved before stays). fresh: it is emptied first (under its lock). robot (a
+    kinematics.robots.Robot): each recording is retargeted to it first and learned in its joint space."""
     markers = markers or MarkerOptions()
     body = markers.body() if any(needs_body(p, markers) for p in paths) else None
     kb = None
     if kb_path is not None:
         kb = open_knowledge_base(kb_path, create=True, fresh=fresh)
     try:
-        return _learn_files(paths, config, kb, command, asf, quiet, markers, body)
+        return _learn_files(paths, config, kb, command, asf, quiet, markers, body, robot)
     except BaseException:
         if kb is not None:
             kb.close()
         raise
 
 
+class _RobotStream:
+    """A recording retargeted to a robot, as the learner's input: the joints the retargeter moves, radians."""
+
+    def __init__(self, recording, robot, config: Config, joints: list[int]):
+        motion = retarget_recording(recording, robot, config)
+        self.channel_names = [robot.joint_names[j] for j in joints]
+        self.frames = motion.joints[:, joints]
+        self.frame_rate = motion.frame_rate
+        self.settings = settings_for_channels(self.channel_names, self.frame_rate, config, 1.0, recording.name)
+        self.kept = [self.channel_names[k] for k in
+                     select_channel_indices(self.channel_names, config, recording.name)]
+
+
 def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, asf, quiet: bool,
-                 markers: MarkerOptions, body):
+                 markers: MarkerOptions, body, robot):
     run = None
+    joints = learned_joints(robot) if robot is not None else None
     if kb is not None:
+        kb.record_robot(robot)
         check_compatible(kb, config)
         restored = kb.restore(config.tree.to_core())
         if restored is not None:
@@ -91,13 +109,16 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
     for index, path in enumerate(paths, start=1):
         recording = open_source(path, markers, asf=asf, body=body, bus=False)
         source = os.fspath(path)
-        settings = _segmenter_settings(recording, config)
-        names = _kept_channels(recording, config)
+        stream = _RobotStream(recording, robot, config, joints) if robot is not None else None
+        settings = stream.settings if stream else _segmenter_settings(recording, config)
+        names = stream.kept if stream else _kept_channels(recording, config)
         if kb is not None:
-            kb.record_input(source, names, 1.0 if recording.markers is not None else config.input.angle_scale,
+            radians = recording.markers is not None or stream is not None
+            kb.record_input(source, names, 1.0 if radians else config.input.angle_scale,
                             recording.frame_rate / settings.downsample)
             kb.begin_file(source + (" (markers)" if recording.markers is not None else ""), recording.frames)
-        label = f"[{index}/{len(paths)}] {recording.name}" + (" (IK)" if recording.markers is not None else "")
+        label = (f"[{index}/{len(paths)}] {recording.name}" + (" (IK)" if recording.markers is not None else "")
+                 + (f" on {robot.name}" if robot is not None else ""))
         progress = None if quiet else Progress(label, recording.frames)
 
         def on_step(events, changed, learner):
@@ -112,7 +133,10 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
                 progress.update(done, f"{count} segments, {len(run.tree.nodes) - 1 if run.tree else 0} groups")
 
         before = len(run.segments)
-        if recording.markers is not None:
+        if stream is not None:
+            run.learn_channels(stream.frames, stream.channel_names, stream.frame_rate, source, on_step=on_step,
+                               on_progress=on_progress)
+        elif recording.markers is not None:
             _, rms = run.learn_markers(recording.body, recording.markers, recording.frame_rate, source,
                                        on_step=on_step, on_progress=on_progress)
             run.ik_rms[source] = rms
