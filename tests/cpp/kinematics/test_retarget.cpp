@@ -1,0 +1,260 @@
+#include "primctl/kinematics/retarget.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <sstream>
+
+#include "primctl/common/error.hpp"
+#include "../support/allocation_counter.hpp"
+
+using namespace primctl;
+using namespace primctl::kinematics;
+
+namespace {
+
+// A small biped: pelvis, a torso with a head, two 3+1+1-joint arms and two 3+1+2-joint legs, every length
+// multiplied by `scale`; `limit` bounds every joint (radians), `velocity` is every joint's velocity limit.
+std::string biped_urdf(double scale, double limit, double velocity) {
+    std::ostringstream out;
+    out << "<robot name=\"biped\"><link name=\"pelvis\"/>";
+    auto link = [&](const std::string& name) { out << "<link name=\"" << name << "\"/>"; };
+    auto joint = [&](const std::string& name, const std::string& parent, const std::string& child, double x,
+                     double y, double z, const char* axis, bool fixed = false) {
+        out << "<joint name=\"" << name << "\" type=\"" << (fixed ? "fixed" : "revolute") << "\"><parent link=\""
+            << parent << "\"/><child link=\"" << child << "\"/><origin xyz=\"" << x * scale << " " << y * scale << " "
+            << z * scale << "\"/>";
+        if (!fixed)
+            out << "<axis xyz=\"" << axis << "\"/><limit lower=\"" << -limit << "\" upper=\"" << limit
+                << "\" velocity=\"" << velocity << "\" effort=\"1\"/>";
+        out << "</joint>";
+    };
+    link("torso");
+    joint("waist", "pelvis", "torso", 0, 0, 0.1, "0 0 1");
+    link("head");
+    joint("neck", "torso", "head", 0, 0, 0.4, "0 1 0");
+    for (int side = -1; side <= 1; side += 2) {
+        const std::string s = side > 0 ? "l" : "r";
+        link(s + "shoulder_a"), link(s + "shoulder_b"), link(s + "upper_arm"), link(s + "forearm"), link(s + "hand");
+        joint(s + "shoulder_x", "torso", s + "shoulder_a", 0, 0.2 * side, 0.35, "1 0 0");
+        joint(s + "shoulder_y", s + "shoulder_a", s + "shoulder_b", 0, 0, 0, "0 1 0");
+        joint(s + "shoulder_z", s + "shoulder_b", s + "upper_arm", 0, 0, 0, "0 0 1");
+        joint(s + "elbow", s + "upper_arm", s + "forearm", 0, 0, -0.3, "0 1 0");
+        joint(s + "wrist", s + "forearm", s + "hand", 0, 0, -0.25, "0 0 1");
+        link(s + "hip_a"), link(s + "hip_b"), link(s + "thigh"), link(s + "shin"), link(s + "ankle"), link(s + "foot");
+        joint(s + "hip_z", "pelvis", s + "hip_a", 0, 0.1 * side, -0.05, "0 0 1");
+        joint(s + "hip_x", s + "hip_a", s + "hip_b", 0, 0, 0, "1 0 0");
+        joint(s + "hip_y", s + "hip_b", s + "thigh", 0, 0, 0, "0 1 0");
+        joint(s + "knee", s + "thigh", s + "shin", 0, 0, -0.45, "0 1 0");
+        joint(s + "ankle_y", s + "shin", s + "ankle", 0, 0, -0.45, "0 1 0");
+        joint(s + "ankle_x", s + "ankle", s + "foot", 0, 0, 0, "1 0 0");
+        link(s + "sole");
+        joint(s + "sole_fixed", s + "foot", s + "sole", 0, 0, -0.08, "", true);
+    }
+    out << "</robot>";
+    return out.str();
+}
+
+RetargetMap biped_map(const BodyModel& robot, double sole_depth) {
+    RetargetMap map;
+    auto body = [&](const char* name, const std::string& link, const char* parent, double wp, double wo) {
+        map.bodies.push_back({name, link, link, parent, wp, wo, KeyBody::Align::kAuto});
+    };
+    body("pelvis", "pelvis", "", 2.0, 1.0);
+    body("torso", "torso", "pelvis", 0.5, 0.5);
+    body("head", "head", "torso", 0.3, 0.3);
+    for (const char* s : {"l", "r"}) {
+        const std::string p(s);
+        map.bodies.push_back({p + "_upper_arm", p + "upper_arm", p + "upper_arm", "torso", 0.5, 0.0, KeyBody::Align::kAuto});
+        map.bodies.push_back({p + "_forearm", p + "forearm", p + "forearm", p + "_upper_arm", 1.0, 0.0, KeyBody::Align::kAuto});
+        map.bodies.push_back({p + "_hand", p + "hand", p + "hand", p + "_forearm", 1.0, 0.1, KeyBody::Align::kParent});
+        map.bodies.push_back({p + "_thigh", p + "thigh", p + "thigh", "pelvis", 1.0, 0.0, KeyBody::Align::kAuto});
+        map.bodies.push_back({p + "_shin", p + "shin", p + "shin", p + "_thigh", 1.0, 0.0, KeyBody::Align::kAuto});
+        map.bodies.push_back({p + "_foot", p + "foot", p + "foot", p + "_shin", 3.0, 1.0, KeyBody::Align::kAuto});
+    }
+    for (const char* s : {"l", "r"}) {
+        Foot foot{std::string(s) + "_foot", {}};
+        for (double x : {-0.05, 0.12})
+            for (double y : {-0.04, 0.04}) foot.sole.emplace_back(x, y, -sole_depth);
+        map.feet.push_back(foot);
+    }
+    map.velocity_limits = joint_velocity_limits(biped_urdf(1, 1, 1), robot);
+    return map;
+}
+
+struct Biped {
+    BodyModel human, robot;
+    RetargetMap map;
+    Biped(double robot_scale, double robot_limit, double robot_velocity)
+        : human(BodyModel::from_urdf(biped_urdf(1.0, 3.0, 10.0), "human.urdf")),
+          robot(BodyModel::from_urdf(biped_urdf(robot_scale, robot_limit, robot_velocity), "robot.urdf")),
+          map(biped_map(robot, 0.08 * robot_scale)) {
+        map.velocity_limits = joint_velocity_limits(biped_urdf(robot_scale, robot_limit, robot_velocity), robot);
+    }
+};
+
+// A human pose: random joints within +-amplitude, the pelvis at `height`, turned about z.
+Configuration human_pose(const BodyModel& human, std::mt19937& rng, double amplitude, double height) {
+    std::uniform_real_distribution<double> angle(-amplitude, amplitude);
+    Configuration c = human.neutral();
+    for (int j = 0; j < human.joint_count(); ++j) c.joints[j] = angle(rng);
+    c.base.position = Eigen::Vector3d(0.2, -0.1, height);
+    c.base.rotation = Eigen::AngleAxisd(angle(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    return c;
+}
+
+RetargetSettings settings_at(double rate) {
+    RetargetSettings settings;
+    settings.frame_rate = rate;
+    return settings;
+}
+
+}  // namespace
+
+TEST(Retargeter, ReadsVelocityLimitsFromTheUrdf) {
+    const Biped biped(0.7, 1.0, 2.5);
+    ASSERT_EQ(biped.map.velocity_limits.size(), biped.robot.joint_count());
+    for (int j = 0; j < biped.robot.joint_count(); ++j) EXPECT_DOUBLE_EQ(biped.map.velocity_limits[j], 2.5);
+}
+
+TEST(Retargeter, ScalesLimbsByTheRatioOfRestLengths) {
+    const Biped biped(0.7, 2.0, 10.0);
+    const Retargeter retargeter(biped.human, biped.robot, biped.map, settings_at(100));
+    for (Index k = 0; k < retargeter.scales().size(); ++k) EXPECT_NEAR(retargeter.scales()[k], 0.7, 1e-9) << k;
+}
+
+TEST(Retargeter, ReachesAReachableTarget) {
+    // The robot is the human at 0.7 of its size with wide limits: every scaled target is reachable, at the
+    // human's own joint values; repeated frames converge onto it.
+    const Biped biped(0.7, 3.0, 100.0);
+    RetargetSettings settings = settings_at(100);
+    settings.rest_weight = 0.0;
+    settings.smoothing = 1e-3;
+    Retargeter retargeter(biped.human, biped.robot, biped.map, settings);
+    RetargetOutput output = retargeter.make_output();
+    std::mt19937 rng(3);
+    for (int trial = 0; trial < 5; ++trial) {
+        const Configuration pose = human_pose(biped.human, rng, 0.4, 2.0);  // in the air: no contact
+        for (int repeat = 0; repeat < 30; ++repeat) retargeter.step(pose, output);
+        EXPECT_LT(output.position_errors.maxCoeff(), 2e-3) << "trial " << trial;
+        EXPECT_FALSE(output.planted[0] || output.planted[1]);
+    }
+}
+
+TEST(Retargeter, KeepsEveryJointInsideItsLimits) {
+    const Biped biped(0.8, 0.3, 50.0);  // the human moves 1.5 rad, the robot's joints stop at 0.3
+    Retargeter retargeter(biped.human, biped.robot, biped.map, settings_at(120));
+    RetargetOutput output = retargeter.make_output();
+    std::mt19937 rng(5);
+    int at_limit = 0;
+    for (int frame = 0; frame < 200; ++frame) {
+        retargeter.step(human_pose(biped.human, rng, 1.5, 0.9), output);
+        for (int j = 0; j < biped.robot.joint_count(); ++j) {
+            ASSERT_GE(output.robot.joints[j], biped.robot.lower_limits()[j] - 1e-12);
+            ASSERT_LE(output.robot.joints[j], biped.robot.upper_limits()[j] + 1e-12);
+            at_limit += std::abs(std::abs(output.robot.joints[j]) - 0.3) < 1e-9;
+        }
+    }
+    EXPECT_GT(at_limit, 100);  // the limits were pressed against, not avoided
+}
+
+TEST(Retargeter, BoundsEachStepByTheVelocityLimits) {
+    const Biped biped(0.8, 2.0, 1.5);
+    Retargeter retargeter(biped.human, biped.robot, biped.map, settings_at(100));
+    RetargetOutput output = retargeter.make_output();
+    std::mt19937 rng(7);
+    Vector previous;
+    double largest = 0.0;
+    Configuration pose;
+    for (int frame = 0; frame < 150; ++frame) {
+        // A new random pose every 30 frames: jumps far beyond 1.5 rad/s.
+        if (frame % 30 == 0) pose = human_pose(biped.human, rng, 1.0, 0.9);
+        retargeter.step(pose, output);
+        if (frame > 0) {
+            const double step = (output.robot.joints - previous).cwiseAbs().maxCoeff();
+            EXPECT_LE(step, 1.5 / 100 + 1e-12) << "frame " << frame;
+            largest = std::max(largest, step);
+        }
+        previous = output.robot.joints;
+    }
+    EXPECT_GT(largest, 0.9 * 1.5 / 100);  // the bound was reached
+}
+
+TEST(Retargeter, KeepsTheSolesAboveTheFloor) {
+    // The human's pelvis far too low: the scaled feet would be pushed into the floor.
+    const Biped biped(0.7, 3.0, 100.0);
+    Retargeter retargeter(biped.human, biped.robot, biped.map, settings_at(100));
+    RetargetOutput output = retargeter.make_output();
+    ForwardKinematics fk(biped.robot);
+    std::mt19937 rng(11);
+    for (int frame = 0; frame < 100; ++frame) {
+        retargeter.step(human_pose(biped.human, rng, 0.3, 0.4), output);
+        fk.compute(output.robot);
+        for (const Foot& foot : biped.map.feet) {
+            const Eigen::Isometry3d& frame_of_foot = fk.link_frame(biped.robot.link_index(foot.body.substr(0, 1) + "foot"));
+            for (const Eigen::Vector3d& point : foot.sole) ASSERT_GE((frame_of_foot * point).z(), -1e-9);
+        }
+        EXPECT_LE(output.floor_penetration, 1e-12);
+    }
+}
+
+TEST(Retargeter, APlantedFootStaysWhereItLanded) {
+    // Standing, the pelvis swaying sideways by 4 cm: both feet are low and still, so they are planted and their
+    // robot feet do not move while the rest of the body follows the sway.
+    const Biped biped(0.7, 3.0, 100.0);
+    RetargetSettings settings = settings_at(100);
+    settings.human_ankle_height = 0.08;  // this human's sole is 8 cm below its ankle
+    Retargeter retargeter(biped.human, biped.robot, biped.map, settings);
+    RetargetOutput output = retargeter.make_output();
+    ForwardKinematics fk(biped.robot);
+    const int left_foot = biped.robot.link_index("lfoot");
+    Configuration pose = biped.human.neutral();
+    Eigen::Vector3d planted_at = Eigen::Vector3d::Zero();
+    double moved = 0.0, pelvis_travel = 0.0;
+    const double standing = 0.05 + 0.9 + 0.08;  // pelvis above the ankle (hip offset + legs), ankle above the sole
+    for (int frame = 0; frame < 200; ++frame) {
+        pose.base.position = Eigen::Vector3d(0, 0.04 * std::sin(frame * 0.05), standing);
+        retargeter.step(pose, output);
+        fk.compute(output.robot);
+        if (frame == 1) planted_at = fk.link_frame(left_foot).translation();
+        if (frame > 1) moved = std::max(moved, (fk.link_frame(left_foot).translation() - planted_at).norm());
+        pelvis_travel = std::max(pelvis_travel, std::abs(output.robot.base.position.y()));
+        ASSERT_TRUE(output.planted[0] && output.planted[1]) << "frame " << frame;
+    }
+    EXPECT_LT(moved, 1e-3);
+    EXPECT_GT(pelvis_travel, 0.02);
+}
+
+TEST(Retargeter, DoesNotAllocatePerFrame) {
+    const Biped biped(0.7, 1.0, 5.0);
+    Retargeter retargeter(biped.human, biped.robot, biped.map, settings_at(100));
+    RetargetOutput output = retargeter.make_output();
+    std::mt19937 rng(13);
+    std::vector<Configuration> poses;
+    for (int k = 0; k < 50; ++k) poses.push_back(human_pose(biped.human, rng, 0.5, 0.9));
+    retargeter.step(poses[0], output);
+    primctl::test::AllocationCounter counter;
+    for (const Configuration& pose : poses) retargeter.step(pose, output);
+    EXPECT_EQ(counter.seen().count, 0u);
+}
+
+TEST(Retargeter, NamesTheKeyBodyWhoseLinkIsMissing) {
+    const Biped biped(0.7, 1.0, 5.0);
+    RetargetMap map = biped.map;
+    map.bodies[4].robot_link = "no_such_link";
+    try {
+        Retargeter(biped.human, biped.robot, map);
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("key body 'l_forearm': robot link 'no_such_link' is not in robot 'biped'"),
+                  std::string::npos)
+            << e.what();
+    }
+    map = biped.map;
+    map.feet.pop_back();
+    EXPECT_THROW(Retargeter(biped.human, biped.robot, map), Error);
+    map = biped.map;
+    map.bodies[2].parent = "tail";
+    EXPECT_THROW(Retargeter(biped.human, biped.robot, map), Error);
+}
