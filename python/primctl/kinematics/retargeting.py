@@ -136,7 +136,7 @@ def write_robot_csv(path, joint_names, frame_rate: float, joints: np.ndarray) ->
     with atomic_output(path, "w", newline="") as handle:
         handle.write(",".join(["time"] + list(joint_names)) + "\n")
         for t, row in enumerate(joints):
-            handle.write(f"{t / frame_rate:.5f}," + ",".join(f"{v:.6f}" for v in row) + "\n")
+            handle.write(f"{t / frame_rate:.6f}," + ",".join(f"{v:.6f}" for v in row) + "\n")
 
 
 def write_robot_json(path, robot: Robot, frame_rate: float, joints: np.ndarray, base_positions=None,

@@ -1,0 +1,227 @@
+"""Retargeting to the supported robots (python/primctl/kinematics/robots.py, retargeting.py, pipeline/retarget.py;
+the core's Retargeter is tested on a synthetic biped in tests/cpp/kinematics/test_retarget.cpp): each robot
+loads from its PyPI package, bundled recordings retarget within its limits with the feet on the floor, and the
+command line writes, learns and generates robot joint trajectories."""
+
+import csv
+import dataclasses
+import gzip
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from conftest import run_primctl
+from primctl import _core, data
+from primctl.config import ConfigError, RetargetConfig, load_config
+from primctl.kinematics.body import Configurations, default_body, motion_configurations
+from primctl.kinematics.retargeting import quality, retarget_configurations, within_limits
+from primctl.kinematics.robots import KNOWN_ROBOTS, RobotError, UnknownRobot, load_robot, map_path_of
+from primctl.mocap import read_asf, read_motion
+
+# A few seconds of each kind of motion (120 fps): walking with turns, and an exercise routine's arm motions.
+CLIPS = {"86_01": (0, 720), "13_29": (1200, 1800)}
+
+
+@pytest.fixture(scope="module")
+def human():
+    body = default_body()
+    clips = {}
+    for name, (start, end) in CLIPS.items():
+        motion = read_motion(str(data.recording(name)))
+        c = motion_configurations(motion, body, motion.skeleton or read_asf(data.CMU / "86.asf"))
+        clips[name] = (Configurations(c.base_positions[start:end], c.base_rotations[start:end], c.joints[start:end]),
+                       motion.frame_rate)
+    return body, clips
+
+
+@pytest.fixture(scope="module", params=KNOWN_ROBOTS)
+def robot(request):
+    return load_robot(request.param)
+
+
+def test_each_robot_loads_from_its_package_with_meshes_and_limits(robot):
+    assert robot.urdf_path.endswith(".urdf") and "example-robot-data" in robot.urdf_path
+    assert len(robot.joint_names) >= 29
+    assert np.all(robot.lower_limits <= robot.upper_limits)
+    assert np.all(robot.velocity_limits >= 0) and np.count_nonzero(robot.velocity_limits) >= 29
+    visuals = robot.visuals()
+    assert len(visuals) >= 20
+    assert {v.path.lower().rsplit(".", 1)[1] for v in visuals} <= {"stl", "dae", "obj"}
+    assert len({v.link for v in visuals}) >= 15
+
+
+@pytest.mark.parametrize("clip", sorted(CLIPS))
+def test_a_recording_retargets_within_limits_with_the_feet_on_the_floor(robot, human, clip):
+    body, clips = human
+    configurations, rate = clips[clip]
+    motion = retarget_configurations(robot, body, configurations, rate)
+    checked = quality(motion)
+    assert checked.frames == len(configurations.joints)
+    assert checked.position_violations == 0
+    assert checked.velocity_violations == 0, checked.worst_velocity_ratio
+    assert checked.floor_penetration <= 0.01
+    assert checked.planted_intervals >= 2  # the sliding below is measured over real contacts
+    assert checked.sliding_mean <= 0.02, checked.line()
+    # The body follows the human: half of the key bodies within 6 cm of their scaled targets.
+    assert checked.error_median < 0.06, checked.line()
+    # The robot moves (not a rest pose held while the errors are large).
+    assert np.ptp(motion.joints, axis=0).max() > 0.3
+
+
+def test_walking_moves_the_robot_forward_and_plants_each_foot(human):
+    body, clips = human
+    configurations, rate = clips["86_01"]
+    motion = retarget_configurations(load_robot("g1"), body, configurations, rate)
+    travelled = np.linalg.norm(motion.base_positions[-1, :2] - motion.base_positions[0, :2])
+    assert travelled > 0.5
+    assert motion.planted[:, 0].any() and motion.planted[:, 1].any()
+    assert not motion.planted.all()  # feet lift while walking
+
+
+def test_mimic_joints_follow_their_masters():
+    romeo = load_robot("romeo")
+    names = romeo.joint_names
+    assert len(romeo.mimics) >= 20
+    joints = np.zeros((1, len(names)))
+    joints[0, names.index("LHand")] = 0.5
+    out = romeo.with_mimics(joints)
+    assert out[0, names.index("LFinger12")] == pytest.approx(0.5)
+    assert out[0, names.index("LThumb1")] == pytest.approx(-0.5)  # multiplier -1, inside its limits [-1.06, 0]
+
+
+def test_within_limits_clamps_positions_and_steps():
+    g1 = load_robot("g1")
+    knee = g1.joint_names.index("left_knee_joint")
+    frames = np.zeros((4, 1))
+    frames[1:, 0] = 10.0  # far above the knee's limit, and a jump
+    out = within_limits(g1, ["left_knee_joint"], frames, 30.0)
+    assert np.all(out <= g1.upper_limits + 1e-12) and np.all(out >= g1.lower_limits - 1e-12)
+    steps = np.abs(np.diff(out, axis=0))
+    assert np.all(steps <= g1.velocity_limits / 30.0 + 1e-12)
+    assert steps[0, knee] == pytest.approx(g1.velocity_limits[knee] / 30.0)
+
+
+def test_an_unknown_robot_lists_the_known_ones():
+    with pytest.raises(UnknownRobot, match="known: talos, romeo, icub, g1"):
+        map_path_of("nao")
+    result = run_primctl("retarget", data.recording("86_01"), "--robot", "nao", "-o", "x.csv", check=False)
+    assert result.returncode == 2 and "known: talos, romeo, icub, g1" in result.stderr
+
+
+def test_a_map_naming_a_missing_link_or_a_broken_field_says_where(tmp_path):
+    shipped = map_path_of("g1")
+    text = open(shipped).read()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('robot = "left_elbow_link"', 'robot = "left_elbow"'))
+    robot = load_robot(str(bad))
+    with pytest.raises(RobotError, match="bad.toml: key body 'left_forearm': robot link 'left_elbow' is not in"):
+        robot.retargeter(default_body().model)
+    bad.write_text(text.replace("position_weight = 1.0", "position_weight = -1", 1))
+    with pytest.raises(RobotError, match=r"bad.toml: body\[\d+\].position_weight must be a number >= 0"):
+        load_robot(str(bad))
+    bad.write_text(text.replace('urdf = "package://example-robot-data/', 'urdf = "package://no-such-package/'))
+    with pytest.raises(RobotError, match="is not found"):
+        load_robot(str(bad))
+
+
+def test_a_urdf_that_does_not_load_says_why(tmp_path):
+    urdf = tmp_path / "broken.urdf"
+    urdf.write_text("<robot name='x'><link name='a'/><joint name='j' type='floating'><parent link='a'/>"
+                    "<child link='b'/></joint><link name='b'/></robot>")
+    (tmp_path / "broken.toml").write_text(open(map_path_of("g1")).read().replace(
+        'urdf = "package://example-robot-data/robots/g1_description/urdf/g1_29dof_rev_1_0.urdf"', 'urdf = "broken.urdf"'))
+    with pytest.raises(RobotError, match="joint 'j' is floating or planar"):
+        load_robot(str(urdf))
+    result = run_primctl("retarget", data.recording("86_01"), "--robot", urdf, "-o", tmp_path / "x.csv", check=False)
+    assert result.returncode == 3 and "floating or planar" in result.stderr
+    result = run_primctl("retarget", data.recording("86_01"), "--robot", tmp_path / "none.urdf", "-o",
+                         tmp_path / "x.csv", check=False)
+    assert result.returncode == 3 and "none.urdf: no such file" in result.stderr
+
+
+def test_a_robot_file_beside_its_map_is_a_robot(tmp_path):
+    # Any robot: a URDF with its map FILE.toml beside it (here a copy of the G1 and its map).
+    g1 = load_robot("g1")
+    shutil.copy(g1.urdf_path, tmp_path / "mine.urdf")
+    (tmp_path / "mine.toml").write_text(open(map_path_of("g1")).read().replace(
+        'urdf = "package://example-robot-data/robots/g1_description/urdf/g1_29dof_rev_1_0.urdf"', 'urdf = "mine.urdf"'))
+    mine = load_robot(str(tmp_path / "mine.urdf"))
+    assert mine.joint_names == g1.joint_names and mine.spec == str(tmp_path / "mine.toml")
+
+
+def test_retarget_settings_come_from_the_retarget_table(tmp_path):
+    assert [f.name for f in dataclasses.fields(RetargetConfig)] == \
+        [f["name"] for f in _core.RetargetSettings.fields()]
+    path = tmp_path / "r.toml"
+    path.write_text("[retarget]\ncontact_height = 0.02\nplanted_weight = 9.0\n")
+    core = load_config(path).retarget.to_core()
+    assert core.contact_height == 0.02 and core.planted_weight == 9.0
+    path.write_text("[retarget]\nframe_rate = 50.0\n")
+    with pytest.raises(ConfigError, match="retarget.frame_rate is derived from the recording"):
+        load_config(path)
+    path.write_text("[retarget]\ncontact_speed = -1.0\n")
+    with pytest.raises(ConfigError, match=r"retarget.contact_speed = -1.0 is out of range \[0, 100\]"):
+        load_config(path)
+
+
+def _rows(path):
+    with open(path, newline="") as handle:
+        rows = list(csv.reader(handle))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def test_retarget_writes_csv_and_json_by_urdf_joint_name(tmp_path):
+    clip = tmp_path / "clip.amc"
+    # Two seconds of 86_01 as an AMC file of its own (the frames' lines kept as they are).
+    lines = gzip.open(data.recording("86_01"), "rt").read().splitlines()
+    header = lines[:lines.index("1")]
+    frames = []
+    for line in lines[len(header):]:
+        if line.strip().isdigit():
+            if len(frames) == 240:
+                break
+            frames.append([line])
+        else:
+            frames[-1].append(line)
+    clip.write_text("\n".join(header + [l for f in frames for l in f]) + "\n")
+    shutil.copy(data.CMU / "86.asf", tmp_path / "clip.asf")
+    result = run_primctl("retarget", clip, "--robot", "talos", "-o", tmp_path / "m.csv")
+    assert "0 position / 0 velocity limit violations" in result.stderr
+    talos = load_robot("talos")
+    names, values = _rows(tmp_path / "m.csv")
+    assert names == ["time"] + talos.joint_names
+    assert len(values) == 240 and values[1, 0] == pytest.approx(1 / 120, abs=1e-6)
+    q = values[:, 1:]
+    assert np.all(q >= talos.lower_limits - 1e-6) and np.all(q <= talos.upper_limits + 1e-6)
+    run_primctl("retarget", clip, "--robot", "talos", "-o", tmp_path / "m.json")
+    document = json.loads((tmp_path / "m.json").read_text())
+    assert document["robot"] == "talos" and document["joint_names"] == talos.joint_names
+    assert np.allclose(np.array(document["joints"]), q, atol=2e-6)
+    assert len(document["base_quaternions"]) == 240
+    result = run_primctl("retarget", clip, "--robot", "talos", "-o", tmp_path / "m.txt", check=False)
+    assert result.returncode == 2 and ".csv" in result.stderr
+
+
+def test_learning_on_a_robot_generates_robot_trajectories(tmp_path):
+    kb = tmp_path / "g1.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--robot", "g1", "--kb", kb, "--report", tmp_path / "r.json")
+    report = json.loads((tmp_path / "r.json").read_text())
+    primitive = next(n["id"] for n in report["nodes"] if n["primitive"])
+    g1 = load_robot("g1")
+    run_primctl("generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "p.csv")
+    names, values = _rows(tmp_path / "p.csv")
+    assert names == ["time"] + g1.joint_names
+    q, rate = values[:, 1:], 1 / values[1, 0]
+    assert len(q) > 10 and np.ptp(q, axis=0).max() > 0.05
+    assert np.all(q >= g1.lower_limits - 1e-6) and np.all(q <= g1.upper_limits + 1e-6)
+    assert np.all(np.abs(np.diff(q, axis=0)) <= g1.velocity_limits / rate * (1 + 1e-4) + 2e-6)
+    run_primctl("generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "p.json")
+    assert json.loads((tmp_path / "p.json").read_text())["joint_names"] == g1.joint_names
+    result = run_primctl("sequence", "--kb", kb, "--from", primitive, "--sample", 3, "--export", tmp_path / "s.csv")
+    names, values = _rows(tmp_path / "s.csv")
+    assert names == ["time"] + g1.joint_names and len(values) >= len(q)
+    # The knowledge base keeps its joint space: the human body's input is refused.
+    result = run_primctl("learn", data.recording("86_09"), "--kb", kb, check=False)
+    assert result.returncode == 5 and "robot g1's joint space" in result.stderr
