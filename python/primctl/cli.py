@@ -315,6 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
     show_cmd.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png, .gif)")
     show_cmd.add_argument("--model", help="URDF body model (default: shipped CMU subject 86)")
     show_cmd.add_argument("--marker-set", help="marker set (TOML) of the model, for C3D poses")
+    show_cmd.add_argument("--robot", type=robot_spec, help="pose: retarget the frame to this robot and draw its "
+                                                           "meshes (a robot knowledge base's primitives are drawn "
+                                                           "on its robot by themselves)")
 
     demo = sub.add_parser("demo", help="learn and evaluate the bundled CMU recordings")
     demo.add_argument("--config", help="TOML configuration")

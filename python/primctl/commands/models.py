@@ -9,6 +9,7 @@ from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import load_body
+from primctl.kinematics.robots import load_robot
 from primctl.kinematics.markerset import default_marker_set, write_marker_set
 from primctl.mocap import read_asf
 from primctl.outputs import atomic_output
@@ -41,6 +42,7 @@ def cmd_show(args) -> int:
     refuse_overwriting_inputs([("--kb", args.kb), ("--model", args.model), ("--marker-set", args.marker_set),
                                ("recording", pose_file)], [("-o", args.output)])
     body = load_body(args.model, args.marker_set) if args.model else None
+    robot = load_robot(args.robot) if args.robot else None
     try:
         if args.what in ("tree", "graph", "primitive") and not args.kb:
             raise CommandError(f"show {args.what} needs --kb kb.sqlite")
@@ -61,7 +63,7 @@ def cmd_show(args) -> int:
         else:
             if args.target is None:
                 raise CommandError("show pose needs FILE@FRAME, e.g. primctl show pose 86_01.amc@120 -o pose.png")
-            progress(f"wrote {show.show_pose(args.target, args.output, body)}")
+            progress(f"wrote {show.show_pose(args.target, args.output, body, robot)}")
     except ValueError as error:
         # Bad numbers and formats asked for (the pictures' own checks raise a plain ValueError); the errors of a
         # kind of their own (input, settings, knowledge base, core: subclasses) keep their exit status.

@@ -8,7 +8,9 @@ import time
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kinematics.body import default_body
 from primctl.view import graphs
+from primctl.kb.generation import robot_of
 from primctl.view.poses import primitive_poses, recording_pose
+from primctl.view.robot_poses import robot_primitive_poses, robot_recording_pose, robot_renderer
 
 
 def _extension(output) -> str:
@@ -60,12 +62,19 @@ def _renderer(body):
 
 
 def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dict]:
-    """An animated GIF (.gif) or a strip of six frames (.png) of the primitive's generated motion."""
+    """An animated GIF (.gif) or a strip of six frames (.png) of the primitive's generated motion: on the robot's
+    meshes for a robot knowledge base (primctl learn --robot), else on the body."""
     from primctl.view.skeleton import save_gif, save_png, strip  # OpenGL (OSMesa): as in _renderer
 
     ext = _require(output, ("gif", "png"), "a primitive")
-    body = body or default_body()
-    pictures, figures = animate(primitive_poses(kb_path, primitive, body), body)
+    robot = robot_of(kb_path)
+    if robot is not None:
+        renderer = robot_renderer(robot)
+        pictures, figures = animate(robot_primitive_poses(kb_path, primitive, robot), None, renderer)
+        renderer.close()
+    else:
+        body = body or default_body()
+        pictures, figures = animate(primitive_poses(kb_path, primitive, body), body)
     if ext == "gif":
         save_gif(pictures, output, figures["rate"])
     else:
@@ -91,13 +100,16 @@ def animate(poses, body, renderer=None) -> tuple[list, dict]:
                       "rate": poses.rate}
 
 
-def show_pose(spec: str, output, body=None) -> str:
+def show_pose(spec: str, output, body=None, robot=None) -> str:
+    """One frame of a recording on the body, or retargeted to a robot and drawn on its meshes."""
     from primctl.view.skeleton import save_png  # OpenGL (OSMesa): as in _renderer
 
     _require(output, ("png",), "a pose")
-    body = body or default_body()
-    poses = recording_pose(spec, body)
-    renderer = _renderer(body)
+    if robot is not None:
+        poses, renderer = robot_recording_pose(spec, robot), robot_renderer(robot)
+    else:
+        body = body or default_body()
+        poses, renderer = recording_pose(spec, body), _renderer(body)
     try:
         picture = renderer.render(poses.link_frames[0], None if poses.markers is None else poses.markers[0],
                                   caption=poses.label)

@@ -25,6 +25,17 @@ BONE = (0.86, 0.80, 0.70)
 JOINT = (0.55, 0.60, 0.72)
 MARKER = (0.90, 0.10, 0.10)
 BACKGROUND = (0.97, 0.97, 0.98)
+# A robot's world is z-up (URDF), this view's y-up: (x, y, z) -> (y, z, x) turns a robot facing x toward the
+# viewer's +z, as the CMU body faces.
+Z_UP_TO_Y_UP = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+
+def z_up_view(heading: float) -> np.ndarray:
+    """The transform of a z-up world whose body faces `heading` (radians about z from x) into this view."""
+    turn = np.eye(4)
+    c, s = np.cos(-heading), np.sin(-heading)
+    turn[:2, :2] = [[c, -s], [s, c]]
+    return Z_UP_TO_Y_UP @ turn
 
 
 @dataclasses.dataclass
@@ -128,8 +139,13 @@ class SkeletonRenderer:
 
     def __init__(self, body, width: int = 480, height: int = 360, supersample: int = 2,
                  azimuth_deg: float = 35.0, elevation_deg: float = 12.0, distance: float = 3.2,
-                 thickness: float = 1.6):
+                 thickness: float = 1.6, meshes=None, world=None, aim_height: float = 0.9):
+        """meshes: a robot's visual meshes (view.meshes.LinkMesh), drawn instead of the URDF's shapes; world: a
+        4 x 4 transform of the link frames into this y-up view (a robot's z-up world: z_up_view); aim_height:
+        the camera aims at least this high (metres)."""
         self.body = body
+        self.link_meshes = list(meshes or [])
+        self.world, self.aim_height = world, aim_height
         self.width, self.height, self.scale = width, height, max(1, int(supersample))
         self.azimuth, self.elevation, self.distance = np.radians(azimuth_deg), np.radians(elevation_deg), distance
         self.thickness = thickness  # bones are drawn this many times their URDF radius, to be seen
@@ -143,6 +159,7 @@ class SkeletonRenderer:
         self._current()
         self.meshes = {"sphere": _sphere_mesh(), "cylinder": _cylinder_mesh(), "box": _box_mesh()}
         self._instances = {}
+        self._triangles = []  # (vertices, normals, colours) already in the world: the robot's meshes
 
     def _current(self) -> None:
         w, h = self.width * self.scale, self.height * self.scale
@@ -160,6 +177,11 @@ class SkeletonRenderer:
 
     def _flush(self) -> None:
         chunks_v, chunks_n, chunks_c = [], [], []
+        for v, n, c in self._triangles:
+            chunks_v.append(v)
+            chunks_n.append(n)
+            chunks_c.append(c)
+        self._triangles = []
         for kind, items in self._instances.items():
             verts, normals = self.meshes[kind]
             models = np.array([m for m, _ in items])                      # (K, 4, 4)
@@ -219,8 +241,14 @@ class SkeletonRenderer:
         markers (M, 3) (NaN rows not drawn), the camera aimed at target (default: the first link, the pelvis)."""
         self._current()
         w, h = self.width * self.scale, self.height * self.scale
+        if self.world is not None:
+            link_frames = self.world @ link_frames
+            if markers is not None:
+                markers = np.asarray(markers, float) @ self.world[:3, :3].T
+            if target is not None:
+                target = self.world[:3, :3] @ np.asarray(target, float)
         target = np.asarray(link_frames[0, :3, 3] if target is None else target, float)
-        aim = np.array([target[0], max(target[1], floor_y + 0.9), target[2]])
+        aim = np.array([target[0], max(target[1], floor_y + self.aim_height), target[2]])
         eye = aim + self.distance * np.array([np.sin(self.azimuth) * np.cos(self.elevation), np.sin(self.elevation),
                                               np.cos(self.azimuth) * np.cos(self.elevation)])
         self.view = look_at(eye, aim)
@@ -242,7 +270,12 @@ class SkeletonRenderer:
         GL.glColorMaterial(GL.GL_FRONT_AND_BACK, GL.GL_AMBIENT_AND_DIFFUSE)
         GL.glLineWidth(float(self.scale))
         self._floor(target, floor_y)
-        if self.visuals:
+        if self.link_meshes:
+            for mesh in self.link_meshes:
+                t = link_frames[mesh.link]
+                colours = np.broadcast_to(np.asarray(mesh.color, dtype=np.float32), mesh.vertices.shape)
+                self._triangles.append((mesh.vertices @ t[:3, :3].T + t[:3, 3], mesh.normals @ t[:3, :3].T, colours))
+        elif self.visuals:
             for v in self.visuals:
                 t = link_frames[v.link] @ v.origin
                 if v.kind == "cylinder":
