@@ -204,24 +204,89 @@ def test_retarget_writes_csv_and_json_by_urdf_joint_name(tmp_path):
     assert result.returncode == 2 and ".csv" in result.stderr
 
 
-def test_learning_on_a_robot_generates_robot_trajectories(tmp_path):
-    kb = tmp_path / "g1.sqlite"
-    run_primctl("learn", data.recording("86_01"), "--robot", "g1", "--kb", kb, "--report", tmp_path / "r.json")
-    report = json.loads((tmp_path / "r.json").read_text())
-    primitive = next(n["id"] for n in report["nodes"] if n["primitive"])
-    g1 = load_robot("g1")
+@pytest.fixture(scope="module")
+def talos_kb(tmp_path_factory):
+    """A knowledge base learned on TALOS from 86_01, and one of its primitives."""
+    folder = tmp_path_factory.mktemp("talos")
+    kb = folder / "talos.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--robot", "talos", "--kb", kb, "--report", folder / "r.json")
+    report = json.loads((folder / "r.json").read_text())
+    return kb, next(n["id"] for n in report["nodes"] if n["primitive"])
+
+
+def test_learning_on_a_robot_generates_robot_trajectories(talos_kb, tmp_path):
+    kb, primitive = talos_kb
+    talos = load_robot("talos")
     run_primctl("generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "p.csv")
     names, values = _rows(tmp_path / "p.csv")
-    assert names == ["time"] + g1.joint_names
+    assert names == ["time"] + talos.joint_names
     q, rate = values[:, 1:], 1 / values[1, 0]
     assert len(q) > 10 and np.ptp(q, axis=0).max() > 0.05
-    assert np.all(q >= g1.lower_limits - 1e-6) and np.all(q <= g1.upper_limits + 1e-6)
-    assert np.all(np.abs(np.diff(q, axis=0)) <= g1.velocity_limits / rate * (1 + 1e-4) + 2e-6)
+    assert np.all(q >= talos.lower_limits - 1e-6) and np.all(q <= talos.upper_limits + 1e-6)
+    assert np.all(np.abs(np.diff(q, axis=0)) <= talos.velocity_limits / rate * (1 + 1e-4) + 2e-6)
     run_primctl("generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "p.json")
-    assert json.loads((tmp_path / "p.json").read_text())["joint_names"] == g1.joint_names
+    assert json.loads((tmp_path / "p.json").read_text())["joint_names"] == talos.joint_names
     result = run_primctl("sequence", "--kb", kb, "--from", primitive, "--sample", 3, "--export", tmp_path / "s.csv")
     names, values = _rows(tmp_path / "s.csv")
-    assert names == ["time"] + g1.joint_names and len(values) >= len(q)
+    assert names == ["time"] + talos.joint_names and len(values) >= len(q)
     # The knowledge base keeps its joint space: the human body's input is refused.
     result = run_primctl("learn", data.recording("86_09"), "--kb", kb, check=False)
-    assert result.returncode == 5 and "robot g1's joint space" in result.stderr
+    assert result.returncode == 5 and "robot talos's joint space" in result.stderr
+
+
+def test_dae_meshes_are_turned_to_their_up_axis():
+    # iCub's COLLADA files are Y_UP: turned, its foot lies along the robot's forward axis (x), not sideways.
+    from primctl.view.meshes import _mesh_file
+
+    icub = load_robot("icub")
+    foot = next(v for v in icub.visuals() if v.path.endswith("icub_l_foot.dae"))
+    vertices, _ = _mesh_file(foot.path)
+    placed = vertices @ foot.origin[:3, :3].T
+    extent = np.ptp(placed, axis=0)
+    assert extent[0] > 2 * extent[1]
+
+
+@pytest.mark.parametrize("name", ["talos", "icub"])
+def test_a_robot_is_drawn_on_its_meshes_facing_the_camera(name):
+    from primctl.view.robot_poses import robot_motion_poses, robot_renderer
+    from primctl.view.skeleton import BACKGROUND
+
+    robot = load_robot(name)
+    rest = np.clip(np.zeros((1, len(robot.joint_names))), robot.lower_limits, robot.upper_limits)
+    poses = robot_motion_poses(robot, rest, 30.0, name)
+    # On the floor: its lowest sole point at z = 0.
+    names = list(robot.model.link_names)
+    foot = next(b.robot_link for b in robot.map.bodies if b.name == "left_foot")
+    frame = poses.link_frames[0, names.index(foot)]
+    assert min((frame[:3, :3] @ p + frame[:3, 3])[2] for p in robot.map.feet[0].sole) == pytest.approx(0, abs=1e-9)
+    renderer = robot_renderer(robot, width=240, height=180, supersample=1)
+    try:
+        picture = renderer.render(poses.link_frames[0]).astype(int)
+        # The robot's left foot is on the picture's right (it faces the camera), its pelvis over its feet.
+        left = renderer.world @ frame
+    finally:
+        renderer.close()
+    body = np.abs(picture - np.array(BACKGROUND) * 255).sum(axis=2) > 60
+    assert 0.03 < body.mean() < 0.6
+    rows, cols = np.nonzero(body)
+    assert np.ptp(rows) > 0.6 * 180  # the whole robot fits, from head to feet
+    pelvis = renderer.world @ poses.link_frames[0, 0]
+    view = renderer.view
+    projected = [view @ f[:, 3] for f in (left, pelvis)]
+    assert projected[0][0] > projected[1][0]  # the left foot right of the pelvis in camera space
+
+
+def test_show_draws_a_robot_pose_and_a_robot_primitive(talos_kb, tmp_path):
+    from PIL import Image
+
+    run_primctl("show", "pose", f"{data.recording('13_29')}@300", "--robot", "g1", "-o", tmp_path / "pose.png")
+    picture = np.asarray(Image.open(tmp_path / "pose.png"))
+    assert picture.shape[2] == 3 and picture.std() > 10
+    kb, primitive = talos_kb
+    result = run_primctl("show", "primitive", primitive, "--kb", kb, "-o", tmp_path / "p.png")
+    assert "frames" in result.stderr
+    strip = np.asarray(Image.open(tmp_path / "p.png"))
+    assert strip.shape[1] == 6 * 480  # six frames side by side
+    # TALOS's meshes are drawn in their materials' colours (its orange grippers), not the bones' beige.
+    orange = (strip[:, :, 0] > 180) & (strip[:, :, 1] > 80) & (strip[:, :, 1] < 170) & (strip[:, :, 2] < 60)
+    assert orange.sum() > 50

@@ -64,17 +64,20 @@ def _renderer(body):
 def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dict]:
     """An animated GIF (.gif) or a strip of six frames (.png) of the primitive's generated motion: on the robot's
     meshes for a robot knowledge base (primctl learn --robot), else on the body."""
-    from primctl.view.skeleton import save_gif, save_png, strip  # OpenGL (OSMesa): as in _renderer
+    from primctl.view.skeleton import save_gif, save_png, strip, strip_frames  # OpenGL (OSMesa): as in _renderer
 
     ext = _require(output, ("gif", "png"), "a primitive")
     robot = robot_of(kb_path)
     if robot is not None:
-        renderer = robot_renderer(robot)
-        pictures, figures = animate(robot_primitive_poses(kb_path, primitive, robot), None, renderer)
-        renderer.close()
+        poses, renderer = robot_primitive_poses(kb_path, primitive, robot), robot_renderer(robot)
     else:
         body = body or default_body()
-        pictures, figures = animate(primitive_poses(kb_path, primitive, body), body)
+        poses, renderer = primitive_poses(kb_path, primitive, body), _renderer(body)
+    try:
+        picks = None if ext == "gif" else strip_frames(len(poses.link_frames))  # a strip draws only its own
+        pictures, figures = animate(poses, body, renderer, picks)
+    finally:
+        renderer.close()
     if ext == "gif":
         save_gif(pictures, output, figures["rate"])
     else:
@@ -82,21 +85,22 @@ def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dic
     return os.fspath(output), figures
 
 
-def animate(poses, body, renderer=None) -> tuple[list, dict]:
-    """Every frame of a motion drawn, the camera fixed on its mean pelvis position."""
+def animate(poses, body, renderer=None, frames=None) -> tuple[list, dict]:
+    """The frames (indices; default every one) of a motion drawn, the camera fixed on its mean pelvis position."""
     own = renderer is None
     renderer = renderer or _renderer(body)
     try:
         target = poses.link_frames[:, 0, :3, 3].mean(axis=0)
         started = time.perf_counter()
         n = len(poses.link_frames)
-        pictures = [renderer.render(f, target=target, caption=f"{poses.label}  {k / poses.rate:4.2f} s")
-                    for k, f in enumerate(poses.link_frames)]
+        drawn = range(n) if frames is None else frames
+        pictures = [renderer.render(poses.link_frames[k], target=target,
+                                    caption=f"{poses.label}  {k / poses.rate:4.2f} s") for k in drawn]
         elapsed = time.perf_counter() - started
     finally:
         if own:
             renderer.close()
-    return pictures, {"frames": n, "seconds": n / poses.rate, "render_fps": n / max(elapsed, 1e-9),
+    return pictures, {"frames": n, "seconds": n / poses.rate, "render_fps": len(pictures) / max(elapsed, 1e-9),
                       "rate": poses.rate}
 
 

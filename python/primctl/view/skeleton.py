@@ -376,5 +376,9 @@ def save_gif(frames: list, output, rate: float) -> str:
 
 def strip(frames: list, count: int = 6) -> np.ndarray:
     """count frames spread over the motion, side by side."""
-    picks = np.linspace(0, len(frames) - 1, min(count, len(frames))).round().astype(int)
-    return np.concatenate([frames[k] for k in picks], axis=1)
+    return np.concatenate([frames[k] for k in strip_frames(len(frames), count)], axis=1)
+
+
+def strip_frames(total: int, count: int = 6) -> np.ndarray:
+    """The frames a strip of `count` shows out of `total`: spread evenly, first and last included."""
+    return np.linspace(0, total - 1, min(count, total)).round().astype(int)
