@@ -225,6 +225,7 @@ def test_learning_on_a_robot_generates_robot_trajectories(talos_kb, tmp_path):
     assert np.all(q >= talos.lower_limits - 1e-6) and np.all(q <= talos.upper_limits + 1e-6)
     assert np.all(np.abs(np.diff(q, axis=0)) <= talos.velocity_limits / rate * (1 + 1e-4) + 2e-6)
     run_primctl("generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "p.json")
+    assert "channels of robot talos" in run_primctl("kb", "info", kb).stdout
     assert json.loads((tmp_path / "p.json").read_text())["joint_names"] == talos.joint_names
     result = run_primctl("sequence", "--kb", kb, "--from", primitive, "--sample", 3, "--export", tmp_path / "s.csv")
     names, values = _rows(tmp_path / "s.csv")
@@ -255,9 +256,7 @@ def test_a_robot_is_drawn_on_its_meshes_facing_the_camera(name):
     rest = np.clip(np.zeros((1, len(robot.joint_names))), robot.lower_limits, robot.upper_limits)
     poses = robot_motion_poses(robot, rest, 30.0, name)
     # On the floor: its lowest sole point at z = 0.
-    names = list(robot.model.link_names)
-    foot = next(b.robot_link for b in robot.map.bodies if b.name == "left_foot")
-    frame = poses.link_frames[0, names.index(foot)]
+    frame = poses.link_frames[0, robot.foot_links()[0]]
     assert min((frame[:3, :3] @ p + frame[:3, 3])[2] for p in robot.map.feet[0].sole) == pytest.approx(0, abs=1e-9)
     renderer = robot_renderer(robot, width=240, height=180, supersample=1)
     try:

@@ -28,6 +28,16 @@ def refuse_overwriting_inputs(inputs, outputs) -> None:
                            f"another file for {label}")
 
 
+# A robot's joint trajectory is written as (kinematics/retargeting.py: write_robot_trajectory).
+ROBOT_OUTPUTS = (".csv", ".json")
+
+
+def check_robot_output(path: str) -> None:
+    if not path.lower().endswith(ROBOT_OUTPUTS):
+        raise CommandError(f"{path}: a robot trajectory is written as .csv (time, then URDF joints in radians) or "
+                           f".json (with the URDF's name and joint order)")
+
+
 def command_line(name: str) -> str:
     """This command line as the knowledge base records it: escaped (an argument that is not UTF-8, such as a
     file name in another encoding, cannot be stored as text)."""

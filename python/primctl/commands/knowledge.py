@@ -3,12 +3,11 @@
 
 from __future__ import annotations
 
-from primctl.commands.common import progress, refuse_overwriting_inputs
+from primctl.commands.common import check_robot_output, progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
-from primctl.commands.robot import check_robot_output, write_robot_output
 from primctl.kb.generation import (format_sequence, generate_primitive, primitive_sequence, robot_of, sequence_motion,
                                    write_motion_csv)
-from primctl.kinematics.retargeting import within_limits
+from primctl.kinematics.retargeting import within_limits, write_robot_trajectory
 from primctl.kb.reports import write_report
 from primctl.kb.view import describe, report_of
 
@@ -39,7 +38,7 @@ def _write_motion(kb_path, motion, output: str) -> str:
         return f"{len(motion.channels)} joint channels"
     check_robot_output(output)
     joints = within_limits(robot, motion.channels, motion.frames, motion.rate)
-    write_robot_output(output, robot, motion.rate, joints, source=f"{kb_path} primitive {motion.primitive}")
+    write_robot_trajectory(output, robot, motion.rate, joints, source=f"{kb_path} primitive {motion.primitive}")
     return f"{len(robot.joint_names)} joints of {robot.name} (radians, within limits)"
 
 

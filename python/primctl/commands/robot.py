@@ -6,32 +6,13 @@ from __future__ import annotations
 import os
 import time
 
-from primctl.commands.common import progress, refuse_overwriting_inputs
-from primctl.commands.errors import CommandError
+from primctl.commands.common import check_robot_output, progress, refuse_overwriting_inputs
 from primctl.commands.inputs import marker_options
 from primctl.config import load_config
-from primctl.kinematics.retargeting import quality, write_robot_csv, write_robot_json
+from primctl.kinematics.retargeting import quality, write_robot_trajectory
 from primctl.kinematics.robots import load_robot
 from primctl.pipeline.retarget import retarget_recording
 from primctl.sources import open_source
-
-ROBOT_OUTPUTS = (".csv", ".json")
-
-
-def check_robot_output(path: str) -> None:
-    if not path.lower().endswith(ROBOT_OUTPUTS):
-        raise CommandError(f"{path}: a robot trajectory is written as .csv (time, then URDF joints in radians) or "
-                           f".json (with the URDF's name and joint order)")
-
-
-def write_robot_output(path: str, robot, frame_rate: float, joints, base_positions=None, base_rotations=None,
-                       source: str = "") -> None:
-    """CSV or JSON by the output's extension (check_robot_output)."""
-    if path.lower().endswith(".json"):
-        write_robot_json(path, robot, frame_rate, joints, base_positions, base_rotations, source=source)
-    else:
-        write_robot_csv(path, robot.joint_names, frame_rate, joints)
-
 
 def cmd_retarget(args) -> int:
     check_robot_output(args.output)
@@ -43,7 +24,7 @@ def cmd_retarget(args) -> int:
     started = time.perf_counter()
     motion = retarget_recording(recording, robot, config)
     elapsed = time.perf_counter() - started
-    write_robot_output(args.output, robot, motion.frame_rate, motion.joints, motion.base_positions,
+    write_robot_trajectory(args.output, robot, motion.frame_rate, motion.joints, motion.base_positions,
                        motion.base_rotations, source=os.fspath(args.source))
     checked = quality(motion)
     progress(f"wrote {args.output}: {recording.name} on {robot.name}, {len(motion.joints)} frames at "

@@ -28,7 +28,9 @@ def _describe(kb, path) -> str:
         return "\n".join(lines)
     tree, graph = restored.tree, restored.graph
     channels = kb.meta("channels") or []
-    lines.append(f"{len(channels)} channels at {kb.meta('processing_rate', 0):g} Hz; "
+    robot = kb.meta("robot")
+    space = f" of robot {robot['name']} (radians; primctl learn --robot)" if robot else ""
+    lines.append(f"{len(channels)} channels{space} at {kb.meta('processing_rate', 0):g} Hz; "
                  f"{kb.meta('next_segment', 0)} segments seen")
     lines.append("")
     lines.append("tree (id, exemplars, placements; * = primitive, i.e. a leaf group):")

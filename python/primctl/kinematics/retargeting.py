@@ -53,27 +53,12 @@ def retarget_configurations(robot: Robot, human: Body, configurations: Configura
                        position_errors=np.asarray(out["position_errors"]), iterations=np.asarray(out["iterations"]))
 
 
-def _sole_heights(motion: RobotMotion, frames: np.ndarray) -> np.ndarray:
-    """(n,) lowest sole point's height of either foot, from the robot's forward kinematics."""
-    names = list(motion.robot.model.link_names)
-    lowest = np.full(len(frames), np.inf)
-    for foot in motion.robot.map.feet:
-        body = next(b for b in motion.robot.map.bodies if b.name == foot.body)
-        link = frames[:, names.index(body.robot_link)]
-        for point in foot.sole:
-            z = link[:, 2, :3] @ np.asarray(point) + link[:, 2, 3]
-            lowest = np.minimum(lowest, z)
-    return lowest
-
-
 def planted_sliding(motion: RobotMotion, frames: np.ndarray) -> np.ndarray:
     """Per planted interval (of either foot): how far (metres, horizontally) the robot's foot moved from where it
     was planted, at most, while it stayed planted."""
-    names = list(motion.robot.model.link_names)
     slides = []
-    for f, foot in enumerate(motion.robot.map.feet):
-        body = next(b for b in motion.robot.map.bodies if b.name == foot.body)
-        position = frames[:, names.index(body.robot_link), :2, 3]
+    for f, link in enumerate(motion.robot.foot_links()):
+        position = frames[:, link, :2, 3]
         planted = motion.planted[:, f]
         start = None
         for t in range(len(planted) + 1):
@@ -119,7 +104,7 @@ def quality(motion: RobotMotion) -> RetargetQuality:
     ratios = steps[:, bounded] / allowed if len(steps) else np.zeros((0, int(bounded.sum())))
     velocity_violations = int(np.sum(ratios > 1 + VELOCITY_SLACK))
     frames, _ = _core.forward_kinematics(robot.model, motion.base_positions, motion.base_rotations, motion.joints)
-    lowest = _sole_heights(motion, frames)
+    lowest = robot.lowest_sole(frames)
     slides = planted_sliding(motion, frames)
     errors = motion.position_errors.ravel()
     return RetargetQuality(
@@ -129,6 +114,15 @@ def quality(motion: RobotMotion) -> RetargetQuality:
         sliding_mean=float(slides.mean()) if len(slides) else 0.0,
         sliding_max=float(slides.max()) if len(slides) else 0.0, planted_intervals=len(slides),
         error_median=float(np.median(errors)), error_p95=float(np.percentile(errors, 95)))
+
+
+def write_robot_trajectory(path: str, robot: Robot, frame_rate: float, joints: np.ndarray, base_positions=None,
+                           base_rotations=None, source: str = "") -> None:
+    """JSON for a .json output, CSV otherwise."""
+    if path.lower().endswith(".json"):
+        write_robot_json(path, robot, frame_rate, joints, base_positions, base_rotations, source=source)
+    else:
+        write_robot_csv(path, robot.joint_names, frame_rate, joints)
 
 
 def write_robot_csv(path, joint_names, frame_rate: float, joints: np.ndarray) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
+import warnings
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -92,6 +93,20 @@ class Robot:
         except _core.CoreError as error:
             raise RobotError(f"{shown(self.map_path)}: {error}") from None
 
+    def foot_links(self) -> list[int]:
+        """The link index of each foot (left, right) in the model's link_names."""
+        names = list(self.model.link_names)
+        links = {b.name: b.robot_link for b in self.map.bodies}
+        return [names.index(links[foot.body]) for foot in self.map.feet]
+
+    def lowest_sole(self, frames: np.ndarray) -> np.ndarray:
+        """(n,) the height of the lowest sole point of either foot in each pose (n, links, 4, 4)."""
+        lowest = np.full(len(frames), np.inf)
+        for foot, link in zip(self.map.feet, self.foot_links()):
+            for point in foot.sole:
+                lowest = np.minimum(lowest, frames[:, link, 2, :3] @ np.asarray(point) + frames[:, link, 2, 3])
+        return lowest
+
     def visuals(self) -> list[MeshVisual]:
         """The mesh visuals of the robot's links, their files resolved (a mesh that cannot be found is left out
         with a warning naming it)."""
@@ -132,8 +147,6 @@ def _origin(element) -> np.ndarray:
 
 
 def mesh_visuals(urdf: str, link_names, base: str) -> list[MeshVisual]:
-    import warnings  # noqa: PLC0415 - only when meshes are drawn
-
     root = ET.fromstring(urdf)
     colors = {}
     for material in root.findall("material"):

@@ -24,24 +24,13 @@ LEAD_IN = 240
 def robot_height(robot: Robot) -> float:
     """Standing height (metres): the highest link origin above the lowest sole point, at rest."""
     frames = _rest_frames(robot)
-    return float(frames[:, 2, 3].max() - _lowest_sole(robot, frames[None])[0])
+    return float(frames[:, 2, 3].max() - robot.lowest_sole(frames[None])[0])
 
 
 def _rest_frames(robot: Robot) -> np.ndarray:
     rest = np.clip(np.zeros((1, len(robot.joint_names))), robot.lower_limits, robot.upper_limits)
     frames, _ = _core.forward_kinematics(robot.model, np.zeros((1, 3)), np.eye(3)[None], rest)
     return frames[0]
-
-
-def _lowest_sole(robot: Robot, frames: np.ndarray) -> np.ndarray:
-    """(n,) the lowest sole point's z of each pose (n, links, 4, 4)."""
-    names = list(robot.model.link_names)
-    lowest = np.full(len(frames), np.inf)
-    for foot in robot.map.feet:
-        link = names.index(next(b.robot_link for b in robot.map.bodies if b.name == foot.body))
-        for point in foot.sole:
-            lowest = np.minimum(lowest, frames[:, link, 2, :3] @ np.asarray(point) + frames[:, link, 2, 3])
-    return lowest
 
 
 def robot_renderer(robot: Robot, **options):
@@ -60,10 +49,8 @@ def robot_heading(robot: Robot) -> float:
     """Where the robot faces at rest (radians about z from x): left of its right foot is its left (iCub's root
     frame looks backward, the others' forward)."""
     frames = _rest_frames(robot)
-    names = list(robot.model.link_names)
-    feet = [frames[names.index(next(b.robot_link for b in robot.map.bodies if b.name == f.body)), :3, 3]
-            for f in robot.map.feet]
-    left = feet[0] - feet[1]
+    left_foot, right_foot = robot.foot_links()
+    left = frames[left_foot, :3, 3] - frames[right_foot, :3, 3]
     forward = np.cross(left, [0.0, 0.0, 1.0])
     return float(np.arctan2(forward[1], forward[0]))
 
@@ -77,7 +64,7 @@ def robot_motion_poses(robot: Robot, joints: np.ndarray, rate: float, label: str
     positions = np.zeros((n, 3)) if base_positions is None else np.asarray(base_positions, float)
     frames, _ = _core.forward_kinematics(robot.model, positions, rotations, np.asarray(joints, float))
     if base_positions is None:
-        lowest = float(_lowest_sole(robot, frames).min())
+        lowest = float(robot.lowest_sole(frames).min())
         positions = positions.copy()
         positions[:, 2] -= lowest
         frames, _ = _core.forward_kinematics(robot.model, positions, rotations, np.asarray(joints, float))
