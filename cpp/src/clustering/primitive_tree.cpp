@@ -109,10 +109,46 @@ void PrimitiveTree::grow(Matrix& distances, const std::vector<double>& to_new) {
     distances = std::move(grown);
 }
 
+bool PrimitiveTree::holds(const Node& node, const Exemplar* exemplar) {
+    return std::any_of(node.members.begin(), node.members.end(),
+                       [exemplar](const ExemplarPtr& m) { return m.get() == exemplar; });
+}
+
+double PrimitiveTree::distance_to_new(const Exemplar& held, const ExemplarPtr& inserted) {
+    const auto [it, fresh] = to_new_.try_emplace(&held, 0.0);
+    if (fresh) it->second = distance_between(held, *inserted);
+    return it->second;
+}
+
+std::pair<int, const Exemplar*> PrimitiveTree::recognized_by_neighbours(const ExemplarPtr& exemplar) {
+    const auto& history = nodes_[0].distance_history;
+    if (settings_.nearest_factor <= 0 || history.empty() || kept_.size() < 3) return {0, nullptr};
+    // The two kept segments nearest to the new one.
+    const Exemplar* first = nullptr;
+    const Exemplar* second = nullptr;
+    double d1 = std::numeric_limits<double>::infinity(), d2 = d1;
+    for (const auto& e : kept_) {
+        if (e == exemplar) continue;
+        const double d = distance_to_new(*e, exemplar);
+        if (d < d1) {
+            second = first, d2 = d1;
+            first = e.get(), d1 = d;
+        } else if (d < d2) {
+            second = e.get(), d2 = d;
+        }
+    }
+    if (!second || d1 > settings_.nearest_factor * settings_.tightness * median(history)) return {0, nullptr};
+    int deepest = 0;  // the deepest group holding both
+    for (size_t n = 1; n < nodes_.size(); ++n)
+        if (nodes_[n].depth > nodes_[deepest].depth && holds(nodes_[n], first) && holds(nodes_[n], second))
+            deepest = static_cast<int>(n);
+    return {deepest, first};
+}
+
 void PrimitiveTree::add_to_pool(Node& node, const ExemplarPtr& exemplar) {
     ++node.revision;
     std::vector<double> to_new;
-    for (const auto& e : node.pool) to_new.push_back(distance_between(*e, *exemplar));
+    for (const auto& e : node.pool) to_new.push_back(distance_to_new(*e, exemplar));
     grow(node.pool_distances, to_new);
     node.distance_history.insert(node.distance_history.end(), to_new.begin(), to_new.end());
     const auto excess = static_cast<long>(node.distance_history.size()) - settings_.distance_history;
@@ -127,7 +163,7 @@ void PrimitiveTree::add_to_pool(Node& node, const ExemplarPtr& exemplar) {
 std::vector<double> PrimitiveTree::add_member(Node& node, const ExemplarPtr& exemplar) {
     ++node.revision;
     std::vector<double> to_new;
-    for (const auto& e : node.members) to_new.push_back(distance_between(*e, *exemplar));
+    for (const auto& e : node.members) to_new.push_back(distance_to_new(*e, exemplar));
     grow(node.member_distances, to_new);
     node.members.push_back(exemplar);
     hmm::Workspace w;
@@ -251,22 +287,28 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
     const ExemplarPtr exemplar = encode(segment, data);
     keep(exemplar);
 
-    // Recognition: every group is a candidate, judged by its distance relative to what it accepts
-    // (accept_factor x its reach). The closest accepting group relative to its reach wins, then the segment moves
-    // down into the closest accepting child while one accepts: the most specific primitive that knows it.
+    // Recognition: by neighbours first (the group whose members are the segment's two nearest segments, the
+    // nearest close enough); else every group is a candidate, judged by its distance relative to what it accepts
+    // (accept_factor x its reach), and the closest accepting group relative to its reach wins. Then the segment
+    // moves down into the closest accepting child while one accepts (recognized by neighbours: the child holding
+    // the nearest, if it accepts): the most specific primitive that knows it.
     std::vector<double> distance(nodes_.size(), 0.0), ratio(nodes_.size(), std::numeric_limits<double>::infinity());
     for (size_t n = 1; n < nodes_.size(); ++n) {
         distance[n] = distance_to_group(*exemplar, nodes_[n]);
         const double reach = settings_.accept_factor * std::max(nodes_[n].radius, nodes_[n].formation_cutoff);
         if (reach > 0 && distance[n] <= reach) ratio[n] = distance[n] / reach;
     }
-    int at = 0;  // the root's ratio is infinite: any accepting group wins over it
-    for (size_t n = 1; n < nodes_.size(); ++n)
-        if (ratio[n] < ratio[at]) at = static_cast<int>(n);
-    while (at != 0) {
+    to_new_.clear();
+    auto [at, nearest] = recognized_by_neighbours(exemplar);
+    if (at == 0)  // the root's ratio is infinite: any accepting group wins over it
+        for (size_t n = 1; n < nodes_.size(); ++n)
+            if (ratio[n] < ratio[at]) at = static_cast<int>(n);
+    while (at != 0) {  // recognized by neighbours, only towards the nearest one
         int next = -1;
         for (int c : nodes_[at].children)
-            if (std::isfinite(ratio[c]) && (next < 0 || distance[c] < distance[next])) next = c;
+            if (std::isfinite(ratio[c]) && (!nearest || holds(nodes_[c], nearest)) &&
+                (next < 0 || distance[c] < distance[next]))
+                next = c;
         if (next < 0) break;
         at = next;
     }
@@ -298,6 +340,7 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
             if (std::find(pool.begin(), pool.end(), exemplar) != pool.end()) placement.node = formed;
         }
     }
+    to_new_.clear();
     enforce_budget();
     return placement;
 }

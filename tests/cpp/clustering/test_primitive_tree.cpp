@@ -138,6 +138,32 @@ TEST(PrimitiveTree, PlacementComparesEveryGroupNotOnlyTheDescent) {
     }
 }
 
+// Group models that accept nothing (accept_factor next to 0): a repetition is still recognized when its two
+// nearest segments are members of one group and the nearest is close enough; without that rule (nearest_factor
+// 0) it is not, and a movement unlike anything shown is not recognized by its neighbours either.
+TEST(PrimitiveTree, ASegmentWhoseTwoNearestSegmentsAreOneGroupsMembersIsRecognizedAsThatGroup) {
+    auto late_placements = [](double nearest_factor) {
+        TreeSettings s = settings();
+        s.accept_factor = 1e-9;
+        s.nearest_factor = nearest_factor;
+        PrimitiveTree tree(s);
+        for (int i = 0; i < 12; ++i) tree.insert(i, movement(i % 2, 500 + i));
+        std::vector<Placement> late;
+        for (int i = 12; i < 16; ++i) late.push_back(tree.insert(i, movement(i % 2, 500 + i)));
+        late.push_back(tree.insert(16, movement(2, 516)));
+        return std::make_pair(std::move(tree), std::move(late));
+    };
+    auto [tree, late] = late_placements(0.5);
+    for (size_t k = 0; k + 1 < late.size(); ++k) {
+        ASSERT_TRUE(late[k].recognized) << "segment " << late[k].segment;
+        for (const auto& m : tree.node(late[k].node).members)
+            if (m->segment != late[k].segment) EXPECT_EQ(m->segment % 2, late[k].segment % 2) << "node " << late[k].node;
+    }
+    EXPECT_FALSE(late.back().recognized) << "a third kind placed in " << late.back().node;
+    auto [plain, unaided] = late_placements(0.0);
+    for (const Placement& p : unaided) EXPECT_FALSE(p.recognized) << "segment " << p.segment;
+}
+
 TEST(PrimitiveTree, ShortSegmentsAreNotLearned) {
     PrimitiveTree tree(settings());
     const Placement p = tree.insert(0, movement(0, 1).topRows(5));

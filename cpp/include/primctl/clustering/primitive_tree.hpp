@@ -7,7 +7,11 @@
 // it moves to the closest child whose distance is within accept_factor x that child's intra-node distance (the
 // largest distance between two of its members, but no less than the cutoff the group was formed with, which a
 // group of three similar members would otherwise undercut), and stops where no child accepts it; it is then
-// placed there. Placement in a non-root node is recognition of that primitive
+// placed there. A segment is also recognized by its neighbours: when the kept segment nearest to it is within
+// nearest_factor x the cutoff a new group at the root is formed with, and it and the second nearest are members
+// of one group, the deepest such group takes the segment whatever its group model's distance (a group model
+// averages its members; a variant close to two of them is still theirs). Placement in a non-root node is
+// recognition of that primitive
 // (the node's group model is retrained with it). After each insertion the node's pool of unassigned
 // exemplars is clustered agglomeratively (complete linkage); a sub-cluster with at least min_group_size members
 // whose diameter is below tightness x the median distance between exemplars that have been in the pool (the
@@ -22,6 +26,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <unordered_map>
 #include <vector>
 
 #include "primctl/common/settings_table.hpp"
@@ -39,7 +44,8 @@ struct TreeSettings {  // each field's meaning and range: its table below
     int retrain_iterations = 5;
     double variance_floor = 0.01;
     double accept_factor = 0.5;
-    double tightness = 0.5;
+    double nearest_factor = 0.5;
+    double tightness = 0.7;
     double redundancy = 0.1;
     int min_group_size = 2;
     int max_exemplars = 20;
@@ -60,6 +66,9 @@ PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
     PRIMCTL_SETTING(variance_floor, {0, 1e6, true}, "of every state's variance, data units squared"),
     PRIMCTL_SETTING(accept_factor, {0, 100, true},
                     "a child accepts a segment within accept_factor x its intra-node distance"),
+    PRIMCTL_SETTING(nearest_factor, {0, 100},
+                    "a group whose members are a segment's two nearest segments recognizes it when the nearest is "
+                    "within nearest_factor x the root's group cutoff (0: only group models recognize)"),
     PRIMCTL_SETTING(tightness, {0, 1, true, true},
                     "a new group's diameter must be below tightness x the pool's median distance"),
     PRIMCTL_SETTING(redundancy, {0, 1},
@@ -147,6 +156,12 @@ private:
     hmm::TrainingSettings training(int states, int iterations) const;
     void retrain(Node& node);
     void add_to_pool(Node& node, const ExemplarPtr& exemplar);
+    // The distance of a held exemplar to the segment being inserted (measured once per insertion).
+    double distance_to_new(const Exemplar& held, const ExemplarPtr& inserted);
+    // The deepest group holding the two kept segments nearest to `exemplar` (0: none, or the nearest is not
+    // within nearest_factor x the root's group cutoff), and the nearest.
+    std::pair<int, const Exemplar*> recognized_by_neighbours(const ExemplarPtr& exemplar);
+    static bool holds(const Node& node, const Exemplar* exemplar);  // among its members
     // Returns the new member's distances to the members before it.
     std::vector<double> add_member(Node& node, const ExemplarPtr& exemplar);
     int form_child(int parent);
@@ -160,6 +175,7 @@ private:
     int dimension_ = -1;
     std::vector<Node> nodes_;
     std::vector<ExemplarPtr> kept_;  // every exemplar some node holds, oldest first
+    std::unordered_map<const Exemplar*, double> to_new_;  // during insert(): distances to the new segment
 };
 
 }  // namespace primctl::clustering
