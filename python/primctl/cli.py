@@ -22,6 +22,7 @@ from primctl.commands.errors import CommandError, Interrupted, LiveError, ignore
 from primctl.config import STREAM_RATES, ConfigError
 from primctl.kb.generation import SMOOTHING_RANGE
 from primctl.kb.store import KnowledgeBaseError
+from primctl.kinematics.lab_frame import UP_AXIS_CHOICES
 from primctl.printable import shown
 
 # Exit statuses (the --help epilog and the README list them): one per kind of failure.
@@ -148,14 +149,26 @@ def _handler(command: str):
     return getattr(importlib.import_module(module), function)
 
 
+def _add_body_options(parser) -> None:
+    """The options of C3D marker input (learn, start, replay, show pose): the body model, its marker set, the
+    file's labels and the lab's up axis."""
+    parser.add_argument("--model", help="URDF body model for markers (default: shipped CMU subject 86)")
+    parser.add_argument("--marker-set", help="marker set of the model: cmu41, plug-in-gait, standard34 (shipped, "
+                                             "for the shipped model) or a TOML file; default: the shipped set "
+                                             "the C3D file's labels match best")
+    parser.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
+    parser.add_argument("--up-axis", choices=UP_AXIS_CHOICES, default="auto",
+                        help="the lab's up axis in C3D files (default auto: as the file says in POINT:Y_SCREEN, "
+                             "else as its markers show)")
+
+
 def _add_marker_options(parser, virtual_help: str) -> None:
     """The options of marker input (learn, start, replay): the body model and virtual markers."""
     parser.add_argument("--virtual-markers", action="store_true", help=virtual_help)
     parser.add_argument("--noise-mm", type=float, default=0.0, help="virtual markers: Gaussian noise (mm)")
     parser.add_argument("--dropout", type=float, default=0.0, help="virtual markers: share of occluded markers")
     parser.add_argument("--seed", type=int, default=0, help="virtual markers: random seed")
-    parser.add_argument("--model", help="URDF body model for markers (default: shipped CMU subject 86)")
-    parser.add_argument("--marker-set", help="marker set (TOML) of the model")
+    _add_body_options(parser)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -185,7 +198,6 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     learn.add_argument("--report", help="JSON report to write")
     _add_marker_options(learn, "turn joint-angle files into markers of the body model first and learn through IK")
-    learn.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
 
     evaluate = sub.add_parser("eval", help="evaluate reports against human labels",
                               description="primctl eval [segments] REPORT... --labels FILE...: boundaries and "
@@ -281,8 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     show_cmd.add_argument("target", nargs="?", help="primitive number, or FILE@FRAME for pose")
     show_cmd.add_argument("--kb", help="knowledge base")
     show_cmd.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png, .gif)")
-    show_cmd.add_argument("--model", help="URDF body model (default: shipped CMU subject 86)")
-    show_cmd.add_argument("--marker-set", help="marker set (TOML) of the model, for C3D poses")
+    _add_body_options(show_cmd)
 
     demo = sub.add_parser("demo", help="learn and evaluate the bundled CMU recordings")
     demo.add_argument("--config", help="TOML configuration")

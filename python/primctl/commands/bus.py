@@ -39,8 +39,10 @@ def cmd_replay(args) -> int:
             raise MocapFormatError(args.file, None, "no LCM message in it (not a bus recording?); nothing published")
     else:
         config = load_config(args.config)
-        sent = replay(bus, open_source(args.file, marker_options(args)), args.prefix, args.speed,
-                      angle_scale=config.input.angle_scale)
+        recording = open_source(args.file, marker_options(args))
+        for line in recording.marker_lines():
+            progress(line)
+        sent = replay(bus, recording, args.prefix, args.speed, angle_scale=config.input.angle_scale)
     progress(f"published {sent} messages in {time.perf_counter() - started:.1f} s on {args.url or 'the default LCM URL'}")
     return 0
 

@@ -11,8 +11,8 @@ import sys
 import time
 
 from primctl import data
-from primctl.commands.common import command_line, refuse_overwriting_inputs, refuse_unrecordable_names, \
-    stop_on_signals
+from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, \
+    refuse_unrecordable_names, stop_on_signals
 from primctl.commands.errors import CommandError
 from primctl.commands.inputs import marker_options
 from primctl.config import load_config
@@ -58,7 +58,8 @@ def _start_isolated(args) -> int:
 def cmd_start(args) -> int:
     refuse_overwriting_inputs([("--source", args.source if args.source != "lcm" else None),
                                ("--config", args.config), ("--model", args.model), ("--marker-set", args.marker_set),
-                               ("--joints-like", args.joints_like)], [("--kb", args.kb)])
+                               ("--label-map", args.label_map), ("--joints-like", args.joints_like)],
+                              [("--kb", args.kb)])
     if args.isolated:
         return _start_isolated(args)
     config = load_config(args.config)
@@ -74,6 +75,8 @@ def cmd_start(args) -> int:
     else:
         recording = open_source(source, markers)  # a damaged recording: MocapFormatError naming it
         body = recording.body
+        for line in recording.marker_lines():
+            progress(line)
     scheme = args.url.partition("://")[0] if args.url else "udpm"
     if scheme not in SHARED_BUS_SCHEMES:  # (after the source is read: what is wrong with it is said first)
         raise CommandError(f"start runs the engine as a process of its own, so it needs a bus both share "

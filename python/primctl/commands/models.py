@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
+from primctl.commands.inputs import body_options
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import load_body
 from primctl.kinematics.markerset import default_marker_set, write_marker_set
@@ -39,8 +42,11 @@ def cmd_model(args) -> int:
 def cmd_show(args) -> int:
     pose_file = args.target.rpartition("@")[0] or args.target if args.what == "pose" and args.target else None
     refuse_overwriting_inputs([("--kb", args.kb), ("--model", args.model), ("--marker-set", args.marker_set),
-                               ("recording", pose_file)], [("-o", args.output)])
-    body = load_body(args.model, args.marker_set) if args.model else None
+                               ("--label-map", args.label_map), ("recording", pose_file)], [("-o", args.output)])
+    markers = body_options(args)
+    # A model without markers draws primitives; a C3D pose without a model or set named takes the shipped set its
+    # labels match. (Part of issue 13 adds a calibrated subject here: it gives the body.)
+    body = load_body(args.model, args.marker_set) if args.model else markers.body() if args.marker_set else None
     try:
         if args.what in ("tree", "graph", "primitive") and not args.kb:
             raise CommandError(f"show {args.what} needs --kb kb.sqlite")
@@ -61,7 +67,10 @@ def cmd_show(args) -> int:
         else:
             if args.target is None:
                 raise CommandError("show pose needs FILE@FRAME, e.g. primctl show pose 86_01.amc@120 -o pose.png")
-            progress(f"wrote {show.show_pose(args.target, args.output, body)}")
+            path, poses = show.show_pose(args.target, args.output, body, markers)
+            for line in poses.notes:
+                progress(line)
+            progress(f"wrote {path}" + _fit_summary(poses))
     except ValueError as error:
         # Bad numbers and formats asked for (the pictures' own checks raise a plain ValueError); the errors of a
         # kind of their own (input, settings, knowledge base, core: subclasses) keep their exit status.
@@ -69,3 +78,15 @@ def cmd_show(args) -> int:
             raise
         raise CommandError(str(error)) from None
     return 0
+
+
+def _fit_summary(poses) -> str:
+    """': marker error median M mm, largest L mm (NAME)' of a pose fitted to markers ('' for joint angles)."""
+    errors = poses.marker_errors()
+    if errors is None or not np.isfinite(errors[0]).any():
+        return ""
+    names = poses.body.marker_names
+    worst = int(np.nanargmax(errors[0]))
+    seen = int(np.isfinite(errors[0]).sum())
+    return (f": {seen} markers, error median {1e3 * float(np.nanmedian(errors[0])):.1f} mm, largest "
+            f"{1e3 * float(errors[0, worst]):.1f} mm ({names[worst]})")

@@ -71,7 +71,7 @@ def cmd_learn(args) -> int:
         ("--label-map", args.label_map)], [("--report", args.report), ("--kb", args.kb)])
     config = load_config(args.config)
     command = command_line("learn")
-    markers = marker_options(args, label_map=args.label_map)
+    markers = marker_options(args)
     started = time.perf_counter()
     if args.kb:
         refuse_unrecordable_names(args.files)

@@ -117,7 +117,9 @@ def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:
 
 
 def learning_report(run, segments) -> dict:
-    """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes, edges."""
+    """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes,
+    edges; and, when C3D files were learned, "marker_sets": {source: {"marker_set", "chosen", "found", "missing",
+    "not_in_set", "prefix", "extra_points", "up_axis", "up_axis_from", "gap_fraction", "gaps"}}."""
     tree, graph = run.tree, run.graph
     nodes = []
     if tree is not None:
@@ -128,7 +130,10 @@ def learning_report(run, segments) -> dict:
                           "depth": node.depth})
     edges = [{"from": e.from_, "to": e.to, "count": e.count, "probability": graph.probability(e.from_, e.to)}
              for e in (graph.edges if graph is not None else [])]
-    return {"segments": [report_segment(s) for s in segments], "nodes": nodes, "edges": edges}
+    report = {"segments": [report_segment(s) for s in segments], "nodes": nodes, "edges": edges}
+    if run.marker_sets:
+        report["marker_sets"] = dict(run.marker_sets)
+    return report
 
 
 def report_segment(s) -> dict:

@@ -10,7 +10,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, skeleton_to_urdf
-from primctl.kinematics.markerset import default_marker_set, read_marker_set
+from primctl.kinematics.markerset import DEFAULT_MARKER_SET, default_marker_set, read_marker_set
 from primctl.kinematics.rotations import euler
 from primctl.mocap import Motion
 from primctl.mocap.asf import ROOT, AsfSkeleton
@@ -23,6 +23,7 @@ class Body:
     model: _core.BodyModel
     source: str
     urdf: str = ""  # the model's URDF text (its visuals are what the skeleton view draws)
+    marker_set: str = ""  # what its markers are: a preset's name (MARKER_SET_FILES) or a marker set file
 
     @property
     def joint_names(self) -> list[str]:
@@ -33,13 +34,27 @@ class Body:
         return [m.name for m in self.model.markers]
 
 
-def load_body(urdf_path, marker_set_path=None) -> Body:
+# The marker sets (primctl.kinematics.markerset.MARKER_SETS) as shipped for the model of subject 86, generated
+# from its ASF.
+MARKER_SET_FILES = {"standard34": "cmu86_markers.toml", "cmu41": "cmu86_cmu41.toml",
+                    "plug-in-gait": "cmu86_plug-in-gait.toml"}
+
+
+def marker_set_path(name_or_path: str) -> str:
+    """A shipped marker set's file by its name (MARKER_SET_FILES), or the path given."""
+    shipped = MARKER_SET_FILES.get(name_or_path)
+    return os.path.join(MODELS, shipped) if shipped else os.fspath(name_or_path)
+
+
+def load_body(urdf_path, marker_set=None) -> Body:
+    """The model of a URDF with a marker set: a shipped one's name (MARKER_SET_FILES) or a TOML file."""
     model = _core.BodyModel.from_urdf_file(os.fspath(urdf_path))
-    if marker_set_path is not None:
-        model.set_markers(read_marker_set(marker_set_path))
+    if marker_set is not None:
+        model.set_markers(read_marker_set(marker_set_path(marker_set)))
     with open(urdf_path, encoding="utf-8") as handle:
         urdf = handle.read()
-    return Body(model=model, source=os.fspath(urdf_path), urdf=urdf)
+    return Body(model=model, source=os.fspath(urdf_path), urdf=urdf,
+                marker_set="" if marker_set is None else os.fspath(marker_set))
 
 
 def body_from_skeleton(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONES, markers=None) -> Body:
@@ -49,9 +64,10 @@ def body_from_skeleton(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BO
     return Body(model=model, source=skeleton.path, urdf=urdf)
 
 
-def default_body() -> Body:
-    """The shipped model of CMU subject 86 (reduced, 48 joints + floating base) with its 34 markers."""
-    return load_body(os.path.join(MODELS, "cmu86.urdf"), os.path.join(MODELS, "cmu86_markers.toml"))
+def default_body(marker_set: str = DEFAULT_MARKER_SET) -> Body:
+    """The shipped model of CMU subject 86 (reduced, 48 joints + floating base) with a shipped marker set (by
+    default its own 34 markers)."""
+    return load_body(os.path.join(MODELS, "cmu86.urdf"), marker_set)
 
 
 @dataclasses.dataclass

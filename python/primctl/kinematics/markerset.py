@@ -76,27 +76,56 @@ def rest_geometry(skeleton: AsfSkeleton) -> dict[str, tuple[np.ndarray, np.ndarr
     return out
 
 
-# (name, link, where on the bone (0 start .. 1 end), left, up, forward offsets in metres; "side" markers are
-# mirrored: L uses +left, R uses -left on the l/r bone)
-_BODY = [
-    ("FHD", "head", 0.6, 0.07, 0.0, 0.08), ("BHD", "head", 0.6, 0.07, 0.0, -0.08),
-    ("SHO", "clavicle", 1.0, 0.0, 0.05, 0.0), ("ELB", "humerus", 1.0, 0.0, 0.0, -0.04),
-    ("WRA", "wrist", 0.0, 0.0, 0.0, 0.035), ("WRB", "wrist", 0.0, 0.0, 0.0, -0.035),
-    ("FIN", "hand", 1.0, 0.0, 0.02, 0.0), ("THI", "femur", 0.5, 0.07, 0.0, 0.0),
-    ("KNE", "femur", 1.0, 0.055, 0.0, 0.0), ("TIB", "tibia", 0.5, 0.055, 0.0, 0.0),
-    ("ANK", "tibia", 1.0, 0.045, 0.0, 0.0), ("HEE", "foot", 0.0, 0.0, -0.03, -0.07),
-    ("TOE", "foot", 1.0, 0.0, 0.02, 0.0),
-]
-_TRUNK = [
-    ("C7", "thorax", 1.0, 0.0, 0.0, -0.08), ("T10", "upperback", 0.5, 0.0, 0.0, -0.11),
-    ("CLAV", "thorax", 1.0, 0.0, -0.02, 0.07), ("STRN", "thorax", 0.4, 0.0, 0.0, 0.12),
-]
-_PELVIS = [("ASI", 0.11, 0.06, 0.11), ("PSI", 0.05, 0.09, -0.1)]  # left, up, forward from the root
+# Where each marker of the sets below sits, generically (a subject calibration fits them to a person).
+# Side markers (L and R, mirrored: L uses +left, R uses -left on the l/r bone): bone, where on it (0 start ..
+# 1 end), left, up, forward offsets in metres in the rest pose (arms out, palms down).
+_SIDE = {
+    "FHD": ("head", 0.6, 0.07, 0.0, 0.08), "BHD": ("head", 0.6, 0.07, 0.0, -0.08),
+    "SHO": ("clavicle", 1.0, 0.0, 0.05, 0.0), "UPA": ("humerus", 0.5, 0.0, 0.035, -0.03),
+    "ELB": ("humerus", 1.0, 0.0, 0.0, -0.04), "FRM": ("radius", 0.5, 0.0, 0.03, -0.03),
+    "WRA": ("wrist", 0.0, 0.0, 0.0, 0.035), "WRB": ("wrist", 0.0, 0.0, 0.0, -0.035),
+    "FIN": ("hand", 1.0, 0.0, 0.02, 0.0), "THI": ("femur", 0.5, 0.07, 0.0, 0.0),
+    "KNE": ("femur", 1.0, 0.055, 0.0, 0.0), "TIB": ("tibia", 0.5, 0.055, 0.0, 0.0),
+    "SHN": ("tibia", 0.4, 0.05, 0.0, 0.02), "ANK": ("tibia", 1.0, 0.045, 0.0, 0.0),
+    "HEE": ("foot", 0.0, 0.0, -0.03, -0.07), "TOE": ("foot", 1.0, 0.0, 0.02, 0.0),
+    "MT5": ("foot", 0.8, 0.045, 0.0, 0.0),
+}
+# Trunk markers: bone, where, left, up, forward (RBAK / RBAC: the marker on the right scapula).
+_TRUNK = {
+    "C7": ("thorax", 1.0, 0.0, 0.0, -0.08), "T10": ("upperback", 0.5, 0.0, 0.0, -0.11),
+    "CLAV": ("thorax", 1.0, 0.0, -0.02, 0.07), "STRN": ("thorax", 0.4, 0.0, 0.0, 0.12),
+    "RBAK": ("thorax", 0.3, -0.08, 0.0, -0.10), "RBAC": ("thorax", 0.3, -0.08, 0.0, -0.10),
+}
+# Pelvis markers on the root (L and R, mirrored): left, up, forward from the root. CMU's front and back waist
+# markers (FWT, BWT) sit like the iliac spines' (ASI, PSI), the back ones further out.
+_PELVIS = {"ASI": (0.11, 0.06, 0.11), "PSI": (0.05, 0.09, -0.1), "FWT": (0.11, 0.06, 0.11),
+           "BWT": (0.08, 0.08, -0.1)}
 
 
-def default_marker_set(skeleton: AsfSkeleton) -> list[_core.Marker]:
-    """34 markers placed like a standard full-body set (head, trunk, shoulders, elbows, wrists, hands, pelvis,
-    thighs, knees, shins, ankles, heels, toes), computed from the skeleton's rest geometry."""
+def _sides(*suffixes) -> list[str]:
+    return [side + suffix for side in "LR" for suffix in suffixes]
+
+
+# The marker sets by name, each in its own order: primctl's own 34 markers (what virtual markers are made of),
+# the CMU Graphics Lab's 41 and Vicon's Plug-in Gait full body (39, with the upper arm and forearm markers).
+MARKER_SETS = {
+    "standard34": (_sides("FHD", "BHD", "SHO", "ELB", "WRA", "WRB", "FIN", "THI", "KNE", "TIB", "ANK", "HEE", "TOE")
+                   + ["C7", "T10", "CLAV", "STRN"] + _sides("ASI", "PSI")),
+    "cmu41": (_sides("FHD", "BHD") + ["C7", "T10", "CLAV", "STRN", "RBAC"]
+              + _sides("SHO", "UPA", "ELB", "FRM", "WRA", "WRB", "FIN") + _sides("FWT") + _sides("BWT")
+              + _sides("THI", "KNE", "SHN", "ANK", "HEE", "TOE", "MT5")),
+    "plug-in-gait": (_sides("FHD", "BHD") + ["C7", "T10", "CLAV", "STRN", "RBAK"]
+                     + _sides("SHO", "UPA", "ELB", "FRM", "WRA", "WRB", "FIN") + _sides("ASI") + _sides("PSI")
+                     + _sides("THI", "KNE", "TIB", "ANK", "HEE", "TOE")),
+}
+DEFAULT_MARKER_SET = "standard34"
+
+
+def marker_set(skeleton: AsfSkeleton, name: str) -> list[_core.Marker]:
+    """The markers of MARKER_SETS[name] placed on the skeleton (computed from its rest geometry), in the set's
+    order."""
+    if name not in MARKER_SETS:
+        raise MarkerSetError(f"no marker set named '{name}' (known: {', '.join(MARKER_SETS)})")
     geometry = rest_geometry(skeleton)
     left = geometry["lhipjoint"][1] - geometry["rhipjoint"][1]
     left /= np.linalg.norm(left)
@@ -115,14 +144,36 @@ def default_marker_set(skeleton: AsfSkeleton) -> list[_core.Marker]:
         return start + where * (end - start)
 
     markers = []
-    for side, sign in (("L", 1.0), ("R", -1.0)):
-        for name, bone, where, l, u, f in _BODY:
+    for full in MARKER_SETS[name]:
+        side, sign, suffix = full[0], 1.0 if full[0] == "L" else -1.0, full[1:]
+        if suffix in _PELVIS and side in "LR":
+            l, u, f = _PELVIS[suffix]
+            markers.append(marker(full, ROOT, sign * l * left + u * up + f * forward))
+        elif suffix in _SIDE and side in "LR":
+            bone, where, l, u, f = _SIDE[suffix]
             link = "head" if bone == "head" else side.lower() + bone
-            world = along(link, where) + sign * l * left + u * up + f * forward
-            markers.append(marker(side + name, link, world))
-    for name, link, where, l, u, f in _TRUNK:
-        markers.append(marker(name, link, along(link, where) + l * left + u * up + f * forward))
-    for side, sign in (("L", 1.0), ("R", -1.0)):
-        for name, l, u, f in _PELVIS:
-            markers.append(marker(side + name, ROOT, sign * l * left + u * up + f * forward))
+            markers.append(marker(full, link, along(link, where) + sign * l * left + u * up + f * forward))
+        else:
+            bone, where, l, u, f = _TRUNK[full]
+            markers.append(marker(full, bone, along(bone, where) + l * left + u * up + f * forward))
     return markers
+
+
+def default_marker_set(skeleton: AsfSkeleton) -> list[_core.Marker]:
+    """34 markers placed like a standard full-body set (head, trunk, shoulders, elbows, wrists, hands, pelvis,
+    thighs, knees, shins, ankles, heels, toes), computed from the skeleton's rest geometry."""
+    return marker_set(skeleton, DEFAULT_MARKER_SET)
+
+
+def choose_marker_set(names) -> str:
+    """The set of MARKER_SETS that the names (a file's marker labels) match best: the most of its markers found,
+    then the fewest of its markers missing (a file of primctl's own 34 markers is also all of Plug-in Gait's but
+    five), then the order of MARKER_SETS. Names are compared ignoring case."""
+    have = {str(n).casefold() for n in names}
+
+    def rank(item):
+        order, (name, members) = item
+        found = sum(1 for m in members if m.casefold() in have)
+        return (found, found - len(members), -order)
+
+    return max(enumerate(MARKER_SETS.items()), key=rank)[1][0]

@@ -1,15 +1,25 @@
-"""C3D marker files (read with the `c3d` package from PyPI) as marker streams for a marker set.
+"""C3D marker files (read with the `c3d` package from PyPI): their points as they are, and as the markers of a
+marker set.
 
-Labels are matched to the marker set's names exactly, or after dropping a `Subject:` prefix and surrounding
-spaces, or through an explicit label map {c3d label: marker name}. Markers of the set that the file lacks are
-occluded throughout; points with a negative residual (the C3D convention for "not seen") are occluded in that
-frame. Positions become metres from the file's POINT:UNITS.
+What real files hold, and how it is read:
+- Gaps: a sample is missing when its residual word is negative (the C3D convention, Vicon) or when it lies at
+  exactly (0, 0, 0) (some Qualisys exports mark a gap so, with a residual that decodes as valid): both NaN.
+- Units: POINT:UNITS holds one unit for every point, or one per point; positions become metres.
+- Points that are not markers: the outputs a file lists by kind (POINT:ANGLES, FORCES, MOMENTS, POWERS,
+  SCALARS, REACTIONS, MODELED_MARKERS), points whose unit is not a length (angles in degrees), Plug-in Gait's
+  segment frames (PELO, LFEA, ...: a segment code and O, A, L or P), unlabelled points (`*12`, `uname*3`).
+- Labels: the part after the last ':' (`male:LFHD`, `Subject:LFHD`), then a prefix every marker label shares
+  when it ends in a separator (`Subject_LFHD`, `S01-LFHD`, `Bob LFHD`); matched to the set's names ignoring
+  case. A label map {C3D label: marker name} renames first; an entry naming a label the file lacks, or a
+  marker the set lacks, is refused (a typo would otherwise lose that marker without a word).
+- The lab's up axis, where the file says it: POINT:Y_SCREEN (the axis drawn upwards, '+Z' for most labs).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import warnings
 
 import numpy as np
@@ -17,15 +27,34 @@ import numpy as np
 from primctl.mocap.errors import MocapFormatError, check_frame_rate, warn_input
 
 UNIT_SCALE = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "dm": 0.1}
+# Units of points that are computed quantities, not positions (Plug-in Gait's angles, forces, moments, powers).
+NON_LENGTH_UNITS = {"deg", "rad", "n", "nm", "nmm", "w", "mw", "w/kg", "n/kg", "nmm/kg", "nm/kg", "%"}
+# The POINT parameters that list points of a kind that is not a marker (Vicon Nexus, Plug-in Gait).
+NON_MARKER_KINDS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS", "MODELED_MARKERS")
+# Plug-in Gait's segment frames: each segment's origin (O) and a point along its anterior (A), lateral (L) and
+# proximal (P) axes, stored as points beside the markers.
+PLUG_IN_GAIT_SEGMENTS = ("PEL", "HED", "TRX", "LFE", "RFE", "LTI", "RTI", "LFO", "RFO", "LTO", "RTO", "LCL",
+                         "RCL", "LHU", "RHU", "LRA", "RRA", "LHN", "RHN")
+_SEGMENT_FRAME = re.compile(f"^({'|'.join(PLUG_IN_GAIT_SEGMENTS)})[OALP]$")
+_UNLABELLED = re.compile(r"^(\*\d*|uname\*\d+|unlabell?ed.*)$", re.IGNORECASE)
+PREFIX_SEPARATORS = "_-. "
+AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
 @dataclasses.dataclass
-class MarkerRecording:
+class C3dPoints:
+    """The marker points of a C3D file, as the lab recorded them."""
+
     path: str
-    names: list[str]          # the marker set's names, in its order
-    positions: np.ndarray     # (n, M, 3) metres, NaN where occluded
+    labels: list[str]          # the marker points' labels as the file writes them (padding removed), file order
+    names: list[str]           # their names (prefix stripped)
+    positions: np.ndarray      # (n, len(names), 3) metres in the lab's frame, NaN in gaps
     frame_rate: float
-    unmatched_labels: list[str]
+    prefix: str                # what was stripped before each name ("" none, "male:" ...)
+    extra: list[str]           # labels of the points that are not markers (outputs, unlabelled)
+    up_axis: str | None        # what the file says points up ('+z'), None when it does not say
+    gaps: dict[str, np.ndarray]  # per marker point, its gap samples by how the file marks them:
+                                 # "negative residual", "zero position"
 
     @property
     def name(self) -> str:
@@ -35,25 +64,147 @@ class MarkerRecording:
         return self.positions.shape[0]
 
 
-def _clean(label: str) -> str:
-    label = label.strip()
-    return label.split(":", 1)[1].strip() if ":" in label else label
+@dataclasses.dataclass
+class MarkerRecording:
+    path: str
+    names: list[str]          # the marker set's names, in its order
+    positions: np.ndarray     # (n, M, 3) metres in the lab's frame, NaN where occluded
+    frame_rate: float
+    unmatched_labels: list[str]   # names of the file's marker points that are no marker of the set
+    found: list[str]          # the set's markers the file has (in the set's order)
+    missing: list[str]        # the set's markers it lacks
+    up_axis: str | None       # as C3dPoints.up_axis
+    gaps: dict[str, int]      # as C3dPoints.gaps, over the set's markers
+
+    @property
+    def name(self) -> str:
+        return os.path.basename(self.path).split(".")[0]
+
+    def __len__(self) -> int:
+        return self.positions.shape[0]
+
+    def gap_fraction(self) -> float:
+        """The share of the found markers' samples that are gaps."""
+        found = np.isin(self.names, self.found)
+        if not found.any() or len(self) == 0:
+            return 0.0
+        return float(np.isnan(self.positions[:, found, 0]).mean())
 
 
-def read_c3d(path, marker_names: list[str], label_map: dict[str, str] | None = None) -> MarkerRecording:
+def _strings(parameter) -> list[str]:
+    """A string parameter's entries, padding removed ([] when it holds none)."""
+    try:
+        values = parameter.string_array
+    except (AttributeError, ValueError, TypeError, IndexError):
+        return []
+    return [str(v).strip() for v in np.ravel(values)]
+
+
+def _point_labels(reader, count: int) -> list[str] | None:
+    """POINT:LABELS followed by LABELS2, LABELS3, ... (files of more than 255 points), one per point; None when
+    the file has no POINT:LABELS. Points beyond the labels get the unlabelled name `*k`."""
+    first = reader.get("POINT:LABELS")
+    if first is None:
+        return None
+    labels = _strings(first)
+    more = 2
+    while len(labels) < count and reader.get(f"POINT:LABELS{more}") is not None:
+        labels += _strings(reader.get(f"POINT:LABELS{more}"))
+        more += 1
+    labels = labels[:count]
+    return labels + [f"*{k}" for k in range(len(labels), count)]
+
+
+def _point_units(path, reader, labels: list[str]) -> list[str]:
+    """The unit of every point: POINT:UNITS holds one for all of them or one per point (default mm)."""
+    parameter = reader.get("POINT:UNITS")
+    units = [u.lower() for u in _strings(parameter)] if parameter is not None else []
+    units = [u for u in units if u] or ["mm"]
+    if len(units) == 1:
+        return units * len(labels)
+    if len(units) == len(labels):
+        return units
+    if len(set(units)) == 1:
+        return [units[0]] * len(labels)
+    raise MocapFormatError(path, None, f"POINT:UNITS holds {len(units)} different units ({', '.join(units[:6])}...) "
+                                       f"for {len(labels)} points: give one, or one per point")
+
+
+def _stated_up_axis(reader) -> str | None:
+    """POINT:Y_SCREEN as '+z', '-y', ...: the lab axis its software draws upwards."""
+    parameter = reader.get("POINT:Y_SCREEN")
+    values = _strings(parameter) if parameter is not None else []
+    text = values[0].lower().replace(" ", "") if values else ""
+    text = text if text[:1] in "+-" else "+" + text
+    return text if text in AXES else None
+
+
+def _non_markers(reader, labels: list[str], units: list[str]) -> set[int]:
+    """The points that are not markers (see the module's notes)."""
+    listed = set()
+    for kind in NON_MARKER_KINDS:
+        parameter = reader.get(f"POINT:{kind}")
+        if parameter is not None:
+            listed |= set(_strings(parameter)) - {""}
+    return {k for k, (label, unit) in enumerate(zip(labels, units))
+            if not label or label in listed or unit in NON_LENGTH_UNITS or _UNLABELLED.match(label)
+            or _SEGMENT_FRAME.match(label)}
+
+
+def common_prefix(labels: list[str]) -> str:
+    """The prefix all labels share up to and including a separator (PREFIX_SEPARATORS) and that leaves every
+    label a name: 'Subject_' of Subject_LFHD, Subject_RFHD; '' when they share none (LKNE, LANK share 'L',
+    which is part of the names)."""
+    if len(labels) < 2:
+        return ""
+    prefix = os.path.commonprefix(labels)
+    cut = max(prefix.rfind(s) for s in PREFIX_SEPARATORS)
+    prefix = prefix[:cut + 1]
+    return prefix if prefix and all(len(label) > len(prefix) for label in labels) else ""
+
+
+def marker_names(labels: list[str]) -> tuple[list[str], str]:
+    """The names of marker labels, and the prefix they shared: the part after the last ':' (`male:LFHD`), then
+    the prefix common to all (common_prefix)."""
+    before = {label.rpartition(":")[0] for label in labels}
+    after_colon = [label.rpartition(":")[2].strip() for label in labels]
+    shared = common_prefix(after_colon)
+    colon = before.pop() + ":" if len(before) == 1 and "" not in before else ""
+    return [name[len(shared):] for name in after_colon], colon + shared
+
+
+def read_c3d_points(path) -> C3dPoints:
+    """The marker points of a C3D file (every frame), or MocapFormatError naming the file and what is wrong."""
     import c3d  # heavy (about 0.4 s): imported by C3D input only
 
     path = os.fspath(path)
-    expected = None
     try:
         with open(path, "rb") as handle, warnings.catch_warnings(record=True) as noted:
             warnings.simplefilter("always")  # the package's own warnings: said once, below, in our words
             reader = c3d.Reader(handle)
-            labels = [str(label) for label in reader.point_labels]
-            units = reader.get("POINT:UNITS").string_value.strip().lower() if reader.get("POINT:UNITS") else "mm"
+            count = int(reader.point_used)
+            if count <= 0:
+                raise MocapFormatError(path, None, "holds no points (POINT:USED is 0): a C3D file of markers "
+                                                   "is needed")
+            labels = _point_labels(reader, count)
+            if labels is None:
+                raise MocapFormatError(path, None, f"has no POINT:LABELS parameter: its {count} points have no "
+                                                   f"names, so none can be told to be a marker")
+            units = _point_units(path, reader, labels)
+            skipped = _non_markers(reader, labels, units)
+            kept = [k for k in range(count) if k not in skipped]
+            for k in kept:
+                if units[k] not in UNIT_SCALE:
+                    raise MocapFormatError(path, None, f"POINT:UNITS is '{units[k]}' for point {labels[k]}, "
+                                                       f"expected one of {sorted(UNIT_SCALE)}")
             rate = reader.point_rate
-            expected = int(reader.last_frame) - int(reader.first_frame) + 1
-            frames = [points[:, :4].copy() for _, points, _ in reader.read_frames()]
+            up_axis = _stated_up_axis(reader)
+            expected = max(0, int(reader.last_frame) - int(reader.first_frame) + 1)
+            raw = []
+            for _, points, _ in reader.read_frames():
+                raw.append(points[kept, :4].astype(np.float32))
+    except MocapFormatError:
+        raise
     except OSError as error:
         raise MocapFormatError(path, None, f"cannot read ({error.strerror or error})") from error
     except MemoryError:
@@ -64,51 +215,102 @@ def read_c3d(path, marker_names: list[str], label_map: dict[str, str] | None = N
         raise MocapFormatError(path, None, f"not a readable C3D file ({type(error).__name__}: {error})") from None
     del noted
     rate = check_frame_rate(path, None, rate, "POINT:RATE")
-    if units not in UNIT_SCALE:
-        raise MocapFormatError(path, None, f"POINT:UNITS is '{units}', expected one of {sorted(UNIT_SCALE)}")
-    if not frames:
+    if not raw:
         raise MocapFormatError(path, None, "no point frames")
-    label_map = dict(label_map or {})
+    if not kept:
+        raise MocapFormatError(path, None, f"none of its {count} points is a marker (all are computed outputs or "
+                                           f"unlabelled: {', '.join(labels[:6])}...)")
+    if len(raw) < expected:
+        warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds {len(raw)}; "
+                               f"read those {len(raw)}")
+    data = np.stack(raw)  # (n, kept, 4): x, y, z, residual
+    scale = np.array([UNIT_SCALE[units[k]] for k in kept])
+    positions = data[:, :, :3].astype(np.float64) * scale[None, :, None]
+    negative = data[:, :, 3] < 0
+    zero = ~negative & np.all(data[:, :, :3] == 0.0, axis=2)
+    positions[negative | zero] = np.nan
+    names, prefix = marker_names([labels[k] for k in kept])
+    return C3dPoints(path=path, labels=[labels[k] for k in kept], names=names, positions=positions,
+                     frame_rate=rate, prefix=prefix, extra=[labels[k] for k in sorted(skipped)], up_axis=up_axis,
+                     gaps={"negative residual": negative.sum(axis=0), "zero position": zero.sum(axis=0)})
+
+
+def _listed(names, limit: int = 12) -> str:
+    names = list(names)
+    return ", ".join(names[:limit]) + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
+def check_label_map(points: C3dPoints, marker_names_: list[str], label_map: dict[str, str], source: str) -> None:
+    """MocapFormatError (naming the label map `source`) for an entry whose label the file does not have
+    (listing the labels it has) or whose marker the set does not have (listing the set's)."""
+    known = {label.casefold() for label in points.labels} | {name.casefold() for name in points.names}
+    extra = {label.casefold() for label in points.extra}
+    markers = {name.casefold() for name in marker_names_}
+    for label, marker in label_map.items():
+        if label.strip().casefold() in extra:
+            raise MocapFormatError(source, None, f"[labels] \"{label}\" is a point of {points.path} that is not a "
+                                                 f"marker (a computed output or unlabelled)")
+        if label.strip().casefold() not in known:
+            raise MocapFormatError(source, None, f"[labels] \"{label}\" is not a label of {points.path} (it has "
+                                                 f"{_listed(points.names, 60)})")
+        if marker.strip().casefold() not in markers:
+            raise MocapFormatError(source, None, f"[labels] \"{label}\" = \"{marker}\": the marker set has no "
+                                                 f"marker {marker} (it has {_listed(marker_names_, 60)})")
+
+
+def mapped_names(points: C3dPoints, label_map: dict[str, str] | None = None) -> list[str]:
+    """The marker points' names after the label map (its keys: a label as written, or its name)."""
+    renamed = {label.strip().casefold(): marker.strip() for label, marker in (label_map or {}).items()}
+    return [renamed.get(label.casefold(), renamed.get(name.casefold(), name))
+            for label, name in zip(points.labels, points.names)]
+
+
+def match_markers(points: C3dPoints, marker_names_: list[str], label_map: dict[str, str] | None = None
+                  ) -> MarkerRecording:
+    """The file's marker points as the set's markers, in the set's order (NaN for the markers it lacks)."""
+    by_name = {name.casefold(): m for m, name in enumerate(marker_names_)}
     column = {}
     unmatched = []
-    for k, label in enumerate(labels):
-        name = label_map.get(label.strip(), label_map.get(_clean(label), _clean(label)))
-        if name in marker_names and name not in column:
-            column[name] = k
+    for k, (label, target) in enumerate(zip(points.labels, mapped_names(points, label_map))):
+        m = by_name.get(target.casefold())
+        if m is not None and m not in column:
+            column[m] = k
         else:
-            unmatched.append(label.strip())
+            unmatched.append(points.names[k])
     if not column:
-        raise MocapFormatError(path, None, f"none of its {len(labels)} labels ({', '.join(labels[:6])}...) is a marker "
-                               f"of the set ({', '.join(marker_names[:6])}...); give a label map")
-    data = np.stack(frames)  # (n, points, 4)
-    positions = np.full((len(data), len(marker_names), 3), np.nan)
-    for m, name in enumerate(marker_names):
-        k = column.get(name)
-        if k is None:
-            continue
-        xyz = data[:, k, :3] * UNIT_SCALE[units]
-        unseen = data[:, k, 3] < 0
-        xyz[unseen] = np.nan
-        positions[:, m] = xyz
-    if expected is not None and len(frames) < expected:
-        warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds {len(frames)}; "
-                               f"read those {len(frames)}")
+        raise MocapFormatError(points.path, None, f"none of its {len(points.names)} labels "
+                                                  f"({', '.join(points.names[:6])}...) is a marker of the set "
+                                                  f"({', '.join(marker_names_[:6])}...); give a label map")
+    positions = np.full((len(points), len(marker_names_), 3), np.nan)
+    for m, k in column.items():
+        positions[:, m] = points.positions[:, k]
+    found = [name for m, name in enumerate(marker_names_) if m in column]
+    missing = [name for m, name in enumerate(marker_names_) if m not in column]
     seen = np.isfinite(positions).all(axis=2).any(axis=0)
-    unseen = [name for name, ok in zip(marker_names, seen) if not ok]
+    unseen = [name for m, name in enumerate(marker_names_) if not seen[m]]  # missing, or never seen
     if unseen:
-        listed = ", ".join(unseen[:8]) + (f" and {len(unseen) - 8} more" if len(unseen) > 8 else "")
-        warn_input(path, None, f"{len(unseen)} marker{'s' if len(unseen) > 1 else ''} of the set without a position "
-                               f"in any of the {len(frames)} frames: {listed}")
-    return MarkerRecording(path=path, names=list(marker_names), positions=positions, frame_rate=rate,
-                           unmatched_labels=unmatched)
+        warn_input(points.path, None, f"{len(unseen)} marker{'s' if len(unseen) > 1 else ''} of the set without a "
+                                      f"position in any of the {len(points)} frames: {_listed(unseen, 8)}")
+    columns = list(column.values())
+    gaps = {kind: int(counts[columns].sum()) for kind, counts in points.gaps.items()}
+    return MarkerRecording(path=points.path, names=list(marker_names_), positions=positions,
+                           frame_rate=points.frame_rate, unmatched_labels=unmatched, found=found, missing=missing,
+                           up_axis=points.up_axis, gaps=gaps)
 
 
-def write_c3d(path, names: list[str], positions_m: np.ndarray, frame_rate: float) -> None:
-    """Writes markers (n, M, 3 metres, NaN = occluded) as a C3D file in millimetres (for tests and exports)."""
+def read_c3d(path, marker_names_: list[str], label_map: dict[str, str] | None = None) -> MarkerRecording:
+    """A C3D file's markers as those of a marker set (read_c3d_points, then match_markers)."""
+    return match_markers(read_c3d_points(path), marker_names_, label_map)
+
+
+def write_c3d(path, names: list[str], positions_m: np.ndarray, frame_rate: float, up_axis: str = "+y") -> None:
+    """Writes markers (n, M, 3 metres, NaN = occluded) as a C3D file in millimetres (for tests and exports),
+    saying which axis points up (POINT:Y_SCREEN): primctl's model frame is Y up."""
     import c3d  # heavy (about 0.4 s): imported by C3D output only
 
     writer = c3d.Writer(point_rate=float(frame_rate), point_units="mm  ")
     writer.set_point_labels(names)
+    writer.set_screen_axis(X="+X" if up_axis[1] != "x" else "+Y", Y=up_axis.upper())
     frames = []
     for frame in positions_m:
         points = np.zeros((len(names), 5), dtype=np.float32)
@@ -118,4 +320,17 @@ def write_c3d(path, names: list[str], positions_m: np.ndarray, frame_rate: float
         frames.append((points, np.zeros((0, 0), dtype=np.float32)))
     writer.add_frames(frames)
     with open(path, "wb") as handle:
+        writer.write(handle)
+
+
+def trim_c3d(source, target, frames: int) -> None:
+    """Writes the first `frames` frames of a C3D file with all its parameters, analog data included (how the
+    bundled real captures were made from the full takes)."""
+    import c3d  # heavy (about 0.4 s): imported by C3D output only
+
+    with open(source, "rb") as handle, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        writer = c3d.Writer.from_reader(c3d.Reader(handle), "copy")
+    del writer._frames[frames:]  # the package's own frame list: it has no public way to drop frames
+    with open(target, "wb") as handle:
         writer.write(handle)

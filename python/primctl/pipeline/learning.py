@@ -73,6 +73,7 @@ class LearningRun:
         self.events: list[dict] = []
         self.next_segment = first_segment
         self.ik_rms: dict[str, np.ndarray] = {}  # per marker source: IK marker RMS of every frame (metres)
+        self.marker_sets: dict[str, dict] = {}  # per C3D source: its marker set, markers found and missing, gaps
 
     def learner_for(self, motion: Motion) -> _core.Learner:
         settings = learner_settings(motion, self.config)

@@ -63,7 +63,8 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
     knowledge base is open for writing (its one writer) until the caller closes it, or until a failure, which
     closes it (what was saved before stays). fresh: it is emptied first (under its lock)."""
     markers = markers or MarkerOptions()
-    body = markers.body() if any(needs_body(p, markers) for p in paths) else None
+    # One body for all the files, unless each C3D file gets the marker set its labels match
+    body = markers.body() if any(needs_body(p, markers) for p in paths) and not markers.chooses_marker_set else None
     kb = None
     if kb_path is not None:
         kb = open_knowledge_base(kb_path, create=True, fresh=fresh)
@@ -91,6 +92,11 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
     for index, path in enumerate(paths, start=1):
         recording = open_source(path, markers, asf=asf, body=body, bus=False)
         source = os.fspath(path)
+        if recording.marker_summary is not None:
+            run.marker_sets[source] = recording.marker_summary
+            if not quiet:
+                for line in recording.marker_lines():
+                    print(line, file=sys.stderr, flush=True)
         settings = _segmenter_settings(recording, config)
         names = _kept_channels(recording, config)
         if kb is not None:

@@ -24,14 +24,16 @@ def needs_body(path, markers: MarkerOptions) -> bool:
 def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=None, bus: bool = True):
     """The input at `path`, by its name: a recording of the bus as a LogSource (bus=False: refused, for the
     offline pipeline, which learns from files), anything else as a Recording (`asf`: the skeleton of an AMC
-    file). Marker input is solved on `body`, by default markers.body(), loaded only when the input needs it."""
+    file). Marker input is solved on `body`, by default markers.body(), loaded only when the input needs it (for a
+    C3D file without a model or marker set named: the shipped set its labels match best)."""
     markers = markers or MarkerOptions()
     log = is_bus_recording(path)
     if log and not bus:
         raise MocapFormatError(os.fspath(path), None, "a recording of the bus: offline learning reads AMC, BVH "
                                                       "or C3D files; replay it into the engine with "
                                                       "primctl start --source")
-    if body is None and (log or needs_body(path, markers)):
+    c3d_chooses = markers.chooses_marker_set and os.fspath(path).lower().endswith(".c3d")
+    if body is None and (log or needs_body(path, markers)) and not c3d_chooses:  # (else: by the file's labels)
         body = markers.body()
     if log:
         return LogSource(path, body=body)

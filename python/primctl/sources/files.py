@@ -7,27 +7,28 @@ import os
 
 from primctl.data import CMU
 from primctl.kinematics.body import motion_configurations
+from primctl.kinematics.lab_frame import resolve_up_axis, to_model_frame
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_asf, read_motion
-from primctl.mocap.c3d_file import read_c3d
+from primctl.mocap.c3d_file import check_label_map, mapped_names, match_markers, read_c3d_points
 from primctl.pipeline.segmentation import ik_channel_names
 from primctl.sources.markers import MarkerOptions
 
 
 class Recording:
     """One input file, as the learner and the replay see it: joint angles (`motion`), or markers (`markers`,
-    frames x markers x 3 metres, NaN where occluded, solved on `body` by the IK)."""
+    frames x markers x 3 metres in the model's frame, NaN where occluded, solved on `body` by the IK). A C3D
+    file without a body given gets the one `markers` makes for its labels; `marker_summary` says which set,
+    which of its markers were found and missing, the lab's up axis and the gaps."""
 
     def __init__(self, path, markers: MarkerOptions, asf=None, body=None):
         self.path = os.fspath(path)
         self.markers = None
+        self.marker_summary = None
         self.body = body
         lower = self.path.lower()
         if lower.endswith(".c3d"):
-            recording = read_c3d(self.path, self.body.marker_names, markers.labels())
-            self.markers, self.frame_rate, self.frames = recording.positions, recording.frame_rate, len(recording)
-            self.name = recording.name
-            self.channel_names = ik_channel_names(self.body.joint_names)
+            self._read_c3d(markers)
             return
         motion = read_motion(self.path, skeleton=asf)
         self.name, self.frame_rate, self.frames = motion.name, motion.frame_rate, len(motion)
@@ -43,3 +44,42 @@ class Recording:
             self.motion = motion
             self.channel_names = list(motion.channel_names)
         self.root_joint = getattr(motion, "root_joint", "root")
+
+    def _read_c3d(self, markers: MarkerOptions) -> None:
+        points = read_c3d_points(self.path)
+        label_map = markers.labels()
+        chosen = self.body is None and markers.chooses_marker_set
+        if self.body is None:
+            self.body = markers.body(mapped_names(points, label_map))
+        if label_map:
+            check_label_map(points, self.body.marker_names, label_map, markers.label_map)
+        recording = match_markers(points, self.body.marker_names, label_map)
+        up_axis, told_by = resolve_up_axis(markers.up_axis, recording.up_axis, self.body.model, recording.positions)
+        self.markers = to_model_frame(recording.positions, up_axis)
+        self.frame_rate, self.frames, self.name = recording.frame_rate, len(recording), recording.name
+        self.channel_names = ik_channel_names(self.body.joint_names)
+        self.marker_summary = {
+            "marker_set": os.path.basename(self.body.marker_set), "chosen": "by its labels" if chosen else "named",
+            "found": recording.found, "missing": recording.missing, "not_in_set": recording.unmatched_labels,
+            "prefix": points.prefix, "extra_points": len(points.extra), "up_axis": up_axis, "up_axis_from": told_by,
+            "gap_fraction": recording.gap_fraction(), "gaps": recording.gaps}
+
+    def marker_lines(self) -> list[str]:
+        """What a run says of a C3D file's markers: the set and how it was chosen, the lab's up axis and the
+        gaps; then the set's markers found, and missing, one line each ([] for other input)."""
+        s = self.marker_summary
+        if s is None:
+            return []
+        where = os.path.basename(self.path)
+        total = len(s["found"]) + len(s["missing"])
+        gaps = ", ".join(f"{count} {kind}" for kind, count in s["gaps"].items())
+        extra = f"; {s['extra_points']} points that are not markers ignored" if s["extra_points"] else ""
+        prefix = f"; label prefix '{s['prefix']}' stripped" if s["prefix"] else ""
+        lines = [f"{where}: marker set {s['marker_set']} ({s['chosen']}): {len(s['found'])} of its {total} markers "
+                 f"found; up axis {s['up_axis']} (from {s['up_axis_from']}); gaps {100 * s['gap_fraction']:.1f} % "
+                 f"of the samples ({gaps}){prefix}{extra}",
+                 f"{where}: found: {' '.join(s['found']) or 'none'}",
+                 f"{where}: missing: {' '.join(s['missing']) or 'none'}"]
+        if s["not_in_set"]:
+            lines.append(f"{where}: markers not in the set (left out): {' '.join(s['not_in_set'])}")
+        return lines

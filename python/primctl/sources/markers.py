@@ -1,13 +1,17 @@
-"""How marker input is made and solved: the body model the markers belong to, how a C3D file's labels are
-named, and the imperfections of virtual markers."""
+"""How marker input is made and solved: the body model the markers belong to and its marker set (named, or
+the preset a C3D file's labels match best), how a C3D file's labels are named, which lab axis points up, and
+the imperfections of virtual markers."""
 
 from __future__ import annotations
 
 import dataclasses
+import os
 
 from primctl.config import ConfigError
 from primctl.kb.store import KnowledgeBaseError
-from primctl.kinematics.body import default_body, load_body
+from primctl.kinematics.body import MARKER_SET_FILES, default_body, load_body
+from primctl.kinematics.lab_frame import UP_AXIS_CHOICES
+from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, choose_marker_set
 from primctl.tomlfile import read_toml
 
 
@@ -17,13 +21,25 @@ class MarkerOptions:
     become virtual markers of the body first (with noise, occlusion), to exercise the IK path."""
 
     model: str | None = None        # URDF (default: the shipped CMU subject 86 model)
-    marker_set: str | None = None   # TOML (default: the model's shipped 34 markers)
+    # A shipped set's name (MARKER_SET_FILES: standard34, cmu41, plug-in-gait) or a TOML file; None: the shipped
+    # set a C3D file's labels match best (virtual markers: standard34).
+    marker_set: str | None = None
     virtual: bool = False
     noise_mm: float = 0.0
     dropout: float = 0.0
     occlusion_frames: int = 10
     seed: int = 0
     label_map: str | None = None    # TOML with a [labels] table {"C3D label" = "marker name"}
+    up_axis: str = "auto"           # the lab's up axis (UP_AXIS_CHOICES): "auto" is the file's word or the markers'
+
+    def __post_init__(self):
+        if self.up_axis not in UP_AXIS_CHOICES:
+            raise ConfigError(f"markers.up_axis must be one of {', '.join(UP_AXIS_CHOICES)}, got {self.up_axis!r}")
+
+    @property
+    def chooses_marker_set(self) -> bool:
+        """Whether each C3D file gets the shipped set its labels match best (no model or set was named)."""
+        return self.model is None and self.marker_set is None
 
     def labels(self) -> dict[str, str]:
         if self.label_map is None:
@@ -33,10 +49,20 @@ class MarkerOptions:
             raise ConfigError(f"{self.label_map}: a label map is a [labels] table of \"C3D label\" = \"marker\"")
         return table
 
-    def body(self):
-        if self.model is None and self.marker_set is None:
-            return default_body()
-        if self.model is None or self.marker_set is None:
+    def body(self, names=None):
+        """The body the markers are solved on; with `names` (a C3D file's marker names after the label map) and
+        no set named, the shipped set they match best."""
+        if self.chooses_marker_set:
+            return default_body(choose_marker_set(names) if names is not None else DEFAULT_MARKER_SET)
+        if self.model is None:
+            self._check_named_set()
+            return default_body(self.marker_set)
+        if self.marker_set is None:
             raise KnowledgeBaseError("marker input needs both --model and --marker-set (or neither: the shipped "
                                      "CMU model)")
         return load_body(self.model, self.marker_set)
+
+    def _check_named_set(self) -> None:
+        if self.marker_set not in MARKER_SET_FILES and not os.path.splitext(self.marker_set)[1]:
+            raise MarkerSetError(f"--marker-set {self.marker_set}: no shipped marker set of that name (known: "
+                                 f"{', '.join(MARKER_SET_FILES)}) and not a .toml file")

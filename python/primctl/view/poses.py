@@ -23,6 +23,15 @@ class Poses:
     markers: np.ndarray | None     # (n, M, 3), NaN where occluded; None when markers were not the input
     rate: float
     label: str
+    model_markers: np.ndarray | None = None  # (n, M, 3): where the fitted body puts the markers (marker input)
+    body: Body | None = None       # the body they are poses of, when the input chose it (a C3D file's marker set)
+    notes: list[str] = dataclasses.field(default_factory=list)  # what the input says of itself (markers found ...)
+
+    def marker_errors(self) -> np.ndarray | None:
+        """(n, M) metres from each measured marker to the model's, NaN where occluded; None without markers."""
+        if self.markers is None or self.model_markers is None:
+            return None
+        return np.linalg.norm(self.markers - self.model_markers, axis=2)
 
 
 def default_skeleton():
@@ -53,31 +62,49 @@ def parse_frame_spec(spec: str) -> tuple[str, int]:
     return path, number
 
 
-def recording_pose(spec: str, body: Body | None = None, asf=None) -> Poses:
-    """One frame of a recording: AMC angles directly, C3D markers through the IK (warm-started over the frames
-    before it), with the markers drawn."""
+def recording_pose(spec: str, body: Body | None = None, asf=None, markers: MarkerOptions | None = None) -> Poses:
+    """One frame of a recording: AMC angles directly, C3D markers through the IK (started by the rigid fit the
+    live engine starts with, warm-started over the 120 frames before it), with the measured markers and the
+    fitted body's. A C3D file without `body` is solved on the body `markers` makes for its labels; its
+    markers come in the model's frame (upright whatever the lab's up axis)."""
     path, frame = parse_frame_spec(spec)
     if not os.path.exists(path):
         raise ValueError(f"{path}: no such file")
-    body = body or default_body()
+    markers = markers or MarkerOptions()
     if path.lower().endswith(".bvh"):
         raise ValueError(f"{path}: poses are drawn on the URDF body model from AMC or C3D files; BVH has its own "
                          f"skeleton (convert it, or give the AMC)")
-    recording = Recording(path, MarkerOptions(), asf=asf, body=body)
+    if not path.lower().endswith(".c3d"):
+        body = body or markers.body()
+    recording = Recording(path, markers, asf=asf, body=body)
+    body = recording.body
     _check_frame(path, frame, recording.frames)
     if recording.markers is not None:
-        first = max(0, frame - 120)
-        observed = np.ascontiguousarray(recording.markers[first:frame + 1], dtype=np.float64)
-        solved = _core.MarkerIk(body.model).solve_sequence(observed)
-        c = Configurations(solved["base_positions"][-1:], solved["base_rotations"][-1:], solved["joints"][-1:])
-        frames, _ = forward(body, c)
-        return Poses(frames, observed[-1:], recording.frame_rate, f"{os.path.basename(path)} frame {frame} (IK)")
+        observed = np.ascontiguousarray(recording.markers[max(0, frame - 120):frame + 1], dtype=np.float64)
+        c = _fitted(body, observed, path, frame)
+        frames, model_markers = forward(body, c)
+        name = os.path.basename(path)
+        return Poses(frames, observed[-1:], recording.frame_rate, f"{name} frame {frame} (IK, {body.marker_set})",
+                     model_markers=model_markers, body=body, notes=recording.marker_lines())
     motion = recording.motion
     skeleton = motion.skeleton or default_skeleton()
     c = motion_configurations(motion, body, skeleton)
     pick = Configurations(c.base_positions[frame:frame + 1], c.base_rotations[frame:frame + 1], c.joints[frame:frame + 1])
     frames, _ = forward(body, pick)
-    return Poses(frames, None, motion.frame_rate, f"{motion.name} frame {frame}")
+    return Poses(frames, None, motion.frame_rate, f"{motion.name} frame {frame}", body=body)
+
+
+def _fitted(body: Body, observed: np.ndarray, path: str, frame: int) -> Configurations:
+    """The configuration of the last of the frames (n, M, 3): the base placed by the rigid fit on the first frame
+    that allows one, then the IK warm-started frame by frame."""
+    ik = _core.MarkerIk(body.model)
+    state = body.model.neutral()
+    start = next((k for k in range(len(observed)) if ik.initialize(observed[k], state)), None)
+    if start is None:
+        raise ValueError(f"{path}: fewer than 3 markers of the set {body.marker_set} are seen in frames "
+                         f"{frame + 1 - len(observed)}..{frame}: no pose to fit")
+    solved = ik.solve_sequence(observed[start:], state)
+    return Configurations(solved["base_positions"][-1:], solved["base_rotations"][-1:], solved["joints"][-1:])
 
 
 def _check_frame(path, frame, count) -> None:

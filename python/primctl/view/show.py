@@ -8,7 +8,7 @@ import time
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kinematics.body import default_body
 from primctl.view import graphs
-from primctl.view.poses import primitive_poses, recording_pose
+from primctl.view.poses import Poses, primitive_poses, recording_pose
 
 
 def _extension(output) -> str:
@@ -91,16 +91,18 @@ def animate(poses, body, renderer=None) -> tuple[list, dict]:
                       "rate": poses.rate}
 
 
-def show_pose(spec: str, output, body=None) -> str:
+def show_pose(spec: str, output, body=None, markers=None) -> tuple[str, Poses]:
+    """A picture (.png) of one frame of a recording; for C3D markers the measured markers (red), the fitted
+    body's (blue) and a line between the two of each (the fit's error)."""
     from primctl.view.skeleton import save_png  # OpenGL (OSMesa): as in _renderer
 
     _require(output, ("png",), "a pose")
-    body = body or default_body()
-    poses = recording_pose(spec, body)
-    renderer = _renderer(body)
+    poses = recording_pose(spec, body, markers=markers)
+    renderer = _renderer(poses.body)
     try:
         picture = renderer.render(poses.link_frames[0], None if poses.markers is None else poses.markers[0],
-                                  caption=poses.label)
+                                  caption=poses.label,
+                                  model_markers=None if poses.model_markers is None else poses.model_markers[0])
     finally:
         renderer.close()
-    return save_png(picture, output)
+    return save_png(picture, output), poses

@@ -24,6 +24,7 @@ from primctl.outputs import atomic_output  # noqa: E402
 BONE = (0.86, 0.80, 0.70)
 JOINT = (0.55, 0.60, 0.72)
 MARKER = (0.90, 0.10, 0.10)
+MODEL_MARKER = (0.15, 0.35, 0.90)
 BACKGROUND = (0.97, 0.97, 0.98)
 
 
@@ -213,24 +214,37 @@ class SkeletonRenderer:
         GL.glEnd()
         GL.glEnable(GL.GL_LIGHTING)
 
-    def render(self, link_frames: np.ndarray, markers: np.ndarray | None = None, target=None,
-               floor_y: float = 0.0, caption: str | None = None) -> np.ndarray:
-        """RGB image (height, width, 3) of one pose: link frames (links, 4, 4) from forward kinematics,
-        markers (M, 3) (NaN rows not drawn), the camera aimed at target (default: the first link, the pelvis)."""
-        self._current()
-        w, h = self.width * self.scale, self.height * self.scale
-        target = np.asarray(link_frames[0, :3, 3] if target is None else target, float)
+    def _aim(self, target, floor_y: float) -> None:
         aim = np.array([target[0], max(target[1], floor_y + 0.9), target[2]])
         eye = aim + self.distance * np.array([np.sin(self.azimuth) * np.cos(self.elevation), np.sin(self.elevation),
                                               np.cos(self.azimuth) * np.cos(self.elevation)])
         self.view = look_at(eye, aim)
+        self.projection = perspective(40.0, self.width / self.height, 0.05, 50.0)
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Pixel (column, row) of world points (N, 3) in the last picture rendered (row 0 at the top)."""
+        homogeneous = np.c_[np.asarray(points, float), np.ones(len(points))] @ (self.projection @ self.view).T
+        ndc = homogeneous[:, :2] / homogeneous[:, 3:4]
+        return np.c_[(ndc[:, 0] + 1) / 2 * self.width, (1 - ndc[:, 1]) / 2 * self.height]
+
+    def render(self, link_frames: np.ndarray, markers: np.ndarray | None = None, target=None,
+               floor_y: float = 0.0, caption: str | None = None, model_markers: np.ndarray | None = None
+               ) -> np.ndarray:
+        """RGB image (height, width, 3) of one pose: link frames (links, 4, 4) from forward kinematics,
+        markers (M, 3) (NaN rows not drawn), the camera aimed at target (default: the first link, the pelvis).
+        With model_markers (M, 3), where the body puts the same markers: those too, each joined to its measured
+        marker by a line (the fit's error)."""
+        self._current()
+        w, h = self.width * self.scale, self.height * self.scale
+        target = np.asarray(link_frames[0, :3, 3] if target is None else target, float)
+        self._aim(target, floor_y)
         GL.glViewport(0, 0, w, h)
         GL.glClearColor(*BACKGROUND, 1.0)
         GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
         GL.glEnable(GL.GL_DEPTH_TEST)
         GL.glEnable(GL.GL_NORMALIZE)
         GL.glMatrixMode(GL.GL_PROJECTION)
-        GL.glLoadMatrixd(np.ascontiguousarray(perspective(40.0, w / h, 0.05, 50.0).T))
+        GL.glLoadMatrixd(np.ascontiguousarray(self.projection.T))
         GL.glMatrixMode(GL.GL_MODELVIEW)
         GL.glEnable(GL.GL_LIGHTING)
         GL.glEnable(GL.GL_LIGHT0)
@@ -264,14 +278,17 @@ class SkeletonRenderer:
                 self._draw_stick(a, b, 0.02, BONE)
         self._flush()
         if markers is not None:
-            GL.glDisable(GL.GL_DEPTH_TEST)  # markers over the body, unlit: plain red dots
+            GL.glDisable(GL.GL_DEPTH_TEST)  # markers over the body, unlit: plain red dots (the model's blue)
             GL.glDisable(GL.GL_LIGHTING)
-            for m in np.asarray(markers, float):
-                if np.all(np.isfinite(m)):
-                    t = np.eye(4)
-                    t[:3, 3] = m
-                    self._draw("sphere", self._scaled(t, 0.018, 0.018, 0.018), MARKER)
-            self._flush()
+            if model_markers is not None:
+                self._error_lines(np.asarray(markers, float), np.asarray(model_markers, float))
+            for points, color, radius in ((model_markers, MODEL_MARKER, 0.012), (markers, MARKER, 0.018)):
+                for m in np.asarray(points if points is not None else [], float):
+                    if np.all(np.isfinite(m)):
+                        t = np.eye(4)
+                        t[:3, 3] = m
+                        self._draw("sphere", self._scaled(t, radius, radius, radius), color)
+                self._flush()
             GL.glEnable(GL.GL_LIGHTING)
             GL.glEnable(GL.GL_DEPTH_TEST)
         GL.glFinish()
@@ -279,6 +296,18 @@ class SkeletonRenderer:
         if self.scale > 1:
             image = np.asarray(Image.fromarray(image).reduce(self.scale))
         return _caption(image, caption) if caption else image
+
+    def _error_lines(self, measured: np.ndarray, model: np.ndarray) -> None:
+        GL.glLoadMatrixd(np.ascontiguousarray(self.view.T))
+        GL.glLineWidth(2.0 * self.scale)
+        GL.glColor3f(*MARKER)
+        GL.glBegin(GL.GL_LINES)
+        for a, b in zip(measured, model):
+            if np.all(np.isfinite(a)) and np.all(np.isfinite(b)):
+                GL.glVertex3f(*a)
+                GL.glVertex3f(*b)
+        GL.glEnd()
+        GL.glLineWidth(float(self.scale))
 
     def _draw_stick(self, a, b, radius, color) -> None:
         axis = b - a

@@ -1,0 +1,83 @@
+"""The lab's frame and the model's: which lab axis points up, and the rotation that takes lab positions into the
+model's frame (Y up, as CMU's ASF/AMC world), so that bodies stand upright whatever the lab's convention.
+
+Most optical systems (Vicon, Qualisys) record Z up; a C3D file says which axis its software draws upwards in
+POINT:Y_SCREEN. Where the file says nothing, the markers tell: the core's rigid fit of the body model to a few
+frames (MarkerIk.initialize, as the IK starts) turns the model's up axis into the lab's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from primctl import _core
+
+UP_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
+# What the setting takes: "auto" (the file's word, else the markers'), or an axis ("z" for "+z").
+UP_AXIS_CHOICES = ("auto", "x", "y", "z", "-x", "-y", "-z")
+USUAL_UP_AXIS = "+z"  # the usual lab convention, where neither the file nor the markers tell
+
+# Lab -> model for each up axis: the cyclic permutation of the axes that takes it to +Y (for Z up, CMU's own
+# mapping of its Vicon captures to its AMC world: model (x, y, z) = lab (y, z, x)), then a half turn about
+# the model's X for a negative axis.
+_CYCLIC = {"x": [[0, 0, 1], [1, 0, 0], [0, 1, 0]], "y": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+           "z": [[0, 1, 0], [0, 0, 1], [1, 0, 0]]}
+
+
+def normalized_up_axis(text: str) -> str:
+    """'z', 'Z', '+z' -> '+z'; ValueError naming the choices otherwise."""
+    axis = str(text).strip().lower()
+    axis = axis if axis[:1] in "+-" else "+" + axis
+    if axis not in UP_AXES:
+        raise ValueError(f"up axis '{text}' is not one of {', '.join(UP_AXIS_CHOICES[1:])}")
+    return axis
+
+
+def lab_to_model(up_axis: str) -> np.ndarray:
+    """The rotation (3, 3) taking lab coordinates whose up axis is `up_axis` into the model's (Y up)."""
+    axis = normalized_up_axis(up_axis)
+    rotation = np.array(_CYCLIC[axis[1]], dtype=float)
+    if axis[0] == "-":
+        rotation = np.diag([1.0, -1.0, -1.0]) @ rotation
+    return rotation
+
+
+def to_model_frame(positions: np.ndarray, up_axis: str) -> np.ndarray:
+    """Lab positions (..., 3) in the model's frame."""
+    return np.asarray(positions, float) @ lab_to_model(up_axis).T
+
+
+def estimate_up_axis(model, positions: np.ndarray, samples: int = 9, min_markers: int = 6) -> str | None:
+    """The lab axis the body's up points along, from the rigid fit of the model to `samples` frames spread over
+    the take (positions (n, M, 3) in the model's marker order, NaN occluded); the axis most frames agree on,
+    None when too few frames show `min_markers` markers."""
+    visible = np.isfinite(positions).all(axis=2).sum(axis=1) >= min_markers
+    frames = np.flatnonzero(visible)
+    if frames.size == 0:
+        return None
+    picked = frames[np.linspace(0, frames.size - 1, min(samples, frames.size)).round().astype(int)]
+    ik = _core.MarkerIk(model)
+    votes = []
+    for index in picked:
+        state = model.neutral()
+        if ik.initialize(np.ascontiguousarray(positions[index], dtype=np.float64), state):
+            up = np.asarray(state.base_rotation)[:, 1]  # the model's up (its Y) in the lab
+            k = int(np.argmax(np.abs(up)))
+            votes.append(("+" if up[k] > 0 else "-") + "xyz"[k])
+    if not votes:
+        return None
+    axes, counts = np.unique(votes, return_counts=True)
+    return str(axes[np.argmax(counts)])
+
+
+def resolve_up_axis(setting: str, stated: str | None, model, positions: np.ndarray) -> tuple[str, str]:
+    """(the lab's up axis, where it comes from): the setting unless it is "auto", else what the file states,
+    else what the markers show (estimate_up_axis), else the usual lab convention."""
+    if setting != "auto":
+        return normalized_up_axis(setting), "markers.up_axis"
+    if stated is not None:
+        return normalized_up_axis(stated), "POINT:Y_SCREEN"
+    found = estimate_up_axis(model, positions)
+    if found is not None:
+        return found, "the markers"
+    return USUAL_UP_AXIS, "the usual lab convention"
