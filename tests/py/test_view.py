@@ -162,6 +162,61 @@ def test_show_writes_tree_graph_primitive_gif_and_pose(learned_kb, tmp_path):
     assert Image.open(tmp_path / "pose.png").size == (480, 360)
 
 
+@pytest.mark.parametrize("name", ["cmu_135_02", "pig_movement"])  # Z up shown by the markers, stated by the file
+def test_show_pose_of_a_real_c3d_capture_draws_the_fitted_body_upright(tmp_path, name):
+    from PIL import Image
+
+    from primctl import data
+    from primctl.view.poses import recording_pose
+    from primctl.view.skeleton import SkeletonRenderer
+
+    spec = f"{data.capture(name)}@200"
+    result = run_primctl("show", "pose", spec, "-o", tmp_path / "pose.png")
+    assert "markers, error median" in result.stderr and f"{name}.c3d: missing: none" in result.stderr
+    assert Image.open(tmp_path / "pose.png").size == (480, 360)
+    poses = recording_pose(spec)
+    names = poses.body.marker_names
+    head = [names.index(n) for n in ("LFHD", "RFHD", "LBHD", "RBHD")]
+    feet = [names.index(n) for n in ("LHEE", "RHEE", "LTOE", "RTOE")]
+    errors = poses.marker_errors()[0]
+    assert np.isfinite(errors).all() and np.median(errors) < 0.15  # fitted (a generic, uncalibrated set)
+    links = list(poses.body.model.link_names)
+    assert poses.link_frames[0, links.index("head"), 1, 3] - poses.link_frames[0, links.index("ltoes"), 1, 3] > 1.0
+    renderer = SkeletonRenderer(poses.body)
+    try:
+        picture = renderer.render(poses.link_frames[0], poses.markers[0], model_markers=poses.model_markers[0])
+        rows = renderer.project(poses.markers[0])[:, 1]
+    finally:
+        renderer.close()
+    assert rows[head].max() + 100 < rows[feet].min()  # the head drawn well above the feet
+    red = (picture[:, :, 0] > 180) & (picture[:, :, 1] < 60) & (picture[:, :, 2] < 60)
+    blue = (picture[:, :, 2] > 180) & (picture[:, :, 0] < 80) & (picture[:, :, 1] < 120)
+    assert red.sum() > 100 and blue.sum() > 30  # measured markers with their error lines, the model's markers
+    columns = renderer.project(poses.markers[0])[:, 0]
+    for k in head:  # a measured head marker is drawn where it projects
+        r, c = int(round(rows[k])), int(round(columns[k]))
+        assert red[max(0, r - 3):r + 4, max(0, c - 3):c + 4].any()
+
+
+def test_show_pose_takes_a_label_map(tmp_path):
+    from primctl import data
+    from primctl.mocap.c3d_file import read_c3d_points, write_c3d
+
+    points = read_c3d_points(data.capture("pig_static"))
+    renamed = tmp_path / "renamed.c3d"
+    write_c3d(renamed, [f"P{k}" for k in range(len(points.names))], points.positions[:50], points.frame_rate,
+              up_axis="+z")
+    mapping = tmp_path / "labels.toml"
+    mapping.write_text("[labels]\n" + "".join(f'P{k} = "{n}"\n' for k, n in enumerate(points.names)))
+    result = run_primctl("show", "pose", f"{renamed}@10", "--label-map", mapping, "-o", tmp_path / "p.png")
+    assert "marker set plug-in-gait (by its labels): 39 of its 39" in result.stderr
+    typo = tmp_path / "typo.toml"
+    typo.write_text('[labels]\nP0X = "LFHD"\n')
+    refused = run_primctl("show", "pose", f"{renamed}@10", "--label-map", typo, "-o", tmp_path / "q.png",
+                          check=False)
+    assert refused.returncode == 3 and '"P0X" is not a label of' in refused.stderr
+
+
 @pytest.mark.parametrize("args, message, status", [
     (["tree", "-o", "t.jpg"], "needs --kb", 2),
     (["tree", "--kb", "{kb}", "-o", "t.jpg"], "written as .svg or .png", 2),

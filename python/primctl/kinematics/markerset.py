@@ -96,11 +96,13 @@ _TRUNK = {
     "CLAV": ("thorax", 1.0, 0.0, -0.02, 0.07), "STRN": ("thorax", 0.4, 0.0, 0.0, 0.12),
     "RBAK": ("thorax", 0.3, -0.08, 0.0, -0.10), "RBAC": ("thorax", 0.3, -0.08, 0.0, -0.10),
 }
-# Pelvis markers on the root (L and R, mirrored): left, up, forward from the root. CMU's front and back waist
-# markers (FWT, BWT) sit like the iliac spines' (ASI, PSI), the back ones further out.
-_PELVIS = {"ASI": (0.11, 0.06, 0.11), "PSI": (0.05, 0.09, -0.1), "FWT": (0.11, 0.06, 0.11),
-           "BWT": (0.08, 0.08, -0.1)}
-
+# Pelvis markers on the root (L and R, mirrored), placed from the hip joint centres as Bell, Pedersen and Brand's
+# regression (J. Biomech. 23(6), 1990) puts those relative to the iliac spines: the hip centre lies 0.36 of the
+# inter-ASIS distance (IAD) out from the midline, 0.30 IAD below and 0.19 IAD behind the ASIS; the posterior
+# spines lie 0.2 IAD out, 0.75 IAD behind the anterior ones. Left, up, forward in IAD from the midpoint of the
+# hip centres. CMU's front and back waist markers (FWT, BWT) sit like the spines', the back ones further out.
+_PELVIS = {"ASI": (0.5, 0.30, 0.19), "PSI": (0.2, 0.30, 0.19 - 0.75), "FWT": (0.5, 0.30, 0.19),
+           "BWT": (0.35, 0.30, 0.19 - 0.75)}
 
 def _sides(*suffixes) -> list[str]:
     return [side + suffix for side in "LR" for suffix in suffixes]
@@ -143,12 +145,14 @@ def marker_set(skeleton: AsfSkeleton, name: str) -> list[_core.Marker]:
         start, end = geometry[link]
         return start + where * (end - start)
 
+    hips = (geometry["lhipjoint"][1] + geometry["rhipjoint"][1]) / 2
+    inter_asis = (geometry["lhipjoint"][1] - hips) @ left / 0.36
     markers = []
     for full in MARKER_SETS[name]:
         side, sign, suffix = full[0], 1.0 if full[0] == "L" else -1.0, full[1:]
         if suffix in _PELVIS and side in "LR":
             l, u, f = _PELVIS[suffix]
-            markers.append(marker(full, ROOT, sign * l * left + u * up + f * forward))
+            markers.append(marker(full, ROOT, hips + inter_asis * (sign * l * left + u * up + f * forward)))
         elif suffix in _SIDE and side in "LR":
             bone, where, l, u, f = _SIDE[suffix]
             link = "head" if bone == "head" else side.lower() + bone

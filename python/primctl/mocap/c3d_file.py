@@ -193,6 +193,12 @@ def read_c3d_points(path) -> C3dPoints:
             units = _point_units(path, reader, labels)
             skipped = _non_markers(reader, labels, units)
             kept = [k for k in range(count) if k not in skipped]
+            names, prefix = marker_names([labels[k] for k in kept])
+            outputs = {k for k, name in zip(kept, names) if _SEGMENT_FRAME.match(name) or _UNLABELLED.match(name)}
+            if outputs:  # prefixed like the markers (Subject_PELO)
+                skipped |= outputs
+                names = [name for k, name in zip(kept, names) if k not in outputs]
+                kept = [k for k in kept if k not in outputs]
             for k in kept:
                 if units[k] not in UNIT_SCALE:
                     raise MocapFormatError(path, None, f"POINT:UNITS is '{units[k]}' for point {labels[k]}, "
@@ -229,7 +235,6 @@ def read_c3d_points(path) -> C3dPoints:
     negative = data[:, :, 3] < 0
     zero = ~negative & np.all(data[:, :, :3] == 0.0, axis=2)
     positions[negative | zero] = np.nan
-    names, prefix = marker_names([labels[k] for k in kept])
     return C3dPoints(path=path, labels=[labels[k] for k in kept], names=names, positions=positions,
                      frame_rate=rate, prefix=prefix, extra=[labels[k] for k in sorted(skipped)], up_axis=up_axis,
                      gaps={"negative residual": negative.sum(axis=0), "zero position": zero.sum(axis=0)})
@@ -303,14 +308,16 @@ def read_c3d(path, marker_names_: list[str], label_map: dict[str, str] | None = 
     return match_markers(read_c3d_points(path), marker_names_, label_map)
 
 
-def write_c3d(path, names: list[str], positions_m: np.ndarray, frame_rate: float, up_axis: str = "+y") -> None:
+def write_c3d(path, names: list[str], positions_m: np.ndarray, frame_rate: float,
+              up_axis: str | None = "+y") -> None:
     """Writes markers (n, M, 3 metres, NaN = occluded) as a C3D file in millimetres (for tests and exports),
-    saying which axis points up (POINT:Y_SCREEN): primctl's model frame is Y up."""
+    saying which axis points up (POINT:Y_SCREEN; primctl's model frame is Y up), or not saying (None)."""
     import c3d  # heavy (about 0.4 s): imported by C3D output only
 
     writer = c3d.Writer(point_rate=float(frame_rate), point_units="mm  ")
     writer.set_point_labels(names)
-    writer.set_screen_axis(X="+X" if up_axis[1] != "x" else "+Y", Y=up_axis.upper())
+    if up_axis is not None:
+        writer.set_screen_axis(X="+X" if up_axis[1] != "x" else "+Y", Y=up_axis.upper())
     frames = []
     for frame in positions_m:
         points = np.zeros((len(names), 5), dtype=np.float32)

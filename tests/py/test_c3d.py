@@ -1,0 +1,303 @@
+"""C3D files of real labs, on the bundled real captures (python/primctl/data/c3d/) and files made from them:
+gaps (negative residuals, exact zeros), units per point, label prefixes, points that are not markers, files
+without labels or points, the marker set a file's labels choose, label maps, the lab's up axis."""
+
+import json
+import struct
+import warnings
+
+import c3d
+import numpy as np
+import pytest
+
+from conftest import run_primctl
+from primctl import data
+from primctl.kinematics.body import MARKER_SET_FILES, default_body
+from primctl.kinematics.lab_frame import lab_to_model
+from primctl.kinematics.markerset import MARKER_SETS, marker_set, read_marker_set
+from primctl.mocap import MocapFormatError, read_asf
+from primctl.mocap.c3d_file import common_prefix, read_c3d, read_c3d_points, write_c3d
+from primctl.sources import MarkerOptions, open_source
+
+HEAD = ["LFHD", "RFHD", "LBHD", "RBHD"]
+FEET = ["LHEE", "RHEE", "LTOE", "RTOE"]
+EXPECTED_SET = {"cmu_135_02": "cmu41", "pig_static": "plug-in-gait", "pig_movement": "plug-in-gait"}
+
+
+def quietly(function, *args, **kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return function(*args, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def real():
+    return {name: quietly(read_c3d_points, data.capture(name)) for name in data.REAL_CAPTURES}
+
+
+def _height_of(recording, names):
+    """The mean model-frame height (y) of the named markers over the frames that see them."""
+    columns = [recording.body.marker_names.index(n) for n in names]
+    return float(np.nanmean(recording.markers[:, columns, 1]))
+
+
+def _copy(points, path, positions=None, labels=None, up_axis="+z", frames=None):
+    """The points of a real file written again (lab frame), e.g. with gaps or labels of another lab."""
+    positions = points.positions if positions is None else positions
+    write_c3d(path, labels or points.names, positions[:frames], points.frame_rate, up_axis=up_axis)
+    return path
+
+
+def test_zero_positions_are_gaps_as_a_qualisys_export_stores_them(tmp_path, real):
+    points = real["pig_movement"]
+    positions = points.positions[:200].copy()
+    rng = np.random.default_rng(4)
+    planted = rng.random(positions.shape[:2]) < 0.2
+    assert np.isfinite(positions).all()  # the real walk is gap-filled: every gap below is a planted one
+    positions[planted] = 0.0  # written as (0, 0, 0) with a residual word of 0: valid for the C3D convention
+    path = _copy(points, tmp_path / "qualisys.c3d", positions, up_axis="+z")
+    with open(path, "rb") as handle:
+        residuals = np.stack([p[:, 3] for _, p, _ in quietly(lambda: list(c3d.Reader(handle).read_frames()))])
+    assert (residuals >= 0).all()  # the package decodes every sample as seen, the zero ones included
+    read = quietly(read_c3d_points, path)
+    assert np.array_equal(np.isnan(read.positions[:, :, 0]), planted)
+    assert read.gaps["zero position"].sum() == planted.sum() and read.gaps["negative residual"].sum() == 0
+    report = tmp_path / "learn.json"
+    result = run_primctl("learn", path, "--report", report)
+    assert f"gaps {100 * planted.mean():.1f} % of the samples (0 negative residual, {planted.sum()} zero position" \
+        in result.stderr
+    summary = json.loads(report.read_text())["marker_sets"][str(path)]
+    assert summary["gap_fraction"] == pytest.approx(planted.mean())
+    assert summary["gaps"] == {"negative residual": 0, "zero position": int(planted.sum())}
+
+
+def test_negative_residuals_are_gaps(tmp_path, real):
+    points = real["cmu_135_02"]
+    positions = points.positions[:100].copy()
+    hidden = np.random.default_rng(5).random(positions.shape[:2]) < 0.1
+    positions[hidden] = np.nan  # write_c3d marks these with a residual of -1
+    read = quietly(read_c3d_points, _copy(points, tmp_path / "vicon.c3d", positions))
+    assert np.array_equal(np.isnan(read.positions[:, :, 0]), hidden)
+    assert read.gaps["negative residual"].sum() == hidden.sum() and read.gaps["zero position"].sum() == 0
+
+
+def _write_with_units(path, labels, positions_mm_by_unit, units, rate):
+    """A C3D file whose POINT:UNITS has one unit per point (as some exporters write it)."""
+    writer = c3d.Writer(point_rate=rate)
+    writer.set_point_labels(labels)
+    width = max(len(u) for u in units)
+    writer.point_group.add_str("UNITS", "one unit per point", "".join(u.ljust(width) for u in units), width,
+                               len(units))
+    frames = []
+    for frame in positions_mm_by_unit:
+        points = np.zeros((len(labels), 5), dtype=np.float32)
+        points[:, :3] = frame
+        frames.append((points, np.zeros((0, 0), dtype=np.float32)))
+    writer.add_frames(frames)
+    with open(path, "wb") as handle:
+        writer.write(handle)
+
+
+def test_one_unit_per_point_is_read_per_point(tmp_path, real):
+    points = real["cmu_135_02"]
+    metres = points.positions[:30]
+    names = points.names
+    units = ["mm" if k % 3 else "cm" for k in range(len(names))] + ["deg"]
+    per_unit = {"mm": 1e3, "cm": 1e2}
+    values = np.concatenate([metres * np.array([per_unit[u] for u in units[:-1]])[None, :, None],
+                             np.full((len(metres), 1, 3), 45.0)], axis=1)  # and an angle, in degrees
+    path = tmp_path / "units.c3d"
+    _write_with_units(path, names + ["LKneeAngles"], values, units, points.frame_rate)
+    read = quietly(read_c3d_points, path)
+    assert read.names == names and read.extra == ["LKneeAngles"]  # the point in degrees is not a marker
+    np.testing.assert_allclose(read.positions, metres, atol=2e-6)
+
+
+def test_a_point_of_unknown_unit_is_refused_naming_it(tmp_path, real):
+    points = real["cmu_135_02"]
+    units = ["mm"] * (len(points.names) - 1) + ["furlong"]
+    path = tmp_path / "odd.c3d"
+    _write_with_units(path, points.names, points.positions[:5] * 1e3, units, points.frame_rate)
+    with pytest.raises(MocapFormatError, match=f"odd.c3d: POINT:UNITS is 'furlong' for point {points.names[-1]}"):
+        quietly(read_c3d_points, path)
+
+
+@pytest.mark.parametrize("prefix", ["male:", "Subject:", "lab:Subject:", "Subject_", "S01-", "Bob "])
+def test_label_prefixes_of_any_form_are_stripped(tmp_path, real, prefix):
+    points = real["pig_static"]
+    labels = [prefix + n for n in points.names] + [prefix + "PELO", "*7"]
+    positions = np.concatenate([points.positions[:20], points.positions[:20, :2]], axis=1)
+    read = quietly(read_c3d_points, _copy(points, tmp_path / "prefixed.c3d", positions, labels))
+    assert read.names == points.names
+    assert read.prefix == prefix
+    assert read.extra == [prefix + "PELO", "*7"]  # a Plug-in Gait segment frame, an unlabelled point
+
+
+def test_labels_that_share_only_their_first_letters_keep_them():
+    left = ["LFHD", "LBHD", "LSHO", "LELB", "LKNE", "LANK"]
+    assert common_prefix(left) == ""
+    assert common_prefix(["L_" + n for n in ["ASIS", "PSIS"]]) == "L_"  # a separator: taken as a prefix
+    assert common_prefix(["Subject_LFHD"]) == ""  # one label: nothing to compare with
+
+
+def test_points_that_are_not_markers_are_left_out(real):
+    points = real["pig_static"]
+    with open(data.capture("pig_static"), "rb") as handle:
+        reader = quietly(c3d.Reader, handle)
+        angles = [str(a).strip() for a in reader.get("POINT:ANGLES").string_array]
+        labels = [str(a).strip() for a in reader.point_labels]
+    assert set(points.names) == set(MARKER_SETS["plug-in-gait"])
+    assert set(angles) <= set(points.extra) and not set(angles) & set(points.names)
+    assert len(points.names) + len(points.extra) == len(labels)
+    assert all(label.startswith("*") or label in angles or len(label) == 4 for label in points.extra)
+
+
+def _patched(path, target, edit):
+    raw = bytearray(path.read_bytes())
+    edit(raw)
+    target.write_bytes(bytes(raw))
+    return target
+
+
+def _point_group_id(raw) -> int:
+    at = raw.index(b"POINT")
+    return -struct.unpack("b", raw[at - 1:at])[0]
+
+
+def _rename_point_parameter(raw, name: bytes, new: bytes) -> None:
+    group = _point_group_id(raw)
+    start = 512 * (raw[0] - 1)  # the parameter section's first block (header byte 0, counted from 1)
+    at = raw.index(name, start)
+    while struct.unpack("b", raw[at - 1:at])[0] != group:
+        at = raw.index(name, at + 1)
+    raw[at:at + len(name)] = new
+
+
+def test_files_without_labels_or_points_are_refused_naming_the_file(tmp_path, real):
+    written = _copy(real["cmu_135_02"], tmp_path / "take.c3d", frames=10)
+    unlabelled = _patched(written, tmp_path / "unlabelled.c3d",
+                          lambda raw: _rename_point_parameter(raw, b"LABELS", b"LABELX"))
+
+    def no_points(raw):
+        _rename_point_parameter(raw, b"USED", b"USEX")
+        raw[2:4] = struct.pack("<H", 0)  # the header's point count
+
+    empty = _patched(written, tmp_path / "empty.c3d", no_points)
+    for path, needle in ((unlabelled, "has no POINT:LABELS parameter"), (empty, "holds no points")):
+        result = run_primctl("learn", path, check=False)
+        assert result.returncode == 3, result.stderr
+        assert result.stderr.startswith(f"primctl: {path}: {needle}") and "Traceback" not in result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("name", data.REAL_CAPTURES)
+def test_the_marker_set_a_real_file_matches_is_chosen(name):
+    recording = quietly(open_source, data.capture(name))
+    summary = recording.marker_summary
+    assert summary["marker_set"] == EXPECTED_SET[name] and summary["chosen"] == "by its labels"
+    assert summary["found"] == MARKER_SETS[EXPECTED_SET[name]] and summary["missing"] == []
+    assert recording.body.marker_names == MARKER_SETS[EXPECTED_SET[name]]
+
+
+def test_a_file_of_primctl_own_markers_chooses_its_set(tmp_path):
+    body = default_body()
+    positions = np.random.default_rng(2).normal(size=(5, len(body.marker_names), 3))
+    path = tmp_path / "virtual.c3d"
+    write_c3d(path, body.marker_names, positions, 120.0)  # all 34 are Plug-in Gait markers too
+    assert quietly(open_source, path).marker_summary["marker_set"] == "standard34"
+
+
+def test_a_run_says_which_markers_it_found_and_which_are_missing(tmp_path, real):
+    points = real["cmu_135_02"]
+    dropped = ["LFWT", "RSHN", "RMT5"]
+    kept = [k for k, n in enumerate(points.names) if n not in dropped]
+    path = _copy(points, tmp_path / "fewer.c3d", points.positions[:300, kept], [points.names[k] for k in kept],
+                 up_axis=None)
+    result = run_primctl("learn", path, "--report", tmp_path / "r.json")
+    lines = result.stderr.splitlines()
+    found = next(line for line in lines if line.startswith("fewer.c3d: found: "))
+    missing = next(line for line in lines if line.startswith("fewer.c3d: missing: "))
+    assert missing.split(": ")[-1].split() == [n for n in MARKER_SETS["cmu41"] if n in dropped]
+    assert set(found.split(": ")[-1].split()) == set(MARKER_SETS["cmu41"]) - set(dropped)
+    assert f"marker set cmu41 (by its labels): {len(kept)} of its 41 markers found" in result.stderr
+    summary = json.loads((tmp_path / "r.json").read_text())["marker_sets"][str(path)]
+    assert sorted(summary["missing"]) == sorted(dropped)
+
+
+def test_a_marker_set_can_be_named(tmp_path):
+    recording = quietly(open_source, data.capture("pig_static"), MarkerOptions(marker_set="standard34"))
+    assert recording.marker_summary["chosen"] == "named" and len(recording.marker_summary["found"]) == 34
+    unknown = run_primctl("learn", data.capture("pig_static"), "--marker-set", "plugingait", check=False)
+    assert unknown.returncode == 3 and "plug-in-gait" in unknown.stderr
+
+
+@pytest.mark.parametrize("entry, needle", [
+    ('LFHDX = "LFHD"', '"LFHDX" is not a label of'),
+    ('"Subject:LFHD" = "LFHD"', '"Subject:LFHD" is not a label of'),
+    ('LFHD = "LFHDD"', 'the marker set has no marker LFHDD'),
+    ('LKneeAngles = "LKNE"', "is a point of"),
+])
+def test_a_label_map_entry_the_file_or_set_lacks_is_refused_listing_what_they_have(tmp_path, real, entry, needle):
+    mapping = tmp_path / "labels.toml"
+    mapping.write_text(f"[labels]\n{entry}\n")
+    result = run_primctl("learn", data.capture("pig_static"), "--label-map", mapping, check=False)
+    assert result.returncode == 3, result.stderr
+    assert result.stderr.startswith(f"primctl: {mapping}: [labels] ") and needle in result.stderr
+    listed = real["pig_static"].names if "is not a label" in needle else MARKER_SETS["plug-in-gait"]
+    if "is a point of" not in needle:
+        assert all(name in result.stderr for name in listed)
+
+
+def test_a_label_map_renames_the_labels_of_a_real_file(tmp_path, real):
+    points = real["cmu_135_02"]
+    path = _copy(points, tmp_path / "numbered.c3d", labels=[f"M{k}" for k in range(len(points.names))], frames=50)
+    mapping = tmp_path / "labels.toml"
+    mapping.write_text("[labels]\n" + "".join(f'M{k} = "{n}"\n' for k, n in enumerate(points.names)))
+    recording = quietly(open_source, path, MarkerOptions(label_map=str(mapping)))
+    assert recording.marker_summary["marker_set"] == "cmu41" and recording.marker_summary["missing"] == []
+
+
+def test_the_lab_up_axis_is_mapped_to_the_model_so_bodies_stand(tmp_path, real):
+    for name in data.REAL_CAPTURES:  # Z up: stated by the Plug-in Gait files, shown by the CMU file's markers
+        recording = quietly(open_source, data.capture(name))
+        assert recording.marker_summary["up_axis"] == "+z"
+        assert _height_of(recording, HEAD) - _height_of(recording, FEET) > 1.0
+    points = real["pig_static"]
+    model = points.positions @ lab_to_model("+z").T
+    for axis in ("+x", "-x", "+y", "-y", "-z"):
+        lab = model @ lab_to_model(axis)  # the same trial recorded by a lab whose up axis is `axis`
+        for stated in (axis, None):
+            path = _copy(points, tmp_path / f"lab{axis}{stated}.c3d", lab, up_axis=stated, frames=60)
+            recording = quietly(open_source, path)
+            assert recording.marker_summary["up_axis"] == axis
+            assert recording.marker_summary["up_axis_from"] == ("POINT:Y_SCREEN" if stated else "the markers")
+            assert _height_of(recording, HEAD) - _height_of(recording, FEET) > 1.0
+
+
+def test_the_up_axis_setting_overrides_the_file(tmp_path):
+    recording = quietly(open_source, data.capture("pig_static"), MarkerOptions(up_axis="y"))
+    assert recording.marker_summary["up_axis"] == "+y" and recording.marker_summary["up_axis_from"] == "markers.up_axis"
+    assert abs(_height_of(recording, HEAD) - _height_of(recording, FEET)) < 0.5  # lying: the setting was wrong
+
+
+@pytest.mark.parametrize("name", list(MARKER_SET_FILES))
+def test_the_shipped_marker_sets_are_what_the_generator_makes(name):
+    shipped = read_marker_set(data.CMU.parent / "models" / MARKER_SET_FILES[name])
+    made = marker_set(read_asf(data.CMU / "86.asf"), name)
+    assert [m.name for m in shipped] == [m.name for m in made] == MARKER_SETS[name]
+    assert [m.link for m in shipped] == [m.link for m in made]
+    np.testing.assert_allclose([m.offset for m in shipped], [m.offset for m in made], atol=1e-5)
+
+
+def test_the_bundled_amc_covers_the_same_frames_as_its_c3d(real):
+    from primctl.mocap import read_amc
+
+    motion = read_amc(data.CAPTURES / "cmu_135_02.amc.gz", skeleton=read_asf(data.CAPTURES / "cmu_135.asf"))
+    assert len(motion) == len(real["cmu_135_02"]) and motion.frame_rate == real["cmu_135_02"].frame_rate
+
+
+def test_read_c3d_keeps_matching_a_set_by_name(tmp_path, real):
+    points = real["pig_movement"]
+    recording = quietly(read_c3d, data.capture("pig_movement"), MARKER_SETS["standard34"])
+    assert recording.missing == [] and set(recording.unmatched_labels) == set(points.names) - set(
+        MARKER_SETS["standard34"])
