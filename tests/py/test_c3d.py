@@ -4,6 +4,8 @@ without labels or points, the marker set a file's labels choose, label maps, the
 
 import json
 import struct
+import subprocess
+import sys
 import warnings
 
 import c3d
@@ -15,7 +17,8 @@ from primctl import data
 from primctl.kinematics.body import MARKER_SET_FILES, default_body
 from primctl.kinematics.lab_frame import lab_to_model
 from primctl.kinematics.markerset import MARKER_SETS, marker_set, read_marker_set
-from primctl.mocap import MocapFormatError, read_asf
+from primctl.live.netns import in_namespace
+from primctl.mocap import MocapFormatError, read_amc, read_asf
 from primctl.mocap.c3d_file import common_prefix, read_c3d, read_c3d_points, write_c3d
 from primctl.sources import MarkerOptions, open_source
 
@@ -290,8 +293,6 @@ def test_the_shipped_marker_sets_are_what_the_generator_makes(name):
 
 
 def test_the_bundled_amc_covers_the_same_frames_as_its_c3d(real):
-    from primctl.mocap import read_amc
-
     motion = read_amc(data.CAPTURES / "cmu_135_02.amc.gz", skeleton=read_asf(data.CAPTURES / "cmu_135.asf"))
     assert len(motion) == len(real["cmu_135_02"]) and motion.frame_rate == real["cmu_135_02"].frame_rate
 
@@ -301,3 +302,14 @@ def test_read_c3d_keeps_matching_a_set_by_name(tmp_path, real):
     recording = quietly(read_c3d, data.capture("pig_movement"), MARKER_SETS["standard34"])
     assert recording.missing == [] and set(recording.unmatched_labels) == set(points.names) - set(
         MARKER_SETS["standard34"])
+
+
+def test_the_live_engine_takes_a_real_capture_with_its_marker_set():
+    # udpm only inside a private network namespace (this machine's multicast must not leave it)
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", data.capture("pig_movement"), "--url",
+               "udpm://239.255.76.67:7667?ttl=0", "--speed", "0", "--no-view", "--quiet"]
+    result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    frames = len(quietly(read_c3d_points, data.capture("pig_movement")))
+    assert "marker set plug-in-gait (by its labels)" in result.stderr and "missing: none" in result.stderr
+    assert f"{frames} frames sent, {frames} processed (0 lost" in result.stdout

@@ -75,7 +75,7 @@ def cmd_start(args) -> int:
     else:
         recording = open_source(source, markers)  # a damaged recording: MocapFormatError naming it
         body = recording.body
-        for line in recording.marker_lines():
+        for line in recording.marker_lines() if isinstance(recording, Recording) else ():  # (not a bus log)
             progress(line)
     scheme = args.url.partition("://")[0] if args.url else "udpm"
     if scheme not in SHARED_BUS_SCHEMES:  # (after the source is read: what is wrong with it is said first)
