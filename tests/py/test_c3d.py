@@ -279,7 +279,7 @@ def test_the_lab_up_axis_is_mapped_to_the_model_so_bodies_stand(tmp_path, real):
 
 def test_the_up_axis_setting_overrides_the_file(tmp_path):
     recording = quietly(open_source, data.capture("pig_static"), MarkerOptions(up_axis="y"))
-    assert recording.marker_summary["up_axis"] == "+y" and recording.marker_summary["up_axis_from"] == "markers.up_axis"
+    assert recording.marker_summary["up_axis"] == "+y" and recording.marker_summary["up_axis_from"] == "--up-axis"
     assert abs(_height_of(recording, HEAD) - _height_of(recording, FEET)) < 0.5  # lying: the setting was wrong
 
 

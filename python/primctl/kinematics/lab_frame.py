@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from primctl import _core
+from primctl.mocap.c3d_file import AXES, axis_name
 
-UP_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 # What the setting takes: "auto" (the file's word, else the markers'), or an axis ("z" for "+z").
 UP_AXIS_CHOICES = ("auto", "x", "y", "z", "-x", "-y", "-z")
 USUAL_UP_AXIS = "+z"  # the usual lab convention, where neither the file nor the markers tell
@@ -26,10 +26,9 @@ _CYCLIC = {"x": [[0, 0, 1], [1, 0, 0], [0, 1, 0]], "y": [[1, 0, 0], [0, 1, 0], [
 
 def normalized_up_axis(text: str) -> str:
     """'z', 'Z', '+z' -> '+z'; ValueError naming the choices otherwise."""
-    axis = str(text).strip().lower()
-    axis = axis if axis[:1] in "+-" else "+" + axis
-    if axis not in UP_AXES:
-        raise ValueError(f"up axis '{text}' is not one of {', '.join(UP_AXIS_CHOICES[1:])}")
+    axis = axis_name(text)
+    if axis is None:
+        raise ValueError(f"up axis '{text}' is not one of {', '.join(AXES)}")
     return axis
 
 
@@ -74,7 +73,7 @@ def resolve_up_axis(setting: str, stated: str | None, model, positions: np.ndarr
     """(the lab's up axis, where it comes from): the setting unless it is "auto", else what the file states,
     else what the markers show (estimate_up_axis), else the usual lab convention."""
     if setting != "auto":
-        return normalized_up_axis(setting), "markers.up_axis"
+        return normalized_up_axis(setting), "--up-axis"
     if stated is not None:
         return normalized_up_axis(stated), "POINT:Y_SCREEN"
     found = estimate_up_axis(model, positions)

@@ -41,6 +41,13 @@ PREFIX_SEPARATORS = "_-. "
 AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
+def axis_name(text: str) -> str | None:
+    """An axis as C3D's screen parameters write it ('+Z', '-x', or 'z' for '+z') in AXES' form, or None."""
+    axis = str(text).strip().lower().replace(" ", "")
+    axis = axis if axis[:1] in "+-" else "+" + axis
+    return axis if axis in AXES else None
+
+
 @dataclasses.dataclass
 class C3dPoints:
     """The marker points of a C3D file, as the lab recorded them."""
@@ -134,9 +141,7 @@ def _stated_up_axis(reader) -> str | None:
     """POINT:Y_SCREEN as '+z', '-y', ...: the lab axis its software draws upwards."""
     parameter = reader.get("POINT:Y_SCREEN")
     values = _strings(parameter) if parameter is not None else []
-    text = values[0].lower().replace(" ", "") if values else ""
-    text = text if text[:1] in "+-" else "+" + text
-    return text if text in AXES else None
+    return axis_name(values[0]) if values else None
 
 
 def _non_markers(reader, labels: list[str], units: list[str]) -> set[int]:
