@@ -265,6 +265,19 @@ void SegmentRecognizer::decide() {
             }
         }
     }
+    // The primitive told stays told, within the same segment, while its leaves keep keep_probability.
+    if (!armed_ && last_node_ != 0 && node != last_node_) {
+        double kept = 0.0;
+        for (size_t i = 0; i < count; ++i) {
+            const auto& a = leaves[i].ancestors;
+            if (leaves[i].node == last_node_ || std::find(a.begin(), a.end(), last_node_) != a.end())
+                kept += probability_[i];
+        }
+        if (kept >= settings_.keep_probability) {
+            node = last_node_;
+            probability = kept;
+        }
+    }
     held_ = node == dominant_ ? held_ + 1 : 1;
     dominant_ = node;
     dominant_probability_ = probability;

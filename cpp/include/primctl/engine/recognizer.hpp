@@ -55,6 +55,8 @@ class SegmentCutter;
 //   motion is told about half a second after it began.
 // - unknown_margin 10: the members' spread is measured on the segments the model was trained on; a new
 //   instance of the same motion typically scores several spreads below them, a motion of another kind tens.
+// - keep_probability 0.5: groups of one motion often have several leaves (its variants); while the one told
+//   keeps half of the posterior, another is not told in its place.
 // - sharpness 1, report_probability 0.9: a spread between two leaves is odds of e to 1; leaves of different
 //   motions are many spreads apart, so one of them is reported only when the others are well behind.
 struct RecognitionSettings {  // each field's meaning and range: its table below
@@ -64,6 +66,7 @@ struct RecognitionSettings {  // each field's meaning and range: its table below
     int min_frames = 8;
     int hold_frames = 5;
     double report_probability = 0.9;
+    double keep_probability = 0.5;
     double sharpness = 1.0;
     double unknown_margin = 10.0;
     double min_spread = 0.02;
@@ -77,6 +80,9 @@ PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
     PRIMCTL_SETTING(min_frames, {1, 100000}, "processed frames since a start before its fit counts"),
     PRIMCTL_SETTING(hold_frames, {1, 100000}, "processed frames in a row a primitive must dominate to be reported"),
     PRIMCTL_SETTING(report_probability, {0.5, 1, true}, "posterior a primitive needs to be reported"),
+    PRIMCTL_SETTING(keep_probability, {0, 1},
+                    "a reported primitive stays told while its leaves keep this posterior (no flicker between "
+                    "leaves of one motion)"),
     PRIMCTL_SETTING(sharpness, {0, 1000, true}, "posterior = softmax(sharpness x score / unit)"),
     PRIMCTL_SETTING(unknown_margin, {0, 1e6},
                     "spreads below what the best leaf's members typically score that the unknown motion scores"),
