@@ -1,7 +1,7 @@
 """What the demonstrator is told while learning, on the bundled recordings: recognition at segment end, how
 soon decisions come, the tree's stability over repeated passes and its dependence on the order of the input.
 
-    .venv/bin/python benchmarks/learning_quality.py [--set tree.accept_factor=0.7 ...] [--quick]
+    .venv/bin/python benchmarks/learning_quality.py [--set tree.accept_factor=0.7 ...] [--quick] [--noisy]
 
 - One pass in the default order: recognition rate and precision (evaluation/recognition.py), decision latency
   (median, p95), final V-measure and types learned.
@@ -9,6 +9,9 @@ soon decisions come, the tree's stability over repeated passes and its dependenc
   each, mean and spread.
 - Three passes over the recordings in the default order, one tree: nodes after pass 1 and pass 3,
   recognition in pass 3 (every segment of pass 3 is of a type seen before), final V-measure after pass 1 and 3.
+- --noisy: the three orders again on the recordings with seeded noise on every angle (0.5 degrees, seeds 1 and
+  2), nine runs in all with the clean ones: recognition, V-measure and types learned, mean and worst, for
+  settings that do not depend on one exact input.
 --quick leaves out the orders and the passes.
 """
 
@@ -18,6 +21,8 @@ import argparse
 import ast
 import copy
 import time
+
+import numpy as np
 
 from primctl import data
 from primctl.config import Config, ConfigError, config_from_dict
@@ -85,10 +90,36 @@ def configured(settings: list[str]) -> Config:
         raise SystemExit(str(error))
 
 
+def with_noise(motions: dict, degrees: float, seed: int) -> dict:
+    rng = np.random.default_rng(seed)
+    out = {}
+    for name, motion in motions.items():
+        out[name] = copy.copy(motion)
+        out[name].frames = motion.frames + rng.normal(0.0, degrees, motion.frames.shape)
+    return out
+
+
+def noisy_runs(config: Config, motions: dict, truths) -> None:
+    print("three orders, clean and with 0.5 degree noise (seeds 1, 2)")
+    rows = []
+    for variant in (motions, with_noise(motions, 0.5, 1), with_noise(motions, 0.5, 2)):
+        for order in ORDERS.values():
+            session = Session(config, variant)
+            session.learn_pass(order)
+            score = recognition_score(session.segments(), truths)
+            got = final_labelling(session.segments(), truths, session.nodes())
+            rows.append((score.rate, score.precision, got.v_measure, len(got.types_learned)))
+    r = np.array(rows)
+    print(f"  recognition {r[:, 0].mean():.2f} (worst {r[:, 0].min():.2f}) at precision {r[:, 1].mean():.2f} "
+          f"(worst {r[:, 1].min():.2f}); V {r[:, 2].mean():.3f} (worst {r[:, 2].min():.2f}); types "
+          f"{r[:, 3].mean():.1f} (worst {r[:, 3].min():.0f}); {len(rows)} runs", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--set", action="append", default=[], metavar="TABLE.FIELD=VALUE")
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--noisy", action="store_true", help="also nine runs with seeded noise on the angles")
     args = parser.parse_args()
     config = configured(args.set)
     truths = load_truths(data.label_files())
@@ -143,6 +174,8 @@ def main() -> None:
           f"(x{session.nodes() / nodes_one:.2f})")
     print(f"  pass 3: {third.text()}")
     print(f"  final V-measure after pass 1 {v_one:.2f}, after pass 3 {v_three:.2f}")
+    if args.noisy:
+        noisy_runs(config, motions, truths)
     print(f"({time.perf_counter() - started:.1f} s)")
 
 

@@ -23,7 +23,8 @@ GRID = [
     {"segmentation.window_length": 24}, {"segmentation.window_length": 45}, {"segmentation.window_length": 60},
     {"segmentation.switch_cost": 2.0}, {"segmentation.switch_cost": 3.0}, {"segmentation.switch_cost": 5.0},
     {"tree.accept_factor": 0.4}, {"tree.accept_factor": 0.75}, {"tree.accept_factor": 1.0},
-    {"tree.tightness": 0.4}, {"tree.tightness": 0.6},
+    {"tree.tightness": 0.4}, {"tree.tightness": 0.6}, {"tree.tightness": 0.7},
+    {"tree.nearest_factor": 0.0}, {"tree.nearest_factor": 0.3}, {"tree.nearest_factor": 0.7},
     {"tree.variance_floor": 0.003}, {"tree.variance_floor": 0.03},
     {"tree.segment_states": 5, "tree.group_states": 5}, {"tree.segment_states": 12, "tree.group_states": 12},
 ]

@@ -45,7 +45,7 @@ struct TreeSettings {  // each field's meaning and range: its table below
     double variance_floor = 0.01;
     double accept_factor = 0.5;
     double nearest_factor = 0.5;
-    double tightness = 0.7;
+    double tightness = 0.5;
     double redundancy = 0.1;
     int min_group_size = 2;
     int max_exemplars = 20;
