@@ -53,6 +53,7 @@ add_library(primctl_core STATIC
   src/engine/snapshot.cpp
   src/kinematics/body_model.cpp
   src/kinematics/marker_ik.cpp
+  src/kinematics/calibration.cpp
 )
 add_library(primctl::core ALIAS primctl_core)
 target_include_directories(primctl_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

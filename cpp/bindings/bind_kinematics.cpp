@@ -6,7 +6,9 @@
 
 #include "primctl/common/error.hpp"
 #include "primctl/kinematics/body_model.hpp"
+#include "primctl/kinematics/calibration.hpp"
 #include "primctl/kinematics/marker_ik.hpp"
+#include "settings_binding.hpp"
 
 namespace py = pybind11;
 using namespace primctl;
@@ -61,7 +63,11 @@ void bind_kinematics(py::module_& m) {
         .def("parent_link", &BodyModel::parent_link, py::arg("link"))
         .def("set_markers", &BodyModel::set_markers, py::arg("markers"))
         .def_property_readonly("markers", &BodyModel::markers)
-        .def("neutral", &BodyModel::neutral);
+        .def("neutral", &BodyModel::neutral)
+        .def("origin_in_parent", &BodyModel::origin_in_parent, py::arg("link"),
+             "Where the link's joint sits in its parent link's frame, (3,) metres.")
+        .def("scaled", &BodyModel::scaled, py::arg("link_scales"),
+             "A copy with link l's children joints moved to link_scales[l] (one per link, float64) times their place.");
 
     m.def(
         "forward_kinematics",
@@ -108,22 +114,45 @@ void bind_kinematics(py::module_& m) {
     py::enum_<IkStatus>(m, "IkStatus")
         .value("converged", IkStatus::kConverged)
         .value("max_iterations", IkStatus::kMaxIterations)
-        .value("too_few_markers", IkStatus::kTooFewMarkers);
+        .value("too_few_markers", IkStatus::kTooFewMarkers)
+        .value("poor_fit", IkStatus::kPoorFit);
 
-    py::class_<IkSettings>(m, "IkSettings")
-        .def(py::init<>())
-        .def_readwrite("max_iterations", &IkSettings::max_iterations)
-        .def_readwrite("tolerance", &IkSettings::tolerance)
-        .def_readwrite("absolute_tolerance", &IkSettings::absolute_tolerance)
-        .def_readwrite("initial_damping", &IkSettings::initial_damping)
-        .def_readwrite("regularisation", &IkSettings::regularisation)
-        .def_readwrite("min_markers", &IkSettings::min_markers);
+    bindings::bind_settings<IkSettings>(m, "IkSettings", "Settings of the marker IK (see marker_ik.hpp).");
+    bindings::bind_settings<CalibrationSettings>(m, "CalibrationSettings",
+                                                 "Settings of subject calibration (see calibration.hpp).");
 
     py::class_<IkResult>(m, "IkResult")
         .def_readonly("status", &IkResult::status)
         .def_readonly("iterations", &IkResult::iterations)
         .def_readonly("markers_used", &IkResult::markers_used)
-        .def_readonly("rms", &IkResult::rms);
+        .def_readonly("rms", &IkResult::rms)
+        .def_readonly("max_error", &IkResult::max_error)
+        .def_readonly("worst_marker", &IkResult::worst_marker);
+
+    py::class_<CalibrationResult>(m, "CalibrationResult", "A subject's fitted marker offsets and segment scales.")
+        .def_readonly("markers", &CalibrationResult::markers)
+        .def_readonly("link_scales", &CalibrationResult::link_scales)
+        .def_readonly("frame_error_before_mm", &CalibrationResult::frame_error_before_mm)
+        .def_readonly("frame_error_after_mm", &CalibrationResult::frame_error_after_mm)
+        .def_readonly("marker_error_before_mm", &CalibrationResult::marker_error_before_mm)
+        .def_readonly("marker_error_after_mm", &CalibrationResult::marker_error_after_mm)
+        .def_readonly("round_median_mm", &CalibrationResult::round_median_mm)
+        .def_readonly("fitted_frames", &CalibrationResult::fitted_frames);
+
+    m.def(
+        "calibrate",
+        [](const BodyModel& model, const Array& frames, const CalibrationSettings& settings, const IkSettings& ik) {
+            require(frames.ndim() == 3 && frames.shape(2) == 3, "frames must have shape (n, M, 3), got ndim ",
+                    frames.ndim());
+            const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), frames.shape(1) * 3);
+            py::gil_scoped_release release;
+            return calibrate(model, rows, settings, ik);
+        },
+        py::arg("model"), py::arg("frames"), py::arg("settings") = CalibrationSettings{}, py::arg("ik") = IkSettings{},
+        "Fits the marker offsets and segment scales of `model` to a trial: frames (n, M, 3) float64 metres in the "
+        "model's marker order, NaN occluded.");
+    m.def("calibrated_model", &calibrated_model, py::arg("model"), py::arg("result"),
+          "The model scaled and given the fitted markers.");
 
     py::class_<MarkerIk>(m, "MarkerIk", "Levenberg-Marquardt marker IK, warm-started frame to frame.")
         .def(py::init<const BodyModel&, const IkSettings&>(), py::arg("model"), py::arg("settings") = IkSettings{},
@@ -135,6 +164,8 @@ void bind_kinematics(py::module_& m) {
                 return self.solve(o, state);
             },
             py::arg("observed"), py::arg("state"), "observed (M, 3) float64, NaN rows occluded; updates state.")
+        .def_property_readonly("marker_errors", &MarkerIk::marker_errors,
+                               "After solve(): each marker's distance to the model's (M,) metres, NaN unused.")
         .def(
             "initialize",
             [](MarkerIk& self, const Array& observed, Configuration& state) {
@@ -151,7 +182,9 @@ void bind_kinematics(py::module_& m) {
                 const int J = self.model().joint_count();
                 py::array_t<double> joints({n, py::ssize_t(J)}), positions({n, py::ssize_t(3)}),
                     rotations({n, py::ssize_t(3), py::ssize_t(3)}), rms(n);
-                py::array_t<int> status(n), iterations(n), used(n);
+                py::array_t<int> status(n), iterations(n), used(n), worst(n);
+                py::array_t<double> max_error(n), errors({n, M});
+                auto er = errors.mutable_unchecked<2>();
                 auto jo = joints.mutable_unchecked<2>();
                 auto po = positions.mutable_unchecked<2>();
                 auto ro = rotations.mutable_unchecked<3>();
@@ -166,6 +199,9 @@ void bind_kinematics(py::module_& m) {
                         iterations.mutable_at(i) = res.iterations;
                         used.mutable_at(i) = res.markers_used;
                         rms.mutable_at(i) = res.rms;
+                        max_error.mutable_at(i) = res.max_error;
+                        worst.mutable_at(i) = res.worst_marker;
+                        for (py::ssize_t q = 0; q < M; ++q) er(i, q) = self.marker_errors()[q];
                         for (int j = 0; j < J; ++j) jo(i, j) = state.joints[j];
                         for (int r = 0; r < 3; ++r) {
                             po(i, r) = state.base.position[r];
@@ -181,10 +217,15 @@ void bind_kinematics(py::module_& m) {
                 out["iterations"] = iterations;
                 out["markers_used"] = used;
                 out["rms"] = rms;
+                out["max_error"] = max_error;
+                out["worst_marker"] = worst;
+                out["marker_errors"] = errors;
                 return out;
             },
             py::arg("observed"), py::arg("state"),
-            "Solves n frames (n, M, 3) in order from `state` (updated); returns a dict of arrays.")
+            "Solves n frames (n, M, 3) in order from `state` (updated); returns a dict of arrays: joints (n, J), "
+            "base_positions (n, 3), base_rotations (n, 3, 3), status, iterations, markers_used, worst_marker (n,) "
+            "int, rms, max_error (n,) metres, marker_errors (n, M) metres (NaN: not used).")
         .def("jacobian", &MarkerIk::jacobian, py::arg("state"),
              "3M x (6 + joints) marker Jacobian: base translation, base rotation vector, joints.");
 }

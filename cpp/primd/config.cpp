@@ -143,13 +143,21 @@ primctl::engine::LearnerSettings learner_settings(const ConfigFile& c) {
     return s;
 }
 
+primctl::kinematics::IkSettings ik_settings(const ConfigFile& c) {
+    primctl::kinematics::IkSettings s;
+    read_table(c, s);
+    return primctl::validate(s);
+}
+
 std::string running_settings_text(const ConfigFile& config) {
     const primctl::engine::Learner learner(learner_settings(config));
     // What the learner's parts run with, not only what it was given.
     primctl::engine::LearnerSettings running = learner.settings();
     running.segmentation = learner.segmenter().settings();
     running.tree = learner.tree().settings();
-    return primctl::settings_text(running);
+    std::string text = primctl::settings_text(running);
+    if (config.text("input", "") == "markers") text += primctl::settings_text(ik_settings(config));
+    return text;
 }
 
 }  // namespace primd

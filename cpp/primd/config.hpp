@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "primctl/engine/learner.hpp"
+#include "primctl/kinematics/marker_ik.hpp"
 
 namespace primd {
 
@@ -30,9 +31,12 @@ private:
 // The learner's settings from the configuration file: every field of LearnerSettings' table (and its nested
 // tables) as "<table>.<name>", spelled out by the controller (primctl::settings_text). Lists may be absent.
 primctl::engine::LearnerSettings learner_settings(const ConfigFile& config);
+// The marker IK's settings: every field of its table as "ik.<name>" (marker input only).
+primctl::kinematics::IkSettings ik_settings(const ConfigFile& config);
 
 // The settings a learner made from the configuration file runs with (its segmenter's, its tree's, its own), in
-// the file's own "<table>.<name> = <value>" form: what `primd-settings CONFIG` prints, for the round-trip test.
+// the file's own "<table>.<name> = <value>" form, and for marker input the IK's: what `primd-settings CONFIG`
+// prints, for the round-trip test.
 // Throws primctl::Error, as primd would, for a setting it refuses.
 std::string running_settings_text(const ConfigFile& config);
 

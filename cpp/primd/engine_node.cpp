@@ -94,6 +94,7 @@ EngineNodeSettings node_settings(const ConfigFile& config) {
             require(!in.fail(), "marker line '", line, "' is not 'name link x y z weight'");
             s.markers.push_back(m);
         }
+        s.ik = ik_settings(config);
     }
     s.state_file = config.text("state_file", "");
     if (config.has("queue.segments")) {
@@ -158,7 +159,7 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
         model_->set_markers(settings.markers);
         engine::require_joint_width(*model_, settings.learner);
         for (size_t k = 0; k < settings.markers.size(); ++k) marker_index_[settings.markers[k].name] = static_cast<int>(k);
-        tracker_ = std::make_unique<engine::MarkerTracker>(*model_, kinematics::IkSettings{});
+        tracker_ = std::make_unique<engine::MarkerTracker>(*model_, settings.ik);
         observed_ = Eigen::Matrix3Xd::Constant(3, static_cast<Index>(settings.markers.size()), std::nan(""));
         joints_out_.session = settings.session;
         joints_out_.num_joints = model_->joint_count();
@@ -356,7 +357,10 @@ void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
     const auto start = Clock::now();
     const kinematics::IkResult ik = tracker_->track(observed_);
     if (ik.status == kinematics::IkStatus::kTooFewMarkers) ++ik_failures_;
+    if (ik.status == kinematics::IkStatus::kPoorFit) ++ik_poor_fits_;
     last_rms_ = ik.rms;
+    last_max_error_ = ik.max_error;
+    last_worst_marker_ = ik.worst_marker;
     // The pose goes out before segmentation: its latency is the IK's alone.
     if (tracker_->tracking()) publish_joints(msg.utime, msg.frame, tracker_->configuration());
     const Vector& frame = tracker_->frame();
@@ -478,6 +482,9 @@ primctl_msgs::engine_status_t EngineNode::status(const char* state) const {
     s.out_of_order = clock_.counters().out_of_order;
     s.missing_frames = clock_.counters().missing;
     s.ik_failures = ik_failures_;
+    s.ik_poor_fits = ik_poor_fits_;
+    s.ik_max_error_mm = 1e3 * last_max_error_;
+    s.ik_worst_marker = last_worst_marker_ >= 0 ? settings_.markers[static_cast<size_t>(last_worst_marker_)].name : "";
     s.segments = learned.segments;
     s.nodes = learned.nodes;
     s.kept_segments = learned.kept_segments;
@@ -500,7 +507,7 @@ std::string EngineNode::summary() const {
     out << "frames " << frames_ << ", dropped " << dropped_ << ", foreign " << foreign_ << ", rejected " << rejected_
         << ", out of order " << clock_.counters().out_of_order << ", handler errors " << handler_errors_
         << "; missing " << clock_.counters().missing << ", stream restarts " << clock_.counters().restarts
-        << ", invalid " << cutter_.invalid_frames() << ", ik failures " << ik_failures_
+        << ", invalid " << cutter_.invalid_frames() << ", ik failures " << ik_failures_ << ", ik poor fits " << ik_poor_fits_
         << "; commands " << command_messages_ << " (refused " << refused_commands_ << "); segments "
         << learned.segments << " (not learned: queue full " << unlearned_segments_ << ", failed "
         << learned.learning_errors << "), nodes " << learned.nodes << ", state messages " << learned.state_sequence;

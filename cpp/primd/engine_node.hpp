@@ -52,6 +52,7 @@ struct EngineNodeSettings {
     // Marker input: the body model (URDF file) and its markers (the model's marker order).
     std::string model_file;
     std::vector<primctl::kinematics::Marker> markers;
+    primctl::kinematics::IkSettings ik;
     // The learned state to start from: a snapshot the controller wrote from its knowledge base ("": none).
     std::string state_file;
     // Closed segments waiting for the learning thread, at most (each slot holds learner.max_segment_frames
@@ -172,6 +173,9 @@ private:
     std::int64_t frames_ = 0, dropped_ = 0, foreign_ = 0, rejected_ = 0, handler_errors_ = 0;
     std::int64_t command_messages_ = 0, refused_commands_ = 0;
     std::int64_t ik_failures_ = 0;
+    std::int64_t ik_poor_fits_ = 0;  // frames solved with a marker beyond ik.max_marker_error_mm
+    double last_max_error_ = 0;
+    int last_worst_marker_ = -1;
     std::int64_t unlearned_segments_ = 0;
     bool after_gap_ = false;  // a segment was not learned since the last one pushed
     double step_seconds_ = 0, max_step_seconds_ = 0, last_rms_ = 0;

@@ -1,6 +1,6 @@
 """Configuration: defined once, read from TOML.
 
-`SegmenterConfig`, `TreeConfig` and `LearnerConfig` are made from the core's settings structs: each has one
+`SegmenterConfig`, `TreeConfig`, `LearnerConfig`, `IkConfig` and `CalibrationConfig` are made from the core's settings structs: each has one
 field per field of the struct's table (PRIMCTL_SETTINGS_TABLE next to the struct in cpp/include/primctl/...:
 name, type, default, allowed range and meaning), which the bindings expose (fields()), so that a field the core
 gains reaches the configuration, its checks and primd without being written again. `InputConfig` says how a
@@ -121,6 +121,16 @@ class RecognitionConfig:
     """The C++ engine::RecognitionSettings (cpp/include/primctl/engine/recognizer.hpp): recognition while moving."""
 
 
+@_mirrors(_core.IkSettings)
+class IkConfig:
+    """The C++ kinematics::IkSettings (cpp/include/primctl/kinematics/marker_ik.hpp): the marker IK."""
+
+
+@_mirrors(_core.CalibrationSettings)
+class CalibrationConfig:
+    """The C++ kinematics::CalibrationSettings (cpp/include/primctl/kinematics/calibration.hpp)."""
+
+
 @_mirrors(_core.LearnerSettings)
 class LearnerConfig:
     """The C++ engine::LearnerSettings' own fields (cpp/include/primctl/engine/learner.hpp); its segmentation, tree
@@ -191,6 +201,8 @@ class Config:
     tree: TreeConfig = dataclasses.field(default_factory=TreeConfig)
     recognition: RecognitionConfig = dataclasses.field(default_factory=RecognitionConfig)
     learner: LearnerConfig = dataclasses.field(default_factory=LearnerConfig)
+    ik: IkConfig = dataclasses.field(default_factory=IkConfig)
+    calibration: CalibrationConfig = dataclasses.field(default_factory=CalibrationConfig)
     # Fields the file set explicitly, per table (a default is not an explicit choice).
     explicit: dict[str, set[str]] = dataclasses.field(default_factory=dict)
 
@@ -198,7 +210,8 @@ class Config:
 # Filled from the recording and the [input] table, never written by hand.
 _DERIVED_SEGMENTER_FIELDS = {"input_width", "channels", "channel_scale"}
 _TABLES = {"input": InputConfig, "segmentation": SegmenterConfig, "tree": TreeConfig,
-           "recognition": RecognitionConfig, "learner": LearnerConfig}
+           "recognition": RecognitionConfig, "learner": LearnerConfig, "ik": IkConfig,
+           "calibration": CalibrationConfig}
 
 
 def _check_type(where: str, value: Any, annotation: str) -> Any:

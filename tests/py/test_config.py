@@ -88,11 +88,12 @@ def test_to_core_refuses_a_value_out_of_range_before_the_core_sees_it():
 
 def test_every_numeric_setting_mirrored_from_the_core_has_the_core_s_range():
     # One definition: a field the C++ struct gains reaches the Python checks with its range, or this fails.
-    from primctl.config import LearnerConfig, RecognitionConfig, TreeConfig
+    from primctl.config import CalibrationConfig, IkConfig, LearnerConfig, RecognitionConfig, TreeConfig
 
     ranges = _core.setting_ranges()
     for table, section in (("segmentation", SegmenterConfig), ("tree", TreeConfig),
-                           ("recognition", RecognitionConfig), ("learner", LearnerConfig)):
+                           ("recognition", RecognitionConfig), ("learner", LearnerConfig), ("ik", IkConfig),
+                           ("calibration", CalibrationConfig)):
         for field in dataclasses.fields(section):
             core = ranges[table].get(field.name)
             if field.name in ("channels", "invalid_frames"):
@@ -108,7 +109,7 @@ def test_every_numeric_setting_mirrored_from_the_core_has_the_core_s_range():
 # from it, and these tests check that it does, so that a field cannot reach one place and miss another.
 
 SETTINGS_CLASSES = (_core.SegmenterSettings, _core.TreeSettings, _core.RecognitionSettings, _core.LearnerSettings,
-                    _core.GenerationSettings)
+                    _core.GenerationSettings, _core.IkSettings, _core.CalibrationSettings)
 
 
 def _walk(settings_class):
@@ -137,9 +138,9 @@ def test_the_bindings_expose_exactly_the_field_table():
 
 
 def test_the_dataclasses_are_the_field_tables():
-    from primctl.config import LearnerConfig, RecognitionConfig, TreeConfig
+    from primctl.config import CalibrationConfig, IkConfig, LearnerConfig, RecognitionConfig, TreeConfig
 
-    for section in (SegmenterConfig, TreeConfig, RecognitionConfig, LearnerConfig):
+    for section in (SegmenterConfig, TreeConfig, RecognitionConfig, LearnerConfig, IkConfig, CalibrationConfig):
         table = [f for f in section.core_settings.fields() if f["type"] != "table"]
         fields = dataclasses.fields(section)
         assert [f.name for f in fields] == [f["name"] for f in table]
@@ -238,18 +239,22 @@ def _non_default_config(tmp_path):
 
 def test_every_field_of_a_toml_file_arrives_unchanged_in_the_engine_primd_runs(tmp_path):
     # TOML -> Config -> the settings `primctl start` gives primd -> primd's configuration file -> primd's reader
-    # -> its learner -> printed back (primd-settings): every field, none left at its default.
+    # -> its learner and IK -> printed back (primd-settings): every field, none left at its default (the
+    # [calibration] table is primctl calibrate's, offline).
     from primctl import data
     from primctl.live.engine_config import engine_config_text
     from primctl.sources import MarkerOptions, Recording
     from primctl.live.controller import engine_settings
 
     config, values = _non_default_config(tmp_path)
-    settings, kind, body = engine_settings(Recording(data.recording("86_01"), MarkerOptions()), config)
-    result = _primd_settings(engine_config_text(settings, kind, body=body), tmp_path)
+    values = {key: value for key, value in values.items() if not key.startswith("calibration.")}
+    markers = MarkerOptions(virtual=True)
+    settings, kind, body = engine_settings(Recording(data.recording("86_01"), markers, body=markers.body()), config)
+    assert kind == "markers"
+    result = _primd_settings(engine_config_text(settings, kind, body=body, ik=config.ik.to_core()), tmp_path)
     assert result.returncode == 0, result.stderr
     printed = dict(line.split(" = ", 1) for line in result.stdout.splitlines())
-    fields = dict(_walk(_core.LearnerSettings))
+    fields = dict(_walk(_core.LearnerSettings)) | dict(_walk(_core.IkSettings))
     assert list(printed) == list(fields)  # every field of every table, nothing else
     derived = {f"segmentation.{name}": getattr(settings.segmentation, name)
                for name in ("input_width", "channels", "channel_scale")}

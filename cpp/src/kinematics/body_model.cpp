@@ -81,21 +81,57 @@ BodyModel BodyModel::from_urdf(const std::string& urdf_xml, const std::string& s
             parsed->links_.size() - model.link_names_.size(), " links are not connected to the root");
     model.lower_ = Eigen::Map<Vector>(lower.data(), static_cast<Index>(lower.size()));
     model.upper_ = Eigen::Map<Vector>(upper.data(), static_cast<Index>(upper.size()));
-    // Check that KDL's numbering, in this tree and in a copy of it, is ours.
-    const KDL::Tree copy = model.tree_;
-    const auto& segments = model.tree_.getSegments();
-    const auto& copied = copy.getSegments();
-    for (size_t l = 0; l < model.link_names_.size(); ++l) {
-        const auto& element = segments.at(model.link_names_[l]);
-        model.segments_.push_back(GetTreeElementSegment(element));
-        if (model.joint_of_link_[l] >= 0) {
-            const int q = model.joint_of_link_[l];
-            require(static_cast<int>(GetTreeElementQNr(element)) == q &&
-                        static_cast<int>(GetTreeElementQNr(copied.at(model.link_names_[l]))) == q,
-                    source, ": KDL joint numbering differs from the model's at '", model.link_names_[l], "'");
-        }
-    }
+    model.build_tree(source);
     return model;
+}
+
+void BodyModel::build_tree(const std::string& source) {
+    if (segments_.empty()) {  // from the tree the URDF was read into
+        for (const auto& link : link_names_) segments_.push_back(GetTreeElementSegment(tree_.getSegments().at(link)));
+        segments_[0] = KDL::Segment(root_link_);
+    } else {
+        tree_ = KDL::Tree(root_link_);
+        for (size_t l = 1; l < link_names_.size(); ++l)
+            require(tree_.addSegment(segments_[l], link_names_[static_cast<size_t>(parents_[l])]), source,
+                    ": cannot attach link '", link_names_[l], "'");
+    }
+    // Check that KDL's numbering, in this tree and in a copy of it, is ours.
+    const KDL::Tree copy = tree_;
+    const auto& segments = tree_.getSegments();
+    const auto& copied = copy.getSegments();
+    for (size_t l = 0; l < link_names_.size(); ++l) {
+        if (joint_of_link_[l] < 0) continue;
+        const int q = joint_of_link_[l];
+        require(static_cast<int>(GetTreeElementQNr(segments.at(link_names_[l]))) == q &&
+                    static_cast<int>(GetTreeElementQNr(copied.at(link_names_[l]))) == q,
+                source, ": KDL joint numbering differs from the model's at '", link_names_[l], "'");
+    }
+}
+
+Eigen::Vector3d BodyModel::origin_in_parent(int link) const {
+    const KDL::Vector p = segments_.at(static_cast<size_t>(link)).getFrameToTip().p;
+    return {p.x(), p.y(), p.z()};
+}
+
+BodyModel BodyModel::scaled(const Vector& link_scales) const {
+    require(link_scales.size() == static_cast<Index>(link_names_.size()), "scaling model '", name_, "': ",
+            link_scales.size(), " scales for its ", link_names_.size(), " links");
+    for (Index l = 0; l < link_scales.size(); ++l)
+        require(std::isfinite(link_scales[l]) && link_scales[l] > 0, "scaling model '", name_, "': link '",
+                link_names_[static_cast<size_t>(l)], "' has scale ", link_scales[l], " (must be > 0)");
+    BodyModel out = *this;
+    for (size_t l = 1; l < link_names_.size(); ++l) {
+        const KDL::Segment& segment = segments_[l];
+        KDL::Frame tip = segment.getFrameToTip();
+        tip.p = tip.p * link_scales[parents_[l]];
+        const KDL::Joint& joint = segment.getJoint();
+        const KDL::Joint moved = joint.getType() == KDL::Joint::Fixed
+                                     ? KDL::Joint(joint.getName(), KDL::Joint::Fixed)
+                                     : KDL::Joint(joint.getName(), tip.p, joint.JointAxis(), joint.getType());
+        out.segments_[l] = KDL::Segment(segment.getName(), moved, tip);
+    }
+    out.build_tree(name_);
+    return out;
 }
 
 BodyModel BodyModel::from_urdf_file(const std::string& path) {

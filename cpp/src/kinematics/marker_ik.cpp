@@ -3,6 +3,7 @@
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "primctl/common/error.hpp"
 
@@ -28,8 +29,7 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
     : model_(model), settings_(settings), fk_(model), jacobian_solver_(model.tree()),
       q_(static_cast<unsigned>(model.joint_count())) {
     require(!model.markers().empty(), "model '", model.name(), "' has no markers for IK");
-    require(settings.max_iterations >= 1, "max_iterations must be >= 1, got ", settings.max_iterations);
-    require(settings.min_markers >= 1, "min_markers must be >= 1, got ", settings.min_markers);
+    validate(settings);
     const Index M = static_cast<Index>(model.markers().size());
     const Index n = 6 + model.joint_count();
     for (Index m = 0; m < M; ++m) {
@@ -53,6 +53,7 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
     residual_ = Vector::Zero(3 * M);
     weights_ = Vector(M);
     for (Index m = 0; m < M; ++m) weights_[m] = std::sqrt(model.markers()[static_cast<size_t>(m)].weight);
+    marker_errors_ = Vector::Constant(M, std::numeric_limits<double>::quiet_NaN());
     normal_ = Matrix::Zero(n, n);
     gradient_ = Vector::Zero(n);
     step_ = Vector::Zero(n);
@@ -154,6 +155,7 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
     require(state.joints.size() == model_.joint_count(), "configuration has ", state.joints.size(),
             " joint values, the model ", model_.joint_count());
     IkResult result;
+    marker_errors_.setConstant(std::numeric_limits<double>::quiet_NaN());
     for (Index m = 0; m < M; ++m) {
         const bool seen = observed.col(m).allFinite() && weights_[m] > 0;
         visible_[static_cast<size_t>(m)] = seen ? 1 : 0;
@@ -233,10 +235,20 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
     // Keep the base rotation orthonormal over long streams.
     Eigen::JacobiSVD<Eigen::Matrix3d> svd(state.base.rotation, Eigen::ComputeFullU | Eigen::ComputeFullV);
     state.base.rotation = svd.matrixU() * svd.matrixV().transpose();
+    // fk_ holds the kept state's markers (the last evaluation was of the accepted step, or of the kept state).
     double squared = 0.0;
-    for (Index m = 0; m < M; ++m)
-        if (visible_[static_cast<size_t>(m)]) squared += (observed.col(m) - fk_.markers().col(m)).squaredNorm();
+    for (Index m = 0; m < M; ++m) {
+        if (!visible_[static_cast<size_t>(m)]) continue;
+        const double error = (observed.col(m) - fk_.markers().col(m)).norm();
+        marker_errors_[m] = error;
+        squared += error * error;
+        if (error > result.max_error || result.worst_marker < 0) {
+            result.max_error = error;
+            result.worst_marker = static_cast<int>(m);
+        }
+    }
     result.rms = std::sqrt(squared / result.markers_used);
+    if (result.max_error > 1e-3 * settings_.max_marker_error_mm) result.status = IkStatus::kPoorFit;
     return result;
 }
 

@@ -360,6 +360,8 @@ class Session:
                              f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
                              f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
                              f"errors {m.handler_errors}, IK failures {m.ik_failures}"
+                             + (f", IK poor fits {m.ik_poor_fits} (last frame: {m.ik_worst_marker} "
+                                f"{m.ik_max_error_mm:.0f} mm off)" if m.ik_poor_fits else "")
                              + (f", segments not learned {m.unlearned_segments + m.learning_errors} (learner behind "
                                 f"{m.unlearned_segments}, failed {m.learning_errors})"
                                 if m.unlearned_segments or m.learning_errors else ""))
@@ -481,7 +483,8 @@ class Session:
         with tempfile.TemporaryDirectory() as folder:  # the state file the engine starts from
             text = engine_config_text(self.settings, self.kind, self.bus_url, self.prefix, body=self.body,
                                       session=self.session_id,
-                                      input_sessions="own" if self.recording is not None else "any")
+                                      input_sessions="own" if self.recording is not None else "any",
+                                      ik=self.config.ik.to_core())
             text += "exit_with_parent = true\n"
             if self.realtime_priority:
                 text += f"realtime_priority = {int(self.realtime_priority)}\n"

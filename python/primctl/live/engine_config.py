@@ -15,10 +15,11 @@ DEFAULT_PREFIX = "PRIMCTL_"
 
 def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: str = DEFAULT_URL,
                        prefix: str = DEFAULT_PREFIX, body=None, session: int = 0,
-                       input_sessions: str = "any") -> str:
+                       input_sessions: str = "any", ik: _core.IkSettings | None = None) -> str:
     """`session`: the id every message of this engine carries (it obeys only commands with it);
     `input_sessions`: "own" learns only from frames of its session (a file the controller replays), "any" also
-    from sources outside any session (session 0: a lab's stream, `primctl replay`)."""
+    from sources outside any session (session 0: a lab's stream, `primctl replay`); `ik`: the marker IK's
+    settings (default: the core's)."""
     if input_kind not in ("joints", "markers"):
         raise ValueError(f"input must be 'joints' or 'markers', got {input_kind!r}")
     if input_sessions not in ("own", "any"):
@@ -29,6 +30,7 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
     if input_kind == "markers":
         if body is None:
             raise ValueError("marker input needs the body model")
+        lines += _core.settings_text(ik if ik is not None else _core.IkSettings()).splitlines()
         lines.append(f"model = {body.source}")
         for m in body.model.markers:
             x, y, z = (repr(float(v)) for v in m.offset)

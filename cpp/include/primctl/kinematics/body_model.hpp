@@ -59,7 +59,18 @@ public:
 
     Configuration neutral() const;  // base at the origin, joints at 0 clamped into their limits
 
+    // Where `link`'s joint sits in its parent link's frame (zero for the root): the parent segment's length
+    // along its own axes.
+    Eigen::Vector3d origin_in_parent(int link) const;
+    // A copy with every segment scaled: the joints of link l's children move to link_scales[l] times their
+    // place in l's frame (1 keeps it), so the bone l lengthens or shortens; the markers keep their offsets.
+    // A subject's calibration (calibration.hpp) fits these scales.
+    BodyModel scaled(const Vector& link_scales) const;
+
 private:
+    // The tree of the segments_, in link order; checks that KDL numbers the joints as joint_of_link_ says.
+    void build_tree(const std::string& source);
+
     std::string name_;
     std::string root_link_;
     KDL::Tree tree_{"root"};

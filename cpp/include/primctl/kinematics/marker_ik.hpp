@@ -10,27 +10,48 @@
 #include <kdl/treejnttojacsolver.hpp>
 #include <memory>
 
+#include "primctl/common/settings_table.hpp"
 #include "primctl/kinematics/body_model.hpp"
 
 namespace primctl::kinematics {
 
-struct IkSettings {
+struct IkSettings {  // each field's meaning and range: its table below
     int max_iterations = 30;
-    double tolerance = 1e-2;        // stop when an accepted step lowers the cost by less than this fraction,
-    double absolute_tolerance = 1e-4;  // or the RMS marker error is below this (metres), or falls by less
-    double initial_damping = 1e-3;  // Levenberg-Marquardt lambda, relative to the diagonal of J^T J
-    double regularisation = 1e-4;   // added to the diagonal: joints no marker pins down (the split of a head
-                                    // turn between three neck joints) stay where they were
-    int min_markers = 4;            // fewer visible markers: no solve
+    double tolerance = 1e-2;
+    double absolute_tolerance = 1e-4;
+    double initial_damping = 1e-3;
+    double regularisation = 1e-4;
+    int min_markers = 4;
+    // A frame counts as converged only when every marker it used is this close to the model's: a marker 5 cm
+    // off is a bad fit (a wrong label, a marker that fell off, a body model that does not fit the subject),
+    // whatever the optimiser says; a calibrated subject fits a clean capture within about 2-3 cm at worst.
+    double max_marker_error_mm = 50.0;
 };
 
-enum class IkStatus { kConverged, kMaxIterations, kTooFewMarkers };
+PRIMCTL_SETTINGS_TABLE(IkSettings, "ik",
+    PRIMCTL_SETTING(max_iterations, {1, 10000}, "Levenberg-Marquardt iterations per frame, at most"),
+    PRIMCTL_SETTING(tolerance, {0, 1},
+                    "stop when an accepted step lowers the cost by less than this fraction"),
+    PRIMCTL_SETTING(absolute_tolerance, {0, 1},
+                    "or when the RMS marker error (metres) is below this, or falls by less"),
+    PRIMCTL_SETTING(initial_damping, {0, 1e6, true}, "Levenberg-Marquardt lambda, relative to the diagonal of J^T J"),
+    PRIMCTL_SETTING(regularisation, {0, 1e6},
+                    "added to the diagonal: joints no marker pins down (a head turn split between three neck "
+                    "joints) stay where they were"),
+    PRIMCTL_SETTING(min_markers, {1, 100000}, "fewer visible markers: no solve"),
+    PRIMCTL_SETTING(max_marker_error_mm, {0, 1e6, true},
+                    "a frame is converged only when every used marker is within this distance (mm) of the model's"))
+
+// kPoorFit: the solve ended, but a used marker is farther than max_marker_error_mm from the model's.
+enum class IkStatus { kConverged, kMaxIterations, kTooFewMarkers, kPoorFit };
 
 struct IkResult {
     IkStatus status = IkStatus::kTooFewMarkers;
     int iterations = 0;
     int markers_used = 0;
-    double rms = 0.0;  // root mean square distance of the used markers to the model's, metres
+    double rms = 0.0;        // root mean square distance of the used markers to the model's, metres
+    double max_error = 0.0;  // the largest of those distances, metres
+    int worst_marker = -1;   // the marker at max_error (index in the marker set), -1 when none was used
 };
 
 class MarkerIk {
@@ -40,6 +61,8 @@ public:
     // observed: 3 x M marker positions in the model's marker order, a column with a NaN is an occluded marker.
     // state: the previous solution in, the new one out (unchanged when too few markers are visible).
     IkResult solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
+    // After solve(): each marker's distance to the model's (metres), NaN for the markers it did not use.
+    const Vector& marker_errors() const { return marker_errors_; }
     // Places the base by a rigid fit (Kabsch) of the model's markers, joints as they are, to the observed ones:
     // a start for the first frame. Returns false when fewer than 3 markers are visible.
     bool initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
@@ -49,6 +72,7 @@ public:
     const Matrix& jacobian(const Configuration& state);
 
     const BodyModel& model() const { return model_; }
+    const IkSettings& settings() const { return settings_; }
 
 private:
     double evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state);
@@ -67,6 +91,7 @@ private:
     Matrix jacobian_;                      // 3M x (6 + n)
     Vector residual_;                      // 3M, weighted
     Vector weights_;                       // M, square roots of the marker weights
+    Vector marker_errors_;                 // M, after solve()
     Matrix normal_;
     Vector gradient_, step_;
     Eigen::LDLT<Matrix> solver_;

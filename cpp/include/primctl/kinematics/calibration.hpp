@@ -1,0 +1,78 @@
+#pragma once
+// Subject calibration: fits a body model and its marker set to one person from a trial (a static pose, or the
+// first seconds of a movement): the marker offsets in their links and the segment lengths (a scale per link,
+// BodyModel::scaled). A generic marker set puts real markers centimetres from where they are on a body, and a
+// generic skeleton has another person's bone lengths: without this the IK fits a real capture to 5-7 cm and its
+// joint angles are off by 10-25 degrees.
+//
+// Method (block coordinate descent, each block lowering the same robust cost):
+//   (a) IK of the trial with the current model: every frame in order the first round (tracking), the sampled
+//       frames warm-started from their last pose afterwards;
+//   (b) with those poses held, the marker positions are linear in the offsets o_m and the scales s_l:
+//         p_m,t = b_t + sum_(c on m's chain) R_parent(c),t s_parent(c) t_c + R_link(m),t o_m
+//       (t_c: the joint origin of link c in its parent's frame), so one weighted linear least-squares solve gives
+//       all of them, with Cauchy weights w = 1 / (1 + (r / robust_scale)^2) on each marker of each frame (a
+//       marker that slid or was mislabelled counts little) and priors toward the given offsets and unit scales
+//       (a marker seldom seen, a segment no marker measures, stays put), and a stiff one against turning a
+//       link's markers together about its origin (the marker set's convention for the link's frame);
+// until the median marker error of the sampled frames falls by less than min_improvement.
+#include <vector>
+
+#include "primctl/common/settings_table.hpp"
+#include "primctl/common/types.hpp"
+#include "primctl/kinematics/body_model.hpp"
+#include "primctl/kinematics/marker_ik.hpp"
+
+namespace primctl::kinematics {
+
+struct CalibrationSettings {  // each field's meaning and range: its table below
+    int rounds = 12;
+    double min_improvement = 0.005;
+    int fit_frames = 300;
+    double robust_scale_mm = 10.0;
+    // The priors count like this many frames of observations of the marker (offsets) or of the segment's
+    // length (scales): enough to hold what the trial does not see, little against a trial that does.
+    double offset_prior_frames = 2.0;
+    double length_prior_frames = 2.0;
+    // The markers of one link turned together about its origin change nothing the markers see (for a foot, a
+    // hand, the head: exactly nothing), only where that link's frame is, so its joint angles: the marker set
+    // defines the link's frame (a lab's convention), and the fit keeps that turn to what the trial demands.
+    double orientation_prior_frames = 1000.0;
+    double min_scale = 0.7;
+    double max_scale = 1.4;
+};
+
+PRIMCTL_SETTINGS_TABLE(CalibrationSettings, "calibration",
+    PRIMCTL_SETTING(rounds, {1, 1000}, "IK / fit alternations, at most"),
+    PRIMCTL_SETTING(min_improvement, {0, 1}, "stop when a round lowers the median marker error by less than this fraction"),
+    PRIMCTL_SETTING(fit_frames, {1, 100000}, "frames of the trial the fit uses, evenly spaced"),
+    PRIMCTL_SETTING(robust_scale_mm, {0, 1e6, true}, "c of the Cauchy weights 1 / (1 + (error / c)^2), mm"),
+    PRIMCTL_SETTING(offset_prior_frames, {0, 1e9, true}, "weight of the given marker offsets, in frames"),
+    PRIMCTL_SETTING(length_prior_frames, {0, 1e9, true}, "weight of the given segment lengths, in frames"),
+    PRIMCTL_SETTING(orientation_prior_frames, {0, 1e9},
+                    "weight of the orientation of each link's markers as a whole, as the given set has it, in frames"),
+    PRIMCTL_SETTING(min_scale, {0.01, 100}, "segment scales are kept in [min_scale, max_scale]"),
+    PRIMCTL_SETTING(max_scale, {0.01, 100}, "(1: the model's own length)"))
+PRIMCTL_SETTINGS_RULES(CalibrationSettings, PRIMCTL_AT_LEAST(max_scale, min_scale))
+
+struct CalibrationResult {
+    std::vector<Marker> markers;  // the marker set with the fitted offsets (names, links and weights kept)
+    Vector link_scales;           // per link of the model (BodyModel::scaled); 1 for links no marker measures
+    // Per-frame RMS marker error (mm) of the sampled frames, and each marker's median error over them (mm, NaN
+    // for a marker never seen), with the given model and with the calibrated one.
+    Vector frame_error_before_mm, frame_error_after_mm;
+    Vector marker_error_before_mm, marker_error_after_mm;
+    std::vector<double> round_median_mm;  // median of the per-frame errors after each round's IK (0: before)
+    std::vector<Index> fitted_frames;     // the sampled frames (indices into the trial)
+};
+
+// frames: the trial, n x 3M, row t = frame t's markers in the model's marker order (x, y, z of marker 0, then
+// marker 1, ...; metres; NaN where occluded): numpy's (n, M, 3). Throws primctl::Error when no frame has
+// ik.min_markers markers.
+CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMatrix>& frames,
+                            const CalibrationSettings& settings = {}, const IkSettings& ik = {});
+
+// The calibrated subject: the model scaled and given the fitted marker set.
+BodyModel calibrated_model(const BodyModel& model, const CalibrationResult& result);
+
+}  // namespace primctl::kinematics
