@@ -135,6 +135,7 @@ COMMAND_MODULES = {
     "live": ("start",),
     "bus": ("replay", "record", "spy"),
     "models": ("model", "show"),
+    "markers": ("ik", "calibrate"),
 }
 # Each command's body as (module, function): the module is imported when its command runs, so that
 # `primctl --help` and each command import only what they use.
@@ -156,6 +157,21 @@ def _add_marker_options(parser, virtual_help: str) -> None:
     parser.add_argument("--seed", type=int, default=0, help="virtual markers: random seed")
     parser.add_argument("--model", help="URDF body model for markers (default: shipped CMU subject 86)")
     parser.add_argument("--marker-set", help="marker set (TOML) of the model")
+    parser.add_argument("--subject", help="a calibrated subject (primctl calibrate's folder) instead of --model and "
+                                          "--marker-set")
+
+
+def frame_range(text: str) -> tuple[int, int | None]:
+    """argparse type of --frames: A:B (frames A to B-1, 0-based; either may be left out)."""
+    first, sep, last = text.partition(":")
+    try:
+        start = int(first) if first.strip() else 0
+        end = int(last) if last.strip() else None
+    except ValueError:
+        start, end = -1, None
+    if not sep or start < 0 or (end is not None and end <= start):
+        raise argparse.ArgumentTypeError(f"'{shown(text)}' is not a frame range A:B (0 <= A < B, e.g. 0:1200)")
+    return start, end
 
 
 class _Parser(argparse.ArgumentParser):
@@ -283,6 +299,35 @@ def build_parser() -> argparse.ArgumentParser:
     show_cmd.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png, .gif)")
     show_cmd.add_argument("--model", help="URDF body model (default: shipped CMU subject 86)")
     show_cmd.add_argument("--marker-set", help="marker set (TOML) of the model, for C3D poses")
+    show_cmd.add_argument("--subject", help="a calibrated subject (primctl calibrate) instead of --model and "
+                                            "--marker-set")
+
+    ik = sub.add_parser("ik", help="inverse kinematics of a C3D capture alone: how well the body fits, its joint "
+                                   "angles")
+    ik.add_argument("file", help="C3D file")
+    ik.add_argument("--subject", help="a calibrated subject (primctl calibrate); default: --model/--marker-set")
+    ik.add_argument("--model", help="URDF body model (default: shipped CMU subject 86)")
+    ik.add_argument("--marker-set", help="marker set (TOML) of the model")
+    ik.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
+    ik.add_argument("--config", help="TOML configuration ([ik])")
+    ik.add_argument("--report", required=True, help="JSON report: frames, occluded_fraction, converged_fraction, "
+                                                    "marker_error_mm {median, p95}, per_marker_error_mm")
+    ik.add_argument("-o", "--output", help="joint angles: .csv (degrees, by joint name) or .amc (with its .asf "
+                                           "beside it)")
+    ik.add_argument("--asf", help="-o .amc: the skeleton the model was made from (default: the bundled 86.asf "
+                                  "for the shipped model)")
+
+    calibrate = sub.add_parser("calibrate", help="fit a body model's marker offsets and segment lengths to a "
+                                                 "subject (a static trial or the first seconds of a take)")
+    calibrate.add_argument("trial", help="C3D file")
+    calibrate.add_argument("--frames", type=frame_range, help="A:B, the frames to fit (default: all); e.g. 0:1200 "
+                                                              "for the first 10 s at 120 Hz")
+    calibrate.add_argument("--model", help="URDF body model (default: shipped CMU subject 86)")
+    calibrate.add_argument("--marker-set", help="marker set (TOML) of the model (default: the shipped model's)")
+    calibrate.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
+    calibrate.add_argument("--config", help="TOML configuration ([calibration], [ik])")
+    calibrate.add_argument("-o", "--output", required=True, help="the subject's folder to write (model.urdf, "
+                                                                 "markers.toml, calibration.json)")
 
     demo = sub.add_parser("demo", help="learn and evaluate the bundled CMU recordings")
     demo.add_argument("--config", help="TOML configuration")

@@ -14,12 +14,6 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-    Eigen::Matrix3d s;
-    s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-    return s;
-}
-
 double median_of(std::vector<double> values) {
     values.erase(std::remove_if(values.begin(), values.end(), [](double v) { return !std::isfinite(v); }),
                  values.end());
@@ -101,39 +95,6 @@ Eigen::Matrix3Xd frame_of(const Eigen::Ref<const RowMatrix>& frames, Index t) {
     Eigen::Matrix3Xd out(3, frames.cols() / 3);
     for (Index m = 0; m < out.cols(); ++m) out.col(m) = frames.row(t).segment<3>(3 * m).transpose();
     return out;
-}
-
-// The turn w of link l's markers together about its origin that best explains how their offsets o_m moved from
-// the given o0_m (least squares: w = H^-1 sum_m o0_m x d_m, d_m = o_m - o0_m, H = sum_m [o0_m]x^T [o0_m]x), held
-// to zero by the penalty weight w^T H w, quadratic in the offsets: weight sum_ab d_a^T [o0_a]x^T H^-1 [o0_b]x d_b.
-void add_orientation_priors(const BodyModel& model, double weight, Index S, const std::vector<Marker>& markers,
-                            Matrix& normal, Vector& gradient) {
-    if (weight <= 0) return;
-    const auto& given = model.markers();
-    for (int link = 0; link < static_cast<int>(model.link_names().size()); ++link) {
-        std::vector<Index> on_link;
-        for (size_t m = 0; m < given.size(); ++m)
-            if (model.marker_links()[m] == link && given[m].weight > 0) on_link.push_back(static_cast<Index>(m));
-        if (on_link.empty()) continue;
-        Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
-        for (Index m : on_link) {
-            const Eigen::Matrix3d X = skew(given[static_cast<size_t>(m)].offset);
-            H += X.transpose() * X;
-        }
-        // One marker (or markers in a line) does not fix the turn about its own direction: a small ridge.
-        H += 1e-6 * Eigen::Matrix3d::Identity();
-        const Eigen::Matrix3d H_inverse = H.inverse();
-        for (Index a : on_link) {
-            const Eigen::Matrix3d Xa = skew(given[static_cast<size_t>(a)].offset);
-            for (Index b : on_link) {
-                const Eigen::Matrix3d Xb = skew(given[static_cast<size_t>(b)].offset);
-                const Eigen::Matrix3d block = weight * Xa.transpose() * H_inverse * Xb;
-                normal.block<3, 3>(S + 3 * a, S + 3 * b) += block;
-                gradient.segment<3>(S + 3 * a) -=
-                    block * (markers[static_cast<size_t>(b)].offset - given[static_cast<size_t>(b)].offset);
-            }
-        }
-    }
 }
 
 }  // namespace
@@ -266,7 +227,6 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
                 gradient[S + 3 * m + i] -= settings.offset_prior_frames * away[i];
             }
         }
-        add_orientation_priors(model, settings.orientation_prior_frames, S, markers, normal, gradient);
         const Vector step = normal.ldlt().solve(gradient);
         for (Index s = 0; s < S; ++s) {
             double& scale = scales[segments.links[static_cast<size_t>(s)]];

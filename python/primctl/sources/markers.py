@@ -8,6 +8,7 @@ import dataclasses
 from primctl.config import ConfigError
 from primctl.kb.store import KnowledgeBaseError
 from primctl.kinematics.body import default_body, load_body
+from primctl.kinematics.subject import load_subject
 from primctl.tomlfile import read_toml
 
 
@@ -24,6 +25,7 @@ class MarkerOptions:
     occlusion_frames: int = 10
     seed: int = 0
     label_map: str | None = None    # TOML with a [labels] table {"C3D label" = "marker name"}
+    subject: str | None = None      # a calibrated subject's folder (primctl calibrate): its model and marker set
 
     def labels(self) -> dict[str, str]:
         if self.label_map is None:
@@ -34,6 +36,11 @@ class MarkerOptions:
         return table
 
     def body(self):
+        if self.subject is not None:
+            if self.model is not None or self.marker_set is not None:
+                raise ConfigError(f"{self.subject}: a calibrated subject has its own model and marker set; give "
+                                  f"--subject or --model/--marker-set, not both")
+            return load_subject(self.subject)
         if self.model is None and self.marker_set is None:
             return default_body()
         if self.model is None or self.marker_set is None:

@@ -13,8 +13,7 @@
 //       (t_c: the joint origin of link c in its parent's frame), so one weighted linear least-squares solve gives
 //       all of them, with Cauchy weights w = 1 / (1 + (r / robust_scale)^2) on each marker of each frame (a
 //       marker that slid or was mislabelled counts little) and priors toward the given offsets and unit scales
-//       (a marker seldom seen, a segment no marker measures, stays put), and a stiff one against turning a
-//       link's markers together about its origin (the marker set's convention for the link's frame);
+//       (a marker seldom seen, a segment no marker measures, stays put);
 // until the median marker error of the sampled frames falls by less than min_improvement.
 #include <vector>
 
@@ -34,10 +33,6 @@ struct CalibrationSettings {  // each field's meaning and range: its table below
     // length (scales): enough to hold what the trial does not see, little against a trial that does.
     double offset_prior_frames = 2.0;
     double length_prior_frames = 2.0;
-    // The markers of one link turned together about its origin change nothing the markers see (for a foot, a
-    // hand, the head: exactly nothing), only where that link's frame is, so its joint angles: the marker set
-    // defines the link's frame (a lab's convention), and the fit keeps that turn to what the trial demands.
-    double orientation_prior_frames = 1000.0;
     double min_scale = 0.7;
     double max_scale = 1.4;
 };
@@ -49,8 +44,6 @@ PRIMCTL_SETTINGS_TABLE(CalibrationSettings, "calibration",
     PRIMCTL_SETTING(robust_scale_mm, {0, 1e6, true}, "c of the Cauchy weights 1 / (1 + (error / c)^2), mm"),
     PRIMCTL_SETTING(offset_prior_frames, {0, 1e9, true}, "weight of the given marker offsets, in frames"),
     PRIMCTL_SETTING(length_prior_frames, {0, 1e9, true}, "weight of the given segment lengths, in frames"),
-    PRIMCTL_SETTING(orientation_prior_frames, {0, 1e9},
-                    "weight of the orientation of each link's markers as a whole, as the given set has it, in frames"),
     PRIMCTL_SETTING(min_scale, {0.01, 100}, "segment scales are kept in [min_scale, max_scale]"),
     PRIMCTL_SETTING(max_scale, {0.01, 100}, "(1: the model's own length)"))
 PRIMCTL_SETTINGS_RULES(CalibrationSettings, PRIMCTL_AT_LEAST(max_scale, min_scale))

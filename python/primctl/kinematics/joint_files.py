@@ -1,0 +1,82 @@
+"""The IK's joint angles as files: CSV by joint name, or AMC with the ASF it reads with (the skeleton the model
+was made from, with the subject's bone lengths), so that any Acclaim tool plays the fit back."""
+
+from __future__ import annotations
+
+import os
+import re
+
+import numpy as np
+
+from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
+from primctl.kinematics.fitting import TOO_FEW
+from primctl.kinematics.rotations import rpy_of
+from primctl.mocap.asf import ROOT, AsfSkeleton
+from primctl.outputs import atomic_output
+
+
+def write_joint_csv(path, joint_names: list[str], solved: dict, frame_rate: float) -> None:
+    """frame, time (s), the base position (m) and rotation (URDF roll, pitch, yaw, degrees), then every joint
+    (degrees), NaN where the IK could not solve the frame."""
+    rows = []
+    for i, (position, rotation, joints, status) in enumerate(zip(solved["base_positions"], solved["base_rotations"],
+                                                                 solved["joints"], solved["status"])):
+        values = [*position, *np.rad2deg(rpy_of(rotation)), *np.rad2deg(joints)]
+        if status == TOO_FEW:
+            values = [np.nan] * len(values)
+        rows.append(f"{i},{i / frame_rate:.6f}," + ",".join(f"{v:.6g}" for v in values))
+    header = ["frame", "time", "base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw", *joint_names]
+    with atomic_output(path) as handle:
+        handle.write(",".join(header) + "\n" + "\n".join(rows) + "\n")
+
+
+def scaled_asf_text(skeleton: AsfSkeleton, link_scales: dict[str, float]) -> str:
+    """The ASF's text with every bone's length times its link's scale (the subject's segment lengths)."""
+    with open(skeleton.path, encoding="utf-8", errors="replace") as handle:
+        lines = handle.read().splitlines()
+    bone = None
+    out = []
+    for line in lines:
+        words = line.split()
+        if words[:1] == ["name"] and len(words) == 2:
+            bone = words[1]
+        elif words[:1] == ["end"]:
+            bone = None
+        elif words[:1] == ["length"] and len(words) == 2 and bone is not None and bone in link_scales:
+            length = skeleton.bones[bone].length * link_scales[bone]
+            line = re.sub(r"length\s+\S+", f"length {length:.6g}", line, count=1)
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def write_amc(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict, link_scales: dict[str, float]) -> str:
+    """Writes the AMC at `path` and its ASF beside it (same stem, .asf); returns the ASF's path. Bones the model
+    keeps fixed get 0, the root its pose back in the skeleton's frame and units (the inverse of
+    primctl.kinematics.body.channel_configurations)."""
+    missing = [j for j in joint_names if j.rsplit("_", 1)[0] not in skeleton.bones]
+    if missing:
+        raise ValueError(f"{skeleton.path} is not the skeleton of this model: it has no bone for joint(s) "
+                         f"{', '.join(missing[:5])}; give the ASF the model was made from (--asf)")
+    column = {name: k for k, name in enumerate(joint_names)}
+    unit = metres_per_unit(skeleton)
+    C = axis_frame(skeleton, ROOT)
+    to_angle = np.rad2deg if skeleton.angles_in_degrees else (lambda v: v)
+    asf_path = os.path.splitext(os.fspath(path))[0] + ".asf"
+    lines = [":FULLY-SPECIFIED", ":DEGREES" if skeleton.angles_in_degrees else ":RADIANS"]
+    for i, (position, rotation, joints) in enumerate(zip(solved["base_positions"], solved["base_rotations"],
+                                                         solved["joints"])):
+        lines.append(str(i + 1))
+        translation = np.asarray(position) / unit - skeleton.root_position
+        angles = dict(zip(("rx", "ry", "rz"), to_angle(np.array(rpy_of(C.T @ rotation)))))
+        root = [translation["xyz".index(d[1])] if d.startswith("t") else angles[d] for d in skeleton.root_order]
+        lines.append("root " + " ".join(f"{v:.6g}" for v in root))
+        for bone, b in skeleton.bones.items():
+            if not b.dofs:
+                continue
+            values = [to_angle(joints[column[f"{bone}_{d}"]]) if f"{bone}_{d}" in column else 0.0 for d in b.dofs]
+            lines.append(f"{bone} " + " ".join(f"{v:.6g}" for v in values))
+    with atomic_output(asf_path) as handle:
+        handle.write(scaled_asf_text(skeleton, link_scales))
+    with atomic_output(path) as handle:
+        handle.write("\n".join(lines) + "\n")
+    return asf_path
