@@ -16,6 +16,7 @@ add_executable(primctl_tests
   engine/test_learner.cpp
   engine/test_snapshot.cpp
   kinematics/test_marker_ik.cpp
+  kinematics/test_calibration.cpp
   support/allocation_counter.cpp
 )
 target_link_libraries(primctl_tests PRIVATE primctl::core primctl_reference primctl_warnings GTest::gtest GTest::gtest_main)

@@ -108,6 +108,11 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
     require(frames.cols() == 3 * M, "calibration: frames have ", frames.cols(), " columns, the marker set's ", M,
             " markers need ", 3 * M);
     require(frames.rows() >= 1, "calibration: the trial has no frames");
+    // The poses solved further than a stream needs: what the IK leaves unsolved, the fit would take for the
+    // model's error.
+    IkSettings tight = ik_settings;
+    tight.tolerance = std::min(tight.tolerance, 1e-4);
+    tight.absolute_tolerance = std::min(tight.absolute_tolerance, 1e-6);
     const Segments segments = segments_of(model);
     const Index S = static_cast<Index>(segments.links.size());
     const Index unknowns = S + 3 * M;
@@ -129,7 +134,7 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
     for (int round = 0; round <= settings.rounds; ++round) {
         BodyModel current = model.scaled(scales);
         current.set_markers(markers);
-        MarkerIk ik(current, ik_settings);
+        MarkerIk ik(current, tight);
         Errors errors{Vector::Constant(F, kNaN), Matrix::Constant(M, F, kNaN)};
         if (round == 0) {
             // Track the trial in order up to the last sampled frame: poses follow the motion, warm-started.
@@ -177,18 +182,28 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
         }
         if (enough || round == settings.rounds) break;
 
-        // (b) offsets and scales by weighted linear least squares, the poses held. The Cauchy scale follows the
-        // errors down (never below robust_scale_mm): against a generic model every marker is centimetres off,
-        // and a fixed small scale would weigh all of them as outliers.
+        // (b) offsets and scales: one Gauss-Newton step of the whole problem, each frame's pose eliminated
+        // (its Schur complement), so that the step moves the parameters as the poses will follow them. The
+        // Cauchy scale follows the errors down (never below robust_scale_mm): against a generic model every
+        // marker is centimetres off, and a fixed small scale would weigh all of them as outliers.
         const double c = std::max(1e-3 * settings.robust_scale_mm, 2e-3 * median);
         ForwardKinematics fk(current);
         Matrix normal = Matrix::Zero(unknowns, unknowns);
         Vector gradient = Vector::Zero(unknowns);
         std::vector<Index> columns;
         Eigen::Matrix<double, 3, Eigen::Dynamic> J;
+        const Index P = 6 + model.joint_count();
+        Matrix pose_normal(P, P), pose_coupling(P, unknowns), eliminated(P, unknowns);
+        Vector pose_gradient(P);
+        Eigen::LDLT<Matrix> pose_solver(P);
         for (Index k = 0; k < F; ++k) {
             if (!std::isfinite(errors.frames[k])) continue;
-            fk.compute(poses[static_cast<size_t>(k)]);
+            const Configuration& pose = poses[static_cast<size_t>(k)];
+            fk.compute(pose);
+            const Matrix& pose_jacobian = ik.jacobian(pose);
+            pose_normal.setZero();
+            pose_coupling.setZero();
+            pose_gradient.setZero();
             for (Index m = 0; m < M; ++m) {
                 const Eigen::Vector3d seen = observed[static_cast<size_t>(k)].col(m);
                 const double weight = markers[static_cast<size_t>(m)].weight;
@@ -207,12 +222,23 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
                 }
                 J.rightCols<3>() = fk.link_frame(current.marker_links()[static_cast<size_t>(m)]).linear();
                 for (int i = 0; i < 3; ++i) columns.push_back(S + 3 * m + i);
+                const auto Jp = pose_jacobian.middleRows<3>(3 * m);
+                pose_normal.noalias() += w * Jp.transpose() * Jp;
+                pose_gradient.noalias() += w * Jp.transpose() * e;
                 for (Index a = 0; a < J.cols(); ++a) {
-                    gradient[columns[static_cast<size_t>(a)]] += w * J.col(a).dot(e);
+                    const Index column = columns[static_cast<size_t>(a)];
+                    pose_coupling.col(column).noalias() += w * Jp.transpose() * J.col(a);
+                    gradient[column] += w * J.col(a).dot(e);
                     for (Index b = 0; b < J.cols(); ++b)
-                        normal(columns[static_cast<size_t>(a)], columns[static_cast<size_t>(b)]) += w * J.col(a).dot(J.col(b));
+                        normal(column, columns[static_cast<size_t>(b)]) += w * J.col(a).dot(J.col(b));
                 }
             }
+            // The IK's regularisation: joints no marker pins down do not take the parameters with them.
+            for (Index i = 0; i < P; ++i) pose_normal(i, i) += ik_settings.regularisation + 1e-9;
+            pose_solver.compute(pose_normal);
+            eliminated = pose_solver.solve(pose_coupling);
+            normal.noalias() -= pose_coupling.transpose() * eliminated;
+            gradient.noalias() -= eliminated.transpose() * pose_gradient;
         }
         for (Index s = 0; s < S; ++s) {
             const double length = segments.lengths[static_cast<size_t>(s)];

@@ -29,6 +29,9 @@ INCH = 0.0254
 # The reduced default body: the small end joints whose CMU angles are mostly marker noise stay fixed.
 REDUCED_EXCLUDED_BONES = ("lfingers", "rfingers", "lthumb", "rthumb", "ltoes", "rtoes")
 DOF_ORDER = ("rz", "ry", "rx")  # the order R_b = Rz Ry Rx applies them, from the parent outwards
+# ASF limits that are not the body's: CMU's ASFs give the wrist twist (-180, 0) degrees, and CMU's own fits leave
+# it by up to 100 degrees (86_01; 135_02 reaches +96): an IK held there misses the wrist markers by centimetres.
+WIDENED_LIMITS = {("lwrist", "ry"): (-180.0, 180.0), ("rwrist", "ry"): (-180.0, 180.0)}
 
 
 def metres_per_unit(skeleton: AsfSkeleton) -> float:
@@ -98,6 +101,7 @@ def skeleton_to_urdf(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONE
                 lines.append(f'  <link name="{child_link}"/>')
             limit_index = b.dofs.index(dof)
             low, high = b.limits[limit_index] if b.limits else (-180.0, 180.0)  # degrees
+            low, high = WIDENED_LIMITS.get((bone, dof), (low, high))
             low, high = (np.deg2rad(v) if np.isfinite(v) else (-np.pi if v < 0 else np.pi) for v in (low, high))
             axis = {"rx": "1 0 0", "ry": "0 1 0", "rz": "0 0 1"}[dof]
             origin = _origin(offset, rest) if k == 0 else _origin(np.zeros(3), np.eye(3))

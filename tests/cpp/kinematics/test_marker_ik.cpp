@@ -124,3 +124,89 @@ TEST(MarkerIk, KeepsTheStateWhenTooFewMarkersAreVisible) {
     EXPECT_EQ(state.joints, before.joints);
     EXPECT_EQ(state.base.position, before.base.position);
 }
+
+TEST(MarkerIk, AFrameWithAMarkerFarOffIsAPoorFitThatNamesIt) {
+    // Every frame used to say converged, whatever the fit (380 mm included).
+    const BodyModel model = shipped_body();
+    MarkerIk ik(model);
+    const Configuration truth = random_configuration(model, 5);
+    ForwardKinematics fk(model);
+    fk.compute(truth);
+    Eigen::Matrix3Xd observed = fk.markers();
+    Configuration state = truth;
+    IkResult clean;
+    for (int i = 0; i < 3; ++i) clean = ik.solve(observed, state);
+    EXPECT_EQ(clean.status, IkStatus::kConverged);
+    EXPECT_LT(clean.max_error, 1e-4);
+    const int moved = 17;
+    observed.col(moved) += Eigen::Vector3d(0.38, 0.0, 0.0);
+    IkResult r;
+    for (int i = 0; i < 3; ++i) r = ik.solve(observed, state);
+    EXPECT_EQ(r.status, IkStatus::kPoorFit);
+    EXPECT_EQ(r.worst_marker, moved);
+    EXPECT_GT(r.max_error, 0.2);
+    EXPECT_DOUBLE_EQ(ik.marker_errors()[moved], r.max_error);
+    for (Index m = 0; m < ik.marker_errors().size(); ++m)
+        if (m != moved) EXPECT_LT(ik.marker_errors()[m], r.max_error) << m;
+    EXPECT_NEAR(r.rms, std::sqrt(ik.marker_errors().squaredNorm() / 40), 1e-12);
+}
+
+TEST(MarkerIk, TheConvergenceThresholdIsASetting) {
+    const BodyModel model = shipped_body();
+    const Configuration truth = random_configuration(model, 6);
+    ForwardKinematics fk(model);
+    fk.compute(truth);
+    Eigen::Matrix3Xd observed = fk.markers();
+    observed.col(3) += Eigen::Vector3d(0.0, 0.03, 0.0);  // 30 mm off
+    for (const double threshold : {10.0, 100.0}) {
+        IkSettings settings;
+        settings.max_marker_error_mm = threshold;
+        MarkerIk ik(model, settings);
+        Configuration state = truth;
+        IkResult r;
+        for (int i = 0; i < 3; ++i) r = ik.solve(observed, state);
+        EXPECT_EQ(r.status, threshold < 1e3 * r.max_error ? IkStatus::kPoorFit : IkStatus::kConverged) << threshold;
+        EXPECT_GT(r.max_error, 0.01);
+        EXPECT_LT(r.max_error, 0.1);
+    }
+    IkSettings bad;
+    bad.max_marker_error_mm = 0;
+    EXPECT_THROW(MarkerIk(model, bad), Error);
+}
+
+TEST(MarkerIk, MarkerErrorsAreNaNForTheMarkersItDidNotUse) {
+    const BodyModel model = shipped_body();
+    MarkerIk ik(model);
+    const Configuration truth = random_configuration(model, 7);
+    ForwardKinematics fk(model);
+    fk.compute(truth);
+    Eigen::Matrix3Xd observed = fk.markers();
+    observed.col(2).setConstant(std::nan(""));
+    Configuration state = truth;
+    const IkResult r = ik.solve(observed, state);
+    EXPECT_EQ(r.markers_used, 39);
+    EXPECT_TRUE(std::isnan(ik.marker_errors()[2]));
+    EXPECT_TRUE(std::isfinite(ik.marker_errors()[3]));
+}
+
+TEST(BodyModel, ScalingALinkMovesItsChildrensJointsAlongIt) {
+    const BodyModel model = shipped_body();
+    Vector scales = Vector::Ones(static_cast<Index>(model.link_names().size()));
+    const BodyModel same = model.scaled(scales);
+    const int femur = model.link_index("lfemur"), tibia = model.link_index("ltibia");
+    scales[femur] = 1.25;
+    const BodyModel longer = model.scaled(scales);
+    const Configuration c = random_configuration(model, 8);
+    ForwardKinematics a(model), b(same), d(longer);
+    a.compute(c);
+    b.compute(c);
+    d.compute(c);
+    EXPECT_LT((a.markers() - b.markers()).cwiseAbs().maxCoeff(), 1e-12);
+    const double thigh = (a.link_frame(tibia).translation() - a.link_frame(femur).translation()).norm();
+    EXPECT_NEAR((d.link_frame(tibia).translation() - d.link_frame(femur).translation()).norm(), 1.25 * thigh, 1e-9);
+    EXPECT_NEAR(longer.origin_in_parent(tibia).norm(), 1.25 * model.origin_in_parent(tibia).norm(), 1e-12);
+    // What is above the femur does not move.
+    EXPECT_LT((d.link_frame(femur).translation() - a.link_frame(femur).translation()).norm(), 1e-12);
+    scales[femur] = 0;
+    EXPECT_THROW(model.scaled(scales), Error);
+}

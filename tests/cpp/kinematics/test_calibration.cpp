@@ -1,0 +1,136 @@
+#include "primctl/kinematics/calibration.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "primctl/common/error.hpp"
+
+using namespace primctl;
+using namespace primctl::kinematics;
+
+namespace {
+
+// The shipped body with two markers on each of the main links (as a lab set has them: on the limb, off its axis).
+BodyModel marked_body() {
+    BodyModel model = BodyModel::from_urdf_file(std::string(PRIMCTL_MODELS_DIR) + "/cmu86.urdf");
+    std::vector<Marker> markers;
+    const char* links[] = {"root", "thorax", "head", "lhumerus", "lradius", "lhand", "rhumerus", "rradius", "rhand",
+                           "lfemur", "ltibia", "lfoot", "rfemur", "rtibia", "rfoot"};
+    int k = 0;
+    for (const char* link : links)
+        for (int side = -1; side <= 1; side += 2)
+            markers.push_back({std::string(link) + std::to_string(k++), link,
+                               Eigen::Vector3d(0.05 * side, -0.1 - 0.05 * side, 0.04), 1.0});
+    model.set_markers(markers);
+    return model;
+}
+
+// A trial of smooth movement of every joint (within its limits) and of the base: frames x 3M.
+RowMatrix trial_of(const BodyModel& truth, int frames, double noise_m, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> phase(0, 2 * M_PI), rate(0.3, 1.2);
+    std::normal_distribution<double> noise(0.0, noise_m);
+    const int J = truth.joint_count();
+    std::vector<double> phases(static_cast<size_t>(J)), rates(static_cast<size_t>(J));
+    for (int j = 0; j < J; ++j) {
+        phases[static_cast<size_t>(j)] = phase(rng);
+        rates[static_cast<size_t>(j)] = rate(rng);
+    }
+    ForwardKinematics fk(truth);
+    const Index M = static_cast<Index>(truth.markers().size());
+    RowMatrix out(frames, 3 * M);
+    Configuration c = truth.neutral();
+    for (int t = 0; t < frames; ++t) {
+        const double time = t / 120.0;
+        for (int j = 0; j < J; ++j) {
+            const double mid = 0.5 * (truth.lower_limits()[j] + truth.upper_limits()[j]);
+            const double reach = std::min(0.9, 0.45 * (truth.upper_limits()[j] - truth.lower_limits()[j]));
+            c.joints[j] = std::clamp(mid + reach * std::sin(2 * M_PI * rates[static_cast<size_t>(j)] * time +
+                                                            phases[static_cast<size_t>(j)]),
+                                     truth.lower_limits()[j], truth.upper_limits()[j]);
+        }
+        c.base.position = Eigen::Vector3d(0.3 * std::sin(time), 0.95, 0.2 * time);
+        c.base.rotation = Eigen::AngleAxisd(0.5 * std::sin(0.7 * time), Eigen::Vector3d::UnitY()).toRotationMatrix();
+        fk.compute(c);
+        for (Index m = 0; m < M; ++m)
+            for (int r = 0; r < 3; ++r) out(t, 3 * m + r) = fk.markers()(r, m) + noise(rng);
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST(Calibration, RecoversTheMarkerOffsetsAndSegmentLengthsOfASyntheticSubject) {
+    const BodyModel generic = marked_body();
+    // The subject: other bone lengths, and every marker 1 to 4 cm from where the generic set has it.
+    Vector scales = Vector::Ones(static_cast<Index>(generic.link_names().size()));
+    const std::pair<const char*, double> lengths[] = {{"lfemur", 1.08}, {"rfemur", 1.08}, {"ltibia", 0.93},
+                                                      {"rtibia", 0.93}, {"lhumerus", 1.1}, {"rhumerus", 1.1}};
+    for (const auto& [link, scale] : lengths) scales[generic.link_index(link)] = scale;
+    BodyModel subject = generic.scaled(scales);
+    std::vector<Marker> placed = generic.markers();
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<double> away(-0.025, 0.025);
+    for (auto& m : placed) m.offset += Eigen::Vector3d(away(rng), away(rng), away(rng));
+    subject.set_markers(placed);
+    const RowMatrix trial = trial_of(subject, 600, 0.0005, 12);
+
+    const CalibrationResult result = calibrate(generic, trial);
+    const double before = result.round_median_mm.front(), after = result.round_median_mm.back();
+    EXPECT_GT(before, 15.0);
+    EXPECT_LT(after, 1.5);  // 0.5 mm of noise on each coordinate: 0.87 mm from the true place on average
+    // The legs' lengths come back; the upper arms' (measured through the forearm markers alone, the elbow
+    // bending less) most of the way.
+    for (const auto& [link, scale] : lengths) {
+        const double fitted = result.link_scales[generic.link_index(link)];
+        const bool leg = std::string(link).find("humerus") == std::string::npos;
+        EXPECT_NEAR(fitted, scale, leg ? 0.02 : 0.05) << link;
+        EXPECT_LT(std::abs(fitted - scale), 0.5 * std::abs(1.0 - scale)) << link;
+    }
+    // The markers of the legs come back where they were put; nearly all the others closer than the generic set
+    // had them (the markers of a hand, a foot, the head, the thorax may turn with their link: the same
+    // positions, other joint angles).
+    int closer = 0;
+    for (size_t m = 0; m < placed.size(); ++m) {
+        const double error = (result.markers[m].offset - placed[m].offset).norm();
+        closer += error < (generic.markers()[m].offset - placed[m].offset).norm() ? 1 : 0;
+        const std::string& link = placed[m].link;
+        if (link.find("femur") != std::string::npos || link.find("tibia") != std::string::npos)
+            EXPECT_LT(error, 0.008) << placed[m].name;
+    }
+    EXPECT_GE(closer, static_cast<int>(0.8 * placed.size()));
+    // The calibrated model fits a new trial of the same subject as well.
+    const BodyModel calibrated = calibrated_model(generic, result);
+    CalibrationSettings none;
+    none.rounds = 1;
+    none.min_improvement = 1;  // IK only: the first round's error
+    const CalibrationResult check = calibrate(calibrated, trial_of(subject, 300, 0.001, 13), none);
+    EXPECT_LT(check.round_median_mm.front(), 2.5);
+}
+
+TEST(Calibration, KeepsWhatTheTrialDoesNotSeeAndDownWeighsOutliers) {
+    const BodyModel generic = marked_body();
+    RowMatrix trial = trial_of(generic, 300, 0.0005, 14);
+    const Index unseen = 4, outlier = 20;
+    trial.col(3 * unseen).setConstant(std::nan(""));  // occluded throughout: nothing to fit it to
+    for (Index t = 0; t < trial.rows(); t += 3) trial(t, 3 * outlier + 1) += 0.3;  // a third of frames 30 cm off
+    const CalibrationResult result = calibrate(generic, trial);
+    EXPECT_LT((result.markers[unseen].offset - generic.markers()[unseen].offset).norm(), 1e-9);
+    EXPECT_TRUE(std::isnan(result.marker_error_after_mm[unseen]));
+    EXPECT_LT((result.markers[outlier].offset - generic.markers()[outlier].offset).norm(), 0.01);
+    for (Index l = 0; l < result.link_scales.size(); ++l) EXPECT_NEAR(result.link_scales[l], 1.0, 0.02) << l;
+}
+
+TEST(Calibration, RefusesATrialWithoutEnoughMarkers) {
+    const BodyModel generic = marked_body();
+    const RowMatrix empty = RowMatrix::Constant(10, 3 * static_cast<Index>(generic.markers().size()), std::nan(""));
+    try {
+        calibrate(generic, empty);
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("no frame of the trial has 4 markers"), std::string::npos) << e.what();
+    }
+    EXPECT_THROW(calibrate(generic, RowMatrix::Zero(5, 7)), Error);
+}
