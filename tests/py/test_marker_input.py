@@ -104,11 +104,14 @@ def test_bvh_errors_name_file_and_line(tmp_path, change, line, needle):
 def test_learning_through_ik_finds_segments_and_groups(markers):
     body, stream = markers
     run = LearningRun(Config())
-    events, rms = run.learn_markers(body, stream.positions, 120.0, "13_30 markers")
+    events = run.learn_markers(body, stream.positions, 120.0, "13_30 markers")
     segments = [e for e in events if e["kind"] == "segment"]
     assert segments[0]["start"] == 0 and segments[-1]["end"] == len(stream.positions)
     assert len(run.tree.nodes) > 3
-    assert np.median(rms) < 3e-3  # 1 mm noise
+    fit = run.ik_fit["13_30 markers"]
+    assert fit["frames"] == len(stream.positions)
+    assert fit["marker_error_mm"]["median"] < 3  # 1 mm noise
+    assert fit["converged_fraction"] > 0.9 and fit["poor_fit_frames"] < 0.05 * len(stream.positions)
 
 
 def test_learn_command_on_a_c3d_file(tmp_path, markers):
@@ -118,8 +121,24 @@ def test_learn_command_on_a_c3d_file(tmp_path, markers):
     report = tmp_path / "r.json"
     result = run_primctl("learn", path, "--report", report, "--kb", tmp_path / "kb.sqlite")
     assert "take (IK)" in result.stderr and "IK on take.c3d: marker RMS median" in result.stderr
-    segments = json.loads(report.read_text())["segments"]
-    assert segments[-1]["end"] == len(stream.positions)
+    written = json.loads(report.read_text())
+    assert written["segments"][-1]["end"] == len(stream.positions)
+    assert written["ik"][str(path)]["poor_fit_frames"] < 0.01 * len(stream.positions)
+
+
+def test_learn_counts_the_frames_the_ik_fits_badly(tmp_path, markers):
+    # Every frame used to count as fitted, whatever the error; now the report and the summary line count them.
+    body, stream = markers
+    positions = stream.positions.copy()
+    positions[200:260, body.marker_names.index("RKNE")] += [0.0, 0.38, 0.0]
+    path = tmp_path / "take.c3d"
+    write_c3d(path, body.marker_names, positions, 120.0)
+    report = tmp_path / "r.json"
+    result = run_primctl("learn", path, "--report", report)
+    fit = json.loads(report.read_text())["ik"][str(path)]
+    seen = int(np.isfinite(positions[200:260, body.marker_names.index("RKNE")]).all(axis=1).sum())
+    assert seen > 30 and fit["poor_fit_frames"] >= seen
+    assert f"{fit['poor_fit_frames']} poor fits" in result.stderr
 
 
 def test_label_map_renames_c3d_labels(tmp_path, markers):

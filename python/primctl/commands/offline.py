@@ -90,9 +90,12 @@ def cmd_learn(args) -> int:
     progress(f"learned {len(segments)} segments ({frames} frames in {elapsed:.1f} s, {frames / max(elapsed, 1e-9):,.0f} "
              f"frames/s): {len(report['nodes']) - 1} groups, {primitives} primitives, {len(report['edges'])} "
              f"transitions" + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
-    for source, rms in run.ik_rms.items():
-        progress(f"IK on {os.path.basename(source)}: marker RMS median {1e3 * float(np.median(rms)):.2f} mm, "
-                 f"95th percentile {1e3 * float(np.percentile(rms, 95)):.2f} mm")
+    for source, fit in run.ik_fit.items():
+        error = fit["marker_error_mm"]
+        progress(f"IK on {os.path.basename(source)}: marker RMS median {error['median']} mm, 95th percentile "
+                 f"{error['p95']} mm; {100 * fit['converged_fraction']:.1f} % of frames converged, "
+                 f"{fit['poor_fit_frames']} poor fits (a marker beyond ik.max_marker_error_mm), "
+                 f"{fit['too_few_marker_frames']} with too few markers")
     if kb is not None:
         kb.close()
     return 0

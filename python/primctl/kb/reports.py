@@ -117,7 +117,9 @@ def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:
 
 
 def learning_report(run, segments) -> dict:
-    """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes, edges."""
+    """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes,
+    edges, and for marker input "ik": {source: frames, converged_fraction, poor_fit_frames, too_few_marker_frames,
+    marker_error_mm {median, p95}}."""
     tree, graph = run.tree, run.graph
     nodes = []
     if tree is not None:
@@ -128,7 +130,10 @@ def learning_report(run, segments) -> dict:
                           "depth": node.depth})
     edges = [{"from": e.from_, "to": e.to, "count": e.count, "probability": graph.probability(e.from_, e.to)}
              for e in (graph.edges if graph is not None else [])]
-    return {"segments": [report_segment(s) for s in segments], "nodes": nodes, "edges": edges}
+    report = {"segments": [report_segment(s) for s in segments], "nodes": nodes, "edges": edges}
+    if getattr(run, "ik_fit", None):  # marker input: how the IK fitted each source (fitting.fit_counts)
+        report["ik"] = dict(run.ik_fit)
+    return report
 
 
 def report_segment(s) -> dict:

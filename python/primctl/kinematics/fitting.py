@@ -9,6 +9,27 @@ from primctl import _core
 
 CONVERGED = int(_core.IkStatus.converged)
 TOO_FEW = int(_core.IkStatus.too_few_markers)
+POOR_FIT = int(_core.IkStatus.poor_fit)
+
+
+def error_stats(errors_mm) -> dict:
+    """{"median", "p95"} of marker errors (mm), None for none."""
+    errors = np.asarray(errors_mm, dtype=float)
+    errors = errors[np.isfinite(errors)]
+    if not len(errors):
+        return {"median": None, "p95": None}
+    return {"median": round(float(np.median(errors)), 3), "p95": round(float(np.percentile(errors, 95)), 3)}
+
+
+def fit_counts(status, rms) -> dict:
+    """How a stream of IK frames fitted (the learn report's "ik" entry): frames, converged_fraction,
+    poor_fit_frames (solved with a marker beyond ik.max_marker_error_mm), too_few_marker_frames and the
+    per-frame marker error (mm) of the solved frames."""
+    status, rms = np.asarray(status), np.asarray(rms)
+    n = len(status)
+    return {"frames": int(n), "converged_fraction": round(float(np.mean(status == CONVERGED)), 6) if n else 0.0,
+            "poor_fit_frames": int(np.sum(status == POOR_FIT)), "too_few_marker_frames": int(np.sum(status == TOO_FEW)),
+            "marker_error_mm": error_stats(1e3 * rms[status != TOO_FEW])}
 
 
 def solve_markers(body, positions: np.ndarray, ik: _core.IkSettings | None = None) -> dict:
@@ -34,19 +55,13 @@ def fit_report(names: list[str], positions: np.ndarray, solved: dict) -> dict:
     median over the frames it was used in; null for a marker never used)."""
     n = len(positions)
     status = np.asarray(solved["status"])
-    used = status != TOO_FEW
-    rms = 1e3 * np.asarray(solved["rms"])[used]
-    errors = 1e3 * np.asarray(solved["marker_errors"])[used]
-
-    def stat(values, q):
-        return round(float(np.percentile(values, q)), 3) if len(values) else None
-
+    counts = fit_counts(status, solved["rms"])
+    errors = 1e3 * np.asarray(solved["marker_errors"])[status != TOO_FEW]
     per_marker = {}
     for m, name in enumerate(names):
         seen = errors[:, m][np.isfinite(errors[:, m])] if len(errors) else np.zeros(0)
         per_marker[name] = round(float(np.median(seen)), 3) if len(seen) else None
     return {"frames": int(n),
             "occluded_fraction": round(float(np.mean(~np.isfinite(positions).all(axis=2))), 6) if n else 0.0,
-            "converged_fraction": round(float(np.mean(status == CONVERGED)), 6) if n else 0.0,
-            "marker_error_mm": {"median": stat(rms, 50), "p95": stat(rms, 95)},
+            "converged_fraction": counts["converged_fraction"], "marker_error_mm": counts["marker_error_mm"],
             "per_marker_error_mm": per_marker}

@@ -18,6 +18,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.kinematics.body import Body, load_body
+from primctl.kinematics.fitting import error_stats
 from primctl.kinematics.markerset import MarkerSetError, write_marker_set
 from primctl.outputs import atomic_output
 
@@ -63,17 +64,13 @@ class Calibration:
         r = self.result
         names = [m.name for m in r.markers]
 
-        def stats(errors):
-            errors = np.asarray(errors)
-            errors = errors[np.isfinite(errors)]
-            return {"median": float(np.median(errors)), "p95": float(np.percentile(errors, 95))}
-
         def per_marker(errors):
             return {n: (None if not np.isfinite(e) else round(float(e), 2)) for n, e in zip(names, errors)}
 
         return {"trial": trial, "frames": list(frames), "fitted_frames": len(r.fitted_frames),
                 "model": source.source, "rounds_median_mm": [round(v, 3) for v in r.round_median_mm],
-                "marker_error_mm": {"before": stats(r.frame_error_before_mm), "after": stats(r.frame_error_after_mm)},
+                "marker_error_mm": {"before": error_stats(r.frame_error_before_mm),
+                                    "after": error_stats(r.frame_error_after_mm)},
                 "per_marker_error_mm": {"before": per_marker(r.marker_error_before_mm),
                                         "after": per_marker(r.marker_error_after_mm)},
                 "segment_scales": {k: round(v, 4) for k, v in self.link_scales.items()},

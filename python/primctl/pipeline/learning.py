@@ -8,6 +8,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.config import Config
+from primctl.kinematics.fitting import fit_counts
 from primctl.mocap import Motion
 from primctl.pipeline.segmentation import ik_channel_names, segmenter_settings, settings_for_channels
 
@@ -72,7 +73,7 @@ class LearningRun:
         self.segments: list[SegmentRecord] = []
         self.events: list[dict] = []
         self.next_segment = first_segment
-        self.ik_rms: dict[str, np.ndarray] = {}  # per marker source: IK marker RMS of every frame (metres)
+        self.ik_fit: dict[str, dict] = {}  # per marker source: how the IK fitted (fitting.fit_counts)
 
     def learner_for(self, motion: Motion) -> _core.Learner:
         settings = learner_settings(motion, self.config)
@@ -134,12 +135,12 @@ class LearningRun:
         return new_events
 
     def learn_markers(self, body, positions: np.ndarray, frame_rate: float, source: str, on_step=None,
-                      on_progress=None, ik_settings=None, chunk: int = 2000) -> tuple[list[dict], np.ndarray]:
-        """Runs a marker recording (n, M, 3) through IK and the learner. Returns (events, IK rms per frame)."""
+                      on_progress=None, ik_settings=None, chunk: int = 2000) -> list[dict]:
+        """Runs a marker recording (n, M, 3) through IK and the learner; how the IK fitted goes in ik_fit."""
         names = ik_channel_names(body.joint_names)
         segmentation = settings_for_channels(names, frame_rate, self.config, 1.0, source)
         settings = learner_settings(None, self.config, segmentation)
-        ik = ik_settings or _core.IkSettings()
+        ik = ik_settings or self.config.ik.to_core()
         if self.tree is None:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
         markers = _core.MarkerLearner(body.model, ik, settings, self.tree, self.graph, self.last_primitive,
@@ -147,13 +148,16 @@ class LearningRun:
         learner = markers.learner
         new_events: list[dict] = []
         handle = self._handler(source, on_step, new_events)
-        rms = []
+        rms, status = [np.zeros(0)], [np.zeros(0, dtype=int)]
         positions = np.ascontiguousarray(positions, dtype=np.float64)
         for start in range(0, len(positions), chunk):
-            _, frame_rms, _ = markers.run(positions[start:start + chunk], lambda index, events: handle(events, learner))
+            _, frame_rms, frame_status = markers.run(positions[start:start + chunk],
+                                                     lambda index, events: handle(events, learner))
             rms.append(np.asarray(frame_rms))
+            status.append(np.asarray(frame_status))
             if on_progress is not None:
                 on_progress(min(len(positions), start + chunk))
         handle(markers.finish(), learner)
         self._finish(learner)
-        return new_events, np.concatenate(rms) if rms else np.zeros(0)
+        self.ik_fit[source] = fit_counts(np.concatenate(status), np.concatenate(rms))
+        return new_events

@@ -113,9 +113,8 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
 
         before = len(run.segments)
         if recording.markers is not None:
-            _, rms = run.learn_markers(recording.body, recording.markers, recording.frame_rate, source,
-                                       on_step=on_step, on_progress=on_progress)
-            run.ik_rms[source] = rms
+            run.learn_markers(recording.body, recording.markers, recording.frame_rate, source, on_step=on_step,
+                              on_progress=on_progress)
         else:
             run.learn(recording.motion, source, on_step=on_step, on_progress=on_progress)
         if progress is not None:

@@ -1,0 +1,166 @@
+"""The marker path on its own: `primctl ik` (its report and joint-angle files) and `primctl calibrate` (a
+subject fitted to a trial), on virtual captures made here and on the bundled real captures
+(python/primctl/data/c3d/, shipped with the C3D reading work of issue 13; skipped while they are absent)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_primctl
+from lab_markers import write_lab_marker_set
+from primctl import _core, data
+from primctl.kinematics.fitting import solve_markers
+from primctl.kinematics.body import body_from_skeleton, default_body, forward, load_body, motion_configurations
+from primctl.kinematics.markerset import write_marker_set
+from primctl.kinematics.subject import load_subject, scaled_urdf
+from primctl.kinematics.virtual import Imperfections, virtual_markers
+from primctl.mocap import read_amc, read_asf
+from primctl.mocap.c3d_file import read_c3d, write_c3d
+
+REAL = data.CMU.parent / "c3d"
+REPORT_FIELDS = {"frames", "occluded_fraction", "converged_fraction", "marker_error_mm", "per_marker_error_mm"}
+
+
+def _capture(tmp_path, body, frames=360, dropout=0.0, name="take.c3d"):
+    """A virtual C3D capture of 86_01's first frames on `body` (its markers where `body` has them)."""
+    motion = read_amc(data.recording("86_01"))
+    truth = motion_configurations(motion, body, read_asf(data.CMU / "86.asf"))
+    stream = virtual_markers(body, truth, motion.frame_rate,
+                             Imperfections(noise_mm=1.0, dropout=dropout, occlusion_frames=12, seed=3))
+    positions = stream.positions[:frames]
+    path = tmp_path / name
+    write_c3d(path, body.marker_names, positions, motion.frame_rate)
+    return path, positions
+
+
+def _subject_body(seed=5):
+    """The shipped model with its markers 2-4 cm from the shipped set's places and longer thighs: a subject."""
+    generic = default_body()
+    rng = np.random.default_rng(seed)
+    markers = [_core.Marker(m.name, m.link, np.asarray(m.offset) + rng.uniform(-0.03, 0.03, 3), m.weight)
+               for m in generic.model.markers]
+    links = list(generic.model.link_names)
+    scales = np.ones(len(links))
+    for link in ("lfemur", "rfemur"):
+        scales[links.index(link)] = 1.07
+    model = generic.model.scaled(scales)
+    model.set_markers(markers)
+    return generic, type(generic)(model=model, source="subject", urdf=generic.urdf)
+
+
+def _ik_report(*args):
+    run_primctl("ik", *args)
+    report_path = args[args.index("--report") + 1]
+    return json.loads(open(report_path).read())
+
+
+def test_the_ik_report_says_how_many_frames_fit_and_which_markers_did_not(tmp_path):
+    body = default_body()
+    path, positions = _capture(tmp_path, body, dropout=0.1)
+    moved = positions.copy()
+    knee = body.marker_names.index("LKNE")
+    moved[100:130, knee, 0] += 0.38  # a marker 380 mm off in 30 frames
+    write_c3d(path, body.marker_names, moved, 120.0)
+    report = _ik_report(path, "--report", tmp_path / "ik.json", "-o", tmp_path / "joints.csv")
+    assert set(report) == REPORT_FIELDS
+    assert report["frames"] == len(positions)
+    assert report["occluded_fraction"] == pytest.approx(np.mean(~np.isfinite(positions).all(axis=2)), abs=1e-6)
+    assert 0.05 < report["occluded_fraction"] < 0.2
+    # The frames with the marker far off (where it is seen) are not converged; clean frames (1 mm noise) are.
+    off = int(np.isfinite(positions[100:130, knee]).all(axis=1).sum())
+    assert off > 20
+    assert round(report["converged_fraction"] * len(positions)) <= len(positions) - off
+    assert report["converged_fraction"] > 0.8
+    assert set(report["marker_error_mm"]) == {"median", "p95"}
+    assert report["marker_error_mm"]["median"] < 3.0
+    assert list(report["per_marker_error_mm"]) == body.marker_names
+    assert all(0 < e < 5 for e in report["per_marker_error_mm"].values())
+    header = (tmp_path / "joints.csv").read_text().splitlines()[0].split(",")
+    assert header[:2] == ["frame", "time"] and header[-len(body.joint_names):] == body.joint_names
+
+
+def test_calibration_fits_a_subject_and_ik_uses_it(tmp_path):
+    generic, subject = _subject_body()
+    trial, _ = _capture(tmp_path, subject, frames=600, name="trial.c3d")
+    take, _ = _capture(tmp_path, subject, frames=360, name="take.c3d")
+    write_marker_set(generic.model.markers, tmp_path / "markers.toml")
+    run_primctl("calibrate", trial, "--frames", "0:600", "--model", data.CMU.parent / "models" / "cmu86.urdf",
+                "--marker-set", tmp_path / "markers.toml", "-o", tmp_path / "subject")
+    summary = json.loads((tmp_path / "subject" / "calibration.json").read_text())
+    before, after = summary["marker_error_mm"]["before"]["median"], summary["marker_error_mm"]["after"]["median"]
+    assert before > 15 and after < 3, (before, after)
+    assert summary["segment_scales"]["lfemur"] == pytest.approx(1.07, abs=0.03)
+    (tmp_path / "ik.toml").write_text("[ik]\nmax_marker_error_mm = 15.0\n")
+    generic_fit = _ik_report(take, "--config", tmp_path / "ik.toml", "--report", tmp_path / "generic.json")
+    subject_fit = _ik_report(take, "--subject", tmp_path / "subject", "--config", tmp_path / "ik.toml",
+                             "--report", tmp_path / "subject.json")
+    assert subject_fit["marker_error_mm"]["median"] < 3 < generic_fit["marker_error_mm"]["median"]
+    assert subject_fit["converged_fraction"] > 0.9 > generic_fit["converged_fraction"]
+
+
+def test_the_subject_s_urdf_is_the_model_the_core_calibrated(tmp_path):
+    # The scaled URDF written for a subject must be the core's BodyModel.scaled geometry, joint for joint.
+    generic = default_body()
+    links = list(generic.model.link_names)
+    scales = np.ones(len(links))
+    for link, scale in (("lfemur", 1.1), ("thorax", 0.9), ("lhipjoint", 1.2), ("rhumerus", 0.95)):
+        scales[links.index(link)] = scale
+    text = scaled_urdf(generic.urdf, {links[k]: s for k, s in enumerate(scales) if s != 1})
+    written = _core.BodyModel.from_urdf(text, "scaled.urdf")
+    written.set_markers(list(generic.model.markers))
+    core = generic.model.scaled(scales)
+    rng = np.random.default_rng(1)
+    configurations = [rng.uniform(-0.4, 0.4, len(generic.joint_names)) for _ in range(5)]
+    joints = np.clip(np.array(configurations), generic.model.lower_limits, generic.model.upper_limits)
+    pose = (np.zeros((5, 3)), np.repeat(np.eye(3)[None], 5, axis=0), joints)
+    a = _core.forward_kinematics(written, *pose)[1]
+    b = _core.forward_kinematics(core, *pose)[1]
+    assert np.abs(a - b).max() < 1e-9
+    assert np.abs(a - _core.forward_kinematics(generic.model, *pose)[1]).max() > 0.01
+
+
+def test_ik_writes_amc_that_replays_the_fit_on_its_own_skeleton(tmp_path):
+    generic, subject = _subject_body()
+    trial, _ = _capture(tmp_path, subject, frames=480, name="trial.c3d")
+    run_primctl("calibrate", trial, "-o", tmp_path / "subject")
+    run_primctl("ik", trial, "--subject", tmp_path / "subject", "--report", tmp_path / "ik.json",
+                "-o", tmp_path / "fit.amc")
+    skeleton = read_asf(tmp_path / "fit.asf")
+    calibrated = load_subject(tmp_path / "subject")
+    replayed = body_from_skeleton(skeleton, markers=list(calibrated.model.markers))
+    motion = read_amc(tmp_path / "fit.amc", skeleton=skeleton)
+    markers_amc = forward(replayed, motion_configurations(motion, replayed, skeleton))[1]
+    # The same frames through the subject's model directly: the AMC is the fit, not an approximation of it.
+    fit = solve_markers(calibrated, read_c3d(trial, calibrated.marker_names).positions)
+    markers_fit = _core.forward_kinematics(calibrated.model, fit["base_positions"], fit["base_rotations"],
+                                           fit["joints"])[1]
+    assert len(motion) == 480
+    assert np.abs(markers_amc - markers_fit).max() < 1e-4
+
+
+def _real(name):
+    path = REAL / name
+    if not path.exists():
+        pytest.skip(f"{path} is not bundled yet (the real captures ship with the C3D reading work of issue 13)")
+    return path
+
+
+@pytest.mark.parametrize("kind, trial, take, frames", [
+    ("cmu41", "cmu_135_02.c3d", "cmu_135_02.c3d", "0:600"),
+    ("pig", "pig_static.c3d", "pig_movement.c3d", None),
+])
+def test_calibration_lowers_the_error_on_a_real_capture(tmp_path, kind, trial, take, frames):
+    trial, take = _real(trial), _real(take)
+    write_lab_marker_set(kind, tmp_path / "markers.toml")
+    model = data.CMU.parent / "models" / "cmu86.urdf"
+    run_primctl("calibrate", trial, *(["--frames", frames] if frames else []), "--model", model, "--marker-set",
+                tmp_path / "markers.toml", "-o", tmp_path / "subject")
+    before = _ik_report(take, "--model", model, "--marker-set", tmp_path / "markers.toml",
+                        "--report", tmp_path / "before.json")
+    after = _ik_report(take, "--subject", tmp_path / "subject", "--report", tmp_path / "after.json")
+    assert before["marker_error_mm"]["median"] > 30
+    assert after["marker_error_mm"]["median"] < 0.5 * before["marker_error_mm"]["median"]
+    assert after["converged_fraction"] > before["converged_fraction"]
