@@ -1,10 +1,13 @@
 """IK speed and accuracy on a real recording, and KDL's tree IK in the same run.
 
-    .venv/bin/python benchmarks/bench_ik.py [--recording 86_01] [--noise-mm 0] [--frames N]
+    .venv/bin/python benchmarks/bench_ik.py [--recording 86_01] [--noise-mm 0] [--frames N] [--calibrated]
 
 Turns the recording into virtual markers of the shipped body model (34 markers, 48 joints + floating base),
 writes them with the true configurations for the C++ benchmark `bench_ik`, runs it on one core and prints its
 figures (time per frame, iterations, marker RMS; KDL's TreeIkSolverPos_NR_JL on endpoint frames as reference).
+With --calibrated the markers are those of a subject unlike the model (every marker 1-3 cm from the shipped
+set's place, thighs 7 % longer) and the IK runs on that subject as `primctl calibrate` fits it from the first
+10 s: the time per frame of a calibrated subject.
 """
 
 from __future__ import annotations
@@ -17,8 +20,9 @@ import tempfile
 
 import numpy as np
 
-from primctl import data
-from primctl.kinematics.body import MODELS, default_body, motion_configurations
+from primctl import _core, data
+from primctl.kinematics.body import MODELS, Body, default_body, motion_configurations
+from primctl.kinematics.subject import calibrate_body
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
 
@@ -32,18 +36,32 @@ def main() -> None:
     parser.add_argument("--noise-mm", type=float, default=0.0)
     parser.add_argument("--dropout", type=float, default=0.0)
     parser.add_argument("--frames", type=int, default=0, help="first N frames only")
+    parser.add_argument("--calibrated", action="store_true", help="a subject unlike the model, calibrated first")
     args = parser.parse_args()
     if not os.path.exists(BUILD):
         sys.exit(f"{BUILD} is missing: run bash scripts/build.sh first")
     body = default_body()
     motion = read_amc(data.recording(args.recording))
-    truth = motion_configurations(motion, body, read_asf(data.CMU / "86.asf"))
-    stream = virtual_markers(body, truth, motion.frame_rate,
+    subject = unlike_subject(body) if args.calibrated else body
+    truth = motion_configurations(motion, subject, read_asf(data.CMU / "86.asf"))
+    stream = virtual_markers(subject, truth, motion.frame_rate,
                              Imperfections(noise_mm=args.noise_mm, dropout=args.dropout, occlusion_frames=12, seed=1))
+    urdf_path = os.path.join(MODELS, "cmu86.urdf")
+    if args.calibrated:
+        window = int(10 * motion.frame_rate)
+        calibration = calibrate_body(body, stream.positions[:window], _core.CalibrationSettings(), _core.IkSettings())
+        body = calibration.body
+        print(f"calibrated on the first 10 s: marker error median "
+              f"{np.nanmedian(calibration.result.frame_error_before_mm):.1f} -> "
+              f"{np.nanmedian(calibration.result.frame_error_after_mm):.2f} mm")
     n = args.frames or len(motion)
     c = stream.truth
     with tempfile.TemporaryDirectory() as folder:
         marker_path, frames_path = os.path.join(folder, "markers.txt"), os.path.join(folder, "frames.bin")
+        if args.calibrated:
+            urdf_path = os.path.join(folder, "subject.urdf")
+            with open(urdf_path, "w") as handle:
+                handle.write(body.urdf)
         with open(marker_path, "w") as handle:
             for m in body.model.markers:
                 offset = ", ".join(repr(float(v)) for v in m.offset).replace(",", "")
@@ -56,8 +74,21 @@ def main() -> None:
                 handle.write(c.joints[i].astype("<f8").tobytes())
         print(f"{args.recording}: {n} frames at {motion.frame_rate:g} fps, virtual markers with {args.noise_mm:g} mm "
               f"noise, {100 * args.dropout:g} % occlusion", flush=True)
-        subprocess.run(["taskset", "-c", "0", BUILD, os.path.join(MODELS, "cmu86.urdf"), marker_path, frames_path],
-                       check=True)
+        subprocess.run(["taskset", "-c", "0", BUILD, urdf_path, marker_path, frames_path], check=True)
+
+
+def unlike_subject(body: Body, seed: int = 5) -> Body:
+    """The shipped model with its markers 1-3 cm from the shipped set's places and 7 % longer thighs."""
+    rng = np.random.default_rng(seed)
+    markers = [_core.Marker(m.name, m.link, np.asarray(m.offset) + rng.uniform(-0.02, 0.02, 3), m.weight)
+               for m in body.model.markers]
+    links = list(body.model.link_names)
+    scales = np.ones(len(links))
+    for link in ("lfemur", "rfemur"):
+        scales[links.index(link)] = 1.07
+    model = body.model.scaled(scales)
+    model.set_markers(markers)
+    return Body(model=model, source="unlike subject", urdf=body.urdf)
 
 
 if __name__ == "__main__":

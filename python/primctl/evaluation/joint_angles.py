@@ -1,0 +1,64 @@
+"""Joint angles of a marker fit against a reference fit of the same take (e.g. the AMC a lab's own software
+made from the C3D): aligned in time by cross-correlating one angle, compared channel by channel in degrees.
+A ball joint's Euler angles (rz, ry, rx) have two branches for one rotation, (rz, ry, rx) and
+(rz + 180, 180 - ry, rx + 180): each frame is compared on the reference's branch closer to the fit."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Joint groups of the CMU skeleton, as the issue's figures are given.
+GROUPS = {"leg": ("lfemur", "ltibia", "lfoot", "rfemur", "rtibia", "rfoot"),
+          "arm": ("lhumerus", "lradius", "lwrist", "rhumerus", "rradius", "rwrist"),
+          "spine": ("lowerback", "upperback", "thorax")}
+
+
+def best_lag(reference: np.ndarray, fitted: np.ndarray, max_lag: int = 120) -> int:
+    """The shift s maximising the correlation of reference[t + s] with fitted[t]."""
+    best, lag = -np.inf, 0
+    for shift in range(-max_lag, max_lag + 1):
+        a, b = reference[max(shift, 0):], fitted[max(-shift, 0):]
+        k = min(len(a), len(b))
+        if k < 10:
+            continue
+        c = np.corrcoef(a[:k], b[:k])[0, 1]
+        if c > best:
+            best, lag = c, shift
+    return lag
+
+
+def _wrapped(d):
+    return np.abs((d + 180.0) % 360.0 - 180.0)
+
+
+def angle_differences(reference_channels: list[str], reference_deg: np.ndarray, joint_names: list[str],
+                      fitted_deg: np.ndarray, align_channel: str = "ltibia.rx", groups=GROUPS):
+    """({group: median absolute difference}, {joint: median}, lag): the fit's joints `<bone>_<dof>` against the
+    reference's channels `<bone>.<dof>` (both in degrees, frames in rows), aligned on `align_channel`."""
+    column = {name: k for k, name in enumerate(reference_channels)}
+    joint = {name: k for k, name in enumerate(joint_names)}
+    lag = best_lag(reference_deg[:, column[align_channel]], fitted_deg[:, joint[align_channel.replace(".", "_")]])
+    A, B = reference_deg[max(lag, 0):], fitted_deg[max(-lag, 0):]
+    k = min(len(A), len(B))
+    A, B = A[:k], B[:k]
+    per_joint, per_group = {}, {}
+    for group, bones in groups.items():
+        pooled = []
+        for bone in bones:
+            dofs = [d for d in ("rz", "ry", "rx") if f"{bone}_{d}" in joint and f"{bone}.{d}" in column]
+            if not dofs:
+                continue
+            x = np.stack([A[:, column[f"{bone}.{d}"]] for d in dofs], axis=1)
+            y = np.stack([B[:, joint[f"{bone}_{d}"]] for d in dofs], axis=1)
+            d = _wrapped(x - y)
+            if len(dofs) == 3:
+                other = x + np.array([180.0, 0.0, 180.0])
+                other[:, 1] = 180.0 - x[:, 1]
+                d_other = _wrapped(other - y)
+                closer = d_other.sum(axis=1) < d.sum(axis=1)
+                d[closer] = d_other[closer]
+            for i, dof in enumerate(dofs):
+                per_joint[f"{bone}_{dof}"] = float(np.median(d[:, i]))
+                pooled.append(d[:, i])
+        per_group[group] = float(np.median(np.concatenate(pooled))) if pooled else float("nan")
+    return per_group, per_joint, lag
