@@ -164,3 +164,18 @@ def test_calibration_lowers_the_error_on_a_real_capture(tmp_path, kind, trial, t
     assert before["marker_error_mm"]["median"] > 30
     assert after["marker_error_mm"]["median"] < 0.5 * before["marker_error_mm"]["median"]
     assert after["converged_fraction"] > before["converged_fraction"]
+
+
+@pytest.mark.parametrize("args, status, message", [
+    (["calibrate", "{take}", "--frames", "10:5", "-o", "{tmp}/s"], 2, "not a frame range A:B"),
+    (["calibrate", "{take}", "--frames", "5000:6000", "-o", "{tmp}/s"], 2, "has 120 frames"),
+    (["calibrate", "{take}", "--model", "{model}", "-o", "{tmp}/s"], 2, "needs the model's --marker-set"),
+    (["ik", "{take}", "--subject", "{tmp}/none", "--report", "{tmp}/r.json"], 3, "not a calibrated subject"),
+    (["ik", "{take}", "--report", "{tmp}/r.json", "-o", "{tmp}/j.txt"], 2, "written as .csv or .amc"),
+    (["ik", "{take}", "--report", "{tmp}/r.json", "--subject", "{tmp}", "--model", "{model}"], 4, "not both"),
+])
+def test_the_marker_commands_refuse_bad_requests_naming_them(tmp_path, args, status, message):
+    take, _ = _capture(tmp_path, default_body(), frames=120)
+    model = data.CMU.parent / "models" / "cmu86.urdf"
+    result = run_primctl(*[a.format(take=take, tmp=tmp_path, model=model) for a in args], check=False)
+    assert result.returncode == status and message in result.stderr, result.stderr

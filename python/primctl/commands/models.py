@@ -10,6 +10,7 @@ from primctl.commands.errors import CommandError
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import load_body
 from primctl.kinematics.markerset import default_marker_set, write_marker_set
+from primctl.kinematics.subject import load_subject
 from primctl.mocap import read_asf
 from primctl.outputs import atomic_output
 from primctl.view import show
@@ -39,8 +40,10 @@ def cmd_model(args) -> int:
 def cmd_show(args) -> int:
     pose_file = args.target.rpartition("@")[0] or args.target if args.what == "pose" and args.target else None
     refuse_overwriting_inputs([("--kb", args.kb), ("--model", args.model), ("--marker-set", args.marker_set),
-                               ("recording", pose_file)], [("-o", args.output)])
-    body = load_body(args.model, args.marker_set) if args.model else None
+                               ("--subject", args.subject), ("recording", pose_file)], [("-o", args.output)])
+    if args.subject and args.model:
+        raise CommandError("show: give --subject or --model/--marker-set, not both")
+    body = load_subject(args.subject) if args.subject else load_body(args.model, args.marker_set) if args.model else None
     try:
         if args.what in ("tree", "graph", "primitive") and not args.kb:
             raise CommandError(f"show {args.what} needs --kb kb.sqlite")
