@@ -21,8 +21,11 @@ import tempfile
 import numpy as np
 
 from primctl import _core, data
-from primctl.kinematics.body import MODELS, Body, default_body, motion_configurations
+from primctl.kinematics.body import MODELS, default_body, motion_configurations
 from primctl.kinematics.subject import calibrate_body
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "tests", "py", "helpers"))
+from lab_markers import unlike_subject  # noqa: E402
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
 
@@ -75,20 +78,6 @@ def main() -> None:
         print(f"{args.recording}: {n} frames at {motion.frame_rate:g} fps, virtual markers with {args.noise_mm:g} mm "
               f"noise, {100 * args.dropout:g} % occlusion", flush=True)
         subprocess.run(["taskset", "-c", "0", BUILD, urdf_path, marker_path, frames_path], check=True)
-
-
-def unlike_subject(body: Body, seed: int = 5) -> Body:
-    """The shipped model with its markers 1-3 cm from the shipped set's places and 7 % longer thighs."""
-    rng = np.random.default_rng(seed)
-    markers = [_core.Marker(m.name, m.link, np.asarray(m.offset) + rng.uniform(-0.02, 0.02, 3), m.weight)
-               for m in body.model.markers]
-    links = list(body.model.link_names)
-    scales = np.ones(len(links))
-    for link in ("lfemur", "rfemur"):
-        scales[links.index(link)] = 1.07
-    model = body.model.scaled(scales)
-    model.set_markers(markers)
-    return Body(model=model, source="unlike subject", urdf=body.urdf)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import run_primctl
-from lab_markers import write_lab_marker_set
+from lab_markers import unlike_subject, write_lab_marker_set
 from primctl import _core, data
 from primctl.kinematics.fitting import solve_markers
 from primctl.kinematics.body import body_from_skeleton, default_body, forward, load_body, motion_configurations
@@ -36,19 +36,10 @@ def _capture(tmp_path, body, frames=360, dropout=0.0, name="take.c3d"):
     return path, positions
 
 
-def _subject_body(seed=5):
-    """The shipped model with its markers 2-4 cm from the shipped set's places and longer thighs: a subject."""
+def _subject_body():
+    """(the shipped body, a subject unlike it: markers up to 3 cm away, longer thighs)."""
     generic = default_body()
-    rng = np.random.default_rng(seed)
-    markers = [_core.Marker(m.name, m.link, np.asarray(m.offset) + rng.uniform(-0.03, 0.03, 3), m.weight)
-               for m in generic.model.markers]
-    links = list(generic.model.link_names)
-    scales = np.ones(len(links))
-    for link in ("lfemur", "rfemur"):
-        scales[links.index(link)] = 1.07
-    model = generic.model.scaled(scales)
-    model.set_markers(markers)
-    return generic, type(generic)(model=model, source="subject", urdf=generic.urdf)
+    return generic, unlike_subject(generic, away_m=0.03)
 
 
 def _ik_report(*args):

@@ -31,7 +31,8 @@ REDUCED_EXCLUDED_BONES = ("lfingers", "rfingers", "lthumb", "rthumb", "ltoes", "
 DOF_ORDER = ("rz", "ry", "rx")  # the order R_b = Rz Ry Rx applies them, from the parent outwards
 # ASF limits that are not the body's: CMU's ASFs give the wrist twist (-180, 0) degrees, and CMU's own fits leave
 # it by up to 100 degrees (86_01; 135_02 reaches +96): an IK held there misses the wrist markers by centimetres.
-WIDENED_LIMITS = {("lwrist", "ry"): (-180.0, 180.0), ("rwrist", "ry"): (-180.0, 180.0)}
+# Not the whole turn: a twist free all round lets an IK that lost a hand for a frame settle half a turn away.
+WIDENED_LIMITS = {("lwrist", "ry"): (-180.0, 100.0), ("rwrist", "ry"): (-180.0, 100.0)}
 
 
 def metres_per_unit(skeleton: AsfSkeleton) -> float:

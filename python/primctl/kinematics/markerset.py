@@ -94,16 +94,22 @@ _TRUNK = [
 _PELVIS = [("ASI", 0.11, 0.06, 0.11), ("PSI", 0.05, 0.09, -0.1)]  # left, up, forward from the root
 
 
-def default_marker_set(skeleton: AsfSkeleton) -> list[_core.Marker]:
-    """34 markers placed like a standard full-body set (head, trunk, shoulders, elbows, wrists, hands, pelvis,
-    thighs, knees, shins, ankles, heels, toes), computed from the skeleton's rest geometry."""
-    geometry = rest_geometry(skeleton)
+def body_axes(geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The body's left, up and forward directions at rest (world), from rest_geometry: hip to hip, pelvis to
+    thorax."""
     left = geometry["lhipjoint"][1] - geometry["rhipjoint"][1]
     left /= np.linalg.norm(left)
     up = geometry["thorax"][1] - geometry["lowerback"][0]
     up -= left * (up @ left)
     up /= np.linalg.norm(up)
-    forward = np.cross(left, up)
+    return left, up, np.cross(left, up)
+
+
+def default_marker_set(skeleton: AsfSkeleton) -> list[_core.Marker]:
+    """34 markers placed like a standard full-body set (head, trunk, shoulders, elbows, wrists, hands, pelvis,
+    thighs, knees, shins, ankles, heels, toes), computed from the skeleton's rest geometry."""
+    geometry = rest_geometry(skeleton)
+    left, up, forward = body_axes(geometry)
 
     def marker(name, link, world):
         start = geometry[link][0] if link != ROOT else np.zeros(3)

@@ -40,6 +40,13 @@ Configuration random_configuration(const BodyModel& model, unsigned seed) {
     return c;
 }
 
+// The model's markers at `truth`: what a perfect capture sees.
+Eigen::Matrix3Xd markers_at(const BodyModel& model, const Configuration& truth) {
+    ForwardKinematics fk(model);
+    fk.compute(truth);
+    return fk.markers();
+}
+
 }  // namespace
 
 TEST(BodyModel, ReadsTheShippedModelWithItsLimits) {
@@ -130,9 +137,7 @@ TEST(MarkerIk, AFrameWithAMarkerFarOffIsAPoorFitThatNamesIt) {
     const BodyModel model = shipped_body();
     MarkerIk ik(model);
     const Configuration truth = random_configuration(model, 5);
-    ForwardKinematics fk(model);
-    fk.compute(truth);
-    Eigen::Matrix3Xd observed = fk.markers();
+    Eigen::Matrix3Xd observed = markers_at(model, truth);
     Configuration state = truth;
     IkResult clean;
     for (int i = 0; i < 3; ++i) clean = ik.solve(observed, state);
@@ -154,9 +159,7 @@ TEST(MarkerIk, AFrameWithAMarkerFarOffIsAPoorFitThatNamesIt) {
 TEST(MarkerIk, TheConvergenceThresholdIsASetting) {
     const BodyModel model = shipped_body();
     const Configuration truth = random_configuration(model, 6);
-    ForwardKinematics fk(model);
-    fk.compute(truth);
-    Eigen::Matrix3Xd observed = fk.markers();
+    Eigen::Matrix3Xd observed = markers_at(model, truth);
     observed.col(3) += Eigen::Vector3d(0.0, 0.03, 0.0);  // 30 mm off
     for (const double threshold : {10.0, 100.0}) {
         IkSettings settings;
@@ -178,9 +181,7 @@ TEST(MarkerIk, MarkerErrorsAreNaNForTheMarkersItDidNotUse) {
     const BodyModel model = shipped_body();
     MarkerIk ik(model);
     const Configuration truth = random_configuration(model, 7);
-    ForwardKinematics fk(model);
-    fk.compute(truth);
-    Eigen::Matrix3Xd observed = fk.markers();
+    Eigen::Matrix3Xd observed = markers_at(model, truth);
     observed.col(2).setConstant(std::nan(""));
     Configuration state = truth;
     const IkResult r = ik.solve(observed, state);

@@ -789,7 +789,8 @@ TEST(EngineNode, TheMarkerPathAllocatesNothingOnceWarmedUpAndPublishesEveryPose)
     EXPECT_EQ(s.frames, Index(packets.size()));
     EXPECT_EQ(s.ik_failures, 0);
     EXPECT_EQ(out.joints.load(), long(packets.size()));
-    EXPECT_LT(s.ik_rms_mm, 5.0);
+    EXPECT_LT(s.ik_rms_mm, 5.0) << s.ik_poor_fits << " poor fits, last worst " << s.ik_worst_marker << " "
+                                << s.ik_max_error_mm;
     EXPECT_EQ(seen.count, 0u) << seen.total << " bytes in " << seen.count << " allocations, the largest "
                               << seen.largest;
 }

@@ -1,4 +1,4 @@
-"""Stand-ins for the lab marker-set presets (issue 13, part A, on another branch): the CMU 41-marker set and the
+"""Subjects for the marker path's tests and benchmarks: stand-ins for the lab marker-set presets (issue 13, part A, on another branch): the CMU 41-marker set and the
 Vicon Plug-in Gait full-body set on the shipped subject-86 model, as marker-set TOML files, so that calibration
 and IK on real captures can be tested and measured before the presets land. Placed like
 primctl.kinematics.markerset.default_marker_set (from the skeleton's rest geometry), with the markers the shipped
@@ -16,7 +16,8 @@ import numpy as np
 
 from primctl import _core, data
 from primctl.kinematics.asf_urdf import axis_frame
-from primctl.kinematics.markerset import default_marker_set, rest_geometry, write_marker_set
+from primctl.kinematics.body import Body
+from primctl.kinematics.markerset import body_axes, default_marker_set, rest_geometry, write_marker_set
 from primctl.mocap import read_asf
 
 # The shipped set's names as each lab set spells them.
@@ -35,12 +36,7 @@ def lab_marker_set(kind: str) -> list[_core.Marker]:
         raise ValueError(f"unknown lab marker set {kind!r} (known: {', '.join(RENAMED)})")
     skeleton = read_asf(data.CMU / "86.asf")
     geometry = rest_geometry(skeleton)
-    left = geometry["lhipjoint"][1] - geometry["rhipjoint"][1]
-    left /= np.linalg.norm(left)
-    up = geometry["thorax"][1] - geometry["lowerback"][0]
-    up -= left * (up @ left)
-    up /= np.linalg.norm(up)
-    forward = np.cross(left, up)
+    left, up, forward = body_axes(geometry)
 
     def placed(name, link, where, l, u, f):
         start, end = geometry[link]
@@ -61,6 +57,21 @@ def lab_marker_set(kind: str) -> list[_core.Marker]:
             markers.append(placed(side + name, side.lower() + bone, where, sign * l, u, f))
     markers.append(placed(BACK[kind], "thorax", 0.3, -0.08, 0.0, -0.09))
     return markers
+
+
+def unlike_subject(body: Body, seed: int = 5, away_m: float = 0.02) -> Body:
+    """A subject unlike `body`: every marker up to `away_m` from the set's place (each coordinate), thighs 7 %
+    longer (the test and benchmark subject whose truth is known)."""
+    rng = np.random.default_rng(seed)
+    markers = [_core.Marker(m.name, m.link, np.asarray(m.offset) + rng.uniform(-away_m, away_m, 3), m.weight)
+               for m in body.model.markers]
+    links = list(body.model.link_names)
+    scales = np.ones(len(links))
+    for link in ("lfemur", "rfemur"):
+        scales[links.index(link)] = 1.07
+    model = body.model.scaled(scales)
+    model.set_markers(markers)
+    return Body(model=model, source="unlike subject", urdf=body.urdf)
 
 
 def write_lab_marker_set(kind: str, path) -> None:

@@ -398,7 +398,7 @@
     <child link="lwrist"/>
     <origin xyz="6.95935328431e-12 -0.178992106667 4.01796257187e-12" rpy="3.14159265359 -1.0471975512 -3.14159265359"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159265359" upper="3.14159265359" effort="100" velocity="20"/>
+    <limit lower="-3.14159265359" upper="1.74532925199" effort="100" velocity="20"/>
   </joint>
   <link name="lwrist">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
@@ -515,7 +515,7 @@
     <child link="rwrist"/>
     <origin xyz="-7.40900642138e-12 -0.190550235556 4.27756851614e-12" rpy="3.14159265359 1.0471975512 3.14159265359"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159265359" upper="3.14159265359" effort="100" velocity="20"/>
+    <limit lower="-3.14159265359" upper="1.74532925199" effort="100" velocity="20"/>
   </joint>
   <link name="rwrist">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
