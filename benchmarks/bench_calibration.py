@@ -3,13 +3,13 @@
     .venv/bin/python benchmarks/bench_calibration.py [--cmu-c3d F --cmu-amc F --cmu-asf F] [--pig-static F
         --pig-movement F] [--seconds 10]
 
-CMU (a take with CMU's own skeleton fit of it): the shipped subject-86 model with a CMU 41-marker set is
-calibrated on the take's first `--seconds`, then the IK runs over the whole take with the generic and with the
-calibrated subject: marker error (per-frame RMS) median / 95th percentile, frames converged, IK time per frame,
-and the joint angles against the AMC (aligned by cross-correlating the left knee), per joint group. Plug-in Gait:
-calibrated on the static trial, the IK of the movement trial. Defaults: the bundled captures in
-python/primctl/data/c3d/ (trimmed: give the full files for the issue's figures). The marker sets are the
-stand-ins of tests/py/helpers/lab_markers.py until the lab presets land.
+CMU (a take with CMU's own skeleton fit of it): the shipped subject-86 model with the marker set the take's
+labels match (cmu41) is calibrated on the take's first `--seconds`, then the IK runs over the whole file with the
+generic and with the calibrated subject: marker error (per-frame RMS) median / 95th percentile, frames converged,
+IK time per frame, and the joint angles against the AMC (aligned by cross-correlating the left knee), per joint
+group. Plug-in Gait: calibrated on the static trial, the IK of the movement trial. Defaults: the captures
+bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first 15 s; give the full-length files for
+the whole take's figures).
 """
 
 from __future__ import annotations
@@ -21,25 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "py" / "helpers"))
-
-from lab_markers import lab_marker_set  # noqa: E402
-from primctl import _core, data  # noqa: E402
-from primctl.evaluation.joint_angles import angle_differences  # noqa: E402
-from primctl.kinematics.body import Body, MODELS  # noqa: E402
-from primctl.kinematics.fitting import fit_report, solve_markers  # noqa: E402
-from primctl.kinematics.subject import calibrate_body  # noqa: E402
-from primctl.mocap import read_amc  # noqa: E402
-from primctl.mocap.c3d_file import read_c3d  # noqa: E402
-
-BUNDLED = data.CMU.parent / "c3d"
-
-
-def generic_body(kind: str) -> Body:
-    urdf_path = Path(MODELS) / "cmu86.urdf"
-    model = _core.BodyModel.from_urdf_file(str(urdf_path))
-    model.set_markers(lab_marker_set(kind))
-    return Body(model=model, source=str(urdf_path), urdf=urdf_path.read_text())
+from primctl import _core, data
+from primctl.evaluation.joint_angles import angle_differences
+from primctl.kinematics.body import Body
+from primctl.kinematics.fitting import fit_report, solve_markers
+from primctl.kinematics.subject import calibrate_body
+from primctl.mocap import read_amc
+from primctl.sources import MarkerOptions
+from primctl.sources.files import Recording
 
 
 def fitted(body: Body, positions: np.ndarray):
@@ -56,17 +45,20 @@ def line(label: str, report: dict, ms: float) -> str:
 
 
 def cmu(args) -> None:
-    body = generic_body("cmu41")
-    take = read_c3d(args.cmu_c3d, body.marker_names)
-    window = int(round(args.seconds * take.frame_rate))
+    take = Recording(args.cmu_c3d, MarkerOptions(marker_set=args.cmu_marker_set))
+    window = min(take.frames, int(round(args.seconds * take.frame_rate)))
     started = time.perf_counter()
-    calibration = calibrate_body(body, take.positions[:window], _core.CalibrationSettings(), _core.IkSettings())
+    calibration = calibrate_body(take.body, take.markers[:window], _core.CalibrationSettings(), _core.IkSettings())
     seconds = time.perf_counter() - started
-    print(f"{take.name}: {len(take)} frames, calibrated on the first {args.seconds:g} s ({window} frames, "
-          f"{len(calibration.result.round_median_mm) - 1} rounds, {seconds:.1f} s)")
+    bundled = Path(args.cmu_c3d).resolve() == data.capture("cmu_135_02").resolve()
+    whole = f"the bundled {take.frames / take.frame_rate:.0f} s" if bundled else \
+        f"the whole take ({take.frames / take.frame_rate:.0f} s)"
+    print(f"{take.name} ({take.body.marker_set}): {take.frames} frames, calibrated on the first {args.seconds:g} s "
+          f"({window} frames, {len(calibration.result.round_median_mm) - 1} rounds, {seconds:.1f} s); errors over "
+          f"{whole}")
     amc = read_amc(args.cmu_amc, skeleton=args.cmu_asf)
-    for label, subject in (("generic", body), ("calibrated", calibration.body)):
-        solved, report, ms = fitted(subject, take.positions)
+    for label, subject in (("generic", take.body), ("calibrated", calibration.body)):
+        solved, report, ms = fitted(subject, take.markers)
         print(line(label, report, ms))
         groups, _, lag = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
                                            np.rad2deg(solved["joints"]))
@@ -75,30 +67,34 @@ def cmu(args) -> None:
 
 
 def pig(args) -> None:
-    body = generic_body("pig")
-    static = read_c3d(args.pig_static, body.marker_names)
-    movement = read_c3d(args.pig_movement, body.marker_names)
-    calibration = calibrate_body(body, static.positions, _core.CalibrationSettings(), _core.IkSettings())
-    print(f"{movement.name} ({len(movement)} frames) with the subject calibrated on {static.name} "
-          f"({len(static)} frames)")
-    for label, subject in (("generic", body), ("calibrated", calibration.body)):
-        print(line(label, *fitted(subject, movement.positions)[1:]))
+    static = Recording(args.pig_static, MarkerOptions(marker_set=args.pig_marker_set))
+    movement = Recording(args.pig_movement, MarkerOptions(marker_set=args.pig_marker_set))
+    calibration = calibrate_body(static.body, static.markers, _core.CalibrationSettings(), _core.IkSettings())
+    print(f"{movement.name} ({movement.frames} frames, {movement.body.marker_set}) with the subject calibrated on "
+          f"{static.name} ({static.frames} frames)")
+    for label, subject in (("generic", movement.body), ("calibrated", calibration.body)):
+        print(line(label, *fitted(subject, movement.markers)[1:]))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cmu-c3d", default=BUNDLED / "cmu_135_02.c3d")
-    parser.add_argument("--cmu-amc", default=BUNDLED / "cmu_135_02.amc.gz")
-    parser.add_argument("--cmu-asf", default=BUNDLED / "cmu_135.asf")
-    parser.add_argument("--pig-static", default=BUNDLED / "pig_static.c3d")
-    parser.add_argument("--pig-movement", default=BUNDLED / "pig_movement.c3d")
+    parser.add_argument("--cmu-c3d", default=data.capture("cmu_135_02"))
+    parser.add_argument("--cmu-amc", default=data.CAPTURES / "cmu_135_02.amc.gz")
+    parser.add_argument("--cmu-asf", default=data.CAPTURES / "cmu_135.asf")
+    parser.add_argument("--cmu-marker-set", default="cmu41", help="shipped set's name or a TOML file")
+    parser.add_argument("--pig-static", default=data.capture("pig_static"))
+    parser.add_argument("--pig-movement", default=data.capture("pig_movement"))
+    parser.add_argument("--pig-marker-set", default="plug-in-gait", help="shipped set's name or a TOML file")
     parser.add_argument("--seconds", type=float, default=10.0, help="CMU: calibrate on the first seconds")
+    parser.add_argument("--only", choices=("cmu", "pig"), help="one of the two benchmarks")
     args = parser.parse_args()
     for path in (args.cmu_c3d, args.cmu_amc, args.cmu_asf, args.pig_static, args.pig_movement):
         if not Path(path).exists():
-            sys.exit(f"{path} is missing (the real captures of issue 13; give their paths)")
-    cmu(args)
-    pig(args)
+            sys.exit(f"{path} is missing (give the capture's path)")
+    if args.only != "pig":
+        cmu(args)
+    if args.only != "cmu":
+        pig(args)
 
 
 if __name__ == "__main__":

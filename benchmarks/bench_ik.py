@@ -25,7 +25,7 @@ from primctl.kinematics.body import MODELS, default_body, motion_configurations
 from primctl.kinematics.subject import calibrate_body
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "tests", "py", "helpers"))
-from lab_markers import unlike_subject  # noqa: E402
+from subjects import unlike_subject  # noqa: E402
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
 

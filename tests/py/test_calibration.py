@@ -1,6 +1,6 @@
 """The marker path on its own: `primctl ik` (its report and joint-angle files) and `primctl calibrate` (a
 subject fitted to a trial), on virtual captures made here and on the bundled real captures
-(python/primctl/data/c3d/, shipped with the C3D reading work of issue 13; skipped while they are absent)."""
+(python/primctl/data/c3d/) with the shipped lab marker sets."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import run_primctl
-from lab_markers import unlike_subject, write_lab_marker_set
+from subjects import unlike_subject
 from primctl import _core, data
 from primctl.kinematics.fitting import solve_markers
 from primctl.kinematics.body import body_from_skeleton, default_body, forward, load_body, motion_configurations
@@ -21,7 +21,8 @@ from primctl.mocap import read_amc, read_asf
 from primctl.mocap.c3d_file import read_c3d, write_c3d
 
 REAL = data.CMU.parent / "c3d"
-REPORT_FIELDS = {"frames", "occluded_fraction", "converged_fraction", "marker_error_mm", "per_marker_error_mm"}
+REPORT_FIELDS = {"frames", "occluded_fraction", "converged_fraction", "marker_error_mm", "per_marker_error_mm",
+                 "marker_set", "markers_found", "markers_missing", "up_axis"}
 
 
 def _capture(tmp_path, body, frames=360, dropout=0.0, name="take.c3d"):
@@ -69,6 +70,8 @@ def test_the_ik_report_says_how_many_frames_fit_and_which_markers_did_not(tmp_pa
     assert report["marker_error_mm"]["median"] < 3.0
     assert list(report["per_marker_error_mm"]) == body.marker_names
     assert all(0 < e < 5 for e in report["per_marker_error_mm"].values())
+    assert report["marker_set"] == "standard34" and report["markers_found"] == body.marker_names
+    assert report["markers_missing"] == []
     header = (tmp_path / "joints.csv").read_text().splitlines()[0].split(",")
     assert header[:2] == ["frame", "time"] and header[-len(body.joint_names):] == body.joint_names
 
@@ -132,25 +135,14 @@ def test_ik_writes_amc_that_replays_the_fit_on_its_own_skeleton(tmp_path):
     assert np.abs(markers_amc - markers_fit).max() < 1e-4
 
 
-def _real(name):
-    path = REAL / name
-    if not path.exists():
-        pytest.skip(f"{path} is not bundled yet (the real captures ship with the C3D reading work of issue 13)")
-    return path
-
-
-@pytest.mark.parametrize("kind, trial, take, frames", [
-    ("cmu41", "cmu_135_02.c3d", "cmu_135_02.c3d", "0:600"),
-    ("pig", "pig_static.c3d", "pig_movement.c3d", None),
+@pytest.mark.parametrize("trial, take, frames", [
+    ("cmu_135_02", "cmu_135_02", "0:600"),
+    ("pig_static", "pig_movement", None),
 ])
-def test_calibration_lowers_the_error_on_a_real_capture(tmp_path, kind, trial, take, frames):
-    trial, take = _real(trial), _real(take)
-    write_lab_marker_set(kind, tmp_path / "markers.toml")
-    model = data.CMU.parent / "models" / "cmu86.urdf"
-    run_primctl("calibrate", trial, *(["--frames", frames] if frames else []), "--model", model, "--marker-set",
-                tmp_path / "markers.toml", "-o", tmp_path / "subject")
-    before = _ik_report(take, "--model", model, "--marker-set", tmp_path / "markers.toml",
-                        "--report", tmp_path / "before.json")
+def test_calibration_lowers_the_error_on_a_real_capture(tmp_path, trial, take, frames):
+    trial, take = data.capture(trial), data.capture(take)
+    run_primctl("calibrate", trial, *(["--frames", frames] if frames else []), "-o", tmp_path / "subject")
+    before = _ik_report(take, "--report", tmp_path / "before.json")
     after = _ik_report(take, "--subject", tmp_path / "subject", "--report", tmp_path / "after.json")
     assert before["marker_error_mm"]["median"] > 30
     assert after["marker_error_mm"]["median"] < 0.5 * before["marker_error_mm"]["median"]
@@ -170,3 +162,28 @@ def test_the_marker_commands_refuse_bad_requests_naming_them(tmp_path, args, sta
     model = data.CMU.parent / "models" / "cmu86.urdf"
     result = run_primctl(*[a.format(take=take, tmp=tmp_path, model=model) for a in args], check=False)
     assert result.returncode == status and message in result.stderr, result.stderr
+
+
+def _pose_error_mm(stderr: str) -> float:
+    return float(stderr.split("error median ", 1)[1].split(" mm", 1)[0])
+
+
+@pytest.mark.parametrize("trial, take, frames", [
+    ("cmu_135_02", "cmu_135_02", "0:600"),
+    ("pig_static", "pig_movement", None),
+])
+def test_show_pose_with_a_subject_draws_it_upright_and_closer_to_the_markers(tmp_path, trial, take, frames):
+    from primctl.view.poses import recording_pose
+
+    run_primctl("calibrate", data.capture(trial), *(["--frames", frames] if frames else []), "-o", tmp_path / "s")
+    spec = f"{data.capture(take)}@200"
+    generic = run_primctl("show", "pose", spec, "-o", tmp_path / "generic.png")
+    fitted = run_primctl("show", "pose", spec, "--subject", tmp_path / "s", "-o", tmp_path / "subject.png")
+    assert f"calibrated subject {tmp_path / 's'}" in fitted.stderr and f"{take}.c3d: missing: none" in fitted.stderr
+    assert _pose_error_mm(fitted.stderr) < 0.6 * _pose_error_mm(generic.stderr)
+    assert (tmp_path / "subject.png").stat().st_size > 0
+    poses = recording_pose(spec, body=load_subject(tmp_path / "s"))
+    links = list(poses.body.model.link_names)
+    up = poses.link_frames[0, :, 1, 3]  # the model's Y: the lab's Z turned up
+    assert up[links.index("head")] - up[links.index("ltoes")] > 1.0
+    assert up[links.index("head")] > up[links.index("thorax")] > up[links.index("lfemur")] > up[links.index("lfoot")]

@@ -9,14 +9,14 @@ import os
 from primctl import data
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
+from primctl.commands.inputs import body_options
 from primctl.config import load_config
 from primctl.kinematics.fitting import fit_report, solve_markers
 from primctl.kinematics.joint_files import write_amc, write_joint_csv
 from primctl.kinematics.subject import SUMMARY_FILE, calibrate_body, write_subject
 from primctl.mocap import read_asf
-from primctl.mocap.c3d_file import read_c3d
 from primctl.outputs import atomic_output
-from primctl.sources import MarkerOptions
+from primctl.sources.files import Recording
 
 JOINT_OUTPUTS = (".csv", ".amc")
 
@@ -37,6 +37,17 @@ def _subject_scales(subject) -> dict[str, float]:
         return {}
 
 
+def _c3d_recording(path, markers) -> Recording:
+    """A C3D capture in the model's frame, on the body the options name (or the shipped set its labels match);
+    what was found of the set is said."""
+    if not os.fspath(path).lower().endswith(".c3d"):
+        raise CommandError(f"{path}: a marker capture (.c3d) is needed")
+    recording = Recording(path, markers)
+    for line in recording.marker_lines():
+        progress(line)
+    return recording
+
+
 def cmd_ik(args) -> int:
     if args.output and not args.output.lower().endswith(JOINT_OUTPUTS):
         raise CommandError(f"-o {args.output}: joint angles are written as .csv or .amc")
@@ -45,17 +56,18 @@ def cmd_ik(args) -> int:
                                ("--subject", args.subject), ("--asf", args.asf)],
                               [("--report", args.report), ("-o", args.output)])
     config = load_config(args.config)
-    markers = MarkerOptions(model=args.model, marker_set=args.marker_set, label_map=args.label_map,
-                            subject=args.subject)
-    body = markers.body()
+    recording = _c3d_recording(args.file, body_options(args))
+    body = recording.body
     skeleton = None
     if args.output and args.output.lower().endswith(".amc"):
         if args.asf is None and body.model.name != "cmu86":
             raise CommandError("-o .amc needs --asf, the skeleton the model was made from")
         skeleton = read_asf(args.asf or data.CMU / "86.asf")
-    recording = read_c3d(args.file, body.marker_names, markers.labels())
-    solved = solve_markers(body, recording.positions, config.ik.to_core())
-    report = fit_report(body.marker_names, recording.positions, solved)
+    solved = solve_markers(body, recording.markers, config.ik.to_core())
+    report = fit_report(body.marker_names, recording.markers, solved)
+    summary = recording.marker_summary
+    report.update({"marker_set": summary["marker_set"], "markers_found": summary["found"],
+                   "markers_missing": summary["missing"], "up_axis": summary["up_axis"]})
     with atomic_output(args.report) as handle:
         json.dump(report, handle, indent=1)
         handle.write("\n")
@@ -81,14 +93,13 @@ def cmd_calibrate(args) -> int:
     if args.model is not None and args.marker_set is None:
         raise CommandError("calibrate --model needs the model's --marker-set (the markers to fit)")
     config = load_config(args.config)
-    markers = MarkerOptions(model=args.model, marker_set=args.marker_set, label_map=args.label_map)
-    body = markers.body()
-    recording = read_c3d(args.trial, body.marker_names, markers.labels())
+    recording = _c3d_recording(args.trial, body_options(args))
+    body = recording.body
     start, end = args.frames or (0, None)
-    end = len(recording) if end is None else min(end, len(recording))
+    end = recording.frames if end is None else min(end, recording.frames)
     if start >= end:
-        raise CommandError(f"--frames {start}:{end}: {args.trial} has {len(recording)} frames")
-    calibration = calibrate_body(body, recording.positions[start:end], config.calibration.to_core(),
+        raise CommandError(f"--frames {start}:{end}: {args.trial} has {recording.frames} frames")
+    calibration = calibrate_body(body, recording.markers[start:end], config.calibration.to_core(),
                                  config.ik.to_core())
     summary = calibration.summary(os.fspath(args.trial), (start, end), body)
     write_subject(args.output, calibration, summary)

@@ -86,7 +86,7 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
     scales = {links[k]: float(s) for k, s in enumerate(result.link_scales) if s != 1.0}
     model = _core.calibrated_model(body.model, result)
     urdf = scaled_urdf(body.urdf, scales)
-    return Calibration(body=Body(model=model, source=body.source, urdf=urdf), result=result, link_scales=scales)
+    return Calibration(body=Body(model=model, source=body.source, urdf=urdf, marker_set=body.marker_set), result=result, link_scales=scales)
 
 
 def write_subject(folder, calibration: Calibration, summary: dict) -> None:

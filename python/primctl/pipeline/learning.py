@@ -74,6 +74,7 @@ class LearningRun:
         self.events: list[dict] = []
         self.next_segment = first_segment
         self.ik_fit: dict[str, dict] = {}  # per marker source: how the IK fitted (fitting.fit_counts)
+        self.marker_sets: dict[str, dict] = {}  # per C3D source: its marker set, markers found and missing, gaps
 
     def learner_for(self, motion: Motion) -> _core.Learner:
         settings = learner_settings(motion, self.config)
