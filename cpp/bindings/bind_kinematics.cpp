@@ -32,14 +32,16 @@ Eigen::Matrix3Xd markers_of(const Array& a, size_t expected) {
 
 void bind_kinematics(py::module_& m) {
     py::class_<Marker>(m, "Marker")
-        .def(py::init([](std::string name, std::string link, Eigen::Vector3d offset, double weight) {
-                 return Marker{std::move(name), std::move(link), offset, weight};
+        .def(py::init([](std::string name, std::string link, Eigen::Vector3d offset, double weight, double prior) {
+                 return Marker{std::move(name), std::move(link), offset, weight, prior};
              }),
-             py::arg("name"), py::arg("link"), py::arg("offset"), py::arg("weight") = 1.0)
+             py::arg("name"), py::arg("link"), py::arg("offset"), py::arg("weight") = 1.0, py::arg("prior") = 1.0,
+             "offset: (3,) metres in the link frame; prior: factor on calibration.offset_prior_frames")
         .def_readonly("name", &Marker::name)
         .def_readonly("link", &Marker::link)
         .def_readonly("offset", &Marker::offset)
-        .def_readonly("weight", &Marker::weight);
+        .def_readonly("weight", &Marker::weight)
+        .def_readonly("prior", &Marker::prior);
 
     py::class_<Configuration>(m, "Configuration", "Floating-base pose and joint values.")
         .def(py::init<>())

@@ -14,7 +14,7 @@ from subjects import unlike_subject
 from primctl import _core, data
 from primctl.kinematics.fitting import solve_markers
 from primctl.kinematics.body import body_from_skeleton, default_body, forward, load_body, motion_configurations
-from primctl.kinematics.markerset import write_marker_set
+from primctl.kinematics.markerset import MarkerSetError, read_marker_set, write_marker_set
 from primctl.kinematics.subject import load_subject, scaled_urdf
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
@@ -187,3 +187,31 @@ def test_show_pose_with_a_subject_draws_it_upright_and_closer_to_the_markers(tmp
     up = poses.link_frames[0, :, 1, 3]  # the model's Y: the lab's Z turned up
     assert up[links.index("head")] - up[links.index("ltoes")] > 1.0
     assert up[links.index("head")] > up[links.index("thorax")] > up[links.index("lfemur")] > up[links.index("lfoot")]
+
+
+def test_a_marker_s_prior_holds_it_or_frees_it_in_calibration(tmp_path):
+    # The same subject (every marker up to 3 cm from the set's place) calibrated with the knee marker held firm
+    # (prior 1e4) and with it free (prior 0): held, it stays at the set's place; free, it goes to the subject's.
+    generic, subject = _subject_body()
+    _, trial = _capture(tmp_path, subject, frames=480)
+    knee = generic.marker_names.index("LKNE")
+    moved = {}
+    for prior in (1e4, 0.0):
+        markers = [_core.Marker(m.name, m.link, m.offset, m.weight, prior if k == knee else m.prior)
+                   for k, m in enumerate(generic.model.markers)]
+        write_marker_set(markers, tmp_path / "set.toml")
+        assert read_marker_set(tmp_path / "set.toml")[knee].prior == prior
+        body = load_body(data.CMU.parent / "models" / "cmu86.urdf", tmp_path / "set.toml")
+        fitted = _core.calibrate(body.model, trial, _core.CalibrationSettings(), _core.IkSettings()).markers[knee]
+        moved[prior] = (np.linalg.norm(np.asarray(fitted.offset) - generic.model.markers[knee].offset),
+                        np.linalg.norm(np.asarray(fitted.offset) - subject.model.markers[knee].offset))
+    assert moved[1e4][0] < 0.002 < moved[1e4][1]
+    assert moved[0.0][1] < 0.01 < moved[0.0][0]
+
+
+@pytest.mark.parametrize("value", ["-1.0", "\"firm\""])
+def test_a_marker_set_refuses_a_bad_prior_naming_the_file_and_marker(tmp_path, value):
+    (tmp_path / "set.toml").write_text(f'[[marker]]\nname = "LKNE"\nlink = "lfemur"\noffset = [0, 0, 0]\n'
+                                       f"prior = {value}\n")
+    with pytest.raises(MarkerSetError, match=r"set.toml: marker\[0\] \(LKNE\): prior must be a number >= 0"):
+        read_marker_set(tmp_path / "set.toml")

@@ -246,11 +246,15 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
             normal(s, s) += prior;
             gradient[s] -= prior * (scales[segments.links[static_cast<size_t>(s)]] - 1.0);
         }
+        // Each offset is held toward the given one as firmly as the marker's prior says (a free marker keeps a
+        // token weight, so that one never seen stays put).
         for (Index m = 0; m < M; ++m) {
-            const Eigen::Vector3d away = markers[static_cast<size_t>(m)].offset - model.markers()[static_cast<size_t>(m)].offset;
+            const Marker& given = model.markers()[static_cast<size_t>(m)];
+            const double strength = std::max(settings.offset_prior_frames * given.prior, 1e-6);
+            const Eigen::Vector3d away = markers[static_cast<size_t>(m)].offset - given.offset;
             for (int i = 0; i < 3; ++i) {
-                normal(S + 3 * m + i, S + 3 * m + i) += settings.offset_prior_frames;
-                gradient[S + 3 * m + i] -= settings.offset_prior_frames * away[i];
+                normal(S + 3 * m + i, S + 3 * m + i) += strength;
+                gradient[S + 3 * m + i] -= strength * away[i];
             }
         }
         const Vector step = normal.ldlt().solve(gradient);

@@ -6,7 +6,9 @@ File format (TOML):
     name = "LKNE"
     link = "lfemur"
     offset = [0.05, -0.41, 0.0]
-    weight = 1.0        # optional
+    weight = 1.0        # optional: how much it counts in the IK
+    prior = 1.0         # optional: how firmly calibration holds this offset (a factor on
+                        # calibration.offset_prior_frames; an anatomical marker large, a wand 0)
 """
 
 from __future__ import annotations
@@ -41,11 +43,15 @@ def read_marker_set(path) -> list[_core.Marker]:
         offset = entry["offset"]
         if not (isinstance(offset, list) and len(offset) == 3 and all(isinstance(v, (int, float)) for v in offset)):
             raise MarkerSetError(f"{where} ({entry['name']}): offset must be three numbers, got {offset!r}")
-        unknown = set(entry) - {"name", "link", "offset", "weight"}
+        unknown = set(entry) - {"name", "link", "offset", "weight", "prior"}
         if unknown:
             raise MarkerSetError(f"{where} ({entry['name']}): unknown fields {sorted(unknown)}")
+        for key in ("weight", "prior"):
+            value = entry.get(key, 1.0)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0 <= value < float("inf"):
+                raise MarkerSetError(f"{where} ({entry['name']}): {key} must be a number >= 0, got {value!r}")
         markers.append(_core.Marker(str(entry["name"]), str(entry["link"]), np.array(offset, dtype=float),
-                                    float(entry.get("weight", 1.0))))
+                                    float(entry.get("weight", 1.0)), float(entry.get("prior", 1.0))))
     return markers
 
 
@@ -54,7 +60,7 @@ def write_marker_set(markers, path, comment: str = "") -> None:
     for m in markers:
         offset = ", ".join(f"{v:.5f}" for v in m.offset)
         lines += ["[[marker]]", f'name = "{m.name}"', f'link = "{m.link}"', f"offset = [{offset}]",
-                  f"weight = {m.weight:g}", ""]
+                  f"weight = {m.weight:g}"] + ([f"prior = {m.prior:g}"] if m.prior != 1.0 else []) + [""]
     with atomic_output(path) as handle:
         handle.write("\n".join(lines))
 
@@ -105,6 +111,19 @@ _PELVIS = {"ASI": (0.5, 0.30, 0.19), "PSI": (0.2, 0.30, 0.19 - 0.75), "FWT": (0.
            "BWT": (0.35, 0.30, 0.19 - 0.75)}
 
 
+# Wand and cluster markers (on a stick or plate wherever it sat on the thigh, shank, upper arm, forearm or
+# scapula): their place is the subject's, so calibration moves them freely (prior 0); the anatomical markers, placed
+# by rule on landmarks, keep the default prior (calibration.offset_prior_frames). Measured with
+# benchmarks/bench_calibration.py (docs/kinematics.md): freeing the wands lowers the error of pig_movement calibrated
+# on pig_static and the CMU joint-angle differences; holding the anatomical markers firmer (x4, x25) raised the
+# marker error, the generic landmarks being centimetres off a real subject's.
+WAND_MARKERS = {"THI", "TIB", "SHN", "UPA", "FRM", "RBAK", "RBAC"}
+
+
+def _placement_prior(name: str) -> float:
+    return 0.0 if name in WAND_MARKERS or name[1:] in WAND_MARKERS else 1.0
+
+
 def _sides(*suffixes) -> list[str]:
     return [side + suffix for side in "LR" for suffix in suffixes]
 
@@ -146,7 +165,7 @@ def marker_set(skeleton: AsfSkeleton, name: str) -> list[_core.Marker]:
     def marker(name, link, world):
         start = geometry[link][0] if link != ROOT else np.zeros(3)
         offset = axis_frame(skeleton, link).T @ (world - start)
-        return _core.Marker(name, link, offset, 1.0)
+        return _core.Marker(name, link, offset, 1.0, _placement_prior(name))
 
     def along(link, where):
         start, end = geometry[link]

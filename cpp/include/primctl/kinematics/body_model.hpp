@@ -16,6 +16,10 @@ struct Marker {
     std::string link;
     Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // in the link frame, metres
     double weight = 1.0;
+    // How firmly calibration holds the given offset, a factor on calibration.offset_prior_frames: an anatomical
+    // marker placed by rule (a knee's epicondyle) large, so that the fit cannot turn the link's frame through
+    // it; a wand or cluster marker 0 (its place is the subject's).
+    double prior = 1.0;
 };
 
 // The floating base: where the root link is and how it is turned, in the world.
