@@ -10,7 +10,7 @@ from primctl.sources import MarkerOptions
 def body_options(args) -> MarkerOptions:
     """The C3D input cli.py's body options (show pose; and every command with marker options) ask for."""
     return MarkerOptions(model=args.model, marker_set=args.marker_set, label_map=args.label_map,
-                         up_axis=args.up_axis)
+                         up_axis=args.up_axis, subject=getattr(args, "subject", None))
 
 
 def marker_options(args) -> MarkerOptions:

@@ -118,8 +118,10 @@ def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:
 
 def learning_report(run, segments) -> dict:
     """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes,
-    edges; and, when C3D files were learned, "marker_sets": {source: {"marker_set", "chosen", "found", "missing",
-    "not_in_set", "prefix", "extra_points", "up_axis", "up_axis_from", "gap_fraction", "gaps"}}."""
+    edges; for marker input "ik": {source: frames, converged_fraction, poor_fit_frames, too_few_marker_frames,
+    marker_error_mm {median, p95}}; and, when C3D files were learned, "marker_sets": {source: {"marker_set",
+    "chosen", "found", "missing", "not_in_set", "prefix", "extra_points", "up_axis", "up_axis_from",
+    "gap_fraction", "gaps"}}."""
     tree, graph = run.tree, run.graph
     nodes = []
     if tree is not None:
@@ -131,6 +133,8 @@ def learning_report(run, segments) -> dict:
     edges = [{"from": e.from_, "to": e.to, "count": e.count, "probability": graph.probability(e.from_, e.to)}
              for e in (graph.edges if graph is not None else [])]
     report = {"segments": [report_segment(s) for s in segments], "nodes": nodes, "edges": edges}
+    if run.ik_fit:  # marker input: how the IK fitted each source (fitting.fit_counts)
+        report["ik"] = dict(run.ik_fit)
     if run.marker_sets:
         report["marker_sets"] = dict(run.marker_sets)
     return report

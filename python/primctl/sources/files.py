@@ -59,7 +59,8 @@ class Recording:
         self.frame_rate, self.frames, self.name = recording.frame_rate, len(recording), recording.name
         self.channel_names = ik_channel_names(self.body.joint_names)
         self.marker_summary = {
-            "marker_set": os.path.basename(self.body.marker_set), "chosen": "by its labels" if chosen else "named",
+            "marker_set": os.path.basename(self.body.marker_set), "chosen": "by its labels" if chosen else
+            f"calibrated subject {markers.subject}" if markers.subject else "named",
             "found": recording.found, "missing": recording.missing, "not_in_set": recording.unmatched_labels,
             "prefix": points.prefix, "extra_points": len(points.extra), "up_axis": up_axis, "up_axis_from": told_by,
             "gap_fraction": recording.gap_fraction(), "gaps": recording.gaps}
