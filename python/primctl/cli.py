@@ -23,6 +23,7 @@ from primctl.config import STREAM_RATES, ConfigError
 from primctl.kb.generation import SMOOTHING_RANGE
 from primctl.kb.store import KnowledgeBaseError
 from primctl.kinematics.robots import KNOWN_ROBOTS
+from primctl.kinematics.lab_frame import UP_AXIS_CHOICES
 from primctl.printable import shown
 
 # Exit statuses (the --help epilog and the README list them): one per kind of failure.
@@ -136,6 +137,7 @@ COMMAND_MODULES = {
     "live": ("start",),
     "bus": ("replay", "record", "spy"),
     "models": ("model", "show"),
+    "markers": ("ik", "calibrate"),
     "robot": ("retarget",),
 }
 # Each command's body as (module, function): the module is imported when its command runs, so that
@@ -162,14 +164,42 @@ ROBOT_HELP = (f"retarget to this robot first ({', '.join(KNOWN_ROBOTS)}, FILE.ur
               f"MAP.toml; docs/retargeting.md)")
 
 
+def _add_body_options(parser, subject: bool = True) -> None:
+    """The options of C3D marker input (learn, start, replay, show pose, ik, calibrate): the body model, its
+    marker set (or a calibrated subject, which has both), the file's labels and the lab's up axis."""
+    parser.add_argument("--model", help="URDF body model for markers (default: shipped CMU subject 86)")
+    parser.add_argument("--marker-set", help="marker set of the model: cmu41, plug-in-gait, standard34 (shipped, "
+                                             "for the shipped model) or a TOML file; default: the shipped set "
+                                             "the C3D file's labels match best")
+    parser.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
+    parser.add_argument("--up-axis", choices=UP_AXIS_CHOICES, default="auto",
+                        help="the lab's up axis in C3D files (default auto: as the file says in POINT:Y_SCREEN, "
+                             "else as its markers show)")
+    if subject:
+        parser.add_argument("--subject", help="a calibrated subject (primctl calibrate's folder) instead of --model "
+                                              "and --marker-set")
+
+
 def _add_marker_options(parser, virtual_help: str) -> None:
     """The options of marker input (learn, start, replay): the body model and virtual markers."""
     parser.add_argument("--virtual-markers", action="store_true", help=virtual_help)
     parser.add_argument("--noise-mm", type=float, default=0.0, help="virtual markers: Gaussian noise (mm)")
     parser.add_argument("--dropout", type=float, default=0.0, help="virtual markers: share of occluded markers")
     parser.add_argument("--seed", type=int, default=0, help="virtual markers: random seed")
-    parser.add_argument("--model", help="URDF body model for markers (default: shipped CMU subject 86)")
-    parser.add_argument("--marker-set", help="marker set (TOML) of the model")
+    _add_body_options(parser)
+
+
+def frame_range(text: str) -> tuple[int, int | None]:
+    """argparse type of --frames: A:B (frames A to B-1, 0-based; either may be left out)."""
+    first, sep, last = text.partition(":")
+    try:
+        start = int(first) if first.strip() else 0
+        end = int(last) if last.strip() else None
+    except ValueError:
+        start, end = -1, None
+    if not sep or start < 0 or (end is not None and end <= start):
+        raise argparse.ArgumentTypeError(f"'{shown(text)}' is not a frame range A:B (0 <= A < B, e.g. 0:1200)")
+    return start, end
 
 
 class _Parser(argparse.ArgumentParser):
@@ -199,7 +229,6 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     learn.add_argument("--report", help="JSON report to write")
     _add_marker_options(learn, "turn joint-angle files into markers of the body model first and learn through IK")
-    learn.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
     learn.add_argument("--robot", type=robot_spec, help=ROBOT_HELP + ": learn in the robot's joint space")
 
     evaluate = sub.add_parser("eval", help="evaluate reports against human labels",
@@ -313,11 +342,33 @@ def build_parser() -> argparse.ArgumentParser:
     show_cmd.add_argument("target", nargs="?", help="primitive number, or FILE@FRAME for pose")
     show_cmd.add_argument("--kb", help="knowledge base")
     show_cmd.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png, .gif)")
-    show_cmd.add_argument("--model", help="URDF body model (default: shipped CMU subject 86)")
-    show_cmd.add_argument("--marker-set", help="marker set (TOML) of the model, for C3D poses")
     show_cmd.add_argument("--robot", type=robot_spec, help="pose: retarget the frame to this robot and draw its "
                                                            "meshes (a robot knowledge base's primitives are drawn "
                                                            "on its robot by themselves)")
+    _add_body_options(show_cmd)
+
+    ik = sub.add_parser("ik", help="inverse kinematics of a C3D capture alone: how well the body fits, its joint "
+                                   "angles")
+    ik.add_argument("file", help="C3D file")
+    _add_body_options(ik)
+    ik.add_argument("--config", help="TOML configuration ([ik])")
+    ik.add_argument("--report", required=True, help="JSON report: frames, occluded_fraction, converged_fraction, "
+                                                    "marker_error_mm {median, p95}, per_marker_error_mm, "
+                                                    "marker_set, markers_found, markers_missing")
+    ik.add_argument("-o", "--output", help="joint angles: .csv (degrees, by joint name) or .amc (with its .asf "
+                                           "beside it)")
+    ik.add_argument("--asf", help="-o .amc: the skeleton the model was made from (default: the bundled 86.asf "
+                                  "for the shipped model)")
+
+    calibrate = sub.add_parser("calibrate", help="fit a body model's marker offsets and segment lengths to a "
+                                                 "subject (a static trial or the first seconds of a take)")
+    calibrate.add_argument("trial", help="C3D file")
+    calibrate.add_argument("--frames", type=frame_range, help="A:B, the frames to fit (default: all); e.g. 0:1200 "
+                                                              "for the first 10 s at 120 Hz")
+    _add_body_options(calibrate, subject=False)
+    calibrate.add_argument("--config", help="TOML configuration ([calibration], [ik])")
+    calibrate.add_argument("-o", "--output", required=True, help="the subject's folder to write (model.urdf, "
+                                                                 "markers.toml, calibration.json)")
 
     demo = sub.add_parser("demo", help="learn and evaluate the bundled CMU recordings")
     demo.add_argument("--config", help="TOML configuration")

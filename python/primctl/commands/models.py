@@ -5,12 +5,16 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
+from primctl.commands.inputs import body_options
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import load_body
 from primctl.kinematics.robots import load_robot
 from primctl.kinematics.markerset import default_marker_set, write_marker_set
+from primctl.kinematics.subject import load_subject
 from primctl.mocap import read_asf
 from primctl.outputs import atomic_output
 from primctl.view import show
@@ -40,8 +44,15 @@ def cmd_model(args) -> int:
 def cmd_show(args) -> int:
     pose_file = args.target.rpartition("@")[0] or args.target if args.what == "pose" and args.target else None
     refuse_overwriting_inputs([("--kb", args.kb), ("--model", args.model), ("--marker-set", args.marker_set),
+                               ("--label-map", args.label_map), ("--subject", args.subject),
                                ("recording", pose_file)], [("-o", args.output)])
-    body = load_body(args.model, args.marker_set) if args.model else None
+    if args.subject and (args.model or args.marker_set):
+        raise CommandError("show: give --subject or --model/--marker-set, not both")
+    markers = body_options(args)
+    # A model without markers draws primitives; a C3D pose without a model, set or subject named takes the shipped
+    # set its labels match.
+    body = (load_subject(args.subject) if args.subject else load_body(args.model, args.marker_set) if args.model
+            else markers.body() if args.marker_set else None)
     robot = load_robot(args.robot) if args.robot else None
     try:
         if args.what in ("tree", "graph", "primitive") and not args.kb:
@@ -63,7 +74,10 @@ def cmd_show(args) -> int:
         else:
             if args.target is None:
                 raise CommandError("show pose needs FILE@FRAME, e.g. primctl show pose 86_01.amc@120 -o pose.png")
-            progress(f"wrote {show.show_pose(args.target, args.output, body, robot)}")
+            path, poses = show.show_pose(args.target, args.output, body, markers, robot)
+            for line in poses.notes:
+                progress(line)
+            progress(f"wrote {path}" + _fit_summary(poses))
     except ValueError as error:
         # Bad numbers and formats asked for (the pictures' own checks raise a plain ValueError); the errors of a
         # kind of their own (input, settings, knowledge base, core: subclasses) keep their exit status.
@@ -71,3 +85,15 @@ def cmd_show(args) -> int:
             raise
         raise CommandError(str(error)) from None
     return 0
+
+
+def _fit_summary(poses) -> str:
+    """': marker error median M mm, largest L mm (NAME)' of a pose fitted to markers ('' for joint angles)."""
+    errors = poses.marker_errors()
+    if errors is None or not np.isfinite(errors[0]).any():
+        return ""
+    names = poses.body.marker_names
+    worst = int(np.nanargmax(errors[0]))
+    seen = int(np.isfinite(errors[0]).sum())
+    return (f": {seen} markers, error median {1e3 * float(np.nanmedian(errors[0])):.1f} mm, largest "
+            f"{1e3 * float(errors[0, worst]):.1f} mm ({names[worst]})")

@@ -21,6 +21,9 @@ def cmd_retarget(args) -> int:
     config = load_config(args.config)
     robot = load_robot(args.robot)
     recording = open_source(args.source, marker_options(args), asf=args.asf, bus=False)
+    if recording.markers is not None:
+        for line in recording.marker_lines():
+            progress(line)
     started = time.perf_counter()
     motion = retarget_recording(recording, robot, config)
     elapsed = time.perf_counter() - started

@@ -6,7 +6,9 @@ File format (TOML):
     name = "LKNE"
     link = "lfemur"
     offset = [0.05, -0.41, 0.0]
-    weight = 1.0        # optional
+    weight = 1.0        # optional: how much it counts in the IK
+    prior = 1.0         # optional: how firmly calibration holds this offset (a factor on
+                        # calibration.offset_prior_frames; an anatomical marker large, a wand 0)
 """
 
 from __future__ import annotations
@@ -41,11 +43,15 @@ def read_marker_set(path) -> list[_core.Marker]:
         offset = entry["offset"]
         if not (isinstance(offset, list) and len(offset) == 3 and all(isinstance(v, (int, float)) for v in offset)):
             raise MarkerSetError(f"{where} ({entry['name']}): offset must be three numbers, got {offset!r}")
-        unknown = set(entry) - {"name", "link", "offset", "weight"}
+        unknown = set(entry) - {"name", "link", "offset", "weight", "prior"}
         if unknown:
             raise MarkerSetError(f"{where} ({entry['name']}): unknown fields {sorted(unknown)}")
+        for key in ("weight", "prior"):
+            value = entry.get(key, 1.0)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0 <= value < float("inf"):
+                raise MarkerSetError(f"{where} ({entry['name']}): {key} must be a number >= 0, got {value!r}")
         markers.append(_core.Marker(str(entry["name"]), str(entry["link"]), np.array(offset, dtype=float),
-                                    float(entry.get("weight", 1.0))))
+                                    float(entry.get("weight", 1.0)), float(entry.get("prior", 1.0))))
     return markers
 
 
@@ -54,7 +60,7 @@ def write_marker_set(markers, path, comment: str = "") -> None:
     for m in markers:
         offset = ", ".join(f"{v:.5f}" for v in m.offset)
         lines += ["[[marker]]", f'name = "{m.name}"', f'link = "{m.link}"', f"offset = [{offset}]",
-                  f"weight = {m.weight:g}", ""]
+                  f"weight = {m.weight:g}"] + ([f"prior = {m.prior:g}"] if m.prior != 1.0 else []) + [""]
     with atomic_output(path) as handle:
         handle.write("\n".join(lines))
 
@@ -76,53 +82,128 @@ def rest_geometry(skeleton: AsfSkeleton) -> dict[str, tuple[np.ndarray, np.ndarr
     return out
 
 
-# (name, link, where on the bone (0 start .. 1 end), left, up, forward offsets in metres; "side" markers are
-# mirrored: L uses +left, R uses -left on the l/r bone)
-_BODY = [
-    ("FHD", "head", 0.6, 0.07, 0.0, 0.08), ("BHD", "head", 0.6, 0.07, 0.0, -0.08),
-    ("SHO", "clavicle", 1.0, 0.0, 0.05, 0.0), ("ELB", "humerus", 1.0, 0.0, 0.0, -0.04),
-    ("WRA", "wrist", 0.0, 0.0, 0.0, 0.035), ("WRB", "wrist", 0.0, 0.0, 0.0, -0.035),
-    ("FIN", "hand", 1.0, 0.0, 0.02, 0.0), ("THI", "femur", 0.5, 0.07, 0.0, 0.0),
-    ("KNE", "femur", 1.0, 0.055, 0.0, 0.0), ("TIB", "tibia", 0.5, 0.055, 0.0, 0.0),
-    ("ANK", "tibia", 1.0, 0.045, 0.0, 0.0), ("HEE", "foot", 0.0, 0.0, -0.03, -0.07),
-    ("TOE", "foot", 1.0, 0.0, 0.02, 0.0),
-]
-_TRUNK = [
-    ("C7", "thorax", 1.0, 0.0, 0.0, -0.08), ("T10", "upperback", 0.5, 0.0, 0.0, -0.11),
-    ("CLAV", "thorax", 1.0, 0.0, -0.02, 0.07), ("STRN", "thorax", 0.4, 0.0, 0.0, 0.12),
-]
-_PELVIS = [("ASI", 0.11, 0.06, 0.11), ("PSI", 0.05, 0.09, -0.1)]  # left, up, forward from the root
+# Where each marker of the sets below sits, generically (a subject calibration fits them to a person).
+# Side markers (L and R, mirrored: L uses +left, R uses -left on the l/r bone): bone, where on it (0 start ..
+# 1 end), left, up, forward offsets in metres in the rest pose (arms out, palms down).
+_SIDE = {
+    "FHD": ("head", 0.6, 0.07, 0.0, 0.08), "BHD": ("head", 0.6, 0.07, 0.0, -0.08),
+    "SHO": ("clavicle", 1.0, 0.0, 0.05, 0.0), "UPA": ("humerus", 0.5, 0.0, 0.035, -0.03),
+    "ELB": ("humerus", 1.0, 0.0, 0.0, -0.04), "FRM": ("radius", 0.5, 0.0, 0.03, -0.03),
+    "WRA": ("wrist", 0.0, 0.0, 0.0, 0.035), "WRB": ("wrist", 0.0, 0.0, 0.0, -0.035),
+    "FIN": ("hand", 1.0, 0.0, 0.02, 0.0), "THI": ("femur", 0.5, 0.07, 0.0, 0.0),
+    "KNE": ("femur", 1.0, 0.055, 0.0, 0.0), "TIB": ("tibia", 0.5, 0.055, 0.0, 0.0),
+    "SHN": ("tibia", 0.4, 0.05, 0.0, 0.02), "ANK": ("tibia", 1.0, 0.045, 0.0, 0.0),
+    "HEE": ("foot", 0.0, 0.0, -0.03, -0.07), "TOE": ("foot", 1.0, 0.0, 0.02, 0.0),
+    "MT5": ("foot", 0.8, 0.045, 0.0, 0.0),
+}
+# Trunk markers: bone, where, left, up, forward (RBAK / RBAC: the marker on the right scapula).
+_TRUNK = {
+    "C7": ("thorax", 1.0, 0.0, 0.0, -0.08), "T10": ("upperback", 0.5, 0.0, 0.0, -0.11),
+    "CLAV": ("thorax", 1.0, 0.0, -0.02, 0.07), "STRN": ("thorax", 0.4, 0.0, 0.0, 0.12),
+    "RBAK": ("thorax", 0.3, -0.08, 0.0, -0.10), "RBAC": ("thorax", 0.3, -0.08, 0.0, -0.10),
+}
+# Pelvis markers on the root (L and R, mirrored), placed from the hip joint centres as Bell, Pedersen and Brand's
+# regression (J. Biomech. 23(6), 1990) puts those relative to the iliac spines: the hip centre lies 0.36 of the
+# inter-ASIS distance (IAD) out from the midline, 0.30 IAD below and 0.19 IAD behind the ASIS; the posterior
+# spines lie 0.2 IAD out, 0.75 IAD behind the anterior ones. Left, up, forward in IAD from the midpoint of the
+# hip centres. CMU's front and back waist markers (FWT, BWT) sit like the spines', the back ones further out.
+_PELVIS = {"ASI": (0.5, 0.30, 0.19), "PSI": (0.2, 0.30, 0.19 - 0.75), "FWT": (0.5, 0.30, 0.19),
+           "BWT": (0.35, 0.30, 0.19 - 0.75)}
 
 
-def default_marker_set(skeleton: AsfSkeleton) -> list[_core.Marker]:
-    """34 markers placed like a standard full-body set (head, trunk, shoulders, elbows, wrists, hands, pelvis,
-    thighs, knees, shins, ankles, heels, toes), computed from the skeleton's rest geometry."""
-    geometry = rest_geometry(skeleton)
+# Wand and cluster markers (on a stick or plate wherever it sat on the thigh, shank, upper arm, forearm or
+# scapula): their place is the subject's, so calibration moves them freely (prior 0); the anatomical markers, placed
+# by rule on landmarks, keep the default prior (calibration.offset_prior_frames). Measured with
+# benchmarks/bench_calibration.py (docs/kinematics.md): freeing the wands lowers the error of pig_movement calibrated
+# on pig_static and the CMU joint-angle differences; holding the anatomical markers firmer (x4, x25) raised the
+# marker error, the generic landmarks being centimetres off a real subject's.
+WAND_MARKERS = {"THI", "TIB", "SHN", "UPA", "FRM", "RBAK", "RBAC"}
+
+
+def _placement_prior(name: str) -> float:
+    return 0.0 if name in WAND_MARKERS or name[1:] in WAND_MARKERS else 1.0
+
+
+def _sides(*suffixes) -> list[str]:
+    return [side + suffix for side in "LR" for suffix in suffixes]
+
+
+def body_axes(geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The body's left, up and forward directions at rest (world), from rest_geometry: hip to hip, pelvis to
+    thorax."""
     left = geometry["lhipjoint"][1] - geometry["rhipjoint"][1]
     left /= np.linalg.norm(left)
     up = geometry["thorax"][1] - geometry["lowerback"][0]
     up -= left * (up @ left)
     up /= np.linalg.norm(up)
-    forward = np.cross(left, up)
+    return left, up, np.cross(left, up)
+
+
+# The marker sets by name, each in its own order: primctl's own 34 markers (what virtual markers are made of),
+# the CMU Graphics Lab's 41 and Vicon's Plug-in Gait full body (39, with the upper arm and forearm markers).
+MARKER_SETS = {
+    "standard34": (_sides("FHD", "BHD", "SHO", "ELB", "WRA", "WRB", "FIN", "THI", "KNE", "TIB", "ANK", "HEE", "TOE")
+                   + ["C7", "T10", "CLAV", "STRN"] + _sides("ASI", "PSI")),
+    "cmu41": (_sides("FHD", "BHD") + ["C7", "T10", "CLAV", "STRN", "RBAC"]
+              + _sides("SHO", "UPA", "ELB", "FRM", "WRA", "WRB", "FIN") + _sides("FWT") + _sides("BWT")
+              + _sides("THI", "KNE", "SHN", "ANK", "HEE", "TOE", "MT5")),
+    "plug-in-gait": (_sides("FHD", "BHD") + ["C7", "T10", "CLAV", "STRN", "RBAK"]
+                     + _sides("SHO", "UPA", "ELB", "FRM", "WRA", "WRB", "FIN") + _sides("ASI") + _sides("PSI")
+                     + _sides("THI", "KNE", "TIB", "ANK", "HEE", "TOE")),
+}
+DEFAULT_MARKER_SET = "standard34"
+
+
+def marker_set(skeleton: AsfSkeleton, name: str) -> list[_core.Marker]:
+    """The markers of MARKER_SETS[name] placed on the skeleton (computed from its rest geometry), in the set's
+    order."""
+    if name not in MARKER_SETS:
+        raise MarkerSetError(f"no marker set named '{name}' (known: {', '.join(MARKER_SETS)})")
+    geometry = rest_geometry(skeleton)
+    left, up, forward = body_axes(geometry)
 
     def marker(name, link, world):
         start = geometry[link][0] if link != ROOT else np.zeros(3)
         offset = axis_frame(skeleton, link).T @ (world - start)
-        return _core.Marker(name, link, offset, 1.0)
+        return _core.Marker(name, link, offset, 1.0, _placement_prior(name))
 
     def along(link, where):
         start, end = geometry[link]
         return start + where * (end - start)
 
+    hips = (geometry["lhipjoint"][1] + geometry["rhipjoint"][1]) / 2
+    inter_asis = (geometry["lhipjoint"][1] - hips) @ left / 0.36
     markers = []
-    for side, sign in (("L", 1.0), ("R", -1.0)):
-        for name, bone, where, l, u, f in _BODY:
+    for full in MARKER_SETS[name]:
+        side, sign, suffix = full[0], 1.0 if full[0] == "L" else -1.0, full[1:]
+        if suffix in _PELVIS and side in "LR":
+            l, u, f = _PELVIS[suffix]
+            markers.append(marker(full, ROOT, hips + inter_asis * (sign * l * left + u * up + f * forward)))
+        elif suffix in _SIDE and side in "LR":
+            bone, where, l, u, f = _SIDE[suffix]
             link = "head" if bone == "head" else side.lower() + bone
-            world = along(link, where) + sign * l * left + u * up + f * forward
-            markers.append(marker(side + name, link, world))
-    for name, link, where, l, u, f in _TRUNK:
-        markers.append(marker(name, link, along(link, where) + l * left + u * up + f * forward))
-    for side, sign in (("L", 1.0), ("R", -1.0)):
-        for name, l, u, f in _PELVIS:
-            markers.append(marker(side + name, ROOT, sign * l * left + u * up + f * forward))
+            markers.append(marker(full, link, along(link, where) + sign * l * left + u * up + f * forward))
+        else:
+            bone, where, l, u, f = _TRUNK[full]
+            markers.append(marker(full, bone, along(bone, where) + l * left + u * up + f * forward))
     return markers
+
+
+def default_marker_set(skeleton: AsfSkeleton) -> list[_core.Marker]:
+    """34 markers placed like a standard full-body set (head, trunk, shoulders, elbows, wrists, hands, pelvis,
+    thighs, knees, shins, ankles, heels, toes), computed from the skeleton's rest geometry."""
+    return marker_set(skeleton, DEFAULT_MARKER_SET)
+
+
+def choose_marker_set(names) -> str:
+    """The set of MARKER_SETS that the names (a file's marker labels) match best: the most of its markers found,
+    then the fewest of its markers missing (a file of primctl's own 34 markers is also all of Plug-in Gait's but
+    five), then the order of MARKER_SETS. Names are compared ignoring case."""
+    have = {str(n).casefold() for n in names}
+
+    def rank(item):
+        order, (name, members) = item
+        found = sum(1 for m in members if m.casefold() in have)
+        return (found, found - len(members), -order)
+
+    return max(enumerate(MARKER_SETS.items()), key=rank)[1][0]

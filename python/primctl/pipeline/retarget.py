@@ -11,6 +11,7 @@ import numpy as np
 from primctl import _core
 from primctl.config import Config
 from primctl.kinematics.body import Body, Configurations, body_from_skeleton, default_body, motion_configurations
+from primctl.kinematics.fitting import solve_markers
 from primctl.kinematics.retargeting import RobotMotion, retarget_configurations
 from primctl.kinematics.robots import Robot
 from primctl.mocap import MocapFormatError, read_asf
@@ -24,22 +25,15 @@ class HumanMotion:
     frame_rate: float
 
 
-def human_motion(recording) -> HumanMotion:
-    """The human body's configurations of a sources.Recording: markers through the marker IK (warm-started,
-    its first frame placed by a rigid fit), joint angles on the body of the recording's skeleton (an AMC without
-    one, as CMU subject 13's: subject 86's)."""
+def human_motion(recording, ik: _core.IkSettings | None = None) -> HumanMotion:
+    """The human body's configurations of a sources.Recording: markers through the marker IK (fitting.py:
+    warm-started, its first frame placed by a rigid fit), joint angles on the body of the recording's skeleton
+    (an AMC without one, as CMU subject 13's: subject 86's)."""
     if recording.markers is not None:
-        body = recording.body
-        ik = _core.MarkerIk(body.model)
-        state = body.model.neutral()
-        markers = np.ascontiguousarray(recording.markers, dtype=np.float64)
-        for frame in markers:
-            if ik.initialize(frame, state):
-                break
-        solved = ik.solve_sequence(markers, state)
-        return HumanMotion(body, Configurations(np.asarray(solved["base_positions"]),
-                                                np.asarray(solved["base_rotations"]), np.asarray(solved["joints"])),
-                           recording.frame_rate)
+        solved = solve_markers(recording.body, recording.markers, ik)
+        return HumanMotion(recording.body, Configurations(np.asarray(solved["base_positions"]),
+                                                          np.asarray(solved["base_rotations"]),
+                                                          np.asarray(solved["joints"])), recording.frame_rate)
     motion = recording.motion
     if motion.path.lower().endswith(".bvh"):
         raise MocapFormatError(motion.path, None, "retargeting reads AMC joint angles (on the CMU body model) or "
@@ -58,7 +52,7 @@ def retarget_settings(config: Config, frame_rate: float) -> _core.RetargetSettin
 
 
 def retarget_recording(recording, robot: Robot, config: Config) -> RobotMotion:
-    human = human_motion(recording)
+    human = human_motion(recording, config.ik.to_core())
     return retarget_configurations(robot, human.body, human.configurations, human.frame_rate,
                                    retarget_settings(config, human.frame_rate))
 

@@ -66,7 +66,8 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
     closes it (what was saved before stays). fresh: it is emptied first (under its lock). robot (a
     kinematics.robots.Robot): each recording is retargeted to it first and learned in its joint space."""
     markers = markers or MarkerOptions()
-    body = markers.body() if any(needs_body(p, markers) for p in paths) else None
+    # One body for all the files, unless each C3D file gets the marker set its labels match
+    body = markers.body() if any(needs_body(p, markers) for p in paths) and not markers.chooses_marker_set else None
     kb = None
     if kb_path is not None:
         kb = open_knowledge_base(kb_path, create=True, fresh=fresh)
@@ -109,6 +110,11 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
     for index, path in enumerate(paths, start=1):
         recording = open_source(path, markers, asf=asf, body=body, bus=False)
         source = os.fspath(path)
+        if recording.marker_summary is not None:
+            run.marker_sets[source] = recording.marker_summary
+            if not quiet:
+                for line in recording.marker_lines():
+                    print(line, file=sys.stderr, flush=True)
         stream = _RobotStream(recording, robot, config, joints) if robot is not None else None
         settings = stream.settings if stream else _segmenter_settings(recording, config)
         names = stream.kept if stream else _kept_channels(recording, config)
@@ -137,9 +143,8 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
             run.learn_channels(stream.frames, stream.channel_names, stream.frame_rate, source, on_step=on_step,
                                on_progress=on_progress)
         elif recording.markers is not None:
-            _, rms = run.learn_markers(recording.body, recording.markers, recording.frame_rate, source,
-                                       on_step=on_step, on_progress=on_progress)
-            run.ik_rms[source] = rms
+            run.learn_markers(recording.body, recording.markers, recording.frame_rate, source, on_step=on_step,
+                              on_progress=on_progress)
         else:
             run.learn(recording.motion, source, on_step=on_step, on_progress=on_progress)
         if progress is not None:

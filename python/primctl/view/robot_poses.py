@@ -7,7 +7,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.kb.generation import generate_primitive
-from primctl.kinematics.body import Body, Configurations, default_body
+from primctl.kinematics.body import Body, Configurations
 from primctl.kinematics.retargeting import retarget_configurations, within_limits
 from primctl.kinematics.robots import Robot
 from primctl.pipeline.retarget import human_motion
@@ -79,10 +79,12 @@ def robot_primitive_poses(kb_path, primitive: int, robot: Robot) -> Poses:
     return robot_motion_poses(robot, joints, motion.rate, f"{robot.name} primitive {primitive}")
 
 
-def robot_recording_pose(spec: str, robot: Robot) -> Poses:
-    """FILE@FRAME of an AMC or C3D recording retargeted to the robot (from LEAD_IN frames before it)."""
+def robot_recording_pose(spec: str, robot: Robot, body: Body | None = None,
+                         markers: MarkerOptions | None = None) -> Poses:
+    """FILE@FRAME of an AMC or C3D recording retargeted to the robot (from LEAD_IN frames before it); a C3D file
+    is solved on `body`, by default the one `markers` makes for its labels."""
     path, frame = parse_frame_spec(spec)
-    recording = Recording(path, MarkerOptions(), body=default_body() if path.lower().endswith(".c3d") else None)
+    recording = Recording(path, markers or MarkerOptions(), body=body)
     _check_frame(path, frame, recording.frames)
     human = human_motion(recording)
     first = max(0, frame - LEAD_IN)
@@ -90,5 +92,7 @@ def robot_recording_pose(spec: str, robot: Robot) -> Poses:
     clip = Configurations(c.base_positions[first:frame + 1], c.base_rotations[first:frame + 1],
                           c.joints[first:frame + 1])
     motion = retarget_configurations(robot, human.body, clip, human.frame_rate)
-    return robot_motion_poses(robot, motion.joints[-1:], human.frame_rate, f"{recording.name} frame {frame} on "
-                              f"{robot.name}", motion.base_positions[-1:], motion.base_rotations[-1:])
+    poses = robot_motion_poses(robot, motion.joints[-1:], human.frame_rate, f"{recording.name} frame {frame} on "
+                               f"{robot.name}", motion.base_positions[-1:], motion.base_rotations[-1:])
+    poses.notes = recording.marker_lines() if recording.markers is not None else []
+    return poses

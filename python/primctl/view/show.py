@@ -9,7 +9,7 @@ from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kinematics.body import default_body
 from primctl.view import graphs
 from primctl.kb.generation import robot_of
-from primctl.view.poses import primitive_poses, recording_pose
+from primctl.view.poses import Poses, primitive_poses, recording_pose
 from primctl.view.robot_poses import robot_primitive_poses, robot_recording_pose, robot_renderer
 
 
@@ -104,19 +104,22 @@ def animate(poses, body, renderer=None, frames=None) -> tuple[list, dict]:
                       "rate": poses.rate}
 
 
-def show_pose(spec: str, output, body=None, robot=None) -> str:
-    """One frame of a recording on the body, or retargeted to a robot and drawn on its meshes."""
+def show_pose(spec: str, output, body=None, markers=None, robot=None) -> tuple[str, Poses]:
+    """A picture (.png) of one frame of a recording; for C3D markers the measured markers (red), the fitted
+    body's (blue) and a line between the two of each (the fit's error). With a robot: the frame retargeted to
+    it, drawn on its meshes."""
     from primctl.view.skeleton import save_png  # OpenGL (OSMesa): as in _renderer
 
     _require(output, ("png",), "a pose")
     if robot is not None:
-        poses, renderer = robot_recording_pose(spec, robot), robot_renderer(robot)
+        poses, renderer = robot_recording_pose(spec, robot, body, markers), robot_renderer(robot)
     else:
-        body = body or default_body()
-        poses, renderer = recording_pose(spec, body), _renderer(body)
+        poses = recording_pose(spec, body, markers=markers)
+        renderer = _renderer(poses.body)
     try:
         picture = renderer.render(poses.link_frames[0], None if poses.markers is None else poses.markers[0],
-                                  caption=poses.label)
+                                  caption=poses.label,
+                                  model_markers=None if poses.model_markers is None else poses.model_markers[0])
     finally:
         renderer.close()
-    return save_png(picture, output)
+    return save_png(picture, output), poses

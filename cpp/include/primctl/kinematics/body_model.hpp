@@ -16,6 +16,10 @@ struct Marker {
     std::string link;
     Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // in the link frame, metres
     double weight = 1.0;
+    // How firmly calibration holds the given offset, a factor on calibration.offset_prior_frames: an anatomical
+    // marker placed by rule (a knee's epicondyle) large, so that the fit cannot turn the link's frame through
+    // it; a wand or cluster marker 0 (its place is the subject's).
+    double prior = 1.0;
 };
 
 // The floating base: where the root link is and how it is turned, in the world.
@@ -59,7 +63,18 @@ public:
 
     Configuration neutral() const;  // base at the origin, joints at 0 clamped into their limits
 
+    // Where `link`'s joint sits in its parent link's frame (zero for the root): the parent segment's length
+    // along its own axes.
+    Eigen::Vector3d origin_in_parent(int link) const;
+    // A copy with every segment scaled: the joints of link l's children move to link_scales[l] times their
+    // place in l's frame (1 keeps it), so the bone l lengthens or shortens; the markers keep their offsets.
+    // A subject's calibration (calibration.hpp) fits these scales.
+    BodyModel scaled(const Vector& link_scales) const;
+
 private:
+    // The tree of the segments_, in link order; checks that KDL numbers the joints as joint_of_link_ says.
+    void build_tree(const std::string& source);
+
     std::string name_;
     std::string root_link_;
     KDL::Tree tree_{"root"};
