@@ -8,6 +8,7 @@
 #include "primctl/kinematics/body_model.hpp"
 #include "primctl/kinematics/calibration.hpp"
 #include "primctl/kinematics/marker_ik.hpp"
+#include "configuration_arrays.hpp"
 #include "settings_binding.hpp"
 
 namespace py = pybind11;
@@ -16,7 +17,7 @@ using namespace primctl::kinematics;
 
 namespace {
 
-using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+using Array = bindings::DoubleArray;
 
 Eigen::Matrix3Xd markers_of(const Array& a, size_t expected) {
     require(a.ndim() == 2 && a.shape(1) == 3, "markers must have shape (M, 3), got ndim ", a.ndim());
@@ -74,14 +75,7 @@ void bind_kinematics(py::module_& m) {
     m.def(
         "forward_kinematics",
         [](const BodyModel& model, const Array& base_positions, const Array& base_rotations, const Array& joints) {
-            require(joints.ndim() == 2 && joints.shape(1) == model.joint_count(), "joints must have shape (n, ",
-                    model.joint_count(), ")");
-            const auto n = joints.shape(0);
-            require(base_positions.ndim() == 2 && base_positions.shape(0) == n && base_positions.shape(1) == 3,
-                    "base_positions must have shape (n, 3)");
-            require(base_rotations.ndim() == 3 && base_rotations.shape(0) == n && base_rotations.shape(1) == 3 &&
-                        base_rotations.shape(2) == 3,
-                    "base_rotations must have shape (n, 3, 3)");
+            const auto n = bindings::configuration_count(base_positions, base_rotations, joints, model.joint_count());
             const auto L = static_cast<py::ssize_t>(model.link_names().size());
             const auto M = static_cast<py::ssize_t>(model.markers().size());
             py::array_t<double> frames({n, L, py::ssize_t(4), py::ssize_t(4)});
@@ -93,11 +87,7 @@ void bind_kinematics(py::module_& m) {
                 ForwardKinematics fk(model);
                 Configuration c = model.neutral();
                 for (py::ssize_t i = 0; i < n; ++i) {
-                    for (int r = 0; r < 3; ++r) {
-                        c.base.position[r] = base_positions.at(i, r);
-                        for (int k = 0; k < 3; ++k) c.base.rotation(r, k) = base_rotations.at(i, r, k);
-                    }
-                    for (int j = 0; j < model.joint_count(); ++j) c.joints[j] = joints.at(i, j);
+                    bindings::read_configuration(base_positions, base_rotations, joints, i, c);
                     fk.compute(c);
                     for (py::ssize_t l = 0; l < L; ++l) {
                         const Eigen::Matrix4d t = fk.link_frame(static_cast<int>(l)).matrix();
@@ -181,15 +171,10 @@ void bind_kinematics(py::module_& m) {
                 const auto n = observed.shape(0), M = observed.shape(1);
                 require(static_cast<size_t>(M) == self.model().markers().size(), "observed has ", M,
                         " markers per frame, the marker set ", self.model().markers().size());
-                const int J = self.model().joint_count();
-                py::array_t<double> joints({n, py::ssize_t(J)}), positions({n, py::ssize_t(3)}),
-                    rotations({n, py::ssize_t(3), py::ssize_t(3)}), rms(n);
+                bindings::ConfigurationArrays solved(n, self.model().joint_count());
+                py::array_t<double> rms(n), max_error(n), errors({n, M});
                 py::array_t<int> status(n), iterations(n), used(n), worst(n);
-                py::array_t<double> max_error(n), errors({n, M});
                 auto er = errors.mutable_unchecked<2>();
-                auto jo = joints.mutable_unchecked<2>();
-                auto po = positions.mutable_unchecked<2>();
-                auto ro = rotations.mutable_unchecked<3>();
                 {
                     py::gil_scoped_release release;
                     Eigen::Matrix3Xd frame(3, M);
@@ -204,17 +189,11 @@ void bind_kinematics(py::module_& m) {
                         max_error.mutable_at(i) = res.max_error;
                         worst.mutable_at(i) = res.worst_marker;
                         for (py::ssize_t q = 0; q < M; ++q) er(i, q) = self.marker_errors()[q];
-                        for (int j = 0; j < J; ++j) jo(i, j) = state.joints[j];
-                        for (int r = 0; r < 3; ++r) {
-                            po(i, r) = state.base.position[r];
-                            for (int k = 0; k < 3; ++k) ro(i, r, k) = state.base.rotation(r, k);
-                        }
+                        solved.write(i, state);
                     }
                 }
                 py::dict out;
-                out["joints"] = joints;
-                out["base_positions"] = positions;
-                out["base_rotations"] = rotations;
+                solved.into(out);
                 out["status"] = status;
                 out["iterations"] = iterations;
                 out["markers_used"] = used;

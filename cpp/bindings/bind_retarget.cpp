@@ -6,17 +6,14 @@
 
 #include "primctl/common/error.hpp"
 #include "primctl/kinematics/retarget.hpp"
+#include "configuration_arrays.hpp"
 #include "settings_binding.hpp"
 
 namespace py = pybind11;
 using namespace primctl;
 using namespace primctl::kinematics;
 
-namespace {
-
-using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
-}  // namespace
+using Array = bindings::DoubleArray;
 
 void bind_retarget(py::module_& m) {
     bindings::bind_settings<RetargetSettings>(m, "RetargetSettings", "Settings of the retargeter (see retarget.hpp).");
@@ -76,25 +73,12 @@ void bind_retarget(py::module_& m) {
             "run",
             [](Retargeter& self, const Array& base_positions, const Array& base_rotations, const Array& joints) {
                 const BodyModel& human = self.human();
-                const BodyModel& robot = self.robot();
-                require(joints.ndim() == 2 && joints.shape(1) == human.joint_count(), "joints must have shape (n, ",
-                        human.joint_count(), ")");
-                const auto n = joints.shape(0);
-                require(base_positions.ndim() == 2 && base_positions.shape(0) == n && base_positions.shape(1) == 3,
-                        "base_positions must have shape (n, 3)");
-                require(base_rotations.ndim() == 3 && base_rotations.shape(0) == n && base_rotations.shape(1) == 3 &&
-                            base_rotations.shape(2) == 3,
-                        "base_rotations must have shape (n, 3, 3)");
-                const auto J = static_cast<py::ssize_t>(robot.joint_count());
+                const auto n = bindings::configuration_count(base_positions, base_rotations, joints, human.joint_count());
                 const auto B = static_cast<py::ssize_t>(self.map().bodies.size());
-                py::array_t<double> out_joints({n, J}), out_positions({n, py::ssize_t(3)}),
-                    out_rotations({n, py::ssize_t(3), py::ssize_t(3)}), errors({n, B}),
-                    targets({n, B, py::ssize_t(3)}), penetration(n);
+                bindings::ConfigurationArrays robot(n, self.robot().joint_count());
+                py::array_t<double> errors({n, B}), targets({n, B, py::ssize_t(3)}), penetration(n);
                 py::array_t<bool> planted({n, py::ssize_t(2)});
                 py::array_t<int> iterations(n);
-                auto jo = out_joints.mutable_unchecked<2>();
-                auto po = out_positions.mutable_unchecked<2>();
-                auto ro = out_rotations.mutable_unchecked<3>();
                 auto eo = errors.mutable_unchecked<2>();
                 auto to = targets.mutable_unchecked<3>();
                 auto pl = planted.mutable_unchecked<2>();
@@ -103,17 +87,9 @@ void bind_retarget(py::module_& m) {
                     Configuration human_state = human.neutral();
                     RetargetOutput output = self.make_output();
                     for (py::ssize_t i = 0; i < n; ++i) {
-                        for (int r = 0; r < 3; ++r) {
-                            human_state.base.position[r] = base_positions.at(i, r);
-                            for (int k = 0; k < 3; ++k) human_state.base.rotation(r, k) = base_rotations.at(i, r, k);
-                        }
-                        for (int j = 0; j < human.joint_count(); ++j) human_state.joints[j] = joints.at(i, j);
+                        bindings::read_configuration(base_positions, base_rotations, joints, i, human_state);
                         self.step(human_state, output);
-                        for (py::ssize_t j = 0; j < J; ++j) jo(i, j) = output.robot.joints[j];
-                        for (int r = 0; r < 3; ++r) {
-                            po(i, r) = output.robot.base.position[r];
-                            for (int k = 0; k < 3; ++k) ro(i, r, k) = output.robot.base.rotation(r, k);
-                        }
+                        robot.write(i, output.robot);
                         for (py::ssize_t k = 0; k < B; ++k) {
                             eo(i, k) = output.position_errors[k];
                             for (int r = 0; r < 3; ++r) to(i, k, r) = output.targets(r, k);
@@ -125,9 +101,7 @@ void bind_retarget(py::module_& m) {
                     }
                 }
                 py::dict out;
-                out["joints"] = out_joints;
-                out["base_positions"] = out_positions;
-                out["base_rotations"] = out_rotations;
+                robot.into(out);
                 out["position_errors"] = errors;
                 out["targets"] = targets;
                 out["planted"] = planted;

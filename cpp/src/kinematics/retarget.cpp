@@ -6,22 +6,11 @@
 #include <urdf_parser/urdf_parser.h>
 
 #include "primctl/common/error.hpp"
+#include "primctl/kinematics/rotation.hpp"
 
 namespace primctl::kinematics {
 
 namespace {
-
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-    Eigen::Matrix3d s;
-    s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-    return s;
-}
-
-Eigen::Matrix3d rotation_of(const Eigen::Vector3d& rotation_vector) {
-    const double angle = rotation_vector.norm();
-    if (angle < 1e-12) return Eigen::Matrix3d::Identity() + skew(rotation_vector);
-    return Eigen::AngleAxisd(angle, rotation_vector / angle).toRotationMatrix();
-}
 
 // The rotation vector of R (log map), stable near 0 and pi.
 Eigen::Vector3d log_of(const Eigen::Matrix3d& rotation) {
