@@ -281,12 +281,9 @@ void Retargeter::targets_of(const Configuration& human) {
         human_rotations_[k] = frame.linear();
         target_rotations_[k] = alignment_ * frame.linear() * rotation_offsets_[k];
     }
-    // The root: the human's pelvis over the floor, scaled by the ratio of leg lengths, its height counted from
-    // the standing ankle (so that a standing human puts the robot's feet on the floor).
-    const Eigen::Vector3d root = alignment_ * human_positions_.col(0);
-    const double height = human_positions_.col(0).dot(human_up_) - settings_.human_ankle_height;
-    const double standing = 0.5 * (standing_heights_[0] + standing_heights_[1]);
-    target_positions_.col(0) = scales_[0] * horizontal(root) + Eigen::Vector3d(0, 0, scales_[0] * height + standing);
+    // The root: the human's pelvis over the floor, its travel scaled by the ratio of leg lengths; the other key
+    // bodies chained from it, limb by limb.
+    target_positions_.col(0) = scales_[0] * horizontal(alignment_ * human_positions_.col(0));
     for (size_t k = 1; k < B; ++k) {
         const size_t p = static_cast<size_t>(parents_[k]);
         const Eigen::Vector3d offset = human_rotations_[p].transpose() *
@@ -294,6 +291,16 @@ void Retargeter::targets_of(const Configuration& human) {
         target_positions_.col(static_cast<Index>(k)) =
             target_positions_.col(static_cast<Index>(p)) + target_rotations_[p] * (rotation_offsets_[p].transpose() * (offset_maps_[k] * offset));
     }
+    // The height comes from the feet: the lower human ankle's height over its standing height, scaled, puts the
+    // lower robot foot at the same height over its own (a standing human: on the floor). Scaling the pelvis
+    // height instead would leave the feet wherever the limb-by-limb scales do not add up to the legs' ratio.
+    double human_lowest = 1e300, robot_lowest = 1e300;
+    for (size_t f = 0; f < 2; ++f) {
+        const Index k = foot_bodies_[f];
+        human_lowest = std::min(human_lowest, human_positions_.col(k).dot(human_up_) - settings_.human_ankle_height);
+        robot_lowest = std::min(robot_lowest, target_positions_(2, k) - standing_heights_[f]);
+    }
+    target_positions_.row(2).array() += scales_[0] * human_lowest - robot_lowest;
 }
 
 void Retargeter::update_contacts() {
@@ -305,8 +312,11 @@ void Retargeter::update_contacts() {
     for (size_t f = 0; f < 2; ++f) {
         const Index k = foot_bodies_[f];
         const Eigen::Vector3d target = target_positions_.col(k);
-        const double height = target.z() - standing_heights_[f];
-        const double speed = started_ ? horizontal(target - previous_targets_.col(k)).norm() * rate : 0.0;
+        // In the human's measure (the targets divided by the pelvis scale), so that the thresholds mean the same
+        // on a robot of any size.
+        const double height = (target.z() - standing_heights_[f]) / scales_[0];
+        const double speed =
+            started_ ? horizontal(target - previous_targets_.col(k)).norm() * rate / scales_[0] : 0.0;
         const bool low = height <= settings_.contact_height && speed <= settings_.contact_speed;
         const bool lifted = height > settings_.release_factor * settings_.contact_height ||
                             speed > settings_.release_factor * settings_.contact_speed;

@@ -53,8 +53,9 @@ struct RetargetSettings {
     double floor_weight = 30.0;         // per metre a sole point is below the floor
     double human_ankle_height = 0.06;   // a standing human's ankle above the floor (the recording's up axis, m;
                                         // CMU: the floor is y = 0, the ankle 5-7 cm above it)
-    double contact_height = 0.05;       // a foot is planted when its scaled ankle is at most this far above its
-    double contact_speed = 0.4;         // standing height (metres) and slower than this (m/s, horizontal)
+    double contact_height = 0.05;       // a foot is planted when its ankle is at most this far above its standing
+    double contact_speed = 0.4;         // height (metres) and slower than this (m/s, horizontal), both measured
+                                        // on the human (the robot's targets divided by the pelvis scale)
     double release_factor = 1.5;        // a planted foot lifts at release_factor times either threshold
     double release_frames = 12.0;       // after a foot lifts, its pinned offset fades out over these frames
     double planted_weight = 5.0;        // a planted foot's weights are multiplied by this (the pelvis yields)
@@ -68,8 +69,8 @@ PRIMCTL_SETTINGS_TABLE(RetargetSettings, "retarget",
     PRIMCTL_SETTING(rest_weight, {0, 1e6}, "weight pulling joints toward zero"),
     PRIMCTL_SETTING(floor_weight, {0, 1e9}, "weight per metre a sole point is below the floor"),
     PRIMCTL_SETTING(human_ankle_height, {-1000, 1000}, "a standing human's ankle height in the recording (m)"),
-    PRIMCTL_SETTING(contact_height, {0, 10}, "planted: scaled ankle at most this above its standing height (m)"),
-    PRIMCTL_SETTING(contact_speed, {0, 100}, "planted: foot slower than this (m/s, horizontal)"),
+    PRIMCTL_SETTING(contact_height, {0, 10}, "planted: the human ankle at most this above its standing height (m)"),
+    PRIMCTL_SETTING(contact_speed, {0, 100}, "planted: the human foot slower than this (m/s, horizontal)"),
     PRIMCTL_SETTING(release_factor, {1, 100}, "a planted foot lifts at this factor times either threshold"),
     PRIMCTL_SETTING(release_frames, {0, 10000}, "frames over which a lifted foot's pinned offset fades out"),
     PRIMCTL_SETTING(planted_weight, {0, 1e6}, "factor on a planted foot's weights"))
