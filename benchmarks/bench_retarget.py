@@ -71,8 +71,9 @@ def bench_robot(name: str, humans: dict) -> tuple[dict, dict]:
     return figures, {recording: m for recording, m in zip(humans, motions)}
 
 
-def learning(robot_name: str | None, truths, recordings) -> str:
-    run = LearningRun(Config())
+def learning(robot_name: str | None, truths, recordings, config: Config | None = None) -> str:
+    config = config or Config()
+    run = LearningRun(config)
     spans = []
     robot = load_robot(robot_name) if robot_name else None
     joints = learned_joints(robot) if robot else None
@@ -84,7 +85,7 @@ def learning(robot_name: str | None, truths, recordings) -> str:
             source = Recording(data.recording(name), MarkerOptions())
             human = human_motion(source)
             motion = retarget_configurations(robot, human.body, human.configurations, human.frame_rate,
-                                             retarget_settings(Config(), human.frame_rate))
+                                             retarget_settings(config, human.frame_rate))
             run.learn_channels(motion.joints[:, joints], [robot.joint_names[j] for j in joints], motion.frame_rate, name)
         spans.append((name, first, len(run.segments)))
     segments = [dict(report_segment(s), recording=name) for name, a, b in spans for s in run.segments[a:b]]

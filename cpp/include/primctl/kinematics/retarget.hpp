@@ -54,7 +54,7 @@ struct RetargetSettings {
     double human_ankle_height = 0.06;   // a standing human's ankle above the floor (the recording's up axis, m;
                                         // CMU: the floor is y = 0, the ankle 5-7 cm above it)
     double contact_height = 0.05;       // a foot is planted when its ankle is at most this far above its standing
-    double contact_speed = 0.4;         // height (metres) and slower than this (m/s, horizontal), both measured
+    double contact_speed = 0.3;         // height (metres) and slower than this (m/s, horizontal), both measured
                                         // on the human (the robot's targets divided by the pelvis scale)
     double release_factor = 1.5;        // a planted foot lifts at release_factor times either threshold
     double release_frames = 12.0;       // after a foot lifts, its pinned offset fades out over these frames
