@@ -1,13 +1,14 @@
 """Subject calibration on real captures: marker error and joint angles before and after, in one run.
 
     .venv/bin/python benchmarks/bench_calibration.py [--cmu-c3d F --cmu-amc F --cmu-asf F] [--pig-static F
-        --pig-movement F] [--seconds 10]
+        --pig-movement F] [--seconds 10] [--per-joint]
 
 CMU (a take with CMU's own skeleton fit of it): the shipped subject-86 model with the marker set the take's
 labels match (cmu41) is calibrated on the take's first `--seconds`, then the IK runs over the whole file with the
 generic and with the calibrated subject: marker error (per-frame RMS) median / 95th percentile, frames converged,
 IK time per frame, and the joint angles against the AMC (aligned by cross-correlating the left knee), per joint
-group. Plug-in Gait: calibrated on the static trial, the IK of the movement trial. Defaults: the captures
+group (`--per-joint`: per DOF). Plug-in Gait: calibrated on the static trial, as any trial and as a static one
+(`calibrate --static`: the standing prior), the IK of the movement trial. Defaults: the captures
 bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first 15 s; give the full-length files for
 the whole take's figures).
 """
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from primctl import _core, data
-from primctl.evaluation.joint_angles import angle_differences
+from primctl.evaluation.joint_angles import GROUPS, angle_differences
 from primctl.kinematics.body import Body
 from primctl.kinematics.fitting import fit_report, solve_markers
 from primctl.kinematics.subject import calibrate_body
@@ -60,20 +61,29 @@ def cmu(args) -> None:
     for label, subject in (("generic", take.body), ("calibrated", calibration.body)):
         solved, report, ms = fitted(subject, take.markers)
         print(line(label, report, ms))
-        groups, _, lag = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
-                                           np.rad2deg(solved["joints"]))
+        groups, joints, lag = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
+                                                np.rad2deg(solved["joints"]))
         print("  " + " " * 11 + " joint angles vs the AMC (median |difference|, lag "
               f"{lag} frames): " + ", ".join(f"{g} {v:.1f} deg" for g, v in groups.items()))
+        if args.per_joint:
+            for group, bones in GROUPS.items():
+                for bone in bones:
+                    dofs = [f"{d} {joints[f'{bone}_{d}']:5.1f}" for d in ("rz", "ry", "rx") if f"{bone}_{d}" in joints]
+                    if dofs:
+                        print(f"              {group:<6} {bone:<10} " + ", ".join(dofs))
 
 
 def pig(args) -> None:
     static = Recording(args.pig_static, MarkerOptions(marker_set=args.pig_marker_set))
     movement = Recording(args.pig_movement, MarkerOptions(marker_set=args.pig_marker_set))
-    calibration = calibrate_body(static.body, static.markers, _core.CalibrationSettings(), _core.IkSettings())
+    settings = _core.CalibrationSettings()
     print(f"{movement.name} ({movement.frames} frames, {movement.body.marker_set}) with the subject calibrated on "
-          f"{static.name} ({static.frames} frames)")
-    for label, subject in (("generic", movement.body), ("calibrated", calibration.body)):
-        print(line(label, *fitted(subject, movement.markers)[1:]))
+          f"{static.name} ({static.frames} frames): as any trial, and as a static one (the standing prior, "
+          f"{settings.standing_prior_mm_per_deg:g} mm/deg)")
+    print(line("generic", *fitted(movement.body, movement.markers)[1:]))
+    for label, static_trial in (("calibrated", False), ("static", True)):
+        calibration = calibrate_body(static.body, static.markers, settings, _core.IkSettings(), static=static_trial)
+        print(line(label, *fitted(calibration.body, movement.markers)[1:]))
 
 
 def main() -> None:
@@ -86,6 +96,7 @@ def main() -> None:
     parser.add_argument("--pig-movement", default=data.capture("pig_movement"))
     parser.add_argument("--pig-marker-set", default="plug-in-gait", help="shipped set's name or a TOML file")
     parser.add_argument("--seconds", type=float, default=10.0, help="CMU: calibrate on the first seconds")
+    parser.add_argument("--per-joint", action="store_true", help="CMU: the difference of every joint's DOF")
     parser.add_argument("--only", choices=("cmu", "pig"), help="one of the two benchmarks")
     args = parser.parse_args()
     for path in (args.cmu_c3d, args.cmu_amc, args.cmu_asf, args.pig_static, args.pig_movement):

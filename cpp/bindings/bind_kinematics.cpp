@@ -143,16 +143,19 @@ void bind_kinematics(py::module_& m) {
 
     m.def(
         "calibrate",
-        [](const BodyModel& model, const Array& frames, const CalibrationSettings& settings, const IkSettings& ik) {
+        [](const BodyModel& model, const Array& frames, const CalibrationSettings& settings, const IkSettings& ik,
+           const Vector& standing_joints) {
             require(frames.ndim() == 3 && frames.shape(2) == 3, "frames must have shape (n, M, 3), got ndim ",
                     frames.ndim());
             const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), frames.shape(1) * 3);
             py::gil_scoped_release release;
-            return calibrate(model, rows, settings, ik);
+            return calibrate(model, rows, settings, ik, standing_joints);
         },
         py::arg("model"), py::arg("frames"), py::arg("settings") = CalibrationSettings{}, py::arg("ik") = IkSettings{},
+        py::arg("standing_joints") = Vector(),
         "Fits the marker offsets and segment scales of `model` to a trial: frames (n, M, 3) float64 metres in the "
-        "model's marker order, NaN occluded.");
+        "model's marker order, NaN occluded; standing_joints (joints,) float64: 1 for the joints a static trial "
+        "holds at the zero pose (settings.standing_prior_mm_per_deg), empty for none.");
     m.def("calibrated_model", &calibrated_model, py::arg("model"), py::arg("result"),
           "The model scaled and given the fitted markers.");
 
@@ -228,6 +231,8 @@ void bind_kinematics(py::module_& m) {
             "Solves n frames (n, M, 3) in order from `state` (updated); returns a dict of arrays: joints (n, J), "
             "base_positions (n, 3), base_rotations (n, 3, 3), status, iterations, markers_used, worst_marker (n,) "
             "int, rms, max_error (n,) metres, marker_errors (n, M) metres (NaN: not used).")
+        .def("set_pose_prior", &MarkerIk::set_pose_prior, py::arg("weights"),
+             "Adds sum_j weights[j] q_j^2 to the cost (weights (joints,) float64, m^2 per rad^2; zeros: none).")
         .def("jacobian", &MarkerIk::jacobian, py::arg("state"),
              "3M x (6 + joints) marker Jacobian: base translation, base rotation vector, joints.");
 }

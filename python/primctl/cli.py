@@ -331,6 +331,9 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate.add_argument("--frames", type=frame_range, help="A:B, the frames to fit (default: all); e.g. 0:1200 "
                                                               "for the first 10 s at 120 Hz")
     _add_body_options(calibrate, subject=False)
+    calibrate.add_argument("--static", action="store_true", help="the trial is a standing pose (a static trial): "
+                                                                 "legs, spine and neck held toward the model's "
+                                                                 "zero pose (calibration.standing_prior_mm_per_deg)")
     calibrate.add_argument("--config", help="TOML configuration ([calibration], [ik])")
     calibrate.add_argument("-o", "--output", required=True, help="the subject's folder to write (model.urdf, "
                                                                  "markers.toml, calibration.json)")

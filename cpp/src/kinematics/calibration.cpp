@@ -100,7 +100,8 @@ Eigen::Matrix3Xd frame_of(const Eigen::Ref<const RowMatrix>& frames, Index t) {
 }  // namespace
 
 CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMatrix>& frames,
-                            const CalibrationSettings& settings, const IkSettings& ik_settings) {
+                            const CalibrationSettings& settings, const IkSettings& ik_settings,
+                            const Vector& standing_joints) {
     validate(settings);
     validate(ik_settings);
     const Index M = static_cast<Index>(model.markers().size());
@@ -116,6 +117,12 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
     const Segments segments = segments_of(model);
     const Index S = static_cast<Index>(segments.links.size());
     const Index unknowns = S + 3 * M;
+    require(standing_joints.size() == 0 || standing_joints.size() == model.joint_count(), "calibration: ",
+            standing_joints.size(), " standing joints given, the model has ", model.joint_count(), " joints");
+    // The standing prior in the IK's units, m^2 per rad^2: (mm per degree)^2.
+    const double per_rad = 1e-3 * settings.standing_prior_mm_per_deg * 180.0 / M_PI;
+    const Vector pose_prior = standing_joints.size() == 0 ? Vector::Zero(model.joint_count())
+                                                          : Vector(standing_joints.cwiseAbs() * per_rad * per_rad);
     const std::vector<Index> fitted = sampled_frames(frames.rows(), settings.fit_frames);
     const Index F = static_cast<Index>(fitted.size());
     std::vector<Eigen::Matrix3Xd> observed;
@@ -135,6 +142,7 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
         BodyModel current = model.scaled(scales);
         current.set_markers(markers);
         MarkerIk ik(current, tight);
+        ik.set_pose_prior(pose_prior);
         Errors errors{Vector::Constant(F, kNaN), Matrix::Constant(M, F, kNaN)};
         if (round == 0) {
             // Track the trial in order up to the last sampled frame: poses follow the motion, warm-started.
@@ -235,6 +243,9 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
             }
             // The IK's regularisation: joints no marker pins down do not take the parameters with them.
             for (Index i = 0; i < P; ++i) pose_normal(i, i) += ik_settings.regularisation + 1e-9;
+            // The standing prior holds the poses too: the step counts that a static trial's joints stay near 0.
+            pose_normal.diagonal().tail(model.joint_count()) += pose_prior;
+            pose_gradient.tail(model.joint_count()) -= pose_prior.cwiseProduct(pose.joints);
             pose_solver.compute(pose_normal);
             eliminated = pose_solver.solve(pose_coupling);
             normal.noalias() -= pose_coupling.transpose() * eliminated;

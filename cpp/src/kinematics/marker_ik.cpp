@@ -64,6 +64,14 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
     candidate_ = model.neutral();
 }
 
+void MarkerIk::set_pose_prior(const Vector& weights) {
+    require(weights.size() == model_.joint_count(), "pose prior: ", weights.size(), " weights, the model has ",
+            model_.joint_count(), " joints");
+    require(weights.allFinite() && (weights.array() >= 0).all(), "pose prior: weights must be finite and >= 0");
+    pose_prior_ = weights;
+    has_pose_prior_ = (weights.array() > 0).any();
+}
+
 double MarkerIk::evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state) {
     fk_.compute(state);
     double cost = 0.0;
@@ -75,6 +83,7 @@ double MarkerIk::evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, co
         residual_.segment<3>(3 * m) = weights_[m] * (observed.col(m) - fk_.markers().col(m));
         cost += residual_.segment<3>(3 * m).squaredNorm();
     }
+    if (has_pose_prior_) cost += pose_prior_.dot(state.joints.cwiseAbs2());
     return cost;
 }
 
@@ -174,6 +183,10 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
         build_jacobian(state);
         normal_.noalias() = jacobian_.transpose() * jacobian_;
         gradient_.noalias() = jacobian_.transpose() * residual_;
+        if (has_pose_prior_) {
+            normal_.diagonal().tail(n - 6) += pose_prior_;
+            gradient_.tail(n - 6) -= pose_prior_.cwiseProduct(state.joints);
+        }
         bool accepted = false;
         while (!accepted) {
             for (Index i = 0; i < n; ++i) normal_(i, i) += lambda * normal_(i, i) + settings_.regularisation;

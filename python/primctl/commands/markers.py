@@ -100,7 +100,7 @@ def cmd_calibrate(args) -> int:
     if start >= end:
         raise CommandError(f"--frames {start}:{end}: {args.trial} has {recording.frames} frames")
     calibration = calibrate_body(body, recording.markers[start:end], config.calibration.to_core(),
-                                 config.ik.to_core())
+                                 config.ik.to_core(), static=args.static)
     summary = calibration.summary(os.fspath(args.trial), (start, end), body)
     write_subject(args.output, calibration, summary)
     before, after = summary["marker_error_mm"]["before"], summary["marker_error_mm"]["after"]

@@ -78,10 +78,24 @@ class Calibration:
                                     for m, g in zip(r.markers, source.model.markers)}}
 
 
+# The bones a static trial holds at the model's zero pose (a person standing upright, feet forward; CMU's ASF rest
+# pose): legs, spine and neck. The arms are left out: a static trial holds them out, down or bent at the
+# elbows, as the lab asks.
+STANDING_BONES = ("lfemur", "ltibia", "lfoot", "ltoes", "rfemur", "rtibia", "rfoot", "rtoes", "lowerback",
+                  "upperback", "thorax", "lowerneck", "upperneck", "head")
+
+
+def standing_joints(joint_names) -> np.ndarray:
+    """1 for each joint `<bone>_<dof>` of STANDING_BONES, 0 for the others (calibrate's standing_joints)."""
+    return np.array([1.0 if name.rsplit("_", 1)[0] in STANDING_BONES else 0.0 for name in joint_names])
+
+
 def calibrate_body(body: Body, positions: np.ndarray, settings: _core.CalibrationSettings,
-                   ik: _core.IkSettings) -> Calibration:
-    """Fits `body` (its model and marker set) to a trial, positions (n, M, 3) metres in its marker order."""
-    result = _core.calibrate(body.model, np.ascontiguousarray(positions, dtype=np.float64), settings, ik)
+                   ik: _core.IkSettings, static: bool = False) -> Calibration:
+    """Fits `body` (its model and marker set) to a trial, positions (n, M, 3) metres in its marker order. static:
+    the trial is a standing pose (legs, spine and neck held toward the zero pose, settings.standing_prior_mm_per_deg)."""
+    standing = standing_joints(body.joint_names) if static else np.zeros(0)
+    result = _core.calibrate(body.model, np.ascontiguousarray(positions, dtype=np.float64), settings, ik, standing)
     links = body.model.link_names
     scales = {links[k]: float(s) for k, s in enumerate(result.link_scales) if s != 1.0}
     model = _core.calibrated_model(body.model, result)

@@ -134,3 +134,45 @@ TEST(Calibration, RefusesATrialWithoutEnoughMarkers) {
     }
     EXPECT_THROW(calibrate(generic, RowMatrix::Zero(5, 7)), Error);
 }
+
+// A static trial: the subject stands in the zero pose, but the left leg's markers sit where a thigh turned by
+// 15 degrees would put them (a wand and the knee and ankle markers placed off the generic spots). From one pose
+// that is a turned thigh or moved markers; the standing prior says which.
+TEST(Calibration, StandingPriorRecoversTheThighTwistOfAStaticTrial) {
+    const BodyModel generic = marked_body();
+    const int twist = generic.joint_index("lfemur_ry");
+    ASSERT_GE(twist, 0);
+    const double placed_as_deg = 15.0;
+    Configuration turned = generic.neutral();
+    turned.base.position = Eigen::Vector3d(0.2, 0.95, -0.1);
+    turned.joints[twist] = placed_as_deg * M_PI / 180.0;
+    ForwardKinematics fk(generic);
+    fk.compute(turned);
+    const Index M = static_cast<Index>(generic.markers().size());
+    std::mt19937 rng(21);
+    std::normal_distribution<double> noise(0.0, 0.0005);
+    RowMatrix trial(120, 3 * M);
+    for (Index t = 0; t < trial.rows(); ++t)
+        for (Index m = 0; m < M; ++m)
+            for (int r = 0; r < 3; ++r) trial(t, 3 * m + r) = fk.markers()(r, m) + noise(rng);
+    Vector standing = Vector::Zero(generic.joint_count());
+    for (int j = 0; j < generic.joint_count(); ++j) {
+        const std::string& name = generic.joint_names()[static_cast<size_t>(j)];
+        standing[j] = name.find("humerus") == std::string::npos && name.find("radius") == std::string::npos ? 1 : 0;
+    }
+    // The thigh's twist of the trial's pose under each calibrated subject (plain IK, no prior).
+    const auto twist_deg = [&](const CalibrationResult& result) {
+        const BodyModel subject = calibrated_model(generic, result);
+        MarkerIk ik(subject);
+        Configuration state = subject.neutral();
+        const Eigen::Matrix3Xd frame = trial.row(0).reshaped(3, M);
+        ik.initialize(frame, state);
+        for (int i = 0; i < 10; ++i) ik.solve(frame, state);
+        return state.joints[twist] * 180.0 / M_PI;
+    };
+    const double held = twist_deg(calibrate(generic, trial, {}, {}, standing));
+    const double free = twist_deg(calibrate(generic, trial));
+    EXPECT_LT(std::abs(held), 3.0);
+    EXPECT_GT(std::abs(free), 10.0);  // without the prior the turned thigh stays (the test of the test)
+    EXPECT_THROW(calibrate(generic, trial, {}, {}, Vector::Ones(3)), Error);
+}

@@ -35,6 +35,11 @@ struct CalibrationSettings {  // each field's meaning and range: its table below
     double length_prior_frames = 2.0;
     double min_scale = 0.7;
     double max_scale = 1.4;
+    // A static trial is a standing pose: the joints calibrate() is told stand (legs, spine, neck; `calibrate
+    // --static`) are held toward the model's zero pose, a joint 1 degree from it costing like one marker this
+    // many mm off. Without it, in one pose a thigh's twist and its wand's place are one unknown, and the generic
+    // knee and ankle markers turn the thigh and the shank (Plug-in Gait's static trial did, by 30-40 degrees).
+    double standing_prior_mm_per_deg = 1.0;
 };
 
 PRIMCTL_SETTINGS_TABLE(CalibrationSettings, "calibration",
@@ -45,7 +50,9 @@ PRIMCTL_SETTINGS_TABLE(CalibrationSettings, "calibration",
     PRIMCTL_SETTING(offset_prior_frames, {0, 1e9, true}, "weight of the given marker offsets, in frames"),
     PRIMCTL_SETTING(length_prior_frames, {0, 1e9, true}, "weight of the given segment lengths, in frames"),
     PRIMCTL_SETTING(min_scale, {0.01, 100}, "segment scales are kept in [min_scale, max_scale]"),
-    PRIMCTL_SETTING(max_scale, {0.01, 100}, "(1: the model's own length)"))
+    PRIMCTL_SETTING(max_scale, {0.01, 100}, "(1: the model's own length)"),
+    PRIMCTL_SETTING(standing_prior_mm_per_deg, {0, 1e6},
+                    "static trial: the standing joints held toward the zero pose, mm of marker error per degree"))
 PRIMCTL_SETTINGS_RULES(CalibrationSettings, PRIMCTL_AT_LEAST(max_scale, min_scale))
 
 struct CalibrationResult {
@@ -61,9 +68,11 @@ struct CalibrationResult {
 
 // frames: the trial, n x 3M, row t = frame t's markers in the model's marker order (x, y, z of marker 0, then
 // marker 1, ...; metres; NaN where occluded): numpy's (n, M, 3). Throws primctl::Error when no frame has
-// ik.min_markers markers.
+// ik.min_markers markers. standing_joints: one value per joint, 1 for a joint the trial holds at the zero pose
+// (settings.standing_prior_mm_per_deg), 0 for the others; empty: none.
 CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMatrix>& frames,
-                            const CalibrationSettings& settings = {}, const IkSettings& ik = {});
+                            const CalibrationSettings& settings = {}, const IkSettings& ik = {},
+                            const Vector& standing_joints = Vector());
 
 // The calibrated subject: the model scaled and given the fitted marker set.
 BodyModel calibrated_model(const BodyModel& model, const CalibrationResult& result);

@@ -67,6 +67,11 @@ public:
     // a start for the first frame. Returns false when fewer than 3 markers are visible.
     bool initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
 
+    // A prior on the pose: adds sum_j weights[j] q_j^2 (m^2 per rad^2, one per joint; all 0: none, the default)
+    // to the cost, pulling joint j toward 0, the model's zero pose. For a trial known to be held in that pose
+    // (calibration's static trial), where the markers alone cannot tell a twisted thigh from a misplaced wand.
+    void set_pose_prior(const Vector& weights);
+
     // Marker Jacobian at `state` (3M x (6 + joints); columns: base translation, base rotation vector in the base
     // frame, joints), for tests against finite differences.
     const Matrix& jacobian(const Configuration& state);
@@ -99,6 +104,8 @@ private:
     Vector reduced_gradient_;
     std::vector<char> held_;
     Configuration candidate_;
+    Vector pose_prior_;                    // joints, see set_pose_prior
+    bool has_pose_prior_ = false;
 };
 
 }  // namespace primctl::kinematics
