@@ -15,7 +15,7 @@ from primctl import _core, data
 from primctl.kinematics.fitting import solve_markers
 from primctl.kinematics.body import body_from_skeleton, default_body, forward, load_body, motion_configurations
 from primctl.kinematics.markerset import MarkerSetError, read_marker_set, write_marker_set
-from primctl.kinematics.subject import load_subject, scaled_urdf
+from primctl.kinematics.subject import STANDING_BONES, load_subject, scaled_urdf, standing_joints
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
 from primctl.mocap.c3d_file import read_c3d, write_c3d
@@ -147,6 +147,26 @@ def test_calibration_lowers_the_error_on_a_real_capture(tmp_path, trial, take, f
     assert before["marker_error_mm"]["median"] > 30
     assert after["marker_error_mm"]["median"] < 0.5 * before["marker_error_mm"]["median"]
     assert after["converged_fraction"] > before["converged_fraction"]
+
+
+def test_the_standing_joints_are_the_legs_spine_and_neck_not_the_arms():
+    names = default_body().joint_names
+    held = dict(zip(names, standing_joints(names)))
+    assert held["lfemur_rz"] == held["rtibia_rx"] == held["thorax_rx"] == held["head_ry"] == 1.0
+    assert held["lhumerus_rx"] == held["rradius_rx"] == held["lclavicle_rz"] == 0.0
+    assert {n.rsplit("_", 1)[0] for n in names if held[n]} == set(STANDING_BONES) & {n.rsplit("_", 1)[0] for n in names}
+
+
+def test_a_static_trial_calibrated_as_one_stands_and_fits_the_movement_better(tmp_path):
+    # pig_static calibrated as any trial fits itself by turning the left thigh ~40 degrees; held as standing,
+    # the subject fits the movement trial better (docs/kinematics.md: 21.5 -> 17.6 mm).
+    static, movement = data.capture("pig_static"), data.capture("pig_movement")
+    errors = {}
+    for label, flags in (("any", []), ("static", ["--static"])):
+        run_primctl("calibrate", static, *flags, "-o", tmp_path / label)
+        errors[label] = _ik_report(movement, "--subject", tmp_path / label, "--report", tmp_path / f"{label}.json")
+    assert errors["static"]["marker_error_mm"]["median"] < errors["any"]["marker_error_mm"]["median"] - 2.0
+    assert errors["static"]["converged_fraction"] > errors["any"]["converged_fraction"]
 
 
 @pytest.mark.parametrize("args, status, message", [
