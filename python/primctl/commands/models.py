@@ -12,6 +12,7 @@ from primctl.commands.errors import CommandError
 from primctl.commands.inputs import body_options
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import load_body
+from primctl.kinematics.robots import load_robot
 from primctl.kinematics.markerset import default_marker_set, write_marker_set
 from primctl.kinematics.subject import load_subject
 from primctl.mocap import read_asf
@@ -52,6 +53,7 @@ def cmd_show(args) -> int:
     # set its labels match.
     body = (load_subject(args.subject) if args.subject else load_body(args.model, args.marker_set) if args.model
             else markers.body() if args.marker_set else None)
+    robot = load_robot(args.robot) if args.robot else None
     try:
         if args.what in ("tree", "graph", "primitive") and not args.kb:
             raise CommandError(f"show {args.what} needs --kb kb.sqlite")
@@ -72,7 +74,7 @@ def cmd_show(args) -> int:
         else:
             if args.target is None:
                 raise CommandError("show pose needs FILE@FRAME, e.g. primctl show pose 86_01.amc@120 -o pose.png")
-            path, poses = show.show_pose(args.target, args.output, body, markers)
+            path, poses = show.show_pose(args.target, args.output, body, markers, robot)
             for line in poses.notes:
                 progress(line)
             progress(f"wrote {path}" + _fit_summary(poses))

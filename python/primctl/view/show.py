@@ -8,7 +8,9 @@ import time
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kinematics.body import default_body
 from primctl.view import graphs
+from primctl.kb.generation import robot_of
 from primctl.view.poses import Poses, primitive_poses, recording_pose
+from primctl.view.robot_poses import robot_primitive_poses, robot_recording_pose, robot_renderer
 
 
 def _extension(output) -> str:
@@ -60,12 +62,22 @@ def _renderer(body):
 
 
 def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dict]:
-    """An animated GIF (.gif) or a strip of six frames (.png) of the primitive's generated motion."""
-    from primctl.view.skeleton import save_gif, save_png, strip  # OpenGL (OSMesa): as in _renderer
+    """An animated GIF (.gif) or a strip of six frames (.png) of the primitive's generated motion: on the robot's
+    meshes for a robot knowledge base (primctl learn --robot), else on the body."""
+    from primctl.view.skeleton import save_gif, save_png, strip, strip_frames  # OpenGL (OSMesa): as in _renderer
 
     ext = _require(output, ("gif", "png"), "a primitive")
-    body = body or default_body()
-    pictures, figures = animate(primitive_poses(kb_path, primitive, body), body)
+    robot = robot_of(kb_path)
+    if robot is not None:
+        poses, renderer = robot_primitive_poses(kb_path, primitive, robot), robot_renderer(robot)
+    else:
+        body = body or default_body()
+        poses, renderer = primitive_poses(kb_path, primitive, body), _renderer(body)
+    try:
+        picks = None if ext == "gif" else strip_frames(len(poses.link_frames))  # a strip draws only its own
+        pictures, figures = animate(poses, body, renderer, picks)
+    finally:
+        renderer.close()
     if ext == "gif":
         save_gif(pictures, output, figures["rate"])
     else:
@@ -73,32 +85,37 @@ def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dic
     return os.fspath(output), figures
 
 
-def animate(poses, body, renderer=None) -> tuple[list, dict]:
-    """Every frame of a motion drawn, the camera fixed on its mean pelvis position."""
+def animate(poses, body, renderer=None, frames=None) -> tuple[list, dict]:
+    """The frames (indices; default every one) of a motion drawn, the camera fixed on its mean pelvis position."""
     own = renderer is None
     renderer = renderer or _renderer(body)
     try:
         target = poses.link_frames[:, 0, :3, 3].mean(axis=0)
         started = time.perf_counter()
         n = len(poses.link_frames)
-        pictures = [renderer.render(f, target=target, caption=f"{poses.label}  {k / poses.rate:4.2f} s")
-                    for k, f in enumerate(poses.link_frames)]
+        drawn = range(n) if frames is None else frames
+        pictures = [renderer.render(poses.link_frames[k], target=target,
+                                    caption=f"{poses.label}  {k / poses.rate:4.2f} s") for k in drawn]
         elapsed = time.perf_counter() - started
     finally:
         if own:
             renderer.close()
-    return pictures, {"frames": n, "seconds": n / poses.rate, "render_fps": n / max(elapsed, 1e-9),
+    return pictures, {"frames": n, "seconds": n / poses.rate, "render_fps": len(pictures) / max(elapsed, 1e-9),
                       "rate": poses.rate}
 
 
-def show_pose(spec: str, output, body=None, markers=None) -> tuple[str, Poses]:
+def show_pose(spec: str, output, body=None, markers=None, robot=None) -> tuple[str, Poses]:
     """A picture (.png) of one frame of a recording; for C3D markers the measured markers (red), the fitted
-    body's (blue) and a line between the two of each (the fit's error)."""
+    body's (blue) and a line between the two of each (the fit's error). With a robot: the frame retargeted to
+    it, drawn on its meshes."""
     from primctl.view.skeleton import save_png  # OpenGL (OSMesa): as in _renderer
 
     _require(output, ("png",), "a pose")
-    poses = recording_pose(spec, body, markers=markers)
-    renderer = _renderer(poses.body)
+    if robot is not None:
+        poses, renderer = robot_recording_pose(spec, robot, body, markers), robot_renderer(robot)
+    else:
+        poses = recording_pose(spec, body, markers=markers)
+        renderer = _renderer(poses.body)
     try:
         picture = renderer.render(poses.link_frames[0], None if poses.markers is None else poses.markers[0],
                                   caption=poses.label,

@@ -1,0 +1,37 @@
+"""`primctl retarget`: a whole recording retargeted to a robot, written as its joint trajectory (CSV or JSON),
+with the checks of the result (limits, floor contact, planted-foot sliding, key-body errors)."""
+
+from __future__ import annotations
+
+import os
+import time
+
+from primctl.commands.common import check_robot_output, progress, refuse_overwriting_inputs
+from primctl.commands.inputs import marker_options
+from primctl.config import load_config
+from primctl.kinematics.retargeting import quality, write_robot_trajectory
+from primctl.kinematics.robots import load_robot
+from primctl.pipeline.retarget import retarget_recording
+from primctl.sources import open_source
+
+def cmd_retarget(args) -> int:
+    check_robot_output(args.output)
+    refuse_overwriting_inputs([("recording", args.source), ("--config", args.config), ("--asf", args.asf),
+                               ("--model", args.model), ("--marker-set", args.marker_set)], [("-o", args.output)])
+    config = load_config(args.config)
+    robot = load_robot(args.robot)
+    recording = open_source(args.source, marker_options(args), asf=args.asf, bus=False)
+    if recording.markers is not None:
+        for line in recording.marker_lines():
+            progress(line)
+    started = time.perf_counter()
+    motion = retarget_recording(recording, robot, config)
+    elapsed = time.perf_counter() - started
+    write_robot_trajectory(args.output, robot, motion.frame_rate, motion.joints, motion.base_positions,
+                       motion.base_rotations, source=os.fspath(args.source))
+    checked = quality(motion)
+    progress(f"wrote {args.output}: {recording.name} on {robot.name}, {len(motion.joints)} frames at "
+             f"{motion.frame_rate:g} Hz, {len(robot.joint_names)} joints ({len(motion.joints) / max(elapsed, 1e-9):,.0f} "
+             f"frames/s with the human model)")
+    progress(f"checks: {checked.line()}")
+    return 0
