@@ -213,7 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     kb.add_argument("action", choices=["info", "report"],
                     help="info: the tree, graph and sessions as text; report: the learn report of every session")
     kb.add_argument("kb", help="knowledge base file")
-    kb.add_argument("-o", "--output", help="report: the JSON file to write")
+    kb.add_argument("-o", "--output", help="report: the JSON file to write (default: standard output)")
 
     generate = sub.add_parser("generate", help="generate the motion of a learned primitive")
     generate.add_argument("--kb", required=True)

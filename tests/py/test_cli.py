@@ -146,3 +146,13 @@ def test_every_command_runs_a_body_in_primctl_commands_that_help_does_not_import
             "print(loaded, names == sorted(cli.COMMANDS), all(callable(cli._handler(c)) for c in names))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.split() == ["['primctl.commands.errors']", "True", "True"], result.stdout + result.stderr
+
+
+def test_kb_report_without_output_prints_the_report_on_stdout(tmp_path, cmu):
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", cmu / "13_30.amc.gz", "--kb", kb)
+    printed = run_primctl("kb", "report", kb, cwd=tmp_path)
+    run_primctl("kb", "report", kb, "-o", tmp_path / "all.json")
+    assert json.loads(printed.stdout) == json.loads((tmp_path / "all.json").read_text())
+    assert json.loads(printed.stdout)["segments"][-1]["end"] == 2465
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["all.json", "kb.sqlite"]  # nothing else written

@@ -6,7 +6,7 @@ from __future__ import annotations
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
 from primctl.kb.generation import format_sequence, generate_primitive, primitive_sequence, write_motion_csv
-from primctl.kb.reports import write_report
+from primctl.kb.reports import report_text, write_report
 from primctl.kb.view import describe, report_of
 
 
@@ -14,8 +14,9 @@ def cmd_kb(args) -> int:
     if args.action == "info":
         print(describe(args.kb))
         return 0
-    if args.output is None:
-        raise CommandError("kb report needs -o FILE.json")
+    if args.output is None:  # on stdout, for `| jq` and the like
+        print(report_text(report_of(args.kb)), end="")
+        return 0
     refuse_overwriting_inputs([("knowledge base", args.kb)], [("-o", args.output)])
     report = report_of(args.kb)
     write_report(report, args.output)

@@ -28,8 +28,12 @@ def segmentation_report(results: list[Segmentation], sources: list[str]) -> dict
     return {"segments": segments}
 
 
+def report_text(report: dict) -> str:
+    return json.dumps(report, indent=1) + "\n"
+
+
 def write_report(report: dict, path: str | os.PathLike) -> None:
-    text = json.dumps(report, indent=1) + "\n"
+    text = report_text(report)
     with atomic_output(path) as handle:
         handle.write(text)
 
