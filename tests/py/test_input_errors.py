@@ -600,3 +600,15 @@ def test_a_report_with_malformed_recognition_fields_names_them(tmp_path, field, 
     path.write_text(json.dumps({"segments": segments, "nodes": [{"id": 0, "parent": None}, {"id": 1, "parent": 0}]}))
     result = run_primctl("eval", path, "--labels", CMU / "86.segments.txt", check=False)
     _assert_one_error_line(result, cli.EXIT_INPUT, f"primctl: {path}: {message}")
+
+
+@pytest.mark.parametrize("command", [["learn"], ["segment", "--report", "r.json"]])
+def test_a_recording_with_an_unknown_extension_is_refused_not_read_as_amc(tmp_path, command):
+    # Issue 15: a CSV (or any file) was parsed as AMC, failing somewhere inside with an AMC parser's complaint.
+    take = tmp_path / "take.csv"
+    take.write_text("time,x\n0,1\n")
+    result = run_primctl(command[0], take, *command[1:], cwd=tmp_path, check=False)
+    assert result.returncode == cli.EXIT_INPUT, result.stderr
+    assert result.stderr.strip() == (f"primctl: {take}: primctl reads recordings by their extension: .amc, "
+                                     f".amc.gz, .bvh, .c3d (and .mcap, .lcmlog for a recording of the bus); "
+                                     f"'.csv' is none of them")

@@ -11,9 +11,23 @@ __all__ = ["AsfBone", "AsfSkeleton", "Motion", "MocapFormatError", "read_amc", "
            "read_motion"]
 
 
+# What primctl opens, by extension (sources/ opens the markers and the bus recordings before read_motion).
+RECORDING_EXTENSIONS = ".amc, .amc.gz, .bvh, .c3d (and .mcap, .lcmlog for a recording of the bus)"
+
+
 def read_motion(path, skeleton=None) -> Motion:
-    """A joint-angle recording, by its extension: .amc (.amc.gz) or .bvh."""
+    """A joint-angle recording, by its extension: .amc (.amc.gz) or .bvh; any other is refused (MocapFormatError)
+    rather than parsed as AMC, which fails deep inside with a complaint about AMC."""
     name = os.fspath(path).lower()
     if name.endswith(".bvh"):
         return read_bvh(path)
-    return read_amc(path, skeleton=skeleton)
+    if name.endswith((".amc", ".amc.gz")):
+        return read_amc(path, skeleton=skeleton)
+    if name.endswith(".c3d"):
+        raise MocapFormatError(os.fspath(path), None, "C3D markers: this command reads joint angles (.amc, "
+                                                      ".amc.gz, .bvh)")
+    extension = os.path.splitext(name)[1]
+    raise MocapFormatError(os.fspath(path), None, f"primctl reads recordings by their extension: "
+                                                  f"{RECORDING_EXTENSIONS}; "
+                                                  + (f"'{extension}' is none of them" if extension else
+                                                     "this name has none"))
