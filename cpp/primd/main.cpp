@@ -84,6 +84,13 @@ int main(int argc, char** argv) {
     std::string path;
     for (int i = 1; i < argc; ++i) {
         const std::string a = argv[i];
+        if (a == "--help" || a == "-h") {
+            std::printf("usage: primd CONFIG\n"
+                        "primctl's engine process on LCM: segments, learns and recognises the motion it receives.\n"
+                        "CONFIG is the settings file `primctl start` writes before it starts primd (and supervises\n"
+                        "it); run the engine with `primctl start` (docs/live.md).\n");
+            return 0;
+        }
         if (a == "--config" && i + 1 < argc) path = argv[++i];
         else if (path.empty()) path = a;
     }

@@ -293,3 +293,14 @@ def test_engine_refuses_settings_out_of_range_naming_the_setting_the_value_and_t
         path.write_text("\n".join(kept + [line]) + "\n")
         result = subprocess.run(in_namespace([primd_executable(), path]), capture_output=True, text=True, timeout=60)
         assert result.returncode == 2 and message in result.stderr, (line, result.stderr)
+
+
+@pytest.mark.parametrize("option", ["--help", "-h"])
+def test_primd_help_prints_its_usage_and_exits_0(option):
+    # Issue 15: `primd --help` said it could not read a configuration file named --help.
+    from primctl.live.engine_config import primd_executable
+
+    result = subprocess.run([primd_executable(), option], capture_output=True, text=True, timeout=30)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("usage: primd CONFIG") and "primctl start" in result.stdout
+    assert result.stderr == ""
