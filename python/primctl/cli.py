@@ -47,6 +47,7 @@ EXIT_CODES_TEXT = """exit status:
   session cleanly on Ctrl-C and exits 0)   141 the output's reader left (`| head`)"""
 
 
+LCM_URL_HELP = "LCM URL (default: LCM's own, UDP multicast on the lab network)"
 # The transports LCM (1.5) knows, as URL schemes.
 LCM_SCHEMES = ("udpm", "mpudpm", "tcpq", "memq", "file")
 
@@ -171,8 +172,26 @@ def _add_marker_options(parser, virtual_help: str) -> None:
     _add_body_options(parser)
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Every option's default in its help, "(default: X)", as ArgumentDefaultsHelpFormatter does, except where the
+    help says it already (in words: "default 2", "LCM's own") or there is none to say (None, a flag's False)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if (not action.option_strings or "default" in text or default is None or default is False
+                or default == argparse.SUPPRESS or text == argparse.SUPPRESS):
+            return action.help
+        return f"{text} (default: %(default)s)".lstrip()
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with its errors on one line, like every other failure (exit status 2)."""
+    """argparse with its errors on one line, like every other failure (exit status 2), and the defaults in the
+    help of every command."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message):
         self.exit(EXIT_USAGE, f"{shown(self.prog)}: {shown(message)} (see {shown(self.prog)} --help)\n")
@@ -180,9 +199,9 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="primctl", description="Online acquisition of motion primitives.",
-                                     epilog=EXIT_CODES_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
+                                     epilog=EXIT_CODES_TEXT)
     parser.add_argument("--version", action="version", version=f"primctl {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True)  # (each a _Parser too: argparse makes them so)
 
     segment = sub.add_parser("segment", help="segment recordings with the streaming segmenter")
     segment.add_argument("files", nargs="+", help="AMC files (.amc or .amc.gz)")
@@ -227,12 +246,12 @@ def build_parser() -> argparse.ArgumentParser:
     sequence.add_argument("--from", dest="from_", type=int, required=True, help="start primitive")
     sequence.add_argument("--to", type=int, help="target primitive: print the most likely path")
     sequence.add_argument("--sample", type=int, help="print a random walk of this many transitions")
-    sequence.add_argument("--seed", type=int, default=0)
+    sequence.add_argument("--seed", type=int, default=0, help="--sample: random seed")
 
     start = sub.add_parser("start", help="run the live engine on LCM: replay a file into it, or listen to the lab")
     start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
                                         "BVH, C3D); default: the bundled CMU recording 86_01")
-    start.add_argument("--url", default="", type=lcm_url, help="LCM URL (default: LCM's own, UDP multicast on the lab network)")
+    start.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     start.add_argument("--prefix", default="PRIMCTL_", type=channel_prefix,
                        help="channel name prefix: sessions with different prefixes share a bus without seeing "
                             "each other's messages (default PRIMCTL_)")
@@ -261,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     replay_cmd = sub.add_parser("replay", help="publish a recording on LCM (AMC, BVH, C3D, MCAP, LCM log)")
     replay_cmd.add_argument("file")
-    replay_cmd.add_argument("--url", default="", type=lcm_url, help="LCM URL")
+    replay_cmd.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     replay_cmd.add_argument("--speed", type=replay_speed, default=1.0,
                             help="1: real time, 0: as fast as possible (up to 1000)")
     replay_cmd.add_argument("--prefix", default="PRIMCTL_", type=channel_prefix, help="channel name prefix")
@@ -270,11 +289,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     record = sub.add_parser("record", help="record every LCM channel to MCAP (raw payloads + JSON for Foxglove)")
     record.add_argument("-o", "--output", required=True, help="MCAP file")
-    record.add_argument("--url", default="", type=lcm_url, help="LCM URL")
+    record.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     record.add_argument("--duration", type=float, help="seconds (default: until Ctrl-C)")
 
     spy = sub.add_parser("spy", help="lcm-spy with primctl's message types, so every channel decodes")
-    spy.add_argument("--url", default="", type=lcm_url, help="LCM URL")
+    spy.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
 
     model = sub.add_parser("model", help="body models: convert an ASF skeleton to URDF")
     model.add_argument("action", choices=["from-asf"])

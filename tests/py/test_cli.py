@@ -1,3 +1,4 @@
+import argparse
 import json
 import re
 import subprocess
@@ -156,3 +157,23 @@ def test_kb_report_without_output_prints_the_report_on_stdout(tmp_path, cmu):
     assert json.loads(printed.stdout) == json.loads((tmp_path / "all.json").read_text())
     assert json.loads(printed.stdout)["segments"][-1]["end"] == 2465
     assert sorted(p.name for p in tmp_path.iterdir()) == ["all.json", "kb.sqlite"]  # nothing else written
+
+
+def test_help_shows_the_default_of_every_option_that_has_one():
+    """Issue 15: defaults were shown in some options' help only (argparse convention: all of them)."""
+    from primctl.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if a.choices and "start" in a.choices).choices
+    missing = []
+    for name, command in commands.items():
+        text = " ".join(command.format_help().split())
+        for action in command._actions:
+            if action.default is None or action.default is False or action.default == argparse.SUPPRESS \
+                    or not action.option_strings or action.help == argparse.SUPPRESS:
+                continue  # (an empty default must be said in words: "LCM's own URL")
+            shown_here = " ".join((action.help or "").split())
+            if "default" not in shown_here and f"{shown_here} (default: {action.default})" not in text:
+                missing.append(f"{name} {action.option_strings[-1]} (default {action.default!r})")
+    assert not missing, "help without the default: " + ", ".join(missing)
+    assert "(default: 0.0)" in " ".join(commands["learn"].format_help().split())  # --noise-mm
