@@ -16,7 +16,8 @@ else()
   set(primctl_python_default OFF)
 endif()
 option(PRIMCTL_BUILD_PYTHON "Build the pybind11 module" ${primctl_python_default})
-option(PRIMCTL_BUILD_BENCHMARKS "Build the C++ benchmarks (benchmarks/)" ON)
+# The benchmarks are for developers (scripts/build.sh turns them on): `pip install .` does not build them.
+option(PRIMCTL_BUILD_BENCHMARKS "Build the C++ benchmarks (benchmarks/)" OFF)
 option(PRIMCTL_BUILD_ENGINE "Build primd (the LCM engine process) and the LCM message types" ON)
 
 set(CMAKE_CXX_STANDARD 17)
@@ -28,9 +29,9 @@ endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 if(PRIMCTL_BUILD_PYTHON)
-  find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
 else()
-  find_package(Python 3.9 COMPONENTS Interpreter)
+  find_package(Python 3.11 COMPONENTS Interpreter)
 endif()
 # KDL's config file gives variables, not a target.
 find_package(orocos_kdl REQUIRED)

@@ -24,3 +24,8 @@ def run_primctl(*args, cwd=None, check=True):
         raise AssertionError(f"primctl {' '.join(map(str, args))} failed ({result.returncode}):\n"
                              f"{result.stdout}\n{result.stderr}")
     return result
+
+
+def pytest_collection_modifyitems(config, items):
+    """The slow tests first, so that with -n 2 the others run beside them instead of after them."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
