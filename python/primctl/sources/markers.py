@@ -12,6 +12,7 @@ from primctl.kb.store import KnowledgeBaseError
 from primctl.kinematics.body import MARKER_SET_FILES, default_body, load_body
 from primctl.kinematics.lab_frame import UP_AXIS_CHOICES
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, choose_marker_set
+from primctl.kinematics.subject import load_subject
 from primctl.tomlfile import read_toml
 
 
@@ -30,6 +31,7 @@ class MarkerOptions:
     occlusion_frames: int = 10
     seed: int = 0
     label_map: str | None = None    # TOML with a [labels] table {"C3D label" = "marker name"}
+    subject: str | None = None      # a calibrated subject's folder (primctl calibrate): its model and marker set
     up_axis: str = "auto"           # the lab's up axis (UP_AXIS_CHOICES): "auto" is the file's word or the markers'
 
     def __post_init__(self):
@@ -39,7 +41,7 @@ class MarkerOptions:
     @property
     def chooses_marker_set(self) -> bool:
         """Whether each C3D file gets the shipped set its labels match best (no model or set was named)."""
-        return self.model is None and self.marker_set is None
+        return self.model is None and self.marker_set is None and self.subject is None
 
     def labels(self) -> dict[str, str]:
         if self.label_map is None:
@@ -50,8 +52,13 @@ class MarkerOptions:
         return table
 
     def body(self, names=None):
-        """The body the markers are solved on; with `names` (a C3D file's marker names after the label map) and
-        no set named, the shipped set they match best."""
+        """The body the markers are solved on: a calibrated subject's, a named model's, or with `names` (a C3D
+        file's marker names after the label map) and no set named, the shipped set they match best."""
+        if self.subject is not None:
+            if self.model is not None or self.marker_set is not None:
+                raise ConfigError(f"{self.subject}: a calibrated subject has its own model and marker set; give "
+                                  f"--subject or --model/--marker-set, not both")
+            return load_subject(self.subject)
         if self.chooses_marker_set:
             return default_body(choose_marker_set(names) if names is not None else DEFAULT_MARKER_SET)
         if self.model is None:
