@@ -1,3 +1,4 @@
+import argparse
 import json
 import re
 import subprocess
@@ -146,3 +147,33 @@ def test_every_command_runs_a_body_in_primctl_commands_that_help_does_not_import
             "print(loaded, names == sorted(cli.COMMANDS), all(callable(cli._handler(c)) for c in names))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.split() == ["['primctl.commands.errors']", "True", "True"], result.stdout + result.stderr
+
+
+def test_kb_report_without_output_prints_the_report_on_stdout(tmp_path, cmu):
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", cmu / "13_30.amc.gz", "--kb", kb)
+    printed = run_primctl("kb", "report", kb, cwd=tmp_path)
+    run_primctl("kb", "report", kb, "-o", tmp_path / "all.json")
+    assert json.loads(printed.stdout) == json.loads((tmp_path / "all.json").read_text())
+    assert json.loads(printed.stdout)["segments"][-1]["end"] == 2465
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["all.json", "kb.sqlite"]  # nothing else written
+
+
+def test_help_shows_the_default_of_every_option_that_has_one():
+    """Issue 15: defaults were shown in some options' help only (argparse convention: all of them)."""
+    from primctl.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if a.choices and "start" in a.choices).choices
+    missing = []
+    for name, command in commands.items():
+        text = " ".join(command.format_help().split())
+        for action in command._actions:
+            if action.default is None or action.default is False or action.default == argparse.SUPPRESS \
+                    or not action.option_strings or action.help == argparse.SUPPRESS:
+                continue  # (an empty default must be said in words: "LCM's own URL")
+            shown_here = " ".join((action.help or "").split())
+            if "default" not in shown_here and f"{shown_here} (default: {action.default})" not in text:
+                missing.append(f"{name} {action.option_strings[-1]} (default {action.default!r})")
+    assert not missing, "help without the default: " + ", ".join(missing)
+    assert "(default: 0.0)" in " ".join(commands["learn"].format_help().split())  # --noise-mm

@@ -8,7 +8,7 @@ from primctl.commands.errors import CommandError
 from primctl.kb.generation import (format_sequence, generate_primitive, primitive_sequence, robot_of, sequence_motion,
                                    write_motion_csv)
 from primctl.kinematics.retargeting import within_limits, write_robot_trajectory
-from primctl.kb.reports import write_report
+from primctl.kb.reports import report_text, write_report
 from primctl.kb.view import describe, report_of
 
 
@@ -16,8 +16,9 @@ def cmd_kb(args) -> int:
     if args.action == "info":
         print(describe(args.kb))
         return 0
-    if args.output is None:
-        raise CommandError("kb report needs -o FILE.json")
+    if args.output is None:  # on stdout, for `| jq` and the like
+        print(report_text(report_of(args.kb)), end="")
+        return 0
     refuse_overwriting_inputs([("knowledge base", args.kb)], [("-o", args.output)])
     report = report_of(args.kb)
     write_report(report, args.output)
