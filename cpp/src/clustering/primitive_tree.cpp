@@ -7,6 +7,7 @@
 #include <unordered_set>
 
 #include "primctl/common/error.hpp"
+#include "primctl/common/statistics.hpp"
 
 namespace primctl::clustering {
 
@@ -35,12 +36,6 @@ void erase_index(Matrix& m, Index i) {
         ++rr;
     }
     m = std::move(out);
-}
-
-double median(std::vector<double> values) {
-    if (values.empty()) return 0.0;
-    std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
-    return values[values.size() / 2];
 }
 
 // The median of the distances above the diagonal of a symmetric matrix (0 without any).

@@ -7,6 +7,7 @@
 
 #include "primctl/clustering/primitive_tree.hpp"
 #include "primctl/common/error.hpp"
+#include "primctl/common/statistics.hpp"
 #include "primctl/engine/learner.hpp"
 
 namespace primctl::engine {
@@ -14,12 +15,6 @@ namespace primctl::engine {
 namespace {
 
 constexpr double kNegativeInfinity = -std::numeric_limits<double>::infinity();
-
-double median(std::vector<double> values) {
-    const auto middle = values.begin() + static_cast<long>(values.size() / 2);
-    std::nth_element(values.begin(), middle, values.end());
-    return *middle;
-}
 
 // The leaves of_tree() takes, in its order.
 std::vector<int> chosen_leaves(const clustering::PrimitiveTree& tree, const RecognitionSettings& settings,
@@ -245,6 +240,15 @@ void SegmentRecognizer::decide() {
         if (probability_[i] > probability_[likeliest]) likeliest = i;
     }
 
+    // The posterior of a node: of the leaves it is or is above.
+    auto probability_of = [&](int node) {
+        double sum = 0.0;
+        for (size_t i = 0; i < count; ++i) {
+            const auto& a = leaves[i].ancestors;
+            if (leaves[i].node == node || std::find(a.begin(), a.end(), node) != a.end()) sum += probability_[i];
+        }
+        return sum;
+    };
     // What dominates: the likeliest leaf, else the nearest node above it whose leaves together are likely
     // enough; 0 when none does (unknown, or nothing clearly).
     int node = 0;
@@ -253,11 +257,7 @@ void SegmentRecognizer::decide() {
         node = leaves[likeliest].node;
     } else {
         for (int ancestor : leaves[likeliest].ancestors) {
-            double sum = 0.0;
-            for (size_t i = 0; i < count; ++i) {
-                const auto& a = leaves[i].ancestors;
-                if (std::find(a.begin(), a.end(), ancestor) != a.end()) sum += probability_[i];
-            }
+            const double sum = probability_of(ancestor);
             if (sum >= settings_.report_probability) {
                 node = ancestor;
                 probability = sum;
@@ -267,12 +267,7 @@ void SegmentRecognizer::decide() {
     }
     // The primitive told stays told, within the same segment, while its leaves keep keep_probability.
     if (!armed_ && last_node_ != 0 && node != last_node_) {
-        double kept = 0.0;
-        for (size_t i = 0; i < count; ++i) {
-            const auto& a = leaves[i].ancestors;
-            if (leaves[i].node == last_node_ || std::find(a.begin(), a.end(), last_node_) != a.end())
-                kept += probability_[i];
-        }
+        const double kept = probability_of(last_node_);
         if (kept >= settings_.keep_probability) {
             node = last_node_;
             probability = kept;
