@@ -12,6 +12,11 @@ soon decisions come, the tree's stability over repeated passes and its dependenc
 - --noisy: the three orders again on the recordings with seeded noise on every angle (0.5 degrees, seeds 1 and
   2), nine runs in all with the clean ones: recognition, V-measure and types learned, mean and worst, for
   settings that do not depend on one exact input.
+- Separability of the segment distance (default order): how many later segments of a known type have an
+  earlier segment of their type within x times the group cutoff (tightness x the root's median distance, at the
+  end of the pass), against how many first segments of a type have any earlier segment that close. A rule that
+  recognizes a segment by a neighbour within x recognizes at most the first share and takes the second share of
+  new motions for known ones: the limit of recognition at segment end with this distance.
 --quick leaves out the orders and the passes.
 """
 
@@ -27,8 +32,8 @@ import numpy as np
 from primctl import data
 from primctl.config import Config, ConfigError, config_from_dict
 from primctl.evaluation.evaluate import evaluate_learning, load_truths
-from primctl.evaluation.recognition import (decision_latency, in_progress_latency, prediction_accuracy,
-                                            recognition_score)
+from primctl.evaluation.recognition import (KNOWN_AFTER, decision_latency, in_progress_latency,
+                                            prediction_accuracy, recognition_score, segment_types)
 from primctl.kb.reports import report_segment
 from primctl.mocap import read_amc
 from primctl.pipeline.learning import LearningRun
@@ -99,6 +104,35 @@ def with_noise(motions: dict, degrees: float, seed: int) -> dict:
     return out
 
 
+def separability(session: Session, truths, config: Config) -> str:
+    """Known segments with a same-type earlier segment within x x cutoff, and first segments of a type with any
+    earlier segment within it (x = 0.3, 0.5, 0.7), by the tree's own distance between kept segments."""
+    tree = session.run.tree
+    kept = {e.segment: e for n in tree.nodes for e in list(n.members) + list(n.pool)}
+    records = [r for r in session.run.segments if r.learned and r.number in kept]
+    kinds = segment_types([dict(report_segment(r), recording=r.source) for r in records], truths)
+    history = tree.nodes[0].distance_history
+    cutoff = config.tree.tightness * float(np.median(history)) if len(history) else float("nan")
+    seen: dict = {}
+    first, known = [], []
+    for k, (record, kind) in enumerate(zip(records, kinds)):
+        if kind is None:
+            continue
+        seen[kind] = seen.get(kind, 0) + 1
+        earlier = [(records[j], kinds[j]) for j in range(k) if kinds[j] is not None]
+        if not earlier:
+            continue
+        to = {id(r): tree.distance_between(kept[record.number], kept[r.number]) / cutoff for r, _ in earlier}
+        if seen[kind] == 1:
+            first.append(min(to.values()))
+        elif seen[kind] > KNOWN_AFTER:
+            known.append(min(to[id(r)] for r, t in earlier if t == kind))
+    first, known = np.array(first), np.array(known)
+    parts = [f"within {x:g}: {np.mean(known < x):.2f} of {len(known)} known vs {np.mean(first < x):.2f} of "
+             f"{len(first)} new" for x in (0.3, 0.5, 0.7)]
+    return "separability (nearest earlier segment / group cutoff): " + "; ".join(parts)
+
+
 def noisy_runs(config: Config, motions: dict, truths) -> None:
     print("three orders, clean and with 0.5 degree noise (seeds 1, 2)")
     rows = []
@@ -141,6 +175,7 @@ def main() -> None:
           f"({boundaries.predicted} predicted)")
     print(f"  final V-measure {labelling.v_measure:.2f}, types learned {len(labelling.types_learned)} of "
           f"{len(labelling.types)}, {one.nodes()} nodes", flush=True)
+    print(f"  {separability(one, truths, config)}", flush=True)
     if args.quick:
         print(f"({time.perf_counter() - started:.1f} s)")
         return
