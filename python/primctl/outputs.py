@@ -20,10 +20,10 @@ import tempfile
 
 
 class OutputError(OSError):
-    """An output cannot be written; the message names it and says why (nothing was written)."""
+    """An output cannot be written; the message names it and says why (the file is left as it was)."""
 
     def __init__(self, path: str, error: OSError):
-        super().__init__(f"{path}: cannot be written ({error.strerror or error}); nothing was written")
+        super().__init__(f"{path}: cannot be written ({error.strerror or error}); that file is left as it was")
         self.path, self.cause = path, error  # (errno and filename stay unset: str() is the message above)
 
 

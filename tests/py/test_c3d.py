@@ -71,7 +71,7 @@ def test_zero_positions_are_gaps_as_a_qualisys_export_stores_them(tmp_path, real
         in result.stderr
     summary = json.loads(report.read_text())["marker_sets"][str(path)]
     assert summary["gap_fraction"] == pytest.approx(planted.mean())
-    assert summary["gaps"] == {"negative residual": 0, "zero position": int(planted.sum())}
+    assert summary["gaps"] == {"negative residual": 0, "zero position": int(planted.sum()), "beyond 100 m": 0}
 
 
 def test_negative_residuals_are_gaps(tmp_path, real):

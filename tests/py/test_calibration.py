@@ -21,7 +21,8 @@ from primctl.mocap import read_amc, read_asf
 from primctl.mocap.c3d_file import read_c3d, write_c3d
 
 REAL = data.CMU.parent / "c3d"
-REPORT_FIELDS = {"frames", "occluded_fraction", "converged_fraction", "marker_error_mm", "per_marker_error_mm",
+REPORT_FIELDS = {"frames", "occluded_fraction", "converged_fraction", "poor_fit_frames", "too_few_marker_frames",
+                 "marker_error_mm", "per_marker_error_mm",
                  "marker_set", "markers_found", "markers_missing", "up_axis"}
 
 

@@ -7,6 +7,19 @@ import dataclasses
 from primctl.sources import MarkerOptions
 
 
+def option_inputs(args) -> list[tuple[str, str]]:
+    """The files the settings, body and marker options of a command name, as (option, path) pairs for
+    refuse_overwriting_inputs: --config, --asf, --model, --marker-set, --label-map, --joints-like and each file of
+    the --subject folder (options the command does not have are left out)."""
+    pairs = [(option, getattr(args, option[2:].replace("-", "_"), None))
+             for option in ("--config", "--asf", "--model", "--marker-set", "--label-map", "--joints-like")]
+    subject = getattr(args, "subject", None)
+    if subject:
+        from primctl.kinematics.subject import subject_files
+        pairs += [("--subject", path) for path in subject_files(subject)]
+    return [(option, path) for option, path in pairs if path is not None]
+
+
 def body_options(args) -> MarkerOptions:
     """The C3D input cli.py's body options (show pose; and every command with marker options) ask for."""
     return MarkerOptions(model=args.model, marker_set=args.marker_set, label_map=args.label_map,

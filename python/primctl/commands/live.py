@@ -14,7 +14,7 @@ from primctl import data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, \
     refuse_unrecordable_names, stop_on_signals
 from primctl.commands.errors import CommandError
-from primctl.commands.inputs import marker_options
+from primctl.commands.inputs import marker_options, option_inputs
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
 from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
@@ -56,9 +56,7 @@ def _start_isolated(args) -> int:
 
 
 def cmd_start(args) -> int:
-    refuse_overwriting_inputs([("--source", args.source if args.source != "lcm" else None),
-                               ("--config", args.config), ("--model", args.model), ("--marker-set", args.marker_set),
-                               ("--label-map", args.label_map), ("--joints-like", args.joints_like)],
+    refuse_overwriting_inputs([("--source", args.source if args.source != "lcm" else None)] + option_inputs(args),
                               [("--kb", args.kb)])
     if args.isolated:
         return _start_isolated(args)

@@ -9,16 +9,22 @@ import os
 from primctl import data
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
-from primctl.commands.inputs import body_options
+from primctl.commands.inputs import body_options, option_inputs
 from primctl.config import load_config
 from primctl.kinematics.fitting import fit_report, solve_markers
-from primctl.kinematics.joint_files import write_amc, write_joint_csv
-from primctl.kinematics.subject import SUMMARY_FILE, calibrate_body, write_subject
+from primctl.kinematics.joint_files import amc_skeleton_path, check_skeleton, write_amc, write_joint_csv
+from primctl.kinematics.markerset import MarkerSetError
+from primctl.kinematics.subject import SUMMARY_FILE, calibrate_body, load_subject, subject_files, write_subject
 from primctl.mocap import read_asf
+from primctl.mocap.errors import MocapFormatError, warn_input
 from primctl.outputs import atomic_output
 from primctl.sources.files import Recording
 
 JOINT_OUTPUTS = (".csv", ".amc")
+
+
+def _mm(value) -> str:
+    return "none" if value is None else f"{value:.1f}"
 
 
 def _worst(per_marker: dict, count: int = 3) -> str:
@@ -30,11 +36,17 @@ def _subject_scales(subject) -> dict[str, float]:
     """The segment scales a calibrated subject was made with (its summary), none for a plain model."""
     if subject is None:
         return {}
+    path = os.path.join(subject, SUMMARY_FILE)
     try:
-        with open(os.path.join(subject, SUMMARY_FILE), encoding="utf-8") as handle:
-            return dict(json.load(handle).get("segment_scales", {}))
-    except (OSError, ValueError):
-        return {}
+        with open(path, encoding="utf-8") as handle:
+            scales = json.load(handle).get("segment_scales")
+        if not isinstance(scales, dict) or not all(isinstance(v, (int, float)) and v > 0 for v in scales.values()):
+            raise ValueError("no segment_scales table of positive numbers")
+        return {str(k): float(v) for k, v in scales.items()}
+    except (OSError, ValueError, AttributeError) as error:
+        # Without the scales the ASF written beside the AMC would have the generic bone lengths, not the subject's.
+        raise MarkerSetError(f"{path}: the calibrated subject's segment scales cannot be read "
+                             f"({getattr(error, 'strerror', None) or error}); calibrate the subject again") from None
 
 
 def _c3d_recording(path, markers) -> Recording:
@@ -51,10 +63,10 @@ def _c3d_recording(path, markers) -> Recording:
 def cmd_ik(args) -> int:
     if args.output and not args.output.lower().endswith(JOINT_OUTPUTS):
         raise CommandError(f"-o {args.output}: joint angles are written as .csv or .amc")
-    refuse_overwriting_inputs([("recording", args.file), ("--config", args.config), ("--model", args.model),
-                               ("--marker-set", args.marker_set), ("--label-map", args.label_map),
-                               ("--subject", args.subject), ("--asf", args.asf)],
-                              [("--report", args.report), ("-o", args.output)])
+    amc = args.output is not None and args.output.lower().endswith(".amc")
+    refuse_overwriting_inputs([("recording", args.file)] + option_inputs(args),
+                              [("--report", args.report), ("-o", args.output),
+                               ("-o's skeleton (the .asf beside the .amc)", amc_skeleton_path(args.output) if amc else None)])
     config = load_config(args.config)
     recording = _c3d_recording(args.file, body_options(args))
     body = recording.body
@@ -63,33 +75,48 @@ def cmd_ik(args) -> int:
         if args.asf is None and body.model.name != "cmu86":
             raise CommandError("-o .amc needs --asf, the skeleton the model was made from")
         skeleton = read_asf(args.asf or data.CMU / "86.asf")
-    solved = solve_markers(body, recording.markers, config.ik.to_core())
+        check_skeleton(skeleton, body.joint_names)  # before the IK: a wrong --asf is said at once
+        scales = _subject_scales(args.subject)
+    ik = config.ik.to_core()
+    solved = solve_markers(body, recording.markers, ik)
     report = fit_report(body.marker_names, recording.markers, solved)
+    unsolved = report["too_few_marker_frames"]
+    if unsolved == report["frames"]:
+        raise MocapFormatError(args.file, None, f"no frame has the {ik.min_markers} markers of the set the IK needs "
+                               f"(ik.min_markers): nothing could be solved, nothing was written")
     summary = recording.marker_summary
     report.update({"marker_set": summary["marker_set"], "markers_found": summary["found"],
                    "markers_missing": summary["missing"], "up_axis": summary["up_axis"]})
-    with atomic_output(args.report) as handle:
-        json.dump(report, handle, indent=1)
-        handle.write("\n")
     error = report["marker_error_mm"]
+    absent = len(summary["missing"])
     progress(f"IK of {recording.name}: {report['frames']} frames, {100 * report['occluded_fraction']:.1f} % of "
-             f"marker samples occluded, {100 * report['converged_fraction']:.1f} % of frames converged (every "
-             f"marker within {config.ik.max_marker_error_mm:g} mm); marker error median {error['median']} mm, "
-             f"95th percentile {error['p95']} mm; worst markers {_worst(report['per_marker_error_mm'])}; "
-             f"report {args.report}")
+             f"the set's marker samples without a position"
+             f"{f' ({absent} of its markers not in the file)' if absent else ''}, "
+             f"{100 * report['converged_fraction']:.1f} % of frames converged (every marker within "
+             f"{config.ik.max_marker_error_mm:g} mm); marker error median {error['median']} mm, 95th percentile "
+             f"{error['p95']} mm; worst markers {_worst(report['per_marker_error_mm'])}")
+    if unsolved:
+        held = "the AMC holds the last solved pose there" if skeleton is not None else "left empty in the CSV"
+        warn_input(args.file, None, f"{unsolved} of {report['frames']} frames have fewer than {ik.min_markers} "
+                                    f"markers and were not solved ({held}; the report counts them as "
+                                    f"too_few_marker_frames)")
+    # The joint angles first, the report last: a report on disk means the run is whole.
     if args.output and skeleton is not None:
-        asf = write_amc(args.output, skeleton, body.joint_names, solved, _subject_scales(args.subject))
+        asf = write_amc(args.output, skeleton, body.joint_names, solved, scales)
         progress(f"wrote {args.output} with its skeleton {asf}")
     elif args.output:
         write_joint_csv(args.output, body.joint_names, solved, recording.frame_rate)
         progress(f"wrote {args.output}")
+    with atomic_output(args.report) as handle:
+        json.dump(report, handle, indent=1)
+        handle.write("\n")
+    progress(f"wrote {args.report}")
     return 0
 
 
 def cmd_calibrate(args) -> int:
-    refuse_overwriting_inputs([("trial", args.trial), ("--config", args.config), ("--model", args.model),
-                               ("--marker-set", args.marker_set), ("--label-map", args.label_map)],
-                              [("-o", args.output)])
+    refuse_overwriting_inputs([("trial", args.trial)] + option_inputs(args),
+                              [("-o", path) for path in subject_files(args.output)])
     if args.model is not None and args.marker_set is None:
         raise CommandError("calibrate --model needs the model's --marker-set (the markers to fit)")
     config = load_config(args.config)
@@ -103,12 +130,22 @@ def cmd_calibrate(args) -> int:
                                  config.ik.to_core(), static=args.static)
     summary = calibration.summary(os.fspath(args.trial), (start, end), body)
     write_subject(args.output, calibration, summary)
+    # What the written subject gives with the IK every other command runs (tracking the trial from its first
+    # frame), next to the fit's own figure (its poses refined with the model over the rounds): they differ when
+    # the tracking settles in another pose than the fit found.
+    written = load_subject(args.output)
+    trial = recording.markers[start:end]
+    checked = fit_report(written.marker_names, trial, solve_markers(written, trial, config.ik.to_core()))
+    summary["ik_marker_error_mm"] = checked["marker_error_mm"]
+    write_subject(args.output, calibration, summary)
     before, after = summary["marker_error_mm"]["before"], summary["marker_error_mm"]["after"]
     moved = sorted(((d, n) for n, d in summary["marker_moved_mm"].items()), reverse=True)[:4]
     scales = sorted(summary["segment_scales"].items(), key=lambda kv: abs(kv[1] - 1), reverse=True)[:4]
     progress(f"calibrated {args.output} on {recording.name} frames {start}:{end} ({len(calibration.result.fitted_frames)} "
              f"fitted, {len(summary['rounds_median_mm']) - 1} rounds): marker error median {before['median']:.1f} -> "
-             f"{after['median']:.1f} mm, 95th percentile {before['p95']:.1f} -> {after['p95']:.1f} mm; markers moved "
+             f"{after['median']:.1f} mm, 95th percentile {before['p95']:.1f} -> {after['p95']:.1f} mm (the IK of the "
+             f"subject over these frames: {_mm(checked['marker_error_mm']['median'])} / "
+             f"{_mm(checked['marker_error_mm']['p95'])} mm); markers moved "
              f"most: {', '.join(f'{n} {d:.0f} mm' for d, n in moved)}; segments scaled most: "
              f"{', '.join(f'{k} x{v:.2f}' for k, v in scales)}")
     return 0

@@ -9,7 +9,7 @@ import numpy as np
 
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
-from primctl.commands.inputs import body_options
+from primctl.commands.inputs import body_options, option_inputs
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import load_body
 from primctl.kinematics.robots import load_robot
@@ -43,9 +43,8 @@ def cmd_model(args) -> int:
 
 def cmd_show(args) -> int:
     pose_file = args.target.rpartition("@")[0] or args.target if args.what == "pose" and args.target else None
-    refuse_overwriting_inputs([("--kb", args.kb), ("--model", args.model), ("--marker-set", args.marker_set),
-                               ("--label-map", args.label_map), ("--subject", args.subject),
-                               ("recording", pose_file)], [("-o", args.output)])
+    refuse_overwriting_inputs([("--kb", args.kb), ("recording", pose_file)] + option_inputs(args),
+                              [("-o", args.output)])
     if args.subject and (args.model or args.marker_set):
         raise CommandError("show: give --subject or --model/--marker-set, not both")
     markers = body_options(args)

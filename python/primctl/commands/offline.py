@@ -11,7 +11,7 @@ import numpy as np
 from primctl import __version__, data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, refuse_unrecordable_names
 from primctl.commands.errors import CommandError, Interrupted, ignore_further_interrupts
-from primctl.commands.inputs import marker_options
+from primctl.commands.inputs import marker_options, option_inputs
 from primctl.config import load_config
 from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
 from primctl.evaluation.evaluate import evaluate_learning, evaluate_segmentations, load_truths, resolve_source
@@ -67,9 +67,8 @@ def cmd_segment(args) -> int:
 
 
 def cmd_learn(args) -> int:
-    refuse_overwriting_inputs([("recording", f) for f in args.files] + [
-        ("--config", args.config), ("--asf", args.asf), ("--model", args.model), ("--marker-set", args.marker_set),
-        ("--label-map", args.label_map)], [("--report", args.report), ("--kb", args.kb)])
+    refuse_overwriting_inputs([("recording", f) for f in args.files] + option_inputs(args),
+                              [("--report", args.report), ("--kb", args.kb)])
     config = load_config(args.config)
     robot = load_robot(args.robot) if args.robot else None
     command = command_line("learn")

@@ -7,7 +7,7 @@ import os
 import time
 
 from primctl.commands.common import check_robot_output, progress, refuse_overwriting_inputs
-from primctl.commands.inputs import marker_options
+from primctl.commands.inputs import marker_options, option_inputs
 from primctl.config import load_config
 from primctl.kinematics.retargeting import quality, write_robot_trajectory
 from primctl.kinematics.robots import load_robot
@@ -16,8 +16,7 @@ from primctl.sources import open_source
 
 def cmd_retarget(args) -> int:
     check_robot_output(args.output)
-    refuse_overwriting_inputs([("recording", args.source), ("--config", args.config), ("--asf", args.asf),
-                               ("--model", args.model), ("--marker-set", args.marker_set)], [("-o", args.output)])
+    refuse_overwriting_inputs([("recording", args.source)] + option_inputs(args), [("-o", args.output)])
     config = load_config(args.config)
     robot = load_robot(args.robot)
     recording = open_source(args.source, marker_options(args), asf=args.asf, bus=False)

@@ -50,8 +50,8 @@ def solve_markers(body, positions: np.ndarray, ik: _core.IkSettings | None = Non
 
 
 def fit_report(names: list[str], positions: np.ndarray, solved: dict) -> dict:
-    """{"frames", "occluded_fraction", "converged_fraction", "marker_error_mm": {"median", "p95"},
-    "per_marker_error_mm": {name: median}}: errors over the solved frames (per-frame RMS; per marker, its
+    """{"frames", "occluded_fraction", "converged_fraction", "poor_fit_frames", "too_few_marker_frames",
+    "marker_error_mm": {"median", "p95"}, "per_marker_error_mm": {name: median}}: errors over the solved frames (per-frame RMS; per marker, its
     median over the frames it was used in; null for a marker never used)."""
     n = len(positions)
     status = np.asarray(solved["status"])
@@ -63,5 +63,6 @@ def fit_report(names: list[str], positions: np.ndarray, solved: dict) -> dict:
         per_marker[name] = round(float(np.median(seen)), 3) if len(seen) else None
     return {"frames": int(n),
             "occluded_fraction": round(float(np.mean(~np.isfinite(positions).all(axis=2))), 6) if n else 0.0,
-            "converged_fraction": counts["converged_fraction"], "marker_error_mm": counts["marker_error_mm"],
+            "converged_fraction": counts["converged_fraction"], "poor_fit_frames": counts["poor_fit_frames"],
+            "too_few_marker_frames": counts["too_few_marker_frames"], "marker_error_mm": counts["marker_error_mm"],
             "per_marker_error_mm": per_marker}

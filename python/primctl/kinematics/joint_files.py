@@ -12,6 +12,7 @@ from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
 from primctl.kinematics.fitting import TOO_FEW
 from primctl.kinematics.rotations import rpy_of
 from primctl.mocap.asf import ROOT, AsfSkeleton
+from primctl.mocap.errors import MocapFormatError
 from primctl.outputs import atomic_output
 
 
@@ -49,19 +50,30 @@ def scaled_asf_text(skeleton: AsfSkeleton, link_scales: dict[str, float]) -> str
     return "\n".join(out) + "\n"
 
 
+def amc_skeleton_path(path) -> str:
+    """The ASF written beside an AMC: same stem, .asf."""
+    return os.path.splitext(os.fspath(path))[0] + ".asf"
+
+
+def check_skeleton(skeleton: AsfSkeleton, joint_names: list[str]) -> None:
+    """MocapFormatError naming the ASF when it has no bone for some of the model's joints (`<bone>_<dof>`)."""
+    missing = [j for j in joint_names if j.rsplit("_", 1)[0] not in skeleton.bones]
+    if missing:
+        raise MocapFormatError(skeleton.path, None, f"is not the skeleton of this model: it has no bone for joint(s) "
+                                                    f"{', '.join(missing[:5])}; give the ASF the model was made from "
+                                                    f"(--asf)")
+
+
 def write_amc(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict, link_scales: dict[str, float]) -> str:
     """Writes the AMC at `path` and its ASF beside it (same stem, .asf); returns the ASF's path. Bones the model
     keeps fixed get 0, the root its pose back in the skeleton's frame and units (the inverse of
     primctl.kinematics.body.channel_configurations)."""
-    missing = [j for j in joint_names if j.rsplit("_", 1)[0] not in skeleton.bones]
-    if missing:
-        raise ValueError(f"{skeleton.path} is not the skeleton of this model: it has no bone for joint(s) "
-                         f"{', '.join(missing[:5])}; give the ASF the model was made from (--asf)")
+    check_skeleton(skeleton, joint_names)
     column = {name: k for k, name in enumerate(joint_names)}
     unit = metres_per_unit(skeleton)
     C = axis_frame(skeleton, ROOT)
     to_angle = np.rad2deg if skeleton.angles_in_degrees else (lambda v: v)
-    asf_path = os.path.splitext(os.fspath(path))[0] + ".asf"
+    asf_path = amc_skeleton_path(path)
     lines = [":FULLY-SPECIFIED", ":DEGREES" if skeleton.angles_in_degrees else ":RADIANS"]
     for i, (position, rotation, joints) in enumerate(zip(solved["base_positions"], solved["base_rotations"],
                                                          solved["joints"])):

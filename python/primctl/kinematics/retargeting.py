@@ -29,6 +29,7 @@ class RobotMotion:
     planted: np.ndarray           # (n, 2) bool: left, right foot pinned to the floor
     position_errors: np.ndarray   # (n, key bodies) metres from the scaled human key body
     iterations: np.ndarray        # (n,)
+    ik_fit: dict | None = None    # from markers: how the IK fitted the human body (fitting.fit_counts)
 
     def configurations(self) -> Configurations:
         return Configurations(self.base_positions, self.base_rotations, self.joints)

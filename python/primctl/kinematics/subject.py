@@ -103,6 +103,12 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
     return Calibration(body=Body(model=model, source=body.source, urdf=urdf, marker_set=body.marker_set), result=result, link_scales=scales)
 
 
+def subject_files(folder) -> list[str]:
+    """The files of a subject folder (inputs of a command that takes --subject, outputs of calibrate -o)."""
+    folder = os.fspath(folder)
+    return [os.path.join(folder, name) for name in (MODEL_FILE, MARKERS_FILE, SUMMARY_FILE)]
+
+
 def write_subject(folder, calibration: Calibration, summary: dict) -> None:
     """Writes the subject folder (made if needed; its three files replaced whole)."""
     folder = os.fspath(folder)

@@ -48,6 +48,10 @@ def axis_name(text: str) -> str | None:
     return axis if axis in AXES else None
 
 
+# Farther from the lab's origin than any capture volume reaches (metres): such a sample is damaged, a gap.
+MAX_COORDINATE_M = 100.0
+
+
 @dataclasses.dataclass
 class C3dPoints:
     """The marker points of a C3D file, as the lab recorded them."""
@@ -61,7 +65,7 @@ class C3dPoints:
     extra: list[str]           # labels of the points that are not markers (outputs, unlabelled)
     up_axis: str | None        # what the file says points up ('+z'), None when it does not say
     gaps: dict[str, np.ndarray]  # per marker point, its gap samples by how the file marks them:
-                                 # "negative residual", "zero position"
+                                 # "negative residual", "zero position", "beyond 100 m" (a damaged sample)
 
     @property
     def name(self) -> str:
@@ -239,10 +243,14 @@ def read_c3d_points(path) -> C3dPoints:
     positions = data[:, :, :3].astype(np.float64) * scale[None, :, None]
     negative = data[:, :, 3] < 0
     zero = ~negative & np.all(data[:, :, :3] == 0.0, axis=2)
-    positions[negative | zero] = np.nan
+    # A sample no capture volume holds (beyond MAX_COORDINATE_M, or not a number): a damaged sample, a gap.
+    with np.errstate(invalid="ignore"):
+        wild = ~negative & ~zero & ~np.all(np.abs(positions) <= MAX_COORDINATE_M, axis=2)
+    positions[negative | zero | wild] = np.nan
     return C3dPoints(path=path, labels=[labels[k] for k in kept], names=names, positions=positions,
                      frame_rate=rate, prefix=prefix, extra=[labels[k] for k in sorted(skipped)], up_axis=up_axis,
-                     gaps={"negative residual": negative.sum(axis=0), "zero position": zero.sum(axis=0)})
+                     gaps={"negative residual": negative.sum(axis=0), "zero position": zero.sum(axis=0),
+                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)})
 
 
 def _listed(names, limit: int = 12) -> str:
@@ -279,14 +287,32 @@ def match_markers(points: C3dPoints, marker_names_: list[str], label_map: dict[s
                   ) -> MarkerRecording:
     """The file's marker points as the set's markers, in the set's order (NaN for the markers it lacks)."""
     by_name = {name.casefold(): m for m, name in enumerate(marker_names_)}
-    column = {}
+    keys = {label.strip().casefold() for label in (label_map or {})}
+    candidates: dict[int, list[tuple[int, int, int]]] = {}  # marker -> (rank, frames with data, point)
     unmatched = []
     for k, (label, target) in enumerate(zip(points.labels, mapped_names(points, label_map))):
         m = by_name.get(target.casefold())
-        if m is not None and m not in column:
-            column[m] = k
-        else:
+        if m is None:
             unmatched.append(points.names[k])
+            continue
+        # A label map entry for the point's whole label outranks one for its name, which outranks the name alone.
+        rank = 2 if label.strip().casefold() in keys else 1 if points.names[k].casefold() in keys else 0
+        candidates.setdefault(m, []).append((rank, int(np.isfinite(points.positions[:, k, 0]).sum()), k))
+    column = {}
+    for m, found_points in candidates.items():
+        best = max(found_points, key=lambda c: (c[0], c[1], -c[2]))
+        column[m] = best[2]
+        for rank, frames, k in found_points:
+            if k == best[2]:
+                continue
+            if rank < best[0]:
+                why = (f"the label map gives marker {marker_names_[m]} the point {points.labels[best[2]]}, so the "
+                       f"file's point {points.labels[k]} is left out")
+            else:
+                why = (f"points {points.labels[best[2]]} and {points.labels[k]} are both marker {marker_names_[m]}: "
+                       f"the one with data in {best[1]} of {len(points)} frames is used, the other ({frames}) left "
+                       f"out; a label map naming whole labels chooses")
+            warn_input(points.path, None, why)
     if not column:
         raise MocapFormatError(points.path, None, f"none of its {len(points.names)} labels "
                                                   f"({', '.join(points.names[:6])}...) is a marker of the set "

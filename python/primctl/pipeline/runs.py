@@ -84,6 +84,7 @@ class _RobotStream:
 
     def __init__(self, recording, robot, config: Config, joints: list[int]):
         motion = retarget_recording(recording, robot, config)
+        self.ik_fit = motion.ik_fit
         self.channel_names = [robot.joint_names[j] for j in joints]
         self.frames = motion.joints[:, joints]
         self.frame_rate = motion.frame_rate
@@ -140,6 +141,8 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
 
         before = len(run.segments)
         if stream is not None:
+            if stream.ik_fit is not None:
+                run.ik_fit[source] = stream.ik_fit
             run.learn_channels(stream.frames, stream.channel_names, stream.frame_rate, source, on_step=on_step,
                                on_progress=on_progress)
         elif recording.markers is not None:

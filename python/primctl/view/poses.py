@@ -13,6 +13,7 @@ from primctl.kb.generation import generate_primitive
 from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.body import Body, Configurations, channel_configurations, default_body, forward, \
     motion_configurations
+from primctl.kinematics.fitting import TOO_FEW
 from primctl.mocap import read_asf
 from primctl.sources import MarkerOptions, Recording
 
@@ -104,6 +105,10 @@ def _fitted(body: Body, observed: np.ndarray, path: str, frame: int) -> Configur
         raise ValueError(f"{path}: fewer than 3 markers of the set {body.marker_set} are seen in frames "
                          f"{frame + 1 - len(observed)}..{frame}: no pose to fit")
     solved = ik.solve_sequence(observed[start:], state)
+    if int(solved["status"][-1]) == TOO_FEW:
+        seen = int(np.isfinite(observed[-1]).all(axis=1).sum())
+        raise ValueError(f"{path}: frame {frame} has {seen} markers of the set {body.marker_set}, fewer than the IK "
+                         f"needs: its pose cannot be fitted (choose another frame)")
     return Configurations(solved["base_positions"][-1:], solved["base_rotations"][-1:], solved["joints"][-1:])
 
 

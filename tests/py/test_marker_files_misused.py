@@ -1,0 +1,191 @@
+"""The marker path given damaged captures and clashing files, as users met it: inputs are never overwritten,
+frames the IK cannot solve are said (not passed off as motion), duplicate and absurd samples are handled and
+said, and the figures printed are those the written files give."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import warnings
+
+import numpy as np
+import pytest
+
+from conftest import run_primctl
+from primctl import data
+from primctl.mocap.c3d_file import MAX_COORDINATE_M, read_c3d_points, write_c3d
+
+MOVEMENT = data.CMU.parent / "c3d" / "pig_movement.c3d"
+STATIC = data.CMU.parent / "c3d" / "pig_static.c3d"
+
+
+def _points():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return read_c3d_points(MOVEMENT)
+
+
+def _variant(tmp_path, name, change):
+    """pig_movement.c3d with its marker positions (n, M, 3 metres) changed by `change(names, positions)`, which
+    returns (names, positions)."""
+    p = _points()
+    names, positions = change(list(p.names), p.positions.copy())
+    path = tmp_path / name
+    write_c3d(path, names, positions, p.frame_rate, "+z")
+    return path
+
+
+@pytest.fixture(scope="module")
+def subject(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("subject") / "pig"
+    run_primctl("calibrate", STATIC, "-o", folder)
+    return folder
+
+
+def test_an_amc_s_skeleton_written_beside_it_never_replaces_an_input(tmp_path):
+    # `ik -o X.amc` writes X.asf beside it: with --asf X.asf it used to scale the user's skeleton in place.
+    asf = tmp_path / "mine.asf"
+    shutil.copy(data.CMU / "86.asf", asf)
+    before = asf.read_bytes()
+    result = run_primctl("ik", MOVEMENT, "--asf", asf, "--report", tmp_path / "r.json", "-o", tmp_path / "mine.amc",
+                         check=False)
+    assert result.returncode == 2 and "mine.asf" in result.stderr and "--asf" in result.stderr
+    assert asf.read_bytes() == before and not (tmp_path / "r.json").exists()
+    # Nor an output of the same run.
+    result = run_primctl("ik", MOVEMENT, "--report", tmp_path / "x.asf", "-o", tmp_path / "x.amc", check=False)
+    assert result.returncode == 2 and "x.asf" in result.stderr
+    assert not (tmp_path / "x.asf").exists()
+
+
+def test_the_files_of_a_subject_folder_are_inputs_no_command_overwrites(tmp_path, subject):
+    folder = tmp_path / "pig"
+    shutil.copytree(subject, folder)
+    kept = {p.name: p.read_bytes() for p in folder.iterdir()}
+    runs = [("calibrate", MOVEMENT, "--model", folder / "model.urdf", "--marker-set", folder / "markers.toml",
+             "-o", folder),
+            ("retarget", MOVEMENT, "--subject", folder, "--robot", "g1", "-o", folder / "calibration.json"),
+            ("ik", MOVEMENT, "--subject", folder, "--report", folder / "calibration.json")]
+    for args in runs:
+        result = run_primctl(*args, check=False)
+        assert result.returncode == 2, (args, result.stderr)
+        assert "choose another file" in result.stderr
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == kept
+
+
+def test_a_capture_without_a_solvable_frame_is_refused_and_nothing_is_written(tmp_path):
+    path = _variant(tmp_path, "allgap.c3d", lambda n, q: (n, q * np.nan))
+    for args in [("ik", path, "--report", tmp_path / "r.json", "-o", tmp_path / "j.csv"),
+                 ("retarget", path, "--robot", "g1", "-o", tmp_path / "g1.csv")]:
+        result = run_primctl(*args, check=False)
+        assert result.returncode == 3, result.stderr
+        assert "allgap.c3d" in result.stderr and "ik.min_markers" in result.stderr
+    assert list(tmp_path.iterdir()) == [path]
+
+
+def _gap_in_the_middle(names, positions):
+    positions[100:200] = np.nan
+    return names, positions
+
+
+def test_frames_the_ik_cannot_solve_are_counted_and_said(tmp_path, subject):
+    path = _variant(tmp_path, "gapmid.c3d", _gap_in_the_middle)
+    result = run_primctl("ik", path, "--subject", subject, "--report", tmp_path / "r.json", "-o", tmp_path / "j.amc")
+    assert "100 of 323 frames have fewer than 4 markers" in result.stderr and "last solved pose" in result.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["too_few_marker_frames"] == 100 and report["frames"] == 323
+    # Learning on a robot keeps the IK's account in the report (it had none), and says the frames.
+    result = run_primctl("learn", path, "--subject", subject, "--robot", "g1", "--report", tmp_path / "l.json")
+    assert "100 of 323 frames have fewer than 4 markers" in result.stderr
+    fit = json.loads((tmp_path / "l.json").read_text())["ik"][str(path)]
+    assert fit["too_few_marker_frames"] == 100
+    # A frame without markers has no pose to draw.
+    result = run_primctl("show", "pose", f"{path}@150", "--subject", subject, "-o", tmp_path / "p.png", check=False)
+    assert result.returncode != 0 and "frame 150 has 0 markers" in result.stderr
+    assert not (tmp_path / "p.png").exists()
+
+
+def test_a_label_written_twice_takes_the_point_with_data_and_says_so(tmp_path):
+    def duplicate(names, positions):
+        k = names.index("LFHD")
+        empty = positions.copy()
+        empty[:, k] = np.nan
+        return names + ["LFHD"], np.concatenate([empty, positions[:, [k]]], axis=1)
+
+    path = _variant(tmp_path, "dup.c3d", duplicate)
+    result = run_primctl("ik", path, "--report", tmp_path / "r.json")
+    assert "LFHD and LFHD are both marker LFHD" in result.stderr and "323 of 323 frames is used" in result.stderr
+    assert "not in the set" not in result.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["per_marker_error_mm"]["LFHD"] is not None and report["occluded_fraction"] == 0
+
+
+def test_a_label_map_naming_whole_labels_chooses_one_of_two_subjects(tmp_path):
+    def two(names, positions):
+        return ["Bob:" + n for n in names] + ["Ann:" + n for n in names], \
+            np.concatenate([positions, positions + [2.0, 0.0, 0.0]], axis=1)
+
+    path = _variant(tmp_path, "two.c3d", two)
+    names = list(_points().names)
+    labels = tmp_path / "ann.toml"
+    labels.write_text("[labels]\n" + "".join(f'"Ann:{n}" = "{n}"\n' for n in names))
+    run_primctl("ik", path, "--report", tmp_path / "bob.json", "-o", tmp_path / "bob.csv")
+    result = run_primctl("ik", path, "--label-map", labels, "--report", tmp_path / "ann.json", "-o", tmp_path / "ann.csv")
+    assert "both marker" not in result.stderr  # every marker chosen by the map
+    bob = np.genfromtxt(tmp_path / "bob.csv", delimiter=",", skip_header=1)
+    ann = np.genfromtxt(tmp_path / "ann.csv", delimiter=",", skip_header=1)
+    # Ann stands 2 m along the lab's x: the fitted base is 2 m away from Bob's (the lab's x is the model's x).
+    assert np.median(np.linalg.norm(ann[:, 2:5] - bob[:, 2:5], axis=1)) == pytest.approx(2.0, abs=0.02)
+
+
+def test_a_label_map_onto_a_marker_the_file_has_says_which_point_is_left_out(tmp_path):
+    labels = tmp_path / "swap.toml"
+    labels.write_text('[labels]\n"LFHD" = "RFHD"\n')
+    result = run_primctl("ik", MOVEMENT, "--label-map", labels, "--report", tmp_path / "r.json")
+    assert "gives marker RFHD the point LFHD, so the file's point RFHD is left out" in result.stderr
+
+
+def test_samples_no_capture_volume_holds_are_gaps_and_counted(tmp_path):
+    def wild(names, positions):
+        positions[:, names.index("LSHO")] = 1e24
+        positions[10:20, names.index("RSHO"), 2] = 1.5 * MAX_COORDINATE_M
+        return names, positions
+
+    path = _variant(tmp_path, "huge.c3d", wild)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        read = read_c3d_points(path)
+    beyond = read.gaps[f"beyond {MAX_COORDINATE_M:g} m"]
+    assert beyond[read.names.index("LSHO")] == len(read) and beyond[read.names.index("RSHO")] == 10
+    assert beyond.sum() == len(read) + 10
+    assert np.isnan(read.positions[:, read.names.index("LSHO")]).all()
+    result = run_primctl("ik", path, "--report", tmp_path / "r.json")
+    assert f"{len(read) + 10} beyond 100 m" in result.stderr
+    assert json.loads((tmp_path / "r.json").read_text())["marker_error_mm"]["median"] < 100
+
+
+def test_an_unreadable_subject_summary_is_refused_rather_than_giving_a_generic_skeleton(tmp_path, subject):
+    folder = tmp_path / "pig"
+    shutil.copytree(subject, folder)
+    (folder / "calibration.json").write_text("{bad")
+    result = run_primctl("ik", MOVEMENT, "--subject", folder, "--report", tmp_path / "r.json", "-o", tmp_path / "j.amc",
+                         check=False)
+    assert result.returncode == 3 and "calibration.json" in result.stderr and "segment scales" in result.stderr
+    assert not (tmp_path / "j.amc").exists() and not (tmp_path / "r.json").exists()
+
+
+def test_an_asf_that_is_not_the_model_s_is_refused_before_the_ik(tmp_path):
+    other = tmp_path / "other.asf"
+    other.write_text((data.CMU / "86.asf").read_text().replace("lfemur", "lthigh"))
+    result = run_primctl("ik", MOVEMENT, "--asf", other, "--report", tmp_path / "o.json", "-o", tmp_path / "o.amc",
+                         check=False)
+    assert result.returncode == 3 and "other.asf" in result.stderr and "lfemur" in result.stderr
+    assert "IK of" not in result.stderr and not (tmp_path / "o.json").exists()
+
+
+def test_calibrate_prints_what_the_written_subject_gives_with_the_ik(tmp_path):
+    result = run_primctl("calibrate", STATIC, "-o", tmp_path / "s")
+    summary = json.loads((tmp_path / "s" / "calibration.json").read_text())
+    run_primctl("ik", STATIC, "--subject", tmp_path / "s", "--report", tmp_path / "r.json")
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert summary["ik_marker_error_mm"] == report["marker_error_mm"]
+    assert f"the IK of the subject over these frames: {report['marker_error_mm']['median']:.1f}" in result.stderr
