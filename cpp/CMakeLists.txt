@@ -51,6 +51,7 @@ add_library(primctl_core STATIC
   src/engine/learner.cpp
   src/engine/recognizer.cpp
   src/engine/marker_learner.cpp
+  src/engine/robot_tracker.cpp
   src/engine/snapshot.cpp
   src/kinematics/body_model.cpp
   src/kinematics/marker_ik.cpp

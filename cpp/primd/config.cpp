@@ -149,6 +149,12 @@ primctl::kinematics::IkSettings ik_settings(const ConfigFile& c) {
     return primctl::validate(s);
 }
 
+primctl::kinematics::RetargetSettings retarget_settings(const ConfigFile& c) {
+    primctl::kinematics::RetargetSettings s;
+    read_table(c, s);
+    return primctl::validate(s);
+}
+
 std::string running_settings_text(const ConfigFile& config) {
     const primctl::engine::Learner learner(learner_settings(config));
     // What the learner's parts run with, not only what it was given.
@@ -157,6 +163,7 @@ std::string running_settings_text(const ConfigFile& config) {
     running.tree = learner.tree().settings();
     std::string text = primctl::settings_text(running);
     if (config.text("input", "") == "markers") text += primctl::settings_text(ik_settings(config));
+    if (config.has("robot.name")) text += primctl::settings_text(retarget_settings(config));
     return text;
 }
 

@@ -8,6 +8,7 @@
 
 #include "primctl/engine/learner.hpp"
 #include "primctl/kinematics/marker_ik.hpp"
+#include "primctl/kinematics/retarget.hpp"
 
 namespace primd {
 
@@ -33,6 +34,8 @@ private:
 primctl::engine::LearnerSettings learner_settings(const ConfigFile& config);
 // The marker IK's settings: every field of its table as "ik.<name>" (marker input only).
 primctl::kinematics::IkSettings ik_settings(const ConfigFile& config);
+// The retargeter's settings: every field of its table as "retarget.<name>" (an engine on a robot only).
+primctl::kinematics::RetargetSettings retarget_settings(const ConfigFile& config);
 
 // The settings a learner made from the configuration file runs with (its segmenter's, its tree's, its own), in
 // the file's own "<table>.<name> = <value>" form, and for marker input the IK's: what `primd-settings CONFIG`

@@ -1,5 +1,6 @@
 #include "engine_node.hpp"
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -37,6 +38,50 @@ struct Start {
     Index next_segment = 0;
 };
 
+kinematics::KeyBody::Align alignment(const std::string& name) {
+    if (name == "auto") return kinematics::KeyBody::Align::kAuto;
+    if (name == "bone") return kinematics::KeyBody::Align::kBone;
+    if (name == "parent") return kinematics::KeyBody::Align::kParent;
+    if (name == "rest") return kinematics::KeyBody::Align::kRest;
+    throw Error("robot.body: align must be auto, bone, parent or rest, got '" + name + "'");
+}
+
+// The robot's settings: robot.name, robot.urdf, robot.joints (the learned ones, by URDF name), one robot.body
+// line per key body ("name human_link robot_link parent position_weight orientation_weight align", parent "-"
+// for the root), one robot.foot line per foot ("body x y z [x y z ...]", metres in its link's frame), and
+// the [retarget] table as retarget.<name>.
+RobotSettings robot_settings(const ConfigFile& config) {
+    RobotSettings r;
+    r.name = config.text("robot.name");
+    r.urdf_file = config.text("robot.urdf");
+    std::istringstream joints(config.text("robot.joints"));
+    for (std::string name; std::getline(joints, name, ',');)
+        if (!name.empty()) r.learned_joints.push_back(name);
+    for (const auto& line : config.all("robot.body")) {
+        std::istringstream in(line);
+        kinematics::KeyBody body;
+        std::string align;
+        in >> body.name >> body.human_link >> body.robot_link >> body.parent >> body.position_weight >>
+            body.orientation_weight >> align;
+        require(!in.fail(), "robot.body line '", line,
+                "' is not 'name human_link robot_link parent position_weight orientation_weight align'");
+        if (body.parent == "-") body.parent.clear();
+        body.align = alignment(align);
+        r.map.bodies.push_back(body);
+    }
+    for (const auto& line : config.all("robot.foot")) {
+        std::istringstream in(line);
+        kinematics::Foot foot;
+        in >> foot.body;
+        for (Eigen::Vector3d p; in >> p.x() >> p.y() >> p.z();) foot.sole.push_back(p);
+        require(!foot.body.empty() && !foot.sole.empty() && in.eof(), "robot.foot line '", line,
+                "' is not 'body x y z [x y z ...]'");
+        r.map.feet.push_back(foot);
+    }
+    r.retarget = retarget_settings(config);
+    return r;
+}
+
 // The tree is made once, fresh or restored (either validates its settings).
 Start start_state(const EngineNodeSettings& settings) {
     const clustering::TreeSettings& tree = settings.learner.tree;
@@ -62,6 +107,7 @@ Channels::Channels(const std::string& prefix)
     : markers(prefix + names::kMarkers),
       joints_in(prefix + names::kJointsIn),
       joints(prefix + names::kJoints),
+      robot(prefix + names::kRobot),
       segment(prefix + names::kSegment),
       primitive(prefix + names::kPrimitive),
       transition(prefix + names::kTransition),
@@ -85,8 +131,9 @@ EngineNodeSettings node_settings(const ConfigFile& config) {
     if (config.has("frames.reorder_tolerance")) s.frames.reorder_tolerance = config.integer("frames.reorder_tolerance");
     if (config.has("frames.max_gap")) s.frames.max_gap = config.integer("frames.max_gap");
     s.learner = learner_settings(config);
+    if (config.has("robot.name")) s.robot = robot_settings(config);
+    if (s.input == "markers" || !s.robot.name.empty()) s.model_file = config.text("model");
     if (s.input == "markers") {
-        s.model_file = config.text("model");
         for (const auto& line : config.all("marker")) {
             std::istringstream in(line);
             kinematics::Marker m;
@@ -154,10 +201,12 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
     require(settings.input == "markers" || settings.input == "joints", "input must be 'markers' or 'joints', got '",
             settings.input, "'");
     Start start = start_state(settings);
-    if (settings.input == "markers") {
+    const bool on_robot = !settings.robot.name.empty();
+    if (settings.input == "markers" || on_robot)
         model_ = std::make_unique<kinematics::BodyModel>(kinematics::BodyModel::from_urdf_file(settings.model_file));
+    if (settings.input == "markers") {
         model_->set_markers(settings.markers);
-        engine::require_joint_width(*model_, settings.learner);
+        if (!on_robot) engine::require_joint_width(*model_, settings.learner);
         for (size_t k = 0; k < settings.markers.size(); ++k) marker_index_[settings.markers[k].name] = static_cast<int>(k);
         tracker_ = std::make_unique<engine::MarkerTracker>(*model_, settings.ik);
         observed_ = Eigen::Matrix3Xd::Constant(3, static_cast<Index>(settings.markers.size()), std::nan(""));
@@ -166,6 +215,32 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
         joints_out_.names = model_->joint_names();
         joints_out_.positions.assign(static_cast<size_t>(model_->joint_count()), 0.0);
         joints_out_.base_valid = true;
+    }
+    if (on_robot) {
+        const RobotSettings& r = settings.robot;
+        std::ifstream in(r.urdf_file);
+        require(in.good(), r.urdf_file, ": cannot read the robot's URDF");
+        const std::string urdf((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        robot_model_ = std::make_unique<kinematics::BodyModel>(kinematics::BodyModel::from_urdf(urdf, r.urdf_file));
+        kinematics::RetargetMap map = r.map;
+        map.velocity_limits = kinematics::joint_velocity_limits(urdf, *robot_model_, r.urdf_file);
+        std::vector<int> learned;
+        const std::vector<std::string>& names = robot_model_->joint_names();
+        for (const auto& name : r.learned_joints) {
+            const auto it = std::find(names.begin(), names.end(), name);
+            require(it != names.end(), "robot.joints: robot '", r.name, "' has no joint '", name, "'");
+            learned.push_back(static_cast<int>(it - names.begin()));
+        }
+        require(settings.learner.segmentation.input_width == static_cast<int>(learned.size()), "the learner expects "
+                "frames of ", settings.learner.segmentation.input_width, " values, robot '", r.name, "' learns ",
+                learned.size(), " joints");
+        robot_ = std::make_unique<engine::RobotTracker>(*model_, *robot_model_, map, r.retarget, std::move(learned));
+        human_ = model_->neutral();
+        robot_out_.session = settings.session;
+        robot_out_.num_joints = robot_model_->joint_count();
+        robot_out_.names = names;
+        robot_out_.positions.assign(names.size(), 0.0);
+        robot_out_.base_valid = true;
     }
     engine::SegmentPlacer placer(settings.learner, std::move(start.tree), std::move(start.graph), start.last_primitive,
                                  start.next_segment);
@@ -362,14 +437,63 @@ void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
     last_max_error_ = ik.max_error;
     last_worst_marker_ = ik.worst_marker;
     // The pose goes out before segmentation: its latency is the IK's alone.
-    if (tracker_->tracking()) publish_joints(msg.utime, msg.frame, tracker_->configuration());
-    const Vector& frame = tracker_->frame();
+    if (tracker_->tracking()) publish_joints(joints_out_, channels_.joints, msg.utime, msg.frame, tracker_->configuration());
+    if (robot_ != nullptr) retarget(tracker_->configuration(), msg.utime, msg.frame, tracker_->solved());
+    const Vector& frame = robot_ != nullptr ? robot_->frame() : tracker_->frame();
     step(msg.frame, frame.data(), static_cast<int>(frame.size()), start);
+}
+
+// The frame's human pose to the robot (when it is known), the robot's pose out at once.
+void EngineNode::retarget(const kinematics::Configuration& human, std::int64_t utime, std::int64_t frame,
+                          bool solved) {
+    if (robot_->track(human, solved) == kinematics::RetargetStatus::kMaxIterations && solved) ++retarget_unconverged_;
+    if (robot_->tracking()) publish_joints(robot_out_, channels_.robot, utime, frame, robot_->configuration());
+}
+
+// A joint frame of the human body model with its base pose, for an engine on a robot; "" when usable. A frame
+// with a NaN value is usable but not solved (an occluded or unknown pose): see human_pose().
+std::string EngineNode::human_frame_problem(const primctl_msgs::joint_frame_t& msg) const {
+    if (msg.num_joints != model_->joint_count())
+        return "a frame of " + std::to_string(msg.num_joints) + " joints, this engine's human body model has " +
+               std::to_string(model_->joint_count()) + " (" + settings_.model_file + ")";
+    if (!msg.base_valid) return "no base pose (base_valid false): retargeting to the robot needs the body's base";
+    const std::string problem = value_problem(msg);
+    if (!problem.empty()) return problem;
+    const double norm = Eigen::Map<const Eigen::Vector4d>(msg.base_orientation).norm();
+    if (norm < 0.5) return "base_orientation has norm " + std::to_string(norm) + ": not a rotation";
+    return "";
+}
+
+// The human configuration of a usable joint frame; false when a value is NaN.
+bool EngineNode::human_pose(const primctl_msgs::joint_frame_t& msg) {
+    bool solved = true;
+    for (Index j = 0; j < human_.joints.size(); ++j) {
+        human_.joints[j] = msg.positions[static_cast<size_t>(j)];
+        solved = solved && !std::isnan(human_.joints[j]);
+    }
+    for (int c = 0; c < 3; ++c) {
+        human_.base.position[c] = msg.base_position[c];
+        solved = solved && !std::isnan(msg.base_position[c]);
+    }
+    const Eigen::Quaterniond q(msg.base_orientation[0], msg.base_orientation[1], msg.base_orientation[2],
+                               msg.base_orientation[3]);
+    solved = solved && !std::isnan(q.w() + q.x() + q.y() + q.z());
+    if (solved) human_.base.rotation = q.normalized().toRotationMatrix();
+    return solved;
 }
 
 void EngineNode::joints_frame(const primctl_msgs::joint_frame_t& msg) {
     require(tracker_ == nullptr, "this engine learns from marker frames (input = markers), not joint frames");
     if (!own_frame(names::kJointsIn, msg.session)) return;
+    if (robot_ != nullptr) {
+        if (!usable(names::kJointsIn, msg.frame, human_frame_problem(msg))) return;
+        if (!in_order(names::kJointsIn, msg.frame)) return;
+        const auto start = Clock::now();
+        retarget(human_, msg.utime, msg.frame, human_pose(msg));
+        const Vector& frame = robot_->frame();
+        step(msg.frame, frame.data(), static_cast<int>(frame.size()), start);
+        return;
+    }
     const int width = cutter_.segmenter().settings().input_width;
     if (!usable(names::kJointsIn, msg.frame, msg.num_joints == width ? value_problem(msg)
                                                           : "a frame of " + std::to_string(msg.num_joints) +
@@ -391,8 +515,8 @@ void EngineNode::publish_recognition() {
     publisher_.publish(channels_.recognition, msg);
 }
 
-void EngineNode::publish_joints(std::int64_t utime, std::int64_t frame, const kinematics::Configuration& c) {
-    primctl_msgs::joint_frame_t& msg = joints_out_;
+void EngineNode::publish_joints(primctl_msgs::joint_frame_t& msg, const std::string& channel, std::int64_t utime,
+                                std::int64_t frame, const kinematics::Configuration& c) {
     msg.utime = utime;
     msg.frame = frame;
     for (Index j = 0; j < c.joints.size(); ++j) msg.positions[static_cast<size_t>(j)] = c.joints[j];
@@ -402,7 +526,7 @@ void EngineNode::publish_joints(std::int64_t utime, std::int64_t frame, const ki
     msg.base_orientation[1] = q.x();
     msg.base_orientation[2] = q.y();
     msg.base_orientation[3] = q.z();
-    publisher_.publish(channels_.joints, msg);
+    publisher_.publish(channel, msg);
 }
 
 // -- commands
@@ -496,6 +620,8 @@ primctl_msgs::engine_status_t EngineNode::status(const char* state) const {
     s.unlearned_segments = unlearned_segments_;
     s.queued_segments = static_cast<std::int32_t>(queue_.size());
     s.learning_errors = learned.learning_errors;
+    s.robot = settings_.robot.name;
+    s.retarget_unconverged = retarget_unconverged_;
     return s;
 }
 
@@ -507,7 +633,9 @@ std::string EngineNode::summary() const {
     out << "frames " << frames_ << ", dropped " << dropped_ << ", foreign " << foreign_ << ", rejected " << rejected_
         << ", out of order " << clock_.counters().out_of_order << ", handler errors " << handler_errors_
         << "; missing " << clock_.counters().missing << ", stream restarts " << clock_.counters().restarts
-        << ", invalid " << cutter_.invalid_frames() << ", ik failures " << ik_failures_ << ", ik poor fits " << ik_poor_fits_
+        << ", invalid " << cutter_.invalid_frames() << ", ik failures " << ik_failures_ << ", ik poor fits " << ik_poor_fits_;
+    if (robot_ != nullptr) out << ", on robot " << settings_.robot.name << " (retargeting unconverged " << retarget_unconverged_ << ")";
+    out
         << "; commands " << command_messages_ << " (refused " << refused_commands_ << "); segments "
         << learned.segments << " (not learned: queue full " << unlearned_segments_ << ", failed "
         << learned.learning_errors << "), nodes " << learned.nodes << ", state messages " << learned.state_sequence;

@@ -30,6 +30,7 @@
 #include "model_exchange.hpp"
 #include "primctl/engine/marker_learner.hpp"
 #include "primctl/engine/recognizer.hpp"
+#include "primctl/engine/robot_tracker.hpp"
 #include "primctl_msgs/command_t.hpp"
 #include "primctl_msgs/marker_frame_t.hpp"
 #include "publisher.hpp"
@@ -38,6 +39,17 @@
 namespace primd {
 
 class ConfigFile;
+
+// Learning in a robot's joint space (name "": the human body's). Each frame's human configuration (the IK's,
+// or a joint frame of the human body model `model_file` with its base pose) is retargeted to the robot and the
+// `learned_joints` are the learner's input; the robot's configuration is published on ROBOT.
+struct RobotSettings {
+    std::string name;
+    std::string urdf_file;
+    primctl::kinematics::RetargetMap map;  // its velocity limits are read from the URDF
+    std::vector<std::string> learned_joints;
+    primctl::kinematics::RetargetSettings retarget;
+};
 
 struct EngineNodeSettings {
     std::string input = "joints";   // "joints" (JOINTS_IN) or "markers" (MARKERS, IK first)
@@ -53,6 +65,7 @@ struct EngineNodeSettings {
     std::string model_file;
     std::vector<primctl::kinematics::Marker> markers;
     primctl::kinematics::IkSettings ik;
+    RobotSettings robot;
     // The learned state to start from: a snapshot the controller wrote from its knowledge base ("": none).
     std::string state_file;
     // Closed segments waiting for the learning thread, at most (each slot holds learner.max_segment_frames
@@ -146,7 +159,11 @@ private:
     void markers_frame(const primctl_msgs::marker_frame_t& message);
     void joints_frame(const primctl_msgs::joint_frame_t& message);
     void command(const primctl_msgs::command_t& message);
-    void publish_joints(std::int64_t utime, std::int64_t frame, const primctl::kinematics::Configuration& c);
+    void publish_joints(primctl_msgs::joint_frame_t& msg, const std::string& channel, std::int64_t utime,
+                        std::int64_t frame, const primctl::kinematics::Configuration& c);
+    void retarget(const primctl::kinematics::Configuration& human, std::int64_t utime, std::int64_t frame, bool solved);
+    std::string human_frame_problem(const primctl_msgs::joint_frame_t& msg) const;
+    bool human_pose(const primctl_msgs::joint_frame_t& msg);
     void publish_recognition();
 
     EngineNodeSettings settings_;
@@ -157,6 +174,9 @@ private:
     FrameClock clock_;
     std::unique_ptr<primctl::kinematics::BodyModel> model_;
     std::unique_ptr<primctl::engine::MarkerTracker> tracker_;
+    std::unique_ptr<primctl::kinematics::BodyModel> robot_model_;
+    std::unique_ptr<primctl::engine::RobotTracker> robot_;
+    primctl::kinematics::Configuration human_;  // joint input on a robot: the frame's human configuration
     primctl::engine::SegmentCutter cutter_;
     primctl::engine::SegmentRecognizer recognizer_;
     std::map<std::string, int> marker_index_;
@@ -167,12 +187,14 @@ private:
     primctl_msgs::joint_frame_t joint_message_;
     primctl_msgs::command_t command_message_;
     primctl_msgs::joint_frame_t joints_out_;
+    primctl_msgs::joint_frame_t robot_out_;
     primctl_msgs::recognition_event_t recognition_out_;
     // Input messages, each counted once (engine_status_t): frames + dropped + foreign + rejected + the clock's
     // out_of_order + handler errors.
     std::int64_t frames_ = 0, dropped_ = 0, foreign_ = 0, rejected_ = 0, handler_errors_ = 0;
     std::int64_t command_messages_ = 0, refused_commands_ = 0;
     std::int64_t ik_failures_ = 0;
+    std::int64_t retarget_unconverged_ = 0;  // frames the retargeter left at max_iterations
     std::int64_t ik_poor_fits_ = 0;  // frames solved with a marker beyond ik.max_marker_error_mm
     double last_max_error_ = 0;
     int last_worst_marker_ = -1;

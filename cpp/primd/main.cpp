@@ -149,8 +149,12 @@ int main(int argc, char** argv) {
         lcm.subscribe(node.channels().command, &decltype(commands)::handle, &commands);
         std::signal(SIGINT, on_signal);
         std::signal(SIGTERM, on_signal);
-        std::fprintf(stderr, "primd: running (input %s, LCM '%s'%s%s)\n", settings.input.c_str(), url.c_str(),
-                     exit_with_parent ? ", exits with its parent" : "", scheduling.c_str());
+        const std::string robot = settings.robot.name.empty()
+                                      ? ""
+                                      : ", retargeted to robot " + settings.robot.name + " (" +
+                                            std::to_string(settings.robot.learned_joints.size()) + " joints learned)";
+        std::fprintf(stderr, "primd: running (input %s%s, LCM '%s'%s%s)\n", settings.input.c_str(), robot.c_str(),
+                     url.c_str(), exit_with_parent ? ", exits with its parent" : "", scheduling.c_str());
         using Clock = std::chrono::steady_clock;
         auto last_status = Clock::now();
         const char* reason = "stopped";

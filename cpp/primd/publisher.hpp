@@ -32,7 +32,7 @@ public:
 // The full channel names of one session: the prefix and the names of python/primctl/live/names.py.
 struct Channels {
     explicit Channels(const std::string& prefix);
-    std::string markers, joints_in, joints, segment, primitive, transition, recognition, prediction, state, status,
+    std::string markers, joints_in, joints, robot, segment, primitive, transition, recognition, prediction, state, status,
         command;
 };
 

@@ -315,6 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--joints-like", help="--source lcm: listen to joint frames laid out (and timed) like this "
                                              "recording (AMC, BVH) instead of marker frames")
     _add_marker_options(start, "replay a joint-angle file as markers")
+    start.add_argument("--robot", type=robot_spec, help=ROBOT_HELP + ": the engine retargets every frame to it and "
+                                                              "learns in the robot's joint space (a robot knowledge "
+                                                              "base); the live view draws the robot")
     start.add_argument("--quiet", action="store_true", help="only the closing summary")
     start.add_argument("--no-view", action="store_true", help="do not serve the live view")
     start.add_argument("--view-port", type=port_number, default=8765,
@@ -335,6 +338,10 @@ def build_parser() -> argparse.ArgumentParser:
     replay_cmd.add_argument("--prefix", default="PRIMCTL_", type=channel_prefix, help="channel name prefix")
     replay_cmd.add_argument("--config", help="TOML configuration ([input].angle_scale)")
     _add_marker_options(replay_cmd, "publish a joint-angle file as markers")
+    replay_cmd.add_argument("--robot", type=robot_spec,
+                            help="for an engine learning on this robot (start --source lcm --robot R --joints-like "
+                                 "FILE): a joint-angle file goes out as the human body's configurations (URDF joints "
+                                 "and the base pose), which the engine retargets; markers go out as they are")
 
     record = sub.add_parser("record", help="record every LCM channel to MCAP (raw payloads + JSON for Foxglove)")
     record.add_argument("-o", "--output", required=True, help="MCAP file")

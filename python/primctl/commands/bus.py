@@ -16,7 +16,9 @@ from primctl.commands.inputs import marker_options
 from primctl.config import load_config
 from primctl.live.engine_config import lcm_types_jar
 from primctl.live.recorder import McapRecorder
+from primctl.kinematics.robots import load_robot
 from primctl.live.replay import replay, replay_log
+from primctl.pipeline.retarget import human_motion
 from primctl.mocap import MocapFormatError
 from primctl.outputs import atomic_output
 from primctl.printable import shown
@@ -42,7 +44,15 @@ def cmd_replay(args) -> int:
         recording = open_source(args.file, marker_options(args))
         for line in recording.marker_lines():
             progress(line)
-        sent = replay(bus, recording, args.prefix, args.speed, angle_scale=config.input.angle_scale)
+        human = None
+        if args.robot:
+            robot = load_robot(args.robot)  # (a robot that cannot be used is said before anything is sent)
+            if recording.markers is None:
+                human = human_motion(recording)
+                progress(f"{recording.name}: the human body's configurations ({len(human.body.joint_names)} joints "
+                         f"and the base pose), for an engine retargeting to {robot.name} (primctl start --source lcm "
+                         f"--robot {args.robot} --joints-like {args.file})")
+        sent = replay(bus, recording, args.prefix, args.speed, angle_scale=config.input.angle_scale, human=human)
     progress(f"published {sent} messages in {time.perf_counter() - started:.1f} s on {args.url or 'the default LCM URL'}")
     return 0
 

@@ -17,6 +17,7 @@ from primctl.commands.errors import CommandError
 from primctl.commands.inputs import marker_options
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
+from primctl.kinematics.robots import load_robot
 from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
 from primctl.live.netns import in_namespace
 from primctl.sources import MarkerOptions, Recording, open_source
@@ -63,6 +64,7 @@ def cmd_start(args) -> int:
     if args.isolated:
         return _start_isolated(args)
     config = load_config(args.config)
+    robot = load_robot(args.robot) if args.robot else None
     markers = marker_options(args)
     stop = stop_on_signals()
     source = args.source or str(data.recording("86_01"))
@@ -87,7 +89,7 @@ def cmd_start(args) -> int:
     console = Console(quiet=args.quiet)
     view = None
     if not args.no_view:
-        view = LiveView(body or default_body(), port=args.view_port, listening_fd=args.view_fd)
+        view = LiveView(body or default_body(), port=args.view_port, listening_fd=args.view_fd, robot=robot)
         if args.view_fd is None:  # with a socket handed over, the command that made it told the address
             opened = open_in_browser(view.url)
             print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
@@ -95,7 +97,7 @@ def cmd_start(args) -> int:
         summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
                               prefix=args.prefix, console=console, stop=stop, rate=args.rate,
                               kb_path=args.kb, command=command, template=template, view=view,
-                              realtime_priority=args.realtime_priority)
+                              realtime_priority=args.realtime_priority, robot=robot)
         if view is not None and args.linger:
             print(f"live view: still at {view.url} (click a node to play its primitive back); Ctrl-C to stop",
                   flush=True)

@@ -22,7 +22,9 @@ from primctl.live import names
 from primctl.live.engine_process import EngineError, EngineProcess
 from primctl.live.notices import next_text, recognizing_text
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
+from primctl.pipeline.retarget import human_motion, learned_channels, retarget_settings
 from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
+from primctl.mocap import MocapFormatError
 from primctl.sources import LogSource
 
 
@@ -101,9 +103,19 @@ class Console:
             print(text, file=self.stream, flush=True)
 
 
-def engine_settings(recording, config: Config, body=None, rate: float = 120.0):
+def engine_settings(recording, config: Config, body=None, rate: float = 120.0, robot=None):
     """(learner settings, input kind, body) for a recording or, with recording None, a live marker stream of
-    `body` at `rate` Hz."""
+    `body` at `rate` Hz. With `robot`, the learner's input is the robot's learned joints (radians), as `learn
+    --robot` makes them; a joint-angle recording's frames reach the engine as configurations of `body` (the
+    human body model, pipeline.retarget.human_motion's)."""
+    if robot is not None:
+        kind = "joints" if recording is not None and recording.markers is None else "markers"
+        if kind == "markers" and recording is not None and recording.body is not None:
+            body = recording.body
+        rate = recording.frame_rate if recording is not None else rate
+        segmentation = settings_for_channels(learned_channels(robot), rate, config, 1.0,
+                                             recording.name if recording is not None else kind)
+        return learner_settings(None, config, segmentation), kind, body
     if recording is None or recording.markers is not None:
         body = body if recording is None or recording.body is None else recording.body
         rate = recording.frame_rate if recording is not None else rate
@@ -215,13 +227,24 @@ class Session:
     def __init__(self, bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
                  prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None, rate: float = 120.0,
                  kb_path: str | None = None, command: str = "primctl start", template=None, view=None,
-                 realtime_priority: int = 0):
+                 realtime_priority: int = 0, robot=None):
         self.bus_url, self.config, self.recording, self.speed = bus_url, config, recording, speed
+        self.robot = robot
+        # An engine on a robot fed joint angles: they travel as the human body's configurations.
+        layout = recording if recording is not None else template
+        if robot is not None and isinstance(layout, LogSource) and layout.markers is None:
+            raise MocapFormatError(layout.path, None, f"a bus recording of joint frames cannot be retargeted to "
+                                                      f"{robot.name} (it holds a recording's channels, not the "
+                                                      f"human body's pose); replay markers, or the AMC file itself")
+        self.human = (human_motion(layout) if robot is not None and layout is not None and layout.markers is None
+                      else None)
+        if self.human is not None:
+            body = self.human.body
         self.realtime_priority = realtime_priority
         self.prefix, self.stop_requested, self.kb_path, self.command, self.view = prefix, stop, kb_path, command, view
         self.console = console or Console()
         self.settings, self.kind, self.body = engine_settings(recording if recording is not None else template,
-                                                              config, body, rate)
+                                                              config, body, rate, robot)
         self.layout = recording if recording is not None else template
         self.rate = rate
         self.session_id = new_session_id()
@@ -235,7 +258,8 @@ class Session:
 
     # -- what the engine learns from and how it is shown
     def _learned_channels(self):
-        names = (ik_channel_names(self.body.joint_names) if self.kind == "markers"
+        names = (learned_channels(self.robot) if self.robot is not None
+                 else ik_channel_names(self.body.joint_names) if self.kind == "markers"
                  else list(self.layout.channel_names))
         channels = [names[k] for k in self.settings.segmentation.channels]
         rate = (self.layout.frame_rate if self.layout is not None else self.rate) / self.settings.segmentation.downsample
@@ -248,6 +272,7 @@ class Session:
         """Opens the knowledge base, records this session in it; returns the engine configuration lines for the
         state to start from."""
         self.kb = open_knowledge_base(self.kb_path, create=True, shared=True)
+        self.kb.record_robot(self.robot)
         check_compatible(self.kb, self.config)
         channels, rate = self._learned_channels()
         restored = self.kb.restore(self.settings.tree)
@@ -263,8 +288,8 @@ class Session:
                 self.view.start_from(restored)
             self.console.say(f"continuing from {self.kb_path}: {len(restored.tree.nodes) - 1} groups, "
                              f"{restored.next_segment} segments learned before")
-        self.kb.record_input(self._source_label(), channels,
-                             1.0 if self.kind == "markers" else self.config.input.angle_scale, rate)
+        radians = self.kind == "markers" or self.robot is not None
+        self.kb.record_input(self._source_label(), channels, 1.0 if radians else self.config.input.angle_scale, rate)
         self.kb.begin_session(self.command)
         self.kb.begin_file(self._source_label(), self.recording.frames if self.recording is not None else 0)
         return extra
@@ -355,11 +380,12 @@ class Session:
         self._rate_mark = (m.frames, now)
         self.summary.engine_status = m
         if m.state == "running":
-            self.console.say(f"[engine] {m.frames} frames ({self.engine_rate:,.0f}/s), {m.segments} segments, "
+            self.console.say(f"[engine]{' on ' + m.robot if m.robot else ''} {m.frames} frames ({self.engine_rate:,.0f}/s), {m.segments} segments, "
                              f"{m.nodes - 1} groups, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
                              f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
                              f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
                              f"errors {m.handler_errors}, IK failures {m.ik_failures}"
+                             + (f", retargeting unconverged {m.retarget_unconverged}" if m.robot else "")
                              + (f", IK poor fits {m.ik_poor_fits} (last frame: {m.ik_worst_marker} "
                                 f"{m.ik_max_error_mm:.0f} mm off)" if m.ik_poor_fits else "")
                              + (f", segments not learned {m.unlearned_segments + m.learning_errors} (learner behind "
@@ -397,11 +423,11 @@ class Session:
                                self._receiver(kind, [(h, k == 0) for k, h in enumerate(handlers)]))
         if view is None:
             return
-        # The pose: the engine's IK output for markers, the input itself for joint frames. These go to the view
-        # as raw bytes (it decodes the newest only).
-        self.bus.subscribe(self.prefix + (names.JOINTS if self.kind == "markers" else names.JOINTS_IN),
-                           lambda c, d: self._guarded(c, view.joint_frame, d))
-        if self.kind == "markers":
+        # The pose: the robot's on a robot, else the engine's IK output for markers, the input itself for joint
+        # frames. These go to the view as raw bytes (it decodes the newest only).
+        pose = names.ROBOT if self.robot is not None else names.JOINTS if self.kind == "markers" else names.JOINTS_IN
+        self.bus.subscribe(self.prefix + pose, lambda c, d: self._guarded(c, view.joint_frame, d))
+        if self.kind == "markers" and self.robot is None:
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(c, view.marker_frame, d))
 
     def _guarded(self, channel, handler, data) -> None:
@@ -429,21 +455,29 @@ class Session:
         if recording is None:
             self.console.say(f"listening for {self.kind} on {self.prefix}"
                              f"{names.MARKERS if self.kind == 'markers' else names.JOINTS_IN} "
-                             f"({self.bus_url or 'the default LCM URL'}); Ctrl-C to stop")
+                             f"({self.bus_url or 'the default LCM URL'}){self._robot_text()}; Ctrl-C to stop")
             while not self.should_stop():
                 time.sleep(0.05)
             return
         self.console.say(f"replaying {recording.name} ({recording.frames} frames at {recording.frame_rate:g} Hz, "
-                         f"speed {self.speed:g}) as {self.kind} on {self.bus_url or 'the default LCM URL'}")
+                         f"speed {self.speed:g}) as {self.kind} on {self.bus_url or 'the default LCM URL'}"
+                         + self._robot_text())
         if isinstance(recording, LogSource):
             self.summary.frames_sent = replay_log(self.bus, recording.path, self.speed, self.should_stop,
                                                   channels={recording.channel}, session=self.session_id)
         else:
             self.summary.frames_sent = replay(self.bus, recording, self.prefix, self.speed, stop=self.should_stop,
-                                              angle_scale=self.config.input.angle_scale, session=self.session_id)
+                                              angle_scale=self.config.input.angle_scale, session=self.session_id,
+                                              human=self.human)
         deadline = time.monotonic() + 0.5
         while time.monotonic() < deadline and not self.should_stop():
             time.sleep(0.05)
+
+    def _robot_text(self) -> str:
+        if self.robot is None:
+            return ""
+        return (f", retargeted to {self.robot.name} in the engine, learning {self.settings.segmentation.input_width}"
+                f" of its joints")
 
     def _finish_engine(self, timeout: float = 20.0) -> None:
         """Ends the stream in the engine and waits until every state message it published is saved (asking again
@@ -480,11 +514,16 @@ class Session:
 
     def run(self) -> SessionSummary:
         summary, view = self.summary, self.view
-        with tempfile.TemporaryDirectory() as folder:  # the state file the engine starts from
-            text = engine_config_text(self.settings, self.kind, self.bus_url, self.prefix, body=self.body,
+        with tempfile.TemporaryDirectory() as folder:  # the state file the engine starts from (a human model)
+            body = self.body
+            if self.robot is not None:
+                body = model_file(body, folder)
+            rate = self.layout.frame_rate if self.layout is not None else self.rate
+            text = engine_config_text(self.settings, self.kind, self.bus_url, self.prefix, body=body,
                                       session=self.session_id,
                                       input_sessions="own" if self.recording is not None else "any",
-                                      ik=self.config.ik.to_core())
+                                      ik=self.config.ik.to_core(), robot=self.robot,
+                                      retarget=retarget_settings(self.config, rate) if self.robot else None)
             text += "exit_with_parent = true\n"
             if self.realtime_priority:
                 text += f"realtime_priority = {int(self.realtime_priority)}\n"
@@ -544,15 +583,28 @@ class Session:
             self.kb.close()
 
 
+def model_file(body, folder: str):
+    """The body with a URDF file as its source (primd reads the model from a file): its own, or its URDF text
+    written into `folder` (a body made from an ASF skeleton)."""
+    if body.source.lower().endswith(".urdf") and os.path.exists(body.source):
+        return body
+    path = os.path.join(folder, "human.urdf")
+    with open(path, "w", encoding="utf-8") as handle:
+        handle.write(body.urdf)
+    return dataclasses.replace(body, source=path)
+
+
 def run_session(bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
                 prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None,
                 rate: float = 120.0, kb_path: str | None = None, command: str = "primctl start",
-                template=None, view=None, realtime_priority: int = 0) -> SessionSummary:
+                template=None, view=None, realtime_priority: int = 0, robot=None) -> SessionSummary:
     """Starts primd (from the knowledge base's state, if given), replays `recording` into it (or, without one,
     lets it listen until stop() is true), shows the notices, persists every change, shuts the engine down and
     returns what happened (`failure` says why it ended early). Listening to joint frames needs a `template`: a
     recording with the stream's channel layout and rate. `view` (a primctl.view.live.LiveView) is shown
     everything as it happens. `realtime_priority` (1-99, 0: off) runs the engine's receiving thread at that
-    SCHED_FIFO priority (it needs root or CAP_SYS_NICE; primd says when it cannot)."""
+    SCHED_FIFO priority (it needs root or CAP_SYS_NICE; primd says when it cannot). `robot`
+    (kinematics.robots.Robot): the engine retargets every frame to it and learns in its joint space; the
+    knowledge base is a robot knowledge base, as `learn --robot` writes."""
     return Session(bus_url, config, recording, body, speed, prefix, console, stop, rate, kb_path, command,
-                   template, view, realtime_priority).run()
+                   template, view, realtime_priority, robot).run()

@@ -8,6 +8,7 @@ import shutil
 import sys
 
 from primctl import _core
+from primctl.pipeline.retarget import learned_channels
 
 DEFAULT_URL = ""  # LCM's default: udpm://239.255.76.67:7667?ttl=0 on a lab network
 DEFAULT_PREFIX = "PRIMCTL_"
@@ -15,11 +16,14 @@ DEFAULT_PREFIX = "PRIMCTL_"
 
 def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: str = DEFAULT_URL,
                        prefix: str = DEFAULT_PREFIX, body=None, session: int = 0,
-                       input_sessions: str = "any", ik: _core.IkSettings | None = None) -> str:
+                       input_sessions: str = "any", ik: _core.IkSettings | None = None, robot=None,
+                       retarget: _core.RetargetSettings | None = None) -> str:
     """`session`: the id every message of this engine carries (it obeys only commands with it);
     `input_sessions`: "own" learns only from frames of its session (a file the controller replays), "any" also
     from sources outside any session (session 0: a lab's stream, `primctl replay`); `ik`: the marker IK's
-    settings (default: the core's)."""
+    settings (default: the core's). `robot` (kinematics.robots.Robot): the engine retargets each frame's human
+    pose (of `body`, whose source must then be its URDF file) to it and learns its joints (pipeline.retarget.
+    learned_joints, which the settings' segmentation must be made for), with the `retarget` settings."""
     if input_kind not in ("joints", "markers"):
         raise ValueError(f"input must be 'joints' or 'markers', got {input_kind!r}")
     if input_sessions not in ("own", "any"):
@@ -27,15 +31,32 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
     lines = ["# primd configuration, written by primctl", f"lcm_url = {url}", f"channel_prefix = {prefix}",
              f"input = {input_kind}", f"session = {int(session)}", f"input_sessions = {input_sessions}"]
     lines += _core.settings_text(settings).splitlines()  # every field of every table, by the core's field tables
-    if input_kind == "markers":
-        if body is None:
-            raise ValueError("marker input needs the body model")
-        lines += _core.settings_text(ik if ik is not None else _core.IkSettings()).splitlines()
+    if (input_kind == "markers" or robot is not None) and body is None:
+        raise ValueError("marker input and an engine on a robot need the body model")
+    if input_kind == "markers" or robot is not None:
         lines.append(f"model = {body.source}")
+    if robot is not None:
+        lines += robot_config_lines(robot, retarget)
+    if input_kind == "markers":
+        lines += _core.settings_text(ik if ik is not None else _core.IkSettings()).splitlines()
         for m in body.model.markers:
             x, y, z = (repr(float(v)) for v in m.offset)
             lines.append(f"marker = {m.name} {m.link} {x} {y} {z} {float(m.weight)!r}")
     return "\n".join(lines) + "\n"
+
+
+def robot_config_lines(robot, retarget: _core.RetargetSettings | None = None) -> list[str]:
+    """The robot's lines of primd's configuration: its URDF, the joints learned, its retarget map (key bodies,
+    feet) and the [retarget] settings (cpp/primd/engine_node.cpp reads them)."""
+    lines = [f"robot.name = {robot.name}", f"robot.urdf = {robot.urdf_path}",
+             f"robot.joints = {','.join(learned_channels(robot))}"]
+    for b in robot.map.bodies:
+        lines.append(f"robot.body = {b.name} {b.human_link} {b.robot_link} {b.parent or '-'} "
+                     f"{float(b.position_weight)!r} {float(b.orientation_weight)!r} {b.align.name}")
+    for foot in robot.map.feet:
+        lines.append(f"robot.foot = {foot.body} " + " ".join(repr(float(v)) for p in foot.sole for v in p))
+    lines += _core.settings_text(retarget if retarget is not None else _core.RetargetSettings()).splitlines()
+    return lines
 
 
 def primd_executable() -> str:

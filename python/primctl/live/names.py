@@ -9,6 +9,7 @@ DEFAULT_PREFIX = "PRIMCTL_"
 MARKERS = "MARKERS"          # marker_frame_t in
 JOINTS_IN = "JOINTS_IN"      # joint_frame_t in
 JOINTS = "JOINTS"            # joint_frame_t out: the IK solution
+ROBOT = "ROBOT"              # joint_frame_t out: the robot's configuration (an engine learning on a robot)
 SEGMENT = "SEGMENT"          # segment_event_t out
 PRIMITIVE = "PRIMITIVE"      # primitive_event_t out
 TRANSITION = "TRANSITION"    # transition_event_t out

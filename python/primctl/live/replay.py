@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 import primctl_msgs
+from primctl.kinematics.retargeting import quaternions
 from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
 from primctl.live.recorder import decoded_or_none
 from primctl.sources.logs import log_events
@@ -24,12 +25,17 @@ def new_session_id() -> int:
     return secrets.randbits(62) | 1
 
 
-def joint_message(frame: int, utime: int, names, values, session: int = 0) -> bytes:
+def joint_message(frame: int, utime: int, names, values, session: int = 0, base_position=None,
+                  base_orientation=None) -> bytes:
+    """A joint frame; with a base pose (position (3,) metres, quaternion w, x, y, z), a body configuration."""
     msg = primctl_msgs.joint_frame_t()
     msg.utime, msg.session, msg.frame, msg.num_joints = utime, session, frame, len(names)
     msg.names = list(names)
     msg.positions = [float(v) for v in values]
-    msg.base_valid = False
+    msg.base_valid = base_position is not None
+    if base_position is not None:
+        msg.base_position = [float(v) for v in base_position]
+        msg.base_orientation = [float(v) for v in base_orientation]
     return msg.encode()
 
 
@@ -51,17 +57,24 @@ def command_message(command: str, argument: str = "", session: int = 0) -> bytes
 
 
 def replay(bus, recording, prefix: str = DEFAULT_PREFIX, speed: float = 1.0, stop=None, on_frame=None,
-           angle_scale: float = 1.0, limit: int | None = None, session: int = 0) -> int:
+           angle_scale: float = 1.0, limit: int | None = None, session: int = 0, human=None) -> int:
     """Publishes every frame of a sources.Recording; returns the number of frames sent. Joint angles go
     out in radians (file values times angle_scale: pi/180 for AMC and BVH degrees). `stop()` ends it early;
     `on_frame(i)` is called after each frame; `limit` stops after that many frames; the frames carry
-    `session` (0: outside any session)."""
+    `session` (0: outside any session). `human` (pipeline.retarget.HumanMotion of a joint-angle recording): its
+    body's configurations go out instead, by URDF joint with the base pose (what an engine on a robot
+    retargets)."""
     rate = recording.frame_rate
     start = time.monotonic()
     if recording.markers is not None:
         names, channel = recording.body.marker_names, prefix + MARKERS
         frames = recording.markers
         encode = lambda i: marker_message(i, int(i * 1e6 / rate), names, frames[i], session)
+    elif human is not None:
+        names, channel, c = human.body.joint_names, prefix + JOINTS_IN, human.configurations
+        frames, orientations = c.joints, quaternions(c.base_rotations)
+        encode = lambda i: joint_message(i, int(i * 1e6 / rate), names, frames[i], session, c.base_positions[i],
+                                         orientations[i])
     else:
         names, channel = recording.channel_names, prefix + JOINTS_IN
         frames = recording.motion.frames * angle_scale

@@ -62,3 +62,8 @@ def learned_joints(robot: Robot) -> list[int]:
     others, grippers, fingers and mimic joints, stay at rest)."""
     retargeter = robot.retargeter(default_body().model)
     return [j for j in sorted(retargeter.active_joints) if j not in robot.mimics]
+
+
+def learned_channels(robot: Robot) -> list[str]:
+    """The URDF names of the joints a robot knowledge base learns (learned_joints), the learner's channels."""
+    return [robot.joint_names[j] for j in learned_joints(robot)]

@@ -28,6 +28,7 @@ import primctl_msgs
 from primctl.live.notices import next_text, recognizing_text
 from primctl.view import graphs
 from primctl.view.poses import JointFramePoser, model_poses
+from primctl.view.robot_poses import RobotFramePoser, link_pose_data, robot_model_poses, robot_renderer
 from primctl.view.show import animate
 
 NOTICE_BACKLOG = 200
@@ -63,10 +64,14 @@ class _ViewServer(ThreadingHTTPServer):
 
 class LiveView:
     def __init__(self, body, port: int = 8765, host: str = "127.0.0.1", skeleton_fps: float = 12.0,
-                 width: int = 480, height: int = 360, listening_fd: int | None = None):
+                 width: int = 480, height: int = 360, listening_fd: int | None = None, robot=None):
         """Serves on host:port (a free port if it is taken), or on an already listening socket (listening_fd:
-        made by `primctl start --isolated` outside the network namespace the session runs in)."""
+        made by `primctl start --isolated` outside the network namespace the session runs in). With `robot`
+        (kinematics.robots.Robot; an engine learning on it), the poses are the robot's (its joint frames, on
+        ROBOT), drawn on its meshes, their link frames served as /robot.json, and primitives play on it."""
         self.body, self.skeleton_fps, self.size = body, skeleton_fps, (width, height)
+        self.robot = robot
+        self.robot_pose = None    # the newest robot pose drawn (robot_poses.link_pose_data)
         self.learned = graphs.LearnedState()
         self.lock = threading.Lock()
         self.notices = collections.deque(maxlen=NOTICE_BACKLOG)
@@ -197,13 +202,21 @@ class LiveView:
             cached = self._playbacks.get(node)
             if cached is not None and cached[0] is model:
                 return cached[1]
-            poses = model_poses(model, self.channels, self.rate, f"primitive {node}", self.body)
-            pictures, figures = animate(poses, self.body)
+            if self.robot is not None:
+                poses = robot_model_poses(self.robot, model, self.channels, self.rate, f"{self.robot.name} primitive {node}")
+                renderer = robot_renderer(self.robot)
+                try:
+                    pictures, figures = animate(poses, self.body, renderer)
+                finally:
+                    renderer.close()
+            else:
+                poses = model_poses(model, self.channels, self.rate, f"primitive {node}", self.body)
+                pictures, figures = animate(poses, self.body)
             self._playbacks[node] = (model, gif_bytes(pictures, figures["rate"]))
             return self._playbacks[node][1]
 
     def status(self, m, rate: float) -> None:
-        fields = {"state": m.state, "frames": m.frames, "rate": round(rate), "segments": m.segments,
+        fields = {"state": m.state, "robot": m.robot, "frames": m.frames, "rate": round(rate), "segments": m.segments,
                   "groups": max(0, m.nodes - 1), "transitions": m.transitions, "lost": m.missing_frames,
                   "dropped": m.dropped_messages, "ms_per_frame": round(m.mean_step_ms, 3),
                   "view_frames_in": self.counters["frames_in"], "view_frames_drawn": self.counters["frames_drawn"]}
@@ -296,12 +309,13 @@ class LiveView:
         from primctl.view.skeleton import SkeletonRenderer, jpeg_bytes  # OpenGL (OSMesa): on the drawing thread
 
         try:
-            renderer = SkeletonRenderer(self.body, *self.size)
+            renderer = (robot_renderer(self.robot, width=self.size[0], height=self.size[1]) if self.robot is not None
+                        else SkeletonRenderer(self.body, *self.size))
         except Exception as error:
             self.error = f"the skeleton view is off: {error}"
             self._notice("error", self.error, None)
             return
-        poser = JointFramePoser(self.body)
+        poser = RobotFramePoser(self.robot) if self.robot is not None else JointFramePoser(self.body)
         try:
             while self._running:
                 if not self._frame_ready.wait(timeout=0.5):
@@ -314,17 +328,21 @@ class LiveView:
                 base = (m.base_position, m.base_orientation) if m.base_valid else (None, None)
                 frames = poser.link_frames(m.names, m.positions, *base)
                 markers = None
-                if self._markers is not None:
+                if self.robot is not None:
+                    self.robot_pose = link_pose_data(self.robot, frames, m.frame)
+                elif self._markers is not None:
                     mk = primctl_msgs.marker_frame_t.decode(self._markers)
                     markers = np.array(mk.positions, dtype=float)
                     markers[~np.array(mk.valid, dtype=bool)] = np.nan
-                picture = renderer.render(frames, markers, caption=f"frame {m.frame}")
+                picture = renderer.render(frames, markers, caption=f"frame {m.frame}"
+                                          + (f" on {self.robot.name}" if self.robot is not None else ""))
                 self.drawings["skeleton.jpg"] = jpeg_bytes(picture)
                 self.last_picture = picture  # /skeleton.png encodes it on request (a lossless snapshot)
                 self.counters["draw_seconds"] += time.perf_counter() - started
                 self.counters["frames_drawn"] += 1
                 self.versions["skeleton"] += 1
-                self._broadcast("skeleton", {"version": self.versions["skeleton"], "frame": m.frame})
+                self._broadcast("skeleton", {"version": self.versions["skeleton"], "frame": m.frame,
+                                             "robot": self.robot.name if self.robot is not None else None})
                 pause = 1.0 / self.skeleton_fps - (time.perf_counter() - started)
                 if pause > 0:
                     time.sleep(pause)
@@ -358,6 +376,11 @@ def _handler(view: LiveView):
                 return self._send(page, "text/html; charset=utf-8")
             if path == "/events":
                 return self._events()
+            if path == "/robot.json":
+                if view.robot_pose is None:
+                    return self.send_error(HTTPStatus.NOT_FOUND, "no robot pose drawn yet (the engine is not on a "
+                                                                 "robot, or no frame came yet)")
+                return self._send(json.dumps(view.robot_pose).encode(), "application/json")
             if path == "/status.json":
                 return self._send(json.dumps({**view.status_fields, **view.rates(), "error": view.error}).encode(),
                                   "application/json")

@@ -13,6 +13,7 @@ from primctl.kb.generation import generate_primitive
 from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.body import Body, Configurations, channel_configurations, default_body, forward, \
     motion_configurations
+from primctl.kinematics.rotations import quaternion_rotation
 from primctl.mocap import read_asf
 from primctl.sources import MarkerOptions, Recording
 
@@ -124,10 +125,14 @@ def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
                         where=str(kb_path))
 
 
+def generated_frames(model) -> np.ndarray:
+    """(T, channels) the motion an HMM generates (deterministic, the default smoothing)."""
+    return np.asarray(_core.hmm_generate(model, _core.GenerationSettings()))
+
+
 def model_poses(model, channels, rate: float, label: str, body: Body | None = None) -> Poses:
     """The motion generated from an HMM (values in radians by channel) on the body."""
-    frames = np.asarray(_core.hmm_generate(model, _core.GenerationSettings()))
-    return motion_poses(channels, frames, rate, label, body)
+    return motion_poses(channels, generated_frames(model), rate, label, body)
 
 
 def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: Body | None = None,
@@ -153,10 +158,7 @@ class JointFramePoser:
         names = [n if "." in n else n.replace("_", ".", 1) for n in names]
         c = channel_configurations(names, np.asarray(positions, float)[None, :], self.body, self.skeleton)
         if base_position is not None:
-            w, x, y, z = base_orientation
-            rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+            rotation = quaternion_rotation(base_orientation)
             c = Configurations(np.asarray(base_position, float)[None, :], rotation[None], c.joints)
         elif self.height is None:
             self.height = on_floor(c, self.body).base_positions[0, 1]  # root-less input: stand it on the floor once

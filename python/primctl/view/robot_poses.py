@@ -10,10 +10,11 @@ from primctl.kb.generation import generate_primitive
 from primctl.kinematics.body import Body, Configurations
 from primctl.kinematics.retargeting import retarget_configurations, within_limits
 from primctl.kinematics.robots import Robot
+from primctl.kinematics.rotations import quaternion_rotation
 from primctl.pipeline.retarget import human_motion
 from primctl.sources import MarkerOptions, Recording
 from primctl.view.meshes import link_meshes
-from primctl.view.poses import Poses, _check_frame, parse_frame_spec
+from primctl.view.poses import Poses, _check_frame, generated_frames, parse_frame_spec
 
 # The CMU body's standing height, which the renderer's camera distance is made for.
 HUMAN_HEIGHT = 1.75
@@ -79,6 +80,12 @@ def robot_primitive_poses(kb_path, primitive: int, robot: Robot) -> Poses:
     return robot_motion_poses(robot, joints, motion.rate, f"{robot.name} primitive {primitive}")
 
 
+def robot_model_poses(robot: Robot, model, channels, rate: float, label: str) -> Poses:
+    """A group HMM's generated motion (the live view's playback) of a robot's learned joints (channels, radians),
+    within the robot's limits."""
+    return robot_motion_poses(robot, within_limits(robot, channels, generated_frames(model), rate), rate, label)
+
+
 def robot_recording_pose(spec: str, robot: Robot, body: Body | None = None,
                          markers: MarkerOptions | None = None) -> Poses:
     """FILE@FRAME of an AMC or C3D recording retargeted to the robot (from LEAD_IN frames before it); a C3D file
@@ -96,3 +103,35 @@ def robot_recording_pose(spec: str, robot: Robot, body: Body | None = None,
                                f"{robot.name}", motion.base_positions[-1:], motion.base_rotations[-1:])
     poses.notes = recording.marker_lines() if recording.markers is not None else []
     return poses
+
+
+class RobotFramePoser:
+    """Live joint frames of a robot (primctl_msgs.joint_frame_t on ROBOT: its URDF joints by name, radians, the
+    base pose) to its link frames (z-up world), mimic joints following their masters."""
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        self.index = {name: j for j, name in enumerate(robot.joint_names)}
+        self.rest = np.clip(np.zeros(len(self.index)), robot.lower_limits, robot.upper_limits)
+
+    def link_frames(self, names, positions, base_position, base_orientation) -> np.ndarray:
+        joints = self.rest.copy()
+        for name, value in zip(names, positions):
+            j = self.index.get(name)
+            if j is None:
+                raise ValueError(f"a robot frame names joint '{name}', which {self.robot.name} does not have")
+            joints[j] = value
+        frames, _ = _core.forward_kinematics(self.robot.model, np.asarray(base_position, float)[None],
+                                             quaternion_rotation(base_orientation)[None],
+                                             self.robot.with_mimics(joints[None]))
+        return frames[0]
+
+
+def link_pose_data(robot: Robot, frames: np.ndarray, frame: int) -> dict:
+    """What the live view serves of a robot pose (/robot.json): each link's origin and rotation (z-up world,
+    metres) and its parent link (-1 for the root): its skeleton."""
+    return {"robot": robot.name, "frame": int(frame), "links": list(robot.model.link_names),
+            "parents": [int(robot.model.parent_link(k)) for k in range(len(robot.model.link_names))],
+            "positions": np.round(frames[:, :3, 3], 5).tolist(),
+            "rotations": np.round(frames[:, :3, :3], 5).tolist()}
+

@@ -26,6 +26,8 @@ public:
     // The body's pose after the last frame (valid once a frame was solved).
     const kinematics::Configuration& configuration() const { return state_; }
     bool tracking() const { return tracking_; }
+    // The last track() solved its frame (frame() holds its joint angles).
+    bool solved() const { return solved_; }
     // After track(): each marker's distance to the model's (metres), NaN for those not used.
     const Vector& marker_errors() const { return ik_.marker_errors(); }
 
