@@ -9,6 +9,7 @@
 #include "primctl/engine/marker_learner.hpp"
 #include "primctl/engine/snapshot.hpp"
 #include "primctl/kinematics/calibration.hpp"
+#include "primctl/kinematics/retarget.hpp"
 #include "settings_binding.hpp"
 
 namespace py = pybind11;
@@ -32,7 +33,7 @@ void bind_setting_tables(py::module_& m) {
             }());
             return out;
         },
-        "The core's allowed ranges, {'segmentation' | 'tree' | 'recognition' | 'learner' | 'generation' | 'ik' | 'calibration': {setting: SettingRange}}: "
+        "The core's allowed ranges, {'segmentation' | 'tree' | 'recognition' | 'learner' | 'generation' | 'ik' | 'calibration' | 'retarget': {setting: SettingRange}}: "
         "the settings structs refuse values outside them (primctl::Error naming the setting, value and range).");
     (m.def("settings_text", [](const Settings& settings) { return settings_text(settings); }, py::arg("settings"),
            "The settings as primd's configuration file takes them: one '<table>.<name> = <value>' line per field."),
@@ -55,7 +56,7 @@ void bind_engine(py::module_& m) {
     bindings::bind_settings<LearnerSettings>(m, "LearnerSettings", "Settings of the learner (see learner.hpp).");
     bind_setting_tables<segmentation::SegmenterSettings, clustering::TreeSettings, RecognitionSettings,
                         LearnerSettings, hmm::GenerationSettings, kinematics::IkSettings,
-                        kinematics::CalibrationSettings>(m);
+                        kinematics::CalibrationSettings, kinematics::RetargetSettings>(m);
 
     py::enum_<EventKind>(m, "EventKind")
         .value("segment", EventKind::kSegment)

@@ -89,7 +89,8 @@ def session_report(summary: SessionSummary, kb_path: str | None) -> str:
             f"engine exit {summary.engine_exit}"
             + (f"; {summary.undecodable} undecodable and {summary.foreign} foreign messages ignored"
                if summary.undecodable or summary.foreign else "")
-            + (f"; {summary.saved_segments} segments saved in {kb_path}" if kb_path else ""))
+            + (f"; {summary.saved_segments} segments saved in {kb_path}" if kb_path else "")
+            + (f"; learned in robot {status.robot}'s joint space" if status is not None and status.robot else ""))
 
 
 class Console:
