@@ -28,7 +28,8 @@ import primctl_msgs
 from primctl.live.notices import next_text, recognizing_text
 from primctl.view import graphs
 from primctl.view.poses import JointFramePoser, model_poses
-from primctl.view.robot_poses import RobotFramePoser, link_pose_data, robot_model_poses, robot_renderer
+from primctl.view.robot_poses import LIVE_MERGE_DIGITS, RobotFramePoser, link_pose_data, robot_model_poses, \
+    robot_renderer
 from primctl.view.show import animate
 
 NOTICE_BACKLOG = 200
@@ -204,7 +205,7 @@ class LiveView:
                 return cached[1]
             if self.robot is not None:
                 poses = robot_model_poses(self.robot, model, self.channels, self.rate, f"{self.robot.name} primitive {node}")
-                renderer = robot_renderer(self.robot)
+                renderer = robot_renderer(self.robot, LIVE_MERGE_DIGITS)
                 try:
                     pictures, figures = animate(poses, self.body, renderer)
                 finally:
@@ -309,7 +310,8 @@ class LiveView:
         from primctl.view.skeleton import SkeletonRenderer, jpeg_bytes  # OpenGL (OSMesa): on the drawing thread
 
         try:
-            renderer = (robot_renderer(self.robot, width=self.size[0], height=self.size[1]) if self.robot is not None
+            renderer = (robot_renderer(self.robot, LIVE_MERGE_DIGITS, width=self.size[0],
+                                       height=self.size[1], supersample=1) if self.robot is not None
                         else SkeletonRenderer(self.body, *self.size))
         except Exception as error:
             self.error = f"the skeleton view is off: {error}"

@@ -46,15 +46,23 @@ def _mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
     return vertices, faces
 
 
-def link_meshes(visuals, default_color=(0.75, 0.76, 0.80)) -> list[LinkMesh]:
+def link_meshes(visuals, default_color=(0.75, 0.76, 0.80), merge_digits: int | None = None) -> list[LinkMesh]:
     """The meshes of robot visuals (primctl.kinematics.robots.MeshVisual), placed in their link frames with
-    per-vertex normals (faces flattened, so that edges stay sharp)."""
+    per-vertex normals (faces flattened, so that edges stay sharp). merge_digits: simplified for drawing many
+    poses a second (the live view), vertices merged where they agree to that many decimals of a metre (2: a 1 cm
+    grid, trimesh's merge_vertices) and the faces that collapsed dropped (the G1's 290,000 triangles become
+    34,000, TALOS's 159,000 75,000)."""
     out = []
     for visual in visuals:
         vertices, faces = _mesh_file(visual.path)
+        placed = (vertices * visual.scale) @ visual.origin[:3, :3].T + visual.origin[:3, 3]
+        if merge_digits is not None and len(faces):
+            mesh = trimesh.Trimesh(placed, faces, process=False)
+            mesh.merge_vertices(digits_vertex=merge_digits)
+            mesh.update_faces(mesh.nondegenerate_faces())
+            placed, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int32)
         if len(faces) == 0:
             continue
-        placed = (vertices * visual.scale) @ visual.origin[:3, :3].T + visual.origin[:3, 3]
         corners = placed[faces]                                # (F, 3, 3)
         normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
         length = np.linalg.norm(normal, axis=1, keepdims=True)

@@ -34,16 +34,22 @@ def _rest_frames(robot: Robot) -> np.ndarray:
     return frames[0]
 
 
-def robot_renderer(robot: Robot, **options):
-    """A SkeletonRenderer drawing the robot's visual meshes, its camera set for the robot's size."""
+# The live view's meshes: merged on a 1 cm grid (view.meshes.link_meshes), and drawn without supersampling, for
+# several poses a second (TALOS: 450 ms a pose in full, 80 ms so; the G1 320 ms and 35 ms; the human body 65 ms).
+LIVE_MERGE_DIGITS = 2
+
+
+def robot_renderer(robot: Robot, merge_digits: int | None = None, **options):
+    """A SkeletonRenderer drawing the robot's visual meshes (simplified with merge_digits, see link_meshes), its
+    camera set for the robot's size."""
     from primctl.view.skeleton import SkeletonRenderer, z_up_view  # OpenGL (OSMesa): imported by pictures only
 
     size = robot_height(robot) / HUMAN_HEIGHT
     body = Body(model=robot.model, source=robot.urdf_path, urdf="")
     options.setdefault("distance", 3.2 * size)
     options.setdefault("aim_height", 0.9 * size)
-    return SkeletonRenderer(body, meshes=link_meshes(robot.visuals()), world=z_up_view(robot_heading(robot)),
-                            **options)
+    return SkeletonRenderer(body, meshes=link_meshes(robot.visuals(), merge_digits=merge_digits),
+                            world=z_up_view(robot_heading(robot)), **options)
 
 
 def robot_heading(robot: Robot) -> float:
