@@ -9,7 +9,11 @@ Runs itself inside a private network namespace (UDP multicast never leaves it), 
    decision came (in stream time);
 2. feeds --minutes of joint-angle stream (the dev recordings looped) at --speed times real time and samples the
    engine's resident memory, which must not grow with the stream's length; counts the input frames the engine
-   lost (sent, not learned from) and compares its tree's size with the same stream learned offline.
+   lost (sent, not learned from) and compares its tree's size with the same stream learned offline;
+3. with --robot R: the walking and the exercise takes (86_01, 13_29) sent as joint frames at --robot-speed times
+   real time to an engine learning on the human body and to one retargeting every frame to R in the engine and
+   learning its joints (primctl start --robot): frames processed and lost, the engine's time per frame, the
+   frame rate it could sustain (1 / that time) and the ratio robot / human.
 
 PRIMCTL_PRIMD=path runs another primd (e.g. an older build, for a before/after comparison).
 """
@@ -244,6 +248,90 @@ def offline_nodes(motions, frames, total, rate):
     return nodes
 
 
+def robot_throughput(robot_name: str, speed: float) -> list[dict]:
+    """The same takes through an engine on the human body and one on the robot (section 3 of the docstring)."""
+    import lcm
+    import numpy as np
+
+    import primctl_msgs
+    from primctl import data
+    from primctl.config import Config
+    from primctl.kinematics.retargeting import quaternions
+    from primctl.kinematics.robots import load_robot
+    from primctl.live.controller import engine_settings, model_file
+    from primctl.live.engine_config import engine_config_text
+    from primctl.live.engine_process import EngineProcess
+    from primctl.live.replay import command_message, joint_message
+    from primctl.pipeline.retarget import human_motion, retarget_settings
+    from primctl.sources import MarkerOptions, Recording
+
+    config = Config()
+    robot = load_robot(robot_name)
+    takes = [Recording(data.recording(name), MarkerOptions()) for name in ("86_01", "13_29")]
+    rate = takes[0].frame_rate
+    results = []
+    for on_robot in (False, True):
+        payloads, frame = [], 0
+        for take in takes:
+            if on_robot:
+                human = human_motion(take)
+                c = human.configurations
+                q = quaternions(c.base_rotations)
+                payloads += [joint_message(frame + i, 0, human.body.joint_names, c.joints[i], 0, c.base_positions[i],
+                                           q[i]) for i in range(len(c.joints))]
+            else:
+                values = take.motion.frames * config.input.angle_scale
+                payloads += [joint_message(frame + i, 0, take.channel_names, values[i]) for i in range(len(values))]
+            frame += take.frames
+        settings, kind, body = engine_settings(takes[0], config, human.body if on_robot else None, rate,
+                                               robot if on_robot else None)
+        with tempfile.TemporaryDirectory() as folder:
+            text = engine_config_text(settings, kind, URL, body=model_file(body, folder) if on_robot else None,
+                                      robot=robot if on_robot else None,
+                                      retarget=retarget_settings(config, rate) if on_robot else None)
+            engine = EngineProcess(text + "".join(f"{line}\n" for line in EXTRA_CONFIG))
+            time.sleep(0.5)
+            bus = lcm.LCM(URL)
+            last = {}
+            bus.subscribe(PREFIX + bus_names.STATUS, lambda c, d: last.update(
+                status=primctl_msgs.engine_status_t.decode(d)))
+            running = [True]
+            listener = threading.Thread(target=lambda: [bus.handle_timeout(20) for _ in iter(lambda: running[0], False)],
+                                        daemon=True)
+            listener.start()
+            begin = time.perf_counter()
+            for i, payload in enumerate(payloads):
+                bus.publish(PREFIX + bus_names.JOINTS_IN, payload)
+                delay = begin + (i + 1) / (rate * speed) - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+            wall = time.perf_counter() - begin
+            time.sleep(1.0)
+            bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.PING))
+            time.sleep(0.5)
+            running[0] = False
+            listener.join()
+            engine.terminate()
+        m = last["status"]
+        results.append({"robot": m.robot or "(human body)", "sent": len(payloads), "frames": m.frames,
+                        "lost": m.missing_frames, "rejected": m.rejected_frames, "segments": m.segments,
+                        "mean_ms": m.mean_step_ms, "max_ms": m.max_step_ms, "wall": wall,
+                        "unconverged": m.retarget_unconverged})
+    return results
+
+
+def print_robot(results, speed: float) -> None:
+    print(f"robot: {results[0]['sent']} joint frames (86_01, 13_29) at {speed:g}x real time into an engine on the "
+          f"human body and one retargeting to {results[1]['robot']}:")
+    for r in results:
+        print(f"  {r['robot']}: {r['frames']} processed, {r['lost']} lost, {r['rejected']} rejected, {r['segments']} "
+              f"segments; engine {r['mean_ms']:.3f} ms per frame (max {r['max_ms']:.2f}), so at most "
+              f"{1e3 / max(r['mean_ms'], 1e-9):,.0f} frames/s; sent in {r['wall']:.1f} s"
+              + (f"; retargeting unconverged on {r['unconverged']} frames" if r is results[1] else ""))
+    print(f"  time per frame, robot / human body: {results[1]['mean_ms'] / max(results[0]['mean_ms'], 1e-9):.2f}",
+          flush=True)
+
+
 def print_latency(result) -> None:
     print(f"latency, {result['frames']} marker frames at 200 Hz in real time (34 markers, IK + learning):")
     j, d = result["joint_ms"], result["decision_ms"]
@@ -265,6 +353,9 @@ def main() -> None:
     parser.add_argument("--speed", type=float, default=20.0, help="soak speed (times real time)")
     parser.add_argument("--input-queue", type=int, help="primd's lcm.input_queue (input messages LCM holds)")
     parser.add_argument("--realtime-priority", type=int, help="primd's realtime_priority (SCHED_FIFO, 1-99)")
+    parser.add_argument("--robot", help="also compare an engine on this robot (talos, romeo, icub, g1) with one on "
+                                        "the human body")
+    parser.add_argument("--robot-speed", type=float, default=8.0, help="--robot: speed of the takes (times real time)")
     parser.add_argument("--skip-latency", action="store_true", help="the soak only")
     parser.add_argument("--skip-soak", action="store_true", help="the latency only")
     parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
@@ -288,9 +379,12 @@ def main() -> None:
                    "--speed", str(args.speed)] + (["--skip-latency"] if args.skip_latency else []) + (
                    ["--skip-soak"] if args.skip_soak else []) + (
                    ["--input-queue", str(args.input_queue)] if args.input_queue is not None else []) + (
-                   ["--realtime-priority", str(args.realtime_priority)] if args.realtime_priority is not None else [])
+                   ["--realtime-priority", str(args.realtime_priority)] if args.realtime_priority is not None else []) + (
+                   ["--robot", args.robot, "--robot-speed", str(args.robot_speed)] if args.robot else [])
         from primctl.live.netns import in_namespace
         sys.exit(subprocess.call(in_namespace(command)))
+    if args.robot:
+        print_robot(robot_throughput(args.robot, args.robot_speed), args.robot_speed)
     if not args.skip_latency:
         print_latency(latency())
     if args.skip_soak:
