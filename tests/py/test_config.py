@@ -268,6 +268,39 @@ def test_every_field_of_a_toml_file_arrives_unchanged_in_the_engine_primd_runs(t
         assert got != fields[key]["default"], key
 
 
+def test_every_retarget_field_arrives_in_an_engine_on_a_robot(tmp_path):
+    # TOML [retarget] -> Config -> the settings `primctl start --robot` gives primd -> primd's reader -> printed
+    # back: every field, none left at its default, frame_rate the recording's.
+    from primctl import data
+    from primctl.config import _TABLES
+    from primctl.kinematics.robots import load_robot
+    from primctl.live.controller import engine_settings, model_file
+    from primctl.live.engine_config import engine_config_text
+    from primctl.pipeline.retarget import human_motion, learned_channels, retarget_settings
+    from primctl.sources import MarkerOptions, Recording
+
+    values = {f"retarget.{f.name}": _other_value(f) for f in dataclasses.fields(_TABLES["retarget"])
+              if f.name != "frame_rate"}
+    path = tmp_path / "retarget.toml"
+    path.write_text("[retarget]\n" + "".join(f"{key.split('.')[1]} = {value!r}\n" for key, value in values.items()))
+    config = load_config(path)
+    g1 = load_robot("g1")
+    recording = Recording(data.recording("86_01"), MarkerOptions())
+    settings, kind, body = engine_settings(recording, config, human_motion(recording).body, robot=g1)
+    assert kind == "joints" and settings.segmentation.input_width == len(learned_channels(g1))
+    text = engine_config_text(settings, kind, body=model_file(body, str(tmp_path)), robot=g1,
+                              retarget=retarget_settings(config, recording.frame_rate))
+    result = _primd_settings(text, tmp_path)
+    assert result.returncode == 0, result.stderr
+    printed = dict(line.split(" = ", 1) for line in result.stdout.splitlines())
+    fields = dict(_walk(_core.RetargetSettings))
+    assert [key for key in printed if key.startswith("retarget.")] == list(fields)
+    assert _parsed(printed["retarget.frame_rate"], "float") == recording.frame_rate
+    for key, expected in values.items():
+        got = _parsed(printed[key], fields[key]["type"])
+        assert got == expected and type(got) is type(expected) and got != fields[key]["default"], key
+
+
 def test_primd_reads_every_field_it_is_given(tmp_path):
     # Without one of its lines primd refuses the configuration, naming the setting (lists may be left out: empty).
     from primctl.live.engine_config import engine_config_text

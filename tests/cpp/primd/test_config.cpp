@@ -1,6 +1,7 @@
 // primd's configuration reader (cpp/primd/config.cpp): every field of the learner's settings read back from the
 // text the controller writes (primctl::settings_text), and a bad or missing one refused by name.
 #include "config.hpp"
+#include "engine_node.hpp"
 
 #include <gtest/gtest.h>
 
@@ -136,4 +137,60 @@ TEST(PrimdConfig, TheLearnerRunsWithWhatTheFileSays) {
             "max_exemplars (3) must be >= min_group_size (" + std::to_string(s.tree.min_group_size) + ")";
         EXPECT_EQ(e.what(), expected);
     }
+}
+
+// An engine on a robot (primctl start --robot): its retarget map, the joints it learns and the [retarget]
+// table, as engine_config.py's robot_config_lines writes them.
+namespace {
+std::string robot_text(const std::string& extra) {
+    primctl::engine::LearnerSettings learner;
+    learner.segmentation.input_width = 2;
+    primctl::kinematics::RetargetSettings retarget;
+    retarget.planted_weight = 7.5;
+    return "input = joints\nmodel = human.urdf\n" + primctl::settings_text(learner) + primctl::settings_text(retarget) +
+           "robot.name = biped\nrobot.urdf = biped.urdf\nrobot.joints = lknee,rknee\n"
+           "robot.body = pelvis pelvis base - 2.0 1.0 auto\n"
+           "robot.body = left_hand lhand lhand_link left_forearm 1.0 0.1 parent\n"
+           "robot.foot = left_foot -0.05 0.04 -0.08 0.12 -0.04 -0.08\n" + extra;
+}
+
+std::string robot_refusal(const std::string& extra) {
+    try {
+        primd::node_settings(config_of(robot_text(extra)));
+    } catch (const primctl::Error& e) {
+        return e.what();
+    }
+    return "";
+}
+}  // namespace
+
+TEST(PrimdConfig, ReadsARobotsMapJointsAndRetargetSettings) {
+    const primd::EngineNodeSettings s = primd::node_settings(config_of(robot_text("")));
+    EXPECT_EQ(s.model_file, "human.urdf");  // joint input on a robot: the human body model's frames
+    const primd::RobotSettings& r = s.robot;
+    EXPECT_EQ(r.name, "biped");
+    EXPECT_EQ(r.urdf_file, "biped.urdf");
+    EXPECT_EQ(r.learned_joints, (std::vector<std::string>{"lknee", "rknee"}));
+    ASSERT_EQ(r.map.bodies.size(), 2u);
+    EXPECT_EQ(r.map.bodies[0].parent, "");
+    EXPECT_EQ(r.map.bodies[0].robot_link, "base");
+    EXPECT_EQ(r.map.bodies[1].parent, "left_forearm");
+    EXPECT_EQ(r.map.bodies[1].align, primctl::kinematics::KeyBody::Align::kParent);
+    EXPECT_DOUBLE_EQ(r.map.bodies[1].orientation_weight, 0.1);
+    ASSERT_EQ(r.map.feet.size(), 1u);
+    ASSERT_EQ(r.map.feet[0].sole.size(), 2u);
+    EXPECT_DOUBLE_EQ(r.map.feet[0].sole[1].x(), 0.12);
+    EXPECT_DOUBLE_EQ(r.retarget.planted_weight, 7.5);
+}
+
+TEST(PrimdConfig, ABrokenRobotLineIsRefusedQuotingIt) {
+    EXPECT_NE(robot_refusal("robot.body = hand lhand\n").find("robot.body line 'hand lhand' is not 'name human_link"),
+              std::string::npos);
+    EXPECT_NE(robot_refusal("robot.body = a b c - 1 0 sideways\n").find("align must be auto, bone, parent or rest, got "
+                                                                         "'sideways'"),
+              std::string::npos);
+    EXPECT_NE(robot_refusal("robot.foot = right_foot 0.1 x 0\n").find("robot.foot line 'right_foot 0.1 x 0' is not"),
+              std::string::npos);
+    EXPECT_NE(robot_refusal("retarget.max_iterations = 0\n").find("max_iterations = 0 is out of range"),
+              std::string::npos);
 }
