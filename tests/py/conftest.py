@@ -26,6 +26,28 @@ def run_primctl(*args, cwd=None, check=True):
     return result
 
 
+def listen_and_replay(cwd, listen, replay, settle: float = 3.0, timeout: float = 300.0):
+    """Inside a private network namespace (the caller checks it can make one): `primctl start --source lcm
+    LISTEN...` in the background, `primctl replay REPLAY...` once it listens, then Ctrl-C to the listener. The
+    result's stdout is replay's, "listener exit N", then the listener's output (stdout and stderr)."""
+    from primctl.live.netns import in_namespace
+
+    primctl = f"{sys.executable} -m primctl.cli"
+    script = f"""
+{primctl} start --source lcm {' '.join(map(str, listen))} > listen.out 2>&1 &
+LISTENER=$!
+sleep {settle}
+{primctl} replay {' '.join(map(str, replay))}
+sleep 2
+kill -INT $LISTENER
+wait $LISTENER
+echo "listener exit $?"
+cat listen.out
+"""
+    return subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True, text=True, timeout=timeout,
+                          cwd=cwd)
+
+
 def pytest_collection_modifyitems(config, items):
     """The slow tests first, so that with -n 2 the others run beside them instead of after them."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)

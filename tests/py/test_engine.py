@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import listen_and_replay
 from primctl.live.netns import in_namespace
 
 HELPER = Path(__file__).parent / "helpers" / "engine_roundtrip.py"
@@ -227,18 +228,8 @@ def test_start_listens_to_joint_frames_laid_out_like_a_recording(tmp_path):
         pytest.skip("needs root and unshare to make a private network namespace")
     url = "udpm://239.255.76.67:7667?ttl=0"
     take = data.recording("13_30")
-    script = f"""
-{sys.executable} -m primctl.cli start --source lcm --joints-like {take} --url '{url}' --quiet > listen.out &
-LISTENER=$!
-sleep 2
-{sys.executable} -m primctl.cli replay {take} --url '{url}' --speed 0
-sleep 2
-kill -INT $LISTENER
-wait $LISTENER
-cat listen.out
-"""
-    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True,
-                            text=True, timeout=240, cwd=tmp_path)
+    result = listen_and_replay(tmp_path, ["--joints-like", take, "--url", f"'{url}'", "--quiet"],
+                               [take, "--url", f"'{url}'", "--speed", 0], settle=2, timeout=240)
     assert result.returncode == 0, result.stdout + result.stderr
     summary = [l for l in result.stdout.splitlines() if l.startswith("session:")][0]
     processed = int(summary.split(" processed")[0].split()[-1])

@@ -16,7 +16,7 @@ import urllib.request
 import numpy as np
 import pytest
 
-from conftest import run_primctl
+from conftest import listen_and_replay, run_primctl
 from primctl import data
 from primctl.live.netns import TEST_URL, in_namespace
 
@@ -89,21 +89,9 @@ def test_start_on_a_robot_retargets_in_the_engine_and_learns_what_learn_robot_le
 def test_replay_on_a_robot_feeds_a_listening_engine_the_human_body(offline_kb, tmp_path):
     _needs_namespace()
     take = data.recording(TAKE)
-    python = sys.executable
-    script = f"""
-{python} -m primctl.cli start --source lcm --robot {ROBOT} --joints-like {take} --url '{TEST_URL}' --kb live.sqlite \
-    --no-view > listen.out 2>&1 &
-LISTENER=$!
-sleep 3
-{python} -m primctl.cli replay {take} --robot {ROBOT} --url '{TEST_URL}' --speed 4
-sleep 3
-kill -INT $LISTENER
-wait $LISTENER
-echo "listener exit $?"
-cat listen.out
-"""
-    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True, text=True, timeout=300,
-                            cwd=tmp_path)
+    result = listen_and_replay(tmp_path, ["--robot", ROBOT, "--joints-like", take, "--url", f"'{TEST_URL}'", "--kb",
+                                          "live.sqlite", "--no-view"],
+                               [take, "--robot", ROBOT, "--url", f"'{TEST_URL}'", "--speed", 4])
     assert result.returncode == 0, result.stdout + result.stderr
     assert "the human body's configurations" in result.stderr and "listener exit 0" in result.stdout
     summary = [line for line in result.stdout.splitlines() if line.startswith("session:")][0]
@@ -116,19 +104,8 @@ def test_an_engine_on_a_robot_refuses_a_joint_frame_without_the_base_pose_and_go
     # A source's own joint channels (replay without --robot) are not the human body's pose: each frame is
     # rejected, counted, and said.
     take = data.recording(TAKE)
-    script = f"""
-{sys.executable} -m primctl.cli start --source lcm --robot {ROBOT} --joints-like {take} --url '{TEST_URL}' \
-    --no-view > listen.out 2>&1 &
-LISTENER=$!
-sleep 3
-{sys.executable} -m primctl.cli replay {take} --url '{TEST_URL}' --speed 0
-sleep 2
-kill -INT $LISTENER
-wait $LISTENER
-cat listen.out
-"""
-    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True, text=True, timeout=300,
-                            cwd=tmp_path)
+    result = listen_and_replay(tmp_path, ["--robot", ROBOT, "--joints-like", take, "--url", f"'{TEST_URL}'",
+                                          "--no-view"], [take, "--url", f"'{TEST_URL}'", "--speed", 0])
     assert result.returncode == 0, result.stdout + result.stderr
     summary = [line for line in result.stdout.splitlines() if line.startswith("session:")][0]
     assert "0 processed" in summary and "2465 rejected" in summary, result.stdout
