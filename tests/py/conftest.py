@@ -26,17 +26,18 @@ def run_primctl(*args, cwd=None, check=True):
     return result
 
 
-def listen_and_replay(cwd, listen, replay, settle: float = 3.0, timeout: float = 300.0):
+def listen_and_replay(cwd, listen, replay, timeout: float = 300.0):
     """Inside a private network namespace (the caller checks it can make one): `primctl start --source lcm
-    LISTEN...` in the background, `primctl replay REPLAY...` once it listens, then Ctrl-C to the listener. The
-    result's stdout is replay's, "listener exit N", then the listener's output (stdout and stderr)."""
+    LISTEN...` in the background, `primctl replay REPLAY...` once it says it listens (its engine is up: not
+    with --quiet, which hides that), then Ctrl-C to the listener. The result's stdout is replay's, "listener exit N", then the listener's output
+    (stdout and stderr)."""
     from primctl.live.netns import in_namespace
 
     primctl = f"{sys.executable} -m primctl.cli"
     script = f"""
 {primctl} start --source lcm {' '.join(map(str, listen))} > listen.out 2>&1 &
 LISTENER=$!
-sleep {settle}
+for i in $(seq 600); do grep -q "listening for" listen.out && break; sleep 0.1; done
 {primctl} replay {' '.join(map(str, replay))}
 sleep 2
 kill -INT $LISTENER

@@ -228,8 +228,8 @@ def test_start_listens_to_joint_frames_laid_out_like_a_recording(tmp_path):
         pytest.skip("needs root and unshare to make a private network namespace")
     url = "udpm://239.255.76.67:7667?ttl=0"
     take = data.recording("13_30")
-    result = listen_and_replay(tmp_path, ["--joints-like", take, "--url", f"'{url}'", "--quiet"],
-                               [take, "--url", f"'{url}'", "--speed", 0], settle=2, timeout=240)
+    result = listen_and_replay(tmp_path, ["--joints-like", take, "--url", f"'{url}'", "--no-view"],
+                               [take, "--url", f"'{url}'", "--speed", 0], timeout=240)
     assert result.returncode == 0, result.stdout + result.stderr
     summary = [l for l in result.stdout.splitlines() if l.startswith("session:")][0]
     processed = int(summary.split(" processed")[0].split()[-1])
