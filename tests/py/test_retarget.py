@@ -80,6 +80,22 @@ def test_walking_moves_the_robot_forward_and_plants_each_foot(human):
     assert not motion.planted.all()  # feet lift while walking
 
 
+def test_romeos_pelvis_follows_a_walk_with_turns_and_its_planted_feet_hold():
+    # Romeo's hip yaw allows 15 degrees at 0.32 rad/s: with its feet's heading held at full weight the solver
+    # turned the whole robot to give a swinging foot the human's heading, and the pelvis lagged its target
+    # (p95 199 mm on 86_01) while the planted feet slid (16 mm mean). Its map holds the feet's orientation at a
+    # low weight (the floor and the pins keep them flat).
+    romeo = load_robot("romeo")
+    body = default_body()
+    motion = read_motion(str(data.recording("86_01")))
+    retargeted = retarget_configurations(romeo, body, motion_configurations(motion, body, motion.skeleton),
+                                         motion.frame_rate)
+    pelvis = retargeted.position_errors[:, [b.name for b in romeo.map.bodies].index("pelvis")]
+    checked = quality(retargeted)
+    assert np.percentile(pelvis, 95) < 0.1, np.percentile(pelvis, 95)
+    assert checked.sliding_mean < 0.005 and checked.velocity_violations == 0, checked.line()
+
+
 def test_mimic_joints_follow_their_masters():
     romeo = load_robot("romeo")
     names = romeo.joint_names
