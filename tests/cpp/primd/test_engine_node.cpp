@@ -11,6 +11,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <fstream>
 #include <limits>
 #include <map>
 #include <mutex>
@@ -19,6 +20,7 @@
 #include "engine/synthetic_stream.hpp"
 #include "primctl/kinematics/body_model.hpp"
 #include "support/allocation_counter.hpp"
+#include "support/biped.hpp"
 #include "primd_names.hpp"
 
 using namespace primd;
@@ -793,4 +795,149 @@ TEST(EngineNode, TheMarkerPathAllocatesNothingOnceWarmedUpAndPublishesEveryPose)
                                 << s.ik_max_error_mm;
     EXPECT_EQ(seen.count, 0u) << seen.total << " bytes in " << seen.count << " allocations, the largest "
                               << seen.largest;
+}
+
+// An engine on a robot (primctl start --robot): the biped of the retargeter's tests as both the human body and,
+// scaled, the robot, their URDFs in files as primd reads them.
+namespace {
+
+class RobotPublisher final : public Publisher {
+public:
+    std::atomic<long> robot_frames{0}, others{0};
+    std::string channel;
+    void publish(const std::string& c, const primctl_msgs::joint_frame_t&) override {
+        ++robot_frames;
+        channel = c;
+    }
+    void publish(const std::string&, const primctl_msgs::segment_event_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::primitive_event_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::transition_event_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::recognition_event_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::prediction_event_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::state_t&) override { ++others; }
+    void publish(const std::string&, const primctl_msgs::engine_status_t&) override { ++others; }
+};
+
+std::string written(const std::string& name, const std::string& text) {
+    const std::string path = ::testing::TempDir() + name;
+    std::ofstream(path) << text;
+    return path;
+}
+
+EngineNodeSettings robot_settings(const primctl::kinematics::BodyModel& robot) {
+    EngineNodeSettings s;
+    s.input = "joints";
+    s.channel_prefix = names::kDefaultPrefix;
+    s.session = kSession;
+    s.model_file = written("engine_node_human.urdf", primctl::test::biped_urdf(1.0, 3.0, 10.0));
+    s.robot.name = "biped";
+    s.robot.urdf_file = written("engine_node_robot.urdf", primctl::test::biped_urdf(0.7, 1.2, 4.0));
+    s.robot.map = primctl::test::biped_map(robot, 0.08 * 0.7);
+    s.robot.learned_joints = {"lknee", "rknee", "lhip_y", "rhip_y", "lelbow", "relbow"};
+    s.robot.retarget = primctl::test::settings_at(120);
+    s.learner = primctl::test_streams::small_learner_settings();
+    s.learner.segmentation.input_width = 6;
+    s.queue_segments = 1000;
+    return s;
+}
+
+// Joint frames of the human body with its base pose, swaying.
+std::vector<std::vector<std::uint8_t>> human_packets(const primctl::kinematics::BodyModel& human, Index frames,
+                                                     bool base_valid = true) {
+    const RowMatrix x = primctl::test_streams::alternating_stream(int(frames / 240) + 1, 240, 5);
+    std::vector<std::vector<std::uint8_t>> out;
+    for (Index f = 0; f < frames; ++f) {
+        primctl_msgs::joint_frame_t m;
+        m.utime = f * 8333;
+        m.session = kSession;
+        m.frame = f;
+        m.num_joints = human.joint_count();
+        m.names = human.joint_names();
+        for (int j = 0; j < human.joint_count(); ++j) m.positions.push_back(0.4 * x(f, j % 3));
+        m.base_position[0] = 0.1 * x(f, 0);
+        m.base_position[1] = 0.0;
+        m.base_position[2] = 1.0;
+        m.base_orientation[0] = 1.0;
+        m.base_valid = base_valid;
+        std::vector<std::uint8_t> bytes(static_cast<size_t>(m.getEncodedSize()));
+        m.encode(bytes.data(), 0, static_cast<int>(bytes.size()));
+        out.push_back(std::move(bytes));
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST(EngineNode, OnARobotEachFrameIsRetargetedPublishedAndLearnedWithoutAllocating) {
+    const auto human = primctl::kinematics::BodyModel::from_urdf(primctl::test::biped_urdf(1.0, 3.0, 10.0), "human");
+    const auto robot = primctl::kinematics::BodyModel::from_urdf(primctl::test::biped_urdf(0.7, 1.2, 4.0), "robot");
+    const EngineNodeSettings settings = robot_settings(robot);
+    Quiet q;
+    RobotPublisher out;
+    EngineNode node(settings, out, out, q.anomalies);
+    const auto packets = human_packets(human, 3000);
+    const size_t warm = 1000;
+    for (size_t i = 0; i < warm; ++i) node.receive_joints(packets[i].data(), packets[i].size());
+    primctl::test::Allocations seen;
+    {
+        primctl::test::AllocationCounter counter;
+        for (size_t i = warm; i < packets.size(); ++i) node.receive_joints(packets[i].data(), packets[i].size());
+        seen = counter.seen();
+    }
+    node.finish();
+    node.drain();
+    const auto s = node.status();
+    EXPECT_EQ(s.frames, Index(packets.size()));
+    EXPECT_EQ(s.rejected_frames, 0);
+    EXPECT_EQ(s.robot, "biped");
+    EXPECT_GT(s.segments, 3);  // the robot's joints sway as the human's: segments are cut
+    EXPECT_EQ(out.robot_frames.load(), long(packets.size()));
+    EXPECT_EQ(out.channel, std::string(names::kDefaultPrefix) + names::kRobot);
+    EXPECT_EQ(seen.count, 0u) << seen.total << " bytes in " << seen.count << " allocations, the largest "
+                              << seen.largest;
+}
+
+TEST(EngineNode, OnARobotAJointFrameWithoutTheBaseOrOfAnotherBodyIsRejected) {
+    const auto human = primctl::kinematics::BodyModel::from_urdf(primctl::test::biped_urdf(1.0, 3.0, 10.0), "human");
+    const auto robot = primctl::kinematics::BodyModel::from_urdf(primctl::test::biped_urdf(0.7, 1.2, 4.0), "robot");
+    std::FILE* file = std::tmpfile();
+    {
+        Anomalies anomalies(file);
+        RobotPublisher out;
+        EngineNode node(robot_settings(robot), out, out, anomalies);
+        const auto without_base = human_packets(human, 3, false);
+        for (const auto& p : without_base) node.receive_joints(p.data(), p.size());
+        primctl_msgs::joint_frame_t other;
+        other.session = kSession;
+        other.frame = 10;
+        other.num_joints = 6;  // the learner's width, not the human body's
+        other.names.assign(6, "j");
+        other.positions.assign(6, 0.0);
+        node.on_joints(other);
+        const auto s = node.status();
+        EXPECT_EQ(s.rejected_frames, 4);
+        EXPECT_EQ(s.frames, 0);
+        EXPECT_EQ(out.robot_frames.load(), 0);
+    }
+    std::rewind(file);
+    std::string said(4096, '\0');
+    said.resize(std::fread(said.data(), 1, said.size(), file));
+    std::fclose(file);
+    EXPECT_NE(said.find("no base pose (base_valid false)"), std::string::npos) << said;
+    EXPECT_NE(said.find("a frame of 6 joints, this engine's human body model has"), std::string::npos) << said;
+}
+
+TEST(EngineNode, OnARobotAJointItCannotLearnIsRefusedByName) {
+    const auto robot = primctl::kinematics::BodyModel::from_urdf(primctl::test::biped_urdf(0.7, 1.2, 4.0), "robot");
+    EngineNodeSettings settings = robot_settings(robot);
+    settings.robot.learned_joints[2] = "tail";
+    Quiet q;
+    RobotPublisher out;
+    try {
+        EngineNode node(settings, out, out, q.anomalies);
+        FAIL() << "a joint the robot does not have was accepted";
+    } catch (const primctl::Error& e) {
+        EXPECT_NE(std::string(e.what()).find("robot.joints: robot 'biped' has no joint 'tail'"), std::string::npos)
+            << e.what();
+    }
 }
