@@ -674,7 +674,11 @@ namespace {
 class CountingPublisher final : public Publisher {
 public:
     std::atomic<long> joints{0}, recognitions{0}, others{0};
-    void publish(const std::string&, const primctl_msgs::joint_frame_t&) override { ++joints; }
+    std::string joints_channel;  // of the last joint frame (the receiving thread's)
+    void publish(const std::string& c, const primctl_msgs::joint_frame_t&) override {
+        ++joints;
+        joints_channel = c;
+    }
     void publish(const std::string&, const primctl_msgs::segment_event_t&) override { ++others; }
     void publish(const std::string&, const primctl_msgs::primitive_event_t&) override { ++others; }
     void publish(const std::string&, const primctl_msgs::transition_event_t&) override { ++others; }
@@ -683,6 +687,16 @@ public:
     void publish(const std::string&, const primctl_msgs::state_t&) override { ++others; }
     void publish(const std::string&, const primctl_msgs::engine_status_t&) override { ++others; }
 };
+
+// What feeding packets[warm..] allocates, after packets[..warm] warmed the node up; `receive` takes one packet.
+template <typename Receive>
+primctl::test::Allocations allocations_after_warm_up(const std::vector<std::vector<std::uint8_t>>& packets,
+                                                     size_t warm, Receive receive) {
+    for (size_t i = 0; i < warm; ++i) receive(packets[i]);
+    primctl::test::AllocationCounter counter;
+    for (size_t i = warm; i < packets.size(); ++i) receive(packets[i]);
+    return counter.seen();
+}
 
 // The shipped body with two markers on each of 17 links (34, the default set's size), as in the IK tests.
 EngineNodeSettings marker_settings(primctl::kinematics::BodyModel& model) {
@@ -778,14 +792,8 @@ TEST(EngineNode, TheMarkerPathAllocatesNothingOnceWarmedUpAndPublishesEveryPose)
     CountingPublisher out;
     EngineNode node(settings, out, out, q.anomalies);
     const auto packets = marker_packets(model, 4000);
-    const size_t warm = 1000;
-    for (size_t i = 0; i < warm; ++i) node.receive_markers(packets[i].data(), packets[i].size());
-    primctl::test::Allocations seen;
-    {
-        primctl::test::AllocationCounter counter;
-        for (size_t i = warm; i < packets.size(); ++i) node.receive_markers(packets[i].data(), packets[i].size());
-        seen = counter.seen();
-    }
+    const primctl::test::Allocations seen = allocations_after_warm_up(
+        packets, 1000, [&](const std::vector<std::uint8_t>& p) { node.receive_markers(p.data(), p.size()); });
     node.drain();
     const auto s = node.status();
     EXPECT_EQ(s.frames, Index(packets.size()));
@@ -800,23 +808,6 @@ TEST(EngineNode, TheMarkerPathAllocatesNothingOnceWarmedUpAndPublishesEveryPose)
 // An engine on a robot (primctl start --robot): the biped of the retargeter's tests as both the human body and,
 // scaled, the robot, their URDFs in files as primd reads them.
 namespace {
-
-class RobotPublisher final : public Publisher {
-public:
-    std::atomic<long> robot_frames{0}, others{0};
-    std::string channel;
-    void publish(const std::string& c, const primctl_msgs::joint_frame_t&) override {
-        ++robot_frames;
-        channel = c;
-    }
-    void publish(const std::string&, const primctl_msgs::segment_event_t&) override { ++others; }
-    void publish(const std::string&, const primctl_msgs::primitive_event_t&) override { ++others; }
-    void publish(const std::string&, const primctl_msgs::transition_event_t&) override { ++others; }
-    void publish(const std::string&, const primctl_msgs::recognition_event_t&) override { ++others; }
-    void publish(const std::string&, const primctl_msgs::prediction_event_t&) override { ++others; }
-    void publish(const std::string&, const primctl_msgs::state_t&) override { ++others; }
-    void publish(const std::string&, const primctl_msgs::engine_status_t&) override { ++others; }
-};
 
 std::string written(const std::string& name, const std::string& text) {
     const std::string path = ::testing::TempDir() + name;
@@ -859,9 +850,7 @@ std::vector<std::vector<std::uint8_t>> human_packets(const primctl::kinematics::
         m.base_position[2] = 1.0;
         m.base_orientation[0] = 1.0;
         m.base_valid = base_valid;
-        std::vector<std::uint8_t> bytes(static_cast<size_t>(m.getEncodedSize()));
-        m.encode(bytes.data(), 0, static_cast<int>(bytes.size()));
-        out.push_back(std::move(bytes));
+        out.push_back(encoded(m));
     }
     return out;
 }
@@ -873,17 +862,11 @@ TEST(EngineNode, OnARobotEachFrameIsRetargetedPublishedAndLearnedWithoutAllocati
     const auto robot = primctl::kinematics::BodyModel::from_urdf(primctl::test::biped_urdf(0.7, 1.2, 4.0), "robot");
     const EngineNodeSettings settings = robot_settings(robot);
     Quiet q;
-    RobotPublisher out;
+    CountingPublisher out;
     EngineNode node(settings, out, out, q.anomalies);
     const auto packets = human_packets(human, 3000);
-    const size_t warm = 1000;
-    for (size_t i = 0; i < warm; ++i) node.receive_joints(packets[i].data(), packets[i].size());
-    primctl::test::Allocations seen;
-    {
-        primctl::test::AllocationCounter counter;
-        for (size_t i = warm; i < packets.size(); ++i) node.receive_joints(packets[i].data(), packets[i].size());
-        seen = counter.seen();
-    }
+    const primctl::test::Allocations seen = allocations_after_warm_up(
+        packets, 1000, [&](const std::vector<std::uint8_t>& p) { node.receive_joints(p.data(), p.size()); });
     node.finish();
     node.drain();
     const auto s = node.status();
@@ -891,8 +874,8 @@ TEST(EngineNode, OnARobotEachFrameIsRetargetedPublishedAndLearnedWithoutAllocati
     EXPECT_EQ(s.rejected_frames, 0);
     EXPECT_EQ(s.robot, "biped");
     EXPECT_GT(s.segments, 3);  // the robot's joints sway as the human's: segments are cut
-    EXPECT_EQ(out.robot_frames.load(), long(packets.size()));
-    EXPECT_EQ(out.channel, std::string(names::kDefaultPrefix) + names::kRobot);
+    EXPECT_EQ(out.joints.load(), long(packets.size()));
+    EXPECT_EQ(out.joints_channel, std::string(names::kDefaultPrefix) + names::kRobot);
     EXPECT_EQ(seen.count, 0u) << seen.total << " bytes in " << seen.count << " allocations, the largest "
                               << seen.largest;
 }
@@ -903,7 +886,7 @@ TEST(EngineNode, OnARobotAJointFrameWithoutTheBaseOrOfAnotherBodyIsRejected) {
     std::FILE* file = std::tmpfile();
     {
         Anomalies anomalies(file);
-        RobotPublisher out;
+        CountingPublisher out;
         EngineNode node(robot_settings(robot), out, out, anomalies);
         const auto without_base = human_packets(human, 3, false);
         for (const auto& p : without_base) node.receive_joints(p.data(), p.size());
@@ -917,7 +900,7 @@ TEST(EngineNode, OnARobotAJointFrameWithoutTheBaseOrOfAnotherBodyIsRejected) {
         const auto s = node.status();
         EXPECT_EQ(s.rejected_frames, 4);
         EXPECT_EQ(s.frames, 0);
-        EXPECT_EQ(out.robot_frames.load(), 0);
+        EXPECT_EQ(out.joints.load(), 0);
     }
     std::rewind(file);
     std::string said(4096, '\0');
@@ -932,7 +915,7 @@ TEST(EngineNode, OnARobotAJointItCannotLearnIsRefusedByName) {
     EngineNodeSettings settings = robot_settings(robot);
     settings.robot.learned_joints[2] = "tail";
     Quiet q;
-    RobotPublisher out;
+    CountingPublisher out;
     try {
         EngineNode node(settings, out, out, q.anomalies);
         FAIL() << "a joint the robot does not have was accepted";
