@@ -299,6 +299,10 @@ def robot_throughput(robot_name: str, speed: float) -> list[dict]:
             listener = threading.Thread(target=lambda: [bus.handle_timeout(20) for _ in iter(lambda: running[0], False)],
                                         daemon=True)
             listener.start()
+            deadline = time.perf_counter() + 20.0  # its first status: it listens (a busy machine starts it slowly)
+            while "status" not in last and time.perf_counter() < deadline:
+                bus.publish(PREFIX + bus_names.COMMAND, command_message(bus_names.PING))
+                time.sleep(0.2)
             begin = time.perf_counter()
             for i, payload in enumerate(payloads):
                 bus.publish(PREFIX + bus_names.JOINTS_IN, payload)
