@@ -296,8 +296,8 @@ def robot_throughput(robot_name: str, speed: float) -> list[dict]:
             bus.subscribe(PREFIX + bus_names.STATUS, lambda c, d: last.update(
                 status=primctl_msgs.engine_status_t.decode(d)))
             running = [True]
-            listener = threading.Thread(target=lambda: [bus.handle_timeout(20) for _ in iter(lambda: running[0], False)],
-                                        daemon=True)
+            listener = threading.Thread(
+                target=lambda: [bus.handle_timeout(20) for _ in iter(lambda: running[0], False)], daemon=True)
             listener.start()
             deadline = time.perf_counter() + 20.0  # its first status: it listens (a busy machine starts it slowly)
             while "status" not in last and time.perf_counter() < deadline:

@@ -437,7 +437,8 @@ void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
     last_max_error_ = ik.max_error;
     last_worst_marker_ = ik.worst_marker;
     // The pose goes out before segmentation: its latency is the IK's alone.
-    if (tracker_->tracking()) publish_joints(joints_out_, channels_.joints, msg.utime, msg.frame, tracker_->configuration());
+    if (tracker_->tracking())
+        publish_joints(joints_out_, channels_.joints, msg.utime, msg.frame, tracker_->configuration());
     if (robot_ != nullptr) retarget(tracker_->configuration(), msg.utime, msg.frame, tracker_->solved());
     const Vector& frame = robot_ != nullptr ? robot_->frame() : tracker_->frame();
     step(msg.frame, frame.data(), static_cast<int>(frame.size()), start);
@@ -633,8 +634,10 @@ std::string EngineNode::summary() const {
     out << "frames " << frames_ << ", dropped " << dropped_ << ", foreign " << foreign_ << ", rejected " << rejected_
         << ", out of order " << clock_.counters().out_of_order << ", handler errors " << handler_errors_
         << "; missing " << clock_.counters().missing << ", stream restarts " << clock_.counters().restarts
-        << ", invalid " << cutter_.invalid_frames() << ", ik failures " << ik_failures_ << ", ik poor fits " << ik_poor_fits_;
-    if (robot_ != nullptr) out << ", on robot " << settings_.robot.name << " (retargeting unconverged " << retarget_unconverged_ << ")";
+        << ", invalid " << cutter_.invalid_frames() << ", ik failures " << ik_failures_ << ", ik poor fits "
+        << ik_poor_fits_;
+    if (robot_ != nullptr)
+        out << ", on robot " << settings_.robot.name << " (retargeting unconverged " << retarget_unconverged_ << ")";
     out
         << "; commands " << command_messages_ << " (refused " << refused_commands_ << "); segments "
         << learned.segments << " (not learned: queue full " << unlearned_segments_ << ", failed "

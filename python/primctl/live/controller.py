@@ -381,7 +381,8 @@ class Session:
         self._rate_mark = (m.frames, now)
         self.summary.engine_status = m
         if m.state == "running":
-            self.console.say(f"[engine]{' on ' + m.robot if m.robot else ''} {m.frames} frames ({self.engine_rate:,.0f}/s), {m.segments} segments, "
+            on = f" on {m.robot}" if m.robot else ""
+            self.console.say(f"[engine]{on} {m.frames} frames ({self.engine_rate:,.0f}/s), {m.segments} segments, "
                              f"{m.nodes - 1} groups, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
                              f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
                              f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
