@@ -179,3 +179,10 @@ def test_live_view_draws_the_robot_and_serves_its_link_frames(offline_kb):
         assert gif.format == "GIF" and gif.n_frames > 10
     finally:
         view.close()
+
+
+def test_replay_robot_refuses_a_bus_recording_before_opening_the_bus(tmp_path):
+    log = tmp_path / "session.mcap"
+    log.write_bytes(b"\x89MCAP0\r\n")  # named as a bus recording: refused by its name, before it is read
+    result = run_primctl("replay", log, "--robot", ROBOT, check=False)
+    assert result.returncode == 2 and "is a recording of the bus, replayed as it was recorded" in result.stderr

@@ -11,7 +11,7 @@ import time
 import lcm
 
 from primctl.commands.common import progress, stop_on_signals
-from primctl.commands.errors import LiveError
+from primctl.commands.errors import CommandError, LiveError
 from primctl.commands.inputs import marker_options
 from primctl.config import load_config
 from primctl.live.engine_config import lcm_types_jar
@@ -33,9 +33,13 @@ def _lcm_bus(url: str):
 
 
 def cmd_replay(args) -> int:
+    log = is_bus_recording(args.file, any_log_name=True)
+    if log and args.robot:
+        raise CommandError(f"--robot: {shown(args.file)} is a recording of the bus, replayed as it was recorded "
+                           f"(--robot is for joint-angle files: they go out as the human body's configurations)")
     bus = _lcm_bus(args.url)
     started = time.perf_counter()
-    if is_bus_recording(args.file, any_log_name=True):
+    if log:
         sent = replay_log(bus, args.file, args.speed)
         if sent == 0:  # an LCM log reader skips what it cannot read: a file of junk replays nothing
             raise MocapFormatError(args.file, None, "no LCM message in it (not a bus recording?); nothing published")
