@@ -186,3 +186,17 @@ def test_replay_robot_refuses_a_bus_recording_before_opening_the_bus(tmp_path):
     log.write_bytes(b"\x89MCAP0\r\n")  # named as a bus recording: refused by its name, before it is read
     result = run_primctl("replay", log, "--robot", ROBOT, check=False)
     assert result.returncode == 2 and "is a recording of the bus, replayed as it was recorded" in result.stderr
+
+
+def test_start_on_a_robot_shows_the_live_view_the_robot_poses_it_publishes(tmp_path):
+    _needs_namespace()
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", data.recording(TAKE), "--robot", ROBOT,
+               "--speed", "2", "--url", TEST_URL, "--quiet", "--view-port", "0"]
+    result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert result.returncode == 0, result.stdout + result.stderr
+    drew = [line for line in result.stdout.splitlines() if line.startswith("live view: drew")]
+    assert drew, result.stdout
+    # The poses the engine published on ROBOT reached the view (which drops what it has no time to draw; the
+    # controller's listener may miss a few on a busy machine), and it drew some on the robot's meshes.
+    drawn, received = (int(v) for v in drew[0].split("drew ")[1].split(" poses")[0].split(" of "))
+    assert received >= 0.95 * 2465 and drawn >= 1, drew[0]
