@@ -260,11 +260,13 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--no-baselines", action="store_true", help="skip the fixed-length and KernelCPD baselines")
     evaluate.add_argument("--kernel-cpd-penalty", type=float, default=None, help="KernelCPD penalty (default: 10)")
 
-    kb = sub.add_parser("kb", help="inspect a knowledge base")
-    kb.add_argument("action", choices=["info", "report"],
-                    help="info: the tree, graph and sessions as text; report: the learn report of every session")
-    kb.add_argument("kb", help="knowledge base file")
-    kb.add_argument("-o", "--output", help="report: the JSON file to write (default: standard output)")
+    kb = sub.add_parser("kb", help="inspect a knowledge base, name its primitives")
+    kb_actions = kb.add_subparsers(dest="action", required=True)
+    kb_info = kb_actions.add_parser("info", help="the tree, graph and sessions as text")
+    kb_info.add_argument("kb", help="knowledge base file")
+    kb_report = kb_actions.add_parser("report", help="the learn report of every session (JSON)")
+    kb_report.add_argument("kb", help="knowledge base file")
+    kb_report.add_argument("-o", "--output", help="the JSON file to write (default: standard output)")
 
     generate = sub.add_parser("generate", help="generate the motion of a learned primitive")
     generate.add_argument("--kb", required=True)
@@ -357,14 +359,17 @@ def build_parser() -> argparse.ArgumentParser:
                               description="tree/graph: GraphViz drawing (.svg or .png) of a knowledge base; "
                                           "primitive N: its generated motion on the body (.gif, or .png strip); "
                                           "pose FILE@FRAME: one frame of an AMC or C3D file (.png)")
-    show_cmd.add_argument("what", choices=["tree", "graph", "primitive", "pose"])
-    show_cmd.add_argument("target", nargs="?", help="primitive number, or FILE@FRAME for pose")
-    show_cmd.add_argument("--kb", help="knowledge base")
-    show_cmd.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png, .gif)")
-    show_cmd.add_argument("--robot", type=robot_spec, help="pose: retarget the frame to this robot and draw its "
-                                                           "meshes (a robot knowledge base's primitives are drawn "
-                                                           "on its robot by themselves)")
-    _add_body_options(show_cmd)
+    pictures = show_cmd.add_subparsers(dest="what", required=True)
+    for what in ("tree", "graph", "primitive", "pose"):
+        picture = pictures.add_parser(what)
+        picture.add_argument("target", nargs="?", help="primitive number, or FILE@FRAME for pose")
+        picture.add_argument("--kb", help="knowledge base")
+        picture.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png, .gif)")
+        picture.add_argument("--robot", type=robot_spec, help="pose: retarget the frame to this robot and draw its "
+                                                              "meshes (a robot knowledge base's primitives are "
+                                                              "drawn on its robot by themselves)")
+        _add_body_options(picture)
+    add_naming_commands(kb_actions, pictures, evaluate)
 
     ik = sub.add_parser("ik", help="inverse kinematics of a C3D capture alone: how well the body fits, its joint "
                                    "angles")
@@ -397,6 +402,50 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--output", default="out/demo", help="folder for the report and knowledge base")
     demo.add_argument("--keep", action="store_true", help="continue the demo knowledge base instead of a new one")
     return parser
+
+
+# -- Named primitives and a recording's segments drawn (issue 15): one block, called by build_parser() with the
+#    subcommand tables of `kb` and `show` and the parser of the primitives' evaluation; each command's body is
+#    found by its words (COMMANDS below).
+NAMING_COMMANDS = {"kb name": ("primctl.commands.knowledge", "cmd_kb_name"),
+                   "show segments": ("primctl.commands.models", "cmd_show_segments")}
+
+
+def add_naming_commands(kb_actions, pictures, evaluation) -> None:
+    """`kb name KB N NAME` (or --clear), `show segments REPORT [--labels FILE...] -o timeline.png|svg`, and the
+    evaluation of learned primitives' `--apply-names --kb KB` (store the names the labels suggest)."""
+    evaluation.add_argument("--apply-names", action="store_true",
+                            help="name each primitive after the label most of its frames have (a majority), in "
+                                 "--kb; names given by hand (primctl kb name) are kept")
+    evaluation.add_argument("--kb", help="--apply-names: the knowledge base the reports were learned into")
+    name = kb_actions.add_parser("name", help="give a primitive a name (shown in the pictures, notices, live view "
+                                              "and exports), or --clear it",
+                                 description="primctl kb name KB N walk: primitive N is called \"walk\" from now "
+                                             "on; primctl kb name KB N --clear removes its name. Names stay "
+                                             "whatever is learned into the knowledge base later.")
+    name.set_defaults(command="kb name")
+    name.add_argument("kb", help="knowledge base file")
+    name.add_argument("primitive", type=_integer_in(1, 2 ** 31 - 1, what="a primitive number", name="primitive "),
+                      help="the primitive's number (primctl kb info lists them)")
+    name.add_argument("name", nargs="?", help="its name: a word or a few (not a number alone), at most 64 "
+                                              "characters")
+    name.add_argument("--clear", action="store_true", help="remove the primitive's name")
+    segments = pictures.add_parser("segments", help="a timeline of a recording's segments coloured by primitive, "
+                                                    "against the human labels (.png or .svg)",
+                                   description="primctl show segments REPORT [--labels FILE...] -o timeline.png: "
+                                               "the segments of each recording of a learn report (primctl learn "
+                                               "--report, primctl kb report) coloured by the primitive each "
+                                               "belongs to, above the labels' segments when label files are "
+                                               "given; lines mark primctl's boundaries.")
+    segments.set_defaults(command="show segments")
+    segments.add_argument("report", help="JSON report of primctl learn (or primctl kb report)")
+    segments.add_argument("--labels", nargs="+", default=[], help="label files (*.segments.txt, *.labels12.txt)")
+    segments.add_argument("--frame-rate", type=_number_in(1.0, 10000.0), default=120.0,
+                          help="frame rate of the recordings, for the time axis (CMU: 120)")
+    segments.add_argument("-o", "--output", required=True, help="picture to write (.png or .svg)")
+
+
+COMMANDS.update(NAMING_COMMANDS)
 
 
 def _loaded(module: str, name: str):

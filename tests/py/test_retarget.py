@@ -172,6 +172,14 @@ def _rows(path):
     return rows[0], np.array(rows[1:], dtype=float)
 
 
+def _generated_rows(path):
+    """A generated motion's CSV: its header, the joints' values (time first) and each frame's (primitive, name)."""
+    with open(path, newline="") as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0][-2:] == ["primitive", "name"]
+    return rows[0][:-2], np.array([r[:-2] for r in rows[1:]], dtype=float), [(int(r[-2]), r[-1]) for r in rows[1:]]
+
+
 def test_retarget_writes_csv_and_json_by_urdf_joint_name(tmp_path):
     clip = tmp_path / "clip.amc"
     # Two seconds of 86_01 as an AMC file of its own (the frames' lines kept as they are).
@@ -218,8 +226,8 @@ def test_learning_on_a_robot_generates_robot_trajectories(talos_kb, tmp_path):
     kb, primitive = talos_kb
     talos = load_robot("talos")
     run_primctl("generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "p.csv")
-    names, values = _rows(tmp_path / "p.csv")
-    assert names == ["time"] + talos.joint_names
+    names, values, primitives = _generated_rows(tmp_path / "p.csv")
+    assert names == ["time"] + talos.joint_names and set(primitives) == {(primitive, "")}
     q, rate = values[:, 1:], 1 / values[1, 0]
     assert len(q) > 10 and np.ptp(q, axis=0).max() > 0.05
     assert np.all(q >= talos.lower_limits - 1e-6) and np.all(q <= talos.upper_limits + 1e-6)
@@ -228,8 +236,8 @@ def test_learning_on_a_robot_generates_robot_trajectories(talos_kb, tmp_path):
     assert "channels of robot talos" in run_primctl("kb", "info", kb).stdout
     assert json.loads((tmp_path / "p.json").read_text())["joint_names"] == talos.joint_names
     result = run_primctl("sequence", "--kb", kb, "--from", primitive, "--sample", 3, "--export", tmp_path / "s.csv")
-    names, values = _rows(tmp_path / "s.csv")
-    assert names == ["time"] + talos.joint_names and len(values) >= len(q)
+    names, values, primitives = _generated_rows(tmp_path / "s.csv")
+    assert names == ["time"] + talos.joint_names and len(values) >= len(q) and primitives[0] == (primitive, "")
     # The knowledge base keeps its joint space: the human body's input is refused.
     result = run_primctl("learn", data.recording("86_09"), "--kb", kb, check=False)
     assert result.returncode == 5 and "robot talos's joint space" in result.stderr

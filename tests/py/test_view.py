@@ -398,6 +398,62 @@ def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recogniz
     assert versions and versions[-1] - versions[0] > 20
     for shot in summary["screenshots"]:
         assert Path(shot).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and Path(shot).stat().st_size > 20000
+    _check_timeline_and_folding(history)
+
+
+def _check_timeline_and_folding(history):
+    """The page's timeline filled with segments in the primitives' colours, and the segments of no primitive
+    folded into one counted line, never listed one by one."""
+    from primctl.view.palette import NO_PRIMITIVE, PRIMITIVE_COLOURS
+
+    final = history[-1]
+    assert len(final["timeline"]) > 5 and set(final["timeline"]) <= set(PRIMITIVE_COLOURS) | {NO_PRIMITIVE}
+    assert set(final["timeline"]) & set(PRIMITIVE_COLOURS)
+    assert all(h["unfolded"] == 0 for h in history)
+    counts = [int(h["folded"]) for h in history if h["folded"]]
+    assert counts and counts == sorted(counts)
+
+
+def _learned_and_named(folder):
+    """A knowledge base learned from 86_09 whose primitives are named after the labels (eval --apply-names)."""
+    from primctl import data
+
+    kb, report = folder / "named.sqlite", folder / "named.json"
+    run_primctl("learn", data.recording("86_09"), "--kb", kb, "--report", report)
+    run_primctl("eval", report, "--labels", data.CMU / "86.segments.txt", "--apply-names", "--kb", kb)
+    from primctl.kb.store import open_knowledge_base
+    store = open_knowledge_base(kb)
+    names = store.names()
+    store.close()
+    assert names
+    return kb, names
+
+
+def test_live_view_in_headless_chromium_names_the_current_primitive_and_plays_a_clicked_one(tmp_path):
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    if shutil.which("chromium") is None:
+        if os.environ.get("CI"):
+            pytest.fail("Debian's chromium is missing: scripts/setup.sh installs it")
+        pytest.skip("needs Debian's chromium")
+    kb, names = _learned_and_named(tmp_path)
+    helper = Path(__file__).parent / "helpers" / "live_view.py"
+    result = subprocess.run(in_namespace([sys.executable, helper, ARTIFACTS, kb]), capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    summary = json.loads(result.stdout.strip().splitlines()[-1])
+    assert summary["exit"] == 0, summary["stdout"]
+    history = summary["history"]
+    # The current primitive is shown large by its name when it has one (the knowledge base's).
+    shown = {h["primitive"] for h in history}
+    assert shown & set(names.values()), shown
+    _check_timeline_and_folding(history)
+    # Playback: progress shown while the motion is drawn, then the GIF plays.
+    playback = summary["clicked"]["playback"]
+    assert playback[-1]["gif"] and not playback[-1]["bar"]
+    assert any(p["bar"] and (p["status"].startswith("drawing frame") or p["status"].startswith("generating"))
+               for p in playback[:-1])
+    assert Path(summary["clicked"]["shot"]).stat().st_size > 20000
 
 
 def test_an_isolated_session_serves_its_live_view_on_this_machines_loopback():
@@ -424,3 +480,189 @@ def test_an_isolated_session_serves_its_live_view_on_this_machines_loopback():
             session.kill()
     assert session.returncode == 0, err[-2000:]
     assert "session: 4579 frames sent" in out
+
+
+def test_body_side_reads_the_side_from_cmu_bvh_and_robot_link_names():
+    from primctl.view.skeleton import body_side
+
+    assert [body_side(n) for n in ("lfemur", "rhumerus_rz_link", "ltoes_end", "rclavicle", "lowerback", "root",
+                                   "thorax_ry_link", "head")] == ["left", "right", "left", "right", None, None, None,
+                                                                  None]
+    assert [body_side(n) for n in ("LeftUpLeg", "RightHand", "leg_left_1_link", "arm_right_3_link", "l_hip_1",
+                                   "r_shoulder_2", "left_knee_link", "Spine", "torso_2_link")] == [
+        "left", "right", "left", "right", "left", "right", "left", None, None]
+
+
+def test_left_and_right_limbs_are_drawn_in_their_own_colours():
+    from primctl.view.skeleton import SkeletonRenderer
+
+    body, frames, _ = _default_frames(300)
+    renderer = SkeletonRenderer(body, 320, 240, supersample=1)
+    try:
+        picture = renderer.render(frames).astype(int)
+        names = list(body.model.link_names)
+        middles = {side: (frames[names.index(f"{side}tibia"), :3, 3] + frames[names.index(f"{side}femur"), :3, 3]) / 2
+                   for side in "lr"}
+        where = {side: renderer.project(point[None, :])[0] for side, point in middles.items()}
+    finally:
+        renderer.close()
+    r, g, b = picture[:, :, 0], picture[:, :, 1], picture[:, :, 2]
+    teal = (b > 1.5 * r) & (g > 1.5 * r)   # LEFT_BONE, lit or shaded
+    amber = (r > 2 * b) & (g > 1.3 * b)    # RIGHT_BONE
+    assert teal.sum() > 150 and amber.sum() > 150
+    for side, colour in (("l", teal), ("r", amber)):
+        col, row = (int(v) for v in where[side])
+        assert colour[row - 4:row + 5, col - 4:col + 5].any(), side  # each thigh in its side's colour
+
+
+class _Events:
+    """The live view's event stream read over HTTP in a thread: the (event, data) pairs so far."""
+
+    def __init__(self, view):
+        self.stream = urllib.request.urlopen(view.url + "events", timeout=10)
+        self.seen = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        event = None
+        try:
+            for line in self.stream:
+                if line.startswith(b"event: "):
+                    event = line[len(b"event: "):].strip().decode()
+                elif line.startswith(b"data: "):
+                    self.seen.append((event, json.loads(line[len(b"data: "):])))
+        except (OSError, ValueError):
+            pass
+
+    def wait(self, predicate, timeout=10.0):
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            found = [data for event, data in list(self.seen) if predicate(event, data)]
+            if found:
+                return found
+            time.sleep(0.02)
+        raise AssertionError(f"not sent within {timeout} s; sent: {self.seen[-10:]}")
+
+
+def _segment(number, start, end, node, learned=True):
+    return types.SimpleNamespace(segment=number, start_frame=start, end_frame=end, node=node, learned=learned,
+                                 recognized=bool(node), distance=1.0, decided_frame=end)
+
+
+def test_live_view_folds_the_segments_of_no_primitive_and_keeps_a_minute_of_segments_by_primitive():
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import TIMELINE_SECONDS, LiveView
+    from primctl.view.palette import NO_PRIMITIVE, primitive_colour
+
+    view = LiveView(default_body(), port=0)
+    try:
+        view.configure([], 30.0, input_rate=100.0)
+        events = _Events(view)
+        ends = [(k * 1000, (k + 1) * 1000) for k in range(9)]  # 10 s each at 100 frames/s
+        nodes = [0, 0, 3, 0, 5, 3, 0, 5, 0]
+        for number, ((start, end), node) in enumerate(zip(ends, nodes)):
+            view.segment(_segment(number, start, end, node))
+        # No notice per segment of no primitive: one line counting them, saying the latest.
+        folded = events.wait(lambda e, d: e == "folded" and d["count"] == 5)[-1]
+        assert folded["latest"] == "segment 8: frames 8000-9000 -> no primitive yet"
+        texts = [d["text"] for e, d in events.seen if e == "notice"]
+        assert not any("no primitive yet" in t for t in texts)
+        assert texts == [f"segment {n}: frames {s}-{e} -> primitive {node}"
+                         for n, ((s, e), node) in enumerate(zip(ends, nodes)) if node]
+        # The timeline: the segments of the last minute of the stream (older ones gone), each in its colour.
+        timeline = events.wait(lambda e, d: e == "timeline" and d["segments"][-1]["segment"] == 8)[-1]
+        assert timeline["to"] == 90.0 and timeline["from"] == 90.0 - TIMELINE_SECONDS
+        kept = [s["segment"] for s in timeline["segments"]]
+        assert kept == [2, 3, 4, 5, 6, 7, 8]  # segment 2 ends at 30 s, the start of the minute
+        assert [s["colour"] for s in timeline["segments"]] == [
+            primitive_colour(3), NO_PRIMITIVE, primitive_colour(5), primitive_colour(3), NO_PRIMITIVE,
+            primitive_colour(5), NO_PRIMITIVE]
+        assert timeline["segments"][0]["start"] == 20.0 and timeline["segments"][0]["end"] == 30.0
+        # A page opened now gets the folded line and the timeline at once.
+        late = _Events(view)
+        late.wait(lambda e, d: e == "folded" and d["count"] == 5)
+        late.wait(lambda e, d: e == "timeline" and len(d["segments"]) == 7)
+    finally:
+        view.close()
+
+
+def test_live_view_shows_the_current_primitive_large_by_its_name_while_recognizing_and_when_placed():
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+    from primctl.view.palette import primitive_colour
+
+    view = LiveView(default_body(), port=0)
+    try:
+        view.start_from(types.SimpleNamespace(tree=types.SimpleNamespace(nodes=[]), graph=types.SimpleNamespace(
+            edges=[]), names={4: "walk"}))
+        events = _Events(view)
+        view.recognizing(types.SimpleNamespace(node=4, probability=0.91, frame=120, start_frame=60))
+        current = events.wait(lambda e, d: e == "current" and d["primitive"])[-1]
+        assert current["primitive"] == {"node": 4, "name": "walk", "colour": primitive_colour(4),
+                                        "how": "recognizing", "probability": 0.91}
+        assert current["recognizing"] == 'recognizing 4 "walk" (0.91)'
+        view.segment(_segment(7, 0, 200, 6))
+        current = events.wait(lambda e, d: e == "current" and d["primitive"]["node"] == 6)[-1]
+        assert current["primitive"]["how"] == "placed" and current["primitive"]["name"] is None
+        assert current["placed"] == "last segment: primitive 6"
+        view.prediction(types.SimpleNamespace(from_node=6, num_next=1, next_nodes=[4], probabilities=[0.7]))
+        assert events.wait(lambda e, d: e == "notice" and d["kind"] == "prediction")[-1]["text"] == \
+            'next: 4 "walk" (0.70) (after primitive 6)'
+    finally:
+        view.close()
+
+
+def test_live_view_playback_tells_its_progress_then_serves_the_gif(learned_kb):
+    from PIL import Image
+
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+
+    kb = open_knowledge_base_for_view(learned_kb)
+    view = LiveView(default_body(), port=0)
+    try:
+        view.configure(kb["channels"], kb["rate"])
+        view.start_from(kb["restored"])
+        progress = lambda node: json.loads(urllib.request.urlopen(view.url + f"primitive/{node}.json").read())
+        assert progress(1)["state"] == "none"
+        assert progress(10 ** 6)["state"] == "unknown"
+        seen = []
+        reader = threading.Thread(target=lambda: seen.append(
+            urllib.request.urlopen(view.url + "primitive/1.gif", timeout=120).read()))
+        reader.start()
+        states = []
+        while reader.is_alive():
+            states.append(progress(1))
+            time.sleep(0.05)
+        reader.join()
+        frames = Image.open(io.BytesIO(seen[0])).n_frames
+        drawing = [s for s in states if s["state"] == "drawing"]
+        assert drawing and all(s["total"] == frames and 0 <= s["done"] <= frames for s in drawing)
+        assert [s["done"] for s in drawing] == sorted(s["done"] for s in drawing)
+        assert progress(1) == {"state": "ready", "done": frames, "total": frames, "error": None}
+        with pytest.raises(urllib.error.HTTPError, match="400"):
+            urllib.request.urlopen(view.url + "primitive/x.json")
+    finally:
+        view.close()
+
+
+def open_knowledge_base_for_view(path):
+    from primctl.kb.store import open_knowledge_base
+
+    kb = open_knowledge_base(path)
+    try:
+        return {"restored": kb.restore(), "channels": kb.meta("channels"), "rate": float(kb.meta("processing_rate"))}
+    finally:
+        kb.close()
+
+
+def test_the_live_page_has_the_current_primitive_the_timeline_the_folded_line_and_the_playback_progress():
+    from importlib import resources
+
+    page = resources.files("primctl.view").joinpath("live.html").read_text()
+    for element in ('id="primitive-name"', 'id="primitive-swatch"', 'id="timeline"', 'id="playback-progress"',
+                    'id="playback-status"', 'id="limbs"', 'id="current"'):
+        assert element in page, element
+    for listener in ('"timeline"', '"folded"', '"current"'):
+        assert f"events.addEventListener({listener}" in page, listener
+    assert '"/primitive/" + node + ".json"' in page  # the progress polled while the GIF is made

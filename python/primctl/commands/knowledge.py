@@ -1,7 +1,9 @@
-"""The commands over a knowledge base: `kb info|report`, `generate` (a primitive's motion) and `sequence`
+"""The commands over a knowledge base: `kb info|report|name`, `generate` (a primitive's motion) and `sequence`
 (paths and random walks over the primitive graph)."""
 
 from __future__ import annotations
+
+import os
 
 from primctl.commands.common import check_robot_output, progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
@@ -9,6 +11,9 @@ from primctl.kb.generation import (format_sequence, generate_primitive, primitiv
                                    write_motion_csv)
 from primctl.kinematics.retargeting import within_limits, write_robot_trajectory
 from primctl.kb.reports import report_text, write_report
+from primctl.kb.names import PrimitiveNameError, called
+from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
+from primctl.printable import shown
 from primctl.kb.view import describe, report_of
 
 
@@ -26,6 +31,30 @@ def cmd_kb(args) -> int:
     return 0
 
 
+def cmd_kb_name(args) -> int:
+    """Names primitive N (or, --clear, removes its name). A knowledge base of schema 1 is brought to schema 2
+    first (one table added)."""
+    if args.clear == (args.name is not None):
+        raise CommandError("kb name: give the name (primctl kb name KB N walk) or --clear, one of the two")
+    if not os.path.exists(args.kb):
+        raise KnowledgeBaseError(f"{shown(args.kb)}: no such knowledge base")
+    kb = open_knowledge_base(args.kb, create=True)
+    try:
+        try:
+            before = kb.set_name(args.primitive, args.name)
+        except PrimitiveNameError as error:
+            raise CommandError(f"kb name: {error}") from None
+        now = kb.names().get(args.primitive)
+    finally:
+        kb.close()
+    was = f" (was \"{before}\")" if before else ""
+    if now is None:
+        progress(f"{args.kb}: primitive {args.primitive} has no name now{was}")
+    else:
+        progress(f"{args.kb}: primitive {called(args.primitive, {args.primitive: now})}{was}")
+    return 0
+
+
 def _write_motion(kb_path, motion, output: str) -> str:
     """Writes a generated motion: a robot knowledge base's as the robot's joint trajectory (every URDF joint,
     radians, within its position and velocity limits; CSV or JSON), a human one's as joint channels (CSV, the
@@ -39,7 +68,8 @@ def _write_motion(kb_path, motion, output: str) -> str:
         return f"{len(motion.channels)} joint channels"
     check_robot_output(output)
     joints = within_limits(robot, motion.channels, motion.frames, motion.rate)
-    write_robot_trajectory(output, robot, motion.rate, joints, source=f"{kb_path} primitive {motion.primitive}")
+    write_robot_trajectory(output, robot, motion.rate, joints, source=f"{kb_path} primitive {motion.primitive}",
+                           primitives=motion)
     return f"{len(robot.joint_names)} joints of {robot.name} (radians, within limits)"
 
 

@@ -1,5 +1,6 @@
 """The commands about the body and pictures of it: `model from-asf` (an ASF skeleton as a URDF body model and its
-marker set) and `show` (the tree, the graph, a primitive's motion or a recording's pose, drawn)."""
+marker set) and `show` (the tree, the graph, a primitive's motion or a recording's pose, drawn; a report's
+segments as a timeline)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from primctl.kinematics.markerset import default_marker_set, write_marker_set
 from primctl.kinematics.subject import load_subject
 from primctl.mocap import read_asf
 from primctl.outputs import atomic_output
-from primctl.view import show
+from primctl.view import show, timeline
 
 
 def cmd_model(args) -> int:
@@ -84,6 +85,21 @@ def cmd_show(args) -> int:
         if type(error) is not ValueError:
             raise
         raise CommandError(str(error)) from None
+    return 0
+
+
+def cmd_show_segments(args) -> int:
+    """The timeline of a learn report's segments coloured by primitive, against the labels (.png or .svg)."""
+    refuse_overwriting_inputs([("report", args.report)] + [("--labels", f) for f in args.labels],
+                              [("-o", args.output)])
+    try:
+        timeline.output_format(args.output)
+    except ValueError as error:
+        raise CommandError(str(error)) from None
+    picture = timeline.timeline(args.report, args.labels, args.frame_rate)
+    path = timeline.write(picture, args.output)
+    labelled = sum(1 for band in picture.bands if "labels" in band.rows)
+    progress(f"wrote {path}: {len(picture.bands)} recordings ({labelled} with labels)")
     return 0
 
 

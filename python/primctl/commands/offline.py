@@ -14,10 +14,12 @@ from primctl.commands.errors import CommandError, Interrupted, ignore_further_in
 from primctl.commands.inputs import marker_options
 from primctl.config import load_config
 from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
-from primctl.evaluation.evaluate import evaluate_learning, evaluate_segmentations, load_truths, resolve_source
+from primctl.evaluation.evaluate import (evaluate_learning, evaluate_segmentations, load_truths, resolve_source,
+                                        suggested_names)
 from primctl.evaluation.labels import recording_name
 from primctl.evaluation.recognition import summary_lines as recognition_summary
 from primctl.kinematics.robots import load_robot
+from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kb.reports import learning_report, read_report_segments, segmentation_report, write_report
 from primctl.mocap import read_motion
 from primctl.pipeline.runs import learn_files
@@ -84,7 +86,7 @@ def cmd_learn(args) -> int:
         ignore_further_interrupts()
         raise Interrupted(f"interrupted: {_saved_note(args.kb)}") from None
     elapsed = time.perf_counter() - started
-    report = learning_report(run, segments)
+    report = learning_report(run, segments, names=kb.names() if kb is not None else None)
     if args.report:
         write_report(report, args.report)
     frames = sum(s.end - s.start for s in segments)
@@ -150,6 +152,10 @@ def cmd_eval(args) -> int:
         _print_segment_table(predicted, truths, load_config(args.config), not args.no_baselines, penalty,
                              args.frame_rate)
         return 0
+    if args.apply_names and not args.kb:
+        raise CommandError("eval --apply-names needs --kb KB: the knowledge base the reports were learned into")
+    if args.apply_names and not os.path.exists(args.kb):
+        raise KnowledgeBaseError(f"{shown(args.kb)}: no such knowledge base")
     has_nodes = all("node" in s for spans in by_recording.values() for s in spans)
     if not has_nodes:
         raise CommandError("the reports have no nodes (written by primctl segment?): use 'primctl eval segments'")
@@ -159,7 +165,42 @@ def cmd_eval(args) -> int:
     print(evaluation.format())
     in_order = [dict(s, recording=name) for name, spans in by_recording.items() for s in spans]
     print("\n".join(recognition_summary(in_order, truths, args.frame_rate, parents)), flush=True)
+    _offer_names(suggested_names(by_recording, truths), args)
     return 0
+
+
+# A suggestion is applied (--apply-names) when at least this share of the primitive's labelled frames have its
+# label: a majority, so that one label is the primitive's.
+NAME_SHARE = 0.5
+
+
+def _offer_names(suggestions, args) -> None:
+    """Prints each primitive's majority label and its share; with --apply-names stores those held by a majority
+    in the knowledge base (--kb), leaving the names given by hand (primctl kb name) as they are."""
+    print("names the labels suggest (the label most of each primitive's frames have, its share of them):")
+    for node, m in suggestions.items():
+        print(f"  {node}: {m.label}  {100 * m.share:.0f} % of {m.frames} frames"
+              + ("" if m.share >= NAME_SHARE else "  (no majority: not applied)"))
+    if not args.apply_names:
+        print("(primctl eval ... --apply-names --kb KB names them; primctl kb name KB N NAME names one by hand)",
+              flush=True)
+        return
+    kb = open_knowledge_base(args.kb, create=True)
+    try:
+        given = kb.name_rows()
+        applied, kept = [], []
+        for node, m in suggestions.items():
+            if m.share < NAME_SHARE:
+                continue
+            if node in given and given[node]["origin"] == "kb name":
+                kept.append(f"{node} \"{given[node]['name']}\"")
+                continue
+            kb.set_name(node, m.label, origin=f"eval: {m.label} {100 * m.share:.0f} % of {m.frames} frames")
+            applied.append(f"{node} \"{m.label}\"")
+    finally:
+        kb.close()
+    progress(f"named in {args.kb}: {', '.join(applied) or 'none'}"
+             + (f"; kept as named by hand: {', '.join(kept)}" if kept else ""))
 
 
 def cmd_demo(args) -> int:

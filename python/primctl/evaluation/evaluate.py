@@ -10,7 +10,7 @@ import numpy as np
 
 from primctl.evaluation.baselines import FIXED_SEGMENT_SECONDS, KERNEL_CPD_PENALTY, fixed_length_boundaries, kernel_cpd_boundaries
 from primctl.config import Config
-from primctl.evaluation.labelling import LabellingScore, score_labelling
+from primctl.evaluation.labelling import LabellingScore, Majority, majority_labels, score_labelling
 from primctl.evaluation.labels import GroundTruth, read_ground_truth, recording_name
 from primctl.evaluation.metrics import BoundaryScore, boundary_score
 from primctl.mocap import read_amc
@@ -151,6 +151,18 @@ def evaluate_learning(by_recording: dict[str, list[dict]], truths: dict[str, Gro
                               baseline_per_file=baseline, baseline_total=(bb_total, score_labelling(all_truth, all_base)),
                               nodes=node_count, online_per_file=online,
                               online_total=(b_total, score_labelling(all_truth, all_online)))
+
+
+def suggested_names(by_recording: dict[str, list[dict]], truths: dict[str, GroundTruth]) -> dict[int, Majority]:
+    """node -> the human label most of its frames have, over every recording (frames labelled by the node their
+    segment belongs to at the end, as evaluate_learning's "primctl" row); the root and unlearned frames name
+    nothing."""
+    truth, predicted = [], []
+    for name, segments in by_recording.items():
+        n = max(truths[name].frame_count, max(s["end"] for s in segments))
+        truth += list(truths[name].frame_labels(n))
+        predicted += list(frame_nodes(n, segments))
+    return majority_labels(truth, predicted, excluded_nodes=(0, UNLEARNED))
 
 
 def match_recordings(sources, truths: dict[str, GroundTruth]) -> tuple[dict, list[str]]:

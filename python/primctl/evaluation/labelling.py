@@ -33,6 +33,32 @@ def _entropy(counts) -> float:
     return float(-(p * np.log(p)).sum())
 
 
+@dataclasses.dataclass
+class Majority:
+    label: str
+    share: float    # of the node's labelled frames, those with its label
+    frames: int     # the node's labelled frames
+
+
+def _majorities(joint: Counter, node_counts: Counter) -> dict:
+    """node -> (its most frequent truth label, that label's frames, the node's frames); ties go to the label
+    that sorts last as text (any fixed rule: the same labels always give the same answer)."""
+    out = {}
+    for node, total in node_counts.items():
+        count, label = max(((c, t) for (t, p), c in joint.items() if p == node), key=lambda x: (x[0], str(x[1])))
+        out[node] = (label, count, total)
+    return out
+
+
+def majority_labels(truth, predicted, excluded_nodes=(0,)) -> dict:
+    """node -> Majority: the human label most of the node's frames have (frames with truth None left out), as
+    score_labelling counts them; the name a node's frames suggest for it."""
+    pairs = [(t, p) for t, p in zip(truth, predicted) if t is not None and p not in excluded_nodes]
+    majorities = _majorities(Counter(pairs), Counter(p for _, p in pairs))
+    return {int(node): Majority(str(label), count / total, total)
+            for node, (label, count, total) in sorted(majorities.items())}
+
+
 def score_labelling(truth, predicted, excluded_nodes=(0,)) -> LabellingScore:
     """truth, predicted: one label per frame (frames with truth None are left out). excluded_nodes are not
     primitives (the root) and cannot learn a type."""
@@ -50,10 +76,7 @@ def score_labelling(truth, predicted, excluded_nodes=(0,)) -> LabellingScore:
     homogeneity = 1.0 if h_truth == 0 else 1.0 - h_truth_given_node / h_truth
     completeness = 1.0 if h_node == 0 else 1.0 - h_node_given_truth / h_node
     v = 0.0 if homogeneity + completeness == 0 else 2 * homogeneity * completeness / (homogeneity + completeness)
-    majority = {}
-    for node in node_counts:
-        best = max(((c, t) for (t, p), c in joint.items() if p == node), key=lambda x: (x[0], str(x[1])))
-        majority[node] = best[1]
+    majority = {node: label for node, (label, _, _) in _majorities(joint, node_counts).items()}
     purity = sum(joint[(majority[node], node)] for node in node_counts) / n
     learned = []
     for label in sorted(truth_counts, key=str):

@@ -9,6 +9,7 @@ import dataclasses
 import numpy as np
 
 from primctl import _core
+from primctl.kb.names import called
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kinematics.robots import load_robot
 from primctl.outputs import atomic_output
@@ -37,6 +38,24 @@ class GeneratedMotion:
     channels: list[str]   # "<joint>.<dof>"
     rate: float           # Hz
     frames: np.ndarray    # (T, channels), in the recording's units (degrees for AMC)
+    primitives: np.ndarray | None = None  # (T,) the primitive each frame was generated from
+    names: dict = dataclasses.field(default_factory=dict)  # primitive -> its name (kb name)
+
+    def parts(self) -> list[dict]:
+        """The primitives one after the other: {"primitive", "name" (or None), "first_frame", "frames"}."""
+        nodes = self.primitives if self.primitives is not None else np.full(len(self.frames), self.primitive)
+        out, start = [], 0
+        for k in range(1, len(nodes) + 1):
+            if k == len(nodes) or nodes[k] != nodes[start]:
+                node = int(nodes[start])
+                out.append({"primitive": node, "name": self.names.get(node), "first_frame": start,
+                            "frames": k - start})
+                start = k
+        return out
+
+    def frame_primitives(self) -> list[tuple[int, str]]:
+        """(primitive, name or "") of every frame: the exports' last two columns."""
+        return [(part["primitive"], part["name"] or "") for part in self.parts() for _ in range(part["frames"])]
 
 
 def _restored(path):
@@ -65,7 +84,8 @@ def generate_primitive(path, primitive: int, smoothing: float | None = None) -> 
         frames = np.asarray(_core.hmm_generate(restored.tree.node(primitive).model, settings))
         scale = float(kb.meta("angle_scale", 1.0))
         return GeneratedMotion(primitive=primitive, channels=list(kb.meta("channels") or []),
-                               rate=float(kb.meta("processing_rate", 30.0)), frames=frames / scale)
+                               rate=float(kb.meta("processing_rate", 30.0)), frames=frames / scale,
+                               primitives=np.full(len(frames), primitive), names=restored.names)
     finally:
         kb.close()
 
@@ -80,13 +100,18 @@ def robot_of(path):
     return None if saved is None else load_robot(saved["spec"])
 
 
+# The exports' last two columns: the primitive each frame comes from and its name ("" when it has none).
+PRIMITIVE_COLUMNS = ["primitive", "name"]
+
+
 def write_motion_csv(motion: GeneratedMotion, output) -> None:
+    """time, one column per channel, then the frame's primitive and its name."""
     channels = motion.channels or [f"channel{k}" for k in range(motion.frames.shape[1])]
     with atomic_output(output, "w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow(["time"] + channels)
-        for t, row in enumerate(motion.frames):
-            writer.writerow([f"{t / motion.rate:.4f}"] + [f"{v:.5f}" for v in row])
+        writer.writerow(["time"] + channels + PRIMITIVE_COLUMNS)
+        for t, (row, (node, name)) in enumerate(zip(motion.frames, motion.frame_primitives())):
+            writer.writerow([f"{t / motion.rate:.4f}"] + [f"{v:.5f}" for v in row] + [node, name])
 
 
 def primitive_sequence(path, start: int, to: int | None = None, sample: int | None = None, seed: int = 0) -> list[int]:
@@ -107,7 +132,8 @@ def sequence_motion(path, sequence: list[int], smoothing: float | None = None) -
     """The primitives of a sequence generated one after the other (each deterministic, as generate_primitive),
     as one motion."""
     parts = [generate_primitive(path, node, smoothing=smoothing) for node in sequence]
-    return dataclasses.replace(parts[0], primitive=sequence[0], frames=np.concatenate([p.frames for p in parts]))
+    return dataclasses.replace(parts[0], primitive=sequence[0], frames=np.concatenate([p.frames for p in parts]),
+                               primitives=np.concatenate([p.primitives for p in parts]))
 
 
 def format_sequence(path, sequence: list[int]) -> str:
@@ -117,11 +143,11 @@ def format_sequence(path, sequence: list[int]) -> str:
     try:
         graph = restored.graph
         probability = 1.0
-        parts = [str(sequence[0])]
+        parts = [called(sequence[0], restored.names)]
         for a, b in zip(sequence[:-1], sequence[1:]):
             p = graph.probability(a, b)
             probability *= p
-            parts.append(f"-({p:.2f})-> {b}")
+            parts.append(f"-({p:.2f})-> {called(b, restored.names)}")
         return " ".join(parts) + f"   (probability {probability:.3g})"
     finally:
         kb.close()

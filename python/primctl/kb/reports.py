@@ -120,9 +120,9 @@ def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:
     return [start for start, _ in spans[1:]]
 
 
-def learning_report(run, segments) -> dict:
-    """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes,
-    edges; for marker input "ik": {source: frames, converged_fraction, poor_fit_frames, too_few_marker_frames,
+def learning_report(run, segments, names=None) -> dict:
+    """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes
+    (each with its "name" from `names`, node -> name, or null), edges; for marker input "ik": {source: frames, converged_fraction, poor_fit_frames, too_few_marker_frames,
     marker_error_mm {median, p95}}; and, when C3D files were learned, "marker_sets": {source: {"marker_set",
     "chosen", "found", "missing", "not_in_set", "prefix", "extra_points", "up_axis", "up_axis_from",
     "gap_fraction", "gaps"}}."""
@@ -133,7 +133,7 @@ def learning_report(run, segments) -> dict:
             nodes.append({"id": node.id, "parent": None if node.parent < 0 else node.parent,
                           "exemplars": len(node.members) if node.id != 0 else len(node.pool),
                           "primitive": node.id != 0 and not node.children, "placements": node.placements,
-                          "depth": node.depth})
+                          "depth": node.depth, "name": (names or {}).get(node.id)})
     edges = [{"from": e.from_, "to": e.to, "count": e.count, "probability": graph.probability(e.from_, e.to)}
              for e in (graph.edges if graph is not None else [])]
     report = {"segments": [report_segment(s) for s in segments], "nodes": nodes, "edges": edges}

@@ -38,12 +38,16 @@ import numpy as np
 
 from primctl import __version__, _core
 from primctl.config import Config, config_from_dict
+from primctl.kb.names import check_name
 from primctl.printable import shown
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 APPLICATION_ID = 0x7072696D  # "prim": marks the file as a primctl knowledge base
 
-_SCHEMA = """
+# Schema 1: what the learner learns. A knowledge base of schema 1 is read as it is (it has no names) and brought
+# to the current schema by its next writer, in one transaction, by the steps of _MIGRATIONS: nothing is dropped
+# or rewritten, tables are only added.
+_SCHEMA_1 = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE sessions (id INTEGER PRIMARY KEY, started TEXT NOT NULL, finished TEXT, command TEXT NOT NULL,
                        primctl_version TEXT NOT NULL);
@@ -63,6 +67,16 @@ CREATE TABLE segments (number INTEGER PRIMARY KEY, session INTEGER NOT NULL, sou
                        final_node INTEGER NOT NULL, recognized INTEGER NOT NULL, learned INTEGER NOT NULL,
                        distance REAL NOT NULL);
 """
+# Schema 2: the names people give primitives (`primctl kb name`, `primctl eval --apply-names`). A name belongs to
+# the person, not to the learner: saving what the learner learned never writes this table, so a name outlives
+# every later session (a node keeps its id for good).
+_NAMES_TABLE = """
+CREATE TABLE names (node INTEGER PRIMARY KEY, name TEXT NOT NULL, origin TEXT NOT NULL, named TEXT NOT NULL);
+"""
+# The schema of each version, and the step that brings version v - 1 to v.
+_SCHEMAS = {1: _SCHEMA_1, 2: _SCHEMA_1 + _NAMES_TABLE}
+_MIGRATIONS = {2: _NAMES_TABLE}
+_SCHEMA = _SCHEMAS[SCHEMA_VERSION]
 
 
 class KnowledgeBaseError(ValueError):
@@ -278,6 +292,7 @@ class Restored:
     last_primitive: int
     next_segment: int
     config: dict
+    names: dict = dataclasses.field(default_factory=dict)  # node -> the name people gave it
 
 
 def _now() -> str:
@@ -302,6 +317,48 @@ class KnowledgeBase:
     @property
     def writable(self) -> bool:
         return self.lock is not None
+
+    @property
+    def version(self) -> int:
+        """The file's schema version (a reader leaves an older one as it is; a writer has brought it to this)."""
+        return int(self.db.execute("PRAGMA user_version").fetchone()[0])
+
+    # -- names of primitives (the person's, kept apart from what the learner saves)
+    def names(self) -> dict[int, str]:
+        """node -> its name, for the nodes that have one (a knowledge base of schema 1 has none)."""
+        return {node: row["name"] for node, row in self.name_rows().items()}
+
+    def name_rows(self) -> dict[int, dict]:
+        """node -> {"name", "origin" (what gave it: "kb name", "eval ..."), "named" (when)}."""
+        if self.version < 2:
+            return {}
+        with self.reading():
+            rows = self.db.execute("SELECT node, name, origin, named FROM names ORDER BY node").fetchall()
+        out = {}
+        for node, name, origin, named in rows:
+            if not _is_int(node, 1, 2 ** 31 - 1) or not isinstance(name, str) or not isinstance(origin, str):
+                raise self._damaged(f"name of node {shown(node, 40)}: {shown(name, 40)}")
+            out[node] = {"name": name, "origin": origin, "named": named}
+        return out
+
+    def set_name(self, node: int, name: str | None, origin: str = "kb name") -> str | None:
+        """Names a node of the tree (None: removes its name); returns the name it had. The node must exist
+        (the root has no name: it is not a primitive). Nothing the learner saved is touched."""
+        if name is not None:
+            name = check_name(name)
+        with self.reading():
+            exists = self.db.execute("SELECT COUNT(*) FROM nodes WHERE id = ?", (node,)).fetchone()[0]
+            known = [row[0] for row in self.db.execute("SELECT id FROM nodes WHERE id != 0 ORDER BY id")]
+        if node == 0 or not exists:
+            listed = ", ".join(map(str, known[:20])) + (", ..." if len(known) > 20 else "")
+            raise KnowledgeBaseError(f"{self.path}: no primitive {node} to name (its groups: {listed or 'none yet'})")
+        before = self.names().get(node)
+        with self._writing(f"the name of {node}"):
+            if name is None:
+                self.db.execute("DELETE FROM names WHERE node = ?", (node,))
+            else:
+                self.db.execute("INSERT OR REPLACE INTO names VALUES (?, ?, ?, ?)", (node, name, origin, _now()))
+        return before
 
     @contextlib.contextmanager
     def reading(self):
@@ -591,7 +648,7 @@ class KnowledgeBase:
         self._saved_revisions.update({node.id: node.revision for node in nodes})
         self._saved_edges = {(e.from_, e.to): e.count for e in edges}
         return Restored(tree=tree, graph=graph, last_primitive=last_primitive,
-                        next_segment=int(self.meta("next_segment", 0)), config=config)
+                        next_segment=int(self.meta("next_segment", 0)), config=config, names=self.names())
 
     # -- reading for people
     def sessions(self) -> list[dict]:
@@ -728,10 +785,12 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
             if version < 1:
                 db.close()
                 raise KnowledgeBaseError(f"{path}: schema version {version} is unknown; left untouched")
-            missing = _missing_schema(db)
+            missing = _missing_schema(db, version)
             if missing:
                 db.close()
                 raise KnowledgeBaseError(f"{path}: damaged ({missing}); left untouched")
+            if create and version < SCHEMA_VERSION:
+                _migrate(db, version)
         else:  # one transaction: a reader meanwhile sees an empty file or a whole new knowledge base
             created = json.dumps(_now()).replace("'", "''")
             db.executescript(f"BEGIN; {_SCHEMA} PRAGMA application_id = {APPLICATION_ID}; "
@@ -751,23 +810,30 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
     return KnowledgeBase(path, db, lock)
 
 
-def _schema_columns() -> dict[str, list[str]]:
-    """The columns of every table of _SCHEMA, as SQLite lists them."""
+def _migrate(db: sqlite3.Connection, version: int) -> None:
+    """Brings a knowledge base of an older schema to this one, in one transaction (a reader meanwhile sees the
+    old schema or the new one, whole): tables are added, none is changed."""
+    steps = " ".join(_MIGRATIONS[v] for v in range(version + 1, SCHEMA_VERSION + 1))
+    db.executescript(f"BEGIN; {steps} PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;")
+
+
+def _schema_columns(schema: str) -> dict[str, list[str]]:
+    """The columns of every table of a schema, as SQLite lists them."""
     db = sqlite3.connect(":memory:")
     try:
-        db.executescript(_SCHEMA)
+        db.executescript(schema)
         tables = [row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
         return {table: [row[1] for row in db.execute(f'PRAGMA table_info("{table}")')] for table in tables}
     finally:
         db.close()
 
 
-_SCHEMA_COLUMNS = _schema_columns()
+_SCHEMA_COLUMNS = {version: _schema_columns(schema) for version, schema in _SCHEMAS.items()}
 
 
-def _missing_schema(db: sqlite3.Connection) -> str | None:
-    """What of the schema a knowledge base lacks (a table dropped or changed by hand), or None."""
-    for table, columns in _SCHEMA_COLUMNS.items():
+def _missing_schema(db: sqlite3.Connection, version: int = SCHEMA_VERSION) -> str | None:
+    """What of its version's schema a knowledge base lacks (a table dropped or changed by hand), or None."""
+    for table, columns in _SCHEMA_COLUMNS[version].items():
         found = [row[1] for row in db.execute(f'PRAGMA table_info("{table}")')]
         if not found:
             return f"table {table} is missing"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime
 
 from primctl.config import Config
+from primctl.kb.names import called
 from primctl.kb.store import open_knowledge_base, writer_of
 from primctl.pipeline.learning import LearningRun, SegmentRecord
 from primctl.kb.reports import learning_report
@@ -41,7 +42,8 @@ def _describe(kb, path) -> str:
         count = len(node.pool) if node_id == 0 else len(node.members)
         what = "unassigned" if node_id == 0 else "exemplars"
         radius = f", radius {node.radius:.1f}" if node_id else ""
-        lines.append(f"{'  ' * indent}{kind} {node_id}: {count} {what}, {node.placements} placements{radius}")
+        lines.append(f"{'  ' * indent}{kind} {called(node_id, restored.names)}: {count} {what}, {node.placements} "
+                     f"placements{radius}")
         for child in node.children:
             walk(child, indent + 1)
 
@@ -50,7 +52,8 @@ def _describe(kb, path) -> str:
     edges = graph.edges
     lines.append(f"graph: {len(graph.nodes)} primitives, {len(edges)} transitions (count, probability):")
     for edge in edges:
-        lines.append(f"  {edge.from_} -> {edge.to}: {edge.count}, p = {graph.probability(edge.from_, edge.to):.2f}")
+        lines.append(f"  {called(edge.from_, restored.names)} -> {called(edge.to, restored.names)}: {edge.count}, "
+                     f"p = {graph.probability(edge.from_, edge.to):.2f}")
     lines.append("")
     lines.append("sessions:")
     sessions = kb.sessions()
@@ -112,6 +115,6 @@ def report_of(path) -> dict:
             run.tree, run.graph = restored.tree, restored.graph
         segments = [SegmentRecord(r["source"], r["number"], r["start"], r["end"], r["node"], bool(r["recognized"]),
                                   bool(r["learned"]), r["final_node"], r["distance"]) for r in rows]
-        return learning_report(run, segments)
+        return learning_report(run, segments, names=restored.names if restored is not None else None)
     finally:
         kb.close()

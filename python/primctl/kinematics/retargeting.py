@@ -117,30 +117,43 @@ def quality(motion: RobotMotion) -> RetargetQuality:
 
 
 def write_robot_trajectory(path: str, robot: Robot, frame_rate: float, joints: np.ndarray, base_positions=None,
-                           base_rotations=None, source: str = "") -> None:
-    """JSON for a .json output, CSV otherwise."""
+                           base_rotations=None, source: str = "", primitives=None) -> None:
+    """JSON for a .json output, CSV otherwise. primitives (generated motion): a kb.generation.GeneratedMotion,
+    whose primitives are written beside the joints (CSV: two last columns; JSON: "primitives")."""
     if path.lower().endswith(".json"):
-        write_robot_json(path, robot, frame_rate, joints, base_positions, base_rotations, source=source)
+        write_robot_json(path, robot, frame_rate, joints, base_positions, base_rotations, source=source,
+                         primitives=primitives)
     else:
-        write_robot_csv(path, robot.joint_names, frame_rate, joints)
+        write_robot_csv(path, robot.joint_names, frame_rate, joints, primitives)
 
 
-def write_robot_csv(path, joint_names, frame_rate: float, joints: np.ndarray) -> None:
-    """time (s), then one column per URDF joint (radians, metres for prismatic joints)."""
+def write_robot_csv(path, joint_names, frame_rate: float, joints: np.ndarray, primitives=None) -> None:
+    """time (s), then one column per URDF joint (radians, metres for prismatic joints); for generated motion then
+    the frame's primitive and its name."""
+    extra = [] if primitives is None else [f",{node},{_csv_field(name)}" for node, name in primitives.frame_primitives()]
     with atomic_output(path, "w", newline="") as handle:
-        handle.write(",".join(["time"] + list(joint_names)) + "\n")
+        handle.write(",".join(["time"] + list(joint_names) + (["primitive", "name"] if extra else [])) + "\n")
         for t, row in enumerate(joints):
-            handle.write(f"{t / frame_rate:.6f}," + ",".join(f"{v:.6f}" for v in row) + "\n")
+            handle.write(f"{t / frame_rate:.6f}," + ",".join(f"{v:.6f}" for v in row) + (extra[t] if extra else "")
+                         + "\n")
+
+
+def _csv_field(text: str) -> str:
+    """A CSV field: quoted when it holds a comma or a quote."""
+    return f'"{text.replace(chr(34), chr(34) * 2)}"' if any(c in text for c in ',"') else text
 
 
 def write_robot_json(path, robot: Robot, frame_rate: float, joints: np.ndarray, base_positions=None,
-                     base_rotations=None, source: str = "") -> None:
+                     base_rotations=None, source: str = "", primitives=None) -> None:
     """{"robot", "urdf", "joint_names", "units", "frame_rate", "time", "joints" (frames x joints),
-    ["base_positions", "base_quaternions" (w, x, y, z)], "source"}."""
+    ["base_positions", "base_quaternions" (w, x, y, z)], "source", ["primitives": [{"primitive", "name",
+    "first_frame", "frames"}] of generated motion]}."""
     document = {"robot": robot.name, "urdf": robot.urdf_path, "joint_names": robot.joint_names,
                 "units": "radians (metres for prismatic joints), seconds", "frame_rate": frame_rate,
                 "time": [round(t / frame_rate, 6) for t in range(len(joints))],
                 "joints": np.round(joints, 6).tolist(), "source": source}
+    if primitives is not None:
+        document["primitives"] = primitives.parts()
     if base_positions is not None:
         document["base_positions"] = np.round(base_positions, 6).tolist()
         document["base_quaternions"] = np.round(quaternions(base_rotations), 6).tolist()

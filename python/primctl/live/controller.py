@@ -20,7 +20,8 @@ from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import SegmentRecord, learner_settings
 from primctl.live import names
 from primctl.live.engine_process import EngineError, EngineProcess
-from primctl.live.notices import next_text, recognizing_text
+from primctl.live.notices import (after_text, formed_text, next_text, recognized_text, recognizing_text, segment_text,
+                                  transition_text)
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
 from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
 from primctl.sources import LogSource
@@ -230,6 +231,7 @@ class Session:
         self.engine_rate = 0.0  # input frames per second the engine processes, from its last two statuses
         self._rate_mark = (0, time.monotonic())
         self.kb = self.persistence = self.engine = self.bus = None
+        self.primitive_names = {}  # node -> name, of the knowledge base continued (shown by the console, the view)
         self.start_state = None
         self._next_check = 0.0
 
@@ -259,6 +261,7 @@ class Session:
             with open(state_path, "wb") as handle:
                 handle.write(self.start_state)
             extra = f"state_file = {state_path}\n"
+            self.primitive_names = dict(restored.names)
             if self.view is not None:
                 self.view.start_from(restored)
             self.console.say(f"continuing from {self.kb_path}: {len(restored.tree.nodes) - 1} groups, "
@@ -319,34 +322,32 @@ class Session:
         self.summary.segments += 1
         if self.persistence is not None:
             self.persistence.segment(m)
-        where = f"primitive {m.node}" if m.node else "no primitive yet"
-        self.console.say(f"segment {m.segment}: frames {m.start_frame}-{m.end_frame} -> {where}"
-                         + ("" if m.learned else " (too short to learn)"))
+        self.console.say(segment_text(m, self.primitive_names) + ("" if m.learned else " (too short to learn)"))
 
     def on_primitive(self, m) -> None:
         if m.kind == primctl_msgs.primitive_event_t.FORMED:
             self.summary.formed.append(m.node)
             if self.persistence is not None:
                 self.persistence.formed(m)
-            self.console.say(f"*** new primitive {m.node} (under {m.parent}, from {m.num_members} segments)")
+            self.console.say(f"*** {formed_text(m, self.primitive_names)}")
         else:
             self.summary.recognized.append(m.node)
-            self.console.say(f"*** recognized primitive {m.node} (distance {m.distance:.1f})")
+            self.console.say(f"*** {recognized_text(m, self.primitive_names)}")
 
     def on_recognition(self, m) -> None:
         # The engine tells a primitive when it first holds during a segment and when it changes, not every frame.
         self.summary.recognizing.append((m.frame, m.node, m.probability))
-        self.console.say(recognizing_text(m))
+        self.console.say(recognizing_text(m, self.primitive_names))
 
     def on_prediction(self, m) -> None:
         self.summary.predictions += 1
         if m.num_next:
-            self.console.say(f"{next_text(m)} (after primitive {m.from_node})")
+            self.console.say(f"{next_text(m, self.primitive_names)} {after_text(m, self.primitive_names)}")
 
     def on_transition(self, m) -> None:
         self.summary.transitions.append((m.from_node, m.to_node, m.count))
         if m.count == 1:
-            self.console.say(f"*** new transition {m.from_node} -> {m.to_node}")
+            self.console.say(f"*** {transition_text(m, self.primitive_names)}")
 
     def on_status(self, m) -> None:
         now = time.monotonic()
@@ -489,7 +490,8 @@ class Session:
             if self.realtime_priority:
                 text += f"realtime_priority = {int(self.realtime_priority)}\n"
             if view is not None:
-                view.configure(*self._learned_channels())
+                view.configure(*self._learned_channels(),
+                               input_rate=self.layout.frame_rate if self.layout is not None else self.rate)
             if self.kb_path is not None:
                 text += self._open_knowledge_base(folder)
             try:

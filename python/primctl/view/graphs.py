@@ -1,5 +1,5 @@
-"""The primitive tree and the primitive graph drawn with GraphViz (dot): node ids, exemplar counts, primitive
-vs inner group, edge counts and transition probabilities; "just formed" and "recognized now" in their own
+"""The primitive tree and the primitive graph drawn with GraphViz (dot): node ids and names, exemplar counts,
+primitive vs inner group, edge counts and transition probabilities; "just formed" and "recognized now" in their own
 colours. The drawings are built from a LearnedState, which a saved knowledge base or the engine's state
 deltas fill in."""
 
@@ -45,6 +45,7 @@ class LearnedState:
     recognized: int | None = None                           # node the latest segment was recognized as
     transition: tuple | None = None                         # the latest transition
     formed_by: int | None = None                            # the segment whose placement formed `formed`
+    names: dict = dataclasses.field(default_factory=dict)   # id -> the name people gave it (kb name)
 
     def apply(self, nodes, edges) -> None:
         """Takes in changed nodes (_core.TreeNode) and the edges (_core.GraphEdge) of a snapshot or delta."""
@@ -56,7 +57,7 @@ class LearnedState:
 
     @classmethod
     def from_restored(cls, restored) -> "LearnedState":
-        state = cls()
+        state = cls(names=dict(restored.names))
         state.apply(restored.tree.nodes, restored.graph.edges)
         return state
 
@@ -74,6 +75,12 @@ def _fill(state: LearnedState, node: NodeView) -> str:
     return PRIMITIVE if node.leaf else GROUP
 
 
+def _title(state: LearnedState, node: int) -> str:
+    """A node's first line: its number, and its name below it when it has one."""
+    name = state.names.get(node)
+    return f"{node}\n{name}" if name else str(node)
+
+
 def _legend(dot: graphviz.Digraph, what: str) -> None:
     dot.attr(label=f"{what}   green: just formed   orange: recognized now   blue: primitive   grey: inner group",
              labelloc="b", fontsize="10", fontname="Helvetica")
@@ -89,7 +96,7 @@ def tree_dot(state: LearnedState) -> graphviz.Digraph:
         if node.id == 0:
             continue
         kind = "primitive" if node.leaf else "group"
-        dot.node(f"n{node.id}", f"{node.id}\n{kind}\n{node.members} ex. / {node.placements} placed",
+        dot.node(f"n{node.id}", f"{_title(state, node.id)}\n{kind}\n{node.members} ex. / {node.placements} placed",
                  shape="ellipse" if node.leaf else "box", fillcolor=_fill(state, node), id=f"tree-node-{node.id}",
                  penwidth="3" if node.id in state.formed or node.id == state.recognized else "1")
         dot.edge(f"n{node.parent}", f"n{node.id}")
@@ -106,7 +113,7 @@ def graph_dot(state: LearnedState) -> graphviz.Digraph:
     in_graph = {n for edge in state.edges for n in edge}
     for node in sorted(state.nodes.values(), key=lambda n: n.id):
         if node.id != 0 and (node.leaf or node.id in in_graph):
-            dot.node(f"p{node.id}", str(node.id), fillcolor=_fill(state, node), id=f"graph-node-{node.id}",
+            dot.node(f"p{node.id}", _title(state, node.id), fillcolor=_fill(state, node), id=f"graph-node-{node.id}",
                      shape="circle" if node.leaf else "box")
     for (a, b), count in sorted(state.edges.items()):
         p = graph.probability(a, b)

@@ -1,6 +1,9 @@
-"""The live view `primctl start` serves on 127.0.0.1: the current pose on the body (OSMesa), the tree and the
-graph (GraphViz, SVG inline so the highlighted node can be seen and checked), the stream of notices, the engine's
-counters. The page is updated by server-sent events, without reloading.
+"""The live view `primctl start` serves on 127.0.0.1: the current primitive large (its name or number, as it is
+recognized while moving), a timeline of the last minute's segments coloured by primitive, the current pose on
+the body (OSMesa; left limbs and right limbs in their own colours), the tree and the graph (GraphViz, SVG inline
+so the highlighted node can be seen and checked; a click plays a primitive back, its progress shown while it is
+drawn), the stream of notices (those of segments that went to no primitive yet folded into one counted line),
+the engine's counters. The page is updated by server-sent events, without reloading.
 
 Nothing here is on the engine's path: the engine is its own process; the controller's LCM thread only hands
 messages over (the latest frame replaces the one before: the view drops frames rather than lag), and drawing
@@ -25,12 +28,16 @@ from importlib import resources
 import numpy as np
 
 import primctl_msgs
-from primctl.live.notices import next_text, recognizing_text
+from primctl.kb.names import called
+from primctl.live.notices import (after_text, formed_text, next_text, recognized_text, recognizing_text, segment_text,
+                                  transition_text)
 from primctl.view import graphs
+from primctl.view.palette import primitive_colour
 from primctl.view.poses import JointFramePoser, model_poses
 from primctl.view.show import animate
 
 NOTICE_BACKLOG = 200
+TIMELINE_SECONDS = 60.0  # the timeline of segments shows the last minute of the stream
 
 # A browser that closes its page (or reloads it) while an answer is on its way: nothing to report.
 _DISCONNECTS = (BrokenPipeError, ConnectionResetError, ConnectionAbortedError, TimeoutError)
@@ -73,8 +80,16 @@ class LiveView:
         self.clients: list[queue.Queue] = []
         self.status_fields: dict = {}
         # What is going on, shown large: the primitive recognized while moving, the last segment's, the next ones.
+        # "primitive" is the one shown largest: {"node", "name", "colour", "how": "recognizing" (told while the
+        # motion goes on) or "placed" (its segment ended in it)}.
         self.current: dict = {"recognizing": None, "node": None, "probability": None, "frame": None,
-                              "placed": None, "next": None}
+                              "placed": None, "next": None, "primitive": None}
+        # The segments of the last TIMELINE_SECONDS of the stream, oldest first, and the notices folded into one
+        # line: segments that went to no primitive yet (counted, the latest one said).
+        self.timeline: collections.deque = collections.deque()
+        self.folded: dict = {"count": 0, "latest": None}
+        self.input_rate = 120.0   # input frames per second (segment frames are input frames)
+        self.playback_progress: dict = {}  # node -> {"state": "drawing"|"ready"|"failed", "done", "total", "error"}
         self.drawings = {"tree.svg": b"", "graph.svg": b"", "skeleton.jpg": b""}
         self.versions = {"drawings": 0, "skeleton": 0}
         self.counters = {"frames_in": 0, "frames_drawn": 0, "draw_seconds": 0.0, "graph_draws": 0,
@@ -123,22 +138,57 @@ class LiveView:
         self._markers = payload
 
     def segment(self, m) -> None:
-        where = f"primitive {m.node}" if m.node else "no primitive yet"
-        self._notice("segment", f"segment {m.segment}: frames {m.start_frame}-{m.end_frame} -> {where}", m.node)
+        text = segment_text(m, self.learned.names)
+        self._add_to_timeline(m)
+        if m.node:
+            self._notice("segment", text, m.node)
+        else:  # folded: one line counting them, not one notice each
+            with self.lock:
+                self.folded = {"count": self.folded["count"] + 1, "latest": text}
+                folded = dict(self.folded)
+            self._broadcast("folded", folded)
         if m.learned:
-            self._show(placed=f"last segment: {where}")
+            where = f"primitive {called(m.node, self.learned.names)}" if m.node else "no primitive yet"
+            changes = {"placed": f"last segment: {where}"}
+            if m.node:
+                changes["primitive"] = self._primitive(m.node, "placed")
+            self._show(**changes)
 
     def recognizing(self, m) -> None:
-        text = recognizing_text(m)
+        text = recognizing_text(m, self.learned.names)
         self._notice("recognizing", f"{text} at frame {m.frame}", m.node)
-        self._show(recognizing=text, node=m.node, probability=m.probability, frame=m.frame)
+        self._show(recognizing=text, node=m.node, probability=m.probability, frame=m.frame,
+                   primitive=self._primitive(m.node, "recognizing", m.probability))
 
     def prediction(self, m) -> None:
         if not m.num_next:
             return
-        text = next_text(m)
-        self._notice("prediction", f"{text} (after primitive {m.from_node})", m.from_node)
+        text = next_text(m, self.learned.names)
+        self._notice("prediction", f"{text} {after_text(m, self.learned.names)}", m.from_node)
         self._show(next=text)
+
+    def _primitive(self, node: int, how: str, probability=None) -> dict:
+        """The current primitive as the page shows it large."""
+        return {"node": node, "name": self.learned.names.get(node), "colour": primitive_colour(node), "how": how,
+                "probability": probability}
+
+    def _add_to_timeline(self, m) -> None:
+        """Keeps the segment for the timeline; those ended more than TIMELINE_SECONDS before it go."""
+        entry = {"segment": m.segment, "start": m.start_frame / self.input_rate, "end": m.end_frame / self.input_rate,
+                 "node": m.node, "name": self.learned.names.get(m.node) if m.node else None,
+                 "colour": primitive_colour(m.node), "learned": bool(m.learned)}
+        with self.lock:
+            self.timeline.append(entry)
+            while self.timeline and self.timeline[0]["end"] < entry["end"] - TIMELINE_SECONDS:
+                self.timeline.popleft()
+            shown = self._timeline_event()
+        self._broadcast("timeline", shown)
+
+    def _timeline_event(self) -> dict:
+        """What the page draws: the segments kept and the span of stream time they are drawn over (the last
+        TIMELINE_SECONDS up to the newest segment's end). Called with the lock held."""
+        end = self.timeline[-1]["end"] if self.timeline else 0.0
+        return {"from": max(0.0, end - TIMELINE_SECONDS), "to": max(end, TIMELINE_SECONDS), "segments": list(self.timeline)}
 
     def formed(self, m) -> None:
         with self.lock:
@@ -150,14 +200,13 @@ class LiveView:
             parent = self.learned.nodes.get(m.parent)
             if parent is not None and m.node not in parent.children:
                 parent.children.append(m.node)
-        self._notice("new-primitive", f"new primitive {m.node} (under {m.parent}, from {m.num_members} segments)",
-                     m.node)
+        self._notice("new-primitive", formed_text(m, self.learned.names), m.node)
         self._dirty.set()
 
     def recognized(self, m) -> None:
         with self.lock:
             self.learned.recognized, self.learned.formed = m.node, set()
-        self._notice("recognized", f"recognized primitive {m.node} (distance {m.distance:.1f})", m.node)
+        self._notice("recognized", recognized_text(m, self.learned.names), m.node)
         self._dirty.set()
 
     def transition(self, m) -> None:
@@ -165,15 +214,21 @@ class LiveView:
             self.learned.edges[(m.from_node, m.to_node)] = m.count
             self.learned.transition = (m.from_node, m.to_node)
         if m.count == 1:
-            self._notice("new-transition", f"new transition {m.from_node} -> {m.to_node}", m.to_node)
+            self._notice("new-transition", transition_text(m, self.learned.names), m.to_node)
         self._dirty.set()
 
-    def configure(self, channels, rate: float) -> None:
-        """What the engine learns from: its channels (radians) and their rate, to play primitives back."""
+    def configure(self, channels, rate: float, input_rate: float | None = None) -> None:
+        """What the engine learns from: its channels (radians) and their rate, to play primitives back; the input
+        stream's frame rate (the segments' frames are its), for the timeline."""
         self.channels, self.rate = list(channels), float(rate)
+        if input_rate:
+            self.input_rate = float(input_rate)
 
     def start_from(self, restored) -> None:
-        """The state a session continues from (a knowledge base's): the engine sends only what changes."""
+        """The state a session continues from (a knowledge base's, with the names of its primitives): the engine
+        sends only what changes."""
+        with self.lock:
+            self.learned.names = dict(restored.names)
         self.state({"nodes": restored.tree.nodes, "edges": restored.graph.edges})
 
     def state(self, decoded) -> None:
@@ -197,10 +252,29 @@ class LiveView:
             cached = self._playbacks.get(node)
             if cached is not None and cached[0] is model:
                 return cached[1]
-            poses = model_poses(model, self.channels, self.rate, f"primitive {node}", self.body)
-            pictures, figures = animate(poses, self.body)
-            self._playbacks[node] = (model, gif_bytes(pictures, figures["rate"]))
+            poses = model_poses(model, self.channels, self.rate, f"primitive {called(node, self.learned.names)}",
+                                self.body)
+            total = len(poses.link_frames)
+            self.playback_progress[node] = {"state": "drawing", "done": 0, "total": total, "error": None}
+            try:
+                pictures, figures = animate(poses, self.body, progress=lambda done: self.playback_progress[node]
+                                            .update(done=done))
+                self._playbacks[node] = (model, gif_bytes(pictures, figures["rate"]))
+            except Exception as error:
+                self.playback_progress[node] = {"state": "failed", "done": 0, "total": total, "error": str(error)}
+                raise
+            self.playback_progress[node] = {"state": "ready", "done": total, "total": total, "error": None}
             return self._playbacks[node][1]
+
+    def playback(self, node: int) -> dict:
+        """How far the playback of `node` is: {"state": "none" (not asked for), "drawing", "ready" or "failed",
+        "done" and "total" frames drawn, "error"}; the page shows it while the GIF is made."""
+        with self.lock:
+            has_model = node in self.models
+        progress = self.playback_progress.get(node)
+        if progress is None:
+            return {"state": "none" if has_model else "unknown", "done": 0, "total": 0, "error": None}
+        return dict(progress)
 
     def status(self, m, rate: float) -> None:
         fields = {"state": m.state, "frames": m.frames, "rate": round(rate), "segments": m.segments,
@@ -260,8 +334,12 @@ class LiveView:
         if self.status_fields:
             q.put_nowait(_event("status", self.status_fields))
         with self.lock:
-            current = dict(self.current)
+            current, folded, timeline = dict(self.current), dict(self.folded), self._timeline_event()
         q.put_nowait(_event("current", current))
+        if folded["count"]:
+            q.put_nowait(_event("folded", folded))
+        if timeline["segments"]:
+            q.put_nowait(_event("timeline", timeline))
         return q
 
     def _unsubscribe(self, q) -> None:
@@ -369,6 +447,12 @@ def _handler(view: LiveView):
                 return self._send(png_bytes(view.last_picture), "image/png")
             if name.startswith("primitive/") and name.endswith(".gif"):
                 return self._primitive(name[len("primitive/"):-len(".gif")])
+            if name.startswith("primitive/") and name.endswith(".json"):  # the playback's progress
+                try:
+                    node = int(name[len("primitive/"):-len(".json")])
+                except ValueError:
+                    return self.send_error(HTTPStatus.BAD_REQUEST, "not a primitive number")
+                return self._send(json.dumps(view.playback(node)).encode(), "application/json")
             if name in view.drawings:
                 kind = "image/svg+xml" if name.endswith(".svg") else "image/jpeg"
                 return self._send(view.drawings[name], kind)

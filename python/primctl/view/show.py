@@ -85,8 +85,9 @@ def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dic
     return os.fspath(output), figures
 
 
-def animate(poses, body, renderer=None, frames=None) -> tuple[list, dict]:
-    """The frames (indices; default every one) of a motion drawn, the camera fixed on its mean pelvis position."""
+def animate(poses, body, renderer=None, frames=None, progress=None) -> tuple[list, dict]:
+    """The frames (indices; default every one) of a motion drawn, the camera fixed on its mean pelvis position;
+    progress(frames drawn so far) is called after each (the live view shows it while a playback is made)."""
     own = renderer is None
     renderer = renderer or _renderer(body)
     try:
@@ -94,8 +95,12 @@ def animate(poses, body, renderer=None, frames=None) -> tuple[list, dict]:
         started = time.perf_counter()
         n = len(poses.link_frames)
         drawn = range(n) if frames is None else frames
-        pictures = [renderer.render(poses.link_frames[k], target=target,
-                                    caption=f"{poses.label}  {k / poses.rate:4.2f} s") for k in drawn]
+        pictures = []
+        for k in drawn:
+            pictures.append(renderer.render(poses.link_frames[k], target=target,
+                                            caption=f"{poses.label}  {k / poses.rate:4.2f} s"))
+            if progress is not None:
+                progress(len(pictures))
         elapsed = time.perf_counter() - started
     finally:
         if own:

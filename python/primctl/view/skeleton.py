@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import os
+import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -23,6 +24,15 @@ from primctl.outputs import atomic_output  # noqa: E402
 
 BONE = (0.86, 0.80, 0.70)
 JOINT = (0.55, 0.60, 0.72)
+# Left and right limbs told apart (the body's middle keeps BONE): blue-green left, amber right, neither a marker's
+# red or blue.
+LEFT_BONE = (0.30, 0.66, 0.70)
+RIGHT_BONE = (0.93, 0.62, 0.25)
+LEFT_JOINT = (0.20, 0.50, 0.55)
+RIGHT_JOINT = (0.78, 0.48, 0.16)
+# The CMU/ASF bones that carry their side as a first letter ("lfemur", "rhumerus").
+_SIDED_BONES = ("hipjoint", "femur", "tibia", "foot", "toes", "clavicle", "humerus", "radius", "wrist", "hand",
+                "fingers", "thumb")
 MARKER = (0.90, 0.10, 0.10)
 MODEL_MARKER = (0.15, 0.35, 0.90)
 BACKGROUND = (0.97, 0.97, 0.98)
@@ -73,6 +83,27 @@ def urdf_visuals(urdf: str, link_names) -> list[Visual]:
                 elif shape.tag == "box":
                     out.append(Visual(k, origin, "box", np.array([float(v) for v in shape.get("size").split()])))
     return out
+
+
+def body_side(link_name: str) -> str | None:
+    """'left', 'right' or None (the body's middle) of a link, from its name: the CMU/ASF bones ("lfemur",
+    "rhumerus_rz_link"), "Left"/"Right" in BVH and URDF names ("LeftUpLeg", "leg_left_1_link"), or "l"/"r" as a
+    word of its own ("l_hip_1", "r_shoulder")."""
+    lower = link_name.lower()
+    for side, letter in (("left", "l"), ("right", "r")):
+        if lower.startswith(letter) and lower[1:].split("_")[0] in _SIDED_BONES:
+            return side
+    words = re.findall(r"[A-Z]?[a-z0-9]+|[A-Z]+(?![a-z])", link_name)
+    words = [w.lower() for part in words for w in part.split("_") if w]
+    for side, letter in (("left", "l"), ("right", "r")):
+        if side in words or letter in words or any(w.startswith(side) for w in words):
+            return side
+    return None
+
+
+def _side_colours(side: str | None) -> tuple:
+    """(bone, joint) colours of a side."""
+    return {"left": (LEFT_BONE, LEFT_JOINT), "right": (RIGHT_BONE, RIGHT_JOINT)}.get(side, (BONE, JOINT))
 
 
 def _sphere_mesh(stacks=10, slices=14):
@@ -152,6 +183,7 @@ class SkeletonRenderer:
         self.thickness = thickness  # bones are drawn this many times their URDF radius, to be seen
         self.visuals = urdf_visuals(body.urdf, body.model.link_names) if body.urdf else []
         self.parents = [body.model.parent_link(k) for k in range(len(body.model.link_names))]
+        self.link_colours = [_side_colours(body_side(name)) for name in body.model.link_names]  # (bone, joint)
         w, h = self.width * self.scale, self.height * self.scale
         self.context = osmesa.OSMesaCreateContextExt(osmesa.OSMESA_RGBA, 24, 0, 0, None)
         if not self.context:
@@ -292,23 +324,24 @@ class SkeletonRenderer:
         elif self.visuals:
             for v in self.visuals:
                 t = link_frames[v.link] @ v.origin
+                bone, joint = self.link_colours[v.link]
                 if v.kind == "cylinder":
                     r, length = v.size[0] * self.thickness, v.size[1]
-                    self._draw("cylinder", self._scaled(t, r, r, length), BONE)
+                    self._draw("cylinder", self._scaled(t, r, r, length), bone)
                     for end in (-0.5, 0.5):  # capsule ends
                         cap = t.copy()
                         cap[:3, 3] = t[:3, 3] + t[:3, 2] * end * length
-                        self._draw("sphere", self._scaled(cap, r, r, r), BONE)
+                        self._draw("sphere", self._scaled(cap, r, r, r), bone)
                 elif v.kind == "sphere":
-                    self._draw("sphere", self._scaled(t, *([v.size[0] * self.thickness] * 3)), JOINT)
+                    self._draw("sphere", self._scaled(t, *([v.size[0] * self.thickness] * 3)), joint)
                 else:
-                    self._draw("box", self._scaled(t, *v.size), BONE)
+                    self._draw("box", self._scaled(t, *v.size), bone)
         else:  # no visuals: sticks between link origins
             for k, p in enumerate(self.parents):
                 if p < 0:
                     continue
                 a, b = link_frames[p, :3, 3], link_frames[k, :3, 3]
-                self._draw_stick(a, b, 0.02, BONE)
+                self._draw_stick(a, b, 0.02, self.link_colours[k][0])
         self._flush()
         if markers is not None:
             GL.glDisable(GL.GL_DEPTH_TEST)  # markers over the body, unlit: plain red dots (the model's blue)

@@ -2,16 +2,22 @@
 Debian's Chromium (headless) showing the page, driven over the DevTools protocol. Every 100 ms it reads from the
 page the notices shown and the fill colour of every tree node; it saves screenshots. Prints one JSON line.
 
-    live_view.py ARTIFACT_FOLDER
+    live_view.py ARTIFACT_FOLDER [KB]
+
+With KB the session continues that knowledge base (its primitives' names shown) and lingers after the
+recording: the helper then clicks the tree's first named node (or its first primitive), reads the playback's
+progress every 100 ms until the GIF plays, takes a screenshot and ends the session with Ctrl-C.
 """
 
 import base64
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import urllib.request
 
@@ -27,6 +33,15 @@ READ_PAGE = """JSON.stringify({
       return [g.id, shape ? shape.getAttribute('fill') : null]; })),
   skeleton: document.getElementById('skeleton').dataset.version || null,
   current: document.getElementById('current').textContent,
+  primitive: document.getElementById('primitive-name').textContent,
+  timeline: [...document.querySelectorAll('#timeline rect')].map(r => r.getAttribute('fill')),
+  folded: (document.getElementById('folded') || {dataset: {}}).dataset.count || null,
+  unfolded: [...document.querySelectorAll('#notices li')].filter(
+      li => li.id !== 'folded' && li.textContent.includes('no primitive yet')).length,
+  playback: {status: document.getElementById('playback-status').textContent,
+             bar: !document.getElementById('playback-progress').hidden,
+             gif: !document.getElementById('playback-gif').hidden &&
+                  document.getElementById('playback-gif').naturalWidth},
   next: document.getElementById('next').textContent,
   status: document.getElementById('status').textContent})"""
 
@@ -56,11 +71,45 @@ class Page:
         return path
 
 
+CLICK = """(() => {
+  const nodes = [...document.querySelectorAll('#tree g.node')].filter(g => g.id !== 'tree-node-0');
+  const named = nodes.find(g => g.querySelectorAll('text').length > 3) || nodes.find(g => g.querySelector('ellipse'));
+  named.dispatchEvent(new MouseEvent('click', {bubbles: true}));
+  return named.id; })()"""
+
+
+def _lines(stream, into):
+    for line in stream:
+        into.append(line)
+
+
+def play_back(page, artifacts, history, lines, engine):
+    """Waits for the session to linger, clicks a node, reads the playback until its GIF plays; screenshots."""
+    deadline = time.time() + 240
+    while not any("still at" in line for line in lines) and time.time() < deadline and engine.poll() is None:
+        time.sleep(0.1)
+        history.append(json.loads(page.evaluate(READ_PAGE)))
+    time.sleep(1.0)  # the last drawings
+    clicked = page.evaluate(CLICK)
+    playback = []
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        seen = json.loads(page.evaluate(READ_PAGE))
+        playback.append(seen["playback"])
+        if seen["playback"]["gif"]:
+            break
+        time.sleep(0.1)
+    time.sleep(1.0)
+    shot = page.screenshot(os.path.join(artifacts, "live-view-playback.png"))
+    return {"clicked": clicked, "playback": playback, "shot": shot}
+
+
 def main():
     artifacts = sys.argv[1]
+    kb = sys.argv[2] if len(sys.argv) > 2 else None
     os.makedirs(artifacts, exist_ok=True)
     engine = subprocess.Popen([sys.executable, "-m", "primctl.cli", "start", "--speed", "2", "--url", URL,
-                               "--quiet", "--view-port", "8765"],
+                               "--quiet", "--view-port", "8765"] + (["--kb", kb, "--linger"] if kb else []),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     first = engine.stdout.readline()
     match = re.search(r"live view: (http://127\.0\.0\.1:\d+/)", first)
@@ -73,7 +122,8 @@ def main():
                                 f"--user-data-dir={profile}", f"--remote-debugging-port={DEBUG_PORT}",
                                 "--window-size=1400,1000", "about:blank"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    history, shots = [], []
+    history, shots, lines, clicked = [], [], [], None
+    threading.Thread(target=_lines, args=(engine.stdout, lines), daemon=True).start()
     try:
         deadline = time.time() + 30
         targets = None
@@ -89,7 +139,7 @@ def main():
         page.call("Page.enable")
         page.call("Page.navigate", url=page_url)
         recognized_shot = False
-        while engine.poll() is None:
+        while engine.poll() is None and not any("still at" in line for line in lines):
             time.sleep(0.1)
             value = page.evaluate(READ_PAGE)
             if not value:
@@ -105,14 +155,21 @@ def main():
         final = json.loads(page.evaluate(READ_PAGE))
         history.append(final)
         shots.append(page.screenshot(os.path.join(artifacts, "live-view-end.png")))
+        if kb:
+            clicked = play_back(page, artifacts, history, lines, engine)
+            engine.send_signal(signal.SIGINT)
     finally:
-        if engine.poll() is None:
+        if engine.poll() is None and not kb:
             engine.terminate()
         browser.terminate()
         browser.wait(timeout=10)
-    out = engine.stdout.read()
-    print(json.dumps({"page": page_url, "history": history, "screenshots": shots, "exit": engine.wait(),
-                      "stdout": out[-2000:]}))
+    try:
+        status = engine.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        engine.kill()
+        status = engine.wait()
+    print(json.dumps({"page": page_url, "history": history, "screenshots": shots, "exit": status,
+                      "stdout": "".join(lines)[-2000:], "clicked": clicked}))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,30 @@
+"""The colour of each primitive, the same wherever primitives are coloured: the timeline of a recording's
+segments (primctl show segments) and the live view's timeline and current primitive. Twelve colours far apart
+(Tableau's and ColorBrewer's qualitative sets), taken in turn by primitive number; no primitive (the root,
+a segment too short to learn from) is grey."""
+
+from __future__ import annotations
+
+PRIMITIVE_COLOURS = ("#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#76b7b2", "#edc948",
+                     "#b07aa1", "#ff9da7", "#9c755f", "#1f78b4", "#b2df8a", "#6a3d9a")
+NO_PRIMITIVE = "#c8c8c8"
+# The labels' colours: another set, so that a label and a primitive are not taken for one another.
+LABEL_COLOURS = ("#8dd3c7", "#ffffb3", "#bebada", "#fb8072", "#80b1d3", "#fdb462",
+                 "#b3de69", "#fccde5", "#d9d9d9", "#bc80bd", "#ccebc5", "#ffed6f")
+
+
+def primitive_colour(node) -> str:
+    """'#rrggbb' of primitive `node` (None, 0 or negative: no primitive)."""
+    if node is None or node <= 0:
+        return NO_PRIMITIVE
+    return PRIMITIVE_COLOURS[(node - 1) % len(PRIMITIVE_COLOURS)]
+
+
+def label_colour(index: int) -> str:
+    """'#rrggbb' of the index-th label (labels sorted by name)."""
+    return LABEL_COLOURS[index % len(LABEL_COLOURS)]
+
+
+def rgb(colour: str) -> tuple[int, int, int]:
+    """(r, g, b) in 0..255 of '#rrggbb'."""
+    return tuple(int(colour[k:k + 2], 16) for k in (1, 3, 5))

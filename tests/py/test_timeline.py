@@ -1,0 +1,103 @@
+"""`primctl show segments`: the timeline of a report's segments coloured by primitive against the labels, checked
+pixel by pixel where each segment and each label run is drawn (PNG) and element by element (SVG)."""
+
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from conftest import run_primctl
+from PIL import Image
+
+from primctl import data
+from primctl.evaluation.labels import read_ground_truth
+from primctl.view import timeline
+from primctl.view.palette import NO_PRIMITIVE, label_colour, primitive_colour, rgb
+
+LABELS = data.CMU / "86.segments.txt"
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("timeline")
+    path = folder / "report.json"
+    run_primctl("learn", data.recording("86_01"), "--report", path)
+    return path
+
+
+def _inside(band, row, start, end):
+    """The pixel (column, row) in the middle of frames [start, end) of a row, or None if too narrow to sample."""
+    x0, x1 = band.x(start), band.x(end)
+    if x1 - x0 < 3:
+        return None
+    top, bottom = band.rows[row]
+    return int((x0 + x1) / 2), int((top + bottom) / 2)
+
+
+def test_each_segment_is_drawn_in_its_primitives_colour_above_the_labels_runs(report, tmp_path):
+    out = tmp_path / "timeline.png"
+    result = run_primctl("show", "segments", report, "--labels", LABELS, "-o", out)
+    assert "1 recordings (1 with labels)" in result.stderr
+    image = np.asarray(Image.open(out).convert("RGB"))
+    picture = timeline.timeline(report, [LABELS])
+    assert image.shape == (picture.height, picture.width, 3)
+    band = picture.bands[0]
+    segments = json.loads(report.read_text())["segments"]
+    checked = set()
+    for s in segments:
+        where = _inside(band, "primitives", s["start"], s["end"])
+        if where is None or any(band.x(t["start"]) - 1 <= where[0] <= band.x(t["start"]) + 1 for t in segments):
+            continue
+        assert tuple(image[where[1], where[0]]) == rgb(primitive_colour(s["final_node"])), s
+        checked.add(s["final_node"])
+    assert len(checked) >= 3  # segments of several primitives sampled
+    truth = next(t for t in read_ground_truth(LABELS) if t.recording == "86_01")
+    names = sorted(set(truth.labels))
+    ends = list(truth.starts[1:]) + [truth.frame_count]
+    for label, start, end in zip(truth.labels, truth.starts, ends):
+        x, y = _inside(band, "labels", start, end)
+        colours = {tuple(image[y, x + dx]) for dx in range(-12, 13)}  # around any text written on it
+        assert rgb(label_colour(names.index(label))) in colours, label
+    # primctl's boundaries: dark lines across the rows, at each segment's start
+    first = segments[1]["start"]
+    x, top, bottom = round(band.x(first)), band.rows["primitives"][0], band.rows["labels"][1]
+    assert all(tuple(image[y, x]) == rgb(timeline.BOUNDARY) for y in range(int(top), int(bottom)))
+
+
+def test_the_svg_has_one_rectangle_per_segment_in_order_with_its_colour(report, tmp_path):
+    out = tmp_path / "timeline.svg"
+    run_primctl("show", "segments", report, "-o", out)
+    root = ET.fromstring(out.read_text())
+    rects = [r for r in root.iter("{http://www.w3.org/2000/svg}rect") if r.find("{http://www.w3.org/2000/svg}title")
+             is not None and r.find("{http://www.w3.org/2000/svg}title").text.startswith("frames ")]
+    segments = json.loads(report.read_text())["segments"]
+    assert [r.get("fill") for r in rects] == [primitive_colour(s["final_node"]) for s in segments]
+    xs = [float(r.get("x")) for r in rects]
+    assert xs == sorted(xs) and abs(xs[0] - timeline.LEFT) < 1e-6
+
+
+def test_unlearned_segments_are_grey_and_names_are_in_the_legend(tmp_path):
+    report = tmp_path / "r.json"
+    report.write_text(json.dumps({
+        "segments": [{"source": "a.amc", "start": 0, "end": 100, "node": 1, "final_node": 1},
+                     {"source": "a.amc", "start": 100, "end": 110, "node": None, "final_node": None},
+                     {"source": "a.amc", "start": 110, "end": 300, "node": 2, "final_node": 2}],
+        "nodes": [{"id": 1, "name": "walk"}, {"id": 2, "name": None}]}))
+    picture = timeline.timeline(report)
+    texts = [s.text for s in picture.shapes if isinstance(s, timeline.Text)]
+    assert 'primitive 1 "walk"' in texts and "primitive 2" in texts and "no primitive" in texts
+    fills = [s.fill for s in picture.shapes if isinstance(s, timeline.Rect) and s.title.startswith("frames")]
+    assert fills == [primitive_colour(1), NO_PRIMITIVE, primitive_colour(2)]
+
+
+@pytest.mark.parametrize("content, output, status, message", [
+    ('{"segments": []}', "t.png", 3, "no segments to draw"),
+    ("not json", "t.png", 3, "not JSON"),
+    ('{"segments": [{"source": "a", "start": 0, "end": 5}]}', "t.gif", 2, "written as .png or .svg"),
+])
+def test_show_segments_refuses_bad_input_clearly(tmp_path, content, output, status, message):
+    report = tmp_path / "r.json"
+    report.write_text(content)
+    result = run_primctl("show", "segments", report, "-o", tmp_path / output, check=False)
+    assert result.returncode == status and message in result.stderr, result.stderr
+    assert not (tmp_path / output).exists()
