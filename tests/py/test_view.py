@@ -602,7 +602,7 @@ def test_live_view_shows_the_current_primitive_large_by_its_name_while_recognizi
                                         "how": "recognizing", "probability": 0.91}
         assert current["recognizing"] == 'recognizing 4 "walk" (0.91)'
         view.segment(_segment(7, 0, 200, 6))
-        current = events.wait(lambda e, d: e == "current" and d["primitive"]["node"] == 6)[-1]
+        current = events.wait(lambda e, d: e == "current" and (d["primitive"] or {}).get("node") == 6)[-1]
         assert current["primitive"]["how"] == "placed" and current["primitive"]["name"] is None
         assert current["placed"] == "last segment: primitive 6"
         view.prediction(types.SimpleNamespace(from_node=6, num_next=1, next_nodes=[4], probabilities=[0.7]))

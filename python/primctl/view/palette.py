@@ -1,12 +1,13 @@
 """The colour of each primitive, the same wherever primitives are coloured: the timeline of a recording's
-segments (primctl show segments) and the live view's timeline and current primitive. Twelve colours far apart
-(Tableau's and ColorBrewer's qualitative sets), taken in turn by primitive number; no primitive (the root,
-a segment too short to learn from) is grey."""
+segments (primctl show segments) and the live view's timeline and current primitive. Twenty colours far apart
+(Tableau's and ColorBrewer's qualitative sets), taken in turn by primitive number (primitive 21 has 1's again);
+no primitive (the root, a segment too short to learn from) is grey."""
 
 from __future__ import annotations
 
-PRIMITIVE_COLOURS = ("#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#76b7b2", "#edc948",
-                     "#b07aa1", "#ff9da7", "#9c755f", "#1f78b4", "#b2df8a", "#6a3d9a")
+PRIMITIVE_COLOURS = ("#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#76b7b2", "#edc948", "#b07aa1", "#ff9da7",
+                     "#9c755f", "#1f78b4", "#b2df8a", "#6a3d9a", "#e31a1c", "#33a02c", "#ff7f00", "#a6cee3",
+                     "#cab2d6", "#8c564b", "#17becf", "#bcbd22")
 NO_PRIMITIVE = "#c8c8c8"
 # The labels' colours: another set, so that a label and a primitive are not taken for one another.
 LABEL_COLOURS = ("#8dd3c7", "#ffffb3", "#bebada", "#fb8072", "#80b1d3", "#fdb462",

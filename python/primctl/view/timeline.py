@@ -107,7 +107,8 @@ def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline
     names = {n["id"]: n["name"] for n in whole.get("nodes", [])
              if isinstance(n, dict) and isinstance(n.get("id"), int) and isinstance(n.get("name"), str)}
     truths = load_truths(label_paths) if label_paths else {}
-    all_labels = sorted({str(label) for t in truths.values() for label in t.labels})
+    drawn = [truths[recording_name(source)] for source in by_source if recording_name(source) in truths]
+    all_labels = sorted({str(label) for t in drawn for label in t.labels})  # those of the recordings drawn
     shapes, bands, y = [], [], 8.0
     used_nodes = set()
     for source, segments in by_source.items():
