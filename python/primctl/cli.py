@@ -439,9 +439,10 @@ def add_naming_commands(kb_actions, pictures, evaluation) -> None:
                                                "given; lines mark primctl's boundaries.")
     segments.set_defaults(command="show segments")
     segments.add_argument("report", help="JSON report of primctl learn (or primctl kb report)")
-    segments.add_argument("--labels", nargs="+", default=[], help="label files (*.segments.txt, *.labels12.txt)")
+    segments.add_argument("--labels", nargs="+", help="label files (*.segments.txt, *.labels12.txt); default: "
+                                                      "none, primctl's segments alone")
     segments.add_argument("--frame-rate", type=_number_in(1.0, 10000.0), default=120.0,
-                          help="frame rate of the recordings, for the time axis (CMU: 120)")
+                          help="frame rate of the recordings, for the time axis (default 120, CMU's)")
     segments.add_argument("-o", "--output", required=True, help="picture to write (.png or .svg)")
 
 

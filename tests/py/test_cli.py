@@ -139,12 +139,14 @@ def test_bad_marker_set_is_reported_with_its_name(tmp_path, cmu):
 
 
 def test_every_command_runs_a_body_in_primctl_commands_that_help_does_not_import():
-    # cli.py parses and dispatches through COMMANDS; the commands' modules are imported only when they run.
+    # cli.py parses and dispatches through COMMANDS (a command is its words: "learn", "kb name"); the commands'
+    # modules are imported only when they run.
     code = ("import argparse, sys\nfrom primctl import cli\n"
             "parser = cli.build_parser(); parser.format_help()\n"
             "loaded = sorted(m for m in sys.modules if m.startswith('primctl.commands.'))\n"
             "names = sorted(next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices)\n"
-            "print(loaded, names == sorted(cli.COMMANDS), all(callable(cli._handler(c)) for c in names))\n")
+            "print(loaded, names == sorted({c.split(' ')[0] for c in cli.COMMANDS}),\n"
+            "      all(callable(cli._handler(c)) for c in cli.COMMANDS))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.split() == ["['primctl.commands.errors']", "True", "True"], result.stdout + result.stderr
 

@@ -359,13 +359,17 @@ def test_live_view_plays_a_learned_primitive_back_as_a_gif(learned_kb):
         view.close()
 
 
-def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recognized_node():
+def _needs_a_namespace_and_chromium():
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")
     if shutil.which("chromium") is None:
         if os.environ.get("CI"):
             pytest.fail("Debian's chromium is missing: scripts/setup.sh installs it")
         pytest.skip("needs Debian's chromium")
+
+
+def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recognized_node():
+    _needs_a_namespace_and_chromium()
     from primctl.view import graphs
 
     helper = Path(__file__).parent / "helpers" / "live_view.py"
@@ -417,11 +421,11 @@ def _check_timeline_and_folding(history):
 def _learned_and_named(folder):
     """A knowledge base learned from 86_09 whose primitives are named after the labels (eval --apply-names)."""
     from primctl import data
+    from primctl.kb.store import open_knowledge_base
 
     kb, report = folder / "named.sqlite", folder / "named.json"
     run_primctl("learn", data.recording("86_09"), "--kb", kb, "--report", report)
     run_primctl("eval", report, "--labels", data.CMU / "86.segments.txt", "--apply-names", "--kb", kb)
-    from primctl.kb.store import open_knowledge_base
     store = open_knowledge_base(kb)
     names = store.names()
     store.close()
@@ -430,12 +434,7 @@ def _learned_and_named(folder):
 
 
 def test_live_view_in_headless_chromium_names_the_current_primitive_and_plays_a_clicked_one(tmp_path):
-    if os.geteuid() != 0 or shutil.which("unshare") is None:
-        pytest.skip("needs root and unshare to make a private network namespace")
-    if shutil.which("chromium") is None:
-        if os.environ.get("CI"):
-            pytest.fail("Debian's chromium is missing: scripts/setup.sh installs it")
-        pytest.skip("needs Debian's chromium")
+    _needs_a_namespace_and_chromium()
     kb, names = _learned_and_named(tmp_path)
     helper = Path(__file__).parent / "helpers" / "live_view.py"
     result = subprocess.run(in_namespace([sys.executable, helper, ARTIFACTS, kb]), capture_output=True, text=True,
@@ -601,7 +600,12 @@ def test_live_view_shows_the_current_primitive_large_by_its_name_while_recognizi
         assert current["primitive"] == {"node": 4, "name": "walk", "colour": primitive_colour(4),
                                         "how": "recognizing", "probability": 0.91}
         assert current["recognizing"] == 'recognizing 4 "walk" (0.91)'
-        view.segment(_segment(7, 0, 200, 6))
+        # A segment that ended before the motion being recognized began is placed: the recognition stays current.
+        view.recognizing(types.SimpleNamespace(node=4, probability=0.95, frame=320, start_frame=300))
+        view.segment(_segment(6, 0, 250, 6))
+        events.wait(lambda e, d: e == "current" and d["placed"] == "last segment: primitive 6")
+        assert all(d["primitive"]["node"] == 4 for e, d in events.seen if e == "current" and d["primitive"])
+        view.segment(_segment(7, 250, 400, 6))
         current = events.wait(lambda e, d: e == "current" and (d["primitive"] or {}).get("node") == 6)[-1]
         assert current["primitive"]["how"] == "placed" and current["primitive"]["name"] is None
         assert current["placed"] == "last segment: primitive 6"

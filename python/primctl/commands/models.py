@@ -90,13 +90,13 @@ def cmd_show(args) -> int:
 
 def cmd_show_segments(args) -> int:
     """The timeline of a learn report's segments coloured by primitive, against the labels (.png or .svg)."""
-    refuse_overwriting_inputs([("report", args.report)] + [("--labels", f) for f in args.labels],
-                              [("-o", args.output)])
+    labels = args.labels or []
+    refuse_overwriting_inputs([("report", args.report)] + [("--labels", f) for f in labels], [("-o", args.output)])
     try:
         timeline.output_format(args.output)
     except ValueError as error:
         raise CommandError(str(error)) from None
-    picture = timeline.timeline(args.report, args.labels, args.frame_rate)
+    picture = timeline.timeline(args.report, labels, args.frame_rate)
     path = timeline.write(picture, args.output)
     labelled = sum(1 for band in picture.bands if "labels" in band.rows)
     progress(f"wrote {path}: {len(picture.bands)} recordings ({labelled} with labels)")

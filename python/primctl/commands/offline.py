@@ -165,7 +165,7 @@ def cmd_eval(args) -> int:
     print(evaluation.format())
     in_order = [dict(s, recording=name) for name, spans in by_recording.items() for s in spans]
     print("\n".join(recognition_summary(in_order, truths, args.frame_rate, parents)), flush=True)
-    _offer_names(suggested_names(by_recording, truths), args)
+    _offer_names(suggested_names(by_recording, truths), set(parents.values()), args)
     return 0
 
 
@@ -174,12 +174,14 @@ def cmd_eval(args) -> int:
 NAME_SHARE = 0.5
 
 
-def _offer_names(suggestions, args) -> None:
-    """Prints each primitive's majority label and its share; with --apply-names stores those held by a majority
-    in the knowledge base (--kb), leaving the names given by hand (primctl kb name) as they are."""
+def _offer_names(suggestions, groups, args) -> None:
+    """Prints each primitive's majority label and its share (of inner groups too, which hold segments of their
+    own); with --apply-names stores those held by a majority in the knowledge base (--kb), leaving the names
+    given by hand (primctl kb name) as they are."""
     print("names the labels suggest (the label most of each primitive's frames have, its share of them):")
     for node, m in suggestions.items():
-        print(f"  {node}: {m.label}  {100 * m.share:.0f} % of {m.frames} frames"
+        print(f"  {node}: {m.label}  {100 * m.share:.0f} % of {m.frames} frames" + (" (a group)" if node in groups
+                                                                                    else "")
               + ("" if m.share >= NAME_SHARE else "  (no majority: not applied)"))
     if not args.apply_names:
         print("(primctl eval ... --apply-names --kb KB names them; primctl kb name KB N NAME names one by hand)",

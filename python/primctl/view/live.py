@@ -90,6 +90,7 @@ class LiveView:
         self.folded: dict = {"count": 0, "latest": None}
         self.input_rate = 120.0   # input frames per second (segment frames are input frames)
         self.playback_progress: dict = {}  # node -> {"state": "drawing"|"ready"|"failed", "done", "total", "error"}
+        self._recognized_from = None  # the input frame the segment of the latest recognition started at
         self.drawings = {"tree.svg": b"", "graph.svg": b"", "skeleton.jpg": b""}
         self.versions = {"drawings": 0, "skeleton": 0}
         self.counters = {"frames_in": 0, "frames_drawn": 0, "draw_seconds": 0.0, "graph_draws": 0,
@@ -150,12 +151,18 @@ class LiveView:
         if m.learned:
             where = f"primitive {called(m.node, self.learned.names)}" if m.node else "no primitive yet"
             changes = {"placed": f"last segment: {where}"}
-            if m.node:
+            with self.lock:
+                # A segment's placement is decided a little after it ends: by then the next one may be recognized
+                # already, and that one (the motion going on) stays the current primitive.
+                later = self._recognized_from is not None and self._recognized_from >= m.end_frame
+            if m.node and not later:
                 changes["primitive"] = self._primitive(m.node, "placed")
             self._show(**changes)
 
     def recognizing(self, m) -> None:
         text = recognizing_text(m, self.learned.names)
+        with self.lock:
+            self._recognized_from = m.start_frame
         self._notice("recognizing", f"{text} at frame {m.frame}", m.node)
         self._show(recognizing=text, node=m.node, probability=m.probability, frame=m.frame,
                    primitive=self._primitive(m.node, "recognizing", m.probability))
@@ -185,10 +192,11 @@ class LiveView:
         self._broadcast("timeline", shown)
 
     def _timeline_event(self) -> dict:
-        """What the page draws: the segments kept and the span of stream time they are drawn over (the last
-        TIMELINE_SECONDS up to the newest segment's end). Called with the lock held."""
+        """What the page draws: the segments kept and the span of stream time they are drawn over, the last
+        TIMELINE_SECONDS up to the newest segment's end (drawn at the right edge; in the first minute the span
+        starts before the stream). Called with the lock held."""
         end = self.timeline[-1]["end"] if self.timeline else 0.0
-        return {"from": max(0.0, end - TIMELINE_SECONDS), "to": max(end, TIMELINE_SECONDS), "segments": list(self.timeline)}
+        return {"from": end - TIMELINE_SECONDS, "to": end, "segments": list(self.timeline)}
 
     def formed(self, m) -> None:
         with self.lock:

@@ -34,6 +34,7 @@ READ_PAGE = """JSON.stringify({
   skeleton: document.getElementById('skeleton').dataset.version || null,
   current: document.getElementById('current').textContent,
   primitive: document.getElementById('primitive-name').textContent,
+  named: document.getElementById('primitive-how').textContent.startsWith('primitive '),
   timeline: [...document.querySelectorAll('#timeline rect')].map(r => r.getAttribute('fill')),
   folded: (document.getElementById('folded') || {dataset: {}}).dataset.count || null,
   unfolded: [...document.querySelectorAll('#notices li')].filter(
@@ -138,7 +139,7 @@ def main():
         page = Page(target["webSocketDebuggerUrl"])
         page.call("Page.enable")
         page.call("Page.navigate", url=page_url)
-        recognized_shot = False
+        recognized_shot = named_shot = False
         while engine.poll() is None and not any("still at" in line for line in lines):
             time.sleep(0.1)
             value = page.evaluate(READ_PAGE)
@@ -147,6 +148,10 @@ def main():
             seen = json.loads(value)
             seen["t"] = time.time()
             history.append(seen)
+            if kb and not named_shot and seen["named"] and len(seen["timeline"]) >= 10:  # shown by its name
+                time.sleep(0.3)
+                shots.append(page.screenshot(os.path.join(artifacts, "live-view-named.png")))
+                named_shot = True
             if not recognized_shot and "recognized" in seen["notices"] and seen["next"]:
                 time.sleep(0.3)  # let the drawings that came with it arrive
                 shots.append(page.screenshot(os.path.join(artifacts, "live-view-recognized.png")))
