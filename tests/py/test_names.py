@@ -286,3 +286,22 @@ def test_the_report_of_a_run_into_a_named_knowledge_base_has_the_names(learned, 
             handle.set_name(0, "root")
     finally:
         handle.close()
+
+
+def test_names_are_not_written_while_another_writer_learns_and_apply_is_all_or_nothing(learned, tmp_path):
+    kb = _copy(learned, tmp_path)
+    writer = open_knowledge_base(kb, create=True)
+    try:
+        result = run_primctl("kb", "name", kb, 1, "walk", check=False)
+        assert result.returncode == 5 and "in use by another writer" in result.stderr
+    finally:
+        writer.close()
+    store = open_knowledge_base(kb, create=True)
+    try:
+        with pytest.raises(KnowledgeBaseError, match="no primitive 99999 to name"):
+            store.set_names({1: ("walk", "test"), 99999: ("jump", "test")})
+        with pytest.raises(PrimitiveNameError):
+            store.set_names({1: ("walk", "test"), 2: ("7", "test")})
+        assert store.names() == {}
+    finally:
+        store.close()

@@ -241,6 +241,15 @@ def test_learning_on_a_robot_generates_robot_trajectories(talos_kb, tmp_path):
     # The knowledge base keeps its joint space: the human body's input is refused.
     result = run_primctl("learn", data.recording("86_09"), "--kb", kb, check=False)
     assert result.returncode == 5 and "robot talos's joint space" in result.stderr
+    # A named primitive's exports carry its name (CSV quoted where it must be; JSON: the parts of the motion).
+    run_primctl("kb", "name", kb, primitive, 'step, "left"')
+    run_primctl("generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "named.csv")
+    names, values, primitives = _generated_rows(tmp_path / "named.csv")
+    assert names == ["time"] + talos.joint_names and set(primitives) == {(primitive, 'step, "left"')}
+    run_primctl("generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "named.json")
+    assert json.loads((tmp_path / "named.json").read_text())["primitives"] == [
+        {"primitive": primitive, "name": 'step, "left"', "first_frame": 0, "frames": len(values)}]
+    run_primctl("kb", "name", kb, primitive, "--clear")
 
 
 def test_dae_meshes_are_turned_to_their_up_axis():

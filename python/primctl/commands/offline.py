@@ -190,15 +190,13 @@ def _offer_names(suggestions, groups, args) -> None:
     kb = open_knowledge_base(args.kb, create=True)
     try:
         given = kb.name_rows()
-        applied, kept = [], []
-        for node, m in suggestions.items():
-            if m.share < NAME_SHARE:
-                continue
-            if node in given and given[node]["origin"] == "kb name":
-                kept.append(f"{node} \"{given[node]['name']}\"")
-                continue
-            kb.set_name(node, m.label, origin=f"eval: {m.label} {100 * m.share:.0f} % of {m.frames} frames")
-            applied.append(f"{node} \"{m.label}\"")
+        held = {node: m for node, m in suggestions.items() if m.share >= NAME_SHARE}
+        kept = [f"{node} \"{given[node]['name']}\"" for node in held
+                if node in given and given[node]["origin"] == "kb name"]
+        applied = {node: m for node, m in held.items() if not (node in given and given[node]["origin"] == "kb name")}
+        kb.set_names({node: (m.label, f"eval: {m.label} {100 * m.share:.0f} % of {m.frames} frames")
+                      for node, m in applied.items()})
+        applied = [f"{node} \"{m.label}\"" for node, m in applied.items()]
     finally:
         kb.close()
     progress(f"named in {args.kb}: {', '.join(applied) or 'none'}"

@@ -344,21 +344,28 @@ class KnowledgeBase:
     def set_name(self, node: int, name: str | None, origin: str = "kb name") -> str | None:
         """Names a node of the tree (None: removes its name); returns the name it had. The node must exist
         (the root has no name: it is not a primitive). Nothing the learner saved is touched."""
-        if name is not None:
-            name = check_name(name)
+        return self.set_names({node: (name, origin)})[node]
+
+    def set_names(self, names: dict) -> dict:
+        """set_name() for several nodes (node -> (name or None, origin)) in one transaction: all of them or, if
+        one name or node is refused, none. Returns node -> the name it had."""
+        names = {node: (None if name is None else check_name(name), origin) for node, (name, origin) in names.items()}
         with self.reading():
-            exists = self.db.execute("SELECT COUNT(*) FROM nodes WHERE id = ?", (node,)).fetchone()[0]
-            known = [row[0] for row in self.db.execute("SELECT id FROM nodes WHERE id != 0 ORDER BY id")]
-        if node == 0 or not exists:
-            listed = ", ".join(map(str, known[:20])) + (", ..." if len(known) > 20 else "")
-            raise KnowledgeBaseError(f"{self.path}: no primitive {node} to name (its groups: {listed or 'none yet'})")
-        before = self.names().get(node)
-        with self._writing(f"the name of {node}"):
-            if name is None:
-                self.db.execute("DELETE FROM names WHERE node = ?", (node,))
-            else:
-                self.db.execute("INSERT OR REPLACE INTO names VALUES (?, ?, ?, ?)", (node, name, origin, _now()))
-        return before
+            known = {row[0] for row in self.db.execute("SELECT id FROM nodes WHERE id != 0")}
+        for node in names:
+            if node not in known:
+                listed = ", ".join(map(str, sorted(known)[:20])) + (", ..." if len(known) > 20 else "")
+                raise KnowledgeBaseError(f"{self.path}: no primitive {node} to name (its groups: "
+                                         f"{listed or 'none yet'})")
+        before = self.names()
+        with self._writing("the names"):
+            for node, (name, origin) in names.items():
+                if name is None:
+                    self.db.execute("DELETE FROM names WHERE node = ?", (node,))
+                else:
+                    self.db.execute("INSERT OR REPLACE INTO names VALUES (?, ?, ?, ?)",
+                                    (node, name, origin, _now()))
+        return {node: before.get(node) for node in names}
 
     @contextlib.contextmanager
     def reading(self):
