@@ -5,7 +5,10 @@
 1. The skeleton (OSMesa, the shipped 54-DoF model, 480 x 360): frames per second drawn, with 2x supersampling
    (what `primctl show` and the live view use) and without, and with the PNG encoding the live view adds.
 2. The tree and graph (GraphViz dot, SVG): milliseconds per drawing for the demo's size and for a 200-node tree.
-3. The live session (`primctl start` on 86_01 as virtual markers, in a private network namespace) with the view
+3. A primitive played back in the live view (a primitive of 86_01, generated, drawn and written as a GIF): the
+   drawing without supersampling (the live view's playback) against 2x, and the GIF with Pillow's fast octree
+   (gif_bytes) against its default median cut, each a ratio to its reference in this process.
+4. The live session (`primctl start` on 86_01 as virtual markers, in a private network namespace) with the view
    and with --no-view: the engine's time per frame, frames lost, what was learned, and how many poses the view
    drew of those it was sent (it drops frames rather than lag). Needs root for the namespace.
 """
@@ -17,6 +20,7 @@ import os
 import random
 import subprocess
 import sys
+import tempfile
 import time
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -47,6 +51,37 @@ def skeleton_rates(frames_to_draw: int = 120) -> dict:
                 (png_bytes if encode == "png" else jpeg_bytes)(picture)
         out[label] = frames_to_draw / (time.perf_counter() - started)
         renderer.close()
+    return out
+
+
+def playback_costs() -> dict:
+    from primctl import data
+    from primctl.config import Config
+    from primctl.kinematics.body import default_body
+    from primctl.pipeline.runs import learn_files
+    from primctl.view.poses import model_poses
+    from primctl.view.show import animate
+    from primctl.view.skeleton import SkeletonRenderer, gif_bytes
+
+    with tempfile.TemporaryDirectory() as folder:
+        run, _, kb = learn_files([data.recording("86_01")], Config(), kb_path=os.path.join(folder, "kb.sqlite"),
+                                 quiet=True)
+        channels, rate = kb.meta("channels"), float(kb.meta("processing_rate"))
+        kb.close()
+    node = next(n for n in run.tree.nodes if n.id and not n.children)
+    body = default_body()
+    poses = model_poses(node.model, channels, rate, f"primitive {node.id}", body)
+    out = {"frames": len(poses.link_frames)}
+    for supersample in (2, 1):
+        renderer = SkeletonRenderer(body, 480, 360, supersample=supersample)
+        started = time.perf_counter()
+        pictures, figures = animate(poses, body, renderer)
+        out[f"draw {supersample}x s"] = time.perf_counter() - started
+        renderer.close()
+    for label, fast in (("GIF median cut s", False), ("GIF fast octree s", True)):
+        started = time.perf_counter()
+        out[label.replace(" s", " kB")] = len(gif_bytes(pictures, figures["rate"], fast=fast)) / 1e3
+        out[label] = time.perf_counter() - started
     return out
 
 
@@ -134,6 +169,13 @@ def main() -> None:
     print("tree and graph, GraphViz dot to SVG (ms per drawing):")
     for label, ms in graph_rates().items():
         print(f"  {label:32s} {ms:6.1f} ms")
+    costs = playback_costs()
+    print(f"a primitive played back ({costs['frames']} frames, 480 x 360):")
+    print(f"  drawn without supersampling {costs['draw 1x s']:.2f} s, 2x {costs['draw 2x s']:.2f} s "
+          f"(ratio {costs['draw 1x s'] / costs['draw 2x s']:.2f})")
+    print(f"  GIF by fast octree {costs['GIF fast octree s']:.2f} s ({costs['GIF fast octree kB']:.0f} kB), median cut "
+          f"{costs['GIF median cut s']:.2f} s ({costs['GIF median cut kB']:.0f} kB) (ratio "
+          f"{costs['GIF fast octree s'] / costs['GIF median cut s']:.2f})")
     if args.no_session:
         return
     if os.geteuid() != 0:

@@ -643,6 +643,10 @@ def test_live_view_playback_tells_its_progress_then_serves_the_gif(learned_kb):
         drawing = [s for s in states if s["state"] == "drawing"]
         assert drawing and all(s["total"] == frames and 0 <= s["done"] <= frames for s in drawing)
         assert [s["done"] for s in drawing] == sorted(s["done"] for s in drawing)
+        # then the GIF is written, every frame drawn
+        phases = [s["state"] for s in states if s["state"] in ("drawing", "encoding")]
+        assert "encoding" in phases and phases == sorted(phases)  # drawing < encoding, in this order
+        assert all(s["done"] == frames for s in states if s["state"] == "encoding")
         assert progress(1) == {"state": "ready", "done": frames, "total": frames, "error": None}
         with pytest.raises(urllib.error.HTTPError, match="400"):
             urllib.request.urlopen(view.url + "primitive/x.json")

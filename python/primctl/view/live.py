@@ -89,7 +89,7 @@ class LiveView:
         self.timeline: collections.deque = collections.deque()
         self.folded: dict = {"count": 0, "latest": None}
         self.input_rate = 120.0   # input frames per second (segment frames are input frames)
-        self.playback_progress: dict = {}  # node -> {"state": "drawing"|"ready"|"failed", "done", "total", "error"}
+        self.playback_progress: dict = {}  # node -> {"state", "done", "total", "error"} (playback())
         self._recognized_from = None  # the input frame the segment of the latest recognition started at
         self.drawings = {"tree.svg": b"", "graph.svg": b"", "skeleton.jpg": b""}
         self.versions = {"drawings": 0, "skeleton": 0}
@@ -249,8 +249,9 @@ class LiveView:
 
     def primitive_gif(self, node: int) -> bytes | None:
         """The node's generated motion on the body as a GIF (drawn on request, one at a time, kept until the
-        node's model changes); None when the node has no model yet."""
-        from primctl.view.skeleton import gif_bytes  # OpenGL (OSMesa): imported where drawing happens only
+        node's model changes); None when the node has no model yet. Drawn without supersampling: a playback is
+        waited for (about 3 times faster to draw; benchmarks/bench_view.py)."""
+        from primctl.view.skeleton import SkeletonRenderer, gif_bytes  # OpenGL (OSMesa): where drawing happens only
 
         with self.lock:
             model = self.models.get(node)
@@ -265,8 +266,13 @@ class LiveView:
             total = len(poses.link_frames)
             self.playback_progress[node] = {"state": "drawing", "done": 0, "total": total, "error": None}
             try:
-                pictures, figures = animate(poses, self.body, progress=lambda done: self.playback_progress[node]
-                                            .update(done=done))
+                renderer = SkeletonRenderer(self.body, *self.size, supersample=1)
+                try:
+                    pictures, figures = animate(poses, self.body, renderer,
+                                                progress=lambda done: self.playback_progress[node].update(done=done))
+                finally:
+                    renderer.close()
+                self.playback_progress[node]["state"] = "encoding"
                 self._playbacks[node] = (model, gif_bytes(pictures, figures["rate"]))
             except Exception as error:
                 self.playback_progress[node] = {"state": "failed", "done": 0, "total": total, "error": str(error)}
@@ -275,8 +281,9 @@ class LiveView:
             return self._playbacks[node][1]
 
     def playback(self, node: int) -> dict:
-        """How far the playback of `node` is: {"state": "none" (not asked for), "drawing", "ready" or "failed",
-        "done" and "total" frames drawn, "error"}; the page shows it while the GIF is made."""
+        """How far the playback of `node` is: {"state": "none" (not asked for), "unknown" (no such primitive
+        learned), "drawing", "encoding" (every frame drawn, the GIF being written), "ready" or "failed", "done" and
+        "total" frames drawn, "error"}; the page shows it while the GIF is made."""
         with self.lock:
             has_model = node in self.models
         progress = self.playback_progress.get(node)

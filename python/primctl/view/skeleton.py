@@ -420,10 +420,14 @@ def jpeg_bytes(image: np.ndarray, quality: int = 85) -> bytes:
     return out.getvalue()
 
 
-def gif_bytes(frames: list, rate: float) -> bytes:
-    """An animated GIF playing the frames at `rate` per second, looping."""
+def gif_bytes(frames: list, rate: float, fast: bool = True) -> bytes:
+    """An animated GIF playing the frames at `rate` per second, looping. Each frame gets its own 255 colours by
+    Pillow's fast octree (fast; about 4 times faster than its default median cut, which fast=False keeps, and
+    the file about half as large: benchmarks/bench_view.py)."""
     out = io.BytesIO()
     pictures = [Image.fromarray(f) for f in frames]
+    if fast:
+        pictures = [p.quantize(colors=255, method=Image.Quantize.FASTOCTREE) for p in pictures]
     pictures[0].save(out, format="GIF", save_all=True, append_images=pictures[1:], duration=int(round(1000 / rate)),
                      loop=0)
     return out.getvalue()
