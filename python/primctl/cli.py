@@ -203,6 +203,51 @@ def frame_range(text: str) -> tuple[int, int | None]:
     return start, end
 
 
+# -- Named primitives and a recording's segments drawn (issue 15): one block, called by build_parser() with the
+#    subcommand tables of `kb` and `show` and the parser of the primitives' evaluation; each command's body is
+#    found by its words (COMMANDS below).
+NAMING_COMMANDS = {"kb name": ("primctl.commands.knowledge", "cmd_kb_name"),
+                   "show segments": ("primctl.commands.models", "cmd_show_segments")}
+
+
+def add_naming_commands(kb_actions, pictures, evaluation) -> None:
+    """`kb name KB N NAME` (or --clear), `show segments REPORT [--labels FILE...] -o timeline.png|svg`, and the
+    evaluation of learned primitives' `--apply-names --kb KB` (store the names the labels suggest)."""
+    evaluation.add_argument("--apply-names", action="store_true",
+                            help="name each primitive after the label most of its frames have (a majority), in "
+                                 "--kb; names given by hand (primctl kb name) are kept")
+    evaluation.add_argument("--kb", help="--apply-names: the knowledge base the reports were learned into")
+    name = kb_actions.add_parser("name", help="give a primitive a name (shown in the pictures, notices, live view "
+                                              "and exports), or --clear it",
+                                 description="primctl kb name KB N walk: primitive N is called \"walk\" from now "
+                                             "on; primctl kb name KB N --clear removes its name. Names stay "
+                                             "whatever is learned into the knowledge base later.")
+    name.set_defaults(command="kb name")
+    name.add_argument("kb", help="knowledge base file")
+    name.add_argument("primitive", type=_integer_in(1, 2 ** 31 - 1, what="a primitive number", name="primitive "),
+                      help="the primitive's number (primctl kb info lists them)")
+    name.add_argument("name", nargs="?", help="its name: a word or a few (not a number alone), at most 64 "
+                                              "characters")
+    name.add_argument("--clear", action="store_true", help="remove the primitive's name")
+    segments = pictures.add_parser("segments", help="a timeline of a recording's segments coloured by primitive, "
+                                                    "against the human labels (.png or .svg)",
+                                   description="primctl show segments REPORT [--labels FILE...] -o timeline.png: "
+                                               "the segments of each recording of a learn report (primctl learn "
+                                               "--report, primctl kb report) coloured by the primitive each "
+                                               "belongs to, above the labels' segments when label files are "
+                                               "given; lines mark primctl's boundaries.")
+    segments.set_defaults(command="show segments")
+    segments.add_argument("report", help="JSON report of primctl learn (or primctl kb report)")
+    segments.add_argument("--labels", nargs="+", help="label files (*.segments.txt, *.labels12.txt); default: "
+                                                      "none, primctl's segments alone")
+    segments.add_argument("--frame-rate", type=_number_in(1.0, 10000.0), default=120.0,
+                          help="frame rate of the recordings, for the time axis (default 120, CMU's)")
+    segments.add_argument("-o", "--output", required=True, help="picture to write (.png or .svg)")
+
+
+COMMANDS.update(NAMING_COMMANDS)
+
+
 class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """Every option's default in its help, "(default: X)", as ArgumentDefaultsHelpFormatter does, except where the
     help says it already (in words: "default 2", "LCM's own") or there is none to say (None, a flag's False)."""
@@ -402,51 +447,6 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--output", default="out/demo", help="folder for the report and knowledge base")
     demo.add_argument("--keep", action="store_true", help="continue the demo knowledge base instead of a new one")
     return parser
-
-
-# -- Named primitives and a recording's segments drawn (issue 15): one block, called by build_parser() with the
-#    subcommand tables of `kb` and `show` and the parser of the primitives' evaluation; each command's body is
-#    found by its words (COMMANDS below).
-NAMING_COMMANDS = {"kb name": ("primctl.commands.knowledge", "cmd_kb_name"),
-                   "show segments": ("primctl.commands.models", "cmd_show_segments")}
-
-
-def add_naming_commands(kb_actions, pictures, evaluation) -> None:
-    """`kb name KB N NAME` (or --clear), `show segments REPORT [--labels FILE...] -o timeline.png|svg`, and the
-    evaluation of learned primitives' `--apply-names --kb KB` (store the names the labels suggest)."""
-    evaluation.add_argument("--apply-names", action="store_true",
-                            help="name each primitive after the label most of its frames have (a majority), in "
-                                 "--kb; names given by hand (primctl kb name) are kept")
-    evaluation.add_argument("--kb", help="--apply-names: the knowledge base the reports were learned into")
-    name = kb_actions.add_parser("name", help="give a primitive a name (shown in the pictures, notices, live view "
-                                              "and exports), or --clear it",
-                                 description="primctl kb name KB N walk: primitive N is called \"walk\" from now "
-                                             "on; primctl kb name KB N --clear removes its name. Names stay "
-                                             "whatever is learned into the knowledge base later.")
-    name.set_defaults(command="kb name")
-    name.add_argument("kb", help="knowledge base file")
-    name.add_argument("primitive", type=_integer_in(1, 2 ** 31 - 1, what="a primitive number", name="primitive "),
-                      help="the primitive's number (primctl kb info lists them)")
-    name.add_argument("name", nargs="?", help="its name: a word or a few (not a number alone), at most 64 "
-                                              "characters")
-    name.add_argument("--clear", action="store_true", help="remove the primitive's name")
-    segments = pictures.add_parser("segments", help="a timeline of a recording's segments coloured by primitive, "
-                                                    "against the human labels (.png or .svg)",
-                                   description="primctl show segments REPORT [--labels FILE...] -o timeline.png: "
-                                               "the segments of each recording of a learn report (primctl learn "
-                                               "--report, primctl kb report) coloured by the primitive each "
-                                               "belongs to, above the labels' segments when label files are "
-                                               "given; lines mark primctl's boundaries.")
-    segments.set_defaults(command="show segments")
-    segments.add_argument("report", help="JSON report of primctl learn (or primctl kb report)")
-    segments.add_argument("--labels", nargs="+", help="label files (*.segments.txt, *.labels12.txt); default: "
-                                                      "none, primctl's segments alone")
-    segments.add_argument("--frame-rate", type=_number_in(1.0, 10000.0), default=120.0,
-                          help="frame rate of the recordings, for the time axis (default 120, CMU's)")
-    segments.add_argument("-o", "--output", required=True, help="picture to write (.png or .svg)")
-
-
-COMMANDS.update(NAMING_COMMANDS)
 
 
 def _loaded(module: str, name: str):
