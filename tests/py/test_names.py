@@ -199,7 +199,7 @@ def test_notices_put_the_name_beside_the_number():
         'recognizing 4 "walk" (0.97)'
     assert notices.next_text(types.SimpleNamespace(next_nodes=[5, 4], probabilities=[0.6, 0.3]), names) == \
         'next: 5 (0.60), 4 "walk" (0.30)'
-    assert notices.transition_text(types.SimpleNamespace(from_node=4, to_node=5), names) == \
+    assert notices.new_transition_text(types.SimpleNamespace(from_node=4, to_node=5), names) == \
         'new transition 4 "walk" -> 5'
 
 

@@ -20,8 +20,8 @@ from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import SegmentRecord, learner_settings
 from primctl.live import names
 from primctl.live.engine_process import EngineError, EngineProcess
-from primctl.live.notices import (after_text, formed_text, next_text, recognized_text, recognizing_text, segment_text,
-                                  transition_text)
+from primctl.live.notices import (after_text, new_primitive_text, next_text, recognized_text, recognizing_text, segment_text,
+                                  new_transition_text)
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
 from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
 from primctl.sources import LogSource
@@ -329,7 +329,7 @@ class Session:
             self.summary.formed.append(m.node)
             if self.persistence is not None:
                 self.persistence.formed(m)
-            self.console.say(f"*** {formed_text(m, self.primitive_names)}")
+            self.console.say(f"*** {new_primitive_text(m, self.primitive_names)}")
         else:
             self.summary.recognized.append(m.node)
             self.console.say(f"*** {recognized_text(m, self.primitive_names)}")
@@ -347,7 +347,7 @@ class Session:
     def on_transition(self, m) -> None:
         self.summary.transitions.append((m.from_node, m.to_node, m.count))
         if m.count == 1:
-            self.console.say(f"*** {transition_text(m, self.primitive_names)}")
+            self.console.say(f"*** {new_transition_text(m, self.primitive_names)}")
 
     def on_status(self, m) -> None:
         now = time.monotonic()

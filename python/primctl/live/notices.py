@@ -23,18 +23,19 @@ def next_text(m, names=None) -> str:
     return "next: " + ", ".join(f"{called(node, names)} ({p:.2f})" for node, p in zip(m.next_nodes, m.probabilities))
 
 
-def formed_text(m, names=None) -> str:
-    """'new primitive 7 (under 2, from 3 segments)': a primitive_event_t FORMED."""
+def new_primitive_text(m, names=None) -> str:
+    """'new primitive 7 (under 2, from 3 segments)': a primitive_event_t of kind FORMED."""
     return f"new primitive {m.node} (under {called(m.parent, names)}, from {m.num_members} segments)"
 
 
 def recognized_text(m, names=None) -> str:
-    """'recognized primitive 4 "walk" (distance 3.2)': a primitive_event_t RECOGNIZED (a segment placed in it)."""
+    """'recognized primitive 4 "walk" (distance 3.2)': a primitive_event_t of kind RECOGNIZED (a segment placed
+    in a known primitive)."""
     return f"recognized primitive {called(m.node, names)} (distance {m.distance:.1f})"
 
 
-def transition_text(m, names=None) -> str:
-    """'new transition 4 "walk" -> 5': a transition_event_t seen for the first time."""
+def new_transition_text(m, names=None) -> str:
+    """'new transition 4 "walk" -> 5': a transition_event_t with count 1."""
     return f"new transition {called(m.from_node, names)} -> {called(m.to_node, names)}"
 
 

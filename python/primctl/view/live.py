@@ -29,8 +29,8 @@ import numpy as np
 
 import primctl_msgs
 from primctl.kb.names import called
-from primctl.live.notices import (after_text, formed_text, next_text, recognized_text, recognizing_text, segment_text,
-                                  transition_text)
+from primctl.live.notices import (after_text, new_primitive_text, next_text, recognized_text, recognizing_text, segment_text,
+                                  new_transition_text)
 from primctl.view import graphs
 from primctl.view.palette import primitive_colour
 from primctl.view.poses import JointFramePoser, model_poses
@@ -208,7 +208,7 @@ class LiveView:
             parent = self.learned.nodes.get(m.parent)
             if parent is not None and m.node not in parent.children:
                 parent.children.append(m.node)
-        self._notice("new-primitive", formed_text(m, self.learned.names), m.node)
+        self._notice("new-primitive", new_primitive_text(m, self.learned.names), m.node)
         self._dirty.set()
 
     def recognized(self, m) -> None:
@@ -222,7 +222,7 @@ class LiveView:
             self.learned.edges[(m.from_node, m.to_node)] = m.count
             self.learned.transition = (m.from_node, m.to_node)
         if m.count == 1:
-            self._notice("new-transition", transition_text(m, self.learned.names), m.to_node)
+            self._notice("new-transition", new_transition_text(m, self.learned.names), m.to_node)
         self._dirty.set()
 
     def configure(self, channels, rate: float, input_rate: float | None = None) -> None:
