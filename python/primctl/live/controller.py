@@ -20,8 +20,8 @@ from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import SegmentRecord, learner_settings
 from primctl.live import names
 from primctl.live.engine_process import EngineError, EngineProcess
-from primctl.live.notices import (after_text, new_primitive_text, next_text, recognized_text, recognizing_text, segment_text,
-                                  new_transition_text)
+from primctl.live.notices import (after_text, new_primitive_text, new_transition_text, next_text, recognized_text,
+                                  recognizing_text, segment_text)
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
 from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
 from primctl.sources import LogSource

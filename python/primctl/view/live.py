@@ -29,8 +29,8 @@ import numpy as np
 
 import primctl_msgs
 from primctl.kb.names import called
-from primctl.live.notices import (after_text, new_primitive_text, next_text, recognized_text, recognizing_text, segment_text,
-                                  new_transition_text)
+from primctl.live.notices import (after_text, new_primitive_text, new_transition_text, next_text, recognized_text,
+                                  recognizing_text, segment_text)
 from primctl.view import graphs
 from primctl.view.palette import primitive_colour
 from primctl.view.poses import JointFramePoser, model_poses
