@@ -130,7 +130,8 @@ def write_robot_trajectory(path: str, robot: Robot, frame_rate: float, joints: n
 def write_robot_csv(path, joint_names, frame_rate: float, joints: np.ndarray, primitives=None) -> None:
     """time (s), then one column per URDF joint (radians, metres for prismatic joints); for generated motion then
     the frame's primitive and its name."""
-    extra = [] if primitives is None else [f",{node},{_csv_field(name)}" for node, name in primitives.frame_primitives()]
+    extra = [] if primitives is None else [f",{node},{_csv_field(name)}"
+                                           for node, name in primitives.frame_primitives()]
     with atomic_output(path, "w", newline="") as handle:
         handle.write(",".join(["time"] + list(joint_names) + (["primitive", "name"] if extra else [])) + "\n")
         for t, row in enumerate(joints):
