@@ -124,8 +124,8 @@ def learning_report(run, segments, names=None) -> dict:
     """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes
     (each with its "name" from `names`, node -> name, or null), edges; for marker input "ik": {source: frames,
     converged_fraction, poor_fit_frames, too_few_marker_frames, marker_error_mm {median, p95}}; and, when C3D
-    files were learned, "marker_sets": {source: {"marker_set", "chosen", "found", "missing", "not_in_set", "prefix", "extra_points", "up_axis", "up_axis_from",
-    "gap_fraction", "gaps"}}."""
+    files were learned, "marker_sets": {source: {"marker_set", "chosen", "found", "missing", "not_in_set",
+    "prefix", "extra_points", "up_axis", "up_axis_from", "gap_fraction", "gaps"}}."""
     tree, graph = run.tree, run.graph
     nodes = []
     if tree is not None:
