@@ -612,6 +612,8 @@ def test_live_view_shows_the_current_primitive_large_by_its_name_while_recognizi
         view.prediction(types.SimpleNamespace(from_node=6, num_next=1, next_nodes=[4], probabilities=[0.7]))
         assert events.wait(lambda e, d: e == "notice" and d["kind"] == "prediction")[-1]["text"] == \
             'next: 4 "walk" (0.70) (after primitive 6)'
+        # The page learns the knowledge base's names when it opens (to title a playback by them).
+        assert _Events(view).wait(lambda e, d: e == "names")[-1] == {"4": "walk"}
     finally:
         view.close()
 
@@ -671,6 +673,6 @@ def test_the_live_page_has_the_current_primitive_the_timeline_the_folded_line_an
     for element in ('id="primitive-name"', 'id="primitive-swatch"', 'id="timeline"', 'id="playback-progress"',
                     'id="playback-status"', 'id="limbs"', 'id="current"'):
         assert element in page, element
-    for listener in ('"timeline"', '"folded"', '"current"'):
+    for listener in ('"timeline"', '"folded"', '"current"', '"names"'):
         assert f"events.addEventListener({listener}" in page, listener
     assert '"/primitive/" + node + ".json"' in page  # the progress polled while the GIF is made

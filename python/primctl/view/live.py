@@ -237,6 +237,7 @@ class LiveView:
         sends only what changes."""
         with self.lock:
             self.learned.names = dict(restored.names)
+        self._broadcast("names", self.learned.names)
         self.state({"nodes": restored.tree.nodes, "edges": restored.graph.edges})
 
     def state(self, decoded) -> None:
@@ -350,6 +351,7 @@ class LiveView:
             q.put_nowait(_event("status", self.status_fields))
         with self.lock:
             current, folded, timeline = dict(self.current), dict(self.folded), self._timeline_event()
+        q.put_nowait(_event("names", self.learned.names))
         q.put_nowait(_event("current", current))
         if folded["count"]:
             q.put_nowait(_event("folded", folded))
