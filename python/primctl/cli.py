@@ -10,6 +10,7 @@ import importlib
 import math
 import os
 import platform
+import re
 import shlex
 import sys
 import tempfile
@@ -17,7 +18,7 @@ import traceback
 import warnings
 
 from primctl import __version__, _core
-from primctl.commands.errors import CommandError, Interrupted, LiveError, ignore_further_interrupts, \
+from primctl.commands.errors import CommandError, InputError, Interrupted, LiveError, ignore_further_interrupts, \
     restore_interrupts
 from primctl.config import STREAM_RATES, ConfigError
 from primctl.kb.generation import SMOOTHING_RANGE
@@ -131,26 +132,45 @@ def _number_in(low: float, high: float):
     return parse
 
 
-# The commands by the module of their bodies in primctl/commands/ (each body is cmd_<command> there).
+# Every command by the module of its body in primctl/commands/: a command is its words on the command line ("kb
+# info", "eval segments"); its body is cmd_<words joined by _> there ("cmd_kb_info").
 COMMAND_MODULES = {
-    "offline": ("segment", "learn", "eval", "demo"),
-    "knowledge": ("kb", "generate", "sequence"),
+    "offline": ("segment", "learn", "eval primitives", "eval segments", "demo"),
+    "knowledge": ("kb info", "kb report", "generate", "sequence"),
     "live": ("start",),
     "bus": ("replay", "record", "spy"),
-    "models": ("model", "show"),
+    "models": ("model from-asf", "show tree", "show graph", "show primitive", "show pose"),
     "markers": ("ik", "calibrate"),
     "robot": ("retarget",),
 }
 # Each command's body as (module, function): the module is imported when its command runs, so that
 # `primctl --help` and each command import only what they use.
-COMMANDS = {command: (f"primctl.commands.{module}", f"cmd_{command}")
+COMMANDS = {command: (f"primctl.commands.{module}", "cmd_" + re.sub(r"[ -]", "_", command))
             for module, commands in COMMAND_MODULES.items() for command in commands}
+# `primctl eval REPORT...` is `primctl eval primitives REPORT...` (the subcommand eval runs when none is named).
+DEFAULT_SUBCOMMANDS = {"eval": "primitives"}
 
 
 def _handler(command: str):
     """The function that runs `command` (its module imported now)."""
     module, function = COMMANDS[command]
     return getattr(importlib.import_module(module), function)
+
+
+def _command(sub, words: str, **kwargs) -> argparse.ArgumentParser:
+    """The parser of a command (its last word, under `sub`); parse_args() tells which ran as args.command."""
+    parser = sub.add_parser(words.rsplit(" ", 1)[-1], **kwargs)
+    parser.set_defaults(command=words)
+    return parser
+
+
+def _with_default_subcommand(argv: list[str]) -> list[str]:
+    """argv with the default subcommand put in where a command that has one is given without any."""
+    if argv and argv[0] in DEFAULT_SUBCOMMANDS:
+        words = {c.split(" ", 1)[1] for c in COMMANDS if c.startswith(argv[0] + " ")}
+        if len(argv) > 1 and argv[1] not in words and argv[1] not in ("-h", "--help"):
+            return [argv[0], DEFAULT_SUBCOMMANDS[argv[0]]] + argv[1:]
+    return argv
 
 
 def robot_spec(text: str) -> str:
@@ -232,15 +252,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="primctl", description="Online acquisition of motion primitives.",
                                      epilog=EXIT_CODES_TEXT)
     parser.add_argument("--version", action="version", version=f"primctl {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)  # (each a _Parser too: argparse makes them so)
+    # (each a _Parser too: argparse makes them so; args.command is the command's words, set by _command)
+    sub = parser.add_subparsers(dest="command", required=True)
 
-    segment = sub.add_parser("segment", help="segment recordings with the streaming segmenter")
+    segment = _command(sub, "segment", help="segment recordings with the streaming segmenter")
     segment.add_argument("files", nargs="+", help="AMC files (.amc or .amc.gz)")
     segment.add_argument("--config", help="TOML configuration ([input], [segmentation])")
     segment.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     segment.add_argument("--report", required=True, help="JSON report to write")
 
-    learn = sub.add_parser("learn", help="segment recordings and learn primitives, their tree and graph")
+    learn = _command(sub, "learn", help="segment recordings and learn primitives, their tree and graph")
     learn.add_argument("files", nargs="+", help="recordings, learned in this order: AMC (.amc, .amc.gz) or BVH joint "
                                                 "angles, C3D markers (through IK)")
     learn.add_argument("--kb", help="knowledge base (SQLite) to resume from and save to")
@@ -251,31 +272,47 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--robot", type=robot_spec, help=ROBOT_HELP + ": learn in the robot's joint space")
 
     evaluate = sub.add_parser("eval", help="evaluate reports against human labels",
-                              description="primctl eval [segments] REPORT... --labels FILE...: boundaries and "
-                                          "learned labelling; with 'segments', boundaries only (with KernelCPD)")
-    evaluate.add_argument("reports", nargs="+", help="[segments] then JSON reports of primctl segment / learn")
-    evaluate.add_argument("--labels", nargs="+", required=True, help="label files (*.segments.txt, *.labels12.txt)")
-    evaluate.add_argument("--config", help="configuration the baselines preprocess with (default: defaults)")
-    evaluate.add_argument("--frame-rate", type=float, default=120.0, help="frame rate of the recordings (CMU: 120)")
-    evaluate.add_argument("--no-baselines", action="store_true", help="skip the fixed-length and KernelCPD baselines")
-    evaluate.add_argument("--kernel-cpd-penalty", type=float, default=None, help="KernelCPD penalty (default: 10)")
+                              description="primctl eval [primitives] REPORT... --labels FILE...: boundaries and "
+                                          "learned labelling (primitives, the default); primctl eval segments "
+                                          "REPORT... --labels FILE...: boundaries only, against KernelCPD")
+    evaluations = evaluate.add_subparsers(dest="subcommand", required=True)
+    for words, what, help_text in (
+            ("eval primitives", "JSON reports of primctl learn", "the learned primitives and the boundaries "
+                                                                 "(primctl eval REPORT... runs this)"),
+            ("eval segments", "JSON reports of primctl segment or learn", "the boundaries only, with the "
+                                                                          "fixed-length and KernelCPD baselines")):
+        evaluation = _command(evaluations, words, help=help_text)
+        evaluation.add_argument("reports", nargs="+", help=what)
+        evaluation.add_argument("--labels", nargs="+", required=True,
+                                help="label files (*.segments.txt, *.labels12.txt)")
+        evaluation.add_argument("--config", help="configuration the baselines preprocess with (default: defaults)")
+        evaluation.add_argument("--frame-rate", type=float, default=120.0,
+                                help="frame rate of the recordings (CMU: 120)")
+        evaluation.add_argument("--no-baselines", action="store_true",
+                                help="skip the fixed-length and KernelCPD baselines")
+        if words == "eval segments":
+            evaluation.add_argument("--kernel-cpd-penalty", type=float, default=None,
+                                    help="KernelCPD penalty (default: 10)")
 
     kb = sub.add_parser("kb", help="inspect a knowledge base")
-    kb.add_argument("action", choices=["info", "report"],
-                    help="info: the tree, graph and sessions as text; report: the learn report of every session")
-    kb.add_argument("kb", help="knowledge base file")
-    kb.add_argument("-o", "--output", help="report: the JSON file to write (default: standard output)")
+    kb_actions = kb.add_subparsers(dest="subcommand", required=True)
+    kb_info = _command(kb_actions, "kb info", help="the tree, graph and sessions as text")
+    kb_info.add_argument("kb", help="knowledge base file")
+    kb_report = _command(kb_actions, "kb report", help="the learn report of every session (JSON)")
+    kb_report.add_argument("kb", help="knowledge base file")
+    kb_report.add_argument("-o", "--output", help="the JSON file to write (default: standard output)")
 
-    generate = sub.add_parser("generate", help="generate the motion of a learned primitive")
+    generate = _command(sub, "generate", help="generate the motion of a learned primitive")
     generate.add_argument("--kb", required=True)
-    generate.add_argument("--primitive", type=int, required=True, help="node id of the primitive")
+    generate.add_argument("--primitive", type=int, required=True,
+                          help="the primitive's number (a leaf of the tree: primctl kb info marks them *)")
     generate.add_argument("-o", "--output", required=True,
                           help="CSV file: time, then one column per joint channel (a robot knowledge base: per URDF "
                                "joint, radians; or .json with the URDF's name and joint order)")
     generate.add_argument("--smoothing", type=_number_in(*SMOOTHING_RANGE), default=None,
                           help="low-pass width in frames, 0 to 1000 (default 2)")
 
-    sequence = sub.add_parser("sequence", help="sequences of primitives from the learned graph")
+    sequence = _command(sub, "sequence", help="sequences of primitives from the learned graph")
     sequence.add_argument("--kb", required=True)
     sequence.add_argument("--from", dest="from_", type=int, required=True, help="start primitive")
     sequence.add_argument("--to", type=int, help="target primitive: print the most likely path")
@@ -284,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     sequence.add_argument("--export", help="also write the sequence's generated motion (CSV; a robot knowledge "
                                            "base's: URDF joints in radians, .csv or .json)")
 
-    retarget = sub.add_parser("retarget", help="retarget a recording to a robot: its joint trajectory (CSV, JSON)",
+    retarget = _command(sub, "retarget", help="retarget a recording to a robot: its joint trajectory (CSV, JSON)",
                               description="The human body of a recording (AMC angles on the CMU body model, or "
                                           "markers through IK) retargeted to a robot frame by frame; prints the "
                                           "checks of the result.")
@@ -297,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     retarget.add_argument("--asf", help="ASF skeleton (default: one found beside the AMC, if any)")
     _add_marker_options(retarget, "turn the joint-angle file into markers first and retarget the IK's result")
 
-    start = sub.add_parser("start", help="run the live engine on LCM: replay a file into it, or listen to the lab")
+    start = _command(sub, "start", help="run the live engine on LCM: replay a file into it, or listen to the lab")
     start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
                                         "BVH, C3D); default: the bundled CMU recording 86_01")
     start.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
@@ -327,7 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="run inside a private network namespace (needs root), so that LCM's multicast stays "
                             "on this machine; the live view is still served here")
 
-    replay_cmd = sub.add_parser("replay", help="publish a recording on LCM (AMC, BVH, C3D, MCAP, LCM log)")
+    replay_cmd = _command(sub, "replay", help="publish a recording on LCM (AMC, BVH, C3D, MCAP, LCM log)")
     replay_cmd.add_argument("file")
     replay_cmd.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     replay_cmd.add_argument("--speed", type=replay_speed, default=1.0,
@@ -336,37 +373,48 @@ def build_parser() -> argparse.ArgumentParser:
     replay_cmd.add_argument("--config", help="TOML configuration ([input].angle_scale)")
     _add_marker_options(replay_cmd, "publish a joint-angle file as markers")
 
-    record = sub.add_parser("record", help="record every LCM channel to MCAP (raw payloads + JSON for Foxglove)")
+    record = _command(sub, "record", help="record every LCM channel to MCAP (raw payloads + JSON for Foxglove)")
     record.add_argument("-o", "--output", required=True, help="MCAP file")
     record.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     record.add_argument("--duration", type=float, help="seconds (default: until Ctrl-C)")
 
-    spy = sub.add_parser("spy", help="lcm-spy with primctl's message types, so every channel decodes")
+    spy = _command(sub, "spy", help="lcm-spy with primctl's message types, so every channel decodes")
     spy.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
 
     model = sub.add_parser("model", help="body models: convert an ASF skeleton to URDF")
-    model.add_argument("action", choices=["from-asf"])
-    model.add_argument("skeleton", help="ASF file")
-    model.add_argument("-o", "--output", required=True, help="URDF file to write")
-    model.add_argument("--full", action="store_true", help="keep every DoF (62 with the base) instead of the "
-                                                           "reduced default (54: fingers, thumbs, toes fixed)")
-    model.add_argument("--markers", help="also write the default 34-marker set (TOML) for the model here")
-    model.add_argument("--name", help="robot name in the URDF (default: the file name)")
+    models = model.add_subparsers(dest="subcommand", required=True)
+    from_asf = _command(models, "model from-asf", help="an ASF skeleton as a URDF body model (and its marker set)")
+    from_asf.add_argument("skeleton", help="ASF file")
+    from_asf.add_argument("-o", "--output", required=True, help="URDF file to write")
+    from_asf.add_argument("--full", action="store_true", help="keep every DoF (62 with the base) instead of the "
+                                                              "reduced default (54: fingers, thumbs, toes fixed)")
+    from_asf.add_argument("--markers", help="also write the default 34-marker set (TOML) for the model here")
+    from_asf.add_argument("--name", help="robot name in the URDF (default: the file name)")
 
     show_cmd = sub.add_parser("show", help="draw the tree, the graph, a primitive's motion or a recording's pose",
                               description="tree/graph: GraphViz drawing (.svg or .png) of a knowledge base; "
                                           "primitive N: its generated motion on the body (.gif, or .png strip); "
                                           "pose FILE@FRAME: one frame of an AMC or C3D file (.png)")
-    show_cmd.add_argument("what", choices=["tree", "graph", "primitive", "pose"])
-    show_cmd.add_argument("target", nargs="?", help="primitive number, or FILE@FRAME for pose")
-    show_cmd.add_argument("--kb", help="knowledge base")
-    show_cmd.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png, .gif)")
-    show_cmd.add_argument("--robot", type=robot_spec, help="pose: retarget the frame to this robot and draw its "
-                                                           "meshes (a robot knowledge base's primitives are drawn "
-                                                           "on its robot by themselves)")
-    _add_body_options(show_cmd)
+    pictures = show_cmd.add_subparsers(dest="subcommand", required=True)
+    for words, help_text in (("show tree", "the primitive tree (GraphViz, .svg or .png)"),
+                             ("show graph", "the graph of transitions between primitives (GraphViz, .svg or .png)")):
+        drawing = _command(pictures, words, help=help_text)
+        drawing.add_argument("--kb", required=True, help="knowledge base")
+        drawing.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png)")
+    primitive = _command(pictures, "show primitive", help="a primitive's generated motion on the body (.gif, or a "
+                                                         ".png strip)")
+    primitive.add_argument("primitive", type=_integer_in(1, 2 ** 31 - 1, what="a primitive number", name="primitive "),
+                           help="the primitive's number (a leaf of the tree: primctl kb info marks them *)")
+    primitive.add_argument("--kb", required=True, help="knowledge base")
+    primitive.add_argument("-o", "--output", required=True, help="picture to write (.gif, .png)")
+    _add_body_options(primitive)
+    pose = _command(pictures, "show pose", help="one frame of an AMC or C3D file on the body (.png)")
+    pose.add_argument("target", metavar="FILE@FRAME", help="the recording and the frame, e.g. 86_01.amc.gz@120")
+    pose.add_argument("-o", "--output", required=True, help="picture to write (.png)")
+    pose.add_argument("--robot", type=robot_spec, help="retarget the frame to this robot and draw its meshes")
+    _add_body_options(pose)
 
-    ik = sub.add_parser("ik", help="inverse kinematics of a C3D capture alone: how well the body fits, its joint "
+    ik = _command(sub, "ik", help="inverse kinematics of a C3D capture alone: how well the body fits, its joint "
                                    "angles")
     ik.add_argument("file", help="C3D file")
     _add_body_options(ik)
@@ -379,7 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     ik.add_argument("--asf", help="-o .amc: the skeleton the model was made from (default: the bundled 86.asf "
                                   "for the shipped model)")
 
-    calibrate = sub.add_parser("calibrate", help="fit a body model's marker offsets and segment lengths to a "
+    calibrate = _command(sub, "calibrate", help="fit a body model's marker offsets and segment lengths to a "
                                                  "subject (a static trial or the first seconds of a take)")
     calibrate.add_argument("trial", help="C3D file")
     calibrate.add_argument("--frames", type=frame_range, help="A:B, the frames to fit (default: all); e.g. 0:1200 "
@@ -392,11 +440,22 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate.add_argument("-o", "--output", required=True, help="the subject's folder to write (model.urdf, "
                                                                  "markers.toml, calibration.json)")
 
-    demo = sub.add_parser("demo", help="learn and evaluate the bundled CMU recordings")
+    demo = _command(sub, "demo", help="learn and evaluate the bundled CMU recordings")
     demo.add_argument("--config", help="TOML configuration")
     demo.add_argument("--output", default="out/demo", help="folder for the report and knowledge base")
     demo.add_argument("--keep", action="store_true", help="continue the demo knowledge base instead of a new one")
+    _name_subcommands(parser)
     return parser
+
+
+def _name_subcommands(parser) -> None:
+    """Every subcommand list shown (and named in "required" errors) as its choices, {info,report}, rather than as
+    its dest."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            action.metavar = "{" + ",".join(action.choices) + "}"
+            for child in action.choices.values():
+                _name_subcommands(child)
 
 
 def _loaded(module: str, name: str):
@@ -413,7 +472,8 @@ def _error_kind(error: BaseException) -> int | None:
         return EXIT_INTERRUPTED
     if isinstance(error, CommandError):
         return EXIT_USAGE
-    if isinstance(error, (_loaded("primctl.mocap.errors", "MocapFormatError"),
+    if isinstance(error, (InputError, _loaded("primctl.mocap.errors", "MocapFormatError"),
+                          _loaded("primctl.kinematics.body", "BodyModelError"),
                           _loaded("primctl.kb.reports", "ReportError"),
                           _loaded("primctl.kinematics.markerset", "MarkerSetError"),
                           _loaded("primctl.kinematics.robots", "RobotError"))):
@@ -509,7 +569,7 @@ def main(argv=None) -> int:
 
 def _run(argv) -> int:
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser().parse_args(_with_default_subcommand(argv))
         return _handler(args.command)(args)
     except SystemExit:
         raise

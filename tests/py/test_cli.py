@@ -1,5 +1,6 @@
 import argparse
 import json
+import os
 import re
 import subprocess
 import sys
@@ -65,7 +66,8 @@ def test_learn_then_inspect_generate_and_sequence(tmp_path, cmu):
     assert primitives
 
     info = run_primctl("kb", "info", kb).stdout
-    assert "tree (id, exemplars" in info and "graph:" in info and "13_30.amc.gz: 2465 frames" in info
+    assert f"tree: {len(primitives)} primitives (the leaves, marked *)" in info and "graph:" in info
+    assert "13_30.amc.gz: 2465 frames" in info
 
     out = tmp_path / "motion.csv"
     run_primctl("generate", "--kb", kb, "--primitive", primitives[0], "-o", out)
@@ -138,15 +140,50 @@ def test_bad_marker_set_is_reported_with_its_name(tmp_path, cmu):
     assert f"{bad}: marker[0] (A): offset must be three numbers" in result.stderr
 
 
+def leaf_commands(parser, words=()):
+    """(words, parser) of every command the parser runs: its subcommands' subcommands, down to those with no
+    subcommands of their own ("kb info", "show tree", "learn")."""
+    subparsers = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subparsers:
+        return [(" ".join(words), parser)]
+    return [leaf for name, child in subparsers[0].choices.items() for leaf in leaf_commands(child, words + (name,))]
+
+
 def test_every_command_runs_a_body_in_primctl_commands_that_help_does_not_import():
     # cli.py parses and dispatches through COMMANDS; the commands' modules are imported only when they run.
-    code = ("import argparse, sys\nfrom primctl import cli\n"
+    code = ("import sys\nfrom primctl import cli\nfrom test_cli import leaf_commands\n"
             "parser = cli.build_parser(); parser.format_help()\n"
             "loaded = sorted(m for m in sys.modules if m.startswith('primctl.commands.'))\n"
-            "names = sorted(next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices)\n"
+            "names = sorted(words for words, _ in leaf_commands(parser))\n"
             "print(loaded, names == sorted(cli.COMMANDS), all(callable(cli._handler(c)) for c in names))\n")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                            cwd=os.path.dirname(__file__))
     assert result.stdout.split() == ["['primctl.commands.errors']", "True", "True"], result.stdout + result.stderr
+
+
+def test_commands_with_actions_are_nested_subcommands_each_with_its_own_options():
+    """Issue 15: `kb info`, `eval segments`, `model from-asf`, `show tree` were one parser with a positional
+    choice, so that every action took every other action's options (`kb info -o x` was accepted and ignored)."""
+    from primctl.cli import build_parser
+
+    commands = dict(leaf_commands(build_parser()))
+    assert {"kb info", "kb report", "eval primitives", "eval segments", "model from-asf", "show tree", "show graph",
+            "show primitive", "show pose"} <= set(commands)
+    options = {words: {o for a in parser._actions for o in a.option_strings} for words, parser in commands.items()}
+    assert "-o" in options["kb report"] and "-o" not in options["kb info"]
+    assert "--kernel-cpd-penalty" in options["eval segments"] and "--kernel-cpd-penalty" not in options["eval primitives"]
+    assert "--robot" in options["show pose"] and "--kb" not in options["show pose"]
+    refused = run_primctl("kb", "info", "x.sqlite", "-o", "y.json", check=False)
+    assert refused.returncode == 2 and "unrecognized arguments: -o y.json" in refused.stderr, refused.stderr
+    missing = run_primctl("kb", check=False)
+    assert missing.returncode == 2 and "the following arguments are required: {info,report}" in missing.stderr, missing.stderr
+    # `primctl eval REPORT...` stays what it was: the primitives' evaluation (eval's default subcommand)
+    from primctl.cli import _with_default_subcommand
+
+    assert _with_default_subcommand(["eval", "r.json", "--labels", "l"]) == ["eval", "primitives", "r.json",
+                                                                             "--labels", "l"]
+    assert _with_default_subcommand(["eval", "segments", "r.json"]) == ["eval", "segments", "r.json"]
+    assert _with_default_subcommand(["eval", "--help"]) == ["eval", "--help"]
 
 
 def test_kb_report_without_output_prints_the_report_on_stdout(tmp_path, cmu):
@@ -163,8 +200,7 @@ def test_help_shows_the_default_of_every_option_that_has_one():
     """Issue 15: defaults were shown in some options' help only (argparse convention: all of them)."""
     from primctl.cli import build_parser
 
-    parser = build_parser()
-    commands = next(a for a in parser._actions if a.choices and "start" in a.choices).choices
+    commands = dict(leaf_commands(build_parser()))
     missing = []
     for name, command in commands.items():
         text = " ".join(command.format_help().split())

@@ -362,7 +362,7 @@ def test_known_errors_print_one_line_and_their_status(monkeypatch, capsys, error
     def failing(args):
         raise error
 
-    monkeypatch.setattr(knowledge, "cmd_kb", failing)
+    monkeypatch.setattr(knowledge, "cmd_kb_info", failing)
     monkeypatch.setattr(sys, "argv", ["primctl", "kb", "info", "x.sqlite"])
     assert cli.main(["kb", "info", "x.sqlite"]) == status
     err = capsys.readouterr().err
@@ -383,7 +383,7 @@ def test_an_unexpected_error_goes_to_a_log_file_not_the_console(monkeypatch, cap
         return {}["missing"]
 
     monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
-    monkeypatch.setattr(knowledge, "cmd_kb", buggy)
+    monkeypatch.setattr(knowledge, "cmd_kb_info", buggy)
     assert cli.main(["kb", "info", "x.sqlite"]) == cli.EXIT_INTERNAL
     err = capsys.readouterr().err
     logs = list((tmp_path / "state" / "primctl").iterdir())
@@ -396,7 +396,7 @@ def test_an_unexpected_error_goes_to_a_log_file_not_the_console(monkeypatch, cap
 def test_an_unexpected_error_in_a_process_leaves_the_console_one_line(tmp_path):
     code = ("import sys; from primctl import cli; from primctl.commands import knowledge\n"
             "def buggy(args):\n    raise RuntimeError('boom')\n"
-            "knowledge.cmd_kb = buggy\nsys.exit(cli.main(['kb', 'info', 'x.sqlite']))\n")
+            "knowledge.cmd_kb_info = buggy\nsys.exit(cli.main(['kb', 'info', 'x.sqlite']))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             env=dict(os.environ, XDG_STATE_HOME=str(tmp_path / "state")))
     line = _assert_one_error_line(result, cli.EXIT_INTERNAL, "primctl: internal error (RuntimeError); details in ")

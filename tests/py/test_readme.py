@@ -30,9 +30,9 @@ def test_readme_examples_run_as_written(tmp_path):
     result = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=tmp_path, capture_output=True, text=True,
                             timeout=600)
     assert result.returncode == 0, f"{script}\n--- stdout\n{result.stdout[-3000:]}\n--- stderr\n{result.stderr[-3000:]}"
-    for made in ("out/kb.sqlite", "out/learn.json", "out/seg.json", "out/all.json", "out/primitive1.csv",
+    for made in ("out/kb.sqlite", "out/learn.json", "out/seg.json", "out/all.json", "out/primitive4.csv",
                  "out/86.urdf", "out/86_markers.toml", "out/ik.json", "out/tree.svg", "out/graph.png",
-                 "out/primitive3.gif", "out/pose.png", "out/cmu135.json", "out/pig_pose.png", "out/s135/model.urdf",
+                 "out/primitive4.gif", "out/pose.png", "out/cmu135.json", "out/pig_pose.png", "out/s135/model.urdf",
                  "out/cmu135_ik.json", "out/cmu135.amc", "out/pig/markers.toml", "out/g1.csv", "out/talos.sqlite",
                  "out/talos2.json", "out/icub.png"):
         assert (tmp_path / made).stat().st_size > 0, made

@@ -151,11 +151,17 @@ def test_show_writes_tree_graph_primitive_gif_and_pose(learned_kb, tmp_path):
     assert "tree-node-1" in (tmp_path / "tree.svg").read_text().replace("&#45;", "-")
     run_primctl("show", "graph", "--kb", learned_kb, "-o", tmp_path / "graph.png")
     assert Image.open(tmp_path / "graph.png").size[0] > 100
-    result = run_primctl("show", "primitive", "1", "--kb", learned_kb, "-o", tmp_path / "p1.gif")
+    from primctl.kb.generation import leaves_below
+    from primctl.kb.store import open_knowledge_base
+
+    kb = open_knowledge_base(learned_kb)
+    primitive = leaves_below(kb.restore().tree, 0)[0]  # a leaf (node 1 is a group here: show primitive refuses it)
+    kb.close()
+    result = run_primctl("show", "primitive", primitive, "--kb", learned_kb, "-o", tmp_path / "p1.gif")
     gif = Image.open(tmp_path / "p1.gif")
     frames = int(result.stderr.split(": ", 1)[1].split(" frames")[0])
     assert gif.n_frames == frames > 10
-    run_primctl("show", "primitive", "1", "--kb", learned_kb, "-o", tmp_path / "p1.png")
+    run_primctl("show", "primitive", primitive, "--kb", learned_kb, "-o", tmp_path / "p1.png")
     strip = Image.open(tmp_path / "p1.png")
     assert strip.size[0] == 6 * strip.size[1] * 4 // 3
     run_primctl("show", "pose", f"{REPO / 'python/primctl/data/cmu/86_01.amc.gz'}@120", "-o", tmp_path / "pose.png")
@@ -218,12 +224,12 @@ def test_show_pose_takes_a_label_map(tmp_path):
 
 
 @pytest.mark.parametrize("args, message, status", [
-    (["tree", "-o", "t.jpg"], "needs --kb", 2),
+    (["tree", "-o", "t.jpg"], "the following arguments are required: --kb", 2),
     (["tree", "--kb", "{kb}", "-o", "t.jpg"], "written as .svg or .png", 2),
     # What the knowledge base does not hold: its exit status, as for generate (show made every error a 2).
     (["primitive", "99", "--kb", "{kb}", "-o", "p.gif"], "no primitive 99", 5),
     (["primitive", "one", "--kb", "{kb}", "-o", "p.gif"], "'one' is not a primitive number", 2),
-    (["pose", "missing.amc@3", "-o", "p.png"], "missing.amc: no such file", 2),
+    (["pose", "missing.amc@3", "-o", "p.png"], "missing.amc: no such file", 3),  # an input missing (was 2)
     (["pose", "{amc}", "-o", "p.png"], "FILE@FRAME", 2),
     (["pose", "{amc}@99999", "-o", "p.png"], "has 4579 frames", 2),
 ])

@@ -10,6 +10,11 @@ class CommandError(Exception):
     """A user-facing failure of the command's arguments: printed as 'primctl: <message>', exit status 2."""
 
 
+class InputError(Exception):
+    """An input file that is well formed but does not hold what the command needs (reports without the tree's
+    nodes, labels of none of the reports' recordings): 'primctl: <message>', exit status 3."""
+
+
 class Interrupted(Exception):
     """Ctrl-C ended a command; the message says what was saved. Exit status 130."""
 

@@ -1,4 +1,4 @@
-"""The commands over a knowledge base: `kb info|report`, `generate` (a primitive's motion) and `sequence`
+"""The commands over a knowledge base: `kb info`, `kb report`, `generate` (a primitive's motion) and `sequence`
 (paths and random walks over the primitive graph)."""
 
 from __future__ import annotations
@@ -12,10 +12,12 @@ from primctl.kb.reports import report_text, write_report
 from primctl.kb.view import describe, report_of
 
 
-def cmd_kb(args) -> int:
-    if args.action == "info":
-        print(describe(args.kb))
-        return 0
+def cmd_kb_info(args) -> int:
+    print(describe(args.kb))
+    return 0
+
+
+def cmd_kb_report(args) -> int:
     if args.output is None:  # on stdout, for `| jq` and the like
         print(report_text(report_of(args.kb)), end="")
         return 0

@@ -20,9 +20,7 @@ from primctl.outputs import atomic_output
 from primctl.view import show
 
 
-def cmd_model(args) -> int:
-    if args.action != "from-asf":
-        raise CommandError(f"unknown model action '{args.action}' (known: from-asf)")
+def cmd_model_from_asf(args) -> int:
     refuse_overwriting_inputs([("skeleton", args.skeleton)], [("-o", args.output), ("--markers", args.markers)])
     skeleton = read_asf(args.skeleton)
     excluded = () if args.full else REDUCED_EXCLUDED_BONES
@@ -41,49 +39,66 @@ def cmd_model(args) -> int:
     return 0
 
 
-def cmd_show(args) -> int:
-    pose_file = args.target.rpartition("@")[0] or args.target if args.what == "pose" and args.target else None
-    refuse_overwriting_inputs([("--kb", args.kb), ("--model", args.model), ("--marker-set", args.marker_set),
-                               ("--label-map", args.label_map), ("--subject", args.subject),
-                               ("recording", pose_file)], [("-o", args.output)])
+def _body(args):
+    """The body the pictures are drawn on (None: the shipped one) and the marker options of the recording: a model
+    without markers draws primitives; a C3D pose without a model, set or subject named takes the shipped set its
+    labels match."""
     if args.subject and (args.model or args.marker_set):
-        raise CommandError("show: give --subject or --model/--marker-set, not both")
+        raise CommandError(f"{args.command}: give --subject or --model/--marker-set, not both")
     markers = body_options(args)
-    # A model without markers draws primitives; a C3D pose without a model, set or subject named takes the shipped
-    # set its labels match.
     body = (load_subject(args.subject) if args.subject else load_body(args.model, args.marker_set) if args.model
             else markers.body() if args.marker_set else None)
-    robot = load_robot(args.robot) if args.robot else None
+    return body, markers
+
+
+def _refuse_overwriting(args, recording=None) -> None:
+    refuse_overwriting_inputs([("--kb", getattr(args, "kb", None)), ("--model", getattr(args, "model", None)),
+                               ("--marker-set", getattr(args, "marker_set", None)),
+                               ("--label-map", getattr(args, "label_map", None)),
+                               ("--subject", getattr(args, "subject", None)), ("recording", recording)],
+                              [("-o", args.output)])
+
+
+def _drawing(draw):
+    """A picture's own checks of the numbers and formats asked for raise a plain ValueError: a usage error. The
+    errors of a kind of their own (input, settings, knowledge base, core: subclasses) keep their exit status."""
     try:
-        if args.what in ("tree", "graph", "primitive") and not args.kb:
-            raise CommandError(f"show {args.what} needs --kb kb.sqlite")
-        if args.what == "tree":
-            progress(f"wrote {show.show_tree(args.kb, args.output)}")
-        elif args.what == "graph":
-            progress(f"wrote {show.show_graph(args.kb, args.output)}")
-        elif args.what == "primitive":
-            if args.target is None:
-                raise CommandError("show primitive needs the primitive's number: primctl show primitive N --kb ...")
-            try:
-                number = int(args.target)
-            except ValueError:
-                raise CommandError(f"show primitive: {args.target!r} is not a primitive number") from None
-            path, figures = show.show_primitive(args.kb, number, args.output, body)
-            progress(f"wrote {path}: {figures['frames']} frames ({figures['seconds']:.2f} s of motion), rendered at "
-                     f"{figures['render_fps']:.0f} frames/s")
-        else:
-            if args.target is None:
-                raise CommandError("show pose needs FILE@FRAME, e.g. primctl show pose 86_01.amc@120 -o pose.png")
-            path, poses = show.show_pose(args.target, args.output, body, markers, robot)
-            for line in poses.notes:
-                progress(line)
-            progress(f"wrote {path}" + _fit_summary(poses))
+        return draw()
     except ValueError as error:
-        # Bad numbers and formats asked for (the pictures' own checks raise a plain ValueError); the errors of a
-        # kind of their own (input, settings, knowledge base, core: subclasses) keep their exit status.
         if type(error) is not ValueError:
             raise
         raise CommandError(str(error)) from None
+
+
+def cmd_show_tree(args) -> int:
+    _refuse_overwriting(args)
+    progress(f"wrote {_drawing(lambda: show.show_tree(args.kb, args.output))}")
+    return 0
+
+
+def cmd_show_graph(args) -> int:
+    _refuse_overwriting(args)
+    progress(f"wrote {_drawing(lambda: show.show_graph(args.kb, args.output))}")
+    return 0
+
+
+def cmd_show_primitive(args) -> int:
+    _refuse_overwriting(args)
+    body, _ = _body(args)
+    path, figures = _drawing(lambda: show.show_primitive(args.kb, args.primitive, args.output, body))
+    progress(f"wrote {path}: {figures['frames']} frames ({figures['seconds']:.2f} s of motion), rendered at "
+             f"{figures['render_fps']:.0f} frames/s")
+    return 0
+
+
+def cmd_show_pose(args) -> int:
+    _refuse_overwriting(args, args.target.rpartition("@")[0] or args.target)
+    body, markers = _body(args)
+    robot = load_robot(args.robot) if args.robot else None
+    path, poses = _drawing(lambda: show.show_pose(args.target, args.output, body, markers, robot))
+    for line in poses.notes:
+        progress(line)
+    progress(f"wrote {path}" + _fit_summary(poses))
     return 0
 
 

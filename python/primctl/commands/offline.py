@@ -10,7 +10,7 @@ import numpy as np
 
 from primctl import __version__, data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, refuse_unrecordable_names
-from primctl.commands.errors import CommandError, Interrupted, ignore_further_interrupts
+from primctl.commands.errors import CommandError, InputError, Interrupted, ignore_further_interrupts
 from primctl.commands.inputs import marker_options
 from primctl.config import load_config
 from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
@@ -131,28 +131,26 @@ def _collect(reports, truths):
             by_recording[name] = spans
             sources[name] = resolve_source(source, report_path)
     if not by_recording:
-        raise CommandError("no recording of the reports has labels")
+        raise InputError(f"no recording of the reports has labels (the labels know {', '.join(sorted(truths))})")
     return by_recording, sources, node_ids, parents
 
 
-def cmd_eval(args) -> int:
-    reports = list(args.reports)
-    segments_only = reports and reports[0] == "segments"
-    if segments_only:
-        reports = reports[1:]
-    if not reports:
-        raise CommandError("eval needs at least one report")
+def cmd_eval_segments(args) -> int:
     truths = load_truths(args.labels)
-    by_recording, sources, node_ids, parents = _collect(reports, truths)
-    if segments_only:
-        predicted = {name: (sources[name], [s["start"] for s in spans[1:]]) for name, spans in by_recording.items()}
-        penalty = KERNEL_CPD_PENALTY if args.kernel_cpd_penalty is None else args.kernel_cpd_penalty
-        _print_segment_table(predicted, truths, load_config(args.config), not args.no_baselines, penalty,
-                             args.frame_rate)
-        return 0
+    by_recording, sources, _, _ = _collect(args.reports, truths)
+    predicted = {name: (sources[name], [s["start"] for s in spans[1:]]) for name, spans in by_recording.items()}
+    penalty = KERNEL_CPD_PENALTY if args.kernel_cpd_penalty is None else args.kernel_cpd_penalty
+    _print_segment_table(predicted, truths, load_config(args.config), not args.no_baselines, penalty,
+                         args.frame_rate)
+    return 0
+
+
+def cmd_eval_primitives(args) -> int:
+    truths = load_truths(args.labels)
+    by_recording, sources, node_ids, parents = _collect(args.reports, truths)
     has_nodes = all("node" in s for spans in by_recording.values() for s in spans)
     if not has_nodes:
-        raise CommandError("the reports have no nodes (written by primctl segment?): use 'primctl eval segments'")
+        raise InputError("the reports have no nodes (written by primctl segment?): use 'primctl eval segments'")
     evaluation = evaluate_learning(by_recording, truths, args.frame_rate, node_count=max(1, len(node_ids)))
     print(f"learned primitives against labels (frames labelled by the tree node of their segment; {len(node_ids)} "
           f"nodes; baseline: fixed {2:g} s segments, random nodes)")

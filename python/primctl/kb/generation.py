@@ -51,14 +51,42 @@ def _restored(path):
         raise
 
 
-def generate_primitive(path, primitive: int, smoothing: float | None = None) -> GeneratedMotion:
+def leaves_below(tree: _core.PrimitiveTree, node: int) -> list[int]:
+    """The primitives (leaves) at or below a node of the tree, in id order."""
+    if node != 0 and tree.is_leaf(node):
+        return [node]
+    return sorted(leaf for child in tree.node(node).children for leaf in leaves_below(tree, child))
+
+
+def check_primitive(tree: _core.PrimitiveTree, primitive: int, path) -> None:
+    """A primitive is a leaf of the tree: a group above primitives, or a number the tree does not have, is
+    refused, naming the primitives there are (below the group, or in the tree)."""
+    check_node(tree, primitive, path)
+    if not tree.is_leaf(primitive):
+        raise KnowledgeBaseError(f"{path}: node {primitive} is a group of primitives, not a primitive; the "
+                                 f"primitives below it: {_listed(leaves_below(tree, primitive))}")
+
+
+def check_node(tree: _core.PrimitiveTree, node: int, path) -> None:
+    if not 0 < node < len(tree.nodes):
+        raise KnowledgeBaseError(f"{path}: no primitive {node} (primitives: {_listed(leaves_below(tree, 0))})")
+
+
+def _listed(ids: list[int]) -> str:
+    return ", ".join(map(str, ids)) if ids else "none yet"
+
+
+def generate_primitive(path, primitive: int, smoothing: float | None = None, groups: bool = False) -> GeneratedMotion:
+    """The motion of a primitive (a leaf), generated from its HMM; groups: any node of the tree (a group's HMM, as
+    the graph's paths go through them)."""
     if smoothing is not None:
         smoothing = check_smoothing(smoothing)
     kb, restored = _restored(path)
     try:
-        nodes = restored.tree.nodes
-        if not 0 < primitive < len(nodes):
-            raise KnowledgeBaseError(f"{path}: no primitive {primitive} (primitives are 1..{len(nodes) - 1})")
+        if groups:
+            check_node(restored.tree, primitive, path)
+        else:
+            check_primitive(restored.tree, primitive, path)
         settings = _core.GenerationSettings()
         if smoothing is not None:
             settings.smoothing = smoothing
@@ -106,7 +134,7 @@ def primitive_sequence(path, start: int, to: int | None = None, sample: int | No
 def sequence_motion(path, sequence: list[int], smoothing: float | None = None) -> GeneratedMotion:
     """The primitives of a sequence generated one after the other (each deterministic, as generate_primitive),
     as one motion."""
-    parts = [generate_primitive(path, node, smoothing=smoothing) for node in sequence]
+    parts = [generate_primitive(path, node, smoothing=smoothing, groups=True) for node in sequence]
     return dataclasses.replace(parts[0], primitive=sequence[0], frames=np.concatenate([p.frames for p in parts]))
 
 

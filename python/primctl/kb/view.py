@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime
 
 from primctl.config import Config
+from primctl.kb.generation import leaves_below
 from primctl.kb.store import open_knowledge_base, writer_of
 from primctl.pipeline.learning import LearningRun, SegmentRecord
 from primctl.kb.reports import learning_report
@@ -33,7 +34,9 @@ def _describe(kb, path) -> str:
     lines.append(f"{len(channels)} channels{space} at {kb.meta('processing_rate', 0):g} Hz; "
                  f"{kb.meta('next_segment', 0)} segments seen")
     lines.append("")
-    lines.append("tree (id, exemplars, placements; * = primitive, i.e. a leaf group):")
+    primitives = leaves_below(tree, 0)
+    lines.append(f"tree: {len(primitives)} primitives (the leaves, marked *), {len(tree.nodes) - 1 - len(primitives)} "
+                 f"groups above them (id, exemplars, placements):")
 
     def walk(node_id, indent):
         node = tree.node(node_id)
@@ -48,7 +51,9 @@ def _describe(kb, path) -> str:
     walk(0, 0)
     lines.append("")
     edges = graph.edges
-    lines.append(f"graph: {len(graph.nodes)} primitives, {len(edges)} transitions (count, probability):")
+    leaves = sum(1 for n in graph.nodes if tree.is_leaf(n))
+    lines.append(f"graph: {len(graph.nodes)} nodes ({leaves} primitives, {len(graph.nodes) - leaves} groups), "
+                 f"{len(edges)} transitions (count, probability):")
     for edge in edges:
         lines.append(f"  {edge.from_} -> {edge.to}: {edge.count}, p = {graph.probability(edge.from_, edge.to):.2f}")
     lines.append("")

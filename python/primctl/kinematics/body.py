@@ -13,9 +13,15 @@ from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, axis_frame, metr
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, default_marker_set, read_marker_set
 from primctl.kinematics.rotations import euler
 from primctl.mocap import Motion
+from primctl.mocap.errors import MocapFormatError
 from primctl.mocap.asf import ROOT, AsfSkeleton
+from primctl.printable import shown
 
 MODELS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "models")
+
+
+class BodyModelError(ValueError):
+    """A body model file (URDF) that cannot be read or that the core refuses: an input error, with the file."""
 
 
 @dataclasses.dataclass
@@ -48,11 +54,18 @@ def marker_set_path(name_or_path: str) -> str:
 
 def load_body(urdf_path, marker_set=None) -> Body:
     """The model of a URDF with a marker set: a shipped one's name (MARKER_SET_FILES) or a TOML file."""
-    model = _core.BodyModel.from_urdf_file(os.fspath(urdf_path))
+    try:
+        with open(urdf_path, encoding="utf-8") as handle:
+            urdf = handle.read()
+    except (OSError, UnicodeDecodeError) as error:
+        raise BodyModelError(f"{shown(urdf_path)}: cannot read the URDF "
+                             f"({getattr(error, 'strerror', None) or error})") from None
+    try:
+        model = _core.BodyModel.from_urdf(urdf, os.fspath(urdf_path))
+    except _core.CoreError as error:
+        raise BodyModelError(str(error)) from None
     if marker_set is not None:
         model.set_markers(read_marker_set(marker_set_path(marker_set)))
-    with open(urdf_path, encoding="utf-8") as handle:
-        urdf = handle.read()
     return Body(model=model, source=os.fspath(urdf_path), urdf=urdf,
                 marker_set="" if marker_set is None else os.fspath(marker_set))
 
@@ -87,8 +100,8 @@ def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> 
         for joint, width in zip(motion.joints, motion.joint_widths):
             dofs = skeleton.dof_names(joint)
             if len(dofs) != width:
-                raise ValueError(f"{motion.path}: joint '{joint}' has {width} values, {skeleton.path} gives it "
-                                 f"{len(dofs)} dofs")
+                raise MocapFormatError(motion.path, None, f"joint '{joint}' has {width} values, {skeleton.path} "
+                                                          f"gives it {len(dofs)} dofs")
             names += [f"{joint}.{d}" for d in dofs]
     column = {name: k for k, name in enumerate(names)}
     angles = np.deg2rad(motion.frames) if skeleton.angles_in_degrees else motion.frames.copy()

@@ -12,6 +12,7 @@ from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
 from primctl.kinematics.fitting import TOO_FEW
 from primctl.kinematics.rotations import rpy_of
 from primctl.mocap.asf import ROOT, AsfSkeleton
+from primctl.mocap.errors import MocapFormatError
 from primctl.outputs import atomic_output
 
 
@@ -55,8 +56,9 @@ def write_amc(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict,
     primctl.kinematics.body.channel_configurations)."""
     missing = [j for j in joint_names if j.rsplit("_", 1)[0] not in skeleton.bones]
     if missing:
-        raise ValueError(f"{skeleton.path} is not the skeleton of this model: it has no bone for joint(s) "
-                         f"{', '.join(missing[:5])}; give the ASF the model was made from (--asf)")
+        raise MocapFormatError(skeleton.path, None, f"not the skeleton of this model: it has no bone for joint(s) "
+                                                    f"{', '.join(missing[:5])}; give the ASF the model was made "
+                                                    f"from (--asf)")
     column = {name: k for k, name in enumerate(joint_names)}
     unit = metres_per_unit(skeleton)
     C = axis_frame(skeleton, ROOT)

@@ -12,7 +12,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.kinematics.body import Body, Configurations
-from primctl.kinematics.robots import Robot
+from primctl.kinematics.robots import Robot, RobotError
 from primctl.outputs import atomic_output
 
 # A step counts as beyond a velocity limit only past this share of it (the bound itself is met to rounding).
@@ -168,7 +168,7 @@ def within_limits(robot: Robot, channel_names, frames: np.ndarray, frame_rate: f
     index = {name: j for j, name in enumerate(robot.joint_names)}
     unknown = [name for name in channel_names if name not in index]
     if unknown:
-        raise ValueError(f"robot {robot.name} has no joint(s) {unknown[:3]} (its joints: {robot.joint_names[:4]}...)")
+        raise RobotError(f"robot {robot.name} has no joint(s) {unknown[:3]} (its joints: {robot.joint_names[:4]}...)")
     rest = np.clip(np.zeros(len(index)), robot.lower_limits, robot.upper_limits)
     out = np.tile(rest, (len(frames), 1))
     out[:, [index[name] for name in channel_names]] = frames

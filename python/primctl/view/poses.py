@@ -11,9 +11,10 @@ import numpy as np
 from primctl import _core, data
 from primctl.kb.generation import generate_primitive
 from primctl.kb.store import open_knowledge_base
-from primctl.kinematics.body import Body, Configurations, channel_configurations, default_body, forward, \
-    motion_configurations
+from primctl.kinematics.body import Body, BodyModelError, Configurations, channel_configurations, default_body, \
+    forward, motion_configurations
 from primctl.mocap import read_asf
+from primctl.mocap.errors import MocapFormatError
 from primctl.sources import MarkerOptions, Recording
 
 
@@ -69,7 +70,7 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
     markers come in the model's frame (upright whatever the lab's up axis)."""
     path, frame = parse_frame_spec(spec)
     if not os.path.exists(path):
-        raise ValueError(f"{path}: no such file")
+        raise MocapFormatError(path, None, "no such file")
     markers = markers or MarkerOptions()
     if path.lower().endswith(".bvh"):
         raise ValueError(f"{path}: poses are drawn on the URDF body model from AMC or C3D files; BVH has its own "
@@ -101,8 +102,8 @@ def _fitted(body: Body, observed: np.ndarray, path: str, frame: int) -> Configur
     state = body.model.neutral()
     start = next((k for k in range(len(observed)) if ik.initialize(observed[k], state)), None)
     if start is None:
-        raise ValueError(f"{path}: fewer than 3 markers of the set {body.marker_set} are seen in frames "
-                         f"{frame + 1 - len(observed)}..{frame}: no pose to fit")
+        raise MocapFormatError(path, None, f"fewer than 3 markers of the set {body.marker_set} are seen in frames "
+                                           f"{frame + 1 - len(observed)}..{frame}: no pose to fit")
     solved = ik.solve_sequence(observed[start:], state)
     return Configurations(solved["base_positions"][-1:], solved["base_rotations"][-1:], solved["joints"][-1:])
 
@@ -134,8 +135,8 @@ def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: B
                  where: str = "the engine") -> Poses:
     body = body or default_body()
     if not any(n.replace(".", "_", 1) in body.joint_names for n in channels):
-        raise ValueError(f"{where}: its channels ({', '.join(list(channels)[:4])}, ...) are not joints of the body "
-                         f"model {body.source}")
+        raise BodyModelError(f"{where}: its channels ({', '.join(list(channels)[:4])}, ...) are not joints of the "
+                             f"body model {body.source}")
     c = on_floor(channel_configurations(list(channels), radians, body, default_skeleton()), body)
     frames, _ = forward(body, c)
     return Poses(frames, None, rate, label)
