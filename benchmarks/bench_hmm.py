@@ -19,7 +19,7 @@ from hmmlearn import hmm as hmmlearn_hmm
 
 from primctl import _core, data
 from primctl.config import Config
-from primctl.pipeline.hmm import GaussianHMM
+from primctl import GaussianHMM
 from primctl.mocap import read_amc
 from primctl.pipeline.segmentation import segmenter_settings
 
@@ -43,11 +43,11 @@ def main() -> None:
     lengths = [len(s) for s in sequences]
     K = 10
     floor = 1e-12
-    ours = GaussianHMM(n_states=K, n_iter=args.iterations, tol=-np.inf, variance_floor=floor)
+    ours = GaussianHMM(n_components=K, n_iter=args.iterations, tol=-np.inf, min_covar=floor)
     start = _core.hmm_initial_model(sequences, ours._settings())
 
     def run_ours():
-        return GaussianHMM(n_states=K, n_iter=args.iterations, tol=-np.inf, variance_floor=floor).fit(
+        return GaussianHMM(n_components=K, n_iter=args.iterations, tol=-np.inf, min_covar=floor).fit(
             X, lengths, init=start)
 
     def run_reference():

@@ -104,6 +104,21 @@ void bind_hmm(py::module_& m) {
         },
         py::arg("model"), py::arg("sequence"), "(T, K) float64 log densities of each frame under each state.");
     m.def(
+        "hmm_posteriors",
+        [](const GaussianHmm& model, const SequenceArray& sequence) {
+            Matrix out;
+            const ConstSequence frames = view(sequence);
+            double total;
+            {
+                py::gil_scoped_release release;
+                total = posteriors(model, frames, out);
+            }
+            return py::make_tuple(total, out);
+        },
+        py::arg("model"), py::arg("sequence"),
+        "(log P(sequence | model), (T, K) float64 state posteriors P(s_t = k | sequence)) by forward-backward; "
+        "the posteriors are (0, K) when the sequence is impossible under the model (log P = -inf).");
+    m.def(
         "hmm_viterbi",
         [](const GaussianHmm& model, const SequenceArray& sequence) {
             const Decoding d = viterbi(model, view(sequence));

@@ -7,7 +7,7 @@ import pytest
 hmmlearn = pytest.importorskip("hmmlearn.hmm")
 
 from primctl import _core
-from primctl.pipeline.hmm import GaussianHMM
+from primctl import GaussianHMM
 
 
 def random_model(rng, K=4, D=3, left_to_right=False):
@@ -21,15 +21,15 @@ def random_model(rng, K=4, D=3, left_to_right=False):
     else:
         A = rng.dirichlet(np.ones(K) * 2, size=K)
         start = rng.dirichlet(np.ones(K))
-    model = GaussianHMM(n_states=K, topology="left-to-right" if left_to_right else "ergodic")
+    model = GaussianHMM(n_components=K, topology="left-to-right" if left_to_right else "ergodic")
     model._store(_core.GaussianHmmModel(start, A, rng.normal(0, 2, (K, D)), rng.uniform(0.2, 1.5, (K, D))))
     return model
 
 
 def reference(model, **kwargs):
-    ref = hmmlearn.GaussianHMM(n_components=model.n_states, covariance_type="diag", init_params="", **kwargs)
+    ref = hmmlearn.GaussianHMM(n_components=model.n_components, covariance_type="diag", init_params="", **kwargs)
     ref.startprob_, ref.transmat_, ref.means_ = model.startprob_, model.transmat_, model.means_
-    ref.covars_ = model.variances_
+    ref.covars_ = np.array([np.diag(c) for c in model.covars_])  # hmmlearn sets diagonal covariances as (K, D)
     return ref
 
 
@@ -53,8 +53,8 @@ def test_fit_is_no_worse_than_hmmlearn_from_the_same_start(seed, left_to_right):
     truth = random_model(rng, K=4, D=3, left_to_right=left_to_right)
     X, _ = truth.sample(1500, random_state=seed)
     start = random_model(np.random.default_rng(seed + 100), K=4, D=3, left_to_right=left_to_right)
-    ours = GaussianHMM(n_states=4, topology=start.topology, n_iter=40, tol=1e-6, variance_floor=1e-3)
-    ours.fit(X, init=start.model_)
+    ours = GaussianHMM(n_components=4, topology=start.topology, n_iter=40, tol=1e-6, min_covar=1e-3)
+    ours.fit(X, init=start.to_core())
     ref = reference(start, n_iter=40, tol=1e-6, min_covar=1e-3, params="stmc")
     ref.fit(X)
     assert ours.score(X) >= ref.score(X) - 1e-3 * abs(ref.score(X))
@@ -65,7 +65,7 @@ def test_fit_on_several_sequences_and_generate():
     rng = np.random.default_rng(9)
     t = np.linspace(0, 1, 80)[:, None]
     sequences = [np.hstack([np.sin(np.pi * t) + rng.normal(0, 0.02, t.shape), t]) for _ in range(5)]
-    model = GaussianHMM(n_states=6).fit(np.vstack(sequences), [len(s) for s in sequences])
+    model = GaussianHMM(n_components=6).fit(np.vstack(sequences), [len(s) for s in sequences])
     generated = model.generate()
     assert 40 <= len(generated) <= 160
     # the generated motion rises and falls like the data

@@ -167,6 +167,21 @@ double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence, W
     return forward(model, SparseTransitions(model.transition), sequence, workspace);
 }
 
+double posteriors(const GaussianHmm& model, const ConstSequence& sequence, Matrix& out) {
+    check_sequence(model, sequence);
+    out.resize(0, model.states());
+    if (sequence.rows() == 0) return 0.0;
+    const SparseTransitions sparse(model.transition);
+    Workspace w;
+    const double total = forward(model, sparse, sequence, w);
+    if (total == kNegativeInfinity) return total;
+    backward(model, sparse, sequence.rows(), w);
+    // gamma(t, k) = alpha(t, k) beta(t, k), normalised per frame (as fit() computes it)
+    out = w.alpha.cwiseProduct(w.beta);
+    out.array().colwise() /= out.rowwise().sum().array();
+    return total;
+}
+
 double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence) {
     Workspace workspace;
     return log_likelihood(model, sequence, workspace);

@@ -73,6 +73,31 @@ TEST(GaussianHmm, ForwardMatchesEnumerationOfAllPaths) {
     EXPECT_NEAR(viterbi(m, x).log_probability, best, 1e-10);
 }
 
+TEST(GaussianHmm, PosteriorsMatchTheMarginalsOfAllPaths) {
+    const GaussianHmm m = two_state_model();
+    const RowMatrix x = some_frames(6);
+    const Index T = x.rows();
+    // P(s_t = k, O) summed over every path through k at t, by brute force
+    Matrix joint = Matrix::Zero(T, m.states());
+    std::vector<int> path(T, 0);
+    std::function<void(Index)> rec = [&](Index t) {
+        if (t == T) {
+            double lp = std::log(m.start[path[0]]) + log_gauss(m, path[0], x, 0);
+            for (Index u = 1; u < T; ++u) lp += std::log(m.transition(path[u - 1], path[u])) + log_gauss(m, path[u], x, u);
+            for (Index u = 0; u < T; ++u) joint(u, path[u]) += std::exp(lp);
+            return;
+        }
+        for (int k = 0; k < m.states(); ++k) { path[t] = k; rec(t + 1); }
+    };
+    rec(0);
+    Matrix gamma;
+    const double log_p = posteriors(m, x, gamma);
+    EXPECT_NEAR(log_p, enumerate_paths(m, x).first, 1e-10);
+    ASSERT_EQ(gamma.rows(), T);
+    for (Index t = 0; t < T; ++t)
+        for (int k = 0; k < m.states(); ++k) EXPECT_NEAR(gamma(t, k), joint(t, k) / joint.row(t).sum(), 1e-10);
+}
+
 TEST(GaussianHmm, TheForwardFilterStepsSumToTheLogLikelihoodOfTheFramesSoFar) {
     // Frame by frame, in the caller's buffers: after t frames the summed steps are log P(o_0..o_t-1), and the
     // filtered state probabilities sum to 1 (also far from the model, where emissions underflow).

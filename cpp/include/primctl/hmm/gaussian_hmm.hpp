@@ -97,6 +97,10 @@ private:
 double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence, Workspace& workspace);
 double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence);
 
+// State posteriors P(s_t = k | O) (T x K, rows sum to 1) by forward-backward, written into `out`; returns
+// log P(O) (-inf when the sequence is impossible under the model: `out` is then left empty).
+double posteriors(const GaussianHmm& model, const ConstSequence& sequence, Matrix& out);
+
 struct Decoding {
     double log_probability = 0;
     std::vector<int> states;

@@ -1,0 +1,71 @@
+"""The streaming segmenter in ruptures' idiom:
+
+    boundaries = primctl.Segmenter(frame_rate=120).fit(X).predict()
+
+X is a (frames, channels) array; predict() gives the segments' ends as ruptures does (the frame where each
+segment ends, exclusive, the last one len(X)), so ruptures.display(X, truth, predicted) draws them. The settings
+are the [segmentation] table's (docs/segmentation.md), checked as a settings file's are."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from primctl import _core
+from primctl.config import SegmenterConfig, config_from_dict
+from primctl.pipeline.segmentation import settings_for_channels
+
+# What the segmenter takes from the data itself (the width of X, all its channels, unscaled).
+_DERIVED = ("input_width", "channels", "channel_scale")
+SETTING_NAMES = tuple(name for name in _core.segmenter_setting_names() if name not in _DERIVED)
+
+
+class Segmenter:
+    """Kohlmorgen-Lemm segmentation of a multichannel signal (the C++ core's streaming segmenter, run over X).
+
+    frame_rate: the rate of X in Hz; frames are averaged down to the [input] processing rate (30 Hz) unless
+    downsample is given. settings: any of SETTING_NAMES (window_length, switch_cost, embedding_dimension, ...)."""
+
+    def __init__(self, frame_rate: float = 30.0, **settings):
+        unknown = sorted(set(settings) - set(SETTING_NAMES))
+        if unknown:
+            raise ValueError(f"unknown segmenter settings {unknown} (known: {', '.join(SETTING_NAMES)})")
+        self.frame_rate = frame_rate
+        self.settings = dict(settings)
+        # the columns of X have no joints' names: every one is used
+        self._config = config_from_dict({"segmentation": self.settings, "input": {"exclude_joints": []}},
+                                        source="Segmenter()")
+
+    def get_params(self, deep: bool = True) -> dict:
+        defaults = SegmenterConfig()
+        return {"frame_rate": self.frame_rate,
+                **{name: self.settings.get(name, getattr(defaults, name)) for name in SETTING_NAMES}}
+
+    def _core_settings(self, width: int) -> _core.SegmenterSettings:
+        names = [f"x{k}" for k in range(width)]
+        return settings_for_channels(names, float(self.frame_rate), self._config, 1.0, "X")
+
+    def fit(self, X) -> "Segmenter":
+        """Segments X (frames, channels); the boundaries are then boundaries_ (frames where a new segment
+        starts) and predict()'s segment ends."""
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        if X.ndim == 1:
+            X = X[:, None]
+        if X.ndim != 2:
+            raise ValueError(f"X must be a 2-D array (frames, channels), got shape {X.shape}")
+        segmenter = _core.Segmenter(self._core_settings(X.shape[1]))
+        decided = segmenter.run(X)
+        rest = segmenter.finish()
+        self.boundaries_ = np.concatenate([decided, rest]).astype(np.int64)
+        self.n_samples_ = len(X)
+        self.kernel_width_ = segmenter.kernel_width
+        self.counters_ = segmenter.counters
+        return self
+
+    def predict(self) -> list[int]:
+        """The ends of the segments, ruptures' convention: increasing frame numbers, the last one len(X)."""
+        if not hasattr(self, "boundaries_"):
+            raise ValueError("this Segmenter has not segmented anything yet: call fit(X) first")
+        return [int(b) for b in self.boundaries_] + [self.n_samples_]
+
+    def fit_predict(self, X) -> list[int]:
+        return self.fit(X).predict()
