@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
+import tomli_w
 
 from primctl import _core
 from primctl.outputs import atomic_output
@@ -56,13 +57,13 @@ def read_marker_set(path) -> list[_core.Marker]:
 
 
 def write_marker_set(markers, path, comment: str = "") -> None:
-    lines = [f"# {line}" for line in comment.splitlines()] + [""]
-    for m in markers:
-        offset = ", ".join(f"{v:.5f}" for v in m.offset)
-        lines += ["[[marker]]", f'name = "{m.name}"', f'link = "{m.link}"', f"offset = [{offset}]",
-                  f"weight = {m.weight:g}"] + ([f"prior = {m.prior:g}"] if m.prior != 1.0 else []) + [""]
+    """The marker set as read_marker_set() reads it (offsets to 0.01 mm), `comment` as # lines above it."""
+    table = {"marker": [{"name": m.name, "link": m.link, "offset": [round(float(v), 5) for v in m.offset],
+                         "weight": float(m.weight), **({"prior": float(m.prior)} if m.prior != 1.0 else {})}
+                        for m in markers]}
+    heading = "".join(f"# {line}\n" for line in comment.splitlines())
     with atomic_output(path) as handle:
-        handle.write("\n".join(lines))
+        handle.write(heading + ("\n" if heading else "") + tomli_w.dumps(table))
 
 
 def rest_geometry(skeleton: AsfSkeleton) -> dict[str, tuple[np.ndarray, np.ndarray]]:

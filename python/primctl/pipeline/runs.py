@@ -7,6 +7,8 @@ import os
 import sys
 import time
 
+from tqdm import tqdm
+
 from primctl.config import Config
 from primctl.kb.store import KnowledgeBase, check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import LearningRun
@@ -16,31 +18,34 @@ from primctl.sources import MarkerOptions, needs_body, open_source
 
 
 class Progress:
-    """A one-line progress bar on stderr (a plain line per file when stderr is not a terminal)."""
+    """Progress over a recording's frames on stderr: tqdm's bar on a terminal; elsewhere (a log, CI) tqdm's
+    same line as plain text, at most every 5 s and once at the end, so that a log reads line by line."""
+
+    LOG_INTERVAL = 5.0  # seconds between the lines written to a log
 
     def __init__(self, label: str, total: int, stream=sys.stderr):
         self.label, self.total, self.stream = label, max(1, total), stream
         self.tty = stream.isatty()
         self.started = time.perf_counter()
-        self.last = 0.0
+        self.last = None
+        self.bar = tqdm(total=self.total, desc=label, unit="frames", unit_scale=False, file=stream,
+                        dynamic_ncols=True, leave=True) if self.tty else None
 
     def update(self, done: int, note: str = "") -> None:
+        finished = done >= self.total
+        if self.bar is not None:
+            self.bar.set_postfix_str(note, refresh=False)
+            self.bar.update(min(done, self.total) - self.bar.n)
+            if finished:
+                self.bar.close()
+            return
         now = time.perf_counter()
-        if not self.tty and done < self.total:
-            if now - self.last < 5.0:
-                return
+        if not finished and self.last is not None and now - self.last < self.LOG_INTERVAL:
+            return
         self.last = now
-        width = 30
-        filled = int(width * done / self.total)
-        bar = "#" * filled + "-" * (width - filled)
-        rate = done / max(now - self.started, 1e-9)
-        line = f"{self.label} [{bar}] {100 * done / self.total:5.1f}% {done}/{self.total} frames {rate:,.0f}/s {note}"
-        if self.tty:
-            self.stream.write("\r" + line[:200])
-            if done >= self.total:
-                self.stream.write("\n")
-        else:
-            self.stream.write(line + "\n")
+        line = tqdm.format_meter(min(done, self.total), self.total, now - self.started, prefix=self.label,
+                                 unit="frames", ncols=0, postfix=note or None)
+        self.stream.write(line + "\n")
         self.stream.flush()
 
 
