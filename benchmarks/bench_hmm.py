@@ -2,6 +2,9 @@
 
     .venv/bin/python benchmarks/bench_hmm.py [--repeats 5]
 
+Then the state posteriors (score_samples / predict_proba, forward-backward) of the fitted model, both from the
+same parameters: the largest difference printed must be ~1e-10, the ratio compares equal work.
+
 Data: real segments of the bundled CMU recordings (the segmenter's input features: joint angles in radians at
 30 Hz, without the channels that do not move in this recording), cut into 2 s pieces; 10-state left-to-right
 models as the primitive tree trains them. Both fit from the same initial model, same iteration budget, both
@@ -17,9 +20,8 @@ import time
 import numpy as np
 from hmmlearn import hmm as hmmlearn_hmm
 
-from primctl import _core, data
+from primctl import GaussianHMM, _core, data
 from primctl.config import Config
-from primctl import GaussianHMM
 from primctl.mocap import read_amc
 from primctl.pipeline.segmentation import segmenter_settings
 
@@ -74,6 +76,27 @@ def main() -> None:
     equal_or_better = timings["primctl"][1] >= timings["hmmlearn"][1] - 1e-9 * abs(timings["hmmlearn"][1])
     print(f"ratio hmmlearn/primctl: {ratio:.1f}x  (primctl log-likelihood {'>=' if equal_or_better else '<'} "
           f"hmmlearn's; goal >= 5x)")
+    posteriors(run_ours(), X, lengths, args.repeats)
+
+
+def posteriors(model: GaussianHMM, X, lengths, repeats: int) -> None:
+    ref = hmmlearn_hmm.GaussianHMM(n_components=model.n_components, covariance_type="diag", init_params="",
+                                   implementation="scaling")
+    ref.startprob_, ref.transmat_, ref.means_ = model.startprob_, model.transmat_, model.means_
+    ref.covars_ = np.array([np.diag(c) for c in model.covars_])
+    results = {}
+    for name, run in (("primctl", model.score_samples), ("hmmlearn", ref.score_samples)):
+        best = float("inf")
+        for _ in range(repeats):
+            began = time.perf_counter()
+            results[name] = run(X, lengths)
+            best = min(best, time.perf_counter() - began)
+        results[name] = (best, *results[name])
+    difference = float(np.abs(results["primctl"][2] - results["hmmlearn"][2]).max())
+    print(f"score_samples (posteriors by forward-backward), best of {repeats}: primctl "
+          f"{results['primctl'][0] * 1e3:.2f} ms, hmmlearn {results['hmmlearn'][0] * 1e3:.2f} ms, ratio "
+          f"{results['hmmlearn'][0] / results['primctl'][0]:.1f}x; largest posterior difference {difference:.1e}, "
+          f"log-likelihoods {results['primctl'][1]:.3f} / {results['hmmlearn'][1]:.3f}")
 
 
 if __name__ == "__main__":
