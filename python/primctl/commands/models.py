@@ -9,7 +9,7 @@ import numpy as np
 
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
-from primctl.commands.inputs import body_options
+from primctl.commands.inputs import body_options, option_inputs
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import load_body
 from primctl.kinematics.robots import load_robot
@@ -52,11 +52,9 @@ def _body(args):
 
 
 def _refuse_overwriting(args, recording=None) -> None:
-    refuse_overwriting_inputs([("--kb", getattr(args, "kb", None)), ("--model", getattr(args, "model", None)),
-                               ("--marker-set", getattr(args, "marker_set", None)),
-                               ("--label-map", getattr(args, "label_map", None)),
-                               ("--subject", getattr(args, "subject", None)), ("recording", recording)],
-                              [("-o", args.output)])
+    inputs = [(name, path) for name, path in (("--kb", getattr(args, "kb", None)), ("recording", recording))
+              if path is not None]
+    refuse_overwriting_inputs(inputs + option_inputs(args), [("-o", args.output)])
 
 
 def _drawing(draw):
