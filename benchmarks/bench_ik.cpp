@@ -1,6 +1,6 @@
 // IK time per frame on a real recording: primctl's marker IK against KDL's TreeIkSolverPos_NR_JL in the same
 // run. Run through benchmarks/bench_ik.py, which prepares the data:
-//   bench_ik MODEL.urdf MARKERS.txt FRAMES.bin
+//   bench_ik MODEL.urdf MARKERS.txt FRAMES.bin [--no-kdl]
 // MARKERS.txt: one marker per line, "name link x y z weight". FRAMES.bin: int64 n, M, J, then per frame the M x 3
 // observed markers (NaN = occluded), the true base position (3), rotation (9, row-major) and joints (J).
 // KDL's tree IK wants a full 6-D frame for every endpoint, which markers do not give; it is fed the true frames
@@ -24,8 +24,9 @@ using namespace primctl::kinematics;
 using Clock = std::chrono::steady_clock;
 
 int main(int argc, char** argv) {
-    if (argc != 4) {
-        std::fprintf(stderr, "usage: bench_ik MODEL.urdf MARKERS.txt FRAMES.bin\n");
+    const bool kdl_reference = argc == 4;
+    if (argc != 4 && !(argc == 5 && std::string(argv[4]) == "--no-kdl")) {
+        std::fprintf(stderr, "usage: bench_ik MODEL.urdf MARKERS.txt FRAMES.bin [--no-kdl]\n");
         return 2;
     }
     BodyModel model = BodyModel::from_urdf_file(argv[1]);
@@ -76,8 +77,10 @@ int main(int argc, char** argv) {
     std::printf("primctl marker IK: %ld markers, %d joints + 6-DoF base, %ld frames\n", (long)M, model.joint_count(), (long)n);
     std::printf("  %.3f ms/frame (%.0f frames/s), %.2f iterations/frame, marker RMS median %.3f mm, p95 %.3f mm\n",
                 1e3 * ours, 1.0 / ours, double(iterations) / double(n), 1e3 * rms[n / 2], 1e3 * rms[n * 95 / 100]);
+    std::printf("  goal <= 0.1 ms/frame (issue 16): %s\n", ours <= 0.1e-3 ? "met" : "NOT met");
 
     std::fflush(stdout);
+    if (!kdl_reference) return 0;
     // KDL's tree IK on 5 endpoint frames (it is slow: a few hundred frames are enough for its time per frame).
     const Index kdl_frames = std::min<Index>(n, 200);
     const std::vector<std::string> endpoints = {"lhand", "rhand", "lfoot", "rfoot", "head"};
@@ -118,7 +121,6 @@ int main(int argc, char** argv) {
         }
     std::printf("KDL TreeIkSolverPos_NR_JL (5 endpoint frames given, base known; %ld frames, %d failed): %.3f ms/frame, "
                 "last-frame endpoint error max %.3f mm\n", (long)kdl_frames, failures, 1e3 * theirs, 1e3 * *std::max_element(errors.begin(), errors.end()));
-    std::printf("ratio KDL/primctl time per frame: %.1fx; goal <= 0.3 ms/frame for primctl: %s\n", theirs / ours,
-                ours <= 0.3e-3 ? "met" : "NOT met");
+    std::printf("ratio KDL/primctl time per frame: %.1fx\n", theirs / ours);
     return 0;
 }

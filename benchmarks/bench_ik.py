@@ -1,13 +1,15 @@
 """IK speed and accuracy on a real recording, and KDL's tree IK in the same run.
 
-    .venv/bin/python benchmarks/bench_ik.py [--recording 86_01] [--noise-mm 0] [--frames N] [--calibrated]
+    .venv/bin/python benchmarks/bench_ik.py [--recording 86_01] [--noise-mm 0] [--dropout 0] [--frames N]
+                                            [--calibrated] [--no-kdl] [--profile]
 
 Turns the recording into virtual markers of the shipped body model (34 markers, 48 joints + floating base),
 writes them with the true configurations for the C++ benchmark `bench_ik`, runs it on one core and prints its
 figures (time per frame, iterations, marker RMS; KDL's TreeIkSolverPos_NR_JL on endpoint frames as reference).
 With --calibrated the markers are those of a subject unlike the model (every marker 1-3 cm from the shipped
 set's place, thighs 7 % longer) and the IK runs on that subject as `primctl calibrate` fits it from the first
-10 s: the time per frame of a calibrated subject.
+10 s: the time per frame of a calibrated subject. --no-kdl leaves out KDL's (slow) reference; --profile runs the
+IK under `perf record` and prints where its time goes (perf report, functions above 1 %), KDL left out.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ def main() -> None:
     parser.add_argument("--dropout", type=float, default=0.0)
     parser.add_argument("--frames", type=int, default=0, help="first N frames only")
     parser.add_argument("--calibrated", action="store_true", help="a subject unlike the model, calibrated first")
+    parser.add_argument("--no-kdl", action="store_true", help="leave out KDL's tree IK (minutes at 5 mm noise)")
+    parser.add_argument("--profile", action="store_true", help="perf profile of the IK (needs perf)")
     args = parser.parse_args()
     if not os.path.exists(BUILD):
         sys.exit(f"{BUILD} is missing: run bash scripts/build.sh first")
@@ -77,7 +81,17 @@ def main() -> None:
                 handle.write(c.joints[i].astype("<f8").tobytes())
         print(f"{args.recording}: {n} frames at {motion.frame_rate:g} fps, virtual markers with {args.noise_mm:g} mm "
               f"noise, {100 * args.dropout:g} % occlusion", flush=True)
-        subprocess.run(["taskset", "-c", "0", BUILD, urdf_path, marker_path, frames_path], check=True)
+        command = ["taskset", "-c", "0", BUILD, urdf_path, marker_path, frames_path]
+        if args.no_kdl or args.profile:
+            command.append("--no-kdl")
+        if not args.profile:
+            subprocess.run(command, check=True)
+            return
+        profile = os.path.join(folder, "perf.data")
+        subprocess.run(["perf", "record", "-q", "-F", "5000", "-o", profile, "--"] + command, check=True)
+        report = subprocess.run(["perf", "report", "-i", profile, "--no-children", "--percent-limit", "1", "--stdio",
+                                 "--sort", "symbol"], check=True, capture_output=True, text=True).stdout
+        print("\n".join(line.rstrip() for line in report.splitlines() if line.strip() and not line.startswith("#")))
 
 
 if __name__ == "__main__":
