@@ -29,8 +29,9 @@ constexpr double kLargestExponent = 690.0;
 // frame's log emissions, alpha = P(s_t | o_0..o_t) and the scaled emissions e(k) = P(o_t | s_t = k) /
 // P(o_t | o_0..o_t-1) the backward pass reuses; returns log P(o_t | o_0..o_t-1). The emissions are shifted by the
 // largest one among the states the frame can be in, so nothing underflows where it matters, whatever the
-// dimension or the distance of the data from the model. `emission` may be `log_emission` itself (each entry is
-// read before it is written). forward() and ForwardFilter::step() both take their frames through here.
+// dimension or the distance of the data from the model. `emission` may be `log_emission` itself (the update is
+// element by element). forward() and ForwardFilter::step() both take their frames through here; the exps of a
+// frame are one vectorised Eigen expression.
 template <typename Predicted, typename LogEmission, typename Alpha, typename Emission>
 double forward_update(const Predicted& predicted, const LogEmission& log_emission, Alpha alpha, Emission emission) {
     const Index K = predicted.size();
@@ -38,13 +39,9 @@ double forward_update(const Predicted& predicted, const LogEmission& log_emissio
     for (Index k = 0; k < K; ++k)
         if (predicted[k] > 0) shift = std::max(shift, log_emission[k]);
     if (shift == kNegativeInfinity) return kNegativeInfinity;  // no state can produce this frame
-    double sum = 0.0;
-    for (Index k = 0; k < K; ++k) {
-        const double e = std::exp(std::min(log_emission[k] - shift, kLargestExponent));
-        emission[k] = e;
-        alpha[k] = predicted[k] * e;
-        sum += alpha[k];
-    }
+    emission = (log_emission.array() - shift).min(kLargestExponent).exp().matrix();
+    alpha = predicted.cwiseProduct(emission);
+    const double sum = alpha.sum();
     alpha /= sum;
     emission = (emission / sum).cwiseMin(kLargest);
     return shift + std::log(sum);
@@ -60,22 +57,25 @@ void forward_predict(const SparseTransitions& sparse, const Alpha& previous, Pre
     }
 }
 
-// Scaled forward pass: alpha(t) = P(s_t | o_0..o_t), scale(t) = log P(o_t | o_0..o_t-1), and the scaled
-// emissions of forward_update(). Returns log P(O).
-double forward(const GaussianHmm& model, const SparseTransitions& sparse, const ConstSequence& sequence,
-               Workspace& w) {
-    const Index T = sequence.rows();
+// Scaled forward pass on a sequence's features (emission_features()): alpha(t) = P(s_t | o_0..o_t), scale(t) =
+// log P(o_t | o_0..o_t-1), and the scaled emissions of forward_update(). Returns log P(O).
+double forward(const GaussianHmm& model, const EmissionTerms& terms, const SparseTransitions& sparse,
+               const RowMatrix& features, Workspace& w) {
+    const Index T = features.rows();
     const int K = model.states();
-    log_emission(model, sequence, w.log_emission);
-    w.alpha.resize(T, K);
-    w.emission.resize(T, K);
+    // All log emissions at once, K x T: the row-major T x 2D features are a column-major 2D x T matrix.
+    const Eigen::Map<const Matrix> frames(features.data(), features.cols(), T);
+    w.emission.resize(K, T);
+    w.emission.noalias() = terms.weights * frames;
+    w.emission.colwise() += terms.constant;
+    w.alpha.resize(K, T);
     w.scale.resize(T);
     w.predicted.resize(K);
     double total = 0.0;
     for (Index t = 0; t < T; ++t) {
         if (t == 0) w.predicted = model.start;
-        else forward_predict(sparse, w.alpha.row(t - 1), w.predicted);
-        const double scale = forward_update(w.predicted, w.log_emission.row(t), w.alpha.row(t), w.emission.row(t));
+        else forward_predict(sparse, w.alpha.col(t - 1), w.predicted);
+        const double scale = forward_update(w.predicted, w.emission.col(t), w.alpha.col(t), w.emission.col(t));
         if (scale == kNegativeInfinity) return kNegativeInfinity;
         w.scale[t] = scale;
         total += scale;
@@ -83,21 +83,43 @@ double forward(const GaussianHmm& model, const SparseTransitions& sparse, const 
     return total;
 }
 
-// Scaled backward pass matching forward(): beta(t, j) = P(o_t+1..o_T-1 | s_t = j) / P(o_t+1..o_T-1 | o_0..o_t).
-void backward(const GaussianHmm& model, const SparseTransitions& sparse, Index T, Workspace& w) {
-    const int K = model.states();
-    w.beta.resize(T, K);
-    w.beta.row(T - 1).setOnes();
-    for (Index t = T - 2; t >= 0; --t) {
-        for (int j = 0; j < K; ++j) {
+// Scaled backward pass matching forward(): beta(t, j) = P(o_t+1..o_T-1 | s_t = j) / P(o_t+1..o_T-1 | o_0..o_t);
+// weighted(t) = e(t) beta(t), the factor of xi, kept below overflow like both (only states forward cannot reach
+// get near it, and training multiplies them by their alpha, zero).
+void backward(const SparseTransitions& sparse, Index T, Workspace& w) {
+    const Index K = w.alpha.rows();
+    w.beta.resize(K, T);
+    w.weighted.resize(K, T);
+    w.beta.col(T - 1).setOnes();
+    for (Index t = T - 1; t > 0; --t) {
+        w.weighted.col(t) = w.emission.col(t).cwiseProduct(w.beta.col(t)).cwiseMin(kLargest);
+        for (Index j = 0; j < K; ++j) {
             double sum = 0.0;
-            for (const Transition& out : sparse.from[j]) sum += out.probability * w.emission(t + 1, out.state) * w.beta(t + 1, out.state);
-            w.beta(t, j) = std::min(sum, kLargest);
+            for (const Transition& out : sparse.from[static_cast<size_t>(j)]) sum += out.probability * w.weighted(out.state, t);
+            w.beta(j, t - 1) = std::min(sum, kLargest);
         }
     }
+    w.weighted.col(0) = w.emission.col(0).cwiseProduct(w.beta.col(0)).cwiseMin(kLargest);
 }
 
 }  // namespace
+
+EmissionTerms::EmissionTerms(const GaussianHmm& model) {
+    const Index K = model.states(), D = model.dimension();
+    const RowMatrix inverse = model.variances.cwiseInverse();
+    weights.resize(K, 2 * D);
+    weights.leftCols(D) = model.means.cwiseProduct(inverse);
+    weights.rightCols(D) = -0.5 * inverse;
+    constant = -0.5 * ((model.variances.array().log() + kLogTwoPi).rowwise().sum() +
+                       (model.means.array().square() * inverse.array()).rowwise().sum());
+}
+
+void emission_features(const ConstSequence& sequence, RowMatrix& features) {
+    const Index D = sequence.cols();
+    features.resize(sequence.rows(), 2 * D);
+    features.leftCols(D) = sequence;
+    features.rightCols(D) = sequence.array().square();
+}
 
 SparseTransitions::SparseTransitions(const Matrix& a) : into(a.rows()), from(a.rows()) {
     for (int j = 0; j < a.rows(); ++j)
@@ -108,24 +130,23 @@ SparseTransitions::SparseTransitions(const Matrix& a) : into(a.rows()), from(a.r
             }
 }
 
-ForwardFilter::ForwardFilter(const GaussianHmm& model) : start_(model.start), transitions_(model.transition) {
+namespace {
+const GaussianHmm& validated(const GaussianHmm& model) {
     model.validate();
-    // The terms of log_emission().
-    inverse_variances_ = model.variances.cwiseInverse();
-    constant_ = -0.5 * ((model.variances.array().log() + kLogTwoPi).rowwise().sum() +
-                        (model.means.array().square() * inverse_variances_.array()).rowwise().sum());
-    means_over_variances_ = model.means.cwiseProduct(inverse_variances_);
+    return model;
 }
+}  // namespace
+
+ForwardFilter::ForwardFilter(const GaussianHmm& model)
+    : start_(validated(model).start), transitions_(model.transition), terms_(model) {}
 
 double ForwardFilter::step(const double* frame, bool first, double* alpha, double* scratch) const {
     const int K = states();
     const Index D = dimension();
     Eigen::Map<Vector> state(alpha, K), predicted(scratch, K), emission(scratch + K, K);
     for (int k = 0; k < K; ++k) {
-        const double* inverse = inverse_variances_.row(k).data();
-        const double* mean = means_over_variances_.row(k).data();
-        double sum = constant_[k];
-        for (Index d = 0; d < D; ++d) sum += frame[d] * (mean[d] - 0.5 * frame[d] * inverse[d]);
+        double sum = terms_.constant[k];
+        for (Index d = 0; d < D; ++d) sum += frame[d] * (terms_.weights(k, d) + frame[d] * terms_.weights(k, D + d));
         emission[k] = sum;  // the log emission, replaced by the scaled one
     }
     if (first) predicted = start_;
@@ -151,20 +172,18 @@ void GaussianHmm::validate() const {
 }
 
 void log_emission(const GaussianHmm& model, const ConstSequence& sequence, Matrix& out) {
-    // log N(x | mu, diag(v)) = -1/2 [sum log(2 pi v) + sum x^2 / v - 2 sum x mu / v + sum mu^2 / v]
-    const RowMatrix inverse = model.variances.cwiseInverse();
-    const Vector constant = -0.5 * ((model.variances.array().log() + kLogTwoPi).rowwise().sum() +
-                                    (model.means.array().square() * inverse.array()).rowwise().sum());
-    const RowMatrix scaled_means = model.means.cwiseProduct(inverse);
-    out.noalias() = sequence.array().square().matrix() * inverse.transpose() * -0.5;
-    out.noalias() += sequence * scaled_means.transpose();
-    out.rowwise() += constant.transpose();
+    const EmissionTerms terms(model);
+    RowMatrix features;
+    emission_features(sequence, features);
+    out.noalias() = features * terms.weights.transpose();
+    out.rowwise() += terms.constant.transpose();
 }
 
 double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence, Workspace& workspace) {
     check_sequence(model, sequence);
     if (sequence.rows() == 0) return 0.0;
-    return forward(model, SparseTransitions(model.transition), sequence, workspace);
+    emission_features(sequence, workspace.features);
+    return forward(model, EmissionTerms(model), SparseTransitions(model.transition), workspace.features, workspace);
 }
 
 double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence) {
@@ -278,40 +297,42 @@ FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSetting
     require(frames > 0, "training sequences are empty");
     const int K = model.states();
     const Index D = model.dimension();
+    // The features [x, x^2] of every sequence, for every iteration: its log emissions and, weighted by the state
+    // posteriors, both sufficient statistics are then one product each.
+    std::vector<RowMatrix> features(sequences.size());
+    for (size_t i = 0; i < sequences.size(); ++i) emission_features(sequences[i], features[i]);
     Workspace w;
     double previous = kNegativeInfinity;
+    Vector start_acc(K), occupancy(K);
+    Matrix transition_acc(K, K), statistics(K, 2 * D);
     for (int iteration = 0; iteration <= settings.max_iterations; ++iteration) {
         const SparseTransitions sparse(model.transition);
-        Vector start_acc = Vector::Zero(K);
-        Matrix transition_acc = Matrix::Zero(K, K);
-        Vector occupancy = Vector::Zero(K);
-        RowMatrix first = RowMatrix::Zero(K, D), second = RowMatrix::Zero(K, D);
+        const EmissionTerms terms(model);
+        start_acc.setZero();
+        occupancy.setZero();
+        transition_acc.setZero();
+        statistics.setZero();
         double total = 0.0;
-        for (const auto& s : sequences) {
-            const Index T = s.rows();
+        for (size_t i = 0; i < sequences.size(); ++i) {
+            const Index T = features[i].rows();
             if (T == 0) continue;
-            const double ll = forward(model, sparse, s, w);
+            const double ll = forward(model, terms, sparse, features[i], w);
             require(std::isfinite(ll), "a training sequence is impossible under the current model");
             total += ll;
             if (iteration == settings.max_iterations) continue;
-            backward(model, sparse, T, w);
+            backward(sparse, T, w);
             // gamma(t, k) = P(s_t = k | O)
-            Matrix& gamma = w.gamma;
-            gamma = w.alpha.cwiseProduct(w.beta);
-            gamma.array().colwise() /= gamma.rowwise().sum().array();
-            start_acc += gamma.row(0).transpose();
-            occupancy += gamma.colwise().sum().transpose();
-            first.noalias() += gamma.transpose() * s;
-            second.noalias() += gamma.transpose() * s.array().square().matrix();
-            // xi(t, j, k) = alpha(t, j) a_jk e(t+1, k) beta(t+1, k), summed over t
-            for (int j = 0; j < K; ++j)
-                for (const Transition& out : sparse.from[j]) {
-                    const int k = out.state;
-                    double acc = 0.0;
-                    for (Index t = 0; t + 1 < T; ++t) acc += w.alpha(t, j) * w.emission(t + 1, k) * w.beta(t + 1, k);
-                    transition_acc(j, k) += acc * out.probability;
-                }
+            w.gamma = w.alpha.cwiseProduct(w.beta);
+            for (Index t = 0; t < T; ++t) w.gamma.col(t) /= w.gamma.col(t).sum();
+            start_acc += w.gamma.col(0);
+            occupancy += w.gamma.rowwise().sum();
+            statistics.noalias() += w.gamma * features[i];  // [sum gamma x, sum gamma x^2]
+            // xi(t, j, k) = alpha(t, j) a_jk e(t+1, k) beta(t+1, k), summed over t: a_jk times a K x K product,
+            // exact zeros where a_jk is zero.
+            if (T > 1)
+                transition_acc.noalias() += w.alpha.leftCols(T - 1) * w.weighted.rightCols(T - 1).transpose();
         }
+        transition_acc.array() *= model.transition.array();
         result.log_likelihoods.push_back(total);
         if (iteration == settings.max_iterations) break;
         if (iteration > 0 && (total - previous) / double(frames) < settings.tolerance) {
@@ -327,9 +348,9 @@ FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSetting
         }
         for (int k = 0; k < K; ++k) {
             if (occupancy[k] <= 1e-12) continue;
-            const RowMatrix mean = first.row(k) / occupancy[k];
-            model.means.row(k) = mean;
-            model.variances.row(k) = (second.row(k) / occupancy[k] - mean.cwiseAbs2()).cwiseMax(settings.variance_floor);
+            model.means.row(k) = statistics.row(k).head(D) / occupancy[k];
+            model.variances.row(k) = (statistics.row(k).tail(D) / occupancy[k] - model.means.row(k).cwiseAbs2())
+                                         .cwiseMax(settings.variance_floor);
         }
         result.iterations = iteration + 1;
     }
@@ -428,12 +449,14 @@ double directed_distance(const GaussianHmm& model_1, const GaussianHmm& model_2,
     double sum = 0.0;
     int used = 0;
     const SparseTransitions sparse_1(model_1.transition), sparse_2(model_2.transition);
+    const EmissionTerms terms_1(model_1), terms_2(model_2);
     for (const auto& o : data_2) {
         if (o.rows() == 0) continue;
         check_sequence(model_1, o);
         check_sequence(model_2, o);
-        const double own = forward(model_2, sparse_2, o, w);
-        const double other = forward(model_1, sparse_1, o, w);
+        emission_features(o, w.features);
+        const double own = forward(model_2, terms_2, sparse_2, w.features, w);
+        const double other = forward(model_1, terms_1, sparse_1, w.features, w);
         sum += (own - other) / double(o.rows());
         ++used;
     }

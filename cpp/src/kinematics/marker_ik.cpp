@@ -11,30 +11,40 @@
 namespace primctl::kinematics {
 
 MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
-    : model_(model), settings_(settings), fk_(model), jacobian_solver_(model.tree()),
-      q_(static_cast<unsigned>(model.joint_count())) {
+    : model_(model), settings_(settings), fk_(model) {
     require(!model.markers().empty(), "model '", model.name(), "' has no markers for IK");
     validate(settings);
     const Index M = static_cast<Index>(model.markers().size());
-    const Index n = 6 + model.joint_count();
+    const int joints = model.joint_count();
+    const Index n = 6 + joints;
+    const size_t links = model.link_names().size();
+    joint_axes_.assign(links, Eigen::Vector3d::Zero());
+    prismatic_.assign(links, 0);
+    joint_links_.assign(static_cast<size_t>(joints), 0);
+    for (size_t l = 1; l < links; ++l) {
+        const int j = model.joint_of_link(static_cast<int>(l));
+        if (j < 0) continue;
+        const KDL::Joint& joint = GetTreeElementSegment(model.tree().getSegments().at(model.link_names()[l])).getJoint();
+        const KDL::Vector axis = joint.JointAxis();
+        joint_axes_[l] = Eigen::Vector3d(axis.x(), axis.y(), axis.z());
+        const KDL::Joint::JointType type = joint.getType();
+        prismatic_[l] = type == KDL::Joint::TransAxis || type == KDL::Joint::TransX || type == KDL::Joint::TransY ||
+                        type == KDL::Joint::TransZ;
+        joint_links_[static_cast<size_t>(j)] = static_cast<int>(l);
+    }
+    world_axes_ = Eigen::Matrix3Xd::Zero(3, joints);
+    Index widest = 6;
     for (Index m = 0; m < M; ++m) {
-        const int link = model.marker_links()[static_cast<size_t>(m)];
-        auto it = std::find(jacobian_links_.begin(), jacobian_links_.end(), link);
-        if (it == jacobian_links_.end()) {
-            jacobian_links_.push_back(link);
-            it = jacobian_links_.end() - 1;
-        }
-        marker_slot_.push_back(static_cast<int>(it - jacobian_links_.begin()));
+        MarkerBlock block;
+        block.columns = {0, 1, 2, 3, 4, 5};
+        for (int l = model.marker_links()[static_cast<size_t>(m)]; l > 0; l = model.parent_link(l))
+            if (model.joint_of_link(l) >= 0) block.columns.push_back(6 + model.joint_of_link(l));
+        block.rows = Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, static_cast<Index>(block.columns.size()));
+        widest = std::max<Index>(widest, static_cast<Index>(block.columns.size()));
+        blocks_.push_back(std::move(block));
     }
-    link_jacobians_.assign(jacobian_links_.size(), KDL::Jacobian(static_cast<unsigned>(model.joint_count())));
-    for (int link : jacobian_links_) {
-        std::vector<int> joints;
-        for (int l = link; l > 0; l = model.parent_link(l))
-            if (model.joint_of_link(l) >= 0) joints.push_back(model.joint_of_link(l));
-        ancestor_joints_.push_back(joints);
-    }
+    block_normal_ = Matrix::Zero(widest, widest);
     visible_.assign(static_cast<size_t>(M), 0);
-    jacobian_ = Matrix::Zero(3 * M, n);
     residual_ = Vector::Zero(3 * M);
     weights_ = Vector(M);
     for (Index m = 0; m < M; ++m) weights_[m] = std::sqrt(model.markers()[static_cast<size_t>(m)].weight);
@@ -45,8 +55,11 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
     solver_ = Eigen::LDLT<Matrix>(n);
     reduced_ = Matrix::Zero(n, n);
     reduced_gradient_ = Vector::Zero(n);
-    held_.assign(static_cast<size_t>(model.joint_count()), 0);
+    held_.assign(static_cast<size_t>(joints), 0);
     candidate_ = model.neutral();
+    last_solution_ = model.neutral();
+    previous_solution_ = model.neutral();
+    last_observed_ = Eigen::Matrix3Xd::Zero(3, M);
 }
 
 void MarkerIk::set_pose_prior(const Vector& weights) {
@@ -73,33 +86,47 @@ double MarkerIk::evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, co
 }
 
 void MarkerIk::build_jacobian(const Configuration& state) {
-    // fk_ holds the frames of `state`.
-    for (int j = 0; j < model_.joint_count(); ++j) q_(static_cast<unsigned>(j)) = state.joints[j];
-    for (size_t k = 0; k < jacobian_links_.size(); ++k)
-        jacobian_solver_.JntToJac(q_, link_jacobians_[k], model_.link_names()[static_cast<size_t>(jacobian_links_[k])]);
+    // fk_ holds the frames of `state`. A revolute joint moves a marker x at axis x (x - origin), a prismatic
+    // one along its axis; the joint's origin is its link's origin, its axis fixed in the parent link's frame.
+    for (size_t j = 0; j < joint_links_.size(); ++j) {
+        const int link = joint_links_[j];
+        world_axes_.col(static_cast<Index>(j)) =
+            fk_.link_frame(model_.parent_link(link)).linear() * joint_axes_[static_cast<size_t>(link)];
+    }
     const Eigen::Matrix3d& R = state.base.rotation;
     const Eigen::Vector3d& p = state.base.position;
     for (Index m = 0; m < static_cast<Index>(visible_.size()); ++m) {
-        auto rows = jacobian_.middleRows<3>(3 * m);
-        if (!visible_[static_cast<size_t>(m)]) {
-            rows.setZero();
-            continue;
-        }
-        const int slot = marker_slot_[static_cast<size_t>(m)];
-        const int link = jacobian_links_[static_cast<size_t>(slot)];
+        if (!visible_[static_cast<size_t>(m)]) continue;
+        MarkerBlock& block = blocks_[static_cast<size_t>(m)];
         const Eigen::Vector3d marker = fk_.markers().col(m);
-        // KDL gives the Jacobian of the link origin in the base frame; moving its reference point to the marker
-        // (KDL's changeRefPoint, v + w x r) is done here on the translational rows of the link's own joints only.
-        const Eigen::Vector3d r = R.transpose() * (marker - fk_.link_frame(link).translation());
-        const auto& J = link_jacobians_[static_cast<size_t>(slot)].data;
-        const Eigen::Vector3d in_base = R.transpose() * (marker - p);
         const double w = weights_[m];
-        rows.leftCols<3>() = w * Eigen::Matrix3d::Identity();
-        rows.middleCols<3>(3) = -w * R * skew(in_base);
-        rows.rightCols(model_.joint_count()).setZero();
-        for (int j : ancestor_joints_[static_cast<size_t>(slot)]) {
-            const Eigen::Vector3d v = J.block<3, 1>(0, j) + J.block<3, 1>(3, j).cross(r);
-            rows.col(6 + j) = w * (R * v);
+        // The base: translation, then a rotation vector in the base frame (R <- R exp([dr]x)).
+        block.rows.leftCols<3>() = w * Eigen::Matrix3d::Identity();
+        block.rows.middleCols<3>(3) = -w * R * skew(R.transpose() * (marker - p));
+        for (Index c = 6; c < static_cast<Index>(block.columns.size()); ++c) {
+            const int j = block.columns[static_cast<size_t>(c)] - 6;
+            const int link = joint_links_[static_cast<size_t>(j)];
+            const auto axis = world_axes_.col(j);
+            if (prismatic_[static_cast<size_t>(link)]) block.rows.col(c) = w * axis;
+            else block.rows.col(c) = w * axis.cross(marker - fk_.link_frame(link).translation());
+        }
+    }
+}
+
+void MarkerIk::build_normal_equations() {
+    normal_.setZero();
+    gradient_.setZero();
+    for (Index m = 0; m < static_cast<Index>(visible_.size()); ++m) {
+        if (!visible_[static_cast<size_t>(m)]) continue;
+        const MarkerBlock& block = blocks_[static_cast<size_t>(m)];
+        const Index width = static_cast<Index>(block.columns.size());
+        auto local = block_normal_.topLeftCorner(width, width);
+        local.noalias() = block.rows.transpose().lazyProduct(block.rows);
+        const Eigen::Vector3d r = residual_.segment<3>(3 * m);
+        for (Index a = 0; a < width; ++a) {
+            const int row = block.columns[static_cast<size_t>(a)];
+            gradient_[row] += block.rows.col(a).dot(r);
+            for (Index b = 0; b < width; ++b) normal_(row, block.columns[static_cast<size_t>(b)]) += local(a, b);
         }
     }
 }
@@ -108,9 +135,36 @@ const Matrix& MarkerIk::jacobian(const Configuration& state) {
     std::fill(visible_.begin(), visible_.end(), 1);
     fk_.compute(state);
     build_jacobian(state);
-    for (Index m = 0; m < weights_.size(); ++m)
-        if (weights_[m] > 0) jacobian_.middleRows<3>(3 * m) /= weights_[m];
+    const Index M = static_cast<Index>(blocks_.size());
+    jacobian_ = Matrix::Zero(3 * M, 6 + model_.joint_count());
+    for (Index m = 0; m < M; ++m) {
+        const MarkerBlock& block = blocks_[static_cast<size_t>(m)];
+        for (Index c = 0; c < static_cast<Index>(block.columns.size()); ++c)
+            jacobian_.block<3, 1>(3 * m, block.columns[static_cast<size_t>(c)]) =
+                weights_[m] > 0 ? Eigen::Vector3d(block.rows.col(c) / weights_[m]) : Eigen::Vector3d(block.rows.col(c));
+    }
     return jacobian_;
+}
+
+bool MarkerIk::follows_last_solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state) const {
+    if (!has_last_ || state.base.position != last_solution_.base.position ||
+        state.base.rotation != last_solution_.base.rotation || state.joints != last_solution_.joints)
+        return false;
+    for (Index m = 0; m < observed.cols(); ++m)
+        for (int r = 0; r < 3; ++r) {
+            const double now = observed(r, m), before = last_observed_(r, m);
+            if (now != before && !(std::isnan(now) && std::isnan(before))) return true;
+        }
+    return false;  // the same frame again (settling, calibration's second pass): no motion to predict
+}
+
+void MarkerIk::remember(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state, bool continued) {
+    if (continued) std::swap(previous_solution_, last_solution_);
+    has_previous_ = continued;
+    last_solution_.base = state.base;
+    last_solution_.joints = state.joints;
+    last_observed_ = observed;
+    has_last_ = true;
 }
 
 bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
@@ -157,17 +211,31 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
     }
     if (result.markers_used < settings_.min_markers) {
         result.status = IkStatus::kTooFewMarkers;
+        has_last_ = has_previous_ = false;
         return result;
     }
     double cost = evaluate(observed, state);
+    const bool continued = follows_last_solve(observed, state);
+    if (continued && has_previous_) {
+        // Constant velocity: the last frame's change applied once more (the base's turn in its own frame).
+        candidate_.base.position = 2.0 * state.base.position - previous_solution_.base.position;
+        candidate_.base.rotation = state.base.rotation * (previous_solution_.base.rotation.transpose() * state.base.rotation);
+        candidate_.joints = (2.0 * state.joints - previous_solution_.joints).cwiseMax(model_.lower_limits()).cwiseMin(model_.upper_limits());
+        const double predicted_cost = evaluate(observed, candidate_);
+        if (predicted_cost < cost) {
+            std::swap(state, candidate_);
+            cost = predicted_cost;
+        } else {
+            evaluate(observed, state);  // the prediction fits worse (a stop, a turn): the last solution's residual
+        }
+    }
     double lambda = settings_.initial_damping;
     result.status = IkStatus::kMaxIterations;
-    const Index n = jacobian_.cols();
+    const Index n = normal_.cols();
     for (int iteration = 0; iteration < settings_.max_iterations; ++iteration) {
         result.iterations = iteration + 1;
         build_jacobian(state);
-        normal_.noalias() = jacobian_.transpose() * jacobian_;
-        gradient_.noalias() = jacobian_.transpose() * residual_;
+        build_normal_equations();
         if (has_pose_prior_) {
             normal_.diagonal().tail(n - 6) += pose_prior_;
             gradient_.tail(n - 6) -= pose_prior_.cwiseProduct(state.joints);
@@ -247,6 +315,7 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
     }
     result.rms = std::sqrt(squared / result.markers_used);
     if (result.max_error > 1e-3 * settings_.max_marker_error_mm) result.status = IkStatus::kPoorFit;
+    remember(observed, state, continued);
     return result;
 }
 

@@ -45,13 +45,27 @@ struct FitResult {
     bool converged = false;
 };
 
-// Buffers reused across calls (they only grow), so that scoring on the hot path does not allocate.
+// The Gaussian terms of every state, prepared once per model so that the log densities of a whole sequence are
+// one matrix product: log N(x | mu_k, diag v_k) = c_k + sum_d (x_d mu_kd / v_kd - x_d^2 / (2 v_kd)), with the
+// log-normaliser c_k = -1/2 (sum_d log 2 pi v_kd + sum_d mu_kd^2 / v_kd). A sequence enters as its features
+// [x, x^2] (T x 2D), which training computes once for all iterations.
+struct EmissionTerms {
+    RowMatrix weights;  // K x 2D: [mu / v, -1 / (2 v)]
+    Vector constant;    // K: c_k
+    explicit EmissionTerms(const GaussianHmm& model);
+};
+// features (T x 2D) = [sequence, sequence^2], resized.
+void emission_features(const ConstSequence& sequence, RowMatrix& features);
+
+// Buffers reused across calls, so that scoring on the hot path does not allocate once they have grown to the
+// longest sequence. Frames are columns (K x T): each frame's states are contiguous.
 struct Workspace {
-    Matrix log_emission;   // T x K
-    Matrix emission;       // T x K, emissions scaled by each frame's predictive probability
-    Matrix alpha;          // T x K, filtered state probabilities
-    Matrix beta;           // T x K, scaled backward variables
-    Matrix gamma;          // T x K, state posteriors (training)
+    RowMatrix features;    // T x 2D, see emission_features()
+    Matrix emission;       // K x T, log emissions, then scaled by each frame's predictive probability
+    Matrix alpha;          // K x T, filtered state probabilities
+    Matrix beta;           // K x T, scaled backward variables
+    Matrix weighted;       // K x T, emission times beta (training)
+    Matrix gamma;          // K x T, state posteriors (training)
     Vector scale;          // T, log P(o_t | o_0..o_t-1)
     Vector predicted;      // K
 };
@@ -80,7 +94,7 @@ class ForwardFilter {
 public:
     explicit ForwardFilter(const GaussianHmm& model);
     int states() const { return static_cast<int>(start_.size()); }
-    int dimension() const { return static_cast<int>(means_over_variances_.cols()); }
+    int dimension() const { return static_cast<int>(terms_.weights.cols() / 2); }
     // alpha (states() values): P(s_t-1 | o_0..o_t-1), ignored when `first`; replaced by P(s_t | o_0..o_t).
     // scratch: 2 x states() values. Returns log P(o_t | o_0..o_t-1), -inf when no state the model can be in
     // produces the frame (alpha is then left as it was).
@@ -89,9 +103,7 @@ public:
 private:
     Vector start_;
     SparseTransitions transitions_;
-    RowMatrix inverse_variances_;     // K x D
-    RowMatrix means_over_variances_;  // K x D
-    Vector constant_;                 // K: -1/2 (sum log 2 pi v + sum mu^2 / v)
+    EmissionTerms terms_;
 };
 
 double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence, Workspace& workspace);

@@ -1,14 +1,17 @@
 #pragma once
 // Online inverse kinematics from 3-D marker positions: Levenberg-Marquardt on the stacked, weighted marker
-// residuals, with KDL Jacobians (TreeJntToJacSolver, moved to each marker with changeRefPoint). The floating
-// base turns by a rotation vector applied to its current rotation at every step, so no pose (lying, bending,
-// upside down) meets a gimbal lock; joints are kept inside their limits. Occluded markers (NaN) are left out of
-// the system. One solve() per frame, warm-started from the previous solution; nothing is allocated per frame.
+// residuals. The floating base turns by a rotation vector applied to its current rotation at every step, so no
+// pose (lying, bending, upside down) meets a gimbal lock; joints are kept inside their limits. Occluded markers
+// (NaN) are left out of the system. One solve() per frame; nothing is allocated per frame.
+//
+// Where the time goes (docs/performance.md): a marker moves with the base and the joints of its own chain only
+// (about 10 of the 54 unknowns), so each marker's Jacobian is a dense 3 x (6 + chain) block, all blocks come from
+// one pass over the link frames forward kinematics already computed (axis x lever arm per joint), and the normal
+// equations J^T J are summed block by block instead of multiplying the mostly-zero 3M x (6 + n) matrix.
+// Warm start: a frame that follows the last solved one starts from the constant-velocity prediction of the last
+// two solutions when that fits the new markers better than the last solution does.
 #include <Eigen/Cholesky>
-#include <kdl/jacobian.hpp>
-#include <kdl/jntarray.hpp>
-#include <kdl/treejnttojacsolver.hpp>
-#include <memory>
+#include <vector>
 
 #include "primctl/common/settings_table.hpp"
 #include "primctl/kinematics/body_model.hpp"
@@ -80,20 +83,32 @@ public:
     const IkSettings& settings() const { return settings_; }
 
 private:
+    // One marker's rows of the Jacobian over the unknowns that move it: the base's six, then its chain's joints.
+    struct MarkerBlock {
+        std::vector<int> columns;                       // into 0 .. 6 + n - 1
+        Eigen::Matrix<double, 3, Eigen::Dynamic> rows;  // 3 x columns.size(), weighted
+    };
+
     double evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state);
+    // The blocks of the visible markers at `state` (fk_ holds its frames).
     void build_jacobian(const Configuration& state);
+    // normal_ = J^T J and gradient_ = J^T residual_ from the blocks.
+    void build_normal_equations();
+    // Whether this solve continues a stream: `state` is the last solution and `observed` a new frame.
+    bool follows_last_solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state) const;
+    void remember(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state, bool continued);
 
     const BodyModel& model_;
     IkSettings settings_;
     ForwardKinematics fk_;
-    KDL::TreeJntToJacSolver jacobian_solver_;
-    KDL::JntArray q_;
-    std::vector<int> jacobian_links_;      // distinct marker links
-    std::vector<int> marker_slot_;         // marker -> index into jacobian_links_
-    std::vector<KDL::Jacobian> link_jacobians_;
-    std::vector<std::vector<int>> ancestor_joints_;  // per distinct marker link: the joints that move it
+    std::vector<Eigen::Vector3d> joint_axes_;  // per link: its joint's axis in the parent link's frame
+    std::vector<char> prismatic_;              // per link
+    std::vector<int> joint_links_;             // per joint: the link it moves
+    Eigen::Matrix3Xd world_axes_;              // per joint, at the state of the last build_jacobian()
+    std::vector<MarkerBlock> blocks_;          // per marker
+    Matrix block_normal_;                      // scratch: one block's (6 + chain)^2 product
     std::vector<char> visible_;
-    Matrix jacobian_;                      // 3M x (6 + n)
+    Matrix jacobian_;                          // 3M x (6 + n), for jacobian() only
     Vector residual_;                      // 3M, weighted
     Vector weights_;                       // M, square roots of the marker weights
     Vector marker_errors_;                 // M, after solve()
@@ -106,6 +121,10 @@ private:
     Configuration candidate_;
     Vector pose_prior_;                    // joints, see set_pose_prior
     bool has_pose_prior_ = false;
+    // The warm start's history: the last two solutions of consecutive frames, and the last frame solved.
+    Configuration last_solution_, previous_solution_;
+    Eigen::Matrix3Xd last_observed_;
+    bool has_last_ = false, has_previous_ = false;
 };
 
 }  // namespace primctl::kinematics
