@@ -32,7 +32,9 @@ from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-BUILD = os.path.join(os.path.dirname(HERE), "build", "editable", "benchmarks", "bench_ik")
+# PRIMCTL_BENCH_IK=path runs another bench_ik (e.g. an older build, for a before/after comparison).
+BUILD = os.environ.get("PRIMCTL_BENCH_IK") or os.path.join(os.path.dirname(HERE), "build", "editable", "benchmarks",
+                                                           "bench_ik")
 
 
 def main() -> None:

@@ -53,6 +53,7 @@ add_library(primctl_core STATIC
   src/engine/marker_learner.cpp
   src/engine/snapshot.cpp
   src/kinematics/body_model.cpp
+  src/kinematics/ik_tree_system.cpp
   src/kinematics/marker_ik.cpp
   src/kinematics/calibration.cpp
   src/kinematics/retarget.cpp

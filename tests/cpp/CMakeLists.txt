@@ -15,6 +15,7 @@ add_executable(primctl_tests
   graph/test_primitive_graph.cpp
   engine/test_learner.cpp
   engine/test_snapshot.cpp
+  kinematics/test_ik_tree_system.cpp
   kinematics/test_marker_ik.cpp
   kinematics/test_calibration.cpp
   kinematics/test_retarget.cpp

@@ -10,8 +10,29 @@
 
 namespace primctl::kinematics {
 
+namespace {
+
+// The nearest movable joint at or above `link`, as an unknown (6 + joint), or 5 (the base's last) when none.
+int unknown_moving(const BodyModel& model, int link) {
+    for (int l = link; l > 0; l = model.parent_link(l))
+        if (model.joint_of_link(l) >= 0) return 6 + model.joint_of_link(l);
+    return 5;
+}
+
+// The unknowns' tree: the base's six in a chain, then each joint below the nearest joint above its link.
+std::vector<int> unknown_parents(const BodyModel& model) {
+    std::vector<int> parents(static_cast<size_t>(6 + model.joint_count()), -1);
+    for (int v = 1; v < 6; ++v) parents[static_cast<size_t>(v)] = v - 1;
+    for (int l = 1; l < static_cast<int>(model.link_names().size()); ++l)
+        if (model.joint_of_link(l) >= 0)
+            parents[static_cast<size_t>(6 + model.joint_of_link(l))] = unknown_moving(model, model.parent_link(l));
+    return parents;
+}
+
+}  // namespace
+
 MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
-    : model_(model), settings_(settings), fk_(model) {
+    : model_(model), settings_(settings), fk_(model), system_(unknown_parents(model)) {
     require(!model.markers().empty(), "model '", model.name(), "' has no markers for IK");
     validate(settings);
     const Index M = static_cast<Index>(model.markers().size());
@@ -33,29 +54,30 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
         joint_links_[static_cast<size_t>(j)] = static_cast<int>(l);
     }
     world_axes_ = Eigen::Matrix3Xd::Zero(3, joints);
-    Index widest = 6;
+    std::vector<int> block_of_link(links, -1);
     for (Index m = 0; m < M; ++m) {
-        MarkerBlock block;
-        block.columns = {0, 1, 2, 3, 4, 5};
-        for (int l = model.marker_links()[static_cast<size_t>(m)]; l > 0; l = model.parent_link(l))
-            if (model.joint_of_link(l) >= 0) block.columns.push_back(6 + model.joint_of_link(l));
-        block.rows = Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, static_cast<Index>(block.columns.size()));
-        widest = std::max<Index>(widest, static_cast<Index>(block.columns.size()));
-        blocks_.push_back(std::move(block));
+        const int link = model.marker_links()[static_cast<size_t>(m)];
+        if (block_of_link[static_cast<size_t>(link)] < 0) {
+            LinkBlock block;
+            block.columns = system_.path(unknown_moving(model, link));
+            block_of_link[static_cast<size_t>(link)] = static_cast<int>(blocks_.size());
+            blocks_.push_back(std::move(block));
+        }
+        LinkBlock& block = blocks_[static_cast<size_t>(block_of_link[static_cast<size_t>(link)])];
+        block.markers.push_back(m);
+        block.rows.push_back(Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, static_cast<Index>(block.columns.size())));
     }
-    block_normal_ = Matrix::Zero(widest, widest);
     visible_.assign(static_cast<size_t>(M), 0);
     residual_ = Vector::Zero(3 * M);
     weights_ = Vector(M);
     for (Index m = 0; m < M; ++m) weights_[m] = std::sqrt(model.markers()[static_cast<size_t>(m)].weight);
     marker_errors_ = Vector::Constant(M, std::numeric_limits<double>::quiet_NaN());
-    normal_ = Matrix::Zero(n, n);
+    normal_ = Vector::Zero(system_.stored());
     gradient_ = Vector::Zero(n);
     step_ = Vector::Zero(n);
-    solver_ = Eigen::LDLT<Matrix>(n);
-    reduced_ = Matrix::Zero(n, n);
-    reduced_gradient_ = Vector::Zero(n);
+    free_step_ = Vector::Zero(n);
     held_.assign(static_cast<size_t>(joints), 0);
+    held_unknowns_.reserve(static_cast<size_t>(joints));
     candidate_ = model.neutral();
     last_solution_ = model.neutral();
     previous_solution_ = model.neutral();
@@ -95,38 +117,49 @@ void MarkerIk::build_jacobian(const Configuration& state) {
     }
     const Eigen::Matrix3d& R = state.base.rotation;
     const Eigen::Vector3d& p = state.base.position;
-    for (Index m = 0; m < static_cast<Index>(visible_.size()); ++m) {
-        if (!visible_[static_cast<size_t>(m)]) continue;
-        MarkerBlock& block = blocks_[static_cast<size_t>(m)];
-        const Eigen::Vector3d marker = fk_.markers().col(m);
-        const double w = weights_[m];
-        // The base: translation, then a rotation vector in the base frame (R <- R exp([dr]x)).
-        block.rows.leftCols<3>() = w * Eigen::Matrix3d::Identity();
-        block.rows.middleCols<3>(3) = -w * R * skew(R.transpose() * (marker - p));
-        for (Index c = 6; c < static_cast<Index>(block.columns.size()); ++c) {
-            const int j = block.columns[static_cast<size_t>(c)] - 6;
-            const int link = joint_links_[static_cast<size_t>(j)];
-            const auto axis = world_axes_.col(j);
-            if (prismatic_[static_cast<size_t>(link)]) block.rows.col(c) = w * axis;
-            else block.rows.col(c) = w * axis.cross(marker - fk_.link_frame(link).translation());
+    for (LinkBlock& block : blocks_) {
+        for (size_t i = 0; i < block.markers.size(); ++i) {
+            const Index m = block.markers[i];
+            if (!visible_[static_cast<size_t>(m)]) continue;
+            auto& rows = block.rows[i];
+            const Eigen::Vector3d marker = fk_.markers().col(m);
+            const double w = weights_[m];
+            // The base: translation, then a rotation vector in the base frame (R <- R exp([dr]x)).
+            rows.leftCols<3>() = w * Eigen::Matrix3d::Identity();
+            rows.middleCols<3>(3) = -w * R * skew(R.transpose() * (marker - p));
+            for (Index c = 6; c < static_cast<Index>(block.columns.size()); ++c) {
+                const int j = block.columns[static_cast<size_t>(c)] - 6;
+                const int link = joint_links_[static_cast<size_t>(j)];
+                const auto axis = world_axes_.col(j);
+                if (prismatic_[static_cast<size_t>(link)]) rows.col(c) = w * axis;
+                else rows.col(c) = w * axis.cross(marker - fk_.link_frame(link).translation());
+            }
         }
     }
 }
 
 void MarkerIk::build_normal_equations() {
+    // Plain loops over contiguous memory: the blocks are small (6 + chain wide), where Eigen's per-expression
+    // set-up costs more than the arithmetic.
     normal_.setZero();
     gradient_.setZero();
-    for (Index m = 0; m < static_cast<Index>(visible_.size()); ++m) {
-        if (!visible_[static_cast<size_t>(m)]) continue;
-        const MarkerBlock& block = blocks_[static_cast<size_t>(m)];
+    double* normal = normal_.data();
+    for (const LinkBlock& block : blocks_) {
         const Index width = static_cast<Index>(block.columns.size());
-        auto local = block_normal_.topLeftCorner(width, width);
-        local.noalias() = block.rows.transpose().lazyProduct(block.rows);
-        const Eigen::Vector3d r = residual_.segment<3>(3 * m);
-        for (Index a = 0; a < width; ++a) {
-            const int row = block.columns[static_cast<size_t>(a)];
-            gradient_[row] += block.rows.col(a).dot(r);
-            for (Index b = 0; b < width; ++b) normal_(row, block.columns[static_cast<size_t>(b)]) += local(a, b);
+        for (size_t i = 0; i < block.markers.size(); ++i) {
+            const Index m = block.markers[i];
+            if (!visible_[static_cast<size_t>(m)]) continue;
+            const double* J = block.rows[i].data();  // column-major 3 x width
+            const double r0 = residual_[3 * m], r1 = residual_[3 * m + 1], r2 = residual_[3 * m + 2];
+            // The block's columns are a path down the tree: column a's ancestors are columns 0 .. a-1, so its
+            // tree row is the products of column a with columns 0 .. a.
+            for (Index a = 0; a < width; ++a) {
+                const int column = block.columns[static_cast<size_t>(a)];
+                const double* ja = J + 3 * a;
+                gradient_[column] += ja[0] * r0 + ja[1] * r1 + ja[2] * r2;
+                double* row = normal + system_.row_start(column);
+                for (Index b = 0; b <= a; ++b) row[b] += ja[0] * J[3 * b] + ja[1] * J[3 * b + 1] + ja[2] * J[3 * b + 2];
+            }
         }
     }
 }
@@ -135,14 +168,14 @@ const Matrix& MarkerIk::jacobian(const Configuration& state) {
     std::fill(visible_.begin(), visible_.end(), 1);
     fk_.compute(state);
     build_jacobian(state);
-    const Index M = static_cast<Index>(blocks_.size());
-    jacobian_ = Matrix::Zero(3 * M, 6 + model_.joint_count());
-    for (Index m = 0; m < M; ++m) {
-        const MarkerBlock& block = blocks_[static_cast<size_t>(m)];
-        for (Index c = 0; c < static_cast<Index>(block.columns.size()); ++c)
-            jacobian_.block<3, 1>(3 * m, block.columns[static_cast<size_t>(c)]) =
-                weights_[m] > 0 ? Eigen::Vector3d(block.rows.col(c) / weights_[m]) : Eigen::Vector3d(block.rows.col(c));
-    }
+    jacobian_ = Matrix::Zero(3 * static_cast<Index>(visible_.size()), 6 + model_.joint_count());
+    for (const LinkBlock& block : blocks_)
+        for (size_t i = 0; i < block.markers.size(); ++i) {
+            const Index m = block.markers[i];
+            const double w = weights_[m] > 0 ? weights_[m] : 1.0;
+            for (Index c = 0; c < static_cast<Index>(block.columns.size()); ++c)
+                jacobian_.block<3, 1>(3 * m, block.columns[static_cast<size_t>(c)]) = block.rows[i].col(c) / w;
+        }
     return jacobian_;
 }
 
@@ -217,10 +250,13 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
     double cost = evaluate(observed, state);
     const bool continued = follows_last_solve(observed, state);
     if (continued && has_previous_) {
-        // Constant velocity: the last frame's change applied once more (the base's turn in its own frame).
+        // Constant velocity of the base: the last frame's move and turn (in the base's own frame) once more. The
+        // joints start where they were: extrapolated, the directions the markers barely pin down (the twist split
+        // between the three spine joints, or the neck's) kept their speed, as the solve stops before correcting
+        // them, and drifted (99th percentile of the spine joints' error 2.9 -> 4.8 degrees on a clean stream).
         candidate_.base.position = 2.0 * state.base.position - previous_solution_.base.position;
         candidate_.base.rotation = state.base.rotation * (previous_solution_.base.rotation.transpose() * state.base.rotation);
-        candidate_.joints = (2.0 * state.joints - previous_solution_.joints).cwiseMax(model_.lower_limits()).cwiseMin(model_.upper_limits());
+        candidate_.joints = state.joints;
         const double predicted_cost = evaluate(observed, candidate_);
         if (predicted_cost < cost) {
             std::swap(state, candidate_);
@@ -231,20 +267,22 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
     }
     double lambda = settings_.initial_damping;
     result.status = IkStatus::kMaxIterations;
-    const Index n = normal_.cols();
+    const Index n = gradient_.size();
     for (int iteration = 0; iteration < settings_.max_iterations; ++iteration) {
         result.iterations = iteration + 1;
         build_jacobian(state);
         build_normal_equations();
         if (has_pose_prior_) {
-            normal_.diagonal().tail(n - 6) += pose_prior_;
+            for (int j = 0; j < model_.joint_count(); ++j) normal_diagonal(6 + j) += pose_prior_[j];
             gradient_.tail(n - 6) -= pose_prior_.cwiseProduct(state.joints);
         }
         bool accepted = false;
         while (!accepted) {
-            for (Index i = 0; i < n; ++i) normal_(i, i) += lambda * normal_(i, i) + settings_.regularisation;
-            solver_.compute(normal_);
-            step_ = solver_.solve(gradient_);
+            for (Index i = 0; i < n; ++i) normal_diagonal(i) += lambda * normal_diagonal(i) + settings_.regularisation;
+            system_.factorize(normal_);
+            step_ = gradient_;
+            system_.substitute(step_);
+            free_step_ = step_;
             // Joints at a limit that the step would push further out are held there (an active set): clamping
             // them after the step would cut the step short for every joint coupled to them.
             for (int pass = 0; pass < 3; ++pass) {
@@ -254,24 +292,16 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
                     if (held_[static_cast<size_t>(j)]) continue;
                     if ((q <= model_.lower_limits()[j] && d < 0) || (q >= model_.upper_limits()[j] && d > 0)) {
                         held_[static_cast<size_t>(j)] = 1;
+                        held_unknowns_.push_back(6 + j);
                         held = true;
                     }
                 }
                 if (!held) break;
-                reduced_ = normal_;
-                reduced_gradient_ = gradient_;
-                for (int j = 0; j < model_.joint_count(); ++j) {
-                    if (!held_[static_cast<size_t>(j)]) continue;
-                    reduced_.row(6 + j).setZero();
-                    reduced_.col(6 + j).setZero();
-                    reduced_(6 + j, 6 + j) = 1.0;
-                    reduced_gradient_[6 + j] = 0.0;
-                }
-                solver_.compute(reduced_);
-                step_ = solver_.solve(reduced_gradient_);
+                system_.hold(held_unknowns_, free_step_, step_);
             }
             std::fill(held_.begin(), held_.end(), 0);
-            for (Index i = 0; i < n; ++i) normal_(i, i) = (normal_(i, i) - settings_.regularisation) / (1.0 + lambda);
+            held_unknowns_.clear();
+            for (Index i = 0; i < n; ++i) normal_diagonal(i) = (normal_diagonal(i) - settings_.regularisation) / (1.0 + lambda);
             candidate_.base.position = state.base.position + step_.head<3>();
             candidate_.base.rotation = state.base.rotation * rotation_of(step_.segment<3>(3));
             candidate_.joints = (state.joints + step_.tail(n - 6)).cwiseMax(model_.lower_limits()).cwiseMin(model_.upper_limits());

@@ -211,3 +211,32 @@ TEST(BodyModel, ScalingALinkMovesItsChildrensJointsAlongIt) {
     scales[femur] = 0;
     EXPECT_THROW(model.scaled(scales), Error);
 }
+
+TEST(MarkerIk, ABodyMovingSteadilyIsTrackedInFewerIterationsFromThePrediction) {
+    // Frames of a body carried at constant speed (8 mm and 1 degree a frame) that turns back halfway, where the
+    // prediction is worse than the last solution and must be left; solved by one warm-started solver and, for
+    // reference, by a new solver per frame (no history, no prediction) from the same previous solution.
+    const BodyModel model = shipped_body();
+    const Configuration start = random_configuration(model, 9);
+    MarkerIk tracker(model);
+    Configuration tracked = start, reference = start;
+    int tracked_iterations = 0, reference_iterations = 0;
+    for (int t = 1; t <= 30; ++t) {
+        Configuration truth = start;
+        const double s = t <= 15 ? t : 30 - t;
+        truth.base.position += s * Eigen::Vector3d(0.008, 0.0, -0.002);
+        truth.base.rotation = Eigen::AngleAxisd(s * M_PI / 180, Eigen::Vector3d::UnitY()) * start.base.rotation;
+        const Eigen::Matrix3Xd observed = markers_at(model, truth);
+        const IkResult r = tracker.solve(observed, tracked);
+        MarkerIk fresh(model);
+        const IkResult f = fresh.solve(observed, reference);
+        ASSERT_EQ(r.status, IkStatus::kConverged) << t;
+        ASSERT_EQ(f.status, IkStatus::kConverged) << t;
+        EXPECT_LT(r.rms, 1e-4) << t;
+        EXPECT_LT(f.rms, 1e-4) << t;
+        EXPECT_LT((tracked.joints - truth.joints).cwiseAbs().maxCoeff(), 5e-3) << t;  // 0.3 degrees
+        tracked_iterations += r.iterations;
+        reference_iterations += f.iterations;
+    }
+    EXPECT_LT(tracked_iterations, reference_iterations);
+}

@@ -8,13 +8,14 @@
 // (about 10 of the 54 unknowns), so each marker's Jacobian is a dense 3 x (6 + chain) block, all blocks come from
 // one pass over the link frames forward kinematics already computed (axis x lever arm per joint), and the normal
 // equations J^T J are summed block by block instead of multiplying the mostly-zero 3M x (6 + n) matrix.
-// Warm start: a frame that follows the last solved one starts from the constant-velocity prediction of the last
-// two solutions when that fits the new markers better than the last solution does.
-#include <Eigen/Cholesky>
+// Warm start: a frame that follows the last solved one starts with the base where a constant velocity from the
+// last two solutions puts it, the joints as they were, when that fits the new markers better than the last
+// solution does.
 #include <vector>
 
 #include "primctl/common/settings_table.hpp"
 #include "primctl/kinematics/body_model.hpp"
+#include "primctl/kinematics/ik_tree_system.hpp"
 
 namespace primctl::kinematics {
 
@@ -83,10 +84,13 @@ public:
     const IkSettings& settings() const { return settings_; }
 
 private:
-    // One marker's rows of the Jacobian over the unknowns that move it: the base's six, then its chain's joints.
-    struct MarkerBlock {
-        std::vector<int> columns;                       // into 0 .. 6 + n - 1
-        Eigen::Matrix<double, 3, Eigen::Dynamic> rows;  // 3 x columns.size(), weighted
+    // The markers of one link and the unknowns that move them, in increasing order: the base's six, then the
+    // joints of the link's chain (a path in system_'s tree). Each marker's rows of the Jacobian are dense over
+    // these columns, zero elsewhere.
+    struct LinkBlock {
+        std::vector<int> columns;                                    // into 0 .. 6 + n - 1
+        std::vector<Index> markers;
+        std::vector<Eigen::Matrix<double, 3, Eigen::Dynamic>> rows;  // per marker: 3 x columns.size(), weighted
     };
 
     double evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state);
@@ -94,6 +98,7 @@ private:
     void build_jacobian(const Configuration& state);
     // normal_ = J^T J and gradient_ = J^T residual_ from the blocks.
     void build_normal_equations();
+    double& normal_diagonal(Index unknown) { return normal_[system_.diagonal(unknown)]; }
     // Whether this solve continues a stream: `state` is the last solution and `observed` a new frame.
     bool follows_last_solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state) const;
     void remember(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state, bool continued);
@@ -105,19 +110,20 @@ private:
     std::vector<char> prismatic_;              // per link
     std::vector<int> joint_links_;             // per joint: the link it moves
     Eigen::Matrix3Xd world_axes_;              // per joint, at the state of the last build_jacobian()
-    std::vector<MarkerBlock> blocks_;          // per marker
-    Matrix block_normal_;                      // scratch: one block's (6 + chain)^2 product
+    std::vector<LinkBlock> blocks_;            // per link that carries markers
+    // The unknowns' tree (the base's six in a chain, then every joint below the nearest joint above its link)
+    // and the factorization of the normal equations in it.
+    TreeSystem system_;
     std::vector<char> visible_;
-    Matrix jacobian_;                          // 3M x (6 + n), for jacobian() only
+    Matrix jacobian_;                      // 3M x (6 + n), for jacobian() only
     Vector residual_;                      // 3M, weighted
     Vector weights_;                       // M, square roots of the marker weights
     Vector marker_errors_;                 // M, after solve()
-    Matrix normal_;
+    Vector normal_;                        // J^T J, in system_'s tree rows
     Vector gradient_, step_;
-    Eigen::LDLT<Matrix> solver_;
-    Matrix reduced_;                       // the system with joints held at their limits
-    Vector reduced_gradient_;
+    Vector free_step_;                     // the step before any joint is held at a limit
     std::vector<char> held_;
+    std::vector<int> held_unknowns_;       // the held joints' unknowns, in the order held
     Configuration candidate_;
     Vector pose_prior_;                    // joints, see set_pose_prior
     bool has_pose_prior_ = false;
