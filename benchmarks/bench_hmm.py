@@ -73,7 +73,7 @@ def main() -> None:
     ratio = timings["hmmlearn"][0] / timings["primctl"][0]
     equal_or_better = timings["primctl"][1] >= timings["hmmlearn"][1] - 1e-9 * abs(timings["hmmlearn"][1])
     print(f"ratio hmmlearn/primctl: {ratio:.1f}x  (primctl log-likelihood {'>=' if equal_or_better else '<'} "
-          f"hmmlearn's; goal >= 5x)")
+          f"hmmlearn's; goal >= 20x, issue 16)")
 
 
 if __name__ == "__main__":

@@ -59,12 +59,19 @@ void TreeSystem::factorize(const Vector& matrix) {
 
 void TreeSystem::substitute(Vector& x) const {
     // L^T y = x from the leaves up, then L x = y from the root down.
+    for (Index k = size() - 1; k >= 0; --k) up_step(k, x);
+    down(x);
+}
+
+void TreeSystem::up_step(Index k, Vector& x) const {
     const double* L = factor_.data();
-    for (Index k = size() - 1; k >= 0; --k) {
-        const Index start = row_start(k), depth = depth_[static_cast<size_t>(k)];
-        x[k] /= L[start + depth];
-        for (Index p = 0; p < depth; ++p) x[ancestors_[static_cast<size_t>(start + p)]] -= L[start + p] * x[k];
-    }
+    const Index start = row_start(k), depth = depth_[static_cast<size_t>(k)];
+    x[k] /= L[start + depth];
+    for (Index p = 0; p < depth; ++p) x[ancestors_[static_cast<size_t>(start + p)]] -= L[start + p] * x[k];
+}
+
+void TreeSystem::down(Vector& x) const {
+    const double* L = factor_.data();
     for (Index k = 0; k < size(); ++k) {
         const Index start = row_start(k), depth = depth_[static_cast<size_t>(k)];
         double sum = x[k];
@@ -78,9 +85,12 @@ void TreeSystem::hold(const std::vector<int>& held, const Vector& free, Vector& 
     // The free unknowns' equations stay as they were; the held ones' are replaced by x_h = 0.
     const Index h = static_cast<Index>(held.size());
     for (Index a = held_known_; a < h; ++a) {
+        // L^T y = e_v is zero off v's path to the root: the leaves-up half visits that path only.
+        const int v = held[static_cast<size_t>(a)];
         scratch_.setZero();
-        scratch_[held[static_cast<size_t>(a)]] = 1.0;
-        substitute(scratch_);
+        scratch_[v] = 1.0;
+        for (Index p = depth(v); p >= 0; --p) up_step(column(v, static_cast<int>(p)), scratch_);
+        down(scratch_);
         held_columns_.col(a) = scratch_;
     }
     held_known_ = h;

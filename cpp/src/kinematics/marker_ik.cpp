@@ -247,9 +247,11 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
         has_last_ = has_previous_ = false;
         return result;
     }
-    double cost = evaluate(observed, state);
     const bool continued = follows_last_solve(observed, state);
-    if (continued && has_previous_) {
+    double cost = 0.0;
+    if (!continued || !has_previous_) {
+        cost = evaluate(observed, state);
+    } else {
         // Constant velocity of the base: the last frame's move and turn (in the base's own frame) once more. The
         // joints start where they were: extrapolated, the directions the markers barely pin down (the twist split
         // between the three spine joints, or the neck's) kept their speed, as the solve stops before correcting
@@ -257,12 +259,13 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
         candidate_.base.position = 2.0 * state.base.position - previous_solution_.base.position;
         candidate_.base.rotation = state.base.rotation * (previous_solution_.base.rotation.transpose() * state.base.rotation);
         candidate_.joints = state.joints;
+        // The prediction first: under noise it fits worse more often than not (a stop, a turn, the noise of the
+        // last two solutions), and then the last solution's evaluation is already the one in the buffers.
         const double predicted_cost = evaluate(observed, candidate_);
+        cost = evaluate(observed, state);
         if (predicted_cost < cost) {
             std::swap(state, candidate_);
-            cost = predicted_cost;
-        } else {
-            evaluate(observed, state);  // the prediction fits worse (a stop, a turn): the last solution's residual
+            cost = evaluate(observed, state);
         }
     }
     double lambda = settings_.initial_damping;

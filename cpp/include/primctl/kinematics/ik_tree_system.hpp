@@ -40,6 +40,9 @@ public:
     void hold(const std::vector<int>& held, const Vector& free, Vector& x);
 
 private:
+    void up_step(Index k, Vector& x) const;  // unknown k's step of L^T y = x, from the leaves up
+    void down(Vector& x) const;              // L x = y, from the root down
+
     std::vector<int> depth_;
     std::vector<Index> row_start_;
     std::vector<int> ancestors_;
