@@ -10,6 +10,7 @@ With --calibrated the markers are those of a subject unlike the model (every mar
 set's place, thighs 7 % longer) and the IK runs on that subject as `primctl calibrate` fits it from the first
 10 s: the time per frame of a calibrated subject. --no-kdl leaves out KDL's (slow) reference; --profile runs the
 IK under `perf record` and prints where its time goes (perf report, functions above 1 %), KDL left out.
+PRIMCTL_BENCH_IK=path runs another bench_ik binary on the same data (an older build: before/after, same load).
 """
 
 from __future__ import annotations
