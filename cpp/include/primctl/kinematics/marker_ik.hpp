@@ -1,17 +1,21 @@
 #pragma once
 // Online inverse kinematics from 3-D marker positions: Levenberg-Marquardt on the stacked, weighted marker
-// residuals, with KDL Jacobians (TreeJntToJacSolver, moved to each marker with changeRefPoint). The floating
-// base turns by a rotation vector applied to its current rotation at every step, so no pose (lying, bending,
-// upside down) meets a gimbal lock; joints are kept inside their limits. Occluded markers (NaN) are left out of
-// the system. One solve() per frame, warm-started from the previous solution; nothing is allocated per frame.
-#include <Eigen/Cholesky>
-#include <kdl/jacobian.hpp>
-#include <kdl/jntarray.hpp>
-#include <kdl/treejnttojacsolver.hpp>
-#include <memory>
+// residuals. The floating base turns by a rotation vector applied to its current rotation at every step, so no
+// pose (lying, bending, upside down) meets a gimbal lock; joints are kept inside their limits. Occluded markers
+// (NaN) are left out of the system. One solve() per frame; nothing is allocated per frame.
+//
+// Where the time goes (docs/performance.md): a marker moves with the base and the joints of its own chain only
+// (about 10 of the 54 unknowns), so each marker's Jacobian is a dense 3 x (6 + chain) block, all blocks come from
+// one pass over the link frames forward kinematics already computed (axis x lever arm per joint), and the normal
+// equations J^T J are summed block by block instead of multiplying the mostly-zero 3M x (6 + n) matrix.
+// Warm start: a frame that follows the last solved one starts with the base where a constant velocity from the
+// last two solutions puts it, the joints as they were, when that fits the new markers better than the last
+// solution does.
+#include <vector>
 
 #include "primctl/common/settings_table.hpp"
 #include "primctl/kinematics/body_model.hpp"
+#include "primctl/kinematics/ik_tree_system.hpp"
 
 namespace primctl::kinematics {
 
@@ -80,32 +84,53 @@ public:
     const IkSettings& settings() const { return settings_; }
 
 private:
+    // The markers of one link and the unknowns that move them, in increasing order: the base's six, then the
+    // joints of the link's chain (a path in system_'s tree). Each marker's rows of the Jacobian are dense over
+    // these columns, zero elsewhere.
+    struct LinkBlock {
+        std::vector<int> columns;                                    // into 0 .. 6 + n - 1
+        std::vector<Index> markers;
+        std::vector<Eigen::Matrix<double, 3, Eigen::Dynamic>> rows;  // per marker: 3 x columns.size(), weighted
+    };
+
     double evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state);
+    // The blocks of the visible markers at `state` (fk_ holds its frames).
     void build_jacobian(const Configuration& state);
+    // normal_ = J^T J and gradient_ = J^T residual_ from the blocks.
+    void build_normal_equations();
+    double& normal_diagonal(Index unknown) { return normal_[system_.diagonal(unknown)]; }
+    // Whether this solve continues a stream: `state` is the last solution and `observed` a new frame.
+    bool follows_last_solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state) const;
+    void remember(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state, bool continued);
 
     const BodyModel& model_;
     IkSettings settings_;
     ForwardKinematics fk_;
-    KDL::TreeJntToJacSolver jacobian_solver_;
-    KDL::JntArray q_;
-    std::vector<int> jacobian_links_;      // distinct marker links
-    std::vector<int> marker_slot_;         // marker -> index into jacobian_links_
-    std::vector<KDL::Jacobian> link_jacobians_;
-    std::vector<std::vector<int>> ancestor_joints_;  // per distinct marker link: the joints that move it
+    std::vector<Eigen::Vector3d> joint_axes_;  // per link: its joint's axis in the parent link's frame
+    std::vector<char> prismatic_;              // per link
+    std::vector<int> joint_links_;             // per joint: the link it moves
+    Eigen::Matrix3Xd world_axes_;              // per joint, at the state of the last build_jacobian()
+    std::vector<LinkBlock> blocks_;            // per link that carries markers
+    // The unknowns' tree (the base's six in a chain, then every joint below the nearest joint above its link)
+    // and the factorization of the normal equations in it.
+    TreeSystem system_;
     std::vector<char> visible_;
-    Matrix jacobian_;                      // 3M x (6 + n)
+    Matrix jacobian_;                      // 3M x (6 + n), for jacobian() only
     Vector residual_;                      // 3M, weighted
     Vector weights_;                       // M, square roots of the marker weights
     Vector marker_errors_;                 // M, after solve()
-    Matrix normal_;
+    Vector normal_;                        // J^T J, in system_'s tree rows
     Vector gradient_, step_;
-    Eigen::LDLT<Matrix> solver_;
-    Matrix reduced_;                       // the system with joints held at their limits
-    Vector reduced_gradient_;
+    Vector free_step_;                     // the step before any joint is held at a limit
     std::vector<char> held_;
+    std::vector<int> held_unknowns_;       // the held joints' unknowns, in the order held
     Configuration candidate_;
     Vector pose_prior_;                    // joints, see set_pose_prior
     bool has_pose_prior_ = false;
+    // The warm start's history: the last two solutions of consecutive frames, and the last frame solved.
+    Configuration last_solution_, previous_solution_;
+    Eigen::Matrix3Xd last_observed_;
+    bool has_last_ = false, has_previous_ = false;
 };
 
 }  // namespace primctl::kinematics
