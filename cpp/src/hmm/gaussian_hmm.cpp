@@ -192,11 +192,12 @@ double posteriors(const GaussianHmm& model, const ConstSequence& sequence, Matri
     if (sequence.rows() == 0) return 0.0;
     const SparseTransitions sparse(model.transition);
     Workspace w;
-    const double total = forward(model, sparse, sequence, w);
+    emission_features(sequence, w.features);
+    const double total = forward(model, EmissionTerms(model), sparse, w.features, w);
     if (total == kNegativeInfinity) return total;
-    backward(model, sparse, sequence.rows(), w);
-    // gamma(t, k) = alpha(t, k) beta(t, k), normalised per frame (as fit() computes it)
-    out = w.alpha.cwiseProduct(w.beta);
+    backward(sparse, sequence.rows(), w);
+    // gamma(t, k) = alpha(k, t) beta(k, t), normalised per frame (as fit() computes it); out is T x K
+    out = w.alpha.cwiseProduct(w.beta).transpose();
     out.array().colwise() /= out.rowwise().sum().array();
     return total;
 }
