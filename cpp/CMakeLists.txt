@@ -46,6 +46,7 @@ add_library(primctl_core STATIC
   src/segmentation/online_viterbi.cpp
   src/segmentation/segmenter.cpp
   src/hmm/gaussian_hmm.cpp
+  src/hmm/exemplar_generation.cpp
   src/clustering/primitive_tree.cpp
   src/graph/primitive_graph.cpp
   src/engine/learner.cpp

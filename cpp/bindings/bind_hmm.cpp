@@ -1,10 +1,13 @@
 // Bindings of primctl/hmm: conversion only. Sequences cross as float64 (T, D) arrays.
+#include <optional>
+
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
 #include "primctl/common/error.hpp"
+#include "primctl/hmm/exemplar_generation.hpp"
 #include "primctl/hmm/gaussian_hmm.hpp"
 #include "settings_binding.hpp"
 
@@ -116,6 +119,50 @@ void bind_hmm(py::module_& m) {
         "hmm_generate", [](const GaussianHmm& model, const GenerationSettings& settings) { return generate(model, settings); },
         py::arg("model"), py::arg("settings") = GenerationSettings{},
         "Deterministic generation: (T, D) float64 low-pass-filtered state means.");
+    m.def(
+        "dtw_distance",
+        [](const SequenceArray& a, const SequenceArray& b) {
+            const ConstSequence x = view(a), y = view(b);
+            py::gil_scoped_release release;
+            return dtw_distance(x, y);
+        },
+        py::arg("a"), py::arg("b"),
+        "DTW distance of two float64 sequences (T1, D) and (T2, D): the mean Euclidean distance per aligned pair "
+        "of frames along the cheapest alignment (exemplar_generation.hpp).");
+    m.def(
+        "medoid_exemplar",
+        [](const std::vector<SequenceArray>& exemplars) {
+            const Sequences data(exemplars);
+            py::gil_scoped_release release;
+            return medoid_exemplar(data.views);
+        },
+        py::arg("exemplars"), "Index of the sequence (list of (T_i, D) float64) whose DTW distances to the others "
+                              "sum least.");
+    m.def(
+        "generate_from_exemplars",
+        [](const GaussianHmm& model, const std::vector<SequenceArray>& exemplars, int medoid,
+           std::optional<SequenceArray> carried, const GenerationSettings& settings) {
+            const Sequences data(exemplars);
+            std::optional<ConstSequence> carried_view;
+            if (carried) carried_view.emplace(view(*carried));
+            ExemplarGeneration g;
+            {
+                py::gil_scoped_release release;
+                g = generate_from_exemplars(model, data.views, medoid, carried_view ? &*carried_view : nullptr,
+                                            settings);
+            }
+            py::dict out;
+            out["frames"] = g.frames;
+            out["carried"] = g.carried;
+            out["states"] = py::array_t<int>(g.states.size(), g.states.data());
+            out["medoid"] = g.medoid;
+            return out;
+        },
+        py::arg("model"), py::arg("exemplars"), py::arg("medoid"), py::arg("carried") = py::none(),
+        py::arg("settings") = GenerationSettings{},
+        "The medoid exemplar (index into exemplars, (T_i, D) float64) time-warped to the exemplars' mean duration "
+        "of each state: dict frames (T, D), carried (T, E) (the optional (R, E) values that go with the medoid, "
+        "warped alike), states int32 (T,), medoid.");
     m.def(
         "hmm_sample",
         [](const GaussianHmm& model, int length, std::uint64_t seed) {

@@ -317,6 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_marker_options(start, "replay a joint-angle file as markers")
     start.add_argument("--quiet", action="store_true", help="only the closing summary")
     start.add_argument("--no-view", action="store_true", help="do not serve the live view")
+    # (8766: the live view has 8765, Foxglove's usual port)
+    start.add_argument("--foxglove", type=port_number, nargs="?", const=8766, metavar="PORT",
+                       help="also serve the session to Foxglove on ws://127.0.0.1:PORT (default port: %(const)s)")
     start.add_argument("--view-port", type=port_number, default=8765,
                        help="port of the live view on 127.0.0.1 (default 8765; a free one if it is taken)")
     start.add_argument("--linger", action="store_true",
@@ -336,10 +339,11 @@ def build_parser() -> argparse.ArgumentParser:
     replay_cmd.add_argument("--config", help="TOML configuration ([input].angle_scale)")
     _add_marker_options(replay_cmd, "publish a joint-angle file as markers")
 
-    record = sub.add_parser("record", help="record every LCM channel to MCAP (raw payloads + JSON for Foxglove)")
+    record = sub.add_parser("record", help="record every LCM channel to MCAP (raw LCM + Foxglove's schemas)")
     record.add_argument("-o", "--output", required=True, help="MCAP file")
     record.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     record.add_argument("--duration", type=float, help="seconds (default: until Ctrl-C)")
+    record.add_argument("--model", help="URDF the joint frames are posed on (default: the bundled CMU 86 body)")
 
     spy = sub.add_parser("spy", help="lcm-spy with primctl's message types, so every channel decodes")
     spy.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)

@@ -11,6 +11,7 @@ add_executable(primctl_tests
   segmentation/test_online_viterbi.cpp
   segmentation/test_segmenter.cpp
   hmm/test_gaussian_hmm.cpp
+  hmm/test_exemplar_generation.cpp
   clustering/test_primitive_tree.cpp
   graph/test_primitive_graph.cpp
   engine/test_learner.cpp

@@ -12,6 +12,8 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
+import primctl_msgs
+
 from primctl.live.netns import in_namespace
 
 HELPER = Path(__file__).parent / "helpers" / "record_signal.py"
@@ -44,11 +46,11 @@ def test_record_ends_on_a_signal_with_every_message_in_a_complete_mcap(tmp_path,
     assert run["exit"] == 0, run["stderr"]
     assert "Traceback" not in run["stderr"] and "Error" not in run["stderr"], run["stderr"]
     assert f"wrote {output}: 400 messages on 2 channels" in run["stderr"], run["stderr"]
-    # Raw LCM on both channels, JSON beside primctl's own type only; every message read back.
-    assert summary_counts(output) == {"PRIMCTL_COMMAND": 200, "SOMEONE_ELSES": 200, "PRIMCTL_COMMAND/json": 200}
+    # Each channel once, raw LCM (commands get no Foxglove channel), and the body's URDF; every message read back.
+    assert summary_counts(output) == {"PRIMCTL_COMMAND": 200, "SOMEONE_ELSES": 200, "/robot_description": 1}
     with open(output, "rb") as handle:
-        sessions = [json.loads(message.data)["session"]
-                    for _, channel, message in make_reader(handle).iter_messages(topics=["PRIMCTL_COMMAND/json"])]
+        sessions = [primctl_msgs.command_t.decode(message.data).session
+                    for _, channel, message in make_reader(handle).iter_messages(topics=["PRIMCTL_COMMAND"])]
     assert sessions == list(range(1, 201))
     assert [p.name for p in tmp_path.iterdir()] == ["take.mcap"]  # no temporary file left
 
@@ -59,4 +61,4 @@ def test_record_on_an_idle_bus_writes_a_valid_mcap_without_messages(tmp_path, si
     run = record_until_signal(output, signal_name, 0)
     assert run["exit"] == 0, run["stderr"]
     assert f"wrote {output}: 0 messages on 0 channels" in run["stderr"], run["stderr"]
-    assert summary_counts(output) == {}
+    assert summary_counts(output) == {"/robot_description": 1}  # (the body the file's transforms would be of)

@@ -370,17 +370,22 @@ RowMatrix generate(const GaussianHmm& model, const GenerationSettings& settings)
     const Index T = static_cast<Index>(path.size());
     RowMatrix raw(T, model.dimension());
     for (Index t = 0; t < T; ++t) raw.row(t) = model.means.row(path[static_cast<size_t>(t)]);
+    return low_pass(raw, settings.smoothing);
+}
+
+RowMatrix low_pass(const RowMatrix& raw, double smoothing) {
+    const Index T = raw.rows();
     // Below a hundredth of a frame the Gaussian is a single sample to double precision (exp(-0.5 / 0.01^2) is 0),
     // and a width that small squares to 0 (1e-200: the kernel became 0 / 0, every generated value NaN).
     constexpr double kNoSmoothingBelow = 0.01;
-    if (settings.smoothing < kNoSmoothingBelow || T < 2) return raw;
+    if (smoothing < kNoSmoothingBelow || T < 2) return raw;
     // Zero-phase Gaussian low-pass; the kernel is renormalised at the ends so the endpoints do not sag.
     // Three standard deviations, but never wider than the sequence: beyond it the kernel meets no frame (and a
     // radius from a huge smoothing would overflow int; 1e9 made the kernel's size negative and segfaulted).
-    const int radius = static_cast<int>(std::min<double>(std::ceil(3.0 * settings.smoothing), double(T - 1)));
+    const int radius = static_cast<int>(std::min<double>(std::ceil(3.0 * smoothing), double(T - 1)));
     Vector kernel(2 * radius + 1);
-    for (int i = -radius; i <= radius; ++i) kernel[i + radius] = std::exp(-0.5 * i * i / (settings.smoothing * settings.smoothing));
-    RowMatrix smooth = RowMatrix::Zero(T, model.dimension());
+    for (int i = -radius; i <= radius; ++i) kernel[i + radius] = std::exp(-0.5 * i * i / (smoothing * smoothing));
+    RowMatrix smooth = RowMatrix::Zero(T, raw.cols());
     for (Index t = 0; t < T; ++t) {
         double weight = 0.0;
         for (int i = -radius; i <= radius; ++i) {

@@ -14,6 +14,7 @@ from primctl.commands.common import progress, stop_on_signals
 from primctl.commands.errors import LiveError
 from primctl.commands.inputs import marker_options
 from primctl.config import load_config
+from primctl.kinematics.body import default_body, load_body
 from primctl.live.engine_config import lcm_types_jar
 from primctl.live.recorder import McapRecorder
 from primctl.live.replay import replay, replay_log
@@ -56,7 +57,8 @@ def cmd_record(args) -> int:
     # hidden temporary file.
     failure = None
     with atomic_output(args.output, None) as temporary:
-        recorder = McapRecorder(bus, temporary)
+        body = load_body(args.model) if getattr(args, "model", None) else default_body()
+        recorder = McapRecorder(bus, temporary, body)
         progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
         started = time.monotonic()
         try:

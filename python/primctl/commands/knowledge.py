@@ -46,6 +46,8 @@ def _write_motion(kb_path, motion, output: str) -> str:
 def cmd_generate(args) -> int:
     refuse_overwriting_inputs([("--kb", args.kb)], [("-o", args.output)])
     motion = generate_primitive(args.kb, args.primitive, smoothing=args.smoothing)
+    if motion.note:
+        progress(motion.note)
     what = _write_motion(args.kb, motion, args.output)
     progress(f"wrote {args.output}: primitive {args.primitive}, {len(motion.frames)} frames "
              f"({len(motion.frames) / motion.rate:.2f} s at {motion.rate:g} Hz), {what}")

@@ -18,6 +18,7 @@ from primctl.commands.inputs import marker_options
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
 from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
+from primctl.live.foxglove_bridge import FoxgloveServer
 from primctl.live.netns import in_namespace
 from primctl.sources import MarkerOptions, Recording, open_source
 from primctl.view.live import LiveView, listening_socket, open_in_browser
@@ -61,6 +62,8 @@ def cmd_start(args) -> int:
                                ("--label-map", args.label_map), ("--joints-like", args.joints_like)],
                               [("--kb", args.kb)])
     if args.isolated:
+        if args.foxglove is not None:  # (its server would listen inside the namespace, out of Foxglove's reach)
+            raise CommandError("--foxglove serves on this machine's bus: not with --isolated")
         return _start_isolated(args)
     config = load_config(args.config)
     markers = marker_options(args)
@@ -91,6 +94,10 @@ def cmd_start(args) -> int:
         if args.view_fd is None:  # with a socket handed over, the command that made it told the address
             opened = open_in_browser(view.url)
             print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
+    server = None
+    if args.foxglove is not None:
+        server = FoxgloveServer(args.url, body or default_body(), args.foxglove, args.prefix)
+        print(f"foxglove: {server.url} (127.0.0.1 only)", flush=True)
     try:
         summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
                               prefix=args.prefix, console=console, stop=stop, rate=args.rate,
@@ -102,6 +109,8 @@ def cmd_start(args) -> int:
             while not stop():
                 time.sleep(0.2)
     finally:
+        if server is not None:
+            server.close()
         if view is not None:
             rates = view.rates()
             view.close()

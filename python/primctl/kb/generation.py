@@ -1,17 +1,30 @@
-"""Motion and primitive sequences from a knowledge base: deterministic generation from a primitive's HMM,
-most likely paths and random walks over the primitive graph."""
+"""Motion and primitive sequences from a knowledge base: deterministic generation of a primitive (its medoid
+exemplar time-warped to its HMM's mean state durations, with the root motion of the segment it came from; or
+the HMM's state means), most likely paths and random walks over the primitive graph. docs/generation.md."""
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
+import os
 
 import numpy as np
 
 from primctl import _core
+from primctl.data import CMU
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kinematics.robots import load_robot
+from primctl.mocap import MocapFormatError, read_asf, read_motion
+from primctl.mocap.asf import ROOT
 from primctl.outputs import atomic_output
+
+# How a primitive is generated: "exemplars" (generate_from_exemplars in the core: the medoid exemplar warped to
+# the mean state durations, root motion included) or "state-means" (hmm_generate: the HMM's state means, the
+# baseline the benchmark measures against).
+METHODS = ("exemplars", "state-means")
+# The root's translation channels: not angles, so not scaled by the knowledge base's angle scale.
+ROOT_TRANSLATION = ("root.tx", "root.ty", "root.tz")
 
 
 # The low-pass width (frames) generation accepts, as the core defines it (hmm::generation_setting_ranges): the
@@ -34,9 +47,17 @@ def check_smoothing(smoothing: float) -> float:
 @dataclasses.dataclass
 class GeneratedMotion:
     primitive: int
-    channels: list[str]   # "<joint>.<dof>"
+    channels: list[str]   # "<joint>.<dof>"; root motion (when included) as root.tx, ..., root.rz at the end
     rate: float           # Hz
-    frames: np.ndarray    # (T, channels), in the recording's units (degrees for AMC)
+    frames: np.ndarray    # (T, channels), in the recording's units (degrees for AMC, its length unit for root.t*)
+    method: str = "exemplars"
+    note: str = ""        # what was left out and why (no root motion: its source is not readable), or ""
+
+    def angles(self, angle_scale: float) -> np.ndarray:
+        """The frames with every angle times angle_scale (the knowledge base's: degrees to radians) and the root's
+        translation as it is."""
+        scales = np.array([1.0 if name in ROOT_TRANSLATION else angle_scale for name in self.channels])
+        return self.frames * scales
 
 
 def _restored(path):
@@ -51,9 +72,12 @@ def _restored(path):
         raise
 
 
-def generate_primitive(path, primitive: int, smoothing: float | None = None) -> GeneratedMotion:
+def generate_primitive(path, primitive: int, smoothing: float | None = None,
+                       method: str = "exemplars") -> GeneratedMotion:
     if smoothing is not None:
         smoothing = check_smoothing(smoothing)
+    if method not in METHODS:
+        raise ValueError(f"generation method must be one of {', '.join(METHODS)}, got {method!r}")
     kb, restored = _restored(path)
     try:
         nodes = restored.tree.nodes
@@ -62,12 +86,73 @@ def generate_primitive(path, primitive: int, smoothing: float | None = None) -> 
         settings = _core.GenerationSettings()
         if smoothing is not None:
             settings.smoothing = smoothing
-        frames = np.asarray(_core.hmm_generate(restored.tree.node(primitive).model, settings))
+        node = restored.tree.node(primitive)
+        members = list(node.members)
+        if smoothing is None and method == "exemplars" and members:
+            settings.smoothing = 0.0  # a recorded motion, resampled: low-passed only when asked
         scale = float(kb.meta("angle_scale", 1.0))
-        return GeneratedMotion(primitive=primitive, channels=list(kb.meta("channels") or []),
-                               rate=float(kb.meta("processing_rate", 30.0)), frames=frames / scale)
+        channels = list(kb.meta("channels") or [])
+        rate = float(kb.meta("processing_rate", 30.0))
+        if method == "state-means" or not members:
+            frames = np.asarray(_core.hmm_generate(node.model, settings))
+            return GeneratedMotion(primitive=primitive, channels=channels, rate=rate, frames=frames / scale,
+                                   method="state-means", note="" if members else "no exemplar kept: state means")
+        exemplars = [np.asarray(e.data) for e in members]
+        medoid = _core.medoid_exemplar(exemplars)
+        root_channels, root, note = ([], None, "") if kb.meta("robot") is not None else \
+            _root_motion(kb, members[medoid].segment)
+        generated = _core.generate_from_exemplars(node.model, exemplars, medoid, carried=root, settings=settings)
+        frames = np.asarray(generated["frames"]) / scale
+        if root is not None:
+            frames = np.concatenate([frames, np.asarray(generated["carried"])], axis=1)
+        return GeneratedMotion(primitive=primitive, channels=channels + root_channels, rate=rate, frames=frames,
+                               method="exemplars", note=note)
     finally:
         kb.close()
+
+
+def _root_motion(kb, segment: int) -> tuple[list[str], np.ndarray | None, str]:
+    """The root channels (root.tx, ..., in the recording's units) over a learned segment, read from its source
+    recording, the horizontal translation from where the segment starts; ([], None, why) where that recording
+    is not a joint-angle file that can be read now (moved, markers, a live stream)."""
+    row = next((r for r in kb.segment_rows() if r["number"] == segment), None)
+    if row is None:
+        return [], None, f"no root motion: segment {segment} is not in the knowledge base's segments"
+    source = row["source"]
+    if not os.path.isfile(source) or source.lower().endswith(".c3d"):
+        return [], None, f"no root motion: {source} (the source of segment {segment}) is not a joint-angle file here"
+    try:
+        names, channels = _root_channels(source, os.stat(source).st_mtime_ns)
+    except (OSError, MocapFormatError) as error:
+        return [], None, f"no root motion: {source} cannot be read ({error})"
+    if not set(ROOT_TRANSLATION) <= set(names):
+        return [], None, f"no root motion: the root of {source} has channels {names}, not root.tx, .ty, .tz"
+    start, end = int(row["start"]), min(int(row["end"]), len(channels))
+    if end <= start:
+        return [], None, f"no root motion: segment {segment} [{start}, {end}) is not within {source}"
+    root = channels[start:end].copy()
+    for axis in ("root.tx", "root.tz"):  # (y is up: the height stays)
+        root[:, names.index(axis)] -= root[0, names.index(axis)]
+    return names, root, ""
+
+
+@functools.lru_cache(maxsize=8)
+def _root_channels(source: str, modified_ns: int) -> tuple[list[str], np.ndarray]:
+    """The names and values (frames, channels) of a recording's root channels; cached by the file's modification
+    time, as the live view generates one primitive after another from the same few recordings."""
+    motion = read_motion(source)
+    first = 0
+    for joint, width in zip(motion.joints, motion.joint_widths):
+        if joint == motion.root_joint:
+            break
+        first += width
+    else:
+        return [], np.zeros((len(motion), 0))
+    names = list(motion.channel_names[first:first + width])
+    if all(name.rsplit(".", 1)[-1].isdigit() for name in names):
+        # An AMC file read without its skeleton numbers its channels: the root's are named as the CMU skeleton's.
+        names = [f"root.{dof.lower()}" for dof in read_asf(CMU / "86.asf").dof_names(ROOT)][:width]
+    return names, motion.frames[:, first:first + width]
 
 
 def robot_of(path):
@@ -107,7 +192,21 @@ def sequence_motion(path, sequence: list[int], smoothing: float | None = None) -
     """The primitives of a sequence generated one after the other (each deterministic, as generate_primitive),
     as one motion."""
     parts = [generate_primitive(path, node, smoothing=smoothing) for node in sequence]
-    return dataclasses.replace(parts[0], primitive=sequence[0], frames=np.concatenate([p.frames for p in parts]))
+    channels = parts[0].channels
+    if any(p.channels != channels for p in parts):  # root motion for some only: the joints alone, for all
+        channels = [c for c in channels if not c.startswith("root.")]
+        parts = [dataclasses.replace(p, channels=channels, frames=p.frames[:, :len(channels)]) for p in parts]
+    # Each primitive's root starts where it stood: carried on from where the one before ended.
+    frames, offset = [], np.zeros(len(channels))
+    horizontal = [channels.index(c) for c in ("root.tx", "root.tz") if c in channels]
+    for part in parts:
+        moved = part.frames.copy()
+        moved[:, horizontal] += offset[horizontal]
+        frames.append(moved)
+        offset[horizontal] = moved[-1, horizontal]
+    notes = "; ".join(dict.fromkeys(p.note for p in parts if p.note))
+    return dataclasses.replace(parts[0], primitive=sequence[0], channels=channels, frames=np.concatenate(frames),
+                               note=notes)
 
 
 def format_sequence(path, sequence: list[int]) -> str:

@@ -20,7 +20,7 @@ from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import SegmentRecord, learner_settings
 from primctl.live import names
 from primctl.live.engine_process import EngineError, EngineProcess
-from primctl.live.notices import next_text, recognizing_text
+from primctl.live.notices import new_primitive_text, new_transition_text, next_text, recognized_text, recognizing_text
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
 from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
 from primctl.sources import LogSource
@@ -328,10 +328,10 @@ class Session:
             self.summary.formed.append(m.node)
             if self.persistence is not None:
                 self.persistence.formed(m)
-            self.console.say(f"*** new primitive {m.node} (under {m.parent}, from {m.num_members} segments)")
+            self.console.say(f"*** {new_primitive_text(m)}")
         else:
             self.summary.recognized.append(m.node)
-            self.console.say(f"*** recognized primitive {m.node} (distance {m.distance:.1f})")
+            self.console.say(f"*** {recognized_text(m)}")
 
     def on_recognition(self, m) -> None:
         # The engine tells a primitive when it first holds during a segment and when it changes, not every frame.
@@ -346,7 +346,7 @@ class Session:
     def on_transition(self, m) -> None:
         self.summary.transitions.append((m.from_node, m.to_node, m.count))
         if m.count == 1:
-            self.console.say(f"*** new transition {m.from_node} -> {m.to_node}")
+            self.console.say(f"*** {new_transition_text(m)}")
 
     def on_status(self, m) -> None:
         now = time.monotonic()

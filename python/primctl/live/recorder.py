@@ -1,110 +1,51 @@
-"""Recording the bus to MCAP (`primctl record`), decoding what it can; primctl.sources.logs reads the
+"""Recording the bus to MCAP (`primctl record`) for Foxglove and for primctl; primctl.sources.logs reads the
 recordings back.
 
-MCAP layout: every LCM channel is stored twice, as its raw LCM payload (channel `<name>`, message encoding
-`lcm`, no schema: what a replay publishes again, byte for byte) and, for primctl's own types, as JSON with a
-jsonschema (channel `<name>/json`), which Foxglove and other MCAP tools can show. Log times are the receive
-times in nanoseconds.
+The layout (docs/live.md, "MCAP and Foxglove"), written by foxglove-sdk through live/foxglove_bridge.py:
+- every LCM channel once, raw (message encoding `lcm`, schema `primctl_msgs.<type>` with the type's .lcm
+  definition): what a replay publishes again byte for byte and what `learn`/`start --source x.mcap` read;
+- /tf (foxglove.FrameTransforms: every link of the body, from the joint frames through the core's forward
+  kinematics), /robot_description (the URDF, std_msgs/String layout), /markers (foxglove.SceneUpdate spheres),
+  /events (foxglove.Log: the console's notices), /primctl/<event> (JSON, enums as strings);
+- the URDF also as the attachment robot.urdf and in the metadata record "robot_description".
+One clock: log times, publish times and the Foxglove messages' timestamps are the receive time in nanoseconds
+since the Unix epoch.
 """
 
 from __future__ import annotations
 
-import base64
-import json
-import threading
-import time
+import foxglove
 
-from mcap.writer import Writer
+from primctl.live.foxglove_bridge import FoxgloveBridge
+from primctl.live.names import DEFAULT_PREFIX
 
-import primctl_msgs
-
-_JSON_TYPES = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "int64_t": "integer",
-               "float": "number", "double": "number", "boolean": "boolean", "string": "string"}
-
-
-def decoded_or_none(kind, data: bytes):
-    """The message, or None for a damaged one (LCM's generated decoders raise ValueError, struct.error, ...)."""
-    try:
-        return kind.decode(data)
-    except Exception:  # noqa: BLE001 - whatever damaged bytes make the generated decoder raise
-        return None
-
-
-def message_types() -> dict[bytes, type]:
-    """primctl's LCM types by their packed fingerprint (the first 8 bytes of every encoded message)."""
-    types = {}
-    for name in dir(primctl_msgs):
-        cls = getattr(primctl_msgs, name)
-        if isinstance(cls, type) and hasattr(cls, "_get_packed_fingerprint"):
-            types[cls._get_packed_fingerprint()] = cls
-    return types
-
-
-def json_schema(cls) -> dict:
-    properties = {}
-    for field, kind, dims in zip(cls.__slots__, cls.__typenames__, cls.__dimensions__):
-        if kind == "byte":  # opaque blobs (the engine's state) are shown as base64
-            properties[field] = {"type": "string", "contentEncoding": "base64"}
-            continue
-        item = {"type": _JSON_TYPES.get(kind, "object")}
-        for _ in dims or []:
-            item = {"type": "array", "items": item}
-        properties[field] = item
-    return {"title": f"primctl_msgs.{cls.__name__}", "type": "object", "properties": properties}
-
-
-def to_json(message) -> dict:
-    out = {}
-    for field in message.__slots__:
-        value = getattr(message, field)
-        if isinstance(value, (bytes, bytearray)):
-            value = base64.b64encode(bytes(value)).decode("ascii")
-        out[field] = value
-    return out
+URDF_ATTACHMENT = "robot.urdf"
+URDF_METADATA = "robot_description"
 
 
 class McapRecorder:
-    """Subscribes to every channel of a bus and writes what arrives to an MCAP file until stopped."""
+    """Subscribes to every channel of a bus and writes what arrives to an MCAP file until closed; the body
+    (kinematics.body.Body) is the model the joint frames are posed on."""
 
-    def __init__(self, bus, path):
-        self.bus, self.path = bus, path
-        self.handle = open(path, "wb")
-        self.writer = Writer(self.handle)
-        self.writer.start(profile="", library="primctl")
-        self.types = message_types()
-        self.raw_channels: dict[str, int] = {}
-        self.json_channels: dict[tuple[str, bytes], int] = {}
-        self.schemas: dict[bytes, int] = {}
-        self.count = 0
-        self.lock = threading.Lock()
-        self.subscription = bus.subscribe(".*", self._on_message)
+    def __init__(self, bus, path, body, prefix: str = DEFAULT_PREFIX):
+        self.context = foxglove.Context()
+        self.writer = foxglove.open_mcap(str(path), allow_overwrite=True, context=self.context,
+                                         writer_options=foxglove.mcap.MCAPWriteOptions(profile=""))
+        self.bridge = FoxgloveBridge(bus, self.context, body, prefix)
+        started = self.bridge.started_ns
+        self.writer.attach(log_time=started, create_time=started, name=URDF_ATTACHMENT,
+                           media_type="application/xml", data=body.urdf.encode())
+        self.writer.write_metadata(URDF_METADATA, {"urdf": body.urdf, "source": body.source})
 
-    def _on_message(self, channel: str, data: bytes) -> None:
-        now = time.time_ns()
-        with self.lock:
-            if channel not in self.raw_channels:
-                self.raw_channels[channel] = self.writer.register_channel(topic=channel, message_encoding="lcm",
-                                                                          schema_id=0)
-            self.writer.add_message(channel_id=self.raw_channels[channel], log_time=now, data=data, publish_time=now)
-            cls = self.types.get(bytes(data[:8]))
-            if cls is not None:
-                decoded = decoded_or_none(cls, data)
-                if decoded is not None:
-                    fingerprint = bytes(data[:8])
-                    if fingerprint not in self.schemas:
-                        self.schemas[fingerprint] = self.writer.register_schema(
-                            name=f"primctl_msgs.{cls.__name__}", encoding="jsonschema",
-                            data=json.dumps(json_schema(cls)).encode())
-                    key = (channel, fingerprint)
-                    if key not in self.json_channels:
-                        self.json_channels[key] = self.writer.register_channel(
-                            topic=f"{channel}/json", message_encoding="json", schema_id=self.schemas[fingerprint])
-                    self.writer.add_message(channel_id=self.json_channels[key], log_time=now,
-                                            data=json.dumps(to_json(decoded)).encode(), publish_time=now)
-            self.count += 1
+    @property
+    def count(self) -> int:
+        return self.bridge.count
+
+    @property
+    def raw_channels(self) -> dict:
+        return self.bridge.raw
 
     def close(self) -> None:
-        self.bus.unsubscribe(self.subscription)
-        with self.lock:
-            self.writer.finish()
-            self.handle.close()
+        self.bridge.close()
+        with self.bridge.lock:
+            self.writer.close()

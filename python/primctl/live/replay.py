@@ -12,7 +12,7 @@ import numpy as np
 
 import primctl_msgs
 from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
-from primctl.live.recorder import decoded_or_none
+from primctl.live.lcm_messages import decoded_or_none
 from primctl.sources.logs import log_events
 
 PACE_SECONDS = 0.001  # between frames when speed is 0

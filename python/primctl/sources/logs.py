@@ -13,7 +13,7 @@ from mcap.reader import SeekingReader
 import primctl_msgs
 from primctl.config import STREAM_RATES
 from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
-from primctl.live.recorder import decoded_or_none
+from primctl.live.lcm_messages import decoded_or_none
 from primctl.mocap import MocapFormatError
 
 # The names a recording of the bus is opened by (anything else is a motion capture file).

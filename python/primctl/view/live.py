@@ -25,7 +25,7 @@ from importlib import resources
 import numpy as np
 
 import primctl_msgs
-from primctl.live.notices import next_text, recognizing_text
+from primctl.live.notices import new_primitive_text, new_transition_text, next_text, recognized_text, recognizing_text
 from primctl.view import graphs
 from primctl.view.poses import JointFramePoser, model_poses
 from primctl.view.show import animate
@@ -150,14 +150,13 @@ class LiveView:
             parent = self.learned.nodes.get(m.parent)
             if parent is not None and m.node not in parent.children:
                 parent.children.append(m.node)
-        self._notice("new-primitive", f"new primitive {m.node} (under {m.parent}, from {m.num_members} segments)",
-                     m.node)
+        self._notice("new-primitive", new_primitive_text(m), m.node)
         self._dirty.set()
 
     def recognized(self, m) -> None:
         with self.lock:
             self.learned.recognized, self.learned.formed = m.node, set()
-        self._notice("recognized", f"recognized primitive {m.node} (distance {m.distance:.1f})", m.node)
+        self._notice("recognized", recognized_text(m), m.node)
         self._dirty.set()
 
     def transition(self, m) -> None:
@@ -165,7 +164,7 @@ class LiveView:
             self.learned.edges[(m.from_node, m.to_node)] = m.count
             self.learned.transition = (m.from_node, m.to_node)
         if m.count == 1:
-            self._notice("new-transition", f"new transition {m.from_node} -> {m.to_node}", m.to_node)
+            self._notice("new-transition", new_transition_text(m), m.to_node)
         self._dirty.set()
 
     def configure(self, channels, rate: float) -> None:

@@ -9,10 +9,11 @@ import os
 import numpy as np
 
 from primctl import _core, data
-from primctl.kb.generation import generate_primitive
+from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive
 from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.body import Body, Configurations, channel_configurations, default_body, forward, \
     motion_configurations
+from primctl.kinematics.asf_urdf import metres_per_unit
 from primctl.mocap import read_asf
 from primctl.sources import MarkerOptions, Recording
 
@@ -120,7 +121,7 @@ def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
         scale = float(kb.meta("angle_scale", 1.0))
     finally:
         kb.close()
-    return motion_poses(motion.channels, motion.frames * scale, motion.rate, f"primitive {primitive}", body,
+    return motion_poses(motion.channels, motion.angles(scale), motion.rate, f"primitive {primitive}", body,
                         where=str(kb_path))
 
 
@@ -136,7 +137,12 @@ def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: B
     if not any(n.replace(".", "_", 1) in body.joint_names for n in channels):
         raise ValueError(f"{where}: its channels ({', '.join(list(channels)[:4])}, ...) are not joints of the body "
                          f"model {body.source}")
-    c = on_floor(channel_configurations(list(channels), radians, body, default_skeleton()), body)
+    channels = list(channels)
+    skeleton = default_skeleton()
+    translation = None  # the root's translation channels (generated root motion) in the skeleton's length unit
+    if all(name in channels for name in ROOT_TRANSLATION):
+        translation = radians[:, [channels.index(name) for name in ROOT_TRANSLATION]] * metres_per_unit(skeleton)
+    c = on_floor(channel_configurations(channels, radians, body, skeleton, translation), body)
     frames, _ = forward(body, c)
     return Poses(frames, None, rate, label)
 

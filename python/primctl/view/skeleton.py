@@ -387,12 +387,20 @@ def jpeg_bytes(image: np.ndarray, quality: int = 85) -> bytes:
     return out.getvalue()
 
 
+def gif_durations(count: int, rate: float) -> list[int]:
+    """Milliseconds each of `count` frames at `rate` per second is shown in a GIF. A GIF's delays are whole
+    hundredths of a second: each frame ends at the hundredth nearest its true end, so the rounding does not add
+    up (at 30 Hz a delay of 33 ms became 3/100 s for every frame: the motion ran 10 % fast)."""
+    ends = np.round(np.arange(1, count + 1) * 100.0 / rate).astype(int)
+    return [int(10 * d) for d in np.diff(ends, prepend=0)]
+
+
 def gif_bytes(frames: list, rate: float) -> bytes:
     """An animated GIF playing the frames at `rate` per second, looping."""
     out = io.BytesIO()
     pictures = [Image.fromarray(f) for f in frames]
-    pictures[0].save(out, format="GIF", save_all=True, append_images=pictures[1:], duration=int(round(1000 / rate)),
-                     loop=0)
+    pictures[0].save(out, format="GIF", save_all=True, append_images=pictures[1:],
+                     duration=gif_durations(len(pictures), rate), loop=0)
     return out.getvalue()
 
 

@@ -129,6 +129,10 @@ inline const std::vector<SettingRange>& generation_setting_ranges() { return set
 // would return to a visited state; output the state means, low-pass filtered.
 RowMatrix generate(const GaussianHmm& model, const GenerationSettings& settings = {});
 
+// The zero-phase Gaussian low-pass of generate(): standard deviation `smoothing` frames, the kernel renormalised
+// at the ends so that the endpoints do not sag; below 0.01 frame, the frames as they are.
+RowMatrix low_pass(const RowMatrix& frames, double smoothing);
+
 // A random draw of `length` frames; `states` (if given) receives the state sequence.
 RowMatrix sample(const GaussianHmm& model, int length, std::uint64_t seed, std::vector<int>* states = nullptr);
 

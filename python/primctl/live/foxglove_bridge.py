@@ -1,0 +1,288 @@
+"""The bus as Foxglove sees it: primctl's LCM messages turned into Foxglove's well-known schemas and logged on a
+foxglove-sdk Context, to which an MCAP file (live/recorder.py) or a Foxglove WebSocket server (`primctl start
+--foxglove`) is attached. docs/live.md, "MCAP and Foxglove", has the layout.
+
+One clock: every message is logged at its receive time (nanoseconds since the Unix epoch, from a monotonic clock
+anchored to the wall clock once, so it never goes back), and the timestamps inside the Foxglove messages are that
+same time. The messages' own `utime` fields (capture times for frames, send times for events) stay as they were
+sent in the raw LCM channels.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import foxglove
+import lcm
+import numpy as np
+from foxglove import Schema
+from foxglove.channels import FrameTransformsChannel, LogChannel, SceneUpdateChannel
+from foxglove.messages import (Color, FrameTransform, FrameTransforms, Log, LogLevel, Pose, Quaternion, SceneEntity,
+                               SceneUpdate, SpherePrimitive, Timestamp, Vector3)
+
+import primctl_msgs
+from primctl.live import names
+from primctl.live.lcm_messages import decoded_or_none, message_types
+from primctl.live.notices import new_primitive_text, new_transition_text, recognized_text, recognizing_text
+from primctl.view.poses import JointFramePoser
+
+# Topics of the Foxglove channels (the raw LCM channels keep their LCM names).
+TRANSFORMS = "/tf"                       # foxglove.FrameTransforms: every link of the body, each frame
+ROBOT_DESCRIPTION = "/robot_description"  # the URDF, once (std_msgs/String layout: {"data": urdf})
+MARKERS = "/markers"                     # foxglove.SceneUpdate: a sphere per seen marker
+EVENTS = "/events"                       # foxglove.Log: new primitive, recognized, new transition, ...
+JSON_PREFIX = "/primctl/"                # + status, segment, primitive, ...: the events' fields, enums as strings
+
+# The model's frame ("body": y up, as the CMU skeleton and its URDF) under Foxglove's z-up "world".
+WORLD, BODY = "world", "body"
+_Y_UP_TO_Z_UP = Quaternion(x=float(np.sqrt(0.5)), y=0.0, z=0.0, w=float(np.sqrt(0.5)))
+
+MARKER_DIAMETER = 0.03  # metres
+_MARKER_COLOR = Color(r=1.0, g=0.55, b=0.1, a=1.0)
+
+_JSON_TYPES = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "int64_t": "integer",
+               "float": "number", "double": "number", "boolean": "boolean", "string": "string"}
+# Integer codes shown as their names (primitive_event_t's constants).
+_ENUMS = {("primitive_event_t", "kind"): {primctl_msgs.primitive_event_t.FORMED: "formed",
+                                          primctl_msgs.primitive_event_t.RECOGNIZED: "recognized"}}
+# The event and status types that also get a JSON channel (plottable in Foxglove); frames, markers and state
+# snapshots do not: the transforms and the scene show them, and the state is an opaque blob.
+_JSON_KINDS = {names.STATUS: primctl_msgs.engine_status_t, names.SEGMENT: primctl_msgs.segment_event_t,
+               names.PRIMITIVE: primctl_msgs.primitive_event_t, names.TRANSITION: primctl_msgs.transition_event_t,
+               names.RECOGNITION: primctl_msgs.recognition_event_t, names.PREDICTION: primctl_msgs.prediction_event_t}
+
+
+def lcm_definition(cls) -> str:
+    """The LCM type as an .lcm struct (its fields; the constants are left out): what lcm-gen makes a decoder of."""
+    lines = [f"package primctl_msgs;", f"struct {cls.__name__}", "{"]
+    for field, kind, dims in zip(cls.__slots__, cls.__typenames__, cls.__dimensions__):
+        lines.append(f"    {kind} {field}" + "".join(f"[{d}]" for d in dims or []) + ";")
+    return "\n".join(lines + ["}", ""])
+
+
+def lcm_schema(cls) -> Schema:
+    """The schema of a raw LCM channel: name primctl_msgs.<type>, encoding `lcm` (MCAP's registry has no LCM
+    entry; the name LCM goes by), data the .lcm definition."""
+    return Schema(name=f"primctl_msgs.{cls.__name__}", encoding="lcm", data=lcm_definition(cls).encode())
+
+
+def json_schema(cls) -> dict:
+    properties = {"timestamp": {"type": "object", "properties": {"sec": {"type": "integer"},
+                                                                 "nsec": {"type": "integer"}}}}
+    for field, kind, dims in zip(cls.__slots__, cls.__typenames__, cls.__dimensions__):
+        if field == "utime":
+            continue
+        enum = _ENUMS.get((cls.__name__, field))
+        item = {"type": "string", "enum": sorted(enum.values())} if enum else {"type": _JSON_TYPES.get(kind, "object")}
+        for _ in dims or []:
+            item = {"type": "array", "items": item}
+        properties[field] = item
+    return {"title": f"primctl_msgs.{cls.__name__}", "type": "object", "properties": properties}
+
+
+def to_json(message, stamp: Timestamp) -> dict:
+    out = {"timestamp": {"sec": stamp.sec, "nsec": stamp.nsec}}
+    kind = type(message).__name__
+    for field in message.__slots__:
+        if field == "utime":
+            continue
+        value = getattr(message, field)
+        enum = _ENUMS.get((kind, field))
+        out[field] = enum.get(value, str(value)) if enum else value
+    return out
+
+
+def quaternion_of(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """The unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method: the largest of w, x, y, z first)."""
+    m = rotation
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0:
+        s = 2.0 * np.sqrt(1.0 + trace)
+        w, x, y, z = 0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        w, x, y, z = (m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        w, x, y, z = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s
+    else:
+        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        w, x, y, z = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s
+    return float(w), float(x), float(y), float(z)
+
+
+def _quaternion(w, x, y, z) -> Quaternion:
+    return Quaternion(x=x, y=y, z=z, w=w)
+
+
+def _vector(v) -> Vector3:
+    return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+class Clock:
+    """Receive times in nanoseconds since the epoch that never go back: the wall clock read once, then a
+    monotonic clock."""
+
+    def __init__(self):
+        self.epoch_ns, self.monotonic_ns = time.time_ns(), time.monotonic_ns()
+
+    def now(self) -> int:
+        return self.epoch_ns + (time.monotonic_ns() - self.monotonic_ns)
+
+
+def timestamp_of(ns: int) -> Timestamp:
+    return Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+
+class FoxgloveBridge:
+    """Subscribes to every channel of a bus and logs each message on `context`: raw (LCM encoding, with its
+    schema) under its LCM channel name, and as Foxglove messages: the body's link transforms (forward kinematics
+    of `body` in the core, from joint frames), the markers, the notices and the events' fields.
+
+    Transforms come from the engine's joint solution (JOINTS, for marker input) or, on a bus without one, from the
+    joint-angle input (JOINTS_IN)."""
+
+    def __init__(self, bus, context: foxglove.Context, body, prefix: str = names.DEFAULT_PREFIX, clock=None):
+        self.bus, self.context, self.body, self.prefix = bus, context, body, prefix
+        self.clock = clock or Clock()
+        self.poser = JointFramePoser(body)
+        self.links = list(body.model.link_names)
+        parents = [body.model.parent_link(k) for k in range(len(self.links))]  # (-1: the root link)
+        self.parents = {link: self.links[p] if p >= 0 else "" for link, p in zip(self.links, parents)}
+        self.types = message_types()
+        self.raw: dict = {}  # LCM channel -> the foxglove BaseChannel of its raw messages
+        self.json: dict[str, foxglove.Channel] = {}
+        self.transforms = FrameTransformsChannel(TRANSFORMS, context=context)
+        self.markers = SceneUpdateChannel(MARKERS, context=context)
+        self.events = LogChannel(EVENTS, context=context)
+        self.description = foxglove.Channel(
+            ROBOT_DESCRIPTION, context=context, message_encoding="json",
+            schema=Schema(name="std_msgs/String", encoding="jsonschema", data=json.dumps(
+                {"type": "object", "properties": {"data": {"type": "string"}}}).encode()))
+        self.joint_source = None  # the channel transforms are taken from
+        self.last_error = ""  # the engine's, told once when it changes
+        self.count = 0
+        self.unposed = 0  # joint frames whose joints are not the body's
+        self.lock = threading.Lock()
+        self.started_ns = self.clock.now()
+        self.description.log({"data": body.urdf}, log_time=self.started_ns)
+        self.subscription = bus.subscribe(".*", self._on_message)
+
+    def close(self) -> None:
+        self.bus.unsubscribe(self.subscription)
+
+    def _on_message(self, channel: str, data: bytes) -> None:
+        with self.lock:
+            now = self.clock.now()
+            cls = self.types.get(bytes(data[:8]))
+            if channel not in self.raw:
+                # Another program's type has no schema here (foxglove.Channel wants one for any encoding but
+                # JSON: the context's channel, as Channel makes it, without).
+                self.raw[channel] = foxglove.Channel(channel, message_encoding="lcm", schema=lcm_schema(cls),
+                                                     context=self.context).base if cls is not None else \
+                    self.context._create_channel(channel, message_encoding="lcm", schema=None)
+            self.raw[channel].log(bytes(data), now)
+            self.count += 1
+            if cls is None or not channel.startswith(self.prefix):
+                return
+            message = decoded_or_none(cls, data)
+            if message is None:
+                return
+            self._convert(channel[len(self.prefix):], message, now)
+
+    def _convert(self, name: str, message, now: int) -> None:
+        stamp = timestamp_of(now)
+        if name in (names.JOINTS, names.JOINTS_IN) and isinstance(message, primctl_msgs.joint_frame_t):
+            if self.joint_source is None or (name == names.JOINTS and self.joint_source == names.JOINTS_IN):
+                self.joint_source = name
+            if name == self.joint_source:
+                self._log_transforms(message, stamp, now)
+        elif name == names.MARKERS and isinstance(message, primctl_msgs.marker_frame_t):
+            self._log_markers(message, stamp, now)
+        kind = _JSON_KINDS.get(name)
+        if kind is not None and isinstance(message, kind):
+            if name not in self.json:
+                self.json[name] = foxglove.Channel(JSON_PREFIX + name.lower(), schema=json_schema(kind),
+                                                   context=self.context)
+            self.json[name].log(to_json(message, stamp), log_time=now)
+            notice = notice_of(message)
+            if isinstance(message, primctl_msgs.engine_status_t) and message.last_error != self.last_error:
+                self.last_error = message.last_error
+                notice = (LogLevel.Warning, f"engine: {message.last_error}") if message.last_error else None
+            if notice is not None:
+                level, text = notice
+                self.events.log(Log(timestamp=stamp, level=level, message=text, name="primctl"), log_time=now)
+
+    def _log_transforms(self, m, stamp: Timestamp, now: int) -> None:
+        base = (m.base_position, m.base_orientation) if m.base_valid else (None, None)
+        try:
+            frames = self.poser.link_frames(list(m.names), list(m.positions), *base)
+        except (ValueError, KeyError):
+            self.unposed += 1
+            return
+        world = {link: frames[k] for k, link in enumerate(self.links)}
+        transforms = [FrameTransform(timestamp=stamp, parent_frame_id=WORLD, child_frame_id=BODY,
+                                     translation=Vector3(x=0.0, y=0.0, z=0.0), rotation=_Y_UP_TO_Z_UP)]
+        for link in self.links:
+            parent = self.parents[link]
+            relative = world[link] if not parent else np.linalg.solve(world[parent], world[link])
+            transforms.append(FrameTransform(timestamp=stamp, parent_frame_id=parent or BODY, child_frame_id=link,
+                                             translation=_vector(relative[:3, 3]),
+                                             rotation=_quaternion(*quaternion_of(relative[:3, :3]))))
+        self.transforms.log(FrameTransforms(transforms=transforms), log_time=now)
+
+    def _log_markers(self, m, stamp: Timestamp, now: int) -> None:
+        positions = np.asarray(m.positions, float).reshape(-1, 3)
+        identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+        spheres = [SpherePrimitive(pose=Pose(position=_vector(p), orientation=identity),
+                                   size=Vector3(x=MARKER_DIAMETER, y=MARKER_DIAMETER, z=MARKER_DIAMETER),
+                                   color=_MARKER_COLOR)
+                   for p, seen in zip(positions, m.valid) if seen and np.all(np.isfinite(p))]
+        entity = SceneEntity(timestamp=stamp, frame_id=BODY, id="markers", spheres=spheres)
+        self.markers.log(SceneUpdate(entities=[entity]), log_time=now)
+
+
+def notice_of(message) -> tuple[LogLevel, str] | None:
+    """The console's notice for an event, as a Log level and text; None for what the console does not say."""
+    if isinstance(message, primctl_msgs.primitive_event_t):
+        formed = message.kind == primctl_msgs.primitive_event_t.FORMED
+        return LogLevel.Info, new_primitive_text(message) if formed else recognized_text(message)
+    if isinstance(message, primctl_msgs.transition_event_t) and message.count == 1:
+        return LogLevel.Info, new_transition_text(message)
+    if isinstance(message, primctl_msgs.recognition_event_t):
+        return LogLevel.Debug, recognizing_text(message)
+    return None
+
+
+class FoxgloveServer:
+    """A Foxglove WebSocket server on 127.0.0.1 only, fed by a bridge on a bus of its own (an LCM instance on
+    `url`, handled by a thread of its own), for `primctl start --foxglove`."""
+
+    def __init__(self, url: str, body, port: int, prefix: str = names.DEFAULT_PREFIX):
+        self.context = foxglove.Context()
+        self.server = foxglove.start_server(name="primctl", host="127.0.0.1", port=port, context=self.context)
+        self.port = self.server.port
+        self.bus = lcm.LCM(url)
+        self.bridge = FoxgloveBridge(self.bus, self.context, body, prefix)
+        self._stopping = threading.Event()
+        self._thread = threading.Thread(target=self._handle, name="foxglove-bus", daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        return f"ws://127.0.0.1:{self.port}"
+
+    def _handle(self) -> None:
+        while not self._stopping.is_set():
+            try:
+                self.bus.handle_timeout(100)
+            except OSError:  # (a signal interrupting LCM's wait: look at _stopping again)
+                continue
+
+    def close(self) -> None:
+        self._stopping.set()
+        self._thread.join(timeout=2.0)
+        self.bridge.close()
+        self.server.stop()

@@ -1,0 +1,210 @@
+"""The MCAP that `primctl record` writes (live/recorder.py, live/foxglove_bridge.py), read back with the mcap reader
+and its messages decoded with the schemas stored in the file: Foxglove's well-known ones (protobuf), the JSON ones,
+the raw LCM ones. The bus is an in-process stand-in (the recorder subscribes and is handed messages as LCM hands
+them), so nothing goes on the network; test_record.py runs the real command on UDP."""
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+import primctl_msgs
+from primctl.kinematics.body import default_body
+from primctl.live.foxglove_bridge import (EVENTS, MARKERS, ROBOT_DESCRIPTION, TRANSFORMS, lcm_definition,
+                                          quaternion_of)
+from primctl.live.recorder import URDF_ATTACHMENT, URDF_METADATA, McapRecorder
+from primctl.sources.logs import log_events
+from primctl.view.poses import JointFramePoser
+
+FRAMES = 12
+
+
+class FakeBus:
+    """What the recorder uses of lcm.LCM: subscribe, unsubscribe; publish hands the message over at once."""
+
+    def __init__(self):
+        self.handlers = []
+
+    def subscribe(self, pattern, handler):
+        self.handlers.append(handler)
+        return handler
+
+    def unsubscribe(self, subscription):
+        self.handlers.remove(subscription)
+
+    def publish(self, channel, data):
+        for handler in list(self.handlers):
+            handler(channel, data)
+
+
+def joint_frame(body, frame, rng):
+    m = primctl_msgs.joint_frame_t()
+    m.utime, m.session, m.frame = 1_000_000 + frame * 8333, 7, frame  # stream time: not the file's clock
+    names = body.joint_names
+    m.num_joints, m.names = len(names), list(names)
+    m.positions = list(rng.uniform(-0.4, 0.4, len(names)))
+    m.base_position = [0.1 * frame, 0.9, 0.2]
+    angle = 0.1 * frame
+    m.base_orientation = [np.cos(angle / 2), 0.0, np.sin(angle / 2), 0.0]
+    m.base_valid = True
+    return m
+
+
+def marker_frame(frame):
+    m = primctl_msgs.marker_frame_t()
+    m.utime, m.session, m.frame, m.num_markers = 1_000_000 + frame * 8333, 7, frame, 3
+    m.names = ["a", "b", "c"]
+    m.positions = [[0.0, 1.0, 0.0], [0.1, 1.1, 0.0], [float("nan"), 0.0, 0.0]]
+    m.valid = [True, frame % 2 == 0, False]
+    return m
+
+
+def events():
+    formed = primctl_msgs.primitive_event_t()
+    formed.kind, formed.node, formed.parent, formed.segment, formed.num_members, formed.members = 1, 3, 0, 4, 2, [2, 4]
+    recognized = primctl_msgs.primitive_event_t()
+    recognized.kind, recognized.node, recognized.segment, recognized.distance = 2, 3, 6, 1.25
+    transition = primctl_msgs.transition_event_t()
+    transition.from_node, transition.to_node, transition.count, transition.probability = 3, 5, 1, 0.5
+    status = primctl_msgs.engine_status_t()
+    status.state, status.frames = "running", 12
+    return [("PRIMCTL_PRIMITIVE", formed), ("PRIMCTL_PRIMITIVE", recognized), ("PRIMCTL_TRANSITION", transition),
+            ("PRIMCTL_STATUS", status)]
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    body = default_body()
+    path = tmp_path_factory.mktemp("foxglove") / "take.mcap"
+    bus, rng = FakeBus(), np.random.default_rng(3)
+    recorder = McapRecorder(bus, path, body)
+    sent = []
+    for frame in range(FRAMES):
+        joints = joint_frame(body, frame, rng)
+        sent += [("PRIMCTL_JOINTS", joints.encode()), ("PRIMCTL_MARKERS", marker_frame(frame).encode())]
+        if frame == FRAMES // 2:
+            sent += [(channel, m.encode()) for channel, m in events()]
+    sent.append(("SOMEONE_ELSES", b"not an LCM type of primctl"))
+    for channel, data in sent:
+        bus.publish(channel, data)
+    recorder.close()
+    return path, body, sent
+
+
+def read_all(path):
+    with open(path, "rb") as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        messages = list(reader.iter_messages(log_time_order=False))
+        handle.seek(0)
+        decoded = {}
+        for schema, channel, message, value in reader.iter_decoded_messages(
+                topics=[TRANSFORMS, MARKERS, EVENTS], log_time_order=False):
+            decoded.setdefault(channel.topic, []).append((message, value))
+        handle.seek(0)
+        attachments = list(make_reader(handle).iter_attachments())
+        handle.seek(0)
+        metadata = list(make_reader(handle).iter_metadata())
+    return summary, messages, decoded, attachments, metadata
+
+
+def urdf_links(urdf: str) -> set[str]:
+    return {link.get("name") for link in ET.fromstring(urdf).iter("link")}
+
+
+def test_channels_use_foxglove_schemas_and_the_raw_lcm_ones_once(recording):
+    path, body, sent = recording
+    summary, _, _, _, _ = read_all(path)
+    channels = {c.topic: (c.message_encoding, summary.schemas.get(c.schema_id)) for c in summary.channels.values()}
+    expected = {TRANSFORMS: "foxglove.FrameTransforms", MARKERS: "foxglove.SceneUpdate", EVENTS: "foxglove.Log"}
+    for topic, name in expected.items():
+        encoding, schema = channels[topic]
+        assert (encoding, schema.name, schema.encoding) == ("protobuf", name, "protobuf")
+    # Each LCM channel once, raw, with its LCM type as schema; no /json duplicates any more.
+    for channel in ("PRIMCTL_JOINTS", "PRIMCTL_MARKERS", "PRIMCTL_PRIMITIVE", "PRIMCTL_TRANSITION", "PRIMCTL_STATUS"):
+        encoding, schema = channels[channel]
+        assert encoding == "lcm" and schema.encoding == "lcm" and schema.name.startswith("primctl_msgs.")
+        kind = getattr(primctl_msgs, schema.name.split(".")[1])
+        assert schema.data.decode() == lcm_definition(kind) and "int64_t utime;" in schema.data.decode()
+    assert channels["SOMEONE_ELSES"][0] == "lcm" and channels["SOMEONE_ELSES"][1] is None
+    assert not [t for t in channels if t.endswith("/json")]
+    assert channels[ROBOT_DESCRIPTION][1].name == "std_msgs/String"
+    # A replay reads the raw channels back byte for byte.
+    assert [(c, d) for c, d, _ in log_events(path)] == sent
+
+
+def test_every_link_of_the_urdf_has_a_transform_in_every_frame_matching_the_cores_kinematics(recording):
+    path, body, sent = recording
+    _, _, decoded, attachments, metadata = read_all(path)
+    links = urdf_links(body.urdf)
+    frames = decoded[TRANSFORMS]
+    assert len(frames) == FRAMES
+    poser = JointFramePoser(body)
+    joint_messages = [primctl_msgs.joint_frame_t.decode(d) for c, d in sent if c == "PRIMCTL_JOINTS"]
+    for (message, value), joints in zip(frames, joint_messages):
+        by_child = {t.child_frame_id: t for t in value.transforms}
+        assert links <= set(by_child), links - set(by_child)
+        assert len(by_child) == len(value.transforms)  # one parent per frame
+        # Composing the parent-relative transforms up to the body frame gives the core's forward kinematics.
+        expected = poser.link_frames(list(joints.names), list(joints.positions), joints.base_position,
+                                     joints.base_orientation)
+        for k, link in enumerate(body.model.link_names):
+            pose, frame = np.eye(4), link
+            while frame in by_child and by_child[frame].parent_frame_id != "world":
+                t = by_child[frame]
+                q, p = t.rotation, t.translation
+                step = np.eye(4)
+                step[:3, :3] = _matrix(q.w, q.x, q.y, q.z)
+                step[:3, 3] = [p.x, p.y, p.z]
+                pose = step @ pose
+                frame = t.parent_frame_id
+            assert frame == "body"
+            np.testing.assert_allclose(pose, expected[k], atol=1e-9, err_msg=link)
+        stamp = value.transforms[0].timestamp
+        assert all(t.timestamp == stamp for t in value.transforms)
+        assert stamp.seconds * 10**9 + stamp.nanos == message.log_time
+    assert [a.name for a in attachments] == [URDF_ATTACHMENT] and attachments[0].data.decode() == body.urdf
+    assert metadata[0].name == URDF_METADATA and metadata[0].metadata["urdf"] == body.urdf
+
+
+def _matrix(w, x, y, z):
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def test_one_clock_markers_as_spheres_events_as_logs_and_enums_as_strings(recording):
+    import json
+
+    path, _, _ = recording
+    _, messages, decoded, _, _ = read_all(path)
+    times = [m.log_time for _, _, m in messages]
+    assert times == sorted(times)  # written in the order received: one clock that never goes back
+    assert all(m.publish_time == m.log_time for _, _, m in messages)
+    assert 1.6e18 < times[0] < 4e18  # nanoseconds since the epoch (not the frames' stream time, 1 s)
+    spheres = [len(value.entities[0].spheres) for _, value in decoded[MARKERS]]
+    assert spheres == [2 if k % 2 == 0 else 1 for k in range(FRAMES)]  # the seen markers only
+    for message, value in decoded[MARKERS]:
+        stamp = value.entities[0].timestamp
+        assert stamp.seconds * 10**9 + stamp.nanos == message.log_time
+    logs = [(value.level, value.message) for _, value in decoded[EVENTS]]
+    assert logs == [(2, "new primitive 3 (under 0, from 2 segments)"), (2, "recognized primitive 3 (distance 1.2)"),
+                    (2, "new transition 3 -> 5")]
+    primitive = [(json.loads(m.data), m.log_time) for _, c, m in messages if c.topic == "/primctl/primitive"]
+    assert [p["kind"] for p, _ in primitive] == ["formed", "recognized"]
+    for p, log_time in primitive:
+        assert "utime" not in p and p["timestamp"]["sec"] * 10**9 + p["timestamp"]["nsec"] == log_time
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_quaternion_of_a_rotation_gives_it_back(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(50):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        rotation = _matrix(*q)
+        got = quaternion_of(rotation)
+        assert abs(np.linalg.norm(got) - 1.0) < 1e-12
+        np.testing.assert_allclose(_matrix(*got), rotation, atol=1e-12)

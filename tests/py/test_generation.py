@@ -1,0 +1,119 @@
+"""Generating a primitive's motion (kb/generation.py, hmm/exemplar_generation.hpp) and the GIF it plays as
+(view/skeleton.py): the medoid exemplar warped to the mean state durations, with root motion, against the
+state-means baseline; the GIF's frame delays."""
+
+import io
+
+import numpy as np
+import pytest
+
+from primctl import _core
+from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive
+from primctl.kb.store import open_knowledge_base
+from primctl.view.skeleton import gif_bytes, gif_durations
+
+
+@pytest.fixture(scope="module")
+def learned(tmp_path_factory):
+    from primctl import data
+    from primctl.config import Config
+    from primctl.pipeline.runs import learn_files
+
+    kb = tmp_path_factory.mktemp("generation") / "kb.sqlite"
+    _, _, handle = learn_files([data.recording("86_01")], Config(), kb_path=str(kb), quiet=True)
+    handle.close()
+    opened = open_knowledge_base(kb)
+    try:
+        restored = opened.restore()
+        scale = float(opened.meta("angle_scale"))
+    finally:
+        opened.close()
+    primitives = [n.id for n in restored.tree.nodes if n.id != 0 and len(n.members) >= 2]
+    assert primitives, "86_01 gives primitives of several exemplars"
+    return kb, restored, scale, primitives
+
+
+def _mean_speed(frames):
+    return float(np.abs(np.diff(frames, axis=0)).mean())
+
+
+def test_generated_motion_keeps_the_exemplars_dynamics_where_state_means_do_not(learned):
+    # Measured against the exemplars other than the medoid (the generated motion is the medoid's, warped): as close
+    # by DTW as the state means, which average the exemplars' poses, and as lively as the exemplars, which the
+    # state means are not (held poses, blurred in between).
+    kb, restored, scale, primitives = learned
+    ratios, livelier = [], 0
+    for primitive in primitives:
+        exemplars = [np.asarray(e.data) for e in restored.tree.node(primitive).members]
+        others = [e for k, e in enumerate(exemplars) if k != _core.medoid_exemplar(exemplars)]
+        motion = generate_primitive(kb, primitive)
+        means = generate_primitive(kb, primitive, method="state-means")
+        assert motion.method == "exemplars" and means.method == "state-means"
+        features = motion.frames[:, :means.frames.shape[1]] * scale  # (the kernels' units, as the exemplars)
+        ours = np.mean([_core.dtw_distance(features, e) for e in others])
+        baseline = np.mean([_core.dtw_distance(means.frames * scale, e) for e in others])
+        ratios.append(ours / baseline)
+        speed = np.mean([_mean_speed(e) for e in exemplars])
+        livelier += abs(np.log(_mean_speed(features) / speed)) < abs(np.log(_mean_speed(means.frames * scale) / speed))
+        lengths = [len(e) for e in exemplars]
+        assert 0.5 * min(lengths) <= len(features) <= 1.5 * max(lengths)  # the exemplars' tempo
+    assert np.median(ratios) < 1.2, ratios
+    assert livelier >= 0.75 * len(primitives), (livelier, len(primitives))
+
+
+def test_generated_motion_carries_the_root_motion_of_its_source(learned):
+    kb, restored, scale, primitives = learned
+    travelled = []
+    for primitive in primitives:
+        motion = generate_primitive(kb, primitive)
+        assert motion.note == "", motion.note
+        assert motion.channels[-6:] == ["root.tx", "root.ty", "root.tz", "root.rx", "root.ry", "root.rz"]
+        assert not any(name.startswith("root.") for name in motion.channels[:-6])
+        columns = [motion.channels.index(name) for name in ROOT_TRANSLATION]
+        root = motion.frames[:, columns]
+        assert abs(root[0, 0]) < 1.0 and abs(root[0, 2]) < 1.0  # (horizontally from where its segment starts)
+        travelled.append(float(np.linalg.norm(root[-1, [0, 2]] - root[0, [0, 2]])))
+        # Angles are scaled by the knowledge base's angle scale, the root's translation is not.
+        angles = motion.angles(scale)
+        np.testing.assert_array_equal(angles[:, columns], root)
+        np.testing.assert_allclose(angles[:, 0], motion.frames[:, 0] * scale)
+    assert max(travelled) > 2.0  # some primitive of 86_01 walks (AMC units: about 5.6 cm each)
+
+
+def test_root_motion_is_left_out_with_a_note_when_its_source_is_gone(learned, tmp_path):
+    import shutil
+    import sqlite3
+
+    kb, _, _, primitives = learned
+    copy = tmp_path / "kb.sqlite"
+    shutil.copy(kb, copy)
+    db = sqlite3.connect(copy)
+    db.execute("UPDATE segments SET source = ?", (str(tmp_path / "moved.amc"),))
+    db.commit()
+    db.close()
+    motion = generate_primitive(copy, primitives[0])
+    assert "no root motion" in motion.note and "moved.amc" in motion.note
+    assert not any(name.startswith("root.") for name in motion.channels)
+
+
+def test_an_unknown_method_is_refused(learned):
+    kb, _, _, primitives = learned
+    with pytest.raises(ValueError, match="generation method must be one of exemplars, state-means"):
+        generate_primitive(kb, primitives[0], method="medoid")
+
+
+@pytest.mark.parametrize("rate,count", [(30.0, 90), (30.0, 7), (24.0, 48), (25.0, 10)])
+def test_gif_delays_add_up_to_the_motions_duration(rate, count):
+    from PIL import Image
+
+    durations = gif_durations(count, rate)
+    assert all(d % 10 == 0 for d in durations)  # whole hundredths, as a GIF stores them
+    assert abs(sum(durations) - 1000.0 * count / rate) <= 5.0
+    # Written and read back: Pillow gives each frame's delay.
+    frames = [np.full((8, 8, 3), 20 * k % 255, np.uint8) for k in range(count)]
+    gif = Image.open(io.BytesIO(gif_bytes(frames, rate)))
+    shown = []
+    for k in range(gif.n_frames):
+        gif.seek(k)
+        shown.append(gif.info["duration"])
+    assert abs(sum(shown) - 1000.0 * count / rate) <= 5.0, (shown, rate)
