@@ -208,3 +208,43 @@ def test_quaternion_of_a_rotation_gives_it_back(seed):
         got = quaternion_of(rotation)
         assert abs(np.linalg.norm(got) - 1.0) < 1e-12
         np.testing.assert_allclose(_matrix(*got), rotation, atol=1e-12)
+
+
+def test_the_live_server_listens_on_loopback_and_sends_the_notices_to_a_subscriber():
+    """`primctl start --foxglove`'s server (FoxgloveServer), spoken to as Foxglove does (the foxglove.sdk.v1
+    WebSocket protocol: serverInfo, advertise, subscribe, binary message data), on an in-process LCM bus."""
+    import json
+
+    import websocket
+
+    from primctl.live.foxglove_bridge import FoxgloveServer
+
+    server = FoxgloveServer("memq://", default_body(), 0)
+    try:
+        assert server.url.startswith("ws://127.0.0.1:")
+        ws = websocket.create_connection(server.url, subprotocols=["foxglove.sdk.v1"], timeout=10)
+        try:
+            assert json.loads(ws.recv())["op"] == "serverInfo"
+            advertised = json.loads(ws.recv())
+            assert advertised["op"] == "advertise"
+            channels = {c["topic"]: c for c in advertised["channels"]}
+            assert channels[EVENTS]["schemaName"] == "foxglove.Log"
+            assert channels[TRANSFORMS]["schemaName"] == "foxglove.FrameTransforms"
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 9, "channelId": channels[EVENTS]["id"]}]}))
+            formed = events()[0][1]
+            for _ in range(50):  # until the subscription is in place (the server takes it asynchronously)
+                server.bus.publish("PRIMCTL_PRIMITIVE", formed.encode())
+                ws.settimeout(0.2)
+                try:
+                    frame = ws.recv()
+                except websocket.WebSocketTimeoutException:
+                    continue
+                if isinstance(frame, bytes):
+                    break
+            assert isinstance(frame, bytes) and frame[0] == 1  # message data
+            assert int.from_bytes(frame[1:5], "little") == 9
+            assert b"new primitive 3 (under 0, from 2 segments)" in frame[13:]
+        finally:
+            ws.close()
+    finally:
+        server.close()
