@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "primctl/common/error.hpp"
+#include "primctl/common/statistics.hpp"
 
 namespace primctl::hmm {
 
@@ -116,13 +117,24 @@ ExemplarGeneration generate_from_exemplars(const GaussianHmm& model, const std::
         if (static_cast<int>(i) == medoid) medoid_runs = runs;
     }
 
+    // Each run of the medoid gets its state's mean duration, all scaled so that the motion lasts the exemplars'
+    // median length: a primitive's exemplars often cover different parts of its model (one ends in the first
+    // state, another passes it in a frame), so the medoid's states alone can sum to a fraction of a typical
+    // exemplar, or to many.
+    std::vector<double> lengths;
+    for (const ConstSequence& e : exemplars) lengths.push_back(static_cast<double>(e.rows()));
+    double planned = 0.0;
+    for (const Run& run : medoid_runs)
+        planned += total[static_cast<size_t>(run.state)] / count[static_cast<size_t>(run.state)];
+    const double scale = median(lengths) / planned;
+
     // The time map: each generated frame's (fractional) frame of the medoid.
     std::vector<double> source;
     std::vector<int> states;
     double wanted = 0.0;  // the frames the runs so far should have had: rounding is carried over
     for (const Run& run : medoid_runs) {
         const size_t k = static_cast<size_t>(run.state);
-        wanted += total[k] / count[k];
+        wanted += scale * total[k] / count[k];
         const Index length = std::max<Index>(1, std::llround(wanted) - static_cast<Index>(source.size()));
         for (Index f = 0; f < length && static_cast<int>(source.size()) < settings.max_length; ++f) {
             const double centre = (static_cast<double>(f) + 0.5) * static_cast<double>(run.length) / length - 0.5;

@@ -111,9 +111,9 @@ TEST(ExemplarGeneration, OneExemplarComesBackAsItIs) {
     EXPECT_EQ(g.states.back(), 2);
 }
 
-TEST(ExemplarGeneration, TakesTheExemplarsMeanDurationsAndCarriesValuesAlike) {
-    // Exemplars of 20 and 40 frames of one motion: the medoid (the first of equals) is warped to the mean, 30.
-    const RowMatrix short_one(ramp(20, 1.5)), long_one(ramp(40, 0.75));
+TEST(ExemplarGeneration, TakesTheExemplarsMedianLengthAndCarriesValuesAlike) {
+    // Exemplars of 20, 30 and 40 frames of one motion: the shortest, taken as the medoid, is warped to 30.
+    const RowMatrix short_one(ramp(20, 1.5)), middle(ramp(30, 1.0)), long_one(ramp(40, 0.75));
     const GaussianHmm model = three_state_model(ramp(30, 1.0));
     GenerationSettings settings;
     settings.smoothing = 0;
@@ -122,7 +122,8 @@ TEST(ExemplarGeneration, TakesTheExemplarsMeanDurationsAndCarriesValuesAlike) {
     RowMatrix carried(rows, 1);
     for (Index r = 0; r < rows; ++r) carried(r, 0) = 1.5 * ((r + 0.5) / 2.0 - 0.5);
     const ConstSequence carried_view(carried);
-    const ExemplarGeneration g = generate_from_exemplars(model, {short_one, long_one}, 0, &carried_view, settings);
+    const ExemplarGeneration g = generate_from_exemplars(model, {short_one, middle, long_one}, 0, &carried_view,
+                                                         settings);
     EXPECT_NEAR(static_cast<double>(g.frames.rows()), 30.0, 1.0);
     // The same motion, slowed: it still goes from the medoid's first value to its last, monotonically.
     EXPECT_NEAR(g.frames(0, 0), short_one(0, 0), 1.0);

@@ -36,7 +36,8 @@ struct ExemplarGeneration {
 
 // Every exemplar is Viterbi-decoded with the model; each run of one state in those paths is a duration of that
 // state. The medoid's runs are then resampled (linear interpolation, frame centres aligned) to their state's
-// mean duration, rounding carried from run to run so that the length is the rounded sum of the means. With
+// mean duration, all scaled so that the total is the exemplars' median length (rounding carried from run to
+// run). With
 // several exemplars the frames are then refined by DTW barycenter averaging (a few rounds): each the mean of
 // the exemplars' frames DTW aligns to it, so the poses are the exemplars' common ones and the timing the warp's. `carried`
 // (optional) holds values that go with the medoid but are not its features, e.g. root motion, at any rate: its
