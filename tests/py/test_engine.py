@@ -80,21 +80,28 @@ def test_the_lcm_spy_jar_holds_every_message_type():
         assert f"primctl_msgs/{type_name}.class" in names
 
 
-def test_recordings_know_every_message_type_and_show_each_as_json():
-    # `primctl record` finds primctl's types by fingerprint: a new message type needs nothing there.
+def test_recordings_know_every_message_type_and_show_events_as_json():
+    # `primctl record` finds primctl's types by fingerprint: a new message type needs nothing there, and each gets
+    # its LCM schema (the .lcm file's fields, in order).
     import primctl_msgs
-    from primctl.live.recorder import json_schema, message_types, to_json
+    from foxglove.messages import Timestamp
+
+    from primctl.live.foxglove_bridge import json_schema, lcm_definition, to_json
+    from primctl.live.lcm_messages import message_types
 
     known = {cls.__name__: cls for cls in message_types().values()}
     for lcm_file in (Path(__file__).parents[2] / "lcmtypes").glob("*.lcm"):
-        assert lcm_file.stem.replace("primctl_msgs_", "") in known
+        kind = known[lcm_file.stem.replace("primctl_msgs_", "")]
+        fields = [line.split()[1] for line in lcm_definition(kind).splitlines() if line.startswith("    ")]
+        assert [f.split("[")[0].rstrip(";") for f in fields] == list(kind.__slots__)
     m = primctl_msgs.prediction_event_t()
     m.segment, m.from_node, m.num_next, m.next_nodes, m.probabilities = 7, 2, 2, [5, 3], [0.5, 0.25]
     schema = json_schema(known["prediction_event_t"])
     assert schema["properties"]["next_nodes"]["type"] == "array"
     decoded = known["prediction_event_t"].decode(m.encode())
-    assert list(to_json(decoded)["next_nodes"]) == [5, 3]
-    assert list(to_json(decoded)["probabilities"]) == [0.5, 0.25]
+    shown = to_json(decoded, Timestamp(sec=3, nsec=4))
+    assert list(shown["next_nodes"]) == [5, 3] and list(shown["probabilities"]) == [0.5, 0.25]
+    assert shown["timestamp"] == {"sec": 3, "nsec": 4} and "utime" not in shown
 
 
 def test_live_sessions_persist_to_the_knowledge_base_and_continue(tmp_path):
