@@ -180,8 +180,15 @@ def test_one_clock_markers_as_spheres_events_as_logs_and_enums_as_strings(record
 
     path, _, _ = recording
     _, messages, decoded, _, _ = read_all(path)
-    times = [m.log_time for _, _, m in messages]
-    assert times == sorted(times)  # written in the order received: one clock that never goes back
+    by_channel = {}
+    for _, channel, message in messages:
+        by_channel.setdefault(channel.topic, []).append(message.log_time)
+    for topic, times in by_channel.items():  # one clock that never goes back, on every channel
+        assert times == sorted(times), topic
+    # The Foxglove messages are stamped with their raw message's receive time: the same instants.
+    raw = {m.log_time for _, c, m in messages if c.message_encoding == "lcm"}
+    assert {m.log_time for _, c, m in messages if c.topic in (TRANSFORMS, MARKERS, EVENTS)} <= raw
+    times = sorted(m.log_time for _, _, m in messages)
     assert all(m.publish_time == m.log_time for _, _, m in messages)
     assert 1.6e18 < times[0] < 4e18  # nanoseconds since the epoch (not the frames' stream time, 1 s)
     spheres = [len(value.entities[0].spheres) for _, value in decoded[MARKERS]]

@@ -49,6 +49,7 @@ def cmd_replay(args) -> int:
 
 
 def cmd_record(args) -> int:
+    body = load_body(args.model) if getattr(args, "model", None) else default_body()
     bus = _lcm_bus(args.url)
     stop = stop_on_signals()
     # The recording is written under a temporary name beside args.output and takes its name when it ends: by
@@ -57,7 +58,6 @@ def cmd_record(args) -> int:
     # hidden temporary file.
     failure = None
     with atomic_output(args.output, None) as temporary:
-        body = load_body(args.model) if getattr(args, "model", None) else default_body()
         recorder = McapRecorder(bus, temporary, body)
         progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
         started = time.monotonic()
@@ -73,7 +73,9 @@ def cmd_record(args) -> int:
     if failure is not None:
         progress(f"kept {args.output}: the {recorder.count} messages recorded before the error")
         raise failure
-    progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels")
+    progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels"
+             + (f" ({recorder.unconverted} kept raw only: the conversion for Foxglove fell behind)"
+                if recorder.unconverted else ""))
     return 0
 
 

@@ -11,6 +11,7 @@ sent in the raw LCM channels.
 from __future__ import annotations
 
 import json
+import queue
 import threading
 import time
 
@@ -40,6 +41,9 @@ WORLD, BODY = "world", "body"
 _Y_UP_TO_Z_UP = Quaternion(x=float(np.sqrt(0.5)), y=0.0, z=0.0, w=float(np.sqrt(0.5)))
 
 MARKER_DIAMETER = 0.03  # metres
+# Messages waiting for conversion (about a minute of a 120 Hz stream with its events): beyond, a message is kept
+# raw only and counted in FoxgloveBridge.unconverted.
+MAX_PENDING = 10000
 _MARKER_COLOR = Color(r=1.0, g=0.55, b=0.1, a=1.0)
 
 _JSON_TYPES = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "int64_t": "integer",
@@ -165,13 +169,29 @@ class FoxgloveBridge:
         self.last_error = ""  # the engine's, told once when it changes
         self.count = 0
         self.unposed = 0  # joint frames whose joints are not the body's
+        self.unconverted = 0  # messages not converted because the converter was MAX_PENDING behind (kept raw)
         self.lock = threading.Lock()
         self.started_ns = self.clock.now()
         self.description.log({"data": body.urdf}, log_time=self.started_ns)
+        # LCM's thread only stamps and writes the raw message: the conversion (forward kinematics, encoding) runs
+        # on a thread of its own, so that a burst (a replay at full speed) does not overflow the socket's buffer.
+        self.pending: queue.Queue = queue.Queue(maxsize=MAX_PENDING)
+        self.converter = threading.Thread(target=self._convert_pending, name="foxglove-convert", daemon=True)
+        self.converter.start()
         self.subscription = bus.subscribe(".*", self._on_message)
 
     def close(self) -> None:
+        """Stops listening and converts what is still waiting."""
         self.bus.unsubscribe(self.subscription)
+        self.pending.put(None)
+        self.converter.join()
+
+    def _convert_pending(self) -> None:
+        while (item := self.pending.get()) is not None:
+            name, cls, data, now = item
+            message = decoded_or_none(cls, data)
+            if message is not None:
+                self._convert(name, message, now)
 
     def _on_message(self, channel: str, data: bytes) -> None:
         with self.lock:
@@ -187,10 +207,10 @@ class FoxgloveBridge:
             self.count += 1
             if cls is None or not channel.startswith(self.prefix):
                 return
-            message = decoded_or_none(cls, data)
-            if message is None:
-                return
-            self._convert(channel[len(self.prefix):], message, now)
+            try:
+                self.pending.put_nowait((channel[len(self.prefix):], cls, bytes(data), now))
+            except queue.Full:
+                self.unconverted += 1
 
     def _convert(self, name: str, message, now: int) -> None:
         stamp = timestamp_of(now)

@@ -45,7 +45,11 @@ class McapRecorder:
     def raw_channels(self) -> dict:
         return self.bridge.raw
 
+    @property
+    def unconverted(self) -> int:
+        return self.bridge.unconverted
+
     def close(self) -> None:
-        self.bridge.close()
+        self.bridge.close()  # (every message waiting for conversion is written first)
         with self.bridge.lock:
             self.writer.close()
