@@ -99,8 +99,10 @@ def generate_primitive(path, primitive: int, smoothing: float | None = None,
                                    method="state-means", note="" if members else "no exemplar kept: state means")
         exemplars = [np.asarray(e.data) for e in members]
         medoid = _core.medoid_exemplar(exemplars)
-        root_channels, root, note = ([], None, "") if kb.meta("robot") is not None else \
-            _root_motion(kb, members[medoid].segment)
+        # (a robot knowledge base's export stays in the robot's joint space; a configuration that learns the root's
+        # channels has them in the exemplars already)
+        learned_root = kb.meta("robot") is not None or any(name.startswith("root.") for name in channels)
+        root_channels, root, note = ([], None, "") if learned_root else _root_motion(kb, members[medoid].segment)
         generated = _core.generate_from_exemplars(node.model, exemplars, medoid, carried=root, settings=settings)
         frames = np.asarray(generated["frames"]) / scale
         if root is not None:
