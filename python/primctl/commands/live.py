@@ -14,9 +14,10 @@ from primctl import data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, \
     refuse_unrecordable_names, stop_on_signals
 from primctl.commands.errors import CommandError
-from primctl.commands.inputs import marker_options
+from primctl.commands.inputs import marker_options, option_inputs
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
+from primctl.kinematics.robots import load_robot
 from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
 from primctl.live.foxglove_bridge import FoxgloveServer
 from primctl.live.netns import in_namespace
@@ -57,15 +58,14 @@ def _start_isolated(args) -> int:
 
 
 def cmd_start(args) -> int:
-    refuse_overwriting_inputs([("--source", args.source if args.source != "lcm" else None),
-                               ("--config", args.config), ("--model", args.model), ("--marker-set", args.marker_set),
-                               ("--label-map", args.label_map), ("--joints-like", args.joints_like)],
+    refuse_overwriting_inputs([("--source", args.source if args.source != "lcm" else None)] + option_inputs(args),
                               [("--kb", args.kb)])
     if args.isolated:
         if args.foxglove is not None:  # (its server would listen inside the namespace, out of Foxglove's reach)
             raise CommandError("--foxglove serves on this machine's bus: not with --isolated")
         return _start_isolated(args)
     config = load_config(args.config)
+    robot = load_robot(args.robot) if args.robot else None
     markers = marker_options(args)
     stop = stop_on_signals()
     source = args.source or str(data.recording("86_01"))
@@ -90,7 +90,7 @@ def cmd_start(args) -> int:
     console = Console(quiet=args.quiet)
     view = None
     if not args.no_view:
-        view = LiveView(body or default_body(), port=args.view_port, listening_fd=args.view_fd)
+        view = LiveView(body or default_body(), port=args.view_port, listening_fd=args.view_fd, robot=robot)
         if args.view_fd is None:  # with a socket handed over, the command that made it told the address
             opened = open_in_browser(view.url)
             print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
@@ -102,7 +102,7 @@ def cmd_start(args) -> int:
         summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
                               prefix=args.prefix, console=console, stop=stop, rate=args.rate,
                               kb_path=args.kb, command=command, template=template, view=view,
-                              realtime_priority=args.realtime_priority)
+                              realtime_priority=args.realtime_priority, robot=robot)
         if view is not None and args.linger:
             print(f"live view: still at {view.url} (click a node to play its primitive back); Ctrl-C to stop",
                   flush=True)

@@ -14,6 +14,8 @@ from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.body import Body, Configurations, channel_configurations, default_body, forward, \
     motion_configurations
 from primctl.kinematics.asf_urdf import metres_per_unit
+from primctl.kinematics.fitting import TOO_FEW
+from primctl.kinematics.rotations import quaternion_rotation
 from primctl.mocap import read_asf
 from primctl.sources import MarkerOptions, Recording
 
@@ -105,6 +107,10 @@ def _fitted(body: Body, observed: np.ndarray, path: str, frame: int) -> Configur
         raise ValueError(f"{path}: fewer than 3 markers of the set {body.marker_set} are seen in frames "
                          f"{frame + 1 - len(observed)}..{frame}: no pose to fit")
     solved = ik.solve_sequence(observed[start:], state)
+    if int(solved["status"][-1]) == TOO_FEW:
+        seen = int(np.isfinite(observed[-1]).all(axis=1).sum())
+        raise ValueError(f"{path}: frame {frame} has {seen} markers of the set {body.marker_set}, fewer than the IK "
+                         f"needs: its pose cannot be fitted (choose another frame)")
     return Configurations(solved["base_positions"][-1:], solved["base_rotations"][-1:], solved["joints"][-1:])
 
 
@@ -125,10 +131,14 @@ def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
                         where=str(kb_path))
 
 
+def generated_frames(model) -> np.ndarray:
+    """(T, channels) the motion an HMM generates (deterministic, the default smoothing)."""
+    return np.asarray(_core.hmm_generate(model, _core.GenerationSettings()))
+
+
 def model_poses(model, channels, rate: float, label: str, body: Body | None = None) -> Poses:
     """The motion generated from an HMM (values in radians by channel) on the body."""
-    frames = np.asarray(_core.hmm_generate(model, _core.GenerationSettings()))
-    return motion_poses(channels, frames, rate, label, body)
+    return motion_poses(channels, generated_frames(model), rate, label, body)
 
 
 def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: Body | None = None,
@@ -159,10 +169,7 @@ class JointFramePoser:
         names = [n if "." in n else n.replace("_", ".", 1) for n in names]
         c = channel_configurations(names, np.asarray(positions, float)[None, :], self.body, self.skeleton)
         if base_position is not None:
-            w, x, y, z = base_orientation
-            rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+            rotation = quaternion_rotation(base_orientation)
             c = Configurations(np.asarray(base_position, float)[None, :], rotation[None], c.joints)
         elif self.height is None:
             self.height = on_floor(c, self.body).base_positions[0, 1]  # root-less input: stand it on the floor once
