@@ -65,6 +65,10 @@ def cmd_replay(args) -> int:
 def cmd_record(args) -> int:
     body = load_body(args.model) if getattr(args, "model", None) else default_body()
     bus = _lcm_bus(args.url)
+    # The conversion thread (live/foxglove_bridge.py) holds the GIL most of the time during a burst; LCM's thread,
+    # woken by a packet, waits for it up to the switch interval (5 ms by default: at most ~200 messages a second
+    # taken off the socket, whose buffer then overflows). 0.5 ms lets it keep up with a full-speed replay.
+    sys.setswitchinterval(0.0005)
     stop = stop_on_signals()
     # The recording is written under a temporary name beside args.output and takes its name when it ends: by
     # --duration, Ctrl-C or a kill (the normal ends, so what was recorded is kept), or by an error, after which

@@ -96,6 +96,7 @@ def cmd_start(args) -> int:
             print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
     server = None
     if args.foxglove is not None:
+        sys.setswitchinterval(0.0005)  # (the controller's LCM thread and the converter's share the GIL: cmd_record)
         server = FoxgloveServer(args.url, body or default_body(), args.foxglove, args.prefix)
         print(f"foxglove: {server.url} (127.0.0.1 only)", flush=True)
     try:
