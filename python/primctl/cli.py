@@ -395,6 +395,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                               "base); the live view draws the robot")
     start.add_argument("--quiet", action="store_true", help="only the closing summary")
     start.add_argument("--no-view", action="store_true", help="do not serve the live view")
+    # (8766: the live view has 8765, Foxglove's usual port)
+    start.add_argument("--foxglove", type=port_number, nargs="?", const=8766, metavar="PORT",
+                       help="also serve the session to Foxglove on ws://127.0.0.1:PORT (default port: %(const)s)")
     start.add_argument("--view-port", type=port_number, default=8765,
                        help="port of the live view on 127.0.0.1 (default 8765; a free one if it is taken)")
     start.add_argument("--linger", action="store_true",
@@ -418,10 +421,11 @@ def build_parser() -> argparse.ArgumentParser:
                                  "FILE): a joint-angle file goes out as the human body's configurations (URDF joints "
                                  "and the base pose), which the engine retargets; markers go out as they are")
 
-    record = _command(sub, "record", help="record every LCM channel to MCAP (raw payloads + JSON for Foxglove)")
+    record = _command(sub, "record", help="record every LCM channel to MCAP (raw LCM + Foxglove's schemas)")
     record.add_argument("-o", "--output", required=True, help="MCAP file")
     record.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     record.add_argument("--duration", type=float, help="seconds (default: until Ctrl-C)")
+    record.add_argument("--model", help="URDF the joint frames are posed on (default: the bundled CMU 86 body)")
 
     spy = _command(sub, "spy", help="lcm-spy with primctl's message types, so every channel decodes")
     spy.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)

@@ -14,6 +14,7 @@ from primctl.commands.common import progress, stop_on_signals
 from primctl.commands.errors import CommandError, LiveError
 from primctl.commands.inputs import marker_options
 from primctl.config import load_config
+from primctl.kinematics.body import default_body, load_body
 from primctl.live.engine_config import lcm_types_jar
 from primctl.live.recorder import McapRecorder
 from primctl.kinematics.robots import load_robot
@@ -62,7 +63,12 @@ def cmd_replay(args) -> int:
 
 
 def cmd_record(args) -> int:
+    body = load_body(args.model) if getattr(args, "model", None) else default_body()
     bus = _lcm_bus(args.url)
+    # The conversion thread (live/foxglove_bridge.py) holds the GIL most of the time during a burst; LCM's thread,
+    # woken by a packet, waits for it up to the switch interval (5 ms by default: at most ~200 messages a second
+    # taken off the socket, whose buffer then overflows). 0.5 ms lets it keep up with a full-speed replay.
+    sys.setswitchinterval(0.0005)
     stop = stop_on_signals()
     # The recording is written under a temporary name beside args.output and takes its name when it ends: by
     # --duration, Ctrl-C or a kill (the normal ends, so what was recorded is kept), or by an error, after which
@@ -70,7 +76,7 @@ def cmd_record(args) -> int:
     # hidden temporary file.
     failure = None
     with atomic_output(args.output, None) as temporary:
-        recorder = McapRecorder(bus, temporary)
+        recorder = McapRecorder(bus, temporary, body)
         progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
         started = time.monotonic()
         try:
@@ -85,7 +91,9 @@ def cmd_record(args) -> int:
     if failure is not None:
         progress(f"kept {args.output}: the {recorder.count} messages recorded before the error")
         raise failure
-    progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels")
+    progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels"
+             + (f" ({recorder.unconverted} kept raw only: the conversion for Foxglove fell behind)"
+                if recorder.unconverted else ""))
     return 0
 
 
