@@ -106,7 +106,9 @@ def test_learn_gives_the_tree_graph_and_segments_primctl_learn_saves(tmp_path):
         primitive = kb.primitives[0]
         generated = kb.generate(primitive)
         run_primctl("generate", "--kb", tmp_path / "api.sqlite", "--primitive", primitive, "-o", tmp_path / "p.csv")
-        written = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=1)
+        header = (tmp_path / "p.csv").read_text().splitlines()[0].split(",")
+        assert header[-2:] == ["primitive", "name"]  # each frame's primitive and its name (none given here)
+        written = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=1, usecols=range(len(header) - 2))
         np.testing.assert_allclose(written[:, 1:], generated.frames, atol=1e-5)
         assert kb.hmm(primitive).means_.shape[1] == len(kb.channels)
         assert "primitives (the leaves, marked *)" in kb.describe()

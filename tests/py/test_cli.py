@@ -176,7 +176,7 @@ def test_commands_with_actions_are_nested_subcommands_each_with_its_own_options(
     refused = run_primctl("kb", "info", "x.sqlite", "-o", "y.json", check=False)
     assert refused.returncode == 2 and "unrecognized arguments: -o y.json" in refused.stderr, refused.stderr
     missing = run_primctl("kb", check=False)
-    assert missing.returncode == 2 and "the following arguments are required: {info,report}" in missing.stderr, missing.stderr
+    assert missing.returncode == 2 and "the following arguments are required: {info,report,name}" in missing.stderr, missing.stderr
     # `primctl eval REPORT...` stays what it was: the primitives' evaluation (eval's default subcommand)
     from primctl.cli import _with_default_subcommand
 

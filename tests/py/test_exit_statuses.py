@@ -42,7 +42,7 @@ def test_reports_that_do_not_hold_what_eval_needs_are_input_errors(tmp_path):
 
 def test_usage_errors_of_nested_commands_exit_2():
     missing = run_primctl("show", check=False)
-    _one_line(missing, cli.EXIT_USAGE, "the following arguments are required: {tree,graph,primitive,pose}")
+    _one_line(missing, cli.EXIT_USAGE, "the following arguments are required: {tree,graph,primitive,pose,segments}")
     unknown = run_primctl("model", "to-asf", "x.urdf", check=False)
     _one_line(unknown, cli.EXIT_USAGE, "invalid choice: 'to-asf'")
     number = run_primctl("show", "primitive", "0", "--kb", "x.sqlite", "-o", "p.gif", check=False)

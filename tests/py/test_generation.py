@@ -28,7 +28,8 @@ def learned(tmp_path_factory):
         scale = float(opened.meta("angle_scale"))
     finally:
         opened.close()
-    primitives = [n.id for n in restored.tree.nodes if n.id != 0 and len(n.members) >= 2]
+    primitives = [n.id for n in restored.tree.nodes
+                  if n.id != 0 and restored.tree.is_leaf(n.id) and len(n.members) >= 2]
     assert primitives, "86_01 gives primitives of several exemplars"
     return kb, restored, scale, primitives
 

@@ -130,7 +130,7 @@ def test_kb_name_names_a_primitive_everywhere_people_read_it_and_clear_removes_i
     # Renaming says what it was; --clear removes it.
     assert '(was "walk")' in run_primctl("kb", "name", kb, primitive, "slow walk").stderr
     run_primctl("kb", "name", kb, primitive, "--clear")
-    assert '"' not in run_primctl("kb", "info", kb).stdout.split("tree (")[1].split("graph:")[0]
+    assert '"' not in run_primctl("kb", "info", kb).stdout.split("\ntree: ")[1].split("\ngraph: ")[0]
 
 
 @pytest.mark.parametrize("args, status, message", [
@@ -259,7 +259,7 @@ def test_eval_suggests_each_primitives_majority_label_and_applies_those_held_by_
 def test_generated_exports_carry_each_frames_primitive_and_its_name(learned, tmp_path):
     kb = _copy(learned, tmp_path)
     report = learned[1]
-    edge = next(e for e in report["edges"] if e["from"] != e["to"])
+    edge = next(e for e in report["edges"] if e["from"] != e["to"] and e["from"] in _primitives(report))
     primitive = edge["from"]
     run_primctl("kb", "name", kb, primitive, "walk, slowly")
     run_primctl("generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "p.csv")

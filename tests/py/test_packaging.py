@@ -133,10 +133,14 @@ def test_pip_install_gives_a_primctl_that_learns_draws_and_runs_the_engine(fresh
         assert name.startswith(str(bin_dir.parent)) and Path(name).is_file(), name
     recording = listing[0]
 
+    # The README's main job, as a new user runs it first: the bundled recordings learned and evaluated.
+    demo = run_fresh(bin_dir, bin_dir / "primctl", "demo", "--output", "demo", cwd=tmp_path)
+    assert "primitives" in demo.stdout and "types learned" in demo.stdout, demo.stdout + demo.stderr
+    assert (tmp_path / "demo" / "report.json").stat().st_size > 0
     learned = run_fresh(bin_dir, bin_dir / "primctl", "learn", recording, "--kb", "kb.sqlite", "--report", "r.json",
                         cwd=tmp_path)
     assert "primitives" in learned.stderr and (tmp_path / "r.json").stat().st_size > 0, learned.stderr
-    run_fresh(bin_dir, bin_dir / "primctl", "show", "tree", "--kb", "kb.sqlite", "-o", "tree.svg", cwd=tmp_path)
+    run_fresh(bin_dir, bin_dir / "primctl", "show", "tree", "--kb", "demo/kb.sqlite", "-o", "tree.svg", cwd=tmp_path)
     assert "<svg" in (tmp_path / "tree.svg").read_text()
     run_fresh(bin_dir, bin_dir / "primctl", "show", "pose", f"{recording}@100", "-o", "pose.png", cwd=tmp_path)
     assert (tmp_path / "pose.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
