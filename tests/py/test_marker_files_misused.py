@@ -189,3 +189,15 @@ def test_calibrate_prints_what_the_written_subject_gives_with_the_ik(tmp_path):
     report = json.loads((tmp_path / "r.json").read_text())
     assert summary["ik_marker_error_mm"] == report["marker_error_mm"]
     assert f"the IK of the subject over these frames: {report['marker_error_mm']['median']:.1f}" in result.stderr
+
+
+def test_body_options_on_a_joint_angle_recording_are_refused_not_ignored(tmp_path, subject):
+    # `retarget 86_01.amc.gz --subject S` used to retarget the recording's own skeleton and say nothing of S.
+    result = run_primctl("retarget", data.recording("86_01"), "--subject", subject, "--robot", "g1",
+                         "-o", tmp_path / "a.csv", check=False)
+    assert result.returncode == 2 and "--subject: for marker input" in result.stderr
+    assert not (tmp_path / "a.csv").exists()
+    # With markers made from it, the subject is the body the IK fits.
+    result = run_primctl("retarget", data.recording("86_01"), "--virtual-markers", "--subject", subject, "--robot",
+                         "g1", "-o", tmp_path / "v.csv", check=False)
+    assert result.returncode == 0, result.stderr
