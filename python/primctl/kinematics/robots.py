@@ -270,7 +270,8 @@ def load_robot(spec: str) -> Robot:
     if urdf_path is None:
         hint = ""
         if table["urdf"].startswith("package://example-robot-data"):
-            hint = " (install the PyPI package: pip install example-robot-data; scripts/setup.sh does)"
+            hint = (" (install primctl's robots extra, example-robot-data: pip install 'primctl[robots]'; "
+                    "scripts/setup.sh does)")
         raise RobotError(f"{shown(map_path)}: robot.urdf {shown(table['urdf'])} is not found{hint}")
     try:
         with open(urdf_path, encoding="utf-8") as handle:
