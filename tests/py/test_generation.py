@@ -3,6 +3,7 @@
 state-means baseline; the GIF's frame delays."""
 
 import io
+import json
 
 import numpy as np
 import pytest
@@ -118,3 +119,25 @@ def test_gif_delays_add_up_to_the_motions_duration(rate, count):
         gif.seek(k)
         shown.append(gif.info["duration"])
     assert abs(sum(shown) - 1000.0 * count / rate) <= 5.0, (shown, rate)
+
+
+def test_exported_angles_are_degrees_whether_the_knowledge_base_learned_degrees_or_radians(tmp_path):
+    # A knowledge base learned from markers holds the IK's radians, one learned from AMC files degrees: the CSV
+    # export wrote each in its own unit under the same column names, and nothing said which.
+    from conftest import run_primctl
+    from primctl import data
+
+    for kb, extra in (("amc.sqlite", []), ("ik.sqlite", ["--virtual-markers"])):
+        run_primctl("learn", data.recording("86_01"), *extra, "--kb", tmp_path / kb, "--report", tmp_path / "r.json")
+        report = json.loads((tmp_path / "r.json").read_text())
+        primitive = next(n["id"] for n in report["nodes"] if n["primitive"])
+        motion = generate_primitive(tmp_path / kb, primitive)
+        result = run_primctl("generate", "--kb", tmp_path / kb, "--primitive", primitive, "-o", tmp_path / "p.csv")
+        assert "(degrees)" in result.stderr
+        header = (tmp_path / "p.csv").read_text().splitlines()[0].split(",")
+        written = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=1, usecols=range(1, len(header) - 2))
+        angles = [k for k, name in enumerate(motion.channels) if name not in ROOT_TRANSLATION]
+        radians_per_unit = np.pi / 180 if kb == "amc.sqlite" else 1.0
+        np.testing.assert_allclose(written[:, angles], np.rad2deg(motion.frames[:, angles] * radians_per_unit),
+                                   atol=1e-3)
+        assert np.abs(written[:, angles]).max() > 10  # a motion's angles in degrees, not radians

@@ -67,7 +67,7 @@ def _write_motion(kb_path, motion, output: str) -> str:
             raise CommandError(f"{output}: the motion of a human-body knowledge base is written as CSV (JSON is for "
                                f"robot knowledge bases: primctl learn --robot)")
         write_motion_csv(motion, output)
-        return f"{len(motion.channels)} joint channels"
+        return f"{len(motion.channels)} joint channels (degrees)"
     check_robot_output(output)
     joints = within_limits(robot, motion.channels, motion.frames, motion.rate)
     write_robot_trajectory(output, robot, motion.rate, joints, source=f"{kb_path} primitive {motion.primitive}",

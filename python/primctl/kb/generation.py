@@ -55,11 +55,18 @@ class GeneratedMotion:
     names: dict = dataclasses.field(default_factory=dict)  # primitive -> its name (kb name)
     method: str = "exemplars"
     note: str = ""        # what was left out and why (no root motion: its source is not readable), or ""
+    angle_scale: float = 1.0  # the knowledge base's: radians per unit of the frames' angles (AMC: pi / 180)
 
     def angles(self, angle_scale: float) -> np.ndarray:
         """The frames with every angle times angle_scale (the knowledge base's: degrees to radians) and the root's
         translation as it is."""
         scales = np.array([1.0 if name in ROOT_TRANSLATION else angle_scale for name in self.channels])
+        return self.frames * scales
+
+    def degrees(self) -> np.ndarray:
+        """The frames with every angle in degrees, whatever the recordings learned were in (AMC degrees, or the
+        IK's radians), and the root's translation as it is: what the CSV export writes."""
+        scales = np.array([1.0 if name in ROOT_TRANSLATION else np.rad2deg(self.angle_scale) for name in self.channels])
         return self.frames * scales
 
     def parts(self) -> list[dict]:
@@ -145,7 +152,8 @@ def generate_primitive(path, primitive: int, smoothing: float | None = None, met
             frames = np.asarray(_core.hmm_generate(node.model, settings))
             return GeneratedMotion(primitive=primitive, channels=channels, rate=rate, frames=frames / scale,
                                    primitives=np.full(len(frames), primitive), names=restored.names,
-                                   method="state-means", note="" if members else "no exemplar kept: state means")
+                                   method="state-means", note="" if members else "no exemplar kept: state means",
+                                   angle_scale=scale)
         exemplars = [np.asarray(e.data) for e in members]
         medoid = _core.medoid_exemplar(exemplars)
         # (a robot knowledge base's export stays in the robot's joint space; a configuration that learns the root's
@@ -158,7 +166,7 @@ def generate_primitive(path, primitive: int, smoothing: float | None = None, met
             frames = np.concatenate([frames, np.asarray(generated["carried"])], axis=1)
         return GeneratedMotion(primitive=primitive, channels=channels + root_channels, rate=rate, frames=frames,
                                primitives=np.full(len(frames), primitive), names=restored.names,
-                               method="exemplars", note=note)
+                               method="exemplars", note=note, angle_scale=scale)
     finally:
         kb.close()
 
@@ -222,12 +230,13 @@ PRIMITIVE_COLUMNS = ["primitive", "name"]
 
 
 def write_motion_csv(motion: GeneratedMotion, output) -> None:
-    """time, one column per channel, then the frame's primitive and its name."""
+    """time, one column per channel (angles in degrees, the root's translation in the recording's length unit),
+    then the frame's primitive and its name."""
     channels = motion.channels or [f"channel{k}" for k in range(motion.frames.shape[1])]
     with atomic_output(output, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["time"] + channels + PRIMITIVE_COLUMNS)
-        for t, (row, (node, name)) in enumerate(zip(motion.frames, motion.frame_primitives())):
+        for t, (row, (node, name)) in enumerate(zip(motion.degrees(), motion.frame_primitives())):
             writer.writerow([f"{t / motion.rate:.4f}"] + [f"{v:.5f}" for v in row] + [node, name])
 
 
