@@ -520,7 +520,7 @@ def _error_kind(error: BaseException) -> int | None:
     """The exit status of a known error, None for an unexpected one (a bug)."""
     if isinstance(error, (KeyboardInterrupt, Interrupted)):
         return EXIT_INTERRUPTED
-    if isinstance(error, CommandError):
+    if isinstance(error, (CommandError, _loaded("primctl.sources.markers", "OptionClash"))):
         return EXIT_USAGE
     if isinstance(error, (InputError, _loaded("primctl.mocap.errors", "MocapFormatError"),
                           _loaded("primctl.kinematics.body", "BodyModelError"),

@@ -176,7 +176,7 @@ def test_a_static_trial_calibrated_as_one_stands_and_fits_the_movement_better(tm
     (["calibrate", "{take}", "--model", "{model}", "-o", "{tmp}/s"], 2, "needs the model's --marker-set"),
     (["ik", "{take}", "--subject", "{tmp}/none", "--report", "{tmp}/r.json"], 3, "not a calibrated subject"),
     (["ik", "{take}", "--report", "{tmp}/r.json", "-o", "{tmp}/j.txt"], 2, "written as .csv or .amc"),
-    (["ik", "{take}", "--report", "{tmp}/r.json", "--subject", "{tmp}", "--model", "{model}"], 4, "not both"),
+    (["ik", "{take}", "--report", "{tmp}/r.json", "--subject", "{tmp}", "--model", "{model}"], 2, "not both"),
 ])
 def test_the_marker_commands_refuse_bad_requests_naming_them(tmp_path, args, status, message):
     take, _ = _capture(tmp_path, default_body(), frames=120)

@@ -5,6 +5,7 @@ said, and the figures printed are those the written files give."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import warnings
 
@@ -201,3 +202,29 @@ def test_body_options_on_a_joint_angle_recording_are_refused_not_ignored(tmp_pat
     result = run_primctl("retarget", data.recording("86_01"), "--virtual-markers", "--subject", subject, "--robot",
                          "g1", "-o", tmp_path / "v.csv", check=False)
     assert result.returncode == 0, result.stderr
+
+
+def test_clashing_options_and_bad_marker_files_exit_by_their_kind_naming_the_file(tmp_path, subject):
+    model = data.CMU.parent / "models" / "cmu86.urdf"
+    shipped = (data.CMU.parent / "models" / "cmu86_plug-in-gait.toml").read_text()
+    twice = tmp_path / "twice.toml"
+    twice.write_text(shipped.replace('name = "RFHD"', 'name = "LFHD"', 1))
+    elsewhere = tmp_path / "elsewhere.toml"
+    elsewhere.write_text(shipped.replace('link = "head"', 'link = "hed"', 1))
+    notanumber = tmp_path / "nan.toml"
+    notanumber.write_text(re.sub(r"offset = \[[^]]*\]", "offset = [nan, 0.0, 0.0]", shipped, count=1))
+    cases = [  # (arguments, exit status, what the message says); each gave 4, 5 or 6 without the file named
+        (["--subject", subject, "--marker-set", "plug-in-gait"], 2, "not both"),
+        (["--model", model], 2, "needs both --model and --marker-set"),
+        (["--model", model, "--marker-set", twice], 3, "twice.toml: marker[2]: marker LFHD is defined twice"),
+        (["--model", model, "--marker-set", elsewhere], 3, "elsewhere.toml"),
+        (["--model", model, "--marker-set", notanumber], 3, "nan.toml: marker[0]"),
+        (["--label-map", tmp_path / "none.toml"], 3, "none.toml: cannot read"),
+    ]
+    for extra, status, message in cases:
+        result = run_primctl("ik", MOVEMENT, *extra, "--report", tmp_path / "r.json", check=False)
+        assert result.returncode == status and message in result.stderr, (extra, result.returncode, result.stderr)
+    allgap = _variant(tmp_path, "allgap.c3d", lambda n, q: (n, q * np.nan))
+    result = run_primctl("calibrate", allgap, "-o", tmp_path / "s", check=False)
+    assert result.returncode == 3 and "allgap.c3d: no frame of 0:323" in result.stderr
+    assert not (tmp_path / "s").exists()

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import os
 
+import numpy as np
+
 from primctl import data
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
@@ -126,8 +128,13 @@ def cmd_calibrate(args) -> int:
     end = recording.frames if end is None else min(end, recording.frames)
     if start >= end:
         raise CommandError(f"--frames {start}:{end}: {args.trial} has {recording.frames} frames")
-    calibration = calibrate_body(body, recording.markers[start:end], config.calibration.to_core(),
-                                 config.ik.to_core(), static=args.static)
+    ik = config.ik.to_core()
+    seen = np.isfinite(recording.markers[start:end]).all(axis=2).sum(axis=1)
+    if not (seen >= ik.min_markers).any():
+        raise MocapFormatError(args.trial, None, f"no frame of {start}:{end} has the {ik.min_markers} markers of the "
+                                                 f"set the fit needs (ik.min_markers): nothing to calibrate on")
+    calibration = calibrate_body(body, recording.markers[start:end], config.calibration.to_core(), ik,
+                                 static=args.static)
     summary = calibration.summary(os.fspath(args.trial), (start, end), body)
     write_subject(args.output, calibration, summary)
     # What the written subject gives with the IK every other command runs (tracking the trial from its first

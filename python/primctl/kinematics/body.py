@@ -10,7 +10,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, skeleton_to_urdf
-from primctl.kinematics.markerset import DEFAULT_MARKER_SET, default_marker_set, read_marker_set
+from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, default_marker_set, read_marker_set
 from primctl.kinematics.rotations import euler
 from primctl.mocap import Motion
 from primctl.mocap.errors import MocapFormatError
@@ -65,7 +65,11 @@ def load_body(urdf_path, marker_set=None) -> Body:
     except _core.CoreError as error:
         raise BodyModelError(str(error)) from None
     if marker_set is not None:
-        model.set_markers(read_marker_set(marker_set_path(marker_set)))
+        path = marker_set_path(marker_set)
+        try:
+            model.set_markers(read_marker_set(path))
+        except _core.CoreError as error:  # a marker on a link the model does not have, say
+            raise MarkerSetError(f"{shown(path)}: {error} (on the model {shown(urdf_path)})") from None
     return Body(model=model, source=os.fspath(urdf_path), urdf=urdf,
                 marker_set="" if marker_set is None else os.fspath(marker_set))
 

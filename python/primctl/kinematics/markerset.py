@@ -36,13 +36,15 @@ def read_marker_set(path) -> list[_core.Marker]:
     if not isinstance(entries, list) or not entries:
         raise MarkerSetError(f"{path}: a marker set is a list of [[marker]] tables, found none")
     markers = []
+    seen: dict[str, int] = {}
     for k, entry in enumerate(entries):
         where = f"{path}: marker[{k}]"
         for key in ("name", "link", "offset"):
             if key not in entry:
                 raise MarkerSetError(f"{where} has no '{key}'")
         offset = entry["offset"]
-        if not (isinstance(offset, list) and len(offset) == 3 and all(isinstance(v, (int, float)) for v in offset)):
+        if not (isinstance(offset, list) and len(offset) == 3 and all(isinstance(v, (int, float)) for v in offset)
+                and np.isfinite(offset).all()):
             raise MarkerSetError(f"{where} ({entry['name']}): offset must be three numbers, got {offset!r}")
         unknown = set(entry) - {"name", "link", "offset", "weight", "prior"}
         if unknown:
@@ -51,6 +53,10 @@ def read_marker_set(path) -> list[_core.Marker]:
             value = entry.get(key, 1.0)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0 <= value < float("inf"):
                 raise MarkerSetError(f"{where} ({entry['name']}): {key} must be a number >= 0, got {value!r}")
+        if str(entry["name"]) in seen:
+            raise MarkerSetError(f"{where}: marker {entry['name']} is defined twice (marker[{seen[str(entry['name'])]}] "
+                                 f"is the first)")
+        seen[str(entry["name"])] = k
         markers.append(_core.Marker(str(entry["name"]), str(entry["link"]), np.array(offset, dtype=float),
                                     float(entry.get("weight", 1.0)), float(entry.get("prior", 1.0))))
     return markers

@@ -8,12 +8,15 @@ import dataclasses
 import os
 
 from primctl.config import ConfigError
-from primctl.kb.store import KnowledgeBaseError
 from primctl.kinematics.body import MARKER_SET_FILES, default_body, load_body
 from primctl.kinematics.lab_frame import UP_AXIS_CHOICES
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, choose_marker_set
 from primctl.kinematics.subject import load_subject
 from primctl.tomlfile import read_toml
+
+
+class OptionClash(ValueError):
+    """Options that do not go together (a usage error: exit status 2)."""
 
 
 @dataclasses.dataclass
@@ -46,9 +49,9 @@ class MarkerOptions:
     def labels(self) -> dict[str, str]:
         if self.label_map is None:
             return {}
-        table = read_toml(self.label_map, ConfigError).get("labels")
+        table = read_toml(self.label_map, MarkerSetError).get("labels")
         if not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
-            raise ConfigError(f"{self.label_map}: a label map is a [labels] table of \"C3D label\" = \"marker\"")
+            raise MarkerSetError(f"{self.label_map}: a label map is a [labels] table of \"C3D label\" = \"marker\"")
         return table
 
     def body(self, names=None):
@@ -56,7 +59,7 @@ class MarkerOptions:
         file's marker names after the label map) and no set named, the shipped set they match best."""
         if self.subject is not None:
             if self.model is not None or self.marker_set is not None:
-                raise ConfigError(f"{self.subject}: a calibrated subject has its own model and marker set; give "
+                raise OptionClash(f"{self.subject}: a calibrated subject has its own model and marker set; give "
                                   f"--subject or --model/--marker-set, not both")
             return load_subject(self.subject)
         if self.chooses_marker_set:
@@ -65,8 +68,8 @@ class MarkerOptions:
             self._check_named_set()
             return default_body(self.marker_set)
         if self.marker_set is None:
-            raise KnowledgeBaseError("marker input needs both --model and --marker-set (or neither: the shipped "
-                                     "CMU model)")
+            raise OptionClash("marker input needs both --model and --marker-set (or neither: the shipped "
+                              "CMU model)")
         return load_body(self.model, self.marker_set)
 
     def _check_named_set(self) -> None:
