@@ -13,12 +13,13 @@ from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
 from primctl.commands.inputs import body_options, option_inputs
 from primctl.config import load_config
-from primctl.kinematics.fitting import fit_report, solve_markers
+from primctl.kinematics.fitting import check_solved, fit_report, solve_markers
 from primctl.kinematics.joint_files import amc_skeleton_path, check_skeleton, write_amc, write_joint_csv
 from primctl.kinematics.markerset import MarkerSetError
-from primctl.kinematics.subject import SUMMARY_FILE, calibrate_body, load_subject, subject_files, write_subject
+from primctl.kinematics.subject import (SUMMARY_FILE, calibrate_body, load_subject, subject_files, write_subject,
+                                        write_summary)
 from primctl.mocap import read_asf
-from primctl.mocap.errors import MocapFormatError, warn_input
+from primctl.mocap.errors import MocapFormatError
 from primctl.outputs import atomic_output
 from primctl.sources.files import Recording
 
@@ -81,11 +82,10 @@ def cmd_ik(args) -> int:
         scales = _subject_scales(args.subject)
     ik = config.ik.to_core()
     solved = solve_markers(body, recording.markers, ik)
+    held = "the AMC holds the last solved pose there" if skeleton is not None else "left empty in the CSV"
+    check_solved(args.file, solved, ik, "nothing could be solved, nothing was written",
+                 f"{held} (the report counts them as too_few_marker_frames)")
     report = fit_report(body.marker_names, recording.markers, solved)
-    unsolved = report["too_few_marker_frames"]
-    if unsolved == report["frames"]:
-        raise MocapFormatError(args.file, None, f"no frame has the {ik.min_markers} markers of the set the IK needs "
-                               f"(ik.min_markers): nothing could be solved, nothing was written")
     summary = recording.marker_summary
     report.update({"marker_set": summary["marker_set"], "markers_found": summary["found"],
                    "markers_missing": summary["missing"], "up_axis": summary["up_axis"]})
@@ -97,11 +97,6 @@ def cmd_ik(args) -> int:
              f"{100 * report['converged_fraction']:.1f} % of frames converged (every marker within "
              f"{config.ik.max_marker_error_mm:g} mm); marker error median {error['median']} mm, 95th percentile "
              f"{error['p95']} mm; worst markers {_worst(report['per_marker_error_mm'])}")
-    if unsolved:
-        held = "the AMC holds the last solved pose there" if skeleton is not None else "left empty in the CSV"
-        warn_input(args.file, None, f"{unsolved} of {report['frames']} frames have fewer than {ik.min_markers} "
-                                    f"markers and were not solved ({held}; the report counts them as "
-                                    f"too_few_marker_frames)")
     # The joint angles first, the report last: a report on disk means the run is whole.
     if args.output and skeleton is not None:
         asf = write_amc(args.output, skeleton, body.joint_names, solved, scales)
@@ -144,7 +139,7 @@ def cmd_calibrate(args) -> int:
     trial = recording.markers[start:end]
     checked = fit_report(written.marker_names, trial, solve_markers(written, trial, config.ik.to_core()))
     summary["ik_marker_error_mm"] = checked["marker_error_mm"]
-    write_subject(args.output, calibration, summary)
+    write_summary(args.output, summary)
     before, after = summary["marker_error_mm"]["before"], summary["marker_error_mm"]["after"]
     moved = sorted(((d, n) for n, d in summary["marker_moved_mm"].items()), reverse=True)[:4]
     scales = sorted(summary["segment_scales"].items(), key=lambda kv: abs(kv[1] - 1), reverse=True)[:4]

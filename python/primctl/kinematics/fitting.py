@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from primctl import _core
+from primctl.mocap.errors import MocapFormatError, warn_input
 
 CONVERGED = int(_core.IkStatus.converged)
 TOO_FEW = int(_core.IkStatus.too_few_markers)
@@ -30,6 +31,22 @@ def fit_counts(status, rms) -> dict:
     return {"frames": int(n), "converged_fraction": round(float(np.mean(status == CONVERGED)), 6) if n else 0.0,
             "poor_fit_frames": int(np.sum(status == POOR_FIT)), "too_few_marker_frames": int(np.sum(status == TOO_FEW)),
             "marker_error_mm": error_stats(1e3 * rms[status != TOO_FEW])}
+
+
+def check_solved(path, solved: dict, ik: _core.IkSettings | None, refused: str, held: str) -> int:
+    """The frames of a solve_markers() result the IK could not solve (fewer than ik.min_markers markers):
+    MocapFormatError naming `path` when that is every frame (`refused`: what cannot be done then), else a warning
+    with their count (`held`: what the output has there). Returns the count."""
+    status = np.asarray(solved["status"])
+    unsolved, n = int(np.sum(status == TOO_FEW)), len(status)
+    needed = (ik or _core.IkSettings()).min_markers
+    if n and unsolved == n:
+        raise MocapFormatError(path, None, f"no frame has the {needed} markers of the set the IK needs "
+                                           f"(ik.min_markers): {refused}")
+    if unsolved:
+        warn_input(path, None, f"{unsolved} of {n} frames have fewer than {needed} markers and were not solved: "
+                               f"{held}")
+    return unsolved
 
 
 def solve_markers(body, positions: np.ndarray, ik: _core.IkSettings | None = None) -> dict:

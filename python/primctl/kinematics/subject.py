@@ -118,7 +118,12 @@ def write_subject(folder, calibration: Calibration, summary: dict) -> None:
     write_marker_set(calibration.result.markers, os.path.join(folder, MARKERS_FILE),
                      f"Calibrated on {summary['trial']} frames {summary['frames'][0]}:{summary['frames'][1]} "
                      f"(primctl calibrate). Offsets in link frames, metres.")
-    with atomic_output(os.path.join(folder, SUMMARY_FILE)) as handle:
+    write_summary(folder, summary)
+
+
+def write_summary(folder, summary: dict) -> None:
+    """Writes (replaces) the subject folder's calibration.json."""
+    with atomic_output(os.path.join(os.fspath(folder), SUMMARY_FILE)) as handle:
         json.dump(summary, handle, indent=1)
         handle.write("\n")
 

@@ -11,11 +11,10 @@ import numpy as np
 from primctl import _core
 from primctl.config import Config
 from primctl.kinematics.body import Body, Configurations, body_from_skeleton, default_body, motion_configurations
-from primctl.kinematics.fitting import TOO_FEW, fit_counts, solve_markers
+from primctl.kinematics.fitting import check_solved, fit_counts, solve_markers
 from primctl.kinematics.retargeting import RobotMotion, retarget_configurations
 from primctl.kinematics.robots import Robot
 from primctl.mocap import MocapFormatError, read_asf
-from primctl.mocap.errors import warn_input
 from primctl.data import CMU
 
 
@@ -33,14 +32,8 @@ def human_motion(recording, ik: _core.IkSettings | None = None) -> HumanMotion:
     (an AMC without one, as CMU subject 13's: subject 86's)."""
     if recording.markers is not None:
         solved = solve_markers(recording.body, recording.markers, ik)
-        unsolved, n = int(np.sum(np.asarray(solved["status"]) == TOO_FEW)), len(recording.markers)
-        needed = (ik or _core.IkSettings()).min_markers
-        if n and unsolved == n:
-            raise MocapFormatError(recording.path, None, f"no frame has the {needed} markers of the set the IK "
-                                                         f"needs (ik.min_markers): there is no body to retarget")
-        if unsolved:
-            warn_input(recording.path, None, f"{unsolved} of {n} frames have fewer than {needed} markers and were "
-                                             f"not solved: the body holds the last solved pose there")
+        check_solved(recording.path, solved, ik, "there is no body to retarget",
+                     "the body holds the last solved pose there")
         return HumanMotion(recording.body, Configurations(np.asarray(solved["base_positions"]),
                                                           np.asarray(solved["base_rotations"]),
                                                           np.asarray(solved["joints"])), recording.frame_rate,
