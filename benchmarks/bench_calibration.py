@@ -8,7 +8,8 @@ labels match (cmu41) is calibrated on the take's first `--seconds`, then the IK 
 generic and with the calibrated subject: marker error (per-frame RMS) median / 95th percentile, frames converged,
 IK time per frame, and the joint angles against the AMC (aligned by cross-correlating the left knee), per joint
 group (`--per-joint`: per DOF). Plug-in Gait: calibrated on the static trial, as any trial and as a static one
-(`calibrate --static`: the standing prior), the IK of the movement trial. Defaults: the captures
+(`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres, from
+the pelvis markers alone and with the subject's measurements the file stores), the IK of the movement trial. Defaults: the captures
 bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first 15 s; give the full-length files for
 the whole take's figures).
 """
@@ -28,6 +29,7 @@ from primctl.kinematics.body import Body
 from primctl.kinematics.fitting import fit_report, solve_markers
 from primctl.kinematics.subject import calibrate_body
 from primctl.mocap import read_amc
+from primctl.mocap.c3d_file import read_subject_measurements
 from primctl.sources import MarkerOptions
 from primctl.sources.files import Recording
 
@@ -41,7 +43,7 @@ def fitted(body: Body, positions: np.ndarray):
 
 def line(label: str, report: dict, ms: float) -> str:
     e = report["marker_error_mm"]
-    return (f"  {label:<11} marker error median {e['median']:6.1f} mm, p95 {e['p95']:6.1f} mm; "
+    return (f"  {label:<23} marker error median {e['median']:6.1f} mm, p95 {e['p95']:6.1f} mm; "
             f"{100 * report['converged_fraction']:5.1f} % converged; IK {ms:.3f} ms/frame")
 
 
@@ -63,7 +65,7 @@ def cmu(args) -> None:
         print(line(label, report, ms))
         groups, joints, lag = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
                                                 np.rad2deg(solved["joints"]))
-        print("  " + " " * 11 + " joint angles vs the AMC (median |difference|, lag "
+        print("  " + " " * 23 + " joint angles vs the AMC (median |difference|, lag "
               f"{lag} frames): " + ", ".join(f"{g} {v:.1f} deg" for g, v in groups.items()))
         if args.per_joint:
             for group, bones in GROUPS.items():
@@ -81,8 +83,15 @@ def pig(args) -> None:
           f"{static.name} ({static.frames} frames): as any trial, and as a static one (the standing prior, "
           f"{settings.standing_prior_mm_per_deg:g} mm/deg)")
     print(line("generic", *fitted(movement.body, movement.markers)[1:]))
-    for label, static_trial in (("calibrated", False), ("static", True)):
-        calibration = calibrate_body(static.body, static.markers, settings, _core.IkSettings(), static=static_trial)
+    measurements = read_subject_measurements(args.pig_static)
+    # calibrated: as any trial; standing: the standing prior alone; static: the standing prior and the hip centres
+    # of Plug-in Gait's rule, from the pelvis markers alone (Harrington, as for a file without the subject's
+    # measurements) and with the lab's measurements (Davis, as Vicon's own model placed them).
+    for label, static_trial, hips, values in (("calibrated", False, False, None), ("standing", True, False, None),
+                                              ("static, no measurements", True, True, {}),
+                                              ("static", True, True, measurements)):
+        calibration = calibrate_body(static.body, static.markers, settings, _core.IkSettings(), static=static_trial,
+                                     measurements=values, hip_centres=hips)
         print(line(label, *fitted(calibration.body, movement.markers)[1:]))
 
 

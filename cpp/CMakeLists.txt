@@ -58,6 +58,7 @@ add_library(primctl_core STATIC
   src/kinematics/ik_tree_system.cpp
   src/kinematics/marker_ik.cpp
   src/kinematics/calibration.cpp
+  src/kinematics/joint_centres.cpp
   src/kinematics/retarget.cpp
 )
 add_library(primctl::core ALIAS primctl_core)

@@ -7,6 +7,7 @@
 #include "primctl/common/error.hpp"
 #include "primctl/kinematics/body_model.hpp"
 #include "primctl/kinematics/calibration.hpp"
+#include "primctl/kinematics/joint_centres.hpp"
 #include "primctl/kinematics/marker_ik.hpp"
 #include "configuration_arrays.hpp"
 #include "settings_binding.hpp"
@@ -129,23 +130,64 @@ void bind_kinematics(py::module_& m) {
         .def_readonly("marker_error_before_mm", &CalibrationResult::marker_error_before_mm)
         .def_readonly("marker_error_after_mm", &CalibrationResult::marker_error_after_mm)
         .def_readonly("round_median_mm", &CalibrationResult::round_median_mm)
+        .def_readonly("link_origins", &CalibrationResult::link_origins)
+        .def_readonly("landmark_error_after_mm", &CalibrationResult::landmark_error_after_mm)
         .def_readonly("fitted_frames", &CalibrationResult::fitted_frames);
 
     m.def(
         "calibrate",
         [](const BodyModel& model, const Array& frames, const CalibrationSettings& settings, const IkSettings& ik,
-           const Vector& standing_joints) {
+           const Vector& standing_joints, const std::vector<Marker>& landmarks,
+           const std::optional<Array>& landmark_frames) {
             require(frames.ndim() == 3 && frames.shape(2) == 3, "frames must have shape (n, M, 3), got ndim ",
                     frames.ndim());
             const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), frames.shape(1) * 3);
+            RowMatrix points;
+            if (!landmarks.empty()) {
+                require(landmark_frames.has_value() && landmark_frames->ndim() == 3 && landmark_frames->shape(2) == 3,
+                        "landmark_frames must have shape (n, landmarks, 3)");
+                points = Eigen::Map<const RowMatrix>(landmark_frames->data(), landmark_frames->shape(0),
+                                                     landmark_frames->shape(1) * 3);
+            }
             py::gil_scoped_release release;
-            return calibrate(model, rows, settings, ik, standing_joints);
+            return calibrate(model, rows, settings, ik, standing_joints, landmarks, points);
         },
         py::arg("model"), py::arg("frames"), py::arg("settings") = CalibrationSettings{}, py::arg("ik") = IkSettings{},
-        py::arg("standing_joints") = Vector(),
+        py::arg("standing_joints") = Vector(), py::arg("landmarks") = std::vector<Marker>(),
+        py::arg("landmark_frames") = py::none(),
         "Fits the marker offsets and segment scales of `model` to a trial: frames (n, M, 3) float64 metres in the "
         "model's marker order, NaN occluded; standing_joints (joints,) float64: 1 for the joints a static trial "
-        "holds at the zero pose (settings.standing_prior_mm_per_deg), empty for none.");
+        "holds at the zero pose (settings.standing_prior_mm_per_deg), empty for none; landmarks: Markers whose "
+        "offsets are held (joint centres), observed in landmark_frames (n, landmarks, 3) float64 metres.");
+    py::class_<LegMeasurements>(m, "LegMeasurements", "A leg's Plug-in Gait measurements, mm (0: not measured).")
+        .def(py::init<>())
+        .def_readwrite("leg_length_mm", &LegMeasurements::leg_length_mm)
+        .def_readwrite("asis_trochanter_mm", &LegMeasurements::asis_trochanter_mm)
+        .def_readwrite("knee_width_mm", &LegMeasurements::knee_width_mm)
+        .def_readwrite("ankle_width_mm", &LegMeasurements::ankle_width_mm);
+    py::class_<LegCentreSettings>(m, "LegCentreSettings", "The subject's measurements for the leg centres "
+                                                          "(joint_centres.hpp).")
+        .def(py::init<>())
+        .def_readwrite("inter_asis_mm", &LegCentreSettings::inter_asis_mm)
+        .def_readwrite("left", &LegCentreSettings::left)
+        .def_readwrite("right", &LegCentreSettings::right)
+        .def_readwrite("marker_diameter_mm", &LegCentreSettings::marker_diameter_mm)
+        .def_readwrite("default_knee_width_mm", &LegCentreSettings::default_knee_width_mm)
+        .def_readwrite("default_ankle_width_mm", &LegCentreSettings::default_ankle_width_mm);
+    m.def(
+        "leg_centres",
+        [](const Array& frames, bool left, const LegCentreSettings& settings) {
+            require(frames.ndim() == 3 && frames.shape(1) == 8 && frames.shape(2) == 3,
+                    "frames must have shape (n, 8, 3): LASI, RASI, LPSI, RPSI, THI, KNE, TIB, ANK");
+            const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), 24);
+            const RowMatrix centres = leg_centres(rows, left, settings);
+            py::array_t<double> out({frames.shape(0), py::ssize_t(3), py::ssize_t(3)});
+            std::copy(centres.data(), centres.data() + centres.size(), out.mutable_data());
+            return out;
+        },
+        py::arg("frames"), py::arg("left"), py::arg("settings") = LegCentreSettings{},
+        "Plug-in Gait's hip, knee and ankle centres of one leg in every frame: frames (n, 8, 3) metres (LASI, "
+        "RASI, LPSI, RPSI and the leg's THI, KNE, TIB, ANK; NaN missing) -> (n, 3, 3): hip, knee, ankle.");
     m.def("calibrated_model", &calibrated_model, py::arg("model"), py::arg("result"),
           "The model scaled and given the fitted markers.");
 

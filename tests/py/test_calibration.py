@@ -15,10 +15,13 @@ from primctl import _core, data
 from primctl.kinematics.fitting import solve_markers
 from primctl.kinematics.body import body_from_skeleton, default_body, forward, load_body, motion_configurations
 from primctl.kinematics.markerset import MarkerSetError, read_marker_set, write_marker_set
-from primctl.kinematics.subject import STANDING_BONES, load_subject, scaled_urdf, standing_joints
+from primctl.kinematics.subject import (STANDING_BONES, calibrate_body, leg_centre_settings, load_subject,
+                                       scaled_urdf, standing_joints, write_subject)
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
-from primctl.mocap.c3d_file import read_c3d, write_c3d
+from primctl.mocap.c3d_file import read_c3d, read_c3d_points, read_subject_measurements, write_c3d
+from primctl.sources import MarkerOptions
+from primctl.sources.files import Recording
 
 REAL = data.CMU.parent / "c3d"
 REPORT_FIELDS = {"frames", "occluded_fraction", "converged_fraction", "poor_fit_frames", "too_few_marker_frames",
@@ -159,8 +162,8 @@ def test_the_standing_joints_are_the_legs_spine_and_neck_not_the_arms():
 
 
 def test_a_static_trial_calibrated_as_one_stands_and_fits_the_movement_better(tmp_path):
-    # pig_static calibrated as any trial fits itself by turning the left thigh ~40 degrees; held as standing,
-    # the subject fits the movement trial better (docs/kinematics.md: 21.5 -> 17.6 mm).
+    # pig_static calibrated as any trial fits itself by turning the left thigh ~40 degrees; held as standing (and
+    # its hips placed), the subject fits the movement trial better (docs/kinematics.md: 21.5 -> 15.8 mm).
     static, movement = data.capture("pig_static"), data.capture("pig_movement")
     errors = {}
     for label, flags in (("any", []), ("static", ["--static"])):
@@ -168,6 +171,71 @@ def test_a_static_trial_calibrated_as_one_stands_and_fits_the_movement_better(tm
         errors[label] = _ik_report(movement, "--subject", tmp_path / label, "--report", tmp_path / f"{label}.json")
     assert errors["static"]["marker_error_mm"]["median"] < errors["any"]["marker_error_mm"]["median"] - 2.0
     assert errors["static"]["converged_fraction"] > errors["any"]["converged_fraction"]
+
+
+def _vicon_points(path, labels):
+    """Vicon Nexus' own model outputs in a static trial (lab frame, metres, mean over the frames): only to check
+    our estimates against, never an input."""
+    import c3d
+    with open(path, "rb") as handle:
+        reader = c3d.Reader(handle)
+        names = [s.strip() for s in reader.get("POINT:LABELS").string_array]
+        frames = np.stack([points[:, :3].copy() for _, points, _ in reader.read_frames()])
+    return {label: 1e-3 * frames[:, names.index(label)].mean(axis=0) for label in labels}
+
+
+def test_the_leg_centres_of_a_plug_in_gait_static_trial_are_vicon_s_own():
+    # Plug-in Gait writes its thigh frame's origin (LFEO) at the knee centre and its proximal point (LFEP) at the
+    # hip centre, the shank's origin (LTIO) at the ankle centre: our rule from the markers and the file's
+    # measurements (PROCESSING) puts them where Vicon's model did.
+    path = data.capture("pig_static")
+    points = read_c3d_points(path)
+    vicon = _vicon_points(path, ["LFEP", "RFEP", "LFEO", "RFEO", "LTIO", "RTIO"])
+    settings = leg_centre_settings(read_subject_measurements(path))
+    assert settings.left.leg_length_mm == 877 and settings.right.knee_width_mm == 139
+    mean = {n: np.nanmean(points.positions[:, points.names.index(n)], axis=0)
+            for n in ("LASI", "RASI", "LPSI", "RPSI") + tuple(s + m for s in "LR" for m in ("THI", "KNE", "TIB", "ANK"))}
+    for side, left in (("L", True), ("R", False)):
+        frame = np.array([[mean[n] for n in ("LASI", "RASI", "LPSI", "RPSI")] +
+                          [mean[side + m] for m in ("THI", "KNE", "TIB", "ANK")]])
+        hip, knee, ankle = _core.leg_centres(frame, left, settings)[0]
+        assert np.linalg.norm(hip - vicon[side + "FEP"]) < 0.002
+        assert np.linalg.norm(knee - vicon[side + "FEO"]) < 0.002
+        assert np.linalg.norm(ankle - vicon[side + "TIO"]) < 0.002
+        # Without the measurements (Harrington's hip rule, adult widths): within the rules' own spread.
+        hip, knee, _ = _core.leg_centres(frame, left, _core.LegCentreSettings())[0]
+        assert np.linalg.norm(hip - vicon[side + "FEP"]) < 0.03
+        assert np.linalg.norm(knee - vicon[side + "FEO"]) < 0.04
+    assert read_subject_measurements(data.capture("cmu_135_02")) == {}
+
+
+def test_a_static_trial_s_hip_centres_place_the_hips_and_fit_the_movement_better(tmp_path):
+    # pig_static with --static: the hips placed in the pelvis at Plug-in Gait's hip centres (docs/kinematics.md:
+    # pig_movement 17.6 -> 15.8 mm); the standing prior alone left them 102 mm apart, Vicon's are 225 mm.
+    static, movement = data.capture("pig_static"), data.capture("pig_movement")
+    recording = Recording(static, MarkerOptions(marker_set="plug-in-gait"))
+    settings, ik = _core.CalibrationSettings(), _core.IkSettings()
+    errors, hips = {}, {}
+    for label, centres in (("standing", False), ("hips", True)):
+        calibration = calibrate_body(recording.body, recording.markers, settings, ik, static=True,
+                                     measurements=read_subject_measurements(static), hip_centres=centres)
+        links = calibration.body.model.link_names
+        origins = [np.asarray(calibration.body.model.origin_in_parent(links.index(f"{s}femur_rz_link"))) for s in "lr"]
+        hips[label] = np.linalg.norm(origins[0] - origins[1])
+        write_subject(tmp_path / label, calibration, calibration.summary(str(static), (0, recording.frames),
+                                                                         recording.body))
+        errors[label] = _ik_report(movement, "--subject", tmp_path / label, "--report", tmp_path / f"{label}.json")
+    assert 0.20 < hips["hips"] < 0.25 and hips["standing"] < 0.18
+    assert errors["hips"]["marker_error_mm"]["median"] < errors["standing"]["marker_error_mm"]["median"] - 1.0
+    assert errors["hips"]["converged_fraction"] >= errors["standing"]["converged_fraction"]
+    written = json.loads((tmp_path / "hips" / "calibration.json").read_text())
+    assert written["joint_centres"]["hip_rule"].startswith("Davis")
+    assert written["joint_centres"]["LHJC"]["fit_mm"] < 5
+    # The written subject has the placed hips (its URDF is the model the core calibrated).
+    loaded = load_subject(tmp_path / "hips").model
+    links = loaded.link_names
+    assert np.allclose(loaded.origin_in_parent(links.index("lfemur_rz_link")),
+                       calibration.body.model.origin_in_parent(links.index("lfemur_rz_link")), atol=1e-9)
 
 
 @pytest.mark.parametrize("args, status, message", [

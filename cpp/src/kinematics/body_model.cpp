@@ -119,11 +119,24 @@ BodyModel BodyModel::scaled(const Vector& link_scales) const {
     for (Index l = 0; l < link_scales.size(); ++l)
         require(std::isfinite(link_scales[l]) && link_scales[l] > 0, "scaling model '", name_, "': link '",
                 link_names_[static_cast<size_t>(l)], "' has scale ", link_scales[l], " (must be > 0)");
+    Eigen::Matrix3Xd origins(3, static_cast<Index>(link_names_.size()));
+    origins.col(0).setZero();
+    for (size_t l = 1; l < link_names_.size(); ++l)
+        origins.col(static_cast<Index>(l)) = link_scales[parents_[l]] * origin_in_parent(static_cast<int>(l));
+    return with_origins(origins);
+}
+
+BodyModel BodyModel::with_origins(const Eigen::Matrix3Xd& origins) const {
+    require(origins.cols() == static_cast<Index>(link_names_.size()), "moving the joints of model '", name_, "': ",
+            origins.cols(), " origins for its ", link_names_.size(), " links");
+    require(origins.rightCols(origins.cols() - 1).allFinite(), "moving the joints of model '", name_,
+            "': an origin is not finite");
     BodyModel out = *this;
     for (size_t l = 1; l < link_names_.size(); ++l) {
         const KDL::Segment& segment = segments_[l];
         KDL::Frame tip = segment.getFrameToTip();
-        tip.p = tip.p * link_scales[parents_[l]];
+        const Eigen::Vector3d p = origins.col(static_cast<Index>(l));
+        tip.p = KDL::Vector(p.x(), p.y(), p.z());
         const KDL::Joint& joint = segment.getJoint();
         const KDL::Joint moved = joint.getType() == KDL::Joint::Fixed
                                      ? KDL::Joint(joint.getName(), KDL::Joint::Fixed)

@@ -26,19 +26,32 @@ double median_of(std::vector<double> values) {
 }
 
 // The segments a marker's position depends on: for every link c on the way from the marker's link to the
-// root whose joint sits away from its parent's origin, (segment of the parent, c).
+// root whose joint sits away from its parent's origin, (segment of the parent, c) when c's place is scaled with
+// its parent, or (free origin, c) when the fit places c's joint as a point (free_links).
 struct Segments {
     std::vector<int> links;                               // segment -> the link it scales
     std::vector<double> lengths;                          // segment -> its longest child offset, metres
     std::vector<std::vector<std::pair<int, int>>> chains;  // marker -> (segment, child link)
+    std::vector<int> free_links;                          // free origin -> the link whose joint it places
+    std::vector<std::vector<int>> free_chains;            // marker -> free origins on its chain
 };
 
-Segments segments_of(const BodyModel& model) {
+Segments segments_of(const BodyModel& model, const std::vector<bool>& free_origin) {
     Segments out;
-    std::vector<int> segment_of_link(model.link_names().size(), -1);
+    std::vector<int> segment_of_link(model.link_names().size(), -1), free_of_link(model.link_names().size(), -1);
     for (size_t m = 0; m < model.markers().size(); ++m) {
         std::vector<std::pair<int, int>> chain;
+        std::vector<int> free;
         for (int child = model.marker_links()[m]; child > 0; child = model.parent_link(child)) {
+            if (free_origin[static_cast<size_t>(child)]) {
+                int& index = free_of_link[static_cast<size_t>(child)];
+                if (index < 0) {
+                    index = static_cast<int>(out.free_links.size());
+                    out.free_links.push_back(child);
+                }
+                free.push_back(index);
+                continue;
+            }
             const double length = model.origin_in_parent(child).norm();
             if (length < 1e-9) continue;  // a joint at its parent's origin: no length to scale
             const int parent = model.parent_link(child);
@@ -52,7 +65,39 @@ Segments segments_of(const BodyModel& model) {
             chain.emplace_back(segment, child);
         }
         out.chains.push_back(std::move(chain));
+        out.free_chains.push_back(std::move(free));
     }
+    return out;
+}
+
+// The joints whose place a landmark at its link's origin gives and nothing else holds: the first joint above the
+// landmark's link that sits away from its parent's origin, when that parent is part of the root's rigid body
+// (joined to it by fixed joints). A hip centre so places the hip in the pelvis, which has no bone axis that
+// a scale could keep it on; a knee or an ankle centre stays on its bone's axis (the segment's scale).
+std::vector<bool> free_origins_of(const BodyModel& model, const std::vector<Marker>& landmarks) {
+    std::vector<bool> out(model.link_names().size(), false);
+    for (const Marker& landmark : landmarks) {
+        if (landmark.offset.norm() > 1e-9) continue;
+        int child = model.link_index(landmark.link);
+        while (child > 0 && model.origin_in_parent(child).norm() < 1e-9) child = model.parent_link(child);
+        if (child <= 0) continue;
+        int body = model.parent_link(child);
+        while (body > 0 && model.joint_of_link(body) < 0) body = model.parent_link(body);
+        if (body == 0) out[static_cast<size_t>(child)] = true;
+    }
+    return out;
+}
+
+// Each link's joint origin in its parent's frame: scaled with its parent, or placed (free).
+Eigen::Matrix3Xd origins_of(const BodyModel& model, const Vector& scales, const Eigen::Matrix3Xd& placed,
+                            const std::vector<bool>& free_origin) {
+    Eigen::Matrix3Xd out(3, static_cast<Index>(model.link_names().size()));
+    out.col(0).setZero();
+    for (Index l = 1; l < out.cols(); ++l)
+        out.col(l) = free_origin[static_cast<size_t>(l)]
+                         ? Eigen::Vector3d(placed.col(l))
+                         : Eigen::Vector3d(scales[model.parent_link(static_cast<int>(l))] *
+                                           model.origin_in_parent(static_cast<int>(l)));
     return out;
 }
 
@@ -76,10 +121,18 @@ struct Errors {
     }
 };
 
-void record(const MarkerIk& ik, const IkResult& result, Index k, Errors& errors) {
+// The frame's errors: every marker's, and the RMS of the first `real` (the trial's markers, not the landmarks).
+void record(const MarkerIk& ik, const IkResult& result, Index k, Index real, Errors& errors) {
     if (result.status == IkStatus::kTooFewMarkers) return;
-    errors.frames[k] = result.rms;
     errors.markers.col(k) = ik.marker_errors();
+    double squared = 0;
+    int used = 0;
+    for (Index m = 0; m < real; ++m)
+        if (std::isfinite(errors.markers(m, k))) {
+            squared += errors.markers(m, k) * errors.markers(m, k);
+            ++used;
+        }
+    errors.frames[k] = used > 0 ? std::sqrt(squared / used) : kNaN;
 }
 
 Vector per_marker_median_mm(const Errors& errors) {
@@ -101,22 +154,39 @@ Eigen::Matrix3Xd frame_of(const Eigen::Ref<const RowMatrix>& frames, Index t) {
 
 CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMatrix>& frames,
                             const CalibrationSettings& settings, const IkSettings& ik_settings,
-                            const Vector& standing_joints) {
+                            const Vector& standing_joints, const std::vector<Marker>& landmarks,
+                            const RowMatrix& landmark_frames) {
     validate(settings);
     validate(ik_settings);
-    const Index M = static_cast<Index>(model.markers().size());
-    require(M > 0, "calibration: model '", model.name(), "' has no markers");
-    require(frames.cols() == 3 * M, "calibration: frames have ", frames.cols(), " columns, the marker set's ", M,
-            " markers need ", 3 * M);
+    const Index real = static_cast<Index>(model.markers().size());
+    require(real > 0, "calibration: model '", model.name(), "' has no markers");
+    require(frames.cols() == 3 * real, "calibration: frames have ", frames.cols(), " columns, the marker set's ",
+            real, " markers need ", 3 * real);
     require(frames.rows() >= 1, "calibration: the trial has no frames");
+    const Index L = static_cast<Index>(landmarks.size());
+    require(L == 0 || (landmark_frames.rows() == frames.rows() && landmark_frames.cols() == 3 * L),
+            "calibration: the landmarks' frames are ", landmark_frames.rows(), " x ", landmark_frames.cols(), ", the ",
+            L, " landmarks of the ", frames.rows(), " frames need ", frames.rows(), " x ", 3 * L);
+    // The landmarks are markers of the fit whose offsets are held: the model's markers, then them.
+    BodyModel base = model;
+    std::vector<Marker> markers = model.markers();
+    markers.insert(markers.end(), landmarks.begin(), landmarks.end());
+    base.set_markers(markers);
+    const Index M = real + L;
+    RowMatrix trial(frames.rows(), 3 * M);
+    trial.leftCols(3 * real) = frames;
+    if (L > 0) trial.rightCols(3 * L) = landmark_frames;
+    const std::vector<bool> free_origin = free_origins_of(base, landmarks);
     // The poses solved further than a stream needs: what the IK leaves unsolved, the fit would take for the
     // model's error.
     IkSettings tight = ik_settings;
     tight.tolerance = std::min(tight.tolerance, 1e-4);
     tight.absolute_tolerance = std::min(tight.absolute_tolerance, 1e-6);
-    const Segments segments = segments_of(model);
+    const Segments segments = segments_of(base, free_origin);
     const Index S = static_cast<Index>(segments.links.size());
-    const Index unknowns = S + 3 * M;
+    const Index O = static_cast<Index>(segments.free_links.size());
+    const Index offsets = S + 3 * O;  // the first offset column; the landmarks' offsets are not unknowns
+    const Index unknowns = offsets + 3 * real;
     require(standing_joints.size() == 0 || standing_joints.size() == model.joint_count(), "calibration: ",
             standing_joints.size(), " standing joints given, the model has ", model.joint_count(), " joints");
     // The standing prior in the IK's units, m^2 per rad^2: (mm per degree)^2.
@@ -126,20 +196,22 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
     const std::vector<Index> fitted = sampled_frames(frames.rows(), settings.fit_frames);
     const Index F = static_cast<Index>(fitted.size());
     std::vector<Eigen::Matrix3Xd> observed;
-    for (Index t : fitted) observed.push_back(frame_of(frames, t));
+    for (Index t : fitted) observed.push_back(frame_of(trial, t));
 
     Vector scales = Vector::Ones(static_cast<Index>(model.link_names().size()));
-    std::vector<Marker> markers = model.markers();
+    Eigen::Matrix3Xd placed = origins_of(base, scales, Eigen::Matrix3Xd(), std::vector<bool>(free_origin.size()));
+    const Eigen::Matrix3Xd given_origins = placed;
     std::vector<Configuration> poses(static_cast<size_t>(F), model.neutral());
     CalibrationResult result;
     result.fitted_frames = fitted;
     Errors before, best;
     double best_median = std::numeric_limits<double>::infinity();
     Vector best_scales = scales;
+    Eigen::Matrix3Xd best_placed = placed;
     std::vector<Marker> best_markers = markers;
 
     for (int round = 0; round <= settings.rounds; ++round) {
-        BodyModel current = model.scaled(scales);
+        BodyModel current = base.with_origins(origins_of(base, scales, placed, free_origin));
         current.set_markers(markers);
         MarkerIk ik(current, tight);
         ik.set_pose_prior(pose_prior);
@@ -151,7 +223,7 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
             Index k = 0;
             for (Index t = 0; t <= fitted.back(); ++t) {
                 const Eigen::Matrix3Xd frame = t == fitted[static_cast<size_t>(k)] ? observed[static_cast<size_t>(k)]
-                                                                                   : frame_of(frames, t);
+                                                                                   : frame_of(trial, t);
                 IkResult solved;
                 if (!tracking) {
                     if (ik.initialize(frame, state))
@@ -162,7 +234,7 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
                 }
                 if (t == fitted[static_cast<size_t>(k)]) {
                     poses[static_cast<size_t>(k)] = state;
-                    if (tracking) record(ik, solved, k, errors);
+                    if (tracking) record(ik, solved, k, real, errors);
                     ++k;
                 }
             }
@@ -172,7 +244,7 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
                 Configuration& state = poses[static_cast<size_t>(k)];
                 IkResult solved = ik.solve(observed[static_cast<size_t>(k)], state);
                 if (solved.status != IkStatus::kTooFewMarkers) solved = ik.solve(observed[static_cast<size_t>(k)], state);
-                record(ik, solved, k, errors);
+                record(ik, solved, k, real, errors);
             }
         }
         const double median = errors.median_mm();
@@ -186,6 +258,7 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
             best_median = median;
             best = errors;
             best_scales = scales;
+            best_placed = placed;
             best_markers = markers;
         }
         if (enough || round == settings.rounds) break;
@@ -221,15 +294,26 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
                 const double w = weight / (1.0 + r * r);
                 const auto& chain = segments.chains[static_cast<size_t>(m)];
                 columns.clear();
-                J.resize(3, static_cast<Index>(chain.size()) + 3);
+                J.resize(3, static_cast<Index>(chain.size()));
                 for (size_t i = 0; i < chain.size(); ++i) {
                     const auto [segment, child] = chain[i];
                     J.col(static_cast<Index>(i)) =
-                        fk.link_frame(model.parent_link(child)).linear() * model.origin_in_parent(child);
+                        fk.link_frame(base.parent_link(child)).linear() * base.origin_in_parent(child);
                     columns.push_back(segment);
                 }
-                J.rightCols<3>() = fk.link_frame(current.marker_links()[static_cast<size_t>(m)]).linear();
-                for (int i = 0; i < 3; ++i) columns.push_back(S + 3 * m + i);
+                for (int o : segments.free_chains[static_cast<size_t>(m)]) {
+                    const Index at = J.cols();
+                    J.conservativeResize(3, at + 3);
+                    J.middleCols<3>(at) =
+                        fk.link_frame(base.parent_link(segments.free_links[static_cast<size_t>(o)])).linear();
+                    for (int i = 0; i < 3; ++i) columns.push_back(S + 3 * o + i);
+                }
+                if (m < real) {
+                    const Index at = J.cols();
+                    J.conservativeResize(3, at + 3);
+                    J.middleCols<3>(at) = fk.link_frame(current.marker_links()[static_cast<size_t>(m)]).linear();
+                    for (int i = 0; i < 3; ++i) columns.push_back(offsets + 3 * m + i);
+                }
                 const auto Jp = pose_jacobian.middleRows<3>(3 * m);
                 pose_normal.noalias() += w * Jp.transpose() * Jp;
                 pose_gradient.noalias() += w * Jp.transpose() * e;
@@ -257,15 +341,24 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
             normal(s, s) += prior;
             gradient[s] -= prior * (scales[segments.links[static_cast<size_t>(s)]] - 1.0);
         }
+        // A placed joint is held toward its given place as firmly as a segment's length.
+        for (Index o = 0; o < O; ++o) {
+            const int link = segments.free_links[static_cast<size_t>(o)];
+            const Eigen::Vector3d away = placed.col(link) - given_origins.col(link);
+            for (int i = 0; i < 3; ++i) {
+                normal(S + 3 * o + i, S + 3 * o + i) += settings.length_prior_frames;
+                gradient[S + 3 * o + i] -= settings.length_prior_frames * away[i];
+            }
+        }
         // Each offset is held toward the given one as firmly as the marker's prior says (a free marker keeps a
         // token weight, so that one never seen stays put).
-        for (Index m = 0; m < M; ++m) {
+        for (Index m = 0; m < real; ++m) {
             const Marker& given = model.markers()[static_cast<size_t>(m)];
             const double strength = std::max(settings.offset_prior_frames * given.prior, 1e-6);
             const Eigen::Vector3d away = markers[static_cast<size_t>(m)].offset - given.offset;
             for (int i = 0; i < 3; ++i) {
-                normal(S + 3 * m + i, S + 3 * m + i) += strength;
-                gradient[S + 3 * m + i] -= strength * away[i];
+                normal(offsets + 3 * m + i, offsets + 3 * m + i) += strength;
+                gradient[offsets + 3 * m + i] -= strength * away[i];
             }
         }
         const Vector step = normal.ldlt().solve(gradient);
@@ -273,19 +366,23 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
             double& scale = scales[segments.links[static_cast<size_t>(s)]];
             scale = std::clamp(scale + step[s], settings.min_scale, settings.max_scale);
         }
-        for (Index m = 0; m < M; ++m) markers[static_cast<size_t>(m)].offset += step.segment<3>(S + 3 * m);
+        for (Index o = 0; o < O; ++o) placed.col(segments.free_links[static_cast<size_t>(o)]) += step.segment<3>(S + 3 * o);
+        for (Index m = 0; m < real; ++m) markers[static_cast<size_t>(m)].offset += step.segment<3>(offsets + 3 * m);
     }
-    result.markers = best_markers;
+    result.markers.assign(best_markers.begin(), best_markers.begin() + real);
     result.link_scales = best_scales;
+    result.link_origins = origins_of(base, best_scales, best_placed, free_origin);
     result.frame_error_before_mm = 1e3 * before.frames;
     result.frame_error_after_mm = 1e3 * best.frames;
-    result.marker_error_before_mm = per_marker_median_mm(before);
-    result.marker_error_after_mm = per_marker_median_mm(best);
+    const Vector before_mm = per_marker_median_mm(before), after_mm = per_marker_median_mm(best);
+    result.marker_error_before_mm = before_mm.head(real);
+    result.marker_error_after_mm = after_mm.head(real);
+    result.landmark_error_after_mm = after_mm.tail(L);
     return result;
 }
 
 BodyModel calibrated_model(const BodyModel& model, const CalibrationResult& result) {
-    BodyModel out = model.scaled(result.link_scales);
+    BodyModel out = model.with_origins(result.link_origins);
     out.set_markers(result.markers);
     return out;
 }

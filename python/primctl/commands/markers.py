@@ -19,6 +19,7 @@ from primctl.kinematics.markerset import MarkerSetError
 from primctl.kinematics.subject import (SUMMARY_FILE, calibrate_body, load_subject, subject_files, write_subject,
                                         write_summary)
 from primctl.mocap import read_asf
+from primctl.mocap.c3d_file import read_subject_measurements
 from primctl.mocap.errors import MocapFormatError
 from primctl.outputs import atomic_output
 from primctl.sources.files import Recording
@@ -129,7 +130,8 @@ def cmd_calibrate(args) -> int:
         raise MocapFormatError(args.trial, None, f"no frame of {start}:{end} has the {ik.min_markers} markers of the "
                                                  f"set the fit needs (ik.min_markers): nothing to calibrate on")
     calibration = calibrate_body(body, recording.markers[start:end], config.calibration.to_core(), ik,
-                                 static=args.static)
+                                 static=args.static,
+                                 measurements=read_subject_measurements(args.trial) if args.static else None)
     summary = calibration.summary(os.fspath(args.trial), (start, end), body)
     write_subject(args.output, calibration, summary)
     # What the written subject gives with the IK every other command runs (tracking the trial from its first

@@ -34,14 +34,19 @@ def _scaled_xyz(element, scale: float) -> None:
         origin.set("xyz", " ".join(f"{v:.12g}" for v in xyz))
 
 
-def scaled_urdf(urdf: str, link_scales: dict[str, float]) -> str:
+def scaled_urdf(urdf: str, link_scales: dict[str, float], origins: dict[str, np.ndarray] | None = None) -> str:
     """The URDF text with BodyModel.scaled's geometry: every joint whose parent is link l moved to
-    link_scales[l] times its place, and l's cylinder (the bone drawn to its children) as much longer."""
+    link_scales[l] times its place, and l's cylinder (the bone drawn to its children) as much longer; then the
+    joints of the links in `origins` (child link -> xyz in the parent's frame, metres: the joints a calibration
+    placed, BodyModel.with_origins) moved there."""
     root = ET.fromstring(urdf)
+    origins = origins or {}
     for joint in root.iter("joint"):
-        parent = joint.find("parent")
+        parent, child = joint.find("parent"), joint.find("child")
         scale = link_scales.get(parent.get("link"), 1.0) if parent is not None else 1.0
-        if scale != 1.0:
+        if child is not None and child.get("link") in origins and joint.find("origin") is not None:
+            joint.find("origin").set("xyz", " ".join(f"{float(v):.12g}" for v in origins[child.get("link")]))
+        elif scale != 1.0:
             _scaled_xyz(joint, scale)
     for link in root.iter("link"):
         scale = link_scales.get(link.get("name"), 1.0)
@@ -59,6 +64,8 @@ class Calibration:
     body: Body                          # the calibrated subject
     result: _core.CalibrationResult     # what the core fitted
     link_scales: dict[str, float]       # the scaled links (1 elsewhere)
+    placed: dict[str, list[float]] = dataclasses.field(default_factory=dict)  # joints placed by a landmark
+    landmarks: dict = dataclasses.field(default_factory=dict)  # the joint centres used: how, and their fit
 
     def summary(self, trial: str, frames: tuple[int, int], source: Body) -> dict:
         r = self.result
@@ -74,6 +81,7 @@ class Calibration:
                 "per_marker_error_mm": {"before": per_marker(r.marker_error_before_mm),
                                         "after": per_marker(r.marker_error_after_mm)},
                 "segment_scales": {k: round(v, 4) for k, v in self.link_scales.items()},
+                **({"joint_centres": self.landmarks, "placed_joints_m": self.placed} if self.landmarks else {}),
                 "marker_moved_mm": {m.name: round(1e3 * float(np.linalg.norm(np.asarray(m.offset) - np.asarray(g.offset))), 1)
                                     for m, g in zip(r.markers, source.model.markers)}}
 
@@ -90,17 +98,83 @@ def standing_joints(joint_names) -> np.ndarray:
     return np.array([1.0 if name.rsplit("_", 1)[0] in STANDING_BONES else 0.0 for name in joint_names])
 
 
+# Plug-in Gait's subject measurements (the C3D file's PROCESSING parameters, as Vicon Nexus writes them) that the
+# leg centres use: (parameter, field of _core.LegMeasurements) per side.
+_LEG_MEASUREMENTS = (("LEGLENGTH", "leg_length_mm"), ("ASISTROCANTERDISTANCE", "asis_trochanter_mm"),
+                     ("KNEEWIDTH", "knee_width_mm"), ("ANKLEWIDTH", "ankle_width_mm"))
+PELVIS_MARKERS = ("LASI", "RASI", "LPSI", "RPSI")
+
+
+def leg_centre_settings(parameters: dict[str, float] | None) -> _core.LegCentreSettings:
+    """The core's LegCentreSettings from a trial's subject measurements ({NAME: mm}, upper case, as
+    c3d_file.read_subject_measurements gives them; missing or not positive: not measured)."""
+    settings = _core.LegCentreSettings()
+    parameters = {k.upper(): v for k, v in (parameters or {}).items()}
+
+    def measured(name):
+        value = parameters.get(name)
+        return float(value) if value is not None and np.isfinite(value) and value > 0 else 0.0
+
+    settings.inter_asis_mm = measured("INTERASISDISTANCE")
+    if measured("MARKERDIAMETER"):
+        settings.marker_diameter_mm = measured("MARKERDIAMETER")
+    for side, attribute in (("L", "left"), ("R", "right")):
+        leg = _core.LegMeasurements()
+        for parameter, field in _LEG_MEASUREMENTS:
+            setattr(leg, field, measured(side + parameter))
+        setattr(settings, attribute, leg)
+    return settings
+
+
+def hip_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[str, float] | None):
+    """The hip joint centres of a static trial as landmarks for the core's calibrate (Plug-in Gait's rule from the
+    pelvis markers and the subject's measurements, _core.leg_centres): ([Marker], frames (n, 2, 3), summary), or
+    None when the marker set lacks the pelvis markers or the knee markers (whose link's origin is the hip)."""
+    names = body.marker_names
+    links = {m.name: m.link for m in body.model.markers}
+    if any(n not in links for n in PELVIS_MARKERS + ("LKNE", "RKNE")):
+        return None
+    settings = leg_centre_settings(measurements)
+    nan = np.full(positions.shape[:1] + (3,), np.nan)
+    pelvis = [positions[:, names.index(n)] for n in PELVIS_MARKERS]
+    points, frames = [], []
+    for side, left, leg in (("L", True, settings.left), ("R", False, settings.right)):
+        legs = [positions[:, names.index(side + n)] if side + n in links else nan for n in ("THI", "KNE", "TIB", "ANK")]
+        centres = _core.leg_centres(np.ascontiguousarray(np.stack(pelvis + legs, axis=1)), left, settings)
+        points.append(_core.Marker(side + "HJC", links[side + "KNE"], np.zeros(3), 1.0, 1.0))
+        frames.append(centres[:, 0])
+    both = settings.left.leg_length_mm > 0 or settings.right.leg_length_mm > 0
+    rule = ("Davis et al. 1991 as Plug-in Gait (leg length measured)" if both else
+            "Harrington et al. 2007 (pelvis width and depth; no leg length measured)")
+    return points, np.ascontiguousarray(np.stack(frames, axis=1)), {"hip_rule": rule}
+
+
 def calibrate_body(body: Body, positions: np.ndarray, settings: _core.CalibrationSettings,
-                   ik: _core.IkSettings, static: bool = False) -> Calibration:
+                   ik: _core.IkSettings, static: bool = False, measurements: dict[str, float] | None = None,
+                   hip_centres: bool = True) -> Calibration:
     """Fits `body` (its model and marker set) to a trial, positions (n, M, 3) metres in its marker order. static:
-    the trial is a standing pose (legs, spine and neck held toward the zero pose, settings.standing_prior_mm_per_deg)."""
+    the trial is a standing pose: legs, spine and neck held toward the zero pose
+    (settings.standing_prior_mm_per_deg), and, when the set has Plug-in Gait's pelvis markers, the hip joints
+    placed in the pelvis at the hip centres Plug-in Gait's rule gives (hip_centre_landmarks; `measurements`: the
+    trial's subject measurements, c3d_file.read_subject_measurements; hip_centres False: the standing prior
+    alone)."""
     standing = standing_joints(body.joint_names) if static else np.zeros(0)
-    result = _core.calibrate(body.model, np.ascontiguousarray(positions, dtype=np.float64), settings, ik, standing)
+    hips = hip_centre_landmarks(body, positions, measurements) if static and hip_centres else None
+    landmarks, landmark_frames, rule = hips if hips is not None else ([], None, {})
+    result = _core.calibrate(body.model, np.ascontiguousarray(positions, dtype=np.float64), settings, ik, standing,
+                             landmarks, landmark_frames)
     links = body.model.link_names
     scales = {links[k]: float(s) for k, s in enumerate(result.link_scales) if s != 1.0}
+    # The joints the fit placed rather than scaled (a hip centre's): written to the URDF as they are.
+    scaled_origin = [result.link_scales[body.model.parent_link(k)] * np.asarray(body.model.origin_in_parent(k))
+                     for k in range(1, len(links))]
+    placed = {links[k]: [float(v) for v in result.link_origins[:, k]] for k in range(1, len(links))
+              if np.linalg.norm(result.link_origins[:, k] - scaled_origin[k - 1]) > 1e-9}
     model = _core.calibrated_model(body.model, result)
-    urdf = scaled_urdf(body.urdf, scales)
-    return Calibration(body=Body(model=model, source=body.source, urdf=urdf, marker_set=body.marker_set), result=result, link_scales=scales)
+    urdf = scaled_urdf(body.urdf, scales, {link: np.array(xyz) for link, xyz in placed.items()})
+    summary = {**rule, **{m.name: {"fit_mm": round(float(e), 2)} for m, e in zip(landmarks, result.landmark_error_after_mm)}}
+    return Calibration(body=Body(model=model, source=body.source, urdf=urdf, marker_set=body.marker_set), result=result,
+                       link_scales=scales, placed=placed, landmarks=summary)
 
 
 def subject_files(folder) -> list[str]:

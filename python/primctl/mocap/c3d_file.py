@@ -253,6 +253,29 @@ def read_c3d_points(path) -> C3dPoints:
                            f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)})
 
 
+def read_subject_measurements(path) -> dict[str, float]:
+    """The subject's measurements a C3D file stores, as Vicon Nexus writes Plug-in Gait's (the PROCESSING group:
+    LLEGLENGTH, INTERASISDISTANCE, RKNEEWIDTH, ... in mm): {NAME upper case: value} of its single numbers; {}
+    when the file has none."""
+    import c3d
+
+    out = {}
+    with open(os.fspath(path), "rb") as handle, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            group = c3d.Reader(handle).get("PROCESSING")
+            items = list(group.param_items()) if group is not None else []
+        except Exception:  # noqa: BLE001 - read_c3d_points names what is wrong with an unreadable file
+            return {}
+        for name, parameter in items:
+            if not isinstance(name, str) or parameter.bytes_per_element != 4:
+                continue
+            values = np.asarray(parameter.float_array, dtype=float).ravel()
+            if values.size == 1 and np.isfinite(values[0]):
+                out[name.strip().upper()] = float(values[0])
+    return out
+
+
 def _listed(names, limit: int = 12) -> str:
     names = list(names)
     return ", ".join(names[:limit]) + (f" and {len(names) - limit} more" if len(names) > limit else "")

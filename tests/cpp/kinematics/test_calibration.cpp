@@ -1,4 +1,5 @@
 #include "primctl/kinematics/calibration.hpp"
+#include "primctl/kinematics/joint_centres.hpp"
 
 #include <gtest/gtest.h>
 
@@ -175,4 +176,75 @@ TEST(Calibration, StandingPriorRecoversTheThighTwistOfAStaticTrial) {
     EXPECT_LT(std::abs(held), 3.0);
     EXPECT_GT(std::abs(free), 10.0);  // without the prior the turned thigh stays (the test of the test)
     EXPECT_THROW(calibrate(generic, trial, {}, {}, Vector::Ones(3)), Error);
+}
+
+TEST(Calibration, AHipCentreLandmarkPlacesTheHipInThePelvis) {
+    const BodyModel generic = marked_body();
+    const int hip = generic.link_index("lfemur_rz_link");
+    ASSERT_GT(hip, 0);
+    // The subject's left hip 2 cm further out, 1.5 cm lower and 1 cm further back than the model's.
+    Eigen::Matrix3Xd origins(3, static_cast<Index>(generic.link_names().size()));
+    for (Index l = 0; l < origins.cols(); ++l) origins.col(l) = generic.origin_in_parent(static_cast<int>(l));
+    const Eigen::Vector3d moved = origins.col(hip) + Eigen::Vector3d(0.02, -0.015, -0.01);
+    origins.col(hip) = moved;
+    BodyModel subject = generic.with_origins(origins);
+    subject.set_markers(generic.markers());
+    const RowMatrix trial = trial_of(subject, 240, 0.0005, 5);
+    // The landmark: the subject's hip centre (the origin of lfemur) in every frame, as a static trial's rule
+    // would estimate it.
+    const Marker centre{"LHJC", "lfemur", Eigen::Vector3d::Zero(), 1.0, 1.0};
+    BodyModel probe = subject;
+    probe.set_markers({centre});
+    // The same poses (trial_of's motion depends on the seed and the model's joints only), noise-free.
+    const RowMatrix landmark = trial_of(probe, 240, 0.0, 5);
+    const CalibrationResult with = calibrate(generic, trial, {}, {}, Vector(), {centre}, landmark);
+    const CalibrationResult without = calibrate(generic, trial);
+    // The fitted model's hip centre is where the landmark says, in every frame; the hip moved off the ray from
+    // the pelvis' origin that a scale keeps it on.
+    EXPECT_LT(with.landmark_error_after_mm[0], 3.0);
+    const Eigen::Vector3d given = generic.origin_in_parent(hip);
+    EXPECT_GT(with.link_origins.col(hip).normalized().cross(given.normalized()).norm(), 0.05);
+    // Without it the hip stays on that ray (a scale of the model's place).
+    EXPECT_LT(without.link_origins.col(hip).normalized().cross(given.normalized()).norm(), 1e-9);
+    // The calibrated model is the one fitted: its hip where the fit put it.
+    EXPECT_LT((calibrated_model(generic, with).origin_in_parent(hip) - with.link_origins.col(hip)).norm(), 1e-12);
+    EXPECT_THROW(calibrate(generic, trial, {}, {}, Vector(), {centre}, RowMatrix(3, 3)), Error);
+}
+
+TEST(JointCentres, TheChordCentreIsHalfAWidthFromTheLateralMarkerAtARightAngle) {
+    // A knee: the hip centre 40 cm above, the lateral marker 6 cm out, the wand out and in front.
+    const Eigen::Vector3d hip(0.0, 0.4, 0.0), knee_marker(0.06, 0.0, 0.0), wand(0.09, 0.2, 0.01);
+    const double delta = 0.06;
+    const Eigen::Vector3d centre = chord_centre(wand, hip, knee_marker, delta);
+    EXPECT_NEAR((centre - knee_marker).norm(), delta, 1e-12);
+    EXPECT_NEAR((knee_marker - centre).dot(hip - centre), 0.0, 1e-12);
+    EXPECT_NEAR((wand - knee_marker).cross(hip - knee_marker).normalized().dot(centre - knee_marker), 0.0, 1e-12);
+    EXPECT_LT(centre.x(), 0.02);  // medial of the marker, away from the wand
+    EXPECT_FALSE(chord_centre(wand, knee_marker, knee_marker, delta).allFinite());
+}
+
+TEST(JointCentres, HipCentresFollowDavisWithALegLengthAndHarringtonWithout) {
+    // A pelvis facing +x, left +y, up +z: ASIS 24 cm apart, the posterior spines 16 cm behind.
+    const PelvisMarkers pelvis{{0, 0.12, 0}, {0, -0.12, 0}, {-0.16, 0.05, 0}, {-0.16, -0.05, 0}};
+    const LegMarkers leg{Eigen::Vector3d::Constant(NAN), Eigen::Vector3d::Constant(NAN),
+                         Eigen::Vector3d::Constant(NAN), Eigen::Vector3d::Constant(NAN)};
+    const Eigen::Vector3d harrington = leg_centres(pelvis, leg, true).hip;
+    EXPECT_NEAR(harrington.x(), 1e-3 * (-0.24 * 160 - 9.9), 1e-9);
+    EXPECT_NEAR(harrington.y(), 1e-3 * (0.33 * 240 + 7.3), 1e-9);
+    EXPECT_NEAR(harrington.z(), 1e-3 * (-0.30 * 240 - 10.9), 1e-9);
+    LegCentreSettings measured;
+    measured.left.leg_length_mm = measured.right.leg_length_mm = 900;
+    measured.left.asis_trochanter_mm = 70;
+    const Eigen::Vector3d left = leg_centres(pelvis, leg, true, measured).hip;
+    const Eigen::Vector3d right = leg_centres(pelvis, leg, false, measured).hip;
+    const double C = 0.115 * 900 - 15.3;
+    EXPECT_NEAR(left.y(), 1e-3 * (120 - C * std::sin(0.5)), 1e-9);
+    EXPECT_NEAR(right.y(), -left.y(), 1e-9);
+    EXPECT_NEAR(left.x(), 1e-3 * (C * std::cos(0.5) * std::sin(0.314) - 77 * std::cos(0.314)), 1e-9);
+    // Unmeasured, the ASIS-trochanter distance is Plug-in Gait's from the leg length.
+    EXPECT_NEAR(right.z(), 1e-3 * (-(0.1288 * 900 - 48.56 + 7) * std::sin(0.314) - C * std::cos(0.5) * std::cos(0.314)),
+                1e-9);
+    LegCentreSettings bad;
+    bad.left.knee_width_mm = -1;
+    EXPECT_THROW(leg_centres(pelvis, leg, true, bad), Error);
 }

@@ -70,6 +70,9 @@ public:
     // place in l's frame (1 keeps it), so the bone l lengthens or shortens; the markers keep their offsets.
     // A subject's calibration (calibration.hpp) fits these scales.
     BodyModel scaled(const Vector& link_scales) const;
+    // A copy with every link's joint moved to origins.col(l) in its parent's frame (the root's column is not
+    // used); axes and markers kept. A subject's calibration fits the hip joints' places in the pelvis so.
+    BodyModel with_origins(const Eigen::Matrix3Xd& origins) const;
 
 private:
     // The tree of the segments_, in link order; checks that KDL numbers the joints as joint_of_link_ says.

@@ -58,23 +58,35 @@ PRIMCTL_SETTINGS_RULES(CalibrationSettings, PRIMCTL_AT_LEAST(max_scale, min_scal
 struct CalibrationResult {
     std::vector<Marker> markers;  // the marker set with the fitted offsets (names, links and weights kept)
     Vector link_scales;           // per link of the model (BodyModel::scaled); 1 for links no marker measures
+    // Every link's joint origin in its parent's frame in the calibrated model (BodyModel::with_origins): the
+    // scaled ones, and the joints a landmark placed (a hip centre in the pelvis).
+    Eigen::Matrix3Xd link_origins;
     // Per-frame RMS marker error (mm) of the sampled frames, and each marker's median error over them (mm, NaN
     // for a marker never seen), with the given model and with the calibrated one.
     Vector frame_error_before_mm, frame_error_after_mm;
     Vector marker_error_before_mm, marker_error_after_mm;
     std::vector<double> round_median_mm;  // median of the per-frame errors after each round's IK (0: before)
     std::vector<Index> fitted_frames;     // the sampled frames (indices into the trial)
+    Vector landmark_error_after_mm;       // each landmark's median distance from the calibrated model's point
 };
 
 // frames: the trial, n x 3M, row t = frame t's markers in the model's marker order (x, y, z of marker 0, then
 // marker 1, ...; metres; NaN where occluded): numpy's (n, M, 3). Throws primctl::Error when no frame has
 // ik.min_markers markers. standing_joints: one value per joint, 1 for a joint the trial holds at the zero pose
 // (settings.standing_prior_mm_per_deg), 0 for the others; empty: none.
+// landmarks: points of the body the trial's markers give without a marker on them (the joint centres a static
+// trial's anatomical rules place, joint_centres.hpp), each a point fixed in a link (its offset is held: a
+// joint centre is the child link's origin) observed in landmark_frames (n x 3 per landmark, like frames; NaN
+// where unknown); its weight is how much it counts beside a marker. They join the IK and the fit, and a
+// landmark at its link's origin whose joint sits on the pelvis (the root's rigid body) places that joint: a hip
+// centre moves the hip in the pelvis (three unknowns, held toward the model's place like a segment's length)
+// rather than scaling it.
 CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMatrix>& frames,
                             const CalibrationSettings& settings = {}, const IkSettings& ik = {},
-                            const Vector& standing_joints = Vector());
+                            const Vector& standing_joints = Vector(), const std::vector<Marker>& landmarks = {},
+                            const RowMatrix& landmark_frames = RowMatrix());
 
-// The calibrated subject: the model scaled and given the fitted marker set.
+// The calibrated subject: the model with the fitted joint origins (scaled, placed) and marker set.
 BodyModel calibrated_model(const BodyModel& model, const CalibrationResult& result);
 
 }  // namespace primctl::kinematics
