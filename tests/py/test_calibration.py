@@ -211,7 +211,7 @@ def test_the_leg_centres_of_a_plug_in_gait_static_trial_are_vicon_s_own():
 
 def test_a_static_trial_s_hip_centres_place_the_hips_and_fit_the_movement_better(tmp_path):
     # pig_static with --static: the hips placed in the pelvis at Plug-in Gait's hip centres (docs/kinematics.md:
-    # pig_movement 17.6 -> 15.8 mm); the standing prior alone left them 102 mm apart, Vicon's are 225 mm.
+    # pig_movement 17.6 -> 15.8 mm); the standing prior alone left them 119 mm apart, Vicon's are 225 mm.
     static, movement = data.capture("pig_static"), data.capture("pig_movement")
     recording = Recording(static, MarkerOptions(marker_set="plug-in-gait"))
     settings, ik = _core.CalibrationSettings(), _core.IkSettings()
