@@ -89,3 +89,55 @@ def test_amc_that_does_not_fit_its_skeleton_is_refused(tmp_path, cmu):
         "lhumerus 1 2 4", "lhumerus 1 2"))
     with pytest.raises(MocapFormatError, match="joint 'lhumerus' has 2 values per frame but .*86.asf gives it 3"):
         read_amc(path, skeleton=cmu / "86.asf")
+
+
+def _in_radians(cmu, folder, frames: int, header: bool = True, asf_unit: str = "rad"):
+    """The first `frames` frames of 86_01 with every angle in radians (the root's position as it is), under an
+    AMC header `:RADIANS` (or none), beside its skeleton with `:units angle` asf_unit; and the same in degrees."""
+    folder.mkdir()
+    kept, count = [], 0
+    for line in gzip.decompress((cmu / "86_01.amc.gz").read_bytes()).decode().splitlines():
+        if line.strip().isdigit():
+            count += 1
+            if count > frames:
+                break
+        kept.append(line)
+    degrees = "\n".join(kept) + "\n"
+    out = []
+    for line in degrees.splitlines():
+        words = line.split()
+        if line.strip() == ":DEGREES":
+            if header:
+                out.append(":RADIANS")
+            continue
+        if words and not line.startswith((":", "#")) and not words[0].isdigit():
+            values = [float(v) for v in words[1:]]
+            first = 3 if words[0] == "root" else 0
+            values = values[:first] + [float(np.deg2rad(v)) for v in values[first:]]
+            line = words[0] + " " + " ".join(repr(v) for v in values)
+        out.append(line)
+    (folder / "86_01.amc").write_text("\n".join(out) + "\n")
+    asf = (cmu / "86.asf").read_text().replace("angle deg", f"angle {asf_unit}")
+    (folder / "86_01.asf").write_text(asf)
+    (folder / "deg.amc").write_text(degrees)
+    return folder / "86_01.amc", folder / "deg.amc"
+
+
+@pytest.mark.parametrize("header", [True, False])
+def test_an_amc_in_radians_reads_as_degrees(tmp_path, cmu, header):
+    # Angles in radians (the header's :RADIANS, or without one its skeleton's `:units angle rad`) were read as
+    # degrees: the learned primitives had every radius 0 and generate wrote radians labelled degrees.
+    radians, degrees = _in_radians(cmu, tmp_path / "r", 20, header=header)
+    read = read_amc(radians)
+    reference = read_amc(degrees, skeleton=cmu / "86.asf")
+    assert read.file_radians is (True if header else None)
+    np.testing.assert_allclose(read.frames, reference.frames, rtol=1e-9, atol=1e-9)
+    assert read.frames[0, :3] == pytest.approx([17.3866, 18.0959, 0.17894])  # the position is not an angle
+
+
+def test_an_amc_header_against_its_skeletons_unit_is_refused(tmp_path, cmu):
+    radians, _ = _in_radians(cmu, tmp_path / "r", 5, header=True, asf_unit="deg")
+    with pytest.raises(MocapFormatError) as error:
+        read_amc(radians)
+    assert f"{radians}:3:" in str(error.value)
+    assert ":RADIANS" in str(error.value) and "86_01.asf gives angles in degrees" in str(error.value)

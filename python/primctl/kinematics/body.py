@@ -108,7 +108,10 @@ def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> 
                                                           f"gives it {len(dofs)} dofs")
             names += [f"{joint}.{d}" for d in dofs]
     column = {name: k for k, name in enumerate(names)}
-    angles = np.deg2rad(motion.frames) if skeleton.angles_in_degrees else motion.frames.copy()
+    # Motion.frames are degrees once the reader knew the unit (from the file's header or its own skeleton); a
+    # motion read without either is in the given skeleton's unit.
+    known = motion.skeleton is not None or motion.file_radians is not None
+    angles = np.deg2rad(motion.frames) if known or skeleton.angles_in_degrees else motion.frames.copy()
     n = len(motion)
     translation = np.stack([motion.frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
                             for a in ("tx", "ty", "tz")], axis=1) * metres_per_unit(skeleton)

@@ -4,7 +4,9 @@ An AMC file alone is a complete joint-angle stream: after the `:FULLY-SPECIFIED`
 frame is its number on a line of its own, then one line per joint, `name v1 v2 ...`. The joint order and the
 number of values per joint are taken from the first frame and must be the same in every frame. An ASF skeleton,
 given or found beside the file (`86.asf` for `86_01.amc`), adds the names of the degrees of freedom and the
-joint limits.
+joint limits. Angles are degrees unless the header says `:RADIANS` (without a unit line, the skeleton's `:units
+angle` decides); a file in radians is read into degrees, as every Motion's frames are. A header that says
+otherwise than its skeleton is refused.
 """
 
 from __future__ import annotations
@@ -29,11 +31,14 @@ class Motion:
     joints: list[str]
     joint_widths: list[int]
     channel_names: list[str]  # "<joint>.<dof>" (dof from the ASF, or 0, 1, ... without one)
-    frames: np.ndarray        # (n, channels) float64, angles in degrees as in the file
+    frames: np.ndarray        # (n, channels) float64, angles in degrees (a file in radians is converted)
     frame_rate: float
     first_frame_number: int   # the file's own number of frames[0]
     skeleton: AsfSkeleton | None = None
     root_joint: str = "root"  # the joint that carries the global position and heading
+    # What the file's own header said its angles are (AMC `:RADIANS` / `:DEGREES`): True, False, or None when it
+    # said nothing (then the skeleton's `:units angle` decides, degrees without one).
+    file_radians: bool | None = None
 
     @property
     def name(self) -> str:
@@ -93,11 +98,18 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
     lines = read_lines(path)
 
     index = 0
+    declared = None  # (line, True for radians) of the header's angle unit
     while index < len(lines):
         stripped = lines[index].strip()
         if stripped and not stripped.startswith("#") and not stripped.startswith(":"):
             break
+        if stripped.upper() in (":RADIANS", ":DEGREES"):
+            declared = (index + 1, stripped.upper() == ":RADIANS")
         index += 1
+    if declared is not None and skeleton is not None and declared[1] == skeleton.angles_in_degrees:
+        raise MocapFormatError(path, declared[0], f"{lines[declared[0] - 1].strip()}, but its skeleton "
+                               f"{skeleton.path} gives angles in {'degrees' if skeleton.angles_in_degrees else 'radians'}"
+                               f" (:units angle): which is it? Make the two agree")
     if index == len(lines):
         raise MocapFormatError(path, None, "no frames (an AMC file has a frame number, then one line per joint)")
 
@@ -212,8 +224,22 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         return at
 
     frames = frames_array(path, channel_names, rows, int(first_number), line_of)
+    radians = declared[1] if declared is not None else (skeleton is not None and not skeleton.angles_in_degrees)
+    if radians:  # every angle to degrees, as Motion.frames are; the root's translation stays in length units
+        angles = [k for k, name in enumerate(channel_names) if name not in _root_translation(joints, widths, skeleton)]
+        frames[:, angles] = np.rad2deg(frames[:, angles])
     return Motion(path=path, joints=joints, joint_widths=widths, channel_names=channel_names, frames=frames,
-                  frame_rate=float(frame_rate), first_frame_number=int(first_number), skeleton=skeleton)
+                  frame_rate=float(frame_rate), first_frame_number=int(first_number), skeleton=skeleton,
+                  file_radians=None if declared is None else declared[1])
+
+
+def _root_translation(joints, widths, skeleton: AsfSkeleton | None) -> set[str]:
+    """The channels of the root's position: root.tx/ty/tz by the skeleton's names; without a skeleton, the first
+    three of a root of six values (the Acclaim order TX TY TZ RX RY RZ)."""
+    if skeleton is not None:
+        return {"root.tx", "root.ty", "root.tz"}
+    width = dict(zip(joints, widths)).get("root", 0)
+    return {"root.0", "root.1", "root.2"} if width == 6 else set()
 
 
 def _channel_names(path, joints, widths, skeleton: AsfSkeleton | None) -> list[str]:
