@@ -605,3 +605,38 @@ def test_kb_info_shows_the_session_being_written_in_progress_not_interrupted(tmp
     info = run_primctl("kb", "info", path).stdout
     lines = _session_lines(info)
     assert "interrupted" in lines["3"] and "in progress" not in info, info  # killed: the lock went with it
+
+
+def test_a_recording_at_another_frame_rate_is_refused_by_a_grown_knowledge_base(tmp_path):
+    # A 100 Hz take went into a knowledge base learned at 120 Hz without a word: downsampled by the same 4, its
+    # motions were 11 % off in time. Only the configured processing rate was compared, not the stream's.
+    import numpy as np
+
+    from primctl.mocap.c3d_file import read_c3d_points, write_c3d
+
+    points = read_c3d_points(data.capture("cmu_135_02"))
+    for rate in (120, 100):
+        write_c3d(tmp_path / f"take{rate}.c3d", list(points.names), np.asarray(points.positions[:480]), float(rate),
+                  "+z")
+    kb = tmp_path / "kb.db"
+    run_primctl("learn", tmp_path / "take120.c3d", "--kb", kb)
+    before = run_primctl("kb", "info", kb).stdout
+    refused = run_primctl("learn", tmp_path / "take100.c3d", "--kb", kb, check=False)
+    assert refused.returncode == 5, refused.stderr
+    assert "learned at 30 processed frames per second" in refused.stderr and "gives 33.3333" in refused.stderr
+    assert "11% off in time" in refused.stderr
+    assert run_primctl("kb", "info", kb).stdout.split("sessions")[0] == before.split("sessions")[0]
+    # 60 Hz downsampled by 2 is the same 30 Hz: accepted.
+    write_c3d(tmp_path / "take60.c3d", list(points.names), np.asarray(points.positions[:480:2]), 60.0, "+z")
+    run_primctl("learn", tmp_path / "take60.c3d", "--kb", kb)
+
+
+def test_a_stream_in_other_angle_units_is_refused_by_a_grown_knowledge_base(tmp_path):
+    kb = open_knowledge_base(str(tmp_path / "kb.db"), create=True)
+    try:
+        kb.record_input("a.amc", ["root.rx", "lfemur.rx"], 0.0174533, 30.0)
+        with pytest.raises(KnowledgeBaseError, match="holds angles of 0.0174533 radians per unit, b.csv gives 1"):
+            kb.record_input("b.csv", ["root.rx", "lfemur.rx"], 1.0, 30.0)
+        kb.record_input("c.amc", ["root.rx", "lfemur.rx"], 0.0174533, 31.0)  # within the rate's tolerance
+    finally:
+        kb.close()

@@ -79,6 +79,16 @@ _MIGRATIONS = {2: _NAMES_TABLE}
 _SCHEMA = _SCHEMAS[SCHEMA_VERSION]
 
 
+# Two streams learn into one knowledge base when their processed frame rates differ by at most this share: two
+# performances of one motion differ more in tempo than that, a 100 Hz take downsampled like a 120 Hz one (33 Hz
+# against 30) does not.
+RATE_TOLERANCE = 0.1
+
+
+def _same_rate(saved: float, rate: float) -> bool:
+    return abs(rate - saved) <= RATE_TOLERANCE * saved
+
+
 class KnowledgeBaseError(ValueError):
     """The knowledge base file cannot be used; the message names it and says why."""
 
@@ -496,6 +506,18 @@ class KnowledgeBase:
         if saved is not None and joints(saved) != joints(channels):
             raise KnowledgeBaseError(f"{self.path}: holds primitives of the joints {sorted(set(joints(saved)))} in "
                                      f"another order or layout than {source}; it cannot be learned into it")
+        saved_rate = self.meta("processing_rate")
+        if saved is not None and saved_rate is not None and not _same_rate(saved_rate, processing_rate):
+            raise KnowledgeBaseError(f"{self.path}: holds primitives learned at {saved_rate:g} processed frames per "
+                                     f"second, {source} gives {processing_rate:g} (its frame rate over the "
+                                     f"downsampling to input.processing_rate): its motions would be "
+                                     f"{abs(processing_rate / saved_rate - 1):.0%} off in time; learn it into "
+                                     f"another knowledge base")
+        saved_scale = self.meta("angle_scale")
+        if saved is not None and saved_scale is not None and not math.isclose(saved_scale, angle_scale, rel_tol=1e-9):
+            raise KnowledgeBaseError(f"{self.path}: holds angles of {saved_scale:.6g} radians per unit, {source} "
+                                     f"gives {angle_scale:.6g} (input.angle_scale, or radians for markers and "
+                                     f"robots); it cannot be learned into it")
         if saved is None:
             with self._writing("the input's channels"):
                 self._set_meta("channels", list(channels))
