@@ -14,8 +14,8 @@ from primctl.commands.errors import CommandError, InputError, Interrupted, ignor
 from primctl.commands.inputs import marker_options, option_inputs
 from primctl.config import load_config
 from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
-from primctl.evaluation.evaluate import (evaluate_learning, evaluate_segmentations, load_truths, resolve_source,
-                                        suggested_names)
+from primctl.evaluation.evaluate import (evaluate_learning, evaluate_segmentations, learned_frames, load_truths,
+                                        resolve_source, suggested_names)
 from primctl.evaluation.labels import recording_name
 from primctl.evaluation.recognition import summary_lines as recognition_summary
 from primctl.kinematics.robots import load_robot
@@ -119,26 +119,35 @@ def _node_parents(nodes) -> dict[int, int]:
 
 
 def _collect(reports, truths):
-    by_recording, sources, node_ids, parents = {}, {}, set(), {}
+    """The labelled runs of the reports' recordings: {row name: segments}, {row name: source file}, the node ids,
+    the nodes' parents, and {row name: its labels}. A recording learned twice (again into one knowledge base, or
+    two files of one name) is two rows, "86_01" and "86_01 (2)", each scored against the recording's labels."""
+    by_recording, sources, labels, node_ids, parents = {}, {}, {}, set(), {}
     for report_path in reports:
-        segments, whole = read_report_segments(report_path)
+        runs, whole = read_report_segments(report_path)
         node_ids |= {n["id"] for n in whole.get("nodes", []) if isinstance(n, dict) and "id" in n}
         parents.update(_node_parents(whole.get("nodes", [])))
-        for source, spans in segments.items():
+        for source, spans in runs:
             name = recording_name(source)
             if name not in truths:
                 progress(f"note: no labels for {source} (labels know {', '.join(sorted(truths))}); skipped")
                 continue
-            by_recording[name] = spans
-            sources[name] = resolve_source(source, report_path)
+            row, again = name, 1
+            while row in by_recording:
+                again += 1
+                row = f"{name} ({again})"
+            if truths[name].frame_count > learned_frames(spans):
+                progress(f"note: the labels of {name} go to frame {truths[name].frame_count}, {shown(source)} in "
+                         f"{shown(report_path)} has {learned_frames(spans)} frames: scored over those")
+            by_recording[row], labels[row] = spans, truths[name]
+            sources[row] = resolve_source(source, report_path)
     if not by_recording:
         raise InputError(f"no recording of the reports has labels (the labels know {', '.join(sorted(truths))})")
-    return by_recording, sources, node_ids, parents
+    return by_recording, sources, node_ids, parents, labels
 
 
 def cmd_eval_segments(args) -> int:
-    truths = load_truths(args.labels)
-    by_recording, sources, _, _ = _collect(args.reports, truths)
+    by_recording, sources, _, _, truths = _collect(args.reports, load_truths(args.labels))
     predicted = {name: (sources[name], [s["start"] for s in spans[1:]]) for name, spans in by_recording.items()}
     penalty = KERNEL_CPD_PENALTY if args.kernel_cpd_penalty is None else args.kernel_cpd_penalty
     _print_segment_table(predicted, truths, load_config(args.config), not args.no_baselines, penalty,
@@ -151,8 +160,7 @@ def cmd_eval_primitives(args) -> int:
         raise CommandError("eval --apply-names needs --kb KB: the knowledge base the reports were learned into")
     if args.apply_names and not os.path.exists(args.kb):
         raise KnowledgeBaseError(f"{shown(args.kb)}: no such knowledge base")
-    truths = load_truths(args.labels)
-    by_recording, sources, node_ids, parents = _collect(args.reports, truths)
+    by_recording, sources, node_ids, parents, truths = _collect(args.reports, load_truths(args.labels))
     has_nodes = all("node" in s for spans in by_recording.values() for s in spans)
     if not has_nodes:
         raise InputError("the reports have no nodes (written by primctl segment?): use 'primctl eval segments'")

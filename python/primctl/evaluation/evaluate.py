@@ -112,6 +112,12 @@ class LearningEvaluation:
         return "\n".join(lines)
 
 
+def learned_frames(segments) -> int:
+    """The frames of a recording its segments cover (a report's segments cover the whole stream learned): what
+    is scored, whatever frames the labels go on to."""
+    return max(s["end"] for s in segments)
+
+
 def frame_nodes(frame_count: int, segments, key: str = "final_node") -> np.ndarray:
     labels = np.full(frame_count, UNLEARNED, dtype=np.int64)
     for s in segments:
@@ -130,7 +136,7 @@ def evaluate_learning(by_recording: dict[str, list[dict]], truths: dict[str, Gro
     b_total, bb_total = BoundaryScore(0, 0, 0, 0), BoundaryScore(0, 0, 0, 0)
     for name, segments in by_recording.items():
         truth = truths[name]
-        n = max(truth.frame_count, max(s["end"] for s in segments))
+        n = learned_frames(segments)
         labels = list(truth.frame_labels(n))
         predicted = frame_nodes(n, segments)
         placed = frame_nodes(n, segments, key="node")
@@ -159,7 +165,7 @@ def suggested_names(by_recording: dict[str, list[dict]], truths: dict[str, Groun
     nothing."""
     truth, predicted = [], []
     for name, segments in by_recording.items():
-        n = max(truths[name].frame_count, max(s["end"] for s in segments))
+        n = learned_frames(segments)
         truth += list(truths[name].frame_labels(n))
         predicted += list(frame_nodes(n, segments))
     return majority_labels(truth, predicted, excluded_nodes=(0, UNLEARNED))

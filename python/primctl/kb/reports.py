@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-from collections import OrderedDict
 
 from primctl.outputs import atomic_output
 from primctl.printable import shown
@@ -38,14 +37,10 @@ def write_report(report: dict, path: str | os.PathLike) -> None:
         handle.write(text)
 
 
-def read_report(path: str | os.PathLike) -> "OrderedDict[str, list[tuple[int, int]]]":
-    """[start, end) spans per source, in file order; checks the contract."""
-    return OrderedDict((source, [(s["start"], s["end"]) for s in segments])
-                       for source, segments in read_report_segments(path)[0].items())
-
-
-def read_report_segments(path: str | os.PathLike) -> tuple["OrderedDict[str, list[dict]]", dict]:
-    """The segments (whole objects) per source, in file order, and the whole report; checks the contract."""
+def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[dict]]], dict]:
+    """The segments (whole objects) of every run of a source through the learner, in file order, as (source,
+    segments) pairs, and the whole report; checks the contract. A source learned twice (a recording learned again
+    into the same knowledge base: its segments start at 0 again after its end) is two runs."""
     path = os.fspath(path)
     try:
         with open(path, "rb") as handle:
@@ -62,7 +57,8 @@ def read_report_segments(path: str | os.PathLike) -> tuple["OrderedDict[str, lis
         raise ReportError(f"{shown(path)}: not JSON ({shown(error)})") from None
     if not isinstance(data, dict) or not isinstance(data.get("segments"), list):
         raise ReportError(f"{path}: a report is an object with a 'segments' list")
-    by_source: OrderedDict[str, list[dict]] = OrderedDict()
+    runs: list[tuple[str, list[dict]]] = []
+    last_run: dict[str, list[dict]] = {}  # source -> its latest run
     for k, segment in enumerate(data["segments"]):
         where = f"{path}: segments[{k}]"
         if not isinstance(segment, dict):
@@ -78,14 +74,18 @@ def read_report_segments(path: str | os.PathLike) -> tuple["OrderedDict[str, lis
             if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
                 raise ReportError(f"{where}: {key} must be an integer or null, got {value!r}")
         _check_optional_fields(segment, where)
-        spans = by_source.setdefault(str(segment["source"]), [])
-        if spans and start != spans[-1]["end"]:
+        source = str(segment["source"])
+        spans = last_run.get(source)
+        if spans is None or start == 0:  # the source's first run, or the start of another one
+            if start != 0:
+                raise ReportError(f"{where}: the first segment of {segment['source']} starts at {start}, not 0")
+            spans = last_run[source] = []
+            runs.append((source, spans))
+        elif start != spans[-1]["end"]:
             raise ReportError(f"{where}: starts at {start}, the previous segment of {segment['source']} "
                               f"ended at {spans[-1]['end']}")
-        if not spans and start != 0:
-            raise ReportError(f"{where}: the first segment of {segment['source']} starts at {start}, not 0")
         spans.append(segment)
-    return by_source, data
+    return runs, data
 
 
 def _is_integer(value) -> bool:

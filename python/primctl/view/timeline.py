@@ -101,17 +101,17 @@ def _runs(labels) -> list[tuple[int, int, object]]:
 def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline:
     """The timeline of every recording of a learn report (primctl learn --report, primctl kb report); the labels
     of those the label files know drawn beneath."""
-    by_source, whole = read_report_segments(report_path)
+    by_source, whole = read_report_segments(report_path)  # (source, segments) per run
     if not by_source:
         raise ReportError(f"{report_path}: the report has no segments to draw")
     names = {n["id"]: n["name"] for n in whole.get("nodes", [])
              if isinstance(n, dict) and isinstance(n.get("id"), int) and isinstance(n.get("name"), str)}
     truths = load_truths(label_paths) if label_paths else {}
-    drawn = [truths[recording_name(source)] for source in by_source if recording_name(source) in truths]
+    drawn = [truths[recording_name(source)] for source, _ in by_source if recording_name(source) in truths]
     all_labels = sorted({str(label) for t in drawn for label in t.labels})  # those of the recordings drawn
     shapes, bands, y = [], [], 8.0
     used_nodes = set()
-    for source, segments in by_source.items():
+    for source, segments in by_source:
         truth = truths.get(recording_name(source))
         frames = max(segments[-1]["end"], truth.frame_count if truth else 0)
         shapes.append(Text(8, y, f"{source}: {len(segments)} segments, {frames} frames "
