@@ -256,6 +256,22 @@ def test_eval_suggests_each_primitives_majority_label_and_applies_those_held_by_
     assert result.returncode == 2 and "--apply-names needs --kb" in result.stderr
 
 
+def test_eval_names_only_the_knowledge_base_the_report_was_learned_into(two_learned, tmp_path):
+    # --apply-names wrote the labels of one knowledge base's report into another's unrelated primitives, where
+    # they stayed (names are never overwritten by learning).
+    other = tmp_path / "other.sqlite"
+    run_primctl("learn", data.recording("13_29"), "--kb", other)
+    before = other.read_bytes()
+    result = run_primctl("eval", two_learned[1], "--labels", data.CMU / "86.segments.txt", "--apply-names", "--kb",
+                         other, check=False)
+    assert result.returncode == 5, result.stderr
+    assert "did not learn the reports' segments" in result.stderr and "86_01.amc.gz frames 0-" in result.stderr
+    store = open_knowledge_base(other)
+    assert store.names() == {}
+    store.close()
+    assert other.read_bytes() == before
+
+
 def test_generated_exports_carry_each_frames_primitive_and_its_name(learned, tmp_path):
     kb = _copy(learned, tmp_path)
     report = learned[1]

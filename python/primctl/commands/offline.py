@@ -170,7 +170,7 @@ def cmd_eval_primitives(args) -> int:
     print(evaluation.format())
     in_order = [dict(s, recording=name) for name, spans in by_recording.items() for s in spans]
     print("\n".join(recognition_summary(in_order, truths, args.frame_rate, parents)), flush=True)
-    _offer_names(suggested_names(by_recording, truths), set(parents.values()), args)
+    _offer_names(suggested_names(by_recording, truths), set(parents.values()), args, by_recording)
     return 0
 
 
@@ -179,7 +179,20 @@ def cmd_eval_primitives(args) -> int:
 NAME_SHARE = 0.5
 
 
-def _offer_names(suggestions, groups, args) -> None:
+def _learned_by(kb, by_recording) -> None:
+    """Refuses a knowledge base that did not learn the reports' segments (the same source, frames and node at
+    placement): names from another one's labels would name its unrelated primitives."""
+    learned = {(r["source"], r["start"], r["end"], r["node"]) for r in kb.segment_rows()}
+    for spans in by_recording.values():
+        for s in spans:
+            if (str(s["source"]), s["start"], s["end"], s.get("node")) not in learned:
+                raise KnowledgeBaseError(
+                    f"{shown(kb.path)} did not learn the reports' segments ({shown(s['source'])} frames "
+                    f"{s['start']}-{s['end']} in node {s.get('node')} is not one of its segments): --apply-names "
+                    f"names the primitives of the knowledge base the reports were learned into")
+
+
+def _offer_names(suggestions, groups, args, by_recording) -> None:
     """Prints each primitive's majority label and its share (of inner groups too, which hold segments of their
     own); with --apply-names stores those held by a majority in the knowledge base (--kb), leaving the names
     given by hand (primctl kb name) as they are."""
@@ -194,6 +207,7 @@ def _offer_names(suggestions, groups, args) -> None:
         return
     kb = open_knowledge_base(args.kb, create=True)
     try:
+        _learned_by(kb, by_recording)
         given = kb.name_rows()
         held = {node: m for node, m in suggestions.items() if m.share >= NAME_SHARE}
         kept = [f"{node} \"{given[node]['name']}\"" for node in held
