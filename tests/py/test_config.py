@@ -332,3 +332,20 @@ def test_primd_refuses_a_bad_setting_naming_it(tmp_path, line, message):
     settings.segmentation.input_width = 4
     result = _primd_settings(engine_config_text(settings, "joints") + line + "\n", tmp_path)
     assert result.returncode == 2 and message in result.stderr, result.stderr
+
+
+def test_a_joint_to_exclude_the_recording_does_not_have_is_refused_naming_it(tmp_path):
+    # exclude_joints = ["lhumerous"] (a typo) was accepted and excluded nothing, while the same typo in
+    # exclude_channels is refused. The default list, CMU's hands and feet, stays allowed on other skeletons.
+    from conftest import run_primctl
+
+    from primctl import data
+
+    config = tmp_path / "c.toml"
+    config.write_text('[input]\nexclude_joints = ["root", "lhumerous"]\n')
+    report = tmp_path / "r.json"
+    result = run_primctl("segment", data.recording("13_30"), "--config", config, "--report", report, check=False)
+    assert result.returncode == 4, result.stderr
+    assert "input.exclude_joints names joints" in result.stderr and "'lhumerous'" in result.stderr
+    config.write_text('[input]\nexclude_joints = ["root", "lhumerus"]\n')
+    run_primctl("segment", data.recording("13_30"), "--config", config, "--report", report)

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from primctl import _core
-from primctl.config import Config, ConfigError
+from primctl.config import DEFAULT_EXCLUDED_JOINTS, Config, ConfigError
 from primctl.mocap import Motion
 
 
@@ -31,6 +31,13 @@ def select_channel_indices(channel_names: list[str], config: Config, what: str, 
     excluded = set(config.input.exclude_joints)
     if "root" in excluded:
         excluded.add(root_joint)
+    joints = {name.split(".")[0] for name in channel_names}
+    # A joint named by hand that the stream lacks is a typo; the default list names CMU's hands and feet, which
+    # other skeletons (a BVH's) do not have.
+    typos = [j for j in config.input.exclude_joints if j not in joints and j != "root" and j not in DEFAULT_EXCLUDED_JOINTS]
+    if typos:
+        raise ConfigError(f"input.exclude_joints names joints {what} does not have: {typos} (it has e.g. "
+                          f"{sorted(joints)[:6]})")
     unknown = [name for name in config.input.exclude_channels if name not in channel_names]
     if unknown:
         raise ConfigError(f"input.exclude_channels names channels {what} does not have: {unknown} "
