@@ -127,6 +127,20 @@ def test_bvh_frame_time_must_give_a_usable_rate(tmp_path, frame_time):
         read_bvh(path)
 
 
+@pytest.mark.parametrize("edit, line, needle", [
+    # Accepted before: the channels of "Hips" twice, the generate CSV's columns duplicated.
+    (lambda t: t.replace("JOINT Chest", "JOINT Hips"), 6, "joint 'Hips' is declared twice (first on line 2)"),
+    (lambda t: t.replace("    }\n  }\n}", "    }\n}", 1), 15, "the hierarchy leaves 1 '{' open"),
+    (lambda t: t.replace("  }\n}", "  }\n}\n}", 1), 16, "a '}' closes nothing"),
+])
+def test_a_bvh_hierarchy_that_does_not_hold_together_is_refused(tmp_path, edit, line, needle):
+    path = tmp_path / "h.bvh"
+    path.write_text(edit(BVH))
+    with pytest.raises(MocapFormatError) as error:
+        read_bvh(path)
+    assert f"h.bvh:{line}: " in str(error.value) and needle in str(error.value)
+
+
 def _small_c3d(path, frames=40):
     from primctl.mocap.c3d_file import write_c3d
 

@@ -23,15 +23,24 @@ def read_bvh(path) -> Motion:
     if not lines or lines[0].strip().upper() != "HIERARCHY":
         raise MocapFormatError(path, 1, "a BVH file starts with HIERARCHY")
     current = None
+    declared = {}  # joint -> its line
+    depth = 0      # braces open
     for number in range(2, len(lines) + 1):
         words = lines[number - 1].split()
         if not words:
             continue
         key = words[0].upper()
+        depth += lines[number - 1].count("{") - lines[number - 1].count("}")
+        if depth < 0:
+            raise MocapFormatError(path, number, "a '}' closes nothing (the hierarchy's braces do not balance)")
         if key in ("ROOT", "JOINT"):
             if len(words) < 2:
                 raise MocapFormatError(path, number, f"{words[0]} without a name")
             current = checked_name(path, number, words[1], "joint")
+            if current in declared:
+                raise MocapFormatError(path, number, f"joint '{current}' is declared twice (first on line "
+                                                     f"{declared[current]})")
+            declared[current] = number
         elif key == "CHANNELS":
             if current is None:
                 raise MocapFormatError(path, number, "CHANNELS before any ROOT or JOINT")
@@ -49,6 +58,8 @@ def read_bvh(path) -> Motion:
             widths.append(count)
             names += [f"{current}.{_CHANNEL[k.lower()]}" for k in kinds]
         elif key == "MOTION":
+            if depth > 0:
+                raise MocapFormatError(path, number, f"the hierarchy leaves {depth} '{{' open (a '}}' is missing)")
             break
     else:
         raise MocapFormatError(path, number, "no MOTION section")
