@@ -474,6 +474,9 @@ HAND_EDITS = {
     "sessions changed": "ALTER TABLE sessions DROP COLUMN command",
     "placements text": "UPDATE nodes SET placements = 'many'",
     "channels not json": "UPDATE meta SET value = 'not json' WHERE key = 'channels'",
+    # generate stopped with an internal error (exit 70) on these; kb info and sequence went on.
+    "channels missing": "DELETE FROM meta WHERE key = 'channels'",
+    "channels of another count": "UPDATE meta SET value = '[\"a.rx\"]' WHERE key = 'channels'",
     "processing rate 0": "UPDATE meta SET value = '0' WHERE key = 'processing_rate'",
     "angle scale negative": "UPDATE meta SET value = '-1' WHERE key = 'angle_scale'",
     "last primitive huge": "UPDATE meta SET value = '9223372036854775807' WHERE key = 'last_primitive'",

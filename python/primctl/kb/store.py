@@ -621,6 +621,10 @@ class KnowledgeBase:
         for key in _META_CHECKS:  # every meta value checked, whichever this command goes on to use
             self.meta(key)
         dimension_saved = int(self._required_meta("dimension"))
+        channels = self._required_meta("channels")  # what generate, show and the exports name the values by
+        if len(channels) != dimension_saved:
+            raise self._damaged(f"meta 'channels' names {len(channels)} channels, its primitives have "
+                                f"{dimension_saved}")
         exemplars = {}
         for segment, frames, dimension, blob, model, own in self.db.execute("SELECT * FROM exemplars"):
             self._reading_part = f"exemplar {segment}"
