@@ -626,3 +626,25 @@ def test_a_recording_with_an_unknown_extension_is_refused_not_read_as_amc(tmp_pa
     assert result.stderr.strip() == (f"primctl: {take}: primctl reads recordings by their extension: .amc, "
                                      f".amc.gz, .bvh, .c3d (and .mcap, .lcmlog for a recording of the bus); "
                                      f"'.csv' is none of them")
+
+
+def test_an_lcm_log_cut_short_warns_and_gives_the_messages_before(tmp_path):
+    # A log cut mid-message (lcm-logger killed) published what came before and said nothing, where AMC, BVH and
+    # C3D files cut short warn.
+    import lcm
+
+    from primctl.mocap.errors import InputWarning
+    from primctl.sources.logs import log_events
+
+    whole = tmp_path / "whole.lcmlog"
+    log = lcm.EventLog(str(whole), "w")
+    for k in range(10):
+        log.write_event(1000 * k, "PRIMCTL_MARKERS", bytes(100))
+    log.close()
+    cut = tmp_path / "cut.lcmlog"
+    cut.write_bytes(whole.read_bytes()[:-50])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(list(log_events(whole))) == 10
+    with pytest.warns(InputWarning, match=r"cut.lcmlog: cut short: \d+ bytes after its last complete message \(message 9\)"):
+        assert len(list(log_events(cut))) == 9

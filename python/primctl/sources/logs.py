@@ -15,6 +15,7 @@ from primctl.config import STREAM_RATES
 from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
 from primctl.live.lcm_messages import decoded_or_none
 from primctl.mocap import MocapFormatError
+from primctl.mocap.errors import warn_input
 
 # The names a recording of the bus is opened by (anything else is a motion capture file).
 BUS_RECORDING_SUFFIXES = (".mcap", ".lcmlog")
@@ -58,8 +59,14 @@ def _raw_events(path: str):
                 if channel.message_encoding == "lcm":
                     yield channel.topic, message.data, message.log_time / 1e9
         return
-    for event in lcm.EventLog(path, "r"):
+    log = lcm.EventLog(path, "r")
+    complete, count = 0, 0  # where the last whole event ended, and how many
+    for event in log:
+        complete, count = log.tell(), count + 1
         yield event.channel, event.data, event.timestamp / 1e6
+    if complete < log.size():  # an event cut short (a logger that was killed): its bytes are left over
+        warn_input(path, None, f"cut short: {log.size() - complete} bytes after its last complete message "
+                               f"(message {count}); read the {count} before them")
 
 
 class LogSource:
