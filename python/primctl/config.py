@@ -89,8 +89,7 @@ def _to_core(self, **tables):
         value = getattr(self, field.name)
         choices = field.metadata.get("choices")
         if choices is not None:
-            if value not in choices:
-                raise ConfigError(f"{table}.{field.name} must be one of {sorted(choices)}, got {value!r}")
+            _check_choices(self, table)
             value = choices[value]
         setattr(settings, field.name, value)
     for name, value in tables.items():
@@ -182,6 +181,16 @@ def check_config(config: "Config", source: str | None = None) -> None:
     for table in _TABLES:
         if hasattr(getattr(config, table), "core_settings"):
             check_rules(getattr(config, table), table, source)
+        _check_choices(getattr(config, table), table, source)
+
+
+def _check_choices(values, table: str, source: str | None = None) -> None:
+    """The settings with a list of choices (segmentation.invalid_frames) hold one of them."""
+    for field in dataclasses.fields(values):
+        choices = field.metadata.get("choices")
+        if choices is not None and getattr(values, field.name) not in choices:
+            raise ConfigError(f"{source + ': ' if source else ''}{table}.{field.name} must be one of "
+                              f"{sorted(choices)}, got {getattr(values, field.name)!r}")
 
 
 # Joints left out of the segmenter's input by default: the root (global position and heading say where the

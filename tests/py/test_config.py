@@ -349,3 +349,12 @@ def test_a_joint_to_exclude_the_recording_does_not_have_is_refused_naming_it(tmp
     assert "input.exclude_joints names joints" in result.stderr and "'lhumerous'" in result.stderr
     config.write_text('[input]\nexclude_joints = ["root", "lhumerus"]\n')
     run_primctl("segment", data.recording("13_30"), "--config", config, "--report", report)
+
+
+def test_a_setting_outside_its_choices_is_refused_naming_the_file(tmp_path):
+    # Checked only when the core's settings were made, without the file's name, unlike every other setting.
+    path = tmp_path / "c.toml"
+    path.write_text('[segmentation]\ninvalid_frames = "bogus"\n')
+    with pytest.raises(ConfigError, match=rf"^{path}: segmentation.invalid_frames must be one of \['hold', 'skip'\], "
+                                          r"got 'bogus'$"):
+        load_config(path)
