@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <random>
 
@@ -25,81 +26,288 @@ void check_sequence(const GaussianHmm& model, const ConstSequence& sequence) {
 constexpr double kLargest = 1e300;
 constexpr double kLargestExponent = 690.0;
 
-// One frame of the scaled forward recursion: from the predicted state probabilities P(s_t | o_0..o_t-1) and the
-// frame's log emissions, alpha = P(s_t | o_0..o_t) and the scaled emissions e(k) = P(o_t | s_t = k) /
-// P(o_t | o_0..o_t-1) the backward pass reuses; returns log P(o_t | o_0..o_t-1). The emissions are shifted by the
-// largest one among the states the frame can be in, so nothing underflows where it matters, whatever the
-// dimension or the distance of the data from the model. `emission` may be `log_emission` itself (the update is
-// element by element). forward() and ForwardFilter::step() both take their frames through here; the exps of a
-// frame are one vectorised Eigen expression.
-template <typename Predicted, typename LogEmission, typename Alpha, typename Emission>
-double forward_update(const Predicted& predicted, const LogEmission& log_emission, Alpha alpha, Emission emission) {
-    const Index K = predicted.size();
-    double shift = kNegativeInfinity;
-    for (Index k = 0; k < K; ++k)
-        if (predicted[k] > 0) shift = std::max(shift, log_emission[k]);
-    if (shift == kNegativeInfinity) return kNegativeInfinity;  // no state can produce this frame
-    emission = (log_emission.array() - shift).min(kLargestExponent).exp().matrix();
-    alpha = predicted.cwiseProduct(emission);
-    const double sum = alpha.sum();
-    alpha /= sum;
-    emission = (emission / sum).cwiseMin(kLargest);
-    return shift + std::log(sum);
+// The two products of training, written for the shapes they have here: a few states, one frame or one state at a
+// time, 2D from a few dozen to a few hundred values, where a general matrix-vector product spends more on its
+// set-up than on its arithmetic. Several independent sums, so that the additions' latency does not bound them.
+// The same code is compiled twice: for the processor the library is built for (SSE2 on x86-64) and, where the
+// processor has them, for AVX2 and FMA, chosen once when first used.
+using Pack2 = double __attribute__((vector_size(16)));
+#if defined(__x86_64__) && defined(__GNUC__)
+#define PRIMCTL_HMM_AVX2 1
+using Pack4 = double __attribute__((vector_size(32)));
+#endif
+
+template <typename P>
+constexpr Index kWidth = sizeof(P) / sizeof(double);
+
+template <typename P>
+__attribute__((always_inline)) inline P load(const double* p) {
+    P v;
+    std::memcpy(&v, p, sizeof v);
+    return v;
+}
+template <typename P>
+__attribute__((always_inline)) inline void store(double* p, const P& v) {
+    std::memcpy(p, &v, sizeof v);
+}
+template <typename P>
+__attribute__((always_inline)) inline double total(const P& v) {
+    double s = v[0];
+    for (Index i = 1; i < kWidth<P>; ++i) s += v[i];
+    return s;
 }
 
-// P(s_t | o_0..o_t-1) from alpha(t-1).
-template <typename Alpha, typename Predicted>
-void forward_predict(const SparseTransitions& sparse, const Alpha& previous, Predicted& predicted) {
-    for (size_t k = 0; k < sparse.into.size(); ++k) {
-        double sum = 0.0;
-        for (const Transition& in : sparse.into[k]) sum += previous[in.state] * in.probability;
-        predicted[static_cast<Index>(k)] = sum;
+// out[r] = constant[r] + rows[r] . x for R rows (m values each, `stride` apart), U packs of each row at a time.
+template <typename P, int R, int U>
+__attribute__((always_inline)) inline void dot_rows_block(const double* rows, Index stride, Index m, const double* x,
+                                                          const double* constant, double* out) {
+    constexpr Index W = kWidth<P>;
+    P sum[R][U];
+    for (int r = 0; r < R; ++r)
+        for (int u = 0; u < U; ++u) sum[r][u] = P{};
+    Index j = 0;
+    for (; j + U * W <= m; j += U * W)
+        for (int u = 0; u < U; ++u) {
+            const P v = load<P>(x + j + u * W);
+            for (int r = 0; r < R; ++r) sum[r][u] += load<P>(rows + r * stride + j + u * W) * v;
+        }
+    for (; j + W <= m; j += W) {
+        const P v = load<P>(x + j);
+        for (int r = 0; r < R; ++r) sum[r][0] += load<P>(rows + r * stride + j) * v;
+    }
+    for (int r = 0; r < R; ++r) {
+        for (int u = 1; u < U; ++u) sum[r][0] += sum[r][u];
+        double s = total(sum[r][0]);
+        for (Index i = j; i < m; ++i) s += rows[r * stride + i] * x[i];
+        out[r] = constant[r] + s;
     }
 }
 
-// Scaled forward pass on a sequence's features (emission_features()): alpha(t) = P(s_t | o_0..o_t), scale(t) =
-// log P(o_t | o_0..o_t-1), and the scaled emissions of forward_update(). Returns log P(O).
+// out[i] = constant[i] + rows[i] . x for the n rows (m values each, `stride` apart) from `rows`.
+template <typename P>
+__attribute__((always_inline)) inline void dot_rows(const double* rows, Index stride, int n, Index m, const double* x,
+                                                    const double* constant, double* out) {
+    int i = 0;
+    for (; i + 4 <= n; i += 4) dot_rows_block<P, 4, 2>(rows + i * stride, stride, m, x, constant + i, out + i);
+    if (i + 2 <= n) {
+        dot_rows_block<P, 2, 4>(rows + i * stride, stride, m, x, constant + i, out + i);
+        i += 2;
+    }
+    if (i < n) dot_rows_block<P, 1, 4>(rows + i * stride, stride, m, x, constant + i, out + i);
+}
+
+// out[0..m) += sum_t weights[t * weight_stride] rows[t * row_stride + 0..m), over `count` rows.
+template <typename P>
+__attribute__((always_inline)) inline void add_weighted_rows(const double* weights, Index weight_stride,
+                                                             const double* rows, Index row_stride, Index count,
+                                                             Index m, double* out) {
+    constexpr Index W = kWidth<P>;
+    constexpr int U = 8;
+    Index j = 0;
+    for (; j + U * W <= m; j += U * W) {
+        P sum[U];
+        for (int u = 0; u < U; ++u) sum[u] = load<P>(out + j + u * W);
+        for (Index t = 0; t < count; ++t) {
+            const double g = weights[t * weight_stride];
+            const double* r = rows + t * row_stride + j;
+            for (int u = 0; u < U; ++u) sum[u] += g * load<P>(r + u * W);
+        }
+        for (int u = 0; u < U; ++u) store<P>(out + j + u * W, sum[u]);
+    }
+    for (; j + W <= m; j += W) {
+        P sum = load<P>(out + j);
+        for (Index t = 0; t < count; ++t) sum += weights[t * weight_stride] * load<P>(rows + t * row_stride + j);
+        store<P>(out + j, sum);
+    }
+    for (; j < m; ++j) {
+        double sum = out[j];
+        for (Index t = 0; t < count; ++t) sum += weights[t * weight_stride] * rows[t * row_stride + j];
+        out[j] = sum;
+    }
+}
+
+using DotRows = void (*)(const double*, Index, int, Index, const double*, const double*, double*);
+using AddWeightedRows = void (*)(const double*, Index, const double*, Index, Index, Index, double*);
+struct Kernels {
+    DotRows dot_rows;
+    AddWeightedRows add_weighted_rows;
+};
+
+void dot_rows_default(const double* rows, Index stride, int n, Index m, const double* x, const double* constant,
+                      double* out) {
+    dot_rows<Pack2>(rows, stride, n, m, x, constant, out);
+}
+void add_weighted_rows_default(const double* weights, Index weight_stride, const double* rows, Index row_stride,
+                               Index count, Index m, double* out) {
+    add_weighted_rows<Pack2>(weights, weight_stride, rows, row_stride, count, m, out);
+}
+#ifdef PRIMCTL_HMM_AVX2
+__attribute__((target("avx2,fma"))) void dot_rows_avx2(const double* rows, Index stride, int n, Index m,
+                                                         const double* x, const double* constant, double* out) {
+    dot_rows<Pack4>(rows, stride, n, m, x, constant, out);
+}
+__attribute__((target("avx2,fma"))) void add_weighted_rows_avx2(const double* weights, Index weight_stride,
+                                                                  const double* rows, Index row_stride, Index count,
+                                                                  Index m, double* out) {
+    add_weighted_rows<Pack4>(weights, weight_stride, rows, row_stride, count, m, out);
+}
+#endif
+
+const Kernels& kernels() {
+    static const Kernels chosen = [] {
+#ifdef PRIMCTL_HMM_AVX2
+        __builtin_cpu_init();
+        if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
+            return Kernels{dot_rows_avx2, add_weighted_rows_avx2};
+#endif
+        return Kernels{dot_rows_default, add_weighted_rows_default};
+    }();
+    return chosen;
+}
+
+// One frame of the scaled forward recursion, over n states: from the predicted state probabilities
+// P(s_t | o_0..o_t-1) and the frame's log emissions (in `emission`), alpha = P(s_t | o_0..o_t) and the scaled
+// emissions e(k) = P(o_t | s_t = k) / P(o_t | o_0..o_t-1) the backward pass reuses (replacing the log emissions);
+// returns log P(o_t | o_0..o_t-1). The emissions are shifted by the largest one among the states the frame can be
+// in, so nothing underflows where it matters, whatever the dimension or the distance of the data from the model.
+// forward() and ForwardFilter::step() both take their frames through here; the exps of a frame are one vectorised
+// Eigen expression. Returns -inf, alpha untouched, when no state can produce the frame.
+double forward_update(int n, const double* predicted, double* emission, double* alpha) {
+    double shift = kNegativeInfinity;
+    for (int k = 0; k < n; ++k)
+        if (predicted[k] > 0) shift = std::max(shift, emission[k]);
+    if (shift == kNegativeInfinity) return kNegativeInfinity;
+    for (int k = 0; k < n; ++k) emission[k] = std::min(emission[k] - shift, kLargestExponent);
+    Eigen::Map<Eigen::ArrayXd> exps(emission, n);
+    exps = exps.exp();
+    double sum = 0.0;
+    for (int k = 0; k < n; ++k) {
+        alpha[k] = predicted[k] * emission[k];
+        sum += alpha[k];
+    }
+    const double inverse = 1.0 / sum;
+    for (int k = 0; k < n; ++k) {
+        alpha[k] *= inverse;
+        emission[k] = std::min(emission[k] * inverse, kLargest);
+    }
+    return shift + std::log(sum);
+}
+
+// P(s_t | o_0..o_t-1) from alpha(t-1), for the states `low`..`high` (the others are zero).
+void forward_predict(const SparseTransitions& sparse, const double* previous, int low, int high, double* predicted) {
+    for (int k = low; k <= high; ++k) {
+        double sum = 0.0;
+        for (const Transition& in : sparse.into(k)) sum += previous[in.state] * in.probability;
+        predicted[k] = sum;
+    }
+}
+
+// Zero a frame's column (K states) outside its states low..high.
+void zero_outside(double* column, int K, int low, int high) {
+    for (int k = 0; k < low; ++k) column[k] = 0.0;
+    for (int k = high + 1; k < K; ++k) column[k] = 0.0;
+}
+
+// Scaled forward pass on a sequence's features (emission_features()): alpha(t) = P(s_t | o_0..o_t), the scaled
+// emissions of forward_update(), and the states of each frame. Returns log P(O).
+//
+// A frame visits only the states it can be in (P(s_t | o_0..o_t-1) > 0), low(t)..high(t): those that alpha(t-1)
+// leads to. For a left-to-right model the states already left behind (their alpha underflowed to an exact zero)
+// and those not yet reachable cost nothing: their log emissions are never computed, and alpha and the scaled
+// emissions are zero there.
 double forward(const GaussianHmm& model, const EmissionTerms& terms, const SparseTransitions& sparse,
                const RowMatrix& features, Workspace& w) {
     const Index T = features.rows();
     const int K = model.states();
-    // All log emissions at once, K x T: the row-major T x 2D features are a column-major 2D x T matrix.
-    const Eigen::Map<const Matrix> frames(features.data(), features.cols(), T);
     w.emission.resize(K, T);
-    w.emission.noalias() = terms.weights * frames;
-    w.emission.colwise() += terms.constant;
     w.alpha.resize(K, T);
-    w.scale.resize(T);
     w.predicted.resize(K);
+    w.low.resize(static_cast<size_t>(T));
+    w.high.resize(static_cast<size_t>(T));
+    const Kernels& kernel = kernels();
     double total = 0.0;
+    int low = 0, high = K - 1;  // the states of the previous frame with alpha > 0
     for (Index t = 0; t < T; ++t) {
-        if (t == 0) w.predicted = model.start;
-        else forward_predict(sparse, w.alpha.col(t - 1), w.predicted);
-        const double scale = forward_update(w.predicted, w.emission.col(t), w.alpha.col(t), w.emission.col(t));
+        double* predicted = w.predicted.data();
+        if (t == 0) {
+            w.predicted = model.start;
+        } else {
+            const int from_low = low, from_high = high;
+            low = K - 1;
+            high = 0;
+            for (int j = from_low; j <= from_high; ++j) {
+                low = std::min(low, sparse.lowest(j));
+                high = std::max(high, sparse.highest(j));
+            }
+            forward_predict(sparse, &w.alpha(0, t - 1), low, high, predicted);
+        }
+        while (low <= high && !(predicted[low] > 0)) ++low;
+        while (high >= low && !(predicted[high] > 0)) --high;
+        if (low > high) return kNegativeInfinity;  // no state can be reached
+        const int n = high - low + 1;
+        double* emission = &w.emission(0, t);
+        double* alpha = &w.alpha(0, t);
+        zero_outside(emission, K, low, high);
+        zero_outside(alpha, K, low, high);
+        kernel.dot_rows(terms.weights.row(low).data(), terms.weights.cols(), n, features.cols(),
+                        features.row(t).data(), terms.constant.data() + low, emission + low);
+        const double scale = forward_update(n, predicted + low, emission + low, alpha + low);
         if (scale == kNegativeInfinity) return kNegativeInfinity;
-        w.scale[t] = scale;
         total += scale;
+        w.low[static_cast<size_t>(t)] = low;
+        w.high[static_cast<size_t>(t)] = high;
+        while (!(alpha[low] > 0)) ++low;  // alpha sums to 1: some state has alpha > 0
+        while (!(alpha[high] > 0)) --high;
     }
     return total;
 }
 
-// Scaled backward pass matching forward(): beta(t, j) = P(o_t+1..o_T-1 | s_t = j) / P(o_t+1..o_T-1 | o_0..o_t);
-// weighted(t) = e(t) beta(t), the factor of xi, kept below overflow like both (only states forward cannot reach
-// get near it, and training multiplies them by their alpha, zero).
-void backward(const SparseTransitions& sparse, Index T, Workspace& w) {
-    const Index K = w.alpha.rows();
+// Scaled backward pass matching forward(): beta(t, j) = P(o_t+1..o_T-1 | s_t = j) / P(o_t+1..o_T-1 | o_0..o_t),
+// and the state posteriors gamma(t, k) = P(s_t = k | O), alpha beta normalised per frame. weighted(t) = e(t)
+// beta(t), the factor of xi, is kept below overflow like beta (only states forward cannot reach get near it, and
+// their alpha is zero). Like forward(), frame t visits only its states low(t)..high(t); beta and gamma are zero
+// elsewhere. With `transitions`, adds the expected transitions without their a_jk: sum over t of alpha(t, j)
+// weighted(t+1, k), for the a_jk > 0 (exact zeros stay zero).
+void backward(const SparseTransitions& sparse, Index T, Workspace& w, Matrix* transitions = nullptr) {
+    const int K = static_cast<int>(w.alpha.rows());
     w.beta.resize(K, T);
-    w.weighted.resize(K, T);
-    w.beta.col(T - 1).setOnes();
-    for (Index t = T - 1; t > 0; --t) {
-        w.weighted.col(t) = w.emission.col(t).cwiseProduct(w.beta.col(t)).cwiseMin(kLargest);
-        for (Index j = 0; j < K; ++j) {
-            double sum = 0.0;
-            for (const Transition& out : sparse.from[static_cast<size_t>(j)]) sum += out.probability * w.weighted(out.state, t);
-            w.beta(j, t - 1) = std::min(sum, kLargest);
+    w.gamma.resize(K, T);
+    w.weighted.resize(K);
+    double* weighted = w.weighted.data();
+    for (Index t = T - 1; t >= 0; --t) {
+        const int low = w.low[static_cast<size_t>(t)], high = w.high[static_cast<size_t>(t)];
+        double* beta = &w.beta(0, t);
+        const double* alpha = &w.alpha(0, t);
+        zero_outside(beta, K, low, high);
+        if (t == T - 1) {
+            for (int j = low; j <= high; ++j) beta[j] = 1.0;
+        } else {
+            for (int j = low; j <= high; ++j) {
+                double sum = 0.0;
+                if (transitions) {
+                    for (const Transition& out : sparse.from(j)) {
+                        sum += out.probability * weighted[out.state];
+                        (*transitions)(j, out.state) += alpha[j] * weighted[out.state];
+                    }
+                } else {
+                    for (const Transition& out : sparse.from(j)) sum += out.probability * weighted[out.state];
+                }
+                beta[j] = std::min(sum, kLargest);
+            }
         }
+        const double* emission = &w.emission(0, t);
+        double* gamma = &w.gamma(0, t);
+        zero_outside(weighted, K, low, high);  // weighted(t), for frame t - 1
+        zero_outside(gamma, K, low, high);
+        double sum = 0.0;
+        for (int k = low; k <= high; ++k) {
+            weighted[k] = std::min(emission[k] * beta[k], kLargest);
+            gamma[k] = alpha[k] * beta[k];
+            sum += gamma[k];
+        }
+        const double inverse = 1.0 / sum;
+        for (int k = low; k <= high; ++k) gamma[k] *= inverse;
     }
-    w.weighted.col(0) = w.emission.col(0).cwiseProduct(w.beta.col(0)).cwiseMin(kLargest);
 }
 
 }  // namespace
@@ -121,13 +329,24 @@ void emission_features(const ConstSequence& sequence, RowMatrix& features) {
     features.rightCols(D) = sequence.array().square();
 }
 
-SparseTransitions::SparseTransitions(const Matrix& a) : into(a.rows()), from(a.rows()) {
-    for (int j = 0; j < a.rows(); ++j)
-        for (int k = 0; k < a.cols(); ++k)
+SparseTransitions::SparseTransitions(const Matrix& a)
+    : into_begin_(static_cast<size_t>(a.rows()) + 1, 0), from_begin_(static_cast<size_t>(a.rows()) + 1, 0),
+      lowest_(static_cast<size_t>(a.rows()), static_cast<int>(a.rows())), highest_(static_cast<size_t>(a.rows()), -1) {
+    const int K = static_cast<int>(a.rows());
+    for (int j = 0; j < K; ++j) {
+        for (int k = 0; k < K; ++k)
             if (a(j, k) > 0) {
-                into[k].push_back({j, a(j, k), std::log(a(j, k))});
-                from[j].push_back({k, a(j, k), std::log(a(j, k))});
+                from_.push_back({k, a(j, k), std::log(a(j, k))});
+                lowest_[static_cast<size_t>(j)] = std::min(lowest_[static_cast<size_t>(j)], k);
+                highest_[static_cast<size_t>(j)] = k;
             }
+        from_begin_[static_cast<size_t>(j) + 1] = static_cast<int>(from_.size());
+    }
+    for (int k = 0; k < K; ++k) {
+        for (int j = 0; j < K; ++j)
+            if (a(j, k) > 0) into_.push_back({j, a(j, k), std::log(a(j, k))});
+        into_begin_[static_cast<size_t>(k) + 1] = static_cast<int>(into_.size());
+    }
 }
 
 namespace {
@@ -143,15 +362,15 @@ ForwardFilter::ForwardFilter(const GaussianHmm& model)
 double ForwardFilter::step(const double* frame, bool first, double* alpha, double* scratch) const {
     const int K = states();
     const Index D = dimension();
-    Eigen::Map<Vector> state(alpha, K), predicted(scratch, K), emission(scratch + K, K);
+    Eigen::Map<Vector> predicted(scratch, K), emission(scratch + K, K);
     for (int k = 0; k < K; ++k) {
         double sum = terms_.constant[k];
         for (Index d = 0; d < D; ++d) sum += frame[d] * (terms_.weights(k, d) + frame[d] * terms_.weights(k, D + d));
         emission[k] = sum;  // the log emission, replaced by the scaled one
     }
     if (first) predicted = start_;
-    else forward_predict(transitions_, state, predicted);
-    return forward_update(predicted, emission, state, emission);  // alpha untouched when it returns -inf
+    else forward_predict(transitions_, alpha, 0, K - 1, predicted.data());
+    return forward_update(K, predicted.data(), emission.data(), alpha);  // alpha untouched when it returns -inf
 }
 
 void GaussianHmm::validate() const {
@@ -196,9 +415,7 @@ double posteriors(const GaussianHmm& model, const ConstSequence& sequence, Matri
     const double total = forward(model, EmissionTerms(model), sparse, w.features, w);
     if (total == kNegativeInfinity) return total;
     backward(sparse, sequence.rows(), w);
-    // gamma(t, k) = alpha(k, t) beta(k, t), normalised per frame (as fit() computes it); out is T x K
-    out = w.alpha.cwiseProduct(w.beta).transpose();
-    out.array().colwise() /= out.rowwise().sum().array();
+    out = w.gamma.transpose();
     return total;
 }
 
@@ -224,7 +441,7 @@ Decoding viterbi(const GaussianHmm& model, const ConstSequence& sequence) {
         for (int k = 0; k < K; ++k) {
             double best = kNegativeInfinity;
             int arg = -1;
-            for (const Transition& in : sparse.into[k]) {
+            for (const Transition& in : sparse.into(k)) {
                 const double v = delta(t - 1, in.state) + in.log_probability;
                 if (v > best) { best = v; arg = in.state; }
             }
@@ -320,7 +537,10 @@ FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSetting
     Workspace w;
     double previous = kNegativeInfinity;
     Vector start_acc(K), occupancy(K);
-    Matrix transition_acc(K, K), statistics(K, 2 * D);
+    Matrix transition_acc(K, K);
+    RowMatrix statistics(K, 2 * D);
+    std::vector<Index> first, last;  // per state: the first and last frame of the sequence it can be in
+    const Kernels& kernel = kernels();
     for (int iteration = 0; iteration <= settings.max_iterations; ++iteration) {
         const SparseTransitions sparse(model.transition);
         const EmissionTerms terms(model);
@@ -336,18 +556,25 @@ FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSetting
             require(std::isfinite(ll), "a training sequence is impossible under the current model");
             total += ll;
             if (iteration == settings.max_iterations) continue;
-            backward(sparse, T, w);
-            // gamma(t, k) = P(s_t = k | O)
-            w.gamma = w.alpha.cwiseProduct(w.beta);
-            for (Index t = 0; t < T; ++t) w.gamma.col(t) /= w.gamma.col(t).sum();
+            backward(sparse, T, w, &transition_acc);
             start_acc += w.gamma.col(0);
             occupancy += w.gamma.rowwise().sum();
-            statistics.noalias() += w.gamma * features[i];  // [sum gamma x, sum gamma x^2]
-            // xi(t, j, k) = alpha(t, j) a_jk e(t+1, k) beta(t+1, k), summed over t: a_jk times a K x K product,
-            // exact zeros where a_jk is zero.
-            if (T > 1)
-                transition_acc.noalias() += w.alpha.leftCols(T - 1) * w.weighted.rightCols(T - 1).transpose();
+            // [sum gamma x, sum gamma x^2], each state over the frames it can be in (gamma is zero elsewhere)
+            first.assign(static_cast<size_t>(K), T);
+            last.assign(static_cast<size_t>(K), -1);
+            for (Index t = 0; t < T; ++t)
+                for (int k = w.low[static_cast<size_t>(t)]; k <= w.high[static_cast<size_t>(t)]; ++k) {
+                    first[static_cast<size_t>(k)] = std::min(first[static_cast<size_t>(k)], t);
+                    last[static_cast<size_t>(k)] = t;
+                }
+            for (int k = 0; k < K; ++k) {
+                const Index a = first[static_cast<size_t>(k)], n = last[static_cast<size_t>(k)] - a + 1;
+                if (n > 0)
+                    kernel.add_weighted_rows(&w.gamma(k, a), K, features[i].row(a).data(), 2 * D, n, 2 * D,
+                                             statistics.row(k).data());
+            }
         }
+        // xi(t, j, k) = alpha(t, j) a_jk e(t+1, k) beta(t+1, k) summed over t: a_jk times backward()'s sums
         transition_acc.array() *= model.transition.array();
         result.log_likelihoods.push_back(total);
         if (iteration == settings.max_iterations) break;

@@ -61,13 +61,15 @@ void emission_features(const ConstSequence& sequence, RowMatrix& features);
 // longest sequence. Frames are columns (K x T): each frame's states are contiguous.
 struct Workspace {
     RowMatrix features;    // T x 2D, see emission_features()
-    Matrix emission;       // K x T, log emissions, then scaled by each frame's predictive probability
+    Matrix emission;       // K x T, emissions scaled by each frame's predictive probability
     Matrix alpha;          // K x T, filtered state probabilities
     Matrix beta;           // K x T, scaled backward variables
-    Matrix weighted;       // K x T, emission times beta (training)
-    Matrix gamma;          // K x T, state posteriors (training)
-    Vector scale;          // T, log P(o_t | o_0..o_t-1)
+    Matrix gamma;          // K x T, state posteriors
+    Vector weighted;       // K, one frame's emissions times beta
     Vector predicted;      // K
+    // T: the states frame t can be in (P(s_t | o_0..o_t-1) > 0) lie in low..high; all four matrices are zero
+    // outside them
+    std::vector<int> low, high;
 };
 
 // Per-frame log densities log N(x_t | mean_k, var_k), T x K.
@@ -80,10 +82,30 @@ struct Transition {
     double probability;
     double log_probability;
 };
-struct SparseTransitions {
-    std::vector<std::vector<Transition>> into;  // into[k]: (j, a_jk)
-    std::vector<std::vector<Transition>> from;  // from[j]: (k, a_jk)
+struct TransitionRange {
+    const Transition* first;
+    const Transition* last;
+    const Transition* begin() const { return first; }
+    const Transition* end() const { return last; }
+};
+class SparseTransitions {
+public:
     explicit SparseTransitions(const Matrix& a);
+    // into(k): the (j, a_jk) with a_jk > 0, by increasing j; from(j): the (k, a_jk) with a_jk > 0, by increasing k
+    TransitionRange into(int k) const { return range(into_, into_begin_, k); }
+    TransitionRange from(int j) const { return range(from_, from_begin_, j); }
+    // The lowest and highest k with a_jk > 0
+    int lowest(int j) const { return lowest_[static_cast<size_t>(j)]; }
+    int highest(int j) const { return highest_[static_cast<size_t>(j)]; }
+
+private:
+    static TransitionRange range(const std::vector<Transition>& entries, const std::vector<int>& begin, int i) {
+        const Transition* data = entries.data();
+        return {data + begin[static_cast<size_t>(i)], data + begin[static_cast<size_t>(i) + 1]};
+    }
+    std::vector<Transition> into_, from_;
+    std::vector<int> into_begin_, from_begin_;  // K + 1 offsets into into_ and from_
+    std::vector<int> lowest_, highest_;
 };
 
 // Forward filtering one frame at a time (the recognizer of a segment still going on, engine/recognizer.hpp):
