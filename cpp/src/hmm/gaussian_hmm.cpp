@@ -25,6 +25,10 @@ void check_sequence(const GaussianHmm& model, const ConstSequence& sequence) {
 // their terms are multiplied by zero.
 constexpr double kLargest = 1e300;
 constexpr double kLargestExponent = 690.0;
+// Below this exponent exp() is taken as zero: Eigen's vectorised exp stops at exp(-709.78) = 1.8e-308 instead of
+// going on to zero, which would give a state whose emission is e^-40000 times the best one's a share of 1e-308
+// rather than none, as much as a barely predicted state with the best emission.
+constexpr double kSmallestExponent = -709.0;
 
 // The two products of training, written for the shapes they have here: a few states, one frame or one state at a
 // time, 2D from a few dozen to a few hundred values, where a general matrix-vector product spends more on its
@@ -179,16 +183,17 @@ double forward_update(int n, const double* predicted, double* emission, double* 
     if (shift == kNegativeInfinity) return kNegativeInfinity;
     for (int k = 0; k < n; ++k) emission[k] = std::min(emission[k] - shift, kLargestExponent);
     Eigen::Map<Eigen::ArrayXd> exps(emission, n);
-    exps = exps.exp();
+    exps = (exps >= kSmallestExponent).select(exps.exp(), 0.0);
     double sum = 0.0;
     for (int k = 0; k < n; ++k) {
         alpha[k] = predicted[k] * emission[k];
         sum += alpha[k];
     }
-    const double inverse = 1.0 / sum;
+    // Divided, not multiplied by 1 / sum: the sum can be as small as a denormal (the likeliest emission on a
+    // barely predicted state), where its inverse overflows.
     for (int k = 0; k < n; ++k) {
-        alpha[k] *= inverse;
-        emission[k] = std::min(emission[k] * inverse, kLargest);
+        alpha[k] /= sum;
+        emission[k] = std::min(emission[k] / sum, kLargest);
     }
     return shift + std::log(sum);
 }
@@ -256,8 +261,8 @@ double forward(const GaussianHmm& model, const EmissionTerms& terms, const Spars
         total += scale;
         w.low[static_cast<size_t>(t)] = low;
         w.high[static_cast<size_t>(t)] = high;
-        while (!(alpha[low] > 0)) ++low;  // alpha sums to 1: some state has alpha > 0
-        while (!(alpha[high] > 0)) --high;
+        while (low < high && !(alpha[low] > 0)) ++low;  // the state of the shift has alpha > 0
+        while (high > low && !(alpha[high] > 0)) --high;
     }
     return total;
 }
@@ -305,8 +310,7 @@ void backward(const SparseTransitions& sparse, Index T, Workspace& w, Matrix* tr
             gamma[k] = alpha[k] * beta[k];
             sum += gamma[k];
         }
-        const double inverse = 1.0 / sum;
-        for (int k = low; k <= high; ++k) gamma[k] *= inverse;
+        for (int k = low; k <= high; ++k) gamma[k] /= sum;
     }
 }
 

@@ -145,6 +145,33 @@ TEST(GaussianHmm, LongSequencesDoNotUnderflow) {
     EXPECT_TRUE(std::isfinite(log_likelihood(m, far)));
 }
 
+TEST(GaussianHmm, AStateWhoseEmissionIsNegligibleGetsNoShareOfABarelyPredictedFrame) {
+    // State 0 is certain a priori but e^-40000 times less likely to emit these frames than state 1, which starts
+    // with a denormal probability: every path goes through state 1 (log P sums its terms alone), and its
+    // predictive probability at the first frame is a denormal (the scaled values divide by it).
+    GaussianHmm m = two_state_model();
+    m.start << 1.0, 1e-310;
+    m.variances.row(0) << 1e-4, 1e-4;
+    RowMatrix x(2, 2);
+    x << 2.0, -1.0, 2.0, -1.0;  // state 1's mean
+    Matrix gamma;
+    const double expected = std::log(1e-310) + log_gauss(m, 1, x, 0) + std::log(m.transition(1, 1)) +
+                            log_gauss(m, 1, x, 1);
+    EXPECT_NEAR(posteriors(m, x, gamma), expected, 1e-9);
+    EXPECT_NEAR(log_likelihood(m, x), expected, 1e-9);
+    ASSERT_EQ(gamma.rows(), 2);
+    for (Index t = 0; t < 2; ++t) {
+        EXPECT_EQ(gamma(t, 0), 0.0) << t;
+        EXPECT_EQ(gamma(t, 1), 1.0) << t;
+    }
+    const ForwardFilter filter(m);
+    double alpha[2], scratch[4];
+    EXPECT_NEAR(filter.step(x.row(0).data(), true, alpha, scratch), expected - std::log(m.transition(1, 1)) -
+                log_gauss(m, 1, x, 1), 1e-9);
+    EXPECT_EQ(alpha[0], 0.0);
+    EXPECT_EQ(alpha[1], 1.0);
+}
+
 TEST(GaussianHmm, BaumWelchNeverDecreasesTheLikelihood) {
     const GaussianHmm truth = two_state_model();
     const RowMatrix a = sample(truth, 400, 1), b = sample(truth, 250, 2);
