@@ -69,9 +69,13 @@ def main() -> None:
             best = min(best, time.perf_counter() - began)
         timings[name] = (best, model.score(X, lengths))
     print(f"fit: {len(sequences)} sequences, {len(X)} frames x {X.shape[1]} dims, {K} left-to-right states, "
-          f"{args.iterations} iterations (best of {args.repeats})")
+          f"{args.iterations} iterations (best of {args.repeats}); primctl's products on "
+          f"{_core.hmm_kernel_instruction_set()}")
+    # The arithmetic of one EM iteration over all states: log emissions and statistics, each K x 2D per frame.
+    mflop = 2 * 2 * K * 2 * X.shape[1] * len(X) / 1e6
     for name, (seconds, score) in timings.items():
-        print(f"  {name:<9} {seconds * 1e3:8.1f} ms   log-likelihood {score:12.1f}")
+        print(f"  {name:<9} {seconds * 1e3:8.1f} ms   log-likelihood {score:12.1f}   "
+              f"{seconds / max(args.iterations, 1) * 1e6:6.0f} us per iteration ({mflop:.1f} Mflop dense)")
     ratio = timings["hmmlearn"][0] / timings["primctl"][0]
     equal_or_better = timings["primctl"][1] >= timings["hmmlearn"][1] - 1e-9 * abs(timings["hmmlearn"][1])
     print(f"ratio hmmlearn/primctl: {ratio:.1f}x  (primctl log-likelihood {'>=' if equal_or_better else '<'} "

@@ -87,6 +87,8 @@ void bind_hmm(py::module_& m) {
         },
         py::arg("sequences"), py::arg("settings"), py::arg("initial") = nullptr,
         "Baum-Welch on a list of (T, D) float64 sequences, from `initial` or the default initial model.");
+    m.def("hmm_kernel_instruction_set", &kernel_instruction_set,
+          "The instruction set of the HMM's products: 'avx2+fma' where the processor has both, else 'baseline'.");
     m.def(
         "hmm_initial_model",
         [](const std::vector<SequenceArray>& sequences, const TrainingSettings& settings) {

@@ -157,12 +157,19 @@ __attribute__((target("avx2,fma"))) void add_weighted_rows_avx2(const double* we
 }
 #endif
 
+bool has_avx2() {
+#ifdef PRIMCTL_HMM_AVX2
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+    return false;
+#endif
+}
+
 const Kernels& kernels() {
     static const Kernels chosen = [] {
 #ifdef PRIMCTL_HMM_AVX2
-        __builtin_cpu_init();
-        if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
-            return Kernels{dot_rows_avx2, add_weighted_rows_avx2};
+        if (has_avx2()) return Kernels{dot_rows_avx2, add_weighted_rows_avx2};
 #endif
         return Kernels{dot_rows_default, add_weighted_rows_default};
     }();
@@ -315,6 +322,8 @@ void backward(const SparseTransitions& sparse, Index T, Workspace& w, Matrix* tr
 }
 
 }  // namespace
+
+const char* kernel_instruction_set() { return kernels().dot_rows == dot_rows_default ? "baseline" : "avx2+fma"; }
 
 EmissionTerms::EmissionTerms(const GaussianHmm& model) {
     const Index K = model.states(), D = model.dimension();

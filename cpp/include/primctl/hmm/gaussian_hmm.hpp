@@ -146,6 +146,10 @@ Decoding viterbi(const GaussianHmm& model, const ConstSequence& sequence);
 // transitions.
 GaussianHmm initial_model(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings);
 
+// The instruction set of the products of forward() and fit(): "avx2+fma" where the processor has both, else
+// "baseline" (the one the library was compiled for).
+const char* kernel_instruction_set();
+
 // Baum-Welch on one or several sequences, from `initial` (or initial_model() when null).
 FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings,
               const GaussianHmm* initial = nullptr);
