@@ -25,10 +25,6 @@ void check_sequence(const GaussianHmm& model, const ConstSequence& sequence) {
 // their terms are multiplied by zero.
 constexpr double kLargest = 1e300;
 constexpr double kLargestExponent = 690.0;
-// Below this exponent exp() is taken as zero: Eigen's vectorised exp stops at exp(-709.78) = 1.8e-308 instead of
-// going on to zero, which would give a state whose emission is e^-40000 times the best one's a share of 1e-308
-// rather than none, as much as a barely predicted state with the best emission.
-constexpr double kSmallestExponent = -709.0;
 
 // The two products of training, written for the shapes they have here: a few states, one frame or one state at a
 // time, 2D from a few dozen to a few hundred values, where a general matrix-vector product spends more on its
@@ -181,16 +177,17 @@ const Kernels& kernels() {
 // emissions e(k) = P(o_t | s_t = k) / P(o_t | o_0..o_t-1) the backward pass reuses (replacing the log emissions);
 // returns log P(o_t | o_0..o_t-1). The emissions are shifted by the largest one among the states the frame can be
 // in, so nothing underflows where it matters, whatever the dimension or the distance of the data from the model.
-// forward() and ForwardFilter::step() both take their frames through here; the exps of a frame are one vectorised
-// Eigen expression. Returns -inf, alpha untouched, when no state can produce the frame.
+// forward() and ForwardFilter::step() both take their frames through here. Returns -inf, alpha untouched, when no
+// state can produce the frame.
 double forward_update(int n, const double* predicted, double* emission, double* alpha) {
     double shift = kNegativeInfinity;
     for (int k = 0; k < n; ++k)
         if (predicted[k] > 0) shift = std::max(shift, emission[k]);
     if (shift == kNegativeInfinity) return kNegativeInfinity;
-    for (int k = 0; k < n; ++k) emission[k] = std::min(emission[k] - shift, kLargestExponent);
-    Eigen::Map<Eigen::ArrayXd> exps(emission, n);
-    exps = (exps >= kSmallestExponent).select(exps.exp(), 0.0);
+    // std::exp, not Eigen's vectorised exp: it goes on to zero where Eigen's stops at e^-709.78 = 5.6e-309
+    // (which gave a state whose emission is e^-40000 times the best one's a share of 5.6e-309 rather than none, as
+    // much as a barely predicted state with the best emission), and is no slower for a frame's few states.
+    for (int k = 0; k < n; ++k) emission[k] = std::exp(std::min(emission[k] - shift, kLargestExponent));
     double sum = 0.0;
     for (int k = 0; k < n; ++k) {
         alpha[k] = predicted[k] * emission[k];
@@ -297,9 +294,12 @@ void backward(const SparseTransitions& sparse, Index T, Workspace& w, Matrix* tr
             for (int j = low; j <= high; ++j) {
                 double sum = 0.0;
                 if (transitions) {
+                    const double from = alpha[j];
+                    double* into = transitions->data() + j;  // column-major: (j, k) is into[k * K]
                     for (const Transition& out : sparse.from(j)) {
-                        sum += out.probability * weighted[out.state];
-                        (*transitions)(j, out.state) += alpha[j] * weighted[out.state];
+                        const double next = weighted[out.state];
+                        sum += out.probability * next;
+                        into[out.state * K] += from * next;
                     }
                 } else {
                     for (const Transition& out : sparse.from(j)) sum += out.probability * weighted[out.state];
