@@ -543,8 +543,8 @@ FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSetting
     require(frames > 0, "training sequences are empty");
     const int K = model.states();
     const Index D = model.dimension();
-    // The features [x, x^2] of every sequence, for every iteration: its log emissions and, weighted by the state
-    // posteriors, both sufficient statistics are then one product each.
+    // The features [x, x^2] of every sequence, for every iteration: a frame's log emissions are then one dot
+    // product per state, and both sufficient statistics of a state one weighted sum of its frames.
     std::vector<RowMatrix> features(sequences.size());
     for (size_t i = 0; i < sequences.size(); ++i) emission_features(sequences[i], features[i]);
     Workspace w;

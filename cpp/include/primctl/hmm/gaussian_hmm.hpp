@@ -4,7 +4,9 @@
 //
 // Forward and backward work with per-frame scaling in linear probability space, each frame's emissions shifted
 // by the largest among the states it can be in, so that minutes of data neither underflow nor lose precision;
-// Viterbi works in log space. Transition zeros (the left-to-right structure) stay exact zeros in training.
+// Viterbi works in log space. Transition zeros (the left-to-right structure) stay exact zeros in training. Both
+// passes visit, at each frame, only the states it can be in (for a left-to-right model, those between the
+// states already left behind and those not yet reachable), so training costs what those states cost.
 #include <cstdint>
 #include <vector>
 
