@@ -8,8 +8,9 @@ labels match (cmu41) is calibrated on the take's first `--seconds`, then the IK 
 generic and with the calibrated subject: marker error (per-frame RMS) median / 95th percentile, frames converged,
 IK time per frame, and the joint angles against the AMC (aligned by cross-correlating the left knee), per joint
 group (`--per-joint`: per DOF). Plug-in Gait: calibrated on the static trial, as any trial and as a static one
-(`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres, from
-the pelvis markers alone and with the subject's measurements the file stores), the IK of the movement trial. Defaults: the captures
+(`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres and the
+elbow and wrist joints at its arm centres, from the markers alone and with the subject's measurements the file
+stores; the shoulder centres too), the IK of the movement trial. Defaults: the captures
 bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first 15 s; give the full-length files for
 the whole take's figures).
 """
@@ -27,7 +28,7 @@ from primctl import _core, data
 from primctl.evaluation.joint_angles import GROUPS, angle_differences
 from primctl.kinematics.body import Body
 from primctl.kinematics.fitting import fit_report, solve_markers
-from primctl.kinematics.subject import calibrate_body
+from primctl.kinematics.subject import ARM_CENTRES, calibrate_body
 from primctl.mocap import read_amc
 from primctl.mocap.c3d_file import read_subject_measurements
 from primctl.sources import MarkerOptions
@@ -84,14 +85,19 @@ def pig(args) -> None:
           f"{settings.standing_prior_mm_per_deg:g} mm/deg)")
     print(line("generic", *fitted(movement.body, movement.markers)[1:]))
     measurements = read_subject_measurements(args.pig_static)
-    # calibrated: as any trial; standing: the standing prior alone; static: the standing prior and the hip centres
-    # of Plug-in Gait's rule, from the pelvis markers alone (Harrington, as for a file without the subject's
-    # measurements) and with the lab's measurements (Davis, as Vicon's own model placed them).
-    for label, static_trial, hips, values in (("calibrated", False, False, None), ("standing", True, False, None),
-                                              ("static, no measurements", True, True, {}),
-                                              ("static", True, True, measurements)):
+    # calibrated: as any trial; standing: the standing prior alone; static: the standing prior and the joint
+    # centres of Plug-in Gait's rules, from the markers alone (Harrington's hips, adults' widths, as for a file
+    # without the subject's measurements) and with the lab's measurements (as Vicon's own model placed them): the
+    # hips alone, the hips and the elbow and wrist centres (calibrate --static), those and the shoulders.
+    all_arms = ("SJC", "EJC", "WJC")
+    for label, static_trial, hips, arms, values in (("calibrated", False, False, (), None),
+                                                    ("standing", True, False, (), None),
+                                                    ("static, no measurements", True, True, ARM_CENTRES, {}),
+                                                    ("static, hips only", True, True, (), measurements),
+                                                    ("static, shoulders too", True, True, all_arms, measurements),
+                                                    ("static", True, True, ARM_CENTRES, measurements)):
         calibration = calibrate_body(static.body, static.markers, settings, _core.IkSettings(), static=static_trial,
-                                     measurements=values, hip_centres=hips)
+                                     measurements=values, hip_centres=hips, arm_centres=arms)
         print(line(label, *fitted(calibration.body, movement.markers)[1:]))
 
 

@@ -188,6 +188,34 @@ void bind_kinematics(py::module_& m) {
         py::arg("frames"), py::arg("left"), py::arg("settings") = LegCentreSettings{},
         "Plug-in Gait's hip, knee and ankle centres of one leg in every frame: frames (n, 8, 3) metres (LASI, "
         "RASI, LPSI, RPSI and the leg's THI, KNE, TIB, ANK; NaN missing) -> (n, 3, 3): hip, knee, ankle.");
+    py::class_<ArmMeasurements>(m, "ArmMeasurements", "An arm's Plug-in Gait measurements, mm (0: not measured).")
+        .def(py::init<>())
+        .def_readwrite("shoulder_offset_mm", &ArmMeasurements::shoulder_offset_mm)
+        .def_readwrite("elbow_width_mm", &ArmMeasurements::elbow_width_mm)
+        .def_readwrite("wrist_width_mm", &ArmMeasurements::wrist_width_mm);
+    py::class_<ArmCentreSettings>(m, "ArmCentreSettings", "The subject's measurements for the arm centres "
+                                                          "(joint_centres.hpp).")
+        .def(py::init<>())
+        .def_readwrite("left", &ArmCentreSettings::left)
+        .def_readwrite("right", &ArmCentreSettings::right)
+        .def_readwrite("marker_diameter_mm", &ArmCentreSettings::marker_diameter_mm)
+        .def_readwrite("default_shoulder_offset_mm", &ArmCentreSettings::default_shoulder_offset_mm)
+        .def_readwrite("default_elbow_width_mm", &ArmCentreSettings::default_elbow_width_mm)
+        .def_readwrite("default_wrist_width_mm", &ArmCentreSettings::default_wrist_width_mm);
+    m.def(
+        "arm_centres",
+        [](const Array& frames, bool left, const ArmCentreSettings& settings) {
+            require(frames.ndim() == 3 && frames.shape(1) == 8 && frames.shape(2) == 3,
+                    "frames must have shape (n, 8, 3): C7, T10, CLAV, STRN, SHO, ELB, WRA, WRB");
+            const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), 24);
+            const RowMatrix centres = arm_centres(rows, left, settings);
+            py::array_t<double> out({frames.shape(0), py::ssize_t(3), py::ssize_t(3)});
+            std::copy(centres.data(), centres.data() + centres.size(), out.mutable_data());
+            return out;
+        },
+        py::arg("frames"), py::arg("left"), py::arg("settings") = ArmCentreSettings{},
+        "Plug-in Gait's shoulder, elbow and wrist centres of one arm in every frame: frames (n, 8, 3) metres (C7, "
+        "T10, CLAV, STRN and the arm's SHO, ELB, WRA, WRB; NaN missing) -> (n, 3, 3): shoulder, elbow, wrist.");
     m.def("calibrated_model", &calibrated_model, py::arg("model"), py::arg("result"),
           "The model scaled and given the fitted markers.");
 

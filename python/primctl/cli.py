@@ -485,7 +485,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_body_options(calibrate, subject=False)
     calibrate.add_argument("--static", action="store_true", help="the trial is a standing pose (a static trial): "
                                                                  "legs, spine and neck held toward the model's "
-                                                                 "zero pose (calibration.standing_prior_mm_per_deg)")
+                                                                 "zero pose (calibration.standing_prior_mm_per_deg), "
+                                                                 "hips, elbows and wrists placed at Plug-in Gait's "
+                                                                 "joint centres when the set has its markers")
     calibrate.add_argument("--config", help="TOML configuration ([calibration], [ik])")
     calibrate.add_argument("-o", "--output", required=True, help="the subject's folder to write (model.urdf, "
                                                                  "markers.toml, calibration.json)")

@@ -15,8 +15,8 @@ from primctl import _core, data
 from primctl.kinematics.fitting import solve_markers
 from primctl.kinematics.body import body_from_skeleton, default_body, forward, load_body, motion_configurations
 from primctl.kinematics.markerset import MarkerSetError, read_marker_set, write_marker_set
-from primctl.kinematics.subject import (STANDING_BONES, calibrate_body, leg_centre_settings, load_subject,
-                                       scaled_urdf, standing_joints, write_subject)
+from primctl.kinematics.subject import (ARM_CENTRES, STANDING_BONES, arm_centre_settings, calibrate_body,
+                                       leg_centre_settings, load_subject, scaled_urdf, standing_joints, write_subject)
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
 from primctl.mocap.c3d_file import read_c3d, read_c3d_points, read_subject_measurements, write_c3d
@@ -218,7 +218,8 @@ def test_a_static_trial_s_hip_centres_place_the_hips_and_fit_the_movement_better
     errors, hips = {}, {}
     for label, centres in (("standing", False), ("hips", True)):
         calibration = calibrate_body(recording.body, recording.markers, settings, ik, static=True,
-                                     measurements=read_subject_measurements(static), hip_centres=centres)
+                                     measurements=read_subject_measurements(static), hip_centres=centres,
+                                     arm_centres=())
         links = calibration.body.model.link_names
         origins = [np.asarray(calibration.body.model.origin_in_parent(links.index(f"{s}femur_rz_link"))) for s in "lr"]
         hips[label] = np.linalg.norm(origins[0] - origins[1])
@@ -236,6 +237,62 @@ def test_a_static_trial_s_hip_centres_place_the_hips_and_fit_the_movement_better
     links = loaded.link_names
     assert np.allclose(loaded.origin_in_parent(links.index("lfemur_rz_link")),
                        calibration.body.model.origin_in_parent(links.index("lfemur_rz_link")), atol=1e-9)
+
+
+def test_the_arm_centres_of_a_plug_in_gait_static_trial_are_vicon_s_own():
+    # Plug-in Gait writes its clavicle frame's origin (LCLO) at the shoulder centre, the humerus' (LHUO) at the
+    # elbow centre and the radius' (LRAO) at the wrist centre: our rules from the thorax and arm markers and the
+    # file's shoulder offsets and elbow and wrist widths put them where Vicon's model did, in every frame.
+    path = data.capture("pig_static")
+    points = read_c3d_points(path)
+    vicon = _vicon_points(path, [s + n for s in "LR" for n in ("CLO", "HUO", "RAO")])
+    measurements = read_subject_measurements(path)
+    settings = arm_centre_settings(measurements)
+    assert settings.left.shoulder_offset_mm == 50 and settings.left.elbow_width_mm == 96
+    assert settings.right.wrist_width_mm == 65
+    for side, left in (("L", True), ("R", False)):
+        frames = np.ascontiguousarray(np.stack([points.positions[:, points.names.index(n)] for n in
+                                                ("C7", "T10", "CLAV", "STRN") + tuple(side + m for m in
+                                                                                     ("SHO", "ELB", "WRA", "WRB"))],
+                                               axis=1))
+        for centres, tolerance in ((_core.arm_centres(frames, left, settings), 0.002),
+                                   # Without the measurements (adults' typical widths): within a centimetre or so.
+                                   (_core.arm_centres(frames, left, _core.ArmCentreSettings()), 0.015)):
+            for k, name in enumerate(("CLO", "HUO", "RAO")):
+                assert np.linalg.norm(centres[:, k].mean(axis=0) - vicon[side + name]) < tolerance, (side, name)
+    # A missing wrist marker leaves the elbow and the wrist unknown, the shoulder known.
+    frames[:, 7] = np.nan
+    centres = _core.arm_centres(frames, False, settings)
+    assert np.isfinite(centres[:, 0]).all() and np.isnan(centres[:, 1:]).all()
+
+
+def test_a_static_trial_s_elbow_and_wrist_centres_fit_the_movement_better(tmp_path):
+    # pig_static with --static: the elbows and wrists placed at Plug-in Gait's centres besides the hips
+    # (docs/kinematics.md: pig_movement 15.8 -> 13.9 mm median, the forearm wands 27-28 -> 8-10 mm).
+    static, movement = data.capture("pig_static"), data.capture("pig_movement")
+    recording = Recording(static, MarkerOptions(marker_set="plug-in-gait"))
+    settings, ik = _core.CalibrationSettings(), _core.IkSettings()
+    reports = {}
+    for label, arms in (("hips", ()), ("arms", ARM_CENTRES)):
+        calibration = calibrate_body(recording.body, recording.markers, settings, ik, static=True,
+                                     measurements=read_subject_measurements(static), arm_centres=arms)
+        write_subject(tmp_path / label, calibration, calibration.summary(str(static), (0, recording.frames),
+                                                                         recording.body))
+        reports[label] = _ik_report(movement, "--subject", tmp_path / label, "--report", tmp_path / f"{label}.json")
+    assert ARM_CENTRES == ("EJC", "WJC")
+    hips, arms = reports["hips"], reports["arms"]
+    assert arms["marker_error_mm"]["median"] < 15.0 < hips["marker_error_mm"]["median"]
+    assert arms["converged_fraction"] >= hips["converged_fraction"]
+    for wand in ("LFRM", "RFRM"):
+        assert arms["per_marker_error_mm"][wand] < 0.5 * hips["per_marker_error_mm"][wand]
+    written = json.loads((tmp_path / "arms" / "calibration.json").read_text())
+    assert written["joint_centres"]["arm_links"] == {"LEJC": "lradius", "LWJC": "lhand", "REJC": "rradius",
+                                                     "RWJC": "rhand"}
+    assert written["joint_centres"]["arm_rule"].startswith("Plug-in Gait")
+    # primctl calibrate --static makes the same subject.
+    run_primctl("calibrate", static, "--static", "-o", tmp_path / "command")
+    command = _ik_report(movement, "--subject", tmp_path / "command", "--report", tmp_path / "command.json")
+    assert command["marker_error_mm"]["median"] == pytest.approx(arms["marker_error_mm"]["median"], abs=0.05)
 
 
 @pytest.mark.parametrize("args, status, message", [

@@ -92,4 +92,60 @@ RowMatrix leg_centres(const Eigen::Ref<const RowMatrix>& frames, bool left, cons
     return out;
 }
 
+Eigen::Matrix3d thorax_axes(const ThoraxMarkers& t) {
+    const Eigen::Vector3d down = (0.5 * (t.sternum + t.t10) - 0.5 * (t.clavicle + t.c7)).normalized();
+    const Eigen::Vector3d back_to_front = 0.5 * (t.clavicle + t.sternum) - 0.5 * (t.t10 + t.c7);
+    const Eigen::Vector3d x = (back_to_front - down * back_to_front.dot(down)).normalized();
+    Eigen::Matrix3d axes;
+    axes << x, down.cross(x), down;
+    return axes;
+}
+
+ArmCentres arm_centres(const ThoraxMarkers& thorax, const ArmMarkers& arm, bool left,
+                       const ArmCentreSettings& settings) {
+    const ArmMeasurements& own = left ? settings.left : settings.right;
+    for (double v : {own.shoulder_offset_mm, own.elbow_width_mm, own.wrist_width_mm, settings.marker_diameter_mm})
+        require(std::isfinite(v) && v >= 0, "arm centres: a measurement is ", v, " mm (0: not measured)");
+    ArmCentres out{missing(), missing(), missing()};
+    if (!(thorax.c7.allFinite() && thorax.t10.allFinite() && thorax.clavicle.allFinite() &&
+          thorax.sternum.allFinite() && arm.shoulder.allFinite()))
+        return out;
+    const double unit = 1e-3;  // metres per mm
+    const double r = 0.5 * settings.marker_diameter_mm;
+    const auto measured = [](double value, double typical) { return value > 0 ? value : typical; };
+    const double side = left ? 1.0 : -1.0;
+    const Eigen::Matrix3d axes = thorax_axes(thorax);
+    const Eigen::Vector3d origin = thorax.clavicle - unit * r * axes.col(0);
+    const Eigen::Vector3d wand = origin + side * axes.col(0).cross((arm.shoulder - origin).normalized()).normalized();
+    out.shoulder = chord_centre(wand, origin, arm.shoulder,
+                                unit * (measured(own.shoulder_offset_mm, settings.default_shoulder_offset_mm) + r));
+    if (!(out.shoulder.allFinite() && arm.elbow.allFinite() && arm.wrist_a.allFinite() && arm.wrist_b.allFinite()))
+        return out;
+    const Eigen::Vector3d wrist = 0.5 * (arm.wrist_a + arm.wrist_b);
+    const Eigen::Vector3d off_plane = (out.shoulder - arm.elbow).normalized().cross((wrist - arm.elbow).normalized());
+    if (!(off_plane.norm() > 1e-9)) return out;  // the shoulder centre, elbow and wrist in a line
+    out.elbow = chord_centre(arm.elbow + side * (out.shoulder - arm.elbow).norm() * off_plane.normalized(),
+                             out.shoulder, arm.elbow,
+                             unit * (0.5 * measured(own.elbow_width_mm, settings.default_elbow_width_mm) + r));
+    if (!out.elbow.allFinite()) return out;
+    const Eigen::Vector3d across = (arm.wrist_a - arm.wrist_b).normalized();
+    const Eigen::Vector3d y = (out.elbow - wrist).normalized().cross(across);
+    if (!(y.norm() > 1e-9)) return out;
+    out.wrist = wrist - side * unit * (0.5 * measured(own.wrist_width_mm, settings.default_wrist_width_mm) + r) *
+                            y.normalized();
+    return out;
+}
+
+RowMatrix arm_centres(const Eigen::Ref<const RowMatrix>& frames, bool left, const ArmCentreSettings& settings) {
+    require(frames.cols() == 24, "arm centres: frames have ", frames.cols(), " columns, the 8 markers need 24");
+    RowMatrix out(frames.rows(), 9);
+    for (Index t = 0; t < frames.rows(); ++t) {
+        const auto point = [&](int k) { return Eigen::Vector3d(frames.row(t).segment<3>(3 * k).transpose()); };
+        const ArmCentres c = arm_centres({point(0), point(1), point(2), point(3)},
+                                         {point(4), point(5), point(6), point(7)}, left, settings);
+        out.row(t) << c.shoulder.transpose(), c.elbow.transpose(), c.wrist.transpose();
+    }
+    return out;
+}
+
 }  // namespace primctl::kinematics

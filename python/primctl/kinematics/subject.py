@@ -99,31 +99,50 @@ def standing_joints(joint_names) -> np.ndarray:
 
 
 # Plug-in Gait's subject measurements (the C3D file's PROCESSING parameters, as Vicon Nexus writes them) that the
-# leg centres use: (parameter, field of _core.LegMeasurements) per side.
+# joint centres use: (parameter, field of _core.LegMeasurements / _core.ArmMeasurements) per side.
 _LEG_MEASUREMENTS = (("LEGLENGTH", "leg_length_mm"), ("ASISTROCANTERDISTANCE", "asis_trochanter_mm"),
                      ("KNEEWIDTH", "knee_width_mm"), ("ANKLEWIDTH", "ankle_width_mm"))
+_ARM_MEASUREMENTS = (("SHOULDEROFFSET", "shoulder_offset_mm"), ("ELBOWWIDTH", "elbow_width_mm"),
+                     ("WRISTWIDTH", "wrist_width_mm"))
 PELVIS_MARKERS = ("LASI", "RASI", "LPSI", "RPSI")
+THORAX_MARKERS = ("C7", "T10", "CLAV", "STRN")
 
 
-def leg_centre_settings(parameters: dict[str, float] | None) -> _core.LegCentreSettings:
-    """The core's LegCentreSettings from a trial's subject measurements ({NAME: mm}, upper case, as
-    c3d_file.read_subject_measurements gives them; missing or not positive: not measured)."""
-    settings = _core.LegCentreSettings()
+def _measured(parameters: dict[str, float] | None):
+    """name -> the measurement in mm, 0 when missing or not positive (not measured)."""
     parameters = {k.upper(): v for k, v in (parameters or {}).items()}
 
     def measured(name):
         value = parameters.get(name)
         return float(value) if value is not None and np.isfinite(value) and value > 0 else 0.0
+    return measured
 
-    settings.inter_asis_mm = measured("INTERASISDISTANCE")
+
+def _centre_settings(settings, measurement_type, fields, parameters):
+    """settings (a _core.LegCentreSettings or ArmCentreSettings) given the marker diameter and each side's
+    measurements of `fields` from the trial's parameters."""
+    measured = _measured(parameters)
     if measured("MARKERDIAMETER"):
         settings.marker_diameter_mm = measured("MARKERDIAMETER")
     for side, attribute in (("L", "left"), ("R", "right")):
-        leg = _core.LegMeasurements()
-        for parameter, field in _LEG_MEASUREMENTS:
-            setattr(leg, field, measured(side + parameter))
-        setattr(settings, attribute, leg)
+        own = measurement_type()
+        for parameter, field in fields:
+            setattr(own, field, measured(side + parameter))
+        setattr(settings, attribute, own)
     return settings
+
+
+def leg_centre_settings(parameters: dict[str, float] | None) -> _core.LegCentreSettings:
+    """The core's LegCentreSettings from a trial's subject measurements ({NAME: mm}, upper case, as
+    c3d_file.read_subject_measurements gives them; missing or not positive: not measured)."""
+    settings = _centre_settings(_core.LegCentreSettings(), _core.LegMeasurements, _LEG_MEASUREMENTS, parameters)
+    settings.inter_asis_mm = _measured(parameters)("INTERASISDISTANCE")
+    return settings
+
+
+def arm_centre_settings(parameters: dict[str, float] | None) -> _core.ArmCentreSettings:
+    """The core's ArmCentreSettings from a trial's subject measurements (as leg_centre_settings)."""
+    return _centre_settings(_core.ArmCentreSettings(), _core.ArmMeasurements, _ARM_MEASUREMENTS, parameters)
 
 
 def hip_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[str, float] | None):
@@ -149,18 +168,81 @@ def hip_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[s
     return points, np.ascontiguousarray(np.stack(frames, axis=1)), {"hip_rule": rule}
 
 
+# The markers whose link's origin is each arm centre: the shoulder centre is the joint of the upper arm (the elbow
+# marker's link), the elbow centre that of the forearm (the forearm wand's), the wrist centre that of the hand
+# (the finger marker's).
+_ARM_CENTRE_LINKS = (("SJC", "ELB"), ("EJC", "FRM"), ("WJC", "FIN"))
+# The arm centres a static calibration places by default: the elbow and the wrist. Plug-in Gait's shoulder centre
+# is a fixed offset below the acromion marker, which rides on the scapula: in a static pose with the arms held out
+# the scapula is turned up, and that offset does not hold for the arms down (docs/kinematics.md: pig_movement
+# 13.9 mm median with the elbows and wrists, 16.3 with the shoulders too, 15.8 with neither).
+ARM_CENTRES = ("EJC", "WJC")
+
+
+def arm_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[str, float] | None,
+                         centres: tuple[str, ...] = ARM_CENTRES):
+    """The arm centres named in `centres` (SJC, EJC, WJC: shoulder, elbow, wrist) of a static trial as landmarks
+    for the core's calibrate (Plug-in Gait's upper-body rules from the thorax and arm markers and the subject's
+    measurements, _core.arm_centres): ([Marker], frames (n, k, 3), summary), or None when the marker set lacks the
+    thorax markers or gives none of them. An arm's centres are left out when it lacks SHO, ELB, WRA or WRB; a
+    centre when the marker naming its link is missing or does not sit on a link below the previous centre's."""
+    names = body.marker_names
+    links = {m.name: m.link for m in body.model.markers}
+    if any(n not in links for n in THORAX_MARKERS):
+        return None
+    model = body.model
+    link_names = model.link_names
+
+    def below(link, ancestor):
+        k, top = link_names.index(link), link_names.index(ancestor)
+        while k > 0 and k != top:
+            k = model.parent_link(k)
+        return k == top and link != ancestor
+
+    settings = arm_centre_settings(measurements)
+    thorax = [positions[:, names.index(n)] for n in THORAX_MARKERS]
+    points, frames, used = [], [], {}
+    for side, left in (("L", True), ("R", False)):
+        if any(side + n not in links for n in ("SHO", "ELB", "WRA", "WRB")):
+            continue
+        arm = [positions[:, names.index(side + n)] for n in ("SHO", "ELB", "WRA", "WRB")]
+        estimated = _core.arm_centres(np.ascontiguousarray(np.stack(thorax + arm, axis=1)), left, settings)
+        previous = None
+        for k, (centre, marker) in enumerate(_ARM_CENTRE_LINKS):
+            link = links.get(side + marker)
+            if link is None or (previous is not None and not below(link, previous)):
+                break
+            previous = link
+            if centre in centres:
+                points.append(_core.Marker(side + centre, link, np.zeros(3), 1.0, 1.0))
+                frames.append(estimated[:, k])
+                used[side + centre] = link
+    if not points:
+        return None
+    measured = any(getattr(getattr(settings, s), f) > 0 for s in ("left", "right") for _, f in _ARM_MEASUREMENTS)
+    rule = "Plug-in Gait's upper body (" + ("the file's shoulder offsets and elbow and wrist widths" if measured
+                                            else "no measurements: adults' typical") + ")"
+    return points, np.ascontiguousarray(np.stack(frames, axis=1)), {"arm_rule": rule, "arm_links": used}
+
+
 def calibrate_body(body: Body, positions: np.ndarray, settings: _core.CalibrationSettings,
                    ik: _core.IkSettings, static: bool = False, measurements: dict[str, float] | None = None,
-                   hip_centres: bool = True) -> Calibration:
+                   hip_centres: bool = True, arm_centres: tuple[str, ...] = ARM_CENTRES) -> Calibration:
     """Fits `body` (its model and marker set) to a trial, positions (n, M, 3) metres in its marker order. static:
     the trial is a standing pose: legs, spine and neck held toward the zero pose
-    (settings.standing_prior_mm_per_deg), and, when the set has Plug-in Gait's pelvis markers, the hip joints
-    placed in the pelvis at the hip centres Plug-in Gait's rule gives (hip_centre_landmarks; `measurements`: the
-    trial's subject measurements, c3d_file.read_subject_measurements; hip_centres False: the standing prior
-    alone)."""
+    (settings.standing_prior_mm_per_deg), and, when the set has Plug-in Gait's markers, the hip joints placed in
+    the pelvis at the hip centres Plug-in Gait's rule gives (hip_centre_landmarks) and the joints of the arm
+    centres named in `arm_centres` (arm_centre_landmarks: by default the elbows and the wrists) at its arm
+    centres; `measurements`: the trial's subject measurements, c3d_file.read_subject_measurements; hip_centres
+    False, arm_centres (): without those."""
     standing = standing_joints(body.joint_names) if static else np.zeros(0)
-    hips = hip_centre_landmarks(body, positions, measurements) if static and hip_centres else None
-    landmarks, landmark_frames, rule = hips if hips is not None else ([], None, {})
+    found = [centres for centres in (hip_centre_landmarks(body, positions, measurements) if static and hip_centres
+                                     else None,
+                                     arm_centre_landmarks(body, positions, measurements, arm_centres)
+                                     if static and arm_centres else None) if centres is not None]
+    landmarks = [point for points, _, _ in found for point in points]
+    landmark_frames = np.ascontiguousarray(np.concatenate([f for _, f, _ in found], axis=1)) if found else None
+    rule = {key: value for _, _, summary in found for key, value in summary.items()}
     result = _core.calibrate(body.model, np.ascontiguousarray(positions, dtype=np.float64), settings, ik, standing,
                              landmarks, landmark_frames)
     links = body.model.link_names

@@ -248,3 +248,53 @@ TEST(JointCentres, HipCentresFollowDavisWithALegLengthAndHarringtonWithout) {
     bad.left.knee_width_mm = -1;
     EXPECT_THROW(leg_centres(pelvis, leg, true, bad), Error);
 }
+
+TEST(JointCentres, ArmCentresSitTheirOffsetsFromTheMarkersAndMirrorLeftToRight) {
+    // A standing trunk facing +x, left +y, up +z; the left arm out to the side, the elbow bent, the forearm
+    // forward (a Plug-in Gait static pose).
+    const ThoraxMarkers thorax{{-0.10, 0, 1.45}, {-0.12, 0, 1.20}, {0.08, 0, 1.40}, {0.10, 0, 1.25}};
+    const ArmMarkers arm{{-0.01, 0.19, 1.46}, {-0.02, 0.46, 1.38}, {0.24, 0.44, 1.37}, {0.24, 0.49, 1.40}};
+    ArmCentreSettings settings;
+    settings.left = settings.right = {50, 90, 60};
+    const Eigen::Matrix3d axes = thorax_axes(thorax);
+    EXPECT_GT(axes.col(0).x(), 0.9);   // forward
+    EXPECT_LT(axes.col(1).y(), -0.9);  // to the right
+    EXPECT_LT(axes.col(2).z(), -0.9);  // down
+    const ArmCentres left = arm_centres(thorax, arm, true, settings);
+    ASSERT_TRUE(left.shoulder.allFinite() && left.elbow.allFinite() && left.wrist.allFinite());
+    const double r = 0.007;
+    // The shoulder centre: the offset below the marker, at a right angle to the thorax origin.
+    const Eigen::Vector3d origin = thorax.clavicle - r * axes.col(0);
+    EXPECT_NEAR((left.shoulder - arm.shoulder).norm(), 0.050 + r, 1e-12);
+    EXPECT_NEAR((arm.shoulder - left.shoulder).dot(origin - left.shoulder), 0.0, 1e-12);
+    EXPECT_LT(left.shoulder.z(), arm.shoulder.z() - 0.04);
+    // The elbow centre: half the width plus r from the marker, at a right angle to the shoulder centre, off the
+    // arm's plane (towards the body's midline: the elbow marker is on the lateral epicondyle, facing up here).
+    EXPECT_NEAR((left.elbow - arm.elbow).norm(), 0.045 + r, 1e-12);
+    EXPECT_NEAR((arm.elbow - left.elbow).dot(left.shoulder - left.elbow), 0.0, 1e-12);
+    EXPECT_LT(left.elbow.z(), arm.elbow.z() - 0.04);
+    // The wrist centre: half the thickness plus r from the bar's midpoint, square to the bar and the forearm.
+    const Eigen::Vector3d bar = 0.5 * (arm.wrist_a + arm.wrist_b);
+    EXPECT_NEAR((left.wrist - bar).norm(), 0.030 + r, 1e-12);
+    EXPECT_NEAR((left.wrist - bar).dot(arm.wrist_a - arm.wrist_b), 0.0, 1e-12);
+    EXPECT_NEAR((left.wrist - bar).dot(left.elbow - bar), 0.0, 1e-12);
+    // The right arm, the mirror image of the left (y -> -y), has the mirrored centres.
+    const auto mirror = [](Eigen::Vector3d p) { p.y() = -p.y(); return p; };
+    const ThoraxMarkers mirrored{mirror(thorax.c7), mirror(thorax.t10), mirror(thorax.clavicle),
+                                 mirror(thorax.sternum)};
+    const ArmCentres right = arm_centres(mirrored, {mirror(arm.shoulder), mirror(arm.elbow), mirror(arm.wrist_a),
+                                                    mirror(arm.wrist_b)}, false, settings);
+    EXPECT_LT((right.shoulder - mirror(left.shoulder)).norm(), 1e-12);
+    EXPECT_LT((right.elbow - mirror(left.elbow)).norm(), 1e-12);
+    EXPECT_LT((right.wrist - mirror(left.wrist)).norm(), 1e-12);
+    // Unmeasured, the adults' typical values; a missing marker leaves what it gives NaN.
+    EXPECT_NEAR((arm_centres(thorax, arm, true).elbow - arm.elbow).norm(), 0.0375 + r, 1e-12);
+    ArmMarkers no_wrist = arm;
+    no_wrist.wrist_b = Eigen::Vector3d::Constant(NAN);
+    const ArmCentres partial = arm_centres(thorax, no_wrist, true, settings);
+    EXPECT_TRUE(partial.shoulder.allFinite());
+    EXPECT_FALSE(partial.elbow.allFinite() || partial.wrist.allFinite());
+    ArmCentreSettings bad;
+    bad.right.elbow_width_mm = -1;
+    EXPECT_THROW(arm_centres(thorax, arm, false, bad), Error);
+}

@@ -18,6 +18,19 @@
 //  - Knee and ankle centres: Plug-in Gait's chord function: the centre J of a joint lies in the plane of the
 //    proximal centre P, the wand marker W and the lateral marker K (LKNE, LANK), on the far side of line KP
 //    from the wand, at delta = width / 2 + r from K, with the angle PJK right (J on the circle over KP).
+//
+// And those of the arms, as Plug-in Gait's upper body places them:
+//  - Thorax frame: z down, from the midpoint of CLAV and C7 to that of STRN and T10; x forward, from the
+//    midpoint of T10 and C7 to that of CLAV and STRN, made perpendicular to z; y = z cross x (to the right).
+//    Origin: CLAV moved back by r.
+//  - Shoulder centre: the chord function from the thorax origin O (proximal), the shoulder marker SHO
+//    (lateral) and a virtual wand one unit from O along x cross (SHO - O) (left; (SHO - O) cross x right),
+//    delta = the shoulder offset + r (the offset: SHO to the glenohumeral centre, measured vertically).
+//  - Elbow centre: the chord function from the shoulder centre S, the elbow marker ELB and a virtual wand
+//    off the arm's plane, along (S - ELB) cross (W - ELB) (left; the opposite right), W the midpoint of the
+//    wrist markers WRA and WRB; delta = elbow width / 2 + r.
+//  - Wrist centre: from W, wrist thickness / 2 + r along the forearm frame's y (x from WRB to WRA, z from W to
+//    the elbow centre, y = z cross x; towards -y on the left, +y on the right).
 #include <Eigen/Core>
 
 #include "primctl/common/types.hpp"
@@ -53,6 +66,44 @@ struct PelvisMarkers {
 struct LegCentres {
     Eigen::Vector3d hip, knee, ankle;  // NaN where the markers do not give them
 };
+
+// An arm's measurements as a lab takes them for Plug-in Gait's upper body (mm; 0: not measured).
+struct ArmMeasurements {
+    double shoulder_offset_mm = 0;  // the shoulder marker to the glenohumeral centre, vertically
+    double elbow_width_mm = 0;      // across the humeral epicondyles
+    double wrist_width_mm = 0;      // the wrist's thickness (front to back) where the wrist bar sits
+};
+
+struct ArmCentreSettings {
+    ArmMeasurements left, right;
+    double marker_diameter_mm = 14.0;
+    // When the subject's are not measured: adults' typical (the glenohumeral centre 45 mm below the acromion
+    // marker, an elbow 75 mm across its epicondyles, a wrist 55 mm thick).
+    double default_shoulder_offset_mm = 45.0;
+    double default_elbow_width_mm = 75.0;
+    double default_wrist_width_mm = 55.0;
+};
+
+struct ThoraxMarkers {
+    Eigen::Vector3d c7, t10, clavicle, sternum;  // C7, T10, CLAV, STRN
+};
+struct ArmMarkers {
+    Eigen::Vector3d shoulder, elbow, wrist_a, wrist_b;  // SHO, ELB, WRA (thumb side), WRB (little finger side)
+};
+struct ArmCentres {
+    Eigen::Vector3d shoulder, elbow, wrist;  // NaN where the markers do not give them
+};
+
+// Plug-in Gait's thorax frame (columns x forward, y right, z down) of the markers.
+Eigen::Matrix3d thorax_axes(const ThoraxMarkers& thorax);
+
+// The centres of the left (left = true) or right arm, metres, in the markers' frame.
+ArmCentres arm_centres(const ThoraxMarkers& thorax, const ArmMarkers& arm, bool left,
+                       const ArmCentreSettings& settings = {});
+
+// The same for every frame of a trial: frames n x 24, row t = (C7, T10, CLAV, STRN, SHO, ELB, WRA, WRB) of the
+// arm, x y z each (metres, NaN missing); returns n x 9: (shoulder, elbow, wrist) centres, NaN where not given.
+RowMatrix arm_centres(const Eigen::Ref<const RowMatrix>& frames, bool left, const ArmCentreSettings& settings = {});
 
 // The pelvis frame (columns x forward, y left, z up) of the markers.
 Eigen::Matrix3d pelvis_axes(const PelvisMarkers& pelvis);
