@@ -268,7 +268,7 @@ def test_the_arm_centres_of_a_plug_in_gait_static_trial_are_vicon_s_own():
 
 def test_a_static_trial_s_elbow_and_wrist_centres_fit_the_movement_better(tmp_path):
     # pig_static with --static: the elbows and wrists placed at Plug-in Gait's centres besides the hips
-    # (docs/kinematics.md: pig_movement 15.8 -> 13.9 mm median, the forearm wands 27-28 -> 8-10 mm).
+    # (docs/kinematics.md: pig_movement 15.8 -> 13.2 mm median, the forearm wands 27-28 -> 9-11 mm).
     static, movement = data.capture("pig_static"), data.capture("pig_movement")
     recording = Recording(static, MarkerOptions(marker_set="plug-in-gait"))
     settings, ik = _core.CalibrationSettings(), _core.IkSettings()

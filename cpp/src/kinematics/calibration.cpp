@@ -361,7 +361,34 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
                 gradient[offsets + 3 * m + i] -= strength * away[i];
             }
         }
-        const Vector step = normal.ldlt().solve(gradient);
+        // A scale the step would take out of [min_scale, max_scale] is held at its bound and the step solved
+        // again without it (an active set): clamped after the step instead, the unknowns coupled to it (the next
+        // segment of a limb, the markers on it) would stay where they went expecting it to move further.
+        Vector step = normal.ldlt().solve(gradient);
+        std::vector<bool> held(static_cast<size_t>(S), false);
+        for (Index pass = 0; pass < S; ++pass) {
+            bool changed = false;
+            for (Index s = 0; s < S; ++s) {
+                const double scale = scales[segments.links[static_cast<size_t>(s)]];
+                if (!held[static_cast<size_t>(s)] &&
+                    (scale + step[s] < settings.min_scale || scale + step[s] > settings.max_scale))
+                    held[static_cast<size_t>(s)] = changed = true;
+            }
+            if (!changed) break;
+            Matrix reduced = normal;
+            Vector rhs = gradient;
+            for (Index s = 0; s < S; ++s) {
+                if (!held[static_cast<size_t>(s)]) continue;
+                const double scale = scales[segments.links[static_cast<size_t>(s)]];
+                const double to_bound = std::clamp(scale + step[s], settings.min_scale, settings.max_scale) - scale;
+                rhs -= reduced.col(s) * to_bound;
+                reduced.row(s).setZero();
+                reduced.col(s).setZero();
+                reduced(s, s) = 1.0;
+                rhs[s] = to_bound;
+            }
+            step = reduced.ldlt().solve(rhs);
+        }
         for (Index s = 0; s < S; ++s) {
             double& scale = scales[segments.links[static_cast<size_t>(s)]];
             scale = std::clamp(scale + step[s], settings.min_scale, settings.max_scale);

@@ -175,7 +175,7 @@ _ARM_CENTRE_LINKS = (("SJC", "ELB"), ("EJC", "FRM"), ("WJC", "FIN"))
 # The arm centres a static calibration places by default: the elbow and the wrist. Plug-in Gait's shoulder centre
 # is a fixed offset below the acromion marker, which rides on the scapula: in a static pose with the arms held out
 # the scapula is turned up, and that offset does not hold for the arms down (docs/kinematics.md: pig_movement
-# 13.9 mm median with the elbows and wrists, 16.3 with the shoulders too, 15.8 with neither).
+# 13.2 mm median with the elbows and wrists, 15.8 with the shoulders too or with neither).
 ARM_CENTRES = ("EJC", "WJC")
 
 

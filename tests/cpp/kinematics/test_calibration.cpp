@@ -211,6 +211,37 @@ TEST(Calibration, AHipCentreLandmarkPlacesTheHipInThePelvis) {
     EXPECT_THROW(calibrate(generic, trial, {}, {}, Vector(), {centre}, RowMatrix(3, 3)), Error);
 }
 
+TEST(Calibration, AScaleAtItsBoundLeavesTheRestOfTheLimbToFitTheLandmark) {
+    // A subject whose forearm's distal segment (lwrist, the twist segment before the hand) is half the model's,
+    // shorter than min_scale allows, and its radius 5 % shorter: the wrist centre (the hand's origin) is 5 cm
+    // nearer the elbow. The best fit within the bounds holds lwrist at 0.7 and shortens the radius to reach the
+    // landmark; clamping lwrist after a step that expected it to reach 0.5 left the wrist 2.4 cm out.
+    BodyModel generic = marked_body();
+    // Two wrist markers on lwrist, placed generically at its proximal end; the subject's sit at its distal end, at
+    // the wrist (as a lab's wrist bar does).
+    std::vector<Marker> markers = generic.markers(), placed = markers;
+    for (double side : {-1.0, 1.0}) {
+        markers.push_back({side < 0 ? "LWRA" : "LWRB", "lwrist", Eigen::Vector3d(0.035 * side, 0, 0), 1.0});
+        placed.push_back({markers.back().name, "lwrist", Eigen::Vector3d(0.035 * side, -0.0895 * 0.5, 0), 1.0});
+    }
+    generic.set_markers(markers);
+    Vector scales = Vector::Ones(static_cast<Index>(generic.link_names().size()));
+    scales[generic.link_index("lwrist")] = 0.5;
+    scales[generic.link_index("lradius")] = 0.95;
+    BodyModel subject = generic.scaled(scales);
+    subject.set_markers(placed);
+    const RowMatrix trial = trial_of(subject, 240, 0.0005, 7);
+    const Marker centre{"LWJC", "lhand", Eigen::Vector3d::Zero(), 1.0, 1.0};
+    BodyModel probe = subject;
+    probe.set_markers({centre});
+    const RowMatrix landmark = trial_of(probe, 240, 0.0, 7);
+    const CalibrationResult fitted = calibrate(generic, trial, {}, {}, Vector(), {centre}, landmark);
+    const CalibrationSettings settings;
+    EXPECT_NEAR(fitted.link_scales[generic.link_index("lwrist")], settings.min_scale, 1e-12);
+    EXPECT_LT(fitted.link_scales[generic.link_index("lradius")], 0.95);
+    EXPECT_LT(fitted.landmark_error_after_mm[0], 3.0);
+}
+
 TEST(JointCentres, TheChordCentreIsHalfAWidthFromTheLateralMarkerAtARightAngle) {
     // A knee: the hip centre 40 cm above, the lateral marker 6 cm out, the wand out and in front.
     const Eigen::Vector3d hip(0.0, 0.4, 0.0), knee_marker(0.06, 0.0, 0.0), wand(0.09, 0.2, 0.01);
