@@ -7,7 +7,8 @@ CMU (a take with CMU's own skeleton fit of it): the shipped subject-86 model wit
 labels match (cmu41) is calibrated on the take's first `--seconds`, then the IK runs over the whole file with the
 generic and with the calibrated subject: marker error (per-frame RMS) median / 95th percentile, frames converged,
 IK time per frame, and the joint angles against the AMC (aligned by cross-correlating the left knee), per joint
-group (`--per-joint`: per DOF). Plug-in Gait: calibrated on the static trial, as any trial and as a static one
+group (`--per-joint`: per DOF, with in brackets the constant part of the difference, its median signed value,
+and what varies with the motion once it is taken away). Plug-in Gait: calibrated on the static trial, as any trial and as a static one
 (`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres and the
 elbow and wrist joints at its arm centres, from the markers alone and with the subject's measurements the file
 stores; the shoulder centres too), the IK of the movement trial. Defaults: the captures
@@ -64,14 +65,15 @@ def cmu(args) -> None:
     for label, subject in (("generic", take.body), ("calibrated", calibration.body)):
         solved, report, ms = fitted(subject, take.markers)
         print(line(label, report, ms))
-        groups, joints, lag = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
-                                                np.rad2deg(solved["joints"]))
+        groups, joints, lag, split = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
+                                                       np.rad2deg(solved["joints"]))
         print("  " + " " * 23 + " joint angles vs the AMC (median |difference|, lag "
               f"{lag} frames): " + ", ".join(f"{g} {v:.1f} deg" for g, v in groups.items()))
         if args.per_joint:
             for group, bones in GROUPS.items():
                 for bone in bones:
-                    dofs = [f"{d} {joints[f'{bone}_{d}']:5.1f}" for d in ("rz", "ry", "rx") if f"{bone}_{d}" in joints]
+                    dofs = [f"{d} {joints[f'{bone}_{d}']:5.1f} ({split[f'{bone}_{d}'][0]:+6.1f} / "
+                            f"{split[f'{bone}_{d}'][1]:4.1f})" for d in ("rz", "ry", "rx") if f"{bone}_{d}" in joints]
                     if dofs:
                         print(f"              {group:<6} {bone:<10} " + ", ".join(dofs))
 

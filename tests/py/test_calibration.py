@@ -361,3 +361,25 @@ def test_a_marker_set_refuses_a_bad_prior_naming_the_file_and_marker(tmp_path, v
                                        f"prior = {value}\n")
     with pytest.raises(MarkerSetError, match=r"set.toml: marker\[0\] \(LKNE\): prior must be a number >= 0"):
         read_marker_set(tmp_path / "set.toml")
+
+
+def test_the_angle_comparison_splits_a_constant_offset_from_what_varies():
+    # A fit whose knee follows the reference and whose hip twist is 12 degrees off throughout, up to 2 degrees more
+    # or less with the motion: the per-channel figure counts both, the split tells the constant (a convention or a
+    # placement) from the part that moves.
+    t = np.linspace(0, 4 * np.pi, 480)
+    knee, twist = 40 + 30 * np.sin(t), 5 * np.cos(t)
+    reference = np.stack([knee, twist + 12 + 2 * np.sin(3 * t)], axis=1)
+    fitted = np.stack([knee, twist], axis=1)
+    from primctl.evaluation.joint_angles import angle_differences
+    groups, joints, lag, split = angle_differences(["ltibia.rx", "lfemur.ry"], reference, ["ltibia_rx", "lfemur_ry"],
+                                                   fitted, groups={"leg": ("ltibia", "lfemur")})
+    assert lag == 0 and joints["ltibia_rx"] == 0.0
+    assert joints["lfemur_ry"] == pytest.approx(12, abs=0.1)
+    constant, varying = split["lfemur_ry"]
+    assert constant == pytest.approx(12, abs=0.1) and varying == pytest.approx(2 * np.sin(np.pi / 4), abs=0.05)
+    # Angles are compared on the circle: 179 against -179 is 2 degrees apart.
+    near_half_turn = 177.0 + 2.0 * np.sin(np.linspace(0, np.pi, 60))[:, None]
+    _, joints, _, split = angle_differences(["ltibia.rx"], near_half_turn, ["ltibia_rx"], near_half_turn + 2 - 360,
+                                            groups={"leg": ("ltibia",)})
+    assert joints["ltibia_rx"] == pytest.approx(2.0) and split["ltibia_rx"][0] == pytest.approx(-2.0)

@@ -27,21 +27,24 @@ def best_lag(reference: np.ndarray, fitted: np.ndarray, max_lag: int = 120) -> i
     return lag
 
 
-def _wrapped(d):
-    return np.abs((d + 180.0) % 360.0 - 180.0)
+def _signed(d):
+    return (d + 180.0) % 360.0 - 180.0
 
 
 def angle_differences(reference_channels: list[str], reference_deg: np.ndarray, joint_names: list[str],
                       fitted_deg: np.ndarray, align_channel: str = "ltibia.rx", groups=GROUPS):
-    """({group: median absolute difference}, {joint: median}, lag): the fit's joints `<bone>_<dof>` against the
-    reference's channels `<bone>.<dof>` (both in degrees, frames in rows), aligned on `align_channel`."""
+    """({group: median absolute difference}, {joint: median}, lag, {joint: (constant, varying)}): the fit's joints
+    `<bone>_<dof>` against the reference's channels `<bone>.<dof>` (both in degrees, frames in rows), aligned on
+    `align_channel`. constant is the median of the signed difference (reference - fit: a frame or zero-pose
+    convention, a marker placed where the other fit does not put it), varying the median absolute difference
+    once that is taken away (what differs with the motion)."""
     column = {name: k for k, name in enumerate(reference_channels)}
     joint = {name: k for k, name in enumerate(joint_names)}
     lag = best_lag(reference_deg[:, column[align_channel]], fitted_deg[:, joint[align_channel.replace(".", "_")]])
     A, B = reference_deg[max(lag, 0):], fitted_deg[max(-lag, 0):]
     k = min(len(A), len(B))
     A, B = A[:k], B[:k]
-    per_joint, per_group = {}, {}
+    per_joint, per_group, split = {}, {}, {}
     for group, bones in groups.items():
         pooled = []
         for bone in bones:
@@ -50,15 +53,18 @@ def angle_differences(reference_channels: list[str], reference_deg: np.ndarray, 
                 continue
             x = np.stack([A[:, column[f"{bone}.{d}"]] for d in dofs], axis=1)
             y = np.stack([B[:, joint[f"{bone}_{d}"]] for d in dofs], axis=1)
-            d = _wrapped(x - y)
+            signed = _signed(x - y)
             if len(dofs) == 3:
                 other = x + np.array([180.0, 0.0, 180.0])
                 other[:, 1] = 180.0 - x[:, 1]
-                d_other = _wrapped(other - y)
-                closer = d_other.sum(axis=1) < d.sum(axis=1)
-                d[closer] = d_other[closer]
+                signed_other = _signed(other - y)
+                closer = np.abs(signed_other).sum(axis=1) < np.abs(signed).sum(axis=1)
+                signed[closer] = signed_other[closer]
+            d = np.abs(signed)
             for i, dof in enumerate(dofs):
                 per_joint[f"{bone}_{dof}"] = float(np.median(d[:, i]))
+                constant = float(np.median(signed[:, i]))
+                split[f"{bone}_{dof}"] = (constant, float(np.median(np.abs(_signed(signed[:, i] - constant)))))
                 pooled.append(d[:, i])
         per_group[group] = float(np.median(np.concatenate(pooled))) if pooled else float("nan")
-    return per_group, per_joint, lag
+    return per_group, per_joint, lag, split
