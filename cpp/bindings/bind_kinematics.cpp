@@ -30,6 +30,18 @@ Eigen::Matrix3Xd markers_of(const Array& a, size_t expected) {
     return m;
 }
 
+// A joint-centre rule over every frame: frames (n, 8, 3) of the markers `names` -> (n, 3, 3), the three centres.
+template <typename Rule>
+py::array_t<double> centres_of(const Array& frames, const char* names, Rule rule) {
+    require(frames.ndim() == 3 && frames.shape(1) == 8 && frames.shape(2) == 3, "frames must have shape (n, 8, 3): ",
+            names);
+    const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), 24);
+    const RowMatrix centres = rule(rows);
+    py::array_t<double> out({frames.shape(0), py::ssize_t(3), py::ssize_t(3)});
+    std::copy(centres.data(), centres.data() + centres.size(), out.mutable_data());
+    return out;
+}
+
 }  // namespace
 
 void bind_kinematics(py::module_& m) {
@@ -177,13 +189,8 @@ void bind_kinematics(py::module_& m) {
     m.def(
         "leg_centres",
         [](const Array& frames, bool left, const LegCentreSettings& settings) {
-            require(frames.ndim() == 3 && frames.shape(1) == 8 && frames.shape(2) == 3,
-                    "frames must have shape (n, 8, 3): LASI, RASI, LPSI, RPSI, THI, KNE, TIB, ANK");
-            const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), 24);
-            const RowMatrix centres = leg_centres(rows, left, settings);
-            py::array_t<double> out({frames.shape(0), py::ssize_t(3), py::ssize_t(3)});
-            std::copy(centres.data(), centres.data() + centres.size(), out.mutable_data());
-            return out;
+            return centres_of(frames, "LASI, RASI, LPSI, RPSI, THI, KNE, TIB, ANK",
+                              [&](const auto& rows) { return leg_centres(rows, left, settings); });
         },
         py::arg("frames"), py::arg("left"), py::arg("settings") = LegCentreSettings{},
         "Plug-in Gait's hip, knee and ankle centres of one leg in every frame: frames (n, 8, 3) metres (LASI, "
@@ -205,13 +212,8 @@ void bind_kinematics(py::module_& m) {
     m.def(
         "arm_centres",
         [](const Array& frames, bool left, const ArmCentreSettings& settings) {
-            require(frames.ndim() == 3 && frames.shape(1) == 8 && frames.shape(2) == 3,
-                    "frames must have shape (n, 8, 3): C7, T10, CLAV, STRN, SHO, ELB, WRA, WRB");
-            const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), 24);
-            const RowMatrix centres = arm_centres(rows, left, settings);
-            py::array_t<double> out({frames.shape(0), py::ssize_t(3), py::ssize_t(3)});
-            std::copy(centres.data(), centres.data() + centres.size(), out.mutable_data());
-            return out;
+            return centres_of(frames, "C7, T10, CLAV, STRN, SHO, ELB, WRA, WRB",
+                              [&](const auto& rows) { return arm_centres(rows, left, settings); });
         },
         py::arg("frames"), py::arg("left"), py::arg("settings") = ArmCentreSettings{},
         "Plug-in Gait's shoulder, elbow and wrist centres of one arm in every frame: frames (n, 8, 3) metres (C7, "

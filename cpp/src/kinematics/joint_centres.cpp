@@ -1,6 +1,7 @@
 #include "primctl/kinematics/joint_centres.hpp"
 
 #include <Eigen/Geometry>
+#include <array>
 #include <cmath>
 #include <limits>
 
@@ -13,6 +14,20 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 Eigen::Vector3d missing() { return Eigen::Vector3d::Constant(kNaN); }
+
+// A rule's three centres in every frame: row t of frames holds its 8 markers (x y z each), `centres(point)`
+// gives the centres of the frame whose marker k is point(k).
+template <typename Centres>
+RowMatrix per_frame(const Eigen::Ref<const RowMatrix>& frames, const char* what, Centres centres) {
+    require(frames.cols() == 24, what, ": frames have ", frames.cols(), " columns, the 8 markers need 24");
+    RowMatrix out(frames.rows(), 9);
+    for (Index t = 0; t < frames.rows(); ++t) {
+        const auto point = [&](int k) { return Eigen::Vector3d(frames.row(t).segment<3>(3 * k).transpose()); };
+        const std::array<Eigen::Vector3d, 3> c = centres(point);
+        out.row(t) << c[0].transpose(), c[1].transpose(), c[2].transpose();
+    }
+    return out;
+}
 
 }  // namespace
 
@@ -81,15 +96,11 @@ LegCentres leg_centres(const PelvisMarkers& pelvis, const LegMarkers& leg, bool 
 }
 
 RowMatrix leg_centres(const Eigen::Ref<const RowMatrix>& frames, bool left, const LegCentreSettings& settings) {
-    require(frames.cols() == 24, "leg centres: frames have ", frames.cols(), " columns, the 8 markers need 24");
-    RowMatrix out(frames.rows(), 9);
-    for (Index t = 0; t < frames.rows(); ++t) {
-        const auto point = [&](int k) { return Eigen::Vector3d(frames.row(t).segment<3>(3 * k).transpose()); };
+    return per_frame(frames, "leg centres", [&](const auto& point) {
         const LegCentres c = leg_centres({point(0), point(1), point(2), point(3)},
                                          {point(4), point(5), point(6), point(7)}, left, settings);
-        out.row(t) << c.hip.transpose(), c.knee.transpose(), c.ankle.transpose();
-    }
-    return out;
+        return std::array<Eigen::Vector3d, 3>{c.hip, c.knee, c.ankle};
+    });
 }
 
 Eigen::Matrix3d thorax_axes(const ThoraxMarkers& t) {
@@ -137,15 +148,11 @@ ArmCentres arm_centres(const ThoraxMarkers& thorax, const ArmMarkers& arm, bool 
 }
 
 RowMatrix arm_centres(const Eigen::Ref<const RowMatrix>& frames, bool left, const ArmCentreSettings& settings) {
-    require(frames.cols() == 24, "arm centres: frames have ", frames.cols(), " columns, the 8 markers need 24");
-    RowMatrix out(frames.rows(), 9);
-    for (Index t = 0; t < frames.rows(); ++t) {
-        const auto point = [&](int k) { return Eigen::Vector3d(frames.row(t).segment<3>(3 * k).transpose()); };
+    return per_frame(frames, "arm centres", [&](const auto& point) {
         const ArmCentres c = arm_centres({point(0), point(1), point(2), point(3)},
                                          {point(4), point(5), point(6), point(7)}, left, settings);
-        out.row(t) << c.shoulder.transpose(), c.elbow.transpose(), c.wrist.transpose();
-    }
-    return out;
+        return std::array<Eigen::Vector3d, 3>{c.shoulder, c.elbow, c.wrist};
+    });
 }
 
 }  // namespace primctl::kinematics
