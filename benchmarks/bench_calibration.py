@@ -7,9 +7,11 @@ CMU (a take with CMU's own skeleton fit of it): the shipped subject-86 model wit
 labels match (cmu41) is calibrated on the take's first `--seconds`, then the IK runs over the whole file with the
 generic and with the calibrated subject: marker error (per-frame RMS) median / 95th percentile, frames converged,
 IK time per frame, and the joint angles against the AMC (aligned by cross-correlating the left knee), per joint
-group (`--per-joint`: per DOF). Plug-in Gait: calibrated on the static trial, as any trial and as a static one
-(`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres, from
-the pelvis markers alone and with the subject's measurements the file stores), the IK of the movement trial. Defaults: the captures
+group (`--per-joint`: per DOF, with in brackets the constant part of the difference, its median signed value,
+and what varies with the motion once it is taken away). Plug-in Gait: calibrated on the static trial, as any trial and as a static one
+(`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres and the
+elbow and wrist joints at its arm centres, from the markers alone and with the subject's measurements the file
+stores; the shoulder centres too), the IK of the movement trial. Defaults: the captures
 bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first 15 s; give the full-length files for
 the whole take's figures).
 """
@@ -27,7 +29,7 @@ from primctl import _core, data
 from primctl.evaluation.joint_angles import GROUPS, angle_differences
 from primctl.kinematics.body import Body
 from primctl.kinematics.fitting import fit_report, solve_markers
-from primctl.kinematics.subject import calibrate_body
+from primctl.kinematics.subject import ARM_CENTRES, calibrate_body
 from primctl.mocap import read_amc
 from primctl.mocap.c3d_file import read_subject_measurements
 from primctl.sources import MarkerOptions
@@ -63,14 +65,15 @@ def cmu(args) -> None:
     for label, subject in (("generic", take.body), ("calibrated", calibration.body)):
         solved, report, ms = fitted(subject, take.markers)
         print(line(label, report, ms))
-        groups, joints, lag = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
-                                                np.rad2deg(solved["joints"]))
+        groups, joints, lag, split = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
+                                                       np.rad2deg(solved["joints"]))
         print("  " + " " * 23 + " joint angles vs the AMC (median |difference|, lag "
               f"{lag} frames): " + ", ".join(f"{g} {v:.1f} deg" for g, v in groups.items()))
         if args.per_joint:
             for group, bones in GROUPS.items():
                 for bone in bones:
-                    dofs = [f"{d} {joints[f'{bone}_{d}']:5.1f}" for d in ("rz", "ry", "rx") if f"{bone}_{d}" in joints]
+                    dofs = [f"{d} {joints[f'{bone}_{d}']:5.1f} ({split[f'{bone}_{d}'][0]:+6.1f} / "
+                            f"{split[f'{bone}_{d}'][1]:4.1f})" for d in ("rz", "ry", "rx") if f"{bone}_{d}" in joints]
                     if dofs:
                         print(f"              {group:<6} {bone:<10} " + ", ".join(dofs))
 
@@ -84,14 +87,19 @@ def pig(args) -> None:
           f"{settings.standing_prior_mm_per_deg:g} mm/deg)")
     print(line("generic", *fitted(movement.body, movement.markers)[1:]))
     measurements = read_subject_measurements(args.pig_static)
-    # calibrated: as any trial; standing: the standing prior alone; static: the standing prior and the hip centres
-    # of Plug-in Gait's rule, from the pelvis markers alone (Harrington, as for a file without the subject's
-    # measurements) and with the lab's measurements (Davis, as Vicon's own model placed them).
-    for label, static_trial, hips, values in (("calibrated", False, False, None), ("standing", True, False, None),
-                                              ("static, no measurements", True, True, {}),
-                                              ("static", True, True, measurements)):
+    # calibrated: as any trial; standing: the standing prior alone; static: the standing prior and the joint
+    # centres of Plug-in Gait's rules, from the markers alone (Harrington's hips, adults' widths, as for a file
+    # without the subject's measurements) and with the lab's measurements (as Vicon's own model placed them): the
+    # hips alone, the hips and the elbow and wrist centres (calibrate --static), those and the shoulders.
+    all_arms = ("SJC", "EJC", "WJC")
+    for label, static_trial, hips, arms, values in (("calibrated", False, False, (), None),
+                                                    ("standing", True, False, (), None),
+                                                    ("static, no measurements", True, True, ARM_CENTRES, {}),
+                                                    ("static, hips only", True, True, (), measurements),
+                                                    ("static, shoulders too", True, True, all_arms, measurements),
+                                                    ("static", True, True, ARM_CENTRES, measurements)):
         calibration = calibrate_body(static.body, static.markers, settings, _core.IkSettings(), static=static_trial,
-                                     measurements=values, hip_centres=hips)
+                                     measurements=values, hip_centres=hips, arm_centres=arms)
         print(line(label, *fitted(calibration.body, movement.markers)[1:]))
 
 

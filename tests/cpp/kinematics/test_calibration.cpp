@@ -211,6 +211,37 @@ TEST(Calibration, AHipCentreLandmarkPlacesTheHipInThePelvis) {
     EXPECT_THROW(calibrate(generic, trial, {}, {}, Vector(), {centre}, RowMatrix(3, 3)), Error);
 }
 
+TEST(Calibration, AScaleAtItsBoundLeavesTheRestOfTheLimbToFitTheLandmark) {
+    // A subject whose forearm's distal segment (lwrist, the twist segment before the hand) is half the model's,
+    // shorter than min_scale allows, and its radius 5 % shorter: the wrist centre (the hand's origin) is 5 cm
+    // nearer the elbow. The best fit within the bounds holds lwrist at 0.7 and shortens the radius to reach the
+    // landmark; clamping lwrist after a step that expected it to reach 0.5 left the wrist 2.4 cm out.
+    BodyModel generic = marked_body();
+    // Two wrist markers on lwrist, placed generically at its proximal end; the subject's sit at its distal end, at
+    // the wrist (as a lab's wrist bar does).
+    std::vector<Marker> markers = generic.markers(), placed = markers;
+    for (double side : {-1.0, 1.0}) {
+        markers.push_back({side < 0 ? "LWRA" : "LWRB", "lwrist", Eigen::Vector3d(0.035 * side, 0, 0), 1.0});
+        placed.push_back({markers.back().name, "lwrist", Eigen::Vector3d(0.035 * side, -0.0895 * 0.5, 0), 1.0});
+    }
+    generic.set_markers(markers);
+    Vector scales = Vector::Ones(static_cast<Index>(generic.link_names().size()));
+    scales[generic.link_index("lwrist")] = 0.5;
+    scales[generic.link_index("lradius")] = 0.95;
+    BodyModel subject = generic.scaled(scales);
+    subject.set_markers(placed);
+    const RowMatrix trial = trial_of(subject, 240, 0.0005, 7);
+    const Marker centre{"LWJC", "lhand", Eigen::Vector3d::Zero(), 1.0, 1.0};
+    BodyModel probe = subject;
+    probe.set_markers({centre});
+    const RowMatrix landmark = trial_of(probe, 240, 0.0, 7);
+    const CalibrationResult fitted = calibrate(generic, trial, {}, {}, Vector(), {centre}, landmark);
+    const CalibrationSettings settings;
+    EXPECT_NEAR(fitted.link_scales[generic.link_index("lwrist")], settings.min_scale, 1e-12);
+    EXPECT_LT(fitted.link_scales[generic.link_index("lradius")], 0.95);
+    EXPECT_LT(fitted.landmark_error_after_mm[0], 3.0);
+}
+
 TEST(JointCentres, TheChordCentreIsHalfAWidthFromTheLateralMarkerAtARightAngle) {
     // A knee: the hip centre 40 cm above, the lateral marker 6 cm out, the wand out and in front.
     const Eigen::Vector3d hip(0.0, 0.4, 0.0), knee_marker(0.06, 0.0, 0.0), wand(0.09, 0.2, 0.01);
@@ -247,4 +278,54 @@ TEST(JointCentres, HipCentresFollowDavisWithALegLengthAndHarringtonWithout) {
     LegCentreSettings bad;
     bad.left.knee_width_mm = -1;
     EXPECT_THROW(leg_centres(pelvis, leg, true, bad), Error);
+}
+
+TEST(JointCentres, ArmCentresSitTheirOffsetsFromTheMarkersAndMirrorLeftToRight) {
+    // A standing trunk facing +x, left +y, up +z; the left arm out to the side, the elbow bent, the forearm
+    // forward (a Plug-in Gait static pose).
+    const ThoraxMarkers thorax{{-0.10, 0, 1.45}, {-0.12, 0, 1.20}, {0.08, 0, 1.40}, {0.10, 0, 1.25}};
+    const ArmMarkers arm{{-0.01, 0.19, 1.46}, {-0.02, 0.46, 1.38}, {0.24, 0.44, 1.37}, {0.24, 0.49, 1.40}};
+    ArmCentreSettings settings;
+    settings.left = settings.right = {50, 90, 60};
+    const Eigen::Matrix3d axes = thorax_axes(thorax);
+    EXPECT_GT(axes.col(0).x(), 0.9);   // forward
+    EXPECT_LT(axes.col(1).y(), -0.9);  // to the right
+    EXPECT_LT(axes.col(2).z(), -0.9);  // down
+    const ArmCentres left = arm_centres(thorax, arm, true, settings);
+    ASSERT_TRUE(left.shoulder.allFinite() && left.elbow.allFinite() && left.wrist.allFinite());
+    const double r = 0.007;
+    // The shoulder centre: the offset below the marker, at a right angle to the thorax origin.
+    const Eigen::Vector3d origin = thorax.clavicle - r * axes.col(0);
+    EXPECT_NEAR((left.shoulder - arm.shoulder).norm(), 0.050 + r, 1e-12);
+    EXPECT_NEAR((arm.shoulder - left.shoulder).dot(origin - left.shoulder), 0.0, 1e-12);
+    EXPECT_LT(left.shoulder.z(), arm.shoulder.z() - 0.04);
+    // The elbow centre: half the width plus r from the marker, at a right angle to the shoulder centre, off the
+    // arm's plane (towards the body's midline: the elbow marker is on the lateral epicondyle, facing up here).
+    EXPECT_NEAR((left.elbow - arm.elbow).norm(), 0.045 + r, 1e-12);
+    EXPECT_NEAR((arm.elbow - left.elbow).dot(left.shoulder - left.elbow), 0.0, 1e-12);
+    EXPECT_LT(left.elbow.z(), arm.elbow.z() - 0.04);
+    // The wrist centre: half the thickness plus r from the bar's midpoint, square to the bar and the forearm.
+    const Eigen::Vector3d bar = 0.5 * (arm.wrist_a + arm.wrist_b);
+    EXPECT_NEAR((left.wrist - bar).norm(), 0.030 + r, 1e-12);
+    EXPECT_NEAR((left.wrist - bar).dot(arm.wrist_a - arm.wrist_b), 0.0, 1e-12);
+    EXPECT_NEAR((left.wrist - bar).dot(left.elbow - bar), 0.0, 1e-12);
+    // The right arm, the mirror image of the left (y -> -y), has the mirrored centres.
+    const auto mirror = [](Eigen::Vector3d p) { p.y() = -p.y(); return p; };
+    const ThoraxMarkers mirrored{mirror(thorax.c7), mirror(thorax.t10), mirror(thorax.clavicle),
+                                 mirror(thorax.sternum)};
+    const ArmCentres right = arm_centres(mirrored, {mirror(arm.shoulder), mirror(arm.elbow), mirror(arm.wrist_a),
+                                                    mirror(arm.wrist_b)}, false, settings);
+    EXPECT_LT((right.shoulder - mirror(left.shoulder)).norm(), 1e-12);
+    EXPECT_LT((right.elbow - mirror(left.elbow)).norm(), 1e-12);
+    EXPECT_LT((right.wrist - mirror(left.wrist)).norm(), 1e-12);
+    // Unmeasured, the adults' typical values; a missing marker leaves what it gives NaN.
+    EXPECT_NEAR((arm_centres(thorax, arm, true).elbow - arm.elbow).norm(), 0.0375 + r, 1e-12);
+    ArmMarkers no_wrist = arm;
+    no_wrist.wrist_b = Eigen::Vector3d::Constant(NAN);
+    const ArmCentres partial = arm_centres(thorax, no_wrist, true, settings);
+    EXPECT_TRUE(partial.shoulder.allFinite());
+    EXPECT_FALSE(partial.elbow.allFinite() || partial.wrist.allFinite());
+    ArmCentreSettings bad;
+    bad.right.elbow_width_mm = -1;
+    EXPECT_THROW(arm_centres(thorax, arm, false, bad), Error);
 }
