@@ -2,6 +2,7 @@ import gzip
 
 import numpy as np
 import pytest
+from amc_pieces import first_frames
 
 from primctl.mocap import MocapFormatError, read_amc, read_asf
 
@@ -95,14 +96,7 @@ def _in_radians(cmu, folder, frames: int, header: bool = True, asf_unit: str = "
     """The first `frames` frames of 86_01 with every angle in radians (the root's position as it is), under an
     AMC header `:RADIANS` (or none), beside its skeleton with `:units angle` asf_unit; and the same in degrees."""
     folder.mkdir()
-    kept, count = [], 0
-    for line in gzip.decompress((cmu / "86_01.amc.gz").read_bytes()).decode().splitlines():
-        if line.strip().isdigit():
-            count += 1
-            if count > frames:
-                break
-        kept.append(line)
-    degrees = "\n".join(kept) + "\n"
+    degrees = first_frames(cmu / "86_01.amc.gz", frames)
     out = []
     for line in degrees.splitlines():
         words = line.split()
