@@ -6,10 +6,12 @@ import re
 from amc_pieces import first_frames
 from conftest import run_primctl
 
+
 def _v_measure(output: str) -> float:
     """The V-measure of the total's primctl row of eval's table."""
     line = next(l for l in output.splitlines() if l.startswith("total") and "primctl" in l)
     return float(line.split()[6])
+
 
 def _piece(cmu, folder, frames: int):
     """The first `frames` frames of 86_01 as an AMC beside its skeleton."""
@@ -17,6 +19,7 @@ def _piece(cmu, folder, frames: int):
     (folder / "86_01.amc").write_text(first_frames(cmu / "86_01.amc.gz", frames))
     (folder / "86_01.asf").write_text((cmu / "86.asf").read_text())
     return folder / "86_01.amc"
+
 
 def test_labels_past_the_end_of_the_recording_are_not_scored(tmp_path, cmu):
     # Labels beyond the learned frames counted as frames of a perfectly matched unlearned node: appending a type
@@ -35,6 +38,7 @@ def test_labels_past_the_end_of_the_recording_are_not_scored(tmp_path, cmu):
     assert "clap" not in extended.stdout.split("names the labels suggest")[0]
     assert re.search(r"labels of 86_01 go to frame 12000, .*86_01.amc.gz in .*r.json has 4579 frames", extended.stderr)
 
+
 def test_a_recording_learned_twice_is_evaluated_twice(tmp_path, cmu):
     # kb report of a knowledge base that learned a recording again was refused by eval and show segments
     # ("starts at 0, the previous segment ... ended at ..."), although learning again is allowed.
@@ -47,6 +51,7 @@ def test_a_recording_learned_twice_is_evaluated_twice(tmp_path, cmu):
     assert re.search(r"^86_01\s+primctl", out, re.M) and re.search(r"^86_01 \(2\)\s*primctl", out, re.M), out
     run_primctl("show", "segments", tmp_path / "all.json", "-o", tmp_path / "all.png")
     assert (tmp_path / "all.png").stat().st_size > 0
+
 
 def test_two_files_of_one_name_are_two_rows(tmp_path, cmu):
     # Two reports of recordings named alike (a/86_01.amc, b/86_01.amc): only the last was evaluated.
