@@ -5,6 +5,7 @@ subject fitted to a trial), on virtual captures made here and on the bundled rea
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from primctl.kinematics.subject import (ARM_CENTRES, STANDING_BONES, arm_centre_
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
 from primctl.mocap.c3d_file import read_c3d, read_c3d_points, read_subject_measurements, write_c3d
+from primctl.mocap.errors import InputWarning
 from primctl.sources import MarkerOptions
 from primctl.sources.files import Recording
 
@@ -237,6 +239,55 @@ def test_a_static_trial_s_hip_centres_place_the_hips_and_fit_the_movement_better
     links = loaded.link_names
     assert np.allclose(loaded.origin_in_parent(links.index("lfemur_rz_link")),
                        calibration.body.model.origin_in_parent(links.index("lfemur_rz_link")), atol=1e-9)
+
+
+def _strict_json(path):
+    def refuse(constant):
+        raise ValueError(f"{path}: {constant} is not JSON")
+    return json.loads(Path(path).read_text(), parse_constant=refuse)
+
+
+def test_hip_centres_the_markers_do_not_give_are_not_placed(tmp_path):
+    # With the pelvis markers occluded in every frame, the hips collapsed onto the pelvis' midline (32 mm apart),
+    # calibration.json said the Davis rule was used and wrote its fit as NaN, which strict JSON readers refuse.
+    static = data.capture("pig_static")
+    recording = Recording(static, MarkerOptions(marker_set="plug-in-gait"))
+    names = recording.body.marker_names
+    markers = recording.markers.copy()
+    for name in ("LASI", "RASI", "LPSI", "RPSI"):
+        markers[:, names.index(name)] = np.nan
+    with pytest.warns(InputWarning, match=r"joint centres not placed .*: LHJC \(0 frames\), RHJC \(0 frames\)"):
+        calibration = calibrate_body(recording.body, markers, _core.CalibrationSettings(), _core.IkSettings(),
+                                     static=True, measurements=read_subject_measurements(static), source=str(static))
+    assert not any("femur" in link for link in calibration.placed)
+    assert calibration.landmarks["hip_rule"].startswith("none placed")
+    write_subject(tmp_path / "s", calibration, calibration.summary(str(static), (0, recording.frames), recording.body))
+    written = _strict_json(tmp_path / "s" / "calibration.json")
+    assert written["joint_centres"]["LHJC"] == {"not placed": "its markers give it in 0 of 240 frames"}
+
+
+def test_a_measurement_no_person_has_is_not_used_and_named(tmp_path):
+    # Legs of 10 m (or measurements in metres) were used as they were: the hips placed 0.7 m low and swapped.
+    static = data.capture("pig_static")
+    recording = Recording(static, MarkerOptions(marker_set="plug-in-gait"))
+    measurements = dict(read_subject_measurements(static), LLEGLENGTH=10000.0, RLEGLENGTH=0.866)
+    with pytest.warns(InputWarning) as caught:
+        calibration = calibrate_body(recording.body, recording.markers, _core.CalibrationSettings(),
+                                     _core.IkSettings(), static=True, measurements=measurements, source=str(static),
+                                     arm_centres=())
+    said = [str(w.message) for w in caught]
+    assert any("PROCESSING:LLEGLENGTH = 10000 mm is not a person's (300 to 1500 mm): not used" in m for m in said)
+    assert any("PROCESSING:RLEGLENGTH = 0.866 mm" in m for m in said)
+    assert calibration.landmarks["hip_rule"].startswith("Harrington")
+    links = calibration.body.model.link_names
+    origins = [np.asarray(calibration.body.model.origin_in_parent(links.index(f"{s}femur_rz_link"))) for s in "lr"]
+    assert 0.18 < np.linalg.norm(origins[0] - origins[1]) < 0.26  # Vicon's: 0.225 m
+    one_side = dict(read_subject_measurements(static), RLEGLENGTH=0.0)
+    calibration = calibrate_body(recording.body, recording.markers, _core.CalibrationSettings(), _core.IkSettings(),
+                                 static=True, measurements=one_side, arm_centres=())
+    assert calibration.landmarks["hip_rule"] == ("left: Davis et al. 1991 as Plug-in Gait (leg length measured); "
+                                                 "right: Harrington et al. 2007 (pelvis width and depth; no leg "
+                                                 "length measured)")
 
 
 def test_the_arm_centres_of_a_plug_in_gait_static_trial_are_vicon_s_own():

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import warnings
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -20,7 +21,9 @@ from primctl import _core
 from primctl.kinematics.body import Body, load_body
 from primctl.kinematics.fitting import error_stats
 from primctl.kinematics.markerset import MarkerSetError, write_marker_set
+from primctl.mocap.errors import InputWarning
 from primctl.outputs import atomic_output
+from primctl.printable import shown
 
 MODEL_FILE = "model.urdf"
 MARKERS_FILE = "markers.toml"
@@ -108,20 +111,36 @@ PELVIS_MARKERS = ("LASI", "RASI", "LPSI", "RPSI")
 THORAX_MARKERS = ("C7", "T10", "CLAV", "STRN")
 
 
-def _measured(parameters: dict[str, float] | None):
-    """name -> the measurement in mm, 0 when missing or not positive (not measured)."""
+# What a measurement of a person can be (mm, either side): a value outside is a mistake of the file (metres for
+# millimetres, a typo) and is not used, with a warning: the rule then goes on as without it.
+PLAUSIBLE_MM = {"LEGLENGTH": (300.0, 1500.0), "ASISTROCANTERDISTANCE": (10.0, 250.0), "KNEEWIDTH": (40.0, 250.0),
+                "ANKLEWIDTH": (30.0, 200.0), "INTERASISDISTANCE": (100.0, 500.0), "MARKERDIAMETER": (3.0, 50.0),
+                "SHOULDEROFFSET": (10.0, 200.0), "ELBOWWIDTH": (30.0, 250.0), "WRISTWIDTH": (20.0, 200.0)}
+
+
+def _measured(parameters: dict[str, float] | None, source: str | None = None):
+    """name -> the measurement in mm, 0 when missing or 0 (not measured, as Vicon Nexus writes it); a value that is
+    not a number in PLAUSIBLE_MM's range is not used either, with an InputWarning naming it."""
     parameters = {k.upper(): v for k, v in (parameters or {}).items()}
 
     def measured(name):
         value = parameters.get(name)
-        return float(value) if value is not None and np.isfinite(value) and value > 0 else 0.0
+        if value is None or value == 0:
+            return 0.0
+        low, high = PLAUSIBLE_MM.get(name[1:] if name[:1] in "LR" and name[1:] in PLAUSIBLE_MM else name,
+                                     (0.0, np.inf))
+        if not (np.isfinite(value) and low <= value <= high):
+            warnings.warn(InputWarning(f"{shown(source or 'the trial')}: PROCESSING:{name} = {value:g} mm is not a "
+                                       f"person's ({low:g} to {high:g} mm): not used"), stacklevel=2)
+            return 0.0
+        return float(value)
     return measured
 
 
-def _centre_settings(settings, measurement_type, fields, parameters):
+def _centre_settings(settings, measurement_type, fields, parameters, source=None):
     """settings (a _core.LegCentreSettings or ArmCentreSettings) given the marker diameter and each side's
     measurements of `fields` from the trial's parameters."""
-    measured = _measured(parameters)
+    measured = _measured(parameters, source)
     if measured("MARKERDIAMETER"):
         settings.marker_diameter_mm = measured("MARKERDIAMETER")
     for side, attribute in (("L", "left"), ("R", "right")):
@@ -132,20 +151,23 @@ def _centre_settings(settings, measurement_type, fields, parameters):
     return settings
 
 
-def leg_centre_settings(parameters: dict[str, float] | None) -> _core.LegCentreSettings:
+def leg_centre_settings(parameters: dict[str, float] | None, source: str | None = None) -> _core.LegCentreSettings:
     """The core's LegCentreSettings from a trial's subject measurements ({NAME: mm}, upper case, as
-    c3d_file.read_subject_measurements gives them; missing or not positive: not measured)."""
-    settings = _centre_settings(_core.LegCentreSettings(), _core.LegMeasurements, _LEG_MEASUREMENTS, parameters)
-    settings.inter_asis_mm = _measured(parameters)("INTERASISDISTANCE")
+    c3d_file.read_subject_measurements gives them; missing, 0 or implausible: not measured; source: the trial,
+    for the warnings)."""
+    settings = _centre_settings(_core.LegCentreSettings(), _core.LegMeasurements, _LEG_MEASUREMENTS, parameters,
+                                source)
+    settings.inter_asis_mm = _measured(parameters, source)("INTERASISDISTANCE")
     return settings
 
 
-def arm_centre_settings(parameters: dict[str, float] | None) -> _core.ArmCentreSettings:
+def arm_centre_settings(parameters: dict[str, float] | None, source: str | None = None) -> _core.ArmCentreSettings:
     """The core's ArmCentreSettings from a trial's subject measurements (as leg_centre_settings)."""
-    return _centre_settings(_core.ArmCentreSettings(), _core.ArmMeasurements, _ARM_MEASUREMENTS, parameters)
+    return _centre_settings(_core.ArmCentreSettings(), _core.ArmMeasurements, _ARM_MEASUREMENTS, parameters, source)
 
 
-def hip_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[str, float] | None):
+def hip_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[str, float] | None,
+                         source: str | None = None):
     """The hip joint centres of a static trial as landmarks for the core's calibrate (Plug-in Gait's rule from the
     pelvis markers and the subject's measurements, _core.leg_centres): ([Marker], frames (n, 2, 3), summary), or
     None when the marker set lacks the pelvis markers or the knee markers (whose link's origin is the hip)."""
@@ -153,7 +175,7 @@ def hip_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[s
     links = {m.name: m.link for m in body.model.markers}
     if any(n not in links for n in PELVIS_MARKERS + ("LKNE", "RKNE")):
         return None
-    settings = leg_centre_settings(measurements)
+    settings = leg_centre_settings(measurements, source)
     nan = np.full(positions.shape[:1] + (3,), np.nan)
     pelvis = [positions[:, names.index(n)] for n in PELVIS_MARKERS]
     points, frames = [], []
@@ -162,10 +184,18 @@ def hip_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[s
         centres = _core.leg_centres(np.ascontiguousarray(np.stack(pelvis + legs, axis=1)), left, settings)
         points.append(_core.Marker(side + "HJC", links[side + "KNE"], np.zeros(3), 1.0, 1.0))
         frames.append(centres[:, 0])
-    both = settings.left.leg_length_mm > 0 or settings.right.leg_length_mm > 0
-    rule = ("Davis et al. 1991 as Plug-in Gait (leg length measured)" if both else
-            "Harrington et al. 2007 (pelvis width and depth; no leg length measured)")
+    # The core takes each side's rule from its own leg length.
+    rules = ["Davis et al. 1991 as Plug-in Gait (leg length measured)" if leg.leg_length_mm > 0 else
+             "Harrington et al. 2007 (pelvis width and depth; no leg length measured)"
+             for leg in (settings.left, settings.right)]
+    rule = rules[0] if rules[0] == rules[1] else f"left: {rules[0]}; right: {rules[1]}"
     return points, np.ascontiguousarray(np.stack(frames, axis=1)), {"hip_rule": rule}
+
+
+# A joint centre is placed only when the trial's markers give it in at least this share of its frames: a static
+# trial stands still in view, and a centre seen in a few frames only (its markers occluded) would move its joint on
+# those alone.
+MIN_CENTRE_SHARE = 0.5
 
 
 # The markers whose link's origin is each arm centre: the shoulder centre is the joint of the upper arm (the elbow
@@ -180,7 +210,7 @@ ARM_CENTRES = ("EJC", "WJC")
 
 
 def arm_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[str, float] | None,
-                         centres: tuple[str, ...] = ARM_CENTRES):
+                         centres: tuple[str, ...] = ARM_CENTRES, source: str | None = None):
     """The arm centres named in `centres` (SJC, EJC, WJC: shoulder, elbow, wrist) of a static trial as landmarks
     for the core's calibrate (Plug-in Gait's upper-body rules from the thorax and arm markers and the subject's
     measurements, _core.arm_centres): ([Marker], frames (n, k, 3), summary), or None when the marker set lacks the
@@ -199,7 +229,7 @@ def arm_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[s
             k = model.parent_link(k)
         return k == top and link != ancestor
 
-    settings = arm_centre_settings(measurements)
+    settings = arm_centre_settings(measurements, source)
     thorax = [positions[:, names.index(n)] for n in THORAX_MARKERS]
     points, frames, used = [], [], {}
     for side, left in (("L", True), ("R", False)):
@@ -227,22 +257,39 @@ def arm_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[s
 
 def calibrate_body(body: Body, positions: np.ndarray, settings: _core.CalibrationSettings,
                    ik: _core.IkSettings, static: bool = False, measurements: dict[str, float] | None = None,
-                   hip_centres: bool = True, arm_centres: tuple[str, ...] = ARM_CENTRES) -> Calibration:
+                   hip_centres: bool = True, arm_centres: tuple[str, ...] = ARM_CENTRES,
+                   source: str | None = None) -> Calibration:
     """Fits `body` (its model and marker set) to a trial, positions (n, M, 3) metres in its marker order. static:
     the trial is a standing pose: legs, spine and neck held toward the zero pose
     (settings.standing_prior_mm_per_deg), and, when the set has Plug-in Gait's markers, the hip joints placed in
     the pelvis at the hip centres Plug-in Gait's rule gives (hip_centre_landmarks) and the joints of the arm
     centres named in `arm_centres` (arm_centre_landmarks: by default the elbows and the wrists) at its arm
     centres; `measurements`: the trial's subject measurements, c3d_file.read_subject_measurements; hip_centres
-    False, arm_centres (): without those."""
+    False, arm_centres (): without those. A centre the trial's markers give in fewer than MIN_CENTRE_SHARE of its
+    frames is not placed (an InputWarning and the summary say so); source: the trial, for the warnings."""
     standing = standing_joints(body.joint_names) if static else np.zeros(0)
-    found = [centres for centres in (hip_centre_landmarks(body, positions, measurements) if static and hip_centres
-                                     else None,
-                                     arm_centre_landmarks(body, positions, measurements, arm_centres)
+    found = [centres for centres in (hip_centre_landmarks(body, positions, measurements, source)
+                                     if static and hip_centres else None,
+                                     arm_centre_landmarks(body, positions, measurements, arm_centres, source)
                                      if static and arm_centres else None) if centres is not None]
     landmarks = [point for points, _, _ in found for point in points]
-    landmark_frames = np.ascontiguousarray(np.concatenate([f for _, f, _ in found], axis=1)) if found else None
+    landmark_frames = np.concatenate([f for _, f, _ in found], axis=1) if found else np.zeros((len(positions), 0, 3))
     rule = {key: value for _, _, summary in found for key, value in summary.items()}
+    seen = np.isfinite(landmark_frames).all(axis=2).sum(axis=0)
+    kept = [k for k in range(len(landmarks)) if seen[k] >= MIN_CENTRE_SHARE * len(positions)]
+    dropped = sorted(set(range(len(landmarks))) - set(kept))
+    for k in dropped:
+        rule[landmarks[k].name] = {"not placed": f"its markers give it in {seen[k]} of {len(positions)} frames"}
+    for key, names in (("hip_rule", ("LHJC", "RHJC")), ("arm_rule", tuple(rule.get("arm_links", ())))):
+        if key in rule and not any(landmarks[k].name in names for k in kept):
+            rule[key] = "none placed: " + rule[key]
+    if dropped:
+        warnings.warn(InputWarning(
+            f"{shown(source or 'the trial')}: joint centres not placed (their markers give them in fewer than "
+            f"{MIN_CENTRE_SHARE:.0%} of the {len(positions)} frames): "
+            + ", ".join(f"{landmarks[k].name} ({seen[k]} frames)" for k in dropped)), stacklevel=2)
+    landmarks = [landmarks[k] for k in kept]
+    landmark_frames = np.ascontiguousarray(landmark_frames[:, kept]) if landmarks else None
     result = _core.calibrate(body.model, np.ascontiguousarray(positions, dtype=np.float64), settings, ik, standing,
                              landmarks, landmark_frames)
     links = body.model.link_names
@@ -254,7 +301,8 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
               if np.linalg.norm(result.link_origins[:, k] - scaled_origin[k - 1]) > 1e-9}
     model = _core.calibrated_model(body.model, result)
     urdf = scaled_urdf(body.urdf, scales, {link: np.array(xyz) for link, xyz in placed.items()})
-    summary = {**rule, **{m.name: {"fit_mm": round(float(e), 2)} for m, e in zip(landmarks, result.landmark_error_after_mm)}}
+    summary = {**rule, **{m.name: {"fit_mm": round(float(e), 2) if np.isfinite(e) else None}
+                          for m, e in zip(landmarks, result.landmark_error_after_mm)}}
     return Calibration(body=Body(model=model, source=body.source, urdf=urdf, marker_set=body.marker_set), result=result,
                        link_scales=scales, placed=placed, landmarks=summary)
 
