@@ -4,6 +4,7 @@
 #include "engine_node.hpp"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <fstream>
@@ -19,7 +20,8 @@
 namespace {
 
 primd::ConfigFile config_of(const std::string& text) {
-    const std::string path = ::testing::TempDir() + "primd_config_test.conf";
+    // One file per process: ctest runs the tests of this file at once (-j), each in its own process.
+    const std::string path = ::testing::TempDir() + "primd_config_test_" + std::to_string(::getpid()) + ".conf";
     std::ofstream(path) << text;
     primd::ConfigFile config = primd::ConfigFile::read(path);
     std::remove(path.c_str());

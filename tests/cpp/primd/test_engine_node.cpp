@@ -4,6 +4,7 @@
 #include "engine_node.hpp"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
@@ -810,7 +811,9 @@ TEST(EngineNode, TheMarkerPathAllocatesNothingOnceWarmedUpAndPublishesEveryPose)
 namespace {
 
 std::string written(const std::string& name, const std::string& text) {
-    const std::string path = ::testing::TempDir() + name;
+    // One file per process: ctest runs these tests at once (-j), each in its own process, and a file another
+    // one is rewriting may be read half written.
+    const std::string path = ::testing::TempDir() + std::to_string(::getpid()) + "_" + name;
     std::ofstream(path) << text;
     return path;
 }
