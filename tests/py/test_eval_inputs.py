@@ -64,3 +64,31 @@ def test_two_files_of_one_name_are_two_rows(tmp_path, cmu):
     assert "86_01 (2)" in both
     alone = run_primctl("eval", reports[1], "--labels", cmu / "86.segments.txt").stdout
     assert both != alone
+
+
+def test_one_learning_given_twice_is_counted_once_and_reports_without_nodes_are_named(tmp_path, cmu):
+    # The same report twice gave rows "86_01" and "86_01 (2)": the name suggestions' frames doubled, the baseline's
+    # V changed. A segment report beside a learn report was refused as "the reports have no nodes".
+    take = _piece(cmu, tmp_path / "a", 900)
+    learned, segmented = tmp_path / "l.json", tmp_path / "s.json"
+    run_primctl("learn", take, "--kb", tmp_path / "k.db", "--report", learned)
+    run_primctl("segment", take, "--report", segmented)
+    once = run_primctl("eval", learned, "--labels", cmu / "86.segments.txt")
+    twice = run_primctl("eval", learned, learned, "--labels", cmu / "86.segments.txt")
+    assert twice.stdout == once.stdout
+    assert "l.json's run of" in twice.stderr and "counted once" in twice.stderr
+    mixed = run_primctl("eval", segmented, learned, "--labels", cmu / "86.segments.txt", check=False)
+    assert mixed.returncode == 3 and f"{segmented} has no nodes" in mixed.stderr, mixed.stderr
+
+
+def test_naming_into_a_file_that_is_not_the_knowledge_base_leaves_it_as_it_was(tmp_path, cmu):
+    # An empty file given as --kb became a 49 KB knowledge base although eval refused it.
+    take = _piece(cmu, tmp_path / "a", 900)
+    report = tmp_path / "l.json"
+    run_primctl("learn", take, "--kb", tmp_path / "k.db", "--report", report)
+    empty = tmp_path / "e.sqlite"
+    empty.write_bytes(b"")
+    result = run_primctl("eval", report, "--labels", cmu / "86.segments.txt", "--apply-names", "--kb", empty,
+                         check=False)
+    assert result.returncode == 5, result.stderr
+    assert empty.read_bytes() == b""

@@ -118,11 +118,12 @@ def _node_parents(nodes) -> dict[int, int]:
             if isinstance(n, dict) and isinstance(n.get("id"), int) and isinstance(n.get("parent"), int)}
 
 
-def _collect(reports, truths):
+def _collect(reports, truths, need_nodes: bool = False):
     """The labelled runs of the reports' recordings: {row name: segments}, {row name: source file}, the node ids,
     the nodes' parents, and {row name: its labels}. A recording learned twice (again into one knowledge base, or
     two files of one name) is two rows, "86_01" and "86_01 (2)", each scored against the recording's labels."""
     by_recording, sources, labels, node_ids, parents = {}, {}, {}, set(), {}
+    read = {}  # (source, its segments) -> the report it was read from
     for report_path in reports:
         runs, whole = read_report_segments(report_path)
         node_ids |= {n["id"] for n in whole.get("nodes", []) if isinstance(n, dict) and "id" in n}
@@ -132,6 +133,15 @@ def _collect(reports, truths):
             if name not in truths:
                 progress(f"note: no labels for {source} (labels know {', '.join(sorted(truths))}); skipped")
                 continue
+            key = tuple((s["start"], s["end"], s.get("node")) for s in spans)
+            if (source, key) in read:
+                progress(f"note: {shown(report_path)}'s run of {shown(source)} is the one {shown(read[source, key])} "
+                         f"gave (the same segments): counted once")
+                continue
+            read[source, key] = report_path
+            if need_nodes and not all("node" in s for s in spans):
+                raise InputError(f"{shown(report_path)} has no nodes (written by primctl segment?): use 'primctl "
+                                 f"eval segments'")
             row, again = name, 1
             while row in by_recording:
                 again += 1
@@ -139,6 +149,9 @@ def _collect(reports, truths):
             if truths[name].frame_count > learned_frames(spans):
                 progress(f"note: the labels of {name} go to frame {truths[name].frame_count}, {shown(source)} in "
                          f"{shown(report_path)} has {learned_frames(spans)} frames: scored over those")
+            elif truths[name].frame_count < learned_frames(spans):
+                progress(f"note: the labels of {name} end at frame {truths[name].frame_count}, {shown(source)} in "
+                         f"{shown(report_path)} has {learned_frames(spans)} frames: the rest is not scored")
             by_recording[row], labels[row] = spans, truths[name]
             sources[row] = resolve_source(source, report_path)
     if not by_recording:
@@ -160,10 +173,8 @@ def cmd_eval_primitives(args) -> int:
         raise CommandError("eval --apply-names needs --kb KB: the knowledge base the reports were learned into")
     if args.apply_names and not os.path.exists(args.kb):
         raise KnowledgeBaseError(f"{shown(args.kb)}: no such knowledge base")
-    by_recording, sources, node_ids, parents, truths = _collect(args.reports, load_truths(args.labels))
-    has_nodes = all("node" in s for spans in by_recording.values() for s in spans)
-    if not has_nodes:
-        raise InputError("the reports have no nodes (written by primctl segment?): use 'primctl eval segments'")
+    by_recording, sources, node_ids, parents, truths = _collect(args.reports, load_truths(args.labels),
+                                                                need_nodes=True)
     evaluation = evaluate_learning(by_recording, truths, args.frame_rate, node_count=max(1, len(node_ids)))
     print(f"learned primitives against labels (frames labelled by the tree node of their segment; {len(node_ids)} "
           f"nodes; baseline: fixed {2:g} s segments, random nodes)")
@@ -205,9 +216,13 @@ def _offer_names(suggestions, groups, args, by_recording) -> None:
         print("(primctl eval ... --apply-names --kb KB names them; primctl kb name KB N NAME names one by hand)",
               flush=True)
         return
+    reader = open_knowledge_base(args.kb)  # checked before the writer opens it: a refusal leaves it as it was
+    try:
+        _learned_by(reader, by_recording)
+    finally:
+        reader.close()
     kb = open_knowledge_base(args.kb, create=True)
     try:
-        _learned_by(kb, by_recording)
         given = kb.name_rows()
         held = {node: m for node, m in suggestions.items() if m.share >= NAME_SHARE}
         kept = [f"{node} \"{given[node]['name']}\"" for node in held
