@@ -266,6 +266,15 @@ def test_hip_centres_the_markers_do_not_give_are_not_placed(tmp_path):
     assert written["joint_centres"]["LHJC"] == {"not placed": "its markers give it in 0 of 240 frames"}
 
 
+def test_a_static_calibration_says_why_it_placed_no_hips():
+    # On a marker set without Plug-in Gait's pelvis markers calibration.json wrote "joint_centres": null.
+    take = data.capture("cmu_135_02")
+    recording = Recording(take, MarkerOptions())
+    calibration = calibrate_body(recording.body, recording.markers[:240], _core.CalibrationSettings(),
+                                 _core.IkSettings(), static=True, arm_centres=())
+    assert calibration.landmarks["hip_rule"].startswith("none: the marker set has not Plug-in Gait's pelvis")
+
+
 def test_a_measurement_no_person_has_is_not_used_and_named(tmp_path):
     # Legs of 10 m (or measurements in metres) were used as they were: the hips placed 0.7 m low and swapped.
     static = data.capture("pig_static")

@@ -268,20 +268,25 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
     False, arm_centres (): without those. A centre the trial's markers give in fewer than MIN_CENTRE_SHARE of its
     frames is not placed (an InputWarning and the summary say so); source: the trial, for the warnings."""
     standing = standing_joints(body.joint_names) if static else np.zeros(0)
-    found = [centres for centres in (hip_centre_landmarks(body, positions, measurements, source)
-                                     if static and hip_centres else None,
-                                     arm_centre_landmarks(body, positions, measurements, arm_centres, source)
-                                     if static and arm_centres else None) if centres is not None]
+    hips = hip_centre_landmarks(body, positions, measurements, source) if static and hip_centres else None
+    arms = arm_centre_landmarks(body, positions, measurements, arm_centres, source) if static and arm_centres else None
+    found = [centres for centres in (hips, arms) if centres is not None]
     landmarks = [point for points, _, _ in found for point in points]
     landmark_frames = np.concatenate([f for _, f, _ in found], axis=1) if found else np.zeros((len(positions), 0, 3))
     rule = {key: value for _, _, summary in found for key, value in summary.items()}
+    if static and hip_centres and hips is None:
+        rule["hip_rule"] = (f"none: the marker set has not Plug-in Gait's pelvis and knee markers "
+                            f"({', '.join(PELVIS_MARKERS)}, LKNE, RKNE)")
+    if static and arm_centres and arms is None:
+        rule["arm_rule"] = (f"none: the marker set has not Plug-in Gait's thorax and arm markers "
+                            f"({', '.join(THORAX_MARKERS)}, SHO, ELB, WRA, WRB, FRM, FIN)")
     seen = np.isfinite(landmark_frames).all(axis=2).sum(axis=0)
     kept = [k for k in range(len(landmarks)) if seen[k] >= MIN_CENTRE_SHARE * len(positions)]
     dropped = sorted(set(range(len(landmarks))) - set(kept))
     for k in dropped:
         rule[landmarks[k].name] = {"not placed": f"its markers give it in {seen[k]} of {len(positions)} frames"}
     for key, names in (("hip_rule", ("LHJC", "RHJC")), ("arm_rule", tuple(rule.get("arm_links", ())))):
-        if key in rule and not any(landmarks[k].name in names for k in kept):
+        if key in rule and not rule[key].startswith("none") and not any(landmarks[k].name in names for k in kept):
             rule[key] = "none placed: " + rule[key]
     if dropped:
         warnings.warn(InputWarning(
