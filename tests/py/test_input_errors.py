@@ -132,6 +132,34 @@ def test_bvh_frame_time_must_give_a_usable_rate(tmp_path, frame_time):
     (lambda t: t.replace("JOINT Chest", "JOINT Hips"), 6, "joint 'Hips' is declared twice (first on line 2)"),
     (lambda t: t.replace("    }\n  }\n}", "    }\n}", 1), 15, "the hierarchy leaves 1 '{' open"),
     (lambda t: t.replace("  }\n}", "  }\n}\n}", 1), 16, "a '}' closes nothing"),
+    # Accepted before, each: two CHANNELS lines for Chest (its columns twice in generate's CSV), CHANNELS of an End
+    # Site credited to Chest, a channel kind listed twice (two columns 'Hips.rz').
+    (lambda t: t.replace("    CHANNELS 3 Zrotation Xrotation Yrotation\n",
+                         "    CHANNELS 3 Zrotation Xrotation Yrotation\n" * 2), 10,
+     "a second CHANNELS for joint 'Chest' (the first on line 9)"),
+    (lambda t: t.replace("      OFFSET 0 5 0\n", "      OFFSET 0 5 0\n      CHANNELS 1 Zrotation\n"), 13,
+     "CHANNELS in the End Site of line 10"),
+    (lambda t: t.replace("Zposition Zrotation Xrotation", "Zposition Zrotation Zrotation"), 5,
+     "joint 'Hips' lists channel Zrotation twice"),
+    # Chest on one line was dropped without a word (its values read as the next joint's).
+    (lambda t: t[: t.index("  JOINT")] + "  JOINT Chest { OFFSET 0 5 0 CHANNELS 3 Zrotation Xrotation Yrotation "
+     "End Site { OFFSET 0 5 0 } }\n" + t[t.index("}\nMOTION"):], 6, "nothing follows a '{'"),
+    (lambda t: t.replace("  JOINT Chest\n  {\n", "  JOINT Chest {  OFFSET 0 5 0\n"), 6, "nothing follows a '{'"),
+    (lambda t: t.replace("      OFFSET 0 5 0\n    }", "      OFFSET 0 5 0 }"), 12, "shares a line with a '}'"),
+    # No braces at all, a JOINT after the root's closing brace, a second ROOT: read as one skeleton before.
+    (lambda t: "".join(line for line in t.splitlines(True) if line.strip() not in "{}"), 3,
+     "ROOT Hips on line 2 is not followed by '{'"),
+    (lambda t: t.replace("}\nMOTION", "}\nJOINT Neck\n{\n  OFFSET 0 1 0\n}\nMOTION"), 16,
+     "JOINT outside every block"),
+    (lambda t: t.replace("}\nMOTION", "}\nROOT Other\n{\n  OFFSET 0 1 0\n}\nMOTION"), 16,
+     "a second ROOT (the first on line 2)"),
+    (lambda t: t.replace("    }\n  }\n}", "    }\n  }\n  CHANNELS 1 Yrotation\n}"), 15,
+     "CHANNELS of ROOT Hips (line 2) after its child on line 6"),
+    (lambda t: t.replace("    End Site", "    End Site\n    {\n      JOINT Toe\n      {\n      }\n    }\n    End Site"),
+     12, "JOINT inside the End Site of line 10"),
+    (lambda t: t.replace("  JOINT Chest", "  JIONT Chest"), 6, "'JIONT' is not a BVH hierarchy keyword"),
+    (lambda t: t.replace("  JOINT Chest", "  JOINT Chest Neck"), 6, "JOINT takes one name, got 2"),
+    (lambda t: t.replace("  OFFSET 0 0 0", "  {"), 4, "a '{' that opens no ROOT, JOINT or End Site"),
 ])
 def test_a_bvh_hierarchy_that_does_not_hold_together_is_refused(tmp_path, edit, line, needle):
     path = tmp_path / "h.bvh"
@@ -139,6 +167,25 @@ def test_a_bvh_hierarchy_that_does_not_hold_together_is_refused(tmp_path, edit, 
     with pytest.raises(MocapFormatError) as error:
         read_bvh(path)
     assert f"h.bvh:{line}: " in str(error.value) and needle in str(error.value)
+
+
+def test_a_bvh_hierarchy_refused_is_an_input_error_of_the_command_line(tmp_path):
+    path = tmp_path / "twice.bvh"
+    path.write_text(BVH.replace("    CHANNELS 3 Zrotation Xrotation Yrotation\n",
+                                "    CHANNELS 3 Zrotation Xrotation Yrotation\n" * 2))
+    result = run_primctl("segment", path, "--report", tmp_path / "r.json", check=False)
+    _assert_one_error_line(result, cli.EXIT_INPUT, f"{path}:10: a second CHANNELS for joint 'Chest'")
+
+
+def test_a_bvh_block_may_open_on_its_keyword_line(tmp_path):
+    """'JOINT Chest {' (the '{' ending the keyword's line, as some exporters write it) reads as the usual layout."""
+    usual, inline = tmp_path / "usual.bvh", tmp_path / "inline.bvh"
+    usual.write_text(BVH)
+    inline.write_text(BVH.replace("ROOT Hips\n{", "ROOT Hips {").replace("JOINT Chest\n  {", "JOINT Chest {")
+                      .replace("End Site\n    {", "End Site {"))
+    a, b = read_bvh(usual), read_bvh(inline)
+    assert b.channel_names == a.channel_names and b.joints == ["Hips", "Chest"]
+    assert np.array_equal(b.frames, a.frames) and b.frame_rate == a.frame_rate
 
 
 def _small_c3d(path, frames=40):

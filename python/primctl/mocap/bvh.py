@@ -10,6 +10,7 @@ import numpy as np
 from primctl.mocap.amc import Motion
 from primctl.mocap.errors import MocapFormatError, check_frame_rate, frames_array, warn_input
 from primctl.mocap.textfile import checked_name, read_lines
+from primctl.printable import shown
 
 _CHANNEL = {"xrotation": "rx", "yrotation": "ry", "zrotation": "rz",
             "xposition": "tx", "yposition": "ty", "zposition": "tz"}
@@ -22,28 +23,86 @@ def read_bvh(path) -> Motion:
     number = 0
     if not lines or lines[0].strip().upper() != "HIERARCHY":
         raise MocapFormatError(path, 1, "a BVH file starts with HIERARCHY")
-    current = None
-    declared = {}  # joint -> its line
-    depth = 0      # braces open
+    # The grammar: ROOT <name>, JOINT <name> and End Site each open a '{' block (the '{' ends that line or stands
+    # on the next); a block holds OFFSET and, in a ROOT or JOINT, one CHANNELS line, then the child JOINTs (and
+    # End Sites); '}' stands on a line of its own. One ROOT; MOTION follows its closing '}'.
+    blocks = []     # the open blocks, outermost first: [kind, joint name or None, its line, its first child's line]
+    opening = None  # (kind, name, line) of a ROOT/JOINT/End Site line whose '{' is still to come
+    declared = {}   # joint -> its line
+    channels = {}   # joint -> the line of its CHANNELS
+    root = None     # the line of the ROOT
     for number in range(2, len(lines) + 1):
-        words = lines[number - 1].split()
+        text = lines[number - 1].strip()
+        words = text.split()
         if not words:
             continue
         key = words[0].upper()
-        depth += lines[number - 1].count("{") - lines[number - 1].count("}")
-        if depth < 0:
-            raise MocapFormatError(path, number, "a '}' closes nothing (the hierarchy's braces do not balance)")
-        if key in ("ROOT", "JOINT"):
-            if len(words) < 2:
-                raise MocapFormatError(path, number, f"{words[0]} without a name")
-            current = checked_name(path, number, words[1], "joint")
-            if current in declared:
-                raise MocapFormatError(path, number, f"joint '{current}' is declared twice (first on line "
-                                                     f"{declared[current]})")
-            declared[current] = number
-        elif key == "CHANNELS":
-            if current is None:
-                raise MocapFormatError(path, number, "CHANNELS before any ROOT or JOINT")
+        header = key in ("ROOT", "JOINT") or (key == "END" and len(words) > 1 and words[1].upper() == "SITE")
+        if ("{" in text and text != "{" and not (header and words[-1] == "{" and text.count("{") == 1)
+                or "}" in text and text != "}"):
+            raise MocapFormatError(path, number, f"'{shown(text, 60)}': nothing follows a '{{' or shares a line "
+                                                 f"with a '}}' (a '{{' ends a ROOT, JOINT or End Site line or "
+                                                 f"stands alone, a '}}' stands alone)")
+        if opening is not None and text != "{":
+            named = f"{opening[0]} {opening[1]}" if opening[1] is not None else opening[0]
+            raise MocapFormatError(path, number, f"{named} on line {opening[2]} is not followed by '{{'")
+        if text == "{":
+            if opening is None:
+                raise MocapFormatError(path, number, "a '{' that opens no ROOT, JOINT or End Site")
+            blocks.append([opening[0], opening[1], opening[2], None])
+            opening = None
+        elif text == "}":
+            if not blocks:
+                raise MocapFormatError(path, number, "a '}' closes nothing (the hierarchy's braces do not balance)")
+            blocks.pop()
+        elif header:
+            inline = words[-1] == "{"
+            rest = words[1:-1] if inline else words[1:]
+            if key == "END":
+                if len(rest) != 1:
+                    raise MocapFormatError(path, number, f"'{shown(text, 60)}': an End Site line is 'End Site'")
+                kind, name = "End Site", None
+            else:
+                if len(rest) != 1:
+                    raise MocapFormatError(path, number, f"{words[0]} takes one name, got {len(rest)}")
+                kind, name = key, checked_name(path, number, rest[0], "joint")
+            if key == "ROOT":
+                if root is not None:
+                    raise MocapFormatError(path, number, f"a second ROOT (the first on line {root}): a BVH file "
+                                                         f"has one")
+                root = number
+            elif not blocks:
+                raise MocapFormatError(path, number, f"{kind} outside every block (after the ROOT's closing "
+                                                     f"'}}'?)" if root is not None else f"{kind} before the ROOT")
+            elif blocks[-1][0] == "End Site":
+                raise MocapFormatError(path, number, f"{kind} inside the End Site of line {blocks[-1][2]}")
+            elif blocks[-1][3] is None:
+                blocks[-1][3] = number
+            if name is not None:
+                if name in declared:
+                    raise MocapFormatError(path, number, f"joint '{name}' is declared twice (first on line "
+                                                         f"{declared[name]})")
+                declared[name] = number
+            opening = (kind, name, number)
+            if inline:
+                blocks.append([kind, name, number, None])
+                opening = None
+        elif key in ("OFFSET", "CHANNELS"):
+            if not blocks:
+                raise MocapFormatError(path, number, f"{words[0]} outside every ROOT, JOINT or End Site block")
+            kind, current, at, child = blocks[-1]
+            if child is not None:
+                raise MocapFormatError(path, number, f"{words[0]} of {kind} {current} (line {at}) after its child "
+                                                     f"on line {child}: OFFSET and CHANNELS come first")
+            if key == "OFFSET":
+                continue
+            if kind == "End Site":
+                raise MocapFormatError(path, number, f"CHANNELS in the End Site of line {at}: an End Site has "
+                                                     f"none")
+            if current in channels:
+                raise MocapFormatError(path, number, f"a second CHANNELS for joint '{current}' (the first on line "
+                                                     f"{channels[current]})")
+            channels[current] = number
             try:
                 count = int(words[1])
             except (IndexError, ValueError):
@@ -53,14 +112,23 @@ def read_bvh(path) -> Motion:
                 raise MocapFormatError(path, number, f"CHANNELS says {count} but lists {len(kinds)}")
             for kind in kinds:
                 if kind.lower() not in _CHANNEL:
-                    raise MocapFormatError(path, number, f"unknown channel '{kind}'")
+                    raise MocapFormatError(path, number, f"unknown channel '{shown(kind, 30)}'")
+            repeated = sorted({k for k in kinds if [w.lower() for w in kinds].count(k.lower()) > 1})
+            if repeated:
+                raise MocapFormatError(path, number, f"joint '{current}' lists channel {repeated[0]} twice")
             joints.append(current)
             widths.append(count)
             names += [f"{current}.{_CHANNEL[k.lower()]}" for k in kinds]
         elif key == "MOTION":
-            if depth > 0:
-                raise MocapFormatError(path, number, f"the hierarchy leaves {depth} '{{' open (a '}}' is missing)")
+            if blocks:
+                raise MocapFormatError(path, number, f"the hierarchy leaves {len(blocks)} '{{' open (a '}}' is "
+                                                     f"missing)")
+            if root is None:
+                raise MocapFormatError(path, number, "MOTION before any ROOT")
             break
+        else:
+            raise MocapFormatError(path, number, f"'{shown(words[0], 30)}' is not a BVH hierarchy keyword (ROOT, "
+                                                 f"JOINT, End Site, OFFSET, CHANNELS, MOTION)")
     else:
         raise MocapFormatError(path, number, "no MOTION section")
     header = {}
