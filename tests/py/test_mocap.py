@@ -129,6 +129,18 @@ def test_an_amc_in_radians_reads_as_degrees(tmp_path, cmu, header):
     assert read.frames[0, :3] == pytest.approx([17.3866, 18.0959, 0.17894])  # the position is not an angle
 
 
+@pytest.mark.parametrize("first, second", [(":DEGREES", ":RADIANS"), (":RADIANS", ":DEGREES")])
+def test_an_amc_header_that_says_both_units_is_refused(tmp_path, first, second):
+    # Read before, the last unit line deciding.
+    path = _write(tmp_path, "both.amc", GOOD.replace(":DEGREES\n", f"{first}\n{second}\n"), crlf=True)
+    with pytest.raises(MocapFormatError) as error:
+        read_amc(path, find_asf=False)
+    assert f"{path}:3: {second}, but line 2 says {first}" in str(error.value)
+    twice = read_amc(_write(tmp_path, "twice.amc", GOOD.replace(":DEGREES\n", ":DEGREES\n:DEGREES\n")),
+                     find_asf=False)
+    assert twice.file_radians is False and twice.frames[1, 8] == 4
+
+
 def test_an_amc_header_against_its_skeletons_unit_is_refused(tmp_path, cmu):
     radians, _ = _in_radians(cmu, tmp_path / "r", 5, header=True, asf_unit="deg")
     with pytest.raises(MocapFormatError) as error:

@@ -104,7 +104,11 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         if stripped and not stripped.startswith("#") and not stripped.startswith(":"):
             break
         if stripped.upper() in (":RADIANS", ":DEGREES"):
-            declared = (index + 1, stripped.upper() == ":RADIANS")
+            radians = stripped.upper() == ":RADIANS"
+            if declared is not None and declared[1] != radians:
+                raise MocapFormatError(path, index + 1, f"{stripped}, but line {declared[0]} says "
+                                       f"{lines[declared[0] - 1].strip()}: which is it? Keep one")
+            declared = (index + 1, radians)
         index += 1
     if declared is not None and skeleton is not None and declared[1] == skeleton.angles_in_degrees:
         raise MocapFormatError(path, declared[0], f"{lines[declared[0] - 1].strip()}, but its skeleton "
