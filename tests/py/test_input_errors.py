@@ -119,6 +119,26 @@ def test_asf_name_without_a_value_names_file_and_line(tmp_path):
         read_asf(bad)
 
 
+@pytest.mark.parametrize("unit", ["dgr", "degs", "radd", "gradians", "", "deg rad"])
+def test_asf_angle_unit_that_is_neither_degrees_nor_radians_is_refused(tmp_path, unit):
+    # 'angle dgr' (any word but deg...) was read as radians: every angle of its AMC scaled by 57.3.
+    text = (CMU / "86.asf").read_text()
+    bad = tmp_path / "unit.asf"
+    bad.write_text(text.replace("angle deg", f"angle {unit}", 1))
+    line = text[: text.index("angle deg")].count("\n") + 1
+    with pytest.raises(MocapFormatError, match=f"unit.asf:{line}: '{f'angle {unit}'.strip()}': the angle unit is 'angle deg' "
+                                               f"or 'angle rad'"):
+        read_asf(bad)
+
+
+@pytest.mark.parametrize("unit, degrees", [("DEG", True), ("Degree", True), ("degrees", True), ("rad", False),
+                                           ("Radian", False), ("RADIANS", False)])
+def test_asf_angle_unit_spellings(tmp_path, unit, degrees):
+    path = tmp_path / "unit.asf"
+    path.write_text((CMU / "86.asf").read_text().replace("angle deg", f"angle {unit}", 1))
+    assert read_asf(path).angles_in_degrees is degrees
+
+
 @pytest.mark.parametrize("frame_time", ["nan", "0", "-0.01", "inf", "1e-300"])
 def test_bvh_frame_time_must_give_a_usable_rate(tmp_path, frame_time):
     path = tmp_path / "t.bvh"

@@ -2,7 +2,8 @@
 
 An ASF gives, per bone, its direction and length (in the file's length unit, scaled by `:units length`), its
 local axis orientation, the degrees of freedom in the order the AMC lists them, and joint limits; the
-`:hierarchy` section gives the tree. Angles are degrees unless `:units angle rad`.
+`:hierarchy` section gives the tree. Angles are degrees unless `:units angle rad` (deg/degree/degrees,
+rad/radian/radians in any case; another unit is refused).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from primctl.printable import shown
 from primctl.mocap.textfile import checked_name, read_lines
 
 ROOT = "root"
+# `:units angle <unit>`: True for degrees.
+_ANGLE_UNITS = {"deg": True, "degree": True, "degrees": True, "rad": False, "radian": False, "radians": False}
 
 
 @dataclasses.dataclass
@@ -151,8 +154,12 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
                 length_scale = float(_floats(path, number, words[1:], 1, "length unit")[0])
                 if not length_scale > 0:
                     raise MocapFormatError(path, number, f"the length unit must be positive, got {words[1]}")
-            elif key == "angle" and len(words) == 2:
-                degrees = words[1].lower().startswith("deg")
+            elif key == "angle":
+                unit = words[1].lower() if len(words) == 2 else None
+                if unit not in _ANGLE_UNITS:
+                    raise MocapFormatError(path, number, f"'{shown(stripped, 60)}': the angle unit is 'angle deg' "
+                                                         f"or 'angle rad' (degree(s), radian(s))")
+                degrees = _ANGLE_UNITS[unit]
         elif section == "root":
             if key == "order":
                 root_order = [w.lower() for w in words[1:]]
