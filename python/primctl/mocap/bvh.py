@@ -37,8 +37,8 @@ def read_bvh(path) -> Motion:
         if not words:
             continue
         key = words[0].upper()
-        header = key in ("ROOT", "JOINT") or (key == "END" and len(words) > 1 and words[1].upper() == "SITE")
-        if ("{" in text and text != "{" and not (header and words[-1] == "{" and text.count("{") == 1)
+        opens = key in ("ROOT", "JOINT") or (key == "END" and len(words) > 1 and words[1].upper() == "SITE")
+        if ("{" in text and text != "{" and not (opens and words[-1] == "{" and text.count("{") == 1)
                 or "}" in text and text != "}"):
             raise MocapFormatError(path, number, f"'{shown(text, 60)}': nothing follows a '{{' or shares a line "
                                                  f"with a '}}' (a '{{' ends a ROOT, JOINT or End Site line or "
@@ -55,7 +55,7 @@ def read_bvh(path) -> Motion:
             if not blocks:
                 raise MocapFormatError(path, number, "a '}' closes nothing (the hierarchy's braces do not balance)")
             blocks.pop()
-        elif header:
+        elif opens:
             inline = words[-1] == "{"
             rest = words[1:-1] if inline else words[1:]
             if key == "END":
@@ -64,7 +64,7 @@ def read_bvh(path) -> Motion:
                 kind, name = "End Site", None
             else:
                 if len(rest) != 1:
-                    raise MocapFormatError(path, number, f"{words[0]} takes one name, got {len(rest)}")
+                    raise MocapFormatError(path, number, f"{key} takes one name, got {len(rest)}")
                 kind, name = key, checked_name(path, number, rest[0], "joint")
             if key == "ROOT":
                 if root is not None:
@@ -89,10 +89,10 @@ def read_bvh(path) -> Motion:
                 opening = None
         elif key in ("OFFSET", "CHANNELS"):
             if not blocks:
-                raise MocapFormatError(path, number, f"{words[0]} outside every ROOT, JOINT or End Site block")
+                raise MocapFormatError(path, number, f"{key} outside every ROOT, JOINT or End Site block")
             kind, current, at, child = blocks[-1]
             if child is not None:
-                raise MocapFormatError(path, number, f"{words[0]} of {kind} {current} (line {at}) after its child "
+                raise MocapFormatError(path, number, f"{key} of {kind} {current} (line {at}) after its child "
                                                      f"on line {child}: OFFSET and CHANNELS come first")
             if key == "OFFSET":
                 continue
@@ -110,9 +110,9 @@ def read_bvh(path) -> Motion:
             kinds = words[2:]
             if len(kinds) != count:
                 raise MocapFormatError(path, number, f"CHANNELS says {count} but lists {len(kinds)}")
-            for kind in kinds:
-                if kind.lower() not in _CHANNEL:
-                    raise MocapFormatError(path, number, f"unknown channel '{shown(kind, 30)}'")
+            for channel in kinds:
+                if channel.lower() not in _CHANNEL:
+                    raise MocapFormatError(path, number, f"unknown channel '{shown(channel, 30)}'")
             repeated = sorted({k for k in kinds if [w.lower() for w in kinds].count(k.lower()) > 1})
             if repeated:
                 raise MocapFormatError(path, number, f"joint '{current}' lists channel {repeated[0]} twice")
