@@ -3,21 +3,47 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 
+from primctl.data import CMU
+from primctl.kinematics.body import MARKER_SET_FILES, MODELS, marker_set_path
+from primctl.kinematics.robots import robot_files
+from primctl.kinematics.subject import subject_files
+from primctl.mocap.amc import find_skeleton
 from primctl.sources import MarkerOptions
 
 
-def option_inputs(args) -> list[tuple[str, str]]:
-    """The files the settings, body and marker options of a command name, as (option, path) pairs for
-    refuse_overwriting_inputs: --config, --asf, --model, --marker-set, --label-map, --joints-like and each file of
-    the --subject folder (options the command does not have are left out)."""
-    pairs = [(option, getattr(args, option[2:].replace("-", "_"), None))
-             for option in ("--config", "--asf", "--model", "--marker-set", "--label-map", "--joints-like")]
-    subject = getattr(args, "subject", None)
+def option_inputs(args, recordings=()) -> list[tuple[str, str]]:
+    """Every file a command reads, however it was named, as (what, path) pairs for refuse_overwriting_inputs:
+    the recordings (`recordings`: (what, path) pairs) and the skeleton an AMC file without --asf is read with
+    (the ASF found beside it); the files the options name: --config, --asf, --model, --marker-set, --label-map,
+    --joints-like (and its skeleton), each file of the --subject folder, --robot's retarget map and the URDF the
+    map names; and the shipped body model and marker sets that marker input without a model named is solved on
+    (options the command does not have are left out)."""
+    option = lambda name: getattr(args, name[2:].replace("-", "_"), None)
+    pairs = [(name, option(name)) for name in ("--config", "--asf", "--model", "--label-map")]
+    marker_set = option("--marker-set")
+    if marker_set is not None:
+        pairs.append(("--marker-set", marker_set_path(marker_set)))
+    recordings = [(what, os.fspath(path)) for what, path in recordings if path is not None]
+    if option("--joints-like") is not None:
+        recordings.append(("--joints-like", os.fspath(option("--joints-like"))))
+    for what, path in recordings:
+        pairs.append((what, path))
+        if option("--asf") is None and path.lower().endswith((".amc", ".amc.gz")):
+            pairs.append((f"skeleton of {path} (the ASF found beside it)", find_skeleton(path)))
+    subject = option("--subject")
     if subject:
-        from primctl.kinematics.subject import subject_files
         pairs += [("--subject", path) for path in subject_files(subject)]
-    return [(option, path) for option, path in pairs if path is not None]
+    if option("--robot"):
+        pairs += robot_files(option("--robot"))
+    if subject is None and option("--model") is None and (
+            option("--virtual-markers") or any(path.lower().endswith(".c3d") for _, path in recordings)):
+        pairs += [("shipped body model", os.path.join(MODELS, "cmu86.urdf")), ("shipped skeleton", CMU / "86.asf")]
+        if marker_set is None:
+            pairs += [("shipped marker set (chosen by the file's labels)", marker_set_path(name))
+                      for name in MARKER_SET_FILES]
+    return [(what, path) for what, path in pairs if path is not None]
 
 
 def body_options(args) -> MarkerOptions:

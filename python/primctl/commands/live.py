@@ -58,7 +58,8 @@ def _start_isolated(args) -> int:
 
 
 def cmd_start(args) -> int:
-    refuse_overwriting_inputs([("--source", args.source if args.source != "lcm" else None)] + option_inputs(args),
+    source = args.source or str(data.recording("86_01"))
+    refuse_overwriting_inputs(option_inputs(args, [("--source", source if source != "lcm" else None)]),
                               [("--kb", args.kb)])
     if args.isolated:
         if args.foxglove is not None:  # (its server would listen inside the namespace, out of Foxglove's reach)
@@ -68,7 +69,6 @@ def cmd_start(args) -> int:
     robot = load_robot(args.robot) if args.robot else None
     markers = marker_options(args)
     stop = stop_on_signals()
-    source = args.source or str(data.recording("86_01"))
     template = None
     if source == "lcm":
         recording, body = None, markers.body()

@@ -68,7 +68,7 @@ def cmd_ik(args) -> int:
     if args.output and not args.output.lower().endswith(JOINT_OUTPUTS):
         raise CommandError(f"-o {args.output}: joint angles are written as .csv or .amc")
     amc = args.output is not None and args.output.lower().endswith(".amc")
-    refuse_overwriting_inputs([("recording", args.file)] + option_inputs(args),
+    refuse_overwriting_inputs(option_inputs(args, [("recording", args.file)]),
                               [("--report", args.report), ("-o", args.output),
                                ("-o's skeleton (the .asf beside the .amc)", amc_skeleton_path(args.output) if amc else None)])
     config = load_config(args.config)
@@ -113,7 +113,7 @@ def cmd_ik(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    refuse_overwriting_inputs([("trial", args.trial)] + option_inputs(args),
+    refuse_overwriting_inputs(option_inputs(args, [("trial", args.trial)]),
                               [("-o", path) for path in subject_files(args.output)])
     if args.model is not None and args.marker_set is None:
         raise CommandError("calibrate --model needs the model's --marker-set (the markers to fit)")

@@ -55,7 +55,7 @@ def _body(args):
 def _refuse_overwriting(args, recording=None) -> None:
     inputs = [(name, path) for name, path in (("--kb", getattr(args, "kb", None)), ("recording", recording))
               if path is not None]
-    refuse_overwriting_inputs(inputs + option_inputs(args), [("-o", args.output)])
+    refuse_overwriting_inputs(option_inputs(args, inputs), [("-o", args.output)])
 
 
 def _drawing(draw):

@@ -58,8 +58,7 @@ def _segment_files(paths, config, asf=None):
 
 
 def cmd_segment(args) -> int:
-    refuse_overwriting_inputs([("recording", f) for f in args.files] + [("--config", args.config), ("--asf", args.asf)],
-                              [("--report", args.report)])
+    refuse_overwriting_inputs(option_inputs(args, [("recording", f) for f in args.files]), [("--report", args.report)])
     config = load_config(args.config)
     results = _segment_files(args.files, config, asf=args.asf)
     report = segmentation_report(results, [os.fspath(p) for p in args.files])
@@ -69,7 +68,7 @@ def cmd_segment(args) -> int:
 
 
 def cmd_learn(args) -> int:
-    refuse_overwriting_inputs([("recording", f) for f in args.files] + option_inputs(args),
+    refuse_overwriting_inputs(option_inputs(args, [("recording", f) for f in args.files]),
                               [("--report", args.report), ("--kb", args.kb)])
     config = load_config(args.config)
     robot = load_robot(args.robot) if args.robot else None

@@ -17,7 +17,7 @@ from primctl.sources import open_source
 
 def cmd_retarget(args) -> int:
     check_robot_output(args.output)
-    refuse_overwriting_inputs([("recording", args.source)] + option_inputs(args), [("-o", args.output)])
+    refuse_overwriting_inputs(option_inputs(args, [("recording", args.source)]), [("-o", args.output)])
     config = load_config(args.config)
     robot = load_robot(args.robot)
     recording = open_source(args.source, marker_options(args), asf=args.asf, bus=False)

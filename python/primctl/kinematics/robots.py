@@ -262,11 +262,38 @@ def _read_map(path: str) -> tuple[dict, list, list]:
     return robot, key_bodies, soles
 
 
+def _urdf_of(table: dict, map_path: str) -> str | None:
+    """The URDF a map's [robot] table names (package:// or relative to the map), None if it is not found."""
+    return resolve_uri(table["urdf"], os.path.dirname(os.path.abspath(map_path)))
+
+
+def robot_files(spec: str) -> list[tuple[str, str]]:
+    """The files a --robot value has primctl read, as far as they are found: (what, path) of its retarget map
+    and of the URDF the map names, for the check that no output overwrites them (load_robot says what is wrong
+    with a file that is missing or malformed)."""
+    try:
+        map_path = map_path_of(spec)
+    except RobotError:
+        return []
+    beside = f" (beside {spec})" if os.path.abspath(map_path) != os.path.abspath(spec) and spec not in KNOWN_ROBOTS \
+        else ""
+    files = [(f"--robot's retarget map{beside}", map_path)]
+    try:
+        table = read_toml(map_path, RobotError).get("robot")
+    except RobotError:
+        return files
+    if isinstance(table, dict) and isinstance(table.get("urdf"), str):
+        urdf_path = _urdf_of(table, map_path)
+        if urdf_path is not None:
+            files.append((f"--robot's URDF (named by {map_path})", urdf_path))
+    return files
+
+
 def load_robot(spec: str) -> Robot:
     """The robot a --robot value names (see map_path_of), its URDF loaded by the core (urdfdom + KDL)."""
     map_path = map_path_of(spec)
     table, bodies, feet = _read_map(map_path)
-    urdf_path = resolve_uri(table["urdf"], os.path.dirname(os.path.abspath(map_path)))
+    urdf_path = _urdf_of(table, map_path)
     if urdf_path is None:
         hint = ""
         if table["urdf"].startswith("package://example-robot-data"):
