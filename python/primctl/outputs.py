@@ -7,7 +7,8 @@ its old content, a new one does not appear) and folders made for it are removed 
 reader never sees a half-written file. The new file gets the old one's permissions, or the usual ones (0666 less
 the umask) for a new one; a symbolic link as destination is followed (its target is replaced, not the link). A
 destination that is a device or a FIFO (/dev/null, a named pipe) is written to directly, never replaced.
-`overlapping()` finds an output that is also an input (the CLI refuses those before any work).
+`overlapping()` finds an output that is also an input and `check_writable()` one that cannot be written (the CLI
+refuses both before any work).
 """
 
 from __future__ import annotations
@@ -68,13 +69,7 @@ def atomic_output(path, mode: str | None = "w", **open_options):
     path = os.fspath(path)
     if mode is not None and ("r" in mode or "a" in mode or "+" in mode):
         raise ValueError(f"atomic_output writes new files, not mode {mode!r}")
-    destination = os.path.realpath(path) if os.path.islink(path) else path
-    try:
-        kind = os.stat(destination).st_mode
-    except OSError:
-        kind = None
-    if kind is not None and stat.S_ISDIR(kind):
-        raise OutputError(path, IsADirectoryError(errno.EISDIR, "it is a folder"))
+    destination, kind = _destination(path)
     if kind is not None and not stat.S_ISREG(kind):
         # A device or a FIFO (/dev/null, /dev/stdout, a pipe a reader waits on) is written to as it is: replacing
         # it by a regular file would destroy it (as root, /dev/null itself).
@@ -125,6 +120,36 @@ def atomic_output(path, mode: str | None = "w", **open_options):
                 (ours or error.errno in _WRITE_ERRNOS):
             raise OutputError(path, error) from None
         raise
+
+
+def _destination(path: str) -> tuple[str, int | None]:
+    """The file an output replaces (a symbolic link's target) and its st_mode (None: not made yet); OutputError
+    for a folder."""
+    destination = os.path.realpath(path) if os.path.islink(path) else path
+    try:
+        kind = os.stat(destination).st_mode
+    except OSError:
+        kind = None
+    if kind is not None and stat.S_ISDIR(kind):
+        raise OutputError(path, IsADirectoryError(errno.EISDIR, "it is a folder"))
+    return destination, kind
+
+
+def check_writable(path) -> None:
+    """OutputError, as atomic_output would raise it, for an output that cannot be written: a folder, one whose
+    folder cannot be made (a file is in the way) or takes no new file (read-only). Checked before any work, so
+    that a long run does not end unable to write what it made."""
+    path = os.fspath(path)
+    destination, kind = _destination(path)
+    if kind is not None and not stat.S_ISREG(kind):  # a device or a FIFO, written in place
+        return
+    folder = os.path.dirname(os.path.abspath(destination))
+    while not os.path.exists(folder) and os.path.dirname(folder) != folder:
+        folder = os.path.dirname(folder)
+    if not os.path.isdir(folder):
+        raise OutputError(path, NotADirectoryError(errno.ENOTDIR, f"{folder} is not a folder"))
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputError(path, PermissionError(errno.EACCES, f"no file can be made in {folder}"))
 
 
 def _write_in_place(path: str, destination: str, mode: str | None, open_options):

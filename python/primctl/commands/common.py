@@ -9,7 +9,7 @@ import sys
 import threading
 
 from primctl.commands.errors import CommandError
-from primctl.outputs import overlapping
+from primctl.outputs import check_writable, overlapping
 from primctl.printable import shown
 
 
@@ -19,13 +19,17 @@ def progress(message: str) -> None:
 
 def refuse_overwriting_inputs(inputs, outputs) -> None:
     """Before any work: an output that is one of the inputs (or another output), named in any way (links, `..`,
-    not made yet), is refused; writing it would destroy that file. inputs, outputs: (option, path) pairs."""
+    not made yet), is refused; writing it would destroy that file. So is one that cannot be written (a folder,
+    a read-only place: OutputError), rather than after the work. inputs, outputs: (option, path) pairs."""
     clash = overlapping(inputs, outputs)
     if clash is not None:
         label, output, other_label, other, kind = clash
         same = "" if output == other else f" ({other})"
         raise CommandError(f"{output} is both the output {label} and the {kind} {other_label}{same}; choose "
                            f"another file for {label}")
+    for _, output in outputs:
+        if output is not None:
+            check_writable(output)
 
 
 # A robot's joint trajectory is written as (kinematics/retargeting.py: write_robot_trajectory).

@@ -14,7 +14,7 @@ from primctl.kb.store import KnowledgeBase, check_compatible, config_dict, open_
 from primctl.pipeline.learning import LearningRun
 from primctl.pipeline.retarget import learned_joints, retarget_recording
 from primctl.pipeline.segmentation import select_channel_indices, settings_for_channels, segmenter_settings
-from primctl.sources import MarkerOptions, needs_body, open_source
+from primctl.sources import MarkerOptions, check_readable, needs_body, open_source
 
 
 class Progress:
@@ -73,11 +73,16 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
     markers = markers or MarkerOptions()
     # One body for all the files, unless each C3D file gets the marker set its labels match
     body = markers.body() if any(needs_body(p, markers) for p in paths) and not markers.chooses_marker_set else None
+    # Every file is checked before anything is learned, and the first one is read before the knowledge base is
+    # opened: a file missing at the end of the list, or a first one that cannot be read, leaves it as it was.
+    for path in paths:
+        check_readable(path)
+    first = open_source(paths[0], markers, asf=asf, body=body, bus=False) if paths else None
     kb = None
     if kb_path is not None:
         kb = open_knowledge_base(kb_path, create=True, fresh=fresh)
     try:
-        return _learn_files(paths, config, kb, command, asf, quiet, markers, body, robot)
+        return _learn_files(paths, config, kb, command, asf, quiet, markers, body, robot, first)
     except BaseException:
         if kb is not None:
             kb.close()
@@ -99,7 +104,7 @@ class _RobotStream:
 
 
 def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, asf, quiet: bool,
-                 markers: MarkerOptions, body, robot):
+                 markers: MarkerOptions, body, robot, first):
     run = None
     joints = learned_joints(robot) if robot is not None else None
     if kb is not None:
@@ -109,12 +114,11 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
         if restored is not None:
             run = LearningRun(config, tree=restored.tree, graph=restored.graph,
                               last_primitive=restored.last_primitive, first_segment=restored.next_segment)
-        kb.begin_session(command)
     if run is None:
         run = LearningRun(config)
     first_new = len(run.segments)
     for index, path in enumerate(paths, start=1):
-        recording = open_source(path, markers, asf=asf, body=body, bus=False)
+        recording = first if index == 1 else open_source(path, markers, asf=asf, body=body, bus=False)
         source = os.fspath(path)
         if recording.marker_summary is not None:
             run.marker_sets[source] = recording.marker_summary
@@ -128,6 +132,8 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
             radians = recording.markers is not None or stream is not None
             kb.record_input(source, names, 1.0 if radians else config.input.angle_scale,
                             recording.frame_rate / settings.downsample)
+            if kb.session is None:  # (once the first file fits: a knowledge base that refuses it is left as it was)
+                kb.begin_session(command)
             kb.begin_file(source + (" (markers)" if recording.markers is not None else ""), recording.frames)
         label = (f"[{index}/{len(paths)}] {recording.name}" + (" (IK)" if recording.markers is not None else "")
                  + (f" on {robot.name}" if robot is not None else ""))
@@ -159,6 +165,6 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
             progress.update(recording.frames, f"{len(run.segments) - before} segments, {len(run.tree.nodes) - 1} groups")
         if kb is not None:
             kb.end_file(len(run.segments) - before)
-    if kb is not None:
+    if kb is not None and kb.session is not None:
         kb.end_session()
     return run, run.segments[first_new:], kb

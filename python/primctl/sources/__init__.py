@@ -12,13 +12,24 @@ from primctl.sources.files import Recording
 from primctl.sources.logs import LogSource, is_bus_recording, log_events
 from primctl.sources.markers import MarkerOptions
 
-__all__ = ["LogSource", "MarkerOptions", "Recording", "is_bus_recording", "log_events", "needs_body", "open_source"]
+__all__ = ["LogSource", "MarkerOptions", "Recording", "check_readable", "is_bus_recording", "log_events", "needs_body",
+           "open_source"]
 
 
 def needs_body(path, markers: MarkerOptions) -> bool:
     """Whether the file at `path` is marker input, solved on a body model: a C3D file, or a joint-angle file
     turned into virtual markers. (A recording of the bus may carry markers: it is given the body too.)"""
     return markers.virtual or os.fspath(path).lower().endswith(".c3d")
+
+
+def check_readable(path) -> None:
+    """MocapFormatError naming an input that cannot be opened at all (missing, unreadable, a folder), for the
+    commands that read a list of files: said before the first one is worked on, not after."""
+    try:
+        with open(path, "rb"):
+            pass
+    except OSError as error:
+        raise MocapFormatError(os.fspath(path), None, f"cannot read: {error.strerror or error}") from None
 
 
 def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=None, bus: bool = True):

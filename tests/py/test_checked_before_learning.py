@@ -1,0 +1,63 @@
+"""Every input and output of `learn` is checked before anything is learned: a report that cannot be written, a
+recording missing at the end of the list or a knowledge base that refuses the input used to be found after the
+knowledge base had changed. Now each is refused first, and a knowledge base that is refused is left byte for
+byte as it was (docs/primitives.md)."""
+
+from __future__ import annotations
+
+import gzip
+import hashlib
+import shutil
+
+import pytest
+
+from conftest import run_primctl
+from primctl import data
+
+
+def _digest(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture()
+def take(tmp_path):
+    """s.amc (the first 600 frames of 86_01) with its skeleton s.asf beside it."""
+    with gzip.open(data.recording("86_01"), "rt") as handle:
+        lines = handle.read().splitlines()[:3 + 600 * 30]
+    path = tmp_path / "s.amc"
+    path.write_text("\n".join(lines) + "\n")
+    shutil.copy(data.CMU / "86.asf", tmp_path / "s.asf")
+    return path
+
+
+def test_a_report_that_cannot_be_written_is_said_before_learning(take, tmp_path):
+    (tmp_path / "adir").mkdir()
+    result = run_primctl("learn", take, "--kb", tmp_path / "late.db", "--report", tmp_path / "adir", check=False)
+    assert result.returncode == 7 and "adir" in result.stderr and "folder" in result.stderr, result.stderr
+    assert "learned" not in result.stderr and not (tmp_path / "late.db").exists()
+    (tmp_path / "file").write_text("")
+    result = run_primctl("learn", take, "--kb", tmp_path / "late.db", "--report", tmp_path / "file" / "r.json",
+                         check=False)
+    assert result.returncode == 7 and "not a folder" in result.stderr, result.stderr
+    assert not (tmp_path / "late.db").exists()
+
+
+def test_a_recording_missing_at_the_end_of_the_list_is_said_before_learning(take, tmp_path):
+    result = run_primctl("learn", take, tmp_path / "no_such.amc", "--kb", tmp_path / "late2.db", "--report",
+                         tmp_path / "l2.json", check=False)
+    assert result.returncode == 3 and "no_such.amc" in result.stderr, result.stderr
+    assert "learned" not in result.stderr and not (tmp_path / "late2.db").exists()
+    assert not (tmp_path / "l2.json").exists()
+
+
+def test_a_knowledge_base_of_another_layout_is_left_byte_identical(take, tmp_path):
+    kb = tmp_path / "w.db"
+    run_primctl("learn", take, "--kb", kb)  # joint angles: the AMC's channels
+    before = _digest(kb)
+    sessions = run_primctl("kb", "info", kb).stdout.count("session")
+    # Virtual markers are learned through the IK: the body model's joint channels, another layout.
+    result = run_primctl("learn", take, "--virtual-markers", "--kb", kb, check=False)
+    assert result.returncode == 5 and "w.db" in result.stderr and "cannot be learned into it" in result.stderr, \
+        result.stderr
+    assert _digest(kb) == before
+    assert run_primctl("kb", "info", kb).stdout.count("session") == sessions
