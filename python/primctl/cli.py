@@ -117,6 +117,14 @@ def channel_prefix(text: str) -> str:
 
 # argparse type of --view-port: 0 (any free port) to 65535.
 port_number = _integer_in(0, 65535, what="a port number", name="port ", note=" (0: any free port)")
+# argparse type of a primitive's number (the tree's nodes are numbered from 1, as the core's ints).
+primitive_number = _integer_in(1, 2 ** 31 - 1, what="a primitive number", name="primitive ")
+# argparse type of --seed: the core's random generators take a 64-bit unsigned seed (numpy's any of them).
+random_seed = _integer_in(0, 2 ** 64 - 1, what="a seed (a whole number)", name="seed ")
+# The longest random walk `sequence --sample` takes: each step is a primitive printed and, with --export,
+# generated; a walk this long already runs for minutes.
+MAX_SAMPLE_STEPS = 10000
+walk_steps = _integer_in(0, MAX_SAMPLE_STEPS, what="a number of transitions", name="--sample ")
 
 
 def _number_in(low: float, high: float):
@@ -206,7 +214,7 @@ def _add_marker_options(parser, virtual_help: str) -> None:
     parser.add_argument("--virtual-markers", action="store_true", help=virtual_help)
     parser.add_argument("--noise-mm", type=float, default=0.0, help="virtual markers: Gaussian noise (mm)")
     parser.add_argument("--dropout", type=float, default=0.0, help="virtual markers: share of occluded markers")
-    parser.add_argument("--seed", type=int, default=0, help="virtual markers: random seed")
+    parser.add_argument("--seed", type=random_seed, default=0, help="virtual markers: random seed (0 to 2^64-1)")
     _add_body_options(parser)
 
 
@@ -239,7 +247,7 @@ def add_naming_commands(kb_actions, pictures, evaluation) -> None:
                                              "on; primctl kb name KB N --clear removes its name. Names stay "
                                              "whatever is learned into the knowledge base later.")
     name.add_argument("kb", help="knowledge base file")
-    name.add_argument("primitive", type=_integer_in(1, 2 ** 31 - 1, what="a primitive number", name="primitive "),
+    name.add_argument("primitive", type=primitive_number,
                       help="the primitive's number (primctl kb info lists them)")
     name.add_argument("name", nargs="?", help="its name: a word or a few (not a number alone), at most 64 "
                                               "characters")
@@ -342,7 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     generate = _command(sub, "generate", help="generate the motion of a learned primitive")
     generate.add_argument("--kb", required=True)
-    generate.add_argument("--primitive", type=int, required=True,
+    generate.add_argument("--primitive", type=primitive_number, required=True,
                           help="the primitive's number (a leaf of the tree: primctl kb info marks them *)")
     generate.add_argument("-o", "--output", required=True,
                           help="CSV file: time, then one column per joint channel (a robot knowledge base: per URDF "
@@ -352,10 +360,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     sequence = _command(sub, "sequence", help="sequences of primitives from the learned graph")
     sequence.add_argument("--kb", required=True)
-    sequence.add_argument("--from", dest="from_", type=int, required=True, help="start primitive")
-    sequence.add_argument("--to", type=int, help="target primitive: print the most likely path")
-    sequence.add_argument("--sample", type=int, help="print a random walk of this many transitions")
-    sequence.add_argument("--seed", type=int, default=0, help="--sample: random seed")
+    sequence.add_argument("--from", dest="from_", type=primitive_number, required=True, help="start primitive")
+    walk = sequence.add_mutually_exclusive_group()
+    walk.add_argument("--to", type=primitive_number, help="target primitive: print the most likely path")
+    walk.add_argument("--sample", type=walk_steps, help=f"print a random walk of this many transitions (0 to "
+                                                        f"{MAX_SAMPLE_STEPS})")
+    sequence.add_argument("--seed", type=random_seed, default=0, help="--sample: random seed (0 to 2^64-1)")
     sequence.add_argument("--export", help="also write the sequence's generated motion (CSV; a robot knowledge "
                                            "base's: URDF joints in radians, .csv or .json)")
 
@@ -452,7 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
         drawing.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png)")
     primitive = _command(pictures, "show primitive", help="a primitive's generated motion on the body (.gif, or a "
                                                          ".png strip)")
-    primitive.add_argument("primitive", type=_integer_in(1, 2 ** 31 - 1, what="a primitive number", name="primitive "),
+    primitive.add_argument("primitive", type=primitive_number,
                            help="the primitive's number (a leaf of the tree: primctl kb info marks them *)")
     primitive.add_argument("--kb", required=True, help="knowledge base")
     primitive.add_argument("-o", "--output", required=True, help="picture to write (.gif, .png)")

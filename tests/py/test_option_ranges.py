@@ -1,0 +1,57 @@
+"""Numbers on the command line are checked where they are parsed (cli.py's argparse types): out of range, not a
+number, or in a combination that would be ignored, each is a usage error (exit status 2) naming the option,
+before anything is read or written. A hostile run found seeds, steps and primitive numbers that ended in
+internal errors (exit status 70), a negative walk length taken as another, and options silently ignored."""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import run_primctl
+from primctl import data
+from primctl.cli import MAX_SAMPLE_STEPS
+
+AMC = data.recording("86_01")
+
+
+def _usage_error(result, *words):
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    assert "Traceback" not in result.stderr and "internal error" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    for word in words:
+        assert word in result.stderr, result.stderr
+
+
+@pytest.mark.parametrize("options, named", [
+    (["--from", "1", "--sample", "3", "--seed", "-1"], "--seed"),
+    (["--from", "1", "--sample", "3", "--seed", "18446744073709551616"], "--seed"),
+    (["--from", "1", "--to", "99999999999999999999"], "--to"),
+    (["--from", "99999999999999999999", "--to", "2"], "--from"),
+    (["--from", "0", "--to", "2"], "--from"),
+    (["--from", "1", "--sample", "99999999999999999999"], "--sample"),
+    (["--from", "1", "--sample", "-1"], "--sample"),
+    (["--from", "1", "--sample", str(MAX_SAMPLE_STEPS + 1)], "--sample"),
+    (["--from", "1", "--sample", "2.5"], "--sample"),
+    (["--from", "1", "--to", "2", "--sample", "3"], "not allowed with"),
+])
+def test_sequence_numbers_out_of_range_are_usage_errors(tmp_path, options, named):
+    # (the knowledge base need not exist: the options are refused before it is opened)
+    _usage_error(run_primctl("sequence", "--kb", tmp_path / "base.db", *options, check=False), named)
+
+
+def test_generate_s_primitive_number_is_checked(tmp_path):
+    for number in ("0", "-3", "99999999999999999999"):
+        _usage_error(run_primctl("generate", "--kb", tmp_path / "base.db", "--primitive", number, "-o",
+                                 tmp_path / "m.csv", check=False), "--primitive")
+
+
+def test_the_virtual_markers_seed_is_checked_before_anything_is_written(tmp_path):
+    kb = tmp_path / "v.db"
+    for value in ("-1", "18446744073709551616", "x"):
+        _usage_error(run_primctl("learn", AMC, "--virtual-markers", "--seed", value, "--kb", kb, check=False),
+                     "--seed")
+        assert not kb.exists()  # (it used to be left empty)
+        _usage_error(run_primctl("retarget", AMC, "--robot", "g1", "--virtual-markers", "--seed", value, "-o",
+                                 tmp_path / "r.csv", check=False), "--seed")
+        _usage_error(run_primctl("start", "--source", AMC, "--virtual-markers", "--seed", value, "--no-view",
+                                 check=False), "--seed")
