@@ -209,12 +209,24 @@ def _add_body_options(parser, subject: bool = True) -> None:
                                               "and --marker-set")
 
 
+def occlusion_share(text: str) -> float:
+    """argparse type of --dropout: a share in [0, 1) (1 would hide every marker: nothing to solve)."""
+    value = _number_in(0.0, 1.0)(text)
+    if value >= 1.0:
+        raise argparse.ArgumentTypeError(f"{shown(text)} is out of range [0, 1): a share of the markers, below 1")
+    return value
+
+
 def _add_marker_options(parser, virtual_help: str) -> None:
-    """The options of marker input (learn, start, replay): the body model and virtual markers."""
+    """The options of marker input (learn, start, replay, retarget): the body model and virtual markers (their
+    defaults None, so that one given without --virtual-markers is refused: commands/inputs.py)."""
     parser.add_argument("--virtual-markers", action="store_true", help=virtual_help)
-    parser.add_argument("--noise-mm", type=float, default=0.0, help="virtual markers: Gaussian noise (mm)")
-    parser.add_argument("--dropout", type=float, default=0.0, help="virtual markers: share of occluded markers")
-    parser.add_argument("--seed", type=random_seed, default=0, help="virtual markers: random seed (0 to 2^64-1)")
+    parser.add_argument("--noise-mm", type=_number_in(0.0, 1000.0),
+                        help="virtual markers: standard deviation of the Gaussian noise, 0 to 1000 mm (default 0)")
+    parser.add_argument("--dropout", type=occlusion_share,
+                        help="virtual markers: the share of marker samples occluded, in [0, 1), in occlusions of "
+                             "10 frames (default 0)")
+    parser.add_argument("--seed", type=random_seed, help="virtual markers: random seed, 0 to 2^64-1 (default 0)")
     _add_body_options(parser)
 
 

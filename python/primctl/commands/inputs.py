@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import os
 
+from primctl.commands.errors import CommandError
 from primctl.data import CMU
 from primctl.kinematics.body import MARKER_SET_FILES, MODELS, marker_set_path
 from primctl.kinematics.robots import robot_files
@@ -53,6 +54,16 @@ def body_options(args) -> MarkerOptions:
 
 
 def marker_options(args) -> MarkerOptions:
-    """The marker input cli.py's marker options (learn, start, replay) ask for."""
-    return dataclasses.replace(body_options(args), virtual=args.virtual_markers, noise_mm=args.noise_mm,
-                               dropout=args.dropout, seed=args.seed)
+    """The marker input cli.py's marker options (learn, start, replay, retarget) ask for. The options of virtual
+    markers without --virtual-markers would change nothing: refused (CommandError)."""
+    given = {"--noise-mm": args.noise_mm, "--dropout": args.dropout, "--seed": args.seed}
+    if not args.virtual_markers:
+        named = [option for option, value in given.items() if value is not None]
+        if named:
+            raise CommandError(f"{' and '.join(named)}: for virtual markers only; add --virtual-markers (or leave "
+                               f"{'them' if len(named) > 1 else 'it'} out)")
+    defaults = MarkerOptions()
+    return dataclasses.replace(body_options(args), virtual=args.virtual_markers,
+                               noise_mm=defaults.noise_mm if args.noise_mm is None else args.noise_mm,
+                               dropout=defaults.dropout if args.dropout is None else args.dropout,
+                               seed=defaults.seed if args.seed is None else args.seed)

@@ -25,10 +25,26 @@ class MarkerStream:
 @dataclasses.dataclass
 class Imperfections:
     noise_mm: float = 0.0           # standard deviation of isotropic Gaussian noise, millimetres
-    dropout: float = 0.0            # probability that a marker is occluded in a frame
-    occlusion_frames: int = 1       # occlusions last this many frames
+    dropout: float = 0.0            # the share of occluded marker samples (expected): in [0, 1)
+    occlusion_frames: int = 1       # occlusions last this many frames (they may overlap into longer gaps)
     swaps: float = 0.0              # probability per frame that two markers exchange labels
     seed: int = 0
+
+
+def occluded(frames: int, markers: int, share: float, length: int, rng: np.random.Generator) -> np.ndarray:
+    """Which samples (frames x markers) are occluded: occlusions of `length` frames start independently in each
+    frame, at the rate that leaves a sample hidden with probability `share` (a sample is seen when none of the
+    `length` occlusions that would cover it starts: (1 - p)^length = 1 - share). The first length - 1 frames,
+    which fewer occlusions can reach, are hidden less: the recording starts in view, as a capture that begins
+    with the subject standing in the volume does."""
+    if not 0.0 <= share < 1.0:
+        raise ValueError(f"the share of occluded markers must be in [0, 1), got {share}")
+    length = max(1, int(length))
+    starts = rng.random((frames, markers)) < 1.0 - (1.0 - share) ** (1.0 / length)
+    hidden = np.zeros((frames, markers), dtype=bool)
+    for offset in range(length):
+        hidden[offset:] |= starts[: frames - offset]
+    return hidden
 
 
 def within_limits(body: Body, configurations: Configurations) -> Configurations:
@@ -57,9 +73,5 @@ def virtual_markers(body: Body, configurations: Configurations, frame_rate: floa
             a, b = rng.choice(M, size=2, replace=False)
             positions[frame, [a, b]] = positions[frame, [b, a]]
     if imperfections.dropout > 0:
-        starts = rng.random((n, M)) < imperfections.dropout / max(1, imperfections.occlusion_frames)
-        hidden = np.zeros((n, M), dtype=bool)
-        for offset in range(max(1, imperfections.occlusion_frames)):
-            hidden[offset:] |= starts[: n - offset]
-        positions[hidden] = np.nan
+        positions[occluded(n, M, imperfections.dropout, imperfections.occlusion_frames, rng)] = np.nan
     return MarkerStream(names=body.marker_names, positions=positions, frame_rate=frame_rate, truth=configurations)
