@@ -97,6 +97,22 @@ def replay_speed(text: str) -> float:
     return value
 
 
+def duration_seconds(text: str) -> float:
+    """argparse type of record's --duration: a finite number of seconds above 0 (at most a year)."""
+    value = _number_in(0.0, 366 * 86400.0)(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{shown(text)}: a duration is more than 0 seconds")
+    return value
+
+
+def mcap_output(text: str) -> str:
+    """argparse type of record's -o: a .mcap file (replacing a recording of another kind by an MCAP under its
+    name would lose it)."""
+    if not text.lower().endswith(".mcap"):
+        raise argparse.ArgumentTypeError(f"{shown(text)}: primctl record writes MCAP files, named .mcap")
+    return text
+
+
 def frame_rate(text: str) -> float:
     """argparse type of a stream's frame rate in Hz, the range of input.processing_rate."""
     return _number_in(STREAM_RATES.low, STREAM_RATES.high)(text)
@@ -444,9 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
                                  "and the base pose), which the engine retargets; markers go out as they are")
 
     record = _command(sub, "record", help="record every LCM channel to MCAP (raw LCM + Foxglove's schemas)")
-    record.add_argument("-o", "--output", required=True, help="MCAP file")
+    record.add_argument("-o", "--output", required=True, type=mcap_output, help="MCAP file (.mcap)")
     record.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
-    record.add_argument("--duration", type=float, help="seconds (default: until Ctrl-C)")
+    record.add_argument("--duration", type=duration_seconds, help="seconds, more than 0 (default: until Ctrl-C)")
     record.add_argument("--model", help="URDF the joint frames are posed on (default: the bundled CMU 86 body)")
 
     spy = _command(sub, "spy", help="lcm-spy with primctl's message types, so every channel decodes")

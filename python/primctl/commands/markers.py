@@ -120,10 +120,11 @@ def cmd_calibrate(args) -> int:
     config = load_config(args.config)
     recording = _c3d_recording(args.trial, body_options(args))
     body = recording.body
-    start, end = args.frames or (0, None)
-    end = recording.frames if end is None else min(end, recording.frames)
+    start, asked = args.frames or (0, None)
+    end = recording.frames if asked is None else min(asked, recording.frames)
     if start >= end:
-        raise CommandError(f"--frames {start}:{end}: {args.trial} has {recording.frames} frames")
+        raise CommandError(f"--frames {start}:{'' if asked is None else asked}: {args.trial} has {recording.frames} "
+                           f"frames")
     ik = config.ik.to_core()
     seen = np.isfinite(recording.markers[start:end]).all(axis=2).sum(axis=1)
     if not (seen >= ik.min_markers).any():

@@ -42,6 +42,9 @@ def read_marker_set(path) -> list[_core.Marker]:
         for key in ("name", "link", "offset"):
             if key not in entry:
                 raise MarkerSetError(f"{where} has no '{key}'")
+        for key in ("name", "link"):
+            if not isinstance(entry[key], str) or not entry[key].strip():
+                raise MarkerSetError(f"{where}: {key} must be a name (text), got {entry[key]!r}")
         offset = entry["offset"]
         if not (isinstance(offset, list) and len(offset) == 3 and all(isinstance(v, (int, float)) for v in offset)
                 and np.isfinite(offset).all()):
