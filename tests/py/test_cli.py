@@ -212,4 +212,7 @@ def test_help_shows_the_default_of_every_option_that_has_one():
             if "default" not in shown_here and f"{shown_here} (default: {action.default})" not in text:
                 missing.append(f"{name} {action.option_strings[-1]} (default {action.default!r})")
     assert not missing, "help without the default: " + ", ".join(missing)
-    assert "(default: 0.0)" in " ".join(commands["learn"].format_help().split())  # --noise-mm
+    assert "--sample: random seed (0 to 2^64-1) (default: 0)" in " ".join(commands["sequence"].format_help().split())
+    # The options of virtual markers have no default argparse could tell from one given (None: not given, so that
+    # one given without --virtual-markers is refused); their help says it in words.
+    assert "0 to 1000 mm (default 0)" in " ".join(commands["learn"].format_help().split())  # --noise-mm
