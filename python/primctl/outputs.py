@@ -148,8 +148,11 @@ def check_writable(path) -> None:
         folder = os.path.dirname(folder)
     if not os.path.isdir(folder):
         raise OutputError(path, NotADirectoryError(errno.ENOTDIR, f"{folder} is not a folder"))
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise OutputError(path, PermissionError(errno.EACCES, f"no file can be made in {folder}"))
+    if not os.access(folder, os.W_OK | os.X_OK):  # (False on a read-only file system too, even for root)
+        system = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+        raise OutputError(path, PermissionError(errno.EROFS if system else errno.EACCES,
+                                                f"read-only{' file system' if system else ''}: no file can be "
+                                                f"made in {folder}"))
 
 
 def _write_in_place(path: str, destination: str, mode: str | None, open_options):
