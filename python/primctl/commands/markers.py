@@ -68,7 +68,7 @@ def cmd_ik(args) -> int:
     if args.output and not args.output.lower().endswith(JOINT_OUTPUTS):
         raise CommandError(f"-o {args.output}: joint angles are written as .csv or .amc")
     amc = args.output is not None and args.output.lower().endswith(".amc")
-    refuse_overwriting_inputs([("recording", args.file)] + option_inputs(args),
+    refuse_overwriting_inputs(option_inputs(args, [("recording", args.file)]),
                               [("--report", args.report), ("-o", args.output),
                                ("-o's skeleton (the .asf beside the .amc)", amc_skeleton_path(args.output) if amc else None)])
     config = load_config(args.config)
@@ -113,17 +113,18 @@ def cmd_ik(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    refuse_overwriting_inputs([("trial", args.trial)] + option_inputs(args),
+    refuse_overwriting_inputs(option_inputs(args, [("trial", args.trial)]),
                               [("-o", path) for path in subject_files(args.output)])
     if args.model is not None and args.marker_set is None:
         raise CommandError("calibrate --model needs the model's --marker-set (the markers to fit)")
     config = load_config(args.config)
     recording = _c3d_recording(args.trial, body_options(args))
     body = recording.body
-    start, end = args.frames or (0, None)
-    end = recording.frames if end is None else min(end, recording.frames)
+    start, asked = args.frames or (0, None)
+    end = recording.frames if asked is None else min(asked, recording.frames)
     if start >= end:
-        raise CommandError(f"--frames {start}:{end}: {args.trial} has {recording.frames} frames")
+        raise CommandError(f"--frames {start}:{'' if asked is None else asked}: {args.trial} has {recording.frames} "
+                           f"frames")
     ik = config.ik.to_core()
     seen = np.isfinite(recording.markers[start:end]).all(axis=2).sum(axis=1)
     if not (seen >= ik.min_markers).any():
