@@ -178,7 +178,6 @@ def test_bvh_frame_time_must_give_a_usable_rate(tmp_path, frame_time):
     (lambda t: t.replace("    End Site", "    End Site\n    {\n      JOINT Toe\n      {\n      }\n    }\n    End Site"),
      12, "JOINT inside the End Site of line 10"),
     (lambda t: t.replace("  JOINT Chest", "  JIONT Chest"), 6, "'JIONT' is not a BVH hierarchy keyword"),
-    (lambda t: t.replace("  JOINT Chest", "  JOINT Chest Neck"), 6, "JOINT takes one name, got 2"),
     (lambda t: t.replace("  OFFSET 0 0 0", "  {"), 4, "a '{' that opens no ROOT, JOINT or End Site"),
 ])
 def test_a_bvh_hierarchy_that_does_not_hold_together_is_refused(tmp_path, edit, line, needle):
@@ -195,6 +194,16 @@ def test_a_bvh_hierarchy_refused_is_an_input_error_of_the_command_line(tmp_path)
                                 "    CHANNELS 3 Zrotation Xrotation Yrotation\n" * 2))
     result = run_primctl("segment", path, "--report", tmp_path / "r.json", check=False)
     _assert_one_error_line(result, cli.EXIT_INPUT, f"{path}:10: a second CHANNELS for joint 'Chest'")
+
+
+def test_bvh_joint_names_with_spaces_and_named_end_sites_read(tmp_path):
+    # 3ds Max Biped ("Bip01 L Thigh") and Blender ("Left Leg") write names with spaces: they were refused ("JOINT
+    # takes one name, got 2"), and before that cut to their first word; "End Site Head_end" was refused too.
+    path = tmp_path / "spaces.bvh"
+    path.write_text(BVH.replace("JOINT Chest", "JOINT Bip01 Spine").replace("End Site", "End Site Chest_end"))
+    motion = read_bvh(path)
+    assert motion.joints == ["Hips", "Bip01 Spine"]
+    assert motion.channel_names[6:] == ["Bip01 Spine.rz", "Bip01 Spine.rx", "Bip01 Spine.ry"]
 
 
 def test_a_bvh_block_may_open_on_its_keyword_line(tmp_path):

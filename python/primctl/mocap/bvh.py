@@ -58,14 +58,13 @@ def read_bvh(path) -> Motion:
         elif opens:
             inline = words[-1] == "{"
             rest = words[1:-1] if inline else words[1:]
-            if key == "END":
-                if len(rest) != 1:
-                    raise MocapFormatError(path, number, f"'{shown(text, 60)}': an End Site line is 'End Site'")
+            if key == "END":  # exporters may name the end ("End Site Head_end"): the name is not used
                 kind, name = "End Site", None
             else:
-                if len(rest) != 1:
-                    raise MocapFormatError(path, number, f"{key} takes one name, got {len(rest)}")
-                kind, name = key, checked_name(path, number, rest[0], "joint")
+                # A name may hold spaces (3ds Max's "Bip01 L Thigh", Blender's "Left Leg"): the rest of the line.
+                if not rest:
+                    raise MocapFormatError(path, number, f"{key} without a name")
+                kind, name = key, checked_name(path, number, " ".join(rest), "joint")
             if key == "ROOT":
                 if root is not None:
                     raise MocapFormatError(path, number, f"a second ROOT (the first on line {root}): a BVH file "
