@@ -83,3 +83,18 @@ def test_the_shipped_model_and_marker_sets_marker_input_uses_are_not_overwritten
         finally:  # (were it overwritten, the other tests would not find the shipped file as it is)
             if open(target, "rb").read() != before:
                 open(target, "wb").write(before)
+
+
+@pytest.mark.parametrize("suffix", [".lock", "-wal", "-shm", "-journal"])
+def test_an_output_on_a_knowledge_base_s_side_files_is_refused(tmp_path, suffix):
+    # learn --report k.sqlite.lock replaced the writer's lock by the report (then lost it), kb report -o k.sqlite-wal
+    # left a JSON file where SQLite looks for the knowledge base's log.
+
+    kb = tmp_path / "k.sqlite"
+    run_primctl("learn", data.recording("13_30"), "--kb", kb)
+    before = kb.read_bytes()
+    learned = run_primctl("learn", data.recording("13_30"), "--kb", kb, "--report", f"{kb}{suffix}", check=False)
+    assert learned.returncode == 2 and f"the output --kb (its {suffix.strip('.-')} file)" in learned.stderr
+    reported = run_primctl("kb", "report", kb, "-o", f"{kb}{suffix}", check=False)
+    assert reported.returncode == 2 and "knowledge base (its" in reported.stderr
+    assert kb.read_bytes() == before

@@ -3,6 +3,7 @@ knowledge base records it, stopping on signals. (Light: `primctl record` starts 
 
 from __future__ import annotations
 
+import os
 import shlex
 import signal
 import sys
@@ -20,8 +21,9 @@ def progress(message: str) -> None:
 def refuse_overwriting_inputs(inputs, outputs) -> None:
     """Before any work: an output that is one of the inputs (or another output), named in any way (links, `..`,
     not made yet), is refused; writing it would destroy that file. So is one that cannot be written (a folder,
-    a read-only place: OutputError), rather than after the work. inputs, outputs: (option, path) pairs."""
-    clash = overlapping(inputs, outputs)
+    a read-only place: OutputError), rather than after the work. inputs, outputs: (option, path) pairs. A
+    knowledge base (--kb, "knowledge base") is its files beside it too: its lock and SQLite's journals."""
+    clash = overlapping(_with_side_files(inputs), _with_side_files(outputs))
     if clash is not None:
         label, output, other_label, other, kind = clash
         same = "" if output == other else f" ({other})"
@@ -30,6 +32,20 @@ def refuse_overwriting_inputs(inputs, outputs) -> None:
     for _, output in outputs:
         if output is not None:
             check_writable(output)
+
+
+# The files a knowledge base keeps beside it: the writer's lock (kb/store.py) and SQLite's write-ahead log and
+# journals.
+KB_SIDE_FILES = (".lock", "-wal", "-shm", "-journal")
+
+
+def _with_side_files(pairs):
+    out = []
+    for label, path in pairs:
+        out.append((label, path))
+        if label in ("--kb", "knowledge base") and path is not None:
+            out += [(f"{label} (its {suffix.strip('.-')} file)", os.fspath(path) + suffix) for suffix in KB_SIDE_FILES]
+    return out
 
 
 # A robot's joint trajectory is written as (kinematics/retargeting.py: write_robot_trajectory).
