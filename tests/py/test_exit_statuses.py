@@ -35,7 +35,7 @@ def test_reports_that_do_not_hold_what_eval_needs_are_input_errors(tmp_path):
     report = tmp_path / "seg.json"
     run_primctl("segment", data.recording("13_30"), "--report", report)
     no_nodes = run_primctl("eval", report, "--labels", data.CMU / "13_30.labels12.txt", check=False)
-    _one_line(no_nodes, cli.EXIT_INPUT, "the reports have no nodes")
+    _one_line(no_nodes, cli.EXIT_INPUT, f"{report} has no nodes (written by primctl segment?)")
     unlabelled = run_primctl("eval", "segments", report, "--labels", data.CMU / "86.segments.txt", check=False)
     _one_line(unlabelled, cli.EXIT_INPUT, "no recording of the reports has labels (the labels know 86_")
 

@@ -638,8 +638,36 @@ def test_a_stream_in_other_angle_units_is_refused_by_a_grown_knowledge_base(tmp_
     kb = open_knowledge_base(str(tmp_path / "kb.db"), create=True)
     try:
         kb.record_input("a.amc", ["root.rx", "lfemur.rx"], 0.0174533, 30.0)
-        with pytest.raises(KnowledgeBaseError, match="holds angles of 0.0174533 radians per unit, b.csv gives 1"):
+        with pytest.raises(KnowledgeBaseError, match="holds primitives in angles of 0.0174533 radians per unit, b.csv gives 1"):
             kb.record_input("b.csv", ["root.rx", "lfemur.rx"], 1.0, 30.0)
         kb.record_input("c.amc", ["root.rx", "lfemur.rx"], 0.0174533, 31.0)  # within the rate's tolerance
     finally:
         kb.close()
+
+
+def test_a_later_recording_the_knowledge_base_would_refuse_leaves_it_as_it_was(tmp_path):
+    # learn A B with B at another rate, of another layout, or not parsable: A was learned and saved first, then B
+    # refused (exit 5 or 3), its report lost; a knowledge base that did not exist was left holding A.
+    import hashlib
+
+    import numpy as np
+
+    from primctl.mocap.c3d_file import read_c3d_points, write_c3d
+
+    points = read_c3d_points(data.capture("cmu_135_02"))
+    for rate in (120, 100):
+        write_c3d(tmp_path / f"take{rate}.c3d", list(points.names), np.asarray(points.positions[:480]), float(rate),
+                  "+z")
+    kb = tmp_path / "kb.db"
+    run_primctl("learn", tmp_path / "take120.c3d", "--kb", kb)
+    digest = hashlib.sha256(kb.read_bytes()).hexdigest()
+    bad = tmp_path / "bad.amc"
+    bad.write_text(":FULLY-SPECIFIED\n:DEGREES\n1\nroot garbage\n")
+    for later, status in ((tmp_path / "take100.c3d", 5), (data.recording("13_30"), 5), (bad, 3)):
+        refused = run_primctl("learn", tmp_path / "take120.c3d", later, "--kb", kb, "--report", tmp_path / "r.json",
+                              check=False)
+        assert refused.returncode == status, refused.stderr
+        assert hashlib.sha256(kb.read_bytes()).hexdigest() == digest
+    new = tmp_path / "new.db"
+    refused = run_primctl("learn", tmp_path / "take120.c3d", tmp_path / "take100.c3d", "--kb", new, check=False)
+    assert refused.returncode == 5 and "would hold primitives of" in refused.stderr and not new.exists()

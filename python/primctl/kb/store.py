@@ -89,6 +89,31 @@ def _same_rate(saved: float, rate: float) -> bool:
     return abs(rate - saved) <= RATE_TOLERANCE * saved
 
 
+def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str], angle_scale: float,
+                      processing_rate: float) -> None:
+    """KnowledgeBaseError when a stream (its kept channels, radians per unit of its angles, processed rate) does
+    not fit what `held` (the same three) describes: another width, joint layout, angle unit, or a rate more than
+    RATE_TOLERANCE off. holder begins the message ("<kb>: holds primitives")."""
+    saved_channels, saved_scale, saved_rate = held
+    if len(saved_channels) != len(channels):
+        raise KnowledgeBaseError(f"{holder} of {len(saved_channels)} channels, {source} gives {len(channels)} with "
+                                 f"this [input]; it cannot be learned into it")
+    joints = lambda names: [n.split(".")[0] for n in names]
+    if joints(saved_channels) != joints(channels):
+        raise KnowledgeBaseError(f"{holder} of the joints {sorted(set(joints(saved_channels)))} in another order "
+                                 f"or layout than {source}; it cannot be learned into it")
+    if saved_rate is not None and not _same_rate(saved_rate, processing_rate):
+        raise KnowledgeBaseError(f"{holder} learned at {saved_rate:g} processed frames per second, {source} gives "
+                                 f"{processing_rate:g} (its frame rate over the downsampling to "
+                                 f"input.processing_rate): its motions would be "
+                                 f"{abs(processing_rate / saved_rate - 1):.0%} off in time; learn it into another "
+                                 f"knowledge base")
+    if saved_scale is not None and not math.isclose(saved_scale, angle_scale, rel_tol=1e-9):
+        raise KnowledgeBaseError(f"{holder} in angles of {saved_scale:.6g} radians per unit, {source} gives "
+                                 f"{angle_scale:.6g} (input.angle_scale, or radians for markers and robots); it "
+                                 f"cannot be learned into it")
+
+
 class KnowledgeBaseError(ValueError):
     """The knowledge base file cannot be used; the message names it and says why."""
 
@@ -496,33 +521,22 @@ class KnowledgeBase:
 
     def record_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> None:
         """Checks that a stream of these channels (`<joint>.<dof>`, the learner's input after [input]) fits what
-        the knowledge base holds; the first stream sets it. Refuses another width or joint layout."""
-        saved_dimension = self.meta("dimension")
-        if saved_dimension is not None and saved_dimension != len(channels):
-            raise KnowledgeBaseError(f"{self.path}: holds primitives of {saved_dimension} channels, {source} gives "
-                                     f"{len(channels)} with this [input]; it cannot be learned into it")
-        saved = self.meta("channels")
-        joints = lambda names: [n.split(".")[0] for n in names]
-        if saved is not None and joints(saved) != joints(channels):
-            raise KnowledgeBaseError(f"{self.path}: holds primitives of the joints {sorted(set(joints(saved)))} in "
-                                     f"another order or layout than {source}; it cannot be learned into it")
-        saved_rate = self.meta("processing_rate")
-        if saved is not None and saved_rate is not None and not _same_rate(saved_rate, processing_rate):
-            raise KnowledgeBaseError(f"{self.path}: holds primitives learned at {saved_rate:g} processed frames per "
-                                     f"second, {source} gives {processing_rate:g} (its frame rate over the "
-                                     f"downsampling to input.processing_rate): its motions would be "
-                                     f"{abs(processing_rate / saved_rate - 1):.0%} off in time; learn it into "
-                                     f"another knowledge base")
-        saved_scale = self.meta("angle_scale")
-        if saved is not None and saved_scale is not None and not math.isclose(saved_scale, angle_scale, rel_tol=1e-9):
-            raise KnowledgeBaseError(f"{self.path}: holds angles of {saved_scale:.6g} radians per unit, {source} "
-                                     f"gives {angle_scale:.6g} (input.angle_scale, or radians for markers and "
-                                     f"robots); it cannot be learned into it")
-        if saved is None:
+        the knowledge base holds (check_input); the first stream sets it."""
+        self.check_input(source, channels, angle_scale, processing_rate)
+        if self.meta("channels") is None:
             with self._writing("the input's channels"):
                 self._set_meta("channels", list(channels))
                 self._set_meta("angle_scale", angle_scale)
                 self._set_meta("processing_rate", processing_rate)
+
+    def check_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> None:
+        """Refuses a stream of another width, joint layout, angle unit or processed rate than the knowledge base
+        holds (check_stream_fits); writes nothing."""
+        saved = self.meta("channels")
+        if saved is not None:
+            check_stream_fits(f"{self.path}: holds primitives", (saved, self.meta("angle_scale"),
+                                                                 self.meta("processing_rate")),
+                              source, channels, angle_scale, processing_rate)
 
     # -- learning state
     def save(self, tree: _core.PrimitiveTree, graph: _core.PrimitiveGraph, last_primitive: int, next_segment: int,

@@ -10,8 +10,9 @@ import time
 from tqdm import tqdm
 
 from primctl.config import Config
-from primctl.kb.store import KnowledgeBase, check_compatible, config_dict, open_knowledge_base
+from primctl.kb.store import KnowledgeBase, check_compatible, check_stream_fits, config_dict, open_knowledge_base
 from primctl.pipeline.learning import LearningRun
+from primctl.printable import shown
 from primctl.pipeline.retarget import learned_joints, retarget_recording
 from primctl.pipeline.segmentation import select_channel_indices, settings_for_channels, segmenter_settings
 from primctl.sources import MarkerOptions, check_readable, needs_body, open_source
@@ -56,6 +57,22 @@ def _segmenter_settings(recording, config: Config):
     return segmenter_settings(recording.motion, config)
 
 
+def _input_of(recording, config: Config, stream=None) -> tuple[list[str], float, float]:
+    """What a knowledge base records of a stream (KnowledgeBase.record_input): its kept channels, radians per unit
+    of their angles and its processed frame rate."""
+    settings = stream.settings if stream else _segmenter_settings(recording, config)
+    names = stream.kept if stream else _kept_channels(recording, config)
+    radians = recording.markers is not None or stream is not None
+    return names, 1.0 if radians else config.input.angle_scale, recording.frame_rate / settings.downsample
+
+
+def _others(paths, config: Config, markers, asf, body):
+    """(source, what the knowledge base would record of it) of every recording after the first, each read once
+    (and again when its turn comes: a long list is not held in memory)."""
+    return [(os.fspath(path), _input_of(open_source(path, markers, asf=asf, body=body, bus=False), config))
+            for path in paths[1:]]
+
+
 def _kept_channels(recording, config: Config) -> list[str]:
     """The channels of a recording the segmenter keeps (as the knowledge base records its input)."""
     root = "root" if recording.markers is not None else recording.root_joint
@@ -78,10 +95,20 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
     for path in paths:
         check_readable(path)
     first = open_source(paths[0], markers, asf=asf, body=body, bus=False) if paths else None
+    # The recordings after the first are read and checked against it, and against the knowledge base, before
+    # anything is learned: a later file that cannot be parsed, or that the knowledge base would refuse, leaves it
+    # as it was. (A robot's streams, retargeted first, are checked as they come.)
+    others = _others(paths, config, markers, asf, body) if kb_path is not None and robot is None else []
+    if others:
+        like = (*_input_of(first, config), os.fspath(paths[0]))
+        for source, spec in others:
+            check_stream_fits(f"{shown(kb_path)}: would hold primitives of {shown(like[3])}", like[:3], source, *spec)
     kb = None
     if kb_path is not None:
         kb = open_knowledge_base(kb_path, create=True, fresh=fresh)
     try:
+        for source, spec in others:
+            kb.check_input(source, *spec)
         return _learn_files(paths, config, kb, command, asf, quiet, markers, body, robot, first)
     except BaseException:
         if kb is not None:
@@ -126,12 +153,8 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
                 for line in recording.marker_lines():
                     print(line, file=sys.stderr, flush=True)
         stream = _RobotStream(recording, robot, config, joints) if robot is not None else None
-        settings = stream.settings if stream else _segmenter_settings(recording, config)
-        names = stream.kept if stream else _kept_channels(recording, config)
         if kb is not None:
-            radians = recording.markers is not None or stream is not None
-            kb.record_input(source, names, 1.0 if radians else config.input.angle_scale,
-                            recording.frame_rate / settings.downsample)
+            kb.record_input(source, *_input_of(recording, config, stream))
             if kb.session is None:  # (once the first file fits: a knowledge base that refuses it is left as it was)
                 kb.begin_session(command)
             kb.begin_file(source + (" (markers)" if recording.markers is not None else ""), recording.frames)
