@@ -141,9 +141,11 @@ def test_an_amc_header_that_says_both_units_is_refused(tmp_path, first, second):
     assert twice.file_radians is False and twice.frames[1, 8] == 4
 
 
-def test_an_amc_header_against_its_skeletons_unit_is_refused(tmp_path, cmu):
-    radians, _ = _in_radians(cmu, tmp_path / "r", 5, header=True, asf_unit="deg")
-    with pytest.raises(MocapFormatError) as error:
-        read_amc(radians)
-    assert f"{radians}:3:" in str(error.value)
-    assert ":RADIANS" in str(error.value) and "86_01.asf gives angles in degrees" in str(error.value)
+def test_an_amc_header_speaks_for_its_values_whatever_its_skeletons_unit(tmp_path, cmu):
+    # The header says what the AMC's values are, the skeleton's `:units angle` what its own are (axes, limits):
+    # an AMC in radians beside a skeleton in degrees is read into degrees, not refused.
+    radians, degrees = _in_radians(cmu, tmp_path / "r", 5, header=True, asf_unit="deg")
+    read = read_amc(radians)
+    np.testing.assert_allclose(read.frames, read_amc(degrees, skeleton=cmu / "86.asf").frames, rtol=1e-9, atol=1e-9)
+
+

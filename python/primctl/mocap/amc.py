@@ -5,8 +5,8 @@ frame is its number on a line of its own, then one line per joint, `name v1 v2 .
 number of values per joint are taken from the first frame and must be the same in every frame. An ASF skeleton,
 given or found beside the file (`86.asf` for `86_01.amc`), adds the names of the degrees of freedom and the
 joint limits. Angles are degrees unless the header says `:RADIANS` (without a unit line, the skeleton's `:units
-angle` decides); a file in radians is read into degrees, as every Motion's frames are. A header that says
-otherwise than its skeleton is refused.
+angle` decides: the header speaks for the AMC's values, the skeleton's unit for its own); a file in radians is
+read into degrees, as every Motion's frames are.
 """
 
 from __future__ import annotations
@@ -110,10 +110,6 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
                                        f"{lines[declared[0] - 1].strip()}: which is it? Keep one")
             declared = (index + 1, radians)
         index += 1
-    if declared is not None and skeleton is not None and declared[1] == skeleton.angles_in_degrees:
-        raise MocapFormatError(path, declared[0], f"{lines[declared[0] - 1].strip()}, but its skeleton "
-                               f"{skeleton.path} gives angles in {'degrees' if skeleton.angles_in_degrees else 'radians'}"
-                               f" (:units angle): which is it? Make the two agree")
     if index == len(lines):
         raise MocapFormatError(path, None, "no frames (an AMC file has a frame number, then one line per joint)")
 
