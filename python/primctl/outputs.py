@@ -125,6 +125,13 @@ def atomic_output(path, mode: str | None = "w", **open_options):
 def _destination(path: str) -> tuple[str, int | None]:
     """The file an output replaces (a symbolic link's target) and its st_mode (None: not made yet); OutputError
     for a folder."""
+    try:
+        kind = os.stat(path).st_mode  # (through links: /dev/stdout is a link to the process's pipe or terminal)
+    except OSError:
+        kind = None
+    if kind is not None and not stat.S_ISREG(kind) and not stat.S_ISDIR(kind):
+        return path, kind  # a device or a pipe, written in place through the name given (its link's target, such
+        # as pipe:[N] under /proc, is no path)
     destination = os.path.realpath(path) if os.path.islink(path) else path
     try:
         kind = os.stat(destination).st_mode

@@ -120,6 +120,14 @@ def test_a_device_or_a_fifo_as_output_is_written_to_not_replaced(tmp_path, cmu):
             handle.write("x")
 
 
+def test_dev_stdout_into_a_pipe_is_written(cmu):
+    # `--report /dev/stdout | head` exited 7: the link was followed to /proc/<pid>/fd/pipe:[N], which is no path.
+    result = subprocess.run([str(REPO / ".venv" / "bin" / "primctl"), "segment", str(cmu / "13_30.amc.gz"),
+                             "--report", "/dev/stdout"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["segments"]
+
+
 def test_an_output_that_cannot_be_written_is_an_error_naming_it(tmp_path):
     blocker = tmp_path / "a-file"
     blocker.write_text("x")
