@@ -79,10 +79,10 @@ def lcm_url(text: str) -> str:
 def _integer_in(low: int, high: int, what: str = "a whole number", name: str = "", note: str = ""):
     """argparse type: a whole number in [low, high] ("'x' is not <what>", "<name>N is out of range [..]<note>")."""
     def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"'{shown(text)}' is not {what}") from None
+        # ASCII digits only: int() also reads "1_0" as 10 and other scripts' digits, which nobody means as them.
+        if re.fullmatch(r"[+-]?[0-9]+", text.strip()) is None:
+            raise argparse.ArgumentTypeError(f"'{shown(text)}' is not {what}")
+        value = int(text)
         if not low <= value <= high:
             raise argparse.ArgumentTypeError(f"{name}{value} is out of range [{low}, {high}]{note}")
         return value

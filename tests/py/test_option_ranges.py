@@ -33,6 +33,9 @@ def _usage_error(result, *words):
     (["--from", "1", "--sample", str(MAX_SAMPLE_STEPS + 1)], "--sample"),
     (["--from", "1", "--sample", "2.5"], "--sample"),
     (["--from", "1", "--to", "2", "--sample", "3"], "not allowed with"),
+    # int() reads these as 10 and 5: not what anyone types a number as.
+    (["--from", "1_0", "--to", "2"], "--from"),
+    (["--from", "\u0665", "--to", "2"], "--from"),
 ])
 def test_sequence_numbers_out_of_range_are_usage_errors(tmp_path, options, named):
     # (the knowledge base need not exist: the options are refused before it is opened)
