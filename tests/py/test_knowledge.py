@@ -610,17 +610,24 @@ def test_kb_info_shows_the_session_being_written_in_progress_not_interrupted(tmp
     assert "interrupted" in lines["3"] and "in progress" not in info, info  # killed: the lock went with it
 
 
-def test_a_recording_at_another_frame_rate_is_refused_by_a_grown_knowledge_base(tmp_path):
-    # A 100 Hz take went into a knowledge base learned at 120 Hz without a word: downsampled by the same 4, its
-    # motions were 11 % off in time. Only the configured processing rate was compared, not the stream's.
+def _takes_at(folder, rates, frames: int = 480):
+    """The first `frames` frames of the bundled CMU capture written as take<rate>.c3d at each rate (every
+    `120 / rate`-th frame for rates below 120, so that the motion keeps its speed), in `folder`."""
     import numpy as np
 
     from primctl.mocap.c3d_file import read_c3d_points, write_c3d
 
     points = read_c3d_points(data.capture("cmu_135_02"))
-    for rate in (120, 100):
-        write_c3d(tmp_path / f"take{rate}.c3d", list(points.names), np.asarray(points.positions[:480]), float(rate),
-                  "+z")
+    for rate in rates:
+        step = 120 // rate if rate < 120 and 120 % rate == 0 else 1
+        write_c3d(folder / f"take{rate}.c3d", list(points.names), np.asarray(points.positions[:frames:step]),
+                  float(rate), "+z")
+
+
+def test_a_recording_at_another_frame_rate_is_refused_by_a_grown_knowledge_base(tmp_path):
+    # A 100 Hz take went into a knowledge base learned at 120 Hz without a word: downsampled by the same 4, its
+    # motions were 11 % off in time. Only the configured processing rate was compared, not the stream's.
+    _takes_at(tmp_path, (120, 100))
     kb = tmp_path / "kb.db"
     run_primctl("learn", tmp_path / "take120.c3d", "--kb", kb)
     before = run_primctl("kb", "info", kb).stdout
@@ -630,7 +637,7 @@ def test_a_recording_at_another_frame_rate_is_refused_by_a_grown_knowledge_base(
     assert "11% off in time" in refused.stderr
     assert run_primctl("kb", "info", kb).stdout.split("sessions")[0] == before.split("sessions")[0]
     # 60 Hz downsampled by 2 is the same 30 Hz: accepted.
-    write_c3d(tmp_path / "take60.c3d", list(points.names), np.asarray(points.positions[:480:2]), 60.0, "+z")
+    _takes_at(tmp_path, (60,))
     run_primctl("learn", tmp_path / "take60.c3d", "--kb", kb)
 
 
@@ -650,14 +657,7 @@ def test_a_later_recording_the_knowledge_base_would_refuse_leaves_it_as_it_was(t
     # refused (exit 5 or 3), its report lost; a knowledge base that did not exist was left holding A.
     import hashlib
 
-    import numpy as np
-
-    from primctl.mocap.c3d_file import read_c3d_points, write_c3d
-
-    points = read_c3d_points(data.capture("cmu_135_02"))
-    for rate in (120, 100):
-        write_c3d(tmp_path / f"take{rate}.c3d", list(points.names), np.asarray(points.positions[:480]), float(rate),
-                  "+z")
+    _takes_at(tmp_path, (120, 100))
     kb = tmp_path / "kb.db"
     run_primctl("learn", tmp_path / "take120.c3d", "--kb", kb)
     digest = hashlib.sha256(kb.read_bytes()).hexdigest()
