@@ -195,7 +195,7 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
       barrier_(anomalies, size_t(primctl_msgs::engine_status_t::MAX_TEXT)),
       clock_(settings.frames),
       cutter_(settings.learner),
-      recognizer_(settings.learner.recognition, settings.learner.tree.group_states, cutter_.width()),
+      recognizer_(settings.learner.recognition, cutter_.width()),
       source_frames_(settings.source_frames),
       queue_(settings.queue_segments, settings.learner.max_segment_frames, cutter_.width()) {
     require(settings.input == "markers" || settings.input == "joints", "input must be 'markers' or 'joints', got '",

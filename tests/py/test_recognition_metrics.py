@@ -102,6 +102,9 @@ def test_in_progress_latency_runs_from_a_segments_start_to_its_first_correct_rep
     assert got.shown == 3  # segment 5 told nothing: segment 4's last report ("a") still on show
     assert (got.new, got.new_forced) == (6, 1)  # segment 6 ("b", not known yet) was told "a"
     assert "median 0.45 s" in got.text()
+    assert got.within(0.5) == 1 and got.within(0.6) == 2
+    assert got.median_of_all() == 0.6  # 0.3, 0.6 and segment 5 never told
+    assert "median over all 3, never told as never: 0.60 s" in got.text()
 
 
 def test_a_report_of_no_known_primitive_is_no_recognition():
@@ -111,6 +114,7 @@ def test_a_report_of_no_known_primitive_is_no_recognition():
     segments = [told(k) for k in range(4)] + [told(4, (20, -1))]
     got = in_progress_latency(segments, t, frame_rate=100.0)
     assert (got.eligible, got.told, got.reports, got.shown) == (2, 0, 0, 0)
+    assert got.median_of_all() == float("inf") and "never told as never: never" in got.text()
 
 
 def predicted(k, node, *next_nodes):

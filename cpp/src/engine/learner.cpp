@@ -82,7 +82,6 @@ void SegmentCutter::close(Index end) {
 SegmentPlacer::SegmentPlacer(const LearnerSettings& settings, clustering::PrimitiveTree tree,
                              graph::PrimitiveGraph graph, int last_primitive, Index first_segment)
     : recognition_(validate(settings.recognition)),
-      max_states_(settings.tree.group_states),
       tree_(std::move(tree)),
       graph_(std::move(graph)),
       last_primitive_(last_primitive),
@@ -95,8 +94,8 @@ SegmentPlacer::SegmentPlacer(const LearnerSettings& settings, clustering::Primit
 
 void SegmentPlacer::update_recognition_models() {
     if (recognition_.max_leaves == 0) return;
-    if (RecognitionModels::still_current(recognition_models_.get(), tree_, recognition_, max_states_)) return;
-    recognition_models_ = RecognitionModels::of_tree(tree_, recognition_, max_states_);
+    if (RecognitionModels::still_current(recognition_models_.get(), tree_, recognition_)) return;
+    recognition_models_ = RecognitionModels::of_tree(tree_, recognition_);
 }
 
 void SegmentPlacer::place(Index start, Index end, const RowMatrix& data, LearnerOutput& output) {
@@ -172,7 +171,7 @@ Learner::Learner(const LearnerSettings& settings, clustering::PrimitiveTree tree
     : settings_(settings),
       cutter_(settings),
       placer_(settings, std::move(tree), std::move(graph), last_primitive, first_segment),
-      recognizer_(settings.recognition, settings.tree.group_states, cutter_.width()) {}
+      recognizer_(settings.recognition, cutter_.width()) {}
 
 namespace {
 // The placer's newest snapshot, held (in `held`) while the recognizer uses it.

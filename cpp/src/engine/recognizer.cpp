@@ -7,18 +7,16 @@
 
 #include "primctl/clustering/primitive_tree.hpp"
 #include "primctl/common/error.hpp"
-#include "primctl/common/statistics.hpp"
 #include "primctl/engine/learner.hpp"
 
 namespace primctl::engine {
 
 namespace {
 
-constexpr double kNegativeInfinity = -std::numeric_limits<double>::infinity();
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
 
 // The leaves of_tree() takes, in its order.
-std::vector<int> chosen_leaves(const clustering::PrimitiveTree& tree, const RecognitionSettings& settings,
-                               int max_states) {
+std::vector<int> chosen_leaves(const clustering::PrimitiveTree& tree, const RecognitionSettings& settings) {
     struct Candidate {
         Index newest;  // the newest member's segment number
         Index placements;
@@ -27,7 +25,6 @@ std::vector<int> chosen_leaves(const clustering::PrimitiveTree& tree, const Reco
     std::vector<Candidate> candidates;
     for (const clustering::Node& n : tree.nodes()) {
         if (n.id == 0 || !n.children.empty() || !n.has_model || n.members.empty()) continue;
-        if (n.model.states() > max_states) continue;
         Index newest = -1;
         for (const auto& m : n.members) newest = std::max(newest, m->segment);
         candidates.push_back({newest, n.placements, n.id});
@@ -46,49 +43,30 @@ std::vector<int> chosen_leaves(const clustering::PrimitiveTree& tree, const Reco
 }  // namespace
 
 std::shared_ptr<const RecognitionModels> RecognitionModels::of_tree(const clustering::PrimitiveTree& tree,
-                                                                    const RecognitionSettings& settings,
-                                                                    int max_states) {
-    const std::vector<int> chosen = chosen_leaves(tree, settings, max_states);
+                                                                    const RecognitionSettings& settings) {
+    const std::vector<int> chosen = chosen_leaves(tree, settings);
     if (chosen.empty()) return nullptr;
     auto models = std::make_shared<RecognitionModels>();
-    const double least = settings.min_spread * tree.dimension();
-    std::vector<double> spreads, scores, deviations;
     for (int id : chosen) {
         const clustering::Node& n = tree.node(id);
-        hmm::ForwardFilter filter(n.model);
-        // Its members scored as the recognizer scores a motion from a start: log-likelihood per frame of the
-        // frames so far, from min_frames on (a member shorter than that: all its frames).
-        scores.clear();
-        std::vector<double> alpha(static_cast<size_t>(filter.states())), scratch(2 * alpha.size());
-        for (const auto& member : n.members) {
-            const Index T = member->data.rows();
-            double log_likelihood = 0.0;
-            for (Index t = 0; t < T; ++t) {
-                const double step = filter.step(member->data.row(t).data(), t == 0, alpha.data(), scratch.data());
-                if (step == kNegativeInfinity) break;
-                log_likelihood += step;
-                if (t + 1 >= std::min<Index>(settings.min_frames, T)) scores.push_back(log_likelihood / double(t + 1));
-            }
+        std::vector<const clustering::Exemplar*> newest;
+        for (const auto& member : n.members) newest.push_back(member.get());
+        std::sort(newest.begin(), newest.end(), [](const auto* a, const auto* b) { return a->segment > b->segment; });
+        newest.resize(std::min(newest.size(), static_cast<size_t>(settings.exemplars)));
+        Leaf leaf{id, {}, {}, n.revision};
+        for (const clustering::Exemplar* member : newest) {
+            const Index rows = std::min<Index>(member->data.rows(), settings.exemplar_frames);
+            leaf.exemplars.push_back({member->segment, member->data.topRows(rows)});
         }
-        if (scores.empty()) continue;
-        const double typical = median(scores);
-        deviations.clear();
-        for (double score : scores) deviations.push_back(std::abs(score - typical));
-        const double spread = std::max(1.4826 * median(deviations), least);
-        spreads.push_back(spread);
-        std::vector<int> ancestors;
-        for (int a = n.parent; a > 0; a = tree.node(a).parent) ancestors.push_back(a);
-        models->leaves.push_back({id, std::move(filter), typical, spread, std::move(ancestors), n.revision});
+        for (int a = n.parent; a > 0; a = tree.node(a).parent) leaf.ancestors.push_back(a);
+        models->leaves.push_back(std::move(leaf));
     }
-    if (models->leaves.empty()) return nullptr;
-    const double unit = median(spreads);
-    models->unit = unit > 0 ? unit : 1.0;  // (min_spread 0 and members that score alike)
     return models;
 }
 
 bool RecognitionModels::still_current(const RecognitionModels* models, const clustering::PrimitiveTree& tree,
-                                      const RecognitionSettings& settings, int max_states) {
-    const std::vector<int> chosen = chosen_leaves(tree, settings, max_states);
+                                      const RecognitionSettings& settings) {
+    const std::vector<int> chosen = chosen_leaves(tree, settings);
     if (models == nullptr) return chosen.empty();
     if (chosen.size() != models->leaves.size()) return false;
     for (size_t i = 0; i < chosen.size(); ++i) {
@@ -98,26 +76,25 @@ bool RecognitionModels::still_current(const RecognitionModels* models, const clu
     return true;
 }
 
-void SegmentRecognizer::Pairs::resize(size_t starts, size_t leaves, size_t max_states) {
-    alpha.assign(starts * leaves * max_states, 0.0);
-    log_likelihood.assign(starts * leaves, 0.0);
-    frames.assign(starts * leaves, -1);  // -1: not followed from that start
-    node.assign(leaves, 0);
-    states.assign(leaves, 0);
+void SegmentRecognizer::Columns::resize(size_t slots, size_t starts, size_t length) {
+    column.assign(slots * starts * length, kInfinity);
+    frames.assign(slots * starts, -1);
+    segment.assign(slots, -1);
 }
 
-SegmentRecognizer::SegmentRecognizer(const RecognitionSettings& settings, int max_states, int width)
+SegmentRecognizer::SegmentRecognizer(const RecognitionSettings& settings, int width)
     : settings_(validate(settings)),
       leaves_(static_cast<size_t>(settings.max_leaves)),
-      states_(static_cast<size_t>(max_states)),
+      per_leaf_(static_cast<size_t>(settings.exemplars)),
+      length_(static_cast<size_t>(settings.exemplar_frames)),
       width_(width) {
-    require(max_states >= 1, "max_states must be >= 1, got ", max_states);
-    const size_t starts = static_cast<size_t>(settings.starts);
-    pairs_.resize(starts, leaves_, states_);
-    spare_.resize(starts, leaves_, states_);
-    score_.assign(starts * leaves_, 0.0);
+    const size_t starts = static_cast<size_t>(settings.starts), slots = leaves_ * per_leaf_;
+    columns_.resize(slots, starts, length_);
+    spare_.resize(slots, starts, length_);
+    cost_.assign(slots * length_, 0.0);
+    distance_.assign(leaves_, kInfinity);
     probability_.assign(leaves_, 0.0);
-    scratch_.assign(2 * states_, 0.0);
+    scratch_.assign(leaves_, 0.0);
 }
 
 bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSource& source) {
@@ -140,98 +117,141 @@ bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSourc
 }
 
 void SegmentRecognizer::adopt(const RecognitionModels* models) {
-    // A leaf the new snapshot still has (same node, as many states) goes on from every start where it was; a
-    // new one is followed from the next start on. Snapshots are made for this recognizer's bounds; a leaf that
-    // is not is not followed (not thrown: the real-time path goes on).
-    // (The snapshot before may be gone: what is needed of it is in the pairs.)
-    std::swap(pairs_, spare_);
-    const size_t starts = static_cast<size_t>(settings_.starts);
+    // An exemplar the new snapshot still has (the same member segment) goes on from every start where it was,
+    // whichever leaf it is now a member of; a new one is followed from the next start on. Snapshots are made
+    // for this recognizer's bounds; an exemplar of another width is not followed (not thrown: the real-time
+    // path goes on). (The snapshot before may be gone: what is needed of it is in the columns.)
+    std::swap(columns_, spare_);
+    const size_t starts = static_cast<size_t>(settings_.starts), slots = leaves_ * per_leaf_;
+    std::fill(columns_.segment.begin(), columns_.segment.end(), -1);
+    std::fill(columns_.frames.begin(), columns_.frames.end(), -1);
     const size_t count = models == nullptr ? 0 : std::min(models->leaves.size(), leaves_);
     for (size_t i = 0; i < count; ++i) {
-        const auto& leaf = models->leaves[i];
-        const bool fits = leaf.model.states() <= static_cast<int>(states_) && leaf.model.dimension() == width_;
-        pairs_.node[i] = fits ? leaf.node : 0;
-        pairs_.states[i] = leaf.model.states();
-        size_t from = leaves_;
-        for (size_t j = 0; j < leaves_ && fits; ++j)
-            if (spare_.node[j] == leaf.node && spare_.states[j] == leaf.model.states()) from = j;
-        for (size_t s = 0; s < starts; ++s) {
-            const size_t to = s * leaves_ + i;
-            if (from == leaves_) {
-                pairs_.frames[to] = -1;
-                continue;
+        const auto& exemplars = models->leaves[i].exemplars;
+        for (size_t k = 0; k < std::min(exemplars.size(), per_leaf_); ++k) {
+            const auto& e = exemplars[k];
+            if (e.frames.cols() != width_ || e.frames.rows() < 1) continue;
+            const size_t to = i * per_leaf_ + k;
+            columns_.segment[to] = e.segment;
+            size_t from = slots;
+            for (size_t j = 0; j < slots; ++j)
+                if (spare_.segment[j] == e.segment) from = j;
+            if (from == slots) continue;
+            for (size_t s = 0; s < starts; ++s) {
+                columns_.frames[to * starts + s] = spare_.frames[from * starts + s];
+                std::copy_n(spare_.column.begin() + static_cast<long>((from * starts + s) * length_), length_,
+                            columns_.column.begin() + static_cast<long>((to * starts + s) * length_));
             }
-            const size_t was = s * leaves_ + from;
-            std::copy_n(spare_.alpha.begin() + static_cast<long>(was * states_), states_,
-                        pairs_.alpha.begin() + static_cast<long>(to * states_));
-            pairs_.log_likelihood[to] = spare_.log_likelihood[was];
-            pairs_.frames[to] = spare_.frames[was];
         }
     }
-    for (size_t i = count; i < leaves_; ++i) pairs_.node[i] = pairs_.states[i] = 0;
     models_ = models;
 }
 
 void SegmentRecognizer::advance(const double* frame) {
     const size_t starts = static_cast<size_t>(settings_.starts);
     const auto every = static_cast<Index>(settings_.start_every);
+    const double tempo = settings_.tempo;
+    const Eigen::Map<const Eigen::RowVectorXd> x(frame, width_);
     // A new candidate start every start_every frames, in place of the oldest.
-    if (taken_ % every == 0) {
-        const size_t s = static_cast<size_t>((taken_ / every) % static_cast<Index>(starts));
-        for (size_t i = 0; i < leaves_; ++i) {
-            pairs_.frames[s * leaves_ + i] = pairs_.node[i] != 0 ? 0 : -1;
-            pairs_.log_likelihood[s * leaves_ + i] = 0.0;
-        }
-    }
+    const bool begin = taken_ % every == 0;
+    const size_t begun = static_cast<size_t>((taken_ / every) % static_cast<Index>(starts));
     ++taken_;
     const auto& leaves = models_->leaves;
-    for (size_t s = 0; s < starts; ++s)
-        for (size_t i = 0; i < leaves_; ++i) {
-            const size_t p = s * leaves_ + i;
-            if (pairs_.node[i] == 0 || pairs_.frames[p] < 0) continue;
-            double* alpha = pairs_.alpha.data() + p * states_;
-            const double step = leaves[i].model.step(frame, pairs_.frames[p] == 0, alpha, scratch_.data());
-            if (step == kNegativeInfinity) {
-                pairs_.frames[p] = -1;  // the leaf cannot produce the motion from that start
-                continue;
+    const size_t count = std::min(leaves.size(), leaves_);
+    for (size_t i = 0; i < count; ++i) {
+        for (size_t k = 0; k < std::min(leaves[i].exemplars.size(), per_leaf_); ++k) {
+            const size_t slot = i * per_leaf_ + k;
+            if (columns_.segment[slot] < 0) continue;
+            const RowMatrix& e = leaves[i].exemplars[k].frames;
+            const Index L = e.rows();
+            if (begin) {
+                columns_.frames[slot * starts + begun] = 0;
+                std::fill_n(columns_.column.begin() + static_cast<long>((slot * starts + begun) * length_), length_,
+                            kInfinity);
             }
-            pairs_.log_likelihood[p] += step;
-            ++pairs_.frames[p];
+            // The exemplar frames any start can reach with this frame: (j + 1) <= tempo x (frames since).
+            Index reach = 0;
+            for (size_t s = 0; s < starts; ++s) {
+                const Index n = columns_.frames[slot * starts + s];
+                if (n >= 0) reach = std::max(reach, std::min<Index>(L, static_cast<Index>(tempo * double(n + 1))));
+            }
+            double* c = cost_.data() + slot * length_;
+            for (Index j = 0; j < reach; ++j) c[j] = (e.row(j) - x).norm();
+            for (size_t s = 0; s < starts; ++s) {
+                Index& n = columns_.frames[slot * starts + s];
+                if (n < 0) continue;
+                double* D = columns_.column.data() + (slot * starts + s) * length_;
+                // Frames since the start after this one: m. Cells allowed: m / tempo <= j + 1 <= tempo x m.
+                const Index m = n + 1;
+                const Index top = std::min<Index>(L, static_cast<Index>(tempo * double(m)));
+                const Index bottom = static_cast<Index>(std::ceil(double(m) / tempo)) - 1;
+                if (n == 0) {
+                    D[0] = 2.0 * c[0];
+                    for (Index j = 1; j < top; ++j) D[j] = D[j - 1] + c[j];
+                } else {
+                    double diagonal = kInfinity;  // D[j - 1] before this frame
+                    for (Index j = 0; j < top; ++j) {
+                        const double before = D[j];
+                        double best = before + c[j];
+                        best = std::min(best, diagonal + 2.0 * c[j]);
+                        if (j > 0) best = std::min(best, D[j - 1] + c[j]);
+                        diagonal = before;
+                        D[j] = best;
+                    }
+                }
+                for (Index j = 0; j < std::min(bottom, top); ++j) D[j] = kInfinity;
+                n = m;
+            }
         }
+    }
 }
 
 void SegmentRecognizer::decide() {
     const auto& leaves = models_->leaves;
-    const size_t count = std::min(leaves.size(), leaves_), pairs = static_cast<size_t>(settings_.starts) * leaves_;
-    // The pairs that count: min_frames since their start.
-    size_t best = pairs;
-    for (size_t p = 0; p < pairs; ++p) {
-        const size_t i = p % leaves_;
-        score_[p] = kNegativeInfinity;
-        if (i >= count || pairs_.node[i] == 0 || pairs_.frames[p] < settings_.min_frames) continue;
-        score_[p] = pairs_.log_likelihood[p] / double(pairs_.frames[p]);
-        if (best == pairs || score_[p] > score_[best]) best = p;
+    const size_t count = std::min(leaves.size(), leaves_), starts = static_cast<size_t>(settings_.starts);
+    const double tempo = settings_.tempo;
+    // A leaf's distance: its exemplars' smallest over the starts with min_frames in, the warping sum divided by
+    // both lengths, at the exemplar frame that matches best.
+    size_t known = 0;
+    for (size_t i = 0; i < count; ++i) {
+        double d = kInfinity;
+        for (size_t k = 0; k < std::min(leaves[i].exemplars.size(), per_leaf_); ++k) {
+            const size_t slot = i * per_leaf_ + k;
+            if (columns_.segment[slot] < 0) continue;
+            const Index L = leaves[i].exemplars[k].frames.rows();
+            for (size_t s = 0; s < starts; ++s) {
+                const Index m = columns_.frames[slot * starts + s];
+                if (m < settings_.min_frames) continue;
+                const double* D = columns_.column.data() + (slot * starts + s) * length_;
+                const Index top = std::min<Index>(L, static_cast<Index>(tempo * double(m)));
+                for (Index j = 0; j < top; ++j) d = std::min(d, D[j] / double(m + j + 1));
+            }
+        }
+        distance_[i] = d;
+        if (d < kInfinity) scratch_[known++] = d;
     }
     std::fill(probability_.begin(), probability_.end(), 0.0);
     unknown_ = 0.0;
-    if (best == pairs) {  // nothing to say yet
+    if (known == 0) {  // nothing to say yet
         dominant_ = 0;
         held_ = 0;
         return;
     }
+    const auto middle = scratch_.begin() + static_cast<long>(known / 2);
+    std::nth_element(scratch_.begin(), middle, scratch_.begin() + static_cast<long>(known));
+    const double scale = *middle > 0 ? *middle : 1.0;
 
-    // The posterior: softmax of sharpness x score / unit over the pairs and unknown; a leaf's, its pairs'.
-    const size_t best_leaf = best % leaves_;
-    const double sharpness = settings_.sharpness / models_->unit;
-    const double unknown_score =
-        sharpness * (leaves[best_leaf].typical - settings_.unknown_margin * leaves[best_leaf].spread);
-    const double top = std::max(sharpness * score_[best], unknown_score);
+    // The posterior: softmax of -sharpness x distance / scale over the leaves and unknown.
+    const double sharpness = settings_.sharpness / scale;
+    const double unknown_score = -settings_.sharpness * settings_.accept_ratio;
+    double top = unknown_score;
+    for (size_t i = 0; i < count; ++i)
+        if (distance_[i] < kInfinity) top = std::max(top, -sharpness * distance_[i]);
     double total = unknown_ = std::exp(unknown_score - top);
-    for (size_t p = 0; p < pairs; ++p) {
-        if (score_[p] == kNegativeInfinity) continue;
-        const double w = std::exp(sharpness * score_[p] - top);
-        probability_[p % leaves_] += w;
-        total += w;
+    for (size_t i = 0; i < count; ++i) {
+        if (distance_[i] == kInfinity) continue;
+        probability_[i] = std::exp(-sharpness * distance_[i] - top);
+        total += probability_[i];
     }
     unknown_ /= total;
     size_t likeliest = 0;
@@ -239,7 +259,6 @@ void SegmentRecognizer::decide() {
         probability_[i] /= total;
         if (probability_[i] > probability_[likeliest]) likeliest = i;
     }
-
     // The posterior of a node: of the leaves it is or is above.
     auto probability_of = [&](int node) {
         double sum = 0.0;

@@ -177,8 +177,7 @@ const Kernels& kernels() {
 // emissions e(k) = P(o_t | s_t = k) / P(o_t | o_0..o_t-1) the backward pass reuses (replacing the log emissions);
 // returns log P(o_t | o_0..o_t-1). The emissions are shifted by the largest one among the states the frame can be
 // in, so nothing underflows where it matters, whatever the dimension or the distance of the data from the model.
-// forward() and ForwardFilter::step() both take their frames through here. Returns -inf, alpha untouched, when no
-// state can produce the frame.
+// Returns -inf, alpha untouched, when no state can produce the frame.
 double forward_update(int n, const double* predicted, double* emission, double* alpha) {
     double shift = kNegativeInfinity;
     for (int k = 0; k < n; ++k)
@@ -360,30 +359,6 @@ SparseTransitions::SparseTransitions(const Matrix& a)
             if (a(j, k) > 0) into_.push_back({j, a(j, k), std::log(a(j, k))});
         into_begin_[static_cast<size_t>(k) + 1] = static_cast<int>(into_.size());
     }
-}
-
-namespace {
-const GaussianHmm& validated(const GaussianHmm& model) {
-    model.validate();
-    return model;
-}
-}  // namespace
-
-ForwardFilter::ForwardFilter(const GaussianHmm& model)
-    : start_(validated(model).start), transitions_(model.transition), terms_(model) {}
-
-double ForwardFilter::step(const double* frame, bool first, double* alpha, double* scratch) const {
-    const int K = states();
-    const Index D = dimension();
-    Eigen::Map<Vector> predicted(scratch, K), emission(scratch + K, K);
-    for (int k = 0; k < K; ++k) {
-        double sum = terms_.constant[k];
-        for (Index d = 0; d < D; ++d) sum += frame[d] * (terms_.weights(k, d) + frame[d] * terms_.weights(k, D + d));
-        emission[k] = sum;  // the log emission, replaced by the scaled one
-    }
-    if (first) predicted = start_;
-    else forward_predict(transitions_, alpha, 0, K - 1, predicted.data());
-    return forward_update(K, predicted.data(), emission.data(), alpha);  // alpha untouched when it returns -inf
 }
 
 void GaussianHmm::validate() const {

@@ -171,15 +171,29 @@ class InProgress:
     def share(self) -> float:
         return self.told / self.eligible if self.eligible else 0.0
 
+    def median_of_all(self) -> float:
+        """The median over every eligible segment, one never told counting as told never (inf): what a
+        demonstrator meets, where the latencies' median is over those told."""
+        if not self.eligible:
+            return float("nan")
+        never = [float("inf")] * (self.eligible - self.told)
+        return float(np.median(sorted(self.latencies.seconds) + never))
+
+    def within(self, seconds: float) -> int:
+        return sum(s <= seconds for s in self.latencies.seconds)
+
     @property
     def report_precision(self) -> float:
         return self.correct_reports / self.reports if self.reports else 0.0
 
     def text(self) -> str:
         shown = self.shown / self.eligible if self.eligible else 0.0
+        overall = self.median_of_all()
+        overall = "never" if overall == float("inf") else f"{overall:.2f} s"
         return (f"{self.latencies.text('in-progress recognition')}; told correctly before their end "
-                f"{self.share:.2f} ({self.told} of {self.eligible} known-type segments), shown at their end "
-                f"{shown:.2f}; {self.report_precision:.2f} of {self.reports} reports right; new motions told a "
+                f"{self.share:.2f} ({self.told} of {self.eligible} known-type segments, {self.within(1.0)} within "
+                f"1 s of their start; median over all {self.eligible}, never told as never: {overall}), shown at "
+                f"their end {shown:.2f}; {self.report_precision:.2f} of {self.reports} reports right; new motions told a "
                 f"known one {self.new_forced} of {self.new}")
 
 

@@ -98,32 +98,6 @@ TEST(GaussianHmm, PosteriorsMatchTheMarginalsOfAllPaths) {
         for (int k = 0; k < m.states(); ++k) EXPECT_NEAR(gamma(t, k), joint(t, k) / joint.row(t).sum(), 1e-10);
 }
 
-TEST(GaussianHmm, TheForwardFilterStepsSumToTheLogLikelihoodOfTheFramesSoFar) {
-    // Frame by frame, in the caller's buffers: after t frames the summed steps are log P(o_0..o_t-1), and the
-    // filtered state probabilities sum to 1 (also far from the model, where emissions underflow).
-    GaussianHmm m = two_state_model();
-    m.start << 1.0, 0.0;  // left to right, as the tree's models
-    m.transition << 0.7, 0.3, 0.0, 1.0;
-    const ForwardFilter filter(m);
-    ASSERT_EQ(filter.states(), 2);
-    ASSERT_EQ(filter.dimension(), 2);
-    for (const double offset : {0.0, 300.0}) {
-        const RowMatrix x = some_frames(40).array() + offset;
-        double alpha[2] = {-1, -1}, scratch[4];
-        double total = 0.0;
-        for (Index t = 0; t < x.rows(); ++t) {
-            total += filter.step(x.row(t).data(), t == 0, alpha, scratch);
-            EXPECT_NEAR(total, log_likelihood(m, x.topRows(t + 1)), 1e-9 * (1.0 + std::abs(total))) << t;
-            EXPECT_NEAR(alpha[0] + alpha[1], 1.0, 1e-12);
-        }
-        // A left-to-right model that starts in state 0 is there at the first frame.
-        double first[2];
-        filter.step(x.row(0).data(), true, first, scratch);
-        EXPECT_EQ(first[1], 0.0);
-        EXPECT_EQ(first[0], 1.0);
-    }
-}
-
 TEST(GaussianHmm, ViterbiPathScoresItsLogProbability) {
     const GaussianHmm m = two_state_model();
     const RowMatrix x = some_frames(9);
@@ -164,12 +138,6 @@ TEST(GaussianHmm, AStateWhoseEmissionIsNegligibleGetsNoShareOfABarelyPredictedFr
         EXPECT_EQ(gamma(t, 0), 0.0) << t;
         EXPECT_EQ(gamma(t, 1), 1.0) << t;
     }
-    const ForwardFilter filter(m);
-    double alpha[2], scratch[4];
-    EXPECT_NEAR(filter.step(x.row(0).data(), true, alpha, scratch), expected - std::log(m.transition(1, 1)) -
-                log_gauss(m, 1, x, 1), 1e-9);
-    EXPECT_EQ(alpha[0], 0.0);
-    EXPECT_EQ(alpha[1], 1.0);
 }
 
 TEST(GaussianHmm, BaumWelchNeverDecreasesTheLikelihood) {

@@ -11,9 +11,9 @@ using primd::ModelExchange;
 using Models = primctl::engine::RecognitionModels;
 
 namespace {
-std::shared_ptr<const Models> models(double unit) {
+std::shared_ptr<const Models> models(int number) {  // a snapshot told apart by its one leaf's number
     auto m = std::make_shared<Models>();
-    m->unit = unit;
+    m->leaves.push_back({number, {}, {}, 0});
     return m;
 }
 }  // namespace
@@ -28,11 +28,11 @@ TEST(ModelExchange, TheNewestIsTakenAndWhatIsInUseOutlivesItsReplacement) {
     exchange.publish(std::move(a));
     const Models* used = exchange.acquire();
     ASSERT_NE(used, nullptr);
-    EXPECT_EQ(used->unit, 1);
+    EXPECT_EQ(used->leaves.front().node, 1);
     exchange.publish(models(2));
     EXPECT_FALSE(watch_a.expired());  // in use
     EXPECT_EQ(exchange.held(), 2u);
-    EXPECT_EQ(exchange.acquire()->unit, 2);
+    EXPECT_EQ(exchange.acquire()->leaves.front().node, 2);
     auto c = models(3);
     const auto same = c;
     exchange.publish(std::move(c));
@@ -40,7 +40,7 @@ TEST(ModelExchange, TheNewestIsTakenAndWhatIsInUseOutlivesItsReplacement) {
     EXPECT_EQ(exchange.held(), 2u);   // the one in use (2) and the newest (3)
     exchange.publish(same);           // the newest again: no change
     EXPECT_EQ(exchange.held(), 2u);
-    EXPECT_EQ(exchange.acquire()->unit, 3);
+    EXPECT_EQ(exchange.acquire()->leaves.front().node, 3);
 }
 
 TEST(ModelExchange, TwoThreadsNeverSeeAFreedOrOlderSnapshot) {
@@ -52,13 +52,13 @@ TEST(ModelExchange, TwoThreadsNeverSeeAFreedOrOlderSnapshot) {
     std::atomic<bool> done{false};
     std::atomic<long> reads{0}, regressions{0};
     std::thread reader([&] {
-        double last = 0;
+        int last = 0;
         while (!done.load()) {
             const Models* m = exchange.acquire();
             if (m == nullptr) continue;
-            const double unit = m->unit;
-            if (unit < last || unit > kSnapshots) ++regressions;
-            last = unit;
+            const int number = m->leaves.front().node;
+            if (number < last || number > kSnapshots) ++regressions;
+            last = number;
             ++reads;
         }
     });
@@ -68,5 +68,5 @@ TEST(ModelExchange, TwoThreadsNeverSeeAFreedOrOlderSnapshot) {
     reader.join();
     EXPECT_EQ(regressions.load(), 0);
     EXPECT_LE(exchange.held(), 2u);
-    EXPECT_EQ(exchange.acquire()->unit, kSnapshots);
+    EXPECT_EQ(exchange.acquire()->leaves.front().node, kSnapshots);
 }

@@ -147,7 +147,6 @@ private:
     void update_recognition_models();
 
     RecognitionSettings recognition_;
-    int max_states_;
     clustering::PrimitiveTree tree_;
     graph::PrimitiveGraph graph_;
     int last_primitive_ = -1;

@@ -110,26 +110,6 @@ private:
     std::vector<int> lowest_, highest_;
 };
 
-// Forward filtering one frame at a time (the recognizer of a segment still going on, engine/recognizer.hpp):
-// a model's terms are prepared once (allocating), then every step works in the caller's buffers, allocating
-// nothing. The recursion is forward()'s own (gaussian_hmm.cpp), so that log P(o_0..o_t) summed over the steps
-// is log_likelihood() of the frames so far.
-class ForwardFilter {
-public:
-    explicit ForwardFilter(const GaussianHmm& model);
-    int states() const { return static_cast<int>(start_.size()); }
-    int dimension() const { return static_cast<int>(terms_.weights.cols() / 2); }
-    // alpha (states() values): P(s_t-1 | o_0..o_t-1), ignored when `first`; replaced by P(s_t | o_0..o_t).
-    // scratch: 2 x states() values. Returns log P(o_t | o_0..o_t-1), -inf when no state the model can be in
-    // produces the frame (alpha is then left as it was).
-    double step(const double* frame, bool first, double* alpha, double* scratch) const;
-
-private:
-    Vector start_;
-    SparseTransitions transitions_;
-    EmissionTerms terms_;
-};
-
 double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence, Workspace& workspace);
 double log_likelihood(const GaussianHmm& model, const ConstSequence& sequence);
 
