@@ -15,6 +15,7 @@ add_executable(primctl_tests
   clustering/test_primitive_tree.cpp
   graph/test_primitive_graph.cpp
   engine/test_learner.cpp
+  engine/test_recognizer.cpp
   engine/test_snapshot.cpp
   engine/test_robot_tracker.cpp
   kinematics/test_ik_tree_system.cpp

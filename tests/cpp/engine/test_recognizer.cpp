@@ -1,0 +1,116 @@
+// Recognition while moving (engine/recognizer.hpp) on hand-made snapshots: the open motion is matched against
+// the leaves' exemplars by open-end time warping, so a known motion performed faster or slower is told while
+// it goes on, and a motion near none of them is not told.
+#include "primctl/engine/recognizer.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "primctl/engine/learner.hpp"
+#include "synthetic_stream.hpp"
+
+using namespace primctl;
+using namespace primctl::engine;
+
+namespace {
+
+LearnerSettings settings() { return primctl::test_streams::small_learner_settings(); }
+
+// A movement of three channels over `frames` frames, at phase 0 to 1 through its one shape.
+RowMatrix movement(int kind, int frames) {
+    RowMatrix x(frames, 3);
+    for (int i = 0; i < frames; ++i) {
+        const double p = double(i) / double(frames - 1);
+        if (kind == 0) x.row(i) << std::sin(3.0 * p), 2.0 * p, std::cos(2.0 * p);        // a reach
+        else if (kind == 1) x.row(i) << 2.0 - 2.0 * p, std::sin(6.0 * p), -1.0 + p;     // a swing back
+        else x.row(i) << 6.0, 6.0 + 0.1 * std::sin(5.0 * p), -6.0;                        // far from both
+    }
+    return x;
+}
+
+// What the cutter makes of `x` (the processed frames an exemplar of it holds).
+RowMatrix processed(const RowMatrix& x) {
+    SegmentCutter cutter(settings());
+    for (Index i = 0; i < x.rows(); ++i) cutter.step(x.row(i).data(), 3);
+    RowMatrix out(cutter.kept(), cutter.width());
+    for (Index i = 0; i < cutter.kept(); ++i)
+        out.row(i) = Eigen::Map<const Eigen::RowVectorXd>(cutter.kept_frame(i), cutter.width());
+    return out;
+}
+
+class Fixed final : public RecognitionModelsSource {
+public:
+    explicit Fixed(const RecognitionModels* models) : models_(models) {}
+    const RecognitionModels* acquire() override { return models_; }
+
+private:
+    const RecognitionModels* models_;
+};
+
+// Leaves 1 (the reach) and 2 (the swing), each with two exemplars of 60 frames.
+RecognitionModels two_leaves() {
+    RecognitionModels models;
+    for (int kind : {0, 1}) {
+        RecognitionModels::Leaf leaf{kind + 1, {}, {}, 0};
+        for (int k = 0; k < 2; ++k) leaf.exemplars.push_back({10 * kind + k, processed(movement(kind, 60 + 4 * k))});
+        models.leaves.push_back(std::move(leaf));
+    }
+    return models;
+}
+
+// The reports while `x` goes on, fed after a second of a posture as far from the reach's start as from the
+// swing's held.
+std::vector<Recognition> reports(const RecognitionModels& models, const RowMatrix& x) {
+    SegmentCutter cutter(settings());
+    SegmentRecognizer recognizer(settings().recognition, cutter.width());
+    Fixed source(&models);
+    std::vector<Recognition> out;
+    const Eigen::RowVector3d hold(1.0, 0.0, 0.0);
+    for (int i = 0; i < 30; ++i) {
+        cutter.step(hold.data(), 3);
+        if (recognizer.step(cutter, source)) out.push_back(recognizer.recognition());
+    }
+    for (Index i = 0; i < x.rows(); ++i) {
+        cutter.step(x.row(i).data(), 3);
+        if (recognizer.step(cutter, source)) out.push_back(recognizer.recognition());
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST(SegmentRecognizer, AKnownMotionIsToldWhileItGoesOnAtAnotherTempo) {
+    const RecognitionModels models = two_leaves();
+    for (const int frames : {40, 60, 100}) {  // 1.5 times faster, as fast, 1.7 times slower
+        for (const int kind : {0, 1}) {
+            const std::vector<Recognition> told = reports(models, movement(kind, frames));
+            ASSERT_FALSE(told.empty()) << kind << " in " << frames;
+            EXPECT_GE(told.front().probability, settings().recognition.report_probability);
+            EXPECT_LT(told.front().frame, 30 + frames) << "told after the motion ended: " << kind << " in " << frames;
+            for (const Recognition& r : told) EXPECT_EQ(r.node, kind + 1) << kind << " in " << frames;
+        }
+    }
+}
+
+TEST(SegmentRecognizer, TimeWarpingTellsTheMotionNotTheOneThatSharesItsTempo) {
+    // Leaf 1: the reach in 60 frames; leaf 2: the reach in 40 frames, 0.3 off on one channel. The reach in 40
+    // frames is leaf 1's motion: frame by frame it is nearer leaf 2 (0.3 against up to about 1), warped onto
+    // leaf 1's exemplar it is nearer leaf 1.
+    RecognitionModels models;
+    RowMatrix off = movement(0, 40);
+    off.col(1).array() += 0.3;
+    models.leaves.push_back({1, {{1, processed(movement(0, 60))}}, {}, 0});
+    models.leaves.push_back({2, {{2, processed(off)}}, {}, 0});
+    const std::vector<Recognition> told = reports(models, movement(0, 40));
+    ASSERT_FALSE(told.empty());
+    for (const Recognition& r : told) EXPECT_EQ(r.node, 1);
+}
+
+TEST(SegmentRecognizer, AMotionNearNoExemplarIsNotTold) {
+    const RecognitionModels models = two_leaves();
+    const std::vector<Recognition> told = reports(models, movement(2, 60));
+    EXPECT_TRUE(told.empty()) << "told " << told.front().node;
+    EXPECT_EQ(reports(RecognitionModels{}, movement(0, 60)).size(), 0u);  // no leaves: nothing to tell
+}
