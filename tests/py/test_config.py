@@ -358,3 +358,20 @@ def test_a_setting_outside_its_choices_is_refused_naming_the_file(tmp_path):
     with pytest.raises(ConfigError, match=rf"^{path}: segmentation.invalid_frames must be one of \['hold', 'skip'\], "
                                           r"got 'bogus'$"):
         load_config(path)
+
+
+def test_recognition_buffers_beyond_the_ranges_are_refused_before_a_knowledge_base_is_made(tmp_path):
+    # max_leaves x exemplars x starts x exemplar_frames warping values are allocated twice when learning starts:
+    # [recognition] max_leaves = 1000, exemplars = 100, starts = 1000 asked for 1.5e10 of them (120 GB); it
+    # failed with exit 6 after the new knowledge base had been made.
+    from conftest import run_primctl
+
+    from primctl import data
+
+    config = tmp_path / "c.toml"
+    config.write_text("[recognition]\nmax_leaves = 1000\nexemplars = 100\nstarts = 1000\n")
+    kb = tmp_path / "k.db"
+    result = run_primctl("learn", "--config", str(config), "--kb", str(kb), str(data.recording("86_01")), check=False)
+    assert result.returncode == 4, result.stderr
+    assert f"{config}: recognition.max_leaves = 1000 is out of range [0, 100]" in result.stderr
+    assert not kb.exists()

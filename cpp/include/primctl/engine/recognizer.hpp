@@ -76,12 +76,13 @@ struct RecognitionSettings {  // each field's meaning and range: its table below
 };
 
 PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
-    PRIMCTL_SETTING(max_leaves, {0, 1000}, "leaves followed, the most recently placed; 0: no recognition"),
+    PRIMCTL_SETTING(max_leaves, {0, 100}, "leaves followed, the most recently placed; 0: no recognition"),
     // Cost per processed frame: max_leaves x exemplars x (the frames compared of each: at most tempo x
-    // starts x start_every) frame distances, and starts x as many warping steps.
-    PRIMCTL_SETTING(exemplars, {1, 100}, "members of each leaf the motion is matched against, the newest"),
-    PRIMCTL_SETTING(exemplar_frames, {2, 100000}, "processed frames of an exemplar compared at most, its first"),
-    PRIMCTL_SETTING(starts, {1, 1000}, "candidate starts of the motion followed at once"),
+    // starts x start_every) frame distances, and starts x as many warping steps. Memory: two sets of
+    // max_leaves x exemplars x starts x exemplar_frames values, at most 2 x 15.4 million within these ranges.
+    PRIMCTL_SETTING(exemplars, {1, 8}, "members of each leaf the motion is matched against, the newest"),
+    PRIMCTL_SETTING(exemplar_frames, {2, 600}, "processed frames of an exemplar compared at most, its first"),
+    PRIMCTL_SETTING(starts, {1, 32}, "candidate starts of the motion followed at once"),
     PRIMCTL_SETTING(start_every, {1, 100000}, "processed frames between candidate starts"),
     PRIMCTL_SETTING(min_frames, {1, 100000}, "processed frames since a start before its match counts"),
     PRIMCTL_SETTING(hold_frames, {1, 100000}, "processed frames in a row a primitive must dominate to be reported"),
