@@ -119,8 +119,8 @@ bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSourc
 void SegmentRecognizer::adopt(const RecognitionModels* models) {
     // An exemplar the new snapshot still has (the same member segment) goes on from every start where it was,
     // whichever leaf it is now a member of; a new one is followed from the next start on. Snapshots are made
-    // for this recognizer's bounds; an exemplar of another width is not followed (not thrown: the real-time
-    // path goes on). (The snapshot before may be gone: what is needed of it is in the columns.)
+    // for this recognizer's bounds; an exemplar of another width or longer than exemplar_frames is not followed
+    // (not thrown: the real-time path goes on). (The snapshot before may be gone: what is needed of it is in the columns.)
     std::swap(columns_, spare_);
     const size_t starts = static_cast<size_t>(settings_.starts), slots = leaves_ * per_leaf_;
     std::fill(columns_.segment.begin(), columns_.segment.end(), -1);
@@ -130,7 +130,8 @@ void SegmentRecognizer::adopt(const RecognitionModels* models) {
         const auto& exemplars = models->leaves[i].exemplars;
         for (size_t k = 0; k < std::min(exemplars.size(), per_leaf_); ++k) {
             const auto& e = exemplars[k];
-            if (e.frames.cols() != width_ || e.frames.rows() < 1) continue;
+            if (e.frames.cols() != width_ || e.frames.rows() < 1 || e.frames.rows() > static_cast<Index>(length_))
+                continue;
             const size_t to = i * per_leaf_ + k;
             columns_.segment[to] = e.segment;
             size_t from = slots;

@@ -114,3 +114,28 @@ TEST(SegmentRecognizer, AMotionNearNoExemplarIsNotTold) {
     EXPECT_TRUE(told.empty()) << "told " << told.front().node;
     EXPECT_EQ(reports(RecognitionModels{}, movement(0, 60)).size(), 0u);  // no leaves: nothing to tell
 }
+
+TEST(SegmentRecognizer, AnExemplarBeyondItsBoundsIsNotFollowed) {
+    // A snapshot made for other settings (longer exemplars, wider frames) is followed only where it fits.
+    RecognitionModels models = two_leaves();
+    LearnerSettings small = settings();
+    small.recognition.exemplar_frames = 50;  // the reach's exemplars are 60 and 64 frames: not followed
+    auto told = [&](const LearnerSettings& s) {
+        SegmentCutter cutter(s);
+        SegmentRecognizer recognizer(s.recognition, cutter.width());
+        Fixed source(&models);
+        std::vector<int> nodes;
+        const RowMatrix x = movement(0, 60);
+        for (Index i = 0; i < x.rows(); ++i) {
+            cutter.step(x.row(i).data(), 3);
+            if (recognizer.step(cutter, source)) nodes.push_back(recognizer.recognition().node);
+        }
+        return nodes;
+    };
+    for (int node : told(small)) EXPECT_NE(node, 1);
+    // One exemplar of the reach one value wider than the frames: the other one still tells it.
+    models.leaves[0].exemplars[0].frames = RowMatrix::Zero(60, models.leaves[0].exemplars[0].frames.cols() + 1);
+    const std::vector<int> nodes = told(settings());
+    ASSERT_FALSE(nodes.empty());
+    EXPECT_EQ(nodes.front(), 1);
+}
