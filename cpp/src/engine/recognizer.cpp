@@ -120,7 +120,8 @@ void SegmentRecognizer::adopt(const RecognitionModels* models) {
     // An exemplar the new snapshot still has (the same member segment) goes on from every start where it was,
     // whichever leaf it is now a member of; a new one is followed from the next start on. Snapshots are made
     // for this recognizer's bounds; an exemplar of another width or longer than exemplar_frames is not followed
-    // (not thrown: the real-time path goes on). (The snapshot before may be gone: what is needed of it is in the columns.)
+    // (not thrown: the real-time path goes on). (The snapshot before may be gone: what is needed of it is in
+    // the columns.)
     std::swap(columns_, spare_);
     const size_t starts = static_cast<size_t>(settings_.starts), slots = leaves_ * per_leaf_;
     std::fill(columns_.segment.begin(), columns_.segment.end(), -1);
