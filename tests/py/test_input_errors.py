@@ -724,3 +724,46 @@ def test_an_lcm_log_cut_short_warns_and_gives_the_messages_before(tmp_path):
         assert len(list(log_events(whole))) == 10
     with pytest.warns(InputWarning, match=r"cut.lcmlog: cut short: \d+ bytes after its last complete message \(message 9\)"):
         assert len(list(log_events(cut))) == 9
+
+
+def _chunked_mcap(path, messages: int) -> None:
+    """An MCAP of raw LCM messages in chunks of about ten (as primctl record writes them, chunked)."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as handle:
+        writer = Writer(handle, chunk_size=1000)
+        writer.start("", "primctl")
+        schema = writer.register_schema("primctl_msgs.marker_frame_t", "lcm", b"")
+        channel = writer.register_channel("PRIMCTL_MARKERS", "lcm", schema)
+        for k in range(messages):
+            writer.add_message(channel, log_time=int(1e9 + k * 8.3e6), data=bytes([k % 256]) * 100,
+                               publish_time=int(1e9 + k * 8.3e6))
+        writer.finish()
+
+
+def test_an_mcap_cut_short_warns_and_gives_the_messages_before(tmp_path):
+    # An MCAP without its end (primctl record killed with kill -9 leaves its temporary file so; a copy stopped
+    # short) was refused whole, "RecordLengthLimitExceeded: unknown (opcode 255) record has length ...": the
+    # messages recorded before the cut were lost, where LCM logs, AMC, BVH and C3D files cut short warn.
+    from primctl.mocap.errors import InputWarning
+    from primctl.sources.logs import log_events
+
+    whole = tmp_path / "whole.mcap"
+    _chunked_mcap(whole, 100)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        events = list(log_events(whole))
+    assert len(events) == 100
+    raw = whole.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(raw[:len(raw) // 2])
+    with pytest.warns(InputWarning, match=r"cut.mcap: cut short: \d+ bytes after its last complete record .*; "
+                                          r"read the (\d+) messages before them") as caught:
+        read = list(log_events(cut))
+    assert 0 < len(read) < 100 and read == events[:len(read)]
+    assert f"read the {len(read)} messages" in str(caught[0].message)
+    # Cut inside its header: nothing to read, refused naming the file as before.
+    header_cut = tmp_path / "header.mcap"
+    header_cut.write_bytes(raw[:12])
+    with pytest.raises(MocapFormatError, match="header.mcap: not a readable bus recording"):
+        list(log_events(header_cut))

@@ -9,6 +9,8 @@ import os
 import lcm
 import numpy as np
 from mcap.reader import SeekingReader
+from mcap.records import Channel, Header, Message
+from mcap.stream_reader import StreamReader
 
 import primctl_msgs
 from primctl.config import STREAM_RATES
@@ -19,6 +21,8 @@ from primctl.mocap.errors import warn_input
 
 # The names a recording of the bus is opened by (anything else is a motion capture file).
 BUS_RECORDING_SUFFIXES = (".mcap", ".lcmlog")
+# How every MCAP file begins and a complete one ends (after its summary and footer).
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
 def is_bus_recording(path, *, any_log_name: bool = False) -> bool:
@@ -54,7 +58,14 @@ def _raw_events(path: str):
         with open(path, "rb") as handle:
             # No record can be longer than the file: a damaged length is refused before anything is allocated.
             size = os.fstat(handle.fileno()).st_size
-            reader = SeekingReader(handle, record_size_limit=max(size, 1 << 16))
+            limit = max(size, 1 << 16)
+            handle.seek(max(0, size - len(MCAP_MAGIC)))
+            if handle.read() != MCAP_MAGIC:
+                handle.seek(0)
+                yield from _mcap_cut_short(path, handle, size, limit)
+                return
+            handle.seek(0)
+            reader = SeekingReader(handle, record_size_limit=limit)
             for schema, channel, message in reader.iter_messages():
                 if channel.message_encoding == "lcm":
                     yield channel.topic, message.data, message.log_time / 1e9
@@ -67,6 +78,35 @@ def _raw_events(path: str):
     if complete < log.size():  # an event cut short (a logger that was killed): its bytes are left over
         warn_input(path, None, f"cut short: {log.size() - complete} bytes after its last complete message "
                                f"(message {count}); read the {count} before them")
+
+
+def _mcap_cut_short(path: str, handle, size: int, limit: int):
+    """The raw LCM messages of an MCAP file without its end (no summary, no footer: its recorder was killed, as
+    `kill -9` leaves primctl record's temporary file, or the copy stopped short), read in file order up to the
+    last record that is whole, with a warning saying so. A file whose first record cannot be read is no MCAP
+    recording: its parser's error goes on (log_events names the file)."""
+    records, complete, count = 0, len(MCAP_MAGIC), 0
+    channels = {}
+    try:
+        for record in StreamReader(handle, record_size_limit=limit).records:
+            if records == 0 and not isinstance(record, Header):
+                break
+            records += 1
+            complete = handle.tell()  # (a chunk's messages come once the whole chunk is read)
+            if isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message):
+                channel = channels.get(record.channel_id)
+                if channel is not None and channel.message_encoding == "lcm":
+                    count += 1
+                    yield channel.topic, record.data, record.log_time / 1e9
+    except Exception:  # where the file stops: a record cut short (its length, a chunk that does not decompress)
+        if records == 0:
+            raise
+    if records == 0:
+        raise MocapFormatError(path, None, "not a readable bus recording (no MCAP header after its magic)")
+    warn_input(path, None, f"cut short: {size - complete} bytes after its last complete record and no summary or "
+                           f"footer (its recorder was killed?); read the {count} messages before them")
 
 
 class LogSource:
