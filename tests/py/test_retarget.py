@@ -142,6 +142,41 @@ def test_a_map_naming_a_missing_link_or_a_broken_field_says_where(tmp_path):
         load_robot(str(bad))
 
 
+def test_a_map_with_sole_points_that_are_no_numbers_is_refused_naming_the_field(tmp_path):
+    # nan or inf in a sole (TOML has both) was taken: retarget exited 0 with key-body errors of "nan mm" (inf),
+    # or a floor check that nan made pass (nan), on a trajectory retargeted with no floor.
+    text = open(map_path_of("g1")).read()
+    bad = tmp_path / "sole.toml"
+    for value in ("nan", "inf", "-inf"):
+        bad.write_text(text.replace("[-0.066, -0.038, -0.035]", f"[-0.066, -0.038, {value}]", 1))
+        with pytest.raises(RobotError, match=r"sole.toml: foot\[0\].sole must be a list of \[x, y, z\] points "
+                                             r"\(finite numbers"):
+            load_robot(str(bad))
+    result = run_primctl("retarget", data.recording("86_01"), "--robot", bad, "-o", tmp_path / "x.csv", check=False)
+    assert result.returncode == 3 and "foot[0].sole" in result.stderr and not (tmp_path / "x.csv").exists()
+
+
+def test_a_map_whose_names_the_live_engine_cannot_carry_is_refused_before_any_run(tmp_path):
+    # A key body named "left hand" retargeted and learned, but `start --robot` then died in primd ("robot.body
+    # line 'left hand lwrist ...' is not 'name human_link ...'"), naming neither the map nor the field: primd's
+    # configuration carries each key body as one line of words.
+    text = open(map_path_of("g1")).read()
+    bad = tmp_path / "names.toml"
+    for old, new, field in (('name = "left_hand"', 'name = "left hand"', r"body\[\d+\].name"),
+                            ('parent = "left_forearm"', 'parent = "left forearm"', r"body\[\d+\].parent"),
+                            ('robot = "left_elbow_link"', 'robot = "left elbow_link"', r"body\[\d+\].robot"),
+                            ('body = "right_foot"', 'body = "right foot"', r"foot\[1\].body"),
+                            ('name = "g1"', 'name = "g1\\nrobot.urdf = x"', "robot.name")):
+        assert old in text
+        bad.write_text(text.replace(old, new, 1))
+        with pytest.raises(RobotError, match=f"names.toml: {field} must be"):
+            load_robot(str(bad))
+    bad.write_text(text.replace('name = "left_hand"', 'name = "left hand"'))
+    result = run_primctl("retarget", data.recording("86_01"), "--robot", bad, "-o", tmp_path / "x.csv", check=False)
+    assert result.returncode == 3 and "body[4].name must be a name (one word, without spaces), got 'left hand'" \
+        in result.stderr
+
+
 def test_a_urdf_that_does_not_load_says_why(tmp_path):
     urdf = tmp_path / "broken.urdf"
     urdf.write_text("<robot name='x'><link name='a'/><joint name='j' type='floating'><parent link='a'/>"

@@ -224,11 +224,24 @@ def _number(table: dict, key: str, default: float, where: str, path: str) -> flo
     return float(value)
 
 
+def _is_name(value) -> bool:
+    """A key body's or link's name: one word, as primd's configuration carries it (live/engine_config.py)."""
+    return isinstance(value, str) and bool(value) and not any(c.isspace() for c in value)
+
+
+def _name(table: dict, key: str, where: str, path: str) -> None:
+    value = table.get(key)
+    _require(_is_name(value), path, f"{where}.{key} must be a name (one word, without spaces), got {value!r}")
+
+
 def _read_map(path: str) -> tuple[dict, list, list]:
     data = read_toml(path, RobotError)
     robot = data.get("robot")
     _require(isinstance(robot, dict) and isinstance(robot.get("urdf"), str), path,
              "needs a [robot] table with urdf = \"package://...\" or a path to the URDF")
+    name = robot.get("name", "")
+    _require(isinstance(name, str) and name.isprintable(), path,
+             f"robot.name must be a name on one line, got {name!r}")
     unknown = set(data) - {"robot", "body", "foot"}
     _require(not unknown, path, f"unknown table(s) {sorted(unknown)} (known: robot, body, foot)")
     bodies, feet = data.get("body"), data.get("foot")
@@ -239,25 +252,26 @@ def _read_map(path: str) -> tuple[dict, list, list]:
         where = f"body[{k}]"
         _require(isinstance(body, dict), path, f"{where} must be a table")
         for key in ("name", "human", "robot"):
-            _require(isinstance(body.get(key), str) and body.get(key), path, f"{where}.{key} must be a name")
+            _name(body, key, where, path)
         extra = set(body) - {"name", "human", "robot", "parent", "position_weight", "orientation_weight", "align"}
         _require(not extra, path, f"{where} ({body['name']}): unknown field(s) {sorted(extra)}")
         align = body.get("align", "auto")
         _require(align in ALIGNMENTS, path, f"{where}.align must be one of {sorted(ALIGNMENTS)}, got {align!r}")
         parent = body.get("parent", "")
-        _require(isinstance(parent, str), path, f"{where}.parent must be a key body's name")
+        _require(parent == "" or _is_name(parent), path, f"{where}.parent must be a key body's name, got {parent!r}")
         key_bodies.append(_core.KeyBody(body["name"], body["human"], body["robot"], parent,
                                         _number(body, "position_weight", 1.0, where, path),
                                         _number(body, "orientation_weight", 0.0, where, path), ALIGNMENTS[align]))
     soles = []
     for k, foot in enumerate(feet):
         where = f"foot[{k}]"
-        _require(isinstance(foot, dict) and isinstance(foot.get("body"), str), path, f"{where}.body must be a key body")
+        _require(isinstance(foot, dict) and _is_name(foot.get("body")), path, f"{where}.body must be a key body")
         sole = foot.get("sole")
         ok = isinstance(sole, list) and sole and all(
             isinstance(p, list) and len(p) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                        for v in p) for p in sole)
-        _require(ok, path, f"{where}.sole must be a list of [x, y, z] points (metres, in the foot link's frame)")
+                                                        and np.isfinite(v) for v in p) for p in sole)
+        _require(ok, path, f"{where}.sole must be a list of [x, y, z] points (finite numbers: metres, in the foot "
+                           f"link's frame)")
         soles.append(_core.Foot(foot["body"], [np.array(p, dtype=float) for p in sole]))
     return robot, key_bodies, soles
 
@@ -310,7 +324,7 @@ def load_robot(spec: str) -> Robot:
         velocity = np.asarray(_core.joint_velocity_limits(urdf, model, urdf_path))
     except _core.CoreError as error:
         raise RobotError(f"{error}") from None
-    name = table.get("name", model.name)
+    name = table.get("name") or model.name
     mimics = mimic_joints(urdf, list(model.joint_names))
     spec = spec if spec in KNOWN_ROBOTS else os.path.abspath(map_path)
     robot = Robot(name=str(name), spec=spec, urdf_path=urdf_path, urdf=urdf, map_path=map_path, model=model,
