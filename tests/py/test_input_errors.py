@@ -704,6 +704,20 @@ def test_a_recording_with_an_unknown_extension_is_refused_not_read_as_amc(tmp_pa
                                      f"'.csv' is none of them")
 
 
+@pytest.mark.parametrize("command", [["segment", "--report", "r.json"], ["show", "pose", "-o", "p.png"]])
+def test_a_bus_recording_given_to_a_command_of_files_says_what_it_is(tmp_path, command):
+    # `segment x.mcap` and `show pose x.mcap@10` said "primctl reads recordings by their extension: ... (and
+    # .mcap, .lcmlog for a recording of the bus); '.mcap' is none of them", which contradicts itself.
+    for name in ("take.mcap", "take.lcmlog"):
+        take = tmp_path / name
+        take.write_bytes(b"")
+        argument = f"{take}@10" if command[0] == "show" else str(take)
+        result = run_primctl(*command[:len(command) - 2], argument, *command[-2:], cwd=tmp_path, check=False)
+        _assert_one_error_line(result, cli.EXIT_INPUT, f"primctl: {take}: a recording of the bus (MCAP, LCM log), "
+                                                       f"not a motion capture file: replay it into the engine with "
+                                                       f"primctl start --source")
+
+
 def test_an_lcm_log_cut_short_warns_and_gives_the_messages_before(tmp_path):
     # A log cut mid-message (lcm-logger killed) published what came before and said nothing, where AMC, BVH and
     # C3D files cut short warn.

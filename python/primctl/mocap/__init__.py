@@ -13,6 +13,8 @@ __all__ = ["AsfBone", "AsfSkeleton", "Motion", "MocapFormatError", "read_amc", "
 
 # What primctl opens, by extension (sources/ opens the markers and the bus recordings before read_motion).
 RECORDING_EXTENSIONS = ".amc, .amc.gz, .bvh, .c3d (and .mcap, .lcmlog for a recording of the bus)"
+# The names a recording of the bus is opened by (anything else is a motion capture file).
+BUS_RECORDING_SUFFIXES = (".mcap", ".lcmlog")
 
 
 def read_motion(path, skeleton=None) -> Motion:
@@ -26,6 +28,9 @@ def read_motion(path, skeleton=None) -> Motion:
     if name.endswith(".c3d"):
         raise MocapFormatError(os.fspath(path), None, "C3D markers: this command reads joint angles (.amc, "
                                                       ".amc.gz, .bvh)")
+    if name.endswith(BUS_RECORDING_SUFFIXES):
+        raise MocapFormatError(os.fspath(path), None, "a recording of the bus (MCAP, LCM log), not a motion capture "
+                                                      "file: replay it into the engine with primctl start --source")
     extension = os.path.splitext(name)[1]
     raise MocapFormatError(os.fspath(path), None, f"primctl reads recordings by their extension: "
                                                   f"{RECORDING_EXTENSIONS}; "

@@ -16,11 +16,9 @@ import primctl_msgs
 from primctl.config import STREAM_RATES
 from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
 from primctl.live.lcm_messages import decoded_or_none
-from primctl.mocap import MocapFormatError
+from primctl.mocap import BUS_RECORDING_SUFFIXES, MocapFormatError
 from primctl.mocap.errors import warn_input
 
-# The names a recording of the bus is opened by (anything else is a motion capture file).
-BUS_RECORDING_SUFFIXES = (".mcap", ".lcmlog")
 # How every MCAP file begins and a complete one ends (after its summary and footer).
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
