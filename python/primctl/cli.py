@@ -384,7 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="CSV file: time, then one column per joint channel (a robot knowledge base: per URDF "
                                "joint, radians; or .json with the URDF's name and joint order)")
     generate.add_argument("--smoothing", type=_number_in(*SMOOTHING_RANGE), default=None,
-                          help="low-pass width in frames, 0 to 1000 (default 2)")
+                          help="low-pass width in frames, 0 to 1000 (default: none, the exemplars' motion as it "
+                               "is; a primitive that kept no exemplar: 2)")
 
     sequence = _command(sub, "sequence", help="sequences of primitives from the learned graph")
     sequence.add_argument("--kb", required=True)

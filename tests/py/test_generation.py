@@ -98,6 +98,22 @@ def test_root_motion_is_left_out_with_a_note_when_its_source_is_gone(learned, tm
     assert not any(name.startswith("root.") for name in motion.channels)
 
 
+def test_generate_without_smoothing_does_what_its_help_says(learned, tmp_path):
+    # `generate --help` said "(default 2)", where generation low-passes only when --smoothing is given
+    # (docs/generation.md): leaving the option out gave the motion of --smoothing 0, not of --smoothing 2.
+    from conftest import run_primctl
+
+    kb, _, _, primitives = learned
+    outputs = {}
+    for option in ([], ["--smoothing", "0"], ["--smoothing", "2"]):
+        path = tmp_path / f"p{len(outputs)}.csv"
+        run_primctl("generate", "--kb", kb, "--primitive", primitives[0], "-o", path, *option)
+        outputs[" ".join(option)] = path.read_text()
+    assert outputs[""] == outputs["--smoothing 0"] != outputs["--smoothing 2"]
+    usage = " ".join(run_primctl("generate", "--help").stdout.split())
+    assert "(default 2)" not in usage and "default: none" in usage
+
+
 def test_an_unknown_method_is_refused(learned):
     kb, _, _, primitives = learned
     with pytest.raises(ValueError, match="generation method must be one of exemplars, state-means"):
