@@ -303,6 +303,19 @@ def test_learning_on_a_robot_generates_robot_trajectories(talos_kb, tmp_path):
     run_primctl("kb", "name", kb, primitive, "--clear")
 
 
+def test_an_export_of_the_wrong_kind_is_refused_before_the_sequence_is_made(talos_kb, tmp_path):
+    # `sequence --export s.json` on a human-body knowledge base (or .txt on a robot one) printed the sequence,
+    # generated its motion, then refused the file name with status 2.
+    kb, primitive = talos_kb
+    human = tmp_path / "human.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--kb", human)
+    for knowledge_base, export, says in ((human, "s.json", "written as CSV"), (kb, "s.txt", "written as .csv")):
+        result = run_primctl("sequence", "--kb", knowledge_base, "--from", primitive, "--sample", 2, "--export",
+                             tmp_path / export, check=False)
+        assert result.returncode == 2 and says in result.stderr and result.stdout == ""
+        assert not (tmp_path / export).exists()
+
+
 def test_dae_meshes_are_turned_to_their_up_axis():
     # iCub's COLLADA files are Y_UP: turned, its foot lies along the robot's forward axis (x), not sideways.
     from primctl.view.meshes import _mesh_file

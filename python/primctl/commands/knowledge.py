@@ -57,18 +57,26 @@ def cmd_kb_name(args) -> int:
     return 0
 
 
-def _write_motion(kb_path, motion, output: str) -> str:
-    """Writes a generated motion: a robot knowledge base's as the robot's joint trajectory (every URDF joint,
-    radians, within its position and velocity limits; CSV or JSON), a human one's as joint channels (CSV, the
-    recording's units). Returns what was written, for the progress line."""
+def _motion_output(kb_path, output: str):
+    """The robot of the knowledge base (None: the human body's), once the output is one its motion is written as:
+    checked before anything is generated or printed."""
     robot = robot_of(kb_path)
     if robot is None:
         if not output.lower().endswith(".csv"):
             raise CommandError(f"{output}: the motion of a human-body knowledge base is written as CSV (JSON is for "
                                f"robot knowledge bases: primctl learn --robot)")
+    else:
+        check_robot_output(output)
+    return robot
+
+
+def _write_motion(kb_path, motion, output: str, robot) -> str:
+    """Writes a generated motion: a robot knowledge base's as the robot's joint trajectory (every URDF joint,
+    radians, within its position and velocity limits; CSV or JSON), a human one's as joint channels (CSV, the
+    recording's units). Returns what was written, for the progress line."""
+    if robot is None:
         write_motion_csv(motion, output)
         return f"{len(motion.channels)} joint channels (degrees)"
-    check_robot_output(output)
     joints = within_limits(robot, motion.channels, motion.frames, motion.rate)
     write_robot_trajectory(output, robot, motion.rate, joints, source=f"{kb_path} primitive {motion.primitive}",
                            primitives=motion)
@@ -77,10 +85,11 @@ def _write_motion(kb_path, motion, output: str) -> str:
 
 def cmd_generate(args) -> int:
     refuse_overwriting_inputs([("--kb", args.kb)], [("-o", args.output)])
+    robot = _motion_output(args.kb, args.output)
     motion = generate_primitive(args.kb, args.primitive, smoothing=args.smoothing)
     if motion.note:
         progress(motion.note)
-    what = _write_motion(args.kb, motion, args.output)
+    what = _write_motion(args.kb, motion, args.output, robot)
     progress(f"wrote {args.output}: primitive {args.primitive}, {len(motion.frames)} frames "
              f"({len(motion.frames) / motion.rate:.2f} s at {motion.rate:g} Hz), {what}")
     return 0
@@ -89,13 +98,15 @@ def cmd_generate(args) -> int:
 def cmd_sequence(args) -> int:
     if args.to is None and args.sample is None:
         raise CommandError("sequence needs --to B (most likely path) or --sample K (random walk of K steps)")
+    robot = None
     if args.export:
         refuse_overwriting_inputs([("--kb", args.kb)], [("--export", args.export)])
+        robot = _motion_output(args.kb, args.export)
     path = primitive_sequence(args.kb, args.from_, to=args.to, sample=args.sample, seed=args.seed)
     print(format_sequence(args.kb, path))
     if path and args.export:
         motion = sequence_motion(args.kb, path)
-        what = _write_motion(args.kb, motion, args.export)
+        what = _write_motion(args.kb, motion, args.export, robot)
         progress(f"wrote {args.export}: primitives {' '.join(map(str, path))}, {len(motion.frames)} frames "
                  f"({len(motion.frames) / motion.rate:.2f} s at {motion.rate:g} Hz), {what}")
     return 0 if path else 1
