@@ -316,6 +316,24 @@ def test_an_export_of_the_wrong_kind_is_refused_before_the_sequence_is_made(talo
         assert not (tmp_path / export).exists()
 
 
+def test_a_robot_knowledge_base_whose_map_is_gone_says_so(tmp_path):
+    # The knowledge base keeps its robot's map by path: moved, `generate` said only "MAP.toml: no such file".
+    text = open(map_path_of("g1")).read().replace(
+        "package://example-robot-data/robots/g1_description/urdf/g1_29dof_rev_1_0.urdf", load_robot("g1").urdf_path)
+    mine = tmp_path / "mine.toml"
+    mine.write_text(text)
+    kb = tmp_path / "g1.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--robot", mine, "--kb", kb, "--report", tmp_path / "r.json")
+    primitive = next(n["id"] for n in json.loads((tmp_path / "r.json").read_text())["nodes"] if n["primitive"])
+    mine.rename(tmp_path / "moved.toml")
+    for command in (["generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "p.csv"],
+                    ["show", "primitive", primitive, "--kb", kb, "-o", tmp_path / "p.gif"]):
+        result = run_primctl(*command, check=False)
+        assert result.returncode == 3, result.stderr
+        assert f"{kb}: learned in robot g1's joint space ({mine}), which cannot be loaded here: {mine}: no such " \
+               f"file" in result.stderr
+
+
 def test_dae_meshes_are_turned_to_their_up_axis():
     # iCub's COLLADA files are Y_UP: turned, its foot lies along the robot's forward axis (x), not sideways.
     from primctl.view.meshes import _mesh_file

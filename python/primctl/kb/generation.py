@@ -15,7 +15,7 @@ from primctl import _core
 from primctl.data import CMU
 from primctl.kb.names import called
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
-from primctl.kinematics.robots import load_robot
+from primctl.kinematics.robots import RobotError, load_robot
 from primctl.mocap import MocapFormatError, read_asf, read_motion
 from primctl.mocap.asf import ROOT
 from primctl.outputs import atomic_output
@@ -222,7 +222,13 @@ def robot_of(path):
         saved = kb.meta("robot")
     finally:
         kb.close()
-    return None if saved is None else load_robot(saved["spec"])
+    if saved is None:
+        return None
+    try:
+        return load_robot(saved["spec"])
+    except RobotError as error:
+        raise RobotError(f"{path}: learned in robot {saved['name']}'s joint space ({saved['spec']}), which cannot be "
+                         f"loaded here: {error}") from None
 
 
 # The exports' last two columns: the primitive each frame comes from and its name ("" when it has none).
