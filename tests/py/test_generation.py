@@ -114,6 +114,23 @@ def test_generate_without_smoothing_does_what_its_help_says(learned, tmp_path):
     assert "(default 2)" not in usage and "default: none" in usage
 
 
+def test_a_walk_that_ends_before_its_steps_says_why(learned):
+    # `sequence --sample 3` from a primitive with no transition out printed that primitive alone, with exit 0
+    # and nothing saying that none of the 3 transitions asked for were taken.
+    from conftest import run_primctl
+
+    kb, restored, _, _ = learned
+    sources = {edge.from_ for edge in restored.graph.edges}
+    dead_end = next(node for node in restored.graph.nodes if node not in sources)
+    result = run_primctl("sequence", "--kb", kb, "--from", dead_end, "--sample", 3)
+    assert result.stdout.split()[0] == str(dead_end) and "->" not in result.stdout
+    assert f"note: the walk ends at {dead_end} after 0 of the 3 transitions asked for: no transition out of it " \
+           f"has been learned" in result.stderr
+    start = next(iter(sources))
+    walked = run_primctl("sequence", "--kb", kb, "--from", start, "--sample", 1)
+    assert walked.stdout.count("->") == 1 and "note: the walk ends" not in walked.stderr
+
+
 def test_an_unknown_method_is_refused(learned):
     kb, _, _, primitives = learned
     with pytest.raises(ValueError, match="generation method must be one of exemplars, state-means"):

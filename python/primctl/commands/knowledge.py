@@ -104,6 +104,14 @@ def cmd_sequence(args) -> int:
         robot = _motion_output(args.kb, args.export)
     path = primitive_sequence(args.kb, args.from_, to=args.to, sample=args.sample, seed=args.seed)
     print(format_sequence(args.kb, path))
+    if args.sample is not None and len(path) - 1 < args.sample:
+        kb = open_knowledge_base(args.kb)
+        try:
+            names = kb.names()
+        finally:
+            kb.close()
+        progress(f"note: the walk ends at {called(path[-1], names)} after {len(path) - 1} of the {args.sample} "
+                 f"transitions asked for: no transition out of it has been learned")
     if path and args.export:
         motion = sequence_motion(args.kb, path)
         what = _write_motion(args.kb, motion, args.export, robot)
