@@ -64,6 +64,21 @@ def test_each_segment_is_drawn_in_its_primitives_colour_above_the_labels_runs(re
     assert all(tuple(image[y, x]) == rgb(timeline.BOUNDARY) for y in range(int(top), int(bottom)))
 
 
+def test_labels_that_know_none_of_the_recordings_are_said_not_dropped_silently(report, tmp_path):
+    # `show segments REPORT --labels 13_29.labels12.txt` (the wrong file) drew the timeline without labels and
+    # said only "(0 with labels)", where eval names each recording it has no labels for.
+    out = tmp_path / "timeline.png"
+    wrong = data.CMU / "13_29.labels12.txt"
+    result = run_primctl("show", "segments", report, "--labels", wrong, "-o", out)
+    source = json.loads(report.read_text())["segments"][0]["source"]
+    assert f"note: no labels for {source} (labels know 13_29): drawn without" in result.stderr
+    assert "1 recordings (0 with labels)" in result.stderr and out.exists()
+    right = run_primctl("show", "segments", report, "--labels", LABELS, "-o", out)
+    assert "note: no labels" not in right.stderr
+    alone = run_primctl("show", "segments", report, "-o", out)
+    assert "note: no labels" not in alone.stderr
+
+
 def test_the_svg_has_one_rectangle_per_segment_in_order_with_its_colour(report, tmp_path):
     out = tmp_path / "timeline.svg"
     run_primctl("show", "segments", report, "-o", out)

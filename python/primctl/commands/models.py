@@ -18,6 +18,7 @@ from primctl.kinematics.markerset import default_marker_set, write_marker_set
 from primctl.kinematics.subject import load_subject
 from primctl.mocap import read_asf
 from primctl.outputs import atomic_output
+from primctl.printable import shown
 from primctl.view import show, timeline
 
 
@@ -112,6 +113,10 @@ def cmd_show_segments(args) -> int:
     picture = timeline.timeline(args.report, labels, args.frame_rate)
     path = timeline.write(picture, args.output)
     labelled = sum(1 for band in picture.bands if "labels" in band.rows)
+    for band in picture.bands:
+        if labels and "labels" not in band.rows:
+            progress(f"note: no labels for {shown(band.source)} (labels know {', '.join(picture.label_names)}): "
+                     f"drawn without")
     progress(f"wrote {path}: {len(picture.bands)} recordings ({labelled} with labels)")
     return 0
 

@@ -78,6 +78,7 @@ class Timeline:
     height: int
     shapes: list
     bands: list       # Band per recording, top to bottom
+    label_names: list = dataclasses.field(default_factory=list)  # the recordings the label files know
 
 
 def _ticks(seconds: float) -> float:
@@ -155,7 +156,7 @@ def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline
                             for n in sorted(used_nodes, key=lambda n: (n is None, n or 0))], "primctl")
     if all_labels:
         y = _legend(shapes, y, [(label_colour(k), label) for k, label in enumerate(all_labels)], "labels")
-    return Timeline(width=WIDTH, height=int(y + 8), shapes=shapes, bands=bands)
+    return Timeline(width=WIDTH, height=int(y + 8), shapes=shapes, bands=bands, label_names=sorted(truths))
 
 
 def _legend(shapes, y: float, entries, title: str) -> float:
