@@ -87,6 +87,22 @@ def test_graph_drawing_labels_edges_with_counts_and_the_cores_probabilities():
     assert 'id="graph&#45;edge&#45;2&#45;3"' in svg or 'id="graph-edge-2-3"' in svg
 
 
+def test_names_with_backslashes_are_drawn_as_they_are_written():
+    # A primitive named 'back\' (kb name takes it) made `show graph` fail with an internal error (dot: "syntax
+    # error": the backslash ate the label's closing quote) and `show tree` draw "backprimitive"; '\N' drew the
+    # node's DOT id, 'a\\b' one backslash.
+    import xml.etree.ElementTree as ET
+
+    from primctl.view import graphs
+
+    s = _state()
+    s.names = {2: "back\\", 3: "a\\\\b \\N"}
+    for dot in (graphs.tree_dot(s), graphs.graph_dot(s)):
+        svg = graphs.render(dot, "svg").decode()
+        texts = [t.text for t in ET.fromstring(svg).iter("{http://www.w3.org/2000/svg}text")]
+        assert "back\\" in texts and "a\\\\b \\N" in texts, texts
+
+
 def test_a_large_graph_is_laid_out_force_directed_with_every_edge():
     from primctl.view import graphs
     from primctl.view.graphs import LearnedState, NodeView

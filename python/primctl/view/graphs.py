@@ -78,7 +78,8 @@ def _fill(state: LearnedState, node: NodeView) -> str:
 def _title(state: LearnedState, node: int) -> str:
     """A node's first line: its number, and its name below it when it has one."""
     name = state.names.get(node)
-    return f"{node}\n{name}" if name else str(node)
+    # (a backslash in a DOT label starts an escape: \n, \N, \G, or at the end one that eats the closing quote)
+    return f"{node}\n{name.replace(chr(92), chr(92) * 2)}" if name else str(node)
 
 
 def _legend(dot: graphviz.Digraph, what: str) -> None:
