@@ -452,7 +452,9 @@ def build_parser() -> argparse.ArgumentParser:
     replay_cmd.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     replay_cmd.add_argument("--speed", type=replay_speed, default=1.0,
                             help="1: real time, 0: as fast as possible (up to 1000)")
-    replay_cmd.add_argument("--prefix", default="PRIMCTL_", type=channel_prefix, help="channel name prefix")
+    replay_cmd.add_argument("--prefix", type=channel_prefix,
+                            help="channel name prefix (default PRIMCTL_; a recording of the bus goes out on the "
+                                 "channels it was recorded on, its input frames under this prefix when given)")
     replay_cmd.add_argument("--config", help="TOML configuration ([input].angle_scale)")
     _add_marker_options(replay_cmd, "publish a joint-angle file as markers")
     replay_cmd.add_argument("--robot", type=robot_spec,

@@ -62,3 +62,92 @@ def test_record_on_an_idle_bus_writes_a_valid_mcap_without_messages(tmp_path, si
     assert run["exit"] == 0, run["stderr"]
     assert f"wrote {output}: 0 messages on 0 channels" in run["stderr"], run["stderr"]
     assert summary_counts(output) == {"/robot_description": 1}  # (the body the file's transforms would be of)
+
+
+def _joint_log(path, channels):
+    """An LCM log of the bundled 13_30's joint frames, each frame on every one of `channels` (as a session of
+    that prefix recorded with lcm-logger or primctl record carries them)."""
+    import lcm
+    import numpy as np
+
+    from primctl import data
+    from primctl.live.replay import joint_message
+    from primctl.sources import MarkerOptions, Recording
+
+    recording = Recording(data.recording("13_30"), MarkerOptions())
+    frames = recording.motion.frames * np.pi / 180
+    log = lcm.EventLog(str(path), "w", overwrite=True)
+    for i in range(len(frames)):
+        utime = int(i * 1e6 / recording.frame_rate)
+        for channel in channels:
+            log.write_event(utime, channel, joint_message(i, utime, recording.channel_names, frames[i], 0))
+    log.close()
+    return len(frames)
+
+
+def test_a_bus_recording_of_another_prefix_is_read_for_its_input_frames(tmp_path):
+    # A log recorded from a session of prefix LAB_ (docs/live.md: sessions with different prefixes share a bus)
+    # was looked for PRIMCTL_ frames only ("no PRIMCTL_MARKERS or PRIMCTL_JOINTS_IN messages to replay"), and one
+    # of PRIMCTL_ frames replayed into `start --prefix LAB_` went out on PRIMCTL_JOINTS_IN, which that engine does
+    # not listen to: "2465 frames sent, 0 processed", nothing learned, exit status 0.
+    import lcm
+
+    from primctl.live.replay import replay_log
+    from primctl.mocap import MocapFormatError
+    from primctl.sources.logs import LogSource
+
+    lab = tmp_path / "lab.lcmlog"
+    frames = _joint_log(lab, ["LAB_JOINTS_IN"])
+    for prefix in ("PRIMCTL_", "LAB_"):
+        source = LogSource(lab, prefix=prefix)
+        assert (source.channel, source.input, source.frames) == ("LAB_JOINTS_IN", "JOINTS_IN", frames)
+    two = tmp_path / "two.lcmlog"
+    _joint_log(two, ["LAB_JOINTS_IN", "PRIMCTL_JOINTS_IN"])
+    assert LogSource(two).channel == "PRIMCTL_JOINTS_IN" and LogSource(two, prefix="LAB_").channel == "LAB_JOINTS_IN"
+    with pytest.raises(MocapFormatError, match="two.lcmlog: input frames on LAB_JOINTS_IN, PRIMCTL_JOINTS_IN and none "
+                                               r"on OTHER_MARKERS or OTHER_JOINTS_IN: give the prefix .*\(--prefix\)"):
+        LogSource(two, prefix="OTHER_")
+    # Replayed, the frames go out under the session's prefix.
+    bus = lcm.LCM("memq://")
+    received = []
+    bus.subscribe("OTHER_JOINTS_IN", lambda channel, data: received.append(data))
+    sent = replay_log(bus, lab, speed=0, channels={"LAB_JOINTS_IN"}, renamed={"LAB_JOINTS_IN": "OTHER_JOINTS_IN"})
+    while bus.handle_timeout(0) > 0:
+        pass
+    assert sent == frames == len(received)
+
+
+def test_start_learns_a_recording_of_another_prefix(tmp_path):
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    from primctl.live.netns import TEST_URL
+
+    log = tmp_path / "primctl.lcmlog"
+    frames = _joint_log(log, ["PRIMCTL_JOINTS_IN"])
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", log, "--prefix", "LAB_", "--speed", "0",
+               "--url", TEST_URL, "--no-view", "--quiet", "--kb", tmp_path / "lab.sqlite"]
+    result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert (f"{log}'s frames were recorded on PRIMCTL_JOINTS_IN: replayed on LAB_JOINTS_IN, this session's"
+            in result.stderr + result.stdout)
+    assert f"{frames} frames sent, {frames} processed" in result.stdout, result.stdout
+
+
+def test_replay_sends_a_recordings_input_frames_under_the_prefix_it_is_given(tmp_path):
+    # `replay lab.lcmlog --prefix OTHER_` published the log as recorded, on LAB_JOINTS_IN: --prefix was ignored
+    # without a word and an engine listening under OTHER_ got nothing.
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    from conftest import listen_and_replay
+
+    from primctl import data
+    from primctl.live.netns import TEST_URL
+
+    log = tmp_path / "lab.lcmlog"
+    frames = _joint_log(log, ["LAB_JOINTS_IN"])
+    result = listen_and_replay(tmp_path, ["--prefix", "OTHER_", "--joints-like", data.recording("13_30"), "--url",
+                                          TEST_URL, "--no-view"],
+                               [log, "--prefix", "OTHER_", "--speed", "0", "--url", TEST_URL])
+    assert "listener exit 0" in result.stdout, result.stdout + result.stderr
+    assert "frames were recorded on LAB_JOINTS_IN: published on OTHER_JOINTS_IN" in result.stderr, result.stderr
+    assert f"{frames} processed" in result.stdout, result.stdout

@@ -23,7 +23,8 @@ from primctl.pipeline.retarget import human_motion
 from primctl.mocap import MocapFormatError
 from primctl.outputs import atomic_output
 from primctl.printable import shown
-from primctl.sources import is_bus_recording, open_source
+from primctl.live.names import DEFAULT_PREFIX
+from primctl.sources import LogSource, is_bus_recording, open_source
 
 
 def _lcm_bus(url: str):
@@ -41,7 +42,14 @@ def cmd_replay(args) -> int:
     bus = _lcm_bus(args.url)
     started = time.perf_counter()
     if log:
-        sent = replay_log(bus, args.file, args.speed)
+        renamed = None
+        if args.prefix is not None:  # the input frames under the prefix asked for, whatever they were recorded on
+            source = LogSource(args.file, prefix=args.prefix)
+            renamed = {source.channel: args.prefix + source.input}
+            if source.channel != args.prefix + source.input:
+                progress(f"note: {shown(args.file)}'s frames were recorded on {source.channel}: published on "
+                         f"{args.prefix}{source.input}")
+        sent = replay_log(bus, args.file, args.speed, renamed=renamed)
         if sent == 0:  # an LCM log reader skips what it cannot read: a file of junk replays nothing
             raise MocapFormatError(args.file, None, "no LCM message in it (not a bus recording?); nothing published")
     else:
@@ -57,7 +65,7 @@ def cmd_replay(args) -> int:
                 progress(f"{recording.name}: the human body's configurations ({len(human.body.joint_names)} joints "
                          f"and the base pose), for an engine retargeting to {robot.name} (primctl start --source lcm "
                          f"--robot {args.robot} --joints-like {args.file})")
-        sent = replay(bus, recording, args.prefix, args.speed, angle_scale=config.input.angle_scale, human=human)
+        sent = replay(bus, recording, args.prefix or DEFAULT_PREFIX, args.speed, angle_scale=config.input.angle_scale, human=human)
     progress(f"published {sent} messages in {time.perf_counter() - started:.1f} s on {args.url or 'the default LCM URL'}")
     return 0
 

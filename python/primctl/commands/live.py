@@ -21,7 +21,8 @@ from primctl.kinematics.robots import load_robot
 from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
 from primctl.live.foxglove_bridge import FoxgloveServer
 from primctl.live.netns import in_namespace
-from primctl.sources import MarkerOptions, Recording, open_source
+from primctl.printable import shown
+from primctl.sources import LogSource, MarkerOptions, Recording, open_source
 from primctl.view.live import LiveView, listening_socket, open_in_browser
 
 # The transports two processes can share both ways (the engine runs in a process of its own): memq stays inside
@@ -76,8 +77,11 @@ def cmd_start(args) -> int:
             template = Recording(args.joints_like, MarkerOptions())
             body = None
     else:
-        recording = open_source(source, markers)  # a damaged recording: MocapFormatError naming it
+        recording = open_source(source, markers, prefix=args.prefix)  # a damaged recording: MocapFormatError
         body = recording.body
+        if isinstance(recording, LogSource) and recording.channel != args.prefix + recording.input:
+            progress(f"note: {shown(source)}'s frames were recorded on {recording.channel}: replayed on "
+                     f"{args.prefix}{recording.input}, this session's")
         for line in recording.marker_lines() if isinstance(recording, Recording) else ():  # (not a bus log)
             progress(line)
     scheme = args.url.partition("://")[0] if args.url else "udpm"

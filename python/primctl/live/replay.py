@@ -108,10 +108,12 @@ def _restamped(data: bytes, session: int) -> bytes:
     return data
 
 
-def replay_log(bus, path, speed: float = 1.0, stop=None, channels=None, session: int | None = None) -> int:
+def replay_log(bus, path, speed: float = 1.0, stop=None, channels=None, session: int | None = None,
+               renamed: dict | None = None) -> int:
     """Publishes a recording's raw messages again, with their original spacing divided by speed (0: paced as
     fast as the bus takes them). Returns the number of messages. With `session`, the input frames are sent as
-    that session's (the session they were recorded in is over)."""
+    that session's (the session they were recorded in is over); `renamed`: recorded channel -> the channel it
+    goes out on (frames recorded under another prefix, sent under the session's)."""
     start_wall, start_log, sent = time.monotonic(), None, 0
     for channel, data, stamp in log_events(path):
         if stop is not None and stop():
@@ -126,6 +128,6 @@ def replay_log(bus, path, speed: float = 1.0, stop=None, channels=None, session:
                 time.sleep(delay)
         else:
             time.sleep(0.001)
-        bus.publish(channel, data if session is None else _restamped(data, session))
+        bus.publish((renamed or {}).get(channel, channel), data if session is None else _restamped(data, session))
         sent += 1
     return sent

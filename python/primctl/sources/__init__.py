@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 
+from primctl.live.names import DEFAULT_PREFIX
 from primctl.mocap import MocapFormatError
 from primctl.sources.files import Recording
 from primctl.sources.logs import LogSource, is_bus_recording, log_events
@@ -32,10 +33,11 @@ def check_readable(path) -> None:
         raise MocapFormatError(os.fspath(path), None, f"cannot read: {error.strerror or error}") from None
 
 
-def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=None, bus: bool = True):
+def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=None, bus: bool = True,
+                prefix: str = DEFAULT_PREFIX):
     """The input at `path`, by its name: a recording of the bus as a LogSource (bus=False: refused, for the
-    offline pipeline, which learns from files), anything else as a Recording (`asf`: the skeleton of an AMC
-    file). Marker input is solved on `body`, by default markers.body(), loaded only when the input needs it (for a
+    offline pipeline, which learns from files; `prefix`: the session's, whose input channels it is read for),
+    anything else as a Recording (`asf`: the skeleton of an AMC file). Marker input is solved on `body`, by default markers.body(), loaded only when the input needs it (for a
     C3D file without a model or marker set named: the shipped set its labels match best)."""
     markers = markers or MarkerOptions()
     log = is_bus_recording(path)
@@ -47,5 +49,5 @@ def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=No
     if body is None and (log or needs_body(path, markers)) and not c3d_chooses:  # (else: by the file's labels)
         body = markers.body()
     if log:
-        return LogSource(path, body=body)
+        return LogSource(path, prefix=prefix, body=body)
     return Recording(path, markers, asf=asf, body=body)

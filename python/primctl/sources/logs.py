@@ -109,25 +109,30 @@ def _mcap_cut_short(path: str, handle, size: int, limit: int):
 
 class LogSource:
     """A recording of the bus (MCAP or LCM log) as the engine's input: which input channel it carries (markers
-    or joint frames), how many frames, at what rate."""
+    or joint frames), how many frames, at what rate. Its frames may have been recorded under another prefix than
+    the session's (a lab's LAB_MARKERS replayed into a session of PRIMCTL_): `channel` is the one recorded,
+    `input` the input channel's name after the prefix (MARKERS or JOINTS_IN), which the session publishes them
+    on under its own prefix."""
 
     def __init__(self, path, prefix: str = DEFAULT_PREFIX, body=None):
         self.path, self.body = str(path), body
         self.name = self.path.rsplit("/", 1)[-1].split(".")[0]
         # The rate is the source's (from the messages' capture times), not the one the log was recorded at.
-        self.channel, stamps, first = None, [], None
+        found = {}  # every channel of input frames: [capture times of those that decode, the first that does]
         for channel, data, stamp in log_events(self.path):
-            if channel in (prefix + MARKERS, prefix + JOINTS_IN) and (self.channel in (None, channel)):
-                self.channel = channel
-                kind = primctl_msgs.marker_frame_t if channel == prefix + MARKERS else primctl_msgs.joint_frame_t
-                decoded = decoded_or_none(kind, data)
-                if decoded is None:
-                    continue
-                stamps.append(decoded.utime / 1e6)
-                if first is None:
-                    first = data
-        if self.channel is None:
-            raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay")
+            kind = _input_kind(channel)
+            if kind is None:
+                continue
+            entry = found.setdefault(channel, [[], None])
+            decoded = decoded_or_none(kind, data)
+            if decoded is None:
+                continue
+            entry[0].append(decoded.utime / 1e6)
+            if entry[1] is None:
+                entry[1] = data
+        self.channel = self._input_channel(found, prefix)
+        self.input = MARKERS if self.channel.endswith(MARKERS) else JOINTS_IN
+        stamps, first = found[self.channel]
         if first is None:
             raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
         self.frames = len(stamps)
@@ -137,9 +142,33 @@ class LogSource:
             raise MocapFormatError(self.path, None, f"its capture times give {self.frame_rate:.3g} frames per second "
                                                     f"(a stream's rate is in {STREAM_RATES} Hz)")
         self.root_joint = "root"
-        if self.channel == prefix + MARKERS:
+        if self.input == MARKERS:
             self.markers = True
             self.channel_names = None
         else:
             self.markers = None
             self.channel_names = list(primctl_msgs.joint_frame_t.decode(first).names)
+
+    def _input_channel(self, found: dict, prefix: str) -> str:
+        """The session's own input channel if the recording has it, else the one other prefix's whose frames
+        decode (several: which one is not guessed)."""
+        own = [channel for channel in found if channel in (prefix + MARKERS, prefix + JOINTS_IN)]
+        if own:
+            return own[0]
+        others = [channel for channel, (_, first) in found.items() if first is not None]
+        if len(others) == 1:
+            return others[0]
+        if others:
+            raise MocapFormatError(self.path, None, f"input frames on {', '.join(others)} and none on {prefix}{MARKERS} "
+                                                    f"or {prefix}{JOINTS_IN}: give the prefix of those to replay "
+                                                    f"(--prefix)")
+        raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay")
+
+
+def _input_kind(channel: str):
+    """The message type of an input channel of any prefix (..MARKERS, ..JOINTS_IN), None for any other."""
+    if channel.endswith(MARKERS):
+        return primctl_msgs.marker_frame_t
+    if channel.endswith(JOINTS_IN):
+        return primctl_msgs.joint_frame_t
+    return None
