@@ -103,6 +103,25 @@ def test_names_with_backslashes_are_drawn_as_they_are_written():
         assert "back\\" in texts and "a\\\\b \\N" in texts, texts
 
 
+def test_captions_draw_letters_beyond_ascii():
+    # `show pose "take ü.amc@10"` captioned the picture "take ▯ frame 10": Pillow's default font draws every letter
+    # beyond ASCII as the same box, as it draws a code point no font has. The timeline's text is drawn the same way.
+    from PIL import ImageFont
+
+    from primctl.view import skeleton, timeline
+
+    try:
+        ImageFont.truetype("DejaVuSans.ttf", 12)
+    except OSError:
+        pytest.skip("no DejaVu Sans on this system (fonts-dejavu-core)")
+    blank = np.full((240, 320, 3), 255, dtype=np.uint8)
+    drawn = {text: skeleton._caption(blank, text) for text in ("Müller", "Muller", "M\U0010fffdller")}
+    assert not np.array_equal(drawn["Müller"], drawn["M\U0010fffdller"])
+    assert not np.array_equal(drawn["Müller"], drawn["Muller"])
+    font = timeline._font(12)
+    assert font.getmask("ü").getbbox() != font.getmask("\U0010fffd").getbbox()
+
+
 def test_a_large_graph_is_laid_out_force_directed_with_every_edge():
     from primctl.view import graphs
     from primctl.view.graphs import LearnedState, NodeView

@@ -1,9 +1,12 @@
 """The colour of each primitive, the same wherever primitives are coloured: the timeline of a recording's
 segments (primctl show segments) and the live view's timeline and current primitive. Twenty colours far apart
 (Tableau's and ColorBrewer's qualitative sets), taken in turn by primitive number (primitive 21 has 1's again);
-no primitive (the root, a segment too short to learn from) is grey."""
+no primitive (the root, a segment too short to learn from) is grey. And the font the pictures' text is written
+in."""
 
 from __future__ import annotations
+
+import functools
 
 PRIMITIVE_COLOURS = ("#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#76b7b2", "#edc948", "#b07aa1", "#ff9da7",
                      "#9c755f", "#1f78b4", "#b2df8a", "#6a3d9a", "#e31a1c", "#33a02c", "#ff7f00", "#a6cee3",
@@ -29,3 +32,20 @@ def label_colour(index: int) -> str:
 def rgb(colour: str) -> tuple[int, int, int]:
     """(r, g, b) in 0..255 of '#rrggbb'."""
     return tuple(int(colour[k:k + 2], 16) for k in (1, 3, 5))
+
+
+# A font with the letters of file and primitive names beyond ASCII (DejaVu Sans: fonts-dejavu-core, which
+# GraphViz brings on Debian); Pillow's own default draws every one of them as a box.
+TEXT_FONT = "DejaVuSans.ttf"
+
+
+@functools.lru_cache(maxsize=16)
+def text_font(size: int):
+    """The Pillow font of the pictures' text at `size` pixels: TEXT_FONT where the system has it, else Pillow's
+    default (ASCII)."""
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.truetype(TEXT_FONT, size)
+    except OSError:
+        return ImageFont.load_default(size=size)

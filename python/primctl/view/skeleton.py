@@ -11,7 +11,7 @@ import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
-from PIL import Image, ImageDraw, ImageFont
+from PIL import Image, ImageDraw
 
 if os.environ.get("PYOPENGL_PLATFORM", "osmesa") != "osmesa":
     raise ImportError(f"primctl draws with OSMesa; PYOPENGL_PLATFORM is {os.environ['PYOPENGL_PLATFORM']!r}")
@@ -21,6 +21,7 @@ from OpenGL import GL, arrays, osmesa  # noqa: E402
 
 from primctl.kinematics.rotations import euler  # noqa: E402
 from primctl.outputs import atomic_output  # noqa: E402
+from primctl.view.palette import text_font  # noqa: E402
 
 BONE = (0.86, 0.80, 0.70)
 JOINT = (0.55, 0.60, 0.72)
@@ -388,14 +389,11 @@ class SkeletonRenderer:
         self._draw("cylinder", self._scaled(t, radius, radius, length), color)
 
 
-_FONTS = {}
-
-
 def _caption(image: np.ndarray, text: str) -> np.ndarray:
     picture = Image.fromarray(image)
     draw = ImageDraw.Draw(picture)
     size = max(12, image.shape[0] // 24)
-    font = _FONTS.get(size) or _FONTS.setdefault(size, ImageFont.load_default(size=size))
+    font = text_font(size)
     draw.text((10, 8), text, fill=(40, 40, 40), font=font)
     return np.asarray(picture)
 

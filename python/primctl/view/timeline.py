@@ -10,14 +10,14 @@ import html
 import io
 import os
 
-from PIL import Image, ImageDraw, ImageFont
+from PIL import Image, ImageDraw
 
 from primctl.evaluation.evaluate import load_truths
 from primctl.evaluation.labels import recording_name
 from primctl.kb.names import called
 from primctl.kb.reports import ReportError, read_report_segments
 from primctl.outputs import atomic_output
-from primctl.view.palette import label_colour, primitive_colour, rgb
+from primctl.view.palette import label_colour, primitive_colour, rgb, text_font
 
 FORMATS = ("png", "svg")
 WIDTH = 1200
@@ -174,7 +174,7 @@ def _legend(shapes, y: float, entries, title: str) -> float:
 
 
 def _font(size: int):
-    return ImageFont.load_default(size=size)
+    return text_font(size)
 
 
 def png_bytes(picture: Timeline) -> bytes:
