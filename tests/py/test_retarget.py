@@ -135,7 +135,13 @@ def test_a_map_naming_a_missing_link_or_a_broken_field_says_where(tmp_path):
     with pytest.raises(RobotError, match="bad.toml: key body 'left_forearm': robot link 'left_elbow' is not in"):
         robot.retargeter(default_body().model)
     bad.write_text(text.replace("position_weight = 1.0", "position_weight = -1", 1))
-    with pytest.raises(RobotError, match=r"bad.toml: body\[\d+\].position_weight must be a number >= 0"):
+    with pytest.raises(RobotError, match=r"bad.toml: body\[\d+\].position_weight must be a number in \[0, 1e\+06\]"):
+        load_robot(str(bad))
+    # A weight so large that its squared residual overflows retargeted to a key-body error of 569 mm median
+    # (against 9), exit status 0.
+    bad.write_text(text.replace("position_weight = 2.0", "position_weight = 1e308", 1))
+    with pytest.raises(RobotError, match=r"bad.toml: body\[0\].position_weight must be a number in \[0, 1e\+06\], "
+                                         r"got 1e\+308"):
         load_robot(str(bad))
     bad.write_text(text.replace('urdf = "package://example-robot-data/', 'urdf = "package://no-such-package/'))
     with pytest.raises(RobotError, match="is not found"):

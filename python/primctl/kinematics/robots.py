@@ -217,10 +217,15 @@ def _require(condition: bool, path: str, message: str) -> None:
         raise RobotError(f"{shown(path)}: {message}")
 
 
+# The largest weight a map may give (the shipped maps: 0 to 3 per metre or radian). Past about 1e150 the
+# squared residuals overflow and the solver stops where it starts, a result no check catches.
+MAX_WEIGHT = 1e6
+
+
 def _number(table: dict, key: str, default: float, where: str, path: str) -> float:
     value = table.get(key, default)
-    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value) and value >= 0,
-             path, f"{where}.{key} must be a number >= 0, got {value!r}")
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
+             and 0 <= value <= MAX_WEIGHT, path, f"{where}.{key} must be a number in [0, {MAX_WEIGHT:g}], got {value!r}")
     return float(value)
 
 
