@@ -340,6 +340,28 @@ def test_a_robot_knowledge_base_whose_map_is_gone_says_so(tmp_path):
                f"file" in result.stderr
 
 
+def test_retargeting_markers_says_how_the_ik_fitted_the_body(tmp_path):
+    # From markers the robot follows the body the IK fitted; retarget computed how well it fitted and printed only
+    # the robot's checks (against that body): a capture fitted at 55 mm RMS looked like a good retarget. `learn`
+    # prints the fit.
+    import re
+
+    take = data.capture("pig_movement")
+    result = run_primctl("retarget", take, "--robot", "g1", "-o", tmp_path / "m.csv")
+    fitted = re.search(r"^IK on pig_movement.c3d: marker RMS median ([\d.]+) mm, 95th percentile [\d.]+ mm; "
+                       r"[\d.]+ % of frames converged, (\d+) poor fits .*, 0 with too few markers$", result.stderr,
+                       re.MULTILINE)
+    assert fitted, result.stderr
+    # (learn fits the same frames at its own pace: the same figures within a fraction of a millimetre)
+    learned = run_primctl("learn", take, "--report", tmp_path / "r.json")
+    report = json.loads((tmp_path / "r.json").read_text())["ik"]
+    fit = report[str(take)]
+    assert abs(float(fitted.group(1)) - fit["marker_error_mm"]["median"]) < 1.0 and "IK on" in learned.stderr
+    assert int(fitted.group(2)) == fit["poor_fit_frames"]
+    joints = run_primctl("retarget", data.recording("86_01"), "--robot", "g1", "-o", tmp_path / "j.csv")
+    assert "IK on" not in joints.stderr
+
+
 def test_dae_meshes_are_turned_to_their_up_axis():
     # iCub's COLLADA files are Y_UP: turned, its foot lies along the robot's forward axis (x), not sideways.
     from primctl.view.meshes import _mesh_file

@@ -18,6 +18,7 @@ from primctl.evaluation.evaluate import (evaluate_learning, evaluate_segmentatio
                                         resolve_source, suggested_names)
 from primctl.evaluation.labels import recording_name
 from primctl.evaluation.recognition import summary_lines as recognition_summary
+from primctl.kinematics.fitting import fit_line
 from primctl.kinematics.robots import load_robot
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kb.reports import learning_report, read_report_segments, segmentation_report, write_report
@@ -93,11 +94,7 @@ def cmd_learn(args) -> int:
              f"frames/s): {len(report['nodes']) - 1} groups, {primitives} primitives, {len(report['edges'])} "
              f"transitions" + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
     for source, fit in run.ik_fit.items():
-        error = fit["marker_error_mm"]
-        progress(f"IK on {os.path.basename(source)}: marker RMS median {error['median']} mm, 95th percentile "
-                 f"{error['p95']} mm; {100 * fit['converged_fraction']:.1f} % of frames converged, "
-                 f"{fit['poor_fit_frames']} poor fits (a marker beyond ik.max_marker_error_mm), "
-                 f"{fit['too_few_marker_frames']} with too few markers")
+        progress(fit_line(os.path.basename(source), fit))
     if kb is not None:
         kb.close()
     return 0

@@ -10,6 +10,7 @@ from primctl.commands.common import check_robot_output, progress, refuse_overwri
 from primctl.commands.errors import CommandError
 from primctl.commands.inputs import marker_options, option_inputs
 from primctl.config import load_config
+from primctl.kinematics.fitting import fit_line
 from primctl.kinematics.retargeting import quality, write_robot_trajectory
 from primctl.kinematics.robots import load_robot
 from primctl.pipeline.retarget import retarget_recording
@@ -40,5 +41,7 @@ def cmd_retarget(args) -> int:
     progress(f"wrote {args.output}: {recording.name} on {robot.name}, {len(motion.joints)} frames at "
              f"{motion.frame_rate:g} Hz, {len(robot.joint_names)} joints ({len(motion.joints) / max(elapsed, 1e-9):,.0f} "
              f"frames/s with the human model)")
+    if motion.ik_fit is not None:  # (the robot's checks are against the human body the IK fitted: how well it did)
+        progress(fit_line(os.path.basename(os.fspath(args.source)), motion.ik_fit))
     progress(f"checks: {checked.line()}")
     return 0

@@ -33,6 +33,14 @@ def fit_counts(status, rms) -> dict:
             "marker_error_mm": error_stats(1e3 * rms[status != TOO_FEW])}
 
 
+def fit_line(source: str, fit: dict) -> str:
+    """How the IK fitted a marker recording (a fit_counts result), as learn and retarget print it."""
+    error = fit["marker_error_mm"]
+    return (f"IK on {source}: marker RMS median {error['median']} mm, 95th percentile {error['p95']} mm; "
+            f"{100 * fit['converged_fraction']:.1f} % of frames converged, {fit['poor_fit_frames']} poor fits (a "
+            f"marker beyond ik.max_marker_error_mm), {fit['too_few_marker_frames']} with too few markers")
+
+
 def check_solved(path, solved: dict, ik: _core.IkSettings | None, refused: str, held: str) -> int:
     """The frames of a solve_markers() result the IK could not solve (fewer than ik.min_markers markers):
     MocapFormatError naming `path` when that is every frame (`refused`: what cannot be done then), else a warning
