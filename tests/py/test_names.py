@@ -154,6 +154,16 @@ def test_kb_name_of_a_missing_knowledge_base_creates_nothing(tmp_path):
     assert not (tmp_path / "none.sqlite").exists()
 
 
+def test_kb_name_of_an_empty_file_leaves_it_empty(tmp_path):
+    # An empty file (a knowledge base its first writer has not written yet, as kb info says) was turned into an
+    # empty knowledge base by a `kb name` that then refused ("no primitive 1 to name").
+    empty = tmp_path / "empty.sqlite"
+    empty.write_bytes(b"")
+    result = run_primctl("kb", "name", empty, 1, "walk", check=False)
+    assert result.returncode == 5 and "empty, nothing learned yet" in result.stderr, result.stderr
+    assert empty.read_bytes() == b"" and sorted(p.name for p in tmp_path.iterdir()) == ["empty.sqlite"]
+
+
 def test_a_name_survives_learning_more_into_the_knowledge_base(learned, tmp_path):
     kb = _copy(learned, tmp_path)
     primitive = _primitives(learned[1])[0]

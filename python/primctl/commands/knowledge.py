@@ -40,6 +40,9 @@ def cmd_kb_name(args) -> int:
         raise CommandError("kb name: give the name (primctl kb name KB N walk) or --clear, one of the two")
     if not os.path.exists(args.kb):
         raise KnowledgeBaseError(f"{shown(args.kb)}: no such knowledge base")
+    if os.path.isfile(args.kb) and os.path.getsize(args.kb) == 0:  # (opened to write, it would become an empty one)
+        raise KnowledgeBaseError(f"{shown(args.kb)}: empty, nothing learned yet (its first writer has not written "
+                                 f"it): no primitive to name; left untouched")
     kb = open_knowledge_base(args.kb, create=True)
     try:
         try:
