@@ -113,6 +113,10 @@ def mcap_output(text: str) -> str:
     return text
 
 
+# ruptures' KernelCPD takes a penalty above 0 only (an assertion otherwise); infinity gives a table of nan.
+KERNEL_CPD_PENALTY_RANGE = (1e-9, 1e9)
+
+
 def frame_rate(text: str) -> float:
     """argparse type of a stream's frame rate in Hz, the range of input.processing_rate."""
     return _number_in(STREAM_RATES.low, STREAM_RATES.high)(text)
@@ -360,13 +364,14 @@ def build_parser() -> argparse.ArgumentParser:
         evaluation.add_argument("--labels", nargs="+", required=True,
                                 help="label files (*.segments.txt, *.labels12.txt)")
         evaluation.add_argument("--config", help="configuration the baselines preprocess with (default: defaults)")
-        evaluation.add_argument("--frame-rate", type=float, default=120.0,
-                                help="frame rate of the recordings (CMU: 120)")
+        evaluation.add_argument("--frame-rate", type=frame_rate, default=120.0,
+                                help="frame rate of the recordings, 1 to 10000 Hz (CMU: 120)")
         evaluation.add_argument("--no-baselines", action="store_true",
                                 help="skip the fixed-length and KernelCPD baselines")
         if words == "eval segments":
-            evaluation.add_argument("--kernel-cpd-penalty", type=float, default=None,
-                                    help="KernelCPD penalty (default: 10)")
+            evaluation.add_argument("--kernel-cpd-penalty", type=_number_in(*KERNEL_CPD_PENALTY_RANGE),
+                                    default=None, help="KernelCPD penalty, more than 0 (ruptures asks it), at most "
+                                                       "1e9 (default: 10)")
 
     kb = sub.add_parser("kb", help="inspect a knowledge base, name its primitives")
     kb_actions = kb.add_subparsers(dest="subcommand", required=True)

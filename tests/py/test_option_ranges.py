@@ -58,3 +58,23 @@ def test_the_virtual_markers_seed_is_checked_before_anything_is_written(tmp_path
                                  tmp_path / "r.csv", check=False), "--seed")
         _usage_error(run_primctl("start", "--source", AMC, "--virtual-markers", "--seed", value, "--no-view",
                                  check=False), "--seed")
+
+
+@pytest.mark.parametrize("options, named", [
+    (["--frame-rate", "0"], "--frame-rate"),       # ZeroDivisionError, exit 70
+    (["--frame-rate", "nan"], "--frame-rate"),     # ValueError
+    (["--frame-rate", "inf"], "--frame-rate"),     # OverflowError
+    (["--frame-rate", "-5"], "--frame-rate"),      # scored as if time ran backwards, exit 0
+    (["segments", "--kernel-cpd-penalty", "0"], "--kernel-cpd-penalty"),    # ruptures' AssertionError, exit 70
+    (["segments", "--kernel-cpd-penalty", "nan"], "--kernel-cpd-penalty"),
+    (["segments", "--kernel-cpd-penalty", "-1"], "--kernel-cpd-penalty"),
+    (["segments", "--kernel-cpd-penalty", "inf"], "--kernel-cpd-penalty"),  # a table of nan, exit 0
+])
+def test_eval_numbers_out_of_range_are_usage_errors(tmp_path, options, named):
+    report = tmp_path / "r.json"
+    report.write_text('{"segments": [{"source": "86_01.amc", "start": 0, "end": 100, "node": 0}], "nodes": []}')
+    words = options[:1] if options[0] == "segments" else []
+    result = run_primctl("eval", *words, report, "--labels", data.CMU / "86.segments.txt",
+                         *options[len(words):], check=False)
+    _usage_error(result, named)
+
