@@ -5,7 +5,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from primctl import _core
+from primctl import _core, data
 from primctl.kinematics.asf_urdf import count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import Configurations, body_from_skeleton, default_body, forward, motion_configurations
 from primctl.kinematics.rotations import euler
@@ -70,6 +70,24 @@ def test_urdf_of_subject_86_passes_check_urdf_and_has_at_least_40_dofs(tmp_path,
     assert "Successfully Parsed XML" in result.stdout
     assert count_dofs(skeleton) == 48 and count_dofs(skeleton) + 6 >= 40
     assert count_dofs(skeleton, ()) == 56  # the full model: 56 + the 6-DoF base = 62 AMC channels
+
+
+def test_a_model_name_or_skeleton_file_name_with_xml_characters_gives_a_valid_urdf(tmp_path):
+    # `model from-asf 86.asf --name 'Subject "86"'` wrote <robot name="Subject "86""> (exit 0), which urdfdom then
+    # refused ("not a valid URDF") wherever the model was used; a skeleton file named with "--" broke the comment.
+    import shutil
+
+    from conftest import run_primctl
+    from primctl.kinematics.body import load_body
+
+    asf = tmp_path / "take--2.asf"
+    shutil.copy(data.CMU / "86.asf", asf)
+    for name in ('Subject "86" <b>', None):
+        out = tmp_path / "model.urdf"
+        run_primctl("model", "from-asf", asf, "-o", out, *(["--name", name] if name else []))
+        result = subprocess.run(["check_urdf", str(out)], capture_output=True, text=True)
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert load_body(str(out)).model.name == (name or "take--2")
 
 
 def test_forward_kinematics_matches_the_asf_definition_on_real_frames(cmu, skeleton):
