@@ -65,7 +65,8 @@ def cmd_replay(args) -> int:
                 progress(f"{recording.name}: the human body's configurations ({len(human.body.joint_names)} joints "
                          f"and the base pose), for an engine retargeting to {robot.name} (primctl start --source lcm "
                          f"--robot {args.robot} --joints-like {args.file})")
-        sent = replay(bus, recording, args.prefix or DEFAULT_PREFIX, args.speed, angle_scale=config.input.angle_scale, human=human)
+        sent = replay(bus, recording, args.prefix or DEFAULT_PREFIX, args.speed, angle_scale=config.input.angle_scale,
+                      human=human)
     progress(f"published {sent} messages in {time.perf_counter() - started:.1f} s on {args.url or 'the default LCM URL'}")
     return 0
 

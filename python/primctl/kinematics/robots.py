@@ -225,7 +225,8 @@ MAX_WEIGHT = 1e6
 def _number(table: dict, key: str, default: float, where: str, path: str) -> float:
     value = table.get(key, default)
     _require(isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
-             and 0 <= value <= MAX_WEIGHT, path, f"{where}.{key} must be a number in [0, {MAX_WEIGHT:g}], got {value!r}")
+             and 0 <= value <= MAX_WEIGHT, path,
+             f"{where}.{key} must be a number in [0, {MAX_WEIGHT:g}], got {value!r}")
     return float(value)
 
 

@@ -37,8 +37,9 @@ def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=No
                 prefix: str = DEFAULT_PREFIX):
     """The input at `path`, by its name: a recording of the bus as a LogSource (bus=False: refused, for the
     offline pipeline, which learns from files; `prefix`: the session's, whose input channels it is read for),
-    anything else as a Recording (`asf`: the skeleton of an AMC file). Marker input is solved on `body`, by default markers.body(), loaded only when the input needs it (for a
-    C3D file without a model or marker set named: the shipped set its labels match best)."""
+    anything else as a Recording (`asf`: the skeleton of an AMC file). Marker input is solved on `body`, by
+    default markers.body(), loaded only when the input needs it (for a C3D file without a model or marker set
+    named: the shipped set its labels match best)."""
     markers = markers or MarkerOptions()
     log = is_bus_recording(path)
     if log and not bus:

@@ -159,9 +159,9 @@ class LogSource:
         if len(others) == 1:
             return others[0]
         if others:
-            raise MocapFormatError(self.path, None, f"input frames on {', '.join(others)} and none on {prefix}{MARKERS} "
-                                                    f"or {prefix}{JOINTS_IN}: give the prefix of those to replay "
-                                                    f"(--prefix)")
+            raise MocapFormatError(self.path, None, f"input frames on {', '.join(others)} and none on "
+                                                    f"{prefix}{MARKERS} or {prefix}{JOINTS_IN}: give the prefix of "
+                                                    f"those to replay (--prefix)")
         raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay")
 
 
