@@ -113,6 +113,10 @@ def mcap_output(text: str) -> str:
     return text
 
 
+# ruptures' KernelCPD takes a penalty above 0 only (an assertion otherwise); infinity gives a table of nan.
+KERNEL_CPD_PENALTY_RANGE = (1e-9, 1e9)
+
+
 def frame_rate(text: str) -> float:
     """argparse type of a stream's frame rate in Hz, the range of input.processing_rate."""
     return _number_in(STREAM_RATES.low, STREAM_RATES.high)(text)
@@ -360,13 +364,14 @@ def build_parser() -> argparse.ArgumentParser:
         evaluation.add_argument("--labels", nargs="+", required=True,
                                 help="label files (*.segments.txt, *.labels12.txt)")
         evaluation.add_argument("--config", help="configuration the baselines preprocess with (default: defaults)")
-        evaluation.add_argument("--frame-rate", type=float, default=120.0,
-                                help="frame rate of the recordings (CMU: 120)")
+        evaluation.add_argument("--frame-rate", type=frame_rate, default=120.0,
+                                help="frame rate of the recordings, 1 to 10000 Hz (CMU: 120)")
         evaluation.add_argument("--no-baselines", action="store_true",
                                 help="skip the fixed-length and KernelCPD baselines")
         if words == "eval segments":
-            evaluation.add_argument("--kernel-cpd-penalty", type=float, default=None,
-                                    help="KernelCPD penalty (default: 10)")
+            evaluation.add_argument("--kernel-cpd-penalty", type=_number_in(*KERNEL_CPD_PENALTY_RANGE),
+                                    default=None, help="KernelCPD penalty, more than 0 (ruptures asks it), at most "
+                                                       "1e9 (default: 10)")
 
     kb = sub.add_parser("kb", help="inspect a knowledge base, name its primitives")
     kb_actions = kb.add_subparsers(dest="subcommand", required=True)
@@ -384,7 +389,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="CSV file: time, then one column per joint channel (a robot knowledge base: per URDF "
                                "joint, radians; or .json with the URDF's name and joint order)")
     generate.add_argument("--smoothing", type=_number_in(*SMOOTHING_RANGE), default=None,
-                          help="low-pass width in frames, 0 to 1000 (default 2)")
+                          help="low-pass width in frames, 0 to 1000 (default: none, the exemplars' motion as it "
+                               "is; a primitive that kept no exemplar: 2)")
 
     sequence = _command(sub, "sequence", help="sequences of primitives from the learned graph")
     sequence.add_argument("--kb", required=True)
@@ -451,7 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     replay_cmd.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     replay_cmd.add_argument("--speed", type=replay_speed, default=1.0,
                             help="1: real time, 0: as fast as possible (up to 1000)")
-    replay_cmd.add_argument("--prefix", default="PRIMCTL_", type=channel_prefix, help="channel name prefix")
+    replay_cmd.add_argument("--prefix", type=channel_prefix,
+                            help="channel name prefix (default PRIMCTL_; a recording of the bus goes out on the "
+                                 "channels it was recorded on, its input frames under this prefix when given)")
     replay_cmd.add_argument("--config", help="TOML configuration ([input].angle_scale)")
     _add_marker_options(replay_cmd, "publish a joint-angle file as markers")
     replay_cmd.add_argument("--robot", type=robot_spec,

@@ -135,11 +135,52 @@ def test_a_map_naming_a_missing_link_or_a_broken_field_says_where(tmp_path):
     with pytest.raises(RobotError, match="bad.toml: key body 'left_forearm': robot link 'left_elbow' is not in"):
         robot.retargeter(default_body().model)
     bad.write_text(text.replace("position_weight = 1.0", "position_weight = -1", 1))
-    with pytest.raises(RobotError, match=r"bad.toml: body\[\d+\].position_weight must be a number >= 0"):
+    with pytest.raises(RobotError, match=r"bad.toml: body\[\d+\].position_weight must be a number in \[0, 1e\+06\]"):
+        load_robot(str(bad))
+    # A weight so large that its squared residual overflows retargeted to a key-body error of 569 mm median
+    # (against 9), exit status 0.
+    bad.write_text(text.replace("position_weight = 2.0", "position_weight = 1e308", 1))
+    with pytest.raises(RobotError, match=r"bad.toml: body\[0\].position_weight must be a number in \[0, 1e\+06\], "
+                                         r"got 1e\+308"):
         load_robot(str(bad))
     bad.write_text(text.replace('urdf = "package://example-robot-data/', 'urdf = "package://no-such-package/'))
     with pytest.raises(RobotError, match="is not found"):
         load_robot(str(bad))
+
+
+def test_a_map_with_sole_points_that_are_no_numbers_is_refused_naming_the_field(tmp_path):
+    # nan or inf in a sole (TOML has both) was taken: retarget exited 0 with key-body errors of "nan mm" (inf),
+    # or a floor check that nan made pass (nan), on a trajectory retargeted with no floor.
+    text = open(map_path_of("g1")).read()
+    bad = tmp_path / "sole.toml"
+    for value in ("nan", "inf", "-inf"):
+        bad.write_text(text.replace("[-0.066, -0.038, -0.035]", f"[-0.066, -0.038, {value}]", 1))
+        with pytest.raises(RobotError, match=r"sole.toml: foot\[0\].sole must be a list of \[x, y, z\] points "
+                                             r"\(finite numbers"):
+            load_robot(str(bad))
+    result = run_primctl("retarget", data.recording("86_01"), "--robot", bad, "-o", tmp_path / "x.csv", check=False)
+    assert result.returncode == 3 and "foot[0].sole" in result.stderr and not (tmp_path / "x.csv").exists()
+
+
+def test_a_map_whose_names_the_live_engine_cannot_carry_is_refused_before_any_run(tmp_path):
+    # A key body named "left hand" retargeted and learned, but `start --robot` then died in primd ("robot.body
+    # line 'left hand lwrist ...' is not 'name human_link ...'"), naming neither the map nor the field: primd's
+    # configuration carries each key body as one line of words.
+    text = open(map_path_of("g1")).read()
+    bad = tmp_path / "names.toml"
+    for old, new, field in (('name = "left_hand"', 'name = "left hand"', r"body\[\d+\].name"),
+                            ('parent = "left_forearm"', 'parent = "left forearm"', r"body\[\d+\].parent"),
+                            ('robot = "left_elbow_link"', 'robot = "left elbow_link"', r"body\[\d+\].robot"),
+                            ('body = "right_foot"', 'body = "right foot"', r"foot\[1\].body"),
+                            ('name = "g1"', 'name = "g1\\nrobot.urdf = x"', "robot.name")):
+        assert old in text
+        bad.write_text(text.replace(old, new, 1))
+        with pytest.raises(RobotError, match=f"names.toml: {field} must be"):
+            load_robot(str(bad))
+    bad.write_text(text.replace('name = "left_hand"', 'name = "left hand"'))
+    result = run_primctl("retarget", data.recording("86_01"), "--robot", bad, "-o", tmp_path / "x.csv", check=False)
+    assert result.returncode == 3 and "body[4].name must be a name (one word, without spaces), got 'left hand'" \
+        in result.stderr
 
 
 def test_a_urdf_that_does_not_load_says_why(tmp_path):
@@ -266,6 +307,59 @@ def test_learning_on_a_robot_generates_robot_trajectories(talos_kb, tmp_path):
     assert json.loads((tmp_path / "named.json").read_text())["primitives"] == [
         {"primitive": primitive, "name": 'step, "left"', "first_frame": 0, "frames": len(values)}]
     run_primctl("kb", "name", kb, primitive, "--clear")
+
+
+def test_an_export_of_the_wrong_kind_is_refused_before_the_sequence_is_made(talos_kb, tmp_path):
+    # `sequence --export s.json` on a human-body knowledge base (or .txt on a robot one) printed the sequence,
+    # generated its motion, then refused the file name with status 2.
+    kb, primitive = talos_kb
+    human = tmp_path / "human.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--kb", human)
+    for knowledge_base, export, says in ((human, "s.json", "written as CSV"), (kb, "s.txt", "written as .csv")):
+        result = run_primctl("sequence", "--kb", knowledge_base, "--from", primitive, "--sample", 2, "--export",
+                             tmp_path / export, check=False)
+        assert result.returncode == 2 and says in result.stderr and result.stdout == ""
+        assert not (tmp_path / export).exists()
+
+
+def test_a_robot_knowledge_base_whose_map_is_gone_says_so(tmp_path):
+    # The knowledge base keeps its robot's map by path: moved, `generate` said only "MAP.toml: no such file".
+    text = open(map_path_of("g1")).read().replace(
+        "package://example-robot-data/robots/g1_description/urdf/g1_29dof_rev_1_0.urdf", load_robot("g1").urdf_path)
+    mine = tmp_path / "mine.toml"
+    mine.write_text(text)
+    kb = tmp_path / "g1.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--robot", mine, "--kb", kb, "--report", tmp_path / "r.json")
+    primitive = next(n["id"] for n in json.loads((tmp_path / "r.json").read_text())["nodes"] if n["primitive"])
+    mine.rename(tmp_path / "moved.toml")
+    for command in (["generate", "--kb", kb, "--primitive", primitive, "-o", tmp_path / "p.csv"],
+                    ["show", "primitive", primitive, "--kb", kb, "-o", tmp_path / "p.gif"]):
+        result = run_primctl(*command, check=False)
+        assert result.returncode == 3, result.stderr
+        assert f"{kb}: learned in robot g1's joint space ({mine}), which cannot be loaded here: {mine}: no such " \
+               f"file" in result.stderr
+
+
+def test_retargeting_markers_says_how_the_ik_fitted_the_body(tmp_path):
+    # From markers the robot follows the body the IK fitted; retarget computed how well it fitted and printed only
+    # the robot's checks (against that body): a capture fitted at 55 mm RMS looked like a good retarget. `learn`
+    # prints the fit.
+    import re
+
+    take = data.capture("pig_movement")
+    result = run_primctl("retarget", take, "--robot", "g1", "-o", tmp_path / "m.csv")
+    fitted = re.search(r"^IK on pig_movement.c3d: marker RMS median ([\d.]+) mm, 95th percentile [\d.]+ mm; "
+                       r"[\d.]+ % of frames converged, (\d+) poor fits .*, 0 with too few markers$", result.stderr,
+                       re.MULTILINE)
+    assert fitted, result.stderr
+    # (learn fits the same frames at its own pace: the same figures within a fraction of a millimetre)
+    learned = run_primctl("learn", take, "--report", tmp_path / "r.json")
+    report = json.loads((tmp_path / "r.json").read_text())["ik"]
+    fit = report[str(take)]
+    assert abs(float(fitted.group(1)) - fit["marker_error_mm"]["median"]) < 1.0 and "IK on" in learned.stderr
+    assert int(fitted.group(2)) == fit["poor_fit_frames"]
+    joints = run_primctl("retarget", data.recording("86_01"), "--robot", "g1", "-o", tmp_path / "j.csv")
+    assert "IK on" not in joints.stderr
 
 
 def test_dae_meshes_are_turned_to_their_up_axis():

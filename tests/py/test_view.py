@@ -87,6 +87,41 @@ def test_graph_drawing_labels_edges_with_counts_and_the_cores_probabilities():
     assert 'id="graph&#45;edge&#45;2&#45;3"' in svg or 'id="graph-edge-2-3"' in svg
 
 
+def test_names_with_backslashes_are_drawn_as_they_are_written():
+    # A primitive named 'back\' (kb name takes it) made `show graph` fail with an internal error (dot: "syntax
+    # error": the backslash ate the label's closing quote) and `show tree` draw "backprimitive"; '\N' drew the
+    # node's DOT id, 'a\\b' one backslash.
+    import xml.etree.ElementTree as ET
+
+    from primctl.view import graphs
+
+    s = _state()
+    s.names = {2: "back\\", 3: "a\\\\b \\N"}
+    for dot in (graphs.tree_dot(s), graphs.graph_dot(s)):
+        svg = graphs.render(dot, "svg").decode()
+        texts = [t.text for t in ET.fromstring(svg).iter("{http://www.w3.org/2000/svg}text")]
+        assert "back\\" in texts and "a\\\\b \\N" in texts, texts
+
+
+def test_captions_draw_letters_beyond_ascii():
+    # `show pose "take ü.amc@10"` captioned the picture "take ▯ frame 10": Pillow's default font draws every letter
+    # beyond ASCII as the same box, as it draws a code point no font has. The timeline's text is drawn the same way.
+    from PIL import ImageFont
+
+    from primctl.view import skeleton, timeline
+
+    try:
+        ImageFont.truetype("DejaVuSans.ttf", 12)
+    except OSError:
+        pytest.skip("no DejaVu Sans on this system (fonts-dejavu-core)")
+    blank = np.full((240, 320, 3), 255, dtype=np.uint8)
+    drawn = {text: skeleton._caption(blank, text) for text in ("Müller", "Muller", "M\U0010fffdller")}
+    assert not np.array_equal(drawn["Müller"], drawn["M\U0010fffdller"])
+    assert not np.array_equal(drawn["Müller"], drawn["Muller"])
+    font = timeline._font(12)
+    assert font.getmask("ü").getbbox() != font.getmask("\U0010fffd").getbbox()
+
+
 def test_a_large_graph_is_laid_out_force_directed_with_every_edge():
     from primctl.view import graphs
     from primctl.view.graphs import LearnedState, NodeView

@@ -40,6 +40,9 @@ def cmd_kb_name(args) -> int:
         raise CommandError("kb name: give the name (primctl kb name KB N walk) or --clear, one of the two")
     if not os.path.exists(args.kb):
         raise KnowledgeBaseError(f"{shown(args.kb)}: no such knowledge base")
+    if os.path.isfile(args.kb) and os.path.getsize(args.kb) == 0:  # (opened to write, it would become an empty one)
+        raise KnowledgeBaseError(f"{shown(args.kb)}: empty, nothing learned yet (its first writer has not written "
+                                 f"it): no primitive to name; left untouched")
     kb = open_knowledge_base(args.kb, create=True)
     try:
         try:
@@ -57,18 +60,26 @@ def cmd_kb_name(args) -> int:
     return 0
 
 
-def _write_motion(kb_path, motion, output: str) -> str:
-    """Writes a generated motion: a robot knowledge base's as the robot's joint trajectory (every URDF joint,
-    radians, within its position and velocity limits; CSV or JSON), a human one's as joint channels (CSV, the
-    recording's units). Returns what was written, for the progress line."""
+def _motion_output(kb_path, output: str):
+    """The robot of the knowledge base (None: the human body's), once the output is one its motion is written as:
+    checked before anything is generated or printed."""
     robot = robot_of(kb_path)
     if robot is None:
         if not output.lower().endswith(".csv"):
             raise CommandError(f"{output}: the motion of a human-body knowledge base is written as CSV (JSON is for "
                                f"robot knowledge bases: primctl learn --robot)")
+    else:
+        check_robot_output(output)
+    return robot
+
+
+def _write_motion(kb_path, motion, output: str, robot) -> str:
+    """Writes a generated motion: a robot knowledge base's as the robot's joint trajectory (every URDF joint,
+    radians, within its position and velocity limits; CSV or JSON), a human one's as joint channels (CSV, the
+    recording's units). Returns what was written, for the progress line."""
+    if robot is None:
         write_motion_csv(motion, output)
         return f"{len(motion.channels)} joint channels (degrees)"
-    check_robot_output(output)
     joints = within_limits(robot, motion.channels, motion.frames, motion.rate)
     write_robot_trajectory(output, robot, motion.rate, joints, source=f"{kb_path} primitive {motion.primitive}",
                            primitives=motion)
@@ -77,10 +88,11 @@ def _write_motion(kb_path, motion, output: str) -> str:
 
 def cmd_generate(args) -> int:
     refuse_overwriting_inputs([("--kb", args.kb)], [("-o", args.output)])
+    robot = _motion_output(args.kb, args.output)
     motion = generate_primitive(args.kb, args.primitive, smoothing=args.smoothing)
     if motion.note:
         progress(motion.note)
-    what = _write_motion(args.kb, motion, args.output)
+    what = _write_motion(args.kb, motion, args.output, robot)
     progress(f"wrote {args.output}: primitive {args.primitive}, {len(motion.frames)} frames "
              f"({len(motion.frames) / motion.rate:.2f} s at {motion.rate:g} Hz), {what}")
     return 0
@@ -89,13 +101,23 @@ def cmd_generate(args) -> int:
 def cmd_sequence(args) -> int:
     if args.to is None and args.sample is None:
         raise CommandError("sequence needs --to B (most likely path) or --sample K (random walk of K steps)")
+    robot = None
     if args.export:
         refuse_overwriting_inputs([("--kb", args.kb)], [("--export", args.export)])
+        robot = _motion_output(args.kb, args.export)
     path = primitive_sequence(args.kb, args.from_, to=args.to, sample=args.sample, seed=args.seed)
     print(format_sequence(args.kb, path))
+    if args.sample is not None and len(path) - 1 < args.sample:
+        kb = open_knowledge_base(args.kb)
+        try:
+            names = kb.names()
+        finally:
+            kb.close()
+        progress(f"note: the walk ends at {called(path[-1], names)} after {len(path) - 1} of the {args.sample} "
+                 f"transitions asked for: no transition out of it has been learned")
     if path and args.export:
         motion = sequence_motion(args.kb, path)
-        what = _write_motion(args.kb, motion, args.export)
+        what = _write_motion(args.kb, motion, args.export, robot)
         progress(f"wrote {args.export}: primitives {' '.join(map(str, path))}, {len(motion.frames)} frames "
                  f"({len(motion.frames) / motion.rate:.2f} s at {motion.rate:g} Hz), {what}")
     return 0 if path else 1

@@ -9,16 +9,18 @@ import os
 import lcm
 import numpy as np
 from mcap.reader import SeekingReader
+from mcap.records import Channel, Header, Message
+from mcap.stream_reader import StreamReader
 
 import primctl_msgs
 from primctl.config import STREAM_RATES
 from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
 from primctl.live.lcm_messages import decoded_or_none
-from primctl.mocap import MocapFormatError
+from primctl.mocap import BUS_RECORDING_SUFFIXES, MocapFormatError
 from primctl.mocap.errors import warn_input
 
-# The names a recording of the bus is opened by (anything else is a motion capture file).
-BUS_RECORDING_SUFFIXES = (".mcap", ".lcmlog")
+# How every MCAP file begins and a complete one ends (after its summary and footer).
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
 def is_bus_recording(path, *, any_log_name: bool = False) -> bool:
@@ -54,7 +56,14 @@ def _raw_events(path: str):
         with open(path, "rb") as handle:
             # No record can be longer than the file: a damaged length is refused before anything is allocated.
             size = os.fstat(handle.fileno()).st_size
-            reader = SeekingReader(handle, record_size_limit=max(size, 1 << 16))
+            limit = max(size, 1 << 16)
+            handle.seek(max(0, size - len(MCAP_MAGIC)))
+            if handle.read() != MCAP_MAGIC:
+                handle.seek(0)
+                yield from _mcap_cut_short(path, handle, size, limit)
+                return
+            handle.seek(0)
+            reader = SeekingReader(handle, record_size_limit=limit)
             for schema, channel, message in reader.iter_messages():
                 if channel.message_encoding == "lcm":
                     yield channel.topic, message.data, message.log_time / 1e9
@@ -69,27 +78,61 @@ def _raw_events(path: str):
                                f"(message {count}); read the {count} before them")
 
 
+def _mcap_cut_short(path: str, handle, size: int, limit: int):
+    """The raw LCM messages of an MCAP file without its end (no summary, no footer: its recorder was killed, as
+    `kill -9` leaves primctl record's temporary file, or the copy stopped short), read in file order up to the
+    last record that is whole, with a warning saying so. A file whose first record cannot be read is no MCAP
+    recording: its parser's error goes on (log_events names the file)."""
+    records, complete, count = 0, len(MCAP_MAGIC), 0
+    channels = {}
+    try:
+        for record in StreamReader(handle, record_size_limit=limit).records:
+            if records == 0 and not isinstance(record, Header):
+                break
+            records += 1
+            complete = handle.tell()  # (a chunk's messages come once the whole chunk is read)
+            if isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message):
+                channel = channels.get(record.channel_id)
+                if channel is not None and channel.message_encoding == "lcm":
+                    count += 1
+                    yield channel.topic, record.data, record.log_time / 1e9
+    except Exception:  # where the file stops: a record cut short (its length, a chunk that does not decompress)
+        if records == 0:
+            raise
+    if records == 0:
+        raise MocapFormatError(path, None, "not a readable bus recording (no MCAP header after its magic)")
+    warn_input(path, None, f"cut short: {size - complete} bytes after its last complete record and no summary or "
+                           f"footer (its recorder was killed?); read the {count} messages before them")
+
+
 class LogSource:
     """A recording of the bus (MCAP or LCM log) as the engine's input: which input channel it carries (markers
-    or joint frames), how many frames, at what rate."""
+    or joint frames), how many frames, at what rate. Its frames may have been recorded under another prefix than
+    the session's (a lab's LAB_MARKERS replayed into a session of PRIMCTL_): `channel` is the one recorded,
+    `input` the input channel's name after the prefix (MARKERS or JOINTS_IN), which the session publishes them
+    on under its own prefix."""
 
     def __init__(self, path, prefix: str = DEFAULT_PREFIX, body=None):
         self.path, self.body = str(path), body
         self.name = self.path.rsplit("/", 1)[-1].split(".")[0]
         # The rate is the source's (from the messages' capture times), not the one the log was recorded at.
-        self.channel, stamps, first = None, [], None
+        found = {}  # every channel of input frames: [capture times of those that decode, the first that does]
         for channel, data, stamp in log_events(self.path):
-            if channel in (prefix + MARKERS, prefix + JOINTS_IN) and (self.channel in (None, channel)):
-                self.channel = channel
-                kind = primctl_msgs.marker_frame_t if channel == prefix + MARKERS else primctl_msgs.joint_frame_t
-                decoded = decoded_or_none(kind, data)
-                if decoded is None:
-                    continue
-                stamps.append(decoded.utime / 1e6)
-                if first is None:
-                    first = data
-        if self.channel is None:
-            raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay")
+            kind = _input_kind(channel)
+            if kind is None:
+                continue
+            entry = found.setdefault(channel, [[], None])
+            decoded = decoded_or_none(kind, data)
+            if decoded is None:
+                continue
+            entry[0].append(decoded.utime / 1e6)
+            if entry[1] is None:
+                entry[1] = data
+        self.channel = self._input_channel(found, prefix)
+        self.input = MARKERS if self.channel.endswith(MARKERS) else JOINTS_IN
+        stamps, first = found[self.channel]
         if first is None:
             raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
         self.frames = len(stamps)
@@ -99,9 +142,33 @@ class LogSource:
             raise MocapFormatError(self.path, None, f"its capture times give {self.frame_rate:.3g} frames per second "
                                                     f"(a stream's rate is in {STREAM_RATES} Hz)")
         self.root_joint = "root"
-        if self.channel == prefix + MARKERS:
+        if self.input == MARKERS:
             self.markers = True
             self.channel_names = None
         else:
             self.markers = None
             self.channel_names = list(primctl_msgs.joint_frame_t.decode(first).names)
+
+    def _input_channel(self, found: dict, prefix: str) -> str:
+        """The session's own input channel if the recording has it, else the one other prefix's whose frames
+        decode (several: which one is not guessed)."""
+        own = [channel for channel in found if channel in (prefix + MARKERS, prefix + JOINTS_IN)]
+        if own:
+            return own[0]
+        others = [channel for channel, (_, first) in found.items() if first is not None]
+        if len(others) == 1:
+            return others[0]
+        if others:
+            raise MocapFormatError(self.path, None, f"input frames on {', '.join(others)} and none on "
+                                                    f"{prefix}{MARKERS} or {prefix}{JOINTS_IN}: give the prefix of "
+                                                    f"those to replay (--prefix)")
+        raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay")
+
+
+def _input_kind(channel: str):
+    """The message type of an input channel of any prefix (..MARKERS, ..JOINTS_IN), None for any other."""
+    if channel.endswith(MARKERS):
+        return primctl_msgs.marker_frame_t
+    if channel.endswith(JOINTS_IN):
+        return primctl_msgs.joint_frame_t
+    return None
