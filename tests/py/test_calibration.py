@@ -213,7 +213,7 @@ def test_the_leg_centres_of_a_plug_in_gait_static_trial_are_vicon_s_own():
 
 def test_a_static_trial_s_hip_centres_place_the_hips_and_fit_the_movement_better(tmp_path):
     # pig_static with --static: the hips placed in the pelvis at Plug-in Gait's hip centres (docs/kinematics.md:
-    # pig_movement 17.6 -> 15.8 mm); the standing prior alone left them 119 mm apart, Vicon's are 225 mm.
+    # pig_movement 17.9 -> 16.6 mm); the standing prior alone left them 119 mm apart, Vicon's are 225 mm.
     static, movement = data.capture("pig_static"), data.capture("pig_movement")
     recording = Recording(static, MarkerOptions(marker_set="plug-in-gait"))
     settings, ik = _core.CalibrationSettings(), _core.IkSettings()
@@ -328,7 +328,8 @@ def test_the_arm_centres_of_a_plug_in_gait_static_trial_are_vicon_s_own():
 
 def test_a_static_trial_s_elbow_and_wrist_centres_fit_the_movement_better(tmp_path):
     # pig_static with --static: the elbows and wrists placed at Plug-in Gait's centres besides the hips
-    # (docs/kinematics.md: pig_movement 15.8 -> 13.2 mm median, the forearm wands 27-28 -> 9-11 mm).
+    # (docs/kinematics.md: pig_movement 16.6 -> 13.2 mm median, the forearm wands 18-19 -> 8-11 mm; 27-28 without
+    # the centres while the generic wrist bar sat 9 cm up the forearm).
     static, movement = data.capture("pig_static"), data.capture("pig_movement")
     recording = Recording(static, MarkerOptions(marker_set="plug-in-gait"))
     settings, ik = _core.CalibrationSettings(), _core.IkSettings()
@@ -344,7 +345,7 @@ def test_a_static_trial_s_elbow_and_wrist_centres_fit_the_movement_better(tmp_pa
     assert arms["marker_error_mm"]["median"] < 15.0 < hips["marker_error_mm"]["median"]
     assert arms["converged_fraction"] >= hips["converged_fraction"]
     for wand in ("LFRM", "RFRM"):
-        assert arms["per_marker_error_mm"][wand] < 0.5 * hips["per_marker_error_mm"][wand]
+        assert arms["per_marker_error_mm"][wand] < min(12.0, 0.7 * hips["per_marker_error_mm"][wand])
     written = json.loads((tmp_path / "arms" / "calibration.json").read_text())
     assert written["joint_centres"]["arm_links"] == {"LEJC": "lradius", "LWJC": "lhand", "REJC": "rradius",
                                                      "RWJC": "rhand"}

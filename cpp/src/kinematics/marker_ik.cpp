@@ -54,6 +54,12 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
         joint_links_[static_cast<size_t>(j)] = static_cast<int>(l);
     }
     world_axes_ = Eigen::Matrix3Xd::Zero(3, joints);
+    for (Index m = 0; m < M; ++m) {
+        int depth = 0;
+        for (int l = model.marker_links()[static_cast<size_t>(m)]; l > 0; l = model.parent_link(l))
+            depth += model.joint_of_link(l) >= 0 ? 1 : 0;
+        marker_depth_.push_back(depth);
+    }
     std::vector<int> block_of_link(links, -1);
     for (Index m = 0; m < M; ++m) {
         const int link = model.marker_links()[static_cast<size_t>(m)];
@@ -200,7 +206,7 @@ void MarkerIk::remember(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, cons
     has_last_ = true;
 }
 
-bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
+bool MarkerIk::rigid_fit(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
     require(observed.cols() == static_cast<Index>(model_.markers().size()), "markers: got ", observed.cols(),
             " columns, the marker set has ", model_.markers().size());
     fk_.compute(state);
@@ -227,6 +233,40 @@ bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Co
     const Eigen::Matrix3d turn = svd.matrixU() * d * svd.matrixV().transpose();
     state.base.rotation = turn * state.base.rotation;
     state.base.position = turn * (state.base.position - mean_model) + mean_seen;
+    return true;
+}
+
+bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
+    IkResult result;
+    if (!rigid_fit(observed, state)) return false;
+    // Two starts from the rigid fit, the better kept: the pose solved at once, and the pose solved from the trunk
+    // outwards. Neither is always the better: a stage without a limb's distal markers leaves its proximal joints
+    // barely pinned down, and a tight solve can take them to their limits.
+    Configuration staged = state;
+    for (int i = 0; i < 5; ++i) result = solve(observed, state);
+    std::vector<int> depths(marker_depth_);
+    std::sort(depths.begin(), depths.end());
+    depths.erase(std::unique(depths.begin(), depths.end()), depths.end());
+    Eigen::Matrix3Xd proximal(observed);
+    for (size_t k = 0; k + 1 < depths.size(); ++k) {
+        for (Index m = 0; m < proximal.cols(); ++m)
+            if (marker_depth_[static_cast<size_t>(m)] > depths[k])
+                proximal.col(m).setConstant(std::numeric_limits<double>::quiet_NaN());
+            else
+                proximal.col(m) = observed.col(m);
+        for (int i = 0; i < 3; ++i)
+            if (solve(proximal, staged).status == IkStatus::kTooFewMarkers) break;
+    }
+    // The staged solves are not a motion: the frame's own solves start without a velocity to predict.
+    has_last_ = has_previous_ = false;
+    IkResult from_trunk;
+    for (int i = 0; i < 5; ++i) from_trunk = solve(observed, staged);
+    if (from_trunk.status != IkStatus::kTooFewMarkers && from_trunk.rms < result.rms) {
+        state = staged;
+    } else {
+        has_last_ = has_previous_ = false;
+        solve(observed, state);  // the kept pose is the last solve's, for the stream that follows
+    }
     return true;
 }
 

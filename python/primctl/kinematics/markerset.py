@@ -94,12 +94,15 @@ def rest_geometry(skeleton: AsfSkeleton) -> dict[str, tuple[np.ndarray, np.ndarr
 
 # Where each marker of the sets below sits, generically (a subject calibration fits them to a person).
 # Side markers (L and R, mirrored: L uses +left, R uses -left on the l/r bone): bone, where on it (0 start ..
-# 1 end), left, up, forward offsets in metres in the rest pose (arms out, palms down).
+# 1 end), left, up, forward offsets in metres in the rest pose (arms out, palms down). The wrist bar's two
+# markers (WRA thumb side, WRB little-finger side) sit at the wrist joint, over the styloid processes: the end of
+# the CMU skeleton's `wrist` bone, which is the distal forearm (the twist segment, 9 cm long), where the hand
+# starts.
 _SIDE = {
     "FHD": ("head", 0.6, 0.07, 0.0, 0.08), "BHD": ("head", 0.6, 0.07, 0.0, -0.08),
     "SHO": ("clavicle", 1.0, 0.0, 0.05, 0.0), "UPA": ("humerus", 0.5, 0.0, 0.035, -0.03),
     "ELB": ("humerus", 1.0, 0.0, 0.0, -0.04), "FRM": ("radius", 0.5, 0.0, 0.03, -0.03),
-    "WRA": ("wrist", 0.0, 0.0, 0.0, 0.035), "WRB": ("wrist", 0.0, 0.0, 0.0, -0.035),
+    "WRA": ("wrist", 1.0, 0.0, 0.0, 0.035), "WRB": ("wrist", 1.0, 0.0, 0.0, -0.035),
     "FIN": ("hand", 1.0, 0.0, 0.02, 0.0), "THI": ("femur", 0.5, 0.07, 0.0, 0.0),
     "KNE": ("femur", 1.0, 0.055, 0.0, 0.0), "TIB": ("tibia", 0.5, 0.055, 0.0, 0.0),
     "SHN": ("tibia", 0.4, 0.05, 0.0, 0.02), "ANK": ("tibia", 1.0, 0.045, 0.0, 0.0),

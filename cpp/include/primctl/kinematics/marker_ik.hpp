@@ -67,8 +67,14 @@ public:
     IkResult solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
     // After solve(): each marker's distance to the model's (metres), NaN for the markers it did not use.
     const Vector& marker_errors() const { return marker_errors_; }
-    // Places the base by a rigid fit (Kabsch) of the model's markers, joints as they are, to the observed ones:
-    // a start for the first frame. Returns false when fewer than 3 markers are visible.
+    // A start for the first frame of a stream, from any state (the model's zero pose): the base placed by a rigid
+    // fit (Kabsch) of the model's markers to the observed ones, then the better fit of two solves from there: over
+    // every marker at once, and from the trunk outwards (first with the markers of the links that have at most d
+    // joints between them and the root, d growing: pelvis, trunk and thighs, ..., hands and feet; then with every
+    // marker). Solved at once, a limb far from the start (an elbow bent 100 degrees) can settle half a turn away
+    // with its distal joints held at their limits, and a stream keeps that until the motion brings it back; from
+    // the trunk alone, a stage that sees a limb's elbow marker but not its forearm can take the barely pinned arm
+    // to its limits. Returns false (state unchanged) when fewer than 3 markers are visible.
     bool initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
 
     // A prior on the pose: adds sum_j weights[j] q_j^2 (m^2 per rad^2, one per joint; all 0: none, the default)
@@ -93,6 +99,8 @@ private:
         std::vector<Eigen::Matrix<double, 3, Eigen::Dynamic>> rows;  // per marker: 3 x columns.size(), weighted
     };
 
+    // The base placed by Kabsch on the visible markers, joints as they are; false when fewer than 3 are visible.
+    bool rigid_fit(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
     double evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state);
     // The blocks of the visible markers at `state` (fk_ holds its frames).
     void build_jacobian(const Configuration& state);
@@ -130,6 +138,7 @@ private:
     // The warm start's history: the last two solutions of consecutive frames, and the last frame solved.
     Configuration last_solution_, previous_solution_;
     Eigen::Matrix3Xd last_observed_;
+    std::vector<int> marker_depth_;  // per marker: the joints between its link and the root
     bool has_last_ = false, has_previous_ = false;
 };
 
