@@ -78,6 +78,9 @@ void bind_kinematics(py::module_& m) {
         .def_property_readonly("link_names", &BodyModel::link_names)
         .def("parent_link", &BodyModel::parent_link, py::arg("link"))
         .def("set_markers", &BodyModel::set_markers, py::arg("markers"))
+        .def("set_coupled_joints", &BodyModel::set_coupled_joints, py::arg("pairs"),
+             "Pairs of joint indices the IK holds to bend alike (ik.coupling_mm_per_deg), one below the other.")
+        .def_property_readonly("coupled_joints", &BodyModel::coupled_joints)
         .def_property_readonly("markers", &BodyModel::markers)
         .def("neutral", &BodyModel::neutral)
         .def("origin_in_parent", &BodyModel::origin_in_parent, py::arg("link"),
@@ -282,6 +285,8 @@ void bind_kinematics(py::module_& m) {
             "Solves n frames (n, M, 3) in order from `state` (updated); returns a dict of arrays: joints (n, J), "
             "base_positions (n, 3), base_rotations (n, 3, 3), status, iterations, markers_used, worst_marker (n,) "
             "int, rms, max_error (n,) metres, marker_errors (n, M) metres (NaN: not used).")
+        .def("set_joint_coupling", &MarkerIk::set_joint_coupling, py::arg("pairs"), py::arg("weight"),
+             "Adds weight (q_a - q_b)^2 to the cost for each pair (a, b) of joint indices, one below the other.")
         .def("set_pose_prior", &MarkerIk::set_pose_prior, py::arg("weights"),
              "Adds sum_j weights[j] q_j^2 to the cost (weights (joints,) float64, m^2 per rad^2; zeros: none).")
         .def("jacobian", &MarkerIk::jacobian, py::arg("state"),

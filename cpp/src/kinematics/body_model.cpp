@@ -167,6 +167,13 @@ int BodyModel::link_index(const std::string& name) const {
     return -1;
 }
 
+void BodyModel::set_coupled_joints(const std::vector<std::pair<int, int>>& pairs) {
+    for (const auto& [a, b] : pairs)
+        require(a >= 0 && b >= 0 && a < joint_count() && b < joint_count() && a != b, "model '", name_,
+                "': coupled joints (", a, ", ", b, ") are not two of its ", joint_count(), " joints");
+    coupled_joints_ = pairs;
+}
+
 void BodyModel::set_markers(const std::vector<Marker>& markers) {
     std::vector<int> links;
     for (size_t m = 0; m < markers.size(); ++m) {

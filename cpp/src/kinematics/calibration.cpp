@@ -193,6 +193,8 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
     const double per_rad = 1e-3 * settings.standing_prior_mm_per_deg * 180.0 / M_PI;
     const Vector pose_prior = standing_joints.size() == 0 ? Vector::Zero(model.joint_count())
                                                           : Vector(standing_joints.cwiseAbs() * per_rad * per_rad);
+    const double coupled_per_rad = 1e-3 * ik_settings.coupling_mm_per_deg * 180.0 / M_PI;
+    const double coupling = coupled_per_rad * coupled_per_rad;
     const std::vector<Index> fitted = sampled_frames(frames.rows(), settings.fit_frames);
     const Index F = static_cast<Index>(fitted.size());
     std::vector<Eigen::Matrix3Xd> observed;
@@ -330,6 +332,16 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
             // The standing prior holds the poses too: the step counts that a static trial's joints stay near 0.
             pose_normal.diagonal().tail(model.joint_count()) += pose_prior;
             pose_gradient.tail(model.joint_count()) -= pose_prior.cwiseProduct(pose.joints);
+            // The model's coupled joints, as the IK holds them (its poses bend the spine alike).
+            for (const auto& [a, b] : model.coupled_joints()) {
+                const double d = pose.joints[a] - pose.joints[b];
+                pose_normal(6 + a, 6 + a) += coupling;
+                pose_normal(6 + b, 6 + b) += coupling;
+                pose_normal(6 + a, 6 + b) -= coupling;
+                pose_normal(6 + b, 6 + a) -= coupling;
+                pose_gradient[6 + a] -= coupling * d;
+                pose_gradient[6 + b] += coupling * d;
+            }
             pose_solver.compute(pose_normal);
             eliminated = pose_solver.solve(pose_coupling);
             normal.noalias() -= pose_coupling.transpose() * eliminated;

@@ -88,6 +88,8 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
     last_solution_ = model.neutral();
     previous_solution_ = model.neutral();
     last_observed_ = Eigen::Matrix3Xd::Zero(3, M);
+    const double per_rad = 1e-3 * settings.coupling_mm_per_deg * 180.0 / M_PI;
+    set_joint_coupling(model.coupled_joints(), per_rad * per_rad);
 }
 
 void MarkerIk::set_pose_prior(const Vector& weights) {
@@ -96,6 +98,24 @@ void MarkerIk::set_pose_prior(const Vector& weights) {
     require(weights.allFinite() && (weights.array() >= 0).all(), "pose prior: weights must be finite and >= 0");
     pose_prior_ = weights;
     has_pose_prior_ = (weights.array() > 0).any();
+}
+
+void MarkerIk::set_joint_coupling(const std::vector<std::pair<int, int>>& pairs, double weight) {
+    require(std::isfinite(weight) && weight >= 0, "joint coupling: the weight must be finite and >= 0, got ", weight);
+    std::vector<Coupling> coupling;
+    for (const auto& [a, b] : pairs) {
+        require(a >= 0 && b >= 0 && a < model_.joint_count() && b < model_.joint_count() && a != b,
+                "joint coupling: (", a, ", ", b, ") is not a pair of two of the model's ", model_.joint_count(),
+                " joints");
+        const Index upper = 6 + std::min(a, b), lower = 6 + std::max(a, b);
+        Index entry = -1;
+        for (int p = 0; p < system_.depth(lower); ++p)
+            if (system_.column(lower, p) == upper) entry = system_.row_start(lower) + p;
+        require(entry >= 0, "joint coupling: joints ", a, " and ", b, " are not one below the other on a chain");
+        coupling.push_back({upper, lower, entry});
+    }
+    coupling_ = std::move(coupling);
+    coupling_weight_ = weight;
 }
 
 double MarkerIk::evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state) {
@@ -110,6 +130,10 @@ double MarkerIk::evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, co
         cost += residual_.segment<3>(3 * m).squaredNorm();
     }
     if (has_pose_prior_) cost += pose_prior_.dot(state.joints.cwiseAbs2());
+    for (const Coupling& c : coupling_) {
+        const double d = state.joints[c.upper - 6] - state.joints[c.lower - 6];
+        cost += coupling_weight_ * d * d;
+    }
     return cost;
 }
 
@@ -318,6 +342,14 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
         if (has_pose_prior_) {
             for (int j = 0; j < model_.joint_count(); ++j) normal_diagonal(6 + j) += pose_prior_[j];
             gradient_.tail(n - 6) -= pose_prior_.cwiseProduct(state.joints);
+        }
+        for (const Coupling& c : coupling_) {
+            const double d = state.joints[c.upper - 6] - state.joints[c.lower - 6];
+            normal_diagonal(c.upper) += coupling_weight_;
+            normal_diagonal(c.lower) += coupling_weight_;
+            normal_[c.entry] -= coupling_weight_;
+            gradient_[c.upper] -= coupling_weight_ * d;
+            gradient_[c.lower] += coupling_weight_ * d;
         }
         bool accepted = false;
         while (!accepted) {

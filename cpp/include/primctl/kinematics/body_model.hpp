@@ -60,6 +60,11 @@ public:
     void set_markers(const std::vector<Marker>& markers);
     const std::vector<Marker>& markers() const { return markers_; }
     const std::vector<int>& marker_links() const { return marker_links_; }
+    // Pairs of joints (indices in q) that the IK holds to bend alike (IkSettings::coupling_mm_per_deg): the same
+    // axis of consecutive segments the markers cannot tell apart, a spine's. Each pair must lie one below the
+    // other on a chain (MarkerIk checks). Kept by copies, scaled() and with_origins().
+    void set_coupled_joints(const std::vector<std::pair<int, int>>& pairs);
+    const std::vector<std::pair<int, int>>& coupled_joints() const { return coupled_joints_; }
 
     Configuration neutral() const;  // base at the origin, joints at 0 clamped into their limits
 
@@ -87,6 +92,7 @@ private:
     std::vector<int> parents_;
     std::vector<Marker> markers_;
     std::vector<int> marker_links_;
+    std::vector<std::pair<int, int>> coupled_joints_;
     friend class ForwardKinematics;
     // Per link: the KDL segment reaching it and the index of its joint in q (-1 for fixed).
     std::vector<KDL::Segment> segments_;  // copies: the model may be moved, the tree with it

@@ -11,6 +11,7 @@
 // Warm start: a frame that follows the last solved one starts with the base where a constant velocity from the
 // last two solutions puts it, the joints as they were, when that fits the new markers better than the last
 // solution does.
+#include <utility>
 #include <vector>
 
 #include "primctl/common/settings_table.hpp"
@@ -30,6 +31,11 @@ struct IkSettings {  // each field's meaning and range: its table below
     // off is a bad fit (a wrong label, a marker that fell off, a body model that does not fit the subject),
     // whatever the optimiser says; a calibrated subject fits a clean capture within about 2-3 cm at worst.
     double max_marker_error_mm = 50.0;
+    // The model's coupled joints (BodyModel::set_coupled_joints: the same axis of consecutive spine segments) are
+    // held to bend alike, a difference of 1 degree costing like one marker this many mm off: markers on a trunk
+    // (T10 the only one between pelvis and thorax) do not tell how a bend is shared, and the split wandered (5 mm
+    // noise: spine joints 4.1 degrees median, 26 at the 95th percentile; 1.4 / 5.4 with the coupling).
+    double coupling_mm_per_deg = 0.3;
 };
 
 PRIMCTL_SETTINGS_TABLE(IkSettings, "ik",
@@ -44,7 +50,10 @@ PRIMCTL_SETTINGS_TABLE(IkSettings, "ik",
                     "joints) stay where they were"),
     PRIMCTL_SETTING(min_markers, {1, 100000}, "fewer visible markers: no solve"),
     PRIMCTL_SETTING(max_marker_error_mm, {0, 1e6, true},
-                    "a frame is converged only when every used marker is within this distance (mm) of the model's"))
+                    "a frame is converged only when every used marker is within this distance (mm) of the model's"),
+    PRIMCTL_SETTING(coupling_mm_per_deg, {0, 1e6},
+                    "the model's coupled joints (a spine's segments) held to bend alike: mm of marker error per "
+                    "degree of difference"))
 
 // kPoorFit: the solve ended, but a used marker is farther than max_marker_error_mm from the model's.
 enum class IkStatus { kConverged, kMaxIterations, kTooFewMarkers, kPoorFit };
@@ -81,6 +90,12 @@ public:
     // to the cost, pulling joint j toward 0, the model's zero pose. For a trial known to be held in that pose
     // (calibration's static trial), where the markers alone cannot tell a twisted thigh from a misplaced wand.
     void set_pose_prior(const Vector& weights);
+    // A prior on how the pose bends: adds weight (q_a - q_b)^2 (m^2 per rad^2) for each pair of joints (a, b),
+    // one below the other on a chain. The constructor sets the model's coupled joints with the settings'
+    // coupling_mm_per_deg; this replaces them.
+    void set_joint_coupling(const std::vector<std::pair<int, int>>& pairs, double weight);
+    // The weight of the coupling set (m^2 per rad^2).
+    double coupling_weight() const { return coupling_weight_; }
 
     // Marker Jacobian at `state` (3M x (6 + joints); columns: base translation, base rotation vector in the base
     // frame, joints), for tests against finite differences.
@@ -134,6 +149,12 @@ private:
     std::vector<int> held_unknowns_;       // the held joints' unknowns, in the order held
     Configuration candidate_;
     Vector pose_prior_;                    // joints, see set_pose_prior
+    struct Coupling {
+        Index upper, lower;  // the two unknowns, upper an ancestor of lower in system_'s tree
+        Index entry;         // their entry in normal_ (lower's row)
+    };
+    std::vector<Coupling> coupling_;       // see set_joint_coupling
+    double coupling_weight_ = 0.0;
     bool has_pose_prior_ = false;
     // The warm start's history: the last two solutions of consecutive frames, and the last frame solved.
     Configuration last_solution_, previous_solution_;
