@@ -54,6 +54,12 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
         joint_links_[static_cast<size_t>(j)] = static_cast<int>(l);
     }
     world_axes_ = Eigen::Matrix3Xd::Zero(3, joints);
+    for (Index m = 0; m < M; ++m) {
+        int depth = 0;
+        for (int l = model.marker_links()[static_cast<size_t>(m)]; l > 0; l = model.parent_link(l))
+            depth += model.joint_of_link(l) >= 0 ? 1 : 0;
+        marker_depth_.push_back(depth);
+    }
     std::vector<int> block_of_link(links, -1);
     for (Index m = 0; m < M; ++m) {
         const int link = model.marker_links()[static_cast<size_t>(m)];
@@ -82,6 +88,8 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
     last_solution_ = model.neutral();
     previous_solution_ = model.neutral();
     last_observed_ = Eigen::Matrix3Xd::Zero(3, M);
+    const double per_rad = 1e-3 * settings.coupling_mm_per_deg * 180.0 / M_PI;
+    set_joint_coupling(model.coupled_joints(), per_rad * per_rad);
 }
 
 void MarkerIk::set_pose_prior(const Vector& weights) {
@@ -90,6 +98,24 @@ void MarkerIk::set_pose_prior(const Vector& weights) {
     require(weights.allFinite() && (weights.array() >= 0).all(), "pose prior: weights must be finite and >= 0");
     pose_prior_ = weights;
     has_pose_prior_ = (weights.array() > 0).any();
+}
+
+void MarkerIk::set_joint_coupling(const std::vector<std::pair<int, int>>& pairs, double weight) {
+    require(std::isfinite(weight) && weight >= 0, "joint coupling: the weight must be finite and >= 0, got ", weight);
+    std::vector<Coupling> coupling;
+    for (const auto& [a, b] : pairs) {
+        require(a >= 0 && b >= 0 && a < model_.joint_count() && b < model_.joint_count() && a != b,
+                "joint coupling: (", a, ", ", b, ") is not a pair of two of the model's ", model_.joint_count(),
+                " joints");
+        const Index upper = 6 + std::min(a, b), lower = 6 + std::max(a, b);
+        Index entry = -1;
+        for (int p = 0; p < system_.depth(lower); ++p)
+            if (system_.column(lower, p) == upper) entry = system_.row_start(lower) + p;
+        require(entry >= 0, "joint coupling: joints ", a, " and ", b, " are not one below the other on a chain");
+        coupling.push_back({upper, lower, entry});
+    }
+    coupling_ = std::move(coupling);
+    coupling_weight_ = weight;
 }
 
 double MarkerIk::evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state) {
@@ -104,6 +130,10 @@ double MarkerIk::evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, co
         cost += residual_.segment<3>(3 * m).squaredNorm();
     }
     if (has_pose_prior_) cost += pose_prior_.dot(state.joints.cwiseAbs2());
+    for (const Coupling& c : coupling_) {
+        const double d = state.joints[c.upper - 6] - state.joints[c.lower - 6];
+        cost += coupling_weight_ * d * d;
+    }
     return cost;
 }
 
@@ -200,7 +230,7 @@ void MarkerIk::remember(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, cons
     has_last_ = true;
 }
 
-bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
+bool MarkerIk::rigid_fit(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
     require(observed.cols() == static_cast<Index>(model_.markers().size()), "markers: got ", observed.cols(),
             " columns, the marker set has ", model_.markers().size());
     fk_.compute(state);
@@ -227,6 +257,40 @@ bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Co
     const Eigen::Matrix3d turn = svd.matrixU() * d * svd.matrixV().transpose();
     state.base.rotation = turn * state.base.rotation;
     state.base.position = turn * (state.base.position - mean_model) + mean_seen;
+    return true;
+}
+
+bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
+    IkResult result;
+    if (!rigid_fit(observed, state)) return false;
+    // Two starts from the rigid fit, the better kept: the pose solved at once, and the pose solved from the trunk
+    // outwards. Neither is always the better: a stage without a limb's distal markers leaves its proximal joints
+    // barely pinned down, and a tight solve can take them to their limits.
+    Configuration staged = state;
+    for (int i = 0; i < 5; ++i) result = solve(observed, state);
+    std::vector<int> depths(marker_depth_);
+    std::sort(depths.begin(), depths.end());
+    depths.erase(std::unique(depths.begin(), depths.end()), depths.end());
+    Eigen::Matrix3Xd proximal(observed);
+    for (size_t k = 0; k + 1 < depths.size(); ++k) {
+        for (Index m = 0; m < proximal.cols(); ++m)
+            if (marker_depth_[static_cast<size_t>(m)] > depths[k])
+                proximal.col(m).setConstant(std::numeric_limits<double>::quiet_NaN());
+            else
+                proximal.col(m) = observed.col(m);
+        for (int i = 0; i < 3; ++i)
+            if (solve(proximal, staged).status == IkStatus::kTooFewMarkers) break;
+    }
+    // The staged solves are not a motion: the frame's own solves start without a velocity to predict.
+    has_last_ = has_previous_ = false;
+    IkResult from_trunk;
+    for (int i = 0; i < 5; ++i) from_trunk = solve(observed, staged);
+    if (from_trunk.status != IkStatus::kTooFewMarkers && from_trunk.rms < result.rms) {
+        state = staged;
+    } else {
+        has_last_ = has_previous_ = false;
+        solve(observed, state);  // the kept pose is the last solve's, for the stream that follows
+    }
     return true;
 }
 
@@ -278,6 +342,14 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
         if (has_pose_prior_) {
             for (int j = 0; j < model_.joint_count(); ++j) normal_diagonal(6 + j) += pose_prior_[j];
             gradient_.tail(n - 6) -= pose_prior_.cwiseProduct(state.joints);
+        }
+        for (const Coupling& c : coupling_) {
+            const double d = state.joints[c.upper - 6] - state.joints[c.lower - 6];
+            normal_diagonal(c.upper) += coupling_weight_;
+            normal_diagonal(c.lower) += coupling_weight_;
+            normal_[c.entry] -= coupling_weight_;
+            gradient_[c.upper] -= coupling_weight_ * d;
+            gradient_[c.lower] += coupling_weight_ * d;
         }
         bool accepted = false;
         while (!accepted) {

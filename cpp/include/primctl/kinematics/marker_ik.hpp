@@ -11,6 +11,7 @@
 // Warm start: a frame that follows the last solved one starts with the base where a constant velocity from the
 // last two solutions puts it, the joints as they were, when that fits the new markers better than the last
 // solution does.
+#include <utility>
 #include <vector>
 
 #include "primctl/common/settings_table.hpp"
@@ -30,6 +31,11 @@ struct IkSettings {  // each field's meaning and range: its table below
     // off is a bad fit (a wrong label, a marker that fell off, a body model that does not fit the subject),
     // whatever the optimiser says; a calibrated subject fits a clean capture within about 2-3 cm at worst.
     double max_marker_error_mm = 50.0;
+    // The model's coupled joints (BodyModel::set_coupled_joints: the same axis of consecutive spine segments) are
+    // held to bend alike, a difference of 1 degree costing like one marker this many mm off: markers on a trunk
+    // (T10 the only one between pelvis and thorax) do not tell how a bend is shared, and the split wandered (5 mm
+    // noise: spine joints 4.1 degrees median, 26 at the 95th percentile; 1.4 / 5.4 with the coupling).
+    double coupling_mm_per_deg = 0.3;
 };
 
 PRIMCTL_SETTINGS_TABLE(IkSettings, "ik",
@@ -44,7 +50,10 @@ PRIMCTL_SETTINGS_TABLE(IkSettings, "ik",
                     "joints) stay where they were"),
     PRIMCTL_SETTING(min_markers, {1, 100000}, "fewer visible markers: no solve"),
     PRIMCTL_SETTING(max_marker_error_mm, {0, 1e6, true},
-                    "a frame is converged only when every used marker is within this distance (mm) of the model's"))
+                    "a frame is converged only when every used marker is within this distance (mm) of the model's"),
+    PRIMCTL_SETTING(coupling_mm_per_deg, {0, 1e6},
+                    "the model's coupled joints (a spine's segments) held to bend alike: mm of marker error per "
+                    "degree of difference"))
 
 // kPoorFit: the solve ended, but a used marker is farther than max_marker_error_mm from the model's.
 enum class IkStatus { kConverged, kMaxIterations, kTooFewMarkers, kPoorFit };
@@ -67,14 +76,26 @@ public:
     IkResult solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
     // After solve(): each marker's distance to the model's (metres), NaN for the markers it did not use.
     const Vector& marker_errors() const { return marker_errors_; }
-    // Places the base by a rigid fit (Kabsch) of the model's markers, joints as they are, to the observed ones:
-    // a start for the first frame. Returns false when fewer than 3 markers are visible.
+    // A start for the first frame of a stream, from any state (the model's zero pose): the base placed by a rigid
+    // fit (Kabsch) of the model's markers to the observed ones, then the better fit of two solves from there: over
+    // every marker at once, and from the trunk outwards (first with the markers of the links that have at most d
+    // joints between them and the root, d growing: pelvis, trunk and thighs, ..., hands and feet; then with every
+    // marker). Solved at once, a limb far from the start (an elbow bent 100 degrees) can settle half a turn away
+    // with its distal joints held at their limits, and a stream keeps that until the motion brings it back; from
+    // the trunk alone, a stage that sees a limb's elbow marker but not its forearm can take the barely pinned arm
+    // to its limits. Returns false (state unchanged) when fewer than 3 markers are visible.
     bool initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
 
     // A prior on the pose: adds sum_j weights[j] q_j^2 (m^2 per rad^2, one per joint; all 0: none, the default)
     // to the cost, pulling joint j toward 0, the model's zero pose. For a trial known to be held in that pose
     // (calibration's static trial), where the markers alone cannot tell a twisted thigh from a misplaced wand.
     void set_pose_prior(const Vector& weights);
+    // A prior on how the pose bends: adds weight (q_a - q_b)^2 (m^2 per rad^2) for each pair of joints (a, b),
+    // one below the other on a chain. The constructor sets the model's coupled joints with the settings'
+    // coupling_mm_per_deg; this replaces them.
+    void set_joint_coupling(const std::vector<std::pair<int, int>>& pairs, double weight);
+    // The weight of the coupling set (m^2 per rad^2).
+    double coupling_weight() const { return coupling_weight_; }
 
     // Marker Jacobian at `state` (3M x (6 + joints); columns: base translation, base rotation vector in the base
     // frame, joints), for tests against finite differences.
@@ -93,6 +114,8 @@ private:
         std::vector<Eigen::Matrix<double, 3, Eigen::Dynamic>> rows;  // per marker: 3 x columns.size(), weighted
     };
 
+    // The base placed by Kabsch on the visible markers, joints as they are; false when fewer than 3 are visible.
+    bool rigid_fit(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
     double evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state);
     // The blocks of the visible markers at `state` (fk_ holds its frames).
     void build_jacobian(const Configuration& state);
@@ -126,10 +149,17 @@ private:
     std::vector<int> held_unknowns_;       // the held joints' unknowns, in the order held
     Configuration candidate_;
     Vector pose_prior_;                    // joints, see set_pose_prior
+    struct Coupling {
+        Index upper, lower;  // the two unknowns, upper an ancestor of lower in system_'s tree
+        Index entry;         // their entry in normal_ (lower's row)
+    };
+    std::vector<Coupling> coupling_;       // see set_joint_coupling
+    double coupling_weight_ = 0.0;
     bool has_pose_prior_ = false;
     // The warm start's history: the last two solutions of consecutive frames, and the last frame solved.
     Configuration last_solution_, previous_solution_;
     Eigen::Matrix3Xd last_observed_;
+    std::vector<int> marker_depth_;  // per marker: the joints between its link and the root
     bool has_last_ = false, has_previous_ = false;
 };
 
