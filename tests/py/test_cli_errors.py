@@ -109,3 +109,21 @@ def test_start_runs_its_engine_at_the_real_time_priority_asked_for(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "real-time priority 10" in result.stdout and "cannot run at real-time priority" not in result.stdout, \
         result.stdout[-2000:]
+
+
+def test_start_refuses_an_option_of_the_other_kind_of_source():
+    # `start --source FILE --joints-like F` and `start --source lcm --virtual-markers` ran with the option
+    # ignored without a word. (memq:// so that nothing reaches a bus, whatever happens: start refuses it later.)
+    amc = str(data.recording("86_01"))
+    result = run_primctl("start", "--source", amc, "--joints-like", amc, "--url", "memq://", "--no-view",
+                         check=False)
+    assert result.returncode == 2 and "--joints-like" in result.stderr and "for --source lcm only" in \
+        result.stderr, result.stderr
+    result = run_primctl("start", "--source", "lcm", "--virtual-markers", "--url", "memq://", "--no-view",
+                         check=False)
+    assert result.returncode == 2 and "--virtual-markers: for a joint-angle file replayed as markers" in \
+        result.stderr, result.stderr
+    # Each in its place is still taken: the bus check after the source comes next.
+    result = run_primctl("start", "--source", amc, "--virtual-markers", "--url", "memq://", "--no-view",
+                         check=False)
+    assert result.returncode == 2 and "needs a bus both share" in result.stderr, result.stderr

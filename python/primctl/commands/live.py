@@ -60,6 +60,13 @@ def _start_isolated(args) -> int:
 
 def cmd_start(args) -> int:
     source = args.source or str(data.recording("86_01"))
+    # Options for one kind of source only, given with the other, would be ignored without a word.
+    if args.joints_like and source != "lcm":
+        raise CommandError(f"--joints-like {shown(args.joints_like)}: for --source lcm only (the layout of the joint "
+                           f"frames to listen to); the joint frames of {shown(source)} are its own")
+    if source == "lcm" and args.virtual_markers:
+        raise CommandError("--virtual-markers: for a joint-angle file replayed as markers, not with --source lcm "
+                           "(the markers come from the bus)")
     refuse_overwriting_inputs(option_inputs(args, [("--source", source if source != "lcm" else None)]),
                               [("--kb", args.kb)])
     if args.isolated:
