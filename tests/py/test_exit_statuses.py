@@ -25,6 +25,10 @@ def test_a_bad_urdf_is_an_input_error_naming_the_file(tmp_path):
     result = run_primctl("show", "pose", f"{data.recording('86_01')}@10", "--model", bad, "-o", tmp_path / "p.png",
                          check=False)
     _one_line(result, cli.EXIT_INPUT, f"{bad}: not a valid URDF")
+    # urdfdom's own complaint is in that line, not printed before it ("Error: ... at line 100 in
+    # ./urdf_parser/src/model.cpp", two lines of its own on stderr).
+    assert result.stderr.strip().splitlines() == [
+        f"primctl: {bad}: not a valid URDF (urdfdom: Joint [j] is of type REVOLUTE but it does not specify limits)"]
     missing = run_primctl("show", "pose", f"{data.recording('86_01')}@10", "--model", tmp_path / "none.urdf",
                           "-o", tmp_path / "p.png", check=False)
     _one_line(missing, cli.EXIT_INPUT, f"{tmp_path / 'none.urdf'}: cannot read the URDF")

@@ -7,6 +7,7 @@
 #include <urdf_parser/urdf_parser.h>
 
 #include "primctl/common/error.hpp"
+#include "urdf_parsing.hpp"
 
 namespace primctl::kinematics {
 
@@ -39,8 +40,7 @@ KDL::Segment to_segment(const urdf::Link& link, const std::string& source) {
 }  // namespace
 
 BodyModel BodyModel::from_urdf(const std::string& urdf_xml, const std::string& source) {
-    const urdf::ModelInterfaceSharedPtr parsed = urdf::parseURDF(urdf_xml);
-    require(parsed != nullptr, source, ": not a valid URDF (urdfdom could not parse it)");
+    const urdf::ModelInterfaceSharedPtr parsed = parse_urdf(urdf_xml, source);
     const urdf::LinkConstSharedPtr root = parsed->getRoot();
     require(root != nullptr, source, ": the URDF has no root link");
     BodyModel model;

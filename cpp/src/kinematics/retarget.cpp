@@ -6,6 +6,7 @@
 #include <urdf_parser/urdf_parser.h>
 
 #include "primctl/common/error.hpp"
+#include "urdf_parsing.hpp"
 #include "primctl/kinematics/rotation.hpp"
 
 namespace primctl::kinematics {
@@ -40,8 +41,7 @@ Eigen::Matrix3d body_axes(const Eigen::Vector3d& left_direction, const Eigen::Ve
 }  // namespace
 
 Vector joint_velocity_limits(const std::string& urdf_xml, const BodyModel& model, const std::string& source) {
-    const urdf::ModelInterfaceSharedPtr parsed = urdf::parseURDF(urdf_xml);
-    require(parsed != nullptr, source, ": not a valid URDF (urdfdom could not parse it)");
+    const urdf::ModelInterfaceSharedPtr parsed = parse_urdf(urdf_xml, source);
     Vector limits = Vector::Zero(model.joint_count());
     for (int j = 0; j < model.joint_count(); ++j) {
         const urdf::JointConstSharedPtr joint = parsed->getJoint(model.joint_names()[static_cast<size_t>(j)]);
