@@ -151,3 +151,16 @@ def test_replay_sends_a_recordings_input_frames_under_the_prefix_it_is_given(tmp
     assert "listener exit 0" in result.stdout, result.stdout + result.stderr
     assert "frames were recorded on LAB_JOINTS_IN: published on OTHER_JOINTS_IN" in result.stderr, result.stderr
     assert f"{frames} processed" in result.stdout, result.stdout
+
+
+def test_the_capture_rate_of_whole_microsecond_stamps_is_the_stream_rate():
+    # A bus recording stamps frames in whole microseconds (8333 and 8334 us apart at 120 Hz): its median step
+    # gave 120.0048 Hz, and a knowledge base learned from it kept 30.0012 Hz as its processing rate.
+    from primctl.sources.logs import capture_rate
+
+    for rate in (120.0, 100.0, 240.0):
+        stamps = [int(i * 1e6 / rate) / 1e6 for i in range(2000)]
+        assert abs(capture_rate(stamps) - rate) < 1e-3 * rate / 120.0, rate
+        gapped = stamps[:500] + stamps[900:]  # frames lost on the way: not a step of the stream
+        assert abs(capture_rate(gapped) - rate) < 1e-3 * rate / 120.0, rate
+    assert capture_rate([0.5]) == 120.0  # one frame: no step, the default

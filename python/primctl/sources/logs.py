@@ -107,6 +107,17 @@ def _mcap_cut_short(path: str, handle, size: int, limit: int):
                            f"footer (its recorder was killed?); read the {count} messages before them")
 
 
+
+def capture_rate(stamps) -> float:
+    """Frames per second from capture times (seconds): the mean of the steps within 1 % of the median step, so
+    that times stamped in whole microseconds (steps of 8333 and 8334 us at 120 Hz) give 120, not the median
+    step's 120.0048, and gaps (dropped frames, pauses) do not count; 120 when there is no step."""
+    steps = np.diff(np.asarray(stamps, dtype=float))
+    if not len(steps) or not np.median(steps) > 0:
+        return 120.0
+    median = np.median(steps)
+    return float(1.0 / np.mean(steps[np.abs(steps - median) <= 0.01 * median]))
+
 class LogSource:
     """A recording of the bus (MCAP or LCM log) as the engine's input: which input channel it carries (markers
     or joint frames), how many frames, at what rate. Its frames may have been recorded under another prefix than
@@ -136,8 +147,7 @@ class LogSource:
         if first is None:
             raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
         self.frames = len(stamps)
-        steps = np.diff(stamps)
-        self.frame_rate = float(1.0 / np.median(steps)) if len(steps) and np.median(steps) > 0 else 120.0
+        self.frame_rate = capture_rate(stamps)
         if self.frame_rate not in STREAM_RATES:
             raise MocapFormatError(self.path, None, f"its capture times give {self.frame_rate:.3g} frames per second "
                                                     f"(a stream's rate is in {STREAM_RATES} Hz)")
