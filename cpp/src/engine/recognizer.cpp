@@ -15,6 +15,10 @@ namespace {
 
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
 
+// The exemplar frames a match of m frames since its start may have reached: j + 1 <= tempo x m, within the
+// exemplar's L.
+Index band_top(Index L, Index m, double tempo) { return std::min<Index>(L, static_cast<Index>(tempo * double(m))); }
+
 // The leaves of_tree() takes, in its order.
 std::vector<int> chosen_leaves(const clustering::PrimitiveTree& tree, const RecognitionSettings& settings) {
     struct Candidate {
@@ -91,7 +95,7 @@ SegmentRecognizer::SegmentRecognizer(const RecognitionSettings& settings, int wi
     const size_t starts = static_cast<size_t>(settings.starts), slots = leaves_ * per_leaf_;
     columns_.resize(slots, starts, length_);
     spare_.resize(slots, starts, length_);
-    cost_.assign(slots * length_, 0.0);
+    cost_.assign(length_, 0.0);
     distance_.assign(leaves_, kInfinity);
     probability_.assign(leaves_, 0.0);
     scratch_.assign(leaves_, 0.0);
@@ -175,9 +179,9 @@ void SegmentRecognizer::advance(const double* frame) {
             Index reach = 0;
             for (size_t s = 0; s < starts; ++s) {
                 const Index n = columns_.frames[slot * starts + s];
-                if (n >= 0) reach = std::max(reach, std::min<Index>(L, static_cast<Index>(tempo * double(n + 1))));
+                if (n >= 0) reach = std::max(reach, band_top(L, n + 1, tempo));
             }
-            double* c = cost_.data() + slot * length_;
+            double* c = cost_.data();
             for (Index j = 0; j < reach; ++j) c[j] = (e.row(j) - x).norm();
             for (size_t s = 0; s < starts; ++s) {
                 Index& n = columns_.frames[slot * starts + s];
@@ -185,7 +189,7 @@ void SegmentRecognizer::advance(const double* frame) {
                 double* D = columns_.column.data() + (slot * starts + s) * length_;
                 // Frames since the start after this one: m. Cells allowed: m / tempo <= j + 1 <= tempo x m.
                 const Index m = n + 1;
-                const Index top = std::min<Index>(L, static_cast<Index>(tempo * double(m)));
+                const Index top = band_top(L, m, tempo);
                 const Index bottom = static_cast<Index>(std::ceil(double(m) / tempo)) - 1;
                 if (n == 0) {
                     D[0] = 2.0 * c[0];
@@ -225,7 +229,7 @@ void SegmentRecognizer::decide() {
                 const Index m = columns_.frames[slot * starts + s];
                 if (m < settings_.min_frames) continue;
                 const double* D = columns_.column.data() + (slot * starts + s) * length_;
-                const Index top = std::min<Index>(L, static_cast<Index>(tempo * double(m)));
+                const Index top = band_top(L, m, tempo);
                 for (Index j = 0; j < top; ++j) d = std::min(d, D[j] / double(m + j + 1));
             }
         }

@@ -176,7 +176,7 @@ private:
     Index next_ = 0;           // the next input frame to take (processed frames before it were taken)
     Index taken_ = 0;          // processed frames taken
     Columns columns_, spare_;  // spare_: for carrying the columns over to a new snapshot
-    std::vector<double> cost_;              // per slot: the newest frame's distance to each exemplar frame
+    std::vector<double> cost_;  // the newest frame's distance to each frame of the exemplar being updated
     std::vector<double> distance_, probability_, scratch_;  // per leaf; scratch_: for the median
     double unknown_ = 0;
     int dominant_ = 0;         // the node that dominates after the last frame (0: none)
