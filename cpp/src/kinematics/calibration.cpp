@@ -189,12 +189,11 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
     const Index unknowns = offsets + 3 * real;
     require(standing_joints.size() == 0 || standing_joints.size() == model.joint_count(), "calibration: ",
             standing_joints.size(), " standing joints given, the model has ", model.joint_count(), " joints");
-    // The standing prior in the IK's units, m^2 per rad^2: (mm per degree)^2.
-    const double per_rad = 1e-3 * settings.standing_prior_mm_per_deg * 180.0 / M_PI;
+    // The standing prior and the coupling in the IK's units.
+    const double standing = prior_weight(settings.standing_prior_mm_per_deg);
     const Vector pose_prior = standing_joints.size() == 0 ? Vector::Zero(model.joint_count())
-                                                          : Vector(standing_joints.cwiseAbs() * per_rad * per_rad);
-    const double coupled_per_rad = 1e-3 * ik_settings.coupling_mm_per_deg * 180.0 / M_PI;
-    const double coupling = coupled_per_rad * coupled_per_rad;
+                                                          : Vector(standing_joints.cwiseAbs() * standing);
+    const double coupling = prior_weight(ik_settings.coupling_mm_per_deg);
     const std::vector<Index> fitted = sampled_frames(frames.rows(), settings.fit_frames);
     const Index F = static_cast<Index>(fitted.size());
     std::vector<Eigen::Matrix3Xd> observed;

@@ -88,8 +88,7 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
     last_solution_ = model.neutral();
     previous_solution_ = model.neutral();
     last_observed_ = Eigen::Matrix3Xd::Zero(3, M);
-    const double per_rad = 1e-3 * settings.coupling_mm_per_deg * 180.0 / M_PI;
-    set_joint_coupling(model.coupled_joints(), per_rad * per_rad);
+    set_joint_coupling(model.coupled_joints(), prior_weight(settings.coupling_mm_per_deg));
 }
 
 void MarkerIk::set_pose_prior(const Vector& weights) {

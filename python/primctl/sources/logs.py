@@ -107,15 +107,14 @@ def _mcap_cut_short(path: str, handle, size: int, limit: int):
                            f"footer (its recorder was killed?); read the {count} messages before them")
 
 
-
 def capture_rate(stamps) -> float:
     """Frames per second from capture times (seconds): the mean of the steps within 1 % of the median step, so
     that times stamped in whole microseconds (steps of 8333 and 8334 us at 120 Hz) give 120, not the median
     step's 120.0048, and gaps (dropped frames, pauses) do not count; 120 when there is no step."""
     steps = np.diff(np.asarray(stamps, dtype=float))
-    if not len(steps) or not np.median(steps) > 0:
+    median = np.median(steps) if len(steps) else 0.0
+    if not median > 0:
         return 120.0
-    median = np.median(steps)
     return float(1.0 / np.mean(steps[np.abs(steps - median) <= 0.01 * median]))
 
 class LogSource:

@@ -11,6 +11,7 @@
 // Warm start: a frame that follows the last solved one starts with the base where a constant velocity from the
 // last two solutions puts it, the joints as they were, when that fits the new markers better than the last
 // solution does.
+#include <cmath>
 #include <utility>
 #include <vector>
 
@@ -19,6 +20,13 @@
 #include "primctl/kinematics/ik_tree_system.hpp"
 
 namespace primctl::kinematics {
+
+// A prior's setting in mm of marker error per degree, as a weight of squared radians in the IK's squared
+// metres: (mm per degree)^2 in m^2 per rad^2.
+inline double prior_weight(double mm_per_deg) {
+    const double per_rad = 1e-3 * mm_per_deg * 180.0 / M_PI;
+    return per_rad * per_rad;
+}
 
 struct IkSettings {  // each field's meaning and range: its table below
     int max_iterations = 30;
