@@ -80,6 +80,9 @@ void bind_kinematics(py::module_& m) {
         .def("set_markers", &BodyModel::set_markers, py::arg("markers"))
         .def("set_coupled_joints", &BodyModel::set_coupled_joints, py::arg("pairs"),
              "Pairs of joint indices the IK holds to bend alike (ik.coupling_mm_per_deg), one below the other.")
+        .def("couple_spine", &BodyModel::couple_spine,
+             "couples a CMU skeleton's spine (the same axis of lowerback-upperback and upperback-thorax), as every "
+             "reader of a human body model does")
         .def_property_readonly("coupled_joints", &BodyModel::coupled_joints)
         .def_property_readonly("markers", &BodyModel::markers)
         .def("neutral", &BodyModel::neutral)

@@ -202,8 +202,10 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
             settings.input, "'");
     Start start = start_state(settings);
     const bool on_robot = !settings.robot.name.empty();
-    if (settings.input == "markers" || on_robot)
+    if (settings.input == "markers" || on_robot) {
         model_ = std::make_unique<kinematics::BodyModel>(kinematics::BodyModel::from_urdf_file(settings.model_file));
+        model_->couple_spine();  // as Python's readers of the body model do
+    }
     if (settings.input == "markers") {
         model_->set_markers(settings.markers);
         if (!on_robot) engine::require_joint_width(*model_, settings.learner);

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from primctl import _core, data
-from primctl.kinematics.body import SPINE_BONES, coupled_spine_joints, default_body, motion_configurations
+from primctl.kinematics.body import default_body, motion_configurations
 from primctl.kinematics.fitting import solve_markers
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
@@ -24,7 +24,7 @@ def _spine_errors(body, positions, truth, coupling_mm_per_deg):
     ik = _core.IkSettings()
     ik.coupling_mm_per_deg = coupling_mm_per_deg
     solved = solve_markers(body, positions, ik)
-    spine = [k for k, name in enumerate(body.joint_names) if name.rsplit("_", 1)[0] in SPINE_BONES]
+    spine = sorted({k for pair in body.model.coupled_joints for k in pair})  # lowerback, upperback, thorax
     return np.degrees(np.abs(solved["joints"] - truth))[:, spine]
 
 
@@ -41,8 +41,8 @@ def test_the_spine_bends_alike_and_is_nearer_the_truth_under_noise(noisy):
 def test_coupled_joints_must_lie_on_one_chain():
     body = default_body()
     names = body.joint_names
-    assert coupled_spine_joints(names)[0] == (names.index("lowerback_rz"), names.index("upperback_rz"))
     model = body.model
+    assert model.coupled_joints[0] == (names.index("lowerback_rz"), names.index("upperback_rz"))
     model.set_coupled_joints([(names.index("lfemur_rx"), names.index("rfemur_rx"))])
     with pytest.raises(_core.CoreError, match="not one below the other on a chain"):
         _core.MarkerIk(model, _core.IkSettings())

@@ -2,6 +2,7 @@
 
 #include <fstream>
 #include <functional>
+#include <iterator>
 #include <map>
 #include <sstream>
 #include <urdf_parser/urdf_parser.h>
@@ -165,6 +166,28 @@ int BodyModel::link_index(const std::string& name) const {
     for (size_t i = 0; i < link_names_.size(); ++i)
         if (link_names_[i] == name) return static_cast<int>(i);
     return -1;
+}
+
+void BodyModel::couple_spine() {
+    // T10 is the only marker between a CMU subject's pelvis and thorax: how a bend is shared among the spine's
+    // segments is the coupling's to say (IkSettings::coupling_mm_per_deg).
+    static const char* const spine[] = {"lowerback", "upperback", "thorax"};
+    auto above = [this](int upper, int lower) {  // joint `upper` on the chain from the root to joint `lower`
+        int link = 0;
+        while (link < static_cast<int>(link_names_.size()) && joint_of_link(link) != lower) ++link;
+        if (link == static_cast<int>(link_names_.size())) return false;
+        for (int l = link; l > 0; l = parent_link(l))
+            if (joint_of_link(l) == upper) return true;
+        return false;
+    };
+    std::vector<std::pair<int, int>> coupled;
+    for (size_t b = 0; b + 1 < std::size(spine); ++b)
+        for (const char* dof : {"_rz", "_ry", "_rx"}) {
+            const int upper = joint_index(spine[b] + std::string(dof));
+            const int lower = joint_index(spine[b + 1] + std::string(dof));
+            if (upper >= 0 && lower >= 0 && above(upper, lower)) coupled.emplace_back(upper, lower);
+        }
+    set_coupled_joints(coupled);
 }
 
 void BodyModel::set_coupled_joints(const std::vector<std::pair<int, int>>& pairs) {

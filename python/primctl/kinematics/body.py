@@ -52,26 +52,6 @@ def marker_set_path(name_or_path: str) -> str:
     return os.path.join(MODELS, shipped) if shipped else os.fspath(name_or_path)
 
 
-# The spine's segments from the pelvis up (a CMU skeleton's): the same axis of consecutive ones is held to bend
-# alike by the IK (BodyModel.set_coupled_joints, ik.coupling_mm_per_deg), T10 being the only marker between pelvis
-# and thorax.
-SPINE_BONES = ("lowerback", "upperback", "thorax")
-
-
-def coupled_spine_joints(joint_names) -> list[tuple[int, int]]:
-    """(joint, joint) index pairs `<bone>_<dof>` of consecutive SPINE_BONES with the same dof; none for a model
-    without them."""
-    index = {name: k for k, name in enumerate(joint_names)}
-    return [(index[f"{upper}_{dof}"], index[f"{lower}_{dof}"])
-            for upper, lower in zip(SPINE_BONES, SPINE_BONES[1:]) for dof in ("rz", "ry", "rx")
-            if f"{upper}_{dof}" in index and f"{lower}_{dof}" in index]
-
-
-def _coupled(model: _core.BodyModel) -> _core.BodyModel:
-    model.set_coupled_joints(coupled_spine_joints(model.joint_names))
-    return model
-
-
 def load_body(urdf_path, marker_set=None) -> Body:
     """The model of a URDF with a marker set: a shipped one's name (MARKER_SET_FILES) or a TOML file."""
     try:
@@ -81,7 +61,8 @@ def load_body(urdf_path, marker_set=None) -> Body:
         raise BodyModelError(f"{shown(urdf_path)}: cannot read the URDF "
                              f"({getattr(error, 'strerror', None) or error})") from None
     try:
-        model = _coupled(_core.BodyModel.from_urdf(urdf, os.fspath(urdf_path)))
+        model = _core.BodyModel.from_urdf(urdf, os.fspath(urdf_path))
+        model.couple_spine()
     except _core.CoreError as error:
         raise BodyModelError(str(error)) from None
     if marker_set is not None:
@@ -96,7 +77,8 @@ def load_body(urdf_path, marker_set=None) -> Body:
 
 def body_from_skeleton(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONES, markers=None) -> Body:
     urdf = skeleton_to_urdf(skeleton, excluded_bones)
-    model = _coupled(_core.BodyModel.from_urdf(urdf, skeleton.path))
+    model = _core.BodyModel.from_urdf(urdf, skeleton.path)
+    model.couple_spine()
     model.set_markers(markers if markers is not None else default_marker_set(skeleton))
     return Body(model=model, source=skeleton.path, urdf=urdf)
 

@@ -60,6 +60,35 @@ TEST(BodyModel, ReadsTheShippedModelWithItsLimits) {
     for (int l = 1; l < static_cast<int>(model.link_names().size()); ++l) EXPECT_LT(model.parent_link(l), l);
 }
 
+TEST(BodyModel, ACmuSpineIsCoupledAxisByAxis) {
+    // One rule for every reader of a human body model (Python's learn and calibration, primd's engine): primd
+    // read the file without the coupling Python set after reading.
+    BodyModel model = BodyModel::from_urdf_file(std::string(PRIMCTL_MODELS_DIR) + "/cmu86.urdf");
+    EXPECT_TRUE(model.coupled_joints().empty());  // the URDF alone couples nothing
+    model.couple_spine();
+    std::vector<std::pair<int, int>> expected;
+    for (const char* dof : {"_rz", "_ry", "_rx"})
+        expected.emplace_back(model.joint_index(std::string("lowerback") + dof),
+                              model.joint_index(std::string("upperback") + dof));
+    for (const char* dof : {"_rz", "_ry", "_rx"})
+        expected.emplace_back(model.joint_index(std::string("upperback") + dof),
+                              model.joint_index(std::string("thorax") + dof));
+    EXPECT_EQ(model.coupled_joints(), expected);
+    BodyModel arm = BodyModel::from_urdf(
+        "<robot name='arm'><link name='a'/><link name='b'/><joint name='j' type='revolute'><parent link='a'/>"
+        "<child link='b'/><axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>");
+    arm.couple_spine();
+    EXPECT_TRUE(arm.coupled_joints().empty());
+    // Spine names on two branches, not one below the other: not coupled (MarkerIk would refuse the pair).
+    const std::string joint = "<axis xyz='1 0 0'/><limit lower='-1' upper='1' effort='1' velocity='1'/></joint>";
+    BodyModel branches = BodyModel::from_urdf(
+        "<robot name='y'><link name='root'/><link name='a'/><link name='b'/>"
+        "<joint name='lowerback_rx' type='revolute'><parent link='root'/><child link='a'/>" + joint +
+        "<joint name='upperback_rx' type='revolute'><parent link='root'/><child link='b'/>" + joint + "</robot>");
+    branches.couple_spine();
+    EXPECT_TRUE(branches.coupled_joints().empty());
+}
+
 TEST(BodyModel, RefusesFloatingJointsInsideTheTree) {
     const std::string urdf = R"(<robot name="x"><link name="a"/><link name="b"/>
         <joint name="j" type="floating"><parent link="a"/><child link="b"/></joint></robot>)";

@@ -64,6 +64,10 @@ public:
     // axis of consecutive segments the markers cannot tell apart, a spine's. Each pair must lie one below the
     // other on a chain (MarkerIk checks). Kept by copies, scaled() and with_origins().
     void set_coupled_joints(const std::vector<std::pair<int, int>>& pairs);
+    // Couples a CMU skeleton's spine, for every reader of a human body model (Python's and primd's): the same
+    // axis (`<bone>_rz`, `_ry`, `_rx`) of lowerback and upperback, and of upperback and thorax, where the model
+    // has both one below the other; a model without them is left as it is.
+    void couple_spine();
     const std::vector<std::pair<int, int>>& coupled_joints() const { return coupled_joints_; }
 
     Configuration neutral() const;  // base at the origin, joints at 0 clamped into their limits
