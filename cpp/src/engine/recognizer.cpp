@@ -19,6 +19,11 @@ constexpr double kInfinity = std::numeric_limits<double>::infinity();
 // exemplar's L.
 Index band_top(Index L, Index m, double tempo) { return std::min<Index>(L, static_cast<Index>(tempo * double(m))); }
 
+// Whether `node` is the leaf or one of the nodes above it.
+bool is_or_above(const RecognitionModels::Leaf& leaf, int node) {
+    return leaf.node == node || std::find(leaf.ancestors.begin(), leaf.ancestors.end(), node) != leaf.ancestors.end();
+}
+
 // The leaves of_tree() takes, in its order.
 std::vector<int> chosen_leaves(const clustering::PrimitiveTree& tree, const RecognitionSettings& settings) {
     struct Candidate {
@@ -99,6 +104,10 @@ SegmentRecognizer::SegmentRecognizer(const RecognitionSettings& settings, int wi
     distance_.assign(leaves_, kInfinity);
     probability_.assign(leaves_, 0.0);
     scratch_.assign(leaves_, 0.0);
+    best_begin_.assign(leaves_, 0);
+    again_.assign(leaves_, kInfinity);
+    again_begin_.assign(leaves_, 0);
+    best_length_.assign(leaves_, 0);
 }
 
 bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSource& source) {
@@ -108,8 +117,11 @@ bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSourc
         segment_start_ = cutter.segment_start();
         // A segment that began after the last report: the same primitive may be told again for it.
         if (segment_start_ > last_frame_) armed_ = true;
-        adopt(source.acquire());
     }
+    // The newest snapshot as soon as it is made: a primitive learned from the segment before is followed
+    // while this one goes on.
+    const RecognitionModels* newest = source.acquire();
+    if (newest != models_) adopt(newest);
     // The newest processed frame, when this step made one (one per step at most).
     const Index kept = cutter.kept();
     const bool fresh = kept > 0 && cutter.kept_source(kept - 1) >= next_;
@@ -218,9 +230,12 @@ void SegmentRecognizer::decide() {
     const double tempo = settings_.tempo;
     // A leaf's distance: its exemplars' smallest over the starts with min_frames in, the warping sum divided by
     // both lengths, at the exemplar frame that matches best.
+    // Starts begun from again_from on may tell the primitive told again.
+    const double again_from =
+        double(told_begin_) + std::max(double(settings_.again_gap), settings_.again_after * double(told_length_));
     size_t known = 0;
     for (size_t i = 0; i < count; ++i) {
-        double d = kInfinity;
+        double d = kInfinity, again = kInfinity;
         for (size_t k = 0; k < std::min(leaves[i].exemplars.size(), per_leaf_); ++k) {
             const size_t slot = i * per_leaf_ + k;
             if (columns_.segment[slot] < 0) continue;
@@ -230,10 +245,16 @@ void SegmentRecognizer::decide() {
                 if (m < settings_.min_frames) continue;
                 const double* D = columns_.column.data() + (slot * starts + s) * length_;
                 const Index top = band_top(L, m, tempo);
-                for (Index j = 0; j < top; ++j) d = std::min(d, D[j] / double(m + j + 1));
+                const bool later = double(taken_ - m) >= again_from;  // begun at processed frame taken_ - m
+                for (Index j = 0; j < top; ++j) {
+                    const double dj = D[j] / double(m + j + 1);
+                    if (dj < d) d = dj, best_begin_[i] = taken_ - m, best_length_[i] = L;
+                    if (later && dj < again) again = dj, again_begin_[i] = taken_ - m;
+                }
             }
         }
         distance_[i] = d;
+        again_[i] = again;
         if (d < kInfinity) scratch_[known++] = d;
     }
     std::fill(probability_.begin(), probability_.end(), 0.0);
@@ -268,10 +289,8 @@ void SegmentRecognizer::decide() {
     // The posterior of a node: of the leaves it is or is above.
     auto probability_of = [&](int node) {
         double sum = 0.0;
-        for (size_t i = 0; i < count; ++i) {
-            const auto& a = leaves[i].ancestors;
-            if (leaves[i].node == node || std::find(a.begin(), a.end(), node) != a.end()) sum += probability_[i];
-        }
+        for (size_t i = 0; i < count; ++i)
+            if (is_or_above(leaves[i], node)) sum += probability_[i];
         return sum;
     };
     // What dominates: the likeliest leaf, else the nearest node above it whose leaves together are likely
@@ -290,6 +309,20 @@ void SegmentRecognizer::decide() {
             }
         }
     }
+    // The same primitive begun again (again_after > 0): matched only from the starts begun well after the match
+    // it was told from, one of its leaves is nearer than unknown and than every leaf of another primitive.
+    if (!armed_ && node != 0 && node == last_node_ && settings_.again_after > 0) {
+        size_t nearest = 0;
+        for (size_t i = 1; i < count; ++i)
+            if (again_[i] < again_[nearest]) nearest = i;
+        bool again = is_or_above(leaves[nearest], last_node_) && again_[nearest] < settings_.accept_ratio * scale;
+        for (size_t i = 0; i < count && again; ++i)
+            if (!is_or_above(leaves[i], last_node_) && distance_[i] <= again_[nearest]) again = false;
+        if (again) {
+            armed_ = true;
+            armed_begin_ = again_begin_[nearest];
+        }
+    }
     // The primitive told stays told, within the same segment, while its leaves keep keep_probability.
     if (!armed_ && last_node_ != 0 && node != last_node_) {
         const double kept = probability_of(last_node_);
@@ -298,6 +331,7 @@ void SegmentRecognizer::decide() {
             probability = kept;
         }
     }
+    likeliest_ = likeliest;
     held_ = node == dominant_ ? held_ + 1 : 1;
     dominant_ = node;
     dominant_probability_ = probability;
@@ -310,6 +344,9 @@ bool SegmentRecognizer::report_due(Index frame) {
     last_node_ = dominant_;
     last_frame_ = frame;
     armed_ = false;
+    told_begin_ = std::max(best_begin_[likeliest_], armed_begin_);
+    armed_begin_ = -1;
+    told_length_ = best_length_[likeliest_];
     report_ = Recognition{segment_start_, frame, dominant_, dominant_probability_};
     return true;
 }

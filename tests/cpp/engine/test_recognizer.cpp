@@ -62,9 +62,10 @@ RecognitionModels two_leaves() {
 
 // The reports while `x` goes on, fed after a second of a posture as far from the reach's start as from the
 // swing's held.
-std::vector<Recognition> reports(const RecognitionModels& models, const RowMatrix& x) {
+std::vector<Recognition> reports(const RecognitionModels& models, const RowMatrix& x,
+                                 const RecognitionSettings& recognition = settings().recognition) {
     SegmentCutter cutter(settings());
-    SegmentRecognizer recognizer(settings().recognition, cutter.width());
+    SegmentRecognizer recognizer(recognition, cutter.width());
     Fixed source(&models);
     std::vector<Recognition> out;
     const Eigen::RowVector3d hold(1.0, 0.0, 0.0);
@@ -113,6 +114,59 @@ TEST(SegmentRecognizer, AMotionNearNoExemplarIsNotTold) {
     const std::vector<Recognition> told = reports(models, movement(2, 60));
     EXPECT_TRUE(told.empty()) << "told " << told.front().node;
     EXPECT_EQ(reports(RecognitionModels{}, movement(0, 60)).size(), 0u);  // no leaves: nothing to tell
+}
+
+TEST(SegmentRecognizer, ARepetitionIsToldAgainWhenAskedFor) {
+    // The reach three times in a row, one segment: by default told once (the same primitive is told again in
+    // a later segment); with again_after, told again in each repetition, never twice within again_gap.
+    const RecognitionModels models = two_leaves();
+    RowMatrix x(180, 3);
+    for (int r = 0; r < 3; ++r) x.middleRows(60 * r, 60) = movement(0, 60);
+    const std::vector<Recognition> once = reports(models, x);
+    ASSERT_FALSE(once.empty());
+    for (const Recognition& r : once) EXPECT_EQ(r.start, once.front().start) << "a segment boundary was made";
+    EXPECT_EQ(once.size(), 1u);
+
+    RecognitionSettings again = settings().recognition;
+    again.again_after = 0.5;
+    const std::vector<Recognition> told = reports(models, x, again);
+    int in_each[3] = {0, 0, 0};
+    for (size_t k = 0; k < told.size(); ++k) {
+        EXPECT_EQ(told[k].node, 1);
+        EXPECT_GE(told[k].probability, again.report_probability);
+        if (k > 0) EXPECT_GE(told[k].frame - told[k - 1].frame, again.again_gap);
+        const Index in = (told[k].frame - 30) / 60;  // after the second of posture the reports helper begins with
+        ASSERT_GE(in, 0);
+        if (in < 3) ++in_each[in];
+    }
+    for (int r = 0; r < 3; ++r) EXPECT_EQ(in_each[r], 1) << "repetition " << r;
+}
+
+TEST(SegmentRecognizer, ASnapshotMadeWhileTheSegmentGoesOnIsFollowedAtOnce) {
+    // primd's learning thread publishes a snapshot when a placement is done, while the next segment goes on:
+    // its primitives are followed from then on, not only from the next segment's start.
+    const RecognitionModels models = two_leaves();
+    class Late final : public RecognitionModelsSource {
+    public:
+        explicit Late(const RecognitionModels* models) : models_(models) {}
+        const RecognitionModels* acquire() override { return ++calls_ > 20 ? models_ : nullptr; }
+
+    private:
+        const RecognitionModels* models_;
+        int calls_ = 0;
+    } source(&models);
+    SegmentCutter cutter(settings());
+    SegmentRecognizer recognizer(settings().recognition, cutter.width());
+    const RowMatrix x = movement(0, 100);
+    std::vector<Recognition> told;
+    for (Index i = 0; i < x.rows(); ++i) {
+        cutter.step(x.row(i).data(), 3);
+        if (recognizer.step(cutter, source)) told.push_back(recognizer.recognition());
+    }
+    ASSERT_FALSE(told.empty()) << "the snapshot was not taken within the segment";
+    EXPECT_EQ(told.front().start, 0);
+    EXPECT_EQ(told.front().node, 1);
+    EXPECT_GT(told.front().frame, 20);
 }
 
 TEST(SegmentRecognizer, AnExemplarBeyondItsBoundsIsNotFollowed) {

@@ -5,7 +5,7 @@
 // immutable snapshot of up to max_leaves of them (the most recently placed), each with up to `exemplars` of
 // its members (the newest; their processed frames, the first exemplar_frames of them), made on the learning
 // side after a placement that changed one (SegmentPlacer); the recognizer, on the real-time side, takes the
-// newest snapshot when a segment starts, and allocates nothing per frame (buffers for max_leaves x exemplars
+// newest snapshot as soon as it is made, and allocates nothing per frame (buffers for max_leaves x exemplars
 // columns of exemplar_frames, made once).
 //
 // The segmenter makes a boundary final seconds after the motion changed (docs/segmentation.md), and the
@@ -27,8 +27,12 @@
 //
 // A report ("recognizing N (p)") is made when a node has held report_probability for hold_frames frames in a
 // row and differs from the last one reported, or is that one again in a segment that began after that report
-// (the same primitive again). Unknown is not reported: it keeps a new motion from being told a known one. The
-// snapshot is taken when the open segment starts; exemplars it still has go on where they were.
+// (the same primitive again). Within a segment, the primitive told may also be told again when it is begun
+// again (again_after; off by default): matched only from the starts begun again_after x its exemplar's length,
+// and at least again_gap frames, after the match it was told from, it still wins. Unknown is not reported: it
+// keeps a new motion from being told a known one. The newest snapshot is taken as soon as it is made (the
+// primitive learned from the segment before is followed while this one goes on); exemplars it still has go on
+// where they were.
 #include <memory>
 #include <utility>
 #include <vector>
@@ -73,6 +77,8 @@ struct RecognitionSettings {  // each field's meaning and range: its table below
     double sharpness = 40.0;
     double report_probability = 0.9;
     double keep_probability = 0.01;
+    double again_after = 0;
+    int again_gap = 30;
 };
 
 PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
@@ -93,7 +99,12 @@ PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
     PRIMCTL_SETTING(report_probability, {0.5, 1, true}, "posterior a primitive needs to be reported"),
     PRIMCTL_SETTING(keep_probability, {0, 1},
                     "a reported primitive stays told while its leaves keep this posterior (no flicker between "
-                    "leaves of one motion)"))
+                    "leaves of one motion)"),
+    PRIMCTL_SETTING(again_after, {0, 100},
+                    "the primitive told is told again, within its segment, when a match of it begun this many "
+                    "times its exemplar's length after the one it was told from wins (0: only in a later segment)"),
+    PRIMCTL_SETTING(again_gap, {1, 100000},
+                    "processed frames between the starts of two matches told of one primitive, at least"))
 
 // An immutable snapshot of the leaves the recognizer follows.
 struct RecognitionModels {
@@ -178,6 +189,14 @@ private:
     Columns columns_, spare_;  // spare_: for carrying the columns over to a new snapshot
     std::vector<double> cost_;  // the newest frame's distance to each frame of the exemplar being updated
     std::vector<double> distance_, probability_, scratch_;  // per leaf; scratch_: for the median
+    // Per leaf: the processed frame its best match began at and that exemplar's length; its distance over the
+    // starts that may tell the primitive told again, and where that match began.
+    std::vector<Index> best_begin_, best_length_, again_begin_;
+    std::vector<double> again_;
+    size_t likeliest_ = 0;     // the likeliest leaf after the last frame
+    Index told_begin_ = 0;     // the match the last report was made from: where it began, its exemplar's length
+    Index told_length_ = 0;
+    Index armed_begin_ = -1;   // where the match began that made the primitive told due again (-1: none)
     double unknown_ = 0;
     int dominant_ = 0;         // the node that dominates after the last frame (0: none)
     double dominant_probability_ = 0;
