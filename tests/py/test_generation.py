@@ -131,6 +131,23 @@ def test_a_walk_that_ends_before_its_steps_says_why(learned):
     assert walked.stdout.count("->") == 1 and "note: the walk ends" not in walked.stderr
 
 
+def test_a_long_walk_exported_lists_its_primitives_once(learned, tmp_path):
+    # `sequence --sample 10000 --export` listed all 10,001 primitive numbers again in its status line on stderr,
+    # after printing the sequence on stdout.
+    from conftest import run_primctl
+
+    kb, restored, _, _ = learned
+    start = next(iter({edge.from_ for edge in restored.graph.edges}))
+    out = tmp_path / "walk.csv"
+    result = run_primctl("sequence", "--kb", kb, "--from", start, "--sample", 40, "--seed", 1, "--export", out)
+    walked = [int(n) for n in result.stdout.replace("->", " ").split() if n.isdigit()]
+    assert out.exists() and len(walked) > 12, result.stdout
+    wrote = next(line for line in result.stderr.splitlines() if line.startswith(f"wrote {out}"))
+    assert f"({len(walked)} in all, listed on stdout)" in wrote
+    listed = wrote.split("primitives ", 1)[1].split(" (", 1)[0]
+    assert len(listed.split()) <= 12 and listed.startswith(" ".join(map(str, walked[:8])))
+
+
 def test_an_unknown_method_is_refused(learned):
     kb, _, _, primitives = learned
     with pytest.raises(ValueError, match="generation method must be one of exemplars, state-means"):

@@ -98,6 +98,15 @@ def cmd_generate(args) -> int:
     return 0
 
 
+def _listed(path: list[int], head: int = 8, tail: int = 3) -> str:
+    """A sequence's primitives for a status line: all of a short one, the first and last of a long one (stdout has
+    them all)."""
+    if len(path) <= head + tail + 1:
+        return " ".join(map(str, path))
+    return (f"{' '.join(map(str, path[:head]))} ... {' '.join(map(str, path[-tail:]))} "
+            f"({len(path)} in all, listed on stdout)")
+
+
 def cmd_sequence(args) -> int:
     if args.to is None and args.sample is None:
         raise CommandError("sequence needs --to B (most likely path) or --sample K (random walk of K steps)")
@@ -118,6 +127,6 @@ def cmd_sequence(args) -> int:
     if path and args.export:
         motion = sequence_motion(args.kb, path)
         what = _write_motion(args.kb, motion, args.export, robot)
-        progress(f"wrote {args.export}: primitives {' '.join(map(str, path))}, {len(motion.frames)} frames "
+        progress(f"wrote {args.export}: primitives {_listed(path)}, {len(motion.frames)} frames "
                  f"({len(motion.frames) / motion.rate:.2f} s at {motion.rate:g} Hz), {what}")
     return 0 if path else 1
