@@ -99,6 +99,46 @@ def test_replay_on_a_robot_feeds_a_listening_engine_the_human_body(offline_kb, t
     _check_robot_kb(tmp_path / "live.sqlite", offline_kb, tmp_path)
 
 
+def test_start_on_a_robot_from_a_recording_of_a_robot_session_learns_what_learn_robot_learns(offline_kb, tmp_path):
+    # A session on a robot records its input as the human body's configurations (by URDF joint, with the base
+    # pose). `start --source that.lcmlog --robot g1` refused it as "a recording's channels, not the human body's
+    # pose", and the bus recording of a file's own channels must still be refused, before any engine starts.
+    _needs_namespace()
+    import lcm
+
+    from primctl.live.replay import replay
+    from primctl.pipeline.retarget import human_motion
+    from primctl.sources import open_source
+
+    class ToLog:  # a bus that writes what is published into an LCM log, stamped as if sent at 120 Hz
+        def __init__(self, path):
+            self.log, self.sent = lcm.EventLog(str(path), "w", overwrite=True), 0
+
+        def publish(self, channel, data):
+            self.log.write_event(int(1e6 + self.sent * 1e6 / 120), channel, data)
+            self.sent += 1
+
+    recording = open_source(data.recording(TAKE))
+    session_log, own_channels = ToLog(tmp_path / "session.lcmlog"), ToLog(tmp_path / "channels.lcmlog")
+    replay(session_log, recording, speed=1e9, human=human_motion(recording))
+    replay(own_channels, recording, speed=1e9, angle_scale=np.pi / 180)
+    session_log.log.close(), own_channels.log.close()
+
+    kb = tmp_path / "replayed.sqlite"
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", tmp_path / "session.lcmlog", "--robot",
+               ROBOT, "--speed", "4", "--url", TEST_URL, "--kb", kb, "--no-view"]
+    result = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = [line for line in result.stdout.splitlines() if line.startswith("session:")][0]
+    assert "2465 frames sent, 2465 processed (0 lost" in summary, result.stdout
+    _check_robot_kb(kb, offline_kb, tmp_path)
+
+    command[command.index("--source") + 1] = tmp_path / "channels.lcmlog"
+    refused = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300)
+    assert refused.returncode == 3, refused.stdout + refused.stderr
+    assert "channels.lcmlog" in refused.stderr and "the human body's configurations" in refused.stderr
+
+
 def test_an_engine_on_a_robot_refuses_a_joint_frame_without_the_base_pose_and_goes_on(tmp_path):
     _needs_namespace()
     # A source's own joint channels (replay without --robot) are not the human body's pose: each frame is

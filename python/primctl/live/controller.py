@@ -25,6 +25,7 @@ from primctl.live.notices import (after_text, new_primitive_text, new_transition
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
 from primctl.pipeline.retarget import human_motion, learned_channels, retarget_settings
 from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
+from primctl.kinematics.body import default_body
 from primctl.mocap import MocapFormatError
 from primctl.sources import LogSource
 
@@ -217,6 +218,20 @@ class SaveError(Exception):
     """Writing to the knowledge base failed: the session cannot go on saving."""
 
 
+def recorded_human_body(log: LogSource, robot):
+    """The human body whose configurations a bus recording's joint frames are (a session on a robot records
+    them: by URDF joint, with the base pose), for an engine retargeting them to `robot`; a recording of a file's
+    own channels is refused."""
+    body = default_body()
+    if log.channel_names != list(body.joint_names):
+        raise MocapFormatError(log.path, None, f"a bus recording of joint frames is retargeted to {robot.name} "
+                                               f"only when they are the human body's configurations (a session "
+                                               f"on a robot records them); its frames are a recording's "
+                                               f"channels ({', '.join(log.channel_names[:3])}, ...): replay "
+                                               f"markers, or the AMC file itself")
+    return body
+
+
 class Session:
     """One live session: the engine process, the bus, what is shown and what is saved. `run()` replays the
     recording (or listens until stop() is true), then ends the stream, waits until everything the engine
@@ -235,11 +250,9 @@ class Session:
         # An engine on a robot fed joint angles: they travel as the human body's configurations.
         layout = recording if recording is not None else template
         if robot is not None and isinstance(layout, LogSource) and layout.markers is None:
-            raise MocapFormatError(layout.path, None, f"a bus recording of joint frames cannot be retargeted to "
-                                                      f"{robot.name} (it holds a recording's channels, not the "
-                                                      f"human body's pose); replay markers, or the AMC file itself")
+            body = recorded_human_body(layout, robot)  # replayed as recorded
         self.human = (human_motion(layout) if robot is not None and layout is not None and layout.markers is None
-                      else None)
+                      and not isinstance(layout, LogSource) else None)
         if self.human is not None:
             body = self.human.body
         self.realtime_priority = realtime_priority
