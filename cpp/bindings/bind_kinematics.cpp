@@ -86,6 +86,8 @@ void bind_kinematics(py::module_& m) {
         .def_property_readonly("coupled_joints", &BodyModel::coupled_joints)
         .def_property_readonly("markers", &BodyModel::markers)
         .def("neutral", &BodyModel::neutral)
+        .def("joint_axis", &BodyModel::joint_axis, py::arg("link"),
+             "The axis of the link's joint in the link's own frame, (3,); zero for a fixed joint and the root.")
         .def("origin_in_parent", &BodyModel::origin_in_parent, py::arg("link"),
              "Where the link's joint sits in its parent link's frame, (3,) metres.")
         .def("scaled", &BodyModel::scaled, py::arg("link_scales"),
@@ -150,13 +152,28 @@ void bind_kinematics(py::module_& m) {
         .def_readonly("round_median_mm", &CalibrationResult::round_median_mm)
         .def_readonly("link_origins", &CalibrationResult::link_origins)
         .def_readonly("landmark_error_after_mm", &CalibrationResult::landmark_error_after_mm)
-        .def_readonly("fitted_frames", &CalibrationResult::fitted_frames);
+        .def_readonly("fitted_frames", &CalibrationResult::fitted_frames)
+        .def_readonly("feet", &CalibrationResult::feet);
+    py::class_<FootFrame>(m, "FootFrame", "How calibration set a foot's frame (align_foot).")
+        .def_readonly("link", &FootFrame::link)
+        .def_readonly("turned_deg", &FootFrame::turned_deg)
+        .def_readonly("reason", &FootFrame::reason);
+    m.def(
+        "align_foot",
+        [](const BodyModel& model, std::vector<Marker> markers, const std::string& heel, const std::string& toe) {
+            const FootFrame frame = align_foot(model, markers, heel, toe);
+            return py::make_tuple(markers, frame);
+        },
+        py::arg("model"), py::arg("markers"), py::arg("heel"), py::arg("toe"),
+        "(markers, FootFrame): the markers with the foot's turned so that the heel-to-toe line points straight ahead "
+        "of the shank at the zero pose, as Plug-in Gait's static foot offsets (calibration.hpp).");
 
     m.def(
         "calibrate",
         [](const BodyModel& model, const Array& frames, const CalibrationSettings& settings, const IkSettings& ik,
            const Vector& standing_joints, const std::vector<Marker>& landmarks,
-           const std::optional<Array>& landmark_frames) {
+           const std::optional<Array>& landmark_frames,
+           const std::vector<std::pair<std::string, std::string>>& feet) {
             require(frames.ndim() == 3 && frames.shape(2) == 3, "frames must have shape (n, M, 3), got ndim ",
                     frames.ndim());
             const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), frames.shape(1) * 3);
@@ -168,15 +185,16 @@ void bind_kinematics(py::module_& m) {
                                                      landmark_frames->shape(1) * 3);
             }
             py::gil_scoped_release release;
-            return calibrate(model, rows, settings, ik, standing_joints, landmarks, points);
+            return calibrate(model, rows, settings, ik, standing_joints, landmarks, points, feet);
         },
         py::arg("model"), py::arg("frames"), py::arg("settings") = CalibrationSettings{}, py::arg("ik") = IkSettings{},
         py::arg("standing_joints") = Vector(), py::arg("landmarks") = std::vector<Marker>(),
-        py::arg("landmark_frames") = py::none(),
+        py::arg("landmark_frames") = py::none(), py::arg("feet") = std::vector<std::pair<std::string, std::string>>(),
         "Fits the marker offsets and segment scales of `model` to a trial: frames (n, M, 3) float64 metres in the "
         "model's marker order, NaN occluded; standing_joints (joints,) float64: 1 for the joints a static trial "
         "holds at the zero pose (settings.standing_prior_mm_per_deg), empty for none; landmarks: Markers whose "
-        "offsets are held (joint centres), observed in landmark_frames (n, landmarks, 3) float64 metres.");
+        "offsets are held (joint centres), observed in landmark_frames (n, landmarks, 3) float64 metres; feet: "
+        "(heel, toe) marker names of each foot whose frame align_foot sets (the result's feet).");
     py::class_<LegMeasurements>(m, "LegMeasurements", "A leg's Plug-in Gait measurements, mm (0: not measured).")
         .def(py::init<>())
         .def_readwrite("leg_length_mm", &LegMeasurements::leg_length_mm)

@@ -114,6 +114,13 @@ Eigen::Vector3d BodyModel::origin_in_parent(int link) const {
     return {p.x(), p.y(), p.z()};
 }
 
+Eigen::Vector3d BodyModel::joint_axis(int link) const {
+    if (link <= 0 || joint_of_link_.at(static_cast<size_t>(link)) < 0) return Eigen::Vector3d::Zero();
+    const KDL::Segment& segment = segments_.at(static_cast<size_t>(link));
+    const KDL::Vector axis = segment.getFrameToTip().M.Inverse() * segment.getJoint().JointAxis();
+    return Eigen::Vector3d(axis.x(), axis.y(), axis.z()).normalized();
+}
+
 BodyModel BodyModel::scaled(const Vector& link_scales) const {
     require(link_scales.size() == static_cast<Index>(link_names_.size()), "scaling model '", name_, "': ",
             link_scales.size(), " scales for its ", link_names_.size(), " links");

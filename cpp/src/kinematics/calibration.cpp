@@ -1,6 +1,7 @@
 #include "primctl/kinematics/calibration.hpp"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -150,12 +151,77 @@ Eigen::Matrix3Xd frame_of(const Eigen::Ref<const RowMatrix>& frames, Index t) {
     return out;
 }
 
+// How far a heel-to-toe line may be from straight ahead of the shank and still be a foot's.
+constexpr double kMaxFootTurn = M_PI / 4;
+
 }  // namespace
+
+FootFrame align_foot(const BodyModel& model, std::vector<Marker>& markers, const std::string& heel,
+                     const std::string& toe) {
+    const auto find = [&](const std::string& name) {
+        const auto at = std::find_if(markers.begin(), markers.end(), [&](const Marker& m) { return m.name == name; });
+        require(at != markers.end(), "foot frame: the marker set has no marker '", name, "'");
+        return static_cast<size_t>(at - markers.begin());
+    };
+    const size_t h = find(heel), t = find(toe);
+    FootFrame out;
+    out.link = markers[h].link;
+    const int foot = model.link_index(out.link);
+    require(foot >= 0, "foot frame: marker ", heel, "'s link '", out.link, "' is not a link of model '", model.name(),
+            "'");
+    if (markers[t].link != out.link) {
+        out.reason = heel + " and " + toe + " are on different links";
+        return out;
+    }
+    for (const Marker& m : markers) {
+        int link = model.link_index(m.link);
+        if (link == foot) continue;
+        while (link > 0 && link != foot) link = model.parent_link(link);
+        if (link == foot) {
+            out.reason = "marker " + m.name + " is on a link below " + out.link;
+            return out;
+        }
+    }
+    // The ankle: the foot's joints up to the first that sits away from its parent's origin; the shank above.
+    int ankle = foot;
+    while (ankle > 0 && model.origin_in_parent(ankle).norm() < 1e-9) ankle = model.parent_link(ankle);
+    const int shank = ankle > 0 ? model.parent_link(ankle) : -1;
+    if (shank <= 0 || model.joint_of_link(shank) < 0 || model.origin_in_parent(shank).norm() < 1e-9) {
+        out.reason = "no hinge above " + out.link + " (its shank's one joint away from its parent's origin)";
+        return out;
+    }
+    Configuration zero = model.neutral();
+    zero.joints.setZero();
+    ForwardKinematics fk(model);
+    fk.compute(zero);
+    const Eigen::Matrix3d S = fk.link_frame(shank).linear(), F = fk.link_frame(foot).linear();
+    Eigen::Vector3d ahead = (S * model.joint_axis(shank)).cross(S * model.origin_in_parent(ankle));
+    const Eigen::Vector3d line = F * (markers[t].offset - markers[h].offset);
+    if (ahead.norm() < 1e-9 || line.norm() < 1e-9) {
+        out.reason = ahead.norm() < 1e-9 ? "the shank's hinge lies along it" : heel + " and " + toe + " coincide";
+        return out;
+    }
+    ahead.normalize();
+    if (ahead.dot(line) < 0) ahead = -ahead;
+    const double angle = std::acos(std::clamp(ahead.dot(line.normalized()), -1.0, 1.0));
+    if (angle > kMaxFootTurn) {
+        out.reason = "the " + heel + "-" + toe + " line is " + std::to_string(int(std::lround(angle * 180 / M_PI))) +
+                     " degrees from straight ahead of the shank";
+        return out;
+    }
+    const Eigen::Matrix3d turn =
+        F.transpose() * Eigen::Quaterniond::FromTwoVectors(line, ahead).toRotationMatrix() * F;
+    for (Marker& m : markers)
+        if (m.link == out.link) m.offset = turn * m.offset;
+    out.turned_deg = angle * 180 / M_PI;
+    return out;
+}
 
 CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMatrix>& frames,
                             const CalibrationSettings& settings, const IkSettings& ik_settings,
                             const Vector& standing_joints, const std::vector<Marker>& landmarks,
-                            const RowMatrix& landmark_frames) {
+                            const RowMatrix& landmark_frames,
+                            const std::vector<std::pair<std::string, std::string>>& feet) {
     validate(settings);
     validate(ik_settings);
     const Index real = static_cast<Index>(model.markers().size());
@@ -408,6 +474,7 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
         for (Index m = 0; m < real; ++m) markers[static_cast<size_t>(m)].offset += step.segment<3>(offsets + 3 * m);
     }
     result.markers.assign(best_markers.begin(), best_markers.begin() + real);
+    for (const auto& [heel, toe] : feet) result.feet.push_back(align_foot(model, result.markers, heel, toe));
     result.link_scales = best_scales;
     result.link_origins = origins_of(base, best_scales, best_placed, free_origin);
     result.frame_error_before_mm = 1e3 * before.frames;

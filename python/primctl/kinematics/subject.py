@@ -69,6 +69,7 @@ class Calibration:
     link_scales: dict[str, float]       # the scaled links (1 elsewhere)
     placed: dict[str, list[float]] = dataclasses.field(default_factory=dict)  # joints placed by a landmark
     landmarks: dict = dataclasses.field(default_factory=dict)  # the joint centres used: how, and their fit
+    feet: dict = dataclasses.field(default_factory=dict)  # foot link -> how its frame was set (foot_frames)
 
     def summary(self, trial: str, frames: tuple[int, int], source: Body) -> dict:
         r = self.result
@@ -85,6 +86,7 @@ class Calibration:
                                         "after": per_marker(r.marker_error_after_mm)},
                 "segment_scales": {k: round(v, 4) for k, v in self.link_scales.items()},
                 **({"joint_centres": self.landmarks, "placed_joints_m": self.placed} if self.landmarks else {}),
+                **({"foot_frames": self.feet} if self.feet else {}),
                 "marker_moved_mm": {m.name: round(1e3 * float(np.linalg.norm(np.asarray(m.offset) - np.asarray(g.offset))), 1)
                                     for m, g in zip(r.markers, source.model.markers)}}
 
@@ -255,10 +257,29 @@ def arm_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[s
     return points, np.ascontiguousarray(np.stack(frames, axis=1)), {"arm_rule": rule, "arm_links": used}
 
 
+# The markers whose line gives a foot's frame (Plug-in Gait's static foot offsets: the heel marker at the height of
+# the toe marker, over the second metatarsal head), per side.
+FOOT_MARKERS = ("HEE", "TOE")
+
+
+def foot_markers(body: Body) -> list[tuple[str, str]]:
+    """(heel, toe) of each side whose marker set has both (the core's calibrate sets that foot's frame from
+    them, align_foot)."""
+    names = set(body.marker_names)
+    return [(side + FOOT_MARKERS[0], side + FOOT_MARKERS[1]) for side in "LR"
+            if all(side + n in names for n in FOOT_MARKERS)]
+
+
+def foot_summary(feet) -> dict:
+    """{foot link: {"turned_deg": angle} or {"not turned": why}} of the core's FootFrames."""
+    return {f.link: ({"turned_deg": round(float(f.turned_deg), 2)} if np.isfinite(f.turned_deg) else
+                     {"not turned": f.reason}) for f in feet}
+
+
 def calibrate_body(body: Body, positions: np.ndarray, settings: _core.CalibrationSettings,
                    ik: _core.IkSettings, static: bool = False, measurements: dict[str, float] | None = None,
                    hip_centres: bool = True, arm_centres: tuple[str, ...] = ARM_CENTRES,
-                   source: str | None = None) -> Calibration:
+                   source: str | None = None, foot_frames: bool = True) -> Calibration:
     """Fits `body` (its model and marker set) to a trial, positions (n, M, 3) metres in its marker order. static:
     the trial is a standing pose: legs, spine and neck held toward the zero pose
     (settings.standing_prior_mm_per_deg), and, when the set has Plug-in Gait's markers, the hip joints placed in
@@ -266,7 +287,9 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
     centres named in `arm_centres` (arm_centre_landmarks: by default the elbows and the wrists) at its arm
     centres; `measurements`: the trial's subject measurements, c3d_file.read_subject_measurements; hip_centres
     False, arm_centres (): without those. A centre the trial's markers give in fewer than MIN_CENTRE_SHARE of its
-    frames is not placed (an InputWarning and the summary say so); source: the trial, for the warnings."""
+    frames is not placed (an InputWarning and the summary say so); source: the trial, for the warnings.
+    foot_frames: each foot's frame set from its heel and toe markers (foot_markers: the heel-to-toe line straight
+    ahead of the shank at the zero pose, as Plug-in Gait's static foot offsets), False: as fitted."""
     standing = standing_joints(body.joint_names) if static else np.zeros(0)
     hips = hip_centre_landmarks(body, positions, measurements, source) if static and hip_centres else None
     arms = arm_centre_landmarks(body, positions, measurements, arm_centres, source) if static and arm_centres else None
@@ -296,7 +319,7 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
     landmarks = [landmarks[k] for k in kept]
     landmark_frames = np.ascontiguousarray(landmark_frames[:, kept]) if landmarks else None
     result = _core.calibrate(body.model, np.ascontiguousarray(positions, dtype=np.float64), settings, ik, standing,
-                             landmarks, landmark_frames)
+                             landmarks, landmark_frames, foot_markers(body) if foot_frames else [])
     links = body.model.link_names
     scales = {links[k]: float(s) for k, s in enumerate(result.link_scales) if s != 1.0}
     # The joints the fit placed rather than scaled (a hip centre's): written to the URDF as they are.
@@ -309,7 +332,7 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
     summary = {**rule, **{m.name: {"fit_mm": round(float(e), 2) if np.isfinite(e) else None}
                           for m, e in zip(landmarks, result.landmark_error_after_mm)}}
     return Calibration(body=Body(model=model, source=body.source, urdf=urdf, marker_set=body.marker_set), result=result,
-                       link_scales=scales, placed=placed, landmarks=summary)
+                       link_scales=scales, placed=placed, landmarks=summary, feet=foot_summary(result.feet))
 
 
 def subject_files(folder) -> list[str]:

@@ -242,6 +242,103 @@ TEST(Calibration, AScaleAtItsBoundLeavesTheRestOfTheLimbToFitTheLandmark) {
     EXPECT_LT(fitted.landmark_error_after_mm[0], 3.0);
 }
 
+namespace {
+
+// The left foot's heel, toe and fifth-metatarsal markers (the foot frame's -y points ahead, +z up) with the layout
+// turned by `turn` about the foot's vertical and pitched by `pitch` (radians), after the given markers.
+std::vector<Marker> with_left_foot(std::vector<Marker> markers, double turn, double pitch) {
+    const Eigen::Matrix3d R = (Eigen::AngleAxisd(turn, Eigen::Vector3d::UnitZ()) *
+                               Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX())).toRotationMatrix();
+    markers.push_back({"LHEE", "lfoot", R * Eigen::Vector3d(0.0, 0.05, -0.03), 1.0});
+    markers.push_back({"LTOE", "lfoot", R * Eigen::Vector3d(0.0, -0.15, -0.025), 1.0});
+    markers.push_back({"LMT5", "lfoot", R * Eigen::Vector3d(0.045, -0.11, -0.03), 1.0});
+    return markers;
+}
+
+Eigen::Vector3d offset_of(const std::vector<Marker>& markers, const std::string& name) {
+    for (const Marker& m : markers)
+        if (m.name == name) return m.offset;
+    return Eigen::Vector3d::Constant(std::nan(""));
+}
+
+}  // namespace
+
+TEST(Calibration, AFootsFrameHasItsHeelToToeLineStraightAheadOfTheShank) {
+    const BodyModel model = marked_body();
+    const std::vector<Marker> given = with_left_foot(model.markers(), 0.2, 0.15);
+    std::vector<Marker> markers = given;
+    const FootFrame frame = align_foot(model, markers, "LHEE", "LTOE");
+    EXPECT_EQ(frame.link, "lfoot");
+    EXPECT_TRUE(frame.reason.empty()) << frame.reason;
+    // At the zero pose the line is square to the knee's axis and to the shank (knee to ankle).
+    Configuration zero = model.neutral();
+    zero.joints.setZero();
+    ForwardKinematics fk(model);
+    fk.compute(zero);
+    const int shank = model.link_index("ltibia"), foot = model.link_index("lfoot");
+    const Eigen::Matrix3d S = fk.link_frame(shank).linear(), F = fk.link_frame(foot).linear();
+    const Eigen::Vector3d line = (F * (offset_of(markers, "LTOE") - offset_of(markers, "LHEE"))).normalized();
+    EXPECT_LT(std::abs(line.dot(S * model.joint_axis(shank))), 1e-9);
+    EXPECT_LT(std::abs(line.dot((S * model.origin_in_parent(model.link_index("lfoot_rz_link"))).normalized())), 1e-9);
+    // Every marker of the foot turned with them, as one rigid layout; the others stay.
+    const Eigen::Vector3d mt5 = offset_of(markers, "LMT5"), heel = offset_of(markers, "LHEE");
+    EXPECT_NEAR((mt5 - heel).norm(), (offset_of(given, "LMT5") - offset_of(given, "LHEE")).norm(), 1e-12);
+    EXPECT_NEAR(mt5.norm(), offset_of(given, "LMT5").norm(), 1e-12);
+    EXPECT_GT(frame.turned_deg, 5.0);
+    for (size_t m = 0; m < given.size(); ++m)
+        if (given[m].link != "lfoot") EXPECT_EQ(markers[m].offset, given[m].offset) << given[m].name;
+    // Set once, it stays.
+    EXPECT_LT(align_foot(model, markers, "LHEE", "LTOE").turned_deg, 1e-6);
+    // Not a foot's line, or a toe on another link: left as it is, with the reason.
+    for (const auto& [heel_name, toe_name] : {std::pair<std::string, std::string>{"LHEE", "LMT5"}}) {
+        std::vector<Marker> kept = with_left_foot(model.markers(), 0.0, 0.0);
+        kept.back().offset = Eigen::Vector3d(0.12, 0.05, -0.03);  // LMT5 straight out to the side of the heel
+        const FootFrame sideways = align_foot(model, kept, heel_name, toe_name);
+        EXPECT_TRUE(std::isnan(sideways.turned_deg));
+        EXPECT_NE(sideways.reason.find("from straight ahead"), std::string::npos) << sideways.reason;
+        EXPECT_EQ(kept.back().offset, Eigen::Vector3d(0.12, 0.05, -0.03));
+    }
+    std::vector<Marker> apart = given;
+    apart[apart.size() - 2].link = "ltibia";  // LTOE
+    EXPECT_NE(align_foot(model, apart, "LHEE", "LTOE").reason.find("different links"), std::string::npos);
+    EXPECT_THROW(align_foot(model, markers, "LHEE", "RTOE"), Error);
+}
+
+// A subject whose heel-to-toe line points straight ahead of the shank, calibrated from a generic layout turned by
+// 12 degrees about the foot's vertical: the turn is a direction the trial cannot see, so without the rule the
+// calibrated subject's foot angle keeps it; with it the angle is the subject's.
+TEST(Calibration, TheFootRuleGivesTheAnkleAngleOfASubjectWhoseLayoutTheTrialCannotTurn) {
+    BodyModel truth = marked_body();
+    std::vector<Marker> placed = with_left_foot(truth.markers(), 0.05, 0.1);
+    align_foot(truth, placed, "LHEE", "LTOE");
+    truth.set_markers(placed);
+    BodyModel generic = truth;
+    std::vector<Marker> turned = placed;
+    const Eigen::Matrix3d turn = Eigen::AngleAxisd(12.0 * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    for (Marker& m : turned)
+        if (m.name == "LHEE" || m.name == "LTOE" || m.name == "LMT5") m.offset = turn * m.offset;
+    generic.set_markers(turned);
+    const RowMatrix trial = trial_of(truth, 400, 0.0005, 31);
+    const int rz = truth.joint_index("lfoot_rz");
+    const Index M = static_cast<Index>(truth.markers().size());
+    const auto foot_deg = [&](const BodyModel& subject) {  // the foot's angle of frame 0 under a subject
+        MarkerIk ik(subject);
+        Configuration state = subject.neutral();
+        const Eigen::Matrix3Xd frame = trial.row(0).reshaped(3, M);
+        ik.initialize(frame, state);
+        for (int i = 0; i < 10; ++i) ik.solve(frame, state);
+        return state.joints[rz] * 180.0 / M_PI;
+    };
+    const double actual = foot_deg(truth);
+    const CalibrationResult with = calibrate(generic, trial, {}, {}, Vector(), {}, RowMatrix(), {{"LHEE", "LTOE"}});
+    const CalibrationResult without = calibrate(generic, trial);
+    ASSERT_EQ(with.feet.size(), 1u);
+    EXPECT_NEAR(with.feet[0].turned_deg, 12.0, 1.5);
+    EXPECT_NEAR(foot_deg(calibrated_model(generic, with)), actual, 1.5);
+    EXPECT_GT(std::abs(foot_deg(calibrated_model(generic, without)) - actual), 8.0);  // the test of the test
+    EXPECT_TRUE(without.feet.empty());
+}
+
 TEST(JointCentres, TheChordCentreIsHalfAWidthFromTheLateralMarkerAtARightAngle) {
     // A knee: the hip centre 40 cm above, the lateral marker 6 cm out, the wand out and in front.
     const Eigen::Vector3d hip(0.0, 0.4, 0.0), knee_marker(0.06, 0.0, 0.0), wand(0.09, 0.2, 0.01);

@@ -75,6 +75,9 @@ public:
     // Where `link`'s joint sits in its parent link's frame (zero for the root): the parent segment's length
     // along its own axes.
     Eigen::Vector3d origin_in_parent(int link) const;
+    // The axis of `link`'s joint in the link's own frame (its turns leave it there); zero for a fixed joint and
+    // the root.
+    Eigen::Vector3d joint_axis(int link) const;
     // A copy with every segment scaled: the joints of link l's children move to link_scales[l] times their
     // place in l's frame (1 keeps it), so the bone l lengthens or shortens; the markers keep their offsets.
     // A subject's calibration (calibration.hpp) fits these scales.

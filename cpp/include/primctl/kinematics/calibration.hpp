@@ -15,6 +15,9 @@
 //       marker that slid or was mislabelled counts little) and priors toward the given offsets and unit scales
 //       (a marker seldom seen, a segment no marker measures, stays put);
 // until the median marker error of the sampled frames falls by less than min_improvement.
+#include <limits>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "primctl/common/settings_table.hpp"
@@ -55,6 +58,19 @@ PRIMCTL_SETTINGS_TABLE(CalibrationSettings, "calibration",
                     "static trial: the standing joints held toward the zero pose, mm of marker error per degree"))
 PRIMCTL_SETTINGS_RULES(CalibrationSettings, PRIMCTL_AT_LEAST(max_scale, min_scale))
 
+// A foot's frame as Plug-in Gait's static trial sets it (its foot offsets): at the zero pose the line from the heel
+// marker to the toe marker points straight ahead of the shank, square to the shank's long axis (from its joint to
+// the ankle) and to its hinge's axis (the knee's flexion). How a foot's markers are turned about its joints is a
+// direction no trial sees (a turn of the layout and the joint angles trade off at no cost in fit), so without a
+// rule the generic layout and the model's own foot bone set the ankle's zero (subject 86's right foot bone points
+// 9 degrees flatter than its left). align_foot turns every marker on the heel marker's link about the link's
+// origin by the smallest rotation that takes the heel-to-toe line there; the roll about that line is left as fitted.
+struct FootFrame {
+    std::string link;                                         // the foot's link
+    double turned_deg = std::numeric_limits<double>::quiet_NaN();  // how far its markers turned; NaN: not turned
+    std::string reason;                                       // why not, when not
+};
+
 struct CalibrationResult {
     std::vector<Marker> markers;  // the marker set with the fitted offsets (names, links and weights kept)
     Vector link_scales;           // per link of the model (BodyModel::scaled); 1 for links no marker measures
@@ -68,7 +84,16 @@ struct CalibrationResult {
     std::vector<double> round_median_mm;  // median of the per-frame errors after each round's IK (0: before)
     std::vector<Index> fitted_frames;     // the sampled frames (indices into the trial)
     Vector landmark_error_after_mm;       // each landmark's median distance from the calibrated model's point
+    std::vector<FootFrame> feet;         // per foot given to calibrate(): how its frame was set
 };
+
+
+// Not turned (FootFrame::reason says why): heel and toe on different links, markers on links below the foot (its
+// toes: their frames would not turn with it), no hinge above the foot (a shank link whose one joint sits away from
+// its parent's origin), or a heel-to-toe line more than 45 degrees from straight ahead (not a foot's). Throws
+// primctl::Error when the set has no marker of either name or the model not its link.
+FootFrame align_foot(const BodyModel& model, std::vector<Marker>& markers, const std::string& heel,
+                     const std::string& toe);
 
 // frames: the trial, n x 3M, row t = frame t's markers in the model's marker order (x, y, z of marker 0, then
 // marker 1, ...; metres; NaN where occluded): numpy's (n, M, 3). Throws primctl::Error when no frame has
@@ -80,11 +105,13 @@ struct CalibrationResult {
 // where unknown); its weight is how much it counts beside a marker. They join the IK and the fit, and a
 // landmark at its link's origin whose joint sits on the pelvis (the root's rigid body) places that joint: a hip
 // centre moves the hip in the pelvis (three unknowns, held toward the model's place like a segment's length)
-// rather than scaling it.
+// rather than scaling it. feet: (heel, toe) marker names of each foot whose frame the fitted markers get by
+// align_foot (result.feet, in that order).
 CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMatrix>& frames,
                             const CalibrationSettings& settings = {}, const IkSettings& ik = {},
                             const Vector& standing_joints = Vector(), const std::vector<Marker>& landmarks = {},
-                            const RowMatrix& landmark_frames = RowMatrix());
+                            const RowMatrix& landmark_frames = RowMatrix(),
+                            const std::vector<std::pair<std::string, std::string>>& feet = {});
 
 // The calibrated subject: the model with the fitted joint origins (scaled, placed) and marker set.
 BodyModel calibrated_model(const BodyModel& model, const CalibrationResult& result);
