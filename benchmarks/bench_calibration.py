@@ -8,7 +8,13 @@ labels match (cmu41) is calibrated on the take's first `--seconds`, then the IK 
 generic and with the calibrated subject: marker error (per-frame RMS) median / 95th percentile, frames converged,
 IK time per frame, and the joint angles against the AMC (aligned by cross-correlating the left knee), per joint
 group (`--per-joint`: per DOF, with in brackets the constant part of the difference, its median signed value,
-and what varies with the motion once it is taken away). Plug-in Gait: calibrated on the static trial, as any trial and as a static one
+and what varies with the motion once it is taken away); how far the humeri are turned from CMU's in the world
+with CMU's elbow straight and bent; the
+calibrated subject with the feet as fitted (without the foot frames' rule, calibrate_body(foot_frames=False));
+and how well each fit holds the markers of a joint group's links: each marker's distance from its fixed point in
+its link (the median over the take of where it is in the link's frame) under the fit's poses, median over the
+group's markers and frames, for the calibrated subject and for the AMC's poses through CMU's own skeleton of the
+subject (the ASF): a reference that misses its own markers by centimetres is not a reference to degrees. Plug-in Gait: calibrated on the static trial, as any trial and as a static one
 (`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres and the
 elbow and wrist joints at its arm centres, from the markers alone and with the subject's measurements the file
 stores; the shoulder centres too), the IK of the movement trial. Defaults: the captures
@@ -27,13 +33,18 @@ import numpy as np
 
 from primctl import _core, data
 from primctl.evaluation.joint_angles import GROUPS, angle_differences
-from primctl.kinematics.body import Body
+from primctl.kinematics.body import Body, Configurations, body_from_skeleton, forward, motion_configurations
 from primctl.kinematics.fitting import fit_report, solve_markers
 from primctl.kinematics.subject import ARM_CENTRES, calibrate_body
 from primctl.mocap import read_amc
+from primctl.mocap.asf import read_asf
 from primctl.mocap.c3d_file import read_subject_measurements
 from primctl.sources import MarkerOptions
 from primctl.sources.files import Recording
+
+
+def configurations(solved: dict) -> Configurations:
+    return Configurations(solved["base_positions"], solved["base_rotations"], solved["joints"])
 
 
 def fitted(body: Body, positions: np.ndarray):
@@ -49,6 +60,40 @@ def line(label: str, report: dict, ms: float) -> str:
             f"{100 * report['converged_fraction']:5.1f} % converged; IK {ms:.3f} ms/frame")
 
 
+def marker_spread_mm(frames: np.ndarray, link_names: list[str], markers: np.ndarray, marker_links: list[str]) -> dict:
+    """{group: median distance (mm) of the markers on the group's links (GROUPS) from their fixed point in the
+    link} given the link frames of a fit (n, links, 4, 4) and the markers (n, M, 3) of the same frames."""
+    spread = {}
+    for group, bones in GROUPS.items():
+        distances = []
+        for k, link in enumerate(marker_links):
+            if link not in bones or link not in link_names:
+                continue
+            frame = frames[:, link_names.index(link)]
+            local = np.einsum("nji,nj->ni", frame[:, :3, :3], markers[:, k] - frame[:, :3, 3])
+            seen = np.isfinite(local).all(axis=1)
+            distances.append(np.linalg.norm(local[seen] - np.median(local[seen], axis=0), axis=1))
+        spread[group] = 1e3 * float(np.median(np.concatenate(distances))) if distances else float("nan")
+    return spread
+
+
+def humeri_by_elbow(ours: np.ndarray, our_links: list[str], reference: np.ndarray, reference_links: list[str],
+                    flexion: dict[str, np.ndarray]) -> str:
+    """How far each humerus of the fit is turned from the reference's in the world (the angle of the rotation
+    between the two link frames, median, degrees), in the frames where the reference's elbow is straight (under 45
+    degrees of flexion) and bent: the humerus' twist is what the elbow's hinge pins."""
+    out = []
+    for side in "lr":
+        a = ours[:, our_links.index(side + "humerus"), :3, :3]
+        b = reference[:, reference_links.index(side + "humerus"), :3, :3]
+        relative = np.einsum("nji,njk->nik", a, b)
+        angle = np.rad2deg(np.arccos(np.clip((np.trace(relative, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+        for label, chosen in (("straight", flexion[side] < 45), ("bent", flexion[side] >= 45)):
+            if chosen.any():
+                out.append(f"{side}humerus {label} ({int(chosen.sum())} frames) {np.median(angle[chosen]):.1f}")
+    return ", ".join(out)
+
+
 def cmu(args) -> None:
     take = Recording(args.cmu_c3d, MarkerOptions(marker_set=args.cmu_marker_set))
     window = min(take.frames, int(round(args.seconds * take.frame_rate)))
@@ -61,14 +106,36 @@ def cmu(args) -> None:
     print(f"{take.name} ({take.body.marker_set}): {take.frames} frames, calibrated on the first {args.seconds:g} s "
           f"({window} frames, {len(calibration.result.round_median_mm) - 1} rounds, {seconds:.1f} s); errors over "
           f"{whole}")
-    amc = read_amc(args.cmu_amc, skeleton=args.cmu_asf)
-    for label, subject in (("generic", take.body), ("calibrated", calibration.body)):
+    skeleton = read_asf(args.cmu_asf)
+    amc = read_amc(args.cmu_amc, skeleton=skeleton)
+    as_fitted = calibrate_body(take.body, take.markers[:window], _core.CalibrationSettings(), _core.IkSettings(),
+                               foot_frames=False)
+    turns = ", ".join(f"{link} {f.get('turned_deg', f.get('not turned'))}" for link, f in calibration.feet.items())
+    for label, subject in (("generic", take.body), ("calibrated", calibration.body),
+                           ("calibrated, feet as fit", as_fitted.body)):
         solved, report, ms = fitted(subject, take.markers)
         print(line(label, report, ms))
         groups, joints, lag, split = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
                                                        np.rad2deg(solved["joints"]))
         print("  " + " " * 23 + " joint angles vs the AMC (median |difference|, lag "
               f"{lag} frames): " + ", ".join(f"{g} {v:.1f} deg" for g, v in groups.items()))
+        if subject is calibration.body:
+            print("  " + " " * 23 + f" feet turned by their frames' rule (degrees): {turns}")
+            frames = forward(subject, configurations(solved))[0]
+            ours = marker_spread_mm(frames, list(subject.model.link_names), take.markers,
+                                    [m.link for m in subject.model.markers])
+            reference_body = body_from_skeleton(skeleton)
+            reference = forward(reference_body, motion_configurations(amc, reference_body, skeleton))[0]
+            n = min(len(reference) - max(lag, 0), take.frames - max(-lag, 0))
+            theirs = marker_spread_mm(reference[max(lag, 0):][:n], list(reference_body.model.link_names),
+                                      take.markers[max(-lag, 0):][:n], [m.link for m in subject.model.markers])
+            print("  " + " " * 23 + " markers from their fixed point in their links (median mm): this fit "
+                  + ", ".join(f"{g} {v:.1f}" for g, v in ours.items()) + "; CMU's (the AMC through the ASF) "
+                  + ", ".join(f"{g} {v:.1f}" for g, v in theirs.items()))
+            flexion = {side: amc.frames[max(lag, 0):][:n, amc.channel_names.index(f"{side}radius.rx")] for side in "lr"}
+            print("  " + " " * 23 + " humeri turned from CMU's in the world (degrees), its elbow straight / bent: "
+                  + humeri_by_elbow(frames[max(-lag, 0):][:n], list(subject.model.link_names), reference[max(lag, 0):][:n],
+                                    list(reference_body.model.link_names), flexion))
         if args.per_joint:
             for group, bones in GROUPS.items():
                 for bone in bones:

@@ -28,8 +28,10 @@ BodyModel marked_body() {
     return model;
 }
 
-// A trial of smooth movement of every joint (within its limits) and of the base: frames x 3M.
-RowMatrix trial_of(const BodyModel& truth, int frames, double noise_m, unsigned seed) {
+// A trial of smooth movement of every joint (within its limits) but the held ones (at 0) and of the base: frames x
+// 3M.
+RowMatrix trial_of(const BodyModel& truth, int frames, double noise_m, unsigned seed,
+                   const std::vector<int>& held = {}) {
     std::mt19937 rng(seed);
     std::uniform_real_distribution<double> phase(0, 2 * M_PI), rate(0.3, 1.2);
     std::normal_distribution<double> noise(0.0, noise_m);
@@ -52,6 +54,7 @@ RowMatrix trial_of(const BodyModel& truth, int frames, double noise_m, unsigned 
                                                             phases[static_cast<size_t>(j)]),
                                      truth.lower_limits()[j], truth.upper_limits()[j]);
         }
+        for (int j : held) c.joints[j] = 0.0;
         c.base.position = Eigen::Vector3d(0.3 * std::sin(time), 0.95, 0.2 * time);
         c.base.rotation = Eigen::AngleAxisd(0.5 * std::sin(0.7 * time), Eigen::Vector3d::UnitY()).toRotationMatrix();
         fk.compute(c);
@@ -276,6 +279,10 @@ TEST(Calibration, AFootsFrameHasItsHeelToToeLineStraightAheadOfTheShank) {
     ForwardKinematics fk(model);
     fk.compute(zero);
     const int shank = model.link_index("ltibia"), foot = model.link_index("lfoot");
+    EXPECT_LT((model.joint_axis(shank) - Eigen::Vector3d::UnitX()).norm(), 1e-12);  // the knee's, as the URDF says
+    EXPECT_LT((model.joint_axis(model.link_index("lfoot_rz_link")) - Eigen::Vector3d::UnitZ()).norm(), 1e-12);
+    EXPECT_EQ(model.joint_axis(0), Eigen::Vector3d::Zero());
+    EXPECT_EQ(model.joint_axis(model.link_index("ltoes")), Eigen::Vector3d::Zero());  // a fixed joint
     const Eigen::Matrix3d S = fk.link_frame(shank).linear(), F = fk.link_frame(foot).linear();
     const Eigen::Vector3d line = (F * (offset_of(markers, "LTOE") - offset_of(markers, "LHEE"))).normalized();
     EXPECT_LT(std::abs(line.dot(S * model.joint_axis(shank))), 1e-9);
@@ -286,18 +293,19 @@ TEST(Calibration, AFootsFrameHasItsHeelToToeLineStraightAheadOfTheShank) {
     EXPECT_NEAR(mt5.norm(), offset_of(given, "LMT5").norm(), 1e-12);
     EXPECT_GT(frame.turned_deg, 5.0);
     for (size_t m = 0; m < given.size(); ++m)
-        if (given[m].link != "lfoot") EXPECT_EQ(markers[m].offset, given[m].offset) << given[m].name;
+        if (given[m].link != "lfoot") {
+            EXPECT_EQ(markers[m].offset, given[m].offset) << given[m].name;
+        }
     // Set once, it stays.
     EXPECT_LT(align_foot(model, markers, "LHEE", "LTOE").turned_deg, 1e-6);
-    // Not a foot's line, or a toe on another link: left as it is, with the reason.
-    for (const auto& [heel_name, toe_name] : {std::pair<std::string, std::string>{"LHEE", "LMT5"}}) {
-        std::vector<Marker> kept = with_left_foot(model.markers(), 0.0, 0.0);
-        kept.back().offset = Eigen::Vector3d(0.12, 0.05, -0.03);  // LMT5 straight out to the side of the heel
-        const FootFrame sideways = align_foot(model, kept, heel_name, toe_name);
-        EXPECT_TRUE(std::isnan(sideways.turned_deg));
-        EXPECT_NE(sideways.reason.find("from straight ahead"), std::string::npos) << sideways.reason;
-        EXPECT_EQ(kept.back().offset, Eigen::Vector3d(0.12, 0.05, -0.03));
-    }
+    // Not a foot's line (LMT5 straight out to the side of the heel), or a toe on another link: left as it is,
+    // with the reason.
+    std::vector<Marker> kept = with_left_foot(model.markers(), 0.0, 0.0);
+    kept.back().offset = Eigen::Vector3d(0.12, 0.05, -0.03);
+    const FootFrame sideways = align_foot(model, kept, "LHEE", "LMT5");
+    EXPECT_TRUE(std::isnan(sideways.turned_deg));
+    EXPECT_NE(sideways.reason.find("from straight ahead"), std::string::npos) << sideways.reason;
+    EXPECT_EQ(kept.back().offset, Eigen::Vector3d(0.12, 0.05, -0.03));
     std::vector<Marker> apart = given;
     apart[apart.size() - 2].link = "ltibia";  // LTOE
     EXPECT_NE(align_foot(model, apart, "LHEE", "LTOE").reason.find("different links"), std::string::npos);
@@ -305,8 +313,9 @@ TEST(Calibration, AFootsFrameHasItsHeelToToeLineStraightAheadOfTheShank) {
 }
 
 // A subject whose heel-to-toe line points straight ahead of the shank, calibrated from a generic layout turned by
-// 12 degrees about the foot's vertical: the turn is a direction the trial cannot see, so without the rule the
-// calibrated subject's foot angle keeps it; with it the angle is the subject's.
+// 12 degrees about the foot's vertical (its rz joint's axis) on a trial whose ankle does not pitch: the turn is a
+// direction the trial cannot see (the foot's rz takes it), so without the rule the calibrated subject's foot angle
+// keeps it; with it the angle is the subject's.
 TEST(Calibration, TheFootRuleGivesTheAnkleAngleOfASubjectWhoseLayoutTheTrialCannotTurn) {
     BodyModel truth = marked_body();
     std::vector<Marker> placed = with_left_foot(truth.markers(), 0.05, 0.1);
@@ -316,10 +325,10 @@ TEST(Calibration, TheFootRuleGivesTheAnkleAngleOfASubjectWhoseLayoutTheTrialCann
     std::vector<Marker> turned = placed;
     const Eigen::Matrix3d turn = Eigen::AngleAxisd(12.0 * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
     for (Marker& m : turned)
-        if (m.name == "LHEE" || m.name == "LTOE" || m.name == "LMT5") m.offset = turn * m.offset;
+        if (m.link == "lfoot") m.offset = turn * m.offset;
     generic.set_markers(turned);
-    const RowMatrix trial = trial_of(truth, 400, 0.0005, 31);
     const int rz = truth.joint_index("lfoot_rz");
+    const RowMatrix trial = trial_of(truth, 400, 0.0005, 31, {truth.joint_index("lfoot_rx")});
     const Index M = static_cast<Index>(truth.markers().size());
     const auto foot_deg = [&](const BodyModel& subject) {  // the foot's angle of frame 0 under a subject
         MarkerIk ik(subject);
