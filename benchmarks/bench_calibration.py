@@ -10,7 +10,7 @@ IK time per frame, and the joint angles against the AMC (aligned by cross-correl
 group (`--per-joint`: per DOF, with in brackets the constant part of the difference, its median signed value,
 and what varies with the motion once it is taken away); how far the humeri are turned from CMU's in the world
 with CMU's elbow straight and bent; the
-calibrated subject with the feet as fitted (without the foot frames' rule, calibrate_body(foot_frames=False));
+calibrated subject with the feet as fitted (without the rule of the feet's pitch, calibrate_body(foot_frames=False));
 and how well each fit holds the markers of a joint group's links: each marker's distance from its fixed point in
 its link (the median over the take of where it is in the link's frame) under the fit's poses, median over the
 group's markers and frames, for the calibrated subject and for the AMC's poses through CMU's own skeleton of the
@@ -120,7 +120,7 @@ def cmu(args) -> None:
         print("  " + " " * 23 + " joint angles vs the AMC (median |difference|, lag "
               f"{lag} frames): " + ", ".join(f"{g} {v:.1f} deg" for g, v in groups.items()))
         if subject is calibration.body:
-            print("  " + " " * 23 + f" feet turned by their frames' rule (degrees): {turns}")
+            print("  " + " " * 23 + f" feet turned about their joint by the rule of their pitch (degrees): {turns}")
             frames = forward(subject, configurations(solved))[0]
             ours = marker_spread_mm(frames, list(subject.model.link_names), take.markers,
                                     [m.link for m in subject.model.markers])

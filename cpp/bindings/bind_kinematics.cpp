@@ -154,7 +154,7 @@ void bind_kinematics(py::module_& m) {
         .def_readonly("landmark_error_after_mm", &CalibrationResult::landmark_error_after_mm)
         .def_readonly("fitted_frames", &CalibrationResult::fitted_frames)
         .def_readonly("feet", &CalibrationResult::feet);
-    py::class_<FootFrame>(m, "FootFrame", "How calibration set a foot's frame (align_foot).")
+    py::class_<FootFrame>(m, "FootFrame", "How calibration set a foot's pitch (align_foot).")
         .def_readonly("link", &FootFrame::link)
         .def_readonly("turned_deg", &FootFrame::turned_deg)
         .def_readonly("reason", &FootFrame::reason);
@@ -165,8 +165,8 @@ void bind_kinematics(py::module_& m) {
             return py::make_tuple(markers, frame);
         },
         py::arg("model"), py::arg("markers"), py::arg("heel"), py::arg("toe"),
-        "(markers, FootFrame): the markers with the foot's turned so that the heel-to-toe line points straight ahead "
-        "of the shank at the zero pose, as Plug-in Gait's static foot offsets (calibration.hpp).");
+        "(markers, FootFrame): the markers with the foot's turned about its joint so that the heel-to-toe line is "
+        "square to the shank at the zero pose, as Plug-in Gait's plantarflexion offset (calibration.hpp).");
 
     m.def(
         "calibrate",
@@ -194,7 +194,7 @@ void bind_kinematics(py::module_& m) {
         "model's marker order, NaN occluded; standing_joints (joints,) float64: 1 for the joints a static trial "
         "holds at the zero pose (settings.standing_prior_mm_per_deg), empty for none; landmarks: Markers whose "
         "offsets are held (joint centres), observed in landmark_frames (n, landmarks, 3) float64 metres; feet: "
-        "(heel, toe) marker names of each foot whose frame align_foot sets (the result's feet).");
+        "(heel, toe) marker names of each foot whose pitch align_foot sets (the result's feet).");
     py::class_<LegMeasurements>(m, "LegMeasurements", "A leg's Plug-in Gait measurements, mm (0: not measured).")
         .def(py::init<>())
         .def_readwrite("leg_length_mm", &LegMeasurements::leg_length_mm)

@@ -155,11 +155,10 @@ def test_calibration_lowers_the_error_on_a_real_capture(tmp_path, trial, take, f
     assert after["converged_fraction"] > before["converged_fraction"]
 
 
-def test_a_calibrated_subject_s_feet_have_the_heel_to_toe_line_straight_ahead_of_the_shank():
-    """The foot frames' rule on the real CMU take: the calibrated feet are turned so that at the zero pose each heel-to-
-    toe line is square to the knee's axis and the shank, and their pitch is CMU's fit's on both sides (as fitted,
-    the right foot was 11 degrees flatter: the model's own right foot bone, subject 86's, points 9 degrees flatter
-    than its left)."""
+def test_a_calibrated_subject_s_feet_have_the_heel_to_toe_line_square_to_the_shank():
+    """The rule of the feet's pitch on the real CMU take: the calibrated feet are turned so that at the zero pose each heel-to-
+    toe line is square to the shank, and their pitch is CMU's fit's on both sides (as fitted, the right foot was 11
+    degrees flatter: the model's own right foot bone, subject 86's, points 9 degrees flatter than its left)."""
     from primctl.evaluation.joint_angles import angle_differences
     take = Recording(data.capture("cmu_135_02"), MarkerOptions(marker_set="cmu41"))
     amc = read_amc(data.CAPTURES / "cmu_135_02.amc.gz", skeleton=data.CAPTURES / "cmu_135.asf")
@@ -175,7 +174,7 @@ def test_a_calibrated_subject_s_feet_have_the_heel_to_toe_line_straight_ahead_of
             assert "foot_frames" not in calibration.summary("t", (0, 1200), take.body)
             continue
         assert set(calibration.feet) == {"lfoot", "rfoot"}
-        assert all(0 < f["turned_deg"] < 45 for f in calibration.feet.values())
+        assert all(0 < abs(f["turned_deg"]) < 45 for f in calibration.feet.values())
         assert calibration.summary("t", (0, 1200), take.body)["foot_frames"] == calibration.feet
         model = calibration.body.model
         links = list(model.link_names)
@@ -185,9 +184,8 @@ def test_a_calibrated_subject_s_feet_have_the_heel_to_toe_line_straight_ahead_of
             foot, shank = frames[0, links.index(side + "foot"), :3, :3], frames[0, links.index(side + "tibia"), :3, :3]
             line = foot @ (offsets[side.upper() + "TOE"] - offsets[side.upper() + "HEE"])
             line /= np.linalg.norm(line)
-            knee = shank @ model.joint_axis(links.index(side + "tibia"))
             along = shank @ model.origin_in_parent(links.index(side + "foot_rz_link"))
-            assert abs(line @ knee) < 1e-6 and abs(line @ along) / np.linalg.norm(along) < 1e-6
+            assert abs(line @ along) / np.linalg.norm(along) < 1e-6
     assert max(pitch[True]) < 5.0
     assert pitch[False][1] > 8.0  # the test of the test: as fitted, the right foot's pitch is the model's bone
 

@@ -151,7 +151,7 @@ Eigen::Matrix3Xd frame_of(const Eigen::Ref<const RowMatrix>& frames, Index t) {
     return out;
 }
 
-// How far a heel-to-toe line may be from straight ahead of the shank and still be a foot's.
+// How far a heel-to-toe line may be from square to the shank and still be a foot's.
 constexpr double kMaxFootTurn = M_PI / 4;
 
 }  // namespace
@@ -182,38 +182,49 @@ FootFrame align_foot(const BodyModel& model, std::vector<Marker>& markers, const
             return out;
         }
     }
-    // The ankle: the foot's joints up to the first that sits away from its parent's origin; the shank above.
+    if (model.joint_of_link(foot) < 0) {
+        out.reason = out.link + " has no joint of its own to turn about";
+        return out;
+    }
+    // The ankle: the foot's joints up to the first that sits away from its parent's origin; the shank above it,
+    // its long axis from its own origin to the ankle.
     int ankle = foot;
     while (ankle > 0 && model.origin_in_parent(ankle).norm() < 1e-9) ankle = model.parent_link(ankle);
-    const int shank = ankle > 0 ? model.parent_link(ankle) : -1;
-    if (shank <= 0 || model.joint_of_link(shank) < 0 || model.origin_in_parent(shank).norm() < 1e-9) {
-        out.reason = "no hinge above " + out.link + " (its shank's one joint away from its parent's origin)";
+    if (ankle <= 0) {
+        out.reason = "no shank above " + out.link;
         return out;
     }
     Configuration zero = model.neutral();
     zero.joints.setZero();
     ForwardKinematics fk(model);
     fk.compute(zero);
-    const Eigen::Matrix3d S = fk.link_frame(shank).linear(), F = fk.link_frame(foot).linear();
-    Eigen::Vector3d ahead = (S * model.joint_axis(shank)).cross(S * model.origin_in_parent(ankle));
+    const Eigen::Matrix3d F = fk.link_frame(foot).linear();
+    const Eigen::Vector3d shank =
+        (fk.link_frame(model.parent_link(ankle)).linear() * model.origin_in_parent(ankle)).normalized();
+    const Eigen::Vector3d axis = F * model.joint_axis(foot);
     const Eigen::Vector3d line = F * (markers[t].offset - markers[h].offset);
-    if (ahead.norm() < 1e-9 || line.norm() < 1e-9) {
-        out.reason = ahead.norm() < 1e-9 ? "the shank's hinge lies along it" : heel + " and " + toe + " coincide";
+    // The line turned by phi about the axis: along + cos(phi) across + sin(phi) axis x across; square to the shank
+    // where a cos(phi) + b sin(phi) = -c.
+    const Eigen::Vector3d along = axis * axis.dot(line), across = line - along;
+    const double a = across.dot(shank), b = axis.cross(across).dot(shank), c = along.dot(shank);
+    const double reach = std::hypot(a, b);
+    if (line.norm() < 1e-9 || reach < std::abs(c) || reach < 1e-9) {
+        out.reason = "no turn about " + out.link + "'s joint puts the " + heel + "-" + toe + " line square to the shank";
         return out;
     }
-    ahead.normalize();
-    if (ahead.dot(line) < 0) ahead = -ahead;
-    const double angle = std::acos(std::clamp(ahead.dot(line.normalized()), -1.0, 1.0));
-    if (angle > kMaxFootTurn) {
-        out.reason = "the " + heel + "-" + toe + " line is " + std::to_string(int(std::lround(angle * 180 / M_PI))) +
-                     " degrees from straight ahead of the shank";
+    const auto wrapped = [](double v) { return std::remainder(v, 2 * M_PI); };
+    const double mid = std::atan2(b, a), half = std::acos(std::clamp(-c / reach, -1.0, 1.0));
+    const double first = wrapped(mid + half), second = wrapped(mid - half);
+    const double phi = std::abs(first) < std::abs(second) ? first : second;
+    if (std::abs(phi) > kMaxFootTurn) {
+        out.reason = "the " + heel + "-" + toe + " line is " + std::to_string(int(std::lround(std::abs(phi) * 180 / M_PI))) +
+                     " degrees from square to the shank";
         return out;
     }
-    const Eigen::Matrix3d turn =
-        F.transpose() * Eigen::Quaterniond::FromTwoVectors(line, ahead).toRotationMatrix() * F;
+    const Eigen::Matrix3d turn(Eigen::AngleAxisd(phi, model.joint_axis(foot)));
     for (Marker& m : markers)
         if (m.link == out.link) m.offset = turn * m.offset;
-    out.turned_deg = angle * 180 / M_PI;
+    out.turned_deg = phi * 180 / M_PI;
     return out;
 }
 

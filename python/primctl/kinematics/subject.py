@@ -69,7 +69,7 @@ class Calibration:
     link_scales: dict[str, float]       # the scaled links (1 elsewhere)
     placed: dict[str, list[float]] = dataclasses.field(default_factory=dict)  # joints placed by a landmark
     landmarks: dict = dataclasses.field(default_factory=dict)  # the joint centres used: how, and their fit
-    feet: dict = dataclasses.field(default_factory=dict)  # foot link -> how its frame was set (foot_frames)
+    feet: dict = dataclasses.field(default_factory=dict)  # foot link -> how its pitch was set (foot_frames)
 
     def summary(self, trial: str, frames: tuple[int, int], source: Body) -> dict:
         r = self.result
@@ -257,13 +257,13 @@ def arm_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[s
     return points, np.ascontiguousarray(np.stack(frames, axis=1)), {"arm_rule": rule, "arm_links": used}
 
 
-# The markers whose line gives a foot's frame (Plug-in Gait's static foot offsets: the heel marker at the height of
-# the toe marker, over the second metatarsal head), per side.
+# The markers whose line gives a foot's pitch (Plug-in Gait's plantarflexion offset: the heel marker placed at the
+# height of the toe marker, over the second metatarsal head), per side.
 FOOT_MARKERS = ("HEE", "TOE")
 
 
 def foot_markers(body: Body) -> list[tuple[str, str]]:
-    """(heel, toe) of each side whose marker set has both (the core's calibrate sets that foot's frame from
+    """(heel, toe) of each side whose marker set has both (the core's calibrate sets that foot's pitch from
     them, align_foot)."""
     names = set(body.marker_names)
     return [(side + FOOT_MARKERS[0], side + FOOT_MARKERS[1]) for side in "LR"
@@ -288,8 +288,8 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
     centres; `measurements`: the trial's subject measurements, c3d_file.read_subject_measurements; hip_centres
     False, arm_centres (): without those. A centre the trial's markers give in fewer than MIN_CENTRE_SHARE of its
     frames is not placed (an InputWarning and the summary say so); source: the trial, for the warnings.
-    foot_frames: each foot's frame set from its heel and toe markers (foot_markers: the heel-to-toe line straight
-    ahead of the shank at the zero pose, as Plug-in Gait's static foot offsets), False: as fitted."""
+    foot_frames: each foot's pitch set from its heel and toe markers (foot_markers: the heel-to-toe line square to
+    the shank at the zero pose, as Plug-in Gait's plantarflexion offset), False: as fitted."""
     standing = standing_joints(body.joint_names) if static else np.zeros(0)
     hips = hip_centre_landmarks(body, positions, measurements, source) if static and hip_centres else None
     arms = arm_centre_landmarks(body, positions, measurements, arm_centres, source) if static and arm_centres else None

@@ -28,10 +28,8 @@ BodyModel marked_body() {
     return model;
 }
 
-// A trial of smooth movement of every joint (within its limits) but the held ones (at 0) and of the base: frames x
-// 3M.
-RowMatrix trial_of(const BodyModel& truth, int frames, double noise_m, unsigned seed,
-                   const std::vector<int>& held = {}) {
+// A trial of smooth movement of every joint (within its limits) and of the base: frames x 3M.
+RowMatrix trial_of(const BodyModel& truth, int frames, double noise_m, unsigned seed) {
     std::mt19937 rng(seed);
     std::uniform_real_distribution<double> phase(0, 2 * M_PI), rate(0.3, 1.2);
     std::normal_distribution<double> noise(0.0, noise_m);
@@ -54,7 +52,6 @@ RowMatrix trial_of(const BodyModel& truth, int frames, double noise_m, unsigned 
                                                             phases[static_cast<size_t>(j)]),
                                      truth.lower_limits()[j], truth.upper_limits()[j]);
         }
-        for (int j : held) c.joints[j] = 0.0;
         c.base.position = Eigen::Vector3d(0.3 * std::sin(time), 0.95, 0.2 * time);
         c.base.rotation = Eigen::AngleAxisd(0.5 * std::sin(0.7 * time), Eigen::Vector3d::UnitY()).toRotationMatrix();
         fk.compute(c);
@@ -266,45 +263,46 @@ Eigen::Vector3d offset_of(const std::vector<Marker>& markers, const std::string&
 
 }  // namespace
 
-TEST(Calibration, AFootsFrameHasItsHeelToToeLineStraightAheadOfTheShank) {
+TEST(Calibration, AFootsHeelToToeLineIsSquareToTheShankAtTheZeroPose) {
     const BodyModel model = marked_body();
-    const std::vector<Marker> given = with_left_foot(model.markers(), 0.2, 0.15);
+    const std::vector<Marker> given = with_left_foot(model.markers(), 0.1, 0.2);
     std::vector<Marker> markers = given;
     const FootFrame frame = align_foot(model, markers, "LHEE", "LTOE");
     EXPECT_EQ(frame.link, "lfoot");
     EXPECT_TRUE(frame.reason.empty()) << frame.reason;
-    // At the zero pose the line is square to the knee's axis and to the shank (knee to ankle).
+    EXPECT_GT(std::abs(frame.turned_deg), 5.0);
     Configuration zero = model.neutral();
     zero.joints.setZero();
     ForwardKinematics fk(model);
     fk.compute(zero);
     const int shank = model.link_index("ltibia"), foot = model.link_index("lfoot");
-    EXPECT_LT((model.joint_axis(shank) - Eigen::Vector3d::UnitX()).norm(), 1e-12);  // the knee's, as the URDF says
+    EXPECT_LT((model.joint_axis(foot) - Eigen::Vector3d::UnitX()).norm(), 1e-12);  // lfoot_rx's, as the URDF says
     EXPECT_LT((model.joint_axis(model.link_index("lfoot_rz_link")) - Eigen::Vector3d::UnitZ()).norm(), 1e-12);
     EXPECT_EQ(model.joint_axis(0), Eigen::Vector3d::Zero());
     EXPECT_EQ(model.joint_axis(model.link_index("ltoes")), Eigen::Vector3d::Zero());  // a fixed joint
-    const Eigen::Matrix3d S = fk.link_frame(shank).linear(), F = fk.link_frame(foot).linear();
-    const Eigen::Vector3d line = (F * (offset_of(markers, "LTOE") - offset_of(markers, "LHEE"))).normalized();
-    EXPECT_LT(std::abs(line.dot(S * model.joint_axis(shank))), 1e-9);
-    EXPECT_LT(std::abs(line.dot((S * model.origin_in_parent(model.link_index("lfoot_rz_link"))).normalized())), 1e-9);
-    // Every marker of the foot turned with them, as one rigid layout; the others stay.
-    const Eigen::Vector3d mt5 = offset_of(markers, "LMT5"), heel = offset_of(markers, "LHEE");
-    EXPECT_NEAR((mt5 - heel).norm(), (offset_of(given, "LMT5") - offset_of(given, "LHEE")).norm(), 1e-12);
-    EXPECT_NEAR(mt5.norm(), offset_of(given, "LMT5").norm(), 1e-12);
-    EXPECT_GT(frame.turned_deg, 5.0);
-    for (size_t m = 0; m < given.size(); ++m)
-        if (given[m].link != "lfoot") {
+    // At the zero pose the line is square to the shank (its origin to the ankle).
+    const Eigen::Vector3d line = fk.link_frame(foot).linear() * (offset_of(markers, "LTOE") - offset_of(markers, "LHEE"));
+    const Eigen::Vector3d along =
+        fk.link_frame(shank).linear() * model.origin_in_parent(model.link_index("lfoot_rz_link"));
+    EXPECT_LT(std::abs(line.normalized().dot(along.normalized())), 1e-9);
+    // Every marker of the foot turned with them about the foot's joint (its x stays), the others stay.
+    for (size_t m = 0; m < given.size(); ++m) {
+        if (given[m].link == "lfoot") {
+            EXPECT_NEAR(markers[m].offset.x(), given[m].offset.x(), 1e-12) << given[m].name;
+            EXPECT_NEAR(markers[m].offset.norm(), given[m].offset.norm(), 1e-12) << given[m].name;
+        } else {
             EXPECT_EQ(markers[m].offset, given[m].offset) << given[m].name;
         }
+    }
     // Set once, it stays.
-    EXPECT_LT(align_foot(model, markers, "LHEE", "LTOE").turned_deg, 1e-6);
-    // Not a foot's line (LMT5 straight out to the side of the heel), or a toe on another link: left as it is,
-    // with the reason.
+    EXPECT_LT(std::abs(align_foot(model, markers, "LHEE", "LTOE").turned_deg), 1e-6);
+    // Not a foot's line (LMT5 straight out to the side of the heel, along the joint's axis), or a toe on another
+    // link: left as it is, with the reason.
     std::vector<Marker> kept = with_left_foot(model.markers(), 0.0, 0.0);
     kept.back().offset = Eigen::Vector3d(0.12, 0.05, -0.03);
     const FootFrame sideways = align_foot(model, kept, "LHEE", "LMT5");
     EXPECT_TRUE(std::isnan(sideways.turned_deg));
-    EXPECT_NE(sideways.reason.find("from straight ahead"), std::string::npos) << sideways.reason;
+    EXPECT_NE(sideways.reason.find("square to the shank"), std::string::npos) << sideways.reason;
     EXPECT_EQ(kept.back().offset, Eigen::Vector3d(0.12, 0.05, -0.03));
     std::vector<Marker> apart = given;
     apart[apart.size() - 2].link = "ltibia";  // LTOE
@@ -312,10 +310,9 @@ TEST(Calibration, AFootsFrameHasItsHeelToToeLineStraightAheadOfTheShank) {
     EXPECT_THROW(align_foot(model, markers, "LHEE", "RTOE"), Error);
 }
 
-// A subject whose heel-to-toe line points straight ahead of the shank, calibrated from a generic layout turned by
-// 12 degrees about the foot's vertical (its rz joint's axis) on a trial whose ankle does not pitch: the turn is a
-// direction the trial cannot see (the foot's rz takes it), so without the rule the calibrated subject's foot angle
-// keeps it; with it the angle is the subject's.
+// A subject whose heel-to-toe line is square to the shank at the zero pose, calibrated from a generic layout
+// pitched 12 degrees about the foot's joint: the turn is a direction no trial sees (the foot's rx takes it), so
+// without the rule the calibrated subject's ankle angle keeps it; with it the angle is the subject's.
 TEST(Calibration, TheFootRuleGivesTheAnkleAngleOfASubjectWhoseLayoutTheTrialCannotTurn) {
     BodyModel truth = marked_body();
     std::vector<Marker> placed = with_left_foot(truth.markers(), 0.05, 0.1);
@@ -323,29 +320,41 @@ TEST(Calibration, TheFootRuleGivesTheAnkleAngleOfASubjectWhoseLayoutTheTrialCann
     truth.set_markers(placed);
     BodyModel generic = truth;
     std::vector<Marker> turned = placed;
-    const Eigen::Matrix3d turn = Eigen::AngleAxisd(12.0 * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    const Eigen::Matrix3d turn = Eigen::AngleAxisd(12.0 * M_PI / 180, Eigen::Vector3d::UnitX()).toRotationMatrix();
     for (Marker& m : turned)
         if (m.link == "lfoot") m.offset = turn * m.offset;
     generic.set_markers(turned);
-    const int rz = truth.joint_index("lfoot_rz");
-    const RowMatrix trial = trial_of(truth, 400, 0.0005, 31, {truth.joint_index("lfoot_rx")});
+    const RowMatrix trial = trial_of(truth, 400, 0.0005, 31);
+    const int rx = truth.joint_index("lfoot_rx");
     const Index M = static_cast<Index>(truth.markers().size());
-    const auto foot_deg = [&](const BodyModel& subject) {  // the foot's angle of frame 0 under a subject
+    // The ankle's angle of frame 0 under a subject, and the RMS marker error of the trial's frames (mm, median).
+    const auto fit = [&](const BodyModel& subject) {
         MarkerIk ik(subject);
         Configuration state = subject.neutral();
-        const Eigen::Matrix3Xd frame = trial.row(0).reshaped(3, M);
-        ik.initialize(frame, state);
-        for (int i = 0; i < 10; ++i) ik.solve(frame, state);
-        return state.joints[rz] * 180.0 / M_PI;
+        std::vector<double> rms;
+        double angle = 0;
+        for (Index t = 0; t < trial.rows(); t += 10) {
+            const Eigen::Matrix3Xd frame = trial.row(t).reshaped(3, M);
+            if (t == 0) ik.initialize(frame, state);
+            IkResult result;
+            for (int i = 0; i < (t == 0 ? 10 : 3); ++i) result = ik.solve(frame, state);
+            if (t == 0) angle = state.joints[rx] * 180.0 / M_PI;
+            rms.push_back(1e3 * result.rms);
+        }
+        std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
+        return std::pair<double, double>(angle, rms[rms.size() / 2]);
     };
+    const auto foot_deg = [&](const BodyModel& subject) { return fit(subject).first; };
     const double actual = foot_deg(truth);
     const CalibrationResult with = calibrate(generic, trial, {}, {}, Vector(), {}, RowMatrix(), {{"LHEE", "LTOE"}});
     const CalibrationResult without = calibrate(generic, trial);
     ASSERT_EQ(with.feet.size(), 1u);
-    EXPECT_NEAR(with.feet[0].turned_deg, 12.0, 1.5);
-    EXPECT_NEAR(foot_deg(calibrated_model(generic, with)), actual, 1.5);
-    EXPECT_GT(std::abs(foot_deg(calibrated_model(generic, without)) - actual), 8.0);  // the test of the test
+    EXPECT_NEAR(std::abs(with.feet[0].turned_deg), 12.0, 1.0);
+    EXPECT_NEAR(foot_deg(calibrated_model(generic, with)), actual, 1.0);
+    EXPECT_GT(std::abs(foot_deg(calibrated_model(generic, without)) - actual), 10.0);  // the test of the test
     EXPECT_TRUE(without.feet.empty());
+    // The turn costs no fit: the calibrated subject fits the trial as well with the rule as without.
+    EXPECT_NEAR(fit(calibrated_model(generic, with)).second, fit(calibrated_model(generic, without)).second, 0.05);
 }
 
 TEST(JointCentres, TheChordCentreIsHalfAWidthFromTheLateralMarkerAtARightAngle) {

@@ -58,16 +58,19 @@ PRIMCTL_SETTINGS_TABLE(CalibrationSettings, "calibration",
                     "static trial: the standing joints held toward the zero pose, mm of marker error per degree"))
 PRIMCTL_SETTINGS_RULES(CalibrationSettings, PRIMCTL_AT_LEAST(max_scale, min_scale))
 
-// A foot's frame as Plug-in Gait's static trial sets it (its foot offsets): at the zero pose the line from the heel
-// marker to the toe marker points straight ahead of the shank, square to the shank's long axis (from its joint to
-// the ankle) and to its hinge's axis (the knee's flexion). How a foot's markers are turned about its joints is a
-// direction no trial sees (a turn of the layout and the joint angles trade off at no cost in fit), so without a
-// rule the generic layout and the model's own foot bone set the ankle's zero (subject 86's right foot bone points
-// 9 degrees flatter than its left). align_foot turns every marker on the heel marker's link about the link's
-// origin by the smallest rotation that takes the heel-to-toe line there; the roll about that line is left as fitted.
+// A foot's pitch as Plug-in Gait's static trial sets it (its plantarflexion offset, the heel marker placed at the toe
+// marker's height): at the zero pose the line from the heel marker to the toe marker is square to the shank's long
+// axis (from its origin to the ankle), the sole at a right angle to the shank. A foot's markers turned together
+// about the foot's own joint (its innermost: the CMU skeleton's rx, the ankle's flexion) is a direction no trial sees,
+// that joint's angle takes the turn exactly, so without a rule the generic layout and the model's own foot bone set
+// the ankle's zero (subject 86's right foot bone points 9 degrees flatter than its left: its right ankle angles
+// were 11 degrees off CMU's fit, its left 2). align_foot turns every marker on the heel marker's link about that
+// joint's axis by the smallest angle that puts the line there. The foot's turn about the other ankle joints is left
+// as fitted: a turn of the layout about an outer joint's axis is not what the joints can take once the inner one
+// flexes, so the fit sees it.
 struct FootFrame {
     std::string link;                                         // the foot's link
-    double turned_deg = std::numeric_limits<double>::quiet_NaN();  // how far its markers turned; NaN: not turned
+    double turned_deg = std::numeric_limits<double>::quiet_NaN();  // its markers' turn about its joint; NaN: none
     std::string reason;                                       // why not, when not
 };
 
@@ -89,9 +92,9 @@ struct CalibrationResult {
 
 
 // Not turned (FootFrame::reason says why): heel and toe on different links, markers on links below the foot (its
-// toes: their frames would not turn with it), no hinge above the foot (a shank link whose one joint sits away from
-// its parent's origin), or a heel-to-toe line more than 45 degrees from straight ahead (not a foot's). Throws
-// primctl::Error when the set has no marker of either name or the model not its link.
+// toes: their frames would not turn with it), a foot link without a joint of its own or without a shank above it,
+// or a heel-to-toe line no turn about the joint puts square to the shank or that is more than 45 degrees from it
+// (not a foot's). Throws primctl::Error when the set has no marker of either name or the model not its link.
 FootFrame align_foot(const BodyModel& model, std::vector<Marker>& markers, const std::string& heel,
                      const std::string& toe);
 
@@ -105,7 +108,7 @@ FootFrame align_foot(const BodyModel& model, std::vector<Marker>& markers, const
 // where unknown); its weight is how much it counts beside a marker. They join the IK and the fit, and a
 // landmark at its link's origin whose joint sits on the pelvis (the root's rigid body) places that joint: a hip
 // centre moves the hip in the pelvis (three unknowns, held toward the model's place like a segment's length)
-// rather than scaling it. feet: (heel, toe) marker names of each foot whose frame the fitted markers get by
+// rather than scaling it. feet: (heel, toe) marker names of each foot whose pitch the fitted markers get by
 // align_foot (result.feet, in that order).
 CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMatrix>& frames,
                             const CalibrationSettings& settings = {}, const IkSettings& ik = {},
