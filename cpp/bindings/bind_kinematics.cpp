@@ -153,7 +153,9 @@ void bind_kinematics(py::module_& m) {
         .def_readonly("link_origins", &CalibrationResult::link_origins)
         .def_readonly("landmark_error_after_mm", &CalibrationResult::landmark_error_after_mm)
         .def_readonly("fitted_frames", &CalibrationResult::fitted_frames)
-        .def_readonly("feet", &CalibrationResult::feet);
+        .def_readonly("feet", &CalibrationResult::feet)
+        .def_readonly("lower_limits", &CalibrationResult::lower_limits)
+        .def_readonly("upper_limits", &CalibrationResult::upper_limits);
     py::class_<FootFrame>(m, "FootFrame", "How calibration set a foot's pitch (align_foot).")
         .def_readonly("link", &FootFrame::link)
         .def_readonly("turned_deg", &FootFrame::turned_deg)

@@ -177,6 +177,15 @@ def test_a_calibrated_subject_s_feet_have_the_heel_to_toe_line_square_to_the_sha
         assert all(0 < abs(f["turned_deg"]) < 45 for f in calibration.feet.values())
         assert calibration.summary("t", (0, 1200), take.body)["foot_frames"] == calibration.feet
         model = calibration.body.model
+        # The subject's URDF has the foot joints' limits moved with the turn, as the core's model.
+        written = _core.BodyModel.from_urdf(calibration.body.urdf, "subject.urdf")
+        names = list(model.joint_names)
+        for side in "lr":
+            k = names.index(side + "foot_rx")
+            turn = np.deg2rad(calibration.feet[side + "foot"]["turned_deg"])
+            assert written.lower_limits[k] == pytest.approx(take.body.model.lower_limits[k] - turn, abs=1e-4)
+            assert written.upper_limits[k] == pytest.approx(model.upper_limits[k], abs=1e-9)
+        assert np.allclose(written.lower_limits, model.lower_limits, atol=1e-9)
         links = list(model.link_names)
         frames, _ = _core.forward_kinematics(model, np.zeros((1, 3)), np.eye(3)[None], np.zeros((1, len(model.joint_names))))
         offsets = {m.name: np.asarray(m.offset) for m in model.markers}

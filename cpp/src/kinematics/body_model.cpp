@@ -114,6 +114,16 @@ Eigen::Vector3d BodyModel::origin_in_parent(int link) const {
     return {p.x(), p.y(), p.z()};
 }
 
+void BodyModel::set_limits(const Vector& lower, const Vector& upper) {
+    require(lower.size() == joint_count() && upper.size() == joint_count(), "limits of model '", name_, "': ",
+            lower.size(), " lower and ", upper.size(), " upper for its ", joint_count(), " joints");
+    for (int j = 0; j < joint_count(); ++j)
+        require(lower[j] <= upper[j], "limits of model '", name_, "': joint ", joint_names_[static_cast<size_t>(j)],
+                "'s lower limit ", lower[j], " is above its upper ", upper[j]);
+    lower_ = lower;
+    upper_ = upper;
+}
+
 Eigen::Vector3d BodyModel::joint_axis(int link) const {
     if (link <= 0 || joint_of_link_.at(static_cast<size_t>(link)) < 0) return Eigen::Vector3d::Zero();
     const KDL::Segment& segment = segments_.at(static_cast<size_t>(link));

@@ -485,7 +485,17 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
         for (Index m = 0; m < real; ++m) markers[static_cast<size_t>(m)].offset += step.segment<3>(offsets + 3 * m);
     }
     result.markers.assign(best_markers.begin(), best_markers.begin() + real);
-    for (const auto& [heel, toe] : feet) result.feet.push_back(align_foot(model, result.markers, heel, toe));
+    result.lower_limits = model.lower_limits();
+    result.upper_limits = model.upper_limits();
+    for (const auto& [heel, toe] : feet) {
+        result.feet.push_back(align_foot(model, result.markers, heel, toe));
+        const FootFrame& foot = result.feet.back();
+        if (!std::isfinite(foot.turned_deg)) continue;
+        // Markers turned by phi about the joint: a pose's angle is phi less.
+        const int joint = model.joint_of_link(model.link_index(foot.link));
+        result.lower_limits[joint] -= foot.turned_deg * M_PI / 180;
+        result.upper_limits[joint] -= foot.turned_deg * M_PI / 180;
+    }
     result.link_scales = best_scales;
     result.link_origins = origins_of(base, best_scales, best_placed, free_origin);
     result.frame_error_before_mm = 1e3 * before.frames;
@@ -500,6 +510,7 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
 BodyModel calibrated_model(const BodyModel& model, const CalibrationResult& result) {
     BodyModel out = model.with_origins(result.link_origins);
     out.set_markers(result.markers);
+    if (result.lower_limits.size() > 0) out.set_limits(result.lower_limits, result.upper_limits);
     return out;
 }
 

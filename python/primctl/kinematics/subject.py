@@ -37,14 +37,20 @@ def _scaled_xyz(element, scale: float) -> None:
         origin.set("xyz", " ".join(f"{v:.12g}" for v in xyz))
 
 
-def scaled_urdf(urdf: str, link_scales: dict[str, float], origins: dict[str, np.ndarray] | None = None) -> str:
+def scaled_urdf(urdf: str, link_scales: dict[str, float], origins: dict[str, np.ndarray] | None = None,
+                limits: dict[str, tuple[float, float]] | None = None) -> str:
     """The URDF text with BodyModel.scaled's geometry: every joint whose parent is link l moved to
     link_scales[l] times its place, and l's cylinder (the bone drawn to its children) as much longer; then the
     joints of the links in `origins` (child link -> xyz in the parent's frame, metres: the joints a calibration
-    placed, BodyModel.with_origins) moved there."""
+    placed, BodyModel.with_origins) moved there, and the joints in `limits` (joint -> (lower, upper), radians: a
+    foot's joint whose markers the calibration turned) given those limits."""
     root = ET.fromstring(urdf)
     origins = origins or {}
     for joint in root.iter("joint"):
+        if joint.get("name") in (limits or {}) and joint.find("limit") is not None:
+            lower, upper = limits[joint.get("name")]
+            joint.find("limit").set("lower", f"{float(lower):.12g}")
+            joint.find("limit").set("upper", f"{float(upper):.12g}")
         parent, child = joint.find("parent"), joint.find("child")
         scale = link_scales.get(parent.get("link"), 1.0) if parent is not None else 1.0
         if child is not None and child.get("link") in origins and joint.find("origin") is not None:
@@ -328,7 +334,10 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
     placed = {links[k]: [float(v) for v in result.link_origins[:, k]] for k in range(1, len(links))
               if np.linalg.norm(result.link_origins[:, k] - scaled_origin[k - 1]) > 1e-9}
     model = _core.calibrated_model(body.model, result)
-    urdf = scaled_urdf(body.urdf, scales, {link: np.array(xyz) for link, xyz in placed.items()})
+    given = zip(body.model.joint_names, body.model.lower_limits, body.model.upper_limits, result.lower_limits,
+                result.upper_limits)
+    limits = {name: (low, high) for name, was_low, was_high, low, high in given if (low, high) != (was_low, was_high)}
+    urdf = scaled_urdf(body.urdf, scales, {link: np.array(xyz) for link, xyz in placed.items()}, limits)
     summary = {**rule, **{m.name: {"fit_mm": round(float(e), 2) if np.isfinite(e) else None}
                           for m, e in zip(landmarks, result.landmark_error_after_mm)}}
     return Calibration(body=Body(model=model, source=body.source, urdf=urdf, marker_set=body.marker_set), result=result,

@@ -353,8 +353,16 @@ TEST(Calibration, TheFootRuleGivesTheAnkleAngleOfASubjectWhoseLayoutTheTrialCann
     EXPECT_NEAR(foot_deg(calibrated_model(generic, with)), actual, 1.0);
     EXPECT_GT(std::abs(foot_deg(calibrated_model(generic, without)) - actual), 10.0);  // the test of the test
     EXPECT_TRUE(without.feet.empty());
-    // The turn costs no fit: the calibrated subject fits the trial as well with the rule as without.
+    // The turn costs no fit: the calibrated subject fits the trial as well with the rule as without, and its foot's
+    // joint reaches what it reached (its limits moved with the turn).
     EXPECT_NEAR(fit(calibrated_model(generic, with)).second, fit(calibrated_model(generic, without)).second, 0.05);
+    const double moved = with.feet[0].turned_deg * M_PI / 180;
+    const BodyModel subject = calibrated_model(generic, with);
+    EXPECT_NEAR(subject.lower_limits()[rx], generic.lower_limits()[rx] - moved, 1e-12);
+    EXPECT_NEAR(subject.upper_limits()[rx], generic.upper_limits()[rx] - moved, 1e-12);
+    for (int j = 0; j < generic.joint_count(); ++j)
+        if (j != rx) EXPECT_EQ(subject.lower_limits()[j], generic.lower_limits()[j]) << j;
+    EXPECT_EQ(calibrated_model(generic, without).lower_limits(), generic.lower_limits());
 }
 
 TEST(JointCentres, TheChordCentreIsHalfAWidthFromTheLateralMarkerAtARightAngle) {

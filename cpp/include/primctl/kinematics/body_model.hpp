@@ -50,6 +50,8 @@ public:
     int joint_index(const std::string& name) const;  // -1 if absent
     const Vector& lower_limits() const { return lower_; }
     const Vector& upper_limits() const { return upper_; }
+    // New limits, one per joint (lower <= upper); throws primctl::Error otherwise.
+    void set_limits(const Vector& lower, const Vector& upper);
     const std::vector<std::string>& link_names() const { return link_names_; }  // parents before children
     int link_index(const std::string& name) const;   // -1 if absent
     int parent_link(int link) const { return parents_[static_cast<size_t>(link)]; }

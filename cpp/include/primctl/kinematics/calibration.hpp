@@ -67,7 +67,7 @@ PRIMCTL_SETTINGS_RULES(CalibrationSettings, PRIMCTL_AT_LEAST(max_scale, min_scal
 // were 11 degrees off CMU's fit, its left 2). align_foot turns every marker on the heel marker's link about that
 // joint's axis by the smallest angle that puts the line there. The foot's turn about the other ankle joints is left
 // as fitted: a turn of the layout about an outer joint's axis is not what the joints can take once the inner one
-// flexes, so the fit sees it.
+// flexes, so the fit sees it. calibrate() moves that joint's limits with the turn.
 struct FootFrame {
     std::string link;                                         // the foot's link
     double turned_deg = std::numeric_limits<double>::quiet_NaN();  // its markers' turn about its joint; NaN: none
@@ -87,7 +87,10 @@ struct CalibrationResult {
     std::vector<double> round_median_mm;  // median of the per-frame errors after each round's IK (0: before)
     std::vector<Index> fitted_frames;     // the sampled frames (indices into the trial)
     Vector landmark_error_after_mm;       // each landmark's median distance from the calibrated model's point
-    std::vector<FootFrame> feet;         // per foot given to calibrate(): how its frame was set
+    std::vector<FootFrame> feet;         // per foot given to calibrate(): how its pitch was set
+    // The calibrated model's joint limits: the model's, those of a foot's joint moved with its markers' turn (the
+    // angle of a pose moves by the turn; the body reaches what it reached).
+    Vector lower_limits, upper_limits;
 };
 
 
@@ -116,7 +119,7 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
                             const RowMatrix& landmark_frames = RowMatrix(),
                             const std::vector<std::pair<std::string, std::string>>& feet = {});
 
-// The calibrated subject: the model with the fitted joint origins (scaled, placed) and marker set.
+// The calibrated subject: the model with the fitted joint origins (scaled, placed), joint limits and marker set.
 BodyModel calibrated_model(const BodyModel& model, const CalibrationResult& result);
 
 }  // namespace primctl::kinematics
