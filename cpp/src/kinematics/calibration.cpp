@@ -1,6 +1,7 @@
 #include "primctl/kinematics/calibration.hpp"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -150,12 +151,88 @@ Eigen::Matrix3Xd frame_of(const Eigen::Ref<const RowMatrix>& frames, Index t) {
     return out;
 }
 
+// How far a heel-to-toe line may be from square to the shank and still be a foot's.
+constexpr double kMaxFootTurn = M_PI / 4;
+
 }  // namespace
+
+FootFrame align_foot(const BodyModel& model, std::vector<Marker>& markers, const std::string& heel,
+                     const std::string& toe) {
+    const auto find = [&](const std::string& name) {
+        const auto at = std::find_if(markers.begin(), markers.end(), [&](const Marker& m) { return m.name == name; });
+        require(at != markers.end(), "foot frame: the marker set has no marker '", name, "'");
+        return static_cast<size_t>(at - markers.begin());
+    };
+    const size_t h = find(heel), t = find(toe);
+    FootFrame out;
+    out.link = markers[h].link;
+    const int foot = model.link_index(out.link);
+    require(foot >= 0, "foot frame: marker ", heel, "'s link '", out.link, "' is not a link of model '", model.name(),
+            "'");
+    if (markers[t].link != out.link) {
+        out.reason = heel + " and " + toe + " are on different links";
+        return out;
+    }
+    for (const Marker& m : markers) {
+        int link = model.link_index(m.link);
+        if (link == foot) continue;
+        while (link > 0 && link != foot) link = model.parent_link(link);
+        if (link == foot) {
+            out.reason = "marker " + m.name + " is on a link below " + out.link;
+            return out;
+        }
+    }
+    if (model.joint_of_link(foot) < 0) {
+        out.reason = out.link + " has no joint of its own to turn about";
+        return out;
+    }
+    // The ankle: the foot's joints up to the first that sits away from its parent's origin; the shank above it,
+    // its long axis from its own origin to the ankle.
+    int ankle = foot;
+    while (ankle > 0 && model.origin_in_parent(ankle).norm() < 1e-9) ankle = model.parent_link(ankle);
+    if (ankle <= 0) {
+        out.reason = "no shank above " + out.link;
+        return out;
+    }
+    Configuration zero = model.neutral();
+    zero.joints.setZero();
+    ForwardKinematics fk(model);
+    fk.compute(zero);
+    const Eigen::Matrix3d F = fk.link_frame(foot).linear();
+    const Eigen::Vector3d shank =
+        (fk.link_frame(model.parent_link(ankle)).linear() * model.origin_in_parent(ankle)).normalized();
+    const Eigen::Vector3d axis = F * model.joint_axis(foot);
+    const Eigen::Vector3d line = F * (markers[t].offset - markers[h].offset);
+    // The line turned by phi about the axis: along + cos(phi) across + sin(phi) axis x across; square to the shank
+    // where a cos(phi) + b sin(phi) = -c.
+    const Eigen::Vector3d along = axis * axis.dot(line), across = line - along;
+    const double a = across.dot(shank), b = axis.cross(across).dot(shank), c = along.dot(shank);
+    const double reach = std::hypot(a, b);
+    if (line.norm() < 1e-9 || reach < std::abs(c) || reach < 1e-9) {
+        out.reason = "no turn about " + out.link + "'s joint puts the " + heel + "-" + toe + " line square to the shank";
+        return out;
+    }
+    const auto wrapped = [](double v) { return std::remainder(v, 2 * M_PI); };
+    const double mid = std::atan2(b, a), half = std::acos(std::clamp(-c / reach, -1.0, 1.0));
+    const double first = wrapped(mid + half), second = wrapped(mid - half);
+    const double phi = std::abs(first) < std::abs(second) ? first : second;
+    if (std::abs(phi) > kMaxFootTurn) {
+        out.reason = "the " + heel + "-" + toe + " line is " + std::to_string(int(std::lround(std::abs(phi) * 180 / M_PI))) +
+                     " degrees from square to the shank";
+        return out;
+    }
+    const Eigen::Matrix3d turn(Eigen::AngleAxisd(phi, model.joint_axis(foot)));
+    for (Marker& m : markers)
+        if (m.link == out.link) m.offset = turn * m.offset;
+    out.turned_deg = phi * 180 / M_PI;
+    return out;
+}
 
 CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMatrix>& frames,
                             const CalibrationSettings& settings, const IkSettings& ik_settings,
                             const Vector& standing_joints, const std::vector<Marker>& landmarks,
-                            const RowMatrix& landmark_frames) {
+                            const RowMatrix& landmark_frames,
+                            const std::vector<std::pair<std::string, std::string>>& feet) {
     validate(settings);
     validate(ik_settings);
     const Index real = static_cast<Index>(model.markers().size());
@@ -408,6 +485,17 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
         for (Index m = 0; m < real; ++m) markers[static_cast<size_t>(m)].offset += step.segment<3>(offsets + 3 * m);
     }
     result.markers.assign(best_markers.begin(), best_markers.begin() + real);
+    result.lower_limits = model.lower_limits();
+    result.upper_limits = model.upper_limits();
+    for (const auto& [heel, toe] : feet) {
+        result.feet.push_back(align_foot(model, result.markers, heel, toe));
+        const FootFrame& foot = result.feet.back();
+        if (!std::isfinite(foot.turned_deg)) continue;
+        // Markers turned by phi about the joint: a pose's angle is phi less.
+        const int joint = model.joint_of_link(model.link_index(foot.link));
+        result.lower_limits[joint] -= foot.turned_deg * M_PI / 180;
+        result.upper_limits[joint] -= foot.turned_deg * M_PI / 180;
+    }
     result.link_scales = best_scales;
     result.link_origins = origins_of(base, best_scales, best_placed, free_origin);
     result.frame_error_before_mm = 1e3 * before.frames;
@@ -422,6 +510,7 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
 BodyModel calibrated_model(const BodyModel& model, const CalibrationResult& result) {
     BodyModel out = model.with_origins(result.link_origins);
     out.set_markers(result.markers);
+    if (result.lower_limits.size() > 0) out.set_limits(result.lower_limits, result.upper_limits);
     return out;
 }
 

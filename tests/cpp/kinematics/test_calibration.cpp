@@ -242,6 +242,129 @@ TEST(Calibration, AScaleAtItsBoundLeavesTheRestOfTheLimbToFitTheLandmark) {
     EXPECT_LT(fitted.landmark_error_after_mm[0], 3.0);
 }
 
+namespace {
+
+// The left foot's heel, toe and fifth-metatarsal markers (the foot frame's -y points ahead, +z up) with the layout
+// turned by `turn` about the foot's vertical and pitched by `pitch` (radians), after the given markers.
+std::vector<Marker> with_left_foot(std::vector<Marker> markers, double turn, double pitch) {
+    const Eigen::Matrix3d R = (Eigen::AngleAxisd(turn, Eigen::Vector3d::UnitZ()) *
+                               Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX())).toRotationMatrix();
+    markers.push_back({"LHEE", "lfoot", R * Eigen::Vector3d(0.0, 0.05, -0.03), 1.0});
+    markers.push_back({"LTOE", "lfoot", R * Eigen::Vector3d(0.0, -0.15, -0.025), 1.0});
+    markers.push_back({"LMT5", "lfoot", R * Eigen::Vector3d(0.045, -0.11, -0.03), 1.0});
+    return markers;
+}
+
+Eigen::Vector3d offset_of(const std::vector<Marker>& markers, const std::string& name) {
+    for (const Marker& m : markers)
+        if (m.name == name) return m.offset;
+    return Eigen::Vector3d::Constant(std::nan(""));
+}
+
+}  // namespace
+
+TEST(Calibration, AFootsHeelToToeLineIsSquareToTheShankAtTheZeroPose) {
+    const BodyModel model = marked_body();
+    const std::vector<Marker> given = with_left_foot(model.markers(), 0.1, 0.2);
+    std::vector<Marker> markers = given;
+    const FootFrame frame = align_foot(model, markers, "LHEE", "LTOE");
+    EXPECT_EQ(frame.link, "lfoot");
+    EXPECT_TRUE(frame.reason.empty()) << frame.reason;
+    EXPECT_GT(std::abs(frame.turned_deg), 5.0);
+    Configuration zero = model.neutral();
+    zero.joints.setZero();
+    ForwardKinematics fk(model);
+    fk.compute(zero);
+    const int shank = model.link_index("ltibia"), foot = model.link_index("lfoot");
+    EXPECT_LT((model.joint_axis(foot) - Eigen::Vector3d::UnitX()).norm(), 1e-12);  // lfoot_rx's, as the URDF says
+    EXPECT_LT((model.joint_axis(model.link_index("lfoot_rz_link")) - Eigen::Vector3d::UnitZ()).norm(), 1e-12);
+    EXPECT_EQ(model.joint_axis(0), Eigen::Vector3d::Zero());
+    EXPECT_EQ(model.joint_axis(model.link_index("ltoes")), Eigen::Vector3d::Zero());  // a fixed joint
+    // At the zero pose the line is square to the shank (its origin to the ankle).
+    const Eigen::Vector3d line = fk.link_frame(foot).linear() * (offset_of(markers, "LTOE") - offset_of(markers, "LHEE"));
+    const Eigen::Vector3d along =
+        fk.link_frame(shank).linear() * model.origin_in_parent(model.link_index("lfoot_rz_link"));
+    EXPECT_LT(std::abs(line.normalized().dot(along.normalized())), 1e-9);
+    // Every marker of the foot turned with them about the foot's joint (its x stays), the others stay.
+    for (size_t m = 0; m < given.size(); ++m) {
+        if (given[m].link == "lfoot") {
+            EXPECT_NEAR(markers[m].offset.x(), given[m].offset.x(), 1e-12) << given[m].name;
+            EXPECT_NEAR(markers[m].offset.norm(), given[m].offset.norm(), 1e-12) << given[m].name;
+        } else {
+            EXPECT_EQ(markers[m].offset, given[m].offset) << given[m].name;
+        }
+    }
+    // Set once, it stays.
+    EXPECT_LT(std::abs(align_foot(model, markers, "LHEE", "LTOE").turned_deg), 1e-6);
+    // Not a foot's line (LMT5 straight out to the side of the heel, along the joint's axis), or a toe on another
+    // link: left as it is, with the reason.
+    std::vector<Marker> kept = with_left_foot(model.markers(), 0.0, 0.0);
+    kept.back().offset = Eigen::Vector3d(0.12, 0.05, -0.03);
+    const FootFrame sideways = align_foot(model, kept, "LHEE", "LMT5");
+    EXPECT_TRUE(std::isnan(sideways.turned_deg));
+    EXPECT_NE(sideways.reason.find("square to the shank"), std::string::npos) << sideways.reason;
+    EXPECT_EQ(kept.back().offset, Eigen::Vector3d(0.12, 0.05, -0.03));
+    std::vector<Marker> apart = given;
+    apart[apart.size() - 2].link = "ltibia";  // LTOE
+    EXPECT_NE(align_foot(model, apart, "LHEE", "LTOE").reason.find("different links"), std::string::npos);
+    EXPECT_THROW(align_foot(model, markers, "LHEE", "RTOE"), Error);
+}
+
+// A subject whose heel-to-toe line is square to the shank at the zero pose, calibrated from a generic layout
+// pitched 12 degrees about the foot's joint: the turn is a direction no trial sees (the foot's rx takes it), so
+// without the rule the calibrated subject's ankle angle keeps it; with it the angle is the subject's.
+TEST(Calibration, TheFootRuleGivesTheAnkleAngleOfASubjectWhoseLayoutTheTrialCannotTurn) {
+    BodyModel truth = marked_body();
+    std::vector<Marker> placed = with_left_foot(truth.markers(), 0.05, 0.1);
+    align_foot(truth, placed, "LHEE", "LTOE");
+    truth.set_markers(placed);
+    BodyModel generic = truth;
+    std::vector<Marker> turned = placed;
+    const Eigen::Matrix3d turn = Eigen::AngleAxisd(12.0 * M_PI / 180, Eigen::Vector3d::UnitX()).toRotationMatrix();
+    for (Marker& m : turned)
+        if (m.link == "lfoot") m.offset = turn * m.offset;
+    generic.set_markers(turned);
+    const RowMatrix trial = trial_of(truth, 400, 0.0005, 31);
+    const int rx = truth.joint_index("lfoot_rx");
+    const Index M = static_cast<Index>(truth.markers().size());
+    // The ankle's angle of frame 0 under a subject, and the RMS marker error of the trial's frames (mm, median).
+    const auto fit = [&](const BodyModel& subject) {
+        MarkerIk ik(subject);
+        Configuration state = subject.neutral();
+        std::vector<double> rms;
+        double angle = 0;
+        for (Index t = 0; t < trial.rows(); t += 10) {
+            const Eigen::Matrix3Xd frame = trial.row(t).reshaped(3, M);
+            if (t == 0) ik.initialize(frame, state);
+            IkResult result;
+            for (int i = 0; i < (t == 0 ? 10 : 3); ++i) result = ik.solve(frame, state);
+            if (t == 0) angle = state.joints[rx] * 180.0 / M_PI;
+            rms.push_back(1e3 * result.rms);
+        }
+        std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
+        return std::pair<double, double>(angle, rms[rms.size() / 2]);
+    };
+    const auto foot_deg = [&](const BodyModel& subject) { return fit(subject).first; };
+    const double actual = foot_deg(truth);
+    const CalibrationResult with = calibrate(generic, trial, {}, {}, Vector(), {}, RowMatrix(), {{"LHEE", "LTOE"}});
+    const CalibrationResult without = calibrate(generic, trial);
+    ASSERT_EQ(with.feet.size(), 1u);
+    EXPECT_NEAR(std::abs(with.feet[0].turned_deg), 12.0, 1.0);
+    EXPECT_NEAR(foot_deg(calibrated_model(generic, with)), actual, 1.0);
+    EXPECT_GT(std::abs(foot_deg(calibrated_model(generic, without)) - actual), 10.0);  // the test of the test
+    EXPECT_TRUE(without.feet.empty());
+    // The turn costs no fit: the calibrated subject fits the trial as well with the rule as without, and its foot's
+    // joint reaches what it reached (its limits moved with the turn).
+    EXPECT_NEAR(fit(calibrated_model(generic, with)).second, fit(calibrated_model(generic, without)).second, 0.05);
+    const double moved = with.feet[0].turned_deg * M_PI / 180;
+    const BodyModel subject = calibrated_model(generic, with);
+    EXPECT_NEAR(subject.lower_limits()[rx], generic.lower_limits()[rx] - moved, 1e-12);
+    EXPECT_NEAR(subject.upper_limits()[rx], generic.upper_limits()[rx] - moved, 1e-12);
+    for (int j = 0; j < generic.joint_count(); ++j)
+        if (j != rx) EXPECT_EQ(subject.lower_limits()[j], generic.lower_limits()[j]) << j;
+    EXPECT_EQ(calibrated_model(generic, without).lower_limits(), generic.lower_limits());
+}
+
 TEST(JointCentres, TheChordCentreIsHalfAWidthFromTheLateralMarkerAtARightAngle) {
     // A knee: the hip centre 40 cm above, the lateral marker 6 cm out, the wand out and in front.
     const Eigen::Vector3d hip(0.0, 0.4, 0.0), knee_marker(0.06, 0.0, 0.0), wand(0.09, 0.2, 0.01);

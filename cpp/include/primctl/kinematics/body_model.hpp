@@ -50,6 +50,8 @@ public:
     int joint_index(const std::string& name) const;  // -1 if absent
     const Vector& lower_limits() const { return lower_; }
     const Vector& upper_limits() const { return upper_; }
+    // New limits, one per joint (lower <= upper); throws primctl::Error otherwise.
+    void set_limits(const Vector& lower, const Vector& upper);
     const std::vector<std::string>& link_names() const { return link_names_; }  // parents before children
     int link_index(const std::string& name) const;   // -1 if absent
     int parent_link(int link) const { return parents_[static_cast<size_t>(link)]; }
@@ -75,6 +77,9 @@ public:
     // Where `link`'s joint sits in its parent link's frame (zero for the root): the parent segment's length
     // along its own axes.
     Eigen::Vector3d origin_in_parent(int link) const;
+    // The axis of `link`'s joint in the link's own frame (its turns leave it there); zero for a fixed joint and
+    // the root.
+    Eigen::Vector3d joint_axis(int link) const;
     // A copy with every segment scaled: the joints of link l's children move to link_scales[l] times their
     // place in l's frame (1 keeps it), so the bone l lengthens or shortens; the markers keep their offsets.
     // A subject's calibration (calibration.hpp) fits these scales.

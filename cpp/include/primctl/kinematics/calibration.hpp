@@ -15,6 +15,9 @@
 //       marker that slid or was mislabelled counts little) and priors toward the given offsets and unit scales
 //       (a marker seldom seen, a segment no marker measures, stays put);
 // until the median marker error of the sampled frames falls by less than min_improvement.
+#include <limits>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "primctl/common/settings_table.hpp"
@@ -55,6 +58,22 @@ PRIMCTL_SETTINGS_TABLE(CalibrationSettings, "calibration",
                     "static trial: the standing joints held toward the zero pose, mm of marker error per degree"))
 PRIMCTL_SETTINGS_RULES(CalibrationSettings, PRIMCTL_AT_LEAST(max_scale, min_scale))
 
+// A foot's pitch as Plug-in Gait's static trial sets it (its plantarflexion offset, the heel marker placed at the toe
+// marker's height): at the zero pose the line from the heel marker to the toe marker is square to the shank's long
+// axis (from its origin to the ankle), the sole at a right angle to the shank. A foot's markers turned together
+// about the foot's own joint (its innermost: the CMU skeleton's rx, the ankle's flexion) is a direction no trial sees,
+// that joint's angle takes the turn exactly, so without a rule the generic layout and the model's own foot bone set
+// the ankle's zero (subject 86's right foot bone points 9 degrees flatter than its left: its right ankle angles
+// were 11 degrees off CMU's fit, its left 2). align_foot turns every marker on the heel marker's link about that
+// joint's axis by the smallest angle that puts the line there. The foot's turn about the other ankle joints is left
+// as fitted: a turn of the layout about an outer joint's axis is not what the joints can take once the inner one
+// flexes, so the fit sees it. calibrate() moves that joint's limits with the turn.
+struct FootFrame {
+    std::string link;                                         // the foot's link
+    double turned_deg = std::numeric_limits<double>::quiet_NaN();  // its markers' turn about its joint; NaN: none
+    std::string reason;                                       // why not, when not
+};
+
 struct CalibrationResult {
     std::vector<Marker> markers;  // the marker set with the fitted offsets (names, links and weights kept)
     Vector link_scales;           // per link of the model (BodyModel::scaled); 1 for links no marker measures
@@ -68,7 +87,19 @@ struct CalibrationResult {
     std::vector<double> round_median_mm;  // median of the per-frame errors after each round's IK (0: before)
     std::vector<Index> fitted_frames;     // the sampled frames (indices into the trial)
     Vector landmark_error_after_mm;       // each landmark's median distance from the calibrated model's point
+    std::vector<FootFrame> feet;         // per foot given to calibrate(): how its pitch was set
+    // The calibrated model's joint limits: the model's, those of a foot's joint moved with its markers' turn (the
+    // angle of a pose moves by the turn; the body reaches what it reached).
+    Vector lower_limits, upper_limits;
 };
+
+
+// Not turned (FootFrame::reason says why): heel and toe on different links, markers on links below the foot (its
+// toes: their frames would not turn with it), a foot link without a joint of its own or without a shank above it,
+// or a heel-to-toe line no turn about the joint puts square to the shank or that is more than 45 degrees from it
+// (not a foot's). Throws primctl::Error when the set has no marker of either name or the model not its link.
+FootFrame align_foot(const BodyModel& model, std::vector<Marker>& markers, const std::string& heel,
+                     const std::string& toe);
 
 // frames: the trial, n x 3M, row t = frame t's markers in the model's marker order (x, y, z of marker 0, then
 // marker 1, ...; metres; NaN where occluded): numpy's (n, M, 3). Throws primctl::Error when no frame has
@@ -80,13 +111,15 @@ struct CalibrationResult {
 // where unknown); its weight is how much it counts beside a marker. They join the IK and the fit, and a
 // landmark at its link's origin whose joint sits on the pelvis (the root's rigid body) places that joint: a hip
 // centre moves the hip in the pelvis (three unknowns, held toward the model's place like a segment's length)
-// rather than scaling it.
+// rather than scaling it. feet: (heel, toe) marker names of each foot whose pitch the fitted markers get by
+// align_foot (result.feet, in that order).
 CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMatrix>& frames,
                             const CalibrationSettings& settings = {}, const IkSettings& ik = {},
                             const Vector& standing_joints = Vector(), const std::vector<Marker>& landmarks = {},
-                            const RowMatrix& landmark_frames = RowMatrix());
+                            const RowMatrix& landmark_frames = RowMatrix(),
+                            const std::vector<std::pair<std::string, std::string>>& feet = {});
 
-// The calibrated subject: the model with the fitted joint origins (scaled, placed) and marker set.
+// The calibrated subject: the model with the fitted joint origins (scaled, placed), joint limits and marker set.
 BodyModel calibrated_model(const BodyModel& model, const CalibrationResult& result);
 
 }  // namespace primctl::kinematics
