@@ -1,7 +1,7 @@
 #pragma once
 // The recognizer's models between primd's two threads. The learning thread publishes a new snapshot
 // (engine::RecognitionModels: immutable, made by the placer after a placement that changed a leaf); the
-// receiving thread takes the newest as soon as it is published (engine::SegmentRecognizer). Neither waits for the
+// receiving thread takes the newest when a segment starts (engine::SegmentRecognizer). Neither waits for the
 // other, and the receiving thread neither locks nor allocates nor frees: the newest snapshot is an atomic
 // pointer, the one the receiving thread uses is announced in a second one (a hazard pointer), and the learning
 // thread holds the snapshots and frees a replaced one once the receiving thread no longer uses it.

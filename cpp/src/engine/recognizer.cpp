@@ -107,6 +107,7 @@ SegmentRecognizer::SegmentRecognizer(const RecognitionSettings& settings, int wi
     best_begin_.assign(leaves_, 0);
     again_.assign(leaves_, kInfinity);
     again_begin_.assign(leaves_, 0);
+    again_exemplar_.assign(leaves_, 0);
     best_length_.assign(leaves_, 0);
 }
 
@@ -117,11 +118,8 @@ bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSourc
         segment_start_ = cutter.segment_start();
         // A segment that began after the last report: the same primitive may be told again for it.
         if (segment_start_ > last_frame_) armed_ = true;
+        adopt(source.acquire());
     }
-    // The newest snapshot as soon as it is made: a primitive learned from the segment before is followed
-    // while this one goes on.
-    const RecognitionModels* newest = source.acquire();
-    if (newest != models_) adopt(newest);
     // The newest processed frame, when this step made one (one per step at most).
     const Index kept = cutter.kept();
     const bool fresh = kept > 0 && cutter.kept_source(kept - 1) >= next_;
@@ -231,8 +229,7 @@ void SegmentRecognizer::decide() {
     // A leaf's distance: its exemplars' smallest over the starts with min_frames in, the warping sum divided by
     // both lengths, at the exemplar frame that matches best.
     // Starts begun from again_from on may tell the primitive told again.
-    const double again_from =
-        double(told_begin_) + std::max(double(settings_.again_gap), settings_.again_after * double(told_length_));
+    const double again_from = double(told_begin_) + settings_.again_after * double(told_length_);
     size_t known = 0;
     for (size_t i = 0; i < count; ++i) {
         double d = kInfinity, again = kInfinity;
@@ -249,7 +246,8 @@ void SegmentRecognizer::decide() {
                 for (Index j = 0; j < top; ++j) {
                     const double dj = D[j] / double(m + j + 1);
                     if (dj < d) d = dj, best_begin_[i] = taken_ - m, best_length_[i] = L;
-                    if (later && dj < again) again = dj, again_begin_[i] = taken_ - m;
+                    if (later && dj < again)
+                        again = dj, again_begin_[i] = taken_ - m, again_exemplar_[i] = k;
                 }
             }
         }
@@ -311,11 +309,19 @@ void SegmentRecognizer::decide() {
     }
     // The same primitive begun again (again_after > 0): matched only from the starts begun well after the match
     // it was told from, one of its leaves is nearer than unknown and than every leaf of another primitive.
-    if (!armed_ && node != 0 && node == last_node_ && settings_.again_after > 0) {
+    if (!armed_ && node != 0 && node == last_node_ && settings_.again_after > 0 &&
+        taken_ - told_at_ >= settings_.again_gap) {
         size_t nearest = 0;
         for (size_t i = 1; i < count; ++i)
             if (again_[i] < again_[nearest]) nearest = i;
-        bool again = is_or_above(leaves[nearest], last_node_) && again_[nearest] < settings_.accept_ratio * scale;
+        // A posture held matches from any start: its exemplars must move for a new start to mean a repetition.
+        double excursion = 0.0;
+        if (again_[nearest] < kInfinity) {
+            const RowMatrix& e = leaves[nearest].exemplars[again_exemplar_[nearest]].frames;
+            for (Index j = 1; j < e.rows(); ++j) excursion = std::max(excursion, (e.row(j) - e.row(0)).norm());
+        }
+        bool again = is_or_above(leaves[nearest], last_node_) && again_[nearest] < settings_.accept_ratio * scale &&
+                     excursion >= settings_.again_motion * scale;
         for (size_t i = 0; i < count && again; ++i)
             if (!is_or_above(leaves[i], last_node_) && distance_[i] <= again_[nearest]) again = false;
         if (again) {
@@ -347,6 +353,7 @@ bool SegmentRecognizer::report_due(Index frame) {
     told_begin_ = std::max(best_begin_[likeliest_], armed_begin_);
     armed_begin_ = -1;
     told_length_ = best_length_[likeliest_];
+    told_at_ = taken_;
     report_ = Recognition{segment_start_, frame, dominant_, dominant_probability_};
     return true;
 }

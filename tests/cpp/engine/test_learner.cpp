@@ -231,10 +231,13 @@ TEST(Learner, RecognitionWhileMovingOnlyObserves) {
 TEST(Learner, KnownMovementsAreRecognizedWhileTheyGoOn) {
     // Three movements taking turns every 240 frames: once primitives exist, most later blocks are told while
     // they go on (not a movement the tree keeps in no leaf of its own), mostly as a node of their own
-    // movement, a few reports per segment at most.
+    // movement, a few reports per segment at most when a repetition is told only in a later segment (each
+    // movement repeats its period all through its block: RepetitionsAreToldAgainAtMostOncePerGap).
     const int block = 240;
     const RowMatrix x = distinct_stream(24, block, 5);
-    Learner learner(settings());
+    LearnerSettings once = settings();
+    once.recognition.again_after = 0;
+    Learner learner(once);
     const std::vector<Event> events = learn_all(learner, x);
     const std::map<int, int> movement = node_movements(learner, events, block);
     std::map<Index, Index> segment_of;  // a segment's end -> its start
@@ -269,6 +272,36 @@ TEST(Learner, KnownMovementsAreRecognizedWhileTheyGoOn) {
         later += told.count(b) > 0;
     }
     EXPECT_GE(later, blocks - 1) << later << " of " << blocks;
+}
+
+TEST(Learner, RepetitionsAreToldAgainAtMostOncePerGap) {
+    // The same stream with the default settings: each movement is a period repeated all through its block,
+    // and is told again as it repeats, right as often as when told once per segment, never twice of one
+    // primitive within again_gap frames (the stream is not downsampled: processed frames are input frames).
+    const int block = 240;
+    const RowMatrix x = distinct_stream(24, block, 5);
+    auto told = [&](const LearnerSettings& s) {
+        Learner learner(s);
+        const std::vector<Event> events = learn_all(learner, x);
+        const std::map<int, int> movement = node_movements(learner, events, block);
+        std::vector<Event> out;
+        int right = 0;
+        for (const Event& e : events) {
+            if (e.kind != EventKind::kRecognizing) continue;
+            out.push_back(e);
+            right += movement.at(e.node) == movement_at(e.frame, block);
+        }
+        EXPECT_GE(right, 0.8 * double(out.size())) << right << " of " << out.size();
+        return out;
+    };
+    LearnerSettings once = settings();
+    once.recognition.again_after = 0;
+    const std::vector<Event> per_segment = told(once), again = told(settings());
+    EXPECT_GT(again.size(), per_segment.size() + 12) << "repetitions told again: " << again.size() << " against "
+                                                      << per_segment.size();
+    for (size_t k = 1; k < again.size(); ++k)
+        if (again[k].node == again[k - 1].node && again[k].start == again[k - 1].start)
+            EXPECT_GE(again[k].frame - again[k - 1].frame, settings().recognition.again_gap) << again[k].frame;
 }
 
 TEST(Learner, ASegmentPlacedInAPrimitiveIsFollowedByThePredictionOfTheNext) {

@@ -117,19 +117,20 @@ TEST(SegmentRecognizer, AMotionNearNoExemplarIsNotTold) {
 }
 
 TEST(SegmentRecognizer, ARepetitionIsToldAgainWhenAskedFor) {
-    // The reach three times in a row, one segment: by default told once (the same primitive is told again in
-    // a later segment); with again_after, told again in each repetition, never twice within again_gap.
+    // The reach three times in a row, one segment: with again_after 0 told once (the same primitive is told
+    // again in a later segment); by default told again in each repetition, never twice within again_gap.
     const RecognitionModels models = two_leaves();
     RowMatrix x(180, 3);
     for (int r = 0; r < 3; ++r) x.middleRows(60 * r, 60) = movement(0, 60);
-    const std::vector<Recognition> once = reports(models, x);
+    RecognitionSettings per_segment = settings().recognition;
+    per_segment.again_after = 0;
+    const std::vector<Recognition> once = reports(models, x, per_segment);
     ASSERT_FALSE(once.empty());
     for (const Recognition& r : once) EXPECT_EQ(r.start, once.front().start) << "a segment boundary was made";
     EXPECT_EQ(once.size(), 1u);
 
-    RecognitionSettings again = settings().recognition;
-    again.again_after = 0.5;
-    const std::vector<Recognition> told = reports(models, x, again);
+    const RecognitionSettings again = settings().recognition;
+    const std::vector<Recognition> told = reports(models, x);
     int in_each[3] = {0, 0, 0};
     for (size_t k = 0; k < told.size(); ++k) {
         EXPECT_EQ(told[k].node, 1);
@@ -142,31 +143,20 @@ TEST(SegmentRecognizer, ARepetitionIsToldAgainWhenAskedFor) {
     for (int r = 0; r < 3; ++r) EXPECT_EQ(in_each[r], 1) << "repetition " << r;
 }
 
-TEST(SegmentRecognizer, ASnapshotMadeWhileTheSegmentGoesOnIsFollowedAtOnce) {
-    // primd's learning thread publishes a snapshot when a placement is done, while the next segment goes on:
-    // its primitives are followed from then on, not only from the next segment's start.
-    const RecognitionModels models = two_leaves();
-    class Late final : public RecognitionModelsSource {
-    public:
-        explicit Late(const RecognitionModels* models) : models_(models) {}
-        const RecognitionModels* acquire() override { return ++calls_ > 20 ? models_ : nullptr; }
-
-    private:
-        const RecognitionModels* models_;
-        int calls_ = 0;
-    } source(&models);
-    SegmentCutter cutter(settings());
-    SegmentRecognizer recognizer(settings().recognition, cutter.width());
-    const RowMatrix x = movement(0, 100);
-    std::vector<Recognition> told;
-    for (Index i = 0; i < x.rows(); ++i) {
-        cutter.step(x.row(i).data(), 3);
-        if (recognizer.step(cutter, source)) told.push_back(recognizer.recognition());
-    }
-    ASSERT_FALSE(told.empty()) << "the snapshot was not taken within the segment";
-    EXPECT_EQ(told.front().start, 0);
-    EXPECT_EQ(told.front().node, 1);
-    EXPECT_GT(told.front().frame, 20);
+TEST(SegmentRecognizer, APostureHeldIsNotToldAgainAndAgain) {
+    // A held posture matches its exemplar from any start: without again_motion it was told again every
+    // again_gap frames.
+    RecognitionModels models = two_leaves();
+    models.leaves.push_back({3, {{30, processed(movement(2, 60))}}, {}, 0});
+    RowMatrix held(300, 3);
+    for (Index i = 0; i < held.rows(); ++i) held.row(i) = movement(2, 60).row(i % 60);
+    const std::vector<Recognition> told = reports(models, held);
+    ASSERT_FALSE(told.empty());
+    for (const Recognition& r : told) EXPECT_EQ(r.node, 3);
+    EXPECT_EQ(told.size(), 1u);
+    RecognitionSettings unguarded = settings().recognition;
+    unguarded.again_motion = 0;
+    EXPECT_GT(reports(models, held, unguarded).size(), 3u);  // what the guard holds back
 }
 
 TEST(SegmentRecognizer, AnExemplarBeyondItsBoundsIsNotFollowed) {

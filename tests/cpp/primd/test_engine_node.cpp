@@ -403,7 +403,11 @@ TEST(EngineNode, ResendRepeatsKeptStatesAndSendsAFullSnapshotForOlderOnes) {
 TEST(EngineNode, KnownPrimitivesAreRecognizedWhileTheirSegmentsGoOnAndNoneBefore) {
     Quiet q;
     RecordingPublisher out;
-    EngineNode node(joint_settings(), out, out, q.anomalies);
+    // Told once per segment: each movement repeats its period all through its block, and telling repetitions
+    // again (the default) is Learner.RepetitionsAreToldAgainAtMostOncePerGap's.
+    EngineNodeSettings settings = joint_settings();
+    settings.learner.recognition.again_after = 0;
+    EngineNode node(settings, out, out, q.anomalies);
     const int block = 240;
     const RowMatrix x = primctl::test_streams::distinct_stream(24, block, 5);
     // Frames numbered 500 on; the learner keeps up block by block (as at real time), so that the models of a

@@ -5,7 +5,7 @@
 // immutable snapshot of up to max_leaves of them (the most recently placed), each with up to `exemplars` of
 // its members (the newest; their processed frames, the first exemplar_frames of them), made on the learning
 // side after a placement that changed one (SegmentPlacer); the recognizer, on the real-time side, takes the
-// newest snapshot as soon as it is made, and allocates nothing per frame (buffers for max_leaves x exemplars
+// newest snapshot when a segment starts, and allocates nothing per frame (buffers for max_leaves x exemplars
 // columns of exemplar_frames, made once).
 //
 // The segmenter makes a boundary final seconds after the motion changed (docs/segmentation.md), and the
@@ -27,11 +27,11 @@
 //
 // A report ("recognizing N (p)") is made when a node has held report_probability for hold_frames frames in a
 // row and differs from the last one reported, or is that one again in a segment that began after that report
-// (the same primitive again). Within a segment, the primitive told may also be told again when it is begun
-// again (again_after; off by default): matched only from the starts begun again_after x its exemplar's length,
-// and at least again_gap frames, after the match it was told from, it still wins. Unknown is not reported: it
-// keeps a new motion from being told a known one. The newest snapshot is taken as soon as it is made (the
-// primitive learned from the segment before is followed while this one goes on); exemplars it still has go on
+// (the same primitive again). Within a segment, the primitive told is told again when it is begun again: matched
+// only from the starts begun again_after x its exemplar's length after the match it was told from, it is still
+// nearer than unknown and than every other primitive, again_gap frames or more after its report, and its
+// exemplar moves (a posture held matches from any start). Unknown is not reported: it keeps a new motion from
+// being told a known one. The snapshot is taken when the open segment starts; exemplars it still has go on
 // where they were.
 #include <memory>
 #include <utility>
@@ -62,8 +62,10 @@ class SegmentCutter;
 //   its median distance to the others, a new motion's nearest rarely (docs/primitives.md).
 // - sharpness 40, report_probability 0.9: a leaf is reported when it is nearer than the others and than the
 //   unknown threshold by about a twentieth of the scale (ln 9 / 40).
-// - keep_probability 0.5: groups of one motion often have several leaves (its variants); while the one told
-//   keeps half of the posterior, another is not told in its place.
+// - keep_probability 0.01: groups of one motion often have several leaves (its variants), whose exemplars take
+//   turns being nearest; while the one told keeps 1 % of the posterior, another is not told in its place.
+// - again_after 0.5, again_gap 30, again_motion 0.5: a repetition may be up to twice as fast as the exemplar
+//   (tempo); one report a second at most; an exemplar that moves less than half the scale is a posture.
 struct RecognitionSettings {  // each field's meaning and range: its table below
     int max_leaves = 32;
     int exemplars = 3;
@@ -77,8 +79,9 @@ struct RecognitionSettings {  // each field's meaning and range: its table below
     double sharpness = 40.0;
     double report_probability = 0.9;
     double keep_probability = 0.01;
-    double again_after = 0;
+    double again_after = 0.5;
     int again_gap = 30;
+    double again_motion = 0.5;
 };
 
 PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
@@ -104,7 +107,10 @@ PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
                     "the primitive told is told again, within its segment, when a match of it begun this many "
                     "times its exemplar's length after the one it was told from wins (0: only in a later segment)"),
     PRIMCTL_SETTING(again_gap, {1, 100000},
-                    "processed frames between the starts of two matches told of one primitive, at least"))
+                    "processed frames between two reports of one primitive in a segment, at least"),
+    PRIMCTL_SETTING(again_motion, {0, 1e6},
+                    "a primitive is told again only when its exemplar moves this far from its first frame, in the "
+                    "median distance of the followed leaves (a posture held is not told again and again)"))
 
 // An immutable snapshot of the leaves the recognizer follows.
 struct RecognitionModels {
@@ -191,11 +197,12 @@ private:
     std::vector<double> distance_, probability_, scratch_;  // per leaf; scratch_: for the median
     // Per leaf: the processed frame its best match began at and that exemplar's length; its distance over the
     // starts that may tell the primitive told again, and where that match began.
-    std::vector<Index> best_begin_, best_length_, again_begin_;
+    std::vector<Index> best_begin_, best_length_, again_begin_, again_exemplar_;
     std::vector<double> again_;
     size_t likeliest_ = 0;     // the likeliest leaf after the last frame
     Index told_begin_ = 0;     // the match the last report was made from: where it began, its exemplar's length
     Index told_length_ = 0;
+    Index told_at_ = 0;        // the processed frame of the last report
     Index armed_begin_ = -1;   // where the match began that made the primitive told due again (-1: none)
     double unknown_ = 0;
     int dominant_ = 0;         // the node that dominates after the last frame (0: none)
