@@ -2,11 +2,19 @@
 namespace) against a hostile or crowded bus, dying processes and a full disk. Nothing may stop saving silently:
 a session either saves everything it reports or ends non-zero saying what was saved."""
 
+import os
 import re
+import shutil
+import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from primctl import data
+from primctl.kb.store import open_knowledge_base
+from primctl.live.engine_config import primd_executable
+from primctl.live.netns import TEST_URL, in_namespace
 from primctl.config import Config
 from primctl.mocap import read_amc
 from primctl.pipeline.segmentation import segment_motion
@@ -99,3 +107,25 @@ def test_a_full_disk_ends_the_session_saying_what_was_saved_and_the_knowledge_ba
     # What the message says is what the file holds, and it opens and restores consistently.
     assert kb["rows"] == saved == kb["next_segment"]
     assert kb["finished"] == [False]  # the session is marked as not finished
+
+
+def test_a_replay_waits_for_an_engine_slow_to_start(tmp_path):
+    # The controller started replaying 0.3 s after starting primd, whether it listened yet or not: an engine slow
+    # to start (a busy machine, a large knowledge base to load) missed the recording's first frames, and the
+    # session said "0 lost", exit 0 (612 of 86_09's 4794 frames for an engine a second late; 11 under load).
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    slow = tmp_path / "slow-primd"
+    slow.write_text(f"#!/bin/sh\nsleep 1.5\nexec {primd_executable()} \"$@\"\n")
+    slow.chmod(0o755)
+    recording = data.recording("13_30")
+    frames = len(read_amc(recording))
+    kb = tmp_path / "slow.sqlite"
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", recording, "--url", TEST_URL, "--speed", "0",
+               "--no-view", "--kb", kb]
+    result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=240,
+                            env={**os.environ, "PRIMCTL_PRIMD": str(slow)})
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert f"{frames} frames sent, {frames} processed (0 lost" in result.stdout, result.stdout[-1500:]
+    rows = open_knowledge_base(kb).segment_rows()
+    assert min(r["start"] for r in rows) == 0 and max(r["end"] for r in rows) == frames

@@ -29,6 +29,10 @@ from primctl.kinematics.body import default_body
 from primctl.mocap import MocapFormatError
 from primctl.sources import LogSource
 
+# Seconds an engine may take from its start to answering (reading its settings, body model and the state of the
+# knowledge base it continues) before the session gives up on it.
+ENGINE_START_TIMEOUT = 60.0
+
 
 class SessionFailed(EngineError):
     """A live session ended early or did not save everything; the message says what was saved."""
@@ -490,6 +494,28 @@ class Session:
         while time.monotonic() < deadline and not self.should_stop():
             time.sleep(0.05)
 
+    def _wait_for_engine(self) -> bool:
+        """Until the engine answers a ping (its status): it listens to its input and its commands then, and
+        frames sent before would be lost without being counted (an engine slow to start on a busy machine or
+        from a large knowledge base missed a replay's first frames). False when the session is stopped first."""
+        deadline = time.monotonic() + ENGINE_START_TIMEOUT
+        asked = 0.0
+        while self.summary.engine_status is None:
+            if not self.engine.alive():
+                raise EngineError(f"the engine stopped at once ({self.engine.how_it_ended()}): "
+                                  f"{self.engine.last_words()}")
+            if self.should_stop():
+                return False
+            now = time.monotonic()
+            if now > deadline:
+                raise EngineError(f"the engine did not answer within {ENGINE_START_TIMEOUT:g} s of starting: "
+                                  f"{self.engine.last_words() or 'it said nothing'}")
+            if now - asked > 0.2:
+                self._command(names.PING)
+                asked = now
+            time.sleep(0.02)
+        return True
+
     def _robot_text(self) -> str:
         if self.robot is None:
             return ""
@@ -565,11 +591,8 @@ class Session:
             listener.start()
             self.engine = EngineProcess(text, on_line=lambda line: self.console.say(f"[engine] {line}"))
             try:
-                time.sleep(0.3)
-                if not self.engine.alive():
-                    raise EngineError(f"the engine stopped at once ({self.engine.how_it_ended()}): "
-                                      f"{self.engine.last_words()}")
-                self._feed()
+                if self._wait_for_engine():
+                    self._feed()
             finally:
                 if self.engine.alive():
                     self._finish_engine()
