@@ -300,7 +300,8 @@ def test_hip_centres_the_markers_do_not_give_are_not_placed(tmp_path):
     markers = recording.markers.copy()
     for name in ("LASI", "RASI", "LPSI", "RPSI"):
         markers[:, names.index(name)] = np.nan
-    with pytest.warns(InputWarning, match=r"joint centres not placed .*: LHJC \(0 frames\), RHJC \(0 frames\)"):
+    with pytest.warns(InputWarning, match=r"joint centres not placed .*: LHJC \(0 frames\), RHJC \(0 frames\)"), \
+            pytest.warns(InputWarning, match="LASI, RASI, LPSI, RPSI have no position in any of the 240 frames"):
         calibration = calibrate_body(recording.body, markers, _core.CalibrationSettings(), _core.IkSettings(),
                                      static=True, measurements=read_subject_measurements(static), source=str(static))
     assert not any("femur" in link for link in calibration.placed)
@@ -488,3 +489,25 @@ def test_the_angle_comparison_splits_a_constant_offset_from_what_varies():
     _, joints, _, split = angle_differences(["ltibia.rx"], near_half_turn, ["ltibia_rx"], near_half_turn + 2 - 360,
                                             groups={"leg": ("ltibia",)})
     assert joints["ltibia_rx"] == pytest.approx(2.0) and split["ltibia_rx"][0] == pytest.approx(-2.0)
+
+
+def test_a_marker_the_trial_never_sees_is_said_to_be_left_generic(tmp_path):
+    # A static trial without LASI in any frame gave a subject whose LASI stayed at the generic set's place while
+    # the other pelvis markers moved to the person's: calibrate said "39 of its 39 markers found" and nothing
+    # else, and the IK of the walk with that subject fitted 16 % of frames (LASI 51 mm off) instead of 77 %.
+    static = tmp_path / "static.c3d"
+    points = read_c3d_points(data.capture("pig_static"))
+    positions = points.positions.copy()
+    positions[:, points.names.index("LASI")] = np.nan
+    write_c3d(static, points.names, positions, points.frame_rate, up_axis="+z")
+    result = run_primctl("calibrate", static, "-o", tmp_path / "s")
+    assert ("static.c3d: LASI has no position in any of the 240 frames: left where the plug-in-gait set "
+            "places it, not fitted to this subject") in result.stderr, result.stderr
+    written = _strict_json(tmp_path / "s" / "calibration.json")
+    assert written["markers_not_fitted"] == ["LASI"]
+    assert _strict_json(_subject_summary_of(data.capture("pig_static"), tmp_path / "t"))["markers_not_fitted"] == []
+
+
+def _subject_summary_of(trial, folder):
+    run_primctl("calibrate", trial, "-o", folder)
+    return folder / "calibration.json"

@@ -91,6 +91,8 @@ class Calibration:
                 "per_marker_error_mm": {"before": per_marker(r.marker_error_before_mm),
                                         "after": per_marker(r.marker_error_after_mm)},
                 "segment_scales": {k: round(v, 4) for k, v in self.link_scales.items()},
+                # Markers no frame of the trial saw: where the generic set places them.
+                "markers_not_fitted": [n for n, e in zip(names, r.marker_error_before_mm) if not np.isfinite(e)],
                 **({"joint_centres": self.landmarks, "placed_joints_m": self.placed} if self.landmarks else {}),
                 **({"foot_frames": self.feet} if self.feet else {}),
                 "marker_moved_mm": {m.name: round(1e3 * float(np.linalg.norm(np.asarray(m.offset) - np.asarray(g.offset))), 1)
@@ -296,6 +298,14 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
     frames is not placed (an InputWarning and the summary say so); source: the trial, for the warnings.
     foot_frames: each foot's pitch set from its heel and toe markers (foot_markers: the heel-to-toe line square to
     the shank at the zero pose, as Plug-in Gait's plantarflexion offset), False: as fitted."""
+    seen_markers = np.isfinite(positions).all(axis=2).any(axis=0)
+    unseen = [name for name, seen in zip(body.marker_names, seen_markers) if not seen]
+    if unseen:
+        # Nothing pins them: they keep the body's places while the markers around them move to the person's.
+        warnings.warn(InputWarning(
+            f"{shown(source or 'the trial')}: {', '.join(unseen)} {'has' if len(unseen) == 1 else 'have'} no "
+            f"position in any of the {len(positions)} frames: left where the {shown(body.marker_set or 'body')} set "
+            f"places {'it' if len(unseen) == 1 else 'them'}, not fitted to this subject"), stacklevel=2)
     standing = standing_joints(body.joint_names) if static else np.zeros(0)
     hips = hip_centre_landmarks(body, positions, measurements, source) if static and hip_centres else None
     arms = arm_centre_landmarks(body, positions, measurements, arm_centres, source) if static and arm_centres else None
