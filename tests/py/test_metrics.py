@@ -1,6 +1,9 @@
+import json
+
 import numpy as np
 import pytest
 
+from conftest import run_primctl
 from primctl.evaluation.labels import read_ground_truth, read_labels12, read_segment_labels
 from primctl.evaluation.metrics import boundary_score
 from primctl.mocap import MocapFormatError
@@ -35,6 +38,22 @@ def test_malformed_segment_file_names_line(tmp_path):
     path.write_text("86 01\nwalk 500 550 600\njump 1100 1000 1200\n")
     with pytest.raises(MocapFormatError, match=r"x.segments.txt:3: needs a <= b <= c"):
         read_segment_labels(path)
+
+
+@pytest.mark.parametrize("line", ["walk -10 -5 -1", "walk -5 550 600", "walk 0 0 10"])
+def test_segment_frames_before_the_first_are_refused_naming_the_line(tmp_path, cmu, line):
+    # The frames of a segment file are 1-based: "walk -10 -5 -1" was read as a segment ending at -5, which eval
+    # stopped on with an internal error (negative dimensions), and before a second line it labelled all of
+    # 86_01 "walk" (the jump lost); a window reaching before the first frame was taken as it was.
+    path = tmp_path / "x.segments.txt"
+    path.write_text(f"86 01\n{line}\njump 1100 1150 1200\n")
+    with pytest.raises(MocapFormatError, match=r"x.segments.txt:2: frames are counted from 1"):
+        read_segment_labels(path)
+    report = tmp_path / "r.json"
+    report.write_text(json.dumps({"segments": [{"source": "86_01.amc.gz", "start": 0, "end": 4579, "node": 1}],
+                                  "nodes": [{"id": 0}, {"id": 1}]}))
+    result = run_primctl("eval", report, "--labels", path, "--no-baselines", check=False)
+    assert result.returncode == 3 and "x.segments.txt:2: frames are counted from 1" in result.stderr, result.stderr
 
 
 def test_boundary_score_counts_hits_in_widened_windows(cmu):

@@ -76,6 +76,8 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
                 a, b, c = (int(p) for p in parts[1:])
             except ValueError:
                 raise MocapFormatError(path, number, f"a, b, c must be frame numbers, got '{line}'") from None
+            if min(a, b, c) < 1:
+                raise MocapFormatError(path, number, f"frames are counted from 1 in a segment file, got {a} {b} {c}")
             if not a <= b <= c:
                 raise MocapFormatError(path, number, f"needs a <= b <= c, got {a} {b} {c}")
             if ends and b <= ends[-1]:
