@@ -56,6 +56,16 @@ def test_segment_frames_before_the_first_are_refused_naming_the_line(tmp_path, c
     assert result.returncode == 3 and "x.segments.txt:2: frames are counted from 1" in result.stderr, result.stderr
 
 
+@pytest.mark.parametrize("text", ["", "\n\n  \n"])
+def test_a_segment_file_without_labels_is_refused_naming_it(tmp_path, text):
+    # An empty file was read as no recordings: eval said "no labels for 86_01 (labels know )" and "no recording of
+    # the reports has labels (the labels know )", naming neither the file nor what was wrong with it.
+    path = tmp_path / "x.segments.txt"
+    path.write_text(text)
+    with pytest.raises(MocapFormatError, match=r"x.segments.txt: no labels in it"):
+        read_segment_labels(path)
+
+
 def test_boundary_score_counts_hits_in_widened_windows(cmu):
     truth = {t.recording: t for t in read_segment_labels(cmu / "86.segments.txt")}["86_01"]
     # windows [500,600] [1100,1200] [1980-50..] ...; widened by 60 frames at 120 fps

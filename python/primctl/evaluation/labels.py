@@ -92,6 +92,8 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
         truths.append(GroundTruth(recording=recording, frame_count=ends[-1], labels=labels, starts=starts,
                                   boundary_windows=np.array(windows[:-1], dtype=np.int64).reshape(-1, 2),
                                   path=path))
+    if not truths:
+        raise MocapFormatError(path, None, "no labels in it (blocks of 'subject trial', then 'label a b c' lines)")
     return truths
 
 
