@@ -61,3 +61,13 @@ def test_a_knowledge_base_of_another_layout_is_left_byte_identical(take, tmp_pat
         result.stderr
     assert _digest(kb) == before
     assert run_primctl("kb", "info", kb).stdout.count("session") == sessions
+
+
+def test_a_layout_refusal_says_where_the_channels_differ(take, tmp_path):
+    # The refusal listed the knowledge base's joints, sorted, and said "in another order or layout": for joint
+    # angles against the IK's channels the two lists are the same joints, and nothing said what differed.
+    kb = tmp_path / "w.db"
+    run_primctl("learn", take, "--kb", kb)
+    result = run_primctl("learn", take, "--virtual-markers", "--kb", kb, check=False)
+    assert result.returncode == 5, result.stderr
+    assert "(its channel 1 is lowerback.rx, the recording's lfemur.rz)" in result.stderr, result.stderr
