@@ -1,6 +1,8 @@
 #include "config.hpp"
 
+#include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -63,16 +65,24 @@ std::string ConfigFile::text(const std::string& key, const std::string& fallback
     return has(key) ? text(key) : fallback;
 }
 
+namespace {
+// The whole of `text` as a double. strtod gives a value too small for full precision (5e-324, which the
+// controller writes for such a setting) as it is, with ERANGE as for a value beyond a double's range (1e999,
+// HUGE_VAL): only the latter is refused (std::stod threw on both).
+bool parsed(const std::string& text, double& value) {
+    if (text.empty()) return false;
+    char* end = nullptr;
+    errno = 0;
+    value = std::strtod(text.c_str(), &end);
+    return end == text.c_str() + text.size() && !(errno == ERANGE && std::isinf(value));
+}
+}  // namespace
+
 double ConfigFile::number(const std::string& key) const {
     const std::string value = text(key);
-    try {
-        size_t used = 0;
-        const double v = std::stod(value, &used);
-        primctl::require(used == value.size(), path_, ": ", key, " = '", value, "' is not a number");
-        return v;
-    } catch (const std::logic_error&) {
-        throw primctl::Error(path_ + ": " + key + " = '" + value + "' is not a number");
-    }
+    double v = 0;
+    primctl::require(parsed(value, v), path_, ": ", key, " = '", value, "' is not a number");
+    return v;
 }
 
 long ConfigFile::integer(const std::string& key) const {
@@ -104,11 +114,14 @@ void read_value(const ConfigFile& c, const std::string& key, std::vector<T>& val
     for (const auto& item : split(c.text(key, ""))) {
         size_t used = 0;
         T v{};
-        try {
-            if constexpr (std::is_integral_v<T>) v = std::stoi(item, &used);
-            else v = std::stod(item, &used);
-        } catch (const std::logic_error&) {
-            used = 0;  // not a number, or beyond the type's range
+        if constexpr (std::is_integral_v<T>) {
+            try {
+                v = std::stoi(item, &used);
+            } catch (const std::logic_error&) {
+                used = 0;  // not a number, or beyond the type's range
+            }
+        } else {
+            used = parsed(item, v) ? item.size() : 0;
         }
         primctl::require(used == item.size(), c.path(), ": ", key, " = '", c.text(key), "': '", item, "' is not ",
                          std::is_integral_v<T> ? "an integer" : "a number");

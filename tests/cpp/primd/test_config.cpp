@@ -126,6 +126,23 @@ TEST(PrimdConfig, ABadValueIsRefusedNamingTheSetting) {
     }
 }
 
+TEST(PrimdConfig, ReadsBackAValueTooSmallForADoublesFullPrecision) {
+    // A subnormal value (recognition.sharpness = 5e-324, within its range (0, 1e6]) is what learn takes and the
+    // controller writes; primd refused it as "not a number" (std::stod throws on underflow), and the session
+    // ended as an engine that stopped at once. A value beyond a double's range is still refused.
+    primctl::engine::LearnerSettings s;
+    s.recognition.sharpness = 5e-324;
+    s.segmentation.channel_scale = {1e-310, 0.5};
+    const std::string text = primctl::settings_text(s);
+    const primctl::engine::LearnerSettings read = primd::learner_settings(config_of(text));
+    EXPECT_EQ(read.recognition.sharpness, 5e-324);
+    EXPECT_EQ(read.segmentation.channel_scale, s.segmentation.channel_scale);
+    EXPECT_NE(refusal(text + "recognition.sharpness = 1e999\n").find("recognition.sharpness = '1e999' is not a number"),
+              std::string::npos);
+    EXPECT_NE(refusal(text + "segmentation.channel_scale = 1e999\n").find("'1e999' is not a number"),
+              std::string::npos);
+}
+
 TEST(PrimdConfig, TheLearnerRunsWithWhatTheFileSays) {
     primctl::engine::LearnerSettings s = unusual_settings();
     s.segmentation.input_width = 7;  // channels 6, 0, 3 are columns of it
