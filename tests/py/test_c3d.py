@@ -251,6 +251,24 @@ def test_a_label_map_entry_the_file_or_set_lacks_is_refused_listing_what_they_ha
         assert all(name in result.stderr for name in listed)
 
 
+def test_a_label_map_giving_two_of_the_file_s_points_one_marker_is_refused(tmp_path, real):
+    # LFHD = "LBHD" and RFHD = "LBHD" was taken: the file's LBHD left out, one of the two forehead points used
+    # ("points LFHD and RFHD are both marker LBHD: the one with data in 323 of 323 frames is used"), the
+    # head drawn and learned from whichever it was, exit 0.
+    mapping = tmp_path / "labels.toml"
+    mapping.write_text('[labels]\nLFHD = "LBHD"\nRFHD = "LBHD"\n')
+    result = run_primctl("learn", data.capture("pig_static"), "--label-map", mapping, check=False)
+    assert result.returncode == 3, result.stderr
+    assert result.stderr.startswith(f"primctl: {mapping}: [labels] \"LFHD\" and \"RFHD\" both give marker LBHD a "
+                                    f"point of ") and "a marker is one point" in result.stderr, result.stderr
+    # Two entries for one point (its whole label and its name) are one choice, as before.
+    points = real["pig_static"]
+    path = _copy(points, tmp_path / "bob.c3d", labels=[f"Bob:{n}" for n in points.names], frames=40)
+    mapping.write_text('[labels]\n"Bob:LFHD" = "LBHD"\nLFHD = "LBHD"\nLBHD = "LFHD"\n')
+    recording = quietly(open_source, path, MarkerOptions(label_map=str(mapping)))
+    assert recording.marker_summary["missing"] == []
+
+
 def test_a_label_map_renames_the_labels_of_a_real_file(tmp_path, real):
     points = real["cmu_135_02"]
     path = _copy(points, tmp_path / "numbered.c3d", labels=[f"M{k}" for k in range(len(points.names))], frames=50)

@@ -297,6 +297,17 @@ def check_label_map(points: C3dPoints, marker_names_: list[str], label_map: dict
         if marker.strip().casefold() not in markers:
             raise MocapFormatError(source, None, f"[labels] \"{label}\" = \"{marker}\": the marker set has no "
                                                  f"marker {marker} (it has {_listed(marker_names_, 60)})")
+    # Entries giving one marker points of the file that are not the same ones: which the marker is, the map does
+    # not say (a point's whole label and its name are one choice).
+    given: dict[str, tuple[str, set[int]]] = {}
+    for label, marker in label_map.items():
+        key = label.strip().casefold()
+        matched = {k for k, (whole, name) in enumerate(zip(points.labels, points.names))
+                   if key in (whole.strip().casefold(), name.casefold())}
+        other = given.setdefault(marker.strip().casefold(), (label, matched))
+        if other[0] != label and not (other[1] & matched):
+            raise MocapFormatError(source, None, f"[labels] \"{other[0]}\" and \"{label}\" both give marker "
+                                                 f"{marker.strip()} a point of {points.path}: a marker is one point")
 
 
 def mapped_names(points: C3dPoints, label_map: dict[str, str] | None = None) -> list[str]:
