@@ -88,7 +88,10 @@ def configured(settings: list[str]) -> Config:
         table, _, field = key.partition(".")
         if not field or not value:
             raise SystemExit(f"--set takes TABLE.FIELD=VALUE, got {item!r}")
-        tables.setdefault(table, {})[field] = ast.literal_eval(value)  # numbers and lists
+        try:
+            tables.setdefault(table, {})[field] = ast.literal_eval(value)  # numbers and lists
+        except (ValueError, SyntaxError):
+            raise SystemExit(f"--set {item}: {value!r} is not a number or a list") from None
     try:
         return config_from_dict(tables, "--set")
     except ConfigError as error:
@@ -155,7 +158,13 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--noisy", action="store_true", help="also nine runs with seeded noise on the angles")
     args = parser.parse_args()
-    config = configured(args.set)
+    try:
+        run(args, configured(args.set))
+    except ConfigError as error:  # a setting only a recording can check (a joint to leave out it does not have)
+        raise SystemExit(f"--set: {error}") from None
+
+
+def run(args, config: Config) -> None:
     truths = load_truths(data.label_files())
     motions = {name: read_amc(data.recording(name)) for name in data.DEMO_RECORDINGS}
     started = time.perf_counter()

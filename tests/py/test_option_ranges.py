@@ -78,3 +78,21 @@ def test_eval_numbers_out_of_range_are_usage_errors(tmp_path, options, named):
                          *options[len(words):], check=False)
     _usage_error(result, named)
 
+
+
+@pytest.mark.parametrize("setting, named", [("tree.accept_factor=abc", "'abc' is not a number or a list"),
+                                            ("tree.accept_factor=0.5=1", "'0.5=1' is not a number or a list"),
+                                            ("tree.accept_factor=[1,2", "'[1,2' is not a number or a list"),
+                                            ("input.exclude_joints=['lfemurr']", "lfemurr")])
+def test_the_learning_benchmark_refuses_a_bad_setting_in_one_line(setting, named):
+    # `benchmarks/learning_quality.py --set` ended in a Python traceback for a value that is not a number or a
+    # list, and for a joint to leave out that the recordings do not have.
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "learning_quality.py"
+    result = subprocess.run([sys.executable, str(script), "--quick", "--set", setting], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    assert named in result.stderr.strip().splitlines()[-1]
