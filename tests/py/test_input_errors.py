@@ -659,6 +659,31 @@ def test_nan_values_keep_their_treatment(tmp_path):
     assert np.isnan(motion.frames[1, 7]) and np.isfinite(np.delete(motion.frames[1], 7)).all()
 
 
+@pytest.mark.parametrize("policy, treated", [(None, "left out"), ("hold", "held at the last whole frame")])
+def test_learn_says_how_many_frames_had_a_value_missing(tmp_path, policy, treated):
+    # An AMC with NaN for one channel in 500 frames: learn skipped them without a word (an infinite value is
+    # warned about by the reader; NaN is a file's own way of saying missing, so the note comes from learn).
+    out, frame = [], 0
+    for line in gzip.open(CMU / "86_01.amc.gz", "rt").read().splitlines():
+        if line.strip().isdigit():
+            frame = int(line.strip())
+        if 100 <= frame < 600 and line.startswith("lfemur "):
+            words = line.split()
+            line = " ".join([words[0], "nan"] + words[2:])
+        out.append(line)
+    path = tmp_path / "gaps.amc"
+    path.write_text("\n".join(out) + "\n")
+    options = []
+    if policy is not None:
+        (tmp_path / "c.toml").write_text(f'[segmentation]\ninvalid_frames = "{policy}"\n')
+        options = ["--config", tmp_path / "c.toml"]
+    result = run_primctl("learn", path, *options)
+    assert (f"note: gaps.amc: 500 of its 4579 frames have a value missing in a learned channel: {treated} "
+            f"(segmentation.invalid_frames = {policy or 'skip'})") in result.stderr, result.stderr
+    clean = run_primctl("learn", CMU / "86_01.amc.gz")
+    assert "value missing" not in clean.stderr
+
+
 # -- F10: a report file that json cannot take (nested too deeply, a huge number, not UTF-8) is a ReportError
 
 @pytest.mark.parametrize("content", [b"[" * 100000 + b"]" * 100000, b'{"segments": [{"start": ' + b"9" * 5000 + b"}]}",

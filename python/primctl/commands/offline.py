@@ -95,6 +95,12 @@ def cmd_learn(args) -> int:
              f"transitions" + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
     for source, fit in run.ik_fit.items():
         progress(fit_line(os.path.basename(source), fit))
+    for source, (invalid, total) in run.invalid_frames.items():
+        if invalid:
+            treated = {"skip": "left out", "hold": "held at the last whole frame"}[config.segmentation.invalid_frames]
+            progress(f"note: {os.path.basename(source)}: {invalid} of its {total} frames have a value missing in a "
+                     f"learned channel: {treated} (segmentation.invalid_frames = "
+                     f"{config.segmentation.invalid_frames})")
     if kb is not None:
         kb.close()
     return 0

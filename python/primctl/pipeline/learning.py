@@ -74,6 +74,8 @@ class LearningRun:
         self.events: list[dict] = []
         self.next_segment = first_segment
         self.ik_fit: dict[str, dict] = {}  # per marker source: how the IK fitted (fitting.fit_counts)
+        # Per source: (input frames with a value missing in a learned channel, input frames).
+        self.invalid_frames: dict[str, tuple[int, int]] = {}
         self.marker_sets: dict[str, dict] = {}  # per C3D source: its marker set, markers found and missing, gaps
 
     def learner_for(self, motion: Motion) -> _core.Learner:
@@ -144,6 +146,8 @@ class LearningRun:
             if on_progress is not None:
                 on_progress(min(len(frames), start + chunk))
         handle(learner.finish(), learner)
+        counters = learner.segmenter.counters
+        self.invalid_frames[source] = (int(counters.invalid_frames), int(counters.frames))
         self._finish(learner)
         return new_events
 
