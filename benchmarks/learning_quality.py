@@ -6,7 +6,8 @@ soon decisions come, the tree's stability over repeated passes and its dependenc
 - One pass in the default order: recognition rate and precision (evaluation/recognition.py), decision latency
   (median, p95), final V-measure and types learned.
 - Three orders of the four recordings (default, reversed, interleaved): final V-measure and types learned of
-  each, mean and spread.
+  each, mean and spread, and how many known-type segments were told while they went on (within 1 s, and the
+  median over all of them; so too over the three passes).
 - Three passes over the recordings in the default order, one tree: nodes after pass 1 and pass 3,
   recognition in pass 3 (every segment of pass 3 is of a type seen before), final V-measure after pass 1 and 3.
 - --noisy: the three orders again on the recordings with seeded noise on every angle (0.5 degrees, seeds 1 and
@@ -75,6 +76,16 @@ def evaluated(segments: list[dict], truths, nodes: int):
     for s in segments:
         by_recording.setdefault(s["recording"], []).append(s)
     return evaluate_learning(by_recording, truths, FRAME_RATE, node_count=nodes)
+
+
+def told_while_moving(session: Session, truths) -> str:
+    """The in-progress measure of all of a session's segments, short: told before their end, within 1 s, and the
+    median over all known-type segments (one never told counted as never)."""
+    parents = {n.id: n.parent for n in session.run.tree.nodes}
+    got = in_progress_latency(session.segments(), truths, FRAME_RATE, parents)
+    median = got.median_of_all()
+    return (f"told while moving {got.told} of {got.eligible}, {got.within(1.0)} within 1 s, median over all "
+            f"{'never' if median == float('inf') else f'{median:.2f} s'}")
 
 
 def final_labelling(segments: list[dict], truths, nodes: int):
@@ -198,7 +209,8 @@ def run(args, config: Config) -> None:
         vs.append(got.v_measure)
         types.append(len(got.types_learned))
         print(f"  {name:<12} V {got.v_measure:.2f}, types {len(got.types_learned)} of {len(got.types)}, "
-              f"{session.nodes()} nodes, {recognition_score(session.segments(), truths).text()}", flush=True)
+              f"{session.nodes()} nodes, {recognition_score(session.segments(), truths).text()}; "
+              f"{told_while_moving(session, truths)}", flush=True)
     print(f"  V mean {sum(vs) / len(vs):.2f}, spread {max(vs) - min(vs):.2f}; types min {min(types)}, "
           f"max {max(types)}")
 
@@ -218,6 +230,7 @@ def run(args, config: Config) -> None:
           f"(x{session.nodes() / nodes_one:.2f})")
     print(f"  pass 3: {third.text()}")
     print(f"  final V-measure after pass 1 {v_one:.2f}, after pass 3 {v_three:.2f}")
+    print(f"  over the three passes: {told_while_moving(session, truths)}")
     if args.noisy:
         noisy_runs(config, motions, truths)
     print(f"({time.perf_counter() - started:.1f} s)")
