@@ -108,6 +108,7 @@ SegmentRecognizer::SegmentRecognizer(const RecognitionSettings& settings, int wi
     again_.assign(leaves_, kInfinity);
     again_begin_.assign(leaves_, 0);
     again_exemplar_.assign(leaves_, 0);
+    excursion_.assign(leaves_ * per_leaf_, 0.0);
     best_length_.assign(leaves_, 0);
 }
 
@@ -149,6 +150,9 @@ void SegmentRecognizer::adopt(const RecognitionModels* models) {
                 continue;
             const size_t to = i * per_leaf_ + k;
             columns_.segment[to] = e.segment;
+            excursion_[to] = 0.0;
+            for (Index j = 1; j < e.frames.rows(); ++j)
+                excursion_[to] = std::max(excursion_[to], (e.frames.row(j) - e.frames.row(0)).norm());
             size_t from = slots;
             for (size_t j = 0; j < slots; ++j)
                 if (spare_.segment[j] == e.segment) from = j;
@@ -315,11 +319,8 @@ void SegmentRecognizer::decide() {
         for (size_t i = 1; i < count; ++i)
             if (again_[i] < again_[nearest]) nearest = i;
         // A posture held matches from any start: its exemplars must move for a new start to mean a repetition.
-        double excursion = 0.0;
-        if (again_[nearest] < kInfinity) {
-            const RowMatrix& e = leaves[nearest].exemplars[again_exemplar_[nearest]].frames;
-            for (Index j = 1; j < e.rows(); ++j) excursion = std::max(excursion, (e.row(j) - e.row(0)).norm());
-        }
+        const double excursion =
+            again_[nearest] < kInfinity ? excursion_[nearest * per_leaf_ + again_exemplar_[nearest]] : 0.0;
         bool again = is_or_above(leaves[nearest], last_node_) && again_[nearest] < settings_.accept_ratio * scale &&
                      excursion >= settings_.again_motion * scale;
         for (size_t i = 0; i < count && again; ++i)

@@ -199,6 +199,7 @@ private:
     // starts that may tell the primitive told again, and where that match began.
     std::vector<Index> best_begin_, best_length_, again_begin_, again_exemplar_;
     std::vector<double> again_;
+    std::vector<double> excursion_;  // per slot: how far its exemplar's frames go from its first (set by adopt)
     size_t likeliest_ = 0;     // the likeliest leaf after the last frame
     Index told_begin_ = 0;     // the match the last report was made from: where it began, its exemplar's length
     Index told_length_ = 0;
