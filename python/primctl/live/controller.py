@@ -253,12 +253,13 @@ class Session:
         self.robot = robot
         # An engine on a robot fed joint angles: they travel as the human body's configurations.
         layout = recording if recording is not None else template
-        if robot is not None and isinstance(layout, LogSource) and layout.markers is None:
-            body = recorded_human_body(layout, robot)  # replayed as recorded
-        self.human = (human_motion(layout) if robot is not None and layout is not None and layout.markers is None
-                      and not isinstance(layout, LogSource) else None)
-        if self.human is not None:
-            body = self.human.body
+        self.human = None
+        if robot is not None and layout is not None and layout.markers is None:
+            if isinstance(layout, LogSource):
+                body = recorded_human_body(layout, robot)  # its frames go out as recorded
+            else:
+                self.human = human_motion(layout)
+                body = self.human.body
         self.realtime_priority = realtime_priority
         self.prefix, self.stop_requested, self.kb_path, self.command, self.view = prefix, stop, kb_path, command, view
         self.console = console or Console()
