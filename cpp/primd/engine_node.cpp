@@ -370,6 +370,12 @@ bool EngineNode::in_order(const char* channel, std::int64_t frame) {
 // Places the stream's last segments: the boundaries the segmenter still held, then the open segment. `wait`:
 // for room in the queue (at the end of the session); otherwise a full queue costs them, as any segment.
 void EngineNode::end_stream(bool wait) {
+    // With `wait`, the frames the recognizer holds back are matched first, once their models are there (at most
+    // recognition.wait_ms).
+    while (wait && recognizer_.behind()) {
+        while (recognizer_.step(cutter_, models_)) publish_recognition();
+        if (recognizer_.behind()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
     cutter_.finish();
     for (Index boundary : cutter_.boundaries()) close_segment(boundary, wait);
     const Index frames = cutter_.frames();
@@ -391,7 +397,7 @@ void EngineNode::step(std::int64_t frame, const double* values, int width, Clock
         throw;
     }
     for (Index boundary : cutter_.boundaries()) close_segment(boundary, false);
-    if (recognizer_.step(cutter_, models_)) publish_recognition();
+    while (recognizer_.step(cutter_, models_)) publish_recognition();
     const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
     count(frames_);
     step_seconds_ += seconds;
@@ -423,7 +429,7 @@ void EngineNode::close_segment(Index end, bool wait) {
         slot->rows = cutter_.frames_before(end);
         cutter_.collect(end, slot->data);
         queue_.push();
-        models_.handed();
+        models_.hand_over();
         learning_->segment_pushed();
         after_gap_ = false;
     }

@@ -144,7 +144,7 @@ public:
     std::string summary() const;
 
     // Segments handed to the learning thread so far (tests).
-    std::int64_t segments_handed() const { return models_.handed_count(); }
+    std::int64_t segments_handed() const { return models_.handed(); }
     bool shutdown_requested() const { return shutdown_; }
     bool finish_requested() const { return finish_requested_; }
     const Channels& channels() const { return channels_; }

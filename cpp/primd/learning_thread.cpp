@@ -34,7 +34,7 @@ LearningThread::LearningThread(const LearningSettings& settings, std::int64_t se
       models_(models),
       anomalies_(log) {
     require(sem_init(&work_, 0, 0) == 0, "cannot make the learning thread's semaphore");
-    models_.publish(placer_.recognition_models());  // the start state's leaves
+    models_.begin(placer_.recognition_models());  // the start state's leaves
     engine::write_snapshot(placer_.tree(), placer_.graph(), placer_.last_primitive(), placer_.next_segment(), delta_);
     update_counters();
     thread_ = std::thread([this] { run(); });
@@ -118,7 +118,7 @@ void LearningThread::run() {
             learn(*segment);
             queue_.pop();
             ++placed_;
-            models_.placed();  // after the snapshot its placement made
+            models_.placed(placer_.recognition_models());  // the snapshot its placement made
         }
         ++done_;
         update_counters();
@@ -132,7 +132,6 @@ void LearningThread::learn(ClosedSegment& segment) {
         const RowMatrix data = segment.data.topRows(segment.rows);
         output_.events.clear();
         placer_.place(segment.start, segment.end, data, output_);
-        models_.publish(placer_.recognition_models());  // (the same snapshot again is no change)
     } catch (const std::exception& e) {
         // Not learned: the receiving thread has moved on, so the segment cannot stay open as it does offline.
         // The next one does not follow the last primitive.

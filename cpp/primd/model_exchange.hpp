@@ -1,22 +1,28 @@
 #pragma once
-// The recognizer's models between primd's two threads. The learning thread publishes a new snapshot
-// (engine::RecognitionModels: immutable, made by the placer after a placement that changed a leaf); the
-// receiving thread takes the newest when a segment starts (engine::SegmentRecognizer). Neither waits for the
-// other, and the receiving thread neither locks nor allocates nor frees: the newest snapshot is an atomic
-// pointer, the one the receiving thread uses is announced in a second one (a hazard pointer), and the learning
-// thread holds the snapshots and frees a replaced one once the receiving thread no longer uses it.
+// The recognizer's models between primd's two threads. After each placement the learning thread stores the
+// snapshot it made (engine::RecognitionModels: immutable, made by the placer; often the one before again); the
+// receiving thread takes, for each segment, the snapshot after every segment closed before that segment's
+// start was placed (engine::SegmentRecognizer), so that it follows the tree offline learning follows however
+// late the learning thread is. Neither waits for the other, and the receiving thread neither locks nor
+// allocates nor frees.
 //
-// The segments: the receiving thread counts those it hands to the learning thread, the learning thread those
-// it is done with (placed, or failed), each after publishing the snapshot its placement made. At a segment's
-// start the recognizer waits (ready(), asked once per frame) until the two counts agree, so that it follows
-// the tree that learned every segment before the open one, as offline; at most `wait` (a learning thread that
-// far behind costs that determinism, not the notices).
+// The snapshots are numbered by the placements before them (the start state's: 0) and stored in a ring of
+// kRing slots, each a number and a pointer written as a sequence lock (the number invalidated, the pointer,
+// the number), so that the receiving thread can tell a slot overwritten meanwhile. The receiving thread
+// announces the lowest number it may still take (it only goes up); the learning thread holds every snapshot
+// from that number on and frees the older ones.
+//
+// The segments: the receiving thread counts those it hands to the learning thread; at a segment's start the
+// recognizer asks ready(n), once per frame, until the learning thread has placed the n segments handed before
+// it, at most `wait` (a learning thread that far behind costs that determinism, not the notices).
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <deque>
 #include <memory>
-#include <vector>
+#include <utility>
 
 #include "primctl/engine/recognizer.hpp"
 
@@ -26,32 +32,51 @@ class ModelExchange final : public primctl::engine::RecognitionModelsSource {
 public:
     using Models = primctl::engine::RecognitionModels;
     using Clock = std::chrono::steady_clock;
+    static constexpr std::int64_t kRing = 64;
 
-    explicit ModelExchange(std::chrono::milliseconds wait = std::chrono::milliseconds(500)) : wait_(wait) {}
+    explicit ModelExchange(std::chrono::milliseconds wait = std::chrono::milliseconds(500)) : wait_(wait) {
+        ring_[0].placed.store(0);  // the start state, until begin(): no models
+    }
 
-    // Receiving thread: a segment was handed to the learning thread. Learning thread: it is done with one.
-    void handed() { ++handed_; }
-    std::int64_t handed_count() const { return handed_; }
-    void placed() { placed_.fetch_add(1); }
+    // Receiving thread: a segment was handed to the learning thread; how many so far.
+    void hand_over() { ++handed_; }
+    std::int64_t handed() const override { return handed_; }
 
-    // Receiving thread: whether the learning thread is done with every segment handed to it, or has been
-    // waited for `wait` since the first ask that found it behind.
-    bool ready() override {
-        if (placed_.load() >= handed_) {
-            if (waiting_) waited(Clock::now(), false);
-            return true;
-        }
+    // Learning thread: the start state's snapshot (null: no leaf), then the one after each placement (or
+    // failed placement: the tree as it is).
+    void begin(std::shared_ptr<const Models> models) { store(0, std::move(models)); }
+    void placed(std::shared_ptr<const Models> models) { store(placed_.load() + 1, std::move(models)); }
+    std::int64_t placed_count() const { return placed_.load(); }
+
+    // Receiving thread: whether the snapshot after `placed` placements is there, or has been waited for `wait`
+    // since the first ask that found it missing.
+    bool ready(std::int64_t placed) override {
+        if (placed_.load() >= placed) return true;
         const Clock::time_point now = Clock::now();
         if (!waiting_) {
             waiting_ = true;
             since_ = now;
         }
-        if (now - since_ < wait_) return false;
-        waited(now, true);
-        return true;
+        return now - since_ >= wait_;
     }
 
-    // Receiving thread: the waits ready() made, the longest, and those cut short after `wait`.
+    // Receiving thread: the snapshot after `placed` placements, or the newest while it is not there (null: no
+    // leaf), valid until the next acquire(). Ends the wait ready() began.
+    const Models* acquire(std::int64_t placed) override {
+        if (waiting_) waited(placed_.load() < placed);
+        for (;;) {
+            const std::int64_t newest = placed_.load();
+            const std::int64_t wanted = std::min(placed, newest);
+            floor_.store(std::max(floor_.load(), wanted));
+            const Slot& slot = ring_[static_cast<size_t>(wanted % kRing)];
+            const std::int64_t before = slot.placed.load();
+            const Models* models = slot.models.load();
+            if (before == wanted && slot.placed.load() == wanted) return models;
+            placed = newest;  // overwritten: the learning thread is kRing placements ahead; the newest, then
+        }
+    }
+
+    // Receiving thread: the waits ready() began, the longest, and those cut short (the snapshot not there).
     struct Waits {
         std::int64_t count = 0;
         std::int64_t cut_short = 0;
@@ -59,45 +84,34 @@ public:
     };
     const Waits& waits() const { return waits_; }
 
-    // Learning thread: `models` is the newest (null: none yet, nothing published).
-    void publish(std::shared_ptr<const Models> models) {
-        if (models == nullptr || models.get() == latest_.load()) return;
-        held_.push_back(std::move(models));
-        latest_.store(held_.back().get());
-        release();
-    }
-
-    // Receiving thread: the newest snapshot (null before the first), valid until the next acquire(). Once the
-    // pointer it announces is the newest one read after announcing it, the learning thread, which frees only
-    // what is neither the newest nor announced, cannot have freed it (sequentially consistent atomics).
-    const Models* acquire() override {
-        const Models* models = latest_.load();
-        for (;;) {
-            in_use_.store(models);
-            const Models* again = latest_.load();
-            if (again == models) return models;
-            models = again;  // a newer one came meanwhile (the learning thread publishes once per segment)
-        }
-    }
-
-    // Learning thread: the snapshots it holds (the newest, and the one in use if older; tests).
+    // Learning thread: the snapshots it holds (tests).
     std::size_t held() const { return held_.size(); }
 
 private:
-    void waited(Clock::time_point now, bool cut_short) {
+    struct Slot {
+        std::atomic<std::int64_t> placed{-1};
+        std::atomic<const Models*> models{nullptr};
+    };
+
+    void store(std::int64_t placed, std::shared_ptr<const Models> models) {
+        const Models* raw = models.get();
+        held_.emplace_back(placed, std::move(models));
+        Slot& slot = ring_[static_cast<size_t>(placed % kRing)];
+        slot.placed.store(-1);
+        slot.models.store(raw);
+        slot.placed.store(placed);
+        placed_.store(placed);
+        // The receiving thread takes none numbered below its floor again (the newest is never below it).
+        const std::int64_t floor = floor_.load();
+        while (!held_.empty() && held_.front().first < floor) held_.pop_front();
+    }
+
+    void waited(bool cut_short) {
         waiting_ = false;
         ++waits_.count;
         waits_.cut_short += cut_short ? 1 : 0;
-        waits_.longest_ms = std::max(waits_.longest_ms, std::chrono::duration<double, std::milli>(now - since_).count());
-    }
-
-    // The learning thread frees what the receiving thread does not announce.
-    void release() {
-        const Models* used = in_use_.load();
-        const Models* newest = latest_.load();
-        held_.erase(std::remove_if(held_.begin(), held_.end(),
-                                   [&](const auto& m) { return m.get() != newest && m.get() != used; }),
-                    held_.end());
+        waits_.longest_ms =
+            std::max(waits_.longest_ms, std::chrono::duration<double, std::milli>(Clock::now() - since_).count());
     }
 
     Clock::duration wait_;
@@ -105,10 +119,10 @@ private:
     bool waiting_ = false;
     Clock::time_point since_{};
     Waits waits_;
+    std::array<Slot, kRing> ring_;
     std::atomic<std::int64_t> placed_{0};
-    std::atomic<const Models*> latest_{nullptr};
-    std::atomic<const Models*> in_use_{nullptr};
-    std::vector<std::shared_ptr<const Models>> held_;  // the learning thread's
+    std::atomic<std::int64_t> floor_{0};                                       // the receiving thread's
+    std::deque<std::pair<std::int64_t, std::shared_ptr<const Models>>> held_;  // the learning thread's
 };
 
 }  // namespace primd

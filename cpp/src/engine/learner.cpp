@@ -179,7 +179,7 @@ class PlacerModels final : public RecognitionModelsSource {
 public:
     PlacerModels(const SegmentPlacer& placer, std::shared_ptr<const RecognitionModels>& held)
         : placer_(placer), held_(held) {}
-    const RecognitionModels* acquire() override {
+    const RecognitionModels* acquire(std::int64_t) override {
         held_ = placer_.recognition_models();
         return held_.get();
     }
@@ -195,7 +195,7 @@ segmentation::StepStatus Learner::step(const double* frame, int width, LearnerOu
     const auto status = cutter_.step(frame, width);
     for (Index boundary : cutter_.boundaries()) close_segment(boundary, output);
     PlacerModels models(placer_, recognizer_models_);
-    if (recognizer_.step(cutter_, models)) {
+    while (recognizer_.step(cutter_, models)) {
         const Recognition& r = recognizer_.recognition();
         Event e;
         e.kind = EventKind::kRecognizing;

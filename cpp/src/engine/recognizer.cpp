@@ -14,6 +14,7 @@ namespace primctl::engine {
 namespace {
 
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
+constexpr size_t kOpenings = 64;  // segment starts held back at most (more cut the wait short)
 
 // The exemplar frames a match of m frames since its start may have reached: j + 1 <= tempo x m, within the
 // exemplar's L.
@@ -132,34 +133,72 @@ SegmentRecognizer::SegmentRecognizer(const RecognitionSettings& settings, int wi
     again_exemplar_.assign(leaves_, 0);
     excursion_.assign(leaves_ * per_leaf_, 0.0);
     best_length_.assign(leaves_, 0);
+    backlog_.resize(settings.backlog_frames, width_);
+    backlog_due_.assign(static_cast<size_t>(settings.backlog_frames), 0);
+    openings_.resize(kOpenings);
 }
 
 bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSource& source) {
     if (leaves_ == 0) return false;
-    if (!started_ || cutter.segment_start() != segment_start_) {
-        started_ = true;
-        segment_start_ = cutter.segment_start();
-        // A segment that began after the last report: the same primitive may be told again for it.
-        if (segment_start_ > last_frame_) armed_ = true;
-        waiting_ = true;
-    }
-    if (waiting_) {
-        if (!source.ready()) return false;
-        waiting_ = false;
-        adopt(source.acquire());
-    }
-    // The processed frames not taken yet, oldest first: the one this step made, if any, and after a wait those
-    // that came meanwhile (frames the segment's close dropped are gone). A report is due at the input frame that
-    // completed the frame's block, as when it is taken at once.
     const Index block = cutter.segmenter().preprocessor().settings().downsample;
-    for (Index i = cutter.first_kept_from(next_); i < cutter.kept(); ++i) {
-        next_ = cutter.kept_source(i) + 1;
-        if (models_ == nullptr) continue;
-        advance(cutter.kept_frame(i));
-        decide();
-        if (report_due(cutter.kept_source(i) + block - 1)) return true;
+    const auto rows = static_cast<std::int64_t>(backlog_.rows());
+    for (;;) {
+        // Held back: a segment start and the processed frames not taken yet, oldest first (the one this step
+        // made, if any; frames the segment's close dropped are gone). A report from a frame is dated by the
+        // input frame that completed its block, as when it is matched at once. Full (a learning thread far
+        // behind): the wait is cut short.
+        bool full = false;
+        if (!started_ || cutter.segment_start() != seen_start_) {
+            if (openings_size_ < openings_.size()) {
+                openings_[(openings_head_ + openings_size_++) % openings_.size()] =
+                    Opening{cutter.segment_start(), source.handed(), appended_};
+                started_ = true;
+                seen_start_ = cutter.segment_start();
+            } else {
+                full = true;
+            }
+        }
+        for (Index i = cutter.first_kept_from(next_); !full && i < cutter.kept(); ++i) {
+            if (appended_ - matched_ == rows) {
+                full = true;
+                break;
+            }
+            const auto row = static_cast<Index>(appended_ % rows);
+            backlog_.row(row) = Eigen::Map<const Eigen::RowVectorXd>(cutter.kept_frame(i), width_);
+            backlog_due_[static_cast<size_t>(row)] = cutter.kept_source(i) + block - 1;
+            ++appended_;
+            next_ = cutter.kept_source(i) + 1;
+        }
+        const Drained drained = drain(source, full);
+        if (drained == Drained::kReport) return true;
+        if (!full) return false;
     }
-    return false;
+}
+
+// Matches the frames held back, entering each segment once its models are there (`hurry`: at once, the
+// newest), up to a report, the wait, or nothing left.
+SegmentRecognizer::Drained SegmentRecognizer::drain(RecognitionModelsSource& source, bool hurry) {
+    const auto rows = static_cast<std::int64_t>(backlog_.rows());
+    for (;;) {
+        if (openings_size_ > 0 && openings_[openings_head_].first == matched_) {
+            const Opening& o = openings_[openings_head_];
+            if (!hurry && !source.ready(o.placed)) return Drained::kWaiting;
+            adopt(source.acquire(o.placed));
+            segment_start_ = o.start;
+            // A segment that began after the last report: the same primitive may be told again for it.
+            if (segment_start_ > last_frame_) armed_ = true;
+            openings_head_ = (openings_head_ + 1) % openings_.size();
+            --openings_size_;
+            continue;
+        }
+        if (matched_ == appended_) return Drained::kEmpty;
+        const auto row = static_cast<Index>(matched_ % rows);
+        ++matched_;
+        if (models_ == nullptr) continue;
+        advance(backlog_.row(row).data());
+        decide();
+        if (report_due(backlog_due_[static_cast<size_t>(row)])) return Drained::kReport;
+    }
 }
 
 void SegmentRecognizer::adopt(const RecognitionModels* models) {

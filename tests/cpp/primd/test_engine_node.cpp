@@ -483,23 +483,32 @@ TEST(EngineNode, KnownPrimitivesAreRecognizedWhileTheirSegmentsGoOnAndNoneBefore
     }
 }
 
-TEST(EngineNode, WhatIsToldWhileMovingIsWhatLearningOfflineTellsAlthoughTheLearningThreadIsLate) {
-    // Each segment is placed only after the next processed frame came (the learning thread is late, as it is
-    // live by milliseconds): at each segment's start the recognizer waits for the segments before it to be
-    // placed and then matches the frames that came meanwhile, so the node tells what the offline learner, which
-    // places each segment at once, tells. (Taking the snapshot at the segment's start, it followed the tree
-    // without the segment just closed, and told other primitives, later.)
+namespace {
+// What the node tells while moving, and its closing line, when the learning thread places segment n only three
+// input frames after segment n + `behind` closed (by a gate, not by timing: late as it is live, by
+// milliseconds, or a segment behind), and what the offline learner, which places each segment at once, tells.
+struct ToldLiveAndOffline {
+    std::vector<std::tuple<Index, Index, int, double>> live, offline;  // start, frame, node, probability
+    std::string summary;
+    Index releases = 0;
+};
+
+ToldLiveAndOffline told_live_and_offline(EngineNodeSettings settings, std::int64_t behind) {
     Quiet q;
     RecordingPublisher out;
-    EngineNodeSettings settings = joint_settings();
-    settings.learner.recognition.wait_ms = 60000;  // a loaded test machine must not decide this test
     std::mutex mutex;
     std::condition_variable changed;
     std::int64_t arrived = 0, released = 0;
     settings.learning.before_placement = [&](const ClosedSegment&) {
         std::unique_lock<std::mutex> lock(mutex);
         const std::int64_t n = ++arrived;
+        changed.notify_all();
         changed.wait(lock, [&] { return released >= n; });
+    };
+    // Until the learning thread has placed the released segments and come to the next (the input is not paced).
+    auto reached = [&](std::int64_t segment) {
+        std::unique_lock<std::mutex> lock(mutex);
+        changed.wait(lock, [&] { return arrived >= segment; });
     };
     auto release = [&](std::int64_t through) {
         {
@@ -510,7 +519,7 @@ TEST(EngineNode, WhatIsToldWhileMovingIsWhatLearningOfflineTellsAlthoughTheLearn
     };
     const RowMatrix x = primctl::test_streams::distinct_stream(24, 240, 5);
     const std::int64_t first = 500;
-    Index waits = 0;
+    ToldLiveAndOffline told;
     {
         EngineNode node(settings, out, out, q.anomalies);
         std::int64_t handed = 0;
@@ -521,39 +530,85 @@ TEST(EngineNode, WhatIsToldWhileMovingIsWhatLearningOfflineTellsAlthoughTheLearn
                 handed = node.segments_handed();
                 if (closed_at < 0) closed_at = i;
             }
-            // Three input frames later (a processed frame is four): placed, and waited for.
+            // Three input frames later (a processed frame is four).
             if (closed_at >= 0 && i >= closed_at + 3) {
-                release(handed);
-                node.drain();
+                release(handed - behind);
+                if (behind == 0) node.drain();  // placed, and waited for
+                else reached(handed - behind + 1);
                 closed_at = -1;
-                ++waits;
+                ++told.releases;
             }
         }
         release(std::numeric_limits<std::int64_t>::max());
         node.on_command(command(names::kFinish));
         node.drain();
-        // primd's closing line says how often and how long the recognizer waited.
-        const std::string summary = node.summary();
-        const std::string said = "recognition waited for the learning thread ";
-        const size_t at = summary.find(said);
-        ASSERT_NE(at, std::string::npos) << summary;
-        EXPECT_GE(std::stoll(summary.substr(at + said.size())), 15) << summary;
-        EXPECT_NE(summary.find("cut short at recognition.wait_ms 0)"), std::string::npos) << summary;
+        told.summary = node.summary();
     }
     primctl::engine::Learner learner(settings.learner);
     primctl::engine::LearnerOutput events;
-    std::vector<std::tuple<Index, Index, int, double>> offline, live;  // start, frame, node, probability
     for (Index i = 0; i < x.rows(); ++i) {
         learner.step(x.row(i).data(), 3, events);
         for (const auto& e : events.events)
             if (e.kind == primctl::engine::EventKind::kRecognizing)
-                offline.emplace_back(e.start, e.frame, e.node, e.probability);
+                told.offline.emplace_back(e.start, e.frame, e.node, e.probability);
     }
     for (const auto& [channel, m] : out.recognitions)
-        live.emplace_back(m.start_frame - first, m.frame - first, m.node, m.probability);
-    EXPECT_GE(waits, 15);
-    ASSERT_GE(offline.size(), 10u);
-    EXPECT_EQ(live, offline);
+        told.live.emplace_back(m.start_frame - first, m.frame - first, m.node, m.probability);
+    return told;
+}
+
+// primd's closing line: how often the recognizer waited, and how many waits were cut short.
+std::pair<long long, long long> waits_in(const std::string& summary) {
+    const std::string said = "recognition waited for the learning thread ", cut = "cut short at recognition.wait_ms ";
+    const size_t at = summary.find(said), short_at = summary.find(cut);
+    if (at == std::string::npos || short_at == std::string::npos) return {-1, -1};
+    return {std::stoll(summary.substr(at + said.size())), std::stoll(summary.substr(short_at + cut.size()))};
+}
+}  // namespace
+
+TEST(EngineNode, WhatIsToldWhileMovingIsWhatLearningOfflineTellsAlthoughTheLearningThreadIsLate) {
+    // At each segment's start the recognizer waits for the segments before it to be placed and then matches
+    // the frames that came meanwhile, so the node tells what the offline learner tells. (Taking the snapshot at
+    // the segment's start, it followed the tree without the segment just closed, and told other primitives,
+    // later.)
+    EngineNodeSettings settings = joint_settings();
+    settings.learner.recognition.wait_ms = 60000;  // a loaded test machine must not decide this test
+    const ToldLiveAndOffline told = told_live_and_offline(settings, 0);
+    const auto [waits, cut_short] = waits_in(told.summary);
+    EXPECT_GE(waits, 15) << told.summary;
+    EXPECT_EQ(cut_short, 0) << told.summary;
+    EXPECT_GE(told.releases, 15);
+    ASSERT_GE(told.offline.size(), 10u);
+    EXPECT_EQ(told.live, told.offline);
+}
+
+TEST(EngineNode, WhatIsToldWhileMovingIsWhatLearningOfflineTellsAlthoughASegmentClosesWhileWaiting) {
+    // The learning thread places each segment only after the next one closed (a group's training slower than a
+    // segment, a replay faster than real time): the recognizer waits for it through the whole segment, whose
+    // frames it holds back until its models are there. (Taking the frames from the cutter, it lost the segment's
+    // frames when the segment closed, and told its motion late or not at all.)
+    EngineNodeSettings settings = joint_settings();
+    settings.learner.recognition.wait_ms = 60000;
+    const ToldLiveAndOffline told = told_live_and_offline(settings, 1);
+    const auto [waits, cut_short] = waits_in(told.summary);
+    EXPECT_GE(waits, 15) << told.summary;
+    EXPECT_EQ(cut_short, 0) << told.summary;
+    ASSERT_GE(told.offline.size(), 10u);
+    EXPECT_EQ(told.live, told.offline);
+}
+
+TEST(EngineNode, ALearningThreadFurtherBehindThanTheBacklogCostsTheEqualityNotTheNotices) {
+    // Held back, at most backlog_frames processed frames wait for their models: with 8 (a quarter of a second)
+    // and a learning thread a segment behind, the waits are cut short, the newest snapshot taken, and the
+    // primitives are still told.
+    EngineNodeSettings settings = joint_settings();
+    settings.learner.recognition.wait_ms = 60000;
+    settings.learner.recognition.backlog_frames = 8;
+    const ToldLiveAndOffline told = told_live_and_offline(settings, 1);
+    const auto [waits, cut_short] = waits_in(told.summary);
+    EXPECT_GE(cut_short, 10) << told.summary;
+    EXPECT_LE(cut_short, waits) << told.summary;
+    EXPECT_GE(told.live.size(), told.offline.size() / 2);
 }
 
 TEST(EngineNode, NothingIsRecognizedBeforeThereIsAPrimitive) {

@@ -33,10 +33,11 @@
 // only from the starts begun again_after x its exemplar's length after the match it was told from, it is still
 // nearer than unknown and than every other primitive, again_gap frames or more after its report, and its
 // exemplar moves (a posture held matches from any start). Unknown is not reported: it keeps a new motion from
-// being told a known one. The snapshot is taken when the open segment starts, once every segment closed before
-// it is placed (source ready: live, the learning thread places a segment milliseconds after the next one began;
-// the frames that come meanwhile are matched once it has, so that live and offline tell the same); exemplars
-// it still has go on where they were.
+// being told a known one. Each segment is matched with the snapshot made once every segment closed before it
+// was placed (live, the learning thread places a segment milliseconds after the next one began): the frames
+// that come meanwhile are held back (backlog_frames at most) and matched once it is there, segment by segment,
+// so that live and offline tell the same; exemplars a new snapshot still has go on where they were.
+#include <cstdint>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -75,7 +76,8 @@ class SegmentCutter;
 //   (tempo); one report a second at most; an exemplar that moves less than half the scale is a posture.
 // - wait_ms 500: live, a segment is placed within milliseconds to a few tenths of a second of its end (a group
 //   formed and trained); a learning thread slower than that (a machine far too busy) costs recognition its
-//   determinism, not its notices.
+//   determinism, not its notices. backlog_frames 2048: a minute at 30 processed frames per second, far beyond
+//   any wait (about a megabyte for 60 joint values).
 struct RecognitionSettings {  // each field's meaning and range: its table below
     int max_leaves = 32;
     int references = 4;
@@ -94,6 +96,7 @@ struct RecognitionSettings {  // each field's meaning and range: its table below
     int again_gap = 30;
     double again_motion = 0.5;
     int wait_ms = 500;
+    int backlog_frames = 2048;
 };
 
 PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
@@ -129,7 +132,9 @@ PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
                     "median distance of the followed leaves (a posture held is not told again and again)"),
     PRIMCTL_SETTING(wait_ms, {0, 60000},
                     "live: how long, at a segment's start, the recognizer waits for the segments before it to be "
-                    "placed, the frames meanwhile matched once they are (0: the newest snapshot at once)"))
+                    "placed, the frames meanwhile matched once they are (0: the newest snapshot at once)"),
+    PRIMCTL_SETTING(backlog_frames, {1, 1000000},
+                    "live: processed frames held back while waiting; more cut the wait short"))
 
 // An immutable snapshot of the leaves the recognizer follows.
 struct RecognitionModels {
@@ -155,15 +160,18 @@ struct RecognitionModels {
                               const RecognitionSettings& settings);
 };
 
-// Where the recognizer takes its models from when a segment starts: the placer's newest snapshot offline, an
-// exchange with the learning thread in primd. What acquire() returned stays valid until the next acquire().
-// ready(): whether every segment closed so far has been placed (offline always; live, or the wait for it has
-// lasted recognition.wait_ms); the recognizer asks it once per input frame until it is, then acquires.
+// Where the recognizer takes its models from: the placer's newest snapshot offline, an exchange with the
+// learning thread in primd. A segment is matched with the snapshot after every segment closed before it was
+// placed: handed() when it starts (the segments handed over for placement so far, n), then ready(n) once per
+// input frame until it is (offline always; live, once the learning thread has placed them or the wait for it
+// has lasted recognition.wait_ms), then acquire(n): that snapshot, or the newest when it is not there yet
+// (the wait cut short). What acquire() returned stays valid until the next acquire(); n never decreases.
 class RecognitionModelsSource {
 public:
     virtual ~RecognitionModelsSource() = default;
-    virtual const RecognitionModels* acquire() = 0;
-    virtual bool ready() { return true; }
+    virtual std::int64_t handed() const { return 0; }
+    virtual bool ready(std::int64_t /*placed*/) { return true; }
+    virtual const RecognitionModels* acquire(std::int64_t placed) = 0;
 };
 
 // A report: primitive `node` has held `probability` for hold_frames frames, as of
@@ -181,10 +189,13 @@ public:
     SegmentRecognizer(const RecognitionSettings& settings, int width);
 
     // After each cutter step, once the boundaries it made final are closed: takes the processed frames of the
-    // open segment not taken yet (the new one, if any; more after waiting for the source), up to a report;
-    // true when a report is due (recognition()). Allocates nothing.
+    // open segment not taken yet (the new one, if any) and matches those held back whose models are there, up
+    // to a report; true when a report is due (recognition()): step again for more (a backlog may hold several).
+    // Allocates nothing.
     bool step(const SegmentCutter& cutter, RecognitionModelsSource& source);
     const Recognition& recognition() const { return report_; }
+    // Whether frames or segment starts are held back, waiting for their models.
+    bool behind() const { return matched_ < appended_ || openings_size_ > 0; }
 
     // After the last frame (tests): the probability of each followed leaf of models() and of unknown.
     const RecognitionModels* models() const { return models_; }
@@ -201,6 +212,15 @@ private:
         std::vector<Index> segment;  // per slot: the exemplar's segment number (-1: none)
         void resize(size_t slots, size_t starts, size_t length);
     };
+    // A segment start among the frames held back: the cutter's, the placements its models follow, and the
+    // backlog sequence number of its first frame.
+    struct Opening {
+        Index start = 0;
+        std::int64_t placed = 0;
+        std::int64_t first = 0;
+    };
+    enum class Drained { kReport, kWaiting, kEmpty };
+    Drained drain(RecognitionModelsSource& source, bool hurry);
     void adopt(const RecognitionModels* models);
     void advance(const double* frame);
     void decide();
@@ -213,9 +233,16 @@ private:
     int width_;
     const RecognitionModels* models_ = nullptr;
     bool started_ = false;
-    bool waiting_ = false;     // for the source to be ready, at the open segment's start
-    Index segment_start_ = 0;  // of the open segment the models were taken at
+    Index seen_start_ = 0;     // the cutter's open segment, as of the last step
+    Index segment_start_ = 0;  // the segment being matched
     Index next_ = 0;           // the next input frame to take (processed frames before it were taken)
+    // The frames held back (a ring of backlog_frames rows: sequence number s in row s % rows) with the input
+    // frame a report from each is dated by; those taken and those matched; the segment starts among them.
+    RowMatrix backlog_;
+    std::vector<Index> backlog_due_;
+    std::int64_t appended_ = 0, matched_ = 0;
+    std::vector<Opening> openings_;
+    size_t openings_head_ = 0, openings_size_ = 0;
     Index taken_ = 0;          // processed frames taken
     Columns columns_, spare_;  // spare_: for carrying the columns over to a new snapshot
     std::vector<double> cost_;  // the newest frame's distance to each frame of the exemplar being updated
