@@ -202,7 +202,8 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
       recognizer_(settings.learner.recognition, cutter_.width()),
       source_frames_(settings.source_frames),
       queue_(settings.queue_segments, settings.learner.max_segment_frames, cutter_.width()),
-      models_(std::chrono::milliseconds(settings.learner.recognition.wait_ms)) {
+      models_(std::chrono::milliseconds(settings.learner.recognition.wait_ms),
+              settings.learner.recognition.max_leaves + settings.learner.recognition.references > 0) {
     require(settings.input == "markers" || settings.input == "joints", "input must be 'markers' or 'joints', got '",
             settings.input, "'");
     Start start = start_state(settings);
@@ -371,7 +372,7 @@ bool EngineNode::in_order(const char* channel, std::int64_t frame) {
 // for room in the queue (at the end of the session); otherwise a full queue costs them, as any segment.
 void EngineNode::end_stream(bool wait) {
     // With `wait`, the frames the recognizer holds back are matched first, once their models are there (at most
-    // recognition.wait_ms).
+    // recognition.wait_ms after their segment's start).
     while (wait && recognizer_.behind()) {
         while (recognizer_.step(cutter_, models_)) publish_recognition();
         if (recognizer_.behind()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
@@ -434,8 +435,9 @@ void EngineNode::close_segment(Index end, bool wait) {
         after_gap_ = false;
     }
     cutter_.close(end);
-    // Frames before the segment's end are no longer needed for the mapping.
-    source_frames_.drop_before(end);
+    // Frames before the segment's end are no longer needed for the mapping, unless the recognizer holds back
+    // frames of it, whose reports name them.
+    source_frames_.drop_before(std::min(end, recognizer_.reported_from()));
 }
 
 void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {

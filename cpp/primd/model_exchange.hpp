@@ -12,9 +12,13 @@
 // announces the lowest number it may still take (it only goes up); the learning thread holds every snapshot
 // from that number on and frees the older ones.
 //
-// The segments: the receiving thread counts those it hands to the learning thread; at a segment's start the
-// recognizer asks ready(n), once per frame, until the learning thread has placed the n segments handed before
-// it, at most `wait` (a learning thread that far behind costs that determinism, not the notices).
+// The receiving thread asks for a number no lower than its floor (a request below it, which only a learning
+// thread kRing placements ahead can cause, takes the floor's snapshot), so that it never reads one freed.
+//
+// The segments: the receiving thread counts those it hands to the learning thread; when a segment starts the
+// recognizer asks for the snapshot after those handed so far and, once per frame, whether it is there, at most
+// `wait` after the segment's start (a learning thread that far behind costs that determinism, not the notices).
+// A snapshot other than the one asked for is counted as a wait cut short.
 #include <algorithm>
 #include <array>
 #include <atomic>
@@ -34,13 +38,16 @@ public:
     using Clock = std::chrono::steady_clock;
     static constexpr std::int64_t kRing = 64;
 
-    explicit ModelExchange(std::chrono::milliseconds wait = std::chrono::milliseconds(500)) : wait_(wait) {
+    // `followed`: whether the receiving thread takes snapshots at all (recognition on); when not, only the
+    // newest is held.
+    explicit ModelExchange(std::chrono::milliseconds wait = std::chrono::milliseconds(500), bool followed = true)
+        : wait_(std::chrono::duration_cast<std::chrono::nanoseconds>(wait).count()), followed_(followed) {
         ring_[0].placed.store(0);  // the start state, until begin(): no models
     }
 
     // Receiving thread: a segment was handed to the learning thread; how many so far.
     void hand_over() { ++handed_; }
-    std::int64_t handed() const override { return handed_; }
+    std::int64_t handed() const { return handed_; }
 
     // Learning thread: the start state's snapshot (null: no leaf), then the one after each placement (or
     // failed placement: the tree as it is).
@@ -48,35 +55,41 @@ public:
     void placed(std::shared_ptr<const Models> models) { store(placed_.load() + 1, std::move(models)); }
     std::int64_t placed_count() const { return placed_.load(); }
 
-    // Receiving thread: whether the snapshot after `placed` placements is there, or has been waited for `wait`
-    // since the first ask that found it missing.
-    bool ready(std::int64_t placed) override {
-        if (placed_.load() >= placed) return true;
-        const Clock::time_point now = Clock::now();
-        if (!waiting_) {
-            waiting_ = true;
-            since_ = now;
-        }
-        return now - since_ >= wait_;
+    // Receiving thread: what a segment starting now asks for.
+    primctl::engine::ModelsRequest request() const override { return {handed_, now()}; }
+
+    // Receiving thread: whether the snapshot asked for is there, or `wait` has passed since the segment started.
+    bool ready(const primctl::engine::ModelsRequest& request) override {
+        if (placed_.load() >= request.placed) return true;
+        waiting_ = true;
+        return now() - request.since >= wait_;
     }
 
-    // Receiving thread: the snapshot after `placed` placements, or the newest while it is not there (null: no
-    // leaf), valid until the next acquire(). Ends the wait ready() began.
-    const Models* acquire(std::int64_t placed) override {
-        if (waiting_) waited(placed_.load() < placed);
+    // Receiving thread: the snapshot asked for, or the newest while it is not there (null: no leaf), valid
+    // until the next acquire().
+    const Models* acquire(const primctl::engine::ModelsRequest& request) override {
+        std::int64_t asked = request.placed;
         for (;;) {
             const std::int64_t newest = placed_.load();
-            const std::int64_t wanted = std::min(placed, newest);
-            floor_.store(std::max(floor_.load(), wanted));
+            const std::int64_t wanted = std::max(std::min(asked, newest), floor_.load());
+            floor_.store(wanted);
             const Slot& slot = ring_[static_cast<size_t>(wanted % kRing)];
             const std::int64_t before = slot.placed.load();
             const Models* models = slot.models.load();
-            if (before == wanted && slot.placed.load() == wanted) return models;
-            placed = newest;  // overwritten: the learning thread is kRing placements ahead; the newest, then
+            const std::int64_t stored = slot.stored.load();
+            if (before == wanted && slot.placed.load() == wanted) {
+                // The wait: until the snapshot asked for was stored (the recognizer may ask only later, when no
+                // frame comes), or until now when another is taken.
+                const bool other = wanted != request.placed;
+                if (waiting_ || other) waited(request.since, other ? now() : std::min(stored, now()), other);
+                return models;
+            }
+            asked = newest;  // overwritten: the learning thread is kRing placements ahead; the newest, then
         }
     }
 
-    // Receiving thread: the waits ready() began, the longest, and those cut short (the snapshot not there).
+    // Receiving thread: the segments whose snapshot was not there at once, the longest wait (from the segment's
+    // start to its snapshot), and those cut short (another snapshot taken).
     struct Waits {
         std::int64_t count = 0;
         std::int64_t cut_short = 0;
@@ -91,7 +104,12 @@ private:
     struct Slot {
         std::atomic<std::int64_t> placed{-1};
         std::atomic<const Models*> models{nullptr};
+        std::atomic<std::int64_t> stored{0};  // when (steady clock, ns)
     };
+
+    static std::int64_t now() {
+        return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+    }
 
     void store(std::int64_t placed, std::shared_ptr<const Models> models) {
         const Models* raw = models.get();
@@ -99,25 +117,25 @@ private:
         Slot& slot = ring_[static_cast<size_t>(placed % kRing)];
         slot.placed.store(-1);
         slot.models.store(raw);
+        slot.stored.store(now());
         slot.placed.store(placed);
         placed_.store(placed);
         // The receiving thread takes none numbered below its floor again (the newest is never below it).
-        const std::int64_t floor = floor_.load();
+        const std::int64_t floor = followed_ ? floor_.load() : placed;
         while (!held_.empty() && held_.front().first < floor) held_.pop_front();
     }
 
-    void waited(bool cut_short) {
+    void waited(std::int64_t since, std::int64_t until, bool cut_short) {
         waiting_ = false;
         ++waits_.count;
         waits_.cut_short += cut_short ? 1 : 0;
-        waits_.longest_ms =
-            std::max(waits_.longest_ms, std::chrono::duration<double, std::milli>(Clock::now() - since_).count());
+        waits_.longest_ms = std::max(waits_.longest_ms, double(std::max<std::int64_t>(until - since, 0)) / 1e6);
     }
 
-    Clock::duration wait_;
+    std::int64_t wait_;  // ns
+    bool followed_;
     std::int64_t handed_ = 0;  // the receiving thread's
-    bool waiting_ = false;
-    Clock::time_point since_{};
+    bool waiting_ = false;     // ready() found the snapshot asked for missing
     Waits waits_;
     std::array<Slot, kRing> ring_;
     std::atomic<std::int64_t> placed_{0};

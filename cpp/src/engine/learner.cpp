@@ -179,7 +179,7 @@ class PlacerModels final : public RecognitionModelsSource {
 public:
     PlacerModels(const SegmentPlacer& placer, std::shared_ptr<const RecognitionModels>& held)
         : placer_(placer), held_(held) {}
-    const RecognitionModels* acquire(std::int64_t) override {
+    const RecognitionModels* acquire(const ModelsRequest&) override {
         held_ = placer_.recognition_models();
         return held_.get();
     }

@@ -151,7 +151,7 @@ bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSourc
         if (!started_ || cutter.segment_start() != seen_start_) {
             if (openings_size_ < openings_.size()) {
                 openings_[(openings_head_ + openings_size_++) % openings_.size()] =
-                    Opening{cutter.segment_start(), source.handed(), appended_};
+                    Opening{cutter.segment_start(), source.request(), appended_};
                 started_ = true;
                 seen_start_ = cutter.segment_start();
             } else {
@@ -182,8 +182,8 @@ SegmentRecognizer::Drained SegmentRecognizer::drain(RecognitionModelsSource& sou
     for (;;) {
         if (openings_size_ > 0 && openings_[openings_head_].first == matched_) {
             const Opening& o = openings_[openings_head_];
-            if (!hurry && !source.ready(o.placed)) return Drained::kWaiting;
-            adopt(source.acquire(o.placed));
+            if (!hurry && !source.ready(o.request)) return Drained::kWaiting;
+            adopt(source.acquire(o.request));
             segment_start_ = o.start;
             // A segment that began after the last report: the same primitive may be told again for it.
             if (segment_start_ > last_frame_) armed_ = true;

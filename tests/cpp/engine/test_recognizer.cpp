@@ -43,7 +43,7 @@ RowMatrix processed(const RowMatrix& x) {
 class Fixed final : public RecognitionModelsSource {
 public:
     explicit Fixed(const RecognitionModels* models) : models_(models) {}
-    const RecognitionModels* acquire(std::int64_t) override { return models_; }
+    const RecognitionModels* acquire(const ModelsRequest&) override { return models_; }
 
 private:
     const RecognitionModels* models_;

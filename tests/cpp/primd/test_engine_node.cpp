@@ -493,7 +493,8 @@ struct ToldLiveAndOffline {
     Index releases = 0;
 };
 
-ToldLiveAndOffline told_live_and_offline(EngineNodeSettings settings, std::int64_t behind) {
+ToldLiveAndOffline told_live_and_offline(EngineNodeSettings settings, std::int64_t behind,
+                                         Index skip_every = 0) {
     Quiet q;
     RecordingPublisher out;
     std::mutex mutex;
@@ -518,14 +519,15 @@ ToldLiveAndOffline told_live_and_offline(EngineNodeSettings settings, std::int64
         changed.notify_all();
     };
     const RowMatrix x = primctl::test_streams::distinct_stream(24, 240, 5);
-    const std::int64_t first = 500;
+    // The source's frame numbers: from 500, one in skip_every left out (frames lost or rejected on the way).
+    auto number = [&](Index i) -> std::int64_t { return 500 + i + (skip_every > 0 ? i / skip_every : 0); };
     ToldLiveAndOffline told;
     {
         EngineNode node(settings, out, out, q.anomalies);
         std::int64_t handed = 0;
         Index closed_at = -1;
         for (Index i = 0; i < x.rows(); ++i) {
-            node.on_joints(joint_frame(first + i, x.row(i).data()));
+            node.on_joints(joint_frame(number(i), x.row(i).data()));
             if (node.segments_handed() > handed) {
                 handed = node.segments_handed();
                 if (closed_at < 0) closed_at = i;
@@ -550,10 +552,10 @@ ToldLiveAndOffline told_live_and_offline(EngineNodeSettings settings, std::int64
         learner.step(x.row(i).data(), 3, events);
         for (const auto& e : events.events)
             if (e.kind == primctl::engine::EventKind::kRecognizing)
-                told.offline.emplace_back(e.start, e.frame, e.node, e.probability);
+                told.offline.emplace_back(number(e.start), number(e.frame), e.node, e.probability);
     }
     for (const auto& [channel, m] : out.recognitions)
-        told.live.emplace_back(m.start_frame - first, m.frame - first, m.node, m.probability);
+        told.live.emplace_back(m.start_frame, m.frame, m.node, m.probability);
     return told;
 }
 
@@ -593,6 +595,17 @@ TEST(EngineNode, WhatIsToldWhileMovingIsWhatLearningOfflineTellsAlthoughASegment
     const auto [waits, cut_short] = waits_in(told.summary);
     EXPECT_GE(waits, 15) << told.summary;
     EXPECT_EQ(cut_short, 0) << told.summary;
+    ASSERT_GE(told.offline.size(), 10u);
+    EXPECT_EQ(told.live, told.offline);
+}
+
+TEST(EngineNode, TheFramesOfASegmentHeldBackAreToldByTheSourcesFrameNumbers) {
+    // A source whose numbers have gaps (frames lost on the way): the reports of a segment held back past its
+    // close name the source's frames. (The node dropped the segment's frame numbers at its close, and told
+    // its reports by numbers guessed one apart: start 526 for 496.)
+    EngineNodeSettings settings = joint_settings();
+    settings.learner.recognition.wait_ms = 60000;
+    const ToldLiveAndOffline told = told_live_and_offline(settings, 1, 7);
     ASSERT_GE(told.offline.size(), 10u);
     EXPECT_EQ(told.live, told.offline);
 }

@@ -8,11 +8,18 @@
 #include <atomic>
 #include <chrono>
 #include <thread>
+#include <vector>
 
 using primd::ModelExchange;
 using Models = primctl::engine::RecognitionModels;
 
 namespace {
+// A request for the snapshot after `placed` placements, of a segment that started `ago` before now.
+primctl::engine::ModelsRequest at(std::int64_t placed, std::chrono::milliseconds ago = std::chrono::milliseconds(0)) {
+    const auto since = std::chrono::steady_clock::now() - ago;
+    return {placed, std::chrono::duration_cast<std::chrono::nanoseconds>(since.time_since_epoch()).count()};
+}
+
 std::shared_ptr<const Models> models(int number) {  // a snapshot told apart by its one leaf's number
     auto m = std::make_shared<Models>();
     m->leaves.push_back({number, {}, {}, 0});
@@ -22,30 +29,30 @@ std::shared_ptr<const Models> models(int number) {  // a snapshot told apart by 
 
 TEST(ModelExchange, TheSnapshotAfterThePlacementsAskedForIsTakenAndOutlivesItsReplacement) {
     ModelExchange exchange;
-    EXPECT_EQ(exchange.acquire(0), nullptr);  // nothing stored yet
+    EXPECT_EQ(exchange.acquire(at(0)), nullptr);  // nothing stored yet
     exchange.begin(nullptr);                  // the tree has no leaves
-    EXPECT_EQ(exchange.acquire(0), nullptr);
+    EXPECT_EQ(exchange.acquire(at(0)), nullptr);
     auto a = models(1);
     std::weak_ptr<const Models> watch_a = a;
     exchange.placed(std::move(a));
     exchange.placed(models(2));
     exchange.placed(models(3));
     EXPECT_EQ(exchange.placed_count(), 3);
-    const Models* used = exchange.acquire(1);  // the learning thread is two placements further
+    const Models* used = exchange.acquire(at(1));  // the learning thread is two placements further
     ASSERT_NE(used, nullptr);
     EXPECT_EQ(used->leaves.front().node, 1);
     exchange.placed(models(4));
     EXPECT_FALSE(watch_a.expired());  // in use
-    EXPECT_EQ(exchange.acquire(2)->leaves.front().node, 2);
+    EXPECT_EQ(exchange.acquire(at(2))->leaves.front().node, 2);
     exchange.placed(models(5));
     EXPECT_TRUE(watch_a.expired());  // no longer in use: freed by the learning thread
     EXPECT_EQ(exchange.held(), 4u);  // 2 (in use), 3, 4 and 5: the receiving thread may still ask for them
-    EXPECT_EQ(exchange.acquire(9)->leaves.front().node, 5);  // not placed yet: the newest
+    EXPECT_EQ(exchange.acquire(at(9))->leaves.front().node, 5);  // not placed yet: the newest
     const auto same = models(6);
     exchange.placed(same);
     exchange.placed(same);  // a placement that changed no leaf: the same snapshot again
     EXPECT_EQ(exchange.held(), 3u);  // 5 (in use) and the two 6
-    EXPECT_EQ(exchange.acquire(7)->leaves.front().node, 6);
+    EXPECT_EQ(exchange.acquire(at(7))->leaves.front().node, 6);
 }
 
 TEST(ModelExchange, ASnapshotOverwrittenInTheRingGivesTheNewest) {
@@ -54,8 +61,8 @@ TEST(ModelExchange, ASnapshotOverwrittenInTheRingGivesTheNewest) {
     ModelExchange exchange;
     exchange.begin(nullptr);
     for (int k = 1; k <= ModelExchange::kRing + 5; ++k) exchange.placed(models(k));
-    EXPECT_EQ(exchange.acquire(3)->leaves.front().node, ModelExchange::kRing + 5);
-    EXPECT_EQ(exchange.acquire(ModelExchange::kRing + 5)->leaves.front().node, ModelExchange::kRing + 5);
+    EXPECT_EQ(exchange.acquire(at(3))->leaves.front().node, ModelExchange::kRing + 5);
+    EXPECT_EQ(exchange.acquire(at(ModelExchange::kRing + 5))->leaves.front().node, ModelExchange::kRing + 5);
 }
 
 TEST(ModelExchange, TwoThreadsNeverSeeAFreedOrAnotherSnapshot) {
@@ -72,13 +79,13 @@ TEST(ModelExchange, TwoThreadsNeverSeeAFreedOrAnotherSnapshot) {
         while (!done.load()) {
             asked += 3;
             const std::int64_t before = exchange.placed_count();
-            const Models* m = exchange.acquire(asked);
+            const Models* m = exchange.acquire(at(asked));
             if (m == nullptr) continue;
-            // Asked for, or the newest: not placed yet (at least what was placed before the ask), or the slot
-            // overwritten (the learning thread a ring ahead).
+            // Asked for, or a newer one (not placed yet: the newest; its slot overwritten, the learning thread a
+            // ring ahead): never older, never garbage (a freed one).
             const std::int64_t number = m->leaves.front().node;
-            const bool newest = (number < asked && number >= before) || number >= asked + ModelExchange::kRing;
-            if ((number != asked && !newest) || number > kSnapshots) ++wrong;
+            if (number < std::min(asked, before) || number > kSnapshots) ++wrong;
+            if (number != asked && number < before && number < asked) ++wrong;
             ++reads;
         }
     });
@@ -88,41 +95,88 @@ TEST(ModelExchange, TwoThreadsNeverSeeAFreedOrAnotherSnapshot) {
     reader.join();
     EXPECT_EQ(wrong.load(), 0);
     // Once the receiving thread takes the newest, the next placement frees all but it and the new one.
-    EXPECT_EQ(exchange.acquire(kSnapshots)->leaves.front().node, kSnapshots);
+    EXPECT_EQ(exchange.acquire(at(kSnapshots))->leaves.front().node, kSnapshots);
     exchange.placed(models(kSnapshots + 1));
     EXPECT_EQ(exchange.held(), 2u);
 }
 
-TEST(ModelExchange, ReadyOnceEverySegmentHandedOverIsPlacedOrTheWaitIsOver) {
-    ModelExchange exchange(std::chrono::milliseconds(60000));
+TEST(ModelExchange, ReadyOnceEverySegmentHandedOverIsPlacedOrTheWaitSinceTheSegmentsStartIsOver) {
+    using std::chrono::milliseconds;
+    ModelExchange exchange(milliseconds(60000));
     exchange.begin(nullptr);
-    EXPECT_TRUE(exchange.ready(exchange.handed()));  // nothing handed over
+    EXPECT_TRUE(exchange.ready(exchange.request()));  // nothing handed over
     exchange.hand_over();
     exchange.hand_over();
-    EXPECT_EQ(exchange.handed(), 2);
-    EXPECT_FALSE(exchange.ready(2));
+    const auto second = exchange.request();
+    EXPECT_EQ(second.placed, 2);
+    EXPECT_FALSE(exchange.ready(second));
     exchange.placed(models(1));
-    EXPECT_FALSE(exchange.ready(2));  // one of two
-    EXPECT_TRUE(exchange.ready(1));
+    EXPECT_FALSE(exchange.ready(second));  // one of two
     exchange.placed(models(2));
-    EXPECT_TRUE(exchange.ready(2));
-    EXPECT_EQ(exchange.acquire(2)->leaves.front().node, 2);
+    EXPECT_TRUE(exchange.ready(second));
+    EXPECT_EQ(exchange.acquire(second)->leaves.front().node, 2);
     EXPECT_EQ(exchange.waits().count, 1);  // one wait, over when both were placed
     EXPECT_EQ(exchange.waits().cut_short, 0);
     EXPECT_GE(exchange.waits().longest_ms, 0.0);
 
-    ModelExchange hurried(std::chrono::milliseconds(20));
+    ModelExchange hurried(milliseconds(20));
     hurried.begin(models(7));
     hurried.hand_over();
-    EXPECT_FALSE(hurried.ready(1));  // the wait begins
-    std::this_thread::sleep_for(std::chrono::milliseconds(30));
-    EXPECT_TRUE(hurried.ready(1));  // over: the newest snapshot is taken
-    EXPECT_EQ(hurried.acquire(1)->leaves.front().node, 7);
+    const auto first = hurried.request();
+    EXPECT_FALSE(hurried.ready(first));  // the wait begins
+    std::this_thread::sleep_for(milliseconds(30));
+    EXPECT_TRUE(hurried.ready(first));  // over: the newest snapshot is taken
+    EXPECT_EQ(hurried.acquire(first)->leaves.front().node, 7);
     EXPECT_EQ(hurried.waits().cut_short, 1);
     EXPECT_GE(hurried.waits().longest_ms, 20.0);
     hurried.hand_over();
-    EXPECT_FALSE(hurried.ready(2));  // a new wait for the next segment
-    ModelExchange at_once(std::chrono::milliseconds(0));
+    EXPECT_FALSE(hurried.ready(hurried.request()));  // a new wait for the next segment
+    // The wait runs from the segment's start, not from the first ask: one that started long ago, whose frames
+    // were held back behind those of the segments before it, waits no more.
+    EXPECT_TRUE(hurried.ready(at(2, milliseconds(25))));
+    ModelExchange at_once(milliseconds(0));
     at_once.hand_over();
-    EXPECT_TRUE(at_once.ready(1));
+    EXPECT_TRUE(at_once.ready(at_once.request()));
+}
+
+TEST(ModelExchange, ASnapshotTakenWithoutWaitingForItIsCountedCutShort) {
+    // A backlog full takes the models of the segments it holds at once: a snapshot other than the one asked
+    // for is a wait cut short, whether ready() was asked or not.
+    ModelExchange exchange(std::chrono::milliseconds(60000));
+    exchange.begin(models(1));
+    EXPECT_EQ(exchange.acquire(at(3))->leaves.front().node, 1);
+    EXPECT_EQ(exchange.waits().count, 1);
+    EXPECT_EQ(exchange.waits().cut_short, 1);
+    exchange.placed(models(2));
+    EXPECT_EQ(exchange.acquire(at(1))->leaves.front().node, 2);  // the one asked for: no wait
+    EXPECT_EQ(exchange.waits().count, 1);
+}
+
+TEST(ModelExchange, ARequestBelowTheFloorTakesTheFloorsSnapshotNeverAFreedOne) {
+    // The learning thread a ring ahead: a request whose slot was overwritten takes the newest and raises the
+    // floor to it; the next request, for a number below the floor whose slot still holds it, must not take
+    // that one (the learning thread frees what is below the floor at its next placement).
+    ModelExchange exchange;
+    exchange.begin(models(0));
+    std::vector<std::weak_ptr<const Models>> watch;
+    for (int k = 1; k <= ModelExchange::kRing; ++k) {
+        auto m = models(k);
+        watch.push_back(m);
+        exchange.placed(std::move(m));
+    }
+    EXPECT_EQ(exchange.acquire(at(0))->leaves.front().node, ModelExchange::kRing);  // slot 0 holds kRing now
+    const Models* taken = exchange.acquire(at(2));
+    EXPECT_EQ(taken->leaves.front().node, ModelExchange::kRing);  // the floor's, not 2
+    exchange.placed(models(ModelExchange::kRing + 1));
+    EXPECT_TRUE(watch[1].expired());                  // 2, below the floor: freed
+    EXPECT_FALSE(watch.back().expired());             // the one taken: held
+    EXPECT_EQ(taken->leaves.front().node, ModelExchange::kRing);
+    EXPECT_EQ(exchange.waits().cut_short, 2);
+}
+
+TEST(ModelExchange, WithoutRecognitionOnlyTheNewestIsHeld) {
+    ModelExchange exchange(std::chrono::milliseconds(500), false);
+    exchange.begin(models(0));
+    for (int k = 1; k <= 100; ++k) exchange.placed(models(k));
+    EXPECT_EQ(exchange.held(), 1u);
 }

@@ -4,9 +4,9 @@
 // The known primitives are the tree's leaves (non-root nodes without children). A RecognitionModels is an
 // immutable snapshot of up to max_leaves of them (the most recently placed), each with up to `exemplars` of
 // its members (the newest; their processed frames, the first exemplar_frames of them), made on the learning
-// side after a placement that changed one (SegmentPlacer); the recognizer, on the real-time side, takes the
-// newest snapshot when a segment starts, and allocates nothing per frame (buffers for max_leaves x exemplars
-// columns of exemplar_frames, made once).
+// side after a placement that changed one (SegmentPlacer); the recognizer, on the real-time side, takes for
+// each segment the snapshot after every segment before it was placed, and allocates nothing per frame (buffers
+// for max_leaves x exemplars columns of exemplar_frames and backlog_frames frames held back, made once).
 //
 // The segmenter makes a boundary final seconds after the motion changed (docs/segmentation.md), and the
 // boundary its best path places before that moves on with every frame, so the recognizer does not wait for
@@ -38,6 +38,7 @@
 // that come meanwhile are held back (backlog_frames at most) and matched once it is there, segment by segment,
 // so that live and offline tell the same; exemplars a new snapshot still has go on where they were.
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -131,7 +132,7 @@ PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
                     "a primitive is told again only when its exemplar moves this far from its first frame, in the "
                     "median distance of the followed leaves (a posture held is not told again and again)"),
     PRIMCTL_SETTING(wait_ms, {0, 60000},
-                    "live: how long, at a segment's start, the recognizer waits for the segments before it to be "
+                    "live: how long after a segment's start the recognizer waits for the segments before it to be "
                     "placed, the frames meanwhile matched once they are (0: the newest snapshot at once)"),
     PRIMCTL_SETTING(backlog_frames, {1, 1000000},
                     "live: processed frames held back while waiting; more cut the wait short"))
@@ -162,16 +163,22 @@ struct RecognitionModels {
 
 // Where the recognizer takes its models from: the placer's newest snapshot offline, an exchange with the
 // learning thread in primd. A segment is matched with the snapshot after every segment closed before it was
-// placed: handed() when it starts (the segments handed over for placement so far, n), then ready(n) once per
-// input frame until it is (offline always; live, once the learning thread has placed them or the wait for it
-// has lasted recognition.wait_ms), then acquire(n): that snapshot, or the newest when it is not there yet
-// (the wait cut short). What acquire() returned stays valid until the next acquire(); n never decreases.
+// placed: request() when it starts (the segments handed over for placement so far, and when), then ready() once
+// per input frame until it is (offline always; live, once the learning thread has placed them or
+// recognition.wait_ms after the segment's start), then acquire(): that snapshot, or a newer one when it is not
+// there (the wait cut short). What acquire() returned stays valid until the next acquire(); the requests'
+// counts never decrease.
+struct ModelsRequest {
+    std::int64_t placed = 0;  // placements the snapshot follows
+    std::int64_t since = 0;   // live: when the segment started (steady clock, ns)
+};
+
 class RecognitionModelsSource {
 public:
     virtual ~RecognitionModelsSource() = default;
-    virtual std::int64_t handed() const { return 0; }
-    virtual bool ready(std::int64_t /*placed*/) { return true; }
-    virtual const RecognitionModels* acquire(std::int64_t placed) = 0;
+    virtual ModelsRequest request() const { return {}; }
+    virtual bool ready(const ModelsRequest& /*request*/) { return true; }
+    virtual const RecognitionModels* acquire(const ModelsRequest& request) = 0;
 };
 
 // A report: primitive `node` has held `probability` for hold_frames frames, as of
@@ -196,6 +203,9 @@ public:
     const Recognition& recognition() const { return report_; }
     // Whether frames or segment starts are held back, waiting for their models.
     bool behind() const { return matched_ < appended_ || openings_size_ > 0; }
+    // The oldest input frame a report may still name (its segment's start; none before the cutter's open
+    // segment when nothing is held back): the caller keeps its frame numbers from there on.
+    Index reported_from() const { return behind() ? segment_start_ : std::numeric_limits<Index>::max(); }
 
     // After the last frame (tests): the probability of each followed leaf of models() and of unknown.
     const RecognitionModels* models() const { return models_; }
@@ -216,7 +226,7 @@ private:
     // backlog sequence number of its first frame.
     struct Opening {
         Index start = 0;
-        std::int64_t placed = 0;
+        ModelsRequest request;
         std::int64_t first = 0;
     };
     enum class Drained { kReport, kWaiting, kEmpty };
