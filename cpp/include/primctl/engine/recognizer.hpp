@@ -134,7 +134,7 @@ PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
     PRIMCTL_SETTING(wait_ms, {0, 60000},
                     "live: how long after a segment's start the recognizer waits for the segments before it to be "
                     "placed, the frames meanwhile matched once they are (0: the newest snapshot at once)"),
-    PRIMCTL_SETTING(backlog_frames, {1, 1000000},
+    PRIMCTL_SETTING(backlog_frames, {1, 100000},
                     "live: processed frames held back while waiting; more cut the wait short"))
 
 // An immutable snapshot of the leaves the recognizer follows.
