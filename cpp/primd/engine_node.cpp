@@ -670,8 +670,8 @@ std::string EngineNode::summary() const {
         << learned.learning_errors << "), nodes " << learned.nodes << ", state messages " << learned.state_sequence;
     const ModelExchange::Waits& waits = models_.waits();
     out << "; recognition waited for the learning thread " << waits.count << " times (longest " << std::fixed
-        << std::setprecision(1) << waits.longest_ms << " ms, cut short at recognition.wait_ms " << waits.cut_short
-        << ")";
+        << std::setprecision(1) << waits.longest_ms << " ms, " << waits.cut_short
+        << " cut short by recognition.wait_ms or backlog_frames)";
     return out.str();
 }
 

@@ -561,9 +561,13 @@ ToldLiveAndOffline told_live_and_offline(EngineNodeSettings settings, std::int64
 
 // primd's closing line: how often the recognizer waited, and how many waits were cut short.
 std::pair<long long, long long> waits_in(const std::string& summary) {
-    const std::string said = "recognition waited for the learning thread ", cut = "cut short at recognition.wait_ms ";
-    const size_t at = summary.find(said), short_at = summary.find(cut);
-    if (at == std::string::npos || short_at == std::string::npos) return {-1, -1};
+    const std::string said = "recognition waited for the learning thread ", cut = " ms, ";
+    const size_t at = summary.find(said);
+    if (at == std::string::npos) return {-1, -1};
+    const size_t short_at = summary.find(cut, at);
+    const bool worded = short_at != std::string::npos &&
+                        summary.find(" cut short by recognition.wait_ms", short_at) != std::string::npos;
+    if (!worded) return {-1, -1};
     return {std::stoll(summary.substr(at + said.size())), std::stoll(summary.substr(short_at + cut.size()))};
 }
 }  // namespace

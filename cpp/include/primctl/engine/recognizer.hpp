@@ -22,9 +22,9 @@
 // distances are measured in the median distance of the followed leaves, the scale of this motion against what
 // is known. With fewer than `references` leaves that median says little (with one leaf it is the leaf's own
 // distance, and nothing could ever be told): the newest segments of the root's pool, motions seen that no
-// primitive holds, are followed too, up to `references` in all, and count in the median only. The posterior over the leaves and "unknown" (a motion none of them performs) is a softmax of
-// -sharpness x distance / scale, unknown at accept_ratio: a new motion, near no exemplar, is not forced onto a
-// known one. When no leaf holds report_probability, the nearest node above the likeliest leaf whose leaves
+// primitive holds, are followed too, up to `references` in all, and count in the median only. The posterior
+// over the leaves and "unknown" (a motion none of them performs) is a softmax of -sharpness x distance / scale,
+// unknown at accept_ratio: a new motion, near no exemplar, is not forced onto a known one. When no leaf holds report_probability, the nearest node above the likeliest leaf whose leaves
 // together do is taken (a motion may have several leaves: the tree's more general primitive).
 //
 // A report ("recognizing N (p)") is made when a node has held report_probability for hold_frames frames in a
