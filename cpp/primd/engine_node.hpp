@@ -145,6 +145,8 @@ public:
 
     // Segments handed to the learning thread so far (tests).
     std::int64_t segments_handed() const { return models_.handed(); }
+    // The recognizer's snapshots the learning thread holds (tests; read once it is idle, after drain()).
+    std::size_t snapshots_held() const { return models_.held(); }
     bool shutdown_requested() const { return shutdown_; }
     bool finish_requested() const { return finish_requested_; }
     const Channels& channels() const { return channels_; }

@@ -603,6 +603,29 @@ TEST(EngineNode, WhatIsToldWhileMovingIsWhatLearningOfflineTellsAlthoughASegment
     EXPECT_EQ(told.live, told.offline);
 }
 
+TEST(EngineNode, OnlyTheSnapshotsTheRecognizerMayStillAskForAreHeld) {
+    // One snapshot is stored per placement; those below the segment the recognizer matches are freed: after a
+    // stream of dozens of segments, learned as they close (as live at real time), the one in use and the newest
+    // at most. (A recognizer behind, holding frames of many segments back, may still ask for each of theirs.)
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, out, q.anomalies);
+    const RowMatrix x = primctl::test_streams::distinct_stream(24, 240, 5);
+    std::int64_t handed = 0;
+    for (Index i = 0; i < x.rows(); ++i) {
+        node.on_joints(joint_frame(500 + i, x.row(i).data()));
+        if (node.segments_handed() > handed) {
+            handed = node.segments_handed();
+            node.drain();
+        }
+    }
+    node.drain();
+    ASSERT_GE(node.segments_handed(), 20);
+    EXPECT_GE(out.recognitions.size(), 10u);
+    EXPECT_GE(node.snapshots_held(), 1u);
+    EXPECT_LE(node.snapshots_held(), 2u);
+}
+
 TEST(EngineNode, TheFramesOfASegmentHeldBackAreToldByTheSourcesFrameNumbers) {
     // A source whose numbers have gaps (frames lost on the way): the reports of a segment held back past its
     // close name the source's frames. (The node dropped the segment's frame numbers at its close, and told
