@@ -121,13 +121,18 @@ def test_what_start_tells_while_moving_is_what_learn_tells(tmp_path):
     assert learned.returncode == 0, learned.stdout + learned.stderr
     offline = [f"{event[1]} ({event[2]:.2f})" for segment in json.loads(report.read_text())["segments"]
                for event in segment.get("recognizing") or []]
-    command = [sys.executable, "-m", "primctl.cli", "start", "--source", recording, "--speed", "6", "--no-view",
+    # Twice real time: frames lost on the bus (a receive buffer overrun on a loaded machine) would make it learn
+    # another stream; the learning thread late is what the C++ tests hold it to, by a gate.
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", recording, "--speed", "2", "--no-view",
                "--config", str(config), "--url", "udpm://239.255.76.67:7667?ttl=0"]
     result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=240)
     assert result.returncode == 0, result.stdout + result.stderr
     live = [line[len("recognizing "):] for line in result.stdout.splitlines() if line.startswith("recognizing ")]
     assert len(offline) >= 4
-    assert live == offline
+    # The session's closing lines (frames lost, the recognizer's waits) say why, should they differ.
+    said = [line for line in (result.stdout + result.stderr).splitlines()
+            if line.startswith("session:") or "recognition waited" in line]
+    assert live == offline, said
 
 
 def test_live_sessions_persist_to_the_knowledge_base_and_continue(tmp_path):
