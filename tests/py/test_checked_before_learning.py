@@ -7,12 +7,16 @@ from __future__ import annotations
 
 import gzip
 import hashlib
+import os
 import shutil
+import subprocess
+import sys
 
 import pytest
 
 from conftest import run_primctl
 from primctl import data
+from primctl.live.netns import TEST_URL, in_namespace
 
 
 def _digest(path):
@@ -71,3 +75,19 @@ def test_a_layout_refusal_says_where_the_channels_differ(take, tmp_path):
     result = run_primctl("learn", take, "--virtual-markers", "--kb", kb, check=False)
     assert result.returncode == 5, result.stderr
     assert "(its channel 1 is lowerback.rx, the recording's lfemur.rz)" in result.stderr, result.stderr
+
+
+def test_start_refuses_a_knowledge_base_of_another_layout_before_saying_it_continues_it(take, tmp_path):
+    # `start --source lcm --kb KB` (marker frames, the IK's channels) on a knowledge base of joint angles printed
+    # "continuing from KB: 8 groups, ..." and then refused it.
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    kb = tmp_path / "w.db"
+    run_primctl("learn", take, "--kb", kb)
+    before = _digest(kb)
+    result = subprocess.run(in_namespace([sys.executable, "-m", "primctl.cli", "start", "--source", "lcm", "--url",
+                                          TEST_URL, "--kb", kb, "--no-view"]),
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 5 and "cannot be learned into it" in result.stderr, result.stderr
+    assert "continuing" not in result.stdout + result.stderr, result.stdout
+    assert _digest(kb) == before

@@ -303,6 +303,9 @@ class Session:
         self.kb.record_robot(self.robot)
         check_compatible(self.kb, self.config)
         channels, rate = self._learned_channels()
+        # The stream is checked against what the knowledge base holds before anything is said about continuing it.
+        radians = self.kind == "markers" or self.robot is not None
+        self.kb.record_input(self._source_label(), channels, 1.0 if radians else self.config.input.angle_scale, rate)
         restored = self.kb.restore(self.settings.tree)
         extra = ""
         if restored is not None:
@@ -317,8 +320,6 @@ class Session:
                 self.view.start_from(restored)
             self.console.say(f"continuing from {self.kb_path}: {len(restored.tree.nodes) - 1} groups, "
                              f"{restored.next_segment} segments learned before")
-        radians = self.kind == "markers" or self.robot is not None
-        self.kb.record_input(self._source_label(), channels, 1.0 if radians else self.config.input.angle_scale, rate)
         self.kb.begin_session(self.command)
         self.kb.begin_file(self._source_label(), self.recording.frames if self.recording is not None else 0)
         return extra
