@@ -6,6 +6,8 @@ is beyond its reach.)"""
 
 from __future__ import annotations
 
+import os
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -14,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO
+from primctl.live.netns import TEST_URL
 
 PRIMCTL = Path(sys.executable).parent / "primctl"
 ENTRY = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]["primctl"]
@@ -59,5 +62,62 @@ def test_ctrl_c_while_a_command_imports_a_library_that_catches_everything_ends_w
     `primctl start --kb ...`: the whole recording was replayed and learned, exit status 0)."""
     result = subprocess.run([sys.executable, "-c", CHILD, "scipy.spatial", ENTRY, "start", "--url", "memq://",
                              "--no-view"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 130, (result.returncode, result.stderr)
+    assert result.stderr.strip() == "primctl: interrupted", result.stderr
+
+
+@pytest.mark.parametrize("module", ["numpy", "primctl._core", "primctl.commands.live", "scipy.spatial"])
+def test_sigterm_while_the_modules_are_imported_ends_as_ctrl_c_does(module):
+    """A kill, `timeout` or a batch scheduler's time limit in the first second of `primctl start` (its modules being
+    imported) ended it by the signal, silently, status 143: SIGTERM is held as Ctrl-C is."""
+    result = subprocess.run([sys.executable, "-c", CHILD.replace("signal.SIGINT", "signal.SIGTERM"), module, ENTRY,
+                             "start", "--url", "memq://", "--no-view"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 130, (result.returncode, result.stderr)
+    assert result.stderr.strip() == "primctl: interrupted", result.stderr
+
+
+def test_sigterm_before_a_command_handles_it_ends_as_ctrl_c_does(tmp_path):
+    """After the imports and before the command's own handling (start's is put in place once its settings and
+    inputs are read): SIGTERM the moment start opens its settings file."""
+    settings = tmp_path / "settings.toml"
+    settings.write_text("[segmentation]\nswitch_cost = 5.0\n")
+    child = f"""
+import os, signal, sys
+def hook(event, args):
+    if event == "open" and str(args[0]) == {str(settings)!r}:
+        os.kill(os.getpid(), signal.SIGTERM)
+sys.addaudithook(hook)
+sys.argv = ["primctl", "start", "--url", "memq://", "--no-view", "--config", {str(settings)!r}]
+from {ENTRY.split(":")[0]} import {ENTRY.split(":")[1]} as main
+sys.exit(main())
+"""
+    result = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 130, (result.returncode, result.stderr)
+    assert result.stderr.strip() == "primctl: interrupted", result.stderr
+
+
+def test_a_signal_passed_to_an_isolated_session_still_starting_ends_it_as_ctrl_c_does(tmp_path):
+    """`start --isolated` passes Ctrl-C and SIGTERM on to the session it runs in the namespace; that one ran without
+    the console script's guard (python -m primctl.cli), so a signal passed on in its first second ended it by the
+    signal, silently (and this process with status 241, -15's). Here the session inside sends itself SIGTERM as
+    its modules are imported (a sitecustomize on its path: the parent's imports are left alone)."""
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    (tmp_path / "sitecustomize.py").write_text("""
+import importlib.abc, os, signal, sys
+class Terminate(importlib.abc.MetaPathFinder):
+    sent = False
+    def find_spec(self, name, path, target=None):
+        if name == "primctl._core" and not Terminate.sent and "--isolated" not in sys.argv:  # the session inside
+            Terminate.sent = True
+            os.kill(os.getpid(), signal.SIGTERM)
+        return None
+sys.meta_path.insert(0, Terminate())
+""")
+    environment = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path)] + sys.path))
+    child = f"import sys; sys.argv = ['primctl', *sys.argv[1:]]; from {ENTRY.split(':')[0]} import " \
+            f"{ENTRY.split(':')[1]} as main; sys.exit(main())"
+    result = subprocess.run([sys.executable, "-c", child, "start", "--isolated", "--no-view", "--url", TEST_URL],
+                            capture_output=True, text=True, timeout=120, env=environment)
     assert result.returncode == 130, (result.returncode, result.stderr)
     assert result.stderr.strip() == "primctl: interrupted", result.stderr

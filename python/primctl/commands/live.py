@@ -37,7 +37,7 @@ def _start_isolated(args) -> int:
         raise CommandError("--isolated makes a private network namespace: it needs root (run it with sudo) and "
                            "unshare (util-linux)")
     argv = [a for a in sys.argv[1:] if a != "--isolated"]
-    command = in_namespace([sys.executable, "-m", "primctl.cli", *argv])
+    command = in_namespace([sys.executable, "-m", "primctl.entry", *argv])
     sock = None
     if not args.no_view:
         sock = listening_socket(args.view_port)
@@ -46,12 +46,22 @@ def _start_isolated(args) -> int:
         command += ["--view-fd", str(sock.fileno())]
         opened = open_in_browser(url)
         print(f"live view: {url}" + (" (opened in the browser)" if opened else ""), flush=True)
+    # Ctrl-C or a kill ends the session inside the namespace cleanly (it saves what it learned), not this process
+    # alone; one arriving while it is being started is passed on once it is (the handlers were put in place after
+    # it started: a signal in between ended this process and left the session running).
+    session, arrived = None, []
+
+    def pass_on(number, _):
+        if session is None:
+            arrived.append(number)
+        else:
+            session.send_signal(number)
     try:
-        session = subprocess.Popen(command, pass_fds=(sock.fileno(),) if sock else ())
-        # Ctrl-C or a kill ends the session inside the namespace cleanly (it saves what it learned), not this
-        # process alone.
         for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, lambda number, _: session.send_signal(number))
+            signal.signal(signum, pass_on)
+        session = subprocess.Popen(command, pass_fds=(sock.fileno(),) if sock else ())
+        for number in arrived:  # (while it was being started)
+            session.send_signal(number)
         return session.wait()
     finally:
         if sock is not None:
