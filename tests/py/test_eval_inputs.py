@@ -1,7 +1,10 @@
 """eval against labels and reports that do not line up with what was learned: labels past a recording's end, a
 recording learned twice, two files of one name."""
 
+import json
 import re
+import subprocess
+import sys
 
 from amc_pieces import first_frames
 from conftest import run_primctl
@@ -92,3 +95,37 @@ def test_naming_into_a_file_that_is_not_the_knowledge_base_leaves_it_as_it_was(t
                          check=False)
     assert result.returncode == 5, result.stderr
     assert empty.read_bytes() == b""
+
+
+def test_a_report_claiming_frames_up_to_2_63_is_scored_over_its_labels(tmp_path, cmu):
+    # The frames past the labels are not scored, the note said; eval made an array of every frame the report
+    # claimed first: 2^63 - 1 of them was an internal error (ValueError: array is too big), 10^9 a few GB.
+    def report(end):
+        path = tmp_path / f"r{end}.json"
+        path.write_text(json.dumps({"segments": [{"source": "86_01", "start": 0, "end": 1000, "node": 1},
+                                                 {"source": "86_01", "start": 1000, "end": end, "node": 2}]}))
+        return path
+    labels = cmu / "86.segments.txt"
+    exact = run_primctl("eval", report(4579), "--labels", labels)
+    huge = subprocess.run([sys.executable, "-m", "primctl.cli", "eval", report(2 ** 63 - 1), "--labels", labels],
+                          capture_output=True, text=True, timeout=120)
+    assert huge.returncode == 0, huge.stderr
+    assert "has 9223372036854775807 frames: the rest is not scored" in huge.stderr
+    assert _v_measure(huge.stdout) == _v_measure(exact.stdout)
+
+
+def test_a_live_sessions_stream_in_a_knowledge_bases_report_is_left_out_of_eval_not_refused(tmp_path, cmu):
+    # kb report of a knowledge base that learned 86_01 and then listened to a lab's stream (numbered from
+    # 10^6): eval refused the whole report ("the first segment of lcm starts at 1000000, not 0").
+    report = tmp_path / "r.json"
+    run_primctl("learn", cmu / "86_01.amc.gz", "--report", report)
+    whole = json.loads(report.read_text())
+    whole["segments"] += [{"source": "lcm", "start": 10 ** 6, "end": 10 ** 6 + 500, "node": 1},
+                          {"source": "lcm", "start": 10 ** 6 + 500, "end": 10 ** 6 + 900, "node": 2}]
+    both = tmp_path / "both.json"
+    both.write_text(json.dumps(whole))
+    result = run_primctl("eval", both, "--labels", cmu / "86.segments.txt", check=False)
+    assert result.returncode == 0, result.stderr
+    assert "no labels for lcm" in result.stderr
+    assert _v_measure(result.stdout) == _v_measure(run_primctl("eval", report, "--labels",
+                                                               cmu / "86.segments.txt").stdout)

@@ -2,6 +2,8 @@
 pixel by pixel where each segment and each label run is drawn (PNG) and element by element (SVG)."""
 
 import json
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -116,3 +118,58 @@ def test_show_segments_refuses_bad_input_clearly(tmp_path, content, output, stat
     result = run_primctl("show", "segments", report, "-o", tmp_path / output, check=False)
     assert result.returncode == status and message in result.stderr, result.stderr
     assert not (tmp_path / output).exists()
+
+
+BIG = 2 ** 63 - 1  # the largest frame number of the bus (int64_t); the engine saturates at it
+
+
+def _show(*args):
+    """show segments in a process of its own, given two minutes (its tick loop ran for ever on a huge span)."""
+    return subprocess.run([sys.executable, "-m", "primctl.cli", "show", "segments", *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_a_live_session_of_a_stream_numbered_near_2_63_is_drawn_from_its_first_frame(tmp_path):
+    # kb report of a session that listened to a lab's stream numbered from near 2^63 (its last segment ending at
+    # the saturated 2^63 - 1), and a second stream after a restart at 0: show segments refused the report
+    # ("the first segment of lcm starts at 9223372036854773807, not 0"), though primctl wrote it.
+    near = BIG - 2000
+    report = tmp_path / "live.json"
+    report.write_text(json.dumps({"segments": [
+        {"source": "lcm", "start": near, "end": near + 600, "node": 1, "final_node": 1},
+        {"source": "lcm", "start": near + 600, "end": BIG, "node": 2, "final_node": 2},
+        {"source": "lcm", "start": 0, "end": 240, "node": 1, "final_node": 1}]}))
+    result = _show(report, "-o", tmp_path / "live.png")
+    assert result.returncode == 0 and "2 recordings" in result.stderr, result.stderr
+    picture = timeline.timeline(report)
+    first, restart = picture.bands
+    assert (first.x(near), first.x(BIG)) == (timeline.LEFT, timeline.WIDTH - timeline.RIGHT)
+    assert first.x(near + 600) == pytest.approx(timeline.LEFT + (timeline.WIDTH - timeline.LEFT - timeline.RIGHT) * 0.3)
+    texts = [s.text for s in picture.shapes if isinstance(s, timeline.Text)]
+    assert f"lcm: 2 segments, frames {near} to {BIG} (16.7 s at 120 Hz)" in texts, texts
+    assert "lcm: 1 segments, 240 frames (2.0 s at 120 Hz)" in texts
+    ticks = [s for s in picture.shapes if isinstance(s, timeline.Text) and s.text.endswith(" s")]
+    assert [t.text for t in ticks[:3]] == ["0 s", "2 s", "4 s"]
+    # A file's segments still start at 0 and go on one from the other.
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"segments": [{"source": "a.amc", "start": 5, "end": 100}]}))
+    result = _show(bad, "-o", tmp_path / "bad.png")
+    assert result.returncode == 3 and "the first segment of a.amc starts at 5, not 0" in result.stderr
+
+
+def test_a_report_claiming_frames_up_to_2_63_is_drawn_with_its_labels_and_a_few_ticks(tmp_path):
+    # A report whose last segment ends at 2^63 - 1: without labels show segments never ended (a tick every
+    # 1800 s over 2^63 frames); with them it was an internal error (an array of 2^63 frames' labels).
+    report = tmp_path / "huge.json"
+    report.write_text(json.dumps({"segments": [{"source": "86_01", "start": 0, "end": 100, "node": 1},
+                                               {"source": "86_01", "start": 100, "end": BIG, "node": 2}]}))
+    for labels in ([], ["--labels", LABELS]):
+        result = _show(report, *labels, "-o", tmp_path / "huge.svg")
+        assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
+    picture = timeline.timeline(report, [LABELS])
+    ticks = [s for s in picture.shapes if isinstance(s, timeline.Text) and s.text.endswith(" s")]
+    assert 2 <= len(ticks) <= 11
+    truth = next(t for t in read_ground_truth(LABELS) if t.recording == "86_01")
+    runs = [s for s in picture.shapes if isinstance(s, timeline.Rect) and s.y == picture.bands[0].rows["labels"][0]]
+    assert runs[-1].title == f"frames {truth.frame_count}-{BIG}: not labelled"
+    assert len(runs) == len(truth.labels) + 1

@@ -118,6 +118,12 @@ def learned_frames(segments) -> int:
     return max(s["end"] for s in segments)
 
 
+def scored_frames(segments, truth: GroundTruth) -> int:
+    """The frames of a recording that are scored: those its segments cover, up to the end of its labels (frames
+    past them are not scored, however many a report claims)."""
+    return min(learned_frames(segments), truth.frame_count)
+
+
 def frame_nodes(frame_count: int, segments, key: str = "final_node") -> np.ndarray:
     labels = np.full(frame_count, UNLEARNED, dtype=np.int64)
     for s in segments:
@@ -136,7 +142,7 @@ def evaluate_learning(by_recording: dict[str, list[dict]], truths: dict[str, Gro
     b_total, bb_total = BoundaryScore(0, 0, 0, 0), BoundaryScore(0, 0, 0, 0)
     for name, segments in by_recording.items():
         truth = truths[name]
-        n = learned_frames(segments)
+        n = scored_frames(segments, truth)
         labels = list(truth.frame_labels(n))
         predicted = frame_nodes(n, segments)
         placed = frame_nodes(n, segments, key="node")
@@ -165,7 +171,7 @@ def suggested_names(by_recording: dict[str, list[dict]], truths: dict[str, Groun
     nothing."""
     truth, predicted = [], []
     for name, segments in by_recording.items():
-        n = learned_frames(segments)
+        n = scored_frames(segments, truths[name])
         truth += list(truths[name].frame_labels(n))
         predicted += list(frame_nodes(n, segments))
     return majority_labels(truth, predicted, excluded_nodes=(0, UNLEARNED))

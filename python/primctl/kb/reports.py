@@ -2,7 +2,9 @@
 
     {"segments": [{"source": "<file>", "start": s, "end": e, ...}, ...], ...}
 
-frames [s, e) in the input file's own frame numbering (0-based, before any downsampling), covering each file.
+frames [s, e) in the input file's own frame numbering (0-based, before any downsampling), covering each file. The
+segments a live session learned from the bus (source "lcm") are in the stream's own numbering, which starts
+wherever the lab's stream does; each stream (the engine starts one where the numbering jumps) covers itself.
 """
 
 from __future__ import annotations
@@ -17,6 +19,10 @@ from primctl.pipeline.segmentation import Segmentation
 
 class ReportError(ValueError):
     pass
+
+
+# The source of the segments a live session learned from the bus (primctl start --source lcm).
+LIVE_SOURCE = "lcm"
 
 
 def segmentation_report(results: list[Segmentation], sources: list[str]) -> dict:
@@ -40,7 +46,8 @@ def write_report(report: dict, path: str | os.PathLike) -> None:
 def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[dict]]], dict]:
     """The segments (whole objects) of every run of a source through the learner, in file order, as (source,
     segments) pairs, and the whole report; checks the contract. A source learned twice (a recording learned again
-    into the same knowledge base: its segments start at 0 again after its end) is two runs."""
+    into the same knowledge base: its segments start at 0 again after its end) is two runs; so is each stream of
+    the bus (LIVE_SOURCE), which starts at its first frame, whatever its number."""
     path = os.fspath(path)
     try:
         with open(path, "rb") as handle:
@@ -76,8 +83,10 @@ def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[
         _check_optional_fields(segment, where)
         source = str(segment["source"])
         spans = last_run.get(source)
-        if spans is None or start == 0:  # the source's first run, or the start of another one
-            if start != 0:
+        live = source == LIVE_SOURCE
+        # The source's first run, or the start of another one (of the bus: where the numbering does not go on).
+        if spans is None or start == 0 or (live and start != spans[-1]["end"]):
+            if start != 0 and not live:
                 raise ReportError(f"{where}: the first segment of {segment['source']} starts at {start}, not 0")
             spans = last_run[source] = []
             runs.append((source, spans))

@@ -16,6 +16,7 @@ import primctl_msgs
 from primctl import _core
 from primctl.config import Config
 from primctl.live.engine_config import DEFAULT_PREFIX, engine_config_text
+from primctl.kb.reports import LIVE_SOURCE
 from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import SegmentRecord, learner_settings
 from primctl.live import names
@@ -591,7 +592,7 @@ class Session:
                 raise EngineError(f"LCM cannot use {self.bus_url or 'its default URL'} ({error})") from None
             if self.kb is not None or view is not None:
                 self.persistence = Persistence(self.kb, self.config, self.recording.path if self.recording is not None
-                                               else "lcm", lambda first: self._command(names.RESEND, str(first)))
+                                               else LIVE_SOURCE, lambda first: self._command(names.RESEND, str(first)))
                 if self.start_state is not None:
                     self.persistence.reader.read(self.start_state)  # the engine's deltas build on it
             self._subscribe()

@@ -64,12 +64,17 @@ class Text:
 class Band:
     """One recording's rows: where its frames are drawn (x of a frame) and the rows' vertical extent."""
     source: str
-    frames: int
+    frames: int     # the end of its frames
     top: float
     rows: dict      # "primitives" | "labels" -> (y top, y bottom)
+    first: int = 0  # its first frame (a stream of the bus starts at its own number)
 
-    def x(self, frame: float) -> float:
-        return LEFT + (WIDTH - LEFT - RIGHT) * frame / max(1, self.frames)
+    def x(self, frame: int) -> float:
+        return self.x_after(frame - self.first)
+
+    def x_after(self, frames: float) -> float:
+        """x of the frame `frames` after the first."""
+        return LEFT + (WIDTH - LEFT - RIGHT) * frames / max(1, self.frames - self.first)
 
 
 @dataclasses.dataclass
@@ -82,11 +87,14 @@ class Timeline:
 
 
 def _ticks(seconds: float) -> float:
-    """A tick step giving about eight ticks over `seconds`."""
-    for step in (0.5, 1, 2, 5, 10, 15, 30, 60, 120, 300, 600):
+    """A tick step giving about eight ticks over `seconds` (at most ten, however long)."""
+    for step in (0.5, 1, 2, 5, 10, 15, 30, 60, 120, 300, 600, 1800):
         if seconds / step <= 10:
             return step
-    return 1800.0
+    step = 3600.0
+    while seconds / step > 10:
+        step *= 2
+    return step
 
 
 def _runs(labels) -> list[tuple[int, int, object]]:
@@ -115,10 +123,12 @@ def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline
     for source, segments in by_source:
         truth = truths.get(recording_name(source))
         frames = max(segments[-1]["end"], truth.frame_count if truth else 0)
-        shapes.append(Text(8, y, f"{source}: {len(segments)} segments, {frames} frames "
-                                 f"({frames / frame_rate:.1f} s at {frame_rate:g} Hz)", FONT + 1))
+        first = segments[0]["start"]  # (0 but for a stream of the bus)
+        span = f"{frames} frames" if first == 0 else f"frames {first} to {frames}"
+        shapes.append(Text(8, y, f"{source}: {len(segments)} segments, {span} "
+                                 f"({(frames - first) / frame_rate:.1f} s at {frame_rate:g} Hz)", FONT + 1))
         y += TITLE
-        band = Band(source, frames, y, {})
+        band = Band(source, frames, y, {}, first)
         rows = ["primitives"] + (["labels"] if truth is not None else [])
         for row in rows:
             band.rows[row] = (y, y + ROW)
@@ -134,7 +144,10 @@ def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline
                                primitive_colour(node), f"frames {s['start']}-{s['end']}: {what}"))
         if truth is not None:
             l_top, l_bottom = band.rows["labels"]
-            for start, end, label in _runs(list(truth.frame_labels(frames))):
+            # The labels' runs, then the frames past them (as many as the report says: not an array of them).
+            runs = _runs(list(truth.frame_labels(min(frames, truth.frame_count))))
+            for start, end, label in runs + ([(truth.frame_count, frames, None)] if frames > truth.frame_count
+                                             else []):
                 fill = "#ffffff" if label is None else label_colour(all_labels.index(str(label)))
                 shapes.append(Rect(band.x(start), l_top, band.x(end) - band.x(start), l_bottom - l_top, fill,
                                    f"frames {start}-{end}: {label if label is not None else 'not labelled'}"))
@@ -144,9 +157,9 @@ def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline
             shapes.append(Line(band.x(s["start"]), top - 2, band.x(s["start"]), bottom + 2, BOUNDARY, 1.0))
         axis_y = y - GAP + 2
         shapes.append(Line(LEFT, axis_y, WIDTH - RIGHT, axis_y, "#555555"))
-        step, seconds = _ticks(frames / frame_rate), 0.0
-        while seconds * frame_rate <= frames:
-            x = band.x(seconds * frame_rate)
+        step, seconds = _ticks((frames - first) / frame_rate), 0.0
+        while seconds * frame_rate <= frames - first:
+            x = band.x_after(seconds * frame_rate)
             shapes.append(Line(x, axis_y, x, axis_y + 4, "#555555"))
             shapes.append(Text(x - 8, axis_y + 6, f"{seconds:g} s", FONT - 2, "#555555"))
             seconds += step
