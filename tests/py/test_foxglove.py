@@ -278,3 +278,45 @@ def test_a_foxglove_port_in_use_is_served_on_a_free_one_as_the_live_view_is():
             server.close()
     finally:
         taken.close()
+
+
+def test_the_json_channels_are_strict_json_exact_in_javascript_too(tmp_path):
+    """A NaN or an infinity on the bus (any program's event, a status) was written as the token NaN or Infinity,
+    which is not JSON (Foxglove's and every strict parser refuse the message); the sessions' ids (62 bits) and
+    frame numbers near 2^63 were JSON numbers that JavaScript rounds (2^62 + 1 read as 2^62): now null and
+    decimal strings."""
+    import json
+
+    path = tmp_path / "odd.mcap"
+    bus = FakeBus()
+    recorder = McapRecorder(bus, path, default_body())
+    session = 2 ** 62 + 1
+    segment = primctl_msgs.segment_event_t()
+    segment.session, segment.segment, segment.start_frame, segment.end_frame = session, 3, 2 ** 63 - 300, 2 ** 63 - 1
+    segment.node, segment.distance, segment.learned = 2, float("nan"), True
+    prediction = primctl_msgs.prediction_event_t()
+    prediction.session, prediction.from_node, prediction.num_next = session, 2, 2
+    prediction.next_nodes, prediction.probabilities = [5, 3], [float("inf"), 0.25]
+    status = primctl_msgs.engine_status_t()
+    status.session, status.state, status.frames, status.ik_rms_mm = 7, "running", 12, float("-inf")
+    for channel, message in (("PRIMCTL_SEGMENT", segment), ("PRIMCTL_PREDICTION", prediction),
+                             ("PRIMCTL_STATUS", status)):
+        bus.publish(channel, message.encode())
+    recorder.close()
+
+    def strict(text):
+        return json.loads(text, parse_constant=lambda token: pytest.fail(f"{token} is not JSON: {text}"))
+    with open(path, "rb") as handle:
+        reader = make_reader(handle)
+        shown = {c.topic: strict(m.data) for _, c, m in reader.iter_messages() if c.topic.startswith("/primctl/")}
+        handle.seek(0)
+        schemas = {c.topic: json.loads(s.data) for s, c, _ in make_reader(handle).iter_messages()
+                   if c.topic.startswith("/primctl/")}
+    assert shown["/primctl/segment"]["session"] == str(session)
+    assert shown["/primctl/segment"]["start_frame"] == str(2 ** 63 - 300)
+    assert shown["/primctl/segment"]["end_frame"] == str(2 ** 63 - 1)
+    assert shown["/primctl/segment"]["distance"] is None and shown["/primctl/segment"]["segment"] == 3
+    assert shown["/primctl/prediction"]["probabilities"] == [None, 0.25]
+    assert shown["/primctl/status"]["ik_rms_mm"] is None and shown["/primctl/status"]["session"] == 7
+    properties = schemas["/primctl/segment"]["properties"]
+    assert "string" in properties["session"]["type"] and "null" in properties["distance"]["type"]

@@ -11,6 +11,7 @@ sent in the raw LCM channels.
 from __future__ import annotations
 
 import json
+import math
 import queue
 import threading
 import time
@@ -46,8 +47,12 @@ MARKER_DIAMETER = 0.03  # metres
 MAX_PENDING = 10000
 _MARKER_COLOR = Color(r=1.0, g=0.55, b=0.1, a=1.0)
 
-_JSON_TYPES = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "int64_t": "integer",
-               "float": "number", "double": "number", "boolean": "boolean", "string": "string"}
+# JSON has no NaN or infinity (a value the bus may carry: null in their place), and its readers (Foxglove's
+# JavaScript) hold integers exactly up to 2^53 only: an int64 beyond (the sessions' 62-bit ids, frame numbers near
+# 2^63) goes as its decimal string, as protobuf's JSON mapping writes every int64.
+EXACT_JSON_INTEGER = 2 ** 53
+_JSON_TYPES = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "int64_t": ["integer", "string"],
+               "float": ["number", "null"], "double": ["number", "null"], "boolean": "boolean", "string": "string"}
 # Integer codes shown as their names (primitive_event_t's constants).
 _ENUMS = {("primitive_event_t", "kind"): {primctl_msgs.primitive_event_t.FORMED: "formed",
                                           primctl_msgs.primitive_event_t.RECOGNIZED: "recognized"}}
@@ -86,6 +91,18 @@ def json_schema(cls) -> dict:
     return {"title": f"primctl_msgs.{cls.__name__}", "type": "object", "properties": properties}
 
 
+def json_value(value):
+    """A field's value as strict JSON holds it exactly (lists item by item): NaN and infinities as null, integers
+    beyond 2^53 as their decimal strings."""
+    if isinstance(value, (list, tuple)):
+        return [json_value(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > EXACT_JSON_INTEGER:
+        return str(value)
+    return value
+
+
 def to_json(message, stamp: Timestamp) -> dict:
     out = {"timestamp": {"sec": stamp.sec, "nsec": stamp.nsec}}
     kind = type(message).__name__
@@ -94,7 +111,7 @@ def to_json(message, stamp: Timestamp) -> dict:
             continue
         value = getattr(message, field)
         enum = _ENUMS.get((kind, field))
-        out[field] = enum.get(value, str(value)) if enum else value
+        out[field] = enum.get(value, str(value)) if enum else json_value(value)
     return out
 
 
