@@ -193,6 +193,24 @@ def test_lost_state_messages_are_sent_again_and_every_segment_is_saved(tmp_path)
     assert summary["rows"] == summary["segments"] and summary["nodes"] > 2
 
 
+def test_segment_events_lost_on_the_bus_are_said_and_counted(tmp_path):
+    # The engine numbers its segments without holes, but a segment event lost on the bus went unnoticed: the
+    # knowledge base lacked the segment and nothing said so.
+    summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "lose-segments", tmp_path / "l.sqlite")
+    assert summary["exit"] == 0
+    last = summary["next_segment"] - 1
+    assert sorted(summary["dropped"]) == [3, 4, last], summary  # the fault really happened
+    assert summary["lost"] == 3 and summary["segments"] == summary["next_segment"] - 3
+    assert summary["rows"] == summary["segments"]
+    kb = tmp_path / "l.sqlite"
+    assert summary["warnings"] == [
+        f"warning: the events of segments 3 to 4 were lost on the bus: their frames and placements are not in {kb} "
+        f"(what was learned from them is)",
+        f"warning: the events of segment {last} were lost on the bus: their frames and placements are not in {kb} "
+        f"(what was learned from them is)"], summary["warnings"]
+    assert "; 3 segment events lost on the bus" in summary["report"]
+
+
 def test_a_continued_session_sends_only_what_changes_on_the_state_it_started_from(tmp_path):
     summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "continue", tmp_path / "continue.sqlite")
     assert summary["exit"] == 0

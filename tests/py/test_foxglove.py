@@ -320,3 +320,16 @@ def test_the_json_channels_are_strict_json_exact_in_javascript_too(tmp_path):
     assert shown["/primctl/status"]["ik_rms_mm"] is None and shown["/primctl/status"]["session"] == 7
     properties = schemas["/primctl/segment"]["properties"]
     assert "string" in properties["session"]["type"] and "null" in properties["distance"]["type"]
+
+
+def test_holes_in_each_sessions_segment_numbering_are_counted_by_the_recording(tmp_path):
+    bus = FakeBus()
+    recorder = McapRecorder(bus, tmp_path / "holes.mcap", default_body())
+    for session, numbers in ((9, [4, 5, 8, 9, 12]), (10, [0, 1, 2])):  # (9: recorded from the middle of a session)
+        for number in numbers:
+            segment = primctl_msgs.segment_event_t()
+            segment.session, segment.segment = session, number
+            bus.publish("PRIMCTL_SEGMENT", segment.encode())
+    bus.publish("OTHER_SEGMENT", segment.encode())  # another prefix's: not this bus's engine
+    recorder.close()
+    assert recorder.lost_segments == [(9, 6, 7), (9, 10, 11)]

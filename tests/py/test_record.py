@@ -19,10 +19,10 @@ from primctl.live.netns import in_namespace
 HELPER = Path(__file__).parent / "helpers" / "record_signal.py"
 
 
-def record_until_signal(output, signal_name, count):
+def record_until_signal(output, signal_name, count, *hole):
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")
-    result = subprocess.run(in_namespace([sys.executable, HELPER, output, signal_name, count]),
+    result = subprocess.run(in_namespace([sys.executable, HELPER, output, signal_name, count, *hole]),
                             capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout + result.stderr
     return json.loads(result.stdout.strip().splitlines()[-1])
@@ -53,6 +53,17 @@ def test_record_ends_on_a_signal_with_every_message_in_a_complete_mcap(tmp_path,
                     for _, channel, message in make_reader(handle).iter_messages(topics=["PRIMCTL_COMMAND"])]
     assert sessions == list(range(1, 201))
     assert [p.name for p in tmp_path.iterdir()] == ["take.mcap"]  # no temporary file left
+
+
+def test_record_says_which_segment_events_were_lost_on_the_bus(tmp_path):
+    # The engine numbers a session's segments without holes; a recording missing some (lost on the bus before
+    # they reached it) said nothing of it.
+    output = tmp_path / "holes.mcap"
+    run = record_until_signal(output, "SIGINT", 50, 17)
+    assert run["exit"] == 0, run["stderr"]
+    assert (f"warning: 1 segment event was lost on the bus before it was recorded (the engine numbers them "
+            f"without holes): session {2 ** 62 + 1} segment 17") in run["stderr"], run["stderr"]
+    assert summary_counts(output)["PRIMCTL_SEGMENT"] == 49
 
 
 @pytest.mark.parametrize("signal_name", ["SIGINT", "SIGTERM"])

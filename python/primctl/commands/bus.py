@@ -103,6 +103,15 @@ def cmd_record(args) -> int:
     progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels"
              + (f" ({recorder.unconverted} kept raw only: the conversion for Foxglove fell behind)"
                 if recorder.unconverted else ""))
+    holes = recorder.lost_segments
+    if holes:
+        lost = sum(last - first + 1 for _, first, last in holes)
+        progress(f"warning: {lost} segment event{' was' if lost == 1 else 's were'} lost on the bus before "
+                 f"{'it was' if lost == 1 else 'they were'} recorded (the engine numbers them without holes): "
+                 + ", ".join(f"session {session} segment{'s' if last > first else ''} "
+                             f"{first if last == first else f'{first} to {last}'}"
+                             for session, first, last in holes[:5])
+                 + (f" and {len(holes) - 5} more holes" if len(holes) > 5 else ""))
     return 0
 
 

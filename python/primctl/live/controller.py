@@ -55,6 +55,7 @@ class SessionSummary:
     undecodable: int = 0          # messages on the engine's channels that did not decode (dropped)
     foreign: int = 0              # messages of another session (ignored)
     view_errors: int = 0          # messages the live view could not show
+    lost_segments: int = 0        # segment events that never arrived (a hole in the engine's numbering)
     engine_status: object = None  # the engine's last status message
     failure: str | None = None    # why the session ended early or did not save everything
     save_failed: bool = False     # ... because the knowledge base could not be written
@@ -96,6 +97,7 @@ def session_report(summary: SessionSummary, kb_path: str | None) -> str:
             f"engine exit {summary.engine_exit}"
             + (f"; {summary.undecodable} undecodable and {summary.foreign} foreign messages ignored"
                if summary.undecodable or summary.foreign else "")
+            + (f"; {summary.lost_segments} segment events lost on the bus" if summary.lost_segments else "")
             + (f"; {summary.saved_segments} segments saved in {kb_path}" if kb_path else "")
             + (f"; learned in robot {status.robot}'s joint space" if status is not None and status.robot else ""))
 
@@ -277,6 +279,8 @@ class Session:
         self.primitive_names = {}  # node -> name, of the knowledge base continued (shown by the console, the view)
         self.start_state = None
         self._next_check = 0.0
+        self._next_segment = 0  # the number of the next segment event (the engine numbers them without holes)
+        self._segment_lock = threading.Lock()
 
     # -- what the engine learns from and how it is shown
     def _learned_channels(self):
@@ -316,6 +320,7 @@ class Session:
             with open(state_path, "wb") as handle:
                 handle.write(self.start_state)
             extra = f"state_file = {state_path}\n"
+            self._next_segment = restored.next_segment
             self.primitive_names = dict(restored.names)
             if self.view is not None:
                 self.view.start_from(restored)
@@ -371,7 +376,24 @@ class Session:
             self.console.say(f"error: {reason}")
 
     # -- handlers (run on the listener thread)
+    def _segments_lost(self, upto: int) -> None:
+        """The segment events before number `upto` that have not arrived are lost: said once, and counted."""
+        with self._segment_lock:
+            if upto <= self._next_segment:
+                return
+            first, last = self._next_segment, upto - 1
+            self._next_segment = upto
+        self.summary.lost_segments += upto - first
+        numbers = f"{first}" if first == last else f"{first} to {last}"
+        kept = (f"their frames and placements are not in {self.kb_path} (what was learned from them is)"
+                if self.kb_path else "they were not shown")
+        self.console.say(f"warning: the events of segment{'s' if last > first else ''} {numbers} were lost on the "
+                         f"bus: {kept}")
+
     def on_segment(self, m) -> None:
+        self._segments_lost(m.segment)  # a hole in the numbering: the events in between never came
+        with self._segment_lock:
+            self._next_segment = max(self._next_segment, m.segment + 1)
         self.summary.segments += 1
         if self.persistence is not None:
             self.persistence.segment(m)
@@ -552,6 +574,10 @@ class Session:
         if persistence.sequence < last and not self.failed.is_set():
             self.fail(f"the engine's state messages {persistence.sequence + 1}..{last} did not arrive; the "
                       f"knowledge base holds the state up to message {persistence.sequence}")
+        elif persistence.sequence >= last:
+            # Every state message is in, and each segment's events were sent before its state: the last
+            # segments' events that did not come are lost (no later one shows the hole).
+            self._segments_lost(self.summary.engine_status.segments)
 
     def _engine_state(self) -> str | None:
         status = self.summary.engine_status

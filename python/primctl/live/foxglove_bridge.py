@@ -187,6 +187,10 @@ class FoxgloveBridge:
         self.count = 0
         self.unposed = 0  # joint frames whose joints are not the body's
         self.unconverted = 0  # messages not converted because the converter was MAX_PENDING behind (kept raw)
+        # The engine numbers each session's segments without holes: a hole between two segment events recorded is
+        # events lost on the bus before they reached the recording.
+        self.next_segment: dict[int, int] = {}  # session -> the number of its next segment event
+        self.lost_segments: list[tuple[int, int, int]] = []  # (session, first, last) of each hole
         self.lock = threading.Lock()
         self.started_ns = self.clock.now()
         self.description.log({"data": body.urdf}, log_time=self.started_ns)
@@ -224,10 +228,20 @@ class FoxgloveBridge:
             self.count += 1
             if cls is None or not channel.startswith(self.prefix):
                 return
+            if channel == self.prefix + names.SEGMENT and cls is primctl_msgs.segment_event_t:
+                self._count_segment(decoded_or_none(cls, data))
             try:
                 self.pending.put_nowait((channel[len(self.prefix):], cls, bytes(data), now))
             except queue.Full:
                 self.unconverted += 1
+
+    def _count_segment(self, m) -> None:
+        if m is None:
+            return
+        expected = self.next_segment.get(m.session)
+        if expected is not None and m.segment > expected:
+            self.lost_segments.append((m.session, expected, m.segment - 1))
+        self.next_segment[m.session] = max(m.segment + 1, expected or 0)
 
     def _convert(self, name: str, message, now: int) -> None:
         stamp = timestamp_of(now)

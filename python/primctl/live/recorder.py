@@ -49,6 +49,11 @@ class McapRecorder:
     def unconverted(self) -> int:
         return self.bridge.unconverted
 
+    @property
+    def lost_segments(self) -> list[tuple[int, int, int]]:
+        """(session, first, last) of each hole in a session's segment numbering (events lost on the bus)."""
+        return self.bridge.lost_segments
+
     def close(self) -> None:
         self.bridge.close()  # (every message waiting for conversion is written first)
         with self.bridge.lock:

@@ -4,6 +4,7 @@
   faults.py orphan        primd started by a parent that is killed -9 (exit_with_parent true, then false)
   faults.py kill KB       kill -9 of primd in the middle of `primctl start --kb KB`; prints what the KB holds
   faults.py lose KB       a live session that loses every third state message the first time it arrives
+  faults.py lose-segments KB   a live session that loses segment events 3, 4 and the last one
   faults.py continue KB   two sessions into KB; sizes of the second one's state messages and of its start state
 Prints one JSON line."""
 
@@ -305,6 +306,42 @@ def lose(kb):
                       "rows": len(handle.segment_rows()), "exit": summary.engine_exit}))
 
 
+def lose_segments(kb):
+    """The bus loses segment events (dropped at the controller's receiving end): segments 3 and 4, and the last one,
+    which ends with the stream (no later event shows that hole). The session must say so, and count them."""
+    import io
+
+    from primctl.kb.store import open_knowledge_base
+    from primctl.live import controller
+
+    recording = Recording(data.recording("86_09"), MarkerOptions())
+    dropped = []
+    receiver = controller.Session._receiver
+
+    def lossy(self, kind, handlers):
+        receive = receiver(self, kind, handlers)
+        if kind is not primctl_msgs.segment_event_t:
+            return receive
+
+        def maybe(channel, payload):
+            m = kind.decode(payload)
+            if m.session == self.session_id and (m.segment in (3, 4) or m.end_frame >= recording.frames):
+                dropped.append(m.segment)
+                return
+            receive(channel, payload)
+        return maybe
+
+    controller.Session._receiver = lossy
+    console = io.StringIO()
+    summary = controller.run_session(URL, Config(), recording=recording, speed=4, console=controller.Console(console),
+                                     kb_path=kb)
+    handle = open_knowledge_base(kb)
+    print(json.dumps({"dropped": dropped, "lost": summary.lost_segments, "segments": summary.segments,
+                      "next_segment": handle.restore().next_segment, "rows": len(handle.segment_rows()),
+                      "warnings": [line for line in console.getvalue().splitlines() if line.startswith("warning")],
+                      "report": controller.session_report(summary, kb), "exit": summary.engine_exit}))
+
+
 def continue_(kb):
     """A session continuing a knowledge base: its engine's deltas must build on the state it was started from,
     not send it all again (a large message is easily lost on a busy machine)."""
@@ -338,4 +375,5 @@ def continue_(kb):
 
 if __name__ == "__main__":
     {"fuzz": lambda: fuzz(), "hostile": lambda: hostile(), "orphan": lambda: orphan(), "kill": lambda: kill(sys.argv[2]), "lose": lambda: lose(sys.argv[2]),
+     "lose-segments": lambda: lose_segments(sys.argv[2]),
      "continue": lambda: continue_(sys.argv[2])}[sys.argv[1]]()
