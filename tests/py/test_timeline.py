@@ -132,17 +132,21 @@ def _show(*args):
 def test_a_live_session_of_a_stream_numbered_near_2_63_is_drawn_from_its_first_frame(tmp_path):
     # kb report of a session that listened to a lab's stream numbered from near 2^63 (its last segment ending at
     # the saturated 2^63 - 1), and a second stream after a restart at 0: show segments refused the report
-    # ("the first segment of lcm starts at 9223372036854773807, not 0"), though primctl wrote it.
+    # ("the first segment of lcm starts at 9223372036854773807, not 0"), though primctl wrote it; so it did a
+    # session's replaying a recording of such a stream.
     near = BIG - 2000
     report = tmp_path / "live.json"
     report.write_text(json.dumps({"segments": [
         {"source": "lcm", "start": near, "end": near + 600, "node": 1, "final_node": 1},
         {"source": "lcm", "start": near + 600, "end": BIG, "node": 2, "final_node": 2},
-        {"source": "lcm", "start": 0, "end": 240, "node": 1, "final_node": 1}]}))
+        {"source": "lcm", "start": 0, "end": 240, "node": 1, "final_node": 1},
+        # start --source of a recording of the bus: its frames keep the numbers they were sent with
+        {"source": "take.mcap", "start": 10 ** 6, "end": 10 ** 6 + 120, "node": 1, "final_node": 1}]}))
     result = _show(report, "-o", tmp_path / "live.png")
-    assert result.returncode == 0 and "2 recordings" in result.stderr, result.stderr
+    assert result.returncode == 0 and "3 recordings" in result.stderr, result.stderr
     picture = timeline.timeline(report)
-    first, restart = picture.bands
+    first, restart, recorded = picture.bands
+    assert (recorded.x(10 ** 6), recorded.x(10 ** 6 + 120)) == (timeline.LEFT, timeline.WIDTH - timeline.RIGHT)
     assert (first.x(near), first.x(BIG)) == (timeline.LEFT, timeline.WIDTH - timeline.RIGHT)
     assert first.x(near + 600) == pytest.approx(timeline.LEFT + (timeline.WIDTH - timeline.LEFT - timeline.RIGHT) * 0.3)
     texts = [s.text for s in picture.shapes if isinstance(s, timeline.Text)]

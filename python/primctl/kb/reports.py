@@ -3,8 +3,9 @@
     {"segments": [{"source": "<file>", "start": s, "end": e, ...}, ...], ...}
 
 frames [s, e) in the input file's own frame numbering (0-based, before any downsampling), covering each file. The
-segments a live session learned from the bus (source "lcm") are in the stream's own numbering, which starts
-wherever the lab's stream does; each stream (the engine starts one where the numbering jumps) covers itself.
+segments a live session learned from the bus (source "lcm") or from a recording of it (.mcap, .lcmlog) are in the
+stream's own numbering, which starts wherever the lab's stream does; each stream (the engine starts one where the
+numbering jumps) covers itself.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 
+from primctl.mocap import BUS_RECORDING_SUFFIXES
 from primctl.outputs import atomic_output
 from primctl.printable import shown
 from primctl.pipeline.segmentation import Segmentation
@@ -23,6 +25,12 @@ class ReportError(ValueError):
 
 # The source of the segments a live session learned from the bus (primctl start --source lcm).
 LIVE_SOURCE = "lcm"
+
+
+def is_stream(source: str) -> bool:
+    """Whether a report's source is a stream of the bus, numbered as it was sent: the bus itself or a recording
+    of it (primctl start --source x.mcap)."""
+    return source == LIVE_SOURCE or source.lower().endswith(BUS_RECORDING_SUFFIXES)
 
 
 def segmentation_report(results: list[Segmentation], sources: list[str]) -> dict:
@@ -47,7 +55,7 @@ def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[
     """The segments (whole objects) of every run of a source through the learner, in file order, as (source,
     segments) pairs, and the whole report; checks the contract. A source learned twice (a recording learned again
     into the same knowledge base: its segments start at 0 again after its end) is two runs; so is each stream of
-    the bus (LIVE_SOURCE), which starts at its first frame, whatever its number."""
+    the bus (is_stream), which starts at its first frame, whatever its number."""
     path = os.fspath(path)
     try:
         with open(path, "rb") as handle:
@@ -83,7 +91,7 @@ def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[
         _check_optional_fields(segment, where)
         source = str(segment["source"])
         spans = last_run.get(source)
-        live = source == LIVE_SOURCE
+        live = is_stream(source)
         # The source's first run, or the start of another one (of the bus: where the numbering does not go on).
         if spans is None or start == 0 or (live and start != spans[-1]["end"]):
             if start != 0 and not live:
