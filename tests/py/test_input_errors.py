@@ -701,7 +701,13 @@ def test_a_report_json_cannot_read_is_a_report_error(tmp_path, content):
 @pytest.mark.parametrize("field, value, message", [
     ("decided", "soon", "segments[1]: decided must be an integer, got soon"),
     ("recognized", 1, "segments[1]: recognized must be true or false, got 1"),
-    ("final_node", "x", "segments[1]: final_node must be an integer or null, got 'x'"),
+    ("final_node", "x", "segments[1]: final_node must be a node of the tree (an integer from 0 to 2147483647) or "
+                        "null, got 'x'"),
+    # a node id beyond int64 was an internal error (OverflowError), -1 scored as the frames of unlearned segments
+    ("node", 10 ** 20, "segments[1]: node must be a node of the tree (an integer from 0 to 2147483647) or null, "
+                       "got 100000000000000000000"),
+    ("final_node", -1, "segments[1]: final_node must be a node of the tree (an integer from 0 to 2147483647) or "
+                       "null, got -1"),
     ("recognizing", [[1]], "segments[1]: recognizing[0] must be [input frame, node, probability, ...], got [1]"),
     ("recognizing", "yes", "segments[1]: recognizing must be a list of [input frame, node, probability, ...]"),
     ("predicted", [[2, "high"]], "segments[1]: predicted[0] must be [node, probability], got [2, 'high']"),

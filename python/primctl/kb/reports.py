@@ -23,6 +23,9 @@ class ReportError(ValueError):
     pass
 
 
+# The largest node id (the engine's are int32_t); a report's node beyond it, or below 0, is not one of a tree.
+MAX_NODE = 2 ** 31 - 1
+
 # The source of the segments a live session learned from the bus (primctl start --source lcm).
 LIVE_SOURCE = "lcm"
 
@@ -86,8 +89,10 @@ def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[
             raise ReportError(f"{where}: needs integers 0 <= start < end, got {start!r}, {end!r}")
         for key in ("node", "final_node"):
             value = segment.get(key)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
-                raise ReportError(f"{where}: {key} must be an integer or null, got {value!r}")
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int)
+                                      or not 0 <= value <= MAX_NODE):
+                raise ReportError(f"{where}: {key} must be a node of the tree (an integer from 0 to {MAX_NODE}) or "
+                                  f"null, got {value!r}")
         _check_optional_fields(segment, where)
         source = str(segment["source"])
         spans = last_run.get(source)
