@@ -168,3 +168,15 @@ def test_an_option_not_given_is_no_input_to_check():
     from primctl.commands.common import refuse_overwriting_inputs
 
     refuse_overwriting_inputs([("--config", None)], [("--output", None)])
+
+
+def test_start_refuses_a_marker_capture_as_the_layout_of_joint_frames():
+    # `start --source lcm --joints-like take.c3d` listened to marker frames (in the capture's marker set), not to
+    # joint frames, without a word.
+    c3d = str(data.CAPTURES / "pig_static.c3d")
+    result = run_primctl("start", "--source", "lcm", "--joints-like", c3d, "--url", "memq://", "--no-view",
+                         check=False)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip() == (f"primctl: --joints-like {c3d}: a marker capture; the layout of joint frames is "
+                                     f"a joint-angle recording's (AMC, BVH); to listen to markers, leave "
+                                     f"--joints-like out"), result.stderr

@@ -92,6 +92,10 @@ def cmd_start(args) -> int:
         recording, body = None, markers.body()
         if args.joints_like:
             template = Recording(args.joints_like, MarkerOptions())
+            if template.markers is not None:  # (a C3D capture: the session listened to markers, not joint frames)
+                raise CommandError(f"--joints-like {shown(args.joints_like)}: a marker capture; the layout of joint "
+                                   f"frames is a joint-angle recording's (AMC, BVH); to listen to markers, leave "
+                                   f"--joints-like out")
             body = None
     else:
         recording = open_source(source, markers, prefix=args.prefix)  # a damaged recording: MocapFormatError
