@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 
 import primctl_msgs
 
-from primctl.live.netns import in_namespace
+from primctl.live.netns import TEST_URL, in_namespace
 
 HELPER = Path(__file__).parent / "helpers" / "record_signal.py"
 
@@ -175,3 +175,54 @@ def test_the_capture_rate_of_whole_microsecond_stamps_is_the_stream_rate():
         gapped = stamps[:500] + stamps[900:]  # frames lost on the way: not a step of the stream
         assert abs(capture_rate(gapped) - rate) < 1e-3 * rate / 120.0, rate
     assert capture_rate([0.5]) == 120.0  # one frame: no step, the default
+
+
+def test_a_recording_of_two_sessions_streams_replays_the_first_ones_frames_only(tmp_path):
+    # A recording of a bus where two sessions replayed a file each (PRIMCTL_JOINTS_IN carrying both, interleaved)
+    # was replayed by start --source as one stream: frames of 86_01 and 86_09 in turn, half of them dropped as
+    # late (4577 "out of order"), the rest learned as one motion of two.
+    import lcm
+    import numpy as np
+
+    from primctl import data
+    from primctl.live.replay import joint_message, replay_log
+    from primctl.sources import MarkerOptions, Recording
+    from primctl.sources.logs import LogSource
+
+    first, second = (Recording(data.recording(name), MarkerOptions()) for name in ("13_30", "86_09"))
+    path = tmp_path / "two.lcmlog"
+    log = lcm.EventLog(str(path), "w", overwrite=True)
+    for i in range(len(first.motion.frames)):
+        utime = int(i * 1e6 / 120)
+        for session, take in ((5, first), (2 ** 62 + 1, second)):
+            log.write_event(utime, "PRIMCTL_JOINTS_IN", joint_message(i, utime, take.channel_names,
+                                                                      take.motion.frames[i] * np.pi / 180, session))
+    log.close()
+    frames = len(first.motion.frames)
+    source = LogSource(path)
+    assert (source.session, source.other_sessions, source.frames) == (5, [(2 ** 62 + 1, frames)], frames)
+    assert source.frame_rate == pytest.approx(120.0, rel=1e-4)
+
+    class Capture:
+        def __init__(self):
+            self.sent = []
+
+        def publish(self, channel, payload):
+            self.sent.append(primctl_msgs.joint_frame_t.decode(payload))
+    bus = Capture()
+    assert replay_log(bus, path, 0, channels={source.channel}, session=9, recorded_session=source.session) == frames
+    assert [m.frame for m in bus.sent] == list(range(frames)) and {m.session for m in bus.sent} == {9}
+    assert np.allclose(bus.sent[100].positions, first.motion.frames[100] * np.pi / 180)
+    # start says which frames it leaves out (before it finds that memq:// is no bus for it).
+    result = subprocess.run([sys.executable, "-m", "primctl.cli", "start", "--source", str(path), "--url", "memq://",
+                             "--no-view"], capture_output=True, text=True, timeout=120)
+    assert (f"primctl: warning: {path}: its PRIMCTL_JOINTS_IN frames are of 2 sessions (streams sent at once): those "
+            f"of the first, session 5 ({frames} frames), are replayed, not those of session {2 ** 62 + 1} "
+            f"({frames})") in result.stderr, result.stderr
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        return  # (the rest needs a private network namespace)
+    result = subprocess.run(in_namespace([sys.executable, "-m", "primctl.cli", "start", "--source", path, "--url",
+                                          TEST_URL, "--no-view", "--speed", "0"]),
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert f"frames {frames}, dropped 0, foreign 0, rejected 0, out of order 0," in result.stdout, result.stdout

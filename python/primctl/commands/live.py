@@ -21,6 +21,7 @@ from primctl.kinematics.robots import load_robot
 from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
 from primctl.live.foxglove_bridge import FoxgloveServer
 from primctl.live.netns import in_namespace
+from primctl.mocap.errors import warn_input
 from primctl.printable import shown
 from primctl.sources import LogSource, MarkerOptions, Recording, open_source
 from primctl.view.live import LiveView, listening_socket, open_in_browser
@@ -103,6 +104,13 @@ def cmd_start(args) -> int:
         if isinstance(recording, LogSource) and recording.channel != args.prefix + recording.input:
             progress(f"note: {shown(source)}'s frames were recorded on {recording.channel}: replayed on "
                      f"{args.prefix}{recording.input}, this session's")
+        if isinstance(recording, LogSource) and recording.other_sessions:
+            others = recording.other_sessions
+            warn_input(source, None, f"its {recording.channel} frames are of {len(others) + 1} sessions (streams "
+                                     f"sent at once): those of the first, session {recording.session} "
+                                     f"({recording.frames} frames), are replayed, not those of "
+                                     + ", ".join(f"session {other} ({frames})" for other, frames in others[:3])
+                                     + (f" and {len(others) - 3} more sessions" if len(others) > 3 else ""))
         for line in recording.marker_lines() if isinstance(recording, Recording) else ():  # (not a bus log)
             progress(line)
     scheme = args.url.partition("://")[0] if args.url else "udpm"

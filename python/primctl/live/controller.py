@@ -517,7 +517,8 @@ class Session:
         if isinstance(recording, LogSource):
             self.summary.frames_sent = replay_log(self.bus, recording.path, self.speed, self.should_stop,
                                                   channels={recording.channel}, session=self.session_id,
-                                                  renamed={recording.channel: self.prefix + recording.input})
+                                                  renamed={recording.channel: self.prefix + recording.input},
+                                                  recorded_session=recording.session)
         else:
             self.summary.frames_sent = replay(self.bus, recording, self.prefix, self.speed, stop=self.should_stop,
                                               angle_scale=self.config.input.angle_scale, session=self.session_id,

@@ -108,17 +108,29 @@ def _restamped(data: bytes, session: int) -> bytes:
     return data
 
 
+def _session_of(data: bytes) -> int | None:
+    """The session of an input frame (None for another message, or one that does not decode)."""
+    for kind in (primctl_msgs.marker_frame_t, primctl_msgs.joint_frame_t):
+        if data[:8] == kind._get_packed_fingerprint():
+            msg = decoded_or_none(kind, data)
+            return None if msg is None else msg.session
+    return None
+
+
 def replay_log(bus, path, speed: float = 1.0, stop=None, channels=None, session: int | None = None,
-               renamed: dict | None = None) -> int:
+               renamed: dict | None = None, recorded_session: int | None = None) -> int:
     """Publishes a recording's raw messages again, with their original spacing divided by speed (0: paced as
     fast as the bus takes them). Returns the number of messages. With `session`, the input frames are sent as
     that session's (the session they were recorded in is over); `renamed`: recorded channel -> the channel it
-    goes out on (frames recorded under another prefix, sent under the session's)."""
+    goes out on (frames recorded under another prefix, sent under the session's); `recorded_session`: only the
+    input frames recorded in that session are sent (sources.LogSource.session)."""
     start_wall, start_log, sent = time.monotonic(), None, 0
     for channel, data, stamp in log_events(path):
         if stop is not None and stop():
             break
         if channels is not None and channel not in channels:
+            continue
+        if recorded_session is not None and _session_of(data) != recorded_session:
             continue
         if start_log is None:
             start_log = stamp

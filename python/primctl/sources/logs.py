@@ -122,13 +122,17 @@ class LogSource:
     or joint frames), how many frames, at what rate. Its frames may have been recorded under another prefix than
     the session's (a lab's LAB_MARKERS replayed into a session of PRIMCTL_): `channel` is the one recorded,
     `input` the input channel's name after the prefix (MARKERS or JOINTS_IN), which the session publishes them
-    on under its own prefix."""
+    on under its own prefix. A channel may carry the frames of several sessions (streams sent at once: two
+    sessions on one bus, a replay beside a lab's bridge): `session` is the one whose frames are the source, the
+    first one recorded, and `other_sessions` the others, (session, frames) each: a session replaying the source
+    leaves their frames out (interleaved with its own, they made one stream of two motions) and says so."""
 
     def __init__(self, path, prefix: str = DEFAULT_PREFIX, body=None):
         self.path, self.body = str(path), body
         self.name = self.path.rsplit("/", 1)[-1].split(".")[0]
         # The rate is the source's (from the messages' capture times), not the one the log was recorded at.
         found = {}  # every channel of input frames: [capture times of those that decode, the first that does]
+        sessions = {}  # every channel of input frames: {session: [capture times, the first frame]}, in order
         for channel, data, stamp in log_events(self.path):
             kind = _input_kind(channel)
             if kind is None:
@@ -140,9 +144,15 @@ class LogSource:
             entry[0].append(decoded.utime / 1e6)
             if entry[1] is None:
                 entry[1] = data
+            sessions.setdefault(channel, {}).setdefault(decoded.session, [[], data])[0].append(decoded.utime / 1e6)
         self.channel = self._input_channel(found, prefix)
         self.input = MARKERS if self.channel.endswith(MARKERS) else JOINTS_IN
         stamps, first = found[self.channel]
+        self.session, self.other_sessions = None, []  # (None: the frames of every session recorded, there is one)
+        streams = sessions.get(self.channel, {})
+        if len(streams) > 1:
+            (self.session, (stamps, first)), *others = streams.items()
+            self.other_sessions = [(other, len(times)) for other, (times, _) in others]
         if first is None:
             raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
         self.frames = len(stamps)
