@@ -129,3 +129,23 @@ def test_a_live_sessions_stream_in_a_knowledge_bases_report_is_left_out_of_eval_
     assert "no labels for lcm" in result.stderr
     assert _v_measure(result.stdout) == _v_measure(run_primctl("eval", report, "--labels",
                                                                cmu / "86.segments.txt").stdout)
+
+
+def test_eval_of_a_knowledge_bases_report_says_what_it_does_not_hold_rather_than_scoring_it_zero(tmp_path, cmu):
+    # kb report wrote every segment with "decided": -1, "recognizing": [] and "predicted": [] (the knowledge base
+    # keeps none of them): eval then said "told correctly before their end 0.00 (0 of 17 ...)" and "next-primitive
+    # prediction top-1 0.00" for what learn's own report scores 0.59 and 0.38.
+    kb, learned = tmp_path / "k.db", tmp_path / "learn.json"
+    run_primctl("learn", cmu / "86_01.amc.gz", cmu / "86_09.amc.gz", "--kb", kb, "--report", learned)
+    run_primctl("kb", "report", kb, "-o", tmp_path / "all.json")
+    segments = json.loads((tmp_path / "all.json").read_text())["segments"]
+    assert segments and not [s for s in segments if {"decided", "recognizing", "predicted"} & set(s)]
+    labels = cmu / "86.segments.txt"
+    from_kb = run_primctl("eval", tmp_path / "all.json", "--labels", labels).stdout
+    for what in ("decision latency", "in-progress recognition", "next-primitive prediction"):
+        assert (f"  {what}: not in the reports (a knowledge base does not keep it, so primctl kb report leaves it "
+                f"out; learn --report has it)") in from_kb, from_kb
+    assert "told correctly before their end" not in from_kb
+    from_learn = run_primctl("eval", learned, "--labels", labels).stdout
+    assert re.search(r"told correctly before their end 0\.[1-9]", from_learn), from_learn
+    assert _v_measure(from_kb) == _v_measure(from_learn)

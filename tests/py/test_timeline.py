@@ -177,3 +177,25 @@ def test_a_report_claiming_frames_up_to_2_63_is_drawn_with_its_labels_and_a_few_
     runs = [s for s in picture.shapes if isinstance(s, timeline.Rect) and s.y == picture.bands[0].rows["labels"][0]]
     assert runs[-1].title == f"frames {truth.frame_count}-{BIG}: not labelled"
     assert len(runs) == len(truth.labels) + 1
+
+
+def test_a_streams_segments_of_negative_and_saturated_frame_numbers_are_drawn(tmp_path):
+    # The engine takes any 64-bit frame number and saturates a segment's end at 2^63 - 1, so kb report gives a
+    # live session's segments such as [2^63 - 1, 2^63 - 1) and [-40, -2) (test_knowledge.py saves them): show
+    # segments refused the report ("needs integers 0 <= start < end"). A file's segments are still checked so.
+    report = tmp_path / "odd.json"
+    report.write_text(json.dumps({"segments": [
+        {"source": "lcm", "start": BIG - 100, "end": BIG, "node": 1},
+        {"source": "lcm", "start": BIG, "end": BIG, "node": None},
+        {"source": "lcm", "start": -40, "end": -2, "node": 2},
+        {"source": "lcm", "start": -2, "end": 0, "node": 1},
+        {"source": "lcm", "start": 0, "end": 30, "node": 1}]}))
+    result = _show(report, "-o", tmp_path / "odd.svg")
+    assert result.returncode == 0 and "2 recordings" in result.stderr, result.stderr
+    texts = [s.text for s in timeline.timeline(report).shapes if isinstance(s, timeline.Text)]
+    assert "lcm: 3 segments, frames -40 to 30 (0.6 s at 120 Hz)" in texts, texts
+    for bad in ({"source": "a.amc", "start": 5, "end": 5}, {"source": "lcm", "start": 5, "end": 4},
+                {"source": "lcm", "start": 0, "end": 2 ** 63}):
+        report.write_text(json.dumps({"segments": [bad]}))
+        result = _show(report, "-o", tmp_path / "odd.svg")
+        assert result.returncode == 3 and "segments[0]: needs " in result.stderr, result.stderr

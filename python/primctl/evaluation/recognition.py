@@ -125,10 +125,18 @@ def summary_lines(segments: list[dict], truths: dict[str, GroundTruth], frame_ra
     known = [s for s in segments if s["recording"] in truths]
     lines = [f"what the demonstrator is told (segments in learning order; a type is known after its "
              f"{KNOWN_AFTER}rd segment):",
-             f"  {recognition_score(known, truths).text()}",
-             f"  {decision_latency(known, frame_rate).text('decision latency (segment end to decision)')}",
-             f"  {in_progress_latency(known, truths, frame_rate, parents).text()}",
-             f"  {prediction_accuracy(known).text()}"]
+             f"  {recognition_score(known, truths).text()}"]
+    measures = (("decided", "decision latency",
+                 lambda: decision_latency(known, frame_rate).text("decision latency (segment end to decision)")),
+                ("recognizing", "in-progress recognition",
+                 lambda: in_progress_latency(known, truths, frame_rate, parents).text()),
+                ("predicted", "next-primitive prediction", lambda: prediction_accuracy(known).text()))
+    for key, what, text in measures:
+        if any(key in s for s in known):
+            lines.append(f"  {text()}")
+        else:  # (a knowledge base's report, primctl kb report: scored, it was 0 of every segment)
+            lines.append(f"  {what}: not in the reports (a knowledge base does not keep it, so primctl kb report "
+                         f"leaves it out; learn --report has it)")
     return lines
 
 

@@ -85,7 +85,13 @@ def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[
             if key not in segment:
                 raise ReportError(f"{where} has no '{key}'")
         start, end = segment["start"], segment["end"]
-        if not (isinstance(start, int) and isinstance(end, int)) or not 0 <= start < end:
+        source = str(segment["source"])
+        live = is_stream(source)
+        if live:  # the engine takes any 64-bit frame number, and a segment's end saturates at the largest
+            if not (isinstance(start, int) and isinstance(end, int)) or not -2 ** 63 <= start <= end < 2 ** 63:
+                raise ReportError(f"{where}: needs 64-bit integers start <= end (a stream's frame numbers), got "
+                                  f"{start!r}, {end!r}")
+        elif not (isinstance(start, int) and isinstance(end, int)) or not 0 <= start < end:
             raise ReportError(f"{where}: needs integers 0 <= start < end, got {start!r}, {end!r}")
         for key in ("node", "final_node"):
             value = segment.get(key)
@@ -94,11 +100,9 @@ def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[
                 raise ReportError(f"{where}: {key} must be a node of the tree (an integer from 0 to {MAX_NODE}) or "
                                   f"null, got {value!r}")
         _check_optional_fields(segment, where)
-        source = str(segment["source"])
         spans = last_run.get(source)
-        live = is_stream(source)
         # The source's first run, or the start of another one (of the bus: where the numbering does not go on).
-        if spans is None or start == 0 or (live and start != spans[-1]["end"]):
+        if spans is None or (start != spans[-1]["end"] if live else start == 0):
             if start != 0 and not live:
                 raise ReportError(f"{where}: the first segment of {segment['source']} starts at {start}, not 0")
             spans = last_run[source] = []
@@ -142,12 +146,14 @@ def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:
     return [start for start, _ in spans[1:]]
 
 
-def learning_report(run, segments, names=None) -> dict:
+def learning_report(run, segments, names=None, told: bool = True) -> dict:
     """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes
     (each with its "name" from `names`, node -> name, or null), edges; for marker input "ik": {source: frames,
     converged_fraction, poor_fit_frames, too_few_marker_frames, marker_error_mm {median, p95}}; and, when C3D
     files were learned, "marker_sets": {source: {"marker_set", "chosen", "found", "missing", "not_in_set",
-    "prefix", "extra_points", "up_axis", "up_axis_from", "gap_fraction", "gaps"}}."""
+    "prefix", "extra_points", "up_axis", "up_axis_from", "gap_fraction", "gaps"}}. told False: the segments
+    without what was told about them ("decided", "recognizing", "predicted"), for segments that do not keep it (a
+    knowledge base's)."""
     tree, graph = run.tree, run.graph
     nodes = []
     if tree is not None:
@@ -158,7 +164,7 @@ def learning_report(run, segments, names=None) -> dict:
                           "depth": node.depth, "name": (names or {}).get(node.id)})
     edges = [{"from": e.from_, "to": e.to, "count": e.count, "probability": graph.probability(e.from_, e.to)}
              for e in (graph.edges if graph is not None else [])]
-    report = {"segments": [report_segment(s) for s in segments], "nodes": nodes, "edges": edges}
+    report = {"segments": [report_segment(s, told) for s in segments], "nodes": nodes, "edges": edges}
     if run.ik_fit:  # marker input: how the IK fitted each source (fitting.fit_counts)
         report["ik"] = dict(run.ik_fit)
     if run.marker_sets:
@@ -166,9 +172,13 @@ def learning_report(run, segments, names=None) -> dict:
     return report
 
 
-def report_segment(s) -> dict:
-    """A segment of a report, from a SegmentRecord (a segment too short to learn from has node None)."""
-    return {"source": s.source, "start": s.start, "end": s.end, "node": s.node if s.learned else None,
-            "recognized": bool(s.recognized), "final_node": s.final_node if s.learned else None,
-            "distance": s.distance, "decided": s.decided, "recognizing": [list(entry) for entry in s.recognizing],
-            "predicted": [list(entry) for entry in s.predicted]}
+def report_segment(s, told: bool = True) -> dict:
+    """A segment of a report, from a SegmentRecord (a segment too short to learn from has node None); told False:
+    without "decided", "recognizing" and "predicted" (learning_report)."""
+    segment = {"source": s.source, "start": s.start, "end": s.end, "node": s.node if s.learned else None,
+               "recognized": bool(s.recognized), "final_node": s.final_node if s.learned else None,
+               "distance": s.distance}
+    if told:
+        segment.update(decided=s.decided, recognizing=[list(entry) for entry in s.recognizing],
+                       predicted=[list(entry) for entry in s.predicted])
+    return segment

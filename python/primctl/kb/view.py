@@ -120,6 +120,8 @@ def report_of(path) -> dict:
             run.tree, run.graph = restored.tree, restored.graph
         segments = [SegmentRecord(r["source"], r["number"], r["start"], r["end"], r["node"], bool(r["recognized"]),
                                   bool(r["learned"]), r["final_node"], r["distance"]) for r in rows]
-        return learning_report(run, segments, names=restored.names if restored is not None else None)
+        # The knowledge base keeps no decision frame, recognition while moving or prediction: a report with
+        # them empty was scored by eval as if the engine had told nothing.
+        return learning_report(run, segments, names=restored.names if restored is not None else None, told=False)
     finally:
         kb.close()
