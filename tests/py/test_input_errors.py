@@ -147,6 +147,16 @@ def test_bvh_frame_time_must_give_a_usable_rate(tmp_path, frame_time):
         read_bvh(path)
 
 
+def test_a_bvh_frame_time_beyond_the_rates_is_said_in_a_sentence(tmp_path):
+    # It said "Frame Time gives a frame rate; it 1e+300 Hz is out of range [0.1, 100000] Hz".
+    path = tmp_path / "t.bvh"
+    path.write_text(BVH.replace("Frame Time: 0.01", "Frame Time: 1e-300"))
+    with pytest.raises(MocapFormatError) as refused:
+        read_bvh(path)
+    assert str(refused.value) == (f"{path}:18: Frame Time 1e-300 s is a frame rate of 1e+300 Hz, out of range "
+                                  f"[0.1, 100000] Hz")
+
+
 @pytest.mark.parametrize("edit, line, needle", [
     # Accepted before: the channels of "Hips" twice, the generate CSV's columns duplicated.
     (lambda t: t.replace("JOINT Chest", "JOINT Hips"), 6, "joint 'Hips' is declared twice (first on line 2)"),

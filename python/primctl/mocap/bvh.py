@@ -147,7 +147,8 @@ def read_bvh(path) -> Motion:
         raise MocapFormatError(path, header["frame time"][0], f"frame time must be positive, got {frame_time}")
     if frame_count < 0:
         raise MocapFormatError(path, header["frames"][0], f"Frames must be >= 0, got {frame_count}")
-    rate = check_frame_rate(path, header["frame time"][0], 1.0 / frame_time, "Frame Time gives a frame rate; it")
+    rate = check_frame_rate(path, header["frame time"][0], 1.0 / frame_time,
+                            f"Frame Time {frame_time:g} s is a frame rate of")
     last = len(lines)
     while last >= at and not lines[last - 1].strip():
         last -= 1

@@ -47,7 +47,7 @@ def check_frame_rate(path, line: int | None, rate: float, what: str = "frame rat
     except (TypeError, ValueError, OverflowError):
         raise MocapFormatError(path, line, f"{what} {rate!r} is not a number") from None
     if not (math.isfinite(rate) and low <= rate <= high):
-        raise MocapFormatError(path, line, f"{what} {rate:g} Hz is out of range [{low:g}, {high:g}] Hz")
+        raise MocapFormatError(path, line, f"{what} {rate:g} Hz, out of range [{low:g}, {high:g}] Hz")
     return rate
 
 
