@@ -211,6 +211,18 @@ def test_segment_events_lost_on_the_bus_are_said_and_counted(tmp_path):
     assert "; 3 segment events lost on the bus" in summary["report"]
 
 
+def test_a_new_primitives_event_lost_on_the_bus_still_gives_its_segments_their_group(tmp_path):
+    # The knowledge base gives each segment the group it belongs to from the "new primitive" events: one lost on
+    # the bus left its members in the group they were placed in (the root), silently.
+    summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "lose-formed", tmp_path / "l.sqlite",
+                               tmp_path / "reference.sqlite")
+    assert len(summary["dropped"]) == 2, summary  # the fault really happened
+    assert summary["groups"] == summary["reference"], summary
+    assert {node for _, node in summary["groups"]} >= set(summary["dropped"])
+    assert summary["warnings"] == [f"warning: the event of new primitive {node} was lost on the bus: its members "
+                                   f"were taken from the engine's state" for node in summary["dropped"]]
+
+
 def test_a_continued_session_sends_only_what_changes_on_the_state_it_started_from(tmp_path):
     summary = run_in_namespace(sys.executable, HELPER.parent / "faults.py", "continue", tmp_path / "continue.sqlite")
     assert summary["exit"] == 0

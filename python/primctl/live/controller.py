@@ -141,7 +141,8 @@ class Persistence:
     """Writes what the engine learns into the knowledge base: the segments it reports and its state deltas,
     one transaction per delta, in order. A gap in the deltas' numbering (a message lost on the bus) asks the
     engine to send them again from the first missing one (it keeps the last ones, or answers with a full
-    snapshot); deltas already saved are skipped."""
+    snapshot); deltas already saved are skipped. A group whose "formed" event was lost (a delta brings a node
+    never seen) takes its members from the delta, as the event would have given them."""
 
     RETRY_SECONDS = 1.0
 
@@ -156,6 +157,12 @@ class Persistence:
         self.lock = threading.Lock()
         self.saved = 0
         self.failure = None  # why saving stopped
+        self.nodes_seen = {0}  # the nodes of the state saved so far, and of the groups announced formed
+        self.lost_formed = []  # the groups whose "formed" event did not arrive before their delta
+
+    def start_from(self, state: bytes) -> None:
+        """The state the engine starts from (its deltas build on it)."""
+        self.nodes_seen |= {node.id for node in self.reader.read(state)["nodes"]}
 
     def segment(self, m) -> None:
         if self.kb is None:  # following the state only: nothing to save them with (they would pile up)
@@ -170,6 +177,7 @@ class Persistence:
             return
         with self.lock:
             self.pending_formed.append((m.node, list(m.members)))
+            self.nodes_seen.add(m.node)
 
     def _ask(self, first: int) -> None:
         now = time.monotonic()
@@ -204,6 +212,11 @@ class Persistence:
             if self.kb is None:  # following the state for the live view only
                 self.sequence = m.sequence
                 return state
+            for node in state["nodes"]:
+                if node.id not in self.nodes_seen:  # its "formed" event was lost on the bus
+                    self.pending_formed.append((node.id, [e.segment for e in node.members]))
+                    self.nodes_seen.add(node.id)
+                    self.lost_formed.append(node.id)
             for node, members in self.pending_formed:
                 for s in self.pending_segments:
                     if s.number in members:
@@ -445,7 +458,11 @@ class Session:
                                 if m.unlearned_segments or m.learning_errors else ""))
 
     def on_state(self, m) -> None:
+        lost = len(self.persistence.lost_formed) if self.persistence is not None else 0
         state = self.persistence.state(m) if self.persistence is not None else None
+        for node in self.persistence.lost_formed[lost:] if self.persistence is not None else ():
+            self.console.say(f"warning: the event of new primitive {node} was lost on the bus: its members were "
+                             f"taken from the engine's state")
         if state is not None and self.view is not None:
             try:
                 self.view.state(state)
@@ -621,7 +638,7 @@ class Session:
                 self.persistence = Persistence(self.kb, self.config, self.recording.path if self.recording is not None
                                                else LIVE_SOURCE, lambda first: self._command(names.RESEND, str(first)))
                 if self.start_state is not None:
-                    self.persistence.reader.read(self.start_state)  # the engine's deltas build on it
+                    self.persistence.start_from(self.start_state)  # the engine's deltas build on it
             self._subscribe()
             listening = threading.Event()
             listening.set()

@@ -5,6 +5,7 @@
   faults.py kill KB       kill -9 of primd in the middle of `primctl start --kb KB`; prints what the KB holds
   faults.py lose KB       a live session that loses every third state message the first time it arrives
   faults.py lose-segments KB   a live session that loses segment events 3, 4 and the last one
+  faults.py lose-formed KB REF  a live session that loses its first two "new primitive" events, and one without
   faults.py continue KB   two sessions into KB; sizes of the second one's state messages and of its start state
 Prints one JSON line."""
 
@@ -342,6 +343,45 @@ def lose_segments(kb):
                       "report": controller.session_report(summary, kb), "exit": summary.engine_exit}))
 
 
+def lose_formed(kb, reference):
+    """The bus loses the first two "new primitive" events (dropped at the controller's receiving end); the same
+    recording is learned into `reference` without loss. Prints each knowledge base's segments' groups."""
+    import io
+
+    from primctl.kb.store import open_knowledge_base
+    from primctl.live import controller
+
+    recording = Recording(data.recording("86_09"), MarkerOptions())
+    dropped = []
+    receiver = controller.Session._receiver
+
+    def lossy(self, kind, handlers):
+        receive = receiver(self, kind, handlers)
+        if kind is not primctl_msgs.primitive_event_t or self.kb_path != kb:
+            return receive
+
+        def maybe(channel, payload):
+            m = kind.decode(payload)
+            if m.session == self.session_id and m.kind == kind.FORMED and len(dropped) < 2:
+                dropped.append(m.node)
+                return
+            receive(channel, payload)
+        return maybe
+
+    controller.Session._receiver = lossy
+    groups, warnings = {}, []
+    for path in (kb, reference):
+        console = io.StringIO()
+        controller.run_session(URL, Config(), recording=recording, speed=4, console=controller.Console(console),
+                               kb_path=path)
+        warnings += [line for line in console.getvalue().splitlines() if line.startswith("warning")]
+        handle = open_knowledge_base(path)
+        groups[path] = [(r["number"], r["final_node"]) for r in handle.segment_rows()]
+        handle.close()
+    print(json.dumps({"dropped": dropped, "warnings": warnings, "groups": groups[kb],
+                      "reference": groups[reference]}))
+
+
 def continue_(kb):
     """A session continuing a knowledge base: its engine's deltas must build on the state it was started from,
     not send it all again (a large message is easily lost on a busy machine)."""
@@ -376,4 +416,5 @@ def continue_(kb):
 if __name__ == "__main__":
     {"fuzz": lambda: fuzz(), "hostile": lambda: hostile(), "orphan": lambda: orphan(), "kill": lambda: kill(sys.argv[2]), "lose": lambda: lose(sys.argv[2]),
      "lose-segments": lambda: lose_segments(sys.argv[2]),
+     "lose-formed": lambda: lose_formed(sys.argv[2], sys.argv[3]),
      "continue": lambda: continue_(sys.argv[2])}[sys.argv[1]]()
