@@ -331,5 +331,10 @@ def test_holes_in_each_sessions_segment_numbering_are_counted_by_the_recording(t
             segment.session, segment.segment = session, number
             bus.publish("PRIMCTL_SEGMENT", segment.encode())
     bus.publish("OTHER_SEGMENT", segment.encode())  # another prefix's: not this bus's engine
+    for session, state, segments in ((9, "running", 20), (10, "running", 4), (10, "finished", 5)):
+        status = primctl_msgs.engine_status_t()
+        status.session, status.state, status.segments = session, state, segments
+        bus.publish("PRIMCTL_STATUS", status.encode())
     recorder.close()
-    assert recorder.lost_segments == [(9, 6, 7), (9, 10, 11)]
+    # session 10's engine finished with 5 segments (0 to 4): the last two events never came
+    assert recorder.lost_segments == [(9, 6, 7), (9, 10, 11), (10, 3, 4)]

@@ -191,6 +191,7 @@ class FoxgloveBridge:
         # events lost on the bus before they reached the recording.
         self.next_segment: dict[int, int] = {}  # session -> the number of its next segment event
         self.lost_segments: list[tuple[int, int, int]] = []  # (session, first, last) of each hole
+        self.ended_at: dict[int, int] = {}  # session -> its segments by its engine's last status once the stream ended
         self.lock = threading.Lock()
         self.started_ns = self.clock.now()
         self.description.log({"data": body.urdf}, log_time=self.started_ns)
@@ -206,6 +207,12 @@ class FoxgloveBridge:
         self.bus.unsubscribe(self.subscription)
         self.pending.put(None)
         self.converter.join()
+        with self.lock:  # the last segments of a session whose stream ended: no later event shows their hole
+            for session, segments in self.ended_at.items():
+                expected = self.next_segment.get(session)
+                if expected is not None and segments > expected:
+                    self.lost_segments.append((session, expected, segments - 1))
+                    self.next_segment[session] = segments
 
     def _convert_pending(self) -> None:
         while (item := self.pending.get()) is not None:
@@ -230,6 +237,10 @@ class FoxgloveBridge:
                 return
             if channel == self.prefix + names.SEGMENT and cls is primctl_msgs.segment_event_t:
                 self._count_segment(decoded_or_none(cls, data))
+            elif channel == self.prefix + names.STATUS and cls is primctl_msgs.engine_status_t:
+                status = decoded_or_none(cls, data)
+                if status is not None and status.state in ("finished", "stopped"):  # (every segment published)
+                    self.ended_at[status.session] = status.segments
             try:
                 self.pending.put_nowait((channel[len(self.prefix):], cls, bytes(data), now))
             except queue.Full:
