@@ -29,6 +29,11 @@ def test_a_bad_urdf_is_an_input_error_naming_the_file(tmp_path):
     # ./urdf_parser/src/model.cpp", two lines of its own on stderr).
     assert result.stderr.strip().splitlines() == [
         f"primctl: {bad}: not a valid URDF (urdfdom: Joint [j] is of type REVOLUTE but it does not specify limits)"]
+    # A file that is not XML at all (an ASF skeleton given for the URDF): urdfdom said "Error document empty.".
+    result = run_primctl("show", "pose", f"{data.recording('86_01')}@10", "--model", data.CMU / "86.asf", "-o",
+                         tmp_path / "p.png", check=False)
+    _one_line(result, cli.EXIT_INPUT, f"{data.CMU / '86.asf'}: not a URDF: not XML (it begins '# AST/ASF file "
+                                      f"gener'; a URDF is an XML <robot> of links and joints)")
     missing = run_primctl("show", "pose", f"{data.recording('86_01')}@10", "--model", tmp_path / "none.urdf",
                           "-o", tmp_path / "p.png", check=False)
     _one_line(missing, cli.EXIT_INPUT, f"{tmp_path / 'none.urdf'}: cannot read the URDF")

@@ -60,6 +60,10 @@ def load_body(urdf_path, marker_set=None) -> Body:
     except (OSError, UnicodeDecodeError) as error:
         raise BodyModelError(f"{shown(urdf_path)}: cannot read the URDF "
                              f"({getattr(error, 'strerror', None) or error})") from None
+    text = urdf.lstrip("\ufeff \t\r\n")
+    if text and not text.startswith("<"):  # (urdfdom calls any text that is not XML "document empty")
+        raise BodyModelError(f"{shown(urdf_path)}: not a URDF: not XML (it begins {shown(text[:20])!r}; a URDF is "
+                             f"an XML <robot> of links and joints)")
     try:
         model = _core.BodyModel.from_urdf(urdf, os.fspath(urdf_path))
         model.couple_spine()
