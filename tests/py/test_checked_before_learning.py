@@ -90,4 +90,5 @@ def test_start_refuses_a_knowledge_base_of_another_layout_before_saying_it_conti
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 5 and "cannot be learned into it" in result.stderr, result.stderr
     assert "continuing" not in result.stdout + result.stderr, result.stdout
+    assert "(its channel 1 is lowerback.rx, the stream's lfemur.rz)" in result.stderr  # (not "the recording's")
     assert _digest(kb) == before

@@ -103,9 +103,10 @@ def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str]
     joints = lambda names: [n.split(".")[0] for n in names]
     if joints(saved_channels) != joints(channels):
         k = next(k for k, (a, b) in enumerate(zip(joints(saved_channels), joints(channels))) if a != b)
+        theirs = "the stream's" if source.startswith("lcm ") else "the recording's"  # (start --source lcm)
         raise KnowledgeBaseError(f"{holder} of the joints {sorted(set(joints(saved_channels)))} in another order "
-                                 f"or layout than {source} (its channel {k + 1} is {saved_channels[k]}, the "
-                                 f"recording's {channels[k]}); it cannot be learned into it")
+                                 f"or layout than {source} (its channel {k + 1} is {saved_channels[k]}, {theirs} "
+                                 f"{channels[k]}); it cannot be learned into it")
     if saved_rate is not None and not _same_rate(saved_rate, processing_rate):
         raise KnowledgeBaseError(f"{holder} learned at {saved_rate:g} processed frames per second, {source} gives "
                                  f"{processing_rate:g} (its frame rate over the downsampling to "
