@@ -21,6 +21,7 @@ from primctl.kinematics.robots import load_robot
 from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
 from primctl.live.foxglove_bridge import FoxgloveServer
 from primctl.live.netns import in_namespace
+from primctl.mocap.errors import warn_input
 from primctl.printable import shown
 from primctl.sources import LogSource, MarkerOptions, Recording, open_source
 from primctl.view.live import LiveView, listening_socket, open_in_browser
@@ -37,7 +38,7 @@ def _start_isolated(args) -> int:
         raise CommandError("--isolated makes a private network namespace: it needs root (run it with sudo) and "
                            "unshare (util-linux)")
     argv = [a for a in sys.argv[1:] if a != "--isolated"]
-    command = in_namespace([sys.executable, "-m", "primctl.cli", *argv])
+    command = in_namespace([sys.executable, "-m", "primctl.entry", *argv])
     sock = None
     if not args.no_view:
         sock = listening_socket(args.view_port)
@@ -46,12 +47,22 @@ def _start_isolated(args) -> int:
         command += ["--view-fd", str(sock.fileno())]
         opened = open_in_browser(url)
         print(f"live view: {url}" + (" (opened in the browser)" if opened else ""), flush=True)
+    # Ctrl-C or a kill ends the session inside the namespace cleanly (it saves what it learned), not this process
+    # alone; one arriving while it is being started is passed on once it is (the handlers were put in place after
+    # it started: a signal in between ended this process and left the session running).
+    session, arrived = None, []
+
+    def pass_on(number, _):
+        if session is None:
+            arrived.append(number)
+        else:
+            session.send_signal(number)
     try:
-        session = subprocess.Popen(command, pass_fds=(sock.fileno(),) if sock else ())
-        # Ctrl-C or a kill ends the session inside the namespace cleanly (it saves what it learned), not this
-        # process alone.
         for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, lambda number, _: session.send_signal(number))
+            signal.signal(signum, pass_on)
+        session = subprocess.Popen(command, pass_fds=(sock.fileno(),) if sock else ())
+        for number in arrived:  # (while it was being started)
+            session.send_signal(number)
         return session.wait()
     finally:
         if sock is not None:
@@ -82,6 +93,10 @@ def cmd_start(args) -> int:
         recording, body = None, markers.body()
         if args.joints_like:
             template = Recording(args.joints_like, MarkerOptions())
+            if template.markers is not None:  # (a C3D capture: the session listened to markers, not joint frames)
+                raise CommandError(f"--joints-like {shown(args.joints_like)}: a marker capture; the layout of joint "
+                                   f"frames is a joint-angle recording's (AMC, BVH); to listen to markers, leave "
+                                   f"--joints-like out")
             body = None
     else:
         recording = open_source(source, markers, prefix=args.prefix)  # a damaged recording: MocapFormatError
@@ -89,6 +104,13 @@ def cmd_start(args) -> int:
         if isinstance(recording, LogSource) and recording.channel != args.prefix + recording.input:
             progress(f"note: {shown(source)}'s frames were recorded on {recording.channel}: replayed on "
                      f"{args.prefix}{recording.input}, this session's")
+        if isinstance(recording, LogSource) and recording.other_sessions:
+            others = recording.other_sessions
+            warn_input(source, None, f"its {recording.channel} frames are of {len(others) + 1} sessions (streams "
+                                     f"sent at once): those of the first, session {recording.session} "
+                                     f"({recording.frames} frames), are replayed, not those of "
+                                     + ", ".join(f"session {other} ({frames})" for other, frames in others[:3])
+                                     + (f" and {len(others) - 3} more sessions" if len(others) > 3 else ""))
         for line in recording.marker_lines() if isinstance(recording, Recording) else ():  # (not a bus log)
             progress(line)
     scheme = args.url.partition("://")[0] if args.url else "udpm"

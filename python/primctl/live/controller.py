@@ -16,6 +16,7 @@ import primctl_msgs
 from primctl import _core
 from primctl.config import Config
 from primctl.live.engine_config import DEFAULT_PREFIX, engine_config_text
+from primctl.kb.reports import LIVE_SOURCE
 from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import SegmentRecord, learner_settings
 from primctl.live import names
@@ -54,6 +55,7 @@ class SessionSummary:
     undecodable: int = 0          # messages on the engine's channels that did not decode (dropped)
     foreign: int = 0              # messages of another session (ignored)
     view_errors: int = 0          # messages the live view could not show
+    lost_segments: int = 0        # segment events that never arrived (a hole in the engine's numbering)
     engine_status: object = None  # the engine's last status message
     failure: str | None = None    # why the session ended early or did not save everything
     save_failed: bool = False     # ... because the knowledge base could not be written
@@ -95,6 +97,7 @@ def session_report(summary: SessionSummary, kb_path: str | None) -> str:
             f"engine exit {summary.engine_exit}"
             + (f"; {summary.undecodable} undecodable and {summary.foreign} foreign messages ignored"
                if summary.undecodable or summary.foreign else "")
+            + (f"; {summary.lost_segments} segment events lost on the bus" if summary.lost_segments else "")
             + (f"; {summary.saved_segments} segments saved in {kb_path}" if kb_path else "")
             + (f"; learned in robot {status.robot}'s joint space" if status is not None and status.robot else ""))
 
@@ -138,7 +141,8 @@ class Persistence:
     """Writes what the engine learns into the knowledge base: the segments it reports and its state deltas,
     one transaction per delta, in order. A gap in the deltas' numbering (a message lost on the bus) asks the
     engine to send them again from the first missing one (it keeps the last ones, or answers with a full
-    snapshot); deltas already saved are skipped."""
+    snapshot); deltas already saved are skipped. A group whose "formed" event was lost (a delta brings a node
+    never seen) takes its members from the delta, as the event would have given them."""
 
     RETRY_SECONDS = 1.0
 
@@ -153,6 +157,12 @@ class Persistence:
         self.lock = threading.Lock()
         self.saved = 0
         self.failure = None  # why saving stopped
+        self.nodes_seen = {0}  # the nodes of the state saved so far, and of the groups announced formed
+        self.lost_formed = []  # the groups whose "formed" event did not arrive before their delta
+
+    def start_from(self, state: bytes) -> None:
+        """The state the engine starts from (its deltas build on it)."""
+        self.nodes_seen |= {node.id for node in self.reader.read(state)["nodes"]}
 
     def segment(self, m) -> None:
         if self.kb is None:  # following the state only: nothing to save them with (they would pile up)
@@ -167,6 +177,7 @@ class Persistence:
             return
         with self.lock:
             self.pending_formed.append((m.node, list(m.members)))
+            self.nodes_seen.add(m.node)
 
     def _ask(self, first: int) -> None:
         now = time.monotonic()
@@ -201,6 +212,11 @@ class Persistence:
             if self.kb is None:  # following the state for the live view only
                 self.sequence = m.sequence
                 return state
+            for node in state["nodes"]:
+                if node.id not in self.nodes_seen:  # its "formed" event was lost on the bus
+                    self.pending_formed.append((node.id, [e.segment for e in node.members]))
+                    self.nodes_seen.add(node.id)
+                    self.lost_formed.append(node.id)
             for node, members in self.pending_formed:
                 for s in self.pending_segments:
                     if s.number in members:
@@ -276,6 +292,8 @@ class Session:
         self.primitive_names = {}  # node -> name, of the knowledge base continued (shown by the console, the view)
         self.start_state = None
         self._next_check = 0.0
+        self._next_segment = 0  # the number of the next segment event (the engine numbers them without holes)
+        self._segment_lock = threading.Lock()
 
     # -- what the engine learns from and how it is shown
     def _learned_channels(self):
@@ -303,6 +321,9 @@ class Session:
         self.kb.record_robot(self.robot)
         check_compatible(self.kb, self.config)
         channels, rate = self._learned_channels()
+        # The stream is checked against what the knowledge base holds before anything is said about continuing it.
+        radians = self.kind == "markers" or self.robot is not None
+        self.kb.record_input(self._source_label(), channels, 1.0 if radians else self.config.input.angle_scale, rate)
         restored = self.kb.restore(self.settings.tree)
         extra = ""
         if restored is not None:
@@ -312,13 +333,12 @@ class Session:
             with open(state_path, "wb") as handle:
                 handle.write(self.start_state)
             extra = f"state_file = {state_path}\n"
+            self._next_segment = restored.next_segment
             self.primitive_names = dict(restored.names)
             if self.view is not None:
                 self.view.start_from(restored)
             self.console.say(f"continuing from {self.kb_path}: {len(restored.tree.nodes) - 1} groups, "
                              f"{restored.next_segment} segments learned before")
-        radians = self.kind == "markers" or self.robot is not None
-        self.kb.record_input(self._source_label(), channels, 1.0 if radians else self.config.input.angle_scale, rate)
         self.kb.begin_session(self.command)
         self.kb.begin_file(self._source_label(), self.recording.frames if self.recording is not None else 0)
         return extra
@@ -369,7 +389,24 @@ class Session:
             self.console.say(f"error: {reason}")
 
     # -- handlers (run on the listener thread)
+    def _segments_lost(self, upto: int) -> None:
+        """The segment events before number `upto` that have not arrived are lost: said once, and counted."""
+        with self._segment_lock:
+            if upto <= self._next_segment:
+                return
+            first, last = self._next_segment, upto - 1
+            self._next_segment = upto
+        self.summary.lost_segments += upto - first
+        numbers = f"{first}" if first == last else f"{first} to {last}"
+        kept = (f"their frames and placements are not in {self.kb_path} (what was learned from them is)"
+                if self.kb_path else "they were not shown")
+        self.console.say(f"warning: the events of segment{'s' if last > first else ''} {numbers} were lost on the "
+                         f"bus: {kept}")
+
     def on_segment(self, m) -> None:
+        self._segments_lost(m.segment)  # a hole in the numbering: the events in between never came
+        with self._segment_lock:
+            self._next_segment = max(self._next_segment, m.segment + 1)
         self.summary.segments += 1
         if self.persistence is not None:
             self.persistence.segment(m)
@@ -421,7 +458,11 @@ class Session:
                                 if m.unlearned_segments or m.learning_errors else ""))
 
     def on_state(self, m) -> None:
+        lost = len(self.persistence.lost_formed) if self.persistence is not None else 0
         state = self.persistence.state(m) if self.persistence is not None else None
+        for node in self.persistence.lost_formed[lost:] if self.persistence is not None else ():
+            self.console.say(f"warning: the event of new primitive {node} was lost on the bus: its members were "
+                             f"taken from the engine's state")
         if state is not None and self.view is not None:
             try:
                 self.view.state(state)
@@ -493,7 +534,8 @@ class Session:
         if isinstance(recording, LogSource):
             self.summary.frames_sent = replay_log(self.bus, recording.path, self.speed, self.should_stop,
                                                   channels={recording.channel}, session=self.session_id,
-                                                  renamed={recording.channel: self.prefix + recording.input})
+                                                  renamed={recording.channel: self.prefix + recording.input},
+                                                  recorded_session=recording.session)
         else:
             self.summary.frames_sent = replay(self.bus, recording, self.prefix, self.speed, stop=self.should_stop,
                                               angle_scale=self.config.input.angle_scale, session=self.session_id,
@@ -550,6 +592,10 @@ class Session:
         if persistence.sequence < last and not self.failed.is_set():
             self.fail(f"the engine's state messages {persistence.sequence + 1}..{last} did not arrive; the "
                       f"knowledge base holds the state up to message {persistence.sequence}")
+        elif persistence.sequence >= last:
+            # Every state message is in, and each segment's events were sent before its state: the last
+            # segments' events that did not come are lost (no later one shows the hole).
+            self._segments_lost(self.summary.engine_status.segments)
 
     def _engine_state(self) -> str | None:
         status = self.summary.engine_status
@@ -590,9 +636,9 @@ class Session:
                 raise EngineError(f"LCM cannot use {self.bus_url or 'its default URL'} ({error})") from None
             if self.kb is not None or view is not None:
                 self.persistence = Persistence(self.kb, self.config, self.recording.path if self.recording is not None
-                                               else "lcm", lambda first: self._command(names.RESEND, str(first)))
+                                               else LIVE_SOURCE, lambda first: self._command(names.RESEND, str(first)))
                 if self.start_state is not None:
-                    self.persistence.reader.read(self.start_state)  # the engine's deltas build on it
+                    self.persistence.start_from(self.start_state)  # the engine's deltas build on it
             self._subscribe()
             listening = threading.Event()
             listening.set()

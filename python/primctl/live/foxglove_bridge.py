@@ -11,6 +11,7 @@ sent in the raw LCM channels.
 from __future__ import annotations
 
 import json
+import math
 import queue
 import threading
 import time
@@ -46,8 +47,12 @@ MARKER_DIAMETER = 0.03  # metres
 MAX_PENDING = 10000
 _MARKER_COLOR = Color(r=1.0, g=0.55, b=0.1, a=1.0)
 
-_JSON_TYPES = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "int64_t": "integer",
-               "float": "number", "double": "number", "boolean": "boolean", "string": "string"}
+# JSON has no NaN or infinity (a value the bus may carry: null in their place), and its readers (Foxglove's
+# JavaScript) hold integers exactly up to 2^53 only: an int64 beyond (the sessions' 62-bit ids, frame numbers near
+# 2^63) goes as its decimal string, as protobuf's JSON mapping writes every int64.
+EXACT_JSON_INTEGER = 2 ** 53
+_JSON_TYPES = {"int8_t": "integer", "int16_t": "integer", "int32_t": "integer", "int64_t": ["integer", "string"],
+               "float": ["number", "null"], "double": ["number", "null"], "boolean": "boolean", "string": "string"}
 # Integer codes shown as their names (primitive_event_t's constants).
 _ENUMS = {("primitive_event_t", "kind"): {primctl_msgs.primitive_event_t.FORMED: "formed",
                                           primctl_msgs.primitive_event_t.RECOGNIZED: "recognized"}}
@@ -86,6 +91,18 @@ def json_schema(cls) -> dict:
     return {"title": f"primctl_msgs.{cls.__name__}", "type": "object", "properties": properties}
 
 
+def json_value(value):
+    """A field's value as strict JSON holds it exactly (lists item by item): NaN and infinities as null, integers
+    beyond 2^53 as their decimal strings."""
+    if isinstance(value, (list, tuple)):
+        return [json_value(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > EXACT_JSON_INTEGER:
+        return str(value)
+    return value
+
+
 def to_json(message, stamp: Timestamp) -> dict:
     out = {"timestamp": {"sec": stamp.sec, "nsec": stamp.nsec}}
     kind = type(message).__name__
@@ -94,7 +111,7 @@ def to_json(message, stamp: Timestamp) -> dict:
             continue
         value = getattr(message, field)
         enum = _ENUMS.get((kind, field))
-        out[field] = enum.get(value, str(value)) if enum else value
+        out[field] = enum.get(value, str(value)) if enum else json_value(value)
     return out
 
 
@@ -170,6 +187,11 @@ class FoxgloveBridge:
         self.count = 0
         self.unposed = 0  # joint frames whose joints are not the body's
         self.unconverted = 0  # messages not converted because the converter was MAX_PENDING behind (kept raw)
+        # The engine numbers each session's segments without holes: a hole between two segment events recorded is
+        # events lost on the bus before they reached the recording.
+        self.next_segment: dict[int, int] = {}  # session -> the number of its next segment event
+        self.lost_segments: list[tuple[int, int, int]] = []  # (session, first, last) of each hole
+        self.ended_at: dict[int, int] = {}  # session -> its segments by its engine's last status once the stream ended
         self.lock = threading.Lock()
         self.started_ns = self.clock.now()
         self.description.log({"data": body.urdf}, log_time=self.started_ns)
@@ -185,6 +207,12 @@ class FoxgloveBridge:
         self.bus.unsubscribe(self.subscription)
         self.pending.put(None)
         self.converter.join()
+        with self.lock:  # the last segments of a session whose stream ended: no later event shows their hole
+            for session, segments in self.ended_at.items():
+                expected = self.next_segment.get(session)
+                if expected is not None and segments > expected:
+                    self.lost_segments.append((session, expected, segments - 1))
+                    self.next_segment[session] = segments
 
     def _convert_pending(self) -> None:
         while (item := self.pending.get()) is not None:
@@ -207,10 +235,24 @@ class FoxgloveBridge:
             self.count += 1
             if cls is None or not channel.startswith(self.prefix):
                 return
+            if channel == self.prefix + names.SEGMENT and cls is primctl_msgs.segment_event_t:
+                self._count_segment(decoded_or_none(cls, data))
+            elif channel == self.prefix + names.STATUS and cls is primctl_msgs.engine_status_t:
+                status = decoded_or_none(cls, data)
+                if status is not None and status.state in ("finished", "stopped"):  # (every segment published)
+                    self.ended_at[status.session] = status.segments
             try:
                 self.pending.put_nowait((channel[len(self.prefix):], cls, bytes(data), now))
             except queue.Full:
                 self.unconverted += 1
+
+    def _count_segment(self, m) -> None:
+        if m is None:
+            return
+        expected = self.next_segment.get(m.session)
+        if expected is not None and m.segment > expected:
+            self.lost_segments.append((m.session, expected, m.segment - 1))
+        self.next_segment[m.session] = max(m.segment + 1, expected or 0)
 
     def _convert(self, name: str, message, now: int) -> None:
         stamp = timestamp_of(now)
