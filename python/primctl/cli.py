@@ -470,7 +470,9 @@ def build_parser() -> argparse.ArgumentParser:
                                  "and the base pose), which the engine retargets; markers go out as they are")
 
     record = _command(sub, "record", help="record every LCM channel to MCAP (raw LCM + Foxglove's schemas)")
-    record.add_argument("-o", "--output", required=True, type=mcap_output, help="MCAP file (.mcap)")
+    record.add_argument("-o", "--output", required=True, type=mcap_output,
+                        help="MCAP file (.mcap); an existing one is not replaced without --force")
+    record.add_argument("--force", action="store_true", help="replace the output if it exists")
     record.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     record.add_argument("--duration", type=duration_seconds, help="seconds, more than 0 (default: until Ctrl-C)")
     record.add_argument("--model", help="URDF the joint frames are posed on (default: the bundled CMU 86 body)")

@@ -25,6 +25,19 @@ def test_record_writes_only_mcap_files(tmp_path):
     assert amc.read_bytes() == before
 
 
+def test_record_does_not_replace_a_recording_unless_forced(tmp_path):
+    # A take recorded under a name used before replaced the earlier take (15 MB became an empty recording).
+    take = tmp_path / "take.mcap"
+    take.write_bytes(b"an earlier take")
+    result = run_primctl("record", "-o", take, "--url", "memq://", "--duration", "0.1", check=False)
+    assert result.returncode == 2, result.stderr
+    assert f"{take} exists" in result.stderr and "--force" in result.stderr, result.stderr
+    assert take.read_bytes() == b"an earlier take"
+    forced = run_primctl("record", "-o", take, "--url", "memq://", "--duration", "0.1", "--force", check=False)
+    assert forced.returncode == 0, forced.stderr
+    assert take.read_bytes().startswith(b"\x89MCAP")
+
+
 @pytest.mark.parametrize("duration", ["-1", "0", "nan", "x"])
 def test_record_s_duration_is_a_positive_number_of_seconds(tmp_path, duration):
     result = run_primctl("record", "-o", tmp_path / "r.mcap", "--url", "memq://", "--duration", duration, check=False)

@@ -72,6 +72,11 @@ def cmd_replay(args) -> int:
 
 
 def cmd_record(args) -> int:
+    # A recording is what was shown once: an existing one (an earlier take under the same name) is not replaced
+    # unless asked.
+    if os.path.lexists(args.output) and not args.force:
+        raise CommandError(f"{args.output} exists: primctl record does not replace a recording; choose another "
+                           f"name, or --force to replace it")
     body = load_body(args.model) if getattr(args, "model", None) else default_body()
     bus = _lcm_bus(args.url)
     # The conversion thread (live/foxglove_bridge.py) holds the GIL most of the time during a burst; LCM's thread,
