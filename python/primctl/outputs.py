@@ -25,7 +25,7 @@ class OutputError(OSError):
     """An output cannot be written; the message names it and says why (the file is left as it was)."""
 
     def __init__(self, path: str, error: OSError):
-        super().__init__(f"{path}: cannot be written ({error.strerror or error}); that file is left as it was")
+        super().__init__(f"{path}: cannot be written ({error.strerror or error}); it is left as it was")
         self.path, self.cause = path, error  # (errno and filename stay unset: str() is the message above)
 
 

@@ -115,9 +115,10 @@ def test_a_device_or_a_fifo_as_output_is_written_to_not_replaced(tmp_path, cmu):
         assert stat.S_ISCHR(os.stat(null).st_mode)
     assert sorted(p.name for p in tmp_path.iterdir()) == (["null", "report.fifo"] if os.geteuid() == 0
                                                            else ["report.fifo"])
-    with pytest.raises(OutputError, match="it is a folder"):
+    with pytest.raises(OutputError, match="it is a folder") as refused:
         with atomic_output(tmp_path) as handle:
             handle.write("x")
+    assert "that file" not in str(refused.value)  # (a folder was called a file)
 
 
 def test_dev_stdout_into_a_pipe_is_written(cmu):
