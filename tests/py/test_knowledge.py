@@ -385,6 +385,19 @@ def test_learning_into_a_read_only_knowledge_base_is_refused_with_one_clear_line
     assert info.returncode == 0 and "13_30" in info.stdout, info.stderr
 
 
+@pytest.mark.skipif(os.geteuid() == 0 and not _can_unshare_mounts(), reason="root needs a mount namespace")
+def test_naming_a_primitive_in_a_read_only_knowledge_base_is_refused_as_writing_not_learning(tmp_path):
+    # kb name said "primctl cannot learn into it", which it was not asked to.
+    path = _knowledge_base_with_one_recording(tmp_path)
+    before = _files_of(path)
+    result = _read_only(tmp_path, [PRIMCTL, "kb", "name", path, "1", "wave"])
+    assert result.returncode not in (0, 1), result.stderr
+    message = result.stderr.strip()
+    assert str(path) in message and "read-only" in message and "cannot write to it" in message, message
+    assert "learn" not in message, message
+    assert _files_of(path) == before
+
+
 def test_a_full_knowledge_base_is_a_clear_error_and_keeps_what_was_saved(tmp_path, monkeypatch):
     import primctl.pipeline.runs
 

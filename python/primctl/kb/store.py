@@ -210,7 +210,7 @@ class WriterLock:
             except OSError as error:
                 if error.errno in _READ_ONLY_ERRNOS:
                     raise KnowledgeBaseError(f"{self.kb_path}: read-only ({folder}: {error.strerror}); primctl cannot "
-                                             f"learn into it (its folder must be writable: the journal and the "
+                                             f"write to it (its folder must be writable: the journal and the "
                                              f"lock live beside it)") from None
                 raise KnowledgeBaseError(f"{self.kb_path}: cannot be written ({self.path}: "
                                          f"{error.strerror or error})") from None
@@ -787,7 +787,7 @@ def _check_writable(path: str) -> None:
         os.close(os.open(path, os.O_WRONLY | os.O_CLOEXEC))
     except OSError as error:
         if error.errno in _READ_ONLY_ERRNOS:
-            raise KnowledgeBaseError(f"{path}: read-only ({error.strerror}); primctl cannot learn into it") from None
+            raise KnowledgeBaseError(f"{path}: read-only ({error.strerror}); primctl cannot write to it") from None
         raise KnowledgeBaseError(f"{path}: cannot be written ({error.strerror or error})") from None
 
 
@@ -918,7 +918,7 @@ def _explained(path: str, error: sqlite3.DatabaseError, writing: bool) -> Knowle
     text = str(error)
     if isinstance(error, sqlite3.OperationalError):
         if "readonly" in text or "read-only" in text:
-            return KnowledgeBaseError(f"{path}: read-only ({text}); primctl cannot learn into it")
+            return KnowledgeBaseError(f"{path}: read-only ({text}); primctl cannot write to it")
         if "full" in text or "i/o" in text.lower():
             return KnowledgeBaseError(f"{path}: cannot be {'written' if writing else 'read'}: {_cause(error)}; left "
                                       f"as it was")
