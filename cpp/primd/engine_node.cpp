@@ -202,8 +202,7 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
       recognizer_(settings.learner.recognition, cutter_.width()),
       source_frames_(settings.source_frames),
       queue_(settings.queue_segments, settings.learner.max_segment_frames, cutter_.width()),
-      models_(std::chrono::milliseconds(settings.learner.recognition.wait_ms),
-              settings.learner.recognition.max_leaves + settings.learner.recognition.references > 0) {
+      models_(std::chrono::milliseconds(settings.learner.recognition.wait_ms), recognizer_.follows()) {
     require(settings.input == "markers" || settings.input == "joints", "input must be 'markers' or 'joints', got '",
             settings.input, "'");
     Start start = start_state(settings);

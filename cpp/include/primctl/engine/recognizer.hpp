@@ -24,8 +24,9 @@
 // distance, and nothing could ever be told): the newest segments of the root's pool, motions seen that no
 // primitive holds, are followed too, up to `references` in all, and count in the median only. The posterior
 // over the leaves and "unknown" (a motion none of them performs) is a softmax of -sharpness x distance / scale,
-// unknown at accept_ratio: a new motion, near no exemplar, is not forced onto a known one. When no leaf holds report_probability, the nearest node above the likeliest leaf whose leaves
-// together do is taken (a motion may have several leaves: the tree's more general primitive).
+// unknown at accept_ratio: a new motion, near no exemplar, is not forced onto a known one. When no leaf holds
+// report_probability, the nearest node above the likeliest leaf whose leaves together do is taken (a motion may
+// have several leaves: the tree's more general primitive).
 //
 // A report ("recognizing N (p)") is made when a node has held report_probability for hold_frames frames in a
 // row and differs from the last one reported, or is that one again in a segment that began after that report
@@ -201,6 +202,8 @@ public:
     // Allocates nothing.
     bool step(const SegmentCutter& cutter, RecognitionModelsSource& source);
     const Recognition& recognition() const { return report_; }
+    // Whether it follows anything (max_leaves + references > 0): when not, step() takes no models at all.
+    bool follows() const { return leaves_ > 0; }
     // Whether frames or segment starts are held back, waiting for their models.
     bool behind() const { return matched_ < appended_ || openings_size_ > 0; }
     // The oldest input frame a report may still name (its segment's start; none before the cutter's open
