@@ -757,6 +757,38 @@ def test_segments_saved_before_any_node_keep_their_numbers_for_the_next_run(tmp_
     assert segments and segments[0].number == 1
 
 
+def test_a_knowledge_base_that_cannot_be_made_is_not_left_behind_as_an_empty_file(tmp_path):
+    # On a full disk (here a file size limit below SQLite's first page) a new knowledge base could not be made:
+    # learn left a 0-byte file behind and said it was "left as it was", of a file that had not been there.
+    import resource
+
+    path = tmp_path / "kb.sqlite"
+
+    def limited():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1024, 1024))
+
+    result = subprocess.run([PRIMCTL, "learn", data.recording("86_09"), "--kb", path],
+                            capture_output=True, text=True, preexec_fn=limited)
+    message = result.stderr.strip().splitlines()[-1]
+    assert result.returncode == 5, result.stderr
+    assert str(path) in message and "cannot be made" in message and "ulimit -f" in message, message
+    assert "left as it was" not in message, message
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], list(tmp_path.iterdir())
+    # A knowledge base that was there is still left as it was by the same failure.
+    learned = run_primctl("learn", data.recording("86_09"), "--kb", path)
+    assert learned.returncode == 0
+    size = path.stat().st_size
+    again = subprocess.run([PRIMCTL, "learn", data.recording("86_01"), "--kb", path],
+                           capture_output=True, text=True, preexec_fn=lambda: resource.setrlimit(
+                               resource.RLIMIT_FSIZE, (size, size)))
+    assert again.returncode == 5 and "cannot be made" not in again.stderr, again.stderr
+    kb = open_knowledge_base(path)
+    try:
+        assert kb.restore() is not None
+    finally:
+        kb.close()
+
+
 def test_a_file_size_limit_reached_while_learning_is_said_as_such_and_keeps_what_was_saved(tmp_path):
     # Under a file size limit (ulimit -f, as batch schedulers set) SQLite's write fails with "disk I/O error",
     # which was reported as "the disk failed": a hardware fault, where the limit was the cause.

@@ -874,12 +874,26 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
     except sqlite3.DatabaseError as error:
         if db is not None:
             db.close()
+        if create and not exists:  # (under the writer's lock: nobody else made it meanwhile)
+            _remove_unmade(path)
+            raise KnowledgeBaseError(f"{path}: cannot be made: {_cause(error)}; nothing was left there") from None
         raise _explained(path, error, create) from None
     except BaseException:
         if db is not None:
             db.close()
+        if create and not exists:
+            _remove_unmade(path)
         raise
     return KnowledgeBase(path, db, lock)
+
+
+def _remove_unmade(path: str) -> None:
+    """Removes what a failed making of a new knowledge base left (an empty file, SQLite's side files)."""
+    for suffix in ("", "-journal", "-wal", "-shm"):
+        try:
+            os.remove(path + suffix)
+        except OSError:  # not there; or what cannot be removed, which the next writer finds empty and fills
+            pass
 
 
 def _migrate(db: sqlite3.Connection, version: int) -> None:
