@@ -1,6 +1,8 @@
 #include "frame_check.hpp"
 
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <sstream>
 
 namespace primd {
@@ -18,9 +20,17 @@ std::string text(const Parts&... parts) {
     return out.str();
 }
 
+// A segment is [start, end) of the source's frame numbers: the largest int64 cannot lie in one.
+std::string number_problem(std::int64_t frame) {
+    if (frame < std::numeric_limits<std::int64_t>::max()) return "";
+    return text("frame = ", frame, " is the largest int64; frame numbers go up to ", frame - 1,
+                " (a segment ends one past its last frame)");
+}
+
 }  // namespace
 
 std::string value_problem(const primctl_msgs::marker_frame_t& frame) {
+    if (std::string problem = number_problem(frame.frame); !problem.empty()) return problem;
     const double limit = primctl_msgs::marker_frame_t::MAX_ABS_POSITION;
     for (int32_t i = 0; i < frame.num_markers; ++i) {
         if (!frame.valid[size_t(i)]) continue;
@@ -35,6 +45,7 @@ std::string value_problem(const primctl_msgs::marker_frame_t& frame) {
 }
 
 std::string value_problem(const primctl_msgs::joint_frame_t& frame) {
+    if (std::string problem = number_problem(frame.frame); !problem.empty()) return problem;
     const double limit = primctl_msgs::joint_frame_t::MAX_ABS_POSITION;
     for (int32_t i = 0; i < frame.num_joints; ++i) {
         const double v = frame.positions[size_t(i)];

@@ -16,7 +16,7 @@
 
 namespace primd {
 
-// "" when the frame's values are usable, else what is wrong (the first value found, with its index).
+// "" when the frame's number and values are usable, else what is wrong (the first value found, with its index).
 std::string value_problem(const primctl_msgs::marker_frame_t& frame);
 std::string value_problem(const primctl_msgs::joint_frame_t& frame);
 // "" when the frame's joints are `names`, in that order (or `names` is empty: not checked), else the first

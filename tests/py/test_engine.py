@@ -347,9 +347,9 @@ def test_the_packets_and_frames_that_killed_the_engine_are_counted_and_learning_
     assert s["alive_after_hostile"] and s["exit"] == 0, s["stderr"]
     assert s["outcomes"] == s["sent_input"], s  # every input packet counted once, none lost on the way
     assert s["dropped"] == 2                     # 50,000,000 joints; a name of length 0
-    assert s["rejected"] == 25                   # 1e300 and inf
+    assert s["rejected"] == 26                   # 1e300 and inf; frame 2^63 - 1
     assert s["handler_errors"] == 0 and s["out_of_order"] == 0 and s["foreign"] == 0
-    assert s["restarts"] == 2 and s["missing"] == 0  # 2^63 - 1, then the second replay's 0: no gap, no overflow
+    assert s["restarts"] == 2 and s["missing"] == 0  # 2^63 - 2, then the second replay's 0: no gap, no overflow
     assert s["frames"] == 1 + (1200 - 26) + 1 + 1200 and s["invalid"] >= 1
     assert s["commands"] == s["sent_commands"] and s["refused_commands"] == 3  # 0x80000000, bad resend, unknown
     assert s["segments"] >= 6  # learned from both replays
@@ -357,7 +357,7 @@ def test_the_packets_and_frames_that_killed_the_engine_are_counted_and_learning_
     assert "primd: malformed packet: COMMAND: command_t.command: string 0 has length -2147483648" in err, err
     assert "primd: rejected frame: JOINTS_IN: joint 0" in err and "primd: stream restart: JOINTS_IN" in err
     summary = [line for line in err.splitlines() if line.startswith("primd: stopped (shutdown command)")]
-    assert summary and "dropped 2, foreign 0, rejected 25" in summary[0], err
+    assert summary and "dropped 2, foreign 0, rejected 26" in summary[0], err
 
 
 def test_engine_exits_when_the_process_that_started_it_is_killed():

@@ -198,7 +198,7 @@ TEST(EngineNode, ARestartedStreamIsUsedAndCountedOnce) {
     const double v[3] = {0.1, 0.2, 0.3};
     for (int f = 1000; f < 1010; ++f) node.on_joints(joint_frame(f, v));
     for (int f = 0; f < 10; ++f) node.on_joints(joint_frame(f, v));  // a second replay: numbering from 0
-    node.on_joints(joint_frame(std::numeric_limits<std::int64_t>::max(), v));
+    node.on_joints(joint_frame(std::numeric_limits<std::int64_t>::max() - 1, v));
     node.on_joints(joint_frame(3, v));
     const auto s = node.status();
     EXPECT_EQ(s.frames, 22);
@@ -318,6 +318,41 @@ TEST(EngineNode, SegmentsAreNumberedByTheSourcesFramesAndFollowedByStateDeltas) 
     ASSERT_FALSE(out.statuses.empty());
     EXPECT_EQ(out.statuses.back().message.state, "finished");
     EXPECT_EQ(out.statuses.back().message.state_sequence, std::int64_t(out.states.size()));
+}
+
+// A segment is [start, end) of the source's frames: the last frame number int64 has, 2^63 - 1, cannot lie in one
+// (its end saturated at 2^63 - 1 and left that frame out). Such a frame is refused, said and counted; the frames
+// before it are every segment's, up to one past the last one used.
+TEST(EngineNode, TheLastFrameNumberOfInt64IsRefusedTheFramesBeforeItAreSegmented) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, out, q.anomalies);
+    const RowMatrix x = primctl::test_streams::alternating_stream(9, 240, 1);
+    const std::int64_t last = std::numeric_limits<std::int64_t>::max();
+    const std::int64_t first = last - (x.rows() - 1);
+    for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(first + i, x.row(i).data()));
+    node.on_command(command(names::kFinish));
+    node.drain();
+    ASSERT_GE(out.segments.size(), 4u);
+    std::int64_t start = first, covered = 0;
+    for (const auto& [channel, m] : out.segments) {
+        EXPECT_EQ(m.start_frame, start);
+        EXPECT_GT(m.end_frame, m.start_frame);
+        covered += m.end_frame - m.start_frame;
+        start = m.end_frame;
+    }
+    EXPECT_EQ(start, last);  // one past frame 2^63 - 2, the last one used
+    const auto s = node.status();
+    EXPECT_EQ(covered, s.frames);  // every frame used is in a segment
+    EXPECT_EQ(s.frames, x.rows() - 1);
+    EXPECT_EQ(s.rejected_frames, 1);
+    EXPECT_EQ(q.anomalies.count("rejected frame"), 1);
+    EXPECT_EQ(accounted(s), x.rows());
+    std::rewind(q.file);
+    std::string said(4096, '\0');
+    said.resize(std::fread(said.data(), 1, said.size(), q.file));
+    EXPECT_NE(said.find("rejected frame: JOINTS_IN: frame = 9223372036854775807 is the largest int64"),
+              std::string::npos) << said;
 }
 
 // A second replay into a listening session starts its numbering again: its segment across the two streams had

@@ -198,7 +198,9 @@ def hostile():
     for start in range(26, len(real), 20):
         send(PREFIX + bus_names.JOINTS_IN, real[start:start + 20])
         settle()
-    send(PREFIX + bus_names.JOINTS_IN, [frame(real[0], number=2**63 - 1)])
+    # The largest int64 is no frame number (a segment ends one past its last frame): refused; the one before it
+    # is a new stream.
+    send(PREFIX + bus_names.JOINTS_IN, [frame(real[0], number=2**63 - 1), frame(real[0], number=2**63 - 2)])
     for start in range(0, len(real), 20):  # a second replay: numbering restarts at 0
         send(PREFIX + bus_names.JOINTS_IN, real[start:start + 20])
         settle()
