@@ -11,8 +11,9 @@ soon decisions come, the tree's stability over repeated passes and its dependenc
 - Three passes over the recordings in the default order, one tree: nodes after pass 1 and pass 3,
   recognition in pass 3 (every segment of pass 3 is of a type seen before), final V-measure after pass 1 and 3.
 - --noisy: the three orders again on the recordings with seeded noise on every angle (0.5 degrees, seeds 1 and
-  2), nine runs in all with the clean ones: recognition, V-measure and types learned, mean and worst, for
-  settings that do not depend on one exact input.
+  2), nine runs in all with the clean ones: recognition, V-measure and types learned, mean and worst, and the
+  known-type segments told within 1 s of their start (mean, worst; in how many runs the median over all of them
+  is within 1 s) with the new motions told a known one, for settings that do not depend on one exact input.
 - Separability of the segment distance (default order): how many later segments of a known type have an
   earlier segment of their type within x times the group cutoff (tightness x the root's median distance, at the
   end of the pass), against how many first segments of a type have any earlier segment that close. A rule that
@@ -149,7 +150,7 @@ def separability(session: Session, truths, config: Config) -> str:
 
 def noisy_runs(config: Config, motions: dict, truths) -> None:
     print("three orders, clean and with 0.5 degree noise (seeds 1, 2)")
-    rows = []
+    rows, moving = [], []
     for variant in (motions, with_noise(motions, 0.5, 1), with_noise(motions, 0.5, 2)):
         for order in ORDERS.values():
             session = Session(config, variant)
@@ -157,10 +158,16 @@ def noisy_runs(config: Config, motions: dict, truths) -> None:
             score = recognition_score(session.segments(), truths)
             got = final_labelling(session.segments(), truths, session.nodes())
             rows.append((score.rate, score.precision, got.v_measure, len(got.types_learned)))
-    r = np.array(rows)
+            parents = {n.id: n.parent for n in session.run.tree.nodes}
+            told = in_progress_latency(session.segments(), truths, FRAME_RATE, parents)
+            moving.append((told.within(1.0), told.eligible, told.median_of_all(), told.new_forced, told.new))
+    r, m = np.array(rows), np.array(moving, dtype=float)
     print(f"  recognition {r[:, 0].mean():.2f} (worst {r[:, 0].min():.2f}) at precision {r[:, 1].mean():.2f} "
           f"(worst {r[:, 1].min():.2f}); V {r[:, 2].mean():.3f} (worst {r[:, 2].min():.2f}); types "
           f"{r[:, 3].mean():.1f} (worst {r[:, 3].min():.0f}); {len(rows)} runs", flush=True)
+    print(f"  told while moving within 1 s of their start {m[:, 0].mean():.1f} of {m[:, 1].mean():.0f} (worst "
+          f"{m[:, 0].min():.0f}); median over all within 1 s in {int((m[:, 2] <= 1.0).sum())} of {len(m)} runs; "
+          f"new motions told a known one {m[:, 3].mean():.1f} of {m[:, 4].mean():.0f}", flush=True)
 
 
 def main() -> None:

@@ -50,6 +50,18 @@ std::vector<int> chosen_leaves(const clustering::PrimitiveTree& tree, const Reco
     return out;
 }
 
+// A member as followed: exemplar_frames of its frames from each of `phases` places.
+void add_exemplars(std::vector<RecognitionModels::Exemplar>& out, const clustering::Exemplar& member,
+                   const RecognitionSettings& settings) {
+    const Index length = member.data.rows();
+    for (int p = 0; p < settings.phases; ++p) {
+        const Index from = length * p / settings.phases;
+        if (p > 0 && from == length * (p - 1) / settings.phases) continue;  // a member too short for so many
+        const Index rows = std::min<Index>(length - from, settings.exemplar_frames);
+        out.push_back({member.segment, member.data.middleRows(from, rows), from});
+    }
+}
+
 // The root's pool segments of_tree() follows as references besides `leaves` leaves, the newest first: as many
 // as make the leaves and references `references`.
 std::vector<const clustering::Exemplar*> chosen_references(const clustering::PrimitiveTree& tree,
@@ -77,16 +89,13 @@ std::shared_ptr<const RecognitionModels> RecognitionModels::of_tree(const cluste
         std::sort(newest.begin(), newest.end(), [](const auto* a, const auto* b) { return a->segment > b->segment; });
         newest.resize(std::min(newest.size(), static_cast<size_t>(settings.exemplars)));
         Leaf leaf{id, {}, {}, n.revision};
-        for (const clustering::Exemplar* member : newest) {
-            const Index rows = std::min<Index>(member->data.rows(), settings.exemplar_frames);
-            leaf.exemplars.push_back({member->segment, member->data.topRows(rows)});
-        }
+        for (const clustering::Exemplar* member : newest) add_exemplars(leaf.exemplars, *member, settings);
         for (int a = n.parent; a > 0; a = tree.node(a).parent) leaf.ancestors.push_back(a);
         models->leaves.push_back(std::move(leaf));
     }
     for (const clustering::Exemplar* e : chosen_references(tree, settings, chosen.size())) {
-        const Index rows = std::min<Index>(e->data.rows(), settings.exemplar_frames);
-        models->leaves.push_back({0, {{e->segment, e->data.topRows(rows)}}, {}, e->segment});
+        models->leaves.push_back({0, {}, {}, e->segment});
+        add_exemplars(models->leaves.back().exemplars, *e, settings);
     }
     return models;
 }
@@ -112,12 +121,13 @@ void SegmentRecognizer::Columns::resize(size_t slots, size_t starts, size_t leng
     column.assign(slots * starts * length, kInfinity);
     frames.assign(slots * starts, -1);
     segment.assign(slots, -1);
+    from.assign(slots, 0);
 }
 
 SegmentRecognizer::SegmentRecognizer(const RecognitionSettings& settings, int width)
     : settings_(validate(settings)),
       leaves_(static_cast<size_t>(settings.max_leaves + settings.references)),
-      per_leaf_(static_cast<size_t>(settings.exemplars)),
+      per_leaf_(static_cast<size_t>(settings.exemplars) * static_cast<size_t>(settings.phases)),
       length_(static_cast<size_t>(settings.exemplar_frames)),
       width_(width) {
     const size_t starts = static_cast<size_t>(settings.starts), slots = leaves_ * per_leaf_;
@@ -202,11 +212,11 @@ SegmentRecognizer::Drained SegmentRecognizer::drain(RecognitionModelsSource& sou
 }
 
 void SegmentRecognizer::adopt(const RecognitionModels* models) {
-    // An exemplar the new snapshot still has (the same member segment) goes on from every start where it was,
-    // whichever leaf it is now a member of; a new one is followed from the next start on. Snapshots are made
-    // for this recognizer's bounds; an exemplar of another width or longer than exemplar_frames is not followed
-    // (not thrown: the real-time path goes on). (The snapshot before may be gone: what is needed of it is in
-    // the columns.)
+    // An exemplar the new snapshot still has (the same member, from the same place) goes on from every start
+    // where it was, whichever leaf it is now a member of; a new one is followed from the next start on. Snapshots
+    // are made for this recognizer's bounds; an exemplar of another width or longer than exemplar_frames is not
+    // followed (not thrown: the real-time path goes on). (The snapshot before may be gone: what is needed of it
+    // is in the columns.)
     std::swap(columns_, spare_);
     const size_t starts = static_cast<size_t>(settings_.starts), slots = leaves_ * per_leaf_;
     std::fill(columns_.segment.begin(), columns_.segment.end(), -1);
@@ -220,12 +230,13 @@ void SegmentRecognizer::adopt(const RecognitionModels* models) {
                 continue;
             const size_t to = i * per_leaf_ + k;
             columns_.segment[to] = e.segment;
+            columns_.from[to] = e.from;
             excursion_[to] = 0.0;
             for (Index j = 1; j < e.frames.rows(); ++j)
                 excursion_[to] = std::max(excursion_[to], (e.frames.row(j) - e.frames.row(0)).norm());
             size_t from = slots;
             for (size_t j = 0; j < slots; ++j)
-                if (spare_.segment[j] == e.segment) from = j;
+                if (spare_.segment[j] == e.segment && spare_.from[j] == e.from) from = j;
             if (from == slots) continue;
             for (size_t s = 0; s < starts; ++s) {
                 columns_.frames[to * starts + s] = spare_.frames[from * starts + s];

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <vector>
 
+#include "primctl/clustering/primitive_tree.hpp"
 #include "primctl/engine/learner.hpp"
 #include "synthetic_stream.hpp"
 
@@ -26,6 +27,16 @@ RowMatrix movement(int kind, int frames) {
         if (kind == 0) x.row(i) << std::sin(3.0 * p), 2.0 * p, std::cos(2.0 * p);        // a reach
         else if (kind == 1) x.row(i) << 2.0 - 2.0 * p, std::sin(6.0 * p), -1.0 + p;     // a swing back
         else x.row(i) << 6.0, 6.0 + 0.1 * std::sin(5.0 * p), -6.0;                        // far from both
+    }
+    return x;
+}
+
+// One turn of a circle in two channels over `frames` frames, begun `phase` (0 to 1) of a turn in.
+RowMatrix circle(int frames, double phase) {
+    RowMatrix x(frames, 3);
+    for (int i = 0; i < frames; ++i) {
+        const double a = 2.0 * M_PI * (phase + double(i) / double(frames));
+        x.row(i) << 1.5 * std::sin(a), 1.5 * std::cos(a), 0.5;
     }
     return x;
 }
@@ -201,4 +212,56 @@ TEST(SegmentRecognizer, AnExemplarBeyondItsBoundsIsNotFollowed) {
     const std::vector<int> nodes = told(settings());
     ASSERT_FALSE(nodes.empty());
     EXPECT_EQ(nodes.front(), 1);
+}
+
+TEST(SegmentRecognizer, ARepeatedMotionBegunAtAnotherPhaseIsToldSoonerFromTheMembersMiddle) {
+    // Leaf 1 a circle's turn, leaf 2 the swing; the circle performed from half a turn in, as a run of circles is
+    // cut wherever its boundaries fall. Matched from its members' start only, its first frames are the turn's
+    // far side (told 24 frames into the motion); followed from the members' middle as well, it matches from its
+    // first frames (told 11 frames in).
+    const RowMatrix turn = processed(circle(60, 0.0));
+    RecognitionModels from_start;
+    from_start.leaves.push_back({1, {{1, turn}}, {}, 0});
+    from_start.leaves.push_back({2, {{2, processed(movement(1, 60))}}, {}, 0});
+    RecognitionModels from_middle = from_start;
+    const Index half = turn.rows() / 2;
+    from_middle.leaves[0].exemplars.push_back({1, turn.bottomRows(turn.rows() - half), half});
+    const RowMatrix begun_later = circle(60, 0.5);
+    const std::vector<Recognition> late = reports(from_start, begun_later);
+    const std::vector<Recognition> soon = reports(from_middle, begun_later);
+    ASSERT_FALSE(soon.empty());
+    EXPECT_EQ(soon.front().node, 1);
+    for (const Recognition& r : late) EXPECT_EQ(r.node, 1);
+    if (!late.empty()) EXPECT_LE(soon.front().frame + 10, late.front().frame) << "not sooner by a sixth of a turn";
+}
+
+TEST(SegmentRecognizer, ASnapshotFollowsEachMemberFromPhasesPlaces) {
+    // A tree of circles performed at other tempos: its leaves' members as the snapshot follows them, from their
+    // start and (phases 2) from their middle, each its own exemplar (the same member, another `from`).
+    clustering::PrimitiveTree tree(settings().tree);
+    for (int i = 0; i < 6; ++i) tree.insert(i, processed(circle(54 + 6 * i, 0.0)));
+    for (const int phases : {1, 2, 3}) {
+        RecognitionSettings recognition = settings().recognition;
+        recognition.phases = phases;
+        recognition.exemplar_frames = 40;  // shorter than the members: each exemplar is at most this long
+        const auto models = RecognitionModels::of_tree(tree, recognition);
+        ASSERT_NE(models, nullptr) << "no leaf formed";
+        for (const auto& leaf : models->leaves) {
+            if (leaf.node == 0) continue;
+            const clustering::Node& node = tree.node(leaf.node);
+            const size_t members = std::min<size_t>(node.members.size(), size_t(recognition.exemplars));
+            ASSERT_EQ(leaf.exemplars.size(), members * size_t(phases)) << "phases " << phases;
+            for (size_t k = 0; k < leaf.exemplars.size(); ++k) {
+                const auto& e = leaf.exemplars[k];
+                const clustering::Exemplar* member = nullptr;
+                for (const auto& m : node.members)
+                    if (m->segment == e.segment) member = m.get();
+                ASSERT_NE(member, nullptr);
+                const Index length = member->data.rows();
+                EXPECT_EQ(e.from, length * Index(k % size_t(phases)) / phases);
+                ASSERT_EQ(e.frames.rows(), std::min<Index>(length - e.from, recognition.exemplar_frames));
+                EXPECT_TRUE(e.frames.isApprox(member->data.middleRows(e.from, e.frames.rows())));
+            }
+        }
+    }
 }

@@ -3,7 +3,8 @@
 //
 // The known primitives are the tree's leaves (non-root nodes without children). A RecognitionModels is an
 // immutable snapshot of up to max_leaves of them (the most recently placed), each with up to `exemplars` of
-// its members (the newest; their processed frames, the first exemplar_frames of them), made on the learning
+// its members (the newest; their processed frames, exemplar_frames of them from each of `phases` places: the
+// start, and 1 / phases of the member in, ...), made on the learning
 // side after a placement that changed one (SegmentPlacer); the recognizer, on the real-time side, takes for
 // each segment the snapshot after every segment before it was placed, and allocates nothing per frame (buffers
 // for max_leaves x exemplars columns of exemplar_frames and backlog_frames frames held back, made once).
@@ -15,7 +16,9 @@
 // open-end dynamic time warping: the frames so far against the exemplar's beginning, as far into it as fits
 // best (Euclidean frame distance, diagonal steps counted twice, the sum divided by both lengths, a tempo
 // within `tempo` of the exemplar's). A candidate start near the motion's own matches like the start of a
-// segment; one inside the motion before, or well into this one, matches worse. A leaf's distance is its
+// segment; one inside the motion before, or well into this one, matches worse. A repeated motion (a walk) is
+// cut where its segments end, at any phase: matched from a member's later places as well, a segment that
+// begins half a cycle from where a member began matches that member's second half. A leaf's distance is its
 // exemplars' smallest over the starts with min_frames in.
 //
 // What is near depends on the motion (a wide swing is far from everything, a small gesture near): the
@@ -67,6 +70,9 @@ class SegmentCutter;
 //   scale, and a movement's leaves took turns being told (4 reports in a segment of the engine tests).
 // - exemplars 3, exemplar_frames 150: a primitive's newest members are its current way of being performed;
 //   five seconds is longer than the motions one primitive holds.
+// - phases 2: each member followed from its start and from its middle: known motions told within a second of
+//   their start in 20.4 of 40 segments (nine runs: three orders, clean and noisy) against 19.2 from the start
+//   only, at 3.2 against 3.1 new motions told a known one; three or four places were worse.
 // - tempo 2: two performances of one motion differ in tempo, rarely by more than twice.
 // - accept_ratio 0.5: a segment's nearest earlier segment of its own kind is typically within less than half
 //   its median distance to the others, a new motion's nearest rarely (docs/primitives.md).
@@ -85,6 +91,7 @@ struct RecognitionSettings {  // each field's meaning and range: its table below
     int references = 4;
     int exemplars = 3;
     int exemplar_frames = 150;
+    int phases = 2;
     int starts = 8;
     int start_every = 5;
     int min_frames = 8;
@@ -106,12 +113,15 @@ PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
     PRIMCTL_SETTING(references, {0, 32},
                     "while fewer leaves are followed, segments of the root's pool (motions no primitive holds, the "
                     "newest) are followed as well, up to this many in all, for the scale only: never told"),
-    // Cost per processed frame: (max_leaves, or fewer leaves and references) x exemplars x (the frames compared
-    // of each: at most tempo x starts x start_every) frame distances, and starts x as many warping steps.
-    // Memory: two sets of (max_leaves + references) x exemplars x starts x exemplar_frames values, at most
-    // 2 x 20.3 million within these ranges.
+    // Cost per processed frame: (max_leaves, or fewer leaves and references) x exemplars x phases x (the frames
+    // compared of each: at most tempo x starts x start_every) frame distances, and starts x as many warping
+    // steps. Memory: two sets of (max_leaves + references) x exemplars x phases x starts x exemplar_frames
+    // values, at most 2 x 81.1 million within these ranges.
     PRIMCTL_SETTING(exemplars, {1, 8}, "members of each leaf the motion is matched against, the newest"),
     PRIMCTL_SETTING(exemplar_frames, {2, 600}, "processed frames of an exemplar compared at most, its first"),
+    PRIMCTL_SETTING(phases, {1, 4},
+                    "places of each member it is matched from: its start, and 1 / phases of it in, ... (a repeated "
+                    "motion's segment begins at any phase of it)"),
     PRIMCTL_SETTING(starts, {1, 32}, "candidate starts of the motion followed at once"),
     PRIMCTL_SETTING(start_every, {1, 100000}, "processed frames between candidate starts"),
     PRIMCTL_SETTING(min_frames, {1, 100000}, "processed frames since a start before its match counts"),
@@ -141,8 +151,9 @@ PRIMCTL_SETTINGS_TABLE(RecognitionSettings, "recognition",
 // An immutable snapshot of the leaves the recognizer follows.
 struct RecognitionModels {
     struct Exemplar {
-        Index segment;  // the member's segment number: the same exemplar in the next snapshot
+        Index segment;  // the member's segment number; with `from`, the same exemplar in the next snapshot
         RowMatrix frames;
+        Index from = 0;  // the member's frame the exemplar begins at
     };
     // A leaf, or a reference (node 0, after the leaves: one segment of the root's pool, its number as revision).
     struct Leaf {
@@ -222,7 +233,8 @@ private:
     struct Columns {
         std::vector<double> column;
         std::vector<Index> frames;
-        std::vector<Index> segment;  // per slot: the exemplar's segment number (-1: none)
+        std::vector<Index> segment;  // per slot: the exemplar's segment number (-1: none) and member frame
+        std::vector<Index> from;
         void resize(size_t slots, size_t starts, size_t length);
     };
     // A segment start among the frames held back: the cutter's, the placements its models follow, and the
@@ -241,7 +253,7 @@ private:
 
     RecognitionSettings settings_;
     size_t leaves_;            // max_leaves
-    size_t per_leaf_;          // exemplars
+    size_t per_leaf_;          // exemplars x phases
     size_t length_;            // exemplar_frames
     int width_;
     const RecognitionModels* models_ = nullptr;
