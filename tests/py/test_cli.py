@@ -216,3 +216,27 @@ def test_help_shows_the_default_of_every_option_that_has_one():
     # The options of virtual markers have no default argparse could tell from one given (None: not given, so that
     # one given without --virtual-markers is refused); their help says it in words.
     assert "0 to 1000 mm (default 0)" in " ".join(commands["learn"].format_help().split())  # --noise-mm
+
+
+def test_the_commands_demo_suggests_next_run_as_printed_and_write_into_its_output_folder(tmp_path):
+    # demo --output D suggested `show tree --kb D/kb.sqlite -o out/tree.svg`: the picture went to ./out of
+    # wherever the user stood, not beside the demo's knowledge base and report; a folder with a space broke the
+    # commands; and `show primitive 1` failed where node 1 was a group of primitives.
+    import shlex
+
+    output = tmp_path / "demo out"
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    demo = run_primctl("demo", "--output", output, cwd=elsewhere)
+    suggested = [line for line in demo.stdout.splitlines() if line.startswith("next: ")]
+    assert len(suggested) == 1, demo.stdout
+    commands = [shlex.split(part) for part in suggested[0][len("next: "):].split("; ")]
+    assert [c[:2] for c in commands] == [["primctl", "kb"], ["primctl", "show"], ["primctl", "show"]], commands
+    for command in commands:
+        run_primctl(*command[1:], cwd=elsewhere)
+    assert (output / "tree.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
+    report = json.loads((output / "report.json").read_text())
+    first = min(n["id"] for n in report["nodes"] if n["primitive"])
+    assert commands[2][2:4] == ["primitive", str(first)], commands
+    assert (output / f"p{first}.gif").read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+    assert not any(elsewhere.iterdir()), list(elsewhere.iterdir())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shlex
 import sqlite3
 import time
 
@@ -275,6 +276,11 @@ def cmd_demo(args) -> int:
     print(evaluation.format())
     in_order = [dict(s, recording=recording_name(s["source"])) for s in report["segments"]]
     print("\n".join(recognition_summary(in_order, truths, 120.0, _node_parents(report["nodes"]))), flush=True)
-    print(f"next: primctl kb info {kb_path}; primctl show tree --kb {kb_path} -o out/tree.svg; "
-          f"primctl show primitive 1 --kb {kb_path} -o out/p1.gif")
+    # What to look at next, as commands that run as printed: the pictures beside the knowledge base, of a node
+    # that is a primitive (node 1 may be a group of them).
+    first = min((n["id"] for n in report["nodes"] if n["primitive"]), default=None)
+    kb, tree = shlex.quote(kb_path), shlex.quote(os.path.join(args.output, "tree.svg"))
+    shown = "" if first is None else (f"; primctl show primitive {first} --kb {kb} -o "
+                                      f"{shlex.quote(os.path.join(args.output, f'p{first}.gif'))}")
+    print(f"next: primctl kb info {kb}; primctl show tree --kb {kb} -o {tree}{shown}")
     return 0
