@@ -8,6 +8,9 @@ it has the requested number of nodes; each insertion (encoding the segment as an
 retraining, clustering) is timed. Goal: <= 50 ms per segment at 50 nodes.
 Throughput: the whole offline pipeline (read AMC, segment, learn) over the four recordings, with and without
 saving every change to a knowledge base; frames per second and multiple of real time (120 fps).
+Recognition while moving: the four recordings learned in memory with recognition off, matched from the members'
+start only (recognition.phases 1) and as configured; what recognition costs per processed frame (best of three
+runs each, in this process).
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ import time
 import numpy as np
 
 from primctl import _core, data
-from primctl.config import Config
+from primctl.config import Config, config_from_dict
+from primctl.pipeline.learning import LearningRun, learner_settings
 from primctl.pipeline.runs import learn_files
 from primctl.mocap import read_amc
 from primctl.pipeline.segmentation import segment_motion, segmenter_settings
@@ -104,6 +108,28 @@ def main() -> None:
             if kb is not None:
                 kb.close()
         print(f"  {label:<28} {elapsed:6.2f} s  {frames / elapsed:9,.0f} frames/s  {frames / 120 / elapsed:6.0f}x real time")
+
+    motions = [read_amc(f) for f in files]
+    processed = sum(len(_core.preprocess(np.ascontiguousarray(m.frames), learner_settings(m, config).segmentation)[1])
+                    for m in motions)
+    runs = {"off": {"max_leaves": 0, "references": 0}, "from the start only": {"phases": 1},
+            f"as configured (phases {config.recognition.phases})": {}}
+    seconds = {}
+    for label, recognition in runs.items():
+        variant = config_from_dict({"recognition": dict(vars(config.recognition), **recognition)}, "bench")
+        best = float("inf")
+        for _ in range(3):
+            began = time.perf_counter()
+            run = LearningRun(variant)
+            for name, motion in zip(data.DEMO_RECORDINGS, motions):
+                run.learn(motion, name)
+            best = min(best, time.perf_counter() - began)
+        seconds[label] = best
+    print(f"recognition while moving, the same recordings learned in memory ({processed} processed frames, best of 3)")
+    for label, elapsed in seconds.items():
+        cost = "" if label == "off" else (f"  recognition {1e3 * (elapsed - seconds['off']) / processed:.3f} ms per "
+                                          f"processed frame")
+        print(f"  {label:<28} {elapsed:6.2f} s{cost}")
 
 
 if __name__ == "__main__":
