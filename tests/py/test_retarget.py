@@ -416,3 +416,38 @@ def test_show_draws_a_robot_pose_and_a_robot_primitive(talos_kb, tmp_path):
     # TALOS's meshes are drawn in their materials' colours (its orange grippers), not the bones' beige.
     orange = (strip[:, :, 0] > 180) & (strip[:, :, 1] > 80) & (strip[:, :, 1] < 170) & (strip[:, :, 2] < 60)
     assert orange.sum() > 50
+
+
+def _limits_as_written(robot, names, times, q):
+    """What a reader of a written trajectory sees: the values outside their joint's position limits, and the
+    largest ratio of a step's speed (from the file's own time column) to its joint's velocity limit."""
+    assert list(names) == robot.joint_names
+    outside = int(np.sum((q < robot.lower_limits) | (q > robot.upper_limits)))
+    bounded = robot.velocity_limits > 0
+    speeds = np.abs(np.diff(q, axis=0))[:, bounded] / np.diff(times)[:, None]
+    return outside, float((speeds / robot.velocity_limits[bounded]).max())
+
+
+def test_a_written_trajectory_is_within_the_limits_as_its_reader_sees_them(tmp_path):
+    # TALOS's hip holds its bound -0.349065850399 for seconds of 86_01, Romeo's hip yaw moves at its 0.32 rad/s
+    # for most of it: a file that rounds the values (or the times) puts them past the URDF's limits.
+    for name in ("talos", "romeo"):
+        robot = load_robot(name)
+        for ext in ("csv", "json"):
+            output = tmp_path / f"{name}.{ext}"
+            result = run_primctl("retarget", data.recording("86_01"), "--robot", name, "-o", output)
+            assert "0 position / 0 velocity limit violations" in result.stderr
+            if ext == "csv":
+                header, values = _rows(output)
+                names, times, q = header[1:], values[:, 0], values[:, 1:]
+            else:
+                document = json.loads(output.read_text())
+                names, times, q = document["joint_names"], np.array(document["time"]), np.array(document["joints"])
+            assert len(q) == 4579 and times[-1] == pytest.approx(4578 / 120, abs=1e-9)
+            at_bounds = np.sum(np.isclose(q, robot.lower_limits, atol=1e-6) | np.isclose(q, robot.upper_limits,
+                                                                                           atol=1e-6))
+            assert at_bounds > 100  # (the test's point: values at their bounds)
+            outside, worst = _limits_as_written(robot, names, times, q)
+            assert outside == 0, (name, ext)
+            assert worst <= 1 + 1e-6, (name, ext, worst)
+

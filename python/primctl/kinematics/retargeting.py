@@ -128,15 +128,22 @@ def write_robot_trajectory(path: str, robot: Robot, frame_rate: float, joints: n
         write_robot_csv(path, robot.joint_names, frame_rate, joints, primitives)
 
 
+def exact(value) -> str:
+    """A number as the shortest text that reads back as the same double: a value held at its joint's bound, or a
+    step at its velocity limit, stays within the URDF's limits for whoever reads the file (six decimals put TALOS's
+    hip at -0.349066, past its bound -0.349065850399, and Romeo's hip yaw 0.04 % past its 0.32 rad/s)."""
+    return repr(float(value))
+
+
 def write_robot_csv(path, joint_names, frame_rate: float, joints: np.ndarray, primitives=None) -> None:
     """time (s), then one column per URDF joint (radians, metres for prismatic joints); for generated motion then
-    the frame's primitive and its name."""
+    the frame's primitive and its name. Every number as the double it is (`exact`)."""
     extra = [] if primitives is None else [f",{node},{_csv_field(name)}"
                                            for node, name in primitives.frame_primitives()]
     with atomic_output(path, "w", newline="") as handle:
         handle.write(",".join(["time"] + list(joint_names) + (["primitive", "name"] if extra else [])) + "\n")
         for t, row in enumerate(joints):
-            handle.write(f"{t / frame_rate:.6f}," + ",".join(f"{v:.6f}" for v in row) + (extra[t] if extra else "")
+            handle.write(",".join([exact(t / frame_rate)] + [exact(v) for v in row]) + (extra[t] if extra else "")
                          + "\n")
 
 
@@ -149,11 +156,12 @@ def write_robot_json(path, robot: Robot, frame_rate: float, joints: np.ndarray, 
                      base_rotations=None, source: str = "", primitives=None) -> None:
     """{"robot", "urdf", "joint_names", "units", "frame_rate", "time", "joints" (frames x joints),
     ["base_positions", "base_quaternions" (w, x, y, z)], "source", ["primitives": [{"primitive", "name",
-    "first_frame", "frames"}] of generated motion]}."""
+    "first_frame", "frames"}] of generated motion]}. The time and the joints as the doubles they are (JSON's
+    numbers read back exactly: within the limits as the checks found them); the base pose to 6 decimals."""
     document = {"robot": robot.name, "urdf": robot.urdf_path, "joint_names": robot.joint_names,
                 "units": "radians (metres for prismatic joints), seconds", "frame_rate": frame_rate,
-                "time": [round(t / frame_rate, 6) for t in range(len(joints))],
-                "joints": np.round(joints, 6).tolist(), "source": source}
+                "time": [t / frame_rate for t in range(len(joints))],
+                "joints": np.asarray(joints, dtype=float).tolist(), "source": source}
     if primitives is not None:
         document["primitives"] = primitives.parts()
     if base_positions is not None:
