@@ -451,3 +451,29 @@ def test_a_written_trajectory_is_within_the_limits_as_its_reader_sees_them(tmp_p
             assert outside == 0, (name, ext)
             assert worst <= 1 + 1e-6, (name, ext, worst)
 
+
+def test_a_sequence_exported_lists_each_of_its_primitives_even_one_repeated(talos_kb, tmp_path):
+    # `sequence --sample` walking a learned self-transition (4 -> 4) printed "... 5 -> 5 -> 4" but its JSON's
+    # "primitives" ran the two 5s together into one part: 6 parts for 7 primitives, the boundary lost.
+    from primctl.kb.generation import primitive_sequence
+
+    kb, _ = talos_kb
+    report = json.loads(run_primctl("kb", "report", kb).stdout)
+    loops = sorted({edge["from"] for edge in report["edges"] if edge["from"] == edge["to"]})
+    assert loops, report["edges"]
+
+    def repeats(walk):
+        return any(a == b for a, b in zip(walk, walk[1:]))
+
+    start, seed = next((node, seed) for node in loops for seed in range(50)
+                       if repeats(primitive_sequence(kb, node, sample=3, seed=seed)))
+    out = tmp_path / "s.json"
+    result = run_primctl("sequence", "--kb", kb, "--from", start, "--sample", 3, "--seed", seed, "--export", out)
+    walked = [int(n) for n in result.stdout.split("(probability")[0].replace("-", " ").replace(">", " ").split()
+              if n.isdigit()]
+    assert len(walked) == 4 and repeats(walked), result.stdout
+    document = json.loads(out.read_text())
+    parts = document["primitives"]
+    assert [part["primitive"] for part in parts] == walked
+    assert [part["first_frame"] for part in parts] == list(np.cumsum([0] + [p["frames"] for p in parts[:-1]]))
+    assert sum(part["frames"] for part in parts) == len(document["joints"])

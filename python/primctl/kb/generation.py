@@ -56,6 +56,7 @@ class GeneratedMotion:
     method: str = "exemplars"
     note: str = ""        # what was left out and why (no root motion: its source is not readable), or ""
     angle_scale: float = 1.0  # the knowledge base's: radians per unit of the frames' angles (AMC: pi / 180)
+    lengths: list[int] | None = None  # a sequence's: the frames of each of its primitives, one after the other
 
     def angles(self, angle_scale: float) -> np.ndarray:
         """The frames with every angle times angle_scale (the knowledge base's: degrees to radians) and the root's
@@ -70,11 +71,13 @@ class GeneratedMotion:
         return self.frames * scales
 
     def parts(self) -> list[dict]:
-        """The primitives one after the other: {"primitive", "name" (or None), "first_frame", "frames"}."""
+        """The primitives one after the other: {"primitive", "name" (or None), "first_frame", "frames"}; a
+        sequence's as it went (a primitive that follows itself is two parts)."""
         nodes = self.primitives if self.primitives is not None else np.full(len(self.frames), self.primitive)
+        ends = set(np.cumsum(self.lengths).tolist()) if self.lengths is not None else set()
         out, start = [], 0
         for k in range(1, len(nodes) + 1):
-            if k == len(nodes) or nodes[k] != nodes[start]:
+            if k == len(nodes) or k in ends or nodes[k] != nodes[start]:
                 node = int(nodes[start])
                 out.append({"primitive": node, "name": self.names.get(node), "first_frame": start,
                             "frames": k - start})
@@ -278,7 +281,8 @@ def sequence_motion(path, sequence: list[int], smoothing: float | None = None) -
         offset[horizontal] = moved[-1, horizontal]
     notes = "; ".join(dict.fromkeys(p.note for p in parts if p.note))
     return dataclasses.replace(parts[0], primitive=sequence[0], channels=channels, frames=np.concatenate(frames),
-                               primitives=np.concatenate([p.primitives for p in parts]), note=notes)
+                               primitives=np.concatenate([p.primitives for p in parts]), note=notes,
+                               lengths=[len(p.frames) for p in parts])
 
 
 def format_sequence(path, sequence: list[int]) -> str:
