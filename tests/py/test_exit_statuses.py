@@ -108,3 +108,19 @@ def test_generate_and_show_refuse_a_group_naming_the_primitives_below_it(grouped
     assert (tmp_path / "p.csv").stat().st_size > 0
     absent = run_primctl("generate", "--kb", kb, "--primitive", 9999, "-o", tmp_path / "n.csv", check=False)
     _one_line(absent, cli.EXIT_KNOWLEDGE_BASE, "no primitive 9999 (primitives: ")
+
+
+def test_learn_and_the_tree_count_primitives_and_groups_as_kb_info_does(tmp_path):
+    # `learn` said "15 groups, 8 primitives" and the tree's legend "15 groups" where `kb info` said "8 primitives,
+    # 7 groups above them": the 15 were every node but the root, primitives included.
+    kb, report = tmp_path / "kb.sqlite", tmp_path / "learn.json"
+    learned = run_primctl("learn", data.recording("86_01"), data.recording("86_09"), "--kb", kb, "--report", report)
+    nodes = json.loads(report.read_text())["nodes"]
+    leaves = _leaves_below(nodes, 0)
+    groups = len(nodes) - 1 - len(leaves)
+    assert leaves and groups, "the test needs both"
+    summary = next(line for line in learned.stderr.splitlines() if line.startswith("learned "))
+    assert f"{len(leaves)} primitives, {groups} groups," in summary, summary
+    run_primctl("show", "tree", "--kb", kb, "-o", tmp_path / "tree.svg")
+    legend = (tmp_path / "tree.svg").read_text()
+    assert f"primitive tree: {len(leaves)} primitives, {groups} groups" in legend

@@ -93,7 +93,7 @@ def cmd_learn(args) -> int:
     frames = sum(s.end - s.start for s in segments)
     primitives = sum(1 for n in report["nodes"] if n["primitive"])
     progress(f"learned {len(segments)} segments ({frames} frames in {elapsed:.1f} s, {frames / max(elapsed, 1e-9):,.0f} "
-             f"frames/s): {len(report['nodes']) - 1} groups, {primitives} primitives, {len(report['edges'])} "
+             f"frames/s): {primitives} primitives, {len(report['nodes']) - 1 - primitives} groups, {len(report['edges'])} "
              f"transitions" + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
     for source, fit in run.ik_fit.items():
         progress(fit_line(os.path.basename(source), fit))

@@ -101,7 +101,9 @@ def tree_dot(state: LearnedState) -> graphviz.Digraph:
                  shape="ellipse" if node.leaf else "box", fillcolor=_fill(state, node), id=f"tree-node-{node.id}",
                  penwidth="3" if node.id in state.formed or node.id == state.recognized else "1")
         dot.edge(f"n{node.parent}", f"n{node.id}")
-    _legend(dot, f"primitive tree: {len(state.nodes) - 1 if state.nodes else 0} groups")
+    primitives = sum(1 for node in state.nodes.values() if node.id != 0 and node.leaf)
+    groups = sum(1 for node in state.nodes.values() if node.id != 0 and not node.leaf)
+    _legend(dot, f"primitive tree: {primitives} primitives, {groups} groups")
     return dot
 
 
