@@ -191,3 +191,59 @@ def test_exported_angles_are_degrees_whether_the_knowledge_base_learned_degrees_
         np.testing.assert_allclose(written[:, angles], np.rad2deg(motion.frames[:, angles] * radians_per_unit),
                                    atol=1e-3)
         assert np.abs(written[:, angles]).max() > 10  # a motion's angles in degrees, not radians
+
+
+def _root_pose(motion):
+    """The generated motion's root as the pictures read it: base rotations (n, 3, 3) and horizontal positions
+    (n, 2: x, z) in the recording's length unit."""
+    from primctl.kinematics.body import channel_configurations, default_body
+    from primctl.view.poses import default_skeleton
+
+    channels = list(motion.channels)
+    radians = motion.angles(np.pi / 180)
+    c = channel_configurations(channels, radians, default_body(), default_skeleton())
+    return c.base_rotations, motion.frames[:, [channels.index("root.tx"), channels.index("root.tz")]]
+
+
+def _heading(rotation):
+    """The turn of a rotation about the up axis (y), radians."""
+    return 2 * np.arctan2(rotation[0, 2] - rotation[2, 0], 1 + np.trace(rotation))
+
+
+def test_a_sequence_carries_each_primitives_heading_on_from_where_the_one_before_ended(learned):
+    # `sequence --export` carried the root's position on from one primitive to the next but not its heading: each
+    # primitive kept the heading and walking direction of the recording it came from, so the body turned on the
+    # spot at the junction (183 degrees between two of 86_01's primitives) and walked off the other way.
+    from primctl.kb.generation import sequence_motion
+
+    kb, _, _, primitives = learned
+    alone = {node: generate_primitive(kb, node) for node in primitives}
+    jumps = []
+    for a, b in zip(primitives, primitives[1:]):
+        ra, _ = _root_pose(alone[a])
+        rb, _ = _root_pose(alone[b])
+        jumps.append(abs(np.angle(np.exp(1j * (_heading(ra[-1]) - _heading(rb[0]))))))
+    assert max(jumps) > np.radians(45), "the test needs primitives recorded facing different ways"
+    motion = sequence_motion(kb, primitives)
+    rotations, positions = _root_pose(motion)
+    for part in motion.parts():
+        first, n = part["first_frame"], part["frames"]
+        own_rotations, own_positions = _root_pose(alone[part["primitive"]])
+        assert n == len(own_rotations)
+        if first:  # the heading it ends with is the heading the next begins with, and where it ends, it begins
+            assert abs(np.angle(np.exp(1j * (_heading(rotations[first - 1]) - _heading(rotations[first]))))) < 1e-6
+            assert np.linalg.norm(positions[first] - positions[first - 1]) < np.linalg.norm(
+                own_positions[1] - own_positions[0]) + 1e-6 + np.linalg.norm(own_positions[0])
+        # Within each primitive the root moves as in the primitive alone, turned as a whole about the up axis.
+        turn = rotations[first] @ own_rotations[0].T
+        assert np.allclose(turn[1], [0, 1, 0], atol=1e-9), turn  # (about y only)
+        np.testing.assert_allclose(np.einsum("ij,njk->nik", turn, own_rotations), rotations[first:first + n],
+                                   atol=1e-9)
+        moved = own_positions - own_positions[0]
+        c, s = turn[0, 0], turn[0, 2]
+        turned = np.stack([c * moved[:, 0] + s * moved[:, 1], -s * moved[:, 0] + c * moved[:, 1]], axis=1)
+        np.testing.assert_allclose(positions[first:first + n] - positions[first], turned, atol=1e-9)
+        # and its angles stay unwrapped (no turn by 360 degrees from one frame to the next: a near gimbal lock, as
+        # 86_01's root at ry = -450, moves rx and rz by up to 90 degrees a frame at 120 Hz, a small rotation)
+        angles = motion.frames[first:first + n, [motion.channels.index(f"root.r{a}") for a in "xyz"]]
+        assert np.abs(np.diff(angles, axis=0)).max() < 180

@@ -15,7 +15,9 @@ from primctl import _core
 from primctl.data import CMU
 from primctl.kb.names import called
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
+from primctl.kinematics.body import root_angles, root_rotations
 from primctl.kinematics.robots import RobotError, load_robot
+from primctl.kinematics.rotations import heading_about_y, ry
 from primctl.mocap import MocapFormatError, read_asf, read_motion
 from primctl.mocap.asf import ROOT
 from primctl.outputs import atomic_output
@@ -271,11 +273,27 @@ def sequence_motion(path, sequence: list[int], smoothing: float | None = None) -
     if any(p.channels != channels for p in parts):  # root motion for some only: the joints alone, for all
         channels = [c for c in channels if not c.startswith("root.")]
         parts = [dataclasses.replace(p, channels=channels, frames=p.frames[:, :len(channels)]) for p in parts]
-    # Each primitive's root starts where it stood: carried on from where the one before ended.
+    # Each primitive's root starts where the one before ended, facing the way it faced: turned about the up axis
+    # (y) as a whole, its travel with it.
     frames, offset = [], np.zeros(len(channels))
     horizontal = [channels.index(c) for c in ("root.tx", "root.tz") if c in channels]
+    turning = [channels.index(f"root.r{a}") for a in "xyz"] if len(horizontal) == 2 and all(
+        f"root.r{a}" in channels for a in "xyz") else []
+    skeleton = read_asf(CMU / "86.asf") if turning else None  # (as the pictures read a generated root: poses.py)
+    end = None  # the rotation and the angles (radians) the part before ended with
     for part in parts:
         moved = part.frames.copy()
+        if turning:
+            radians = moved[:, turning] * part.angle_scale
+            rotations = root_rotations(radians, skeleton)
+            if end is not None:
+                turn = ry(heading_about_y(end[0]) - heading_about_y(rotations[0]))
+                rotations = np.einsum("ij,njk->nik", turn, rotations)
+                travel = moved[:, horizontal] - moved[0, horizontal]
+                moved[:, horizontal] = moved[0, horizontal] + travel @ turn[np.ix_([0, 2], [0, 2])].T
+                radians = root_angles(rotations, skeleton, near=end[1])
+                moved[:, turning] = radians / part.angle_scale
+            end = (rotations[-1], radians[-1])
         moved[:, horizontal] += offset[horizontal]
         frames.append(moved)
         offset[horizontal] = moved[-1, horizontal]

@@ -11,7 +11,7 @@ import numpy as np
 from primctl import _core
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, skeleton_to_urdf
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, default_marker_set, read_marker_set
-from primctl.kinematics.rotations import euler
+from primctl.kinematics.rotations import euler, rpy_of
 from primctl.mocap import Motion
 from primctl.mocap.errors import MocapFormatError
 from primctl.mocap.asf import ROOT, AsfSkeleton
@@ -140,12 +140,34 @@ def channel_configurations(names, angles: np.ndarray, body: Body, skeleton: AsfS
     unit = metres_per_unit(skeleton)
     if translation is None:
         translation = np.zeros((n, 3))
-    C = axis_frame(skeleton, ROOT)
     root = np.stack([angles[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
                      for a in ("rx", "ry", "rz")], axis=1)
-    rotations = np.stack([C @ euler(a, "XYZ") for a in root])
+    rotations = root_rotations(root, skeleton)
     return Configurations(base_positions=translation + skeleton.root_position * unit, base_rotations=rotations,
                           joints=joints)
+
+
+def root_rotations(angles: np.ndarray, skeleton: AsfSkeleton) -> np.ndarray:
+    """The root's world rotations (n, 3, 3) from its channels rx, ry, rz (n, 3; radians): the skeleton's root axis
+    frame times the Acclaim XYZ rotation."""
+    C = axis_frame(skeleton, ROOT)
+    return np.stack([C @ euler(a, "XYZ") for a in np.atleast_2d(angles)])
+
+
+def root_angles(rotations: np.ndarray, skeleton: AsfSkeleton, near) -> np.ndarray:
+    """The root's channels rx, ry, rz (n, 3; radians) of world rotations (n, 3, 3), as root_rotations reads them:
+    of the two Euler solutions of each, the one nearest the frame before (the first: `near`, 3 angles), each angle
+    unwrapped onto it (a turn of 360 degrees between frames would be a spin to an interpolation)."""
+    C = axis_frame(skeleton, ROOT)
+    out = np.empty((len(rotations), 3))
+    previous = np.asarray(near, dtype=float)
+    for k, rotation in enumerate(rotations):
+        x, y, z = rpy_of(C.T @ rotation)
+        options = [np.array([x, y, z]), np.array([x + np.pi, np.pi - y, z + np.pi])]
+        options = [previous + (o - previous + np.pi) % (2 * np.pi) - np.pi for o in options]
+        previous = min(options, key=lambda o: float(np.abs(o - previous).sum()))
+        out[k] = previous
+    return out
 
 
 def forward(body: Body, configurations: Configurations) -> tuple[np.ndarray, np.ndarray]:

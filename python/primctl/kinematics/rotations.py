@@ -40,6 +40,13 @@ def rpy_of(rotation: np.ndarray) -> tuple[float, float, float]:
     return float(np.arctan2(r[2, 1], r[2, 2])), float(pitch), float(np.arctan2(r[1, 0], r[0, 0]))
 
 
+def heading_about_y(rotation: np.ndarray) -> float:
+    """The turn of a rotation about the y axis (the up of the CMU world), radians: the twist of its swing-twist
+    decomposition, 2 atan2(q_y, q_w) of its quaternion."""
+    r = np.asarray(rotation)
+    return float(2 * np.arctan2(r[0, 2] - r[2, 0], 1 + r[0, 0] + r[1, 1] + r[2, 2]))
+
+
 def rotation_taking_z_to(v: np.ndarray) -> np.ndarray:
     """A rotation whose z axis points along v."""
     z = np.asarray(v, dtype=float) / np.linalg.norm(v)
