@@ -92,9 +92,11 @@ def cmd_learn(args) -> int:
         write_report(report, args.report)
     frames = sum(s.end - s.start for s in segments)
     primitives = sum(1 for n in report["nodes"] if n["primitive"])
-    progress(f"learned {len(segments)} segments ({frames} frames in {elapsed:.1f} s, {frames / max(elapsed, 1e-9):,.0f} "
-             f"frames/s): {primitives} primitives, {len(report['nodes']) - 1 - primitives} groups, {len(report['edges'])} "
-             f"transitions" + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
+    groups = len(report["nodes"]) - 1 - primitives
+    rate = frames / max(elapsed, 1e-9)
+    progress(f"learned {len(segments)} segments ({frames} frames in {elapsed:.1f} s, {rate:,.0f} frames/s): "
+             f"{primitives} primitives, {groups} groups, {len(report['edges'])} transitions"
+             + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
     for source, fit in run.ik_fit.items():
         progress(fit_line(os.path.basename(source), fit))
         if none_solved(fit):
