@@ -228,3 +228,37 @@ def test_clashing_options_and_bad_marker_files_exit_by_their_kind_naming_the_fil
     result = run_primctl("calibrate", allgap, "-o", tmp_path / "s", check=False)
     assert result.returncode == 3 and "allgap.c3d: no frame of 0:323" in result.stderr
     assert not (tmp_path / "s").exists()
+
+
+def test_options_of_c3d_input_that_a_picture_would_not_use_are_refused_not_ignored(tmp_path, subject):
+    # `show primitive N --up-axis z --marker-set cmu41 --label-map F` drew the same picture as without them, and so
+    # did `show pose 86_01.amc.gz@100 --up-axis z`; on a robot knowledge base `--model`/`--subject` changed nothing.
+    human, robot = tmp_path / "human.sqlite", tmp_path / "talos.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--kb", human, "--report", tmp_path / "h.json")
+    run_primctl("learn", data.recording("86_01"), "--robot", "talos", "--kb", robot, "--report", tmp_path / "t.json")
+    labels = tmp_path / "labels.toml"
+    labels.write_text('[labels]\nLFHD = "LFHD"\n')
+
+    def primitive_of(report):
+        return next(n["id"] for n in json.loads(report.read_text())["nodes"] if n["primitive"])
+
+    refused = [(["show", "primitive", primitive_of(tmp_path / "h.json"), "--kb", human], options, named)
+               for options, named in ((["--up-axis", "z"], "--up-axis"), (["--label-map", labels], "--label-map"),
+                                      (["--marker-set", "cmu41"], "--marker-set"))]
+    refused += [(["show", "primitive", primitive_of(tmp_path / "t.json"), "--kb", robot], options, named)
+                for options, named in ((["--model", data.CMU.parent / "models" / "cmu86.urdf"], "--model"),
+                                       (["--subject", subject], "--subject"))]
+    refused += [(["show", "pose", f"{data.recording('86_01')}@100"], options, named)
+                for options, named in ((["--up-axis", "z"], "--up-axis"), (["--label-map", labels], "--label-map"),
+                                       (["--marker-set", "cmu41"], "--marker-set"))]
+    for command, options, named in refused:
+        output = tmp_path / "p.png"
+        result = run_primctl(*command, *options, "-o", output, check=False)
+        assert result.returncode == 2 and result.stderr.startswith(f"primctl: {named}:"), (command, options,
+                                                                                             result.stderr)
+        assert not output.exists()
+    # The body options a picture does use still work: a human primitive on a subject's body, a C3D pose.
+    run_primctl("show", "primitive", primitive_of(tmp_path / "h.json"), "--kb", human, "--subject", subject, "-o",
+                tmp_path / "s.png")
+    run_primctl("show", "pose", f"{STATIC}@10", "--up-axis", "z", "-o", tmp_path / "c.png")
+    assert (tmp_path / "s.png").exists() and (tmp_path / "c.png").exists()

@@ -13,6 +13,7 @@ from primctl.commands.errors import CommandError
 from primctl.commands.inputs import body_options, option_inputs
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import load_body
+from primctl.kb.generation import robot_of
 from primctl.kinematics.robots import load_robot
 from primctl.kinematics.markerset import default_marker_set, write_marker_set
 from primctl.kinematics.subject import load_subject
@@ -53,6 +54,16 @@ def _body(args):
     return body, markers
 
 
+def _refuse_unused_body_options(args, drawn: str, names=("--marker-set", "--label-map", "--up-axis")) -> None:
+    """The options of C3D input a picture would not use (drawn: what it is drawn from) are refused, not ignored."""
+    given = {"--marker-set": args.marker_set, "--label-map": args.label_map,
+             "--up-axis": None if args.up_axis == "auto" else args.up_axis, "--model": args.model,
+             "--subject": getattr(args, "subject", None)}
+    unused = [name for name in names if given[name] is not None]
+    if unused:
+        raise CommandError(f"{' and '.join(unused)}: {drawn}; leave {'them' if len(unused) > 1 else 'it'} out")
+
+
 def _refuse_overwriting(args, recording=None) -> None:
     inputs = [(name, path) for name, path in (("--kb", getattr(args, "kb", None)), ("recording", recording))
               if path is not None]
@@ -84,6 +95,12 @@ def cmd_show_graph(args) -> int:
 
 def cmd_show_primitive(args) -> int:
     _refuse_overwriting(args)
+    _refuse_unused_body_options(args, f"for C3D input (show pose FILE.c3d@N); primitive {args.primitive} is drawn "
+                                      f"from its generated joint angles, on the body of --model or --subject")
+    robot = robot_of(args.kb)
+    if robot is not None:
+        _refuse_unused_body_options(args, f"{shown(args.kb)} learned in robot {robot.name}'s joint space: its "
+                                          f"primitives are drawn on the robot's meshes", names=("--model", "--subject"))
     body, _ = _body(args)
     path, figures = _drawing(lambda: show.show_primitive(args.kb, args.primitive, args.output, body))
     progress(f"wrote {path}: {figures['frames']} frames ({figures['seconds']:.2f} s of motion), rendered at "
@@ -92,7 +109,11 @@ def cmd_show_primitive(args) -> int:
 
 
 def cmd_show_pose(args) -> int:
-    _refuse_overwriting(args, args.target.rpartition("@")[0] or args.target)
+    recording = args.target.rpartition("@")[0] or args.target
+    _refuse_overwriting(args, recording)
+    if not recording.lower().endswith(".c3d"):
+        _refuse_unused_body_options(args, f"for C3D input; {shown(recording)} is drawn from its joint angles (on the "
+                                          f"body of --model or --subject)")
     body, markers = _body(args)
     robot = load_robot(args.robot) if args.robot else None
     path, poses = _drawing(lambda: show.show_pose(args.target, args.output, body, markers, robot))
