@@ -331,3 +331,20 @@ def test_names_are_not_written_while_another_writer_learns_and_apply_is_all_or_n
         assert store.names() == {}
     finally:
         store.close()
+
+
+def test_kb_name_calls_a_group_a_group_and_lists_primitives_and_groups_apart(learned, tmp_path):
+    # `kb name KB 1 walk` on a group said 'primitive 1 "walk"', and a node it did not have was refused with
+    # "(its groups: 1, 2, ...)", primitives among them.
+    kb = _copy(learned, tmp_path)
+    nodes = learned[1]["nodes"]
+    group = next(n["id"] for n in nodes if n["id"] != 0 and not n["primitive"])
+    primitive = _primitives(learned[1])[0]
+    assert run_primctl("kb", "name", kb, group, "walks").stderr.strip() == f'{kb}: group {group} "walks"'
+    assert run_primctl("kb", "name", kb, primitive, "step").stderr.strip() == f'{kb}: primitive {primitive} "step"'
+    assert run_primctl("kb", "name", kb, group, "--clear").stderr.strip() == \
+        f'{kb}: group {group} has no name now (was "walks")'
+    refused = run_primctl("kb", "name", kb, 99999, "walk", check=False)
+    groups = sorted(n["id"] for n in nodes if n["id"] != 0 and not n["primitive"])
+    assert refused.returncode == 5 and f"(its primitives: {', '.join(map(str, _primitives(learned[1])))}; its " \
+                                       f"groups: {', '.join(map(str, groups))})" in refused.stderr, refused.stderr

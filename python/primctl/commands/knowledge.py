@@ -50,13 +50,14 @@ def cmd_kb_name(args) -> int:
         except PrimitiveNameError as error:
             raise CommandError(f"kb name: {error}") from None
         now = kb.names().get(args.primitive)
+        kind = "group" if args.primitive in kb.primitives_and_groups()[1] else "primitive"
     finally:
         kb.close()
     was = f" (was \"{before}\")" if before else ""
     if now is None:
-        progress(f"{args.kb}: primitive {args.primitive} has no name now{was}")
+        progress(f"{args.kb}: {kind} {args.primitive} has no name now{was}")
     else:
-        progress(f"{args.kb}: primitive {called(args.primitive, {args.primitive: now})}{was}")
+        progress(f"{args.kb}: {kind} {called(args.primitive, {args.primitive: now})}{was}")
     return 0
 
 

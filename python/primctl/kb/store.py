@@ -119,6 +119,11 @@ def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str]
                                  f"cannot be learned into it")
 
 
+def _first(ids: list[int], count: int = 20) -> str:
+    """Up to `count` node ids, listed ("none yet" for none)."""
+    return ", ".join(map(str, ids[:count])) + (", ..." if len(ids) > count else "") if ids else "none yet"
+
+
 class KnowledgeBaseError(ValueError):
     """The knowledge base file cannot be used; the message names it and says why."""
 
@@ -387,6 +392,13 @@ class KnowledgeBase:
             out[node] = {"name": name, "origin": origin, "named": named}
         return out
 
+    def primitives_and_groups(self) -> tuple[list[int], list[int]]:
+        """The tree's primitives (its leaves) and its groups (the nodes above them), the root left out, in order."""
+        with self.reading():
+            rows = list(self.db.execute("SELECT id, parent FROM nodes WHERE id != 0"))
+        parents = {parent for _, parent in rows}
+        return sorted(n for n, _ in rows if n not in parents), sorted(n for n, _ in rows if n in parents)
+
     def set_name(self, node: int, name: str | None, origin: str = "kb name") -> str | None:
         """Names a node of the tree (None: removes its name); returns the name it had. The node must exist
         (the root has no name: it is not a primitive). Nothing the learner saved is touched."""
@@ -396,13 +408,11 @@ class KnowledgeBase:
         """set_name() for several nodes (node -> (name or None, origin)) in one transaction: all of them or, if
         one name or node is refused, none. Returns node -> the name it had."""
         names = {node: (None if name is None else check_name(name), origin) for node, (name, origin) in names.items()}
-        with self.reading():
-            known = {row[0] for row in self.db.execute("SELECT id FROM nodes WHERE id != 0")}
+        primitives, groups = self.primitives_and_groups()
         for node in names:
-            if node not in known:
-                listed = ", ".join(map(str, sorted(known)[:20])) + (", ..." if len(known) > 20 else "")
-                raise KnowledgeBaseError(f"{self.path}: no primitive {node} to name (its groups: "
-                                         f"{listed or 'none yet'})")
+            if node not in primitives and node not in groups:
+                raise KnowledgeBaseError(f"{self.path}: no primitive {node} to name (its primitives: "
+                                         f"{_first(primitives)}; its groups: {_first(groups)})")
         before = self.names()
         with self._writing("the names"):
             for node, (name, origin) in names.items():
