@@ -197,6 +197,11 @@ def test_a_name_survives_a_live_session_that_adds_primitives_and_the_console_say
         for line in said:
             assert f"primitive {p} " not in line + " " or f'{p} "{name}"' in line, line
     assert any('"' in line for line in said), "no named primitive was told in the session"
+    # It counts what it continues as `kb info` does ("8 groups" were 5 primitives and 3 groups above them).
+    before = len(primitives), len(learned[1]["nodes"]) - 1 - len(primitives)
+    assert f"continuing from {kb}: {before[0]} primitives, {before[1]} groups, " in result.stdout, result.stdout[:600]
+    engine = [line for line in result.stdout.splitlines() if line.startswith("[engine] ") and "segments, " in line]
+    assert engine and all(" groups," not in line and " nodes, " in line for line in engine), engine
 
 
 def test_notices_put_the_name_beside_the_number():

@@ -337,7 +337,9 @@ class Session:
             self.primitive_names = dict(restored.names)
             if self.view is not None:
                 self.view.start_from(restored)
-            self.console.say(f"continuing from {self.kb_path}: {len(restored.tree.nodes) - 1} groups, "
+            primitives = sum(1 for n in restored.tree.nodes if n.id != 0 and restored.tree.is_leaf(n.id))
+            groups = len(restored.tree.nodes) - 1 - primitives
+            self.console.say(f"continuing from {self.kb_path}: {primitives} primitives, {groups} groups, "
                              f"{restored.next_segment} segments learned before")
         self.kb.begin_session(self.command)
         self.kb.begin_file(self._source_label(), self.recording.frames if self.recording is not None else 0)
@@ -446,7 +448,7 @@ class Session:
         if m.state == "running":
             on = f" on {m.robot}" if m.robot else ""
             self.console.say(f"[engine]{on} {m.frames} frames ({self.engine_rate:,.0f}/s), {m.segments} segments, "
-                             f"{m.nodes - 1} groups, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
+                             f"{m.nodes - 1} nodes, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
                              f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
                              f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
                              f"errors {m.handler_errors}, IK failures {m.ik_failures}"
