@@ -107,6 +107,24 @@ def test_unlearned_segments_are_grey_and_names_are_in_the_legend(tmp_path):
     assert fills == [primitive_colour(1), NO_PRIMITIVE, primitive_colour(2)]
 
 
+def test_a_segment_placed_in_a_group_is_called_a_group(report):
+    # A segment placed in a group (an inner node of the tree) was listed in the legend and its tooltip as
+    # "primitive N", where kb info, the tree and the graph call N a group.
+    whole = json.loads(report.read_text())
+    groups = {n["id"] for n in whole["nodes"] if n["id"] != 0 and not n["primitive"]}
+    in_groups = {s["final_node"] for s in whole["segments"]} & groups
+    assert in_groups, "the test needs a segment that belongs to a group"
+    picture = timeline.timeline(report)
+    texts = [s.text for s in picture.shapes if isinstance(s, timeline.Text)]
+    titles = [s.title for s in picture.shapes if isinstance(s, timeline.Rect) and s.title.startswith("frames")]
+    for node in {s["final_node"] for s in whole["segments"] if s["final_node"]}:
+        kind = "group" if node in groups else "primitive"
+        assert f"{kind} {node}" in texts, texts
+        assert any(title.endswith(f": {kind} {node}") for title in titles)
+    assert not any(text == f"primitive {node}" or text.startswith(f"primitive {node} ") or
+                   text.endswith(f": primitive {node}") for node in in_groups for text in texts + titles)
+
+
 @pytest.mark.parametrize("content, output, status, message", [
     ('{"segments": []}', "t.png", 3, "no segments to draw"),
     ("not json", "t.png", 3, "not JSON"),

@@ -115,6 +115,13 @@ def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline
         raise ReportError(f"{report_path}: the report has no segments to draw")
     names = {n["id"]: n["name"] for n in whole.get("nodes", [])
              if isinstance(n, dict) and isinstance(n.get("id"), int) and isinstance(n.get("name"), str)}
+    groups = {n["id"] for n in whole.get("nodes", [])
+              if isinstance(n, dict) and isinstance(n.get("id"), int) and n.get("primitive") is False and n["id"]}
+
+    def called_as(node) -> str:
+        """'primitive N "name"', or 'group N' for a node above primitives (as kb info calls them)."""
+        return f"{'group' if node in groups else 'primitive'} {called(node, names)}" if node else "no primitive"
+
     truths = load_truths(label_paths) if label_paths else {}
     drawn = [truths[recording_name(source)] for source, _ in by_source if recording_name(source) in truths]
     all_labels = sorted({str(label) for t in drawn for label in t.labels})  # those of the recordings drawn
@@ -139,7 +146,7 @@ def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline
         for s in segments:
             node = s.get("final_node", s.get("node"))
             used_nodes.add(node if node else None)
-            what = f"primitive {called(node, names)}" if node else "no primitive"
+            what = called_as(node)
             shapes.append(Rect(band.x(s["start"]), p_top, band.x(s["end"]) - band.x(s["start"]), p_bottom - p_top,
                                primitive_colour(node), f"frames {s['start']}-{s['end']}: {what}"))
         if truth is not None:
@@ -165,7 +172,7 @@ def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline
             seconds += step
         y = axis_y + AXIS
         bands.append(band)
-    y = _legend(shapes, y, [(primitive_colour(n), f"primitive {called(n, names)}" if n else "no primitive")
+    y = _legend(shapes, y, [(primitive_colour(n), called_as(n))
                             for n in sorted(used_nodes, key=lambda n: (n is None, n or 0))], "primctl")
     if all_labels:
         y = _legend(shapes, y, [(label_colour(k), label) for k, label in enumerate(all_labels)], "labels")
