@@ -477,3 +477,30 @@ def test_a_sequence_exported_lists_each_of_its_primitives_even_one_repeated(talo
     assert [part["primitive"] for part in parts] == walked
     assert [part["first_frame"] for part in parts] == list(np.cumsum([0] + [p["frames"] for p in parts[:-1]]))
     assert sum(part["frames"] for part in parts) == len(document["joints"])
+
+
+def test_a_urdf_given_as_the_robot_is_the_urdf_retargeted_to(tmp_path):
+    # `--robot mine.urdf` with mine.toml beside it naming the package's G1 URDF (a copy of the shipped map)
+    # retargeted to the package's G1 and said nothing: the limits changed in mine.urdf (a knee stopped at 0.5 rad)
+    # were not those the trajectory kept, the left knee went to 1.86 rad.
+    g1 = load_robot("g1")
+    urdf = open(g1.urdf_path).read()
+    knee = urdf.index('name="left_knee_joint"')
+    limit = urdf.index("<limit", knee)
+    urdf = urdf[:limit] + '<limit lower="-0.1" upper="0.5" effort="139" velocity="20"/>' + \
+        urdf[urdf.index("/>", limit) + 2:]
+    (tmp_path / "mine.urdf").write_text(urdf)
+    shipped = open(map_path_of("g1")).read()
+    (tmp_path / "mine.toml").write_text(shipped)
+    output = tmp_path / "m.json"
+    result = run_primctl("retarget", data.recording("86_01"), "--robot", tmp_path / "mine.urdf", "-o", output,
+                         check=False)
+    assert result.returncode == 3 and str(tmp_path / "mine.toml") in result.stderr, result.stderr
+    assert "robot.urdf" in result.stderr and "mine.urdf" in result.stderr and not output.exists()
+    # Its map naming it, the URDF given is the robot: its limits hold.
+    (tmp_path / "mine.toml").write_text(shipped.replace(
+        'urdf = "package://example-robot-data/robots/g1_description/urdf/g1_29dof_rev_1_0.urdf"', 'urdf = "mine.urdf"'))
+    run_primctl("retarget", data.recording("86_01"), "--robot", tmp_path / "mine.urdf", "-o", output)
+    document = json.loads(output.read_text())
+    assert document["urdf"] == str(tmp_path / "mine.urdf")
+    assert max(row[document["joint_names"].index("left_knee_joint")] for row in document["joints"]) <= 0.5

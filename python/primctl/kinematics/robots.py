@@ -320,6 +320,12 @@ def load_robot(spec: str) -> Robot:
             hint = (" (install primctl's robots extra, example-robot-data: pip install 'primctl[robots]'; "
                     "scripts/setup.sh does)")
         raise RobotError(f"{shown(map_path)}: robot.urdf {shown(table['urdf'])} is not found{hint}")
+    if spec.lower().endswith(".urdf") and os.path.realpath(urdf_path) != os.path.realpath(spec):
+        # (FILE.urdf with its map beside it: the URDF given is the robot; a map naming another would retarget to
+        # that one and keep its limits, not those of the file given)
+        raise RobotError(f"{shown(map_path)}: robot.urdf {shown(table['urdf'])} is {shown(urdf_path)}, not "
+                         f"{shown(spec)} (--robot); name it there (urdf = \"{os.path.basename(spec)}\"), or give "
+                         f"the map as --robot")
     try:
         with open(urdf_path, encoding="utf-8") as handle:
             urdf = handle.read()
