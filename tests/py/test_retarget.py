@@ -416,3 +416,91 @@ def test_show_draws_a_robot_pose_and_a_robot_primitive(talos_kb, tmp_path):
     # TALOS's meshes are drawn in their materials' colours (its orange grippers), not the bones' beige.
     orange = (strip[:, :, 0] > 180) & (strip[:, :, 1] > 80) & (strip[:, :, 1] < 170) & (strip[:, :, 2] < 60)
     assert orange.sum() > 50
+
+
+def _limits_as_written(robot, names, times, q):
+    """What a reader of a written trajectory sees: the values outside their joint's position limits, and the
+    largest ratio of a step's speed (from the file's own time column) to its joint's velocity limit."""
+    assert list(names) == robot.joint_names
+    outside = int(np.sum((q < robot.lower_limits) | (q > robot.upper_limits)))
+    bounded = robot.velocity_limits > 0
+    speeds = np.abs(np.diff(q, axis=0))[:, bounded] / np.diff(times)[:, None]
+    return outside, float((speeds / robot.velocity_limits[bounded]).max())
+
+
+def test_a_written_trajectory_is_within_the_limits_as_its_reader_sees_them(tmp_path):
+    # TALOS's hip holds its bound -0.349065850399 for seconds of 86_01, Romeo's hip yaw moves at its 0.32 rad/s
+    # for most of it: a file that rounds the values (or the times) puts them past the URDF's limits.
+    for name in ("talos", "romeo"):
+        robot = load_robot(name)
+        for ext in ("csv", "json"):
+            output = tmp_path / f"{name}.{ext}"
+            result = run_primctl("retarget", data.recording("86_01"), "--robot", name, "-o", output)
+            assert "0 position / 0 velocity limit violations" in result.stderr
+            if ext == "csv":
+                header, values = _rows(output)
+                names, times, q = header[1:], values[:, 0], values[:, 1:]
+            else:
+                document = json.loads(output.read_text())
+                names, times, q = document["joint_names"], np.array(document["time"]), np.array(document["joints"])
+            assert len(q) == 4579 and times[-1] == pytest.approx(4578 / 120, abs=1e-9)
+            at_bounds = np.sum(np.isclose(q, robot.lower_limits, atol=1e-6) | np.isclose(q, robot.upper_limits,
+                                                                                           atol=1e-6))
+            assert at_bounds > 100  # (the test's point: values at their bounds)
+            outside, worst = _limits_as_written(robot, names, times, q)
+            assert outside == 0, (name, ext)
+            assert worst <= 1 + 1e-6, (name, ext, worst)
+
+
+def test_a_sequence_exported_lists_each_of_its_primitives_even_one_repeated(talos_kb, tmp_path):
+    # `sequence --sample` walking a learned self-transition (4 -> 4) printed "... 5 -> 5 -> 4" but its JSON's
+    # "primitives" ran the two 5s together into one part: 6 parts for 7 primitives, the boundary lost.
+    from primctl.kb.generation import primitive_sequence
+
+    kb, _ = talos_kb
+    report = json.loads(run_primctl("kb", "report", kb).stdout)
+    loops = sorted({edge["from"] for edge in report["edges"] if edge["from"] == edge["to"]})
+    assert loops, report["edges"]
+
+    def repeats(walk):
+        return any(a == b for a, b in zip(walk, walk[1:]))
+
+    start, seed = next((node, seed) for node in loops for seed in range(50)
+                       if repeats(primitive_sequence(kb, node, sample=3, seed=seed)))
+    out = tmp_path / "s.json"
+    result = run_primctl("sequence", "--kb", kb, "--from", start, "--sample", 3, "--seed", seed, "--export", out)
+    walked = [int(n) for n in result.stdout.split("(probability")[0].replace("-", " ").replace(">", " ").split()
+              if n.isdigit()]
+    assert len(walked) == 4 and repeats(walked), result.stdout
+    document = json.loads(out.read_text())
+    parts = document["primitives"]
+    assert [part["primitive"] for part in parts] == walked
+    assert [part["first_frame"] for part in parts] == list(np.cumsum([0] + [p["frames"] for p in parts[:-1]]))
+    assert sum(part["frames"] for part in parts) == len(document["joints"])
+
+
+def test_a_urdf_given_as_the_robot_is_the_urdf_retargeted_to(tmp_path):
+    # `--robot mine.urdf` with mine.toml beside it naming the package's G1 URDF (a copy of the shipped map)
+    # retargeted to the package's G1 and said nothing: the limits changed in mine.urdf (a knee stopped at 0.5 rad)
+    # were not those the trajectory kept, the left knee went to 1.86 rad.
+    g1 = load_robot("g1")
+    urdf = open(g1.urdf_path).read()
+    knee = urdf.index('name="left_knee_joint"')
+    limit = urdf.index("<limit", knee)
+    urdf = urdf[:limit] + '<limit lower="-0.1" upper="0.5" effort="139" velocity="20"/>' + \
+        urdf[urdf.index("/>", limit) + 2:]
+    (tmp_path / "mine.urdf").write_text(urdf)
+    shipped = open(map_path_of("g1")).read()
+    (tmp_path / "mine.toml").write_text(shipped)
+    output = tmp_path / "m.json"
+    result = run_primctl("retarget", data.recording("86_01"), "--robot", tmp_path / "mine.urdf", "-o", output,
+                         check=False)
+    assert result.returncode == 3 and str(tmp_path / "mine.toml") in result.stderr, result.stderr
+    assert "robot.urdf" in result.stderr and "mine.urdf" in result.stderr and not output.exists()
+    # Its map naming it, the URDF given is the robot: its limits hold.
+    (tmp_path / "mine.toml").write_text(shipped.replace(
+        'urdf = "package://example-robot-data/robots/g1_description/urdf/g1_29dof_rev_1_0.urdf"', 'urdf = "mine.urdf"'))
+    run_primctl("retarget", data.recording("86_01"), "--robot", tmp_path / "mine.urdf", "-o", output)
+    document = json.loads(output.read_text())
+    assert document["urdf"] == str(tmp_path / "mine.urdf")
+    assert max(row[document["joint_names"].index("left_knee_joint")] for row in document["joints"]) <= 0.5
