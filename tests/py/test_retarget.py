@@ -504,3 +504,20 @@ def test_a_urdf_given_as_the_robot_is_the_urdf_retargeted_to(tmp_path):
     document = json.loads(output.read_text())
     assert document["urdf"] == str(tmp_path / "mine.urdf")
     assert max(row[document["joint_names"].index("left_knee_joint")] for row in document["joints"]) <= 0.5
+
+
+def test_a_marker_take_the_body_does_not_fit_is_warned_of_where_its_trajectory_is_written(tmp_path):
+    # The generic body on a real subject (cmu_135_02, 5 cm off): retarget wrote the robot's trajectory and exited 0
+    # after "0.0 % of frames converged", without a warning; learn the same. A take that fits is not warned of.
+    capture = data.capture("cmu_135_02")
+    result = run_primctl("retarget", capture, "--robot", "g1", "-o", tmp_path / "g1.csv")
+    warnings = [line for line in result.stderr.splitlines() if line.startswith("warning: IK on cmu_135_02.c3d")]
+    assert len(warnings) == 1, result.stderr
+    assert "primctl calibrate" in warnings[0] and "--subject" in warnings[0], warnings[0]
+    assert (tmp_path / "g1.csv").stat().st_size > 0
+    learned = run_primctl("learn", capture, "--report", tmp_path / "r.json")
+    assert any(line.startswith("warning: IK on cmu_135_02.c3d") for line in learned.stderr.splitlines()), \
+        learned.stderr
+    fits = run_primctl("retarget", data.recording("86_09"), "--virtual-markers", "--robot", "g1", "-o",
+                       tmp_path / "v.csv")
+    assert "IK on 86_09" in fits.stderr and "warning: IK" not in fits.stderr, fits.stderr

@@ -20,7 +20,7 @@ from primctl.evaluation.evaluate import (evaluate_learning, evaluate_segmentatio
                                         resolve_source, suggested_names)
 from primctl.evaluation.labels import recording_name
 from primctl.evaluation.recognition import summary_lines as recognition_summary
-from primctl.kinematics.fitting import fit_line, none_solved
+from primctl.kinematics.fitting import fit_line, fit_warning, none_solved
 from primctl.kinematics.robots import load_robot
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kb.reports import learning_report, read_report_segments, segmentation_report, write_report
@@ -99,7 +99,10 @@ def cmd_learn(args) -> int:
              f"{primitives} primitives, {groups} groups, {len(report['edges'])} transitions"
              + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
     for source, fit in run.ik_fit.items():
-        progress(fit_line(os.path.basename(source), fit))
+        for line in (fit_line, fit_warning):
+            said = line(os.path.basename(source), fit)
+            if said:
+                progress(said)
         if none_solved(fit):
             progress(f"note: {os.path.basename(source)}: nothing was learned from it (its segments hold no frame)")
     for source, (invalid, total) in run.invalid_frames.items():

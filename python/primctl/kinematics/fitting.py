@@ -49,6 +49,22 @@ def fit_line(source: str, fit: dict) -> str:
             f"marker beyond ik.max_marker_error_mm), {fit['too_few_marker_frames']} with too few markers")
 
 
+# A fit where fewer frames than this share converge (their markers within ik.max_marker_error_mm) is not the
+# subject's: its joint angles are the generic body's guess, and what is made of them says so.
+CONVERGED_AT_LEAST = 0.5
+
+
+def fit_warning(source: str, fit: dict) -> str | None:
+    """A warning when most frames of a marker recording (a fit_counts result) were not fitted within the IK's
+    threshold (the generic body on a real subject: 5 cm off), saying what to do; None otherwise."""
+    if none_solved(fit) or not fit["frames"] or fit["converged_fraction"] >= CONVERGED_AT_LEAST:
+        return None
+    return (f"warning: IK on {source}: only {100 * fit['converged_fraction']:.1f} % of its frames fitted within "
+            f"ik.max_marker_error_mm (marker RMS median {fit['marker_error_mm']['median']} mm): the body is not "
+            f"this subject's; fit it first (primctl calibrate, on a static trial or the take's first seconds) and "
+            f"give it as --subject")
+
+
 def check_solved(path, solved: dict, ik: _core.IkSettings | None, refused: str, held: str) -> int:
     """The frames of a solve_markers() result the IK could not solve (fewer than ik.min_markers markers):
     MocapFormatError naming `path` when that is every frame (`refused`: what cannot be done then), else a warning
