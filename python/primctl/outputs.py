@@ -225,3 +225,11 @@ def special_file(path) -> str | None:
     if stat.S_ISSOCK(mode):
         return "a socket"
     return None
+
+
+def exact(value) -> str:
+    """A number as the shortest text that reads back as the same double: a value held at a robot joint's bound, or
+    a step at its velocity limit, stays within the URDF's limits for whoever reads the file (six decimals put
+    TALOS's hip at -0.349066, past its bound -0.349065850399, and Romeo's hip yaw 0.04 % past its 0.32 rad/s), and
+    a time column gives back its frame rate (four decimals at 30 Hz: 30.03 Hz)."""
+    return repr(float(value))

@@ -247,3 +247,17 @@ def test_a_sequence_carries_each_primitives_heading_on_from_where_the_one_before
         # 86_01's root at ry = -450, moves rx and rz by up to 90 degrees a frame at 120 Hz, a small rotation)
         angles = motion.frames[first:first + n, [motion.channels.index(f"root.r{a}") for a in "xyz"]]
         assert np.abs(np.diff(angles, axis=0)).max() < 180
+
+
+def test_a_generated_motions_times_give_back_its_frame_rate(learned, tmp_path):
+    # The human CSV's time column had 4 decimals: at 30 frames per second 0.0333 s a frame, from which a reader
+    # infers 30.03 Hz (and the step drifts by 0.3 ms a second). The times are written as the doubles they are.
+    from conftest import run_primctl
+
+    kb, _, _, primitives = learned
+    path = tmp_path / "p.csv"
+    run_primctl("generate", "--kb", kb, "--primitive", primitives[0], "-o", path)
+    times = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[0])
+    rate = generate_primitive(kb, primitives[0]).rate
+    assert len(times) > 10
+    np.testing.assert_allclose(times, np.arange(len(times)) / rate, rtol=0, atol=1e-12)

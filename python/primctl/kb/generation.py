@@ -20,7 +20,7 @@ from primctl.kinematics.robots import RobotError, load_robot
 from primctl.kinematics.rotations import heading_about_y, ry
 from primctl.mocap import MocapFormatError, read_asf, read_motion
 from primctl.mocap.asf import ROOT
-from primctl.outputs import atomic_output
+from primctl.outputs import atomic_output, exact
 
 # How a primitive is generated: "exemplars" (generate_from_exemplars in the core: the medoid exemplar warped to
 # the mean state durations, root motion included) or "state-means" (hmm_generate: the HMM's state means, the
@@ -241,14 +241,14 @@ PRIMITIVE_COLUMNS = ["primitive", "name"]
 
 
 def write_motion_csv(motion: GeneratedMotion, output) -> None:
-    """time, one column per channel (angles in degrees, the root's translation in the recording's length unit),
-    then the frame's primitive and its name."""
+    """time (s, as the double it is), one column per channel (angles in degrees, the root's translation in the
+    recording's length unit), then the frame's primitive and its name."""
     channels = motion.channels or [f"channel{k}" for k in range(motion.frames.shape[1])]
     with atomic_output(output, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["time"] + channels + PRIMITIVE_COLUMNS)
         for t, (row, (node, name)) in enumerate(zip(motion.degrees(), motion.frame_primitives())):
-            writer.writerow([f"{t / motion.rate:.4f}"] + [f"{v:.5f}" for v in row] + [node, name])
+            writer.writerow([exact(t / motion.rate)] + [f"{v:.5f}" for v in row] + [node, name])
 
 
 def primitive_sequence(path, start: int, to: int | None = None, sample: int | None = None, seed: int = 0) -> list[int]:

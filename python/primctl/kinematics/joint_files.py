@@ -13,7 +13,7 @@ from primctl.kinematics.fitting import TOO_FEW
 from primctl.kinematics.rotations import rpy_of
 from primctl.mocap.asf import ROOT, AsfSkeleton
 from primctl.mocap.errors import MocapFormatError
-from primctl.outputs import atomic_output
+from primctl.outputs import atomic_output, exact
 
 
 def write_joint_csv(path, joint_names: list[str], solved: dict, frame_rate: float) -> None:
@@ -25,7 +25,7 @@ def write_joint_csv(path, joint_names: list[str], solved: dict, frame_rate: floa
         values = [*position, *np.rad2deg(rpy_of(rotation)), *np.rad2deg(joints)]
         if status == TOO_FEW:
             values = [np.nan] * len(values)
-        rows.append(f"{i},{i / frame_rate:.6f}," + ",".join(f"{v:.6g}" for v in values))
+        rows.append(f"{i},{exact(i / frame_rate)}," + ",".join(f"{v:.6g}" for v in values))
     header = ["frame", "time", "base_x", "base_y", "base_z", "base_roll", "base_pitch", "base_yaw", *joint_names]
     with atomic_output(path) as handle:
         handle.write(",".join(header) + "\n" + "\n".join(rows) + "\n")

@@ -13,7 +13,7 @@ import numpy as np
 from primctl import _core
 from primctl.kinematics.body import Body, Configurations
 from primctl.kinematics.robots import Robot, RobotError
-from primctl.outputs import atomic_output
+from primctl.outputs import atomic_output, exact
 
 # A step counts as beyond a velocity limit only past this share of it (the bound itself is met to rounding).
 VELOCITY_SLACK = 1e-6
@@ -126,13 +126,6 @@ def write_robot_trajectory(path: str, robot: Robot, frame_rate: float, joints: n
                          primitives=primitives)
     else:
         write_robot_csv(path, robot.joint_names, frame_rate, joints, primitives)
-
-
-def exact(value) -> str:
-    """A number as the shortest text that reads back as the same double: a value held at its joint's bound, or a
-    step at its velocity limit, stays within the URDF's limits for whoever reads the file (six decimals put TALOS's
-    hip at -0.349066, past its bound -0.349065850399, and Romeo's hip yaw 0.04 % past its 0.32 rad/s)."""
-    return repr(float(value))
 
 
 def write_robot_csv(path, joint_names, frame_rate: float, joints: np.ndarray, primitives=None) -> None:
