@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from primctl import _core
+from primctl import _core, data
 from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive
 from primctl.kb.store import open_knowledge_base
 from primctl.view.skeleton import gif_bytes, gif_durations
@@ -261,3 +261,27 @@ def test_a_generated_motions_times_give_back_its_frame_rate(learned, tmp_path):
     rate = generate_primitive(kb, primitives[0]).rate
     assert len(times) > 10
     np.testing.assert_allclose(times, np.arange(len(times)) / rate, rtol=0, atol=1e-12)
+
+
+def test_root_motion_is_found_from_any_folder_when_learned_from_a_relative_path(tmp_path):
+    # A knowledge base keeps each segment's source as it was given: learned as `learn rec.amc.gz` in one folder,
+    # `generate` run from another left the root motion out ("not a joint-angle file here"), the file being there.
+    import shutil
+
+    from conftest import run_primctl
+
+    here, elsewhere = tmp_path / "takes", tmp_path / "elsewhere"
+    here.mkdir()
+    elsewhere.mkdir()
+    shutil.copy(data.recording("86_01"), here / "walk.amc.gz")
+    shutil.copy(data.CMU / "86.asf", here / "86.asf")
+    run_primctl("learn", "walk.amc.gz", "--kb", tmp_path / "kb.sqlite", cwd=here)
+    kb = open_knowledge_base(tmp_path / "kb.sqlite")
+    try:
+        primitive = next(n.id for n in kb.restore().tree.nodes if n.id and not n.children)
+    finally:
+        kb.close()
+    result = run_primctl("generate", "--kb", tmp_path / "kb.sqlite", "--primitive", primitive, "-o", "p.csv",
+                         cwd=elsewhere)
+    header = (elsewhere / "p.csv").read_text().splitlines()[0].split(",")
+    assert "root.tx" in header and "no root motion" not in result.stderr, result.stderr

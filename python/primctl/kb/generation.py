@@ -183,11 +183,12 @@ def _root_motion(kb, segment: int) -> tuple[list[str], np.ndarray | None, str]:
     row = next((r for r in kb.segment_rows() if r["number"] == segment), None)
     if row is None:
         return [], None, f"no root motion: segment {segment} is not in the knowledge base's segments"
-    source = row["source"]
-    if not os.path.isfile(source) or source.lower().endswith(".c3d"):
-        return [], None, f"no root motion: {source} (the source of segment {segment}) is not a joint-angle file here"
+    source, path = row["source"], kb.source_path(row)
+    where = source if path == source else f"{source} ({path})"
+    if not os.path.isfile(path) or source.lower().endswith(".c3d"):
+        return [], None, f"no root motion: {where} (the source of segment {segment}) is not a joint-angle file here"
     try:
-        names, channels = _root_channels(source, os.stat(source).st_mtime_ns)
+        names, channels = _root_channels(path, os.stat(path).st_mtime_ns)
     except (OSError, MocapFormatError) as error:
         return [], None, f"no root motion: {source} cannot be read ({error})"
     if not set(ROOT_TRANSLATION) <= set(names):

@@ -158,6 +158,9 @@ _META_CHECKS = {
     "next_segment": (lambda v: _is_int(v, 0, MAX_COUNT), "a segment number in 0..2^53"),
     "robot": (lambda v: isinstance(v, dict) and all(isinstance(v.get(k), str) for k in ("name", "spec")),
               "a robot ({\"name\", \"spec\"})"),
+    # The folder each session ran in (session id -> absolute path): its sources are kept as they were given.
+    "session_folders": (lambda v: isinstance(v, dict) and all(isinstance(f, str) for f in v.values()),
+                        "an object of folders by session"),
 }
 
 
@@ -506,8 +509,17 @@ class KnowledgeBase:
         with self._writing("the session"):
             cursor = self.db.execute("INSERT INTO sessions (started, command, primctl_version) VALUES (?, ?, ?)",
                                      (_now(), command, __version__))
+            folders = dict(self.meta("session_folders") or {}, **{str(cursor.lastrowid): os.getcwd()})
+            self._set_meta("session_folders", folders)
         self.session = cursor.lastrowid
         return self.session
+
+    def source_path(self, segment: dict) -> str:
+        """Where a segment row's source recording is from here: its source as given, taken from the folder its
+        session ran in when it is relative (a knowledge base written before it kept folders: as given)."""
+        source = segment["source"]
+        folder = (self.meta("session_folders") or {}).get(str(segment["session"]))
+        return source if os.path.isabs(source) or folder is None else os.path.join(folder, source)
 
     def begin_file(self, source: str, frames: int) -> None:
         self._segment_position += 1
