@@ -515,11 +515,14 @@ class KnowledgeBase:
         return self.session
 
     def source_path(self, segment: dict) -> str:
-        """Where a segment row's source recording is from here: its source as given, taken from the folder its
-        session ran in when it is relative (a knowledge base written before it kept folders: as given)."""
+        """Where a segment row's source recording is from here: its source as given when that is a file from here
+        (absolute, or the recordings moved with the knowledge base), else taken from the folder its session ran
+        in (a knowledge base written before it kept folders: as given)."""
         source = segment["source"]
         folder = (self.meta("session_folders") or {}).get(str(segment["session"]))
-        return source if os.path.isabs(source) or folder is None else os.path.join(folder, source)
+        if os.path.isabs(source) or folder is None or os.path.isfile(source):
+            return source
+        return os.path.join(folder, source)
 
     def begin_file(self, source: str, frames: int) -> None:
         self._segment_position += 1
