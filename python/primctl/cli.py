@@ -427,9 +427,10 @@ def build_parser() -> argparse.ArgumentParser:
                             "each other's messages (default PRIMCTL_)")
     start.add_argument("--config", help="TOML configuration")
     start.add_argument("--kb", help="knowledge base to continue from and to save every change in")
-    start.add_argument("--speed", type=replay_speed, default=1.0,
-                       help="replay speed (1: real time, 0: as fast as possible; up to 1000)")
-    start.add_argument("--rate", type=frame_rate, default=120.0, help="--source lcm: the marker frame rate (Hz)")
+    start.add_argument("--speed", type=replay_speed,
+                       help="replay speed (1: real time, 0: as fast as possible; up to 1000; default 1)")
+    start.add_argument("--rate", type=frame_rate,
+                       help="--source lcm: the marker frame rate (Hz; default 120)")
     start.add_argument("--realtime-priority", type=_integer_in(0, 99), default=0,
                        help="run the engine's receiving thread at this SCHED_FIFO priority (1-99; needs root or "
                             "CAP_SYS_NICE): no frame lost on a busy machine (docs/live.md); default 0, off")

@@ -78,6 +78,14 @@ def cmd_start(args) -> int:
     if source == "lcm" and args.virtual_markers:
         raise CommandError("--virtual-markers: for a joint-angle file replayed as markers, not with --source lcm "
                            "(the markers come from the bus)")
+    if args.rate is not None and (source != "lcm" or args.joints_like):
+        raise CommandError(f"--rate {args.rate:g}: for marker frames listened to (--source lcm) only; the frames of "
+                           f"{shown(args.joints_like or source)} have its own rate")
+    if args.speed is not None and source == "lcm":
+        raise CommandError(f"--speed {args.speed:g}: for a file replayed, not with --source lcm (the frames come "
+                           f"as the bus brings them)")
+    speed = 1.0 if args.speed is None else args.speed
+    rate = 120.0 if args.rate is None else args.rate
     refuse_overwriting_inputs(option_inputs(args, [("--source", source if source != "lcm" else None)]),
                               [("--kb", args.kb)])
     if args.isolated:
@@ -133,8 +141,8 @@ def cmd_start(args) -> int:
         server = FoxgloveServer(args.url, body or default_body(), args.foxglove, args.prefix)
         print(f"foxglove: {server.url} (127.0.0.1 only)", flush=True)
     try:
-        summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
-                              prefix=args.prefix, console=console, stop=stop, rate=args.rate,
+        summary = run_session(args.url, config, recording=recording, body=body, speed=speed,
+                              prefix=args.prefix, console=console, stop=stop, rate=rate,
                               kb_path=args.kb, command=command, template=template, view=view,
                               realtime_priority=args.realtime_priority, robot=robot)
         if view is not None and args.linger:
