@@ -204,6 +204,31 @@ def test_body_options_on_a_joint_angle_recording_are_refused_not_ignored(tmp_pat
     assert result.returncode == 0, result.stderr
 
 
+def test_body_options_where_no_marker_is_read_are_refused_by_learn_start_and_replay(tmp_path, subject):
+    # `learn 86_01.amc.gz --subject S`, `start --source 86_01.amc.gz --marker-set cmu41` and `replay 86_01.amc.gz
+    # --model M` learned or sent the recording's own joint angles and said nothing of the option.
+    amc = str(data.recording("86_01"))
+    model = subject / "model.urdf"
+    runs = [(["learn", amc, "--subject", subject, "--report", tmp_path / "l.json"], "--subject"),
+            (["learn", amc, "--marker-set", "cmu41", "--label-map", tmp_path / "none.toml"],
+             "--marker-set and --label-map"),
+            (["start", "--source", amc, "--marker-set", "cmu41", "--url", "memq://", "--no-view"], "--marker-set"),
+            (["start", "--source", "lcm", "--joints-like", amc, "--model", model, "--url", "memq://", "--no-view"],
+             "--model"),
+            (["replay", amc, "--model", model, "--url", "memq://"], "--model")]
+    for arguments, named in runs:
+        result = run_primctl(*arguments, check=False)
+        assert result.returncode == 2 and f"primctl: {named}: for marker input" in result.stderr, \
+            (arguments, result.stderr)
+    assert not (tmp_path / "l.json").exists()
+    # Where markers are read they are taken: a C3D file among the recordings, or virtual markers.
+    result = run_primctl("learn", amc, MOVEMENT, "--subject", subject, "--report", tmp_path / "m.json", check=False)
+    assert result.returncode == 0, result.stderr
+    result = run_primctl("start", "--source", amc, "--virtual-markers", "--subject", subject, "--url", "memq://",
+                         "--no-view", check=False)
+    assert result.returncode == 2 and "needs a bus both share" in result.stderr, result.stderr
+
+
 def test_clashing_options_and_bad_marker_files_exit_by_their_kind_naming_the_file(tmp_path, subject):
     model = data.CMU.parent / "models" / "cmu86.urdf"
     shipped = (data.CMU.parent / "models" / "cmu86_plug-in-gait.toml").read_text()

@@ -12,7 +12,7 @@ import lcm
 
 from primctl.commands.common import progress, stop_on_signals
 from primctl.commands.errors import CommandError, LiveError
-from primctl.commands.inputs import marker_options
+from primctl.commands.inputs import marker_options, refuse_body_options_without_markers
 from primctl.config import load_config
 from primctl.kinematics.body import default_body, load_body
 from primctl.live.engine_config import lcm_types_jar
@@ -55,6 +55,9 @@ def cmd_replay(args) -> int:
     else:
         config = load_config(args.config)
         recording = open_source(args.file, marker_options(args))
+        refuse_body_options_without_markers(args, recording.markers is not None,
+                                            f"{shown(args.file)} is sent as joint angles (as markers with "
+                                            f"--virtual-markers)")
         for line in recording.marker_lines():
             progress(line)
         human = None

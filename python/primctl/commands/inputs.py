@@ -11,7 +11,8 @@ from primctl.kinematics.body import MARKER_SET_FILES, MODELS, marker_set_path
 from primctl.kinematics.robots import robot_files
 from primctl.kinematics.subject import subject_files
 from primctl.mocap.amc import find_skeleton
-from primctl.sources import MarkerOptions
+from primctl.printable import shown
+from primctl.sources import MarkerOptions, needs_body
 
 
 def option_inputs(args, recordings=()) -> list[tuple[str, str]]:
@@ -67,3 +68,24 @@ def marker_options(args) -> MarkerOptions:
                                noise_mm=defaults.noise_mm if args.noise_mm is None else args.noise_mm,
                                dropout=defaults.dropout if args.dropout is None else args.dropout,
                                seed=defaults.seed if args.seed is None else args.seed)
+
+
+def refuse_body_options_without_markers(args, reads_markers: bool, joint_input: str) -> None:
+    """The body options (--subject, --model, --marker-set, --label-map) where no marker is read (`reads_markers`
+    false) would change nothing: refused (CommandError), saying what `joint_input` is read from instead."""
+    named = [option for option in ("--subject", "--model", "--marker-set", "--label-map")
+             if getattr(args, option[2:].replace("-", "_"), None) is not None]
+    if named and not reads_markers:
+        raise CommandError(f"{' and '.join(named)}: for marker input (a C3D file, or --virtual-markers); "
+                           f"{joint_input}")
+
+
+def refuse_body_options_for_joint_files(args, paths) -> None:
+    """refuse_body_options_without_markers for commands given recording files (AMC, BVH, C3D): the options are
+    taken when one of them is marker input."""
+    markers = MarkerOptions(virtual=bool(getattr(args, "virtual_markers", False)))
+    one = len(paths) == 1
+    refuse_body_options_without_markers(
+        args, any(needs_body(path, markers) for path in paths),
+        f"{' and '.join(shown(p) for p in paths)} {'is' if one else 'are'} read as joint angles, on the body of "
+        f"{'its' if one else 'their'} own skeleton")

@@ -14,7 +14,7 @@ from primctl import data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, \
     refuse_unrecordable_names, stop_on_signals
 from primctl.commands.errors import CommandError
-from primctl.commands.inputs import marker_options, option_inputs
+from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_without_markers
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
 from primctl.kinematics.robots import load_robot
@@ -98,6 +98,8 @@ def cmd_start(args) -> int:
     stop = stop_on_signals()
     template = None
     if source == "lcm":
+        refuse_body_options_without_markers(args, args.joints_like is None,
+                                            "the joint frames listened to (--joints-like) are joint angles")
         recording, body = None, markers.body()
         if args.joints_like:
             template = Recording(args.joints_like, MarkerOptions())
@@ -108,6 +110,10 @@ def cmd_start(args) -> int:
             body = None
     else:
         recording = open_source(source, markers, prefix=args.prefix)  # a damaged recording: MocapFormatError
+        refuse_body_options_without_markers(args, recording.markers is not None,
+                                            f"{shown(source)} is replayed as joint angles"
+                                            + ("" if isinstance(recording, LogSource) else
+                                               " (replay it as markers with --virtual-markers)"))
         body = recording.body
         if isinstance(recording, LogSource) and recording.channel != args.prefix + recording.input:
             progress(f"note: {shown(source)}'s frames were recorded on {recording.channel}: replayed on "

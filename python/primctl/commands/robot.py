@@ -7,12 +7,12 @@ import os
 import time
 
 from primctl.commands.common import check_robot_output, progress, refuse_overwriting_inputs
-from primctl.commands.errors import CommandError
-from primctl.commands.inputs import marker_options, option_inputs
+from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_without_markers
 from primctl.config import load_config
 from primctl.kinematics.fitting import fit_line
 from primctl.kinematics.retargeting import quality, write_robot_trajectory
 from primctl.kinematics.robots import load_robot
+from primctl.printable import shown
 from primctl.pipeline.retarget import retarget_recording
 from primctl.sources import open_source
 
@@ -22,13 +22,10 @@ def cmd_retarget(args) -> int:
     config = load_config(args.config)
     robot = load_robot(args.robot)
     recording = open_source(args.source, marker_options(args), asf=args.asf, bus=False)
-    body_options = [option for option, value in (("--subject", args.subject), ("--model", args.model),
-                                                  ("--marker-set", args.marker_set), ("--label-map", args.label_map))
-                    if value is not None]
-    if recording.markers is None and body_options:
-        # A joint-angle recording is retargeted from the body of its own skeleton: these would change nothing.
-        raise CommandError(f"{' and '.join(body_options)}: for marker input (a C3D file, or --virtual-markers); "
-                           f"{args.source} is retargeted from its joint angles on the body of its own skeleton")
+    # A joint-angle recording is retargeted from the body of its own skeleton: these would change nothing.
+    refuse_body_options_without_markers(args, recording.markers is not None,
+                                        f"{shown(args.source)} is retargeted from its joint angles on the body of "
+                                        f"its own skeleton")
     if recording.markers is not None:
         for line in recording.marker_lines():
             progress(line)
