@@ -301,6 +301,26 @@ def test_start_listens_to_joint_frames_laid_out_like_a_recording(tmp_path):
     summary = [l for l in result.stdout.splitlines() if l.startswith("session:")][0]
     processed = int(summary.split(" processed")[0].split()[-1])
     assert processed > 2300 and "engine exit 0" in summary and "primitives formed" in summary
+    # The session sent nothing: what it tells is what the engine received ("2465 frames sent" was its processed
+    # frames, whatever replay had sent).
+    assert "frames sent" not in summary and f"session: {processed} input messages received, {processed} " \
+                                             f"processed" in summary, summary
+
+
+def test_the_closing_line_accounts_for_every_input_message():
+    # Late and repeated frames (out_of_order) were left out of the closing line: "2465 frames sent, 2460
+    # processed (0 lost, 0 malformed, 0 of other sessions, 0 rejected, 0 stream restarts, 0 failed)".
+    from primctl.live.controller import SessionSummary, session_report
+    from primctl_msgs import engine_status_t
+
+    status = engine_status_t()
+    status.frames, status.out_of_order, status.dropped_messages, status.foreign_messages = 2460, 5, 2, 7
+    status.rejected_frames, status.handler_errors, status.state = 3, 1, "stopped"
+    line = session_report(SessionSummary(frames_sent=2465, engine_status=status), None)
+    assert line.startswith("session: 2465 frames sent, 2460 processed (0 lost, 2 malformed, 7 of other sessions, "
+                           "3 rejected, 5 out of order, 0 stream restarts, 1 failed)"), line
+    listened = session_report(SessionSummary(listening=True, engine_status=status), None)
+    assert listened.startswith("session: 2478 input messages received, 2460 processed ("), listened
 
 
 def test_joint_frames_of_the_layouts_width_with_the_joints_in_another_order_are_rejected(tmp_path):

@@ -59,6 +59,7 @@ class SessionSummary:
     engine_status: object = None  # the engine's last status message
     failure: str | None = None    # why the session ended early or did not save everything
     save_failed: bool = False     # ... because the knowledge base could not be written
+    listening: bool = False       # the engine listened to the bus (--source lcm): the session sent no frame
 
     # The engine's figures, from its last status (0 before the first).
     @property
@@ -85,11 +86,20 @@ class SessionSummary:
 def session_report(summary: SessionSummary, kb_path: str | None) -> str:
     """The closing line of a session: what was sent, processed, dropped, learned and saved."""
     status = summary.engine_status
-    engine = (f"{summary.frames_sent or summary.frames} frames sent, "
-              f"{status.frames} processed ({status.missing_frames} lost, {status.dropped_messages} malformed, "
-              f"{status.foreign_messages} of other sessions, {status.rejected_frames} rejected, "
-              f"{status.stream_restarts} stream restarts, {status.handler_errors} failed)"
-              if status is not None else f"{summary.frames_sent} frames sent, no status from the engine")
+    if status is None:
+        engine = ("no input message received (no status from the engine)" if summary.listening
+                  else f"{summary.frames_sent} frames sent, no status from the engine")
+    else:
+        # Listening, the session knows what the engine received only: each input message is counted once, by
+        # its first outcome (docs/live.md, "Counting").
+        received = (status.frames + status.dropped_messages + status.foreign_messages + status.rejected_frames
+                    + status.out_of_order + status.handler_errors)
+        engine = ((f"{received} input messages received, " if summary.listening
+                   else f"{summary.frames_sent or summary.frames} frames sent, ")
+                  + f"{status.frames} processed ({status.missing_frames} lost, {status.dropped_messages} malformed, "
+                    f"{status.foreign_messages} of other sessions, {status.rejected_frames} rejected, "
+                    f"{status.out_of_order} out of order, {status.stream_restarts} stream restarts, "
+                    f"{status.handler_errors} failed)")
     return (f"session: {engine}, {summary.segments} segments, {len(summary.formed)} primitives formed, "
             f"{len(summary.recognized)} recognitions, {len(summary.recognizing)} told while moving, "
             f"{sum(1 for t in summary.transitions if t[2] == 1)} new "
@@ -284,7 +294,7 @@ class Session:
         self.layout = recording if recording is not None else template
         self.rate = rate
         self.session_id = new_session_id()
-        self.summary = SessionSummary()
+        self.summary = SessionSummary(listening=recording is None)
         self.failed = threading.Event()
         self.engine_rate = 0.0  # input frames per second the engine processes, from its last two statuses
         self._rate_mark = (0, time.monotonic())
