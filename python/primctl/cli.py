@@ -420,7 +420,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     start = _command(sub, "start", help="run the live engine on LCM: replay a file into it, or listen to the lab")
     start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
-                                        "BVH, C3D); default: the bundled CMU recording 86_01")
+                                        "BVH, C3D, an MCAP file primctl record made or an LCM log); "
+                                        "default: the bundled CMU recording 86_01")
     start.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     start.add_argument("--prefix", default="PRIMCTL_", type=channel_prefix,
                        help="channel name prefix: sessions with different prefixes share a bus without seeing "
