@@ -446,7 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
     # (8766: the live view has 8765, Foxglove's usual port)
     start.add_argument("--foxglove", type=port_number, nargs="?", const=8766, metavar="PORT",
                        help="also serve the session to Foxglove on ws://127.0.0.1:PORT (default port: %(const)s)")
-    start.add_argument("--view-port", type=port_number, default=8765,
+    start.add_argument("--view-port", type=port_number,
                        help="port of the live view on 127.0.0.1 (default 8765; a free one if it is taken)")
     start.add_argument("--linger", action="store_true",
                        help="keep serving the live view after the session, until Ctrl-C (to look at what was "

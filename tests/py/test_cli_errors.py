@@ -147,6 +147,18 @@ def test_start_refuses_the_timing_options_of_the_other_kind_of_source():
         assert result.returncode == 2 and "needs a bus both share" in result.stderr, (options, result.stderr)
 
 
+def test_start_refuses_the_live_view_s_options_without_the_live_view():
+    # `start --no-view --linger` ended with the session (nothing to linger on) and `--no-view --view-port N`
+    # served nothing, both without a word.
+    for options, named in ((["--linger"], "--linger"), (["--view-port", "9000"], "--view-port"),
+                           (["--linger", "--view-port", "9000"], "--linger and --view-port")):
+        result = run_primctl("start", "--no-view", *options, "--url", "memq://", check=False)
+        assert result.returncode == 2 and f"primctl: {named}: for the live view" in result.stderr, \
+            (options, result.stderr)
+    result = run_primctl("start", "--no-view", "--url", "memq://", check=False)
+    assert result.returncode == 2 and "needs a bus both share" in result.stderr, result.stderr
+
+
 def test_sigterm_while_learning_ends_as_ctrl_c_does_saying_what_the_knowledge_base_keeps(tmp_path):
     # A batch scheduler's time limit, `timeout` or `kill` send SIGTERM: learn and demo were ended by it without a
     # word (exit status 143), where Ctrl-C says what the knowledge base keeps.

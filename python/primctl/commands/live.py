@@ -29,6 +29,7 @@ from primctl.view.live import LiveView, listening_socket, open_in_browser
 # The transports two processes can share both ways (the engine runs in a process of its own): memq stays inside
 # one process, and a file:// log only plays back or records.
 SHARED_BUS_SCHEMES = ("udpm", "mpudpm", "tcpq")
+DEFAULT_VIEW_PORT = 8765
 
 
 def _start_isolated(args) -> int:
@@ -84,6 +85,13 @@ def cmd_start(args) -> int:
     if args.speed is not None and source == "lcm":
         raise CommandError(f"--speed {args.speed:g}: for a file replayed, not with --source lcm (the frames come "
                            f"as the bus brings them)")
+    if args.no_view:  # (--linger would end with the session, --view-port serve nothing)
+        named = [option for option, given in (("--linger", args.linger), ("--view-port", args.view_port is not None))
+                 if given]
+        if named:
+            raise CommandError(f"{' and '.join(named)}: for the live view, not with --no-view")
+    if args.view_port is None:
+        args.view_port = DEFAULT_VIEW_PORT
     speed = 1.0 if args.speed is None else args.speed
     rate = 120.0 if args.rate is None else args.rate
     refuse_overwriting_inputs(option_inputs(args, [("--source", source if source != "lcm" else None)]),
