@@ -14,6 +14,7 @@ from mcap.reader import make_reader
 
 import primctl_msgs
 
+from conftest import run_primctl
 from primctl.live.netns import TEST_URL, in_namespace
 
 HELPER = Path(__file__).parent / "helpers" / "record_signal.py"
@@ -75,9 +76,9 @@ def test_record_on_an_idle_bus_writes_a_valid_mcap_without_messages(tmp_path, si
     assert summary_counts(output) == {"/robot_description": 1}  # (the body the file's transforms would be of)
 
 
-def _joint_log(path, channels):
+def _joint_log(path, channels, session=0):
     """An LCM log of the bundled 13_30's joint frames, each frame on every one of `channels` (as a session of
-    that prefix recorded with lcm-logger or primctl record carries them)."""
+    that prefix recorded with lcm-logger or primctl record carries them), sent by `session` (0: no session)."""
     import lcm
     import numpy as np
 
@@ -91,7 +92,7 @@ def _joint_log(path, channels):
     for i in range(len(frames)):
         utime = int(i * 1e6 / recording.frame_rate)
         for channel in channels:
-            log.write_event(utime, channel, joint_message(i, utime, recording.channel_names, frames[i], 0))
+            log.write_event(utime, channel, joint_message(i, utime, recording.channel_names, frames[i], session))
     log.close()
     return len(frames)
 
@@ -162,6 +163,21 @@ def test_replay_sends_a_recordings_input_frames_under_the_prefix_it_is_given(tmp
     assert "listener exit 0" in result.stdout, result.stdout + result.stderr
     assert "frames were recorded on LAB_JOINTS_IN: published on OTHER_JOINTS_IN" in result.stderr, result.stderr
     assert f"{frames} processed" in result.stdout, result.stdout
+
+
+def test_replay_says_when_a_recordings_frames_are_a_sessions_that_a_listening_engine_ignores(tmp_path):
+    # A bus recording of `primctl start --source FILE` replayed into `start --source lcm`: every frame was
+    # counted as another session's ("0 processed (... 2465 of other sessions ...)"), and replay said nothing.
+    session_log, bridge_log = tmp_path / "session.lcmlog", tmp_path / "bridge.lcmlog"
+    frames = _joint_log(session_log, ["PRIMCTL_JOINTS_IN"], session=4242)
+    _joint_log(bridge_log, ["PRIMCTL_JOINTS_IN"])
+    result = run_primctl("replay", session_log, "--url", "memq://", "--speed", "0", check=False)
+    assert result.returncode == 0, result.stderr
+    assert (f"warning: {session_log}: its {frames} PRIMCTL_JOINTS_IN frames were sent by session 4242: they go out "
+            f"as recorded, and an engine listening (start --source lcm) learns from none of them") in result.stderr
+    assert f"primctl start --source {session_log}" in result.stderr, result.stderr
+    result = run_primctl("replay", bridge_log, "--url", "memq://", "--speed", "0", check=False)
+    assert result.returncode == 0 and "warning" not in result.stderr, result.stderr
 
 
 def test_the_capture_rate_of_whole_microsecond_stamps_is_the_stream_rate():

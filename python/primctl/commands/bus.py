@@ -22,6 +22,7 @@ from primctl.live.replay import replay, replay_log
 from primctl.pipeline.retarget import human_motion
 from primctl.mocap import MocapFormatError
 from primctl.outputs import atomic_output
+from primctl.mocap.errors import warn_input
 from primctl.printable import shown
 from primctl.live.names import DEFAULT_PREFIX
 from primctl.sources import LogSource, is_bus_recording, open_source
@@ -43,8 +44,22 @@ def cmd_replay(args) -> int:
     started = time.perf_counter()
     if log:
         renamed = None
+        try:
+            source = LogSource(args.file, prefix=args.prefix or DEFAULT_PREFIX)
+        except MocapFormatError:
+            if args.prefix is not None:  # (without it, a log without input frames is replayed as it is)
+                raise
+            source = None
+        if source is not None and any(source.sessions):
+            # A listening engine learns from frames of no session only: the frames of a session recorded (a
+            # `primctl start`) go out as they were, as that session's, and it counts them as another's.
+            sent_by = ", ".join(f"session {session}" for session in source.sessions if session)
+            frames = sum(count for session, count in source.sessions.items() if session)
+            warn_input(args.file, None, f"its {frames} {source.channel} frames were sent by {sent_by}: they go out as "
+                                        f"recorded, and an engine listening (start --source lcm) learns from none "
+                                        f"of them (another session's); to learn from them: primctl start --source "
+                                        f"{args.file}")
         if args.prefix is not None:  # the input frames under the prefix asked for, whatever they were recorded on
-            source = LogSource(args.file, prefix=args.prefix)
             renamed = {source.channel: args.prefix + source.input}
             if source.channel != args.prefix + source.input:
                 progress(f"note: {shown(args.file)}'s frames were recorded on {source.channel}: published on "

@@ -150,6 +150,7 @@ class LogSource:
         stamps, first = found[self.channel]
         self.session, self.other_sessions = None, []  # (None: the frames of every session recorded, there is one)
         streams = sessions.get(self.channel, {})
+        self.sessions = {session: len(times) for session, (times, _) in streams.items()}  # (0: no session's)
         if len(streams) > 1:
             (self.session, (stamps, first)), *others = streams.items()
             self.other_sessions = [(other, len(times)) for other, (times, _) in others]
