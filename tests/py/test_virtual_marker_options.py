@@ -79,3 +79,24 @@ def test_virtual_markers_of_a_bvh_file_are_refused_naming_it(tmp_path):
         message = result.stderr.strip()
         assert message.startswith(f"primctl: {bvh}: ") and "BVH" in message and "\n" not in message, message
     assert not (tmp_path / "r.json").exists()
+
+
+def test_virtual_markers_of_markers_already_are_refused_not_ignored(tmp_path):
+    # `learn take.c3d --virtual-markers --noise-mm 5` learned the capture's own markers, without noise, and
+    # `start --source x.mcap --virtual-markers` replayed the recording as it was, both without a word.
+    c3d = data.capture("pig_movement")
+    log = tmp_path / "joints.lcmlog"
+    from test_record import _joint_log
+    _joint_log(log, ["PRIMCTL_JOINTS_IN"])
+    runs = [["learn", c3d, "--virtual-markers", "--noise-mm", "5", "--report", tmp_path / "r.json"],
+            ["retarget", c3d, "--virtual-markers", "--robot", "g1", "-o", tmp_path / "r.csv"],
+            ["start", "--source", c3d, "--virtual-markers", "--url", "memq://", "--no-view"],
+            ["start", "--source", log, "--virtual-markers", "--url", "memq://", "--no-view"],
+            ["replay", c3d, "--virtual-markers", "--url", "memq://"],
+            ["replay", log, "--virtual-markers", "--url", "memq://"]]
+    for command in runs:
+        _usage_error(run_primctl(*command, check=False), "--virtual-markers: for joint-angle files (AMC)")
+    assert not (tmp_path / "r.json").exists() and not (tmp_path / "r.csv").exists()
+    # Among joint-angle files it is taken for them.
+    result = run_primctl("learn", AMC, c3d, "--virtual-markers", "--report", tmp_path / "m.json", check=False)
+    assert result.returncode == 0, result.stderr

@@ -12,7 +12,8 @@ import lcm
 
 from primctl.commands.common import progress, stop_on_signals
 from primctl.commands.errors import CommandError, LiveError
-from primctl.commands.inputs import marker_options, refuse_body_options_without_markers
+from primctl.commands.inputs import marker_options, refuse_body_options_without_markers, \
+    refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import default_body, load_body
 from primctl.live.engine_config import lcm_types_jar
@@ -36,6 +37,7 @@ def _lcm_bus(url: str):
 
 
 def cmd_replay(args) -> int:
+    refuse_virtual_markers_of_markers(args, [args.file])
     log = is_bus_recording(args.file, any_log_name=True)
     if log and args.robot:
         raise CommandError(f"--robot: {shown(args.file)} is a recording of the bus, replayed as it was recorded "

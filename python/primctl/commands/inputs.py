@@ -12,7 +12,7 @@ from primctl.kinematics.robots import robot_files
 from primctl.kinematics.subject import subject_files
 from primctl.mocap.amc import find_skeleton
 from primctl.printable import shown
-from primctl.sources import MarkerOptions, needs_body
+from primctl.sources import MarkerOptions, is_bus_recording, needs_body
 
 
 def option_inputs(args, recordings=()) -> list[tuple[str, str]]:
@@ -52,6 +52,21 @@ def body_options(args) -> MarkerOptions:
     """The C3D input cli.py's body options (show pose; and every command with marker options) ask for."""
     return MarkerOptions(model=args.model, marker_set=args.marker_set, label_map=args.label_map,
                          up_axis=args.up_axis, subject=getattr(args, "subject", None))
+
+
+def refuse_virtual_markers_of_markers(args, paths) -> None:
+    """--virtual-markers (CommandError) where none of `paths` is a joint-angle file to make them from: a C3D
+    capture is markers already, a recording of the bus is replayed as it was recorded (both were taken as they
+    were, and the option with its noise and dropout ignored without a word)."""
+    if not getattr(args, "virtual_markers", False) or not paths:
+        return
+    kinds = [("a marker capture" if os.fspath(path).lower().endswith(".c3d")
+              else "a recording of the bus, replayed as recorded" if is_bus_recording(path, any_log_name=True)
+              else None)
+             for path in paths]
+    if all(kinds):
+        raise CommandError(f"--virtual-markers: for joint-angle files (AMC), from which markers are made; "
+                           + "; ".join(f"{shown(path)} is {kind}" for path, kind in zip(paths, kinds)))
 
 
 def marker_options(args) -> MarkerOptions:

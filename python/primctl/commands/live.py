@@ -14,7 +14,8 @@ from primctl import data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, \
     refuse_unrecordable_names, stop_on_signals
 from primctl.commands.errors import CommandError
-from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_without_markers
+from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_without_markers, \
+    refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
 from primctl.kinematics.robots import load_robot
@@ -79,6 +80,8 @@ def cmd_start(args) -> int:
     if source == "lcm" and args.virtual_markers:
         raise CommandError("--virtual-markers: for a joint-angle file replayed as markers, not with --source lcm "
                            "(the markers come from the bus)")
+    if source != "lcm":
+        refuse_virtual_markers_of_markers(args, [source])
     if args.rate is not None and (source != "lcm" or args.joints_like):
         raise CommandError(f"--rate {args.rate:g}: for marker frames listened to (--source lcm) only; the frames of "
                            f"{shown(args.joints_like or source)} have its own rate")

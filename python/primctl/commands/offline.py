@@ -13,7 +13,8 @@ from primctl import __version__, data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, refuse_unrecordable_names, \
     terminating_as_interrupted
 from primctl.commands.errors import CommandError, InputError, Interrupted, ignore_further_interrupts
-from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_for_joint_files
+from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_for_joint_files, \
+    refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
 from primctl.evaluation.evaluate import (evaluate_learning, evaluate_segmentations, learned_frames, load_truths,
@@ -71,6 +72,7 @@ def cmd_segment(args) -> int:
 
 
 def cmd_learn(args) -> int:
+    refuse_virtual_markers_of_markers(args, args.files)
     refuse_body_options_for_joint_files(args, args.files)
     refuse_overwriting_inputs(option_inputs(args, [("recording", f) for f in args.files]),
                               [("--report", args.report), ("--kb", args.kb)])
