@@ -347,3 +347,20 @@ def test_the_live_engine_takes_a_real_capture_with_its_marker_set():
     frames = len(quietly(read_c3d_points, data.capture("pig_movement")))
     assert "marker set plug-in-gait (by its labels)" in result.stderr and "missing: none" in result.stderr
     assert f"{frames} frames sent, {frames} processed (0 lost" in result.stdout
+
+
+def test_a_live_session_of_markers_is_listed_in_the_knowledge_base_as_learn_lists_it(tmp_path):
+    # kb info said "pig_movement.c3d (markers): 323 frames" for `learn` and "pig_movement.c3d: 323 frames" for
+    # `start --source` of the same capture: the live session's markers went through the IK as well.
+    from conftest import run_primctl
+
+    capture = data.capture("pig_movement")
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", capture, "--url",
+               "udpm://239.255.76.67:7667?ttl=0", "--speed", "0", "--no-view", "--quiet", "--kb", tmp_path / "l.db"]
+    result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    run_primctl("learn", capture, "--kb", tmp_path / "o.db")
+    frames = len(quietly(read_c3d_points, capture))
+    for kb in ("l.db", "o.db"):
+        info = run_primctl("kb", "info", tmp_path / kb).stdout
+        assert f"{capture} (markers): {frames} frames" in info, info

@@ -350,7 +350,9 @@ class Session:
             self.console.say(f"continuing from {self.kb_path}: {len(restored.tree.nodes) - 1} groups, "
                              f"{restored.next_segment} segments learned before")
         self.kb.begin_session(self.command)
-        self.kb.begin_file(self._source_label(), self.recording.frames if self.recording is not None else 0)
+        # (a file of markers is named as `learn` names it: its frames went through the IK)
+        marked = " (markers)" if self.recording is not None and self.kind == "markers" else ""
+        self.kb.begin_file(self._source_label() + marked, self.recording.frames if self.recording is not None else 0)
         return extra
 
     def _command(self, command: str, argument: str = "") -> None:
