@@ -338,3 +338,30 @@ def test_holes_in_each_sessions_segment_numbering_are_counted_by_the_recording(t
     recorder.close()
     # session 10's engine finished with 5 segments (0 to 4): the last two events never came
     assert recorder.lost_segments == [(9, 6, 7), (9, 10, 11), (10, 3, 4)]
+
+
+def test_joint_frames_of_joints_the_body_does_not_have_get_no_transforms(tmp_path):
+    # `record --model talos.urdf` of a session's human joint frames logged a transform of every TALOS link per
+    # frame: the robot in its zero pose, carried along by the human's base pose (the frames' joints, none of them
+    # TALOS's, were read as zeros), where docs/live.md says such frames are recorded raw and get no transforms.
+    from primctl.kinematics.body import load_body
+    from primctl.kinematics.robots import load_robot
+
+    robot = load_body(load_robot("talos").urdf_path)
+    path = tmp_path / "talos.mcap"
+    bus, rng = FakeBus(), np.random.default_rng(4)
+    recorder = McapRecorder(bus, path, robot)
+    for frame in range(FRAMES):
+        bus.publish("PRIMCTL_JOINTS", joint_frame(default_body(), frame, rng).encode())
+    recorder.close()
+    summary, messages, decoded, _, _ = read_all(path)
+    assert TRANSFORMS not in decoded and recorder.unposed == FRAMES
+    assert sum(1 for _, channel, _ in messages if channel.topic == "PRIMCTL_JOINTS") == FRAMES  # (raw, all)
+    # The body's own joint frames are posed, as before.
+    path = tmp_path / "own.mcap"
+    bus = FakeBus()
+    recorder = McapRecorder(bus, path, default_body())
+    for frame in range(FRAMES):
+        bus.publish("PRIMCTL_JOINTS", joint_frame(default_body(), frame, rng).encode())
+    recorder.close()
+    assert len(read_all(path)[2][TRANSFORMS]) == FRAMES and recorder.unposed == 0

@@ -128,6 +128,9 @@ def cmd_record(args) -> int:
     progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels"
              + (f" ({recorder.unconverted} kept raw only: the conversion for Foxglove fell behind)"
                 if recorder.unconverted else ""))
+    if recorder.unposed:
+        progress(f"note: {recorder.unposed} joint frames are recorded raw only, without transforms: their joints are "
+                 f"not those of the body they are posed on ({shown(body.source)}; --model names another)")
     holes = recorder.lost_segments
     if holes:
         lost = sum(last - first + 1 for _, first, last in holes)

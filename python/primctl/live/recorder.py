@@ -50,6 +50,11 @@ class McapRecorder:
         return self.bridge.unconverted
 
     @property
+    def unposed(self) -> int:
+        """Joint frames recorded raw only: their joints are not the body's (no transforms)."""
+        return self.bridge.unposed
+
+    @property
     def lost_segments(self) -> list[tuple[int, int, int]]:
         """(session, first, last) of each hole in a session's segment numbering (events lost on the bus)."""
         return self.bridge.lost_segments

@@ -419,7 +419,13 @@ class LiveView:
                 started = time.perf_counter()
                 m = primctl_msgs.joint_frame_t.decode(self._frame)
                 base = (m.base_position, m.base_orientation) if m.base_valid else (None, None)
-                frames = poser.link_frames(m.names, m.positions, *base)
+                try:
+                    frames = poser.link_frames(m.names, m.positions, *base)
+                except ValueError as error:  # (joints the body does not have: said once, not drawn)
+                    if self.error is None:
+                        self.error = f"the skeleton view cannot pose the joint frames: {error}"
+                        self._notice("error", self.error, None)
+                    continue
                 markers = None
                 if self.robot is not None:
                     self.robot_pose = link_pose_data(self.robot, frames, m.frame)

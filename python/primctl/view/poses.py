@@ -165,9 +165,14 @@ class JointFramePoser:
         self.body = body
         self.skeleton = default_skeleton()
         self.height = None
+        # The channels channel_configurations reads (`<bone>.<dof>` of the body's joints, the root's rotation).
+        self.channels = {".".join(joint.rsplit("_", 1)) for joint in body.joint_names} | {"root.rx", "root.ry",
+                                                                                           "root.rz"}
 
     def link_frames(self, names, positions, base_position=None, base_orientation=None) -> np.ndarray:
         names = [n if "." in n else n.replace("_", ".", 1) for n in names]
+        if names and not self.channels.intersection(names):  # (read as zeros: the body in its rest pose)
+            raise ValueError(f"none of the frame's joints ({', '.join(names[:3])}, ...) is one of the body's")
         c = channel_configurations(names, np.asarray(positions, float)[None, :], self.body, self.skeleton)
         if base_position is not None:
             rotation = quaternion_rotation(base_orientation)
