@@ -612,6 +612,24 @@ def _session_lines(info: str) -> dict:
     return {line.split(":")[0].strip(): line for line in listed if line.startswith("  ") and line[2] != " "}
 
 
+def test_kb_info_counts_the_segments_an_interrupted_session_saved(tmp_path, learned_kb):
+    # A `start --kb` whose controller was killed (or a learn cut short) kept every segment it had saved, and kb
+    # info listed its file with "? segments  (interrupted)".
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)
+    session, source, saved = db.execute("SELECT session, source, COUNT(*) FROM segments GROUP BY session, source "
+                                        "ORDER BY session LIMIT 1").fetchone()
+    db.execute("UPDATE sessions SET finished = NULL WHERE id = ?", (session,))
+    db.execute("UPDATE session_files SET finished = 0, segments = NULL WHERE session = ? AND source = ?",
+               (session, source))
+    db.commit()
+    db.close()
+    info = run_primctl("kb", "info", path).stdout
+    assert f"{source}: " in info and f" frames, {saved} segments saved  (interrupted)" in info, info
+    assert saved > 0
+
+
 def test_kb_info_shows_the_session_being_written_in_progress_not_interrupted(tmp_path, learned_kb):
     path = tmp_path / "kb.sqlite"
     shutil.copy(learned_kb, path)
@@ -630,7 +648,7 @@ def test_kb_info_shows_the_session_being_written_in_progress_not_interrupted(tmp
         assert "interrupted" in lines["2"] and "in progress" not in lines["2"], info
         assert f"in progress (pid {writer.pid}: " in lines["3"] and "interrupted" not in lines["3"], info
         assert "still.amc: 100 frames, 0 segments so far  (in progress)" in info, info
-        assert "old.amc: 50 frames, ? segments  (interrupted)" in info, info
+        assert "old.amc: 50 frames, 0 segments saved  (interrupted)" in info, info
         # a second writer is still refused while readers look, and readers leave the lock as it was
         with pytest.raises(KnowledgeBaseError, match=f"in use by another writer \\(pid {writer.pid}: "):
             open_knowledge_base(path, create=True)

@@ -78,8 +78,9 @@ def _describe(kb, path) -> str:
             elif running is not None and session["id"] == running[0]:
                 state, count = "  (in progress)", f"{_segments_so_far(kb, session['id'], f['source'])}"
                 count += " segments so far"
-            else:
-                state, count = "  (interrupted)", None
+            else:  # (what it saved until then is kept)
+                state = "  (interrupted)"
+                count = f"{_segments_so_far(kb, session['id'], f['source'])} segments saved"
             count = count if isinstance(count, str) else f"{count if count is not None else '?'} segments"
             lines.append(f"      {f['source']}: {f['frames']} frames, {count}{state}")
     return "\n".join(lines)
