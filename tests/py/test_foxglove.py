@@ -365,3 +365,24 @@ def test_joint_frames_of_joints_the_body_does_not_have_get_no_transforms(tmp_pat
         bus.publish("PRIMCTL_JOINTS", joint_frame(default_body(), frame, rng).encode())
     recorder.close()
     assert len(read_all(path)[2][TRANSFORMS]) == FRAMES and recorder.unposed == 0
+
+
+def test_joint_frames_of_an_amc_without_its_skeleton_are_posed_as_offline():
+    # 13_30.amc.gz has no ASF beside it: its channels are numbered (root.0, lowerback.0, ...) and offline they
+    # are the CMU skeleton's degrees of freedom in AMC order. The live view and the recordings looked them up by
+    # name and found none: every frame of `start --source 13_30.amc.gz` was drawn as the body at rest.
+    from primctl import data
+    from primctl.kinematics.body import forward, motion_configurations
+    from primctl.sources import open_source
+    from primctl.view.poses import default_skeleton
+
+    body, recording = default_body(), open_source(data.recording("13_30"))
+    assert recording.channel_names[:2] == ["root.0", "root.1"]
+    c = motion_configurations(recording.motion, body, default_skeleton())
+    offline, _ = forward(body, c)
+    poser = JointFramePoser(body)
+    for frame in (0, 700, 1800):
+        live = poser.link_frames(recording.channel_names, np.deg2rad(recording.motion.frames[frame]))
+        # (the base is placed on the floor live: the links relative to the root link are compared)
+        relative = lambda frames: np.linalg.solve(frames[:1], frames)
+        assert np.allclose(relative(live), relative(offline[frame]), atol=1e-9), frame

@@ -165,12 +165,27 @@ class JointFramePoser:
         self.body = body
         self.skeleton = default_skeleton()
         self.height = None
+        self._numbered: dict[str, str] = {}
         # The channels channel_configurations reads (`<bone>.<dof>` of the body's joints, the root's rotation).
         self.channels = {".".join(joint.rsplit("_", 1)) for joint in body.joint_names} | {"root.rx", "root.ry",
                                                                                            "root.rz"}
 
+    def _channel(self, name: str) -> str:
+        """`<bone>.<k>` (an AMC read without its skeleton numbers its channels) as the k-th degree of freedom of
+        the bone in the CMU skeleton, as motion_configurations reads it offline; any other name as it is."""
+        bone, _, dof = name.partition(".")
+        if not dof.isdigit():
+            return name
+        if name not in self._numbered:
+            try:
+                dofs = self.skeleton.dof_names(bone)
+            except (KeyError, ValueError):
+                dofs = []
+            self._numbered[name] = f"{bone}.{dofs[int(dof)]}" if int(dof) < len(dofs) else name
+        return self._numbered[name]
+
     def link_frames(self, names, positions, base_position=None, base_orientation=None) -> np.ndarray:
-        names = [n if "." in n else n.replace("_", ".", 1) for n in names]
+        names = [self._channel(n if "." in n else n.replace("_", ".", 1)) for n in names]
         if names and not self.channels.intersection(names):  # (read as zeros: the body in its rest pose)
             raise ValueError(f"none of the frame's joints ({', '.join(names[:3])}, ...) is one of the body's")
         c = channel_configurations(names, np.asarray(positions, float)[None, :], self.body, self.skeleton)
