@@ -3,7 +3,7 @@ recordings back.
 
 The layout (docs/live.md, "MCAP and Foxglove"), written by foxglove-sdk through live/foxglove_bridge.py:
 - every LCM channel once, raw (message encoding `lcm`, schema `primctl_msgs.<type>` with the type's .lcm
-  definition): what a replay publishes again byte for byte and what `learn`/`start --source x.mcap` read;
+  definition): what a replay publishes again byte for byte and what `start --source x.mcap` reads;
 - /tf (foxglove.FrameTransforms: every link of the body, from the joint frames through the core's forward
   kinematics), /robot_description (the URDF, std_msgs/String layout), /markers (foxglove.SceneUpdate spheres),
   /events (foxglove.Log: the console's notices), /primctl/<event> (JSON, enums as strings);
