@@ -420,16 +420,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     start = _command(sub, "start", help="run the live engine on LCM: replay a file into it, or listen to the lab")
     start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
-                                        "BVH, C3D); default: the bundled CMU recording 86_01")
+                                        "BVH, C3D, an MCAP file primctl record made or an LCM log); "
+                                        "default: the bundled CMU recording 86_01")
     start.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     start.add_argument("--prefix", default="PRIMCTL_", type=channel_prefix,
                        help="channel name prefix: sessions with different prefixes share a bus without seeing "
                             "each other's messages (default PRIMCTL_)")
     start.add_argument("--config", help="TOML configuration")
     start.add_argument("--kb", help="knowledge base to continue from and to save every change in")
-    start.add_argument("--speed", type=replay_speed, default=1.0,
-                       help="replay speed (1: real time, 0: as fast as possible; up to 1000)")
-    start.add_argument("--rate", type=frame_rate, default=120.0, help="--source lcm: the marker frame rate (Hz)")
+    start.add_argument("--speed", type=replay_speed,
+                       help="replay speed (1: real time, 0: as fast as possible; up to 1000; default 1)")
+    start.add_argument("--rate", type=frame_rate,
+                       help="--source lcm: the marker frame rate (Hz; default 120)")
     start.add_argument("--realtime-priority", type=_integer_in(0, 99), default=0,
                        help="run the engine's receiving thread at this SCHED_FIFO priority (1-99; needs root or "
                             "CAP_SYS_NICE): no frame lost on a busy machine (docs/live.md); default 0, off")
@@ -444,7 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
     # (8766: the live view has 8765, Foxglove's usual port)
     start.add_argument("--foxglove", type=port_number, nargs="?", const=8766, metavar="PORT",
                        help="also serve the session to Foxglove on ws://127.0.0.1:PORT (default port: %(const)s)")
-    start.add_argument("--view-port", type=port_number, default=8765,
+    start.add_argument("--view-port", type=port_number,
                        help="port of the live view on 127.0.0.1 (default 8765; a free one if it is taken)")
     start.add_argument("--linger", action="store_true",
                        help="keep serving the live view after the session, until Ctrl-C (to look at what was "

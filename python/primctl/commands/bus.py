@@ -12,7 +12,8 @@ import lcm
 
 from primctl.commands.common import progress, stop_on_signals
 from primctl.commands.errors import CommandError, LiveError
-from primctl.commands.inputs import marker_options
+from primctl.commands.inputs import marker_options, refuse_body_options_without_markers, \
+    refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import default_body, load_body
 from primctl.live.engine_config import lcm_types_jar
@@ -22,6 +23,7 @@ from primctl.live.replay import replay, replay_log
 from primctl.pipeline.retarget import human_motion
 from primctl.mocap import MocapFormatError
 from primctl.outputs import atomic_output
+from primctl.mocap.errors import warn_input
 from primctl.printable import shown
 from primctl.live.names import DEFAULT_PREFIX
 from primctl.sources import LogSource, is_bus_recording, open_source
@@ -35,6 +37,7 @@ def _lcm_bus(url: str):
 
 
 def cmd_replay(args) -> int:
+    refuse_virtual_markers_of_markers(args, [args.file])
     log = is_bus_recording(args.file, any_log_name=True)
     if log and args.robot:
         raise CommandError(f"--robot: {shown(args.file)} is a recording of the bus, replayed as it was recorded "
@@ -43,8 +46,22 @@ def cmd_replay(args) -> int:
     started = time.perf_counter()
     if log:
         renamed = None
+        try:
+            source = LogSource(args.file, prefix=args.prefix or DEFAULT_PREFIX)
+        except MocapFormatError:
+            if args.prefix is not None:  # (without it, a log without input frames is replayed as it is)
+                raise
+            source = None
+        if source is not None and any(source.sessions):
+            # A listening engine learns from frames of no session only: the frames of a session recorded (a
+            # `primctl start`) go out as they were, as that session's, and it counts them as another's.
+            sent_by = ", ".join(f"session {session}" for session in source.sessions if session)
+            frames = sum(count for session, count in source.sessions.items() if session)
+            warn_input(args.file, None, f"its {frames} {source.channel} frames were sent by {sent_by}: they go out as "
+                                        f"recorded, and an engine listening (start --source lcm) learns from none "
+                                        f"of them (another session's); to learn from them: primctl start --source "
+                                        f"{args.file}")
         if args.prefix is not None:  # the input frames under the prefix asked for, whatever they were recorded on
-            source = LogSource(args.file, prefix=args.prefix)
             renamed = {source.channel: args.prefix + source.input}
             if source.channel != args.prefix + source.input:
                 progress(f"note: {shown(args.file)}'s frames were recorded on {source.channel}: published on "
@@ -55,6 +72,9 @@ def cmd_replay(args) -> int:
     else:
         config = load_config(args.config)
         recording = open_source(args.file, marker_options(args))
+        refuse_body_options_without_markers(args, recording.markers is not None,
+                                            f"{shown(args.file)} is sent as joint angles (as markers with "
+                                            f"--virtual-markers)")
         for line in recording.marker_lines():
             progress(line)
         human = None
@@ -108,6 +128,9 @@ def cmd_record(args) -> int:
     progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels"
              + (f" ({recorder.unconverted} kept raw only: the conversion for Foxglove fell behind)"
                 if recorder.unconverted else ""))
+    if recorder.unposed:
+        progress(f"note: {recorder.unposed} joint frames are recorded raw only, without transforms: their joints are "
+                 f"not those of the body they are posed on ({shown(body.source)}; --model names another)")
     holes = recorder.lost_segments
     if holes:
         lost = sum(last - first + 1 for _, first, last in holes)

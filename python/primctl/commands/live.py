@@ -14,7 +14,8 @@ from primctl import data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, \
     refuse_unrecordable_names, stop_on_signals
 from primctl.commands.errors import CommandError
-from primctl.commands.inputs import marker_options, option_inputs
+from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_without_markers, \
+    refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
 from primctl.kinematics.robots import load_robot
@@ -29,6 +30,7 @@ from primctl.view.live import LiveView, listening_socket, open_in_browser
 # The transports two processes can share both ways (the engine runs in a process of its own): memq stays inside
 # one process, and a file:// log only plays back or records.
 SHARED_BUS_SCHEMES = ("udpm", "mpudpm", "tcpq")
+DEFAULT_VIEW_PORT = 8765
 
 
 def _start_isolated(args) -> int:
@@ -78,6 +80,23 @@ def cmd_start(args) -> int:
     if source == "lcm" and args.virtual_markers:
         raise CommandError("--virtual-markers: for a joint-angle file replayed as markers, not with --source lcm "
                            "(the markers come from the bus)")
+    if source != "lcm":
+        refuse_virtual_markers_of_markers(args, [source])
+    if args.rate is not None and (source != "lcm" or args.joints_like):
+        raise CommandError(f"--rate {args.rate:g}: for marker frames listened to (--source lcm) only; the frames of "
+                           f"{shown(args.joints_like or source)} have its own rate")
+    if args.speed is not None and source == "lcm":
+        raise CommandError(f"--speed {args.speed:g}: for a file replayed, not with --source lcm (the frames come "
+                           f"as the bus brings them)")
+    if args.no_view:  # (--linger would end with the session, --view-port serve nothing)
+        named = [option for option, given in (("--linger", args.linger), ("--view-port", args.view_port is not None))
+                 if given]
+        if named:
+            raise CommandError(f"{' and '.join(named)}: for the live view, not with --no-view")
+    if args.view_port is None:
+        args.view_port = DEFAULT_VIEW_PORT
+    speed = 1.0 if args.speed is None else args.speed
+    rate = 120.0 if args.rate is None else args.rate
     refuse_overwriting_inputs(option_inputs(args, [("--source", source if source != "lcm" else None)]),
                               [("--kb", args.kb)])
     if args.isolated:
@@ -90,6 +109,8 @@ def cmd_start(args) -> int:
     stop = stop_on_signals()
     template = None
     if source == "lcm":
+        refuse_body_options_without_markers(args, args.joints_like is None,
+                                            "the joint frames listened to (--joints-like) are joint angles")
         recording, body = None, markers.body()
         if args.joints_like:
             template = Recording(args.joints_like, MarkerOptions())
@@ -100,6 +121,10 @@ def cmd_start(args) -> int:
             body = None
     else:
         recording = open_source(source, markers, prefix=args.prefix)  # a damaged recording: MocapFormatError
+        refuse_body_options_without_markers(args, recording.markers is not None,
+                                            f"{shown(source)} is replayed as joint angles"
+                                            + ("" if isinstance(recording, LogSource) else
+                                               " (replay it as markers with --virtual-markers)"))
         body = recording.body
         if isinstance(recording, LogSource) and recording.channel != args.prefix + recording.input:
             progress(f"note: {shown(source)}'s frames were recorded on {recording.channel}: replayed on "
@@ -133,8 +158,8 @@ def cmd_start(args) -> int:
         server = FoxgloveServer(args.url, body or default_body(), args.foxglove, args.prefix)
         print(f"foxglove: {server.url} (127.0.0.1 only)", flush=True)
     try:
-        summary = run_session(args.url, config, recording=recording, body=body, speed=args.speed,
-                              prefix=args.prefix, console=console, stop=stop, rate=args.rate,
+        summary = run_session(args.url, config, recording=recording, body=body, speed=speed,
+                              prefix=args.prefix, console=console, stop=stop, rate=rate,
                               kb_path=args.kb, command=command, template=template, view=view,
                               realtime_priority=args.realtime_priority, robot=robot)
         if view is not None and args.linger:
