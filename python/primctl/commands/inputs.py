@@ -85,14 +85,25 @@ def marker_options(args) -> MarkerOptions:
                                seed=defaults.seed if args.seed is None else args.seed)
 
 
+def refuse_unused_options(args, options, why: str, leave_out: bool = False) -> None:
+    """Options that were given (not None; --up-axis: not "auto") where they would change nothing are refused
+    (CommandError naming them, then `why`, then "leave it out" when asked), not ignored."""
+    def given(option: str):
+        value = getattr(args, option[2:].replace("-", "_"), None)
+        return None if option == "--up-axis" and value == "auto" else value
+
+    named = [option for option in options if given(option) is not None]
+    if named:
+        advice = f"; leave {'them' if len(named) > 1 else 'it'} out" if leave_out else ""
+        raise CommandError(f"{' and '.join(named)}: {why}{advice}")
+
+
 def refuse_body_options_without_markers(args, reads_markers: bool, joint_input: str) -> None:
     """The body options (--subject, --model, --marker-set, --label-map) where no marker is read (`reads_markers`
-    false) would change nothing: refused (CommandError), saying what `joint_input` is read from instead."""
-    named = [option for option in ("--subject", "--model", "--marker-set", "--label-map")
-             if getattr(args, option[2:].replace("-", "_"), None) is not None]
-    if named and not reads_markers:
-        raise CommandError(f"{' and '.join(named)}: for marker input (a C3D file, or --virtual-markers); "
-                           f"{joint_input}")
+    false) would change nothing: refused, saying what `joint_input` is read from instead."""
+    if not reads_markers:
+        refuse_unused_options(args, ("--subject", "--model", "--marker-set", "--label-map"),
+                              f"for marker input (a C3D file, or --virtual-markers); {joint_input}")
 
 
 def refuse_body_options_for_joint_files(args, paths) -> None:

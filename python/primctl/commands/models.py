@@ -10,7 +10,7 @@ import numpy as np
 
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
-from primctl.commands.inputs import body_options, option_inputs
+from primctl.commands.inputs import body_options, option_inputs, refuse_unused_options
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import load_body
 from primctl.kb.generation import robot_of
@@ -56,12 +56,7 @@ def _body(args):
 
 def _refuse_unused_body_options(args, drawn: str, names=("--marker-set", "--label-map", "--up-axis")) -> None:
     """The options of C3D input a picture would not use (drawn: what it is drawn from) are refused, not ignored."""
-    given = {"--marker-set": args.marker_set, "--label-map": args.label_map,
-             "--up-axis": None if args.up_axis == "auto" else args.up_axis, "--model": args.model,
-             "--subject": getattr(args, "subject", None)}
-    unused = [name for name in names if given[name] is not None]
-    if unused:
-        raise CommandError(f"{' and '.join(unused)}: {drawn}; leave {'them' if len(unused) > 1 else 'it'} out")
+    refuse_unused_options(args, names, drawn, leave_out=True)
 
 
 def _refuse_overwriting(args, recording=None) -> None:
