@@ -231,6 +231,8 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
     human_rotations_.assign(B, Eigen::Matrix3d::Identity());
     target_rotations_.assign(B, Eigen::Matrix3d::Identity());
     planted_.assign(2, 0);
+    lifting_.assign(2, 0);
+    lift_frames_ = std::max(1, static_cast<int>(std::lround(settings_.lift_time * settings_.frame_rate)));
     pins_.assign(2, Eigen::Vector3d::Zero());
     fading_.assign(2, Eigen::Vector3d::Zero());
     pin_rotations_.assign(2, Eigen::Matrix3d::Identity());
@@ -269,6 +271,7 @@ RetargetOutput Retargeter::make_output() const {
 void Retargeter::reset() {
     started_ = false;
     std::fill(planted_.begin(), planted_.end(), 0);
+    std::fill(lifting_.begin(), lifting_.end(), 0);
     std::fill(fade_left_.begin(), fade_left_.end(), 0.0);
 }
 
@@ -333,11 +336,12 @@ void Retargeter::update_contacts() {
             const double yaw = std::atan2(turn(1, 0), turn(0, 0));
             pin_rotations_[f] = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix() * rest_foot_rotations_[f];
             fade_left_[f] = 0.0;
-        } else if (planted_[f] && lifted) {
+        } else if (planted_[f] && lifted && ++lifting_[f] >= lift_frames_) {
             planted_[f] = 0;
             fading_[f] = pins_[f] - target;
             fade_left_[f] = settings_.release_frames;
         }
+        if (!lifted) lifting_[f] = 0;
         previous_targets_.col(k) = target;
         if (planted_[f]) {
             position_weights_[k] *= settings_.planted_weight;

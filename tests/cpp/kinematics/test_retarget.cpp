@@ -129,6 +129,39 @@ TEST(Retargeter, APlantedFootStaysWhereItLanded) {
     EXPECT_GT(pelvis_travel, 0.02);
 }
 
+TEST(Retargeter, AFootStandingStillStaysPlantedThroughMarkerNoise) {
+    // Standing still, every position jittered (an optical capture's noise through the IK): from one frame to the
+    // next at 100 Hz the feet seem to move past the release threshold now and then, for a frame, and they were
+    // lifted and planted again and again (86_01 on the G1 through virtual markers: 124 contacts at 1 mm, 794 at
+    // 2 mm); a release held for lift_time is not made of single frames.
+    const Biped biped(0.7, 3.0, 100.0);
+    RetargetSettings settings = settings_at(100);
+    settings.human_ankle_height = 0.08;
+    const double standing = 0.05 + 0.9 + 0.08;
+    auto lifts = [&](const RetargetSettings& s, double noise_m) {
+        Retargeter retargeter(biped.human, biped.robot, biped.map, s);
+        RetargetOutput output = retargeter.make_output();
+        std::mt19937 rng(7);
+        std::normal_distribution<double> noise(0.0, noise_m);
+        Configuration pose = biped.human.neutral();
+        int count = 0;
+        char was[2] = {1, 1};
+        for (int frame = 0; frame < 400; ++frame) {
+            pose.base.position = Eigen::Vector3d(noise(rng), noise(rng), standing + noise(rng));
+            retargeter.step(pose, output);
+            for (int f = 0; f < 2; ++f) {
+                count += frame > 0 && was[f] && !output.planted[f];
+                was[f] = output.planted[f];
+            }
+        }
+        return count;
+    };
+    RetargetSettings at_once = settings;
+    at_once.lift_time = 0;
+    EXPECT_EQ(lifts(settings, 0.001), 0);  // at once: 2
+    EXPECT_LT(5 * lifts(settings, 0.002), lifts(at_once, 0.002));  // 16 against 108
+}
+
 TEST(Retargeter, DoesNotAllocatePerFrame) {
     const Biped biped(0.7, 1.0, 5.0);
     Retargeter retargeter(biped.human, biped.robot, biped.map, settings_at(100));

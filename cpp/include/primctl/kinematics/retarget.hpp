@@ -6,7 +6,8 @@
 // the offset the two bodies have in their rest poses, and the robot's joints solved for by a weighted
 // Levenberg-Marquardt IK whose box is the joint position limits intersected with what the velocity limits allow
 // since the previous frame. A foot whose human counterpart is low and slow is planted: its target is pinned
-// where it landed, flat on the floor, until the human foot lifts; sole points never go below the floor.
+// where it landed, flat on the floor, until the human foot lifts (for lift_time: marker noise crosses the release
+// in single frames); sole points never go below the floor.
 // Nothing is allocated per frame.
 #include <Eigen/Cholesky>
 #include <string>
@@ -56,7 +57,8 @@ struct RetargetSettings {
     double contact_height = 0.05;       // a foot is planted when its ankle is at most this far above its standing
     double contact_speed = 0.3;         // height (metres) and slower than this (m/s, horizontal), both measured
                                         // on the human (the robot's targets divided by the pelvis scale)
-    double release_factor = 1.5;        // a planted foot lifts at release_factor times either threshold
+    double release_factor = 1.5;        // a planted foot lifts at release_factor times either threshold, held
+    double lift_time = 0.025;           // this long (s): marker noise (1-2 mm) crosses it in single frames
     double release_frames = 12.0;       // after a foot lifts, its pinned offset fades out over these frames
     double planted_weight = 5.0;        // a planted foot's weights are multiplied by this (the pelvis yields)
 };
@@ -72,6 +74,7 @@ PRIMCTL_SETTINGS_TABLE(RetargetSettings, "retarget",
     PRIMCTL_SETTING(contact_height, {0, 10}, "planted: the human ankle at most this above its standing height (m)"),
     PRIMCTL_SETTING(contact_speed, {0, 100}, "planted: the human foot slower than this (m/s, horizontal)"),
     PRIMCTL_SETTING(release_factor, {1, 100}, "a planted foot lifts at this factor times either threshold"),
+    PRIMCTL_SETTING(lift_time, {0, 10}, "... held this long (s; 0: one frame)"),
     PRIMCTL_SETTING(release_frames, {0, 10000}, "frames over which a lifted foot's pinned offset fades out"),
     PRIMCTL_SETTING(planted_weight, {0, 1e6}, "factor on a planted foot's weights"))
 
@@ -147,6 +150,8 @@ private:
     Eigen::Matrix3Xd human_positions_, target_positions_, previous_targets_;
     std::vector<Eigen::Matrix3d> human_rotations_, target_rotations_;
     std::vector<char> planted_;
+    std::vector<int> lifting_;                      // per foot: frames in a row a planted foot was beyond release
+    int lift_frames_ = 1;                           // lift_time in frames, at least one
     std::vector<Eigen::Vector3d> pins_, fading_;    // per foot: pinned target, offset fading after a lift
     std::vector<Eigen::Matrix3d> pin_rotations_;
     std::vector<double> fade_left_;
