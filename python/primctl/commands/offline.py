@@ -21,7 +21,7 @@ from primctl.evaluation.evaluate import (evaluate_learning, evaluate_segmentatio
                                         resolve_source, suggested_names)
 from primctl.evaluation.labels import recording_name
 from primctl.evaluation.recognition import summary_lines as recognition_summary
-from primctl.kinematics.fitting import fit_line, fit_warning, none_solved
+from primctl.kinematics.fitting import fit_lines, none_solved
 from primctl.kinematics.robots import load_robot
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kb.reports import learning_report, read_report_segments, segmentation_report, write_report
@@ -102,10 +102,8 @@ def cmd_learn(args) -> int:
              f"{primitives} primitives, {groups} groups, {len(report['edges'])} transitions"
              + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
     for source, fit in run.ik_fit.items():
-        for line in (fit_line, fit_warning):
-            said = line(os.path.basename(source), fit)
-            if said:
-                progress(said)
+        for line in fit_lines(os.path.basename(source), fit):
+            progress(line)
         if none_solved(fit):
             progress(f"note: {os.path.basename(source)}: nothing was learned from it (its segments hold no frame)")
     for source, (invalid, total) in run.invalid_frames.items():
@@ -288,7 +286,7 @@ def cmd_demo(args) -> int:
     # that is a primitive (node 1 may be a group of them).
     first = min((n["id"] for n in report["nodes"] if n["primitive"]), default=None)
     kb, tree = shlex.quote(kb_path), shlex.quote(os.path.join(args.output, "tree.svg"))
-    shown = "" if first is None else (f"; primctl show primitive {first} --kb {kb} -o "
-                                      f"{shlex.quote(os.path.join(args.output, f'p{first}.gif'))}")
-    print(f"next: primctl kb info {kb}; primctl show tree --kb {kb} -o {tree}{shown}")
+    primitive = "" if first is None else (f"; primctl show primitive {first} --kb {kb} -o "
+                                          f"{shlex.quote(os.path.join(args.output, f'p{first}.gif'))}")
+    print(f"next: primctl kb info {kb}; primctl show tree --kb {kb} -o {tree}{primitive}")
     return 0

@@ -10,7 +10,7 @@ from primctl.commands.common import check_robot_output, progress, refuse_overwri
 from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_without_markers, \
     refuse_virtual_markers_of_markers
 from primctl.config import load_config
-from primctl.kinematics.fitting import fit_line, fit_warning
+from primctl.kinematics.fitting import fit_lines
 from primctl.kinematics.retargeting import quality, write_robot_trajectory
 from primctl.kinematics.robots import load_robot
 from primctl.printable import shown
@@ -41,9 +41,7 @@ def cmd_retarget(args) -> int:
              f"{motion.frame_rate:g} Hz, {len(robot.joint_names)} joints ({len(motion.joints) / max(elapsed, 1e-9):,.0f} "
              f"frames/s with the human model)")
     if motion.ik_fit is not None:  # (the robot's checks are against the human body the IK fitted: how well it did)
-        for line in (fit_line, fit_warning):
-            said = line(os.path.basename(os.fspath(args.source)), motion.ik_fit)
-            if said:
-                progress(said)
+        for line in fit_lines(os.path.basename(os.fspath(args.source)), motion.ik_fit):
+            progress(line)
     progress(f"checks: {checked.line()}")
     return 0

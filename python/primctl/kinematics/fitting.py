@@ -65,6 +65,11 @@ def fit_warning(source: str, fit: dict) -> str | None:
             f"give it as --subject")
 
 
+def fit_lines(source: str, fit: dict) -> list[str]:
+    """What learn and retarget say of how the IK fitted a marker recording: fit_line, and fit_warning when due."""
+    return [line for line in (fit_line(source, fit), fit_warning(source, fit)) if line]
+
+
 def check_solved(path, solved: dict, ik: _core.IkSettings | None, refused: str, held: str) -> int:
     """The frames of a solve_markers() result the IK could not solve (fewer than ik.min_markers markers):
     MocapFormatError naming `path` when that is every frame (`refused`: what cannot be done then), else a warning
