@@ -20,7 +20,9 @@ subject (the ASF); the thorax's frame and its bone against CMU's in the world (t
 differs: a frame turned by as much describes the same thorax), the humeri's channels as fitted and relative to CMU's
 clavicle (the parent's frame convention taken out), and each fit's shoulder, elbow and wrist centres against Plug-in
 Gait's upper-body rules on the markers; and a row with the elbow joints placed at Plug-in Gait's elbow centres in
-the calibration (the landmarks of a static trial, without its standing prior). Plug-in Gait: calibrated on the
+the calibration (the landmarks of a static trial, without its standing prior); and a row with CMU's own skeleton
+of the subject (the ASF) as the model, the take's set placed on it and its segment lengths held, so that the angles
+compare in one rest geometry. Plug-in Gait: calibrated on the
 static trial, as any trial and as a static one
 (`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres and the
 elbow and wrist joints at its arm centres, from the markers alone and with the subject's measurements the file
@@ -42,6 +44,7 @@ from primctl import _core, data
 from primctl.evaluation.joint_angles import GROUPS, angle_differences
 from primctl.kinematics.body import Body, Configurations, body_from_skeleton, forward, motion_configurations
 from primctl.kinematics.fitting import fit_report, solve_markers
+from primctl.kinematics.markerset import MARKER_SETS, marker_set
 from primctl.kinematics.subject import ARM_CENTRES, THORAX_MARKERS, arm_centre_settings, calibrate_body
 from primctl.mocap import read_amc
 from primctl.mocap.asf import read_asf
@@ -218,12 +221,21 @@ def cmu(args) -> None:
     unruled = _core.CalibrationSettings()
     unruled.hinge_marker_prior_frames = 0.0
     no_rule = calibrate_body(take.body, take.markers[:window], unruled, _core.IkSettings())
+    # CMU's own skeleton of the subject (the ASF the AMC is fitted with) as the model, the take's set placed on it
+    # and its segment lengths held (length_prior_frames 1e6): the joint angles then compare in one rest geometry.
+    rows = [("generic", take.body), ("calibrated", calibration.body), ("calibrated, feet as fit", as_fitted.body),
+            ("calibrated, no elbow rule", no_rule.body), ("calibrated, elbow centres", elbows.body)]
+    if take.body.marker_set in MARKER_SETS:  # a shipped set: it is placed on CMU's skeleton as on subject 86's
+        own_body = body_from_skeleton(skeleton, markers=marker_set(skeleton, take.body.marker_set))
+        assert own_body.marker_names == take.body.marker_names, "the set on both models in one order"
+        held = _core.CalibrationSettings()
+        held.length_prior_frames = 1e6
+        rows.append(("CMU's skeleton of 135",
+                     calibrate_body(own_body, take.markers[:window], held, _core.IkSettings()).body))
     turns = ", ".join(f"{link} {f.get('turned_deg', f.get('not turned'))}" for link, f in calibration.feet.items())
     reference_body = body_from_skeleton(skeleton)
     reference = forward(reference_body, motion_configurations(amc, reference_body, skeleton))[0]
-    for label, subject in (("generic", take.body), ("calibrated", calibration.body),
-                           ("calibrated, feet as fit", as_fitted.body), ("calibrated, no elbow rule", no_rule.body),
-                           ("calibrated, elbow centres", elbows.body)):
+    for label, subject in rows:
         solved, report, ms = fitted(subject, take.markers)
         print(line(label, report, ms))
         groups, joints, lag, split = angle_differences(amc.channel_names, amc.frames, subject.joint_names,

@@ -26,6 +26,7 @@ from primctl.kb.generation import SMOOTHING_RANGE
 from primctl.kb.store import KnowledgeBaseError
 from primctl.kinematics.robots import KNOWN_ROBOTS
 from primctl.kinematics.lab_frame import UP_AXIS_CHOICES
+from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MARKER_SETS
 from primctl.printable import shown
 
 # Exit statuses (the --help epilog and the README list them): one per kind of failure.
@@ -489,7 +490,9 @@ def build_parser() -> argparse.ArgumentParser:
     from_asf.add_argument("-o", "--output", required=True, help="URDF file to write")
     from_asf.add_argument("--full", action="store_true", help="keep every DoF (62 with the base) instead of the "
                                                               "reduced default (54: fingers, thumbs, toes fixed)")
-    from_asf.add_argument("--markers", help="also write the default 34-marker set (TOML) for the model here")
+    from_asf.add_argument("--markers", help="also write a marker set (TOML) for the model here")
+    from_asf.add_argument("--marker-set", choices=tuple(MARKER_SETS), help="the set --markers writes, placed on the "
+                          f"skeleton (default {DEFAULT_MARKER_SET}; cmu41 and plug-in-gait are the labs' sets)")
     from_asf.add_argument("--name", help="robot name in the URDF (default: the file name)")
 
     show_cmd = sub.add_parser("show", help="draw the tree, the graph, a primitive's motion or a recording's pose",

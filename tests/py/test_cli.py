@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 from conftest import run_primctl
+from primctl import data
 
 
 def test_segment_writes_a_report_covering_the_file(tmp_path, cmu):
@@ -129,6 +130,25 @@ def test_model_from_asf_writes_a_urdf_check_urdf_accepts(tmp_path, cmu):
     bad.write_text(":bonedata\n  begin\n    id 1\n    name x\n    direction 1 0\n  end\n")
     failed = run_primctl("model", "from-asf", bad, "-o", tmp_path / "x.urdf", check=False)
     assert failed.returncode == 3 and f"{bad}:5: direction needs 3 numbers, got 2" in failed.stderr
+
+
+def test_model_from_asf_writes_any_shipped_marker_set_for_the_subject_s_own_skeleton(tmp_path):
+    """A lab with CMU's skeleton of its subject (the ASF) calibrates the take's set on that skeleton: from-asf writes
+    the CMU 41 or Plug-in Gait set placed on it, which calibrate takes with the model."""
+    captures = data.CAPTURES
+    urdf, markers = tmp_path / "s135.urdf", tmp_path / "s135_cmu41.toml"
+    result = run_primctl("model", "from-asf", captures / "cmu_135.asf", "-o", urdf, "--markers", markers,
+                         "--marker-set", "cmu41")
+    assert f"wrote {markers}: 41 markers (cmu41)" in result.stderr
+    from primctl.kinematics.markerset import MARKER_SETS, read_marker_set
+    assert [m.name for m in read_marker_set(markers)] == MARKER_SETS["cmu41"]
+    calibrated = run_primctl("calibrate", captures / "cmu_135_02.c3d", "--frames", "0:240", "--model", urdf,
+                             "--marker-set", markers, "-o", tmp_path / "S")
+    assert "41 of its 41 markers found" in calibrated.stderr
+    lone = run_primctl("model", "from-asf", captures / "cmu_135.asf", "-o", tmp_path / "x.urdf",
+                       "--marker-set", "cmu41", check=False)
+    assert lone.returncode == 2 and "--marker-set names the set --markers writes" in lone.stderr
+    assert not (tmp_path / "x.urdf").exists()
 
 
 def test_bad_marker_set_is_reported_with_its_name(tmp_path, cmu):

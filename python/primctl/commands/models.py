@@ -15,7 +15,7 @@ from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skel
 from primctl.kinematics.body import load_body
 from primctl.kb.generation import robot_of
 from primctl.kinematics.robots import load_robot
-from primctl.kinematics.markerset import default_marker_set, write_marker_set
+from primctl.kinematics.markerset import DEFAULT_MARKER_SET, marker_set, write_marker_set
 from primctl.kinematics.subject import load_subject
 from primctl.mocap import read_asf
 from primctl.outputs import atomic_output
@@ -25,10 +25,13 @@ from primctl.view import show, timeline
 
 def cmd_model_from_asf(args) -> int:
     refuse_overwriting_inputs([("skeleton", args.skeleton)], [("-o", args.output), ("--markers", args.markers)])
+    if args.marker_set and not args.markers:
+        raise CommandError("model from-asf: --marker-set names the set --markers writes; give --markers FILE.toml")
     skeleton = read_asf(args.skeleton)
     excluded = () if args.full else REDUCED_EXCLUDED_BONES
     urdf = skeleton_to_urdf(skeleton, excluded, name=args.name)  # whole before anything is written
-    markers = default_marker_set(skeleton) if args.markers else None
+    set_name = args.marker_set or DEFAULT_MARKER_SET
+    markers = marker_set(skeleton, set_name) if args.markers else None
     with atomic_output(args.output) as handle:
         handle.write(urdf)
     dofs = count_dofs(skeleton, excluded)
@@ -36,9 +39,9 @@ def cmd_model_from_asf(args) -> int:
              + ("" if args.full else f" (fixed: {', '.join(excluded)}; --full keeps them)"))
     if args.markers:
         write_marker_set(markers, args.markers,
-                         f"34 markers for {os.path.basename(args.output)}, placed like a standard full-body set.\n"
-                         "Offsets in link frames, metres.")
-        progress(f"wrote {args.markers}: 34 markers")
+                         f"{len(markers)} markers of the {set_name} set for {os.path.basename(args.output)}, placed "
+                         "generically (a subject calibration fits them to a person).\nOffsets in link frames, metres.")
+        progress(f"wrote {args.markers}: {len(markers)} markers ({set_name})")
     return 0
 
 
