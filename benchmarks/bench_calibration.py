@@ -239,8 +239,9 @@ def cmu(args) -> None:
         solved, report, ms = fitted(subject, take.markers)
         print(line(label, report, ms))
         groups, joints, lag, split = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
-                                                       np.rad2deg(solved["joints"]))
-        print("  " + " " * 25 + " joint angles vs the AMC (median |difference|, lag "
+                                                       np.rad2deg(solved["joints"]), together="the three together")
+        compared = min(len(amc.frames) - max(lag, 0), take.frames - max(-lag, 0))
+        print("  " + " " * 25 + f" joint angles vs the AMC (median |difference| over {compared} frames, lag "
               f"{lag} frames): " + ", ".join(f"{g} {v:.1f} deg" for g, v in groups.items()))
         if subject is calibration.body:
             print("  " + " " * 25 + f" feet turned about their joint by the rule of their pitch (degrees): {turns}")

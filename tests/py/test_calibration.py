@@ -544,6 +544,27 @@ def test_the_angle_comparison_splits_a_constant_offset_from_what_varies():
     assert joints["ltibia_rx"] == pytest.approx(2.0) and split["ltibia_rx"][0] == pytest.approx(-2.0)
 
 
+def test_the_angle_comparison_gives_the_groups_channels_together_as_one_median():
+    # Two groups: the leg's channel 1 degree off in every frame, the arm's two channels 10 degrees off. Per group
+    # 1 and 10; together the median of the three channels' differences, 10 (two of three frames' values are 10).
+    t = np.linspace(0, 2 * np.pi, 240)
+    reference = np.stack([40 + 30 * np.sin(t), 20 * np.cos(t), 10 * np.sin(2 * t)], axis=1)
+    fitted = reference - np.array([1.0, 10.0, 10.0])
+    from primctl.evaluation.joint_angles import angle_differences
+    names = ["ltibia.rx", "lhumerus.rz", "lradius.rx"]
+    groups = {"leg": ("ltibia",), "arm": ("lhumerus", "lradius")}
+    per_group = angle_differences(names, reference, [n.replace(".", "_") for n in names], fitted, groups=groups,
+                                  together="all")[0]
+    assert per_group["leg"] == pytest.approx(1.0) and per_group["arm"] == pytest.approx(10.0)
+    assert per_group["all"] == pytest.approx(10.0)
+    fitted[:, 1:] = reference[:, 1:] - 2.0  # the arm 2 off: together the median of 1, 2, 2 per frame
+    per_group = angle_differences(names, reference, [n.replace(".", "_") for n in names], fitted, groups=groups,
+                                  together="all")[0]
+    assert per_group["all"] == pytest.approx(2.0)
+    assert "all" not in angle_differences(names, reference, [n.replace(".", "_") for n in names], fitted,
+                                          groups=groups)[0]
+
+
 def test_a_marker_the_trial_never_sees_is_said_to_be_left_generic(tmp_path):
     # A static trial without LASI in any frame gave a subject whose LASI stayed at the generic set's place while
     # the other pelvis markers moved to the person's: calibrate said "39 of its 39 markers found" and nothing

@@ -32,19 +32,21 @@ def _signed(d):
 
 
 def angle_differences(reference_channels: list[str], reference_deg: np.ndarray, joint_names: list[str],
-                      fitted_deg: np.ndarray, align_channel: str = "ltibia.rx", groups=GROUPS):
+                      fitted_deg: np.ndarray, align_channel: str = "ltibia.rx", groups=GROUPS,
+                      together: str | None = None):
     """({group: median absolute difference}, {joint: median}, lag, {joint: (constant, varying)}): the fit's joints
     `<bone>_<dof>` against the reference's channels `<bone>.<dof>` (both in degrees, frames in rows), aligned on
     `align_channel`. constant is the median of the signed difference (reference - fit: a frame or zero-pose
     convention, a marker placed where the other fit does not put it), varying the median absolute difference
-    once that is taken away (what differs with the motion)."""
+    once that is taken away (what differs with the motion). together: also the median over every group's channels
+    together, under that name."""
     column = {name: k for k, name in enumerate(reference_channels)}
     joint = {name: k for k, name in enumerate(joint_names)}
     lag = best_lag(reference_deg[:, column[align_channel]], fitted_deg[:, joint[align_channel.replace(".", "_")]])
     A, B = reference_deg[max(lag, 0):], fitted_deg[max(-lag, 0):]
     k = min(len(A), len(B))
     A, B = A[:k], B[:k]
-    per_joint, per_group, split = {}, {}, {}
+    per_joint, per_group, split, everything = {}, {}, {}, []
     for group, bones in groups.items():
         pooled = []
         for bone in bones:
@@ -67,4 +69,7 @@ def angle_differences(reference_channels: list[str], reference_deg: np.ndarray, 
                 split[f"{bone}_{dof}"] = (constant, float(np.median(np.abs(_signed(signed[:, i] - constant)))))
                 pooled.append(d[:, i])
         per_group[group] = float(np.median(np.concatenate(pooled))) if pooled else float("nan")
+        everything += pooled
+    if together:
+        per_group[together] = float(np.median(np.concatenate(everything))) if everything else float("nan")
     return per_group, per_joint, lag, split
