@@ -169,7 +169,8 @@ COMMAND_MODULES = {
     "knowledge": ("kb info", "kb report", "kb name", "generate", "sequence"),
     "live": ("start",),
     "bus": ("replay", "record", "spy"),
-    "models": ("model from-asf", "show tree", "show graph", "show primitive", "show pose", "show segments"),
+    "models": ("model from-asf", "model from-bvh", "show tree", "show graph", "show primitive", "show pose",
+               "show segments"),
     "markers": ("ik", "calibrate"),
     "robot": ("retarget",),
 }
@@ -478,12 +479,13 @@ def build_parser() -> argparse.ArgumentParser:
     record.add_argument("--force", action="store_true", help="replace the output if it exists")
     record.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     record.add_argument("--duration", type=duration_seconds, help="seconds, more than 0 (default: until Ctrl-C)")
-    record.add_argument("--model", help="URDF the joint frames are posed on (default: the bundled CMU 86 body)")
+    record.add_argument("--model", help="URDF the joint frames are posed on, or the BVH file whose skeleton they "
+                                        "turn (default: the bundled CMU 86 body)")
 
     spy = _command(sub, "spy", help="lcm-spy with primctl's message types, so every channel decodes")
     spy.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
 
-    model = sub.add_parser("model", help="body models: convert an ASF skeleton to URDF")
+    model = sub.add_parser("model", help="body models: convert an ASF or BVH skeleton to URDF")
     models = model.add_subparsers(dest="subcommand", required=True)
     from_asf = _command(models, "model from-asf", help="an ASF skeleton as a URDF body model (and its marker set)")
     from_asf.add_argument("skeleton", help="ASF file")
@@ -494,6 +496,11 @@ def build_parser() -> argparse.ArgumentParser:
     from_asf.add_argument("--marker-set", choices=tuple(MARKER_SETS), help="the set --markers writes, placed on the "
                           f"skeleton (default {DEFAULT_MARKER_SET}; cmu41 and plug-in-gait are the labs' sets)")
     from_asf.add_argument("--name", help="robot name in the URDF (default: the file name)")
+    from_bvh = _command(models, "model from-bvh", help="a BVH file's skeleton as a URDF body model (what its poses "
+                        "are drawn and recorded on)")
+    from_bvh.add_argument("recording", help="BVH file")
+    from_bvh.add_argument("-o", "--output", required=True, help="URDF file to write")
+    from_bvh.add_argument("--name", help="robot name in the URDF (default: the file name)")
 
     show_cmd = sub.add_parser("show", help="draw the tree, the graph, a primitive's motion or a recording's pose",
                               description="tree/graph: GraphViz drawing (.svg or .png) of a knowledge base; "
@@ -512,7 +519,8 @@ def build_parser() -> argparse.ArgumentParser:
     primitive.add_argument("--kb", required=True, help="knowledge base")
     primitive.add_argument("-o", "--output", required=True, help="picture to write (.gif, .png)")
     _add_body_options(primitive)
-    pose = _command(pictures, "show pose", help="one frame of an AMC or C3D file on the body (.png)")
+    pose = _command(pictures, "show pose", help="one frame of an AMC or C3D file on the body, of a BVH "
+                                                  "file on its own skeleton (.png)")
     pose.add_argument("target", metavar="FILE@FRAME", help="the recording and the frame, e.g. 86_01.amc.gz@120")
     pose.add_argument("-o", "--output", required=True, help="picture to write (.png)")
     pose.add_argument("--robot", type=robot_spec, help="retarget the frame to this robot and draw its meshes")

@@ -15,13 +15,13 @@ from primctl.commands.errors import CommandError, LiveError
 from primctl.commands.inputs import marker_options, refuse_body_options_without_markers, \
     refuse_virtual_markers_of_markers
 from primctl.config import load_config
-from primctl.kinematics.body import default_body, load_body
+from primctl.kinematics.body import body_from_bvh, default_body, load_body
 from primctl.live.engine_config import lcm_types_jar
 from primctl.live.recorder import McapRecorder
 from primctl.kinematics.robots import load_robot
 from primctl.live.replay import replay, replay_log
 from primctl.pipeline.retarget import human_motion
-from primctl.mocap import MocapFormatError
+from primctl.mocap import MocapFormatError, read_bvh
 from primctl.outputs import atomic_output
 from primctl.mocap.errors import warn_input
 from primctl.printable import shown
@@ -97,7 +97,9 @@ def cmd_record(args) -> int:
     if os.path.lexists(args.output) and not args.force:
         raise CommandError(f"{args.output} exists: primctl record does not replace a recording; choose another "
                            f"name, or --force to replace it")
-    body = load_body(args.model) if getattr(args, "model", None) else default_body()
+    model = getattr(args, "model", None)
+    body = (default_body() if not model else body_from_bvh(read_bvh(model).hierarchy) if model.lower().endswith(".bvh")
+            else load_body(model))
     bus = _lcm_bus(args.url)
     # The conversion thread (live/foxglove_bridge.py) holds the GIL most of the time during a burst; LCM's thread,
     # woken by a packet, waits for it up to the switch interval (5 ms by default: at most ~200 messages a second

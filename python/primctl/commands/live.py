@@ -26,6 +26,7 @@ from primctl.mocap.errors import warn_input
 from primctl.printable import shown
 from primctl.sources import LogSource, MarkerOptions, Recording, open_source
 from primctl.view.live import LiveView, listening_socket, open_in_browser
+from primctl.view.poses import drawn_body
 
 # The transports two processes can share both ways (the engine runs in a process of its own): memq stays inside
 # one process, and a file:// log only plays back or records.
@@ -146,16 +147,18 @@ def cmd_start(args) -> int:
         refuse_unrecordable_names([source])
     command = command_line("start")
     console = Console(quiet=args.quiet)
+    # What the view and Foxglove pose the joint frames on: a BVH file's own skeleton, else the session's body.
+    posed = (drawn_body(recording) if isinstance(recording, Recording) else None) or body or default_body()
     view = None
     if not args.no_view:
-        view = LiveView(body or default_body(), port=args.view_port, listening_fd=args.view_fd, robot=robot)
+        view = LiveView(posed, port=args.view_port, listening_fd=args.view_fd, robot=robot)
         if args.view_fd is None:  # with a socket handed over, the command that made it told the address
             opened = open_in_browser(view.url)
             print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
     server = None
     if args.foxglove is not None:
         sys.setswitchinterval(0.0005)  # (the controller's LCM thread and the converter's share the GIL: cmd_record)
-        server = FoxgloveServer(args.url, body or default_body(), args.foxglove, args.prefix)
+        server = FoxgloveServer(args.url, posed, args.foxglove, args.prefix)
         print(f"foxglove: {server.url} (127.0.0.1 only)", flush=True)
     try:
         summary = run_session(args.url, config, recording=recording, body=body, speed=speed,

@@ -12,12 +12,13 @@ from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
 from primctl.commands.inputs import body_options, option_inputs, refuse_unused_options
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
-from primctl.kinematics.body import load_body
+from primctl.kinematics.body import body_from_bvh, bvh_configurations, forward, load_body
+from primctl.kinematics.bvh_urdf import LENGTH_WORDS, hierarchy_to_urdf, length_unit
 from primctl.kb.generation import robot_of
 from primctl.kinematics.robots import load_robot
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, marker_set, write_marker_set
 from primctl.kinematics.subject import load_subject
-from primctl.mocap import read_asf
+from primctl.mocap import read_asf, read_bvh
 from primctl.outputs import atomic_output
 from primctl.printable import shown
 from primctl.view import show, timeline
@@ -42,6 +43,25 @@ def cmd_model_from_asf(args) -> int:
                          f"{len(markers)} markers of the {set_name} set for {os.path.basename(args.output)}, placed "
                          "generically (a subject calibration fits them to a person).\nOffsets in link frames, metres.")
         progress(f"wrote {args.markers}: {len(markers)} markers ({set_name})")
+    return 0
+
+
+def cmd_model_from_bvh(args) -> int:
+    refuse_overwriting_inputs([("recording", args.recording)], [("-o", args.output)])
+    if not args.recording.lower().endswith(".bvh"):
+        raise CommandError(f"model from-bvh: {shown(args.recording)} is not a BVH file (.bvh); an ASF skeleton is "
+                           f"model from-asf's")
+    hierarchy = read_bvh(args.recording).hierarchy
+    urdf = hierarchy_to_urdf(hierarchy, name=args.name)  # whole before anything is written
+    unit, metres = length_unit(hierarchy)
+    body = body_from_bvh(hierarchy)  # the core reads it as every command will
+    with atomic_output(args.output) as handle:
+        handle.write(urdf)
+    height = max(float(np.ptp(forward(body, bvh_configurations([], np.zeros((1, 0)), body))[0][0, :, 1, 3])), 0.0)
+    dofs = len(body.joint_names)
+    progress(f"wrote {args.output}: {len(hierarchy.joints)} joints of the file, {dofs} joints + a 6-DoF floating base "
+             f"= {dofs + 6} DoF; lengths read as {LENGTH_WORDS[unit]} (the unit BVH does not state that makes the "
+             f"skeleton {height:.2f} m tall at rest)")
     return 0
 
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, skeleton_to_urdf
+from primctl.kinematics.bvh_urdf import ROTATIONS, hierarchy_to_urdf, joint_rotation, length_unit
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, default_marker_set, read_marker_set
 from primctl.kinematics.rotations import euler, rpy_of
 from primctl.mocap import Motion
@@ -30,6 +31,7 @@ class Body:
     source: str
     urdf: str = ""  # the model's URDF text (its visuals are what the skeleton view draws)
     marker_set: str = ""  # what its markers are: a preset's name (MARKER_SET_FILES) or a marker set file
+    hierarchy: object | None = None  # the BVH skeleton it is made of (mocap.bvh.BvhHierarchy), or None
 
     @property
     def joint_names(self) -> list[str]:
@@ -85,6 +87,50 @@ def body_from_skeleton(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BO
     model.couple_spine()
     model.set_markers(markers if markers is not None else default_marker_set(skeleton))
     return Body(model=model, source=skeleton.path, urdf=urdf)
+
+
+def body_from_bvh(hierarchy) -> Body:
+    """The body model of a BVH file's skeleton (bvh_urdf.hierarchy_to_urdf), without markers."""
+    urdf = hierarchy_to_urdf(hierarchy)
+    try:
+        model = _core.BodyModel.from_urdf(urdf, hierarchy.path)
+    except _core.CoreError as error:
+        raise BodyModelError(f"{shown(hierarchy.path)}: its skeleton as a body model: {error}") from None
+    return Body(model=model, source=hierarchy.path, urdf=urdf, hierarchy=hierarchy)
+
+
+def bvh_configurations(names, angles: np.ndarray, body: Body, translation: np.ndarray | None = None
+                       ) -> Configurations:
+    """Configurations of a BVH skeleton's body (body_from_bvh) from channels `<joint>.<dof>`, rotations in
+    radians (n, channels): the ROOT's rotation channels in the file's order turn the base; translation (n, 3)
+    metres places it (none: at the ROOT's OFFSET). Joints the channels do not name stay at 0."""
+    hierarchy = body.hierarchy
+    column = {name: k for k, name in enumerate(names)}
+    angles = np.atleast_2d(np.asarray(angles, dtype=float))
+    n = len(angles)
+    joints = np.zeros((n, len(body.joint_names)))
+    for j, joint in enumerate(body.joint_names):
+        k = column.get(".".join(joint.rsplit("_", 1)))
+        if k is not None:
+            joints[:, j] = angles[:, k]
+    root = hierarchy.root
+    dofs = [d for d in root.channels if d in ROTATIONS]
+    root_angles_ = np.stack([angles[:, column[f"{root.name}.{d}"]] if f"{root.name}.{d}" in column
+                             else np.zeros(n) for d in dofs], axis=1) if dofs else np.zeros((n, 0))
+    if translation is None:
+        translation = np.repeat((root.offset * length_unit(hierarchy)[1])[None], n, axis=0)
+    return Configurations(np.asarray(translation, dtype=float), joint_rotation(dofs, root_angles_), joints)
+
+
+def bvh_motion_configurations(motion: Motion, body: Body) -> Configurations:
+    """The configurations of every frame of a BVH recording on its own skeleton's body: angles in degrees, the
+    ROOT's position channels (the file's unit) placing it (its OFFSET where it has none)."""
+    root = body.hierarchy.root
+    column = {name: k for k, name in enumerate(motion.channel_names)}
+    unit = length_unit(body.hierarchy)[1]
+    place = [motion.frames[:, column[f"{root.name}.{a}"]] * unit if f"{root.name}.{a}" in column
+             else np.full(len(motion), root.offset[k] * unit) for k, a in enumerate(("tx", "ty", "tz"))]
+    return bvh_configurations(motion.channel_names, np.deg2rad(motion.frames), body, np.stack(place, axis=1))
 
 
 def default_body(marker_set: str = DEFAULT_MARKER_SET) -> Body:

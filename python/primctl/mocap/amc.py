@@ -39,6 +39,7 @@ class Motion:
     # What the file's own header said its angles are (AMC `:RADIANS` / `:DEGREES`): True, False, or None when it
     # said nothing (then the skeleton's `:units angle` decides, degrees without one).
     file_radians: bool | None = None
+    hierarchy: object | None = None  # a BVH file's skeleton (mocap.bvh.BvhHierarchy); None for AMC
 
     @property
     def name(self) -> str:

@@ -1,8 +1,11 @@
-"""BVH joint-angle files as Motions: channels `<joint>.<rx|ry|rz|tx|ty|tz>` in file order, degrees, the
-frame rate from `Frame Time`. The first joint is the root (`Motion.root_joint`)."""
+"""BVH joint-angle files as Motions: channels `<joint>.<rx|ry|rz|tx|ty|tz>` in file order, degrees (rotations
+unwrapped in time: continuous through half a turn), the frame rate from `Frame Time`. The first joint is the root
+(`Motion.root_joint`). The hierarchy (each joint's parent, OFFSET and channels, and the End Sites) comes with it (`Motion.hierarchy`, a BvhHierarchy): the skeleton
+the angles turn, which primctl.kinematics.bvh_urdf makes a body model of."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -16,6 +19,32 @@ _CHANNEL = {"xrotation": "rx", "yrotation": "ry", "zrotation": "rz",
             "xposition": "tx", "yposition": "ty", "zposition": "tz"}
 
 
+@dataclasses.dataclass
+class BvhJoint:
+    name: str
+    parent: str | None       # None for the ROOT
+    offset: np.ndarray       # (3,) where it sits in its parent's frame, in the file's length unit
+    channels: list[str]      # its channels' dofs in file order (rz, rx, ry, tx, ...); [] without CHANNELS
+    ends: list[np.ndarray] = dataclasses.field(default_factory=list)  # its End Sites' offsets
+
+
+@dataclasses.dataclass
+class BvhHierarchy:
+    """A BVH file's skeleton: joints parents first (file order). Every joint's frame is the world's at rest (BVH
+    has no bone axes): a joint's rotation channels turn it about its parent's axes in the order they are listed
+    (R = R_1 R_2 R_3), and it sits at its OFFSET from its parent (position channels, on the ROOT, place it)."""
+
+    path: str
+    joints: list[BvhJoint]
+
+    @property
+    def root(self) -> BvhJoint:
+        return self.joints[0]
+
+    def children(self, name: str) -> list[BvhJoint]:
+        return [j for j in self.joints if j.parent == name]
+
+
 def read_bvh(path) -> Motion:
     path = os.fspath(path)
     lines = read_lines(path)
@@ -26,7 +55,9 @@ def read_bvh(path) -> Motion:
     # The grammar: ROOT <name>, JOINT <name> and End Site each open a '{' block (the '{' ends that line or stands
     # on the next); a block holds OFFSET and, in a ROOT or JOINT, one CHANNELS line, then the child JOINTs (and
     # End Sites); '}' stands on a line of its own. One ROOT; MOTION follows its closing '}'.
-    blocks = []     # the open blocks, outermost first: [kind, joint name or None, its line, its first child's line]
+    blocks = []     # the open blocks, outermost first: [kind, joint name or None, its line, its first child's line,
+    #                 its BvhJoint (an End Site: its offset's list)]
+    hierarchy = []  # BvhJoints in file order
     opening = None  # (kind, name, line) of a ROOT/JOINT/End Site line whose '{' is still to come
     declared = {}   # joint -> its line
     channels = {}   # joint -> the line of its CHANNELS
@@ -49,7 +80,7 @@ def read_bvh(path) -> Motion:
         if text == "{":
             if opening is None:
                 raise MocapFormatError(path, number, "a '{' that opens no ROOT, JOINT or End Site")
-            blocks.append([opening[0], opening[1], opening[2], None])
+            blocks.append([opening[0], opening[1], opening[2], None, _entry(opening, blocks, hierarchy)])
             opening = None
         elif text == "}":
             if not blocks:
@@ -84,16 +115,21 @@ def read_bvh(path) -> Motion:
                 declared[name] = number
             opening = (kind, name, number)
             if inline:
-                blocks.append([kind, name, number, None])
+                blocks.append([kind, name, number, None, _entry(opening, blocks, hierarchy)])
                 opening = None
         elif key in ("OFFSET", "CHANNELS"):
             if not blocks:
                 raise MocapFormatError(path, number, f"{key} outside every ROOT, JOINT or End Site block")
-            kind, current, at, child = blocks[-1]
+            kind, current, at, child, entry = blocks[-1]
             if child is not None:
                 raise MocapFormatError(path, number, f"{key} of {kind} {current} (line {at}) after its child "
                                                      f"on line {child}: OFFSET and CHANNELS come first")
             if key == "OFFSET":
+                offset = _offset(path, number, words[1:])
+                if kind == "End Site":
+                    entry[:] = [offset]
+                else:
+                    entry.offset = offset
                 continue
             if kind == "End Site":
                 raise MocapFormatError(path, number, f"CHANNELS in the End Site of line {at}: an End Site has "
@@ -117,6 +153,7 @@ def read_bvh(path) -> Motion:
                 raise MocapFormatError(path, number, f"joint '{current}' lists channel {repeated[0]} twice")
             joints.append(current)
             widths.append(count)
+            entry.channels = [_CHANNEL[k.lower()] for k in kinds]
             names += [f"{current}.{_CHANNEL[k.lower()]}" for k in kinds]
         elif key == "MOTION":
             if blocks:
@@ -180,7 +217,42 @@ def read_bvh(path) -> Motion:
     elif len(rows) != frame_count:
         raise MocapFormatError(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)}")
     frames = frames_array(path, names, rows, 0, lambda row, _: row_lines[row])
+    # Exporters write each rotation within [-180, 180]: a turn through half a turn would jump by 360 degrees
+    # between two frames. Read unwrapped (the same rotations, continuous), as the segmenter and the HMMs need them.
+    # (A missing value, NaN, stays missing; the samples either side of it are unwrapped against each other.)
+    for k, name in enumerate(names):
+        seen = np.isfinite(frames[:, k])
+        if name.rsplit(".", 1)[1].startswith("r") and seen.sum() > 1:
+            frames[seen, k] = np.unwrap(frames[seen, k], period=360.0)
     motion = Motion(path=path, joints=joints, joint_widths=widths, channel_names=names, frames=frames,
                     frame_rate=rate, first_frame_number=0, skeleton=None)
     motion.root_joint = joints[0] if joints else "root"
+    for joint in hierarchy:
+        joint.ends = [where[0] for where in joint.ends]
+    motion.hierarchy = BvhHierarchy(path, hierarchy)
     return motion
+
+
+def _entry(opening, blocks, hierarchy):
+    """The record of a block being opened: a ROOT's or JOINT's BvhJoint (added to the hierarchy, its parent the
+    enclosing joint), or an End Site's offset list, which its joint's `ends` takes."""
+    kind, name, _ = opening
+    parent = blocks[-1][1] if blocks else None
+    if kind == "End Site":
+        where = [np.zeros(3)]
+        blocks[-1][4].ends.append(where)  # (read_bvh refuses an End Site outside a joint before it comes here)
+        return where
+    joint = BvhJoint(name, parent, np.zeros(3), [])
+    hierarchy.append(joint)
+    return joint
+
+
+def _offset(path, number, values) -> np.ndarray:
+    try:
+        offset = np.array([float(v) for v in values], dtype=float)
+    except ValueError:
+        raise MocapFormatError(path, number, "OFFSET needs 3 numbers, a value is not a number") from None
+    if offset.shape != (3,) or not np.isfinite(offset).all():
+        raise MocapFormatError(path, number, f"OFFSET needs 3 finite numbers, got {len(values)} values"
+                               if offset.shape != (3,) else "OFFSET needs 3 finite numbers")
+    return offset

@@ -12,11 +12,11 @@ from primctl import _core, data
 from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive
 from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.asf_urdf import metres_per_unit
-from primctl.kinematics.body import Body, BodyModelError, Configurations, channel_configurations, default_body, \
-    forward, motion_configurations
+from primctl.kinematics.body import Body, BodyModelError, Configurations, body_from_bvh, bvh_configurations, \
+    bvh_motion_configurations, channel_configurations, default_body, forward, motion_configurations
 from primctl.kinematics.fitting import TOO_FEW
 from primctl.kinematics.rotations import quaternion_rotation
-from primctl.mocap import read_asf
+from primctl.mocap import read_asf, read_bvh
 from primctl.mocap.errors import MocapFormatError
 from primctl.sources import MarkerOptions, Recording
 
@@ -67,7 +67,7 @@ def parse_frame_spec(spec: str) -> tuple[str, int]:
 
 
 def recording_pose(spec: str, body: Body | None = None, asf=None, markers: MarkerOptions | None = None) -> Poses:
-    """One frame of a recording: AMC angles directly, C3D markers through the IK (started by the rigid fit the
+    """One frame of a recording: AMC angles directly (BVH on its own skeleton), C3D markers through the IK (started by the rigid fit the
     live engine starts with, warm-started over the 120 frames before it), with the measured markers and the
     fitted body's. A C3D file without `body` is solved on the body `markers` makes for its labels; its
     markers come in the model's frame (upright whatever the lab's up axis)."""
@@ -75,13 +75,14 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
     if not os.path.exists(path):
         raise MocapFormatError(path, None, "no such file")
     markers = markers or MarkerOptions()
-    if path.lower().endswith(".bvh"):
-        raise ValueError(f"{path}: poses are drawn on the URDF body model from AMC or C3D files; BVH has its own "
-                         f"skeleton (convert it, or give the AMC)")
-    if not path.lower().endswith(".c3d"):
+    bvh = path.lower().endswith(".bvh")
+    if bvh and body is not None:
+        raise ValueError(f"{path}: a BVH recording is drawn on its own skeleton; a body model or subject is not "
+                         f"used (leave --model, --marker-set and --subject out)")
+    if not path.lower().endswith(".c3d") and not bvh:
         body = body or markers.body()
     recording = Recording(path, markers, asf=asf, body=body)
-    body = recording.body
+    body = drawn_body(recording)
     _check_frame(path, frame, recording.frames)
     if recording.markers is not None:
         observed = np.ascontiguousarray(recording.markers[max(0, frame - 120):frame + 1], dtype=np.float64)
@@ -91,11 +92,21 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
         return Poses(frames, observed[-1:], recording.frame_rate, f"{name} frame {frame} (IK, {body.marker_set})",
                      model_markers=model_markers, body=body, notes=recording.marker_lines())
     motion = recording.motion
-    skeleton = motion.skeleton or default_skeleton()
-    c = motion_configurations(motion, body, skeleton)
-    pick = Configurations(c.base_positions[frame:frame + 1], c.base_rotations[frame:frame + 1], c.joints[frame:frame + 1])
+    c = (bvh_motion_configurations(motion, body) if bvh
+         else motion_configurations(motion, body, motion.skeleton or default_skeleton()))
+    pick = Configurations(c.base_positions[frame:frame + 1], c.base_rotations[frame:frame + 1],
+                          c.joints[frame:frame + 1])
     frames, _ = forward(body, pick)
     return Poses(frames, None, motion.frame_rate, f"{motion.name} frame {frame}", body=body)
+
+
+def drawn_body(recording) -> Body | None:
+    """The body a recording's own poses are drawn on where it brings one: a C3D file's (the set its labels
+    match, or the one given), a BVH file's skeleton; None for an AMC (the body model of the run)."""
+    motion = getattr(recording, "motion", None)
+    if motion is not None and motion.hierarchy is not None:
+        return body_from_bvh(motion.hierarchy)
+    return recording.body
 
 
 def _fitted(body: Body, observed: np.ndarray, path: str, frame: int) -> Configurations:
@@ -128,8 +139,27 @@ def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
         scale = float(kb.meta("angle_scale", 1.0))
     finally:
         kb.close()
-    return motion_poses(motion.channels, motion.angles(scale), motion.rate, f"primitive {primitive}", body,
-                        where=str(kb_path))
+    return motion_poses(motion.channels, motion.angles(scale), motion.rate, f"primitive {primitive}",
+                        body or knowledge_base_body(kb_path), where=str(kb_path))
+
+
+def knowledge_base_body(kb_path) -> Body | None:
+    """The body a knowledge base's primitives are drawn on where its recordings bring one: the skeleton of a BVH
+    file it learned from, when that file is found here (kb.source_path); None otherwise (the body model of the
+    run)."""
+    kb = open_knowledge_base(kb_path)
+    try:
+        paths = dict.fromkeys(kb.source_path(row) for row in kb.segment_rows()
+                              if row["source"].lower().endswith(".bvh"))
+    finally:
+        kb.close()
+    for path in paths:
+        if os.path.isfile(path):
+            try:
+                return body_from_bvh(read_bvh(path).hierarchy)
+            except (MocapFormatError, BodyModelError):
+                continue  # (another of its BVH files may still be read)
+    return None
 
 
 def generated_frames(model) -> np.ndarray:
@@ -145,10 +175,13 @@ def model_poses(model, channels, rate: float, label: str, body: Body | None = No
 def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: Body | None = None,
                  where: str = "the engine") -> Poses:
     body = body or default_body()
-    if not any(n.replace(".", "_", 1) in body.joint_names for n in channels):
+    if not {".".join(j.rsplit("_", 1)) for j in body.joint_names}.intersection(channels):
         raise BodyModelError(f"{where}: its channels ({', '.join(list(channels)[:4])}, ...) are not joints of the "
                              f"body model {body.source}")
     channels = list(channels)
+    if body.hierarchy is not None:  # a BVH file's skeleton: turned by its channels, stood on the floor in place
+        c = on_floor(bvh_configurations(channels, radians, body), body)
+        return Poses(forward(body, c)[0], None, rate, label, body=body)
     skeleton = default_skeleton()
     translation = None  # the root's translation channels (generated root motion) in the skeleton's length unit
     if all(name in channels for name in ROOT_TRANSLATION):
@@ -163,18 +196,19 @@ class JointFramePoser:
 
     def __init__(self, body: Body):
         self.body = body
-        self.skeleton = default_skeleton()
+        self.skeleton = default_skeleton() if body.hierarchy is None else None  # (a BVH body: its own)
         self.height = None
         self._numbered: dict[str, str] = {}
-        # The channels channel_configurations reads (`<bone>.<dof>` of the body's joints, the root's rotation).
-        self.channels = {".".join(joint.rsplit("_", 1)) for joint in body.joint_names} | {"root.rx", "root.ry",
-                                                                                           "root.rz"}
+        # The channels the configurations read (`<bone>.<dof>` of the body's joints, the root's rotation).
+        root = "root" if body.hierarchy is None else body.hierarchy.root.name
+        self.channels = {".".join(joint.rsplit("_", 1)) for joint in body.joint_names} | {f"{root}.rx", f"{root}.ry",
+                                                                                           f"{root}.rz"}
 
     def _channel(self, name: str) -> str:
         """`<bone>.<k>` (an AMC read without its skeleton numbers its channels) as the k-th degree of freedom of
         the bone in the CMU skeleton, as motion_configurations reads it offline; any other name as it is."""
         bone, _, dof = name.partition(".")
-        if not dof.isdigit():
+        if not dof.isdigit() or self.skeleton is None:
             return name
         if name not in self._numbered:
             try:
@@ -188,7 +222,9 @@ class JointFramePoser:
         names = [self._channel(n if "." in n else n.replace("_", ".", 1)) for n in names]
         if names and not self.channels.intersection(names):  # (read as zeros: the body in its rest pose)
             raise ValueError(f"none of the frame's joints ({', '.join(names[:3])}, ...) is one of the body's")
-        c = channel_configurations(names, np.asarray(positions, float)[None, :], self.body, self.skeleton)
+        angles = np.asarray(positions, float)[None, :]
+        c = (channel_configurations(names, angles, self.body, self.skeleton) if self.body.hierarchy is None
+             else bvh_configurations(names, angles, self.body))
         if base_position is not None:
             rotation = quaternion_rotation(base_orientation)
             c = Configurations(np.asarray(base_position, float)[None, :], rotation[None], c.joints)

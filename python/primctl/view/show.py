@@ -9,7 +9,7 @@ from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kinematics.body import default_body
 from primctl.view import graphs
 from primctl.kb.generation import robot_of
-from primctl.view.poses import Poses, primitive_poses, recording_pose
+from primctl.view.poses import Poses, knowledge_base_body, primitive_poses, recording_pose
 from primctl.view.robot_poses import robot_primitive_poses, robot_recording_pose, robot_renderer
 
 
@@ -71,7 +71,7 @@ def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dic
     if robot is not None:
         poses, renderer = robot_primitive_poses(kb_path, primitive, robot), robot_renderer(robot)
     else:
-        body = body or default_body()
+        body = body or knowledge_base_body(kb_path) or default_body()  # (a BVH file's skeleton when it learned one)
         poses, renderer = primitive_poses(kb_path, primitive, body), _renderer(body)
     try:
         picks = None if ext == "gif" else strip_frames(len(poses.link_frames))  # a strip draws only its own

@@ -1,0 +1,327 @@
+"""A BVH file's own skeleton as the body its poses are drawn, recorded and shown live on (kinematics/bvh_urdf.py)."""
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import run_primctl
+from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
+from primctl.kinematics.body import MODELS, body_from_bvh, body_from_skeleton, bvh_motion_configurations, \
+    forward, motion_configurations
+from primctl.kinematics.bvh_urdf import hierarchy_to_urdf, length_unit
+from primctl.kinematics.rotations import euler, quaternion_rotation, rpy_of
+from primctl.mocap import read_amc, read_asf, read_bvh
+from primctl.mocap.asf import ROOT
+from primctl.view.poses import JointFramePoser, drawn_body, recording_pose
+
+# A small skeleton in centimetres: hips 90 cm up, a leg, a spine with an arm held out to the left and a head.
+FIGURE = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 90 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT LeftUpLeg
+  {
+    OFFSET 10 0 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT LeftLeg
+    {
+      OFFSET 0 -45 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      End Site
+      {
+        OFFSET 0 -45 0
+      }
+    }
+  }
+  JOINT Spine
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT LeftArm
+    {
+      OFFSET 15 40 0
+      CHANNELS 3 Xrotation Yrotation Zrotation
+      End Site
+      {
+        OFFSET 30 0 0
+      }
+    }
+    JOINT Head
+    {
+      OFFSET 0 50 0
+      End Site
+      {
+        OFFSET 0 20 0
+      }
+    }
+  }
+}
+MOTION
+Frames: 3
+Frame Time: 0.0083333
+0 90 0 0 0 0  0 0 0  0 0 0  0 0 0  0 0 0
+5 90 0 0 0 90  0 0 0  0 0 0  0 0 0  0 90 0
+0 90 0 0 0 0  0 0 0  0 0 0  0 0 0  90 0 90
+"""
+
+
+def _figure(tmp_path):
+    path = tmp_path / "figure.bvh"
+    path.write_text(FIGURE)
+    return path
+
+
+def _place(body, frames, link):
+    return frames[:, list(body.model.link_names).index(link), :3, 3]
+
+
+def test_a_bvh_skeleton_is_posed_as_its_channels_turn_it(tmp_path):
+    motion = read_bvh(_figure(tmp_path))
+    assert length_unit(motion.hierarchy) == ("cm", 0.01)  # 1.8 m tall in centimetres, not 1.8 cm or 180 m
+    body = body_from_bvh(motion.hierarchy)
+    assert [j for j in body.joint_names if j.startswith("LeftArm")] == ["LeftArm_rx", "LeftArm_ry", "LeftArm_rz"]
+    frames = forward(body, bvh_motion_configurations(motion, body))[0]
+    # At rest: where the offsets put every joint, in metres.
+    assert np.allclose(_place(body, frames, "Head_end")[0], [0, 1.7, 0])
+    assert np.allclose(_place(body, frames, "LeftArm_end")[0], [0.45, 1.4, 0])
+    assert np.allclose(_place(body, frames, "LeftLeg_end")[0], [0.1, 0, 0])
+    # Frame 1: the body 5 cm along x, turned a quarter about y (x goes to -z), the arm a quarter more about its y.
+    assert np.allclose(_place(body, frames, "Hips")[1], [0.05, 0.9, 0])
+    assert np.allclose(_place(body, frames, "LeftArm")[1], [0.05, 1.4, -0.15])
+    assert np.allclose(_place(body, frames, "LeftArm_end")[1], [0.05 - 0.3, 1.4, -0.15])
+    # Frame 2: the arm's channels in its own order, X then Z (R = Rx Ry Rz): about z the arm points up, then x
+    # turns that up towards +z. Applied the other way round (Rz Rx) it would point up, not forward.
+    assert np.allclose(_place(body, frames, "LeftArm_end")[2], [0.15, 1.4, 0.3])
+
+
+def test_a_bvh_made_from_an_amc_poses_every_joint_where_the_asf_body_does(tmp_path, cmu):
+    """86_01's first frames written as BVH (each bone's motion in world-aligned axes, C_b R_b C_b^-1, its offset
+    the parent bone's vector, centimetres) and posed on the BVH's own skeleton: every bone starts where the ASF
+    model of subject 86 puts it."""
+    skeleton = read_asf(cmu / "86.asf")
+    amc = read_amc(cmu / "86_01.amc.gz", skeleton=skeleton)
+    frames = amc.frames[:40:8]
+    path = tmp_path / "86_01.bvh"
+    path.write_text(_bvh_of(skeleton, amc.channel_names, frames))
+    motion = read_bvh(path)
+    assert length_unit(motion.hierarchy)[0] == "cm"
+    bvh_body = body_from_bvh(motion.hierarchy)
+    ours = forward(bvh_body, bvh_motion_configurations(motion, bvh_body))[0]
+    asf_body = body_from_skeleton(skeleton, excluded_bones=())
+    amc.frames = frames
+    theirs = forward(asf_body, motion_configurations(amc, asf_body, skeleton))[0]
+    for bone in skeleton.bones:
+        assert np.abs(_place(bvh_body, ours, bone) - _place(asf_body, theirs, bone)).max() < 1e-6, bone
+
+
+def _bvh_of(skeleton, channel_names, frames) -> str:
+    column = {name: k for k, name in enumerate(channel_names)}
+    cm = 100 * metres_per_unit(skeleton)
+    parent_of = skeleton.parent_of()
+    lines, order = ["HIERARCHY", "ROOT root", "{", "  OFFSET 0 0 0",
+                    "  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"], [ROOT]
+
+    def block(bone, depth):
+        pad = "  " * depth
+        parent = parent_of[bone]
+        offset = np.zeros(3) if parent == ROOT else skeleton.bones[parent].length * skeleton.bones[parent].direction
+        lines.extend([f"{pad}JOINT {bone}", f"{pad}{{", f"{pad}  OFFSET {' '.join(f'{v * cm:.9f}' for v in offset)}",
+                      f"{pad}  CHANNELS 3 Zrotation Yrotation Xrotation"])
+        order.append(bone)
+        kids = skeleton.children.get(bone, [])
+        for kid in kids:
+            block(kid, depth + 1)
+        if not kids:
+            tip = skeleton.bones[bone].length * skeleton.bones[bone].direction * cm
+            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {' '.join(f'{v:.9f}' for v in tip)}",
+                          f"{pad}  }}"])
+        lines.append(f"{pad}}}")
+
+    for bone in skeleton.children[ROOT]:
+        block(bone, 1)
+    lines += ["}", "MOTION", f"Frames: {len(frames)}", "Frame Time: 0.0083333"]
+
+    def value(row, name):
+        return row[column[name]] if name in column else 0.0
+
+    for row in frames:
+        values = list(np.array([value(row, f"root.t{a}") for a in "xyz"]) * cm + skeleton.root_position * cm)
+        for bone in order:
+            R = euler(np.deg2rad([value(row, f"{bone}.r{a}") for a in "xyz"]), "XYZ")  # Rz Ry Rx
+            C = axis_frame(skeleton, bone)
+            roll, pitch, yaw = rpy_of(C @ R @ C.T)  # R = Rz(yaw) Ry(pitch) Rx(roll): Zrotation Yrotation Xrotation
+            values += list(np.rad2deg([yaw, pitch, roll]))
+        lines.append(" ".join(f"{v:.9f}" for v in values))
+    return "\n".join(lines) + "\n"
+
+
+def test_show_pose_draws_a_bvh_frame_on_its_own_skeleton(tmp_path):
+    figure = _figure(tmp_path)
+    poses = recording_pose(f"{figure}@1")
+    assert poses.body.hierarchy is not None and poses.link_frames.shape[0] == 1
+    assert np.allclose(_place(poses.body, poses.link_frames, "LeftArm")[0], [0.05, 1.4, -0.15])
+    result = run_primctl("show", "pose", f"{figure}@1", "-o", tmp_path / "pose.png")
+    assert (tmp_path / "pose.png").stat().st_size > 1000, result.stderr
+    refused = run_primctl("show", "pose", f"{figure}@1", "--model", Path(MODELS) / "cmu86.urdf", "-o",
+                          tmp_path / "p.png", check=False)
+    assert refused.returncode == 2 and "drawn on its own skeleton" in refused.stderr
+    beyond = run_primctl("show", "pose", f"{figure}@3", "-o", tmp_path / "p.png", check=False)
+    assert beyond.returncode == 2 and "has 3 frames (0..2), asked for frame 3" in beyond.stderr
+
+
+def test_live_joint_frames_of_a_bvh_are_posed_on_its_skeleton_as_offline(tmp_path):
+    """The live view and Foxglove pose a BVH session's joint frames (radians, the file's channel names) on the
+    file's skeleton: the same limbs as the offline pose, stood on the floor."""
+    from primctl.sources import MarkerOptions, Recording
+
+    figure = _figure(tmp_path)
+    recording = Recording(figure, MarkerOptions())
+    body = drawn_body(recording)
+    assert body.hierarchy is not None
+    poser = JointFramePoser(body)
+    row = np.deg2rad(recording.motion.frames[1])
+    live = poser.link_frames(recording.channel_names, row)
+    offline = recording_pose(f"{figure}@1").link_frames[0]
+    hips = list(body.model.link_names).index("Hips")
+    for link in range(len(live)):  # relative to the hips: the live pose stands where the floor puts it
+        assert np.allclose(live[link, :3, 3] - live[hips, :3, 3], offline[link, :3, 3] - offline[hips, :3, 3])
+    assert np.allclose(live[:, :3, :3], offline[:, :3, :3])
+    assert live[:, 1, 3].min() == pytest.approx(0.02, abs=1e-9)  # its lowest point on the floor
+
+
+def test_model_from_bvh_writes_a_urdf_check_urdf_accepts(tmp_path):
+    figure = _figure(tmp_path)
+    urdf = tmp_path / "figure.urdf"
+    result = run_primctl("model", "from-bvh", figure, "-o", urdf)
+    assert "12 joints + a 6-DoF floating base" in result.stderr and "centimetres" in result.stderr
+    assert urdf.read_text() == hierarchy_to_urdf(read_bvh(figure).hierarchy)
+    check = subprocess.run(["check_urdf", str(urdf)], capture_output=True, text=True)
+    assert check.returncode == 0 and "Successfully Parsed XML" in check.stdout
+
+
+def test_a_knowledge_base_learned_from_bvh_draws_its_primitives_on_the_file_s_skeleton(tmp_path, cmu):
+    """show primitive drew a BVH knowledge base's primitives on the CMU body, whose joints the BVH's channels do not
+    turn as they turn the file's skeleton (a BVH of CMU's bones was drawn with its arms thrown about): now on the
+    skeleton of the BVH file it learned from."""
+    from primctl.view.poses import knowledge_base_body, primitive_poses
+
+    skeleton = read_asf(cmu / "86.asf")
+    amc = read_amc(cmu / "86_01.amc.gz", skeleton=skeleton)
+    recording = tmp_path / "walk.bvh"
+    recording.write_text(_bvh_of(skeleton, amc.channel_names, amc.frames[:1800]))
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", recording, "--kb", kb, cwd=tmp_path)
+    body = knowledge_base_body(kb)
+    assert body is not None and body.source == str(recording)
+    leaf = _leaves(kb)[0]
+    poses = primitive_poses(kb, leaf, body)
+    assert poses.body is body
+    # Generated from the BVH's own channels on its own skeleton: the limbs keep their lengths and the feet stay
+    # below the head in every frame (on the CMU body these channels put the arms over the head).
+    frames = poses.link_frames
+    links = list(body.model.link_names)
+    head, feet = frames[:, links.index("head"), 1, 3], frames[:, [links.index("lfoot"), links.index("rfoot")], 1, 3]
+    assert (head > feet.max(axis=1) + 1.0).all()
+    result = run_primctl("show", "primitive", leaf, "--kb", kb, "-o", tmp_path / "p.png", cwd=tmp_path)
+    assert (tmp_path / "p.png").stat().st_size > 1000, result.stderr
+    (recording).rename(tmp_path / "moved.bvh")  # the recording gone: the run's body model, as before
+    assert knowledge_base_body(kb) is None
+
+
+def test_bvh_angles_that_wrap_at_half_a_turn_are_read_as_the_turn_they_are(tmp_path):
+    """Exporters write each rotation channel within [-180, 180]: a body turning through 180 degrees jumped from 179
+    to -179 between two frames, a turn of 358 degrees to the segmentation and the HMMs, and a primitive generated
+    from such a segment (its root carried from the recording, resampled) was drawn upside down in the frames in
+    between. The channels are read unwrapped: continuous, the same rotations."""
+    path = tmp_path / "turn.bvh"
+    turning = [170.0, 176.0, -178.0, -172.0, 178.0]  # 170 -> 188 -> 182 (back through 180)
+    path.write_text(FIGURE.replace("Frames: 3", f"Frames: {len(turning)}").split("MOTION")[0] + "MOTION\n"
+                    f"Frames: {len(turning)}\nFrame Time: 0.0083333\n"
+                    + "".join(f"0 90 0 0 0 {y:g}  0 0 0  0 0 0  0 0 0  -179 0 179\n" for y in turning))
+    motion = read_bvh(path)
+    heading = motion.frames[:, motion.channel_names.index("Hips.ry")]
+    assert np.allclose(heading, [170, 176, 182, 188, 178])
+    assert np.allclose(motion.frames[:, motion.channel_names.index("LeftArm.rx")], -179)  # no jump: as written
+    body = body_from_bvh(motion.hierarchy)
+    frames = forward(body, bvh_motion_configurations(motion, body))[0]
+    written = [np.deg2rad(y) for y in turning]
+    expected = np.stack([[[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]] for a in written])
+    assert np.allclose(frames[:, list(body.model.link_names).index("Hips"), :3, :3], expected)
+
+
+def _leaves(kb):
+    from primctl.kb.store import open_knowledge_base
+
+    store = open_knowledge_base(kb)
+    try:
+        return store.primitives_and_groups()[0]
+    finally:
+        store.close()
+
+
+def test_a_bvh_session_s_joint_frames_are_recorded_for_foxglove_on_the_file_s_skeleton(tmp_path):
+    """`record --model FILE.bvh` (and start's Foxglove server on a BVH source) pose the joint frames on the file's
+    skeleton: a transform of every link in every frame, and the skeleton's URDF attached for Foxglove's 3D panel.
+    On the CMU body none of the frames' joints were the body's and they were recorded raw only."""
+    import primctl_msgs
+    from test_foxglove import TRANSFORMS, FakeBus, read_all
+
+    from primctl.live.recorder import McapRecorder
+    from primctl.sources import MarkerOptions, Recording
+
+    recording = Recording(_figure(tmp_path), MarkerOptions())
+    body = drawn_body(recording)
+    path, bus = tmp_path / "figure.mcap", FakeBus()
+    recorder = McapRecorder(bus, path, body)
+    for frame, row in enumerate(recording.motion.frames):
+        m = primctl_msgs.joint_frame_t()
+        m.utime, m.session, m.frame = 1_000_000 + frame * 8333, 3, frame
+        m.num_joints, m.names, m.positions = len(row), list(recording.channel_names), list(np.deg2rad(row))
+        bus.publish("PRIMCTL_JOINTS", m.encode())
+    recorder.close()
+    _, _, decoded, attachments, _ = read_all(path)
+    assert recorder.unposed == 0 and len(decoded[TRANSFORMS]) == recording.frames
+    assert any(a.data.decode() == body.urdf for a in attachments)
+    # The arm of frame 1, turned a quarter about y with the body: its transform from the spine as offline.
+    offline = recording_pose(f"{recording.path}@1").link_frames[0]
+    links = list(body.model.link_names)
+    arm = np.linalg.solve(offline[links.index("Spine")], offline[links.index("LeftArm")])
+    sent = {t.child_frame_id: t for t in decoded[TRANSFORMS][1][1].transforms}
+    relative, link = np.eye(4), "LeftArm"
+    while link != "Spine":  # the recorded transforms composed from the arm up to the spine
+        t = sent[link]
+        q = t.rotation
+        step = np.eye(4)
+        step[:3, :3] = quaternion_rotation([q.w, q.x, q.y, q.z])
+        step[:3, 3] = [t.translation.x, t.translation.y, t.translation.z]
+        relative, link = step @ relative, t.parent_frame_id
+    assert np.allclose(relative, arm, atol=1e-9)
+    assert np.allclose(arm[:3, :3], [[0, 0, 1], [0, 1, 0], [-1, 0, 0]], atol=1e-9)  # a quarter about y
+
+
+def test_start_on_a_bvh_draws_its_joint_frames_on_the_file_s_skeleton(tmp_path, cmu):
+    """The live view of `start --source FILE.bvh` posed the joint frames on the CMU body, whose joints they do not
+    name ("the skeleton view cannot pose the joint frames", nothing drawn): now on the file's skeleton."""
+    import os
+    import shutil
+    import sys
+
+    from primctl.live.netns import TEST_URL, in_namespace
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    recording = tmp_path / "figure.bvh"
+    rows = "".join(f"0 90 0 0 0 {3 * k % 360 - 180}  0 0 {k % 40}  0 0 0  0 0 0  {k % 90} 0 0\n" for k in range(360))
+    recording.write_text(FIGURE.split("MOTION")[0] + f"MOTION\nFrames: 360\nFrame Time: 0.0083333\n{rows}")
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", recording, "--speed", "2", "--url",
+               TEST_URL, "--quiet", "--view-port", "0"]
+    result = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300,
+                            cwd=tmp_path)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "cannot pose" not in result.stdout + result.stderr
+    drew = [line for line in result.stdout.splitlines() if line.startswith("live view: drew")]
+    drawn = int(drew[0].split("drew ")[1].split(" of ")[0])
+    assert drawn >= 1, drew
