@@ -481,6 +481,8 @@ def build_parser() -> argparse.ArgumentParser:
     record.add_argument("--duration", type=duration_seconds, help="seconds, more than 0 (default: until Ctrl-C)")
     record.add_argument("--model", help="URDF the joint frames are posed on, or the BVH file whose skeleton they "
                                         "turn (default: the bundled CMU 86 body)")
+    record.add_argument("--robot", type=robot_spec, help=ROBOT_HELP + ": a session on this robot (start --robot): "
+                        "its configurations (ROBOT) posed on it for Foxglove, the human's recorded raw")
 
     spy = _command(sub, "spy", help="lcm-spy with primctl's message types, so every channel decodes")
     spy.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)

@@ -3,6 +3,7 @@ and its messages decoded with the schemas stored in the file: Foxglove's well-kn
 the raw LCM ones. The bus is an in-process stand-in (the recorder subscribes and is handed messages as LCM hands
 them), so nothing goes on the network; test_record.py runs the real command on UDP."""
 
+import os
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -386,3 +387,59 @@ def test_joint_frames_of_an_amc_without_its_skeleton_are_posed_as_offline():
         # (the base is placed on the floor live: the links relative to the root link are compared)
         relative = lambda frames: np.linalg.solve(frames[:1], frames)
         assert np.allclose(relative(live), relative(offline[frame]), atol=1e-9), frame
+
+
+def test_a_robot_session_s_configurations_are_posed_on_the_robot_for_foxglove(tmp_path):
+    # A session on a robot (`start --robot g1`) was recorded with the robot's configurations (ROBOT) raw only:
+    # Foxglove showed the human or nothing. `record --robot g1` poses them on the robot's URDF, whose meshes it
+    # attaches as file:// URIs of the files found here (package:// URIs need a ROS package path to load).
+    from primctl import _core
+    from primctl.kinematics.robots import load_robot
+    from primctl.kinematics.rotations import quaternion_rotation
+
+    robot = load_robot("g1")
+    path, bus, rng = tmp_path / "g1.mcap", FakeBus(), np.random.default_rng(5)
+    recorder = McapRecorder(bus, path, default_body(), robot=robot)
+    sent = []
+    for frame in range(FRAMES):
+        m = primctl_msgs.joint_frame_t()
+        m.utime, m.session, m.frame = 1_000_000 + frame * 8333, 7, frame
+        m.num_joints, m.names = len(robot.joint_names), list(robot.joint_names)
+        m.positions = list(np.clip(rng.uniform(-0.3, 0.3, len(robot.joint_names)), robot.lower_limits,
+                                   robot.upper_limits))
+        m.base_position, m.base_orientation, m.base_valid = [0.05 * frame, 0.0, 0.78], [1.0, 0.0, 0.0, 0.0], True
+        sent.append(m)
+        bus.publish("PRIMCTL_ROBOT", m.encode())
+        bus.publish("PRIMCTL_JOINTS_IN", joint_frame(default_body(), frame, rng).encode())  # the human's: raw
+    recorder.close()
+    summary, messages, decoded, attachments, metadata = read_all(path)
+    assert len(decoded[TRANSFORMS]) == FRAMES and recorder.unposed == 0
+    assert sum(1 for _, channel, _ in messages if channel.topic == "PRIMCTL_JOINTS_IN") == FRAMES
+    urdf = next(a.data.decode() for a in attachments if a.name == URDF_ATTACHMENT)
+    assert urdf_links(urdf) == set(robot.model.link_names) and "package://" not in urdf
+    meshes = [e.get("filename") for e in ET.fromstring(urdf).iter("mesh")]
+    assert meshes and all(m.startswith("file://") and os.path.isfile(m[len("file://"):]) for m in meshes)
+    # A link's world pose composed from the recorded transforms is the core's forward kinematics of the frame.
+    m = sent[-1]
+    frames, _ = _core.forward_kinematics(robot.model, np.array([m.base_position]),
+                                         quaternion_rotation(m.base_orientation)[None],
+                                         robot.with_mimics(np.array([m.positions])))
+    recorded = {t.child_frame_id: t for t in decoded[TRANSFORMS][-1][1].transforms}
+    link = robot.model.link_names[-1]
+    pose, name = np.eye(4), link
+    while name != "world":
+        t = recorded[name]
+        step = np.eye(4)
+        step[:3, :3] = quaternion_rotation([t.rotation.w, t.rotation.x, t.rotation.y, t.rotation.z])
+        step[:3, 3] = [t.translation.x, t.translation.y, t.translation.z]
+        pose, name = step @ pose, t.parent_frame_id
+    assert np.allclose(pose, frames[0][list(robot.model.link_names).index(link)], atol=1e-9)
+
+
+def test_record_takes_a_robot_or_a_model_not_both(tmp_path):
+    from conftest import run_primctl
+    from primctl.kinematics.body import MODELS
+
+    result = run_primctl("record", "-o", tmp_path / "r.mcap", "--robot", "g1", "--model",
+                         os.path.join(MODELS, "cmu86.urdf"), check=False)
+    assert result.returncode == 2 and "give one of them" in result.stderr and not (tmp_path / "r.mcap").exists()

@@ -98,6 +98,10 @@ def cmd_record(args) -> int:
         raise CommandError(f"{args.output} exists: primctl record does not replace a recording; choose another "
                            f"name, or --force to replace it")
     model = getattr(args, "model", None)
+    if model and args.robot:
+        raise CommandError("record: --model poses the human's joint frames, --robot the robot's configurations "
+                           "instead: give one of them")
+    robot = load_robot(args.robot) if args.robot else None
     body = (default_body() if not model else body_from_bvh(read_bvh(model).hierarchy) if model.lower().endswith(".bvh")
             else load_body(model))
     bus = _lcm_bus(args.url)
@@ -112,7 +116,7 @@ def cmd_record(args) -> int:
     # hidden temporary file.
     failure = None
     with atomic_output(args.output, None) as temporary:
-        recorder = McapRecorder(bus, temporary, body)
+        recorder = McapRecorder(bus, temporary, body, robot=robot)
         progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
         started = time.monotonic()
         try:
@@ -131,8 +135,10 @@ def cmd_record(args) -> int:
              + (f" ({recorder.unconverted} kept raw only: the conversion for Foxglove fell behind)"
                 if recorder.unconverted else ""))
     if recorder.unposed:
+        posed_on = (f"robot {robot.name} ({shown(robot.urdf_path)}; --robot names another)" if robot is not None
+                    else f"the body they are posed on ({shown(body.source)}; --model names another)")
         progress(f"note: {recorder.unposed} joint frames are recorded raw only, without transforms: their joints are "
-                 f"not those of the body they are posed on ({shown(body.source)}; --model names another)")
+                 f"not those of {posed_on}")
     holes = recorder.lost_segments
     if holes:
         lost = sum(last - first + 1 for _, first, last in holes)

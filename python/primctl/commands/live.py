@@ -158,7 +158,7 @@ def cmd_start(args) -> int:
     server = None
     if args.foxglove is not None:
         sys.setswitchinterval(0.0005)  # (the controller's LCM thread and the converter's share the GIL: cmd_record)
-        server = FoxgloveServer(args.url, posed, args.foxglove, args.prefix)
+        server = FoxgloveServer(args.url, posed, args.foxglove, args.prefix, robot=robot)
         print(f"foxglove: {server.url} (127.0.0.1 only)", flush=True)
     try:
         summary = run_session(args.url, config, recording=recording, body=body, speed=speed,

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import sys
 import warnings
 import xml.etree.ElementTree as ET
+from xml.sax.saxutils import escape
 
 import numpy as np
 
@@ -136,6 +138,17 @@ def resolve_uri(uri: str, base: str) -> str | None:
         uri = uri[len("file://"):]
     path = uri if os.path.isabs(uri) else os.path.join(base, uri)
     return path if os.path.exists(path) else None
+
+
+def urdf_with_file_uris(urdf: str, base: str) -> str:
+    """The URDF with each mesh's filename that resolve_uri finds here written as a file:// URI of that file (what
+    a viewer outside ROS, Foxglove's, can load); a mesh not found keeps its URI."""
+    def resolved(match):
+        path = resolve_uri(match.group(2), base)
+        return match.group(0) if path is None else \
+            f'{match.group(1)}"{escape("file://" + os.path.abspath(path), {chr(34): "&quot;"})}"'
+
+    return re.sub(r'(<mesh\b[^>]*\bfilename=)"([^"]*)"', resolved, urdf)
 
 
 def _origin(element) -> np.ndarray:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import queue
 import threading
 import time
@@ -28,7 +29,9 @@ import primctl_msgs
 from primctl.live import names
 from primctl.live.lcm_messages import decoded_or_none, message_types
 from primctl.live.notices import new_primitive_text, new_transition_text, recognized_text, recognizing_text
+from primctl.kinematics.robots import urdf_with_file_uris
 from primctl.view.poses import JointFramePoser
+from primctl.view.robot_poses import RobotFramePoser
 
 # Topics of the Foxglove channels (the raw LCM channels keep their LCM names).
 TRANSFORMS = "/tf"                       # foxglove.FrameTransforms: every link of the body, each frame
@@ -163,14 +166,19 @@ class FoxgloveBridge:
     of `body` in the core, from joint frames), the markers, the notices and the events' fields.
 
     Transforms come from the engine's joint solution (JOINTS, for marker input) or, on a bus without one, from the
-    joint-angle input (JOINTS_IN)."""
+    joint-angle input (JOINTS_IN). With `robot` (kinematics.robots.Robot: a session learning on a robot), they are
+    the robot's links, from the configurations the engine publishes on ROBOT, and the URDF is the robot's (its
+    meshes as file:// URIs of the files found here); the human's joint frames are recorded raw."""
 
-    def __init__(self, bus, context: foxglove.Context, body, prefix: str = names.DEFAULT_PREFIX, clock=None):
-        self.bus, self.context, self.body, self.prefix = bus, context, body, prefix
+    def __init__(self, bus, context: foxglove.Context, body, prefix: str = names.DEFAULT_PREFIX, clock=None,
+                 robot=None):
+        self.bus, self.context, self.body, self.prefix, self.robot = bus, context, body, prefix, robot
         self.clock = clock or Clock()
-        self.poser = JointFramePoser(body)
-        self.links = list(body.model.link_names)
-        parents = [body.model.parent_link(k) for k in range(len(self.links))]  # (-1: the root link)
+        self.poser = JointFramePoser(body) if robot is None else RobotFramePoser(robot)
+        model = body.model if robot is None else robot.model
+        self.urdf = body.urdf if robot is None else urdf_with_file_uris(robot.urdf, os.path.dirname(robot.urdf_path))
+        self.links = list(model.link_names)
+        parents = [model.parent_link(k) for k in range(len(self.links))]  # (-1: the root link)
         self.parents = {link: self.links[p] if p >= 0 else "" for link, p in zip(self.links, parents)}
         self.types = message_types()
         self.raw: dict = {}  # LCM channel -> the foxglove BaseChannel of its raw messages
@@ -194,7 +202,7 @@ class FoxgloveBridge:
         self.ended_at: dict[int, int] = {}  # session -> its segments by its engine's last status once the stream ended
         self.lock = threading.Lock()
         self.started_ns = self.clock.now()
-        self.description.log({"data": body.urdf}, log_time=self.started_ns)
+        self.description.log({"data": self.urdf}, log_time=self.started_ns)
         # LCM's thread only stamps and writes the raw message: the conversion (forward kinematics, encoding) runs
         # on a thread of its own, so that a burst (a replay at full speed) does not overflow the socket's buffer.
         self.pending: queue.Queue = queue.Queue(maxsize=MAX_PENDING)
@@ -256,7 +264,10 @@ class FoxgloveBridge:
 
     def _convert(self, name: str, message, now: int) -> None:
         stamp = timestamp_of(now)
-        if name in (names.JOINTS, names.JOINTS_IN) and isinstance(message, primctl_msgs.joint_frame_t):
+        if self.robot is not None:
+            if name == names.ROBOT and isinstance(message, primctl_msgs.joint_frame_t):
+                self._log_transforms(message, stamp, now)
+        elif name in (names.JOINTS, names.JOINTS_IN) and isinstance(message, primctl_msgs.joint_frame_t):
             if self.joint_source is None or (name == names.JOINTS and self.joint_source == names.JOINTS_IN):
                 self.joint_source = name
             if name == self.joint_source:
@@ -279,14 +290,18 @@ class FoxgloveBridge:
 
     def _log_transforms(self, m, stamp: Timestamp, now: int) -> None:
         base = (m.base_position, m.base_orientation) if m.base_valid else (None, None)
+        if self.robot is not None and not m.base_valid:  # (a robot frame without its base: at the origin)
+            base = ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0])
         try:
             frames = self.poser.link_frames(list(m.names), list(m.positions), *base)
         except (ValueError, KeyError):
             self.unposed += 1
             return
         world = {link: frames[k] for k, link in enumerate(self.links)}
+        # (the human body's world is y-up, a robot's z-up as Foxglove's)
+        up = _Y_UP_TO_Z_UP if self.robot is None else Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
         transforms = [FrameTransform(timestamp=stamp, parent_frame_id=WORLD, child_frame_id=BODY,
-                                     translation=Vector3(x=0.0, y=0.0, z=0.0), rotation=_Y_UP_TO_Z_UP)]
+                                     translation=Vector3(x=0.0, y=0.0, z=0.0), rotation=up)]
         for link in self.links:
             parent = self.parents[link]
             relative = world[link] if not parent else np.linalg.solve(world[parent], world[link])
@@ -322,7 +337,7 @@ class FoxgloveServer:
     """A Foxglove WebSocket server on 127.0.0.1 only, fed by a bridge on a bus of its own (an LCM instance on
     `url`, handled by a thread of its own), for `primctl start --foxglove`."""
 
-    def __init__(self, url: str, body, port: int, prefix: str = names.DEFAULT_PREFIX):
+    def __init__(self, url: str, body, port: int, prefix: str = names.DEFAULT_PREFIX, robot=None):
         self.context = foxglove.Context()
         try:
             self.server = foxglove.start_server(name="primctl", host="127.0.0.1", port=port, context=self.context)
@@ -330,7 +345,7 @@ class FoxgloveServer:
             self.server = foxglove.start_server(name="primctl", host="127.0.0.1", port=0, context=self.context)
         self.port = self.server.port
         self.bus = lcm.LCM(url)
-        self.bridge = FoxgloveBridge(self.bus, self.context, body, prefix)
+        self.bridge = FoxgloveBridge(self.bus, self.context, body, prefix, robot=robot)
         self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._handle, name="foxglove-bus", daemon=True)
         self._thread.start()

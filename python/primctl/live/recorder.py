@@ -25,17 +25,19 @@ URDF_METADATA = "robot_description"
 
 class McapRecorder:
     """Subscribes to every channel of a bus and writes what arrives to an MCAP file until closed; the body
-    (kinematics.body.Body) is the model the joint frames are posed on."""
+    (kinematics.body.Body) is the model the joint frames are posed on; with `robot`, the robot's configurations
+    (ROBOT) are posed on it instead."""
 
-    def __init__(self, bus, path, body, prefix: str = DEFAULT_PREFIX):
+    def __init__(self, bus, path, body, prefix: str = DEFAULT_PREFIX, robot=None):
         self.context = foxglove.Context()
         self.writer = foxglove.open_mcap(str(path), allow_overwrite=True, context=self.context,
                                          writer_options=foxglove.mcap.MCAPWriteOptions(profile=""))
-        self.bridge = FoxgloveBridge(bus, self.context, body, prefix)
+        self.bridge = FoxgloveBridge(bus, self.context, body, prefix, robot=robot)
         started = self.bridge.started_ns
+        urdf, source = self.bridge.urdf, body.source if robot is None else robot.urdf_path
         self.writer.attach(log_time=started, create_time=started, name=URDF_ATTACHMENT,
-                           media_type="application/xml", data=body.urdf.encode())
-        self.writer.write_metadata(URDF_METADATA, {"urdf": body.urdf, "source": body.source})
+                           media_type="application/xml", data=urdf.encode())
+        self.writer.write_metadata(URDF_METADATA, {"urdf": urdf, "source": source})
 
     @property
     def count(self) -> int:
