@@ -102,6 +102,20 @@ Start start_state(const EngineNodeSettings& settings) {
             graph::PrimitiveGraph::restore(graph_nodes, s.edges), s.last_primitive, s.next_segment};
 }
 
+// markers.lab_to_model: nine numbers, a rotation's rows.
+Eigen::Matrix3d lab_rotation(const std::string& text) {
+    std::istringstream in(text);
+    Eigen::Matrix3d r;
+    for (int k = 0; k < 9; ++k) in >> r(k / 3, k % 3);
+    std::string rest;
+    const bool nine = !in.fail() && !(in >> rest);
+    require(nine, "markers.lab_to_model = '", text, "' is not nine numbers (a rotation's rows)");
+    require(r.allFinite() && (r * r.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-9 &&
+                std::fabs(r.determinant() - 1.0) < 1e-9,
+            "markers.lab_to_model = '", text, "' is not a rotation (orthonormal, determinant 1)");
+    return r;
+}
+
 }  // namespace
 
 Channels::Channels(const std::string& prefix)
@@ -146,6 +160,7 @@ EngineNodeSettings node_settings(const ConfigFile& config) {
             s.markers.push_back(m);
         }
         s.ik = ik_settings(config);
+        if (config.has("markers.lab_to_model")) s.lab_to_model = lab_rotation(config.text("markers.lab_to_model"));
     }
     s.state_file = config.text("state_file", "");
     if (config.has("queue.segments")) {
@@ -450,6 +465,10 @@ void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
         if (it == marker_index_.end() || !msg.valid[static_cast<size_t>(i)]) continue;
         for (int c = 0; c < 3; ++c) observed_(c, it->second) = msg.positions[static_cast<size_t>(i)][static_cast<size_t>(c)];
     }
+    // Into the model's frame (a hidden marker's NaN stays NaN in its own column).
+    if (!settings_.lab_to_model.isIdentity(0.0))
+        for (Index k = 0; k < observed_.cols(); ++k)
+            observed_.col(k) = (settings_.lab_to_model * observed_.col(k)).eval();
     const auto start = Clock::now();
     const kinematics::IkResult ik = tracker_->track(observed_);
     if (ik.status == kinematics::IkStatus::kTooFewMarkers) ++ik_failures_;

@@ -67,6 +67,10 @@ struct EngineNodeSettings {
     // Marker input: the body model (URDF file) and its markers (the model's marker order).
     std::string model_file;
     std::vector<primctl::kinematics::Marker> markers;
+    // Marker input: the rotation taking the lab's positions into the model's frame (Y up; from the lab's up
+    // axis, `start --up-axis`), applied to every marker frame before the IK. Identity: the stream is in the
+    // model's frame already.
+    Eigen::Matrix3d lab_to_model = Eigen::Matrix3d::Identity();
     primctl::kinematics::IkSettings ik;
     RobotSettings robot;
     // The learned state to start from: a snapshot the controller wrote from its knowledge base ("": none).

@@ -226,8 +226,9 @@ def _add_body_options(parser, subject: bool = True) -> None:
                                              "the C3D file's labels match best")
     parser.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
     parser.add_argument("--up-axis", choices=UP_AXIS_CHOICES, default="auto",
-                        help="the lab's up axis in C3D files (default auto: as the file says in POINT:Y_SCREEN, "
-                             "else as its markers show)")
+                        help="the lab's up axis in C3D files and in a marker stream listened to (default auto: as a "
+                             "file says in POINT:Y_SCREEN, else as its markers show; a stream is taken as Y up and "
+                             "its first frames checked)")
     if subject:
         parser.add_argument("--subject", help="a calibrated subject (primctl calibrate's folder) instead of --model "
                                               "and --marker-set")

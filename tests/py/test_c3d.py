@@ -3,6 +3,8 @@ gaps (negative residuals, exact zeros), units per point, label prefixes, points 
 without labels or points, the marker set a file's labels choose, label maps, the lab's up axis."""
 
 import json
+import os
+import shutil
 import struct
 import subprocess
 import sys
@@ -364,3 +366,38 @@ def test_a_live_session_of_markers_is_listed_in_the_knowledge_base_as_learn_list
     for kb in ("l.db", "o.db"):
         info = run_primctl("kb", "info", tmp_path / kb).stdout
         assert f"{capture} (markers): {frames} frames" in info, info
+
+
+def _listened_segments(tmp_path, listen_options, replay_options, name):
+    """(the listener's segments as (start, end, node), its output): `start --source lcm` of the bundled CMU
+    capture replayed in the namespace with `replay_options`."""
+    from conftest import listen_and_replay
+    from primctl.kb.store import open_knowledge_base
+
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    kb = tmp_path / f"{name}.sqlite"
+    result = listen_and_replay(tmp_path, ["--url", f"'{url}'", "--no-view", "--kb", kb, *listen_options],
+                               [data.capture("cmu_135_02"), "--url", f"'{url}'", "--speed", 4, *replay_options],
+                               timeout=300)
+    assert result.returncode == 0 and "listener exit 0" in result.stdout, result.stdout + result.stderr
+    store = open_knowledge_base(kb)
+    try:
+        return [(r["start"], r["end"], r["node"]) for r in store.segment_rows()], result.stdout
+    finally:
+        store.close()
+
+
+def test_a_lab_stream_with_another_up_axis_is_turned_by_the_engine_and_an_unturned_one_said(tmp_path):
+    """A lab's markers streamed Z up (as Vicon and Qualisys give them) were taken as they came by `start --source
+    lcm`, in the model's Y-up frame: the body fitted lying on its side, with nothing said (--up-axis was for C3D
+    files only). `--up-axis z` has the engine turn every frame: the session learns what the same capture learns
+    streamed in the model's frame; without it the first frames' warning names the axis."""
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    upright, told = _listened_segments(tmp_path, [], [], "upright")  # replay turns the file into the model's frame
+    assert upright and "up axis" not in told
+    # replay --up-axis y: the capture's own Z-up coordinates go on the bus as they are in the file.
+    turned, told = _listened_segments(tmp_path, ["--up-axis", "z"], ["--up-axis", "y"], "turned")
+    assert turned == upright and "up axis" not in told
+    lying, told = _listened_segments(tmp_path, [], ["--up-axis", "y"], "lying")
+    assert "the markers show the lab's up axis as +z" in told and "--up-axis z" in told

@@ -15,7 +15,7 @@ from primctl.commands.common import command_line, progress, refuse_overwriting_i
     refuse_unrecordable_names, stop_on_signals
 from primctl.commands.errors import CommandError
 from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_without_markers, \
-    refuse_virtual_markers_of_markers
+    refuse_unused_options, refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
 from primctl.kinematics.robots import load_robot
@@ -112,6 +112,9 @@ def cmd_start(args) -> int:
     if source == "lcm":
         refuse_body_options_without_markers(args, args.joints_like is None,
                                             "the joint frames listened to (--joints-like) are joint angles")
+        if args.joints_like is not None:
+            refuse_unused_options(args, ("--up-axis",), "for marker input; the joint frames listened to "
+                                  "(--joints-like) are joint angles")
         recording, body = None, markers.body()
         if args.joints_like:
             template = Recording(args.joints_like, MarkerOptions())
@@ -164,7 +167,8 @@ def cmd_start(args) -> int:
         summary = run_session(args.url, config, recording=recording, body=body, speed=speed,
                               prefix=args.prefix, console=console, stop=stop, rate=rate,
                               kb_path=args.kb, command=command, template=template, view=view,
-                              realtime_priority=args.realtime_priority, robot=robot)
+                              realtime_priority=args.realtime_priority, robot=robot,
+                              up_axis=args.up_axis if source == "lcm" else "auto")
         if view is not None and args.linger:
             print(f"live view: still at {view.url} (click a node to play its primitive back); Ctrl-C to stop",
                   flush=True)

@@ -69,6 +69,40 @@ def estimate_up_axis(model, positions: np.ndarray, samples: int = 9, min_markers
     return str(axes[np.argmax(counts)])
 
 
+class StreamUpAxis:
+    """What a live marker stream's first frames show of the lab's up axis, against what the engine is told (the
+    setting; "auto": the stream taken in the model's frame, Y up): `frame()` takes frames (positions (M, 3) in the
+    model's marker order, NaN hidden) until FRAMES of them show `min_markers`, then returns a warning when the
+    body's up (estimate_up_axis, on those frames as the engine turns them) is not the model's, else None."""
+
+    FRAMES = 30
+
+    def __init__(self, model, setting: str = "auto", min_markers: int = 6):
+        self.model, self.setting, self.min_markers = model, setting, min_markers
+        self.rows: list[np.ndarray] = []
+        self.done = False
+
+    def frame(self, positions: np.ndarray) -> str | None:
+        if self.done or int(np.isfinite(positions).all(axis=1).sum()) < self.min_markers:
+            return None
+        self.rows.append(np.asarray(positions, dtype=float))
+        if len(self.rows) < self.FRAMES:
+            return None
+        self.done = True
+        frames = np.stack(self.rows)
+        if self.setting != "auto":
+            frames = to_model_frame(frames, self.setting)
+        found = estimate_up_axis(self.model, frames, min_markers=self.min_markers)
+        if found is None or found == "+y":
+            return None
+        if self.setting == "auto":  # (the frames as streamed: the axis found is the lab's up)
+            return (f"the markers show the lab's up axis as {found}: the body lies on its side in the model's frame "
+                    f"(Y up), which the IK, the pictures and a robot's floor take them in; start again with "
+                    f"--up-axis {found.lstrip('+')}")
+        return (f"turned by --up-axis {self.setting}, the markers still show the body's up along {found} of the "
+                f"model's frame (Y up): is the lab's up axis another?")
+
+
 def resolve_up_axis(setting: str, stated: str | None, model, positions: np.ndarray) -> tuple[str, str]:
     """(the lab's up axis, where it comes from): the setting unless it is "auto", else what the file states,
     else what the markers show (estimate_up_axis), else the usual lab convention."""

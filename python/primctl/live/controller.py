@@ -11,6 +11,7 @@ import threading
 import time
 
 import lcm
+import numpy as np
 
 import primctl_msgs
 from primctl import _core
@@ -27,6 +28,7 @@ from primctl.live.replay import command_message, new_session_id, replay, replay_
 from primctl.pipeline.retarget import human_motion, learned_channels, retarget_settings
 from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
 from primctl.kinematics.body import default_body
+from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError
 from primctl.sources import LogSource
 
@@ -274,8 +276,11 @@ class Session:
     def __init__(self, bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
                  prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None, rate: float = 120.0,
                  kb_path: str | None = None, command: str = "primctl start", template=None, view=None,
-                 realtime_priority: int = 0, robot=None):
+                 realtime_priority: int = 0, robot=None, up_axis: str = "auto"):
         self.bus_url, self.config, self.recording, self.speed = bus_url, config, recording, speed
+        # Listening to a lab's markers: its up axis ("auto": the stream is in the model's frame, Y up; its first
+        # frames are checked).
+        self.up_axis = up_axis
         self.robot = robot
         # An engine on a robot fed joint angles: they travel as the human body's configurations.
         layout = recording if recording is not None else template
@@ -504,6 +509,11 @@ class Session:
             # The first handler of each channel saves or counts (fatal when it fails); the view's come after.
             self.bus.subscribe(self.prefix + name,
                                self._receiver(kind, [(h, k == 0) for k, h in enumerate(handlers)]))
+        if self.kind == "markers" and self.recording is None:  # a lab's stream: is the body upright?
+            watch = StreamUpAxis(self.body.model, self.up_axis)
+            index = {name: k for k, name in enumerate(self.body.marker_names)}
+            self.bus.subscribe(self.prefix + names.MARKERS,
+                               lambda c, d: self._guarded(c, lambda data: self._check_up_axis(watch, index, data), d))
         if view is None:
             return
         # The pose: the robot's on a robot, else the engine's IK output for markers, the input itself for joint
@@ -512,6 +522,18 @@ class Session:
         self.bus.subscribe(self.prefix + pose, lambda c, d: self._guarded(c, view.joint_frame, d))
         if self.kind == "markers" and self.robot is None:
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(c, view.marker_frame, d))
+
+    def _check_up_axis(self, watch: StreamUpAxis, index: dict, data: bytes) -> None:
+        if watch.done:
+            return
+        m = primctl_msgs.marker_frame_t.decode(data)
+        positions = np.full((len(index), 3), np.nan)
+        for name, position, seen in zip(m.names, m.positions, m.valid):
+            if seen and name in index:
+                positions[index[name]] = position
+        warning = watch.frame(positions)
+        if warning is not None:
+            self.console.say(f"warning: {warning}")
 
     def _guarded(self, channel, handler, data) -> None:
         try:
@@ -635,7 +657,8 @@ class Session:
                                       input_sessions="own" if self.recording is not None else "any",
                                       ik=self.config.ik.to_core(), robot=self.robot,
                                       retarget=retarget_settings(self.config, rate) if self.robot else None,
-                                      joint_names=self._joint_names())
+                                      joint_names=self._joint_names(),
+                                      lab_to_model=lab_to_model(self.up_axis) if self.up_axis != "auto" else None)
             text += "exit_with_parent = true\n"
             if self.realtime_priority:
                 text += f"realtime_priority = {int(self.realtime_priority)}\n"
@@ -707,7 +730,8 @@ def model_file(body, folder: str):
 def run_session(bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
                 prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None,
                 rate: float = 120.0, kb_path: str | None = None, command: str = "primctl start",
-                template=None, view=None, realtime_priority: int = 0, robot=None) -> SessionSummary:
+                template=None, view=None, realtime_priority: int = 0, robot=None,
+                up_axis: str = "auto") -> SessionSummary:
     """Starts primd (from the knowledge base's state, if given), replays `recording` into it (or, without one,
     lets it listen until stop() is true), shows the notices, persists every change, shuts the engine down and
     returns what happened (`failure` says why it ended early). Listening to joint frames needs a `template`: a
@@ -715,6 +739,8 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
     everything as it happens. `realtime_priority` (1-99, 0: off) runs the engine's receiving thread at that
     SCHED_FIFO priority (it needs root or CAP_SYS_NICE; primd says when it cannot). `robot`
     (kinematics.robots.Robot): the engine retargets every frame to it and learns in its joint space; the
-    knowledge base is a robot knowledge base, as `learn --robot` writes."""
+    knowledge base is a robot knowledge base, as `learn --robot` writes. `up_axis`: listening to a lab's markers,
+    its up axis (the engine turns every frame into the model's frame; "auto": taken as they come, and the first
+    frames checked, a warning when the body lies on its side)."""
     return Session(bus_url, config, recording, body, speed, prefix, console, stop, rate, kb_path, command,
-                   template, view, realtime_priority, robot).run()
+                   template, view, realtime_priority, robot, up_axis).run()

@@ -7,6 +7,8 @@ import os
 import shutil
 import sys
 
+import numpy as np
+
 from primctl import _core
 from primctl.pipeline.retarget import learned_channels
 
@@ -17,7 +19,8 @@ DEFAULT_PREFIX = "PRIMCTL_"
 def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: str = DEFAULT_URL,
                        prefix: str = DEFAULT_PREFIX, body=None, session: int = 0,
                        input_sessions: str = "any", ik: _core.IkSettings | None = None, robot=None,
-                       retarget: _core.RetargetSettings | None = None, joint_names=None) -> str:
+                       retarget: _core.RetargetSettings | None = None, joint_names=None,
+                       lab_to_model=None) -> str:
     """`session`: the id every message of this engine carries (it obeys only commands with it);
     `input_sessions`: "own" learns only from frames of its session (a file the controller replays), "any" also
     from sources outside any session (session 0: a lab's stream, `primctl replay`); `ik`: the marker IK's
@@ -25,7 +28,9 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
     pose (of `body`, whose source must then be its URDF file) to it and learns its joints (pipeline.retarget.
     learned_joints, which the settings' segmentation must be made for), with the `retarget` settings.
     `joint_names` (joint input): the frames' joints in order, which primd checks every frame against (a frame of
-    the stream's width naming them otherwise is rejected); names holding a comma are not checked."""
+    the stream's width naming them otherwise is rejected); names holding a comma are not checked. `lab_to_model`
+    (marker input, a rotation (3, 3), kinematics.lab_frame.lab_to_model): the engine turns every marker frame by
+    it into the model's frame (a lab stream with another up axis)."""
     if input_kind not in ("joints", "markers"):
         raise ValueError(f"input must be 'joints' or 'markers', got {input_kind!r}")
     if input_sessions not in ("own", "any"):
@@ -46,6 +51,8 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
         for m in body.model.markers:
             x, y, z = (repr(float(v)) for v in m.offset)
             lines.append(f"marker = {m.name} {m.link} {x} {y} {z} {float(m.weight)!r}")
+        if lab_to_model is not None:
+            lines.append("markers.lab_to_model = " + " ".join(repr(float(v)) for v in np.ravel(lab_to_model)))
     return "\n".join(lines) + "\n"
 
 

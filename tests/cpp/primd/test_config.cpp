@@ -213,3 +213,37 @@ TEST(PrimdConfig, ABrokenRobotLineIsRefusedQuotingIt) {
     EXPECT_NE(robot_refusal("retarget.max_iterations = 0\n").find("max_iterations = 0 is out of range"),
               std::string::npos);
 }
+
+namespace {
+std::string markers_text(const std::string& extra) {
+    return "input = markers\nmodel = human.urdf\n" + primctl::settings_text(primctl::engine::LearnerSettings{}) +
+           primctl::settings_text(primctl::kinematics::IkSettings{}) + "marker = LFHD head 0.1 0.05 0.07 1\n" + extra;
+}
+
+std::string markers_refusal(const std::string& extra) {
+    try {
+        primd::node_settings(config_of(markers_text(extra)));
+    } catch (const primctl::Error& e) {
+        return e.what();
+    }
+    return "";
+}
+}  // namespace
+
+// A lab's stream with another up axis: the rotation into the model's frame, as the controller writes it (nine
+// numbers, its rows; the last one at the end of its line was read as a failure before: every rotation refused).
+TEST(PrimdConfig, ReadsTheRotationOfALabsMarkersIntoTheModelsFrame) {
+    EXPECT_TRUE(primd::node_settings(config_of(markers_text(""))).lab_to_model.isIdentity(0.0));
+    const Eigen::Matrix3d r =
+        primd::node_settings(config_of(markers_text("markers.lab_to_model = 0.0 1.0 0.0 0.0 0.0 1.0 1.0 0.0 0.0\n")))
+            .lab_to_model;
+    EXPECT_EQ(r * Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(0, 1, 0));  // the lab's Z up is the model's Y
+    EXPECT_NE(markers_refusal("markers.lab_to_model = 0 1 0 0 0 1 1 0\n").find("is not nine numbers"),
+              std::string::npos);
+    EXPECT_NE(markers_refusal("markers.lab_to_model = 0 1 0 0 0 1 1 0 0 7\n").find("is not nine numbers"),
+              std::string::npos);
+    EXPECT_NE(markers_refusal("markers.lab_to_model = 1 0 0 0 1 0 0 0 -1\n").find("is not a rotation"),
+              std::string::npos);  // a mirror
+    EXPECT_NE(markers_refusal("markers.lab_to_model = 2 0 0 0 1 0 0 0 1\n").find("is not a rotation"),
+              std::string::npos);
+}
