@@ -394,10 +394,56 @@ def test_a_lab_stream_with_another_up_axis_is_turned_by_the_engine_and_an_unturn
     streamed in the model's frame; without it the first frames' warning names the axis."""
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")
-    upright, told = _listened_segments(tmp_path, [], [], "upright")  # replay turns the file into the model's frame
-    assert upright and "up axis" not in told
+    cmu41 = ["--marker-set", "cmu41"]
+    # replay turns the file into the model's frame
+    upright, told = _listened_segments(tmp_path, cmu41, [], "upright")
+    assert upright and "up axis" not in told and "markers on the bus: 41 of the cmu41 set's 41" in told
     # replay --up-axis y: the capture's own Z-up coordinates go on the bus as they are in the file.
-    turned, told = _listened_segments(tmp_path, ["--up-axis", "z"], ["--up-axis", "y"], "turned")
+    turned, told = _listened_segments(tmp_path, [*cmu41, "--up-axis", "z"], ["--up-axis", "y"], "turned")
     assert turned == upright and "up axis" not in told
+    # Neither the axis nor the set given (the engine's default set, standard34): both said.
     lying, told = _listened_segments(tmp_path, [], ["--up-axis", "y"], "lying")
     assert "the markers show the lab's up axis as +z" in told and "--up-axis z" in told
+    assert "start again with --marker-set cmu41" in told
+
+
+def test_a_lab_stream_s_label_map_names_the_markers_as_the_stream_does(tmp_path):
+    """`start --source lcm --label-map L` ignored the map (it renamed C3D labels only): a bridge sending
+    "Subj:LFHD" reached primd, which matches names exactly, with none of the set's markers. The engine's marker
+    lines now carry the stream's names; a map naming a marker the set lacks, two labels for one marker, or a label
+    primd's configuration cannot hold is refused naming the map."""
+    from primctl import _core
+    from primctl.live.engine_config import engine_config_text
+    from primctl.sources import MarkerOptions
+    from primctl.kinematics.markerset import MarkerSetError
+
+    def options(table):
+        path = tmp_path / "labels.toml"
+        path.write_text("[labels]\n" + "".join(f'"{k}" = "{v}"\n' for k, v in table.items()))
+        return MarkerOptions(marker_set="cmu41", label_map=str(path))
+
+    body = MarkerOptions(marker_set="cmu41").body()
+    streamed = options({"Subj:LFHD": "LFHD", "Subj:rfhd": "rfhd"}).stream_names(body)
+    assert streamed[:3] == ["Subj:LFHD", "LBHD", "Subj:rfhd"] and len(streamed) == 41
+    text = engine_config_text(_core.LearnerSettings(), "markers", body=body, marker_names=streamed)
+    assert "marker = Subj:LFHD head " in text and "marker = LBHD head " in text and "marker = LFHD " not in text
+    for table, needle in (({"Subj:XYZ": "XYZ"}, "the marker set has no marker XYZ"),
+                          ({"a": "LFHD", "b": "LFHD"}, '"a" and "b" both name marker LFHD'),
+                          ({"Subj LFHD": "LFHD"}, "without white space")):
+        with pytest.raises(MarkerSetError, match=needle):
+            options(table).stream_names(body)
+
+
+def test_a_lab_stream_s_first_frame_says_which_markers_it_names_and_suggests_the_set_it_matches():
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import stream_marker_lines
+
+    cmu41 = MARKER_SETS["cmu41"]
+    lines = stream_marker_lines(cmu41, MARKER_SETS["standard34"], "standard34")
+    assert lines[0].startswith("markers on the bus: ") and "missing: " in lines[0] and "LASI" in lines[0]
+    assert lines[1] == "warning: the stream's names are those of the cmu41 set (41 of its 41): start again with " \
+                       "--marker-set cmu41"
+    assert stream_marker_lines(cmu41, cmu41, "cmu41") == ["markers on the bus: 41 of the cmu41 set's 41 in the "
+                                                          "first frame"]
+    prefixed = stream_marker_lines([f"Subj:{n}" for n in cmu41], cmu41, "cmu41")
+    assert "none of the set's markers is on the bus" in prefixed[-1] and "--label-map" in prefixed[-1]

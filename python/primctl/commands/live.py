@@ -108,7 +108,7 @@ def cmd_start(args) -> int:
     robot = load_robot(args.robot) if args.robot else None
     markers = marker_options(args)
     stop = stop_on_signals()
-    template = None
+    template, streamed = None, None
     if source == "lcm":
         refuse_body_options_without_markers(args, args.joints_like is None,
                                             "the joint frames listened to (--joints-like) are joint angles")
@@ -123,6 +123,8 @@ def cmd_start(args) -> int:
                                    f"frames is a joint-angle recording's (AMC, BVH); to listen to markers, leave "
                                    f"--joints-like out")
             body = None
+        else:  # a lab's markers: the label map names them as the stream does
+            streamed = markers.stream_names(body)
     else:
         recording = open_source(source, markers, prefix=args.prefix)  # a damaged recording: MocapFormatError
         refuse_body_options_without_markers(args, recording.markers is not None,
@@ -168,7 +170,8 @@ def cmd_start(args) -> int:
                               prefix=args.prefix, console=console, stop=stop, rate=rate,
                               kb_path=args.kb, command=command, template=template, view=view,
                               realtime_priority=args.realtime_priority, robot=robot,
-                              up_axis=args.up_axis if source == "lcm" else "auto")
+                              up_axis=args.up_axis if source == "lcm" else "auto",
+                              marker_names=streamed)
         if view is not None and args.linger:
             print(f"live view: still at {view.url} (click a node to play its primitive back); Ctrl-C to stop",
                   flush=True)

@@ -31,6 +31,7 @@ from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError
 from primctl.sources import LogSource
+from primctl.sources.markers import stream_marker_lines
 
 # Seconds an engine may take from its start to answering (reading its settings, body model and the state of the
 # knowledge base it continues) before the session gives up on it.
@@ -276,11 +277,12 @@ class Session:
     def __init__(self, bus_url: str, config: Config, recording=None, body=None, speed: float = 1.0,
                  prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None, rate: float = 120.0,
                  kb_path: str | None = None, command: str = "primctl start", template=None, view=None,
-                 realtime_priority: int = 0, robot=None, up_axis: str = "auto"):
+                 realtime_priority: int = 0, robot=None, up_axis: str = "auto", marker_names=None):
         self.bus_url, self.config, self.recording, self.speed = bus_url, config, recording, speed
         # Listening to a lab's markers: its up axis ("auto": the stream is in the model's frame, Y up; its first
         # frames are checked).
         self.up_axis = up_axis
+        self.marker_names = marker_names  # the body's markers by their names on a lab's stream (None: their own)
         self.robot = robot
         # An engine on a robot fed joint angles: they travel as the human body's configurations.
         layout = recording if recording is not None else template
@@ -509,11 +511,12 @@ class Session:
             # The first handler of each channel saves or counts (fatal when it fails); the view's come after.
             self.bus.subscribe(self.prefix + name,
                                self._receiver(kind, [(h, k == 0) for k, h in enumerate(handlers)]))
-        if self.kind == "markers" and self.recording is None:  # a lab's stream: is the body upright?
+        if self.kind == "markers" and self.recording is None:  # a lab's stream: its markers named, the body upright?
             watch = StreamUpAxis(self.body.model, self.up_axis)
-            index = {name: k for k, name in enumerate(self.body.marker_names)}
-            self.bus.subscribe(self.prefix + names.MARKERS,
-                               lambda c, d: self._guarded(c, lambda data: self._check_up_axis(watch, index, data), d))
+            index = {name: k for k, name in enumerate(self.marker_names or self.body.marker_names)}
+            first = [True]
+            self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(
+                c, lambda data: self._check_stream(watch, index, first, data), d))
         if view is None:
             return
         # The pose: the robot's on a robot, else the engine's IK output for markers, the input itself for joint
@@ -523,10 +526,16 @@ class Session:
         if self.kind == "markers" and self.robot is None:
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(c, view.marker_frame, d))
 
-    def _check_up_axis(self, watch: StreamUpAxis, index: dict, data: bytes) -> None:
+    def _check_stream(self, watch: StreamUpAxis, index: dict, first: list, data: bytes) -> None:
+        """A lab's first marker frames: which of the set's markers the first names (and a better set), then
+        whether the body they show stands up in the model's frame."""
         if watch.done:
             return
         m = primctl_msgs.marker_frame_t.decode(data)
+        if first[0]:
+            first[0] = False
+            for line in stream_marker_lines(m.names, list(index), self.body.marker_set):
+                self.console.say(line)
         positions = np.full((len(index), 3), np.nan)
         for name, position, seen in zip(m.names, m.positions, m.valid):
             if seen and name in index:
@@ -658,7 +667,8 @@ class Session:
                                       ik=self.config.ik.to_core(), robot=self.robot,
                                       retarget=retarget_settings(self.config, rate) if self.robot else None,
                                       joint_names=self._joint_names(),
-                                      lab_to_model=lab_to_model(self.up_axis) if self.up_axis != "auto" else None)
+                                      lab_to_model=lab_to_model(self.up_axis) if self.up_axis != "auto" else None,
+                                      marker_names=self.marker_names)
             text += "exit_with_parent = true\n"
             if self.realtime_priority:
                 text += f"realtime_priority = {int(self.realtime_priority)}\n"
@@ -731,7 +741,7 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
                 prefix: str = DEFAULT_PREFIX, console: Console | None = None, stop=None,
                 rate: float = 120.0, kb_path: str | None = None, command: str = "primctl start",
                 template=None, view=None, realtime_priority: int = 0, robot=None,
-                up_axis: str = "auto") -> SessionSummary:
+                up_axis: str = "auto", marker_names=None) -> SessionSummary:
     """Starts primd (from the knowledge base's state, if given), replays `recording` into it (or, without one,
     lets it listen until stop() is true), shows the notices, persists every change, shuts the engine down and
     returns what happened (`failure` says why it ended early). Listening to joint frames needs a `template`: a
@@ -741,6 +751,7 @@ def run_session(bus_url: str, config: Config, recording=None, body=None, speed: 
     (kinematics.robots.Robot): the engine retargets every frame to it and learns in its joint space; the
     knowledge base is a robot knowledge base, as `learn --robot` writes. `up_axis`: listening to a lab's markers,
     its up axis (the engine turns every frame into the model's frame; "auto": taken as they come, and the first
-    frames checked, a warning when the body lies on its side)."""
+    frames checked, a warning when the body lies on its side); `marker_names`: the body's markers by the names the
+    lab's stream gives them (a label map's, MarkerOptions.stream_names; None: their own)."""
     return Session(bus_url, config, recording, body, speed, prefix, console, stop, rate, kb_path, command,
-                   template, view, realtime_priority, robot, up_axis).run()
+                   template, view, realtime_priority, robot, up_axis, marker_names).run()

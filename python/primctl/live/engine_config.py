@@ -20,7 +20,7 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
                        prefix: str = DEFAULT_PREFIX, body=None, session: int = 0,
                        input_sessions: str = "any", ik: _core.IkSettings | None = None, robot=None,
                        retarget: _core.RetargetSettings | None = None, joint_names=None,
-                       lab_to_model=None) -> str:
+                       lab_to_model=None, marker_names=None) -> str:
     """`session`: the id every message of this engine carries (it obeys only commands with it);
     `input_sessions`: "own" learns only from frames of its session (a file the controller replays), "any" also
     from sources outside any session (session 0: a lab's stream, `primctl replay`); `ik`: the marker IK's
@@ -30,7 +30,8 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
     `joint_names` (joint input): the frames' joints in order, which primd checks every frame against (a frame of
     the stream's width naming them otherwise is rejected); names holding a comma are not checked. `lab_to_model`
     (marker input, a rotation (3, 3), kinematics.lab_frame.lab_to_model): the engine turns every marker frame by
-    it into the model's frame (a lab stream with another up axis)."""
+    it into the model's frame (a lab stream with another up axis); `marker_names` (marker input): the body's
+    markers by the names the stream gives them (MarkerOptions.stream_names), else their own."""
     if input_kind not in ("joints", "markers"):
         raise ValueError(f"input must be 'joints' or 'markers', got {input_kind!r}")
     if input_sessions not in ("own", "any"):
@@ -48,9 +49,10 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
         lines += robot_config_lines(robot, retarget)
     if input_kind == "markers":
         lines += _core.settings_text(ik if ik is not None else _core.IkSettings()).splitlines()
-        for m in body.model.markers:
+        streamed = marker_names or [m.name for m in body.model.markers]
+        for m, name in zip(body.model.markers, streamed):
             x, y, z = (repr(float(v)) for v in m.offset)
-            lines.append(f"marker = {m.name} {m.link} {x} {y} {z} {float(m.weight)!r}")
+            lines.append(f"marker = {name} {m.link} {x} {y} {z} {float(m.weight)!r}")
         if lab_to_model is not None:
             lines.append("markers.lab_to_model = " + " ".join(repr(float(v)) for v in np.ravel(lab_to_model)))
     return "\n".join(lines) + "\n"

@@ -10,9 +10,31 @@ import os
 from primctl.config import ConfigError
 from primctl.kinematics.body import MARKER_SET_FILES, default_body, load_body
 from primctl.kinematics.lab_frame import UP_AXIS_CHOICES
-from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, choose_marker_set
+from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MARKER_SETS, MarkerSetError, choose_marker_set
 from primctl.kinematics.subject import load_subject
 from primctl.tomlfile import read_toml
+
+
+def stream_marker_lines(frame_names, streamed: list[str], marker_set: str) -> list[str]:
+    """What a live stream's first marker frame shows of the set's markers (`streamed`: their names on the stream,
+    MarkerOptions.stream_names): how many of them it names and which it does not; with a shipped set whose
+    markers it names fewer of than another shipped set's, that set suggested."""
+    have = set(frame_names)
+    missing = [name for name in streamed if name not in have]
+    where = os.path.basename(marker_set) or "the body's"
+    lines = [f"markers on the bus: {len(streamed) - len(missing)} of the {where} set's {len(streamed)} in the first "
+             f"frame" + (f"; missing: {' '.join(missing)}" if missing else "")]
+    if missing and marker_set in MARKER_SET_FILES:
+        best = choose_marker_set(frame_names)
+        found = sum(1 for name in MARKER_SETS[best] if name.casefold() in {n.casefold() for n in have})
+        if best != marker_set and found > len(streamed) - len(missing):
+            lines.append(f"warning: the stream's names are those of the {best} set ({found} of its "
+                         f"{len(MARKER_SETS[best])}): start again with --marker-set {best}")
+    if len(missing) == len(streamed):
+        unknown = sorted(have)[:6]
+        lines.append(f"warning: none of the set's markers is on the bus (the frames name {' '.join(unknown)}"
+                     f"{' ...' if len(have) > 6 else ''}): primd matches names exactly; --label-map renames them")
+    return lines
 
 
 class OptionClash(ValueError):
@@ -71,6 +93,28 @@ class MarkerOptions:
             raise OptionClash("marker input needs both --model and --marker-set (or neither: the shipped "
                               "CMU model)")
         return load_body(self.model, self.marker_set)
+
+    def stream_names(self, body) -> list[str]:
+        """Each of the body's markers by the name a live stream gives it: the label map's label for it, else its
+        own name (primd matches a frame's names exactly). An entry naming a marker the set lacks, two labels for
+        one marker, or a label with white space in it (primd's configuration cannot hold it) is refused, naming
+        the label map."""
+        labels = self.labels()
+        markers = {name.casefold(): name for name in body.marker_names}
+        streamed: dict[str, str] = {}
+        for label, marker in labels.items():
+            own = markers.get(marker.strip().casefold())
+            if own is None:
+                raise MarkerSetError(f"{self.label_map}: [labels] \"{label}\" = \"{marker}\": the marker set has no "
+                                     f"marker {marker} (it has {' '.join(body.marker_names)})")
+            if own in streamed:
+                raise MarkerSetError(f"{self.label_map}: [labels] \"{streamed[own]}\" and \"{label}\" both name "
+                                     f"marker {own}: a marker is one point of the stream")
+            if not label.strip() or any(c.isspace() for c in label.strip()):
+                raise MarkerSetError(f"{self.label_map}: [labels] \"{label}\": a streamed marker's name without "
+                                     f"white space, as primd reads its markers by")
+            streamed[own] = label.strip()
+        return [streamed.get(name, name) for name in body.marker_names]
 
     def _check_named_set(self) -> None:
         if self.marker_set not in MARKER_SET_FILES and not os.path.splitext(self.marker_set)[1]:
