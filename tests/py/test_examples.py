@@ -1,0 +1,55 @@
+"""The examples of a lab's own programs on primctl's bus (examples/), run as a user runs them, in a private
+network namespace: a capture bridge streaming a real capture's markers as its lab has them (Z up, labels with
+the subject's prefix) and a robot's program listening to the engine's events."""
+
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from primctl import data
+from primctl.kinematics.markerset import MARKER_SETS
+from primctl.live.netns import TEST_URL, in_namespace
+from conftest import REPO
+
+
+def test_a_lab_bridge_streams_a_capture_the_engine_learns_and_a_program_hears_its_events(tmp_path):
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    labels = tmp_path / "labels.toml"  # the capture labels its markers "male:LFHD": named for the CMU 41 set
+    labels.write_text("[labels]\n" + "".join(f'"male:{name}" = "{name}"\n' for name in MARKER_SETS["cmu41"]))
+    python, url = sys.executable, f"'{TEST_URL}'"
+    script = f"""
+{python} -m primctl.cli start --source lcm --url {url} --marker-set cmu41 --label-map {labels} --up-axis z \\
+    --no-view --kb kb.sqlite > engine.out 2>&1 &
+ENGINE=$!
+for i in $(seq 600); do grep -q "listening for" engine.out && break; sleep 0.1; done
+{python} {REPO}/examples/listen_events.py --url {url} > events.out 2>&1 &
+LISTENER=$!
+sleep 0.5
+{python} {REPO}/examples/stream_markers.py {data.capture("cmu_135_02")} --url {url} --speed 4
+sleep 2
+kill -INT $ENGINE; wait $ENGINE; echo "engine exit $?"
+kill -INT $LISTENER; wait $LISTENER
+cat engine.out; echo "=== events"; cat events.out
+"""
+    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True, text=True, timeout=300,
+                            cwd=tmp_path)
+    out = result.stdout
+    assert "sent 1800 frames of 41 markers at 480 Hz on PRIMCTL_MARKERS" in out, out + result.stderr
+    assert "engine exit 0" in out and "markers on the bus: 41 of the cmu41 set's 41 in the first frame" in out, out
+    assert "warning" not in out, out  # the labels renamed, the lab's Z up turned: nothing to say
+    events = out.split("=== events")[1].splitlines()
+    heard = {int(line.split()[1].rstrip(":")) for line in events if line.startswith("segment ")}
+    assert any(line.startswith("new primitive ") for line in events), out
+    # What the program heard is what the engine saved, segment by segment.
+    from primctl.kb.store import open_knowledge_base
+
+    kb = open_knowledge_base(tmp_path / "kb.sqlite")
+    try:
+        saved = {row["number"] for row in kb.segment_rows()}
+    finally:
+        kb.close()
+    assert len(saved) >= 3 and heard == saved, out
