@@ -43,8 +43,8 @@ def main() -> None:
     def prediction(channel, data):
         m = prediction_event_t.decode(data)
         counts["predictions"] += 1
-        likely = ", ".join(f"{n} ({p:.2f})" for n, p in zip(m.next_nodes, m.probabilities))
-        print(f"next after primitive {m.from_node}: {likely}", flush=True)
+        likely = "".join(f" {n} ({p:.2f})" for n, p in zip(m.next_nodes, m.probabilities))
+        print(f"next after primitive {m.from_node}:{likely}", flush=True)
 
     bus = lcm.LCM(args.url)
     for channel, handler in (("PRIMCTL_SEGMENT", segment), ("PRIMCTL_PRIMITIVE", primitive),

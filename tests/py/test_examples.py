@@ -14,10 +14,14 @@ from primctl.kinematics.markerset import MARKER_SETS
 from primctl.live.netns import TEST_URL, in_namespace
 from conftest import REPO
 
+# examples/cpp/listen_events.cpp, built with the tests (scripts/build.sh)
+LISTEN_CPP = REPO / "build" / "editable" / "examples" / "listen_events"
+
 
 def test_a_lab_bridge_streams_a_capture_the_engine_learns_and_a_program_hears_its_events(tmp_path):
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")
+    assert LISTEN_CPP.is_file(), f"{LISTEN_CPP} is built with the tests: bash scripts/build.sh"
     labels = tmp_path / "labels.toml"  # the capture labels its markers "male:LFHD": named for the CMU 41 set
     labels.write_text("[labels]\n" + "".join(f'"male:{name}" = "{name}"\n' for name in MARKER_SETS["cmu41"]))
     python, url = sys.executable, f"'{TEST_URL}'"
@@ -28,12 +32,14 @@ ENGINE=$!
 for i in $(seq 600); do grep -q "listening for" engine.out && break; sleep 0.1; done
 {python} {REPO}/examples/listen_events.py --url {url} > events.out 2>&1 &
 LISTENER=$!
+{LISTEN_CPP} {url} > events_cpp.out 2>&1 &
+LISTENER_CPP=$!
 sleep 0.5
 {python} {REPO}/examples/stream_markers.py {data.capture("cmu_135_02")} --url {url} --speed 4
 sleep 2
 kill -INT $ENGINE; wait $ENGINE; echo "engine exit $?"
-kill -INT $LISTENER; wait $LISTENER
-cat engine.out; echo "=== events"; cat events.out
+kill -INT $LISTENER $LISTENER_CPP; wait $LISTENER; wait $LISTENER_CPP
+cat engine.out; echo "=== python"; cat events.out; echo "=== c++"; cat events_cpp.out
 """
     result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True, text=True, timeout=300,
                             cwd=tmp_path)
@@ -41,7 +47,7 @@ cat engine.out; echo "=== events"; cat events.out
     assert "sent 1800 frames of 41 markers at 480 Hz on PRIMCTL_MARKERS" in out, out + result.stderr
     assert "engine exit 0" in out and "markers on the bus: 41 of the cmu41 set's 41 in the first frame" in out, out
     assert "warning" not in out, out  # the labels renamed, the lab's Z up turned: nothing to say
-    events = out.split("=== events")[1].splitlines()
+    events, events_cpp = (part.splitlines() for part in out.split("=== python")[1].split("=== c++"))
     heard = {int(line.split()[1].rstrip(":")) for line in events if line.startswith("segment ")}
     assert any(line.startswith("new primitive ") for line in events), out
     # What the program heard is what the engine saved, segment by segment.
@@ -53,3 +59,5 @@ cat engine.out; echo "=== events"; cat events.out
     finally:
         kb.close()
     assert len(saved) >= 3 and heard == saved, out
+    # The C++ program heard the same, line for line (its counts line aside).
+    assert [line for line in events_cpp if line.strip()] == [line for line in events if line.strip()], out
