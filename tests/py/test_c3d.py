@@ -429,7 +429,8 @@ def test_a_lab_stream_s_label_map_names_the_markers_as_the_stream_does(tmp_path)
     assert "marker = Subj:LFHD head " in text and "marker = LBHD head " in text and "marker = LFHD " not in text
     for table, needle in (({"Subj:XYZ": "XYZ"}, "the marker set has no marker XYZ"),
                           ({"a": "LFHD", "b": "LFHD"}, '"a" and "b" both name marker LFHD'),
-                          ({"Subj LFHD": "LFHD"}, "without white space")):
+                          ({"Subj LFHD": "LFHD"}, "without white space"),
+                          ({"RFHD": "LFHD"}, 'markers LFHD and RFHD would both be "RFHD" on the stream')):
         with pytest.raises(MarkerSetError, match=needle):
             options(table).stream_names(body)
 

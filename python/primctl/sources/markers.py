@@ -114,7 +114,13 @@ class MarkerOptions:
                 raise MarkerSetError(f"{self.label_map}: [labels] \"{label}\": a streamed marker's name without "
                                      f"white space, as primd reads its markers by")
             streamed[own] = label.strip()
-        return [streamed.get(name, name) for name in body.marker_names]
+        names = [streamed.get(name, name) for name in body.marker_names]
+        for name, stream in zip(body.marker_names, names):
+            if names.count(stream) > 1:
+                others = [n for n, s in zip(body.marker_names, names) if s == stream and n != name]
+                raise MarkerSetError(f"{self.label_map}: markers {name} and {others[0]} would both be \"{stream}\" on "
+                                     f"the stream (a label that is another marker's own name: map that one too)")
+        return names
 
     def _check_named_set(self) -> None:
         if self.marker_set not in MARKER_SET_FILES and not os.path.splitext(self.marker_set)[1]:
