@@ -1,7 +1,8 @@
 """BVH joint-angle files as Motions: channels `<joint>.<rx|ry|rz|tx|ty|tz>` in file order, degrees (rotations
 unwrapped in time: continuous through half a turn), the frame rate from `Frame Time`. The first joint is the root
-(`Motion.root_joint`). The hierarchy (each joint's parent, OFFSET and channels, and the End Sites) comes with it (`Motion.hierarchy`, a BvhHierarchy): the skeleton
-the angles turn, which primctl.kinematics.bvh_urdf makes a body model of."""
+(`Motion.root_joint`). The hierarchy (each joint's parent, OFFSET and channels, and the End Sites) comes with it
+(`Motion.hierarchy`, a BvhHierarchy): the skeleton the angles turn, which primctl.kinematics.bvh_urdf makes a
+body model of."""
 
 from __future__ import annotations
 

@@ -67,10 +67,10 @@ def parse_frame_spec(spec: str) -> tuple[str, int]:
 
 
 def recording_pose(spec: str, body: Body | None = None, asf=None, markers: MarkerOptions | None = None) -> Poses:
-    """One frame of a recording: AMC angles directly (BVH on its own skeleton), C3D markers through the IK (started by the rigid fit the
-    live engine starts with, warm-started over the 120 frames before it), with the measured markers and the
-    fitted body's. A C3D file without `body` is solved on the body `markers` makes for its labels; its
-    markers come in the model's frame (upright whatever the lab's up axis)."""
+    """One frame of a recording: AMC angles directly (BVH on its own skeleton), C3D markers through the IK
+    (started by the rigid fit the live engine starts with, warm-started over the 120 frames before it), with the
+    measured markers and the fitted body's. A C3D file without `body` is solved on the body `markers` makes for
+    its labels; its markers come in the model's frame (upright whatever the lab's up axis)."""
     path, frame = parse_frame_spec(spec)
     if not os.path.exists(path):
         raise MocapFormatError(path, None, "no such file")
