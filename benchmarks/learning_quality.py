@@ -194,6 +194,7 @@ def run(args, config: Config) -> None:
     boundaries, labelling = evaluated(segments, truths, one.nodes()).total
     print("one pass, default order")
     print(f"  {score.text()}")
+    print(f"  {score.misses_text()}")
     print(f"  {decision_latency(segments, FRAME_RATE).text('decision latency')}")
     parents = {n.id: n.parent for n in one.run.tree.nodes}
     print(f"  {in_progress_latency(segments, truths, FRAME_RATE, parents).text()}")

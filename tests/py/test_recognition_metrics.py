@@ -47,6 +47,20 @@ def test_a_recognition_into_another_types_node_lowers_precision():
     assert score.precision == 2 / 3
 
 
+def test_the_misses_are_told_apart_by_what_became_of_them():
+    # "a" x 7: after the third, segment 3 recognized, 4 forms a new primitive 2 with "a" its majority (a variant),
+    # 5 stays at the root, 6 recognized into "b"'s node 3; "b" segments form node 3.
+    t = {"r": truth(["a"] * 7 + ["b"] * 3)}
+    segments = [seg(0, 0, False, final=1), seg(1, 0, False, final=1), seg(2, 0, False, final=2),
+                seg(3, 1, True), seg(4, 2, False), seg(5, 0, False), seg(6, 3, True),
+                seg(7, 0, False, final=3), seg(8, 3, False), seg(9, 3, True)]
+    score = recognition_score(segments, t)
+    assert (score.eligible, score.correct, score.new_of_their_type, score.at_root) == (4, 1, 1, 1)
+    assert score.misses_text() == ("of the 3 not recognized into their type's node: 1 formed a new primitive of "
+                                   "their own type (with an earlier segment of it: a variant's second example), 1 "
+                                   "stayed at the root, 1 were recognized into another type's node")
+
+
 def test_unlearned_segments_are_counted_apart():
     t = {"r": truth(["a"] * 5)}
     segments = [seg(k, 1, True) for k in range(4)] + [seg(4, None, False)]

@@ -57,6 +57,11 @@ class RecognitionScore:
     recognized: int        # of those, placed in an existing primitive
     correct: int           # of those, in a node whose majority type is theirs
     unlearned: int         # segments too short to learn from (not in eligible)
+    # Of the eligible segments not recognized: those that formed a new primitive at their end whose majority type
+    # is theirs (the second example of a variant of their type: told apart as new, with an earlier one of it),
+    # and those left at the root.
+    new_of_their_type: int = 0
+    at_root: int = 0
 
     @property
     def rate(self) -> float:
@@ -70,6 +75,16 @@ class RecognitionScore:
         return (f"recognition {self.rate:.2f} ({self.correct} of {self.eligible} known-type segments), precision "
                 f"{self.precision:.2f} ({self.correct} of {self.recognized} recognized)")
 
+    def misses_text(self) -> str:
+        """What became of the known-type segments not recognized into their type's node."""
+        missed = self.eligible - self.correct
+        wrong = self.recognized - self.correct
+        other = missed - wrong - self.new_of_their_type - self.at_root
+        return (f"of the {missed} not recognized into their type's node: {self.new_of_their_type} formed a new "
+                f"primitive of their own type (with an earlier segment of it: a variant's second example), "
+                f"{self.at_root} stayed at the root, {wrong} were recognized into another type's node"
+                + (f", {other} formed a primitive of another type" if other else ""))
+
 
 def recognition_score(segments: list[dict], truths: dict[str, GroundTruth], known_after: int = KNOWN_AFTER,
                       counted: slice | None = None) -> RecognitionScore:
@@ -79,7 +94,7 @@ def recognition_score(segments: list[dict], truths: dict[str, GroundTruth], know
     types = segment_types(segments, truths)
     majority = node_types(segments, types)
     seen: Counter = Counter()
-    eligible = recognized = correct = unlearned = 0
+    eligible = recognized = correct = unlearned = new_own = at_root = 0
     indices = range(len(segments))[counted] if counted is not None else range(len(segments))
     scored = set(indices)
     for k, (s, kind) in enumerate(zip(segments, types)):
@@ -95,7 +110,11 @@ def recognition_score(segments: list[dict], truths: dict[str, GroundTruth], know
         if s.get("recognized"):
             recognized += 1
             correct += majority.get(s["node"]) == kind
-    return RecognitionScore(eligible, recognized, correct, unlearned)
+        elif s["node"] == 0:
+            at_root += 1
+        else:
+            new_own += majority.get(s["node"]) == kind
+    return RecognitionScore(eligible, recognized, correct, unlearned, new_own, at_root)
 
 
 @dataclasses.dataclass
