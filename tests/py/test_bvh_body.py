@@ -325,3 +325,13 @@ def test_start_on_a_bvh_draws_its_joint_frames_on_the_file_s_skeleton(tmp_path, 
     drew = [line for line in result.stdout.splitlines() if line.startswith("live view: drew")]
     drawn = int(drew[0].split("drew ")[1].split(" of ")[0])
     assert drawn >= 1, drew
+
+
+def test_record_model_bvh_attaches_the_file_s_skeleton(tmp_path):
+    from test_foxglove import read_all
+
+    figure = _figure(tmp_path)
+    out = tmp_path / "figure.mcap"
+    run_primctl("record", "-o", out, "--model", figure, "--url", "memq://", "--duration", "0.2")
+    attachments = read_all(out)[3]
+    assert [a.data.decode() for a in attachments] == [hierarchy_to_urdf(read_bvh(figure).hierarchy)]
