@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from conftest import run_primctl
-from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
+from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
 from primctl.kinematics.body import MODELS, body_from_bvh, body_from_skeleton, bvh_motion_configurations, \
     forward, motion_configurations
 from primctl.kinematics.bvh_urdf import hierarchy_to_urdf, length_unit
-from primctl.kinematics.rotations import euler, quaternion_rotation, rpy_of
+from primctl.kinematics.rotations import quaternion_rotation
 from primctl.mocap import read_amc, read_asf, read_bvh
-from primctl.mocap.asf import ROOT
+from primctl.mocap.bvh import write_bvh
 from primctl.view.poses import JointFramePoser, drawn_body, recording_pose
 
 # A small skeleton in centimetres: hips 90 cm up, a leg, a spine with an arm held out to the left and a head.
@@ -98,14 +98,14 @@ def test_a_bvh_skeleton_is_posed_as_its_channels_turn_it(tmp_path):
 
 
 def test_a_bvh_made_from_an_amc_poses_every_joint_where_the_asf_body_does(tmp_path, cmu):
-    """86_01's first frames written as BVH (each bone's motion in world-aligned axes, C_b R_b C_b^-1, its offset
-    the parent bone's vector, centimetres) and posed on the BVH's own skeleton: every bone starts where the ASF
-    model of subject 86 puts it."""
+    """86_01's first frames written as BVH (kinematics/asf_bvh.py: each bone's motion in world-aligned axes,
+    C_b R_b C_b^-1, its offset the parent bone's vector, centimetres) and posed on the BVH's own skeleton: every
+    bone starts where the ASF model of subject 86 puts it."""
     skeleton = read_asf(cmu / "86.asf")
     amc = read_amc(cmu / "86_01.amc.gz", skeleton=skeleton)
     frames = amc.frames[:40:8]
     path = tmp_path / "86_01.bvh"
-    path.write_text(_bvh_of(skeleton, amc.channel_names, frames))
+    _bvh_of(skeleton, amc.channel_names, frames, path)
     motion = read_bvh(path)
     assert length_unit(motion.hierarchy)[0] == "cm"
     bvh_body = body_from_bvh(motion.hierarchy)
@@ -117,45 +117,9 @@ def test_a_bvh_made_from_an_amc_poses_every_joint_where_the_asf_body_does(tmp_pa
         assert np.abs(_place(bvh_body, ours, bone) - _place(asf_body, theirs, bone)).max() < 1e-6, bone
 
 
-def _bvh_of(skeleton, channel_names, frames) -> str:
-    column = {name: k for k, name in enumerate(channel_names)}
-    cm = 100 * metres_per_unit(skeleton)
-    parent_of = skeleton.parent_of()
-    lines, order = ["HIERARCHY", "ROOT root", "{", "  OFFSET 0 0 0",
-                    "  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"], [ROOT]
-
-    def block(bone, depth):
-        pad = "  " * depth
-        parent = parent_of[bone]
-        offset = np.zeros(3) if parent == ROOT else skeleton.bones[parent].length * skeleton.bones[parent].direction
-        lines.extend([f"{pad}JOINT {bone}", f"{pad}{{", f"{pad}  OFFSET {' '.join(f'{v * cm:.9f}' for v in offset)}",
-                      f"{pad}  CHANNELS 3 Zrotation Yrotation Xrotation"])
-        order.append(bone)
-        kids = skeleton.children.get(bone, [])
-        for kid in kids:
-            block(kid, depth + 1)
-        if not kids:
-            tip = skeleton.bones[bone].length * skeleton.bones[bone].direction * cm
-            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {' '.join(f'{v:.9f}' for v in tip)}",
-                          f"{pad}  }}"])
-        lines.append(f"{pad}}}")
-
-    for bone in skeleton.children[ROOT]:
-        block(bone, 1)
-    lines += ["}", "MOTION", f"Frames: {len(frames)}", "Frame Time: 0.0083333"]
-
-    def value(row, name):
-        return row[column[name]] if name in column else 0.0
-
-    for row in frames:
-        values = list(np.array([value(row, f"root.t{a}") for a in "xyz"]) * cm + skeleton.root_position * cm)
-        for bone in order:
-            R = euler(np.deg2rad([value(row, f"{bone}.r{a}") for a in "xyz"]), "XYZ")  # Rz Ry Rx
-            C = axis_frame(skeleton, bone)
-            roll, pitch, yaw = rpy_of(C @ R @ C.T)  # R = Rz(yaw) Ry(pitch) Rx(roll): Zrotation Yrotation Xrotation
-            values += list(np.rad2deg([yaw, pitch, roll]))
-        lines.append(" ".join(f"{v:.9f}" for v in values))
-    return "\n".join(lines) + "\n"
+def _bvh_of(skeleton, channel_names, frames, path) -> None:
+    hierarchy = asf_hierarchy(skeleton)
+    write_bvh(path, hierarchy, *asf_motion_as_bvh(skeleton, hierarchy, channel_names, frames), 120.0)
 
 
 def test_show_pose_draws_a_bvh_frame_on_its_own_skeleton(tmp_path):
@@ -211,7 +175,7 @@ def test_a_knowledge_base_learned_from_bvh_draws_its_primitives_on_the_file_s_sk
     skeleton = read_asf(cmu / "86.asf")
     amc = read_amc(cmu / "86_01.amc.gz", skeleton=skeleton)
     recording = tmp_path / "walk.bvh"
-    recording.write_text(_bvh_of(skeleton, amc.channel_names, amc.frames[:1800]))
+    _bvh_of(skeleton, amc.channel_names, amc.frames[:1800], recording)
     kb = tmp_path / "kb.sqlite"
     run_primctl("learn", recording, "--kb", kb, cwd=tmp_path)
     body = knowledge_base_body(kb)

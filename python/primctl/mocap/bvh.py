@@ -14,6 +14,7 @@ import numpy as np
 from primctl.mocap.amc import Motion
 from primctl.mocap.errors import MocapFormatError, check_frame_rate, frames_array, warn_input
 from primctl.mocap.textfile import checked_name, read_lines
+from primctl.outputs import atomic_output
 from primctl.printable import shown
 
 _CHANNEL = {"xrotation": "rx", "yrotation": "ry", "zrotation": "rz",
@@ -257,3 +258,40 @@ def _offset(path, number, values) -> np.ndarray:
         raise MocapFormatError(path, number, f"OFFSET needs 3 finite numbers, got {len(values)} values"
                                if offset.shape != (3,) else "OFFSET needs 3 finite numbers")
     return offset
+
+
+_KINDS = {"rx": "Xrotation", "ry": "Yrotation", "rz": "Zrotation", "tx": "Xposition", "ty": "Yposition",
+          "tz": "Zposition"}
+
+
+def write_bvh(path, hierarchy: BvhHierarchy, channel_names, frames: np.ndarray, frame_rate: float) -> None:
+    """A BVH file of the hierarchy and the motion `frames` (n, len(channel_names)), columns `<joint>.<dof>` in
+    the file's units (degrees; the ROOT's positions in the hierarchy's length unit); a channel of the hierarchy
+    the motion lacks is written 0. read_bvh reads it back as written (to the digits written)."""
+    column = {name: k for k, name in enumerate(channel_names)}
+    frames = np.atleast_2d(np.asarray(frames, dtype=float))
+    order = []  # the channels in the order the hierarchy is written (depth first), as the frames' values go
+    lines = ["HIERARCHY"]
+
+    def block(joint, depth):
+        order.extend(f"{joint.name}.{dof}" for dof in joint.channels)
+        pad = "  " * depth
+        lines.append(f"{pad}{'ROOT' if joint.parent is None else 'JOINT'} {joint.name}")
+        lines.append(f"{pad}{{")
+        lines.append(f"{pad}  OFFSET {' '.join(f'{v:.6f}' for v in joint.offset)}")
+        if joint.channels:
+            lines.append(f"{pad}  CHANNELS {len(joint.channels)} {' '.join(_KINDS[d] for d in joint.channels)}")
+        for child in hierarchy.children(joint.name):
+            block(child, depth + 1)
+        for end in joint.ends:
+            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {' '.join(f'{v:.6f}' for v in end)}",
+                          f"{pad}  }}"])
+        lines.append(f"{pad}}}")
+
+    block(hierarchy.root, 0)
+    lines += ["MOTION", f"Frames: {len(frames)}", f"Frame Time: {1.0 / frame_rate:.8f}"]
+    values = np.column_stack([frames[:, column[name]] if name in column else np.zeros(len(frames))
+                              for name in order]) if order else np.zeros((len(frames), 0))
+    lines += [" ".join(f"{v:.6f}" for v in row) for row in values]
+    with atomic_output(path) as handle:
+        handle.write("\n".join(lines) + "\n")
