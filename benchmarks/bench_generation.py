@@ -4,7 +4,7 @@ on the primitives learned from the bundled demo recordings.
 
     .venv/bin/python benchmarks/bench_generation.py [--recordings 86_01,86_09]
 
-Per primitive with at least two exemplars: the mean DTW distance (dtw_distance in the core: mean Euclidean
+Per primitive (a leaf of the tree) with at least two exemplars: the mean DTW distance (dtw_distance in the core: mean Euclidean
 distance per aligned pair of frames, in the kernels' units, radians scaled by input.angle_scale) of each method's
 motion to each exemplar but the medoid (the exemplar generation's own source), the motion's mean frame-to-frame change over the exemplars' (1: as lively as they are;
 state means hold poses), its length over theirs, and how far its root travels. Then the medians and the ratio of
@@ -54,8 +54,8 @@ def main() -> None:
         print(f"{'primitive':>9} {'exemplars':>9} {'DTW ours':>9} {'DTW means':>9} {'speed ours':>10} "
               f"{'speed means':>11} {'length':>7} {'root m':>7}")
         for node in restored.tree.nodes:
-            if node.id == 0 or len(node.members) < 2:
-                continue
+            if node.id == 0 or not restored.tree.is_leaf(node.id) or len(node.members) < 2:
+                continue  # (a group is no primitive: generation refuses it)
             exemplars = [np.asarray(e.data) for e in node.members]
             # (the generated motion is the medoid's, warped: compared with the others)
             others = [e for k, e in enumerate(exemplars) if k != _core.medoid_exemplar(exemplars)]

@@ -285,3 +285,34 @@ def test_root_motion_is_found_from_any_folder_when_learned_from_a_relative_path(
                          cwd=elsewhere)
     header = (elsewhere / "p.csv").read_text().splitlines()[0].split(",")
     assert "root.tx" in header and "no root motion" not in result.stderr, result.stderr
+
+
+def test_the_generation_benchmark_compares_primitives_and_runs_on_a_tree_with_groups(tmp_path):
+    # benchmarks/bench_generation.py (docs/generation.md's figures) asked generate_primitive() for every node of
+    # two exemplars or more, groups too, which generation refuses since a group is not a primitive: it stopped
+    # at the first group with a traceback.
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    result = subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_generation.py"), "--recordings",
+                             "86_01"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    rows = [row for row in map(str.split, result.stdout.splitlines()) if len(row) == 8 and row[0].isdigit()]
+    assert rows, result.stdout
+    # every row is a primitive: a leaf of the tree the benchmark learned (the same recording, learned again)
+    from primctl.config import Config
+    from primctl.pipeline.runs import learn_files
+
+    kb = tmp_path / "kb.sqlite"
+    _, _, handle = learn_files([data.recording("86_01")], Config(), kb_path=str(kb), quiet=True)
+    handle.close()
+    opened = open_knowledge_base(kb)
+    try:
+        tree = opened.restore().tree
+    finally:
+        opened.close()
+    assert any(not tree.is_leaf(n.id) and len(n.members) >= 2 for n in tree.nodes if n.id), "a group to skip"
+    assert all(tree.is_leaf(int(row[0])) for row in rows), rows
+    assert f"{len(rows)} primitives." in result.stdout
