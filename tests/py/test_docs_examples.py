@@ -1,0 +1,80 @@
+"""The shell examples of docs/*.md, as a reader copies them (the README's: test_readme.py; docs/api.md's Python:
+test_api.py). Every doc's commands write distinct files (an example that writes over an earlier one's output
+loses it for the reader who runs them in order), and the offline blocks run as written from a scratch folder that
+sees the repository's data, build and environment, after what they read exists: the demo's knowledge base
+(`primctl demo`, the README's main job) and the README's first example's report. Left out: a line marked
+`# your capture` (the reader's own C3D file) and the live blocks (network namespaces, sudo)."""
+
+import os
+import re
+import shlex
+import subprocess
+
+import pytest
+
+from conftest import REPO
+
+# Options whose value is a file the command writes.
+OUTPUT_OPTIONS = ("-o", "--output", "--report", "--export", "--markers")
+
+
+def sh_blocks(path) -> list[str]:
+    return re.findall(r"```sh\n(.*?)```", path.read_text(), flags=re.S)
+
+
+def commands(block: str) -> list[str]:
+    """The block's commands: continued lines joined, comments and `# your capture` lines left out."""
+    joined = block.replace("\\\n", " ")
+    kept = []
+    for line in joined.splitlines():
+        if not line.strip() or line.lstrip().startswith("#") or "# your capture" in line:
+            continue
+        kept.append(line.split("  #", 1)[0].strip())
+    return kept
+
+
+def outputs(command: str) -> list[str]:
+    words = shlex.split(command, comments=True)
+    return [words[k + 1] for k, word in enumerate(words[:-1]) if word in OUTPUT_OPTIONS]
+
+
+def documents():
+    return [REPO / "README.md"] + sorted((REPO / "docs").glob("*.md"))
+
+
+def offline(block: str) -> bool:
+    return not any(word in block for word in ("sudo ", "unshare ", "--isolated", " &\n"))
+
+
+@pytest.mark.parametrize("doc", documents(), ids=lambda p: p.name)
+def test_no_example_writes_over_another_examples_output(doc):
+    written = {}
+    for block in sh_blocks(doc):
+        for command in commands(block):
+            for output in outputs(command):
+                assert output not in written, (f"{doc.name}: `{command}` writes {output}, which "
+                                               f"`{written[output]}` wrote before it")
+                written[output] = command
+
+
+def test_the_docs_offline_examples_run_as_written(tmp_path):
+    for name in ("python", ".venv", "build"):
+        os.symlink(REPO / name, tmp_path / name)
+    # the README's first example: out/learn.json, out/kb.sqlite
+    readme_first = commands(next(b for b in sh_blocks(REPO / "README.md") if "--report out/learn.json" in b))
+    prepare = [".venv/bin/primctl demo"] + readme_first
+    script, made = [], []
+    for doc in ("visualization.md", "retargeting.md"):
+        blocks = [b for b in sh_blocks(REPO / "docs" / doc) if offline(b)]
+        assert blocks, doc
+        for block in blocks:
+            for command in commands(block):
+                script.append(command)
+                made += outputs(command)
+    result = subprocess.run(["bash", "-euo", "pipefail", "-c", "\n".join(prepare + script)], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, f"{script}\n--- stdout\n{result.stdout[-3000:]}\n--- stderr\n{result.stderr[-3000:]}"
+    for output in made:
+        assert (tmp_path / output).stat().st_size > 0, output
+    # an example of a walk of N transitions walks them (it once started from a primitive nothing had followed)
+    assert "the walk ends" not in result.stderr, result.stderr[-3000:]
