@@ -4,11 +4,12 @@ on the primitives learned from the bundled demo recordings.
 
     .venv/bin/python benchmarks/bench_generation.py [--recordings 86_01,86_09]
 
-Per primitive (a leaf of the tree) with at least two exemplars: the mean DTW distance (dtw_distance in the core: mean Euclidean
-distance per aligned pair of frames, in the kernels' units, radians scaled by input.angle_scale) of each method's
-motion to each exemplar but the medoid (the exemplar generation's own source), the motion's mean frame-to-frame change over the exemplars' (1: as lively as they are;
-state means hold poses), its length over theirs, and how far its root travels. Then the medians and the ratio of
-the two methods' DTW distances, measured in this same run.
+Per primitive (a leaf of the tree) with at least two exemplars: the mean DTW distance (dtw_distance in the
+core: mean Euclidean distance per aligned pair of frames, in the kernels' units, radians scaled by
+input.angle_scale) of each method's motion to each exemplar but the medoid (the exemplar generation's own source),
+the motion's mean frame-to-frame change over the exemplars' (1: as lively as they are; state means hold poses),
+its length over theirs, and how far its root travels. Then the medians and the ratio of the two methods' DTW
+distances, measured in this same run.
 """
 
 from __future__ import annotations
