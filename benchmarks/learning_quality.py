@@ -219,6 +219,7 @@ def run(args, config: Config) -> None:
         print(f"  {name:<12} V {got.v_measure:.2f}, types {len(got.types_learned)} of {len(got.types)}, "
               f"{session.nodes()} nodes, {recognition_score(session.segments(), truths).text()}; "
               f"{told_while_moving(session, truths)}", flush=True)
+        print(f"  {'':<12} {prediction_accuracy(session.segments()).text()}")
     print(f"  V mean {sum(vs) / len(vs):.2f}, spread {max(vs) - min(vs):.2f}; types min {min(types)}, "
           f"max {max(types)}")
 
@@ -239,6 +240,7 @@ def run(args, config: Config) -> None:
     print(f"  pass 3: {third.text()}")
     print(f"  final V-measure after pass 1 {v_one:.2f}, after pass 3 {v_three:.2f}")
     print(f"  over the three passes: {told_while_moving(session, truths)}")
+    print(f"  over the three passes: {prediction_accuracy(everything).text()}")
     if args.noisy:
         noisy_runs(config, motions, truths)
     print(f"({time.perf_counter() - started:.1f} s)")
