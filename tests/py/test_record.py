@@ -47,6 +47,9 @@ def test_record_ends_on_a_signal_with_every_message_in_a_complete_mcap(tmp_path,
     assert run["exit"] == 0, run["stderr"]
     assert "Traceback" not in run["stderr"] and "Error" not in run["stderr"], run["stderr"]
     assert f"wrote {output}: 400 messages on 2 channels" in run["stderr"], run["stderr"]
+    # ... and what a reader of the file counts (`mcap info`, the summary's statistics), the body's URDF with them:
+    # the line gave the LCM messages alone, fewer than any MCAP tool finds in the file.
+    assert "; 401 messages on 3 topics in the file" in run["stderr"], run["stderr"]
     # Each channel once, raw LCM (commands get no Foxglove channel), and the body's URDF; every message read back.
     assert summary_counts(output) == {"PRIMCTL_COMMAND": 200, "SOMEONE_ELSES": 200, "/robot_description": 1}
     with open(output, "rb") as handle:
@@ -72,7 +75,7 @@ def test_record_on_an_idle_bus_writes_a_valid_mcap_without_messages(tmp_path, si
     output = tmp_path / "idle.mcap"
     run = record_until_signal(output, signal_name, 0)
     assert run["exit"] == 0, run["stderr"]
-    assert f"wrote {output}: 0 messages on 0 channels" in run["stderr"], run["stderr"]
+    assert f"wrote {output}: 0 messages on 0 channels; 1 message on 1 topic in the file" in run["stderr"], run["stderr"]
     assert summary_counts(output) == {"/robot_description": 1}  # (the body the file's transforms would be of)
 
 

@@ -133,7 +133,7 @@ def cmd_record(args) -> int:
         raise failure
     progress(f"wrote {args.output}: {recorder.count} messages on {len(recorder.raw_channels)} channels"
              + (f" ({recorder.unconverted} kept raw only: the conversion for Foxglove fell behind)"
-                if recorder.unconverted else ""))
+                if recorder.unconverted else "") + _file_counts(args.output))
     if recorder.unposed:
         posed_on = (f"robot {robot.name} ({shown(robot.urdf_path)}; --robot names another)" if robot is not None
                     else f"the body they are posed on ({shown(body.source)}; --model names another)")
@@ -149,6 +149,20 @@ def cmd_record(args) -> int:
                              for session, first, last in holes[:5])
                  + (f" and {len(holes) - 5} more holes" if len(holes) > 5 else ""))
     return 0
+
+
+def _file_counts(path) -> str:
+    """What a reader of the MCAP file counts in it (its summary's statistics, as `mcap info` shows them): the raw
+    LCM channels and the Foxglove topics converted from them: "; N messages on T topics in the file"."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as handle:
+        summary = make_reader(handle).get_summary()
+    if summary is None or summary.statistics is None:
+        return ""
+    messages, topics = summary.statistics.message_count, len(summary.channels)
+    return (f"; {messages} message{'' if messages == 1 else 's'} on {topics} topic{'' if topics == 1 else 's'} "
+            f"in the file")
 
 
 def cmd_spy(args) -> int:
