@@ -346,7 +346,8 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("files", nargs="+", help="recordings, learned in this order: AMC (.amc, .amc.gz) or BVH joint "
                                                 "angles, C3D markers (through IK)")
     learn.add_argument("--kb", help="knowledge base (SQLite) to resume from and save to")
-    learn.add_argument("--config", help="TOML configuration ([input], [segmentation], [tree], [learner])")
+    learn.add_argument("--config", help="TOML configuration ([input], [segmentation], [tree], [recognition], "
+                                        "[learner]; [ik] for markers, [retarget] with --robot)")
     learn.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     learn.add_argument("--report", help="JSON report to write")
     _add_marker_options(learn, "turn joint-angle files into markers of the body model first and learn through IK")
@@ -417,7 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
     retarget.add_argument("-o", "--output", required=True,
                           help="motion.csv (time, then URDF joints in radians) or motion.json (with the URDF's name, "
                                "joint order and the base's pose)")
-    retarget.add_argument("--config", help="TOML configuration ([retarget])")
+    retarget.add_argument("--config", help="TOML configuration ([retarget]; [ik] for markers)")
     retarget.add_argument("--asf", help="ASF skeleton (default: one found beside the AMC, if any)")
     _add_marker_options(retarget, "turn the joint-angle file into markers first and retarget the IK's result")
 

@@ -238,6 +238,24 @@ def test_help_shows_the_default_of_every_option_that_has_one():
     assert "0 to 1000 mm (default 0)" in " ".join(commands["learn"].format_help().split())  # --noise-mm
 
 
+def test_the_help_of_config_names_every_table_the_command_reads():
+    # learn's --config named [input], [segmentation], [tree], [learner] only, while learn also reads [recognition]
+    # (recognition while moving), [ik] (C3D and virtual markers) and [retarget] (--robot); retarget's named
+    # [retarget] only, while markers reach it through the IK.
+    from primctl.cli import build_parser
+
+    commands = dict(leaf_commands(build_parser()))
+
+    def config_help(name):
+        action = next(a for a in commands[name]._actions if "--config" in a.option_strings)
+        return action.help
+
+    for table in ("[input]", "[segmentation]", "[tree]", "[recognition]", "[learner]", "[ik]", "[retarget]"):
+        assert table in config_help("learn"), (table, config_help("learn"))
+    for table in ("[retarget]", "[ik]"):
+        assert table in config_help("retarget"), (table, config_help("retarget"))
+
+
 def test_the_commands_demo_suggests_next_run_as_printed_and_write_into_its_output_folder(tmp_path):
     # demo --output D suggested `show tree --kb D/kb.sqlite -o out/tree.svg`: the picture went to ./out of
     # wherever the user stood, not beside the demo's knowledge base and report; a folder with a space broke the

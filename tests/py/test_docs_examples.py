@@ -78,3 +78,43 @@ def test_the_docs_offline_examples_run_as_written(tmp_path):
         assert (tmp_path / output).stat().st_size > 0, output
     # an example of a walk of N transitions walks them (it once started from a primitive nothing had followed)
     assert "the walk ends" not in result.stderr, result.stderr[-3000:]
+
+
+# A setting named in prose as `<table>.<field>` (segmentation.window_length, recognition.wait_ms): the tables of a
+# settings file (config.py), each a mirror of its C++ settings struct. File names that look alike are not settings.
+FILE_SUFFIXES = {"json", "toml", "urdf", "py", "hpp", "cpp", "md", "sqlite", "mcap", "csv", "png", "svg", "gif"}
+
+
+@pytest.mark.parametrize("doc", documents(), ids=lambda p: p.name)
+def test_every_setting_the_docs_name_is_a_setting(doc):
+    import dataclasses
+
+    from primctl.config import _TABLES, Config
+
+    config = Config()
+    named = re.compile(r"(?<![\w./-])(" + "|".join(_TABLES) + r")\.([a-z_][a-z0-9_]*)")
+    text = doc.read_text()
+    unknown = []
+    for match in named.finditer(text):
+        table, field = match.groups()
+        if field in FILE_SUFFIXES:
+            continue
+        if field not in {f.name for f in dataclasses.fields(getattr(config, table))}:
+            unknown.append(f"{doc.name}:{text[:match.start()].count(chr(10)) + 1}: {table}.{field}")
+    assert not unknown, unknown
+
+
+@pytest.mark.parametrize("doc", documents(), ids=lambda p: p.name)
+def test_every_settings_file_the_docs_show_is_read_as_written(doc):
+    import tomllib
+
+    from primctl.config import config_from_dict
+
+    for block in re.findall(r"```toml\n(.*?)```", doc.read_text(), flags=re.S):
+        tables = tomllib.loads(block)
+        if "robot" in tables:  # a robot's retarget map (docs/retargeting.md), not a settings file
+            continue
+        config = config_from_dict(tables, doc.name)
+        for table, values in tables.items():
+            for field, value in values.items():
+                assert getattr(getattr(config, table), field) == value, (table, field)
