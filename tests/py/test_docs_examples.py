@@ -118,3 +118,28 @@ def test_every_settings_file_the_docs_show_is_read_as_written(doc):
         for table, values in tables.items():
             for field, value in values.items():
                 assert getattr(getattr(config, table), field) == value, (table, field)
+
+
+def test_every_test_the_docs_name_exists():
+    # The docs cite tests as evidence (`EngineNode.WhatIsTold...`, `test_calibration.py::test_...`): a test renamed
+    # or removed leaves a claim without its check.
+    cpp = "\n".join(p.read_text(errors="replace") for p in (REPO / "tests" / "cpp").rglob("*.cpp"))
+    py = "\n".join(p.read_text() for p in (REPO / "tests" / "py").rglob("*.py"))
+    gtests = set(re.findall(r"TEST(?:_F|_P)?\(\s*(\w+)\s*,\s*(\w+)\s*\)", cpp))
+    suites = {suite for suite, _ in gtests}
+    pytests = set(re.findall(r"def (test_\w+)", py))
+    missing, cited = [], 0
+    for doc in documents():
+        for quoted in re.findall(r"`([^`]*)`", doc.read_text(), flags=re.S):
+            quoted = re.sub(r"\n\s*", "", quoted)  # a name wrapped onto the next line
+            for suite, name in re.findall(r"\b([A-Z]\w+)\.([A-Z]\w+)\b", quoted):
+                if suite in suites:
+                    cited += 1
+                    if (suite, name) not in gtests:
+                        missing.append(f"{doc.name}: {suite}.{name}")
+            for name in re.findall(r"(?<!\w)(test_[a-z0-9_]+)(?![\w.])", quoted):
+                cited += 1
+                if name not in pytests:
+                    missing.append(f"{doc.name}: {name}")
+    assert cited > 20, cited  # the citations were found
+    assert not missing, missing
