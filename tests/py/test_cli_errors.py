@@ -159,6 +159,15 @@ def test_start_refuses_the_live_view_s_options_without_the_live_view():
     assert result.returncode == 2 and "needs a bus both share" in result.stderr, result.stderr
 
 
+def test_start_says_why_foxglove_is_not_served_from_an_isolated_session():
+    # It said "--foxglove serves on this machine's bus: not with --isolated": Foxglove's server listens on
+    # 127.0.0.1, not on the bus; what keeps it out of reach is the private namespace --isolated runs the session in.
+    result = run_primctl("start", "--isolated", "--foxglove", check=False)
+    assert result.returncode == 2, result.stderr
+    assert ("primctl: --foxglove: its server would listen inside --isolated's private network namespace, out of "
+            "Foxglove's reach on this machine") in result.stderr, result.stderr
+
+
 def test_sigterm_while_learning_ends_as_ctrl_c_does_saying_what_the_knowledge_base_keeps(tmp_path):
     # A batch scheduler's time limit, `timeout` or `kill` send SIGTERM: learn and demo were ended by it without a
     # word (exit status 143), where Ctrl-C says what the knowledge base keeps.

@@ -102,7 +102,9 @@ def cmd_start(args) -> int:
                               [("--kb", args.kb)])
     if args.isolated:
         if args.foxglove is not None:  # (its server would listen inside the namespace, out of Foxglove's reach)
-            raise CommandError("--foxglove serves on this machine's bus: not with --isolated")
+            raise CommandError("--foxglove: its server would listen inside --isolated's private network namespace, "
+                               "out of Foxglove's reach on this machine (the live view is handed out, Foxglove's "
+                               "server is not); leave one of them out")
         return _start_isolated(args)
     config = load_config(args.config)
     robot = load_robot(args.robot) if args.robot else None
