@@ -161,7 +161,7 @@ def main() -> None:
               f"{on['recognized'] == off['recognized']}")
         print(f"  the view drew {on['frames_drawn']} of {on['frames_in']} poses sent "
               f"({on['frames_drawn'] / max(on['wall_s'], 1e-9):.1f} per second of session, {on['skeleton_ms']:.1f} ms "
-              f"each incl. FK and PNG) and the tree + graph {on['graph_draws']} times ({on['graph_ms']:.0f} ms each)")
+              f"each incl. FK and JPEG) and the tree + graph {on['graph_draws']} times ({on['graph_ms']:.0f} ms each)")
         return
     print("skeleton, 480 x 360, shipped model (frames per second, one core):")
     for label, fps in skeleton_rates().items():
