@@ -449,7 +449,8 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--no-view", action="store_true", help="do not serve the live view")
     # (8766: the live view has 8765, Foxglove's usual port)
     start.add_argument("--foxglove", type=port_number, nargs="?", const=8766, metavar="PORT",
-                       help="also serve the session to Foxglove on ws://127.0.0.1:PORT (default port: %(const)s)")
+                       help="also serve the session to Foxglove on ws://127.0.0.1:PORT (default port: %(const)s; "
+                            "not with --isolated, whose namespace would hold the server)")
     start.add_argument("--view-port", type=port_number,
                        help="port of the live view on 127.0.0.1 (default 8765; a free one if it is taken)")
     start.add_argument("--linger", action="store_true",
