@@ -388,7 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
     kb_report.add_argument("-o", "--output", help="the JSON file to write (default: standard output)")
 
     generate = _command(sub, "generate", help="generate the motion of a learned primitive")
-    generate.add_argument("--kb", required=True)
+    generate.add_argument("--kb", required=True, help="knowledge base (SQLite) to read")
     generate.add_argument("--primitive", type=primitive_number, required=True,
                           help="the primitive's number (a leaf of the tree: primctl kb info marks them *)")
     generate.add_argument("-o", "--output", required=True,
@@ -399,7 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
                                "is; a primitive that kept no exemplar: 2)")
 
     sequence = _command(sub, "sequence", help="sequences of primitives from the learned graph")
-    sequence.add_argument("--kb", required=True)
+    sequence.add_argument("--kb", required=True, help="knowledge base (SQLite) to read")
     sequence.add_argument("--from", dest="from_", type=primitive_number, required=True, help="start primitive")
     walk = sequence.add_mutually_exclusive_group()
     walk.add_argument("--to", type=primitive_number, help="target primitive: print the most likely path")
