@@ -400,7 +400,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sequence = _command(sub, "sequence", help="sequences of primitives from the learned graph")
     sequence.add_argument("--kb", required=True, help="knowledge base (SQLite) to read")
-    sequence.add_argument("--from", dest="from_", type=primitive_number, required=True, help="start primitive")
+    sequence.add_argument("--from", dest="from_", type=primitive_number, required=True, metavar="N",
+                          help="start primitive (or group: kb info lists both)")
     walk = sequence.add_mutually_exclusive_group()
     walk.add_argument("--to", type=primitive_number, help="target primitive: print the most likely path")
     walk.add_argument("--sample", type=walk_steps, help=f"print a random walk of this many transitions (0 to "
