@@ -81,6 +81,47 @@ def test_the_lcm_spy_jar_holds_every_message_type():
         assert f"primctl_msgs/{type_name}.class" in names
 
 
+def test_the_lcm_spy_jar_decodes_every_message_type_as_primctl_encodes_it(tmp_path):
+    # lcm-spy (primctl spy) decodes a channel with the jar's class whose fingerprint the message carries: each
+    # type encoded by the Python types (as primd's C++ ones: one .lcm file each) is read back by the jar's class.
+    import lcm
+    import primctl_msgs
+
+    from primctl.live.engine_config import lcm_types_jar
+
+    if shutil.which("javac") is None or shutil.which("java") is None:
+        pytest.skip("needs a JDK (javac, java)")
+    lcm_jar = Path(lcm.__file__).parent.parent / "share" / "java" / "lcm.jar"
+    if not lcm_jar.exists():
+        pytest.skip(f"no {lcm_jar}")
+    arguments = []
+    for lcm_file in sorted((Path(__file__).parents[2] / "lcmtypes").glob("*.lcm")):
+        type_name = lcm_file.stem.replace("primctl_msgs_", "")
+        message = getattr(primctl_msgs, type_name)()
+        message.session = 4242
+        (tmp_path / f"{type_name}.bin").write_bytes(message.encode())
+        arguments += [str(tmp_path / f"{type_name}.bin"), f"primctl_msgs.{type_name}"]
+    (tmp_path / "Decode.java").write_text("""
+import java.nio.file.*;
+public class Decode {
+  public static void main(String[] a) throws Exception {
+    for (int i = 0; i < a.length; i += 2) {
+      Class<?> type = Class.forName(a[i + 1]);
+      Object message = type.getConstructor(byte[].class).newInstance((Object) Files.readAllBytes(Paths.get(a[i])));
+      System.out.println(type.getName() + " " + type.getField("session").get(message));
+    }
+  }
+}
+""")
+    classpath = os.pathsep.join([lcm_types_jar(), str(lcm_jar), str(tmp_path)])
+    subprocess.run(["javac", "-cp", classpath, str(tmp_path / "Decode.java")], check=True, timeout=120)
+    result = subprocess.run(["java", "-cp", classpath, "Decode", *arguments], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
+    decoded = result.stdout.split()
+    assert decoded == [word for name in arguments[1::2] for word in (name, "4242")], result.stdout
+
+
 def test_recordings_know_every_message_type_and_show_events_as_json():
     # `primctl record` finds primctl's types by fingerprint: a new message type needs nothing there, and each gets
     # its LCM schema (the .lcm file's fields, in order).
