@@ -143,3 +143,28 @@ def test_every_test_the_docs_name_exists():
                     missing.append(f"{doc.name}: {name}")
     assert cited > 20, cited  # the citations were found
     assert not missing, missing
+
+
+def test_the_names_the_docs_place_in_a_file_are_in_it():
+    # "`live/recorder.py` `message_types`": a function moved to another module left the docs pointing at the old
+    # one. A file named by its path (unambiguously) and followed by names of code: each name is in that file.
+    import subprocess
+
+    tracked = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
+    wrong, checked = [], 0
+    for doc in documents():
+        text = doc.read_text()
+        for match in re.finditer(r"`([\w/.-]+\.(?:py|hpp|cpp))`((?:,? `[\w:.()]+`)+)", text):
+            files = [f for f in tracked if f == match.group(1) or f.endswith("/" + match.group(1))]
+            if len(files) != 1:
+                continue
+            source = (REPO / files[0]).read_text(errors="replace")
+            for name in re.findall(r"`([\w:.()]+)`", match.group(2)):
+                if name.endswith((".py", ".hpp", ".cpp")):  # a list of files, not a name in the first
+                    continue
+                checked += 1
+                word = name.split("::")[-1].split(".")[-1].replace("()", "")
+                if not re.search(r"\b" + re.escape(word) + r"\b", source):
+                    wrong.append(f"{doc.name}: {name} is not in {files[0]}")
+    assert checked > 20, checked
+    assert not wrong, wrong
