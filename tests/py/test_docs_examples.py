@@ -168,3 +168,18 @@ def test_the_names_the_docs_place_in_a_file_are_in_it():
                     wrong.append(f"{doc.name}: {name} is not in {files[0]}")
     assert checked > 20, checked
     assert not wrong, wrong
+
+
+def test_every_path_of_the_repository_the_docs_name_exists():
+    # A file moved or renamed leaves a doc sending its reader nowhere (pictures included: images/... from docs/).
+    roots = r"(?:cpp|python|tests|benchmarks|scripts|lcmtypes|docs|images)"
+    missing, checked = [], 0
+    for doc in documents():
+        text = doc.read_text()
+        for match in re.finditer(r"(?<![\w/.-])(" + roots + r"/[\w./-]*[\w])(?![\w<{*])", text):  # (not a pattern)
+            path = match.group(1)
+            checked += 1
+            if not any((base / path).exists() for base in (REPO, doc.parent)):
+                missing.append(f"{doc.name}:{text[:match.start()].count(chr(10)) + 1}: {path}")
+    assert checked > 100, checked
+    assert not missing, missing
