@@ -337,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     segment = _command(sub, "segment", help="segment recordings with the streaming segmenter")
-    segment.add_argument("files", nargs="+", help="AMC files (.amc or .amc.gz)")
+    segment.add_argument("files", nargs="+", help="joint-angle recordings: AMC (.amc, .amc.gz) or BVH")
     segment.add_argument("--config", help="TOML configuration ([input], [segmentation])")
     segment.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     segment.add_argument("--report", required=True, help="JSON report to write")

@@ -254,6 +254,9 @@ def test_the_help_of_config_names_every_table_the_command_reads():
         assert table in config_help("learn"), (table, config_help("learn"))
     for table in ("[retarget]", "[ik]"):
         assert table in config_help("retarget"), (table, config_help("retarget"))
+    # segment reads BVH as learn does (test_input_errors.py), while its help said "AMC files" only
+    files = next(a for a in commands["segment"]._actions if a.dest == "files")
+    assert "BVH" in files.help, files.help
 
 
 def test_the_commands_demo_suggests_next_run_as_printed_and_write_into_its_output_folder(tmp_path):
