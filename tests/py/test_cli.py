@@ -238,7 +238,7 @@ def test_help_shows_the_default_of_every_option_that_has_one():
     assert "0 to 1000 mm (default 0)" in " ".join(commands["learn"].format_help().split())  # --noise-mm
 
 
-def test_the_help_of_config_names_every_table_the_command_reads():
+def test_the_help_says_what_each_command_reads():
     # learn's --config named [input], [segmentation], [tree], [learner] only, while learn also reads [recognition]
     # (recognition while moving), [ik] (C3D and virtual markers) and [retarget] (--robot); retarget's named
     # [retarget] only, while markers reach it through the IK.
