@@ -183,3 +183,41 @@ def test_every_path_of_the_repository_the_docs_name_exists():
                 missing.append(f"{doc.name}:{text[:match.start()].count(chr(10)) + 1}: {path}")
     assert checked > 100, checked
     assert not missing, missing
+
+
+def test_the_docs_live_examples_run_as_written_in_a_private_network_namespace(tmp_path):
+    # docs/retargeting.md's live block (the README's and docs/live.md's are test_readme.py's): `sudo` is left out
+    # (the suite runs as root), `D=` comes from the doc's first block, and the whole block runs in one private
+    # network namespace, as the doc says of the listening pair; a command ending in & is ended by Ctrl-C once the
+    # others are done, and must exit 0.
+    import shutil
+    import sys
+
+    from primctl.live.netns import in_namespace
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    doc = REPO / "docs" / "retargeting.md"
+    blocks = sh_blocks(doc)
+    live = [b for b in blocks if not offline(b) and not b.startswith("unshare")]
+    assert live, "docs/retargeting.md's live block was not found"
+    definitions = [c for c in commands(blocks[0]) if re.match(r"^[A-Z]+=", c)]
+    body = ["set -m", "background=()"] + definitions
+    for block in live:
+        for command in commands(block):
+            command = command.removeprefix("sudo ")
+            if command.endswith("&"):
+                body += [command, "background+=($!)", "sleep 4"]  # listening before the next command sends
+            else:
+                body.append(command)
+    body += ['kill -INT "${background[@]}"', 'for job in "${background[@]}"; do wait "$job"; done']
+    for name in ("python", ".venv", "build"):
+        os.symlink(REPO / name, tmp_path / name)
+    script = "\n".join(body)
+    result = subprocess.run(in_namespace(["bash", "-euo", "pipefail", "-c", script]), cwd=tmp_path,
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, f"{script}\n--- stdout\n{result.stdout[-3000:]}\n--- stderr\n{result.stderr[-3000:]}"
+    for kb in ("out/talos-live.sqlite", "out/g1-live.sqlite"):
+        info = subprocess.run([sys.executable, "-m", "primctl.cli", "kb", "info", kb], cwd=tmp_path,
+                              capture_output=True, text=True, check=True).stdout
+        assert info.count("primctl start") == 1 and "nothing learned yet" not in info, info
