@@ -9,6 +9,7 @@ and scores the final labelling (frames labelled by the node their segment belong
 
 from __future__ import annotations
 
+import argparse
 import time
 
 from primctl import data
@@ -31,6 +32,7 @@ GRID = [
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args()  # (--help says what it does)
     truths = load_truths(data.label_files())
     files = [data.recording(n) for n in data.DEMO_RECORDINGS]
     print(f"{'change from the defaults':<52} {'V':>5} {'types':>6} {'V online':>8} {'recognised':>10} {'groups':>6}")

@@ -221,3 +221,15 @@ def test_the_docs_live_examples_run_as_written_in_a_private_network_namespace(tm
         info = subprocess.run([sys.executable, "-m", "primctl.cli", "kb", "info", kb], cwd=tmp_path,
                               capture_output=True, text=True, check=True).stdout
         assert info.count("primctl start") == 1 and "nothing learned yet" not in info, info
+
+
+def test_every_benchmark_says_what_it_does_on_help_and_runs_nothing():
+    # The README lists the benchmarks to run; `sweep_learning.py --help` ran the whole sweep (a minute) instead.
+    import sys
+
+    scripts = sorted((REPO / "benchmarks").glob("*.py"))
+    assert len(scripts) > 10, scripts
+    for script in scripts:
+        result = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120)
+        assert result.returncode == 0 and result.stdout.startswith("usage:"), (script.name, result.stdout[:500],
+                                                                               result.stderr[-500:])
