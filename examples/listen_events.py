@@ -16,7 +16,7 @@ from primctl_msgs import prediction_event_t, primitive_event_t, recognition_even
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--url", default="", help="LCM URL (default: LCM's)")
     parser.add_argument("--seconds", type=float, help="stop after this long (default: at Ctrl-C)")
     args = parser.parse_args()

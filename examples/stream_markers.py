@@ -23,7 +23,7 @@ METRES = {"mm": 0.001, "cm": 0.01, "m": 1.0}
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("capture", help="C3D file")
     parser.add_argument("--url", default="", help="LCM URL (default: LCM's)")
     parser.add_argument("--channel", default="PRIMCTL_MARKERS")

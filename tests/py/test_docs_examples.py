@@ -233,3 +233,17 @@ def test_every_benchmark_says_what_it_does_on_help_and_runs_nothing():
         result = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120)
         assert result.returncode == 0 and result.stdout.startswith("usage:"), (script.name, result.stdout[:500],
                                                                                result.stderr[-500:])
+
+
+def test_the_example_programs_say_what_they_do_on_help_in_whole_sentences():
+    # examples/*.py (the README's programs of a lab's own) gave argparse their docstring's first line only: the
+    # help stopped mid-sentence ("... the primitives it forms and").
+    import sys
+
+    programs = sorted((REPO / "examples").glob("*.py"))
+    assert programs, "no examples/"
+    for program in programs:
+        result = subprocess.run([sys.executable, str(program), "--help"], capture_output=True, text=True, timeout=120)
+        assert result.returncode == 0, (program.name, result.stderr[-500:])
+        first_paragraph = " ".join(re.search(r'"""(.*?)\n\n', program.read_text(), flags=re.S).group(1).split())
+        assert first_paragraph in " ".join(result.stdout.split()), (program.name, first_paragraph, result.stdout)
