@@ -337,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     segment = _command(sub, "segment", help="segment recordings with the streaming segmenter")
-    segment.add_argument("files", nargs="+", help="AMC files (.amc or .amc.gz)")
+    segment.add_argument("files", nargs="+", help="joint-angle recordings: AMC (.amc, .amc.gz) or BVH")
     segment.add_argument("--config", help="TOML configuration ([input], [segmentation])")
     segment.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     segment.add_argument("--report", required=True, help="JSON report to write")
@@ -346,7 +346,8 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("files", nargs="+", help="recordings, learned in this order: AMC (.amc, .amc.gz) or BVH joint "
                                                 "angles, C3D markers (through IK)")
     learn.add_argument("--kb", help="knowledge base (SQLite) to resume from and save to")
-    learn.add_argument("--config", help="TOML configuration ([input], [segmentation], [tree], [learner])")
+    learn.add_argument("--config", help="TOML configuration ([input], [segmentation], [tree], [recognition], "
+                                        "[learner]; [ik] for markers, [retarget] with --robot)")
     learn.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     learn.add_argument("--report", help="JSON report to write")
     _add_marker_options(learn, "turn joint-angle files into markers of the body model first and learn through IK")
@@ -387,7 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
     kb_report.add_argument("-o", "--output", help="the JSON file to write (default: standard output)")
 
     generate = _command(sub, "generate", help="generate the motion of a learned primitive")
-    generate.add_argument("--kb", required=True)
+    generate.add_argument("--kb", required=True, help="knowledge base (SQLite) to read")
     generate.add_argument("--primitive", type=primitive_number, required=True,
                           help="the primitive's number (a leaf of the tree: primctl kb info marks them *)")
     generate.add_argument("-o", "--output", required=True,
@@ -398,8 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
                                "is; a primitive that kept no exemplar: 2)")
 
     sequence = _command(sub, "sequence", help="sequences of primitives from the learned graph")
-    sequence.add_argument("--kb", required=True)
-    sequence.add_argument("--from", dest="from_", type=primitive_number, required=True, help="start primitive")
+    sequence.add_argument("--kb", required=True, help="knowledge base (SQLite) to read")
+    sequence.add_argument("--from", dest="from_", type=primitive_number, required=True, metavar="N",
+                          help="start primitive (or group: kb info lists both)")
     walk = sequence.add_mutually_exclusive_group()
     walk.add_argument("--to", type=primitive_number, help="target primitive: print the most likely path")
     walk.add_argument("--sample", type=walk_steps, help=f"print a random walk of this many transitions (0 to "
@@ -417,7 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
     retarget.add_argument("-o", "--output", required=True,
                           help="motion.csv (time, then URDF joints in radians) or motion.json (with the URDF's name, "
                                "joint order and the base's pose)")
-    retarget.add_argument("--config", help="TOML configuration ([retarget])")
+    retarget.add_argument("--config", help="TOML configuration ([retarget]; [ik] for markers)")
     retarget.add_argument("--asf", help="ASF skeleton (default: one found beside the AMC, if any)")
     _add_marker_options(retarget, "turn the joint-angle file into markers first and retarget the IK's result")
 
@@ -448,7 +450,8 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--no-view", action="store_true", help="do not serve the live view")
     # (8766: the live view has 8765, Foxglove's usual port)
     start.add_argument("--foxglove", type=port_number, nargs="?", const=8766, metavar="PORT",
-                       help="also serve the session to Foxglove on ws://127.0.0.1:PORT (default port: %(const)s)")
+                       help="also serve the session to Foxglove on ws://127.0.0.1:PORT (default port: %(const)s; "
+                            "not with --isolated, whose namespace would hold the server)")
     start.add_argument("--view-port", type=port_number,
                        help="port of the live view on 127.0.0.1 (default 8765; a free one if it is taken)")
     start.add_argument("--linger", action="store_true",
