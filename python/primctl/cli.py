@@ -392,8 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--primitive", type=primitive_number, required=True,
                           help="the primitive's number (a leaf of the tree: primctl kb info marks them *)")
     generate.add_argument("-o", "--output", required=True,
-                          help="CSV file: time, then one column per joint channel (a robot knowledge base: per URDF "
-                               "joint, radians; or .json with the URDF's name and joint order)")
+                          help="CSV file: time, then one column per joint channel; or .bvh, the motion on the "
+                               "skeleton learned from (a robot knowledge base: per URDF joint, radians; or .json "
+                               "with the URDF's name and joint order)")
     generate.add_argument("--smoothing", type=_number_in(*SMOOTHING_RANGE), default=None,
                           help="low-pass width in frames, 0 to 1000 (default: none, the exemplars' motion as it "
                                "is; a primitive that kept no exemplar: 2)")
@@ -407,8 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     walk.add_argument("--sample", type=walk_steps, help=f"print a random walk of this many transitions (0 to "
                                                         f"{MAX_SAMPLE_STEPS})")
     sequence.add_argument("--seed", type=random_seed, default=0, help="--sample: random seed (0 to 2^64-1)")
-    sequence.add_argument("--export", help="also write the sequence's generated motion (CSV; a robot knowledge "
-                                           "base's: URDF joints in radians, .csv or .json)")
+    sequence.add_argument("--export", help="also write the sequence's generated motion (CSV, or BVH on the "
+                                           "skeleton learned from; a robot knowledge base's: URDF joints in "
+                                           "radians, .csv or .json)")
 
     retarget = _command(sub, "retarget", help="retarget a recording to a robot: its joint trajectory (CSV, JSON)",
                               description="The human body of a recording (AMC angles on the CMU body model, or "

@@ -170,7 +170,8 @@ def test_a_knowledge_base_learned_from_bvh_draws_its_primitives_on_the_file_s_sk
     """show primitive drew a BVH knowledge base's primitives on the CMU body, whose joints the BVH's channels do not
     turn as they turn the file's skeleton (a BVH of CMU's bones was drawn with its arms thrown about): now on the
     skeleton of the BVH file it learned from."""
-    from primctl.view.poses import knowledge_base_body, primitive_poses
+    from primctl.kb.generation import knowledge_base_body
+    from primctl.view.poses import primitive_poses
 
     skeleton = read_asf(cmu / "86.asf")
     amc = read_amc(cmu / "86_01.amc.gz", skeleton=skeleton)
@@ -299,3 +300,33 @@ def test_record_model_bvh_attaches_the_file_s_skeleton(tmp_path):
     run_primctl("record", "-o", out, "--model", figure, "--url", "memq://", "--duration", "0.2")
     attachments = read_all(out)[3]
     assert [a.data.decode() for a in attachments] == [hierarchy_to_urdf(read_bvh(figure).hierarchy)]
+
+
+def test_generate_writes_a_primitive_as_bvh_posed_as_on_the_asf_body(tmp_path, cmu):
+    """`generate -o X.bvh` of a knowledge base learned from AMC recordings (13_29: numbered channels, read on
+    subject 86's skeleton): a BVH file (for Blender, MotionBuilder) whose every bone, posed on its own skeleton,
+    is where the generated motion puts it on the ASF model."""
+    from primctl.kb.generation import generate_primitive
+    from primctl.kinematics.asf_bvh import dof_named
+    from primctl.kinematics.body import channel_configurations
+
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", cmu / "13_29.amc.gz", "--kb", kb)
+    leaf = _leaves(kb)[0]
+    result = run_primctl("generate", "--kb", kb, "--primitive", leaf, "-o", tmp_path / "p.bvh")
+    assert "86.asf (its bones' rotations in BVH's axes, centimetres)" in result.stderr
+    motion = read_bvh(tmp_path / "p.bvh")
+    body = body_from_bvh(motion.hierarchy)
+    ours = forward(body, bvh_motion_configurations(motion, body))[0]
+    generated = generate_primitive(kb, leaf)
+    skeleton = read_asf(cmu / "86.asf")
+    asf_body = body_from_skeleton(skeleton, excluded_bones=())
+    names = [dof_named(n, skeleton) for n in generated.channels]
+    theirs = forward(asf_body, channel_configurations(names, np.deg2rad(generated.degrees()), asf_body, skeleton))[0]
+    assert len(ours) == len(theirs) == len(generated.frames)
+    root_ours, root_theirs = _place(body, ours, "root"), _place(asf_body, theirs, "root")
+    for bone in skeleton.bones:  # (the ASF model's base stays at its rest place: compared from the root)
+        assert np.abs((_place(body, ours, bone) - root_ours) - (_place(asf_body, theirs, bone) - root_theirs)).max() \
+            < 1e-4, bone
+    refused = run_primctl("generate", "--kb", kb, "--primitive", leaf, "-o", tmp_path / "p.json", check=False)
+    assert refused.returncode == 2 and "written as CSV or BVH" in refused.stderr

@@ -8,7 +8,7 @@ import os
 from primctl.commands.common import check_robot_output, progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
 from primctl.kb.generation import (format_sequence, generate_primitive, primitive_sequence, robot_of, sequence_motion,
-                                   write_motion_csv)
+                                   write_motion_bvh, write_motion_csv)
 from primctl.kinematics.retargeting import within_limits, write_robot_trajectory
 from primctl.kb.reports import report_text, write_report
 from primctl.kb.names import PrimitiveNameError, called
@@ -66,9 +66,9 @@ def _motion_output(kb_path, output: str):
     checked before anything is generated or printed."""
     robot = robot_of(kb_path)
     if robot is None:
-        if not output.lower().endswith(".csv"):
-            raise CommandError(f"{output}: the motion of a human-body knowledge base is written as CSV (JSON is for "
-                               f"robot knowledge bases: primctl learn --robot)")
+        if not output.lower().endswith((".csv", ".bvh")):
+            raise CommandError(f"{output}: the motion of a human-body knowledge base is written as CSV or BVH (JSON "
+                               f"is for robot knowledge bases: primctl learn --robot)")
     else:
         check_robot_output(output)
     return robot
@@ -78,6 +78,8 @@ def _write_motion(kb_path, motion, output: str, robot) -> str:
     """Writes a generated motion: a robot knowledge base's as the robot's joint trajectory (every URDF joint,
     radians, within its position and velocity limits; CSV or JSON), a human one's as joint channels (CSV, the
     recording's units). Returns what was written, for the progress line."""
+    if robot is None and output.lower().endswith(".bvh"):
+        return write_motion_bvh(kb_path, motion, output)
     if robot is None:
         write_motion_csv(motion, output)
         return f"{len(motion.channels)} joint channels (degrees)"

@@ -15,10 +15,13 @@ from primctl import _core
 from primctl.data import CMU
 from primctl.kb.names import called
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
-from primctl.kinematics.body import root_angles, root_rotations
+from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
+from primctl.kinematics.body import BodyModelError, body_from_bvh, root_angles, root_rotations
 from primctl.kinematics.robots import RobotError, load_robot
 from primctl.kinematics.rotations import heading_about_y, ry
-from primctl.mocap import MocapFormatError, read_asf, read_motion
+from primctl.mocap import MocapFormatError, read_asf, read_bvh, read_motion
+from primctl.mocap.amc import find_skeleton
+from primctl.mocap.bvh import write_bvh
 from primctl.mocap.asf import ROOT
 from primctl.outputs import atomic_output, exact
 
@@ -250,6 +253,59 @@ def write_motion_csv(motion: GeneratedMotion, output) -> None:
         writer.writerow(["time"] + channels + PRIMITIVE_COLUMNS)
         for t, (row, (node, name)) in enumerate(zip(motion.degrees(), motion.frame_primitives())):
             writer.writerow([exact(t / motion.rate)] + [f"{v:.5f}" for v in row] + [node, name])
+
+
+def knowledge_base_body(kb_path):
+    """The body a knowledge base's primitives are drawn on where its recordings bring one: the skeleton of a BVH
+    file it learned from, when that file is found here (kb.source_path); None otherwise (the body model of the
+    run)."""
+    kb = open_knowledge_base(kb_path)
+    try:
+        paths = dict.fromkeys(kb.source_path(row) for row in kb.segment_rows()
+                              if row["source"].lower().endswith(".bvh"))
+    finally:
+        kb.close()
+    for path in paths:
+        if os.path.isfile(path):
+            try:
+                return body_from_bvh(read_bvh(path).hierarchy)
+            except (MocapFormatError, BodyModelError):
+                continue  # (another of its BVH files may still be read)
+    return None
+
+
+def knowledge_base_skeleton(kb_path):
+    """The ASF skeleton a knowledge base learned AMC recordings with: that of the first of its AMC recordings
+    found here that has one (mocap.find_skeleton), else the CMU subject 86's (as an AMC without its own is read)."""
+    kb = open_knowledge_base(kb_path)
+    try:
+        paths = dict.fromkeys(kb.source_path(row) for row in kb.segment_rows()
+                              if row["source"].lower().endswith((".amc", ".amc.gz")))
+    finally:
+        kb.close()
+    for path in paths:
+        asf = find_skeleton(path) if os.path.isfile(path) else None
+        if asf is not None:
+            try:
+                return read_asf(asf)
+            except MocapFormatError:
+                continue
+    return read_asf(CMU / "86.asf")
+
+
+def write_motion_bvh(kb_path, motion: GeneratedMotion, output) -> str:
+    """A human knowledge base's generated motion as BVH: on the skeleton of the BVH file it learned from (where
+    found), else on its AMC recordings' ASF skeleton (kinematics/asf_bvh.py); returns which, for the progress
+    line. The primitives of the frames are not in a BVH file (the CSV export has them)."""
+    body = knowledge_base_body(kb_path)
+    if body is not None:
+        write_bvh(output, body.hierarchy, motion.channels, motion.degrees(), motion.rate)
+        return f"on the skeleton of {body.source} (BVH)"
+    skeleton = knowledge_base_skeleton(kb_path)
+    hierarchy = asf_hierarchy(skeleton)
+    write_bvh(output, hierarchy, *asf_motion_as_bvh(skeleton, hierarchy, motion.channels, motion.degrees()),
+              motion.rate)
+    return f"on the skeleton of {skeleton.path} (its bones' rotations in BVH's axes, centimetres)"
 
 
 def primitive_sequence(path, start: int, to: int | None = None, sample: int | None = None, seed: int = 0) -> list[int]:

@@ -20,6 +20,19 @@ from primctl.mocap.bvh import BvhHierarchy, BvhJoint
 ROTATIONS = ["rz", "ry", "rx"]  # the order the BVH channels are written in: R = Rz Ry Rx
 
 
+def dof_named(name: str, skeleton: AsfSkeleton) -> str:
+    """`<bone>.<k>` (an AMC read without its skeleton numbers its channels) as the k-th degree of freedom of the
+    bone in `skeleton`, as motion_configurations reads it; any other name as it is."""
+    bone, _, dof = name.partition(".")
+    if not dof.isdigit():
+        return name
+    try:
+        dofs = skeleton.dof_names(bone)
+    except (KeyError, ValueError):
+        dofs = []
+    return f"{bone}.{dofs[int(dof)]}" if int(dof) < len(dofs) else name
+
+
 def asf_hierarchy(skeleton: AsfSkeleton) -> BvhHierarchy:
     """The ASF's bones as a BVH hierarchy (parents first, depth first), every bone with three rotation channels."""
     cm = 100 * metres_per_unit(skeleton)
@@ -40,10 +53,10 @@ def asf_hierarchy(skeleton: AsfSkeleton) -> BvhHierarchy:
 
 def asf_motion_as_bvh(skeleton: AsfSkeleton, hierarchy: BvhHierarchy, channel_names, frames_deg: np.ndarray
                       ) -> tuple[list[str], np.ndarray]:
-    """(the BVH channels, their values (n, channels)) of an AMC-named motion (`<bone>.<dof>` degrees, root.t*
-    in the skeleton's length unit), for asf_hierarchy(skeleton): each bone's rotation in the world's axes at
+    """(the BVH channels, their values (n, channels)) of an AMC-named motion (`<bone>.<dof>` degrees, or
+    `<bone>.<k>` numbered, dof_named; root.t* in the skeleton's length unit), for asf_hierarchy(skeleton): each bone's rotation in the world's axes at
     rest, the root's translation in centimetres. Channels the motion lacks are 0."""
-    column = {name: k for k, name in enumerate(channel_names)}
+    column = {dof_named(name, skeleton): k for k, name in enumerate(channel_names)}
     frames = np.atleast_2d(np.asarray(frames_deg, dtype=float))
     cm = 100 * metres_per_unit(skeleton)
 

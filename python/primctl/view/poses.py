@@ -9,14 +9,15 @@ import os
 import numpy as np
 
 from primctl import _core, data
-from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive
+from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive, knowledge_base_body
 from primctl.kb.store import open_knowledge_base
+from primctl.kinematics.asf_bvh import dof_named
 from primctl.kinematics.asf_urdf import metres_per_unit
 from primctl.kinematics.body import Body, BodyModelError, Configurations, body_from_bvh, bvh_configurations, \
     bvh_motion_configurations, channel_configurations, default_body, forward, motion_configurations
 from primctl.kinematics.fitting import TOO_FEW
 from primctl.kinematics.rotations import quaternion_rotation
-from primctl.mocap import read_asf, read_bvh
+from primctl.mocap import read_asf
 from primctl.mocap.errors import MocapFormatError
 from primctl.sources import MarkerOptions, Recording
 
@@ -143,23 +144,6 @@ def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
                         body or knowledge_base_body(kb_path), where=str(kb_path))
 
 
-def knowledge_base_body(kb_path) -> Body | None:
-    """The body a knowledge base's primitives are drawn on where its recordings bring one: the skeleton of a BVH
-    file it learned from, when that file is found here (kb.source_path); None otherwise (the body model of the
-    run)."""
-    kb = open_knowledge_base(kb_path)
-    try:
-        paths = dict.fromkeys(kb.source_path(row) for row in kb.segment_rows()
-                              if row["source"].lower().endswith(".bvh"))
-    finally:
-        kb.close()
-    for path in paths:
-        if os.path.isfile(path):
-            try:
-                return body_from_bvh(read_bvh(path).hierarchy)
-            except (MocapFormatError, BodyModelError):
-                continue  # (another of its BVH files may still be read)
-    return None
 
 
 def generated_frames(model) -> np.ndarray:
@@ -207,15 +191,10 @@ class JointFramePoser:
     def _channel(self, name: str) -> str:
         """`<bone>.<k>` (an AMC read without its skeleton numbers its channels) as the k-th degree of freedom of
         the bone in the CMU skeleton, as motion_configurations reads it offline; any other name as it is."""
-        bone, _, dof = name.partition(".")
-        if not dof.isdigit() or self.skeleton is None:
+        if self.skeleton is None or not name.partition(".")[2].isdigit():
             return name
         if name not in self._numbered:
-            try:
-                dofs = self.skeleton.dof_names(bone)
-            except (KeyError, ValueError):
-                dofs = []
-            self._numbered[name] = f"{bone}.{dofs[int(dof)]}" if int(dof) < len(dofs) else name
+            self._numbered[name] = dof_named(name, self.skeleton)
         return self._numbered[name]
 
     def link_frames(self, names, positions, base_position=None, base_orientation=None) -> np.ndarray:

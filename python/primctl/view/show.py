@@ -8,8 +8,8 @@ import time
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kinematics.body import default_body
 from primctl.view import graphs
-from primctl.kb.generation import robot_of
-from primctl.view.poses import Poses, knowledge_base_body, primitive_poses, recording_pose
+from primctl.kb.generation import knowledge_base_body, robot_of
+from primctl.view.poses import Poses, primitive_poses, recording_pose
 from primctl.view.robot_poses import robot_primitive_poses, robot_recording_pose, robot_renderer
 
 
