@@ -543,10 +543,10 @@ def build_parser() -> argparse.ArgumentParser:
     ik.add_argument("--report", required=True, help="JSON report: frames, occluded_fraction, converged_fraction, "
                                                     "marker_error_mm {median, p95}, per_marker_error_mm, "
                                                     "marker_set, markers_found, markers_missing")
-    ik.add_argument("-o", "--output", help="joint angles: .csv (degrees, by joint name) or .amc (with its .asf "
-                                           "beside it)")
-    ik.add_argument("--asf", help="-o .amc: the skeleton the model was made from (default: the bundled 86.asf "
-                                  "for the shipped model)")
+    ik.add_argument("-o", "--output", help="joint angles: .csv (degrees, by joint name), .amc (with its .asf "
+                                           "beside it) or .bvh (on that skeleton)")
+    ik.add_argument("--asf", help="-o .amc or .bvh: the skeleton the model was made from (default: the bundled "
+                                  "86.asf for the shipped model)")
 
     calibrate = _command(sub, "calibrate", help="fit a body model's marker offsets and segment lengths to a "
                                                  "subject (a static trial or the first seconds of a take)")

@@ -330,3 +330,30 @@ def test_generate_writes_a_primitive_as_bvh_posed_as_on_the_asf_body(tmp_path, c
             < 1e-4, bone
     refused = run_primctl("generate", "--kb", kb, "--primitive", leaf, "-o", tmp_path / "p.json", check=False)
     assert refused.returncode == 2 and "written as CSV or BVH" in refused.stderr
+
+
+def test_ik_writes_a_capture_s_fit_as_bvh_with_the_subject_s_bone_lengths(tmp_path):
+    """`ik TAKE.c3d --subject S -o fit.bvh`: the fit on subject 86's skeleton with the calibrated subject's bone
+    lengths, as BVH; posed on its own skeleton, every bone is where the IK's body model puts it."""
+    from primctl import data
+    from primctl.kinematics.fitting import solve_markers
+    from primctl.kinematics.subject import load_subject
+    from primctl.sources import MarkerOptions, Recording
+
+    take = data.capture("cmu_135_02")
+    run_primctl("calibrate", take, "--frames", "0:240", "-o", tmp_path / "S")
+    result = run_primctl("ik", take, "--subject", tmp_path / "S", "--report", tmp_path / "r.json", "-o",
+                         tmp_path / "fit.bvh")
+    assert "86.asf with the subject's bone lengths" in result.stderr
+    motion = read_bvh(tmp_path / "fit.bvh")
+    body = body_from_bvh(motion.hierarchy)
+    ours = forward(body, bvh_motion_configurations(motion, body))[0]
+    subject = load_subject(tmp_path / "S")
+    recording = Recording(take, MarkerOptions(subject=str(tmp_path / "S")))
+    solved = solve_markers(subject, recording.markers)
+    from primctl.kinematics.body import Configurations
+
+    theirs = forward(subject, Configurations(solved["base_positions"], solved["base_rotations"], solved["joints"]))[0]
+    assert len(ours) == len(theirs) == recording.frames
+    for bone in ("lfemur", "rtibia", "lhumerus", "rradius", "head", "lfoot"):
+        assert np.abs(_place(body, ours, bone) - _place(subject, theirs, bone)).max() < 1e-4, bone

@@ -14,7 +14,8 @@ from primctl.commands.errors import CommandError
 from primctl.commands.inputs import body_options, option_inputs
 from primctl.config import load_config
 from primctl.kinematics.fitting import check_solved, fit_report, solve_markers
-from primctl.kinematics.joint_files import amc_skeleton_path, check_skeleton, write_amc, write_joint_csv
+from primctl.kinematics.joint_files import amc_skeleton_path, check_skeleton, write_amc, write_ik_bvh, \
+    write_joint_csv
 from primctl.kinematics.markerset import MarkerSetError
 from primctl.kinematics.subject import (SUMMARY_FILE, calibrate_body, load_subject, subject_files, write_subject,
                                         write_summary)
@@ -22,9 +23,10 @@ from primctl.mocap import read_asf
 from primctl.mocap.c3d_file import read_subject_measurements
 from primctl.mocap.errors import MocapFormatError
 from primctl.outputs import atomic_output
+from primctl.printable import shown
 from primctl.sources.files import Recording
 
-JOINT_OUTPUTS = (".csv", ".amc")
+JOINT_OUTPUTS = (".csv", ".amc", ".bvh")
 
 
 def _mm(value) -> str:
@@ -66,7 +68,7 @@ def _c3d_recording(path, markers) -> Recording:
 
 def cmd_ik(args) -> int:
     if args.output and not args.output.lower().endswith(JOINT_OUTPUTS):
-        raise CommandError(f"-o {args.output}: joint angles are written as .csv or .amc")
+        raise CommandError(f"-o {args.output}: joint angles are written as .csv, .amc or .bvh")
     amc = args.output is not None and args.output.lower().endswith(".amc")
     refuse_overwriting_inputs(option_inputs(args, [("recording", args.file)]),
                               [("--report", args.report), ("-o", args.output),
@@ -75,9 +77,10 @@ def cmd_ik(args) -> int:
     recording = _c3d_recording(args.file, body_options(args))
     body = recording.body
     skeleton = None
-    if args.output and args.output.lower().endswith(".amc"):
+    if args.output and args.output.lower().endswith((".amc", ".bvh")):
         if args.asf is None and body.model.name != "cmu86":
-            raise CommandError("-o .amc needs --asf, the skeleton the model was made from")
+            raise CommandError(f"-o {os.path.splitext(args.output)[1]} needs --asf, the skeleton the model was made "
+                               f"from")
         skeleton = read_asf(args.asf or data.CMU / "86.asf")
         check_skeleton(skeleton, body.joint_names)  # before the IK: a wrong --asf is said at once
         scales = _subject_scales(args.subject)
@@ -99,7 +102,10 @@ def cmd_ik(args) -> int:
              f"{config.ik.max_marker_error_mm:g} mm); marker error median {error['median']} mm, 95th percentile "
              f"{error['p95']} mm; worst markers {_worst(report['per_marker_error_mm'])}")
     # The joint angles first, the report last: a report on disk means the run is whole.
-    if args.output and skeleton is not None:
+    if args.output and skeleton is not None and args.output.lower().endswith(".bvh"):
+        write_ik_bvh(args.output, skeleton, body.joint_names, solved, scales, recording.frame_rate)
+        progress(f"wrote {args.output} (on {shown(skeleton.path)} with the subject's bone lengths)")
+    elif args.output and skeleton is not None:
         asf = write_amc(args.output, skeleton, body.joint_names, solved, scales)
         progress(f"wrote {args.output} with its skeleton {asf}")
     elif args.output:

@@ -1,17 +1,21 @@
-"""The IK's joint angles as files: CSV by joint name, or AMC with the ASF it reads with (the skeleton the model
-was made from, with the subject's bone lengths), so that any Acclaim tool plays the fit back."""
+"""The IK's joint angles as files: CSV by joint name, AMC with the ASF it reads with (the skeleton the model was
+made from, with the subject's bone lengths), so that any Acclaim tool plays the fit back, or BVH on that
+skeleton, for the tools that read BVH."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 
 import numpy as np
 
+from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
 from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
 from primctl.kinematics.fitting import TOO_FEW
 from primctl.kinematics.rotations import rpy_of
 from primctl.mocap.asf import ROOT, AsfSkeleton
+from primctl.mocap.bvh import write_bvh
 from primctl.mocap.errors import MocapFormatError
 from primctl.outputs import atomic_output, exact
 
@@ -64,29 +68,59 @@ def check_skeleton(skeleton: AsfSkeleton, joint_names: list[str]) -> None:
                                                     f"(--asf)")
 
 
-def write_amc(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict, link_scales: dict[str, float]) -> str:
-    """Writes the AMC at `path` and its ASF beside it (same stem, .asf); returns the ASF's path. Bones the model
-    keeps fixed get 0, the root its pose back in the skeleton's frame and units (the inverse of
+def amc_channels(skeleton: AsfSkeleton, joint_names: list[str], solved: dict) -> tuple[list[str], np.ndarray]:
+    """The IK's solution as the skeleton's AMC channels: (names `root.<dof>` in its root order, then
+    `<bone>.<dof>` of every bone with DoF; values (frames, channels) in the skeleton's angle and length units).
+    Bones the model keeps fixed get 0, the root its pose back in the skeleton's frame and units (the inverse of
     primctl.kinematics.body.channel_configurations)."""
     check_skeleton(skeleton, joint_names)
     column = {name: k for k, name in enumerate(joint_names)}
     unit = metres_per_unit(skeleton)
     C = axis_frame(skeleton, ROOT)
     to_angle = np.rad2deg if skeleton.angles_in_degrees else (lambda v: v)
-    asf_path = amc_skeleton_path(path)
-    lines = [":FULLY-SPECIFIED", ":DEGREES" if skeleton.angles_in_degrees else ":RADIANS"]
-    for i, (position, rotation, joints) in enumerate(zip(solved["base_positions"], solved["base_rotations"],
-                                                         solved["joints"])):
-        lines.append(str(i + 1))
+    names = [f"{ROOT}.{d}" for d in skeleton.root_order] + [f"{bone}.{d}" for bone, b in skeleton.bones.items()
+                                                            for d in b.dofs]
+    rows = []
+    for position, rotation, joints in zip(solved["base_positions"], solved["base_rotations"], solved["joints"]):
         translation = np.asarray(position) / unit - skeleton.root_position
         angles = dict(zip(("rx", "ry", "rz"), to_angle(np.array(rpy_of(C.T @ rotation)))))
-        root = [translation["xyz".index(d[1])] if d.startswith("t") else angles[d] for d in skeleton.root_order]
-        lines.append("root " + " ".join(f"{v:.6g}" for v in root))
+        row = [translation["xyz".index(d[1])] if d.startswith("t") else angles[d] for d in skeleton.root_order]
         for bone, b in skeleton.bones.items():
-            if not b.dofs:
-                continue
-            values = [to_angle(joints[column[f"{bone}_{d}"]]) if f"{bone}_{d}" in column else 0.0 for d in b.dofs]
-            lines.append(f"{bone} " + " ".join(f"{v:.6g}" for v in values))
+            row += [to_angle(joints[column[f"{bone}_{d}"]]) if f"{bone}_{d}" in column else 0.0 for d in b.dofs]
+        rows.append(row)
+    return names, np.array(rows, dtype=float).reshape(len(rows), len(names))
+
+
+def scaled_skeleton(skeleton: AsfSkeleton, link_scales: dict[str, float]) -> AsfSkeleton:
+    """The skeleton with every bone's length times its link's scale (scaled_asf_text's, in memory)."""
+    bones = {name: dataclasses.replace(b, length=b.length * link_scales.get(name, 1.0))
+             for name, b in skeleton.bones.items()}
+    return dataclasses.replace(skeleton, bones=bones)
+
+
+def write_ik_bvh(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict, link_scales: dict[str, float],
+                 frame_rate: float) -> None:
+    """The IK's solution as BVH (kinematics/asf_bvh.py) on the skeleton with the subject's bone lengths."""
+    names, values = amc_channels(skeleton, joint_names, solved)
+    if not skeleton.angles_in_degrees:
+        values = np.where([n.rsplit(".", 1)[1].startswith("r") for n in names], np.rad2deg(values), values)
+    subject = scaled_skeleton(skeleton, link_scales)
+    hierarchy = asf_hierarchy(subject)
+    write_bvh(path, hierarchy, *asf_motion_as_bvh(subject, hierarchy, names, values), frame_rate)
+
+
+def write_amc(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict, link_scales: dict[str, float]) -> str:
+    """Writes the AMC at `path` and its ASF beside it (same stem, .asf); returns the ASF's path (amc_channels)."""
+    names, values = amc_channels(skeleton, joint_names, solved)
+    asf_path = amc_skeleton_path(path)
+    lines = [":FULLY-SPECIFIED", ":DEGREES" if skeleton.angles_in_degrees else ":RADIANS"]
+    for i, row in enumerate(values):
+        lines.append(str(i + 1))
+        k = 0
+        for bone in [ROOT] + [bone for bone, b in skeleton.bones.items() if b.dofs]:
+            width = len(skeleton.root_order) if bone == ROOT else len(skeleton.bones[bone].dofs)
+            lines.append(f"{bone} " + " ".join(f"{v:.6g}" for v in row[k:k + width]))
+            k += width
     with atomic_output(asf_path) as handle:
         handle.write(scaled_asf_text(skeleton, link_scales))
     with atomic_output(path) as handle:
