@@ -459,7 +459,7 @@ def test_a_static_trial_s_elbow_and_wrist_centres_fit_the_movement_better(tmp_pa
     (["calibrate", "{take}", "--frames", "5000:6000", "-o", "{tmp}/s"], 2, "has 120 frames"),
     (["calibrate", "{take}", "--model", "{model}", "-o", "{tmp}/s"], 2, "needs the model's --marker-set"),
     (["ik", "{take}", "--subject", "{tmp}/none", "--report", "{tmp}/r.json"], 3, "not a calibrated subject"),
-    (["ik", "{take}", "--report", "{tmp}/r.json", "-o", "{tmp}/j.txt"], 2, "written as .csv or .amc"),
+    (["ik", "{take}", "--report", "{tmp}/r.json", "-o", "{tmp}/j.txt"], 2, "written as .csv, .amc or .bvh"),
     (["ik", "{take}", "--report", "{tmp}/r.json", "--subject", "{tmp}", "--model", "{model}"], 2, "not both"),
 ])
 def test_the_marker_commands_refuse_bad_requests_naming_them(tmp_path, args, status, message):
