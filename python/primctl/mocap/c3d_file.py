@@ -8,8 +8,8 @@ What real files hold, and how it is read:
 - Points that are not markers: the outputs a file lists by kind (POINT:ANGLES, FORCES, MOMENTS, POWERS,
   SCALARS, REACTIONS, MODELED_MARKERS), points whose unit is not a length (angles in degrees), Plug-in Gait's
   segment frames (PELO, LFEA, ...: a segment code and O, A, L or P), unlabelled points (`*12`, `uname*3`).
-- Labels: the part after the last ':' (`male:LFHD`, `Subject:LFHD`), then a prefix every marker label shares
-  when it ends in a separator (`Subject_LFHD`, `S01-LFHD`, `Bob LFHD`); matched to the set's names ignoring
+- Labels: the part after the last ':' (`male:LFHD`, `Subject:LFHD`), then a prefix most marker labels share
+  when it ends in a separator (`Subject_LFHD`, `S01-LFHD`, `Bob LFHD`, beside a reference marker `Ref`); matched to the set's names ignoring
   case. A label map {C3D label: marker name} renames first; an entry naming a label the file lacks, or a
   marker the set lacks, is refused (a typo would otherwise lose that marker without a word).
 - The lab's up axis, where the file says it: POINT:Y_SCREEN (the axis drawn upwards, '+Z' for most labs).
@@ -161,25 +161,28 @@ def _non_markers(reader, labels: list[str], units: list[str]) -> set[int]:
 
 
 def common_prefix(labels: list[str]) -> str:
-    """The prefix all labels share up to and including a separator (PREFIX_SEPARATORS) and that leaves every
-    label a name: 'Subject_' of Subject_LFHD, Subject_RFHD; '' when they share none (LKNE, LANK share 'L',
-    which is part of the names)."""
-    if len(labels) < 2:
-        return ""
-    prefix = os.path.commonprefix(labels)
-    cut = max(prefix.rfind(s) for s in PREFIX_SEPARATORS)
-    prefix = prefix[:cut + 1]
-    return prefix if prefix and all(len(label) > len(prefix) for label in labels) else ""
+    """The prefix up to and including a separator (PREFIX_SEPARATORS) that most labels share, more than half of
+    them and at least two, leaving each of them a name (the longest of those most share): 'Subject_' of
+    Subject_LFHD, Subject_RFHD, and of Subject_LFHD, Subject_RFHD, Subject_C7 beside a reference marker Ref; ''
+    when none has most of them (LKNE, LANK share 'L', which is part of the names; L_ASIS, R_ASIS, C7)."""
+    shared: dict[str, int] = {}
+    for label in set(labels):
+        for end, character in enumerate(label[:-1]):
+            if character in PREFIX_SEPARATORS:
+                shared[label[:end + 1]] = shared.get(label[:end + 1], 0) + labels.count(label)
+    best = max(shared.items(), key=lambda item: (item[1], len(item[0])), default=("", 0))
+    return best[0] if best[1] >= 2 and 2 * best[1] > len(labels) else ""
 
 
 def marker_names(labels: list[str]) -> tuple[list[str], str]:
-    """The names of marker labels, and the prefix they shared: the part after the last ':' (`male:LFHD`), then
-    the prefix common to all (common_prefix)."""
+    """The names of marker labels, and the prefix stripped: the part after the last ':' (`male:LFHD`), then
+    the prefix most of them share (common_prefix), from those that have it."""
     before = {label.rpartition(":")[0] for label in labels}
     after_colon = [label.rpartition(":")[2].strip() for label in labels]
     shared = common_prefix(after_colon)
     colon = before.pop() + ":" if len(before) == 1 and "" not in before else ""
-    return [name[len(shared):] for name in after_colon], colon + shared
+    names = [name[len(shared):] if shared and name.startswith(shared) else name for name in after_colon]
+    return names, colon + shared
 
 
 def read_c3d_points(path) -> C3dPoints:
