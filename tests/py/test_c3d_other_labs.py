@@ -72,3 +72,14 @@ def test_the_prefix_most_labels_share_is_the_one_taken():
     assert common_prefix(["L_ASIS", "R_ASIS", "L_PSIS", "R_PSIS", "C7"]) == ""
     # Under a subject prefix all share, the longer one only some share is part of their names.
     assert common_prefix(["S_L_ASIS", "S_L_PSIS", "S_L_KNEE", "S_R_ASIS", "S_C7"]) == "S_"
+
+
+def test_string_parameters_padded_with_nul_bytes_are_read_as_padded_with_spaces(tmp_path, cmu):
+    # C3D pads strings with spaces; some writers pad with NUL bytes. Labels "LFHD\0\0..." matched no marker (the
+    # file was refused), a unit "mm\0\0" was refused as no length, and Y_SCREEN "+Z\0\0" was not understood.
+    path = _write(tmp_path / "nul.c3d", cmu.names, cmu.positions[:60], cmu.frame_rate, up_axis="+z", pad="\0")
+    read = quietly(read_c3d_points, path)
+    assert read.names == cmu.names and read.up_axis == "+z"
+    np.testing.assert_allclose(read.positions, cmu.positions[:60], atol=1e-6)
+    summary = quietly(open_source, path).marker_summary
+    assert summary["found"] == MARKER_SETS["cmu41"] and summary["up_axis_from"] == "POINT:Y_SCREEN"

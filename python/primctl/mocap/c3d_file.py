@@ -103,12 +103,13 @@ class MarkerRecording:
 
 
 def _strings(parameter) -> list[str]:
-    """A string parameter's entries, padding removed ([] when it holds none)."""
+    """A string parameter's entries, padding removed ([] when it holds none): spaces (C3D's padding), and a NUL
+    byte with whatever follows it (how some writers pad)."""
     try:
         values = parameter.string_array
     except (AttributeError, ValueError, TypeError, IndexError):
         return []
-    return [str(v).strip() for v in np.ravel(values)]
+    return [str(v).split("\0", 1)[0].strip() for v in np.ravel(values)]
 
 
 def _point_labels(reader, count: int) -> list[str] | None:
