@@ -1,17 +1,20 @@
 """C3D files as other labs' systems write them, made from the bundled real captures (python/primctl/data/c3d/):
-subject prefixes beside points without one, string parameters padded with NUL bytes, an up axis the file states
-that its markers contradict."""
+DEC and SGI processors and integer point data, rates whose analog rate is no exact multiple in float32, subject
+prefixes beside points without one, string parameters padded with NUL bytes, an up axis the file states that its
+markers contradict."""
 
+import json
 import warnings
 
 import c3d
 import numpy as np
 import pytest
 
+from c3d_bytes import rewrite
 from conftest import run_primctl
 from primctl import data
 from primctl.kinematics.markerset import MARKER_SETS
-from primctl.mocap.c3d_file import common_prefix, read_c3d_points
+from primctl.mocap.c3d_file import common_prefix, read_c3d_points, read_subject_measurements
 from primctl.sources import open_source
 
 
@@ -83,3 +86,76 @@ def test_string_parameters_padded_with_nul_bytes_are_read_as_padded_with_spaces(
     np.testing.assert_allclose(read.positions, cmu.positions[:60], atol=1e-6)
     summary = quietly(open_source, path).marker_summary
     assert summary["found"] == MARKER_SETS["cmu41"] and summary["up_axis_from"] == "POINT:Y_SCREEN"
+
+
+def _turned(path, points, rotation, frames, up_axis):
+    """The points of a real file recorded again by a lab whose axes are `rotation` of the original's."""
+    return _write(path, points.names, points.positions[:frames] @ np.asarray(rotation, float).T,
+                  points.frame_rate, up_axis=up_axis)
+
+
+Z_TO_Y_UP = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]  # (x, y, z) -> (x, z, -y): a Y-up lab (Motive's convention)
+
+
+def test_an_up_axis_the_file_states_and_its_markers_contradict_is_said(tmp_path):
+    # A Y-up lab's file whose POINT:Y_SCREEN still says +Z (or a Z-up file saying +Y): the body was laid on the
+    # floor without a word, and the IK fitted it as well as standing, so no figure told.
+    points = quietly(read_c3d_points, data.capture("pig_static"))
+    for name, rotation, stated, shown in (("stale.c3d", Z_TO_Y_UP, "+z", "+y"), ("says_y.c3d", np.eye(3), "+y", "+z")):
+        path = _turned(tmp_path / name, points, rotation, 60, stated)
+        result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
+        assert (f"primctl: warning: {path}: POINT:Y_SCREEN says the lab's up axis is {stated}, but its markers "
+                f"show the body standing along {shown}") in result.stderr, result.stderr
+        assert f"give --up-axis {shown[1]}" in result.stderr
+        assert f"up axis {stated} (from POINT:Y_SCREEN)" in result.stderr  # the file's word is kept
+        told = run_primctl("ik", path, "--report", tmp_path / "ik.json", "--up-axis", shown[1])
+        assert "POINT:Y_SCREEN says" not in told.stderr
+    agreeing = _turned(tmp_path / "yup.c3d", points, Z_TO_Y_UP, 60, "+y")
+    assert "POINT:Y_SCREEN says" not in run_primctl("ik", agreeing, "--report", tmp_path / "ik.json").stderr
+    assert "POINT:Y_SCREEN says" not in run_primctl("ik", data.capture("pig_static"), "--report",
+                                                    tmp_path / "ik.json").stderr
+
+
+@pytest.mark.parametrize("name", ["cmu_135_02", "pig_movement"])  # without analog data, and with it
+@pytest.mark.parametrize("processor", ["intel", "dec", "sgi"])
+@pytest.mark.parametrize("integer", [False, True])
+def test_files_of_every_processor_and_integer_files_give_the_same_markers(tmp_path, name, processor, integer):
+    # A DEC file without analog channels was refused as unreadable: the package decodes a DEC 0.0 (its
+    # ANALOG:RATE) as -1.7e38, then finds the analog rate inconsistent.
+    original = quietly(read_c3d_points, data.capture(name))
+    path = tmp_path / f"{processor}{'_int' if integer else ''}.c3d"
+    rewrite(data.capture(name), path, processor, integer)
+    read = quietly(read_c3d_points, path)
+    assert read.names == original.names and read.extra == original.extra and read.up_axis == original.up_axis
+    assert read.frame_rate == original.frame_rate
+    # Integer data: within half a step (the file's POINT:SCALE, mm), and float32's rounding.
+    step = 0.0
+    if integer:  # the scale the rewriting chose, as its Intel file says it (the same for every processor)
+        rewrite(data.capture(name), tmp_path / "intel.c3d", "intel", integer)
+        with open(tmp_path / "intel.c3d", "rb") as handle:
+            step = 1e-3 * abs(float(quietly(c3d.Reader, handle).point_scale))
+    np.testing.assert_allclose(read.positions, original.positions, rtol=0, atol=0.51 * step)
+    assert {kind: gaps.tolist() for kind, gaps in read.gaps.items()} == \
+        {kind: gaps.tolist() for kind, gaps in original.gaps.items()}
+    if name == "cmu_135_02":
+        reports = {}
+        for what, source in (("original", data.capture(name)), ("rewritten", path)):
+            run_primctl("ik", source, "--report", tmp_path / f"{what}.json")
+            reports[what] = json.loads((tmp_path / f"{what}.json").read_text())
+        median = reports["original"]["marker_error_mm"]["median"]
+        assert reports["rewritten"]["marker_error_mm"]["median"] == pytest.approx(median, abs=0.1 if integer else 0)
+        assert reports["rewritten"]["markers_found"] == reports["original"]["markers_found"]
+
+
+def test_a_take_whose_analog_rate_is_no_exact_multiple_of_its_rate_in_float32_is_read(tmp_path):
+    # 59.94 Hz (NTSC) with analog at 9 samples a frame, 539.46 Hz: in float32 539.46 / 59.94 is not exactly 9, and
+    # the package refused the file ("inconsistent analog rate! 9 header != 539.46 analog-fps / 59.94 point-fps").
+    original = quietly(read_c3d_points, data.capture("pig_movement"))
+    path = tmp_path / "ntsc.c3d"
+    rewrite(data.capture("pig_movement"), path, floats={"POINT:RATE": 59.94, "ANALOG:RATE": 59.94 * 9})
+    read = quietly(read_c3d_points, path)
+    assert read.frame_rate == pytest.approx(59.94) and read.names == original.names
+    np.testing.assert_array_equal(read.positions, original.positions)
+    # and the subject's measurements the calibration uses (the elbow widths): {} from the refused file
+    measured = read_subject_measurements(data.capture("pig_movement"))
+    assert measured["LELBOWWIDTH"] > 0 and read_subject_measurements(path) == measured

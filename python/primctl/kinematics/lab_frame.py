@@ -12,6 +12,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.mocap.c3d_file import AXES, axis_name
+from primctl.mocap.errors import warn_input
 
 # What the setting takes: "auto" (the file's word, else the markers'), or an axis ("z" for "+z").
 UP_AXIS_CHOICES = ("auto", "x", "y", "z", "-x", "-y", "-z")
@@ -46,14 +47,13 @@ def to_model_frame(positions: np.ndarray, up_axis: str) -> np.ndarray:
     return np.asarray(positions, float) @ lab_to_model(up_axis).T
 
 
-def estimate_up_axis(model, positions: np.ndarray, samples: int = 9, min_markers: int = 6) -> str | None:
-    """The lab axis the body's up points along, from the rigid fit of the model to `samples` frames spread over
-    the take (positions (n, M, 3) in the model's marker order, NaN occluded); the axis most frames agree on,
-    None when too few frames show `min_markers` markers."""
+def _up_votes(model, positions: np.ndarray, samples: int, min_markers: int) -> list[str]:
+    """The lab axis the body's up points along in each of `samples` frames spread over the take that show
+    `min_markers` markers (the rigid fit of the model, as the IK starts)."""
     visible = np.isfinite(positions).all(axis=2).sum(axis=1) >= min_markers
     frames = np.flatnonzero(visible)
     if frames.size == 0:
-        return None
+        return []
     picked = frames[np.linspace(0, frames.size - 1, min(samples, frames.size)).round().astype(int)]
     ik = _core.MarkerIk(model)
     votes = []
@@ -63,10 +63,21 @@ def estimate_up_axis(model, positions: np.ndarray, samples: int = 9, min_markers
             up = np.asarray(state.base_rotation)[:, 1]  # the model's up (its Y) in the lab
             k = int(np.argmax(np.abs(up)))
             votes.append(("+" if up[k] > 0 else "-") + "xyz"[k])
+    return votes
+
+
+def _majority(votes: list[str]) -> tuple[str | None, int]:
     if not votes:
-        return None
+        return None, 0
     axes, counts = np.unique(votes, return_counts=True)
-    return str(axes[np.argmax(counts)])
+    return str(axes[np.argmax(counts)]), int(counts.max())
+
+
+def estimate_up_axis(model, positions: np.ndarray, samples: int = 9, min_markers: int = 6) -> str | None:
+    """The lab axis the body's up points along, from the rigid fit of the model to `samples` frames spread over
+    the take (positions (n, M, 3) in the model's marker order, NaN occluded); the axis most frames agree on,
+    None when too few frames show `min_markers` markers."""
+    return _majority(_up_votes(model, positions, samples, min_markers))[0]
 
 
 class StreamUpAxis:
@@ -103,13 +114,24 @@ class StreamUpAxis:
                 f"model's frame (Y up): is the lab's up axis another?")
 
 
-def resolve_up_axis(setting: str, stated: str | None, model, positions: np.ndarray) -> tuple[str, str]:
+def resolve_up_axis(setting: str, stated: str | None, model, positions: np.ndarray, path=None) -> tuple[str, str]:
     """(the lab's up axis, where it comes from): the setting unless it is "auto", else what the file states,
-    else what the markers show (estimate_up_axis), else the usual lab convention."""
+    else what the markers show (estimate_up_axis), else the usual lab convention. A stated axis that most of the
+    frames the markers are fitted to contradict is kept, with a warning naming the file (`path`): a Y_SCREEN
+    left as another lab's convention lays the body down without changing any figure of the fit (a trial of a
+    lying subject gives the same warning, rightly ignored)."""
     if setting != "auto":
         return normalized_up_axis(setting), "--up-axis"
     if stated is not None:
-        return normalized_up_axis(stated), "POINT:Y_SCREEN"
+        stated = normalized_up_axis(stated)
+        votes = _up_votes(model, positions, 9, 6)
+        shown, count = _majority(votes)
+        if shown is not None and shown != stated and 2 * count > len(votes):
+            warn_input(path or "C3D file", None,
+                       f"POINT:Y_SCREEN says the lab's up axis is {stated}, but its markers show the body standing "
+                       f"along {shown} in {count} of the {len(votes)} frames fitted: {stated} is used, as the file "
+                       f"says; if the file is wrong, give --up-axis {shown.lstrip('+')}")
+        return stated, "POINT:Y_SCREEN"
     found = estimate_up_axis(model, positions)
     if found is not None:
         return found, "the markers"

@@ -2,6 +2,9 @@
 marker set.
 
 What real files hold, and how it is read:
+- Formats: the header and the parameters are read by the package; the point data by this module, in blocks of
+  frames: Intel, DEC and SGI/MIPS processors, floats (POINT:SCALE negative) or 16-bit integers scaled by
+  POINT:SCALE. The analog samples per frame (skipped) are the header's.
 - Gaps: a sample is missing when its residual word is negative (the C3D convention, Vicon) or when it lies at
   exactly (0, 0, 0) (some Qualisys exports mark a gap so, with a residual that decodes as valid): both NaN.
 - Units: POINT:UNITS holds one unit for every point, or one per point; positions become metres.
@@ -9,9 +12,10 @@ What real files hold, and how it is read:
   SCALARS, REACTIONS, MODELED_MARKERS), points whose unit is not a length (angles in degrees), Plug-in Gait's
   segment frames (PELO, LFEA, ...: a segment code and O, A, L or P), unlabelled points (`*12`, `uname*3`).
 - Labels: the part after the last ':' (`male:LFHD`, `Subject:LFHD`), then a prefix most marker labels share
-  when it ends in a separator (`Subject_LFHD`, `S01-LFHD`, `Bob LFHD`, beside a reference marker `Ref`); matched to the set's names ignoring
-  case. A label map {C3D label: marker name} renames first; an entry naming a label the file lacks, or a
-  marker the set lacks, is refused (a typo would otherwise lose that marker without a word).
+  when it ends in a separator (`Subject_LFHD`, `S01-LFHD`, `Bob LFHD`, beside a reference marker `Ref`);
+  matched to the set's names ignoring case. A label map {C3D label: marker name} renames first; an entry naming
+  a label the file lacks, or a marker the set lacks, is refused (a typo would otherwise lose that marker without
+  a word). String parameters padded with NUL bytes read as padded with spaces.
 - The lab's up axis, where the file says it: POINT:Y_SCREEN (the axis drawn upwards, '+Z' for most labs).
 """
 
@@ -186,15 +190,95 @@ def marker_names(labels: list[str]) -> tuple[list[str], str]:
     return names, colon + shared
 
 
+_READER = None
+
+
+def _reader_class():
+    """The package's reader, without its check that the analog rate over the point rate is an exact integer in
+    float32 (a 59.94 Hz take with analog at 539.46 Hz, 9 samples a frame, fails it; a DEC file without analog fails
+    it too, the package decoding its ANALOG:RATE of 0.0 as -1.7e38): the samples per frame are the header's,
+    checked against the analog count. The other checks are the package's."""
+    global _READER
+    if _READER is None:
+        import c3d  # heavy (about 0.4 s): imported by C3D input only
+
+        class Reader(c3d.Reader):
+            def _check_metadata(self):
+                header = self._header
+                for what, stated, parameter in (("point count", header.point_count, self.point_used),
+                                                ("scale factor", header.scale_factor, self.point_scale),
+                                                ("frame rate", header.frame_rate, self.point_rate)):
+                    if stated != parameter:
+                        raise ValueError(f"the header's {what} {stated} is not POINT:{_PARAMETER_OF[what]} "
+                                         f"{parameter}")
+                if header.analog_count != self.analog_used * header.analog_per_frame:
+                    raise ValueError(f"the header's analog count {header.analog_count} is not ANALOG:USED "
+                                     f"{self.analog_used} x its {header.analog_per_frame} samples per frame")
+
+        _READER = Reader
+    return _READER
+
+
+_PARAMETER_OF = {"point count": "USED", "scale factor": "SCALE", "frame rate": "RATE"}
+_FRAMES_PER_READ = 4096
+PROCESSOR_INTEL, PROCESSOR_DEC, PROCESSOR_MIPS = 84, 85, 86
+
+
+def _dec_floats(words: np.ndarray) -> np.ndarray:
+    """DEC F-floating numbers (as little-endian uint32 of their bytes) as float32: the two 16-bit words swapped,
+    the exponent 2 less (DEC's fraction 0.1f against IEEE's 1.f, its bias 128); an exponent of 0 is 0.0 (and 1 or
+    2, numbers below 1e-38, become 0.0 too)."""
+    swapped = ((words >> 16) | (words << 16)).astype(np.uint32)
+    exponent = (swapped >> 23) & 0xFF
+    return np.where(exponent > 2, swapped - np.uint32(2 << 23), np.uint32(0)).astype(np.uint32).view(np.float32)
+
+
+def _point_samples(reader, handle, count: int, kept: list[int], expected: int) -> tuple[np.ndarray, np.ndarray]:
+    """The kept points' samples from the data section: (n, kept, 3) coordinates (float32, the file's unit; the
+    integer format scaled by POINT:SCALE) and (n, kept) whether each is a gap by its residual word (negative; or
+    a coordinate that is not a number). Read in blocks of frames, whatever the processor (Intel, DEC, SGI/MIPS);
+    n is at most `expected`, fewer when the file is cut short."""
+    header = reader.header
+    handle.seek(512 * (int(header.parameter_block) - 1) + 3)
+    processor = handle.read(1)[0]
+    scale = float(reader.point_scale)
+    real = scale < 0
+    word = 4 if real else 2
+    point_bytes = 4 * count * word
+    frame_bytes = point_bytes + int(header.analog_count) * word
+    start = 512 * (int(header.data_block) - 1)
+    if start < 1024:  # the header's block and at least one of parameters come first
+        raise ValueError(f"the header's first data block is {header.data_block}")
+    handle.seek(0, os.SEEK_END)
+    frames = max(0, min(expected, (handle.tell() - start) // frame_bytes))
+    order = ">" if processor == PROCESSOR_MIPS else "<"
+    kind = (order + "f4") if real else (order + "i2")
+    xyz = np.empty((frames, len(kept), 3), np.float32)
+    gap = np.empty((frames, len(kept)), bool)
+    handle.seek(start)
+    for first in range(0, frames, _FRAMES_PER_READ):
+        n = min(_FRAMES_PER_READ, frames - first)
+        block = np.frombuffer(handle.read(n * frame_bytes), np.uint8).reshape(n, frame_bytes)[:, :point_bytes]
+        block = np.ascontiguousarray(block)
+        if real and processor == PROCESSOR_DEC:
+            values = _dec_floats(block.view("<u4")).reshape(n, count, 4)[:, kept]
+        else:
+            values = block.view(kind).reshape(n, count, 4)[:, kept]
+        samples = values[:, :, :3].astype(np.float32) * np.float32(1.0 if real else abs(scale))
+        residual = values[:, :, 3].astype(np.float32)
+        xyz[first:first + n] = samples
+        with np.errstate(invalid="ignore"):
+            gap[first:first + n] = ~(residual > -1.0 if real else residual >= 0) | ~np.isfinite(samples).all(axis=2)
+    return xyz, gap
+
+
 def read_c3d_points(path) -> C3dPoints:
     """The marker points of a C3D file (every frame), or MocapFormatError naming the file and what is wrong."""
-    import c3d  # heavy (about 0.4 s): imported by C3D input only
-
     path = os.fspath(path)
     try:
         with open(path, "rb") as handle, warnings.catch_warnings(record=True) as noted:
             warnings.simplefilter("always")  # the package's own warnings: said once, below, in our words
-            reader = c3d.Reader(handle)
+            reader = _reader_class()(handle)
             count = int(reader.point_used)
             if count <= 0:
                 raise MocapFormatError(path, None, "holds no points (POINT:USED is 0): a C3D file of markers "
@@ -219,9 +303,7 @@ def read_c3d_points(path) -> C3dPoints:
             rate = reader.point_rate
             up_axis = _stated_up_axis(reader)
             expected = max(0, int(reader.last_frame) - int(reader.first_frame) + 1)
-            raw = []
-            for _, points, _ in reader.read_frames():
-                raw.append(points[kept, :4].astype(np.float32))
+            samples, negative = _point_samples(reader, handle, count, kept, expected)
     except MocapFormatError:
         raise
     except OSError as error:
@@ -232,21 +314,20 @@ def read_c3d_points(path) -> C3dPoints:
         # (ValueError, KeyError, struct.error, EOFError, but also AttributeError, UnboundLocalError,
         # OverflowError on damaged parameter sections) means the same thing: the file cannot be read.
         raise MocapFormatError(path, None, f"not a readable C3D file ({type(error).__name__}: {error})") from None
-    del noted
     rate = check_frame_rate(path, None, rate, "POINT:RATE")
-    if not raw:
+    if len(samples) == 0:
         raise MocapFormatError(path, None, "no point frames")
     if not kept:
         raise MocapFormatError(path, None, f"none of its {count} points is a marker (all are computed outputs or "
                                            f"unlabelled: {', '.join(labels[:6])}...)")
-    if len(raw) < expected:
-        warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds {len(raw)}; "
-                               f"read those {len(raw)}")
-    data = np.stack(raw)  # (n, kept, 4): x, y, z, residual
+    if len(samples) < expected:
+        warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds "
+                               f"{len(samples)}; read those {len(samples)}")
     scale = np.array([UNIT_SCALE[units[k]] for k in kept])
-    positions = data[:, :, :3].astype(np.float64) * scale[None, :, None]
-    negative = data[:, :, 3] < 0
-    zero = ~negative & np.all(data[:, :, :3] == 0.0, axis=2)
+    zero = ~negative & np.all(samples == 0.0, axis=2)
+    positions = samples.astype(np.float64)
+    del samples
+    positions *= scale[None, :, None]
     # A sample no capture volume holds (beyond MAX_COORDINATE_M, or not a number): a damaged sample, a gap.
     with np.errstate(invalid="ignore"):
         wild = ~negative & ~zero & ~np.all(np.abs(positions) <= MAX_COORDINATE_M, axis=2)
@@ -261,13 +342,11 @@ def read_subject_measurements(path) -> dict[str, float]:
     """The subject's measurements a C3D file stores, as Vicon Nexus writes Plug-in Gait's (the PROCESSING group:
     LLEGLENGTH, INTERASISDISTANCE, RKNEEWIDTH, ... in mm): {NAME upper case: value} of its single numbers; {}
     when the file has none."""
-    import c3d
-
     out = {}
     with open(os.fspath(path), "rb") as handle, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            group = c3d.Reader(handle).get("PROCESSING")
+            group = _reader_class()(handle).get("PROCESSING")
             items = list(group.param_items()) if group is not None else []
         except Exception:  # noqa: BLE001 - read_c3d_points names what is wrong with an unreadable file
             return {}

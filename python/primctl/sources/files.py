@@ -58,7 +58,8 @@ class Recording:
         if label_map:
             check_label_map(points, self.body.marker_names, label_map, markers.label_map)
         recording = match_markers(points, self.body.marker_names, label_map)
-        up_axis, told_by = resolve_up_axis(markers.up_axis, recording.up_axis, self.body.model, recording.positions)
+        up_axis, told_by = resolve_up_axis(markers.up_axis, recording.up_axis, self.body.model, recording.positions,
+                                           self.path)
         self.markers = to_model_frame(recording.positions, up_axis)
         self.frame_rate, self.frames, self.name = recording.frame_rate, len(recording), recording.name
         self.channel_names = ik_channel_names(self.body.joint_names)
