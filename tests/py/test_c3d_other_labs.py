@@ -4,6 +4,7 @@ prefixes beside points without one, string parameters padded with NUL bytes, an 
 markers contradict."""
 
 import json
+import struct
 import warnings
 
 import c3d
@@ -159,3 +160,25 @@ def test_a_take_whose_analog_rate_is_no_exact_multiple_of_its_rate_in_float32_is
     # and the subject's measurements the calibration uses (the elbow widths): {} from the refused file
     measured = read_subject_measurements(data.capture("pig_movement"))
     assert measured["LELBOWWIDTH"] > 0 and read_subject_measurements(path) == measured
+
+
+def _set_trial_field(raw: bytearray, name: bytes, frame: int) -> None:
+    """TRIAL:<name> (ACTUAL_START_FIELD, ACTUAL_END_FIELD: a frame number in two 16-bit words, low first)."""
+    at = raw.index(name, 512)
+    data = at + len(name) + 2 + 2 + raw[at + len(name) + 3]  # past the offset, the type and the dimensions
+    raw[data:data + 4] = struct.pack("<HH", frame & 0xFFFF, frame >> 16)
+
+
+def test_a_take_numbered_from_beyond_65535_is_not_said_to_be_cut_short(tmp_path):
+    # The last 323 frames of a long capture, numbered 70000 to 70322 (TRIAL:ACTUAL_START_FIELD 4464 + 1 x 65536):
+    # the package counts the high word as 65535, so the file seemed to lack a frame ("cut short: the header
+    # announces 324 frames, the file holds 323").
+    raw = bytearray(data.capture("pig_movement").read_bytes())
+    _set_trial_field(raw, b"ACTUAL_START_FIELD", 70000)
+    _set_trial_field(raw, b"ACTUAL_END_FIELD", 70322)
+    path = tmp_path / "late.c3d"
+    path.write_bytes(bytes(raw))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read = read_c3d_points(path)
+    assert len(read) == 323

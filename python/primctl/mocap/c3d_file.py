@@ -272,6 +272,19 @@ def _point_samples(reader, handle, count: int, kept: list[int], expected: int) -
     return xyz, gap
 
 
+def _frames_announced(reader) -> int:
+    """How many frames the file announces: from its first frame, TRIAL:ACTUAL_START_FIELD (a frame number in two
+    16-bit words, low first; the package counts the high word as 65535, one frame too few past 65535), else the
+    header's, to its last, as the package finds it."""
+    first = int(reader.first_frame)
+    start = reader.get("TRIAL:ACTUAL_START_FIELD")
+    if start is not None:
+        words = np.ravel(start.uint16_array)
+        if len(words) == 2:
+            first = int(words[0]) + 65536 * int(words[1])
+    return max(0, int(reader.last_frame) - first + 1)
+
+
 def read_c3d_points(path) -> C3dPoints:
     """The marker points of a C3D file (every frame), or MocapFormatError naming the file and what is wrong."""
     path = os.fspath(path)
@@ -302,7 +315,7 @@ def read_c3d_points(path) -> C3dPoints:
                                                        f"expected one of {sorted(UNIT_SCALE)}")
             rate = reader.point_rate
             up_axis = _stated_up_axis(reader)
-            expected = max(0, int(reader.last_frame) - int(reader.first_frame) + 1)
+            expected = _frames_announced(reader)
             samples, negative = _point_samples(reader, handle, count, kept, expected)
     except MocapFormatError:
         raise
