@@ -288,6 +288,13 @@ void bind_kinematics(py::module_& m) {
             },
             py::arg("observed"), py::arg("state"))
         .def(
+            "rigid_fit",
+            [](MarkerIk& self, const Array& observed, Configuration& state) {
+                return self.rigid_fit(markers_of(observed, self.model().markers().size()), state);
+            },
+            py::arg("observed"), py::arg("state"),
+            "The base placed by Kabsch on the visible markers, joints as they are; False when fewer than 3 are seen.")
+        .def(
             "solve_sequence",
             [](MarkerIk& self, const Array& observed, Configuration& state) {
                 require(observed.ndim() == 3 && observed.shape(2) == 3, "observed must have shape (n, M, 3)");

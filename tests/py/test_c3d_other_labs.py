@@ -182,3 +182,19 @@ def test_a_take_numbered_from_beyond_65535_is_not_said_to_be_cut_short(tmp_path)
         warnings.simplefilter("error")
         read = read_c3d_points(path)
     assert len(read) == 323
+
+
+def test_a_lower_body_set_with_its_pelvis_pinned_by_two_markers_is_found_standing(tmp_path):
+    # Plug-in Gait's lower body where the lab has a sacral marker (SACR, not in the set) instead of LPSI and RPSI:
+    # the pelvis has only LASI and RASI, and the up axis the markers showed (from the IK's start, which tilted the
+    # pelvis about the line of the two and bent the hips to reach the legs) was -x: the body laid down, with no
+    # POINT:Y_SCREEN to say otherwise, and the same marker error as standing.
+    points = quietly(read_c3d_points, data.capture("pig_movement"))
+    legs = [points.names.index(side + name) for side in "LR"
+            for name in ("ASI", "THI", "KNE", "TIB", "ANK", "HEE", "TOE")]
+    for name, rotation, up in (("zup.c3d", np.eye(3), "+z"), ("yup.c3d", Z_TO_Y_UP, "+y")):
+        lab = points.positions[:, legs] @ np.asarray(rotation, float).T
+        path = _write(tmp_path / name, [points.names[k] for k in legs], lab, points.frame_rate)
+        recording = quietly(open_source, path)
+        assert recording.marker_summary["up_axis"] == up and recording.marker_summary["up_axis_from"] == "the markers"
+

@@ -2,8 +2,8 @@
 model's frame (Y up, as CMU's ASF/AMC world), so that bodies stand upright whatever the lab's convention.
 
 Most optical systems (Vicon, Qualisys) record Z up; a C3D file says which axis its software draws upwards in
-POINT:Y_SCREEN. Where the file says nothing, the markers tell: the core's rigid fit of the body model to a few
-frames (MarkerIk.initialize, as the IK starts) turns the model's up axis into the lab's.
+POINT:Y_SCREEN. Where the file says nothing, the markers tell: the core's rigid fit of the body model's zero pose
+to a few frames (MarkerIk.rigid_fit, Kabsch over every marker seen) turns the model's up axis into the lab's.
 """
 
 from __future__ import annotations
@@ -49,7 +49,9 @@ def to_model_frame(positions: np.ndarray, up_axis: str) -> np.ndarray:
 
 def _up_votes(model, positions: np.ndarray, samples: int, min_markers: int) -> list[str]:
     """The lab axis the body's up points along in each of `samples` frames spread over the take that show
-    `min_markers` markers (the rigid fit of the model, as the IK starts)."""
+    `min_markers` markers: the rigid fit of the model's zero pose (the whole body's extent, not the pelvis alone:
+    the IK's start, MarkerIk.initialize, tilted a pelvis that only LASI and RASI pin about the line between them and
+    bent the hips to reach the legs, and a lower-body file was found lying)."""
     visible = np.isfinite(positions).all(axis=2).sum(axis=1) >= min_markers
     frames = np.flatnonzero(visible)
     if frames.size == 0:
@@ -59,7 +61,7 @@ def _up_votes(model, positions: np.ndarray, samples: int, min_markers: int) -> l
     votes = []
     for index in picked:
         state = model.neutral()
-        if ik.initialize(np.ascontiguousarray(positions[index], dtype=np.float64), state):
+        if ik.rigid_fit(np.ascontiguousarray(positions[index], dtype=np.float64), state):
             up = np.asarray(state.base_rotation)[:, 1]  # the model's up (its Y) in the lab
             k = int(np.argmax(np.abs(up)))
             votes.append(("+" if up[k] > 0 else "-") + "xyz"[k])

@@ -93,6 +93,10 @@ public:
     // the trunk alone, a stage that sees a limb's elbow marker but not its forearm can take the barely pinned arm
     // to its limits. Returns false (state unchanged) when fewer than 3 markers are visible.
     bool initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
+    // The base placed by Kabsch on the visible markers, joints as they are (initialize's first step); false, state
+    // unchanged, when fewer than 3 are visible. From the zero pose, how the whole body lies in the lab: which lab
+    // axis is up (the solves after it may turn a pelvis that two markers pin about the line between them).
+    bool rigid_fit(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
 
     // A prior on the pose: adds sum_j weights[j] q_j^2 (m^2 per rad^2, one per joint; all 0: none, the default)
     // to the cost, pulling joint j toward 0, the model's zero pose. For a trial known to be held in that pose
@@ -122,8 +126,6 @@ private:
         std::vector<Eigen::Matrix<double, 3, Eigen::Dynamic>> rows;  // per marker: 3 x columns.size(), weighted
     };
 
-    // The base placed by Kabsch on the visible markers, joints as they are; false when fewer than 3 are visible.
-    bool rigid_fit(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
     double evaluate(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state);
     // The blocks of the visible markers at `state` (fk_ holds its frames).
     void build_jacobian(const Configuration& state);
