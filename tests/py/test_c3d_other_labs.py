@@ -198,3 +198,15 @@ def test_a_lower_body_set_with_its_pelvis_pinned_by_two_markers_is_found_standin
         recording = quietly(open_source, path)
         assert recording.marker_summary["up_axis"] == up and recording.marker_summary["up_axis_from"] == "the markers"
 
+
+def test_a_calibration_fits_the_frames_that_show_markers_and_counts_those(tmp_path):
+    # A static trial whose first 60 of 240 frames see no marker (the cameras started before the subject stepped
+    # in): "calibrated ... (240 fitted ...)", the empty frames sampled as if fitted.
+    points = quietly(read_c3d_points, data.capture("pig_static"))
+    positions = points.positions.copy()
+    positions[:60] = np.nan
+    path = _write(tmp_path / "late_start.c3d", points.names, positions, points.frame_rate, up_axis="+z")
+    result = run_primctl("calibrate", path, "--static", "-o", tmp_path / "subject")
+    assert f"on late_start frames 0:240 (180 fitted," in result.stderr, result.stderr
+    summary = json.loads((tmp_path / "subject" / "calibration.json").read_text())
+    assert summary["fitted_frames"] == 180

@@ -288,7 +288,19 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
     const Vector pose_prior = standing_joints.size() == 0 ? Vector::Zero(model.joint_count())
                                                           : Vector(standing_joints.cwiseAbs() * standing);
     const double coupling = prior_weight(ik_settings.coupling_mm_per_deg);
-    const std::vector<Index> fitted = sampled_frames(frames.rows(), settings.fit_frames);
+    // The frames fitted: evenly spaced over those that show the markers the IK needs (one without them is not
+    // solved: sampled, it would be a frame of the fit lost, and counted as fitted).
+    std::vector<Index> usable;
+    for (Index t = 0; t < frames.rows(); ++t) {
+        int seen = 0;
+        for (Index m = 0; m < real; ++m) seen += frames.row(t).segment<3>(3 * m).allFinite() ? 1 : 0;
+        if (seen >= ik_settings.min_markers) usable.push_back(t);
+    }
+    require(!usable.empty(), "calibration: no frame of the trial has ", ik_settings.min_markers,
+            " markers of the set (ik.min_markers)");
+    std::vector<Index> fitted;
+    for (Index k : sampled_frames(static_cast<Index>(usable.size()), settings.fit_frames))
+        fitted.push_back(usable[static_cast<size_t>(k)]);
     const Index F = static_cast<Index>(fitted.size());
     std::vector<Eigen::Matrix3Xd> observed;
     for (Index t : fitted) observed.push_back(frame_of(trial, t));

@@ -53,7 +53,7 @@ struct CalibrationSettings {  // each field's meaning and range: its table below
 PRIMCTL_SETTINGS_TABLE(CalibrationSettings, "calibration",
     PRIMCTL_SETTING(rounds, {1, 1000}, "IK / fit alternations, at most"),
     PRIMCTL_SETTING(min_improvement, {0, 1}, "stop when a round lowers the median marker error by less than this fraction"),
-    PRIMCTL_SETTING(fit_frames, {1, 100000}, "frames of the trial the fit uses, evenly spaced"),
+    PRIMCTL_SETTING(fit_frames, {1, 100000}, "frames the fit uses, evenly spaced over those the IK solves"),
     PRIMCTL_SETTING(robust_scale_mm, {0, 1e6, true}, "c of the Cauchy weights 1 / (1 + (error / c)^2), mm"),
     PRIMCTL_SETTING(offset_prior_frames, {0, 1e9, true}, "weight of the given marker offsets, in frames"),
     PRIMCTL_SETTING(length_prior_frames, {0, 1e9, true}, "weight of the given segment lengths, in frames"),
@@ -114,7 +114,7 @@ struct CalibrationResult {
     Vector frame_error_before_mm, frame_error_after_mm;
     Vector marker_error_before_mm, marker_error_after_mm;
     std::vector<double> round_median_mm;  // median of the per-frame errors after each round's IK (0: before)
-    std::vector<Index> fitted_frames;     // the sampled frames (indices into the trial)
+    std::vector<Index> fitted_frames;     // the sampled frames (indices into the trial), of ik min_markers markers
     Vector landmark_error_after_mm;       // each landmark's median distance from the calibrated model's point
     std::vector<FootFrame> feet;         // per foot given to calibrate(): how its pitch was set
     std::vector<HingeMarkerFit> hinge_markers;  // per HingeMarker given to calibrate(), in that order
