@@ -4,6 +4,7 @@ prefixes beside points without one, string parameters padded with NUL bytes, an 
 markers contradict."""
 
 import json
+import re
 import struct
 import warnings
 
@@ -210,3 +211,16 @@ def test_a_calibration_fits_the_frames_that_show_markers_and_counts_those(tmp_pa
     assert f"on late_start frames 0:240 (180 fitted," in result.stderr, result.stderr
     summary = json.loads((tmp_path / "subject" / "calibration.json").read_text())
     assert summary["fitted_frames"] == 180
+
+
+def test_positions_a_thousand_times_too_small_for_their_unit_are_said(tmp_path):
+    # Metres written under POINT:UNITS "mm" (a lab's own export script): the body was fitted to a 2 mm cloud, 192
+    # mm off, and the only advice was to calibrate the subject.
+    points = quietly(read_c3d_points, data.capture("pig_movement"))
+    path = _write(tmp_path / "metres.c3d", points.names, points.positions[:120] / 1000, points.frame_rate, "+z")
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
+    said = re.search(rf"primctl: warning: {re.escape(str(path))}: the set's markers span ([0-9.]+) mm \(the median "
+                     rf"over its frames; POINT:UNITS is 'mm'\), a person's 1 to 2.5 m", result.stderr)
+    assert said and 1.0 <= float(said.group(1)) <= 2.5, result.stderr  # a person's span, a thousand times less
+    for capture in data.REAL_CAPTURES:
+        assert "markers span" not in run_primctl("ik", data.capture(capture), "--report", tmp_path / "r.json").stderr

@@ -70,6 +70,7 @@ class C3dPoints:
     up_axis: str | None        # what the file says points up ('+z'), None when it does not say
     gaps: dict[str, np.ndarray]  # per marker point, its gap samples by how the file marks them:
                                  # "negative residual", "zero position", "beyond 100 m" (a damaged sample)
+    units: list[str] = dataclasses.field(default_factory=list)  # per marker point, its POINT:UNITS
 
     @property
     def name(self) -> str:
@@ -220,7 +221,7 @@ def _reader_class():
 
 
 _PARAMETER_OF = {"point count": "USED", "scale factor": "SCALE", "frame rate": "RATE"}
-_FRAMES_PER_READ = 4096
+_BYTES_PER_READ = 1 << 24  # the data section is read in blocks of whole frames of about this size (16 MiB)
 PROCESSOR_INTEL, PROCESSOR_DEC, PROCESSOR_MIPS = 84, 85, 86
 
 
@@ -256,8 +257,9 @@ def _point_samples(reader, handle, count: int, kept: list[int], expected: int) -
     xyz = np.empty((frames, len(kept), 3), np.float32)
     gap = np.empty((frames, len(kept)), bool)
     handle.seek(start)
-    for first in range(0, frames, _FRAMES_PER_READ):
-        n = min(_FRAMES_PER_READ, frames - first)
+    per_read = max(1, _BYTES_PER_READ // frame_bytes)  # analog data (EMG at 10 kHz) can make frames large
+    for first in range(0, frames, per_read):
+        n = min(per_read, frames - first)
         block = np.frombuffer(handle.read(n * frame_bytes), np.uint8).reshape(n, frame_bytes)[:, :point_bytes]
         block = np.ascontiguousarray(block)
         if real and processor == PROCESSOR_DEC:
@@ -348,7 +350,7 @@ def read_c3d_points(path) -> C3dPoints:
     return C3dPoints(path=path, labels=[labels[k] for k in kept], names=names, positions=positions,
                      frame_rate=rate, prefix=prefix, extra=[labels[k] for k in sorted(skipped)], up_axis=up_axis,
                      gaps={"negative residual": negative.sum(axis=0), "zero position": zero.sum(axis=0),
-                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)})
+                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)}, units=[units[k] for k in kept])
 
 
 def read_subject_measurements(path) -> dict[str, float]:
