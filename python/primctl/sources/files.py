@@ -26,9 +26,10 @@ BODY_SPAN_RANGE_M = (0.2, 20.0)
 
 def _check_body_size(path: str, positions: np.ndarray, units: list[str]) -> None:
     """A warning naming the file and POINT:UNITS when its set's markers (n, M, 3 metres) span, in the median over
-    the frames that show 4 of them, less than or more than a person can (BODY_SPAN_RANGE_M)."""
+    the frames that show 6 of them (a head's four span 20 cm), less than or more than a person can
+    (BODY_SPAN_RANGE_M)."""
     seen = np.isfinite(positions).all(axis=2)
-    frames = np.flatnonzero(seen.sum(axis=1) >= 4)
+    frames = np.flatnonzero(seen.sum(axis=1) >= 6)
     if frames.size == 0:
         return
     picked = positions[frames[np.linspace(0, frames.size - 1, min(300, frames.size)).round().astype(int)]]
