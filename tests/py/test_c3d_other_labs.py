@@ -1,7 +1,8 @@
 """C3D files as other labs' systems write them, made from the bundled real captures (python/primctl/data/c3d/):
-DEC and SGI processors and integer point data, rates whose analog rate is no exact multiple in float32, subject
-prefixes beside points without one, string parameters padded with NUL bytes, an up axis the file states that its
-markers contradict."""
+DEC and SGI processors and integer point data, rates whose analog rate is no exact multiple in float32, takes
+numbered beyond frame 65535, subject prefixes beside points without one, string parameters padded with NUL bytes,
+an up axis the file states that its markers contradict, a lower body whose pelvis two markers pin, a trial that
+begins with no marker seen, positions in another unit than POINT:UNITS says."""
 
 import json
 import re
