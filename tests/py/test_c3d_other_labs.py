@@ -225,3 +225,17 @@ def test_positions_a_thousand_times_too_small_for_their_unit_are_said(tmp_path):
     assert said and 1.0 <= float(said.group(1)) <= 2.5, result.stderr  # a person's span, a thousand times less
     for capture in data.REAL_CAPTURES:
         assert "markers span" not in run_primctl("ik", data.capture(capture), "--report", tmp_path / "r.json").stderr
+
+
+def test_show_pose_says_the_file_s_own_frame_numbers(tmp_path):
+    # pig_movement's frames are numbered 695 to 1017 by Vicon Nexus; `show pose FILE@N` counts from 0. Asked for
+    # Nexus's frame 700 it said only "has 323 frames (0..322)", and the picture of @5 said "frame 5".
+    capture = data.capture("pig_movement")
+    result = run_primctl("show", "pose", f"{capture}@700", "-o", tmp_path / "p.png", check=False)
+    assert result.returncode == 2
+    assert ("has 323 frames (0..322; the file numbers them 695 to 1017: its frame 700 is @5), asked for frame 700"
+            in result.stderr), result.stderr
+    from primctl.view.poses import recording_pose
+
+    poses = quietly(recording_pose, f"{capture}@5")
+    assert poses.label.startswith("pig_movement.c3d frame 5 (the file's 700;"), poses.label

@@ -71,6 +71,7 @@ class C3dPoints:
     gaps: dict[str, np.ndarray]  # per marker point, its gap samples by how the file marks them:
                                  # "negative residual", "zero position", "beyond 100 m" (a damaged sample)
     units: list[str] = dataclasses.field(default_factory=list)  # per marker point, its POINT:UNITS
+    first_frame: int = 1       # the file's number of its first frame (Vicon Nexus's frame numbers: 695, ...)
 
     @property
     def name(self) -> str:
@@ -274,17 +275,21 @@ def _point_samples(reader, handle, count: int, kept: list[int], expected: int) -
     return xyz, gap
 
 
-def _frames_announced(reader) -> int:
-    """How many frames the file announces: from its first frame, TRIAL:ACTUAL_START_FIELD (a frame number in two
-    16-bit words, low first; the package counts the high word as 65535, one frame too few past 65535), else the
-    header's, to its last, as the package finds it."""
-    first = int(reader.first_frame)
+def _first_frame(reader) -> int:
+    """The file's number of its first frame: TRIAL:ACTUAL_START_FIELD (a frame number in two 16-bit words, low
+    first; the package counts the high word as 65535, one frame too few past 65535), else the header's."""
     start = reader.get("TRIAL:ACTUAL_START_FIELD")
     if start is not None:
         words = np.ravel(start.uint16_array)
         if len(words) == 2:
-            first = int(words[0]) + 65536 * int(words[1])
-    return max(0, int(reader.last_frame) - first + 1)
+            return int(words[0]) + 65536 * int(words[1])
+    return int(reader.first_frame)
+
+
+def _frames_announced(reader) -> int:
+    """How many frames the file announces: from its first frame (_first_frame) to its last, as the package finds
+    it."""
+    return max(0, int(reader.last_frame) - _first_frame(reader) + 1)
 
 
 def read_c3d_points(path) -> C3dPoints:
@@ -317,7 +322,7 @@ def read_c3d_points(path) -> C3dPoints:
                                                        f"expected one of {sorted(UNIT_SCALE)}")
             rate = reader.point_rate
             up_axis = _stated_up_axis(reader)
-            expected = _frames_announced(reader)
+            expected, first_frame = _frames_announced(reader), _first_frame(reader)
             samples, negative = _point_samples(reader, handle, count, kept, expected)
     except MocapFormatError:
         raise
@@ -350,7 +355,7 @@ def read_c3d_points(path) -> C3dPoints:
     return C3dPoints(path=path, labels=[labels[k] for k in kept], names=names, positions=positions,
                      frame_rate=rate, prefix=prefix, extra=[labels[k] for k in sorted(skipped)], up_axis=up_axis,
                      gaps={"negative residual": negative.sum(axis=0), "zero position": zero.sum(axis=0),
-                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)}, units=[units[k] for k in kept])
+                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)}, units=[units[k] for k in kept], first_frame=first_frame)
 
 
 def read_subject_measurements(path) -> dict[str, float]:

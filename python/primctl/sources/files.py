@@ -54,6 +54,7 @@ class Recording:
 
     def __init__(self, path, markers: MarkerOptions, asf=None, body=None):
         self.path = os.fspath(path)
+        self.first_frame = None  # a C3D file's number of its first frame (others: None, numbered from 0)
         self.markers = None
         self.marker_summary = None
         self.body = body
@@ -94,6 +95,7 @@ class Recording:
                                            self.path)
         self.markers = to_model_frame(recording.positions, up_axis)
         self.frame_rate, self.frames, self.name = recording.frame_rate, len(recording), recording.name
+        self.first_frame = points.first_frame
         self.channel_names = ik_channel_names(self.body.joint_names)
         self.marker_summary = {
             "marker_set": os.path.basename(self.body.marker_set), "chosen": "by its labels" if chosen else

@@ -83,14 +83,15 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
         body = body or markers.body()
     recording = Recording(path, markers, asf=asf, body=body)
     body = drawn_body(recording)
-    _check_frame(path, frame, recording.frames)
+    _check_frame(path, frame, recording.frames, recording.first_frame)
     if recording.markers is not None:
         observed = np.ascontiguousarray(recording.markers[max(0, frame - 120):frame + 1], dtype=np.float64)
         c = _fitted(body, observed, path, frame)
         frames, model_markers = forward(body, c)
         name = os.path.basename(path)
-        return Poses(frames, observed[-1:], recording.frame_rate, f"{name} frame {frame} (IK, {body.marker_set})",
-                     model_markers=model_markers, body=body, notes=recording.marker_lines())
+        label = f"{name} frame {frame} (the file's {recording.first_frame + frame}; IK, {body.marker_set})"
+        return Poses(frames, observed[-1:], recording.frame_rate, label, model_markers=model_markers, body=body,
+                     notes=recording.marker_lines())
     motion = recording.motion
     c = (bvh_motion_configurations(motion, body) if bvh
          else motion_configurations(motion, body, motion.skeleton or default_skeleton()))
@@ -126,9 +127,16 @@ def _fitted(body: Body, observed: np.ndarray, path: str, frame: int) -> Configur
     return Configurations(solved["base_positions"][-1:], solved["base_rotations"][-1:], solved["joints"][-1:])
 
 
-def _check_frame(path, frame, count) -> None:
+def _check_frame(path, frame, count, first_frame=None) -> None:
+    """ValueError for a frame beyond the recording's; a C3D file's own numbering (from first_frame) is said, and
+    where a frame of that numbering is."""
     if frame >= count:
-        raise ValueError(f"{path}: has {count} frames (0..{count - 1}), asked for frame {frame}")
+        numbered = ""
+        if first_frame is not None:
+            last = first_frame + count - 1
+            where = f": its frame {frame} is @{frame - first_frame}" if first_frame <= frame <= last else ""
+            numbered = f"; the file numbers them {first_frame} to {last}{where}"
+        raise ValueError(f"{path}: has {count} frames (0..{count - 1}{numbered}), asked for frame {frame}")
 
 
 def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
