@@ -355,7 +355,8 @@ def read_c3d_points(path) -> C3dPoints:
     return C3dPoints(path=path, labels=[labels[k] for k in kept], names=names, positions=positions,
                      frame_rate=rate, prefix=prefix, extra=[labels[k] for k in sorted(skipped)], up_axis=up_axis,
                      gaps={"negative residual": negative.sum(axis=0), "zero position": zero.sum(axis=0),
-                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)}, units=[units[k] for k in kept], first_frame=first_frame)
+                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)},
+                     units=[units[k] for k in kept], first_frame=first_frame)
 
 
 def read_subject_measurements(path) -> dict[str, float]:
