@@ -447,3 +447,24 @@ def test_a_lab_stream_s_first_frame_says_which_markers_it_names_and_suggests_the
                                                           "first frame"]
     prefixed = stream_marker_lines([f"Subj:{n}" for n in cmu41], cmu41, "cmu41")
     assert "none of the set's markers is on the bus" in prefixed[-1] and "--label-map" in prefixed[-1]
+
+
+def test_a_lab_stream_s_label_map_giving_a_marker_another_marker_s_name_is_refused(tmp_path):
+    """A label map renaming marker LFHD to "RFHD" (a lab whose head markers are swapped) left marker RFHD streamed
+    as its own name "RFHD" too: two of primd's marker lines named "RFHD", which matches names exactly, so one of
+    the two markers got the other's point and the other none, silently. Refused, naming the map and both; the swap
+    of both is what the map must say."""
+    from primctl.sources import MarkerOptions
+    from primctl.kinematics.markerset import MarkerSetError
+
+    def options(table):
+        path = tmp_path / "labels.toml"
+        path.write_text("[labels]\n" + "".join(f'"{k}" = "{v}"\n' for k, v in table.items()))
+        return MarkerOptions(marker_set="cmu41", label_map=str(path))
+
+    body = MarkerOptions(marker_set="cmu41").body()
+    with pytest.raises(MarkerSetError, match=r'"RFHD" = "LFHD".*marker RFHD keeps its own name RFHD'):
+        options({"RFHD": "LFHD"}).stream_names(body)
+    swapped = options({"RFHD": "LFHD", "LFHD": "RFHD"}).stream_names(body)
+    assert swapped[body.marker_names.index("LFHD")] == "RFHD" and swapped[body.marker_names.index("RFHD")] == "LFHD"
+    assert len(set(swapped)) == len(swapped)

@@ -114,6 +114,14 @@ class MarkerOptions:
                 raise MarkerSetError(f"{self.label_map}: [labels] \"{label}\": a streamed marker's name without "
                                      f"white space, as primd reads its markers by")
             streamed[own] = label.strip()
+        # A label that is another marker's own name, that marker not renamed: two markers of one name on the
+        # stream, of which primd would give one the other's point and the other none.
+        for own, label in streamed.items():
+            other = label if label in body.marker_names else None
+            if other is not None and other != own and other not in streamed:
+                raise MarkerSetError(f"{self.label_map}: [labels] \"{label}\" = \"{own}\": marker {other} keeps "
+                                     f"its own name {other} on the stream, so two markers would be named "
+                                     f"{label}; rename {other} too (\"{own}\" = \"{other}\" swaps them)")
         return [streamed.get(name, name) for name in body.marker_names]
 
     def _check_named_set(self) -> None:
