@@ -484,6 +484,10 @@ def build_parser() -> argparse.ArgumentParser:
                                         "turn (default: the bundled CMU 86 body)")
     record.add_argument("--robot", type=robot_spec, help=ROBOT_HELP + ": a session on this robot (start --robot): "
                         "its configurations (ROBOT) posed on it for Foxglove, the human's recorded raw")
+    record.add_argument("--up-axis", choices=UP_AXIS_CHOICES, default="auto",
+                        help="the up axis of a lab's marker stream (as start --source lcm --up-axis was told): its "
+                             "markers turned into the body's frame for Foxglove, as the engine fits them (default "
+                             "auto: they come in it), the raw messages kept as sent")
 
     spy = _command(sub, "spy", help="lcm-spy with primctl's message types, so every channel decodes")
     spy.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)

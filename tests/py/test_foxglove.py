@@ -443,3 +443,62 @@ def test_record_takes_a_robot_or_a_model_not_both(tmp_path):
     result = run_primctl("record", "-o", tmp_path / "r.mcap", "--robot", "g1", "--model",
                          os.path.join(MODELS, "cmu86.urdf"), check=False)
     assert result.returncode == 2 and "give one of them" in result.stderr and not (tmp_path / "r.mcap").exists()
+    # A robot session's markers are recorded raw only: an up axis to turn them would change nothing.
+    result = run_primctl("record", "-o", tmp_path / "r.mcap", "--robot", "g1", "--up-axis", "z", check=False)
+    assert result.returncode == 2 and "--up-axis" in result.stderr and not (tmp_path / "r.mcap").exists()
+
+
+def test_a_robot_s_mesh_uris_for_foxglove_are_uris_of_the_files_whatever_their_names(tmp_path):
+    # "file://" + the path was written as it was: a folder named "robot #2" made the rest of the path a URI
+    # fragment and "100%" an escape, so a viewer reading the URI (Foxglove's) loaded another file or none.
+    from urllib.parse import unquote, urlparse
+
+    from primctl.kinematics.robots import urdf_with_file_uris
+
+    folder = tmp_path / "lab robot #2 100%"
+    (folder / "meshes").mkdir(parents=True)
+    (folder / "meshes" / "foot a&b.stl").write_bytes(b"solid x\nendsolid x\n")
+    urdf = ('<robot name="r"><link name="foot"><visual><geometry><mesh filename="meshes/foot a&amp;b.stl"/>'
+            '</geometry></visual></link></robot>')
+    written = ET.fromstring(urdf_with_file_uris(urdf, str(folder))).find("link/visual/geometry/mesh").get("filename")
+    uri = urlparse(written)
+    assert uri.scheme == "file" and not uri.fragment and not uri.query, written
+    assert unquote(uri.path) == str(folder / "meshes" / "foot a&b.stl"), written
+
+
+def test_a_lab_s_markers_streamed_in_its_own_axes_are_recorded_turned_as_the_engine_fits_them(tmp_path):
+    # `start --source lcm --up-axis z` has the engine turn a Z-up lab's markers into the body's Y-up frame, whose
+    # poses go out on JOINTS; the markers, drawn as they came on the bus in the body's frame, lay on their side
+    # beside the upright body in Foxglove (and the live view). Turned as the engine turns them; raw kept raw.
+    from primctl.kinematics.lab_frame import lab_to_model
+    from primctl.live.replay import marker_message
+
+    turn = lab_to_model("z")
+    lab = np.array([[0.1, 0.2, 1.7], [0.3, -0.1, 0.05], [0.0, 0.0, 0.0]])  # a head and a foot, Z up
+    path, bus = tmp_path / "lab.mcap", FakeBus()
+    recorder = McapRecorder(bus, path, default_body(), lab_to_model=turn)
+    bus.publish("PRIMCTL_MARKERS", marker_message(0, 0, ["head", "toe", "hidden"],
+                                                  np.where([[1], [1], [0]], lab, np.nan)))
+    recorder.close()
+    _, messages, decoded, _, _ = read_all(path)
+    spheres = decoded[MARKERS][0][1].entities[0].spheres
+    drawn = np.array([[s.pose.position.x, s.pose.position.y, s.pose.position.z] for s in spheres])
+    assert np.allclose(drawn, lab[:2] @ turn.T) and drawn[0, 1] > 1.6  # the head up, along the body's y
+    raw = next(m for _, c, m in messages if c.topic == "PRIMCTL_MARKERS")
+    assert np.allclose(np.array(primctl_msgs.marker_frame_t.decode(raw.data).positions)[:2], lab[:2])
+
+
+def test_the_live_view_draws_a_lab_s_markers_turned_as_the_engine_fits_them():
+    from primctl.kinematics.lab_frame import lab_to_model
+    from primctl.live.replay import marker_message
+    from primctl.view.live import LiveView
+
+    lab = np.array([[0.1, 0.2, 1.7], [0.3, -0.1, 0.05]])
+    for axis, expected in (("z", lab @ lab_to_model("z").T), (None, lab)):
+        view = LiveView(default_body(), port=0, lab_to_model=None if axis is None else lab_to_model(axis))
+        try:
+            assert view.drawn_markers() is None
+            view.marker_frame(marker_message(0, 0, ["head", "toe"], lab))
+            assert np.allclose(view.drawn_markers(), expected), axis
+        finally:
+            view.close()

@@ -13,9 +13,10 @@ import lcm
 from primctl.commands.common import progress, stop_on_signals
 from primctl.commands.errors import CommandError, LiveError
 from primctl.commands.inputs import marker_options, refuse_body_options_without_markers, \
-    refuse_virtual_markers_of_markers
+    refuse_unused_options, refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import body_from_bvh, default_body, load_body
+from primctl.kinematics.lab_frame import lab_to_model
 from primctl.live.engine_config import lcm_types_jar
 from primctl.live.recorder import McapRecorder
 from primctl.kinematics.robots import load_robot
@@ -101,6 +102,9 @@ def cmd_record(args) -> int:
     if model and args.robot:
         raise CommandError("record: --model poses the human's joint frames, --robot the robot's configurations "
                            "instead: give one of them")
+    if args.robot:
+        refuse_unused_options(args, ("--up-axis",), "turns a lab's markers, which a session on a robot records raw "
+                              "only (its configurations are what is posed)", leave_out=True)
     robot = load_robot(args.robot) if args.robot else None
     body = (default_body() if not model else body_from_bvh(read_bvh(model).hierarchy) if model.lower().endswith(".bvh")
             else load_body(model))
@@ -116,7 +120,8 @@ def cmd_record(args) -> int:
     # hidden temporary file.
     failure = None
     with atomic_output(args.output, None) as temporary:
-        recorder = McapRecorder(bus, temporary, body, robot=robot)
+        recorder = McapRecorder(bus, temporary, body, robot=robot,
+                                lab_to_model=lab_to_model(args.up_axis) if args.up_axis != "auto" else None)
         progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
         started = time.monotonic()
         try:

@@ -18,6 +18,7 @@ from primctl.commands.inputs import marker_options, option_inputs, refuse_body_o
     refuse_unused_options, refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
+from primctl.kinematics.lab_frame import lab_to_model
 from primctl.kinematics.robots import load_robot
 from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
 from primctl.live.foxglove_bridge import FoxgloveServer
@@ -154,16 +155,18 @@ def cmd_start(args) -> int:
     console = Console(quiet=args.quiet)
     # What the view and Foxglove pose the joint frames on: a BVH file's own skeleton, else the session's body.
     posed = (drawn_body(recording) if isinstance(recording, Recording) else None) or body or default_body()
+    # A lab's markers in its own axes: the view and Foxglove turn them as the engine does (markers.lab_to_model).
+    turned = lab_to_model(args.up_axis) if source == "lcm" and args.up_axis != "auto" else None
     view = None
     if not args.no_view:
-        view = LiveView(posed, port=args.view_port, listening_fd=args.view_fd, robot=robot)
+        view = LiveView(posed, port=args.view_port, listening_fd=args.view_fd, robot=robot, lab_to_model=turned)
         if args.view_fd is None:  # with a socket handed over, the command that made it told the address
             opened = open_in_browser(view.url)
             print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
     server = None
     if args.foxglove is not None:
         sys.setswitchinterval(0.0005)  # (the controller's LCM thread and the converter's share the GIL: cmd_record)
-        server = FoxgloveServer(args.url, posed, args.foxglove, args.prefix, robot=robot)
+        server = FoxgloveServer(args.url, posed, args.foxglove, args.prefix, robot=robot, lab_to_model=turned)
         print(f"foxglove: {server.url} (127.0.0.1 only)", flush=True)
     try:
         summary = run_session(args.url, config, recording=recording, body=body, speed=speed,

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import pathlib
 import re
 import sys
 import warnings
 import xml.etree.ElementTree as ET
-from xml.sax.saxutils import escape
+from urllib.parse import unquote
+from xml.sax.saxutils import escape, unescape
 
 import numpy as np
 
@@ -136,6 +138,8 @@ def resolve_uri(uri: str, base: str) -> str | None:
         return None
     if uri.startswith("file://"):
         uri = uri[len("file://"):]
+        if not os.path.exists(uri) and os.path.exists(unquote(uri)):  # (percent-encoded, as a URI is)
+            uri = unquote(uri)
     path = uri if os.path.isabs(uri) else os.path.join(base, uri)
     return path if os.path.exists(path) else None
 
@@ -144,11 +148,12 @@ def urdf_with_file_uris(urdf: str, base: str) -> str:
     """The URDF with each mesh's filename that resolve_uri finds here written as a file:// URI of that file (what
     a viewer outside ROS, Foxglove's, can load); a mesh not found keeps its URI."""
     def resolved(match):
-        path = resolve_uri(match.group(2), base)
+        # (the attribute's value as XML escapes it; the URI percent-encodes what a URI cannot hold: ' ', '#', '%')
+        path = resolve_uri(unescape(match.group(3), {"&quot;": '"', "&apos;": "'"}), base)
         return match.group(0) if path is None else \
-            f'{match.group(1)}"{escape("file://" + os.path.abspath(path), {chr(34): "&quot;"})}"'
+            f'{match.group(1)}"{escape(pathlib.Path(os.path.abspath(path)).as_uri(), {chr(34): "&quot;"})}"'
 
-    return re.sub(r'(<mesh\b[^>]*\bfilename=)"([^"]*)"', resolved, urdf)
+    return re.sub(r"""(<mesh\b[^>]*\bfilename\s*=\s*)(["'])(.*?)\2""", resolved, urdf)
 
 
 def _origin(element) -> np.ndarray:

@@ -171,8 +171,11 @@ class FoxgloveBridge:
     meshes as file:// URIs of the files found here); the human's joint frames are recorded raw."""
 
     def __init__(self, bus, context: foxglove.Context, body, prefix: str = names.DEFAULT_PREFIX, clock=None,
-                 robot=None):
+                 robot=None, lab_to_model=None):
         self.bus, self.context, self.body, self.prefix, self.robot = bus, context, body, prefix, robot
+        # A lab's markers streamed in its own axes (start --up-axis): turned into the body's frame, where the
+        # engine fits them (kinematics.lab_frame.lab_to_model); None: they come in it.
+        self.lab_to_model = None if lab_to_model is None else np.asarray(lab_to_model, float)
         self.clock = clock or Clock()
         self.poser = JointFramePoser(body) if robot is None else RobotFramePoser(robot)
         model = body.model if robot is None else robot.model
@@ -312,6 +315,8 @@ class FoxgloveBridge:
 
     def _log_markers(self, m, stamp: Timestamp, now: int) -> None:
         positions = np.asarray(m.positions, float).reshape(-1, 3)
+        if self.lab_to_model is not None:
+            positions = positions @ self.lab_to_model.T
         identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
         spheres = [SpherePrimitive(pose=Pose(position=_vector(p), orientation=identity),
                                    size=Vector3(x=MARKER_DIAMETER, y=MARKER_DIAMETER, z=MARKER_DIAMETER),
@@ -337,7 +342,8 @@ class FoxgloveServer:
     """A Foxglove WebSocket server on 127.0.0.1 only, fed by a bridge on a bus of its own (an LCM instance on
     `url`, handled by a thread of its own), for `primctl start --foxglove`."""
 
-    def __init__(self, url: str, body, port: int, prefix: str = names.DEFAULT_PREFIX, robot=None):
+    def __init__(self, url: str, body, port: int, prefix: str = names.DEFAULT_PREFIX, robot=None,
+                 lab_to_model=None):
         self.context = foxglove.Context()
         try:
             self.server = foxglove.start_server(name="primctl", host="127.0.0.1", port=port, context=self.context)
@@ -345,7 +351,7 @@ class FoxgloveServer:
             self.server = foxglove.start_server(name="primctl", host="127.0.0.1", port=0, context=self.context)
         self.port = self.server.port
         self.bus = lcm.LCM(url)
-        self.bridge = FoxgloveBridge(self.bus, self.context, body, prefix, robot=robot)
+        self.bridge = FoxgloveBridge(self.bus, self.context, body, prefix, robot=robot, lab_to_model=lab_to_model)
         self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._handle, name="foxglove-bus", daemon=True)
         self._thread.start()

@@ -26,13 +26,14 @@ URDF_METADATA = "robot_description"
 class McapRecorder:
     """Subscribes to every channel of a bus and writes what arrives to an MCAP file until closed; the body
     (kinematics.body.Body) is the model the joint frames are posed on; with `robot`, the robot's configurations
-    (ROBOT) are posed on it instead."""
+    (ROBOT) are posed on it instead; `lab_to_model` (a rotation (3, 3)) turns a lab's markers streamed in its own
+    axes into the body's frame."""
 
-    def __init__(self, bus, path, body, prefix: str = DEFAULT_PREFIX, robot=None):
+    def __init__(self, bus, path, body, prefix: str = DEFAULT_PREFIX, robot=None, lab_to_model=None):
         self.context = foxglove.Context()
         self.writer = foxglove.open_mcap(str(path), allow_overwrite=True, context=self.context,
                                          writer_options=foxglove.mcap.MCAPWriteOptions(profile=""))
-        self.bridge = FoxgloveBridge(bus, self.context, body, prefix, robot=robot)
+        self.bridge = FoxgloveBridge(bus, self.context, body, prefix, robot=robot, lab_to_model=lab_to_model)
         started = self.bridge.started_ns
         urdf, source = self.bridge.urdf, body.source if robot is None else robot.urdf_path
         self.writer.attach(log_time=started, create_time=started, name=URDF_ATTACHMENT,

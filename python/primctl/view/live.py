@@ -72,12 +72,16 @@ class _ViewServer(ThreadingHTTPServer):
 
 class LiveView:
     def __init__(self, body, port: int = 8765, host: str = "127.0.0.1", skeleton_fps: float = 12.0,
-                 width: int = 480, height: int = 360, listening_fd: int | None = None, robot=None):
+                 width: int = 480, height: int = 360, listening_fd: int | None = None, robot=None,
+                 lab_to_model=None):
         """Serves on host:port (a free port if it is taken), or on an already listening socket (listening_fd:
         made by `primctl start --isolated` outside the network namespace the session runs in). With `robot`
         (kinematics.robots.Robot; an engine learning on it), the poses are the robot's (its joint frames, on
-        ROBOT), drawn on its meshes, their link frames served as /robot.json, and primitives play on it."""
+        ROBOT), drawn on its meshes, their link frames served as /robot.json, and primitives play on it. With
+        `lab_to_model` (a rotation (3, 3), kinematics.lab_frame.lab_to_model), the markers are a lab's in its own
+        axes (start --up-axis), drawn turned into the body's frame as the engine fits them."""
         self.body, self.skeleton_fps, self.size = body, skeleton_fps, (width, height)
+        self.lab_to_model = None if lab_to_model is None else np.asarray(lab_to_model, float)
         self.robot = robot
         self.robot_pose = None    # the newest robot pose drawn (robot_poses.link_pose_data)
         self.learned = graphs.LearnedState()
@@ -143,6 +147,15 @@ class LiveView:
 
     def marker_frame(self, payload: bytes) -> None:
         self._markers = payload
+
+    def drawn_markers(self) -> np.ndarray | None:
+        """The newest marker frame's positions (M, 3) in the body's frame, NaN where hidden; None before one."""
+        if self._markers is None:
+            return None
+        mk = primctl_msgs.marker_frame_t.decode(self._markers)
+        markers = np.array(mk.positions, dtype=float).reshape(-1, 3)
+        markers[~np.array(mk.valid, dtype=bool)] = np.nan
+        return markers if self.lab_to_model is None else markers @ self.lab_to_model.T
 
     def segment(self, m) -> None:
         text = segment_text(m, self.learned.names)
@@ -429,10 +442,8 @@ class LiveView:
                 markers = None
                 if self.robot is not None:
                     self.robot_pose = link_pose_data(self.robot, frames, m.frame)
-                elif self._markers is not None:
-                    mk = primctl_msgs.marker_frame_t.decode(self._markers)
-                    markers = np.array(mk.positions, dtype=float)
-                    markers[~np.array(mk.valid, dtype=bool)] = np.nan
+                else:
+                    markers = self.drawn_markers()
                 picture = renderer.render(frames, markers, caption=f"frame {m.frame}"
                                           + (f" on {self.robot.name}" if self.robot is not None else ""))
                 self.drawings["skeleton.jpg"] = jpeg_bytes(picture)
