@@ -468,3 +468,21 @@ def test_a_lab_stream_s_label_map_giving_a_marker_another_marker_s_name_is_refus
     swapped = options({"RFHD": "LFHD", "LFHD": "RFHD"}).stream_names(body)
     assert swapped[body.marker_names.index("LFHD")] == "RFHD" and swapped[body.marker_names.index("RFHD")] == "LFHD"
     assert len(set(swapped)) == len(swapped)
+
+
+def test_a_lab_stream_naming_all_the_set_s_markers_and_more_of_a_better_set_is_told_that_set():
+    """A Plug-in Gait lab's stream (pig_movement's 39 markers) names all 34 of the engine's default set,
+    standard34, which are Plug-in Gait's names: the session said "34 of 34", suggested nothing, and fitted every
+    frame poorly (RTIB 100 mm off) on markers placed otherwise, where the same capture offline is solved on
+    plug-in-gait, the set its labels match best."""
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import stream_marker_lines
+
+    pig = MARKER_SETS["plug-in-gait"] + ["LTHAP", "C7_", "PELO"]  # (a lab's stream names more than a set)
+    lines = stream_marker_lines(pig, MARKER_SETS["standard34"], "standard34")
+    assert lines[0] == "markers on the bus: 34 of the standard34 set's 34 in the first frame"
+    assert lines[1:] == ["warning: the stream's names are those of the plug-in-gait set (39 of its 39): start "
+                         "again with --marker-set plug-in-gait"]
+    # A stream of primctl's own 34 is also 34 of Plug-in Gait's: nothing to suggest.
+    assert stream_marker_lines(MARKER_SETS["standard34"], MARKER_SETS["standard34"], "standard34") == [
+        "markers on the bus: 34 of the standard34 set's 34 in the first frame"]

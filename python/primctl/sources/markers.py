@@ -18,13 +18,14 @@ from primctl.tomlfile import read_toml
 def stream_marker_lines(frame_names, streamed: list[str], marker_set: str) -> list[str]:
     """What a live stream's first marker frame shows of the set's markers (`streamed`: their names on the stream,
     MarkerOptions.stream_names): how many of them it names and which it does not; with a shipped set whose
-    markers it names fewer of than another shipped set's, that set suggested."""
+    markers it names fewer of than another shipped set's (whether or not it names them all), that set
+    suggested."""
     have = set(frame_names)
     missing = [name for name in streamed if name not in have]
     where = os.path.basename(marker_set) or "the body's"
     lines = [f"markers on the bus: {len(streamed) - len(missing)} of the {where} set's {len(streamed)} in the first "
              f"frame" + (f"; missing: {' '.join(missing)}" if missing else "")]
-    if missing and marker_set in MARKER_SET_FILES:
+    if marker_set in MARKER_SET_FILES:  # (also when it names them all: another set may be more of its names)
         best = choose_marker_set(frame_names)
         found = sum(1 for name in MARKER_SETS[best] if name.casefold() in {n.casefold() for n in have})
         if best != marker_set and found > len(streamed) - len(missing):
