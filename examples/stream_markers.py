@@ -22,12 +22,19 @@ from primctl_msgs import marker_frame_t
 METRES = {"mm": 0.001, "cm": 0.01, "m": 1.0}
 
 
+def speed(text: str) -> float:
+    value = float(text)
+    if not value > 0 or value == float("inf"):  # (also NaN)
+        raise argparse.ArgumentTypeError(f"more than 0, got {text}")
+    return value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("capture", help="C3D file")
     parser.add_argument("--url", default="", help="LCM URL (default: LCM's)")
     parser.add_argument("--channel", default="PRIMCTL_MARKERS")
-    parser.add_argument("--speed", type=float, default=1.0, help="1: the capture's rate, 2: twice as fast")
+    parser.add_argument("--speed", type=speed, default=1.0, help="1: the capture's rate, 2: twice as fast")
     args = parser.parse_args()
 
     with open(args.capture, "rb") as handle:

@@ -61,3 +61,16 @@ cat engine.out; echo "=== python"; cat events.out; echo "=== c++"; cat events_cp
     assert len(saved) >= 3 and heard == saved, out
     # The C++ program heard the same, line for line (its counts line aside).
     assert [line for line in events_cpp if line.strip()] == [line for line in events if line.strip()], out
+
+
+@pytest.mark.parametrize("speed", ["0", "-2", "nan"])
+def test_the_lab_bridge_refuses_a_speed_that_is_no_rate(tmp_path, speed):
+    # --speed 0 sent the first frame, then failed dividing by zero; a negative one sent every frame at once,
+    # saying a rate of -240 Hz.
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    command = [sys.executable, str(REPO / "examples" / "stream_markers.py"), str(data.capture("cmu_135_02")),
+               "--url", TEST_URL, "--speed", speed]
+    result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert result.returncode == 2 and "--speed" in result.stderr and "more than 0" in result.stderr, result.stderr
+    assert "sent" not in result.stdout and "Traceback" not in result.stderr
