@@ -325,3 +325,43 @@ def test_start_on_a_bvh_draws_its_joint_frames_on_the_file_s_skeleton(tmp_path, 
     drew = [line for line in result.stdout.splitlines() if line.startswith("live view: drew")]
     drawn = int(drew[0].split("drew ")[1].split(" of ")[0])
     assert drawn >= 1, drew
+
+
+def _z_up(text: str) -> str:
+    """A BVH file's Y-up skeleton and motion written Z up (as some 3ds Max and MotionBuilder exports are): offsets
+    and positions (x, y, z) -> (x, -z, y), rotations about y -> about z, about z -> about -y. Each value stays in
+    its column, its channel renamed (a z one negated)."""
+    out, kinds, motion = [], [], False
+    for line in text.splitlines():
+        words = line.split()
+        if words and words[0] == "OFFSET":
+            x, y, z = (float(v) for v in words[1:])
+            line = f"OFFSET {x:g} {-z:g} {y:g}"
+        elif words and words[0] == "CHANNELS":
+            kinds += words[2:]
+            line = " ".join(words[:2] + [{"Y": "Z", "Z": "Y"}.get(k[0], k[0]) + k[1:] for k in words[2:]])
+        elif words and words[0] == "MOTION":
+            motion = True
+        elif motion and len(words) == len(kinds):
+            line = " ".join(f"{-float(v) if k[0] == 'Z' else float(v):g}" for v, k in zip(words, kinds))
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def test_a_z_up_bvh_is_drawn_standing_as_its_y_up_twin(tmp_path):
+    # A BVH file written Z up was posed in its own axes in the model's Y-up frame: drawn lying on the floor, said
+    # to be "0.15 m tall" by model from-bvh, with nothing said. Its skeleton at rest is tallest along z where y is
+    # flat: it is turned upright, each joint where its Y-up twin puts it.
+    y_up = _figure(tmp_path)
+    z_up = tmp_path / "figure_z.bvh"
+    z_up.write_text(_z_up(FIGURE))
+    twin, motion = read_bvh(y_up), read_bvh(z_up)
+    assert np.allclose(motion.hierarchy.joints[4].offset, [15, 0, 40])  # (LeftArm: 40 cm up, along z)
+    bodies = [body_from_bvh(m.hierarchy) for m in (twin, motion)]
+    expected, posed = (forward(b, bvh_motion_configurations(m, b))[0] for b, m in zip(bodies, (twin, motion)))
+    assert np.allclose(posed[:, :, :3, 3], expected[:, :, :3, 3], atol=1e-9)
+    assert np.allclose(_place(bodies[1], posed, "Head_end")[0], [0, 1.7, 0])
+    live = JointFramePoser(bodies[1]).link_frames(motion.channel_names, np.deg2rad(motion.frames[1]))
+    assert live[list(bodies[1].model.link_names).index("Head_end"), 1, 3] > 1.5  # standing live too
+    result = run_primctl("model", "from-bvh", z_up, "-o", tmp_path / "z.urdf")
+    assert "1.70 m tall" in result.stderr and "Z up" in result.stderr, result.stderr

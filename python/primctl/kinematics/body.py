@@ -10,7 +10,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, skeleton_to_urdf
-from primctl.kinematics.bvh_urdf import ROTATIONS, hierarchy_to_urdf, joint_rotation, length_unit
+from primctl.kinematics.bvh_urdf import ROTATIONS, hierarchy_to_urdf, joint_rotation, length_unit, upright
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, default_marker_set, read_marker_set
 from primctl.kinematics.rotations import euler, rpy_of
 from primctl.mocap import Motion
@@ -103,7 +103,8 @@ def bvh_configurations(names, angles: np.ndarray, body: Body, translation: np.nd
                        ) -> Configurations:
     """Configurations of a BVH skeleton's body (body_from_bvh) from channels `<joint>.<dof>`, rotations in
     radians (n, channels): the ROOT's rotation channels in the file's order turn the base; translation (n, 3)
-    metres places it (none: at the ROOT's OFFSET). Joints the channels do not name stay at 0."""
+    metres places it (none: at the ROOT's OFFSET), in the file's axes (a Z-up file's turned upright, as its
+    rotation). Joints the channels do not name stay at 0."""
     hierarchy = body.hierarchy
     column = {name: k for k, name in enumerate(names)}
     angles = np.atleast_2d(np.asarray(angles, dtype=float))
@@ -119,7 +120,9 @@ def bvh_configurations(names, angles: np.ndarray, body: Body, translation: np.nd
                              else np.zeros(n) for d in dofs], axis=1) if dofs else np.zeros((n, 0))
     if translation is None:
         translation = np.repeat((root.offset * length_unit(hierarchy)[1])[None], n, axis=0)
-    return Configurations(np.asarray(translation, dtype=float), joint_rotation(dofs, root_angles_), joints)
+    turn = upright(hierarchy)  # (a Z-up file's poses stood up in the model's Y-up frame)
+    return Configurations(np.asarray(translation, dtype=float) @ turn.T, turn @ joint_rotation(dofs, root_angles_),
+                          joints)
 
 
 def bvh_motion_configurations(motion: Motion, body: Body) -> Configurations:

@@ -13,7 +13,8 @@ joint per rotation channel, named `<joint>_<dof>` (rx, ry or rz) in the file's o
 position channels are its 6-DoF pose, not URDF joints). Position channels of other joints are not joints of the
 model: such a joint stays at its OFFSET. Bones are cylinders from a joint to each child. Lengths become metres by
 the file's unit, which BVH does not state: the one that makes the skeleton's height at rest nearest a person's
-(`length_unit`).
+(`length_unit`). A Z-up file (`up_axis`) keeps its axes in the URDF; its poses are turned upright (`upright`:
+the base's rotation and place).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ LENGTH_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 LENGTH_WORDS = {"m": "metres", "cm": "centimetres", "mm": "millimetres", "in": "inches"}
 PERSON_HEIGHT_M = 1.7
 _TURNS = {"rx": rx, "ry": ry, "rz": rz}
+Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 
 def rest_positions(hierarchy: BvhHierarchy) -> dict[str, np.ndarray]:
@@ -43,14 +45,36 @@ def rest_positions(hierarchy: BvhHierarchy) -> dict[str, np.ndarray]:
     return out
 
 
-def length_unit(hierarchy: BvhHierarchy) -> tuple[str, float]:
-    """(name, metres per unit) of the unit in which the skeleton at rest, End Sites included, is nearest a
-    person's height (its extent along y, BVH's up, or its largest extent when y is flat)."""
+def _rest_extent(hierarchy: BvhHierarchy) -> np.ndarray:
+    """(3,) the skeleton's extent at rest along x, y and z, End Sites included, in the file's unit."""
     places = rest_positions(hierarchy)
     points = [places[j.name] for j in hierarchy.joints] + [places[j.name] + e for j in hierarchy.joints
                                                             for e in j.ends]
-    extent = np.max(points, axis=0) - np.min(points, axis=0)
-    height = float(extent[1]) if extent[1] > 0.25 * extent.max() else float(extent.max())
+    return np.max(points, axis=0) - np.min(points, axis=0)
+
+
+def _flat_along_y(extent: np.ndarray) -> bool:
+    return not extent[1] > 0.25 * extent.max()
+
+
+def up_axis(hierarchy: BvhHierarchy) -> str:
+    """"y", BVH's up, or "z" for a skeleton at rest flat along y (under a quarter of its largest extent) and
+    taller along z: a Z-up exporter's (some 3ds Max and MotionBuilder exports)."""
+    extent = _rest_extent(hierarchy)
+    return "z" if _flat_along_y(extent) and extent[2] > extent[1] else "y"
+
+
+def upright(hierarchy: BvhHierarchy) -> np.ndarray:
+    """The rotation (3, 3) taking the file's axes into the model's (Y up): identity, or for a Z-up file
+    (up_axis) a quarter turn about x, (x, y, z) -> (x, z, -y) (its front, -y, then faces +z as BVH's does)."""
+    return Z_UP_TO_Y_UP if up_axis(hierarchy) == "z" else np.eye(3)
+
+
+def length_unit(hierarchy: BvhHierarchy) -> tuple[str, float]:
+    """(name, metres per unit) of the unit in which the skeleton at rest, End Sites included, is nearest a
+    person's height (its extent along y, BVH's up, or its largest extent when y is flat)."""
+    extent = _rest_extent(hierarchy)
+    height = float(extent.max()) if _flat_along_y(extent) else float(extent[1])
     if not height > 0:
         return "m", 1.0
     return min(LENGTH_UNITS.items(), key=lambda unit: abs(np.log(height * unit[1] / PERSON_HEIGHT_M)))
