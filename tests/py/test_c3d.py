@@ -486,3 +486,18 @@ def test_a_lab_stream_naming_all_the_set_s_markers_and_more_of_a_better_set_is_t
     # A stream of primctl's own 34 is also 34 of Plug-in Gait's: nothing to suggest.
     assert stream_marker_lines(MARKER_SETS["standard34"], MARKER_SETS["standard34"], "standard34") == [
         "markers on the bus: 34 of the standard34 set's 34 in the first frame"]
+
+
+def test_a_lab_stream_s_markers_are_said_of_its_first_frame_that_sees_one():
+    """A bridge sending frames before the subject is tracked (no names, or every marker hidden) had the session
+    say of that first frame "none of the set's markers is on the bus", then nothing of the frames that followed:
+    what is said is of the first frame with a marker seen."""
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import StreamMarkerCheck
+
+    cmu41 = MARKER_SETS["cmu41"]
+    check = StreamMarkerCheck(cmu41, "cmu41")
+    assert check.frame([], []) == [] and check.frame(cmu41, [False] * 41) == []
+    assert check.frame(cmu41[:40], [True] * 40) == ["markers on the bus: 40 of the cmu41 set's 41 in the first "
+                                                    f"frame; missing: {cmu41[40]}"]
+    assert check.done and check.frame([], []) == []

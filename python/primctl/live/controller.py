@@ -31,7 +31,7 @@ from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError
 from primctl.sources import LogSource
-from primctl.sources.markers import stream_marker_lines
+from primctl.sources.markers import StreamMarkerCheck
 
 # Seconds an engine may take from its start to answering (reading its settings, body model and the state of the
 # knowledge base it continues) before the session gives up on it.
@@ -514,9 +514,9 @@ class Session:
         if self.kind == "markers" and self.recording is None:  # a lab's stream: its markers named, the body upright?
             watch = StreamUpAxis(self.body.model, self.up_axis)
             index = {name: k for k, name in enumerate(self.marker_names or self.body.marker_names)}
-            first = [True]
+            told = StreamMarkerCheck(list(index), self.body.marker_set)
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(
-                c, lambda data: self._check_stream(watch, index, first, data), d))
+                c, lambda data: self._check_stream(watch, index, told, data), d))
         if view is None:
             return
         # The pose: the robot's on a robot, else the engine's IK output for markers, the input itself for joint
@@ -526,16 +526,14 @@ class Session:
         if self.kind == "markers" and self.robot is None:
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(c, view.marker_frame, d))
 
-    def _check_stream(self, watch: StreamUpAxis, index: dict, first: list, data: bytes) -> None:
-        """A lab's first marker frames: which of the set's markers the first names (and a better set), then
-        whether the body they show stands up in the model's frame."""
-        if watch.done:
+    def _check_stream(self, watch: StreamUpAxis, index: dict, told: StreamMarkerCheck, data: bytes) -> None:
+        """A lab's first marker frames: which of the set's markers the first that sees one names (and a better
+        set), then whether the body they show stands up in the model's frame."""
+        if watch.done and told.done:
             return
         m = primctl_msgs.marker_frame_t.decode(data)
-        if first[0]:
-            first[0] = False
-            for line in stream_marker_lines(m.names, list(index), self.body.marker_set):
-                self.console.say(line)
+        for line in told.frame(m.names, m.valid):
+            self.console.say(line)
         positions = np.full((len(index), 3), np.nan)
         for name, position, seen in zip(m.names, m.positions, m.valid):
             if seen and name in index:

@@ -38,6 +38,22 @@ def stream_marker_lines(frame_names, streamed: list[str], marker_set: str) -> li
     return lines
 
 
+class StreamMarkerCheck:
+    """stream_marker_lines of a live stream's first frame that sees a marker (a bridge may send frames before its
+    subject is tracked: no names, or every marker hidden): `frame(names, valid)` returns its lines once, then
+    nothing (`done`)."""
+
+    def __init__(self, streamed: list[str], marker_set: str):
+        self.streamed, self.marker_set = list(streamed), marker_set
+        self.done = False
+
+    def frame(self, names, valid) -> list[str]:
+        if self.done or not any(valid):
+            return []
+        self.done = True
+        return stream_marker_lines(list(names), self.streamed, self.marker_set)
+
+
 class OptionClash(ValueError):
     """Options that do not go together (a usage error: exit status 2)."""
 
