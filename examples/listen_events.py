@@ -15,10 +15,20 @@ import lcm
 from primctl_msgs import prediction_event_t, primitive_event_t, recognition_event_t, segment_event_t
 
 
+def seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0:  # (also NaN)
+        raise argparse.ArgumentTypeError(f"more than 0, got {text}")
+    return value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--url", default="", help="LCM URL (default: LCM's)")
-    parser.add_argument("--seconds", type=float, help="stop after this long (default: at Ctrl-C)")
+    parser.add_argument("--seconds", type=seconds, help="stop after this long, more than 0 (default: at Ctrl-C)")
     args = parser.parse_args()
     counts = {"segments": 0, "formed": 0, "recognized": 0, "recognizing": 0, "predictions": 0}
 

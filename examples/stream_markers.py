@@ -23,7 +23,10 @@ METRES = {"mm": 0.001, "cm": 0.01, "m": 1.0}
 
 
 def speed(text: str) -> float:
-    value = float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
     if not value > 0 or value == float("inf"):  # (also NaN)
         raise argparse.ArgumentTypeError(f"more than 0, got {text}")
     return value

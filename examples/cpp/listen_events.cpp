@@ -59,7 +59,20 @@ struct Listener {
 
 int main(int argc, char** argv) {
     const std::string url = argc > 1 ? argv[1] : "";
-    const double seconds = argc > 2 ? std::atof(argv[2]) : 0.0;
+    double seconds = 0.0;  // (0: until a signal)
+    if (argc > 2) {
+        char* end = nullptr;
+        seconds = std::strtod(argv[2], &end);
+        if (end == argv[2] || *end != '\0' || !(seconds > 0.0)) {  // (also NaN)
+            std::fprintf(stderr, "usage: listen_events [URL] [SECONDS]: SECONDS is more than 0, got '%s'\n",
+                         argv[2]);
+            return 2;
+        }
+    }
+    if (argc > 3) {
+        std::fprintf(stderr, "usage: listen_events [URL] [SECONDS]\n");
+        return 2;
+    }
     lcm::LCM bus(url);
     if (!bus.good()) {
         std::fprintf(stderr, "listen_events: cannot open LCM at '%s'\n", url.c_str());

@@ -63,7 +63,7 @@ cat engine.out; echo "=== python"; cat events.out; echo "=== c++"; cat events_cp
     assert [line for line in events_cpp if line.strip()] == [line for line in events if line.strip()], out
 
 
-@pytest.mark.parametrize("speed", ["0", "-2", "nan"])
+@pytest.mark.parametrize("speed", ["0", "-2", "nan", "fast"])
 def test_the_lab_bridge_refuses_a_speed_that_is_no_rate(tmp_path, speed):
     # --speed 0 sent the first frame, then failed dividing by zero; a negative one sent every frame at once,
     # saying a rate of -240 Hz.
@@ -74,3 +74,17 @@ def test_the_lab_bridge_refuses_a_speed_that_is_no_rate(tmp_path, speed):
     result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert result.returncode == 2 and "--speed" in result.stderr and "more than 0" in result.stderr, result.stderr
     assert "sent" not in result.stdout and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("seconds", ["0", "-1", "soon", "nan"])
+def test_the_event_listeners_refuse_a_duration_that_is_no_time(tmp_path, seconds):
+    # --seconds 0 (or -1, nan) stopped the Python listener at once, having heard nothing, where the C++ one,
+    # reading any of them (and "soon") as 0, listened until Ctrl-C: both now refuse it as a usage error.
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    assert LISTEN_CPP.is_file(), f"{LISTEN_CPP} is built with the tests: bash scripts/build.sh"
+    for command in ([sys.executable, str(REPO / "examples" / "listen_events.py"), "--url", TEST_URL, "--seconds",
+                     seconds], [str(LISTEN_CPP), TEST_URL, seconds]):
+        result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=20, cwd=tmp_path)
+        assert result.returncode == 2 and "more than 0" in result.stderr, (command, result.stderr)
+        assert "heard" not in result.stdout, command
