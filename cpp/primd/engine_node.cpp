@@ -1,6 +1,7 @@
 #include "engine_node.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -102,6 +103,24 @@ Start start_state(const EngineNodeSettings& settings) {
             graph::PrimitiveGraph::restore(graph_nodes, s.edges), s.last_primitive, s.next_segment};
 }
 
+// A marker line's name, percent-encoded where it holds white space or '%' (engine_config.py writes it so): %XX,
+// two hex digits, is that byte.
+std::string marker_name(const std::string& text) {
+    std::string out;
+    for (size_t k = 0; k < text.size(); ++k) {
+        if (text[k] != '%') {
+            out += text[k];
+            continue;
+        }
+        const bool escape = k + 2 < text.size() && std::isxdigit(static_cast<unsigned char>(text[k + 1])) &&
+                            std::isxdigit(static_cast<unsigned char>(text[k + 2]));
+        require(escape, "marker name '", text, "': a '%' is followed by two hex digits (a percent-encoded byte)");
+        out += static_cast<char>(std::stoi(text.substr(k + 1, 2), nullptr, 16));
+        k += 2;
+    }
+    return out;
+}
+
 // markers.lab_to_model: nine numbers, a rotation's rows.
 Eigen::Matrix3d lab_rotation(const std::string& text) {
     std::istringstream in(text);
@@ -157,6 +176,7 @@ EngineNodeSettings node_settings(const ConfigFile& config) {
             kinematics::Marker m;
             in >> m.name >> m.link >> m.offset.x() >> m.offset.y() >> m.offset.z() >> m.weight;
             require(!in.fail(), "marker line '", line, "' is not 'name link x y z weight'");
+            m.name = marker_name(m.name);
             s.markers.push_back(m);
         }
         s.ik = ik_settings(config);

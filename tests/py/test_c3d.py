@@ -429,7 +429,7 @@ def test_a_lab_stream_s_label_map_names_the_markers_as_the_stream_does(tmp_path)
     assert "marker = Subj:LFHD head " in text and "marker = LBHD head " in text and "marker = LFHD " not in text
     for table, needle in (({"Subj:XYZ": "XYZ"}, "the marker set has no marker XYZ"),
                           ({"a": "LFHD", "b": "LFHD"}, '"a" and "b" both name marker LFHD'),
-                          ({"Subj LFHD": "LFHD"}, "without white space")):
+                          ({" ": "LFHD"}, "is not empty")):
         with pytest.raises(MarkerSetError, match=needle):
             options(table).stream_names(body)
 
@@ -501,3 +501,20 @@ def test_a_lab_stream_s_markers_are_said_of_its_first_frame_that_sees_one():
     assert check.frame(cmu41[:40], [True] * 40) == ["markers on the bus: 40 of the cmu41 set's 41 in the first "
                                                     f"frame; missing: {cmu41[40]}"]
     assert check.done and check.frame([], []) == []
+
+
+def test_a_lab_stream_s_names_with_white_space_reach_primd(tmp_path):
+    """A lab whose subject is "Skeleton 001" streams "Skeleton 001:LFHD": its label map was refused (primd's
+    marker lines are words), leaving no way to listen to it. The name goes percent-encoded in the marker line,
+    which primd decodes (tests/cpp/primd/test_config.cpp, ReadsPercentEncodedMarkerNames)."""
+    from primctl import _core
+    from primctl.live.engine_config import engine_config_text
+    from primctl.sources import MarkerOptions
+
+    path = tmp_path / "labels.toml"
+    path.write_text('[labels]\n"Skeleton 001:LFHD" = "LFHD"\n"50%\tRFHD" = "RFHD"\n')
+    body = MarkerOptions(marker_set="cmu41").body()
+    streamed = MarkerOptions(marker_set="cmu41", label_map=str(path)).stream_names(body)
+    assert streamed[:3] == ["Skeleton 001:LFHD", "LBHD", "50%\tRFHD"]
+    text = engine_config_text(_core.LearnerSettings(), "markers", body=body, marker_names=streamed)
+    assert "marker = Skeleton%20001:LFHD head " in text and "marker = 50%25%09RFHD head " in text

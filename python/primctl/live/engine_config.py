@@ -52,10 +52,16 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
         streamed = marker_names or [m.name for m in body.model.markers]
         for m, name in zip(body.model.markers, streamed):
             x, y, z = (repr(float(v)) for v in m.offset)
-            lines.append(f"marker = {name} {m.link} {x} {y} {z} {float(m.weight)!r}")
+            lines.append(f"marker = {marker_word(name)} {m.link} {x} {y} {z} {float(m.weight)!r}")
         if lab_to_model is not None:
             lines.append("markers.lab_to_model = " + " ".join(repr(float(v)) for v in np.ravel(lab_to_model)))
     return "\n".join(lines) + "\n"
+
+
+def marker_word(name: str) -> str:
+    """A marker's name as one word of primd's marker line: '%' and white space percent-encoded (a lab's stream may
+    name them "Skeleton 001:LFHD"), which primd decodes."""
+    return "".join("".join(f"%{b:02X}" for b in c.encode()) if c == "%" or c.isspace() else c for c in name)
 
 
 def robot_config_lines(robot, retarget: _core.RetargetSettings | None = None) -> list[str]:

@@ -113,9 +113,9 @@ class MarkerOptions:
 
     def stream_names(self, body) -> list[str]:
         """Each of the body's markers by the name a live stream gives it: the label map's label for it, else its
-        own name (primd matches a frame's names exactly). An entry naming a marker the set lacks, two labels for
-        one marker, or a label with white space in it (primd's configuration cannot hold it) is refused, naming
-        the label map."""
+        own name (primd matches a frame's names exactly; names with white space, "Skeleton 001:LFHD", too). An
+        entry naming a marker the set lacks, two labels for one marker, an empty label, or one giving a marker
+        the name another keeps is refused, naming the label map."""
         labels = self.labels()
         markers = {name.casefold(): name for name in body.marker_names}
         streamed: dict[str, str] = {}
@@ -127,9 +127,9 @@ class MarkerOptions:
             if own in streamed:
                 raise MarkerSetError(f"{self.label_map}: [labels] \"{streamed[own]}\" and \"{label}\" both name "
                                      f"marker {own}: a marker is one point of the stream")
-            if not label.strip() or any(c.isspace() for c in label.strip()):
-                raise MarkerSetError(f"{self.label_map}: [labels] \"{label}\": a streamed marker's name without "
-                                     f"white space, as primd reads its markers by")
+            if not label.strip():
+                raise MarkerSetError(f"{self.label_map}: [labels] \"{label}\" = \"{marker}\": a streamed "
+                                     f"marker's name is not empty")
             streamed[own] = label.strip()
         # A label that is another marker's own name, that marker not renamed: two markers of one name on the
         # stream, of which primd would give one the other's point and the other none.

@@ -247,3 +247,16 @@ TEST(PrimdConfig, ReadsTheRotationOfALabsMarkersIntoTheModelsFrame) {
     EXPECT_NE(markers_refusal("markers.lab_to_model = 2 0 0 0 1 0 0 0 1\n").find("is not a rotation"),
               std::string::npos);
 }
+
+// A lab's stream naming its markers with white space in them (a subject "Skeleton 001"): the controller writes
+// such a name percent-encoded in its marker line (space as %20, '%' as %25), which primd reads back.
+TEST(PrimdConfig, ReadsPercentEncodedMarkerNames) {
+    const auto settings = primd::node_settings(config_of(markers_text(
+        "marker = Skeleton%20001:RFHD head 0 0 0 1\nmarker = 100%25%09tab head 0 0 0 1\n")));
+    ASSERT_EQ(settings.markers.size(), 3u);
+    EXPECT_EQ(settings.markers[0].name, "LFHD");
+    EXPECT_EQ(settings.markers[1].name, "Skeleton 001:RFHD");
+    EXPECT_EQ(settings.markers[2].name, "100%\ttab");
+    EXPECT_NE(markers_refusal("marker = bad%2 head 0 0 0 1\n").find("marker name 'bad%2'"), std::string::npos);
+    EXPECT_NE(markers_refusal("marker = bad%zz head 0 0 0 1\n").find("marker name 'bad%zz'"), std::string::npos);
+}
