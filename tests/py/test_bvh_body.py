@@ -365,3 +365,12 @@ def test_a_z_up_bvh_is_drawn_standing_as_its_y_up_twin(tmp_path):
     assert live[list(bodies[1].model.link_names).index("Head_end"), 1, 3] > 1.5  # standing live too
     result = run_primctl("model", "from-bvh", z_up, "-o", tmp_path / "z.urdf")
     assert "1.70 m tall" in result.stderr and "Z up" in result.stderr, result.stderr
+
+
+def test_show_pose_of_a_recording_without_frames_says_it_has_none(tmp_path):
+    # It said "has 0 frames (0..-1), asked for frame 0", a usage error: the file has no pose to draw at all.
+    empty = tmp_path / "empty.bvh"
+    empty.write_text(FIGURE.split("Frames:")[0] + "Frames: 0\nFrame Time: 0.0083333\n")
+    result = run_primctl("show", "pose", f"{empty}@0", "-o", tmp_path / "p.png", check=False)
+    assert result.returncode == 3 and "has no frames: no pose to draw" in result.stderr, result.stderr
+    assert "0..-1" not in result.stderr and not (tmp_path / "p.png").exists()

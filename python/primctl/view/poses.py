@@ -127,6 +127,8 @@ def _fitted(body: Body, observed: np.ndarray, path: str, frame: int) -> Configur
 
 
 def _check_frame(path, frame, count) -> None:
+    if count == 0:
+        raise MocapFormatError(path, None, "has no frames: no pose to draw")
     if frame >= count:
         raise ValueError(f"{path}: has {count} frames (0..{count - 1}), asked for frame {frame}")
 
