@@ -822,3 +822,26 @@ def test_an_mcap_cut_short_warns_and_gives_the_messages_before(tmp_path):
     header_cut.write_bytes(raw[:12])
     with pytest.raises(MocapFormatError, match="header.mcap: not a readable bus recording"):
         list(log_events(header_cut))
+
+
+@pytest.mark.parametrize("command", [["learn", "{bvh}", "--kb", "{tmp}/kb.sqlite"],
+                                     ["learn", "{bvh}", "--virtual-markers", "--kb", "{tmp}/kb.sqlite"],
+                                     ["start", "--source", "{bvh}", "--no-view", "--url", "file://{tmp}/bus.log"],
+                                     ["replay", "{amc}", "--url", "file://{tmp}/bus.log"],
+                                     ["retarget", "{amc}", "--robot", "g1", "-o", "{tmp}/g1.npz"]])
+def test_a_lab_s_up_axis_is_refused_where_no_capture_is_read(tmp_path, command):
+    # --up-axis z was taken and ignored by learn, start, replay and retarget of joint-angle files (their virtual
+    # markers are in the model's frame): a user turning a Z-up BVH export saw nothing change and nothing said.
+    from conftest import run_primctl
+    from primctl import data
+
+    bvh = tmp_path / "take.bvh"
+    bvh.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 90 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n"
+                   "  JOINT Leg\n  {\n    OFFSET 0 -45 0\n    CHANNELS 1 Xrotation\n    End Site\n    {\n"
+                   "      OFFSET 0 -45 0\n    }\n  }\n}\nMOTION\nFrames: 2\nFrame Time: 0.01\n0 0 0 5\n0 0 0 6\n")
+    words = [w.format(bvh=bvh, amc=data.recording("86_01"), tmp=tmp_path) for w in command]
+    result = run_primctl(*words, "--up-axis", "z", check=False)
+    assert result.returncode == 2, result.stderr
+    assert "--up-axis: the lab's up axis of C3D captures and marker streams" in result.stderr, result.stderr
+    assert "not a C3D capture; leave it out" in result.stderr and sorted(p.name for p in tmp_path.iterdir()) == [
+        "take.bvh"]

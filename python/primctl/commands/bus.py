@@ -13,7 +13,7 @@ import lcm
 from primctl.commands.common import progress, stop_on_signals
 from primctl.commands.errors import CommandError, LiveError
 from primctl.commands.inputs import marker_options, refuse_body_options_without_markers, \
-    refuse_unused_options, refuse_virtual_markers_of_markers
+    refuse_unused_options, refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import body_from_bvh, default_body, load_body
 from primctl.kinematics.lab_frame import lab_to_model
@@ -39,6 +39,7 @@ def _lcm_bus(url: str):
 
 def cmd_replay(args) -> int:
     refuse_virtual_markers_of_markers(args, [args.file])
+    refuse_up_axis_without_captures(args, [args.file])
     log = is_bus_recording(args.file, any_log_name=True)
     if log and args.robot:
         raise CommandError(f"--robot: {shown(args.file)} is a recording of the bus, replayed as it was recorded "

@@ -106,6 +106,16 @@ def refuse_body_options_without_markers(args, reads_markers: bool, joint_input: 
                               f"for marker input (a C3D file, or --virtual-markers); {joint_input}")
 
 
+def refuse_up_axis_without_captures(args, paths) -> None:
+    """--up-axis (a lab's up axis) where none of the recordings is a C3D capture (joint angles, their virtual
+    markers in the model's frame, a bus recording replayed as recorded) would change nothing: refused."""
+    if not any(os.fspath(path).lower().endswith(".c3d") for path in paths):
+        one = len(paths) == 1
+        refuse_unused_options(args, ("--up-axis",), f"the lab's up axis of C3D captures and marker streams; "
+                              f"{' and '.join(shown(p) for p in paths)} {'is' if one else 'are'} not a C3D capture",
+                              leave_out=True)
+
+
 def refuse_body_options_for_joint_files(args, paths) -> None:
     """refuse_body_options_without_markers for commands given recording files (AMC, BVH, C3D): the options are
     taken when one of them is marker input."""

@@ -15,7 +15,7 @@ from primctl.commands.common import command_line, progress, refuse_overwriting_i
     refuse_unrecordable_names, stop_on_signals
 from primctl.commands.errors import CommandError
 from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_without_markers, \
-    refuse_unused_options, refuse_virtual_markers_of_markers
+    refuse_unused_options, refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import lab_to_model
@@ -127,6 +127,7 @@ def cmd_start(args) -> int:
         else:  # a lab's markers: the label map names them as the stream does
             streamed = markers.stream_names(body)
     else:
+        refuse_up_axis_without_captures(args, [source])
         recording = open_source(source, markers, prefix=args.prefix)  # a damaged recording: MocapFormatError
         refuse_body_options_without_markers(args, recording.markers is not None,
                                             f"{shown(source)} is replayed as joint angles"

@@ -14,7 +14,7 @@ from primctl.commands.common import command_line, progress, refuse_overwriting_i
     terminating_as_interrupted
 from primctl.commands.errors import CommandError, InputError, Interrupted, ignore_further_interrupts
 from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_for_joint_files, \
-    refuse_virtual_markers_of_markers
+    refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
 from primctl.evaluation.evaluate import (evaluate_learning, evaluate_segmentations, learned_frames, load_truths,
@@ -74,6 +74,7 @@ def cmd_segment(args) -> int:
 def cmd_learn(args) -> int:
     refuse_virtual_markers_of_markers(args, args.files)
     refuse_body_options_for_joint_files(args, args.files)
+    refuse_up_axis_without_captures(args, args.files)
     refuse_overwriting_inputs(option_inputs(args, [("recording", f) for f in args.files]),
                               [("--report", args.report), ("--kb", args.kb)])
     config = load_config(args.config)
