@@ -46,7 +46,10 @@ def main() -> None:
         unit = reader.get("POINT:UNITS").string_value.strip().lower()
         scale = METRES.get(unit, 0.001)
         rate = float(reader.point_rate)
-        frames = [(points[:, :3] * scale, points[:, 3] >= 0) for _, points, _ in reader.read_frames()]
+        # A sample is seen unless its residual is negative or it sits at exactly (0, 0, 0), as some exporters
+        # write a gap.
+        frames = [(points[:, :3] * scale, (points[:, 3] >= 0) & np.any(points[:, :3] != 0, axis=1))
+                  for _, points, _ in reader.read_frames()]
 
     bus = lcm.LCM(args.url)
     started = time.monotonic()

@@ -88,3 +88,43 @@ def test_the_event_listeners_refuse_a_duration_that_is_no_time(tmp_path, seconds
         result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=20, cwd=tmp_path)
         assert result.returncode == 2 and "more than 0" in result.stderr, (command, result.stderr)
         assert "heard" not in result.stdout, command
+
+
+def test_the_lab_bridge_sends_a_capture_s_zero_positions_as_hidden(tmp_path):
+    # Exporters (Motive's, older Vicon ones) write a gap as (0, 0, 0) with a residual of 0, which primctl's reader
+    # takes as a gap: the bridge sent it as a seen marker at the lab's origin, an outlier the IK fitted to.
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    import c3d
+    import numpy as np
+
+    writer = c3d.Writer(point_rate=100.0, point_units="mm  ")
+    writer.set_point_labels(["LFHD", "RFHD"])
+    frames = []
+    for k in range(3):
+        points = np.zeros((2, 5), dtype=np.float32)
+        points[0, :3] = [100.0, 200.0, 1700.0 + k]  # seen; RFHD's row stays zeros: a gap, residual 0
+        frames.append((points, np.zeros((0, 0), dtype=np.float32)))
+    writer.add_frames(frames)
+    capture = tmp_path / "gaps.c3d"
+    with open(capture, "wb") as handle:
+        writer.write(handle)
+    listener = tmp_path / "listen.py"
+    listener.write_text(f"""import lcm
+from primctl_msgs import marker_frame_t
+bus, got = lcm.LCM({TEST_URL!r}), []
+bus.subscribe("PRIMCTL_MARKERS", lambda c, d: got.append(marker_frame_t.decode(d)))
+while len(got) < 3:
+    bus.handle_timeout(5000)
+for m in got:
+    print(m.names, list(m.valid), [round(v, 4) for v in m.positions[0]])
+""")
+    script = (f"{sys.executable} {listener} > got.txt & L=$!; sleep 0.5; {sys.executable} "
+              f"{REPO / 'examples' / 'stream_markers.py'} {capture} --url '{TEST_URL}' --speed 10; wait $L; "
+              f"cat got.txt")
+    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True, text=True, timeout=120,
+                            cwd=tmp_path)
+    lines = result.stdout.splitlines()
+    assert "sent 3 frames of 2 markers at 1000 Hz on PRIMCTL_MARKERS" in lines, result.stdout + result.stderr
+    heard = [line for line in lines if line.startswith("[")]
+    assert heard == [f"['LFHD', 'RFHD'] [True, False] [0.1, 0.2, {1.7 + k / 1000:.4g}]" for k in range(3)], heard
