@@ -502,3 +502,22 @@ def test_the_live_view_draws_a_lab_s_markers_turned_as_the_engine_fits_them():
             assert np.allclose(view.drawn_markers(), expected), axis
         finally:
             view.close()
+
+
+def test_a_robot_s_meshes_not_found_here_are_said_when_recorded_for_foxglove(tmp_path):
+    # A mesh the URDF names that is not found here kept its package:// URI, which Foxglove cannot load outside
+    # ROS: the links were drawn without it and nothing said so. The recording says which.
+    import dataclasses
+
+    from primctl.kinematics.robots import load_robot
+
+    g1 = load_robot("g1")
+    first = ET.fromstring(g1.urdf).find(".//mesh").get("filename")
+    lost = dataclasses.replace(g1, urdf=g1.urdf.replace(first, "package://nowhere/meshes/lost.stl", 1))
+    recorder = McapRecorder(FakeBus(), tmp_path / "g1.mcap", default_body(), robot=lost)
+    recorder.close()
+    assert recorder.missing_meshes == ["package://nowhere/meshes/lost.stl"]
+    from primctl.kinematics.robots import missing_meshes_note
+    note = missing_meshes_note(lost, recorder.missing_meshes)
+    assert note.startswith("note: 1 of g1's meshes are not found here (package://nowhere/meshes/lost.stl)"), note
+    assert McapRecorder(FakeBus(), tmp_path / "g1b.mcap", default_body(), robot=g1).missing_meshes == []

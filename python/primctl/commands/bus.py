@@ -19,7 +19,7 @@ from primctl.kinematics.body import body_from_bvh, default_body, load_body
 from primctl.kinematics.lab_frame import lab_to_model
 from primctl.live.engine_config import lcm_types_jar
 from primctl.live.recorder import McapRecorder
-from primctl.kinematics.robots import load_robot
+from primctl.kinematics.robots import load_robot, missing_meshes_note
 from primctl.live.replay import replay, replay_log
 from primctl.pipeline.retarget import human_motion
 from primctl.mocap import MocapFormatError, read_bvh
@@ -123,6 +123,8 @@ def cmd_record(args) -> int:
     with atomic_output(args.output, None) as temporary:
         recorder = McapRecorder(bus, temporary, body, robot=robot,
                                 lab_to_model=lab_to_model(args.up_axis) if args.up_axis != "auto" else None)
+        if recorder.missing_meshes:
+            progress(missing_meshes_note(robot, recorder.missing_meshes))
         progress(f"recording every channel of {args.url or 'the default LCM URL'} to {args.output}; Ctrl-C to stop")
         started = time.monotonic()
         try:

@@ -19,7 +19,7 @@ from primctl.commands.inputs import marker_options, option_inputs, refuse_body_o
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import lab_to_model
-from primctl.kinematics.robots import load_robot
+from primctl.kinematics.robots import load_robot, missing_meshes_note
 from primctl.live.controller import Console, SaveError, SessionFailed, run_session, session_report
 from primctl.live.foxglove_bridge import FoxgloveServer
 from primctl.live.netns import in_namespace
@@ -169,6 +169,8 @@ def cmd_start(args) -> int:
         sys.setswitchinterval(0.0005)  # (the controller's LCM thread and the converter's share the GIL: cmd_record)
         server = FoxgloveServer(args.url, posed, args.foxglove, args.prefix, robot=robot, lab_to_model=turned)
         print(f"foxglove: {server.url} (127.0.0.1 only)", flush=True)
+        if server.bridge.missing_meshes:
+            progress(missing_meshes_note(robot, server.bridge.missing_meshes))
     try:
         summary = run_session(args.url, config, recording=recording, body=body, speed=speed,
                               prefix=args.prefix, console=console, stop=stop, rate=rate,

@@ -144,16 +144,26 @@ def resolve_uri(uri: str, base: str) -> str | None:
     return path if os.path.exists(path) else None
 
 
-def urdf_with_file_uris(urdf: str, base: str) -> str:
+def urdf_with_file_uris(urdf: str, base: str, missing: list | None = None) -> str:
     """The URDF with each mesh's filename that resolve_uri finds here written as a file:// URI of that file (what
-    a viewer outside ROS, Foxglove's, can load); a mesh not found keeps its URI."""
+    a viewer outside ROS, Foxglove's, can load); a mesh not found keeps its URI (added to `missing`)."""
     def resolved(match):
         # (the attribute's value as XML escapes it; the URI percent-encodes what a URI cannot hold: ' ', '#', '%')
-        path = resolve_uri(unescape(match.group(3), {"&quot;": '"', "&apos;": "'"}), base)
+        uri = unescape(match.group(3), {"&quot;": '"', "&apos;": "'"})
+        path = resolve_uri(uri, base)
+        if path is None and missing is not None and uri not in missing:
+            missing.append(uri)
         return match.group(0) if path is None else \
             f'{match.group(1)}"{escape(pathlib.Path(os.path.abspath(path)).as_uri(), {chr(34): "&quot;"})}"'
 
     return re.sub(r"""(<mesh\b[^>]*\bfilename\s*=\s*)(["'])(.*?)\2""", resolved, urdf)
+
+
+def missing_meshes_note(robot, missing: list[str]) -> str:
+    """What a session for Foxglove says of a robot's meshes not found here (urdf_with_file_uris' `missing`)."""
+    return (f"note: {len(missing)} of {robot.name}'s meshes are not found here ({', '.join(missing[:3])}"
+            f"{', ...' if len(missing) > 3 else ''}): Foxglove draws their links without them (a package:// URI "
+            f"is looked for in $PRIMCTL_PACKAGE_PATH, $ROS_PACKAGE_PATH and the installed cmeel packages)")
 
 
 def _origin(element) -> np.ndarray:

@@ -179,7 +179,9 @@ class FoxgloveBridge:
         self.clock = clock or Clock()
         self.poser = JointFramePoser(body) if robot is None else RobotFramePoser(robot)
         model = body.model if robot is None else robot.model
-        self.urdf = body.urdf if robot is None else urdf_with_file_uris(robot.urdf, os.path.dirname(robot.urdf_path))
+        self.missing_meshes: list[str] = []  # a robot's meshes not found here (Foxglove draws their links without)
+        self.urdf = body.urdf if robot is None else urdf_with_file_uris(robot.urdf, os.path.dirname(robot.urdf_path),
+                                                                        self.missing_meshes)
         self.links = list(model.link_names)
         parents = [model.parent_link(k) for k in range(len(self.links))]  # (-1: the root link)
         self.parents = {link: self.links[p] if p >= 0 else "" for link, p in zip(self.links, parents)}

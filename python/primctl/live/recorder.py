@@ -41,6 +41,10 @@ class McapRecorder:
         self.writer.write_metadata(URDF_METADATA, {"urdf": urdf, "source": source})
 
     @property
+    def missing_meshes(self) -> list[str]:
+        return self.bridge.missing_meshes
+
+    @property
     def count(self) -> int:
         return self.bridge.count
 
