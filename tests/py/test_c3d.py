@@ -518,3 +518,17 @@ def test_a_lab_stream_s_names_with_white_space_reach_primd(tmp_path):
     assert streamed[:3] == ["Skeleton 001:LFHD", "LBHD", "50%\tRFHD"]
     text = engine_config_text(_core.LearnerSettings(), "markers", body=body, marker_names=streamed)
     assert "marker = Skeleton%20001:LFHD head " in text and "marker = 50%25%09RFHD head " in text
+
+
+def test_the_engine_s_status_line_says_when_its_last_frame_was_not_fitted():
+    # A stream whose names changed mid-session (or whose markers all hid) had every later frame fail the IK, and
+    # the status line said "IK poor fits 700 (last frame:  0 mm off)": a marker of no name, no error.
+    import primctl_msgs
+    from primctl.live.controller import engine_status_line
+
+    m = primctl_msgs.engine_status_t()
+    m.state, m.frames, m.nodes, m.ik_failures, m.ik_poor_fits = "running", 1800, 1, 1100, 700
+    line = engine_status_line(m, 120.0)
+    assert "IK failures 1100, IK poor fits 700 (last frame not fitted: too few of the set's markers)" in line, line
+    m.ik_worst_marker, m.ik_max_error_mm = "LTHI", 99.2
+    assert "IK poor fits 700 (last frame: LTHI 99 mm off)" in engine_status_line(m, 120.0)

@@ -265,6 +265,24 @@ def recorded_human_body(log: LogSource, robot):
     return body
 
 
+def engine_status_line(m, rate: float) -> str:
+    """The console's line of a running engine's status (engine_status_t), its frames at `rate` a second."""
+    on = f" on {m.robot}" if m.robot else ""
+    # The worst marker of the last frame fitted; none when the last frame had too few markers to fit.
+    last = (f"last frame: {m.ik_worst_marker} {m.ik_max_error_mm:.0f} mm off" if m.ik_worst_marker
+            else "last frame not fitted: too few of the set's markers")
+    return (f"[engine]{on} {m.frames} frames ({rate:,.0f}/s), {m.segments} segments, "
+            f"{m.nodes - 1} nodes, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
+            f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
+            f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
+            f"errors {m.handler_errors}, IK failures {m.ik_failures}"
+            + (f", retargeting unconverged {m.retarget_unconverged}" if m.robot else "")
+            + (f", IK poor fits {m.ik_poor_fits} ({last})" if m.ik_poor_fits else "")
+            + (f", segments not learned {m.unlearned_segments + m.learning_errors} (learner behind "
+               f"{m.unlearned_segments}, failed {m.learning_errors})"
+               if m.unlearned_segments or m.learning_errors else ""))
+
+
 class Session:
     """One live session: the engine process, the bus, what is shown and what is saved. `run()` replays the
     recording (or listens until stop() is true), then ends the stream, waits until everything the engine
@@ -465,18 +483,7 @@ class Session:
         self._rate_mark = (m.frames, now)
         self.summary.engine_status = m
         if m.state == "running":
-            on = f" on {m.robot}" if m.robot else ""
-            self.console.say(f"[engine]{on} {m.frames} frames ({self.engine_rate:,.0f}/s), {m.segments} segments, "
-                             f"{m.nodes - 1} nodes, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
-                             f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
-                             f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
-                             f"errors {m.handler_errors}, IK failures {m.ik_failures}"
-                             + (f", retargeting unconverged {m.retarget_unconverged}" if m.robot else "")
-                             + (f", IK poor fits {m.ik_poor_fits} (last frame: {m.ik_worst_marker} "
-                                f"{m.ik_max_error_mm:.0f} mm off)" if m.ik_poor_fits else "")
-                             + (f", segments not learned {m.unlearned_segments + m.learning_errors} (learner behind "
-                                f"{m.unlearned_segments}, failed {m.learning_errors})"
-                                if m.unlearned_segments or m.learning_errors else ""))
+            self.console.say(engine_status_line(m, self.engine_rate))
 
     def on_state(self, m) -> None:
         lost = len(self.persistence.lost_formed) if self.persistence is not None else 0
