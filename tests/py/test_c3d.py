@@ -532,3 +532,23 @@ def test_the_engine_s_status_line_says_when_its_last_frame_was_not_fitted():
     assert "IK failures 1100, IK poor fits 700 (last frame not fitted: too few of the set's markers)" in line, line
     m.ik_worst_marker, m.ik_max_error_mm = "LTHI", 99.2
     assert "IK poor fits 700 (last frame: LTHI 99 mm off)" in engine_status_line(m, 120.0)
+
+
+def test_a_stream_whose_markers_stop_being_fitted_is_said_once_until_they_are_again():
+    # A bridge renaming its markers mid-session (another subject name) had every later frame fail the IK: the
+    # segments went on being cut from the last pose held, and only the status line's counter told.
+    import primctl_msgs
+    from primctl.live.controller import FitWatch
+
+    def status(frames, failures):
+        m = primctl_msgs.engine_status_t()
+        m.state, m.frames, m.ik_failures = "running", frames, failures
+        return m
+
+    watch = FitWatch()
+    assert watch.status(status(400, 0)) is None and watch.status(status(800, 30)) is None  # some fitted
+    warning = watch.status(status(1200, 430))
+    assert warning is not None and "none of the last 400 marker frames" in warning and "names" in warning
+    assert watch.status(status(1600, 830)) is None  # said once
+    assert watch.status(status(2000, 900)) is None and watch.status(status(2400, 1300)) is not None  # again
+    assert FitWatch().status(status(30, 30)) is None  # (too few frames to tell)

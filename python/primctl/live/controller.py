@@ -265,6 +265,32 @@ def recorded_human_body(log: LogSource, robot):
     return body
 
 
+class FitWatch:
+    """Whether a marker stream stopped being fitted: `status(m)` (engine_status_t, in order) returns a warning once
+    when none of the frames since the last status (at least MIN_FRAMES) could be fitted, having fitted some
+    before (a bridge renaming its markers mid-session, the subject gone); again after frames are fitted anew."""
+
+    MIN_FRAMES = 60
+
+    def __init__(self):
+        self.frames, self.failures = 0, 0
+        self.fitted, self.said = False, False
+
+    def status(self, m) -> str | None:
+        frames, failures = m.frames - self.frames, m.ik_failures - self.failures
+        if frames < self.MIN_FRAMES:
+            return None  # (too few to tell: counted with the next status)
+        self.frames, self.failures = m.frames, m.ik_failures
+        if failures < frames:
+            self.fitted, self.said = True, False
+            return None
+        if not self.fitted or self.said:
+            return None
+        self.said = True
+        return (f"the engine fitted none of the last {frames} marker frames: too few of the set's markers are seen "
+                f"(did the stream's names change, or the subject leave the volume?)")
+
+
 def engine_status_line(m, rate: float) -> str:
     """The console's line of a running engine's status (engine_status_t), its frames at `rate` a second."""
     on = f" on {m.robot}" if m.robot else ""
@@ -323,6 +349,7 @@ class Session:
         self.failed = threading.Event()
         self.engine_rate = 0.0  # input frames per second the engine processes, from its last two statuses
         self._rate_mark = (0, time.monotonic())
+        self._fit_watch = FitWatch()  # (marker input: said when the stream stops being fitted)
         self.kb = self.persistence = self.engine = self.bus = None
         self.primitive_names = {}  # node -> name, of the knowledge base continued (shown by the console, the view)
         self.start_state = None
@@ -484,6 +511,9 @@ class Session:
         self.summary.engine_status = m
         if m.state == "running":
             self.console.say(engine_status_line(m, self.engine_rate))
+            warning = self._fit_watch.status(m) if self.kind == "markers" else None
+            if warning is not None:
+                self.console.say(f"warning: {warning}")
 
     def on_state(self, m) -> None:
         lost = len(self.persistence.lost_formed) if self.persistence is not None else 0
