@@ -22,12 +22,22 @@ from primctl_msgs import marker_frame_t
 METRES = {"mm": 0.001, "cm": 0.01, "m": 1.0}
 
 
+def speed(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0 or value == float("inf"):  # (also NaN)
+        raise argparse.ArgumentTypeError(f"more than 0, got {text}")
+    return value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("capture", help="C3D file")
     parser.add_argument("--url", default="", help="LCM URL (default: LCM's)")
     parser.add_argument("--channel", default="PRIMCTL_MARKERS")
-    parser.add_argument("--speed", type=float, default=1.0, help="1: the capture's rate, 2: twice as fast")
+    parser.add_argument("--speed", type=speed, default=1.0, help="1: the capture's rate, 2: twice as fast")
     args = parser.parse_args()
 
     with open(args.capture, "rb") as handle:
@@ -36,7 +46,10 @@ def main() -> None:
         unit = reader.get("POINT:UNITS").string_value.strip().lower()
         scale = METRES.get(unit, 0.001)
         rate = float(reader.point_rate)
-        frames = [(points[:, :3] * scale, points[:, 3] >= 0) for _, points, _ in reader.read_frames()]
+        # A sample is seen unless its residual is negative or it sits at exactly (0, 0, 0), as some exporters
+        # write a gap.
+        frames = [(points[:, :3] * scale, (points[:, 3] >= 0) & np.any(points[:, :3] != 0, axis=1))
+                  for _, points, _ in reader.read_frames()]
 
     bus = lcm.LCM(args.url)
     started = time.monotonic()

@@ -357,3 +357,51 @@ def test_ik_writes_a_capture_s_fit_as_bvh_with_the_subject_s_bone_lengths(tmp_pa
     assert len(ours) == len(theirs) == recording.frames
     for bone in ("lfemur", "rtibia", "lhumerus", "rradius", "head", "lfoot"):
         assert np.abs(_place(body, ours, bone) - _place(subject, theirs, bone)).max() < 1e-4, bone
+
+def _z_up(text: str) -> str:
+    """A BVH file's Y-up skeleton and motion written Z up (as some 3ds Max and MotionBuilder exports are): offsets
+    and positions (x, y, z) -> (x, -z, y), rotations about y -> about z, about z -> about -y. Each value stays in
+    its column, its channel renamed (a z one negated)."""
+    out, kinds, motion = [], [], False
+    for line in text.splitlines():
+        words = line.split()
+        if words and words[0] == "OFFSET":
+            x, y, z = (float(v) for v in words[1:])
+            line = f"OFFSET {x:g} {-z:g} {y:g}"
+        elif words and words[0] == "CHANNELS":
+            kinds += words[2:]
+            line = " ".join(words[:2] + [{"Y": "Z", "Z": "Y"}.get(k[0], k[0]) + k[1:] for k in words[2:]])
+        elif words and words[0] == "MOTION":
+            motion = True
+        elif motion and len(words) == len(kinds):
+            line = " ".join(f"{-float(v) if k[0] == 'Z' else float(v):g}" for v, k in zip(words, kinds))
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def test_a_z_up_bvh_is_drawn_standing_as_its_y_up_twin(tmp_path):
+    # A BVH file written Z up was posed in its own axes in the model's Y-up frame: drawn lying on the floor, said
+    # to be "0.15 m tall" by model from-bvh, with nothing said. Its skeleton at rest is tallest along z where y is
+    # flat: it is turned upright, each joint where its Y-up twin puts it.
+    y_up = _figure(tmp_path)
+    z_up = tmp_path / "figure_z.bvh"
+    z_up.write_text(_z_up(FIGURE))
+    twin, motion = read_bvh(y_up), read_bvh(z_up)
+    assert np.allclose(motion.hierarchy.joints[4].offset, [15, 0, 40])  # (LeftArm: 40 cm up, along z)
+    bodies = [body_from_bvh(m.hierarchy) for m in (twin, motion)]
+    expected, posed = (forward(b, bvh_motion_configurations(m, b))[0] for b, m in zip(bodies, (twin, motion)))
+    assert np.allclose(posed[:, :, :3, 3], expected[:, :, :3, 3], atol=1e-9)
+    assert np.allclose(_place(bodies[1], posed, "Head_end")[0], [0, 1.7, 0])
+    live = JointFramePoser(bodies[1]).link_frames(motion.channel_names, np.deg2rad(motion.frames[1]))
+    assert live[list(bodies[1].model.link_names).index("Head_end"), 1, 3] > 1.5  # standing live too
+    result = run_primctl("model", "from-bvh", z_up, "-o", tmp_path / "z.urdf")
+    assert "1.70 m tall" in result.stderr and "Z up" in result.stderr, result.stderr
+
+
+def test_show_pose_of_a_recording_without_frames_says_it_has_none(tmp_path):
+    # It said "has 0 frames (0..-1), asked for frame 0", a usage error: the file has no pose to draw at all.
+    empty = tmp_path / "empty.bvh"
+    empty.write_text(FIGURE.split("Frames:")[0] + "Frames: 0\nFrame Time: 0.0083333\n")
+    result = run_primctl("show", "pose", f"{empty}@0", "-o", tmp_path / "p.png", check=False)
+    assert result.returncode == 3 and "has no frames: no pose to draw" in result.stderr, result.stderr
+    assert "0..-1" not in result.stderr and not (tmp_path / "p.png").exists()

@@ -429,8 +429,8 @@ def test_a_lab_stream_s_label_map_names_the_markers_as_the_stream_does(tmp_path)
     assert "marker = Subj:LFHD head " in text and "marker = LBHD head " in text and "marker = LFHD " not in text
     for table, needle in (({"Subj:XYZ": "XYZ"}, "the marker set has no marker XYZ"),
                           ({"a": "LFHD", "b": "LFHD"}, '"a" and "b" both name marker LFHD'),
-                          ({"Subj LFHD": "LFHD"}, "without white space"),
-                          ({"RFHD": "LFHD"}, 'markers LFHD and RFHD would both be "RFHD" on the stream')):
+                          ({" ": "LFHD"}, "is not empty"),
+                          ({"RFHD": "LFHD"}, "so two markers would be named RFHD")):
         with pytest.raises(MarkerSetError, match=needle):
             options(table).stream_names(body)
 
@@ -448,3 +448,108 @@ def test_a_lab_stream_s_first_frame_says_which_markers_it_names_and_suggests_the
                                                           "first frame"]
     prefixed = stream_marker_lines([f"Subj:{n}" for n in cmu41], cmu41, "cmu41")
     assert "none of the set's markers is on the bus" in prefixed[-1] and "--label-map" in prefixed[-1]
+
+
+def test_a_lab_stream_s_label_map_giving_a_marker_another_marker_s_name_is_refused(tmp_path):
+    """A label map renaming marker LFHD to "RFHD" (a lab whose head markers are swapped) left marker RFHD streamed
+    as its own name "RFHD" too: two of primd's marker lines named "RFHD", which matches names exactly, so one of
+    the two markers got the other's point and the other none, silently. Refused, naming the map and both; the swap
+    of both is what the map must say."""
+    from primctl.sources import MarkerOptions
+    from primctl.kinematics.markerset import MarkerSetError
+
+    def options(table):
+        path = tmp_path / "labels.toml"
+        path.write_text("[labels]\n" + "".join(f'"{k}" = "{v}"\n' for k, v in table.items()))
+        return MarkerOptions(marker_set="cmu41", label_map=str(path))
+
+    body = MarkerOptions(marker_set="cmu41").body()
+    with pytest.raises(MarkerSetError, match=r'"RFHD" = "LFHD".*marker RFHD keeps its own name RFHD'):
+        options({"RFHD": "LFHD"}).stream_names(body)
+    swapped = options({"RFHD": "LFHD", "LFHD": "RFHD"}).stream_names(body)
+    assert swapped[body.marker_names.index("LFHD")] == "RFHD" and swapped[body.marker_names.index("RFHD")] == "LFHD"
+    assert len(set(swapped)) == len(swapped)
+
+
+def test_a_lab_stream_naming_all_the_set_s_markers_and_more_of_a_better_set_is_told_that_set():
+    """A Plug-in Gait lab's stream (pig_movement's 39 markers) names all 34 of the engine's default set,
+    standard34, which are Plug-in Gait's names: the session said "34 of 34", suggested nothing, and fitted every
+    frame poorly (RTIB 100 mm off) on markers placed otherwise, where the same capture offline is solved on
+    plug-in-gait, the set its labels match best."""
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import stream_marker_lines
+
+    pig = MARKER_SETS["plug-in-gait"] + ["LTHAP", "C7_", "PELO"]  # (a lab's stream names more than a set)
+    lines = stream_marker_lines(pig, MARKER_SETS["standard34"], "standard34")
+    assert lines[0] == "markers on the bus: 34 of the standard34 set's 34 in the first frame"
+    assert lines[1:] == ["warning: the stream's names are those of the plug-in-gait set (39 of its 39): start "
+                         "again with --marker-set plug-in-gait"]
+    # A stream of primctl's own 34 is also 34 of Plug-in Gait's: nothing to suggest.
+    assert stream_marker_lines(MARKER_SETS["standard34"], MARKER_SETS["standard34"], "standard34") == [
+        "markers on the bus: 34 of the standard34 set's 34 in the first frame"]
+
+
+def test_a_lab_stream_s_markers_are_said_of_its_first_frame_that_sees_one():
+    """A bridge sending frames before the subject is tracked (no names, or every marker hidden) had the session
+    say of that first frame "none of the set's markers is on the bus", then nothing of the frames that followed:
+    what is said is of the first frame with a marker seen."""
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import StreamMarkerCheck
+
+    cmu41 = MARKER_SETS["cmu41"]
+    check = StreamMarkerCheck(cmu41, "cmu41")
+    assert check.frame([], []) == [] and check.frame(cmu41, [False] * 41) == []
+    assert check.frame(cmu41[:40], [True] * 40) == ["markers on the bus: 40 of the cmu41 set's 41 in the first "
+                                                    f"frame; missing: {cmu41[40]}"]
+    assert check.done and check.frame([], []) == []
+
+
+def test_a_lab_stream_s_names_with_white_space_reach_primd(tmp_path):
+    """A lab whose subject is "Skeleton 001" streams "Skeleton 001:LFHD": its label map was refused (primd's
+    marker lines are words), leaving no way to listen to it. The name goes percent-encoded in the marker line,
+    which primd decodes (tests/cpp/primd/test_config.cpp, ReadsPercentEncodedMarkerNames)."""
+    from primctl import _core
+    from primctl.live.engine_config import engine_config_text
+    from primctl.sources import MarkerOptions
+
+    path = tmp_path / "labels.toml"
+    path.write_text('[labels]\n"Skeleton 001:LFHD" = "LFHD"\n"50%\tRFHD" = "RFHD"\n')
+    body = MarkerOptions(marker_set="cmu41").body()
+    streamed = MarkerOptions(marker_set="cmu41", label_map=str(path)).stream_names(body)
+    assert streamed[:3] == ["Skeleton 001:LFHD", "LBHD", "50%\tRFHD"]
+    text = engine_config_text(_core.LearnerSettings(), "markers", body=body, marker_names=streamed)
+    assert "marker = Skeleton%20001:LFHD head " in text and "marker = 50%25%09RFHD head " in text
+
+
+def test_the_engine_s_status_line_says_when_its_last_frame_was_not_fitted():
+    # A stream whose names changed mid-session (or whose markers all hid) had every later frame fail the IK, and
+    # the status line said "IK poor fits 700 (last frame:  0 mm off)": a marker of no name, no error.
+    import primctl_msgs
+    from primctl.live.controller import engine_status_line
+
+    m = primctl_msgs.engine_status_t()
+    m.state, m.frames, m.nodes, m.ik_failures, m.ik_poor_fits = "running", 1800, 1, 1100, 700
+    line = engine_status_line(m, 120.0)
+    assert "IK failures 1100, IK poor fits 700 (last frame not fitted: too few of the set's markers)" in line, line
+    m.ik_worst_marker, m.ik_max_error_mm = "LTHI", 99.2
+    assert "IK poor fits 700 (last frame: LTHI 99 mm off)" in engine_status_line(m, 120.0)
+
+
+def test_a_stream_whose_markers_stop_being_fitted_is_said_once_until_they_are_again():
+    # A bridge renaming its markers mid-session (another subject name) had every later frame fail the IK: the
+    # segments went on being cut from the last pose held, and only the status line's counter told.
+    import primctl_msgs
+    from primctl.live.controller import FitWatch
+
+    def status(frames, failures):
+        m = primctl_msgs.engine_status_t()
+        m.state, m.frames, m.ik_failures = "running", frames, failures
+        return m
+
+    watch = FitWatch()
+    assert watch.status(status(400, 0)) is None and watch.status(status(800, 30)) is None  # some fitted
+    warning = watch.status(status(1200, 430))
+    assert warning is not None and "none of the last 400 marker frames" in warning and "names" in warning
+    assert watch.status(status(1600, 830)) is None  # said once
+    assert watch.status(status(2000, 900)) is None and watch.status(status(2400, 1300)) is not None  # again
+    assert FitWatch().status(status(30, 30)) is None  # (too few frames to tell)

@@ -31,7 +31,7 @@ from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError
 from primctl.sources import LogSource
-from primctl.sources.markers import stream_marker_lines
+from primctl.sources.markers import StreamMarkerCheck
 
 # Seconds an engine may take from its start to answering (reading its settings, body model and the state of the
 # knowledge base it continues) before the session gives up on it.
@@ -265,6 +265,50 @@ def recorded_human_body(log: LogSource, robot):
     return body
 
 
+class FitWatch:
+    """Whether a marker stream stopped being fitted: `status(m)` (engine_status_t, in order) returns a warning once
+    when none of the frames since the last status (at least MIN_FRAMES) could be fitted, having fitted some
+    before (a bridge renaming its markers mid-session, the subject gone); again after frames are fitted anew."""
+
+    MIN_FRAMES = 60
+
+    def __init__(self):
+        self.frames, self.failures = 0, 0
+        self.fitted, self.said = False, False
+
+    def status(self, m) -> str | None:
+        frames, failures = m.frames - self.frames, m.ik_failures - self.failures
+        if frames < self.MIN_FRAMES:
+            return None  # (too few to tell: counted with the next status)
+        self.frames, self.failures = m.frames, m.ik_failures
+        if failures < frames:
+            self.fitted, self.said = True, False
+            return None
+        if not self.fitted or self.said:
+            return None
+        self.said = True
+        return (f"the engine fitted none of the last {frames} marker frames: too few of the set's markers are seen "
+                f"(did the stream's names change, or the subject leave the volume?)")
+
+
+def engine_status_line(m, rate: float) -> str:
+    """The console's line of a running engine's status (engine_status_t), its frames at `rate` a second."""
+    on = f" on {m.robot}" if m.robot else ""
+    # The worst marker of the last frame fitted; none when the last frame had too few markers to fit.
+    last = (f"last frame: {m.ik_worst_marker} {m.ik_max_error_mm:.0f} mm off" if m.ik_worst_marker
+            else "last frame not fitted: too few of the set's markers")
+    return (f"[engine]{on} {m.frames} frames ({rate:,.0f}/s), {m.segments} segments, "
+            f"{m.nodes - 1} nodes, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
+            f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
+            f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
+            f"errors {m.handler_errors}, IK failures {m.ik_failures}"
+            + (f", retargeting unconverged {m.retarget_unconverged}" if m.robot else "")
+            + (f", IK poor fits {m.ik_poor_fits} ({last})" if m.ik_poor_fits else "")
+            + (f", segments not learned {m.unlearned_segments + m.learning_errors} (learner behind "
+               f"{m.unlearned_segments}, failed {m.learning_errors})"
+               if m.unlearned_segments or m.learning_errors else ""))
+
+
 class Session:
     """One live session: the engine process, the bus, what is shown and what is saved. `run()` replays the
     recording (or listens until stop() is true), then ends the stream, waits until everything the engine
@@ -305,6 +349,7 @@ class Session:
         self.failed = threading.Event()
         self.engine_rate = 0.0  # input frames per second the engine processes, from its last two statuses
         self._rate_mark = (0, time.monotonic())
+        self._fit_watch = FitWatch()  # (marker input: said when the stream stops being fitted)
         self.kb = self.persistence = self.engine = self.bus = None
         self.primitive_names = {}  # node -> name, of the knowledge base continued (shown by the console, the view)
         self.start_state = None
@@ -465,18 +510,10 @@ class Session:
         self._rate_mark = (m.frames, now)
         self.summary.engine_status = m
         if m.state == "running":
-            on = f" on {m.robot}" if m.robot else ""
-            self.console.say(f"[engine]{on} {m.frames} frames ({self.engine_rate:,.0f}/s), {m.segments} segments, "
-                             f"{m.nodes - 1} nodes, {m.transitions} transitions; {m.mean_step_ms:.3f} ms/frame; "
-                             f"dropped {m.dropped_messages}, foreign {m.foreign_messages}, rejected "
-                             f"{m.rejected_frames}, lost {m.missing_frames}, restarts {m.stream_restarts}, "
-                             f"errors {m.handler_errors}, IK failures {m.ik_failures}"
-                             + (f", retargeting unconverged {m.retarget_unconverged}" if m.robot else "")
-                             + (f", IK poor fits {m.ik_poor_fits} (last frame: {m.ik_worst_marker} "
-                                f"{m.ik_max_error_mm:.0f} mm off)" if m.ik_poor_fits else "")
-                             + (f", segments not learned {m.unlearned_segments + m.learning_errors} (learner behind "
-                                f"{m.unlearned_segments}, failed {m.learning_errors})"
-                                if m.unlearned_segments or m.learning_errors else ""))
+            self.console.say(engine_status_line(m, self.engine_rate))
+            warning = self._fit_watch.status(m) if self.kind == "markers" else None
+            if warning is not None:
+                self.console.say(f"warning: {warning}")
 
     def on_state(self, m) -> None:
         lost = len(self.persistence.lost_formed) if self.persistence is not None else 0
@@ -514,9 +551,9 @@ class Session:
         if self.kind == "markers" and self.recording is None:  # a lab's stream: its markers named, the body upright?
             watch = StreamUpAxis(self.body.model, self.up_axis)
             index = {name: k for k, name in enumerate(self.marker_names or self.body.marker_names)}
-            first = [True]
+            told = StreamMarkerCheck(list(index), self.body.marker_set)
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(
-                c, lambda data: self._check_stream(watch, index, first, data), d))
+                c, lambda data: self._check_stream(watch, index, told, data), d))
         if view is None:
             return
         # The pose: the robot's on a robot, else the engine's IK output for markers, the input itself for joint
@@ -526,16 +563,14 @@ class Session:
         if self.kind == "markers" and self.robot is None:
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(c, view.marker_frame, d))
 
-    def _check_stream(self, watch: StreamUpAxis, index: dict, first: list, data: bytes) -> None:
-        """A lab's first marker frames: which of the set's markers the first names (and a better set), then
-        whether the body they show stands up in the model's frame."""
-        if watch.done:
+    def _check_stream(self, watch: StreamUpAxis, index: dict, told: StreamMarkerCheck, data: bytes) -> None:
+        """A lab's first marker frames: which of the set's markers the first that sees one names (and a better
+        set), then whether the body they show stands up in the model's frame."""
+        if watch.done and told.done:
             return
         m = primctl_msgs.marker_frame_t.decode(data)
-        if first[0]:
-            first[0] = False
-            for line in stream_marker_lines(m.names, list(index), self.body.marker_set):
-                self.console.say(line)
+        for line in told.frame(m.names, m.valid):
+            self.console.say(line)
         positions = np.full((len(index), 3), np.nan)
         for name, position, seen in zip(m.names, m.positions, m.valid):
             if seen and name in index:

@@ -18,13 +18,14 @@ from primctl.tomlfile import read_toml
 def stream_marker_lines(frame_names, streamed: list[str], marker_set: str) -> list[str]:
     """What a live stream's first marker frame shows of the set's markers (`streamed`: their names on the stream,
     MarkerOptions.stream_names): how many of them it names and which it does not; with a shipped set whose
-    markers it names fewer of than another shipped set's, that set suggested."""
+    markers it names fewer of than another shipped set's (whether or not it names them all), that set
+    suggested."""
     have = set(frame_names)
     missing = [name for name in streamed if name not in have]
     where = os.path.basename(marker_set) or "the body's"
     lines = [f"markers on the bus: {len(streamed) - len(missing)} of the {where} set's {len(streamed)} in the first "
              f"frame" + (f"; missing: {' '.join(missing)}" if missing else "")]
-    if missing and marker_set in MARKER_SET_FILES:
+    if marker_set in MARKER_SET_FILES:  # (also when it names them all: another set may be more of its names)
         best = choose_marker_set(frame_names)
         found = sum(1 for name in MARKER_SETS[best] if name.casefold() in {n.casefold() for n in have})
         if best != marker_set and found > len(streamed) - len(missing):
@@ -35,6 +36,22 @@ def stream_marker_lines(frame_names, streamed: list[str], marker_set: str) -> li
         lines.append(f"warning: none of the set's markers is on the bus (the frames name {' '.join(unknown)}"
                      f"{' ...' if len(have) > 6 else ''}): primd matches names exactly; --label-map renames them")
     return lines
+
+
+class StreamMarkerCheck:
+    """stream_marker_lines of a live stream's first frame that sees a marker (a bridge may send frames before its
+    subject is tracked: no names, or every marker hidden): `frame(names, valid)` returns its lines once, then
+    nothing (`done`)."""
+
+    def __init__(self, streamed: list[str], marker_set: str):
+        self.streamed, self.marker_set = list(streamed), marker_set
+        self.done = False
+
+    def frame(self, names, valid) -> list[str]:
+        if self.done or not any(valid):
+            return []
+        self.done = True
+        return stream_marker_lines(list(names), self.streamed, self.marker_set)
 
 
 class OptionClash(ValueError):
@@ -96,9 +113,9 @@ class MarkerOptions:
 
     def stream_names(self, body) -> list[str]:
         """Each of the body's markers by the name a live stream gives it: the label map's label for it, else its
-        own name (primd matches a frame's names exactly). An entry naming a marker the set lacks, two labels for
-        one marker, or a label with white space in it (primd's configuration cannot hold it) is refused, naming
-        the label map."""
+        own name (primd matches a frame's names exactly; names with white space, "Skeleton 001:LFHD", too). An
+        entry naming a marker the set lacks, two labels for one marker, an empty label, or one giving a marker
+        the name another keeps is refused, naming the label map."""
         labels = self.labels()
         markers = {name.casefold(): name for name in body.marker_names}
         streamed: dict[str, str] = {}
@@ -110,17 +127,19 @@ class MarkerOptions:
             if own in streamed:
                 raise MarkerSetError(f"{self.label_map}: [labels] \"{streamed[own]}\" and \"{label}\" both name "
                                      f"marker {own}: a marker is one point of the stream")
-            if not label.strip() or any(c.isspace() for c in label.strip()):
-                raise MarkerSetError(f"{self.label_map}: [labels] \"{label}\": a streamed marker's name without "
-                                     f"white space, as primd reads its markers by")
+            if not label.strip():
+                raise MarkerSetError(f"{self.label_map}: [labels] \"{label}\" = \"{marker}\": a streamed "
+                                     f"marker's name is not empty")
             streamed[own] = label.strip()
-        names = [streamed.get(name, name) for name in body.marker_names]
-        for name, stream in zip(body.marker_names, names):
-            if names.count(stream) > 1:
-                others = [n for n, s in zip(body.marker_names, names) if s == stream and n != name]
-                raise MarkerSetError(f"{self.label_map}: markers {name} and {others[0]} would both be \"{stream}\" on "
-                                     f"the stream (a label that is another marker's own name: map that one too)")
-        return names
+        # A label that is another marker's own name, that marker not renamed: two markers of one name on the
+        # stream, of which primd would give one the other's point and the other none.
+        for own, label in streamed.items():
+            other = label if label in body.marker_names else None
+            if other is not None and other != own and other not in streamed:
+                raise MarkerSetError(f"{self.label_map}: [labels] \"{label}\" = \"{own}\": marker {other} keeps "
+                                     f"its own name {other} on the stream, so two markers would be named "
+                                     f"{label}; rename {other} too (\"{own}\" = \"{other}\" swaps them)")
+        return [streamed.get(name, name) for name in body.marker_names]
 
     def _check_named_set(self) -> None:
         if self.marker_set not in MARKER_SET_FILES and not os.path.splitext(self.marker_set)[1]:

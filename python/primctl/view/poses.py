@@ -130,7 +130,9 @@ def _fitted(body: Body, observed: np.ndarray, path: str, frame: int) -> Configur
 
 def _check_frame(path, frame, count, first_frame=None) -> None:
     """ValueError for a frame beyond the recording's; a C3D file's own numbering (from first_frame) is said, and
-    where a frame of that numbering is."""
+    where a frame of that numbering is. A recording without frames is an input error."""
+    if count == 0:
+        raise MocapFormatError(path, None, "has no frames: no pose to draw")
     if frame >= count:
         numbered = ""
         if first_frame is not None:
