@@ -405,3 +405,24 @@ def test_show_pose_of_a_recording_without_frames_says_it_has_none(tmp_path):
     result = run_primctl("show", "pose", f"{empty}@0", "-o", tmp_path / "p.png", check=False)
     assert result.returncode == 3 and "has no frames: no pose to draw" in result.stderr, result.stderr
     assert "0..-1" not in result.stderr and not (tmp_path / "p.png").exists()
+
+
+def test_a_bvh_of_a_deep_chain_is_written_back_as_read(tmp_path):
+    """write_bvh wrote the hierarchy by recursion: a chain of 1,500 joints (read, drawn and modelled without
+    trouble) failed with RecursionError, an internal error of `generate -o X.bvh` of a knowledge base learned
+    from it."""
+    n = 1500
+    lines = ["HIERARCHY", "ROOT j0", "{", "  OFFSET 0 0 0", "  CHANNELS 3 Zrotation Xrotation Yrotation"]
+    for k in range(1, n):
+        lines += [f"JOINT j{k}", "{", "OFFSET 0 1 0", "CHANNELS 1 Zrotation"]
+    lines += ["End Site", "{", "OFFSET 0 1 0", "}"] + ["}"] * n
+    lines += ["MOTION", "Frames: 2", "Frame Time: 0.01", " ".join(["0"] * (n + 2)),
+              " ".join(f"{k % 7}" for k in range(n + 2))]
+    deep = tmp_path / "deep.bvh"
+    deep.write_text("\n".join(lines) + "\n")
+    motion = read_bvh(deep)
+    out = tmp_path / "back.bvh"
+    write_bvh(out, motion.hierarchy, motion.channel_names, motion.frames, motion.frame_rate)
+    again = read_bvh(out)
+    assert again.channel_names == motion.channel_names and np.array_equal(again.frames, motion.frames)
+    assert [(j.name, j.parent) for j in again.hierarchy.joints] == [(j.name, j.parent) for j in motion.hierarchy.joints]

@@ -260,8 +260,7 @@ def _offset(path, number, values) -> np.ndarray:
     return offset
 
 
-_KINDS = {"rx": "Xrotation", "ry": "Yrotation", "rz": "Zrotation", "tx": "Xposition", "ty": "Yposition",
-          "tz": "Zposition"}
+_KINDS = {dof: kind.capitalize() for kind, dof in _CHANNEL.items()}  # rx -> Xrotation: as written
 
 
 def write_bvh(path, hierarchy: BvhHierarchy, channel_names, frames: np.ndarray, frame_rate: float) -> None:
@@ -272,23 +271,29 @@ def write_bvh(path, hierarchy: BvhHierarchy, channel_names, frames: np.ndarray, 
     frames = np.atleast_2d(np.asarray(frames, dtype=float))
     order = []  # the channels in the order the hierarchy is written (depth first), as the frames' values go
     lines = ["HIERARCHY"]
-
-    def block(joint, depth):
-        order.extend(f"{joint.name}.{dof}" for dof in joint.channels)
+    children: dict[str | None, list[BvhJoint]] = {}
+    for joint in hierarchy.joints:
+        children.setdefault(joint.parent, []).append(joint)
+    # Depth first without recursion (a chain of any depth): a joint opens its block, then its children's, then
+    # its End Sites and its closing brace (the "close" items).
+    pending: list[tuple[str, BvhJoint, int]] = [("open", hierarchy.root, 0)]
+    while pending:
+        what, joint, depth = pending.pop()
         pad = "  " * depth
+        if what == "close":
+            for end in joint.ends:
+                lines.extend([f"{pad}  End Site", f"{pad}  {{",
+                              f"{pad}    OFFSET {' '.join(f'{v:.6f}' for v in end)}", f"{pad}  }}"])
+            lines.append(f"{pad}}}")
+            continue
+        order.extend(f"{joint.name}.{dof}" for dof in joint.channels)
         lines.append(f"{pad}{'ROOT' if joint.parent is None else 'JOINT'} {joint.name}")
         lines.append(f"{pad}{{")
         lines.append(f"{pad}  OFFSET {' '.join(f'{v:.6f}' for v in joint.offset)}")
         if joint.channels:
             lines.append(f"{pad}  CHANNELS {len(joint.channels)} {' '.join(_KINDS[d] for d in joint.channels)}")
-        for child in hierarchy.children(joint.name):
-            block(child, depth + 1)
-        for end in joint.ends:
-            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {' '.join(f'{v:.6f}' for v in end)}",
-                          f"{pad}  }}"])
-        lines.append(f"{pad}}}")
-
-    block(hierarchy.root, 0)
+        pending.append(("close", joint, depth))
+        pending.extend(("open", child, depth + 1) for child in reversed(children.get(joint.name, [])))
     lines += ["MOTION", f"Frames: {len(frames)}", f"Frame Time: {1.0 / frame_rate:.8f}"]
     values = np.column_stack([frames[:, column[name]] if name in column else np.zeros(len(frames))
                               for name in order]) if order else np.zeros((len(frames), 0))
