@@ -53,7 +53,7 @@ def cmd_model_from_bvh(args) -> int:
                            f"model from-asf's")
     hierarchy = read_bvh(args.recording).hierarchy
     urdf = hierarchy_to_urdf(hierarchy, name=args.name)  # whole before anything is written
-    unit, metres = length_unit(hierarchy)
+    unit = length_unit(hierarchy)[0]
     body = body_from_bvh(hierarchy)  # the core reads it as every command will
     with atomic_output(args.output) as handle:
         handle.write(urdf)

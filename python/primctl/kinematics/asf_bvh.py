@@ -17,7 +17,7 @@ from primctl.kinematics.rotations import euler, rpy_of
 from primctl.mocap.asf import ROOT, AsfSkeleton
 from primctl.mocap.bvh import BvhHierarchy, BvhJoint
 
-ROTATIONS = ["rz", "ry", "rx"]  # the order the BVH channels are written in: R = Rz Ry Rx
+WRITTEN_ORDER = ["rz", "ry", "rx"]  # the order each bone's BVH channels are written in: R = Rz Ry Rx
 
 
 def dof_named(name: str, skeleton: AsfSkeleton) -> str:
@@ -37,7 +37,7 @@ def asf_hierarchy(skeleton: AsfSkeleton) -> BvhHierarchy:
     """The ASF's bones as a BVH hierarchy (parents first, depth first), every bone with three rotation channels."""
     cm = 100 * metres_per_unit(skeleton)
     parent_of = skeleton.parent_of()
-    joints = [BvhJoint(ROOT, None, skeleton.root_position * cm, ["tx", "ty", "tz"] + ROTATIONS)]
+    joints = [BvhJoint(ROOT, None, skeleton.root_position * cm, ["tx", "ty", "tz"] + WRITTEN_ORDER)]
     pending = list(reversed(skeleton.children.get(ROOT, [])))
     while pending:
         bone = pending.pop()
@@ -46,7 +46,7 @@ def asf_hierarchy(skeleton: AsfSkeleton) -> BvhHierarchy:
                   skeleton.bones[parent].length * skeleton.bones[parent].direction * cm)
         kids = skeleton.children.get(bone, [])
         ends = [] if kids else [skeleton.bones[bone].length * skeleton.bones[bone].direction * cm]
-        joints.append(BvhJoint(bone, parent, offset, list(ROTATIONS), ends))
+        joints.append(BvhJoint(bone, parent, offset, list(WRITTEN_ORDER), ends))
         pending.extend(reversed(kids))
     return BvhHierarchy(skeleton.path, joints)
 
@@ -54,8 +54,9 @@ def asf_hierarchy(skeleton: AsfSkeleton) -> BvhHierarchy:
 def asf_motion_as_bvh(skeleton: AsfSkeleton, hierarchy: BvhHierarchy, channel_names, frames_deg: np.ndarray
                       ) -> tuple[list[str], np.ndarray]:
     """(the BVH channels, their values (n, channels)) of an AMC-named motion (`<bone>.<dof>` degrees, or
-    `<bone>.<k>` numbered, dof_named; root.t* in the skeleton's length unit), for asf_hierarchy(skeleton): each bone's rotation in the world's axes at
-    rest, the root's translation in centimetres. Channels the motion lacks are 0."""
+    `<bone>.<k>` numbered, dof_named; root.t* in the skeleton's length unit), for asf_hierarchy(skeleton): each
+    bone's rotation in the world's axes at rest, the root's translation in centimetres. Channels the motion lacks
+    are 0."""
     column = {dof_named(name, skeleton): k for k, name in enumerate(channel_names)}
     frames = np.atleast_2d(np.asarray(frames_deg, dtype=float))
     cm = 100 * metres_per_unit(skeleton)
@@ -74,7 +75,7 @@ def asf_motion_as_bvh(skeleton: AsfSkeleton, hierarchy: BvhHierarchy, channel_na
         turned = np.array([rpy_of(C @ euler(a, "XYZ") @ C.T) for a in angles])  # (roll, pitch, yaw)
         # (unwrapped in time, as read_bvh reads rotations: a turn through half a turn stays continuous)
         turned = np.unwrap(turned, axis=0) if len(turned) > 1 else turned
-        for dof, k in zip(ROTATIONS, (2, 1, 0)):
+        for dof, k in zip(WRITTEN_ORDER, (2, 1, 0)):
             names.append(f"{joint.name}.{dof}")
             values.append(np.rad2deg(turned[:, k]))
     return names, np.stack(values, axis=1)

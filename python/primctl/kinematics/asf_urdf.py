@@ -129,8 +129,9 @@ def skeleton_to_urdf(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONE
         length = float(np.linalg.norm(tip))
         visual = ""
         if length > 1e-6:
-            visual = (f'    <visual>{urdf_origin(tip / 2, rotation_taking_z_to(tip))}<geometry><cylinder radius="{bone_radius:.4g}" '
-                      f'length="{length:.6g}"/></geometry><material name="bone"/></visual>\n')
+            visual = (f'    <visual>{urdf_origin(tip / 2, rotation_taking_z_to(tip))}<geometry><cylinder '
+                      f'radius="{bone_radius:.4g}" length="{length:.6g}"/></geometry><material name="bone"/>'
+                      '</visual>\n')
         lines += [f'  <link name="{xml_bone}">',
                   '    <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>',
                   visual.rstrip("\n") if visual else "", '  </link>']

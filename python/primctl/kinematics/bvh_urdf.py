@@ -24,7 +24,7 @@ import os
 import numpy as np
 
 from primctl.kinematics.asf_urdf import urdf_origin, xml_attribute, xml_comment
-from primctl.kinematics.rotations import rotation_taking_z_to, rx, ry, rz
+from primctl.kinematics.rotations import euler, rotation_taking_z_to
 from primctl.mocap.bvh import BvhHierarchy
 from primctl.mocap.errors import MocapFormatError
 
@@ -33,7 +33,6 @@ ROTATIONS = ("rx", "ry", "rz")
 LENGTH_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 LENGTH_WORDS = {"m": "metres", "cm": "centimetres", "mm": "millimetres", "in": "inches"}
 PERSON_HEIGHT_M = 1.7
-_TURNS = {"rx": rx, "ry": ry, "rz": rz}
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 
@@ -128,12 +127,11 @@ def hierarchy_to_urdf(hierarchy: BvhHierarchy, name: str | None = None, bone_rad
 
 
 def joint_rotation(dofs: list[str], angles_radians: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) R = R_1 R_2 R_3 of a joint's rotation channels in file order, angles (n, len(dofs)) radians."""
+    """(n, 3, 3) R = R_1 R_2 R_3 of a joint's rotation channels in file order, angles (n, len(dofs)) radians:
+    the last channel applied first (rotations.euler's order, its letters reversed)."""
+    order = "".join(dof[1] for dof in reversed(dofs)).upper()
     angles = np.atleast_2d(angles_radians)
     out = np.empty((len(angles), 3, 3))
     for k, row in enumerate(angles):
-        rotation = np.eye(3)
-        for dof, angle in zip(dofs, row):
-            rotation = rotation @ _TURNS[dof](angle)
-        out[k] = rotation
+        out[k] = euler(row[::-1], order)
     return out

@@ -75,7 +75,12 @@ def _majority(votes: list[str]) -> tuple[str | None, int]:
     return str(axes[np.argmax(counts)]), int(counts.max())
 
 
-def estimate_up_axis(model, positions: np.ndarray, samples: int = 9, min_markers: int = 6) -> str | None:
+# The frames the markers' up axis is voted on, and the markers each must show.
+UP_SAMPLES, UP_MIN_MARKERS = 9, 6
+
+
+def estimate_up_axis(model, positions: np.ndarray, samples: int = UP_SAMPLES,
+                     min_markers: int = UP_MIN_MARKERS) -> str | None:
     """The lab axis the body's up points along, from the rigid fit of the model to `samples` frames spread over
     the take (positions (n, M, 3) in the model's marker order, NaN occluded); the axis most frames agree on,
     None when too few frames show `min_markers` markers."""
@@ -90,7 +95,7 @@ class StreamUpAxis:
 
     FRAMES = 30
 
-    def __init__(self, model, setting: str = "auto", min_markers: int = 6):
+    def __init__(self, model, setting: str = "auto", min_markers: int = UP_MIN_MARKERS):
         self.model, self.setting, self.min_markers = model, setting, min_markers
         self.rows: list[np.ndarray] = []
         self.done = False
@@ -126,7 +131,7 @@ def resolve_up_axis(setting: str, stated: str | None, model, positions: np.ndarr
         return normalized_up_axis(setting), "--up-axis"
     if stated is not None:
         stated = normalized_up_axis(stated)
-        votes = _up_votes(model, positions, 9, 6)
+        votes = _up_votes(model, positions, UP_SAMPLES, UP_MIN_MARKERS)
         shown, count = _majority(votes)
         if shown is not None and shown != stated and 2 * count > len(votes):
             warn_input(path or "C3D file", None,

@@ -571,6 +571,8 @@ class Session:
         m = primctl_msgs.marker_frame_t.decode(data)
         for line in told.frame(m.names, m.valid):
             self.console.say(line)
+        if watch.done:  # (its frames are in: the names were still to be told)
+            return
         positions = np.full((len(index), 3), np.nan)
         for name, position, seen in zip(m.names, m.positions, m.valid):
             if seen and name in index:
