@@ -426,3 +426,25 @@ def test_a_bvh_of_a_deep_chain_is_written_back_as_read(tmp_path):
     again = read_bvh(out)
     assert again.channel_names == motion.channel_names and np.array_equal(again.frames, motion.frames)
     assert [(j.name, j.parent) for j in again.hierarchy.joints] == [(j.name, j.parent) for j in motion.hierarchy.joints]
+
+
+def test_show_pose_of_a_frame_read_as_missing_says_so(tmp_path, cmu):
+    """A frame whose values were taken as missing when read (a value beyond 1e6: a lost frame, warned of) was
+    drawn as an empty picture, exit 0, from a BVH and an AMC file alike: it is refused, naming the frame."""
+    bvh = tmp_path / "lost.bvh"
+    bvh.write_text(FIGURE.replace("5 90 0 0 0 90  0 0 0", "5 90 0 0 0 1e300  0 0 0"))
+    text = (cmu / "86_01.amc.gz").read_bytes()
+    import gzip
+
+    lines = gzip.decompress(text).decode().splitlines()
+    second = lines.index("2") + 1
+    lines[second] = "root 1e300 " + " ".join(lines[second].split()[2:])
+    amc = tmp_path / "86_01.amc"
+    amc.write_text("\n".join(lines[:lines.index("4")]) + "\n")
+    (tmp_path / "86.asf").write_bytes((cmu / "86.asf").read_bytes())
+    for path in (bvh, amc):
+        result = run_primctl("show", "pose", f"{path}@1", "-o", tmp_path / "p.png", check=False)
+        assert result.returncode == 3 and "frame 1 was read as missing" in result.stderr, result.stderr
+        assert not (tmp_path / "p.png").exists()
+        assert run_primctl("show", "pose", f"{path}@0", "-o", tmp_path / "p.png").returncode == 0
+        (tmp_path / "p.png").unlink()

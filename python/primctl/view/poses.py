@@ -98,6 +98,9 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
          else motion_configurations(motion, body, motion.skeleton or default_skeleton()))
     pick = Configurations(c.base_positions[frame:frame + 1], c.base_rotations[frame:frame + 1],
                           c.joints[frame:frame + 1])
+    if not all(np.isfinite(v).all() for v in (pick.base_positions, pick.base_rotations, pick.joints)):
+        raise MocapFormatError(path, None, f"frame {frame} was read as missing (its values are not all numbers, "
+                                           f"as the reader said): no pose to draw; choose another frame")
     frames, _ = forward(body, pick)
     return Poses(frames, None, motion.frame_rate, f"{motion.name} frame {frame}", body=body)
 
