@@ -2,6 +2,12 @@
 soon decisions come, the tree's stability over repeated passes and its dependence on the order of the input.
 
     .venv/bin/python benchmarks/learning_quality.py [--set tree.accept_factor=0.7 ...] [--quick] [--noisy]
+        [--recordings A.amc B.amc ... --labels LABELS... [--frame-rate HZ]]
+
+--recordings measures other labelled recordings instead of the bundled ones (AMC files, in the order given, at
+--frame-rate, default 120 Hz, CMU's; --labels names their label files, in either format `primctl eval` reads, a
+recording's labels found by its file name as there): the three orders are then the given one, its reverse, and
+the second half interleaved with the first (for the bundled four: 13_29, 86_01, 13_30, 86_09).
 
 - One pass in the default order: recognition rate and precision (evaluation/recognition.py), decision latency
   (median, p95), final V-measure and types learned.
@@ -34,15 +40,25 @@ import numpy as np
 from primctl import data
 from primctl.config import Config, ConfigError, config_from_dict
 from primctl.evaluation.evaluate import evaluate_learning, load_truths
+from primctl.evaluation.labels import recording_name
 from primctl.evaluation.recognition import (KNOWN_AFTER, decision_latency, in_progress_latency,
                                             prediction_accuracy, recognition_score, segment_types)
 from primctl.kb.reports import report_segment
 from primctl.mocap import read_amc
 from primctl.pipeline.learning import LearningRun
 
-FRAME_RATE = 120.0
-ORDERS = {"default": ["86_01", "86_09", "13_29", "13_30"], "reversed": ["13_30", "13_29", "86_09", "86_01"],
-          "interleaved": ["13_29", "86_01", "13_30", "86_09"]}
+
+
+def orders_of(names: list[str]) -> dict[str, list[str]]:
+    """The three orders of a list of recordings: as given, reversed, and its second half interleaved with the
+    first (the second half's first recording first)."""
+    half = len(names) // 2
+    first, second = names[:half], names[half:]
+    interleaved = [name for pair in zip(second, first) for name in pair] + second[len(first):]
+    return {"default": list(names), "reversed": names[::-1], "interleaved": interleaved}
+
+
+ORDERS = orders_of(data.DEMO_RECORDINGS)
 
 
 class Session:
@@ -51,6 +67,7 @@ class Session:
     def __init__(self, config: Config, motions: dict):
         self.run = LearningRun(config)
         self.motions = motions
+        self.frame_rate = next(iter(motions.values())).frame_rate  # one rate: recordings_of reads them so
         self.passes: list[list[tuple[str, int, int]]] = []  # per pass: (recording, first, end) segment ranges
 
     def learn_pass(self, order: list[str]) -> None:
@@ -72,25 +89,25 @@ class Session:
         return len(self.run.tree.nodes)
 
 
-def evaluated(segments: list[dict], truths, nodes: int):
+def evaluated(segments: list[dict], truths, nodes: int, frame_rate: float):
     by_recording: dict[str, list[dict]] = {}
     for s in segments:
         by_recording.setdefault(s["recording"], []).append(s)
-    return evaluate_learning(by_recording, truths, FRAME_RATE, node_count=nodes)
+    return evaluate_learning(by_recording, truths, frame_rate, node_count=nodes)
 
 
 def told_while_moving(session: Session, truths) -> str:
     """The in-progress measure of all of a session's segments, short: told before their end, within 1 s, and the
     median over all known-type segments (one never told counted as never)."""
     parents = {n.id: n.parent for n in session.run.tree.nodes}
-    got = in_progress_latency(session.segments(), truths, FRAME_RATE, parents)
+    got = in_progress_latency(session.segments(), truths, session.frame_rate, parents)
     median = got.median_of_all()
     return (f"told while moving {got.told} of {got.eligible}, {got.within(1.0)} within 1 s, median over all "
             f"{'never' if median == float('inf') else f'{median:.2f} s'}")
 
 
-def final_labelling(segments: list[dict], truths, nodes: int):
-    return evaluated(segments, truths, nodes).total[1]
+def final_labelling(segments: list[dict], truths, session: Session):
+    return evaluated(segments, truths, session.nodes(), session.frame_rate).total[1]
 
 
 def configured(settings: list[str]) -> Config:
@@ -148,18 +165,18 @@ def separability(session: Session, truths, config: Config) -> str:
     return "separability (nearest earlier segment / group cutoff): " + "; ".join(parts)
 
 
-def noisy_runs(config: Config, motions: dict, truths) -> None:
+def noisy_runs(config: Config, motions: dict, truths, orders: dict) -> None:
     print("three orders, clean and with 0.5 degree noise (seeds 1, 2)")
     rows, moving = [], []
     for variant in (motions, with_noise(motions, 0.5, 1), with_noise(motions, 0.5, 2)):
-        for order in ORDERS.values():
+        for order in orders.values():
             session = Session(config, variant)
             session.learn_pass(order)
             score = recognition_score(session.segments(), truths)
-            got = final_labelling(session.segments(), truths, session.nodes())
+            got = final_labelling(session.segments(), truths, session)
             rows.append((score.rate, score.precision, got.v_measure, len(got.types_learned)))
             parents = {n.id: n.parent for n in session.run.tree.nodes}
-            told = in_progress_latency(session.segments(), truths, FRAME_RATE, parents)
+            told = in_progress_latency(session.segments(), truths, session.frame_rate, parents)
             moving.append((told.within(1.0), told.eligible, told.median_of_all(), told.new_forced, told.new))
     r, m = np.array(rows), np.array(moving, dtype=float)
     print(f"  recognition {r[:, 0].mean():.2f} (worst {r[:, 0].min():.2f}) at precision {r[:, 1].mean():.2f} "
@@ -175,29 +192,60 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="TABLE.FIELD=VALUE")
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--noisy", action="store_true", help="also nine runs with seeded noise on the angles")
+    parser.add_argument("--recordings", nargs="+", metavar="AMC", help="other labelled recordings, in this order")
+    parser.add_argument("--labels", nargs="+", metavar="FILE", help="their label files (with --recordings)")
+    parser.add_argument("--frame-rate", type=float, default=120.0, help="of --recordings (default 120, CMU's)")
     args = parser.parse_args()
+    if bool(args.recordings) != bool(args.labels):
+        parser.error("--recordings and --labels go together")
+    if not 1.0 <= args.frame_rate <= 10000.0:
+        parser.error(f"--frame-rate {args.frame_rate:g}: a rate from 1 to 10000 Hz")
     try:
         run(args, configured(args.set))
     except ConfigError as error:  # a setting only a recording can check (a joint to leave out it does not have)
         raise SystemExit(f"--set: {error}") from None
 
 
+def recordings_of(args) -> tuple[dict, dict, dict]:
+    """(motions by name, truths by name, the three orders): the bundled recordings, or --recordings with
+    --labels. SystemExit naming the file for one that cannot be read or has no labels."""
+    if not args.recordings:
+        return ({name: read_amc(data.recording(name)) for name in data.DEMO_RECORDINGS},
+                load_truths(data.label_files()), ORDERS)
+    try:
+        truths = load_truths(args.labels)
+    except (OSError, ValueError) as error:
+        raise SystemExit(f"--labels: {error}") from None
+    motions = {}
+    for path in args.recordings:
+        name = recording_name(path)
+        if name in motions:
+            raise SystemExit(f"--recordings: {path}: a second recording named {name}")
+        if name not in truths:
+            raise SystemExit(f"--recordings: {path}: no labels for {name} in --labels (they label "
+                             f"{', '.join(sorted(truths)) or 'nothing'})")
+        try:
+            motions[name] = read_amc(path, frame_rate=args.frame_rate)
+        except (OSError, ValueError) as error:
+            raise SystemExit(f"--recordings: {error}") from None
+    return motions, truths, orders_of(list(motions))
+
+
 def run(args, config: Config) -> None:
-    truths = load_truths(data.label_files())
-    motions = {name: read_amc(data.recording(name)) for name in data.DEMO_RECORDINGS}
+    motions, truths, orders = recordings_of(args)
     started = time.perf_counter()
 
     one = Session(config, motions)
-    one.learn_pass(ORDERS["default"])
+    one.learn_pass(orders["default"])
     segments = one.segments()
     score = recognition_score(segments, truths)
-    boundaries, labelling = evaluated(segments, truths, one.nodes()).total
-    print("one pass, default order")
+    boundaries, labelling = evaluated(segments, truths, one.nodes(), one.frame_rate).total
+    print(f"one pass, default order ({', '.join(orders['default'])}, {one.frame_rate:g} Hz)")
     print(f"  {score.text()}")
     print(f"  {score.misses_text()}")
-    print(f"  {decision_latency(segments, FRAME_RATE).text('decision latency')}")
+    print(f"  {decision_latency(segments, one.frame_rate).text('decision latency')}")
     parents = {n.id: n.parent for n in one.run.tree.nodes}
-    print(f"  {in_progress_latency(segments, truths, FRAME_RATE, parents).text()}")
+    print(f"  {in_progress_latency(segments, truths, one.frame_rate, parents).text()}")
     print(f"  {prediction_accuracy(segments).text()}")
     print(f"  boundaries: recall {boundaries.recall:.2f}, precision {boundaries.precision:.2f} "
           f"({boundaries.predicted} predicted)")
@@ -210,10 +258,10 @@ def run(args, config: Config) -> None:
 
     print("three orders")
     vs, types = [], []
-    for name, order in ORDERS.items():
+    for name, order in orders.items():
         session = Session(config, motions)
         session.learn_pass(order)
-        got = final_labelling(session.segments(), truths, session.nodes())
+        got = final_labelling(session.segments(), truths, session)
         vs.append(got.v_measure)
         types.append(len(got.types_learned))
         print(f"  {name:<12} V {got.v_measure:.2f}, types {len(got.types_learned)} of {len(got.types)}, "
@@ -225,16 +273,16 @@ def run(args, config: Config) -> None:
 
     print("three passes, default order")
     session = Session(config, motions)
-    session.learn_pass(ORDERS["default"])
+    session.learn_pass(orders["default"])
     after_one = copy.deepcopy(session.segments([0]))
     nodes_one = session.nodes()
-    v_one = final_labelling(after_one, truths, nodes_one).v_measure
-    session.learn_pass(ORDERS["default"])
-    session.learn_pass(ORDERS["default"])
+    v_one = evaluated(after_one, truths, nodes_one, session.frame_rate).total[1].v_measure
+    session.learn_pass(orders["default"])
+    session.learn_pass(orders["default"])
     everything = session.segments()
     last = len(session.segments([2]))
     third = recognition_score(everything, truths, counted=slice(len(everything) - last, None))
-    v_three = final_labelling(session.segments([2]), truths, session.nodes()).v_measure
+    v_three = final_labelling(session.segments([2]), truths, session).v_measure
     print(f"  nodes after pass 1: {nodes_one}, after pass 3: {session.nodes()} "
           f"(x{session.nodes() / nodes_one:.2f})")
     print(f"  pass 3: {third.text()}")
@@ -242,7 +290,7 @@ def run(args, config: Config) -> None:
     print(f"  over the three passes: {told_while_moving(session, truths)}")
     print(f"  over the three passes: {prediction_accuracy(everything).text()}")
     if args.noisy:
-        noisy_runs(config, motions, truths)
+        noisy_runs(config, motions, truths, orders)
     print(f"({time.perf_counter() - started:.1f} s)")
 
 
