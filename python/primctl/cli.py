@@ -221,9 +221,10 @@ def _add_body_options(parser, subject: bool = True) -> None:
     """The options of C3D marker input (learn, start, replay, show pose, ik, calibrate): the body model, its
     marker set (or a calibrated subject, which has both), the file's labels and the lab's up axis."""
     parser.add_argument("--model", help="URDF body model for markers (default: shipped CMU subject 86)")
-    parser.add_argument("--marker-set", help="marker set of the model: cmu41, plug-in-gait, standard34 (shipped, "
-                                             "for the shipped model) or a TOML file; default: the shipped set "
-                                             "the C3D file's labels match best")
+    parser.add_argument("--marker-set", help="marker set of the model: cmu41, plug-in-gait, plug-in-gait-lower "
+                                             "(each Plug-in Gait set also -sacr: SACR for LPSI, RPSI), standard34 "
+                                             "(shipped, for the shipped model) or a TOML file; default: the "
+                                             "shipped set the C3D file's labels match best")
     parser.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
     parser.add_argument("--up-axis", choices=UP_AXIS_CHOICES, default="auto",
                         help="the lab's up axis in C3D files and in a marker stream listened to (default auto: as a "
@@ -506,7 +507,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                               "reduced default (54: fingers, thumbs, toes fixed)")
     from_asf.add_argument("--markers", help="also write a marker set (TOML) for the model here")
     from_asf.add_argument("--marker-set", choices=tuple(MARKER_SETS), help="the set --markers writes, placed on the "
-                          f"skeleton (default {DEFAULT_MARKER_SET}; cmu41 and plug-in-gait are the labs' sets)")
+                          f"skeleton (default {DEFAULT_MARKER_SET}; cmu41 and the plug-in-gait ones are the labs' "
+                          "sets)")
     from_asf.add_argument("--name", help="robot name in the URDF (default: the file name)")
     from_bvh = _command(models, "model from-bvh", help="a BVH file's skeleton as a URDF body model (what its poses "
                         "are drawn and recorded on)")

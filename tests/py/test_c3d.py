@@ -18,7 +18,7 @@ from conftest import run_primctl
 from primctl import data
 from primctl.kinematics.body import MARKER_SET_FILES, default_body
 from primctl.kinematics.lab_frame import lab_to_model
-from primctl.kinematics.markerset import MARKER_SETS, WAND_MARKERS, marker_set, read_marker_set
+from primctl.kinematics.markerset import MARKER_SETS, WAND_MARKERS, choose_marker_set, marker_set, read_marker_set
 from primctl.live.netns import in_namespace
 from primctl.mocap import MocapFormatError, read_amc, read_asf
 from primctl.mocap.c3d_file import common_prefix, read_c3d, read_c3d_points, write_c3d
@@ -326,6 +326,14 @@ def test_the_shipped_marker_sets_are_what_the_generator_makes(name):
     np.testing.assert_allclose([m.offset for m in shipped], [m.offset for m in made], atol=1e-5)
     assert [m.prior for m in shipped] == [m.prior for m in made]
     assert {m.name for m in shipped if m.prior == 0} == {m.name for m in made if {m.name, m.name[1:]} & WAND_MARKERS}
+
+
+@pytest.mark.parametrize("name", list(MARKER_SETS))
+def test_a_file_of_a_set_s_labels_is_given_that_set(name):
+    # Every shipped set is chosen for a file whose labels are its markers, whatever else the sets share (Plug-in
+    # Gait's lower body is all in standard34 and in Plug-in Gait's full body; its sacral variant in neither).
+    assert choose_marker_set(MARKER_SETS[name]) == name
+    assert choose_marker_set([label.lower() for label in MARKER_SETS[name]]) == name
 
 
 def test_the_bundled_amc_covers_the_same_frames_as_its_c3d(real):

@@ -17,7 +17,8 @@ from primctl.kinematics.fitting import solve_markers
 from primctl.kinematics.body import body_from_skeleton, default_body, forward, load_body, motion_configurations
 from primctl.kinematics.markerset import MarkerSetError, read_marker_set, write_marker_set
 from primctl.kinematics.subject import (ARM_CENTRES, STANDING_BONES, THORAX_MARKERS, arm_centre_settings, calibrate_body,
-                                       leg_centre_settings, load_subject, scaled_urdf, standing_joints, write_subject)
+                                       hip_centre_landmarks, leg_centre_settings, load_subject, scaled_urdf,
+                                       standing_joints, write_subject)
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import read_amc, read_asf
 from primctl.mocap.c3d_file import read_c3d, read_c3d_points, read_subject_measurements, write_c3d
@@ -585,3 +586,48 @@ def test_a_marker_the_trial_never_sees_is_said_to_be_left_generic(tmp_path):
 def _subject_summary_of(trial, folder):
     run_primctl("calibrate", trial, "-o", folder)
     return folder / "calibration.json"
+
+
+_LOWER_BODY = ("ASI", "PSI", "THI", "KNE", "TIB", "ANK", "HEE", "TOE")
+
+
+def _lower_body(tmp_path, trial: str, sacral: bool) -> Path:
+    """The Plug-in Gait trial's lower-body markers alone, as a clinical gait lab captures them; sacral: SACR (the
+    posterior spines' midpoint, where the lab puts it) in place of LPSI and RPSI."""
+    points = read_c3d_points(data.capture(trial))
+    kept = [k for k, label in enumerate(points.labels) if label[1:] in _LOWER_BODY]
+    names, positions = [points.labels[k] for k in kept], points.positions[:, kept]
+    if sacral:
+        sacrum = 0.5 * (positions[:, names.index("LPSI")] + positions[:, names.index("RPSI")])
+        others = [k for k, name in enumerate(names) if name not in ("LPSI", "RPSI")]
+        names, positions = [names[k] for k in others] + ["SACR"], np.concatenate(
+            [positions[:, others], sacrum[:, None]], axis=1)
+    path = tmp_path / f"{trial}_{'sacr' if sacral else 'lower'}.c3d"
+    write_c3d(path, names, positions, points.frame_rate, up_axis="+z")
+    return path
+
+
+def test_a_plug_in_gait_lower_body_capture_is_told_its_set_and_its_sacral_marker_places_the_hips(tmp_path):
+    # A clinical gait lab's lower-body capture was solved with standard34, 16 of its 34 markers found and the upper
+    # body's 18 said missing, left where the set places them; with SACR in place of LPSI and RPSI the sacral marker
+    # matched no set's and the hips of a static trial were placed by no rule.
+    measurements = read_subject_measurements(data.capture("pig_static"))
+    hips, errors = {}, {}
+    for sacral, expected in ((False, "plug-in-gait-lower"), (True, "plug-in-gait-lower-sacr")):
+        static = Recording(_lower_body(tmp_path, "pig_static", sacral), MarkerOptions())
+        assert static.marker_summary["marker_set"] == expected
+        assert static.marker_summary["missing"] == [] and len(static.marker_summary["found"]) == 15 + (not sacral)
+        calibration = calibrate_body(static.body, static.markers, _core.CalibrationSettings(), _core.IkSettings(),
+                                     static=True, measurements=measurements, arm_centres=())
+        assert calibration.landmarks["hip_rule"].startswith("Davis et al. 1991"), calibration.landmarks
+        hips[sacral] = hip_centre_landmarks(static.body, static.markers, measurements)[1]
+        write_subject(tmp_path / expected, calibration, calibration.summary(str(static), (0, static.frames),
+                                                                            static.body))
+        movement = _lower_body(tmp_path, "pig_movement", sacral)
+        generic = _ik_report(movement, "--report", tmp_path / f"{expected}-generic.json")
+        fitted = _ik_report(movement, "--subject", tmp_path / expected, "--report", tmp_path / f"{expected}.json")
+        assert fitted["marker_error_mm"]["median"] < 0.5 * generic["marker_error_mm"]["median"]
+        errors[sacral] = fitted["marker_error_mm"]["median"]
+    # Plug-in Gait's pelvis takes the posterior spines' midpoint alone: the sacral marker there gives the same hips.
+    np.testing.assert_allclose(hips[True], hips[False], atol=1e-9)
+    assert abs(errors[True] - errors[False]) < 2.0, errors

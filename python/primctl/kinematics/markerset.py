@@ -122,6 +122,9 @@ _TRUNK = {
 # hip centres. CMU's front and back waist markers (FWT, BWT) sit like the spines', the back ones further out.
 _PELVIS = {"ASI": (0.5, 0.30, 0.19), "PSI": (0.2, 0.30, 0.19 - 0.75), "FWT": (0.5, 0.30, 0.19),
            "BWT": (0.35, 0.30, 0.19 - 0.75)}
+# Plug-in Gait's sacral marker, which labs put on instead of the two posterior spines' (LPSI, RPSI): midway
+# between where those sit (the point Plug-in Gait's pelvis frame takes from them).
+_SACRUM = (0.0, 0.30, 0.19 - 0.75)
 
 
 # Wand and cluster markers (on a stick or plate wherever it sat on the thigh, shank, upper arm, forearm or
@@ -175,7 +178,9 @@ def body_axes(geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 # The marker sets by name, each in its own order: primctl's own 34 markers (what virtual markers are made of),
-# the CMU Graphics Lab's 41 and Vicon's Plug-in Gait full body (39, with the upper arm and forearm markers).
+# the CMU Graphics Lab's 41, Vicon's Plug-in Gait full body (39, with the upper arm and forearm markers) and lower
+# body (16, what most clinical gait labs put on), each of the two also with the sacral marker instead of the
+# posterior spines' (38, 15).
 MARKER_SETS = {
     "standard34": (_sides("FHD", "BHD", "SHO", "ELB", "WRA", "WRB", "FIN", "THI", "KNE", "TIB", "ANK", "HEE", "TOE")
                    + ["C7", "T10", "CLAV", "STRN"] + _sides("ASI", "PSI")),
@@ -186,6 +191,17 @@ MARKER_SETS = {
                      + _sides("SHO", "UPA", "ELB", "FRM", "WRA", "WRB", "FIN") + _sides("ASI") + _sides("PSI")
                      + _sides("THI", "KNE", "TIB", "ANK", "HEE", "TOE")),
 }
+MARKER_SETS["plug-in-gait-lower"] = _sides("ASI") + _sides("PSI") + _sides("THI", "KNE", "TIB", "ANK", "HEE", "TOE")
+
+
+def _with_sacrum(names: list[str]) -> list[str]:
+    """A set with SACR in place of LPSI and RPSI."""
+    return [("SACR" if n == "LPSI" else n) for n in names if n != "RPSI"]
+
+
+MARKER_SETS["plug-in-gait-sacr"] = _with_sacrum(MARKER_SETS["plug-in-gait"])
+MARKER_SETS["plug-in-gait-lower-sacr"] = _with_sacrum(MARKER_SETS["plug-in-gait-lower"])
+
 DEFAULT_MARKER_SET = "standard34"
 
 
@@ -211,8 +227,8 @@ def marker_set(skeleton: AsfSkeleton, name: str) -> list[_core.Marker]:
     markers = []
     for full in MARKER_SETS[name]:
         side, sign, suffix = full[0], 1.0 if full[0] == "L" else -1.0, full[1:]
-        if suffix in _PELVIS and side in "LR":
-            l, u, f = _PELVIS[suffix]
+        if (suffix in _PELVIS and side in "LR") or full == "SACR":
+            l, u, f = _PELVIS[suffix] if full != "SACR" else _SACRUM
             markers.append(marker(full, ROOT, hips + inter_asis * (sign * l * left + u * up + f * forward)))
         elif suffix == "ELB" and side in "LR":
             link = side.lower() + "humerus"

@@ -120,6 +120,8 @@ _LEG_MEASUREMENTS = (("LEGLENGTH", "leg_length_mm"), ("ASISTROCANTERDISTANCE", "
 _ARM_MEASUREMENTS = (("SHOULDEROFFSET", "shoulder_offset_mm"), ("ELBOWWIDTH", "elbow_width_mm"),
                      ("WRISTWIDTH", "wrist_width_mm"))
 PELVIS_MARKERS = ("LASI", "RASI", "LPSI", "RPSI")
+# Plug-in Gait's pelvis frame takes only the posterior spines' midpoint: a sacral marker stands for both.
+SACRAL_MARKER = "SACR"
 THORAX_MARKERS = ("C7", "T10", "CLAV", "STRN")
 
 
@@ -185,11 +187,14 @@ def hip_centre_landmarks(body: Body, positions: np.ndarray, measurements: dict[s
     None when the marker set lacks the pelvis markers or the knee markers (whose link's origin is the hip)."""
     names = body.marker_names
     links = {m.name: m.link for m in body.model.markers}
-    if any(n not in links for n in PELVIS_MARKERS + ("LKNE", "RKNE")):
+    pelvis_names = list(PELVIS_MARKERS)
+    if SACRAL_MARKER in links and not {"LPSI", "RPSI"} <= links.keys():
+        pelvis_names[2:] = [SACRAL_MARKER, SACRAL_MARKER]
+    if any(n not in links for n in pelvis_names + ["LKNE", "RKNE"]):
         return None
     settings = leg_centre_settings(measurements, source)
     nan = np.full(positions.shape[:1] + (3,), np.nan)
-    pelvis = [positions[:, names.index(n)] for n in PELVIS_MARKERS]
+    pelvis = [positions[:, names.index(n)] for n in pelvis_names]
     points, frames = [], []
     for side, left, leg in (("L", True, settings.left), ("R", False, settings.right)):
         legs = [positions[:, names.index(side + n)] if side + n in links else nan for n in ("THI", "KNE", "TIB", "ANK")]
@@ -348,7 +353,7 @@ def calibrate_body(body: Body, positions: np.ndarray, settings: _core.Calibratio
     rule = {key: value for _, _, summary in found for key, value in summary.items()}
     if static and hip_centres and hips is None:
         rule["hip_rule"] = (f"none: the marker set has not Plug-in Gait's pelvis and knee markers "
-                            f"({', '.join(PELVIS_MARKERS)}, LKNE, RKNE)")
+                            f"({', '.join(PELVIS_MARKERS)} or {SACRAL_MARKER} for the last two, LKNE, RKNE)")
     if static and arm_centres and arms is None:
         rule["arm_rule"] = (f"none: the marker set has not Plug-in Gait's thorax and arm markers "
                             f"({', '.join(THORAX_MARKERS)}, SHO, ELB, WRA, WRB, FRM, FIN)")

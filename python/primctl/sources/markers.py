@@ -64,8 +64,8 @@ class MarkerOptions:
     become virtual markers of the body first (with noise, occlusion), to exercise the IK path."""
 
     model: str | None = None        # URDF (default: the shipped CMU subject 86 model)
-    # A shipped set's name (MARKER_SET_FILES: standard34, cmu41, plug-in-gait) or a TOML file; None: the shipped
-    # set a C3D file's labels match best (virtual markers: standard34).
+    # A shipped set's name (MARKER_SET_FILES: standard34, cmu41, the plug-in-gait ones) or a TOML file; None: the
+    # shipped set a C3D file's labels match best (virtual markers: standard34).
     marker_set: str | None = None
     virtual: bool = False
     noise_mm: float = 0.0
