@@ -44,7 +44,7 @@ def retarget_configurations(robot: Robot, human: Body, configurations: Configura
         settings = _core.RetargetSettings()
     settings.frame_rate = float(frame_rate)
     if retargeter is None:
-        retargeter = robot.retargeter(human.model, settings)
+        retargeter = robot.following(human).retargeter(human.model, settings)
     out = retargeter.run(np.ascontiguousarray(configurations.base_positions, dtype=np.float64),
                          np.ascontiguousarray(configurations.base_rotations, dtype=np.float64),
                          np.ascontiguousarray(configurations.joints, dtype=np.float64))

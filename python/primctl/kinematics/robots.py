@@ -90,6 +90,27 @@ class Robot:
                                 self.upper_limits[j])
         return out
 
+    def following(self, human) -> "Robot":
+        """The robot with its map's human links named as `human` (kinematics.body.Body) names them: itself for a
+        body that has them all (the CMU body model, or a map written for this skeleton), else, for a BVH
+        skeleton's body, the map's CMU links translated to its joints (bvh_names.key_links; MocapFormatError
+        naming the file when its joints are not those body parts)."""
+        links = set(human.model.link_names)
+        if human.hierarchy is None or all(b.human_link in links for b in self.map.bodies):
+            return self
+        from primctl.kinematics.bvh_names import key_links
+
+        named = key_links(human.hierarchy)
+        unknown = sorted({b.human_link for b in self.map.bodies if b.human_link not in links | named.keys()})
+        if unknown:
+            raise RobotError(f"{shown(self.map_path)}: its key bodies follow {', '.join(unknown)}, which "
+                             f"{shown(human.source)}'s skeleton has no joint of and which is not one of the body "
+                             f"parts a BVH skeleton's joints are read as ({', '.join(sorted(named))})")
+        bodies = [_core.KeyBody(b.name, b.human_link if b.human_link in links else named[b.human_link],
+                                b.robot_link, b.parent, b.position_weight, b.orientation_weight, b.align)
+                  for b in self.map.bodies]
+        return dataclasses.replace(self, map=_core.RetargetMap(bodies, list(self.map.feet), self.map.velocity_limits))
+
     def retargeter(self, human_model, settings=None) -> _core.Retargeter:
         """A retargeter from `human_model` (a core BodyModel, e.g. the CMU body) to this robot."""
         try:

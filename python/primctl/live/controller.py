@@ -702,7 +702,8 @@ class Session:
                                       session=self.session_id,
                                       input_sessions="own" if self.recording is not None else "any",
                                       ik=self.config.ik.to_core(), robot=self.robot,
-                                      retarget=retarget_settings(self.config, rate) if self.robot else None,
+                                      retarget=retarget_settings(self.config, rate, self.human) if self.robot
+                                      else None,
                                       joint_names=self._joint_names(),
                                       lab_to_model=lab_to_model(self.up_axis) if self.up_axis != "auto" else None,
                                       marker_names=self.marker_names)

@@ -46,7 +46,7 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
     if input_kind == "markers" or robot is not None:
         lines.append(f"model = {body.source}")
     if robot is not None:
-        lines += robot_config_lines(robot, retarget)
+        lines += robot_config_lines(robot, retarget, body)
     if input_kind == "markers":
         lines += _core.settings_text(ik if ik is not None else _core.IkSettings()).splitlines()
         streamed = marker_names or [m.name for m in body.model.markers]
@@ -64,12 +64,13 @@ def marker_word(name: str) -> str:
     return "".join("".join(f"%{b:02X}" for b in c.encode()) if c == "%" or c.isspace() else c for c in name)
 
 
-def robot_config_lines(robot, retarget: _core.RetargetSettings | None = None) -> list[str]:
+def robot_config_lines(robot, retarget: _core.RetargetSettings | None = None, body=None) -> list[str]:
     """The robot's lines of primd's configuration: its URDF, the joints learned, its retarget map (key bodies,
-    feet) and the [retarget] settings (cpp/primd/engine_node.cpp reads them)."""
+    feet; their human links as the human `body` names them, Robot.following) and the [retarget] settings
+    (cpp/primd/engine_node.cpp reads them)."""
     lines = [f"robot.name = {robot.name}", f"robot.urdf = {robot.urdf_path}",
              f"robot.joints = {','.join(learned_channels(robot))}"]
-    for b in robot.map.bodies:
+    for b in (robot.following(body) if body is not None else robot).map.bodies:
         lines.append(f"robot.body = {b.name} {b.human_link} {b.robot_link} {b.parent or '-'} "
                      f"{float(b.position_weight)!r} {float(b.orientation_weight)!r} {b.align.name}")
     for foot in robot.map.feet:

@@ -10,11 +10,13 @@ import numpy as np
 
 from primctl import _core
 from primctl.config import Config
-from primctl.kinematics.body import Body, Configurations, body_from_skeleton, default_body, motion_configurations
+from primctl.kinematics.body import (Body, Configurations, body_from_bvh, body_from_skeleton, bvh_motion_configurations,
+                                     default_body, forward, motion_configurations)
+from primctl.kinematics.bvh_names import key_links
 from primctl.kinematics.fitting import check_solved, fit_counts, solve_markers
 from primctl.kinematics.retargeting import RobotMotion, retarget_configurations
 from primctl.kinematics.robots import Robot
-from primctl.mocap import MocapFormatError, read_asf
+from primctl.mocap import read_asf
 from primctl.data import CMU
 
 
@@ -24,12 +26,15 @@ class HumanMotion:
     configurations: Configurations
     frame_rate: float
     ik_fit: dict | None = None  # markers: how the IK fitted (fitting.fit_counts)
+    # A BVH skeleton's standing ankle height (m, over its floor), measured on the recording (bvh_ankle_height);
+    # None: the [retarget] setting's (CMU's AMC: its floor is y = 0).
+    ankle_height: float | None = None
 
 
 def human_motion(recording, ik: _core.IkSettings | None = None) -> HumanMotion:
     """The human body's configurations of a sources.Recording: markers through the marker IK (fitting.py:
     warm-started, its first frame placed by a rigid fit), joint angles on the body of the recording's skeleton
-    (an AMC without one, as CMU subject 13's: subject 86's)."""
+    (an AMC without one, as CMU subject 13's: subject 86's; a BVH file's own skeleton, bvh_urdf)."""
     if recording.markers is not None:
         solved = solve_markers(recording.body, recording.markers, ik)
         check_solved(recording.path, solved, ik, "there is no body to retarget",
@@ -39,9 +44,11 @@ def human_motion(recording, ik: _core.IkSettings | None = None) -> HumanMotion:
                                                           np.asarray(solved["joints"])), recording.frame_rate,
                            fit_counts(solved["status"], solved["rms"]))
     motion = recording.motion
-    if motion.path.lower().endswith(".bvh"):
-        raise MocapFormatError(motion.path, None, "retargeting reads AMC joint angles (on the CMU body model) or "
-                                                  "markers (C3D, --virtual-markers); BVH has its own skeleton")
+    if getattr(motion, "hierarchy", None) is not None:
+        body = body_from_bvh(motion.hierarchy)
+        configurations = bvh_motion_configurations(motion, body)
+        return HumanMotion(body, configurations, motion.frame_rate,
+                           ankle_height=bvh_ankle_height(body, configurations))
     if motion.skeleton is not None:
         body, skeleton = body_from_skeleton(motion.skeleton), motion.skeleton
     else:
@@ -49,16 +56,42 @@ def human_motion(recording, ik: _core.IkSettings | None = None) -> HumanMotion:
     return HumanMotion(body, motion_configurations(motion, body, skeleton), motion.frame_rate)
 
 
-def retarget_settings(config: Config, frame_rate: float) -> _core.RetargetSettings:
+# The share of a BVH recording's frames whose lower ankle is below its standing height: a person stands, walks
+# or lands in most takes, and one frame of a glitch or a deep squat does not set the floor.
+ANKLE_HEIGHT_PERCENTILE = 5.0
+
+
+def bvh_ankle_height(body: Body, configurations: Configurations) -> float | None:
+    """A BVH recording's standing ankle height (m, model frame, Y up): the ANKLE_HEIGHT_PERCENTILE percentile of
+    its lower foot joint's height (bvh_names.key_links' feet). BVH files put their floor where their exporter did
+    (not always at 0) and their ankle joints as high as their skeleton has them. None when the skeleton's joints
+    are not read as feet (the map then names its own, and the setting holds)."""
+    try:
+        links = key_links(body.hierarchy)
+    except ValueError:
+        return None
+    names = list(body.model.link_names)
+    frames, _ = forward(body, configurations)
+    heights = np.stack([frames[:, names.index(links[f]), 1, 3] for f in ("lfoot", "rfoot")], axis=1).min(axis=1)
+    heights = heights[np.isfinite(heights)]
+    return float(np.percentile(heights, ANKLE_HEIGHT_PERCENTILE)) if len(heights) else None
+
+
+def retarget_settings(config: Config, frame_rate: float, human: HumanMotion | None = None) -> _core.RetargetSettings:
+    """The [retarget] settings for a recording at frame_rate; a BVH recording's measured standing ankle height
+    (HumanMotion.ankle_height) unless the configuration sets human_ankle_height."""
     settings = config.retarget.to_core()
     settings.frame_rate = float(frame_rate)
+    if (human is not None and human.ankle_height is not None
+            and "human_ankle_height" not in config.explicit.get("retarget", set())):
+        settings.human_ankle_height = human.ankle_height
     return settings
 
 
 def retarget_recording(recording, robot: Robot, config: Config) -> RobotMotion:
     human = human_motion(recording, config.ik.to_core())
     motion = retarget_configurations(robot, human.body, human.configurations, human.frame_rate,
-                                     retarget_settings(config, human.frame_rate))
+                                     retarget_settings(config, human.frame_rate, human))
     motion.ik_fit = human.ik_fit
     return motion
 

@@ -1,0 +1,105 @@
+"""Which joint of a BVH skeleton is which part of the body, so that a robot's retarget map, written for the CMU
+body model's links (root, thorax, head, lhumerus, lradius, lwrist, lfemur, ltibia, lfoot and the right ones), is
+followed by a BVH recording's own skeleton.
+
+BVH names its joints as its exporter does: LeftUpLeg / LeftLeg / LeftFoot (CMU's BVH conversions, LAFAN1,
+Mixamo's `mixamorig:` ones), LeftThigh / LeftShin, L_Thigh, thigh_l, `Bip01 L Thigh` (3ds Max), lfemur (primctl's
+own BVH of an ASF skeleton). A name is read as a side (a word or prefix Left / Right / L / R, a suffix _l / _r)
+and a part (what is left, lower case, without separators or a namespace before `:`); the parts of each body part
+are below, in order of preference. The thorax is not named alike by any two exporters (Spine1, Spine2, Chest,
+UpperChest, thorax): it is the deepest joint above both upper arms and the head. The root is the file's ROOT.
+"""
+
+from __future__ import annotations
+
+import re
+
+from primctl.mocap.bvh import BvhHierarchy
+from primctl.mocap.errors import MocapFormatError
+
+# Body parts by the CMU link they stand for: the words a BVH joint of that part is named with, best first (a wrist
+# joint before a hand: CMU's lwrist, which the maps follow, is where the hand turns; the hand beyond it is lhand).
+PARTS = {
+    "humerus": ("humerus", "upperarm", "uparm", "arm"),
+    "radius": ("radius", "forearm", "lowerarm", "elbow"),
+    "wrist": ("wrist", "hand"),
+    "femur": ("femur", "upleg", "upperleg", "thigh", "hip"),
+    "tibia": ("tibia", "leg", "lowerleg", "shin", "calf", "knee"),
+    "foot": ("foot", "ankle"),
+}
+WORDS = {"humerus": "upper arm", "radius": "forearm", "wrist": "hand", "femur": "thigh", "tibia": "shin",
+         "foot": "foot"}
+SIDES = {"l": "left", "r": "right"}
+# Each limb from the body outward: a joint of a part must lie below the joint of the part before it.
+LIMBS = (("humerus", "radius", "wrist"), ("femur", "tibia", "foot"))
+
+
+def side_and_part(name: str) -> tuple[str | None, str]:
+    """('l', 'r' or None, the part) of a joint's name: 'mixamorig:LeftForeArm' -> ('l', 'forearm'),
+    'Bip01 R Thigh' -> ('r', 'thigh'), 'thigh_l' -> ('l', 'thigh'), 'lhumerus' -> ('l', 'humerus')."""
+    words = [w.lower() for w in re.split(r"[^A-Za-z0-9]+", name.rsplit(":", 1)[-1]) if w]
+    side = next((w[0] for w in words if w in ("l", "r", "left", "right")), None)
+    words = [w for w in words if w not in ("l", "r", "left", "right")]
+    known = {p for parts in PARTS.values() for p in parts}
+    while len(words) > 1 and "".join(words) not in known and not any("".join(words).startswith(s)
+                                                                    for s in ("left", "right")):
+        words = words[1:]  # a rig's name before the part's: "Bip01", "Character1"
+    part = "".join(words)
+    if side is None:
+        for prefix in ("left", "right", "l", "r"):
+            if part.startswith(prefix) and part[len(prefix):] in known:
+                return prefix[0], part[len(prefix):]
+        for suffix in ("left", "right"):
+            if part.endswith(suffix) and part[:-len(suffix)] in known:
+                return suffix[0], part[:-len(suffix)]
+    return side, part
+
+
+def key_links(hierarchy: BvhHierarchy) -> dict[str, str]:
+    """{CMU link: the BVH joint that is that part} for root, thorax, head and each side's humerus, radius,
+    wrist, femur, tibia and foot. MocapFormatError naming the file and the parts not found (or found out of their
+    limb's order), with the joints it has."""
+    names = [j.name for j in hierarchy.joints]
+    parent = {j.name: j.parent for j in hierarchy.joints}
+
+    def ancestors(name: str) -> list[str]:
+        out = []
+        while parent.get(name) is not None:
+            name = parent[name]
+            out.append(name)
+        return out
+
+    read = {name: side_and_part(name) for name in names}
+    found: dict[str, str] = {"root": hierarchy.root.name}
+    missing = []
+    for side in SIDES:
+        for limb in LIMBS:
+            above = None
+            for part in limb:
+                # The best-named joint of this side and part below the limb's joint before it, nearest the root.
+                candidates = [(PARTS[part].index(p), k, n) for k, n in enumerate(names) for s, p in [read[n]]
+                              if s == side and p in PARTS[part] and (above is None or above in ancestors(n))]
+                if not candidates:
+                    missing.append(f"{SIDES[side]} {WORDS[part]}")
+                    above = None
+                    continue
+                above = found[side + part] = min(candidates)[2]
+    heads = [n for n in names if read[n] == (None, "head")]
+    if heads:
+        found["head"] = heads[0]
+    else:
+        missing.append("head")
+    if "head" in found and "lhumerus" in found and "rhumerus" in found:
+        above_all = [a for a in ancestors(found["head"]) if a in ancestors(found["lhumerus"])
+                     and a in ancestors(found["rhumerus"])]
+        if above_all:
+            found["thorax"] = above_all[0]
+    if "thorax" not in found and "head" in found:
+        missing.append("thorax (the joint above both upper arms and the head)")
+    if missing:
+        listed = ", ".join(names[:40]) + (f" and {len(names) - 40} more" if len(names) > 40 else "")
+        raise MocapFormatError(hierarchy.path, None, f"its skeleton has no joint read as the {', the '.join(missing)}, "
+                               f"of the body parts a robot's map follows (joints named like LeftForeArm, L_Forearm, "
+                               f"forearm_l, lradius; its joints: {listed}); name them in the map's `human` fields "
+                               f"instead")
+    return found

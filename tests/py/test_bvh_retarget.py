@@ -1,0 +1,195 @@
+"""BVH recordings retargeted to robots on their own skeleton (kinematics/bvh_names.py: which joint is which body
+part; Robot.following; pipeline/retarget.py: the BVH's body and its standing ankle height), offline and in the
+live engine. Retargeting refused every BVH file ("BVH has its own skeleton")."""
+
+import dataclasses
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import run_primctl
+from primctl import data
+from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
+from primctl.kinematics.body import body_from_bvh, body_from_skeleton, bvh_motion_configurations, forward, \
+    motion_configurations
+from primctl.kinematics.bvh_names import key_links, side_and_part
+from primctl.kinematics.robots import RobotError, load_robot
+from primctl.mocap import MocapFormatError, read_amc, read_asf
+from primctl.mocap.bvh import read_bvh, write_bvh
+from primctl.pipeline.retarget import ANKLE_HEIGHT_PERCENTILE, bvh_ankle_height
+
+KEYS = ["root", "thorax", "head"] + [s + p for s in "lr" for p in ("humerus", "radius", "wrist", "femur", "tibia",
+                                                                      "foot")]
+# CMU's BVH conversions of its ASF skeletons (the names LAFAN1 and Mixamo share for the limbs).
+CMU_BVH = {"root": "Hips", "lhipjoint": "LHipJoint", "lfemur": "LeftUpLeg", "ltibia": "LeftLeg", "lfoot": "LeftFoot",
+           "ltoes": "LeftToeBase", "lowerback": "LowerBack", "upperback": "Spine", "thorax": "Spine1",
+           "lowerneck": "Neck", "upperneck": "Neck1", "head": "Head", "lclavicle": "LeftShoulder",
+           "lhumerus": "LeftArm", "lradius": "LeftForeArm", "lwrist": "LeftHand", "lhand": "LeftFingerBase",
+           "lfingers": "LeftHandIndex1", "lthumb": "LThumb"}
+CMU_BVH.update({"r" + k[1:]: v.replace("Left", "Right").replace("LHip", "RHip").replace("LThumb", "RThumb")
+                for k, v in list(CMU_BVH.items()) if k[0] == "l" and k not in ("lowerback", "lowerneck")})
+# Other exporters' ways, as functions of the CMU BVH name.
+NAMINGS = {
+    "cmu-bvh": lambda name: name,
+    "mixamo": lambda name: "mixamorig:" + name,
+    "3ds-max": lambda name: "Bip01 " + re.sub(r"^(Left|Right)", lambda m: m.group(1)[0] + " ", name),
+    "xsens": lambda name: {"LeftUpLeg": "LeftUpperLeg", "LeftLeg": "LeftLowerLeg", "LeftArm": "LeftUpperArm",
+                           "RightUpLeg": "RightUpperLeg", "RightLeg": "RightLowerLeg", "RightArm": "RightUpperArm",
+                           "Hips": "Pelvis", "LowerBack": "L5", "Spine": "L3", "Spine1": "T8"}.get(name, name),
+    "unreal": lambda name: {"LeftUpLeg": "thigh_l", "LeftLeg": "calf_l", "LeftFoot": "foot_l", "LeftArm": "upperarm_l",
+                            "LeftForeArm": "lowerarm_l", "LeftHand": "hand_l"}.get(
+        name, {"RightUpLeg": "thigh_r", "RightLeg": "calf_r", "RightFoot": "foot_r", "RightArm": "upperarm_r",
+               "RightForeArm": "lowerarm_r", "RightHand": "hand_r"}.get(name, name)),
+}
+
+
+def _renamed(hierarchy, rename):
+    joints = [dataclasses.replace(j, name=rename(j.name), parent=None if j.parent is None else rename(j.parent))
+              for j in hierarchy.joints]
+    return dataclasses.replace(hierarchy, joints=joints)
+
+
+@pytest.fixture(scope="module")
+def skeleton():
+    return read_asf(data.CMU / "86.asf")
+
+
+@pytest.mark.parametrize("naming", list(NAMINGS))
+def test_a_bvh_skeleton_s_joints_are_read_as_the_body_parts_a_map_follows(skeleton, naming):
+    own = asf_hierarchy(skeleton)
+    assert key_links(own) == {key: key for key in KEYS}  # primctl's own BVH of an ASF keeps CMU's names
+    rename = lambda name: NAMINGS[naming](CMU_BVH.get(name, name))
+    assert key_links(_renamed(own, rename)) == {key: rename(key) for key in KEYS}
+
+
+def test_names_are_read_as_side_and_part():
+    assert side_and_part("mixamorig:LeftForeArm") == ("l", "forearm")
+    assert side_and_part("Bip01 R Thigh") == ("r", "thigh")
+    assert side_and_part("calf_l") == ("l", "calf")
+    assert side_and_part("RightUpperLeg") == ("r", "upperleg")
+    assert side_and_part("lhumerus") == ("l", "humerus")
+    assert side_and_part("LowerBack")[0] is None and side_and_part("LeftToeBase")[0] is None
+
+
+def test_a_bvh_whose_joints_are_not_those_parts_is_refused_naming_what_it_lacks(skeleton):
+    odd = _renamed(asf_hierarchy(skeleton), lambda n: {"lradius": "Bone_07", "head": "Skull"}.get(n, n))
+    with pytest.raises(MocapFormatError, match=r"no joint read as the left forearm, the head, of the body parts a "
+                                               r"robot's map follows .*its joints: root, lhipjoint"):
+        key_links(odd)
+    # Joints of a limb out of its order (a forearm above its upper arm) are not that limb.
+    swapped = _renamed(asf_hierarchy(skeleton), lambda n: {"rhumerus": "rradius", "rradius": "rhumerus"}.get(n, n))
+    with pytest.raises(MocapFormatError, match=r"no joint read as the right forearm, of the body parts"):
+        key_links(swapped)
+
+
+@pytest.fixture(scope="module")
+def bvh_take(tmp_path_factory, skeleton):
+    """86_01's first 2400 frames as CMU's BVH conversions name them, and the AMC of the same frames."""
+    folder = tmp_path_factory.mktemp("bvh")
+    amc = read_amc(data.recording("86_01"), skeleton=skeleton)
+    amc.frames = amc.frames[:2400]
+    own = asf_hierarchy(skeleton)
+    named = _renamed(own, lambda name: CMU_BVH.get(name, name))
+    channels, frames = asf_motion_as_bvh(skeleton, own, amc.channel_names, amc.frames)
+    channels = [CMU_BVH.get(c.split(".")[0], c.split(".")[0]) + "." + c.split(".")[1] for c in channels]
+    path = folder / "86_01 walk.bvh"
+    write_bvh(path, named, channels, frames, 120.0)
+    amc_path = folder / "86_01.amc"
+    with open(data.recording("86_01"), "rb") as handle:  # the same frames as an AMC file
+        import gzip
+        lines = gzip.decompress(handle.read()).decode().splitlines()
+    end = next(k for k, line in enumerate(lines) if line.strip() == "2401")
+    amc_path.write_text("\n".join(lines[:end]) + "\n")
+    shutil.copy(data.CMU / "86.asf", folder / "86.asf")
+    return path, amc_path
+
+
+def test_retargeting_a_bvh_follows_its_skeleton_as_the_amc_it_was_made_of(bvh_take, tmp_path):
+    bvh, amc = bvh_take
+    settings = tmp_path / "ankle.toml"
+    settings.write_text("[retarget]\nhuman_ankle_height = 0.06\n")  # the AMC's (CMU's floor): the same input
+    run_primctl("retarget", bvh, "--robot", "g1", "-o", tmp_path / "bvh.csv", "--config", settings)
+    run_primctl("retarget", amc, "--robot", "g1", "-o", tmp_path / "amc.csv")
+    ours, theirs = (np.loadtxt(tmp_path / f, delimiter=",", skiprows=1) for f in ("bvh.csv", "amc.csv"))
+    assert ours.shape == theirs.shape == (2400, 30)
+    # The key bodies move alike within 1e-6 m; the robot's solve stops within its tolerance of the same pose.
+    difference = np.abs(ours - theirs)[:, 1:]
+    assert np.median(difference) < 1e-4 and np.percentile(difference, 95) < 0.01, np.percentile(difference, 95)
+
+
+def test_a_bvh_s_standing_ankle_height_is_measured_on_the_recording(bvh_take, skeleton):
+    # BVH files put their floor where their exporter did: the CMU setting (0.06 m over y = 0) would float or sink
+    # the robot's feet; the recording's lower ankle gives it.
+    motion = read_bvh(bvh_take[0])
+    body = body_from_bvh(motion.hierarchy)
+    height = bvh_ankle_height(body, bvh_motion_configurations(motion, body))
+    amc = read_amc(bvh_take[1], skeleton=skeleton)
+    asf_body = body_from_skeleton(skeleton)
+    frames = forward(asf_body, motion_configurations(amc, asf_body, skeleton))[0]
+    links = list(asf_body.model.link_names)
+    lower = np.minimum(frames[:, links.index("lfoot"), 1, 3], frames[:, links.index("rfoot"), 1, 3])
+    assert height == pytest.approx(np.percentile(lower, ANKLE_HEIGHT_PERCENTILE), abs=1e-6)
+    assert 0.03 < height < 0.08
+    raised = bvh_motion_configurations(motion, body)
+    raised.base_positions[:, 1] += 0.25  # an exporter's floor 25 cm below the feet
+    assert bvh_ankle_height(body, raised) == pytest.approx(height + 0.25, abs=1e-6)
+
+
+def test_learn_and_show_pose_on_a_robot_take_a_bvh(bvh_take, tmp_path):
+    bvh, _ = bvh_take
+    report = tmp_path / "learn.json"
+    run_primctl("learn", bvh, "--robot", "g1", "--kb", tmp_path / "g1.sqlite", "--report", report)
+    from primctl.kb.generation import robot_of
+
+    assert robot_of(tmp_path / "g1.sqlite").name == "g1"
+    assert len(__import__("json").loads(report.read_text())["segments"]) > 3
+    run_primctl("show", "pose", f"{bvh}@1200", "--robot", "g1", "-o", tmp_path / "pose.png")
+    assert (tmp_path / "pose.png").stat().st_size > 5000
+
+
+def test_a_map_naming_a_part_no_bvh_joint_is_refused_naming_it(bvh_take, tmp_path):
+    g1 = load_robot("g1")
+    text = open(g1.map_path).read().replace('human = "thorax"', 'human = "upperback"', 1)
+    urdf = g1.urdf_path
+    path = tmp_path / "g1.toml"
+    path.write_text(re.sub(r'urdf = "[^"]*"', f'urdf = "{urdf}"', text, count=1))
+    result = run_primctl("retarget", bvh_take[0], "--robot", path, "-o", tmp_path / "out.csv", check=False)
+    assert result.returncode == 3 and "follow upperback, which" in result.stderr, result.stderr
+    # A map written for the BVH's own joints is followed as it is.
+    own = tmp_path / "own.toml"
+    own.write_text(re.sub(r'urdf = "[^"]*"', f'urdf = "{urdf}"', text, count=1).replace(
+        'human = "upperback"', 'human = "Spine1"').replace('human = "lfemur"', 'human = "LeftUpLeg"'))
+    run_primctl("retarget", bvh_take[0], "--robot", own, "-o", tmp_path / "own.csv")
+
+
+def test_start_on_a_robot_retargets_a_bvh_in_the_engine_as_learn_does(bvh_take, tmp_path):
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    from primctl.kb.store import open_knowledge_base
+    from primctl.live.netns import TEST_URL, in_namespace
+
+    bvh, _ = bvh_take
+    run_primctl("learn", bvh, "--robot", "g1", "--kb", tmp_path / "offline.sqlite")
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", bvh, "--robot", "g1", "--speed", "4",
+               "--url", TEST_URL, "--kb", tmp_path / "live.sqlite", "--no-view"]
+    result = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "2400 processed (0 lost" in result.stdout, result.stdout
+
+    def segments(path):
+        kb = open_knowledge_base(path)
+        try:
+            return [(r["start"], r["end"]) for r in kb.segment_rows()]
+        finally:
+            kb.close()
+
+    # The engine retargets each frame as `learn --robot` does, from the base pose sent as a quaternion: a last-bit
+    # difference the solve's tolerance can carry to a boundary one processed frame (4 input frames) away.
+    live, offline = segments(tmp_path / "live.sqlite"), segments(tmp_path / "offline.sqlite")
+    assert len(live) == len(offline) > 3
+    assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
