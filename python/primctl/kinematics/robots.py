@@ -109,7 +109,8 @@ class Robot:
         bodies = [_core.KeyBody(b.name, b.human_link if b.human_link in links else named[b.human_link],
                                 b.robot_link, b.parent, b.position_weight, b.orientation_weight, b.align)
                   for b in self.map.bodies]
-        return dataclasses.replace(self, map=_core.RetargetMap(bodies, list(self.map.feet), self.map.velocity_limits))
+        return dataclasses.replace(self, map=_core.RetargetMap(bodies, list(self.map.feet),
+                                                               self.map.velocity_limits))
 
     def retargeter(self, human_model, settings=None) -> _core.Retargeter:
         """A retargeter from `human_model` (a core BodyModel, e.g. the CMU body) to this robot."""

@@ -56,8 +56,8 @@ def human_motion(recording, ik: _core.IkSettings | None = None) -> HumanMotion:
     return HumanMotion(body, motion_configurations(motion, body, skeleton), motion.frame_rate)
 
 
-# The share of a BVH recording's frames whose lower ankle is below its standing height: a person stands, walks
-# or lands in most takes, and one frame of a glitch or a deep squat does not set the floor.
+# The percentile of a BVH recording's lower-ankle heights taken as its standing ankle height: a person stands,
+# walks or lands in most takes, and a few frames of a glitch or a deep squat do not set the floor.
 ANKLE_HEIGHT_PERCENTILE = 5.0
 
 

@@ -6,12 +6,13 @@ from __future__ import annotations
 import numpy as np
 
 from primctl import _core
+from primctl.config import Config
 from primctl.kb.generation import generate_primitive
 from primctl.kinematics.body import Body, Configurations
 from primctl.kinematics.retargeting import retarget_configurations, within_limits
 from primctl.kinematics.robots import Robot
 from primctl.kinematics.rotations import quaternion_rotation
-from primctl.pipeline.retarget import human_motion
+from primctl.pipeline.retarget import human_motion, retarget_settings
 from primctl.sources import MarkerOptions, Recording
 from primctl.view.meshes import link_meshes
 from primctl.view.poses import Poses, _check_frame, generated_frames, parse_frame_spec
@@ -94,7 +95,7 @@ def robot_model_poses(robot: Robot, model, channels, rate: float, label: str) ->
 
 def robot_recording_pose(spec: str, robot: Robot, body: Body | None = None,
                          markers: MarkerOptions | None = None) -> Poses:
-    """FILE@FRAME of an AMC or C3D recording retargeted to the robot (from LEAD_IN frames before it); a C3D file
+    """FILE@FRAME of an AMC, BVH or C3D recording retargeted to the robot (from LEAD_IN frames before it); a C3D file
     is solved on `body`, by default the one `markers` makes for its labels."""
     path, frame = parse_frame_spec(spec)
     recording = Recording(path, markers or MarkerOptions(), body=body)
@@ -104,7 +105,8 @@ def robot_recording_pose(spec: str, robot: Robot, body: Body | None = None,
     c = human.configurations
     clip = Configurations(c.base_positions[first:frame + 1], c.base_rotations[first:frame + 1],
                           c.joints[first:frame + 1])
-    motion = retarget_configurations(robot, human.body, clip, human.frame_rate)
+    motion = retarget_configurations(robot, human.body, clip, human.frame_rate,
+                                     retarget_settings(Config(), human.frame_rate, human))
     poses = robot_motion_poses(robot, motion.joints[-1:], human.frame_rate, f"{recording.name} frame {frame} on "
                                f"{robot.name}", motion.base_positions[-1:], motion.base_rotations[-1:])
     poses.notes = recording.marker_lines() if recording.markers is not None else []
