@@ -193,3 +193,20 @@ def test_start_on_a_robot_retargets_a_bvh_in_the_engine_as_learn_does(bvh_take, 
     live, offline = segments(tmp_path / "live.sqlite"), segments(tmp_path / "offline.sqlite")
     assert len(live) == len(offline) > 3
     assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
+
+
+def test_show_pose_on_a_robot_stands_a_bvh_on_its_own_floor(bvh_take, tmp_path):
+    # show pose --robot placed the robot by CMU's ankle height (0.06 m over y = 0): a BVH whose exporter put the
+    # floor 25 cm lower drew the robot 25 cm (scaled) in the air.
+    from primctl.view.robot_poses import robot_recording_pose
+
+    motion = read_bvh(bvh_take[0])
+    column = motion.channel_names.index("Hips.ty")
+    raised = tmp_path / "raised.bvh"
+    frames = motion.frames.copy()
+    frames[:, column] += 25.0  # centimetres, the file's unit
+    write_bvh(raised, motion.hierarchy, motion.channel_names, frames, motion.frame_rate)
+    g1 = load_robot("g1")
+    heights = [robot_recording_pose(f"{path}@1200", g1).link_frames[-1, :, 2, 3].min()
+               for path in (bvh_take[0], raised)]
+    assert abs(heights[1] - heights[0]) < 0.002, heights
