@@ -227,9 +227,9 @@ def _add_body_options(parser, subject: bool = True) -> None:
                                              "shipped set the C3D file's labels match best")
     parser.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
     parser.add_argument("--up-axis", choices=UP_AXIS_CHOICES, default="auto",
-                        help="the lab's up axis in C3D files and in a marker stream listened to (default auto: as a "
-                             "file says in POINT:Y_SCREEN, else as its markers show; a stream is taken as Y up and "
-                             "its first frames checked)")
+                        help="the lab's up axis in C3D and TRC files and in a marker stream listened to (default "
+                             "auto: as a C3D file says in POINT:Y_SCREEN, else as its markers show; a stream is taken "
+                             "as Y up and its first frames checked)")
     if subject:
         parser.add_argument("--subject", help="a calibrated subject (primctl calibrate's folder) instead of --model "
                                               "and --marker-set")
@@ -345,7 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     learn = _command(sub, "learn", help="segment recordings and learn primitives, their tree and graph")
     learn.add_argument("files", nargs="+", help="recordings, learned in this order: AMC (.amc, .amc.gz) or BVH joint "
-                                                "angles, C3D markers (through IK)")
+                                                "angles, C3D or TRC markers (through IK)")
     learn.add_argument("--kb", help="knowledge base (SQLite) to resume from and save to")
     learn.add_argument("--config", help="TOML configuration ([input], [segmentation], [tree], [recognition], "
                                         "[learner]; [ik] for markers, [retarget] with --robot)")
@@ -417,7 +417,8 @@ def build_parser() -> argparse.ArgumentParser:
                               description="The human body of a recording (AMC angles on the CMU body model, or "
                                           "markers through IK) retargeted to a robot frame by frame; prints the "
                                           "checks of the result.")
-    retarget.add_argument("source", help="recording: AMC (.amc, .amc.gz), C3D markers, or AMC with --virtual-markers")
+    retarget.add_argument("source", help="recording: AMC (.amc, .amc.gz), BVH, C3D or TRC markers, or AMC with "
+                                          "--virtual-markers")
     retarget.add_argument("--robot", type=robot_spec, required=True, help=ROBOT_HELP)
     retarget.add_argument("-o", "--output", required=True,
                           help="motion.csv (time, then URDF joints in radians) or motion.json (with the URDF's name, "
@@ -428,7 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     start = _command(sub, "start", help="run the live engine on LCM: replay a file into it, or listen to the lab")
     start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
-                                        "BVH, C3D, an MCAP file primctl record made or an LCM log); "
+                                        "BVH, C3D, TRC, an MCAP file primctl record made or an LCM log); "
                                         "default: the bundled CMU recording 86_01")
     start.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     start.add_argument("--prefix", default="PRIMCTL_", type=channel_prefix,
@@ -465,7 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="run inside a private network namespace (needs root), so that LCM's multicast stays "
                             "on this machine; the live view is still served here")
 
-    replay_cmd = _command(sub, "replay", help="publish a recording on LCM (AMC, BVH, C3D, MCAP, LCM log)")
+    replay_cmd = _command(sub, "replay", help="publish a recording on LCM (AMC, BVH, C3D, TRC, MCAP, LCM log)")
     replay_cmd.add_argument("file")
     replay_cmd.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
     replay_cmd.add_argument("--speed", type=replay_speed, default=1.0,
@@ -519,7 +520,7 @@ def build_parser() -> argparse.ArgumentParser:
     show_cmd = sub.add_parser("show", help="draw the tree, the graph, a primitive's motion or a recording's pose",
                               description="tree/graph: GraphViz drawing (.svg or .png) of a knowledge base; "
                                           "primitive N: its generated motion on the body (.gif, or .png strip); "
-                                          "pose FILE@FRAME: one frame of an AMC or C3D file (.png)")
+                                          "pose FILE@FRAME: one frame of an AMC, C3D or TRC file (.png)")
     pictures = show_cmd.add_subparsers(dest="subcommand", required=True)
     for words, help_text in (("show tree", "the primitive tree (GraphViz, .svg or .png)"),
                              ("show graph", "the graph of transitions between primitives (GraphViz, .svg or .png)")):
@@ -533,7 +534,7 @@ def build_parser() -> argparse.ArgumentParser:
     primitive.add_argument("--kb", required=True, help="knowledge base")
     primitive.add_argument("-o", "--output", required=True, help="picture to write (.gif, .png)")
     _add_body_options(primitive)
-    pose = _command(pictures, "show pose", help="one frame of an AMC or C3D file on the body, of a BVH "
+    pose = _command(pictures, "show pose", help="one frame of an AMC, C3D or TRC file on the body, of a BVH "
                                                   "file on its own skeleton (.png)")
     pose.add_argument("target", metavar="FILE@FRAME", help="the recording and the frame, e.g. 86_01.amc.gz@120")
     pose.add_argument("-o", "--output", required=True, help="picture to write (.png)")
@@ -541,9 +542,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_body_options(pose)
     add_naming_commands(kb_actions, pictures, eval_primitives)
 
-    ik = _command(sub, "ik", help="inverse kinematics of a C3D capture alone: how well the body fits, its joint "
+    ik = _command(sub, "ik", help="inverse kinematics of a C3D or TRC capture alone: how well the body fits, its joint "
                                    "angles")
-    ik.add_argument("file", help="C3D file")
+    ik.add_argument("file", help="C3D or TRC file")
     _add_body_options(ik)
     ik.add_argument("--config", help="TOML configuration ([ik])")
     ik.add_argument("--report", required=True, help="JSON report: frames, occluded_fraction, converged_fraction, "
@@ -556,7 +557,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     calibrate = _command(sub, "calibrate", help="fit a body model's marker offsets and segment lengths to a "
                                                  "subject (a static trial or the first seconds of a take)")
-    calibrate.add_argument("trial", help="C3D file")
+    calibrate.add_argument("trial", help="C3D or TRC file")
     calibrate.add_argument("--frames", type=frame_range, help="A:B, the frames to fit (default: all); e.g. 0:1200 "
                                                               "for the first 10 s at 120 Hz")
     _add_body_options(calibrate, subject=False)

@@ -741,7 +741,7 @@ def test_a_recording_with_an_unknown_extension_is_refused_not_read_as_amc(tmp_pa
     result = run_primctl(command[0], take, *command[1:], cwd=tmp_path, check=False)
     assert result.returncode == cli.EXIT_INPUT, result.stderr
     assert result.stderr.strip() == (f"primctl: {take}: primctl reads recordings by their extension: .amc, "
-                                     f".amc.gz, .bvh, .c3d (and .mcap, .lcmlog for a recording of the bus); "
+                                     f".amc.gz, .bvh, .c3d, .trc (and .mcap, .lcmlog for a recording of the bus); "
                                      f"'.csv' is none of them")
 
 

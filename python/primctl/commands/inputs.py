@@ -11,6 +11,7 @@ from primctl.kinematics.body import MARKER_SET_FILES, MODELS, marker_set_path
 from primctl.kinematics.robots import robot_files
 from primctl.kinematics.subject import subject_files
 from primctl.mocap.amc import find_skeleton
+from primctl.mocap.captures import is_marker_capture
 from primctl.printable import shown
 from primctl.sources import MarkerOptions, is_bus_recording, needs_body
 
@@ -40,7 +41,7 @@ def option_inputs(args, recordings=()) -> list[tuple[str, str]]:
     if option("--robot"):
         pairs += robot_files(option("--robot"))
     if subject is None and option("--model") is None and (
-            option("--virtual-markers") or any(path.lower().endswith(".c3d") for _, path in recordings)):
+            option("--virtual-markers") or any(is_marker_capture(path) for _, path in recordings)):
         pairs += [("shipped body model", os.path.join(MODELS, "cmu86.urdf")), ("shipped skeleton", CMU / "86.asf")]
         if marker_set is None:
             pairs += [("shipped marker set (chosen by the file's labels)", marker_set_path(name))
@@ -60,7 +61,7 @@ def refuse_virtual_markers_of_markers(args, paths) -> None:
     were, and the option with its noise and dropout ignored without a word)."""
     if not getattr(args, "virtual_markers", False) or not paths:
         return
-    kinds = [("a marker capture" if os.fspath(path).lower().endswith(".c3d")
+    kinds = [("a marker capture" if is_marker_capture(path)
               else "a recording of the bus, replayed as recorded" if is_bus_recording(path, any_log_name=True)
               else None)
              for path in paths]
@@ -109,7 +110,7 @@ def refuse_body_options_without_markers(args, reads_markers: bool, joint_input: 
 def refuse_up_axis_without_captures(args, paths) -> None:
     """--up-axis (a lab's up axis) where none of the recordings is a C3D capture (joint angles, their virtual
     markers in the model's frame, a bus recording replayed as recorded) would change nothing: refused."""
-    if not any(os.fspath(path).lower().endswith(".c3d") for path in paths):
+    if not any(is_marker_capture(path) for path in paths):
         one = len(paths) == 1
         refuse_unused_options(args, ("--up-axis",), f"the lab's up axis of C3D captures and marker streams; "
                               f"{' and '.join(shown(p) for p in paths)} {'is' if one else 'are'} not a C3D capture",

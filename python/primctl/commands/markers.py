@@ -19,6 +19,7 @@ from primctl.kinematics.joint_files import amc_skeleton_path, check_skeleton, wr
 from primctl.kinematics.markerset import MarkerSetError
 from primctl.kinematics.subject import (SUMMARY_FILE, calibrate_body, load_subject, subject_files, write_subject,
                                         write_summary)
+from primctl.mocap.captures import is_marker_capture
 from primctl.mocap import read_asf
 from primctl.mocap.c3d_file import read_subject_measurements
 from primctl.mocap.errors import MocapFormatError
@@ -58,8 +59,8 @@ def _subject_scales(subject) -> dict[str, float]:
 def _c3d_recording(path, markers) -> Recording:
     """A C3D capture in the model's frame, on the body the options name (or the shipped set its labels match);
     what was found of the set is said."""
-    if not os.fspath(path).lower().endswith(".c3d"):
-        raise CommandError(f"{path}: a marker capture (.c3d) is needed")
+    if not is_marker_capture(path):
+        raise CommandError(f"{path}: a marker capture (.c3d, .trc) is needed")
     recording = Recording(path, markers)
     for line in recording.marker_lines():
         progress(line)
@@ -138,7 +139,8 @@ def cmd_calibrate(args) -> int:
                                                  f"set the fit needs (ik.min_markers): nothing to calibrate on")
     calibration = calibrate_body(body, recording.markers[start:end], config.calibration.to_core(), ik,
                                  static=args.static,
-                                 measurements=read_subject_measurements(args.trial),
+                                 measurements=(read_subject_measurements(args.trial)
+                                               if args.trial.lower().endswith(".c3d") else {}),  # (TRC: none)
                                  source=os.fspath(args.trial))
     summary = calibration.summary(os.fspath(args.trial), (start, end), body)
     write_subject(args.output, calibration, summary)

@@ -18,6 +18,7 @@ from primctl.kb.generation import robot_of
 from primctl.kinematics.robots import load_robot
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, marker_set, write_marker_set
 from primctl.kinematics.subject import load_subject
+from primctl.mocap.captures import is_marker_capture
 from primctl.mocap import read_asf, read_bvh
 from primctl.outputs import atomic_output
 from primctl.printable import shown
@@ -131,7 +132,7 @@ def cmd_show_primitive(args) -> int:
 def cmd_show_pose(args) -> int:
     recording = args.target.rpartition("@")[0] or args.target
     _refuse_overwriting(args, recording)
-    if not recording.lower().endswith(".c3d"):
+    if not is_marker_capture(recording):
         _refuse_unused_body_options(args, f"for C3D input; {shown(recording)} is drawn from its joint angles (on the "
                                           f"body of --model or --subject)")
     body, markers = _body(args)

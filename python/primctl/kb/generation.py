@@ -19,6 +19,7 @@ from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
 from primctl.kinematics.body import BodyModelError, body_from_bvh, root_angles, root_rotations
 from primctl.kinematics.robots import RobotError, load_robot
 from primctl.kinematics.rotations import heading_about_y, ry
+from primctl.mocap.captures import is_marker_capture
 from primctl.mocap import MocapFormatError, read_asf, read_bvh, read_motion
 from primctl.mocap.amc import find_skeleton
 from primctl.mocap.bvh import write_bvh
@@ -188,7 +189,7 @@ def _root_motion(kb, segment: int) -> tuple[list[str], np.ndarray | None, str]:
         return [], None, f"no root motion: segment {segment} is not in the knowledge base's segments"
     source, path = row["source"], kb.source_path(row)
     where = source if path == source else f"{source} ({path})"
-    if not os.path.isfile(path) or source.lower().endswith(".c3d"):
+    if not os.path.isfile(path) or is_marker_capture(source):
         return [], None, f"no root motion: {where} (the source of segment {segment}) is not a joint-angle file here"
     try:
         names, channels = _root_channels(path, os.stat(path).st_mtime_ns)

@@ -12,7 +12,7 @@ __all__ = ["AsfBone", "AsfSkeleton", "Motion", "MocapFormatError", "read_amc", "
 
 
 # What primctl opens, by extension (sources/ opens the markers and the bus recordings before read_motion).
-RECORDING_EXTENSIONS = ".amc, .amc.gz, .bvh, .c3d (and .mcap, .lcmlog for a recording of the bus)"
+RECORDING_EXTENSIONS = ".amc, .amc.gz, .bvh, .c3d, .trc (and .mcap, .lcmlog for a recording of the bus)"
 # The names a recording of the bus is opened by (anything else is a motion capture file).
 BUS_RECORDING_SUFFIXES = (".mcap", ".lcmlog")
 
@@ -25,9 +25,9 @@ def read_motion(path, skeleton=None) -> Motion:
         return read_bvh(path)
     if name.endswith((".amc", ".amc.gz")):
         return read_amc(path, skeleton=skeleton)
-    if name.endswith(".c3d"):
-        raise MocapFormatError(os.fspath(path), None, "C3D markers: this command reads joint angles (.amc, "
-                                                      ".amc.gz, .bvh)")
+    if name.endswith((".c3d", ".trc")):
+        raise MocapFormatError(os.fspath(path), None, f"{name.rsplit('.', 1)[1].upper()} markers: this command "
+                                                      f"reads joint angles (.amc, .amc.gz, .bvh)")
     if name.endswith(BUS_RECORDING_SUFFIXES):
         raise MocapFormatError(os.fspath(path), None, "a recording of the bus (MCAP, LCM log), not a motion capture "
                                                       "file: replay it into the engine with primctl start --source")

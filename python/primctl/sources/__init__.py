@@ -9,6 +9,7 @@ import os
 
 from primctl.live.names import DEFAULT_PREFIX
 from primctl.mocap import MocapFormatError
+from primctl.mocap.captures import is_marker_capture
 from primctl.sources.files import Recording
 from primctl.sources.logs import LogSource, is_bus_recording, log_events
 from primctl.sources.markers import MarkerOptions
@@ -20,7 +21,7 @@ __all__ = ["LogSource", "MarkerOptions", "Recording", "check_readable", "is_bus_
 def needs_body(path, markers: MarkerOptions) -> bool:
     """Whether the file at `path` is marker input, solved on a body model: a C3D file, or a joint-angle file
     turned into virtual markers. (A recording of the bus may carry markers: it is given the body too.)"""
-    return markers.virtual or os.fspath(path).lower().endswith(".c3d")
+    return markers.virtual or is_marker_capture(path)
 
 
 def check_readable(path) -> None:
@@ -46,7 +47,7 @@ def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=No
         raise MocapFormatError(os.fspath(path), None, "a recording of the bus: offline learning reads AMC, BVH "
                                                       "or C3D files; replay it into the engine with "
                                                       "primctl start --source")
-    c3d_chooses = markers.chooses_marker_set and os.fspath(path).lower().endswith(".c3d")
+    c3d_chooses = markers.chooses_marker_set and is_marker_capture(path)
     if body is None and (log or needs_body(path, markers)) and not c3d_chooses:  # (else: by the file's labels)
         body = markers.body()
     if log:

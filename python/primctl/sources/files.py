@@ -13,7 +13,8 @@ from primctl.kinematics.body import motion_configurations
 from primctl.kinematics.lab_frame import resolve_up_axis, to_model_frame
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import MocapFormatError, read_asf, read_motion
-from primctl.mocap.c3d_file import check_label_map, mapped_names, match_markers, read_c3d_points
+from primctl.mocap.c3d_file import check_label_map, mapped_names, match_markers
+from primctl.mocap.captures import is_marker_capture, read_marker_points
 from primctl.mocap.errors import warn_input
 from primctl.pipeline.segmentation import ik_channel_names
 from primctl.sources.markers import MarkerOptions
@@ -59,7 +60,7 @@ class Recording:
         self.marker_summary = None
         self.body = body
         lower = self.path.lower()
-        if lower.endswith(".c3d"):
+        if is_marker_capture(lower):
             self._read_c3d(markers)
             return
         if markers.virtual and lower.endswith(".bvh"):
@@ -82,7 +83,7 @@ class Recording:
         self.root_joint = getattr(motion, "root_joint", "root")
 
     def _read_c3d(self, markers: MarkerOptions) -> None:
-        points = read_c3d_points(self.path)
+        points = read_marker_points(self.path)
         label_map = markers.labels()
         chosen = self.body is None and markers.chooses_marker_set
         if self.body is None:

@@ -17,6 +17,7 @@ from primctl.kinematics.body import Body, BodyModelError, Configurations, body_f
     bvh_motion_configurations, channel_configurations, default_body, forward, motion_configurations
 from primctl.kinematics.fitting import TOO_FEW
 from primctl.kinematics.rotations import quaternion_rotation
+from primctl.mocap.captures import is_marker_capture
 from primctl.mocap import read_asf
 from primctl.mocap.errors import MocapFormatError
 from primctl.sources import MarkerOptions, Recording
@@ -80,7 +81,7 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
     if bvh and body is not None:
         raise ValueError(f"{path}: a BVH recording is drawn on its own skeleton; a body model or subject is not "
                          f"used (leave --model, --marker-set and --subject out)")
-    if not path.lower().endswith(".c3d") and not bvh:
+    if not is_marker_capture(path) and not bvh:
         body = body or markers.body()
     recording = Recording(path, markers, asf=asf, body=body)
     body = drawn_body(recording)

@@ -1,0 +1,126 @@
+"""TRC marker files (Track Row Column: Motion Analysis's text format, the one OpenSim and OpenCap read and write),
+read into the same marker points as a C3D file (c3d_file.C3dPoints), so that every command that takes a C3D
+capture takes a TRC one.
+
+    PathFileType  4  (X/Y/Z)  walk.trc
+    DataRate  CameraRate  NumFrames  NumMarkers  Units  OrigDataRate  OrigDataStartFrame  OrigNumFrames
+    100.00    100.00      300        41          mm     100.00        1                   300
+    Frame#  Time  LASI        RASI        ...
+                  X1  Y1  Z1  X2  Y2  Z2  ...
+    (a blank line, by most writers)
+    1       0.000 123.4 ...
+
+Fields are separated by tabs (by white space in a file without tabs). A gap is an empty field or NaN; a marker
+with all three coordinates 0 is a gap too, as in C3D. TRC states no up axis: it is found from the markers
+(`--up-axis auto`), as for a C3D file that does not say.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from primctl.mocap.c3d_file import MAX_COORDINATE_M, UNIT_SCALE, C3dPoints, marker_names
+from primctl.mocap.errors import MocapFormatError, check_frame_rate, warn_input
+from primctl.mocap.textfile import read_lines
+
+# The header's lines (1-based): the file type, the names of the values, the values, the markers, the axes.
+_KEYS_LINE, _VALUES_LINE, _NAMES_LINE, _AXES_LINE = 2, 3, 4, 5
+
+
+def _fields(line: str) -> list[str]:
+    return [f.strip() for f in line.rstrip("\r\n").split("\t")] if "\t" in line else line.split()
+
+
+def _number(path: str, line: int, text: str, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise MocapFormatError(path, line, f"{what} is not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise MocapFormatError(path, line, f"{what} is not a finite number: {text!r}")
+    return value
+
+
+def read_trc_points(path) -> C3dPoints:
+    """The marker points of a TRC file (every frame), or MocapFormatError naming the file, the line and what is
+    wrong."""
+    path = os.fspath(path)
+    lines = read_lines(path)
+    if not lines or not lines[0].startswith("PathFileType"):
+        raise MocapFormatError(path, 1, "a TRC file starts with PathFileType (the header of Motion Analysis's and "
+                                        "OpenSim's marker files)")
+    if len(lines) < _AXES_LINE:
+        raise MocapFormatError(path, len(lines), f"the header ends after {len(lines)} lines: a TRC file has five "
+                                                 f"(file type, the names of its values, their values, the marker "
+                                                 f"names, X1 Y1 Z1 ...)")
+    keys, values = _fields(lines[_KEYS_LINE - 1]), _fields(lines[_VALUES_LINE - 1])
+    header = dict(zip(keys, values))
+    for key in ("NumMarkers", "Units"):
+        if key not in header:
+            raise MocapFormatError(path, _KEYS_LINE, f"no {key} in the header's names ({' '.join(keys)})")
+    rate_key = "DataRate" if "DataRate" in header else "CameraRate"
+    if rate_key not in header:
+        raise MocapFormatError(path, _KEYS_LINE, f"no DataRate (nor CameraRate) in the header's names "
+                                                 f"({' '.join(keys)})")
+    rate = check_frame_rate(path, _VALUES_LINE, _number(path, _VALUES_LINE, header[rate_key], rate_key), rate_key)
+    count = _number(path, _VALUES_LINE, header["NumMarkers"], "NumMarkers")
+    if count < 1 or count != int(count):
+        raise MocapFormatError(path, _VALUES_LINE, f"NumMarkers is {header['NumMarkers']}: a whole number of "
+                                                   f"markers, at least 1")
+    count = int(count)
+    unit = header["Units"].strip().lower()
+    if unit not in UNIT_SCALE:
+        raise MocapFormatError(path, _VALUES_LINE, f"Units is '{header['Units']}', expected one of "
+                                                   f"{sorted(UNIT_SCALE)}")
+    announced = header.get("NumFrames")
+    labels = [f for f in _fields(lines[_NAMES_LINE - 1])[2:] if f]
+    if len(labels) != count:
+        raise MocapFormatError(path, _NAMES_LINE, f"names {len(labels)} markers, the header's NumMarkers "
+                                                  f"{count}")
+    if len(set(labels)) != len(labels):
+        twice = sorted({label for label in labels if labels.count(label) > 1})
+        raise MocapFormatError(path, _NAMES_LINE, f"names a marker twice: {', '.join(twice)}")
+    width = 2 + 3 * count
+    rows, frame_numbers = [], []
+    for number, line in enumerate(lines[_AXES_LINE:], start=_AXES_LINE + 1):
+        if not line.strip():
+            continue
+        fields = line.rstrip("\r\n").split("\t") if "\t" in line else line.split()
+        while len(fields) > width and not fields[-1].strip():
+            fields.pop()  # a trailing tab
+        if len(fields) > width or len(fields) < 2:
+            raise MocapFormatError(path, number, f"{len(fields)} fields, a frame of {count} markers has {width} "
+                                                 f"(Frame#, Time, X Y Z of each)")
+        frame_numbers.append(_number(path, number, fields[0], "Frame#"))
+        row = np.full(3 * count, np.nan)
+        for k, text in enumerate(fields[2:]):
+            text = text.strip()
+            if text and text.lower() != "nan":
+                row[k] = _number(path, number, text, f"{'XYZ'[k % 3]} of {labels[k // 3]}")
+        rows.append(row)  # a row cut short (a writer leaving a gap's fields off at the end): gaps
+    if not rows:
+        raise MocapFormatError(path, len(lines), "no frames after the header")
+    if announced is not None:
+        try:
+            expected = int(float(announced))
+        except ValueError:
+            expected = None
+        if expected is not None and len(rows) < expected:
+            warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds {len(rows)}; "
+                                   f"read those {len(rows)}")
+    positions = np.stack(rows).reshape(len(rows), count, 3) * UNIT_SCALE[unit]
+    empty = np.isnan(positions).any(axis=2)
+    zero = ~empty & np.all(positions == 0.0, axis=2)
+    with np.errstate(invalid="ignore"):
+        wild = ~empty & ~zero & ~np.all(np.abs(positions) <= MAX_COORDINATE_M, axis=2)
+    positions[empty | zero | wild] = np.nan
+    names, prefix = marker_names(labels)
+    return C3dPoints(path=path, labels=labels, names=names, positions=positions, frame_rate=rate, prefix=prefix,
+                     extra=[], up_axis=None,
+                     gaps={"empty field": empty.sum(axis=0), "zero position": zero.sum(axis=0),
+                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)},
+                     units=[unit] * count, first_frame=int(frame_numbers[0]))
+

@@ -1,0 +1,136 @@
+"""TRC marker files (python/primctl/mocap/trc_file.py): Motion Analysis's and OpenSim's text format, read into the
+same marker points as C3D, so that ik, calibrate, learn, show pose and start take them. primctl refused every TRC
+file ("primctl reads recordings by their extension")."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from conftest import run_primctl
+from trc_text import write_trc
+from primctl import data
+from primctl.mocap import MocapFormatError, read_motion
+from primctl.mocap.c3d_file import read_c3d_points
+from primctl.mocap.errors import InputWarning
+from primctl.mocap.trc_file import read_trc_points
+from primctl.sources import MarkerOptions
+from primctl.sources.files import Recording
+
+
+@pytest.fixture(scope="module")
+def cmu_points():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return read_c3d_points(data.capture("cmu_135_02"))
+
+
+@pytest.fixture(scope="module")
+def cmu_trc(tmp_path_factory, cmu_points):
+    """The bundled CMU capture (its labels with their 'male:' prefix) as a TRC file in millimetres."""
+    path = tmp_path_factory.mktemp("trc") / "cmu_135_02.trc"
+    write_trc(path, cmu_points.labels, cmu_points.positions, cmu_points.frame_rate)
+    return path
+
+
+def test_a_trc_capture_reads_as_the_c3d_it_was_written_from(cmu_points, cmu_trc):
+    points = read_trc_points(cmu_trc)
+    assert points.names == cmu_points.names and points.prefix == cmu_points.prefix == "male:"
+    assert points.frame_rate == cmu_points.frame_rate and points.first_frame == 1
+    np.testing.assert_allclose(points.positions, cmu_points.positions, atol=1e-8)
+    trc, c3d = Recording(cmu_trc, MarkerOptions()), Recording(data.capture("cmu_135_02"), MarkerOptions())
+    for key in ("marker_set", "found", "missing", "up_axis"):
+        assert trc.marker_summary[key] == c3d.marker_summary[key], key
+    assert trc.marker_summary["up_axis_from"] == "the markers"  # TRC does not say; the C3D file neither
+    np.testing.assert_allclose(trc.markers, c3d.markers, atol=1e-8)
+
+
+def test_ik_calibrate_and_learn_take_a_trc_file(cmu_trc, tmp_path):
+    run_primctl("calibrate", cmu_trc, "--frames", "0:600", "-o", tmp_path / "s")
+    report = tmp_path / "ik.json"
+    run_primctl("ik", cmu_trc, "--subject", tmp_path / "s", "--report", report)
+    import json
+
+    fitted = json.loads(report.read_text())
+    assert fitted["frames"] == 1800 and fitted["marker_error_mm"]["median"] < 15.0
+    learned = tmp_path / "learn.json"
+    run_primctl("learn", cmu_trc, "--subject", tmp_path / "s", "--report", learned)
+    assert json.loads(learned.read_text())["segments"]
+    run_primctl("show", "pose", f"{cmu_trc}@300", "--subject", tmp_path / "s", "-o", tmp_path / "pose.png")
+    assert (tmp_path / "pose.png").stat().st_size > 5000
+
+
+def test_an_opensim_trc_in_its_y_up_frame_stands_as_the_lab_s_z_up_one(cmu_points, tmp_path):
+    # OpenSim's frame is Y up (a Z-up lab's (x, y, z) as (y, z, x)); TRC does not say: the markers tell.
+    turned = cmu_points.positions[..., [1, 2, 0]]
+    path = tmp_path / "opensim.trc"
+    write_trc(path, cmu_points.labels, turned, cmu_points.frame_rate, units="m")
+    recording = Recording(path, MarkerOptions())
+    assert recording.marker_summary["up_axis"] == "+y"
+    z_up = Recording(data.capture("cmu_135_02"), MarkerOptions())
+    np.testing.assert_allclose(recording.markers, z_up.markers, atol=6e-6)  # (metres to 5 decimals)
+
+
+def _text_with(tmp_path, cmu_points, frames=3, edit=None, name="edited.trc") -> str:
+    path = tmp_path / name
+    write_trc(path, cmu_points.labels[:3], cmu_points.positions[:frames, :3], cmu_points.frame_rate)
+    lines = path.read_text().split("\n")
+    if edit:
+        edit(lines)
+    path.write_text("\n".join(lines))
+    return path
+
+
+def test_gaps_are_told_by_how_the_file_marks_them(cmu_points, tmp_path):
+    def gaps(lines):
+        fields = lines[6].split("\t")
+        fields[2:5] = ["", "", ""]           # an empty marker: LFHD of frame 1
+        lines[6] = "\t".join(fields)
+        fields = lines[7].split("\t")
+        fields[5:8] = ["NaN", "NaN", "NaN"]  # NaN: the second marker of frame 2
+        fields[8:11] = ["0", "0", "0"]       # at the lab's origin: a gap, as in C3D
+        lines[7] = "\t".join(fields)
+        lines[8] = "\t".join(lines[8].split("\t")[:5])  # frame 3 stops after its first marker
+    points = read_trc_points(_text_with(tmp_path, cmu_points, edit=gaps))
+    assert list(points.gaps["empty field"]) == [1, 2, 1] and list(points.gaps["zero position"]) == [0, 0, 1]
+    seen = np.isfinite(points.positions).all(axis=2)
+    assert seen.tolist() == [[False, True, True], [True, False, False], [True, False, False]]
+
+
+def test_a_file_written_with_spaces_reads_as_with_tabs(cmu_points, tmp_path):
+    tabs = _text_with(tmp_path, cmu_points)
+    spaces = tmp_path / "spaces.trc"
+    spaces.write_text("\n".join(" ".join(f for f in line.split("\t") if f) for line in tabs.read_text().split("\n")))
+    np.testing.assert_allclose(read_trc_points(spaces).positions, read_trc_points(tabs).positions)
+
+
+@pytest.mark.parametrize("edit, where, said", [
+    (lambda l: l.__setitem__(0, "Frame#\tTime"), ":1:", "starts with PathFileType"),
+    (lambda l: l.__setitem__(2, l[2].replace("\t3\tmm", "\t4\tmm")), ":4:",
+     "names 3 markers, the header's NumMarkers 4"),
+    (lambda l: l.__setitem__(2, l[2].replace("\tmm\t", "\tfeet\t")), ":3:", "Units is 'feet'"),
+    (lambda l: l.__setitem__(2, l[2].replace("120.00", "fast", 1)), ":3:", "DataRate is not a number: 'fast'"),
+    (lambda l: l.__setitem__(7, l[7].replace(l[7].split("\t")[6], "1,5")), ":8:", "Y of male:RFHD is not a number"),
+    (lambda l: l.__setitem__(6, l[6] + "\t1\t2\t3"), ":7:", "14 fields, a frame of 3 markers has 11"),
+    (lambda l: l.__setitem__(3, l[3].replace("RFHD", "LFHD")), ":4:", "names a marker twice: male:LFHD"),
+    (lambda l: l.__delitem__(slice(5, None)), ":5:", "no frames after the header"),
+    (lambda l: l.__delitem__(slice(3, None)), ":3:", "the header ends after 3 lines"),
+])
+def test_a_malformed_trc_file_is_refused_naming_the_line(cmu_points, tmp_path, edit, where, said):
+    path = _text_with(tmp_path, cmu_points, edit=edit)
+    with pytest.raises(MocapFormatError) as error:
+        read_trc_points(path)
+    assert f"{path.name}{where}" in str(error.value) and said in str(error.value), str(error.value)
+    result = run_primctl("ik", path, "--report", tmp_path / "r.json", check=False)
+    assert result.returncode == 3 and said in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_trc_file_cut_short_is_read_as_far_as_it_goes(cmu_points, tmp_path):
+    path = _text_with(tmp_path, cmu_points, frames=5, edit=lambda lines: lines.__delitem__(slice(9, None)))
+    with pytest.warns(InputWarning, match="cut short: the header announces 5 frames, the file holds 3"):
+        assert len(read_trc_points(path)) == 3
+
+
+def test_joint_angle_commands_refuse_trc_markers_by_name(cmu_trc):
+    with pytest.raises(MocapFormatError, match="TRC markers: this command reads joint angles"):
+        read_motion(cmu_trc)
