@@ -23,7 +23,7 @@ from hmmlearn import hmm as hmmlearn_hmm
 from primctl import GaussianHMM, _core, data
 from primctl.config import Config
 from primctl.mocap import read_amc
-from primctl.pipeline.segmentation import segmenter_settings
+from primctl.pipeline.segmentation import processed_rate, segmenter_settings
 
 
 def pieces(seconds: float = 2.0, count: int = 6) -> list[np.ndarray]:
@@ -31,7 +31,7 @@ def pieces(seconds: float = 2.0, count: int = 6) -> list[np.ndarray]:
     settings = segmenter_settings(motion, Config())
     processed, _ = _core.preprocess(np.ascontiguousarray(motion.frames), settings)
     processed = processed[:, processed.std(axis=0) > 1e-3]
-    length = int(seconds * motion.frame_rate / settings.downsample)
+    length = int(seconds * processed_rate(motion.frame_rate, settings))
     return [processed[i * length:(i + 1) * length] for i in range(count)]
 
 

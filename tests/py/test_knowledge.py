@@ -674,21 +674,30 @@ def _takes_at(folder, rates, frames: int = 480):
                   float(rate), "+z")
 
 
-def test_a_recording_at_another_frame_rate_is_refused_by_a_grown_knowledge_base(tmp_path):
+def test_a_recording_processed_at_another_rate_is_refused_by_a_grown_knowledge_base(tmp_path):
     # A 100 Hz take went into a knowledge base learned at 120 Hz without a word: downsampled by the same 4, its
-    # motions were 11 % off in time. Only the configured processing rate was compared, not the stream's.
+    # motions were 11 % off in time. Only the configured processing rate was compared, not the stream's. (A
+    # 100 Hz take is now processed at 30 Hz like the rest; told to average blocks of 4 frames it is at 25 Hz.)
     _takes_at(tmp_path, (120, 100))
     kb = tmp_path / "kb.db"
     run_primctl("learn", tmp_path / "take120.c3d", "--kb", kb)
     before = run_primctl("kb", "info", kb).stdout
-    refused = run_primctl("learn", tmp_path / "take100.c3d", "--kb", kb, check=False)
+    blocks_of_4 = tmp_path / "blocks_of_4.toml"
+    blocks_of_4.write_text("[segmentation]\ndownsample = 4\n")
+    refused = run_primctl("learn", tmp_path / "take100.c3d", "--kb", kb, "--config", blocks_of_4, check=False)
     assert refused.returncode == 5, refused.stderr
-    assert "learned at 30 processed frames per second" in refused.stderr and "gives 33.3333" in refused.stderr
-    assert "11% off in time" in refused.stderr
+    assert "learned at 30 processed frames per second" in refused.stderr and "gives 25" in refused.stderr
+    assert "17% off in time" in refused.stderr
     assert run_primctl("kb", "info", kb).stdout.split("sessions")[0] == before.split("sessions")[0]
-    # 60 Hz downsampled by 2 is the same 30 Hz: accepted.
+    # A stream slower than the processing rate is processed at its own: 24 Hz is 20 % off.
+    _takes_at(tmp_path, (24,))
+    refused = run_primctl("learn", tmp_path / "take24.c3d", "--kb", kb, check=False)
+    assert refused.returncode == 5 and "gives 24" in refused.stderr and "20% off in time" in refused.stderr
+    assert run_primctl("kb", "info", kb).stdout.split("sessions")[0] == before.split("sessions")[0]
+    # 60 Hz downsampled by 2 and 100 Hz by 10/3 are the same 30 Hz: accepted.
     _takes_at(tmp_path, (60,))
     run_primctl("learn", tmp_path / "take60.c3d", "--kb", kb)
+    run_primctl("learn", tmp_path / "take100.c3d", "--kb", kb)
 
 
 def test_a_stream_in_other_angle_units_is_refused_by_a_grown_knowledge_base(tmp_path):
@@ -707,19 +716,19 @@ def test_a_later_recording_the_knowledge_base_would_refuse_leaves_it_as_it_was(t
     # refused (exit 5 or 3), its report lost; a knowledge base that did not exist was left holding A.
     import hashlib
 
-    _takes_at(tmp_path, (120, 100))
+    _takes_at(tmp_path, (120, 24))
     kb = tmp_path / "kb.db"
     run_primctl("learn", tmp_path / "take120.c3d", "--kb", kb)
     digest = hashlib.sha256(kb.read_bytes()).hexdigest()
     bad = tmp_path / "bad.amc"
     bad.write_text(":FULLY-SPECIFIED\n:DEGREES\n1\nroot garbage\n")
-    for later, status in ((tmp_path / "take100.c3d", 5), (data.recording("13_30"), 5), (bad, 3)):
+    for later, status in ((tmp_path / "take24.c3d", 5), (data.recording("13_30"), 5), (bad, 3)):
         refused = run_primctl("learn", tmp_path / "take120.c3d", later, "--kb", kb, "--report", tmp_path / "r.json",
                               check=False)
         assert refused.returncode == status, refused.stderr
         assert hashlib.sha256(kb.read_bytes()).hexdigest() == digest
     new = tmp_path / "new.db"
-    refused = run_primctl("learn", tmp_path / "take120.c3d", tmp_path / "take100.c3d", "--kb", new, check=False)
+    refused = run_primctl("learn", tmp_path / "take120.c3d", tmp_path / "take24.c3d", "--kb", new, check=False)
     assert refused.returncode == 5 and "would hold primitives of" in refused.stderr and not new.exists()
 
 

@@ -11,6 +11,7 @@ SegmentCutter::SegmentCutter(const LearnerSettings& settings) : segmenter_(setti
     validate(settings);
     ring_.resize(settings.max_segment_frames, segmenter_.preprocessor().output_width());
     ring_sources_.assign(static_cast<size_t>(settings.max_segment_frames), 0);
+    ring_completed_.assign(static_cast<size_t>(settings.max_segment_frames), 0);
     // As many as the segmenter decides in one step at most (it reserves as much for its decided windows), so
     // that reporting boundaries never grows the vector on the real-time path.
     output_.boundaries.reserve(static_cast<size_t>(settings.segmentation.kept_windows) * 8 + 64);
@@ -30,6 +31,7 @@ segmentation::StepStatus SegmentCutter::step(const double* frame, int width) {
         const Index at = (oldest_ + kept_) % capacity;
         ring_.row(at) = segmenter_.preprocessor().processed().transpose();
         ring_sources_[static_cast<size_t>(at)] = offset_ + segmenter_.preprocessor().source_frame();
+        ring_completed_[static_cast<size_t>(at)] = frames() - 1;
         ++kept_;
     }
     return status;

@@ -150,7 +150,6 @@ SegmentRecognizer::SegmentRecognizer(const RecognitionSettings& settings, int wi
 
 bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSource& source) {
     if (leaves_ == 0) return false;
-    const Index block = cutter.segmenter().preprocessor().settings().downsample;
     const auto rows = static_cast<std::int64_t>(backlog_.rows());
     for (;;) {
         // Held back: a segment start and the processed frames not taken yet, oldest first (the one this step
@@ -175,7 +174,7 @@ bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSourc
             }
             const auto row = static_cast<Index>(appended_ % rows);
             backlog_.row(row) = Eigen::Map<const Eigen::RowVectorXd>(cutter.kept_frame(i), width_);
-            backlog_due_[static_cast<size_t>(row)] = cutter.kept_source(i) + block - 1;
+            backlog_due_[static_cast<size_t>(row)] = cutter.kept_completed(i);
             ++appended_;
             next_ = cutter.kept_source(i) + 1;
         }

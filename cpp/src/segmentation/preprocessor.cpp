@@ -8,6 +8,10 @@ namespace primctl::segmentation {
 
 namespace {
 
+// No capture is a million times faster than its processing; the bound keeps whole * denominator in range.
+constexpr double kMaxRatio = 1e6;
+constexpr std::int64_t kMaxDenominator = 1000000;
+
 const PreprocessorSettings& validated(const PreprocessorSettings& s) {
     require(s.input_width >= 1, "input_width must be >= 1, got ", s.input_width);
     for (size_t i = 0; i < s.channels.size(); ++i) {
@@ -20,19 +24,50 @@ const PreprocessorSettings& validated(const PreprocessorSettings& s) {
     for (size_t i = 0; i < s.channel_scale.size(); ++i) {
         require(std::isfinite(s.channel_scale[i]), "channel_scale[", i, "] is not finite: ", s.channel_scale[i]);
     }
-    require(s.downsample >= 1, "downsample must be >= 1, got ", s.downsample);
+    downsample_ratio(s.downsample);
     return s;
 }
 
 }  // namespace
 
+DownsampleRatio downsample_ratio(double downsample) {
+    require(std::isfinite(downsample) && downsample >= 1 && downsample <= kMaxRatio,
+            "downsample must be >= 1 and <= ", kMaxRatio, ", got ", downsample);
+    // The continued fraction's convergents, up to the first that is the double itself (10 / 3 for 100 / 30.0)
+    // or the last with a denominator up to kMaxDenominator (then within 1e-12 of it).
+    std::int64_t p0 = 0, q0 = 1, p1 = 1, q1 = 0;
+    double x = downsample;
+    for (int term = 0; term < 64; ++term) {
+        const double a = std::floor(x);
+        if (q1 > 0 && a * double(q1) + double(q0) > double(kMaxDenominator)) break;
+        const auto whole = static_cast<std::int64_t>(a);
+        const std::int64_t p2 = whole * p1 + p0, q2 = whole * q1 + q0;
+        p0 = p1, q0 = q1, p1 = p2, q1 = q2;
+        const double rest = x - a;
+        if (double(p1) / double(q1) == downsample || rest <= 0) break;
+        x = 1.0 / rest;
+    }
+    return DownsampleRatio{p1 / q1, p1 % q1, q1};
+}
+
 Preprocessor::Preprocessor(const PreprocessorSettings& settings)
     : settings_(validated(settings)),
+      ratio_(downsample_ratio(settings.downsample)),
       channel_count_(settings.channels.empty() ? settings.input_width : static_cast<int>(settings.channels.size())) {
     selected_ = Vector::Zero(channel_count_);
     last_valid_ = Vector::Zero(channel_count_);
+    previous_ = Vector::Zero(channel_count_);
+    piece_ = Vector::Zero(channel_count_);
     block_sum_ = Vector::Zero(channel_count_);
     processed_ = Vector::Zero(channel_count_);
+    end_whole_ = ratio_.whole;
+    end_remainder_ = ratio_.remainder;
+}
+
+void Preprocessor::add(double weight, const Vector& value) {
+    if (weight == 1.0) block_sum_ += value;  // a whole frame: a whole ratio sums exactly as a plain mean does
+    else block_sum_ += weight * value;
+    block_weight_ += weight;
 }
 
 bool Preprocessor::step(const double* frame, int width, StepStatus& status) {
@@ -60,19 +95,53 @@ bool Preprocessor::step(const double* frame, int width, StepStatus& status) {
         last_valid_ = selected_;
         have_last_valid_ = true;
     }
+    const bool counts = status != StepStatus::kInvalidSkipped;
 
-    if (block_frames_ == 0) block_first_ = frame_number;
-    ++block_frames_;
-    if (status != StepStatus::kInvalidSkipped) {
-        block_sum_ += selected_;
-        ++block_valid_;
+    // The previous frame's share past the last block's end, valued on the line from it to this frame.
+    if (carried_length_ > 0) {
+        if (have_previous_) {
+            piece_ = previous_;
+            if (counts) piece_ += (carried_centre_ - 0.5) * (selected_ - previous_);
+            add(carried_length_, piece_);
+        }
+        carried_length_ = 0.0;
     }
-    if (block_frames_ < settings_.downsample) return false;
-    const bool complete = block_valid_ > 0;
-    if (complete) processed_ = block_sum_ / double(block_valid_);
+    bool ends = false;
+    Index next_first = frame_number + 1;
+    if (end_whole_ > frame_number) {
+        // This frame lies wholly in the open block (which may end with it).
+        if (counts) add(1.0, selected_);
+        ends = end_whole_ == frame_number + 1 && end_remainder_ == 0;
+    } else {
+        // The block ends inside this frame (end_whole_ == frame_number): the share before the end is valued on
+        // the line from the previous frame, the one after it is carried into the next block.
+        const double before = double(end_remainder_) / double(ratio_.denominator);
+        if (counts) {
+            piece_ = selected_;
+            if (have_previous_) piece_ += (before / 2 - 0.5) * (selected_ - previous_);
+            add(before, piece_);
+        }
+        carried_length_ = 1.0 - before;
+        carried_centre_ = (1.0 + before) / 2;
+        ends = true;
+        next_first = frame_number;
+    }
+    previous_ = selected_;
+    have_previous_ = counts;
+    if (!ends) return false;
+
+    const bool complete = block_weight_ > 0;
+    if (complete) processed_ = block_sum_ / block_weight_;
+    block_first_ = open_first_;
+    open_first_ = next_first;
     block_sum_.setZero();
-    block_frames_ = 0;
-    block_valid_ = 0;
+    block_weight_ = 0.0;
+    end_whole_ += ratio_.whole;
+    end_remainder_ += ratio_.remainder;
+    if (end_remainder_ >= ratio_.denominator) {
+        end_remainder_ -= ratio_.denominator;
+        ++end_whole_;
+    }
     return complete;
 }
 

@@ -17,7 +17,7 @@ import numpy as np
 from primctl import _core
 from primctl.config import Config
 from primctl.mocap import Motion
-from primctl.pipeline.segmentation import segmenter_settings
+from primctl.pipeline.segmentation import processed_rate, segmenter_settings
 
 KERNEL_CPD_PENALTY = 10.0
 FIXED_SEGMENT_SECONDS = 2.0
@@ -35,7 +35,7 @@ def kernel_cpd_boundaries(motion: Motion, config: Config, penalty: float = KERNE
     processed, sources = _core.preprocess(np.ascontiguousarray(motion.frames, dtype=np.float64), settings)
     if len(processed) < 4:
         return np.zeros(0, dtype=np.int64)
-    rate = motion.frame_rate / settings.downsample
+    rate = processed_rate(motion.frame_rate, settings)
     sample = processed[:: max(1, len(processed) // 500)]
     squared = ((sample[:, None, :] - sample[None, :, :]) ** 2).sum(-1)
     median = np.median(squared[np.triu_indices(len(sample), 1)])

@@ -26,7 +26,7 @@ from primctl.live.notices import (after_text, new_primitive_text, new_transition
                                   recognizing_text, segment_text)
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
 from primctl.pipeline.retarget import human_motion, learned_channels, retarget_settings
-from primctl.pipeline.segmentation import ik_channel_names, settings_for_channels
+from primctl.pipeline.segmentation import ik_channel_names, processed_rate, settings_for_channels
 from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError
@@ -363,7 +363,8 @@ class Session:
                  else ik_channel_names(self.body.joint_names) if self.kind == "markers"
                  else list(self.layout.channel_names))
         channels = [names[k] for k in self.settings.segmentation.channels]
-        rate = (self.layout.frame_rate if self.layout is not None else self.rate) / self.settings.segmentation.downsample
+        rate = processed_rate(self.layout.frame_rate if self.layout is not None else self.rate,
+                              self.settings.segmentation)
         return channels, rate
 
     def _joint_names(self):

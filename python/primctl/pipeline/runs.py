@@ -14,7 +14,8 @@ from primctl.kb.store import KnowledgeBase, check_compatible, check_stream_fits,
 from primctl.pipeline.learning import LearningRun
 from primctl.printable import shown
 from primctl.pipeline.retarget import learned_joints, retarget_recording
-from primctl.pipeline.segmentation import select_channel_indices, settings_for_channels, segmenter_settings
+from primctl.pipeline.segmentation import (processed_rate, select_channel_indices, settings_for_channels,
+                                           segmenter_settings)
 from primctl.sources import MarkerOptions, check_readable, needs_body, open_source
 
 
@@ -63,7 +64,7 @@ def _input_of(recording, config: Config, stream=None) -> tuple[list[str], float,
     settings = stream.settings if stream else _segmenter_settings(recording, config)
     names = stream.kept if stream else _kept_channels(recording, config)
     radians = recording.markers is not None or stream is not None
-    return names, 1.0 if radians else config.input.angle_scale, recording.frame_rate / settings.downsample
+    return names, 1.0 if radians else config.input.angle_scale, processed_rate(recording.frame_rate, settings)
 
 
 def _others(paths, config: Config, markers, asf, body):

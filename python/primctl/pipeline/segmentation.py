@@ -61,8 +61,22 @@ def settings_for_channels(channel_names: list[str], frame_rate: float, config: C
     segmentation.channels = select_channel_indices(channel_names, config, what, root_joint)
     segmentation.channel_scale = [scale] * len(segmentation.channels)
     if "downsample" not in config.explicit.get("segmentation", set()):
-        segmentation.downsample = max(1, int(round(frame_rate / config.input.processing_rate)))
+        segmentation.downsample = downsample_for(frame_rate, config.input.processing_rate)
     return segmentation.to_core()
+
+
+def downsample_for(frame_rate: float, processing_rate: float) -> float:
+    """Input frames per processed frame for a stream at frame_rate to be processed at processing_rate: their
+    ratio, whole or not (120 Hz: 4; 100 Hz: 3.33, each processed frame the time average over 3 1/3 input frames,
+    cpp/include/primctl/segmentation/preprocessor.hpp). A stream slower than the processing rate is not
+    upsampled: it is processed at its own rate."""
+    return max(1.0, float(frame_rate) / float(processing_rate))
+
+
+def processed_rate(frame_rate: float, settings) -> float:
+    """The processed frames per second of a stream at frame_rate segmented with these settings (the core's or
+    the [segmentation] table's): 30.0 for 100 Hz processed at 30 Hz, not 30.000000000000004."""
+    return float(f"{float(frame_rate) / float(settings.downsample):.12g}")
 
 
 def segmenter_settings(motion: Motion, config: Config) -> _core.SegmenterSettings:

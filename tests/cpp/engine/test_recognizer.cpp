@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <utility>
 #include <vector>
 
 #include "primctl/clustering/primitive_tree.hpp"
@@ -263,5 +264,30 @@ TEST(SegmentRecognizer, ASnapshotFollowsEachMemberFromPhasesPlaces) {
                 EXPECT_TRUE(e.frames.isApprox(member->data.middleRows(e.from, e.frames.rows())));
             }
         }
+    }
+}
+
+TEST(SegmentRecognizer, AtAFractionalDownsamplingAReportIsDatedByTheInputFrameThatCompletedItsBlock) {
+    // A 100 Hz stream processed at 30 Hz: blocks of 3 1/3 input frames, begun at frames 0, 3, 6, 10, ...,
+    // completed at 3, 6, 9, 13, ... With the models there at once, each report is made at the frame that
+    // completed the block it comes from, and is dated by it (kept_source + downsample - 1 was a frame early).
+    LearnerSettings s = settings();
+    s.segmentation.downsample = 100.0 / 30.0;
+    SegmentCutter cutter(s);
+    SegmentRecognizer recognizer(s.recognition, cutter.width());
+    const RecognitionModels models = two_leaves();
+    Fixed source(&models);
+    const Eigen::RowVector3d hold(1.0, 0.0, 0.0);
+    const RowMatrix reach = movement(0, 200);  // about the 60 processed frames of the exemplars
+    std::vector<std::pair<Index, Recognition>> told;
+    for (Index i = 0; i < 100 + reach.rows(); ++i) {
+        cutter.step(i < 100 ? hold.data() : reach.row(i - 100).data(), 3);
+        if (recognizer.step(cutter, source)) told.emplace_back(i, recognizer.recognition());
+    }
+    ASSERT_FALSE(told.empty());
+    for (const auto& [frame, r] : told) {
+        EXPECT_EQ(r.node, 1);
+        EXPECT_EQ(r.frame, frame);
+        EXPECT_GE(r.frame, 100) << "told before the reach began";
     }
 }

@@ -97,11 +97,15 @@ public:
     // Closes the open segment at `end`: its frames are dropped, the next segment starts there.
     void close(Index end);
     Index segment_start() const { return segment_start_; }
-    // The open segment's kept processed frames, oldest first: how many, the i-th (width() values) and its
-    // input frame, and the first one at or after input frame `frame` (kept() if none).
+    // The open segment's kept processed frames, oldest first: how many, the i-th (width() values), its input
+    // frame (the first with a share in its block) and the input frame that completed its block, and the first
+    // one at or after input frame `frame` (kept() if none).
     Index kept() const { return kept_; }
     const double* kept_frame(Index i) const { return ring_.row((oldest_ + i) % ring_.rows()).data(); }
     Index kept_source(Index i) const { return ring_sources_[static_cast<size_t>((oldest_ + i) % ring_.rows())]; }
+    Index kept_completed(Index i) const {
+        return ring_completed_[static_cast<size_t>((oldest_ + i) % ring_.rows())];
+    }
     Index first_kept_from(Index frame) const;
 
     int width() const { return segmenter_.preprocessor().output_width(); }
@@ -113,6 +117,7 @@ private:
     segmentation::SegmenterOutput output_;
     RowMatrix ring_;                   // capacity x width, the open segment's processed frames
     std::vector<Index> ring_sources_;  // the input frame of each
+    std::vector<Index> ring_completed_;  // the input frame that completed each one's block
     Index oldest_ = 0;                 // ring position of the oldest kept frame
     Index kept_ = 0;
     Index segment_start_ = 0;

@@ -1,6 +1,6 @@
 #pragma once
 // Streaming segmentation of a joint-angle (or any feature) stream into candidate motion primitives:
-// preprocessing (channel selection, scaling, block-average downsampling, invalid-frame policy), time-delay
+// preprocessing (channel selection, scaling, downsampling by time averages, invalid-frame policy), time-delay
 // embedding, Gaussian kernel densities of sliding windows, and the online Viterbi over window-states.
 // One step(frame) per input frame; a boundary is reported, in input frame numbers, once it is final.
 #include <string>
@@ -35,7 +35,7 @@ struct SegmenterSettings {  // each field's meaning and range: its table below
     int input_width = 0;
     std::vector<int> channels;
     std::vector<double> channel_scale;
-    int downsample = 1;
+    double downsample = 1;
     int embedding_dimension = 2;
     int embedding_delay = 3;
     int window_length = 30;
@@ -55,7 +55,8 @@ PRIMCTL_SETTINGS_TABLE(SegmenterSettings, "segmentation",
     PRIMCTL_SETTING(input_width, {1, 4096}, "values per input frame"),
     PRIMCTL_SETTING(channels, "input columns used, in order; empty: all of them"),
     PRIMCTL_SETTING(channel_scale, {-1e6, 1e6}, "one factor per used channel; empty: all 1"),
-    PRIMCTL_SETTING(downsample, {1, 1000}, "input frames averaged into one processed frame"),  // 1 kHz to 1 Hz
+    // 1 kHz to 1 Hz; whole or not (a 100 Hz capture at 30 Hz: 10 / 3), preprocessor.hpp
+    PRIMCTL_SETTING(downsample, {1, 1000}, "input frames per processed frame, whole or not"),
     PRIMCTL_SETTING(embedding_dimension, {1, 100}, "m"),
     PRIMCTL_SETTING(embedding_delay, {1, 10000}, "tau, in processed frames"),
     // The distance tables grow with (window_length + kept_windows)^2: 3000 + 3000 takes about 0.8 GB,
