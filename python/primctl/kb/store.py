@@ -82,8 +82,9 @@ _SCHEMA = _SCHEMAS[SCHEMA_VERSION]
 
 
 # Two streams learn into one knowledge base when their processed frame rates differ by at most this share: two
-# performances of one motion differ more in tempo than that, a 100 Hz take downsampled like a 120 Hz one (33 Hz
-# against 30) does not.
+# performances of one motion differ more in tempo than that. Captures at any rate above input.processing_rate
+# are processed at it (100 Hz by 3 1/3, 120 Hz by 4); one slower than it (24 Hz), or averaged in blocks set by
+# hand (100 Hz with segmentation.downsample = 4: 25 Hz), is off by more.
 RATE_TOLERANCE = 0.1
 
 
@@ -109,8 +110,9 @@ def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str]
                                  f"{channels[k]}); it cannot be learned into it")
     if saved_rate is not None and not _same_rate(saved_rate, processing_rate):
         raise KnowledgeBaseError(f"{holder} learned at {saved_rate:g} processed frames per second, {source} gives "
-                                 f"{processing_rate:g} (its frame rate over the downsampling to "
-                                 f"input.processing_rate): its motions would be "
+                                 f"{processing_rate:g} (its frame rate over segmentation.downsample, which is its "
+                                 f"frame rate over input.processing_rate unless set, never below 1): its motions "
+                                 f"would be "
                                  f"{abs(processing_rate / saved_rate - 1):.0%} off in time; learn it into another "
                                  f"knowledge base")
     if saved_scale is not None and not math.isclose(saved_scale, angle_scale, rel_tol=1e-9):

@@ -1,0 +1,118 @@
+"""Captures at other frame rates than CMU's 120 Hz (a lab's 100, 150, 200 or 250 Hz) are processed at the same
+30 Hz, by a ratio that need not be whole (cpp/include/primctl/segmentation/preprocessor.hpp): they learn into
+the knowledge bases of 120 Hz captures, offline and live, and their segments are where the 120 Hz ones are in
+time, in the recording's own frames."""
+
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import primctl
+from primctl import data
+from primctl.config import Config, config_from_dict
+from primctl.kb.store import KnowledgeBaseError
+from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
+from primctl.mocap import read_amc, read_asf, read_bvh
+from primctl.mocap.bvh import write_bvh
+from primctl.pipeline.segmentation import processed_rate, segmenter_settings
+
+RATES = (100, 200, 250, 50)
+
+
+@pytest.fixture(scope="module")
+def takes(tmp_path_factory):
+    """86_01 as BVH files at 120 Hz and at each of RATES: its joint angles (each unwrapped) linearly interpolated
+    at the other rate's instants over the same span of time, the same motion at the same speed."""
+    folder = tmp_path_factory.mktemp("takes")
+    skeleton = read_asf(data.CMU / "86.asf")
+    motion = read_amc(data.recording("86_01"), skeleton=skeleton)
+    hierarchy = asf_hierarchy(skeleton)
+    names, frames = asf_motion_as_bvh(skeleton, hierarchy, motion.channel_names, motion.frames)
+    at_120 = np.arange(len(frames)) / 120.0
+    paths = {}
+    for rate in (120, *RATES):
+        instants = np.arange(int((len(frames) - 1) * rate / 120) + 1) / rate
+        values = np.empty((len(instants), frames.shape[1]))
+        for c, name in enumerate(names):
+            angles = np.unwrap(frames[:, c], period=360.0) if ".r" in name else frames[:, c]
+            values[:, c] = np.interp(instants, at_120, angles)
+        paths[rate] = folder / f"86_01_{rate}.bvh"
+        write_bvh(paths[rate], hierarchy, names, values, float(rate))
+    return paths
+
+
+def _farthest(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest distance from a boundary in `a` to the nearest in `b` (seconds)."""
+    return float(max(np.abs(b - x).min() for x in a))
+
+
+@pytest.mark.parametrize("rate", RATES)
+def test_a_capture_at_another_rate_learns_into_the_knowledge_base_of_its_120_hz_original(tmp_path, takes, rate):
+    kb = tmp_path / "kb.db"
+    original = primctl.learn([takes[120]], kb=kb)
+    blocks = round(rate / 30)
+    if abs(rate / blocks / 30 - 1) > 0.1:
+        # Averaged in blocks of the nearest whole number of frames, as the rate was chosen before (100 Hz by 3:
+        # 33.3 Hz; 50 Hz by 2: 25 Hz), it was refused.
+        with pytest.raises(KnowledgeBaseError, match=f"gives {rate / blocks:g} "):
+            primctl.learn([takes[rate]], config={"segmentation": {"downsample": blocks}}, kb=kb)
+    other = primctl.learn([takes[rate]], kb=kb)
+    frames = len(read_bvh(takes[rate]).frames)
+    segments = [s for s in other.segments if s.source == str(takes[rate])]
+    # In the recording's own frames: they cover it from its first frame to its last.
+    assert segments[0].start == 0 and segments[-1].end == frames
+    assert all(a.end == b.start for a, b in zip(segments, segments[1:]))
+    ours = np.array(original.boundaries(takes[120])) / 120.0
+    theirs = np.array(other.boundaries(takes[rate])) / rate
+    assert len(ours) >= 10 and len(theirs) == len(ours)
+    # Measured: at most 0.007 s (100, 200, 250 Hz) and 0.033 s (50 Hz) apart, a processed frame being 0.033 s.
+    assert max(_farthest(ours, theirs), _farthest(theirs, ours)) <= 0.05
+    with primctl.KnowledgeBase(kb) as learned:
+        assert learned.frame_rate == 30.0 and len(learned.sessions()) == 2
+
+
+def test_the_ratio_is_the_frame_rate_over_the_processing_rate_unless_set():
+    motion = read_amc(data.recording("13_30"))
+    for rate, ratio in ((120.0, 4.0), (100.0, 10 / 3), (250.0, 25 / 3), (30.0, 1.0), (24.0, 1.0)):
+        motion.frame_rate = rate
+        settings = segmenter_settings(motion, Config())
+        assert settings.downsample == pytest.approx(ratio, rel=1e-15), rate
+        assert processed_rate(rate, settings) == min(rate, 30.0), rate
+    # Set, it is kept, whole or not: blocks of 4 frames at 100 Hz are 25 Hz.
+    for downsample in (4, 2.5):
+        config = config_from_dict({"segmentation": {"downsample": downsample}})
+        settings = segmenter_settings(motion, config)
+        assert settings.downsample == downsample
+        assert processed_rate(100.0, settings) == 100.0 / downsample
+    with pytest.raises(Exception, match=r"segmentation.downsample = 0.5 is out of range \[1, 1000\]"):
+        config_from_dict({"segmentation": {"downsample": 0.5}})
+
+
+def test_primd_learns_a_100_hz_capture_into_the_knowledge_base_of_its_120_hz_original(tmp_path, takes):
+    """The live path: primctl start replays the 100 Hz take through primd (its engine downsampling by 10/3) into
+    the knowledge base learned offline from the 120 Hz one; before, refused as 33.3 Hz against 30."""
+    from primctl.live.netns import TEST_URL, in_namespace
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    kb = tmp_path / "kb.db"
+    original = primctl.learn([takes[120]], kb=kb)
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", takes[100], "--kb", kb, "--speed", "8",
+               "--url", TEST_URL, "--quiet", "--view-port", "0"]
+    result = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300,
+                            cwd=tmp_path)
+    assert result.returncode == 0, result.stdout + result.stderr
+    frames = len(read_bvh(takes[100]).frames)
+    assert f"{frames} frames sent, {frames} processed (0 lost" in result.stdout, result.stdout
+    with primctl.KnowledgeBase(kb) as learned:
+        assert learned.frame_rate == 30.0 and len(learned.sessions()) == 2
+        live = [s for s in learned.report()["segments"] if s["source"] == str(takes[100])]
+    assert live and live[0]["start"] == 0 and live[-1]["end"] == frames
+    ours = np.array(original.boundaries(takes[120])) / 120.0
+    theirs = np.array([s["start"] for s in live[1:]]) / 100.0
+    assert len(theirs) == len(ours)
+    assert max(_farthest(ours, theirs), _farthest(theirs, ours)) <= 0.05
