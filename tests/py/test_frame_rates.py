@@ -116,3 +116,22 @@ def test_primd_learns_a_100_hz_capture_into_the_knowledge_base_of_its_120_hz_ori
     theirs = np.array([s["start"] for s in live[1:]]) / 100.0
     assert len(theirs) == len(ours)
     assert max(_farthest(ours, theirs), _farthest(theirs, ours)) <= 0.05
+
+
+def test_primd_is_configured_with_the_ratio_of_a_100_hz_stream_unchanged(tmp_path, takes):
+    """primctl start's configuration lines give primd the ratio 10/3 as the double it is (not 3 or 3.33)."""
+    from primctl.live.controller import engine_settings
+    from primctl.live.engine_config import engine_config_text, primd_executable
+    from primctl.sources import MarkerOptions, Recording
+
+    program = os.path.join(os.path.dirname(primd_executable()), "primd-settings")
+    if not os.path.exists(program):
+        pytest.skip("primd-settings is not built (PRIMCTL_BUILD_ENGINE=OFF)")
+    settings, kind, _ = engine_settings(Recording(str(takes[100]), MarkerOptions()), Config())
+    assert kind == "joints" and settings.segmentation.downsample == 100 / 30
+    path = tmp_path / "primd.conf"
+    path.write_text(engine_config_text(settings, kind))
+    result = subprocess.run([program, str(path)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    printed = dict(line.split(" = ", 1) for line in result.stdout.splitlines())
+    assert float(printed["segmentation.downsample"]) == 100 / 30
