@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -82,6 +83,33 @@ TEST(Segmenter, BoundariesAreInInputFramesWhenDownsampling) {
     const std::vector<Index> b = run(downsampled, fast);
     ASSERT_EQ(a.size(), b.size());
     for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(b[i], 4 * a[i]);
+}
+
+TEST(Segmenter, BoundariesAreInInputFramesAtAFractionalRatio) {
+    // Four movements in turn, every 200 frames, sampled at 30 Hz and at 100 Hz (frame i of the fast stream at
+    // time (i + 1/2) / r - 1/2 of the slow one, r = 10/3: processed frame k is then the average of the motion
+    // about time k), segmented with downsample = 1 and 10/3.
+    const double ratio = 100.0 / 30.0;
+    const auto motion = [](double t, double* x) {
+        const double freq[4] = {0.35, 0.2, 0.5, 0.25};  // radians per slow frame: periods of 12 to 31 frames
+        const double amp[4] = {1.0, 0.4, 1.6, 0.8};
+        const int r = (static_cast<int>(std::floor(t / 200.0)) % 4 + 4) % 4;
+        for (int c = 0; c < 3; ++c) x[c] = amp[r] * std::sin(freq[r] * t * (c + 1) / 2 + c);
+    };
+    RowMatrix slow(1200, 3), fast(4000, 3);
+    for (Index i = 0; i < slow.rows(); ++i) motion(double(i), slow.row(i).data());
+    for (Index i = 0; i < fast.rows(); ++i) motion((double(i) + 0.5) / ratio - 0.5, fast.row(i).data());
+    SegmenterSettings settings = small_settings(3);
+    Segmenter plain(settings);
+    settings.downsample = ratio;
+    Segmenter downsampled(settings);
+    const std::vector<Index> a = run(plain, slow);
+    const std::vector<Index> b = run(downsampled, fast);
+    EXPECT_EQ(downsampled.counters().processed_frames, 1200);
+    ASSERT_GE(a.size(), 4u);
+    ASSERT_EQ(a.size(), b.size());
+    // In the fast stream's input frames: within a processed frame of r times the slow one's.
+    for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(double(b[i]), ratio * double(a[i]), ratio) << i;
 }
 
 TEST(Segmenter, SkippedInvalidFramesDoNotChangeTheSegmentation) {
