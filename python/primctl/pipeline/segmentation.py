@@ -75,7 +75,7 @@ def downsample_for(frame_rate: float, processing_rate: float) -> float:
 
 def processed_rate(frame_rate: float, settings) -> float:
     """The processed frames per second of a stream at frame_rate segmented with these settings (the core's or
-    the [segmentation] table's): 30.0 for 100 Hz processed at 30 Hz, not 30.000000000000004."""
+    the [segmentation] table's): 30.0 for 250 Hz processed at 30 Hz, not 29.999999999999996."""
     return float(f"{float(frame_rate) / float(settings.downsample):.12g}")
 
 
