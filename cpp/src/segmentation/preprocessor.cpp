@@ -34,7 +34,7 @@ DownsampleRatio downsample_ratio(double downsample) {
     require(std::isfinite(downsample) && downsample >= 1 && downsample <= kMaxRatio,
             "downsample must be >= 1 and <= ", kMaxRatio, ", got ", downsample);
     // The continued fraction's convergents, up to the first that is the double itself (10 / 3 for 100 / 30.0)
-    // or the last with a denominator up to kMaxDenominator (then within 1e-12 of it).
+    // or the last with a denominator up to kMaxDenominator (then less than 1 / kMaxDenominator off).
     std::int64_t p0 = 0, q0 = 1, p1 = 1, q1 = 0;
     double x = downsample;
     for (int term = 0; term < 64; ++term) {

@@ -27,8 +27,10 @@ struct PreprocessorSettings {
 };
 
 // The downsampling ratio as the fraction whole + remainder / denominator that the preprocessor steps by
-// exactly: the closest one to `downsample` with a denominator up to a million (100 / 30 is 10 / 3; a whole
-// ratio is itself). Throws primctl::Error on a ratio below 1 or not finite.
+// exactly, so that its blocks do not drift over hours: the first convergent of the continued fraction of
+// `downsample` that is that double (100 / 30.0 is 10 / 3; a whole ratio is itself), else the last with a
+// denominator up to a million (then less than 1e-6 off). Throws primctl::Error on a ratio below 1, above 1e6 or
+// not finite.
 struct DownsampleRatio {
     std::int64_t whole = 1, remainder = 0, denominator = 1;
     double value() const { return double(whole) + double(remainder) / double(denominator); }
@@ -58,7 +60,6 @@ public:
     Index frames() const { return frames_; }
     Index invalid_frames() const { return invalid_frames_; }
     const PreprocessorSettings& settings() const { return settings_; }
-    const DownsampleRatio& ratio() const { return ratio_; }
 
 private:
     void add(double weight, const Vector& value);
