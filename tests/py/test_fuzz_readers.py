@@ -9,7 +9,7 @@ import fuzzing
 SEED = 20240610
 # Cases per reader: thousands in all (the AMC reader gets both the plain and the gzip file), about a minute on
 # two cores for the whole file.
-CASES = {"amc": 1500, "amc.gz": 1000, "asf": 1500, "bvh": 2500, "c3d": 2000, "settings": 2500,
+CASES = {"amc": 1500, "amc.gz": 1000, "asf": 1500, "bvh": 2500, "c3d": 2000, "trc": 2000, "settings": 2500,
          "segments labels": 2500, "labels12": 2500}
 LOG_CASES = 1000
 
@@ -61,3 +61,12 @@ def test_the_cases_longer_runs_found_stay_fixed(targets, tmp_path):
     for case in (896, 1185, 1340, 1571, 2433):
         outcome = fuzzing.run_case(target, raw, case, 7, tmp_path)
         assert outcome.kind in ("parsed", "refused") and not outcome.problem, (case, outcome)
+
+
+def test_the_trc_cases_longer_runs_found_stay_fixed(targets, tmp_path):
+    """`benchmarks/fuzz_readers.py --cases 4000 --seed 2 --reader trc` found this: a header whose NumFrames is
+    inf escaped as OverflowError (int of an infinite float)."""
+    target = targets["trc"]
+    raw = fuzzing.seed_bytes(target, tmp_path)
+    outcome = fuzzing.run_case(target, raw, 3818, 2, tmp_path)
+    assert outcome.kind in ("parsed", "refused") and not outcome.problem, outcome

@@ -105,10 +105,11 @@ def read_trc_points(path) -> C3dPoints:
         raise MocapFormatError(path, len(lines), "no frames after the header")
     if announced is not None:
         try:
-            expected = int(float(announced))
+            expected = float(announced)  # (only for the warning below: a NumFrames that is no count says nothing)
         except ValueError:
             expected = None
-        if expected is not None and len(rows) < expected:
+        if expected is not None and math.isfinite(expected) and len(rows) < expected:
+            expected = int(expected)
             warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds {len(rows)}; "
                                    f"read those {len(rows)}")
     positions = np.stack(rows).reshape(len(rows), count, 3) * UNIT_SCALE[unit]

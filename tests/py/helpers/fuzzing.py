@@ -175,6 +175,19 @@ def small_c3d(frames: int = 20) -> bytes:
     return handle.getvalue()
 
 
+def small_trc(frames: int = 20) -> bytes:
+    from trc_text import write_trc
+
+    positions = np.random.default_rng(4).normal(size=(frames, len(C3D_MARKERS), 3))
+    positions[2, 1] = np.nan
+    path = Path(os.environ.get("TMPDIR", "/tmp")) / f"primctl-fuzz-{os.getpid()}.trc"
+    write_trc(path, C3D_MARKERS, positions, 100.0)
+    try:
+        return path.read_bytes()
+    finally:
+        path.unlink()
+
+
 def small_labels12() -> bytes:
     return b"\n".join((CMU / "13_30.labels12.txt").read_bytes().split(b"\n")[:60]) + b"\n"
 
@@ -255,6 +268,12 @@ def _read_c3d(path):
     return read_c3d(path, C3D_MARKERS)
 
 
+def _read_trc(path):
+    from primctl.mocap.captures import read_marker_points
+    from primctl.mocap.c3d_file import match_markers
+    return match_markers(read_marker_points(path), C3D_MARKERS)
+
+
 def _read_settings(path):
     from primctl.config import load_config
     return load_config(path)
@@ -287,6 +306,7 @@ def targets() -> dict[str, Target]:
         "asf": Target("asf", "86.asf", (CMU / "86.asf").read_bytes(), _read_asf, mocap),
         "bvh": Target("bvh", "take.bvh", SMALL_BVH, _read_bvh, mocap),
         "c3d": Target("c3d", "take.c3d", small_c3d, _read_c3d, mocap),
+        "trc": Target("trc", "take.trc", small_trc, _read_trc, mocap),
         "settings": Target("settings", "settings.toml", SETTINGS, _read_settings, (ConfigError,)),
         "segments labels": Target("segments labels", "86.segments.txt", (CMU / "86.segments.txt").read_bytes(),
                                   _read_labels, mocap),
