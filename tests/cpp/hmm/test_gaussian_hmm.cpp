@@ -157,6 +157,34 @@ TEST(GaussianHmm, BaumWelchNeverDecreasesTheLikelihood) {
     EXPECT_GT(r.log_likelihoods.back(), r.log_likelihoods.front());
 }
 
+// One re-estimation gives each state the mean and variance of the data weighted by its posteriors, the
+// negligible ones (down to denormal numbers here, where a state is left behind or not yet reached) included.
+TEST(GaussianHmm, ReestimatedMeansAndVariancesAreThePosteriorWeightedOnes) {
+    RowMatrix x(60, 2);
+    for (Index t = 0; t < 60; ++t) x.row(t) << 0.5 * t, 0.5 * std::sin(t / 7.0);
+    x += 0.2 * some_frames(60);
+    TrainingSettings settings;
+    settings.states = 3;
+    settings.max_iterations = 1;
+    settings.variance_floor = 1e-12;
+    const GaussianHmm start = initial_model({x}, settings);
+    Matrix gamma;
+    posteriors(start, x, gamma);
+    ASSERT_TRUE(((gamma.array() > 0) && (gamma.array() < 1e-100)).any()) << "posteriors between 0 and 1e-100";
+    ASSERT_TRUE(((gamma.array() > 0) && (gamma.array() < std::numeric_limits<double>::min())).any())
+        << "denormal posteriors";
+    const GaussianHmm next = fit({x}, settings, &start).model;
+    for (int k = 0; k < 3; ++k) {
+        const double occupancy = gamma.col(k).sum();
+        for (int d = 0; d < 2; ++d) {
+            const double mean = gamma.col(k).dot(x.col(d)) / occupancy;
+            const double variance = gamma.col(k).dot(x.col(d).cwiseAbs2()) / occupancy - mean * mean;
+            EXPECT_NEAR(next.means(k, d), mean, 1e-12) << "state " << k << ", dimension " << d;
+            EXPECT_NEAR(next.variances(k, d), variance, 1e-12) << "state " << k << ", dimension " << d;
+        }
+    }
+}
+
 TEST(GaussianHmm, LeftToRightStructureSurvivesTraining) {
     RowMatrix x(90, 1);
     for (Index t = 0; t < 90; ++t) x(t, 0) = t < 30 ? 0.0 : (t < 60 ? 5.0 : 10.0);
