@@ -5,6 +5,7 @@
 #include <cstring>
 #include <limits>
 #include <random>
+#include <type_traits>
 
 #include "primctl/common/error.hpp"
 
@@ -65,6 +66,22 @@ __attribute__((always_inline)) inline double total(const P& v) {
     return s;
 }
 
+#ifdef PRIMCTL_HMM_AVX2
+// (total(a), total(b), total(c), total(d)): the four transposed, then added lane by lane.
+__attribute__((always_inline)) inline Pack4 totals(const Pack4& a, const Pack4& b, const Pack4& c, const Pack4& d) {
+    using Lanes = long long __attribute__((vector_size(32)));
+    const Pack4 ab_even = __builtin_shuffle(a, b, Lanes{0, 4, 2, 6});
+    const Pack4 ab_odd = __builtin_shuffle(a, b, Lanes{1, 5, 3, 7});
+    const Pack4 cd_even = __builtin_shuffle(c, d, Lanes{0, 4, 2, 6});
+    const Pack4 cd_odd = __builtin_shuffle(c, d, Lanes{1, 5, 3, 7});
+    const Pack4 lane_0 = __builtin_shuffle(ab_even, cd_even, Lanes{0, 1, 4, 5});
+    const Pack4 lane_1 = __builtin_shuffle(ab_odd, cd_odd, Lanes{0, 1, 4, 5});
+    const Pack4 lane_2 = __builtin_shuffle(ab_even, cd_even, Lanes{2, 3, 6, 7});
+    const Pack4 lane_3 = __builtin_shuffle(ab_odd, cd_odd, Lanes{2, 3, 6, 7});
+    return ((lane_0 + lane_1) + lane_2) + lane_3;
+}
+#endif
+
 // out[r] = constant[r] + rows[r] . x for R rows (m values each, `stride` apart), U packs of each row at a time.
 template <typename P, int R, int U>
 __attribute__((always_inline)) inline void dot_rows_block(const double* rows, Index stride, Index m, const double* x,
@@ -83,8 +100,17 @@ __attribute__((always_inline)) inline void dot_rows_block(const double* rows, In
         const P v = load<P>(x + j);
         for (int r = 0; r < R; ++r) sum[r][0] += load<P>(rows + r * stride + j) * v;
     }
-    for (int r = 0; r < R; ++r) {
+    for (int r = 0; r < R; ++r)
         for (int u = 1; u < U; ++u) sum[r][0] += sum[r][u];
+#ifdef PRIMCTL_HMM_AVX2
+    if constexpr (std::is_same_v<P, Pack4> && R == 4) {
+        if (j == m) {  // the four totals at once, each added in total()'s order
+            store<P>(out, load<P>(constant) + totals(sum[0][0], sum[1][0], sum[2][0], sum[3][0]));
+            return;
+        }
+    }
+#endif
+    for (int r = 0; r < R; ++r) {
         double s = total(sum[r][0]);
         for (Index i = j; i < m; ++i) s += rows[r * stride + i] * x[i];
         out[r] = constant[r] + s;
@@ -218,12 +244,6 @@ void forward_predict(const SparseTransitions& sparse, const double* previous, in
     }
 }
 
-// Zero a frame's column (K states) outside its states low..high.
-void zero_outside(double* column, int K, int low, int high) {
-    for (int k = 0; k < low; ++k) column[k] = 0.0;
-    for (int k = high + 1; k < K; ++k) column[k] = 0.0;
-}
-
 // Scaled forward pass on a sequence's features (emission_features()): alpha(t) = P(s_t | o_0..o_t), the scaled
 // emissions of forward_update(), and the states of each frame. Returns log P(O).
 //
@@ -235,8 +255,8 @@ double forward(const GaussianHmm& model, const EmissionTerms& terms, const Spars
                const RowMatrix& features, Workspace& w) {
     const Index T = features.rows();
     const int K = model.states();
-    w.emission.resize(K, T);
-    w.alpha.resize(K, T);
+    w.emission.setZero(K, T);
+    w.alpha.setZero(K, T);
     w.predicted.resize(K);
     w.low.resize(static_cast<size_t>(T));
     w.high.resize(static_cast<size_t>(T));
@@ -263,8 +283,6 @@ double forward(const GaussianHmm& model, const EmissionTerms& terms, const Spars
         const int n = high - low + 1;
         double* emission = &w.emission(0, t);
         double* alpha = &w.alpha(0, t);
-        zero_outside(emission, K, low, high);
-        zero_outside(alpha, K, low, high);
         kernel.dot_rows(terms.weights.row(low).data(), terms.weights.cols(), n, features.cols(),
                         features.row(t).data(), terms.constant.data() + low, emission + low);
         const double scale = forward_update(n, predicted + low, emission + low, alpha + low);
@@ -280,21 +298,20 @@ double forward(const GaussianHmm& model, const EmissionTerms& terms, const Spars
 
 // Scaled backward pass matching forward(): beta(t, j) = P(o_t+1..o_T-1 | s_t = j) / P(o_t+1..o_T-1 | o_0..o_t),
 // and the state posteriors gamma(t, k) = P(s_t = k | O), alpha beta normalised per frame. weighted(t) = e(t)
-// beta(t), the factor of xi, is kept below overflow like beta (only states forward cannot reach get near it, and
-// their alpha is zero). Like forward(), frame t visits only its states low(t)..high(t); beta and gamma are zero
-// elsewhere. With `transitions`, adds the expected transitions without their a_jk: sum over t of alpha(t, j)
-// weighted(t+1, k), for the a_jk > 0 (exact zeros stay zero).
+// beta(t), the factor of xi, replaces the scaled emissions e(t) once frame t is done; it is kept below overflow
+// like beta (only states forward cannot reach get near it, and their alpha is zero). Like forward(), frame t
+// visits only its states low(t)..high(t); beta, gamma and weighted are zero elsewhere. With `transitions`, adds
+// the expected transitions without their a_jk: sum over t of alpha(t, j) weighted(t+1, k), for the a_jk > 0
+// (exact zeros stay zero).
 void backward(const SparseTransitions& sparse, Index T, Workspace& w, Matrix* transitions = nullptr) {
     const int K = static_cast<int>(w.alpha.rows());
-    w.beta.resize(K, T);
-    w.gamma.resize(K, T);
-    w.weighted.resize(K);
-    double* weighted = w.weighted.data();
+    w.beta.setZero(K, T);
+    w.gamma.setZero(K, T);
     for (Index t = T - 1; t >= 0; --t) {
         const int low = w.low[static_cast<size_t>(t)], high = w.high[static_cast<size_t>(t)];
         double* beta = &w.beta(0, t);
         const double* alpha = &w.alpha(0, t);
-        zero_outside(beta, K, low, high);
+        const double* weighted = t + 1 < T ? &w.emission(0, t + 1) : nullptr;  // weighted(t+1)
         if (t == T - 1) {
             for (int j = low; j <= high; ++j) beta[j] = 1.0;
         } else {
@@ -314,13 +331,11 @@ void backward(const SparseTransitions& sparse, Index T, Workspace& w, Matrix* tr
                 beta[j] = std::min(sum, kLargest);
             }
         }
-        const double* emission = &w.emission(0, t);
+        double* emission = &w.emission(0, t);  // becomes weighted(t), for frame t - 1
         double* gamma = &w.gamma(0, t);
-        zero_outside(weighted, K, low, high);  // weighted(t), for frame t - 1
-        zero_outside(gamma, K, low, high);
         double sum = 0.0;
         for (int k = low; k <= high; ++k) {
-            weighted[k] = std::min(emission[k] * beta[k], kLargest);
+            emission[k] = std::min(emission[k] * beta[k], kLargest);
             gamma[k] = alpha[k] * beta[k];
             sum += gamma[k];
         }

@@ -63,11 +63,11 @@ void emission_features(const ConstSequence& sequence, RowMatrix& features);
 // longest sequence. Frames are columns (K x T): each frame's states are contiguous.
 struct Workspace {
     RowMatrix features;    // T x 2D, see emission_features()
-    Matrix emission;       // K x T, emissions scaled by each frame's predictive probability
+    Matrix emission;       // K x T, emissions scaled by each frame's predictive probability (after the backward
+                           // pass: times beta)
     Matrix alpha;          // K x T, filtered state probabilities
     Matrix beta;           // K x T, scaled backward variables
     Matrix gamma;          // K x T, state posteriors
-    Vector weighted;       // K, one frame's emissions times beta
     Vector predicted;      // K
     // T: the states frame t can be in (P(s_t | o_0..o_t-1) > 0) lie in low..high; all four matrices are zero
     // outside them
