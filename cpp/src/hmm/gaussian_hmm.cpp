@@ -19,7 +19,11 @@ constexpr double kLogTwoPi = 1.8378770664093453;
 void check_sequence(const GaussianHmm& model, const ConstSequence& sequence) {
     require(sequence.cols() == model.dimension(), "sequence has ", sequence.cols(), " values per frame, the model ",
             model.dimension());
-    require(sequence.allFinite(), "sequence contains non-finite values");
+    // x - x is 0 for a finite x and NaN otherwise: the sum is one vectorised pass, where allFinite() tests one
+    // value at a time (and went down the columns of these row-major frames)
+    if ((sequence.array() - sequence.array()).sum() == 0.0) return;
+    for (Index t = 0; t < sequence.rows(); ++t)
+        require(sequence.row(t).allFinite(), "sequence contains non-finite values (frame ", t, ")");
 }
 
 // A state's means and variances are re-estimated only from an occupancy (its posteriors summed over the data)

@@ -297,4 +297,24 @@ TEST(GaussianHmm, InvalidModelsAndDataAreRefused) {
     } catch (const Error& e) {
         EXPECT_NE(std::string(e.what()).find("sequence has 3 values per frame, the model 2"), std::string::npos);
     }
+    // A non-finite value anywhere is refused, by every entry point, naming its frame
+    const double kinds[] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+                            -std::numeric_limits<double>::infinity()};
+    for (const double bad : kinds) {
+        RowMatrix x = some_frames(20);
+        x(13, 1) = bad;
+        Matrix gamma;
+        TrainingSettings settings;
+        settings.states = 2;
+        for (const auto& call : std::vector<std::function<void()>>{
+                 [&] { log_likelihood(good, x); }, [&] { posteriors(good, x, gamma); }, [&] { viterbi(good, x); },
+                 [&] { fit({x}, settings, &good); }, [&] { distance(good, {x}, good, {some_frames(5)}); }}) {
+            try {
+                call();
+                ADD_FAILURE() << "accepted " << bad;
+            } catch (const Error& e) {
+                EXPECT_NE(std::string(e.what()).find("non-finite values (frame 13)"), std::string::npos) << e.what();
+            }
+        }
+    }
 }
