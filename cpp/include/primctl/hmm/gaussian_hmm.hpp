@@ -132,7 +132,9 @@ GaussianHmm initial_model(const std::vector<ConstSequence>& sequences, const Tra
 // "baseline" (the one the library was compiled for).
 const char* kernel_instruction_set();
 
-// Baum-Welch on one or several sequences, from `initial` (or initial_model() when null).
+// Baum-Welch on one or several sequences, from `initial` (or initial_model() when null). A state's means and
+// variances are re-estimated when its occupancy is above 1e-12, from its posteriors of 1e-100 and more (the
+// others weigh less than the rounding of a double, and are mostly slow denormal numbers).
 FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings,
               const GaussianHmm* initial = nullptr);
 
