@@ -5,6 +5,7 @@
 #include <cstring>
 #include <limits>
 #include <random>
+#include <type_traits>
 
 #include "primctl/common/error.hpp"
 
@@ -18,8 +19,20 @@ constexpr double kLogTwoPi = 1.8378770664093453;
 void check_sequence(const GaussianHmm& model, const ConstSequence& sequence) {
     require(sequence.cols() == model.dimension(), "sequence has ", sequence.cols(), " values per frame, the model ",
             model.dimension());
-    require(sequence.allFinite(), "sequence contains non-finite values");
+    // x - x is 0 for a finite x and NaN otherwise: the sum is one vectorised pass, where allFinite() tests one
+    // value at a time (and went down the columns of these row-major frames)
+    if ((sequence.array() - sequence.array()).sum() == 0.0) return;
+    for (Index t = 0; t < sequence.rows(); ++t)
+        require(sequence.row(t).allFinite(), "sequence contains non-finite values (frame ", t, ")");
 }
+
+// A state's means and variances are re-estimated only from an occupancy (its posteriors summed over the data)
+// above kOccupied. A posterior below kNegligiblePosterior then weighs less than 1e-80 of the state's statistics
+// even over 10^7 frames, far below the rounding of a double (1e-16), so training leaves it out of them: such
+// posteriors are mostly denormal numbers or their products are, each of which costs the processor about a
+// hundred times a normal operation (without them training took 40 % longer on the benchmark's data).
+constexpr double kOccupied = 1e-12;
+constexpr double kNegligiblePosterior = 1e-100;
 
 // Scaled quantities stay far from overflow; only states the forward pass cannot reach ever get near it, and
 // their terms are multiplied by zero.
@@ -57,6 +70,22 @@ __attribute__((always_inline)) inline double total(const P& v) {
     return s;
 }
 
+#ifdef PRIMCTL_HMM_AVX2
+// (total(a), total(b), total(c), total(d)): the four transposed, then added lane by lane.
+__attribute__((always_inline)) inline Pack4 totals(const Pack4& a, const Pack4& b, const Pack4& c, const Pack4& d) {
+    using Lanes = long long __attribute__((vector_size(32)));
+    const Pack4 ab_even = __builtin_shuffle(a, b, Lanes{0, 4, 2, 6});
+    const Pack4 ab_odd = __builtin_shuffle(a, b, Lanes{1, 5, 3, 7});
+    const Pack4 cd_even = __builtin_shuffle(c, d, Lanes{0, 4, 2, 6});
+    const Pack4 cd_odd = __builtin_shuffle(c, d, Lanes{1, 5, 3, 7});
+    const Pack4 lane_0 = __builtin_shuffle(ab_even, cd_even, Lanes{0, 1, 4, 5});
+    const Pack4 lane_1 = __builtin_shuffle(ab_odd, cd_odd, Lanes{0, 1, 4, 5});
+    const Pack4 lane_2 = __builtin_shuffle(ab_even, cd_even, Lanes{2, 3, 6, 7});
+    const Pack4 lane_3 = __builtin_shuffle(ab_odd, cd_odd, Lanes{2, 3, 6, 7});
+    return ((lane_0 + lane_1) + lane_2) + lane_3;
+}
+#endif
+
 // out[r] = constant[r] + rows[r] . x for R rows (m values each, `stride` apart), U packs of each row at a time.
 template <typename P, int R, int U>
 __attribute__((always_inline)) inline void dot_rows_block(const double* rows, Index stride, Index m, const double* x,
@@ -75,8 +104,17 @@ __attribute__((always_inline)) inline void dot_rows_block(const double* rows, In
         const P v = load<P>(x + j);
         for (int r = 0; r < R; ++r) sum[r][0] += load<P>(rows + r * stride + j) * v;
     }
-    for (int r = 0; r < R; ++r) {
+    for (int r = 0; r < R; ++r)
         for (int u = 1; u < U; ++u) sum[r][0] += sum[r][u];
+#ifdef PRIMCTL_HMM_AVX2
+    if constexpr (std::is_same_v<P, Pack4> && R == 4) {
+        if (j == m) {  // the four totals at once, each added in total()'s order
+            store<P>(out, load<P>(constant) + totals(sum[0][0], sum[1][0], sum[2][0], sum[3][0]));
+            return;
+        }
+    }
+#endif
+    for (int r = 0; r < R; ++r) {
         double s = total(sum[r][0]);
         for (Index i = j; i < m; ++i) s += rows[r * stride + i] * x[i];
         out[r] = constant[r] + s;
@@ -210,12 +248,6 @@ void forward_predict(const SparseTransitions& sparse, const double* previous, in
     }
 }
 
-// Zero a frame's column (K states) outside its states low..high.
-void zero_outside(double* column, int K, int low, int high) {
-    for (int k = 0; k < low; ++k) column[k] = 0.0;
-    for (int k = high + 1; k < K; ++k) column[k] = 0.0;
-}
-
 // Scaled forward pass on a sequence's features (emission_features()): alpha(t) = P(s_t | o_0..o_t), the scaled
 // emissions of forward_update(), and the states of each frame. Returns log P(O).
 //
@@ -227,8 +259,8 @@ double forward(const GaussianHmm& model, const EmissionTerms& terms, const Spars
                const RowMatrix& features, Workspace& w) {
     const Index T = features.rows();
     const int K = model.states();
-    w.emission.resize(K, T);
-    w.alpha.resize(K, T);
+    w.emission.setZero(K, T);
+    w.alpha.setZero(K, T);
     w.predicted.resize(K);
     w.low.resize(static_cast<size_t>(T));
     w.high.resize(static_cast<size_t>(T));
@@ -255,8 +287,6 @@ double forward(const GaussianHmm& model, const EmissionTerms& terms, const Spars
         const int n = high - low + 1;
         double* emission = &w.emission(0, t);
         double* alpha = &w.alpha(0, t);
-        zero_outside(emission, K, low, high);
-        zero_outside(alpha, K, low, high);
         kernel.dot_rows(terms.weights.row(low).data(), terms.weights.cols(), n, features.cols(),
                         features.row(t).data(), terms.constant.data() + low, emission + low);
         const double scale = forward_update(n, predicted + low, emission + low, alpha + low);
@@ -272,21 +302,20 @@ double forward(const GaussianHmm& model, const EmissionTerms& terms, const Spars
 
 // Scaled backward pass matching forward(): beta(t, j) = P(o_t+1..o_T-1 | s_t = j) / P(o_t+1..o_T-1 | o_0..o_t),
 // and the state posteriors gamma(t, k) = P(s_t = k | O), alpha beta normalised per frame. weighted(t) = e(t)
-// beta(t), the factor of xi, is kept below overflow like beta (only states forward cannot reach get near it, and
-// their alpha is zero). Like forward(), frame t visits only its states low(t)..high(t); beta and gamma are zero
-// elsewhere. With `transitions`, adds the expected transitions without their a_jk: sum over t of alpha(t, j)
-// weighted(t+1, k), for the a_jk > 0 (exact zeros stay zero).
+// beta(t), the factor of xi, replaces the scaled emissions e(t) once frame t is done; it is kept below overflow
+// like beta (only states forward cannot reach get near it, and their alpha is zero). Like forward(), frame t
+// visits only its states low(t)..high(t); beta, gamma and weighted are zero elsewhere. With `transitions`, adds
+// the expected transitions without their a_jk: sum over t of alpha(t, j) weighted(t+1, k), for the a_jk > 0
+// (exact zeros stay zero).
 void backward(const SparseTransitions& sparse, Index T, Workspace& w, Matrix* transitions = nullptr) {
     const int K = static_cast<int>(w.alpha.rows());
-    w.beta.resize(K, T);
-    w.gamma.resize(K, T);
-    w.weighted.resize(K);
-    double* weighted = w.weighted.data();
+    w.beta.setZero(K, T);
+    w.gamma.setZero(K, T);
     for (Index t = T - 1; t >= 0; --t) {
         const int low = w.low[static_cast<size_t>(t)], high = w.high[static_cast<size_t>(t)];
         double* beta = &w.beta(0, t);
         const double* alpha = &w.alpha(0, t);
-        zero_outside(beta, K, low, high);
+        const double* weighted = t + 1 < T ? &w.emission(0, t + 1) : nullptr;  // weighted(t+1)
         if (t == T - 1) {
             for (int j = low; j <= high; ++j) beta[j] = 1.0;
         } else {
@@ -306,13 +335,11 @@ void backward(const SparseTransitions& sparse, Index T, Workspace& w, Matrix* tr
                 beta[j] = std::min(sum, kLargest);
             }
         }
-        const double* emission = &w.emission(0, t);
+        double* emission = &w.emission(0, t);  // becomes weighted(t), for frame t - 1
         double* gamma = &w.gamma(0, t);
-        zero_outside(weighted, K, low, high);  // weighted(t), for frame t - 1
-        zero_outside(gamma, K, low, high);
         double sum = 0.0;
         for (int k = low; k <= high; ++k) {
-            weighted[k] = std::min(emission[k] * beta[k], kLargest);
+            emission[k] = std::min(emission[k] * beta[k], kLargest);
             gamma[k] = alpha[k] * beta[k];
             sum += gamma[k];
         }
@@ -370,7 +397,8 @@ void GaussianHmm::validate() const {
             means.rows(), " x ", means.cols(), " and variances ", variances.rows(), " x ", variances.cols(),
             " for ", K, " states");
     require(means.cols() >= 1, "an HMM needs at least one output dimension");
-    require((start.array() >= 0).all() && std::abs(start.sum() - 1.0) < 1e-6, "start probabilities must be >= 0 and sum to 1");
+    require((start.array() >= 0).all() && std::abs(start.sum() - 1.0) < 1e-6,
+            "start probabilities must be >= 0 and sum to 1");
     for (int k = 0; k < K; ++k)
         require((transition.row(k).array() >= 0).all() && std::abs(transition.row(k).sum() - 1.0) < 1e-6,
                 "transition row ", k, " must be >= 0 and sum to 1, sums to ", transition.row(k).sum());
@@ -503,7 +531,8 @@ GaussianHmm initial_model(const std::vector<ConstSequence>& sequences, const Tra
     return model;
 }
 
-FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings, const GaussianHmm* initial) {
+FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSettings& settings,
+              const GaussianHmm* initial) {
     require(settings.max_iterations >= 0, "max_iterations must be >= 0, got ", settings.max_iterations);
     require(settings.variance_floor > 0, "variance_floor must be > 0, got ", settings.variance_floor);
     FitResult result;
@@ -546,15 +575,18 @@ FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSetting
             if (iteration == settings.max_iterations) continue;
             backward(sparse, T, w, &transition_acc);
             start_acc += w.gamma.col(0);
+            // The weights of the statistics: the posteriors, without the negligible ones
+            w.gamma = (w.gamma.array() < kNegligiblePosterior).select(0.0, w.gamma);
             occupancy += w.gamma.rowwise().sum();
-            // [sum gamma x, sum gamma x^2], each state over the frames it can be in (gamma is zero elsewhere)
+            // [sum gamma x, sum gamma x^2], each state over the frames from its first to its last non-zero weight
             first.assign(static_cast<size_t>(K), T);
             last.assign(static_cast<size_t>(K), -1);
             for (Index t = 0; t < T; ++t)
-                for (int k = w.low[static_cast<size_t>(t)]; k <= w.high[static_cast<size_t>(t)]; ++k) {
-                    first[static_cast<size_t>(k)] = std::min(first[static_cast<size_t>(k)], t);
-                    last[static_cast<size_t>(k)] = t;
-                }
+                for (int k = w.low[static_cast<size_t>(t)]; k <= w.high[static_cast<size_t>(t)]; ++k)
+                    if (w.gamma(k, t) > 0) {
+                        first[static_cast<size_t>(k)] = std::min(first[static_cast<size_t>(k)], t);
+                        last[static_cast<size_t>(k)] = t;
+                    }
             for (int k = 0; k < K; ++k) {
                 const Index a = first[static_cast<size_t>(k)], n = last[static_cast<size_t>(k)] - a + 1;
                 if (n > 0)
@@ -578,7 +610,7 @@ FitResult fit(const std::vector<ConstSequence>& sequences, const TrainingSetting
             if (row > 0) model.transition.row(j) = transition_acc.row(j) / row;
         }
         for (int k = 0; k < K; ++k) {
-            if (occupancy[k] <= 1e-12) continue;
+            if (occupancy[k] <= kOccupied) continue;
             model.means.row(k) = statistics.row(k).head(D) / occupancy[k];
             model.variances.row(k) = (statistics.row(k).tail(D) / occupancy[k] - model.means.row(k).cwiseAbs2())
                                          .cwiseMax(settings.variance_floor);
@@ -679,7 +711,8 @@ RowMatrix sample(const GaussianHmm& model, int length, std::uint64_t seed, std::
     return out;
 }
 
-double directed_distance(const GaussianHmm& model_1, const GaussianHmm& model_2, const std::vector<ConstSequence>& data_2) {
+double directed_distance(const GaussianHmm& model_1, const GaussianHmm& model_2,
+                         const std::vector<ConstSequence>& data_2) {
     require(!data_2.empty(), "the distance needs the second model's data");
     Workspace w;
     double sum = 0.0;
