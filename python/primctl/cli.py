@@ -222,9 +222,10 @@ def _add_body_options(parser, subject: bool = True) -> None:
     marker set (or a calibrated subject, which has both), the file's labels and the lab's up axis."""
     parser.add_argument("--model", help="URDF body model for markers (default: shipped CMU subject 86)")
     parser.add_argument("--marker-set", help="marker set of the model: cmu41, plug-in-gait, plug-in-gait-lower "
-                                             "(each Plug-in Gait set also -sacr: SACR for LPSI, RPSI), standard34 "
-                                             "(shipped, for the shipped model) or a TOML file; default: the "
-                                             "shipped set the C3D file's labels match best")
+                                             "(each Plug-in Gait set also -sacr: SACR for LPSI, RPSI), body25 "
+                                             "(markerless keypoints), standard34 (shipped, for the shipped model) "
+                                             "or a TOML file; default: the shipped set the file's labels match "
+                                             "best")
     parser.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
     parser.add_argument("--up-axis", choices=UP_AXIS_CHOICES, default="auto",
                         help="the lab's up axis in C3D and TRC files and in a marker stream listened to (default "

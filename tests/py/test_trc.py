@@ -134,3 +134,30 @@ def test_a_trc_file_cut_short_is_read_as_far_as_it_goes(cmu_points, tmp_path):
 def test_joint_angle_commands_refuse_trc_markers_by_name(cmu_trc):
     with pytest.raises(MocapFormatError, match="TRC markers: this command reads joint angles"):
         read_motion(cmu_trc)
+
+
+def test_markerless_keypoints_in_a_trc_file_are_fitted_as_the_body25_set(tmp_path):
+    # OpenCap and other markerless systems write the BODY_25 keypoints (joint centres, face and feet points)
+    # triangulated to 3D as TRC: no shipped set had their names, so none was found.
+    from primctl.kinematics.body import default_body, motion_configurations
+    from primctl.kinematics.fitting import solve_markers
+    from primctl.kinematics.virtual import Imperfections, virtual_markers
+    from primctl.mocap import read_amc, read_asf
+
+    skeleton = read_asf(data.CMU / "86.asf")
+    motion = read_amc(data.recording("86_01"), skeleton=skeleton)
+    motion.frames = motion.frames[:600:2]
+    body = default_body("body25")
+    stream = virtual_markers(body, motion_configurations(motion, body, skeleton), 60.0,
+                             Imperfections(noise_mm=10.0, seed=3))  # video keypoints: centimetre noise
+    path = tmp_path / "opencap.trc"
+    write_trc(path, stream.names, stream.positions, 60.0, units="m")  # OpenSim's frame: Y up, as the model's
+    recording = Recording(path, MarkerOptions())
+    assert recording.marker_summary["marker_set"] == "body25" and recording.marker_summary["missing"] == []
+    assert recording.marker_summary["up_axis"] == "+y"
+    solved = solve_markers(recording.body, recording.markers)
+    joints = list(recording.body.joint_names)
+    for joint in ("ltibia_rx", "rtibia_rx", "lradius_rx", "rradius_rx", "lfemur_rx", "rfemur_rx"):
+        k = joints.index(joint)
+        error = np.degrees(np.abs(solved["joints"][:, k] - stream.truth.joints[:, k]))
+        assert np.median(error) < 5.0, (joint, np.median(error))  # measured 1.3 to 3.9

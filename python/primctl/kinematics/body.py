@@ -47,7 +47,7 @@ class Body:
 MARKER_SET_FILES = {"standard34": "cmu86_markers.toml", "cmu41": "cmu86_cmu41.toml",
                     "plug-in-gait": "cmu86_plug-in-gait.toml", "plug-in-gait-sacr": "cmu86_plug-in-gait-sacr.toml",
                     "plug-in-gait-lower": "cmu86_plug-in-gait-lower.toml",
-                    "plug-in-gait-lower-sacr": "cmu86_plug-in-gait-lower-sacr.toml"}
+                    "plug-in-gait-lower-sacr": "cmu86_plug-in-gait-lower-sacr.toml", "body25": "cmu86_body25.toml"}
 
 
 def marker_set_path(name_or_path: str) -> str:

@@ -122,6 +122,21 @@ _TRUNK = {
 # hip centres. CMU's front and back waist markers (FWT, BWT) sit like the spines', the back ones further out.
 _PELVIS = {"ASI": (0.5, 0.30, 0.19), "PSI": (0.2, 0.30, 0.19 - 0.75), "FWT": (0.5, 0.30, 0.19),
            "BWT": (0.35, 0.30, 0.19 - 0.75)}
+# Keypoints of markerless pose estimation (OpenPose's BODY_25, which OpenCap and others triangulate to 3D and
+# write as TRC): joint centres, at the end of the bone before the joint (a shoulder at the clavicle's end, a
+# wrist at the end of CMU's wrist bone, where the hand starts), and points of the face and feet. Side keypoints
+# (L/R + name): bone, where, left, up, forward as _SIDE.
+_KEYPOINT_SIDE = {
+    "Shoulder": ("clavicle", 1.0, 0.0, 0.0, 0.0), "Elbow": ("humerus", 1.0, 0.0, 0.0, 0.0),
+    "Wrist": ("wrist", 1.0, 0.0, 0.0, 0.0), "Hip": ("hipjoint", 1.0, 0.0, 0.0, 0.0),
+    "Knee": ("femur", 1.0, 0.0, 0.0, 0.0), "Ankle": ("tibia", 1.0, 0.0, 0.0, 0.0),
+    "Heel": ("foot", 0.0, 0.0, -0.05, -0.05), "BigToe": ("toes", 1.0, -0.01, -0.01, 0.0),
+    "SmallToe": ("toes", 0.6, 0.035, -0.01, 0.0), "Eye": ("head", 0.55, 0.032, 0.0, 0.08),
+    "Ear": ("head", 0.45, 0.075, 0.0, 0.0),
+}
+# Unsided keypoints: the nose on the head; the neck midway between the shoulders, on the thorax; the middle of
+# the hips, on the root.
+_KEYPOINT_NOSE = ("head", 0.4, 0.0, 0.0, 0.10)
 # Plug-in Gait's sacral marker, which labs put on instead of the two posterior spines' (LPSI, RPSI): midway
 # between where those sit (the point Plug-in Gait's pelvis frame takes from them).
 _SACRUM = (0.0, 0.30, 0.19 - 0.75)
@@ -180,7 +195,7 @@ def body_axes(geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 # The marker sets by name, each in its own order: primctl's own 34 markers (what virtual markers are made of),
 # the CMU Graphics Lab's 41, Vicon's Plug-in Gait full body (39, with the upper arm and forearm markers) and lower
 # body (16, what most clinical gait labs put on), each of the two also with the sacral marker instead of the
-# posterior spines' (38, 15).
+# posterior spines' (38, 15), and the 25 keypoints of OpenPose's BODY_25 (markerless capture).
 MARKER_SETS = {
     "standard34": (_sides("FHD", "BHD", "SHO", "ELB", "WRA", "WRB", "FIN", "THI", "KNE", "TIB", "ANK", "HEE", "TOE")
                    + ["C7", "T10", "CLAV", "STRN"] + _sides("ASI", "PSI")),
@@ -191,6 +206,10 @@ MARKER_SETS = {
                      + _sides("SHO", "UPA", "ELB", "FRM", "WRA", "WRB", "FIN") + _sides("ASI") + _sides("PSI")
                      + _sides("THI", "KNE", "TIB", "ANK", "HEE", "TOE")),
 }
+MARKER_SETS["body25"] = (["Nose", "Neck"] + [side + part for side in "RL" for part in ("Shoulder", "Elbow", "Wrist")]
+                         + ["MidHip"] + [side + part for side in "RL" for part in ("Hip", "Knee", "Ankle")]
+                         + ["REye", "LEye", "REar", "LEar"]
+                         + [side + part for side in "LR" for part in ("BigToe", "SmallToe", "Heel")])
 MARKER_SETS["plug-in-gait-lower"] = _sides("ASI") + _sides("PSI") + _sides("THI", "KNE", "TIB", "ANK", "HEE", "TOE")
 
 
@@ -233,6 +252,17 @@ def marker_set(skeleton: AsfSkeleton, name: str) -> list[_core.Marker]:
         elif suffix == "ELB" and side in "LR":
             link = side.lower() + "humerus"
             markers.append(marker(full, link, _lateral_epicondyle(skeleton, geometry, side.lower())))
+        elif suffix in _KEYPOINT_SIDE and side in "LR":
+            bone, where, l, u, f = _KEYPOINT_SIDE[suffix]
+            link = "head" if bone == "head" else side.lower() + bone
+            markers.append(marker(full, link, along(link, where) + sign * l * left + u * up + f * forward))
+        elif full == "Nose":
+            bone, where, l, u, f = _KEYPOINT_NOSE
+            markers.append(marker(full, bone, along(bone, where) + l * left + u * up + f * forward))
+        elif full == "Neck":
+            markers.append(marker(full, "thorax", (geometry["lclavicle"][1] + geometry["rclavicle"][1]) / 2))
+        elif full == "MidHip":
+            markers.append(marker(full, ROOT, hips))
         elif suffix in _SIDE and side in "LR":
             bone, where, l, u, f = _SIDE[suffix]
             link = "head" if bone == "head" else side.lower() + bone
