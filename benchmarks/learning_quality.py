@@ -4,10 +4,11 @@ soon decisions come, the tree's stability over repeated passes and its dependenc
     .venv/bin/python benchmarks/learning_quality.py [--set tree.accept_factor=0.7 ...] [--quick] [--noisy]
         [--recordings A.amc B.amc ... --labels LABELS... [--frame-rate HZ]]
 
---recordings measures other labelled recordings instead of the bundled ones (AMC files, in the order given, at
---frame-rate, default 120 Hz, CMU's; --labels names their label files, in either format `primctl eval` reads, a
-recording's labels found by its file name as there): the three orders are then the given one, its reverse, and
-the second half interleaved with the first (for the bundled four: 13_29, 86_01, 13_30, 86_09).
+--recordings measures other labelled recordings instead of the bundled ones (in the order given: AMC files at
+--frame-rate, default 120 Hz, CMU's, or BVH files at theirs, all of one rate; --labels names their label files,
+in either format `primctl eval` reads, a recording's labels found by its file name as there): the three orders
+are then the given one, its reverse, and the second half interleaved with the first (for the bundled four:
+13_29, 86_01, 13_30, 86_09).
 
 - One pass in the default order: recognition rate and precision (evaluation/recognition.py), decision latency
   (median, p95), final V-measure and types learned.
@@ -44,7 +45,7 @@ from primctl.evaluation.labels import recording_name
 from primctl.evaluation.recognition import (KNOWN_AFTER, decision_latency, in_progress_latency,
                                             prediction_accuracy, recognition_score, segment_types)
 from primctl.kb.reports import report_segment
-from primctl.mocap import read_amc
+from primctl.mocap import read_amc, read_motion
 from primctl.pipeline.learning import LearningRun
 
 
@@ -225,9 +226,14 @@ def recordings_of(args) -> tuple[dict, dict, dict]:
             raise SystemExit(f"--recordings: {path}: no labels for {name} in --labels (they label "
                              f"{', '.join(sorted(truths)) or 'nothing'})")
         try:
-            motions[name] = read_amc(path, frame_rate=args.frame_rate)
+            motions[name] = (read_motion(path) if path.lower().endswith(".bvh")
+                             else read_amc(path, frame_rate=args.frame_rate))
         except (OSError, ValueError) as error:
             raise SystemExit(f"--recordings: {error}") from None
+    rates = {name: motion.frame_rate for name, motion in motions.items()}
+    if len(set(rates.values())) > 1:  # (the latencies are in seconds of one rate)
+        raise SystemExit("--recordings: recordings of different frame rates (" + ", ".join(
+            f"{name} {rate:g} Hz" for name, rate in rates.items()) + "): measure those of one rate together")
     return motions, truths, orders_of(list(motions))
 
 

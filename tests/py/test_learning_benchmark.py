@@ -81,3 +81,25 @@ def test_a_recording_without_labels_or_unreadable_is_named(tmp_path):
 
     twice = quality("--recordings", str(data.recording("13_29")), str(data.recording("13_29")), "--labels", labels_13)
     assert twice.returncode == 1 and "a second recording named 13_29" in twice.stderr, twice.stderr
+
+
+def test_bvh_recordings_are_measured_and_rates_that_differ_refused(tmp_path):
+    # A researcher's labelled trials as BVH (LAFAN1's, CMU's conversions): read at their own rate, which must be
+    # one rate for all (the latencies are seconds).
+    from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
+    from primctl.mocap import read_amc, read_asf
+    from primctl.mocap.bvh import write_bvh
+
+    skeleton = read_asf(data.CMU / "86.asf")
+    hierarchy = asf_hierarchy(skeleton)
+    for name, rate in (("13_29", 120.0), ("13_30", 60.0)):
+        motion = read_amc(data.recording(name), skeleton=skeleton)
+        frames = motion.frames if rate == 120.0 else motion.frames[::2]
+        write_bvh(tmp_path / f"{name}.bvh", hierarchy, *asf_motion_as_bvh(skeleton, hierarchy, motion.channel_names,
+                                                                          frames), rate)
+    labels = [str(path) for path in data.label_files()[1:]]
+    one = quality("--recordings", str(tmp_path / "13_29.bvh"), "--labels", *labels)
+    assert one.returncode == 0 and one.stdout.startswith("one pass, default order (13_29, 120 Hz)"), one.stderr
+    assert "final V-measure" in one.stdout
+    both = quality("--recordings", str(tmp_path / "13_29.bvh"), str(tmp_path / "13_30.bvh"), "--labels", *labels)
+    assert both.returncode == 1 and "recordings of different frame rates (13_29 120 Hz, 13_30 60 Hz)" in both.stderr
