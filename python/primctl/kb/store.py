@@ -93,21 +93,30 @@ def _same_rate(saved: float, rate: float) -> bool:
 
 
 def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str], angle_scale: float,
-                      processing_rate: float) -> None:
+                      processing_rate: float, refusal: str = "it cannot be learned into it") -> None:
     """KnowledgeBaseError when a stream (its kept channels, radians per unit of its angles, processed rate) does
     not fit what `held` (the same three) describes: another width, joint layout, angle unit, or a rate more than
-    RATE_TOLERANCE off. holder begins the message ("<kb>: holds primitives")."""
+    RATE_TOLERANCE off. holder begins the message ("<kb>: holds primitives"), `refusal` ends it."""
     saved_channels, saved_scale, saved_rate = held
-    if len(saved_channels) != len(channels):
-        raise KnowledgeBaseError(f"{holder} of {len(saved_channels)} channels, {source} gives {len(channels)} with "
-                                 f"this [input]; it cannot be learned into it")
     joints = lambda names: [n.split(".")[0] for n in names]
+    theirs = "the stream's" if source.startswith("lcm ") else "the recording's"  # (start --source lcm)
+    if len(saved_channels) != len(channels):
+        where = _width_difference(joints(saved_channels), joints(channels), theirs[:-2])
+        raise KnowledgeBaseError(f"{holder} of {len(saved_channels)} channels, {source} gives {len(channels)} with "
+                                 f"this [input]{where}; {refusal}")
     if joints(saved_channels) != joints(channels):
         k = next(k for k, (a, b) in enumerate(zip(joints(saved_channels), joints(channels))) if a != b)
-        theirs = "the stream's" if source.startswith("lcm ") else "the recording's"  # (start --source lcm)
         raise KnowledgeBaseError(f"{holder} of the joints {sorted(set(joints(saved_channels)))} in another order "
                                  f"or layout than {source} (its channel {k + 1} is {saved_channels[k]}, {theirs} "
-                                 f"{channels[k]}); it cannot be learned into it")
+                                 f"{channels[k]}); {refusal}")
+    # A degree of freedom named on both sides (an AMC read without its skeleton numbers them: lfemur.0) is the
+    # same one: a skeleton that lists a bone's dofs in another order gives its values in that order.
+    dof = lambda name: name.split(".", 1)[1] if "." in name else ""
+    for k, (a, b) in enumerate(zip(saved_channels, channels)):
+        if dof(a) != dof(b) and not dof(a).isdigit() and not dof(b).isdigit():
+            raise KnowledgeBaseError(f"{holder} whose channel {k + 1} is {a}, {source} gives {b} there (its "
+                                     f"skeleton lists {b.split('.')[0]}'s degrees of freedom in another order); "
+                                     f"{refusal}")
     if saved_rate is not None and not _same_rate(saved_rate, processing_rate):
         raise KnowledgeBaseError(f"{holder} learned at {saved_rate:g} processed frames per second, {source} gives "
                                  f"{processing_rate:g} (its frame rate over segmentation.downsample, which is its "
@@ -117,8 +126,22 @@ def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str]
                                  f"knowledge base")
     if saved_scale is not None and not math.isclose(saved_scale, angle_scale, rel_tol=1e-9):
         raise KnowledgeBaseError(f"{holder} in angles of {saved_scale:.6g} radians per unit, {source} gives "
-                                 f"{angle_scale:.6g} (input.angle_scale, or radians for markers and robots); it "
-                                 f"cannot be learned into it")
+                                 f"{angle_scale:.6g} (input.angle_scale, or radians for markers and robots); "
+                                 f"{refusal}")
+
+
+def _width_difference(held: list[str], given: list[str], theirs: str) -> str:
+    """Where two streams' joints (one per channel) first differ in their number of channels, for a refusal:
+    " (lclavicle has 2 channels there, 1 in the recording)"."""
+    count = lambda joints: {j: joints.count(j) for j in dict.fromkeys(joints)}
+    mine, other = count(held), count(given)
+    for joint in dict.fromkeys(held + given):
+        if joint in mine and joint in other and mine[joint] != other[joint]:
+            plural = "s" if mine[joint] > 1 else ""
+            return f" ({joint} has {mine[joint]} channel{plural} there, {other[joint]} in {theirs})"
+        if joint not in other or joint not in mine:
+            return f" ({joint} is {'not ' if joint not in other else 'only '}in {theirs})"
+    return ""
 
 
 def _first(ids: list[int], count: int = 20) -> str:

@@ -10,8 +10,10 @@ import time
 from tqdm import tqdm
 
 from primctl.config import Config
-from primctl.kb.store import KnowledgeBase, check_compatible, check_stream_fits, config_dict, open_knowledge_base
+from primctl.kb.store import KnowledgeBase, KnowledgeBaseError, check_compatible, check_stream_fits, config_dict, \
+    open_knowledge_base
 from primctl.pipeline.learning import LearningRun
+from primctl.mocap import MocapFormatError
 from primctl.printable import shown
 from primctl.pipeline.retarget import learned_joints, retarget_recording
 from primctl.pipeline.segmentation import (processed_rate, select_channel_indices, settings_for_channels,
@@ -98,17 +100,26 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
     first = open_source(paths[0], markers, asf=asf, body=body, bus=False) if paths else None
     # The recordings after the first are read and checked against it, and against the knowledge base, before
     # anything is learned: a later file that cannot be parsed, or that the knowledge base would refuse, leaves it
-    # as it was. (A robot's streams, retargeted first, are checked as they come.)
-    others = _others(paths, config, markers, asf, body) if kb_path is not None and robot is None else []
+    # as it was; without a knowledge base, recordings that cannot share one tree are refused before the first is
+    # learned. (A robot's streams, retargeted first, are checked as they come.)
+    others = _others(paths, config, markers, asf, body) if robot is None else []
     if others:
         like = (*_input_of(first, config), os.fspath(paths[0]))
         for source, spec in others:
-            check_stream_fits(f"{shown(kb_path)}: would hold primitives of {shown(like[3])}", like[:3], source, *spec)
+            if kb_path is not None:
+                check_stream_fits(f"{shown(kb_path)}: would hold primitives of {shown(like[3])}", like[:3], source,
+                                  *spec)
+                continue
+            try:
+                check_stream_fits("one tree would hold primitives", like[:3], source, *spec,
+                                  refusal="the two cannot be learned together (learn each into its own knowledge base)")
+            except KnowledgeBaseError as error:
+                raise MocapFormatError(like[3], None, str(error)) from None
     kb = None
     if kb_path is not None:
         kb = open_knowledge_base(kb_path, create=True, fresh=fresh)
     try:
-        for source, spec in others:
+        for source, spec in others if kb is not None else []:
             kb.check_input(source, *spec)
         return _learn_files(paths, config, kb, command, asf, quiet, markers, body, robot, first)
     except BaseException:
