@@ -43,8 +43,26 @@ class SegmentationTable:
         return "\n".join(lines)
 
 
-def load_truths(label_paths) -> dict[str, GroundTruth]:
-    truths = {}
+class Truths(dict):
+    """Ground truth by recording name, found by a recording's name in any case ('WALK_A' finds 'walk_a')."""
+
+    def _key(self, name):
+        if dict.__contains__(self, name) or not isinstance(name, str):
+            return name
+        return next((key for key in self if key.casefold() == name.casefold()), name)
+
+    def __contains__(self, name) -> bool:
+        return dict.__contains__(self, self._key(name))
+
+    def __getitem__(self, name) -> GroundTruth:
+        return dict.__getitem__(self, self._key(name))
+
+    def get(self, name, default=None):
+        return dict.get(self, self._key(name), default)
+
+
+def load_truths(label_paths) -> Truths:
+    truths = Truths()
     for path in label_paths:
         for truth in read_ground_truth(path):
             truths[truth.recording] = truth

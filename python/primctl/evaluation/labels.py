@@ -1,7 +1,8 @@
 """Human ground truth for recordings: behaviour-level segments with acceptable boundary windows.
 
 Two formats (see data/cmu/README.md): ACA/HACA segment files (`86.segments.txt`, blocks `subject trial` then
-`label a b c`, 1-based inclusive ends) and per-12-frame label files (`13_29.labels12.txt`).
+`label a b c`, 1-based inclusive ends) and per-12-frame label files (`13_29.labels12.txt`; a file of another name
+is told by its content). A CMU trial is one name however its numbers are written (`86_1` is `86_01`: cmu_trial).
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
         words = head.split()
         if len(words) != 2 or not all(_is_count(w) for w in words):
             raise MocapFormatError(path, number, f"a block starts with 'subject trial', got '{head}'")
-        recording = f"{int(words[0]):02d}_{int(words[1]):02d}"
+        recording = cmu_trial(f"{int(words[0])}_{int(words[1])}")
         labels, ends, windows = [], [], []
         for number, line in block[1:]:
             parts = line.split()
@@ -111,20 +112,54 @@ def read_labels12(path: str | os.PathLike, block: int = 12) -> GroundTruth:
     change = np.flatnonzero(per_frame[1:] != per_frame[:-1]) + 1
     starts = np.concatenate([[0], change]).astype(np.int64)
     labels = [LABELS12_NAMES.get(int(per_frame[s]), str(int(per_frame[s]))) for s in starts]
-    recording = os.path.basename(path).split(".")[0]
+    recording = _labels12_recording(os.path.basename(path))
     return GroundTruth(recording=recording, frame_count=len(per_frame), labels=labels, starts=starts,
                        boundary_windows=np.stack([change, change], axis=1).astype(np.int64).reshape(-1, 2),
                        path=path)
 
 
+def _labels12_recording(file_name: str) -> str:
+    """The recording a per-12-frame label file labels, by its name: '13_29.labels12.txt', '13_29 labels.txt' and
+    '13_29.txt' label 13_29 (a CMU trial's name at its start); another name up to its first '.'."""
+    trial = re.match(r"(\d+)_(\d+)(?![0-9])", file_name)
+    return cmu_trial(trial.group(0)) if trial else file_name.split(".")[0]
+
+
+def _is_segment_file(lines: list[str]) -> bool:
+    """Whether a file of integers only is laid out as a segment file: blocks of a 'subject trial' line, then
+    lines of four ('label a b c', the labels numbers)."""
+    blocks, head = 0, True
+    for line in lines:
+        words = line.split()
+        if not words:
+            head = True
+            continue
+        if len(words) != (2 if head else 4):
+            return False
+        blocks += head
+        head = False
+    return blocks > 0
+
+
 def read_ground_truth(path: str | os.PathLike) -> list[GroundTruth]:
-    """Either format, by content: a labels12 file holds only integers."""
+    """Either format: a file named …labels12.txt (any case) is per-12-frame labels; another name is told by its
+    content (a labels12 file holds only integers, not laid out as a segment file's blocks)."""
     path = os.fspath(path)
-    if re.search(r"labels\d*\.txt$", os.path.basename(path)):
+    if re.search(r"labels\d*\.txt$", os.path.basename(path), re.IGNORECASE):
+        return [read_labels12(path)]
+    lines = read_lines(path)
+    if all(_is_count(word.lstrip("-")) for line in lines for word in line.split()) and not _is_segment_file(lines):
         return [read_labels12(path)]
     return read_segment_labels(path)
 
 
+def cmu_trial(name: str) -> str:
+    """A CMU trial's name written one way, 'subject_trial' with two digits at least each: '86_1' -> '86_01' (the
+    segment files' 'subject trial' blocks are numbers); any other name as it is."""
+    trial = re.fullmatch(r"(\d+)_(\d+)", name)
+    return f"{int(trial.group(1)):02d}_{int(trial.group(2)):02d}" if trial else name
+
+
 def recording_name(source: str) -> str:
-    """'…/86_01.amc.gz' -> '86_01'."""
-    return os.path.basename(source).split(".")[0]
+    """'…/86_01.amc.gz' -> '86_01' (and '86_1.amc' too: cmu_trial)."""
+    return cmu_trial(os.path.basename(source).split(".")[0])
