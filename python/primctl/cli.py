@@ -119,6 +119,11 @@ def mcap_output(text: str) -> str:
 KERNEL_CPD_PENALTY_RANGE = (1e-9, 1e9)
 
 
+# --frame-rate of the commands that read AMC files (commands/inputs.py, amc_frame_rate).
+AMC_RATE_HELP = ("the frame rate of the AMC files, 1 to 10000 Hz (they do not say it; default 120, CMU's; some CMU "
+                 "trials are 60); other recordings say their own")
+
+
 def frame_rate(text: str) -> float:
     """argparse type of a stream's frame rate in Hz, the range of input.processing_rate."""
     return _number_in(STREAM_RATES.low, STREAM_RATES.high)(text)
@@ -343,6 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
     segment.add_argument("--config", help="TOML configuration ([input], [segmentation])")
     segment.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     segment.add_argument("--report", required=True, help="JSON report to write")
+    segment.add_argument("--frame-rate", type=frame_rate, help=AMC_RATE_HELP)
 
     learn = _command(sub, "learn", help="segment recordings and learn primitives, their tree and graph")
     learn.add_argument("files", nargs="+", help="recordings, learned in this order: AMC (.amc, .amc.gz) or BVH joint "
@@ -352,6 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
                                         "[learner]; [ik] for markers, [retarget] with --robot)")
     learn.add_argument("--asf", help="ASF skeleton (default: one found beside each AMC, if any)")
     learn.add_argument("--report", help="JSON report to write")
+    learn.add_argument("--frame-rate", type=frame_rate, help=AMC_RATE_HELP)
     _add_marker_options(learn, "turn joint-angle files into markers of the body model first and learn through IK")
     learn.add_argument("--robot", type=robot_spec, help=ROBOT_HELP + ": learn in the robot's joint space")
 
@@ -441,7 +448,9 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--speed", type=replay_speed,
                        help="replay speed (1: real time, 0: as fast as possible; up to 1000; default 1)")
     start.add_argument("--rate", type=frame_rate,
-                       help="--source lcm: the marker frame rate (Hz; default 120)")
+                       help="the frame rate (Hz; default 120) of the marker frames listened to (--source lcm), or of "
+                            "an AMC file replayed or named by --joints-like (AMC files do not say it; CMU's are 120, "
+                            "some 60)")
     start.add_argument("--realtime-priority", type=_integer_in(0, 99), default=0,
                        help="run the engine's receiving thread at this SCHED_FIFO priority (1-99; needs root or "
                             "CAP_SYS_NICE): no frame lost on a busy machine (docs/live.md); default 0, off")
@@ -476,6 +485,7 @@ def build_parser() -> argparse.ArgumentParser:
                             help="channel name prefix (default PRIMCTL_; a recording of the bus goes out on the "
                                  "channels it was recorded on, its input frames under this prefix when given)")
     replay_cmd.add_argument("--config", help="TOML configuration ([input].angle_scale)")
+    replay_cmd.add_argument("--frame-rate", type=frame_rate, help=AMC_RATE_HELP)
     _add_marker_options(replay_cmd, "publish a joint-angle file as markers")
     replay_cmd.add_argument("--robot", type=robot_spec,
                             help="for an engine learning on this robot (start --source lcm --robot R --joints-like "

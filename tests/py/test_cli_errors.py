@@ -133,16 +133,16 @@ def test_start_refuses_an_option_of_the_other_kind_of_source():
 def test_start_refuses_the_timing_options_of_the_other_kind_of_source():
     # `start --source FILE --rate 200` and `start --source lcm --speed 5` ran with the option ignored without a
     # word: a file is replayed at its own frame rate, a listening session takes the stream as it comes; a
-    # --joints-like recording times the joint frames listened to.
+    # --joints-like recording times the joint frames listened to. (An AMC file does not say its rate: --rate says
+    # it, tests/py/test_amc_frame_rate.py; a BVH file says its own.)
     amc = str(data.recording("86_01"))
-    for options, named in ((["--source", amc, "--rate", "200"], "--rate 200"),
-                           (["--rate", "60"], "--rate 60"),
-                           (["--source", "lcm", "--joints-like", amc, "--rate", "60"], "--rate 60"),
+    for options, named in ((["--rate", "60"], "--rate 60"),
                            (["--source", "lcm", "--speed", "5"], "--speed 5")):
         result = run_primctl("start", *options, "--url", "memq://", "--no-view", check=False)
         assert result.returncode == 2 and f"primctl: {named}: " in result.stderr, (options, result.stderr)
     # Each in its place is still taken: the bus check after the source comes next.
-    for options in (["--source", amc, "--speed", "5"], ["--source", "lcm", "--rate", "200"]):
+    for options in (["--source", amc, "--speed", "5"], ["--source", "lcm", "--rate", "200"],
+                    ["--source", amc, "--rate", "60"], ["--source", "lcm", "--joints-like", amc, "--rate", "60"]):
         result = run_primctl("start", *options, "--url", "memq://", "--no-view", check=False)
         assert result.returncode == 2 and "needs a bus both share" in result.stderr, (options, result.stderr)
 

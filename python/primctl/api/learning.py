@@ -73,17 +73,19 @@ class Learned:
 
 
 def learn(recordings, config=None, kb=None, asf=None, robot=None, markers: MarkerOptions | None = None,
-          quiet: bool = True) -> Learned:
+          quiet: bool = True, frame_rate: float | None = None) -> Learned:
     """Segments the recordings (AMC, BVH or C3D files, in this order) and learns their primitives, as
     `primctl learn` does. config: None, a TOML file, a dict of tables ({"segmentation": {...}}) or a Config;
     kb: a knowledge base file to resume from and save to; robot: a robot's name or URDF to learn in its joint
-    space; markers: C3D options (body model, marker set); quiet: no progress on stderr."""
+    space; markers: C3D options (body model, marker set); quiet: no progress on stderr; frame_rate: that of the
+    AMC files (they do not say it; default CMU's 120 Hz)."""
     paths = [os.fspath(r) for r in ([recordings] if isinstance(recordings, (str, os.PathLike)) else recordings)]
     if not paths:
         raise ValueError("learn() needs at least one recording")
     config = _config(config)
     run, segments, store = learn_files(paths, config, kb_path=kb, command="primctl.learn()", asf=asf, quiet=quiet,
-                                       markers=markers, robot=load_robot(robot) if robot else None)
+                                       markers=markers, robot=load_robot(robot) if robot else None,
+                                       frame_rate=frame_rate)
     if store is not None:
         store.close()
     return Learned(tree=run.tree, graph=run.graph, segments=list(segments), report=learning_report(run, segments))

@@ -12,8 +12,9 @@ import lcm
 
 from primctl.commands.common import progress, stop_on_signals
 from primctl.commands.errors import CommandError, LiveError
-from primctl.commands.inputs import marker_options, refuse_body_options_without_markers, \
-    refuse_unused_options, refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
+from primctl.commands.inputs import amc_frame_rate, marker_options, note_assumed_rate, \
+    refuse_body_options_without_markers, refuse_unused_options, refuse_up_axis_without_captures, \
+    refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import body_from_bvh, default_body, load_body
 from primctl.kinematics.lab_frame import lab_to_model
@@ -40,6 +41,7 @@ def _lcm_bus(url: str):
 def cmd_replay(args) -> int:
     refuse_virtual_markers_of_markers(args, [args.file])
     refuse_up_axis_without_captures(args, [args.file])
+    rate = amc_frame_rate(args, [args.file])
     log = is_bus_recording(args.file, any_log_name=True)
     if log and args.robot:
         raise CommandError(f"--robot: {shown(args.file)} is a recording of the bus, replayed as it was recorded "
@@ -73,7 +75,7 @@ def cmd_replay(args) -> int:
             raise MocapFormatError(args.file, None, "no LCM message in it (not a bus recording?); nothing published")
     else:
         config = load_config(args.config)
-        recording = open_source(args.file, marker_options(args))
+        recording = open_source(args.file, marker_options(args), frame_rate=rate)
         refuse_body_options_without_markers(args, recording.markers is not None,
                                             f"{shown(args.file)} is sent as joint angles (as markers with "
                                             f"--virtual-markers)")
@@ -90,6 +92,7 @@ def cmd_replay(args) -> int:
         sent = replay(bus, recording, args.prefix or DEFAULT_PREFIX, args.speed, angle_scale=config.input.angle_scale,
                       human=human)
     progress(f"published {sent} messages in {time.perf_counter() - started:.1f} s on {args.url or 'the default LCM URL'}")
+    note_assumed_rate(args, [args.file])
     return 0
 
 

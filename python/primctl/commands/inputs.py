@@ -5,11 +5,13 @@ from __future__ import annotations
 import dataclasses
 import os
 
+from primctl.commands.common import progress
 from primctl.commands.errors import CommandError
 from primctl.data import CMU
 from primctl.kinematics.body import MARKER_SET_FILES, MODELS, marker_set_path
 from primctl.kinematics.robots import robot_files
 from primctl.kinematics.subject import subject_files
+from primctl.mocap import CMU_FRAME_RATE, is_amc
 from primctl.mocap.amc import find_skeleton
 from primctl.mocap.captures import is_marker_capture
 from primctl.printable import shown
@@ -126,3 +128,29 @@ def refuse_body_options_for_joint_files(args, paths) -> None:
         args, any(needs_body(path, markers) for path in paths),
         f"{' and '.join(shown(p) for p in paths)} {'is' if one else 'are'} read as joint angles, on the body of "
         f"{'its' if one else 'their'} own skeleton")
+
+
+def amc_frame_rate(args, paths, option: str = "--frame-rate") -> float | None:
+    """The frame rate of the AMC files among `paths` (`option`'s value, None for CMU's 120 Hz): an AMC file does not
+    say its rate, every other recording does (BVH's Frame Time, C3D's header, a bus recording's timestamps), so
+    the option given with one of those is refused (CommandError)."""
+    rate = getattr(args, option[2:].replace("-", "_"), None)
+    if rate is not None:
+        others = [path for path in paths if not is_amc(path)]
+        if others:
+            raise CommandError(f"{option} {rate:g}: for AMC files, which do not say their frame rate; "
+                               f"{' and '.join(shown(os.fspath(p)) for p in others)} "
+                               f"{'says its' if len(others) == 1 else 'say their'} own")
+    return rate
+
+
+def note_assumed_rate(args, paths, option: str = "--frame-rate") -> None:
+    """Names the AMC files among `paths` read at the assumed 120 Hz (`option` not given), once the command's work
+    is said: a trial of another rate (some of CMU's are 60 Hz) is to be told."""
+    if getattr(args, option[2:].replace("-", "_"), None) is not None:
+        return
+    assumed = [os.path.basename(os.fspath(path)) for path in paths if is_amc(path)]
+    if assumed:
+        names = ", ".join(assumed[:3]) + (f" and {len(assumed) - 3} more" if len(assumed) > 3 else "")
+        progress(f"note: AMC files do not say their frame rate: {names} read at {CMU_FRAME_RATE:g} Hz, CMU's "
+                 f"({option} HZ for another, e.g. 60 for CMU's 60 Hz trials)")

@@ -14,8 +14,9 @@ from primctl import data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, \
     refuse_unrecordable_names, stop_on_signals
 from primctl.commands.errors import CommandError
-from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_without_markers, \
-    refuse_unused_options, refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
+from primctl.commands.inputs import amc_frame_rate, marker_options, option_inputs, \
+    refuse_body_options_without_markers, refuse_unused_options, refuse_up_axis_without_captures, \
+    refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import lab_to_model
@@ -84,9 +85,14 @@ def cmd_start(args) -> int:
                            "(the markers come from the bus)")
     if source != "lcm":
         refuse_virtual_markers_of_markers(args, [source])
-    if args.rate is not None and (source != "lcm" or args.joints_like):
-        raise CommandError(f"--rate {args.rate:g}: for marker frames listened to (--source lcm) only; the frames of "
-                           f"{shown(args.joints_like or source)} have its own rate")
+    if args.rate is not None and args.source is None:
+        raise CommandError(f"--rate {args.rate:g}: the bundled recording replayed without --source is CMU's, at "
+                           f"120 Hz; --rate says the rate of marker frames listened to (--source lcm) or of an AMC "
+                           f"file given")
+    if args.rate is not None and source != "lcm":  # (an AMC file does not say its rate: --rate says it)
+        amc_frame_rate(args, [source], "--rate")
+    if args.rate is not None and args.joints_like:
+        amc_frame_rate(args, [args.joints_like], "--rate")
     if args.speed is not None and source == "lcm":
         raise CommandError(f"--speed {args.speed:g}: for a file replayed, not with --source lcm (the frames come "
                            f"as the bus brings them)")
@@ -120,7 +126,7 @@ def cmd_start(args) -> int:
                                   "(--joints-like) are joint angles")
         recording, body = None, markers.body()
         if args.joints_like:
-            template = Recording(args.joints_like, MarkerOptions())
+            template = Recording(args.joints_like, MarkerOptions(), frame_rate=args.rate)
             if template.markers is not None:  # (a C3D capture: the session listened to markers, not joint frames)
                 raise CommandError(f"--joints-like {shown(args.joints_like)}: a marker capture; the layout of joint "
                                    f"frames is a joint-angle recording's (AMC, BVH); to listen to markers, leave "
@@ -130,7 +136,8 @@ def cmd_start(args) -> int:
             streamed = markers.stream_names(body)
     else:
         refuse_up_axis_without_captures(args, [source])
-        recording = open_source(source, markers, prefix=args.prefix)  # a damaged recording: MocapFormatError
+        recording = open_source(source, markers, prefix=args.prefix,  # a damaged recording: MocapFormatError
+                                frame_rate=args.rate)
         refuse_body_options_without_markers(args, recording.markers is not None,
                                             f"{shown(source)} is replayed as joint angles"
                                             + ("" if isinstance(recording, LogSource) else

@@ -13,8 +13,8 @@ from primctl import __version__, data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, refuse_unrecordable_names, \
     terminating_as_interrupted
 from primctl.commands.errors import CommandError, InputError, Interrupted, ignore_further_interrupts
-from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_for_joint_files, \
-    refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
+from primctl.commands.inputs import amc_frame_rate, marker_options, note_assumed_rate, option_inputs, \
+    refuse_body_options_for_joint_files, refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
 from primctl.evaluation.evaluate import (evaluate_learning, evaluate_segmentations, learned_frames, load_truths,
@@ -47,11 +47,11 @@ def _saved_note(kb_path) -> str:
             f"the segment in progress was not saved, and no report was written")
 
 
-def _segment_files(paths, config, asf=None):
+def _segment_files(paths, config, asf=None, frame_rate=None):
     results = []
     for index, path in enumerate(paths, start=1):
         started = time.perf_counter()
-        motion = read_motion(path, skeleton=asf)
+        motion = read_motion(path, skeleton=asf, frame_rate=frame_rate)
         result = segment_motion(motion, config)
         elapsed = time.perf_counter() - started
         progress(f"[{index}/{len(paths)}] {motion.name}: {len(motion)} frames -> {len(result.segments())} segments "
@@ -64,10 +64,12 @@ def _segment_files(paths, config, asf=None):
 def cmd_segment(args) -> int:
     refuse_overwriting_inputs(option_inputs(args, [("recording", f) for f in args.files]), [("--report", args.report)])
     config = load_config(args.config)
-    results = _segment_files(args.files, config, asf=args.asf)
+    rate = amc_frame_rate(args, args.files)
+    results = _segment_files(args.files, config, asf=args.asf, frame_rate=rate)
     report = segmentation_report(results, [os.fspath(p) for p in args.files])
     write_report(report, args.report)
     progress(f"wrote {args.report} ({len(report['segments'])} segments)")
+    note_assumed_rate(args, args.files)
     return 0
 
 
@@ -78,6 +80,7 @@ def cmd_learn(args) -> int:
     refuse_overwriting_inputs(option_inputs(args, [("recording", f) for f in args.files]),
                               [("--report", args.report), ("--kb", args.kb)])
     config = load_config(args.config)
+    rate = amc_frame_rate(args, args.files)
     robot = load_robot(args.robot) if args.robot else None
     command = command_line("learn")
     markers = marker_options(args)
@@ -87,7 +90,7 @@ def cmd_learn(args) -> int:
     try:
         with terminating_as_interrupted():
             run, segments, kb = learn_files(args.files, config, kb_path=args.kb, command=command, asf=args.asf,
-                                            markers=markers, robot=robot)
+                                            markers=markers, robot=robot, frame_rate=rate)
     except KeyboardInterrupt:
         ignore_further_interrupts()
         raise Interrupted(f"interrupted: {_saved_note(args.kb)}") from None
@@ -102,6 +105,7 @@ def cmd_learn(args) -> int:
     progress(f"learned {len(segments)} segments ({frames} frames in {elapsed:.1f} s, {rate:,.0f} frames/s): "
              f"{primitives} primitives, {groups} groups, {len(report['edges'])} transitions"
              + (f"; saved in {args.kb}" if kb else "") + (f"; report {args.report}" if args.report else ""))
+    note_assumed_rate(args, args.files)
     for source, fit in run.ik_fit.items():
         for line in fit_lines(os.path.basename(source), fit):
             progress(line)

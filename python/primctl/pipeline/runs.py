@@ -69,10 +69,11 @@ def _input_of(recording, config: Config, stream=None) -> tuple[list[str], float,
     return names, 1.0 if radians else config.input.angle_scale, processed_rate(recording.frame_rate, settings)
 
 
-def _others(paths, config: Config, markers, asf, body):
+def _others(paths, config: Config, markers, asf, body, frame_rate=None):
     """(source, what the knowledge base would record of it) of every recording after the first, each read once
     (and again when its turn comes: a long list is not held in memory)."""
-    return [(os.fspath(path), _input_of(open_source(path, markers, asf=asf, body=body, bus=False), config))
+    return [(os.fspath(path), _input_of(open_source(path, markers, asf=asf, body=body, bus=False,
+                                                    frame_rate=frame_rate), config))
             for path in paths[1:]]
 
 
@@ -85,11 +86,12 @@ def _kept_channels(recording, config: Config) -> list[str]:
 
 def learn_files(paths, config: Config, kb_path: str | None = None, command: str = "primctl learn",
                 asf=None, quiet: bool = False, markers: MarkerOptions | None = None, fresh: bool = False,
-                robot=None):
+                robot=None, frame_rate: float | None = None):
     """Learns the recordings in order; returns (run, segments of this run, kb or None). With kb_path, the
     knowledge base is open for writing (its one writer) until the caller closes it, or until a failure, which
     closes it (what was saved before stays). fresh: it is emptied first (under its lock). robot (a
-    kinematics.robots.Robot): each recording is retargeted to it first and learned in its joint space."""
+    kinematics.robots.Robot): each recording is retargeted to it first and learned in its joint space.
+    frame_rate: that of the AMC files (which do not say it; default CMU's 120 Hz)."""
     markers = markers or MarkerOptions()
     # One body for all the files, unless each C3D file gets the marker set its labels match
     body = markers.body() if any(needs_body(p, markers) for p in paths) and not markers.chooses_marker_set else None
@@ -97,12 +99,12 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
     # opened: a file missing at the end of the list, or a first one that cannot be read, leaves it as it was.
     for path in paths:
         check_readable(path)
-    first = open_source(paths[0], markers, asf=asf, body=body, bus=False) if paths else None
+    first = open_source(paths[0], markers, asf=asf, body=body, bus=False, frame_rate=frame_rate) if paths else None
     # The recordings after the first are read and checked against it, and against the knowledge base, before
     # anything is learned: a later file that cannot be parsed, or that the knowledge base would refuse, leaves it
     # as it was; without a knowledge base, recordings that cannot share one tree are refused before the first is
     # learned. (A robot's streams, retargeted first, are checked as they come.)
-    others = _others(paths, config, markers, asf, body) if robot is None else []
+    others = _others(paths, config, markers, asf, body, frame_rate) if robot is None else []
     if others:
         like = (*_input_of(first, config), os.fspath(paths[0]))
         for source, spec in others:
@@ -121,7 +123,7 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
     try:
         for source, spec in others if kb is not None else []:
             kb.check_input(source, *spec)
-        return _learn_files(paths, config, kb, command, asf, quiet, markers, body, robot, first)
+        return _learn_files(paths, config, kb, command, asf, quiet, markers, body, robot, first, frame_rate)
     except BaseException:
         if kb is not None:
             kb.close()
@@ -143,7 +145,7 @@ class _RobotStream:
 
 
 def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, asf, quiet: bool,
-                 markers: MarkerOptions, body, robot, first):
+                 markers: MarkerOptions, body, robot, first, frame_rate=None):
     run = None
     joints = learned_joints(robot) if robot is not None else None
     if kb is not None:
@@ -157,7 +159,8 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
         run = LearningRun(config)
     first_new = len(run.segments)
     for index, path in enumerate(paths, start=1):
-        recording = first if index == 1 else open_source(path, markers, asf=asf, body=body, bus=False)
+        recording = first if index == 1 else open_source(path, markers, asf=asf, body=body, bus=False,
+                                                         frame_rate=frame_rate)
         source = os.fspath(path)
         if recording.marker_summary is not None:
             run.marker_sets[source] = recording.marker_summary

@@ -35,12 +35,12 @@ def check_readable(path) -> None:
 
 
 def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=None, bus: bool = True,
-                prefix: str = DEFAULT_PREFIX):
+                prefix: str = DEFAULT_PREFIX, frame_rate: float | None = None):
     """The input at `path`, by its name: a recording of the bus as a LogSource (bus=False: refused, for the
     offline pipeline, which learns from files; `prefix`: the session's, whose input channels it is read for),
     anything else as a Recording (`asf`: the skeleton of an AMC file). Marker input is solved on `body`, by
     default markers.body(), loaded only when the input needs it (for a C3D file without a model or marker set
-    named: the shipped set its labels match best)."""
+    named: the shipped set its labels match best). frame_rate: an AMC file's (default CMU's 120 Hz)."""
     markers = markers or MarkerOptions()
     log = is_bus_recording(path)
     if log and not bus:
@@ -52,4 +52,4 @@ def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=No
         body = markers.body()
     if log:
         return LogSource(path, prefix=prefix, body=body)
-    return Recording(path, markers, asf=asf, body=body)
+    return Recording(path, markers, asf=asf, body=body, frame_rate=frame_rate)

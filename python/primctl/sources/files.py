@@ -51,9 +51,10 @@ class Recording:
     """One input file, as the learner and the replay see it: joint angles (`motion`), or markers (`markers`,
     frames x markers x 3 metres in the model's frame, NaN where occluded, solved on `body` by the IK). A C3D
     file without a body given gets the one `markers` makes for its labels; `marker_summary` says which set,
-    which of its markers were found and missing, the lab's up axis and the gaps."""
+    which of its markers were found and missing, the lab's up axis and the gaps. frame_rate: an AMC file's (it
+    does not say it; default CMU's 120 Hz)."""
 
-    def __init__(self, path, markers: MarkerOptions, asf=None, body=None):
+    def __init__(self, path, markers: MarkerOptions, asf=None, body=None, frame_rate: float | None = None):
         self.path = os.fspath(path)
         self.first_frame = None  # a C3D file's number of its first frame (others: None, numbered from 0)
         self.markers = None
@@ -67,7 +68,7 @@ class Recording:
             raise MocapFormatError(self.path, None, "virtual markers are placed on the URDF body model from AMC "
                                                     "joint angles; BVH has its own skeleton (give the AMC, or "
                                                     "the C3D markers)")
-        motion = read_motion(self.path, skeleton=asf)
+        motion = read_motion(self.path, skeleton=asf, frame_rate=frame_rate)
         self.name, self.frame_rate, self.frames = motion.name, motion.frame_rate, len(motion)
         if markers.virtual:
             skeleton = motion.skeleton or read_asf(CMU / "86.asf")

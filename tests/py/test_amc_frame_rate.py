@@ -1,0 +1,112 @@
+"""An AMC file does not say its frame rate: primctl reads it at CMU's 120 Hz unless told another. Some CMU trials
+are 60 Hz; a researcher says so with --frame-rate (learn, segment, replay) or --rate (start --source X.amc), and
+the recording is then segmented and learned at that rate (its processed rate, the knowledge base's check, the
+windows in seconds). A command reading AMC files at the assumed rate says so."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from conftest import run_primctl
+from primctl import data
+from primctl.config import Config
+from primctl.mocap import read_amc, read_motion
+from primctl.pipeline.learning import LearningRun
+
+
+@pytest.fixture()
+def take60(tmp_path):
+    """Every second frame of the first 2400 frames of 86_09: a 60 Hz trial of 20 s, as t60.amc."""
+    with gzip.open(data.recording("86_09"), "rt") as handle:
+        lines = handle.read().splitlines()
+    header, body = lines[:3], lines[3:3 + 2400 * 30]
+    out = list(header)
+    for number, first in enumerate(range(0, len(body), 60), start=1):
+        out.append(str(number))
+        out.extend(body[first + 1:first + 30])
+    path = tmp_path / "t60.amc"
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def _segments(report):
+    return [(s["start"], s["end"]) for s in json.loads(report.read_text())["segments"]]
+
+
+def test_read_motion_takes_the_rate_of_an_amc_file(take60):
+    assert read_motion(take60).frame_rate == 120.0
+    assert read_motion(take60, frame_rate=60.0).frame_rate == 60.0
+
+
+def test_learn_learns_a_60_hz_trial_at_the_rate_it_is_told(take60, tmp_path):
+    # learn had no way to say it: a 60 Hz trial was downsampled as a 120 Hz one (15 processed frames per second
+    # taken for 30, every window twice as long in time).
+    report = tmp_path / "r.json"
+    result = run_primctl("learn", take60, "--frame-rate", "60", "--report", report)
+    assert "at 120 Hz" not in result.stderr
+    expected = LearningRun(Config())
+    expected.learn(read_amc(take60, frame_rate=60.0), str(take60))
+    assert _segments(report) == [(s.start, s.end) for s in expected.segments]
+    assumed = tmp_path / "assumed.json"
+    result = run_primctl("learn", take60, "--report", assumed)
+    assert "t60.amc" in result.stderr and "120 Hz" in result.stderr and "--frame-rate" in result.stderr, \
+        result.stderr
+    assert _segments(assumed) != _segments(report)
+
+
+def test_a_60_hz_trial_told_its_rate_learns_into_a_120_hz_knowledge_base_and_is_refused_when_not(take60, tmp_path):
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--kb", kb)
+    run_primctl("learn", take60, "--frame-rate", "60", "--kb", kb)
+    assert "t60.amc" in run_primctl("kb", "info", kb).stdout
+    # Told 45 Hz, it is processed at 22.5 Hz (45 over 2), which the knowledge base of 30 Hz refuses.
+    result = run_primctl("learn", take60, "--frame-rate", "45", "--kb", kb, check=False)
+    assert result.returncode == 5 and "t60.amc" in result.stderr, result.stderr
+
+
+def test_segment_takes_the_rate(take60, tmp_path):
+    report = tmp_path / "s.json"
+    run_primctl("segment", take60, "--frame-rate", "60", "--report", report)
+    told = _segments(report)
+    run_primctl("segment", take60, "--report", report)
+    assert _segments(report) != told
+
+
+def test_frame_rate_is_refused_for_files_that_say_their_own(tmp_path):
+    bvh = tmp_path / "t.bvh"
+    bvh.write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xrotation Yrotation Zrotation\n End Site\n"
+                   " {\n  OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 2\nFrame Time: 0.01\n0 0 0\n1 1 1\n")
+    result = run_primctl("learn", bvh, "--frame-rate", "60", "--report", tmp_path / "r.json", check=False)
+    assert result.returncode == 2 and "t.bvh" in result.stderr and "--frame-rate" in result.stderr, result.stderr
+    for command in (["start", "--source", bvh, "--rate", "60", "--no-view"], ["replay", bvh, "--frame-rate", "60"]):
+        result = run_primctl(*command, "--url", "memq://", check=False)
+        assert result.returncode == 2 and "t.bvh says its own" in result.stderr, (command, result.stderr)
+
+
+def test_start_replays_an_amc_file_at_the_rate_given(take60, tmp_path):
+    # start --source X.amc --rate 60 was refused: "the frames of X.amc have its own rate" (an AMC has none).
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    from primctl.live.netns import TEST_URL, in_namespace
+
+    result = subprocess.run(in_namespace([sys.executable, "-m", "primctl.cli", "start", "--source", str(take60),
+                                          "--rate", "60", "--speed", "0", "--url", TEST_URL, "--no-view"]),
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "1200 frames at 60 Hz" in result.stdout + result.stderr, result.stdout
+
+
+def test_the_python_api_learns_at_the_rate_given(take60):
+    import primctl
+
+    told = primctl.learn(take60, frame_rate=60.0)
+    expected = LearningRun(Config())
+    expected.learn(read_amc(take60, frame_rate=60.0), str(take60))
+    assert [(s.start, s.end) for s in told.segments] == [(s.start, s.end) for s in expected.segments]
