@@ -13,7 +13,7 @@ from primctl.config import Config
 from primctl.evaluation.labelling import LabellingScore, Majority, majority_labels, score_labelling
 from primctl.evaluation.labels import GroundTruth, read_ground_truth, recording_name
 from primctl.evaluation.metrics import BoundaryScore, boundary_score
-from primctl.mocap import read_amc
+from primctl.mocap import read_motion
 
 UNLEARNED = -1  # label of frames whose segment was too short to learn from
 
@@ -86,8 +86,8 @@ def evaluate_segmentations(predicted: dict[str, tuple[str, list[int]]], truths: 
     for name, (source, boundaries) in predicted.items():
         truth = truths[name]
         scores = {"primctl": boundary_score(boundaries, truth, frame_rate)}
-        if baselines:
-            motion = read_amc(source)
+        if baselines:  # (the recording as it is, an AMC file at the rate the evaluation is told)
+            motion = read_motion(source, frame_rate=frame_rate)
             scores[methods[1]] = boundary_score(fixed_length_boundaries(len(motion), frame_rate), truth, frame_rate)
             scores[methods[2]] = boundary_score(kernel_cpd_boundaries(motion, config, kernel_cpd_penalty), truth,
                                                 frame_rate)
