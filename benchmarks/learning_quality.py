@@ -45,8 +45,10 @@ from primctl.evaluation.labels import recording_name
 from primctl.evaluation.recognition import (KNOWN_AFTER, decision_latency, in_progress_latency,
                                             prediction_accuracy, recognition_score, segment_types)
 from primctl.kb.reports import report_segment
+from primctl.kb.store import check_stream_fits
 from primctl.mocap import read_amc, read_motion
 from primctl.pipeline.learning import LearningRun
+from primctl.pipeline.segmentation import segmenter_settings
 
 
 
@@ -207,9 +209,18 @@ def main() -> None:
         raise SystemExit(f"--set: {error}") from None
 
 
-def recordings_of(args) -> tuple[dict, dict, dict]:
+def stream_of(motion, config: Config) -> tuple[list[str], float, float]:
+    """What a knowledge base records of a recording (kept channels, radians per unit, processed rate), as learn
+    checks it: recordings that do not share it cannot share one tree."""
+    settings = segmenter_settings(motion, config)
+    return ([motion.channel_names[k] for k in settings.channels], config.input.angle_scale,
+            motion.frame_rate / settings.downsample)
+
+
+def recordings_of(args, config: Config) -> tuple[dict, dict, dict]:
     """(motions by name, truths by name, the three orders): the bundled recordings, or --recordings with
-    --labels. SystemExit naming the file for one that cannot be read or has no labels."""
+    --labels. SystemExit naming the file for one that cannot be read, has no labels or does not share the first
+    one's channels (another subject's skeleton) or rate."""
     if not args.recordings:
         return ({name: read_amc(data.recording(name)) for name in data.DEMO_RECORDINGS},
                 load_truths(data.label_files()), ORDERS)
@@ -228,6 +239,13 @@ def recordings_of(args) -> tuple[dict, dict, dict]:
         try:
             motions[name] = (read_motion(path) if path.lower().endswith(".bvh")
                              else read_amc(path, frame_rate=args.frame_rate))
+            if len(motions) > 1:
+                check_stream_fits(f"{args.recordings[0]}: one tree would hold primitives",
+                                  stream_of(motions[recording_name(args.recordings[0])], config), path,
+                                  *stream_of(motions[name], config),
+                                  refusal="the two cannot be measured together")
+        except ConfigError:
+            raise  # (a setting the recording shows wrong: main says it as --set's)
         except (OSError, ValueError) as error:
             raise SystemExit(f"--recordings: {error}") from None
     rates = {name: motion.frame_rate for name, motion in motions.items()}
@@ -238,7 +256,7 @@ def recordings_of(args) -> tuple[dict, dict, dict]:
 
 
 def run(args, config: Config) -> None:
-    motions, truths, orders = recordings_of(args)
+    motions, truths, orders = recordings_of(args, config)
     started = time.perf_counter()
 
     one = Session(config, motions)

@@ -103,3 +103,22 @@ def test_bvh_recordings_are_measured_and_rates_that_differ_refused(tmp_path):
     assert "final V-measure" in one.stdout
     both = quality("--recordings", str(tmp_path / "13_29.bvh"), str(tmp_path / "13_30.bvh"), "--labels", *labels)
     assert both.returncode == 1 and "recordings of different frame rates (13_29 120 Hz, 13_30 60 Hz)" in both.stderr
+
+
+def test_recordings_of_subjects_whose_channels_differ_are_named_not_a_traceback(tmp_path):
+    # Another subject's trial whose ASF lacks a dof (lclavicle without ry) was learned after the first into one
+    # tree: a traceback, "CoreError: segment 16 has 44 values per frame, the tree 43".
+    from test_other_subjects import write_subject
+
+    other = write_subject(tmp_path, "87", drop_clavicle_ry=True, count=1200)
+    labels = tmp_path / "87.segments.txt"
+    labels.write_text("87 1\nwalk 500 550 600\njump 1100 1150 1200\n")
+    result = quality("--recordings", str(data.recording("86_01")), str(other), "--labels", str(labels),
+                     *map(str, data.label_files()))
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    assert "87_01.amc" in result.stderr and "86_01.amc.gz" in result.stderr and "lclavicle" in result.stderr
+    reordered = write_subject(tmp_path, "88", dof_order="rz ry rx", count=1200)
+    labels.write_text("88 1\nwalk 500 550 600\njump 1100 1150 1200\n")
+    result = quality("--recordings", str(data.recording("86_01")), str(reordered), "--labels", str(labels),
+                     *map(str, data.label_files()))
+    assert result.returncode == 1 and "lfemur.rz" in result.stderr, result.stderr
