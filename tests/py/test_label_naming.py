@@ -72,3 +72,30 @@ def test_a_recording_named_in_another_case_than_its_labels_finds_them(tmp_path):
     assert recording_name("/data/WALK_A.amc") in truths
     assert truths[recording_name("/data/WALK_A.amc")].frame_count == 72
     assert truths.get(recording_name("Walk_A.bvh")) is truths["walk_a"]
+
+
+def test_a_recording_labelled_by_two_label_files_is_refused_naming_both(tmp_path, take):
+    # The later file's labels replaced the earlier's without a word: eval scored 86_01 against whichever came last.
+    first, second = tmp_path / "a.segments.txt", tmp_path / "b.segments.txt"
+    first.write_text("86 1\nwalk 500 550 600\njump 1100 1150 1200\n")
+    second.write_text("86 01\nrun 500 550 600\nhop 1100 1150 1200\n")
+    report = tmp_path / "r.json"
+    run_primctl("learn", take, "--report", report)
+    result = run_primctl("eval", report, "--labels", first, second, check=False)
+    assert result.returncode == 3, result.stderr
+    assert "a.segments.txt" in result.stderr and "b.segments.txt" in result.stderr and "86_01" in result.stderr
+    twice = tmp_path / "twice.segments.txt"
+    twice.write_text("86 1\nwalk 500 550 600\n\n86 1\nrun 500 550 600\n")
+    result = run_primctl("eval", report, "--labels", twice, check=False)
+    assert result.returncode == 3 and "twice.segments.txt:4:" in result.stderr, result.stderr
+    # The same file given twice is read once.
+    assert run_primctl("eval", report, "--labels", first, first).returncode == 0
+
+
+def test_a_refused_label_line_is_quoted_short(tmp_path):
+    # The whole line was quoted: a per-12-frame file named .segments.txt gave a message of thousands of characters.
+    path = tmp_path / "13_29.segments.txt"
+    path.write_text("1 2 " * 2000 + "\n86 1\n")
+    with pytest.raises(ValueError) as refused:
+        read_ground_truth(path)
+    assert "13_29.segments.txt:1:" in str(refused.value) and len(str(refused.value)) < 300 + len(str(path))

@@ -13,7 +13,8 @@ from primctl.config import Config
 from primctl.evaluation.labelling import LabellingScore, Majority, majority_labels, score_labelling
 from primctl.evaluation.labels import GroundTruth, read_ground_truth, recording_name
 from primctl.evaluation.metrics import BoundaryScore, boundary_score
-from primctl.mocap import read_motion
+from primctl.mocap import MocapFormatError, read_motion
+from primctl.printable import shown
 
 UNLEARNED = -1  # label of frames whose segment was too short to learn from
 
@@ -62,9 +63,20 @@ class Truths(dict):
 
 
 def load_truths(label_paths) -> Truths:
-    truths = Truths()
+    """The labels of every recording the files label (a file given twice is read once); a recording labelled
+    twice, by two files or two blocks of one, is refused (MocapFormatError naming both): which would it be
+    scored against?"""
+    truths, read = Truths(), set()
     for path in label_paths:
+        if os.path.realpath(path) in read:
+            continue
+        read.add(os.path.realpath(path))
         for truth in read_ground_truth(path):
+            if truth.recording in truths:
+                earlier = truths[truth.recording]
+                where = (f"an earlier block of it labels {truth.recording} already" if earlier.path == truth.path
+                         else f"{shown(earlier.path)} labels {truth.recording} already")
+                raise MocapFormatError(truth.path, truth.line or None, f"{where}: give each recording's labels once")
             truths[truth.recording] = truth
     return truths
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from primctl.mocap.errors import MocapFormatError
 from primctl.mocap.textfile import checked_name, read_lines
+from primctl.printable import shown
 
 LABELS12_NAMES = {1: "JumpJack", 2: "Jog", 3: "Squat", 4: "KneeRaise", 5: "ArmCircle", 6: "Twist",
                   7: "SideReach", 8: "Box", 9: "UpDown", 10: "ToeTouchOneHand", 11: "SideBend",
@@ -29,6 +30,7 @@ class GroundTruth:
     starts: np.ndarray              # segment starts (0-based), starts[0] == 0
     boundary_windows: np.ndarray    # (k, 2) inclusive [low, high] of acceptable positions of each boundary
     path: str = ""
+    line: int = 0                   # the line its labels begin on in a segment file (0: the whole file)
 
     def frame_labels(self, frame_count: int | None = None) -> np.ndarray:
         """Label of every frame (object array); frames past the labels get None."""
@@ -64,19 +66,19 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
         number, head = block[0]
         words = head.split()
         if len(words) != 2 or not all(_is_count(w) for w in words):
-            raise MocapFormatError(path, number, f"a block starts with 'subject trial', got '{head}'")
+            raise MocapFormatError(path, number, f"a block starts with 'subject trial', got '{shown(head, 60)}'")
         recording = cmu_trial(f"{int(words[0])}_{int(words[1])}")
         labels, ends, windows = [], [], []
         for number, line in block[1:]:
             parts = line.split()
             if len(parts) != 4:
-                raise MocapFormatError(path, number, f"a segment line is 'label a b c', got '{line}'")
+                raise MocapFormatError(path, number, f"a segment line is 'label a b c', got '{shown(line, 60)}'")
             try:
                 if not all(_is_count(p.lstrip("-")) for p in parts[1:]):
                     raise ValueError
                 a, b, c = (int(p) for p in parts[1:])
             except ValueError:
-                raise MocapFormatError(path, number, f"a, b, c must be frame numbers, got '{line}'") from None
+                raise MocapFormatError(path, number, f"a, b, c must be frame numbers, got '{shown(line, 60)}'") from None
             if min(a, b, c) < 1:
                 raise MocapFormatError(path, number, f"frames are counted from 1 in a segment file, got {a} {b} {c}")
             if not a <= b <= c:
@@ -92,7 +94,7 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
         starts = np.array([0] + ends[:-1], dtype=np.int64)
         truths.append(GroundTruth(recording=recording, frame_count=ends[-1], labels=labels, starts=starts,
                                   boundary_windows=np.array(windows[:-1], dtype=np.int64).reshape(-1, 2),
-                                  path=path))
+                                  path=path, line=block[0][0]))
     if not truths:
         raise MocapFormatError(path, None, "no labels in it (blocks of 'subject trial', then 'label a b c' lines)")
     return truths
@@ -104,7 +106,7 @@ def read_labels12(path: str | os.PathLike, block: int = 12) -> GroundTruth:
     for number, line in enumerate(read_lines(path), start=1):
         for word in line.split():
             if not _is_count(word.lstrip("-")):
-                raise MocapFormatError(path, number, f"labels are integers, got '{word}'")
+                raise MocapFormatError(path, number, f"labels are integers, got '{shown(word, 30)}'")
             ids.append(int(word))
     if not ids:
         raise MocapFormatError(path, None, "no labels")
@@ -142,11 +144,14 @@ def _is_segment_file(lines: list[str]) -> bool:
 
 
 def read_ground_truth(path: str | os.PathLike) -> list[GroundTruth]:
-    """Either format: a file named …labels12.txt (any case) is per-12-frame labels; another name is told by its
-    content (a labels12 file holds only integers, not laid out as a segment file's blocks)."""
+    """Either format: a file named …labels12.txt (any case) is per-12-frame labels, one named …segments.txt a
+    segment file; another name is told by its content (a labels12 file holds only integers, not laid out as a
+    segment file's blocks)."""
     path = os.fspath(path)
     if re.search(r"labels\d*\.txt$", os.path.basename(path), re.IGNORECASE):
         return [read_labels12(path)]
+    if re.search(r"segments\.txt$", os.path.basename(path), re.IGNORECASE):
+        return read_segment_labels(path)
     lines = read_lines(path)
     if all(_is_count(word.lstrip("-")) for line in lines for word in line.split()) and not _is_segment_file(lines):
         return [read_labels12(path)]
