@@ -122,3 +122,21 @@ def test_a_subject_of_the_same_channels_but_other_bone_lengths_learns_into_the_k
     result = run_primctl("learn", other, "--kb", kb)
     assert "learned" in result.stderr
     assert "90_01.amc: 700 frames" in run_primctl("kb", "info", kb).stdout
+
+
+def test_asf_given_for_a_subject_whose_own_skeleton_lists_other_dofs_is_warned_of(tmp_path, subject86):
+    # learn 86_01.amc 88_01.amc --asf 86.asf read 88_01 (88.asf beside it lists lfemur's dofs rz ry rx) with
+    # 86.asf's names without a word: its lfemur.rz learned as lfemur.rx.
+    folder = tmp_path / "s88"
+    folder.mkdir()
+    other = write_subject(folder, "88", dof_order="rz ry rx")
+    result = run_primctl("learn", subject86, other, "--asf", tmp_path / "86.asf", "--report", tmp_path / "r.json")
+    warnings = [line for line in result.stderr.splitlines() if line.startswith("primctl: warning:")]
+    assert len(warnings) == 1, result.stderr
+    assert "88_01.amc" in warnings[0] and "88.asf" in warnings[0] and "lfemur" in warnings[0], warnings
+    # The skeleton of the same layout beside a file (another subject's bone lengths) is no reason to warn.
+    same = tmp_path / "s90"
+    same.mkdir()
+    third = write_subject(same, "90", trial="86_09")
+    result = run_primctl("learn", subject86, third, "--asf", tmp_path / "86.asf", "--report", tmp_path / "r.json")
+    assert "warning" not in result.stderr, result.stderr

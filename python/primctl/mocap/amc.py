@@ -69,6 +69,32 @@ def find_skeleton(amc_path: str | os.PathLike) -> str | None:
     return None
 
 
+def _dof_layout(skeleton: AsfSkeleton) -> dict[str, list[str]]:
+    return {"root": list(skeleton.root_order), **{name: list(bone.dofs) for name, bone in skeleton.bones.items()}}
+
+
+def _warn_of_another_layout_beside(path: str, skeleton: AsfSkeleton) -> None:
+    """A warning where an AMC file is read with a skeleton given for it (--asf) while the one beside it, its own
+    subject's, lists other degrees of freedom: its values are named by the given one, which is then wrong for a
+    file written for its own (another subject's file read with the first subject's ASF)."""
+    found = find_skeleton(path)
+    if found is None or os.path.realpath(found) == os.path.realpath(skeleton.path):
+        return
+    try:
+        own = read_asf(found)
+    except (OSError, MocapFormatError):
+        return  # (not read: the given one is what is used)
+    mine, given = _dof_layout(own), _dof_layout(skeleton)
+    differ = [bone for bone in dict.fromkeys(list(mine) + list(given)) if mine.get(bone) != given.get(bone)]
+    if differ:
+        bone = differ[0]
+        warn_input(path, None, f"read with {skeleton.path}, not {found} beside it, which lists other degrees of "
+                               f"freedom ({bone}: {' '.join(mine.get(bone, [])) or 'none'} there, "
+                               f"{' '.join(given.get(bone, [])) or 'none'} in {os.path.basename(skeleton.path)}"
+                               + (f"; {len(differ) - 1} more bones" if len(differ) > 1 else "")
+                               + "): its values are named as the given skeleton says")
+
+
 def _is_number(word: str) -> bool:
     try:
         float(word)
@@ -91,11 +117,14 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
     """Reads an AMC file (optionally .gz). `skeleton` is an AsfSkeleton or a path; with none given and
     find_asf, an ASF beside the file is used when there is one."""
     path = os.fspath(path)
+    given = skeleton is not None
     if skeleton is None and find_asf:
         found = find_skeleton(path)
         skeleton = found
     if skeleton is not None and not isinstance(skeleton, AsfSkeleton):
         skeleton = read_asf(skeleton)
+    if given and find_asf:
+        _warn_of_another_layout_beside(path, skeleton)
     lines = read_lines(path)
 
     index = 0
