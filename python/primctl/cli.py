@@ -306,8 +306,9 @@ def add_naming_commands(kb_actions, pictures, evaluation) -> None:
     segments.add_argument("report", help="JSON report of primctl learn (or primctl kb report)")
     segments.add_argument("--labels", nargs="+", help="label files (*.segments.txt, *.labels12.txt); default: "
                                                       "none, primctl's segments alone")
-    segments.add_argument("--frame-rate", type=_number_in(1.0, 10000.0), default=120.0,
-                          help="frame rate of the recordings, for the time axis (default 120, CMU's)")
+    segments.add_argument("--frame-rate", type=_number_in(1.0, 10000.0),
+                          help="frame rate of the recordings, for the time axis (default: the one the report says, "
+                               "as learn writes it; else 120, CMU's)")
     segments.add_argument("-o", "--output", required=True, help="picture to write (.png or .svg)")
 
 
@@ -379,8 +380,9 @@ def build_parser() -> argparse.ArgumentParser:
         evaluation.add_argument("--labels", nargs="+", required=True,
                                 help="label files (*.segments.txt, *.labels12.txt)")
         evaluation.add_argument("--config", help="configuration the baselines preprocess with (default: defaults)")
-        evaluation.add_argument("--frame-rate", type=frame_rate, default=120.0,
-                                help="frame rate of the recordings, 1 to 10000 Hz (CMU: 120)")
+        evaluation.add_argument("--frame-rate", type=frame_rate,
+                                help="frame rate of the recordings, 1 to 10000 Hz (default: the one the reports say, "
+                                     "as learn and segment write it; else 120, CMU's)")
         evaluation.add_argument("--no-baselines", action="store_true",
                                 help="skip the fixed-length and KernelCPD baselines")
         if words == "eval segments":

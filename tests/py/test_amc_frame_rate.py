@@ -110,3 +110,46 @@ def test_the_python_api_learns_at_the_rate_given(take60):
     expected = LearningRun(Config())
     expected.learn(read_amc(take60, frame_rate=60.0), str(take60))
     assert [(s.start, s.end) for s in told.segments] == [(s.start, s.end) for s in expected.segments]
+
+
+def test_reports_say_the_rate_and_eval_scores_at_it(take60, tmp_path):
+    # A trial learned at 60 Hz was scored at eval's default 120 Hz: the boundary windows widened by 60 frames
+    # (1 s, not 0.5 s), the fixed 2 s baseline 4 s long, the latencies halved, without a word.
+    report = tmp_path / "r.json"
+    run_primctl("learn", take60, "--frame-rate", "60", "--report", report)
+    assert json.loads(report.read_text())["frame_rates"] == {str(take60): 60.0}
+    labels = tmp_path / "t60.labels12.txt"
+    labels.write_text(" ".join(["1"] * 40 + ["3"] * 30 + ["1"] * 30) + "\n")
+    told = run_primctl("eval", report, "--labels", labels, "--frame-rate", "60")
+    read = run_primctl("eval", report, "--labels", labels)
+    assert read.stdout == told.stdout
+    assert run_primctl("eval", report, "--labels", labels, "--frame-rate", "120").stdout != told.stdout
+    segments = tmp_path / "s.json"
+    run_primctl("segment", take60, "--frame-rate", "60", "--report", segments)
+    assert json.loads(segments.read_text())["frame_rates"] == {str(take60): 60.0}
+    told = run_primctl("eval", "segments", segments, "--labels", labels, "--frame-rate", "60", "--no-baselines")
+    read = run_primctl("eval", "segments", segments, "--labels", labels, "--no-baselines")
+    assert read.stdout == told.stdout and "60 fps" in read.stdout
+
+
+def test_eval_of_reports_at_two_rates_or_against_the_rate_given_says_so(take60, tmp_path):
+    sixty, other = tmp_path / "a.json", tmp_path / "b.json"
+    run_primctl("learn", take60, "--frame-rate", "60", "--report", sixty)
+    run_primctl("learn", data.recording("13_29"), "--report", other)
+    labels = tmp_path / "t60.labels12.txt"
+    labels.write_text(" ".join(["1"] * 100) + "\n")
+    result = run_primctl("eval", sixty, other, "--labels", labels, data.CMU / "13_29.labels12.txt", check=False)
+    assert result.returncode == 3 and "60 Hz" in result.stderr and "120 Hz" in result.stderr, result.stderr
+    result = run_primctl("eval", sixty, "--labels", labels, "--frame-rate", "120")
+    assert "warning" in result.stderr and "60 Hz" in result.stderr, result.stderr
+
+
+def test_show_segments_draws_a_report_at_the_rate_it_says(take60, tmp_path):
+    report = tmp_path / "r.json"
+    run_primctl("learn", take60, "--frame-rate", "60", "--report", report)
+    drawn = run_primctl("show", "segments", report, "-o", tmp_path / "a.svg")
+    told = run_primctl("show", "segments", report, "--frame-rate", "60", "-o", tmp_path / "b.svg")
+    assert drawn.returncode == told.returncode == 0
+    assert (tmp_path / "a.svg").read_bytes() == (tmp_path / "b.svg").read_bytes()
+    run_primctl("show", "segments", report, "--frame-rate", "120", "-o", tmp_path / "c.svg")
+    assert (tmp_path / "c.svg").read_bytes() != (tmp_path / "b.svg").read_bytes()

@@ -15,6 +15,7 @@ from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skel
 from primctl.kinematics.body import body_from_bvh, bvh_configurations, forward, load_body
 from primctl.kinematics.bvh_urdf import LENGTH_WORDS, hierarchy_to_urdf, length_unit, up_axis
 from primctl.kb.generation import robot_of
+from primctl.kb.reports import read_report_segments
 from primctl.kinematics.robots import load_robot
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, marker_set, write_marker_set
 from primctl.kinematics.subject import load_subject
@@ -152,7 +153,13 @@ def cmd_show_segments(args) -> int:
         timeline.output_format(args.output)
     except ValueError as error:
         raise CommandError(str(error)) from None
-    picture = timeline.timeline(args.report, labels, args.frame_rate)
+    rate = args.frame_rate
+    if rate is None:  # the one rate the report says its recordings are at (learn and segment write it), else 120
+        said = read_report_segments(args.report)[1].get("frame_rates")
+        rates = {float(r) for r in said.values() if isinstance(r, (int, float)) and r > 0} if isinstance(
+            said, dict) else set()
+        rate = rates.pop() if len(rates) == 1 else 120.0
+    picture = timeline.timeline(args.report, labels, rate)
     path = timeline.write(picture, args.output)
     labelled = sum(1 for band in picture.bands if "labels" in band.rows)
     for band in picture.bands:

@@ -25,7 +25,8 @@ from primctl.kinematics.fitting import fit_lines, none_solved
 from primctl.kinematics.robots import load_robot
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kb.reports import learning_report, read_report_segments, segmentation_report, write_report
-from primctl.mocap import read_motion
+from primctl.mocap import CMU_FRAME_RATE, read_motion
+from primctl.mocap.errors import warn_input
 from primctl.pipeline.runs import learn_files
 from primctl.pipeline.segmentation import segment_motion
 from primctl.printable import shown
@@ -48,7 +49,8 @@ def _saved_note(kb_path) -> str:
 
 
 def _segment_files(paths, config, asf=None, frame_rate=None):
-    results = []
+    """The segmentation of each recording, and the frame rate each was read at."""
+    results, rates = [], []
     for index, path in enumerate(paths, start=1):
         started = time.perf_counter()
         motion = read_motion(path, skeleton=asf, frame_rate=frame_rate)
@@ -58,15 +60,16 @@ def _segment_files(paths, config, asf=None, frame_rate=None):
                  f"in {elapsed:.2f} s ({len(motion) / max(elapsed, 1e-9):,.0f} frames/s, "
                  f"sigma {result.kernel_width:.3f})")
         results.append(result)
-    return results
+        rates.append(motion.frame_rate)
+    return results, rates
 
 
 def cmd_segment(args) -> int:
     refuse_overwriting_inputs(option_inputs(args, [("recording", f) for f in args.files]), [("--report", args.report)])
     config = load_config(args.config)
     rate = amc_frame_rate(args, args.files)
-    results = _segment_files(args.files, config, asf=args.asf, frame_rate=rate)
-    report = segmentation_report(results, [os.fspath(p) for p in args.files])
+    results, rates = _segment_files(args.files, config, asf=args.asf, frame_rate=rate)
+    report = segmentation_report(results, [os.fspath(p) for p in args.files], rates)
     write_report(report, args.report)
     progress(f"wrote {args.report} ({len(report['segments'])} segments)")
     note_assumed_rate(args, args.files)
@@ -139,12 +142,14 @@ def _node_parents(nodes) -> dict[int, int]:
 def _collect(reports, truths, need_nodes: bool = False):
     """The labelled runs of the reports' recordings: {row name: segments}, {row name: source file}, the node ids,
     the nodes' parents, and {row name: its labels}. A recording learned twice (again into one knowledge base, or
-    two files of one name) is two rows, "86_01" and "86_01 (2)", each scored against the recording's labels."""
-    by_recording, sources, labels, node_ids, parents = {}, {}, {}, set(), {}
+    two files of one name) is two rows, "86_01" and "86_01 (2)", each scored against the recording's labels.
+    rates: {row name: (the frame rate its report says, or None), ...} in the 6th place."""
+    by_recording, sources, labels, node_ids, parents, rates = {}, {}, {}, set(), {}, {}
     read = {}  # (source, its segments) -> the report it was read from
     for report_path in reports:
         runs, whole = read_report_segments(report_path)
         node_ids |= {n["id"] for n in whole.get("nodes", []) if isinstance(n, dict) and "id" in n}
+        said = whole.get("frame_rates") if isinstance(whole.get("frame_rates"), dict) else {}
         parents.update(_node_parents(whole.get("nodes", [])))
         for source, spans in runs:
             name = recording_name(source)
@@ -172,17 +177,43 @@ def _collect(reports, truths, need_nodes: bool = False):
                          f"{shown(report_path)} has {learned_frames(spans)} frames: the rest is not scored")
             by_recording[row], labels[row] = spans, truths[name]
             sources[row] = resolve_source(source, report_path)
+            rate = said.get(source)
+            valid = isinstance(rate, (int, float)) and not isinstance(rate, bool) and rate > 0
+            rates[row] = (float(rate), f"{shown(source)} ({shown(report_path)})") if valid else None
     if not by_recording:
         raise InputError(f"no recording of the reports has labels (the labels know {', '.join(sorted(truths))})")
-    return by_recording, sources, node_ids, parents, labels
+    return by_recording, sources, node_ids, parents, labels, rates
+
+
+def _scoring_rate(given, rates) -> float:
+    """The frame rate the evaluation scores at: --frame-rate when given (a warning for each recording its report
+    says is at another), else the one the reports say (InputError for two: one rate scores them all), else CMU's
+    120 Hz with a note."""
+    said = [rate for rate in rates.values() if rate is not None]
+    if given is not None:
+        for rate, where in said:
+            if abs(rate - given) > 1e-9 * given:
+                warn_input(where, None, f"learned at {rate:g} Hz (its report says), scored at --frame-rate "
+                                        f"{given:g} as asked")
+        return given
+    distinct = sorted({rate for rate, _ in said})
+    if len(distinct) > 1:
+        at = "; ".join(f"{where} at {rate:g} Hz" for rate, where in said)
+        raise InputError(f"the reports' recordings are at {' and '.join(f'{r:g} Hz' for r in distinct)} ({at}): "
+                         f"one evaluation scores at one rate; evaluate them apart (or give --frame-rate)")
+    if distinct:
+        return distinct[0]
+    progress(f"note: the reports do not say their recordings' frame rate: scored at {CMU_FRAME_RATE:g} Hz, CMU's "
+             f"(--frame-rate for another)")
+    return CMU_FRAME_RATE
 
 
 def cmd_eval_segments(args) -> int:
-    by_recording, sources, _, _, truths = _collect(args.reports, load_truths(args.labels))
+    by_recording, sources, _, _, truths, rates = _collect(args.reports, load_truths(args.labels))
+    rate = _scoring_rate(args.frame_rate, rates)
     predicted = {name: (sources[name], [s["start"] for s in spans[1:]]) for name, spans in by_recording.items()}
     penalty = KERNEL_CPD_PENALTY if args.kernel_cpd_penalty is None else args.kernel_cpd_penalty
-    _print_segment_table(predicted, truths, load_config(args.config), not args.no_baselines, penalty,
-                         args.frame_rate)
+    _print_segment_table(predicted, truths, load_config(args.config), not args.no_baselines, penalty, rate)
     return 0
 
 
@@ -191,14 +222,15 @@ def cmd_eval_primitives(args) -> int:
         raise CommandError("eval --apply-names needs --kb KB: the knowledge base the reports were learned into")
     if args.apply_names and not os.path.exists(args.kb):
         raise KnowledgeBaseError(f"{shown(args.kb)}: no such knowledge base")
-    by_recording, sources, node_ids, parents, truths = _collect(args.reports, load_truths(args.labels),
-                                                                need_nodes=True)
-    evaluation = evaluate_learning(by_recording, truths, args.frame_rate, node_count=max(1, len(node_ids)))
+    by_recording, sources, node_ids, parents, truths, rates = _collect(args.reports, load_truths(args.labels),
+                                                                       need_nodes=True)
+    rate = _scoring_rate(args.frame_rate, rates)
+    evaluation = evaluate_learning(by_recording, truths, rate, node_count=max(1, len(node_ids)))
     print(f"learned primitives against labels (frames labelled by the tree node of their segment; {len(node_ids)} "
           f"nodes; baseline: fixed {2:g} s segments, random nodes)")
     print(evaluation.format())
     in_order = [dict(s, recording=name) for name, spans in by_recording.items() for s in spans]
-    print("\n".join(recognition_summary(in_order, truths, args.frame_rate, parents)), flush=True)
+    print("\n".join(recognition_summary(in_order, truths, rate, parents)), flush=True)
     _offer_names(suggested_names(by_recording, truths), set(parents.values()), args, by_recording)
     return 0
 

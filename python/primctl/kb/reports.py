@@ -36,12 +36,16 @@ def is_stream(source: str) -> bool:
     return source == LIVE_SOURCE or source.lower().endswith(BUS_RECORDING_SUFFIXES)
 
 
-def segmentation_report(results: list[Segmentation], sources: list[str]) -> dict:
+def segmentation_report(results: list[Segmentation], sources: list[str], frame_rates=None) -> dict:
+    """The segments of every source, and "frame_rates": {source: Hz} when given (what `eval` scores at)."""
     segments = []
     for result, source in zip(results, sources):
         for start, end in result.segments():
             segments.append({"source": source, "start": start, "end": end})
-    return {"segments": segments}
+    report = {"segments": segments}
+    if frame_rates:
+        report["frame_rates"] = {source: float(rate) for source, rate in zip(sources, frame_rates)}
+    return report
 
 
 def report_text(report: dict) -> str:
@@ -151,7 +155,8 @@ def learning_report(run, segments, names=None, told: bool = True) -> dict:
     (each with its "name" from `names`, node -> name, or null), edges; for marker input "ik": {source: frames,
     converged_fraction, poor_fit_frames, too_few_marker_frames, marker_error_mm {median, p95}}; and, when C3D
     files were learned, "marker_sets": {source: {"marker_set", "chosen", "found", "missing", "not_in_set",
-    "prefix", "extra_points", "up_axis", "up_axis_from", "gap_fraction", "gaps"}}. told False: the segments
+    "prefix", "extra_points", "up_axis", "up_axis_from", "gap_fraction", "gaps"}}; "frame_rates": {source: Hz} of
+    the files learned (what `eval` scores at). told False: the segments
     without what was told about them ("decided", "recognizing", "predicted"), for segments that do not keep it (a
     knowledge base's)."""
     tree, graph = run.tree, run.graph
@@ -169,6 +174,9 @@ def learning_report(run, segments, names=None, told: bool = True) -> dict:
         report["ik"] = dict(run.ik_fit)
     if run.marker_sets:
         report["marker_sets"] = dict(run.marker_sets)
+    if getattr(run, "frame_rates", None):
+        report["frame_rates"] = {source: rate for source, rate in run.frame_rates.items()
+                                 if any(s["source"] == source for s in report["segments"])}
     return report
 
 

@@ -77,6 +77,7 @@ class LearningRun:
         # Per source: (input frames with a value missing in a learned channel, input frames).
         self.invalid_frames: dict[str, tuple[int, int]] = {}
         self.marker_sets: dict[str, dict] = {}  # per C3D source: its marker set, markers found and missing, gaps
+        self.frame_rates: dict[str, float] = {}  # per source learned from a file: its frame rate (Hz)
 
     def learner_for(self, motion: Motion) -> _core.Learner:
         settings = learner_settings(motion, self.config)

@@ -162,6 +162,7 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
         recording = first if index == 1 else open_source(path, markers, asf=asf, body=body, bus=False,
                                                          frame_rate=frame_rate)
         source = os.fspath(path)
+        run.frame_rates[source] = float(recording.frame_rate)
         if recording.marker_summary is not None:
             run.marker_sets[source] = recording.marker_summary
             if not quiet:
