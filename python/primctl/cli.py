@@ -435,6 +435,8 @@ def build_parser() -> argparse.ArgumentParser:
                                "joint order and the base's pose)")
     retarget.add_argument("--config", help="TOML configuration ([retarget]; [ik] for markers)")
     retarget.add_argument("--asf", help="ASF skeleton (default: one found beside the AMC, if any)")
+    retarget.add_argument("--frame-rate", type=frame_rate, help=AMC_RATE_HELP + " (the trajectory's time and the "
+                                                                               "robot's velocity limits per frame)")
     _add_marker_options(retarget, "turn the joint-angle file into markers first and retarget the IK's result")
 
     start = _command(sub, "start", help="run the live engine on LCM: replay a file into it, or listen to the lab")

@@ -153,3 +153,13 @@ def test_show_segments_draws_a_report_at_the_rate_it_says(take60, tmp_path):
     assert (tmp_path / "a.svg").read_bytes() == (tmp_path / "b.svg").read_bytes()
     run_primctl("show", "segments", report, "--frame-rate", "120", "-o", tmp_path / "c.svg")
     assert (tmp_path / "c.svg").read_bytes() != (tmp_path / "b.svg").read_bytes()
+
+
+def test_retarget_takes_the_rate_of_an_amc_file(take60, tmp_path):
+    # retarget had no --frame-rate: a 60 Hz trial's trajectory was timed at 120 Hz, the robot's velocity limits
+    # per frame half what they are.
+    output = tmp_path / "g1.csv"
+    result = run_primctl("retarget", take60, "--frame-rate", "60", "--robot", "g1", "-o", output)
+    assert "1200 frames at 60 Hz" in result.stderr, result.stderr
+    times = [line.split(",")[0] for line in output.read_text().splitlines()[1:3]]
+    assert [float(t) for t in times] == [0.0, 1 / 60]

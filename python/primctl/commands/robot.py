@@ -7,8 +7,8 @@ import os
 import time
 
 from primctl.commands.common import check_robot_output, progress, refuse_overwriting_inputs
-from primctl.commands.inputs import marker_options, option_inputs, refuse_body_options_without_markers, \
-    refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
+from primctl.commands.inputs import amc_frame_rate, marker_options, note_assumed_rate, option_inputs, \
+    refuse_body_options_without_markers, refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.fitting import fit_lines
 from primctl.kinematics.retargeting import quality, write_robot_trajectory
@@ -24,7 +24,8 @@ def cmd_retarget(args) -> int:
     refuse_overwriting_inputs(option_inputs(args, [("recording", args.source)]), [("-o", args.output)])
     config = load_config(args.config)
     robot = load_robot(args.robot)
-    recording = open_source(args.source, marker_options(args), asf=args.asf, bus=False)
+    recording = open_source(args.source, marker_options(args), asf=args.asf, bus=False,
+                            frame_rate=amc_frame_rate(args, [args.source]))
     # A joint-angle recording is retargeted from the body of its own skeleton: these would change nothing.
     refuse_body_options_without_markers(args, recording.markers is not None,
                                         f"{shown(args.source)} is retargeted from its joint angles on the body of "
@@ -45,4 +46,5 @@ def cmd_retarget(args) -> int:
         for line in fit_lines(os.path.basename(os.fspath(args.source)), motion.ik_fit):
             progress(line)
     progress(f"checks: {checked.line()}")
+    note_assumed_rate(args, [args.source])
     return 0
