@@ -78,7 +78,8 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
                     raise ValueError
                 a, b, c = (int(p) for p in parts[1:])
             except ValueError:
-                raise MocapFormatError(path, number, f"a, b, c must be frame numbers, got '{shown(line, 60)}'") from None
+                raise MocapFormatError(path, number,
+                                       f"a, b, c must be frame numbers, got '{shown(line, 60)}'") from None
             if min(a, b, c) < 1:
                 raise MocapFormatError(path, number, f"frames are counted from 1 in a segment file, got {a} {b} {c}")
             if not a <= b <= c:
