@@ -66,8 +66,9 @@ def test_a_60_hz_trial_told_its_rate_learns_into_a_120_hz_knowledge_base_and_is_
     run_primctl("learn", data.recording("86_01"), "--kb", kb)
     run_primctl("learn", take60, "--frame-rate", "60", "--kb", kb)
     assert "t60.amc" in run_primctl("kb", "info", kb).stdout
-    # Told 45 Hz, it is processed at 22.5 Hz (45 over 2), which the knowledge base of 30 Hz refuses.
-    result = run_primctl("learn", take60, "--frame-rate", "45", "--kb", kb, check=False)
+    # Told 20 Hz (slower than input.processing_rate), it is processed at 20 Hz, which the knowledge base of 30 Hz
+    # refuses.
+    result = run_primctl("learn", take60, "--frame-rate", "20", "--kb", kb, check=False)
     assert result.returncode == 5 and "t60.amc" in result.stderr, result.stderr
 
 
