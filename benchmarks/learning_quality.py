@@ -48,7 +48,7 @@ from primctl.kb.reports import report_segment
 from primctl.kb.store import check_stream_fits
 from primctl.mocap import read_amc, read_motion
 from primctl.pipeline.learning import LearningRun
-from primctl.pipeline.segmentation import segmenter_settings
+from primctl.pipeline.segmentation import processed_rate, segmenter_settings
 
 
 
@@ -214,7 +214,7 @@ def stream_of(motion, config: Config) -> tuple[list[str], float, float]:
     checks it: recordings that do not share it cannot share one tree."""
     settings = segmenter_settings(motion, config)
     return ([motion.channel_names[k] for k in settings.channels], config.input.angle_scale,
-            motion.frame_rate / settings.downsample)
+            processed_rate(motion.frame_rate, settings))
 
 
 def recordings_of(args, config: Config) -> tuple[dict, dict, dict]:
