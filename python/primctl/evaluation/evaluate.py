@@ -13,7 +13,8 @@ from primctl.config import Config
 from primctl.evaluation.labelling import LabellingScore, Majority, majority_labels, score_labelling
 from primctl.evaluation.labels import GroundTruth, read_ground_truth, recording_name
 from primctl.evaluation.metrics import BoundaryScore, boundary_score
-from primctl.mocap import read_amc
+from primctl.mocap import MocapFormatError, read_motion
+from primctl.printable import shown
 
 UNLEARNED = -1  # label of frames whose segment was too short to learn from
 
@@ -43,10 +44,39 @@ class SegmentationTable:
         return "\n".join(lines)
 
 
-def load_truths(label_paths) -> dict[str, GroundTruth]:
-    truths = {}
+class Truths(dict):
+    """Ground truth by recording name, found by a recording's name in any case ('WALK_A' finds 'walk_a')."""
+
+    def _key(self, name):
+        if dict.__contains__(self, name) or not isinstance(name, str):
+            return name
+        return next((key for key in self if key.casefold() == name.casefold()), name)
+
+    def __contains__(self, name) -> bool:
+        return dict.__contains__(self, self._key(name))
+
+    def __getitem__(self, name) -> GroundTruth:
+        return dict.__getitem__(self, self._key(name))
+
+    def get(self, name, default=None):
+        return dict.get(self, self._key(name), default)
+
+
+def load_truths(label_paths) -> Truths:
+    """The labels of every recording the files label (a file given twice is read once); a recording labelled
+    twice, by two files or two blocks of one, is refused (MocapFormatError naming both): which would it be
+    scored against?"""
+    truths, read = Truths(), set()
     for path in label_paths:
+        if os.path.realpath(path) in read:
+            continue
+        read.add(os.path.realpath(path))
         for truth in read_ground_truth(path):
+            if truth.recording in truths:
+                earlier = truths[truth.recording]
+                where = (f"an earlier block of it labels {truth.recording} already" if earlier.path == truth.path
+                         else f"{shown(earlier.path)} labels {truth.recording} already")
+                raise MocapFormatError(truth.path, truth.line or None, f"{where}: give each recording's labels once")
             truths[truth.recording] = truth
     return truths
 
@@ -68,8 +98,8 @@ def evaluate_segmentations(predicted: dict[str, tuple[str, list[int]]], truths: 
     for name, (source, boundaries) in predicted.items():
         truth = truths[name]
         scores = {"primctl": boundary_score(boundaries, truth, frame_rate)}
-        if baselines:
-            motion = read_amc(source)
+        if baselines:  # (the recording as it is, an AMC file at the rate the evaluation is told)
+            motion = read_motion(source, frame_rate=frame_rate)
             scores[methods[1]] = boundary_score(fixed_length_boundaries(len(motion), frame_rate), truth, frame_rate)
             scores[methods[2]] = boundary_score(kernel_cpd_boundaries(motion, config, kernel_cpd_penalty), truth,
                                                 frame_rate)

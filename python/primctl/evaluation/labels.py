@@ -1,7 +1,8 @@
 """Human ground truth for recordings: behaviour-level segments with acceptable boundary windows.
 
 Two formats (see data/cmu/README.md): ACA/HACA segment files (`86.segments.txt`, blocks `subject trial` then
-`label a b c`, 1-based inclusive ends) and per-12-frame label files (`13_29.labels12.txt`).
+`label a b c`, 1-based inclusive ends) and per-12-frame label files (`13_29.labels12.txt`; a file of another name
+is told by its content). A CMU trial is one name however its numbers are written (`86_1` is `86_01`: cmu_trial).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 
 from primctl.mocap.errors import MocapFormatError
 from primctl.mocap.textfile import checked_name, read_lines
+from primctl.printable import shown
 
 LABELS12_NAMES = {1: "JumpJack", 2: "Jog", 3: "Squat", 4: "KneeRaise", 5: "ArmCircle", 6: "Twist",
                   7: "SideReach", 8: "Box", 9: "UpDown", 10: "ToeTouchOneHand", 11: "SideBend",
@@ -28,6 +30,7 @@ class GroundTruth:
     starts: np.ndarray              # segment starts (0-based), starts[0] == 0
     boundary_windows: np.ndarray    # (k, 2) inclusive [low, high] of acceptable positions of each boundary
     path: str = ""
+    line: int = 0                   # the line its labels begin on in a segment file (0: the whole file)
 
     def frame_labels(self, frame_count: int | None = None) -> np.ndarray:
         """Label of every frame (object array); frames past the labels get None."""
@@ -63,19 +66,20 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
         number, head = block[0]
         words = head.split()
         if len(words) != 2 or not all(_is_count(w) for w in words):
-            raise MocapFormatError(path, number, f"a block starts with 'subject trial', got '{head}'")
-        recording = f"{int(words[0]):02d}_{int(words[1]):02d}"
+            raise MocapFormatError(path, number, f"a block starts with 'subject trial', got '{shown(head, 60)}'")
+        recording = cmu_trial(f"{int(words[0])}_{int(words[1])}")
         labels, ends, windows = [], [], []
         for number, line in block[1:]:
             parts = line.split()
             if len(parts) != 4:
-                raise MocapFormatError(path, number, f"a segment line is 'label a b c', got '{line}'")
+                raise MocapFormatError(path, number, f"a segment line is 'label a b c', got '{shown(line, 60)}'")
             try:
                 if not all(_is_count(p.lstrip("-")) for p in parts[1:]):
                     raise ValueError
                 a, b, c = (int(p) for p in parts[1:])
             except ValueError:
-                raise MocapFormatError(path, number, f"a, b, c must be frame numbers, got '{line}'") from None
+                raise MocapFormatError(path, number,
+                                       f"a, b, c must be frame numbers, got '{shown(line, 60)}'") from None
             if min(a, b, c) < 1:
                 raise MocapFormatError(path, number, f"frames are counted from 1 in a segment file, got {a} {b} {c}")
             if not a <= b <= c:
@@ -91,7 +95,7 @@ def read_segment_labels(path: str | os.PathLike) -> list[GroundTruth]:
         starts = np.array([0] + ends[:-1], dtype=np.int64)
         truths.append(GroundTruth(recording=recording, frame_count=ends[-1], labels=labels, starts=starts,
                                   boundary_windows=np.array(windows[:-1], dtype=np.int64).reshape(-1, 2),
-                                  path=path))
+                                  path=path, line=block[0][0]))
     if not truths:
         raise MocapFormatError(path, None, "no labels in it (blocks of 'subject trial', then 'label a b c' lines)")
     return truths
@@ -103,7 +107,7 @@ def read_labels12(path: str | os.PathLike, block: int = 12) -> GroundTruth:
     for number, line in enumerate(read_lines(path), start=1):
         for word in line.split():
             if not _is_count(word.lstrip("-")):
-                raise MocapFormatError(path, number, f"labels are integers, got '{word}'")
+                raise MocapFormatError(path, number, f"labels are integers, got '{shown(word, 30)}'")
             ids.append(int(word))
     if not ids:
         raise MocapFormatError(path, None, "no labels")
@@ -111,20 +115,57 @@ def read_labels12(path: str | os.PathLike, block: int = 12) -> GroundTruth:
     change = np.flatnonzero(per_frame[1:] != per_frame[:-1]) + 1
     starts = np.concatenate([[0], change]).astype(np.int64)
     labels = [LABELS12_NAMES.get(int(per_frame[s]), str(int(per_frame[s]))) for s in starts]
-    recording = os.path.basename(path).split(".")[0]
+    recording = _labels12_recording(os.path.basename(path))
     return GroundTruth(recording=recording, frame_count=len(per_frame), labels=labels, starts=starts,
                        boundary_windows=np.stack([change, change], axis=1).astype(np.int64).reshape(-1, 2),
                        path=path)
 
 
+def _labels12_recording(file_name: str) -> str:
+    """The recording a per-12-frame label file labels, by its name: '13_29.labels12.txt', '13_29 labels.txt' and
+    '13_29.txt' label 13_29 (a CMU trial's name at its start); another name up to its first '.'."""
+    trial = re.match(r"(\d+)_(\d+)(?![0-9])", file_name)
+    return cmu_trial(trial.group(0)) if trial else file_name.split(".")[0]
+
+
+def _is_segment_file(lines: list[str]) -> bool:
+    """Whether a file of integers only is laid out as a segment file: blocks of a 'subject trial' line, then
+    lines of four ('label a b c', the labels numbers)."""
+    blocks, head = 0, True
+    for line in lines:
+        words = line.split()
+        if not words:
+            head = True
+            continue
+        if len(words) != (2 if head else 4):
+            return False
+        blocks += head
+        head = False
+    return blocks > 0
+
+
 def read_ground_truth(path: str | os.PathLike) -> list[GroundTruth]:
-    """Either format, by content: a labels12 file holds only integers."""
+    """Either format: a file named …labels12.txt (any case) is per-12-frame labels, one named …segments.txt a
+    segment file; another name is told by its content (a labels12 file holds only integers, not laid out as a
+    segment file's blocks)."""
     path = os.fspath(path)
-    if re.search(r"labels\d*\.txt$", os.path.basename(path)):
+    if re.search(r"labels\d*\.txt$", os.path.basename(path), re.IGNORECASE):
+        return [read_labels12(path)]
+    if re.search(r"segments\.txt$", os.path.basename(path), re.IGNORECASE):
+        return read_segment_labels(path)
+    lines = read_lines(path)
+    if all(_is_count(word.lstrip("-")) for line in lines for word in line.split()) and not _is_segment_file(lines):
         return [read_labels12(path)]
     return read_segment_labels(path)
 
 
+def cmu_trial(name: str) -> str:
+    """A CMU trial's name written one way, 'subject_trial' with two digits at least each: '86_1' -> '86_01' (the
+    segment files' 'subject trial' blocks are numbers); any other name as it is."""
+    trial = re.fullmatch(r"(\d+)_(\d+)", name)
+    return f"{int(trial.group(1)):02d}_{int(trial.group(2)):02d}" if trial else name
+
+
 def recording_name(source: str) -> str:
-    """'…/86_01.amc.gz' -> '86_01'."""
-    return os.path.basename(source).split(".")[0]
+    """'…/86_01.amc.gz' -> '86_01' (and '86_1.amc' too: cmu_trial)."""
+    return cmu_trial(os.path.basename(source).split(".")[0])
