@@ -1,4 +1,5 @@
 // Bindings of primctl/kinematics/retarget.hpp: conversion only. Sequences cross as (n, ...) float64 arrays.
+#include <optional>
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -63,9 +64,14 @@ void bind_retarget(py::module_& m) {
           "Velocity limit of each joint of `model` (its joint order) as the URDF gives it; 0 where it gives none.");
 
     py::class_<Retargeter>(m, "Retargeter", "Human body motion to robot joint motion, frame by frame.")
-        .def(py::init<const BodyModel&, const BodyModel&, const RetargetMap&, const RetargetSettings&>(),
+        .def(py::init([](const BodyModel& human, const BodyModel& robot, const RetargetMap& map,
+                         const RetargetSettings& settings, const std::optional<Configuration>& human_rest) {
+                 return std::make_unique<Retargeter>(human, robot, map, settings,
+                                                     human_rest ? &*human_rest : nullptr);
+             }),
              py::arg("human"), py::arg("robot"), py::arg("map"), py::arg("settings") = RetargetSettings{},
-             py::keep_alive<1, 2>(), py::keep_alive<1, 3>())
+             py::arg("human_rest") = std::nullopt, py::keep_alive<1, 2>(), py::keep_alive<1, 3>(),
+             "human_rest: the human pose matched with the robot's rest (a Configuration; none: its zero pose)")
         .def_property_readonly("scales", &Retargeter::scales, "per key body: robot / human rest length")
         .def_property_readonly("active_joints", &Retargeter::active_joints, "robot joints the IK moves")
         .def("reset", &Retargeter::reset, "the next frame starts from the robot's rest pose again")

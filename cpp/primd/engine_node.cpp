@@ -51,7 +51,8 @@ kinematics::KeyBody::Align alignment(const std::string& name) {
 // The robot's settings: robot.name, robot.urdf, robot.joints (the learned ones, by URDF name), one robot.body
 // line per key body ("name human_link robot_link parent position_weight orientation_weight align", parent "-"
 // for the root), one robot.foot line per foot ("body x y z [x y z ...]", metres in its link's frame), and
-// the [retarget] table as retarget.<name>.
+// the [retarget] table as retarget.<name>; robot.human_rest, the human pose matched with the robot's rest
+// ("x y z", its rotation's 9 values row by row, then a value per joint of the human model), when not its zero pose.
 RobotSettings robot_settings(const ConfigFile& config) {
     RobotSettings r;
     r.name = config.text("robot.name");
@@ -81,6 +82,12 @@ RobotSettings robot_settings(const ConfigFile& config) {
         r.map.feet.push_back(foot);
     }
     r.retarget = retarget_settings(config);
+    if (config.has("robot.human_rest")) {
+        std::istringstream in(config.text("robot.human_rest"));
+        for (double v; in >> v;) r.human_rest.push_back(v);
+        require(in.eof() && r.human_rest.size() >= 12, "robot.human_rest '", config.text("robot.human_rest"),
+                "' is not 'x y z', 9 rotation values and a value per joint");
+    }
     return r;
 }
 
@@ -276,7 +283,16 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
         require(settings.learner.segmentation.input_width == static_cast<int>(learned.size()), "the learner expects "
                 "frames of ", settings.learner.segmentation.input_width, " values, robot '", r.name, "' learns ",
                 learned.size(), " joints");
-        robot_ = std::make_unique<engine::RobotTracker>(*model_, *robot_model_, map, r.retarget, std::move(learned));
+        kinematics::Configuration rest = model_->neutral();
+        if (!r.human_rest.empty()) {
+            require(r.human_rest.size() == 12 + static_cast<size_t>(model_->joint_count()), "robot.human_rest has ",
+                    r.human_rest.size() - 12, " joint values, the human body model has ", model_->joint_count());
+            for (int k = 0; k < 3; ++k) rest.base.position[k] = r.human_rest[static_cast<size_t>(k)];
+            for (int k = 0; k < 9; ++k) rest.base.rotation(k / 3, k % 3) = r.human_rest[3 + static_cast<size_t>(k)];
+            for (int j = 0; j < model_->joint_count(); ++j) rest.joints[j] = r.human_rest[12 + static_cast<size_t>(j)];
+        }
+        robot_ = std::make_unique<engine::RobotTracker>(*model_, *robot_model_, map, r.retarget, std::move(learned),
+                                                        r.human_rest.empty() ? nullptr : &rest);
         human_ = model_->neutral();
         robot_out_.session = settings.session;
         robot_out_.num_joints = robot_model_->joint_count();

@@ -49,6 +49,9 @@ struct RobotSettings {
     primctl::kinematics::RetargetMap map;  // its velocity limits are read from the URDF
     std::vector<std::string> learned_joints;
     primctl::kinematics::RetargetSettings retarget;
+    // The human pose matched with the robot's rest: base position (3), rotation (9, row by row), the human model's
+    // joints; empty: the model's zero pose (kinematics::Retargeter's human_rest).
+    std::vector<double> human_rest;
 };
 
 struct EngineNodeSettings {

@@ -210,3 +210,121 @@ def test_show_pose_on_a_robot_stands_a_bvh_on_its_own_floor(bvh_take, tmp_path):
     heights = [robot_recording_pose(f"{path}@1200", g1).link_frames[-1, :, 2, 3].min()
                for path in (bvh_take[0], raised)]
     assert abs(heights[1] - heights[0]) < 0.002, heights
+# The same take as other exporters write it: each joint's frame turned at rest by C[joint] (the BVH of a joint's
+# frame F C: offsets C_parent^T o, rotations C_parent^T R C), the world turned by W (a Z-up file's axes), every
+# joint's position channels written (LAFAN1's six channels per joint); rotations as Zrotation Yrotation Xrotation.
+Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def _reposed(path, hierarchy, channels, frames, turns=None, world=np.eye(3), six=False):
+    from primctl.kinematics.bvh_urdf import joint_rotation
+    from primctl.kinematics.rotations import rpy_of
+
+    turns = turns or {}
+    column = {c: k for k, c in enumerate(channels)}
+    joints, names, values = [], [], []
+    for joint in hierarchy.joints:
+        dofs = [d for d in joint.channels if d[0] == "r"]
+        rotation = joint_rotation(dofs, np.deg2rad(np.stack([frames[:, column[f"{joint.name}.{d}"]] for d in dofs], 1)))
+        above = turns.get(joint.parent, np.eye(3)) if joint.parent is not None else np.eye(3)
+        own = turns.get(joint.name, np.eye(3))
+        rotation = world @ above.T @ rotation @ own @ world.T
+        angles = np.rad2deg(np.unwrap(np.array([rpy_of(r)[::-1] for r in rotation]), axis=0))  # (yaw, pitch, roll)
+        offset = world @ (joint.offset if joint.parent is None else above.T @ joint.offset)
+        moves = joint.parent is None or six
+        joints.append(dataclasses.replace(joint, offset=offset, ends=[world @ own.T @ e for e in joint.ends],
+                                          channels=(["tx", "ty", "tz"] if moves else []) + ["rz", "ry", "rx"]))
+        place = (np.stack([frames[:, column[f"{joint.name}.t{a}"]] for a in "xyz"], 1) @ world.T
+                 if joint.parent is None else np.repeat(offset[None], len(frames), axis=0))
+        if moves:
+            names += [f"{joint.name}.t{a}" for a in "xyz"]
+            values += list(place.T)
+        names += [f"{joint.name}.{d}" for d in ("rz", "ry", "rx")]
+        values += list(angles.T)
+    write_bvh(path, dataclasses.replace(hierarchy, joints=joints), names, np.stack(values, 1), 120.0)
+    return path
+
+
+@pytest.fixture(scope="module")
+def bvh_channels(bvh_take):
+    motion = read_bvh(bvh_take[0])
+    return motion.hierarchy, motion.channel_names, motion.frames
+
+
+def _retarget_alike(ours, theirs, tmp_path, median, p95):
+    """Both files retargeted to G1: their joints within `median` and `p95` radians; the key-body errors of the
+    checks line ((median, p95) mm) of each returned."""
+    settings = tmp_path / "ankle.toml"
+    settings.write_text("[retarget]\nhuman_ankle_height = 0.06\n")
+    errors = []
+    for name, path in (("ours.csv", ours), ("theirs.csv", theirs)):
+        result = run_primctl("retarget", path, "--robot", "g1", "-o", tmp_path / name, "--config", settings)
+        errors.append(tuple(int(v) for v in re.search(r"key-body error (\d+) mm median, (\d+) mm p95",
+                                                      result.stderr + result.stdout).groups()))
+    a, b = (np.loadtxt(tmp_path / f, delimiter=",", skiprows=1) for f in ("ours.csv", "theirs.csv"))
+    difference = np.abs(a - b)[:, 1:]
+    assert np.median(difference) < median and np.percentile(difference, 95) < p95, \
+        (np.median(difference), np.percentile(difference, 95))
+    return errors
+
+
+def test_a_z_up_bvh_retargets_as_the_same_take_y_up(bvh_take, bvh_channels, tmp_path):
+    # A Z-up file's poses are turned upright; its rest pose was not: the robot followed a body lying on its back
+    # (key-body error 283 mm median, joints 0.76 rad off at the median).
+    z_up = _reposed(tmp_path / "z-up.bvh", *bvh_channels, world=Y_UP_TO_Z_UP)
+    _retarget_alike(z_up, bvh_take[0], tmp_path, 1e-4, 0.01)
+    # show pose --robot draws it so too.
+    from primctl.view.robot_poses import robot_recording_pose
+
+    g1 = load_robot("g1")
+    drawn = [robot_recording_pose(f"{path}@1200", g1).link_frames[-1, :, :3, 3] for path in (z_up, bvh_take[0])]
+    assert np.abs(drawn[0] - drawn[1]).max() < 0.005, np.abs(drawn[0] - drawn[1]).max()
+
+
+def test_a_standing_zero_pose_is_the_rest_pose_matched(bvh_take):
+    from primctl.pipeline.retarget import bvh_rest_pose
+
+    motion = read_bvh(bvh_take[0])
+    body = body_from_bvh(motion.hierarchy)
+    rest = bvh_rest_pose(body, bvh_motion_configurations(motion, body))
+    assert np.array_equal(rest.joints, np.zeros((1, len(body.joint_names))))
+    assert np.array_equal(rest.base_rotations, np.eye(3)[None])
+
+
+def test_start_on_a_robot_matches_a_z_up_bvh_s_rest_as_learn_does(bvh_channels, tmp_path):
+    # The engine's retargeter matched the human model's zero pose (a Z-up file's: lying) with the robot's rest,
+    # where `learn --robot` stands it up: primd is told the rest pose (robot.human_rest).
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    from primctl.kb.store import open_knowledge_base
+    from primctl.live.netns import TEST_URL, in_namespace
+
+    hierarchy, channels, frames = bvh_channels
+    z_up = _reposed(tmp_path / "z-up.bvh", hierarchy, channels, frames[:1200], world=Y_UP_TO_Z_UP)
+    run_primctl("learn", z_up, "--robot", "g1", "--kb", tmp_path / "offline.sqlite")
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", z_up, "--robot", "g1", "--speed", "4",
+               "--url", TEST_URL, "--kb", tmp_path / "live.sqlite", "--no-view"]
+    result = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "1200 processed (0 lost" in result.stdout, result.stdout
+
+    def segments(path):
+        kb = open_knowledge_base(path)
+        try:
+            return [(r["start"], r["end"]) for r in kb.segment_rows()]
+        finally:
+            kb.close()
+
+    live, offline = segments(tmp_path / "live.sqlite"), segments(tmp_path / "offline.sqlite")
+    assert len(live) == len(offline) > 1
+    assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
+
+
+def test_a_human_rest_pose_of_another_body_is_refused():
+    from primctl import _core
+    from primctl.kinematics.body import default_body
+
+    rest = _core.Configuration()
+    rest.joints = np.zeros(3)
+    with pytest.raises(RobotError, match=r"g1.toml: the human rest pose has 3 joint values \(model '[^']*' has 48\)"):
+        load_robot("g1").retargeter(default_body().model, None, rest)

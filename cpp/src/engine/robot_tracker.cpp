@@ -9,8 +9,8 @@ namespace primctl::engine {
 
 RobotTracker::RobotTracker(const kinematics::BodyModel& human, const kinematics::BodyModel& robot,
                            const kinematics::RetargetMap& map, const kinematics::RetargetSettings& settings,
-                           std::vector<int> learned)
-    : retargeter_(human, robot, map, settings),
+                           std::vector<int> learned, const kinematics::Configuration* human_rest)
+    : retargeter_(human, robot, map, settings, human_rest),
       learned_(std::move(learned)),
       output_(retargeter_.make_output()),
       frame_(Vector::Zero(static_cast<Index>(learned_.size()))),

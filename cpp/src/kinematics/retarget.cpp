@@ -54,7 +54,7 @@ Vector joint_velocity_limits(const std::string& urdf_xml, const BodyModel& model
 }
 
 Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const RetargetMap& map,
-                       const RetargetSettings& settings)
+                       const RetargetSettings& settings, const Configuration* human_rest_pose)
     : human_(human), robot_(robot), map_(map), settings_(validate(settings)), human_fk_(human), robot_fk_(robot) {
     const size_t B = map.bodies.size();
     require(B >= 2, "a retarget map needs at least two key bodies (the root and one more), got ", B);
@@ -136,8 +136,13 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
     }
     active_column_ = column;
 
-    // Rest poses: both bodies at their zero configuration (base at the origin, unturned).
-    const Configuration human_rest = human.neutral();
+    // Rest poses: both bodies at their zero configuration (base at the origin, unturned), or the human's given.
+    if (human_rest_pose != nullptr)
+        require(human_rest_pose->joints.size() == human.joint_count() && human_rest_pose->joints.allFinite() &&
+                    human_rest_pose->base.position.allFinite() && human_rest_pose->base.rotation.allFinite(),
+                "the human rest pose has ", human_rest_pose->joints.size(), " joint values (model '", human.name(),
+                "' has ", human.joint_count(), ") or values that are not finite");
+    const Configuration human_rest = human_rest_pose != nullptr ? *human_rest_pose : human.neutral();
     Configuration robot_rest = robot.neutral();
     human_fk_.compute(human_rest);
     robot_fk_.compute(robot_rest);

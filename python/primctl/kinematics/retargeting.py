@@ -37,14 +37,16 @@ class RobotMotion:
 
 def retarget_configurations(robot: Robot, human: Body, configurations: Configurations, frame_rate: float,
                             settings: _core.RetargetSettings | None = None,
-                            retargeter: _core.Retargeter | None = None) -> RobotMotion:
+                            retargeter: _core.Retargeter | None = None,
+                            human_rest: Configurations | None = None) -> RobotMotion:
     """Retargets the human configurations (n frames at frame_rate) to the robot, in order (a given retargeter
-    continues from its last frame)."""
+    continues from its last frame); human_rest: the human's pose matched with the robot's rest (one frame; None:
+    the human model's zero pose)."""
     if settings is None:
         settings = _core.RetargetSettings()
     settings.frame_rate = float(frame_rate)
     if retargeter is None:
-        retargeter = robot.following(human).retargeter(human.model, settings)
+        retargeter = robot.following(human).retargeter(human.model, settings, core_configuration(human_rest))
     out = retargeter.run(np.ascontiguousarray(configurations.base_positions, dtype=np.float64),
                          np.ascontiguousarray(configurations.base_rotations, dtype=np.float64),
                          np.ascontiguousarray(configurations.joints, dtype=np.float64))
@@ -52,6 +54,17 @@ def retarget_configurations(robot: Robot, human: Body, configurations: Configura
                        base_positions=np.asarray(out["base_positions"]),
                        base_rotations=np.asarray(out["base_rotations"]), planted=np.asarray(out["planted"]),
                        position_errors=np.asarray(out["position_errors"]), iterations=np.asarray(out["iterations"]))
+
+
+def core_configuration(configurations: Configurations | None, frame: int = 0) -> _core.Configuration | None:
+    """One frame of configurations as the core's Configuration (None for None)."""
+    if configurations is None:
+        return None
+    out = _core.Configuration()
+    out.base_position = np.asarray(configurations.base_positions[frame], dtype=float)
+    out.base_rotation = np.asarray(configurations.base_rotations[frame], dtype=float)
+    out.joints = np.asarray(configurations.joints[frame], dtype=float)
+    return out
 
 
 def planted_sliding(motion: RobotMotion, frames: np.ndarray) -> np.ndarray:

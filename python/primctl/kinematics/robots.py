@@ -112,10 +112,12 @@ class Robot:
         return dataclasses.replace(self, map=_core.RetargetMap(bodies, list(self.map.feet),
                                                                self.map.velocity_limits))
 
-    def retargeter(self, human_model, settings=None) -> _core.Retargeter:
-        """A retargeter from `human_model` (a core BodyModel, e.g. the CMU body) to this robot."""
+    def retargeter(self, human_model, settings=None, human_rest=None) -> _core.Retargeter:
+        """A retargeter from `human_model` (a core BodyModel, e.g. the CMU body) to this robot; human_rest: the
+        human's pose matched with the robot's rest (a core Configuration; None: the model's zero pose)."""
         try:
-            return _core.Retargeter(human_model, self.model, self.map, settings or _core.RetargetSettings())
+            return _core.Retargeter(human_model, self.model, self.map, settings or _core.RetargetSettings(),
+                                    human_rest)
         except _core.CoreError as error:
             raise RobotError(f"{shown(self.map_path)}: {error}") from None
 

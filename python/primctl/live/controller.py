@@ -707,7 +707,8 @@ class Session:
                                       else None,
                                       joint_names=self._joint_names(),
                                       lab_to_model=lab_to_model(self.up_axis) if self.up_axis != "auto" else None,
-                                      marker_names=self.marker_names)
+                                      marker_names=self.marker_names,
+                                      human_rest=self.human.rest if self.robot and self.human is not None else None)
             text += "exit_with_parent = true\n"
             if self.realtime_priority:
                 text += f"realtime_priority = {int(self.realtime_priority)}\n"

@@ -20,7 +20,7 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
                        prefix: str = DEFAULT_PREFIX, body=None, session: int = 0,
                        input_sessions: str = "any", ik: _core.IkSettings | None = None, robot=None,
                        retarget: _core.RetargetSettings | None = None, joint_names=None,
-                       lab_to_model=None, marker_names=None) -> str:
+                       lab_to_model=None, marker_names=None, human_rest=None) -> str:
     """`session`: the id every message of this engine carries (it obeys only commands with it);
     `input_sessions`: "own" learns only from frames of its session (a file the controller replays), "any" also
     from sources outside any session (session 0: a lab's stream, `primctl replay`); `ik`: the marker IK's
@@ -31,7 +31,9 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
     the stream's width naming them otherwise is rejected); names holding a comma are not checked. `lab_to_model`
     (marker input, a rotation (3, 3), kinematics.lab_frame.lab_to_model): the engine turns every marker frame by
     it into the model's frame (a lab stream with another up axis); `marker_names` (marker input): the body's
-    markers by the names the stream gives them (MarkerOptions.stream_names), else their own."""
+    markers by the names the stream gives them (MarkerOptions.stream_names), else their own; `human_rest` (one
+    frame of kinematics.body.Configurations, pipeline.retarget.HumanMotion.rest): the human pose matched with the
+    robot's rest, when not the body's zero pose."""
     if input_kind not in ("joints", "markers"):
         raise ValueError(f"input must be 'joints' or 'markers', got {input_kind!r}")
     if input_sessions not in ("own", "any"):
@@ -46,7 +48,7 @@ def engine_config_text(settings: _core.LearnerSettings, input_kind: str, url: st
     if input_kind == "markers" or robot is not None:
         lines.append(f"model = {body.source}")
     if robot is not None:
-        lines += robot_config_lines(robot, retarget, body)
+        lines += robot_config_lines(robot, retarget, body, human_rest)
     if input_kind == "markers":
         lines += _core.settings_text(ik if ik is not None else _core.IkSettings()).splitlines()
         streamed = marker_names or [m.name for m in body.model.markers]
@@ -64,10 +66,12 @@ def marker_word(name: str) -> str:
     return "".join("".join(f"%{b:02X}" for b in c.encode()) if c == "%" or c.isspace() else c for c in name)
 
 
-def robot_config_lines(robot, retarget: _core.RetargetSettings | None = None, body=None) -> list[str]:
+def robot_config_lines(robot, retarget: _core.RetargetSettings | None = None, body=None,
+                       human_rest=None) -> list[str]:
     """The robot's lines of primd's configuration: its URDF, the joints learned, its retarget map (key bodies,
-    feet; their human links as the human `body` names them, Robot.following) and the [retarget] settings
-    (cpp/primd/engine_node.cpp reads them)."""
+    feet; their human links as the human `body` names them, Robot.following), the [retarget] settings and the
+    human pose matched with the robot's rest (`human_rest`, one frame of Configurations; None: the body's zero
+    pose) (cpp/primd/engine_node.cpp reads them)."""
     lines = [f"robot.name = {robot.name}", f"robot.urdf = {robot.urdf_path}",
              f"robot.joints = {','.join(learned_channels(robot))}"]
     for b in (robot.following(body) if body is not None else robot).map.bodies:
@@ -76,6 +80,10 @@ def robot_config_lines(robot, retarget: _core.RetargetSettings | None = None, bo
     for foot in robot.map.feet:
         lines.append(f"robot.foot = {foot.body} " + " ".join(repr(float(v)) for p in foot.sole for v in p))
     lines += _core.settings_text(retarget if retarget is not None else _core.RetargetSettings()).splitlines()
+    if human_rest is not None:
+        values = np.concatenate([np.ravel(human_rest.base_positions[0]), np.ravel(human_rest.base_rotations[0]),
+                                 np.ravel(human_rest.joints[0])])
+        lines.append("robot.human_rest = " + " ".join(repr(float(v)) for v in values))
     return lines
 
 

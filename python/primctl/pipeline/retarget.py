@@ -13,6 +13,7 @@ from primctl.config import Config
 from primctl.kinematics.body import (Body, Configurations, body_from_bvh, body_from_skeleton, bvh_motion_configurations,
                                      default_body, forward, motion_configurations)
 from primctl.kinematics.bvh_names import key_links
+from primctl.kinematics.bvh_urdf import upright
 from primctl.kinematics.fitting import check_solved, fit_counts, solve_markers
 from primctl.kinematics.retargeting import RobotMotion, retarget_configurations
 from primctl.kinematics.robots import Robot
@@ -29,6 +30,8 @@ class HumanMotion:
     # A BVH skeleton's standing ankle height (m, over its floor), measured on the recording (bvh_ankle_height);
     # None: the [retarget] setting's (CMU's AMC: its floor is y = 0).
     ankle_height: float | None = None
+    # The human's pose matched with the robot's rest (one frame, bvh_rest_pose); None: the body's zero pose.
+    rest: Configurations | None = None
 
 
 def human_motion(recording, ik: _core.IkSettings | None = None) -> HumanMotion:
@@ -48,7 +51,8 @@ def human_motion(recording, ik: _core.IkSettings | None = None) -> HumanMotion:
         body = body_from_bvh(motion.hierarchy)
         configurations = bvh_motion_configurations(motion, body)
         return HumanMotion(body, configurations, motion.frame_rate,
-                           ankle_height=bvh_ankle_height(body, configurations))
+                           ankle_height=bvh_ankle_height(body, configurations),
+                           rest=bvh_rest_pose(body, configurations))
     if motion.skeleton is not None:
         body, skeleton = body_from_skeleton(motion.skeleton), motion.skeleton
     else:
@@ -77,6 +81,12 @@ def bvh_ankle_height(body: Body, configurations: Configurations) -> float | None
     return float(np.percentile(heights, ANKLE_HEIGHT_PERCENTILE)) if len(heights) else None
 
 
+def bvh_rest_pose(body: Body, configurations: Configurations) -> Configurations:
+    """The BVH skeleton's pose the retargeter matches with the robot's rest (one frame): its zero pose (every
+    joint's frame the world's), stood up as its recording's poses are (a Z-up file's, bvh_urdf.upright)."""
+    return Configurations(np.zeros((1, 3)), upright(body.hierarchy)[None], np.zeros((1, len(body.joint_names))))
+
+
 def retarget_settings(config: Config, frame_rate: float, human: HumanMotion | None = None) -> _core.RetargetSettings:
     """The [retarget] settings for a recording at frame_rate; a BVH recording's measured standing ankle height
     (HumanMotion.ankle_height) unless the configuration sets human_ankle_height."""
@@ -91,7 +101,7 @@ def retarget_settings(config: Config, frame_rate: float, human: HumanMotion | No
 def retarget_recording(recording, robot: Robot, config: Config) -> RobotMotion:
     human = human_motion(recording, config.ik.to_core())
     motion = retarget_configurations(robot, human.body, human.configurations, human.frame_rate,
-                                     retarget_settings(config, human.frame_rate, human))
+                                     retarget_settings(config, human.frame_rate, human), human_rest=human.rest)
     motion.ik_fit = human.ik_fit
     return motion
 

@@ -106,7 +106,7 @@ def robot_recording_pose(spec: str, robot: Robot, body: Body | None = None,
     clip = Configurations(c.base_positions[first:frame + 1], c.base_rotations[first:frame + 1],
                           c.joints[first:frame + 1])
     motion = retarget_configurations(robot, human.body, clip, human.frame_rate,
-                                     retarget_settings(Config(), human.frame_rate, human))
+                                     retarget_settings(Config(), human.frame_rate, human), human_rest=human.rest)
     poses = robot_motion_poses(robot, motion.joints[-1:], human.frame_rate, f"{recording.name} frame {frame} on "
                                f"{robot.name}", motion.base_positions[-1:], motion.base_rotations[-1:])
     poses.notes = recording.marker_lines() if recording.markers is not None else []

@@ -14,10 +14,11 @@ namespace primctl::engine {
 class RobotTracker {
 public:
     // `learned`: the robot joints the learner sees, in order; each must be one the retargeter moves (throws
-    // primctl::Error naming it otherwise). `human` and `robot` must outlive the tracker.
+    // primctl::Error naming it otherwise). `human` and `robot` must outlive the tracker. `human_rest`: the human
+    // pose matched with the robot's rest (Retargeter's; nullptr: the human model's zero pose).
     RobotTracker(const kinematics::BodyModel& human, const kinematics::BodyModel& robot,
                  const kinematics::RetargetMap& map, const kinematics::RetargetSettings& settings,
-                 std::vector<int> learned);
+                 std::vector<int> learned, const kinematics::Configuration* human_rest = nullptr);
 
     // The next frame: `solved` false when the human pose is not known this frame.
     kinematics::RetargetStatus track(const kinematics::Configuration& human, bool solved = true);

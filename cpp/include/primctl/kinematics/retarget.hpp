@@ -96,9 +96,11 @@ struct RetargetOutput {
 
 class Retargeter {
 public:
-    // Throws primctl::Error naming the key body, link or joint that does not fit the models.
+    // Throws primctl::Error naming the key body, link or joint that does not fit the models. The rest poses
+    // matched are the robot's zero configuration and `human_rest` (none: the human's zero configuration), which
+    // must stand as the robot's does (a BVH file's: python/primctl/pipeline/retarget.py, bvh_rest_pose).
     Retargeter(const BodyModel& human, const BodyModel& robot, const RetargetMap& map,
-               const RetargetSettings& settings = {});
+               const RetargetSettings& settings = {}, const Configuration* human_rest = nullptr);
 
     // The next frame: the human configuration in, the robot's out (`output` sized by make_output()). The first
     // frame after construction or reset() is solved from the robot's rest pose without a velocity bound.
