@@ -245,6 +245,28 @@ def _reposed(path, hierarchy, channels, frames, turns=None, world=np.eye(3), six
     return path
 
 
+def _along_x(hierarchy):
+    """LAFAN1's joint frames: each joint's x axis along its bone (to its first child away from it, or its End
+    Site), its z axis to the body's left as far as it can (CMU's +x; forward, +z, for a bone along it), the
+    ROOT's x up: its zero pose lies along x, but for the hips and shoulders, which sit sideways of the pelvis and
+    the chest in their frames (LAFAN1 has no hip joints: its Hips hold the thighs)."""
+
+    def along(bone):
+        x = bone / np.linalg.norm(bone)
+        side = np.array([1.0, 0.0, 0.0]) if abs(x[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+        z = side - side.dot(x) * x
+        z /= np.linalg.norm(z)
+        return np.column_stack([x, np.cross(z, x), z])
+
+    turns = {hierarchy.root.name: along(np.array([0.0, 1.0, 0.0]))}
+    for joint in hierarchy.joints[1:]:
+        bones = [b for b in [c.offset for c in hierarchy.children(joint.name)] + list(joint.ends)
+                 if np.linalg.norm(b) > 1e-6]
+        sideways = joint.name.endswith("HipJoint") or joint.name.endswith("Shoulder")
+        turns[joint.name] = along(bones[0]) if bones and not sideways else turns[joint.parent]
+    return turns
+
+
 @pytest.fixture(scope="module")
 def bvh_channels(bvh_take):
     motion = read_bvh(bvh_take[0])
@@ -279,6 +301,27 @@ def test_a_z_up_bvh_retargets_as_the_same_take_y_up(bvh_take, bvh_channels, tmp_
     g1 = load_robot("g1")
     drawn = [robot_recording_pose(f"{path}@1200", g1).link_frames[-1, :, :3, 3] for path in (z_up, bvh_take[0])]
     assert np.abs(drawn[0] - drawn[1]).max() < 0.005, np.abs(drawn[0] - drawn[1]).max()
+
+
+def test_a_lafan1_bvh_whose_zero_pose_lies_along_x_retargets_as_the_same_take(bvh_take, bvh_channels, tmp_path):
+    # LAFAN1's zero pose (every bone along its joint's x axis, the Hips' x up, six channels on every joint) lies
+    # along x: the retargeter matched it with the robot's rest and refused it ("the feet are not apart sideways"),
+    # naming the robot's map. It is matched on the recording's frame that stands most.
+    hierarchy, channels, frames = bvh_channels
+    lafan = _reposed(tmp_path / "lafan.bvh", hierarchy, channels, frames, turns=_along_x(hierarchy), six=True)
+    lying = read_bvh(lafan)
+    from primctl.kinematics.bvh_urdf import up_axis
+
+    assert up_axis(lying.hierarchy) == "y"  # (flat along y at rest, wider along z than y: it was read as Z-up)
+    from primctl.pipeline.retarget import bvh_rest_pose
+
+    body = body_from_bvh(lying.hierarchy)
+    rest = bvh_rest_pose(body, bvh_motion_configurations(lying, body))
+    assert rest is not None and np.abs(rest.joints).max() > 0.5  # a frame of the take, not the zero pose
+    # The key bodies follow as closely; the joints differ by the turns the take's joints have in that frame (its
+    # waist's yaw, its arms' twist), which the robot's rest is matched with.
+    (ours, theirs) = _retarget_alike(lafan, bvh_take[0], tmp_path, 0.12, 0.4)
+    assert ours[0] <= theirs[0] + 3 and ours[1] <= theirs[1] + 10, (ours, theirs)
 
 
 def test_a_standing_zero_pose_is_the_rest_pose_matched(bvh_take):
@@ -328,3 +371,4 @@ def test_a_human_rest_pose_of_another_body_is_refused():
     rest.joints = np.zeros(3)
     with pytest.raises(RobotError, match=r"g1.toml: the human rest pose has 3 joint values \(model '[^']*' has 48\)"):
         load_robot("g1").retargeter(default_body().model, None, rest)
+

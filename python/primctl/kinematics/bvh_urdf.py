@@ -57,10 +57,20 @@ def _flat_along_y(extent: np.ndarray) -> bool:
 
 
 def up_axis(hierarchy: BvhHierarchy) -> str:
-    """"y", BVH's up, or "z" for a skeleton at rest flat along y (under a quarter of its largest extent) and
-    taller along z: a Z-up exporter's (some 3ds Max and MotionBuilder exports)."""
-    extent = _rest_extent(hierarchy)
-    return "z" if _flat_along_y(extent) and extent[2] > extent[1] else "y"
+    """"y", BVH's up, or "z" for a Z-up exporter's skeleton (some 3ds Max and MotionBuilder exports): one whose
+    pelvis is at rest above its ankles along z more than along y; when its joints are not read as those body parts
+    (bvh_names.key_links), one flat along y (under a quarter of its largest extent) and taller along z. A skeleton
+    lying at rest (LAFAN1's: every bone along its joint's x axis) is BVH's Y-up."""
+    from primctl.kinematics.bvh_names import key_links
+
+    try:
+        links = key_links(hierarchy)
+    except ValueError:
+        extent = _rest_extent(hierarchy)
+        return "z" if _flat_along_y(extent) and extent[2] > extent[1] else "y"
+    places = rest_positions(hierarchy)
+    legs = places[links["root"]] - 0.5 * (places[links["lfoot"]] + places[links["rfoot"]])
+    return "z" if legs[2] > abs(legs[1]) and legs[2] > abs(legs[0]) else "y"
 
 
 def upright(hierarchy: BvhHierarchy) -> np.ndarray:

@@ -81,10 +81,43 @@ def bvh_ankle_height(body: Body, configurations: Configurations) -> float | None
     return float(np.percentile(heights, ANKLE_HEIGHT_PERCENTILE)) if len(heights) else None
 
 
+# A pose stands when its pelvis is this share of the legs' length above both ankles and its ankles are this share
+# apart sideways (the retargeter tells left from right and up from down on its rest pose).
+STANDING_HEIGHT = 0.8
+STANDING_APART = 0.1
+
+
+def _standing(body: Body, configurations: Configurations, links: dict[str, str]) -> np.ndarray:
+    """(n,) how much each pose stands: its pelvis's height above the higher ankle (model frame, Y up) in legs'
+    lengths; -inf for a pose whose ankles are not STANDING_APART apart (horizontally)."""
+    names = list(body.model.link_names)
+    frames, _ = forward(body, configurations)
+    at = {key: frames[:, names.index(links[key]), :3, 3] for key in ("root", "lfemur", "ltibia", "lfoot", "rfoot")}
+    leg = sum(float(np.linalg.norm(at[b][0] - at[a][0])) for a, b in (("lfemur", "ltibia"), ("ltibia", "lfoot")))
+    height = np.minimum(at["root"][:, 1] - at["lfoot"][:, 1], at["root"][:, 1] - at["rfoot"][:, 1]) / max(leg, 1e-9)
+    apart = np.linalg.norm((at["lfoot"] - at["rfoot"])[:, [0, 2]], axis=1) / max(leg, 1e-9)
+    return np.where(np.isfinite(height) & (apart >= STANDING_APART), height, -np.inf)
+
+
 def bvh_rest_pose(body: Body, configurations: Configurations) -> Configurations:
     """The BVH skeleton's pose the retargeter matches with the robot's rest (one frame): its zero pose (every
-    joint's frame the world's), stood up as its recording's poses are (a Z-up file's, bvh_urdf.upright)."""
-    return Configurations(np.zeros((1, 3)), upright(body.hierarchy)[None], np.zeros((1, len(body.joint_names))))
+    joint's frame the world's), stood up as its recording's poses are (a Z-up file's, bvh_urdf.upright), when it
+    stands (STANDING_HEIGHT, STANDING_APART: a T-pose or an A-pose does); else the recording's frame that stands
+    most (LAFAN1's zero pose lies along x, its bones along their joints' x axes). The zero pose when the
+    skeleton's joints are not read as body parts (a map naming its own) or no frame stands."""
+    zero = Configurations(np.zeros((1, 3)), upright(body.hierarchy)[None], np.zeros((1, len(body.joint_names))))
+    try:
+        links = key_links(body.hierarchy)
+    except ValueError:
+        return zero
+    if _standing(body, zero, links)[0] >= STANDING_HEIGHT or not len(configurations.joints):
+        return zero
+    score = _standing(body, configurations, links)
+    best = int(np.argmax(score))
+    if not score[best] >= STANDING_HEIGHT:
+        return zero
+    return Configurations(np.zeros((1, 3)), configurations.base_rotations[best:best + 1],
+                          configurations.joints[best:best + 1])
 
 
 def retarget_settings(config: Config, frame_rate: float, human: HumanMotion | None = None) -> _core.RetargetSettings:
