@@ -45,6 +45,19 @@ NAMINGS = {
                             "LeftForeArm": "lowerarm_l", "LeftHand": "hand_l"}.get(
         name, {"RightUpLeg": "thigh_r", "RightLeg": "calf_r", "RightFoot": "foot_r", "RightArm": "upperarm_r",
                "RightForeArm": "lowerarm_r", "RightHand": "hand_r"}.get(name, name)),
+    # Biovision's own (LeftCollar, LeftShoulder, LeftElbow, LeftWrist; LeftHip, LeftKnee, LeftAnkle) and its
+    # other (LeftUpArm, LeftLowArm; LeftUpLeg, LeftLowLeg)
+    "biovision": lambda name: {"LeftShoulder": "LeftCollar", "LeftArm": "LeftShoulder", "LeftForeArm": "LeftElbow",
+                               "LeftHand": "LeftWrist", "LeftUpLeg": "LeftHip", "LeftLeg": "LeftKnee",
+                               "LeftFoot": "LeftAnkle"}.get(name.replace("Right", "Left"), name.replace(
+        "Right", "Left")).replace("Left", "Right" if name.startswith("Right") else "Left"),
+    "biovision-up-low": lambda name: name.replace("ForeArm", "LowArm").replace("Arm", "UpArm").replace(
+        "LowUpArm", "LowArm").replace("Leg", "LowLeg").replace("UpLowLeg", "UpLeg"),
+    # SMPL's joints as BVH converters of AMASS name them: L_Ankle above L_Foot (the toes)
+    "smpl": lambda name: {"Hips": "Pelvis", "LeftUpLeg": "L_Hip", "LeftLeg": "L_Knee", "LeftFoot": "L_Ankle",
+                          "LeftToeBase": "L_Foot", "LeftShoulder": "L_Collar", "LeftArm": "L_Shoulder",
+                          "LeftForeArm": "L_Elbow", "LeftHand": "L_Wrist", "LeftFingerBase": "L_Hand"}.get(
+        name.replace("Right", "Left"), name).replace("L_", "R_" if name.startswith("Right") else "L_"),
 }
 
 

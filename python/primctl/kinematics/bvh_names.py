@@ -18,14 +18,16 @@ from primctl.mocap.bvh import BvhHierarchy
 from primctl.mocap.errors import MocapFormatError
 
 # Body parts by the CMU link they stand for: the words a BVH joint of that part is named with, best first (a wrist
-# joint before a hand: CMU's lwrist, which the maps follow, is where the hand turns; the hand beyond it is lhand).
+# joint before a hand: CMU's lwrist, which the maps follow, is where the hand turns; the hand beyond it is lhand;
+# an ankle before a foot: SMPL's L_Foot is its toes', below L_Ankle; a shoulder last: Mixamo's LeftShoulder is its
+# collarbone, above LeftArm, Biovision's and SMPL's the upper arm's joint, below LeftCollar / L_Collar).
 PARTS = {
-    "humerus": ("humerus", "upperarm", "uparm", "arm"),
-    "radius": ("radius", "forearm", "lowerarm", "elbow"),
+    "humerus": ("humerus", "upperarm", "uparm", "arm", "shoulder"),
+    "radius": ("radius", "forearm", "lowerarm", "lowarm", "elbow"),
     "wrist": ("wrist", "hand"),
     "femur": ("femur", "upleg", "upperleg", "thigh", "hip"),
-    "tibia": ("tibia", "leg", "lowerleg", "shin", "calf", "knee"),
-    "foot": ("foot", "ankle"),
+    "tibia": ("tibia", "leg", "lowerleg", "lowleg", "shin", "calf", "knee"),
+    "foot": ("ankle", "foot"),
 }
 WORDS = {"humerus": "upper arm", "radius": "forearm", "wrist": "hand", "femur": "thigh", "tibia": "shin",
          "foot": "foot"}
