@@ -91,7 +91,7 @@ def test_names_are_read_as_side_and_part():
 
 def test_a_bvh_whose_joints_are_not_those_parts_is_refused_naming_what_it_lacks(skeleton):
     odd = _renamed(asf_hierarchy(skeleton), lambda n: {"lradius": "Bone_07", "head": "Skull"}.get(n, n))
-    with pytest.raises(MocapFormatError, match=r"no joint read as the left forearm, the head, of the body parts a "
+    with pytest.raises(MocapFormatError, match=r"no joint read as the left forearm, of the body parts a "
                                                r"robot's map follows .*its joints: root, lhipjoint"):
         key_links(odd)
     # Joints of a limb out of its order (a forearm above its upper arm) are not that limb.
@@ -385,3 +385,18 @@ def test_a_human_rest_pose_of_another_body_is_refused():
     with pytest.raises(RobotError, match=r"g1.toml: the human rest pose has 3 joint values \(model '[^']*' has 48\)"):
         load_robot("g1").retargeter(default_body().model, None, rest)
 
+
+
+def test_a_skeleton_without_a_head_is_read_for_a_map_that_does_not_follow_one(bvh_take, tmp_path):
+    # A skeleton without a joint read as the head (a rig ending at its neck, a head named in another language) was
+    # refused for every robot, G1's map following no head: the torso is then the deepest joint above both upper
+    # arms; a map following the head (TALOS's) is refused naming it.
+    text = open(bvh_take[0]).read()
+    headless = tmp_path / "headless.bvh"
+    headless.write_text(text.replace("JOINT Head\n", "JOINT Kopf\n"))
+    links = key_links(read_bvh(headless).hierarchy)
+    assert links["thorax"] == "Spine1" and "head" not in links
+    run_primctl("retarget", headless, "--robot", "g1", "-o", tmp_path / "g1.csv")
+    result = run_primctl("retarget", headless, "--robot", "talos", "-o", tmp_path / "talos.csv", check=False)
+    assert result.returncode == 3 and "follow head, which" in result.stderr and "headless.bvh" in result.stderr, \
+        result.stderr

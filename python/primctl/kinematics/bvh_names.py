@@ -58,9 +58,9 @@ def side_and_part(name: str) -> tuple[str | None, str]:
 
 
 def key_links(hierarchy: BvhHierarchy) -> dict[str, str]:
-    """{CMU link: the BVH joint that is that part} for root, thorax, head and each side's humerus, radius,
-    wrist, femur, tibia and foot. MocapFormatError naming the file and the parts not found (or found out of their
-    limb's order), with the joints it has."""
+    """{CMU link: the BVH joint that is that part} for root, thorax, head (when it has one) and each side's
+    humerus, radius, wrist, femur, tibia and foot. MocapFormatError naming the file and the parts not found (or
+    found out of their limb's order), with the joints it has."""
     names = [j.name for j in hierarchy.joints]
     parent = {j.name: j.parent for j in hierarchy.joints}
 
@@ -89,15 +89,14 @@ def key_links(hierarchy: BvhHierarchy) -> dict[str, str]:
     heads = [n for n in names if read[n] == (None, "head")]
     if heads:
         found["head"] = heads[0]
-    else:
-        missing.append("head")
-    if "head" in found and "lhumerus" in found and "rhumerus" in found:
-        above_all = [a for a in ancestors(found["head"]) if a in ancestors(found["lhumerus"])
-                     and a in ancestors(found["rhumerus"])]
+    # (A skeleton without a head is read for the maps that follow none: Robot.following names it for the others.)
+    if "lhumerus" in found and "rhumerus" in found:
+        above_all = [a for a in ancestors(found["lhumerus"]) if a in ancestors(found["rhumerus"])
+                     and ("head" not in found or a in ancestors(found["head"]))]
         if above_all:
             found["thorax"] = above_all[0]
-    if "thorax" not in found and "head" in found:
-        missing.append("thorax (the joint above both upper arms and the head)")
+        else:
+            missing.append("thorax (the joint above both upper arms and the head)")
     if missing:
         listed = ", ".join(names[:40]) + (f" and {len(names) - 40} more" if len(names) > 40 else "")
         raise MocapFormatError(hierarchy.path, None, f"its skeleton has no joint read as the {', the '.join(missing)}, "
