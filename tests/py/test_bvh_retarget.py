@@ -335,6 +335,14 @@ def test_a_lafan1_bvh_whose_zero_pose_lies_along_x_retargets_as_the_same_take(bv
     # waist's yaw, its arms' twist), which the robot's rest is matched with.
     (ours, theirs) = _retarget_alike(lafan, bvh_take[0], tmp_path, 0.12, 0.4)
     assert ours[0] <= theirs[0] + 3 and ours[1] <= theirs[1] + 10, (ours, theirs)
+    # The robot walks the same path (that frame's heading taken as its forward turned it by 90 degrees).
+    import json
+
+    paths = []
+    for path in (lafan, bvh_take[0]):
+        run_primctl("retarget", path, "--robot", "g1", "-o", tmp_path / "path.json")
+        paths.append(np.array(json.loads((tmp_path / "path.json").read_text())["base_positions"]))
+    assert np.percentile(np.linalg.norm(paths[0] - paths[1], axis=1), 95) < 0.1
 
 
 def test_a_standing_zero_pose_is_the_rest_pose_matched(bvh_take):

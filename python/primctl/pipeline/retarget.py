@@ -17,6 +17,7 @@ from primctl.kinematics.bvh_urdf import upright
 from primctl.kinematics.fitting import check_solved, fit_counts, solve_markers
 from primctl.kinematics.retargeting import RobotMotion, retarget_configurations
 from primctl.kinematics.robots import Robot
+from primctl.kinematics.rotations import ry
 from primctl.mocap import read_asf
 from primctl.data import CMU
 
@@ -116,8 +117,15 @@ def bvh_rest_pose(body: Body, configurations: Configurations) -> Configurations:
     best = int(np.argmax(score))
     if not score[best] >= STANDING_HEIGHT:
         return zero
-    return Configurations(np.zeros((1, 3)), configurations.base_rotations[best:best + 1],
+    # Turned about the vertical so that its left (from the right ankle to the left one) is BVH's (+x, the person
+    # facing +z): the retargeter takes its heading as the robot's forward, which would turn the robot's whole path.
+    rest = Configurations(np.zeros((1, 3)), configurations.base_rotations[best:best + 1].copy(),
                           configurations.joints[best:best + 1])
+    names = list(body.model.link_names)
+    frames = forward(body, rest)[0][0]
+    left = frames[names.index(links["lfoot"]), :3, 3] - frames[names.index(links["rfoot"]), :3, 3]
+    rest.base_rotations[0] = ry(np.arctan2(left[2], left[0])) @ rest.base_rotations[0]
+    return rest
 
 
 def retarget_settings(config: Config, frame_rate: float, human: HumanMotion | None = None) -> _core.RetargetSettings:
