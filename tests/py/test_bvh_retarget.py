@@ -408,3 +408,24 @@ def test_a_skeleton_without_a_head_is_read_for_a_map_that_does_not_follow_one(bv
     result = run_primctl("retarget", headless, "--robot", "talos", "-o", tmp_path / "talos.csv", check=False)
     assert result.returncode == 3 and "follow head, which" in result.stderr and "headless.bvh" in result.stderr, \
         result.stderr
+
+
+def test_a_joint_s_position_channels_that_move_it_off_its_offset_are_said(bvh_channels, tmp_path):
+    # Position channels of joints below the ROOT are not joints of the body model (it keeps each OFFSET): equal to
+    # the OFFSET (LAFAN1's six channels per joint) they are the same skeleton; a take whose channels move a joint
+    # away from it (a stretched limb) was retargeted on the OFFSETs without a word.
+    import warnings
+
+    from primctl.mocap.errors import InputWarning
+
+    hierarchy, channels, frames = bvh_channels
+    six = _reposed(tmp_path / "six.bvh", hierarchy, channels, frames[:240], six=True)
+    motion = read_bvh(six)
+    body = body_from_bvh(motion.hierarchy)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InputWarning)
+        bvh_motion_configurations(motion, body)
+    motion.frames[:, motion.channel_names.index("LeftLeg.ty")] -= 8.0  # centimetres: a shin 8 cm longer
+    with pytest.warns(InputWarning, match=r"six.bvh: the position channels of LeftLeg move it up to 0.08 m from "
+                                          r"its OFFSET: the skeleton keeps its OFFSETs"):
+        bvh_motion_configurations(motion, body)

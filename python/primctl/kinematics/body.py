@@ -14,7 +14,7 @@ from primctl.kinematics.bvh_urdf import ROTATIONS, hierarchy_to_urdf, joint_rota
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, default_marker_set, read_marker_set
 from primctl.kinematics.rotations import euler, rpy_of
 from primctl.mocap import Motion
-from primctl.mocap.errors import MocapFormatError
+from primctl.mocap.errors import MocapFormatError, warn_input
 from primctl.mocap.asf import ROOT, AsfSkeleton
 from primctl.printable import shown
 
@@ -133,9 +133,35 @@ def bvh_motion_configurations(motion: Motion, body: Body) -> Configurations:
     root = body.hierarchy.root
     column = {name: k for k, name in enumerate(motion.channel_names)}
     unit = length_unit(body.hierarchy)[1]
+    _say_moved_joints(motion, body.hierarchy, column, unit)
     place = [motion.frames[:, column[f"{root.name}.{a}"]] * unit if f"{root.name}.{a}" in column
              else np.full(len(motion), root.offset[k] * unit) for k, a in enumerate(("tx", "ty", "tz"))]
     return bvh_configurations(motion.channel_names, np.deg2rad(motion.frames), body, np.stack(place, axis=1))
+
+
+# A joint's position channels this far (metres) from its OFFSET move it: rounding in an exporter's digits does not.
+MOVED_JOINT = 0.005
+
+
+def _say_moved_joints(motion: Motion, hierarchy, column: dict[str, int], unit: float) -> None:
+    """A warning naming the joints below the ROOT whose position channels move them off their OFFSETs (the body
+    model keeps the OFFSETs: its joints turn, they do not slide); channels equal to the OFFSET (LAFAN1's six
+    channels on every joint) are the same skeleton."""
+    moved = []
+    for joint in hierarchy.joints[1:]:
+        axes = [(k, column[f"{joint.name}.t{a}"]) for k, a in enumerate("xyz") if f"{joint.name}.t{a}" in column]
+        if not axes:
+            continue
+        away = np.stack([motion.frames[:, c] - joint.offset[k] for k, c in axes], axis=1) * unit
+        distance = float(np.nanmax(np.linalg.norm(away, axis=1), initial=0.0))
+        if distance > MOVED_JOINT:
+            moved.append((joint.name, distance))
+    if moved:
+        named = ", ".join(name for name, _ in moved[:5]) + (f" and {len(moved) - 5} more" if len(moved) > 5 else "")
+        one = len(moved) == 1
+        warn_input(motion.path, None, f"the position channels of {named} move {'it' if one else 'them'} up to "
+                                      f"{max(d for _, d in moved):.2f} m from {'its' if one else 'their'} OFFSET: "
+                                      f"the skeleton keeps its OFFSETs (its joints turn, they do not slide)")
 
 
 def default_body(marker_set: str = DEFAULT_MARKER_SET) -> Body:
