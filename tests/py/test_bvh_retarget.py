@@ -429,3 +429,32 @@ def test_a_joint_s_position_channels_that_move_it_off_its_offset_are_said(bvh_ch
     with pytest.warns(InputWarning, match=r"six.bvh: the position channels of LeftLeg move it up to 0.08 m from "
                                           r"its OFFSET: the skeleton keeps its OFFSETs"):
         bvh_motion_configurations(motion, body)
+
+
+def test_replay_on_a_robot_to_a_listening_engine_matches_a_z_up_bvh_s_rest_as_learn_does(bvh_channels, tmp_path):
+    # A listening engine laid out like the file (--joints-like) is told the file's rest pose as `start --source`
+    # is; `replay --robot` sends the configurations.
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    from conftest import listen_and_replay
+    from primctl.kb.store import open_knowledge_base
+
+    hierarchy, channels, frames = bvh_channels
+    z_up = _reposed(tmp_path / "z-up.bvh", hierarchy, channels, frames[:1200], world=Y_UP_TO_Z_UP)
+    run_primctl("learn", z_up, "--robot", "g1", "--kb", tmp_path / "offline.sqlite")
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    result = listen_and_replay(tmp_path, ["--robot", "g1", "--joints-like", z_up, "--url", f"'{url}'", "--no-view",
+                                          "--kb", tmp_path / "live.sqlite"],
+                               [z_up, "--robot", "g1", "--url", f"'{url}'", "--speed", 4], timeout=300)
+    assert result.returncode == 0 and "listener exit 0" in result.stdout, result.stdout + result.stderr
+
+    def segments(path):
+        kb = open_knowledge_base(path)
+        try:
+            return [(r["start"], r["end"]) for r in kb.segment_rows()]
+        finally:
+            kb.close()
+
+    live, offline = segments(tmp_path / "live.sqlite"), segments(tmp_path / "offline.sqlite")
+    assert len(live) == len(offline) > 1
+    assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
