@@ -458,3 +458,19 @@ def test_replay_on_a_robot_to_a_listening_engine_matches_a_z_up_bvh_s_rest_as_le
     live, offline = segments(tmp_path / "live.sqlite"), segments(tmp_path / "offline.sqlite")
     assert len(live) == len(offline) > 1
     assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
+
+
+def test_a_bvh_of_which_no_pose_stands_is_refused_naming_it(bvh_channels, tmp_path):
+    # LAFAN1's skeleton with every rotation 0 (a take that lies along x throughout): its zero pose was matched with
+    # the robot's rest, x taken for up, and the robot followed it 2.5 m off at the median, said only by the checks.
+    hierarchy, channels, frames = bvh_channels
+    lafan = read_bvh(_reposed(tmp_path / "lafan.bvh", hierarchy, channels, frames[:10], turns=_along_x(hierarchy)))
+    lying = lafan.frames.copy()
+    lying[:, [k for k, name in enumerate(lafan.channel_names) if name.split(".")[1][0] == "r"]] = 0.0
+    write_bvh(tmp_path / "lying.bvh", lafan.hierarchy, lafan.channel_names, lying, 120.0)
+    result = run_primctl("retarget", tmp_path / "lying.bvh", "--robot", "g1", "-o", tmp_path / "out.csv", check=False)
+    assert result.returncode == 3, result.stdout + result.stderr
+    assert re.search(r"lying.bvh: neither its zero pose nor any of its 10 frames stands \(the pelvis 0.8 legs' "
+                     r"lengths above both ankles, the ankles apart; its best: -?[0-9.]+\): there is no pose to match "
+                     r"with the robot's rest", result.stderr), result.stderr
+    assert not (tmp_path / "out.csv").exists()

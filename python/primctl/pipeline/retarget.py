@@ -19,6 +19,7 @@ from primctl.kinematics.retargeting import RobotMotion, retarget_configurations
 from primctl.kinematics.robots import Robot
 from primctl.kinematics.rotations import ry
 from primctl.mocap import read_asf
+from primctl.mocap.errors import MocapFormatError
 from primctl.data import CMU
 
 
@@ -104,8 +105,8 @@ def bvh_rest_pose(body: Body, configurations: Configurations) -> Configurations:
     """The BVH skeleton's pose the retargeter matches with the robot's rest (one frame): its zero pose (every
     joint's frame the world's), stood up as its recording's poses are (a Z-up file's, bvh_urdf.upright), when it
     stands (STANDING_HEIGHT, STANDING_APART: a T-pose or an A-pose does); else the recording's frame that stands
-    most (LAFAN1's zero pose lies along x, its bones along their joints' x axes). The zero pose when the
-    skeleton's joints are not read as body parts (a map naming its own) or no frame stands."""
+    most (LAFAN1's zero pose lies along x, its bones along their joints' x axes); MocapFormatError when none
+    does. The zero pose when the skeleton's joints are not read as body parts (a map naming its own)."""
     zero = Configurations(np.zeros((1, 3)), upright(body.hierarchy)[None], np.zeros((1, len(body.joint_names))))
     try:
         links = key_links(body.hierarchy)
@@ -116,7 +117,10 @@ def bvh_rest_pose(body: Body, configurations: Configurations) -> Configurations:
     score = _standing(body, configurations, links)
     best = int(np.argmax(score))
     if not score[best] >= STANDING_HEIGHT:
-        return zero
+        raise MocapFormatError(body.hierarchy.path, None, f"neither its zero pose nor any of its {len(score)} frames "
+                               f"stands (the pelvis {STANDING_HEIGHT:g} legs' lengths above both ankles, the ankles "
+                               f"apart; its best: {np.max(score, initial=-np.inf):.2f}): there is no pose to match "
+                               f"with the robot's rest")
     # Turned about the vertical so that its left (from the right ankle to the left one) is BVH's (+x, the person
     # facing +z): the retargeter takes its heading as the robot's forward, which would turn the robot's whole path.
     rest = Configurations(np.zeros((1, 3)), configurations.base_rotations[best:best + 1].copy(),
