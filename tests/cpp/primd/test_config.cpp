@@ -202,6 +202,18 @@ TEST(PrimdConfig, ReadsARobotsMapJointsAndRetargetSettings) {
     EXPECT_DOUBLE_EQ(r.retarget.planted_weight, 7.5);
 }
 
+TEST(PrimdConfig, ReadsTheHumanPoseMatchedWithTheRobotsRest) {
+    EXPECT_TRUE(primd::node_settings(config_of(robot_text(""))).robot.human_rest.empty());  // the zero pose
+    const primd::RobotSettings r =
+        primd::node_settings(config_of(robot_text("robot.human_rest = 0 0 0 1 0 0 0 0 -1 0 1 0 0.5 -0.25\n"))).robot;
+    ASSERT_EQ(r.human_rest.size(), 14u);
+    EXPECT_DOUBLE_EQ(r.human_rest[8], -1.0);
+    EXPECT_DOUBLE_EQ(r.human_rest[13], -0.25);
+    EXPECT_NE(robot_refusal("robot.human_rest = 0 0 x\n").find("robot.human_rest '0 0 x' is not 'x y z', 9 rotation "
+                                                               "values and a value per joint"),
+              std::string::npos);
+}
+
 TEST(PrimdConfig, ABrokenRobotLineIsRefusedQuotingIt) {
     EXPECT_NE(robot_refusal("robot.body = hand lhand\n").find("robot.body line 'hand lhand' is not 'name human_link"),
               std::string::npos);
