@@ -45,6 +45,19 @@ NAMINGS = {
                             "LeftForeArm": "lowerarm_l", "LeftHand": "hand_l"}.get(
         name, {"RightUpLeg": "thigh_r", "RightLeg": "calf_r", "RightFoot": "foot_r", "RightArm": "upperarm_r",
                "RightForeArm": "lowerarm_r", "RightHand": "hand_r"}.get(name, name)),
+    # Biovision's own (LeftCollar, LeftShoulder, LeftElbow, LeftWrist; LeftHip, LeftKnee, LeftAnkle) and its
+    # other (LeftUpArm, LeftLowArm; LeftUpLeg, LeftLowLeg)
+    "biovision": lambda name: {"LeftShoulder": "LeftCollar", "LeftArm": "LeftShoulder", "LeftForeArm": "LeftElbow",
+                               "LeftHand": "LeftWrist", "LeftUpLeg": "LeftHip", "LeftLeg": "LeftKnee",
+                               "LeftFoot": "LeftAnkle"}.get(name.replace("Right", "Left"), name.replace(
+        "Right", "Left")).replace("Left", "Right" if name.startswith("Right") else "Left"),
+    "biovision-up-low": lambda name: name.replace("ForeArm", "LowArm").replace("Arm", "UpArm").replace(
+        "LowUpArm", "LowArm").replace("Leg", "LowLeg").replace("UpLowLeg", "UpLeg"),
+    # SMPL's joints as BVH converters of AMASS name them: L_Ankle above L_Foot (the toes)
+    "smpl": lambda name: {"Hips": "Pelvis", "LeftUpLeg": "L_Hip", "LeftLeg": "L_Knee", "LeftFoot": "L_Ankle",
+                          "LeftToeBase": "L_Foot", "LeftShoulder": "L_Collar", "LeftArm": "L_Shoulder",
+                          "LeftForeArm": "L_Elbow", "LeftHand": "L_Wrist", "LeftFingerBase": "L_Hand"}.get(
+        name.replace("Right", "Left"), name).replace("L_", "R_" if name.startswith("Right") else "L_"),
 }
 
 
@@ -78,7 +91,7 @@ def test_names_are_read_as_side_and_part():
 
 def test_a_bvh_whose_joints_are_not_those_parts_is_refused_naming_what_it_lacks(skeleton):
     odd = _renamed(asf_hierarchy(skeleton), lambda n: {"lradius": "Bone_07", "head": "Skull"}.get(n, n))
-    with pytest.raises(MocapFormatError, match=r"no joint read as the left forearm, the head, of the body parts a "
+    with pytest.raises(MocapFormatError, match=r"no joint read as the left forearm, of the body parts a "
                                                r"robot's map follows .*its joints: root, lhipjoint"):
         key_links(odd)
     # Joints of a limb out of its order (a forearm above its upper arm) are not that limb.
@@ -210,3 +223,254 @@ def test_show_pose_on_a_robot_stands_a_bvh_on_its_own_floor(bvh_take, tmp_path):
     heights = [robot_recording_pose(f"{path}@1200", g1).link_frames[-1, :, 2, 3].min()
                for path in (bvh_take[0], raised)]
     assert abs(heights[1] - heights[0]) < 0.002, heights
+# The same take as other exporters write it: each joint's frame turned at rest by C[joint] (the BVH of a joint's
+# frame F C: offsets C_parent^T o, rotations C_parent^T R C), the world turned by W (a Z-up file's axes), every
+# joint's position channels written (LAFAN1's six channels per joint); rotations as Zrotation Yrotation Xrotation.
+Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def _reposed(path, hierarchy, channels, frames, turns=None, world=np.eye(3), six=False):
+    from primctl.kinematics.bvh_urdf import joint_rotation
+    from primctl.kinematics.rotations import rpy_of
+
+    turns = turns or {}
+    column = {c: k for k, c in enumerate(channels)}
+    joints, names, values = [], [], []
+    for joint in hierarchy.joints:
+        dofs = [d for d in joint.channels if d[0] == "r"]
+        rotation = joint_rotation(dofs, np.deg2rad(np.stack([frames[:, column[f"{joint.name}.{d}"]] for d in dofs], 1)))
+        above = turns.get(joint.parent, np.eye(3)) if joint.parent is not None else np.eye(3)
+        own = turns.get(joint.name, np.eye(3))
+        rotation = world @ above.T @ rotation @ own @ world.T
+        angles = np.rad2deg(np.unwrap(np.array([rpy_of(r)[::-1] for r in rotation]), axis=0))  # (yaw, pitch, roll)
+        offset = world @ (joint.offset if joint.parent is None else above.T @ joint.offset)
+        moves = joint.parent is None or six
+        joints.append(dataclasses.replace(joint, offset=offset, ends=[world @ own.T @ e for e in joint.ends],
+                                          channels=(["tx", "ty", "tz"] if moves else []) + ["rz", "ry", "rx"]))
+        place = (np.stack([frames[:, column[f"{joint.name}.t{a}"]] for a in "xyz"], 1) @ world.T
+                 if joint.parent is None else np.repeat(offset[None], len(frames), axis=0))
+        if moves:
+            names += [f"{joint.name}.t{a}" for a in "xyz"]
+            values += list(place.T)
+        names += [f"{joint.name}.{d}" for d in ("rz", "ry", "rx")]
+        values += list(angles.T)
+    write_bvh(path, dataclasses.replace(hierarchy, joints=joints), names, np.stack(values, 1), 120.0)
+    return path
+
+
+def _along_x(hierarchy):
+    """LAFAN1's joint frames: each joint's x axis along its bone (to its first child away from it, or its End
+    Site), its z axis to the body's left as far as it can (CMU's +x; forward, +z, for a bone along it), the
+    ROOT's x up: its zero pose lies along x, but for the hips and shoulders, which sit sideways of the pelvis and
+    the chest in their frames (LAFAN1 has no hip joints: its Hips hold the thighs)."""
+
+    def along(bone):
+        x = bone / np.linalg.norm(bone)
+        side = np.array([1.0, 0.0, 0.0]) if abs(x[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+        z = side - side.dot(x) * x
+        z /= np.linalg.norm(z)
+        return np.column_stack([x, np.cross(z, x), z])
+
+    turns = {hierarchy.root.name: along(np.array([0.0, 1.0, 0.0]))}
+    for joint in hierarchy.joints[1:]:
+        bones = [b for b in [c.offset for c in hierarchy.children(joint.name)] + list(joint.ends)
+                 if np.linalg.norm(b) > 1e-6]
+        sideways = joint.name.endswith("HipJoint") or joint.name.endswith("Shoulder")
+        turns[joint.name] = along(bones[0]) if bones and not sideways else turns[joint.parent]
+    return turns
+
+
+@pytest.fixture(scope="module")
+def bvh_channels(bvh_take):
+    motion = read_bvh(bvh_take[0])
+    return motion.hierarchy, motion.channel_names, motion.frames
+
+
+def _retarget_alike(ours, theirs, tmp_path, median, p95):
+    """Both files retargeted to G1: their joints within `median` and `p95` radians; the key-body errors of the
+    checks line ((median, p95) mm) of each returned."""
+    settings = tmp_path / "ankle.toml"
+    settings.write_text("[retarget]\nhuman_ankle_height = 0.06\n")
+    errors = []
+    for name, path in (("ours.csv", ours), ("theirs.csv", theirs)):
+        result = run_primctl("retarget", path, "--robot", "g1", "-o", tmp_path / name, "--config", settings)
+        errors.append(tuple(int(v) for v in re.search(r"key-body error (\d+) mm median, (\d+) mm p95",
+                                                      result.stderr + result.stdout).groups()))
+    a, b = (np.loadtxt(tmp_path / f, delimiter=",", skiprows=1) for f in ("ours.csv", "theirs.csv"))
+    difference = np.abs(a - b)[:, 1:]
+    assert np.median(difference) < median and np.percentile(difference, 95) < p95, \
+        (np.median(difference), np.percentile(difference, 95))
+    return errors
+
+
+def test_a_z_up_bvh_retargets_as_the_same_take_y_up(bvh_take, bvh_channels, tmp_path):
+    # A Z-up file's poses are turned upright; its rest pose was not: the robot followed a body lying on its back
+    # (key-body error 283 mm median, joints 0.76 rad off at the median).
+    z_up = _reposed(tmp_path / "z-up.bvh", *bvh_channels, world=Y_UP_TO_Z_UP)
+    _retarget_alike(z_up, bvh_take[0], tmp_path, 1e-4, 0.01)
+    # show pose --robot draws it so too.
+    from primctl.view.robot_poses import robot_recording_pose
+
+    g1 = load_robot("g1")
+    drawn = [robot_recording_pose(f"{path}@1200", g1).link_frames[-1, :, :3, 3] for path in (z_up, bvh_take[0])]
+    assert np.abs(drawn[0] - drawn[1]).max() < 0.005, np.abs(drawn[0] - drawn[1]).max()
+
+
+def test_a_lafan1_bvh_whose_zero_pose_lies_along_x_retargets_as_the_same_take(bvh_take, bvh_channels, tmp_path):
+    # LAFAN1's zero pose (every bone along its joint's x axis, the Hips' x up, six channels on every joint) lies
+    # along x: the retargeter matched it with the robot's rest and refused it ("the feet are not apart sideways"),
+    # naming the robot's map. It is matched on the recording's frame that stands most.
+    hierarchy, channels, frames = bvh_channels
+    lafan = _reposed(tmp_path / "lafan.bvh", hierarchy, channels, frames, turns=_along_x(hierarchy), six=True)
+    lying = read_bvh(lafan)
+    from primctl.kinematics.bvh_urdf import up_axis
+
+    assert up_axis(lying.hierarchy) == "y"  # (flat along y at rest, wider along z than y: it was read as Z-up)
+    from primctl.pipeline.retarget import bvh_rest_pose
+
+    body = body_from_bvh(lying.hierarchy)
+    rest = bvh_rest_pose(body, bvh_motion_configurations(lying, body))
+    assert rest is not None and np.abs(rest.joints).max() > 0.5  # a frame of the take, not the zero pose
+    # The key bodies follow as closely; the joints differ by the turns the take's joints have in that frame (its
+    # waist's yaw, its arms' twist), which the robot's rest is matched with.
+    (ours, theirs) = _retarget_alike(lafan, bvh_take[0], tmp_path, 0.12, 0.4)
+    assert ours[0] <= theirs[0] + 3 and ours[1] <= theirs[1] + 10, (ours, theirs)
+    # The robot walks the same path (that frame's heading taken as its forward turned it by 90 degrees).
+    import json
+
+    paths = []
+    for path in (lafan, bvh_take[0]):
+        run_primctl("retarget", path, "--robot", "g1", "-o", tmp_path / "path.json")
+        paths.append(np.array(json.loads((tmp_path / "path.json").read_text())["base_positions"]))
+    assert np.percentile(np.linalg.norm(paths[0] - paths[1], axis=1), 95) < 0.1
+
+
+def test_a_standing_zero_pose_is_the_rest_pose_matched(bvh_take):
+    from primctl.pipeline.retarget import bvh_rest_pose
+
+    motion = read_bvh(bvh_take[0])
+    body = body_from_bvh(motion.hierarchy)
+    rest = bvh_rest_pose(body, bvh_motion_configurations(motion, body))
+    assert np.array_equal(rest.joints, np.zeros((1, len(body.joint_names))))
+    assert np.array_equal(rest.base_rotations, np.eye(3)[None])
+
+
+def test_start_on_a_robot_matches_a_z_up_bvh_s_rest_as_learn_does(bvh_channels, tmp_path):
+    # The engine's retargeter matched the human model's zero pose (a Z-up file's: lying) with the robot's rest,
+    # where `learn --robot` stands it up: primd is told the rest pose (robot.human_rest).
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    from primctl.kb.store import open_knowledge_base
+    from primctl.live.netns import TEST_URL, in_namespace
+
+    hierarchy, channels, frames = bvh_channels
+    z_up = _reposed(tmp_path / "z-up.bvh", hierarchy, channels, frames[:1200], world=Y_UP_TO_Z_UP)
+    run_primctl("learn", z_up, "--robot", "g1", "--kb", tmp_path / "offline.sqlite")
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", z_up, "--robot", "g1", "--speed", "4",
+               "--url", TEST_URL, "--kb", tmp_path / "live.sqlite", "--no-view"]
+    result = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "1200 processed (0 lost" in result.stdout, result.stdout
+
+    def segments(path):
+        kb = open_knowledge_base(path)
+        try:
+            return [(r["start"], r["end"]) for r in kb.segment_rows()]
+        finally:
+            kb.close()
+
+    live, offline = segments(tmp_path / "live.sqlite"), segments(tmp_path / "offline.sqlite")
+    assert len(live) == len(offline) > 1
+    assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
+
+
+def test_a_human_rest_pose_of_another_body_is_refused():
+    from primctl import _core
+    from primctl.kinematics.body import default_body
+
+    rest = _core.Configuration()
+    rest.joints = np.zeros(3)
+    with pytest.raises(RobotError, match=r"g1.toml: the human rest pose has 3 joint values \(model '[^']*' has 48\)"):
+        load_robot("g1").retargeter(default_body().model, None, rest)
+
+
+
+def test_a_skeleton_without_a_head_is_read_for_a_map_that_does_not_follow_one(bvh_take, tmp_path):
+    # A skeleton without a joint read as the head (a rig ending at its neck, a head named in another language) was
+    # refused for every robot, G1's map following no head: the torso is then the deepest joint above both upper
+    # arms; a map following the head (TALOS's) is refused naming it.
+    text = open(bvh_take[0]).read()
+    headless = tmp_path / "headless.bvh"
+    headless.write_text(text.replace("JOINT Head\n", "JOINT Kopf\n"))
+    links = key_links(read_bvh(headless).hierarchy)
+    assert links["thorax"] == "Spine1" and "head" not in links
+    run_primctl("retarget", headless, "--robot", "g1", "-o", tmp_path / "g1.csv")
+    result = run_primctl("retarget", headless, "--robot", "talos", "-o", tmp_path / "talos.csv", check=False)
+    assert result.returncode == 3 and "follow head, which" in result.stderr and "headless.bvh" in result.stderr, \
+        result.stderr
+
+
+def test_a_joint_s_position_channels_that_move_it_off_its_offset_are_said(bvh_channels, tmp_path):
+    # Position channels of joints below the ROOT are not joints of the body model (it keeps each OFFSET): equal to
+    # the OFFSET (LAFAN1's six channels per joint) they are the same skeleton; a take whose channels move a joint
+    # away from it (a stretched limb) was retargeted on the OFFSETs without a word.
+    import warnings
+
+    from primctl.mocap.errors import InputWarning
+
+    hierarchy, channels, frames = bvh_channels
+    six = _reposed(tmp_path / "six.bvh", hierarchy, channels, frames[:240], six=True)
+    motion = read_bvh(six)
+    body = body_from_bvh(motion.hierarchy)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InputWarning)
+        bvh_motion_configurations(motion, body)
+    motion.frames[:, motion.channel_names.index("LeftLeg.ty")] -= 8.0  # centimetres: a shin 8 cm longer
+    with pytest.warns(InputWarning, match=r"six.bvh: the position channels of LeftLeg move it up to 0.08 m from "
+                                          r"its OFFSET: the skeleton keeps its OFFSETs"):
+        bvh_motion_configurations(motion, body)
+
+
+def test_replay_on_a_robot_to_a_listening_engine_matches_a_z_up_bvh_s_rest_as_learn_does(bvh_channels, tmp_path):
+    # A listening engine laid out like the file (--joints-like) is told the file's rest pose as `start --source`
+    # is; `replay --robot` sends the configurations.
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    from conftest import listen_and_replay
+    from primctl.kb.store import open_knowledge_base
+
+    hierarchy, channels, frames = bvh_channels
+    z_up = _reposed(tmp_path / "z-up.bvh", hierarchy, channels, frames[:1200], world=Y_UP_TO_Z_UP)
+    run_primctl("learn", z_up, "--robot", "g1", "--kb", tmp_path / "offline.sqlite")
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    result = listen_and_replay(tmp_path, ["--robot", "g1", "--joints-like", z_up, "--url", f"'{url}'", "--no-view",
+                                          "--kb", tmp_path / "live.sqlite"],
+                               [z_up, "--robot", "g1", "--url", f"'{url}'", "--speed", 4], timeout=300)
+    assert result.returncode == 0 and "listener exit 0" in result.stdout, result.stdout + result.stderr
+
+    def segments(path):
+        kb = open_knowledge_base(path)
+        try:
+            return [(r["start"], r["end"]) for r in kb.segment_rows()]
+        finally:
+            kb.close()
+
+    live, offline = segments(tmp_path / "live.sqlite"), segments(tmp_path / "offline.sqlite")
+    assert len(live) == len(offline) > 1
+    assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
+
+
+def test_a_bvh_of_which_no_pose_stands_is_refused_naming_it(bvh_channels, tmp_path):
+    # LAFAN1's skeleton with every rotation 0 (a take that lies along x throughout): its zero pose was matched with
+    # the robot's rest, x taken for up, and the robot followed it 2.5 m off at the median, said only by the checks.
+    hierarchy, channels, frames = bvh_channels
+    lafan = read_bvh(_reposed(tmp_path / "lafan.bvh", hierarchy, channels, frames[:10], turns=_along_x(hierarchy)))
+    lying = lafan.frames.copy()
+    lying[:, [k for k, name in enumerate(lafan.channel_names) if name.split(".")[1][0] == "r"]] = 0.0
+    write_bvh(tmp_path / "lying.bvh", lafan.hierarchy, lafan.channel_names, lying, 120.0)
+    result = run_primctl("retarget", tmp_path / "lying.bvh", "--robot", "g1", "-o", tmp_path / "out.csv", check=False)
+    assert result.returncode == 3, result.stdout + result.stderr
+    assert re.search(r"lying.bvh: neither its zero pose nor any of its 10 frames stands \(the pelvis 0.8 legs' "
+                     r"lengths above both ankles, the ankles apart; its best: -?[0-9.]+\): there is no pose to match "
+                     r"with the robot's rest", result.stderr), result.stderr
+    assert not (tmp_path / "out.csv").exists()
