@@ -67,6 +67,30 @@ def _renamed(hierarchy, rename):
     return dataclasses.replace(hierarchy, joints=joints)
 
 
+def _needs_namespace():
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+
+
+def _segments(path):
+    from primctl.kb.store import open_knowledge_base
+
+    kb = open_knowledge_base(path)
+    try:
+        return [(r["start"], r["end"]) for r in kb.segment_rows()]
+    finally:
+        kb.close()
+
+
+def _learned_alike(tmp_path, least: int):
+    """The live knowledge base's segments against `learn --robot`'s: as many, boundaries within 4 input frames (one
+    processed frame: the engine gets the base pose as a quaternion, a last-bit difference the solve's tolerance can
+    carry to a boundary)."""
+    live, offline = _segments(tmp_path / "live.sqlite"), _segments(tmp_path / "offline.sqlite")
+    assert len(live) == len(offline) > least
+    assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
+
+
 @pytest.fixture(scope="module")
 def skeleton():
     return read_asf(data.CMU / "86.asf")
@@ -181,9 +205,7 @@ def test_a_map_naming_a_part_no_bvh_joint_is_refused_naming_it(bvh_take, tmp_pat
 
 
 def test_start_on_a_robot_retargets_a_bvh_in_the_engine_as_learn_does(bvh_take, tmp_path):
-    if os.geteuid() != 0 or shutil.which("unshare") is None:
-        pytest.skip("needs root and unshare to make a private network namespace")
-    from primctl.kb.store import open_knowledge_base
+    _needs_namespace()
     from primctl.live.netns import TEST_URL, in_namespace
 
     bvh, _ = bvh_take
@@ -194,18 +216,7 @@ def test_start_on_a_robot_retargets_a_bvh_in_the_engine_as_learn_does(bvh_take, 
     assert result.returncode == 0, result.stdout + result.stderr
     assert "2400 processed (0 lost" in result.stdout, result.stdout
 
-    def segments(path):
-        kb = open_knowledge_base(path)
-        try:
-            return [(r["start"], r["end"]) for r in kb.segment_rows()]
-        finally:
-            kb.close()
-
-    # The engine retargets each frame as `learn --robot` does, from the base pose sent as a quaternion: a last-bit
-    # difference the solve's tolerance can carry to a boundary one processed frame (4 input frames) away.
-    live, offline = segments(tmp_path / "live.sqlite"), segments(tmp_path / "offline.sqlite")
-    assert len(live) == len(offline) > 3
-    assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
+    _learned_alike(tmp_path, 3)
 
 
 def test_show_pose_on_a_robot_stands_a_bvh_on_its_own_floor(bvh_take, tmp_path):
@@ -358,9 +369,7 @@ def test_a_standing_zero_pose_is_the_rest_pose_matched(bvh_take):
 def test_start_on_a_robot_matches_a_z_up_bvh_s_rest_as_learn_does(bvh_channels, tmp_path):
     # The engine's retargeter matched the human model's zero pose (a Z-up file's: lying) with the robot's rest,
     # where `learn --robot` stands it up: primd is told the rest pose (robot.human_rest).
-    if os.geteuid() != 0 or shutil.which("unshare") is None:
-        pytest.skip("needs root and unshare to make a private network namespace")
-    from primctl.kb.store import open_knowledge_base
+    _needs_namespace()
     from primctl.live.netns import TEST_URL, in_namespace
 
     hierarchy, channels, frames = bvh_channels
@@ -372,16 +381,7 @@ def test_start_on_a_robot_matches_a_z_up_bvh_s_rest_as_learn_does(bvh_channels, 
     assert result.returncode == 0, result.stdout + result.stderr
     assert "1200 processed (0 lost" in result.stdout, result.stdout
 
-    def segments(path):
-        kb = open_knowledge_base(path)
-        try:
-            return [(r["start"], r["end"]) for r in kb.segment_rows()]
-        finally:
-            kb.close()
-
-    live, offline = segments(tmp_path / "live.sqlite"), segments(tmp_path / "offline.sqlite")
-    assert len(live) == len(offline) > 1
-    assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
+    _learned_alike(tmp_path, 1)
 
 
 def test_a_human_rest_pose_of_another_body_is_refused():
@@ -434,10 +434,8 @@ def test_a_joint_s_position_channels_that_move_it_off_its_offset_are_said(bvh_ch
 def test_replay_on_a_robot_to_a_listening_engine_matches_a_z_up_bvh_s_rest_as_learn_does(bvh_channels, tmp_path):
     # A listening engine laid out like the file (--joints-like) is told the file's rest pose as `start --source`
     # is; `replay --robot` sends the configurations.
-    if os.geteuid() != 0 or shutil.which("unshare") is None:
-        pytest.skip("needs root and unshare to make a private network namespace")
+    _needs_namespace()
     from conftest import listen_and_replay
-    from primctl.kb.store import open_knowledge_base
 
     hierarchy, channels, frames = bvh_channels
     z_up = _reposed(tmp_path / "z-up.bvh", hierarchy, channels, frames[:1200], world=Y_UP_TO_Z_UP)
@@ -448,16 +446,7 @@ def test_replay_on_a_robot_to_a_listening_engine_matches_a_z_up_bvh_s_rest_as_le
                                [z_up, "--robot", "g1", "--url", f"'{url}'", "--speed", 4], timeout=300)
     assert result.returncode == 0 and "listener exit 0" in result.stdout, result.stdout + result.stderr
 
-    def segments(path):
-        kb = open_knowledge_base(path)
-        try:
-            return [(r["start"], r["end"]) for r in kb.segment_rows()]
-        finally:
-            kb.close()
-
-    live, offline = segments(tmp_path / "live.sqlite"), segments(tmp_path / "offline.sqlite")
-    assert len(live) == len(offline) > 1
-    assert np.abs(np.array(live) - np.array(offline)).max() <= 4, (live, offline)
+    _learned_alike(tmp_path, 1)
 
 
 def test_a_bvh_of_which_no_pose_stands_is_refused_naming_it(bvh_channels, tmp_path):
