@@ -58,7 +58,7 @@ MAX_COORDINATE_M = 100.0
 
 @dataclasses.dataclass
 class C3dPoints:
-    """The marker points of a C3D file, as the lab recorded them."""
+    """The marker points of a C3D file, as the lab recorded them (a TRC file is read into the same: trc_file.py)."""
 
     path: str
     labels: list[str]          # the marker points' labels as the file writes them (padding removed), file order
