@@ -237,8 +237,7 @@ def recordings_of(args, config: Config) -> tuple[dict, dict, dict]:
             raise SystemExit(f"--recordings: {path}: no labels for {name} in --labels (they label "
                              f"{', '.join(sorted(truths)) or 'nothing'})")
         try:
-            motions[name] = (read_motion(path) if path.lower().endswith(".bvh")
-                             else read_amc(path, frame_rate=args.frame_rate))
+            motions[name] = read_motion(path, frame_rate=args.frame_rate)  # (a BVH file says its own)
             if len(motions) > 1:
                 check_stream_fits(f"{args.recordings[0]}: one tree would hold primitives",
                                   stream_of(motions[recording_name(args.recordings[0])], config), path,

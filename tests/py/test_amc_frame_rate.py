@@ -5,7 +5,6 @@ windows in seconds). A command reading AMC files at the assumed rate says so."""
 
 from __future__ import annotations
 
-import gzip
 import json
 import os
 import shutil
@@ -14,6 +13,7 @@ import sys
 
 import pytest
 
+from amc_pieces import every_other_frame
 from conftest import run_primctl
 from primctl import data
 from primctl.config import Config
@@ -24,15 +24,8 @@ from primctl.pipeline.learning import LearningRun
 @pytest.fixture()
 def take60(tmp_path):
     """Every second frame of the first 2400 frames of 86_09: a 60 Hz trial of 20 s, as t60.amc."""
-    with gzip.open(data.recording("86_09"), "rt") as handle:
-        lines = handle.read().splitlines()
-    header, body = lines[:3], lines[3:3 + 2400 * 30]
-    out = list(header)
-    for number, first in enumerate(range(0, len(body), 60), start=1):
-        out.append(str(number))
-        out.extend(body[first + 1:first + 30])
     path = tmp_path / "t60.amc"
-    path.write_text("\n".join(out) + "\n")
+    path.write_text(every_other_frame(data.recording("86_09"), 2400))
     return path
 
 

@@ -12,6 +12,7 @@ import sys
 import numpy as np
 import pytest
 
+from amc_pieces import first_frames
 from conftest import run_primctl
 from primctl import data
 from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
@@ -82,6 +83,20 @@ def _segments(path):
         kb.close()
 
 
+def _started_as_learned(source, frames: int, tmp_path, least: int):
+    """`learn --robot g1` of the BVH file, then `start --source` of it on g1 in a private network namespace, all its
+    frames processed; and _learned_alike."""
+    from primctl.live.netns import TEST_URL, in_namespace
+
+    run_primctl("learn", source, "--robot", "g1", "--kb", tmp_path / "offline.sqlite")
+    command = [sys.executable, "-m", "primctl.cli", "start", "--source", source, "--robot", "g1", "--speed", "4",
+               "--url", TEST_URL, "--kb", tmp_path / "live.sqlite", "--no-view"]
+    result = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert f"{frames} processed (0 lost" in result.stdout, result.stdout
+    _learned_alike(tmp_path, least)
+
+
 def _learned_alike(tmp_path, least: int):
     """The live knowledge base's segments against `learn --robot`'s: as many, boundaries within 4 input frames (one
     processed frame: the engine gets the base pose as a quaternion, a last-bit difference the solve's tolerance can
@@ -137,11 +152,7 @@ def bvh_take(tmp_path_factory, skeleton):
     path = folder / "86_01 walk.bvh"
     write_bvh(path, named, channels, frames, 120.0)
     amc_path = folder / "86_01.amc"
-    with open(data.recording("86_01"), "rb") as handle:  # the same frames as an AMC file
-        import gzip
-        lines = gzip.decompress(handle.read()).decode().splitlines()
-    end = next(k for k, line in enumerate(lines) if line.strip() == "2401")
-    amc_path.write_text("\n".join(lines[:end]) + "\n")
+    amc_path.write_text(first_frames(data.recording("86_01"), 2400))  # the same frames as an AMC file
     shutil.copy(data.CMU / "86.asf", folder / "86.asf")
     return path, amc_path
 
@@ -206,17 +217,7 @@ def test_a_map_naming_a_part_no_bvh_joint_is_refused_naming_it(bvh_take, tmp_pat
 
 def test_start_on_a_robot_retargets_a_bvh_in_the_engine_as_learn_does(bvh_take, tmp_path):
     _needs_namespace()
-    from primctl.live.netns import TEST_URL, in_namespace
-
-    bvh, _ = bvh_take
-    run_primctl("learn", bvh, "--robot", "g1", "--kb", tmp_path / "offline.sqlite")
-    command = [sys.executable, "-m", "primctl.cli", "start", "--source", bvh, "--robot", "g1", "--speed", "4",
-               "--url", TEST_URL, "--kb", tmp_path / "live.sqlite", "--no-view"]
-    result = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert "2400 processed (0 lost" in result.stdout, result.stdout
-
-    _learned_alike(tmp_path, 3)
+    _started_as_learned(bvh_take[0], 2400, tmp_path, 3)
 
 
 def test_show_pose_on_a_robot_stands_a_bvh_on_its_own_floor(bvh_take, tmp_path):
@@ -370,18 +371,9 @@ def test_start_on_a_robot_matches_a_z_up_bvh_s_rest_as_learn_does(bvh_channels, 
     # The engine's retargeter matched the human model's zero pose (a Z-up file's: lying) with the robot's rest,
     # where `learn --robot` stands it up: primd is told the rest pose (robot.human_rest).
     _needs_namespace()
-    from primctl.live.netns import TEST_URL, in_namespace
-
     hierarchy, channels, frames = bvh_channels
     z_up = _reposed(tmp_path / "z-up.bvh", hierarchy, channels, frames[:1200], world=Y_UP_TO_Z_UP)
-    run_primctl("learn", z_up, "--robot", "g1", "--kb", tmp_path / "offline.sqlite")
-    command = [sys.executable, "-m", "primctl.cli", "start", "--source", z_up, "--robot", "g1", "--speed", "4",
-               "--url", TEST_URL, "--kb", tmp_path / "live.sqlite", "--no-view"]
-    result = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert "1200 processed (0 lost" in result.stdout, result.stdout
-
-    _learned_alike(tmp_path, 1)
+    _started_as_learned(z_up, 1200, tmp_path, 1)
 
 
 def test_a_human_rest_pose_of_another_body_is_refused():

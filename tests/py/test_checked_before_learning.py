@@ -5,7 +5,6 @@ byte as it was (docs/primitives.md)."""
 
 from __future__ import annotations
 
-import gzip
 import hashlib
 import os
 import shutil
@@ -14,6 +13,7 @@ import sys
 
 import pytest
 
+from amc_pieces import first_frames
 from conftest import run_primctl
 from primctl import data
 from primctl.live.netns import TEST_URL, in_namespace
@@ -26,10 +26,8 @@ def _digest(path):
 @pytest.fixture()
 def take(tmp_path):
     """s.amc (the first 600 frames of 86_01) with its skeleton s.asf beside it."""
-    with gzip.open(data.recording("86_01"), "rt") as handle:
-        lines = handle.read().splitlines()[:3 + 600 * 30]
     path = tmp_path / "s.amc"
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(first_frames(data.recording("86_01"), 600))
     shutil.copy(data.CMU / "86.asf", tmp_path / "s.asf")
     return path
 

@@ -4,11 +4,11 @@ baseline's preprocessing and minimum segment length depend on."""
 
 from __future__ import annotations
 
-import gzip
 
 import numpy as np
 import pytest
 
+from amc_pieces import every_other_frame
 from conftest import run_primctl
 from primctl import data
 from primctl.config import Config
@@ -44,15 +44,8 @@ def test_eval_segments_of_a_bvh_recording_computes_its_baselines(tmp_path, label
 
 def test_the_kernel_cpd_baseline_reads_an_amc_file_at_the_rate_given(tmp_path, labels):
     # A 60 Hz trial: the baseline read it at 120 Hz whatever --frame-rate said (downsampled by 4, not 2).
-    with gzip.open(data.recording("86_01"), "rt") as handle:
-        lines = handle.read().splitlines()
-    body = lines[3:3 + 4800 * 30]
-    out = lines[:3]
-    for number, first in enumerate(range(0, len(body), 60), start=1):
-        out.append(str(number))
-        out.extend(body[first + 1:first + 30])
     path = tmp_path / "86_01.amc"
-    path.write_text("\n".join(out) + "\n")
+    path.write_text(every_other_frame(data.recording("86_01"), 4800))
     truths = load_truths([labels])
     table = evaluate_segmentations({"86_01": (str(path), [])}, truths, Config(), 60.0)
     expected = boundary_score(kernel_cpd_boundaries(read_amc(path, frame_rate=60.0), Config()), truths["86_01"],

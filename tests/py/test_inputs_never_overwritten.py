@@ -5,11 +5,11 @@ with a report; every one is refused (exit status 2) before any work, the file le
 
 from __future__ import annotations
 
-import gzip
 import shutil
 
 import pytest
 
+from amc_pieces import first_frames
 from conftest import run_primctl
 from primctl import data
 from primctl.kinematics.body import MODELS
@@ -19,9 +19,7 @@ from primctl.kinematics.robots import RobotError, load_robot, map_path_of
 @pytest.fixture()
 def take(tmp_path):
     """s.amc (the first 600 frames of 86_01) with its skeleton s.asf beside it."""
-    with gzip.open(data.recording("86_01"), "rt") as handle:
-        lines = handle.read().splitlines()[:3 + 600 * 30]
-    (tmp_path / "s.amc").write_text("\n".join(lines) + "\n")
+    (tmp_path / "s.amc").write_text(first_frames(data.recording("86_01"), 600))
     shutil.copy(data.CMU / "86.asf", tmp_path / "s.asf")
     return tmp_path / "s.amc"
 

@@ -5,11 +5,11 @@ either format is told by its content (evaluation/labels.py)."""
 
 from __future__ import annotations
 
-import gzip
 import shutil
 
 import pytest
 
+from amc_pieces import first_frames
 from conftest import run_primctl
 from primctl import data
 from primctl.evaluation.evaluate import load_truths
@@ -19,10 +19,8 @@ from primctl.evaluation.labels import read_ground_truth, recording_name
 @pytest.fixture()
 def take(tmp_path):
     """The first 1200 frames of 86_01, as the trial file 86_1.amc with 86.asf beside it."""
-    with gzip.open(data.recording("86_01"), "rt") as handle:
-        lines = handle.read().splitlines()[:3 + 1200 * 30]
     path = tmp_path / "86_1.amc"
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(first_frames(data.recording("86_01"), 1200))
     shutil.copy(data.CMU / "86.asf", tmp_path / "86.asf")
     return path
 

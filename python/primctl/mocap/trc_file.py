@@ -88,8 +88,8 @@ def read_trc_points(path) -> C3dPoints:
     for number, line in enumerate(lines[_AXES_LINE:], start=_AXES_LINE + 1):
         if not line.strip():
             continue
-        fields = line.rstrip("\r\n").split("\t") if "\t" in line else line.split()
-        while len(fields) > width and not fields[-1].strip():
+        fields = _fields(line)
+        while len(fields) > width and not fields[-1]:
             fields.pop()  # a trailing tab
         if len(fields) > width or len(fields) < 2:
             raise MocapFormatError(path, number, f"{len(fields)} fields, a frame of {count} markers has {width} "
@@ -97,7 +97,6 @@ def read_trc_points(path) -> C3dPoints:
         frame_numbers.append(_number(path, number, fields[0], "Frame#"))
         row = np.full(3 * count, np.nan)
         for k, text in enumerate(fields[2:]):
-            text = text.strip()
             if text and text.lower() != "nan":
                 row[k] = _number(path, number, text, f"{'XYZ'[k % 3]} of {labels[k // 3]}")
         rows.append(row)  # a row cut short (a writer leaving a gap's fields off at the end): gaps

@@ -16,3 +16,14 @@ def first_frames(amc_gz: Path, frames: int) -> str:
                 break
         kept.append(line)
     return "\n".join(kept) + "\n"
+
+
+def every_other_frame(amc_gz: Path, frames: int) -> str:
+    """Every second of the first `frames` frames of an AMC file (gzip), numbered again from 1: the same motion
+    captured at half the rate."""
+    lines = first_frames(amc_gz, frames).splitlines()
+    starts = [k for k, line in enumerate(lines) if line.strip().isdigit()] + [len(lines)]
+    kept = lines[:starts[0]]
+    for number, k in enumerate(range(0, len(starts) - 1, 2), start=1):
+        kept += [str(number)] + lines[starts[k] + 1:starts[k + 1]]
+    return "\n".join(kept) + "\n"

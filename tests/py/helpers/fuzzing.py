@@ -14,7 +14,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import gzip
-import io
 import os
 import random
 import re
@@ -160,32 +159,28 @@ max_segment_frames = 900
 C3D_MARKERS = [f"M{k}" for k in range(4)]
 
 
+def _markers_written(write, suffix: str, seed: int, frames: int, rate: float) -> bytes:
+    """The bytes `write(path, names, positions, rate)` makes of random markers (C3D_MARKERS, one sample a gap)."""
+    positions = np.random.default_rng(seed).normal(size=(frames, len(C3D_MARKERS), 3))
+    positions[2, 1] = np.nan
+    path = Path(os.environ.get("TMPDIR", "/tmp")) / f"primctl-fuzz-{os.getpid()}{suffix}"
+    write(path, C3D_MARKERS, positions, rate)
+    try:
+        return path.read_bytes()
+    finally:
+        path.unlink()
+
+
 def small_c3d(frames: int = 20) -> bytes:
     from primctl.mocap.c3d_file import write_c3d
 
-    positions = np.random.default_rng(3).normal(size=(frames, len(C3D_MARKERS), 3))
-    positions[2, 1] = np.nan
-    handle = io.BytesIO()
-    path = Path(os.environ.get("TMPDIR", "/tmp")) / f"primctl-fuzz-{os.getpid()}.c3d"
-    write_c3d(path, C3D_MARKERS, positions, 120.0)
-    try:
-        handle.write(path.read_bytes())
-    finally:
-        path.unlink()
-    return handle.getvalue()
+    return _markers_written(write_c3d, ".c3d", 3, frames, 120.0)
 
 
 def small_trc(frames: int = 20) -> bytes:
     from trc_text import write_trc
 
-    positions = np.random.default_rng(4).normal(size=(frames, len(C3D_MARKERS), 3))
-    positions[2, 1] = np.nan
-    path = Path(os.environ.get("TMPDIR", "/tmp")) / f"primctl-fuzz-{os.getpid()}.trc"
-    write_trc(path, C3D_MARKERS, positions, 100.0)
-    try:
-        return path.read_bytes()
-    finally:
-        path.unlink()
+    return _markers_written(write_trc, ".trc", 4, frames, 100.0)
 
 
 def small_labels12() -> bytes:
