@@ -700,13 +700,24 @@ def test_a_recording_processed_at_another_rate_is_refused_by_a_grown_knowledge_b
     run_primctl("learn", tmp_path / "take100.c3d", "--kb", kb)
 
 
-def test_a_stream_in_other_angle_units_is_refused_by_a_grown_knowledge_base(tmp_path):
+def test_a_stream_in_other_angle_units_is_taken_unless_translations_would_be_scaled_alike(tmp_path):
+    # Each stream's angles reach the tree in radians (the segmenter scales them by input.angle_scale, markers and
+    # robots by 1): degrees then radians learn into one knowledge base, which keeps the unit it recorded. A
+    # translation is scaled by the same factor, so its length unit would differ: refused.
     kb = open_knowledge_base(str(tmp_path / "kb.db"), create=True)
     try:
         kb.record_input("a.amc", ["root.rx", "lfemur.rx"], 0.0174533, 30.0)
-        with pytest.raises(KnowledgeBaseError, match="holds primitives in angles of 0.0174533 radians per unit, b.csv gives 1"):
-            kb.record_input("b.csv", ["root.rx", "lfemur.rx"], 1.0, 30.0)
+        assert kb.record_input("b.csv", ["lfemur.rx", "root.rx"], 1.0, 30.0) == [1, 0]
         kb.record_input("c.amc", ["root.rx", "lfemur.rx"], 0.0174533, 31.0)  # within the rate's tolerance
+        assert kb.meta("angle_scale") == 0.0174533 and kb.meta("channels") == ["root.rx", "lfemur.rx"]
+    finally:
+        kb.close()
+    kb = open_knowledge_base(str(tmp_path / "moved.db"), create=True)
+    try:
+        kb.record_input("a.amc", ["root.tx", "lfemur.rx"], 0.0174533, 30.0)
+        with pytest.raises(KnowledgeBaseError, match=r"holds primitives in angles of 0.0174533 radians per unit, "
+                                                     r"b.csv gives 1 .*its translations \['root.tx'\]"):
+            kb.record_input("b.csv", ["root.tx", "lfemur.rx"], 1.0, 30.0)
     finally:
         kb.close()
 

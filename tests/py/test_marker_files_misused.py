@@ -222,13 +222,11 @@ def test_body_options_where_no_marker_is_read_are_refused_by_learn_start_and_rep
             (arguments, result.stderr)
     assert not (tmp_path / "l.json").exists()
     # Where markers are read they are taken: a C3D file among the recordings, or virtual markers. (The AMC's
-    # channels and the IK's are the same joints in another order: learned together they are refused, not as a
-    # misused option, naming both files; the IK's joints are not reordered to the AMC's.)
+    # channels and the IK's are the same joints in another order: learned together, the IK's are taken in the
+    # AMC's order by name, test_channel_order.py.)
     result = run_primctl("learn", amc, MOVEMENT, "--subject", subject, "--report", tmp_path / "m.json", check=False)
-    assert result.returncode == 3 and "for marker input" not in result.stderr, result.stderr
-    assert "cannot be learned together" in result.stderr and "pig_movement.c3d" in result.stderr, result.stderr
-    result = run_primctl("learn", MOVEMENT, "--subject", subject, "--report", tmp_path / "m.json", check=False)
-    assert result.returncode == 0, result.stderr
+    assert result.returncode == 0 and "for marker input" not in result.stderr, result.stderr
+    assert "[2/2] pig_movement (IK)" in result.stderr, result.stderr
     result = run_primctl("start", "--source", amc, "--virtual-markers", "--subject", subject, "--url", "memq://",
                          "--no-view", check=False)
     assert result.returncode == 2 and "needs a bus both share" in result.stderr, result.stderr

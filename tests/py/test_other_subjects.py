@@ -1,14 +1,15 @@
 """Trials of other CMU subjects learned into one knowledge base, as a researcher brings them: each subject has its
 own ASF, whose bones may list their degrees of freedom in another order or lack one, and its AMC files list the
-values in its ASF's order. A stream whose channels are not the knowledge base's (by name, joint and degree of
-freedom) is refused, naming where they differ, and so are two such recordings in one `learn` without a
-knowledge base (they would share one tree)."""
+values in its ASF's order. A stream's channels are taken by name (joint and degree of freedom) into the knowledge
+base's order; one whose channels are not the knowledge base's by name is refused, naming where they differ, and
+so are two such recordings in one `learn` without a knowledge base (they would share one tree)."""
 
 from __future__ import annotations
 
 import gzip
 import hashlib
 import re
+import shutil
 
 import pytest
 
@@ -77,18 +78,34 @@ def subject86(tmp_path):
     return write_subject(tmp_path, "86")
 
 
-def test_a_subject_whose_bone_lists_its_dofs_in_another_order_is_refused_by_the_knowledge_base(tmp_path,
-                                                                                                subject86):
-    # Only the joints of the channels were compared: lfemur's rz was learned as the knowledge base's rx, silently.
-    other = write_subject(tmp_path, "88", dof_order="rz ry rx")
-    kb = tmp_path / "kb.sqlite"
+def _segments(kb_path):
+    from primctl.kb.store import open_knowledge_base
+
+    kb = open_knowledge_base(kb_path)
+    try:
+        return [(r["session"], r["start"], r["end"], r["node"], r["recognized"]) for r in kb.segment_rows()], \
+            kb.meta("channels")
+    finally:
+        kb.close()
+
+
+def test_a_subject_whose_bone_lists_its_dofs_in_another_order_is_learned_by_name(tmp_path, subject86):
+    # Only the joints of the channels were compared: lfemur's rz was learned as the knowledge base's rx, silently;
+    # then it was refused. Each channel is now taken by its name into the knowledge base's order: the same take
+    # with lfemur's dofs listed rz ry rx learns exactly as the take in the knowledge base's order does.
+    other = write_subject(tmp_path, "88", dof_order="rz ry rx", count=3000)
+    again = tmp_path / "again"
+    again.mkdir()
+    same = write_subject(again, "86", count=3000)
+    kb, kb2 = tmp_path / "kb.sqlite", tmp_path / "kb2.sqlite"
     run_primctl("learn", subject86, "--kb", kb)
-    before = _digest(kb)
-    result = run_primctl("learn", other, "--kb", kb, check=False)
-    assert result.returncode == 5, result.stderr
-    assert "88_01.amc" in result.stderr and "lfemur.rx" in result.stderr and "lfemur.rz" in result.stderr, \
-        result.stderr
-    assert _digest(kb) == before
+    shutil.copy(kb, kb2)
+    run_primctl("learn", same, "--kb", kb)
+    result = run_primctl("learn", other, "--kb", kb2, check=False)
+    assert result.returncode == 0, result.stderr
+    (ours, channels), (theirs, channels2) = _segments(kb2), _segments(kb)
+    assert channels2 == channels and channels.index("lfemur.rx") < channels.index("lfemur.rz")  # (86's order kept)
+    assert len(ours) >= 8 and ours == theirs, (len(ours), len(theirs))
 
 
 def test_a_subject_without_a_dof_is_refused_naming_the_joint(tmp_path, subject86):
@@ -104,13 +121,17 @@ def test_two_subjects_of_other_channels_in_one_learn_without_a_knowledge_base_ar
                                                                                                   subject86):
     # Without --kb nothing compared them: the first was learned, then the core refused "segment 16 has 43 values
     # per frame, the tree 44" (exit 6), naming neither file.
-    for kwargs in ({"drop_clavicle_ry": True}, {"dof_order": "rz ry rx"}):
-        other = write_subject(tmp_path, "89", **kwargs)
-        report = tmp_path / "r.json"
-        result = run_primctl("learn", subject86, other, "--report", report, check=False)
-        assert result.returncode == 3, result.stderr
-        assert "89_01.amc" in result.stderr and "86_01.amc" in result.stderr, result.stderr
-        assert "[1/2]" not in result.stderr and not report.exists()  # (nothing learned)
+    other = write_subject(tmp_path, "89", drop_clavicle_ry=True)
+    report = tmp_path / "r.json"
+    result = run_primctl("learn", subject86, other, "--report", report, check=False)
+    assert result.returncode == 3, result.stderr
+    assert "89_01.amc" in result.stderr and "86_01.amc" in result.stderr and "lclavicle" in result.stderr, \
+        result.stderr
+    assert "[1/2]" not in result.stderr and not report.exists()  # (nothing learned)
+    # The same channels in another order (lfemur's dofs rz ry rx) share the tree, taken by name.
+    other = write_subject(tmp_path, "89", dof_order="rz ry rx")
+    result = run_primctl("learn", subject86, other, "--report", report, check=False)
+    assert result.returncode == 0 and "[2/2]" in result.stderr, result.stderr
 
 
 def test_a_subject_of_the_same_channels_but_other_bone_lengths_learns_into_the_knowledge_base(tmp_path, subject86):

@@ -93,30 +93,15 @@ def _same_rate(saved: float, rate: float) -> bool:
 
 
 def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str], angle_scale: float,
-                      processing_rate: float, refusal: str = "it cannot be learned into it") -> None:
-    """KnowledgeBaseError when a stream (its kept channels, radians per unit of its angles, processed rate) does
-    not fit what `held` (the same three) describes: another width, joint layout, angle unit, or a rate more than
-    RATE_TOLERANCE off. holder begins the message ("<kb>: holds primitives"), `refusal` ends it."""
+                      processing_rate: float, refusal: str = "it cannot be learned into it") -> list[int]:
+    """The stream's channels in the order `held` records them (channel_order), or KnowledgeBaseError when a stream
+    (its kept channels, radians per unit of its angles, processed rate) does not fit what `held` (the same three)
+    describes: another width, channels not the same by name, a rate more than RATE_TOLERANCE off, or another
+    length unit (a translation among the channels in another angle unit). Angles in another unit are converted
+    (each stream's angles are scaled to radians before anything is learned). holder begins the message ("<kb>:
+    holds primitives"), `refusal` ends it."""
     saved_channels, saved_scale, saved_rate = held
-    joints = lambda names: [n.split(".")[0] for n in names]
-    theirs = "the stream's" if source.startswith("lcm ") else "the recording's"  # (start --source lcm)
-    if len(saved_channels) != len(channels):
-        where = _width_difference(joints(saved_channels), joints(channels), theirs[:-2])
-        raise KnowledgeBaseError(f"{holder} of {len(saved_channels)} channels, {source} gives {len(channels)} with "
-                                 f"this [input]{where}; {refusal}")
-    if joints(saved_channels) != joints(channels):
-        k = next(k for k, (a, b) in enumerate(zip(joints(saved_channels), joints(channels))) if a != b)
-        raise KnowledgeBaseError(f"{holder} of the joints {sorted(set(joints(saved_channels)))} in another order "
-                                 f"or layout than {source} (its channel {k + 1} is {saved_channels[k]}, {theirs} "
-                                 f"{channels[k]}); {refusal}")
-    # A degree of freedom named on both sides (an AMC read without its skeleton numbers them: lfemur.0) is the
-    # same one: a skeleton that lists a bone's dofs in another order gives its values in that order.
-    dof = lambda name: name.split(".", 1)[1] if "." in name else ""
-    for k, (a, b) in enumerate(zip(saved_channels, channels)):
-        if dof(a) != dof(b) and not dof(a).isdigit() and not dof(b).isdigit():
-            raise KnowledgeBaseError(f"{holder} whose channel {k + 1} is {a}, {source} gives {b} there (its "
-                                     f"skeleton lists {b.split('.')[0]}'s degrees of freedom in another order); "
-                                     f"{refusal}")
+    order = channel_order(holder, list(saved_channels), source, list(channels), refusal)
     if saved_rate is not None and not _same_rate(saved_rate, processing_rate):
         raise KnowledgeBaseError(f"{holder} learned at {saved_rate:g} processed frames per second, {source} gives "
                                  f"{processing_rate:g} (its frame rate over segmentation.downsample, which is its "
@@ -124,10 +109,70 @@ def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str]
                                  f"would be "
                                  f"{abs(processing_rate / saved_rate - 1):.0%} off in time; learn it into another "
                                  f"knowledge base")
-    if saved_scale is not None and not math.isclose(saved_scale, angle_scale, rel_tol=1e-9):
+    # input.angle_scale scales every kept channel, a translation too: in another angle unit its length unit is
+    # another one as well, which nothing converts.
+    moved = [name for name in saved_channels if _translation(name)]
+    if saved_scale is not None and not math.isclose(saved_scale, angle_scale, rel_tol=1e-9) and moved:
         raise KnowledgeBaseError(f"{holder} in angles of {saved_scale:.6g} radians per unit, {source} gives "
-                                 f"{angle_scale:.6g} (input.angle_scale, or radians for markers and robots); "
-                                 f"{refusal}")
+                                 f"{angle_scale:.6g} (input.angle_scale, or radians for markers and robots), and "
+                                 f"its translations {moved} would be scaled alike; {refusal}")
+    return order
+
+
+def _joint(name: str) -> str:
+    return name.split(".")[0]
+
+
+def _dof(name: str) -> str:
+    return name.split(".", 1)[1] if "." in name else ""
+
+
+def _translation(name: str) -> bool:
+    """A channel that moves rather than turns: tx, ty, tz (or an AMC's root read without its ASF: root.0-2)."""
+    return _dof(name) in ("tx", "ty", "tz") or (_joint(name) == "root" and _dof(name) in ("0", "1", "2"))
+
+
+def channel_order(holder: str, held: list[str], source: str, channels: list[str],
+                  refusal: str = "it cannot be learned into it") -> list[int]:
+    """For each channel `held` lists (a knowledge base's, a tree's: `<joint>.<dof>`, in its order), the index of
+    the same channel among a stream's `channels`: the same joint and degree of freedom by name, in whatever order
+    the stream gives them (an AMC lists its skeleton's bones and their dofs rx ry rz, the IK its model's joints rz ry
+    rx). Positional where both list the same joints in the same order and one numbers a joint's degrees of freedom
+    (an AMC read without its skeleton: lfemur.0), and for a joint of one channel on both sides, one numbered.
+    KnowledgeBaseError naming the channels where they differ: another width, a channel one side lacks."""
+    theirs = "the stream's" if source.startswith("lcm ") else "the recording's"  # (start --source lcm)
+    if len(held) != len(channels):
+        where = _width_difference([_joint(n) for n in held], [_joint(n) for n in channels], theirs[:-2])
+        raise KnowledgeBaseError(f"{holder} of {len(held)} channels, {source} gives {len(channels)} with "
+                                 f"this [input]{where}; {refusal}")
+    numbered = lambda a, b: _dof(a).isdigit() or _dof(b).isdigit()
+    if [_joint(n) for n in held] == [_joint(n) for n in channels] and all(
+            a == b or numbered(a, b) for a, b in zip(held, channels)):
+        return list(range(len(held)))
+    index = {name: k for k, name in enumerate(channels)}
+    count = lambda names, joint: sum(1 for n in names if _joint(n) == joint)
+    order, missing = [], []
+    for name in held:
+        k = index.get(name)
+        if k is None and count(held, _joint(name)) == 1 and count(channels, _joint(name)) == 1:
+            k = next(j for j, other in enumerate(channels) if _joint(other) == _joint(name))
+            k = k if numbered(name, channels[k]) else None
+        if k is None or k in order:
+            missing.append(name)
+        else:
+            order.append(k)
+    if missing or len(set(channels)) != len(channels):
+        extra = [name for k, name in enumerate(channels) if k not in order]
+        hint = (" (a joint's degrees of freedom numbered, as lfemur.0, are those of an AMC file read without its "
+                "skeleton, which are matched by position only: give its ASF with --asf)"
+                if any(_dof(n).isdigit() for n in missing + extra) else "")
+        raise KnowledgeBaseError(f"{holder} of the channels {_listed(missing)}, which {source} does not give "
+                                 f"(the {theirs[4:-2]} has {_listed(extra)} instead){hint}; {refusal}")
+    return order
+
+
+def _listed(names: list[str], count: int = 12) -> str:
+    return ", ".join(names[:count]) + (f" and {len(names) - count} more" if len(names) > count else "")
 
 
 def _width_difference(held: list[str], given: list[str], theirs: str) -> str:
@@ -583,24 +628,28 @@ class KnowledgeBase:
             raise KnowledgeBaseError(f"{self.path}: holds primitives in {space(saved)} joint space, this run learns in "
                                      f"{space(wanted)}; learn into another knowledge base")
 
-    def record_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> None:
+    def record_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> list[int]:
         """Checks that a stream of these channels (`<joint>.<dof>`, the learner's input after [input]) fits what
-        the knowledge base holds (check_input); the first stream sets it."""
-        self.check_input(source, channels, angle_scale, processing_rate)
+        the knowledge base holds (check_input); the first stream sets it. Returns the stream's channels in the
+        knowledge base's order (check_stream_fits): the knowledge base keeps the layout it recorded."""
+        order = self.check_input(source, channels, angle_scale, processing_rate)
         if self.meta("channels") is None:
             with self._writing("the input's channels"):
                 self._set_meta("channels", list(channels))
                 self._set_meta("angle_scale", angle_scale)
                 self._set_meta("processing_rate", processing_rate)
+        return order
 
-    def check_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> None:
-        """Refuses a stream of another width, joint layout, angle unit or processed rate than the knowledge base
-        holds (check_stream_fits); writes nothing."""
+    def check_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> list[int]:
+        """Refuses a stream of another width, other channels (by name), processed rate or length unit than the
+        knowledge base holds (check_stream_fits); writes nothing. Returns the stream's channels in the knowledge
+        base's order (all of them in their own order while it holds none)."""
         saved = self.meta("channels")
-        if saved is not None:
-            check_stream_fits(f"{self.path}: holds primitives", (saved, self.meta("angle_scale"),
-                                                                 self.meta("processing_rate")),
-                              source, channels, angle_scale, processing_rate)
+        if saved is None:
+            return list(range(len(channels)))
+        return check_stream_fits(f"{self.path}: holds primitives", (saved, self.meta("angle_scale"),
+                                                                    self.meta("processing_rate")),
+                                 source, channels, angle_scale, processing_rate)
 
     # -- learning state
     def save(self, tree: _core.PrimitiveTree, graph: _core.PrimitiveGraph, last_primitive: int, next_segment: int,

@@ -26,7 +26,8 @@ from primctl.live.notices import (after_text, new_primitive_text, new_transition
                                   recognizing_text, segment_text)
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
 from primctl.pipeline.retarget import human_motion, learned_channels, retarget_settings
-from primctl.pipeline.segmentation import ik_channel_names, processed_rate, settings_for_channels
+from primctl.pipeline.segmentation import (ik_channel_names, in_order_of, kept_names, processed_rate,
+                                           settings_for_channels)
 from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError
@@ -358,11 +359,14 @@ class Session:
         self._segment_lock = threading.Lock()
 
     # -- what the engine learns from and how it is shown
+    def _input_channels(self) -> list[str]:
+        """The channels of the frames the engine is fed, in order (segmentation.channels picks from them)."""
+        return (learned_channels(self.robot) if self.robot is not None
+                else ik_channel_names(self.body.joint_names) if self.kind == "markers"
+                else list(self.layout.channel_names))
+
     def _learned_channels(self):
-        names = (learned_channels(self.robot) if self.robot is not None
-                 else ik_channel_names(self.body.joint_names) if self.kind == "markers"
-                 else list(self.layout.channel_names))
-        channels = [names[k] for k in self.settings.segmentation.channels]
+        channels = kept_names(self.settings.segmentation, self._input_channels())
         rate = processed_rate(self.layout.frame_rate if self.layout is not None else self.rate,
                               self.settings.segmentation)
         return channels, rate
@@ -377,16 +381,23 @@ class Session:
     def _source_label(self) -> str:
         return self.recording.path if self.recording is not None else f"lcm {self.bus_url or 'default'}"
 
-    def _open_knowledge_base(self, folder: str) -> str:
-        """Opens the knowledge base, records this session in it; returns the engine configuration lines for the
-        state to start from."""
+    def _fit_knowledge_base(self) -> None:
+        """Opens the knowledge base and checks the stream against what it holds, before anything is said about
+        continuing it; the engine is then set to take the stream's channels in the knowledge base's order (by name,
+        pipeline.segmentation.in_order_of, as the offline learner takes them: primd's segmenter reads its input
+        columns in the order segmentation.channels lists)."""
         self.kb = open_knowledge_base(self.kb_path, create=True, shared=True)
         self.kb.record_robot(self.robot)
         check_compatible(self.kb, self.config)
         channels, rate = self._learned_channels()
-        # The stream is checked against what the knowledge base holds before anything is said about continuing it.
         radians = self.kind == "markers" or self.robot is not None
         self.kb.record_input(self._source_label(), channels, 1.0 if radians else self.config.input.angle_scale, rate)
+        self.settings.segmentation = in_order_of(self.settings.segmentation, self._input_channels(),
+                                                 list(self.kb.meta("channels")), self._source_label())
+
+    def _open_knowledge_base(self, folder: str) -> str:
+        """Records this session in the knowledge base (_fit_knowledge_base opened it); returns the engine
+        configuration lines for the state to start from."""
         restored = self.kb.restore(self.settings.tree)
         extra = ""
         if restored is not None:
@@ -699,6 +710,8 @@ class Session:
             if self.robot is not None:
                 body = model_file(body, folder)
             rate = self.layout.frame_rate if self.layout is not None else self.rate
+            if self.kb_path is not None:
+                self._fit_knowledge_base()
             text = engine_config_text(self.settings, self.kind, self.bus_url, self.prefix, body=body,
                                       session=self.session_id,
                                       input_sessions="own" if self.recording is not None else "any",

@@ -57,11 +57,12 @@ class Motion:
 
 
 def find_skeleton(amc_path: str | os.PathLike) -> str | None:
-    """The ASF that belongs to an AMC: same stem, or the CMU subject's (`86.asf` for `86_01.amc`)."""
+    """The ASF that belongs to an AMC: same stem, or the CMU subject's: the stem without its trial number
+    (`cmu_135.asf` for `cmu_135_02.amc`), or its first word (`86.asf` for `86_01.amc`)."""
     amc_path = os.fspath(amc_path)
     folder = os.path.dirname(amc_path)
     base = os.path.basename(amc_path).split(".")[0]
-    candidates = [base + ".asf", base.split("_")[0] + ".asf"]
+    candidates = list(dict.fromkeys([base + ".asf", base.rsplit("_", 1)[0] + ".asf", base.split("_")[0] + ".asf"]))
     for candidate in candidates:
         full = os.path.join(folder, candidate)
         if os.path.isfile(full):

@@ -10,7 +10,7 @@ from primctl import _core
 from primctl.config import Config
 from primctl.kinematics.fitting import fit_counts
 from primctl.mocap import Motion
-from primctl.pipeline.segmentation import ik_channel_names, segmenter_settings, settings_for_channels
+from primctl.pipeline.segmentation import ik_channel_names, kept_names, segmenter_settings, settings_for_channels
 
 EVENT_NAMES = {_core.EventKind.segment: "segment", _core.EventKind.primitive_formed: "primitive_formed",
                _core.EventKind.recognized: "recognized", _core.EventKind.transition: "transition",
@@ -19,9 +19,10 @@ EVENT_NAMES = {_core.EventKind.segment: "segment", _core.EventKind.primitive_for
 OBSERVATIONS = {"recognizing"}
 
 
-def learner_settings(motion: Motion, config: Config, segmentation=None) -> _core.LearnerSettings:
+def learner_settings(motion: Motion, config: Config, segmentation=None, order=None) -> _core.LearnerSettings:
+    """order: the channels the tree holds, in its order (segmenter_settings), for a recording's own settings."""
     return config.learner.to_core(
-        segmentation=segmentation if segmentation is not None else segmenter_settings(motion, config),
+        segmentation=segmentation if segmentation is not None else segmenter_settings(motion, config, order),
         tree=config.tree.to_core(), recognition=config.recognition.to_core())
 
 
@@ -78,9 +79,19 @@ class LearningRun:
         self.invalid_frames: dict[str, tuple[int, int]] = {}
         self.marker_sets: dict[str, dict] = {}  # per C3D source: its marker set, markers found and missing, gaps
         self.frame_rates: dict[str, float] = {}  # per source learned from a file: its frame rate (Hz)
+        # The channels the tree holds, in its order (a knowledge base's, or the first stream's): every stream's
+        # kept channels are taken in it by name (pipeline.segmentation.in_order_of). None: none learned yet.
+        self.channel_order: list[str] | None = None
+
+    def _in_order(self, settings, channel_names: list[str]):
+        """The learner's settings after the tree's channel order is set from them, when it is the first stream."""
+        if self.channel_order is None:
+            self.channel_order = kept_names(settings.segmentation, list(channel_names))
+        return settings
 
     def learner_for(self, motion: Motion) -> _core.Learner:
-        settings = learner_settings(motion, self.config)
+        settings = self._in_order(learner_settings(motion, self.config, order=self.channel_order),
+                                  motion.channel_names)
         if self.tree is None:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
         return _core.Learner(settings, self.tree, self.graph, self.last_primitive, self.next_segment)
@@ -131,8 +142,9 @@ class LearningRun:
     def learn_channels(self, frames: np.ndarray, channel_names: list[str], frame_rate: float, source: str,
                        on_step=None, on_progress=None, chunk: int = 2000) -> list[dict]:
         """Runs a stream of named channels in the kernels' units (a robot's joints, radians), as learn() does."""
-        segmentation = settings_for_channels(channel_names, frame_rate, self.config, 1.0, source)
-        settings = learner_settings(None, self.config, segmentation)
+        segmentation = settings_for_channels(channel_names, frame_rate, self.config, 1.0, source,
+                                             order=self.channel_order)
+        settings = self._in_order(learner_settings(None, self.config, segmentation), channel_names)
         if self.tree is None:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
         learner = _core.Learner(settings, self.tree, self.graph, self.last_primitive, self.next_segment)
@@ -156,8 +168,8 @@ class LearningRun:
                       on_progress=None, ik_settings=None, chunk: int = 2000) -> list[dict]:
         """Runs a marker recording (n, M, 3) through IK and the learner; how the IK fitted goes in ik_fit."""
         names = ik_channel_names(body.joint_names)
-        segmentation = settings_for_channels(names, frame_rate, self.config, 1.0, source)
-        settings = learner_settings(None, self.config, segmentation)
+        segmentation = settings_for_channels(names, frame_rate, self.config, 1.0, source, order=self.channel_order)
+        settings = self._in_order(learner_settings(None, self.config, segmentation), names)
         ik = ik_settings or self.config.ik.to_core()
         if self.tree is None:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()

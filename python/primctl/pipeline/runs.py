@@ -171,6 +171,7 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
         stream = _RobotStream(recording, robot, config, joints) if robot is not None else None
         if kb is not None:
             kb.record_input(source, *_input_of(recording, config, stream))
+            run.channel_order = list(kb.meta("channels"))  # (the layout it recorded: each stream is taken in it)
             if kb.session is None:  # (once the first file fits: a knowledge base that refuses it is left as it was)
                 kb.begin_session(command)
             kb.begin_file(source + (" (markers)" if recording.markers is not None else ""), recording.frames)

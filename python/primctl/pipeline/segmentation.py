@@ -8,6 +8,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.config import DEFAULT_EXCLUDED_JOINTS, Config, ConfigError
+from primctl.kb.store import channel_order
 from primctl.mocap import Motion
 
 
@@ -54,15 +55,38 @@ def select_channels(motion: Motion, config: Config) -> list[int]:
 
 
 def settings_for_channels(channel_names: list[str], frame_rate: float, config: Config, scale: float,
-                          what: str, root_joint: str = "root") -> _core.SegmenterSettings:
-    """The C++ settings for a stream of these channels: configured values plus what the stream decides."""
+                          what: str, root_joint: str = "root", order: list[str] | None = None
+                          ) -> _core.SegmenterSettings:
+    """The C++ settings for a stream of these channels: configured values plus what the stream decides. order:
+    the channels a tree or knowledge base holds, in its order (in_order_of); None: the stream's own."""
     segmentation = dataclasses.replace(config.segmentation)
     segmentation.input_width = len(channel_names)
     segmentation.channels = select_channel_indices(channel_names, config, what, root_joint)
     segmentation.channel_scale = [scale] * len(segmentation.channels)
     if "downsample" not in config.explicit.get("segmentation", set()):
         segmentation.downsample = downsample_for(frame_rate, config.input.processing_rate)
-    return segmentation.to_core()
+    settings = segmentation.to_core()
+    return settings if order is None else in_order_of(settings, channel_names, order, what)
+
+
+def in_order_of(settings: _core.SegmenterSettings, channel_names: list[str], order: list[str],
+                what: str) -> _core.SegmenterSettings:
+    """The segmenter's settings for a stream of `channel_names` taking its kept channels in `order` (the channels a
+    knowledge base holds, by name: kb.store.channel_order), each with its own scale: the core reads its input
+    columns in that order (segmentation.channels), offline and in primd alike, so that every stream's frames reach
+    the tree in the layout it holds. KnowledgeBaseError where the channels are not the same by name."""
+    columns = list(settings.channels) or list(range(settings.input_width))
+    scales = list(settings.channel_scale) or [1.0] * len(columns)
+    taken = channel_order("the knowledge base holds primitives", list(order), what,
+                          [channel_names[k] for k in columns])
+    settings.channels = [columns[k] for k in taken]
+    settings.channel_scale = [scales[k] for k in taken]
+    return settings
+
+
+def kept_names(settings: _core.SegmenterSettings, channel_names: list[str]) -> list[str]:
+    """The channels the segmenter with these settings takes from a stream of `channel_names`, in its order."""
+    return [channel_names[k] for k in (list(settings.channels) or range(settings.input_width))]
 
 
 def downsample_for(frame_rate: float, processing_rate: float) -> float:
@@ -79,10 +103,11 @@ def processed_rate(frame_rate: float, settings) -> float:
     return float(f"{float(frame_rate) / float(settings.downsample):.12g}")
 
 
-def segmenter_settings(motion: Motion, config: Config) -> _core.SegmenterSettings:
-    """The C++ settings for one joint-angle recording (AMC angles are scaled by input.angle_scale)."""
+def segmenter_settings(motion: Motion, config: Config, order: list[str] | None = None) -> _core.SegmenterSettings:
+    """The C++ settings for one joint-angle recording (AMC angles are scaled by input.angle_scale); order: as
+    settings_for_channels."""
     return settings_for_channels(list(motion.channel_names), motion.frame_rate, config, config.input.angle_scale,
-                                 motion.name, motion.root_joint)
+                                 motion.name, motion.root_joint, order)
 
 
 def ik_channel_names(joint_names: list[str]) -> list[str]:
