@@ -178,3 +178,29 @@ def test_primd_takes_the_c3d_into_the_knowledge_base_of_its_amc_as_learn_does(am
     assert [r["node"] for r in ours] == [r["node"] for r in theirs]
     same, recognised, _ = _alike(_kb(live)[0], earlier)
     assert 2 * same >= len(ours) and recognised >= 1, (same, recognised)
+
+
+def test_a_live_marker_stream_on_lcm_learns_into_the_knowledge_base_of_the_amc_as_learn_does(amc_kb, subject,
+                                                                                            tmp_path):
+    # `start --source lcm --subject S --kb KB` (the IK's channels) listening to the take's markers replayed on the
+    # bus, into the knowledge base of the take's AMC: refused before, now the segments `learn` finds.
+    from conftest import listen_and_replay
+    from primctl.live.netns import TEST_URL
+
+    _needs_namespace()
+    offline, live = tmp_path / "offline.sqlite", tmp_path / "live.sqlite"
+    shutil.copy(amc_kb, offline)
+    shutil.copy(amc_kb, live)
+    run_primctl("learn", C3D, "--subject", subject, "--kb", offline)
+    result = listen_and_replay(tmp_path, ["--subject", subject, "--kb", live, "--url", TEST_URL, "--no-view"],
+                               [C3D, "--url", f"'{TEST_URL}'", "--speed", "4"])
+    assert result.returncode == 0 and "listener exit 0" in result.stdout, result.stdout + result.stderr
+    assert "1800 processed (0 lost" in result.stdout, result.stdout
+    earlier = _kb(amc_kb)[0]
+    ours, theirs = _kb(live)[0][len(earlier):], _kb(offline)[0][len(earlier):]
+    assert len(ours) == len(theirs) >= 8
+    assert np.abs(np.array([(r["start"], r["end"]) for r in ours])
+                  - np.array([(r["start"], r["end"]) for r in theirs])).max() <= 4
+    # (the boundaries alone do not tell: the segmenter's distances are the same in any order of the channels; the
+    # nodes do)
+    assert [r["node"] for r in ours] == [r["node"] for r in theirs]
