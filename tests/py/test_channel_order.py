@@ -131,6 +131,20 @@ def test_the_c3d_of_a_take_learns_into_the_knowledge_base_of_its_amc(amc_kb, sub
     assert len(added) >= 8 and 2 * same >= len(added) and recognised >= 1, (same, recognised, _history(after))
 
 
+def test_the_amc_of_a_take_learns_into_the_knowledge_base_of_its_c3d(subject, tmp_path):
+    # The other way round: the knowledge base keeps the IK's order and radians; the AMC's degrees are taken in it.
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", C3D, "--subject", subject, "--kb", kb)
+    before, channels, scale = _kb(kb)
+    result = run_primctl("learn", AMC, "--kb", kb, check=False)
+    assert result.returncode == 0, result.stderr
+    after, channels_after, scale_after = _kb(kb)
+    assert channels_after == channels and channels[:2] == ["lfemur.rz", "lfemur.ry"] and scale_after == scale == 1.0
+    assert _history(after[:len(before)]) == _history(before)
+    same, _, added = _alike(after, before)  # (measured 5 of 10 in the C3D segment's primitive; 0 taken by position)
+    assert len(added) >= 8 and 2 * same >= len(added) - 2, (same, _history(after))
+
+
 def test_a_knowledge_base_of_an_amc_read_without_its_skeleton_refuses_the_c3d_naming_the_channels(subject, tmp_path):
     # Numbered degrees of freedom (lfemur.0) cannot be matched with the IK's named ones in another order.
     amc = tmp_path / "take.amc.gz"
