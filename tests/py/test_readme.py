@@ -68,8 +68,8 @@ def test_readme_examples_run_as_written(tmp_path):
     for made in ("out/kb.sqlite", "out/learn.json", "out/seg.json", "out/all.json", "out/primitive4.csv",
                  "out/86.urdf", "out/86_markers.toml", "out/ik.json", "out/tree.svg", "out/graph.png",
                  "out/primitive4.gif", "out/pose.png", "out/cmu135.json", "out/pig_pose.png", "out/s135/model.urdf",
-                 "out/cmu135_ik.json", "out/cmu135.amc", "out/pig/markers.toml", "out/g1.csv", "out/talos.sqlite",
-                 "out/talos2.json", "out/icub.png", "out/timeline.png"):
+                 "out/cmu135_ik.json", "out/cmu135.amc", "out/cmu135.sqlite", "out/pig/markers.toml", "out/g1.csv",
+                 "out/talos.sqlite", "out/talos2.json", "out/icub.png", "out/timeline.png"):
         assert (tmp_path / made).stat().st_size > 0, made
 
 
