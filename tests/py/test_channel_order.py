@@ -8,7 +8,6 @@ angles scaled to radians; channels that are not the same by name are refused, na
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import shutil
 import subprocess
@@ -63,15 +62,18 @@ def test_channels_that_are_not_the_same_by_name_are_refused_naming_them():
     with pytest.raises(KnowledgeBaseError, match=r"ltibia\.rx.*ltibia\.rz instead"):
         channel_order("kb", ["ltibia.rx", "lfemur.rx"], "lcm udpm://x", ["lfemur.rx", "ltibia.rz"])
     # Numbered degrees of freedom in another order cannot be matched: the skeleton is asked for.
-    with pytest.raises(KnowledgeBaseError, match=r"lfemur\.0, lfemur\.1, .*--asf"):
+    with pytest.raises(KnowledgeBaseError, match=r"lfemur\.0, lfemur\.1, .*into another knowledge base"):
         channel_order("kb", ["lfemur.0", "lfemur.1", "ltibia.0"], "take.c3d", ["ltibia.rx", "lfemur.rz", "lfemur.ry"])
+    with pytest.raises(KnowledgeBaseError, match=r"\(the recording has lfemur\.1, lfemur\.0 instead\) .*give its "
+                                                 r"ASF with --asf\)"):
+        channel_order("kb", ["ltibia.rx", "lfemur.rz", "lfemur.ry"], "t.amc", ["lfemur.1", "lfemur.0", "ltibia.0"])
     with pytest.raises(KnowledgeBaseError, match=r"of 2 channels, s\.amc gives 1 .*\(lfemur has 2 channels there"):
         channel_order("kb", ["lfemur.rz", "lfemur.ry"], "s.amc", ["lfemur.rz"])
 
 
 def test_the_bundled_amc_is_read_with_its_subject_s_skeleton_beside_it():
-    # cmu_135_02.amc.gz's skeleton is cmu_135.asf beside it: only 135_02.asf and cmu.asf were looked for, and its
-    # degrees of freedom were read numbered (lfemur.0), which no stream of named ones can be matched with.
+    # cmu_135_02.amc.gz's skeleton is cmu_135.asf beside it: only cmu_135_02.asf and cmu.asf were looked for, and
+    # its degrees of freedom were read numbered (lfemur.0), which no stream of named ones can be matched with.
     motion = read_motion(AMC)
     assert motion.skeleton is not None and os.path.basename(motion.skeleton.path) == "cmu_135.asf"
     assert "lfemur.rx" in motion.channel_names and "lfemur.0" not in motion.channel_names
@@ -155,7 +157,8 @@ def test_a_knowledge_base_of_an_amc_read_without_its_skeleton_refuses_the_c3d_na
     result = run_primctl("learn", C3D, "--subject", subject, "--kb", kb, check=False)
     assert result.returncode == 5, result.stderr
     assert "of the channels lowerback.0, lowerback.1," in result.stderr and "cmu_135_02.c3d" in result.stderr
-    assert "(the recording has lfemur.rz, lfemur.ry, lfemur.rx," in result.stderr and "--asf" in result.stderr
+    assert "(the recording has lfemur.rz, lfemur.ry, lfemur.rx," in result.stderr, result.stderr
+    assert "learn the AMC files with their ASF, --asf, into another knowledge base" in result.stderr
     assert _digest(kb) == before
 
 

@@ -163,9 +163,11 @@ def channel_order(holder: str, held: list[str], source: str, channels: list[str]
             order.append(k)
     if missing or len(set(channels)) != len(channels):
         extra = [name for k, name in enumerate(channels) if k not in order]
+        numbered_here, numbered_there = (any(_dof(n).isdigit() for n in names) for names in (missing, extra))
         hint = (" (a joint's degrees of freedom numbered, as lfemur.0, are those of an AMC file read without its "
-                "skeleton, which are matched by position only: give its ASF with --asf)"
-                if any(_dof(n).isdigit() for n in missing + extra) else "")
+                "skeleton, which are matched by position only: "
+                + ("learn the AMC files with their ASF, --asf, into another knowledge base)" if numbered_here
+                   else "give its ASF with --asf)") if numbered_here or numbered_there else "")
         raise KnowledgeBaseError(f"{holder} of the channels {_listed(missing)}, which {source} does not give "
                                  f"(the {theirs[4:-2]} has {_listed(extra)} instead){hint}; {refusal}")
     return order
