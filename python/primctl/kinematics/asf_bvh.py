@@ -1,19 +1,19 @@
 """Acclaim skeletons and their motions (ASF/AMC) as BVH, for the tools that read BVH (Blender, MotionBuilder):
 the same poses in BVH's convention, where every joint's frame is the world's at rest.
 
-Bone b of the ASF turns by R_b about its own axes C_b (docs/kinematics.md, "Model"): in the world's axes at rest
-that is C_b R_b C_b^-1, which the BVH joint b carries as Zrotation Yrotation Xrotation (R = Rz Ry Rx). Joint b
-sits where its parent bone ends (its OFFSET the parent's vector, l_p d_p; the root's children at the root); leaf
-bones get an End Site at their tip. The ROOT is `root`, placed by its position channels at the root's
-translation. Lengths in centimetres.
+Bone b of the ASF turns by R_b about its own axes C_b (docs/kinematics.md, "Model"; in the order its dof line
+lists them): in the world's axes at rest that is C_b R_b C_b^-1, which the BVH joint b carries as Zrotation
+Yrotation Xrotation (R = Rz Ry Rx). Joint b sits where its parent bone ends (its OFFSET the parent's vector,
+l_p d_p; the root's children at the root); leaf bones get an End Site at their tip. The ROOT is `root`, placed by
+its position channels at the root's translation. Lengths in centimetres.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
-from primctl.kinematics.rotations import euler, rpy_of
+from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit, motion_rotation
+from primctl.kinematics.rotations import rpy_of
 from primctl.mocap.asf import ROOT, AsfSkeleton
 from primctl.mocap.bvh import BvhHierarchy, BvhJoint
 
@@ -72,7 +72,8 @@ def asf_motion_as_bvh(skeleton: AsfSkeleton, hierarchy: BvhHierarchy, channel_na
                 values.append(channel(f"{ROOT}.t{axis}") * cm + joint.offset["xyz".index(axis)])
         C = axis_frame(skeleton, joint.name)
         angles = np.deg2rad(np.stack([channel(f"{joint.name}.r{axis}") for axis in "xyz"], axis=1))
-        turned = np.array([rpy_of(C @ euler(a, "XYZ") @ C.T) for a in angles])  # (roll, pitch, yaw)
+        # (roll, pitch, yaw)
+        turned = np.array([rpy_of(C @ motion_rotation(skeleton, joint.name, a) @ C.T) for a in angles])
         # (unwrapped in time, as read_bvh reads rotations: a turn through half a turn stays continuous)
         turned = np.unwrap(turned, axis=0) if len(turned) > 1 else turned
         for dof, k in zip(WRITTEN_ORDER, (2, 1, 0)):

@@ -2,16 +2,19 @@
 
 Geometry (the Acclaim convention, as CMU's own viewers use it): bone b has an axis frame C_b (Euler angles of
 `axis`, degrees, in the bone's axis order), a direction d_b (world coordinates at rest) and a length l_b. Its
-motion in an AMC frame is R_b = Rz(rz) Ry(ry) Rx(rx) about its own axes, so the world orientation of its axes is
-F_b = F_p C_p^-1 C_b R_b and it starts where its parent p ends: p_b = p_p + l_p F_p C_p^-1 d_p. The root's axes are
-F_root = C_root R_root at the root translation.
+motion in an AMC frame, R_b, turns about its own axes by its rotation dofs in the order its dof line lists them,
+each about the fixed axes, the first listed first (CMU's `dof rx ry rz`: R_b = Rz(rz) Ry(ry) Rx(rx); `dof rz ry
+rx`: Rx Ry Rz), so the world orientation of its axes is F_b = F_p C_p^-1 C_b R_b and it starts where its parent p ends:
+p_b = p_p + l_p F_p C_p^-1 d_p. The root's axes are F_root = C_root R_root at the root translation, R_root in the
+order of the root's `order` line; C of `axis ax ay az ORDER` (the root's `orientation` with its `axis ORDER`) turns
+by the angles about x, y and z in ORDER, first letter first.
 
 URDF: link b carries the frame F_b. The joint from p to b has the fixed origin (C_p^-1 l_p d_p, C_p^-1 C_b) and one
-revolute joint per degree of freedom, named `<bone>_<dof>` (rz first, then ry, then rx, as R_b applies them),
-with the ASF limits; intermediate links are `<bone>_<dof>_link`. A bone without kept DoF is fixed to its parent.
-Leaf bones get a fixed `<bone>_end` link at their tip. The URDF's root link `root` is the floating base (its
-6-DoF pose is not a URDF joint). Lengths become metres: value / length_unit x 0.0254 (the CMU convention,
-`:units length 0.45`).
+revolute joint per degree of freedom, named `<bone>_<dof>` (from the parent out: the last R_b applies first, so rz,
+ry, rx for CMU's bones), with the ASF limits; intermediate links are `<bone>_<dof>_link`. A bone without kept
+DoF is fixed to its parent. Leaf bones get a fixed `<bone>_end` link at their tip. The URDF's root link `root` is
+the floating base (its 6-DoF pose is not a URDF joint). Lengths become metres: value / length_unit x 0.0254 (the
+CMU convention, `:units length 0.45`).
 """
 
 from __future__ import annotations
@@ -21,14 +24,14 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
-from primctl.kinematics.rotations import euler, rotation_taking_z_to, rpy_of
+from primctl.kinematics.rotations import euler_by_axis, rotation_taking_z_to, rpy_of
 from primctl.mocap.asf import ROOT, AsfSkeleton
 from primctl.mocap.errors import MocapFormatError
 
 INCH = 0.0254
 # The reduced default body: the small end joints whose CMU angles are mostly marker noise stay fixed.
 REDUCED_EXCLUDED_BONES = ("lfingers", "rfingers", "lthumb", "rthumb", "ltoes", "rtoes")
-DOF_ORDER = ("rz", "ry", "rx")  # the order R_b = Rz Ry Rx applies them, from the parent outwards
+ROTATION_DOFS = ("rx", "ry", "rz")
 # ASF limits that are not the body's: CMU's ASFs give the wrist twist (-180, 0) degrees, and CMU's own fits leave
 # it by up to 100 degrees (86_01; 135_02 reaches +96): an IK held there misses the wrist markers by centimetres.
 # Not the whole turn: a twist free all round lets an IK that lost a hand for a frame settle half a turn away.
@@ -41,16 +44,33 @@ def metres_per_unit(skeleton: AsfSkeleton) -> float:
 
 def axis_frame(skeleton: AsfSkeleton, bone: str) -> np.ndarray:
     if bone == ROOT:
-        return euler(np.deg2rad(skeleton.root_orientation), skeleton.root_axis_order)
+        return euler_by_axis(np.deg2rad(skeleton.root_orientation), skeleton.root_axis_order)
     b = skeleton.bones[bone]
-    return euler(np.deg2rad(b.axis), b.axis_order)
+    return euler_by_axis(np.deg2rad(b.axis), b.axis_order)
+
+
+def rotation_order(skeleton: AsfSkeleton, bone: str) -> str:
+    """The axes a bone's (or the root's) motion turns about, in the order it applies them (first letter first, about
+    fixed axes): its rotation dofs as its dof line (the root's order line) lists them, then the axes it does not
+    turn about (their angles are 0): CMU's `rx ry rz` is XYZ, R = Rz Ry Rx."""
+    dofs = skeleton.root_order if bone == ROOT else skeleton.bones[bone].dofs
+    listed = "".join(d[1].upper() for d in dofs if d in ROTATION_DOFS)
+    return listed + "".join(axis for axis in "XYZ" if axis not in listed)
+
+
+def motion_rotation(skeleton: AsfSkeleton, bone: str, angles_xyz) -> np.ndarray:
+    """A bone's (or the root's) rotation R_b of its angles about x, y and z (radians, in that order), in the
+    order the skeleton applies them (rotation_order)."""
+    return euler_by_axis(angles_xyz, rotation_order(skeleton, bone))
 
 
 def kept_dofs(skeleton: AsfSkeleton, bone: str, excluded=()) -> list[str]:
+    """The bone's rotation dofs as the model's chain of joints has them, from the parent out: the last that R_b
+    applies first."""
     if bone in excluded:
         return []
     dofs = skeleton.bones[bone].dofs
-    return [d for d in DOF_ORDER if d in dofs]
+    return [d for d in reversed(dofs) if d in ROTATION_DOFS]
 
 
 def _f(v) -> str:

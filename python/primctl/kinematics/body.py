@@ -9,10 +9,11 @@ import os
 import numpy as np
 
 from primctl import _core
-from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, skeleton_to_urdf
+from primctl.kinematics.asf_urdf import (REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, motion_rotation,
+                                         rotation_order, skeleton_to_urdf)
 from primctl.kinematics.bvh_urdf import ROTATIONS, hierarchy_to_urdf, joint_rotation, length_unit, upright
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, default_marker_set, read_marker_set
-from primctl.kinematics.rotations import euler, rpy_of
+from primctl.kinematics.rotations import euler_angles_by_axis
 from primctl.mocap import Motion
 from primctl.mocap.errors import MocapFormatError, warn_input
 from primctl.mocap.asf import ROOT, AsfSkeleton
@@ -226,9 +227,9 @@ def channel_configurations(names, angles: np.ndarray, body: Body, skeleton: AsfS
 
 def root_rotations(angles: np.ndarray, skeleton: AsfSkeleton) -> np.ndarray:
     """The root's world rotations (n, 3, 3) from its channels rx, ry, rz (n, 3; radians): the skeleton's root axis
-    frame times the Acclaim XYZ rotation."""
+    frame times the rotation in the order of its root's `order` line (CMU's RX RY RZ: Rz Ry Rx)."""
     C = axis_frame(skeleton, ROOT)
-    return np.stack([C @ euler(a, "XYZ") for a in np.atleast_2d(angles)])
+    return np.stack([C @ motion_rotation(skeleton, ROOT, a) for a in np.atleast_2d(angles)])
 
 
 def root_angles(rotations: np.ndarray, skeleton: AsfSkeleton, near) -> np.ndarray:
@@ -236,11 +237,15 @@ def root_angles(rotations: np.ndarray, skeleton: AsfSkeleton, near) -> np.ndarra
     of the two Euler solutions of each, the one nearest the frame before (the first: `near`, 3 angles), each angle
     unwrapped onto it (a turn of 360 degrees between frames would be a spin to an interpolation)."""
     C = axis_frame(skeleton, ROOT)
+    order = rotation_order(skeleton, ROOT)
+    middle = "XYZ".index(order[1])  # (the second axis of the order: its angle is the one of the two solutions)
     out = np.empty((len(rotations), 3))
     previous = np.asarray(near, dtype=float)
     for k, rotation in enumerate(rotations):
-        x, y, z = rpy_of(C.T @ rotation)
-        options = [np.array([x, y, z]), np.array([x + np.pi, np.pi - y, z + np.pi])]
+        angles = euler_angles_by_axis(C.T @ rotation, order)
+        other = angles + np.pi
+        other[middle] = np.pi - angles[middle]
+        options = [angles, other]
         options = [previous + (o - previous + np.pi) % (2 * np.pi) - np.pi for o in options]
         previous = min(options, key=lambda o: float(np.abs(o - previous).sum()))
         out[k] = previous

@@ -11,9 +11,9 @@ import re
 import numpy as np
 
 from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
-from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
+from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit, rotation_order
 from primctl.kinematics.fitting import TOO_FEW
-from primctl.kinematics.rotations import rpy_of
+from primctl.kinematics.rotations import euler_angles_by_axis, rpy_of
 from primctl.mocap.asf import ROOT, AsfSkeleton
 from primctl.mocap.bvh import write_bvh
 from primctl.mocap.errors import MocapFormatError
@@ -76,14 +76,14 @@ def amc_channels(skeleton: AsfSkeleton, joint_names: list[str], solved: dict) ->
     check_skeleton(skeleton, joint_names)
     column = {name: k for k, name in enumerate(joint_names)}
     unit = metres_per_unit(skeleton)
-    C = axis_frame(skeleton, ROOT)
+    C, order = axis_frame(skeleton, ROOT), rotation_order(skeleton, ROOT)
     to_angle = np.rad2deg if skeleton.angles_in_degrees else (lambda v: v)
     names = [f"{ROOT}.{d}" for d in skeleton.root_order] + [f"{bone}.{d}" for bone, b in skeleton.bones.items()
                                                             for d in b.dofs]
     rows = []
     for position, rotation, joints in zip(solved["base_positions"], solved["base_rotations"], solved["joints"]):
         translation = np.asarray(position) / unit - skeleton.root_position
-        angles = dict(zip(("rx", "ry", "rz"), to_angle(np.array(rpy_of(C.T @ rotation)))))
+        angles = dict(zip(("rx", "ry", "rz"), to_angle(euler_angles_by_axis(C.T @ rotation, order))))
         row = [translation["xyz".index(d[1])] if d.startswith("t") else angles[d] for d in skeleton.root_order]
         for bone, b in skeleton.bones.items():
             row += [to_angle(joints[column[f"{bone}_{d}"]]) if f"{bone}_{d}" in column else 0.0 for d in b.dofs]

@@ -31,6 +31,33 @@ def euler(angles_radians, order: str = "XYZ") -> np.ndarray:
     return rotation
 
 
+def euler_by_axis(angles_xyz, order: str = "XYZ") -> np.ndarray:
+    """Rotation by the angles about x, y and z (radians, in that order whatever `order`), applied in `order` (first
+    letter first, about fixed axes): the Acclaim convention of an ASF `axis` line (`axis ax ay az ZYX`), a bone's
+    dof line and the root's order line, which list the sequence, the values staying those of x, y and z."""
+    order = order.upper()
+    return euler([angles_xyz["XYZ".index(axis)] for axis in order], order)
+
+
+def euler_angles(rotation: np.ndarray, order: str = "XYZ") -> np.ndarray:
+    """The angles (radians, in `order`'s sequence) that euler(angles, order) turns into `rotation` (three
+    different axes), the middle one in [-pi/2, pi/2]; at the gimbal lock the first is 0."""
+    r = np.asarray(rotation)
+    i, j, k = ("XYZ".index(axis) for axis in order.upper())
+    sign = 1.0 if (j - i) % 3 == 1 else -1.0  # +1 for the cyclic orders XYZ, YZX, ZXY
+    middle = np.arcsin(np.clip(-sign * r[k, i], -1.0, 1.0))
+    if abs(np.cos(middle)) < 1e-9:
+        return np.array([0.0, middle, np.arctan2(-sign * r[i, j], r[j, j])])
+    return np.array([np.arctan2(sign * r[k, j], r[k, k]), middle, np.arctan2(sign * r[j, i], r[i, i])])
+
+
+def euler_angles_by_axis(rotation: np.ndarray, order: str = "XYZ") -> np.ndarray:
+    """The angles about x, y and z (radians, in that order) that euler_by_axis(angles, order) turns into
+    `rotation`."""
+    found = euler_angles(rotation, order)
+    return np.array([found[order.upper().index(axis)] for axis in "XYZ"])
+
+
 def rpy_of(rotation: np.ndarray) -> tuple[float, float, float]:
     """URDF roll-pitch-yaw (R = Rz(yaw) Ry(pitch) Rx(roll)) of a rotation matrix."""
     r = np.asarray(rotation)
