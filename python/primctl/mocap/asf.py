@@ -3,7 +3,11 @@
 An ASF gives, per bone, its direction and length (in the file's length unit, scaled by `:units length`), its
 local axis orientation, the degrees of freedom in the order the AMC lists them, and joint limits; the
 `:hierarchy` section gives the tree. Angles are degrees unless `:units angle rad` (deg/degree/degrees,
-rad/radian/radians in any case; another unit is refused).
+rad/radian/radians in any case; another unit is refused); a skeleton's own angles (axes, the root's orientation,
+the limits of rotations) are kept in degrees. A bone's dof line is also the order its rotation applies its angles
+in, the root's order line the root's, and the letters of an axis line (`axis 0 0 20 XYZ`) the order of its angles,
+which are those of x, y and z (kinematics/asf_urdf.py). '#' starts a comment to the end of the line, commas and
+parentheses are white space (the Acclaim definition): limits are '(low high)' pairs, on one line or several.
 """
 
 from __future__ import annotations
@@ -18,6 +22,11 @@ from primctl.printable import shown
 from primctl.mocap.textfile import checked_name, read_lines
 
 ROOT = "root"
+# A bone's dof tokens (Acclaim: rotations, translations, and `l`, a change of length along its direction) and the
+# root's order tokens; each at most once, in the order the AMC lists the values.
+BONE_DOFS = ("rx", "ry", "rz", "tx", "ty", "tz", "l")
+ROOT_CHANNELS = ("tx", "ty", "tz", "rx", "ry", "rz")
+AXIS_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 # `:units angle <unit>`: True for degrees.
 _ANGLE_UNITS = {"deg": True, "degree": True, "degrees": True, "rad": False, "radian": False, "radians": False}
 
@@ -27,10 +36,10 @@ class AsfBone:
     name: str
     direction: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     length: float = 0.0
-    axis: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))  # degrees
+    axis: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))  # degrees (about x, y, z)
     axis_order: str = "XYZ"
     dofs: list[str] = dataclasses.field(default_factory=list)  # e.g. ["rx", "ry", "rz"]
-    limits: list[tuple[float, float]] = dataclasses.field(default_factory=list)
+    limits: list[tuple[float, float]] = dataclasses.field(default_factory=list)  # of the dofs; angles in degrees
 
 
 @dataclasses.dataclass
@@ -72,10 +81,11 @@ def _floats(path, number, words, count, what):
     return values
 
 
-def _parse_limit(path, number, text):
-    inner = text.strip().strip("()").split()
-    if len(inner) != 2:
-        raise MocapFormatError(path, number, f"a limit is '(low high)', got '{text.strip()}'")
+def _parse_limits(path, number, text) -> list[tuple[float, float]]:
+    """The limits of a line: '(low high)' pairs, one or more (parentheses are white space to Acclaim)."""
+    inner = text.replace("(", " ").replace(")", " ").split()
+    if not inner or len(inner) % 2:
+        raise MocapFormatError(path, number, f"a limit is '(low high)', got '{shown(text.strip(), 60)}'")
     values = []
     for word in inner:
         lowered = word.lower()
@@ -85,8 +95,40 @@ def _parse_limit(path, number, text):
             try:
                 values.append(float(word))
             except ValueError:
-                raise MocapFormatError(path, number, f"limit value '{word}' is not a number") from None
-    return (values[0], values[1])
+                raise MocapFormatError(path, number, f"limit value '{shown(word, 20)}' is not a number") from None
+    pairs = list(zip(values[0::2], values[1::2]))
+    for low, high in pairs:
+        if np.isnan(low) or np.isnan(high) or low > high:
+            raise MocapFormatError(path, number, f"a limit is '(low high)' with low <= high, got ({low:g} {high:g})")
+    return pairs
+
+
+def _tokens(path, number, words, allowed, what) -> list[str]:
+    """A dof or order line's tokens (lower case): each one of `allowed`, none twice."""
+    tokens = [checked_name(path, number, w, what).lower() for w in words]
+    for token in tokens:
+        if token not in allowed:
+            raise MocapFormatError(path, number, f"{what} '{token}' is not one of {' '.join(allowed)}")
+    twice = [t for t in dict.fromkeys(tokens) if tokens.count(t) > 1]
+    if twice:
+        raise MocapFormatError(path, number, f"{what} '{twice[0]}' is listed twice")
+    return tokens
+
+
+def _axis_order(path, number, word, what) -> str:
+    order = word.upper()
+    if order not in AXIS_ORDERS:
+        raise MocapFormatError(path, number, f"{what} '{shown(word, 20)}' is not an order of the axes "
+                                             f"({', '.join(AXIS_ORDERS)})")
+    return order
+
+
+def _is_limit_value(word: str) -> bool:
+    try:
+        float(word)
+        return True
+    except ValueError:
+        return False
 
 
 def _check_hierarchy(path, children: dict[str, list[str]]) -> None:
@@ -138,9 +180,12 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
     bone: AsfBone | None = None
     in_limits = False
     for number, line in enumerate(lines, start=1):
-        stripped = line.strip()
-        if not stripped or stripped.startswith("#"):
+        # '#' comments to the end of the line; commas are white space (the Acclaim definition)
+        stripped = line.split("#", 1)[0].strip()
+        if not stripped:
             continue
+        if section != "documentation" or stripped.startswith(":"):
+            stripped = " ".join(stripped.replace(",", " ").split())
         if stripped.startswith(":"):
             words = stripped.split()
             section = words[0][1:]
@@ -162,9 +207,12 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
                 degrees = _ANGLE_UNITS[unit]
         elif section == "root":
             if key == "order":
-                root_order = [w.lower() for w in words[1:]]
-            elif key == "axis" and len(words) == 2:
-                root_axis_order = words[1].upper()
+                root_order = _tokens(path, number, words[1:], ROOT_CHANNELS, "root order channel")
+            elif key == "axis":
+                if len(words) != 2:
+                    raise MocapFormatError(path, number, f"the root's axis line is 'axis <order>' (XYZ), got "
+                                                         f"'{shown(stripped, 60)}'")
+                root_axis_order = _axis_order(path, number, words[1], "the root's axis order")
             elif key == "position":
                 root_position = _floats(path, number, words[1:], 3, "root position")
             elif key == "orientation":
@@ -196,16 +244,19 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
                 if bone.length < 0:
                     raise MocapFormatError(path, number, f"bone length must be >= 0, got {words[1]}")
             elif key == "axis":
+                if len(words) > 5:
+                    raise MocapFormatError(path, number, f"an axis line is 'axis <x> <y> <z> <order>', got "
+                                                         f"'{shown(stripped, 60)}'")
                 bone.axis = _floats(path, number, words[1:4], 3, "axis")
-                if len(words) > 4:
-                    bone.axis_order = words[4].upper()
+                if len(words) == 5:
+                    bone.axis_order = _axis_order(path, number, words[4], f"bone {bone.name or '?'}: axis order")
             elif key == "dof":
-                bone.dofs = [checked_name(path, number, w, "dof").lower() for w in words[1:]]
+                bone.dofs = _tokens(path, number, words[1:], BONE_DOFS, f"bone {bone.name or '?'}: dof")
             elif key == "limits":
                 in_limits = True
-                bone.limits.append(_parse_limit(path, number, stripped[len("limits"):]))
-            elif in_limits and stripped.startswith("("):
-                bone.limits.append(_parse_limit(path, number, stripped))
+                bone.limits += _parse_limits(path, number, stripped[len("limits"):])
+            elif in_limits and (stripped.startswith("(") or _is_limit_value(words[0])):
+                bone.limits += _parse_limits(path, number, stripped)
             elif key in ("id", "bodymass", "cofmass"):
                 pass
             else:
@@ -223,6 +274,12 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
     if not root_order:
         raise MocapFormatError(path, None, "no ':root order' line")
     _check_hierarchy(path, children)
+    if not degrees:  # the skeleton's own angles (axes, orientation, limits) in degrees, as AsfBone keeps them
+        root_orientation = np.rad2deg(root_orientation)
+        for b in bones.values():
+            b.axis = np.rad2deg(b.axis)
+            b.limits = [(float(np.rad2deg(low)), float(np.rad2deg(high))) if dof.startswith("r") else (low, high)
+                        for dof, (low, high) in zip(b.dofs, b.limits)]
     return AsfSkeleton(path=path, name=name, length_scale=length_scale, angles_in_degrees=degrees,
                        root_order=root_order, root_axis_order=root_axis_order, root_position=root_position,
                        root_orientation=root_orientation, bones=bones, children=children)

@@ -1,0 +1,145 @@
+"""ASF skeletons as other exporters and hand edits write them (Vicon Blade/Nexus/IQ, MotionBuilder, Blender add-ons,
+other labs' converters): comments after a field, commas, several limits on one line, angles in radians, tokens
+that are not Acclaim's. What the Acclaim definition allows is read as the same skeleton; what it does not is refused
+naming the file, the line and the field (exit 3 on the command line)."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from amc_pieces import first_frames
+from conftest import run_primctl
+from primctl import data
+from primctl.kinematics.asf_urdf import skeleton_to_urdf
+from primctl.mocap import MocapFormatError, read_amc, read_asf
+
+CMU_ASF = (data.CMU / "86.asf").read_text()
+
+
+def _asf(tmp_path, text: str, name: str = "86.asf"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _limits(skeleton):
+    return {name: bone.limits for name, bone in skeleton.bones.items()}
+
+
+def test_comments_after_fields_and_commas_are_white_space(tmp_path):
+    text = CMU_ASF.replace("dof rx ry rz", "dof rx, ry, rz   # thigh").replace("(-160.0 20.0)", "(-160.0, 20.0)")
+    text = text.replace("length 0.45", "length 0.45  # inches / 0.45")
+    edited = read_asf(_asf(tmp_path, text))
+    original = read_asf(data.CMU / "86.asf")
+    assert edited.bones["lfemur"].dofs == ["rx", "ry", "rz"]
+    assert _limits(edited) == _limits(original)
+    assert edited.length_scale == original.length_scale
+
+
+def test_limits_of_several_dofs_on_one_line_are_read_as_on_several(tmp_path):
+    text = re.sub(r"limits \(-160\.0 20\.0\)\s+\(-70\.0 70\.0\)\s+\(-60\.0 70\.0\)",
+                  "limits (-160.0 20.0) (-70.0 70.0) (-60.0 70.0)", CMU_ASF)
+    assert text != CMU_ASF
+    edited = read_asf(_asf(tmp_path, text))
+    assert edited.bones["lfemur"].limits == [(-160.0, 20.0), (-70.0, 70.0), (-60.0, 70.0)]
+    assert _limits(edited) == _limits(read_asf(data.CMU / "86.asf"))
+
+
+def _line_of(text: str, needle: str) -> int:
+    return text[:text.index(needle)].count("\n") + 1
+
+
+@pytest.mark.parametrize("old, new, field", [
+    ("dof rx ry rz", "dof rx ry rw", "dof 'rw'"),
+    ("dof rx ry rz", "dof rx ry rx", "dof 'rx' is listed twice"),
+    ("axis 0 0 20  XYZ", "axis 0 0 20  XYW", "axis order 'XYW'"),
+    ("axis 0 0 20  XYZ", "axis 0 0 20  XYZ 7", "axis line"),
+    ("order TX TY TZ RX RY RZ", "order TX TY TZ RX RY RX", "root order channel 'rx' is listed twice"),
+    ("order TX TY TZ RX RY RZ", "order TX TY TZ RX RY RQ", "root order channel 'rq'"),
+    ("axis XYZ", "axis XXZ", "the root's axis order 'XXZ'"),
+    ("(-160.0 20.0)", "(20.0 -160.0)", "low <= high"),
+    ("(-160.0 20.0)", "(-160.0 20.0 5)", "a limit is"),
+])
+def test_a_token_that_is_not_acclaims_is_refused_naming_the_line(tmp_path, old, new, field):
+    text = CMU_ASF.replace(old, new, 1)
+    assert text != CMU_ASF
+    path = _asf(tmp_path, text)
+    line = _line_of(text, new)
+    with pytest.raises(MocapFormatError, match=re.escape(f"86.asf:{line}: ")) as raised:
+        read_asf(path)
+    assert field in str(raised.value), str(raised.value)
+
+
+def test_a_skeleton_with_a_token_not_acclaims_is_refused_on_the_command_line(tmp_path):
+    # (an axis order of other letters ended in an internal error, a KeyError of the rotation table)
+    text = CMU_ASF.replace("axis 0 0 20  XYZ", "axis 0 0 20  XYW", 1)
+    _asf(tmp_path, text)
+    amc = tmp_path / "86_01.amc"
+    amc.write_text(first_frames(data.recording("86_01"), 20))
+    for command in (("learn", amc, "--report", tmp_path / "r.json"), ("show", "pose", f"{amc}@3", "-o",
+                                                                      tmp_path / "p.png")):
+        result = run_primctl(*command, check=False)
+        assert result.returncode == 3, result.stderr
+        assert f"86.asf:{_line_of(text, 'XYW')}" in result.stderr and "XYW" in result.stderr, result.stderr
+        assert "Traceback" not in result.stderr
+
+
+def _in_radians(text: str) -> str:
+    """The skeleton with `angle rad`: its axes, the root's orientation and its limits in radians."""
+    def axis(match):
+        values = [np.deg2rad(float(v)) for v in match.group(1).split()]
+        return "axis " + " ".join(f"{v:.12g}" for v in values) + " " + match.group(2)
+
+    def limit(match):
+        low, high = (w if "inf" in w else f"{np.deg2rad(float(w)):.12g}" for w in (match.group(1), match.group(2)))
+        return f"({low} {high})"
+
+    text = text.replace("angle deg", "angle rad")
+    text = re.sub(r"axis ([-\d.e+ ]+?)\s+(XYZ)", axis, text)
+    return re.sub(r"\(([-\d.e+inf]+) ([-\d.e+inf]+)\)", limit, text)
+
+
+def test_a_skeleton_in_radians_has_the_limits_and_axes_of_the_same_skeleton_in_degrees(tmp_path):
+    # Its limits and axes were read as degrees: every joint held within a degree or two of its rest (the IK and
+    # the virtual markers clamp to the limits), every bone's axes turned by a 57th of what the file says.
+    text = _in_radians(CMU_ASF)
+    assert "angle rad" in text and "(-2.7925268" in text
+    radians = read_asf(_asf(tmp_path, text))
+    degrees = read_asf(data.CMU / "86.asf")
+    for name, bone in degrees.bones.items():
+        np.testing.assert_allclose(radians.bones[name].axis, bone.axis, atol=1e-9, err_msg=name)
+        np.testing.assert_allclose(radians.bones[name].limits, bone.limits, atol=1e-9, err_msg=name)
+    model_limits = [np.array(re.findall(r'<limit lower="([^"]+)" upper="([^"]+)"', skeleton_to_urdf(s)), float)
+                    for s in (radians, degrees)]  # the body model's joint limits (radians)
+    assert len(model_limits[1]) > 40
+    np.testing.assert_allclose(model_limits[0], model_limits[1], atol=1e-9)
+
+
+def test_an_amc_in_radians_beside_its_radian_skeleton_is_posed_as_in_degrees(tmp_path):
+    from asf_orders import bone_positions
+    folder = tmp_path / "rad"
+    folder.mkdir()
+    _asf(folder, _in_radians(CMU_ASF))
+    lines = []
+    for line in first_frames(data.recording("86_01"), 20).splitlines():
+        words = line.split()
+        if line.startswith(":DEGREES"):
+            line = ":RADIANS"
+        elif len(words) > 1 and not line.startswith(("#", ":")):
+            values = [float(w) for w in words[1:]]
+            keep = 3 if words[0] == "root" else 0  # (the root's position stays in length units)
+            values = values[:keep] + [np.deg2rad(v) for v in values[keep:]]
+            line = " ".join([words[0]] + [f"{v:.12g}" for v in values])
+        lines.append(line)
+    (folder / "86_01.amc").write_text("\n".join(lines) + "\n")
+    reference = tmp_path / "deg"
+    reference.mkdir()
+    _asf(reference, CMU_ASF)
+    (reference / "86_01.amc").write_text(first_frames(data.recording("86_01"), 20))
+    _, a, _ = bone_positions(folder / "86_01.amc")
+    _, b, _ = bone_positions(reference / "86_01.amc")
+    assert np.abs(a - b).max() < 1e-6
+    assert read_amc(folder / "86_01.amc").frames.shape == (20, 62)
