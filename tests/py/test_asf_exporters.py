@@ -74,7 +74,7 @@ def test_a_token_that_is_not_acclaims_is_refused_naming_the_line(tmp_path, old, 
 
 
 def test_a_skeleton_with_a_token_not_acclaims_is_refused_on_the_command_line(tmp_path):
-    # (an axis order of other letters ended in an internal error, a KeyError of the rotation table)
+    # (retarget ended in an internal error, a KeyError of the rotation table; learn and show pose took it)
     text = CMU_ASF.replace("axis 0 0 20  XYZ", "axis 0 0 20  XYW", 1)
     _asf(tmp_path, text)
     amc = tmp_path / "86_01.amc"
