@@ -23,6 +23,7 @@ from primctl.outputs import atomic_output
 from primctl.tomlfile import read_toml
 from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
 from primctl.mocap.asf import ROOT, AsfSkeleton
+from primctl.mocap.errors import MocapFormatError
 
 
 class MarkerSetError(ValueError):
@@ -224,12 +225,25 @@ MARKER_SETS["plug-in-gait-lower-sacr"] = _with_sacrum(MARKER_SETS["plug-in-gait-
 DEFAULT_MARKER_SET = "standard34"
 
 
+class _PlacedOn(dict):
+    """A skeleton's rest geometry, as a marker set is placed on it: a bone it lacks is an input error naming the
+    skeleton (the sets are placed on a CMU skeleton's bones by their names), not a KeyError."""
+
+    def __init__(self, skeleton: AsfSkeleton, name: str, geometry):
+        super().__init__(geometry)
+        self.skeleton, self.name = skeleton, name
+
+    def __missing__(self, bone):
+        raise MocapFormatError(self.skeleton.path, None, f"has no bone '{bone}', on which the {self.name} marker set "
+                                                         f"is placed (a CMU skeleton's bone names)")
+
+
 def marker_set(skeleton: AsfSkeleton, name: str) -> list[_core.Marker]:
     """The markers of MARKER_SETS[name] placed on the skeleton (computed from its rest geometry), in the set's
     order."""
     if name not in MARKER_SETS:
         raise MarkerSetError(f"no marker set named '{name}' (known: {', '.join(MARKER_SETS)})")
-    geometry = rest_geometry(skeleton)
+    geometry = _PlacedOn(skeleton, name, rest_geometry(skeleton))
     left, up, forward = body_axes(geometry)
 
     def marker(name, link, world):

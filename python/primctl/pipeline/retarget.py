@@ -55,8 +55,8 @@ def human_motion(recording, ik: _core.IkSettings | None = None) -> HumanMotion:
         return HumanMotion(body, configurations, motion.frame_rate,
                            ankle_height=bvh_ankle_height(body, configurations),
                            rest=bvh_rest_pose(body, configurations))
-    if motion.skeleton is not None:
-        body, skeleton = body_from_skeleton(motion.skeleton), motion.skeleton
+    if motion.skeleton is not None:  # (no markers: the retargeter follows the bones)
+        body, skeleton = body_from_skeleton(motion.skeleton, markers=[]), motion.skeleton
     else:
         body, skeleton = default_body(), read_asf(CMU / "86.asf")
     return HumanMotion(body, motion_configurations(motion, body, skeleton), motion.frame_rate)
@@ -143,8 +143,23 @@ def retarget_settings(config: Config, frame_rate: float, human: HumanMotion | No
     return settings
 
 
+def _check_followed_bones(human: HumanMotion, robot: Robot, skeleton) -> None:
+    """An ASF skeleton whose bones are not named as the robot's map follows them (CMU's names) is refused naming
+    the skeleton, the bone and the map."""
+    links = set(human.body.model.link_names)
+    missing = [b.human_link for b in robot.map.bodies if b.human_link not in links]
+    if missing:
+        raise MocapFormatError(skeleton.path, None, f"has no bone '{missing[0]}'"
+                               + (f" (nor {len(missing) - 1} more)" if len(missing) > 1 else "")
+                               + f", which {robot.map_path} follows: the robot maps follow a CMU skeleton's bones "
+                                 f"by their names")
+
+
 def retarget_recording(recording, robot: Robot, config: Config) -> RobotMotion:
     human = human_motion(recording, config.ik.to_core())
+    skeleton = getattr(getattr(recording, "motion", None), "skeleton", None)
+    if skeleton is not None:
+        _check_followed_bones(human, robot, skeleton)
     motion = retarget_configurations(robot, human.body, human.configurations, human.frame_rate,
                                      retarget_settings(config, human.frame_rate, human), human_rest=human.rest)
     motion.ik_fit = human.ik_fit

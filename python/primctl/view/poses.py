@@ -13,8 +13,8 @@ from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive, knowledg
 from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.asf_bvh import dof_named
 from primctl.kinematics.asf_urdf import metres_per_unit
-from primctl.kinematics.body import Body, BodyModelError, Configurations, body_from_bvh, bvh_configurations, \
-    bvh_motion_configurations, channel_configurations, default_body, forward, motion_configurations
+from primctl.kinematics.body import Body, BodyModelError, Configurations, body_from_bvh, body_from_skeleton, \
+    bvh_configurations, bvh_motion_configurations, channel_configurations, default_body, forward, motion_configurations
 from primctl.kinematics.fitting import TOO_FEW
 from primctl.kinematics.rotations import quaternion_rotation
 from primctl.mocap.captures import is_marker_capture
@@ -81,10 +81,16 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
     if bvh and body is not None:
         raise ValueError(f"{path}: a BVH recording is drawn on its own skeleton; a body model or subject is not "
                          f"used (leave --model, --marker-set and --subject out)")
-    if not is_marker_capture(path) and not bvh:
+    # An AMC is drawn on its own skeleton's body (its bones' names, lengths, axes and rotation orders) unless a
+    # body was asked for; without a skeleton, on the shipped CMU model.
+    own = not is_marker_capture(path) and not bvh and body is None and markers.chooses_marker_set
+    if not is_marker_capture(path) and not bvh and not own:
         body = body or markers.body()
     recording = Recording(path, markers, asf=asf, body=body)
     body = drawn_body(recording)
+    if own:
+        skeleton = recording.motion.skeleton
+        body = body_from_skeleton(skeleton, markers=[]) if skeleton is not None else markers.body()
     _check_frame(path, frame, recording.frames, recording.first_frame)
     if recording.markers is not None:
         observed = np.ascontiguousarray(recording.markers[max(0, frame - 120):frame + 1], dtype=np.float64)
