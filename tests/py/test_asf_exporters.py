@@ -143,3 +143,45 @@ def test_an_amc_in_radians_beside_its_radian_skeleton_is_posed_as_in_degrees(tmp
     _, b, _ = bone_positions(reference / "86_01.amc")
     assert np.abs(a - b).max() < 1e-6
     assert read_amc(folder / "86_01.amc").frames.shape == (20, 62)
+
+
+def _in_millimetres(folder, unit_line: str):
+    """86.asf and the first frames of 86_01 with every length (the bones', the root's position) in millimetres,
+    under `:units length` unit_line."""
+    mm = 25.4 / 0.45  # millimetres per CMU length unit
+    folder.mkdir()
+    text = re.sub(r"(\n\s+length) ([\d.e+-]+)", lambda m: f"{m.group(1)} {float(m.group(2)) * mm:.6f}",
+                  CMU_ASF.replace("  length 0.45", "  UNITS"))
+    _asf(folder, text.replace("  UNITS", f"  length {unit_line}"))
+    lines = []
+    for line in first_frames(data.recording("86_01"), 20).splitlines():
+        words = line.split()
+        if words[:1] == ["root"]:
+            values = [float(w) for w in words[1:]]
+            line = "root " + " ".join(f"{v:.8f}" for v in [v * mm for v in values[:3]] + values[3:])
+        lines.append(line)
+    (folder / "86_01.amc").write_text("\n".join(lines) + "\n")
+    return folder / "86_01.amc"
+
+
+def test_a_skeleton_in_millimetres_under_length_1_is_warned_of_naming_the_unit_line(tmp_path):
+    # A Vicon skeleton in millimetres with `length 1.0` spanned 42.8 m to CMU's inch convention, drawn
+    # and retargeted without a word.
+    amc = _in_millimetres(tmp_path / "one", "1.0")
+    result = run_primctl("show", "pose", f"{amc}@5", "-o", tmp_path / "p.png")
+    warnings = [line for line in result.stderr.splitlines() if "warning" in line]
+    assert len(warnings) == 1 and "86.asf:7:" in warnings[0] and "42.8 m" in warnings[0], result.stderr
+    assert "length 25.4" in warnings[0]
+    # said in millimetres, it is CMU's body, without a warning
+    from asf_orders import bone_positions
+    said = _in_millimetres(tmp_path / "said", "25.4")
+    cmu = tmp_path / "cmu"
+    cmu.mkdir()
+    _asf(cmu, CMU_ASF)
+    (cmu / "86_01.amc").write_text(first_frames(data.recording("86_01"), 20))
+    import warnings as python_warnings
+    with python_warnings.catch_warnings():
+        python_warnings.simplefilter("error")
+        _, a, _ = bone_positions(said)
+    _, b, _ = bone_positions(cmu / "86_01.amc")
+    assert np.abs(a - b).max() < 1e-6

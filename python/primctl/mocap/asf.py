@@ -17,7 +17,7 @@ import os
 
 import numpy as np
 
-from primctl.mocap.errors import MocapFormatError
+from primctl.mocap.errors import MocapFormatError, warn_input
 from primctl.printable import shown
 from primctl.mocap.textfile import checked_name, read_lines
 
@@ -131,6 +131,33 @@ def _is_limit_value(word: str) -> bool:
         return False
 
 
+# The extent of a person's skeleton at rest (metres: a child's to a tall adult's arm span, with room) is far
+# inside this; beyond it the lengths are in another unit than `:units length` says.
+SKELETON_SPAN_RANGE_M = (0.3, 5.0)
+INCH = 0.0254  # metres: the Acclaim length unit as CMU's files have it, value / `:units length` inches
+
+
+def _check_size(path, line, length_scale, bones, children) -> None:
+    """A warning naming the `:units length` line where the skeleton at rest spans less or more than a person
+    (SKELETON_SPAN_RANGE_M): a Vicon file in millimetres under `length 1.0` is a body 40 m tall to CMU's inches."""
+    points, pending = [np.zeros(3)], [(ROOT, np.zeros(3))]
+    while pending:
+        bone, start = pending.pop()
+        for kid in children.get(bone, []):
+            end = start + bones[kid].length * bones[kid].direction * INCH / length_scale
+            points.append(end)
+            pending.append((kid, end))
+    span = float(np.max(np.ptp(np.array(points), axis=0)))
+    low, high = SKELETON_SPAN_RANGE_M
+    if span == 0.0 or low <= span <= high:
+        return
+    shown_span = f"{1e3 * span:.0f} mm" if span < 1 else f"{span:.1f} m"
+    warn_input(path, line, f"the skeleton spans {shown_span} at rest, its lengths read as `:units length "
+                           f"{length_scale:g}` says (metres = value x 0.0254 / length, CMU's inches), a person's "
+                           f"{low:g} to {high:g} m: its lengths are likely in another unit ('length 25.4' reads "
+                           f"millimetres, '2.54' centimetres, '0.0254' metres)")
+
+
 def _check_hierarchy(path, children: dict[str, list[str]]) -> None:
     """A tree below the root: no bone is its own ancestor (a cycle would send every walk of the skeleton round it
     for ever), every bone has one parent at most and the root none."""
@@ -169,7 +196,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
     lines = read_lines(path)
     section = None
     name = os.path.splitext(os.path.basename(path))[0]
-    length_scale = 1.0
+    length_scale, length_line = 1.0, None
     degrees = True
     root_order: list[str] = []
     root_axis_order = "XYZ"
@@ -196,6 +223,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
         key = words[0].lower()
         if section == "units":
             if key == "length" and len(words) == 2:
+                length_line = number
                 length_scale = float(_floats(path, number, words[1:], 1, "length unit")[0])
                 if not length_scale > 0:
                     raise MocapFormatError(path, number, f"the length unit must be positive, got {words[1]}")
@@ -274,6 +302,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
     if not root_order:
         raise MocapFormatError(path, None, "no ':root order' line")
     _check_hierarchy(path, children)
+    _check_size(path, length_line, length_scale, bones, children)
     if not degrees:  # the skeleton's own angles (axes, orientation, limits) in degrees, as AsfBone keeps them
         root_orientation = np.rad2deg(root_orientation)
         for b in bones.values():
