@@ -185,3 +185,37 @@ def test_a_skeleton_in_millimetres_under_length_1_is_warned_of_naming_the_unit_l
         _, a, _ = bone_positions(said)
     _, b, _ = bone_positions(cmu / "86_01.amc")
     assert np.abs(a - b).max() < 1e-6
+
+
+@pytest.mark.parametrize("dofs", ["rx ry rz l", "tx ty tz rx ry rz"])
+def test_a_bones_translation_channels_that_move_it_are_warned_of(tmp_path, dofs):
+    # A bone's `l` (its stretch) and tx ty tz were read, then left out of the body without a word.
+    translations = [d for d in dofs.split() if not d.startswith("r")]
+    femur = re.compile(r"dof rx ry rz\s+limits (\(-160\.0 20\.0\))\s+(\(-70\.0 70\.0\))\s+(\(-60\.0 70\.0\))")
+    assert femur.search(CMU_ASF)
+
+    def write(folder, value):
+        folder.mkdir()
+        limits = dict(zip(("rx", "ry", "rz"), femur.search(CMU_ASF).groups()))
+        text = femur.sub(f"dof {dofs}\n    limits " + "\n           ".join(limits.get(d, "(-inf inf)")
+                                                                        for d in dofs.split()), CMU_ASF, count=1)
+        _asf(folder, text)
+        lines = []
+        for line in first_frames(data.recording("86_01"), 10).splitlines():
+            words = line.split()
+            if words[:1] == ["lfemur"]:
+                angles = dict(zip(("rx", "ry", "rz"), words[1:]))
+                line = " ".join(["lfemur"] + [angles.get(d, str(value)) for d in dofs.split()])
+            lines.append(line)
+        (folder / "86_01.amc").write_text("\n".join(lines) + "\n")
+        return folder / "86_01.amc"
+
+    moved = write(tmp_path / "moved", 2.0)
+    assert read_asf(tmp_path / "moved" / "86.asf").bones["lfemur"].dofs == dofs.split()
+    assert len(translations) in (1, 3)
+    result = run_primctl("show", "pose", f"{moved}@5", "-o", tmp_path / "p.png")
+    assert "lfemur" in result.stderr and "translation channels" in result.stderr and "0.113 m" in result.stderr, \
+        result.stderr
+    still = write(tmp_path / "still", 0.0)
+    result = run_primctl("show", "pose", f"{still}@5", "-o", tmp_path / "q.png")
+    assert "warning" not in result.stderr, result.stderr

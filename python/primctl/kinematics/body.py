@@ -192,6 +192,7 @@ def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> 
                                                           f"gives it {len(dofs)} dofs")
             names += [f"{joint}.{d}" for d in dofs]
     column = {name: k for k, name in enumerate(names)}
+    _say_sliding_bones(motion, names, skeleton)
     # Motion.frames are degrees once the reader knew the unit (from the file's header or its own skeleton); a
     # motion read without either is in the given skeleton's unit.
     known = motion.skeleton is not None or motion.file_radians is not None
@@ -200,6 +201,27 @@ def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> 
     translation = np.stack([motion.frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
                             for a in ("tx", "ty", "tz")], axis=1) * metres_per_unit(skeleton)
     return channel_configurations(names, angles, body, skeleton, translation)
+
+
+def _say_sliding_bones(motion: Motion, names: list[str], skeleton: AsfSkeleton) -> None:
+    """A warning naming the bones whose translation dofs (tx, ty, tz, or l, a change of length) move them more than
+    MOVED_JOINT: the body model keeps the skeleton's bones as the ASF draws them (they turn, they do not slide or
+    stretch)."""
+    moved: dict[str, float] = {}
+    unit = metres_per_unit(skeleton)
+    for k, name in enumerate(names):
+        bone, _, dof = name.rpartition(".")
+        if bone != ROOT and (dof in ("tx", "ty", "tz", "l")):
+            distance = float(np.nanmax(np.abs(motion.frames[:, k]), initial=0.0)) * unit
+            if distance > MOVED_JOINT:
+                moved[bone] = max(moved.get(bone, 0.0), distance)
+    if moved:
+        named = ", ".join(list(moved)[:5]) + (f" and {len(moved) - 5} more" if len(moved) > 5 else "")
+        one = len(moved) == 1
+        warn_input(motion.path, None, f"the translation channels (tx ty tz or l) of {named} move "
+                                      f"{'it' if one else 'them'} up to {max(moved.values()):.3f} m: the body keeps "
+                                      f"the skeleton's bones as {os.path.basename(skeleton.path)} draws them (they "
+                                      f"turn, they do not slide or stretch)")
 
 
 def channel_configurations(names, angles: np.ndarray, body: Body, skeleton: AsfSkeleton,
