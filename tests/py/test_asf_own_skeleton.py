@@ -57,3 +57,32 @@ def test_retarget_refuses_a_skeleton_whose_bones_the_map_does_not_follow_naming_
     assert "s.asf" in result.stderr and "'lfemur'" in result.stderr and "g1.toml" in result.stderr, result.stderr
     assert "internal error" not in result.stderr
     assert not (tmp_path / "g1.csv").exists()
+
+
+def test_an_amc_without_its_skeleton_whose_joints_are_not_cmus_is_refused_naming_the_line(tmp_path):
+    # Read with subject 86's skeleton, the joint it does not name ended in an internal error (KeyError) in show
+    # pose, retarget and learn --virtual-markers.
+    text = first_frames(data.recording("86_01"), 30).replace("\nlfemur ", "\nLeftUpLeg ")
+    amc = tmp_path / "take.amc"
+    amc.write_text(text)
+    line = text[:text.index("LeftUpLeg")].count("\n") + 1
+    for command in (("show", "pose", f"{amc}@5", "-o", tmp_path / "p.png"),
+                    ("retarget", amc, "--robot", "g1", "-o", tmp_path / "g1.csv"),
+                    ("learn", amc, "--virtual-markers", "--report", tmp_path / "v.json")):
+        result = run_primctl(*command, check=False)
+        assert result.returncode == 3, (command, result.stderr)
+        assert f"take.amc:{line}: joint 'LeftUpLeg'" in result.stderr and "86.asf" in result.stderr, result.stderr
+    # its joint angles alone learn as they are (numbered channels)
+    run_primctl("learn", amc, "--report", tmp_path / "r.json")
+
+
+def test_a_joint_its_skeleton_lacks_is_refused_naming_its_line(tmp_path):
+    folder = tmp_path / "s"
+    folder.mkdir()
+    (folder / "s.asf").write_text((data.CMU / "86.asf").read_text())
+    text = first_frames(data.recording("86_01"), 10).replace("\nlfemur ", "\nlextra 1 2 3\nlfemur ")
+    (folder / "s.amc").write_text(text)
+    line = text[:text.index("lextra")].count("\n") + 1
+    result = run_primctl("learn", folder / "s.amc", "--report", tmp_path / "r.json", check=False)
+    assert result.returncode == 3, result.stderr
+    assert f"s.amc:{line}: joint 'lextra' is not a bone of skeleton" in result.stderr, result.stderr

@@ -186,9 +186,14 @@ def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> 
     if motion.skeleton is None:
         names = []
         for joint, width in zip(motion.joints, motion.joint_widths):
+            line = motion.joint_lines.get(joint)
+            if joint != ROOT and joint not in skeleton.bones:
+                raise MocapFormatError(motion.path, line, f"joint '{joint}' is not a bone of {skeleton.path}, the "
+                                                          f"skeleton a recording without its own ASF is read with: "
+                                                          f"give its ASF (--asf, or beside it with its name)")
             dofs = skeleton.dof_names(joint)
             if len(dofs) != width:
-                raise MocapFormatError(motion.path, None, f"joint '{joint}' has {width} values, {skeleton.path} "
+                raise MocapFormatError(motion.path, line, f"joint '{joint}' has {width} values, {skeleton.path} "
                                                           f"gives it {len(dofs)} dofs")
             names += [f"{joint}.{d}" for d in dofs]
     column = {name: k for k, name in enumerate(names)}

@@ -40,6 +40,7 @@ class Motion:
     # said nothing (then the skeleton's `:units angle` decides, degrees without one).
     file_radians: bool | None = None
     hierarchy: object | None = None  # a BVH file's skeleton (mocap.bvh.BvhHierarchy); None for AMC
+    joint_lines: dict[str, int] = dataclasses.field(default_factory=dict)  # an AMC's: each joint's line, 1st frame
 
     @property
     def name(self) -> str:
@@ -144,6 +145,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         raise MocapFormatError(path, None, "no frames (an AMC file has a frame number, then one line per joint)")
 
     joints: list[str] = []
+    joint_lines: dict[str, int] = {}
     widths: list[int] = []
     rows: list[list[float]] = []
     frame_lines: list[int] = []  # the line of each row's frame number
@@ -208,6 +210,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         if not rows:  # the first frame defines the layout
             if joint in joints:
                 raise MocapFormatError(path, number, f"joint '{joint}' appears twice in frame {first_number}")
+            joint_lines[joint] = number
             joints.append(joint)
             widths.append(len(values))
         else:
@@ -242,7 +245,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         warn_input(path, truncated[0], f"cut mid-frame: {truncated[1]}; read the {len(rows)} complete frames "
                                        f"before it")
 
-    channel_names = _channel_names(path, joints, widths, skeleton)
+    channel_names = _channel_names(path, joints, widths, skeleton, joint_lines)
     joint_of = [position for position, width in enumerate(widths) for _ in range(width)]
 
     def line_of(row: int, channel: int) -> int:  # the line of a value: its joint's line in that frame
@@ -260,7 +263,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         frames[:, angles] = np.rad2deg(frames[:, angles])
     return Motion(path=path, joints=joints, joint_widths=widths, channel_names=channel_names, frames=frames,
                   frame_rate=float(frame_rate), first_frame_number=int(first_number), skeleton=skeleton,
-                  file_radians=None if declared is None else declared[1])
+                  file_radians=None if declared is None else declared[1], joint_lines=joint_lines)
 
 
 def _root_translation(joints, widths, skeleton: AsfSkeleton | None) -> set[str]:
@@ -272,16 +275,17 @@ def _root_translation(joints, widths, skeleton: AsfSkeleton | None) -> set[str]:
     return {"root.0", "root.1", "root.2"} if width == 6 else set()
 
 
-def _channel_names(path, joints, widths, skeleton: AsfSkeleton | None) -> list[str]:
+def _channel_names(path, joints, widths, skeleton: AsfSkeleton | None, lines: dict[str, int]) -> list[str]:
     names = []
     for joint, width in zip(joints, widths):
         dofs = None
         if skeleton is not None:
             if joint != "root" and joint not in skeleton.bones:
-                raise MocapFormatError(path, None, f"joint '{joint}' is not a bone of skeleton {skeleton.path}")
+                raise MocapFormatError(path, lines.get(joint), f"joint '{joint}' is not a bone of skeleton "
+                                                               f"{skeleton.path}")
             dofs = skeleton.dof_names(joint)
             if len(dofs) != width:
-                raise MocapFormatError(path, None, f"joint '{joint}' has {width} values per frame but "
+                raise MocapFormatError(path, lines.get(joint), f"joint '{joint}' has {width} values per frame but "
                                        f"{skeleton.path} gives it {len(dofs)} dofs ({' '.join(dofs)})")
         names.extend(f"{joint}.{dofs[k] if dofs else k}" for k in range(width))
     return names
