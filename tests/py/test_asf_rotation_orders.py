@@ -87,3 +87,21 @@ def test_an_axis_lines_angles_are_those_of_x_y_and_z_whatever_its_order():
     angles = np.deg2rad([10.0, 20.0, 30.0])
     expected = Rotation.from_euler("zyx", angles[::-1]).as_matrix()  # z by 30 first, then y by 20, then x by 10
     np.testing.assert_allclose(euler_by_axis(angles, "ZYX"), expected, atol=1e-12)
+
+
+def test_the_same_motion_in_two_orders_retargets_to_the_same_robot_motion(tmp_path):
+    # (the G1's joints were up to 2.2 rad apart)
+    import csv
+
+    from conftest import run_primctl
+    xyz, zyx = write_both(tmp_path, frames=120)
+    tables = []
+    for path in (xyz, zyx):
+        out = path.parent / "g1.csv"
+        run_primctl("retarget", path, "--robot", "g1", "-o", out)
+        with open(out, newline="") as handle:
+            rows = list(csv.reader(handle))
+        tables.append(np.array(rows[1:], dtype=float))
+        assert rows[0][0] == "time" and len(rows) == 121
+    assert np.ptp(tables[0][:, 1:], axis=0).max() > 0.05  # (the robot moves)
+    assert np.abs(tables[0] - tables[1]).max() < 1e-6
