@@ -42,7 +42,7 @@ def scaled_asf_text(skeleton: AsfSkeleton, link_scales: dict[str, float]) -> str
     bone = None
     out = []
     for line in lines:
-        words = line.split()
+        words = line.split("#", 1)[0].split()  # (a comment after a field is not part of it)
         if words[:1] == ["name"] and len(words) == 2:
             bone = words[1]
         elif words[:1] == ["end"]:
