@@ -86,3 +86,45 @@ def test_a_joint_its_skeleton_lacks_is_refused_naming_its_line(tmp_path):
     result = run_primctl("learn", folder / "s.amc", "--report", tmp_path / "r.json", check=False)
     assert result.returncode == 3, result.stderr
     assert f"s.amc:{line}: joint 'lextra' is not a bone of skeleton" in result.stderr, result.stderr
+
+
+def test_the_live_view_poses_an_amcs_frames_on_its_own_skeleton(tmp_path):
+    # start --source X.amc drew the engine's joint frames on subject 86's body with 86's rotation orders: the same
+    # motion in other orders, and bones 86 does not name, were drawn otherwise than offline.
+    from primctl.sources import MarkerOptions, Recording
+    from primctl.view.poses import JointFramePoser, drawn_body
+    xyz, zyx = write_both(tmp_path / "orders")
+    cmu, other = _renamed(tmp_path / "cmu", False), _renamed(tmp_path / "other", True)
+    poses = {}
+    for name, path in (("xyz", xyz), ("zyx", zyx), ("cmu", cmu), ("other", other)):
+        recording = Recording(path, MarkerOptions())
+        body = drawn_body(recording)
+        assert body.skeleton is recording.motion.skeleton
+        live = JointFramePoser(body).link_frames(recording.channel_names, np.deg2rad(recording.motion.frames[20]))
+        links = list(body.model.link_names)
+        poses[name] = {link: live[k, :3, 3] - live[links.index("root"), :3, 3] for k, link in enumerate(links)
+                       if not link.endswith("_link")}
+    assert max(np.linalg.norm(poses["xyz"][b] - poses["zyx"][b]) for b in poses["xyz"]) < 1e-6
+    for old, new in RENAMED.items():
+        np.testing.assert_allclose(poses["other"][new], poses["cmu"][old], atol=1e-9)
+
+
+def test_a_knowledge_base_of_an_amc_in_other_orders_draws_its_motion_on_the_recordings_skeleton(tmp_path):
+    # show primitive and the live view's primitives drew a knowledge base's motion on subject 86's body with CMU's
+    # rotation orders, whatever the skeleton of the recordings it learned.
+    from primctl.kb.generation import knowledge_base_body
+    from primctl.mocap import read_amc
+    from primctl.view.poses import motion_poses
+    xyz, zyx = write_both(tmp_path / "orders", frames=300)
+    poses = []
+    for path in (xyz, zyx):
+        kb = path.parent / "kb.sqlite"
+        run_primctl("learn", path, "--kb", kb)
+        body = knowledge_base_body(kb)
+        assert body is not None and body.skeleton.path == str(path.parent / "86.asf")
+        motion = read_amc(path)
+        drawn = motion_poses(motion.channel_names, np.deg2rad(motion.frames[::50]), 120.0, "x", body)
+        links = list(body.model.link_names)
+        poses.append({link: drawn.link_frames[:, k, :3, 3] - drawn.link_frames[:, links.index("root"), :3, 3]
+                      for k, link in enumerate(links) if not link.endswith("_link")})
+    assert max(np.abs(poses[0][b] - poses[1][b]).max() for b in poses[0]) < 1e-6

@@ -16,7 +16,7 @@ from primctl.data import CMU
 from primctl.kb.names import called
 from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
 from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
-from primctl.kinematics.body import BodyModelError, body_from_bvh, root_angles, root_rotations
+from primctl.kinematics.body import BodyModelError, body_from_bvh, body_from_skeleton, root_angles, root_rotations
 from primctl.kinematics.robots import RobotError, load_robot
 from primctl.kinematics.rotations import heading_about_y, ry
 from primctl.mocap.captures import is_marker_capture
@@ -258,8 +258,9 @@ def write_motion_csv(motion: GeneratedMotion, output) -> None:
 
 def knowledge_base_body(kb_path):
     """The body a knowledge base's primitives are drawn on where its recordings bring one: the skeleton of a BVH
-    file it learned from, when that file is found here (kb.source_path); None otherwise (the body model of the
-    run)."""
+    file it learned from, when that file is found here (kb.source_path), else the ASF skeleton of an AMC
+    recording it learned, found beside it (its bones' names, lengths, axes and rotation orders); None otherwise
+    (the body model of the run)."""
     kb = open_knowledge_base(kb_path)
     try:
         paths = dict.fromkeys(kb.source_path(row) for row in kb.segment_rows()
@@ -272,12 +273,13 @@ def knowledge_base_body(kb_path):
                 return body_from_bvh(read_bvh(path).hierarchy)
             except (MocapFormatError, BodyModelError):
                 continue  # (another of its BVH files may still be read)
-    return None
+    skeleton = _recordings_skeleton(kb_path)
+    return body_from_skeleton(skeleton, markers=[]) if skeleton is not None else None
 
 
-def knowledge_base_skeleton(kb_path):
-    """The ASF skeleton a knowledge base learned AMC recordings with: that of the first of its AMC recordings
-    found here that has one (mocap.find_skeleton), else the CMU subject 86's (as an AMC without its own is read)."""
+def _recordings_skeleton(kb_path):
+    """The ASF skeleton of the first of a knowledge base's AMC recordings found here that has one beside it
+    (mocap.find_skeleton), or None."""
     kb = open_knowledge_base(kb_path)
     try:
         paths = dict.fromkeys(kb.source_path(row) for row in kb.segment_rows()
@@ -291,7 +293,13 @@ def knowledge_base_skeleton(kb_path):
                 return read_asf(asf)
             except MocapFormatError:
                 continue
-    return read_asf(CMU / "86.asf")
+    return None
+
+
+def knowledge_base_skeleton(kb_path):
+    """The ASF skeleton a knowledge base learned AMC recordings with: that of the first of its AMC recordings
+    found here that has one (mocap.find_skeleton), else the CMU subject 86's (as an AMC without its own is read)."""
+    return _recordings_skeleton(kb_path) or read_asf(CMU / "86.asf")
 
 
 def write_motion_bvh(kb_path, motion: GeneratedMotion, output) -> str:
@@ -299,7 +307,7 @@ def write_motion_bvh(kb_path, motion: GeneratedMotion, output) -> str:
     found), else on its AMC recordings' ASF skeleton (kinematics/asf_bvh.py); returns which, for the progress
     line. The primitives of the frames are not in a BVH file (the CSV export has them)."""
     body = knowledge_base_body(kb_path)
-    if body is not None:
+    if body is not None and body.hierarchy is not None:
         write_bvh(output, body.hierarchy, motion.channels, motion.degrees(), motion.rate)
         return f"on the skeleton of {body.source} (BVH)"
     skeleton = knowledge_base_skeleton(kb_path)
@@ -337,7 +345,8 @@ def sequence_motion(path, sequence: list[int], smoothing: float | None = None) -
     horizontal = [channels.index(c) for c in ("root.tx", "root.tz") if c in channels]
     turning = [channels.index(f"root.r{a}") for a in "xyz"] if len(horizontal) == 2 and all(
         f"root.r{a}" in channels for a in "xyz") else []
-    skeleton = read_asf(CMU / "86.asf") if turning else None  # (as the pictures read a generated root: poses.py)
+    # (its root's rotation order and axes: the knowledge base's recordings' skeleton, as the pictures read it)
+    skeleton = knowledge_base_skeleton(path) if turning else None
     end = None  # the rotation and the angles (radians) the part before ended with
     for part in parts:
         moved = part.frames.copy()

@@ -33,6 +33,7 @@ class Body:
     urdf: str = ""  # the model's URDF text (its visuals are what the skeleton view draws)
     marker_set: str = ""  # what its markers are: a preset's name (MARKER_SET_FILES) or a marker set file
     hierarchy: object | None = None  # the BVH skeleton it is made of (mocap.bvh.BvhHierarchy), or None
+    skeleton: AsfSkeleton | None = None  # the ASF skeleton it is made of (body_from_skeleton), or None
 
     @property
     def joint_names(self) -> list[str]:
@@ -89,7 +90,7 @@ def body_from_skeleton(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BO
     model = _core.BodyModel.from_urdf(urdf, skeleton.path)
     model.couple_spine()
     model.set_markers(markers if markers is not None else default_marker_set(skeleton))
-    return Body(model=model, source=skeleton.path, urdf=urdf)
+    return Body(model=model, source=skeleton.path, urdf=urdf, skeleton=skeleton)
 
 
 def body_from_bvh(hierarchy) -> Body:

@@ -87,10 +87,7 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
     if not is_marker_capture(path) and not bvh and not own:
         body = body or markers.body()
     recording = Recording(path, markers, asf=asf, body=body)
-    body = drawn_body(recording)
-    if own:
-        skeleton = recording.motion.skeleton
-        body = body_from_skeleton(skeleton, markers=[]) if skeleton is not None else markers.body()
+    body = drawn_body(recording) or markers.body()
     _check_frame(path, frame, recording.frames, recording.first_frame)
     if recording.markers is not None:
         observed = np.ascontiguousarray(recording.markers[max(0, frame - 120):frame + 1], dtype=np.float64)
@@ -114,10 +111,14 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
 
 def drawn_body(recording) -> Body | None:
     """The body a recording's own poses are drawn on where it brings one: a C3D file's (the set its labels
-    match, or the one given), a BVH file's skeleton; None for an AMC (the body model of the run)."""
+    match, or the one given), a BVH file's skeleton, an AMC's own ASF skeleton (its bones' names, lengths, axes
+    and rotation orders) where no body was given for it; None for an AMC without one (the body model of the
+    run)."""
     motion = getattr(recording, "motion", None)
     if motion is not None and motion.hierarchy is not None:
         return body_from_bvh(motion.hierarchy)
+    if motion is not None and motion.skeleton is not None and recording.body is None:
+        return body_from_skeleton(motion.skeleton, markers=[])
     return recording.body
 
 
@@ -186,7 +187,7 @@ def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: B
     if body.hierarchy is not None:  # a BVH file's skeleton: turned by its channels, stood on the floor in place
         c = on_floor(bvh_configurations(channels, radians, body), body)
         return Poses(forward(body, c)[0], None, rate, label, body=body)
-    skeleton = default_skeleton()
+    skeleton = body.skeleton or default_skeleton()
     translation = None  # the root's translation channels (generated root motion) in the skeleton's length unit
     if all(name in channels for name in ROOT_TRANSLATION):
         translation = radians[:, [channels.index(name) for name in ROOT_TRANSLATION]] * metres_per_unit(skeleton)
@@ -200,7 +201,8 @@ class JointFramePoser:
 
     def __init__(self, body: Body):
         self.body = body
-        self.skeleton = default_skeleton() if body.hierarchy is None else None  # (a BVH body: its own)
+        # (the root's rotation order and axes: an ASF body's own skeleton, a BVH body's own hierarchy)
+        self.skeleton = (body.skeleton or default_skeleton()) if body.hierarchy is None else None
         self.height = None
         self._numbered: dict[str, str] = {}
         # The channels the configurations read (`<bone>.<dof>` of the body's joints, the root's rotation).
