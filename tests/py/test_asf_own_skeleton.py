@@ -128,3 +128,20 @@ def test_a_knowledge_base_of_an_amc_in_other_orders_draws_its_motion_on_the_reco
         poses.append({link: drawn.link_frames[:, k, :3, 3] - drawn.link_frames[:, links.index("root"), :3, 3]
                       for k, link in enumerate(links) if not link.endswith("_link")})
     assert max(np.abs(poses[0][b] - poses[1][b]).max() for b in poses[0]) < 1e-6
+
+
+def test_an_amc_finds_the_skeleton_its_header_names_beside_it(tmp_path):
+    # Vicon writes the skeleton's path in the AMC's header (#!OML:ASF C:\...\walk_skeleton.ASF); a take named
+    # otherwise than its skeleton was read without it (numbered channels, and posed on subject 86's bones).
+    from primctl.mocap import read_amc
+    (tmp_path / "walk_skeleton.asf").write_text((data.CMU / "86.asf").read_text())
+    text = first_frames(data.recording("86_01"), 10).splitlines()
+    text[0] = r"#!OML:ASF C:\Vicon\Sessions\walk_skeleton.ASF"
+    (tmp_path / "Trial 3.amc").write_text("\n".join(text) + "\n")
+    motion = read_amc(tmp_path / "Trial 3.amc")
+    assert motion.skeleton is not None and motion.skeleton.path == str(tmp_path / "walk_skeleton.asf")
+    assert "lfemur.rx" in motion.channel_names
+    # a header naming a skeleton that is not there leaves the file without one, as before
+    text[0] = r"#!OML:ASF C:\Vicon\Sessions\elsewhere.ASF"
+    (tmp_path / "Trial 4.amc").write_text("\n".join(text) + "\n")
+    assert read_amc(tmp_path / "Trial 4.amc").skeleton is None

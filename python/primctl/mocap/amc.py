@@ -12,7 +12,9 @@ read into degrees, as every Motion's frames are.
 from __future__ import annotations
 
 import dataclasses
+import gzip
 import os
+import zlib
 
 import numpy as np
 
@@ -58,15 +60,38 @@ class Motion:
 
 
 def find_skeleton(amc_path: str | os.PathLike) -> str | None:
-    """The ASF that belongs to an AMC: same stem, or the CMU subject's (`86.asf` for `86_01.amc`)."""
+    """The ASF that belongs to an AMC: same stem, or the CMU subject's (`86.asf` for `86_01.amc`), else the one
+    its header names (`#!OML:ASF C:\\lab\\walk_skeleton.ASF`, as Vicon's exporters write it), beside it."""
     amc_path = os.fspath(amc_path)
     folder = os.path.dirname(amc_path)
     base = os.path.basename(amc_path).split(".")[0]
     candidates = [base + ".asf", base.split("_")[0] + ".asf"]
+    named = _header_skeleton(amc_path)
+    if named:
+        candidates += [named, os.path.splitext(named)[0] + ".asf"]
     for candidate in candidates:
         full = os.path.join(folder, candidate)
         if os.path.isfile(full):
             return full
+    return None
+
+
+def _header_skeleton(amc_path: str) -> str | None:
+    """The file name of the ASF an AMC's header names (`#!OML:ASF <path>`, a Windows or POSIX path), or None."""
+    if not os.path.isfile(amc_path):  # (a FIFO or a device is refused where it is read, not waited on here)
+        return None
+    try:
+        with (gzip.open(amc_path, "rb") if amc_path.lower().endswith(".gz") else open(amc_path, "rb")) as handle:
+            head = handle.read(4096)
+    except (OSError, EOFError, zlib.error):
+        return None  # (the reader says what is wrong with the file)
+    for line in head.decode("utf-8", "replace").splitlines():
+        stripped = line.strip()
+        if stripped.upper().startswith("#!OML:ASF"):
+            name = stripped[len("#!OML:ASF"):].strip().replace("\\", "/").rsplit("/", 1)[-1]
+            return name if name.lower().endswith(".asf") and name.isprintable() else None
+        if stripped and not stripped.startswith(("#", ":")):
+            break
     return None
 
 
