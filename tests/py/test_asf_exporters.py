@@ -229,3 +229,29 @@ def test_the_subjects_skeleton_written_beside_an_ik_amc_scales_bones_named_with_
     scaled = read_asf(_asf(tmp_path, scaled_asf_text(skeleton, {"lfemur": 1.1}), "scaled.asf"))
     assert scaled.bones["lfemur"].length == pytest.approx(skeleton.bones["lfemur"].length * 1.1, rel=1e-5)
     assert scaled.bones["rfemur"].length == skeleton.bones["rfemur"].length
+
+
+def test_a_bone_the_hierarchy_does_not_place_or_defined_twice_is_refused_naming_it(tmp_path):
+    # Without :hierarchy show pose drew the root alone (exit 0) and retarget said the skeleton had no thorax; a bone
+    # left out of it was read and drawn nowhere; a second block of a bone's name replaced the first.
+    without = CMU_ASF[:CMU_ASF.index(":hierarchy")]
+    with pytest.raises(MocapFormatError, match=r"86\.asf:\d+: bone 'lhipjoint' has no place in the skeleton: the "
+                                               r"file has no :hierarchy section"):
+        read_asf(_asf(tmp_path, without))
+    unplaced = CMU_ASF.replace("rwrist rhand rthumb", "rwrist rhand")
+    assert unplaced != CMU_ASF
+    line = _line_of(CMU_ASF, "name rthumb") - 2  # (its begin)
+    with pytest.raises(MocapFormatError, match=rf"86\.asf:{line}: bone 'rthumb' has no place in the skeleton: 1 "
+                                               r"bone is not below the root"):
+        read_asf(_asf(tmp_path, unplaced))
+    block = CMU_ASF[CMU_ASF.index("  begin\n     id 2 "):CMU_ASF.index("  begin\n     id 3 ")]
+    twice = CMU_ASF.replace(block, block + block, 1)
+    first = _line_of(twice, block)
+    with pytest.raises(MocapFormatError, match=rf"bone 'lfemur' is defined twice \(lines {first} and "
+                                               rf"{first + block.count(chr(10))}\)"):
+        read_asf(_asf(tmp_path, twice))
+    amc = tmp_path / "86_01.amc"
+    amc.write_text(first_frames(data.recording("86_01"), 10))
+    _asf(tmp_path, without)
+    result = run_primctl("show", "pose", f"{amc}@3", "-o", tmp_path / "p.png", check=False)
+    assert result.returncode == 3 and "no :hierarchy section" in result.stderr, result.stderr

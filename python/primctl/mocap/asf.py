@@ -158,6 +158,25 @@ def _check_size(path, line, length_scale, bones, children) -> None:
                            f"millimetres, '2.54' centimetres, '0.0254' metres)")
 
 
+def _check_connected(path, bones, bone_lines, children) -> None:
+    """Every bone below the root in :hierarchy: a bone it does not reach has no place in the body (its values
+    would be read, then drawn nowhere)."""
+    reached, pending = set(), [ROOT]
+    while pending:
+        for kid in children.get(pending.pop(), []):
+            if kid not in reached:
+                reached.add(kid)
+                pending.append(kid)
+    lost = [name for name in bones if name not in reached]
+    if lost:
+        why = ("the file has no :hierarchy section" if not children else
+               f"{len(lost)} bone{'s are' if len(lost) > 1 else ' is'} not below the root in :hierarchy")
+        raise MocapFormatError(path, bone_lines.get(lost[0]), f"bone '{lost[0]}' has no place in the skeleton: "
+                                                              f"{why}" + (f" ({', '.join(lost[:5])}"
+                                                                          f"{', ...' if len(lost) > 5 else ''})"
+                                                                          if len(lost) > 1 else ""))
+
+
 def _check_hierarchy(path, children: dict[str, list[str]]) -> None:
     """A tree below the root: no bone is its own ancestor (a cycle would send every walk of the skeleton round it
     for ever), every bone has one parent at most and the root none."""
@@ -205,6 +224,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
     bones: dict[str, AsfBone] = {}
     children: dict[str, list[str]] = {}
     bone: AsfBone | None = None
+    bone_line, bone_lines = 0, {}  # (the line of each bone's begin)
     in_limits = False
     for number, line in enumerate(lines, start=1):
         # '#' comments to the end of the line; commas are white space (the Acclaim definition)
@@ -247,7 +267,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
                 root_orientation = _floats(path, number, words[1:], 3, "root orientation")
         elif section == "bonedata":
             if key == "begin":
-                bone = AsfBone(name="")
+                bone, bone_line = AsfBone(name=""), number
                 in_limits = False
                 continue
             if bone is None:
@@ -258,7 +278,10 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
                 if bone.limits and len(bone.limits) != len(bone.dofs):
                     raise MocapFormatError(path, number, f"bone {bone.name}: {len(bone.dofs)} dofs but "
                                            f"{len(bone.limits)} limits")
-                bones[bone.name] = bone
+                if bone.name in bones:
+                    raise MocapFormatError(path, bone_line, f"bone '{bone.name}' is defined twice (lines "
+                                                            f"{bone_lines[bone.name]} and {bone_line})")
+                bones[bone.name], bone_lines[bone.name] = bone, bone_line
                 bone = None
                 in_limits = False
             elif key == "name":
@@ -302,6 +325,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
     if not root_order:
         raise MocapFormatError(path, None, "no ':root order' line")
     _check_hierarchy(path, children)
+    _check_connected(path, bones, bone_lines, children)
     _check_size(path, length_line, length_scale, bones, children)
     if not degrees:  # the skeleton's own angles (axes, orientation, limits) in degrees, as AsfBone keeps them
         root_orientation = np.rad2deg(root_orientation)
