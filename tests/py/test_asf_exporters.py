@@ -255,3 +255,31 @@ def test_a_bone_the_hierarchy_does_not_place_or_defined_twice_is_refused_naming_
     _asf(tmp_path, without)
     result = run_primctl("show", "pose", f"{amc}@3", "-o", tmp_path / "p.png", check=False)
     assert result.returncode == 3 and "no :hierarchy section" in result.stderr, result.stderr
+
+
+def test_an_amc_in_radians_that_says_degrees_is_warned_of(tmp_path):
+    # An exporter that wrote radians under :DEGREES was learned as degrees without a word (every primitive's
+    # angles a 57th of the motion's).
+    from primctl.mocap.errors import InputWarning
+    lines = []
+    for line in first_frames(data.recording("86_01"), 600).splitlines():
+        words = line.split()
+        if len(words) > 1 and not line.startswith(("#", ":")):
+            values = [float(w) for w in words[1:]]
+            keep = 3 if words[0] == "root" else 0
+            line = " ".join([words[0]] + [f"{v:.8f}" for v in values[:keep] + list(np.deg2rad(values[keep:]))])
+        lines.append(line)
+    said = tmp_path / "said.amc"
+    said.write_text("\n".join(lines) + "\n")
+    with pytest.warns(InputWarning, match=r"said\.amc: every joint angle of its 600 frames is within \+-\d\.\d\d and "
+                                          r"its header says :DEGREES \(line 3\): its values look like radians"):
+        read_amc(said, skeleton=data.CMU / "86.asf")
+    told = tmp_path / "told.amc"
+    told.write_text("\n".join(lines).replace(":DEGREES", ":RADIANS") + "\n")
+    degrees = tmp_path / "degrees.amc"
+    degrees.write_text(first_frames(data.recording("86_01"), 600))
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_allclose(read_amc(told, skeleton=data.CMU / "86.asf").frames,
+                                   read_amc(degrees, skeleton=data.CMU / "86.asf").frames, atol=1e-5)

@@ -283,12 +283,38 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
 
     frames = frames_array(path, channel_names, rows, int(first_number), line_of)
     radians = declared[1] if declared is not None else (skeleton is not None and not skeleton.angles_in_degrees)
+    angles = [k for k, name in enumerate(channel_names) if name not in _root_translation(joints, widths, skeleton)]
     if radians:  # every angle to degrees, as Motion.frames are; the root's translation stays in length units
-        angles = [k for k, name in enumerate(channel_names) if name not in _root_translation(joints, widths, skeleton)]
         frames[:, angles] = np.rad2deg(frames[:, angles])
+    else:
+        bones = [k for k in angles if not channel_names[k].startswith("root.")]  # (a root's turns add up)
+        _say_radians_read_as_degrees(path, frames[:, bones], declared, skeleton)
     return Motion(path=path, joints=joints, joint_widths=widths, channel_names=channel_names, frames=frames,
                   frame_rate=float(frame_rate), first_frame_number=int(first_number), skeleton=skeleton,
                   file_radians=None if declared is None else declared[1], joint_lines=joint_lines)
+
+
+# A take of this many frames whose every joint angle (below the root) stays within +-pi "degrees" is in radians: a
+# person's joints turn by more than 3 degrees in a second of motion.
+RADIAN_LOOKING_FRAMES = 120
+
+
+def _say_radians_read_as_degrees(path, angles: np.ndarray, declared, skeleton: AsfSkeleton | None) -> None:
+    """A warning where a file read as degrees has every joint angle of RADIAN_LOOKING_FRAMES frames or more within
+    +-pi and some moving: its exporter wrote radians and said degrees (or said nothing, and its skeleton says degrees)."""
+    if len(angles) < RADIAN_LOOKING_FRAMES or angles.size == 0:
+        return
+    with np.errstate(invalid="ignore"):
+        largest = float(np.nanmax(np.abs(angles), initial=0.0))
+        moving = float(np.nanmax(np.nanmax(angles, axis=0) - np.nanmin(angles, axis=0), initial=0.0))
+    if largest > np.pi + 1e-6 or moving < 0.05:
+        return
+    said = (f"its header says :DEGREES (line {declared[0]})" if declared is not None else
+            f"it says no unit and {os.path.basename(skeleton.path)} says 'angle deg'" if skeleton is not None else
+            "it says no unit (degrees, CMU's)")
+    warn_input(path, None, f"every joint angle of its {len(angles)} frames is within +-{largest:.2f} and {said}: its "
+                           f"values look like radians, read as degrees; if they are radians, give the header "
+                           f":RADIANS")
 
 
 def _root_translation(joints, widths, skeleton: AsfSkeleton | None) -> set[str]:
