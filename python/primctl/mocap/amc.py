@@ -301,7 +301,8 @@ RADIAN_LOOKING_FRAMES = 120
 
 def _say_radians_read_as_degrees(path, angles: np.ndarray, declared, skeleton: AsfSkeleton | None) -> None:
     """A warning where a file read as degrees has every joint angle of RADIAN_LOOKING_FRAMES frames or more within
-    +-pi and some moving: its exporter wrote radians and said degrees (or said nothing, and its skeleton says degrees)."""
+    +-pi and some moving: its exporter wrote radians and said degrees (or said nothing, and its skeleton says
+    degrees)."""
     if len(angles) < RADIAN_LOOKING_FRAMES or angles.size == 0:
         return
     with np.errstate(invalid="ignore"):
@@ -312,8 +313,8 @@ def _say_radians_read_as_degrees(path, angles: np.ndarray, declared, skeleton: A
     said = (f"its header says :DEGREES (line {declared[0]})" if declared is not None else
             f"it says no unit and {os.path.basename(skeleton.path)} says 'angle deg'" if skeleton is not None else
             "it says no unit (degrees, CMU's)")
-    warn_input(path, None, f"every joint angle of its {len(angles)} frames is within +-{largest:.2f} and {said}: its "
-                           f"values look like radians, read as degrees; if they are radians, give the header "
+    warn_input(path, None, f"every joint angle of its {len(angles)} frames is within +-{largest:.2f} and {said}: "
+                           f"its values look like radians, read as degrees; if they are radians, give the header "
                            f":RADIANS")
 
 
