@@ -105,3 +105,14 @@ def test_the_same_motion_in_two_orders_retargets_to_the_same_robot_motion(tmp_pa
         assert rows[0][0] == "time" and len(rows) == 121
     assert np.ptp(tables[0][:, 1:], axis=0).max() > 0.05  # (the robot moves)
     assert np.abs(tables[0] - tables[1]).max() < 1e-6
+
+
+def test_the_same_motion_in_two_orders_makes_the_same_virtual_markers_on_the_shipped_model(both):
+    # learn --virtual-markers places the markers on the shipped CMU model, whose chains turn rz, ry, rx: the
+    # other order's angles were put on them as they were, the markers up to 0.4 m from the motion's.
+    from primctl.kinematics.body import default_body
+    from primctl.sources import MarkerOptions, Recording
+    options = MarkerOptions(virtual=True, noise_mm=0.0, dropout=0.0)
+    xyz, zyx = (Recording(path, options, body=default_body()).markers for path in both)
+    assert xyz.shape == zyx.shape and np.isfinite(xyz).all()
+    assert np.linalg.norm(xyz - zyx, axis=2).max() < 1e-6

@@ -206,7 +206,32 @@ def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> 
     n = len(motion)
     translation = np.stack([motion.frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
                             for a in ("tx", "ty", "tz")], axis=1) * metres_per_unit(skeleton)
-    return channel_configurations(names, angles, body, skeleton, translation)
+    return channel_configurations(names, _in_body_order(angles, names, body, skeleton), body, skeleton, translation)
+
+
+def _in_body_order(angles: np.ndarray, names: list[str], body: Body, skeleton: AsfSkeleton) -> np.ndarray:
+    """The angles (n, channels; radians) with each bone of three rotations that the body's chain turns in another
+    order than the skeleton states (a body made of another skeleton, the shipped CMU model for a recording of
+    `dof rz ry rx`) re-expressed as the body's angles of the same rotation."""
+    column = {name: k for k, name in enumerate(names)}
+    joints = list(body.joint_names)
+    out = angles
+    for bone in skeleton.bones:
+        order = rotation_order(skeleton, bone)
+        chain = [j.rsplit("_", 1)[1] for j in joints if j.rsplit("_", 1)[0] == bone]
+        own = [k for k in (column.get(f"{bone}.r{a}") for a in "xyz") if k is not None]
+        if len(own) != 3 or sorted(chain) != ["rx", "ry", "rz"]:
+            continue
+        turned = "".join(d[1].upper() for d in reversed(chain))  # (the order the body's chain applies them)
+        if turned == order:
+            continue
+        if out is angles:
+            out = angles.copy()
+        for row in range(len(out)):
+            if np.isfinite(out[row, own]).all():
+                rotation = motion_rotation(skeleton, bone, out[row, own])
+                out[row, own] = euler_angles_by_axis(rotation, turned)
+    return out
 
 
 def _say_sliding_bones(motion: Motion, names: list[str], skeleton: AsfSkeleton) -> None:
