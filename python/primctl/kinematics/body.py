@@ -9,10 +9,11 @@ import os
 import numpy as np
 
 from primctl import _core
-from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, skeleton_to_urdf
+from primctl.kinematics.asf_urdf import (REDUCED_EXCLUDED_BONES, axis_frame, metres_per_unit, motion_rotation,
+                                         rotation_order, skeleton_to_urdf)
 from primctl.kinematics.bvh_urdf import ROTATIONS, hierarchy_to_urdf, joint_rotation, length_unit, upright
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, default_marker_set, read_marker_set
-from primctl.kinematics.rotations import euler, rpy_of
+from primctl.kinematics.rotations import euler_angles_by_axis
 from primctl.mocap import Motion
 from primctl.mocap.errors import MocapFormatError, warn_input
 from primctl.mocap.asf import ROOT, AsfSkeleton
@@ -32,6 +33,7 @@ class Body:
     urdf: str = ""  # the model's URDF text (its visuals are what the skeleton view draws)
     marker_set: str = ""  # what its markers are: a preset's name (MARKER_SET_FILES) or a marker set file
     hierarchy: object | None = None  # the BVH skeleton it is made of (mocap.bvh.BvhHierarchy), or None
+    skeleton: AsfSkeleton | None = None  # the ASF skeleton it is made of (body_from_skeleton), or None
 
     @property
     def joint_names(self) -> list[str]:
@@ -88,7 +90,7 @@ def body_from_skeleton(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BO
     model = _core.BodyModel.from_urdf(urdf, skeleton.path)
     model.couple_spine()
     model.set_markers(markers if markers is not None else default_marker_set(skeleton))
-    return Body(model=model, source=skeleton.path, urdf=urdf)
+    return Body(model=model, source=skeleton.path, urdf=urdf, skeleton=skeleton)
 
 
 def body_from_bvh(hierarchy) -> Body:
@@ -185,12 +187,18 @@ def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> 
     if motion.skeleton is None:
         names = []
         for joint, width in zip(motion.joints, motion.joint_widths):
+            line = motion.joint_lines.get(joint)
+            if joint != ROOT and joint not in skeleton.bones:
+                raise MocapFormatError(motion.path, line, f"joint '{joint}' is not a bone of {skeleton.path}, the "
+                                                          f"skeleton a recording without its own ASF is read with: "
+                                                          f"give its ASF (--asf, or beside it with its name)")
             dofs = skeleton.dof_names(joint)
             if len(dofs) != width:
-                raise MocapFormatError(motion.path, None, f"joint '{joint}' has {width} values, {skeleton.path} "
+                raise MocapFormatError(motion.path, line, f"joint '{joint}' has {width} values, {skeleton.path} "
                                                           f"gives it {len(dofs)} dofs")
             names += [f"{joint}.{d}" for d in dofs]
     column = {name: k for k, name in enumerate(names)}
+    _say_sliding_bones(motion, names, skeleton)
     # Motion.frames are degrees once the reader knew the unit (from the file's header or its own skeleton); a
     # motion read without either is in the given skeleton's unit.
     known = motion.skeleton is not None or motion.file_radians is not None
@@ -198,7 +206,53 @@ def motion_configurations(motion: Motion, body: Body, skeleton: AsfSkeleton) -> 
     n = len(motion)
     translation = np.stack([motion.frames[:, column[f"root.{a}"]] if f"root.{a}" in column else np.zeros(n)
                             for a in ("tx", "ty", "tz")], axis=1) * metres_per_unit(skeleton)
-    return channel_configurations(names, angles, body, skeleton, translation)
+    return channel_configurations(names, _in_body_order(angles, names, body, skeleton), body, skeleton, translation)
+
+
+def _in_body_order(angles: np.ndarray, names: list[str], body: Body, skeleton: AsfSkeleton) -> np.ndarray:
+    """The angles (n, channels; radians) with each bone of three rotations that the body's chain turns in another
+    order than the skeleton states (a body made of another skeleton, the shipped CMU model for a recording of
+    `dof rz ry rx`) re-expressed as the body's angles of the same rotation."""
+    column = {name: k for k, name in enumerate(names)}
+    joints = list(body.joint_names)
+    out = angles
+    for bone in skeleton.bones:
+        order = rotation_order(skeleton, bone)
+        chain = [j.rsplit("_", 1)[1] for j in joints if j.rsplit("_", 1)[0] == bone]
+        own = [k for k in (column.get(f"{bone}.r{a}") for a in "xyz") if k is not None]
+        if len(own) != 3 or sorted(chain) != ["rx", "ry", "rz"]:
+            continue
+        turned = "".join(d[1].upper() for d in reversed(chain))  # (the order the body's chain applies them)
+        if turned == order:
+            continue
+        if out is angles:
+            out = angles.copy()
+        for row in range(len(out)):
+            if np.isfinite(out[row, own]).all():
+                rotation = motion_rotation(skeleton, bone, out[row, own])
+                out[row, own] = euler_angles_by_axis(rotation, turned)
+    return out
+
+
+def _say_sliding_bones(motion: Motion, names: list[str], skeleton: AsfSkeleton) -> None:
+    """A warning naming the bones whose translation dofs (tx, ty, tz, or l, a change of length) move them more than
+    MOVED_JOINT: the body model keeps the skeleton's bones as the ASF draws them (they turn, they do not slide or
+    stretch)."""
+    moved: dict[str, float] = {}
+    unit = metres_per_unit(skeleton)
+    for k, name in enumerate(names):
+        bone, _, dof = name.rpartition(".")
+        if bone != ROOT and (dof in ("tx", "ty", "tz", "l")):
+            distance = float(np.nanmax(np.abs(motion.frames[:, k]), initial=0.0)) * unit
+            if distance > MOVED_JOINT:
+                moved[bone] = max(moved.get(bone, 0.0), distance)
+    if moved:
+        named = ", ".join(list(moved)[:5]) + (f" and {len(moved) - 5} more" if len(moved) > 5 else "")
+        one = len(moved) == 1
+        warn_input(motion.path, None, f"the translation channels (tx ty tz or l) of {named} move "
+                                      f"{'it' if one else 'them'} up to {max(moved.values()):.3f} m: the body keeps "
+                                      f"the skeleton's bones as {os.path.basename(skeleton.path)} draws them (they "
+                                      f"turn, they do not slide or stretch)")
 
 
 def channel_configurations(names, angles: np.ndarray, body: Body, skeleton: AsfSkeleton,
@@ -226,9 +280,9 @@ def channel_configurations(names, angles: np.ndarray, body: Body, skeleton: AsfS
 
 def root_rotations(angles: np.ndarray, skeleton: AsfSkeleton) -> np.ndarray:
     """The root's world rotations (n, 3, 3) from its channels rx, ry, rz (n, 3; radians): the skeleton's root axis
-    frame times the Acclaim XYZ rotation."""
+    frame times the rotation in the order of its root's `order` line (CMU's RX RY RZ: Rz Ry Rx)."""
     C = axis_frame(skeleton, ROOT)
-    return np.stack([C @ euler(a, "XYZ") for a in np.atleast_2d(angles)])
+    return np.stack([C @ motion_rotation(skeleton, ROOT, a) for a in np.atleast_2d(angles)])
 
 
 def root_angles(rotations: np.ndarray, skeleton: AsfSkeleton, near) -> np.ndarray:
@@ -236,11 +290,15 @@ def root_angles(rotations: np.ndarray, skeleton: AsfSkeleton, near) -> np.ndarra
     of the two Euler solutions of each, the one nearest the frame before (the first: `near`, 3 angles), each angle
     unwrapped onto it (a turn of 360 degrees between frames would be a spin to an interpolation)."""
     C = axis_frame(skeleton, ROOT)
+    order = rotation_order(skeleton, ROOT)
+    middle = "XYZ".index(order[1])  # (the second axis of the order: its angle is the one of the two solutions)
     out = np.empty((len(rotations), 3))
     previous = np.asarray(near, dtype=float)
     for k, rotation in enumerate(rotations):
-        x, y, z = rpy_of(C.T @ rotation)
-        options = [np.array([x, y, z]), np.array([x + np.pi, np.pi - y, z + np.pi])]
+        angles = euler_angles_by_axis(C.T @ rotation, order)
+        other = angles + np.pi
+        other[middle] = np.pi - angles[middle]
+        options = [angles, other]
         options = [previous + (o - previous + np.pi) % (2 * np.pi) - np.pi for o in options]
         previous = min(options, key=lambda o: float(np.abs(o - previous).sum()))
         out[k] = previous

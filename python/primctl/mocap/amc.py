@@ -12,7 +12,9 @@ read into degrees, as every Motion's frames are.
 from __future__ import annotations
 
 import dataclasses
+import gzip
 import os
+import zlib
 
 import numpy as np
 
@@ -40,6 +42,7 @@ class Motion:
     # said nothing (then the skeleton's `:units angle` decides, degrees without one).
     file_radians: bool | None = None
     hierarchy: object | None = None  # a BVH file's skeleton (mocap.bvh.BvhHierarchy); None for AMC
+    joint_lines: dict[str, int] = dataclasses.field(default_factory=dict)  # an AMC's: each joint's line, 1st frame
 
     @property
     def name(self) -> str:
@@ -58,15 +61,38 @@ class Motion:
 
 def find_skeleton(amc_path: str | os.PathLike) -> str | None:
     """The ASF that belongs to an AMC: same stem, or the CMU subject's: the stem without its trial number
-    (`cmu_135.asf` for `cmu_135_02.amc`), or its first word (`86.asf` for `86_01.amc`)."""
+    (`cmu_135.asf` for `cmu_135_02.amc`), or its first word (`86.asf` for `86_01.amc`), else the one its header
+    names (`#!OML:ASF C:\\lab\\walk_skeleton.ASF`, as Vicon's exporters write it), beside it."""
     amc_path = os.fspath(amc_path)
     folder = os.path.dirname(amc_path)
     base = os.path.basename(amc_path).split(".")[0]
     candidates = list(dict.fromkeys([base + ".asf", base.rsplit("_", 1)[0] + ".asf", base.split("_")[0] + ".asf"]))
+    named = _header_skeleton(amc_path)
+    if named:
+        candidates += [named, os.path.splitext(named)[0] + ".asf"]
     for candidate in candidates:
         full = os.path.join(folder, candidate)
         if os.path.isfile(full):
             return full
+    return None
+
+
+def _header_skeleton(amc_path: str) -> str | None:
+    """The file name of the ASF an AMC's header names (`#!OML:ASF <path>`, a Windows or POSIX path), or None."""
+    if not os.path.isfile(amc_path):  # (a FIFO or a device is refused where it is read, not waited on here)
+        return None
+    try:
+        with (gzip.open(amc_path, "rb") if amc_path.lower().endswith(".gz") else open(amc_path, "rb")) as handle:
+            head = handle.read(4096)
+    except (OSError, EOFError, zlib.error):
+        return None  # (the reader says what is wrong with the file)
+    for line in head.decode("utf-8", "replace").splitlines():
+        stripped = line.strip()
+        if stripped.upper().startswith("#!OML:ASF"):
+            name = stripped[len("#!OML:ASF"):].strip().replace("\\", "/").rsplit("/", 1)[-1]
+            return name if name.lower().endswith(".asf") and name.isprintable() else None
+        if stripped and not stripped.startswith(("#", ":")):
+            break
     return None
 
 
@@ -145,6 +171,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         raise MocapFormatError(path, None, "no frames (an AMC file has a frame number, then one line per joint)")
 
     joints: list[str] = []
+    joint_lines: dict[str, int] = {}
     widths: list[int] = []
     rows: list[list[float]] = []
     frame_lines: list[int] = []  # the line of each row's frame number
@@ -209,6 +236,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         if not rows:  # the first frame defines the layout
             if joint in joints:
                 raise MocapFormatError(path, number, f"joint '{joint}' appears twice in frame {first_number}")
+            joint_lines[joint] = number
             joints.append(joint)
             widths.append(len(values))
         else:
@@ -243,7 +271,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         warn_input(path, truncated[0], f"cut mid-frame: {truncated[1]}; read the {len(rows)} complete frames "
                                        f"before it")
 
-    channel_names = _channel_names(path, joints, widths, skeleton)
+    channel_names = _channel_names(path, joints, widths, skeleton, joint_lines)
     joint_of = [position for position, width in enumerate(widths) for _ in range(width)]
 
     def line_of(row: int, channel: int) -> int:  # the line of a value: its joint's line in that frame
@@ -256,12 +284,39 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
 
     frames = frames_array(path, channel_names, rows, int(first_number), line_of)
     radians = declared[1] if declared is not None else (skeleton is not None and not skeleton.angles_in_degrees)
+    angles = [k for k, name in enumerate(channel_names) if name not in _root_translation(joints, widths, skeleton)]
     if radians:  # every angle to degrees, as Motion.frames are; the root's translation stays in length units
-        angles = [k for k, name in enumerate(channel_names) if name not in _root_translation(joints, widths, skeleton)]
         frames[:, angles] = np.rad2deg(frames[:, angles])
+    else:
+        bones = [k for k in angles if not channel_names[k].startswith("root.")]  # (a root's turns add up)
+        _say_radians_read_as_degrees(path, frames[:, bones], declared, skeleton)
     return Motion(path=path, joints=joints, joint_widths=widths, channel_names=channel_names, frames=frames,
                   frame_rate=float(frame_rate), first_frame_number=int(first_number), skeleton=skeleton,
-                  file_radians=None if declared is None else declared[1])
+                  file_radians=None if declared is None else declared[1], joint_lines=joint_lines)
+
+
+# A take of this many frames whose every joint angle (below the root) stays within +-pi "degrees" is in radians: a
+# person's joints turn by more than 3 degrees in a second of motion.
+RADIAN_LOOKING_FRAMES = 120
+
+
+def _say_radians_read_as_degrees(path, angles: np.ndarray, declared, skeleton: AsfSkeleton | None) -> None:
+    """A warning where a file read as degrees has every joint angle of RADIAN_LOOKING_FRAMES frames or more within
+    +-pi and some moving: its exporter wrote radians and said degrees (or said nothing, and its skeleton says
+    degrees)."""
+    if len(angles) < RADIAN_LOOKING_FRAMES or angles.size == 0:
+        return
+    with np.errstate(invalid="ignore"):
+        largest = float(np.nanmax(np.abs(angles), initial=0.0))
+        moving = float(np.nanmax(np.nanmax(angles, axis=0) - np.nanmin(angles, axis=0), initial=0.0))
+    if largest > np.pi + 1e-6 or moving < 0.05:
+        return
+    said = (f"its header says :DEGREES (line {declared[0]})" if declared is not None else
+            f"it says no unit and {os.path.basename(skeleton.path)} says 'angle deg'" if skeleton is not None else
+            "it says no unit (degrees, CMU's)")
+    warn_input(path, None, f"every joint angle of its {len(angles)} frames is within +-{largest:.2f} and {said}: "
+                           f"its values look like radians, read as degrees; if they are radians, give the header "
+                           f":RADIANS")
 
 
 def _root_translation(joints, widths, skeleton: AsfSkeleton | None) -> set[str]:
@@ -273,16 +328,17 @@ def _root_translation(joints, widths, skeleton: AsfSkeleton | None) -> set[str]:
     return {"root.0", "root.1", "root.2"} if width == 6 else set()
 
 
-def _channel_names(path, joints, widths, skeleton: AsfSkeleton | None) -> list[str]:
+def _channel_names(path, joints, widths, skeleton: AsfSkeleton | None, lines: dict[str, int]) -> list[str]:
     names = []
     for joint, width in zip(joints, widths):
         dofs = None
         if skeleton is not None:
             if joint != "root" and joint not in skeleton.bones:
-                raise MocapFormatError(path, None, f"joint '{joint}' is not a bone of skeleton {skeleton.path}")
+                raise MocapFormatError(path, lines.get(joint), f"joint '{joint}' is not a bone of skeleton "
+                                                               f"{skeleton.path}")
             dofs = skeleton.dof_names(joint)
             if len(dofs) != width:
-                raise MocapFormatError(path, None, f"joint '{joint}' has {width} values per frame but "
+                raise MocapFormatError(path, lines.get(joint), f"joint '{joint}' has {width} values per frame but "
                                        f"{skeleton.path} gives it {len(dofs)} dofs ({' '.join(dofs)})")
         names.extend(f"{joint}.{dofs[k] if dofs else k}" for k in range(width))
     return names
