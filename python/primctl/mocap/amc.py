@@ -12,6 +12,7 @@ read into degrees, as every Motion's frames are.
 from __future__ import annotations
 
 import dataclasses
+from array import array
 import gzip
 import os
 import zlib
@@ -173,7 +174,10 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
     joints: list[str] = []
     joint_lines: dict[str, int] = {}
     widths: list[int] = []
-    rows: list[list[float]] = []
+    # Every complete frame's values, one after another (8 bytes a value: a list of floats per frame took about
+    # four times that), and how many frames they are.
+    flat = array("d")
+    rows = 0
     frame_lines: list[int] = []  # the line of each row's frame number
     first_number = None
     expected_number = None
@@ -209,7 +213,8 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
                 if not joints:
                     raise MocapFormatError(path, frame_line, "the first frame has no joint lines")
                 close_frame(number)
-                rows.append(current)
+                flat.extend(current)
+                rows += 1
                 frame_lines.append(frame_line)
             if frame_number != expected_number:
                 if rows and number == last_line and str(expected_number).startswith(stripped):
@@ -224,7 +229,9 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         if current is None:
             raise MocapFormatError(path, number, f"'{stripped[:40]}' before the first frame number")
         words = stripped.split()
-        joint = checked_name(path, number, words[0], "joint")
+        joint = words[0]
+        if not rows or joint_position >= len(joints) or joints[joint_position] != joint:
+            joint = checked_name(path, number, joint, "joint")  # (a name the first frame gave was checked there)
         try:
             values = [float(w) for w in words[1:]]
         except ValueError:
@@ -263,12 +270,13 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
             truncated = (frame_line, f"frame {expected_number - 1} has {joint_position} of {len(joints)} joints")
         else:
             close_frame(len(lines))
-            rows.append(current)
+            flat.extend(current)
+            rows += 1
             frame_lines.append(frame_line)
     if not rows:
         raise MocapFormatError(path, None, "no frames")
     if truncated is not None:
-        warn_input(path, truncated[0], f"cut mid-frame: {truncated[1]}; read the {len(rows)} complete frames "
+        warn_input(path, truncated[0], f"cut mid-frame: {truncated[1]}; read the {rows} complete frames "
                                        f"before it")
 
     channel_names = _channel_names(path, joints, widths, skeleton, joint_lines)
@@ -282,7 +290,8 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
             seen += bool(text)
         return at
 
-    frames = frames_array(path, channel_names, rows, int(first_number), line_of)
+    frames = frames_array(path, channel_names, np.frombuffer(flat, dtype=np.float64).reshape(rows, len(channel_names)),
+                          int(first_number), line_of)
     radians = declared[1] if declared is not None else (skeleton is not None and not skeleton.angles_in_degrees)
     angles = [k for k, name in enumerate(channel_names) if name not in _root_translation(joints, widths, skeleton)]
     if radians:  # every angle to degrees, as Motion.frames are; the root's translation stays in length units
