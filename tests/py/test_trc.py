@@ -161,3 +161,21 @@ def test_markerless_keypoints_in_a_trc_file_are_fitted_as_the_body25_set(tmp_pat
         k = joints.index(joint)
         error = np.degrees(np.abs(solved["joints"][:, k] - stream.truth.joints[:, k]))
         assert np.median(error) < 5.0, (joint, np.median(error))  # measured 1.3 to 3.9
+
+
+@pytest.mark.parametrize("rate", [100.0, 120.0])
+def test_ik_to_amc_of_a_capture_not_at_120_hz_says_the_rate_the_amc_cannot(cmu_points, tmp_path, rate):
+    # An AMC file does not say its frame rate: the AMC written from a 100 Hz capture was read back at CMU's 120 Hz
+    # by learn, segment, replay and retarget, and ik said nothing of it.
+    path = tmp_path / f"take{rate:g}.trc"
+    write_trc(path, cmu_points.labels, cmu_points.positions[:240], rate)
+    result = run_primctl("ik", path, "--report", tmp_path / "r.json", "-o", tmp_path / "fit.amc")
+    told = f"--frame-rate {rate:g}" in result.stderr
+    assert told == (rate != 120.0), result.stderr
+    if told:
+        assert "fit.amc" in result.stderr and f"{rate:g} Hz" in result.stderr
+        report = tmp_path / "seg.json"
+        run_primctl("segment", tmp_path / "fit.amc", "--frame-rate", f"{rate:g}", "--report", report)
+        import json
+
+        assert json.loads(report.read_text())["frame_rates"] == {str(tmp_path / "fit.amc"): rate}

@@ -20,7 +20,7 @@ from primctl.kinematics.markerset import MarkerSetError
 from primctl.kinematics.subject import (SUMMARY_FILE, calibrate_body, load_subject, subject_files, write_subject,
                                         write_summary)
 from primctl.mocap.captures import is_marker_capture
-from primctl.mocap import read_asf
+from primctl.mocap import CMU_FRAME_RATE, read_asf
 from primctl.mocap.c3d_file import read_subject_measurements
 from primctl.mocap.errors import MocapFormatError
 from primctl.outputs import atomic_output
@@ -109,6 +109,11 @@ def cmd_ik(args) -> int:
     elif args.output and skeleton is not None:
         asf = write_amc(args.output, skeleton, body.joint_names, solved, scales)
         progress(f"wrote {args.output} with its skeleton {asf}")
+        if recording.frame_rate != CMU_FRAME_RATE:
+            rate = f"{recording.frame_rate:g}"
+            progress(f"note: an AMC file does not say its frame rate: {args.output} holds {rate} Hz frames, which "
+                     f"learn, segment, replay and retarget read at {CMU_FRAME_RATE:g} Hz, CMU's, unless given "
+                     f"--frame-rate {rate} (start --rate {rate})")
     elif args.output:
         write_joint_csv(args.output, body.joint_names, solved, recording.frame_rate)
         progress(f"wrote {args.output}")
