@@ -313,7 +313,7 @@ def pig(args) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--cmu-c3d", default=data.capture("cmu_135_02"))
     parser.add_argument("--cmu-amc", default=data.CAPTURES / "cmu_135_02.amc.gz")
     parser.add_argument("--cmu-asf", default=data.CAPTURES / "cmu_135.asf")

@@ -352,7 +352,7 @@ def print_latency(result) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--minutes", type=float, default=60.0, help="length of the soak stream")
     parser.add_argument("--speed", type=float, default=20.0, help="soak speed (times real time)")
     parser.add_argument("--input-queue", type=int, help="primd's lcm.input_queue (input messages LCM holds)")

@@ -34,7 +34,7 @@ def mean_speed(frames: np.ndarray) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--recordings", default=",".join(data.DEMO_RECORDINGS),
                         help="bundled recordings to learn from (default: %(default)s)")
     args = parser.parse_args()

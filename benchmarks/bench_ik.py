@@ -39,7 +39,7 @@ BUILD = os.environ.get("PRIMCTL_BENCH_IK") or os.path.join(os.path.dirname(HERE)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--recording", default="86_01")
     parser.add_argument("--noise-mm", type=float, default=0.0)
     parser.add_argument("--dropout", type=float, default=0.0)

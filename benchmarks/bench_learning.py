@@ -55,7 +55,7 @@ def mirrored(piece: np.ndarray, names: list[str]) -> np.ndarray:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--nodes", type=int, default=50)
     args = parser.parse_args()
     config = Config()

@@ -55,7 +55,7 @@ def timed(run) -> tuple[float, object]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--recording", default="86_01")
     parser.add_argument("--rate", type=float, default=200.0, help="stream rate, Hz")
     parser.add_argument("--noise-mm", type=float, default=5.0)

@@ -144,7 +144,7 @@ def session(speed: float, view: bool) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--speed", type=float, default=2.0, help="replay speed of the live sessions")
     parser.add_argument("--no-session", action="store_true", help="only the rendering rates")
     parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)

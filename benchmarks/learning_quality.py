@@ -191,13 +191,19 @@ def noisy_runs(config: Config, motions: dict, truths, orders: dict) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--set", action="append", default=[], metavar="TABLE.FIELD=VALUE")
-    parser.add_argument("--quick", action="store_true")
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    parser.add_argument("--set", action="append", default=[], metavar="TABLE.FIELD=VALUE",
+                        help="a setting for every run, e.g. tree.accept_factor=0.7 (repeatable)")
+    parser.add_argument("--quick", action="store_true",
+                        help="the one pass in the default order alone (no other orders, no passes, no --noisy)")
     parser.add_argument("--noisy", action="store_true", help="also nine runs with seeded noise on the angles")
-    parser.add_argument("--recordings", nargs="+", metavar="AMC", help="other labelled recordings, in this order")
-    parser.add_argument("--labels", nargs="+", metavar="FILE", help="their label files (with --recordings)")
-    parser.add_argument("--frame-rate", type=float, default=120.0, help="of --recordings (default 120, CMU's)")
+    parser.add_argument("--recordings", nargs="+", metavar="REC",
+                        help="other labelled recordings, in this order: AMC files (at --frame-rate) or BVH files (at "
+                             "their own rate), all of one rate")
+    parser.add_argument("--labels", nargs="+", metavar="FILE",
+                        help="their label files (with --recordings), in either format primctl eval reads")
+    parser.add_argument("--frame-rate", type=float, default=120.0,
+                        help="of the AMC files of --recordings (default 120, CMU's; a BVH file says its own)")
     args = parser.parse_args()
     if bool(args.recordings) != bool(args.labels):
         parser.error("--recordings and --labels go together")

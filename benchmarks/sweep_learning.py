@@ -32,7 +32,8 @@ GRID = [
 
 
 def main() -> None:
-    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args()  # (--help says what it does)
+    description = " ".join(__doc__.split("\n\n")[0].split())
+    argparse.ArgumentParser(description=description).parse_args()  # (--help says what it does)
     truths = load_truths(data.label_files())
     files = [data.recording(n) for n in data.DEMO_RECORDINGS]
     print(f"{'change from the defaults':<52} {'V':>5} {'types':>6} {'V online':>8} {'recognised':>10} {'groups':>6}")

@@ -31,7 +31,7 @@ def score(motions, truths, **changes) -> BoundaryScore:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--quick", action="store_true", help="a smaller grid")
     args = parser.parse_args()
     motions = {name: read_amc(data.recording(name)) for name in data.DEMO_RECORDINGS}

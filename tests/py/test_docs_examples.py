@@ -247,3 +247,32 @@ def test_the_example_programs_say_what_they_do_on_help_in_whole_sentences():
         assert result.returncode == 0, (program.name, result.stderr[-500:])
         first_paragraph = " ".join(re.search(r'"""(.*?)\n\n', program.read_text(), flags=re.S).group(1).split())
         assert first_paragraph in " ".join(result.stdout.split()), (program.name, first_paragraph, result.stdout)
+
+
+def test_every_benchmark_says_what_it_does_on_help_in_whole_sentences():
+    # The benchmarks gave argparse their docstring's first line only: learning_quality.py --help said "What the
+    # demonstrator is told while learning, on the bundled recordings: recognition at segment end, how".
+    import sys
+
+    for script in sorted((REPO / "benchmarks").glob("*.py")):
+        result = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120)
+        assert result.returncode == 0, (script.name, result.stderr[-500:])
+        first_paragraph = " ".join(re.search(r'"""(.*?)(\n\n|""")', script.read_text(), flags=re.S).group(1).split())
+        assert first_paragraph in " ".join(result.stdout.split()), (script.name, first_paragraph, result.stdout)
+
+
+def test_learning_quality_help_says_every_option_and_that_recordings_may_be_bvh():
+    # The README names `learning_quality.py [--recordings A.amc ... --labels FILE...]` and the script reads BVH
+    # files too, at their own rate; its --help called them AMC, said --frame-rate was theirs, and left --set and
+    # --quick unexplained.
+    import sys
+
+    result = subprocess.run([sys.executable, str(REPO / "benchmarks" / "learning_quality.py"), "--help"],
+                            capture_output=True, text=True, timeout=120, check=True)
+    entries = re.findall(r"^  (-.*?)(?=^  -|\Z)", result.stdout.split("options:", 1)[1], flags=re.S | re.M)
+    helps = {entry.split()[0].rstrip(","): " ".join(re.split(r"\s{2,}", entry.strip(), maxsplit=1)[1:])
+             for entry in entries}
+    assert set(helps) == {"-h", "--set", "--quick", "--noisy", "--recordings", "--labels", "--frame-rate"}, helps
+    assert all(helps.values()), helps  # every option says what it does
+    assert "BVH" in helps["--recordings"] and "BVH" in helps["--frame-rate"], helps
+    assert "--recordings AMC" not in result.stdout, result.stdout
