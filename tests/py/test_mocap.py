@@ -65,6 +65,15 @@ def test_crlf_and_gzip_read_the_same(tmp_path):
     assert plain.channel_names[6:] == ["lhumerus.0", "lhumerus.1", "lhumerus.2"]
 
 
+
+def test_a_file_starting_with_a_utf8_byte_order_mark_reads_as_without(tmp_path):
+    # Windows editors and `encoding="utf-8-sig"` writers start a text file with a BOM: the AMC was refused
+    # ("'\ufeff#!OML:ASF ...' before the first frame number"), a TRC file as not starting with PathFileType.
+    plain = read_amc(_write(tmp_path, "a.amc", GOOD), find_asf=False)
+    marked = tmp_path / "bom.amc"
+    marked.write_bytes(b"\xef\xbb\xbf" + GOOD.encode())
+    np.testing.assert_array_equal(read_amc(marked, find_asf=False).frames, plain.frames)
+
 @pytest.mark.parametrize("text, line, needle", [
     (GOOD.replace("lhumerus 1 2 4", "lhumerus 1 2") + THIRD, 8, "joint 'lhumerus' has 2 values"),
     (GOOD.replace("lhumerus 1 2 4", "lhumerus 1 x 4"), 8, "a value is not a number"),

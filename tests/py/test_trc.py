@@ -104,6 +104,15 @@ def test_a_file_written_with_spaces_reads_as_with_tabs(cmu_points, tmp_path):
     np.testing.assert_allclose(read_trc_points(spaces).positions, read_trc_points(tabs).positions)
 
 
+
+def test_a_trc_file_with_a_byte_order_mark_reads_as_without(cmu_points, tmp_path):
+    # A file saved by a Windows editor (or written with encoding="utf-8-sig") starts with a UTF-8 BOM: it was
+    # refused as not starting with PathFileType.
+    plain = _text_with(tmp_path, cmu_points)
+    marked = tmp_path / "bom.trc"
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    np.testing.assert_array_equal(read_trc_points(marked).positions, read_trc_points(plain).positions)
+
 @pytest.mark.parametrize("edit, where, said", [
     (lambda l: l.__setitem__(0, "Frame#\tTime"), ":1:", "starts with PathFileType"),
     (lambda l: l.__setitem__(2, l[2].replace("\t3\tmm", "\t4\tmm")), ":4:",

@@ -20,8 +20,8 @@ def _read_gzip(path: str) -> bytes:
 
 
 def read_lines(path: str | os.PathLike) -> list[str]:
-    """The file's lines. Bytes that are not UTF-8 are kept as surrogate escapes (errors show them as \\xNN;
-    names made of them are refused by the readers, see checked_name)."""
+    """The file's lines, a leading UTF-8 byte order mark left out. Bytes that are not UTF-8 are kept as surrogate
+    escapes (errors show them as \\xNN; names made of them are refused by the readers, see checked_name)."""
     path = os.fspath(path)
     try:
         if path.endswith(".gz"):
@@ -39,6 +39,8 @@ def read_lines(path: str | os.PathLike) -> list[str]:
         raise MocapFormatError(path, None, f"cannot read: {error.strerror or error}") from error
     if len(raw) > MAX_TEXT_BYTES:
         raise MocapFormatError(path, None, f"larger than {MAX_TEXT_BYTES // 1024 ** 3} GiB of text")
+    if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark (Windows editors, "utf-8-sig" writers)
+        raw = raw[3:]
     return raw.decode("utf-8", "surrogateescape").splitlines()
 
 
