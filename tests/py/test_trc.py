@@ -118,6 +118,8 @@ def test_a_trc_file_with_a_byte_order_mark_reads_as_without(cmu_points, tmp_path
     (lambda l: l.__setitem__(2, l[2].replace("\t3\tmm", "\t4\tmm")), ":4:",
      "names 3 markers, the header's NumMarkers 4"),
     (lambda l: l.__setitem__(2, l[2].replace("\tmm\t", "\tfeet\t")), ":3:", "Units is 'feet'"),
+    (lambda l: l.__setitem__(2, "\t".join(l[2].split("\t")[:3])), ":3:",
+     "no value for NumMarkers: 3 values for the 8 names of line 2"),
     (lambda l: l.__setitem__(2, l[2].replace("120.00", "fast", 1)), ":3:", "DataRate is not a number: 'fast'"),
     (lambda l: l.__setitem__(7, l[7].replace(l[7].split("\t")[6], "1,5")), ":8:", "Y of male:RFHD is not a number"),
     (lambda l: l.__setitem__(6, l[6] + "\t1\t2\t3"), ":7:", "14 fields, a frame of 3 markers has 11"),

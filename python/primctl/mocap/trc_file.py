@@ -58,6 +58,11 @@ def read_trc_points(path) -> C3dPoints:
                                                  f"names, X1 Y1 Z1 ...)")
     keys, values = _fields(lines[_KEYS_LINE - 1]), _fields(lines[_VALUES_LINE - 1])
     header = dict(zip(keys, values))
+    names = [key for key in keys if key]
+    for key in ("NumMarkers", "Units", "DataRate" if "DataRate" in names else "CameraRate"):
+        if key in names and key not in header:
+            raise MocapFormatError(path, _VALUES_LINE, f"no value for {key}: {len([v for v in values if v])} values "
+                                                       f"for the {len(names)} names of line {_KEYS_LINE}")
     for key in ("NumMarkers", "Units"):
         if key not in header:
             raise MocapFormatError(path, _KEYS_LINE, f"no {key} in the header's names ({' '.join(keys)})")
