@@ -97,6 +97,19 @@ def test_gaps_are_told_by_how_the_file_marks_them(cmu_points, tmp_path):
     assert seen.tolist() == [[False, True, True], [True, False, False], [True, False, False]]
 
 
+
+@pytest.mark.parametrize("nan", ["nan", "-nan", "+NaN", "-NaN"])
+def test_a_gap_written_as_a_signed_nan_is_a_gap(cmu_points, tmp_path, nan):
+    # C and C++ writers print the NaN of 0.0 / 0.0 on x86 as "-nan" (its sign bit set): such a file was refused
+    # ("X of male:RFHD is not a finite number: '-nan'").
+    def gap(lines):
+        fields = lines[6].split("\t")
+        fields[5:8] = [nan] * 3
+        lines[6] = "\t".join(fields)
+    points = read_trc_points(_text_with(tmp_path, cmu_points, edit=gap))
+    assert list(points.gaps["empty field"]) == [0, 1, 0]
+    assert np.isnan(points.positions[0, 1]).all() and np.isfinite(points.positions[1:]).all()
+
 def test_a_file_written_with_spaces_reads_as_with_tabs(cmu_points, tmp_path):
     tabs = _text_with(tmp_path, cmu_points)
     spaces = tmp_path / "spaces.trc"

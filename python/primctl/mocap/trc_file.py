@@ -10,8 +10,8 @@ capture takes a TRC one.
     (a blank line, by most writers)
     1       0.000 123.4 ...
 
-Fields are separated by tabs (by white space in a file without tabs). A gap is an empty field or NaN; a marker
-with all three coordinates 0 is a gap too, as in C3D. TRC states no up axis: it is found from the markers
+Fields are separated by tabs (by white space in a file without tabs). A gap is an empty field or NaN (-nan too); a
+marker with all three coordinates 0 is a gap too, as in C3D. TRC states no up axis: it is found from the markers
 (`--up-axis auto`), as for a C3D file that does not say.
 """
 
@@ -102,7 +102,7 @@ def read_trc_points(path) -> C3dPoints:
         frame_numbers.append(_number(path, number, fields[0], "Frame#"))
         row = np.full(3 * count, np.nan)
         for k, text in enumerate(fields[2:]):
-            if text and text.lower() != "nan":
+            if text and text.lower().lstrip("+-") != "nan":  # (C prints the NaN of 0.0 / 0.0 as -nan)
                 row[k] = _number(path, number, text, f"{'XYZ'[k % 3]} of {labels[k // 3]}")
         rows.append(row)  # a row cut short (a writer leaving a gap's fields off at the end): gaps
     if not rows:
