@@ -563,8 +563,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_body_options(ik)
     ik.add_argument("--config", help="TOML configuration ([ik])")
     ik.add_argument("--report", required=True, help="JSON report: frames, occluded_fraction, converged_fraction, "
+                                                    "poor_fit_frames, too_few_marker_frames, "
                                                     "marker_error_mm {median, p95}, per_marker_error_mm, "
-                                                    "marker_set, markers_found, markers_missing")
+                                                    "marker_set, markers_found, markers_missing, up_axis")
     ik.add_argument("-o", "--output", help="joint angles: .csv (degrees, by joint name), .amc (with its .asf "
                                            "beside it) or .bvh (on that skeleton)")
     ik.add_argument("--asf", help="-o .amc or .bvh: the skeleton the model was made from (default: the bundled "

@@ -56,6 +56,13 @@ def _ik_report(*args):
     return json.loads(open(report_path).read())
 
 
+
+def test_ik_help_names_every_field_of_its_report():
+    # `ik --help` listed the report's fields without poor_fit_frames, too_few_marker_frames and up_axis.
+    text = " ".join(run_primctl("ik", "--help").stdout.split("options:", 1)[1].split())
+    described = text[text.index("--report REPORT"):text.index("-o OUTPUT")]
+    assert all(field in described for field in REPORT_FIELDS), (sorted(REPORT_FIELDS), described)
+
 def test_the_ik_report_says_how_many_frames_fit_and_which_markers_did_not(tmp_path):
     body = default_body()
     path, positions = _capture(tmp_path, body, dropout=0.1)
