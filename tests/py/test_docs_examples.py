@@ -276,3 +276,20 @@ def test_learning_quality_help_says_every_option_and_that_recordings_may_be_bvh(
     assert all(helps.values()), helps  # every option says what it does
     assert "BVH" in helps["--recordings"] and "BVH" in helps["--frame-rate"], helps
     assert "--recordings AMC" not in result.stdout, result.stdout
+
+
+def test_the_marker_sets_the_docs_list_are_the_shipped_ones():
+    # docs/kinematics.md's `model from-asf --marker-set standard34|cmu41|plug-in-gait` named three of the seven
+    # sets it writes (plug-in-gait-lower, the -sacr ones and body25 missing); its table is checked against them too.
+    from primctl.kinematics.body import MARKER_SET_FILES
+
+    text = (REPO / "docs" / "kinematics.md").read_text()
+    table = re.search(r"\| name \| file \| markers \|\n\|[-|]+\|\n(.*?)\n\n", text, flags=re.S).group(1)
+    rows = {}
+    for row in table.splitlines():
+        names, files = row.split("|")[1:3]
+        rows.update(zip(re.findall(r"[\w-]+", names), re.findall(r"[\w.-]+\.toml", files)))
+    assert rows == MARKER_SET_FILES, rows
+    for listed in re.findall(r"--marker-set ((?:[\w-]+\|)+[\w-]+)", text + (REPO / "README.md").read_text()):
+        names = [n for n in listed.split("|") if n not in ("NAME", "FILE")]
+        assert not names or set(names) == set(MARKER_SET_FILES), listed
