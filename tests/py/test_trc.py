@@ -126,6 +126,16 @@ def test_a_trc_file_with_a_byte_order_mark_reads_as_without(cmu_points, tmp_path
     marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
     np.testing.assert_array_equal(read_trc_points(marked).positions, read_trc_points(plain).positions)
 
+
+def test_a_trc_file_without_the_axes_line_loses_no_frame(cmu_points, tmp_path):
+    # Some writers leave out the header's fifth line (X1 Y1 Z1 ...) and the blank one: the frame on line 5 was
+    # taken for it and dropped without a word.
+    full = _text_with(tmp_path, cmu_points, frames=4)
+    lines = full.read_text().split("\n")
+    cut = tmp_path / "no_axes.trc"
+    cut.write_text("\n".join(lines[:4] + lines[6:]))
+    np.testing.assert_array_equal(read_trc_points(cut).positions, read_trc_points(full).positions)
+
 @pytest.mark.parametrize("edit, where, said", [
     (lambda l: l.__setitem__(0, "Frame#\tTime"), ":1:", "starts with PathFileType"),
     (lambda l: l.__setitem__(2, l[2].replace("\t3\tmm", "\t4\tmm")), ":4:",

@@ -90,7 +90,15 @@ def read_trc_points(path) -> C3dPoints:
         raise MocapFormatError(path, _NAMES_LINE, f"names a marker twice: {', '.join(twice)}")
     width = 2 + 3 * count
     rows, frame_numbers = [], []
-    for number, line in enumerate(lines[_AXES_LINE:], start=_AXES_LINE + 1):
+    # The frames follow the axes line (X1 Y1 Z1 ...), which some writers leave out: a fifth line that starts with
+    # a frame number is the first frame.
+    first = (_fields(lines[_AXES_LINE - 1]) or [""])[0]
+    try:
+        float(first)
+        start = _AXES_LINE
+    except ValueError:
+        start = _AXES_LINE + 1
+    for number, line in enumerate(lines[start - 1:], start=start):
         if not line.strip():
             continue
         fields = _fields(line)
