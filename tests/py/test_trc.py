@@ -165,6 +165,21 @@ def test_a_trc_file_cut_short_is_read_as_far_as_it_goes(cmu_points, tmp_path):
         assert len(read_trc_points(path)) == 3
 
 
+
+def test_frame_numbers_that_skip_frames_are_warned_of(cmu_points, tmp_path):
+    # Rows left out of an export (frames 3 and 4 of 1 2 5 6 ...) were read as consecutive frames without a word:
+    # the motion after the jump came two frames (at 120 Hz, 17 ms) early.
+    def skip(lines):
+        del lines[8:10]
+        lines[2] = lines[2].replace("\t6\t", "\t4\t")  # (the header counts the frames written)
+    path = _text_with(tmp_path, cmu_points, frames=6, edit=skip, name="skipped.trc")
+    with pytest.warns(InputWarning, match=r"skipped\.trc:9: frame numbers jump from 2 to 5 \(1 jump, 2 frames "
+                                          r"missing\); the 4 frames are read as consecutive"):
+        assert len(read_trc_points(path)) == 4
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_trc_points(_text_with(tmp_path, cmu_points, frames=6))
+
 def test_joint_angle_commands_refuse_trc_markers_by_name(cmu_trc):
     with pytest.raises(MocapFormatError, match="TRC markers: this command reads joint angles"):
         read_motion(cmu_trc)

@@ -89,7 +89,7 @@ def read_trc_points(path) -> C3dPoints:
         twice = sorted({label for label in labels if labels.count(label) > 1})
         raise MocapFormatError(path, _NAMES_LINE, f"names a marker twice: {', '.join(twice)}")
     width = 2 + 3 * count
-    rows, frame_numbers = [], []
+    rows, frame_numbers, frame_lines = [], [], []
     # The frames follow the axes line (X1 Y1 Z1 ...), which some writers leave out: a fifth line that starts with
     # a frame number is the first frame.
     first = (_fields(lines[_AXES_LINE - 1]) or [""])[0]
@@ -108,6 +108,7 @@ def read_trc_points(path) -> C3dPoints:
             raise MocapFormatError(path, number, f"{len(fields)} fields, a frame of {count} markers has {width} "
                                                  f"(Frame#, Time, X Y Z of each)")
         frame_numbers.append(_number(path, number, fields[0], "Frame#"))
+        frame_lines.append(number)
         row = np.full(3 * count, np.nan)
         for k, text in enumerate(fields[2:]):
             if text and text.lower().lstrip("+-") != "nan":  # (C prints the NaN of 0.0 / 0.0 as -nan)
@@ -124,6 +125,15 @@ def read_trc_points(path) -> C3dPoints:
             expected = int(expected)
             warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds {len(rows)}; "
                                    f"read those {len(rows)}")
+    steps = np.diff(frame_numbers)
+    jumps = np.flatnonzero(steps != 1)
+    if len(jumps):  # rows left out of an export: what follows comes early
+        k = int(jumps[0])
+        missing = int(np.sum(steps[steps > 1] - 1))
+        plural = "s" if len(jumps) > 1 else ""
+        warn_input(path, frame_lines[k + 1], f"frame numbers jump from {frame_numbers[k]:g} to "
+                                             f"{frame_numbers[k + 1]:g} ({len(jumps)} jump{plural}, {missing} frames "
+                                             f"missing); the {len(rows)} frames are read as consecutive")
     positions = np.stack(rows).reshape(len(rows), count, 3) * UNIT_SCALE[unit]
     empty = np.isnan(positions).any(axis=2)
     zero = ~empty & np.all(positions == 0.0, axis=2)
