@@ -217,3 +217,24 @@ def test_a_streams_segments_of_negative_and_saturated_frame_numbers_are_drawn(tm
         report.write_text(json.dumps({"segments": [bad]}))
         result = _show(report, "-o", tmp_path / "odd.svg")
         assert result.returncode == 3 and "segments[0]: needs " in result.stderr, result.stderr
+
+
+def test_a_report_of_recordings_at_two_rates_draws_each_at_its_own(tmp_path):
+    # learn writes one report for captures at 100 and 150 Hz ("frame_rates" says each); show segments drew both
+    # at 120 Hz, a 15 s take as 12.5 s, and said so in its titles.
+    report = tmp_path / "r.json"
+    segments = [{"source": source, "start": start, "end": end, "node": 1, "recognized": False}
+                for source, frames in (("take100.trc", 1500), ("take150.c3d", 2250))
+                for start, end in ((0, frames // 2), (frames // 2, frames))]
+    report.write_text(json.dumps({"segments": segments, "nodes": [], "edges": [],
+                                  "frame_rates": {"take100.trc": 100.0, "take150.c3d": 150.0}}))
+    run_primctl("show", "segments", report, "-o", tmp_path / "t.svg")
+    titles = [t.text for t in ET.parse(tmp_path / "t.svg").iter("{http://www.w3.org/2000/svg}text")
+              if t.text and "segments" in t.text]
+    assert titles == ["take100.trc: 2 segments, 1500 frames (15.0 s at 100 Hz)",
+                      "take150.c3d: 2 segments, 2250 frames (15.0 s at 150 Hz)"], titles
+    run_primctl("show", "segments", report, "--frame-rate", "50", "-o", tmp_path / "fifty.svg")
+    titles = [t.text for t in ET.parse(tmp_path / "fifty.svg").iter("{http://www.w3.org/2000/svg}text")
+              if t.text and "segments" in t.text]
+    assert titles == ["take100.trc: 2 segments, 1500 frames (30.0 s at 50 Hz)",
+                      "take150.c3d: 2 segments, 2250 frames (45.0 s at 50 Hz)"], titles

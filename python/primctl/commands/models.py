@@ -154,11 +154,10 @@ def cmd_show_segments(args) -> int:
     except ValueError as error:
         raise CommandError(str(error)) from None
     rate = args.frame_rate
-    if rate is None:  # the one rate the report says its recordings are at (learn and segment write it), else 120
+    if rate is None:  # each recording at the rate the report says (learn and segment write it), else 120
         said = read_report_segments(args.report)[1].get("frame_rates")
-        rates = {float(r) for r in said.values() if isinstance(r, (int, float)) and r > 0} if isinstance(
-            said, dict) else set()
-        rate = rates.pop() if len(rates) == 1 else 120.0
+        rate = {str(source): float(r) for source, r in said.items()
+                if isinstance(r, (int, float)) and not isinstance(r, bool) and r > 0} if isinstance(said, dict) else {}
     picture = timeline.timeline(args.report, labels, rate)
     path = timeline.write(picture, args.output)
     labelled = sum(1 for band in picture.bands if "labels" in band.rows)

@@ -107,9 +107,11 @@ def _runs(labels) -> list[tuple[int, int, object]]:
     return runs
 
 
-def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline:
+def timeline(report_path, label_paths=(), frame_rate: float | dict[str, float] = 120.0) -> Timeline:
     """The timeline of every recording of a learn report (primctl learn --report, primctl kb report); the labels
-    of those the label files know drawn beneath."""
+    of those the label files know drawn beneath. frame_rate: one for all, or {source: Hz} (120 for one it lacks)."""
+    rates = frame_rate if isinstance(frame_rate, dict) else {}
+    default_rate = 120.0 if isinstance(frame_rate, dict) else float(frame_rate)
     by_source, whole = read_report_segments(report_path)  # (source, segments) per run
     if not by_source:
         raise ReportError(f"{report_path}: the report has no segments to draw")
@@ -128,6 +130,7 @@ def timeline(report_path, label_paths=(), frame_rate: float = 120.0) -> Timeline
     shapes, bands, y = [], [], 8.0
     used_nodes = set()
     for source, segments in by_source:
+        frame_rate = rates.get(source, default_rate)
         truth = truths.get(recording_name(source))
         frames = max(segments[-1]["end"], truth.frame_count if truth else 0)
         first = segments[0]["start"]  # (0 but for a stream of the bus)
