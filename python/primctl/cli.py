@@ -231,7 +231,7 @@ def _add_body_options(parser, subject: bool = True) -> None:
                                              "(markerless keypoints), standard34 (shipped, for the shipped model) "
                                              "or a TOML file; default: the shipped set the file's labels match "
                                              "best")
-    parser.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
+    parser.add_argument("--label-map", help="TOML [labels] table mapping a C3D or TRC file's labels to marker names")
     parser.add_argument("--up-axis", choices=UP_AXIS_CHOICES, default="auto",
                         help="the lab's up axis in C3D and TRC files and in a marker stream listened to (default "
                              "auto: as a C3D file says in POINT:Y_SCREEN, else as its markers show; a stream is taken "

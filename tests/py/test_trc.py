@@ -180,6 +180,16 @@ def test_frame_numbers_that_skip_frames_are_warned_of(cmu_points, tmp_path):
         warnings.simplefilter("error")
         read_trc_points(_text_with(tmp_path, cmu_points, frames=6))
 
+
+def test_positions_in_another_unit_than_the_header_s_name_its_units_field(cmu_points, tmp_path):
+    # Metres written under Units "mm": the warning named C3D's POINT:UNITS, which a TRC file has not.
+    path = tmp_path / "metres.trc"
+    write_trc(path, cmu_points.labels, cmu_points.positions[:120] / 1000, cmu_points.frame_rate)
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
+    assert "markers span" in result.stderr and "(the median over its frames; Units is 'mm')" in result.stderr, \
+        result.stderr
+    assert "POINT:UNITS" not in result.stderr
+
 def test_joint_angle_commands_refuse_trc_markers_by_name(cmu_trc):
     with pytest.raises(MocapFormatError, match="TRC markers: this command reads joint angles"):
         read_motion(cmu_trc)

@@ -15,6 +15,16 @@ def is_marker_capture(path) -> bool:
     return os.fspath(path).lower().endswith(MARKER_CAPTURE_EXTENSIONS)
 
 
+def is_trc(path) -> bool:
+    """Whether a marker capture is a TRC file (by its name, any case), else C3D."""
+    return os.fspath(path).lower().endswith(".trc")
+
+
+def units_field(path) -> str:
+    """The header field a capture states its unit in: C3D's POINT:UNITS, TRC's Units."""
+    return "Units" if is_trc(path) else "POINT:UNITS"
+
+
 def read_marker_points(path) -> C3dPoints:
     """The marker points of a C3D or TRC file (by its extension)."""
-    return read_trc_points(path) if os.fspath(path).lower().endswith(".trc") else read_c3d_points(path)
+    return read_trc_points(path) if is_trc(path) else read_c3d_points(path)

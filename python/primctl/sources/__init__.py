@@ -44,8 +44,8 @@ def open_source(path, markers: MarkerOptions | None = None, *, asf=None, body=No
     markers = markers or MarkerOptions()
     log = is_bus_recording(path)
     if log and not bus:
-        raise MocapFormatError(os.fspath(path), None, "a recording of the bus: offline learning reads AMC, BVH "
-                                                      "or C3D files; replay it into the engine with "
+        raise MocapFormatError(os.fspath(path), None, "a recording of the bus: offline learning reads AMC, BVH, "
+                                                      "C3D or TRC files; replay it into the engine with "
                                                       "primctl start --source")
     c3d_chooses = markers.chooses_marker_set and is_marker_capture(path)
     if body is None and (log or needs_body(path, markers)) and not c3d_chooses:  # (else: by the file's labels)

@@ -14,7 +14,7 @@ from primctl.kinematics.lab_frame import resolve_up_axis, to_model_frame
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import MocapFormatError, read_asf, read_motion
 from primctl.mocap.c3d_file import check_label_map, mapped_names, match_markers
-from primctl.mocap.captures import is_marker_capture, read_marker_points
+from primctl.mocap.captures import is_marker_capture, read_marker_points, units_field
 from primctl.mocap.errors import warn_input
 from primctl.pipeline.segmentation import ik_channel_names
 from primctl.sources.markers import MarkerOptions
@@ -26,9 +26,9 @@ BODY_SPAN_RANGE_M = (0.2, 20.0)
 
 
 def _check_body_size(path: str, positions: np.ndarray, units: list[str]) -> None:
-    """A warning naming the file and POINT:UNITS when its set's markers (n, M, 3 metres) span, in the median over
-    the frames that show 6 of them (a head's four span 20 cm), less than or more than a person can
-    (BODY_SPAN_RANGE_M)."""
+    """A warning naming the file and its unit (C3D's POINT:UNITS, TRC's Units) when its set's markers (n, M, 3
+    metres) span, in the median over the frames that show 6 of them (a head's four span 20 cm), less than or more
+    than a person can (BODY_SPAN_RANGE_M)."""
     seen = np.isfinite(positions).all(axis=2)
     frames = np.flatnonzero(seen.sum(axis=1) >= 6)
     if frames.size == 0:
@@ -42,7 +42,7 @@ def _check_body_size(path: str, positions: np.ndarray, units: list[str]) -> None
         return
     shown = f"{1e3 * span:.1f} mm" if span < 1 else f"{span:.1f} m"
     stated = ", ".join(sorted(set(units))) or "mm"
-    warn_input(path, None, f"the set's markers span {shown} (the median over its frames; POINT:UNITS is "
+    warn_input(path, None, f"the set's markers span {shown} (the median over its frames; {units_field(path)} is "
                            f"'{stated}'), a person's 1 to 2.5 m: its positions are likely in another unit than "
                            f"the file says, and no fit of a body to them means anything")
 
@@ -67,7 +67,7 @@ class Recording:
         if markers.virtual and lower.endswith(".bvh"):
             raise MocapFormatError(self.path, None, "virtual markers are placed on the URDF body model from AMC "
                                                     "joint angles; BVH has its own skeleton (give the AMC, or "
-                                                    "the C3D markers)")
+                                                    "the C3D or TRC markers)")
         motion = read_motion(self.path, skeleton=asf, frame_rate=frame_rate)
         self.name, self.frame_rate, self.frames = motion.name, motion.frame_rate, len(motion)
         if markers.virtual:

@@ -90,7 +90,7 @@ class MarkerOptions:
             return {}
         table = read_toml(self.label_map, MarkerSetError).get("labels")
         if not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
-            raise MarkerSetError(f"{self.label_map}: a label map is a [labels] table of \"C3D label\" = \"marker\"")
+            raise MarkerSetError(f"{self.label_map}: a label map is a [labels] table of \"file label\" = \"marker\"")
         return table
 
     def body(self, names=None):
