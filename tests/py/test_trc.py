@@ -71,6 +71,18 @@ def test_an_opensim_trc_in_its_y_up_frame_stands_as_the_lab_s_z_up_one(cmu_point
     np.testing.assert_allclose(recording.markers, z_up.markers, atol=6e-6)  # (metres to 5 decimals)
 
 
+
+def test_an_up_axis_given_that_the_markers_contradict_is_warned_of(cmu_points, tmp_path):
+    # OpenSim's Y-up file given `--up-axis z` (a lab's usual axis): the body was fitted lying, as well as standing
+    # (the same marker error), without a word; a live stream so turned was warned of, a file not.
+    path = tmp_path / "opensim.trc"
+    write_trc(path, cmu_points.labels, cmu_points.positions[:240][..., [1, 2, 0]], cmu_points.frame_rate)
+    told = run_primctl("ik", path, "--up-axis", "z", "--report", tmp_path / "z.json").stderr
+    assert f"warning: {path}: --up-axis z turns the body to lie" in told and "give --up-axis y" in told, told
+    for axis in ("y", "auto"):
+        result = run_primctl("ik", path, "--up-axis", axis, "--report", tmp_path / "y.json")
+        assert "--up-axis" not in result.stderr.replace("(from --up-axis)", ""), result.stderr
+
 def _text_with(tmp_path, cmu_points, frames=3, edit=None, name="edited.trc") -> str:
     path = tmp_path / name
     write_trc(path, cmu_points.labels[:3], cmu_points.positions[:frames, :3], cmu_points.frame_rate)

@@ -123,12 +123,20 @@ class StreamUpAxis:
 
 def resolve_up_axis(setting: str, stated: str | None, model, positions: np.ndarray, path=None) -> tuple[str, str]:
     """(the lab's up axis, where it comes from): the setting unless it is "auto", else what the file states,
-    else what the markers show (estimate_up_axis), else the usual lab convention. A stated axis that most of the
-    frames the markers are fitted to contradict is kept, with a warning naming the file (`path`): a Y_SCREEN
+    else what the markers show (estimate_up_axis), else the usual lab convention. A given or stated axis that most
+    of the frames the markers are fitted to contradict is kept, with a warning naming the file (`path`): a Y_SCREEN
     left as another lab's convention lays the body down without changing any figure of the fit (a trial of a
     lying subject gives the same warning, rightly ignored)."""
     if setting != "auto":
-        return normalized_up_axis(setting), "--up-axis"
+        given = normalized_up_axis(setting)
+        votes = _up_votes(model, positions, UP_SAMPLES, UP_MIN_MARKERS)
+        shown, count = _majority(votes)
+        if shown is not None and shown != given and 2 * count > len(votes):
+            warn_input(path or "the capture", None,
+                       f"--up-axis {setting} turns the body to lie: its markers show it standing along {shown} in "
+                       f"{count} of the {len(votes)} frames fitted; {given} is used, as asked; if the lab's up is "
+                       f"another, give --up-axis {shown.lstrip('+')}")
+        return given, "--up-axis"
     if stated is not None:
         stated = normalized_up_axis(stated)
         votes = _up_votes(model, positions, UP_SAMPLES, UP_MIN_MARKERS)
