@@ -231,7 +231,7 @@ def _add_body_options(parser, subject: bool = True) -> None:
                                              "(markerless keypoints), standard34 (shipped, for the shipped model) "
                                              "or a TOML file; default: the shipped set the file's labels match "
                                              "best")
-    parser.add_argument("--label-map", help="TOML [labels] table mapping C3D labels to marker names")
+    parser.add_argument("--label-map", help="TOML [labels] table mapping a C3D or TRC file's labels to marker names")
     parser.add_argument("--up-axis", choices=UP_AXIS_CHOICES, default="auto",
                         help="the lab's up axis in C3D and TRC files and in a marker stream listened to (default "
                              "auto: as a C3D file says in POINT:Y_SCREEN, else as its markers show; a stream is taken "
@@ -563,8 +563,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_body_options(ik)
     ik.add_argument("--config", help="TOML configuration ([ik])")
     ik.add_argument("--report", required=True, help="JSON report: frames, occluded_fraction, converged_fraction, "
+                                                    "poor_fit_frames, too_few_marker_frames, "
                                                     "marker_error_mm {median, p95}, per_marker_error_mm, "
-                                                    "marker_set, markers_found, markers_missing")
+                                                    "marker_set, markers_found, markers_missing, up_axis")
     ik.add_argument("-o", "--output", help="joint angles: .csv (degrees, by joint name), .amc (with its .asf "
                                            "beside it) or .bvh (on that skeleton)")
     ik.add_argument("--asf", help="-o .amc or .bvh: the skeleton the model was made from (default: the bundled "

@@ -71,6 +71,18 @@ def test_an_opensim_trc_in_its_y_up_frame_stands_as_the_lab_s_z_up_one(cmu_point
     np.testing.assert_allclose(recording.markers, z_up.markers, atol=6e-6)  # (metres to 5 decimals)
 
 
+
+def test_an_up_axis_given_that_the_markers_contradict_is_warned_of(cmu_points, tmp_path):
+    # OpenSim's Y-up file given `--up-axis z` (a lab's usual axis): the body was fitted lying, as well as standing
+    # (the same marker error), without a word; a live stream so turned was warned of, a file not.
+    path = tmp_path / "opensim.trc"
+    write_trc(path, cmu_points.labels, cmu_points.positions[:240][..., [1, 2, 0]], cmu_points.frame_rate)
+    told = run_primctl("ik", path, "--up-axis", "z", "--report", tmp_path / "z.json").stderr
+    assert f"warning: {path}: --up-axis z turns the body to lie" in told and "give --up-axis y" in told, told
+    for axis in ("y", "auto"):
+        result = run_primctl("ik", path, "--up-axis", axis, "--report", tmp_path / "y.json")
+        assert "--up-axis" not in result.stderr.replace("(from --up-axis)", ""), result.stderr
+
 def _text_with(tmp_path, cmu_points, frames=3, edit=None, name="edited.trc") -> str:
     path = tmp_path / name
     write_trc(path, cmu_points.labels[:3], cmu_points.positions[:frames, :3], cmu_points.frame_rate)
@@ -97,6 +109,19 @@ def test_gaps_are_told_by_how_the_file_marks_them(cmu_points, tmp_path):
     assert seen.tolist() == [[False, True, True], [True, False, False], [True, False, False]]
 
 
+
+@pytest.mark.parametrize("nan", ["nan", "-nan", "+NaN", "-NaN"])
+def test_a_gap_written_as_a_signed_nan_is_a_gap(cmu_points, tmp_path, nan):
+    # C and C++ writers print the NaN of 0.0 / 0.0 on x86 as "-nan" (its sign bit set): such a file was refused
+    # ("X of male:RFHD is not a finite number: '-nan'").
+    def gap(lines):
+        fields = lines[6].split("\t")
+        fields[5:8] = [nan] * 3
+        lines[6] = "\t".join(fields)
+    points = read_trc_points(_text_with(tmp_path, cmu_points, edit=gap))
+    assert list(points.gaps["empty field"]) == [0, 1, 0]
+    assert np.isnan(points.positions[0, 1]).all() and np.isfinite(points.positions[1:]).all()
+
 def test_a_file_written_with_spaces_reads_as_with_tabs(cmu_points, tmp_path):
     tabs = _text_with(tmp_path, cmu_points)
     spaces = tmp_path / "spaces.trc"
@@ -104,11 +129,32 @@ def test_a_file_written_with_spaces_reads_as_with_tabs(cmu_points, tmp_path):
     np.testing.assert_allclose(read_trc_points(spaces).positions, read_trc_points(tabs).positions)
 
 
+
+def test_a_trc_file_with_a_byte_order_mark_reads_as_without(cmu_points, tmp_path):
+    # A file saved by a Windows editor (or written with encoding="utf-8-sig") starts with a UTF-8 BOM: it was
+    # refused as not starting with PathFileType.
+    plain = _text_with(tmp_path, cmu_points)
+    marked = tmp_path / "bom.trc"
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    np.testing.assert_array_equal(read_trc_points(marked).positions, read_trc_points(plain).positions)
+
+
+def test_a_trc_file_without_the_axes_line_loses_no_frame(cmu_points, tmp_path):
+    # Some writers leave out the header's fifth line (X1 Y1 Z1 ...) and the blank one: the frame on line 5 was
+    # taken for it and dropped without a word.
+    full = _text_with(tmp_path, cmu_points, frames=4)
+    lines = full.read_text().split("\n")
+    cut = tmp_path / "no_axes.trc"
+    cut.write_text("\n".join(lines[:4] + lines[6:]))
+    np.testing.assert_array_equal(read_trc_points(cut).positions, read_trc_points(full).positions)
+
 @pytest.mark.parametrize("edit, where, said", [
     (lambda l: l.__setitem__(0, "Frame#\tTime"), ":1:", "starts with PathFileType"),
     (lambda l: l.__setitem__(2, l[2].replace("\t3\tmm", "\t4\tmm")), ":4:",
      "names 3 markers, the header's NumMarkers 4"),
     (lambda l: l.__setitem__(2, l[2].replace("\tmm\t", "\tfeet\t")), ":3:", "Units is 'feet'"),
+    (lambda l: l.__setitem__(2, "\t".join(l[2].split("\t")[:3])), ":3:",
+     "no value for NumMarkers: 3 values for the 8 names of line 2"),
     (lambda l: l.__setitem__(2, l[2].replace("120.00", "fast", 1)), ":3:", "DataRate is not a number: 'fast'"),
     (lambda l: l.__setitem__(7, l[7].replace(l[7].split("\t")[6], "1,5")), ":8:", "Y of male:RFHD is not a number"),
     (lambda l: l.__setitem__(6, l[6] + "\t1\t2\t3"), ":7:", "14 fields, a frame of 3 markers has 11"),
@@ -130,6 +176,31 @@ def test_a_trc_file_cut_short_is_read_as_far_as_it_goes(cmu_points, tmp_path):
     with pytest.warns(InputWarning, match="cut short: the header announces 5 frames, the file holds 3"):
         assert len(read_trc_points(path)) == 3
 
+
+
+def test_frame_numbers_that_skip_frames_are_warned_of(cmu_points, tmp_path):
+    # Rows left out of an export (frames 3 and 4 of 1 2 5 6 ...) were read as consecutive frames without a word:
+    # the motion after the jump came two frames (at 120 Hz, 17 ms) early.
+    def skip(lines):
+        del lines[8:10]
+        lines[2] = lines[2].replace("\t6\t", "\t4\t")  # (the header counts the frames written)
+    path = _text_with(tmp_path, cmu_points, frames=6, edit=skip, name="skipped.trc")
+    with pytest.warns(InputWarning, match=r"skipped\.trc:9: frame numbers jump from 2 to 5 \(1 jump, 2 frames "
+                                          r"missing\); the 4 frames are read as consecutive"):
+        assert len(read_trc_points(path)) == 4
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_trc_points(_text_with(tmp_path, cmu_points, frames=6))
+
+
+def test_positions_in_another_unit_than_the_header_s_name_its_units_field(cmu_points, tmp_path):
+    # Metres written under Units "mm": the warning named C3D's POINT:UNITS, which a TRC file has not.
+    path = tmp_path / "metres.trc"
+    write_trc(path, cmu_points.labels, cmu_points.positions[:120] / 1000, cmu_points.frame_rate)
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
+    assert "markers span" in result.stderr and "(the median over its frames; Units is 'mm')" in result.stderr, \
+        result.stderr
+    assert "POINT:UNITS" not in result.stderr
 
 def test_joint_angle_commands_refuse_trc_markers_by_name(cmu_trc):
     with pytest.raises(MocapFormatError, match="TRC markers: this command reads joint angles"):
@@ -161,3 +232,21 @@ def test_markerless_keypoints_in_a_trc_file_are_fitted_as_the_body25_set(tmp_pat
         k = joints.index(joint)
         error = np.degrees(np.abs(solved["joints"][:, k] - stream.truth.joints[:, k]))
         assert np.median(error) < 5.0, (joint, np.median(error))  # measured 1.3 to 3.9
+
+
+@pytest.mark.parametrize("rate", [100.0, 120.0])
+def test_ik_to_amc_of_a_capture_not_at_120_hz_says_the_rate_the_amc_cannot(cmu_points, tmp_path, rate):
+    # An AMC file does not say its frame rate: the AMC written from a 100 Hz capture was read back at CMU's 120 Hz
+    # by learn, segment, replay and retarget, and ik said nothing of it.
+    path = tmp_path / f"take{rate:g}.trc"
+    write_trc(path, cmu_points.labels, cmu_points.positions[:240], rate)
+    result = run_primctl("ik", path, "--report", tmp_path / "r.json", "-o", tmp_path / "fit.amc")
+    told = f"--frame-rate {rate:g}" in result.stderr
+    assert told == (rate != 120.0), result.stderr
+    if told:
+        assert "fit.amc" in result.stderr and f"{rate:g} Hz" in result.stderr
+        report = tmp_path / "seg.json"
+        run_primctl("segment", tmp_path / "fit.amc", "--frame-rate", f"{rate:g}", "--report", report)
+        import json
+
+        assert json.loads(report.read_text())["frame_rates"] == {str(tmp_path / "fit.amc"): rate}

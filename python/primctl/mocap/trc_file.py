@@ -10,8 +10,8 @@ capture takes a TRC one.
     (a blank line, by most writers)
     1       0.000 123.4 ...
 
-Fields are separated by tabs (by white space in a file without tabs). A gap is an empty field or NaN; a marker
-with all three coordinates 0 is a gap too, as in C3D. TRC states no up axis: it is found from the markers
+Fields are separated by tabs (by white space in a file without tabs). A gap is an empty field or NaN (-nan too); a
+marker with all three coordinates 0 is a gap too, as in C3D. TRC states no up axis: it is found from the markers
 (`--up-axis auto`), as for a C3D file that does not say.
 """
 
@@ -58,6 +58,11 @@ def read_trc_points(path) -> C3dPoints:
                                                  f"names, X1 Y1 Z1 ...)")
     keys, values = _fields(lines[_KEYS_LINE - 1]), _fields(lines[_VALUES_LINE - 1])
     header = dict(zip(keys, values))
+    names = [key for key in keys if key]
+    for key in ("NumMarkers", "Units", "DataRate" if "DataRate" in names else "CameraRate"):
+        if key in names and key not in header:
+            raise MocapFormatError(path, _VALUES_LINE, f"no value for {key}: {len([v for v in values if v])} values "
+                                                       f"for the {len(names)} names of line {_KEYS_LINE}")
     for key in ("NumMarkers", "Units"):
         if key not in header:
             raise MocapFormatError(path, _KEYS_LINE, f"no {key} in the header's names ({' '.join(keys)})")
@@ -84,8 +89,16 @@ def read_trc_points(path) -> C3dPoints:
         twice = sorted({label for label in labels if labels.count(label) > 1})
         raise MocapFormatError(path, _NAMES_LINE, f"names a marker twice: {', '.join(twice)}")
     width = 2 + 3 * count
-    rows, frame_numbers = [], []
-    for number, line in enumerate(lines[_AXES_LINE:], start=_AXES_LINE + 1):
+    rows, frame_numbers, frame_lines = [], [], []
+    # The frames follow the axes line (X1 Y1 Z1 ...), which some writers leave out: a fifth line that starts with
+    # a frame number is the first frame.
+    first = (_fields(lines[_AXES_LINE - 1]) or [""])[0]
+    try:
+        float(first)
+        start = _AXES_LINE
+    except ValueError:
+        start = _AXES_LINE + 1
+    for number, line in enumerate(lines[start - 1:], start=start):
         if not line.strip():
             continue
         fields = _fields(line)
@@ -95,9 +108,10 @@ def read_trc_points(path) -> C3dPoints:
             raise MocapFormatError(path, number, f"{len(fields)} fields, a frame of {count} markers has {width} "
                                                  f"(Frame#, Time, X Y Z of each)")
         frame_numbers.append(_number(path, number, fields[0], "Frame#"))
+        frame_lines.append(number)
         row = np.full(3 * count, np.nan)
         for k, text in enumerate(fields[2:]):
-            if text and text.lower() != "nan":
+            if text and text.lower().lstrip("+-") != "nan":  # (C prints the NaN of 0.0 / 0.0 as -nan)
                 row[k] = _number(path, number, text, f"{'XYZ'[k % 3]} of {labels[k // 3]}")
         rows.append(row)  # a row cut short (a writer leaving a gap's fields off at the end): gaps
     if not rows:
@@ -111,6 +125,15 @@ def read_trc_points(path) -> C3dPoints:
             expected = int(expected)
             warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds {len(rows)}; "
                                    f"read those {len(rows)}")
+    steps = np.diff(frame_numbers)
+    jumps = np.flatnonzero(steps != 1)
+    if len(jumps):  # rows left out of an export: what follows comes early
+        k = int(jumps[0])
+        missing = int(np.sum(steps[steps > 1] - 1))
+        plural = "s" if len(jumps) > 1 else ""
+        warn_input(path, frame_lines[k + 1], f"frame numbers jump from {frame_numbers[k]:g} to "
+                                             f"{frame_numbers[k + 1]:g} ({len(jumps)} jump{plural}, {missing} frames "
+                                             f"missing); the {len(rows)} frames are read as consecutive")
     positions = np.stack(rows).reshape(len(rows), count, 3) * UNIT_SCALE[unit]
     empty = np.isnan(positions).any(axis=2)
     zero = ~empty & np.all(positions == 0.0, axis=2)
