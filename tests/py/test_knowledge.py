@@ -837,3 +837,47 @@ def test_a_file_size_limit_reached_while_learning_is_said_as_such_and_keeps_what
         assert kb.restore() is not None and kb.segment_rows()
     finally:
         kb.close()
+
+
+def test_restoring_reads_only_the_exemplars_the_tree_still_holds(tmp_path, monkeypatch):
+    # The tree keeps at most tree.max_kept_exemplars segments; the file keeps every exemplar ever saved (history).
+    # Restoring built every one of them: a lab's knowledge base of months (20 000 exemplars, 500 MB) took 2.9 s
+    # and 530 MB for `kb info` against 0.7 s and 50 MB with the same tree, and grew with every session.
+    from primctl.kb import store
+
+    config = config_from_dict({"tree": {"max_exemplars": 4, "max_kept_exemplars": 8}})
+    path = str(tmp_path / "kb.sqlite")
+    _, _, kb = learn_files([data.recording("13_30"), data.recording("86_09")], config, kb_path=path, quiet=True)
+    kb.close()
+    db = sqlite3.connect(path)
+    saved = db.execute("SELECT COUNT(*) FROM exemplars").fetchone()[0]
+    held = set()
+    for pool, members in db.execute("SELECT pool, members FROM nodes"):
+        held |= set(json.loads(pool)) | set(json.loads(members))
+    db.close()
+    assert 0 < len(held) <= 8 < saved  # the history outgrew what the tree holds
+
+    built = []
+    real = store._core.Exemplar
+
+    def counted(segment, *rest):
+        built.append(segment)
+        return real(segment, *rest)
+
+    monkeypatch.setattr(store._core, "Exemplar", counted)
+    kb = open_knowledge_base(path)
+    try:
+        restored = kb.restore(config.tree.to_core())
+    finally:
+        kb.close()
+    assert sorted(built) == sorted(held)
+    in_tree = {e.segment for n in restored.tree.nodes for e in list(n.pool) + list(n.members)}
+    assert in_tree == held
+    monkeypatch.setattr(store._core, "Exemplar", real)
+    # Learning goes on from it as from one run, and saves the exemplars it forms next (none is refused as saved).
+    run, segments, _ = learn_files([data.recording("13_30"), data.recording("86_09"), data.recording("86_01")],
+                                   config, quiet=True)
+    _, more, kb = learn_files([data.recording("86_01")], config, kb_path=path, quiet=True)
+    kb.close()
+    assert _placements(learning_report(run, segments))[-len(more):] == \
+        [(s.start, s.end, s.node, s.recognized) for s in more]

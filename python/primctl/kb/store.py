@@ -705,17 +705,27 @@ class KnowledgeBase:
         if dimension_saved != -1 and len(channels) != dimension_saved:
             raise self._damaged(f"meta 'channels' names {len(channels)} channels, its primitives have "
                                 f"{dimension_saved}")
-        exemplars = {}
-        for segment, frames, dimension, blob, model, own in self.db.execute("SELECT * FROM exemplars"):
-            self._reading_part = f"exemplar {segment}"
-            values = np.frombuffer(blob, dtype="<f8")
-            if values.size != frames * dimension:
-                raise KnowledgeBaseError(f"{where}: exemplar {segment} is damaged ({values.size} values for "
-                                         f"{frames} x {dimension})")
-            exemplars[segment] = _core.Exemplar(segment, values.reshape(frames, dimension).copy(),
-                                                model_from_bytes(model, f"{where}: exemplar {segment}"), own)
-        nodes = []
         rows = self.db.execute("SELECT * FROM nodes ORDER BY id").fetchall()
+        lists = {}  # node -> the segments of its pool and of its members
+        for row in rows:
+            self._reading_part = f"node {row[0]}"
+            lists[row[0]] = (json.loads(row[10]), json.loads(row[11]))
+        # Only the exemplars the tree holds: the file keeps every exemplar ever saved (history), the tree at most
+        # tree.max_kept_exemplars, so reading them all grew with every session (time and memory).
+        held = sorted({s for pool, members in lists.values() for s in pool + members if _is_int(s, 0, MAX_COUNT)})
+        exemplars = {}
+        for first in range(0, len(held), 500):  # (within SQLite's limit on the parameters of one statement)
+            part = held[first:first + 500]
+            for segment, frames, dimension, blob, model, own in self.db.execute(
+                    f"SELECT * FROM exemplars WHERE segment IN ({', '.join('?' * len(part))})", part):
+                self._reading_part = f"exemplar {segment}"
+                values = np.frombuffer(blob, dtype="<f8")
+                if values.size != frames * dimension:
+                    raise KnowledgeBaseError(f"{where}: exemplar {segment} is damaged ({values.size} values for "
+                                             f"{frames} x {dimension})")
+                exemplars[segment] = _core.Exemplar(segment, values.reshape(frames, dimension).copy(),
+                                                    model_from_bytes(model, f"{where}: exemplar {segment}"), own)
+        nodes = []
         for (node_id, parent, depth, has_model, model, radius, cutoff, placements, revision, children, pool,
              members, history) in rows:
             self._reading_part = f"node {node_id}"
@@ -731,8 +741,8 @@ class KnowledgeBase:
             node.distance_history = list(np.frombuffer(history, dtype="<f8"))
             node.children = json.loads(children)
             try:
-                node.pool = [exemplars[s] for s in json.loads(pool)]
-                node.members = [exemplars[s] for s in json.loads(members)]
+                node.pool = [exemplars[s] for s in lists[node_id][0]]
+                node.members = [exemplars[s] for s in lists[node_id][1]]
             except KeyError as missing:
                 raise KnowledgeBaseError(f"{where}: node {node_id} refers to missing exemplar {missing}") from None
             nodes.append(node)
