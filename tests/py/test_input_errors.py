@@ -556,13 +556,17 @@ def test_c3d_cut_in_half_warns_with_frames_expected_and_read(tmp_path):
 
 # -- A: Ctrl-C during learn keeps everything up to the last finished segment
 
-def test_ctrl_c_during_learn_saves_up_to_the_last_finished_segment(tmp_path):
+# A folder whose name holds '#' ("lab #2"): the message said "is as it was before (nothing learned was saved yet)"
+# of a knowledge base that kept every finished segment (it read the file by a URI that '#' cut short).
+@pytest.mark.parametrize("folder", ["", "lab #2"])
+def test_ctrl_c_during_learn_saves_up_to_the_last_finished_segment(tmp_path, folder):
     from kb_poll import wait_for_count
 
     from primctl.config import Config
     from primctl.kb.store import open_knowledge_base
 
-    kb = tmp_path / "kb.sqlite"
+    (tmp_path / folder).mkdir(exist_ok=True)
+    kb = tmp_path / folder / "kb.sqlite"
     process = subprocess.Popen([sys.executable, "-m", "primctl.cli", "learn", str(CMU / "86_01.amc.gz"),
                                 str(CMU / "13_30.amc.gz"), "--kb", str(kb), "--report", str(tmp_path / "r.json")],
                                stderr=subprocess.PIPE, text=True)

@@ -36,14 +36,19 @@ def _saved_note(kb_path) -> str:
     """What an interrupted learning run left in its knowledge base (read without touching it)."""
     if not kb_path:
         return "nothing was saved (no --kb)"
-    try:
-        db = sqlite3.connect(f"file:{os.path.abspath(kb_path)}?mode=ro", uri=True, timeout=5)
-        try:
-            count = db.execute("SELECT COUNT(*) FROM segments").fetchone()[0]
-        finally:
-            db.close()
-    except sqlite3.Error:
+    # Read as every reader reads it (a file name holding '#' or '?' cut short the URI this built by hand, and
+    # said "nothing learned was saved yet" of a file that kept every finished segment).
+    if not os.path.exists(kb_path):
         return f"{shown(kb_path)} is as it was before (nothing learned was saved yet)"
+    try:
+        kb = open_knowledge_base(kb_path)
+        try:
+            with kb.reading():
+                count = kb.db.execute("SELECT COUNT(*) FROM segments").fetchone()[0]
+        finally:
+            kb.close()
+    except (KnowledgeBaseError, sqlite3.Error) as error:
+        return f"nothing learned could be read back from {shown(kb_path)} ({error})"
     return (f"{shown(kb_path)} keeps what was learned up to the last finished segment ({count} segments in all); "
             f"the segment in progress was not saved, and no report was written")
 

@@ -1,7 +1,9 @@
 """Watching a knowledge base that another process is writing, without touching it (read-only SQLite)."""
 
+import os
 import sqlite3
 import time
+import urllib.parse
 
 
 def wait_for_count(path, query: str, at_least: int, running, timeout: float = 60.0, every: float = 0.05) -> int:
@@ -12,7 +14,7 @@ def wait_for_count(path, query: str, at_least: int, running, timeout: float = 60
     while time.time() < deadline and running():
         time.sleep(every)
         try:
-            db = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=every)
+            db = sqlite3.connect(f"file:{urllib.parse.quote(os.path.abspath(path))}?mode=ro", uri=True, timeout=every)
             count = db.execute(query).fetchone()[0]
             db.close()
         except sqlite3.Error:
