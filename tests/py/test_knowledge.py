@@ -881,3 +881,35 @@ def test_restoring_reads_only_the_exemplars_the_tree_still_holds(tmp_path, monke
     kb.close()
     assert _placements(learning_report(run, segments))[-len(more):] == \
         [(s.start, s.end, s.node, s.recognized) for s in more]
+
+
+def _killed_while_writing(folder):
+    """A knowledge base whose writer died before closing it (kill -9): what it learned is in <kb>-wal still."""
+    path = folder / "kb.sqlite"
+    script = ("import os, sys; from primctl.config import Config; from primctl.pipeline.runs import learn_files; "
+              "learn_files([sys.argv[1]], Config(), kb_path=sys.argv[2], quiet=True); os._exit(0)")
+    subprocess.run([sys.executable, "-c", script, str(data.recording("13_30")), str(path)], check=True)
+    assert os.path.getsize(f"{path}-wal") > 0
+    return path
+
+
+@pytest.mark.skipif(os.geteuid() == 0 and not _can_unshare_mounts(), reason="root needs a mount namespace")
+def test_a_knowledge_base_in_a_read_only_folder_whose_journal_lacks_its_index_is_said_as_such(tmp_path):
+    # A writer killed, then its folder copied without the -shm file (a backup tool leaving it out) and kept
+    # read-only: SQLite cannot make the -shm it needs to read the -wal, and every reader said "not a usable
+    # knowledge base (unable to open database file)", as of a broken file.
+    path = _killed_while_writing(tmp_path)
+    copy = tmp_path / "archive"
+    copy.mkdir()
+    for suffix in ("", "-wal"):
+        shutil.copy(f"{path}{suffix}", copy / f"kb.sqlite{suffix}")
+    before = _files_of(copy / "kb.sqlite")
+    result = _read_only(copy, [PRIMCTL, "kb", "info", copy / "kb.sqlite"])
+    message = result.stderr.strip()
+    assert result.returncode == 5 and message.count("\n") == 0, message
+    assert f"{copy}/kb.sqlite-wal" in message and "read-only" in message and "kb.sqlite-shm" in message, message
+    assert "not a usable" not in message, message
+    assert _files_of(copy / "kb.sqlite") == before
+    # Where the folder can be written it reads whole, the -wal's segments with it.
+    info = run_primctl("kb", "info", copy / "kb.sqlite")
+    assert "14 segments" in info.stdout, info.stdout

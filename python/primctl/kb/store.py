@@ -837,7 +837,18 @@ def _connect_reader(path: str, shared: bool) -> sqlite3.Connection:
     except sqlite3.OperationalError:
         db.close()
         folder = os.path.dirname(os.path.abspath(path))
-        if os.access(folder, os.W_OK) or os.path.exists(path + "-wal"):
+        if os.access(folder, os.W_OK):
+            raise
+        if os.path.exists(path + "-wal"):
+            # What its last writer saved is (also) in the -wal, which SQLite reads through an index it keeps in
+            # the -shm beside it, and makes if it is missing: it cannot, here. (Read as immutable, the file
+            # alone would show an older state, or nothing learned.)
+            if not os.path.exists(path + "-shm"):
+                raise KnowledgeBaseError(
+                    f"{path}: what it holds is partly in {path}-wal, which cannot be read without "
+                    f"{os.path.basename(path)}-shm beside it, and the folder {folder} is read-only (SQLite "
+                    f"makes that file there; a copy left it out?): copy {os.path.basename(path)} and its -wal "
+                    f"into a folder that can be written and read it there; left untouched") from None
             raise
     return sqlite3.connect(_read_only_uri(path, immutable=True), uri=True, check_same_thread=not shared)
 
