@@ -913,3 +913,38 @@ def test_a_knowledge_base_in_a_read_only_folder_whose_journal_lacks_its_index_is
     # Where the folder can be written it reads whole, the -wal's segments with it.
     info = run_primctl("kb", "info", copy / "kb.sqlite")
     assert "14 segments" in info.stdout, info.stdout
+
+
+@pytest.mark.parametrize("held", ["a learn session", "not a knowledge base"])
+def test_demo_does_not_empty_a_knowledge_base_it_did_not_make(tmp_path, held):
+    # `primctl demo --output DIR` empties DIR/kb.sqlite to start anew (without --keep): given the folder of a
+    # lab's knowledge base, it erased every session learned into it, and any file of that name, without a word.
+    path = tmp_path / "kb.sqlite"
+    if held == "a learn session":
+        run_primctl("learn", data.recording("13_30"), "--kb", path)
+    else:
+        path.write_text("my notes\n")
+    before = _files_of(path)
+    result = run_primctl("demo", "--output", tmp_path, check=False)
+    message = result.stderr.strip().splitlines()[-1]
+    assert result.returncode == 5, result.stderr
+    assert message.startswith(f"primctl: {path}: ") and "another folder" in message, message
+    if held == "a learn session":
+        assert "primctl learn" in message and "--keep" in message, message
+    else:
+        assert "not a primctl knowledge base" in message, message
+    assert _files_of(path) == before and not (tmp_path / "report.json").exists()
+
+
+def test_demo_starts_its_own_knowledge_base_anew(tmp_path):
+    path = tmp_path / "kb.sqlite"
+    _, _, kb = learn_files([data.recording("13_30")], Config(), kb_path=str(path), command="primctl demo",
+                           quiet=True)
+    kb.close()
+    run_primctl("demo", "--output", tmp_path)
+    kb = open_knowledge_base(path)
+    try:
+        sessions = kb.sessions()
+    finally:
+        kb.close()
+    assert [s["command"] for s in sessions] == ["primctl demo"] and len(sessions[0]["files"]) == 4

@@ -863,10 +863,12 @@ def _check_writable(path: str) -> None:
 
 
 def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: bool = False,
-                        fresh: bool = False) -> KnowledgeBase:
+                        fresh: str | None = None) -> KnowledgeBase:
     """create=True opens it for writing (making it if needed): the one writer, holding the lock until close();
     otherwise a reader (read-only, no lock). shared: the connection may be used from another thread (the caller
-    serialises the use). fresh (a writer): what the file held is removed first, under the lock."""
+    serialises the use). fresh (a writer), a command ("primctl demo"): what the file held is removed first, under
+    the lock, if only sessions of that command made it (anything else, or a file that is no knowledge base, is
+    refused and left as it was)."""
     path = os.fspath(path)
     special = special_file(path)
     if special is not None:
@@ -881,6 +883,7 @@ def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: b
         lock = WriterLock(path).acquire()
     try:
         if fresh and lock is not None:
+            _check_replaceable(path, fresh)
             for suffix in ("", "-wal", "-shm"):
                 if os.path.exists(path + suffix):
                     os.remove(path + suffix)
@@ -889,6 +892,29 @@ def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: b
         if lock is not None:
             lock.release()
         raise
+
+
+def _check_replaceable(path: str, command: str) -> None:
+    """KnowledgeBaseError unless the file at `path` (if any) is a knowledge base that only sessions of `command`
+    made, which may be emptied to start anew: another command's sessions are somebody's learning."""
+    if not os.path.exists(path) or (os.path.isfile(path) and os.path.getsize(path) == 0):
+        return
+    try:
+        kb = open_knowledge_base(path)
+    except KnowledgeBaseError as error:
+        said = str(error).removesuffix("; left untouched")
+        raise KnowledgeBaseError(f"{said}; {command} would have replaced it with a new knowledge base: move it or "
+                                 f"give another folder; left untouched") from None
+    advice = f"{command} --keep continues it, or give another folder; left untouched"
+    try:
+        others = [s for s in kb.sessions() if s["command"] != command]
+    finally:
+        kb.close()
+    if others:
+        commands = sorted({shown(s["command"].split(" --")[0].split(" /")[0], 40) for s in others})
+        raise KnowledgeBaseError(f"{path}: holds {len(others)} session{'s' if len(others) > 1 else ''} of other "
+                                 f"commands than {command} ({', '.join(commands)}), which a new one would erase: "
+                                 f"{advice}")
 
 
 def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> KnowledgeBase:

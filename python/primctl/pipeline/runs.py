@@ -89,8 +89,9 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
                 robot=None, frame_rate: float | None = None):
     """Learns the recordings in order; returns (run, segments of this run, kb or None). With kb_path, the
     knowledge base is open for writing (its one writer) until the caller closes it, or until a failure, which
-    closes it (what was saved before stays). fresh: it is emptied first (under its lock). robot (a
-    kinematics.robots.Robot): each recording is retargeted to it first and learned in its joint space.
+    closes it (what was saved before stays). fresh: it is emptied first (under its lock), if only sessions of
+    `command` made it. robot (a kinematics.robots.Robot): each recording is retargeted to it first and learned in
+    its joint space.
     frame_rate: that of the AMC files (which do not say it; default CMU's 120 Hz)."""
     markers = markers or MarkerOptions()
     # One body for all the files, unless each C3D file gets the marker set its labels match
@@ -119,7 +120,7 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
                 raise MocapFormatError(like[3], None, str(error)) from None
     kb = None
     if kb_path is not None:
-        kb = open_knowledge_base(kb_path, create=True, fresh=fresh)
+        kb = open_knowledge_base(kb_path, create=True, fresh=command if fresh else None)
     try:
         for source, spec in others if kb is not None else []:
             kb.check_input(source, *spec)
