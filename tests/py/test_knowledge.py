@@ -948,3 +948,16 @@ def test_demo_starts_its_own_knowledge_base_anew(tmp_path):
     finally:
         kb.close()
     assert [s["command"] for s in sessions] == ["primctl demo"] and len(sessions[0]["files"]) == 4
+
+
+def test_a_knowledge_base_given_where_a_report_is_read_is_named_as_one(tmp_path, learned_kb):
+    # eval and show segments said "not JSON (not UTF-8 text: byte 102)" of a knowledge base given for a report.
+    labels = data.label_files()[0]
+    for command in (["eval", learned_kb, "--labels", labels], ["show", "segments", learned_kb, "-o",
+                                                               tmp_path / "s.png"]):
+        result = run_primctl(*command, check=False)
+        message = result.stderr.strip().splitlines()[-1]
+        assert result.returncode == 3, result.stderr
+        assert message.startswith(f"primctl: {learned_kb}: a knowledge base, not a report"), message
+        assert f"primctl kb report {learned_kb} -o" in message, message
+    assert not (tmp_path / "s.png").exists()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 
 from primctl.mocap import BUS_RECORDING_SUFFIXES
 from primctl.outputs import atomic_output
@@ -69,6 +70,9 @@ def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[
             raw = handle.read()
     except OSError as error:
         raise ReportError(f"{shown(path)}: cannot read ({error.strerror or error})") from error
+    if raw.startswith(b"SQLite format 3\x00"):
+        raise ReportError(f"{shown(path)}: a knowledge base, not a report (primctl kb report "
+                          f"{shlex.quote(shown(path))} -o report.json writes the report of every session it holds)")
     try:
         data = json.loads(raw.decode("utf-8"))
     except RecursionError:  # arrays or objects nested too deeply for the parser
