@@ -226,6 +226,22 @@ def test_a_writer_started_with_arguments_that_are_not_utf8_names_itself_escaped(
         writer.close()
 
 
+def test_a_live_session_in_its_own_network_namespace_names_itself_primctl(tmp_path, monkeypatch):
+    # start --isolated runs the command again as `python -m primctl.entry`: a learn refused meanwhile was told the
+    # knowledge base is in use by "pid N: entry.py start --source ...".
+    import primctl.entry
+
+    monkeypatch.setattr(sys, "argv", [primctl.entry.__file__, "start", "--source", "a.amc", "--kb", "kb.sqlite"])
+    path = tmp_path / "kb.sqlite"
+    writer = open_knowledge_base(path, create=True)
+    try:
+        with pytest.raises(KnowledgeBaseError) as refused:
+            open_knowledge_base(path, create=True)
+    finally:
+        writer.close()
+    assert f"(pid {os.getpid()}: primctl start --source a.amc --kb kb.sqlite)" in str(refused.value), refused.value
+
+
 def test_a_killed_learn_leaves_no_stale_lock(tmp_path):
     path = tmp_path / "kb.sqlite"
     process = subprocess.Popen([PRIMCTL, "learn", *LONG_LEARN, "--kb", str(path)], stdout=subprocess.DEVNULL,

@@ -196,7 +196,8 @@ _READ_ONLY_ERRNOS = (errno.EACCES, errno.EPERM, errno.EROFS)
 def _this_command() -> str:
     argv = list(sys.argv) or ["python"]
     name = os.path.basename(argv[0])
-    if name.startswith("primctl") or name in ("cli.py", "__main__.py"):
+    # (python -m primctl.cli, or primctl.entry: the command run again in a network namespace by start --isolated)
+    if name.startswith("primctl") or name in ("cli.py", "entry.py", "__main__.py"):
         name = "primctl"
     # Shown escaped: an argument that is not UTF-8 (a file name in another encoding) or holds terminal escapes
     # is written into the lock file and quoted in other writers' messages.
