@@ -511,6 +511,10 @@ HAND_EDITS = {
     "last primitive huge": "UPDATE meta SET value = '9223372036854775807' WHERE key = 'last_primitive'",
     "next segment negative": "UPDATE meta SET value = '-5' WHERE key = 'next_segment'",
     "edge count near 2^63": "UPDATE edges SET count = 9223372036854775807",
+    # Values of the right size that are not those learned: read as they were (learn then stopped with "a
+    # training sequence is impossible under the current model", exit 6, naming no file).
+    "exemplar data zeroed": "UPDATE exemplars SET data = zeroblob(length(data)) "
+                            "WHERE segment = (SELECT MIN(segment) FROM exemplars)",
 }
 
 
@@ -977,3 +981,27 @@ def test_a_knowledge_base_given_where_a_report_is_read_is_named_as_one(tmp_path,
         assert message.startswith(f"primctl: {learned_kb}: a knowledge base, not a report"), message
         assert f"primctl kb report {learned_kb} -o" in message, message
     assert not (tmp_path / "s.png").exists()
+
+
+def test_a_bit_flipped_in_an_exemplar_is_found_before_learning_from_it(tmp_path, learned_kb):
+    # A single bit of the file flipped (found by flipping random bits): an exemplar's value -0.0084 became
+    # -1.5e306, which every check let through; learn then stopped with "a training sequence is impossible
+    # under the current model" (exit 6), naming no file, and kb info showed it as it was.
+    import numpy as np
+
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)
+    segment, blob = db.execute("SELECT segment, data FROM exemplars ORDER BY segment LIMIT 1").fetchone()
+    values = np.frombuffer(blob, dtype="<u8").copy()
+    values[len(values) // 2] ^= 1 << 62  # the exponent's highest bit
+    db.execute("UPDATE exemplars SET data = ? WHERE segment = ?", (values.tobytes(), segment))
+    db.commit()
+    db.close()
+    before = _files_of(path)
+    for command in (["kb", "info", path], ["learn", data.recording("86_09"), "--kb", path]):
+        result = run_primctl(*command, check=False)
+        message = result.stderr.strip().splitlines()[-1]
+        assert result.returncode == 5, result.stderr
+        assert message.startswith(f"primctl: {path}: damaged (exemplar {segment}: "), message
+    assert _files_of(path) == before

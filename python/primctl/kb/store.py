@@ -375,6 +375,24 @@ class Restored:
     names: dict = dataclasses.field(default_factory=dict)  # node -> the name people gave it
 
 
+# An exemplar's saved log-likelihood under its own model (per frame) is what its data and model give again, to
+# the digits a change of the machine's vector instructions could move: values that are not the ones learned (a
+# bit flipped on the disk, a value edited by hand) give another one, and are refused before learning from them.
+OWN_FIT_TOLERANCE = 1e-6
+
+
+def _check_own_fit(kb: "KnowledgeBase", segment: int, data: np.ndarray, model, own) -> None:
+    if not isinstance(own, (int, float)) or not math.isfinite(own):
+        raise kb._damaged(f"exemplar {segment}: its log-likelihood {shown(own, 40)} is not a number")
+    try:
+        fit = _core.hmm_log_likelihood(model, data) / len(data) if len(data) else math.nan
+    except ValueError:  # (the core refuses values that are not finite)
+        fit = math.nan
+    if not math.isclose(fit, own, rel_tol=OWN_FIT_TOLERANCE, abs_tol=OWN_FIT_TOLERANCE):
+        raise kb._damaged(f"exemplar {segment}: its data and model give a log-likelihood of {fit:.6g} per frame, "
+                          f"{own:.6g} was saved: its values are not those learned")
+
+
 def _now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
@@ -724,8 +742,10 @@ class KnowledgeBase:
                 if values.size != frames * dimension:
                     raise KnowledgeBaseError(f"{where}: exemplar {segment} is damaged ({values.size} values for "
                                              f"{frames} x {dimension})")
-                exemplars[segment] = _core.Exemplar(segment, values.reshape(frames, dimension).copy(),
-                                                    model_from_bytes(model, f"{where}: exemplar {segment}"), own)
+                values = values.reshape(frames, dimension).copy()
+                model = model_from_bytes(model, f"{where}: exemplar {segment}")
+                _check_own_fit(self, segment, values, model, own)
+                exemplars[segment] = _core.Exemplar(segment, values, model, own)
         nodes = []
         for (node_id, parent, depth, has_model, model, radius, cutoff, placements, revision, children, pool,
              members, history) in rows:
