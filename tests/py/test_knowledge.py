@@ -1005,3 +1005,33 @@ def test_a_bit_flipped_in_an_exemplar_is_found_before_learning_from_it(tmp_path,
         assert result.returncode == 5, result.stderr
         assert message.startswith(f"primctl: {path}: damaged (exemplar {segment}: "), message
     assert _files_of(path) == before
+
+
+def test_the_skeleton_of_a_knowledge_base_of_many_sessions_is_found_reading_their_folders_once(tmp_path,
+                                                                                                monkeypatch):
+    # generate -o x.bvh and show primitive look for the skeleton beside the recordings: every segment's source
+    # was placed by reading the folders of every session again (a JSON object of them), so a knowledge base of
+    # 2000 sessions and 40 800 segments took 34 s to export a BVH (its CSV 1.6 s).
+    from primctl.kb import generation, store
+
+    path = tmp_path / "kb.sqlite"
+    for recording in ("13_30", "86_09"):
+        _, _, kb = learn_files([data.recording(recording)], Config(), kb_path=str(path), quiet=True)
+        kb.close()
+    reads = []
+    real = store.KnowledgeBase.meta
+
+    def counted(self, key, default=None):
+        reads.append(key)
+        return real(self, key, default)
+
+    monkeypatch.setattr(store.KnowledgeBase, "meta", counted)
+    skeleton = generation.knowledge_base_skeleton(path)
+    assert generation.knowledge_base_body(path) is None  # (it learned no BVH file)
+    kb = open_knowledge_base(path)
+    try:
+        segments = len(kb.segment_rows())
+    finally:
+        kb.close()
+    assert segments > 20 and reads.count("session_folders") <= 2, (segments, reads.count("session_folders"))
+    assert os.path.samefile(skeleton.path, data.recording("86_01").parent / "86.asf")

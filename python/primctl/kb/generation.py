@@ -262,8 +262,8 @@ def knowledge_base_body(kb_path):
     run)."""
     kb = open_knowledge_base(kb_path)
     try:
-        paths = dict.fromkeys(kb.source_path(row) for row in kb.segment_rows()
-                              if row["source"].lower().endswith(".bvh"))
+        paths = dict.fromkeys(kb.source_paths([row for row in kb.segment_rows()
+                                               if row["source"].lower().endswith(".bvh")]))
     finally:
         kb.close()
     for path in paths:
@@ -280,8 +280,8 @@ def knowledge_base_skeleton(kb_path):
     found here that has one (mocap.find_skeleton), else the CMU subject 86's (as an AMC without its own is read)."""
     kb = open_knowledge_base(kb_path)
     try:
-        paths = dict.fromkeys(kb.source_path(row) for row in kb.segment_rows()
-                              if row["source"].lower().endswith((".amc", ".amc.gz")))
+        paths = dict.fromkeys(kb.source_paths([row for row in kb.segment_rows()
+                                               if row["source"].lower().endswith((".amc", ".amc.gz"))]))
     finally:
         kb.close()
     for path in paths:

@@ -562,11 +562,19 @@ class KnowledgeBase:
         """Where a segment row's source recording is from here: its source as given when that is a file from here
         (absolute, or the recordings moved with the knowledge base), else taken from the folder its session ran
         in (a knowledge base written before it kept folders: as given)."""
-        source = segment["source"]
-        folder = (self.meta("session_folders") or {}).get(str(segment["session"]))
-        if os.path.isabs(source) or folder is None or os.path.isfile(source):
-            return source
-        return os.path.join(folder, source)
+        return self.source_paths([segment])[0]
+
+    def source_paths(self, segments) -> list[str]:
+        """source_path() of each segment row, the sessions' folders read once and each (session, source) placed
+        once: a knowledge base of months holds thousands of sessions and tens of thousands of segments."""
+        folders = self.meta("session_folders") or {}
+        placed = {}
+        for key in dict.fromkeys((segment["session"], segment["source"]) for segment in segments):
+            session, source = key
+            folder = folders.get(str(session))
+            placed[key] = (source if os.path.isabs(source) or folder is None or os.path.isfile(source)
+                           else os.path.join(folder, source))
+        return [placed[(segment["session"], segment["source"])] for segment in segments]
 
     def begin_file(self, source: str, frames: int) -> None:
         self._segment_position += 1
