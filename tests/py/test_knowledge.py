@@ -1035,3 +1035,15 @@ def test_the_skeleton_of_a_knowledge_base_of_many_sessions_is_found_reading_thei
         kb.close()
     assert segments > 20 and reads.count("session_folders") <= 2, (segments, reads.count("session_folders"))
     assert os.path.samefile(skeleton.path, data.recording("86_01").parent / "86.asf")
+
+
+@pytest.mark.skipif(os.geteuid() == 0 and not _can_unshare_mounts(), reason="root needs a mount namespace")
+def test_a_knowledge_base_in_a_read_only_folder_whose_name_is_not_utf8_is_read(tmp_path):
+    # Read-only, it is opened by a file: URI, which could not quote a name in another encoding: internal error
+    # (UnicodeEncodeError, exit 70).
+    folder = tmp_path / "caf\udce9"  # "café" in Latin-1
+    folder.mkdir()
+    path = _knowledge_base_with_one_recording(folder)
+    result = _read_only(folder, [PRIMCTL, "kb", "info", path])
+    assert result.returncode == 0 and "14 segments seen" in result.stdout, result.stderr
+    assert "caf\\xe9" in result.stdout.splitlines()[0], result.stdout  # (the name shown escaped)

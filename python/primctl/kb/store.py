@@ -848,7 +848,9 @@ class KnowledgeBase:
 
 
 def _read_only_uri(path: str, immutable: bool = False) -> str:
-    return "file:" + urllib.parse.quote(os.path.abspath(path)) + "?mode=ro" + ("&immutable=1" if immutable else "")
+    # (quoted as the bytes the file system names it by: a name in another encoding is not UTF-8 text)
+    return ("file:" + urllib.parse.quote(os.fsencode(os.path.abspath(path))) + "?mode=ro"
+            + ("&immutable=1" if immutable else ""))
 
 
 def _connect_reader(path: str, shared: bool) -> sqlite3.Connection:

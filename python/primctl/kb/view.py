@@ -10,6 +10,7 @@ from primctl.kb.generation import leaves_below
 from primctl.kb.store import open_knowledge_base, writer_of
 from primctl.pipeline.learning import LearningRun, SegmentRecord
 from primctl.kb.reports import learning_report
+from primctl.printable import shown
 
 
 def describe(path) -> str:
@@ -23,7 +24,7 @@ def describe(path) -> str:
 
 def _describe(kb, path) -> str:
     restored = kb.restore()
-    lines = [f"knowledge base {path} (schema {kb.db.execute('PRAGMA user_version').fetchone()[0]}, created "
+    lines = [f"knowledge base {shown(path)} (schema {kb.db.execute('PRAGMA user_version').fetchone()[0]}, created "
              f"{kb.meta('created')})"]
     if restored is None:
         lines.append("nothing learned yet")
