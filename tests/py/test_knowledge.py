@@ -1047,3 +1047,31 @@ def test_a_knowledge_base_in_a_read_only_folder_whose_name_is_not_utf8_is_read(t
     result = _read_only(folder, [PRIMCTL, "kb", "info", path])
     assert result.returncode == 0 and "14 segments seen" in result.stdout, result.stderr
     assert "caf\\xe9" in result.stdout.splitlines()[0], result.stdout  # (the name shown escaped)
+
+
+def test_a_journal_left_by_another_knowledge_base_is_not_applied_to_this_one(tmp_path):
+    # A writer killed leaves its changes in <kb>-wal; a knowledge base moved into that name (mv other.sqlite
+    # kb.sqlite) got them applied by SQLite, which ties the journal to the file by its name only: kb info showed
+    # the killed run's 14 segments for one of 19, and closing wrote them into it, its own segments lost.
+    killed = _killed_while_writing(tmp_path)
+    other = tmp_path / "other"
+    other.mkdir()
+    path = other / "kb.sqlite"
+    _, _, kb = learn_files([data.recording("86_09")], Config(), kb_path=str(path), quiet=True)
+    kb.close()
+    db = sqlite3.connect(path)
+    db.execute("UPDATE meta SET value = '\"2026-01-01T00:00:00+00:00\"' WHERE key = 'created'")  # (made apart)
+    db.commit()
+    segments = db.execute("SELECT COUNT(*) FROM segments").fetchone()[0]
+    db.close()
+    shutil.copy(f"{killed}-wal", f"{path}-wal")
+    before = path.read_bytes()
+    for command in (["kb", "info", path], ["learn", data.recording("13_29"), "--kb", path]):
+        result = run_primctl(*command, check=False)
+        message = result.stderr.strip().splitlines()[-1]
+        assert result.returncode == 5, result.stderr
+        assert message.startswith(f"primctl: {path}: ") and f"{path}-wal" in message, message
+        assert "another knowledge base" in message, message
+        assert path.read_bytes() == before
+    os.remove(f"{path}-wal")  # moved away, the file is read as it is
+    assert f"{segments} segments seen" in run_primctl("kb", "info", path).stdout

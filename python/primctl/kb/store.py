@@ -964,6 +964,8 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
             raise KnowledgeBaseError(f"{path}: empty, nothing learned yet (its first writer has not written it)")
         if create:
             _check_writable(path)
+        if head:
+            _refuse_journal_of_another(path)
     db = None
     try:
         db = sqlite3.connect(path, check_same_thread=not shared) if create else _connect_reader(path, shared)
@@ -1013,6 +1015,43 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
             _remove_unmade(path)
         raise
     return KnowledgeBase(path, db, lock)
+
+
+def _created(uri: str):
+    """The meta 'created' of the knowledge base a read-only URI opens, or None if it cannot be read."""
+    try:
+        db = sqlite3.connect(uri, uri=True)
+    except sqlite3.Error:
+        return None
+    try:
+        row = db.execute("SELECT value FROM meta WHERE key = 'created'").fetchone()
+        return row[0] if row else None
+    except sqlite3.Error:
+        return None
+    finally:
+        db.close()
+
+
+def _refuse_journal_of_another(path: str) -> None:
+    """KnowledgeBaseError when <path>-wal was written to another knowledge base: SQLite ties a journal to its file
+    by name only, and would apply it (a killed writer's journal, the file then replaced by another one: mv) and
+    write it into the file when the last connection closes. The file alone and the file with its journal must
+    be the same knowledge base (made at the same time, meta 'created'). Read-only connections only: they never
+    write the journal into the file."""
+    try:
+        if os.path.getsize(path + "-wal") == 0:
+            return
+    except OSError:
+        return  # no journal (or one that cannot be looked at: SQLite says what is wrong)
+    alone = _created(_read_only_uri(path, immutable=True))  # (immutable: the journal is not read)
+    joined = _created(_read_only_uri(path))
+    if alone is not None and joined is not None and alone != joined:
+        made = lambda value: shown(value.strip('"'), 40)
+        raise KnowledgeBaseError(f"{path}: {path}-wal beside it belongs to another knowledge base (made "
+                                 f"{made(joined)}, this one {made(alone)}: what a writer of that one killed left, "
+                                 f"and SQLite would write into this file); move {os.path.basename(path)}-wal away "
+                                 f"(beside the knowledge base it belongs to, named as its -wal, it completes that "
+                                 f"one); left untouched")
 
 
 def _remove_unmade(path: str) -> None:
