@@ -1075,3 +1075,40 @@ def test_a_journal_left_by_another_knowledge_base_is_not_applied_to_this_one(tmp
         assert path.read_bytes() == before
     os.remove(f"{path}-wal")  # moved away, the file is read as it is
     assert f"{segments} segments seen" in run_primctl("kb", "info", path).stdout
+
+
+def test_kb_info_counts_the_segments_of_many_interrupted_sessions_in_one_pass(tmp_path, learned_kb, monkeypatch):
+    # Each file of an interrupted session had its saved segments counted by a scan of every segment: 1600
+    # interrupted sessions of 41 000 segments took 5.3 s (quadratic).
+    from primctl.kb import view
+
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)
+    rows = db.execute("SELECT * FROM segments").fetchall()
+    number = max(r[0] for r in rows) + 1
+    for session in range(2, 32):  # 30 more sessions, killed, each with its own segments
+        db.execute("INSERT INTO sessions (id, started, command, primctl_version) VALUES "
+                   "(?, '2020-01-01T00:00:00+00:00', 'primctl learn', '0')", (session,))
+        db.execute("INSERT INTO session_files (session, position, source, frames) VALUES (?, 1, ?, 50)",
+                   (session, f"take{session}.amc"))
+        for k in range(session % 4):
+            db.execute("INSERT INTO segments VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                       (number, session, f"take{session}.amc", *rows[k][3:]))
+            number += 1
+    db.execute("UPDATE meta SET value = ? WHERE key = 'next_segment'", (str(number),))
+    db.commit()
+    db.close()
+    statements = []
+    real = view.open_knowledge_base
+
+    def traced(*args, **options):
+        kb = real(*args, **options)
+        kb.db.set_trace_callback(statements.append)
+        return kb
+
+    monkeypatch.setattr(view, "open_knowledge_base", traced)
+    info = view.describe(path)
+    for session in range(2, 32):
+        assert f"take{session}.amc: 50 frames, {session % 4} segments saved  (interrupted)" in info, info
+    assert sum("FROM segments" in s for s in statements) <= 2, [s for s in statements if "FROM segments" in s]

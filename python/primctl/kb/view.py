@@ -64,6 +64,7 @@ def _describe(kb, path) -> str:
     lines.append("sessions:")
     sessions = kb.sessions()
     running = _session_being_written(sessions, writer_of(path))
+    saved = _SavedSegments(kb)
     for session in sessions:
         if session["finished"]:
             end = session["finished"]
@@ -77,11 +78,11 @@ def _describe(kb, path) -> str:
             if f["finished"]:
                 state, count = "", f["segments"]
             elif running is not None and session["id"] == running[0]:
-                state, count = "  (in progress)", f"{_segments_so_far(kb, session['id'], f['source'])}"
+                state, count = "  (in progress)", f"{saved.of(session['id'], f['source'])}"
                 count += " segments so far"
             else:  # (what it saved until then is kept)
                 state = "  (interrupted)"
-                count = f"{_segments_so_far(kb, session['id'], f['source'])} segments saved"
+                count = f"{saved.of(session['id'], f['source'])} segments saved"
             count = count if isinstance(count, str) else f"{count if count is not None else '?'} segments"
             lines.append(f"      {f['source']}: {f['frames']} frames, {count}{state}")
     return "\n".join(lines)
@@ -101,11 +102,20 @@ def _session_being_written(sessions, writer) -> tuple[int, str] | None:
     return sessions[-1]["id"], writer.holder
 
 
-def _segments_so_far(kb, session: int, source) -> int:
-    """The segments a running session has saved of a file (a marker file's name carries ' (markers)')."""
-    sources = {source, str(source).removesuffix(" (markers)")}
-    return sum(kb.db.execute("SELECT COUNT(*) FROM segments WHERE session = ? AND source = ?",
-                             (session, s)).fetchone()[0] for s in sources)
+class _SavedSegments:
+    """The segments a session has saved of a file (a marker file's name carries ' (markers)'), for the files of
+    unfinished sessions: counted in one pass over the segments when the first is asked for (a knowledge base of
+    months holds thousands of sessions, and a scan for each was quadratic)."""
+
+    def __init__(self, kb):
+        self.kb, self.counts = kb, None
+
+    def of(self, session: int, source) -> int:
+        if self.counts is None:
+            self.counts = {(s, f): n for s, f, n in self.kb.db.execute(
+                "SELECT session, source, COUNT(*) FROM segments GROUP BY session, source")}
+        sources = {source, str(source).removesuffix(" (markers)")}
+        return sum(self.counts.get((session, s), 0) for s in sources)
 
 
 def report_of(path) -> dict:
