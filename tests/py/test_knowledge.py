@@ -903,11 +903,13 @@ def test_restoring_reads_only_the_exemplars_the_tree_still_holds(tmp_path, monke
         [(s.start, s.end, s.node, s.recognized) for s in more]
 
 
-def _killed_while_writing(folder):
-    """A knowledge base whose writer died before closing it (kill -9): what it learned is in <kb>-wal still."""
+def _killed_while_writing(folder, then: str = ""):
+    """A knowledge base whose writer died before closing it (kill -9): what it saved last is in <kb>-wal still.
+    then: Python run with the knowledge base `kb` still open, before the writer dies."""
     path = folder / "kb.sqlite"
     script = ("import os, sys; from primctl.config import Config; from primctl.pipeline.runs import learn_files; "
-              "learn_files([sys.argv[1]], Config(), kb_path=sys.argv[2], quiet=True); os._exit(0)")
+              "_, _, kb = learn_files([sys.argv[1]], Config(), kb_path=sys.argv[2], quiet=True); "
+              + (f"{then}; " if then else "") + "os._exit(0)")
     subprocess.run([sys.executable, "-c", script, str(data.recording("13_30")), str(path)], check=True)
     assert os.path.getsize(f"{path}-wal") > 0
     return path
@@ -1049,11 +1051,12 @@ def test_a_knowledge_base_in_a_read_only_folder_whose_name_is_not_utf8_is_read(t
     assert "caf\\xe9" in result.stdout.splitlines()[0], result.stdout  # (the name shown escaped)
 
 
-def test_a_journal_left_by_another_knowledge_base_is_not_applied_to_this_one(tmp_path):
+@pytest.mark.parametrize("then", ["", "kb.begin_session('primctl learn (killed)')"])
+def test_a_journal_left_by_another_knowledge_base_is_not_applied_to_this_one(tmp_path, then):
     # A writer killed leaves its changes in <kb>-wal; a knowledge base moved into that name (mv other.sqlite
     # kb.sqlite) got them applied by SQLite, which ties the journal to the file by its name only: kb info showed
     # the killed run's 14 segments for one of 19, and closing wrote them into it, its own segments lost.
-    killed = _killed_while_writing(tmp_path)
+    killed = _killed_while_writing(tmp_path, then)
     other = tmp_path / "other"
     other.mkdir()
     path = other / "kb.sqlite"
@@ -1112,3 +1115,15 @@ def test_kb_info_counts_the_segments_of_many_interrupted_sessions_in_one_pass(tm
     for session in range(2, 32):
         assert f"take{session}.amc: 50 frames, {session % 4} segments saved  (interrupted)" in info, info
     assert sum("FROM segments" in s for s in statements) <= 2, [s for s in statements if "FROM segments" in s]
+
+
+def test_a_copy_of_the_file_alone_holds_every_recording_learned_to_its_end(tmp_path):
+    # What is saved goes to <kb>-wal first, into the file itself only at SQLite's checkpoints (every 4 MB): a
+    # knowledge base copied without its -wal (cp kb.sqlite, while a learn went on or after one was killed) read
+    # "nothing learned yet" of a recording learned to its end. Each finished recording is checkpointed.
+    path = _killed_while_writing(tmp_path)
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    shutil.copy(path, copy / "kb.sqlite")
+    info = run_primctl("kb", "info", copy / "kb.sqlite").stdout
+    assert "14 segments seen" in info and "13_30.amc.gz: 2465 frames, 14 segments" in info, info

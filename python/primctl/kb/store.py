@@ -589,10 +589,21 @@ class KnowledgeBase:
             self.db.execute("UPDATE session_files SET segments = ?, frames = COALESCE(?, frames), finished = 1 "
                             "WHERE session = ? AND position = ?",
                             (segments, frames, self.session, self._segment_position))
+        self._checkpoint()
+
+    def _checkpoint(self) -> None:
+        """Writes what the journal (-wal) holds into the file itself, as far as no reader needs it: a copy of the
+        file alone (without its -wal) then holds every recording learned to its end. A checkpoint that fails (a
+        full disk) loses nothing: the journal keeps it, and the next one, or the last close, writes it."""
+        try:
+            self.db.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
+        except sqlite3.Error:
+            pass
 
     def end_session(self) -> None:
         with self._writing("the end of the session"):
             self.db.execute("UPDATE sessions SET finished = ? WHERE id = ?", (_now(), self.session))
+        self._checkpoint()
 
     # -- what the primitives are made of
     def record_robot(self, robot) -> None:
@@ -1017,8 +1028,12 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
     return KnowledgeBase(path, db, lock)
 
 
+_MALFORMED = "malformed"  # (what _created says of a file that SQLite finds damaged)
+
+
 def _created(uri: str):
-    """The meta 'created' of the knowledge base a read-only URI opens, or None if it cannot be read."""
+    """The meta 'created' of the knowledge base a read-only URI opens; _MALFORMED if SQLite finds it damaged;
+    None if it cannot be read otherwise."""
     try:
         db = sqlite3.connect(uri, uri=True)
     except sqlite3.Error:
@@ -1026,8 +1041,9 @@ def _created(uri: str):
     try:
         row = db.execute("SELECT value FROM meta WHERE key = 'created'").fetchone()
         return row[0] if row else None
-    except sqlite3.Error:
-        return None
+    except sqlite3.DatabaseError as error:
+        text = str(error).lower()
+        return _MALFORMED if "malformed" in text or "not a database" in text else None
     finally:
         db.close()
 
@@ -1036,22 +1052,28 @@ def _refuse_journal_of_another(path: str) -> None:
     """KnowledgeBaseError when <path>-wal was written to another knowledge base: SQLite ties a journal to its file
     by name only, and would apply it (a killed writer's journal, the file then replaced by another one: mv) and
     write it into the file when the last connection closes. The file alone and the file with its journal must
-    be the same knowledge base (made at the same time, meta 'created'). Read-only connections only: they never
-    write the journal into the file."""
+    be the same knowledge base (made at the same time, meta 'created'), and the journal must fit the file (a
+    journal of another file's pages makes it read as damaged). Read-only connections only: they never write
+    the journal into the file."""
     try:
         if os.path.getsize(path + "-wal") == 0:
             return
     except OSError:
         return  # no journal (or one that cannot be looked at: SQLite says what is wrong)
     alone = _created(_read_only_uri(path, immutable=True))  # (immutable: the journal is not read)
+    if alone is None or alone == _MALFORMED:
+        return  # (the file itself is damaged, or is being made: the checks that follow say so)
     joined = _created(_read_only_uri(path))
-    if alone is not None and joined is not None and alone != joined:
-        made = lambda value: shown(value.strip('"'), 40)
-        raise KnowledgeBaseError(f"{path}: {path}-wal beside it belongs to another knowledge base (made "
-                                 f"{made(joined)}, this one {made(alone)}: what a writer of that one killed left, "
-                                 f"and SQLite would write into this file); move {os.path.basename(path)}-wal away "
-                                 f"(beside the knowledge base it belongs to, named as its -wal, it completes that "
-                                 f"one); left untouched")
+    if joined is None or joined == alone:
+        return
+    name = os.path.basename(path)
+    made = lambda value: shown(value.strip('"'), 40)
+    whose = ("does not fit it (read with it, the file is damaged; alone it is whole)" if joined == _MALFORMED
+             else f"belongs to another knowledge base (made {made(joined)}, this one {made(alone)})")
+    raise KnowledgeBaseError(f"{path}: {path}-wal beside it {whose}: what a killed writer of another knowledge "
+                             f"base left, which SQLite would write into this file; move {name}-wal away (beside "
+                             f"the knowledge base it belongs to, named as its -wal, it completes that one); left "
+                             f"untouched")
 
 
 def _remove_unmade(path: str) -> None:
