@@ -226,6 +226,22 @@ def test_a_writer_started_with_arguments_that_are_not_utf8_names_itself_escaped(
         writer.close()
 
 
+def test_a_live_session_in_its_own_network_namespace_names_itself_primctl(tmp_path, monkeypatch):
+    # start --isolated runs the command again as `python -m primctl.entry`: a learn refused meanwhile was told the
+    # knowledge base is in use by "pid N: entry.py start --source ...".
+    import primctl.entry
+
+    monkeypatch.setattr(sys, "argv", [primctl.entry.__file__, "start", "--source", "a.amc", "--kb", "kb.sqlite"])
+    path = tmp_path / "kb.sqlite"
+    writer = open_knowledge_base(path, create=True)
+    try:
+        with pytest.raises(KnowledgeBaseError) as refused:
+            open_knowledge_base(path, create=True)
+    finally:
+        writer.close()
+    assert f"(pid {os.getpid()}: primctl start --source a.amc --kb kb.sqlite)" in str(refused.value), refused.value
+
+
 def test_a_killed_learn_leaves_no_stale_lock(tmp_path):
     path = tmp_path / "kb.sqlite"
     process = subprocess.Popen([PRIMCTL, "learn", *LONG_LEARN, "--kb", str(path)], stdout=subprocess.DEVNULL,
@@ -495,6 +511,10 @@ HAND_EDITS = {
     "last primitive huge": "UPDATE meta SET value = '9223372036854775807' WHERE key = 'last_primitive'",
     "next segment negative": "UPDATE meta SET value = '-5' WHERE key = 'next_segment'",
     "edge count near 2^63": "UPDATE edges SET count = 9223372036854775807",
+    # Values of the right size that are not those learned: read as they were (learn then stopped with "a
+    # training sequence is impossible under the current model", exit 6, naming no file).
+    "exemplar data zeroed": "UPDATE exemplars SET data = zeroblob(length(data)) "
+                            "WHERE segment = (SELECT MIN(segment) FROM exemplars)",
 }
 
 
@@ -848,3 +868,273 @@ def test_a_file_size_limit_reached_while_learning_is_said_as_such_and_keeps_what
         assert kb.restore() is not None and kb.segment_rows()
     finally:
         kb.close()
+
+
+def test_restoring_reads_only_the_exemplars_the_tree_still_holds(tmp_path, monkeypatch):
+    # The tree keeps at most tree.max_kept_exemplars segments; the file keeps every exemplar ever saved (history).
+    # Restoring built every one of them: a lab's knowledge base of months (20 000 exemplars, 500 MB) took 2.9 s
+    # and 530 MB for `kb info` against 0.7 s and 50 MB with the same tree, and grew with every session.
+    from primctl.kb import store
+
+    config = config_from_dict({"tree": {"max_exemplars": 4, "max_kept_exemplars": 8}})
+    path = str(tmp_path / "kb.sqlite")
+    _, _, kb = learn_files([data.recording("13_30"), data.recording("86_09")], config, kb_path=path, quiet=True)
+    kb.close()
+    db = sqlite3.connect(path)
+    saved = db.execute("SELECT COUNT(*) FROM exemplars").fetchone()[0]
+    held = set()
+    for pool, members in db.execute("SELECT pool, members FROM nodes"):
+        held |= set(json.loads(pool)) | set(json.loads(members))
+    db.close()
+    assert 0 < len(held) <= 8 < saved  # the history outgrew what the tree holds
+
+    built = []
+    real = store._core.Exemplar
+
+    def counted(segment, *rest):
+        built.append(segment)
+        return real(segment, *rest)
+
+    monkeypatch.setattr(store._core, "Exemplar", counted)
+    kb = open_knowledge_base(path)
+    try:
+        restored = kb.restore(config.tree.to_core())
+    finally:
+        kb.close()
+    assert sorted(built) == sorted(held)
+    in_tree = {e.segment for n in restored.tree.nodes for e in list(n.pool) + list(n.members)}
+    assert in_tree == held
+    monkeypatch.setattr(store._core, "Exemplar", real)
+    # Learning goes on from it as from one run, and saves the exemplars it forms next (none is refused as saved).
+    run, segments, _ = learn_files([data.recording("13_30"), data.recording("86_09"), data.recording("86_01")],
+                                   config, quiet=True)
+    _, more, kb = learn_files([data.recording("86_01")], config, kb_path=path, quiet=True)
+    kb.close()
+    assert _placements(learning_report(run, segments))[-len(more):] == \
+        [(s.start, s.end, s.node, s.recognized) for s in more]
+
+
+def _killed_while_writing(folder, then: str = ""):
+    """A knowledge base whose writer died before closing it (kill -9): what it saved last is in <kb>-wal still.
+    then: Python run with the knowledge base `kb` still open, before the writer dies."""
+    path = folder / "kb.sqlite"
+    script = ("import os, sys; from primctl.config import Config; from primctl.pipeline.runs import learn_files; "
+              "_, _, kb = learn_files([sys.argv[1]], Config(), kb_path=sys.argv[2], quiet=True); "
+              + (f"{then}; " if then else "") + "os._exit(0)")
+    subprocess.run([sys.executable, "-c", script, str(data.recording("13_30")), str(path)], check=True)
+    assert os.path.getsize(f"{path}-wal") > 0
+    return path
+
+
+@pytest.mark.skipif(os.geteuid() == 0 and not _can_unshare_mounts(), reason="root needs a mount namespace")
+def test_a_knowledge_base_in_a_read_only_folder_whose_journal_lacks_its_index_is_said_as_such(tmp_path):
+    # A writer killed, then its folder copied without the -shm file (a backup tool leaving it out) and kept
+    # read-only: SQLite cannot make the -shm it needs to read the -wal, and every reader said "not a usable
+    # knowledge base (unable to open database file)", as of a broken file.
+    path = _killed_while_writing(tmp_path)
+    copy = tmp_path / "archive"
+    copy.mkdir()
+    for suffix in ("", "-wal"):
+        shutil.copy(f"{path}{suffix}", copy / f"kb.sqlite{suffix}")
+    before = _files_of(copy / "kb.sqlite")
+    result = _read_only(copy, [PRIMCTL, "kb", "info", copy / "kb.sqlite"])
+    message = result.stderr.strip()
+    assert result.returncode == 5 and message.count("\n") == 0, message
+    assert f"{copy}/kb.sqlite-wal" in message and "read-only" in message and "kb.sqlite-shm" in message, message
+    assert "not a usable" not in message, message
+    assert _files_of(copy / "kb.sqlite") == before
+    # Where the folder can be written it reads whole, the -wal's segments with it.
+    info = run_primctl("kb", "info", copy / "kb.sqlite")
+    assert "14 segments" in info.stdout, info.stdout
+
+
+@pytest.mark.parametrize("held", ["a learn session", "not a knowledge base"])
+def test_demo_does_not_empty_a_knowledge_base_it_did_not_make(tmp_path, held):
+    # `primctl demo --output DIR` empties DIR/kb.sqlite to start anew (without --keep): given the folder of a
+    # lab's knowledge base, it erased every session learned into it, and any file of that name, without a word.
+    path = tmp_path / "kb.sqlite"
+    if held == "a learn session":
+        run_primctl("learn", data.recording("13_30"), "--kb", path)
+    else:
+        path.write_text("my notes\n")
+    before = _files_of(path)
+    result = run_primctl("demo", "--output", tmp_path, check=False)
+    message = result.stderr.strip().splitlines()[-1]
+    assert result.returncode == 5, result.stderr
+    assert message.startswith(f"primctl: {path}: ") and "another folder" in message, message
+    if held == "a learn session":
+        assert "primctl learn" in message and "--keep" in message, message
+    else:
+        assert "not a primctl knowledge base" in message, message
+    assert _files_of(path) == before and not (tmp_path / "report.json").exists()
+
+
+def test_demo_starts_its_own_knowledge_base_anew(tmp_path):
+    path = tmp_path / "kb.sqlite"
+    _, _, kb = learn_files([data.recording("13_30")], Config(), kb_path=str(path), command="primctl demo",
+                           quiet=True)
+    kb.close()
+    run_primctl("demo", "--output", tmp_path)
+    kb = open_knowledge_base(path)
+    try:
+        sessions = kb.sessions()
+    finally:
+        kb.close()
+    assert [s["command"] for s in sessions] == ["primctl demo"] and len(sessions[0]["files"]) == 4
+
+
+def test_a_knowledge_base_given_where_a_report_is_read_is_named_as_one(tmp_path, learned_kb):
+    # eval and show segments said "not JSON (not UTF-8 text: byte 102)" of a knowledge base given for a report.
+    labels = data.label_files()[0]
+    for command in (["eval", learned_kb, "--labels", labels], ["show", "segments", learned_kb, "-o",
+                                                               tmp_path / "s.png"]):
+        result = run_primctl(*command, check=False)
+        message = result.stderr.strip().splitlines()[-1]
+        assert result.returncode == 3, result.stderr
+        assert message.startswith(f"primctl: {learned_kb}: a knowledge base, not a report"), message
+        assert f"primctl kb report {learned_kb} -o" in message, message
+    assert not (tmp_path / "s.png").exists()
+
+
+def test_a_bit_flipped_in_an_exemplar_is_found_before_learning_from_it(tmp_path, learned_kb):
+    # A single bit of the file flipped (found by flipping random bits): an exemplar's value -0.0084 became
+    # -1.5e306, which every check let through; learn then stopped with "a training sequence is impossible
+    # under the current model" (exit 6), naming no file, and kb info showed it as it was.
+    import numpy as np
+
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)
+    segment, blob = db.execute("SELECT segment, data FROM exemplars ORDER BY segment LIMIT 1").fetchone()
+    values = np.frombuffer(blob, dtype="<u8").copy()
+    values[len(values) // 2] ^= 1 << 62  # the exponent's highest bit
+    db.execute("UPDATE exemplars SET data = ? WHERE segment = ?", (values.tobytes(), segment))
+    db.commit()
+    db.close()
+    before = _files_of(path)
+    for command in (["kb", "info", path], ["learn", data.recording("86_09"), "--kb", path]):
+        result = run_primctl(*command, check=False)
+        message = result.stderr.strip().splitlines()[-1]
+        assert result.returncode == 5, result.stderr
+        assert message.startswith(f"primctl: {path}: damaged (exemplar {segment}: "), message
+    assert _files_of(path) == before
+
+
+def test_the_skeleton_of_a_knowledge_base_of_many_sessions_is_found_reading_their_folders_once(tmp_path,
+                                                                                                monkeypatch):
+    # generate -o x.bvh and show primitive look for the skeleton beside the recordings: every segment's source
+    # was placed by reading the folders of every session again (a JSON object of them), so a knowledge base of
+    # 2000 sessions and 40 800 segments took 34 s to export a BVH (its CSV 1.6 s).
+    from primctl.kb import generation, store
+
+    path = tmp_path / "kb.sqlite"
+    for recording in ("13_30", "86_09"):
+        _, _, kb = learn_files([data.recording(recording)], Config(), kb_path=str(path), quiet=True)
+        kb.close()
+    reads = []
+    real = store.KnowledgeBase.meta
+
+    def counted(self, key, default=None):
+        reads.append(key)
+        return real(self, key, default)
+
+    monkeypatch.setattr(store.KnowledgeBase, "meta", counted)
+    skeleton = generation.knowledge_base_skeleton(path)
+    assert generation.knowledge_base_body(path) is None  # (it learned no BVH file)
+    kb = open_knowledge_base(path)
+    try:
+        segments = len(kb.segment_rows())
+    finally:
+        kb.close()
+    assert segments > 20 and reads.count("session_folders") <= 2, (segments, reads.count("session_folders"))
+    assert os.path.samefile(skeleton.path, data.recording("86_01").parent / "86.asf")
+
+
+@pytest.mark.skipif(os.geteuid() == 0 and not _can_unshare_mounts(), reason="root needs a mount namespace")
+def test_a_knowledge_base_in_a_read_only_folder_whose_name_is_not_utf8_is_read(tmp_path):
+    # Read-only, it is opened by a file: URI, which could not quote a name in another encoding: internal error
+    # (UnicodeEncodeError, exit 70).
+    folder = tmp_path / "caf\udce9"  # "café" in Latin-1
+    folder.mkdir()
+    path = _knowledge_base_with_one_recording(folder)
+    result = _read_only(folder, [PRIMCTL, "kb", "info", path])
+    assert result.returncode == 0 and "14 segments seen" in result.stdout, result.stderr
+    assert "caf\\xe9" in result.stdout.splitlines()[0], result.stdout  # (the name shown escaped)
+
+
+@pytest.mark.parametrize("then", ["", "kb.begin_session('primctl learn (killed)')"])
+def test_a_journal_left_by_another_knowledge_base_is_not_applied_to_this_one(tmp_path, then):
+    # A writer killed leaves its changes in <kb>-wal; a knowledge base moved into that name (mv other.sqlite
+    # kb.sqlite) got them applied by SQLite, which ties the journal to the file by its name only: kb info showed
+    # the killed run's 14 segments for one of 19, and closing wrote them into it, its own segments lost.
+    killed = _killed_while_writing(tmp_path, then)
+    other = tmp_path / "other"
+    other.mkdir()
+    path = other / "kb.sqlite"
+    _, _, kb = learn_files([data.recording("86_09")], Config(), kb_path=str(path), quiet=True)
+    kb.close()
+    db = sqlite3.connect(path)
+    db.execute("UPDATE meta SET value = '\"2026-01-01T00:00:00+00:00\"' WHERE key = 'created'")  # (made apart)
+    db.commit()
+    segments = db.execute("SELECT COUNT(*) FROM segments").fetchone()[0]
+    db.close()
+    shutil.copy(f"{killed}-wal", f"{path}-wal")
+    before = path.read_bytes()
+    for command in (["kb", "info", path], ["learn", data.recording("13_29"), "--kb", path]):
+        result = run_primctl(*command, check=False)
+        message = result.stderr.strip().splitlines()[-1]
+        assert result.returncode == 5, result.stderr
+        assert message.startswith(f"primctl: {path}: ") and f"{path}-wal" in message, message
+        assert "another knowledge base" in message, message
+        assert path.read_bytes() == before
+    os.remove(f"{path}-wal")  # moved away, the file is read as it is
+    assert f"{segments} segments seen" in run_primctl("kb", "info", path).stdout
+
+
+def test_kb_info_counts_the_segments_of_many_interrupted_sessions_in_one_pass(tmp_path, learned_kb, monkeypatch):
+    # Each file of an interrupted session had its saved segments counted by a scan of every segment: 1600
+    # interrupted sessions of 41 000 segments took 5.3 s (quadratic).
+    from primctl.kb import view
+
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)
+    rows = db.execute("SELECT * FROM segments").fetchall()
+    number = max(r[0] for r in rows) + 1
+    for session in range(2, 32):  # 30 more sessions, killed, each with its own segments
+        db.execute("INSERT INTO sessions (id, started, command, primctl_version) VALUES "
+                   "(?, '2020-01-01T00:00:00+00:00', 'primctl learn', '0')", (session,))
+        db.execute("INSERT INTO session_files (session, position, source, frames) VALUES (?, 1, ?, 50)",
+                   (session, f"take{session}.amc"))
+        for k in range(session % 4):
+            db.execute("INSERT INTO segments VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                       (number, session, f"take{session}.amc", *rows[k][3:]))
+            number += 1
+    db.execute("UPDATE meta SET value = ? WHERE key = 'next_segment'", (str(number),))
+    db.commit()
+    db.close()
+    statements = []
+    real = view.open_knowledge_base
+
+    def traced(*args, **options):
+        kb = real(*args, **options)
+        kb.db.set_trace_callback(statements.append)
+        return kb
+
+    monkeypatch.setattr(view, "open_knowledge_base", traced)
+    info = view.describe(path)
+    for session in range(2, 32):
+        assert f"take{session}.amc: 50 frames, {session % 4} segments saved  (interrupted)" in info, info
+    assert sum("FROM segments" in s for s in statements) <= 2, [s for s in statements if "FROM segments" in s]
+
+
+def test_a_copy_of_the_file_alone_holds_every_recording_learned_to_its_end(tmp_path):
+    # What is saved goes to <kb>-wal first, into the file itself only at SQLite's checkpoints (every 4 MB): a
+    # knowledge base copied without its -wal (cp kb.sqlite, while a learn went on or after one was killed) read
+    # "nothing learned yet" of a recording learned to its end. Each finished recording is checkpointed.
+    path = _killed_while_writing(tmp_path)
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    shutil.copy(path, copy / "kb.sqlite")
+    info = run_primctl("kb", "info", copy / "kb.sqlite").stdout
+    assert "14 segments seen" in info and "13_30.amc.gz: 2465 frames, 14 segments" in info, info

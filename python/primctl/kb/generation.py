@@ -263,8 +263,8 @@ def knowledge_base_body(kb_path):
     (the body model of the run)."""
     kb = open_knowledge_base(kb_path)
     try:
-        paths = dict.fromkeys(kb.source_path(row) for row in kb.segment_rows()
-                              if row["source"].lower().endswith(".bvh"))
+        paths = dict.fromkeys(kb.source_paths([row for row in kb.segment_rows()
+                                               if row["source"].lower().endswith(".bvh")]))
     finally:
         kb.close()
     for path in paths:
@@ -282,8 +282,8 @@ def _recordings_skeleton(kb_path):
     (mocap.find_skeleton), or None."""
     kb = open_knowledge_base(kb_path)
     try:
-        paths = dict.fromkeys(kb.source_path(row) for row in kb.segment_rows()
-                              if row["source"].lower().endswith((".amc", ".amc.gz")))
+        paths = dict.fromkeys(kb.source_paths([row for row in kb.segment_rows()
+                                               if row["source"].lower().endswith((".amc", ".amc.gz"))]))
     finally:
         kb.close()
     for path in paths:

@@ -243,7 +243,8 @@ _READ_ONLY_ERRNOS = (errno.EACCES, errno.EPERM, errno.EROFS)
 def _this_command() -> str:
     argv = list(sys.argv) or ["python"]
     name = os.path.basename(argv[0])
-    if name.startswith("primctl") or name in ("cli.py", "__main__.py"):
+    # (python -m primctl.cli, or primctl.entry: the command run again in a network namespace by start --isolated)
+    if name.startswith("primctl") or name in ("cli.py", "entry.py", "__main__.py"):
         name = "primctl"
     # Shown escaped: an argument that is not UTF-8 (a file name in another encoding) or holds terminal escapes
     # is written into the lock file and quoted in other writers' messages.
@@ -421,6 +422,24 @@ class Restored:
     names: dict = dataclasses.field(default_factory=dict)  # node -> the name people gave it
 
 
+# An exemplar's saved log-likelihood under its own model (per frame) is what its data and model give again, to
+# the digits a change of the machine's vector instructions could move: values that are not the ones learned (a
+# bit flipped on the disk, a value edited by hand) give another one, and are refused before learning from them.
+OWN_FIT_TOLERANCE = 1e-6
+
+
+def _check_own_fit(kb: "KnowledgeBase", segment: int, data: np.ndarray, model, own) -> None:
+    if not isinstance(own, (int, float)) or not math.isfinite(own):
+        raise kb._damaged(f"exemplar {segment}: its log-likelihood {shown(own, 40)} is not a number")
+    try:
+        fit = _core.hmm_log_likelihood(model, data) / len(data) if len(data) else math.nan
+    except ValueError:  # (the core refuses values that are not finite)
+        fit = math.nan
+    if not math.isclose(fit, own, rel_tol=OWN_FIT_TOLERANCE, abs_tol=OWN_FIT_TOLERANCE):
+        raise kb._damaged(f"exemplar {segment}: its data and model give a log-likelihood of {fit:.6g} per frame, "
+                          f"{own:.6g} was saved: its values are not those learned")
+
+
 def _now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
@@ -590,11 +609,19 @@ class KnowledgeBase:
         """Where a segment row's source recording is from here: its source as given when that is a file from here
         (absolute, or the recordings moved with the knowledge base), else taken from the folder its session ran
         in (a knowledge base written before it kept folders: as given)."""
-        source = segment["source"]
-        folder = (self.meta("session_folders") or {}).get(str(segment["session"]))
-        if os.path.isabs(source) or folder is None or os.path.isfile(source):
-            return source
-        return os.path.join(folder, source)
+        return self.source_paths([segment])[0]
+
+    def source_paths(self, segments) -> list[str]:
+        """source_path() of each segment row, the sessions' folders read once and each (session, source) placed
+        once: a knowledge base of months holds thousands of sessions and tens of thousands of segments."""
+        folders = self.meta("session_folders") or {}
+        placed = {}
+        for key in dict.fromkeys((segment["session"], segment["source"]) for segment in segments):
+            session, source = key
+            folder = folders.get(str(session))
+            placed[key] = (source if os.path.isabs(source) or folder is None or os.path.isfile(source)
+                           else os.path.join(folder, source))
+        return [placed[(segment["session"], segment["source"])] for segment in segments]
 
     def begin_file(self, source: str, frames: int) -> None:
         self._segment_position += 1
@@ -609,10 +636,21 @@ class KnowledgeBase:
             self.db.execute("UPDATE session_files SET segments = ?, frames = COALESCE(?, frames), finished = 1 "
                             "WHERE session = ? AND position = ?",
                             (segments, frames, self.session, self._segment_position))
+        self._checkpoint()
+
+    def _checkpoint(self) -> None:
+        """Writes what the journal (-wal) holds into the file itself, as far as no reader needs it: a copy of the
+        file alone (without its -wal) then holds every recording learned to its end. A checkpoint that fails (a
+        full disk) loses nothing: the journal keeps it, and the next one, or the last close, writes it."""
+        try:
+            self.db.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
+        except sqlite3.Error:
+            pass
 
     def end_session(self) -> None:
         with self._writing("the end of the session"):
             self.db.execute("UPDATE sessions SET finished = ? WHERE id = ?", (_now(), self.session))
+        self._checkpoint()
 
     # -- what the primitives are made of
     def record_robot(self, robot) -> None:
@@ -756,17 +794,29 @@ class KnowledgeBase:
         if dimension_saved != -1 and len(channels) != dimension_saved:
             raise self._damaged(f"meta 'channels' names {len(channels)} channels, its primitives have "
                                 f"{dimension_saved}")
-        exemplars = {}
-        for segment, frames, dimension, blob, model, own in self.db.execute("SELECT * FROM exemplars"):
-            self._reading_part = f"exemplar {segment}"
-            values = np.frombuffer(blob, dtype="<f8")
-            if values.size != frames * dimension:
-                raise KnowledgeBaseError(f"{where}: exemplar {segment} is damaged ({values.size} values for "
-                                         f"{frames} x {dimension})")
-            exemplars[segment] = _core.Exemplar(segment, values.reshape(frames, dimension).copy(),
-                                                model_from_bytes(model, f"{where}: exemplar {segment}"), own)
-        nodes = []
         rows = self.db.execute("SELECT * FROM nodes ORDER BY id").fetchall()
+        lists = {}  # node -> the segments of its pool and of its members
+        for row in rows:
+            self._reading_part = f"node {row[0]}"
+            lists[row[0]] = (json.loads(row[10]), json.loads(row[11]))
+        # Only the exemplars the tree holds: the file keeps every exemplar ever saved (history), the tree at most
+        # tree.max_kept_exemplars, so reading them all grew with every session (time and memory).
+        held = sorted({s for pool, members in lists.values() for s in pool + members if _is_int(s, 0, MAX_COUNT)})
+        exemplars = {}
+        for first in range(0, len(held), 500):  # (within SQLite's limit on the parameters of one statement)
+            part = held[first:first + 500]
+            for segment, frames, dimension, blob, model, own in self.db.execute(
+                    f"SELECT * FROM exemplars WHERE segment IN ({', '.join('?' * len(part))})", part):
+                self._reading_part = f"exemplar {segment}"
+                values = np.frombuffer(blob, dtype="<f8")
+                if values.size != frames * dimension:
+                    raise KnowledgeBaseError(f"{where}: exemplar {segment} is damaged ({values.size} values for "
+                                             f"{frames} x {dimension})")
+                values = values.reshape(frames, dimension).copy()
+                model = model_from_bytes(model, f"{where}: exemplar {segment}")
+                _check_own_fit(self, segment, values, model, own)
+                exemplars[segment] = _core.Exemplar(segment, values, model, own)
+        nodes = []
         for (node_id, parent, depth, has_model, model, radius, cutoff, placements, revision, children, pool,
              members, history) in rows:
             self._reading_part = f"node {node_id}"
@@ -782,8 +832,8 @@ class KnowledgeBase:
             node.distance_history = list(np.frombuffer(history, dtype="<f8"))
             node.children = json.loads(children)
             try:
-                node.pool = [exemplars[s] for s in json.loads(pool)]
-                node.members = [exemplars[s] for s in json.loads(members)]
+                node.pool = [exemplars[s] for s in lists[node_id][0]]
+                node.members = [exemplars[s] for s in lists[node_id][1]]
             except KeyError as missing:
                 raise KnowledgeBaseError(f"{where}: node {node_id} refers to missing exemplar {missing}") from None
             nodes.append(node)
@@ -860,7 +910,9 @@ class KnowledgeBase:
 
 
 def _read_only_uri(path: str, immutable: bool = False) -> str:
-    return "file:" + urllib.parse.quote(os.path.abspath(path)) + "?mode=ro" + ("&immutable=1" if immutable else "")
+    # (quoted as the bytes the file system names it by: a name in another encoding is not UTF-8 text)
+    return ("file:" + urllib.parse.quote(os.fsencode(os.path.abspath(path))) + "?mode=ro"
+            + ("&immutable=1" if immutable else ""))
 
 
 def _connect_reader(path: str, shared: bool) -> sqlite3.Connection:
@@ -878,7 +930,18 @@ def _connect_reader(path: str, shared: bool) -> sqlite3.Connection:
     except sqlite3.OperationalError:
         db.close()
         folder = os.path.dirname(os.path.abspath(path))
-        if os.access(folder, os.W_OK) or os.path.exists(path + "-wal"):
+        if os.access(folder, os.W_OK):
+            raise
+        if os.path.exists(path + "-wal"):
+            # What its last writer saved is (also) in the -wal, which SQLite reads through an index it keeps in
+            # the -shm beside it, and makes if it is missing: it cannot, here. (Read as immutable, the file
+            # alone would show an older state, or nothing learned.)
+            if not os.path.exists(path + "-shm"):
+                raise KnowledgeBaseError(
+                    f"{path}: what it holds is partly in {path}-wal, which cannot be read without "
+                    f"{os.path.basename(path)}-shm beside it, and the folder {folder} is read-only (SQLite "
+                    f"makes that file there; a copy left it out?): copy {os.path.basename(path)} and its -wal "
+                    f"into a folder that can be written and read it there; left untouched") from None
             raise
     return sqlite3.connect(_read_only_uri(path, immutable=True), uri=True, check_same_thread=not shared)
 
@@ -893,10 +956,12 @@ def _check_writable(path: str) -> None:
 
 
 def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: bool = False,
-                        fresh: bool = False) -> KnowledgeBase:
+                        fresh: str | None = None) -> KnowledgeBase:
     """create=True opens it for writing (making it if needed): the one writer, holding the lock until close();
     otherwise a reader (read-only, no lock). shared: the connection may be used from another thread (the caller
-    serialises the use). fresh (a writer): what the file held is removed first, under the lock."""
+    serialises the use). fresh (a writer), a command ("primctl demo"): what the file held is removed first, under
+    the lock, if only sessions of that command made it (anything else, or a file that is no knowledge base, is
+    refused and left as it was)."""
     path = os.fspath(path)
     special = special_file(path)
     if special is not None:
@@ -911,6 +976,7 @@ def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: b
         lock = WriterLock(path).acquire()
     try:
         if fresh and lock is not None:
+            _check_replaceable(path, fresh)
             for suffix in ("", "-wal", "-shm"):
                 if os.path.exists(path + suffix):
                     os.remove(path + suffix)
@@ -919,6 +985,29 @@ def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: b
         if lock is not None:
             lock.release()
         raise
+
+
+def _check_replaceable(path: str, command: str) -> None:
+    """KnowledgeBaseError unless the file at `path` (if any) is a knowledge base that only sessions of `command`
+    made, which may be emptied to start anew: another command's sessions are somebody's learning."""
+    if not os.path.exists(path) or (os.path.isfile(path) and os.path.getsize(path) == 0):
+        return
+    try:
+        kb = open_knowledge_base(path)
+    except KnowledgeBaseError as error:
+        said = str(error).removesuffix("; left untouched")
+        raise KnowledgeBaseError(f"{said}; {command} would have replaced it with a new knowledge base: move it or "
+                                 f"give another folder; left untouched") from None
+    advice = f"{command} --keep continues it, or give another folder; left untouched"
+    try:
+        others = [s for s in kb.sessions() if s["command"] != command]
+    finally:
+        kb.close()
+    if others:
+        commands = sorted({shown(s["command"].split(" --")[0].split(" /")[0], 40) for s in others})
+        raise KnowledgeBaseError(f"{path}: holds {len(others)} session{'s' if len(others) > 1 else ''} of other "
+                                 f"commands than {command} ({', '.join(commands)}), which a new one would erase: "
+                                 f"{advice}")
 
 
 def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> KnowledgeBase:
@@ -937,6 +1026,8 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
             raise KnowledgeBaseError(f"{path}: empty, nothing learned yet (its first writer has not written it)")
         if create:
             _check_writable(path)
+        if head:
+            _refuse_journal_of_another(path)
     db = None
     try:
         db = sqlite3.connect(path, check_same_thread=not shared) if create else _connect_reader(path, shared)
@@ -986,6 +1077,54 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
             _remove_unmade(path)
         raise
     return KnowledgeBase(path, db, lock)
+
+
+_MALFORMED = "malformed"  # (what _created says of a file that SQLite finds damaged)
+
+
+def _created(uri: str):
+    """The meta 'created' of the knowledge base a read-only URI opens; _MALFORMED if SQLite finds it damaged;
+    None if it cannot be read otherwise."""
+    try:
+        db = sqlite3.connect(uri, uri=True)
+    except sqlite3.Error:
+        return None
+    try:
+        row = db.execute("SELECT value FROM meta WHERE key = 'created'").fetchone()
+        return row[0] if row else None
+    except sqlite3.DatabaseError as error:
+        text = str(error).lower()
+        return _MALFORMED if "malformed" in text or "not a database" in text else None
+    finally:
+        db.close()
+
+
+def _refuse_journal_of_another(path: str) -> None:
+    """KnowledgeBaseError when <path>-wal was written to another knowledge base: SQLite ties a journal to its file
+    by name only, and would apply it (a killed writer's journal, the file then replaced by another one: mv) and
+    write it into the file when the last connection closes. The file alone and the file with its journal must
+    be the same knowledge base (made at the same time, meta 'created'), and the journal must fit the file (a
+    journal of another file's pages makes it read as damaged). Read-only connections only: they never write
+    the journal into the file."""
+    try:
+        if os.path.getsize(path + "-wal") == 0:
+            return
+    except OSError:
+        return  # no journal (or one that cannot be looked at: SQLite says what is wrong)
+    alone = _created(_read_only_uri(path, immutable=True))  # (immutable: the journal is not read)
+    if alone is None or alone == _MALFORMED:
+        return  # (the file itself is damaged, or is being made: the checks that follow say so)
+    joined = _created(_read_only_uri(path))
+    if joined is None or joined == alone:
+        return
+    name = os.path.basename(path)
+    made = lambda value: shown(value.strip('"'), 40)
+    whose = ("does not fit it (read with it, the file is damaged; alone it is whole)" if joined == _MALFORMED
+             else f"belongs to another knowledge base (made {made(joined)}, this one {made(alone)})")
+    raise KnowledgeBaseError(f"{path}: {path}-wal beside it {whose}: what a killed writer of another knowledge "
+                             f"base left, which SQLite would write into this file; move {name}-wal away (beside "
+                             f"the knowledge base it belongs to, named as its -wal, it completes that one); left "
+                             f"untouched")
 
 
 def _remove_unmade(path: str) -> None:
