@@ -1040,7 +1040,8 @@ def test_the_skeleton_of_a_knowledge_base_of_many_sessions_is_found_reading_thei
 
     monkeypatch.setattr(store.KnowledgeBase, "meta", counted)
     skeleton = generation.knowledge_base_skeleton(path)
-    assert generation.knowledge_base_body(path) is None  # (it learned no BVH file)
+    body = generation.knowledge_base_body(path)  # (no BVH file: its AMC recordings' skeleton, found beside them)
+    assert body is not None and body.hierarchy is None and os.path.samefile(body.source, skeleton.path)
     kb = open_knowledge_base(path)
     try:
         segments = len(kb.segment_rows())

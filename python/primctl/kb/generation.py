@@ -261,32 +261,32 @@ def knowledge_base_body(kb_path):
     file it learned from, when that file is found here (kb.source_path), else the ASF skeleton of an AMC
     recording it learned, found beside it (its bones' names, lengths, axes and rotation orders); None otherwise
     (the body model of the run)."""
-    kb = open_knowledge_base(kb_path)
-    try:
-        paths = dict.fromkeys(kb.source_paths([row for row in kb.segment_rows()
-                                               if row["source"].lower().endswith(".bvh")]))
-    finally:
-        kb.close()
-    for path in paths:
+    paths = _recording_paths(kb_path, (".bvh", ".amc", ".amc.gz"))
+    for path in (p for p in paths if p.lower().endswith(".bvh")):
         if os.path.isfile(path):
             try:
                 return body_from_bvh(read_bvh(path).hierarchy)
             except (MocapFormatError, BodyModelError):
                 continue  # (another of its BVH files may still be read)
-    skeleton = _recordings_skeleton(kb_path)
+    skeleton = _skeleton_beside([p for p in paths if not p.lower().endswith(".bvh")])
     return body_from_skeleton(skeleton, markers=[]) if skeleton is not None else None
 
 
-def _recordings_skeleton(kb_path):
-    """The ASF skeleton of the first of a knowledge base's AMC recordings found here that has one beside it
-    (mocap.find_skeleton), or None."""
+def _recording_paths(kb_path, suffixes: tuple[str, ...]) -> list[str]:
+    """Where a knowledge base's recordings of these suffixes are found from here (kb.source_paths: the sessions'
+    folders read once), each once, in the order learned."""
     kb = open_knowledge_base(kb_path)
     try:
-        paths = dict.fromkeys(kb.source_paths([row for row in kb.segment_rows()
-                                               if row["source"].lower().endswith((".amc", ".amc.gz"))]))
+        return list(dict.fromkeys(kb.source_paths([row for row in kb.segment_rows()
+                                                   if row["source"].lower().endswith(suffixes)])))
     finally:
         kb.close()
-    for path in paths:
+
+
+def _skeleton_beside(amc_paths):
+    """The ASF skeleton of the first of these AMC recordings found here that has one beside it
+    (mocap.find_skeleton), or None."""
+    for path in amc_paths:
         asf = find_skeleton(path) if os.path.isfile(path) else None
         if asf is not None:
             try:
@@ -299,7 +299,7 @@ def _recordings_skeleton(kb_path):
 def knowledge_base_skeleton(kb_path):
     """The ASF skeleton a knowledge base learned AMC recordings with: that of the first of its AMC recordings
     found here that has one (mocap.find_skeleton), else the CMU subject 86's (as an AMC without its own is read)."""
-    return _recordings_skeleton(kb_path) or read_asf(CMU / "86.asf")
+    return _skeleton_beside(_recording_paths(kb_path, (".amc", ".amc.gz"))) or read_asf(CMU / "86.asf")
 
 
 def write_motion_bvh(kb_path, motion: GeneratedMotion, output) -> str:
