@@ -67,6 +67,12 @@ void bind_kinematics(py::module_& m) {
             [](Configuration& c, const Eigen::Matrix3d& r) { c.base.rotation = r; })
         .def_readwrite("joints", &Configuration::joints);
 
+    py::class_<JointMimic>(m, "JointMimic", "A mimic joint: value = multiplier * master + offset (joint indices).")
+        .def_readonly("joint", &JointMimic::joint)
+        .def_readonly("master", &JointMimic::master)
+        .def_readonly("multiplier", &JointMimic::multiplier)
+        .def_readonly("offset", &JointMimic::offset);
+
     py::class_<BodyModel>(m, "BodyModel", "A URDF body (floating base at the root link) with its marker set.")
         .def_static("from_urdf", &BodyModel::from_urdf, py::arg("urdf_xml"), py::arg("source") = "<urdf>")
         .def_static("from_urdf_file", &BodyModel::from_urdf_file, py::arg("path"))
@@ -84,6 +90,8 @@ void bind_kinematics(py::module_& m) {
              "couples a CMU skeleton's spine (the same axis of lowerback-upperback and upperback-thorax), as every "
              "reader of a human body model does")
         .def_property_readonly("coupled_joints", &BodyModel::coupled_joints)
+        .def_property_readonly("mimics", &BodyModel::mimics,
+                               "The URDF's mimic joints, each following a joint that mimics none.")
         .def_property_readonly("markers", &BodyModel::markers)
         .def("neutral", &BodyModel::neutral)
         .def("joint_axis", &BodyModel::joint_axis, py::arg("link"),

@@ -185,14 +185,16 @@ def test_a_map_whose_names_the_live_engine_cannot_carry_is_refused_before_any_ru
 
 def test_a_urdf_that_does_not_load_says_why(tmp_path):
     urdf = tmp_path / "broken.urdf"
+    # (a floating joint below the root: root link a holds c as well; a root whose one child floats is left out)
     urdf.write_text("<robot name='x'><link name='a'/><joint name='j' type='floating'><parent link='a'/>"
-                    "<child link='b'/></joint><link name='b'/></robot>")
+                    "<child link='b'/></joint><link name='b'/><joint name='k' type='fixed'><parent link='a'/>"
+                    "<child link='c'/></joint><link name='c'/></robot>")
     (tmp_path / "broken.toml").write_text(open(map_path_of("g1")).read().replace(
         'urdf = "package://example-robot-data/robots/g1_description/urdf/g1_29dof_rev_1_0.urdf"', 'urdf = "broken.urdf"'))
-    with pytest.raises(RobotError, match="joint 'j' is floating or planar"):
+    with pytest.raises(RobotError, match="joint 'j' \\(to link 'b'\\) is floating; only the root link floats"):
         load_robot(str(urdf))
     result = run_primctl("retarget", data.recording("86_01"), "--robot", urdf, "-o", tmp_path / "x.csv", check=False)
-    assert result.returncode == 3 and "floating or planar" in result.stderr
+    assert result.returncode == 3 and "is floating; only the root link floats" in result.stderr
     result = run_primctl("retarget", data.recording("86_01"), "--robot", tmp_path / "none.urdf", "-o",
                          tmp_path / "x.csv", check=False)
     assert result.returncode == 3 and "none.urdf: no such file" in result.stderr

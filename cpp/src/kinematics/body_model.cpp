@@ -1,5 +1,6 @@
 #include "primctl/kinematics/body_model.hpp"
 
+#include <cmath>
 #include <fstream>
 #include <functional>
 #include <iterator>
@@ -33,8 +34,12 @@ KDL::Segment to_segment(const urdf::Link& link, const std::string& source) {
             return KDL::Segment(link.name, KDL::Joint(joint.name, origin.p, origin.M * axis, KDL::Joint::TransAxis), origin);
         case urdf::Joint::FIXED:
             return KDL::Segment(link.name, KDL::Joint(joint.name, KDL::Joint::Fixed), origin);
+        case urdf::Joint::PLANAR:
+            throw Error(source + ": joint '" + joint.name + "' (to link '" + link.name + "') is planar: primctl "
+                        "moves a body's root link freely (its floating base) and no joint below it so");
         default:
-            throw Error(source + ": joint '" + joint.name + "' is floating or planar; only the root link may float");
+            throw Error(source + ": joint '" + joint.name + "' (to link '" + link.name + "') is floating; only the "
+                        "root link floats (a root link without geometry whose one child floats is left out)");
     }
 }
 
@@ -42,8 +47,15 @@ KDL::Segment to_segment(const urdf::Link& link, const std::string& source) {
 
 BodyModel BodyModel::from_urdf(const std::string& urdf_xml, const std::string& source) {
     const urdf::ModelInterfaceSharedPtr parsed = parse_urdf(urdf_xml, source);
-    const urdf::LinkConstSharedPtr root = parsed->getRoot();
+    urdf::LinkConstSharedPtr root = parsed->getRoot();
     require(root != nullptr, source, ": the URDF has no root link");
+    // A `world` link holding the body by a floating joint: the body's own root is the floating base.
+    size_t left_out = 0;
+    if (root->child_links.size() == 1 && root->child_joints.size() == 1 &&
+        root->child_joints[0]->type == urdf::Joint::FLOATING && !root->visual && !root->collision) {
+        root = root->child_links[0];
+        left_out = 1;
+    }
     BodyModel model;
     model.name_ = parsed->getName();
     model.root_link_ = root->name;
@@ -68,8 +80,10 @@ BodyModel BodyModel::from_urdf(const std::string& urdf_xml, const std::string& s
                 joint_index = static_cast<int>(model.joint_names_.size());
                 model.joint_names_.push_back(child->parent_joint->name);
                 const auto& limits = child->parent_joint->limits;
-                const bool bounded = limits && child->parent_joint->type != urdf::Joint::CONTINUOUS &&
-                                     limits->upper > limits->lower;
+                const bool bounded = limits && child->parent_joint->type != urdf::Joint::CONTINUOUS;
+                require(!bounded || limits->lower <= limits->upper, source, ": joint '", child->parent_joint->name,
+                        "' has its lower limit ", limits ? limits->lower : 0.0, " above its upper limit ",
+                        limits ? limits->upper : 0.0);
                 lower.push_back(bounded ? limits->lower : -1e9);
                 upper.push_back(bounded ? limits->upper : 1e9);
             }
@@ -78,8 +92,32 @@ BodyModel BodyModel::from_urdf(const std::string& urdf_xml, const std::string& s
         }
     };
     visit(root, 0);
-    require(model.link_names_.size() == parsed->links_.size(), source, ": ",
-            parsed->links_.size() - model.link_names_.size(), " links are not connected to the root");
+    require(model.link_names_.size() + left_out == parsed->links_.size(), source, ": ",
+            parsed->links_.size() - left_out - model.link_names_.size(), " links are not connected to the root");
+    // Mimic joints, each followed to the first joint of its chain of mimics.
+    std::map<int, JointMimic> direct;
+    for (const auto& [name, joint] : parsed->joints_) {
+        if (!joint->mimic) continue;
+        const int j = model.joint_index(name);
+        if (j < 0) continue;  // a fixed joint's mimic moves nothing
+        const int master = model.joint_index(joint->mimic->joint_name);
+        require(master >= 0, source, ": joint '", name, "' mimics '", joint->mimic->joint_name,
+                "', which is not a movable joint of the URDF");
+        require(std::isfinite(joint->mimic->multiplier) && std::isfinite(joint->mimic->offset), source, ": joint '",
+                name, "' mimics '", joint->mimic->joint_name, "' with a multiplier or offset that is not finite");
+        direct[j] = JointMimic{j, master, joint->mimic->multiplier, joint->mimic->offset};
+    }
+    for (const auto& [j, first] : direct) {
+        JointMimic resolved = first;
+        for (size_t steps = 0; direct.count(resolved.master); ++steps) {
+            require(steps < direct.size(), source, ": joint '", model.joint_names_[static_cast<size_t>(j)],
+                    "' mimics joints that mimic each other in a loop");
+            const JointMimic& next = direct.at(resolved.master);
+            resolved = JointMimic{j, next.master, resolved.multiplier * next.multiplier,
+                                  resolved.multiplier * next.offset + resolved.offset};
+        }
+        model.mimics_.push_back(resolved);
+    }
     model.lower_ = Eigen::Map<Vector>(lower.data(), static_cast<Index>(lower.size()));
     model.upper_ = Eigen::Map<Vector>(upper.data(), static_cast<Index>(upper.size()));
     model.build_tree(source);
@@ -231,9 +269,15 @@ void BodyModel::set_markers(const std::vector<Marker>& markers) {
     marker_links_ = links;
 }
 
+void BodyModel::apply_mimics(Vector& joints) const {
+    for (const JointMimic& mimic : mimics_)
+        joints[mimic.joint] = mimic.multiplier * joints[mimic.master] + mimic.offset;
+}
+
 Configuration BodyModel::neutral() const {
     Configuration c;
     c.joints = Vector::Zero(joint_count()).cwiseMax(lower_).cwiseMin(upper_);
+    apply_mimics(c.joints);
     return c;
 }
 

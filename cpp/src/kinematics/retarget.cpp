@@ -38,6 +38,13 @@ Eigen::Matrix3d body_axes(const Eigen::Vector3d& left_direction, const Eigen::Ve
     return axes;
 }
 
+// A model's link names, for a refusal that names one it does not have.
+std::string listed(const std::vector<std::string>& names) {
+    std::string out;
+    for (const std::string& name : names) out += (out.empty() ? "" : ", ") + name;
+    return out;
+}
+
 }  // namespace
 
 Vector joint_velocity_limits(const std::string& urdf_xml, const BodyModel& model, const std::string& source) {
@@ -65,9 +72,9 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
         const KeyBody& body = map.bodies[k];
         const int h = human.link_index(body.human_link), r = robot.link_index(body.robot_link);
         require(h >= 0, "key body '", body.name, "': human link '", body.human_link, "' is not in model '",
-                human.name(), "'");
+                human.name(), "' (its links: ", listed(human.link_names()), ")");
         require(r >= 0, "key body '", body.name, "': robot link '", body.robot_link, "' is not in robot '",
-                robot.name(), "'");
+                robot.name(), "' (its links: ", listed(robot.link_names()), ")");
         require(body.position_weight >= 0 && std::isfinite(body.position_weight) && body.orientation_weight >= 0 &&
                     std::isfinite(body.orientation_weight),
                 "key body '", body.name, "': weights must be finite and >= 0, got ", body.position_weight, ", ",
@@ -118,16 +125,46 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
         prismatic_[static_cast<size_t>(j)] = joint.getType() == KDL::Joint::TransAxis ? 1 : 0;
         joint_links_[static_cast<size_t>(j)] = l;
     }
+    // A mimic joint is not solved for: it turns with its master, whose column carries it (times its multiplier),
+    // and whose box keeps it within its own position and velocity limits.
+    std::vector<int> master(static_cast<size_t>(J));
+    column_factors_.assign(static_cast<size_t>(J), 1.0);
+    for (int j = 0; j < J; ++j) master[static_cast<size_t>(j)] = j;
+    for (const JointMimic& mimic : robot.mimics()) {
+        master[static_cast<size_t>(mimic.joint)] = mimic.master;
+        column_factors_[static_cast<size_t>(mimic.joint)] = mimic.multiplier;
+    }
     std::vector<char> moves(static_cast<size_t>(J), 0);
     for (int link : robot_links_)
         for (int l = link; l > 0; l = robot.parent_link(l))
-            if (robot.joint_of_link(l) >= 0) moves[static_cast<size_t>(robot.joint_of_link(l))] = 1;
+            if (robot.joint_of_link(l) >= 0)
+                moves[static_cast<size_t>(master[static_cast<size_t>(robot.joint_of_link(l))])] = 1;
     std::vector<int> column(static_cast<size_t>(J), -1);
     for (int j = 0; j < J; ++j)
         if (moves[static_cast<size_t>(j)]) {
             column[static_cast<size_t>(j)] = static_cast<int>(active_.size());
             active_.push_back(j);
         }
+    box_lower_ = robot.lower_limits();
+    box_upper_ = robot.upper_limits();
+    box_velocity_ = map.velocity_limits;
+    for (int j = 0; j < J; ++j)
+        if (!(std::isfinite(box_velocity_[j]) && box_velocity_[j] > 0)) box_velocity_[j] = 0.0;
+    for (const JointMimic& mimic : robot.mimics()) {
+        column[static_cast<size_t>(mimic.joint)] = column[static_cast<size_t>(mimic.master)];
+        const double m = mimic.multiplier;
+        if (m == 0.0) continue;
+        const double a = (robot.lower_limits()[mimic.joint] - mimic.offset) / m;
+        const double b = (robot.upper_limits()[mimic.joint] - mimic.offset) / m;
+        box_lower_[mimic.master] = std::max(box_lower_[mimic.master], std::min(a, b));
+        box_upper_[mimic.master] = std::min(box_upper_[mimic.master], std::max(a, b));
+        const double v = map.velocity_limits[mimic.joint];
+        if (std::isfinite(v) && v > 0) {
+            const double through = v / std::abs(m);
+            double& bound = box_velocity_[mimic.master];
+            bound = bound > 0 ? std::min(bound, through) : through;
+        }
+    }
     for (int link : robot_links_) {
         std::vector<int> chain;
         for (int l = link; l > 0; l = robot.parent_link(l))
@@ -412,7 +449,8 @@ void Retargeter::build_system(const Configuration& robot, const Configuration& p
             const Eigen::Isometry3d& joint_frame = robot_fk_.link_frame(joint_links_[static_cast<size_t>(j)]);
             const Eigen::Vector3d axis = joint_frame.linear() * joint_axes_[static_cast<size_t>(j)];
             const Eigen::Vector3d v = prismatic_[static_cast<size_t>(j)] ? axis : Eigen::Vector3d(axis.cross(point - joint_frame.translation()));
-            jacobian_.block(r, 6 + c, rows, 1) = weight * v.segment(first, rows);
+            jacobian_.block(r, 6 + c, rows, 1) +=
+                weight * column_factors_[static_cast<size_t>(j)] * v.segment(first, rows);
         }
     };
     for (size_t k = 0; k < B; ++k, row += 6) {
@@ -425,7 +463,8 @@ void Retargeter::build_system(const Configuration& robot, const Configuration& p
                 if (prismatic_[static_cast<size_t>(j)]) continue;
                 const int c = active_column_[static_cast<size_t>(j)];
                 const Eigen::Isometry3d& joint_frame = robot_fk_.link_frame(joint_links_[static_cast<size_t>(j)]);
-                jacobian_.block<3, 1>(row + 3, 6 + c) = orientation_weight * (joint_frame.linear() * joint_axes_[static_cast<size_t>(j)]);
+                jacobian_.block<3, 1>(row + 3, 6 + c) += orientation_weight * column_factors_[static_cast<size_t>(j)] *
+                                                         (joint_frame.linear() * joint_axes_[static_cast<size_t>(j)]);
             }
         }
     }
@@ -454,9 +493,9 @@ void Retargeter::solve(Configuration& robot, const Configuration& previous, int 
     const double frame_time = 1.0 / settings_.frame_rate;
     for (size_t a = 0; a < active_.size(); ++a) {
         const int j = active_[a];
-        double low = robot_.lower_limits()[j], high = robot_.upper_limits()[j];
-        const double v = map_.velocity_limits[j];
-        if (bounded && std::isfinite(v) && v > 0) {
+        double low = box_lower_[j], high = box_upper_[j];
+        const double v = box_velocity_[j];
+        if (bounded && v > 0) {
             low = std::max(low, previous.joints[j] - v * frame_time);
             high = std::min(high, previous.joints[j] + v * frame_time);
         }
@@ -464,6 +503,7 @@ void Retargeter::solve(Configuration& robot, const Configuration& previous, int 
         upper_[static_cast<Index>(a)] = std::max(low, high);
         robot.joints[j] = std::clamp(robot.joints[j], lower_[static_cast<Index>(a)], upper_[static_cast<Index>(a)]);
     }
+    robot_.apply_mimics(robot.joints);
     const Index n = normal_.rows();
     double cost = evaluate(robot, previous);
     double lambda = 1e-4;
@@ -512,6 +552,7 @@ void Retargeter::solve(Configuration& robot, const Configuration& previous, int 
             for (size_t a = 0; a < active_.size(); ++a)
                 candidate_.joints[active_[a]] = std::clamp(robot.joints[active_[a]] + step_[6 + static_cast<Index>(a)],
                                                            lower_[static_cast<Index>(a)], upper_[static_cast<Index>(a)]);
+            robot_.apply_mimics(candidate_.joints);
             const double candidate_cost = evaluate(candidate_, previous);
             if (candidate_cost < cost) {
                 const double gain = (cost - candidate_cost) / std::max(cost, 1e-300);

@@ -29,8 +29,14 @@ inline urdf::ModelInterfaceSharedPtr parse_urdf(const std::string& urdf_xml, con
         parsed = urdf::parseURDF(urdf_xml);
         console_bridge::restorePreviousOutputHandler();
     }
+    // TinyXML, urdfdom's XML parser, reads no document type declaration's entities: the document ends before
+    // its robot element.
+    const bool entities = urdf_xml.find("<!ENTITY") != std::string::npos;
     require(parsed != nullptr, source, ": not a valid URDF (", collect.first.empty() ? "urdfdom could not parse it"
                                                                                    : "urdfdom: " + collect.first,
+            entities ? "; its <!DOCTYPE> declares entities (<!ENTITY ...>), which urdfdom's XML parser does not "
+                       "expand: write their values in their place, as xacro does"
+                     : "",
             ")");
     return parsed;
 }

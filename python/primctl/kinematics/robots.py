@@ -232,16 +232,9 @@ def mesh_visuals(urdf: str, link_names, base: str) -> list[MeshVisual]:
     return out
 
 
-def mimic_joints(urdf: str, joint_names: list[str]) -> dict[int, Mimic]:
-    index = {name: k for k, name in enumerate(joint_names)}
-    out = {}
-    for joint in ET.fromstring(urdf).iter("joint"):
-        mimic = joint.find("mimic")
-        if mimic is None or joint.get("name") not in index or mimic.get("joint") not in index:
-            continue
-        out[index[joint.get("name")]] = Mimic(index[mimic.get("joint")], float(mimic.get("multiplier", 1.0)),
-                                              float(mimic.get("offset", 0.0)))
-    return out
+def mimic_joints(model) -> dict[int, Mimic]:
+    """The URDF's mimic joints as the core read them (each following a joint that mimics none)."""
+    return {m.joint: Mimic(m.master, m.multiplier, m.offset) for m in model.mimics}
 
 
 def map_path_of(spec: str) -> str:
@@ -389,8 +382,43 @@ def load_robot(spec: str) -> Robot:
     except _core.CoreError as error:
         raise RobotError(f"{error}") from None
     name = table.get("name") or model.name
-    mimics = mimic_joints(urdf, list(model.joint_names))
+    mimics = mimic_joints(model)
     spec = spec if spec in KNOWN_ROBOTS else os.path.abspath(map_path)
     robot = Robot(name=str(name), spec=spec, urdf_path=urdf_path, urdf=urdf, map_path=map_path, model=model,
                   map=_core.RetargetMap(bodies, feet, velocity), velocity_limits=velocity, mimics=mimics)
+    _warn_of_its_measures(robot)
     return robot
+
+
+# A humanoid's pelvis stands this high over its feet at rest, in metres, from a 30 cm toy to a tall person's
+# twice: beyond, the URDF's lengths are most likely in another unit (URDF's are metres).
+LEG_LENGTHS = (0.05, 3.0)
+
+
+def _warn_of_its_measures(robot: Robot) -> None:
+    """Warns (InputWarning) of a URDF whose joints have no position range, and of one whose legs are not of a
+    humanoid's length in metres."""
+    from primctl.mocap.errors import InputWarning
+
+    held = [name for name, low, high in zip(robot.joint_names, robot.lower_limits, robot.upper_limits) if low == high]
+    if held:
+        warnings.warn(InputWarning(
+            f"{shown(robot.urdf_path)}: joint{'s' if len(held) > 1 else ''} {', '.join(held[:5])}"
+            f"{f' and {len(held) - 5} more' if len(held) > 5 else ''} ha{'ve' if len(held) > 1 else 's'} no position "
+            f"range (lower = upper; a <limit> without lower and upper gives 0 and 0): retargeting holds "
+            f"{'them' if len(held) > 1 else 'it'} there"), stacklevel=3)
+    names = list(robot.model.link_names)
+    links = {b.name: names.index(b.robot_link) for b in robot.map.bodies if b.robot_link in names}
+    root = robot.map.bodies[0].name
+    if root not in links or any(f.body not in links for f in robot.map.feet):
+        return  # (the retargeter says which link is missing)
+    rest = robot.model.neutral()
+    frames, _ = _core.forward_kinematics(robot.model, rest.base_position[None], rest.base_rotation[None],
+                                         np.asarray(rest.joints)[None])
+    legs = float(np.mean([frames[0, links[root], 2, 3] - frames[0, links[f.body], 2, 3] for f in robot.map.feet]))
+    low, high = LEG_LENGTHS
+    if not low <= legs <= high:
+        warnings.warn(InputWarning(
+            f"{shown(robot.urdf_path)}: at rest its {robot.map.bodies[0].robot_link} is {legs:.3g} m above its feet "
+            f"(a humanoid's: {low:g} to {high:g} m); URDF lengths are metres: is the file in another unit?"),
+            stacklevel=3)

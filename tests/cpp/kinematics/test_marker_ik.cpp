@@ -90,13 +90,58 @@ TEST(BodyModel, ACmuSpineIsCoupledAxisByAxis) {
 }
 
 TEST(BodyModel, RefusesFloatingJointsInsideTheTree) {
-    const std::string urdf = R"(<robot name="x"><link name="a"/><link name="b"/>
-        <joint name="j" type="floating"><parent link="a"/><child link="b"/></joint></robot>)";
+    const std::string urdf = R"(<robot name="x"><link name="a"/><link name="b"/><link name="c"/>
+        <joint name="j" type="floating"><parent link="a"/><child link="b"/></joint>
+        <joint name="k" type="fixed"><parent link="a"/><child link="c"/></joint></robot>)";
     try {
         BodyModel::from_urdf(urdf, "x.urdf");
         FAIL();
     } catch (const Error& e) {
-        EXPECT_NE(std::string(e.what()).find("x.urdf: joint 'j' is floating or planar"), std::string::npos);
+        EXPECT_NE(std::string(e.what()).find("x.urdf: joint 'j' (to link 'b') is floating; only the root link floats"),
+                  std::string::npos) << e.what();
+    }
+}
+
+TEST(BodyModel, LeavesOutAWorldLinkFloatingTheBody) {
+    // A root without geometry whose one child floats (simulators' `world`): the child is the root.
+    const BodyModel model = BodyModel::from_urdf(R"(<robot name="x"><link name="world"/><link name="pelvis"/>
+        <link name="thigh"/><joint name="float" type="floating"><parent link="world"/><child link="pelvis"/>
+        <origin xyz="0 0 0.9"/></joint><joint name="hip" type="revolute"><parent link="pelvis"/><child link="thigh"/>
+        <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>)", "x.urdf");
+    EXPECT_EQ(model.root_link(), "pelvis");
+    EXPECT_EQ(model.link_names(), (std::vector<std::string>{"pelvis", "thigh"}));
+    EXPECT_EQ(model.joint_names(), (std::vector<std::string>{"hip"}));
+}
+
+TEST(BodyModel, ReadsMimicsToTheirFirstJointAndRefusesSwappedLimits) {
+    auto urdf = [](const std::string& limit, const std::string& mimic) {
+        std::string text = "<robot name='x'><link name='a'/>";
+        for (int k = 1; k <= 3; ++k)
+            text += "<link name='l" + std::to_string(k) + "'/><joint name='j" + std::to_string(k) +
+                    "' type='revolute'><parent link='" + (k == 1 ? std::string("a") : "l" + std::to_string(k - 1)) +
+                    "'/><child link='l" + std::to_string(k) + "'/><axis xyz='0 1 0'/>" + (k == 2 ? limit :
+                    "<limit lower='-1' upper='1' effort='1' velocity='1'/>") + (k == 3 ? mimic : "") + "</joint>";
+        return text + "</robot>";
+    };
+    const std::string limit = "<limit lower='-1' upper='1' effort='1' velocity='1'/><mimic joint='j1' "
+                              "multiplier='2' offset='0.5'/>";
+    const BodyModel model = BodyModel::from_urdf(urdf(limit, "<mimic joint='j2' multiplier='-1'/>"), "x.urdf");
+    ASSERT_EQ(model.mimics().size(), 2u);
+    for (const JointMimic& mimic : model.mimics()) {
+        EXPECT_EQ(mimic.master, 0);
+        EXPECT_DOUBLE_EQ(mimic.multiplier, mimic.joint == 1 ? 2.0 : -2.0);
+        EXPECT_DOUBLE_EQ(mimic.offset, mimic.joint == 1 ? 0.5 : -0.5);
+    }
+    Vector q = Vector::Constant(3, 0.25);
+    model.apply_mimics(q);
+    EXPECT_DOUBLE_EQ(q[1], 1.0);
+    EXPECT_DOUBLE_EQ(q[2], -1.0);
+    try {
+        BodyModel::from_urdf(urdf("<limit lower='1' upper='-1' effort='1' velocity='1'/>", ""), "x.urdf");
+        FAIL();
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("x.urdf: joint 'j2' has its lower limit 1 above its upper limit -1"),
+                  std::string::npos) << e.what();
     }
 }
 

@@ -186,6 +186,10 @@ TEST(Retargeter, NamesTheKeyBodyWhoseLinkIsMissing) {
         EXPECT_NE(std::string(e.what()).find("key body 'l_forearm': robot link 'no_such_link' is not in robot 'biped'"),
                   std::string::npos)
             << e.what();
+        // The links it has, named: the map's author sees what to write.
+        std::string links;
+        for (const auto& link : biped.robot.link_names()) links += (links.empty() ? "" : ", ") + link;
+        EXPECT_NE(std::string(e.what()).find("(its links: " + links + ")"), std::string::npos) << e.what();
     }
     map = biped.map;
     map.feet.pop_back();

@@ -28,6 +28,15 @@ struct BasePose {
     Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
 };
 
+// A joint the URDF couples to another (`<mimic>`): value = multiplier * master + offset, the master being a
+// joint that mimics none (a chain of mimics is followed to its first joint).
+struct JointMimic {
+    int joint = -1;
+    int master = -1;
+    double multiplier = 1.0;
+    double offset = 0.0;
+};
+
 // What IK estimates and FK takes: the base pose and one value per movable joint (radians or metres).
 struct Configuration {
     BasePose base;
@@ -37,7 +46,11 @@ struct Configuration {
 class BodyModel {
 public:
     // Parses URDF text; `source` names it in error messages. Throws primctl::Error on unsupported or broken
-    // models (floating or planar joints inside the tree, links reached twice, no links).
+    // models (floating or planar joints inside the tree, links reached twice, no links, a joint whose lower
+    // position limit is above its upper, mimics in a loop). A root link without geometry whose one child hangs
+    // from it by a floating joint (a `world` link, as simulators write) is left out: that child is the root,
+    // the floating base. A revolute or prismatic joint's bounds are the URDF's (a `<limit>` without lower and
+    // upper: both 0, the joint held there); a continuous joint has none.
     static BodyModel from_urdf(const std::string& urdf_xml, const std::string& source = "<urdf>");
     static BodyModel from_urdf_file(const std::string& path);
 
@@ -72,7 +85,12 @@ public:
     void couple_spine();
     const std::vector<std::pair<int, int>>& coupled_joints() const { return coupled_joints_; }
 
-    Configuration neutral() const;  // base at the origin, joints at 0 clamped into their limits
+    // The URDF's mimic joints, each following a joint that mimics none (kept by copies).
+    const std::vector<JointMimic>& mimics() const { return mimics_; }
+    // Sets every mimic joint of `joints` from its master (multiplier * master + offset).
+    void apply_mimics(Vector& joints) const;
+
+    Configuration neutral() const;  // base at the origin, joints at 0 clamped into their limits, mimics set
 
     // Where `link`'s joint sits in its parent link's frame (zero for the root): the parent segment's length
     // along its own axes.
@@ -102,6 +120,7 @@ private:
     std::vector<Marker> markers_;
     std::vector<int> marker_links_;
     std::vector<std::pair<int, int>> coupled_joints_;
+    std::vector<JointMimic> mimics_;
     friend class ForwardKinematics;
     // Per link: the KDL segment reaching it and the index of its joint in q (-1 for fixed).
     std::vector<KDL::Segment> segments_;  // copies: the model may be moved, the tree with it

@@ -114,7 +114,8 @@ public:
     const RetargetSettings& settings() const { return settings_; }
     // Per key body: robot length / human length of its link to the parent (the root: pelvis heights).
     const Vector& scales() const { return scales_; }
-    // The joints the IK moves (ancestors of a key body), in the robot's joint order; the others stay at rest.
+    // The joints the IK moves (ancestors of a key body; for a mimic joint among them, its master), in the robot's
+    // joint order; the others stay at rest, mimic joints follow their masters.
     const std::vector<int>& active_joints() const { return active_; }
 
 private:
@@ -148,6 +149,9 @@ private:
     std::vector<Eigen::Vector3d> joint_axes_;       // axis in its child link's frame
     std::vector<char> prismatic_;
     std::vector<int> joint_links_;                  // its child link
+    std::vector<double> column_factors_;            // on its column's: a mimic's multiplier (its master's column)
+    Vector box_lower_, box_upper_, box_velocity_;   // position and velocity bounds (0: none), a master's holding
+                                                    // its mimics within theirs
     // Per frame (preallocated).
     Eigen::Matrix3Xd human_positions_, target_positions_, previous_targets_;
     std::vector<Eigen::Matrix3d> human_rotations_, target_rotations_;
