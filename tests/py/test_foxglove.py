@@ -4,6 +4,7 @@ the raw LCM ones. The bus is an in-process stand-in (the recorder subscribes and
 them), so nothing goes on the network; test_record.py runs the real command on UDP."""
 
 import os
+import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -521,3 +522,57 @@ def test_a_robot_s_meshes_not_found_here_are_said_when_recorded_for_foxglove(tmp
     note = missing_meshes_note(lost, recorder.missing_meshes)
     assert note.startswith("note: 1 of g1's meshes are not found here (package://nowhere/meshes/lost.stl)"), note
     assert McapRecorder(FakeBus(), tmp_path / "g1b.mcap", default_body(), robot=g1).missing_meshes == []
+
+
+@pytest.mark.parametrize("renamed", ["body", "world"])
+def test_a_robot_whose_link_is_named_as_a_frame_of_the_recording_is_posed_under_one_root(tmp_path, renamed):
+    # A robot's root link named "body" (a common name) or a `world` link fixed to the pelvis (simulators'): the
+    # recording's own frames are "world" and "body" above the robot's root, so its transforms made a link its own
+    # parent ("body" under "body") or a loop (world -> body -> world), and Foxglove could not place the robot.
+    from primctl import _core
+    from primctl.kinematics.robots import load_robot
+    from primctl.kinematics.rotations import quaternion_rotation
+    from test_own_robot import urdf_text, write_robot
+
+    urdf = urdf_text()
+    if renamed == "body":
+        urdf = re.sub(r'"pelvis"', '"body"', urdf)
+    else:
+        urdf = urdf.replace('<robot name="mine">\n', '<robot name="mine">\n<link name="world"/><joint name="fix" '
+                            'type="fixed"><parent link="world"/><child link="pelvis"/></joint>\n')
+    path = write_robot(tmp_path, "mine", urdf)
+    if renamed == "body":
+        (tmp_path / "mine.toml").write_text((tmp_path / "mine.toml").read_text().replace('robot = "pelvis"',
+                                                                                          'robot = "body"'))
+    robot = load_robot(str(path))
+    assert renamed in robot.model.link_names
+    bus, rng = FakeBus(), np.random.default_rng(3)
+    recorder = McapRecorder(bus, tmp_path / "r.mcap", default_body(), robot=robot)
+    m = primctl_msgs.joint_frame_t()
+    m.utime, m.session, m.frame = 1_000_000, 7, 0
+    m.num_joints, m.names = len(robot.joint_names), list(robot.joint_names)
+    m.positions = list(np.clip(rng.uniform(-0.3, 0.3, len(robot.joint_names)), robot.lower_limits,
+                               robot.upper_limits))
+    m.base_position, m.base_orientation, m.base_valid = [0.2, 0.1, 0.8], [1.0, 0.0, 0.0, 0.0], True
+    bus.publish("PRIMCTL_ROBOT", m.encode())
+    recorder.close()
+    _, _, decoded, _, _ = read_all(tmp_path / "r.mcap")
+    transforms = decoded[TRANSFORMS][-1][1].transforms
+    children = [t.child_frame_id for t in transforms]
+    assert len(children) == len(set(children)), children  # one parent each
+    parents = {t.child_frame_id: t for t in transforms}
+    roots = {t.parent_frame_id for t in transforms} - set(children)
+    assert len(roots) == 1, roots
+    frames, _ = _core.forward_kinematics(robot.model, np.array([m.base_position]), np.eye(3)[None],
+                                         np.array([m.positions]))
+    for k, link in enumerate(robot.model.link_names):
+        pose, name, seen = np.eye(4), link, set()
+        while name in parents:
+            assert name not in seen, f"{link}: its frames loop through {name}"
+            seen.add(name)
+            t = parents[name]
+            step = np.eye(4)
+            step[:3, :3] = quaternion_rotation([t.rotation.w, t.rotation.x, t.rotation.y, t.rotation.z])
+            step[:3, 3] = [t.translation.x, t.translation.y, t.translation.z]
+            pose, name = step @ pose, t.parent_frame_id
+        assert np.allclose(pose, frames[0][k], atol=1e-9), link

@@ -42,6 +42,16 @@ JSON_PREFIX = "/primctl/"                # + status, segment, primitive, ...: th
 
 # The model's frame ("body": y up, as the CMU skeleton and its URDF) under Foxglove's z-up "world".
 WORLD, BODY = "world", "body"
+
+
+def frame_apart(name: str, links) -> str:
+    """`name` for a frame of the recording's own, made apart from the body's links (primctl_ before it, as often
+    as a link has it)."""
+    while name in links:
+        name = "primctl_" + name
+    return name
+
+
 _Y_UP_TO_Z_UP = Quaternion(x=float(np.sqrt(0.5)), y=0.0, z=0.0, w=float(np.sqrt(0.5)))
 
 MARKER_DIAMETER = 0.03  # metres
@@ -183,6 +193,9 @@ class FoxgloveBridge:
         self.urdf = body.urdf if robot is None else urdf_with_file_uris(robot.urdf, os.path.dirname(robot.urdf_path),
                                                                         self.missing_meshes)
         self.links = list(model.link_names)
+        # The recording's own frames are named apart from every link (a robot's root may be "body", a simulator's
+        # URDF has a "world" link): a link of that name became its own parent, or a loop.
+        self.world, self.body_frame = (frame_apart(name, self.links) for name in (WORLD, BODY))
         parents = [model.parent_link(k) for k in range(len(self.links))]  # (-1: the root link)
         self.parents = {link: self.links[p] if p >= 0 else "" for link, p in zip(self.links, parents)}
         self.types = message_types()
@@ -305,12 +318,13 @@ class FoxgloveBridge:
         world = {link: frames[k] for k, link in enumerate(self.links)}
         # (the human body's world is y-up, a robot's z-up as Foxglove's)
         up = _Y_UP_TO_Z_UP if self.robot is None else Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-        transforms = [FrameTransform(timestamp=stamp, parent_frame_id=WORLD, child_frame_id=BODY,
+        transforms = [FrameTransform(timestamp=stamp, parent_frame_id=self.world, child_frame_id=self.body_frame,
                                      translation=Vector3(x=0.0, y=0.0, z=0.0), rotation=up)]
         for link in self.links:
             parent = self.parents[link]
             relative = world[link] if not parent else np.linalg.solve(world[parent], world[link])
-            transforms.append(FrameTransform(timestamp=stamp, parent_frame_id=parent or BODY, child_frame_id=link,
+            transforms.append(FrameTransform(timestamp=stamp, parent_frame_id=parent or self.body_frame,
+                                             child_frame_id=link,
                                              translation=_vector(relative[:3, 3]),
                                              rotation=_quaternion(*quaternion_of(relative[:3, :3]))))
         self.transforms.log(FrameTransforms(transforms=transforms), log_time=now)
@@ -324,7 +338,7 @@ class FoxgloveBridge:
                                    size=Vector3(x=MARKER_DIAMETER, y=MARKER_DIAMETER, z=MARKER_DIAMETER),
                                    color=_MARKER_COLOR)
                    for p, seen in zip(positions, m.valid) if seen and np.all(np.isfinite(p))]
-        entity = SceneEntity(timestamp=stamp, frame_id=BODY, id="markers", spheres=spheres)
+        entity = SceneEntity(timestamp=stamp, frame_id=self.body_frame, id="markers", spheres=spheres)
         self.markers.log(SceneUpdate(entities=[entity]), log_time=now)
 
 
