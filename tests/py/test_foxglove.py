@@ -576,3 +576,23 @@ def test_a_robot_whose_link_is_named_as_a_frame_of_the_recording_is_posed_under_
             step[:3, 3] = [t.translation.x, t.translation.y, t.translation.z]
             pose, name = step @ pose, t.parent_frame_id
         assert np.allclose(pose, frames[0][k], atol=1e-9), link
+
+
+def test_a_robot_floating_from_a_world_link_is_described_to_foxglove_as_the_body_posed(tmp_path):
+    # The model leaves out a world link floating the body (its root is the pelvis): the URDF given to Foxglove kept
+    # that link and its floating joint, a second parent of the pelvis beside the recorded transforms.
+    from primctl.kinematics.robots import load_robot
+    from test_own_robot import urdf_text, write_robot
+
+    urdf = urdf_text().replace('<robot name="mine">\n', '<robot name="mine">\n<link name="world"/><joint '
+                               'name="root_joint" type="floating"><parent link="world"/><child link="pelvis"/>'
+                               '</joint>\n')
+    robot = load_robot(str(write_robot(tmp_path, "mine", urdf)))
+    recorder = McapRecorder(FakeBus(), tmp_path / "r.mcap", default_body(), robot=robot)
+    recorder.close()
+    _, _, _, attachments, _ = read_all(tmp_path / "r.mcap")
+    described = next(a.data.decode() for a in attachments if a.name == URDF_ATTACHMENT)
+    assert urdf_links(described) == set(robot.model.link_names)
+    joints = {j.get("name"): j.get("type") for j in ET.fromstring(described).iter("joint")}
+    assert "root_joint" not in joints and len(joints) == len(robot.joint_names)
+    assert all(m.get("filename").startswith("package://") for m in ET.fromstring(described).iter("mesh"))

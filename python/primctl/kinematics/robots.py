@@ -183,6 +183,21 @@ def urdf_with_file_uris(urdf: str, base: str, missing: list | None = None) -> st
     return re.sub(r"""(<mesh\b[^>]*\bfilename\s*=\s*)(["'])(.*?)\2""", resolved, urdf)
 
 
+def urdf_of_model(urdf: str, model) -> str:
+    """The URDF as the core's model has it: a root link it left out (a `world` link floating the body) removed
+    with its joint, the text kept as it is otherwise."""
+    root = ET.fromstring(urdf)
+    links = set(model.link_names)
+    out_links = [link for link in root.findall("link") if link.get("name") not in links]
+    if not out_links:
+        return urdf
+    out_joints = [joint for joint in root.findall("joint") if joint.find("child") is not None
+                  and joint.find("child").get("link") == model.root_link]
+    for element in out_links + out_joints:
+        root.remove(element)
+    return ET.tostring(root, encoding="unicode")
+
+
 def missing_meshes_note(robot, missing: list[str]) -> str:
     """What a session for Foxglove says of a robot's meshes not found here (urdf_with_file_uris' `missing`)."""
     return (f"note: {len(missing)} of {robot.name}'s meshes are not found here ({', '.join(missing[:3])}"

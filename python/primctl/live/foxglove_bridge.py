@@ -29,7 +29,7 @@ import primctl_msgs
 from primctl.live import names
 from primctl.live.lcm_messages import decoded_or_none, message_types
 from primctl.live.notices import new_primitive_text, new_transition_text, recognized_text, recognizing_text
-from primctl.kinematics.robots import urdf_with_file_uris
+from primctl.kinematics.robots import urdf_of_model, urdf_with_file_uris
 from primctl.view.poses import JointFramePoser
 from primctl.view.robot_poses import RobotFramePoser
 
@@ -190,8 +190,8 @@ class FoxgloveBridge:
         self.poser = JointFramePoser(body) if robot is None else RobotFramePoser(robot)
         model = body.model if robot is None else robot.model
         self.missing_meshes: list[str] = []  # a robot's meshes not found here (Foxglove draws their links without)
-        self.urdf = body.urdf if robot is None else urdf_with_file_uris(robot.urdf, os.path.dirname(robot.urdf_path),
-                                                                        self.missing_meshes)
+        self.urdf = body.urdf if robot is None else urdf_with_file_uris(
+            urdf_of_model(robot.urdf, robot.model), os.path.dirname(robot.urdf_path), self.missing_meshes)
         self.links = list(model.link_names)
         # The recording's own frames are named apart from every link (a robot's root may be "body", a simulator's
         # URDF has a "world" link): a link of that name became its own parent, or a loop.
