@@ -59,6 +59,15 @@ void bind_retarget(py::module_& m) {
         .def_readonly("feet", &RetargetMap::feet)
         .def_readonly("velocity_limits", &RetargetMap::velocity_limits);
 
+    m.def(
+        "joint_bounds",
+        [](const BodyModel& robot, const Vector& velocity_limits) {
+            const JointBounds bounds = joint_bounds(robot, velocity_limits);
+            return py::make_tuple(bounds.lower, bounds.upper, bounds.velocity);
+        },
+        py::arg("robot"), py::arg("velocity_limits"),
+        "(lower, upper, velocity) per joint: its limits (velocity 0: none), a master's narrowed so that its mimic "
+        "joints stay within theirs (what the retargeter bounds each joint by; generated motion too).");
     m.def("joint_velocity_limits", &joint_velocity_limits, py::arg("urdf_xml"), py::arg("model"),
           py::arg("source") = "<urdf>",
           "Velocity limit of each joint of `model` (its joint order) as the URDF gives it; 0 where it gives none.");

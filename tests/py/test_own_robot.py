@@ -13,6 +13,7 @@ import pytest
 from amc_pieces import first_frames
 from conftest import run_primctl
 from primctl import data
+from primctl.kinematics.body import default_body
 from primctl.kinematics.robots import RobotError, load_robot
 
 # A 1.5 m humanoid: 6-joint legs, a waist, a neck, 7-joint arms; (name, parent link, xyz, axis, lower, upper).
@@ -165,6 +166,12 @@ def test_a_chain_of_mimics_follows_its_first_joint_and_a_loop_is_refused(tmp_pat
     with pytest.raises(RobotError, match=r"loop\.urdf: joint 'right_wrist_(yaw|pitch)_joint' mimics joints that "
                                          r"mimic each other in a loop"):
         load_robot(str(write_robot(tmp_path, "loop", loop)))
+    # A mimic whose offset puts it past its limits wherever its master is: refused, not solved in an empty box.
+    apart = urdf_text(extra={"right_wrist_pitch": '<mimic joint="right_wrist_yaw_joint" multiplier="0.1" '
+                                                  'offset="3"/>'})
+    with pytest.raises(RobotError, match="joint 'right_wrist_pitch_joint' mimics 'right_wrist_yaw_joint', and no "
+                                         "value within the limits of 'right_wrist_yaw_joint' puts it within its own"):
+        load_robot(str(write_robot(tmp_path, "apart", apart))).retargeter(default_body().model)
     unknown = urdf_text(extra={"right_wrist_yaw": '<mimic joint="wrist_joint"/>'})
     result = run_primctl("retarget", take(tmp_path), "--robot", write_robot(tmp_path, "unknown", unknown), "-o",
                          tmp_path / "u.csv", check=False)
@@ -272,3 +279,53 @@ def load_robot_links(urdf: str) -> list[str]:
     from primctl import _core
 
     return list(_core.BodyModel.from_urdf(urdf).link_names)
+
+
+def test_generated_motion_keeps_a_mimic_with_its_master_within_the_mimics_limits(tmp_path):
+    # Generated motion (within_limits: learned joints' values to a robot trajectory) bounded each master by its
+    # own limits only, then set the mimic from it and clipped it into its own: a wrist pitch mimicking its yaw
+    # twice over moved at twice its velocity limit, and past its position limit it no longer followed its master.
+    from primctl.kinematics.retargeting import within_limits
+
+    urdf = urdf_text(extra={"right_wrist_pitch": '<mimic joint="right_wrist_yaw_joint" multiplier="2"/>'})
+    robot = load_robot(str(write_robot(tmp_path, "wrist", urdf)))
+    names = robot.joint_names
+    yaw, pitch = names.index("right_wrist_yaw_joint"), names.index("right_wrist_pitch_joint")
+    frames = np.zeros((40, 1))
+    frames[5:, 0] = 1.4  # within the yaw's [-1.5, 1.5]; twice that is past the pitch's [-1, 1]
+    out = within_limits(robot, ["right_wrist_yaw_joint"], frames, 120.0)
+    np.testing.assert_allclose(out[:, pitch], 2 * out[:, yaw], atol=1e-12)
+    assert out[:, pitch].max() <= 1.0 + 1e-12 and out[:, yaw].max() == pytest.approx(0.5)
+    assert np.abs(np.diff(out[:, pitch])).max() <= 10.0 / 120.0 + 1e-12
+
+
+def test_a_joint_named_with_a_comma_is_one_column_of_the_csv_and_refused_by_the_live_engine_naming_it(tmp_path):
+    # URDF names are any text: "left knee, joint" was written into the CSV header unquoted, two columns for one
+    # joint (the header one longer than each row); `start --robot` gave primd "robot.joints = ...,left knee, joint,
+    # ..." and the engine stopped (exit 6) saying "robot 'mine' has no joint 'left knee'".
+    import csv
+
+    from primctl.live.engine_config import robot_config_lines
+
+    urdf = urdf_text().replace('name="left_knee_joint"', 'name="left knee, &quot;joint&quot;"')
+    robot = write_robot(tmp_path, "comma", urdf)
+    run_primctl("retarget", take(tmp_path), "--robot", robot, "-o", tmp_path / "c.csv")
+    with open(tmp_path / "c.csv", newline="") as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0][4] == 'left knee, "joint"' and len(rows[0]) == len(JOINTS) + 1
+    assert all(len(row) == len(rows[0]) for row in rows[1:])
+    with pytest.raises(RobotError, match=r"comma\.urdf: joint 'left knee, \"joint\"': the live engine's "
+                                         r"configuration lists the joints it learns by commas"):
+        robot_config_lines(load_robot(str(robot)))
+
+
+def test_a_robot_drawn_without_its_meshes_is_said_to_be_naming_its_urdf(tmp_path):
+    # show pose --robot of a URDF whose package:// meshes are not installed here said "primctl: warning:
+    # UserWarning: 31 meshes of the URDF were not found", naming neither the URDF nor where they were looked for.
+    robot = write_robot(tmp_path, "bare", urdf_text())
+    result = run_primctl("show", "pose", f"{take(tmp_path)}@100", "--robot", robot, "-o", tmp_path / "p.png")
+    warning = [line for line in result.stderr.splitlines() if "meshes" in line]
+    assert len(warning) == 1 and warning[0].startswith(f"primctl: warning: {robot}: 31 of its 31 meshes are not "
+                                                       f"found here (e.g. package://mine_description/meshes/"), warning
+    assert "UserWarning" not in warning[0] and "$PRIMCTL_PACKAGE_PATH" in warning[0], warning
+    assert (tmp_path / "p.png").stat().st_size > 0

@@ -47,6 +47,33 @@ std::string listed(const std::vector<std::string>& names) {
 
 }  // namespace
 
+JointBounds joint_bounds(const BodyModel& robot, const Vector& velocity_limits) {
+    require(velocity_limits.size() == robot.joint_count(), "velocity_limits has ", velocity_limits.size(),
+            " entries, robot '", robot.name(), "' has ", robot.joint_count(), " joints");
+    JointBounds out{robot.lower_limits(), robot.upper_limits(), velocity_limits};
+    for (Index j = 0; j < out.velocity.size(); ++j)
+        if (!(std::isfinite(out.velocity[j]) && out.velocity[j] > 0)) out.velocity[j] = 0.0;
+    for (const JointMimic& mimic : robot.mimics()) {
+        const double m = mimic.multiplier;
+        if (m == 0.0) continue;
+        const double a = (robot.lower_limits()[mimic.joint] - mimic.offset) / m;
+        const double b = (robot.upper_limits()[mimic.joint] - mimic.offset) / m;
+        out.lower[mimic.master] = std::max(out.lower[mimic.master], std::min(a, b));
+        out.upper[mimic.master] = std::min(out.upper[mimic.master], std::max(a, b));
+        require(out.lower[mimic.master] <= out.upper[mimic.master], "robot '", robot.name(), "': joint '",
+                robot.joint_names()[static_cast<size_t>(mimic.joint)], "' mimics '",
+                robot.joint_names()[static_cast<size_t>(mimic.master)], "', and no value within the limits of '",
+                robot.joint_names()[static_cast<size_t>(mimic.master)], "' puts it within its own");
+        const double v = velocity_limits[mimic.joint];
+        if (std::isfinite(v) && v > 0) {
+            const double through = v / std::abs(m);
+            double& bound = out.velocity[mimic.master];
+            bound = bound > 0 ? std::min(bound, through) : through;
+        }
+    }
+    return out;
+}
+
 Vector joint_velocity_limits(const std::string& urdf_xml, const BodyModel& model, const std::string& source) {
     const urdf::ModelInterfaceSharedPtr parsed = parse_urdf(urdf_xml, source);
     Vector limits = Vector::Zero(model.joint_count());
@@ -145,26 +172,12 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
             column[static_cast<size_t>(j)] = static_cast<int>(active_.size());
             active_.push_back(j);
         }
-    box_lower_ = robot.lower_limits();
-    box_upper_ = robot.upper_limits();
-    box_velocity_ = map.velocity_limits;
-    for (int j = 0; j < J; ++j)
-        if (!(std::isfinite(box_velocity_[j]) && box_velocity_[j] > 0)) box_velocity_[j] = 0.0;
-    for (const JointMimic& mimic : robot.mimics()) {
+    for (const JointMimic& mimic : robot.mimics())
         column[static_cast<size_t>(mimic.joint)] = column[static_cast<size_t>(mimic.master)];
-        const double m = mimic.multiplier;
-        if (m == 0.0) continue;
-        const double a = (robot.lower_limits()[mimic.joint] - mimic.offset) / m;
-        const double b = (robot.upper_limits()[mimic.joint] - mimic.offset) / m;
-        box_lower_[mimic.master] = std::max(box_lower_[mimic.master], std::min(a, b));
-        box_upper_[mimic.master] = std::min(box_upper_[mimic.master], std::max(a, b));
-        const double v = map.velocity_limits[mimic.joint];
-        if (std::isfinite(v) && v > 0) {
-            const double through = v / std::abs(m);
-            double& bound = box_velocity_[mimic.master];
-            bound = bound > 0 ? std::min(bound, through) : through;
-        }
-    }
+    const JointBounds bounds = joint_bounds(robot, map.velocity_limits);
+    box_lower_ = bounds.lower;
+    box_upper_ = bounds.upper;
+    box_velocity_ = bounds.velocity;
     for (int link : robot_links_) {
         std::vector<int> chain;
         for (int l = link; l > 0; l = robot.parent_link(l))

@@ -147,15 +147,16 @@ def write_robot_csv(path, joint_names, frame_rate: float, joints: np.ndarray, pr
     extra = [] if primitives is None else [f",{node},{_csv_field(name)}"
                                            for node, name in primitives.frame_primitives()]
     with atomic_output(path, "w", newline="") as handle:
-        handle.write(",".join(["time"] + list(joint_names) + (["primitive", "name"] if extra else [])) + "\n")
+        header = ["time"] + [_csv_field(name) for name in joint_names] + (["primitive", "name"] if extra else [])
+        handle.write(",".join(header) + "\n")
         for t, row in enumerate(joints):
             handle.write(",".join([exact(t / frame_rate)] + [exact(v) for v in row]) + (extra[t] if extra else "")
                          + "\n")
 
 
 def _csv_field(text: str) -> str:
-    """A CSV field: quoted when it holds a comma or a quote."""
-    return f'"{text.replace(chr(34), chr(34) * 2)}"' if any(c in text for c in ',"') else text
+    """A CSV field: quoted when it holds a comma, a quote or a line break."""
+    return f'"{text.replace(chr(34), chr(34) * 2)}"' if any(c in text for c in ',"\r\n') else text
 
 
 def write_robot_json(path, robot: Robot, frame_rate: float, joints: np.ndarray, base_positions=None,
@@ -198,11 +199,13 @@ def within_limits(robot: Robot, channel_names, frames: np.ndarray, frame_rate: f
     unknown = [name for name in channel_names if name not in index]
     if unknown:
         raise RobotError(f"robot {robot.name} has no joint(s) {unknown[:3]} (its joints: {robot.joint_names[:4]}...)")
-    rest = np.clip(np.zeros(len(index)), robot.lower_limits, robot.upper_limits)
+    # (the retargeter's bounds: a master's hold its mimic joints within theirs)
+    lower, upper, velocity = (np.asarray(b) for b in _core.joint_bounds(robot.model, robot.velocity_limits))
+    rest = np.clip(np.zeros(len(index)), lower, upper)
     out = np.tile(rest, (len(frames), 1))
     out[:, [index[name] for name in channel_names]] = frames
-    out = np.clip(out, robot.lower_limits, robot.upper_limits)
-    step = np.where(robot.velocity_limits > 0, robot.velocity_limits / frame_rate, np.inf)
+    out = np.clip(out, lower, upper)
+    step = np.where(velocity > 0, velocity / frame_rate, np.inf)
     for t in range(1, len(out)):
         out[t] = out[t - 1] + np.clip(out[t] - out[t - 1], -step, step)
     return robot.with_mimics(out)

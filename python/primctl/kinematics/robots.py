@@ -138,7 +138,7 @@ class Robot:
     def visuals(self) -> list[MeshVisual]:
         """The mesh visuals of the robot's links, their files resolved (a mesh that cannot be found is left out
         with a warning naming it)."""
-        return mesh_visuals(self.urdf, list(self.model.link_names), os.path.dirname(self.urdf_path))
+        return mesh_visuals(self.urdf, list(self.model.link_names), os.path.dirname(self.urdf_path), self.urdf_path)
 
 
 def package_roots() -> list[str]:
@@ -213,7 +213,8 @@ def _origin(element) -> np.ndarray:
     return origin
 
 
-def mesh_visuals(urdf: str, link_names, base: str) -> list[MeshVisual]:
+def mesh_visuals(urdf: str, link_names, base: str, source: str = "the URDF") -> list[MeshVisual]:
+    """The mesh visuals of the links named (a mesh not found is left out, warned of naming `source`)."""
     root = ET.fromstring(urdf)
     colors = {}
     for material in root.findall("material"):
@@ -243,7 +244,12 @@ def mesh_visuals(urdf: str, link_names, base: str) -> list[MeshVisual]:
                          else colors.get(material.get("name")))
             out.append(MeshVisual(k, _origin(visual.find("origin")), path, scale, color))
     if missing:
-        warnings.warn(f"{len(missing)} meshes of the URDF were not found (e.g. {shown(missing[0])})", stacklevel=2)
+        from primctl.mocap.errors import InputWarning
+
+        warnings.warn(InputWarning(
+            f"{shown(source)}: {len(missing)} of its {len(missing) + len(out)} meshes are not found here (e.g. "
+            f"{shown(missing[0])}): their links are drawn without them (a package:// URI is looked for in "
+            f"$PRIMCTL_PACKAGE_PATH, $ROS_PACKAGE_PATH and the installed cmeel packages)"), stacklevel=2)
     return out
 
 

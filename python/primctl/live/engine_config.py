@@ -10,7 +10,9 @@ import sys
 import numpy as np
 
 from primctl import _core
+from primctl.kinematics.robots import RobotError
 from primctl.pipeline.retarget import learned_channels
+from primctl.printable import shown
 
 DEFAULT_URL = ""  # LCM's default: udpm://239.255.76.67:7667?ttl=0 on a lab network
 DEFAULT_PREFIX = "PRIMCTL_"
@@ -72,8 +74,13 @@ def robot_config_lines(robot, retarget: _core.RetargetSettings | None = None, bo
     feet; their human links as the human `body` names them, Robot.following), the [retarget] settings and the
     human pose matched with the robot's rest (`human_rest`, one frame of Configurations; None: the body's zero
     pose) (cpp/primd/engine_node.cpp reads them)."""
-    lines = [f"robot.name = {robot.name}", f"robot.urdf = {robot.urdf_path}",
-             f"robot.joints = {','.join(learned_channels(robot))}"]
+    learned = learned_channels(robot)
+    for name in learned:
+        if "," in name or name != name.strip() or not name.isprintable():
+            raise RobotError(f"{shown(robot.urdf_path)}: joint {name!r}: the live engine's configuration lists the "
+                             f"joints it learns by commas, on one line, and cannot carry this name (rename the joint "
+                             f"in the URDF; retarget and learn take it as it is)")
+    lines = [f"robot.name = {robot.name}", f"robot.urdf = {robot.urdf_path}", f"robot.joints = {','.join(learned)}"]
     for b in (robot.following(body) if body is not None else robot).map.bodies:
         lines.append(f"robot.body = {b.name} {b.human_link} {b.robot_link} {b.parent or '-'} "
                      f"{float(b.position_weight)!r} {float(b.orientation_weight)!r} {b.align.name}")

@@ -81,6 +81,13 @@ PRIMCTL_SETTINGS_TABLE(RetargetSettings, "retarget",
 // The velocity limits of a URDF's joints in `model`'s joint order (0 where the URDF gives none).
 Vector joint_velocity_limits(const std::string& urdf_xml, const BodyModel& model, const std::string& source = "<urdf>");
 
+// What each joint of a robot may do when it is moved: its position limits and velocity limit (0: none), a
+// master's narrowed so that its mimic joints stay within theirs. The retargeter's box and generated motion's.
+struct JointBounds {
+    Vector lower, upper, velocity;
+};
+JointBounds joint_bounds(const BodyModel& robot, const Vector& velocity_limits);
+
 enum class RetargetStatus { kConverged, kMaxIterations };
 
 // One frame's result beside the robot configuration (sized by the Retargeter; written by step()).
