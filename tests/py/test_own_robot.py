@@ -329,3 +329,44 @@ def test_a_robot_drawn_without_its_meshes_is_said_to_be_naming_its_urdf(tmp_path
                                                        f"found here (e.g. package://mine_description/meshes/"), warning
     assert "UserWarning" not in warning[0] and "$PRIMCTL_PACKAGE_PATH" in warning[0], warning
     assert (tmp_path / "p.png").stat().st_size > 0
+
+
+def _map_with(folder, name: str, urdf: str, links: dict) -> str:
+    """The robot's map with some key bodies' robot links changed (key body -> link)."""
+    write_robot(folder, name, urdf)
+    text = (folder / f"{name}.toml").read_text()
+    for body, link in links.items():
+        text = re.sub(rf'(name = "{body}"\nhuman = "\w+"\nrobot = )"\w+"', rf'\1"{link}"', text)
+    (folder / f"{name}.toml").write_text(text)
+    return str(folder / f"{name}.urdf")
+
+
+def test_a_map_following_the_left_arm_with_the_right_or_an_arm_with_a_leg_is_refused_naming_it(tmp_path):
+    # Each retargeted without a word and every check met: the arms' links swapped (the robot's right arm following
+    # the human's left: key-body error 17 mm median, as the map written right), the left arm's bodies on the left
+    # leg's links (the leg driven by the arm and the leg at once), the left hand on the right one's link.
+    human = default_body().model
+    arms = {f"{side}_{part}": f"{other}_{link}" for side, other in (("left", "right"), ("right", "left"))
+            for part, link in (("upper_arm", "shoulder_roll"), ("forearm", "elbow"), ("hand", "wrist_roll"))}
+    swapped = load_robot(_map_with(tmp_path, "swapped", urdf_text(), arms))
+    with pytest.raises(RobotError, match=r"swapped\.toml: key body 'left_upper_arm': human link 'lhumerus' is "
+                                         r"[\d.]+ m to the left of 'root' at rest, robot link 'right_shoulder_roll' "
+                                         r"[\d.]+ m to the right of 'pelvis' .*left and right swapped\?"):
+        swapped.retargeter(human)
+    leg = load_robot(_map_with(tmp_path, "leg", urdf_text(), {"left_upper_arm": "left_hip_pitch",
+                                                               "left_forearm": "left_knee",
+                                                               "left_hand": "left_ankle_pitch"}))
+    with pytest.raises(RobotError, match=r"key body 'left_upper_arm': robot link 'left_hip_pitch' does not hang "
+                                         r"below 'torso' \(the link of its parent, 'torso'\) in the URDF"):
+        leg.retargeter(human)
+    twice = load_robot(_map_with(tmp_path, "twice", urdf_text(), {"left_hand": "right_wrist_roll"}))
+    with pytest.raises(RobotError, match="does not hang below 'left_elbow'"):
+        twice.retargeter(human)
+    shared = load_robot(_map_with(tmp_path, "shared", urdf_text(), {"head": "torso"}))
+    with pytest.raises(RobotError, match="key bodies 'torso' and 'head' both follow robot link 'torso'"):
+        shared.retargeter(human)
+    result = run_primctl("retarget", take(tmp_path), "--robot", tmp_path / "swapped.urdf", "-o", tmp_path / "s.csv",
+                         check=False)
+    assert result.returncode == 3 and "left and right swapped?" in result.stderr and not (tmp_path / "s.csv").exists()
+    # The map as written retargets.
+    load_robot(str(write_robot(tmp_path, "right", urdf_text()))).retargeter(human)

@@ -222,6 +222,45 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
                                                  Eigen::Vector3d::UnitZ(), "robot '" + robot.name() + "'");
     alignment_ = robot_axes * human_axes.transpose();
 
+    // A map following the human's left with the robot's right, or a limb with a link of another limb, makes a
+    // robot move nothing like the human, with every check met: refused. Each key body's robot link hangs below
+    // its parent key body's in the URDF's tree, two key bodies follow two links, and a key body clearly to one
+    // side of the pelvis at rest (5 % of the legs' length) is on that side on both bodies.
+    for (size_t k = 0; k < B; ++k) {
+        for (size_t p = 0; p < k; ++p)
+            require(robot_links_[p] != robot_links_[k], "key bodies '", map.bodies[p].name, "' and '",
+                    map.bodies[k].name, "' both follow robot link '", map.bodies[k].robot_link, "'");
+        if (k == 0) continue;
+        const int above = robot_links_[static_cast<size_t>(parents_[k])];
+        int l = robot_links_[k];
+        while (l > 0 && l != above) l = robot.parent_link(l);
+        require(l == above, "key body '", map.bodies[k].name, "': robot link '", map.bodies[k].robot_link,
+                "' does not hang below '", map.bodies[static_cast<size_t>(parents_[k])].robot_link,
+                "' (the link of its parent, '", map.bodies[static_cast<size_t>(parents_[k])].name,
+                "') in the URDF: a limb followed by another's link?");
+    }
+    {
+        double human_legs = 0.0, robot_legs = 0.0;
+        for (size_t f = 0; f < 2; ++f) {
+            const size_t k = static_cast<size_t>(foot_bodies_[f]);
+            human_legs += 0.5 * (human_position(0) - human_position(k)).dot(human_up_);
+            robot_legs += 0.5 * (robot_position(0).z() - robot_position(k).z());
+        }
+        for (size_t k = 1; k < B && human_legs > 1e-3 && robot_legs > 1e-3; ++k) {  // (else refused below)
+            const double human_side = (human_position(k) - human_position(0)).dot(human_axes.col(1));
+            const double robot_side = (robot_position(k) - robot_position(0)).dot(robot_axes.col(1));
+            const bool human_clear = std::abs(human_side) > 0.05 * human_legs;
+            const bool robot_clear = std::abs(robot_side) > 0.05 * robot_legs;
+            auto side = [](double s) { return s > 0 ? "left" : "right"; };
+            require(!(human_clear && robot_clear && (human_side > 0) != (robot_side > 0)), "key body '",
+                    map.bodies[k].name, "': human link '", map.bodies[k].human_link, "' is ", std::abs(human_side),
+                    " m to the ", side(human_side), " of '", map.bodies[0].human_link, "' at rest, robot link '",
+                    map.bodies[k].robot_link, "' ", std::abs(robot_side), " m to the ", side(robot_side), " of '",
+                    map.bodies[0].robot_link, "' (left and right as the feet '", map.bodies[foot_bodies_[0]].name,
+                    "' and '", map.bodies[foot_bodies_[1]].name, "' have them): left and right swapped?");
+        }
+    }
+
     // Orientation offsets: the robot key body's rest rotation in the (aligned, bone-turned) human one's frame.
     std::vector<int> children(B, 0), first_child(B, -1);
     for (size_t k = 1; k < B; ++k) {
