@@ -370,3 +370,14 @@ def test_a_map_following_the_left_arm_with_the_right_or_an_arm_with_a_leg_is_ref
     assert result.returncode == 3 and "left and right swapped?" in result.stderr and not (tmp_path / "s.csv").exists()
     # The map as written retargets.
     load_robot(str(write_robot(tmp_path, "right", urdf_text()))).retargeter(human)
+
+
+def test_a_joint_turning_about_no_axis_is_refused_naming_it(tmp_path):
+    # <axis xyz="0 0 0">, which urdfdom reads: the model's frames were NaN, warned of as a pelvis "nan m above its
+    # feet", then refused as feet "not apart sideways".
+    urdf = re.sub(r'(<joint name="left_knee_joint".*?)<axis xyz="0 1 0"/>', r'\1<axis xyz="0 0 0"/>', urdf_text())
+    result = run_primctl("retarget", take(tmp_path), "--robot", write_robot(tmp_path, "axis", urdf), "-o",
+                         tmp_path / "a.csv", check=False)
+    assert result.returncode == 3 and "axis.urdf: joint 'left_knee_joint' (to link 'left_knee') has a zero " \
+        "axis (0 0 0)" in result.stderr, result.stderr
+    assert "nan" not in result.stderr

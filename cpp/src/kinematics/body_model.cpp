@@ -26,6 +26,11 @@ KDL::Segment to_segment(const urdf::Link& link, const std::string& source) {
     const urdf::Joint& joint = *link.parent_joint;
     const KDL::Frame origin = to_kdl(joint.parent_to_joint_origin_transform);
     const KDL::Vector axis(joint.axis.x, joint.axis.y, joint.axis.z);
+    const bool moves = joint.type == urdf::Joint::REVOLUTE || joint.type == urdf::Joint::CONTINUOUS ||
+                       joint.type == urdf::Joint::PRISMATIC;
+    require(!moves || (std::isfinite(axis.Norm()) && axis.Norm() > 1e-12), source, ": joint '", joint.name,
+            "' (to link '", link.name, "') has a zero axis (", joint.axis.x, " ", joint.axis.y, " ",
+            joint.axis.z, ")");
     switch (joint.type) {
         case urdf::Joint::REVOLUTE:
         case urdf::Joint::CONTINUOUS:
