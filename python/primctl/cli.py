@@ -212,10 +212,12 @@ def _with_default_subcommand(argv: list[str]) -> list[str]:
 
 def robot_spec(text: str) -> str:
     """argparse type of --robot: a known robot, FILE.urdf (its map FILE.toml beside it) or a MAP.toml."""
-    if text in KNOWN_ROBOTS or text.lower().endswith((".urdf", ".toml")):
-        return text
-    raise argparse.ArgumentTypeError(f"unknown robot '{shown(text)}' (known: {', '.join(KNOWN_ROBOTS)}; or FILE.urdf "
-                                     f"with its retarget map FILE.toml beside it, or MAP.toml)")
+    from primctl.kinematics.robots import unknown_robot
+
+    unknown = unknown_robot(text)
+    if unknown:
+        raise argparse.ArgumentTypeError(unknown)
+    return text
 
 
 ROBOT_HELP = (f"retarget to this robot first ({', '.join(KNOWN_ROBOTS)}, FILE.urdf with FILE.toml beside it, or a "

@@ -381,3 +381,20 @@ def test_a_joint_turning_about_no_axis_is_refused_naming_it(tmp_path):
     assert result.returncode == 3 and "axis.urdf: joint 'left_knee_joint' (to link 'left_knee') has a zero " \
         "axis (0 0 0)" in result.stderr, result.stderr
     assert "nan" not in result.stderr
+
+
+def test_a_xacro_file_not_expanded_is_said_to_be_so(tmp_path):
+    # A robot's description as its package ships it, robot.urdf.xacro, or a .urdf with its ${...} left in: the one
+    # was "unknown robot", the other "Unable to parse component [-${thigh}] to a double".
+    urdf = urdf_text().replace('<robot name="mine">', '<robot name="mine" xmlns:xacro="http://www.ros.org/wiki/'
+                               'xacro">\n<xacro:property name="thigh" value="0.4"/>').replace('-0.4"', '-${thigh}"')
+    robot = write_robot(tmp_path, "macros", urdf)
+    result = run_primctl("retarget", take(tmp_path), "--robot", robot, "-o", tmp_path / "m.csv", check=False)
+    assert result.returncode == 3 and "macros.urdf: not a valid URDF" in result.stderr
+    assert "xacro macros or ${...} expressions not expanded: expand it first (xacro FILE.urdf.xacro > FILE.urdf)" \
+        in result.stderr, result.stderr
+    (tmp_path / "mine.urdf.xacro").write_text(urdf)
+    result = run_primctl("retarget", take(tmp_path), "--robot", tmp_path / "mine.urdf.xacro", "-o", tmp_path / "m.csv",
+                         check=False)
+    assert result.returncode == 2 and "mine.urdf.xacro: a xacro file: expand it first (xacro FILE.urdf.xacro > " \
+        "FILE.urdf) and give the URDF, with its map FILE.toml beside it" in result.stderr, result.stderr

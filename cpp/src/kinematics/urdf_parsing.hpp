@@ -32,11 +32,15 @@ inline urdf::ModelInterfaceSharedPtr parse_urdf(const std::string& urdf_xml, con
     // TinyXML, urdfdom's XML parser, reads no document type declaration's entities: the document ends before
     // its robot element.
     const bool entities = urdf_xml.find("<!ENTITY") != std::string::npos;
+    const bool xacro = urdf_xml.find("<xacro:") != std::string::npos || urdf_xml.find("${") != std::string::npos;
     require(parsed != nullptr, source, ": not a valid URDF (", collect.first.empty() ? "urdfdom could not parse it"
                                                                                    : "urdfdom: " + collect.first,
             entities ? "; its <!DOCTYPE> declares entities (<!ENTITY ...>), which urdfdom's XML parser does not "
                        "expand: write their values in their place, as xacro does"
                      : "",
+            xacro ? "; it has xacro macros or ${...} expressions not expanded: expand it first (xacro FILE.urdf.xacro "
+                    "> FILE.urdf)"
+                  : "",
             ")");
     return parsed;
 }

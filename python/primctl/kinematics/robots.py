@@ -258,12 +258,26 @@ def mimic_joints(model) -> dict[int, Mimic]:
     return {m.joint: Mimic(m.master, m.multiplier, m.offset) for m in model.mimics}
 
 
+def unknown_robot(spec: str) -> str:
+    """What is wrong with a --robot value that names no robot (a known one, FILE.urdf or MAP.toml), "" if none."""
+    if spec in KNOWN_ROBOTS or spec.lower().endswith((".urdf", ".toml")):
+        return ""
+    if spec.lower().endswith(".xacro"):
+        return (f"{shown(spec)}: a xacro file: expand it first (xacro FILE.urdf.xacro > FILE.urdf) and give the URDF, "
+                f"with its map FILE.toml beside it")
+    return (f"unknown robot '{shown(spec)}' (known: {', '.join(KNOWN_ROBOTS)}; or FILE.urdf with its retarget map "
+            f"FILE.toml beside it, or MAP.toml)")
+
+
 def map_path_of(spec: str) -> str:
     """The retarget map a --robot value names: a known robot's shipped map, MAP.toml, or FILE.toml beside
     FILE.urdf. UnknownRobot for anything else, naming the known robots."""
     if spec in KNOWN_ROBOTS:
         return os.path.join(ROBOT_MAPS, f"{spec}.toml")
     lower = spec.lower()
+    unknown = unknown_robot(spec)
+    if unknown:
+        raise UnknownRobot(unknown)
     if lower.endswith((".toml", ".urdf")) and not os.path.exists(spec):
         raise RobotError(f"{shown(spec)}: no such file")
     if lower.endswith(".toml"):
@@ -274,8 +288,7 @@ def map_path_of(spec: str) -> str:
             raise RobotError(f"{shown(spec)}: no retarget map beside it ({shown(beside)}); write one as "
                              f"docs/retargeting.md describes (the shipped ones: {ROBOT_MAPS})")
         return beside
-    raise UnknownRobot(f"unknown robot '{shown(spec)}' (known: {', '.join(KNOWN_ROBOTS)}; or a FILE.urdf with its "
-                       f"map FILE.toml beside it, or a MAP.toml)")
+    raise UnknownRobot(unknown_robot(spec))
 
 
 def _require(condition: bool, path: str, message: str) -> None:
