@@ -398,3 +398,17 @@ def test_a_xacro_file_not_expanded_is_said_to_be_so(tmp_path):
                          check=False)
     assert result.returncode == 2 and "mine.urdf.xacro: a xacro file: expand it first (xacro FILE.urdf.xacro > " \
         "FILE.urdf) and give the URDF, with its map FILE.toml beside it" in result.stderr, result.stderr
+
+
+def test_a_robot_none_of_whose_joints_moves_a_key_body_is_refused(tmp_path):
+    # Every joint fixed (a URDF exported for display): retarget wrote a trajectory of 0 joints and exited 0 (key-body
+    # error 355 mm median); learn said "input.exclude_joints / exclude_channels leave no channel", of options not given.
+    robot = write_robot(tmp_path, "rigid", urdf_text().replace('type="revolute"', 'type="fixed"'))
+    for command in (["retarget", take(tmp_path), "--robot", robot, "-o", tmp_path / "r.csv"],
+                    ["learn", take(tmp_path), "--robot", robot, "--kb", tmp_path / "r.sqlite"]):
+        result = run_primctl(*command, check=False)
+        assert result.returncode == 3, result.stderr
+        assert "rigid.toml: no joint of robot 'mine' moves a key body (the joints above their links are all fixed)" \
+            in result.stderr, result.stderr
+        assert "exclude" not in result.stderr
+    assert not (tmp_path / "r.csv").exists()

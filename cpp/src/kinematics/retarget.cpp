@@ -172,6 +172,8 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
             column[static_cast<size_t>(j)] = static_cast<int>(active_.size());
             active_.push_back(j);
         }
+    require(!active_.empty(), "no joint of robot '", robot.name(),
+            "' moves a key body (the joints above their links are all fixed)");
     for (const JointMimic& mimic : robot.mimics())
         column[static_cast<size_t>(mimic.joint)] = column[static_cast<size_t>(mimic.master)];
     const JointBounds bounds = joint_bounds(robot, map.velocity_limits);
