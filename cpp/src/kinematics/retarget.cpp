@@ -38,7 +38,41 @@ Eigen::Matrix3d body_axes(const Eigen::Vector3d& left_direction, const Eigen::Ve
     return axes;
 }
 
+// A model's link names, for a refusal that names one it does not have.
+std::string listed(const std::vector<std::string>& names) {
+    std::string out;
+    for (const std::string& name : names) out += (out.empty() ? "" : ", ") + name;
+    return out;
+}
+
 }  // namespace
+
+JointBounds joint_bounds(const BodyModel& robot, const Vector& velocity_limits) {
+    require(velocity_limits.size() == robot.joint_count(), "velocity_limits has ", velocity_limits.size(),
+            " entries, robot '", robot.name(), "' has ", robot.joint_count(), " joints");
+    JointBounds out{robot.lower_limits(), robot.upper_limits(), velocity_limits};
+    for (Index j = 0; j < out.velocity.size(); ++j)
+        if (!(std::isfinite(out.velocity[j]) && out.velocity[j] > 0)) out.velocity[j] = 0.0;
+    for (const JointMimic& mimic : robot.mimics()) {
+        const double m = mimic.multiplier;
+        if (m == 0.0) continue;
+        const double a = (robot.lower_limits()[mimic.joint] - mimic.offset) / m;
+        const double b = (robot.upper_limits()[mimic.joint] - mimic.offset) / m;
+        out.lower[mimic.master] = std::max(out.lower[mimic.master], std::min(a, b));
+        out.upper[mimic.master] = std::min(out.upper[mimic.master], std::max(a, b));
+        require(out.lower[mimic.master] <= out.upper[mimic.master], "robot '", robot.name(), "': joint '",
+                robot.joint_names()[static_cast<size_t>(mimic.joint)], "' mimics '",
+                robot.joint_names()[static_cast<size_t>(mimic.master)], "', and no value within the limits of '",
+                robot.joint_names()[static_cast<size_t>(mimic.master)], "' puts it within its own");
+        const double v = velocity_limits[mimic.joint];
+        if (std::isfinite(v) && v > 0) {
+            const double through = v / std::abs(m);
+            double& bound = out.velocity[mimic.master];
+            bound = bound > 0 ? std::min(bound, through) : through;
+        }
+    }
+    return out;
+}
 
 Vector joint_velocity_limits(const std::string& urdf_xml, const BodyModel& model, const std::string& source) {
     const urdf::ModelInterfaceSharedPtr parsed = parse_urdf(urdf_xml, source);
@@ -65,9 +99,9 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
         const KeyBody& body = map.bodies[k];
         const int h = human.link_index(body.human_link), r = robot.link_index(body.robot_link);
         require(h >= 0, "key body '", body.name, "': human link '", body.human_link, "' is not in model '",
-                human.name(), "'");
+                human.name(), "' (its links: ", listed(human.link_names()), ")");
         require(r >= 0, "key body '", body.name, "': robot link '", body.robot_link, "' is not in robot '",
-                robot.name(), "'");
+                robot.name(), "' (its links: ", listed(robot.link_names()), ")");
         require(body.position_weight >= 0 && std::isfinite(body.position_weight) && body.orientation_weight >= 0 &&
                     std::isfinite(body.orientation_weight),
                 "key body '", body.name, "': weights must be finite and >= 0, got ", body.position_weight, ", ",
@@ -118,16 +152,34 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
         prismatic_[static_cast<size_t>(j)] = joint.getType() == KDL::Joint::TransAxis ? 1 : 0;
         joint_links_[static_cast<size_t>(j)] = l;
     }
+    // A mimic joint is not solved for: it turns with its master, whose column carries it (times its multiplier),
+    // and whose box keeps it within its own position and velocity limits.
+    std::vector<int> master(static_cast<size_t>(J));
+    column_factors_.assign(static_cast<size_t>(J), 1.0);
+    for (int j = 0; j < J; ++j) master[static_cast<size_t>(j)] = j;
+    for (const JointMimic& mimic : robot.mimics()) {
+        master[static_cast<size_t>(mimic.joint)] = mimic.master;
+        column_factors_[static_cast<size_t>(mimic.joint)] = mimic.multiplier;
+    }
     std::vector<char> moves(static_cast<size_t>(J), 0);
     for (int link : robot_links_)
         for (int l = link; l > 0; l = robot.parent_link(l))
-            if (robot.joint_of_link(l) >= 0) moves[static_cast<size_t>(robot.joint_of_link(l))] = 1;
+            if (robot.joint_of_link(l) >= 0)
+                moves[static_cast<size_t>(master[static_cast<size_t>(robot.joint_of_link(l))])] = 1;
     std::vector<int> column(static_cast<size_t>(J), -1);
     for (int j = 0; j < J; ++j)
         if (moves[static_cast<size_t>(j)]) {
             column[static_cast<size_t>(j)] = static_cast<int>(active_.size());
             active_.push_back(j);
         }
+    require(!active_.empty(), "no joint of robot '", robot.name(),
+            "' moves a key body (the joints above their links are all fixed)");
+    for (const JointMimic& mimic : robot.mimics())
+        column[static_cast<size_t>(mimic.joint)] = column[static_cast<size_t>(mimic.master)];
+    const JointBounds bounds = joint_bounds(robot, map.velocity_limits);
+    box_lower_ = bounds.lower;
+    box_upper_ = bounds.upper;
+    box_velocity_ = bounds.velocity;
     for (int link : robot_links_) {
         std::vector<int> chain;
         for (int l = link; l > 0; l = robot.parent_link(l))
@@ -171,6 +223,45 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
                                                      robot_position(static_cast<size_t>(foot_bodies_[1])),
                                                  Eigen::Vector3d::UnitZ(), "robot '" + robot.name() + "'");
     alignment_ = robot_axes * human_axes.transpose();
+
+    // A map following the human's left with the robot's right, or a limb with a link of another limb, makes a
+    // robot move nothing like the human, with every check met: refused. Each key body's robot link hangs below
+    // its parent key body's in the URDF's tree, two key bodies follow two links, and a key body clearly to one
+    // side of the pelvis at rest (5 % of the legs' length) is on that side on both bodies.
+    for (size_t k = 0; k < B; ++k) {
+        for (size_t p = 0; p < k; ++p)
+            require(robot_links_[p] != robot_links_[k], "key bodies '", map.bodies[p].name, "' and '",
+                    map.bodies[k].name, "' both follow robot link '", map.bodies[k].robot_link, "'");
+        if (k == 0) continue;
+        const int above = robot_links_[static_cast<size_t>(parents_[k])];
+        int l = robot_links_[k];
+        while (l > 0 && l != above) l = robot.parent_link(l);
+        require(l == above, "key body '", map.bodies[k].name, "': robot link '", map.bodies[k].robot_link,
+                "' does not hang below '", map.bodies[static_cast<size_t>(parents_[k])].robot_link,
+                "' (the link of its parent, '", map.bodies[static_cast<size_t>(parents_[k])].name,
+                "') in the URDF: a limb followed by another's link?");
+    }
+    {
+        double human_legs = 0.0, robot_legs = 0.0;
+        for (size_t f = 0; f < 2; ++f) {
+            const size_t k = static_cast<size_t>(foot_bodies_[f]);
+            human_legs += 0.5 * (human_position(0) - human_position(k)).dot(human_up_);
+            robot_legs += 0.5 * (robot_position(0).z() - robot_position(k).z());
+        }
+        for (size_t k = 1; k < B && human_legs > 1e-3 && robot_legs > 1e-3; ++k) {  // (else refused below)
+            const double human_side = (human_position(k) - human_position(0)).dot(human_axes.col(1));
+            const double robot_side = (robot_position(k) - robot_position(0)).dot(robot_axes.col(1));
+            const bool human_clear = std::abs(human_side) > 0.05 * human_legs;
+            const bool robot_clear = std::abs(robot_side) > 0.05 * robot_legs;
+            auto side = [](double s) { return s > 0 ? "left" : "right"; };
+            require(!(human_clear && robot_clear && (human_side > 0) != (robot_side > 0)), "key body '",
+                    map.bodies[k].name, "': human link '", map.bodies[k].human_link, "' is ", std::abs(human_side),
+                    " m to the ", side(human_side), " of '", map.bodies[0].human_link, "' at rest, robot link '",
+                    map.bodies[k].robot_link, "' ", std::abs(robot_side), " m to the ", side(robot_side), " of '",
+                    map.bodies[0].robot_link, "' (left and right as the feet '", map.bodies[foot_bodies_[0]].name,
+                    "' and '", map.bodies[foot_bodies_[1]].name, "' have them): left and right swapped?");
+        }
+    }
 
     // Orientation offsets: the robot key body's rest rotation in the (aligned, bone-turned) human one's frame.
     std::vector<int> children(B, 0), first_child(B, -1);
@@ -412,7 +503,8 @@ void Retargeter::build_system(const Configuration& robot, const Configuration& p
             const Eigen::Isometry3d& joint_frame = robot_fk_.link_frame(joint_links_[static_cast<size_t>(j)]);
             const Eigen::Vector3d axis = joint_frame.linear() * joint_axes_[static_cast<size_t>(j)];
             const Eigen::Vector3d v = prismatic_[static_cast<size_t>(j)] ? axis : Eigen::Vector3d(axis.cross(point - joint_frame.translation()));
-            jacobian_.block(r, 6 + c, rows, 1) = weight * v.segment(first, rows);
+            jacobian_.block(r, 6 + c, rows, 1) +=
+                weight * column_factors_[static_cast<size_t>(j)] * v.segment(first, rows);
         }
     };
     for (size_t k = 0; k < B; ++k, row += 6) {
@@ -425,7 +517,8 @@ void Retargeter::build_system(const Configuration& robot, const Configuration& p
                 if (prismatic_[static_cast<size_t>(j)]) continue;
                 const int c = active_column_[static_cast<size_t>(j)];
                 const Eigen::Isometry3d& joint_frame = robot_fk_.link_frame(joint_links_[static_cast<size_t>(j)]);
-                jacobian_.block<3, 1>(row + 3, 6 + c) = orientation_weight * (joint_frame.linear() * joint_axes_[static_cast<size_t>(j)]);
+                jacobian_.block<3, 1>(row + 3, 6 + c) += orientation_weight * column_factors_[static_cast<size_t>(j)] *
+                                                         (joint_frame.linear() * joint_axes_[static_cast<size_t>(j)]);
             }
         }
     }
@@ -454,9 +547,9 @@ void Retargeter::solve(Configuration& robot, const Configuration& previous, int 
     const double frame_time = 1.0 / settings_.frame_rate;
     for (size_t a = 0; a < active_.size(); ++a) {
         const int j = active_[a];
-        double low = robot_.lower_limits()[j], high = robot_.upper_limits()[j];
-        const double v = map_.velocity_limits[j];
-        if (bounded && std::isfinite(v) && v > 0) {
+        double low = box_lower_[j], high = box_upper_[j];
+        const double v = box_velocity_[j];
+        if (bounded && v > 0) {
             low = std::max(low, previous.joints[j] - v * frame_time);
             high = std::min(high, previous.joints[j] + v * frame_time);
         }
@@ -464,6 +557,7 @@ void Retargeter::solve(Configuration& robot, const Configuration& previous, int 
         upper_[static_cast<Index>(a)] = std::max(low, high);
         robot.joints[j] = std::clamp(robot.joints[j], lower_[static_cast<Index>(a)], upper_[static_cast<Index>(a)]);
     }
+    robot_.apply_mimics(robot.joints);
     const Index n = normal_.rows();
     double cost = evaluate(robot, previous);
     double lambda = 1e-4;
@@ -512,6 +606,7 @@ void Retargeter::solve(Configuration& robot, const Configuration& previous, int 
             for (size_t a = 0; a < active_.size(); ++a)
                 candidate_.joints[active_[a]] = std::clamp(robot.joints[active_[a]] + step_[6 + static_cast<Index>(a)],
                                                            lower_[static_cast<Index>(a)], upper_[static_cast<Index>(a)]);
+            robot_.apply_mimics(candidate_.joints);
             const double candidate_cost = evaluate(candidate_, previous);
             if (candidate_cost < cost) {
                 const double gain = (cost - candidate_cost) / std::max(cost, 1e-300);

@@ -138,7 +138,7 @@ class Robot:
     def visuals(self) -> list[MeshVisual]:
         """The mesh visuals of the robot's links, their files resolved (a mesh that cannot be found is left out
         with a warning naming it)."""
-        return mesh_visuals(self.urdf, list(self.model.link_names), os.path.dirname(self.urdf_path))
+        return mesh_visuals(self.urdf, list(self.model.link_names), os.path.dirname(self.urdf_path), self.urdf_path)
 
 
 def package_roots() -> list[str]:
@@ -183,6 +183,21 @@ def urdf_with_file_uris(urdf: str, base: str, missing: list | None = None) -> st
     return re.sub(r"""(<mesh\b[^>]*\bfilename\s*=\s*)(["'])(.*?)\2""", resolved, urdf)
 
 
+def urdf_of_model(urdf: str, model) -> str:
+    """The URDF as the core's model has it: a root link it left out (a `world` link floating the body) removed
+    with its joint, the text kept as it is otherwise."""
+    root = ET.fromstring(urdf)
+    links = set(model.link_names)
+    out_links = [link for link in root.findall("link") if link.get("name") not in links]
+    if not out_links:
+        return urdf
+    out_joints = [joint for joint in root.findall("joint") if joint.find("child") is not None
+                  and joint.find("child").get("link") == model.root_link]
+    for element in out_links + out_joints:
+        root.remove(element)
+    return ET.tostring(root, encoding="unicode")
+
+
 def missing_meshes_note(robot, missing: list[str]) -> str:
     """What a session for Foxglove says of a robot's meshes not found here (urdf_with_file_uris' `missing`)."""
     return (f"note: {len(missing)} of {robot.name}'s meshes are not found here ({', '.join(missing[:3])}"
@@ -198,7 +213,8 @@ def _origin(element) -> np.ndarray:
     return origin
 
 
-def mesh_visuals(urdf: str, link_names, base: str) -> list[MeshVisual]:
+def mesh_visuals(urdf: str, link_names, base: str, source: str = "the URDF") -> list[MeshVisual]:
+    """The mesh visuals of the links named (a mesh not found is left out, warned of naming `source`)."""
     root = ET.fromstring(urdf)
     colors = {}
     for material in root.findall("material"):
@@ -228,20 +244,29 @@ def mesh_visuals(urdf: str, link_names, base: str) -> list[MeshVisual]:
                          else colors.get(material.get("name")))
             out.append(MeshVisual(k, _origin(visual.find("origin")), path, scale, color))
     if missing:
-        warnings.warn(f"{len(missing)} meshes of the URDF were not found (e.g. {shown(missing[0])})", stacklevel=2)
+        from primctl.mocap.errors import InputWarning
+
+        warnings.warn(InputWarning(
+            f"{shown(source)}: {len(missing)} of its {len(missing) + len(out)} meshes are not found here (e.g. "
+            f"{shown(missing[0])}): their links are drawn without them (a package:// URI is looked for in "
+            f"$PRIMCTL_PACKAGE_PATH, $ROS_PACKAGE_PATH and the installed cmeel packages)"), stacklevel=2)
     return out
 
 
-def mimic_joints(urdf: str, joint_names: list[str]) -> dict[int, Mimic]:
-    index = {name: k for k, name in enumerate(joint_names)}
-    out = {}
-    for joint in ET.fromstring(urdf).iter("joint"):
-        mimic = joint.find("mimic")
-        if mimic is None or joint.get("name") not in index or mimic.get("joint") not in index:
-            continue
-        out[index[joint.get("name")]] = Mimic(index[mimic.get("joint")], float(mimic.get("multiplier", 1.0)),
-                                              float(mimic.get("offset", 0.0)))
-    return out
+def mimic_joints(model) -> dict[int, Mimic]:
+    """The URDF's mimic joints as the core read them (each following a joint that mimics none)."""
+    return {m.joint: Mimic(m.master, m.multiplier, m.offset) for m in model.mimics}
+
+
+def unknown_robot(spec: str) -> str:
+    """What is wrong with a --robot value that names no robot (a known one, FILE.urdf or MAP.toml), "" if none."""
+    if spec in KNOWN_ROBOTS or spec.lower().endswith((".urdf", ".toml")):
+        return ""
+    if spec.lower().endswith(".xacro"):
+        return (f"{shown(spec)}: a xacro file: expand it first (xacro FILE.urdf.xacro > FILE.urdf) and give the URDF, "
+                f"with its map FILE.toml beside it")
+    return (f"unknown robot '{shown(spec)}' (known: {', '.join(KNOWN_ROBOTS)}; or FILE.urdf with its retarget map "
+            f"FILE.toml beside it, or MAP.toml)")
 
 
 def map_path_of(spec: str) -> str:
@@ -250,6 +275,9 @@ def map_path_of(spec: str) -> str:
     if spec in KNOWN_ROBOTS:
         return os.path.join(ROBOT_MAPS, f"{spec}.toml")
     lower = spec.lower()
+    unknown = unknown_robot(spec)
+    if unknown:
+        raise UnknownRobot(unknown)
     if lower.endswith((".toml", ".urdf")) and not os.path.exists(spec):
         raise RobotError(f"{shown(spec)}: no such file")
     if lower.endswith(".toml"):
@@ -260,8 +288,7 @@ def map_path_of(spec: str) -> str:
             raise RobotError(f"{shown(spec)}: no retarget map beside it ({shown(beside)}); write one as "
                              f"docs/retargeting.md describes (the shipped ones: {ROBOT_MAPS})")
         return beside
-    raise UnknownRobot(f"unknown robot '{shown(spec)}' (known: {', '.join(KNOWN_ROBOTS)}; or a FILE.urdf with its "
-                       f"map FILE.toml beside it, or a MAP.toml)")
+    raise UnknownRobot(unknown_robot(spec))
 
 
 def _require(condition: bool, path: str, message: str) -> None:
@@ -389,8 +416,43 @@ def load_robot(spec: str) -> Robot:
     except _core.CoreError as error:
         raise RobotError(f"{error}") from None
     name = table.get("name") or model.name
-    mimics = mimic_joints(urdf, list(model.joint_names))
+    mimics = mimic_joints(model)
     spec = spec if spec in KNOWN_ROBOTS else os.path.abspath(map_path)
     robot = Robot(name=str(name), spec=spec, urdf_path=urdf_path, urdf=urdf, map_path=map_path, model=model,
                   map=_core.RetargetMap(bodies, feet, velocity), velocity_limits=velocity, mimics=mimics)
+    _warn_of_its_measures(robot)
     return robot
+
+
+# A humanoid's pelvis stands this high over its feet at rest, in metres, from a 30 cm toy to a tall person's
+# twice: beyond, the URDF's lengths are most likely in another unit (URDF's are metres).
+LEG_LENGTHS = (0.05, 3.0)
+
+
+def _warn_of_its_measures(robot: Robot) -> None:
+    """Warns (InputWarning) of a URDF whose joints have no position range, and of one whose legs are not of a
+    humanoid's length in metres."""
+    from primctl.mocap.errors import InputWarning
+
+    held = [name for name, low, high in zip(robot.joint_names, robot.lower_limits, robot.upper_limits) if low == high]
+    if held:
+        warnings.warn(InputWarning(
+            f"{shown(robot.urdf_path)}: joint{'s' if len(held) > 1 else ''} {', '.join(held[:5])}"
+            f"{f' and {len(held) - 5} more' if len(held) > 5 else ''} ha{'ve' if len(held) > 1 else 's'} no position "
+            f"range (lower = upper; a <limit> without lower and upper gives 0 and 0): retargeting holds "
+            f"{'them' if len(held) > 1 else 'it'} there"), stacklevel=3)
+    names = list(robot.model.link_names)
+    links = {b.name: names.index(b.robot_link) for b in robot.map.bodies if b.robot_link in names}
+    root = robot.map.bodies[0].name
+    if root not in links or any(f.body not in links for f in robot.map.feet):
+        return  # (the retargeter says which link is missing)
+    rest = robot.model.neutral()
+    frames, _ = _core.forward_kinematics(robot.model, rest.base_position[None], rest.base_rotation[None],
+                                         np.asarray(rest.joints)[None])
+    legs = float(np.mean([frames[0, links[root], 2, 3] - frames[0, links[f.body], 2, 3] for f in robot.map.feet]))
+    low, high = LEG_LENGTHS
+    if not low <= legs <= high:
+        warnings.warn(InputWarning(
+            f"{shown(robot.urdf_path)}: at rest its {robot.map.bodies[0].robot_link} is {legs:.3g} m above its feet "
+            f"(a humanoid's: {low:g} to {high:g} m); URDF lengths are metres: is the file in another unit?"),
+            stacklevel=3)

@@ -81,6 +81,13 @@ PRIMCTL_SETTINGS_TABLE(RetargetSettings, "retarget",
 // The velocity limits of a URDF's joints in `model`'s joint order (0 where the URDF gives none).
 Vector joint_velocity_limits(const std::string& urdf_xml, const BodyModel& model, const std::string& source = "<urdf>");
 
+// What each joint of a robot may do when it is moved: its position limits and velocity limit (0: none), a
+// master's narrowed so that its mimic joints stay within theirs. The retargeter's box and generated motion's.
+struct JointBounds {
+    Vector lower, upper, velocity;
+};
+JointBounds joint_bounds(const BodyModel& robot, const Vector& velocity_limits);
+
 enum class RetargetStatus { kConverged, kMaxIterations };
 
 // One frame's result beside the robot configuration (sized by the Retargeter; written by step()).
@@ -114,7 +121,8 @@ public:
     const RetargetSettings& settings() const { return settings_; }
     // Per key body: robot length / human length of its link to the parent (the root: pelvis heights).
     const Vector& scales() const { return scales_; }
-    // The joints the IK moves (ancestors of a key body), in the robot's joint order; the others stay at rest.
+    // The joints the IK moves (ancestors of a key body; for a mimic joint among them, its master), in the robot's
+    // joint order; the others stay at rest, mimic joints follow their masters.
     const std::vector<int>& active_joints() const { return active_; }
 
 private:
@@ -148,6 +156,9 @@ private:
     std::vector<Eigen::Vector3d> joint_axes_;       // axis in its child link's frame
     std::vector<char> prismatic_;
     std::vector<int> joint_links_;                  // its child link
+    std::vector<double> column_factors_;            // on its column's: a mimic's multiplier (its master's column)
+    Vector box_lower_, box_upper_, box_velocity_;   // position and velocity bounds (0: none), a master's holding
+                                                    // its mimics within theirs
     // Per frame (preallocated).
     Eigen::Matrix3Xd human_positions_, target_positions_, previous_targets_;
     std::vector<Eigen::Matrix3d> human_rotations_, target_rotations_;
