@@ -121,6 +121,15 @@ class StreamUpAxis:
                 f"model's frame (Y up): is the lab's up axis another?")
 
 
+def _say_contradicted(axis: str, model, positions: np.ndarray, where, message) -> None:
+    """Warns (naming `where`) when most of the frames the markers are fitted to show the body standing along another
+    axis than `axis`: message(shown, count, frames voting) says it."""
+    votes = _up_votes(model, positions, UP_SAMPLES, UP_MIN_MARKERS)
+    shown, count = _majority(votes)
+    if shown is not None and shown != axis and 2 * count > len(votes):
+        warn_input(where, None, message(shown, count, len(votes)))
+
+
 def resolve_up_axis(setting: str, stated: str | None, model, positions: np.ndarray, path=None) -> tuple[str, str]:
     """(the lab's up axis, where it comes from): the setting unless it is "auto", else what the file states,
     else what the markers show (estimate_up_axis), else the usual lab convention. A given or stated axis that most
@@ -129,23 +138,18 @@ def resolve_up_axis(setting: str, stated: str | None, model, positions: np.ndarr
     lying subject gives the same warning, rightly ignored)."""
     if setting != "auto":
         given = normalized_up_axis(setting)
-        votes = _up_votes(model, positions, UP_SAMPLES, UP_MIN_MARKERS)
-        shown, count = _majority(votes)
-        if shown is not None and shown != given and 2 * count > len(votes):
-            warn_input(path or "the capture", None,
-                       f"--up-axis {setting} turns the body to lie: its markers show it standing along {shown} in "
-                       f"{count} of the {len(votes)} frames fitted; {given} is used, as asked; if the lab's up is "
-                       f"another, give --up-axis {shown.lstrip('+')}")
+        _say_contradicted(given, model, positions, path or "the capture",
+                          lambda shown, count, votes: f"--up-axis {setting} turns the body to lie: its markers show "
+                          f"it standing along {shown} in {count} of the {votes} frames fitted; {given} is used, as "
+                          f"asked; if the lab's up is another, give --up-axis {shown.lstrip('+')}")
         return given, "--up-axis"
     if stated is not None:
         stated = normalized_up_axis(stated)
-        votes = _up_votes(model, positions, UP_SAMPLES, UP_MIN_MARKERS)
-        shown, count = _majority(votes)
-        if shown is not None and shown != stated and 2 * count > len(votes):
-            warn_input(path or "C3D file", None,
-                       f"POINT:Y_SCREEN says the lab's up axis is {stated}, but its markers show the body standing "
-                       f"along {shown} in {count} of the {len(votes)} frames fitted: {stated} is used, as the file "
-                       f"says; if the file is wrong, give --up-axis {shown.lstrip('+')}")
+        _say_contradicted(stated, model, positions, path or "C3D file",
+                          lambda shown, count, votes: f"POINT:Y_SCREEN says the lab's up axis is {stated}, but its "
+                          f"markers show the body standing along {shown} in {count} of the {votes} frames fitted: "
+                          f"{stated} is used, as the file says; if the file is wrong, give --up-axis "
+                          f"{shown.lstrip('+')}")
         return stated, "POINT:Y_SCREEN"
     found = estimate_up_axis(model, positions)
     if found is not None:
