@@ -190,6 +190,17 @@ def test_a_joint_whose_limits_are_swapped_is_refused_naming_it(tmp_path):
     assert not (tmp_path / "s.csv").exists() and "Traceback" not in result.stderr
 
 
+def test_a_joint_whose_velocity_limit_is_negative_is_refused_naming_it(tmp_path):
+    # velocity="-10" (a sign typed by mistake) was taken as no velocity limit at all, without a word: the knee
+    # moved as fast as the human's.
+    urdf = urdf_text(limits={"left_knee": '<limit lower="0" upper="2.5" effort="50" velocity="-10"/>'})
+    result = run_primctl("retarget", take(tmp_path), "--robot", write_robot(tmp_path, "negative", urdf), "-o",
+                         tmp_path / "n.csv", check=False)
+    assert result.returncode == 3, result.stderr
+    assert "negative.urdf: joint 'left_knee_joint' has a negative velocity limit (-10)" in result.stderr
+    assert not (tmp_path / "n.csv").exists() and "Traceback" not in result.stderr
+
+
 def test_a_joint_with_an_effort_only_limit_is_held_and_said(tmp_path):
     # <limit effort="50" velocity="10"/> on a revolute joint: URDF's lower and upper are then 0 and 0. The joint
     # was taken as unbounded (the left knee bent backwards to -1.06 rad, the right one did not) with nothing said.

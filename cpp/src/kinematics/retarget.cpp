@@ -81,6 +81,10 @@ Vector joint_velocity_limits(const std::string& urdf_xml, const BodyModel& model
         const urdf::JointConstSharedPtr joint = parsed->getJoint(model.joint_names()[static_cast<size_t>(j)]);
         require(joint != nullptr, source, ": joint '", model.joint_names()[static_cast<size_t>(j)],
                 "' of the model is not in this URDF");
+        // (a speed: 0 or none is no limit; a negative one is a sign typed by mistake, not "no limit")
+        require(!joint->limits || !(joint->limits->velocity < 0), source, ": joint '", joint->name,
+                "' has a negative velocity limit (", joint->limits ? joint->limits->velocity : 0.0,
+                "); a joint's velocity limit is a speed, 0 for none");
         if (joint->limits && std::isfinite(joint->limits->velocity) && joint->limits->velocity > 0)
             limits[j] = joint->limits->velocity;
     }
