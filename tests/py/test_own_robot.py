@@ -100,6 +100,14 @@ def retargeted(folder, robot, *options):
     return json.loads(output.read_text()), result
 
 
+def refused(folder, name: str, urdf: str):
+    """(the run, its output path) of retargeting the take to the robot `urdf` written as NAME.urdf, expected to be
+    refused (nothing checked here)."""
+    output = folder / f"{name}.csv"
+    return run_primctl("retarget", take(folder), "--robot", write_robot(folder, name, urdf), "-o", output,
+                       check=False), output
+
+
 def urdf_limits(urdf: str):
     """Per joint: (lower, upper, velocity, mimic (master, multiplier, offset) or None), as the URDF says."""
     out = {}
@@ -173,8 +181,7 @@ def test_a_chain_of_mimics_follows_its_first_joint_and_a_loop_is_refused(tmp_pat
                                          "value within the limits of 'right_wrist_yaw_joint' puts it within its own"):
         load_robot(str(write_robot(tmp_path, "apart", apart))).retargeter(default_body().model)
     unknown = urdf_text(extra={"right_wrist_yaw": '<mimic joint="wrist_joint"/>'})
-    result = run_primctl("retarget", take(tmp_path), "--robot", write_robot(tmp_path, "unknown", unknown), "-o",
-                         tmp_path / "u.csv", check=False)
+    result, _ = refused(tmp_path, "unknown", unknown)
     assert result.returncode == 3 and "joint 'right_wrist_yaw_joint' mimics 'wrist_joint', which is not a " \
         "movable joint" in result.stderr, result.stderr
 
@@ -183,22 +190,20 @@ def test_a_joint_whose_limits_are_swapped_is_refused_naming_it(tmp_path):
     # A knee written lower="2.5" upper="0" (swapped) was taken as a joint without bounds: the knee bent
     # backwards to -1.06 rad, and the checks said 0 limit violations (they read the same model).
     urdf = urdf_text(limits={"left_knee": '<limit lower="2.5" upper="0" effort="50" velocity="10"/>'})
-    result = run_primctl("retarget", take(tmp_path), "--robot", write_robot(tmp_path, "swapped", urdf), "-o",
-                         tmp_path / "s.csv", check=False)
+    result, output = refused(tmp_path, "swapped", urdf)
     assert result.returncode == 3, result.stderr
     assert "swapped.urdf: joint 'left_knee_joint' has its lower limit 2.5 above its upper limit 0" in result.stderr
-    assert not (tmp_path / "s.csv").exists() and "Traceback" not in result.stderr
+    assert not output.exists() and "Traceback" not in result.stderr
 
 
 def test_a_joint_whose_velocity_limit_is_negative_is_refused_naming_it(tmp_path):
     # velocity="-10" (a sign typed by mistake) was taken as no velocity limit at all, without a word: the knee
     # moved as fast as the human's.
     urdf = urdf_text(limits={"left_knee": '<limit lower="0" upper="2.5" effort="50" velocity="-10"/>'})
-    result = run_primctl("retarget", take(tmp_path), "--robot", write_robot(tmp_path, "negative", urdf), "-o",
-                         tmp_path / "n.csv", check=False)
+    result, output = refused(tmp_path, "negative", urdf)
     assert result.returncode == 3, result.stderr
     assert "negative.urdf: joint 'left_knee_joint' has a negative velocity limit (-10)" in result.stderr
-    assert not (tmp_path / "n.csv").exists() and "Traceback" not in result.stderr
+    assert not output.exists() and "Traceback" not in result.stderr
 
 
 def test_a_joint_with_an_effort_only_limit_is_held_and_said(tmp_path):
@@ -261,8 +266,7 @@ def test_a_doctype_declaring_entities_is_refused_saying_so(tmp_path):
     # element in the xml file", of a file that has one.
     text = urdf_text().replace('<?xml version="1.0"?>\n', "\ufeff<?xml version='1.0'?>\n<!DOCTYPE robot "
                                "[<!ENTITY thigh '-0.4'>]>\n").replace('"0 0 -0.4"', '"0 0 &thigh;"')
-    result = run_primctl("retarget", take(tmp_path), "--robot", write_robot(tmp_path, "entities", text), "-o",
-                         tmp_path / "e.csv", check=False)
+    result, _ = refused(tmp_path, "entities", text)
     assert result.returncode == 3 and "entities.urdf: not a valid URDF" in result.stderr
     assert "declares entities (<!ENTITY ...>), which urdfdom's XML parser does not expand" in result.stderr
     # A byte-order mark, a declaration and comments are read.
@@ -277,8 +281,7 @@ def test_a_map_naming_links_the_urdf_does_not_have_lists_those_it_has(tmp_path):
     names = {name: f"l{k}" for k, (name, *_) in enumerate(JOINTS, start=1)}
     urdf = re.sub(r'(link name="|parent link="|child link=")(\w+)"',
                   lambda m: f'{m.group(1)}{names.get(m.group(2), m.group(2))}"', urdf_text())
-    result = run_primctl("retarget", take(tmp_path), "--robot", write_robot(tmp_path, "numbered", urdf), "-o",
-                         tmp_path / "n.csv", check=False)
+    result, _ = refused(tmp_path, "numbered", urdf)
     assert result.returncode == 3, result.stderr
     robot_links = load_robot_links(urdf)
     assert "key body 'torso': robot link 'torso' is not in robot 'mine' (its links: " + ", ".join(robot_links) + ")" \
@@ -387,8 +390,7 @@ def test_a_joint_turning_about_no_axis_is_refused_naming_it(tmp_path):
     # <axis xyz="0 0 0">, which urdfdom reads: the model's frames were NaN, warned of as a pelvis "nan m above its
     # feet", then refused as feet "not apart sideways".
     urdf = re.sub(r'(<joint name="left_knee_joint".*?)<axis xyz="0 1 0"/>', r'\1<axis xyz="0 0 0"/>', urdf_text())
-    result = run_primctl("retarget", take(tmp_path), "--robot", write_robot(tmp_path, "axis", urdf), "-o",
-                         tmp_path / "a.csv", check=False)
+    result, _ = refused(tmp_path, "axis", urdf)
     assert result.returncode == 3 and "axis.urdf: joint 'left_knee_joint' (to link 'left_knee') has a zero " \
         "axis (0 0 0)" in result.stderr, result.stderr
     assert "nan" not in result.stderr
