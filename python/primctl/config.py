@@ -224,7 +224,8 @@ class Config:
 
 # Filled from the recording and the [input] table, never written by hand.
 _DERIVED_SEGMENTER_FIELDS = {"input_width", "channels", "channel_scale"}
-_DERIVED_FIELDS = {"segmentation": _DERIVED_SEGMENTER_FIELDS, "retarget": {"frame_rate"}}
+DERIVED_TREE_FIELDS = {"mirror_of", "mirror_sign"}  # (from the channels' names: pipeline.segmentation.with_mirror)
+_DERIVED_FIELDS = {"segmentation": _DERIVED_SEGMENTER_FIELDS, "tree": DERIVED_TREE_FIELDS, "retarget": {"frame_rate"}}
 _TABLES = {"input": InputConfig, "segmentation": SegmenterConfig, "tree": TreeConfig,
            "recognition": RecognitionConfig, "learner": LearnerConfig, "ik": IkConfig,
            "calibration": CalibrationConfig, "retarget": RetargetConfig}
@@ -259,7 +260,9 @@ def config_from_dict(data: dict, source: str = "<config>") -> Config:
             if key not in fields:
                 raise ConfigError(f"{where} is not a setting (known: {', '.join(sorted(fields))})")
             if key in _DERIVED_FIELDS.get(table, ()):
-                raise ConfigError(f"{where} is derived from the recording and [input]; set [input] instead")
+                raise ConfigError(f"{where} is derived from the recording's channels; tree.mirror = 0 compares "
+                                  f"segments as they are only" if table == "tree" else
+                                  f"{where} is derived from the recording and [input]; set [input] instead")
             setattr(target, key, _check_type(where, value, fields[key].type))
             config.explicit.setdefault(table, set()).add(key)
     check_config(config, source)

@@ -217,7 +217,7 @@ def _parsed(text: str, kind: str):
 def _non_default_config(tmp_path):
     """A TOML file that sets every settable field of every table to an allowed value other than its default,
     and the Config it reads as."""
-    from primctl.config import _DERIVED_SEGMENTER_FIELDS, _TABLES
+    from primctl.config import _DERIVED_FIELDS, _TABLES
 
     lines, values = [], {}
     for table, section in _TABLES.items():
@@ -227,7 +227,7 @@ def _non_default_config(tmp_path):
         for field in dataclasses.fields(section):
             if table == "input":
                 continue  # below: they decide the derived segmentation fields
-            if table == "segmentation" and field.name in _DERIVED_SEGMENTER_FIELDS:
+            if field.name in _DERIVED_FIELDS.get(table, ()):
                 continue
             value = _other_value(field)
             values[f"{table}.{field.name}"] = value
@@ -260,7 +260,9 @@ def test_every_field_of_a_toml_file_arrives_unchanged_in_the_engine_primd_runs(t
     assert list(printed) == list(fields)  # every field of every table, nothing else
     derived = {f"segmentation.{name}": getattr(settings.segmentation, name)
                for name in ("input_width", "channels", "channel_scale")}
+    derived |= {f"tree.{name}": getattr(settings.tree, name) for name in ("mirror_of", "mirror_sign")}
     assert 0 < len(derived["segmentation.channels"]) < derived["segmentation.input_width"]
+    assert len(derived["tree.mirror_of"]) == len(derived["segmentation.channels"])  # (tree.mirror set: the body's map)
     assert set(values) | set(derived) == set(fields)
     for key, expected in {**values, **derived}.items():
         got = _parsed(printed[key], fields[key]["type"])

@@ -49,6 +49,16 @@ double median_pairwise(const Matrix& distances) {
 }  // namespace
 
 PrimitiveTree::PrimitiveTree(const TreeSettings& settings) : settings_(validate(settings)) {
+    const auto& of = settings_.mirror_of;
+    require(settings_.mirror_sign.size() == of.size(), "tree.mirror_of has ", of.size(), " entries, tree.mirror_sign ",
+            settings_.mirror_sign.size());
+    std::vector<int> sorted = of;
+    std::sort(sorted.begin(), sorted.end());
+    for (size_t i = 0; i < sorted.size(); ++i)
+        require(sorted[i] == static_cast<int>(i), "tree.mirror_of must list each segment value once (0 to ",
+                of.size() - 1, ")");
+    for (double sign : settings_.mirror_sign)
+        require(sign == 1.0 || sign == -1.0, "tree.mirror_sign entries are 1 or -1, got ", sign);
     Node root;
     root.id = 0;
     nodes_.push_back(std::move(root));
@@ -109,41 +119,47 @@ bool PrimitiveTree::holds(const Node& node, const Exemplar* exemplar) {
                        [exemplar](const ExemplarPtr& m) { return m.get() == exemplar; });
 }
 
-double PrimitiveTree::distance_to_new(const Exemplar& held, const ExemplarPtr& inserted) {
-    const auto [it, fresh] = to_new_.try_emplace(&held, 0.0);
+double PrimitiveTree::distance_to_new(const Exemplar& held, const ExemplarPtr& inserted, DistanceCache& cache) {
+    const auto [it, fresh] = cache.try_emplace(&held, 0.0);
     if (fresh) it->second = distance_between(held, *inserted);
     return it->second;
 }
 
-std::pair<int, const Exemplar*> PrimitiveTree::recognized_by_neighbours(const ExemplarPtr& exemplar) {
+PrimitiveTree::Neighbours PrimitiveTree::recognized_by_neighbours(const ExemplarPtr& exemplar,
+                                                                   const ExemplarPtr& mirror) {
     const auto& history = nodes_[0].distance_history;
-    if (settings_.nearest_factor <= 0 || history.empty() || kept_.size() < 3) return {0, nullptr};
-    // The two kept segments nearest to the new one.
+    if (settings_.nearest_factor <= 0 || history.empty() || kept_.size() < 2) return {};
+    // The two kept segments nearest to the new one (or to its mirror image, whichever is nearer).
     const Exemplar* first = nullptr;
     const Exemplar* second = nullptr;
+    bool first_mirrored = false;
     double d1 = std::numeric_limits<double>::infinity(), d2 = d1;
     for (const auto& e : kept_) {
-        if (e == exemplar) continue;
-        const double d = distance_to_new(*e, exemplar);
+        double d = distance_to_new(*e, exemplar, to_new_);
+        bool mirrored = false;
+        if (mirror) {
+            const double m = distance_to_new(*e, mirror, to_mirror_);
+            if (m < d) d = m, mirrored = true;
+        }
         if (d < d1) {
             second = first, d2 = d1;
-            first = e.get(), d1 = d;
+            first = e.get(), d1 = d, first_mirrored = mirrored;
         } else if (d < d2) {
             second = e.get(), d2 = d;
         }
     }
-    if (!second || d1 > settings_.nearest_factor * settings_.tightness * median(history)) return {0, nullptr};
+    if (!second || d1 > settings_.nearest_factor * settings_.tightness * median(history)) return {};
     int deepest = 0;  // the deepest group holding both
     for (size_t n = 1; n < nodes_.size(); ++n)
         if (nodes_[n].depth > nodes_[deepest].depth && holds(nodes_[n], first) && holds(nodes_[n], second))
             deepest = static_cast<int>(n);
-    return {deepest, first};
+    return {deepest, first, first_mirrored};
 }
 
 void PrimitiveTree::add_to_pool(Node& node, const ExemplarPtr& exemplar) {
     ++node.revision;
     std::vector<double> to_new;
-    for (const auto& e : node.pool) to_new.push_back(distance_to_new(*e, exemplar));
+    for (const auto& e : node.pool) to_new.push_back(distance_to_new(*e, exemplar, to_new_));
     grow(node.pool_distances, to_new);
     node.distance_history.insert(node.distance_history.end(), to_new.begin(), to_new.end());
     const auto excess = static_cast<long>(node.distance_history.size()) - settings_.distance_history;
@@ -158,7 +174,7 @@ void PrimitiveTree::add_to_pool(Node& node, const ExemplarPtr& exemplar) {
 std::vector<double> PrimitiveTree::add_member(Node& node, const ExemplarPtr& exemplar) {
     ++node.revision;
     std::vector<double> to_new;
-    for (const auto& e : node.members) to_new.push_back(distance_to_new(*e, exemplar));
+    for (const auto& e : node.members) to_new.push_back(distance_to_new(*e, exemplar, to_new_));
     grow(node.member_distances, to_new);
     node.members.push_back(exemplar);
     hmm::Workspace w;
@@ -280,21 +296,35 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
     if (data.rows() < settings_.min_segment_frames) return placement;
     placement.learned = true;
     const ExemplarPtr exemplar = encode(segment, data);
-    keep(exemplar);
+    ExemplarPtr mirror;
+    if (settings_.mirror && !settings_.mirror_of.empty()) {
+        require(static_cast<Index>(settings_.mirror_of.size()) == data.cols() &&
+                    settings_.mirror_sign.size() == settings_.mirror_of.size(),
+                "tree.mirror_of and tree.mirror_sign have ", settings_.mirror_of.size(), " and ",
+                settings_.mirror_sign.size(), " entries for segments of ", data.cols(), " values");
+        mirror = mirror_image(*exemplar);
+    }
 
     // Recognition: by neighbours first (the group whose members are the segment's two nearest segments, the
     // nearest close enough); else every group is a candidate, judged by its distance relative to what it accepts
     // (accept_factor x its reach), and the closest accepting group relative to its reach wins. Then the segment
     // moves down into the closest accepting child while one accepts (recognized by neighbours: the child holding
-    // the nearest, if it accepts): the most specific primitive that knows it.
+    // the nearest, if it accepts): the most specific primitive that knows it. With a mirror image, the segment
+    // or its mirror image is compared, whichever is closer: a motion of the left side is its right side's.
     std::vector<double> distance(nodes_.size(), 0.0), ratio(nodes_.size(), std::numeric_limits<double>::infinity());
+    std::vector<char> flipped(nodes_.size(), 0);
     for (size_t n = 1; n < nodes_.size(); ++n) {
         distance[n] = distance_to_group(*exemplar, nodes_[n]);
+        if (mirror) {
+            const double m = distance_to_group(*mirror, nodes_[n]);
+            if (m < distance[n]) distance[n] = m, flipped[n] = 1;
+        }
         const double reach = settings_.accept_factor * std::max(nodes_[n].radius, nodes_[n].formation_cutoff);
         if (reach > 0 && distance[n] <= reach) ratio[n] = distance[n] / reach;
     }
     to_new_.clear();
-    auto [at, nearest] = recognized_by_neighbours(exemplar);
+    to_mirror_.clear();
+    auto [at, nearest, nearest_mirrored] = recognized_by_neighbours(exemplar, mirror);
     if (at == 0)  // the root's ratio is infinite: any accepting group wins over it
         for (size_t n = 1; n < nodes_.size(); ++n)
             if (ratio[n] < ratio[at]) at = static_cast<int>(n);
@@ -307,6 +337,11 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
         if (next < 0) break;
         at = next;
     }
+    // The primitive learns the segment as it knows it: mirrored when its mirror image is what it recognized.
+    const bool use_mirror = at != 0 && (nearest ? nearest_mirrored : flipped[at] != 0);
+    const ExemplarPtr& placed = use_mirror ? mirror : exemplar;
+    if (use_mirror) std::swap(to_new_, to_mirror_);
+    keep(placed);
     placement.node = at;
     placement.distance = distance[at];
     placement.recognized = at != 0;
@@ -320,27 +355,42 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
     bool absorbed = false;
     if (at != 0) {
         const double spread = median_pairwise(target.member_distances);
-        const std::vector<double> to_members = add_member(target, exemplar);
+        const std::vector<double> to_members = add_member(target, placed);
         absorbed = !to_members.empty() &&
                    *std::min_element(to_members.begin(), to_members.end()) < settings_.redundancy * spread;
         retrain(target);
-        for (int a = target.parent; a > 0; a = nodes_[a].parent) add_member(nodes_[a], exemplar);
+        for (int a = target.parent; a > 0; a = nodes_[a].parent) add_member(nodes_[a], placed);
     }
     if (!absorbed) {
-        add_to_pool(target, exemplar);
+        add_to_pool(target, placed);
         // New groups from the pool; the segment's node is the deepest one it ends up in.
         for (int formed = form_child(at); formed >= 0; formed = form_child(at)) {
             placement.new_nodes.push_back(formed);
             const auto& pool = nodes_[formed].pool;
-            if (std::find(pool.begin(), pool.end(), exemplar) != pool.end()) placement.node = formed;
+            if (std::find(pool.begin(), pool.end(), placed) != pool.end()) placement.node = formed;
         }
     }
     to_new_.clear();
+    to_mirror_.clear();
     enforce_budget();
     return placement;
 }
 
 void PrimitiveTree::keep(const ExemplarPtr& exemplar) { kept_.push_back(exemplar); }
+
+ExemplarPtr PrimitiveTree::mirror_image(const Exemplar& exemplar) const {
+    // A diagonal Gaussian HMM of the mirrored values is the model with its columns moved and signed the same way:
+    // the image and its model fit each other exactly as the segment and its own model do.
+    auto image = std::make_shared<Exemplar>(exemplar);
+    for (size_t i = 0; i < settings_.mirror_of.size(); ++i) {
+        const auto from = static_cast<Index>(i), to = static_cast<Index>(settings_.mirror_of[i]);
+        const double sign = settings_.mirror_sign[i];
+        image->data.col(to) = sign * exemplar.data.col(from);
+        image->model.means.col(to) = sign * exemplar.model.means.col(from);
+        image->model.variances.col(to) = exemplar.model.variances.col(from);
+    }
+    return image;
+}
 
 void PrimitiveTree::remove_everywhere(const ExemplarPtr& exemplar) {
     for (Node& n : nodes_) {

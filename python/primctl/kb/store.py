@@ -38,7 +38,7 @@ import urllib.parse
 import numpy as np
 
 from primctl import __version__, _core
-from primctl.config import Config, config_from_dict
+from primctl.config import DERIVED_TREE_FIELDS, Config, config_from_dict
 from primctl.kb.names import check_name
 from primctl.outputs import special_file
 from primctl.printable import shown
@@ -1184,9 +1184,13 @@ FROZEN_TABLES = ("input", "tree")
 
 
 def config_dict(config: Config) -> dict:
-    """The settings a knowledge base records (meta `config`)."""
-    return {table: dataclasses.asdict(getattr(config, table))
-            for table in ("input", "segmentation", "tree", "recognition", "learner")}
+    """The settings a knowledge base records (meta `config`): those a configuration file sets (the tree's mirror
+    map is not one: it follows from the channels the knowledge base records)."""
+    out = {table: dataclasses.asdict(getattr(config, table))
+           for table in ("input", "segmentation", "tree", "recognition", "learner")}
+    for derived in DERIVED_TREE_FIELDS:
+        out["tree"].pop(derived, None)
+    return out
 
 
 def check_compatible(kb: KnowledgeBase, config: Config) -> None:

@@ -27,7 +27,7 @@ from primctl.live.notices import (after_text, new_primitive_text, new_transition
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
 from primctl.pipeline.retarget import human_motion, learned_channels, retarget_settings
 from primctl.pipeline.segmentation import (ik_channel_names, in_order_of, kept_names, processed_rate,
-                                           settings_for_channels)
+                                           settings_for_channels, with_mirror)
 from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError
@@ -139,16 +139,24 @@ def engine_settings(recording, config: Config, body=None, rate: float = 120.0, r
         rate = recording.frame_rate if recording is not None else rate
         segmentation = settings_for_channels(learned_channels(robot), rate, config, 1.0,
                                              recording.name if recording is not None else kind)
-        return learner_settings(None, config, segmentation), kind, body
+        return _learner_settings(config, segmentation, learned_channels(robot)), kind, body
     if recording is None or recording.markers is not None:
         body = body if recording is None or recording.body is None else recording.body
         rate = recording.frame_rate if recording is not None else rate
         segmentation = settings_for_channels(ik_channel_names(body.joint_names), rate, config, 1.0, "markers")
-        return learner_settings(None, config, segmentation), "markers", body
+        return _learner_settings(config, segmentation, ik_channel_names(body.joint_names)), "markers", body
     # Joint frames travel in radians (replay() converts the file's degrees), so the engine scales by 1.
     segmentation = settings_for_channels(recording.channel_names, recording.frame_rate, config, 1.0,
                                          recording.name, recording.root_joint)
-    return learner_settings(None, config, segmentation), "joints", None
+    return _learner_settings(config, segmentation, recording.channel_names), "joints", None
+
+
+def _learner_settings(config: Config, segmentation, channel_names):
+    """The engine's learner settings for a stream of `channel_names`, its tree's mirror map by the channels kept
+    (a knowledge base's order replaces both: Controller._fit_knowledge_base)."""
+    settings = learner_settings(None, config, segmentation)
+    settings.tree = with_mirror(settings.tree, kept_names(segmentation, list(channel_names)))
+    return settings
 
 
 class Persistence:
@@ -394,6 +402,7 @@ class Session:
         self.kb.record_input(self._source_label(), channels, 1.0 if radians else self.config.input.angle_scale, rate)
         self.settings.segmentation = in_order_of(self.settings.segmentation, self._input_channels(),
                                                  list(self.kb.meta("channels")), self._source_label())
+        self.settings.tree = with_mirror(self.settings.tree, list(self.kb.meta("channels")))
 
     def _open_knowledge_base(self, folder: str) -> str:
         """Records this session in the knowledge base (_fit_knowledge_base opened it); returns the engine

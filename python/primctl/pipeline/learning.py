@@ -10,7 +10,8 @@ from primctl import _core
 from primctl.config import Config
 from primctl.kinematics.fitting import fit_counts
 from primctl.mocap import Motion
-from primctl.pipeline.segmentation import ik_channel_names, kept_names, segmenter_settings, settings_for_channels
+from primctl.pipeline.segmentation import (ik_channel_names, kept_names, segmenter_settings, settings_for_channels,
+                                           with_mirror)
 
 EVENT_NAMES = {_core.EventKind.segment: "segment", _core.EventKind.primitive_formed: "primitive_formed",
                _core.EventKind.recognized: "recognized", _core.EventKind.transition: "transition",
@@ -87,6 +88,7 @@ class LearningRun:
         """The learner's settings after the tree's channel order is set from them, when it is the first stream."""
         if self.channel_order is None:
             self.channel_order = kept_names(settings.segmentation, list(channel_names))
+        settings.tree = with_mirror(settings.tree, self.channel_order)
         return settings
 
     def learner_for(self, motion: Motion) -> _core.Learner:

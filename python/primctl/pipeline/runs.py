@@ -16,8 +16,8 @@ from primctl.pipeline.learning import LearningRun
 from primctl.mocap import MocapFormatError
 from primctl.printable import shown
 from primctl.pipeline.retarget import learned_joints, retarget_recording
-from primctl.pipeline.segmentation import (processed_rate, select_channel_indices, settings_for_channels,
-                                           segmenter_settings)
+from primctl.pipeline.segmentation import (processed_rate, segmenter_settings, select_channel_indices,
+                                           settings_for_channels, with_mirror)
 from primctl.sources import MarkerOptions, check_readable, needs_body, open_source
 
 
@@ -152,7 +152,7 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
     if kb is not None:
         kb.record_robot(robot)
         check_compatible(kb, config)
-        restored = kb.restore(config.tree.to_core())
+        restored = kb.restore(with_mirror(config.tree.to_core(), list(kb.meta("channels") or [])))
         if restored is not None:
             run = LearningRun(config, tree=restored.tree, graph=restored.graph,
                               last_primitive=restored.last_primitive, first_segment=restored.next_segment)

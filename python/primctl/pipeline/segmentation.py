@@ -89,6 +89,47 @@ def kept_names(settings: _core.SegmenterSettings, channel_names: list[str]) -> l
     return [channel_names[k] for k in (list(settings.channels) or range(settings.input_width))]
 
 
+# The bones of CMU's (Acclaim) skeletons that have a side, each named by its side's letter and its partner's name.
+# Their ASF axes are mirror images of each other across the body's sagittal plane (lfemur `axis 0 0 20`, rfemur
+# `0 0 -20`; lhumerus `180 -30 -90`, rhumerus `180 30 90`), so the mirror image of a pose exchanges the two
+# bones' angles, a rotation about x (flexion) kept and those about y and z negated; the spine's and the head's
+# bones keep their own angles, with the same signs. The marker path's joints are these bones' too (`<bone>_<dof>`).
+SIDED_BONES = {"hipjoint", "femur", "tibia", "foot", "toes", "clavicle", "humerus", "radius", "wrist", "hand",
+               "fingers", "thumb"}
+MIDLINE_BONES = {"root", "lowerback", "upperback", "thorax", "lowerneck", "upperneck", "head"}
+
+
+def mirror_map(names: list[str]) -> tuple[list[int], list[float]] | None:
+    """The mirror image of the tree's values named `names` (`<bone>.<dof>`, in the tree's order): for each value,
+    the value it becomes and its sign (tree.mirror_of, tree.mirror_sign). None where the names are not all CMU's
+    bones with rotation dofs, or a bone lacks its partner: other bodies are compared as they are only."""
+    index = {name: k for k, name in enumerate(names)}
+    of, sign = [], []
+    for name in names:
+        bone, _, dof = name.partition(".")
+        if dof not in ("rx", "ry", "rz"):
+            return None
+        if bone in MIDLINE_BONES:
+            partner = bone
+        elif bone[:1] in ("l", "r") and bone[1:] in SIDED_BONES:
+            partner = ("r" if bone[0] == "l" else "l") + bone[1:]
+        else:
+            return None
+        if f"{partner}.{dof}" not in index:
+            return None
+        of.append(index[f"{partner}.{dof}"])
+        sign.append(1.0 if dof == "rx" else -1.0)
+    return of, sign
+
+
+def with_mirror(tree: _core.TreeSettings, names: list[str]) -> _core.TreeSettings:
+    """The tree's settings with its mirror map for values named `names` (none when tree.mirror is 0 or the
+    names have no map: mirror_map)."""
+    found = mirror_map(names) if tree.mirror else None
+    tree.mirror_of, tree.mirror_sign = found if found is not None else ([], [])
+    return tree
+
+
 def downsample_for(frame_rate: float, processing_rate: float) -> float:
     """Input frames per processed frame for a stream at frame_rate to be processed at processing_rate: their
     ratio, whole or not (120 Hz: 4; 100 Hz: 3.33, each processed frame the time average over 3 1/3 input frames,

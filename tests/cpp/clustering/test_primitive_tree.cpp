@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <map>
+#include <memory>
 #include <random>
 #include <set>
 
@@ -281,4 +282,77 @@ TEST(PrimitiveTree, EverySettingHasARangeAndTheMessageNamesSettingValueAndRange)
     s.variance_floor = std::numeric_limits<double>::infinity();
     EXPECT_THROW(PrimitiveTree{s}, Error);
     for (const std::string& name : tree_setting_names()) EXPECT_NO_THROW(range_named(tree_setting_ranges(), name)) << name;
+}
+
+namespace {
+
+// The mirror image of movement(): values 0 and 1 exchanged (the two sides), value 2 negated.
+const std::vector<int> kMirrorOf = {1, 0, 2};
+const std::vector<double> kMirrorSign = {1.0, 1.0, -1.0};
+
+RowMatrix mirror_image(const RowMatrix& x) {
+    RowMatrix out(x.rows(), x.cols());
+    for (Index i = 0; i < x.cols(); ++i) out.col(kMirrorOf[i]) = kMirrorSign[i] * x.col(i);
+    return out;
+}
+
+}  // namespace
+
+// Raising one side is known once the other side's raise is: with the mirror map, the mirror images of a learned
+// movement are recognized as its group, which learns them as it knows them (as the image: the raise in value 0);
+// compared as they are only (mirror 0), the same segments are not.
+TEST(PrimitiveTree, AMovementsMirrorImageIsRecognizedAsItsGroupWhenTheTreeKnowsTheMirror) {
+    struct Run {
+        std::unique_ptr<PrimitiveTree> tree;
+        int raise_group = -1;  // the leaf formed from the raises
+        std::vector<Placement> mirrored;
+    };
+    auto run = [](int mirror) {
+        TreeSettings s = settings();
+        s.mirror = mirror;
+        s.mirror_of = kMirrorOf;
+        s.mirror_sign = kMirrorSign;
+        Run r{std::make_unique<PrimitiveTree>(s)};
+        for (int i = 0; i < 12; ++i) r.tree->insert(i, movement(i % 3, 300 + i));
+        for (const Node& n : r.tree->nodes())
+            if (n.id != 0 && n.children.empty() && n.members.front()->segment % 3 == 0) r.raise_group = n.id;
+        for (int i = 0; i < 4; ++i) r.mirrored.push_back(r.tree->insert(20 + i, mirror_image(movement(0, 400 + i))));
+        return r;
+    };
+    const Run without = run(0);
+    ASSERT_GE(without.raise_group, 1);
+    for (const auto& p : without.mirrored)
+        EXPECT_FALSE(p.recognized && p.node == without.raise_group) << "segment " << p.segment;
+    const Run with = run(1);
+    ASSERT_GE(with.raise_group, 1);
+    for (const auto& p : with.mirrored) {
+        EXPECT_TRUE(p.recognized) << "segment " << p.segment;
+        int n = p.node;
+        while (n != 0 && n != with.raise_group) n = with.tree->node(n).parent;
+        EXPECT_EQ(n, with.raise_group) << "segment " << p.segment << " placed in " << p.node;
+    }
+    const PrimitiveTree* tree = with.tree.get();
+    const int group = with.raise_group;
+    // The group learned the images: its newest member raises value 0, as the movement it was formed from does.
+    const auto& newest = *tree->node(group).members.back();
+    EXPECT_EQ(newest.segment, 23);
+    EXPECT_GT(newest.data.col(0).maxCoeff(), 0.7);
+    EXPECT_LT(newest.data.col(1).maxCoeff(), 0.4);
+}
+
+TEST(PrimitiveTree, AMirrorMapThatIsNotOneValueForEachIsRefused) {
+    TreeSettings s = settings();
+    s.mirror_of = {0, 0, 2};
+    s.mirror_sign = {1.0, 1.0, 1.0};
+    EXPECT_THROW(PrimitiveTree{s}, Error);
+    s.mirror_of = {1, 0, 2};
+    s.mirror_sign = {1.0, 1.0};
+    EXPECT_THROW(PrimitiveTree{s}, Error);
+    s.mirror_sign = {1.0, 0.5, 1.0};
+    EXPECT_THROW(PrimitiveTree{s}, Error);
+    s.mirror_sign = {1.0, 1.0, -1.0};
+    s.mirror = 1;
+    PrimitiveTree tree(s);
+    RowMatrix wide = RowMatrix::Zero(20, 4);
+    EXPECT_THROW(tree.insert(0, wide), Error);  // a map of 3 values for segments of 4
 }

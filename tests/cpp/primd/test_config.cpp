@@ -10,6 +10,7 @@
 #include <fstream>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -49,11 +50,16 @@ void move_off_defaults(S& settings) {
         auto& v = settings.*(f.member);
         using T = std::decay_t<decltype(v)>;
         if constexpr (primctl::has_settings_table<T>) move_off_defaults(v);
-        else if constexpr (std::is_same_v<T, int>) v = allowed(f.bounds, v + 3) ? v + 3 : v - 1;
+        else if constexpr (std::is_same_v<T, int>)
+            v = allowed(f.bounds, v + 3) ? v + 3 : allowed(f.bounds, v - 1) ? v - 1 : v + 1;
+        // A mirror map is a value for each of the segments' three (segmentation.channels below), signs 1 or -1.
+        else if constexpr (std::is_same_v<T, std::vector<int>>)
+            v = std::string_view(f.name) == "mirror_of" ? std::vector<int>{2, 1, 0} : std::vector<int>{6, 0, 3};
+        else if constexpr (std::is_same_v<T, std::vector<double>>)
+            v = std::string_view(f.name) == "mirror_sign" ? std::vector<double>{1.0, -1.0, 1.0}
+                                                          : std::vector<double>{0.1, 1.0 / 3.0, -2.5e-7};
         else if constexpr (std::is_same_v<T, double>)  // no short binary form; else halfway to the lower end
             v = allowed(f.bounds, v * 1.1 + 1.0 / 3.0) ? v * 1.1 + 1.0 / 3.0 : (v + f.bounds->min) / 2;
-        else if constexpr (std::is_same_v<T, std::vector<int>>) v = {6, 0, 3};
-        else if constexpr (std::is_same_v<T, std::vector<double>>) v = {0.1, 1.0 / 3.0, -2.5e-7};
         else if constexpr (std::is_enum_v<T>) {
             for (const auto& [value, name] : enum_names(T{}))
                 if (value != v) {

@@ -18,6 +18,11 @@
 // node's distance history) becomes a child group, with a group HMM trained on its members' raw sequences. Leaf
 // groups are the motion primitives.
 //
+// A motion of one side is its mirror image's (a left knee raised is a right knee raised, seen in a mirror): with
+// mirror set and a mirror map of the segment's values (mirror_of, mirror_sign), a segment is compared to the
+// groups and to its neighbours as it is and as its mirror image, the closer one counting, and a primitive that
+// recognizes its mirror image learns the image. Pools take segments as they are.
+//
 // Distances are the symmetric per-frame log-likelihood distance of hmm::distance, a model's data being its
 // segment (for a segment) or its member segments (for a group). Cost and memory are bounded: pools and member
 // lists are capped at max_exemplars per node (oldest dropped first), the whole tree keeps at most
@@ -52,6 +57,11 @@ struct TreeSettings {  // each field's meaning and range: its table below
     int distance_history = 400;
     int max_kept_exemplars = 1000;
     int max_nodes = 500;
+    int mirror = 0;
+    // The body's mirror image, per segment value: the value mirror_of[i] of the mirrored frame is mirror_sign[i]
+    // x value i (left and right exchanged). Empty: segments are compared as they are only.
+    std::vector<int> mirror_of;
+    std::vector<double> mirror_sign;
 };
 
 PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
@@ -79,7 +89,14 @@ PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
     PRIMCTL_SETTING(max_exemplars, {2, 10000}, "pool and member list of a node"),
     PRIMCTL_SETTING(distance_history, {1, 1000000}, "distances a node remembers for its median"),
     PRIMCTL_SETTING(max_kept_exemplars, {2, 1000000}, "distinct segments kept by the whole tree (pools and members)"),
-    PRIMCTL_SETTING(max_nodes, {1, 100000}, "nodes, root included: no group forms beyond it"))
+    PRIMCTL_SETTING(max_nodes, {1, 100000}, "nodes, root included: no group forms beyond it"),
+    PRIMCTL_SETTING(mirror, {0, 1},
+                    "1: a segment is also compared as its mirror image (left and right exchanged, mirror_of), and a "
+                    "primitive that knows the image recognizes it; 0: as it is only"),
+    PRIMCTL_SETTING(mirror_of, {0, 1000000},
+                    "per segment value, the value it becomes in the body's mirror image (filled from the channels' "
+                    "sides); empty: none"),
+    PRIMCTL_SETTING(mirror_sign, {-1, 1}, "per segment value, its sign in the mirror image (1 or -1)"))
 // Besides its range: a node's pool must be able to hold a group, and the tree what one node holds.
 PRIMCTL_SETTINGS_RULES(TreeSettings,
     PRIMCTL_AT_LEAST(max_exemplars, min_group_size),
@@ -151,16 +168,25 @@ public:
     // Distance between a segment and a group (node must have a model).
     double distance_to_group(const Exemplar& exemplar, const Node& group) const;
     double distance_between(const Exemplar& a, const Exemplar& b) const;
+    // The segment's mirror image (settings' mirror_of, mirror_sign) with its model mirrored likewise.
+    ExemplarPtr mirror_image(const Exemplar& exemplar) const;
 
 private:
     hmm::TrainingSettings training(int states, int iterations) const;
     void retrain(Node& node);
     void add_to_pool(Node& node, const ExemplarPtr& exemplar);
     // The distance of a held exemplar to the segment being inserted (measured once per insertion).
-    double distance_to_new(const Exemplar& held, const ExemplarPtr& inserted);
-    // The deepest group holding the two kept segments nearest to `exemplar` (0: none, or the nearest is not
-    // within nearest_factor x the root's group cutoff), and the nearest.
-    std::pair<int, const Exemplar*> recognized_by_neighbours(const ExemplarPtr& exemplar);
+    using DistanceCache = std::unordered_map<const Exemplar*, double>;
+    double distance_to_new(const Exemplar& held, const ExemplarPtr& inserted, DistanceCache& cache);
+    // The deepest group holding the two kept segments nearest to `exemplar` or to its mirror image (node 0: none,
+    // or the nearest is not within nearest_factor x the root's group cutoff), the nearest, and whether the mirror
+    // image was nearer to it.
+    struct Neighbours {
+        int node = 0;
+        const Exemplar* nearest = nullptr;
+        bool mirrored = false;
+    };
+    Neighbours recognized_by_neighbours(const ExemplarPtr& exemplar, const ExemplarPtr& mirror);
     static bool holds(const Node& node, const Exemplar* exemplar);  // among its members
     // Returns the new member's distances to the members before it.
     std::vector<double> add_member(Node& node, const ExemplarPtr& exemplar);
@@ -175,7 +201,8 @@ private:
     int dimension_ = -1;
     std::vector<Node> nodes_;
     std::vector<ExemplarPtr> kept_;  // every exemplar some node holds, oldest first
-    std::unordered_map<const Exemplar*, double> to_new_;  // during insert(): distances to the new segment
+    DistanceCache to_new_;     // during insert(): distances to the new segment
+    DistanceCache to_mirror_;  // ... and to its mirror image
 };
 
 }  // namespace primctl::clustering
