@@ -314,12 +314,15 @@ def pig(args) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("--cmu-c3d", default=data.capture("cmu_135_02"))
-    parser.add_argument("--cmu-amc", default=data.CAPTURES / "cmu_135_02.amc.gz")
-    parser.add_argument("--cmu-asf", default=data.CAPTURES / "cmu_135.asf")
+    parser.add_argument("--cmu-c3d", default=data.capture("cmu_135_02"), help="CMU: the optical capture (C3D)")
+    parser.add_argument("--cmu-amc", default=data.CAPTURES / "cmu_135_02.amc.gz",
+                        help="CMU: its own fit of the same take (AMC), the angles compared with")
+    parser.add_argument("--cmu-asf", default=data.CAPTURES / "cmu_135.asf", help="CMU: the subject's skeleton (ASF)")
     parser.add_argument("--cmu-marker-set", default="cmu41", help="shipped set's name or a TOML file")
-    parser.add_argument("--pig-static", default=data.capture("pig_static"))
-    parser.add_argument("--pig-movement", default=data.capture("pig_movement"))
+    parser.add_argument("--pig-static", default=data.capture("pig_static"),
+                        help="Plug-in Gait: the static trial calibrated on")
+    parser.add_argument("--pig-movement", default=data.capture("pig_movement"),
+                        help="Plug-in Gait: the movement trial fitted with that calibration")
     parser.add_argument("--pig-marker-set", default="plug-in-gait", help="shipped set's name or a TOML file")
     parser.add_argument("--seconds", type=float, default=10.0, help="CMU: calibrate on the first seconds")
     parser.add_argument("--per-joint", action="store_true", help="CMU: the difference of every joint's DOF")

@@ -37,8 +37,8 @@ def pieces(seconds: float = 2.0, count: int = 6) -> list[np.ndarray]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--iterations", type=int, default=20)
+    parser.add_argument("--repeats", type=int, default=5, help="best of this many runs of each fit")
+    parser.add_argument("--iterations", type=int, default=20, help="Baum-Welch iterations per fit")
     args = parser.parse_args()
     sequences = pieces()
     X = np.vstack(sequences)

@@ -40,9 +40,9 @@ BUILD = os.environ.get("PRIMCTL_BENCH_IK") or os.path.join(os.path.dirname(HERE)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("--recording", default="86_01")
-    parser.add_argument("--noise-mm", type=float, default=0.0)
-    parser.add_argument("--dropout", type=float, default=0.0)
+    parser.add_argument("--recording", default="86_01", help="bundled recording the virtual markers are made of")
+    parser.add_argument("--noise-mm", type=float, default=0.0, help="Gaussian noise on every marker, mm")
+    parser.add_argument("--dropout", type=float, default=0.0, help="share of occluded marker samples, 0-1")
     parser.add_argument("--frames", type=int, default=0, help="first N frames only")
     parser.add_argument("--calibrated", action="store_true", help="a subject unlike the model, calibrated first")
     parser.add_argument("--no-kdl", action="store_true", help="leave out KDL's tree IK (minutes at 5 mm noise)")

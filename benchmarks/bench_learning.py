@@ -28,7 +28,7 @@ from primctl.config import Config, config_from_dict
 from primctl.pipeline.learning import LearningRun, learner_settings
 from primctl.pipeline.runs import learn_files
 from primctl.mocap import read_amc
-from primctl.pipeline.segmentation import segment_motion, segmenter_settings
+from primctl.pipeline.segmentation import mirror_map, segment_motion, segmenter_settings
 
 
 def real_segments(config: Config) -> tuple[list[np.ndarray], list[str]]:
@@ -36,7 +36,8 @@ def real_segments(config: Config) -> tuple[list[np.ndarray], list[str]]:
     for name in data.DEMO_RECORDINGS:
         motion = read_amc(data.recording(name))
         settings = segmenter_settings(motion, config)
-        names = [motion.channel_names[k] for k in settings.channels]
+        # (the first recording's: 86_01's skeleton names the dofs, subject 13's trials number them in its layout)
+        names = names or [motion.channel_names[k] for k in settings.channels]
         processed, sources = _core.preprocess(np.ascontiguousarray(motion.frames), settings)
         for start, end in segment_motion(motion, config).segments():
             piece = processed[np.searchsorted(sources, start):np.searchsorted(sources, end)]
@@ -46,17 +47,17 @@ def real_segments(config: Config) -> tuple[list[np.ndarray], list[str]]:
 
 
 def mirrored(piece: np.ndarray, names: list[str]) -> np.ndarray:
-    swap = []
-    for name in names:
-        joint, dof = name.split(".")
-        other = ("l" + joint[1:] if joint.startswith("r") else "r" + joint[1:] if joint.startswith("l") else joint)
-        swap.append(names.index(f"{other}.{dof}") if f"{other}.{dof}" in names else names.index(name))
-    return piece[:, swap]
+    """The segment's mirror image, left and right exchanged (pipeline.segmentation.mirror_map): a new movement for
+    a tree that compares segments as they are (tree.mirror 0, the default)."""
+    of, sign = mirror_map(names)
+    image = np.empty_like(piece)
+    image[:, of] = piece * np.asarray(sign)
+    return image
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("--nodes", type=int, default=50)
+    parser.add_argument("--nodes", type=int, default=50, help="insert segments until the tree has this many nodes")
     args = parser.parse_args()
     config = Config()
     base, names = real_segments(config)

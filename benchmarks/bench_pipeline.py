@@ -56,10 +56,10 @@ def timed(run) -> tuple[float, object]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("--recording", default="86_01")
+    parser.add_argument("--recording", default="86_01", help="bundled recording the virtual markers are made of")
     parser.add_argument("--rate", type=float, default=200.0, help="stream rate, Hz")
-    parser.add_argument("--noise-mm", type=float, default=5.0)
-    parser.add_argument("--dropout", type=float, default=0.3)
+    parser.add_argument("--noise-mm", type=float, default=5.0, help="Gaussian noise on every marker, mm")
+    parser.add_argument("--dropout", type=float, default=0.3, help="share of occluded marker samples, 0-1")
     parser.add_argument("--repeats", type=int, default=3, help="best of this many runs of each path")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):

@@ -101,8 +101,8 @@ def learning(robot_name: str | None, truths, recordings, config: Config | None =
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("--robots", default=",".join(KNOWN_ROBOTS))
-    parser.add_argument("--no-learning", action="store_true")
+    parser.add_argument("--robots", default=",".join(KNOWN_ROBOTS), help="robots to retarget to, comma-separated")
+    parser.add_argument("--no-learning", action="store_true", help="leave out learning from the retargeted motion")
     parser.add_argument("--cpu", type=int, default=0, help="the one core to run on (default 0)")
     args = parser.parse_args()
     os.sched_setaffinity(0, {args.cpu})
