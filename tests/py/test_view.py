@@ -522,6 +522,20 @@ def test_an_isolated_session_serves_its_live_view_on_this_machines_loopback():
     assert "session: 4579 frames sent" in out
 
 
+
+def test_an_isolated_session_that_refuses_its_input_tells_no_live_view_address(tmp_path):
+    # The view's address was printed by the command that made the namespace, before the session inside it read
+    # its input: a robot without its map was refused (exit 3) after "live view: http://..." was shown.
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    robot = tmp_path / "bare.urdf"
+    robot.write_text('<robot name="bare"><link name="base"/></robot>')
+    result = subprocess.run([sys.executable, "-m", "primctl.cli", "start", "--isolated", "--robot", str(robot),
+                             "--view-port", "0"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 3, result.stderr
+    assert "no retarget map beside it" in result.stderr
+    assert "live view" not in result.stdout + result.stderr
+
 def test_body_side_reads_the_side_from_cmu_bvh_and_robot_link_names():
     from primctl.view.skeleton import body_side
 

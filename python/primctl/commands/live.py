@@ -50,8 +50,7 @@ def _start_isolated(args) -> int:
         host, port = sock.getsockname()[:2]
         url = f"http://{host}:{port}/"
         command += ["--view-fd", str(sock.fileno())]
-        opened = open_in_browser(url)
-        print(f"live view: {url}" + (" (opened in the browser)" if opened else ""), flush=True)
+        open_in_browser(url)  # (the session tells the address once it serves it: not before refusing its input)
     # Ctrl-C or a kill ends the session inside the namespace cleanly (it saves what it learned), not this process
     # alone; one arriving while it is being started is passed on once it is (the handlers were put in place after
     # it started: a signal in between ended this process and left the session running).
@@ -170,9 +169,8 @@ def cmd_start(args) -> int:
     view = None
     if not args.no_view:
         view = LiveView(posed, port=args.view_port, listening_fd=args.view_fd, robot=robot, lab_to_model=turned)
-        if args.view_fd is None:  # with a socket handed over, the command that made it told the address
-            opened = open_in_browser(view.url)
-            print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
+        opened = args.view_fd is None and open_in_browser(view.url)  # (a socket handed over: its maker opened it)
+        print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
     server = None
     if args.foxglove is not None:
         sys.setswitchinterval(0.0005)  # (the controller's LCM thread and the converter's share the GIL: cmd_record)
