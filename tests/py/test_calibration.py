@@ -5,6 +5,7 @@ subject fitted to a trial), on virtual captures made here and on the bundled rea
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +108,9 @@ def test_calibration_fits_a_subject_and_ik_uses_it(tmp_path):
                              "--report", tmp_path / "subject.json")
     assert subject_fit["marker_error_mm"]["median"] < 3 < generic_fit["marker_error_mm"]["median"]
     assert subject_fit["converged_fraction"] > 0.9 > generic_fit["converged_fraction"]
+    # The subject's set by its path (every subject's file is named markers.toml: the name alone said nothing).
+    assert subject_fit["marker_set"] == os.fspath(tmp_path / "subject" / "markers.toml")
+    assert generic_fit["marker_set"] == "standard34"
 
 
 def test_the_subject_s_urdf_is_the_model_the_core_calibrated(tmp_path):

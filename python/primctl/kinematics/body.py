@@ -52,6 +52,13 @@ MARKER_SET_FILES = {"standard34": "cmu86_markers.toml", "cmu41": "cmu86_cmu41.to
                     "plug-in-gait-lower-sacr": "cmu86_plug-in-gait-lower-sacr.toml", "body25": "cmu86_body25.toml"}
 
 
+def marker_set_shown(path: str) -> str:
+    """A marker set's file as reports and messages name it: a shipped one by its file name, any other (a calibrated
+    subject's markers.toml, one's own) by its path."""
+    path = os.fspath(path)
+    return os.path.basename(path) if os.path.dirname(os.path.abspath(path)) == os.path.abspath(MODELS) else path
+
+
 def marker_set_path(name_or_path: str) -> str:
     """A shipped marker set's file by its name (MARKER_SET_FILES), or the path given."""
     shipped = MARKER_SET_FILES.get(name_or_path)

@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 
 from primctl.data import CMU
-from primctl.kinematics.body import motion_configurations
+from primctl.kinematics.body import marker_set_shown, motion_configurations
 from primctl.kinematics.lab_frame import resolve_up_axis, to_model_frame
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import MocapFormatError, read_asf, read_motion
@@ -100,7 +100,7 @@ class Recording:
         self.first_frame = points.first_frame
         self.channel_names = ik_channel_names(self.body.joint_names)
         self.marker_summary = {
-            "marker_set": os.path.basename(self.body.marker_set), "chosen": "by its labels" if chosen else
+            "marker_set": marker_set_shown(self.body.marker_set), "chosen": "by its labels" if chosen else
             f"calibrated subject {markers.subject}" if markers.subject else "named",
             "found": recording.found, "missing": recording.missing, "not_in_set": recording.unmatched_labels,
             "prefix": points.prefix, "extra_points": len(points.extra), "up_axis": up_axis, "up_axis_from": told_by,

@@ -8,7 +8,7 @@ import dataclasses
 import os
 
 from primctl.config import ConfigError
-from primctl.kinematics.body import MARKER_SET_FILES, default_body, load_body
+from primctl.kinematics.body import MARKER_SET_FILES, default_body, load_body, marker_set_shown
 from primctl.kinematics.lab_frame import UP_AXIS_CHOICES
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MARKER_SETS, MarkerSetError, choose_marker_set
 from primctl.kinematics.subject import load_subject
@@ -22,7 +22,7 @@ def stream_marker_lines(frame_names, streamed: list[str], marker_set: str) -> li
     suggested."""
     have = set(frame_names)
     missing = [name for name in streamed if name not in have]
-    where = os.path.basename(marker_set) or "the body's"
+    where = marker_set_shown(marker_set) if marker_set else "the body's"
     lines = [f"markers on the bus: {len(streamed) - len(missing)} of the {where} set's {len(streamed)} in the first "
              f"frame" + (f"; missing: {' '.join(missing)}" if missing else "")]
     if marker_set in MARKER_SET_FILES:  # (also when it names them all: another set may be more of its names)
