@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_learning.py [--nodes 50]
 
 Latency: real segments of the bundled recordings (as the segmenter cuts them), then their time-reversed
-and left/right-mirrored versions (new movements for the tree), inserted one by one into a fresh tree until
+and left/right-mirrored versions (mostly new movements for the tree), inserted one by one into a fresh tree until
 it has the requested number of nodes; each insertion (encoding the segment as an HMM, tree search,
 retraining, clustering) is timed. Goal: <= 50 ms per segment at 50 nodes.
 Throughput: the whole offline pipeline (read AMC, segment, learn) over the four recordings, with and without
@@ -47,8 +47,9 @@ def real_segments(config: Config) -> tuple[list[np.ndarray], list[str]]:
 
 
 def mirrored(piece: np.ndarray, names: list[str]) -> np.ndarray:
-    """The segment's mirror image, left and right exchanged (pipeline.segmentation.mirror_map): a new movement for
-    a tree that compares segments as they are (tree.mirror 0, the default)."""
+    """The segment's mirror image, left and right exchanged (pipeline.segmentation.mirror_map): the tree compares
+    each segment with its image too (tree.mirror 1, the default), so the images of known movements are mostly
+    recognized; with the reversed ones they still grow the tree, and each insertion costs both comparisons."""
     of, sign = mirror_map(names)
     image = np.empty_like(piece)
     image[:, of] = piece * np.asarray(sign)

@@ -260,9 +260,15 @@ def test_every_field_of_a_toml_file_arrives_unchanged_in_the_engine_primd_runs(t
     assert list(printed) == list(fields)  # every field of every table, nothing else
     derived = {f"segmentation.{name}": getattr(settings.segmentation, name)
                for name in ("input_width", "channels", "channel_scale")}
-    derived |= {f"tree.{name}": getattr(settings.tree, name) for name in ("mirror_of", "mirror_sign")}
     assert 0 < len(derived["segmentation.channels"]) < derived["segmentation.input_width"]
-    assert len(derived["tree.mirror_of"]) == len(derived["segmentation.channels"])  # (tree.mirror set: the body's map)
+    # tree.mirror moved off its default (1) to 0: the tree is given no mirror map (test_mirror.py: with it, the one
+    # of the channels kept).
+    assert values["tree.mirror"] == 0
+    for name in ("mirror_of", "mirror_sign"):
+        assert list(getattr(settings.tree, name)) == [] and _parsed(printed[f"tree.{name}"], fields[f"tree.{name}"][
+            "type"]) == [], printed[f"tree.{name}"]
+        values.pop(f"tree.{name}", None)
+    fields = {key: field for key, field in fields.items() if key not in ("tree.mirror_of", "tree.mirror_sign")}
     assert set(values) | set(derived) == set(fields)
     for key, expected in {**values, **derived}.items():
         got = _parsed(printed[key], fields[key]["type"])

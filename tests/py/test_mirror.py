@@ -1,4 +1,5 @@
-"""A motion's mirror image (left and right exchanged) recognized as the primitive of the motion (tree.mirror = 1):
+"""A motion's mirror image (left and right exchanged) recognized as the primitive of the motion (tree.mirror = 1,
+the default):
 the map of CMU's bones that the tree is given, checked against the skeleton's own kinematics, and a recording's
 mirror image learned after it, offline and in the engine's settings."""
 
@@ -46,10 +47,12 @@ def test_the_map_exchanges_the_sides_keeping_flexion_and_turning_the_other_rotat
     assert [names[k] for k in of] == ["lowerback.rx", "lowerback.ry", "rfemur.rx", "rfemur.rz", "lfemur.rx",
                                       "lfemur.rz", "rtibia.rx", "ltibia.rx"]
     assert sign == [1, -1, 1, -1, 1, -1, 1, 1]
-    # Not CMU's bones, a side without its partner, numbered dofs (an AMC without its ASF): no map.
+    # An AMC read without its ASF numbers the dofs: they are CMU's (the shipped skeleton's: femur rx ry rz).
+    assert mirror_map(["lfemur.0", "lfemur.1", "rfemur.0", "rfemur.1"]) == ([2, 3, 0, 1], [1, -1, 1, -1])
+    # Not CMU's bones, a side without its partner, a dof the bone does not have: no map.
     assert mirror_map(["LeftUpLeg.rx", "RightUpLeg.rx"]) is None
     assert mirror_map(["lfemur.rx", "lowerback.rx"]) is None
-    assert mirror_map(["lfemur.0", "rfemur.0"]) is None
+    assert mirror_map(["ltibia.1", "rtibia.1"]) is None
 
 
 def test_the_mirrored_angles_put_the_skeleton_in_its_mirror_image():
@@ -109,5 +112,7 @@ def test_the_live_engine_is_given_the_map_of_the_channels_it_learns():
     kept = [recording.channel_names[k] for k in settings.segmentation.channels]
     assert [kept[k] for k in settings.tree.mirror_of][:3] == [kept[0], kept[1], kept[2]]  # lowerback: itself
     assert kept[settings.tree.mirror_of[kept.index("lfemur.rx")]] == "rfemur.rx"
-    off, _, _ = engine_settings(recording, config_from_dict({}, "test"))
+    off, _, _ = engine_settings(recording, config_from_dict({"tree": {"mirror": 0}}, "test"))
     assert list(off.tree.mirror_of) == []
+    default, _, _ = engine_settings(recording, config_from_dict({}, "test"))
+    assert list(default.tree.mirror_of) == list(settings.tree.mirror_of)  # (on by default)

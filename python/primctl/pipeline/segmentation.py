@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
 from primctl import _core
 from primctl.config import DEFAULT_EXCLUDED_JOINTS, Config, ConfigError
 from primctl.kb.store import channel_order
-from primctl.mocap import Motion
+from primctl.data import CMU
+from primctl.mocap import Motion, read_asf
 
 
 @dataclasses.dataclass
@@ -106,7 +108,11 @@ def mirror_map(names: list[str]) -> tuple[list[int], list[float]] | None:
     index = {name: k for k, name in enumerate(names)}
     of, sign = [], []
     for name in names:
-        bone, _, dof = name.partition(".")
+        bone, _, written = name.partition(".")
+        dof = written
+        if written.isdigit():  # an AMC read without its ASF: its dofs are CMU's, as the shipped skeleton names them
+            dofs = _cmu_dofs().get(bone, [])
+            dof = dofs[int(written)] if int(written) < len(dofs) else ""
         if dof not in ("rx", "ry", "rz"):
             return None
         if bone in MIDLINE_BONES:
@@ -115,11 +121,18 @@ def mirror_map(names: list[str]) -> tuple[list[int], list[float]] | None:
             partner = ("r" if bone[0] == "l" else "l") + bone[1:]
         else:
             return None
-        if f"{partner}.{dof}" not in index:
+        if f"{partner}.{written}" not in index:
             return None
-        of.append(index[f"{partner}.{dof}"])
+        of.append(index[f"{partner}.{written}"])
         sign.append(1.0 if dof == "rx" else -1.0)
     return of, sign
+
+
+@functools.lru_cache(maxsize=1)
+def _cmu_dofs() -> dict[str, list[str]]:
+    """The dofs of every bone of the shipped CMU skeleton (the one an AMC without its ASF is read with)."""
+    skeleton = read_asf(CMU / "86.asf")
+    return {bone: [d.lower() for d in skeleton.dof_names(bone)] for bone in skeleton.bones}
 
 
 def with_mirror(tree: _core.TreeSettings, names: list[str]) -> _core.TreeSettings:

@@ -57,7 +57,7 @@ struct TreeSettings {  // each field's meaning and range: its table below
     int distance_history = 400;
     int max_kept_exemplars = 1000;
     int max_nodes = 500;
-    int mirror = 0;
+    int mirror = 1;
     // The body's mirror image, per segment value: the value mirror_of[i] of the mirrored frame is mirror_sign[i]
     // x value i (left and right exchanged). Empty: segments are compared as they are only.
     std::vector<int> mirror_of;
