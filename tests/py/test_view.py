@@ -626,6 +626,36 @@ def test_live_view_folds_the_segments_of_no_primitive_and_keeps_a_minute_of_segm
         view.close()
 
 
+def test_live_view_keeps_a_minute_of_segments_when_the_stream_starts_again_from_frame_zero():
+    # A listening session outlives its sources: a lab's bridge restarted, `primctl replay` run again, each
+    # numbering its frames from 0. The timeline kept every segment after the first restart (the oldest ones, of
+    # higher frame numbers, never fell out of the minute), sent them all on every new segment and drew the
+    # streams on top of each other.
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import TIMELINE_SECONDS, LiveView
+
+    view = LiveView(default_body(), port=0)
+    try:
+        view.configure([], 30.0, input_rate=100.0)
+        events = _Events(view)
+        number = 0
+        for _ in range(4):  # four streams of two minutes, 10 s segments, each numbered from frame 0
+            for k in range(12):
+                view.segment(_segment(number, k * 1000, (k + 1) * 1000, 3))
+                number += 1
+        timeline = events.wait(lambda e, d: e == "timeline" and d["segments"][-1]["segment"] == number - 1)[-1]
+        kept = [s["segment"] for s in timeline["segments"]]
+        assert kept == list(range(number - 7, number))  # the last minute (and the segment ending at its start)
+        assert timeline["to"] - timeline["from"] == TIMELINE_SECONDS
+        # Drawn one after the other, newest at the right edge: stream time goes on across the restarts.
+        starts = [s["start"] for s in timeline["segments"]]
+        assert starts == sorted(starts) and timeline["segments"][-1]["end"] == timeline["to"]
+        assert all(s["end"] - s["start"] == 10.0 for s in timeline["segments"])
+        assert timeline["segments"][0]["end"] == timeline["from"]
+    finally:
+        view.close()
+
+
 def test_live_view_shows_the_current_primitive_large_by_its_name_while_recognizing_and_when_placed():
     from primctl.kinematics.body import default_body
     from primctl.view.live import LiveView

@@ -96,7 +96,10 @@ class LiveView:
                               "placed": None, "next": None, "primitive": None}
         # The segments of the last TIMELINE_SECONDS of the stream, oldest first, and the notices folded into one
         # line: segments that went to no primitive yet (counted, the latest one said).
+        # Stream time, which goes on when the stream starts again (a restarted bridge, another replay: frame
+        # numbers from 0 again): the timeline's segments are placed on it (_stream_times).
         self.timeline: collections.deque = collections.deque()
+        self._clock = {"offset": 0.0, "last_end_frame": None, "newest": 0.0}
         self.folded: dict = {"count": 0, "latest": None}
         self.input_rate = 120.0   # input frames per second (segment frames are input frames)
         self.playback_progress: dict = {}  # node -> {"state", "done", "total", "error"} (playback())
@@ -198,14 +201,31 @@ class LiveView:
         return {"node": node, "name": self.learned.names.get(node), "colour": primitive_colour(node), "how": how,
                 "probability": probability}
 
+    def _stream_times(self, m) -> tuple[float, float]:
+        """The segment's start and end in stream time (seconds), which never goes back: a segment starting before
+        the last one ended comes from a new stream (its frames numbered from 0 again), placed after the last
+        one; one whose end is numbered before its start (it spans a restart) ends where it starts. Called with
+        the lock held."""
+        clock, rate = self._clock, self.input_rate
+        if clock["last_end_frame"] is not None and m.start_frame < clock["last_end_frame"]:
+            clock["offset"] = clock["newest"] - m.start_frame / rate
+        start = clock["offset"] + m.start_frame / rate
+        if m.end_frame < m.start_frame:
+            clock["offset"] = start - m.end_frame / rate
+        end = clock["offset"] + m.end_frame / rate
+        clock["last_end_frame"] = m.end_frame
+        clock["newest"] = max(clock["newest"], end)
+        return start, end
+
     def _add_to_timeline(self, m) -> None:
         """Keeps the segment for the timeline; those ended more than TIMELINE_SECONDS before it go."""
-        entry = {"segment": m.segment, "start": m.start_frame / self.input_rate, "end": m.end_frame / self.input_rate,
-                 "node": m.node, "name": self.learned.names.get(m.node) if m.node else None,
-                 "colour": primitive_colour(m.node), "learned": bool(m.learned)}
         with self.lock:
+            start, end = self._stream_times(m)
+            entry = {"segment": m.segment, "start": start, "end": end, "node": m.node,
+                     "name": self.learned.names.get(m.node) if m.node else None,
+                     "colour": primitive_colour(m.node), "learned": bool(m.learned)}
             self.timeline.append(entry)
-            while self.timeline and self.timeline[0]["end"] < entry["end"] - TIMELINE_SECONDS:
+            while self.timeline and self.timeline[0]["end"] < self._clock["newest"] - TIMELINE_SECONDS:
                 self.timeline.popleft()
             shown = self._timeline_event()
         self._broadcast("timeline", shown)
@@ -214,7 +234,7 @@ class LiveView:
         """What the page draws: the segments kept and the span of stream time they are drawn over, the last
         TIMELINE_SECONDS up to the newest segment's end (drawn at the right edge; in the first minute the span
         starts before the stream). Called with the lock held."""
-        end = self.timeline[-1]["end"] if self.timeline else 0.0
+        end = self._clock["newest"] if self.timeline else 0.0
         return {"from": end - TIMELINE_SECONDS, "to": end, "segments": list(self.timeline)}
 
     def formed(self, m) -> None:
