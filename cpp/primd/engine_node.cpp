@@ -396,6 +396,21 @@ bool EngineNode::usable(const char* channel, std::int64_t frame, const std::stri
     return false;
 }
 
+// After `finish` the stream is over: a lab's capture goes on sending when the session is stopped (Ctrl-C), and
+// each of its frames reached the finished segmenter, which threw (hundreds of handler errors and "failed"
+// frames per stop). They are rejected, said once.
+bool EngineNode::before_the_end(const char* channel, std::int64_t frame) {
+    if (!finish_requested_) return true;
+    count(rejected_);
+    if (!told_after_the_end_) {
+        told_after_the_end_ = true;
+        anomalies_.report("frame after the end", std::string(channel) + ": frame " + std::to_string(frame) +
+                                                     " came after the stream ended (finish): it and any later "
+                                                     "ones are not learned (counted as rejected)");
+    }
+    return false;
+}
+
 bool EngineNode::in_order(const char* channel, std::int64_t frame) {
     const std::int64_t last = clock_.last();
     const FrameVerdict v = clock_.observe(frame);
@@ -493,6 +508,7 @@ void EngineNode::close_segment(Index end, bool wait) {
 void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
     require(tracker_ != nullptr, "this engine learns from joint frames (input = joints), not marker frames");
     if (!own_frame(names::kMarkers, msg.session)) return;
+    if (!before_the_end(names::kMarkers, msg.frame)) return;
     if (!usable(names::kMarkers, msg.frame, value_problem(msg))) return;
     if (!in_order(names::kMarkers, msg.frame)) return;
     observed_.setConstant(std::nan(""));
@@ -564,6 +580,7 @@ bool EngineNode::human_pose(const primctl_msgs::joint_frame_t& msg) {
 void EngineNode::joints_frame(const primctl_msgs::joint_frame_t& msg) {
     require(tracker_ == nullptr, "this engine learns from marker frames (input = markers), not joint frames");
     if (!own_frame(names::kJointsIn, msg.session)) return;
+    if (!before_the_end(names::kJointsIn, msg.frame)) return;
     if (robot_ != nullptr) {
         if (!usable(names::kJointsIn, msg.frame, human_frame_problem(msg))) return;
         if (!in_order(names::kJointsIn, msg.frame)) return;

@@ -166,6 +166,7 @@ private:
     bool decoded(const void* data, std::size_t size, const char* channel, Message& message, std::int64_t& counter);
     bool own_frame(const char* channel, std::int64_t session);
     bool usable(const char* channel, std::int64_t frame, const std::string& problem);
+    bool before_the_end(const char* channel, std::int64_t frame);
     bool in_order(const char* channel, std::int64_t frame);
     void step(std::int64_t frame, const double* values, int width, std::chrono::steady_clock::time_point start);
     void close_segment(primctl::Index end, bool wait);
@@ -217,6 +218,7 @@ private:
     double step_seconds_ = 0, max_step_seconds_ = 0, last_rms_ = 0;
     bool shutdown_ = false;
     bool finish_requested_ = false;
+    bool told_after_the_end_ = false;  // a frame after `finish` was said (once)
     bool finished_published_ = false;
     SegmentQueue queue_;
     ModelExchange models_;  // the recognizer's models, from the learning thread

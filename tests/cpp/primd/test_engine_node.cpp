@@ -703,6 +703,38 @@ TEST(EngineNode, NothingIsRecognizedBeforeThereIsAPrimitive) {
     EXPECT_TRUE(out.predictions.empty());
 }
 
+// A lab's capture goes on streaming when its session is stopped (Ctrl-C: the controller sends `finish`): every
+// later frame reached the finished segmenter, which threw, so that each stop printed handler errors and
+// counted hundreds of frames as failed (1980 in one stop of a listening session).
+TEST(EngineNode, FramesAfterTheEndOfTheStreamAreRejectedAndSaidOnce) {
+    Quiet q;
+    RecordingPublisher out;
+    EngineNode node(joint_settings(), out, out, q.anomalies);
+    const RowMatrix x = primctl::test_streams::alternating_stream(6, 240, 2);
+    for (Index i = 0; i < x.rows(); ++i) node.on_joints(joint_frame(i, x.row(i).data()));
+    node.on_command(command(names::kFinish));
+    node.drain();
+    node.poll();
+    const size_t segments = out.segments.size();
+    for (Index i = 0; i < 500; ++i) node.on_joints(joint_frame(x.rows() + i, x.row(i % x.rows()).data()));
+    node.drain();
+    const auto s = node.status();
+    EXPECT_EQ(s.handler_errors, 0);
+    EXPECT_EQ(s.rejected_frames, 500);
+    EXPECT_EQ(s.frames, x.rows());
+    EXPECT_EQ(s.last_error, "");
+    EXPECT_EQ(s.state, "finished");
+    EXPECT_EQ(accounted(s), x.rows() + 500);
+    EXPECT_EQ(out.segments.size(), segments);  // nothing more learned
+    std::fflush(q.file);
+    std::rewind(q.file);
+    std::string said;
+    char buffer[512];
+    while (std::fgets(buffer, sizeof buffer, q.file)) said += buffer;
+    EXPECT_EQ(std::count(said.begin(), said.end(), '\n'), 1) << said;
+    EXPECT_NE(said.find("after the stream ended"), std::string::npos) << said;
+}
+
 TEST(EngineNode, FinishPlacesTheLastSegmentOnceAndShutdownIsOnlyAFlag) {
     Quiet q;
     RecordingPublisher out;
@@ -726,8 +758,9 @@ TEST(EngineNode, FinishPlacesTheLastSegmentOnceAndShutdownIsOnlyAFlag) {
     EXPECT_EQ(out.statuses.size(), statuses + 1);  // but is answered
     EXPECT_EQ(out.statuses.back().message.state, "finished");
 
-    node.on_joints(joint_frame(x.rows(), x.row(0).data()));  // after the end: the learner refuses it
-    EXPECT_EQ(node.status().handler_errors, 1);
+    node.on_joints(joint_frame(x.rows(), x.row(0).data()));  // after the end: rejected, not learned
+    EXPECT_EQ(node.status().rejected_frames, 1);
+    EXPECT_EQ(node.status().handler_errors, 0);
     node.on_command(command(names::kPing));
     EXPECT_EQ(out.statuses.back().message.state, "finished");
     EXPECT_EQ(accounted(out.statuses.back().message), x.rows() + 1);
