@@ -870,10 +870,42 @@ def test_a_file_size_limit_reached_while_learning_is_said_as_such_and_keeps_what
         kb.close()
 
 
+def _exemplars_saved_and_held(path):
+    db = sqlite3.connect(path)
+    saved = {row[0] for row in db.execute("SELECT segment FROM exemplars")}
+    held = set()
+    for pool, members in db.execute("SELECT pool, members FROM nodes"):
+        held |= set(json.loads(pool)) | set(json.loads(members))
+    db.close()
+    return saved, held
+
+
+def test_the_file_keeps_only_the_exemplars_the_tree_holds_session_after_session(tmp_path):
+    # Every exemplar ever saved stayed in the file (as history nothing read again): 30 MB per 1000 segments, so a
+    # listening session of 90 stream minutes left 1072 exemplars for a tree holding 780, and a file of months
+    # (1.2 GB) took 4 s more to open than one of 32 MB with the same tree (quick_check reads every page).
+    config = config_from_dict({"tree": {"max_exemplars": 4, "max_kept_exemplars": 8}})
+    path = str(tmp_path / "kb.sqlite")
+    learned = 0
+    for _ in range(3):
+        _, segments, kb = learn_files([data.recording("13_30")], config, kb_path=path, quiet=True)
+        kb.close()
+        learned += sum(1 for s in segments if s.learned)
+        saved, held = _exemplars_saved_and_held(path)
+        assert 0 < len(held) <= 8 and saved == held
+    assert learned > 3 * 8  # far more segments learned than the file keeps exemplars of
+    # Nothing learned is lost: learning on from the file places as one uninterrupted run does.
+    run, segments, _ = learn_files([data.recording("13_30")] * 3 + [data.recording("86_09")], config, quiet=True)
+    _, more, kb = learn_files([data.recording("86_09")], config, kb_path=path, quiet=True)
+    kb.close()
+    assert _placements(learning_report(run, segments))[-len(more):] == \
+        [(s.start, s.end, s.node, s.recognized) for s in more]
+
+
 def test_restoring_reads_only_the_exemplars_the_tree_still_holds(tmp_path, monkeypatch):
-    # The tree keeps at most tree.max_kept_exemplars segments; the file keeps every exemplar ever saved (history).
-    # Restoring built every one of them: a lab's knowledge base of months (20 000 exemplars, 500 MB) took 2.9 s
-    # and 530 MB for `kb info` against 0.7 s and 50 MB with the same tree, and grew with every session.
+    # The tree keeps at most tree.max_kept_exemplars segments; a file written by an earlier primctl keeps every
+    # exemplar ever saved (history). Restoring built every one of them: a lab's knowledge base of months (20 000
+    # exemplars, 500 MB) took 2.9 s and 530 MB for `kb info` against 0.7 s and 50 MB with the same tree.
     from primctl.kb import store
 
     config = config_from_dict({"tree": {"max_exemplars": 4, "max_kept_exemplars": 8}})
@@ -881,12 +913,12 @@ def test_restoring_reads_only_the_exemplars_the_tree_still_holds(tmp_path, monke
     _, _, kb = learn_files([data.recording("13_30"), data.recording("86_09")], config, kb_path=path, quiet=True)
     kb.close()
     db = sqlite3.connect(path)
-    saved = db.execute("SELECT COUNT(*) FROM exemplars").fetchone()[0]
-    held = set()
-    for pool, members in db.execute("SELECT pool, members FROM nodes"):
-        held |= set(json.loads(pool)) | set(json.loads(members))
+    with db:  # the history an earlier primctl kept: exemplars of segments the tree no longer holds
+        db.execute("INSERT INTO exemplars SELECT segment + 100000, frames, dimension, data, model, "
+                   "own_log_likelihood FROM exemplars")
     db.close()
-    assert 0 < len(held) <= 8 < saved  # the history outgrew what the tree holds
+    saved, held = _exemplars_saved_and_held(path)
+    assert 0 < len(held) <= 8 < len(saved)  # the history outgrew what the tree holds
 
     built = []
     real = store._core.Exemplar
@@ -912,6 +944,8 @@ def test_restoring_reads_only_the_exemplars_the_tree_still_holds(tmp_path, monke
     kb.close()
     assert _placements(learning_report(run, segments))[-len(more):] == \
         [(s.start, s.end, s.node, s.recognized) for s in more]
+    saved, held = _exemplars_saved_and_held(path)
+    assert saved == held  # the next writer let the old history go
 
 
 def _killed_while_writing(folder, then: str = ""):

@@ -456,6 +456,9 @@ class KnowledgeBase:
         self._saved_exemplars: set[int] = set()
         self._saved_edges: dict[tuple[int, int], int] = {}
         self._saved_segments: set[int] = set()  # the segments this writer inserted (their group may change)
+        # The exemplars each saved node holds (pool and members), read at this writer's first save: an exemplar
+        # no node holds any more is deleted with the save that let it go (_held_after).
+        self._held: dict[int, frozenset] | None = None
         self._segment_position = 0
         self._reading_part: str | None = None  # what a read is at (for the message if the file is damaged)
 
@@ -703,11 +706,14 @@ class KnowledgeBase:
     def save_state(self, nodes, edges, dimension: int, last_primitive: int, next_segment: int, segments=(),
                    config: dict | None = None, formed=()) -> None:
         """save() for nodes and edges as they come (from a live tree, or from the engine's state snapshots):
-        nodes whose revision was saved already are skipped. Exemplars and segments are history, inserted once
-        (a number saved already, not by this writer, is an error); nodes, edges and a segment's group are state."""
+        nodes whose revision was saved already are skipped. Segments are history, inserted once (a number saved
+        already, not by this writer, is an error, as is an exemplar's); nodes, edges, a segment's group and the
+        exemplars the nodes hold are state (an exemplar no node holds any more is deleted)."""
         segments = list(segments)
         revisions, exemplars, edge_counts, inserted = {}, set(), {}, set()
         what = f"segment {segments[-1].number}" if segments else "the learned state"
+        held, orphans = (self._held, set()) if self._held is not None else self._held_now()
+        held = dict(held)
         with self._writing(what):
             if config is not None:
                 self._set_meta("config", config)
@@ -736,6 +742,9 @@ class KnowledgeBase:
                      json.dumps([e.segment for e in node.pool]), json.dumps([e.segment for e in node.members]),
                      np.asarray(node.distance_history, dtype="<f8").tobytes()))
                 revisions[node.id] = node.revision
+                let_go = held.get(node.id, frozenset())
+                held[node.id] = frozenset(e.segment for e in list(node.pool) + list(node.members))
+                orphans |= let_go - held[node.id]
             for edge in edges:
                 key = (edge.from_, edge.to)
                 if not _is_int(edge.count, 1, MAX_COUNT):
@@ -760,13 +769,35 @@ class KnowledgeBase:
             for node_id, members in formed:
                 self.db.executemany("UPDATE segments SET final_node = ? WHERE number = ?",
                                     [(node_id, m) for m in members])
+            # The tree dropped them (tree.max_kept_exemplars, a node's caps): nothing reads them again, and kept
+            # they grew the file by every segment ever learned (30 MB per 1000; opening one of 1.2 GB took 4 s
+            # more than one of 32 MB holding the same tree, PRAGMA quick_check reading every page).
+            orphans -= {s for kept in held.values() for s in kept}
+            ordered = sorted(orphans)
+            for first in range(0, len(ordered), 500):  # (within SQLite's limit on a statement's parameters)
+                part = ordered[first:first + 500]
+                self.db.execute(f"DELETE FROM exemplars WHERE segment IN ({', '.join('?' * len(part))})", part)
             self._set_meta("last_primitive", last_primitive)
             self._set_meta("next_segment", next_segment)
         # Only what was committed counts as saved (a failed transaction is written again next time).
+        self._held = held
         self._saved_revisions.update(revisions)
         self._saved_exemplars |= exemplars
         self._saved_edges.update(edge_counts)
         self._saved_segments |= inserted
+
+    def _held_now(self) -> tuple[dict[int, frozenset], set[int]]:
+        """The exemplars each saved node holds, and those saved that none holds (left by an earlier primctl,
+        which kept every exemplar ever saved)."""
+        held = {}
+        for node_id, pool, members in self.db.execute("SELECT id, pool, members FROM nodes"):
+            try:
+                held[node_id] = frozenset(json.loads(pool)) | frozenset(json.loads(members))
+            except (TypeError, ValueError):
+                raise self._damaged(f"node {node_id}: its pool or members are not lists of segments") from None
+        kept = {s for segments in held.values() for s in segments}
+        saved = {row[0] for row in self.db.execute("SELECT segment FROM exemplars")}
+        return held, saved - kept
 
     def _segment_taken(self, number: int) -> str:
         row = self.db.execute("SELECT session, source, start, \"end\" FROM segments WHERE number = ?",
@@ -799,8 +830,8 @@ class KnowledgeBase:
         for row in rows:
             self._reading_part = f"node {row[0]}"
             lists[row[0]] = (json.loads(row[10]), json.loads(row[11]))
-        # Only the exemplars the tree holds: the file keeps every exemplar ever saved (history), the tree at most
-        # tree.max_kept_exemplars, so reading them all grew with every session (time and memory).
+        # Only the exemplars the tree holds: a file an earlier primctl wrote keeps every exemplar ever saved
+        # (history), the tree at most tree.max_kept_exemplars, so reading them all grew with every session.
         held = sorted({s for pool, members in lists.values() for s in pool + members if _is_int(s, 0, MAX_COUNT)})
         exemplars = {}
         for first in range(0, len(held), 500):  # (within SQLite's limit on the parameters of one statement)
