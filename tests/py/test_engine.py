@@ -348,6 +348,44 @@ def test_start_listens_to_joint_frames_laid_out_like_a_recording(tmp_path):
                                              f"processed" in summary, summary
 
 
+def test_the_console_says_a_status_only_when_it_changed_or_a_minute_after_the_same_one():
+    # An idle listening session printed "[engine] 0 frames (0/s), 0 segments, ..." every second for as long as
+    # nothing came (3600 lines an hour); a running one repeats nothing either.
+    from primctl.live.controller import StatusLines
+    from primctl_msgs import engine_status_t
+
+    status = engine_status_t()
+    status.state, status.nodes = "running", 1
+    lines = StatusLines(quiet_seconds=60.0)
+    said = [lines.line(status, 0.0, now=float(t)) for t in range(120)]
+    assert [t for t, line in enumerate(said) if line is not None] == [0, 60]
+    assert said[0].startswith("[engine] 0 frames (0/s), 0 segments")
+    status.frames, status.segments = 240, 1
+    assert lines.line(status, 240.0, now=120.5).startswith("[engine] 240 frames (240/s), 1 segments")
+    assert lines.line(status, 0.0, now=121.0) is None  # the same counters, another rate: nothing new
+    status.frames = 480
+    assert lines.line(status, 240.0, now=121.5) is not None
+
+
+def test_an_idle_listening_session_prints_its_unchanged_status_once():
+    # Session.on_status, on the listener thread, for 120 statuses of an engine that received nothing.
+    import io
+    import types
+
+    from primctl.live.controller import Console, FitWatch, Session, StatusLines, SessionSummary
+    from primctl_msgs import engine_status_t
+
+    out = io.StringIO()
+    session = types.SimpleNamespace(console=Console(out), _rate_mark=(0, 0.0), summary=SessionSummary(),
+                                    kind="joints", _fit_watch=FitWatch(), _status_lines=StatusLines(),
+                                    engine_rate=0.0)
+    status = engine_status_t()
+    status.state, status.nodes = "running", 1
+    for _ in range(120):
+        Session.on_status(session, status)
+    assert out.getvalue().count("[engine] 0 frames") == 1, out.getvalue()[:500]
+
+
 def test_the_closing_line_accounts_for_every_input_message():
     # Late and repeated frames (out_of_order) were left out of the closing line: "2465 frames sent, 2460
     # processed (0 lost, 0 malformed, 0 of other sessions, 0 rejected, 0 stream restarts, 0 failed)".

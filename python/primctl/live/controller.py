@@ -310,6 +310,24 @@ def engine_status_line(m, rate: float) -> str:
                if m.unlearned_segments or m.learning_errors else ""))
 
 
+class StatusLines:
+    """Which of the engine's statuses (about one a second) the console prints: a line whenever it says something
+    the last printed one did not (its rate aside), and the same line again only after `quiet_seconds` (that the
+    session still runs). An idle listening session printed the same line every second, 3600 a hour, for as
+    long as nothing came."""
+
+    def __init__(self, quiet_seconds: float = 60.0):
+        self.quiet_seconds = quiet_seconds
+        self._said, self._when = None, None
+
+    def line(self, m, rate: float, now: float) -> str | None:
+        said = engine_status_line(m, 0.0)  # (what it says, but for the rate)
+        if said == self._said and now - self._when < self.quiet_seconds:
+            return None
+        self._said, self._when = said, now
+        return engine_status_line(m, rate)
+
+
 class Session:
     """One live session: the engine process, the bus, what is shown and what is saved. `run()` replays the
     recording (or listens until stop() is true), then ends the stream, waits until everything the engine
@@ -351,6 +369,7 @@ class Session:
         self.engine_rate = 0.0  # input frames per second the engine processes, from its last two statuses
         self._rate_mark = (0, time.monotonic())
         self._fit_watch = FitWatch()  # (marker input: said when the stream stops being fitted)
+        self._status_lines = StatusLines()
         self.kb = self.persistence = self.engine = self.bus = None
         self.primitive_names = {}  # node -> name, of the knowledge base continued (shown by the console, the view)
         self.start_state = None
@@ -522,7 +541,9 @@ class Session:
         self._rate_mark = (m.frames, now)
         self.summary.engine_status = m
         if m.state == "running":
-            self.console.say(engine_status_line(m, self.engine_rate))
+            line = self._status_lines.line(m, self.engine_rate, now)
+            if line is not None:
+                self.console.say(line)
             warning = self._fit_watch.status(m) if self.kind == "markers" else None
             if warning is not None:
                 self.console.say(f"warning: {warning}")
