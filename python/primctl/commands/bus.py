@@ -29,6 +29,7 @@ from primctl.mocap.errors import warn_input
 from primctl.printable import shown
 from primctl.live.names import DEFAULT_PREFIX
 from primctl.sources import LogSource, is_bus_recording, open_source
+from primctl.sources.logs import OtherTypesError
 
 
 def _lcm_bus(url: str):
@@ -52,6 +53,12 @@ def cmd_replay(args) -> int:
         renamed = None
         try:
             source = LogSource(args.file, prefix=args.prefix or DEFAULT_PREFIX)
+        except OtherTypesError as error:  # (they go out as they are: a consumer of that version may read them)
+            if args.prefix is not None:
+                raise
+            warn_input(args.file, None, f"{error.reason}; they go out as recorded, and an engine drops them as "
+                                        f"malformed")
+            source = None
         except MocapFormatError:
             if args.prefix is not None:  # (without it, a log without input frames is replayed as it is)
                 raise

@@ -4,12 +4,13 @@ receive times."""
 
 from __future__ import annotations
 
+import collections
 import os
 
 import lcm
 import numpy as np
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Header, Message
+from mcap.records import Channel, Header, Message, Schema
 from mcap.stream_reader import StreamReader
 
 import primctl_msgs
@@ -107,6 +108,15 @@ def _mcap_cut_short(path: str, handle, size: int, limit: int):
                            f"footer (its recorder was killed?); read the {count} messages before them")
 
 
+class OtherTypesError(MocapFormatError):
+    """A recording whose input frames are all of another definition of their type (another fingerprint): what
+    it says, without the file's name, is `reason`."""
+
+    def __init__(self, path, line, reason: str):
+        super().__init__(path, line, reason)
+        self.reason = reason
+
+
 def capture_rate(stamps) -> float:
     """Frames per second from capture times (seconds): the mean of the steps within 1 % of the median step, so
     that times stamped in whole microseconds (steps of 8333 and 8334 us at 120 Hz) give 120, not the median
@@ -133,13 +143,19 @@ class LogSource:
         # The rate is the source's (from the messages' capture times), not the one the log was recorded at.
         found = {}  # every channel of input frames: [capture times of those that decode, the first that does]
         sessions = {}  # every channel of input frames: {session: [capture times, the first frame]}, in order
+        self.channel_counts = collections.Counter()  # every LCM channel recorded: its messages
+        other_types = {}  # every channel of input frames: {fingerprint not the type's: messages}
         for channel, data, stamp in log_events(self.path):
+            self.channel_counts[channel] += 1
             kind = _input_kind(channel)
             if kind is None:
                 continue
             entry = found.setdefault(channel, [[], None])
             decoded = decoded_or_none(kind, data)
             if decoded is None:
+                if data[:8] != kind._get_packed_fingerprint():
+                    fingerprints = other_types.setdefault(channel, collections.Counter())
+                    fingerprints[data[:8]] += 1
                 continue
             entry[0].append(decoded.utime / 1e6)
             if entry[1] is None:
@@ -155,7 +171,10 @@ class LogSource:
             (self.session, (stamps, first)), *others = streams.items()
             self.other_sessions = [(other, len(times)) for other, (times, _) in others]
         if first is None:
-            raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
+            count, theirs = self.channel_counts[self.channel], other_types.get(self.channel, {})
+            if not theirs or sum(theirs.values()) < count:
+                raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
+            raise OtherTypesError(self.path, None, _other_types(self.channel, count, theirs))
         self.frames = len(stamps)
         self.frame_rate = capture_rate(stamps)
         if self.frame_rate not in STREAM_RATES:
@@ -182,7 +201,59 @@ class LogSource:
             raise MocapFormatError(self.path, None, f"input frames on {', '.join(others)} and none on "
                                                     f"{prefix}{MARKERS} or {prefix}{JOINTS_IN}: give the prefix of "
                                                     f"those to replay (--prefix)")
-        raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay")
+        if not self.channel_counts and self.path.lower().endswith(".mcap"):
+            raise MocapFormatError(self.path, None, f"no LCM channel in it (primctl reads the raw LCM channels that "
+                                                    f"primctl record and lcm-logger write); "
+                                                    f"{_listed('its topics', _mcap_topics(self.path))}")
+        held = [(channel, f"{_messages(count)}") for channel, count in self.channel_counts.items()]
+        raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay; "
+                                                f"{_listed('its channels', held)}")
+
+
+def _messages(count: int) -> str:
+    return f"{count} message" + ("" if count == 1 else "s")
+
+
+def _listed(what: str, items, most: int = 8) -> str:
+    """'what: A (x), B (y) and N more' of (name, detail) pairs, or that there is none."""
+    if not items:
+        return f"{what}: none"
+    shown_items = ", ".join(f"{name} ({detail})" for name, detail in items[:most])
+    return f"{what}: {shown_items}" + (f" and {len(items) - most} more" if len(items) > most else "")
+
+
+def _other_types(channel: str, count: int, other_types: dict) -> str:
+    """Why none of a channel's input frames decodes when each has another type definition's fingerprint:
+    recorded with another version of primctl's types, or a type of another program on a channel of that name."""
+    kind = _input_kind(channel)
+    theirs = ", ".join(fingerprint.hex() for fingerprint in other_types)
+    return (f"its {count} {channel} messages are not primctl_msgs.{kind.__name__} as this primctl defines it "
+            f"(fingerprint {theirs}, this version's {kind._get_packed_fingerprint().hex()}): recorded with another "
+            f"version of lcmtypes/primctl_msgs_{kind.__name__}.lcm, or another program's type on that channel")
+
+
+def _mcap_topics(path: str) -> list[tuple[str, str]]:
+    """(topic, 'encoding, schema, N messages') of every channel of an MCAP file, read record by record (its
+    summary may be missing), up to the first record that cannot be read."""
+    schemas, channels, counts = {}, {}, collections.Counter()
+    with open(path, "rb") as handle:
+        limit = max(os.fstat(handle.fileno()).st_size, 1 << 16)
+        try:
+            for record in StreamReader(handle, record_size_limit=limit).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    channels.setdefault(record.id, record)
+                elif isinstance(record, Message):
+                    counts[record.channel_id] += 1
+        except Exception:  # noqa: BLE001 - where the file stops being readable: what came before is listed
+            pass
+    listed = []
+    for channel_id, channel in channels.items():
+        schema = schemas.get(channel.schema_id, "no schema") if channel.schema_id else "no schema"
+        listed.append((channel.topic, f"{channel.message_encoding or 'no encoding'}, {schema}, "
+                                      f"{_messages(counts[channel_id])}"))
+    return listed
 
 
 def _input_kind(channel: str):

@@ -1,0 +1,117 @@
+"""Recordings of the bus made by other tools of the LCM and Foxglove ecosystem, given to primctl: LCM logs
+(lcm-logger) of another version of primctl's types or of channels that are not primctl's, MCAP files written by
+other recorders (a ROS 2 bag, Foxglove's JSON topics). What primctl cannot use is said, with what the file holds."""
+
+from __future__ import annotations
+
+import struct
+
+import lcm
+import pytest
+
+import primctl_msgs
+from primctl.live.replay import joint_message
+from primctl.mocap import MocapFormatError
+from primctl.sources.logs import LogSource
+
+NAMES = ["root_rx", "root_ry", "lfemur_rx"]
+
+
+def _old_version(data: bytes) -> bytes:
+    """A joint frame as another version of joint_frame_t encodes it: another fingerprint (a field added or
+    removed changes it) and the fields as they were (the base pose left out)."""
+    return struct.pack(">q", 0x1234567890ABCDEF) + data[8:-(3 * 8 + 4 * 8 + 1)]
+
+
+def _log(path, events):
+    log = lcm.EventLog(str(path), "w", overwrite=True)
+    for utime, channel, data in events:
+        log.write_event(utime, channel, data)
+    log.close()
+
+
+def _frames(n, old=False):
+    for i in range(n):
+        utime = int(i * 1e6 / 120)
+        data = joint_message(i, utime, NAMES, [0.1 * i, 0.0, 0.2])
+        yield utime, "PRIMCTL_JOINTS_IN", _old_version(data) if old else data
+
+
+def test_a_log_of_another_version_of_the_types_is_said_to_be_one(tmp_path):
+    # Every frame of a log recorded with an older joint_frame_t was refused as "no PRIMCTL_JOINTS_IN message in it
+    # decodes (damaged?)": the file is whole, its messages are of another type definition.
+    path = tmp_path / "old.lcmlog"
+    _log(path, _frames(50, old=True))
+    with pytest.raises(MocapFormatError) as error:
+        LogSource(path)
+    text = str(error.value)
+    expected = f"{primctl_msgs.joint_frame_t._get_packed_fingerprint().hex()}"
+    assert "old.lcmlog: its 50 PRIMCTL_JOINTS_IN messages are not primctl_msgs.joint_frame_t" in text, text
+    assert "fingerprint 1234567890abcdef" in text and expected in text and "another version" in text, text
+    assert "damaged" not in text, text
+
+
+def test_a_log_of_damaged_frames_is_still_said_to_be_damaged(tmp_path):
+    # The type's own fingerprint, the rest cut: damage, not another version.
+    path = tmp_path / "damaged.lcmlog"
+    _log(path, [(utime, channel, data[:20]) for utime, channel, data in _frames(5)])
+    with pytest.raises(MocapFormatError, match=r"damaged.lcmlog: no PRIMCTL_JOINTS_IN message in it decodes "
+                                               r"\(damaged\?\)"):
+        LogSource(path)
+
+
+def test_a_log_of_channels_that_are_not_primctls_lists_them(tmp_path):
+    # A lab's log of its own channels said only "no PRIMCTL_MARKERS or PRIMCTL_JOINTS_IN messages to replay",
+    # without a word of what it holds.
+    path = tmp_path / "lab.lcmlog"
+    _log(path, [(i, "VICON_SUBJECT", b"\x00" * 16) for i in range(3)] + [(9, "ROBOT_STATE", b"\x01" * 8)])
+    with pytest.raises(MocapFormatError) as error:
+        LogSource(path)
+    text = str(error.value)
+    assert "no PRIMCTL_MARKERS or PRIMCTL_JOINTS_IN messages to replay" in text, text
+    assert "its channels: VICON_SUBJECT (3 messages), ROBOT_STATE (1 message)" in text, text
+
+
+def test_an_mcap_without_lcm_channels_lists_its_topics(tmp_path):
+    # A ROS 2 bag (or any MCAP of Foxglove's schemas) was refused as if it had no frames on primctl's channels
+    # only, without saying that primctl reads the LCM-encoded channels and that it has none.
+    from mcap.writer import Writer
+
+    path = tmp_path / "ros2.mcap"
+    with open(path, "wb") as handle:
+        writer = Writer(handle)
+        writer.start(profile="ros2", library="another recorder")
+        schema = writer.register_schema("sensor_msgs/msg/JointState", "ros2msg", b"")
+        states = writer.register_channel("/joint_states", "cdr", schema)
+        tf_schema = writer.register_schema("foxglove.FrameTransforms", "protobuf", b"")
+        tf = writer.register_channel("/tf", "protobuf", tf_schema)
+        for i in range(4):
+            writer.add_message(states, log_time=i, data=b"\x00\x01\x00\x00", publish_time=i)
+        writer.add_message(tf, log_time=5, data=b"", publish_time=5)
+        writer.finish()
+    with pytest.raises(MocapFormatError) as error:
+        LogSource(path)
+    text = str(error.value)
+    assert "ros2.mcap: no LCM channel in it (primctl reads the raw LCM channels that primctl record and " \
+           "lcm-logger write)" in text, text
+    assert "its topics: /joint_states (cdr, sensor_msgs/msg/JointState, 4 messages), /tf (protobuf, " \
+           "foxglove.FrameTransforms, 1 message)" in text, text
+
+
+def test_replay_of_a_log_of_another_version_warns_that_an_engine_drops_its_frames(tmp_path):
+    # `primctl replay old.lcmlog` published the 50 frames and said only "published 50 messages": every engine
+    # drops them as malformed (another fingerprint), and nothing told why a listening session learned nothing.
+    from conftest import run_primctl
+
+    path = tmp_path / "old.lcmlog"
+    _log(path, _frames(50, old=True))
+    result = run_primctl("replay", path, "--url", "memq://", "--speed", 0)
+    assert "published 50 messages" in result.stderr, result.stderr
+    assert "warning: " in result.stderr and "its 50 PRIMCTL_JOINTS_IN messages are not primctl_msgs.joint_frame_t" \
+        in result.stderr and "an engine drops them as malformed" in result.stderr, result.stderr
+    # A log of events only (no input frames) replays as before, without a warning.
+    events = tmp_path / "events.lcmlog"
+    segment = primctl_msgs.segment_event_t()
+    _log(events, [(1, "PRIMCTL_SEGMENT", segment.encode())])
+    quiet = run_primctl("replay", events, "--url", "memq://", "--speed", 0)
+    assert "published 1 messages" in quiet.stderr and "warning" not in quiet.stderr, quiet.stderr
