@@ -103,6 +103,21 @@ def test_names_with_backslashes_are_drawn_as_they_are_written():
         assert "back\\" in texts and "a\\\\b \\N" in texts, texts
 
 
+def test_names_with_ampersands_are_drawn_as_they_are_written():
+    # A primitive named '&amp; &#1234;' was drawn '& \u04d2' in the tree and the graph: dot reads HTML entities
+    # in every label.
+    import xml.etree.ElementTree as ET
+
+    from primctl.view import graphs
+
+    s = _state()
+    s.names = {2: "&amp; &#1234; &lt;b&gt;", 3: "salt & pepper"}
+    for dot in (graphs.tree_dot(s), graphs.graph_dot(s)):
+        svg = graphs.render(dot, "svg").decode()
+        texts = [t.text for t in ET.fromstring(svg).iter("{http://www.w3.org/2000/svg}text")]
+        assert "&amp; &#1234; &lt;b&gt;" in texts and "salt & pepper" in texts, texts
+
+
 def test_captions_draw_letters_beyond_ascii():
     # `show pose "take ü.amc@10"` captioned the picture "take ▯ frame 10": Pillow's default font draws every letter
     # beyond ASCII as the same box, as it draws a code point no font has. The timeline's text is drawn the same way.

@@ -78,8 +78,13 @@ def _fill(state: LearnedState, node: NodeView) -> str:
 def _title(state: LearnedState, node: int) -> str:
     """A node's first line: its number, and its name below it when it has one."""
     name = state.names.get(node)
-    # (a backslash in a DOT label starts an escape: \n, \N, \G, or at the end one that eats the closing quote)
-    return f"{node}\n{name.replace(chr(92), chr(92) * 2)}" if name else str(node)
+    return f"{node}\n{_label_text(name)}" if name else str(node)
+
+
+def _label_text(text: str) -> str:
+    """Text that dot draws as it is written: a backslash in a DOT label starts an escape (\\n, \\N, \\G, or at the
+    end one that eats the closing quote), and dot reads HTML entities (&amp;, &#1234;) in every label."""
+    return text.replace("\\", "\\\\").replace("&", "&amp;")
 
 
 def _legend(dot: graphviz.Digraph, what: str) -> None:
