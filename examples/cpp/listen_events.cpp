@@ -1,7 +1,7 @@
 // What a robot's C++ program hears from primctl's engine on LCM: the segments it cuts, the primitives it forms
 // and recognizes (while the motion goes on and when it ends) and the likeliest next ones. The C++ twin of
 // examples/listen_events.py: the message types are lcm-gen's C++ of lcmtypes/*.lcm, as a lab's own build makes
-// them (`lcm-gen --cpp lcmtypes/*.lcm`), linked with LCM alone (no primctl code).
+// them (`lcm-gen --cpp --cpp-std=c++11 --python --java lcmtypes/*.lcm`), linked with LCM alone (no primctl code).
 //
 //     listen_events [URL] [SECONDS]      (URL "" or left out: LCM's default; SECONDS: stop after that long)
 //

@@ -535,15 +535,18 @@ def build_parser() -> argparse.ArgumentParser:
     from_bvh.add_argument("--name", help="robot name in the URDF (default: the file name)")
 
     show_cmd = sub.add_parser("show", help="draw the tree, the graph, a primitive's motion or a recording's pose",
-                              description="tree/graph: GraphViz drawing (.svg or .png) of a knowledge base; "
+                              description="tree/graph: GraphViz drawing (.svg, .png, .pdf, or the DOT source "
+                                          ".dot or .gv) of a knowledge base; "
                                           "primitive N: its generated motion on the body (.gif, or .png strip); "
                                           "pose FILE@FRAME: one frame of an AMC, C3D or TRC file (.png)")
     pictures = show_cmd.add_subparsers(dest="subcommand", required=True)
-    for words, help_text in (("show tree", "the primitive tree (GraphViz, .svg or .png)"),
-                             ("show graph", "the graph of transitions between primitives (GraphViz, .svg or .png)")):
+    for words, help_text in (("show tree", "the primitive tree (GraphViz: .svg, .png, .pdf, or DOT .dot or .gv)"),
+                             ("show graph", "the graph of transitions between primitives (GraphViz: .svg, .png, .pdf, "
+                                            "or DOT .dot or .gv)")):
         drawing = _command(pictures, words, help=help_text)
         drawing.add_argument("--kb", required=True, help="knowledge base")
-        drawing.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png)")
+        drawing.add_argument("-o", "--output", required=True, help="picture to write (.svg, .png, .pdf), or its DOT "
+                             "source (.dot, .gv: for GraphViz's own tools)")
     primitive = _command(pictures, "show primitive", help="a primitive's generated motion on the body (.gif, or a "
                                                          ".png strip)")
     primitive.add_argument("primitive", type=primitive_number,

@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -128,3 +129,42 @@ for m in got:
     assert "sent 3 frames of 2 markers at 1000 Hz on PRIMCTL_MARKERS" in lines, result.stdout + result.stderr
     heard = [line for line in lines if line.startswith("[")]
     assert heard == [f"['LFHD', 'RFHD'] [True, False] [0.1, 0.2, {1.7 + k / 1000:.4g}]" for k in range(3)], heard
+
+
+def test_the_documented_lcm_gen_command_makes_types_a_lab_program_compiles(tmp_path):
+    # examples/cpp/listen_events.cpp said a lab's build makes the types with `lcm-gen --cpp lcmtypes/*.lcm`:
+    # lcm-gen's default C++ (c++98) declares joint_frame_t's and marker_frame_t's MAX_ABS_POSITION as
+    # `static const double ... = 1e4`, which no C++ compiler takes ("'constexpr' needed"), so a program hearing
+    # the joint or marker frames did not compile. docs/live.md gives the command; run as written, it must make
+    # C++ that compiles with every type, Python that decodes, and Java that javac compiles against lcm.jar.
+    import re
+    import shlex
+
+    import lcm
+
+    text = (REPO / "docs" / "live.md").read_text()
+    commands = re.findall(r"^(lcm-gen .*lcmtypes/\*\.lcm)$", text, re.MULTILINE)
+    assert len(commands) == 1, commands
+    assert commands[0] in (REPO / "examples" / "cpp" / "listen_events.cpp").read_text()
+    lcm_gen = shutil.which("lcm-gen", path=os.path.dirname(sys.executable))
+    argv = [lcm_gen] + [word for word in shlex.split(commands[0])[1:] if not word.endswith("*.lcm")]
+    subprocess.run(argv + sorted(str(p) for p in (REPO / "lcmtypes").glob("*.lcm")), cwd=tmp_path, check=True)
+    headers = sorted((tmp_path / "primctl_msgs").glob("*.hpp"))
+    assert len(headers) == len(list((REPO / "lcmtypes").glob("*.lcm")))
+    unit = tmp_path / "all_types.cpp"
+    unit.write_text("".join(f'#include "primctl_msgs/{h.name}"\n' for h in headers) +
+                    "int main() { primctl_msgs::joint_frame_t j; return j.MAX_ABS_POSITION > 0 ? 0 : 1; }\n")
+    compiled = subprocess.run(["c++", "-std=c++17", "-fsyntax-only", "-I", str(tmp_path), str(unit)],
+                              capture_output=True, text=True)
+    assert compiled.returncode == 0, compiled.stderr[-3000:]
+    decoded = subprocess.run([sys.executable, "-c", "import primctl_msgs as m; f = m.marker_frame_t(); "
+                              "f.num_markers, f.names, f.positions, f.valid = 2, ['a', 'b'], [[1, 2, 3]] * 2, "
+                              "[True, False]; print(m.marker_frame_t.decode(f.encode()).valid)"],
+                             cwd=tmp_path, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": ""})
+    assert decoded.stdout.strip() == "[True, False]", decoded.stderr
+    javac, jar = shutil.which("javac"), Path(lcm.__file__).parents[1] / "share" / "java" / "lcm.jar"
+    if javac is None or not jar.is_file():
+        pytest.skip("needs javac and the lcm wheel's lcm.jar")
+    sources = sorted(str(p) for p in (tmp_path / "primctl_msgs").glob("*.java"))
+    assert len(sources) == len(headers)
+    subprocess.run([javac, "-nowarn", "-cp", str(jar), "-d", str(tmp_path / "classes"), *sources], check=True)

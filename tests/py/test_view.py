@@ -153,6 +153,38 @@ def test_a_large_graph_is_laid_out_force_directed_with_every_edge():
     assert all(f'id="graph-edge-{a}-{b}"' in svg for a, b in s.edges)
 
 
+def test_show_writes_the_dot_source_that_graphviz_draws_as_primctl_does(learned_kb, tmp_path):
+    # `show tree -o tree.dot` (or .gv, .pdf) was refused: "a tree is written as .svg or .png", so a GraphViz user
+    # could not restyle or render the drawing with their own tools. The source must draw what primctl draws,
+    # with sfdp for a large graph (`dot -Tsvg` follows its layout attribute).
+    import xml.etree.ElementTree as ET
+
+    from primctl.view import graphs
+    from primctl.view.graphs import LearnedState, NodeView
+
+    def texts(svg: bytes) -> list:
+        return sorted(t.text or "" for t in ET.fromstring(svg).iter("{http://www.w3.org/2000/svg}text"))
+
+    for what in ("tree", "graph"):
+        svg, source, pdf = tmp_path / f"{what}.svg", tmp_path / f"{what}.dot", tmp_path / f"{what}.pdf"
+        for output in (svg, source, tmp_path / f"{what}.gv", pdf):
+            run_primctl("show", what, "--kb", learned_kb, "-o", output)
+        assert source.read_text().lstrip().startswith("digraph"), source.read_text()[:200]
+        assert (tmp_path / f"{what}.gv").read_text() == source.read_text()
+        drawn = subprocess.run(["dot", "-Tsvg", str(source)], capture_output=True, check=True).stdout
+        assert texts(drawn) == texts(svg.read_bytes()) and len(texts(drawn)) > 3
+        assert pdf.read_bytes().startswith(b"%PDF")
+    s = LearnedState()
+    s.nodes[0] = NodeView(0, -1, list(range(1, 41)), 0, 0, 0)
+    for i in range(1, 41):
+        s.nodes[i] = NodeView(i, 0, [], 3, 3, 1)
+    s.edges = {(a, b): 1 + (a * b) % 4 for a in range(1, 41) for b in range(1, 41) if (a * 7 + b) % 13 == 0}
+    large = graphs.render(graphs.graph_dot(s), "dot").decode()
+    assert "layout=sfdp" in large
+    drawn = subprocess.run(["dot", "-Tsvg"], input=large.encode(), capture_output=True, check=True).stdout
+    assert texts(drawn) == texts(graphs.render(graphs.graph_dot(s), "svg"))
+
+
 def _default_frames(frame):
     from primctl import data
     from primctl.kinematics.body import default_body, forward, motion_configurations
@@ -275,7 +307,7 @@ def test_show_pose_takes_a_label_map(tmp_path):
 
 @pytest.mark.parametrize("args, message, status", [
     (["tree", "-o", "t.jpg"], "the following arguments are required: --kb", 2),
-    (["tree", "--kb", "{kb}", "-o", "t.jpg"], "written as .svg or .png", 2),
+    (["tree", "--kb", "{kb}", "-o", "t.jpg"], "written as .svg, .png, .pdf, .dot or .gv", 2),
     # What the knowledge base does not hold: its exit status, as for generate (show made every error a 2).
     (["primitive", "99", "--kb", "{kb}", "-o", "p.gif"], "no primitive 99", 5),
     (["primitive", "one", "--kb", "{kb}", "-o", "p.gif"], "'one' is not a primitive number", 2),

@@ -17,7 +17,8 @@ FORMED = "#7bc96f"      # just formed
 RECOGNIZED = "#ffa64d"  # recognized now
 PRIMITIVE = "#cfe2f3"   # a leaf group: a motion primitive
 GROUP = "#e6e6e6"       # an inner group
-FORMATS = ("svg", "png")
+FORMATS = ("svg", "png", "pdf", "dot", "gv")
+SOURCE_FORMATS = ("dot", "gv")  # the DOT source itself, for GraphViz's own tools (dot -Tpdf tree.dot)
 DOT_EDGE_LIMIT = 60     # larger graphs are laid out by sfdp (force-directed) instead of dot
 
 
@@ -136,10 +137,22 @@ def graph_dot(state: LearnedState) -> graphviz.Digraph:
 
 
 def render(dot: graphviz.Digraph, fmt: str) -> bytes:
-    """SVG or PNG bytes from dot."""
+    """SVG, PNG or PDF bytes from dot, or the DOT source (.dot, .gv)."""
     if fmt not in FORMATS:
         raise ValueError(f"cannot draw a {fmt!r} file: use one of {', '.join(FORMATS)}")
+    if fmt in SOURCE_FORMATS:
+        return dot_source(dot).encode()
     return dot.pipe(format=fmt)
+
+
+def dot_source(dot: graphviz.Digraph) -> str:
+    """The DOT text of a drawing, laid out by the engine primctl uses when GraphViz's tools draw it (`dot -Tsvg`
+    follows the graph's layout attribute: sfdp for a large graph)."""
+    if dot.engine == "dot":
+        return dot.source
+    source = dot.copy()
+    source.graph_attr["layout"] = dot.engine
+    return source.source
 
 
 def write(dot: graphviz.Digraph, output) -> str:

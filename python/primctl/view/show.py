@@ -20,7 +20,8 @@ def _extension(output) -> str:
 def _require(output, allowed, what) -> str:
     ext = _extension(output)
     if ext not in allowed:
-        raise ValueError(f"{output}: {what} is written as {' or '.join('.' + a for a in allowed)}")
+        listed = [f".{a}" for a in allowed]
+        raise ValueError(f"{output}: {what} is written as {', '.join(listed[:-1])} or {listed[-1]}")
     return ext
 
 
