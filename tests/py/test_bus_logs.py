@@ -115,3 +115,44 @@ def test_replay_of_a_log_of_another_version_warns_that_an_engine_drops_its_frame
     _log(events, [(1, "PRIMCTL_SEGMENT", segment.encode())])
     quiet = run_primctl("replay", events, "--url", "memq://", "--speed", 0)
     assert "published 1 messages" in quiet.stderr and "warning" not in quiet.stderr, quiet.stderr
+
+
+@pytest.mark.parametrize("name", ["lcmlog-2026-12-18.00", "take.lcmlog.00", "take.0", "take.log"])
+def test_lcm_loggers_own_file_names_are_read_as_bus_recordings(tmp_path, name):
+    # lcm-logger names its logs lcmlog-YYYY-MM-DD.NN when given no name, FILE.00 with -i and FILE.0 with --rotate:
+    # `primctl start --source` and `learn` refused them all ("primctl reads recordings by their extension ...
+    # '.00' is none of them"), and `replay` the first and third.
+    from conftest import run_primctl
+    from primctl.sources import open_source
+
+    path = tmp_path / name
+    _log(path, _frames(240))
+    source = open_source(path)
+    assert isinstance(source, LogSource) and (source.channel, source.frames) == ("PRIMCTL_JOINTS_IN", 240)
+    replayed = run_primctl("replay", path, "--url", "memq://", "--speed", 0)
+    assert "published 240 messages" in replayed.stderr, replayed.stderr
+    learned = run_primctl("learn", path, check=False)
+    assert learned.returncode == 3 and "a recording of the bus: offline learning reads" in learned.stderr, \
+        learned.stderr
+
+
+def test_an_mcap_file_of_another_name_is_read_as_one(tmp_path):
+    # An MCAP recording saved without its extension was read as an LCM log, of which it holds no event.
+    import shutil
+
+    from mcap.writer import Writer
+
+    path = tmp_path / "take.mcap"
+    with open(path, "wb") as handle:
+        writer = Writer(handle)
+        writer.start(profile="", library="another recorder")
+        channel = writer.register_channel("PRIMCTL_JOINTS_IN", "lcm", 0)
+        for utime, _, data in _frames(240):
+            writer.add_message(channel, log_time=utime * 1000, data=data, publish_time=utime * 1000)
+        writer.finish()
+    renamed = tmp_path / "take-2026-12-18"
+    shutil.copy(path, renamed)
+    from primctl.sources import open_source
+
+    source = open_source(renamed)
+    assert isinstance(source, LogSource) and (source.channel, source.frames) == ("PRIMCTL_JOINTS_IN", 240)

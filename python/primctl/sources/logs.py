@@ -22,15 +22,33 @@ from primctl.mocap.errors import warn_input
 
 # How every MCAP file begins and a complete one ends (after its summary and footer).
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+# How every event of an LCM log begins (its sync word), the first one at the file's start.
+LCM_LOG_MAGIC = b"\xed\xa1\xda\x01"
 
 
 def is_bus_recording(path, *, any_log_name: bool = False) -> bool:
-    """Whether `path` names a recording of the bus (.mcap, .lcmlog). any_log_name: also the other names LCM
-    logs go by (.log, lcm-logger's numbered x.lcmlog.00), for `primctl replay`, which publishes any log as it is."""
+    """Whether `path` is a recording of the bus: named .mcap or .lcmlog, or, whatever its name, a file that
+    begins as an MCAP file or an LCM log does (lcm-logger names its logs lcmlog-YYYY-MM-DD.NN when given no
+    name, FILE.00 with -i, FILE.0 with --rotate). any_log_name: also the other names LCM logs go by (.log,
+    x.lcmlog.00) before the file is read, for `primctl replay`, which publishes any log as it is."""
     lower = os.fspath(path).lower()
-    if any_log_name:
-        return lower.endswith((".mcap", ".log")) or ".lcmlog" in lower
-    return lower.endswith(BUS_RECORDING_SUFFIXES)
+    if lower.endswith(BUS_RECORDING_SUFFIXES):
+        return True
+    if any_log_name and (lower.endswith(".log") or ".lcmlog" in lower):
+        return True
+    return _begins_as_bus_recording(path) is not None
+
+
+def _begins_as_bus_recording(path) -> str | None:
+    """"mcap" or "lcm" for a file that begins as one (None: another file, or one that cannot be read)."""
+    try:
+        with open(path, "rb") as handle:
+            start = handle.read(len(MCAP_MAGIC))
+    except OSError:
+        return None
+    if start == MCAP_MAGIC:
+        return "mcap"
+    return "lcm" if start[:len(LCM_LOG_MAGIC)] == LCM_LOG_MAGIC else None
 
 
 def log_events(path):
@@ -53,7 +71,7 @@ def log_events(path):
 
 
 def _raw_events(path: str):
-    if path.lower().endswith(".mcap"):
+    if path.lower().endswith(".mcap") or _begins_as_bus_recording(path) == "mcap":
         with open(path, "rb") as handle:
             # No record can be longer than the file: a damaged length is refused before anything is allocated.
             size = os.fstat(handle.fileno()).st_size
