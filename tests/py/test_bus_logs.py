@@ -156,3 +156,29 @@ def test_an_mcap_file_of_another_name_is_read_as_one(tmp_path):
 
     source = open_source(renamed)
     assert isinstance(source, LogSource) and (source.channel, source.frames) == ("PRIMCTL_JOINTS_IN", 240)
+
+
+def test_a_report_of_a_log_under_lcm_loggers_name_is_read_as_a_stream(tmp_path):
+    # A knowledge base that learned `start --source lcmlog-2026-12-19.00` (a lab's stream, numbered from 5000)
+    # wrote a kb report that show segments and eval refused: "the first segment of .../lcmlog-2026-12-19.00
+    # starts at 5000, not 0", the source being taken for a file recording by its name.
+    import json
+
+    from primctl.kb.reports import read_report_segments
+
+    kept = tmp_path / "take.0"  # a log that is still there, of lcm-logger's --rotate name
+    _log(kept, _frames(3))
+    gone = "/nowhere/lcmlog-2026-12-19.00"  # lcm-logger's own name for a log no longer on this machine
+    segments = []
+    for source in (str(kept), gone):
+        segments += [{"source": source, "start": 5000, "end": 5400, "node": 1},
+                     {"source": source, "start": 5400, "end": 5900, "node": 2}]
+    report = tmp_path / "r.json"
+    report.write_text(json.dumps({"segments": segments}))
+    runs, _ = read_report_segments(report)
+    assert [(source, [s["start"] for s in spans]) for source, spans in runs] == \
+        [(str(kept), [5000, 5400]), (gone, [5000, 5400])]
+    amc = tmp_path / "r2.json"  # a file recording still starts at 0
+    amc.write_text(json.dumps({"segments": [{"source": "walk.amc", "start": 5, "end": 9, "node": 1}]}))
+    with pytest.raises(Exception, match="the first segment of walk.amc starts at 5, not 0"):
+        read_report_segments(amc)

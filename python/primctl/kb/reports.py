@@ -14,7 +14,6 @@ import json
 import os
 import shlex
 
-from primctl.mocap import BUS_RECORDING_SUFFIXES
 from primctl.outputs import atomic_output
 from primctl.printable import shown
 from primctl.pipeline.segmentation import Segmentation
@@ -33,8 +32,11 @@ LIVE_SOURCE = "lcm"
 
 def is_stream(source: str) -> bool:
     """Whether a report's source is a stream of the bus, numbered as it was sent: the bus itself or a recording
-    of it (primctl start --source x.mcap)."""
-    return source == LIVE_SOURCE or source.lower().endswith(BUS_RECORDING_SUFFIXES)
+    of it (primctl start --source x.mcap), by its name or, when it is still there, its first bytes (an LCM log
+    lcm-logger named FILE.0)."""
+    from primctl.sources.logs import is_bus_recording  # (the readers of the bus's recordings: lcm, mcap)
+
+    return source == LIVE_SOURCE or is_bus_recording(source, any_log_name=True)
 
 
 def segmentation_report(results: list[Segmentation], sources: list[str], frame_rates=None) -> dict:

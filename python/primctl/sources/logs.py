@@ -30,11 +30,13 @@ def is_bus_recording(path, *, any_log_name: bool = False) -> bool:
     """Whether `path` is a recording of the bus: named .mcap or .lcmlog, or, whatever its name, a file that
     begins as an MCAP file or an LCM log does (lcm-logger names its logs lcmlog-YYYY-MM-DD.NN when given no
     name, FILE.00 with -i, FILE.0 with --rotate). any_log_name: also the other names LCM logs go by (.log,
-    x.lcmlog.00) before the file is read, for `primctl replay`, which publishes any log as it is."""
+    x.lcmlog.00, lcmlog-YYYY-MM-DD.NN) before the file is read, for `primctl replay`, which publishes any log as
+    it is, and for a report's sources, whose file may be gone."""
     lower = os.fspath(path).lower()
     if lower.endswith(BUS_RECORDING_SUFFIXES):
         return True
-    if any_log_name and (lower.endswith(".log") or ".lcmlog" in lower):
+    if any_log_name and (lower.endswith(".log") or ".lcmlog" in lower
+                         or os.path.basename(lower).startswith("lcmlog-")):
         return True
     return _begins_as_bus_recording(path) is not None
 
