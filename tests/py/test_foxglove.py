@@ -259,6 +259,36 @@ def test_the_live_server_listens_on_loopback_and_sends_the_notices_to_a_subscrib
         server.close()
 
 
+def test_the_live_server_sends_the_urdf_to_every_client_that_subscribes_to_it():
+    # `start --foxglove` logged /robot_description once, when the server started, before any client could be
+    # connected: Foxglove's URDF layer on that topic never got the body (docs/live.md tells to use it), in a
+    # session watched from its start as in one joined later. Each subscriber gets it, as a latched topic.
+    import json
+
+    import websocket
+
+    from primctl.live.foxglove_bridge import FoxgloveServer
+
+    server = FoxgloveServer("memq://", default_body(), 0)
+    try:
+        for client in range(2):  # one after the other: the second joins later
+            ws = websocket.create_connection(server.url, subprotocols=["foxglove.sdk.v1"], timeout=10)
+            try:
+                assert json.loads(ws.recv())["op"] == "serverInfo"
+                channels = {c["topic"]: c for c in json.loads(ws.recv())["channels"]}
+                ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                    {"id": 5 + client, "channelId": channels[ROBOT_DESCRIPTION]["id"]}]}))
+                frame = ws.recv()
+                while not isinstance(frame, bytes):
+                    frame = ws.recv()
+                assert frame[0] == 1 and int.from_bytes(frame[1:5], "little") == 5 + client
+                assert json.loads(frame[13:])["data"] == server.bridge.urdf
+            finally:
+                ws.close()
+    finally:
+        server.close()
+
+
 def test_a_foxglove_port_in_use_is_served_on_a_free_one_as_the_live_view_is():
     # `primctl start --foxglove` on a port another program (or the session's own live view, --view-port the
     # same) listens on ended in an internal error (foxglove's RuntimeError "Failed to bind port", exit 70).

@@ -22,6 +22,7 @@ import lcm
 import numpy as np
 from foxglove import Schema
 from foxglove.channels import FrameTransformsChannel, LogChannel, SceneUpdateChannel
+from foxglove.websocket import ServerListener
 from foxglove.messages import (Color, FrameTransform, FrameTransforms, Log, LogLevel, Pose, Quaternion, SceneEntity,
                                SceneUpdate, SpherePrimitive, Timestamp, Vector3)
 
@@ -354,6 +355,19 @@ def notice_of(message) -> tuple[LogLevel, str] | None:
     return None
 
 
+class _DescriptionOnSubscribe(ServerListener):
+    """Sends the URDF again when a client subscribes to /robot_description (to every subscriber of it: the
+    server is one sink)."""
+
+    def __init__(self, bridge):
+        self.bridge = bridge  # () -> the FoxgloveBridge, or None before it is made
+
+    def on_subscribe(self, client, channel) -> None:
+        bridge = self.bridge()
+        if bridge is not None and channel.topic == ROBOT_DESCRIPTION:
+            bridge.description.log({"data": bridge.urdf}, log_time=bridge.clock.now())
+
+
 class FoxgloveServer:
     """A Foxglove WebSocket server on 127.0.0.1 only, fed by a bridge on a bus of its own (an LCM instance on
     `url`, handled by a thread of its own), for `primctl start --foxglove`."""
@@ -361,10 +375,16 @@ class FoxgloveServer:
     def __init__(self, url: str, body, port: int, prefix: str = names.DEFAULT_PREFIX, robot=None,
                  lab_to_model=None):
         self.context = foxglove.Context()
+        self.bridge = None
+        # The URDF is logged once, before any client is connected: each client subscribing to its topic gets it
+        # then (Foxglove's URDF layer reads it from there), as a latched topic.
+        listener = _DescriptionOnSubscribe(lambda: self.bridge)
         try:
-            self.server = foxglove.start_server(name="primctl", host="127.0.0.1", port=port, context=self.context)
+            self.server = foxglove.start_server(name="primctl", host="127.0.0.1", port=port, context=self.context,
+                                                server_listener=listener)
         except RuntimeError:  # the port is taken (foxglove says "Failed to bind port"): any free one, as the view
-            self.server = foxglove.start_server(name="primctl", host="127.0.0.1", port=0, context=self.context)
+            self.server = foxglove.start_server(name="primctl", host="127.0.0.1", port=0, context=self.context,
+                                                server_listener=listener)
         self.port = self.server.port
         self.bus = lcm.LCM(url)
         self.bridge = FoxgloveBridge(self.bus, self.context, body, prefix, robot=robot, lab_to_model=lab_to_model)
