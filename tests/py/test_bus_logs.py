@@ -4,7 +4,9 @@ other recorders (a ROS 2 bag, Foxglove's JSON topics). What primctl cannot use i
 
 from __future__ import annotations
 
+import collections
 import struct
+from pathlib import Path
 
 import lcm
 import pytest
@@ -182,3 +184,39 @@ def test_a_report_of_a_log_under_lcm_loggers_name_is_read_as_a_stream(tmp_path):
     amc.write_text(json.dumps({"segments": [{"source": "walk.amc", "start": 5, "end": 9, "node": 1}]}))
     with pytest.raises(Exception, match="the first segment of walk.amc starts at 5, not 0"):
         read_report_segments(amc)
+
+
+def test_an_isolated_session_says_how_to_record_its_bus_and_that_records_it(tmp_path):
+    # `start --isolated` ran the session in a network namespace of its own and said nothing of it: lcm-logger
+    # or primctl record on this machine's network hear nothing of it (as they must not), and there was no way to
+    # record the session. It now names the namespace's process; lcm-logger entered into it records the session.
+    import os
+    import re
+    import shutil
+    import subprocess
+    import sys
+
+
+    from primctl import data
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None or shutil.which("nsenter") is None:
+        pytest.skip("needs root, unshare and nsenter for a private network namespace")
+    session = subprocess.Popen([sys.executable, "-m", "primctl.cli", "start", "--isolated", "--no-view", "--quiet",
+                                "--source", data.recording("13_30"), "--speed", "1", "--kb", tmp_path / "kb.sqlite"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = session.stdout.readline()
+        match = re.search(r"record it: (nsenter --net=/proc/(\d+)/ns/net) lcm-logger FILE", line)
+        assert match, line
+        log = tmp_path / "session.lcmlog"
+        logger = Path(lcm.LCM_BIN_DIR) / "lcm-logger"
+        recorder = subprocess.Popen(match.group(1).split() + [str(logger), str(log)], stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL)
+        out = line + session.stdout.read()
+        assert session.wait(timeout=240) == 0, out
+        recorder.send_signal(2)
+        recorder.wait(timeout=30)
+    finally:
+        session.kill()
+    channels = collections.Counter(event.channel for event in lcm.EventLog(str(log), "r"))
+    assert channels["PRIMCTL_JOINTS_IN"] > 1000 and channels["PRIMCTL_SEGMENT"] >= 1, channels

@@ -4,6 +4,7 @@ session itself is primctl.live.controller's)."""
 from __future__ import annotations
 
 import os
+import shlex
 import shutil
 import signal
 import subprocess
@@ -68,10 +69,34 @@ def _start_isolated(args) -> int:
         session = subprocess.Popen(command, pass_fds=(sock.fileno(),) if sock else ())
         for number in arrived:  # (while it was being started)
             session.send_signal(number)
+        _say_how_to_record(session, args.url)
         return session.wait()
     finally:
         if sock is not None:
             sock.close()
+
+
+def _say_how_to_record(session, url) -> None:
+    """Names the isolated session's network namespace once the session runs in it, its loopback and multicast
+    route set (nothing outside hears its bus, as it must not): a recorder entered into it records the session."""
+    ours, session_argv = os.readlink("/proc/self/ns/net"), os.fsencode(sys.executable) + b"\0"
+    for _ in range(200):
+        try:
+            with open(f"/proc/{session.pid}/cmdline", "rb") as handle:
+                running = handle.read().startswith(session_argv)  # (after the namespace's recipe: exec "$@")
+            if running and os.readlink(f"/proc/{session.pid}/ns/net") != ours:
+                break
+        except OSError:  # (it has ended already)
+            return
+        if session.poll() is not None:
+            return
+        time.sleep(0.05)
+    else:
+        return
+    enter = f"nsenter --net=/proc/{session.pid}/ns/net"
+    logger_url, record_url = (f" --lcm-url={shlex.quote(url)}", f" --url {shlex.quote(url)}") if url else ("", "")
+    print(f"isolated: the session's bus is in the network namespace of process {session.pid}; record it: {enter} "
+          f"lcm-logger FILE{logger_url} (or {enter} primctl record -o FILE.mcap{record_url})", flush=True)
 
 
 def cmd_start(args) -> int:
