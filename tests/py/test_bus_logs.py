@@ -220,3 +220,19 @@ def test_an_isolated_session_says_how_to_record_its_bus_and_that_records_it(tmp_
         session.kill()
     channels = collections.Counter(event.channel for event in lcm.EventLog(str(log), "r"))
     assert channels["PRIMCTL_JOINTS_IN"] > 1000 and channels["PRIMCTL_SEGMENT"] >= 1, channels
+
+
+def test_frames_without_capture_times_take_their_rate_from_the_log_times(tmp_path):
+    # A lab bridge that leaves utime 0 (a 60 Hz stream logged by lcm-logger) was replayed as a 120 Hz stream
+    # without a word: the capture times have no step, and 120 Hz was assumed, so the engine processed it at
+    # half its rate.
+    from primctl.mocap.errors import InputWarning
+
+    path = tmp_path / "bridge.lcmlog"
+    start = 1_700_000_000_000_000
+    _log(path, [(start + int(i * 1e6 / 60), channel, joint_message(i, 0, NAMES, [0.1 * i, 0.0, 0.2]))
+                for i, (_, channel, _) in enumerate(_frames(300))])
+    with pytest.warns(InputWarning, match=r"bridge.lcmlog: its PRIMCTL_JOINTS_IN frames carry no capture time "
+                                          r"\(utime\): their rate, 60 Hz, is the one they were logged at"):
+        source = LogSource(path)
+    assert source.frame_rate == pytest.approx(60.0, abs=0.01)

@@ -137,6 +137,12 @@ class OtherTypesError(MocapFormatError):
         self.reason = reason
 
 
+def _steps_forward(stamps) -> bool:
+    """Whether times (seconds) step forward in the median (capture times that are all 0 do not)."""
+    steps = np.diff(np.asarray(stamps, dtype=float))
+    return bool(len(steps)) and bool(np.median(steps) > 0)
+
+
 def capture_rate(stamps) -> float:
     """Frames per second from capture times (seconds): the mean of the steps within 1 % of the median step, so
     that times stamped in whole microseconds (steps of 8333 and 8334 us at 120 Hz) give 120, not the median
@@ -165,6 +171,7 @@ class LogSource:
         sessions = {}  # every channel of input frames: {session: [capture times, the first frame]}, in order
         self.channel_counts = collections.Counter()  # every LCM channel recorded: its messages
         other_types = {}  # every channel of input frames: {fingerprint not the type's: messages}
+        logged = {}  # (channel, session): the times the frames were logged at (received), in seconds
         for channel, data, stamp in log_events(self.path):
             self.channel_counts[channel] += 1
             kind = _input_kind(channel)
@@ -181,6 +188,7 @@ class LogSource:
             if entry[1] is None:
                 entry[1] = data
             sessions.setdefault(channel, {}).setdefault(decoded.session, [[], data])[0].append(decoded.utime / 1e6)
+            logged.setdefault((channel, decoded.session), []).append(stamp)
         self.channel = self._input_channel(found, prefix)
         self.input = MARKERS if self.channel.endswith(MARKERS) else JOINTS_IN
         stamps, first = found[self.channel]
@@ -196,6 +204,12 @@ class LogSource:
                 raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
             raise OtherTypesError(self.path, None, _other_types(self.channel, count, theirs))
         self.frames = len(stamps)
+        if not _steps_forward(stamps):  # (a bridge leaving utime 0): the times the frames were received
+            times = logged[(self.channel, self.session if self.session is not None else next(iter(streams)))]
+            if _steps_forward(times):
+                stamps = times
+                warn_input(self.path, None, f"its {self.channel} frames carry no capture time (utime): their rate, "
+                                            f"{capture_rate(times):.3g} Hz, is the one they were logged at")
         self.frame_rate = capture_rate(stamps)
         if self.frame_rate not in STREAM_RATES:
             raise MocapFormatError(self.path, None, f"its capture times give {self.frame_rate:.3g} frames per second "
