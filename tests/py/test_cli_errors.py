@@ -218,3 +218,16 @@ def test_start_refuses_a_marker_capture_as_the_layout_of_joint_frames():
     assert result.stderr.strip() == (f"primctl: --joints-like {c3d}: a marker capture; the layout of joint frames is "
                                      f"a joint-angle recording's (AMC, BVH); to listen to markers, leave "
                                      f"--joints-like out"), result.stderr
+
+
+def test_spy_without_a_display_says_so_before_starting_lcm_spy():
+    # On a headless machine (a robot's computer over ssh) `primctl spy` started lcm-spy, which scanned its
+    # classpath and died in a 20-line Java trace ("java.awt.HeadlessException: No X11 DISPLAY variable was set")
+    # with exit status 1. It is a window: said before anything is started, with what records the bus instead.
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    result = subprocess.run([sys.executable, "-m", "primctl.cli", "spy", "--url", "memq://"], capture_output=True,
+                            text=True, env=env, timeout=60)
+    assert result.returncode == 2, result.stderr
+    assert "primctl: spy: lcm-spy is a window and there is no display here (DISPLAY is not set)" in result.stderr
+    assert "xvfb-run" in result.stderr and "primctl record" in result.stderr
+    assert "HeadlessException" not in result.stderr and "lcm-spy with" not in result.stderr, result.stderr

@@ -184,6 +184,10 @@ def _file_counts(path) -> str:
 
 
 def cmd_spy(args) -> int:
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):  # (Java's AWT would die in a trace)
+        raise CommandError("spy: lcm-spy is a window and there is no display here (DISPLAY is not set): run it on "
+                           "a desktop, over ssh -X, or under xvfb-run; to keep the bus headless, record it: primctl "
+                           "record -o FILE.mcap (or lcm-logger FILE) and read that")
     jar = lcm_types_jar()
     environment = dict(os.environ)
     environment["CLASSPATH"] = jar + (os.pathsep + environment["CLASSPATH"] if environment.get("CLASSPATH") else "")
