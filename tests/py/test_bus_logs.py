@@ -236,3 +236,14 @@ def test_frames_without_capture_times_take_their_rate_from_the_log_times(tmp_pat
                                           r"\(utime\): their rate, 60 Hz, is the one they were logged at"):
         source = LogSource(path)
     assert source.frame_rate == pytest.approx(60.0, abs=0.01)
+
+
+def test_a_foreign_type_on_the_marker_channel_does_not_hide_the_joint_frames(tmp_path):
+    # Another program's messages on PRIMCTL_MARKERS, recorded first, beside primctl's joint frames: the log was
+    # refused as if PRIMCTL_MARKERS were its input ("no PRIMCTL_MARKERS message in it decodes"), though every
+    # PRIMCTL_JOINTS_IN frame does.
+    path = tmp_path / "mixed.lcmlog"
+    foreign = [(0, "PRIMCTL_MARKERS", struct.pack(">q", 0x0BADC0FFEE) + b"\x00" * 12)]
+    _log(path, foreign + list(_frames(240)))
+    source = LogSource(path)
+    assert (source.channel, source.frames) == ("PRIMCTL_JOINTS_IN", 240)

@@ -223,9 +223,11 @@ class LogSource:
             self.channel_names = list(primctl_msgs.joint_frame_t.decode(first).names)
 
     def _input_channel(self, found: dict, prefix: str) -> str:
-        """The session's own input channel if the recording has it, else the one other prefix's whose frames
-        decode (several: which one is not guessed)."""
+        """The session's own input channel if the recording has it (one whose frames decode before one whose
+        frames do not: another program's messages on the other), else the one other prefix's whose frames decode
+        (several: which one is not guessed)."""
         own = [channel for channel in found if channel in (prefix + MARKERS, prefix + JOINTS_IN)]
+        own.sort(key=lambda channel: found[channel][1] is None)  # (one whose frames decode first)
         if own:
             return own[0]
         others = [channel for channel, (_, first) in found.items() if first is not None]
