@@ -247,3 +247,38 @@ def test_a_foreign_type_on_the_marker_channel_does_not_hide_the_joint_frames(tmp
     _log(path, foreign + list(_frames(240)))
     source = LogSource(path)
     assert (source.channel, source.frames) == ("PRIMCTL_JOINTS_IN", 240)
+
+
+def test_a_jump_of_the_logging_clock_is_not_waited_for_on_replay(tmp_path, monkeypatch):
+    # lcm-logger stamps events with the wall clock: a robot's clock set by NTP during the take (a jump of an hour
+    # forward, or back) made `primctl replay` and `start --source` wait out the hour (or send the rest at once,
+    # unpaced). The replay goes on at the recorded spacing across the jump, and says where it was.
+    from primctl.live import replay
+    from primctl.mocap.errors import InputWarning
+
+    path = tmp_path / "ntp.lcmlog"
+    events = list(_frames(20))
+    jumped = [(utime + (3600 * 10 ** 6 if i >= 10 else 0), channel, data) for i, (utime, channel, data)
+              in enumerate(events)]
+    back = [(utime - (7200 * 10 ** 6 if i >= 15 else 0), channel, data) for i, (utime, channel, data)
+            in enumerate(jumped)]
+    _log(path, back)
+    slept, clock = [], [0.0]
+
+    def sleep(seconds):
+        slept.append(seconds)
+        clock[0] += seconds
+    monkeypatch.setattr(replay.time, "sleep", sleep)
+    monkeypatch.setattr(replay.time, "monotonic", lambda: clock[0])
+
+    class Bus:
+        sent = []
+
+        def publish(self, channel, data):
+            self.sent.append(channel)
+    with pytest.warns(InputWarning) as warned:
+        assert replay.replay_log(Bus(), path, speed=1.0) == 20
+    texts = [str(w.message) for w in warned]
+    assert any("ntp.lcmlog: its log times jump by +3600 s before message 11" in t for t in texts), texts
+    assert any("jump by -7200 s before message 16" in t for t in texts), texts
+    assert max(slept) < 0.02 and sum(slept) == pytest.approx(19 / 120 - 2 / 120, abs=0.002), slept

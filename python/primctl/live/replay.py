@@ -14,9 +14,13 @@ import primctl_msgs
 from primctl.kinematics.retargeting import quaternions
 from primctl.live.names import DEFAULT_PREFIX, JOINTS_IN, MARKERS
 from primctl.live.lcm_messages import decoded_or_none
+from primctl.mocap.errors import warn_input
 from primctl.sources.logs import log_events
 
 PACE_SECONDS = 0.001  # between frames when speed is 0
+# Seconds between two messages of a log beyond which (or any step back) its clock jumped: a replay does not
+# wait (a gap longer than this is no pause of the take worth replaying).
+MAX_LOG_GAP = 10.0
 
 
 def new_session_id() -> int:
@@ -124,7 +128,7 @@ def replay_log(bus, path, speed: float = 1.0, stop=None, channels=None, session:
     that session's (the session they were recorded in is over); `renamed`: recorded channel -> the channel it
     goes out on (frames recorded under another prefix, sent under the session's); `recorded_session`: only the
     input frames recorded in that session are sent (sources.LogSource.session)."""
-    start_wall, start_log, sent = time.monotonic(), None, 0
+    start_wall, start_log, sent, previous = time.monotonic(), None, 0, None
     for channel, data, stamp in log_events(path):
         if stop is not None and stop():
             break
@@ -132,6 +136,14 @@ def replay_log(bus, path, speed: float = 1.0, stop=None, channels=None, session:
             continue
         if recorded_session is not None and _session_of(data) != recorded_session:
             continue
+        if previous is not None and not 0 <= stamp - previous <= MAX_LOG_GAP:
+            # The clock that stamped the log jumped (a robot's clock set by NTP during the take): not waited
+            # out, nor the rest sent at once; the spacing goes on from this message.
+            if abs(stamp - previous) > 1.0:  # (a step back of microseconds is no jump worth a word)
+                warn_input(path, None, f"its log times jump by {stamp - previous:+.0f} s before message {sent + 1} "
+                                       f"(the logging clock was set?): replayed without that pause")
+            start_wall, start_log = time.monotonic(), stamp
+        previous = stamp
         if start_log is None:
             start_log = stamp
         if speed > 0:
