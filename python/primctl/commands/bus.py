@@ -29,6 +29,7 @@ from primctl.mocap.errors import warn_input
 from primctl.printable import shown
 from primctl.live.names import DEFAULT_PREFIX
 from primctl.sources import LogSource, is_bus_recording, open_source
+from primctl.sources.logs import OtherTypesError
 
 
 def _lcm_bus(url: str):
@@ -52,6 +53,12 @@ def cmd_replay(args) -> int:
         renamed = None
         try:
             source = LogSource(args.file, prefix=args.prefix or DEFAULT_PREFIX)
+        except OtherTypesError as error:  # (they go out as they are: a consumer of that version may read them)
+            if args.prefix is not None:
+                raise
+            warn_input(args.file, None, f"{error.reason}; they go out as recorded, and an engine drops them as "
+                                        f"malformed")
+            source = None
         except MocapFormatError:
             if args.prefix is not None:  # (without it, a log without input frames is replayed as it is)
                 raise
@@ -177,6 +184,10 @@ def _file_counts(path) -> str:
 
 
 def cmd_spy(args) -> int:
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):  # (Java's AWT would die in a trace)
+        raise CommandError("spy: lcm-spy is a window and there is no display here (DISPLAY is not set): run it on "
+                           "a desktop, over ssh -X, or under xvfb-run; to keep the bus headless, record it: primctl "
+                           "record -o FILE.mcap (or lcm-logger FILE) and read that")
     jar = lcm_types_jar()
     environment = dict(os.environ)
     environment["CLASSPATH"] = jar + (os.pathsep + environment["CLASSPATH"] if environment.get("CLASSPATH") else "")

@@ -4,12 +4,13 @@ receive times."""
 
 from __future__ import annotations
 
+import collections
 import os
 
 import lcm
 import numpy as np
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Header, Message
+from mcap.records import Channel, Header, Message, Schema
 from mcap.stream_reader import StreamReader
 
 import primctl_msgs
@@ -21,15 +22,35 @@ from primctl.mocap.errors import warn_input
 
 # How every MCAP file begins and a complete one ends (after its summary and footer).
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+# How every event of an LCM log begins (its sync word), the first one at the file's start.
+LCM_LOG_MAGIC = b"\xed\xa1\xda\x01"
 
 
 def is_bus_recording(path, *, any_log_name: bool = False) -> bool:
-    """Whether `path` names a recording of the bus (.mcap, .lcmlog). any_log_name: also the other names LCM
-    logs go by (.log, lcm-logger's numbered x.lcmlog.00), for `primctl replay`, which publishes any log as it is."""
+    """Whether `path` is a recording of the bus: named .mcap or .lcmlog, or, whatever its name, a file that
+    begins as an MCAP file or an LCM log does (lcm-logger names its logs lcmlog-YYYY-MM-DD.NN when given no
+    name, FILE.00 with -i, FILE.0 with --rotate). any_log_name: also the other names LCM logs go by (.log,
+    x.lcmlog.00, lcmlog-YYYY-MM-DD.NN) before the file is read, for `primctl replay`, which publishes any log as
+    it is, and for a report's sources, whose file may be gone."""
     lower = os.fspath(path).lower()
-    if any_log_name:
-        return lower.endswith((".mcap", ".log")) or ".lcmlog" in lower
-    return lower.endswith(BUS_RECORDING_SUFFIXES)
+    if lower.endswith(BUS_RECORDING_SUFFIXES):
+        return True
+    if any_log_name and (lower.endswith(".log") or ".lcmlog" in lower
+                         or os.path.basename(lower).startswith("lcmlog-")):
+        return True
+    return _begins_as_bus_recording(path) is not None
+
+
+def _begins_as_bus_recording(path) -> str | None:
+    """"mcap" or "lcm" for a file that begins as one (None: another file, or one that cannot be read)."""
+    try:
+        with open(path, "rb") as handle:
+            start = handle.read(len(MCAP_MAGIC))
+    except OSError:
+        return None
+    if start == MCAP_MAGIC:
+        return "mcap"
+    return "lcm" if start[:len(LCM_LOG_MAGIC)] == LCM_LOG_MAGIC else None
 
 
 def log_events(path):
@@ -52,7 +73,7 @@ def log_events(path):
 
 
 def _raw_events(path: str):
-    if path.lower().endswith(".mcap"):
+    if path.lower().endswith(".mcap") or _begins_as_bus_recording(path) == "mcap":
         with open(path, "rb") as handle:
             # No record can be longer than the file: a damaged length is refused before anything is allocated.
             size = os.fstat(handle.fileno()).st_size
@@ -107,6 +128,21 @@ def _mcap_cut_short(path: str, handle, size: int, limit: int):
                            f"footer (its recorder was killed?); read the {count} messages before them")
 
 
+class OtherTypesError(MocapFormatError):
+    """A recording whose input frames are all of another definition of their type (another fingerprint): what
+    it says, without the file's name, is `reason`."""
+
+    def __init__(self, path, line, reason: str):
+        super().__init__(path, line, reason)
+        self.reason = reason
+
+
+def _steps_forward(stamps) -> bool:
+    """Whether times (seconds) step forward in the median (capture times that are all 0 do not)."""
+    steps = np.diff(np.asarray(stamps, dtype=float))
+    return bool(len(steps)) and bool(np.median(steps) > 0)
+
+
 def capture_rate(stamps) -> float:
     """Frames per second from capture times (seconds): the mean of the steps within 1 % of the median step, so
     that times stamped in whole microseconds (steps of 8333 and 8334 us at 120 Hz) give 120, not the median
@@ -133,18 +169,26 @@ class LogSource:
         # The rate is the source's (from the messages' capture times), not the one the log was recorded at.
         found = {}  # every channel of input frames: [capture times of those that decode, the first that does]
         sessions = {}  # every channel of input frames: {session: [capture times, the first frame]}, in order
+        self.channel_counts = collections.Counter()  # every LCM channel recorded: its messages
+        other_types = {}  # every channel of input frames: {fingerprint not the type's: messages}
+        logged = {}  # (channel, session): the times the frames were logged at (received), in seconds
         for channel, data, stamp in log_events(self.path):
+            self.channel_counts[channel] += 1
             kind = _input_kind(channel)
             if kind is None:
                 continue
             entry = found.setdefault(channel, [[], None])
             decoded = decoded_or_none(kind, data)
             if decoded is None:
+                if data[:8] != kind._get_packed_fingerprint():
+                    fingerprints = other_types.setdefault(channel, collections.Counter())
+                    fingerprints[data[:8]] += 1
                 continue
             entry[0].append(decoded.utime / 1e6)
             if entry[1] is None:
                 entry[1] = data
             sessions.setdefault(channel, {}).setdefault(decoded.session, [[], data])[0].append(decoded.utime / 1e6)
+            logged.setdefault((channel, decoded.session), []).append(stamp)
         self.channel = self._input_channel(found, prefix)
         self.input = MARKERS if self.channel.endswith(MARKERS) else JOINTS_IN
         stamps, first = found[self.channel]
@@ -155,8 +199,17 @@ class LogSource:
             (self.session, (stamps, first)), *others = streams.items()
             self.other_sessions = [(other, len(times)) for other, (times, _) in others]
         if first is None:
-            raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
+            count, theirs = self.channel_counts[self.channel], other_types.get(self.channel, {})
+            if not theirs or sum(theirs.values()) < count:
+                raise MocapFormatError(self.path, None, f"no {self.channel} message in it decodes (damaged?)")
+            raise OtherTypesError(self.path, None, _other_types(self.channel, count, theirs))
         self.frames = len(stamps)
+        if not _steps_forward(stamps):  # (a bridge leaving utime 0): the times the frames were received
+            times = logged[(self.channel, self.session if self.session is not None else next(iter(streams)))]
+            if _steps_forward(times):
+                stamps = times
+                warn_input(self.path, None, f"its {self.channel} frames carry no capture time (utime): their rate, "
+                                            f"{capture_rate(times):.3g} Hz, is the one they were logged at")
         self.frame_rate = capture_rate(stamps)
         if self.frame_rate not in STREAM_RATES:
             raise MocapFormatError(self.path, None, f"its capture times give {self.frame_rate:.3g} frames per second "
@@ -170,9 +223,11 @@ class LogSource:
             self.channel_names = list(primctl_msgs.joint_frame_t.decode(first).names)
 
     def _input_channel(self, found: dict, prefix: str) -> str:
-        """The session's own input channel if the recording has it, else the one other prefix's whose frames
-        decode (several: which one is not guessed)."""
+        """The session's own input channel if the recording has it (one whose frames decode before one whose
+        frames do not: another program's messages on the other), else the one other prefix's whose frames decode
+        (several: which one is not guessed)."""
         own = [channel for channel in found if channel in (prefix + MARKERS, prefix + JOINTS_IN)]
+        own.sort(key=lambda channel: found[channel][1] is None)  # (one whose frames decode first)
         if own:
             return own[0]
         others = [channel for channel, (_, first) in found.items() if first is not None]
@@ -182,7 +237,59 @@ class LogSource:
             raise MocapFormatError(self.path, None, f"input frames on {', '.join(others)} and none on "
                                                     f"{prefix}{MARKERS} or {prefix}{JOINTS_IN}: give the prefix of "
                                                     f"those to replay (--prefix)")
-        raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay")
+        if not self.channel_counts and self.path.lower().endswith(".mcap"):
+            raise MocapFormatError(self.path, None, f"no LCM channel in it (primctl reads the raw LCM channels that "
+                                                    f"primctl record and lcm-logger write); "
+                                                    f"{_listed('its topics', _mcap_topics(self.path))}")
+        held = [(channel, f"{_messages(count)}") for channel, count in self.channel_counts.items()]
+        raise MocapFormatError(self.path, None, f"no {prefix}{MARKERS} or {prefix}{JOINTS_IN} messages to replay; "
+                                                f"{_listed('its channels', held)}")
+
+
+def _messages(count: int) -> str:
+    return f"{count} message" + ("" if count == 1 else "s")
+
+
+def _listed(what: str, items, most: int = 8) -> str:
+    """'what: A (x), B (y) and N more' of (name, detail) pairs, or that there is none."""
+    if not items:
+        return f"{what}: none"
+    shown_items = ", ".join(f"{name} ({detail})" for name, detail in items[:most])
+    return f"{what}: {shown_items}" + (f" and {len(items) - most} more" if len(items) > most else "")
+
+
+def _other_types(channel: str, count: int, other_types: dict) -> str:
+    """Why none of a channel's input frames decodes when each has another type definition's fingerprint:
+    recorded with another version of primctl's types, or a type of another program on a channel of that name."""
+    kind = _input_kind(channel)
+    theirs = ", ".join(fingerprint.hex() for fingerprint in other_types)
+    return (f"its {count} {channel} messages are not primctl_msgs.{kind.__name__} as this primctl defines it "
+            f"(fingerprint {theirs}, this version's {kind._get_packed_fingerprint().hex()}): recorded with another "
+            f"version of lcmtypes/primctl_msgs_{kind.__name__}.lcm, or another program's type on that channel")
+
+
+def _mcap_topics(path: str) -> list[tuple[str, str]]:
+    """(topic, 'encoding, schema, N messages') of every channel of an MCAP file, read record by record (its
+    summary may be missing), up to the first record that cannot be read."""
+    schemas, channels, counts = {}, {}, collections.Counter()
+    with open(path, "rb") as handle:
+        limit = max(os.fstat(handle.fileno()).st_size, 1 << 16)
+        try:
+            for record in StreamReader(handle, record_size_limit=limit).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    channels.setdefault(record.id, record)
+                elif isinstance(record, Message):
+                    counts[record.channel_id] += 1
+        except Exception:  # noqa: BLE001 - where the file stops being readable: what came before is listed
+            pass
+    listed = []
+    for channel_id, channel in channels.items():
+        schema = schemas.get(channel.schema_id, "no schema") if channel.schema_id else "no schema"
+        listed.append((channel.topic, f"{channel.message_encoding or 'no encoding'}, {schema}, "
+                                      f"{_messages(counts[channel_id])}"))
+    return listed
 
 
 def _input_kind(channel: str):
