@@ -65,36 +65,26 @@ def _start_isolated(args) -> int:
     try:
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, pass_on)
-        session = subprocess.Popen(command, pass_fds=(sock.fileno(),) if sock else ())
+        session = subprocess.Popen(command, pass_fds=(sock.fileno(),) if sock else (),
+                                   env=dict(os.environ, **{ISOLATED_ENV: "1"}))
         for number in arrived:  # (while it was being started)
             session.send_signal(number)
-        _say_how_to_record(session, args.url)
         return session.wait()
     finally:
         if sock is not None:
             sock.close()
 
 
-def _say_how_to_record(session, url) -> None:
-    """Names the isolated session's network namespace once the session runs in it, its loopback and multicast
-    route set (nothing outside hears its bus, as it must not): a recorder entered into it records the session."""
-    ours, session_argv = os.readlink("/proc/self/ns/net"), os.fsencode(sys.executable) + b"\0"
-    for _ in range(200):
-        try:
-            with open(f"/proc/{session.pid}/cmdline", "rb") as handle:
-                running = handle.read().startswith(session_argv)  # (after the namespace's recipe: exec "$@")
-            if running and os.readlink(f"/proc/{session.pid}/ns/net") != ours:
-                break
-        except OSError:  # (it has ended already)
-            return
-        if session.poll() is not None:
-            return
-        time.sleep(0.05)
-    else:
-        return
-    enter = f"nsenter --net=/proc/{session.pid}/ns/net"
+# Set for the session `start --isolated` runs inside its network namespace.
+ISOLATED_ENV = "PRIMCTL_ISOLATED"
+
+
+def _say_how_to_record(url) -> None:
+    """Inside `start --isolated`'s network namespace, once the session has taken its input: names the namespace
+    (nothing outside hears its bus, as it must not), so that a recorder entered into it records the session."""
+    enter = f"nsenter --net=/proc/{os.getpid()}/ns/net"
     logger_url, record_url = (f" --lcm-url={shlex.quote(url)}", f" --url {shlex.quote(url)}") if url else ("", "")
-    print(f"isolated: the session's bus is in the network namespace of process {session.pid}; record it: {enter} "
+    print(f"isolated: the session's bus is in the network namespace of process {os.getpid()}; record it: {enter} "
           f"lcm-logger FILE{logger_url} (or {enter} primctl record -o FILE.mcap{record_url})", flush=True)
 
 
@@ -196,6 +186,8 @@ def cmd_start(args) -> int:
         view = LiveView(posed, port=args.view_port, listening_fd=args.view_fd, robot=robot, lab_to_model=turned)
         opened = args.view_fd is None and open_in_browser(view.url)  # (a socket handed over: its maker opened it)
         print(f"live view: {view.url}" + (" (opened in the browser)" if opened else ""), flush=True)
+    if os.environ.get(ISOLATED_ENV) == "1":
+        _say_how_to_record(args.url)
     server = None
     if args.foxglove is not None:
         sys.setswitchinterval(0.0005)  # (the controller's LCM thread and the converter's share the GIL: cmd_record)
