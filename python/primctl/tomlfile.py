@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import tomllib
 
@@ -9,6 +10,17 @@ from primctl.printable import shown
 
 # Larger settings, marker-set or label-map files are not what these readers are for.
 MAX_TOML_BYTES = 16 * 1024 * 1024
+
+
+def is_finite_number(value) -> bool:
+    """A TOML (or JSON) integer or float, not a boolean, that is a finite float: their integers have no bound in
+    Python, and one past float64's range (400 digits) is no number any check or the core can use."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int past float64's range
+        return False
 
 
 def read_toml(path, error: type[Exception]) -> dict:

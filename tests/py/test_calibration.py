@@ -5,6 +5,7 @@ subject fitted to a trial), on virtual captures made here and on the bundled rea
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -147,6 +148,25 @@ def test_ik_writes_amc_that_replays_the_fit_on_its_own_skeleton(tmp_path):
                                            fit["joints"])[1]
     assert len(motion) == 480
     assert np.abs(markers_amc - markers_fit).max() < 1e-4
+
+
+def test_a_subject_whose_segment_scales_are_no_floats_is_refused_naming_its_summary(tmp_path):
+    # calibration.json's segment_scales of 400 digits (JSON integers have no bound) was an internal error
+    # (OverflowError) of ik -o FILE.amc; Infinity (Python's JSON reads it) was taken as a scale.
+    generic, subject = _subject_body()
+    trial, _ = _capture(tmp_path, subject, frames=120, name="trial.c3d")
+    run_primctl("calibrate", trial, "-o", tmp_path / "subject")
+    summary_path = tmp_path / "subject" / "calibration.json"
+    text = summary_path.read_text()
+    scale = json.loads(text)["segment_scales"]["lfemur"]
+    for value in ("9" * 400, "Infinity"):
+        summary_path.write_text(re.sub(r'("lfemur": )' + re.escape(json.dumps(scale)), r"\g<1>" + value, text, 1))
+        assert json.loads(summary_path.read_text())["segment_scales"]["lfemur"] != scale
+        result = run_primctl("ik", trial, "--subject", tmp_path / "subject", "--report", tmp_path / "ik.json",
+                             "-o", tmp_path / "fit.amc", check=False)
+        assert result.returncode == 3, result.stderr
+        assert f"{summary_path}: the calibrated subject's segment scales cannot be read" in result.stderr
+        assert not (tmp_path / "fit.amc").exists()
 
 
 @pytest.mark.parametrize("trial, take, frames", [
@@ -528,6 +548,22 @@ def test_a_marker_set_refuses_a_bad_prior_naming_the_file_and_marker(tmp_path, v
                                        f"prior = {value}\n")
     with pytest.raises(MarkerSetError, match=r"set.toml: marker\[0\] \(LKNE\): prior must be a number >= 0"):
         read_marker_set(tmp_path / "set.toml")
+
+
+@pytest.mark.parametrize("field,value", [("offset", f"[0, 0, {'9' * 400}]"), ("prior", "9" * 400),
+                                         ("weight", "9" * 400)])
+def test_a_marker_set_refuses_integers_past_any_float_naming_the_file_and_marker(tmp_path, field, value):
+    # TOML integers have no bound: an offset past int64 (20 digits) escaped as numpy's TypeError (exit status 70),
+    # a weight or prior past float64's range passed its check and overflowed later. Within float64's range an
+    # integer is that float.
+    entry = {"offset": "[0, 0, 0]", field: value}
+    (tmp_path / "set.toml").write_text('[[marker]]\nname = "LKNE"\nlink = "lfemur"\n'
+                                       + "".join(f"{k} = {v}\n" for k, v in entry.items()))
+    with pytest.raises(MarkerSetError, match=rf"set.toml: marker\[0\] \(LKNE\): {field} must be"):
+        read_marker_set(tmp_path / "set.toml")
+    (tmp_path / "set.toml").write_text('[[marker]]\nname = "LKNE"\nlink = "lfemur"\n'
+                                       "offset = [0, 100000000000000000000, 0]\n")
+    assert list(read_marker_set(tmp_path / "set.toml")[0].offset) == [0.0, 1e20, 0.0]
 
 
 def test_the_angle_comparison_splits_a_constant_offset_from_what_varies():

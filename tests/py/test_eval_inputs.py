@@ -149,3 +149,23 @@ def test_eval_of_a_knowledge_bases_report_says_what_it_does_not_hold_rather_than
     from_learn = run_primctl("eval", learned, "--labels", labels).stdout
     assert re.search(r"told correctly before their end 0\.[1-9]", from_learn), from_learn
     assert _v_measure(from_kb) == _v_measure(from_learn)
+
+
+def test_a_report_whose_frame_rate_is_no_float_is_scored_and_drawn_as_one_without_it(tmp_path, cmu):
+    # "frame_rates" of 400 digits (JSON integers have no bound) was an internal error (OverflowError) in eval and
+    # show segments; Infinity Hz (Python's JSON reads it) was taken: a take of 0 seconds.
+    segments = json.dumps([{"source": "86_01", "start": 0, "end": 1000, "node": 1},
+                           {"source": "86_01", "start": 1000, "end": 4579, "node": 2}])
+    plain = tmp_path / "plain.json"
+    plain.write_text(f'{{"segments": {segments}}}')
+    labels = cmu / "86.segments.txt"
+    expected = run_primctl("eval", plain, "--labels", labels)
+    for rate in ("9" * 400, "Infinity", "1e999"):
+        report = tmp_path / "r.json"
+        report.write_text(f'{{"segments": {segments}, "frame_rates": {{"86_01": {rate}}}}}')
+        scored = run_primctl("eval", report, "--labels", labels, check=False)
+        assert scored.returncode == 0, scored.stderr
+        assert _v_measure(scored.stdout) == _v_measure(expected.stdout)
+        drawn = run_primctl("show", "segments", report, "-o", tmp_path / "t.svg", check=False)
+        assert drawn.returncode == 0, drawn.stderr
+        assert "86_01: 2 segments, 4579 frames (38.2 s at 120 Hz)" in (tmp_path / "t.svg").read_text()

@@ -162,6 +162,28 @@ def test_a_map_with_sole_points_that_are_no_numbers_is_refused_naming_the_field(
     assert result.returncode == 3 and "foot[0].sole" in result.stderr and not (tmp_path / "x.csv").exists()
 
 
+def test_a_map_with_integers_past_any_float_is_refused_naming_the_field(tmp_path):
+    # TOML integers have no bound: a weight or a sole coordinate written as 20 digits or more (past int64)
+    # escaped as numpy's TypeError from isfinite, exit status 70. One within float64's range is that float (a
+    # weight above the bound is refused as 1e60 is); one past it (400 digits) is no number.
+    text = open(map_path_of("g1")).read()
+    bad = tmp_path / "big.toml"
+    for replaced, field in ((("position_weight = 2.0", f"position_weight = {'9' * 60}"), r"body\[0\].position_weight"),
+                            (("position_weight = 2.0", f"position_weight = {'9' * 400}"), r"body\[0\].position_weight"),
+                            (("[-0.066, -0.038, -0.035]", f"[-0.066, -0.038, {'9' * 400}]"), r"foot\[0\].sole")):
+        bad.write_text(text.replace(*replaced, 1))
+        with pytest.raises(RobotError, match=rf"big.toml: {field} must be"):
+            load_robot(str(bad))
+    result = run_primctl("retarget", data.recording("86_01"), "--robot", bad, "-o", tmp_path / "x.csv", check=False)
+    assert result.returncode == 3 and "foot[0].sole" in result.stderr and not (tmp_path / "x.csv").exists()
+    bad.write_text(text.replace("position_weight = 2.0", "position_weight = 99999999999999999999", 1)
+                   .replace("position_weight = 1.0", "position_weight = 100000000000000000000", 1))
+    with pytest.raises(RobotError, match=r"big.toml: body\[0\].position_weight must be a number in \[0, 1e\+06\]"):
+        load_robot(str(bad))
+    bad.write_text(text.replace("[-0.066, -0.038, -0.035]", "[-0.066, -0.038, 10000000000000000000000]", 1))
+    assert load_robot(str(bad)).map.feet[0].sole[0][2] == 1e22
+
+
 def test_a_map_whose_names_the_live_engine_cannot_carry_is_refused_before_any_run(tmp_path):
     # A key body named "left hand" retargeted and learned, but `start --robot` then died in primd ("robot.body
     # line 'left hand lwrist ...' is not 'name human_link ...'"), naming neither the map nor the field: primd's

@@ -25,6 +25,7 @@ from primctl.mocap.c3d_file import read_subject_measurements
 from primctl.mocap.errors import MocapFormatError
 from primctl.outputs import atomic_output
 from primctl.printable import shown
+from primctl.tomlfile import is_finite_number
 from primctl.sources.files import Recording
 
 JOINT_OUTPUTS = (".csv", ".amc", ".bvh")
@@ -47,7 +48,7 @@ def _subject_scales(subject) -> dict[str, float]:
     try:
         with open(path, encoding="utf-8") as handle:
             scales = json.load(handle).get("segment_scales")
-        if not isinstance(scales, dict) or not all(isinstance(v, (int, float)) and v > 0 for v in scales.values()):
+        if not isinstance(scales, dict) or not all(is_finite_number(v) and v > 0 for v in scales.values()):
             raise ValueError("no segment_scales table of positive numbers")
         return {str(k): float(v) for k, v in scales.items()}
     except (OSError, ValueError, AttributeError) as error:

@@ -23,6 +23,7 @@ from primctl.mocap.captures import is_marker_capture
 from primctl.mocap import read_asf, read_bvh
 from primctl.outputs import atomic_output
 from primctl.printable import shown
+from primctl.tomlfile import is_finite_number
 from primctl.view import show, timeline
 
 
@@ -157,7 +158,7 @@ def cmd_show_segments(args) -> int:
     if rate is None:  # each recording at the rate the report says (learn and segment write it), else 120
         said = read_report_segments(args.report)[1].get("frame_rates")
         rate = {str(source): float(r) for source, r in said.items()
-                if isinstance(r, (int, float)) and not isinstance(r, bool) and r > 0} if isinstance(said, dict) else {}
+                if is_finite_number(r) and r > 0} if isinstance(said, dict) else {}
     picture = timeline.timeline(args.report, labels, rate)
     path = timeline.write(picture, args.output)
     labelled = sum(1 for band in picture.bands if "labels" in band.rows)

@@ -30,6 +30,7 @@ from primctl.mocap.errors import warn_input
 from primctl.pipeline.runs import learn_files
 from primctl.pipeline.segmentation import segment_motion
 from primctl.printable import shown
+from primctl.tomlfile import is_finite_number
 
 
 def _saved_note(kb_path) -> str:
@@ -183,7 +184,7 @@ def _collect(reports, truths, need_nodes: bool = False):
             by_recording[row], labels[row] = spans, truths[name]
             sources[row] = resolve_source(source, report_path)
             rate = said.get(source)
-            valid = isinstance(rate, (int, float)) and not isinstance(rate, bool) and rate > 0
+            valid = is_finite_number(rate) and rate > 0
             rates[row] = (float(rate), f"{shown(source)} ({shown(report_path)})") if valid else None
     if not by_recording:
         raise InputError(f"no recording of the reports has labels (the labels know {', '.join(sorted(truths))})")

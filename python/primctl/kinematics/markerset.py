@@ -20,7 +20,7 @@ import tomli_w
 
 from primctl import _core
 from primctl.outputs import atomic_output
-from primctl.tomlfile import read_toml
+from primctl.tomlfile import is_finite_number, read_toml
 from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit
 from primctl.mocap.asf import ROOT, AsfSkeleton
 from primctl.mocap.errors import MocapFormatError
@@ -47,15 +47,14 @@ def read_marker_set(path) -> list[_core.Marker]:
             if not isinstance(entry[key], str) or not entry[key].strip():
                 raise MarkerSetError(f"{where}: {key} must be a name (text), got {entry[key]!r}")
         offset = entry["offset"]
-        if not (isinstance(offset, list) and len(offset) == 3 and all(isinstance(v, (int, float)) for v in offset)
-                and np.isfinite(offset).all()):
+        if not (isinstance(offset, list) and len(offset) == 3 and all(is_finite_number(v) for v in offset)):
             raise MarkerSetError(f"{where} ({entry['name']}): offset must be three numbers, got {offset!r}")
         unknown = set(entry) - {"name", "link", "offset", "weight", "prior"}
         if unknown:
             raise MarkerSetError(f"{where} ({entry['name']}): unknown fields {sorted(unknown)}")
         for key in ("weight", "prior"):
             value = entry.get(key, 1.0)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0 <= value < float("inf"):
+            if not is_finite_number(value) or value < 0:
                 raise MarkerSetError(f"{where} ({entry['name']}): {key} must be a number >= 0, got {value!r}")
         if str(entry["name"]) in seen:
             raise MarkerSetError(f"{where}: marker {entry['name']} is defined twice (marker[{seen[str(entry['name'])]}] "

@@ -22,7 +22,7 @@ import numpy as np
 from primctl import _core
 from primctl.kinematics.rotations import euler
 from primctl.printable import shown
-from primctl.tomlfile import read_toml
+from primctl.tomlfile import is_finite_number, read_toml
 
 ROBOT_MAPS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "robots")
 KNOWN_ROBOTS = ("talos", "romeo", "icub", "g1")
@@ -303,8 +303,7 @@ MAX_WEIGHT = 1e6
 
 def _number(table: dict, key: str, default: float, where: str, path: str) -> float:
     value = table.get(key, default)
-    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
-             and 0 <= value <= MAX_WEIGHT, path,
+    _require(is_finite_number(value) and 0 <= value <= MAX_WEIGHT, path,
              f"{where}.{key} must be a number in [0, {MAX_WEIGHT:g}], got {value!r}")
     return float(value)
 
@@ -353,8 +352,7 @@ def _read_map(path: str) -> tuple[dict, list, list]:
         _require(isinstance(foot, dict) and _is_name(foot.get("body")), path, f"{where}.body must be a key body")
         sole = foot.get("sole")
         ok = isinstance(sole, list) and sole and all(
-            isinstance(p, list) and len(p) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                        and np.isfinite(v) for v in p) for p in sole)
+            isinstance(p, list) and len(p) == 3 and all(is_finite_number(v) for v in p) for p in sole)
         _require(ok, path, f"{where}.sole must be a list of [x, y, z] points (finite numbers: metres, in the foot "
                            f"link's frame)")
         soles.append(_core.Foot(foot["body"], [np.array(p, dtype=float) for p in sole]))
