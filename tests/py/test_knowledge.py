@@ -559,6 +559,30 @@ def test_a_knowledge_base_edited_by_hand_is_refused_as_damaged_by_every_command(
     assert not (tmp_path / "r.json").exists() and not (tmp_path / "g.csv").exists()
 
 
+@pytest.mark.parametrize("edit", ["DELETE FROM meta WHERE key = 'next_segment'",
+                                  "UPDATE meta SET value = '0' WHERE key = 'next_segment'",
+                                  "UPDATE meta SET value = (SELECT MAX(number) FROM segments) "
+                                  "WHERE key = 'next_segment'"])
+def test_learning_goes_on_numbering_past_every_saved_segment_whatever_meta_says(tmp_path, learned_kb, edit):
+    # meta 'next_segment' lost or behind the saved segments: learn numbered its first segment as one saved, began a
+    # session and saved its file, then stopped ("segment 0 is saved already", exit 5), the knowledge base changed.
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)
+    saved = db.execute("SELECT * FROM segments ORDER BY number").fetchall()
+    db.execute(edit)
+    db.commit()
+    db.close()
+    result = run_primctl("learn", data.recording("86_09"), "--kb", path, check=False)
+    assert result.returncode == 0, result.stderr
+    db = sqlite3.connect(path)
+    rows = db.execute("SELECT * FROM segments ORDER BY number").fetchall()
+    assert rows[:len(saved)] == saved and len(rows) > len(saved)
+    newest = saved[-1][0]
+    assert [r[0] for r in rows[len(saved):]] == list(range(newest + 1, newest + 1 + len(rows) - len(saved)))
+    assert json.loads(db.execute("SELECT value FROM meta WHERE key = 'next_segment'").fetchone()[0]) == rows[-1][0] + 1
+
+
 def test_an_edge_count_that_would_overflow_is_never_saved(tmp_path):
     from primctl import _core
     from primctl.kb.store import MAX_COUNT

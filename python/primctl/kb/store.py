@@ -784,7 +784,18 @@ class KnowledgeBase:
     def _restore(self, tree_settings: _core.TreeSettings | None) -> Restored | None:
         # No node saved but segments numbered (a live session whose segments were all too short to learn: the
         # engine's deltas name changed nodes only) is restored as the root alone, so that numbering goes on.
-        if self.is_empty() and not self.meta("next_segment", 0):
+        # The next segment is numbered past every one saved, whatever meta says: from at or below one (a meta
+        # value lost or behind), learn numbered a segment as one saved and stopped at its save, a session begun
+        # and the file changed.
+        self._reading_part = "segments"
+        newest = max((n for (n,) in self.db.execute("SELECT MAX(number) FROM segments UNION ALL "
+                                                    "SELECT MAX(segment) FROM exemplars") if n is not None),
+                     default=-1)
+        if not _is_int(newest, -1, MAX_COUNT - 1):
+            raise self._damaged(f"segment {shown(newest, 40)} is not numbered in 0..2^53")
+        self._reading_part = None
+        next_segment = max(int(self.meta("next_segment", 0)), newest + 1)
+        if self.is_empty() and not next_segment:
             return None
         where = self.path
         for key in _META_CHECKS:  # every meta value checked, whichever this command goes on to use
@@ -864,7 +875,7 @@ class KnowledgeBase:
         self._saved_revisions.update({node.id: node.revision for node in nodes})
         self._saved_edges = {(e.from_, e.to): e.count for e in edges}
         return Restored(tree=tree, graph=graph, last_primitive=last_primitive,
-                        next_segment=int(self.meta("next_segment", 0)), config=config, names=self.names())
+                        next_segment=next_segment, config=config, names=self.names())
 
     # -- reading for people
     def sessions(self) -> list[dict]:
