@@ -1,6 +1,7 @@
 """Body model, forward kinematics and marker IK on real CMU frames."""
 
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -266,3 +267,15 @@ def test_any_urdf_works_a_small_arm(tmp_path):
     result = ik.solve(markers[0], state)
     assert result.rms < 1e-7
     np.testing.assert_allclose(state.joints, c.joints, atol=1e-5)
+
+
+@pytest.mark.parametrize("link", [-1, 64, 10 ** 7, 2 ** 31 - 1, -2 ** 31])
+def test_a_link_index_outside_the_model_is_refused_not_read_past_its_links(link):
+    # BodyModel.parent_link read its vector at any index given: 10^7 or -2^31 ended Python with SIGSEGV.
+    code = ("import sys\nfrom primctl import _core\nfrom primctl.kinematics.body import default_body\n"
+            "model = default_body().model\n"
+            f"try:\n    model.parent_link({link})\nexcept _core.CoreError as error:\n    print(error)\n"
+            "    sys.exit(0)\nsys.exit(1)\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, (result.returncode, result.stderr)
+    assert f"link {link} is not a link of model 'cmu86' (0..63)" in result.stdout, result.stdout

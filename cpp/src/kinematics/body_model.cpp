@@ -222,6 +222,12 @@ int BodyModel::joint_index(const std::string& name) const {
     return -1;
 }
 
+void BodyModel::refuse_link(int link) const {
+    std::ostringstream out;
+    out << "link " << link << " is not a link of model '" << name_ << "' (0.." << parents_.size() - 1 << ")";
+    throw Error(out.str());
+}
+
 int BodyModel::link_index(const std::string& name) const {
     for (size_t i = 0; i < link_names_.size(); ++i)
         if (link_names_[i] == name) return static_cast<int>(i);

@@ -67,9 +67,10 @@ public:
     void set_limits(const Vector& lower, const Vector& upper);
     const std::vector<std::string>& link_names() const { return link_names_; }  // parents before children
     int link_index(const std::string& name) const;   // -1 if absent
-    int parent_link(int link) const { return parents_[static_cast<size_t>(link)]; }
+    // The parent of `link` (-1 for the root); a link outside 0..links - 1 throws primctl::Error naming it.
+    int parent_link(int link) const { return parents_[checked_link(link)]; }
     // Index in q of the joint that moves `link` relative to its parent, -1 for a fixed joint.
-    int joint_of_link(int link) const { return joint_of_link_[static_cast<size_t>(link)]; }
+    int joint_of_link(int link) const { return joint_of_link_[checked_link(link)]; }
 
     // Attaches a marker set (checked against the links); markers keep their order.
     void set_markers(const std::vector<Marker>& markers);
@@ -107,6 +108,11 @@ public:
     BodyModel with_origins(const Eigen::Matrix3Xd& origins) const;
 
 private:
+    size_t checked_link(int link) const {
+        if (link < 0 || static_cast<size_t>(link) >= parents_.size()) refuse_link(link);
+        return static_cast<size_t>(link);
+    }
+    [[noreturn]] void refuse_link(int link) const;
     // The tree of the segments_, in link order; checks that KDL numbers the joints as joint_of_link_ says.
     void build_tree(const std::string& source);
 
