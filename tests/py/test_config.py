@@ -375,3 +375,22 @@ def test_recognition_buffers_beyond_the_ranges_are_refused_before_a_knowledge_ba
     assert result.returncode == 4, result.stderr
     assert f"{config}: recognition.max_leaves = 1000 is out of range [0, 100]" in result.stderr
     assert not kb.exists()
+
+
+@pytest.mark.parametrize("value", ["1e-320", "5e-324", "1e-13"])
+def test_a_variance_floor_too_small_for_a_density_is_refused_naming_the_setting(tmp_path, value):
+    # tree.variance_floor = 1e-320 (a subnormal, inside (0, 1e6]) left a segment with no finite likelihood under
+    # its own model: learn stopped with "a training sequence is impossible under the current model", exit 6,
+    # naming neither file nor setting.
+    from conftest import run_primctl
+
+    from primctl import data
+
+    config = tmp_path / "c.toml"
+    config.write_text(f'[input]\nexclude_joints = ["root", "rfingers", "lthumb"]\n[tree]\nvariance_floor = {value}\n')
+    result = run_primctl("learn", "--config", str(config), str(data.recording("86_01")), check=False)
+    assert result.returncode == 4, result.stderr
+    assert f"{config}: tree.variance_floor = {float(value)!r} is out of range [1e-12, 1e+06]" in result.stderr
+    from primctl.config import TreeConfig
+
+    assert TreeConfig(variance_floor=1e-12).to_core().variance_floor == 1e-12
