@@ -298,10 +298,9 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
     const ExemplarPtr exemplar = encode(segment, data);
     ExemplarPtr mirror;
     if (settings_.mirror && !settings_.mirror_of.empty()) {
-        require(static_cast<Index>(settings_.mirror_of.size()) == data.cols() &&
-                    settings_.mirror_sign.size() == settings_.mirror_of.size(),
-                "tree.mirror_of and tree.mirror_sign have ", settings_.mirror_of.size(), " and ",
-                settings_.mirror_sign.size(), " entries for segments of ", data.cols(), " values");
+        // (the constructor checked the map itself: one entry of each per value)
+        require(static_cast<Index>(settings_.mirror_of.size()) == data.cols(), "tree.mirror_of has ",
+                settings_.mirror_of.size(), " entries for segments of ", data.cols(), " values");
         mirror = mirror_image(*exemplar);
     }
 

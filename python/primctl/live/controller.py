@@ -137,14 +137,16 @@ def engine_settings(recording, config: Config, body=None, rate: float = 120.0, r
         if kind == "markers" and recording is not None and recording.body is not None:
             body = recording.body
         rate = recording.frame_rate if recording is not None else rate
-        segmentation = settings_for_channels(learned_channels(robot), rate, config, 1.0,
+        channels = learned_channels(robot)
+        segmentation = settings_for_channels(channels, rate, config, 1.0,
                                              recording.name if recording is not None else kind)
-        return _learner_settings(config, segmentation, learned_channels(robot)), kind, body
+        return _learner_settings(config, segmentation, channels), kind, body
     if recording is None or recording.markers is not None:
         body = body if recording is None or recording.body is None else recording.body
         rate = recording.frame_rate if recording is not None else rate
-        segmentation = settings_for_channels(ik_channel_names(body.joint_names), rate, config, 1.0, "markers")
-        return _learner_settings(config, segmentation, ik_channel_names(body.joint_names)), "markers", body
+        channels = ik_channel_names(body.joint_names)
+        segmentation = settings_for_channels(channels, rate, config, 1.0, "markers")
+        return _learner_settings(config, segmentation, channels), "markers", body
     # Joint frames travel in radians (replay() converts the file's degrees), so the engine scales by 1.
     segmentation = settings_for_channels(recording.channel_names, recording.frame_rate, config, 1.0,
                                          recording.name, recording.root_joint)
