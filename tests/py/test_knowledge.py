@@ -508,6 +508,8 @@ HAND_EDITS = {
     "channels of another count": "UPDATE meta SET value = '[\"a.rx\"]' WHERE key = 'channels'",
     "processing rate 0": "UPDATE meta SET value = '0' WHERE key = 'processing_rate'",
     "angle scale negative": "UPDATE meta SET value = '-1' WHERE key = 'angle_scale'",
+    # An integer past any float (JSON has no bound): its check overflowed (exit 70).
+    "angle scale past any float": "UPDATE meta SET value = '1' || printf('%.400c', '0') WHERE key = 'angle_scale'",
     "last primitive huge": "UPDATE meta SET value = '9223372036854775807' WHERE key = 'last_primitive'",
     "next segment negative": "UPDATE meta SET value = '-5' WHERE key = 'next_segment'",
     "edge count near 2^63": "UPDATE edges SET count = 9223372036854775807",

@@ -42,6 +42,7 @@ from primctl.config import DERIVED_TREE_FIELDS, Config, config_from_dict
 from primctl.kb.names import check_name
 from primctl.outputs import special_file
 from primctl.printable import shown
+from primctl.tomlfile import is_finite_number
 
 SCHEMA_VERSION = 2
 APPLICATION_ID = 0x7072696D  # "prim": marks the file as a primctl knowledge base
@@ -211,8 +212,7 @@ def _is_int(value, low: int, high: int) -> bool:
 
 
 def _is_positive_number(value) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-            and value > 0)
+    return is_finite_number(value) and value > 0
 
 
 # What each meta value must be, checked wherever it is read (a file edited by hand is refused as damaged).
@@ -429,7 +429,7 @@ OWN_FIT_TOLERANCE = 1e-6
 
 
 def _check_own_fit(kb: "KnowledgeBase", segment: int, data: np.ndarray, model, own) -> None:
-    if not isinstance(own, (int, float)) or not math.isfinite(own):
+    if not is_finite_number(own):
         raise kb._damaged(f"exemplar {segment}: its log-likelihood {shown(own, 40)} is not a number")
     try:
         fit = _core.hmm_log_likelihood(model, data) / len(data) if len(data) else math.nan
