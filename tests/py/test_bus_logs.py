@@ -74,12 +74,14 @@ def test_a_log_of_channels_that_are_not_primctls_lists_them(tmp_path):
     assert "its channels: VICON_SUBJECT (3 messages), ROBOT_STATE (1 message)" in text, text
 
 
-def test_an_mcap_without_lcm_channels_lists_its_topics(tmp_path):
+@pytest.mark.parametrize("name", ["ros2.mcap", "ros2.bag"])
+def test_an_mcap_without_lcm_channels_lists_its_topics(tmp_path, name):
     # A ROS 2 bag (or any MCAP of Foxglove's schemas) was refused as if it had no frames on primctl's channels
-    # only, without saying that primctl reads the LCM-encoded channels and that it has none.
+    # only, without saying that primctl reads the LCM-encoded channels and that it has none. One named otherwise
+    # is read as MCAP by its first bytes, and said as one alike (it listed "its channels: none").
     from mcap.writer import Writer
 
-    path = tmp_path / "ros2.mcap"
+    path = tmp_path / name
     with open(path, "wb") as handle:
         writer = Writer(handle)
         writer.start(profile="ros2", library="another recorder")
@@ -94,7 +96,7 @@ def test_an_mcap_without_lcm_channels_lists_its_topics(tmp_path):
     with pytest.raises(MocapFormatError) as error:
         LogSource(path)
     text = str(error.value)
-    assert "ros2.mcap: no LCM channel in it (primctl reads the raw LCM channels that primctl record and " \
+    assert f"{name}: no LCM channel in it (primctl reads the raw LCM channels that primctl record and " \
            "lcm-logger write)" in text, text
     assert "its topics: /joint_states (cdr, sensor_msgs/msg/JointState, 4 messages), /tf (protobuf, " \
            "foxglove.FrameTransforms, 1 message)" in text, text

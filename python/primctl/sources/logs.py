@@ -53,6 +53,11 @@ def _begins_as_bus_recording(path) -> str | None:
     return "lcm" if start[:len(LCM_LOG_MAGIC)] == LCM_LOG_MAGIC else None
 
 
+def _is_mcap(path) -> bool:
+    """Whether the bus recording at `path` is read as MCAP: named so, or beginning as one (else an LCM log)."""
+    return os.fspath(path).lower().endswith(".mcap") or _begins_as_bus_recording(path) == "mcap"
+
+
 def log_events(path):
     """(channel, payload, time in seconds) of every raw LCM message of an MCAP file or an LCM log, in order. A
     file that is not a readable bus recording raises MocapFormatError naming it (whatever its parser raised); a
@@ -73,7 +78,7 @@ def log_events(path):
 
 
 def _raw_events(path: str):
-    if path.lower().endswith(".mcap") or _begins_as_bus_recording(path) == "mcap":
+    if _is_mcap(path):
         with open(path, "rb") as handle:
             # No record can be longer than the file: a damaged length is refused before anything is allocated.
             size = os.fstat(handle.fileno()).st_size
@@ -237,7 +242,7 @@ class LogSource:
             raise MocapFormatError(self.path, None, f"input frames on {', '.join(others)} and none on "
                                                     f"{prefix}{MARKERS} or {prefix}{JOINTS_IN}: give the prefix of "
                                                     f"those to replay (--prefix)")
-        if not self.channel_counts and self.path.lower().endswith(".mcap"):
+        if not self.channel_counts and _is_mcap(self.path):
             raise MocapFormatError(self.path, None, f"no LCM channel in it (primctl reads the raw LCM channels that "
                                                     f"primctl record and lcm-logger write); "
                                                     f"{_listed('its topics', _mcap_topics(self.path))}")
