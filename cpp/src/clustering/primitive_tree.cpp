@@ -106,6 +106,18 @@ double PrimitiveTree::distance_to_group(const Exemplar& e, const Node& group) co
     return 0.5 * (towards_group + towards_segment);
 }
 
+double PrimitiveTree::group_cutoff(const Node& parent) const {
+    return settings_.tightness * median(parent.distance_history);
+}
+
+double PrimitiveTree::reach(const Node& group) const {
+    // The largest distance between two members, but no less than the cutoff the group was formed with nor the
+    // one a group would be formed with below its parent now: a group formed while the tree had seen little
+    // (few, close distances in its parent's history) is judged on the scale of what has been seen since.
+    return settings_.accept_factor *
+           std::max({group.radius, group.formation_cutoff, group_cutoff(nodes_[static_cast<size_t>(group.parent)])});
+}
+
 void PrimitiveTree::grow(Matrix& distances, const std::vector<double>& to_new) {
     const Index n = distances.rows();
     Matrix grown = Matrix::Zero(n + 1, n + 1);
@@ -148,7 +160,7 @@ PrimitiveTree::Neighbours PrimitiveTree::recognized_by_neighbours(const Exemplar
             second = e.get(), d2 = d;
         }
     }
-    if (!second || d1 > settings_.nearest_factor * settings_.tightness * median(history)) return {};
+    if (!second || d1 > settings_.nearest_factor * group_cutoff(nodes_[0])) return {};
     int deepest = 0;  // the deepest group holding both
     for (size_t n = 1; n < nodes_.size(); ++n)
         if (nodes_[n].depth > nodes_[deepest].depth && holds(nodes_[n], first) && holds(nodes_[n], second))
@@ -220,7 +232,7 @@ int PrimitiveTree::form_child(int parent_id) {
     const Node& parent = nodes_[parent_id];
     const int n = static_cast<int>(parent.pool.size());
     if (n < settings_.min_group_size) return -1;
-    const double cutoff = settings_.tightness * median(parent.distance_history);
+    const double cutoff = group_cutoff(parent);
     // Complete linkage: merge the two clusters whose farthest members are closest, while that stays tight.
     std::vector<std::vector<int>> clusters;
     for (int i = 0; i < n; ++i) clusters.push_back({i});
@@ -318,7 +330,7 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
             const double m = distance_to_group(*mirror, nodes_[n]);
             if (m < distance[n]) distance[n] = m, flipped[n] = 1;
         }
-        const double reach = settings_.accept_factor * std::max(nodes_[n].radius, nodes_[n].formation_cutoff);
+        const double reach = this->reach(nodes_[n]);
         if (reach > 0 && distance[n] <= reach) ratio[n] = distance[n] / reach;
     }
     to_new_.clear();

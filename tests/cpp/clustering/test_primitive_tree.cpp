@@ -165,6 +165,28 @@ TEST(PrimitiveTree, ASegmentWhoseTwoNearestSegmentsAreOneGroupsMembersIsRecogniz
     for (const Placement& p : unaided) EXPECT_FALSE(p.recognized) << "segment " << p.segment;
 }
 
+// A group formed while the tree had seen little was formed with the cutoff of the few distances seen then, and
+// its members may be closer than the repetitions to come. The groups here are given a radius and a formation
+// cutoff far below what their members' spread shows (as such an early group would have): they still recognize
+// their movement, judged on the cutoff a group would be formed with at the root now, and a third movement
+// unlike both is still not recognized. (Group models alone: no recognition by neighbours.)
+TEST(PrimitiveTree, AGroupFormedEarlyAcceptsOnTheScaleTheTreeHasSeenSince) {
+    TreeSettings s = settings();
+    s.nearest_factor = 0;
+    PrimitiveTree grown(s);
+    for (int i = 0; i < 12; ++i) grown.insert(i, movement(i % 2, 700 + i));
+    std::vector<Node> nodes = grown.nodes();
+    ASSERT_GE(nodes.size(), 3u);
+    for (size_t n = 1; n < nodes.size(); ++n) nodes[n].radius = nodes[n].formation_cutoff = 1e-6;
+    PrimitiveTree tree = PrimitiveTree::restore(s, grown.dimension(), nodes);
+    for (int i = 12; i < 16; ++i) {
+        const Placement p = tree.insert(i, movement(i % 2, 700 + i));
+        ASSERT_TRUE(p.recognized) << "segment " << i;
+        for (const auto& m : tree.node(p.node).members) EXPECT_EQ(m->segment % 2, i % 2) << "node " << p.node;
+    }
+    EXPECT_FALSE(tree.insert(16, movement(2, 716)).recognized);
+}
+
 TEST(PrimitiveTree, ShortSegmentsAreNotLearned) {
     PrimitiveTree tree(settings());
     const Placement p = tree.insert(0, movement(0, 1).topRows(5));

@@ -6,17 +6,17 @@
 // Every segment is encoded as a left-to-right HMM. A new segment descends the tree from the root: at each node
 // it moves to the closest child whose distance is within accept_factor x that child's intra-node distance (the
 // largest distance between two of its members, but no less than the cutoff the group was formed with, which a
-// group of three similar members would otherwise undercut), and stops where no child accepts it; it is then
-// placed there. A segment is also recognized by its neighbours: when the kept segment nearest to it is within
-// nearest_factor x the cutoff a new group at the root is formed with, and it and the second nearest are members
-// of one group, the deepest such group takes the segment whatever its group model's distance (a group model
-// averages its members; a variant close to two of them is still theirs). Placement in a non-root node is
-// recognition of that primitive
-// (the node's group model is retrained with it). After each insertion the node's pool of unassigned
-// exemplars is clustered agglomeratively (complete linkage); a sub-cluster with at least min_group_size members
-// whose diameter is below tightness x the median distance between exemplars that have been in the pool (the
-// node's distance history) becomes a child group, with a group HMM trained on its members' raw sequences. Leaf
-// groups are the motion primitives.
+// group of three similar members would otherwise undercut, nor the cutoff a group would be formed with below its
+// parent now, so that a group formed early, from the few distances seen then, takes the scale seen since), and
+// stops where no child accepts it; it is then placed there. A segment is also recognized by its neighbours: when
+// the kept segment nearest to it is within nearest_factor x the cutoff a new group at the root is formed with,
+// and it and the second nearest are members of one group, the deepest such group takes the segment whatever its
+// group model's distance (a group model averages its members; a variant close to two of them is still theirs).
+// Placement in a non-root node is recognition of that primitive (the node's group model is retrained with it).
+// After each insertion the node's pool of unassigned exemplars is clustered agglomeratively (complete linkage);
+// a sub-cluster with at least min_group_size members whose diameter is below tightness x the median distance
+// between exemplars that have been in the pool (the node's distance history) becomes a child group, with a group
+// HMM trained on its members' raw sequences. Leaf groups are the motion primitives.
 //
 // A motion of one side is its mirror image's (a left knee raised is a right knee raised, seen in a mirror): with
 // mirror set and a mirror map of the segment's values (mirror_of, mirror_sign), a segment is compared to the
@@ -124,7 +124,7 @@ struct Node {
     bool has_model = false;         // false only for the root
     hmm::GaussianHmm model;
     double radius = 0;              // intra-node distance: the largest distance between two members
-    double formation_cutoff = 0;    // the tightness the group was formed with: it accepts at least as far
+    double formation_cutoff = 0;    // the tightness cutoff the group was formed with: it accepts at least as far
     Index placements = 0;           // segments ever placed here
     Index revision = 0;             // grows with every change (persistence writes changed nodes only)
     std::vector<ExemplarPtr> pool;      // placed here and not moved to a child: what clustering looks at
@@ -175,6 +175,11 @@ public:
 
 private:
     hmm::TrainingSettings training(int states, int iterations) const;
+    // tightness x the median of the parent's distance history: the diameter a new group below it stays under.
+    double group_cutoff(const Node& parent) const;
+    // How far a group accepts a segment: accept_factor x the largest of its radius, its formation cutoff and its
+    // parent's group cutoff now.
+    double reach(const Node& group) const;
     void retrain(Node& node);
     void add_to_pool(Node& node, const ExemplarPtr& exemplar);
     // The distance of a held exemplar to the segment being inserted (measured once per insertion).
