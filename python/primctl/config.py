@@ -224,7 +224,7 @@ class Config:
 
 # Filled from the recording and the [input] table, never written by hand.
 _DERIVED_SEGMENTER_FIELDS = {"input_width", "channels", "channel_scale"}
-DERIVED_TREE_FIELDS = {"mirror_of", "mirror_sign"}  # (from the channels' names: pipeline.segmentation.with_mirror)
+DERIVED_TREE_FIELDS = {"mirror_of", "mirror_sign"}  # (the skeleton's or names' map: pipeline.segmentation.with_mirror)
 _DERIVED_FIELDS = {"segmentation": _DERIVED_SEGMENTER_FIELDS, "tree": DERIVED_TREE_FIELDS, "retarget": {"frame_rate"}}
 _TABLES = {"input": InputConfig, "segmentation": SegmenterConfig, "tree": TreeConfig,
            "recognition": RecognitionConfig, "learner": LearnerConfig, "ik": IkConfig,

@@ -561,6 +561,29 @@ def test_a_knowledge_base_edited_by_hand_is_refused_as_damaged_by_every_command(
     assert not (tmp_path / "r.json").exists() and not (tmp_path / "g.csv").exists()
 
 
+@pytest.mark.parametrize("value", ['{"of": [0], "sign": [2]}', "[1, 2]", '{"of": [0, 0], "sign": [1, 1]}'])
+def test_a_mirror_map_edited_by_hand_is_refused_by_the_commands_that_learn(tmp_path, learned_kb, value, capsys):
+    """The tree's mirror map a knowledge base records (meta 'mirror'): one that is not signs of +-1, not a map,
+    or does not exchange the channels among themselves, is refused as damaged by learn and the file left as it
+    was."""
+    from primctl import cli
+
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)
+    assert db.execute("SELECT value FROM meta WHERE key = 'mirror'").fetchone() is not None
+    db.execute("UPDATE meta SET value = ? WHERE key = 'mirror'", (value,))
+    db.commit()
+    db.close()
+    before = _files_of(path)
+    capsys.readouterr()
+    status = cli.main(["learn", str(data.recording("86_09")), "--kb", str(path)])
+    err = capsys.readouterr().err
+    assert status == cli.EXIT_KNOWLEDGE_BASE, err
+    assert f"primctl: {path}: damaged (meta 'mirror'" in err, err
+    assert _files_of(path) == before
+
+
 @pytest.mark.parametrize("edit", ["DELETE FROM meta WHERE key = 'next_segment'",
                                   "UPDATE meta SET value = '0' WHERE key = 'next_segment'",
                                   "UPDATE meta SET value = (SELECT MAX(number) FROM segments) "

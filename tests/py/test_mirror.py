@@ -5,20 +5,27 @@ mirror image learned after it, offline and in the engine's settings."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
 
+from conftest import run_primctl
 from primctl import data
 from primctl.config import config_from_dict
-from primctl.kinematics.body import body_from_skeleton, forward, motion_configurations
+from primctl.kb.store import open_knowledge_base
+from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
+from primctl.kinematics.body import (body_from_bvh, body_from_skeleton, bvh_motion_configurations, forward,
+                                     motion_configurations)
+from primctl.mocap.bvh import write_bvh
 from primctl.live.controller import engine_settings
 from primctl.mocap import read_motion
 from primctl.pipeline.learning import LearningRun
-from primctl.pipeline.segmentation import mirror_map
+from primctl.pipeline.segmentation import mirror_map, with_mirror
 from primctl.sources import open_source
 
 SKELETON = data.recording("86_01").with_name("86.asf")  # (subject 13's trials are read with it, as the demo does)
+SKELETON_86 = read_motion(data.recording("86_01"), skeleton=SKELETON).skeleton
 
 
 def _mirrored(motion, of, sign):
@@ -116,3 +123,154 @@ def test_the_live_engine_is_given_the_map_of_the_channels_it_learns():
     assert list(off.tree.mirror_of) == []
     default, _, _ = engine_settings(recording, config_from_dict({}, "test"))
     assert list(default.tree.mirror_of) == list(settings.tree.mirror_of)  # (on by default)
+
+
+# -- the map from the recording's own skeleton
+
+def _knee_raises_as_bvh(path, rename=lambda joint: joint):
+    """13_29's knee raises as a BVH file of the 86 skeleton (every joint's frame the world's at rest), its joints
+    renamed; read back."""
+    motion = read_motion(data.recording("13_29"), skeleton=SKELETON)
+    frames = motion.frames[2800:3300].copy()
+    hierarchy = asf_hierarchy(motion.skeleton)
+    names, values = asf_motion_as_bvh(motion.skeleton, hierarchy, motion.channel_names, frames)
+    for joint in hierarchy.joints:
+        joint.name, joint.parent = rename(joint.name), rename(joint.parent) if joint.parent else None
+    names = [f"{rename(n.split('.')[0])}.{n.split('.')[1]}" for n in names]
+    write_bvh(path, hierarchy, names, values, 120.0)
+    return read_motion(path)
+
+
+def _exporter_name(joint: str) -> str:
+    """CMU's bone names as another exporter writes them: lfemur -> LeftFemur, rhumerus -> RightHumerus."""
+    if joint[:1] in "lr" and joint[1:] in ("hipjoint", "femur", "tibia", "foot", "toes", "clavicle", "humerus",
+                                          "radius", "wrist", "hand", "fingers", "thumb"):
+        return ("Left" if joint[0] == "l" else "Right") + joint[1:].capitalize()
+    return joint.capitalize()
+
+
+def test_cmus_skeleton_gives_the_map_its_bones_names_give():
+    motion = read_motion(data.recording("13_29"), skeleton=SKELETON)
+    names = [n for n in motion.channel_names if not n.startswith("root.")]
+    by_skeleton = mirror_map(names, motion.skeleton)
+    assert by_skeleton is not None and by_skeleton == mirror_map(names)
+
+
+def test_an_asf_whose_left_and_right_axes_are_not_mirror_images_gets_no_map():
+    """Another exporter's ASF with CMU's bone names but the right femur's axes turned as the left's: the names
+    alone would give CMU's map, which would compare wrong images; the skeleton's own gives none."""
+    skeleton = copy.deepcopy(read_motion(data.recording("13_29"), skeleton=SKELETON).skeleton)
+    skeleton.bones["rfemur"].axis = skeleton.bones["lfemur"].axis.copy()
+    names = ["lfemur.rx", "lfemur.ry", "lfemur.rz", "rfemur.rx", "rfemur.ry", "rfemur.rz"]
+    assert mirror_map(names) is not None
+    assert mirror_map(names, skeleton) is None
+    assert mirror_map(names, SKELETON_86) is not None
+
+
+def test_a_bvh_recordings_map_puts_its_skeleton_in_its_mirror_image(tmp_path):
+    """A BVH file of another exporter's names (LeftFemur / RightFemur): its map pairs the sides by their names and
+    signs the turns by its frames; the mirrored angles put the bones where the pose's lie reflected (the sagittal
+    plane's normal found from the skeleton: x here), and without the signs tens of centimetres off."""
+    motion = _knee_raises_as_bvh(tmp_path / "raises.bvh", _exporter_name)
+    root = [k for k, n in enumerate(motion.channel_names) if n.startswith("Root.")]
+    motion.frames[:, root] = 0.0
+    body_names = [n for n in motion.channel_names if not n.startswith("Root.")]
+    assert mirror_map(body_names) is None  # (not CMU's names)
+    of, sign = mirror_map(body_names, motion.hierarchy)
+    assert body_names[of[body_names.index("LeftFemur.rx")]] == "RightFemur.rx"
+    index = {n: k for k, n in enumerate(motion.channel_names)}
+    full_of, full_sign = list(range(len(index))), [1.0] * len(index)
+    for k, name in enumerate(body_names):
+        full_of[index[name]], full_sign[index[name]] = index[body_names[of[k]]], sign[k]
+    body = body_from_bvh(motion.hierarchy)
+    links = list(body.model.link_names)
+    frames = motion.frames[::10]
+
+    def off_by(signs):
+        shown = dataclasses.replace(motion, frames=frames)
+        pose = forward(body, bvh_motion_configurations(shown, body))[0][:, :, :3, 3]
+        mirrored = forward(body, bvh_motion_configurations(_mirrored(shown, full_of, signs), body))[0][:, :, :3, 3]
+        errors = []
+        for joint in ("LeftFemur", "LeftTibia", "LeftFoot", "LeftHumerus", "LeftRadius", "Head"):
+            partner = joint.replace("Left", "Right")
+            reflected = pose[:, links.index(joint)] * np.array([-1.0, 1.0, 1.0])
+            errors.append(np.median(np.linalg.norm(mirrored[:, links.index(partner)] - reflected, axis=1)))
+        return max(errors)
+
+    assert off_by(full_sign) < 0.06
+    assert off_by([1.0] * len(full_sign)) > 0.15
+
+
+SIDEWAYS = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 90 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT L_Thigh
+  {
+    OFFSET 0 0 10
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 -45 0
+    }
+  }
+  JOINT R_Thigh
+  {
+    OFFSET 0 0 -10
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 -45 0
+    }
+  }
+  JOINT Spine
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 40 0
+    }
+  }
+}
+MOTION
+Frames: 1
+Frame Time: 0.0333333
+0 90 0 0 0 0 1 2 3 4 5 6 7 8 9
+"""
+
+
+def test_a_bvh_skeleton_whose_sides_lie_along_z_keeps_the_turns_about_z(tmp_path):
+    path = tmp_path / "sideways.bvh"
+    path.write_text(SIDEWAYS)
+    motion = read_motion(path)
+    names = [n for n in motion.channel_names if not n.startswith("Hips.")]
+    of, sign = mirror_map(names, motion.hierarchy)
+    assert [names[k] for k in of] == ["R_Thigh.rz", "R_Thigh.rx", "R_Thigh.ry", "L_Thigh.rz", "L_Thigh.rx",
+                                      "L_Thigh.ry", "Spine.rz", "Spine.rx", "Spine.ry"]
+    assert sign == [1, -1, -1] * 3
+    # A side without its partner: no map.
+    assert mirror_map(names, dataclasses.replace(
+        motion.hierarchy, joints=[j for j in motion.hierarchy.joints if j.name != "R_Thigh"])) is None
+
+
+def test_a_knowledge_base_keeps_the_map_of_its_first_recordings_skeleton(tmp_path):
+    """learn --kb records the map of the first recording's skeleton (a BVH's channels' names give none); the next
+    session takes it from there; the live engine fed the file takes the skeleton's too."""
+    _knee_raises_as_bvh(tmp_path / "raises.bvh", _exporter_name)
+    kb_path = tmp_path / "kb.db"
+    run_primctl("learn", tmp_path / "raises.bvh", "--kb", kb_path, cwd=tmp_path)
+    kb = open_knowledge_base(str(kb_path))
+    channels, recorded = list(kb.meta("channels")), kb.mirror()
+    kb.close()
+    assert recorded and len(recorded[0]) == len(channels)
+    assert channels[recorded[0][channels.index("LeftFemur.rx")]] == "RightFemur.rx"
+    restored = open_knowledge_base(str(kb_path)).restore(
+        with_mirror(config_from_dict({}, "test").tree.to_core(), channels, recorded))
+    assert list(restored.tree.settings.mirror_of) == recorded[0]
+    run_primctl("learn", tmp_path / "raises.bvh", "--kb", kb_path, cwd=tmp_path)  # continued: the same map
+    kb = open_knowledge_base(str(kb_path))
+    assert kb.mirror() == recorded
+    settings, kind, _ = engine_settings(open_source(tmp_path / "raises.bvh", bus=False), config_from_dict({}, "test"))
+    assert kind == "joints" and len(settings.tree.mirror_of) == len(settings.segmentation.channels) > 0

@@ -230,6 +230,13 @@ _META_CHECKS = {
     "next_segment": (lambda v: _is_int(v, 0, MAX_COUNT), "a segment number in 0..2^53"),
     "robot": (lambda v: isinstance(v, dict) and all(isinstance(v.get(k), str) for k in ("name", "spec")),
               "a robot ({\"name\", \"spec\"})"),
+    # The tree's mirror map ({"of": [value it becomes], "sign": [its sign]}, {} for none), recorded with the
+    # channels: the first stream's skeleton's (pipeline.segmentation.mirror_map).
+    "mirror": (lambda v: isinstance(v, dict) and (not v or (
+        set(v) == {"of", "sign"} and isinstance(v["of"], list) and isinstance(v["sign"], list)
+        and len(v["of"]) == len(v["sign"]) and all(_is_int(k, 0, 1_000_000) for k in v["of"])
+        and all(s in (1, -1) and not isinstance(s, bool) for s in v["sign"]))),
+               "{} or a map {\"of\": [...], \"sign\": [...]}"),
     # The folder each session ran in (session id -> absolute path): its sources are kept as they were given.
     "session_folders": (lambda v: isinstance(v, dict) and all(isinstance(f, str) for f in v.values()),
                         "an object of folders by session"),
@@ -682,6 +689,28 @@ class KnowledgeBase:
                 self._set_meta("angle_scale", angle_scale)
                 self._set_meta("processing_rate", processing_rate)
         return order
+
+    def mirror(self) -> tuple | None:
+        """The tree's mirror map this knowledge base records ((of, sign), or () for none); None when it records
+        none (learned before maps were recorded: the channels' names give it, pipeline.segmentation.with_mirror)."""
+        saved = self.meta("mirror")
+        if saved is None:
+            return None
+        if not saved:
+            return ()
+        width = len(self.meta("channels") or [])
+        if sorted(saved["of"]) != list(range(width)):
+            raise self._damaged(f"meta 'mirror' does not exchange the {width} channels among themselves")
+        return list(saved["of"]), [float(s) for s in saved["sign"]]
+
+    def record_mirror(self, mirror) -> tuple:
+        """Records `mirror` ((of, sign) or None / () for none) unless a map is recorded already; returns the one
+        recorded."""
+        if self.meta("mirror") is None:
+            with self._writing("the mirror map"):
+                self._set_meta("mirror", {"of": [int(k) for k in mirror[0]], "sign": [int(s) for s in mirror[1]]}
+                               if mirror else {})
+        return self.mirror()
 
     def check_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> list[int]:
         """Refuses a stream of another width, other channels (by name), processed rate or length unit than the

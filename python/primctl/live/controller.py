@@ -26,8 +26,8 @@ from primctl.live.notices import (after_text, new_primitive_text, new_transition
                                   recognizing_text, segment_text)
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
 from primctl.pipeline.retarget import human_motion, learned_channels, retarget_settings
-from primctl.pipeline.segmentation import (ik_channel_names, in_order_of, kept_names, processed_rate,
-                                           settings_for_channels, with_mirror)
+from primctl.pipeline.segmentation import (ik_channel_names, in_order_of, kept_names, mirror_map, processed_rate,
+                                           settings_for_channels, skeleton_of, with_mirror)
 from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError
@@ -150,14 +150,16 @@ def engine_settings(recording, config: Config, body=None, rate: float = 120.0, r
     # Joint frames travel in radians (replay() converts the file's degrees), so the engine scales by 1.
     segmentation = settings_for_channels(recording.channel_names, recording.frame_rate, config, 1.0,
                                          recording.name, recording.root_joint)
-    return _learner_settings(config, segmentation, recording.channel_names), "joints", None
+    return _learner_settings(config, segmentation, recording.channel_names, skeleton_of(recording)), "joints", None
 
 
-def _learner_settings(config: Config, segmentation, channel_names):
+def _learner_settings(config: Config, segmentation, channel_names, skeleton=None):
     """The engine's learner settings for a stream of `channel_names`, its tree's mirror map by the channels kept
-    (a knowledge base's order replaces both: Controller._fit_knowledge_base)."""
+    and the recording's skeleton (None: by their names; a knowledge base's order and map replace both:
+    Controller._fit_knowledge_base)."""
     settings = learner_settings(None, config, segmentation)
-    settings.tree = with_mirror(settings.tree, kept_names(segmentation, list(channel_names)))
+    kept = kept_names(segmentation, list(channel_names))
+    settings.tree = with_mirror(settings.tree, kept, mirror_map(kept, skeleton) or ())
     return settings
 
 
@@ -420,10 +422,15 @@ class Session:
         check_compatible(self.kb, self.config)
         channels, rate = self._learned_channels()
         radians = self.kind == "markers" or self.robot is not None
+        fresh = self.kb.meta("channels") is None
         self.kb.record_input(self._source_label(), channels, 1.0 if radians else self.config.input.angle_scale, rate)
         self.settings.segmentation = in_order_of(self.settings.segmentation, self._input_channels(),
                                                  list(self.kb.meta("channels")), self._source_label())
-        self.settings.tree = with_mirror(self.settings.tree, list(self.kb.meta("channels")))
+        # Its mirror map, as learn takes it (pipeline.runs): the recorded one, else the stream's skeleton's.
+        order = list(self.kb.meta("channels"))
+        skeleton = skeleton_of(self.layout) if fresh and self.kind == "joints" and self.robot is None else None
+        self.settings.tree = with_mirror(self.settings.tree, order,
+                                         self.kb.record_mirror(mirror_map(order, skeleton)))
 
     def _open_knowledge_base(self, folder: str) -> str:
         """Records this session in the knowledge base (_fit_knowledge_base opened it); returns the engine

@@ -10,8 +10,8 @@ from primctl import _core
 from primctl.config import Config
 from primctl.kinematics.fitting import fit_counts
 from primctl.mocap import Motion
-from primctl.pipeline.segmentation import (ik_channel_names, kept_names, segmenter_settings, settings_for_channels,
-                                           with_mirror)
+from primctl.pipeline.segmentation import (ik_channel_names, kept_names, mirror_map, segmenter_settings,
+                                           settings_for_channels, skeleton_of, with_mirror)
 
 EVENT_NAMES = {_core.EventKind.segment: "segment", _core.EventKind.primitive_formed: "primitive_formed",
                _core.EventKind.recognized: "recognized", _core.EventKind.transition: "transition",
@@ -83,17 +83,23 @@ class LearningRun:
         # The channels the tree holds, in its order (a knowledge base's, or the first stream's): every stream's
         # kept channels are taken in it by name (pipeline.segmentation.in_order_of). None: none learned yet.
         self.channel_order: list[str] | None = None
+        # The tree's mirror map (pipeline.segmentation.mirror_map; () for none): a knowledge base's, or the first
+        # stream's skeleton's. None: not known yet.
+        self.mirror: tuple | None = None
 
-    def _in_order(self, settings, channel_names: list[str]):
-        """The learner's settings after the tree's channel order is set from them, when it is the first stream."""
+    def _in_order(self, settings, channel_names: list[str], skeleton=None):
+        """The learner's settings after the tree's channel order is set from them, when it is the first stream,
+        and its mirror map from the stream's skeleton (pipeline.segmentation.skeleton_of; None: by the names)."""
         if self.channel_order is None:
             self.channel_order = kept_names(settings.segmentation, list(channel_names))
-        settings.tree = with_mirror(settings.tree, self.channel_order)
+        if self.mirror is None:
+            self.mirror = mirror_map(self.channel_order, skeleton) or ()
+        settings.tree = with_mirror(settings.tree, self.channel_order, self.mirror)
         return settings
 
     def learner_for(self, motion: Motion) -> _core.Learner:
         settings = self._in_order(learner_settings(motion, self.config, order=self.channel_order),
-                                  motion.channel_names)
+                                  motion.channel_names, skeleton_of(motion))
         if self.tree is None:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
         return _core.Learner(settings, self.tree, self.graph, self.last_primitive, self.next_segment)

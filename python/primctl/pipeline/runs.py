@@ -16,8 +16,8 @@ from primctl.pipeline.learning import LearningRun
 from primctl.mocap import MocapFormatError
 from primctl.printable import shown
 from primctl.pipeline.retarget import learned_joints, retarget_recording
-from primctl.pipeline.segmentation import (processed_rate, segmenter_settings, select_channel_indices,
-                                           settings_for_channels, with_mirror)
+from primctl.pipeline.segmentation import (mirror_map, processed_rate, segmenter_settings, select_channel_indices,
+                                           settings_for_channels, skeleton_of, with_mirror)
 from primctl.sources import MarkerOptions, check_readable, needs_body, open_source
 
 
@@ -152,7 +152,7 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
     if kb is not None:
         kb.record_robot(robot)
         check_compatible(kb, config)
-        restored = kb.restore(with_mirror(config.tree.to_core(), list(kb.meta("channels") or [])))
+        restored = kb.restore(with_mirror(config.tree.to_core(), list(kb.meta("channels") or []), kb.mirror()))
         if restored is not None:
             run = LearningRun(config, tree=restored.tree, graph=restored.graph,
                               last_primitive=restored.last_primitive, first_segment=restored.next_segment)
@@ -171,8 +171,13 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
                     print(line, file=sys.stderr, flush=True)
         stream = _RobotStream(recording, robot, config, joints) if robot is not None else None
         if kb is not None:
+            fresh = kb.meta("channels") is None
             kb.record_input(source, *_input_of(recording, config, stream))
             run.channel_order = list(kb.meta("channels"))  # (the layout it recorded: each stream is taken in it)
+            # Its mirror map: the one it records, else (recorded now) the first stream's skeleton's, or, for
+            # what it learned before maps were recorded, the channels' names'.
+            run.mirror = kb.record_mirror(mirror_map(run.channel_order, skeleton_of(recording)
+                                                     if fresh and stream is None else None))
             if kb.session is None:  # (once the first file fits: a knowledge base that refuses it is left as it was)
                 kb.begin_session(command)
             kb.begin_file(source + (" (markers)" if recording.markers is not None else ""), recording.frames)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import re
 
 import numpy as np
 
@@ -11,7 +12,11 @@ from primctl import _core
 from primctl.config import DEFAULT_EXCLUDED_JOINTS, Config, ConfigError
 from primctl.kb.store import channel_order
 from primctl.data import CMU
+from primctl.kinematics.asf_urdf import axis_frame
+from primctl.kinematics.bvh_urdf import rest_positions
 from primctl.mocap import Motion, read_asf
+from primctl.mocap.asf import ROOT
+from primctl.mocap.bvh import BvhHierarchy
 
 
 @dataclasses.dataclass
@@ -101,31 +106,133 @@ SIDED_BONES = {"hipjoint", "femur", "tibia", "foot", "toes", "clavicle", "humeru
 MIDLINE_BONES = {"root", "lowerback", "upperback", "thorax", "lowerneck", "upperneck", "head"}
 
 
-def mirror_map(names: list[str]) -> tuple[list[int], list[float]] | None:
-    """The mirror image of the tree's values named `names` (`<bone>.<dof>`, in the tree's order): for each value,
-    the value it becomes and its sign (tree.mirror_of, tree.mirror_sign). None where the names are not all CMU's
-    bones with rotation dofs, or a bone lacks its partner: other bodies are compared as they are only."""
+def mirror_map(names: list[str], body=None) -> tuple[list[int], list[float]] | None:
+    """The mirror image of the tree's values named `names` (`<joint>.<dof>`, in the tree's order): for each value,
+    the value it becomes and its sign (tree.mirror_of, tree.mirror_sign). None where there is none.
+
+    With the recording's skeleton (`body`: an ASF skeleton or a BVH hierarchy) the map is the skeleton's own
+    (skeleton_mirror_map): its joints paired by their names' sides, each value's sign from the joints' frames.
+    Without one, the names must be CMU's bones with rotation dofs (each bone's partner present), whose ASF axes
+    are mirror images: a rotation about x kept, those about y and z negated."""
+    if body is not None:
+        return skeleton_mirror_map(names, body)
     index = {name: k for k, name in enumerate(names)}
     of, sign = [], []
     for name in names:
         bone, _, written = name.partition(".")
-        dof = written
-        if written.isdigit():  # an AMC read without its ASF: its dofs are CMU's, as the shipped skeleton names them
-            dofs = _cmu_dofs().get(bone, [])
-            dof = dofs[int(written)] if int(written) < len(dofs) else ""
-        if dof not in ("rx", "ry", "rz"):
-            return None
-        if bone in MIDLINE_BONES:
-            partner = bone
-        elif bone[:1] in ("l", "r") and bone[1:] in SIDED_BONES:
-            partner = ("r" if bone[0] == "l" else "l") + bone[1:]
-        else:
-            return None
-        if f"{partner}.{written}" not in index:
+        dof = _cmu_dof(bone, written)
+        partner = _cmu_partner(bone)
+        if dof not in ("rx", "ry", "rz") or partner is None or f"{partner}.{written}" not in index:
             return None
         of.append(index[f"{partner}.{written}"])
         sign.append(1.0 if dof == "rx" else -1.0)
     return of, sign
+
+
+def _cmu_dof(bone: str, written: str) -> str:
+    """A channel's dof: as written, or (an AMC read without its ASF numbers its dofs) the shipped skeleton's."""
+    if not written.isdigit():
+        return written
+    dofs = _cmu_dofs().get(bone, [])
+    return dofs[int(written)] if int(written) < len(dofs) else ""
+
+
+def _cmu_partner(bone: str) -> str | None:
+    """The bone of CMU's skeleton on the other side (a midline bone: itself); None for a name not CMU's."""
+    if bone in MIDLINE_BONES:
+        return bone
+    if bone[:1] in ("l", "r") and bone[1:] in SIDED_BONES:
+        return ("r" if bone[0] == "l" else "l") + bone[1:]
+    return None
+
+
+# A side in a joint's name, as exporters write it: Left / Right anywhere (LeftUpLeg, mixamorig:LeftArm), L / R as a
+# word or before a capital (L_Thigh, Bip01 L Thigh, LHipJoint), a suffix _l / _r or .L / .R (thigh_l, thigh.L);
+# CMU's bones (lfemur) by _cmu_partner. Each: the left side's pattern, the right side's.
+_SIDES = [(re.compile(left), re.compile(right)) for left, right in (
+    (r"Left", r"Right"), (r"left", r"right"), (r"LEFT", r"RIGHT"),
+    (r"(?<![A-Za-z])L(?=[A-Z_ .]|$)", r"(?<![A-Za-z])R(?=[A-Z_ .]|$)"), (r"(?<=[_.])[lL]$", r"(?<=[_.])[rR]$"))]
+_OTHER_SIDE = {"Left": "Right", "left": "right", "LEFT": "RIGHT", "L": "R", "l": "r"}
+_OTHER_SIDE.update({v: k for k, v in _OTHER_SIDE.items()})
+
+
+def joint_partner(name: str, joints) -> str | None:
+    """The joint of `joints` on the other side of the body from `name` (a joint of no side: itself); None when the
+    name has a side and its partner is not among `joints`."""
+    cmu = _cmu_partner(name)
+    if cmu is not None:
+        return cmu if cmu in joints else None
+    for left, right in _SIDES:
+        for side in (left, right):
+            if side.search(name):
+                partner = side.sub(lambda match: _OTHER_SIDE[match.group(0)], name)
+                return partner if partner in joints else None
+    return name
+
+
+def skeleton_mirror_map(names: list[str], body, tolerance: float = 0.05) -> tuple[list[int], list[float]] | None:
+    """The mirror map of values named `<joint>.<dof>` (rotations rx/ry/rz, translations tx/ty/tz) by a skeleton's
+    own geometry: an ASF skeleton (mocap.AsfSkeleton: each bone's frame its axis line) or a BVH hierarchy
+    (mocap.bvh.BvhHierarchy: every joint's frame the world's at rest).
+
+    The mirror is the reflection S across the body's sagittal plane, its normal the axis along which the sided
+    joints' rest places differ most. Joint a's value becomes its partner b's (joint_partner): a turn R of a about
+    its frame C_a is, mirrored, S C_a R C_a^T S = C_b R' C_b^T, so R' = M R M^T with M = C_b^T S C_a; where M is a
+    diagonal matrix of signs (within `tolerance`), a rotation about axis k keeps its angle times -M_kk and a
+    translation along k its value times M_kk. None when a joint's partner is missing, a pair's M is not
+    diagonal (left and right frames that are not mirror images: another exporter's axes), or a dof is not one of
+    those six."""
+    frames, places = _joint_frames(body)
+    index = {name: k for k, name in enumerate(names)}
+    pairs = {joint: joint_partner(joint, frames) for joint in frames}
+    sided = [(a, b) for a, b in pairs.items() if b is not None and b != a]
+    if not sided:
+        return None
+    lateral = int(np.argmax(sum((np.abs(places[a] - places[b]) for a, b in sided), np.zeros(3))))
+    reflection = np.diag([-1.0 if k == lateral else 1.0 for k in range(3)])
+    of, sign = [], []
+    for name in names:
+        joint, _, written = name.partition(".")
+        dof = written
+        if written.isdigit() and not isinstance(body, BvhHierarchy) and joint in frames:  # an AMC's numbered dofs
+            dofs = [d.lower() for d in body.dof_names(joint)]
+            dof = dofs[int(written)] if int(written) < len(dofs) else ""
+        partner = pairs.get(joint)
+        if partner is None or dof not in _DOF_AXES or f"{partner}.{written}" not in index:
+            return None
+        m = frames[partner].T @ reflection @ frames[joint]
+        if np.abs(m - np.diag(np.diag(m))).max() > tolerance:
+            return None
+        kind, axis = _DOF_AXES[dof]
+        of.append(index[f"{partner}.{written}"])
+        sign.append(float(np.sign(m[axis, axis]) * (-1.0 if kind == "r" else 1.0)))
+    return of, sign
+
+
+_DOF_AXES = {f"{kind}{axis}": (kind, k) for kind in "rt" for k, axis in enumerate("xyz")}
+
+
+def _joint_frames(body) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Each joint's frame at rest (3x3, its axes in the world's) and rest place, of an ASF skeleton (a bone's frame
+    its axis line, its place where it ends) or a BVH hierarchy (every frame the world's, its place its OFFSETs')."""
+    if isinstance(body, BvhHierarchy):
+        places = rest_positions(body)
+        return {name: np.eye(3) for name in places}, places
+    parent = {child: bone for bone, children in body.children.items() for child in children}
+    places: dict[str, np.ndarray] = {}
+
+    def place(bone):
+        if bone not in places:
+            b = body.bones.get(bone)
+            start = place(parent[bone]) if bone in parent else np.zeros(3)
+            places[bone] = start + (np.asarray(b.direction) * b.length if b is not None else 0.0)
+        return places[bone]
+
+    frames = {}
+    for bone in [ROOT, *body.bones]:
+        place(bone)
+        frames[bone] = axis_frame(body, bone)
+    return frames, places
 
 
 @functools.lru_cache(maxsize=1)
@@ -135,11 +242,19 @@ def _cmu_dofs() -> dict[str, list[str]]:
     return {bone: [d.lower() for d in skeleton.dof_names(bone)] for bone in skeleton.bones}
 
 
-def with_mirror(tree: _core.TreeSettings, names: list[str]) -> _core.TreeSettings:
-    """The tree's settings with its mirror map for values named `names` (none when tree.mirror is 0 or the
-    names have no map: mirror_map)."""
-    found = mirror_map(names) if tree.mirror else None
-    tree.mirror_of, tree.mirror_sign = found if found is not None else ([], [])
+def skeleton_of(source):
+    """The skeleton a recording's values are angles of (a Motion's, or a file source's that has one): an AMC's ASF
+    skeleton or a BVH file's hierarchy; None otherwise (the channels' names then give the mirror map)."""
+    motion = source if isinstance(source, Motion) else getattr(source, "motion", None)
+    return None if motion is None else motion.skeleton or motion.hierarchy
+
+
+def with_mirror(tree: _core.TreeSettings, names: list[str], mirror=None) -> _core.TreeSettings:
+    """The tree's settings with its mirror map: `mirror` when given (a knowledge base's, or one of the recording's
+    skeleton: mirror_map), else the one of values named `names`; none when tree.mirror is 0 or there is none
+    (an empty map, () or None)."""
+    found = (mirror if mirror is not None else mirror_map(names)) if tree.mirror else None
+    tree.mirror_of, tree.mirror_sign = found if found else ([], [])
     return tree
 
 
