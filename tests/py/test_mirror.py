@@ -36,10 +36,11 @@ def _mirrored(motion, of, sign):
     return dataclasses.replace(motion, frames=frames)
 
 
-def _channel_map(names):
-    """mirror_map over all of a recording's channels, the root's kept as they are."""
-    body = [n for n in names if not n.startswith("root.")]
-    of, sign = mirror_map(body)
+def _channel_map(names, skeleton=None, root="root"):
+    """mirror_map (by the names, or the skeleton's) over all of a recording's channels, the root's kept as they
+    are."""
+    body = [n for n in names if not n.startswith(root + ".")]
+    of, sign = mirror_map(body, skeleton)
     index = {n: k for k, n in enumerate(names)}
     full_of, full_sign = list(range(len(names))), [1.0] * len(names)
     for k, name in enumerate(body):
@@ -174,14 +175,10 @@ def test_a_bvh_recordings_map_puts_its_skeleton_in_its_mirror_image(tmp_path):
     motion = _knee_raises_as_bvh(tmp_path / "raises.bvh", _exporter_name)
     root = [k for k, n in enumerate(motion.channel_names) if n.startswith("Root.")]
     motion.frames[:, root] = 0.0
-    body_names = [n for n in motion.channel_names if not n.startswith("Root.")]
-    assert mirror_map(body_names) is None  # (not CMU's names)
-    of, sign = mirror_map(body_names, motion.hierarchy)
-    assert body_names[of[body_names.index("LeftFemur.rx")]] == "RightFemur.rx"
-    index = {n: k for k, n in enumerate(motion.channel_names)}
-    full_of, full_sign = list(range(len(index))), [1.0] * len(index)
-    for k, name in enumerate(body_names):
-        full_of[index[name]], full_sign[index[name]] = index[body_names[of[k]]], sign[k]
+    names = list(motion.channel_names)
+    assert mirror_map([n for n in names if not n.startswith("Root.")]) is None  # (not CMU's names)
+    full_of, full_sign = _channel_map(names, motion.hierarchy, root="Root")
+    assert names[full_of[names.index("LeftFemur.rx")]] == "RightFemur.rx"
     body = body_from_bvh(motion.hierarchy)
     links = list(body.model.link_names)
     frames = motion.frames[::10]
