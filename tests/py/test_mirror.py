@@ -269,5 +269,8 @@ def test_a_knowledge_base_keeps_the_map_of_its_first_recordings_skeleton(tmp_pat
     run_primctl("learn", tmp_path / "raises.bvh", "--kb", kb_path, cwd=tmp_path)  # continued: the same map
     kb = open_knowledge_base(str(kb_path))
     assert kb.mirror() == recorded
+    kb.close()
+    info = run_primctl("kb", "info", kb_path).stdout
+    assert "mirror image: " in info and "LeftFemur / RightFemur" in info, info
     settings, kind, _ = engine_settings(open_source(tmp_path / "raises.bvh", bus=False), config_from_dict({}, "test"))
     assert kind == "joints" and len(settings.tree.mirror_of) == len(settings.segmentation.channels) > 0

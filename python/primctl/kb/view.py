@@ -22,6 +22,19 @@ def describe(path) -> str:
         kb.close()
 
 
+def _mirror_text(mirror, channels: list[str]) -> str:
+    """What kb info says of the tree's mirror map (KnowledgeBase.mirror)."""
+    if mirror is None:
+        return "by the channels' names (recorded before maps were)"
+    if not mirror:
+        return "none (segments are compared as they are)"
+    of, _ = mirror
+    pairs = sorted({tuple(sorted((channels[k].split(".")[0], channels[j].split(".")[0])))
+                    for k, j in enumerate(of) if channels[k].split(".")[0] != channels[j].split(".")[0]})
+    shown_pairs = ", ".join(f"{a} / {b}" for a, b in pairs[:4]) + (", ..." if len(pairs) > 4 else "")
+    return f"{len(pairs)} pairs of joints exchanged ({shown_pairs}); segments are also compared as their image"
+
+
 def _describe(kb, path) -> str:
     restored = kb.restore()
     lines = [f"knowledge base {shown(path)} (schema {kb.db.execute('PRAGMA user_version').fetchone()[0]}, created "
@@ -35,6 +48,9 @@ def _describe(kb, path) -> str:
     space = f" of robot {robot['name']} (radians; primctl learn --robot)" if robot else ""
     lines.append(f"{len(channels)} channels{space} at {kb.meta('processing_rate', 0):g} Hz; "
                  f"{kb.meta('next_segment', 0)} segments seen")
+    mirrored = ((kb.meta("config") or {}).get("tree") or {}).get("mirror", 1)
+    lines.append(f"mirror image: {_mirror_text(kb.mirror(), channels)}"
+                 + ("" if mirrored else " (not used: tree.mirror = 0)"))
     lines.append("")
     primitives = leaves_below(tree, 0)
     lines.append(f"tree: {len(primitives)} primitives (the leaves, marked *), {len(tree.nodes) - 1 - len(primitives)} "
