@@ -2,7 +2,7 @@
 soon decisions come, the tree's stability over repeated passes and its dependence on the order of the input.
 
     .venv/bin/python benchmarks/learning_quality.py [--set tree.accept_factor=0.7 ...] [--quick] [--noisy]
-        [--recordings A.amc B.amc ... --labels LABELS... [--frame-rate HZ]]
+        [--tempo] [--recordings A.amc B.amc ... --labels LABELS... [--frame-rate HZ]]
 
 --recordings measures other labelled recordings instead of the bundled ones (in the order given: AMC files at
 --frame-rate, default 120 Hz, CMU's, or BVH files at theirs, all of one rate; --labels names their label files,
@@ -21,6 +21,10 @@ are then the given one, its reverse, and the second half interleaved with the fi
   2), nine runs in all with the clean ones: recognition, V-measure and types learned, mean and worst, and the
   known-type segments told within 1 s of their start (mean, worst; in how many runs the median over all of them
   is within 1 s) with the new motions told a known one, for settings that do not depend on one exact input.
+- --tempo: the recordings learned in the default order, then again played slower and faster (each resampled to
+  1.25 and 0.8 times its duration, its labels with it), each tempo a second pass of its own tree: recognition
+  in the second pass (every segment of it of a type seen before), its precision, its segments against the
+  first pass's, and the nodes it adds. A demonstrator never repeats at one tempo.
 - Separability of the segment distance (default order): how many later segments of a known type have an
   earlier segment of their type within x times the group cutoff (tightness x the root's median distance, at the
   end of the pass), against how many first segments of a type have any earlier segment that close. A rule that
@@ -34,6 +38,7 @@ from __future__ import annotations
 import argparse
 import ast
 import copy
+import dataclasses
 import time
 
 import numpy as np
@@ -168,6 +173,39 @@ def separability(session: Session, truths, config: Config) -> str:
     return "separability (nearest earlier segment / group cutoff): " + "; ".join(parts)
 
 
+def at_tempo(motions: dict, truths: dict, factor: float) -> tuple[dict, dict]:
+    """The recordings played `factor` times as long (resampled linearly, angles unwrapped first; one frame rate
+    still) and their labels stretched with them, each named `<name> x<factor>`."""
+    played, labels = {}, {}
+    for name, motion in motions.items():
+        n = len(motion.frames)
+        frames = np.unwrap(motion.frames, period=360.0, axis=0)  # (every channel is an angle in degrees or a place
+        taken = np.arange(int((n - 1) * factor) + 1) / factor     # that does not wrap: unwrapping leaves it)
+        key = f"{name} x{factor:g}"
+        played[key] = copy.copy(motion)
+        played[key].frames = np.stack([np.interp(taken, np.arange(n), frames[:, c]) for c in range(frames.shape[1])],
+                                      axis=1)
+        truth = truths[name]
+        labels[key] = dataclasses.replace(truth, recording=key, frame_count=len(taken),
+                                          starts=np.round(truth.starts * factor).astype(int),
+                                          boundary_windows=np.round(truth.boundary_windows * factor).astype(int))
+    return played, labels
+
+
+def tempo_runs(config: Config, motions: dict, truths, orders: dict) -> None:
+    print("another tempo: a second pass, the recordings played slower and faster (default order)")
+    for factor in (1.25, 0.8):
+        played, labels = at_tempo(motions, truths, factor)
+        session = Session(config, {**motions, **played})
+        session.learn_pass(orders["default"])
+        first, nodes = len(session.segments([0])), session.nodes()
+        session.learn_pass([f"{name} x{factor:g}" for name in orders["default"]])
+        everything = session.segments()
+        score = recognition_score(everything, {**truths, **labels}, counted=slice(first, None))
+        print(f"  x{factor:g} the duration: {score.text()}; {len(everything) - first} segments (the first pass "
+              f"{first}); nodes {nodes} -> {session.nodes()} (x{session.nodes() / nodes:.2f})", flush=True)
+
+
 def noisy_runs(config: Config, motions: dict, truths, orders: dict) -> None:
     print("three orders, clean and with 0.5 degree noise (seeds 1, 2)")
     rows, moving = [], []
@@ -195,8 +233,11 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="TABLE.FIELD=VALUE",
                         help="a setting for every run, e.g. tree.accept_factor=0.7 (repeatable)")
     parser.add_argument("--quick", action="store_true",
-                        help="the one pass in the default order alone (no other orders, no passes, no --noisy)")
+                        help="the one pass in the default order alone (no other orders, no passes, no --noisy, "
+                             "no --tempo)")
     parser.add_argument("--noisy", action="store_true", help="also nine runs with seeded noise on the angles")
+    parser.add_argument("--tempo", action="store_true",
+                        help="also a second pass of the recordings played 1.25 and 0.8 times as long")
     parser.add_argument("--recordings", nargs="+", metavar="REC",
                         help="other labelled recordings, in this order: AMC files (at --frame-rate) or BVH files (at "
                              "their own rate), all of one rate")
@@ -320,6 +361,8 @@ def run(args, config: Config) -> None:
     print(f"  over the three passes: {prediction_accuracy(everything).text()}")
     if args.noisy:
         noisy_runs(config, motions, truths, orders)
+    if args.tempo:
+        tempo_runs(config, motions, truths, orders)
     print(f"({time.perf_counter() - started:.1f} s)")
 
 

@@ -272,7 +272,8 @@ def test_learning_quality_help_says_every_option_and_that_recordings_may_be_bvh(
     entries = re.findall(r"^  (-.*?)(?=^  -|\Z)", result.stdout.split("options:", 1)[1], flags=re.S | re.M)
     helps = {entry.split()[0].rstrip(","): " ".join(re.split(r"\s{2,}", entry.strip(), maxsplit=1)[1:])
              for entry in entries}
-    assert set(helps) == {"-h", "--set", "--quick", "--noisy", "--recordings", "--labels", "--frame-rate"}, helps
+    assert set(helps) == {"-h", "--set", "--quick", "--noisy", "--tempo", "--recordings", "--labels", "--frame-rate"}, \
+        helps
     assert all(helps.values()), helps  # every option says what it does
     assert "BVH" in helps["--recordings"] and "BVH" in helps["--frame-rate"], helps
     assert "--recordings AMC" not in result.stdout, result.stdout
