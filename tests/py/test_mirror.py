@@ -21,7 +21,7 @@ from primctl.mocap.bvh import write_bvh
 from primctl.live.controller import engine_settings
 from primctl.mocap import read_motion
 from primctl.pipeline.learning import LearningRun
-from primctl.pipeline.segmentation import mirror_map, with_mirror
+from primctl.pipeline.segmentation import joint_partner, mirror_map, with_mirror
 from primctl.sources import open_source
 
 SKELETON = data.recording("86_01").with_name("86.asf")  # (subject 13's trials are read with it, as the demo does)
@@ -274,3 +274,16 @@ def test_a_knowledge_base_keeps_the_map_of_its_first_recordings_skeleton(tmp_pat
     assert "mirror image: " in info and "LeftFemur / RightFemur" in info, info
     settings, kind, _ = engine_settings(open_source(tmp_path / "raises.bvh", bus=False), config_from_dict({}, "test"))
     assert kind == "joints" and len(settings.tree.mirror_of) == len(settings.segmentation.channels) > 0
+
+
+def test_joints_are_paired_by_the_side_their_names_say_as_exporters_write_it():
+    joints = {"LeftToeBase", "RightToeBase", "mixamorig:LeftArm", "mixamorig:RightArm", "L_Thigh", "R_Thigh",
+              "Bip01 L Thigh", "Bip01 R Thigh", "thigh_l", "thigh_r", "hand.L", "hand.R", "LHipJoint", "RHipJoint",
+              "lfemur", "rfemur", "LowerBack", "Spine1", "Lumbar", "LeftHandIndex1"}
+    assert {name: joint_partner(name, joints) for name in sorted(joints)} == {
+        "Bip01 L Thigh": "Bip01 R Thigh", "Bip01 R Thigh": "Bip01 L Thigh", "L_Thigh": "R_Thigh",
+        "LHipJoint": "RHipJoint", "LeftHandIndex1": None, "LeftToeBase": "RightToeBase", "LowerBack": "LowerBack",
+        "Lumbar": "Lumbar", "RHipJoint": "LHipJoint", "R_Thigh": "L_Thigh", "RightToeBase": "LeftToeBase",
+        "Spine1": "Spine1", "hand.L": "hand.R", "hand.R": "hand.L", "lfemur": "rfemur",
+        "mixamorig:LeftArm": "mixamorig:RightArm", "mixamorig:RightArm": "mixamorig:LeftArm", "rfemur": "lfemur",
+        "thigh_l": "thigh_r", "thigh_r": "thigh_l"}

@@ -36,6 +36,27 @@ SIDES = {"l": "left", "r": "right"}
 LIMBS = (("humerus", "radius", "wrist"), ("femur", "tibia", "foot"))
 
 
+# The CMU/ASF bones that carry their side as a first letter ("lfemur", "rhumerus").
+SIDED_BONES = ("hipjoint", "femur", "tibia", "foot", "toes", "clavicle", "humerus", "radius", "wrist", "hand",
+               "fingers", "thumb")
+
+
+def body_side(link_name: str) -> str | None:
+    """'left', 'right' or None (the body's middle) of a link, from its name: the CMU/ASF bones ("lfemur",
+    "rhumerus_rz_link"), "Left"/"Right" in BVH and URDF names ("LeftUpLeg", "leg_left_1_link"), or "l"/"r" as a
+    word of its own ("l_hip_1", "r_shoulder")."""
+    lower = link_name.lower()
+    for side, letter in (("left", "l"), ("right", "r")):
+        if lower.startswith(letter) and lower[1:].split("_")[0] in SIDED_BONES:
+            return side
+    words = re.findall(r"[A-Z]?[a-z0-9]+|[A-Z]+(?![a-z])", link_name)
+    words = [w.lower() for part in words for w in part.split("_") if w]
+    for side, letter in (("left", "l"), ("right", "r")):
+        if side in words or letter in words or any(w.startswith(side) for w in words):
+            return side
+    return None
+
+
 def side_and_part(name: str) -> tuple[str | None, str]:
     """('l', 'r' or None, the part) of a joint's name: 'mixamorig:LeftForeArm' -> ('l', 'forearm'),
     'Bip01 R Thigh' -> ('r', 'thigh'), 'thigh_l' -> ('l', 'thigh'), 'lhumerus' -> ('l', 'humerus')."""

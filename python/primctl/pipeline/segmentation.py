@@ -13,6 +13,7 @@ from primctl.config import DEFAULT_EXCLUDED_JOINTS, Config, ConfigError
 from primctl.kb.store import channel_order
 from primctl.data import CMU
 from primctl.kinematics.asf_urdf import axis_frame
+from primctl.kinematics.bvh_names import SIDED_BONES, body_side
 from primctl.kinematics.bvh_urdf import rest_positions
 from primctl.mocap import Motion, read_asf
 from primctl.mocap.asf import ROOT
@@ -96,13 +97,12 @@ def kept_names(settings: _core.SegmenterSettings, channel_names: list[str]) -> l
     return [channel_names[k] for k in (list(settings.channels) or range(settings.input_width))]
 
 
-# The bones of CMU's (Acclaim) skeletons that have a side, each named by its side's letter and its partner's name.
-# Their ASF axes are mirror images of each other across the body's sagittal plane (lfemur `axis 0 0 20`, rfemur
-# `0 0 -20`; lhumerus `180 -30 -90`, rhumerus `180 30 90`), so the mirror image of a pose exchanges the two
-# bones' angles, a rotation about x (flexion) kept and those about y and z negated; the spine's and the head's
-# bones keep their own angles, with the same signs. The marker path's joints are these bones' too (`<bone>_<dof>`).
-SIDED_BONES = {"hipjoint", "femur", "tibia", "foot", "toes", "clavicle", "humerus", "radius", "wrist", "hand",
-               "fingers", "thumb"}
+# The bones of CMU's (Acclaim) skeletons that have a side (kinematics.bvh_names.SIDED_BONES) are each named by its
+# side's letter and its partner's name. Their ASF axes are mirror images of each other across the body's sagittal
+# plane (lfemur `axis 0 0 20`, rfemur `0 0 -20`; lhumerus `180 -30 -90`, rhumerus `180 30 90`), so the mirror image
+# of a pose exchanges the two bones' angles, a rotation about x (flexion) kept and those about y and z negated; the
+# spine's and the head's bones (these) keep their place, with the same signs. The marker path's joints are these
+# bones' too (`<bone>_<dof>`).
 MIDLINE_BONES = {"root", "lowerback", "upperback", "thorax", "lowerneck", "upperneck", "head"}
 
 
@@ -146,9 +146,10 @@ def _cmu_partner(bone: str) -> str | None:
     return None
 
 
-# A side in a joint's name, as exporters write it: Left / Right anywhere (LeftUpLeg, mixamorig:LeftArm), L / R as a
-# word or before a capital (L_Thigh, Bip01 L Thigh, LHipJoint), a suffix _l / _r or .L / .R (thigh_l, thigh.L);
-# CMU's bones (lfemur) by _cmu_partner. Each: the left side's pattern, the right side's.
+# Where a joint's side (kinematics.bvh_names.body_side) is written in its name, as exporters write it: Left /
+# Right anywhere (LeftUpLeg, mixamorig:LeftArm), L / R as a word or before a capital (L_Thigh, Bip01 L Thigh,
+# LHipJoint), a suffix _l / _r or .L / .R (thigh_l, thigh.L); CMU's bones (lfemur) by _cmu_partner. Each: the left
+# side's pattern, the right side's; the partner's name is the name with it exchanged.
 _SIDES = [(re.compile(left), re.compile(right)) for left, right in (
     (r"Left", r"Right"), (r"left", r"right"), (r"LEFT", r"RIGHT"),
     (r"(?<![A-Za-z])L(?=[A-Z_ .]|$)", r"(?<![A-Za-z])R(?=[A-Z_ .]|$)"), (r"(?<=[_.])[lL]$", r"(?<=[_.])[rR]$"))]
@@ -162,12 +163,15 @@ def joint_partner(name: str, joints) -> str | None:
     cmu = _cmu_partner(name)
     if cmu is not None:
         return cmu if cmu in joints else None
+    side = body_side(name)
+    if side is None:
+        return name
     for left, right in _SIDES:
-        for side in (left, right):
-            if side.search(name):
-                partner = side.sub(lambda match: _OTHER_SIDE[match.group(0)], name)
-                return partner if partner in joints else None
-    return name
+        written = left if side == "left" else right
+        if written.search(name):
+            partner = written.sub(lambda match: _OTHER_SIDE[match.group(0)], name)
+            return partner if partner in joints and body_side(partner) not in (None, side) else None
+    return None
 
 
 def skeleton_mirror_map(names: list[str], body, tolerance: float = 0.05) -> tuple[list[int], list[float]] | None:

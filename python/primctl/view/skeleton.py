@@ -7,7 +7,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import os
-import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -19,6 +18,7 @@ os.environ["PYOPENGL_PLATFORM"] = "osmesa"
 
 from OpenGL import GL, arrays, osmesa  # noqa: E402
 
+from primctl.kinematics.bvh_names import body_side  # noqa: E402
 from primctl.kinematics.rotations import euler  # noqa: E402
 from primctl.outputs import atomic_output  # noqa: E402
 from primctl.view.palette import text_font  # noqa: E402
@@ -31,9 +31,6 @@ LEFT_BONE = (0.30, 0.66, 0.70)
 RIGHT_BONE = (0.93, 0.62, 0.25)
 LEFT_JOINT = (0.20, 0.50, 0.55)
 RIGHT_JOINT = (0.78, 0.48, 0.16)
-# The CMU/ASF bones that carry their side as a first letter ("lfemur", "rhumerus").
-_SIDED_BONES = ("hipjoint", "femur", "tibia", "foot", "toes", "clavicle", "humerus", "radius", "wrist", "hand",
-                "fingers", "thumb")
 MARKER = (0.90, 0.10, 0.10)
 MODEL_MARKER = (0.15, 0.35, 0.90)
 BACKGROUND = (0.97, 0.97, 0.98)
@@ -84,22 +81,6 @@ def urdf_visuals(urdf: str, link_names) -> list[Visual]:
                 elif shape.tag == "box":
                     out.append(Visual(k, origin, "box", np.array([float(v) for v in shape.get("size").split()])))
     return out
-
-
-def body_side(link_name: str) -> str | None:
-    """'left', 'right' or None (the body's middle) of a link, from its name: the CMU/ASF bones ("lfemur",
-    "rhumerus_rz_link"), "Left"/"Right" in BVH and URDF names ("LeftUpLeg", "leg_left_1_link"), or "l"/"r" as a
-    word of its own ("l_hip_1", "r_shoulder")."""
-    lower = link_name.lower()
-    for side, letter in (("left", "l"), ("right", "r")):
-        if lower.startswith(letter) and lower[1:].split("_")[0] in _SIDED_BONES:
-            return side
-    words = re.findall(r"[A-Z]?[a-z0-9]+|[A-Z]+(?![a-z])", link_name)
-    words = [w.lower() for part in words for w in part.split("_") if w]
-    for side, letter in (("left", "l"), ("right", "r")):
-        if side in words or letter in words or any(w.startswith(side) for w in words):
-            return side
-    return None
 
 
 def _side_colours(side: str | None) -> tuple:
