@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from primctl import _core, data
+from primctl import data
 from primctl.config import Config
 from primctl.kinematics.body import Configurations, default_body, motion_configurations
 from primctl.kinematics.fitting import CONVERGED, solve_markers

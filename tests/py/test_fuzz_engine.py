@@ -3,8 +3,6 @@ thousands of mutated packets of every message type. The engine must stay up, cou
 and learn from a real stream afterwards; a session must save everything it reports while its bus is full of junk
 and forged messages. `benchmarks/fuzz_engine.py` runs the same fuzzing longer."""
 
-import json
-import subprocess
 import sys
 from pathlib import Path
 

@@ -11,8 +11,6 @@ from __future__ import annotations
 import dataclasses
 import os
 
-import numpy as np
-
 from primctl import _core
 from primctl.api.hmm import GaussianHMM
 from primctl.config import Config, config_from_dict, load_config

@@ -7,8 +7,6 @@ import shlex
 import sqlite3
 import time
 
-import numpy as np
-
 from primctl import __version__, data
 from primctl.commands.common import command_line, progress, refuse_overwriting_inputs, refuse_unrecordable_names, \
     terminating_as_interrupted

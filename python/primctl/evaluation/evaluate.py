@@ -11,7 +11,7 @@ import numpy as np
 from primctl.evaluation.baselines import FIXED_SEGMENT_SECONDS, KERNEL_CPD_PENALTY, fixed_length_boundaries, kernel_cpd_boundaries
 from primctl.config import Config
 from primctl.evaluation.labelling import LabellingScore, Majority, majority_labels, score_labelling
-from primctl.evaluation.labels import GroundTruth, read_ground_truth, recording_name
+from primctl.evaluation.labels import GroundTruth, read_ground_truth
 from primctl.evaluation.metrics import BoundaryScore, boundary_score
 from primctl.mocap import MocapFormatError, read_motion
 from primctl.printable import shown
@@ -206,13 +206,3 @@ def suggested_names(by_recording: dict[str, list[dict]], truths: dict[str, Groun
         predicted += list(frame_nodes(n, segments))
     return majority_labels(truth, predicted, excluded_nodes=(0, UNLEARNED))
 
-
-def match_recordings(sources, truths: dict[str, GroundTruth]) -> tuple[dict, list[str]]:
-    matched, missing = {}, []
-    for source in sources:
-        name = recording_name(source)
-        if name in truths:
-            matched[name] = source
-        else:
-            missing.append(source)
-    return matched, missing

@@ -152,10 +152,6 @@ def _check_optional_fields(segment: dict, where: str) -> None:
                 raise ReportError(f"{where}: {key}[{k}] must be {shape}, got {shown(entry)}")
 
 
-def boundaries_of(spans: list[tuple[int, int]]) -> list[int]:
-    return [start for start, _ in spans[1:]]
-
-
 def learning_report(run, segments, names=None, told: bool = True) -> dict:
     """The report of a learning run (a primctl.pipeline.learning.LearningRun) and its segments: segments, nodes
     (each with its "name" from `names`, node -> name, or null), edges; for marker input "ik": {source: frames,

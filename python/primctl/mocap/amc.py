@@ -56,9 +56,6 @@ class Motion:
     def __len__(self) -> int:
         return self.frames.shape[0]
 
-    def joint_of_channel(self) -> list[str]:
-        return [joint for joint, width in zip(self.joints, self.joint_widths) for _ in range(width)]
-
 
 def find_skeleton(amc_path: str | os.PathLike) -> str | None:
     """The ASF that belongs to an AMC: same stem, or the CMU subject's: the stem without its trial number
