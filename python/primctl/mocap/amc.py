@@ -21,7 +21,7 @@ import numpy as np
 
 from primctl.mocap.asf import AsfSkeleton, read_asf
 from primctl.mocap.errors import MocapFormatError, frames_array, warn_input
-from primctl.mocap.textfile import checked_name, read_lines
+from primctl.mocap.textfile import checked_name, is_number, read_lines
 
 CMU_FRAME_RATE = 120.0
 
@@ -118,14 +118,6 @@ def _warn_of_another_layout_beside(path: str, skeleton: AsfSkeleton) -> None:
                                f"{' '.join(given.get(bone, [])) or 'none'} in {os.path.basename(skeleton.path)}"
                                + (f"; {len(differ) - 1} more bones" if len(differ) > 1 else "")
                                + "): its values are named as the given skeleton says")
-
-
-def _is_number(word: str) -> bool:
-    try:
-        float(word)
-        return True
-    except ValueError:
-        return False
 
 
 def _is_number_prefix(word: str) -> bool:
@@ -233,7 +225,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
             values = [float(w) for w in words[1:]]
         except ValueError:
             if rows and number == last_line and _is_number_prefix(words[-1]) and all(
-                    _is_number(w) for w in words[1:-1]):
+                    is_number(w) for w in words[1:-1]):
                 truncated = (number, f"its last line (joint '{joint}') is cut short")
                 break
             raise MocapFormatError(path, number, f"joint '{joint}': a value is not a number") from None

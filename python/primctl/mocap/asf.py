@@ -19,7 +19,7 @@ import numpy as np
 
 from primctl.mocap.errors import MocapFormatError, warn_input
 from primctl.printable import shown
-from primctl.mocap.textfile import checked_name, read_lines
+from primctl.mocap.textfile import checked_name, is_number, read_lines
 
 ROOT = "root"
 # A bone's dof tokens (Acclaim: rotations, translations, and `l`, a change of length along its direction) and the
@@ -121,14 +121,6 @@ def _axis_order(path, number, word, what) -> str:
         raise MocapFormatError(path, number, f"{what} '{shown(word, 20)}' is not an order of the axes "
                                              f"({', '.join(AXIS_ORDERS)})")
     return order
-
-
-def _is_limit_value(word: str) -> bool:
-    try:
-        float(word)
-        return True
-    except ValueError:
-        return False
 
 
 # The extent of a person's skeleton at rest (metres: a child's to a tall adult's arm span, with room) is far
@@ -306,7 +298,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
             elif key == "limits":
                 in_limits = True
                 bone.limits += _parse_limits(path, number, stripped[len("limits"):])
-            elif in_limits and (stripped.startswith("(") or _is_limit_value(words[0])):
+            elif in_limits and (stripped.startswith("(") or is_number(words[0])):
                 bone.limits += _parse_limits(path, number, stripped)
             elif key in ("id", "bodymass", "cofmass"):
                 pass

@@ -44,6 +44,15 @@ def read_lines(path: str | os.PathLike) -> list[str]:
     return raw.decode("utf-8", "surrogateescape").splitlines()
 
 
+def is_number(word: str) -> bool:
+    """A word Python reads as a float (an AMC frame's value, an ASF limit; 'inf' and 'nan' included)."""
+    try:
+        float(word)
+        return True
+    except ValueError:
+        return False
+
+
 def checked_name(path, line: int | None, word: str, what: str) -> str:
     """A name taken from a file (joint, bone, channel): refused when it holds bytes that are not UTF-8 or control
     characters, since it becomes a channel name in reports and knowledge bases."""
