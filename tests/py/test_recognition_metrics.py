@@ -82,14 +82,12 @@ def test_decision_latency_runs_from_a_segments_end_to_the_frame_that_decided_it(
     assert latency.quantile(0.5) == 0.75
 
 
-def test_subtree_types_give_a_node_above_the_leaves_what_its_leaves_are():
-    from primctl.evaluation.recognition import subtree_types
-
+def test_node_types_with_parents_give_a_node_above_the_leaves_what_its_leaves_are():
     segments = [seg(0, 2, True), seg(1, 3, True), seg(2, 3, True)]
     parents = {1: 0, 2: 1, 3: 1}
-    got = subtree_types(segments, ["a", "b", "b"], parents)
+    got = node_types(segments, ["a", "b", "b"], parents)
     assert got == {1: "b", 2: "a", 3: "b"}
-    assert subtree_types(segments, ["a", "b", "b"], None) == {2: "a", 3: "b"}
+    assert node_types(segments, ["a", "b", "b"], None) == {2: "a", 3: "b"}
 
 
 def told(k, *entries):

@@ -39,14 +39,23 @@ def segment_types(segments: list[dict], truths: dict[str, GroundTruth]) -> list[
     return out
 
 
-def node_types(segments: list[dict], types: list[object]) -> dict[int, object]:
+def node_types(segments: list[dict], types: list[object], parents: dict[int, int] | None = None
+               ) -> dict[int, object]:
     """The majority type of every node: over the frames of the segments placed in it or ending in it (each
-    segment counted once per node)."""
+    segment counted once per node). With `parents` (node -> parent), also over those placed in or ending in a
+    node below it: a node above the leaves, which recognition while moving may name, is what the leaves under it
+    are."""
+    parents = parents or {}
     frames: dict[int, Counter] = defaultdict(Counter)
     for s, kind in zip(segments, types):
         if kind is None:
             continue
+        reached = set()
         for node in {s.get("node"), s.get("final_node")} - {None, 0}:
+            while node is not None and node > 0 and node not in reached:
+                reached.add(node)
+                node = parents.get(node)
+        for node in reached:
             frames[node][kind] += s["end"] - s["start"]
     return _majorities(frames)
 
@@ -159,26 +168,6 @@ def summary_lines(segments: list[dict], truths: dict[str, GroundTruth], frame_ra
     return lines
 
 
-def subtree_types(segments: list[dict], types: list[object], parents: dict[int, int] | None) -> dict[int, object]:
-    """The majority type of every node over the frames of the segments placed in it, ending in it or in a node
-    below it (each segment counted once per node): a node above the leaves, which recognition while moving may
-    name, is what the leaves under it are. Without `parents` (node -> parent): node_types."""
-    if not parents:
-        return node_types(segments, types)
-    frames: dict[int, Counter] = defaultdict(Counter)
-    for s, kind in zip(segments, types):
-        if kind is None:
-            continue
-        reached = set()
-        for node in {s.get("node"), s.get("final_node")} - {None, 0}:
-            while node is not None and node > 0 and node not in reached:
-                reached.add(node)
-                node = parents.get(node)
-        for node in reached:
-            frames[node][kind] += s["end"] - s["start"]
-    return _majorities(frames)
-
-
 @dataclasses.dataclass
 class InProgress:
     latencies: Latencies   # per known-type segment told correctly while it went on: its start to that report
@@ -220,20 +209,20 @@ class InProgress:
         return (f"{self.latencies.text('in-progress recognition')}; told correctly before their end "
                 f"{self.share:.2f} ({self.told} of {self.eligible} known-type segments, {self.within(1.0)} within "
                 f"1 s of their start; median over all {self.eligible}, never told as never: {overall}), shown at "
-                f"their end {shown:.2f}; {self.report_precision:.2f} of {self.reports} reports right; new motions told a "
-                f"known one {self.new_forced} of {self.new}")
+                f"their end {shown:.2f}; {self.report_precision:.2f} of {self.reports} reports right; new motions "
+                f"told a known one {self.new_forced} of {self.new}")
 
 
 def in_progress_latency(segments: list[dict], truths: dict[str, GroundTruth], frame_rate: float,
                         parents: dict[int, int] | None = None, known_after: int = KNOWN_AFTER) -> InProgress:
     """Recognition while moving, from each segment's "recognizing" entries ([input frame, node, probability,
     ...], told during the segment): for the learned segments after the known_after-th of their type, stream
-    time from the segment's start to the first report whose node's majority type (subtree_types) is theirs, and
-    the share told so before they end, and the share whose type is on show at their end (the last report up to
-    then, in learning order); of the reports naming a known node, the share that are right; and how many of the
-    first segments of each type (motions not known yet) were told a known primitive."""
+    time from the segment's start to the first report whose node's majority type (node_types, over the nodes
+    below it too) is theirs, and the share told so before they end, and the share whose type is on show at their
+    end (the last report up to then, in learning order); of the reports naming a known node, the share that are
+    right; and how many of the first segments of each type (motions not known yet) were told a known primitive."""
     types = segment_types(segments, truths)
-    majority = subtree_types(segments, types, parents)
+    majority = node_types(segments, types, parents)
     seen: Counter = Counter()
     seconds, eligible, reports, correct, new, forced, shown = [], 0, 0, 0, 0, 0, 0
     on_show = None  # the node of the last report
