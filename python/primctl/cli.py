@@ -339,13 +339,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{shown(self.prog)}: {shown(message)} (see {shown(self.prog)} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="primctl", description="Online acquisition of motion primitives.",
-                                     epilog=EXIT_CODES_TEXT)
-    parser.add_argument("--version", action="version", version=f"primctl {__version__}")
-    # (each a _Parser too: argparse makes them so; args.command is the command's words, set by _command)
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _add_learning_commands(sub) -> argparse.ArgumentParser:
+    """segment, learn and eval; returns the parser of eval primitives (the naming commands add to it)."""
     segment = _command(sub, "segment", help="segment recordings with the streaming segmenter")
     segment.add_argument("files", nargs="+", help="joint-angle recordings: AMC (.amc, .amc.gz) or BVH")
     segment.add_argument("--config", help="TOML configuration ([input], [segmentation])")
@@ -391,7 +386,11 @@ def build_parser() -> argparse.ArgumentParser:
             evaluation.add_argument("--kernel-cpd-penalty", type=_number_in(*KERNEL_CPD_PENALTY_RANGE),
                                     default=None, help="KernelCPD penalty, more than 0 (ruptures asks it), at most "
                                                        "1e9 (default: 10)")
+    return eval_primitives
 
+
+def _add_knowledge_commands(sub):
+    """kb, generate and sequence: what a knowledge base holds; returns kb's subcommands."""
     kb = sub.add_parser("kb", help="inspect a knowledge base, name its primitives")
     kb_actions = kb.add_subparsers(dest="subcommand", required=True)
     kb_info = _command(kb_actions, "kb info", help="the tree, graph and sessions as text")
@@ -424,7 +423,11 @@ def build_parser() -> argparse.ArgumentParser:
     sequence.add_argument("--export", help="also write the sequence's generated motion (CSV, or BVH on the "
                                            "skeleton learned from; a robot knowledge base's: URDF joints in "
                                            "radians, .csv or .json)")
+    return kb_actions
 
+
+def _add_retarget_command(sub) -> None:
+    """retarget: a recording on a robot."""
     retarget = _command(sub, "retarget", help="retarget a recording to a robot: its joint trajectory (CSV, JSON)",
                               description="The human body of a recording (AMC angles on the CMU body model, or "
                                           "markers through IK) retargeted to a robot frame by frame; prints the "
@@ -441,6 +444,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                                                "robot's velocity limits per frame)")
     _add_marker_options(retarget, "turn the joint-angle file into markers first and retarget the IK's result")
 
+
+def _add_start_command(sub) -> None:
+    """start: the live engine and its session."""
     start = _command(sub, "start", help="run the live engine on LCM: replay a file into it, or listen to the lab")
     start.add_argument("--source", help="'lcm' (listen to marker frames on the bus), or a file to replay (AMC, "
                                         "BVH, C3D, TRC, an MCAP file primctl record made or an LCM log); "
@@ -482,6 +488,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="run inside a private network namespace (needs root), so that LCM's multicast stays "
                             "on this machine; the live view is still served here")
 
+
+def _add_bus_commands(sub) -> None:
+    """replay, record and spy: the bus without the engine."""
     replay_cmd = _command(sub, "replay", help="publish a recording on LCM (AMC, BVH, C3D, TRC, MCAP, LCM log)")
     replay_cmd.add_argument("file")
     replay_cmd.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
@@ -516,6 +525,9 @@ def build_parser() -> argparse.ArgumentParser:
     spy = _command(sub, "spy", help="lcm-spy with primctl's message types, so every channel decodes")
     spy.add_argument("--url", default="", type=lcm_url, help=LCM_URL_HELP)
 
+
+def _add_model_commands(sub) -> None:
+    """model from-asf, model from-bvh."""
     model = sub.add_parser("model", help="body models: convert an ASF or BVH skeleton to URDF")
     models = model.add_subparsers(dest="subcommand", required=True)
     from_asf = _command(models, "model from-asf", help="an ASF skeleton as a URDF body model (and its marker set)")
@@ -534,6 +546,9 @@ def build_parser() -> argparse.ArgumentParser:
     from_bvh.add_argument("-o", "--output", required=True, help="URDF file to write")
     from_bvh.add_argument("--name", help="robot name in the URDF (default: the file name)")
 
+
+def _add_show_commands(sub):
+    """show tree, graph, primitive and pose; returns show's subcommands."""
     show_cmd = sub.add_parser("show", help="draw the tree, the graph, a primitive's motion or a recording's pose",
                               description="tree/graph: GraphViz drawing (.svg, .png, .pdf, or the DOT source "
                                           ".dot or .gv) of a knowledge base; "
@@ -560,8 +575,11 @@ def build_parser() -> argparse.ArgumentParser:
     pose.add_argument("-o", "--output", required=True, help="picture to write (.png)")
     pose.add_argument("--robot", type=robot_spec, help="retarget the frame to this robot and draw its meshes")
     _add_body_options(pose)
-    add_naming_commands(kb_actions, pictures, eval_primitives)
+    return pictures
 
+
+def _add_marker_commands(sub) -> None:
+    """ik and calibrate: a marker capture alone."""
     ik = _command(sub, "ik", help="inverse kinematics of a C3D or TRC capture alone: how well the body fits, its joint "
                                    "angles")
     ik.add_argument("file", help="C3D or TRC file")
@@ -590,6 +608,23 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate.add_argument("--config", help="TOML configuration ([calibration], [ik])")
     calibrate.add_argument("-o", "--output", required=True, help="the subject's folder to write (model.urdf, "
                                                                  "markers.toml, calibration.json)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="primctl", description="Online acquisition of motion primitives.",
+                                     epilog=EXIT_CODES_TEXT)
+    parser.add_argument("--version", action="version", version=f"primctl {__version__}")
+    # (each a _Parser too: argparse makes them so; args.command is the command's words, set by _command)
+    sub = parser.add_subparsers(dest="command", required=True)
+    eval_primitives = _add_learning_commands(sub)
+    kb_actions = _add_knowledge_commands(sub)
+    _add_retarget_command(sub)
+    _add_start_command(sub)
+    _add_bus_commands(sub)
+    _add_model_commands(sub)
+    pictures = _add_show_commands(sub)
+    add_naming_commands(kb_actions, pictures, eval_primitives)
+    _add_marker_commands(sub)
 
     demo = _command(sub, "demo", help="learn and evaluate the bundled CMU recordings")
     demo.add_argument("--config", help="TOML configuration")
