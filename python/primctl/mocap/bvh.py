@@ -50,10 +50,32 @@ class BvhHierarchy:
 def read_bvh(path) -> Motion:
     path = os.fspath(path)
     lines = read_lines(path)
-    joints, widths, names = [], [], []
-    number = 0
     if not lines or lines[0].strip().upper() != "HIERARCHY":
         raise MocapFormatError(path, 1, "a BVH file starts with HIERARCHY")
+    hierarchy, joints, widths, names, number = _read_hierarchy(path, lines)
+    rate, rows, row_lines = _read_motion(path, lines, number, names)
+    frames = frames_array(path, names, rows, 0, lambda row, _: row_lines[row])
+    # Exporters write each rotation within [-180, 180]: a turn through half a turn would jump by 360 degrees
+    # between two frames. Read unwrapped (the same rotations, continuous), as the segmenter and the HMMs need them.
+    # (A missing value, NaN, stays missing; the samples either side of it are unwrapped against each other.)
+    for k, name in enumerate(names):
+        seen = np.isfinite(frames[:, k])
+        if name.rsplit(".", 1)[1].startswith("r") and seen.sum() > 1:
+            frames[seen, k] = np.unwrap(frames[seen, k], period=360.0)
+    motion = Motion(path=path, joints=joints, joint_widths=widths, channel_names=names, frames=frames,
+                    frame_rate=rate, first_frame_number=0, skeleton=None)
+    motion.root_joint = joints[0] if joints else "root"
+    for joint in hierarchy:
+        joint.ends = [where[0] for where in joint.ends]
+    motion.hierarchy = BvhHierarchy(path, hierarchy)
+    return motion
+
+
+def _read_hierarchy(path: str, lines: list[str]):
+    """The HIERARCHY section: its BvhJoints in file order, the joints with channels, their widths and channel
+    names (`<joint>.<channel>`), and the line of MOTION."""
+    joints, widths, names = [], [], []
+    number = 0
     # The grammar: ROOT <name>, JOINT <name> and End Site each open a '{' block (the '{' ends that line or stands
     # on the next); a block holds OFFSET and, in a ROOT or JOINT, one CHANNELS line, then the child JOINTs (and
     # End Sites); '}' stands on a line of its own. One ROOT; MOTION follows its closing '}'.
@@ -140,23 +162,10 @@ def read_bvh(path) -> Motion:
                 raise MocapFormatError(path, number, f"a second CHANNELS for joint '{current}' (the first on line "
                                                      f"{channels[current]})")
             channels[current] = number
-            try:
-                count = int(words[1])
-            except (IndexError, ValueError):
-                raise MocapFormatError(path, number, "CHANNELS needs a count") from None
-            kinds = words[2:]
-            if len(kinds) != count:
-                raise MocapFormatError(path, number, f"CHANNELS says {count} but lists {len(kinds)}")
-            for channel in kinds:
-                if channel.lower() not in _CHANNEL:
-                    raise MocapFormatError(path, number, f"unknown channel '{shown(channel, 30)}'")
-            repeated = sorted({k for k in kinds if [w.lower() for w in kinds].count(k.lower()) > 1})
-            if repeated:
-                raise MocapFormatError(path, number, f"joint '{current}' lists channel {repeated[0]} twice")
+            entry.channels = _channel_line(path, number, words, current)
             joints.append(current)
-            widths.append(count)
-            entry.channels = [_CHANNEL[k.lower()] for k in kinds]
-            names += [f"{current}.{_CHANNEL[k.lower()]}" for k in kinds]
+            widths.append(len(entry.channels))
+            names += [f"{current}.{channel}" for channel in entry.channels]
         elif key == "MOTION":
             if blocks:
                 raise MocapFormatError(path, number, f"the hierarchy leaves {len(blocks)} '{{' open (a '}}' is "
@@ -169,6 +178,12 @@ def read_bvh(path) -> Motion:
                                                  f"JOINT, End Site, OFFSET, CHANNELS, MOTION)")
     else:
         raise MocapFormatError(path, number, "no MOTION section")
+    return hierarchy, joints, widths, names, number
+
+
+def _read_motion(path: str, lines: list[str], number: int, names: list[str]):
+    """The MOTION section after its line `number`: the frame rate, the frames' values (rows) and each row's line;
+    a last line cut short is left out, and said."""
     header = {}
     at = number + 1
     while at <= len(lines) and len(header) < 2:
@@ -218,21 +233,25 @@ def read_bvh(path) -> Motion:
                                      f"those {len(rows)}")
     elif len(rows) != frame_count:
         raise MocapFormatError(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)}")
-    frames = frames_array(path, names, rows, 0, lambda row, _: row_lines[row])
-    # Exporters write each rotation within [-180, 180]: a turn through half a turn would jump by 360 degrees
-    # between two frames. Read unwrapped (the same rotations, continuous), as the segmenter and the HMMs need them.
-    # (A missing value, NaN, stays missing; the samples either side of it are unwrapped against each other.)
-    for k, name in enumerate(names):
-        seen = np.isfinite(frames[:, k])
-        if name.rsplit(".", 1)[1].startswith("r") and seen.sum() > 1:
-            frames[seen, k] = np.unwrap(frames[seen, k], period=360.0)
-    motion = Motion(path=path, joints=joints, joint_widths=widths, channel_names=names, frames=frames,
-                    frame_rate=rate, first_frame_number=0, skeleton=None)
-    motion.root_joint = joints[0] if joints else "root"
-    for joint in hierarchy:
-        joint.ends = [where[0] for where in joint.ends]
-    motion.hierarchy = BvhHierarchy(path, hierarchy)
-    return motion
+    return rate, rows, row_lines
+
+
+def _channel_line(path: str, number: int, words: list[str], joint: str) -> list[str]:
+    """The channels a joint's CHANNELS line (its words) lists, by primctl's names (_CHANNEL: "Xrotation" -> "rx")."""
+    try:
+        count = int(words[1])
+    except (IndexError, ValueError):
+        raise MocapFormatError(path, number, "CHANNELS needs a count") from None
+    kinds = words[2:]
+    if len(kinds) != count:
+        raise MocapFormatError(path, number, f"CHANNELS says {count} but lists {len(kinds)}")
+    for channel in kinds:
+        if channel.lower() not in _CHANNEL:
+            raise MocapFormatError(path, number, f"unknown channel '{shown(channel, 30)}'")
+    repeated = sorted({k for k in kinds if [w.lower() for w in kinds].count(k.lower()) > 1})
+    if repeated:
+        raise MocapFormatError(path, number, f"joint '{joint}' lists channel {repeated[0]} twice")
+    return [_CHANNEL[k.lower()] for k in kinds]
 
 
 def _entry(opening, blocks, hierarchy):
