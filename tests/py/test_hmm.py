@@ -76,3 +76,13 @@ def test_fit_on_several_sequences_and_generate():
 def test_bad_lengths_are_refused_with_the_numbers():
     with pytest.raises(ValueError, match=r"lengths \[3, 3\] must be >= 0 and sum to the 7 frames"):
         GaussianHMM().fit(np.zeros((7, 2)), [3, 3])
+
+
+def test_lengths_that_are_not_whole_numbers_are_refused_not_truncated():
+    # [100.2, 99.8, 1.5] was read as [100, 99, 1]: it summed to the 200 frames, and X was split into sequences of
+    # lengths nobody gave; [100.5, 99.5] was refused as "lengths [100, 99]", numbers not given either.
+    X = np.random.default_rng(0).normal(size=(200, 2))
+    for lengths in ([100.2, 99.8, 1.5], [100.5, 99.5], [100.0, float("nan")]):
+        with pytest.raises(ValueError, match=r"lengths \[100\.(0|2|5), .*whole numbers"):
+            GaussianHMM(n_components=2).fit(X, lengths)
+    assert GaussianHMM(n_components=2, random_state=0).fit(X, np.array([120, 80])).n_features == 2

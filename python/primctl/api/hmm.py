@@ -37,7 +37,13 @@ def split_sequences(X, lengths=None) -> list[np.ndarray]:
         raise ValueError(f"X must be a 2-D array (frames, dimension), got shape {X.shape}")
     if lengths is None:
         return [X]
-    lengths = [int(n) for n in lengths]
+    given = list(lengths)
+    try:
+        lengths = [int(n) for n in given]
+    except (TypeError, ValueError, OverflowError):  # (a NaN, an infinity, a list in the list)
+        lengths = None
+    if lengths is None or any(n != whole for n, whole in zip(given, lengths)):
+        raise ValueError(f"lengths {given} must be whole numbers of frames")
     if any(n < 0 for n in lengths) or sum(lengths) != len(X):
         raise ValueError(f"lengths {lengths} must be >= 0 and sum to the {len(X)} frames of X")
     edges = np.cumsum([0] + lengths)
