@@ -84,6 +84,13 @@ def test_a_segmenter_frame_rate_no_stream_has_is_refused_naming_it(rate):
         primctl.Segmenter(frame_rate=rate)
 
 
+def test_a_segmenter_given_no_channel_says_so_naming_the_shape():
+    # X of shape (10, 0) was refused as "input.exclude_joints / exclude_channels leave no channel of X": settings
+    # the caller never gave.
+    with pytest.raises(ValueError, match=r"X has no channel \(shape \(10, 0\)\)"):
+        primctl.Segmenter().fit(np.zeros((10, 0)))
+
+
 def test_segmenter_downsamples_to_the_processing_rate_unless_told():
     X = np.random.default_rng(0).normal(size=(50, 2))
     assert primctl.Segmenter(frame_rate=120)._core_settings(2).downsample == 4

@@ -58,6 +58,8 @@ class Segmenter:
             X = X[:, None]
         if X.ndim != 2:
             raise ValueError(f"X must be a 2-D array (frames, channels), got shape {X.shape}")
+        if X.shape[1] == 0:
+            raise ValueError(f"X has no channel (shape {X.shape})")
         segmenter = _core.Segmenter(self._core_settings(X.shape[1]))
         decided = segmenter.run(X)
         rest = segmenter.finish()
