@@ -88,9 +88,9 @@ def _say_how_to_record(url) -> None:
           f"lcm-logger FILE{logger_url} (or {enter} primctl record -o FILE.mcap{record_url})", flush=True)
 
 
-def cmd_start(args) -> int:
-    source = args.source or str(data.recording("86_01"))
-    # Options for one kind of source only, given with the other, would be ignored without a word.
+def _refuse_options_of_other_sources(args, source: str) -> None:
+    """Options for one kind of source only (a file replayed, the bus listened to), or for the live view only,
+    given where they would be ignored without a word."""
     if args.joints_like and source != "lcm":
         raise CommandError(f"--joints-like {shown(args.joints_like)}: for --source lcm only (the layout of the joint "
                            f"frames to listen to); the joint frames of {shown(source)} are its own")
@@ -115,6 +115,54 @@ def cmd_start(args) -> int:
                  if given]
         if named:
             raise CommandError(f"{' and '.join(named)}: for the live view, not with --no-view")
+
+
+def _listened_inputs(args, markers):
+    """--source lcm: the body the markers listened to are fitted to, the recording whose joint-frame layout is
+    listened to (--joints-like; then no body), and the markers' names on the bus (None for joint frames)."""
+    refuse_body_options_without_markers(args, args.joints_like is None,
+                                        "the joint frames listened to (--joints-like) are joint angles")
+    if args.joints_like is not None:
+        refuse_unused_options(args, ("--up-axis",), "for marker input; the joint frames listened to "
+                              "(--joints-like) are joint angles")
+    if not args.joints_like:  # a lab's markers: the label map names them as the stream does
+        body = markers.body()
+        return body, None, markers.stream_names(body)
+    template = Recording(args.joints_like, MarkerOptions(), frame_rate=args.rate)
+    if template.markers is not None:  # (a C3D capture: the session listened to markers, not joint frames)
+        raise CommandError(f"--joints-like {shown(args.joints_like)}: a marker capture; the layout of joint "
+                           f"frames is a joint-angle recording's (AMC, BVH); to listen to markers, leave "
+                           f"--joints-like out")
+    return None, template, None
+
+
+def _replayed_recording(args, source: str, markers):
+    """The file `start` replays, what is known of it said (the channel and sessions of a bus log, the markers of a
+    capture); a damaged recording raises MocapFormatError."""
+    refuse_up_axis_without_captures(args, [source])
+    recording = open_source(source, markers, prefix=args.prefix, frame_rate=args.rate)
+    refuse_body_options_without_markers(args, recording.markers is not None,
+                                        f"{shown(source)} is replayed as joint angles"
+                                        + ("" if isinstance(recording, LogSource) else
+                                           " (replay it as markers with --virtual-markers)"))
+    if isinstance(recording, LogSource) and recording.channel != args.prefix + recording.input:
+        progress(f"note: {shown(source)}'s frames were recorded on {recording.channel}: replayed on "
+                 f"{args.prefix}{recording.input}, this session's")
+    if isinstance(recording, LogSource) and recording.other_sessions:
+        others = recording.other_sessions
+        warn_input(source, None, f"its {recording.channel} frames are of {len(others) + 1} sessions (streams "
+                                 f"sent at once): those of the first, session {recording.session} "
+                                 f"({recording.frames} frames), are replayed, not those of "
+                                 + ", ".join(f"session {other} ({frames})" for other, frames in others[:3])
+                                 + (f" and {len(others) - 3} more sessions" if len(others) > 3 else ""))
+    for line in recording.marker_lines() if isinstance(recording, Recording) else ():  # (not a bus log)
+        progress(line)
+    return recording
+
+
+def cmd_start(args) -> int:
+    source = args.source or str(data.recording("86_01"))
+    _refuse_options_of_other_sources(args, source)
     if args.view_port is None:
         args.view_port = DEFAULT_VIEW_PORT
     speed = 1.0 if args.speed is None else args.speed
@@ -131,44 +179,12 @@ def cmd_start(args) -> int:
     robot = load_robot(args.robot) if args.robot else None
     markers = marker_options(args)
     stop = stop_on_signals()
-    template, streamed = None, None
     if source == "lcm":
-        refuse_body_options_without_markers(args, args.joints_like is None,
-                                            "the joint frames listened to (--joints-like) are joint angles")
-        if args.joints_like is not None:
-            refuse_unused_options(args, ("--up-axis",), "for marker input; the joint frames listened to "
-                                  "(--joints-like) are joint angles")
-        recording, body = None, markers.body()
-        if args.joints_like:
-            template = Recording(args.joints_like, MarkerOptions(), frame_rate=args.rate)
-            if template.markers is not None:  # (a C3D capture: the session listened to markers, not joint frames)
-                raise CommandError(f"--joints-like {shown(args.joints_like)}: a marker capture; the layout of joint "
-                                   f"frames is a joint-angle recording's (AMC, BVH); to listen to markers, leave "
-                                   f"--joints-like out")
-            body = None
-        else:  # a lab's markers: the label map names them as the stream does
-            streamed = markers.stream_names(body)
+        recording = None
+        body, template, streamed = _listened_inputs(args, markers)
     else:
-        refuse_up_axis_without_captures(args, [source])
-        recording = open_source(source, markers, prefix=args.prefix,  # a damaged recording: MocapFormatError
-                                frame_rate=args.rate)
-        refuse_body_options_without_markers(args, recording.markers is not None,
-                                            f"{shown(source)} is replayed as joint angles"
-                                            + ("" if isinstance(recording, LogSource) else
-                                               " (replay it as markers with --virtual-markers)"))
+        recording, template, streamed = _replayed_recording(args, source, markers), None, None
         body = recording.body
-        if isinstance(recording, LogSource) and recording.channel != args.prefix + recording.input:
-            progress(f"note: {shown(source)}'s frames were recorded on {recording.channel}: replayed on "
-                     f"{args.prefix}{recording.input}, this session's")
-        if isinstance(recording, LogSource) and recording.other_sessions:
-            others = recording.other_sessions
-            warn_input(source, None, f"its {recording.channel} frames are of {len(others) + 1} sessions (streams "
-                                     f"sent at once): those of the first, session {recording.session} "
-                                     f"({recording.frames} frames), are replayed, not those of "
-                                     + ", ".join(f"session {other} ({frames})" for other, frames in others[:3])
-                                     + (f" and {len(others) - 3} more sessions" if len(others) > 3 else ""))
-        for line in recording.marker_lines() if isinstance(recording, Recording) else ():  # (not a bus log)
-            progress(line)
     scheme = args.url.partition("://")[0] if args.url else "udpm"
     if scheme not in SHARED_BUS_SCHEMES:  # (after the source is read: what is wrong with it is said first)
         raise CommandError(f"start runs the engine as a process of its own, so it needs a bus both share "
