@@ -24,6 +24,7 @@ import os
 import numpy as np
 
 from primctl.kinematics.asf_urdf import urdf_origin, xml_attribute, xml_comment
+from primctl.kinematics.bvh_names import key_links
 from primctl.kinematics.rotations import euler, rotation_taking_z_to
 from primctl.mocap.bvh import BvhHierarchy
 from primctl.mocap.errors import MocapFormatError
@@ -61,8 +62,6 @@ def up_axis(hierarchy: BvhHierarchy) -> str:
     pelvis is at rest above its ankles along z more than along y; when its joints are not read as those body parts
     (bvh_names.key_links), one flat along y (under a quarter of its largest extent) and taller along z. A skeleton
     lying at rest (LAFAN1's: every bone along its joint's x axis) is BVH's Y-up."""
-    from primctl.kinematics.bvh_names import key_links
-
     try:
         links = key_links(hierarchy)
     except ValueError:

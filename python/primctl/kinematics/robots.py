@@ -20,7 +20,9 @@ from xml.sax.saxutils import escape, unescape
 import numpy as np
 
 from primctl import _core
+from primctl.kinematics.bvh_names import key_links
 from primctl.kinematics.rotations import euler
+from primctl.mocap.errors import InputWarning
 from primctl.printable import shown
 from primctl.tomlfile import is_finite_number, read_toml
 
@@ -98,8 +100,6 @@ class Robot:
         links = set(human.model.link_names)
         if human.hierarchy is None or all(b.human_link in links for b in self.map.bodies):
             return self
-        from primctl.kinematics.bvh_names import key_links
-
         named = key_links(human.hierarchy)
         unknown = sorted({b.human_link for b in self.map.bodies if b.human_link not in links | named.keys()})
         if unknown:
@@ -244,8 +244,6 @@ def mesh_visuals(urdf: str, link_names, base: str, source: str = "the URDF") -> 
                          else colors.get(material.get("name")))
             out.append(MeshVisual(k, _origin(visual.find("origin")), path, scale, color))
     if missing:
-        from primctl.mocap.errors import InputWarning
-
         warnings.warn(InputWarning(
             f"{shown(source)}: {len(missing)} of its {len(missing) + len(out)} meshes are not found here (e.g. "
             f"{shown(missing[0])}): their links are drawn without them (a package:// URI is looked for in "
@@ -329,7 +327,8 @@ def _read_map(path: str) -> tuple[dict, list, list]:
     unknown = set(data) - {"robot", "body", "foot"}
     _require(not unknown, path, f"unknown table(s) {sorted(unknown)} (known: robot, body, foot)")
     bodies, feet = data.get("body"), data.get("foot")
-    _require(isinstance(bodies, list) and len(bodies) >= 2, path, "needs [[body]] entries (at least the root and one more)")
+    _require(isinstance(bodies, list) and len(bodies) >= 2, path,
+             "needs [[body]] entries (at least the root and one more)")
     _require(isinstance(feet, list) and len(feet) == 2, path, "needs exactly two [[foot]] entries (left, then right)")
     key_bodies = []
     for k, body in enumerate(bodies):
@@ -430,8 +429,6 @@ LEG_LENGTHS = (0.05, 3.0)
 def _warn_of_its_measures(robot: Robot) -> None:
     """Warns (InputWarning) of a URDF whose joints have no position range, and of one whose legs are not of a
     humanoid's length in metres."""
-    from primctl.mocap.errors import InputWarning
-
     held = [name for name, low, high in zip(robot.joint_names, robot.lower_limits, robot.upper_limits) if low == high]
     if held:
         warnings.warn(InputWarning(
