@@ -1,10 +1,10 @@
 """Configuration: defined once, read from TOML.
 
-`SegmenterConfig`, `TreeConfig`, `LearnerConfig`, `IkConfig` and `CalibrationConfig` are made from the core's settings structs: each has one
-field per field of the struct's table (PRIMCTL_SETTINGS_TABLE next to the struct in cpp/include/primctl/...:
-name, type, default, allowed range and meaning), which the bindings expose (fields()), so that a field the core
-gains reaches the configuration, its checks and primd without being written again. `InputConfig` says how a
-recording becomes the segmenter's input: which channels, in which units, at which rate.
+`SegmenterConfig`, `TreeConfig`, `LearnerConfig`, `IkConfig` and `CalibrationConfig` are made from the core's
+settings structs: each has one field per field of the struct's table (PRIMCTL_SETTINGS_TABLE next to the struct in
+cpp/include/primctl/...: name, type, default, allowed range and meaning), which the bindings expose (fields()), so
+that a field the core gains reaches the configuration, its checks and primd without being written again.
+`InputConfig` says how a recording becomes the segmenter's input: which channels, in which units, at which rate.
 """
 
 from __future__ import annotations

@@ -98,7 +98,8 @@ def cmd_replay(args) -> int:
                          f"--robot {args.robot} --joints-like {args.file})")
         sent = replay(bus, recording, args.prefix or DEFAULT_PREFIX, args.speed, angle_scale=config.input.angle_scale,
                       human=human)
-    progress(f"published {sent} messages in {time.perf_counter() - started:.1f} s on {args.url or 'the default LCM URL'}")
+    progress(f"published {sent} messages in {time.perf_counter() - started:.1f} s on "
+             f"{args.url or 'the default LCM URL'}")
     note_assumed_rate(args, [args.file])
     return 0
 

@@ -1,5 +1,5 @@
-"""The commands over a knowledge base: `kb info`, `kb report`, `kb name`, `generate` (a primitive's motion) and `sequence`
-(paths and random walks over the primitive graph)."""
+"""The commands over a knowledge base: `kb info`, `kb report`, `kb name`, `generate` (a primitive's motion) and
+`sequence` (paths and random walks over the primitive graph)."""
 
 from __future__ import annotations
 

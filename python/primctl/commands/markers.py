@@ -74,7 +74,8 @@ def cmd_ik(args) -> int:
     amc = args.output is not None and args.output.lower().endswith(".amc")
     refuse_overwriting_inputs(option_inputs(args, [("recording", args.file)]),
                               [("--report", args.report), ("-o", args.output),
-                               ("-o's skeleton (the .asf beside the .amc)", amc_skeleton_path(args.output) if amc else None)])
+                               ("-o's skeleton (the .asf beside the .amc)",
+                                amc_skeleton_path(args.output) if amc else None)])
     config = load_config(args.config)
     recording = _c3d_recording(args.file, body_options(args))
     body = recording.body
@@ -161,8 +162,9 @@ def cmd_calibrate(args) -> int:
     before, after = summary["marker_error_mm"]["before"], summary["marker_error_mm"]["after"]
     moved = sorted(((d, n) for n, d in summary["marker_moved_mm"].items()), reverse=True)[:4]
     scales = sorted(summary["segment_scales"].items(), key=lambda kv: abs(kv[1] - 1), reverse=True)[:4]
-    progress(f"calibrated {args.output} on {recording.name} frames {start}:{end} ({len(calibration.result.fitted_frames)} "
-             f"fitted, {len(summary['rounds_median_mm']) - 1} rounds): marker error median {before['median']:.1f} -> "
+    progress(f"calibrated {args.output} on {recording.name} frames {start}:{end} "
+             f"({len(calibration.result.fitted_frames)} fitted, {len(summary['rounds_median_mm']) - 1} rounds): "
+             f"marker error median {before['median']:.1f} -> "
              f"{after['median']:.1f} mm, 95th percentile {before['p95']:.1f} -> {after['p95']:.1f} mm (the IK of the "
              f"subject over these frames: {_mm(checked['marker_error_mm']['median'])} / "
              f"{_mm(checked['marker_error_mm']['p95'])} mm); markers moved "

@@ -40,8 +40,8 @@ def cmd_retarget(args) -> int:
                        motion.base_rotations, source=os.fspath(args.source))
     checked = quality(motion)
     progress(f"wrote {args.output}: {recording.name} on {robot.name}, {len(motion.joints)} frames at "
-             f"{motion.frame_rate:g} Hz, {len(robot.joint_names)} joints ({len(motion.joints) / max(elapsed, 1e-9):,.0f} "
-             f"frames/s with the human model)")
+             f"{motion.frame_rate:g} Hz, {len(robot.joint_names)} joints "
+             f"({len(motion.joints) / max(elapsed, 1e-9):,.0f} frames/s with the human model)")
     if motion.ik_fit is not None:  # (the robot's checks are against the human body the IK fitted: how well it did)
         for line in fit_lines(os.path.basename(os.fspath(args.source)), motion.ik_fit):
             progress(line)

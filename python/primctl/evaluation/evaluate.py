@@ -8,7 +8,8 @@ import os
 
 import numpy as np
 
-from primctl.evaluation.baselines import FIXED_SEGMENT_SECONDS, KERNEL_CPD_PENALTY, fixed_length_boundaries, kernel_cpd_boundaries
+from primctl.evaluation.baselines import FIXED_SEGMENT_SECONDS, KERNEL_CPD_PENALTY, fixed_length_boundaries, \
+    kernel_cpd_boundaries
 from primctl.config import Config
 from primctl.evaluation.labelling import LabellingScore, Majority, majority_labels, score_labelling
 from primctl.evaluation.labels import GroundTruth, read_ground_truth
@@ -190,7 +191,8 @@ def evaluate_learning(by_recording: dict[str, list[dict]], truths: dict[str, Gro
         all_online += list(placed)
         all_base += list(random_nodes)
     return LearningEvaluation(per_file=per_file, total=(b_total, score_labelling(all_truth, all_pred)),
-                              baseline_per_file=baseline, baseline_total=(bb_total, score_labelling(all_truth, all_base)),
+                              baseline_per_file=baseline,
+                              baseline_total=(bb_total, score_labelling(all_truth, all_base)),
                               nodes=node_count, online_per_file=online,
                               online_total=(b_total, score_labelling(all_truth, all_online)))
 

@@ -105,8 +105,10 @@ def skeleton_to_urdf(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONE
              f'<robot name="{xml_attribute(name or os.path.splitext(os.path.basename(skeleton.path))[0])}">',
              '  <material name="bone"><color rgba="0.8 0.8 0.75 1"/></material>',
              f'  <link name="{ROOT}">',
-             '    <inertial><mass value="10"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial>',
-             f'    <visual><geometry><sphere radius="{2 * bone_radius:.4g}"/></geometry><material name="bone"/></visual>',
+             '    <inertial><mass value="10"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/>'
+             '</inertial>',
+             f'    <visual><geometry><sphere radius="{2 * bone_radius:.4g}"/></geometry><material name="bone"/>'
+             '</visual>',
              '  </link>']
     order = []  # bones parents first (depth first, without recursion: a deep chain is no problem)
     pending = list(reversed(skeleton.children.get(ROOT, [])))
@@ -153,7 +155,8 @@ def skeleton_to_urdf(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONE
                       f'radius="{bone_radius:.4g}" length="{length:.6g}"/></geometry><material name="bone"/>'
                       '</visual>\n')
         lines += [f'  <link name="{xml_bone}">',
-                  '    <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>',
+                  '    <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>'
+                  '</inertial>',
                   visual.rstrip("\n") if visual else "", '  </link>']
         if not skeleton.children.get(bone):
             lines += [f'  <link name="{xml_bone}_end"/>', f'  <joint name="{xml_bone}_end_fixed" type="fixed">',

@@ -105,8 +105,8 @@ def solve_markers(body, positions: np.ndarray, ik: _core.IkSettings | None = Non
 
 def fit_report(names: list[str], positions: np.ndarray, solved: dict) -> dict:
     """{"frames", "occluded_fraction", "converged_fraction", "poor_fit_frames", "too_few_marker_frames",
-    "marker_error_mm": {"median", "p95"}, "per_marker_error_mm": {name: median}}: errors over the solved frames (per-frame RMS; per marker, its
-    median over the frames it was used in; null for a marker never used)."""
+    "marker_error_mm": {"median", "p95"}, "per_marker_error_mm": {name: median}}: errors over the solved frames
+    (per-frame RMS; per marker, its median over the frames it was used in; null for a marker never used)."""
     n = len(positions)
     status = np.asarray(solved["status"])
     counts = fit_counts(status, solved["rms"])

@@ -57,8 +57,8 @@ def read_marker_set(path) -> list[_core.Marker]:
             if not is_finite_number(value) or value < 0:
                 raise MarkerSetError(f"{where} ({entry['name']}): {key} must be a number >= 0, got {value!r}")
         if str(entry["name"]) in seen:
-            raise MarkerSetError(f"{where}: marker {entry['name']} is defined twice (marker[{seen[str(entry['name'])]}] "
-                                 f"is the first)")
+            raise MarkerSetError(f"{where}: marker {entry['name']} is defined twice "
+                                 f"(marker[{seen[str(entry['name'])]}] is the first)")
         seen[str(entry["name"])] = k
         markers.append(_core.Marker(str(entry["name"]), str(entry["link"]), np.array(offset, dtype=float),
                                     float(entry.get("weight", 1.0)), float(entry.get("prior", 1.0))))

@@ -99,8 +99,8 @@ class RetargetQuality:
     error_p95: float
 
     def line(self) -> str:
-        return (f"{self.frames} frames: {self.position_violations} position / {self.velocity_violations} velocity limit "
-                f"violations, floor penetration {1e3 * self.floor_penetration:.1f} mm, planted-foot sliding "
+        return (f"{self.frames} frames: {self.position_violations} position / {self.velocity_violations} velocity "
+                f"limit violations, floor penetration {1e3 * self.floor_penetration:.1f} mm, planted-foot sliding "
                 f"{1e3 * self.sliding_mean:.1f} mm mean ({self.planted_intervals} contacts, max "
                 f"{1e3 * self.sliding_max:.1f} mm), key-body error {1e3 * self.error_median:.0f} mm median, "
                 f"{1e3 * self.error_p95:.0f} mm p95")

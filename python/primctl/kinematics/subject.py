@@ -97,7 +97,8 @@ class Calibration:
                 **({"joint_centres": self.landmarks, "placed_joints_m": self.placed} if self.landmarks else {}),
                 **({"foot_frames": self.feet} if self.feet else {}),
                 **({"elbow_markers": self.elbows} if self.elbows else {}),
-                "marker_moved_mm": {m.name: round(1e3 * float(np.linalg.norm(np.asarray(m.offset) - np.asarray(g.offset))), 1)
+                "marker_moved_mm": {m.name: round(1e3 * float(np.linalg.norm(np.asarray(m.offset) -
+                                                                             np.asarray(g.offset))), 1)
                                     for m, g in zip(r.markers, source.model.markers)}}
 
 
@@ -282,7 +283,8 @@ def elbow_hinge_markers(body: Body, measurements: dict[str, float] | None, sourc
     marker's radius) and the rule's summary; ([], summary) when the set has no elbow marker or the model no forearm."""
     settings = arm_centre_settings(measurements, source)
     links = set(body.model.link_names)
-    hinges = [_core.HingeMarker(side + ELBOW_MARKER, side.lower() + FOREARM, _core.elbow_marker_distance(settings, left))
+    hinges = [_core.HingeMarker(side + ELBOW_MARKER, side.lower() + FOREARM,
+                                _core.elbow_marker_distance(settings, left))
               for side, left in (("L", True), ("R", False))
               if side + ELBOW_MARKER in body.marker_names and side.lower() + FOREARM in links]
     measured = [getattr(settings, s).elbow_width_mm > 0 for s in ("left", "right")]

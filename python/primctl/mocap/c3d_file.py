@@ -329,7 +329,8 @@ def read_c3d_points(path) -> C3dPoints:
     except OSError as error:
         raise MocapFormatError(path, None, f"cannot read ({error.strerror or error})") from error
     except MemoryError:
-        raise MocapFormatError(path, None, "not a readable C3D file (its header claims sizes too large to read)") from None
+        raise MocapFormatError(path, None,
+                               "not a readable C3D file (its header claims sizes too large to read)") from None
     except Exception as error:  # noqa: BLE001 - any failure of the third-party parser on these bytes
         # (ValueError, KeyError, struct.error, EOFError, but also AttributeError, UnboundLocalError,
         # OverflowError on damaged parameter sections) means the same thing: the file cannot be read.

@@ -66,8 +66,8 @@ def frames_array(path, names, rows, first_frame_number: int = 0, line_of=None):
     """The (n, channels) float64 frames of a recording from its rows of values, as every text reader builds
     them: a frame holding an infinite value or one beyond ±ABSURD_VALUE becomes a missing frame (all NaN), with
     one warning naming how many, the first one's frame number (the file's numbering, from first_frame_number),
-    channel and value, and its line (line_of(row, channel): the line of that value in the file, if known). NaN values are kept as they
-    are. Then channels with no number in any frame are warned about (warn_unusable_channels)."""
+    channel and value, and its line (line_of(row, channel): the line of that value in the file, if known). NaN
+    values are kept as they are. Then channels with no number in any frame are warned about (warn_unusable_channels)."""
     frames = np.array(rows, dtype=np.float64).reshape(len(rows), len(names))
     with np.errstate(invalid="ignore"):
         absurd = np.isinf(frames) | (np.abs(frames) > ABSURD_VALUE)

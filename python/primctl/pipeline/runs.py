@@ -203,7 +203,8 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
         else:
             run.learn(recording.motion, source, on_step=on_step, on_progress=on_progress)
         if progress is not None:
-            progress.update(recording.frames, f"{len(run.segments) - before} segments, {len(run.tree.nodes) - 1} groups")
+            progress.update(recording.frames,
+                            f"{len(run.segments) - before} segments, {len(run.tree.nodes) - 1} groups")
         if kb is not None:
             kb.end_file(len(run.segments) - before)
     if kb is not None and kb.session is not None:

@@ -37,7 +37,8 @@ def select_channel_indices(channel_names: list[str], config: Config, what: str, 
     joints = {name.split(".")[0] for name in channel_names}
     # A joint named by hand that the stream lacks is a typo; the default list names CMU's hands and feet, which
     # other skeletons (a BVH's) do not have.
-    typos = [j for j in config.input.exclude_joints if j not in joints and j != "root" and j not in DEFAULT_EXCLUDED_JOINTS]
+    typos = [j for j in config.input.exclude_joints
+             if j not in joints and j != "root" and j not in DEFAULT_EXCLUDED_JOINTS]
     if typos:
         raise ConfigError(f"input.exclude_joints names joints {what} does not have: {typos} (it has e.g. "
                           f"{sorted(joints)[:6]})")

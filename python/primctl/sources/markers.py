@@ -78,7 +78,8 @@ class MarkerOptions:
 
     def __post_init__(self):
         if self.up_axis not in UP_AXIS_CHOICES:
-            raise ConfigError(f"the up axis (--up-axis) must be one of {', '.join(UP_AXIS_CHOICES)}, got {self.up_axis!r}")
+            raise ConfigError(f"the up axis (--up-axis) must be one of {', '.join(UP_AXIS_CHOICES)}, got "
+                              f"{self.up_axis!r}")
 
     @property
     def chooses_marker_set(self) -> bool:
