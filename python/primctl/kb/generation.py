@@ -34,7 +34,7 @@ METHODS = ("exemplars", "state-means")
 ROOT_TRANSLATION = ("root.tx", "root.ty", "root.tz")
 
 
-# The low-pass width (frames) generation accepts, as the core defines it (hmm::generation_setting_ranges): the
+# The low-pass width (frames) generation accepts, as the core defines it (GenerationSettings' field table): the
 # core sizes its filter from it, so it refuses anything outside; checked here first for a message without a
 # traceback from the command line.
 _SMOOTHING = _core.setting_ranges()["generation"]["smoothing"]

@@ -27,9 +27,6 @@ PRIMCTL_SETTINGS_TABLE(LearnerSettings, "learner",
     PRIMCTL_SETTING(max_segment_frames, {2, 1000000},  // 1000 s at 1 kHz
                     "processed frames kept for one segment (30 s at 30 Hz); older ones dropped"))
 
-// The allowed range of LearnerSettings' own numeric settings (segmentation, tree and recognition have theirs).
-inline const std::vector<SettingRange>& learner_setting_ranges() { return setting_ranges<LearnerSettings>(); }
-
 enum class EventKind {
     kSegment,           // a segment ended and was placed: start, end, node, distance, recognized
     kPrimitiveFormed,   // node, parent

@@ -221,11 +221,6 @@ public:
     // segment when nothing is held back): the caller keeps its frame numbers from there on.
     Index reported_from() const { return behind() ? segment_start_ : std::numeric_limits<Index>::max(); }
 
-    // After the last frame (tests): the probability of each followed leaf of models() and of unknown.
-    const RecognitionModels* models() const { return models_; }
-    double leaf_probability(size_t leaf) const { return probability_[leaf]; }
-    double unknown_probability() const { return unknown_; }
-
 private:
     // Per followed exemplar (slot: leaf-major, `exemplars` slots per leaf) and candidate start (slot-major): the
     // warping column (exemplar_frames values: the accumulated distance of the frames since the start to the

@@ -146,9 +146,8 @@ struct GenerationSettings {  // each field's meaning and range: its table below
 PRIMCTL_SETTINGS_TABLE(GenerationSettings, "generation",
     PRIMCTL_SETTING(smoothing, {0, 1000}, "standard deviation (frames) of the Gaussian low-pass filter; 0: none"),
     PRIMCTL_SETTING(max_length, {1, 10000000}, "frames (under 3 hours at 1 kHz)"))
+// (generate() refuses values outside these ranges.)
 
-// The allowed range of each setting; generate() refuses others.
-inline const std::vector<SettingRange>& generation_setting_ranges() { return setting_ranges<GenerationSettings>(); }
 // Deterministic generation: from the most likely initial state, each state held for its expected duration
 // 1 / (1 - a_kk) (rounded, at least one frame), then the likeliest other state, until a state that cannot
 // be left (the end of a left-to-right model) has been held for the mean duration of the others, or the walk

@@ -106,8 +106,6 @@ public:
     // one below the other on a chain. The constructor sets the model's coupled joints with the settings'
     // coupling_mm_per_deg; this replaces them.
     void set_joint_coupling(const std::vector<std::pair<int, int>>& pairs, double weight);
-    // The weight of the coupling set (m^2 per rad^2).
-    double coupling_weight() const { return coupling_weight_; }
 
     // Marker Jacobian at `state` (3M x (6 + joints); columns: base translation, base rotation vector in the base
     // frame, joints), for tests against finite differences.

@@ -36,8 +36,9 @@ public:
     // Adds the next embedded point (length D). Once W points have arrived, every call completes a new window.
     void push(const double* point);
 
-    Index points_seen() const { return points_seen_; }
-    Index windows_seen() const { return points_seen_ < settings_.window_length ? 0 : points_seen_ - settings_.window_length + 1; }
+    Index windows_seen() const {
+        return points_seen_ < settings_.window_length ? 0 : points_seen_ - settings_.window_length + 1;
+    }
     // Index (by its last point) of the newest window; valid when windows_seen() > 0.
     Index newest_window() const { return points_seen_ - 1; }
     // Number of kept windows with a distance to the newest one: min(N, windows_seen()).
