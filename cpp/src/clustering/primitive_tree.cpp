@@ -468,8 +468,8 @@ PrimitiveTree PrimitiveTree::restore(const TreeSettings& settings, int dimension
                     " is not listed once among the children of its parent ", node.parent);
         }
         for (int c : node.children)
-            require(c > i && c < count && nodes[static_cast<size_t>(c)].parent == i, "saved node ", i, " lists child ", c,
-                    " which is not its child");
+            require(c > i && c < count && nodes[static_cast<size_t>(c)].parent == i, "saved node ", i,
+                    " lists child ", c, " which is not its child");
         for (auto* list : {&node.pool, &node.members}) {
             std::unordered_set<const Exemplar*> distinct;
             for (const auto& e : *list) {

@@ -8,7 +8,8 @@ namespace primctl::engine {
 
 void require_joint_width(const kinematics::BodyModel& model, const LearnerSettings& settings) {
     require(settings.segmentation.input_width == model.joint_count(), "the learner expects frames of ",
-            settings.segmentation.input_width, " values, model '", model.name(), "' has ", model.joint_count(), " joints");
+            settings.segmentation.input_width, " values, model '", model.name(), "' has ", model.joint_count(),
+            " joints");
 }
 
 MarkerTracker::MarkerTracker(const kinematics::BodyModel& model, const kinematics::IkSettings& ik)
@@ -36,8 +37,8 @@ MarkerLearner::MarkerLearner(const kinematics::BodyModel& model, const kinematic
     : MarkerLearner(model, ik, settings, clustering::PrimitiveTree(settings.tree), graph::PrimitiveGraph(), -1, 0) {}
 
 MarkerLearner::MarkerLearner(const kinematics::BodyModel& model, const kinematics::IkSettings& ik,
-                             const LearnerSettings& settings, clustering::PrimitiveTree tree, graph::PrimitiveGraph graph,
-                             int last_primitive, Index first_segment)
+                             const LearnerSettings& settings, clustering::PrimitiveTree tree,
+                             graph::PrimitiveGraph graph, int last_primitive, Index first_segment)
     : tracker_(model, ik), learner_(settings, std::move(tree), std::move(graph), last_primitive, first_segment) {
     require_joint_width(model, settings);
 }

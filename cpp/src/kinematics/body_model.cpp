@@ -18,7 +18,8 @@ namespace {
 KDL::Frame to_kdl(const urdf::Pose& pose) {
     double x, y, z, w;
     pose.rotation.getQuaternion(x, y, z, w);
-    return KDL::Frame(KDL::Rotation::Quaternion(x, y, z, w), KDL::Vector(pose.position.x, pose.position.y, pose.position.z));
+    return KDL::Frame(KDL::Rotation::Quaternion(x, y, z, w),
+                      KDL::Vector(pose.position.x, pose.position.y, pose.position.z));
 }
 
 // As a segment of the KDL tree: the joint's axis and origin in the parent link frame, its tip the child link.
@@ -34,9 +35,11 @@ KDL::Segment to_segment(const urdf::Link& link, const std::string& source) {
     switch (joint.type) {
         case urdf::Joint::REVOLUTE:
         case urdf::Joint::CONTINUOUS:
-            return KDL::Segment(link.name, KDL::Joint(joint.name, origin.p, origin.M * axis, KDL::Joint::RotAxis), origin);
+            return KDL::Segment(link.name, KDL::Joint(joint.name, origin.p, origin.M * axis, KDL::Joint::RotAxis),
+                                origin);
         case urdf::Joint::PRISMATIC:
-            return KDL::Segment(link.name, KDL::Joint(joint.name, origin.p, origin.M * axis, KDL::Joint::TransAxis), origin);
+            return KDL::Segment(link.name, KDL::Joint(joint.name, origin.p, origin.M * axis, KDL::Joint::TransAxis),
+                                origin);
         case urdf::Joint::FIXED:
             return KDL::Segment(link.name, KDL::Joint(joint.name, KDL::Joint::Fixed), origin);
         case urdf::Joint::PLANAR:
@@ -314,7 +317,8 @@ void ForwardKinematics::compute(const Configuration& configuration) {
         frames_[l] = frames_[static_cast<size_t>(model_.parents_[l])] * local;
     }
     for (size_t m = 0; m < model_.markers().size(); ++m)
-        markers_.col(static_cast<Index>(m)) = frames_[static_cast<size_t>(model_.marker_links()[m])] * model_.markers()[m].offset;
+        markers_.col(static_cast<Index>(m)) =
+            frames_[static_cast<size_t>(model_.marker_links()[m])] * model_.markers()[m].offset;
 }
 
 }  // namespace primctl::kinematics

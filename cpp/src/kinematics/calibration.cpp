@@ -225,7 +225,8 @@ FootFrame align_foot(const BodyModel& model, std::vector<Marker>& markers, const
     const double a = across.dot(shank), b = axis.cross(across).dot(shank), c = along.dot(shank);
     const double reach = std::hypot(a, b);
     if (line.norm() < 1e-9 || reach < std::abs(c) || reach < 1e-9) {
-        out.reason = "no turn about " + out.link + "'s joint puts the " + heel + "-" + toe + " line square to the shank";
+        out.reason =
+            "no turn about " + out.link + "'s joint puts the " + heel + "-" + toe + " line square to the shank";
         return out;
     }
     const auto wrapped = [](double v) { return std::remainder(v, 2 * M_PI); };
@@ -233,7 +234,8 @@ FootFrame align_foot(const BodyModel& model, std::vector<Marker>& markers, const
     const double first = wrapped(mid + half), second = wrapped(mid - half);
     const double phi = std::abs(first) < std::abs(second) ? first : second;
     if (std::abs(phi) > kMaxFootTurn) {
-        out.reason = "the " + heel + "-" + toe + " line is " + std::to_string(int(std::lround(std::abs(phi) * 180 / M_PI))) +
+        out.reason = "the " + heel + "-" + toe + " line is " +
+                     std::to_string(int(std::lround(std::abs(phi) * 180 / M_PI))) +
                      " degrees from square to the shank";
         return out;
     }
@@ -397,7 +399,8 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
                 if (!std::isfinite(before.frames[k])) continue;  // never tracked in the first round
                 Configuration& state = poses[static_cast<size_t>(k)];
                 IkResult solved = ik.solve(observed[static_cast<size_t>(k)], state);
-                if (solved.status != IkStatus::kTooFewMarkers) solved = ik.solve(observed[static_cast<size_t>(k)], state);
+                if (solved.status != IkStatus::kTooFewMarkers)
+                    solved = ik.solve(observed[static_cast<size_t>(k)], state);
                 record(ik, solved, k, real, errors);
             }
         }
@@ -541,7 +544,8 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
                     for (int i = 0; i < 3; ++i) row.emplace_back(S + 3 * o + i, -rule.axis[i]);
                 } else if (rule.on_parent) {
                     const int parent = base.parent_link(rule.hinge);
-                    const auto s = std::find(segments.links.begin(), segments.links.end(), parent) - segments.links.begin();
+                    const auto s =
+                        std::find(segments.links.begin(), segments.links.end(), parent) - segments.links.begin();
                     if (s < S) row.emplace_back(s, -rule.axis.dot(base.origin_in_parent(rule.hinge)));
                 }
                 const double strength = settings.hinge_marker_prior_frames;
@@ -583,7 +587,8 @@ CalibrationResult calibrate(const BodyModel& model, const Eigen::Ref<const RowMa
             double& scale = scales[segments.links[static_cast<size_t>(s)]];
             scale = std::clamp(scale + step[s], settings.min_scale, settings.max_scale);
         }
-        for (Index o = 0; o < O; ++o) placed.col(segments.free_links[static_cast<size_t>(o)]) += step.segment<3>(S + 3 * o);
+        for (Index o = 0; o < O; ++o)
+            placed.col(segments.free_links[static_cast<size_t>(o)]) += step.segment<3>(S + 3 * o);
         for (Index m = 0; m < real; ++m) markers[static_cast<size_t>(m)].offset += step.segment<3>(offsets + 3 * m);
     }
     result.markers.assign(best_markers.begin(), best_markers.begin() + real);

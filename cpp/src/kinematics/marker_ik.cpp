@@ -45,7 +45,8 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
     for (size_t l = 1; l < links; ++l) {
         const int j = model.joint_of_link(static_cast<int>(l));
         if (j < 0) continue;
-        const KDL::Joint& joint = GetTreeElementSegment(model.tree().getSegments().at(model.link_names()[l])).getJoint();
+        const KDL::Joint& joint =
+            GetTreeElementSegment(model.tree().getSegments().at(model.link_names()[l])).getJoint();
         const KDL::Vector axis = joint.JointAxis();
         joint_axes_[l] = Eigen::Vector3d(axis.x(), axis.y(), axis.z());
         const KDL::Joint::JointType type = joint.getType();
@@ -71,7 +72,8 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
         }
         LinkBlock& block = blocks_[static_cast<size_t>(block_of_link[static_cast<size_t>(link)])];
         block.markers.push_back(m);
-        block.rows.push_back(Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, static_cast<Index>(block.columns.size())));
+        block.rows.push_back(
+            Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, static_cast<Index>(block.columns.size())));
     }
     visible_.assign(static_cast<size_t>(M), 0);
     residual_ = Vector::Zero(3 * M);
@@ -208,7 +210,8 @@ const Matrix& MarkerIk::jacobian(const Configuration& state) {
     return jacobian_;
 }
 
-bool MarkerIk::follows_last_solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state) const {
+bool MarkerIk::follows_last_solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed,
+                                  const Configuration& state) const {
     if (!has_last_ || state.base.position != last_solution_.base.position ||
         state.base.rotation != last_solution_.base.rotation || state.joints != last_solution_.joints)
         return false;
@@ -220,7 +223,8 @@ bool MarkerIk::follows_last_solve(const Eigen::Ref<const Eigen::Matrix3Xd>& obse
     return false;  // the same frame again (settling, calibration's second pass): no motion to predict
 }
 
-void MarkerIk::remember(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state, bool continued) {
+void MarkerIk::remember(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state,
+                        bool continued) {
     if (continued) std::swap(previous_solution_, last_solution_);
     has_previous_ = continued;
     last_solution_.base = state.base;
@@ -320,7 +324,8 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
         // between the three spine joints, or the neck's) kept their speed, as the solve stops before correcting
         // them, and drifted (99th percentile of the spine joints' error 2.9 -> 4.8 degrees on a clean stream).
         candidate_.base.position = 2.0 * state.base.position - previous_solution_.base.position;
-        candidate_.base.rotation = state.base.rotation * (previous_solution_.base.rotation.transpose() * state.base.rotation);
+        candidate_.base.rotation =
+            state.base.rotation * (previous_solution_.base.rotation.transpose() * state.base.rotation);
         candidate_.joints = state.joints;
         // The prediction first: under noise it fits worse more often than not (a stop, a turn, the noise of the
         // last two solutions), and then the last solution's evaluation is already the one in the buffers.
@@ -375,10 +380,12 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
             }
             std::fill(held_.begin(), held_.end(), 0);
             held_unknowns_.clear();
-            for (Index i = 0; i < n; ++i) normal_diagonal(i) = (normal_diagonal(i) - settings_.regularisation) / (1.0 + lambda);
+            for (Index i = 0; i < n; ++i)
+                normal_diagonal(i) = (normal_diagonal(i) - settings_.regularisation) / (1.0 + lambda);
             candidate_.base.position = state.base.position + step_.head<3>();
             candidate_.base.rotation = state.base.rotation * rotation_of(step_.segment<3>(3));
-            candidate_.joints = (state.joints + step_.tail(n - 6)).cwiseMax(model_.lower_limits()).cwiseMin(model_.upper_limits());
+            candidate_.joints =
+                (state.joints + step_.tail(n - 6)).cwiseMax(model_.lower_limits()).cwiseMin(model_.upper_limits());
             const double candidate_cost = evaluate(observed, candidate_);
             if (candidate_cost < cost) {
                 const double gain = (cost - candidate_cost) / std::max(cost, 1e-300);

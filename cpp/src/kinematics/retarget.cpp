@@ -208,7 +208,8 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
     robot_floor_offset_ = 1e300;
     for (size_t f = 0; f < 2; ++f) {
         const Eigen::Isometry3d& frame = robot_fk_.link_frame(robot_links_[static_cast<size_t>(foot_bodies_[f])]);
-        for (const Eigen::Vector3d& point : map.feet[f].sole) robot_floor_offset_ = std::min(robot_floor_offset_, (frame * point).z());
+        for (const Eigen::Vector3d& point : map.feet[f].sole)
+            robot_floor_offset_ = std::min(robot_floor_offset_, (frame * point).z());
     }
     for (size_t f = 0; f < 2; ++f) {
         const size_t k = static_cast<size_t>(foot_bodies_[f]);
@@ -312,7 +313,8 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
         const Eigen::Matrix3d& human_parent = human_fk_.link_frame(human_links_[p]).linear();
         const Eigen::Matrix3d& robot_parent = robot_fk_.link_frame(robot_links_[p]).linear();
         const Eigen::Vector3d v = human_parent.transpose() * (human_position(k) - human_position(p));
-        const Eigen::Vector3d u = rotation_offsets_[p] * (robot_parent.transpose() * (robot_position(k) - robot_position(p)));
+        const Eigen::Vector3d u =
+            rotation_offsets_[p] * (robot_parent.transpose() * (robot_position(k) - robot_position(p)));
         if (u.norm() < 1e-9) {  // the robot's key body sits on its parent's origin: so does the target
             scales_[static_cast<Index>(k)] = 0.0;
             offset_maps_[k].setZero();
@@ -389,10 +391,12 @@ void Retargeter::targets_of(const Configuration& human) {
     target_positions_.col(0) = scales_[0] * horizontal(alignment_ * human_positions_.col(0));
     for (size_t k = 1; k < B; ++k) {
         const size_t p = static_cast<size_t>(parents_[k]);
-        const Eigen::Vector3d offset = human_rotations_[p].transpose() *
-                                       (human_positions_.col(static_cast<Index>(k)) - human_positions_.col(static_cast<Index>(p)));
+        const Eigen::Vector3d offset =
+            human_rotations_[p].transpose() *
+            (human_positions_.col(static_cast<Index>(k)) - human_positions_.col(static_cast<Index>(p)));
         target_positions_.col(static_cast<Index>(k)) =
-            target_positions_.col(static_cast<Index>(p)) + target_rotations_[p] * (rotation_offsets_[p].transpose() * (offset_maps_[k] * offset));
+            target_positions_.col(static_cast<Index>(p)) +
+            target_rotations_[p] * (rotation_offsets_[p].transpose() * (offset_maps_[k] * offset));
     }
     // The height comes from the feet: the lower human ankle's height over its standing height, scaled, puts the
     // lower robot foot at the same height over its own (a standing human: on the floor). Scaling the pelvis
@@ -434,7 +438,8 @@ void Retargeter::update_contacts() {
             // Flat: the rest orientation turned about z by the foot's heading.
             const Eigen::Matrix3d turn = rest * rest_foot_rotations_[f].transpose();
             const double yaw = std::atan2(turn(1, 0), turn(0, 0));
-            pin_rotations_[f] = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix() * rest_foot_rotations_[f];
+            pin_rotations_[f] =
+                Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix() * rest_foot_rotations_[f];
             fade_left_[f] = 0.0;
         } else if (planted_[f] && lifted && ++lifting_[f] >= lift_frames_) {
             planted_[f] = 0;
@@ -467,7 +472,8 @@ double Retargeter::evaluate(const Configuration& robot, const Configuration& pre
         const Eigen::Isometry3d& frame = robot_fk_.link_frame(robot_links_[k]);
         const Index i = static_cast<Index>(k);
         residual_.segment<3>(row) = position_weights_[i] * (target_positions_.col(i) - frame.translation());
-        residual_.segment<3>(row + 3) = orientation_weights_[i] * log_of(target_rotations_[k] * frame.linear().transpose());
+        residual_.segment<3>(row + 3) =
+            orientation_weights_[i] * log_of(target_rotations_[k] * frame.linear().transpose());
         cost += residual_.segment<6>(row).squaredNorm();
     }
     for (size_t f = 0; f < 2; ++f) {
@@ -479,7 +485,8 @@ double Retargeter::evaluate(const Configuration& robot, const Configuration& pre
             ++row;
         }
     }
-    const double smooth = settings_.smoothing * settings_.smoothing, rest = settings_.rest_weight * settings_.rest_weight;
+    const double smooth = settings_.smoothing * settings_.smoothing;
+    const double rest = settings_.rest_weight * settings_.rest_weight;
     for (int j : active_) {
         const double change = robot.joints[j] - previous.joints[j];
         cost += smooth * change * change + rest * robot.joints[j] * robot.joints[j];
@@ -495,7 +502,8 @@ void Retargeter::build_system(const Configuration& robot, const Configuration& p
     const Eigen::Vector3d base = robot.base.position;
     jacobian_.setZero();
     Index row = 0;
-    auto point_rows = [&](Index r, const Eigen::Vector3d& point, const std::vector<int>& chain, double weight, int rows) {
+    auto point_rows = [&](Index r, const Eigen::Vector3d& point, const std::vector<int>& chain, double weight,
+                          int rows) {
         // rows: 3 (x, y, z) or 1 (z only, the floor).
         const Index first = rows == 3 ? 0 : 2;
         Eigen::Matrix3d translation = Eigen::Matrix3d::Identity();
@@ -506,7 +514,9 @@ void Retargeter::build_system(const Configuration& robot, const Configuration& p
             const int c = active_column_[static_cast<size_t>(j)];
             const Eigen::Isometry3d& joint_frame = robot_fk_.link_frame(joint_links_[static_cast<size_t>(j)]);
             const Eigen::Vector3d axis = joint_frame.linear() * joint_axes_[static_cast<size_t>(j)];
-            const Eigen::Vector3d v = prismatic_[static_cast<size_t>(j)] ? axis : Eigen::Vector3d(axis.cross(point - joint_frame.translation()));
+            const Eigen::Vector3d v = prismatic_[static_cast<size_t>(j)]
+                                          ? axis
+                                          : Eigen::Vector3d(axis.cross(point - joint_frame.translation()));
             jacobian_.block(r, 6 + c, rows, 1) +=
                 weight * column_factors_[static_cast<size_t>(j)] * v.segment(first, rows);
         }
@@ -537,7 +547,8 @@ void Retargeter::build_system(const Configuration& robot, const Configuration& p
     }
     normal_.noalias() = jacobian_.transpose() * jacobian_;
     gradient_.noalias() = jacobian_.transpose() * residual_;
-    const double smooth = settings_.smoothing * settings_.smoothing, rest = settings_.rest_weight * settings_.rest_weight;
+    const double smooth = settings_.smoothing * settings_.smoothing;
+    const double rest = settings_.rest_weight * settings_.rest_weight;
     for (size_t a = 0; a < active_.size(); ++a) {
         const int j = active_[a];
         const Index c = 6 + static_cast<Index>(a);
@@ -584,7 +595,8 @@ void Retargeter::solve(Configuration& robot, const Configuration& previous, int 
                     const Index c = 6 + static_cast<Index>(a);
                     const double q = robot.joints[active_[a]];
                     if (held_[a]) continue;
-                    if ((q <= lower_[static_cast<Index>(a)] && step_[c] < 0) || (q >= upper_[static_cast<Index>(a)] && step_[c] > 0)) {
+                    if ((q <= lower_[static_cast<Index>(a)] && step_[c] < 0) ||
+                        (q >= upper_[static_cast<Index>(a)] && step_[c] > 0)) {
                         held_[a] = 1;
                         held = true;
                     }
@@ -608,8 +620,9 @@ void Retargeter::solve(Configuration& robot, const Configuration& previous, int 
             candidate_.base.rotation = rotation_of(step_.segment<3>(3)) * robot.base.rotation;
             candidate_.joints = robot.joints;
             for (size_t a = 0; a < active_.size(); ++a)
-                candidate_.joints[active_[a]] = std::clamp(robot.joints[active_[a]] + step_[6 + static_cast<Index>(a)],
-                                                           lower_[static_cast<Index>(a)], upper_[static_cast<Index>(a)]);
+                candidate_.joints[active_[a]] =
+                    std::clamp(robot.joints[active_[a]] + step_[6 + static_cast<Index>(a)],
+                               lower_[static_cast<Index>(a)], upper_[static_cast<Index>(a)]);
             robot_.apply_mimics(candidate_.joints);
             const double candidate_cost = evaluate(candidate_, previous);
             if (candidate_cost < cost) {

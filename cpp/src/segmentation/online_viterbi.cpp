@@ -235,7 +235,8 @@ Index OnlineViterbi::decided_until() const {
     if (root_ < 0) return time_;
     // The root's entry is final; anything after its earliest child may still change.
     Index earliest = time_;
-    for (int c = nodes_[root_].first_child; c >= 0; c = nodes_[c].next_sibling) earliest = std::min(earliest, nodes_[c].entry);
+    for (int c = nodes_[root_].first_child; c >= 0; c = nodes_[c].next_sibling)
+        earliest = std::min(earliest, nodes_[c].entry);
     return earliest;
 }
 

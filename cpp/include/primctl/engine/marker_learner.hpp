@@ -42,7 +42,8 @@ private:
 class MarkerLearner {
 public:
     // settings.segmentation.input_width must be the model's joint count (the IK output is the learner's input).
-    MarkerLearner(const kinematics::BodyModel& model, const kinematics::IkSettings& ik, const LearnerSettings& settings);
+    MarkerLearner(const kinematics::BodyModel& model, const kinematics::IkSettings& ik,
+                  const LearnerSettings& settings);
     MarkerLearner(const kinematics::BodyModel& model, const kinematics::IkSettings& ik, const LearnerSettings& settings,
                   clustering::PrimitiveTree tree, graph::PrimitiveGraph graph, int last_primitive, Index first_segment);
 

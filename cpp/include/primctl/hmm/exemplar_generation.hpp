@@ -37,12 +37,11 @@ struct ExemplarGeneration {
 // Every exemplar is Viterbi-decoded with the model; each run of one state in those paths is a duration of that
 // state. The medoid's runs are then resampled (linear interpolation, frame centres aligned) to their state's
 // mean duration, all scaled so that the total is the exemplars' median length (rounding carried from run to
-// run). With
-// several exemplars the frames are then refined by DTW barycenter averaging (a few rounds): each the mean of
-// the exemplars' frames DTW aligns to it, so the poses are the exemplars' common ones and the timing the warp's. `carried`
-// (optional) holds values that go with the medoid but are not its features, e.g. root motion, at any rate: its
-// row r is taken to be at r / rows of the medoid's span, and it is warped with the same time map. Output low-
-// pass filtered as generate() (settings.smoothing); settings.max_length bounds the length.
+// run). With several exemplars the frames are then refined by DTW barycenter averaging (a few rounds): each the
+// mean of the exemplars' frames DTW aligns to it, so the poses are the exemplars' common ones and the timing the
+// warp's. `carried` (optional) holds values that go with the medoid but are not its features, e.g. root motion,
+// at any rate: its row r is taken to be at r / rows of the medoid's span, and it is warped with the same time
+// map. Output low-pass filtered as generate() (settings.smoothing); settings.max_length bounds the length.
 ExemplarGeneration generate_from_exemplars(const GaussianHmm& model, const std::vector<ConstSequence>& exemplars,
                                            int medoid, const ConstSequence* carried = nullptr,
                                            const GenerationSettings& settings = {});

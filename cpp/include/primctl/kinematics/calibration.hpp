@@ -52,7 +52,8 @@ struct CalibrationSettings {  // each field's meaning and range: its table below
 
 PRIMCTL_SETTINGS_TABLE(CalibrationSettings, "calibration",
     PRIMCTL_SETTING(rounds, {1, 1000}, "IK / fit alternations, at most"),
-    PRIMCTL_SETTING(min_improvement, {0, 1}, "stop when a round lowers the median marker error by less than this fraction"),
+    PRIMCTL_SETTING(min_improvement, {0, 1},
+                    "stop when a round lowers the median marker error by less than this fraction"),
     PRIMCTL_SETTING(fit_frames, {1, 100000}, "frames the fit uses, evenly spaced over those the IK solves"),
     PRIMCTL_SETTING(robust_scale_mm, {0, 1e6, true}, "c of the Cauchy weights 1 / (1 + (error / c)^2), mm"),
     PRIMCTL_SETTING(offset_prior_frames, {0, 1e9, true}, "weight of the given marker offsets, in frames"),
@@ -62,7 +63,8 @@ PRIMCTL_SETTINGS_TABLE(CalibrationSettings, "calibration",
     PRIMCTL_SETTING(standing_prior_mm_per_deg, {0, 1e6},
                     "static trial: the standing joints held toward the zero pose, mm of marker error per degree"),
     PRIMCTL_SETTING(hinge_marker_prior_frames, {0, 1e9},
-                    "a hinge's marker held at the anatomical distance from the joint along its axis, in frames; 0: off"))
+                    "a hinge's marker held at the anatomical distance from the joint along its axis, in frames; "
+                    "0: off"))
 PRIMCTL_SETTINGS_RULES(CalibrationSettings, PRIMCTL_AT_LEAST(max_scale, min_scale))
 
 // A foot's pitch as Plug-in Gait's static trial sets it (its plantarflexion offset, the heel marker placed at the toe
