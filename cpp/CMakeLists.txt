@@ -154,7 +154,8 @@ if(PRIMCTL_BUILD_ENGINE)
   set(wire_layouts ${lcm_out}/cpp/primd_wire_layouts.hpp)
   add_custom_command(
     OUTPUT ${wire_layouts}
-    COMMAND "${Python_EXECUTABLE}" ${CMAKE_CURRENT_SOURCE_DIR}/primd/wire_layouts.py ${wire_layouts} ${primctl_lcm_types}
+    COMMAND "${Python_EXECUTABLE}" ${CMAKE_CURRENT_SOURCE_DIR}/primd/wire_layouts.py
+            ${wire_layouts} ${primctl_lcm_types}
     DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/primd/wire_layouts.py ${primctl_lcm_types}
     COMMENT "Generating the LCM wire layouts (primd_wire_layouts.hpp)")
   # The channel and command names, defined once in python/primctl/live/names.py, as C++ constants.

@@ -33,7 +33,8 @@ void bind_setting_tables(py::module_& m) {
             }());
             return out;
         },
-        "The core's allowed ranges, {'segmentation' | 'tree' | 'recognition' | 'learner' | 'generation' | 'ik' | 'calibration' | 'retarget': {setting: SettingRange}}: "
+        "The core's allowed ranges, {'segmentation' | 'tree' | 'recognition' | 'learner' | 'generation' | 'ik' | "
+        "'calibration' | 'retarget': {setting: SettingRange}}: "
         "the settings structs refuse values outside them (primctl::Error naming the setting, value and range).");
     (m.def("settings_text", [](const Settings& settings) { return settings_text(settings); }, py::arg("settings"),
            "The settings as primd's configuration file takes them: one '<table>.<name> = <value>' line per field."),
@@ -152,7 +153,8 @@ void bind_engine(py::module_& m) {
         "The whole learned state as bytes (the engine's snapshot format).");
 
     py::class_<SnapshotFollower>(m, "SnapshotReader",
-                                 "Follows a stream of snapshots, sharing exemplars between them (engine::SnapshotFollower).")
+                                 "Follows a stream of snapshots, sharing exemplars between them "
+                                 "(engine::SnapshotFollower).")
         .def(py::init<>())
         .def(
             "read",

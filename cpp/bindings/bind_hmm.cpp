@@ -133,7 +133,8 @@ void bind_hmm(py::module_& m) {
     bindings::bind_settings<GenerationSettings>(m, "GenerationSettings",
                                                 "Settings of hmm_generate (see gaussian_hmm.hpp).");
     m.def(
-        "hmm_generate", [](const GaussianHmm& model, const GenerationSettings& settings) { return generate(model, settings); },
+        "hmm_generate",
+        [](const GaussianHmm& model, const GenerationSettings& settings) { return generate(model, settings); },
         py::arg("model"), py::arg("settings") = GenerationSettings{},
         "Deterministic generation: (T, D) float64 low-pass-filtered state means.");
     m.def(

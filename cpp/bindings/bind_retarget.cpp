@@ -88,7 +88,8 @@ void bind_retarget(py::module_& m) {
             "run",
             [](Retargeter& self, const Array& base_positions, const Array& base_rotations, const Array& joints) {
                 const BodyModel& human = self.human();
-                const auto n = bindings::configuration_count(base_positions, base_rotations, joints, human.joint_count());
+                const auto n =
+                    bindings::configuration_count(base_positions, base_rotations, joints, human.joint_count());
                 const auto B = static_cast<py::ssize_t>(self.map().bodies.size());
                 bindings::ConfigurationArrays robot(n, self.robot().joint_count());
                 py::array_t<double> errors({n, B}), targets({n, B, py::ssize_t(3)}), penetration(n);

@@ -120,7 +120,8 @@ void bind_segmentation(py::module_& m) {
             "Ends the stream; returns the remaining boundaries (int64).")
         .def_property_readonly("settings", &Segmenter::settings)
         .def_property_readonly("counters", &Segmenter::counters)
-        .def_property_readonly("kernel_width", &Segmenter::kernel_width, "sigma in use (0 before the rule of thumb ran)")
+        .def_property_readonly("kernel_width", &Segmenter::kernel_width,
+                               "sigma in use (0 before the rule of thumb ran)")
         .def_property_readonly("point_dimension", &Segmenter::point_dimension)
         .def_property_readonly("boundary_shift", &Segmenter::boundary_shift);
 

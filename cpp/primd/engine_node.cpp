@@ -256,7 +256,8 @@ EngineNode::EngineNode(const EngineNodeSettings& settings, Publisher& realtime, 
     if (settings.input == "markers") {
         model_->set_markers(settings.markers);
         if (!on_robot) engine::require_joint_width(*model_, settings.learner);
-        for (size_t k = 0; k < settings.markers.size(); ++k) marker_index_[settings.markers[k].name] = static_cast<int>(k);
+        for (size_t k = 0; k < settings.markers.size(); ++k)
+            marker_index_[settings.markers[k].name] = static_cast<int>(k);
         tracker_ = std::make_unique<engine::MarkerTracker>(*model_, settings.ik);
         observed_ = Eigen::Matrix3Xd::Constant(3, static_cast<Index>(settings.markers.size()), std::nan(""));
         joints_out_.session = settings.session;
@@ -481,10 +482,10 @@ void EngineNode::close_segment(Index end, bool wait) {
     if (slot == nullptr) {
         ++unlearned_segments_;
         after_gap_ = true;
-        anomalies_.report("segment not learned", "frames " + std::to_string(source_frames_.at(cutter_.segment_start())) +
-                                                     " to " + std::to_string(source_frames_.at(end)) +
-                                                     ": the learning thread is " +
-                                                     std::to_string(queue_.capacity()) + " segments behind");
+        anomalies_.report("segment not learned",
+                          "frames " + std::to_string(source_frames_.at(cutter_.segment_start())) + " to " +
+                              std::to_string(source_frames_.at(end)) + ": the learning thread is " +
+                              std::to_string(queue_.capacity()) + " segments behind");
     } else {
         slot->start = cutter_.segment_start();
         slot->end = end;
@@ -515,7 +516,8 @@ void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
     for (std::int32_t i = 0; i < msg.num_markers; ++i) {
         const auto it = marker_index_.find(msg.names[static_cast<size_t>(i)]);
         if (it == marker_index_.end() || !msg.valid[static_cast<size_t>(i)]) continue;
-        for (int c = 0; c < 3; ++c) observed_(c, it->second) = msg.positions[static_cast<size_t>(i)][static_cast<size_t>(c)];
+        for (int c = 0; c < 3; ++c)
+            observed_(c, it->second) = msg.positions[static_cast<size_t>(i)][static_cast<size_t>(c)];
     }
     // Into the model's frame (a hidden marker's NaN stays NaN in its own column).
     if (!settings_.lab_to_model.isIdentity(0.0))

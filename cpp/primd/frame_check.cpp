@@ -50,12 +50,14 @@ std::string value_problem(const primctl_msgs::joint_frame_t& frame) {
     for (int32_t i = 0; i < frame.num_joints; ++i) {
         const double v = frame.positions[size_t(i)];
         if (!usable(v, limit))
-            return text("joint ", i, " ('", frame.names[size_t(i)], "') = ", v, " is outside [-", limit, ", ", limit, "]");
+            return text("joint ", i, " ('", frame.names[size_t(i)], "') = ", v, " is outside [-", limit, ", ", limit,
+                        "]");
     }
     if (frame.base_valid) {
         for (int c = 0; c < 3; ++c)
             if (!std::isfinite(frame.base_position[c]) || std::fabs(frame.base_position[c]) > limit)
-                return text("base_position[", c, "] = ", frame.base_position[c], " is outside [-", limit, ", ", limit, "]");
+                return text("base_position[", c, "] = ", frame.base_position[c], " is outside [-", limit, ", ",
+                            limit, "]");
         for (int c = 0; c < 4; ++c)
             if (!std::isfinite(frame.base_orientation[c]) || std::fabs(frame.base_orientation[c]) > 1.0 + 1e-6)
                 return text("base_orientation[", c, "] = ", frame.base_orientation[c], " is outside [-1, 1]");

@@ -68,7 +68,9 @@ private:
 template <void (primd::EngineNode::*Receive)(const void*, std::size_t)>
 struct Handler {
     primd::EngineNode* node;
-    void handle(const lcm::ReceiveBuffer* buffer, const std::string&) { (node->*Receive)(buffer->data, buffer->data_size); }
+    void handle(const lcm::ReceiveBuffer* buffer, const std::string&) {
+        (node->*Receive)(buffer->data, buffer->data_size);
+    }
 };
 
 // "true" or "false" (optional setting).

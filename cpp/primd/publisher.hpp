@@ -32,8 +32,8 @@ public:
 // The full channel names of one session: the prefix and the names of python/primctl/live/names.py.
 struct Channels {
     explicit Channels(const std::string& prefix);
-    std::string markers, joints_in, joints, robot, segment, primitive, transition, recognition, prediction, state, status,
-        command;
+    std::string markers, joints_in, joints, robot, segment, primitive, transition, recognition, prediction, state,
+        status, command;
 };
 
 }  // namespace primd

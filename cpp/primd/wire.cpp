@@ -104,8 +104,10 @@ private:
             const std::int64_t length = read_int(data_ + at_, 4);  // NUL included
             at_ += 4;
             if (length < 1) return fail("string ", k, " has length ", length, " (at least 1: the NUL)");
-            if (length - 1 > f.limit) return fail("string ", k, " of ", length - 1, " bytes is over the limit of ", f.limit);
-            if (std::uint64_t(length) > left()) return fail("string ", k, " of length ", length, ", ", left(), " bytes left");
+            if (length - 1 > f.limit)
+                return fail("string ", k, " of ", length - 1, " bytes is over the limit of ", f.limit);
+            if (std::uint64_t(length) > left())
+                return fail("string ", k, " of length ", length, ", ", left(), " bytes left");
             if (data_[at_ + size_t(length) - 1] != 0) return fail("string ", k, " does not end with its NUL");
             at_ += size_t(length);
         }
