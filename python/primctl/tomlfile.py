@@ -12,6 +12,11 @@ from primctl.printable import shown
 MAX_TOML_BYTES = 16 * 1024 * 1024
 
 
+def is_integer(value) -> bool:
+    """A TOML (or JSON) integer: an int that is not a boolean (Python's True is an int)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def is_finite_number(value) -> bool:
     """A TOML (or JSON) integer or float, not a boolean, that is a finite float: their integers have no bound in
     Python, and one past float64's range (400 digits) is no number any check or the core can use."""

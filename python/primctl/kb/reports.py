@@ -15,8 +15,9 @@ import os
 import shlex
 
 from primctl.outputs import atomic_output
-from primctl.printable import shown
 from primctl.pipeline.segmentation import Segmentation
+from primctl.printable import shown
+from primctl.tomlfile import is_integer
 
 
 class ReportError(ValueError):
@@ -105,8 +106,7 @@ def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[
             raise ReportError(f"{where}: needs integers 0 <= start < end, got {start!r}, {end!r}")
         for key in ("node", "final_node"):
             value = segment.get(key)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, int)
-                                      or not 0 <= value <= MAX_NODE):
+            if value is not None and not (is_integer(value) and 0 <= value <= MAX_NODE):
                 raise ReportError(f"{where}: {key} must be a node of the tree (an integer from 0 to {MAX_NODE}) or "
                                   f"null, got {value!r}")
         _check_optional_fields(segment, where)
@@ -124,10 +124,6 @@ def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[
     return runs, data
 
 
-def _is_integer(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -135,13 +131,13 @@ def _is_number(value) -> bool:
 def _check_optional_fields(segment: dict, where: str) -> None:
     """What the scores of recognition read, when a report has it: decided an integer, recognizing a list of
     [input frame, node or null, probability, ...], predicted a list of [node, probability]."""
-    if "decided" in segment and not _is_integer(segment["decided"]):
+    if "decided" in segment and not is_integer(segment["decided"]):
         raise ReportError(f"{where}: decided must be an integer, got {shown(segment['decided'])}")
     if "recognized" in segment and not isinstance(segment["recognized"], bool):
         raise ReportError(f"{where}: recognized must be true or false, got {shown(segment['recognized'])}")
-    node_or_null = lambda value: value is None or _is_integer(value)  # noqa: E731
-    shapes = {"recognizing": ("[input frame, node, probability, ...]", 3, (_is_integer, node_or_null, _is_number)),
-              "predicted": ("[node, probability]", 2, (_is_integer, _is_number))}
+    node_or_null = lambda value: value is None or is_integer(value)  # noqa: E731
+    shapes = {"recognizing": ("[input frame, node, probability, ...]", 3, (is_integer, node_or_null, _is_number)),
+              "predicted": ("[node, probability]", 2, (is_integer, _is_number))}
     for key, (shape, length, checks) in shapes.items():
         entries = segment.get(key, [])
         if not isinstance(entries, list):

@@ -42,7 +42,7 @@ from primctl.config import DERIVED_TREE_FIELDS, Config, config_from_dict
 from primctl.kb.names import check_name
 from primctl.outputs import special_file
 from primctl.printable import shown
-from primctl.tomlfile import is_finite_number
+from primctl.tomlfile import is_finite_number, is_integer
 
 SCHEMA_VERSION = 2
 APPLICATION_ID = 0x7072696D  # "prim": marks the file as a primctl knowledge base
@@ -208,7 +208,7 @@ MAX_COUNT = 2 ** 53
 
 
 def _is_int(value, low: int, high: int) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and low <= value <= high
+    return is_integer(value) and low <= value <= high
 
 
 def _is_positive_number(value) -> bool:
