@@ -96,7 +96,6 @@ class KnowledgeBase:
     def __init__(self, path):
         self.path = os.fspath(path)
         self._store = open_knowledge_base(self.path)
-        self._restored = None
 
     @classmethod
     def open(cls, path) -> "KnowledgeBase":
