@@ -15,7 +15,6 @@ using namespace primctl::clustering;
 void bind_clustering(py::module_& m) {
     bindings::bind_settings<TreeSettings>(m, "TreeSettings",
                                           "Settings of the primitive tree (see primitive_tree.hpp).");
-    m.def("tree_setting_names", &tree_setting_names);
 
     py::class_<Exemplar, ExemplarPtr>(m, "Exemplar", "A learned segment: its data (T, D) and its HMM.")
         .def(py::init([](Index segment, RowMatrix data, hmm::GaussianHmm model, double own_log_likelihood) {

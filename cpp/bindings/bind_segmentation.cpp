@@ -63,8 +63,6 @@ void bind_segmentation(py::module_& m) {
         "What the segmenter sees: frames (float64, (n, input_width)) after channel selection, scaling, the "
         "invalid-frame policy and downsampling. Returns (processed (k, channels) float64, source frame of each "
         "processed frame int64).");
-    m.def("segmenter_setting_names", &segmenter_setting_names,
-          "Field names of SegmenterSettings in C++ declaration order.");
 
     py::class_<SegmenterCounters>(m, "SegmenterCounters")
         .def_readonly("frames", &SegmenterCounters::frames)

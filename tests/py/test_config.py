@@ -7,15 +7,17 @@ import pytest
 from primctl import _core
 from primctl.config import ConfigError, SegmenterConfig, load_config
 
+CORE_FIELDS = [f["name"] for f in _core.SegmenterSettings.fields()]
+
 
 def test_segmenter_config_mirrors_the_cpp_settings_field_by_field():
-    assert [f.name for f in dataclasses.fields(SegmenterConfig)] == list(_core.segmenter_setting_names())
+    assert [f.name for f in dataclasses.fields(SegmenterConfig)] == CORE_FIELDS
 
 
 def test_defaults_come_from_the_cpp_struct():
     core = _core.SegmenterSettings()
     config = SegmenterConfig()
-    for name in _core.segmenter_setting_names():
+    for name in CORE_FIELDS:
         value = getattr(core, name)
         expected = value.name if name == "invalid_frames" else value
         assert getattr(config, name) == expected, name

@@ -14,9 +14,9 @@ sklearn_metrics = pytest.importorskip("sklearn.metrics")
 
 def test_tree_config_mirrors_the_cpp_settings():
     import dataclasses
-    assert [f.name for f in dataclasses.fields(TreeConfig)] == list(_core.tree_setting_names())
+    assert [f.name for f in dataclasses.fields(TreeConfig)] == [f["name"] for f in _core.TreeSettings.fields()]
     core = _core.TreeSettings()
-    for name in _core.tree_setting_names():
+    for name in (f["name"] for f in _core.TreeSettings.fields()):
         assert getattr(TreeConfig(), name) == getattr(core, name)
 
 

@@ -18,7 +18,7 @@ from primctl.pipeline.segmentation import settings_for_channels
 
 # What the segmenter takes from the data itself (the width of X, all its channels, unscaled).
 _DERIVED = ("input_width", "channels", "channel_scale")
-SETTING_NAMES = tuple(name for name in _core.segmenter_setting_names() if name not in _DERIVED)
+SETTING_NAMES = tuple(f["name"] for f in _core.SegmenterSettings.fields() if f["name"] not in _DERIVED)
 
 
 class Segmenter:

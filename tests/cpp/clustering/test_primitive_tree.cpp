@@ -281,7 +281,8 @@ TEST(PrimitiveTree, EverySettingHasARangeAndTheMessageNamesSettingValueAndRange)
     s = settings();
     s.variance_floor = std::numeric_limits<double>::infinity();
     EXPECT_THROW(PrimitiveTree{s}, Error);
-    for (const std::string& name : tree_setting_names()) EXPECT_NO_THROW(range_named(tree_setting_ranges(), name)) << name;
+    for (const std::string& name : setting_names<TreeSettings>())
+        EXPECT_NO_THROW(range_named(setting_ranges<TreeSettings>(), name)) << name;
 }
 
 namespace {

@@ -221,9 +221,9 @@ TEST(Segmenter, EveryNumericSettingHasARangeAndTheMessageNamesSettingValueAndRan
     s.channel_scale = {1.0, 1e300, 1.0};
     EXPECT_THROW(Segmenter{s}, Error);
     // Every numeric field but the derived ones has a range.
-    for (const std::string& name : segmenter_setting_names()) {
+    for (const std::string& name : setting_names<SegmenterSettings>()) {
         if (name == "channels" || name == "invalid_frames") continue;
-        EXPECT_NO_THROW(range_named(segmenter_setting_ranges(), name)) << name;
+        EXPECT_NO_THROW(range_named(setting_ranges<SegmenterSettings>(), name)) << name;
     }
 }
 

@@ -104,9 +104,7 @@ PRIMCTL_SETTINGS_RULES(TreeSettings,
     PRIMCTL_AT_LEAST(max_exemplars, min_group_size),
     PRIMCTL_AT_LEAST(max_kept_exemplars, max_exemplars))
 
-// Field names of TreeSettings in declaration order, and the allowed range of each; the tree refuses others.
-inline const std::vector<std::string>& tree_setting_names() { return setting_names<TreeSettings>(); }
-inline const std::vector<SettingRange>& tree_setting_ranges() { return setting_ranges<TreeSettings>(); }
+// (The tree refuses values outside the table's ranges.)
 
 struct Exemplar {
     Index segment = -1;       // caller's segment number

@@ -76,10 +76,7 @@ PRIMCTL_SETTINGS_TABLE(SegmenterSettings, "segmentation",
 // The preprocessing part of the settings.
 PreprocessorSettings preprocessor_settings(const SegmenterSettings& settings);
 
-// Field names of SegmenterSettings, in declaration order, and the allowed range of each numeric setting
-// (channel_scale: of each factor); the Segmenter refuses others.
-inline const std::vector<std::string>& segmenter_setting_names() { return setting_names<SegmenterSettings>(); }
-inline const std::vector<SettingRange>& segmenter_setting_ranges() { return setting_ranges<SegmenterSettings>(); }
+// (The Segmenter refuses values outside the table's ranges; channel_scale's range is each factor's.)
 
 struct SegmenterCounters {
     Index frames = 0;            // input frames given to step()
