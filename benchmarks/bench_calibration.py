@@ -263,8 +263,8 @@ def cmu(args) -> None:
                   + ", ".join(f"{g} {v:.1f}" for g, v in theirs.items()))
             flexion = {side: amc.frames[max(lag, 0):][:n, amc.channel_names.index(f"{side}radius.rx")] for side in "lr"}
             print("  " + " " * 25 + " humeri turned from CMU's in the world (degrees), its elbow straight / bent: "
-                  + humeri_by_elbow(frames[max(-lag, 0):][:n], list(subject.model.link_names), reference[max(lag, 0):][:n],
-                                    list(reference_body.model.link_names), flexion))
+                  + humeri_by_elbow(frames[max(-lag, 0):][:n], list(subject.model.link_names),
+                                    reference[max(lag, 0):][:n], list(reference_body.model.link_names), flexion))
             ours_n, theirs_n = frames[max(-lag, 0):][:n], reference[max(lag, 0):][:n]
             our_links, their_links = list(subject.model.link_names), list(reference_body.model.link_names)
             our_rest, their_rest = (rest_frames(b) for b in (subject, reference_body))

@@ -89,7 +89,8 @@ def latency():
     # both read CLOCK_MONOTONIC (time.perf_counter), so their times compare.
     received_path = tempfile.NamedTemporaryFile(suffix=".json", delete=False).name
     names = body.marker_names
-    payloads = [marker_message(i, int(i * 1e6 / rate), names, stream.positions[i]) for i in range(len(stream.positions))]
+    payloads = [marker_message(i, int(i * 1e6 / rate), names, stream.positions[i])
+                for i in range(len(stream.positions))]
     until = time.perf_counter() + 2.0 + len(payloads) / rate + 2.0  # CLOCK_MONOTONIC, as the listener reads it
     listener = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--listen", received_path,
                                  "--until", repr(until)] + REALTIME)
@@ -114,7 +115,8 @@ def latency():
     return {"frames": len(stream.positions), "joint_frames": len(joint_latency),
             "joint_ms": [ms(joint_latency, 50), ms(joint_latency, 95), ms(joint_latency, 99), ms(joint_latency, 100)],
             "engine": received.get("status", {}),
-            "over_2ms": sum(1 for v in joint_latency if v > 2e-3), "over_10ms": sum(1 for v in joint_latency if v > 1e-2),
+            "over_2ms": sum(1 for v in joint_latency if v > 2e-3),
+            "over_10ms": sum(1 for v in joint_latency if v > 1e-2),
             "segments": len(decision_latency), "decision_ms": [ms(decision_latency, 50), ms(decision_latency, 95),
                                                                 ms(decision_latency, 100)],
             "decision_delay_s": [float(np.median(decision_delay)) if decision_delay else float("nan"),
@@ -383,7 +385,8 @@ def main() -> None:
                    "--speed", str(args.speed)] + (["--skip-latency"] if args.skip_latency else []) + (
                    ["--skip-soak"] if args.skip_soak else []) + (
                    ["--input-queue", str(args.input_queue)] if args.input_queue is not None else []) + (
-                   ["--realtime-priority", str(args.realtime_priority)] if args.realtime_priority is not None else []) + (
+                   ["--realtime-priority", str(args.realtime_priority)]
+                   if args.realtime_priority is not None else []) + (
                    ["--robot", args.robot, "--robot-speed", str(args.robot_speed)] if args.robot else [])
         from primctl.live.netns import in_namespace
         sys.exit(subprocess.call(in_namespace(command)))
@@ -394,7 +397,8 @@ def main() -> None:
     if args.skip_soak:
         return
     s = soak(args.minutes, args.speed)
-    print(f"soak: {s['stream_minutes']:g} minutes of 120 Hz joint stream at {args.speed:g}x in {s['wall_seconds']:.0f} s;"
+    print(f"soak: {s['stream_minutes']:g} minutes of 120 Hz joint stream at {args.speed:g}x in "
+          f"{s['wall_seconds']:.0f} s;"
           " engine RSS by stream minute (nodes, segments the tree keeps, segments a controller following the"
           " state holds, input frames lost so far):")
     for minute, rss, nodes, kept, held, lost in s["samples"]:

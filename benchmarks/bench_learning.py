@@ -109,7 +109,8 @@ def main() -> None:
             elapsed = time.perf_counter() - began
             if kb is not None:
                 kb.close()
-        print(f"  {label:<28} {elapsed:6.2f} s  {frames / elapsed:9,.0f} frames/s  {frames / 120 / elapsed:6.0f}x real time")
+        print(f"  {label:<28} {elapsed:6.2f} s  {frames / elapsed:9,.0f} frames/s  "
+              f"{frames / 120 / elapsed:6.0f}x real time")
 
     motions = [read_amc(f) for f in files]
     processed = sum(len(_core.preprocess(np.ascontiguousarray(m.frames), learner_settings(m, config).segmentation)[1])

@@ -86,7 +86,8 @@ def learning(robot_name: str | None, truths, recordings, config: Config | None =
             human = human_motion(source)
             motion = retarget_configurations(robot, human.body, human.configurations, human.frame_rate,
                                              retarget_settings(config, human.frame_rate))
-            run.learn_channels(motion.joints[:, joints], [robot.joint_names[j] for j in joints], motion.frame_rate, name)
+            run.learn_channels(motion.joints[:, joints], [robot.joint_names[j] for j in joints], motion.frame_rate,
+                               name)
         spans.append((name, first, len(run.segments)))
     segments = [dict(report_segment(s), recording=name) for name, a, b in spans for s in run.segments[a:b]]
     by_recording: dict[str, list[dict]] = {}

@@ -52,10 +52,12 @@ def main() -> int:
             print(f"{input_kind} seed {seed}: {'ok' if ok else 'FAILED'}; {r['cases_per_type'] * len(r['sent']):,} "
                   f"packets in {r['fuzz_seconds']:.1f} s ({r['packets_per_second']:,.0f}/s with flow control); "
                   f"engine up {r['alive_throughout']}, exit {r['exit']}; input packets {r['on_input']:,}, accounted "
-                  f"{r['accounted_after_fuzz']:,} (frames {after['frames']:,}, malformed {after['dropped_messages']:,}, "
+                  f"{r['accounted_after_fuzz']:,} (frames {after['frames']:,}, malformed "
+                  f"{after['dropped_messages']:,}, "
                   f"foreign {after['foreign_messages']:,}, rejected {after['rejected_frames']:,}, out of order "
                   f"{after['out_of_order']:,}, failed {after['handler_errors']:,}; stream restarts "
-                  f"{after['stream_restarts']:,}); then {learned:,} of {r['streamed']:,} real frames learned ({lost} lost), "
+                  f"{after['stream_restarts']:,}); then {learned:,} of {r['streamed']:,} real frames learned "
+                  f"({lost} lost), "
                   f"{final['segments'] - after['segments']} segments")
     print(f"{failures} failed runs")
     return 1 if failures else 0

@@ -42,7 +42,8 @@ def main() -> None:
     started = time.perf_counter()
     for window, cost in itertools.product(windows, costs):
         s = score(motions, truths, window_length=window, switch_cost=float(cost))
-        print(f"{window:>13} {cost:>11} {s.recall:>7.2f} {s.precision:>9.2f} {s.f1:>5.2f} {s.predicted:>10}", flush=True)
+        print(f"{window:>13} {cost:>11} {s.recall:>7.2f} {s.precision:>9.2f} {s.f1:>5.2f} {s.predicted:>10}",
+              flush=True)
     print()
     print(f"{'kernel_width_scale':>18} {'embedding':>9} {'recall':>7} {'precision':>9} {'F1':>5}")
     for scale, (m, tau) in itertools.product([0.5, 1.0, 2.0], [(1, 1), (2, 3), (3, 3)]):
