@@ -63,8 +63,6 @@ void bind_segmentation(py::module_& m) {
         "What the segmenter sees: frames (float64, (n, input_width)) after channel selection, scaling, the "
         "invalid-frame policy and downsampling. Returns (processed (k, channels) float64, source frame of each "
         "processed frame int64).");
-    m.def("segmenter_setting_names", &segmenter_setting_names,
-          "Field names of SegmenterSettings in C++ declaration order.");
 
     py::class_<SegmenterCounters>(m, "SegmenterCounters")
         .def_readonly("frames", &SegmenterCounters::frames)
@@ -120,7 +118,8 @@ void bind_segmentation(py::module_& m) {
             "Ends the stream; returns the remaining boundaries (int64).")
         .def_property_readonly("settings", &Segmenter::settings)
         .def_property_readonly("counters", &Segmenter::counters)
-        .def_property_readonly("kernel_width", &Segmenter::kernel_width, "sigma in use (0 before the rule of thumb ran)")
+        .def_property_readonly("kernel_width", &Segmenter::kernel_width,
+                               "sigma in use (0 before the rule of thumb ran)")
         .def_property_readonly("point_dimension", &Segmenter::point_dimension)
         .def_property_readonly("boundary_shift", &Segmenter::boundary_shift);
 

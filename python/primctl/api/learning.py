@@ -11,8 +11,6 @@ from __future__ import annotations
 import dataclasses
 import os
 
-import numpy as np
-
 from primctl import _core
 from primctl.api.hmm import GaussianHMM
 from primctl.config import Config, config_from_dict, load_config
@@ -98,7 +96,6 @@ class KnowledgeBase:
     def __init__(self, path):
         self.path = os.fspath(path)
         self._store = open_knowledge_base(self.path)
-        self._restored = None
 
     @classmethod
     def open(cls, path) -> "KnowledgeBase":

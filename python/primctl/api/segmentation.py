@@ -18,7 +18,7 @@ from primctl.pipeline.segmentation import settings_for_channels
 
 # What the segmenter takes from the data itself (the width of X, all its channels, unscaled).
 _DERIVED = ("input_width", "channels", "channel_scale")
-SETTING_NAMES = tuple(name for name in _core.segmenter_setting_names() if name not in _DERIVED)
+SETTING_NAMES = tuple(f["name"] for f in _core.SegmenterSettings.fields() if f["name"] not in _DERIVED)
 
 
 class Segmenter:
@@ -58,6 +58,8 @@ class Segmenter:
             X = X[:, None]
         if X.ndim != 2:
             raise ValueError(f"X must be a 2-D array (frames, channels), got shape {X.shape}")
+        if X.shape[1] == 0:
+            raise ValueError(f"X has no channel (shape {X.shape})")
         segmenter = _core.Segmenter(self._core_settings(X.shape[1]))
         decided = segmenter.run(X)
         rest = segmenter.finish()
