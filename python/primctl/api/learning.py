@@ -9,12 +9,15 @@ Both are the command line's own code (primctl/pipeline, primctl/kb) over the C++
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import os
 
 import numpy as np
 
 from primctl import _core
+from primctl.api import arguments
 from primctl.api.hmm import GaussianHMM
+from primctl.cli import MAX_SAMPLE_STEPS
 from primctl.config import Config, config_from_dict, load_config
 from primctl.kb.generation import (GeneratedMotion, check_primitive, generate_primitive, leaves_below,
                                    primitive_sequence)
@@ -43,13 +46,47 @@ def _primitives(tree: _core.PrimitiveTree) -> list[int]:
     return leaves_below(tree, 0)
 
 
-@dataclasses.dataclass
+def _node_id(value, name: str) -> int:
+    """A node's id as an int: an integer (Python's or numpy's), not a string, a float or a bool."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer (a node's id), got {value!r}")
+    return int(value)
+
+
+def _recording_paths(recordings) -> list[str]:
+    """The recordings' paths: one path (str, bytes, os.PathLike) or an iterable of them."""
+    if isinstance(recordings, (str, bytes, os.PathLike)):
+        recordings = [recordings]
+    elif isinstance(recordings, np.ndarray):
+        raise TypeError("learn(): recordings is a numpy array; learn() takes recording files (AMC, BVH, C3D, TRC) "
+                        "and learns from them as primctl learn does (Segmenter segments an array)")
+    else:
+        try:
+            recordings = list(recordings)
+        except TypeError:
+            raise TypeError(f"learn(): recordings must be a recording file's path or a list of them, got "
+                            f"{type(recordings).__name__}") from None
+    paths = []
+    for k, recording in enumerate(recordings):
+        if not isinstance(recording, (str, bytes, os.PathLike)):
+            what = "a numpy array" if isinstance(recording, np.ndarray) else type(recording).__name__
+            raise TypeError(f"learn(): recordings[{k}] is {what}, not a recording file's path (AMC, BVH, C3D, TRC)")
+        paths.append(os.fsdecode(recording))
+    return paths
+
+
+@dataclasses.dataclass(repr=False)
 class Learned:
     """What learn() found: the primitive tree and graph (the core's objects) and every segment."""
     tree: _core.PrimitiveTree
     graph: _core.PrimitiveGraph
     segments: list[SegmentRecord]
     report: dict  # as primctl learn --report writes it: segments, nodes, edges (and the IK's fit for markers)
+    sources: list[str] = dataclasses.field(default_factory=list)  # the recordings as given to learn(), in order
+
+    def __repr__(self) -> str:
+        return (f"Learned({len(self.segments)} segments of {len(self.sources)} recordings, "
+                f"{len(self.primitives)} primitives, {len(self.groups)} groups)")
 
     @property
     def primitives(self) -> list[int]:
@@ -63,12 +100,20 @@ class Learned:
         return [n.id for n in self.tree.nodes if n.id != 0 and n.id not in leaves]
 
     def boundaries(self, source) -> list[int]:
-        """The frames where a new segment of the recording `source` (as given to learn()) starts."""
-        source = os.fspath(source)
+        """The frames where a new segment of the recording `source` (as given to learn()) starts; ValueError for a
+        recording given more than once (its passes' segments are in .segments, in the order learned)."""
+        source = os.fsdecode(source)
+        if self.sources.count(source) > 1:
+            raise ValueError(f"{source} was given {self.sources.count(source)} times to learn(): its boundaries "
+                             f"are those of each pass; its segments are in .segments, in the order learned")
         return [s.start for s in self.segments if s.source == source][1:]
 
     def hmm(self, node: int) -> GaussianHMM:
         """The HMM of a node of the tree (a primitive, or a group) as a GaussianHMM."""
+        node = _node_id(node, "node")
+        if node == 0:
+            raise ValueError("node 0 is the root of the tree: it has no HMM (its children are the top groups and "
+                             "primitives)")
         return GaussianHMM.from_core(self.tree.node(node).model)
 
 
@@ -79,21 +124,26 @@ def learn(recordings, config=None, kb=None, asf=None, robot=None, markers: Marke
     kb: a knowledge base file to resume from and save to; robot: a robot's name or URDF to learn in its joint
     space; markers: C3D options (body model, marker set); quiet: no progress on stderr; frame_rate: that of the
     AMC files (they do not say it; default CMU's 120 Hz)."""
-    paths = [os.fspath(r) for r in ([recordings] if isinstance(recordings, (str, os.PathLike)) else recordings)]
+    paths = _recording_paths(recordings)
     if not paths:
         raise ValueError("learn() needs at least one recording")
+    if frame_rate is not None:
+        frame_rate = arguments.frame_rate(frame_rate, "learn()")
     config = _config(config)
     run, segments, store = learn_files(paths, config, kb_path=kb, command="primctl.learn()", asf=asf, quiet=quiet,
                                        markers=markers, robot=load_robot(robot) if robot else None,
                                        frame_rate=frame_rate)
     if store is not None:
         store.close()
-    return Learned(tree=run.tree, graph=run.graph, segments=list(segments), report=learning_report(run, segments))
+    return Learned(tree=run.tree, graph=run.graph, segments=list(segments), report=learning_report(run, segments),
+                   sources=paths)
 
 
 class KnowledgeBase:
     """A knowledge base file (primctl learn --kb, primctl start --kb), opened for reading: its primitives, tree
-    and graph as saved, their motion and sequences. A writer may go on meanwhile: each read sees one saved state."""
+    and graph as saved, their motion and sequences. A writer may go on meanwhile: each read sees one saved state.
+    Once closed (close(), the end of a with block), using it is a ValueError, as a closed file's; a reader holds no
+    lock, so it pickles as its file (the copy opens it again)."""
 
     def __init__(self, path):
         self.path = os.fspath(path)
@@ -105,16 +155,32 @@ class KnowledgeBase:
         return cls(path)
 
     def close(self) -> None:
-        self._store.close()
+        """Closes the file; closing it again does nothing."""
+        if self._store is not None:
+            self._store.close()
+            self._store = None
+
+    @property
+    def closed(self) -> bool:
+        return self._store is None
+
+    def __reduce__(self):
+        return type(self), (self.path,)
+
+    def _open(self):
+        if self._store is None:
+            raise ValueError(f"{self.path}: this KnowledgeBase is closed")
+        return self._store
 
     def __enter__(self) -> "KnowledgeBase":
+        self._open()
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
     def _state(self):
-        restored = self._store.restore()
+        restored = self._open().restore()
         if restored is None:
             raise KnowledgeBaseError(f"{self.path}: nothing learned yet")
         return restored
@@ -130,21 +196,22 @@ class KnowledgeBase:
     @property
     def primitives(self) -> list[int]:
         """The primitives: the leaves of the tree, by id (empty while nothing is learned)."""
-        restored = self._store.restore()
+        restored = self._open().restore()
         return [] if restored is None else _primitives(restored.tree)
 
     @property
     def channels(self) -> list[str]:
         """The joint channels the primitives move, in the order of their HMMs' dimensions."""
-        return list(self._store.meta("channels") or [])
+        return list(self._open().meta("channels") or [])
 
     @property
     def frame_rate(self) -> float:
         """Frames per second of the primitives' motion (the processing rate)."""
-        return float(self._store.meta("processing_rate", 30.0))
+        return float(self._open().meta("processing_rate", 30.0))
 
     def hmm(self, primitive: int) -> GaussianHMM:
         """The HMM of a primitive as a GaussianHMM (in the knowledge base's units: radians)."""
+        primitive = _node_id(primitive, "primitive")
         tree = self.tree
         check_primitive(tree, primitive, self.path)
         return GaussianHMM.from_core(tree.node(primitive).model)
@@ -152,24 +219,40 @@ class KnowledgeBase:
     def generate(self, primitive: int, smoothing: float | None = None) -> GeneratedMotion:
         """A primitive's motion (primctl generate): .frames (T, channels) in the recordings' units, .channels,
         .rate."""
+        primitive = _node_id(primitive, "primitive")
+        self._open()
         return generate_primitive(self.path, primitive, smoothing=smoothing)
 
     def sequence(self, start: int, to: int | None = None, sample: int | None = None, seed: int = 0) -> list[int]:
-        """The most likely path from `start` to `to` in the graph, or a random walk of `sample` steps."""
+        """The most likely path from `start` to `to` in the graph ([] when there is none), or a random walk of
+        `sample` transitions (0 to 10000; it ends early at a node no transition leaves) drawn with `seed`."""
         if (to is None) == (sample is None):
             raise ValueError("sequence() takes to= (the most likely path) or sample= (a random walk), one of them")
+        start = _node_id(start, "start")
+        to = None if to is None else _node_id(to, "to")
+        if sample is not None:
+            sample = arguments.integer(sample, "sample", 0, MAX_SAMPLE_STEPS)
+        seed = arguments.seed(seed, "seed")
+        self._open()
         return primitive_sequence(self.path, start, to=to, sample=sample, seed=seed)
 
     def sessions(self) -> list[dict]:
-        return self._store.sessions()
+        return self._open().sessions()
 
     def report(self) -> dict:
         """Every session's segments and where they belong now, as primctl kb report writes it."""
+        self._open()
         return report_of(self.path)
 
     def describe(self) -> str:
         """The text of primctl kb info."""
+        self._open()
         return describe(self.path)
 
     def __repr__(self) -> str:
-        return f"KnowledgeBase({self.path!r}: {len(self.primitives)} primitives)"
+        if self.closed:
+            return f"KnowledgeBase({self.path!r}, closed)"
+        try:
+            return f"KnowledgeBase({self.path!r}: {len(self.primitives)} primitives)"
+        except KnowledgeBaseError as error:  # (a file damaged or removed meanwhile: shown, not raised)
+            return f"KnowledgeBase({self.path!r}: unreadable: {error})"

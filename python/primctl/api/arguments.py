@@ -1,0 +1,50 @@
+"""The checks of the API's arguments, as the command line's argparse types check its options: a Python value of the
+wrong kind (a float or a string for a count, True for a number) is a TypeError naming the argument, one out of range
+a ValueError naming it and the range. Integers are Python's or numpy's; nothing is truncated or parsed."""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+from primctl.config import STREAM_RATES
+
+MAX_SEED = 2 ** 64 - 1
+
+
+def _shown(value) -> str:
+    text = repr(value.item() if hasattr(value, "item") and getattr(value, "shape", None) == () else value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def integer(value, name: str, low: int, high: int, high_text: str | None = None) -> int:
+    """value as an int in [low, high]: an integer (Python's or numpy's), not a bool, a float or a string."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer, got {_shown(value)}")
+    value = int(value)
+    if not low <= value <= high:
+        raise ValueError(f"{name} = {value} is out of range [{low}, {high_text or high}]")
+    return value
+
+
+def number(value, name: str, positive: bool = False) -> float:
+    """value as a finite float >= 0 (> 0 if positive): a real number, not a bool or a string."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a number, got {_shown(value)}")
+    value = float(value)
+    if not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
+        raise ValueError(f"{name} = {value:g} is not a finite number {'>' if positive else '>='} 0")
+    return value
+
+
+def frame_rate(value, where: str) -> float:
+    """A stream's frame rate in Hz, the range of the command line's --frame-rate."""
+    if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and float(value) in STREAM_RATES):
+        raise ValueError(f"{where}: frame_rate = {_shown(value)} is not a frame rate in "
+                         f"[{STREAM_RATES.low:g}, {STREAM_RATES.high:g}] Hz")
+    return float(value)
+
+
+def seed(value, name: str) -> int:
+    """A random seed: an integer in [0, 2^64 - 1], the range of the command line's --seed."""
+    return integer(value, name, 0, MAX_SEED, "2^64 - 1")

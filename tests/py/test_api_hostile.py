@@ -1,0 +1,131 @@
+"""The public Python API (docs/api.md) given what a notebook gives it: numpy scalars and arrays of every kind, values
+of the wrong type, objects used after close, pickled, shown. Each bad argument is a Python exception naming the
+argument; nothing is truncated, converted or ignored without a word."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+import primctl
+from primctl import data
+
+
+@pytest.fixture(scope="module")
+def kb_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("kb") / "kb.sqlite"
+    primctl.learn([data.recording("13_30")], kb=path)
+    return path
+
+
+def _model():
+    model = primctl.GaussianHMM(n_components=3, topology="ergodic")
+    model.startprob_ = np.array([0.6, 0.3, 0.1])
+    model.transmat_ = np.array([[0.9, 0.05, 0.05], [0.1, 0.8, 0.1], [0.05, 0.15, 0.8]])
+    model.means_ = np.array([[0.0, 0.0], [3.0, 3.0], [-3.0, 3.0]])
+    model.covars_ = np.full((3, 2), 0.5)
+    return model
+
+
+# -- learn
+
+
+@pytest.mark.parametrize("rate", [0, -120, float("nan"), "120", True])
+def test_learn_refuses_a_frame_rate_no_stream_has_naming_it(rate):
+    # frame_rate=0 learned 13_30 into segments of a few frames, "120" as if it were 120: the command line's
+    # --frame-rate takes 1 to 10000 Hz only.
+    with pytest.raises(ValueError, match=r"learn\(\): frame_rate = .* is not a frame rate in \[1, 10000\] Hz"):
+        primctl.learn(data.recording("13_30"), frame_rate=rate)
+
+
+@pytest.mark.parametrize("recordings, named", [
+    (np.zeros((100, 3)), "recordings is a numpy array"),
+    ([data.recording("13_30"), np.zeros((100, 3))], r"recordings\[1\] is a numpy array"),
+    (None, "recordings must be"),
+    (3, "recordings must be"),
+    ([3], r"recordings\[0\] is int"),
+])
+def test_learn_refuses_what_is_not_a_recording_file_naming_it(recordings, named):
+    # 'expected str, bytes or os.PathLike object, not ndarray', "'NoneType' object is not iterable"
+    with pytest.raises(TypeError, match=named):
+        primctl.learn(recordings)
+
+
+def test_learn_takes_a_path_given_as_bytes():
+    # a bytes path was taken for a list of recordings, one per byte
+    learned = primctl.learn(bytes(data.recording("13_30")))
+    assert learned.segments and learned.segments[0].source == str(data.recording("13_30"))
+
+
+def test_learned_boundaries_of_a_recording_given_twice_is_refused():
+    # the boundaries of both passes were given as one list, going back to the start halfway
+    recording = data.recording("13_30")
+    learned = primctl.learn([recording, recording])
+    with pytest.raises(ValueError, match=r"given 2 times"):
+        learned.boundaries(recording)
+
+
+def test_learned_shows_a_short_summary_in_a_notebook():
+    learned = primctl.learn(data.recording("13_30"))
+    shown = repr(learned)
+    assert len(shown) < 300 and f"{len(learned.segments)} segments" in shown, shown
+    assert "SegmentRecord" not in shown
+
+
+@pytest.mark.parametrize("node, error, message", [
+    ("1", TypeError, "node must be an integer"),
+    (1.0, TypeError, "node must be an integer"),
+    (True, TypeError, "node must be an integer"),
+    (0, ValueError, "node 0 is the root of the tree"),
+])
+def test_learned_hmm_of_what_is_no_node(node, error, message):
+    learned = primctl.learn(data.recording("13_30"))
+    with pytest.raises(error, match=message):
+        learned.hmm(node)
+
+
+# -- KnowledgeBase
+
+
+@pytest.mark.parametrize("primitive", ["1", 1.0, True])
+def test_a_primitive_that_is_no_integer_is_refused_naming_it(kb_path, primitive):
+    # "'<' not supported between instances of 'int' and 'str'", pybind11's list of signatures, and True taken as 1
+    with primctl.KnowledgeBase(kb_path) as kb:
+        for call, name in ((kb.generate, "primitive"), (kb.hmm, "primitive"),
+                           (lambda p: kb.sequence(p, sample=2), "start"), (lambda p: kb.sequence(1, to=p), "to")):
+            with pytest.raises(TypeError, match=f"{name} must be an integer"):
+                call(primitive)
+        motion = kb.generate(np.int64(kb.primitives[0]))
+        assert len(motion.frames) > 0 and motion.frames.shape[1] == len(motion.channels)
+
+
+def test_sequence_sample_and_seed_are_checked_naming_them(kb_path):
+    with primctl.KnowledgeBase(kb_path) as kb:
+        start = kb.primitives[0]
+        with pytest.raises(ValueError, match=r"sample = -1 is out of range \[0, 10000\]"):
+            kb.sequence(start, sample=-1)  # was the core's "steps must be >= 0"
+        with pytest.raises(ValueError, match=r"seed = -1 is out of range \[0, 2\^64 - 1\]"):
+            kb.sequence(start, sample=2, seed=-1)
+        with pytest.raises(TypeError, match="sample must be an integer"):
+            kb.sequence(start, sample=2.5)
+
+
+def test_a_closed_knowledge_base_says_so(kb_path):
+    kb = primctl.KnowledgeBase(kb_path)
+    kb.close()
+    assert "closed" in repr(kb)  # repr raised sqlite3.ProgrammingError in a notebook
+    for use in (lambda: kb.primitives, lambda: kb.tree, lambda: kb.channels, lambda: kb.generate(1),
+                lambda: kb.sessions(), lambda: kb.__enter__()):
+        with pytest.raises(ValueError, match=f"{kb_path}: this KnowledgeBase is closed"):
+            use()
+    kb.close()  # closing twice is harmless, as for a file
+
+
+def test_a_knowledge_base_pickles_as_its_file(kb_path):
+    # "cannot pickle 'sqlite3.Connection' object": a reader holds no lock, so a copy opens the file again
+    with primctl.KnowledgeBase(kb_path) as kb:
+        copy = pickle.loads(pickle.dumps(kb))
+        try:
+            assert copy.path == kb.path and copy.primitives == kb.primitives
+        finally:
+            copy.close()
