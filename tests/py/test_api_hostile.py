@@ -129,3 +129,71 @@ def test_a_knowledge_base_pickles_as_its_file(kb_path):
             assert copy.path == kb.path and copy.primitives == kb.primitives
         finally:
             copy.close()
+
+
+# -- GaussianHMM
+
+
+@pytest.mark.parametrize("params, error, message", [
+    ({"n_components": 0}, ValueError, r"n_components = 0 is out of range \[1, "),
+    ({"n_components": 2.5}, TypeError, "n_components must be an integer, got 2.5"),
+    ({"n_components": "3"}, TypeError, "n_components must be an integer, got '3'"),
+    ({"n_components": True}, TypeError, "n_components must be an integer, got True"),
+    ({"n_iter": -1}, ValueError, r"n_iter = -1 is out of range \[0, "),
+    ({"tol": float("nan")}, ValueError, r"tol = nan is not a finite number >= 0"),
+    ({"min_covar": 0}, ValueError, r"min_covar = 0 is not a finite number > 0"),
+    ({"min_covar": "1e-3"}, TypeError, "min_covar must be a number, got '1e-3'"),
+])
+def test_hmm_parameters_are_checked_naming_them(params, error, message):
+    # 2.5 states were 2, '3' were 3, tol=nan ran every iteration; 0 and -1 failed in fit() naming the core's
+    # fields (states, max_iterations, variance_floor)
+    with pytest.raises(error, match=message):
+        primctl.GaussianHMM(**params)
+    model = primctl.GaussianHMM(n_components=4)
+    with pytest.raises(error, match=message):
+        model.set_params(**params)
+    assert model.get_params() == primctl.GaussianHMM(n_components=4).get_params()  # a refused value changes nothing
+    primctl.GaussianHMM(n_components=np.int64(3), n_iter=np.int32(5), tol=np.float32(1e-3)).fit(
+        np.random.default_rng(0).normal(size=(60, 2)))
+
+
+@pytest.mark.parametrize("lengths, error, message", [
+    ([150.5, 149.5], TypeError, r"lengths must be whole numbers of frames, got \[150.5, 149.5\]"),
+    (["150", "150"], TypeError, r"lengths must be whole numbers of frames"),
+    (300, TypeError, r"lengths must be a sequence of frame counts, got 300"),
+    ([-1, 301], ValueError, r"lengths \[-1, 301\] must be >= 0 and sum to the 300 frames of X"),
+])
+def test_lengths_are_whole_numbers_of_frames(lengths, error, message):
+    model = _model()
+    X, _ = model.sample(300, random_state=1)
+    with pytest.raises(error, match=message):
+        model.score(X, lengths)
+    assert model.score(X, np.array([100, 200])) == pytest.approx(model.score(X, [100, 200]))
+    assert model.score(X, np.array([100.0, 200.0])) == pytest.approx(model.score(X, [100, 200]))
+
+
+def test_a_frame_that_is_not_finite_is_named_by_its_row_of_x():
+    # the core named the frame within its sequence: frame 50 of the second for row 150 of X
+    model = _model()
+    X, _ = model.sample(300, random_state=1)
+    X[150, 1] = np.nan
+    for call in (model.score, model.score_samples, model.predict_proba, model.decode, model.predict):
+        with pytest.raises(ValueError, match=r"X\[150\] is not finite"):
+            call(X, [100, 200])
+    with pytest.raises(ValueError, match=r"X\[150\] is not finite"):
+        primctl.GaussianHMM(n_components=2).fit(X, [100, 200])
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    ({"n_samples": -1}, ValueError, r"n_samples = -1 is out of range \[0, "),
+    ({"n_samples": 5.5}, TypeError, "n_samples must be an integer, got 5.5"),
+    ({"n_samples": 2 ** 40}, ValueError, r"n_samples = 1099511627776 is out of range"),
+    ({"n_samples": 3, "random_state": -1}, ValueError, r"random_state = -1 is out of range \[0, 2\^64 - 1\]"),
+    ({"n_samples": 3, "random_state": "x"}, TypeError, "random_state must be None, an integer seed"),
+    ({"n_samples": 3, "random_state": 1.5}, TypeError, "random_state must be None, an integer seed"),
+])
+def test_sample_checks_its_arguments_naming_them(kwargs, error, message):
+    # pybind11's "incompatible function arguments" with its list of signatures, or 5.5 frames drawn as 5
+    with pytest.raises(error, match=message):
+        _model().sample(**kwargs)
+    assert _model().sample(np.int64(3), random_state=np.uint64(2 ** 63))[0].shape == (3, 2)

@@ -16,13 +16,32 @@ get_params() and set_params() follow scikit-learn, so that sklearn.base.clone() 
 from __future__ import annotations
 
 import inspect
+import numbers
 
 import numpy as np
 
 from primctl import _core
+from primctl.api import arguments
 
 _TOPOLOGIES = {"left-to-right": _core.Topology.left_to_right, "ergodic": _core.Topology.ergodic}
 COVARIANCE_TYPES = ("diag",)  # the core's HMMs have diagonal covariances only
+MAX_STATES = 10000
+MAX_FRAMES = 2 ** 31 - 1  # the core counts frames in int
+
+
+def _seed(random_state) -> int:
+    """The core's seed for a random_state: None (a fresh one), an integer in [0, 2^64 - 1], a numpy Generator or
+    RandomState (which gives one)."""
+    if random_state is None:
+        random_state = np.random.default_rng()
+    if isinstance(random_state, np.random.Generator):
+        return int(random_state.integers(0, 2 ** 63))
+    if isinstance(random_state, np.random.RandomState):
+        return int(random_state.randint(0, 2 ** 31))
+    if isinstance(random_state, bool) or not isinstance(random_state, numbers.Integral):
+        raise TypeError(f"random_state must be None, an integer seed (0 to 2^64 - 1), a numpy Generator or "
+                        f"RandomState, got {random_state!r}")
+    return arguments.seed(random_state, "random_state")
 
 
 class NotFittedError(ValueError, AttributeError):
@@ -31,17 +50,34 @@ class NotFittedError(ValueError, AttributeError):
 
 
 def split_sequences(X, lengths=None) -> list[np.ndarray]:
-    """hmmlearn's (X, lengths) convention: X stacks the sequences, lengths their frame counts."""
+    """hmmlearn's (X, lengths) convention: X stacks the sequences, lengths their frame counts (whole numbers, 150
+    or 150.0, >= 0, summing to len(X)). A frame that is not finite is refused naming its row of X."""
     X = np.ascontiguousarray(X, dtype=np.float64)
     if X.ndim != 2:
         raise ValueError(f"X must be a 2-D array (frames, dimension), got shape {X.shape}")
+    bad = np.flatnonzero(~np.isfinite(X).all(axis=1))
+    if len(bad):
+        raise ValueError(f"X[{bad[0]}] is not finite ({X[bad[0]].tolist()}): "
+                         f"{len(bad)} frame{'s' if len(bad) > 1 else ''} of X "
+                         f"{'are' if len(bad) > 1 else 'is'} not")
     if lengths is None:
         return [X]
+    if isinstance(lengths, (str, bytes)) or not np.iterable(lengths):
+        raise TypeError(f"lengths must be a sequence of frame counts, got {lengths!r}")
+    lengths = list(lengths)
+    whole = lambda n: isinstance(n, numbers.Integral) or (isinstance(n, numbers.Real) and float(n).is_integer())
+    if not all(whole(n) and not isinstance(n, bool) for n in lengths):
+        raise TypeError(f"lengths must be whole numbers of frames, got {[_plain(n) for n in lengths]}")
     lengths = [int(n) for n in lengths]
     if any(n < 0 for n in lengths) or sum(lengths) != len(X):
         raise ValueError(f"lengths {lengths} must be >= 0 and sum to the {len(X)} frames of X")
     edges = np.cumsum([0] + lengths)
     return [X[a:b] for a, b in zip(edges[:-1], edges[1:])]
+
+
+def _plain(value):
+    """A numpy scalar as the Python value it holds (for messages)."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 class GaussianHMM:
@@ -64,11 +100,18 @@ class GaussianHMM:
 
     def set_params(self, **params) -> "GaussianHMM":
         valid = self._parameter_names()
-        for name, value in params.items():
+        for name in params:
             if name not in valid:
                 raise ValueError(f"invalid parameter {name!r} for GaussianHMM (valid: {', '.join(valid)})")
+        before = self.get_params()
+        for name, value in params.items():
             setattr(self, name, value)
-        self._check_parameters()
+        try:
+            self._check_parameters()
+        except (TypeError, ValueError):
+            for name, value in before.items():  # a refused value changes nothing
+                setattr(self, name, value)
+            raise
         return self
 
     def __repr__(self) -> str:
@@ -77,6 +120,14 @@ class GaussianHMM:
         return f"GaussianHMM({', '.join(changed)})"
 
     def _check_parameters(self) -> None:
+        """The constructor's parameters, each checked by its name (the core's own checks name its fields)."""
+        arguments.integer(self.n_components, "n_components", 1, MAX_STATES)
+        arguments.integer(self.n_iter, "n_iter", 0, 100000)
+        arguments.number(self.tol, "tol")
+        arguments.number(self.min_covar, "min_covar", positive=True)
+        arguments.number(self.smoothing, "smoothing")
+        if not isinstance(self.random_state, (type(None), np.random.Generator, np.random.RandomState)):
+            _seed(self.random_state)  # (an integer: checked; a generator is drawn from by sample() only)
         if self.covariance_type not in COVARIANCE_TYPES:
             raise ValueError(f"covariance_type={self.covariance_type!r} is not available: primctl's HMMs have "
                              f"diagonal covariances only (covariance_type='diag')")
@@ -195,14 +246,11 @@ class GaussianHMM:
 
     def sample(self, n_samples: int = 1, random_state=None) -> tuple[np.ndarray, np.ndarray]:
         """(frames (n_samples, D), states (n_samples,)), drawn by the core from a seed: random_state, else the
-        model's random_state, else a fresh one (an int seed repeats the draw; a numpy Generator or RandomState
-        gives the seed)."""
-        seed = self.random_state if random_state is None else random_state
-        if seed is None:
-            seed = np.random.default_rng()
-        if isinstance(seed, (np.random.Generator, np.random.RandomState)):
-            seed = int(seed.integers(0, 2 ** 63) if isinstance(seed, np.random.Generator) else seed.randint(0, 2 ** 31))
-        X, states = _core.hmm_sample(self.to_core(), int(n_samples), int(seed))
+        model's random_state, else a fresh one (an int seed, 0 to 2^64 - 1, repeats the draw; a numpy Generator
+        or RandomState gives the seed)."""
+        n_samples = arguments.integer(n_samples, "n_samples", 0, MAX_FRAMES)
+        seed = _seed(self.random_state if random_state is None else random_state)
+        X, states = _core.hmm_sample(self.to_core(), n_samples, seed)
         return np.asarray(X), np.asarray(states)
 
     def generate(self, smoothing: float | None = None, max_length: int = 100000) -> np.ndarray:
