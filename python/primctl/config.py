@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import os
 from typing import Any
 
@@ -232,18 +233,21 @@ _TABLES = {"input": InputConfig, "segmentation": SegmenterConfig, "tree": TreeCo
 
 
 def _check_type(where: str, value: Any, annotation: str) -> Any:
-    expected = {"int": int, "float": (int, float), "str": str, "list[str]": list, "list[int]": list,
-                "list[float]": list}[annotation]
-    if isinstance(value, bool) or not isinstance(value, expected):
-        raise ConfigError(f"{where} must be {annotation}, got {value!r}")
-    if annotation == "float":
-        return float(value)
+    """The value as the setting's type: an int for "int" (a Python or numpy integer, as a dict built in Python may
+    hold), a float for "float" (any real number), a list of them; a bool is no number."""
+    kinds = {"int": (numbers.Integral, int), "float": (numbers.Real, float), "str": (str, str)}
     if annotation.startswith("list["):
-        item = {"list[str]": str, "list[int]": int, "list[float]": (int, float)}[annotation]
+        if not isinstance(value, list):
+            raise ConfigError(f"{where} must be {annotation}, got {value!r}")
+        kind, convert = kinds[annotation[5:-1]]
         for k, entry in enumerate(value):
-            if isinstance(entry, bool) or not isinstance(entry, item):
+            if isinstance(entry, bool) or not isinstance(entry, kind):
                 raise ConfigError(f"{where}[{k}] must be {annotation[5:-1]}, got {entry!r}")
-    return value
+        return [convert(entry) for entry in value]
+    kind, convert = kinds[annotation]
+    if isinstance(value, bool) or not isinstance(value, kind):
+        raise ConfigError(f"{where} must be {annotation}, got {value!r}")
+    return convert(value)
 
 
 def config_from_dict(data: dict, source: str = "<config>") -> Config:

@@ -197,3 +197,38 @@ def test_sample_checks_its_arguments_naming_them(kwargs, error, message):
     with pytest.raises(error, match=message):
         _model().sample(**kwargs)
     assert _model().sample(np.int64(3), random_state=np.uint64(2 ** 63))[0].shape == (3, 2)
+
+
+# -- Segmenter
+
+
+def test_segmenter_set_params_follows_scikit_learn():
+    segmenter = primctl.Segmenter(frame_rate=120)
+    assert segmenter.set_params(window_length=30, frame_rate=60) is segmenter
+    assert segmenter.get_params()["window_length"] == 30 and segmenter.get_params()["frame_rate"] == 60
+    assert segmenter._core_settings(2).window_length == 30 and segmenter._core_settings(2).downsample == 2
+    with pytest.raises(ValueError, match=r"unknown segmenter settings \['windowlength'\]"):
+        segmenter.set_params(windowlength=3)
+    with pytest.raises(ValueError, match=r"segmentation.window_length = 1 is out of range"):
+        segmenter.set_params(window_length=1)
+    assert segmenter.get_params()["window_length"] == 30  # a refused setting changes nothing
+    assert repr(segmenter) == "Segmenter(frame_rate=60, window_length=30)"
+
+
+def test_segmenter_takes_numpy_integers_as_settings():
+    # "segmentation.window_length must be int, got np.int64(40)": a value from np.arange, a grid search
+    X = np.cumsum(np.random.default_rng(0).normal(size=(300, 2)), axis=0)
+    for width in np.arange(20, 50, 10):
+        assert primctl.Segmenter(window_length=width).fit_predict(X) == \
+            primctl.Segmenter(window_length=int(width)).fit_predict(X)
+
+
+@pytest.mark.parametrize("X, message", [
+    (None, r"X must be a \(frames, channels\) array of numbers, got None"),
+    (3.0, r"X must be a \(frames, channels\) array of numbers, got 3.0"),
+    (np.zeros((100, 0)), r"X has no channels: shape \(100, 0\)"),
+])
+def test_segmenter_refuses_what_is_no_signal(X, message):
+    # None and 3.0 were segmented as one frame; no channel was blamed on input.exclude_joints
+    with pytest.raises(ValueError, match=message):
+        primctl.Segmenter().fit(X)

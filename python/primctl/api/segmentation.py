@@ -8,12 +8,11 @@ are the [segmentation] table's (docs/segmentation.md), checked as a settings fil
 
 from __future__ import annotations
 
-import numbers
-
 import numpy as np
 
 from primctl import _core
-from primctl.config import STREAM_RATES, SegmenterConfig, config_from_dict
+from primctl.api import arguments
+from primctl.config import SegmenterConfig, config_from_dict
 from primctl.pipeline.segmentation import settings_for_channels
 
 # What the segmenter takes from the data itself (the width of X, all its channels, unscaled).
@@ -25,26 +24,38 @@ class Segmenter:
     """Kohlmorgen-Lemm segmentation of a multichannel signal (the C++ core's streaming segmenter, run over X).
 
     frame_rate: the rate of X in Hz; frames are averaged down to the [input] processing rate (30 Hz) unless
-    downsample is given. settings: any of SETTING_NAMES (window_length, switch_cost, embedding_dimension, ...)."""
+    downsample is given. settings: any of SETTING_NAMES (window_length, switch_cost, embedding_dimension, ...),
+    checked as the [segmentation] table's. X: (frames, channels), or (frames,) for one channel; a frame with a
+    value that is not finite is skipped or held as segmentation.invalid_frames says."""
 
     def __init__(self, frame_rate: float = 30.0, **settings):
+        self._configure(frame_rate, settings)
+
+    def _configure(self, frame_rate, settings: dict) -> None:
         unknown = sorted(set(settings) - set(SETTING_NAMES))
         if unknown:
             raise ValueError(f"unknown segmenter settings {unknown} (known: {', '.join(SETTING_NAMES)})")
-        if not (isinstance(frame_rate, numbers.Real) and not isinstance(frame_rate, bool)
-                and float(frame_rate) in STREAM_RATES):
-            raise ValueError(f"Segmenter(): frame_rate = {frame_rate!r} is not a frame rate in "
-                             f"[{STREAM_RATES.low:g}, {STREAM_RATES.high:g}] Hz")
-        self.frame_rate = frame_rate
-        self.settings = dict(settings)
+        arguments.frame_rate(frame_rate, "Segmenter()")
         # the columns of X have no joints' names: every one is used
-        self._config = config_from_dict({"segmentation": self.settings, "input": {"exclude_joints": []}},
-                                        source="Segmenter()")
+        config = config_from_dict({"segmentation": settings, "input": {"exclude_joints": []}}, source="Segmenter()")
+        self.frame_rate, self.settings, self._config = frame_rate, dict(settings), config
 
     def get_params(self, deep: bool = True) -> dict:
+        """frame_rate and every setting by name (deep: no estimator is nested here), as scikit-learn's."""
         defaults = SegmenterConfig()
         return {"frame_rate": self.frame_rate,
                 **{name: self.settings.get(name, getattr(defaults, name)) for name in SETTING_NAMES}}
+
+    def set_params(self, **params) -> "Segmenter":
+        """Changes frame_rate or settings, checked as the constructor's (a refused one changes nothing); the
+        boundaries of an earlier fit() stay until the next."""
+        frame_rate = params.pop("frame_rate", self.frame_rate)
+        self._configure(frame_rate, {**self.settings, **params})
+        return self
+
+    def __repr__(self) -> str:
+        given = {"frame_rate": self.frame_rate, **self.settings} if self.frame_rate != 30.0 else self.settings
+        return f"Segmenter({', '.join(f'{name}={value!r}' for name, value in given.items())})"
 
     def _core_settings(self, width: int) -> _core.SegmenterSettings:
         names = [f"x{k}" for k in range(width)]
@@ -53,11 +64,15 @@ class Segmenter:
     def fit(self, X) -> "Segmenter":
         """Segments X (frames, channels); the boundaries are then boundaries_ (frames where a new segment
         starts) and predict()'s segment ends."""
+        if X is None or np.ndim(X) == 0:
+            raise ValueError(f"X must be a (frames, channels) array of numbers, got {X!r}")
         X = np.ascontiguousarray(X, dtype=np.float64)
-        if X.ndim == 1:
+        if X.ndim == 1:  # one channel, as ruptures reads a 1-D signal
             X = X[:, None]
         if X.ndim != 2:
             raise ValueError(f"X must be a 2-D array (frames, channels), got shape {X.shape}")
+        if X.shape[1] == 0:
+            raise ValueError(f"X has no channels: shape {X.shape}")
         segmenter = _core.Segmenter(self._core_settings(X.shape[1]))
         decided = segmenter.run(X)
         rest = segmenter.finish()
