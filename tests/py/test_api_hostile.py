@@ -232,3 +232,10 @@ def test_segmenter_refuses_what_is_no_signal(X, message):
     # None and 3.0 were segmented as one frame; no channel was blamed on input.exclude_joints
     with pytest.raises(ValueError, match=message):
         primctl.Segmenter().fit(X)
+
+
+def test_a_signal_too_large_for_the_kernel_width_rule_is_refused_clearly():
+    # "kernel_width must be a positive number, got inf"
+    X = np.cumsum(np.random.default_rng(0).normal(size=(400, 2)), axis=0) * 1e200
+    with pytest.raises(ValueError, match="the signal's values are too large for the segmenter: .* scale the signal"):
+        primctl.Segmenter().fit(X)

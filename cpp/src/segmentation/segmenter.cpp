@@ -127,6 +127,10 @@ void Segmenter::estimate_kernel_width() {
         total += squared.head(k).cwiseSqrt().sum() / double(k);
     }
     double sigma = settings_.kernel_width_scale * total / double(n);
+    // Points more than about 1e154 apart: their squared distances overflow, and so would the kernel's.
+    require(std::isfinite(sigma), "the signal's values are too large for the segmenter: the distances between its ",
+            "points overflow (the kernel width's rule of thumb gave ", sigma, " from the first ", n,
+            " points); scale the signal down");
     // A stream that does not move at all still needs a positive width.
     if (!(sigma > 1e-9)) sigma = 1e-9;
     kernel_width_ = sigma;

@@ -185,6 +185,21 @@ TEST(Segmenter, StreamShorterThanAWindowGivesNoBoundary) {
     }
 }
 
+TEST(Segmenter, ASignalTooLargeForTheKernelWidthIsRefusedSayingSo) {
+    // Its squared distances overflow: the rule of thumb gave inf, refused as "kernel_width must be a positive
+    // number, got inf", a setting nobody gave.
+    Segmenter segmenter(small_settings(3));
+    const RowMatrix frames = piecewise_motion(200, 50, 3) * 1e200;
+    try {
+        run(segmenter, frames);
+        FAIL() << "expected an error";
+    } catch (const Error& e) {
+        const std::string message = e.what();
+        EXPECT_NE(message.find("the signal's values are too large for the segmenter"), std::string::npos) << message;
+        EXPECT_NE(message.find("scale the signal down"), std::string::npos) << message;
+    }
+}
+
 TEST(Segmenter, RejectsInvalidSettings) {
     SegmenterSettings s = small_settings(3);
     s.channels = {0, 5};
