@@ -239,3 +239,16 @@ def test_a_signal_too_large_for_the_kernel_width_rule_is_refused_clearly():
     X = np.cumsum(np.random.default_rng(0).normal(size=(400, 2)), axis=0) * 1e200
     with pytest.raises(ValueError, match="the signal's values are too large for the segmenter: .* scale the signal"):
         primctl.Segmenter().fit(X)
+
+
+def test_fit_after_set_params_n_components_fits_that_many_states():
+    # fit() went on from the current 3 states, while the model said n_components=5
+    X = np.random.default_rng(0).normal(size=(200, 2))
+    model = primctl.GaussianHMM(n_components=3, topology="ergodic").fit(X)
+    model.set_params(n_components=5).fit(X)
+    assert model.means_.shape == (5, 2) and model.transmat_.shape == (5, 5)
+    model.fit(np.random.default_rng(1).normal(size=(200, 3)))  # other data, of another dimension: afresh too
+    assert model.means_.shape == (5, 3)
+    warm = primctl.GaussianHMM(n_components=5, topology="ergodic", n_iter=1).fit(X)
+    means = warm.means_.copy()
+    assert not np.allclose(warm.fit(X).means_, means)  # the same settings: from where it was, as before

@@ -9,8 +9,9 @@ core has), min_covar, n_iter, tol, random_state; learned attributes end in `_`: 
 or (K, D, D) diagonal matrices); log_likelihoods_ (per Baum-Welch iteration), converged_, n_iter_. What differs
 from hmmlearn: the default topology is left-to-right (topology='ergodic' for hmmlearn's), tol is the gain of
 the mean log-likelihood per frame (hmmlearn: of the total), fit() starts from the current parameters once fitted
-(hmmlearn: init_params decides), and generate() and distance() are the primitives' own (Kulic et al.).
-get_params() and set_params() follow scikit-learn, so that sklearn.base.clone() copies the settings only.
+(unless n_components or the data's dimension changed since; hmmlearn: init_params decides), and generate() and
+distance() are the primitives' own (Kulic et al.). get_params() and set_params() follow scikit-learn, so that
+sklearn.base.clone() copies the settings only.
 """
 
 from __future__ import annotations
@@ -195,10 +196,16 @@ class GaussianHMM:
 
     # -- hmmlearn's interface
     def fit(self, X, lengths=None, init: _core.GaussianHmmModel | None = None) -> "GaussianHMM":
-        """Baum-Welch from `init`, or from the current parameters if fitted, or from the default start."""
+        """Baum-Welch from `init`, or from the current parameters if fitted (with n_components states, of X's
+        dimension: after set_params(n_components=...), or on other data, from the default start), or from the
+        default start."""
         sequences = split_sequences(X, lengths)
         settings = self._settings()
-        start = init if init is not None else (self.to_core() if self._fitted() else None)
+        start = init
+        if start is None and self._fitted():
+            current = self.to_core()
+            if current.states == settings.states and current.dimension == sequences[0].shape[1]:
+                start = current
         result = _core.hmm_fit(sequences, settings, start)
         self._store(result.model)
         self.log_likelihoods_ = list(result.log_likelihoods)
