@@ -252,3 +252,12 @@ def test_fit_after_set_params_n_components_fits_that_many_states():
     warm = primctl.GaussianHMM(n_components=5, topology="ergodic", n_iter=1).fit(X)
     means = warm.means_.copy()
     assert not np.allclose(warm.fit(X).means_, means)  # the same settings: from where it was, as before
+
+
+def test_the_state_path_of_an_impossible_sequence_is_refused():
+    # decode() and predict() gave state 0 at every frame, with log P = -inf, while score_samples refused it
+    far = np.full((3, 2), 1e200)
+    for call in (_model().decode, _model().predict):
+        with pytest.raises(ValueError, match="impossible under this model .* no best state path"):
+            call(far)
+    assert _model().score(far) == -np.inf  # (its likelihood is an answer: none)

@@ -236,7 +236,8 @@ class GaussianHMM:
         return self.score_samples(X, lengths)[1]
 
     def decode(self, X, lengths=None, algorithm: str = "viterbi") -> tuple[float, np.ndarray]:
-        """(log probability of the best state path, the path): Viterbi, the one decoder of the core."""
+        """(log probability of the best state path, the path): Viterbi, the one decoder of the core; ValueError for
+        a sequence impossible under the model (no path has a probability), as score_samples."""
         if algorithm != "viterbi":
             raise ValueError(f"algorithm={algorithm!r} is not available: the core decodes with 'viterbi' "
                              f"(predict_proba gives the posteriors)")
@@ -244,6 +245,9 @@ class GaussianHMM:
         total, states = 0.0, []
         for s in split_sequences(X, lengths):
             logprob, path = _core.hmm_viterbi(model, s)
+            if not np.isfinite(logprob):
+                raise ValueError(f"a sequence of {len(s)} frames is impossible under this model (log P = -inf): "
+                                 f"it has no best state path")
             total += logprob
             states.append(np.asarray(path))
         return total, np.concatenate(states) if states else np.zeros(0, dtype=np.int32)
