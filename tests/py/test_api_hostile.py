@@ -261,3 +261,11 @@ def test_the_state_path_of_an_impossible_sequence_is_refused():
         with pytest.raises(ValueError, match="impossible under this model .* no best state path"):
             call(far)
     assert _model().score(far) == -np.inf  # (its likelihood is an answer: none)
+
+
+def test_distance_names_the_model_whose_data_is_empty():
+    X, _ = _model().sample(50, random_state=1)
+    with pytest.raises(ValueError, match="the first model's data has no frames"):  # was "the second model's"
+        _model().distance(np.zeros((0, 2)), _model(), X)
+    with pytest.raises(ValueError, match="the second model's data has no frames"):
+        _model().distance(X, _model(), np.zeros((0, 2)))

@@ -735,6 +735,16 @@ double directed_distance(const GaussianHmm& model_1, const GaussianHmm& model_2,
 
 double distance(const GaussianHmm& model_1, const std::vector<ConstSequence>& data_1, const GaussianHmm& model_2,
                 const std::vector<ConstSequence>& data_2) {
+    // Checked here, by which model, as each directed distance sees the other's data as "the second model's".
+    require(model_1.dimension() == model_2.dimension(), "the models have ", model_1.dimension(), " and ",
+            model_2.dimension(), " output dimensions: their distance compares models of one kind of data");
+    const auto frames = [](const std::vector<ConstSequence>& data) {
+        Index n = 0;
+        for (const auto& o : data) n += o.rows();
+        return n;
+    };
+    require(frames(data_1) > 0, "the first model's data has no frames: the distance needs each model's data");
+    require(frames(data_2) > 0, "the second model's data has no frames: the distance needs each model's data");
     return 0.5 * (directed_distance(model_1, model_2, data_2) + directed_distance(model_2, model_1, data_1));
 }
 

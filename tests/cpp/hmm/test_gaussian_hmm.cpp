@@ -284,6 +284,33 @@ TEST(GaussianHmm, DistanceIsZeroToItselfSymmetricAndGrowsWithDifference) {
     EXPECT_GT(distance(a, {xa}, c, {xc}), distance(a, {xa}, b, {xb}));
 }
 
+TEST(GaussianHmm, DistanceNamesWhichModelsDataIsEmptyAndModelsOfTwoDimensions) {
+    // The first model's data empty was "the second model's data is empty"; models of 2 and 3 dimensions were
+    // "sequence has 3 values per frame, the model 2", of one sequence.
+    const GaussianHmm a = two_state_model();
+    const RowMatrix x = sample(a, 50, 4), none(0, 2);
+    for (const bool first : {true, false}) {
+        try {
+            first ? distance(a, {none}, a, {x}) : distance(a, {x}, a, {none, none});
+            ADD_FAILURE() << "accepted";
+        } catch (const Error& e) {
+            const std::string which = first ? "first" : "second";
+            EXPECT_NE(std::string(e.what()).find("the " + which + " model's data has no frames"), std::string::npos)
+                << e.what();
+        }
+    }
+    GaussianHmm wide = a;
+    wide.means = RowMatrix::Zero(2, 3);
+    wide.variances = RowMatrix::Ones(2, 3);
+    try {
+        distance(a, {x}, wide, {RowMatrix::Zero(5, 3)});
+        ADD_FAILURE() << "accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("the models have 2 and 3 output dimensions"), std::string::npos)
+            << e.what();
+    }
+}
+
 TEST(GaussianHmm, InvalidModelsAndDataAreRefused) {
     GaussianHmm m = two_state_model();
     m.variances(1, 0) = 0.0;
