@@ -269,3 +269,20 @@ def test_distance_names_the_model_whose_data_is_empty():
         _model().distance(np.zeros((0, 2)), _model(), X)
     with pytest.raises(ValueError, match="the second model's data has no frames"):
         _model().distance(X, _model(), np.zeros((0, 2)))
+
+
+def test_every_public_name_of_the_api_says_what_it_does():
+    # help(primctl.GaussianHMM) had no word on the class; predict, set_params, KnowledgeBase.tree none either
+    import inspect
+
+    missing = []
+    for cls in (primctl.Segmenter, primctl.GaussianHMM, primctl.KnowledgeBase, primctl.Learned):
+        if not cls.__doc__:
+            missing.append(cls.__name__)
+        for name, value in vars(cls).items():
+            if name.startswith("_"):
+                continue
+            function = value.fget if isinstance(value, property) else getattr(value, "__func__", value)
+            if (callable(function) or isinstance(value, property)) and not inspect.getdoc(function):
+                missing.append(f"{cls.__name__}.{name}")
+    assert missing == []

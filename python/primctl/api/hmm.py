@@ -82,6 +82,14 @@ def _plain(value):
 
 
 class GaussianHMM:
+    """A hidden Markov model with diagonal-Gaussian emissions, hmmlearn's GaussianHMM over the C++ core.
+
+    n_components: states (1 to 10000); covariance_type: 'diag' only; min_covar: the variances' floor (> 0);
+    topology: 'left-to-right' (the primitives', the default) or 'ergodic' (hmmlearn's); n_iter: most Baum-Welch
+    iterations; tol: the gain of the mean log-likelihood per frame that ends them; random_state: sample()'s seed
+    (None, an int, a numpy Generator or RandomState); smoothing: generate()'s low-pass width in frames. The
+    module's docstring says what differs from hmmlearn."""
+
     def __init__(self, n_components: int = 10, covariance_type: str = "diag", min_covar: float = 1e-4,
                  topology: str = "left-to-right", n_iter: int = 30, tol: float = 1e-4, random_state=None,
                  smoothing: float = 2.0):
@@ -100,6 +108,7 @@ class GaussianHMM:
         return {name: getattr(self, name) for name in self._parameter_names()}
 
     def set_params(self, **params) -> "GaussianHMM":
+        """Changes parameters by name, checked as the constructor's (a refused one changes nothing); returns self."""
         valid = self._parameter_names()
         for name in params:
             if name not in valid:
@@ -192,6 +201,7 @@ class GaussianHMM:
 
     @property
     def n_features(self) -> int:
+        """The dimension of the frames (means_' columns; 0 before the means are known)."""
         return int(np.shape(self.means_)[1]) if hasattr(self, "means_") else 0
 
     # -- hmmlearn's interface
@@ -253,6 +263,7 @@ class GaussianHMM:
         return total, np.concatenate(states) if states else np.zeros(0, dtype=np.int32)
 
     def predict(self, X, lengths=None) -> np.ndarray:
+        """The most likely state of each frame along the best path (decode()'s path), int32 (n_samples,)."""
         return self.decode(X, lengths)[1]
 
     def sample(self, n_samples: int = 1, random_state=None) -> tuple[np.ndarray, np.ndarray]:

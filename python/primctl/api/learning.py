@@ -152,6 +152,7 @@ class KnowledgeBase:
 
     @classmethod
     def open(cls, path) -> "KnowledgeBase":
+        """KnowledgeBase(path)."""
         return cls(path)
 
     def close(self) -> None:
@@ -162,6 +163,7 @@ class KnowledgeBase:
 
     @property
     def closed(self) -> bool:
+        """True once close() was called (or its with block ended)."""
         return self._store is None
 
     def __reduce__(self):
@@ -187,10 +189,12 @@ class KnowledgeBase:
 
     @property
     def tree(self) -> _core.PrimitiveTree:
+        """The primitive tree as last saved (KnowledgeBaseError while nothing is learned)."""
         return self._state().tree
 
     @property
     def graph(self) -> _core.PrimitiveGraph:
+        """The primitive graph (transitions between nodes) as last saved."""
         return self._state().graph
 
     @property
@@ -237,6 +241,8 @@ class KnowledgeBase:
         return primitive_sequence(self.path, start, to=to, sample=sample, seed=seed)
 
     def sessions(self) -> list[dict]:
+        """The sessions that learned into it, oldest first: dicts of id, started, finished, command, version and
+        files (each: source, frames, segments, finished)."""
         return self._open().sessions()
 
     def report(self) -> dict:

@@ -89,4 +89,5 @@ class Segmenter:
         return [int(b) for b in self.boundaries_] + [self.n_samples_]
 
     def fit_predict(self, X) -> list[int]:
+        """fit(X).predict(): the ends of X's segments."""
         return self.fit(X).predict()
