@@ -68,7 +68,7 @@ def test_learned_boundaries_of_a_recording_given_twice_is_refused():
 def test_learned_shows_a_short_summary_in_a_notebook():
     learned = primctl.learn(data.recording("13_30"))
     shown = repr(learned)
-    assert len(shown) < 300 and f"{len(learned.segments)} segments" in shown, shown
+    assert len(shown) < 300 and f"({len(learned.segments)} segments of 1 recording, " in shown, shown
     assert "SegmentRecord" not in shown
 
 

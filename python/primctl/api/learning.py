@@ -85,8 +85,9 @@ class Learned:
     sources: list[str] = dataclasses.field(default_factory=list)  # the recordings as given to learn(), in order
 
     def __repr__(self) -> str:
-        return (f"Learned({len(self.segments)} segments of {len(self.sources)} recordings, "
-                f"{len(self.primitives)} primitives, {len(self.groups)} groups)")
+        counted = lambda n, what: f"{n} {what}{'' if n == 1 else 's'}"
+        return (f"Learned({counted(len(self.segments), 'segment')} of {counted(len(self.sources), 'recording')}, "
+                f"{counted(len(self.primitives), 'primitive')}, {counted(len(self.groups), 'group')})")
 
     @property
     def primitives(self) -> list[int]:
