@@ -121,6 +121,17 @@ def test_a_closed_knowledge_base_says_so(kb_path):
     kb.close()  # closing twice is harmless, as for a file
 
 
+def test_a_knowledge_base_named_file_colon_is_that_file(tmp_path, monkeypatch):
+    # SQLite reads a name that begins with "file:" as a URI: learn(kb="file:x.sqlite") wrote x.sqlite (its lock and
+    # checks on file:x.sqlite), and reading a copy of a knowledge base named so made an empty x.sqlite
+    monkeypatch.chdir(tmp_path)
+    learned = primctl.learn(data.recording("13_30"), kb="file:x.sqlite")
+    assert (tmp_path / "file:x.sqlite").stat().st_size > 0 and not (tmp_path / "x.sqlite").exists()
+    with primctl.KnowledgeBase("file:x.sqlite") as kb:
+        assert kb.primitives == learned.primitives
+    assert not (tmp_path / "x.sqlite").exists()
+
+
 def test_a_knowledge_base_pickles_as_its_file(kb_path):
     # "cannot pickle 'sqlite3.Connection' object": a reader holds no lock, so a copy opens the file again
     with primctl.KnowledgeBase(kb_path) as kb:

@@ -951,6 +951,12 @@ class KnowledgeBase:
                 self.lock.release()
 
 
+def _plain_name(path: str) -> str:
+    """The file's name for sqlite3.connect: absolute, since SQLite takes a name beginning with "file:" for a URI
+    (another file: file:x.sqlite opened x.sqlite)."""
+    return os.path.abspath(path)
+
+
 def _read_only_uri(path: str, immutable: bool = False) -> str:
     # (quoted as the bytes the file system names it by: a name in another encoding is not UTF-8 text)
     return ("file:" + urllib.parse.quote(os.fsencode(os.path.abspath(path))) + "?mode=ro"
@@ -964,7 +970,7 @@ def _connect_reader(path: str, shared: bool) -> sqlite3.Connection:
     can be made there) with no journal left beside the file, the file is read as immutable: nobody can be
     writing it there."""
     if os.access(path, os.W_OK) and os.access(os.path.dirname(os.path.abspath(path)), os.W_OK):
-        return sqlite3.connect(path, check_same_thread=not shared)
+        return sqlite3.connect(_plain_name(path), check_same_thread=not shared)
     db = sqlite3.connect(_read_only_uri(path), uri=True, check_same_thread=not shared)
     try:
         db.execute("PRAGMA schema_version").fetchone()
@@ -1072,7 +1078,8 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
             _refuse_journal_of_another(path)
     db = None
     try:
-        db = sqlite3.connect(path, check_same_thread=not shared) if create else _connect_reader(path, shared)
+        db = (sqlite3.connect(_plain_name(path), check_same_thread=not shared) if create
+              else _connect_reader(path, shared))
         db.execute("PRAGMA foreign_keys = ON")
         if exists and os.path.getsize(path) > 0:
             app = db.execute("PRAGMA application_id").fetchone()[0]
