@@ -132,6 +132,25 @@ def test_a_knowledge_base_named_file_colon_is_that_file(tmp_path, monkeypatch):
     assert not (tmp_path / "x.sqlite").exists()
 
 
+def test_a_knowledge_base_named_by_bytes(tmp_path):
+    # "can't concat str to bytes", for learn(kb=b"...") and KnowledgeBase(b"...") alike
+    path = bytes(tmp_path / "bytes.sqlite")
+    learned = primctl.learn(data.recording("13_30"), kb=path)
+    with primctl.KnowledgeBase(path) as kb:
+        assert kb.path == str(tmp_path / "bytes.sqlite") and kb.primitives == learned.primitives
+
+
+@pytest.mark.parametrize("node", [2 ** 40, -2 ** 40])
+def test_a_node_no_tree_numbers_is_out_of_range(kb_path, node):
+    # pybind11's "incompatible function arguments" of has_node() and node()
+    with primctl.KnowledgeBase(kb_path) as kb:
+        for call in (kb.hmm, lambda n: kb.sequence(n, sample=2), lambda n: kb.sequence(1, to=n)):
+            with pytest.raises(ValueError, match=rf"= {node} is out of range \[1, 2147483647\]"):
+                call(node)
+    with pytest.raises(ValueError, match=rf"node = {node} is out of range"):
+        primctl.learn(data.recording("13_30")).hmm(node)
+
+
 def test_a_knowledge_base_pickles_as_its_file(kb_path):
     # "cannot pickle 'sqlite3.Connection' object": a reader holds no lock, so a copy opens the file again
     with primctl.KnowledgeBase(kb_path) as kb:

@@ -46,10 +46,15 @@ def _primitives(tree: _core.PrimitiveTree) -> list[int]:
     return leaves_below(tree, 0)
 
 
+MAX_NODE = 2 ** 31 - 1
+
+
 def _node_id(value, name: str) -> int:
     """A node's id as an int: an integer (Python's or numpy's), not a string, a float or a bool."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{name} must be an integer (a node's id), got {value!r}")
+    if not -MAX_NODE <= value <= MAX_NODE:  # (what no tree has: the core numbers nodes in int)
+        raise ValueError(f"{name} = {int(value)} is out of range [1, {MAX_NODE}]")
     return int(value)
 
 
@@ -131,6 +136,7 @@ def learn(recordings, config=None, kb=None, asf=None, robot=None, markers: Marke
     if frame_rate is not None:
         frame_rate = arguments.frame_rate(frame_rate, "learn()")
     config = _config(config)
+    kb, asf = (None if p is None else os.fsdecode(p) for p in (kb, asf))
     run, segments, store = learn_files(paths, config, kb_path=kb, command="primctl.learn()", asf=asf, quiet=quiet,
                                        markers=markers, robot=load_robot(robot) if robot else None,
                                        frame_rate=frame_rate)
@@ -147,7 +153,7 @@ class KnowledgeBase:
     lock, so it pickles as its file (the copy opens it again)."""
 
     def __init__(self, path):
-        self.path = os.fspath(path)
+        self.path = os.fsdecode(path)  # (a bytes name too: messages and the files beside it are made of text)
         self._store = open_knowledge_base(self.path)
         self._restored = None
 
