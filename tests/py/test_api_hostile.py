@@ -316,3 +316,17 @@ def test_every_public_name_of_the_api_says_what_it_does():
             if (callable(function) or isinstance(value, property)) and not inspect.getdoc(function):
                 missing.append(f"{cls.__name__}.{name}")
     assert missing == []
+
+
+def test_predict_before_fit_or_after_a_failed_fit_is_not_fitted():
+    # a fit that failed left the boundaries of the one before, which predict() gave as this X's
+    X = np.cumsum(np.random.default_rng(0).normal(size=(300, 2)), axis=0)
+    segmenter = primctl.Segmenter()
+    with pytest.raises(primctl.NotFittedError, match=r"call fit\(X\) first"):
+        segmenter.predict()
+    assert segmenter.fit(X).predict()[-1] == 300
+    with pytest.raises(ValueError, match="too large"):
+        segmenter.fit(X * 1e200)
+    with pytest.raises(primctl.NotFittedError):
+        segmenter.predict()
+    assert not hasattr(segmenter, "boundaries_")

@@ -12,11 +12,13 @@ import numpy as np
 
 from primctl import _core
 from primctl.api import arguments
+from primctl.api.hmm import NotFittedError
 from primctl.config import SegmenterConfig, config_from_dict
 from primctl.pipeline.segmentation import settings_for_channels
 
 # What the segmenter takes from the data itself (the width of X, all its channels, unscaled).
 _DERIVED = ("input_width", "channels", "channel_scale")
+_FITTED = ("boundaries_", "n_samples_", "kernel_width_", "counters_")
 SETTING_NAMES = tuple(name for name in _core.segmenter_setting_names() if name not in _DERIVED)
 
 
@@ -63,7 +65,9 @@ class Segmenter:
 
     def fit(self, X) -> "Segmenter":
         """Segments X (frames, channels); the boundaries are then boundaries_ (frames where a new segment
-        starts) and predict()'s segment ends."""
+        starts) and predict()'s segment ends. A fit that fails leaves nothing of an earlier one."""
+        for name in _FITTED:
+            self.__dict__.pop(name, None)
         if X is None or np.ndim(X) == 0:
             raise ValueError(f"X must be a (frames, channels) array of numbers, got {X!r}")
         X = np.ascontiguousarray(X, dtype=np.float64)
@@ -85,7 +89,7 @@ class Segmenter:
     def predict(self) -> list[int]:
         """The ends of the segments, ruptures' convention: increasing frame numbers, the last one len(X)."""
         if not hasattr(self, "boundaries_"):
-            raise ValueError("this Segmenter has not segmented anything yet: call fit(X) first")
+            raise NotFittedError("this Segmenter has not segmented anything yet: call fit(X) first")
         return [int(b) for b in self.boundaries_] + [self.n_samples_]
 
     def fit_predict(self, X) -> list[int]:
