@@ -234,15 +234,15 @@ def test_sample_checks_its_arguments_naming_them(kwargs, error, message):
 
 def test_segmenter_set_params_follows_scikit_learn():
     segmenter = primctl.Segmenter(frame_rate=120)
-    assert segmenter.set_params(window_length=30, frame_rate=60) is segmenter
-    assert segmenter.get_params()["window_length"] == 30 and segmenter.get_params()["frame_rate"] == 60
-    assert segmenter._core_settings(2).window_length == 30 and segmenter._core_settings(2).downsample == 2
+    assert segmenter.set_params(window_length=35, frame_rate=60) is segmenter
+    assert segmenter.get_params()["window_length"] == 35 and segmenter.get_params()["frame_rate"] == 60
+    assert segmenter._core_settings(2).window_length == 35 and segmenter._core_settings(2).downsample == 2
     with pytest.raises(ValueError, match=r"unknown segmenter settings \['windowlength'\]"):
         segmenter.set_params(windowlength=3)
     with pytest.raises(ValueError, match=r"segmentation.window_length = 1 is out of range"):
         segmenter.set_params(window_length=1)
-    assert segmenter.get_params()["window_length"] == 30  # a refused setting changes nothing
-    assert repr(segmenter) == "Segmenter(frame_rate=60, window_length=30)"
+    assert segmenter.get_params()["window_length"] == 35  # a refused setting changes nothing
+    assert repr(segmenter) == "Segmenter(frame_rate=60, window_length=35)"
 
 
 def test_segmenter_takes_numpy_integers_as_settings():
@@ -330,3 +330,18 @@ def test_predict_before_fit_or_after_a_failed_fit_is_not_fitted():
     with pytest.raises(primctl.NotFittedError):
         segmenter.predict()
     assert not hasattr(segmenter, "boundaries_")
+
+
+def test_a_copy_from_get_params_segments_alike():
+    # get_params() said downsample=1.0 while 4 was in use (120 Hz to 30), so sklearn.base.clone() and
+    # Segmenter(**get_params()) gave a segmenter that averaged nothing and found other boundaries
+    X = np.cumsum(np.random.default_rng(0).normal(size=(1200, 2)), axis=0)
+    segmenter = primctl.Segmenter(frame_rate=120, window_length=40)
+    assert segmenter.get_params()["downsample"] is None
+    copy = primctl.Segmenter(**segmenter.get_params())
+    assert copy._core_settings(2).downsample == segmenter._core_settings(2).downsample == 4
+    assert copy.fit_predict(X) == segmenter.fit_predict(X)
+    assert repr(copy) == "Segmenter(frame_rate=120, window_length=40)"
+    told = primctl.Segmenter(frame_rate=120, downsample=2)
+    assert primctl.Segmenter(**told.get_params())._core_settings(2).downsample == 2
+    assert told.set_params(downsample=None)._core_settings(2).downsample == 4

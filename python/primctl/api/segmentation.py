@@ -34,6 +34,8 @@ class Segmenter:
         self._configure(frame_rate, settings)
 
     def _configure(self, frame_rate, settings: dict) -> None:
+        if settings.get("downsample", 0) is None:  # None: as not given, frame_rate over the processing rate
+            settings = {name: value for name, value in settings.items() if name != "downsample"}
         unknown = sorted(set(settings) - set(SETTING_NAMES))
         if unknown:
             raise ValueError(f"unknown segmenter settings {unknown} (known: {', '.join(SETTING_NAMES)})")
@@ -43,10 +45,13 @@ class Segmenter:
         self.frame_rate, self.settings, self._config = frame_rate, dict(settings), config
 
     def get_params(self, deep: bool = True) -> dict:
-        """frame_rate and every setting by name (deep: no estimator is nested here), as scikit-learn's."""
+        """frame_rate and every setting by name (deep: no estimator is nested here), as scikit-learn's; downsample
+        is None unless given (frames are then averaged by frame_rate over the processing rate), so that
+        Segmenter(**get_params()) and sklearn.base.clone() segment alike."""
         defaults = SegmenterConfig()
         return {"frame_rate": self.frame_rate,
-                **{name: self.settings.get(name, getattr(defaults, name)) for name in SETTING_NAMES}}
+                **{name: self.settings.get(name, None if name == "downsample" else getattr(defaults, name))
+                   for name in SETTING_NAMES}}
 
     def set_params(self, **params) -> "Segmenter":
         """Changes frame_rate or settings, checked as the constructor's (a refused one changes nothing); the
@@ -56,8 +61,10 @@ class Segmenter:
         return self
 
     def __repr__(self) -> str:
-        given = {"frame_rate": self.frame_rate, **self.settings} if self.frame_rate != 30.0 else self.settings
-        return f"Segmenter({', '.join(f'{name}={value!r}' for name, value in given.items())})"
+        """The parameters that differ from the defaults, as scikit-learn shows an estimator."""
+        defaults = Segmenter().get_params()
+        changed = [f"{name}={value!r}" for name, value in self.get_params().items() if value != defaults[name]]
+        return f"Segmenter({', '.join(changed)})"
 
     def _core_settings(self, width: int) -> _core.SegmenterSettings:
         names = [f"x{k}" for k in range(width)]
