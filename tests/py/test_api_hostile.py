@@ -345,3 +345,12 @@ def test_a_copy_from_get_params_segments_alike():
     told = primctl.Segmenter(frame_rate=120, downsample=2)
     assert primctl.Segmenter(**told.get_params())._core_settings(2).downsample == 2
     assert told.set_params(downsample=None)._core_settings(2).downsample == 4
+
+
+@pytest.mark.parametrize("X", [[["a", "b"]], [[1.0, 2.0], [3.0]], None, 2.0])
+def test_what_holds_no_frames_of_numbers_is_refused_naming_x(X):
+    # "could not convert string to float: 'a'", numpy's "inhomogeneous shape", "got shape (1,)" for None
+    with pytest.raises(ValueError, match=r"X must be a \(frames, channels\) array of numbers"):
+        primctl.Segmenter().fit(X)
+    with pytest.raises(ValueError, match=r"X must be a \(frames, dimension\) array of numbers"):
+        _model().score(X)

@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 import numbers
 
+import numpy as np
+
 from primctl.config import STREAM_RATES
 
 MAX_SEED = 2 ** 64 - 1
@@ -43,6 +45,26 @@ def frame_rate(value, where: str) -> float:
         raise ValueError(f"{where}: frame_rate = {_shown(value)} is not a frame rate in "
                          f"[{STREAM_RATES.low:g}, {STREAM_RATES.high:g}] Hz")
     return float(value)
+
+
+def frames(X, columns: str = "channels", one_column: bool = True) -> np.ndarray:
+    """X as a C-ordered float64 array of frames (any numeric array, list of lists, memoryview, DataFrame): a 2-D
+    (frames, columns) one, or if one_column 1-D (one column, as ruptures reads a 1-D signal). ValueError naming X
+    for what holds no numbers (None, a scalar, strings, ragged rows) or has no columns."""
+    try:
+        array = None if X is None else np.asarray(X, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"X must be a (frames, {columns}) array of numbers: {error}") from None
+    if array is None or array.ndim == 0:
+        raise ValueError(f"X must be a (frames, {columns}) array of numbers, got {_shown(X)}")
+    array = np.ascontiguousarray(array)
+    if array.ndim == 1 and one_column:
+        array = array[:, None]
+    if array.ndim != 2:
+        raise ValueError(f"X must be a 2-D array (frames, {columns}), got shape {array.shape}")
+    if array.shape[1] == 0:
+        raise ValueError(f"X has no {columns}: shape {array.shape}")
+    return array
 
 
 def seed(value, name: str) -> int:

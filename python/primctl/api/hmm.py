@@ -53,9 +53,7 @@ class NotFittedError(ValueError, AttributeError):
 def split_sequences(X, lengths=None) -> list[np.ndarray]:
     """hmmlearn's (X, lengths) convention: X stacks the sequences, lengths their frame counts (whole numbers, 150
     or 150.0, >= 0, summing to len(X)). A frame that is not finite is refused naming its row of X."""
-    X = np.ascontiguousarray(X, dtype=np.float64)
-    if X.ndim != 2:
-        raise ValueError(f"X must be a 2-D array (frames, dimension), got shape {X.shape}")
+    X = arguments.frames(X, "dimension", one_column=False)
     bad = np.flatnonzero(~np.isfinite(X).all(axis=1))
     if len(bad):
         raise ValueError(f"X[{bad[0]}] is not finite ({X[bad[0]].tolist()}): "

@@ -75,15 +75,7 @@ class Segmenter:
         starts) and predict()'s segment ends. A fit that fails leaves nothing of an earlier one."""
         for name in _FITTED:
             self.__dict__.pop(name, None)
-        if X is None or np.ndim(X) == 0:
-            raise ValueError(f"X must be a (frames, channels) array of numbers, got {X!r}")
-        X = np.ascontiguousarray(X, dtype=np.float64)
-        if X.ndim == 1:  # one channel, as ruptures reads a 1-D signal
-            X = X[:, None]
-        if X.ndim != 2:
-            raise ValueError(f"X must be a 2-D array (frames, channels), got shape {X.shape}")
-        if X.shape[1] == 0:
-            raise ValueError(f"X has no channels: shape {X.shape}")
+        X = arguments.frames(X)
         segmenter = _core.Segmenter(self._core_settings(X.shape[1]))
         decided = segmenter.run(X)
         rest = segmenter.finish()
