@@ -125,7 +125,7 @@ class Learned:
 
 def learn(recordings, config=None, kb=None, asf=None, robot=None, markers: MarkerOptions | None = None,
           quiet: bool = True, frame_rate: float | None = None) -> Learned:
-    """Segments the recordings (AMC, BVH or C3D files, in this order) and learns their primitives, as
+    """Segments the recordings (AMC, BVH, C3D or TRC files, in this order) and learns their primitives, as
     `primctl learn` does. config: None, a TOML file, a dict of tables ({"segmentation": {...}}) or a Config;
     kb: a knowledge base file to resume from and save to; robot: a robot's name or URDF to learn in its joint
     space; markers: C3D options (body model, marker set); quiet: no progress on stderr; frame_rate: that of the
