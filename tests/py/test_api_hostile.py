@@ -354,3 +354,13 @@ def test_what_holds_no_frames_of_numbers_is_refused_naming_x(X):
         primctl.Segmenter().fit(X)
     with pytest.raises(ValueError, match=r"X must be a \(frames, dimension\) array of numbers"):
         _model().score(X)
+
+
+def test_parameters_of_other_than_n_components_states_are_refused():
+    # set_params(n_components=5) on a model of 3 states scored, decoded and sampled with the 3 without a word
+    model = _model().set_params(n_components=5)
+    X, _ = _model().sample(20, random_state=1)
+    for call in (model.score, model.predict_proba, model.predict, lambda X: model.sample(3)):
+        with pytest.raises(ValueError, match="are of 3 states and n_components is 5"):
+            call(X)
+    assert model.set_params(n_components=3).score(X) == pytest.approx(_model().score(X))

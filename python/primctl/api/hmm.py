@@ -155,7 +155,16 @@ class GaussianHMM:
         return all(hasattr(self, name) for name in ("startprob_", "transmat_", "means_", "_covars_"))
 
     def to_core(self) -> _core.GaussianHmmModel:
-        """The parameters as the core's model (validated there: shapes, probabilities, variances)."""
+        """The parameters as the core's model (validated there: shapes, probabilities, variances), of
+        n_components states."""
+        model = self._parameters()
+        if model.states != self.n_components:
+            raise ValueError(f"the parameters (startprob_, transmat_, means_, covars_) are of {model.states} states "
+                             f"and n_components is {self.n_components}: fit(X) again for {self.n_components}, or "
+                             f"set_params(n_components={model.states})")
+        return model
+
+    def _parameters(self) -> _core.GaussianHmmModel:
         if not self._fitted():
             missing = [name.lstrip("_") for name in ("startprob_", "transmat_", "means_", "_covars_")
                        if not hasattr(self, name)]
@@ -211,7 +220,7 @@ class GaussianHMM:
         settings = self._settings()
         start = init
         if start is None and self._fitted():
-            current = self.to_core()
+            current = self._parameters()
             if current.states == settings.states and current.dimension == sequences[0].shape[1]:
                 start = current
         result = _core.hmm_fit(sequences, settings, start)
