@@ -1,4 +1,8 @@
 // Bindings of primctl/segmentation: conversion only.
+#include <iterator>
+#include <string>
+#include <utility>
+
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -66,14 +70,40 @@ void bind_segmentation(py::module_& m) {
     m.def("segmenter_setting_names", &segmenter_setting_names,
           "Field names of SegmenterSettings in C++ declaration order.");
 
-    py::class_<SegmenterCounters>(m, "SegmenterCounters")
-        .def_readonly("frames", &SegmenterCounters::frames)
-        .def_readonly("invalid_frames", &SegmenterCounters::invalid_frames)
-        .def_readonly("processed_frames", &SegmenterCounters::processed_frames)
-        .def_readonly("points", &SegmenterCounters::points)
-        .def_readonly("windows", &SegmenterCounters::windows)
-        .def_readonly("boundaries", &SegmenterCounters::boundaries)
-        .def_readonly("forced_decisions", &SegmenterCounters::forced_decisions);
+    // The counters by name, in declaration order: the attributes, the repr and the pickled state.
+    static const std::pair<const char*, Index SegmenterCounters::*> counter_fields[] = {
+        {"frames", &SegmenterCounters::frames},
+        {"invalid_frames", &SegmenterCounters::invalid_frames},
+        {"processed_frames", &SegmenterCounters::processed_frames},
+        {"points", &SegmenterCounters::points},
+        {"windows", &SegmenterCounters::windows},
+        {"boundaries", &SegmenterCounters::boundaries},
+        {"forced_decisions", &SegmenterCounters::forced_decisions}};
+    py::class_<SegmenterCounters> counters(m, "SegmenterCounters");
+    for (const auto& [name, field] : counter_fields) counters.def_readonly(name, field);
+    counters
+        .def("__repr__",
+             [](const SegmenterCounters& c) {
+                 std::string text = "SegmenterCounters(";
+                 for (const auto& [name, field] : counter_fields)
+                     text += std::string(text.back() == '(' ? "" : ", ") + name + "=" + std::to_string(c.*field);
+                 return text + ")";
+             })
+        .def(py::pickle(
+            [](const SegmenterCounters& c) {
+                py::tuple state(std::size(counter_fields));
+                size_t k = 0;
+                for (const auto& entry : counter_fields) state[k++] = c.*entry.second;
+                return state;
+            },
+            [](const py::tuple& state) {
+                require(state.size() == std::size(counter_fields), "SegmenterCounters: a pickled state of ",
+                        std::size(counter_fields), " counters, got ", state.size());
+                SegmenterCounters c;
+                size_t k = 0;
+                for (const auto& entry : counter_fields) c.*entry.second = state[k++].cast<Index>();
+                return c;
+            }));
 
     py::class_<Segmenter>(m, "Segmenter", "Streaming Kohlmorgen-Lemm segmenter.")
         .def(py::init<const SegmenterSettings&>(), py::arg("settings"))

@@ -364,3 +364,15 @@ def test_parameters_of_other_than_n_components_states_are_refused():
         with pytest.raises(ValueError, match="are of 3 states and n_components is 5"):
             call(X)
     assert model.set_params(n_components=3).score(X) == pytest.approx(_model().score(X))
+
+
+def test_a_fitted_segmenter_pickles_and_shows_its_counters():
+    # "cannot pickle 'primctl._core.SegmenterCounters' object" (joblib, multiprocessing, copy.deepcopy)
+    import copy
+
+    X = np.cumsum(np.random.default_rng(0).normal(size=(300, 2)), axis=0)
+    segmenter = primctl.Segmenter(window_length=35).fit(X)
+    for twin in (pickle.loads(pickle.dumps(segmenter)), copy.deepcopy(segmenter)):
+        assert twin.predict() == segmenter.predict() and repr(twin) == repr(segmenter)
+        assert twin.counters_.processed_frames == segmenter.counters_.processed_frames == 300
+    assert repr(segmenter.counters_).startswith("SegmenterCounters(frames=300, invalid_frames=0, processed_frames=300")
