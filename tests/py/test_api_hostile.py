@@ -376,3 +376,22 @@ def test_a_fitted_segmenter_pickles_and_shows_its_counters():
         assert twin.predict() == segmenter.predict() and repr(twin) == repr(segmenter)
         assert twin.counters_.processed_frames == segmenter.counters_.processed_frames == 300
     assert repr(segmenter.counters_).startswith("SegmenterCounters(frames=300, invalid_frames=0, processed_frames=300")
+
+
+@pytest.mark.parametrize("smoothing, error, message", [
+    ("2", TypeError, "smoothing must be a number, got '2'"),
+    (True, TypeError, "smoothing must be a number, got True"),
+    (5000, ValueError, r"smoothing = 5000 is out of range \[0, 1000\]"),
+])
+def test_generation_smoothing_is_a_number_of_frames_in_range(kb_path, smoothing, error, message):
+    # "2" was parsed, True was 1 frame; GaussianHMM(smoothing=5000) was taken and refused by generate() only
+    with primctl.KnowledgeBase(kb_path) as kb:
+        with pytest.raises(error, match=message):
+            kb.generate(kb.primitives[0], smoothing=smoothing)
+        model = kb.hmm(kb.primitives[0])
+    with pytest.raises(error, match=message):
+        model.generate(smoothing=smoothing)
+    with pytest.raises(error, match=message):
+        primctl.GaussianHMM(smoothing=smoothing)
+    with pytest.raises(TypeError, match="max_length must be an integer, got 2.5"):  # was 2 frames
+        model.generate(max_length=2.5)

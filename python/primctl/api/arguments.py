@@ -39,6 +39,15 @@ def number(value, name: str, positive: bool = False) -> float:
     return value
 
 
+def ranged(value, name: str, allowed) -> float:
+    """value as a float within one of the core's setting ranges (_core.setting_ranges()): a real number."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a number, got {_shown(value)}")
+    if not allowed.contains(float(value)):
+        raise ValueError(f"{name} = {float(value):g} is out of range {allowed.text}")
+    return float(value)
+
+
 def frame_rate(value, where: str) -> float:
     """A stream's frame rate in Hz, the range of the command line's --frame-rate."""
     if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and float(value) in STREAM_RATES):

@@ -25,6 +25,7 @@ from primctl import _core
 from primctl.api import arguments
 
 _TOPOLOGIES = {"left-to-right": _core.Topology.left_to_right, "ergodic": _core.Topology.ergodic}
+_GENERATION = _core.setting_ranges()["generation"]  # smoothing, max_length
 COVARIANCE_TYPES = ("diag",)  # the core's HMMs have diagonal covariances only
 MAX_STATES = 10000
 MAX_FRAMES = 2 ** 31 - 1  # the core counts frames in int
@@ -133,7 +134,7 @@ class GaussianHMM:
         arguments.integer(self.n_iter, "n_iter", 0, 100000)
         arguments.number(self.tol, "tol")
         arguments.number(self.min_covar, "min_covar", positive=True)
-        arguments.number(self.smoothing, "smoothing")
+        arguments.ranged(self.smoothing, "smoothing", _GENERATION["smoothing"])
         if not isinstance(self.random_state, (type(None), np.random.Generator, np.random.RandomState)):
             _seed(self.random_state)  # (an integer: checked; a generator is drawn from by sample() only)
         if self.covariance_type not in COVARIANCE_TYPES:
@@ -286,8 +287,10 @@ class GaussianHMM:
         """The primitive's deterministic motion: state means held for their expected durations, low-pass
         filtered (smoothing frames; default the model's)."""
         settings = _core.GenerationSettings()
-        settings.smoothing = self.smoothing if smoothing is None else float(smoothing)
-        settings.max_length = int(max_length)
+        settings.smoothing = arguments.ranged(self.smoothing if smoothing is None else smoothing, "smoothing",
+                                              _GENERATION["smoothing"])
+        settings.max_length = arguments.integer(max_length, "max_length", int(_GENERATION["max_length"].min),
+                                                int(_GENERATION["max_length"].max))
         return np.asarray(_core.hmm_generate(self.to_core(), settings))
 
     def distance(self, X_self, other: "GaussianHMM", X_other) -> float:

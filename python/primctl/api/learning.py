@@ -231,6 +231,8 @@ class KnowledgeBase:
         """A primitive's motion (primctl generate): .frames (T, channels) in the recordings' units, .channels,
         .rate."""
         primitive = _node_id(primitive, "primitive")
+        if smoothing is not None:
+            smoothing = arguments.ranged(smoothing, "smoothing", _core.setting_ranges()["generation"]["smoothing"])
         self._open()
         return generate_primitive(self.path, primitive, smoothing=smoothing)
 
