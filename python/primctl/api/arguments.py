@@ -12,6 +12,7 @@ import numpy as np
 from primctl.config import STREAM_RATES
 
 MAX_SEED = 2 ** 64 - 1
+MAX_NODE = 2 ** 31 - 1  # the core numbers a tree's nodes in int
 
 
 def _shown(value) -> str:
@@ -27,6 +28,17 @@ def integer(value, name: str, low: int, high: int, high_text: str | None = None)
     if not low <= value <= high:
         raise ValueError(f"{name} = {value} is out of range [{low}, {high_text or high}]")
     return value
+
+
+def node_id(value, name: str) -> int:
+    """A node's id as an int: an integer (Python's or numpy's), not a string, a float or a bool. Whether the tree
+    has it is the caller's to say (its message lists the nodes there are); one past what any tree numbers is out
+    of range here."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer (a node's id), got {_shown(value)}")
+    if not -MAX_NODE <= value <= MAX_NODE:
+        raise ValueError(f"{name} = {int(value)} is out of range [1, {MAX_NODE}]")
+    return int(value)
 
 
 def number(value, name: str, positive: bool = False) -> float:

@@ -9,7 +9,6 @@ Both are the command line's own code (primctl/pipeline, primctl/kb) over the C++
 from __future__ import annotations
 
 import dataclasses
-import numbers
 import os
 
 import numpy as np
@@ -44,18 +43,6 @@ def _config(config) -> Config:
 
 def _primitives(tree: _core.PrimitiveTree) -> list[int]:
     return leaves_below(tree, 0)
-
-
-MAX_NODE = 2 ** 31 - 1
-
-
-def _node_id(value, name: str) -> int:
-    """A node's id as an int: an integer (Python's or numpy's), not a string, a float or a bool."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name} must be an integer (a node's id), got {value!r}")
-    if not -MAX_NODE <= value <= MAX_NODE:  # (what no tree has: the core numbers nodes in int)
-        raise ValueError(f"{name} = {int(value)} is out of range [1, {MAX_NODE}]")
-    return int(value)
 
 
 def _recording_paths(recordings) -> list[str]:
@@ -116,7 +103,7 @@ class Learned:
 
     def hmm(self, node: int) -> GaussianHMM:
         """The HMM of a node of the tree (a primitive, or a group) as a GaussianHMM."""
-        node = _node_id(node, "node")
+        node = arguments.node_id(node, "node")
         if node == 0:
             raise ValueError("node 0 is the root of the tree: it has no HMM (its children are the top groups and "
                              "primitives)")
@@ -222,7 +209,7 @@ class KnowledgeBase:
 
     def hmm(self, primitive: int) -> GaussianHMM:
         """The HMM of a primitive as a GaussianHMM (in the knowledge base's units: radians)."""
-        primitive = _node_id(primitive, "primitive")
+        primitive = arguments.node_id(primitive, "primitive")
         tree = self.tree
         check_primitive(tree, primitive, self.path)
         return GaussianHMM.from_core(tree.node(primitive).model)
@@ -230,7 +217,7 @@ class KnowledgeBase:
     def generate(self, primitive: int, smoothing: float | None = None) -> GeneratedMotion:
         """A primitive's motion (primctl generate): .frames (T, channels) in the recordings' units, .channels,
         .rate."""
-        primitive = _node_id(primitive, "primitive")
+        primitive = arguments.node_id(primitive, "primitive")
         if smoothing is not None:
             smoothing = arguments.ranged(smoothing, "smoothing", _core.setting_ranges()["generation"]["smoothing"])
         self._open()
@@ -241,8 +228,8 @@ class KnowledgeBase:
         `sample` transitions (0 to 10000; it ends early at a node no transition leaves) drawn with `seed`."""
         if (to is None) == (sample is None):
             raise ValueError("sequence() takes to= (the most likely path) or sample= (a random walk), one of them")
-        start = _node_id(start, "start")
-        to = None if to is None else _node_id(to, "to")
+        start = arguments.node_id(start, "start")
+        to = None if to is None else arguments.node_id(to, "to")
         if sample is not None:
             sample = arguments.integer(sample, "sample", 0, MAX_SAMPLE_STEPS)
         seed = arguments.seed(seed, "seed")
