@@ -183,6 +183,7 @@ def test_hmm_parameters_are_checked_naming_them(params, error, message):
     with pytest.raises(error, match=message):
         model.set_params(**params)
     assert model.get_params() == primctl.GaussianHMM(n_components=4).get_params()  # a refused value changes nothing
+    assert primctl.GaussianHMM(n_iter=10 ** 6).n_iter == 10 ** 6  # (many iterations are the user's to ask for)
     primctl.GaussianHMM(n_components=np.int64(3), n_iter=np.int32(5), tol=np.float32(1e-3)).fit(
         np.random.default_rng(0).normal(size=(60, 2)))
 

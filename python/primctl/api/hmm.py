@@ -28,7 +28,7 @@ _TOPOLOGIES = {"left-to-right": _core.Topology.left_to_right, "ergodic": _core.T
 _GENERATION = _core.setting_ranges()["generation"]  # smoothing, max_length
 COVARIANCE_TYPES = ("diag",)  # the core's HMMs have diagonal covariances only
 MAX_STATES = 10000
-MAX_FRAMES = 2 ** 31 - 1  # the core counts frames in int
+MAX_INT = 2 ** 31 - 1  # the core counts frames and iterations in int
 
 
 def _seed(random_state) -> int:
@@ -131,7 +131,7 @@ class GaussianHMM:
     def _check_parameters(self) -> None:
         """The constructor's parameters, each checked by its name (the core's own checks name its fields)."""
         arguments.integer(self.n_components, "n_components", 1, MAX_STATES)
-        arguments.integer(self.n_iter, "n_iter", 0, 100000)
+        arguments.integer(self.n_iter, "n_iter", 0, MAX_INT)
         arguments.number(self.tol, "tol")
         arguments.number(self.min_covar, "min_covar", positive=True)
         arguments.ranged(self.smoothing, "smoothing", _GENERATION["smoothing"])
@@ -278,7 +278,7 @@ class GaussianHMM:
         """(frames (n_samples, D), states (n_samples,)), drawn by the core from a seed: random_state, else the
         model's random_state, else a fresh one (an int seed, 0 to 2^64 - 1, repeats the draw; a numpy Generator
         or RandomState gives the seed)."""
-        n_samples = arguments.integer(n_samples, "n_samples", 0, MAX_FRAMES)
+        n_samples = arguments.integer(n_samples, "n_samples", 0, MAX_INT)
         seed = _seed(self.random_state if random_state is None else random_state)
         X, states = _core.hmm_sample(self.to_core(), n_samples, seed)
         return np.asarray(X), np.asarray(states)
