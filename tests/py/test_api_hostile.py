@@ -170,7 +170,8 @@ def test_a_knowledge_base_pickles_as_its_file(kb_path):
     ({"n_components": "3"}, TypeError, "n_components must be an integer, got '3'"),
     ({"n_components": True}, TypeError, "n_components must be an integer, got True"),
     ({"n_iter": -1}, ValueError, r"n_iter = -1 is out of range \[0, "),
-    ({"tol": float("nan")}, ValueError, r"tol = nan is not a finite number >= 0"),
+    ({"tol": float("nan")}, ValueError, r"tol = nan is no gain a fit can fall below"),
+    ({"tol": "1e-3"}, TypeError, "tol must be a number, got '1e-3'"),
     ({"min_covar": 0}, ValueError, r"min_covar = 0 is not a finite number > 0"),
     ({"min_covar": "1e-3"}, TypeError, "min_covar must be a number, got '1e-3'"),
 ])
@@ -184,6 +185,7 @@ def test_hmm_parameters_are_checked_naming_them(params, error, message):
         model.set_params(**params)
     assert model.get_params() == primctl.GaussianHMM(n_components=4).get_params()  # a refused value changes nothing
     assert primctl.GaussianHMM(n_iter=10 ** 6).n_iter == 10 ** 6  # (many iterations are the user's to ask for)
+    assert primctl.GaussianHMM(tol=-np.inf).tol == -np.inf  # (every iteration, asked for: hmmlearn takes it)
     primctl.GaussianHMM(n_components=np.int64(3), n_iter=np.int32(5), tol=np.float32(1e-3)).fit(
         np.random.default_rng(0).normal(size=(60, 2)))
 

@@ -41,11 +41,16 @@ def node_id(value, name: str) -> int:
     return int(value)
 
 
-def number(value, name: str, positive: bool = False) -> float:
-    """value as a finite float >= 0 (> 0 if positive): a real number, not a bool or a string."""
+def real(value, name: str) -> float:
+    """value as a float: a real number (Python's or numpy's), not a bool or a string; nan and inf as they are."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a number, got {_shown(value)}")
-    value = float(value)
+    return float(value)
+
+
+def number(value, name: str, positive: bool = False) -> float:
+    """value as a finite float >= 0 (> 0 if positive): a real number, not a bool or a string."""
+    value = real(value, name)
     if not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
         raise ValueError(f"{name} = {value:g} is not a finite number {'>' if positive else '>='} 0")
     return value
@@ -53,11 +58,10 @@ def number(value, name: str, positive: bool = False) -> float:
 
 def ranged(value, name: str, allowed) -> float:
     """value as a float within one of the core's setting ranges (_core.setting_ranges()): a real number."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name} must be a number, got {_shown(value)}")
-    if not allowed.contains(float(value)):
-        raise ValueError(f"{name} = {float(value):g} is out of range {allowed.text}")
-    return float(value)
+    value = real(value, name)
+    if not allowed.contains(value):
+        raise ValueError(f"{name} = {value:g} is out of range {allowed.text}")
+    return value
 
 
 def frame_rate(value, where: str) -> float:

@@ -132,7 +132,8 @@ class GaussianHMM:
         """The constructor's parameters, each checked by its name (the core's own checks name its fields)."""
         arguments.integer(self.n_components, "n_components", 1, MAX_STATES)
         arguments.integer(self.n_iter, "n_iter", 0, MAX_INT)
-        arguments.number(self.tol, "tol")
+        if np.isnan(arguments.real(self.tol, "tol")):  # (any other: -inf runs every iteration, as hmmlearn's)
+            raise ValueError("tol = nan is no gain a fit can fall below: it would run every iteration unasked")
         arguments.number(self.min_covar, "min_covar", positive=True)
         arguments.ranged(self.smoothing, "smoothing", _GENERATION["smoothing"])
         if not isinstance(self.random_state, (type(None), np.random.Generator, np.random.RandomState)):
