@@ -398,3 +398,10 @@ def test_generation_smoothing_is_a_number_of_frames_in_range(kb_path, smoothing,
         primctl.GaussianHMM(smoothing=smoothing)
     with pytest.raises(TypeError, match="max_length must be an integer, got 2.5"):  # was 2 frames
         model.generate(max_length=2.5)
+
+
+def test_training_data_too_large_for_an_hmm_is_refused_saying_so():
+    # "variances must be positive and finite", of variances nobody gave
+    X = np.random.default_rng(0).normal(size=(50, 2)) * 1e200
+    with pytest.raises(ValueError, match="the training data's values are too large for an HMM .* scale them down"):
+        primctl.GaussianHMM(n_components=2).fit(X)

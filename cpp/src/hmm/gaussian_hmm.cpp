@@ -501,6 +501,13 @@ GaussianHmm initial_model(const std::vector<ConstSequence>& sequences, const Tra
             count[k] += 1;
         }
     }
+    if (!square.allFinite()) {  // values past about 1e154: their squares overflow, and every variance with them
+        double largest = 0;
+        for (const auto& s : sequences)
+            if (s.size() > 0) largest = std::max(largest, s.cwiseAbs().maxCoeff());
+        require(false, "the training data's values are too large for an HMM (up to ", largest,
+                "): their squares overflow; scale them down");
+    }
     // A state no frame fell into (sequences shorter than K) borrows the overall statistics.
     const RowMatrix overall_mean = sum.colwise().sum() / double(total);
     const RowMatrix overall_square = square.colwise().sum() / double(total);

@@ -284,6 +284,21 @@ TEST(GaussianHmm, DistanceIsZeroToItselfSymmetricAndGrowsWithDifference) {
     EXPECT_GT(distance(a, {xa}, c, {xc}), distance(a, {xa}, b, {xb}));
 }
 
+TEST(GaussianHmm, TrainingDataTooLargeForItsSquaresIsRefusedSayingSo) {
+    // "variances must be positive and finite", of variances nobody gave
+    RowMatrix x = some_frames(40) * 1e200;
+    TrainingSettings settings;
+    settings.states = 2;
+    try {
+        fit({x}, settings);
+        FAIL() << "expected an error";
+    } catch (const Error& e) {
+        const std::string message = e.what();
+        EXPECT_NE(message.find("the training data's values are too large for an HMM"), std::string::npos) << message;
+        EXPECT_NE(message.find("scale them down"), std::string::npos) << message;
+    }
+}
+
 TEST(GaussianHmm, DistanceNamesWhichModelsDataIsEmptyAndModelsOfTwoDimensions) {
     // The first model's data empty was "the second model's data is empty"; models of 2 and 3 dimensions were
     // "sequence has 3 values per frame, the model 2", of one sequence.
