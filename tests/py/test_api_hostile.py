@@ -63,6 +63,8 @@ def test_learned_boundaries_of_a_recording_given_twice_is_refused():
     learned = primctl.learn([recording, recording])
     with pytest.raises(ValueError, match=r"given 2 times"):
         learned.boundaries(recording)
+    with pytest.raises(ValueError, match=r"13_3\.amc\.gz was not given to learn\(\) \(its recordings: "):
+        learned.boundaries("13_3.amc.gz")  # a name mistyped gave [] as a recording of one segment does
 
 
 def test_learned_shows_a_short_summary_in_a_notebook():

@@ -94,8 +94,12 @@ class Learned:
 
     def boundaries(self, source) -> list[int]:
         """The frames where a new segment of the recording `source` (as given to learn()) starts; ValueError for a
-        recording given more than once (its passes' segments are in .segments, in the order learned)."""
+        recording not given, or given more than once (its passes' segments are in .segments, in the order
+        learned)."""
         source = os.fsdecode(source)
+        if source not in self.sources:
+            given = ", ".join(self.sources[:5]) + (f" and {len(self.sources) - 5} more" if len(self.sources) > 5 else "")
+            raise ValueError(f"{source} was not given to learn() (its recordings: {given})")
         if self.sources.count(source) > 1:
             raise ValueError(f"{source} was given {self.sources.count(source)} times to learn(): its boundaries "
                              f"are those of each pass; its segments are in .segments, in the order learned")
