@@ -98,7 +98,8 @@ class Learned:
         learned)."""
         source = os.fsdecode(source)
         if source not in self.sources:
-            given = ", ".join(self.sources[:5]) + (f" and {len(self.sources) - 5} more" if len(self.sources) > 5 else "")
+            more = len(self.sources) - 5
+            given = ", ".join(self.sources[:5]) + (f" and {more} more" if more > 0 else "")
             raise ValueError(f"{source} was not given to learn() (its recordings: {given})")
         if self.sources.count(source) > 1:
             raise ValueError(f"{source} was given {self.sources.count(source)} times to learn(): its boundaries "
