@@ -256,6 +256,9 @@ def test_segmenter_takes_numpy_integers_as_settings():
     for width in np.arange(20, 50, 10):
         assert primctl.Segmenter(window_length=width).fit_predict(X) == \
             primctl.Segmenter(window_length=int(width)).fit_predict(X)
+    segmenter = primctl.Segmenter(window_length=np.int64(40), switch_cost=np.float32(3))
+    assert type(segmenter.get_params()["window_length"]) is int and type(segmenter.get_params()["switch_cost"]) is float
+    assert repr(segmenter) == "Segmenter(window_length=40, switch_cost=3.0)"
 
 
 @pytest.mark.parametrize("X, message", [

@@ -42,7 +42,9 @@ class Segmenter:
         arguments.frame_rate(frame_rate, "Segmenter()")
         # the columns of X have no joints' names: every one is used
         config = config_from_dict({"segmentation": settings, "input": {"exclude_joints": []}}, source="Segmenter()")
-        self.frame_rate, self.settings, self._config = frame_rate, dict(settings), config
+        # (each setting as the table holds it: a numpy number given is a Python one there)
+        self.settings = {name: getattr(config.segmentation, name) for name in settings}
+        self.frame_rate, self._config = frame_rate, config
 
     def get_params(self, deep: bool = True) -> dict:
         """frame_rate and every setting by name (deep: no estimator is nested here), as scikit-learn's; downsample
