@@ -501,6 +501,13 @@ GaussianHmm initial_model(const std::vector<ConstSequence>& sequences, const Tra
             count[k] += 1;
         }
     }
+    if (!square.allFinite()) {  // values past about 1e154: their squares overflow, and every variance with them
+        double largest = 0;
+        for (const auto& s : sequences)
+            if (s.size() > 0) largest = std::max(largest, s.cwiseAbs().maxCoeff());
+        require(false, "the training data's values are too large for an HMM (up to ", largest,
+                "): their squares overflow; scale them down");
+    }
     // A state no frame fell into (sequences shorter than K) borrows the overall statistics.
     const RowMatrix overall_mean = sum.colwise().sum() / double(total);
     const RowMatrix overall_square = square.colwise().sum() / double(total);
@@ -735,6 +742,16 @@ double directed_distance(const GaussianHmm& model_1, const GaussianHmm& model_2,
 
 double distance(const GaussianHmm& model_1, const std::vector<ConstSequence>& data_1, const GaussianHmm& model_2,
                 const std::vector<ConstSequence>& data_2) {
+    // Checked here, by which model, as each directed distance sees the other's data as "the second model's".
+    require(model_1.dimension() == model_2.dimension(), "the models have ", model_1.dimension(), " and ",
+            model_2.dimension(), " output dimensions: their distance compares models of one kind of data");
+    const auto frames = [](const std::vector<ConstSequence>& data) {
+        Index n = 0;
+        for (const auto& o : data) n += o.rows();
+        return n;
+    };
+    require(frames(data_1) > 0, "the first model's data has no frames: the distance needs each model's data");
+    require(frames(data_2) > 0, "the second model's data has no frames: the distance needs each model's data");
     return 0.5 * (directed_distance(model_1, model_2, data_2) + directed_distance(model_2, model_1, data_1));
 }
 

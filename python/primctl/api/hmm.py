@@ -9,20 +9,41 @@ core has), min_covar, n_iter, tol, random_state; learned attributes end in `_`: 
 or (K, D, D) diagonal matrices); log_likelihoods_ (per Baum-Welch iteration), converged_, n_iter_. What differs
 from hmmlearn: the default topology is left-to-right (topology='ergodic' for hmmlearn's), tol is the gain of
 the mean log-likelihood per frame (hmmlearn: of the total), fit() starts from the current parameters once fitted
-(hmmlearn: init_params decides), and generate() and distance() are the primitives' own (Kulic et al.).
-get_params() and set_params() follow scikit-learn, so that sklearn.base.clone() copies the settings only.
+(unless n_components or the data's dimension changed since; hmmlearn: init_params decides), and generate() and
+distance() are the primitives' own (Kulic et al.). get_params() and set_params() follow scikit-learn, so that
+sklearn.base.clone() copies the settings only.
 """
 
 from __future__ import annotations
 
 import inspect
+import numbers
 
 import numpy as np
 
 from primctl import _core
+from primctl.api import arguments
 
 _TOPOLOGIES = {"left-to-right": _core.Topology.left_to_right, "ergodic": _core.Topology.ergodic}
+_GENERATION = _core.setting_ranges()["generation"]  # smoothing, max_length
 COVARIANCE_TYPES = ("diag",)  # the core's HMMs have diagonal covariances only
+MAX_STATES = 10000
+MAX_INT = 2 ** 31 - 1  # the core counts frames and iterations in int
+
+
+def _seed(random_state) -> int:
+    """The core's seed for a random_state: None (a fresh one), an integer in [0, 2^64 - 1], a numpy Generator or
+    RandomState (which gives one)."""
+    if random_state is None:
+        random_state = np.random.default_rng()
+    if isinstance(random_state, np.random.Generator):
+        return int(random_state.integers(0, 2 ** 63))
+    if isinstance(random_state, np.random.RandomState):
+        return int(random_state.randint(0, 2 ** 31))
+    if isinstance(random_state, bool) or not isinstance(random_state, numbers.Integral):
+        raise TypeError(f"random_state must be None, an integer seed (0 to 2^64 - 1), a numpy Generator or "
+                        f"RandomState, got {random_state!r}")
+    return arguments.seed(random_state, "random_state")
 
 
 class NotFittedError(ValueError, AttributeError):
@@ -31,26 +52,44 @@ class NotFittedError(ValueError, AttributeError):
 
 
 def split_sequences(X, lengths=None) -> list[np.ndarray]:
-    """hmmlearn's (X, lengths) convention: X stacks the sequences, lengths their frame counts."""
-    X = np.ascontiguousarray(X, dtype=np.float64)
-    if X.ndim != 2:
-        raise ValueError(f"X must be a 2-D array (frames, dimension), got shape {X.shape}")
+    """hmmlearn's (X, lengths) convention: X stacks the sequences, lengths their frame counts (whole numbers, 150
+    or 150.0, >= 0, summing to len(X)). A frame that is not finite is refused naming its row of X."""
+    X = arguments.frames(X, "dimension", one_column=False)
+    bad = np.flatnonzero(~np.isfinite(X).all(axis=1))
+    if len(bad):
+        raise ValueError(f"X[{bad[0]}] is not finite ({X[bad[0]].tolist()}): "
+                         f"{len(bad)} frame{'s' if len(bad) > 1 else ''} of X "
+                         f"{'are' if len(bad) > 1 else 'is'} not")
     if lengths is None:
         return [X]
-    given = list(lengths)
-    try:
-        lengths = [int(n) for n in given]
-    except (TypeError, ValueError, OverflowError):  # (a NaN, an infinity, a list in the list)
-        lengths = None
-    if lengths is None or any(n != whole for n, whole in zip(given, lengths)):
+    if isinstance(lengths, (str, bytes)) or not np.iterable(lengths):
+        raise TypeError(f"lengths must be a sequence of frame counts, got {lengths!r}")
+    given = [_plain(n) for n in lengths]
+    if not all(isinstance(n, numbers.Real) and not isinstance(n, bool) for n in given):
+        raise TypeError(f"lengths must be whole numbers of frames, got {given}")
+    if not all(float(n).is_integer() for n in given):  # (150.5, a NaN, an infinity: never truncated)
         raise ValueError(f"lengths {given} must be whole numbers of frames")
+    lengths = [int(n) for n in given]
     if any(n < 0 for n in lengths) or sum(lengths) != len(X):
         raise ValueError(f"lengths {lengths} must be >= 0 and sum to the {len(X)} frames of X")
     edges = np.cumsum([0] + lengths)
     return [X[a:b] for a, b in zip(edges[:-1], edges[1:])]
 
 
+def _plain(value):
+    """A numpy scalar as the Python value it holds (for messages)."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
 class GaussianHMM:
+    """A hidden Markov model with diagonal-Gaussian emissions, hmmlearn's GaussianHMM over the C++ core.
+
+    n_components: states (1 to 10000); covariance_type: 'diag' only; min_covar: the variances' floor (> 0);
+    topology: 'left-to-right' (the primitives', the default) or 'ergodic' (hmmlearn's); n_iter: most Baum-Welch
+    iterations; tol: the gain of the mean log-likelihood per frame that ends them; random_state: sample()'s seed
+    (None, an int, a numpy Generator or RandomState); smoothing: generate()'s low-pass width in frames. The
+    module's docstring says what differs from hmmlearn."""
+
     def __init__(self, n_components: int = 10, covariance_type: str = "diag", min_covar: float = 1e-4,
                  topology: str = "left-to-right", n_iter: int = 30, tol: float = 1e-4, random_state=None,
                  smoothing: float = 2.0):
@@ -69,12 +108,20 @@ class GaussianHMM:
         return {name: getattr(self, name) for name in self._parameter_names()}
 
     def set_params(self, **params) -> "GaussianHMM":
+        """Changes parameters by name, checked as the constructor's (a refused one changes nothing); returns self."""
         valid = self._parameter_names()
-        for name, value in params.items():
+        for name in params:
             if name not in valid:
                 raise ValueError(f"invalid parameter {name!r} for GaussianHMM (valid: {', '.join(valid)})")
+        before = self.get_params()
+        for name, value in params.items():
             setattr(self, name, value)
-        self._check_parameters()
+        try:
+            self._check_parameters()
+        except (TypeError, ValueError):
+            for name, value in before.items():  # a refused value changes nothing
+                setattr(self, name, value)
+            raise
         return self
 
     def __repr__(self) -> str:
@@ -83,6 +130,15 @@ class GaussianHMM:
         return f"GaussianHMM({', '.join(changed)})"
 
     def _check_parameters(self) -> None:
+        """The constructor's parameters, each checked by its name (the core's own checks name its fields)."""
+        arguments.integer(self.n_components, "n_components", 1, MAX_STATES)
+        arguments.integer(self.n_iter, "n_iter", 0, MAX_INT)
+        if np.isnan(arguments.real(self.tol, "tol")):  # (any other: -inf runs every iteration, as hmmlearn's)
+            raise ValueError("tol = nan is no gain a fit can fall below: it would run every iteration unasked")
+        arguments.number(self.min_covar, "min_covar", positive=True)
+        arguments.ranged(self.smoothing, "smoothing", _GENERATION["smoothing"])
+        if not isinstance(self.random_state, (type(None), np.random.Generator, np.random.RandomState)):
+            _seed(self.random_state)  # (an integer: checked; a generator is drawn from by sample() only)
         if self.covariance_type not in COVARIANCE_TYPES:
             raise ValueError(f"covariance_type={self.covariance_type!r} is not available: primctl's HMMs have "
                              f"diagonal covariances only (covariance_type='diag')")
@@ -102,7 +158,16 @@ class GaussianHMM:
         return all(hasattr(self, name) for name in ("startprob_", "transmat_", "means_", "_covars_"))
 
     def to_core(self) -> _core.GaussianHmmModel:
-        """The parameters as the core's model (validated there: shapes, probabilities, variances)."""
+        """The parameters as the core's model (validated there: shapes, probabilities, variances), of
+        n_components states."""
+        model = self._parameters()
+        if model.states != self.n_components:
+            raise ValueError(f"the parameters (startprob_, transmat_, means_, covars_) are of {model.states} states "
+                             f"and n_components is {self.n_components}: fit(X) again for {self.n_components}, or "
+                             f"set_params(n_components={model.states})")
+        return model
+
+    def _parameters(self) -> _core.GaussianHmmModel:
         if not self._fitted():
             missing = [name.lstrip("_") for name in ("startprob_", "transmat_", "means_", "_covars_")
                        if not hasattr(self, name)]
@@ -146,14 +211,21 @@ class GaussianHMM:
 
     @property
     def n_features(self) -> int:
+        """The dimension of the frames (means_' columns; 0 before the means are known)."""
         return int(np.shape(self.means_)[1]) if hasattr(self, "means_") else 0
 
     # -- hmmlearn's interface
     def fit(self, X, lengths=None, init: _core.GaussianHmmModel | None = None) -> "GaussianHMM":
-        """Baum-Welch from `init`, or from the current parameters if fitted, or from the default start."""
+        """Baum-Welch from `init`, or from the current parameters if fitted (with n_components states, of X's
+        dimension: after set_params(n_components=...), or on other data, from the default start), or from the
+        default start."""
         sequences = split_sequences(X, lengths)
         settings = self._settings()
-        start = init if init is not None else (self.to_core() if self._fitted() else None)
+        start = init
+        if start is None and self._fitted():
+            current = self._parameters()
+            if current.states == settings.states and current.dimension == sequences[0].shape[1]:
+                start = current
         result = _core.hmm_fit(sequences, settings, start)
         self._store(result.model)
         self.log_likelihoods_ = list(result.log_likelihoods)
@@ -184,7 +256,8 @@ class GaussianHMM:
         return self.score_samples(X, lengths)[1]
 
     def decode(self, X, lengths=None, algorithm: str = "viterbi") -> tuple[float, np.ndarray]:
-        """(log probability of the best state path, the path): Viterbi, the one decoder of the core."""
+        """(log probability of the best state path, the path): Viterbi, the one decoder of the core; ValueError for
+        a sequence impossible under the model (no path has a probability), as score_samples."""
         if algorithm != "viterbi":
             raise ValueError(f"algorithm={algorithm!r} is not available: the core decodes with 'viterbi' "
                              f"(predict_proba gives the posteriors)")
@@ -192,31 +265,34 @@ class GaussianHMM:
         total, states = 0.0, []
         for s in split_sequences(X, lengths):
             logprob, path = _core.hmm_viterbi(model, s)
+            if not np.isfinite(logprob):
+                raise ValueError(f"a sequence of {len(s)} frames is impossible under this model (log P = -inf): "
+                                 f"it has no best state path")
             total += logprob
             states.append(np.asarray(path))
         return total, np.concatenate(states) if states else np.zeros(0, dtype=np.int32)
 
     def predict(self, X, lengths=None) -> np.ndarray:
+        """The most likely state of each frame along the best path (decode()'s path), int32 (n_samples,)."""
         return self.decode(X, lengths)[1]
 
     def sample(self, n_samples: int = 1, random_state=None) -> tuple[np.ndarray, np.ndarray]:
         """(frames (n_samples, D), states (n_samples,)), drawn by the core from a seed: random_state, else the
-        model's random_state, else a fresh one (an int seed repeats the draw; a numpy Generator or RandomState
-        gives the seed)."""
-        seed = self.random_state if random_state is None else random_state
-        if seed is None:
-            seed = np.random.default_rng()
-        if isinstance(seed, (np.random.Generator, np.random.RandomState)):
-            seed = int(seed.integers(0, 2 ** 63) if isinstance(seed, np.random.Generator) else seed.randint(0, 2 ** 31))
-        X, states = _core.hmm_sample(self.to_core(), int(n_samples), int(seed))
+        model's random_state, else a fresh one (an int seed, 0 to 2^64 - 1, repeats the draw; a numpy Generator
+        or RandomState gives the seed)."""
+        n_samples = arguments.integer(n_samples, "n_samples", 0, MAX_INT)
+        seed = _seed(self.random_state if random_state is None else random_state)
+        X, states = _core.hmm_sample(self.to_core(), n_samples, seed)
         return np.asarray(X), np.asarray(states)
 
     def generate(self, smoothing: float | None = None, max_length: int = 100000) -> np.ndarray:
         """The primitive's deterministic motion: state means held for their expected durations, low-pass
         filtered (smoothing frames; default the model's)."""
         settings = _core.GenerationSettings()
-        settings.smoothing = self.smoothing if smoothing is None else float(smoothing)
-        settings.max_length = int(max_length)
+        settings.smoothing = arguments.ranged(self.smoothing if smoothing is None else smoothing, "smoothing",
+                                              _GENERATION["smoothing"])
+        settings.max_length = arguments.integer(max_length, "max_length", int(_GENERATION["max_length"].min),
+                                                int(_GENERATION["max_length"].max))
         return np.asarray(_core.hmm_generate(self.to_core(), settings))
 
     def distance(self, X_self, other: "GaussianHMM", X_other) -> float:
