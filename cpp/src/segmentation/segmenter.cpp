@@ -78,7 +78,8 @@ StepStatus Segmenter::step(const double* frame, int width, SegmenterOutput& outp
     require(!finished_, "the segmenter has finished; create a new one for a new stream");
     output.boundaries.clear();
     StepStatus status;
-    if (preprocessor_.step(frame, width, status)) accept_processed(preprocessor_.processed(), preprocessor_.source_frame(), output);
+    if (preprocessor_.step(frame, width, status))
+        accept_processed(preprocessor_.processed(), preprocessor_.source_frame(), output);
     counters_.frames = preprocessor_.frames();
     counters_.invalid_frames = preprocessor_.invalid_frames();
     output.decided_until =
@@ -127,6 +128,10 @@ void Segmenter::estimate_kernel_width() {
         total += squared.head(k).cwiseSqrt().sum() / double(k);
     }
     double sigma = settings_.kernel_width_scale * total / double(n);
+    // Points more than about 1e154 apart: their squared distances overflow, and so would the kernel's.
+    require(std::isfinite(sigma), "the signal's values are too large for the segmenter: the distances between its ",
+            "points overflow (the kernel width's rule of thumb gave ", sigma, " from the first ", n,
+            " points); scale the signal down");
     // A stream that does not move at all still needs a positive width.
     if (!(sigma > 1e-9)) sigma = 1e-9;
     kernel_width_ = sigma;
