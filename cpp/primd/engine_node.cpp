@@ -509,13 +509,17 @@ void EngineNode::markers_frame(const primctl_msgs::marker_frame_t& msg) {
     require(tracker_ != nullptr, "this engine learns from joint frames (input = joints), not marker frames");
     if (!own_frame(names::kMarkers, msg.session)) return;
     if (!before_the_end(names::kMarkers, msg.frame)) return;
-    if (!usable(names::kMarkers, msg.frame, value_problem(msg))) return;
+    if (!usable(names::kMarkers, msg.frame, value_problem(msg, &marker_index_))) return;
     if (!in_order(names::kMarkers, msg.frame)) return;
     observed_.setConstant(std::nan(""));
     for (std::int32_t i = 0; i < msg.num_markers; ++i) {
         const auto it = marker_index_.find(msg.names[static_cast<size_t>(i)]);
         if (it == marker_index_.end() || !msg.valid[static_cast<size_t>(i)]) continue;
-        for (int c = 0; c < 3; ++c) observed_(c, it->second) = msg.positions[static_cast<size_t>(i)][static_cast<size_t>(c)];
+        const auto& p = msg.positions[static_cast<size_t>(i)];
+        // Exactly (0, 0, 0) is a hidden marker, as in a capture file (Vicon DataStream and NatNet give an
+        // occluded marker so, and a bridge may leave it flagged valid): its column stays NaN.
+        if (p[0] == 0.0f && p[1] == 0.0f && p[2] == 0.0f) continue;
+        for (int c = 0; c < 3; ++c) observed_(c, it->second) = p[static_cast<size_t>(c)];
     }
     // Into the model's frame (a hidden marker's NaN stays NaN in its own column).
     if (!settings_.lab_to_model.isIdentity(0.0))

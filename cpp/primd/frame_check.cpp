@@ -29,11 +29,12 @@ std::string number_problem(std::int64_t frame) {
 
 }  // namespace
 
-std::string value_problem(const primctl_msgs::marker_frame_t& frame) {
+std::string value_problem(const primctl_msgs::marker_frame_t& frame, const std::map<std::string, int>* read) {
     if (std::string problem = number_problem(frame.frame); !problem.empty()) return problem;
     const double limit = primctl_msgs::marker_frame_t::MAX_ABS_POSITION;
     for (int32_t i = 0; i < frame.num_markers; ++i) {
         if (!frame.valid[size_t(i)]) continue;
+        if (read != nullptr && read->find(frame.names[size_t(i)]) == read->end()) continue;
         for (int c = 0; c < 3; ++c) {
             const double v = frame.positions[size_t(i)][size_t(c)];
             if (!usable(v, limit))

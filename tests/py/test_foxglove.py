@@ -535,6 +535,35 @@ def test_the_live_view_draws_a_lab_s_markers_turned_as_the_engine_fits_them():
             view.close()
 
 
+def test_a_marker_a_bridge_sends_valid_at_the_origin_is_drawn_and_recorded_hidden_as_the_engine_takes_it(tmp_path):
+    # Vicon DataStream and NatNet give an occluded marker as (0, 0, 0); a bridge passing it on flagged valid had
+    # primd fit the body to the lab's origin, and the view and the recording drew a marker there. The engine now
+    # takes it as hidden (as a C3D file's gap); the view and Foxglove draw it so, one rule (marker_positions).
+    import primctl_msgs
+    from primctl.live.lcm_messages import marker_positions
+    from primctl.view.live import LiveView
+
+    m = primctl_msgs.marker_frame_t()
+    m.num_markers, m.names = 3, ["head", "knee", "toe"]
+    m.positions, m.valid = [[0.1, 1.7, 0.2], [0.0, 0.0, 0.0], [0.3, 0.05, float("nan")]], [True, True, True]
+    shown = marker_positions(m)
+    assert np.allclose(shown[0], [0.1, 1.7, 0.2]) and np.isnan(shown[1:]).all()
+    view = LiveView(default_body(), port=0)
+    try:
+        view.marker_frame(m.encode())
+        assert np.isnan(view.drawn_markers()[1]).all() and np.isfinite(view.drawn_markers()[0]).all()
+    finally:
+        view.close()
+    path, bus = tmp_path / "zero.mcap", FakeBus()
+    recorder = McapRecorder(bus, path, default_body())
+    bus.publish("PRIMCTL_MARKERS", m.encode())
+    recorder.close()
+    _, _, decoded, _, _ = read_all(path)
+    spheres = decoded[MARKERS][0][1].entities[0].spheres
+    assert [[s.pose.position.x, s.pose.position.y, s.pose.position.z] for s in spheres] == [
+        pytest.approx([0.1, 1.7, 0.2])]
+
+
 def test_a_robot_s_meshes_not_found_here_are_said_when_recorded_for_foxglove(tmp_path):
     # A mesh the URDF names that is not found here kept its package:// URI, which Foxglove cannot load outside
     # ROS: the links were drawn without it and nothing said so. The recording says which.

@@ -17,6 +17,7 @@ import primctl_msgs
 from primctl import _core
 from primctl.config import Config
 from primctl.live.engine_config import DEFAULT_PREFIX, engine_config_text
+from primctl.live.lcm_messages import marker_positions
 from primctl.kb.reports import LIVE_SOURCE
 from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import SegmentRecord, learner_settings
@@ -618,8 +619,8 @@ class Session:
         if watch.done:  # (its frames are in: the names were still to be told)
             return
         positions = np.full((len(index), 3), np.nan)
-        for name, position, seen in zip(m.names, m.positions, m.valid):
-            if seen and name in index:
+        for name, position in zip(m.names, marker_positions(m)):
+            if name in index:
                 positions[index[name]] = position
         warning = watch.frame(positions)
         if warning is not None:

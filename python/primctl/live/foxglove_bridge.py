@@ -28,7 +28,7 @@ from foxglove.messages import (Color, FrameTransform, FrameTransforms, Log, LogL
 
 import primctl_msgs
 from primctl.live import names
-from primctl.live.lcm_messages import decoded_or_none, message_types
+from primctl.live.lcm_messages import decoded_or_none, marker_positions, message_types
 from primctl.live.notices import new_primitive_text, new_transition_text, recognized_text, recognizing_text
 from primctl.kinematics.robots import urdf_of_model, urdf_with_file_uris
 from primctl.view.poses import JointFramePoser
@@ -331,14 +331,14 @@ class FoxgloveBridge:
         self.transforms.log(FrameTransforms(transforms=transforms), log_time=now)
 
     def _log_markers(self, m, stamp: Timestamp, now: int) -> None:
-        positions = np.asarray(m.positions, float).reshape(-1, 3)
+        positions = marker_positions(m)
         if self.lab_to_model is not None:
             positions = positions @ self.lab_to_model.T
         identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
         spheres = [SpherePrimitive(pose=Pose(position=_vector(p), orientation=identity),
                                    size=Vector3(x=MARKER_DIAMETER, y=MARKER_DIAMETER, z=MARKER_DIAMETER),
                                    color=_MARKER_COLOR)
-                   for p, seen in zip(positions, m.valid) if seen and np.all(np.isfinite(p))]
+                   for p in positions if np.all(np.isfinite(p))]
         entity = SceneEntity(timestamp=stamp, frame_id=self.body_frame, id="markers", spheres=spheres)
         self.markers.log(SceneUpdate(entities=[entity]), log_time=now)
 

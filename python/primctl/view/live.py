@@ -28,6 +28,7 @@ from importlib import resources
 import numpy as np
 
 import primctl_msgs
+from primctl.live.lcm_messages import marker_positions
 from primctl.kb.names import called
 from primctl.live.notices import (after_text, new_primitive_text, new_transition_text, next_text, recognized_text,
                                   recognizing_text, segment_text)
@@ -155,9 +156,7 @@ class LiveView:
         """The newest marker frame's positions (M, 3) in the body's frame, NaN where hidden; None before one."""
         if self._markers is None:
             return None
-        mk = primctl_msgs.marker_frame_t.decode(self._markers)
-        markers = np.array(mk.positions, dtype=float).reshape(-1, 3)
-        markers[~np.array(mk.valid, dtype=bool)] = np.nan
+        markers = marker_positions(primctl_msgs.marker_frame_t.decode(self._markers))
         return markers if self.lab_to_model is None else markers @ self.lab_to_model.T
 
     def segment(self, m) -> None:

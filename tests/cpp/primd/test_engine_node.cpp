@@ -1048,6 +1048,82 @@ TEST(EngineNode, TheMarkerPathAllocatesNothingOnceWarmedUpAndPublishesEveryPose)
                               << seen.largest;
 }
 
+// Marker frames of marker_packets with `change(frame number, message)` applied to each.
+template <typename Change>
+std::vector<std::vector<std::uint8_t>> changed_marker_packets(const primctl::kinematics::BodyModel& model,
+                                                              Index frames, Change change) {
+    std::vector<std::vector<std::uint8_t>> out;
+    for (const auto& packet : marker_packets(model, frames)) {
+        primctl_msgs::marker_frame_t m;
+        m.decode(packet.data(), 0, int(packet.size()));
+        change(Index(out.size()), m);
+        out.push_back(encoded(m));
+    }
+    return out;
+}
+
+TEST(EngineNode, AMarkerSentValidAtTheOriginIsOccludedAsACaptureFileGapIs) {
+    // A bridge that passes a hidden marker on as the SDK gives it, (0, 0, 0), without clearing its valid flag
+    // (Vicon DataStream and NatNet report occluded markers so): the IK pulled the body's knee and ankle to the
+    // lab's origin, every such frame a poor fit, and the segments learned from the pose it made. The C3D reader
+    // takes an exact (0, 0, 0) as a gap; the engine takes it as hidden too.
+    primctl::kinematics::BodyModel model;
+    EngineNodeSettings settings = marker_settings(model);
+    settings.queue_segments = 1000;
+    const auto status = [&](bool flagged_hidden) {
+        Quiet q;
+        CountingPublisher out;
+        EngineNode node(settings, out, out, q.anomalies);
+        const auto packets = changed_marker_packets(model, 1200, [&](Index f, primctl_msgs::marker_frame_t& m) {
+            if (f < 300 || f >= 900) return;
+            for (int i = 20; i < 24; ++i) {  // ltibia's and lfoot's
+                m.positions[size_t(i)] = {0.0f, 0.0f, 0.0f};
+                m.valid[size_t(i)] = !flagged_hidden;
+            }
+        });
+        for (const auto& p : packets) node.receive_markers(p.data(), p.size());
+        node.drain();
+        return node.status();
+    };
+    const auto zeros = status(false), hidden = status(true);
+    EXPECT_EQ(zeros.frames, 1200);
+    EXPECT_EQ(zeros.ik_failures, 0);
+    EXPECT_EQ(zeros.ik_poor_fits, hidden.ik_poor_fits) << "last worst " << zeros.ik_worst_marker << " "
+                                                       << zeros.ik_max_error_mm << " mm";
+    EXPECT_EQ(zeros.ik_rms_mm, hidden.ik_rms_mm);
+    EXPECT_EQ(zeros.segments, hidden.segments);
+    EXPECT_LT(zeros.ik_poor_fits, 300);
+}
+
+TEST(EngineNode, AMarkerNotInTheSetIsNotReadSoItsValueRejectsNoFrame) {
+    // A stream also carries points the body's set does not name (an unlabelled marker, a wand, another
+    // subject's): one of them beyond MAX_ABS_POSITION (a tracker's lost point) rejected every frame although the
+    // engine never reads it. Only the set's markers are checked; one of those out of range still rejects its frame.
+    primctl::kinematics::BodyModel model;
+    EngineNodeSettings settings = marker_settings(model);
+    settings.queue_segments = 1000;
+    Quiet q;
+    CountingPublisher out;
+    EngineNode node(settings, out, out, q.anomalies);
+    const auto packets = changed_marker_packets(model, 600, [](Index f, primctl_msgs::marker_frame_t& m) {
+        m.names.push_back("Unlabeled 1");
+        m.positions.push_back({3e38f, 0.0f, 0.0f});
+        m.valid.push_back(1);
+        ++m.num_markers;
+        if (f == 500) m.positions[3] = {0.0f, 2e4f, 0.0f};  // one of the set's
+    });
+    for (const auto& p : packets) node.receive_markers(p.data(), p.size());
+    node.drain();
+    const auto s = node.status();
+    EXPECT_EQ(s.rejected_frames, 1);
+    EXPECT_EQ(s.frames, Index(packets.size()) - 1);
+    std::rewind(q.file);
+    std::string said(4096, '\0');
+    said.resize(std::fread(said.data(), 1, said.size(), q.file));
+    EXPECT_NE(said.find("rejected frame: MARKERS: marker 3 ('M3')"), std::string::npos) << said;
+    EXPECT_EQ(said.find("Unlabeled"), std::string::npos) << said;
+}
+
 // An engine on a robot (primctl start --robot): the biped of the retargeter's tests as both the human body and,
 // scaled, the robot, their URDFs in files as primd reads them.
 namespace {
