@@ -561,3 +561,28 @@ def test_a_stream_whose_markers_stop_being_fitted_is_said_once_until_they_are_ag
     assert watch.status(status(1600, 830)) is None  # said once
     assert watch.status(status(2000, 900)) is None and watch.status(status(2400, 1300)) is not None  # again
     assert FitWatch().status(status(30, 30)) is None  # (too few frames to tell)
+
+
+def test_a_lab_stream_in_millimetres_is_said_from_its_first_frames():
+    # marker_frame_t's positions are metres; a bridge from Vicon DataStream or NatNet passes on the millimetres
+    # those SDKs give. Such a stream (the bundled capture times 1000) was fitted every frame "poor" (1800 of 1800,
+    # "last frame: RHEE 902913 mm off") and learned from, with no word of the unit; C3D and TRC files were warned
+    # of by the same span rule (files._check_body_size). The first frames' check says it, naming the span.
+    from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
+    from primctl.sources import MarkerOptions, open_source
+
+    body = MarkerOptions(marker_set="cmu41").body()
+    markers = open_source(data.capture("cmu_135_02"), MarkerOptions(marker_set="cmu41")).markers  # model frame
+    for scale, up, needle in ((1000.0, "auto", "in millimetres"), (0.01, "auto", "in metres"), (1.0, "auto", None),
+                              (1000.0, "z", "in millimetres")):
+        watch, said = StreamUpAxis(body.model, up), []
+        frames = markers * scale if up == "auto" else (markers * scale) @ lab_to_model("z")  # (the lab's Z up)
+        for frame in frames[:StreamUpAxis.FRAMES + 5]:
+            warning = watch.frame(frame)
+            if warning is not None:
+                said.append(warning)
+        if needle is None:
+            assert said == [], said
+        else:
+            assert len(said) == 1 and "the markers span" in said[0] and needle in said[0], (scale, said)
+            assert "marker_frame_t positions are metres" in said[0] and "lying" not in said[0], said

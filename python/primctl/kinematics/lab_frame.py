@@ -8,11 +8,35 @@ to a few frames (MarkerIk.rigid_fit, Kabsch over every marker seen) turns the mo
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from primctl import _core
 from primctl.mocap.c3d_file import AXES, axis_name
 from primctl.mocap.errors import warn_input
+
+# The extent of a person's markers (metres: a child's lower body to a tall adult's raised arms) is far inside
+# these; a median span beyond them is positions in another unit than said (metres under "mm", a stream in mm).
+BODY_SPAN_RANGE_M = (0.2, 20.0)
+
+
+def marker_span(positions: np.ndarray) -> float | None:
+    """How far a body's markers (n, M, 3, NaN hidden) span, metres: the median over up to 300 of the frames that
+    show 6 of them (a head's four span 20 cm) of the largest extent along an axis; None without such a frame."""
+    seen = np.isfinite(positions).all(axis=2)
+    frames = np.flatnonzero(seen.sum(axis=1) >= 6)
+    if frames.size == 0:
+        return None
+    picked = positions[frames[np.linspace(0, frames.size - 1, min(300, frames.size)).round().astype(int)]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(np.median(np.max(np.nanmax(picked, axis=1) - np.nanmin(picked, axis=1), axis=1)))
+
+
+def shown_span(span: float) -> str:
+    return f"{1e3 * span:.1f} mm" if span < 1 else f"{span:.1f} m"
+
 
 # What the setting takes: "auto" (the file's word, else the markers'), or an axis ("z" for "+z").
 UP_AXIS_CHOICES = ("auto", "x", "y", "z", "-x", "-y", "-z")
@@ -108,6 +132,14 @@ class StreamUpAxis:
             return None
         self.done = True
         frames = np.stack(self.rows)
+        span = marker_span(frames)
+        low, high = BODY_SPAN_RANGE_M
+        if span is not None and not low <= span <= high:  # (no up axis to tell from them either)
+            unit = ("these look like positions in millimetres (a Vicon or NatNet SDK's unit): the bridge divides them by 1000"
+                    if span > high else "these are not in metres")
+            return (f"the markers span {shown_span(span)} (the median over the first {self.FRAMES} frames), a "
+                    f"person's 1 to 2.5 m: marker_frame_t positions are metres, and {unit}; no fit of a body to "
+                    f"them means anything")
         if self.setting != "auto":
             frames = to_model_frame(frames, self.setting)
         found = estimate_up_axis(self.model, frames, min_markers=self.min_markers)

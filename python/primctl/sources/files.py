@@ -4,13 +4,12 @@ joint-angle file on a body model. The formats are read by primctl.mocap; this co
 from __future__ import annotations
 
 import os
-import warnings
 
 import numpy as np
 
 from primctl.data import CMU
 from primctl.kinematics.body import marker_set_shown, motion_configurations
-from primctl.kinematics.lab_frame import resolve_up_axis, to_model_frame
+from primctl.kinematics.lab_frame import BODY_SPAN_RANGE_M, marker_span, resolve_up_axis, shown_span, to_model_frame
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import MocapFormatError, read_asf, read_motion
 from primctl.mocap.c3d_file import check_label_map, mapped_names, match_markers
@@ -20,31 +19,17 @@ from primctl.pipeline.segmentation import ik_channel_names
 from primctl.sources.markers import MarkerOptions
 
 
-# The extent of a person's markers (metres: a child's lower body to a tall adult's raised arms) is far inside
-# these; a median span beyond them is positions in another unit than POINT:UNITS says (metres under "mm").
-BODY_SPAN_RANGE_M = (0.2, 20.0)
-
-
 def _check_body_size(path: str, positions: np.ndarray, units: list[str]) -> None:
     """A warning naming the file and its unit (C3D's POINT:UNITS, TRC's Units) when its set's markers (n, M, 3
-    metres) span, in the median over the frames that show 6 of them (a head's four span 20 cm), less than or more
-    than a person can (BODY_SPAN_RANGE_M)."""
-    seen = np.isfinite(positions).all(axis=2)
-    frames = np.flatnonzero(seen.sum(axis=1) >= 6)
-    if frames.size == 0:
-        return
-    picked = positions[frames[np.linspace(0, frames.size - 1, min(300, frames.size)).round().astype(int)]]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        span = float(np.median(np.max(np.nanmax(picked, axis=1) - np.nanmin(picked, axis=1), axis=1)))
+    metres) span less than or more than a person can (lab_frame.marker_span, BODY_SPAN_RANGE_M)."""
+    span = marker_span(positions)
     low, high = BODY_SPAN_RANGE_M
-    if low <= span <= high:
+    if span is None or low <= span <= high:
         return
-    shown = f"{1e3 * span:.1f} mm" if span < 1 else f"{span:.1f} m"
     stated = ", ".join(sorted(set(units))) or "mm"
-    warn_input(path, None, f"the set's markers span {shown} (the median over its frames; {units_field(path)} is "
-                           f"'{stated}'), a person's 1 to 2.5 m: its positions are likely in another unit than "
-                           f"the file says, and no fit of a body to them means anything")
+    warn_input(path, None, f"the set's markers span {shown_span(span)} (the median over its frames; "
+                           f"{units_field(path)} is '{stated}'), a person's 1 to 2.5 m: its positions are likely in "
+                           f"another unit than the file says, and no fit of a body to them means anything")
 
 
 class Recording:
