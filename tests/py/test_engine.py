@@ -402,6 +402,23 @@ def test_the_closing_line_accounts_for_every_input_message():
     assert listened.startswith("session: 2478 input messages received, 2460 processed ("), listened
 
 
+def test_the_closing_line_of_a_marker_session_says_how_many_frames_the_ik_could_not_fit():
+    # A lab stream whose markers all hid for a second (120 frames not fitted, each an invalid frame for the
+    # segmenter) or that came in millimetres (1800 of 1800 poor fits) closed with "1800 processed (0 lost, ...)":
+    # only the status lines, which --quiet hides, said anything of the fit.
+    from primctl.live.controller import SessionSummary, session_report
+    from primctl_msgs import engine_status_t
+
+    status = engine_status_t()
+    status.frames, status.invalid_frames, status.ik_failures, status.ik_poor_fits = 1800, 120, 120, 2
+    status.state, status.ik_worst_marker, status.ik_max_error_mm = "stopped", "LTHI", 16.0
+    line = session_report(SessionSummary(listening=True, engine_status=status), None)
+    assert "; IK: 120 of 1800 marker frames not fitted (too few of the set's markers seen), 2 fitted with a " \
+           "marker beyond ik.max_marker_error_mm" in line, line
+    status.ik_failures = status.ik_poor_fits = status.invalid_frames = 0
+    assert "IK" not in session_report(SessionSummary(listening=True, engine_status=status), None)
+
+
 def test_joint_frames_of_the_layouts_width_with_the_joints_in_another_order_are_rejected(tmp_path):
     """An AMC writer may list a frame's joints in another order (this one sorts them): the same channels, the
     same width, another layout. Learned offline into the knowledge base it is refused (the layout check); sent to

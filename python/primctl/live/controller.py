@@ -113,6 +113,9 @@ def session_report(summary: SessionSummary, kb_path: str | None) -> str:
             + (f"; {summary.undecodable} undecodable and {summary.foreign} foreign messages ignored"
                if summary.undecodable or summary.foreign else "")
             + (f"; {summary.lost_segments} segment events lost on the bus" if summary.lost_segments else "")
+            + (f"; IK: {status.ik_failures} of {status.frames} marker frames not fitted (too few of the set's "
+               f"markers seen), {status.ik_poor_fits} fitted with a marker beyond ik.max_marker_error_mm"
+               if status is not None and (status.ik_failures or status.ik_poor_fits) else "")
             + (f"; {summary.saved_segments} segments saved in {kb_path}" if kb_path else "")
             + (f"; learned in robot {status.robot}'s joint space" if status is not None and status.robot else ""))
 
