@@ -586,3 +586,27 @@ def test_a_lab_stream_in_millimetres_is_said_from_its_first_frames():
         else:
             assert len(said) == 1 and "the markers span" in said[0] and needle in said[0], (scale, said)
             assert "marker_frame_t positions are metres" in said[0] and "lying" not in said[0], said
+
+
+def test_a_lab_stream_s_markers_that_stop_being_seen_mid_session_are_named_and_so_are_new_names():
+    # A whole leg hidden for five seconds (a subject behind a box, a camera knocked), or a marker renamed by the
+    # bridge mid-session (LFHD sent as LFHD_x): the IK went on fitting the rest, holding the leg where it was
+    # last seen, the segments were learned from that, and nothing was said (the first frame's check was all; the
+    # engine's status names only each frame's worst marker). The watch names the set's markers not seen for two
+    # seconds, the names on the bus the set does not have, and the markers seen again.
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import StreamMarkerWatch
+
+    names = list(MARKER_SETS["cmu41"])
+    watch, said = StreamMarkerWatch(names, rate=100.0), []
+    leg = ["LTHI", "LKNE", "LSHN", "LANK"]
+    for f in range(1000):
+        frame = [("LFHD_x" if n == "LFHD" and f >= 700 else n) for n in names]
+        seen = [not (n in leg and 100 <= f < 600) and not (n == "LWRA" and f % 2) for n in names]  # LWRA flickers
+        said += [(f, line) for line in watch.frame(frame, seen)]
+    assert [f for f, _ in said] == [299, 600, 899], said
+    assert said[0][1].startswith("warning: markers of the set not seen for 2 s (200 frames): LTHI LKNE LSHN LANK")
+    assert said[1][1] == "markers seen again: LTHI LKNE LSHN LANK"
+    assert said[2][1].startswith("warning: markers of the set not seen for 2 s (200 frames): LFHD")
+    assert "the frames name markers the set does not have: LFHD_x" in said[2][1] and "--label-map" in said[2][1]
+    assert "LWRA" not in " ".join(line for _, line in said)

@@ -54,6 +54,50 @@ class StreamMarkerCheck:
         return stream_marker_lines(list(names), self.streamed, self.marker_set)
 
 
+class StreamMarkerWatch:
+    """Which of the set's markers a live stream stops showing mid-session (a limb hidden, a camera knocked, a
+    marker the bridge renamed): `frame(names, seen)` of each marker frame returns, once, a warning naming the
+    markers seen before and not in the last `seconds` of frames (with the names on the bus the set does not
+    have, as a renamed marker's new name), and a line when they are seen again. The IK fits the rest and holds
+    the unseen limb where it was last seen, which is what the segments are learned from meanwhile."""
+
+    MAX_UNKNOWN = 12  # names not in the set kept to be said (a bus of many unlabelled points: the first ones)
+
+    def __init__(self, streamed: list[str], rate: float, seconds: float = 2.0):
+        self.streamed, self.seconds = list(streamed), seconds
+        self.window = max(1, round(seconds * rate))
+        self._known = set(streamed)
+        self._last_seen: dict[str, int] = {}
+        self._gone: list[str] = []
+        self._unknown: list[str] = []
+        self._count = 0
+
+    def frame(self, names, seen) -> list[str]:
+        count = self._count
+        self._count += 1
+        for name, visible in zip(names, seen):
+            if not visible:
+                continue
+            if name in self._known:
+                self._last_seen[name] = count
+            elif len(self._unknown) < self.MAX_UNKNOWN and name not in self._unknown:
+                self._unknown.append(name)
+        lines = []
+        back = [name for name in self._gone if self._last_seen[name] == count]
+        if back:
+            self._gone = [name for name in self._gone if name not in back]
+            lines.append(f"markers seen again: {' '.join(back)}")
+        gone = [name for name in self.streamed if name in self._last_seen and name not in self._gone
+                and count - self._last_seen[name] >= self.window]
+        if gone:
+            self._gone += gone
+            unknown = (f"; the frames name markers the set does not have: {' '.join(self._unknown)} (renamed? "
+                       f"--label-map names the set's markers as the stream does)" if self._unknown else "")
+            lines.append(f"warning: markers of the set not seen for {self.seconds:g} s ({self.window} frames): "
+                         f"{' '.join(gone)}: the IK holds their links where they were last seen{unknown}")
+        return lines
+
+
 class OptionClash(ValueError):
     """Options that do not go together (a usage error: exit status 2)."""
 
