@@ -52,10 +52,10 @@ def main() -> None:
                   for _, points, _ in reader.read_frames()]
 
     bus = lcm.LCM(args.url)
-    started = time.monotonic()
+    started, first_utime = time.monotonic(), int(time.time() * 1e6)
     for number, (positions, seen) in enumerate(frames):
         message = marker_frame_t()
-        message.utime = int(time.time() * 1e6)
+        message.utime = first_utime + int(number * 1e6 / rate)  # when the frame was captured, at the capture's rate
         message.session = 0
         message.frame = number
         message.num_markers = len(names)

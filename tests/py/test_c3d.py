@@ -610,3 +610,26 @@ def test_a_lab_stream_s_markers_that_stop_being_seen_mid_session_are_named_and_s
     assert said[2][1].startswith("warning: markers of the set not seen for 2 s (200 frames): LFHD")
     assert "the frames name markers the set does not have: LFHD_x" in said[2][1] and "--label-map" in said[2][1]
     assert "LWRA" not in " ".join(line for _, line in said)
+
+
+def test_a_lab_stream_at_another_rate_than_the_session_s_is_said_from_its_capture_times():
+    # A Qualisys lab streaming at 250 Hz (or Vicon at 100 or 200) and started without --rate: the engine took
+    # its frames as 120 Hz, so every segment and window was cut at the wrong time scale (a primitive of a
+    # 250 Hz stream is half as long as the same motion's in a 120 Hz knowledge base), and nothing said so. The
+    # frames' capture times tell the stream's rate; a replay at another speed keeps them (not the arrival times).
+    from primctl.sources.markers import StreamRate
+
+    for stream, session, said in ((250.0, 120.0, True), (100.0, 120.0, True), (120.0, 120.0, False),
+                                  (200.0, 200.0, False), (121.0, 120.0, False)):
+        watch, lines = StreamRate(session), []
+        for f in range(400):
+            lines += watch.frame(1000 + f, int(5e6 + f * 1e6 / stream))
+        if said:
+            assert len(lines) == 1 and f"come at {stream:g} Hz" in lines[0] and f"--rate {stream:g}" in lines[0] \
+                and f"{session:g} Hz" in lines[0], (stream, lines)
+        else:
+            assert lines == [], (stream, lines)
+    # Frames without capture times (utime 0, or not moving on), or renumbered: nothing to tell by.
+    for utime in (lambda f: 0, lambda f: 7, lambda f: int(1e9 - f * 4000)):
+        watch = StreamRate(120.0)
+        assert sum((watch.frame(f, utime(f)) for f in range(400)), []) == []

@@ -33,7 +33,7 @@ from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError
 from primctl.sources import LogSource
-from primctl.sources.markers import StreamMarkerCheck, StreamMarkerWatch
+from primctl.sources.markers import StreamMarkerCheck, StreamMarkerWatch, StreamRate
 
 # Seconds an engine may take from its start to answering (reading its settings, body model and the state of the
 # knowledge base it continues) before the session gives up on it.
@@ -600,9 +600,9 @@ class Session:
             watch = StreamUpAxis(self.body.model, self.up_axis)
             index = {name: k for k, name in enumerate(self.marker_names or self.body.marker_names)}
             told = StreamMarkerCheck(list(index), self.body.marker_set)
-            gone = StreamMarkerWatch(list(index), self.rate)
+            gone, rate = StreamMarkerWatch(list(index), self.rate), StreamRate(self.rate)
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(
-                c, lambda data: self._check_stream(watch, index, told, gone, data), d))
+                c, lambda data: self._check_stream(watch, index, told, gone, rate, data), d))
         if view is None:
             return
         # The pose: the robot's on a robot, else the engine's IK output for markers, the input itself for joint
@@ -613,14 +613,14 @@ class Session:
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(c, view.marker_frame, d))
 
     def _check_stream(self, watch: StreamUpAxis, index: dict, told: StreamMarkerCheck, gone: StreamMarkerWatch,
-                      data: bytes) -> None:
+                      rate: StreamRate, data: bytes) -> None:
         """A lab's marker frames: which of the set's markers the first that sees one names (and a better set),
-        whether the body the first frames show stands up in the model's frame (and is in metres), and which of
-        the set's markers stop being seen mid-session."""
+        whether the body the first frames show stands up in the model's frame (and is in metres), whether they
+        come at the session's rate, and which of the set's markers stop being seen mid-session."""
         m = primctl_msgs.marker_frame_t.decode(data)
         shown = marker_positions(m)
         seen = np.isfinite(shown).all(axis=1)
-        for line in told.frame(m.names, m.valid) + gone.frame(m.names, seen):
+        for line in told.frame(m.names, m.valid) + rate.frame(m.frame, m.utime) + gone.frame(m.names, seen):
             self.console.say(line)
         if watch.done:
             return

@@ -98,6 +98,42 @@ class StreamMarkerWatch:
         return lines
 
 
+class StreamRate:
+    """Whether a live stream's frames come at the rate the session was started for (`start --rate`, default
+    120 Hz, which the engine's processing rate and every segment's time scale are set from): `frame(number, utime)`
+    returns, once, a warning when the frames' own capture times (not their arrival: a replay at another speed
+    keeps them) over the first SECONDS of stream give a rate more than TOLERANCE off. Frames without capture
+    times (0, or not moving on) or numbered backwards tell nothing."""
+
+    SECONDS, TOLERANCE = 1.0, 0.05
+
+    def __init__(self, rate: float):
+        self.rate = rate
+        self._first = None
+        self.done = False
+
+    def frame(self, number: int, utime: int) -> list[str]:
+        if self.done:
+            return []
+        if self._first is None:
+            self._first = (number, utime)
+            return []
+        frames, seconds = number - self._first[0], (utime - self._first[1]) / 1e6
+        if frames <= 0 or seconds <= 0:
+            if frames < 0 or seconds < 0:  # (renumbered, or the clock stepped back: start over)
+                self._first = (number, utime)
+            return []
+        if seconds < self.SECONDS:
+            return []
+        self.done = True
+        stream = frames / seconds
+        if abs(stream - self.rate) <= self.TOLERANCE * self.rate:
+            return []
+        return [f"warning: the stream's frames come at {stream:.4g} Hz by their capture times, and the session "
+                f"takes them as {self.rate:g} Hz: its segments and the engine's processing rate are set from that; "
+                f"start again with --rate {stream:.4g}"]
+
+
 class OptionClash(ValueError):
     """Options that do not go together (a usage error: exit status 2)."""
 
