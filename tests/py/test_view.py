@@ -808,3 +808,27 @@ def test_the_live_page_has_the_current_primitive_the_timeline_the_folded_line_an
     for listener in ('"timeline"', '"folded"', '"current"', '"names"'):
         assert f"events.addEventListener({listener}" in page, listener
     assert '"/primitive/" + node + ".json"' in page  # the progress polled while the GIF is made
+
+
+def test_the_live_view_s_status_says_how_the_ik_fits_a_marker_stream():
+    # The view's status (its page's line, /status.json) said nothing of the fit: a stream of markers in the
+    # wrong unit or missing a limb showed "running: 1800 frames" while every frame was a poor fit.
+    import primctl_msgs
+    from primctl.kinematics.body import default_body
+    from primctl.live.replay import marker_message
+    from primctl.view.live import LiveView
+
+    m = primctl_msgs.engine_status_t()
+    m.state, m.frames, m.ik_failures, m.ik_poor_fits = "running", 1800, 120, 1800
+    m.ik_worst_marker, m.ik_max_error_mm = "RHEE", 902913.04
+    view = LiveView(default_body(), port=0)
+    try:
+        view.status(m, 120.0)
+        assert "ik" not in view.status_fields  # (no marker frame yet: joint input shows none)
+        view.marker_frame(marker_message(0, 0, ["head"], np.array([[0.1, 1.7, 0.2]])))
+        view.status(m, 120.0)
+        served = json.load(urllib.request.urlopen(view.url + "status.json", timeout=5))
+        assert served["ik"] == {"not_fitted": 120, "poor_fits": 1800, "last_worst_marker": "RHEE",
+                                "last_max_error_mm": 902913.0}, served
+    finally:
+        view.close()

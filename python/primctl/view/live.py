@@ -339,6 +339,10 @@ class LiveView:
                   "groups": max(0, m.nodes - 1), "transitions": m.transitions, "lost": m.missing_frames,
                   "dropped": m.dropped_messages, "ms_per_frame": round(m.mean_step_ms, 3),
                   "view_frames_in": self.counters["frames_in"], "view_frames_drawn": self.counters["frames_drawn"]}
+        if self._markers is not None:  # (marker input: how the IK fits them, as the console's status line says)
+            fields["ik"] = {"not_fitted": m.ik_failures, "poor_fits": m.ik_poor_fits,
+                            "last_worst_marker": m.ik_worst_marker or None,
+                            "last_max_error_mm": round(m.ik_max_error_mm, 1) if m.ik_worst_marker else None}
         self.status_fields = fields
         self._broadcast("status", fields)
 
