@@ -610,6 +610,12 @@ def test_a_lab_stream_s_markers_that_stop_being_seen_mid_session_are_named_and_s
     assert said[2][1].startswith("warning: markers of the set not seen for 2 s (200 frames): LFHD")
     assert "the frames name markers the set does not have: LFHD_x" in said[2][1] and "--label-map" in said[2][1]
     assert "LWRA" not in " ".join(line for _, line in said)
+    # Every marker gone for a second or more (the subject out of the volume): one line, not 41 names.
+    watch = StreamMarkerWatch(names, rate=100.0)
+    said = [(f, line) for f in range(800) for line in watch.frame(names, [not 100 <= f < 500] * len(names))]
+    assert [f for f, _ in said] == [299, 500], said
+    assert said[0][1].startswith("warning: none of the set's markers seen for 2 s (200 frames)"), said
+    assert said[1][1].startswith("markers seen again: LFHD") and "(41 in all)" in said[1][1], said
 
 
 def test_a_lab_stream_at_another_rate_than_the_session_s_is_said_from_its_capture_times():

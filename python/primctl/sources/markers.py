@@ -86,16 +86,25 @@ class StreamMarkerWatch:
         back = [name for name in self._gone if self._last_seen[name] == count]
         if back:
             self._gone = [name for name in self._gone if name not in back]
-            lines.append(f"markers seen again: {' '.join(back)}")
+            lines.append(f"markers seen again: {_listed(back)}")
         gone = [name for name in self.streamed if name in self._last_seen and name not in self._gone
                 and count - self._last_seen[name] >= self.window]
         if gone:
             self._gone += gone
             unknown = (f"; the frames name markers the set does not have: {' '.join(self._unknown)} (renamed? "
                        f"--label-map names the set's markers as the stream does)" if self._unknown else "")
-            lines.append(f"warning: markers of the set not seen for {self.seconds:g} s ({self.window} frames): "
-                         f"{' '.join(gone)}: the IK holds their links where they were last seen{unknown}")
+            if len(self._gone) == len(self._last_seen):  # (none of them left: one line, not every name)
+                lines.append(f"warning: none of the set's markers seen for {self.seconds:g} s ({self.window} "
+                             f"frames): the subject out of the volume, or the stream's names changed?{unknown}")
+            else:
+                lines.append(f"warning: markers of the set not seen for {self.seconds:g} s ({self.window} frames): "
+                             f"{_listed(gone)}: the IK holds their links where they were last seen{unknown}")
         return lines
+
+
+def _listed(names: list[str], most: int = 12) -> str:
+    """The names, the first `most` of more and how many there are."""
+    return " ".join(names) if len(names) <= most else f"{' '.join(names[:most])} ... ({len(names)} in all)"
 
 
 class StreamRate:
