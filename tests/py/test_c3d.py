@@ -639,3 +639,21 @@ def test_a_lab_stream_at_another_rate_than_the_session_s_is_said_from_its_captur
     for utime in (lambda f: 0, lambda f: 7, lambda f: int(1e9 - f * 4000)):
         watch = StreamRate(120.0)
         assert sum((watch.frame(f, utime(f)) for f in range(400)), []) == []
+
+
+def test_a_lab_stream_of_another_set_than_a_calibrated_subject_s_is_told_the_set_it_names():
+    # A Plug-in Gait lab's stream to an engine given a subject calibrated on the CMU set: "32 of the
+    # .../markers.toml set's 41; missing: RBAC LFWT ..." and every frame a poor fit (323 of 323), the set the
+    # stream does name suggested only when the body's set is a shipped one, not a subject's or one's own file.
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import stream_marker_lines
+
+    pig, cmu41 = MARKER_SETS["plug-in-gait"], MARKER_SETS["cmu41"]
+    lines = stream_marker_lines(pig, cmu41, "/lab/s135/markers.toml")
+    assert lines[0].startswith("markers on the bus: 32 of the /lab/s135/markers.toml set's 41"), lines
+    assert len(lines) == 2 and lines[1].startswith("warning: the stream's names are those of the plug-in-gait set "
+                                                   "(39 of its 39), the /lab/s135/markers.toml set names 32 "
+                                                   "of them"), lines
+    assert "calibrate" in lines[1], lines
+    assert stream_marker_lines(cmu41, cmu41, "/lab/s135/markers.toml") == [
+        "markers on the bus: 41 of the /lab/s135/markers.toml set's 41 in the first frame"]

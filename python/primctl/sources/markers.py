@@ -25,12 +25,18 @@ def stream_marker_lines(frame_names, streamed: list[str], marker_set: str) -> li
     where = marker_set_shown(marker_set) if marker_set else "the body's"
     lines = [f"markers on the bus: {len(streamed) - len(missing)} of the {where} set's {len(streamed)} in the first "
              f"frame" + (f"; missing: {' '.join(missing)}" if missing else "")]
-    if marker_set in MARKER_SET_FILES:  # (also when it names them all: another set may be more of its names)
-        best = choose_marker_set(frame_names)
-        found = sum(1 for name in MARKER_SETS[best] if name.casefold() in {n.casefold() for n in have})
-        if best != marker_set and found > len(streamed) - len(missing):
+    # (also when it names them all: another set may be more of its names)
+    best = choose_marker_set(frame_names)
+    found = sum(1 for name in MARKER_SETS[best] if name.casefold() in {n.casefold() for n in have})
+    if best != marker_set and found > len(streamed) - len(missing):
+        if marker_set in MARKER_SET_FILES:
             lines.append(f"warning: the stream's names are those of the {best} set ({found} of its "
                          f"{len(MARKER_SETS[best])}): start again with --marker-set {best}")
+        else:  # a calibrated subject's set, or one's own file: made for another set
+            lines.append(f"warning: the stream's names are those of the {best} set ({found} of its "
+                         f"{len(MARKER_SETS[best])}), the {where} set names {len(streamed) - len(missing)} "
+                         f"of them: was it made for another set? calibrate the subject on a trial of this stream's "
+                         f"set (primctl calibrate, or --marker-set {best})")
     if len(missing) == len(streamed):
         unknown = sorted(have)[:6]
         lines.append(f"warning: none of the set's markers is on the bus (the frames name {' '.join(unknown)}"
