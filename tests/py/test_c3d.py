@@ -657,3 +657,17 @@ def test_a_lab_stream_of_another_set_than_a_calibrated_subject_s_is_told_the_set
     assert "calibrate" in lines[1], lines
     assert stream_marker_lines(cmu41, cmu41, "/lab/s135/markers.toml") == [
         "markers on the bus: 41 of the /lab/s135/markers.toml set's 41 in the first frame"]
+
+
+def test_a_lab_stream_naming_a_marker_twice_is_said_from_its_first_frame():
+    # Two subjects in the volume, a bridge stripping their prefixes (Bob:LFHD and Ann:LFHD both sent as LFHD):
+    # primd reads the last of each name, so the body was fitted to a mix of the two, with nothing said.
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import stream_marker_lines
+
+    cmu41 = list(MARKER_SETS["cmu41"])
+    lines = stream_marker_lines(cmu41 + cmu41[:5], cmu41, "cmu41")
+    assert any(line.startswith("warning: the frames name 5 of the set's markers more than once: LFHD LBHD RFHD "
+                               "RBHD C7") and "the last of each" in line for line in lines), lines
+    assert not any("more than once" in line for line in stream_marker_lines(cmu41 + ["Wand1", "Wand1"], cmu41,
+                                                                            "cmu41"))

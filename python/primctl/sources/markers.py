@@ -4,6 +4,7 @@ the imperfections of virtual markers."""
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import os
 
@@ -37,6 +38,12 @@ def stream_marker_lines(frame_names, streamed: list[str], marker_set: str) -> li
                          f"{len(MARKER_SETS[best])}), the {where} set names {len(streamed) - len(missing)} "
                          f"of them: was it made for another set? calibrate the subject on a trial of this stream's "
                          f"set (primctl calibrate, or --marker-set {best})")
+    counts = collections.Counter(name for name in frame_names if name in set(streamed))
+    twice = [name for name in streamed if counts[name] > 1]
+    if twice:
+        lines.append(f"warning: the frames name {len(twice)} of the set's markers more than once: {_listed(twice)} "
+                     f"(two subjects, their prefixes stripped?): the engine reads the last of each; --label-map "
+                     f"names one subject's markers")
     if len(missing) == len(streamed):
         unknown = sorted(have)[:6]
         lines.append(f"warning: none of the set's markers is on the bus (the frames name {' '.join(unknown)}"
