@@ -319,7 +319,7 @@ void bind_kinematics(py::module_& m) {
                     for (py::ssize_t i = 0; i < n; ++i) {
                         for (py::ssize_t q = 0; q < M; ++q)
                             for (int r = 0; r < 3; ++r) frame(r, q) = observed.at(i, q, r);
-                        const IkResult res = self.solve(frame, state);
+                        const IkResult res = self.track(frame, state);
                         status.mutable_at(i) = static_cast<int>(res.status);
                         iterations.mutable_at(i) = res.iterations;
                         used.mutable_at(i) = res.markers_used;

@@ -31,3 +31,27 @@ def test_the_first_frame_is_solved_from_the_trunk_outwards(body, take, seed):
     error = np.degrees(np.abs(solved["joints"][:240] - configurations.joints[:240]))
     for joint in ("lwrist_ry", "rwrist_ry", "lradius_rx", "rradius_rx"):
         assert error[:, body.joint_names.index(joint)].max() < 15.0, joint
+
+
+def test_a_body_found_again_after_every_marker_hid_is_started_as_at_first_sight(tmp_path):
+    # The bundled CMU take through its calibrated subject, every marker hidden for 1.7 s (frames 1500-1699: the
+    # subject out of the volume): warm-started from the pose last seen, the IK settled 66 mm off (median RMS)
+    # and all 100 frames after the gap were poor fits, in `ik`, `learn` and primd alike. The first frame seen
+    # again is also started as the stream's first is, and the better fit kept: as good as before the gap.
+    import warnings
+
+    from conftest import run_primctl
+    from primctl.sources import MarkerOptions, open_source
+
+    capture = data.capture("cmu_135_02")
+    run_primctl("calibrate", capture, "--frames", "0:1200", "-o", tmp_path / "s135")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        source = open_source(capture, MarkerOptions(subject=str(tmp_path / "s135")))
+    markers = source.markers.copy()
+    markers[1500:1700] = np.nan
+    solved = solve_markers(source.body, markers)
+    status, rms = np.asarray(solved["status"]), 1e3 * np.asarray(solved["rms"])
+    before = np.median(rms[1300:1500])
+    assert (status[1700:] == POOR_FIT).sum() <= 5, np.unique(status[1700:], return_counts=True)
+    assert np.median(rms[1700:]) < 1.5 * before, (np.median(rms[1700:]), before)

@@ -25,7 +25,7 @@ kinematics::IkResult MarkerTracker::track(const Eigen::Ref<const Eigen::Matrix3X
             tracking_ = result.status != kinematics::IkStatus::kTooFewMarkers;
         }
     } else {
-        result = ik_.solve(markers, state_);
+        result = ik_.track(markers, state_);
     }
     solved_ = tracking_ && result.status != kinematics::IkStatus::kTooFewMarkers;
     return result;

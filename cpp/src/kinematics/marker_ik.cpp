@@ -293,6 +293,23 @@ bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Co
     return true;
 }
 
+IkResult MarkerIk::track(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
+    if (!lost_) {
+        const IkResult result = solve(observed, state);
+        lost_ = result.status == IkStatus::kTooFewMarkers;
+        return result;
+    }
+    found_again_ = state;
+    const IkResult from_last = solve(observed, found_again_);
+    if (from_last.status == IkStatus::kTooFewMarkers) return from_last;  // (still lost; the state as it was)
+    lost_ = false;
+    IkResult fresh;
+    if (initialize(observed, state)) fresh = solve(observed, state);
+    if (fresh.status != IkStatus::kTooFewMarkers && fresh.rms < from_last.rms) return fresh;
+    state = found_again_;
+    return solve(observed, state);  // (its marker errors and the warm start's history are this pose's)
+}
+
 IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
     const Index M = static_cast<Index>(model_.markers().size());
     require(observed.cols() == M, "markers: got ", observed.cols(), " columns, the marker set has ", M);

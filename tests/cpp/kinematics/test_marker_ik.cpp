@@ -6,6 +6,7 @@
 #include <random>
 
 #include "primctl/common/error.hpp"
+#include "primctl/engine/marker_learner.hpp"
 #include "primctl/kinematics/body_model.hpp"
 
 using namespace primctl;
@@ -313,4 +314,29 @@ TEST(MarkerIk, ABodyMovingSteadilyIsTrackedInFewerIterationsFromThePrediction) {
         reference_iterations += f.iterations;
     }
     EXPECT_LT(tracked_iterations, reference_iterations);
+}
+
+TEST(MarkerTracker, ABodyFoundAgainAfterFramesItCouldNotFitIsPlacedAsAtFirstSight) {
+    // A subject out of the volume for a second and a half (every marker hidden), back having turned round and
+    // walked on: warm-started from the pose last seen, the IK settled in a pose 264 mm off for every frame
+    // after (the bundled CMU take through primd, 100 of 100 frames poor fits). The body lost is found again as
+    // at first sight (a rigid fit and the start's solves), unless the last pose fits better.
+    const BodyModel model = shipped_body();
+    engine::MarkerTracker tracker(model, IkSettings{});
+    const Configuration before = random_configuration(model, 2);
+    for (int f = 0; f < 5; ++f) tracker.track(markers_at(model, before));
+    EXPECT_LT(tracker.track(markers_at(model, before)).rms, 1e-3);
+    const Eigen::Matrix3Xd none = Eigen::Matrix3Xd::Constant(3, Index(model.markers().size()), std::nan(""));
+    EXPECT_EQ(tracker.track(none).status, IkStatus::kTooFewMarkers);
+    EXPECT_FALSE(tracker.solved());
+    Configuration after = random_configuration(model, 9);
+    after.base.position += Eigen::Vector3d(1.5, 0.0, -0.8);
+    after.base.rotation = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitY()).toRotationMatrix() * before.base.rotation;
+    const IkResult again = tracker.track(markers_at(model, after));
+    EXPECT_TRUE(tracker.solved());
+    EXPECT_LT(again.rms, 2e-3) << "found again " << 1e3 * again.rms << " mm off";
+    // A gap of one frame in a steady stream keeps the fit it had (the last pose fits as well).
+    for (int f = 0; f < 5; ++f) tracker.track(markers_at(model, after));
+    tracker.track(none);
+    EXPECT_LT(tracker.track(markers_at(model, after)).rms, 1e-3);
 }

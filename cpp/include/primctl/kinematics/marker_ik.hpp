@@ -82,6 +82,12 @@ public:
     // observed: 3 x M marker positions in the model's marker order, a column with a NaN is an occluded marker.
     // state: the previous solution in, the new one out (unchanged when too few markers are visible).
     IkResult solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
+    // One frame of a stream after its first (which initialize() starts): solve(), except that the first frame
+    // with enough markers after frames with too few (the body lost: the subject out of the volume, every marker
+    // hidden) is also started as at first sight (initialize()), and the better fit of that and of the last pose
+    // is kept. Warm-started from the pose of a second and more before, a subject back having turned and walked on
+    // was fitted 66 mm off (the CMU take) for every frame after.
+    IkResult track(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
     // After solve(): each marker's distance to the model's (metres), NaN for the markers it did not use.
     const Vector& marker_errors() const { return marker_errors_; }
     // A start for the first frame of a stream, from any state (the model's zero pose): the base placed by a rigid
@@ -171,6 +177,8 @@ private:
     Eigen::Matrix3Xd last_observed_;
     std::vector<int> marker_depth_;  // per marker: the joints between its link and the root
     bool has_last_ = false, has_previous_ = false;
+    bool lost_ = false;           // track(): the last frame had too few markers
+    Configuration found_again_;   // track(): the last pose, solved, against the start as at first sight
 };
 
 }  // namespace primctl::kinematics
