@@ -135,8 +135,8 @@ class StreamUpAxis:
         span = marker_span(frames)
         low, high = BODY_SPAN_RANGE_M
         if span is not None and not low <= span <= high:  # (no up axis to tell from them either)
-            unit = ("these look like positions in millimetres (a Vicon or NatNet SDK's unit): the bridge divides them by 1000"
-                    if span > high else "these are not in metres")
+            unit = ("these look like positions in millimetres (a Vicon or NatNet SDK's unit): the bridge divides "
+                    "them by 1000" if span > high else "these are not in metres")
             return (f"the markers span {shown_span(span)} (the median over the first {self.FRAMES} frames), a "
                     f"person's 1 to 2.5 m: marker_frame_t positions are metres, and {unit}; no fit of a body to "
                     f"them means anything")
