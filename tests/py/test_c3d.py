@@ -561,3 +561,113 @@ def test_a_stream_whose_markers_stop_being_fitted_is_said_once_until_they_are_ag
     assert watch.status(status(1600, 830)) is None  # said once
     assert watch.status(status(2000, 900)) is None and watch.status(status(2400, 1300)) is not None  # again
     assert FitWatch().status(status(30, 30)) is None  # (too few frames to tell)
+
+
+def test_a_lab_stream_in_millimetres_is_said_from_its_first_frames():
+    # marker_frame_t's positions are metres; a bridge from Vicon DataStream or NatNet passes on the millimetres
+    # those SDKs give. Such a stream (the bundled capture times 1000) was fitted every frame "poor" (1800 of 1800,
+    # "last frame: RHEE 902913 mm off") and learned from, with no word of the unit; C3D and TRC files were warned
+    # of by the same span rule (files._check_body_size). The first frames' check says it, naming the span.
+    from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
+    from primctl.sources import MarkerOptions, open_source
+
+    body = MarkerOptions(marker_set="cmu41").body()
+    markers = open_source(data.capture("cmu_135_02"), MarkerOptions(marker_set="cmu41")).markers  # model frame
+    for scale, up, needle in ((1000.0, "auto", "in millimetres"), (0.01, "auto", "in metres"), (1.0, "auto", None),
+                              (1000.0, "z", "in millimetres")):
+        watch, said = StreamUpAxis(body.model, up), []
+        frames = markers * scale if up == "auto" else (markers * scale) @ lab_to_model("z")  # (the lab's Z up)
+        for frame in frames[:StreamUpAxis.FRAMES + 5]:
+            warning = watch.frame(frame)
+            if warning is not None:
+                said.append(warning)
+        if needle is None:
+            assert said == [], said
+        else:
+            assert len(said) == 1 and "the markers span" in said[0] and needle in said[0], (scale, said)
+            assert "marker_frame_t positions are metres" in said[0] and "lying" not in said[0], said
+
+
+def test_a_lab_stream_s_markers_that_stop_being_seen_mid_session_are_named_and_so_are_new_names():
+    # A whole leg hidden for five seconds (a subject behind a box, a camera knocked), or a marker renamed by the
+    # bridge mid-session (LFHD sent as LFHD_x): the IK went on fitting the rest, holding the leg where it was
+    # last seen, the segments were learned from that, and nothing was said (the first frame's check was all; the
+    # engine's status names only each frame's worst marker). The watch names the set's markers not seen for two
+    # seconds, the names on the bus the set does not have, and the markers seen again.
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import StreamMarkerWatch
+
+    names = list(MARKER_SETS["cmu41"])
+    watch, said = StreamMarkerWatch(names, rate=100.0), []
+    leg = ["LTHI", "LKNE", "LSHN", "LANK"]
+    for f in range(1000):
+        frame = [("LFHD_x" if n == "LFHD" and f >= 700 else n) for n in names]
+        seen = [not (n in leg and 100 <= f < 600) and not (n == "LWRA" and f % 2) for n in names]  # LWRA flickers
+        said += [(f, line) for line in watch.frame(frame, seen)]
+    assert [f for f, _ in said] == [299, 600, 899], said
+    assert said[0][1].startswith("warning: markers of the set not seen for 2 s (200 frames): LTHI LKNE LSHN LANK")
+    assert said[1][1] == "markers seen again: LTHI LKNE LSHN LANK"
+    assert said[2][1].startswith("warning: markers of the set not seen for 2 s (200 frames): LFHD")
+    assert "the frames name markers the set does not have: LFHD_x" in said[2][1] and "--label-map" in said[2][1]
+    assert "LWRA" not in " ".join(line for _, line in said)
+    # Every marker gone for a second or more (the subject out of the volume): one line, not 41 names.
+    watch = StreamMarkerWatch(names, rate=100.0)
+    said = [(f, line) for f in range(800) for line in watch.frame(names, [not 100 <= f < 500] * len(names))]
+    assert [f for f, _ in said] == [299, 500], said
+    assert said[0][1].startswith("warning: none of the set's markers seen for 2 s (200 frames)"), said
+    assert said[1][1].startswith("markers seen again: LFHD") and "(41 in all)" in said[1][1], said
+
+
+def test_a_lab_stream_at_another_rate_than_the_session_s_is_said_from_its_capture_times():
+    # A Qualisys lab streaming at 250 Hz (or Vicon at 100 or 200) and started without --rate: the engine took
+    # its frames as 120 Hz, so every segment and window was cut at the wrong time scale (a primitive of a
+    # 250 Hz stream is half as long as the same motion's in a 120 Hz knowledge base), and nothing said so. The
+    # frames' capture times tell the stream's rate; a replay at another speed keeps them (not the arrival times).
+    from primctl.sources.markers import StreamRate
+
+    for stream, session, said in ((250.0, 120.0, True), (100.0, 120.0, True), (120.0, 120.0, False),
+                                  (200.0, 200.0, False), (121.0, 120.0, False)):
+        watch, lines = StreamRate(session), []
+        for f in range(400):
+            lines += watch.frame(1000 + f, int(5e6 + f * 1e6 / stream))
+        if said:
+            assert len(lines) == 1 and f"come at {stream:g} Hz" in lines[0] and f"--rate {stream:g}" in lines[0] \
+                and f"{session:g} Hz" in lines[0], (stream, lines)
+        else:
+            assert lines == [], (stream, lines)
+    # Frames without capture times (utime 0, or not moving on), or renumbered: nothing to tell by.
+    for utime in (lambda f: 0, lambda f: 7, lambda f: int(1e9 - f * 4000)):
+        watch = StreamRate(120.0)
+        assert sum((watch.frame(f, utime(f)) for f in range(400)), []) == []
+
+
+def test_a_lab_stream_of_another_set_than_a_calibrated_subject_s_is_told_the_set_it_names():
+    # A Plug-in Gait lab's stream to an engine given a subject calibrated on the CMU set: "32 of the
+    # .../markers.toml set's 41; missing: RBAC LFWT ..." and every frame a poor fit (323 of 323), the set the
+    # stream does name suggested only when the body's set is a shipped one, not a subject's or one's own file.
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import stream_marker_lines
+
+    pig, cmu41 = MARKER_SETS["plug-in-gait"], MARKER_SETS["cmu41"]
+    lines = stream_marker_lines(pig, cmu41, "/lab/s135/markers.toml")
+    assert lines[0].startswith("markers on the bus: 32 of the /lab/s135/markers.toml set's 41"), lines
+    assert len(lines) == 2 and lines[1].startswith("warning: the stream's names are those of the plug-in-gait set "
+                                                   "(39 of its 39), the /lab/s135/markers.toml set names 32 "
+                                                   "of them"), lines
+    assert "calibrate" in lines[1], lines
+    assert stream_marker_lines(cmu41, cmu41, "/lab/s135/markers.toml") == [
+        "markers on the bus: 41 of the /lab/s135/markers.toml set's 41 in the first frame"]
+
+
+def test_a_lab_stream_naming_a_marker_twice_is_said_from_its_first_frame():
+    # Two subjects in the volume, a bridge stripping their prefixes (Bob:LFHD and Ann:LFHD both sent as LFHD):
+    # primd reads the last of each name, so the body was fitted to a mix of the two, with nothing said.
+    from primctl.kinematics.markerset import MARKER_SETS
+    from primctl.sources.markers import stream_marker_lines
+
+    cmu41 = list(MARKER_SETS["cmu41"])
+    lines = stream_marker_lines(cmu41 + cmu41[:5], cmu41, "cmu41")
+    assert any(line.startswith("warning: the frames name 5 of the set's markers more than once: LFHD LBHD RFHD "
+                               "RBHD C7") and "the last of each" in line for line in lines), lines
+    assert not any("more than once" in line for line in stream_marker_lines(cmu41 + ["Wand1", "Wand1"], cmu41,
+                                                                            "cmu41"))

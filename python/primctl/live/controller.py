@@ -17,6 +17,7 @@ import primctl_msgs
 from primctl import _core
 from primctl.config import Config
 from primctl.live.engine_config import DEFAULT_PREFIX, engine_config_text
+from primctl.live.lcm_messages import marker_positions
 from primctl.kb.reports import LIVE_SOURCE
 from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import SegmentRecord, learner_settings
@@ -32,7 +33,7 @@ from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError
 from primctl.sources import LogSource
-from primctl.sources.markers import StreamMarkerCheck
+from primctl.sources.markers import StreamMarkerCheck, StreamMarkerWatch, StreamRate
 
 # Seconds an engine may take from its start to answering (reading its settings, body model and the state of the
 # knowledge base it continues) before the session gives up on it.
@@ -112,6 +113,9 @@ def session_report(summary: SessionSummary, kb_path: str | None) -> str:
             + (f"; {summary.undecodable} undecodable and {summary.foreign} foreign messages ignored"
                if summary.undecodable or summary.foreign else "")
             + (f"; {summary.lost_segments} segment events lost on the bus" if summary.lost_segments else "")
+            + (f"; IK: {status.ik_failures} of {status.frames} marker frames not fitted (too few of the set's "
+               f"markers seen), {status.ik_poor_fits} fitted with a marker beyond ik.max_marker_error_mm"
+               if status is not None and (status.ik_failures or status.ik_poor_fits) else "")
             + (f"; {summary.saved_segments} segments saved in {kb_path}" if kb_path else "")
             + (f"; learned in robot {status.robot}'s joint space" if status is not None and status.robot else ""))
 
@@ -603,8 +607,9 @@ class Session:
             watch = StreamUpAxis(self.body.model, self.up_axis)
             index = {name: k for k, name in enumerate(self.marker_names or self.body.marker_names)}
             told = StreamMarkerCheck(list(index), self.body.marker_set)
+            gone, rate = StreamMarkerWatch(list(index), self.rate), StreamRate(self.rate)
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(
-                c, lambda data: self._check_stream(watch, index, told, data), d))
+                c, lambda data: self._check_stream(watch, index, told, gone, rate, data), d))
         if view is None:
             return
         # The pose: the robot's on a robot, else the engine's IK output for markers, the input itself for joint
@@ -614,19 +619,21 @@ class Session:
         if self.kind == "markers" and self.robot is None:
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(c, view.marker_frame, d))
 
-    def _check_stream(self, watch: StreamUpAxis, index: dict, told: StreamMarkerCheck, data: bytes) -> None:
-        """A lab's first marker frames: which of the set's markers the first that sees one names (and a better
-        set), then whether the body they show stands up in the model's frame."""
-        if watch.done and told.done:
-            return
+    def _check_stream(self, watch: StreamUpAxis, index: dict, told: StreamMarkerCheck, gone: StreamMarkerWatch,
+                      rate: StreamRate, data: bytes) -> None:
+        """A lab's marker frames: which of the set's markers the first that sees one names (and a better set),
+        whether the body the first frames show stands up in the model's frame (and is in metres), whether they
+        come at the session's rate, and which of the set's markers stop being seen mid-session."""
         m = primctl_msgs.marker_frame_t.decode(data)
-        for line in told.frame(m.names, m.valid):
+        shown = marker_positions(m)
+        seen = np.isfinite(shown).all(axis=1)
+        for line in told.frame(m.names, m.valid) + rate.frame(m.frame, m.utime) + gone.frame(m.names, seen):
             self.console.say(line)
-        if watch.done:  # (its frames are in: the names were still to be told)
+        if watch.done:
             return
         positions = np.full((len(index), 3), np.nan)
-        for name, position, seen in zip(m.names, m.positions, m.valid):
-            if seen and name in index:
+        for name, position in zip(m.names, shown):
+            if name in index:
                 positions[index[name]] = position
         warning = watch.frame(positions)
         if warning is not None:

@@ -4,6 +4,7 @@ the imperfections of virtual markers."""
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import os
 
@@ -25,12 +26,24 @@ def stream_marker_lines(frame_names, streamed: list[str], marker_set: str) -> li
     where = marker_set_shown(marker_set) if marker_set else "the body's"
     lines = [f"markers on the bus: {len(streamed) - len(missing)} of the {where} set's {len(streamed)} in the first "
              f"frame" + (f"; missing: {' '.join(missing)}" if missing else "")]
-    if marker_set in MARKER_SET_FILES:  # (also when it names them all: another set may be more of its names)
-        best = choose_marker_set(frame_names)
-        found = sum(1 for name in MARKER_SETS[best] if name.casefold() in {n.casefold() for n in have})
-        if best != marker_set and found > len(streamed) - len(missing):
+    # (also when it names them all: another set may be more of its names)
+    best = choose_marker_set(frame_names)
+    found = sum(1 for name in MARKER_SETS[best] if name.casefold() in {n.casefold() for n in have})
+    if best != marker_set and found > len(streamed) - len(missing):
+        if marker_set in MARKER_SET_FILES:
             lines.append(f"warning: the stream's names are those of the {best} set ({found} of its "
                          f"{len(MARKER_SETS[best])}): start again with --marker-set {best}")
+        else:  # a calibrated subject's set, or one's own file: made for another set
+            lines.append(f"warning: the stream's names are those of the {best} set ({found} of its "
+                         f"{len(MARKER_SETS[best])}), the {where} set names {len(streamed) - len(missing)} "
+                         f"of them: was it made for another set? calibrate the subject on a trial of this stream's "
+                         f"set (primctl calibrate, or --marker-set {best})")
+    counts = collections.Counter(name for name in frame_names if name in set(streamed))
+    twice = [name for name in streamed if counts[name] > 1]
+    if twice:
+        lines.append(f"warning: the frames name {len(twice)} of the set's markers more than once: {_listed(twice)} "
+                     f"(two subjects, their prefixes stripped?): the engine reads the last of each; --label-map "
+                     f"names one subject's markers")
     if len(missing) == len(streamed):
         unknown = sorted(have)[:6]
         lines.append(f"warning: none of the set's markers is on the bus (the frames name {' '.join(unknown)}"
@@ -52,6 +65,95 @@ class StreamMarkerCheck:
             return []
         self.done = True
         return stream_marker_lines(list(names), self.streamed, self.marker_set)
+
+
+class StreamMarkerWatch:
+    """Which of the set's markers a live stream stops showing mid-session (a limb hidden, a camera knocked, a
+    marker the bridge renamed): `frame(names, seen)` of each marker frame returns, once, a warning naming the
+    markers seen before and not in the last `seconds` of frames (with the names on the bus the set does not
+    have, as a renamed marker's new name), and a line when they are seen again. The IK fits the rest and holds
+    the unseen limb where it was last seen, which is what the segments are learned from meanwhile."""
+
+    MAX_UNKNOWN = 12  # names not in the set kept to be said (a bus of many unlabelled points: the first ones)
+
+    def __init__(self, streamed: list[str], rate: float, seconds: float = 2.0):
+        self.streamed, self.seconds = list(streamed), seconds
+        self.window = max(1, round(seconds * rate))
+        self._known = set(streamed)
+        self._last_seen: dict[str, int] = {}
+        self._gone: list[str] = []
+        self._unknown: list[str] = []
+        self._count = 0
+
+    def frame(self, names, seen) -> list[str]:
+        count = self._count
+        self._count += 1
+        for name, visible in zip(names, seen):
+            if not visible:
+                continue
+            if name in self._known:
+                self._last_seen[name] = count
+            elif len(self._unknown) < self.MAX_UNKNOWN and name not in self._unknown:
+                self._unknown.append(name)
+        lines = []
+        back = [name for name in self._gone if self._last_seen[name] == count]
+        if back:
+            self._gone = [name for name in self._gone if name not in back]
+            lines.append(f"markers seen again: {_listed(back)}")
+        gone = [name for name in self.streamed if name in self._last_seen and name not in self._gone
+                and count - self._last_seen[name] >= self.window]
+        if gone:
+            self._gone += gone
+            unknown = (f"; the frames name markers the set does not have: {' '.join(self._unknown)} (renamed? "
+                       f"--label-map names the set's markers as the stream does)" if self._unknown else "")
+            if len(self._gone) == len(self._last_seen):  # (none of them left: one line, not every name)
+                lines.append(f"warning: none of the set's markers seen for {self.seconds:g} s ({self.window} "
+                             f"frames): the subject out of the volume, or the stream's names changed?{unknown}")
+            else:
+                lines.append(f"warning: markers of the set not seen for {self.seconds:g} s ({self.window} frames): "
+                             f"{_listed(gone)}: the IK holds their links where they were last seen{unknown}")
+        return lines
+
+
+def _listed(names: list[str], most: int = 12) -> str:
+    """The names, the first `most` of more and how many there are."""
+    return " ".join(names) if len(names) <= most else f"{' '.join(names[:most])} ... ({len(names)} in all)"
+
+
+class StreamRate:
+    """Whether a live stream's frames come at the rate the session was started for (`start --rate`, default
+    120 Hz, which the engine's processing rate and every segment's time scale are set from): `frame(number, utime)`
+    returns, once, a warning when the frames' own capture times (not their arrival: a replay at another speed
+    keeps them) over the first SECONDS of stream give a rate more than TOLERANCE off. Frames without capture
+    times (0, or not moving on) or numbered backwards tell nothing."""
+
+    SECONDS, TOLERANCE = 1.0, 0.05
+
+    def __init__(self, rate: float):
+        self.rate = rate
+        self._first = None
+        self.done = False
+
+    def frame(self, number: int, utime: int) -> list[str]:
+        if self.done:
+            return []
+        if self._first is None:
+            self._first = (number, utime)
+            return []
+        frames, seconds = number - self._first[0], (utime - self._first[1]) / 1e6
+        if frames <= 0 or seconds <= 0:
+            if frames < 0 or seconds < 0:  # (renumbered, or the clock stepped back: start over)
+                self._first = (number, utime)
+            return []
+        if seconds < self.SECONDS:
+            return []
+        self.done = True
+        stream = frames / seconds
+        if abs(stream - self.rate) <= self.TOLERANCE * self.rate:
+            return []
+        return [f"warning: the stream's frames come at {stream:.4g} Hz by their capture times, and the session "
+                f"takes them as {self.rate:g} Hz: its segments and the engine's processing rate are set from that; "
+                f"start again with --rate {stream:.4g}"]
 
 
 class OptionClash(ValueError):
