@@ -298,30 +298,13 @@ int PrimitiveTree::form_child(int parent_id) {
     return nodes_.back().id;
 }
 
-Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
-    require(data.allFinite(), "segment ", segment, " contains non-finite values");
-    if (dimension_ < 0 && data.rows() > 0) dimension_ = static_cast<int>(data.cols());
-    require(data.rows() == 0 || data.cols() == dimension_, "segment ", segment, " has ", data.cols(),
-            " values per frame, the tree ", dimension_);
-    Placement placement;
-    placement.segment = segment;
-    if (data.rows() < settings_.min_segment_frames) return placement;
-    placement.learned = true;
-    const ExemplarPtr exemplar = encode(segment, data);
-    ExemplarPtr mirror;
-    if (settings_.mirror && !settings_.mirror_of.empty()) {
-        // (the constructor checked the map itself: one entry of each per value)
-        require(static_cast<Index>(settings_.mirror_of.size()) == data.cols(), "tree.mirror_of has ",
-                settings_.mirror_of.size(), " entries for segments of ", data.cols(), " values");
-        mirror = mirror_image(*exemplar);
-    }
-
-    // Recognition: by neighbours first (the group whose members are the segment's two nearest segments, the
-    // nearest close enough); else every group is a candidate, judged by its distance relative to what it accepts
-    // (accept_factor x its reach), and the closest accepting group relative to its reach wins. Then the segment
-    // moves down into the closest accepting child while one accepts (recognized by neighbours: the child holding
-    // the nearest, if it accepts): the most specific primitive that knows it. With a mirror image, the segment
-    // or its mirror image is compared, whichever is closer: a motion of the left side is its right side's.
+PrimitiveTree::Recognition PrimitiveTree::recognize(const ExemplarPtr& exemplar, const ExemplarPtr& mirror) {
+    // By neighbours first (the group whose members are the segment's two nearest segments, the nearest close
+    // enough); else every group is a candidate, judged by its distance relative to what it accepts (its reach),
+    // and the closest accepting group relative to its reach wins. Then the segment moves down into the closest
+    // accepting child while one accepts (recognized by neighbours: the child holding the nearest, if it accepts):
+    // the most specific primitive that knows it. With a mirror image, the segment or its mirror image is
+    // compared, whichever is closer: a motion of the left side is its right side's.
     std::vector<double> distance(nodes_.size(), 0.0), ratio(nodes_.size(), std::numeric_limits<double>::infinity());
     std::vector<char> flipped(nodes_.size(), 0);
     for (size_t n = 1; n < nodes_.size(); ++n) {
@@ -348,15 +331,10 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
         if (next < 0) break;
         at = next;
     }
-    // The primitive learns the segment as it knows it: mirrored when its mirror image is what it recognized.
-    const bool use_mirror = at != 0 && (nearest ? nearest_mirrored : flipped[at] != 0);
-    const ExemplarPtr& placed = use_mirror ? mirror : exemplar;
-    if (use_mirror) std::swap(to_new_, to_mirror_);
-    keep(placed);
-    placement.node = at;
-    placement.distance = distance[at];
-    placement.recognized = at != 0;
+    return {at, distance[static_cast<size_t>(at)], at != 0 && (nearest ? nearest_mirrored : flipped[at] != 0)};
+}
 
+void PrimitiveTree::learn_at(int at, const ExemplarPtr& placed, Placement& placement) {
     Node& target = nodes_[at];
     ++target.placements;
     // A segment recognized as a near copy of one of the primitive's members (closer to it than redundancy x the
@@ -372,15 +350,44 @@ Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
         retrain(target);
         for (int a = target.parent; a > 0; a = nodes_[a].parent) add_member(nodes_[a], placed);
     }
-    if (!absorbed) {
-        add_to_pool(target, placed);
-        // New groups from the pool; the segment's node is the deepest one it ends up in.
-        for (int formed = form_child(at); formed >= 0; formed = form_child(at)) {
-            placement.new_nodes.push_back(formed);
-            const auto& pool = nodes_[formed].pool;
-            if (std::find(pool.begin(), pool.end(), placed) != pool.end()) placement.node = formed;
-        }
+    if (absorbed) return;
+    add_to_pool(nodes_[at], placed);
+    // New groups from the pool; the segment's node is the deepest one it ends up in.
+    for (int formed = form_child(at); formed >= 0; formed = form_child(at)) {
+        placement.new_nodes.push_back(formed);
+        const auto& pool = nodes_[formed].pool;
+        if (std::find(pool.begin(), pool.end(), placed) != pool.end()) placement.node = formed;
     }
+}
+
+Placement PrimitiveTree::insert(Index segment, const RowMatrix& data) {
+    require(data.allFinite(), "segment ", segment, " contains non-finite values");
+    if (dimension_ < 0 && data.rows() > 0) dimension_ = static_cast<int>(data.cols());
+    require(data.rows() == 0 || data.cols() == dimension_, "segment ", segment, " has ", data.cols(),
+            " values per frame, the tree ", dimension_);
+    Placement placement;
+    placement.segment = segment;
+    if (data.rows() < settings_.min_segment_frames) return placement;
+    placement.learned = true;
+    const ExemplarPtr exemplar = encode(segment, data);
+    ExemplarPtr mirror;
+    if (settings_.mirror && !settings_.mirror_of.empty()) {
+        // (the constructor checked the map itself: one entry of each per value)
+        require(static_cast<Index>(settings_.mirror_of.size()) == data.cols(), "tree.mirror_of has ",
+                settings_.mirror_of.size(), " entries for segments of ", data.cols(), " values");
+        mirror = mirror_image(*exemplar);
+    }
+
+    const Recognition recognized = recognize(exemplar, mirror);
+    const int at = recognized.node;
+    // The primitive learns the segment as it knows it: mirrored when its mirror image is what it recognized.
+    const ExemplarPtr& placed = recognized.mirrored ? mirror : exemplar;
+    if (recognized.mirrored) std::swap(to_new_, to_mirror_);
+    keep(placed);
+    placement.node = at;
+    placement.distance = recognized.distance;
+    placement.recognized = at != 0;
+    learn_at(at, placed, placement);
     to_new_.clear();
     to_mirror_.clear();
     enforce_budget();

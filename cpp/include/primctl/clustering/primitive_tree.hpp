@@ -192,6 +192,17 @@ private:
         bool mirrored = false;
     };
     Neighbours recognized_by_neighbours(const ExemplarPtr& exemplar, const ExemplarPtr& mirror);
+    // Where the segment is placed (0: the root; its mirror image when that is what was recognized) and its
+    // distance to that node's group; fills the insertion's distance caches (to_new_, to_mirror_).
+    struct Recognition {
+        int node = 0;
+        double distance = 0;
+        bool mirrored = false;
+    };
+    Recognition recognize(const ExemplarPtr& exemplar, const ExemplarPtr& mirror);
+    // The placed segment learned by the node it was placed in: a member of it and its ancestors (absorbed when
+    // a near copy), else into its pool, and the groups that form there (placement.node: the deepest holding it).
+    void learn_at(int at, const ExemplarPtr& placed, Placement& placement);
     static bool holds(const Node& node, const Exemplar* exemplar);  // among its members
     // Returns the new member's distances to the members before it.
     std::vector<double> add_member(Node& node, const ExemplarPtr& exemplar);
