@@ -284,3 +284,23 @@ def test_a_jump_of_the_logging_clock_is_not_waited_for_on_replay(tmp_path, monke
     assert any("ntp.lcmlog: its log times jump by +3600 s before message 11" in t for t in texts), texts
     assert any("jump by -7200 s before message 16" in t for t in texts), texts
     assert max(slept) < 0.02 and sum(slept) == pytest.approx(19 / 120 - 2 / 120, abs=0.002), slept
+
+
+def test_a_message_on_a_channel_whose_name_is_not_utf8_is_left_out_and_the_log_read(tmp_path):
+    # lcm's EventLog stops its iteration at an event whose channel name is not UTF-8 (another program's bytes
+    # on the bus): the whole log was refused as "not a readable bus recording (UnicodeDecodeError ...)".
+    from primctl.mocap.errors import InputWarning
+    from primctl.sources import open_source
+
+    path = tmp_path / "mixed.lcmlog"
+    _log(path, list(_frames(120)))
+    with open(path, "ab") as log:  # an event as lcm-logger writes it: sync, number, time, name and data lengths
+        channel, data = b"LAB\xff\xfeSENSOR", b"\x00" * 16
+        log.write(struct.pack(">IqqII", 0xEDA1DA01, 120, 1_000_000, len(channel), len(data)) + channel + data)
+    _log(tmp_path / "more.lcmlog", list(_frames(240))[120:])
+    with open(path, "ab") as log:
+        log.write((tmp_path / "more.lcmlog").read_bytes())
+    with pytest.warns(InputWarning, match=r"mixed.lcmlog: 1 message on a channel whose name is not UTF-8 "
+                                          r"\(b'LAB\\xff\\xfeSENSOR'\) left out"):
+        source = open_source(path)
+    assert isinstance(source, LogSource) and (source.channel, source.frames) == ("PRIMCTL_JOINTS_IN", 240)

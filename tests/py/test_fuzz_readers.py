@@ -41,7 +41,9 @@ def test_bus_recordings_parse_or_are_refused_naming_the_file(targets, tmp_path, 
     counts, findings, done, _ = fuzzing.run(targets[name], LOG_CASES, SEED, tmp_path)
     assert done == LOG_CASES
     assert not findings, f"{name}: {len(findings)} findings (seed {SEED}):\n{_describe(findings)}"
-    assert counts["parsed"] > 0 and counts["refused"] > 0, counts
+    # The mutations reach what the reader cannot take as it is: refused, or (an LCM log's message on a channel
+    # whose name is not UTF-8) read without it, with a warning.
+    assert counts["parsed"] > 0 and counts["refused"] + counts["parsed with a warning"] > 0, counts
 
 
 def test_the_same_seed_gives_the_same_cases(tmp_path, targets):

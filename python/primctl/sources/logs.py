@@ -96,12 +96,36 @@ def _raw_events(path: str):
         return
     log = lcm.EventLog(path, "r")
     complete, count = 0, 0  # where the last whole event ended, and how many
-    for event in log:
+    foreign: list[bytes] = []  # the names of the channels, not UTF-8, whose messages are left out
+    while True:
+        start = log.tell()
+        try:
+            event = log.read_next_event()
+        except UnicodeDecodeError:  # (lcm decodes a name as UTF-8; the event is read past, the next one follows)
+            foreign.append(_channel_name_at(path, start))
+            complete, count = log.tell(), count + 1
+            continue
+        if event is None:
+            break
         complete, count = log.tell(), count + 1
         yield event.channel, event.data, event.timestamp / 1e6
+    if foreign:
+        names = ", ".join(repr(name) for name in dict.fromkeys(foreign))
+        warn_input(path, None, f"{len(foreign)} message{'s' if len(foreign) > 1 else ''} on a channel whose name is "
+                               f"not UTF-8 ({names}) left out")
     if complete < log.size():  # an event cut short (a logger that was killed): its bytes are left over
         warn_input(path, None, f"cut short: {log.size() - complete} bytes after its last complete message "
                                f"(message {count}); read the {count} before them")
+
+
+def _channel_name_at(path: str, offset: int) -> bytes:
+    """The raw channel name of the LCM log event at `offset` (its header: sync word, number, time, the name's
+    and the data's lengths, then the name)."""
+    with open(path, "rb") as handle:
+        handle.seek(offset)
+        header = handle.read(28)
+        length = int.from_bytes(header[20:24], "big") if len(header) == 28 else 0
+        return handle.read(min(length, 256))
 
 
 def _mcap_cut_short(path: str, handle, size: int, limit: int):

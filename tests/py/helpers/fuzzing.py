@@ -26,6 +26,7 @@ import numpy as np
 from primctl import data
 from primctl.live import names as bus_names
 from primctl.live.names import DEFAULT_PREFIX as PREFIX
+from primctl.mocap.errors import InputWarning
 from primctl.printable import shown
 
 CMU = data.CMU
@@ -328,6 +329,7 @@ class Outcome:
     mutation: str
     error: str = ""         # the exception's type and message (refused, escaped)
     problem: str = ""       # what is wrong with a refusal (message not naming the file or line), or ""
+    warned: bool = False    # parsed with an input warning (part of the file left out, said)
 
 
 def run_case(target: Target, raw: bytes, case: int, seed: int, folder: Path) -> Outcome:
@@ -340,8 +342,8 @@ def run_case(target: Target, raw: bytes, case: int, seed: int, folder: Path) -> 
     path = folder / target.filename
     path.write_bytes(mutated)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with warnings.catch_warnings(record=True) as said:
+            warnings.simplefilter("always")
             target.read(path)
     except target.documented as error:
         message = str(error)
@@ -354,7 +356,7 @@ def run_case(target: Target, raw: bytes, case: int, seed: int, folder: Path) -> 
         return Outcome("refused", mutation, f"{type(error).__name__}: {message}", problem)
     except Exception as error:  # noqa: BLE001 - what the fuzzing is looking for
         return Outcome("escaped", mutation, f"{type(error).__name__}: {shown(str(error), limit=160)}")
-    return Outcome("parsed", mutation)
+    return Outcome("parsed", mutation, warned=any(issubclass(w.category, InputWarning) for w in said))
 
 
 def run(target: Target, cases: int, seed: int, folder: Path, budget_s: float | None = None):
@@ -371,6 +373,7 @@ def run(target: Target, cases: int, seed: int, folder: Path, budget_s: float | N
             break
         outcome = run_case(target, raw, case, seed, folder)
         counts[outcome.kind] += 1
+        counts["parsed with a warning"] += outcome.warned
         if outcome.kind == "escaped":
             counts["escaped " + outcome.error.split(":", 1)[0]] += 1
         if outcome.kind == "escaped" or outcome.problem:
