@@ -725,6 +725,10 @@ def test_a_report_json_cannot_read_is_a_report_error(tmp_path, content):
     ("recognizing", [[1]], "segments[1]: recognizing[0] must be [input frame, node, probability, ...], got [1]"),
     ("recognizing", "yes", "segments[1]: recognizing must be a list of [input frame, node, probability, ...]"),
     ("predicted", [[2, "high"]], "segments[1]: predicted[0] must be [node, probability], got [2, 'high']"),
+    # a probability JSON writes as NaN or Infinity (Python's json does) was taken as one
+    ("predicted", [[2, float("nan")]], "segments[1]: predicted[0] must be [node, probability], got [2, nan]"),
+    ("recognizing", [[50, 1, float("inf"), 0]],
+     "segments[1]: recognizing[0] must be [input frame, node, probability, ...], got [50, 1, inf, 0]"),
 ])
 def test_a_report_with_malformed_recognition_fields_names_them(tmp_path, field, value, message):
     segments = [{"source": "86_01.amc", "start": 0, "end": 100, "node": 1, "recognized": False, "decided": 120,

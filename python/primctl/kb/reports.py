@@ -17,7 +17,7 @@ import shlex
 from primctl.outputs import atomic_output
 from primctl.pipeline.segmentation import Segmentation
 from primctl.printable import shown
-from primctl.tomlfile import is_integer
+from primctl.tomlfile import is_finite_number, is_integer
 
 
 class ReportError(ValueError):
@@ -124,10 +124,6 @@ def read_report_segments(path: str | os.PathLike) -> tuple[list[tuple[str, list[
     return runs, data
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def _check_optional_fields(segment: dict, where: str) -> None:
     """What the scores of recognition read, when a report has it: decided an integer, recognizing a list of
     [input frame, node or null, probability, ...], predicted a list of [node, probability]."""
@@ -136,8 +132,8 @@ def _check_optional_fields(segment: dict, where: str) -> None:
     if "recognized" in segment and not isinstance(segment["recognized"], bool):
         raise ReportError(f"{where}: recognized must be true or false, got {shown(segment['recognized'])}")
     node_or_null = lambda value: value is None or is_integer(value)  # noqa: E731
-    shapes = {"recognizing": ("[input frame, node, probability, ...]", 3, (is_integer, node_or_null, _is_number)),
-              "predicted": ("[node, probability]", 2, (is_integer, _is_number))}
+    shapes = {"recognizing": ("[input frame, node, probability, ...]", 3, (is_integer, node_or_null, is_finite_number)),
+              "predicted": ("[node, probability]", 2, (is_integer, is_finite_number))}
     for key, (shape, length, checks) in shapes.items():
         entries = segment.get(key, [])
         if not isinstance(entries, list):
