@@ -11,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 import os
 
+import numpy as np
+
 from primctl import _core
 from primctl.api import arguments
 from primctl.api.hmm import GaussianHMM
