@@ -57,6 +57,9 @@ def test_the_map_exchanges_the_sides_keeping_flexion_and_turning_the_other_rotat
     assert sign == [1, -1, 1, -1, 1, -1, 1, 1]
     # An AMC read without its ASF numbers the dofs: they are CMU's (the shipped skeleton's: femur rx ry rz).
     assert mirror_map(["lfemur.0", "lfemur.1", "rfemur.0", "rfemur.1"]) == ([2, 3, 0, 1], [1, -1, 1, -1])
+    # The root's numbered dofs too (its order tx ty tz rx ry rz): they had no dof, and so the whole map none.
+    assert mirror_map(["root.3", "root.4", "root.5", "lfemur.0", "rfemur.0"]) == mirror_map(
+        ["root.rx", "root.ry", "root.rz", "lfemur.rx", "rfemur.rx"]) == ([0, 1, 2, 4, 3], [1, -1, -1, 1, 1])
     # Not CMU's bones, a side without its partner, a dof the bone does not have: no map.
     assert mirror_map(["LeftUpLeg.rx", "RightUpLeg.rx"]) is None
     assert mirror_map(["lfemur.rx", "lowerback.rx"]) is None

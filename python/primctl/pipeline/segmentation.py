@@ -98,50 +98,23 @@ def kept_names(settings: _core.SegmenterSettings, channel_names: list[str]) -> l
     return [channel_names[k] for k in (list(settings.channels) or range(settings.input_width))]
 
 
-# The bones of CMU's (Acclaim) skeletons that have a side (kinematics.bvh_names.SIDED_BONES) are each named by its
-# side's letter and its partner's name. Their ASF axes are mirror images of each other across the body's sagittal
-# plane (lfemur `axis 0 0 20`, rfemur `0 0 -20`; lhumerus `180 -30 -90`, rhumerus `180 30 90`), so the mirror image
-# of a pose exchanges the two bones' angles, a rotation about x (flexion) kept and those about y and z negated; the
-# spine's and the head's bones (these) keep their place, with the same signs. The marker path's joints are these
-# bones' too (`<bone>_<dof>`).
-MIDLINE_BONES = {"root", "lowerback", "upperback", "thorax", "lowerneck", "upperneck", "head"}
-
-
 def mirror_map(names: list[str], body=None) -> tuple[list[int], list[float]] | None:
     """The mirror image of the tree's values named `names` (`<joint>.<dof>`, in the tree's order): for each value,
     the value it becomes and its sign (tree.mirror_of, tree.mirror_sign). None where there is none.
 
     With the recording's skeleton (`body`: an ASF skeleton or a BVH hierarchy) the map is the skeleton's own
-    (skeleton_mirror_map): its joints paired by their names' sides, each value's sign from the joints' frames.
-    Without one, the names must be CMU's bones with rotation dofs (each bone's partner present), whose ASF axes
-    are mirror images: a rotation about x kept, those about y and z negated."""
+    (skeleton_mirror_map). Without one, the names must be CMU's bones with rotation dofs, taken to have CMU's
+    axes: the map is the shipped CMU skeleton's, whose left and right bones have mirror-image ASF axes (lfemur
+    `axis 0 0 20`, rfemur `0 0 -20`), so that a rotation about x is kept and those about y and z negated, the
+    spine's and the head's bones too; an AMC read without its ASF numbers its dofs, which are then that
+    skeleton's. The marker path's joints are these bones' too (`<bone>_<dof>`)."""
     if body is not None:
         return skeleton_mirror_map(names, body)
-    index = {name: k for k, name in enumerate(names)}
-    of, sign = [], []
-    for name in names:
-        bone, _, written = name.partition(".")
-        dof = _cmu_dof(bone, written)
-        partner = _cmu_partner(bone)
-        if dof not in ("rx", "ry", "rz") or partner is None or f"{partner}.{written}" not in index:
-            return None
-        of.append(index[f"{partner}.{written}"])
-        sign.append(1.0 if dof == "rx" else -1.0)
-    return of, sign
-
-
-def _cmu_dof(bone: str, written: str) -> str:
-    """A channel's dof: as written, or (an AMC read without its ASF numbers its dofs) the shipped skeleton's."""
-    if not written.isdigit():
-        return written
-    dofs = _cmu_dofs().get(bone, [])
-    return dofs[int(written)] if int(written) < len(dofs) else ""
+    return skeleton_mirror_map(names, _cmu_skeleton(), rotations_only=True)
 
 
 def _cmu_partner(bone: str) -> str | None:
-    """The bone of CMU's skeleton on the other side (a midline bone: itself); None for a name not CMU's."""
-    if bone in MIDLINE_BONES:
-        return bone
+    """The bone of CMU's skeleton on the other side (lfemur, rfemur); None for a name not CMU's sided one's."""
     if bone[:1] in ("l", "r") and bone[1:] in SIDED_BONES:
         return ("r" if bone[0] == "l" else "l") + bone[1:]
     return None
@@ -175,7 +148,8 @@ def joint_partner(name: str, joints) -> str | None:
     return None
 
 
-def skeleton_mirror_map(names: list[str], body, tolerance: float = 0.05) -> tuple[list[int], list[float]] | None:
+def skeleton_mirror_map(names: list[str], body, tolerance: float = 0.05,
+                        rotations_only: bool = False) -> tuple[list[int], list[float]] | None:
     """The mirror map of values named `<joint>.<dof>` (rotations rx/ry/rz, translations tx/ty/tz) by a skeleton's
     own geometry: an ASF skeleton (mocap.AsfSkeleton: each bone's frame its axis line) or a BVH hierarchy
     (mocap.bvh.BvhHierarchy: every joint's frame the world's at rest).
@@ -186,7 +160,7 @@ def skeleton_mirror_map(names: list[str], body, tolerance: float = 0.05) -> tupl
     diagonal matrix of signs (within `tolerance`), a rotation about axis k keeps its angle times -M_kk and a
     translation along k its value times M_kk. None when a joint's partner is missing, a pair's M is not
     diagonal (left and right frames that are not mirror images: another exporter's axes), or a dof is not one of
-    those six."""
+    those six (rotations_only: of the three rotations)."""
     frames, places = _joint_frames(body)
     index = {name: k for k, name in enumerate(names)}
     pairs = {joint: joint_partner(joint, frames) for joint in frames}
@@ -203,7 +177,8 @@ def skeleton_mirror_map(names: list[str], body, tolerance: float = 0.05) -> tupl
             dofs = [d.lower() for d in body.dof_names(joint)]
             dof = dofs[int(written)] if int(written) < len(dofs) else ""
         partner = pairs.get(joint)
-        if partner is None or dof not in _DOF_AXES or f"{partner}.{written}" not in index:
+        if partner is None or dof not in _DOF_AXES or f"{partner}.{written}" not in index or (
+                rotations_only and not dof.startswith("r")):
             return None
         m = frames[partner].T @ reflection @ frames[joint]
         if np.abs(m - np.diag(np.diag(m))).max() > tolerance:
@@ -241,10 +216,9 @@ def _joint_frames(body) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
 
 
 @functools.lru_cache(maxsize=1)
-def _cmu_dofs() -> dict[str, list[str]]:
-    """The dofs of every bone of the shipped CMU skeleton (the one an AMC without its ASF is read with)."""
-    skeleton = read_asf(CMU / "86.asf")
-    return {bone: [d.lower() for d in skeleton.dof_names(bone)] for bone in skeleton.bones}
+def _cmu_skeleton():
+    """The shipped CMU skeleton (the one an AMC without its ASF is read with)."""
+    return read_asf(CMU / "86.asf")
 
 
 def skeleton_of(source):
