@@ -1,5 +1,7 @@
 """The segmenter through the bindings: fast distances against a numpy reference, stream handling, files."""
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -110,6 +112,22 @@ def test_real_recording_is_covered_by_segments(cmu):
     assert 3 <= len(segments) <= len(motion) // 30  # something between no segmentation and noise
     assert result.counters["frames"] == len(motion)
     assert result.kernel_width > 0
+
+
+def test_a_recording_that_starts_standing_still_is_segmented_as_the_recording(cmu):
+    # 86_01 after 7 s of its first pose held with 0.1 degree of noise, as a demonstrator standing before moving
+    # or a capture's calibration pose: the rule of thumb over the first points measured that noise (a width of
+    # 0.011 against 1.5) and not one boundary was found in the 38 s of motion that followed.
+    motion = read_amc(cmu / "86_01.amc.gz")
+    alone = segment_motion(motion, Config())
+    still = int(7 * motion.frame_rate)
+    held = copy.copy(motion)
+    noise = np.random.default_rng(0).normal(0.0, 0.1, (still, motion.frames.shape[1]))
+    held.frames = np.concatenate([np.repeat(motion.frames[:1], still, axis=0) + noise, motion.frames])
+    result = segment_motion(held, Config())
+    assert result.kernel_width == pytest.approx(alone.kernel_width, rel=0.3)
+    inside = [b for b in result.boundaries if b > still + motion.frame_rate // 2]
+    assert 0.7 * len(alone.boundaries) <= len(inside) <= 1.5 * len(alone.boundaries)
 
 
 def test_mocap_settings_select_channels_and_rate(cmu):

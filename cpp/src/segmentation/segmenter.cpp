@@ -63,12 +63,15 @@ Segmenter::Segmenter(const SegmenterSettings& settings)
     if (settings.kernel_width > 0) {
         kernel_width_ = settings.kernel_width;
     } else {
-        warmup_ = Matrix::Zero(point_dimension_, settings.kernel_width_warmup);
-        warmup_distances_ = Vector::Zero(settings.kernel_width_warmup);
+        const Index held = settings.kernel_width_warmup + (settings.kernel_width_motion > 0 ? kStillPointsHeld : 0);
+        warmup_ = Matrix::Zero(point_dimension_, held);
+        moving_.assign(static_cast<size_t>(held), 0);
+        rule_points_ = Matrix::Zero(point_dimension_, settings.kernel_width_warmup);
+        warmup_distances_ = Vector::Zero(held);
     }
-    // Decisions reach back at most max_decision_lag windows (plus a window and the warm-up burst).
+    // Decisions reach back at most max_decision_lag windows (plus a window and the burst of held points).
     const Index ring = Index(settings.max_decision_lag) + settings.window_length + history_length_ +
-                       (settings.kernel_width > 0 ? 0 : settings.kernel_width_warmup) + 16;
+                       warmup_.cols() + 16;
     source_frames_.assign(static_cast<size_t>(ring), 0);
     window_distance_buffer_.assign(settings.kept_windows, 0.0);
     decided_windows_.reserve(static_cast<size_t>(settings.kept_windows) * 8 + 64);
@@ -106,22 +109,45 @@ void Segmenter::accept_point(const double* point, SegmenterOutput& output) {
         run_point(point, output);
         return;
     }
-    warmup_.col(static_cast<int>(warmup_count_++)) = Eigen::Map<const Vector>(point, point_dimension_);
-    if (warmup_count_ < warmup_.cols()) return;
+    const Index p = warmup_count_++;
+    warmup_.col(static_cast<int>(p)) = Eigen::Map<const Vector>(point, point_dimension_);
+    mark_motion(p);
+    if (moving_count_ < settings_.kernel_width_warmup && warmup_count_ < warmup_.cols()) return;
     estimate_kernel_width();
     for (Index i = 0; i < warmup_count_; ++i) run_point(warmup_.col(static_cast<int>(i)).data(), output);
 }
 
+void Segmenter::mark_motion(Index p) {
+    // A point is of motion when it and the point a window before it, or a window after it, differ by at least
+    // kernel_width_motion (RMS over the point's values): one comparison per new point marks both of its ends.
+    const auto mark = [this](Index q) {
+        if (moving_[static_cast<size_t>(q)] || moving_count_ >= settings_.kernel_width_warmup) return;
+        moving_[static_cast<size_t>(q)] = 1;
+        rule_points_.col(static_cast<int>(moving_count_++)) = warmup_.col(static_cast<int>(q));
+    };
+    if (settings_.kernel_width_motion <= 0) return mark(p);
+    const Index before = p - settings_.window_length;
+    if (before < 0) return;
+    const double change = (warmup_.col(static_cast<int>(p)) - warmup_.col(static_cast<int>(before))).norm() /
+                          std::sqrt(double(point_dimension_));
+    if (!(change >= settings_.kernel_width_motion)) return;  // (a NaN change is no motion)
+    mark(before);
+    mark(p);
+}
+
 void Segmenter::estimate_kernel_width() {
     // Kohlmorgen & Lemm's rule of thumb: sigma proportional to the mean distance of each point to its k nearest
-    // neighbours, k = D unless set.
-    const Index n = warmup_count_;
+    // neighbours, k = D unless set. Over the points of motion; where fewer than two moved, over all held.
+    const bool moved = moving_count_ >= 2;
+    const Matrix& points = moved ? rule_points_ : warmup_;
+    const Index n = moved ? moving_count_ : warmup_count_;
+    kernel_width_points_ = n;
     const Index k = std::min<Index>(n - 1, settings_.kernel_width_neighbours > 0 ? settings_.kernel_width_neighbours
                                                                                   : point_dimension_);
     double total = 0.0;
     Vector& squared = warmup_distances_;
     for (Index i = 0; i < n; ++i) {
-        squared.head(n) = (warmup_.leftCols(n).colwise() - warmup_.col(i)).colwise().squaredNorm().transpose();
+        squared.head(n) = (points.leftCols(n).colwise() - points.col(i)).colwise().squaredNorm().transpose();
         squared[i] = std::numeric_limits<double>::infinity();
         std::nth_element(squared.data(), squared.data() + (k - 1), squared.data() + n);
         std::sort(squared.data(), squared.data() + k);

@@ -185,6 +185,60 @@ TEST(Segmenter, StreamShorterThanAWindowGivesNoBoundary) {
     }
 }
 
+// The motion of FindsEveryChangeOfMotion after `still` frames of one pose with a sensor's noise.
+RowMatrix after_standing_still(int still, const RowMatrix& motion, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> noise(0.0, 0.002);
+    RowMatrix frames(still + motion.rows(), motion.cols());
+    for (int i = 0; i < still; ++i)
+        for (Index c = 0; c < motion.cols(); ++c) frames(i, c) = motion(0, c) + noise(rng);
+    frames.bottomRows(motion.rows()) = motion;
+    return frames;
+}
+
+TEST(Segmenter, AStreamThatStartsStandingStillTakesItsKernelWidthFromItsMotion) {
+    // The rule of thumb over the first points of a stream that stood still measured the noise: a width 100 times
+    // too small, under which every window of the motion is as unlike every other, and no boundary was found.
+    const int length = 300, still = 400;
+    const RowMatrix motion = piecewise_motion(1500, length, 1);
+    Segmenter moving(small_settings(3));
+    run(moving, motion);
+    Segmenter segmenter(small_settings(3));
+    const std::vector<Index> boundaries = run(segmenter, after_standing_still(still, motion, 7));
+    EXPECT_NEAR(segmenter.kernel_width(), moving.kernel_width(), 0.25 * moving.kernel_width());
+    EXPECT_EQ(segmenter.kernel_width_points(), 80);
+    for (int change = length; change < 1500; change += length) {
+        bool found = false;
+        for (Index b : boundaries) found = found || std::abs(b - (still + change)) <= 30;
+        EXPECT_TRUE(found) << "no boundary near frame " << still + change;
+    }
+    EXPECT_LE(boundaries.size(), 9u);
+
+    SegmenterSettings every_point = small_settings(3);  // the rule over every point, as before
+    every_point.kernel_width_motion = 0;
+    Segmenter old(every_point);
+    run(old, after_standing_still(still, motion, 7));
+    EXPECT_LT(old.kernel_width(), 0.05 * moving.kernel_width());
+}
+
+TEST(Segmenter, AStreamThatNeverMovesIsSegmentedAfterTheHeldPoints) {
+    // Nothing moves: the points are held up to the limit, then the rule takes them all and the stream goes on.
+    const RowMatrix motion = piecewise_motion(1, 10, 1);
+    const int n = 80 + int(Segmenter::kStillPointsHeld) + 500;
+    const RowMatrix frames = after_standing_still(n - 1, motion, 3);
+    Segmenter segmenter(small_settings(3));
+    SegmenterOutput output;
+    Index decided = 0;
+    for (Index i = 0; i < frames.rows(); ++i) {
+        segmenter.step(frames.row(i).data(), 3, output);
+        decided = output.decided_until;
+    }
+    EXPECT_GT(segmenter.kernel_width(), 0.0);
+    EXPECT_EQ(segmenter.kernel_width_points(), 80 + Segmenter::kStillPointsHeld);
+    EXPECT_GT(decided, Index(80 + Segmenter::kStillPointsHeld)) << "decisions stopped after the held points";
+    EXPECT_GT(segmenter.counters().windows, 400);
+}
+
 TEST(Segmenter, ASignalTooLargeForTheKernelWidthIsRefusedSayingSo) {
     // Its squared distances overflow: the rule of thumb gave inf, refused as "kernel_width must be a positive
     // number, got inf", a setting nobody gave.

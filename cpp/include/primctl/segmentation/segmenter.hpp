@@ -30,7 +30,11 @@ namespace primctl::segmentation {
 //   seen, so that the demonstrator hears what was recognized while still at it. Between 20 and 30 windows what
 //   is learned and recognized only fluctuates; at 15 and below decisions are forced before the evidence is in
 //   and recognition falls (docs/segmentation.md).
-// - kernel width by the rule of thumb of Kohlmorgen & Lemm from the first 200 points (about 7 s).
+// - kernel width by the rule of thumb of Kohlmorgen & Lemm from the first 200 points (about 7 s) of motion:
+//   points where the stream stands still (it moved less than kernel_width_motion, 0.03 rad = 1.7 degrees RMS
+//   over its values, between the point and the points a window before and after it) are left out of the rule.
+//   A demonstrator standing for the first seconds, or a capture that starts with its calibration pose, gave a
+//   width of the sensor's noise, and then no boundary at all once the motion began.
 struct SegmenterSettings {  // each field's meaning and range: its table below
     int input_width = 0;
     std::vector<int> channels;
@@ -44,6 +48,7 @@ struct SegmenterSettings {  // each field's meaning and range: its table below
     double kernel_width_scale = 1.0;
     int kernel_width_neighbours = 0;
     int kernel_width_warmup = 200;
+    double kernel_width_motion = 0.03;
     double switch_cost = 5.0;
     int max_decision_lag = 20;
     InvalidFramePolicy invalid_frames = InvalidFramePolicy::kSkip;
@@ -69,6 +74,9 @@ PRIMCTL_SETTINGS_TABLE(SegmenterSettings, "segmentation",
     PRIMCTL_SETTING(kernel_width_neighbours, {0, 10000}, "k; 0: the embedding dimension D (Kohlmorgen & Lemm)"),
     PRIMCTL_SETTING(kernel_width_warmup, {2, 100000},
                     "points the rule of thumb looks at before the first window is formed"),
+    // (the values' units: radians for joint angles; a value 1e6 makes every point still)
+    PRIMCTL_SETTING(kernel_width_motion, {0, 1e6},
+                    "RMS change over a window below which a point is still, left out of the rule; 0: none is"),
     PRIMCTL_SETTING(switch_cost, {0, 1e6}, "C = 2 varsigma^2 log k, in units of the normalised window distance"),
     PRIMCTL_SETTING(max_decision_lag, {1, 1000000}, "windows a switch may stay undecided before it is forced"),
     PRIMCTL_SETTING(invalid_frames, "a frame with a non-finite selected value: skip or hold (preprocessor.hpp)"))
@@ -111,6 +119,11 @@ public:
     int point_dimension() const { return point_dimension_; }
     // sigma in use, 0 until the rule of thumb has run.
     double kernel_width() const { return kernel_width_; }
+    // Points the rule of thumb took (those of motion; all that were held where too few moved).
+    Index kernel_width_points() const { return kernel_width_points_; }
+    // Points held at most while waiting for enough motion: the stream's start still for up to this many points
+    // more than the warm-up (about 67 s at 30 Hz) is waited out; after them the rule takes what there is.
+    static constexpr Index kStillPointsHeld = 2000;
     // Window distances after the last Viterbi step (diagnostics and tests): lag 0 .. available-1.
     const WindowDistances& window_distances() const { return distances_; }
     // Processed frames a boundary is placed before the end of the window that reveals it.
@@ -120,6 +133,7 @@ private:
     void accept_processed(const Vector& values, Index source_frame, SegmenterOutput& output);
     void accept_point(const double* point, SegmenterOutput& output);
     void estimate_kernel_width();
+    void mark_motion(Index point);
     void run_point(const double* point, SegmenterOutput& output);
     void report(const std::vector<Index>& windows, SegmenterOutput& output);
     Index source_of_window_end(Index point) const;
@@ -137,8 +151,12 @@ private:
 
     Matrix history_;           // channel_count x history_length ring of processed frames
     Vector point_;
-    Matrix warmup_;            // D x warmup points waiting for the kernel width
+    Matrix warmup_;            // D x points held while the kernel width is not known
     Index warmup_count_ = 0;
+    std::vector<char> moving_;  // [held point]: the stream moved there (the rule of thumb takes it)
+    Index moving_count_ = 0;
+    Matrix rule_points_;       // D x warmup: the points the rule of thumb takes
+    Index kernel_width_points_ = 0;
     Vector warmup_distances_;
     Index last_boundary_ = 0;
     std::vector<Index> source_frames_;  // ring: processed frame number -> first input frame of its block
