@@ -29,6 +29,12 @@ std::vector<int> unknown_parents(const BodyModel& model) {
     return parents;
 }
 
+// The rotation nearest `r` (the orthonormal factor of its polar decomposition).
+Eigen::Matrix3d orthonormalized(const Eigen::Matrix3d& r) {
+    Eigen::JacobiSVD<Eigen::Matrix3d> svd(r, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    return svd.matrixU() * svd.matrixV().transpose();
+}
+
 }  // namespace
 
 MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
@@ -321,117 +327,158 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
             " joint values, the model ", model_.joint_count());
     IkResult result;
     marker_errors_.setConstant(std::numeric_limits<double>::quiet_NaN());
-    for (Index m = 0; m < M; ++m) {
-        const bool seen = observed.col(m).allFinite() && weights_[m] > 0;
-        visible_[static_cast<size_t>(m)] = seen ? 1 : 0;
-        result.markers_used += seen ? 1 : 0;
-    }
+    result.markers_used = mark_visible(observed);
     if (result.markers_used < settings_.min_markers) {
         result.status = IkStatus::kTooFewMarkers;
         has_last_ = has_previous_ = false;
         return result;
     }
     const bool continued = follows_last_solve(observed, state);
-    double cost = 0.0;
-    if (!continued || !has_previous_) {
-        cost = evaluate(observed, state);
-    } else {
-        // Constant velocity of the base: the last frame's move and turn (in the base's own frame) once more. The
-        // joints start where they were: extrapolated, the directions the markers barely pin down (the twist split
-        // between the three spine joints, or the neck's) kept their speed, as the solve stops before correcting
-        // them, and drifted (99th percentile of the spine joints' error 2.9 -> 4.8 degrees on a clean stream).
-        candidate_.base.position = 2.0 * state.base.position - previous_solution_.base.position;
-        candidate_.base.rotation =
-            state.base.rotation * (previous_solution_.base.rotation.transpose() * state.base.rotation);
-        candidate_.joints = state.joints;
-        // The prediction first: under noise it fits worse more often than not (a stop, a turn, the noise of the
-        // last two solutions), and then the last solution's evaluation is already the one in the buffers.
-        const double predicted_cost = evaluate(observed, candidate_);
-        cost = evaluate(observed, state);
-        if (predicted_cost < cost) {
-            std::swap(state, candidate_);
-            cost = evaluate(observed, state);
-        }
+    const double cost = continued && has_previous_ ? warm_start(observed, state) : evaluate(observed, state);
+    minimize(observed, state, cost, result);
+    // Keep the base rotation orthonormal over long streams.
+    state.base.rotation = orthonormalized(state.base.rotation);
+    measure_fit(observed, result);
+    remember(observed, state, continued);
+    return result;
+}
+
+int MarkerIk::mark_visible(const Eigen::Ref<const Eigen::Matrix3Xd>& observed) {
+    int used = 0;
+    for (Index m = 0; m < observed.cols(); ++m) {
+        const bool seen = observed.col(m).allFinite() && weights_[m] > 0;
+        visible_[static_cast<size_t>(m)] = seen ? 1 : 0;
+        used += seen ? 1 : 0;
     }
+    return used;
+}
+
+double MarkerIk::warm_start(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
+    // Constant velocity of the base: the last frame's move and turn (in the base's own frame) once more. The
+    // joints start where they were: extrapolated, the directions the markers barely pin down (the twist split
+    // between the three spine joints, or the neck's) kept their speed, as the solve stops before correcting
+    // them, and drifted (99th percentile of the spine joints' error 2.9 -> 4.8 degrees on a clean stream).
+    candidate_.base.position = 2.0 * state.base.position - previous_solution_.base.position;
+    candidate_.base.rotation =
+        state.base.rotation * (previous_solution_.base.rotation.transpose() * state.base.rotation);
+    candidate_.joints = state.joints;
+    // The prediction first: under noise it fits worse more often than not (a stop, a turn, the noise of the
+    // last two solutions), and then the last solution's evaluation is already the one in the buffers.
+    const double predicted_cost = evaluate(observed, candidate_);
+    double cost = evaluate(observed, state);
+    if (predicted_cost < cost) {
+        std::swap(state, candidate_);
+        cost = evaluate(observed, state);
+    }
+    return cost;
+}
+
+void MarkerIk::minimize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, double cost,
+                        IkResult& result) {
     double lambda = settings_.initial_damping;
     result.status = IkStatus::kMaxIterations;
-    const Index n = gradient_.size();
     for (int iteration = 0; iteration < settings_.max_iterations; ++iteration) {
         result.iterations = iteration + 1;
         build_jacobian(state);
         build_normal_equations();
-        if (has_pose_prior_) {
-            for (int j = 0; j < model_.joint_count(); ++j) normal_diagonal(6 + j) += pose_prior_[j];
-            gradient_.tail(n - 6) -= pose_prior_.cwiseProduct(state.joints);
+        add_priors(state);
+        if (descend(observed, state, cost, lambda, result.markers_used)) {
+            result.status = IkStatus::kConverged;
+            break;
         }
-        for (const Coupling& c : coupling_) {
-            const double d = state.joints[c.upper - 6] - state.joints[c.lower - 6];
-            normal_diagonal(c.upper) += coupling_weight_;
-            normal_diagonal(c.lower) += coupling_weight_;
-            normal_[c.entry] -= coupling_weight_;
-            gradient_[c.upper] -= coupling_weight_ * d;
-            gradient_[c.lower] += coupling_weight_ * d;
-        }
-        bool accepted = false;
-        while (!accepted) {
-            for (Index i = 0; i < n; ++i) normal_diagonal(i) += lambda * normal_diagonal(i) + settings_.regularisation;
-            system_.factorize(normal_);
-            step_ = gradient_;
-            system_.substitute(step_);
-            free_step_ = step_;
-            // Joints at a limit that the step would push further out are held there (an active set): clamping
-            // them after the step would cut the step short for every joint coupled to them.
-            for (int pass = 0; pass < 3; ++pass) {
-                bool held = false;
-                for (int j = 0; j < model_.joint_count(); ++j) {
-                    const double q = state.joints[j], d = step_[6 + j];
-                    if (held_[static_cast<size_t>(j)]) continue;
-                    if ((q <= model_.lower_limits()[j] && d < 0) || (q >= model_.upper_limits()[j] && d > 0)) {
-                        held_[static_cast<size_t>(j)] = 1;
-                        held_unknowns_.push_back(6 + j);
-                        held = true;
-                    }
-                }
-                if (!held) break;
-                system_.hold(held_unknowns_, free_step_, step_);
-            }
-            std::fill(held_.begin(), held_.end(), 0);
-            held_unknowns_.clear();
-            for (Index i = 0; i < n; ++i)
-                normal_diagonal(i) = (normal_diagonal(i) - settings_.regularisation) / (1.0 + lambda);
-            candidate_.base.position = state.base.position + step_.head<3>();
-            candidate_.base.rotation = state.base.rotation * rotation_of(step_.segment<3>(3));
-            candidate_.joints =
-                (state.joints + step_.tail(n - 6)).cwiseMax(model_.lower_limits()).cwiseMin(model_.upper_limits());
-            const double candidate_cost = evaluate(observed, candidate_);
-            if (candidate_cost < cost) {
-                const double gain = (cost - candidate_cost) / std::max(cost, 1e-300);
-                const double used = result.markers_used;
-                const double rms_before = std::sqrt(cost / used), rms_after = std::sqrt(candidate_cost / used);
-                const bool small = rms_after < settings_.absolute_tolerance ||
-                                   rms_before - rms_after < settings_.absolute_tolerance;
-                std::swap(state, candidate_);
-                cost = candidate_cost;
-                lambda = std::max(lambda * 0.3, 1e-9);
-                accepted = true;
-                if (gain < settings_.tolerance || small) result.status = IkStatus::kConverged;
-            } else {
-                lambda *= 10.0;
-                if (lambda > 1e6) {
-                    evaluate(observed, state);  // the residual of the kept state
-                    result.status = IkStatus::kConverged;  // no step improves: a (local) minimum
-                    break;
-                }
-            }
-        }
-        if (result.status == IkStatus::kConverged) break;
     }
-    // Keep the base rotation orthonormal over long streams.
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(state.base.rotation, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    state.base.rotation = svd.matrixU() * svd.matrixV().transpose();
+}
+
+void MarkerIk::add_priors(const Configuration& state) {
+    const Index n = gradient_.size();
+    if (has_pose_prior_) {
+        for (int j = 0; j < model_.joint_count(); ++j) normal_diagonal(6 + j) += pose_prior_[j];
+        gradient_.tail(n - 6) -= pose_prior_.cwiseProduct(state.joints);
+    }
+    for (const Coupling& c : coupling_) {
+        const double d = state.joints[c.upper - 6] - state.joints[c.lower - 6];
+        normal_diagonal(c.upper) += coupling_weight_;
+        normal_diagonal(c.lower) += coupling_weight_;
+        normal_[c.entry] -= coupling_weight_;
+        gradient_[c.upper] -= coupling_weight_ * d;
+        gradient_[c.lower] += coupling_weight_ * d;
+    }
+}
+
+bool MarkerIk::descend(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, double& cost,
+                       double& lambda, int markers_used) {
+    for (;;) {
+        damped_step(state, lambda);
+        step_candidate(state);
+        const double candidate_cost = evaluate(observed, candidate_);
+        if (candidate_cost < cost) {
+            const bool converged = gains_little(cost, candidate_cost, markers_used);
+            std::swap(state, candidate_);
+            cost = candidate_cost;
+            lambda = std::max(lambda * 0.3, 1e-9);
+            return converged;
+        }
+        lambda *= 10.0;
+        if (lambda > 1e6) {
+            evaluate(observed, state);  // the residual of the kept state
+            return true;                // no step improves: a (local) minimum
+        }
+    }
+}
+
+void MarkerIk::damped_step(const Configuration& state, double lambda) {
+    const Index n = gradient_.size();
+    for (Index i = 0; i < n; ++i) normal_diagonal(i) += lambda * normal_diagonal(i) + settings_.regularisation;
+    system_.factorize(normal_);
+    step_ = gradient_;
+    system_.substitute(step_);
+    free_step_ = step_;
+    hold_at_limits(state);
+    for (Index i = 0; i < n; ++i)
+        normal_diagonal(i) = (normal_diagonal(i) - settings_.regularisation) / (1.0 + lambda);
+}
+
+void MarkerIk::hold_at_limits(const Configuration& state) {
+    // Joints at a limit that the step would push further out are held there (an active set): clamping them after
+    // the step would cut the step short for every joint coupled to them.
+    for (int pass = 0; pass < 3; ++pass) {
+        bool held = false;
+        for (int j = 0; j < model_.joint_count(); ++j) {
+            const double q = state.joints[j], d = step_[6 + j];
+            if (held_[static_cast<size_t>(j)]) continue;
+            if ((q <= model_.lower_limits()[j] && d < 0) || (q >= model_.upper_limits()[j] && d > 0)) {
+                held_[static_cast<size_t>(j)] = 1;
+                held_unknowns_.push_back(6 + j);
+                held = true;
+            }
+        }
+        if (!held) break;
+        system_.hold(held_unknowns_, free_step_, step_);
+    }
+    std::fill(held_.begin(), held_.end(), 0);
+    held_unknowns_.clear();
+}
+
+void MarkerIk::step_candidate(const Configuration& state) {
+    const Index n = step_.size();
+    candidate_.base.position = state.base.position + step_.head<3>();
+    candidate_.base.rotation = state.base.rotation * rotation_of(step_.segment<3>(3));
+    candidate_.joints =
+        (state.joints + step_.tail(n - 6)).cwiseMax(model_.lower_limits()).cwiseMin(model_.upper_limits());
+}
+
+bool MarkerIk::gains_little(double before, double after, int markers_used) const {
+    const double gain = (before - after) / std::max(before, 1e-300);
+    const double used = markers_used;
+    const double rms_before = std::sqrt(before / used), rms_after = std::sqrt(after / used);
+    return gain < settings_.tolerance || rms_after < settings_.absolute_tolerance ||
+           rms_before - rms_after < settings_.absolute_tolerance;
+}
+
+void MarkerIk::measure_fit(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, IkResult& result) {
     // fk_ holds the kept state's markers (the last evaluation was of the accepted step, or of the kept state).
     double squared = 0.0;
-    for (Index m = 0; m < M; ++m) {
+    for (Index m = 0; m < observed.cols(); ++m) {
         if (!visible_[static_cast<size_t>(m)]) continue;
         const double error = (observed.col(m) - fk_.markers().col(m)).norm();
         marker_errors_[m] = error;
@@ -443,8 +490,6 @@ IkResult MarkerIk::solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
     }
     result.rms = std::sqrt(squared / result.markers_used);
     if (result.max_error > 1e-3 * settings_.max_marker_error_mm) result.status = IkStatus::kPoorFit;
-    remember(observed, state, continued);
-    return result;
 }
 
 }  // namespace primctl::kinematics

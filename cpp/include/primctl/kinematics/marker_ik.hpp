@@ -139,6 +139,31 @@ private:
     // Whether this solve continues a stream: `state` is the last solution and `observed` a new frame.
     bool follows_last_solve(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state) const;
     void remember(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, const Configuration& state, bool continued);
+    // solve()'s steps. visible_: the markers the solve uses (seen, and of some weight); returns how many.
+    int mark_visible(const Eigen::Ref<const Eigen::Matrix3Xd>& observed);
+    // The start of a solve that continues a stream with two solutions before it: `state`, or where a constant
+    // velocity of the base puts it when that fits `observed` better. Returns the start's cost (evaluated last).
+    double warm_start(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
+    // Levenberg-Marquardt iterations from `state` at `cost` (evaluated last): the result's status and iterations;
+    // fk_ and residual_ end as the kept state's.
+    void minimize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, double cost,
+                  IkResult& result);
+    // The pose prior's and the joint coupling's terms at `state`, added to normal_ and gradient_.
+    void add_priors(const Configuration& state);
+    // One iteration: damped steps, lambda raised until one lowers `cost` (then lowered for the next iteration).
+    // True when the solve has converged: the step gained little, or no step lowers the cost.
+    bool descend(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, double& cost,
+                 double& lambda, int markers_used);
+    // step_ from normal_ and gradient_ damped by lambda, with the joints it would push past a limit held there
+    // (hold_at_limits); the damping is taken off normal_ again.
+    void damped_step(const Configuration& state, double lambda);
+    void hold_at_limits(const Configuration& state);
+    // candidate_: `state` moved by step_, its joints kept within their limits.
+    void step_candidate(const Configuration& state);
+    // Whether a step that lowered the cost from `before` to `after` ends the solve (tolerance, absolute_tolerance).
+    bool gains_little(double before, double after, int markers_used) const;
+    // The result's errors and marker_errors_, from fk_ (the kept state's markers); a poor fit said in its status.
+    void measure_fit(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, IkResult& result);
 
     const BodyModel& model_;
     IkSettings settings_;
