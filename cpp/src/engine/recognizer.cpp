@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <tuple>
 
 #include "primctl/clustering/primitive_tree.hpp"
@@ -23,6 +24,14 @@ Index band_top(Index L, Index m, double tempo) { return std::min<Index>(L, stati
 // Whether `node` is the leaf or one of the nodes above it.
 bool is_or_above(const RecognitionModels::Leaf& leaf, int node) {
     return leaf.node == node || std::find(leaf.ancestors.begin(), leaf.ancestors.end(), node) != leaf.ancestors.end();
+}
+
+// The scale distances are measured in: the median of the first `count` values (the upper one of an even count),
+// 1 when that is 0, which no scale measures. Reorders them.
+double median_scale(std::vector<double>& values, size_t count) {
+    const auto middle = values.begin() + static_cast<long>(count / 2);
+    std::nth_element(values.begin(), middle, values.begin() + static_cast<long>(count));
+    return *middle > 0 ? *middle : 1.0;
 }
 
 // The leaves of_tree() takes, in its order.
@@ -307,8 +316,45 @@ void SegmentRecognizer::advance(const double* frame) {
 }
 
 void SegmentRecognizer::decide() {
+    const size_t known = measure_leaves();
+    if (known == 0) {  // nothing to say yet
+        std::fill(probability_.begin(), probability_.end(), 0.0);
+        unknown_ = 0.0;
+        dominant_ = 0;
+        held_ = 0;
+        return;
+    }
+    const double scale = median_scale(scratch_, known);
+    const size_t likeliest = weigh(scale);
+    auto [node, probability] = dominant_node(likeliest);
+    // The same primitive begun again (again_after > 0): matched only from the starts begun well after the match
+    // it was told from, one of its leaves is nearer than unknown and than every leaf of another primitive.
+    if (!armed_ && node != 0 && node == last_node_ && settings_.again_after > 0 &&
+        taken_ - told_at_ >= settings_.again_gap) {
+        if (const std::optional<Index> begin = begun_again(scale)) {
+            armed_ = true;
+            armed_begin_ = *begin;
+        }
+    }
+    // The primitive told stays told, within the same segment, while its leaves keep keep_probability.
+    if (!armed_ && last_node_ != 0 && node != last_node_) {
+        const double kept = probability_of(last_node_);
+        if (kept >= settings_.keep_probability) {
+            node = last_node_;
+            probability = kept;
+        }
+    }
+    likeliest_ = likeliest;
+    held_ = node == dominant_ ? held_ + 1 : 1;
+    dominant_ = node;
+    dominant_probability_ = probability;
+}
+
+size_t SegmentRecognizer::leaf_count() const { return std::min(models_->leaves.size(), leaves_); }
+
+size_t SegmentRecognizer::measure_leaves() {
     const auto& leaves = models_->leaves;
-    const size_t count = std::min(leaves.size(), leaves_), starts = static_cast<size_t>(settings_.starts);
+    const size_t count = leaf_count(), starts = static_cast<size_t>(settings_.starts);
     const double tempo = settings_.tempo;
     // A leaf's distance: its exemplars' smallest over the starts with min_frames in, the warping sum divided by
     // both lengths, at the exemplar frame that matches best.
@@ -341,17 +387,12 @@ void SegmentRecognizer::decide() {
         distance_[i] = reference ? kInfinity : d;
         again_[i] = reference ? kInfinity : again;
     }
-    std::fill(probability_.begin(), probability_.end(), 0.0);
-    unknown_ = 0.0;
-    if (known == 0) {  // nothing to say yet
-        dominant_ = 0;
-        held_ = 0;
-        return;
-    }
-    const auto middle = scratch_.begin() + static_cast<long>(known / 2);
-    std::nth_element(scratch_.begin(), middle, scratch_.begin() + static_cast<long>(known));
-    const double scale = *middle > 0 ? *middle : 1.0;
+    return known;
+}
 
+size_t SegmentRecognizer::weigh(double scale) {
+    const size_t count = leaf_count();
+    std::fill(probability_.begin(), probability_.end(), 0.0);
     // The posterior: softmax of -sharpness x distance / scale over the leaves and unknown.
     const double sharpness = settings_.sharpness / scale;
     const double unknown_score = -settings_.sharpness * settings_.accept_ratio;
@@ -370,60 +411,45 @@ void SegmentRecognizer::decide() {
         probability_[i] /= total;
         if (probability_[i] > probability_[likeliest]) likeliest = i;
     }
-    // The posterior of a node: of the leaves it is or is above.
-    auto probability_of = [&](int node) {
-        double sum = 0.0;
-        for (size_t i = 0; i < count; ++i)
-            if (is_or_above(leaves[i], node)) sum += probability_[i];
-        return sum;
-    };
-    // What dominates: the likeliest leaf, else the nearest node above it whose leaves together are likely
-    // enough; 0 when none does (unknown, or nothing clearly).
-    int node = 0;
-    double probability = probability_[likeliest];
-    if (probability >= settings_.report_probability) {
-        node = leaves[likeliest].node;
-    } else {
-        for (int ancestor : leaves[likeliest].ancestors) {
-            const double sum = probability_of(ancestor);
-            if (sum >= settings_.report_probability) {
-                node = ancestor;
-                probability = sum;
-                break;
-            }
-        }
+    return likeliest;
+}
+
+double SegmentRecognizer::probability_of(int node) const {
+    const auto& leaves = models_->leaves;
+    double sum = 0.0;
+    for (size_t i = 0; i < leaf_count(); ++i)
+        if (is_or_above(leaves[i], node)) sum += probability_[i];
+    return sum;
+}
+
+std::pair<int, double> SegmentRecognizer::dominant_node(size_t likeliest) const {
+    // The likeliest leaf, else the nearest node above it whose leaves together are likely enough; 0 when none
+    // is (unknown, or nothing clearly).
+    const RecognitionModels::Leaf& leaf = models_->leaves[likeliest];
+    const double probability = probability_[likeliest];
+    if (probability >= settings_.report_probability) return {leaf.node, probability};
+    for (int ancestor : leaf.ancestors) {
+        const double sum = probability_of(ancestor);
+        if (sum >= settings_.report_probability) return {ancestor, sum};
     }
-    // The same primitive begun again (again_after > 0): matched only from the starts begun well after the match
-    // it was told from, one of its leaves is nearer than unknown and than every leaf of another primitive.
-    if (!armed_ && node != 0 && node == last_node_ && settings_.again_after > 0 &&
-        taken_ - told_at_ >= settings_.again_gap) {
-        size_t nearest = 0;
-        for (size_t i = 1; i < count; ++i)
-            if (again_[i] < again_[nearest]) nearest = i;
-        // A posture held matches from any start: its exemplars must move for a new start to mean a repetition.
-        const double excursion =
-            again_[nearest] < kInfinity ? excursion_[nearest * per_leaf_ + again_exemplar_[nearest]] : 0.0;
-        bool again = is_or_above(leaves[nearest], last_node_) && again_[nearest] < settings_.accept_ratio * scale &&
-                     excursion >= settings_.again_motion * scale;
-        for (size_t i = 0; i < count && again; ++i)
-            if (!is_or_above(leaves[i], last_node_) && distance_[i] <= again_[nearest]) again = false;
-        if (again) {
-            armed_ = true;
-            armed_begin_ = again_begin_[nearest];
-        }
-    }
-    // The primitive told stays told, within the same segment, while its leaves keep keep_probability.
-    if (!armed_ && last_node_ != 0 && node != last_node_) {
-        const double kept = probability_of(last_node_);
-        if (kept >= settings_.keep_probability) {
-            node = last_node_;
-            probability = kept;
-        }
-    }
-    likeliest_ = likeliest;
-    held_ = node == dominant_ ? held_ + 1 : 1;
-    dominant_ = node;
-    dominant_probability_ = probability;
+    return {0, probability};
+}
+
+std::optional<Index> SegmentRecognizer::begun_again(double scale) const {
+    const auto& leaves = models_->leaves;
+    const size_t count = leaf_count();
+    size_t nearest = 0;
+    for (size_t i = 1; i < count; ++i)
+        if (again_[i] < again_[nearest]) nearest = i;
+    // A posture held matches from any start: its exemplars must move for a new start to mean a repetition.
+    const double excursion =
+        again_[nearest] < kInfinity ? excursion_[nearest * per_leaf_ + again_exemplar_[nearest]] : 0.0;
+    bool again = is_or_above(leaves[nearest], last_node_) && again_[nearest] < settings_.accept_ratio * scale &&
+                 excursion >= settings_.again_motion * scale;
+    for (size_t i = 0; i < count && again; ++i)
+        if (!is_or_above(leaves[i], last_node_) && distance_[i] <= again_[nearest]) again = false;
+    if (!again) return std::nullopt;
+    return again_begin_[nearest];
 }
 
 bool SegmentRecognizer::report_due(Index frame) {

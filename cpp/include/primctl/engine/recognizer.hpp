@@ -44,6 +44,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <utility>
 #include <vector>
 
@@ -244,6 +245,18 @@ private:
     void adopt(const RecognitionModels* models);
     void advance(const double* frame);
     void decide();
+    // decide()'s steps. The leaves followed (max_leaves and references at most).
+    size_t leaf_count() const;
+    // distance_ and again_ of every leaf followed, with where their matches began (best_begin_, again_begin_);
+    // the finite distances of leaves and references into scratch_, returning how many.
+    size_t measure_leaves();
+    // probability_: the posterior over the leaves (and unknown) at `scale`; returns the likeliest leaf.
+    size_t weigh(double scale);
+    double probability_of(int node) const;  // of the leaves it is or is above
+    // What dominates and its posterior: the likeliest leaf, or the nearest node above it that is likely enough.
+    std::pair<int, double> dominant_node(size_t likeliest) const;
+    // Where the match began of the primitive told begun again (again_after), none when it is not.
+    std::optional<Index> begun_again(double scale) const;
     bool report_due(Index frame);
 
     RecognitionSettings settings_;
