@@ -3,6 +3,7 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
+#include <pybind11/typing.h>
 
 #include "primctl/common/error.hpp"
 #include "primctl/kinematics/body_model.hpp"
@@ -42,9 +43,97 @@ py::array_t<double> centres_of(const Array& frames, const char* names, Rule rule
     return out;
 }
 
-}  // namespace
+// forward_kinematics over n configurations: every link's world frame and every marker's position.
+py::typing::Tuple<py::array_t<double>, py::array_t<double>> forward_kinematics_arrays(
+    const BodyModel& model, const Array& base_positions, const Array& base_rotations, const Array& joints) {
+    const auto n = bindings::configuration_count(base_positions, base_rotations, joints, model.joint_count());
+    const auto L = static_cast<py::ssize_t>(model.link_names().size());
+    const auto M = static_cast<py::ssize_t>(model.markers().size());
+    py::array_t<double> frames({n, L, py::ssize_t(4), py::ssize_t(4)});
+    py::array_t<double> markers({n, M, py::ssize_t(3)});
+    auto f = frames.mutable_unchecked<4>();
+    auto mk = markers.mutable_unchecked<3>();
+    {
+        py::gil_scoped_release release;
+        ForwardKinematics fk(model);
+        Configuration c = model.neutral();
+        for (py::ssize_t i = 0; i < n; ++i) {
+            bindings::read_configuration(base_positions, base_rotations, joints, i, c);
+            fk.compute(c);
+            for (py::ssize_t l = 0; l < L; ++l) {
+                const Eigen::Matrix4d t = fk.link_frame(static_cast<int>(l)).matrix();
+                for (int r = 0; r < 4; ++r)
+                    for (int k = 0; k < 4; ++k) f(i, l, r, k) = t(r, k);
+            }
+            for (py::ssize_t q = 0; q < M; ++q)
+                for (int r = 0; r < 3; ++r) mk(i, q, r) = fk.markers()(r, q);
+        }
+    }
+    return py::make_tuple(frames, markers);
+}
 
-void bind_kinematics(py::module_& m) {
+// calibrate on arrays: the trial's and the landmarks' frames as the core takes them, without the GIL.
+CalibrationResult calibrate_arrays(const BodyModel& model, const Array& frames,
+                                   const CalibrationSettings& settings, const IkSettings& ik,
+                                   const Vector& standing_joints, const std::vector<Marker>& landmarks,
+                                   const std::optional<Array>& landmark_frames,
+                                   const std::vector<std::pair<std::string, std::string>>& feet,
+                                   const std::vector<HingeMarker>& hinge_markers) {
+    require(frames.ndim() == 3 && frames.shape(2) == 3, "frames must have shape (n, M, 3), got ndim ",
+            frames.ndim());
+    const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), frames.shape(1) * 3);
+    RowMatrix points;
+    if (!landmarks.empty()) {
+        require(landmark_frames.has_value() && landmark_frames->ndim() == 3 && landmark_frames->shape(2) == 3,
+                "landmark_frames must have shape (n, landmarks, 3)");
+        points = Eigen::Map<const RowMatrix>(landmark_frames->data(), landmark_frames->shape(0),
+                                             landmark_frames->shape(1) * 3);
+    }
+    py::gil_scoped_release release;
+    return calibrate(model, rows, settings, ik, standing_joints, landmarks, points, feet, hinge_markers);
+}
+
+// MarkerIk.solve_sequence: the frames tracked in order, each one's pose and fit into arrays.
+py::dict solve_sequence(MarkerIk& self, const Array& observed, Configuration& state) {
+    require(observed.ndim() == 3 && observed.shape(2) == 3, "observed must have shape (n, M, 3)");
+    const auto n = observed.shape(0), M = observed.shape(1);
+    require(static_cast<size_t>(M) == self.model().markers().size(), "observed has ", M,
+            " markers per frame, the marker set ", self.model().markers().size());
+    bindings::ConfigurationArrays solved(n, self.model().joint_count());
+    py::array_t<double> rms(n), max_error(n), errors({n, M});
+    py::array_t<int> status(n), iterations(n), used(n), worst(n);
+    auto er = errors.mutable_unchecked<2>();
+    {
+        py::gil_scoped_release release;
+        Eigen::Matrix3Xd frame(3, M);
+        for (py::ssize_t i = 0; i < n; ++i) {
+            for (py::ssize_t q = 0; q < M; ++q)
+                for (int r = 0; r < 3; ++r) frame(r, q) = observed.at(i, q, r);
+            const IkResult res = self.track(frame, state);
+            status.mutable_at(i) = static_cast<int>(res.status);
+            iterations.mutable_at(i) = res.iterations;
+            used.mutable_at(i) = res.markers_used;
+            rms.mutable_at(i) = res.rms;
+            max_error.mutable_at(i) = res.max_error;
+            worst.mutable_at(i) = res.worst_marker;
+            for (py::ssize_t q = 0; q < M; ++q) er(i, q) = self.marker_errors()[q];
+            solved.write(i, state);
+        }
+    }
+    py::dict out;
+    solved.into(out);
+    out["status"] = status;
+    out["iterations"] = iterations;
+    out["markers_used"] = used;
+    out["rms"] = rms;
+    out["max_error"] = max_error;
+    out["worst_marker"] = worst;
+    out["marker_errors"] = errors;
+    return out;
+}
+
+// The body model, its poses and their forward kinematics.
+void bind_body_model(py::module_& m) {
     py::class_<Marker>(m, "Marker")
         .def(py::init([](std::string name, std::string link, Eigen::Vector3d offset, double weight, double prior) {
                  return Marker{std::move(name), std::move(link), offset, weight, prior};
@@ -101,37 +190,13 @@ void bind_kinematics(py::module_& m) {
         .def("scaled", &BodyModel::scaled, py::arg("link_scales"),
              "A copy with link l's children joints moved to link_scales[l] (one per link, float64) times their place.");
 
-    m.def(
-        "forward_kinematics",
-        [](const BodyModel& model, const Array& base_positions, const Array& base_rotations, const Array& joints) {
-            const auto n = bindings::configuration_count(base_positions, base_rotations, joints, model.joint_count());
-            const auto L = static_cast<py::ssize_t>(model.link_names().size());
-            const auto M = static_cast<py::ssize_t>(model.markers().size());
-            py::array_t<double> frames({n, L, py::ssize_t(4), py::ssize_t(4)});
-            py::array_t<double> markers({n, M, py::ssize_t(3)});
-            auto f = frames.mutable_unchecked<4>();
-            auto mk = markers.mutable_unchecked<3>();
-            {
-                py::gil_scoped_release release;
-                ForwardKinematics fk(model);
-                Configuration c = model.neutral();
-                for (py::ssize_t i = 0; i < n; ++i) {
-                    bindings::read_configuration(base_positions, base_rotations, joints, i, c);
-                    fk.compute(c);
-                    for (py::ssize_t l = 0; l < L; ++l) {
-                        const Eigen::Matrix4d t = fk.link_frame(static_cast<int>(l)).matrix();
-                        for (int r = 0; r < 4; ++r)
-                            for (int k = 0; k < 4; ++k) f(i, l, r, k) = t(r, k);
-                    }
-                    for (py::ssize_t q = 0; q < M; ++q)
-                        for (int r = 0; r < 3; ++r) mk(i, q, r) = fk.markers()(r, q);
-                }
-            }
-            return py::make_tuple(frames, markers);
-        },
-        py::arg("model"), py::arg("base_positions"), py::arg("base_rotations"), py::arg("joints"),
-        "World frames of every link (n, links, 4, 4) and marker positions (n, markers, 3) for n configurations.");
+    m.def("forward_kinematics", &forward_kinematics_arrays, py::arg("model"), py::arg("base_positions"),
+          py::arg("base_rotations"), py::arg("joints"),
+          "World frames of every link (n, links, 4, 4) and marker positions (n, markers, 3) for n configurations.");
+}
 
+// The marker IK, its settings and results.
+void bind_marker_ik(py::module_& m) {
     py::enum_<IkStatus>(m, "IkStatus")
         .value("converged", IkStatus::kConverged)
         .value("max_iterations", IkStatus::kMaxIterations)
@@ -139,8 +204,6 @@ void bind_kinematics(py::module_& m) {
         .value("poor_fit", IkStatus::kPoorFit);
 
     bindings::bind_settings<IkSettings>(m, "IkSettings", "Settings of the marker IK (see marker_ik.hpp).");
-    bindings::bind_settings<CalibrationSettings>(m, "CalibrationSettings",
-                                                 "Settings of subject calibration (see calibration.hpp).");
 
     py::class_<IkResult>(m, "IkResult")
         .def_readonly("status", &IkResult::status)
@@ -149,6 +212,48 @@ void bind_kinematics(py::module_& m) {
         .def_readonly("rms", &IkResult::rms)
         .def_readonly("max_error", &IkResult::max_error)
         .def_readonly("worst_marker", &IkResult::worst_marker);
+
+    py::class_<MarkerIk>(m, "MarkerIk", "Levenberg-Marquardt marker IK, warm-started frame to frame.")
+        .def(py::init<const BodyModel&, const IkSettings&>(), py::arg("model"), py::arg("settings") = IkSettings{},
+             py::keep_alive<1, 2>())
+        .def(
+            "solve",
+            [](MarkerIk& self, const Array& observed, Configuration& state) {
+                const Eigen::Matrix3Xd o = markers_of(observed, self.model().markers().size());
+                return self.solve(o, state);
+            },
+            py::arg("observed"), py::arg("state"), "observed (M, 3) float64, NaN rows occluded; updates state.")
+        .def_property_readonly("marker_errors", &MarkerIk::marker_errors,
+                               "After solve(): each marker's distance to the model's (M,) metres, NaN unused.")
+        .def(
+            "initialize",
+            [](MarkerIk& self, const Array& observed, Configuration& state) {
+                return self.initialize(markers_of(observed, self.model().markers().size()), state);
+            },
+            py::arg("observed"), py::arg("state"))
+        .def(
+            "rigid_fit",
+            [](MarkerIk& self, const Array& observed, Configuration& state) {
+                return self.rigid_fit(markers_of(observed, self.model().markers().size()), state);
+            },
+            py::arg("observed"), py::arg("state"),
+            "The base placed by Kabsch on the visible markers, joints as they are; False when fewer than 3 are seen.")
+        .def("solve_sequence", &solve_sequence, py::arg("observed"), py::arg("state"),
+             "Solves n frames (n, M, 3) in order from `state` (updated); returns a dict of arrays: joints (n, J), "
+             "base_positions (n, 3), base_rotations (n, 3, 3), status, iterations, markers_used, worst_marker (n,) "
+             "int, rms, max_error (n,) metres, marker_errors (n, M) metres (NaN: not used).")
+        .def("set_joint_coupling", &MarkerIk::set_joint_coupling, py::arg("pairs"), py::arg("weight"),
+             "Adds weight (q_a - q_b)^2 to the cost for each pair (a, b) of joint indices, one below the other.")
+        .def("set_pose_prior", &MarkerIk::set_pose_prior, py::arg("weights"),
+             "Adds sum_j weights[j] q_j^2 to the cost (weights (joints,) float64, m^2 per rad^2; zeros: none).")
+        .def("jacobian", &MarkerIk::jacobian, py::arg("state"),
+             "3M x (6 + joints) marker Jacobian: base translation, base rotation vector, joints.");
+}
+
+// Subject calibration: its settings and results, the foot's frame, the calibrated model.
+void bind_calibration(py::module_& m) {
+    bindings::bind_settings<CalibrationSettings>(m, "CalibrationSettings",
+                                                 "Settings of subject calibration (see calibration.hpp).");
 
     py::class_<CalibrationResult>(m, "CalibrationResult", "A subject's fitted marker offsets and segment scales.")
         .def_readonly("markers", &CalibrationResult::markers)
@@ -194,25 +299,7 @@ void bind_kinematics(py::module_& m) {
         "square to the shank at the zero pose, as Plug-in Gait's plantarflexion offset (calibration.hpp).");
 
     m.def(
-        "calibrate",
-        [](const BodyModel& model, const Array& frames, const CalibrationSettings& settings, const IkSettings& ik,
-           const Vector& standing_joints, const std::vector<Marker>& landmarks,
-           const std::optional<Array>& landmark_frames,
-           const std::vector<std::pair<std::string, std::string>>& feet,
-           const std::vector<HingeMarker>& hinge_markers) {
-            require(frames.ndim() == 3 && frames.shape(2) == 3, "frames must have shape (n, M, 3), got ndim ",
-                    frames.ndim());
-            const Eigen::Map<const RowMatrix> rows(frames.data(), frames.shape(0), frames.shape(1) * 3);
-            RowMatrix points;
-            if (!landmarks.empty()) {
-                require(landmark_frames.has_value() && landmark_frames->ndim() == 3 && landmark_frames->shape(2) == 3,
-                        "landmark_frames must have shape (n, landmarks, 3)");
-                points = Eigen::Map<const RowMatrix>(landmark_frames->data(), landmark_frames->shape(0),
-                                                     landmark_frames->shape(1) * 3);
-            }
-            py::gil_scoped_release release;
-            return calibrate(model, rows, settings, ik, standing_joints, landmarks, points, feet, hinge_markers);
-        },
+        "calibrate", &calibrate_arrays,
         py::arg("model"), py::arg("frames"), py::arg("settings") = CalibrationSettings{}, py::arg("ik") = IkSettings{},
         py::arg("standing_joints") = Vector(), py::arg("landmarks") = std::vector<Marker>(),
         py::arg("landmark_frames") = py::none(), py::arg("feet") = std::vector<std::pair<std::string, std::string>>(),
@@ -224,6 +311,12 @@ void bind_kinematics(py::module_& m) {
         "(heel, toe) marker names of each foot whose pitch align_foot sets (the result's feet); hinge_markers: "
         "HingeMarkers held at their distance along their hinge's axis (settings.hinge_marker_prior_frames; the "
         "result's hinge_markers).");
+    m.def("calibrated_model", &calibrated_model, py::arg("model"), py::arg("result"),
+          "The model scaled and given the fitted markers.");
+}
+
+// Plug-in Gait's joint centres from the markers and the subject's measurements.
+void bind_joint_centres(py::module_& m) {
     py::class_<LegMeasurements>(m, "LegMeasurements", "A leg's Plug-in Gait measurements, mm (0: not measured).")
         .def(py::init<>())
         .def_readwrite("leg_length_mm", &LegMeasurements::leg_length_mm)
@@ -274,81 +367,13 @@ void bind_kinematics(py::module_& m) {
     m.def("elbow_marker_distance", &elbow_marker_distance, py::arg("settings"), py::arg("left"),
           "The elbow marker's distance from the elbow's centre along the flexion axis, metres: half the elbow's "
           "width (the arm's measurement, else the adults' typical) plus the marker's radius.");
-    m.def("calibrated_model", &calibrated_model, py::arg("model"), py::arg("result"),
-          "The model scaled and given the fitted markers.");
+}
 
-    py::class_<MarkerIk>(m, "MarkerIk", "Levenberg-Marquardt marker IK, warm-started frame to frame.")
-        .def(py::init<const BodyModel&, const IkSettings&>(), py::arg("model"), py::arg("settings") = IkSettings{},
-             py::keep_alive<1, 2>())
-        .def(
-            "solve",
-            [](MarkerIk& self, const Array& observed, Configuration& state) {
-                const Eigen::Matrix3Xd o = markers_of(observed, self.model().markers().size());
-                return self.solve(o, state);
-            },
-            py::arg("observed"), py::arg("state"), "observed (M, 3) float64, NaN rows occluded; updates state.")
-        .def_property_readonly("marker_errors", &MarkerIk::marker_errors,
-                               "After solve(): each marker's distance to the model's (M,) metres, NaN unused.")
-        .def(
-            "initialize",
-            [](MarkerIk& self, const Array& observed, Configuration& state) {
-                return self.initialize(markers_of(observed, self.model().markers().size()), state);
-            },
-            py::arg("observed"), py::arg("state"))
-        .def(
-            "rigid_fit",
-            [](MarkerIk& self, const Array& observed, Configuration& state) {
-                return self.rigid_fit(markers_of(observed, self.model().markers().size()), state);
-            },
-            py::arg("observed"), py::arg("state"),
-            "The base placed by Kabsch on the visible markers, joints as they are; False when fewer than 3 are seen.")
-        .def(
-            "solve_sequence",
-            [](MarkerIk& self, const Array& observed, Configuration& state) {
-                require(observed.ndim() == 3 && observed.shape(2) == 3, "observed must have shape (n, M, 3)");
-                const auto n = observed.shape(0), M = observed.shape(1);
-                require(static_cast<size_t>(M) == self.model().markers().size(), "observed has ", M,
-                        " markers per frame, the marker set ", self.model().markers().size());
-                bindings::ConfigurationArrays solved(n, self.model().joint_count());
-                py::array_t<double> rms(n), max_error(n), errors({n, M});
-                py::array_t<int> status(n), iterations(n), used(n), worst(n);
-                auto er = errors.mutable_unchecked<2>();
-                {
-                    py::gil_scoped_release release;
-                    Eigen::Matrix3Xd frame(3, M);
-                    for (py::ssize_t i = 0; i < n; ++i) {
-                        for (py::ssize_t q = 0; q < M; ++q)
-                            for (int r = 0; r < 3; ++r) frame(r, q) = observed.at(i, q, r);
-                        const IkResult res = self.track(frame, state);
-                        status.mutable_at(i) = static_cast<int>(res.status);
-                        iterations.mutable_at(i) = res.iterations;
-                        used.mutable_at(i) = res.markers_used;
-                        rms.mutable_at(i) = res.rms;
-                        max_error.mutable_at(i) = res.max_error;
-                        worst.mutable_at(i) = res.worst_marker;
-                        for (py::ssize_t q = 0; q < M; ++q) er(i, q) = self.marker_errors()[q];
-                        solved.write(i, state);
-                    }
-                }
-                py::dict out;
-                solved.into(out);
-                out["status"] = status;
-                out["iterations"] = iterations;
-                out["markers_used"] = used;
-                out["rms"] = rms;
-                out["max_error"] = max_error;
-                out["worst_marker"] = worst;
-                out["marker_errors"] = errors;
-                return out;
-            },
-            py::arg("observed"), py::arg("state"),
-            "Solves n frames (n, M, 3) in order from `state` (updated); returns a dict of arrays: joints (n, J), "
-            "base_positions (n, 3), base_rotations (n, 3, 3), status, iterations, markers_used, worst_marker (n,) "
-            "int, rms, max_error (n,) metres, marker_errors (n, M) metres (NaN: not used).")
-        .def("set_joint_coupling", &MarkerIk::set_joint_coupling, py::arg("pairs"), py::arg("weight"),
-             "Adds weight (q_a - q_b)^2 to the cost for each pair (a, b) of joint indices, one below the other.")
-        .def("set_pose_prior", &MarkerIk::set_pose_prior, py::arg("weights"),
-             "Adds sum_j weights[j] q_j^2 to the cost (weights (joints,) float64, m^2 per rad^2; zeros: none).")
-        .def("jacobian", &MarkerIk::jacobian, py::arg("state"),
-             "3M x (6 + joints) marker Jacobian: base translation, base rotation vector, joints.");
+}  // namespace
+
+void bind_kinematics(py::module_& m) {
+    bind_body_model(m);
+    bind_marker_ik(m);
+    bind_calibration(m);
+    bind_joint_centres(m);
 }
