@@ -223,8 +223,10 @@ void bind_marker_ik(py::module_& m) {
                 return self.solve(o, state);
             },
             py::arg("observed"), py::arg("state"), "observed (M, 3) float64, NaN rows occluded; updates state.")
-        .def_property_readonly("marker_errors", &MarkerIk::marker_errors,
-                               "After solve(): each marker's distance to the model's (M,) metres, NaN unused.")
+        // A copy: a property's default, a view of the solver's buffer, changes under whoever kept it at the next solve.
+        .def_property_readonly(
+            "marker_errors", [](const MarkerIk& self) { return Vector(self.marker_errors()); },
+            "After solve(): each marker's distance to the model's (M,) metres, NaN unused.")
         .def(
             "initialize",
             [](MarkerIk& self, const Array& observed, Configuration& state) {

@@ -209,6 +209,24 @@ def test_frame_without_markers_returns_a_status_and_keeps_the_state(body, walk):
     np.testing.assert_array_equal(state.base_position, before[1])
 
 
+def test_marker_errors_kept_from_one_solve_are_not_rewritten_by_the_next(body, walk):
+    """MarkerIk.marker_errors is the errors of the solve it was read after: an array kept per frame (a list of
+    them) must not turn into the last frame's."""
+    _, configurations = walk
+    stream = virtual_markers(body, _slice(configurations, 2), 120.0, Imperfections(noise_mm=5.0, seed=3))
+    ik = _core.MarkerIk(body.model)
+    state = body.model.neutral()
+    ik.initialize(stream.positions[0], state)
+    ik.solve(stream.positions[0], state)
+    kept = ik.marker_errors
+    first = np.array(kept)
+    hidden = stream.positions[1].copy()
+    hidden[:4] = np.nan  # the next solve leaves these out: NaN errors there
+    ik.solve(hidden, state)
+    assert np.isnan(ik.marker_errors[:4]).all() and np.isfinite(first[:4]).all()
+    np.testing.assert_array_equal(kept, first)
+
+
 def test_lying_and_upside_down_poses_converge(body, walk):
     """The base rotation is a matrix updated by rotation vectors: no Euler angle can lock."""
     _, configurations = walk
