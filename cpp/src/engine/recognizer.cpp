@@ -319,7 +319,6 @@ void SegmentRecognizer::decide() {
     const size_t known = measure_leaves();
     if (known == 0) {  // nothing to say yet
         std::fill(probability_.begin(), probability_.end(), 0.0);
-        unknown_ = 0.0;
         dominant_ = 0;
         held_ = 0;
         return;
@@ -399,13 +398,12 @@ size_t SegmentRecognizer::weigh(double scale) {
     double top = unknown_score;
     for (size_t i = 0; i < count; ++i)
         if (distance_[i] < kInfinity) top = std::max(top, -sharpness * distance_[i]);
-    double total = unknown_ = std::exp(unknown_score - top);
+    double total = std::exp(unknown_score - top);  // unknown's weight, then the leaves'
     for (size_t i = 0; i < count; ++i) {
         if (distance_[i] == kInfinity) continue;
         probability_[i] = std::exp(-sharpness * distance_[i] - top);
         total += probability_[i];
     }
-    unknown_ /= total;
     size_t likeliest = 0;
     for (size_t i = 0; i < count; ++i) {
         probability_[i] /= total;

@@ -290,7 +290,6 @@ private:
     Index told_length_ = 0;
     Index told_at_ = 0;        // the processed frame of the last report
     Index armed_begin_ = -1;   // where the match began that made the primitive told due again (-1: none)
-    double unknown_ = 0;
     int dominant_ = 0;         // the node that dominates after the last frame (0: none)
     double dominant_probability_ = 0;
     Index held_ = 0;           // frames in a row it has
