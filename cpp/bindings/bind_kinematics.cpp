@@ -214,8 +214,7 @@ void bind_marker_ik(py::module_& m) {
         .def_readonly("worst_marker", &IkResult::worst_marker);
 
     py::class_<MarkerIk>(m, "MarkerIk", "Levenberg-Marquardt marker IK, warm-started frame to frame.")
-        .def(py::init<const BodyModel&, const IkSettings&>(), py::arg("model"), py::arg("settings") = IkSettings{},
-             py::keep_alive<1, 2>())
+        .def(py::init<const BodyModel&, const IkSettings&>(), py::arg("model"), py::arg("settings") = IkSettings{})
         .def(
             "solve",
             [](MarkerIk& self, const Array& observed, Configuration& state) {

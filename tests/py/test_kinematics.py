@@ -227,6 +227,19 @@ def test_marker_errors_kept_from_one_solve_are_not_rewritten_by_the_next(body, w
     np.testing.assert_array_equal(kept, first)
 
 
+def test_a_marker_set_changed_after_the_ik_was_made_is_not_the_iks(body):
+    """The IK keeps the marker set its model had when it was made: setting another on the model after used to
+    have it write past its buffers (the process died at exit) and solve frames of the wrong size."""
+    model = _core.BodyModel.from_urdf_file(body.source)
+    model.set_markers(body.model.markers[:10])
+    ik = _core.MarkerIk(model)
+    model.set_markers(body.model.markers)
+    state = model.neutral()
+    with pytest.raises(ValueError, match="markers: got 34 rows, the marker set has 10"):
+        ik.solve(np.zeros((34, 3)), state)
+    assert ik.solve(np.zeros((10, 3)), state).markers_used == 10
+
+
 def test_lying_and_upside_down_poses_converge(body, walk):
     """The base rotation is a matrix updated by rotation vectors: no Euler angle can lock."""
     _, configurations = walk

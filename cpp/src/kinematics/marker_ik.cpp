@@ -38,7 +38,7 @@ Eigen::Matrix3d orthonormalized(const Eigen::Matrix3d& r) {
 }  // namespace
 
 MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
-    : model_(model), settings_(settings), fk_(model), system_(unknown_parents(model)) {
+    : model_(model), settings_(settings), fk_(model_), system_(unknown_parents(model)) {
     require(!model.markers().empty(), "model '", model.name(), "' has no markers for IK");
     validate(settings);
     const Index M = static_cast<Index>(model.markers().size());

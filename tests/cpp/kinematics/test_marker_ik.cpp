@@ -252,6 +252,30 @@ TEST(MarkerIk, TheConvergenceThresholdIsASetting) {
     EXPECT_THROW(MarkerIk(model, bad), Error);
 }
 
+TEST(MarkerIk, SolvesTheMarkerSetItWasMadeForAfterTheModelChanges) {
+    // The IK's buffers and Jacobian blocks are made for the model's markers when it is made; it used to keep a
+    // reference to the model, so a marker set changed after (BodyModel.set_markers from Python) had it read and
+    // write past them, or refuse the frames of its own set.
+    const BodyModel reference = shipped_body();
+    BodyModel model = reference;
+    MarkerIk ik(model);
+    MarkerIk reference_ik(reference);
+    const Configuration truth = random_configuration(model, 8);
+    const Eigen::Matrix3Xd observed = markers_at(reference, truth);
+    model.set_markers(std::vector<Marker>(reference.markers().begin(), reference.markers().begin() + 20));
+    Configuration state = model.neutral(), reference_state = reference.neutral();
+    state.base = reference_state.base = truth.base;
+    IkResult r, expected;
+    ASSERT_NO_THROW(r = ik.solve(observed, state));
+    expected = reference_ik.solve(observed, reference_state);
+    EXPECT_EQ(r.markers_used, 40);
+    EXPECT_EQ(r.iterations, expected.iterations);
+    EXPECT_EQ(r.rms, expected.rms);
+    EXPECT_EQ(state.joints, reference_state.joints);
+    EXPECT_EQ(ik.model().markers().size(), 40u);
+    EXPECT_THROW(ik.solve(observed.leftCols(20), state), Error);
+}
+
 TEST(MarkerIk, MarkerErrorsAreNaNForTheMarkersItDidNotUse) {
     const BodyModel model = shipped_body();
     MarkerIk ik(model);

@@ -77,6 +77,8 @@ struct IkResult {
 
 class MarkerIk {
 public:
+    // Solves on a copy of `model`: the buffers and the Jacobian's blocks are made for its markers and joints, and a
+    // model changed after (another marker set) leaves this IK as it was made.
     MarkerIk(const BodyModel& model, const IkSettings& settings = {});
 
     // observed: 3 x M marker positions in the model's marker order, a column with a NaN is an occluded marker.
@@ -165,9 +167,9 @@ private:
     // The result's errors and marker_errors_, from fk_ (the kept state's markers); a poor fit said in its status.
     void measure_fit(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, IkResult& result);
 
-    const BodyModel& model_;
+    const BodyModel model_;
     IkSettings settings_;
-    ForwardKinematics fk_;
+    ForwardKinematics fk_;  // of model_
     std::vector<Eigen::Vector3d> joint_axes_;  // per link: its joint's axis in the parent link's frame
     std::vector<char> prismatic_;              // per link
     std::vector<int> joint_links_;             // per joint: the link it moves
