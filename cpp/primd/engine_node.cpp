@@ -430,6 +430,10 @@ bool EngineNode::in_order(const char* channel, std::int64_t frame) {
             end_stream(false);
             cutter_.start_stream();
         }
+        // Another subject, take or place: the body is found as at first sight, not followed on from the old
+        // stream's pose (the IK's warm start, the retargeter's velocity bound).
+        if (tracker_ != nullptr) tracker_->restart();
+        if (robot_ != nullptr) robot_->restart();
     }
     return true;
 }

@@ -32,6 +32,11 @@ kinematics::IkResult MarkerTracker::track(const Eigen::Ref<const Eigen::Matrix3X
     return result;
 }
 
+void MarkerTracker::restart() {
+    state_ = ik_.model().neutral();
+    tracking_ = solved_ = false;
+}
+
 MarkerLearner::MarkerLearner(const kinematics::BodyModel& model, const kinematics::IkSettings& ik,
                              const LearnerSettings& settings)
     : MarkerLearner(model, ik, settings, clustering::PrimitiveTree(settings.tree), graph::PrimitiveGraph(), -1, 0) {}

@@ -34,4 +34,9 @@ kinematics::RetargetStatus RobotTracker::track(const kinematics::Configuration& 
     return status;
 }
 
+void RobotTracker::restart() {
+    retargeter_.reset();
+    tracking_ = solved_ = false;
+}
+
 }  // namespace primctl::engine

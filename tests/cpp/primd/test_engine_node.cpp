@@ -1124,6 +1124,50 @@ TEST(EngineNode, AMarkerNotInTheSetIsNotReadSoItsValueRejectsNoFrame) {
     EXPECT_EQ(said.find("Unlabeled"), std::string::npos) << said;
 }
 
+// A new stream (another source, a second replay numbered from 0 again, a counter that jumped far ahead) is
+// another subject or another take: its first frame is placed as at first sight. The tracker went on
+// warm-starting from the last stream's pose, the body of the new stream solved from a pose turned half a turn
+// away and two metres off. Each new stream's poses are the ones an engine that saw only it publishes.
+TEST(EngineNode, ANewMarkerStreamIsTrackedAsAtFirstSightNotFromTheLastStreamsPose) {
+    primctl::kinematics::BodyModel model;
+    EngineNodeSettings settings = marker_settings(model);
+    settings.queue_segments = 1000;
+    const Index frames = 240;
+    // The second stream: the same motion with the body turned about the vertical and moved, numbered from `first`.
+    const auto second_stream = [&](std::int64_t first) {
+        return changed_marker_packets(model, frames, [&](Index f, primctl_msgs::marker_frame_t& m) {
+            m.frame = first + f;
+            for (auto& p : m.positions) p = {-p[0] + 2.0f, p[1], -p[2] + 1.0f};
+        });
+    };
+    const auto poses = [&](const std::vector<std::vector<std::vector<std::uint8_t>>>& streams) {
+        Quiet q;
+        RecordingPublisher out;
+        EngineNode node(settings, out, out, q.anomalies);
+        for (const auto& stream : streams)
+            for (const auto& p : stream) node.receive_markers(p.data(), p.size());
+        node.drain();
+        EXPECT_EQ(node.status().stream_restarts, std::int64_t(streams.size()) - 1);
+        std::vector<std::vector<double>> last;
+        for (size_t k = out.joints.size() - size_t(frames); k < out.joints.size(); ++k)
+            last.push_back(out.joints[k].message.positions);
+        return last;
+    };
+    const auto first_stream = marker_packets(model, frames);
+    for (const std::int64_t first : {std::int64_t(0), std::int64_t(frames) + 50000}) {
+        SCOPED_TRACE(first == 0 ? "numbered from 0 again" : "far ahead");
+        const auto alone = poses({second_stream(first)});
+        const auto after = poses({first_stream, second_stream(first)});
+        ASSERT_EQ(alone.size(), after.size());
+        for (size_t f = 0; f < alone.size(); ++f) {
+            double largest = 0;
+            for (size_t j = 0; j < alone[f].size(); ++j)
+                largest = std::max(largest, std::abs(alone[f][j] - after[f][j]));
+            ASSERT_LT(largest, 1e-9) << "frame " << f << " of the second stream";
+        }
+    }
+}
+
 // An engine on a robot (primctl start --robot): the biped of the retargeter's tests as both the human body and,
 // scaled, the robot, their URDFs in files as primd reads them.
 namespace {
@@ -1199,6 +1243,44 @@ TEST(EngineNode, OnARobotEachFrameIsRetargetedPublishedAndLearnedWithoutAllocati
     EXPECT_EQ(out.joints_channel, std::string(names::kDefaultPrefix) + names::kRobot);
     EXPECT_EQ(seen.count, 0u) << seen.total << " bytes in " << seen.count << " allocations, the largest "
                               << seen.largest;
+}
+
+// On a robot the retargeter bounds each joint's motion by its velocity limit from the last frame: after a new
+// stream began (another replay from frame 0) the robot crept from the last stream's pose to the new one over
+// many frames, each published and learned. Its first frame is solved from the robot's rest as at the start.
+TEST(EngineNode, OnARobotANewStreamIsRetargetedAsAtTheStartNotFromTheLastStreamsPose) {
+    const auto human = primctl::kinematics::BodyModel::from_urdf(primctl::test::biped_urdf(1.0, 3.0, 10.0), "human");
+    const auto robot = primctl::kinematics::BodyModel::from_urdf(primctl::test::biped_urdf(0.7, 1.2, 4.0), "robot");
+    const EngineNodeSettings settings = robot_settings(robot);
+    const Index frames = 240;
+    std::vector<std::vector<std::uint8_t>> second;  // the body bent the other way, numbered from 0 again
+    for (const auto& packet : human_packets(human, frames)) {
+        primctl_msgs::joint_frame_t m;
+        m.decode(packet.data(), 0, int(packet.size()));
+        for (auto& q : m.positions) q = 0.6 - q;
+        second.push_back(encoded(m));
+    }
+    const auto poses = [&](bool after_another) {
+        Quiet q;
+        RecordingPublisher out;
+        EngineNode node(settings, out, out, q.anomalies);
+        if (after_another)
+            for (const auto& p : human_packets(human, frames)) node.receive_joints(p.data(), p.size());
+        for (const auto& p : second) node.receive_joints(p.data(), p.size());
+        node.drain();
+        EXPECT_EQ(node.status().stream_restarts, after_another ? 1 : 0);
+        std::vector<std::vector<double>> last;
+        for (size_t k = out.joints.size() - size_t(frames); k < out.joints.size(); ++k)
+            last.push_back(out.joints[k].message.positions);
+        return last;
+    };
+    const auto alone = poses(false), after = poses(true);
+    ASSERT_EQ(alone.size(), after.size());
+    for (size_t f = 0; f < alone.size(); ++f) {
+        double largest = 0;
+        for (size_t j = 0; j < alone[f].size(); ++j) largest = std::max(largest, std::abs(alone[f][j] - after[f][j]));
+        ASSERT_LT(largest, 1e-9) << "frame " << f << " of the second stream";
+    }
 }
 
 // Joint frames name their joints: a frame of the stream's width whose joints are named otherwise, or come in

@@ -20,6 +20,9 @@ public:
 
     // markers: 3 x M in the model's marker order, NaN columns occluded.
     kinematics::IkResult track(const Eigen::Ref<const Eigen::Matrix3Xd>& markers);
+    // A new stream starts (another source, a counter gone back, a long gap): its first frame is placed as at
+    // first sight, from the model's zero pose, not warm-started from the last stream's pose.
+    void restart();
     // The learner's input frame after the last track(): the joint angles when solved, else NaN.
     const Vector& frame() const { return solved_ ? state_.joints : invalid_frame_; }
 

@@ -22,6 +22,10 @@ public:
 
     // The next frame: `solved` false when the human pose is not known this frame.
     kinematics::RetargetStatus track(const kinematics::Configuration& human, bool solved = true);
+    // A new stream starts (another source, a counter gone back, a long gap): its first frame is solved from the
+    // robot's rest without a velocity bound, as the first frame ever (Retargeter::reset), not from the last
+    // stream's pose.
+    void restart();
     // The learner's input frame after the last track(): the learned joints' values, or NaN.
     const Vector& frame() const { return solved_ ? frame_ : invalid_frame_; }
     // The robot's configuration after the last solved frame (valid once tracking()).
