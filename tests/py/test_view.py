@@ -750,6 +750,40 @@ def test_live_view_shows_the_current_primitive_large_by_its_name_while_recognizi
         view.close()
 
 
+def test_live_view_events_give_a_named_primitives_name_beside_its_number():
+    # The notices and the recognition in "current" carried the primitive's number alone (the name only inside
+    # the text): a tool reading /events had to parse the text for it. "name" goes beside "node", as in the
+    # timeline's segments and the current primitive: the knowledge base's name, null when it has none.
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+
+    view = LiveView(default_body(), port=0)
+    try:
+        view.start_from(types.SimpleNamespace(tree=types.SimpleNamespace(nodes=[]), graph=types.SimpleNamespace(
+            edges=[]), names={4: "walk"}))
+        events = _Events(view)
+        view.recognizing(types.SimpleNamespace(node=4, probability=0.91, frame=120, start_frame=60))
+        current = events.wait(lambda e, d: e == "current" and d["node"] == 4)[-1]
+        assert current["name"] == "walk" and current["recognizing"] == 'recognizing 4 "walk" (0.91)'
+        view.segment(_segment(7, 0, 250, 4))
+        view.segment(_segment(8, 250, 400, 6))
+        view.prediction(types.SimpleNamespace(from_node=6, num_next=1, next_nodes=[4], probabilities=[0.7]))
+        events.wait(lambda e, d: e == "notice" and d["kind"] == "prediction")
+        for stream in (events, _Events(view)):  # as they were sent, and a late page's backlog
+            stream.wait(lambda e, d: e == "notice" and d["kind"] == "prediction")
+            notices = [d for e, d in list(stream.seen) if e == "notice"]
+            said = [(d["kind"], d["node"], d["name"]) for d in notices]
+            assert said == [("recognizing", 4, "walk"), ("segment", 4, "walk"), ("segment", 6, None),
+                            ("prediction", 6, None)]
+            assert all(set(d) == {"kind", "text", "node", "name", "time"} for d in notices)
+            assert notices[1]["text"] == 'segment 7: frames 0-250 -> primitive 4 "walk"'
+        view.recognizing(types.SimpleNamespace(node=6, probability=0.8, frame=420, start_frame=400))
+        current = events.wait(lambda e, d: e == "current" and d["node"] == 6)[-1]
+        assert current["name"] is None and current["primitive"]["node"] == 6
+    finally:
+        view.close()
+
+
 def test_live_view_playback_tells_its_progress_then_serves_the_gif(learned_kb):
     from PIL import Image
 

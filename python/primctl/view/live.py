@@ -90,10 +90,11 @@ class LiveView:
         self.notices = collections.deque(maxlen=NOTICE_BACKLOG)
         self.clients: list[queue.Queue] = []
         self.status_fields: dict = {}
-        # What is going on, shown large: the primitive recognized while moving, the last segment's, the next ones.
+        # What is going on, shown large: the primitive recognized while moving ("node", its "name" or null), the
+        # last segment's, the next ones.
         # "primitive" is the one shown largest: {"node", "name", "colour", "how": "recognizing" (told while the
         # motion goes on) or "placed" (its segment ended in it)}.
-        self.current: dict = {"recognizing": None, "node": None, "probability": None, "frame": None,
+        self.current: dict = {"recognizing": None, "node": None, "name": None, "probability": None, "frame": None,
                               "placed": None, "next": None, "primitive": None}
         # The segments of the last TIMELINE_SECONDS of the stream, oldest first, and the notices folded into one
         # line: segments that went to no primitive yet (counted, the latest one said).
@@ -363,13 +364,16 @@ class LiveView:
     # -- events to the pages
     def _show(self, **changes) -> None:
         with self.lock:
+            if "node" in changes:  # the primitive recognized: its name beside its number (null: none)
+                changes["name"] = self.learned.names.get(changes["node"]) if changes["node"] else None
             self.current.update(changes)
             current = dict(self.current)
         self._broadcast("current", current)
 
     def _notice(self, kind: str, text: str, node) -> None:
-        notice = {"kind": kind, "text": text, "node": node, "time": time.time()}
-        with self.lock:
+        with self.lock:  # the primitive's name beside its number, as in the timeline (null: none)
+            notice = {"kind": kind, "text": text, "node": node, "name": self.learned.names.get(node) if node else None,
+                      "time": time.time()}
             self.notices.append(notice)
         self._broadcast("notice", notice)
 
