@@ -153,6 +153,46 @@ def test_a_node_no_tree_numbers_is_out_of_range(kb_path, node):
         primctl.learn(data.recording("13_30")).hmm(node)
 
 
+def _learned_state(learned):
+    """Everything a Learned holds, as plain values."""
+    nodes = [(n.id, n.parent, n.depth, list(n.children), n.has_model, n.radius, n.formation_cutoff, n.placements,
+              n.revision, [e.segment for e in n.pool], [e.segment for e in n.members], list(n.distance_history))
+             for n in learned.tree.nodes]
+    models = {p: (learned.hmm(p).means_.tolist(), learned.hmm(p).covars_.tolist(), learned.hmm(p).transmat_.tolist())
+              for p in learned.primitives + learned.groups}
+    exemplars = {e.segment: (e.data.tolist(), e.own_log_likelihood) for n in learned.tree.nodes for e in n.pool}
+    return (nodes, models, exemplars, learned.tree.dimension, learned.tree.settings.max_kept_exemplars,
+            list(learned.graph.nodes), [(e.from_, e.to, e.count) for e in learned.graph.edges], learned.segments,
+            learned.report, learned.sources, learned.primitives, learned.groups, repr(learned))
+
+
+def _sent_back(learned):
+    return learned
+
+
+def test_a_learned_result_pickles_and_its_copy_goes_on_learning_as_it_does():
+    # "cannot pickle 'primctl._core.PrimitiveTree' object": a notebook sending learn()'s result to multiprocessing,
+    # saving it with pickle or copying it (copy.deepcopy) could not.
+    import concurrent.futures
+    import copy
+    import multiprocessing
+
+    learned = primctl.learn(data.recording("86_01"))
+    assert learned.primitives and learned.groups and learned.graph.edges
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
+        returned = pool.submit(_sent_back, learned).result(timeout=300)
+    twins = [pickle.loads(pickle.dumps(learned)), copy.deepcopy(learned), returned]
+    for twin in twins:
+        assert _learned_state(twin) == _learned_state(learned)
+    # The copies are whole trees, not views of the original: the next segment is placed in each as in it.
+    segment = learned.tree.node(learned.primitives[0]).pool[0]
+    number = max(s.number for s in learned.segments) + 1
+    placed = [(p.node, p.distance, p.recognized, p.learned, list(p.new_nodes))
+              for p in (t.tree.insert(number, segment.data) for t in [*twins, learned])]
+    assert placed == [placed[-1]] * len(placed)
+    assert _learned_state(twins[0])[:3] == _learned_state(learned)[:3]
+
+
 def test_a_knowledge_base_pickles_as_its_file(kb_path):
     # "cannot pickle 'sqlite3.Connection' object": a reader holds no lock, so a copy opens the file again
     with primctl.KnowledgeBase(kb_path) as kb:

@@ -106,6 +106,14 @@ class Learned:
                              f"are those of each pass; its segments are in .segments, in the order learned")
         return [s.start for s in self.segments if s.source == source][1:]
 
+    def __reduce__(self):
+        """Pickled (pickle, multiprocessing, copy.deepcopy) as the learned state in the engine's snapshot format
+        (engine/snapshot.hpp: every node with its models, pools and members, the exemplars, the edges) with the
+        tree's settings: the copy is a whole tree and graph of its own, its caches recomputed exactly."""
+        settings = {f["name"]: getattr(self.tree.settings, f["name"]) for f in _core.TreeSettings.fields()}
+        snapshot = _core.write_snapshot(self.tree, self.graph, -1, 0)
+        return _unpickled, (snapshot, settings, list(self.graph.nodes), self.segments, self.report, self.sources)
+
     def hmm(self, node: int) -> GaussianHMM:
         """The HMM of a node of the tree (a primitive, or a group) as a GaussianHMM."""
         node = arguments.node_id(node, "node")
@@ -113,6 +121,16 @@ class Learned:
             raise ValueError("node 0 is the root of the tree: it has no HMM (its children are the top groups and "
                              "primitives)")
         return GaussianHMM.from_core(self.tree.node(node).model)
+
+
+def _unpickled(snapshot: bytes, settings: dict, graph_nodes: list, segments, report, sources) -> Learned:
+    """A pickled Learned (Learned.__reduce__) rebuilt."""
+    state = _core.SnapshotReader().read(snapshot)
+    tree_settings = _core.TreeSettings()
+    for name, value in settings.items():
+        setattr(tree_settings, name, value)
+    tree = _core.PrimitiveTree.restore(tree_settings, state["dimension"], state["nodes"])
+    return Learned(tree, _core.PrimitiveGraph.restore(graph_nodes, state["edges"]), segments, report, sources)
 
 
 def learn(recordings, config=None, kb=None, asf=None, robot=None, markers: MarkerOptions | None = None,
