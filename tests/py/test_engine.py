@@ -402,6 +402,44 @@ def test_the_closing_line_accounts_for_every_input_message():
     assert listened.startswith("session: 2478 input messages received, 2460 processed ("), listened
 
 
+def test_a_long_sessions_summary_counts_its_events_without_keeping_them():
+    # The closing line counts the primitives formed, the recognitions, what was told while moving and the new
+    # transitions; the summary kept every such event (a tuple each) for the whole session, only to count them:
+    # the controller grew with the session's length however bounded the learned state was.
+    import os
+    import tracemalloc
+    import types
+
+    from primctl.live.controller import Console, Session, SessionSummary, session_report
+    from primctl_msgs import primitive_event_t
+
+    sink = open(os.devnull, "w")  # (what a console says is not kept either)
+    session = types.SimpleNamespace(console=Console(sink), summary=SessionSummary(), persistence=None,
+                                    primitive_names={})
+    formed, recognized = primitive_event_t(), primitive_event_t()
+    formed.kind, formed.node = primitive_event_t.FORMED, 4
+    recognized.kind, recognized.node = primitive_event_t.RECOGNIZED, 4
+
+    def events(count):
+        for k in range(count):
+            Session.on_primitive(session, formed if k % 100 == 0 else recognized)
+            Session.on_recognition(session, types.SimpleNamespace(frame=1000 + k, node=4, probability=0.9 + k * 1e-9))
+            Session.on_transition(session, types.SimpleNamespace(from_node=4, to_node=5, count=k + 1))
+
+    events(1000)  # (the console's own buffers warmed up)
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    events(20000)
+    grown = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    assert grown < 100_000, f"{grown} bytes kept for 20,000 events of each kind"
+    line = session_report(session.summary, None)
+    # (each call's first transition has count 1: new)
+    assert "0 segments, 210 primitives formed, 20790 recognitions, 21000 told while moving, 2 new transitions" \
+        in line, line
+    sink.close()
+
+
 def test_the_closing_line_of_a_marker_session_says_how_many_frames_the_ik_could_not_fit():
     # A lab stream whose markers all hid for a second (120 frames not fitted, each an invalid frame for the
     # segmenter) or that came in millimetres (1800 of 1800 poor fits) closed with "1800 processed (0 lost, ...)":

@@ -48,10 +48,11 @@ class SessionFailed(EngineError):
 class SessionSummary:
     frames_sent: int = 0
     segments: int = 0
-    formed: list = dataclasses.field(default_factory=list)
-    recognized: list = dataclasses.field(default_factory=list)
-    transitions: list = dataclasses.field(default_factory=list)
-    recognizing: list = dataclasses.field(default_factory=list)  # (frame, node, probability) told while moving
+    # Counted, not kept: a session may last hours.
+    formed: int = 0               # primitives formed
+    recognized: int = 0           # recognitions (a segment's end in a primitive)
+    new_transitions: int = 0
+    recognizing: int = 0          # primitives told while moving
     predictions: int = 0          # predictions of the next primitive
     engine_exit: int | None = None
     saved_segments: int = 0
@@ -105,11 +106,10 @@ def session_report(summary: SessionSummary, kb_path: str | None) -> str:
                     f"{status.foreign_messages} of other sessions, {status.rejected_frames} rejected, "
                     f"{status.out_of_order} out of order, {status.stream_restarts} stream restarts, "
                     f"{status.handler_errors} failed)")
-    return (f"session: {engine}, {summary.segments} segments, {len(summary.formed)} primitives formed, "
-            f"{len(summary.recognized)} recognitions, {len(summary.recognizing)} told while moving, "
-            f"{sum(1 for t in summary.transitions if t[2] == 1)} new "
-            f"transitions; engine {summary.mean_step_ms:.3f} ms per frame (max {summary.max_step_ms:.2f}); "
-            f"engine exit {summary.engine_exit}"
+    return (f"session: {engine}, {summary.segments} segments, {summary.formed} primitives formed, "
+            f"{summary.recognized} recognitions, {summary.recognizing} told while moving, "
+            f"{summary.new_transitions} new transitions; engine {summary.mean_step_ms:.3f} ms per frame "
+            f"(max {summary.max_step_ms:.2f}); engine exit {summary.engine_exit}"
             + (f"; {summary.undecodable} undecodable and {summary.foreign} foreign messages ignored"
                if summary.undecodable or summary.foreign else "")
             + (f"; {summary.lost_segments} segment events lost on the bus" if summary.lost_segments else "")
@@ -533,17 +533,17 @@ class Session:
 
     def on_primitive(self, m) -> None:
         if m.kind == primctl_msgs.primitive_event_t.FORMED:
-            self.summary.formed.append(m.node)
+            self.summary.formed += 1
             if self.persistence is not None:
                 self.persistence.formed(m)
             self.console.say(f"*** {new_primitive_text(m, self.primitive_names)}")
         else:
-            self.summary.recognized.append(m.node)
+            self.summary.recognized += 1
             self.console.say(f"*** {recognized_text(m, self.primitive_names)}")
 
     def on_recognition(self, m) -> None:
         # The engine tells a primitive when it first holds during a segment and when it changes, not every frame.
-        self.summary.recognizing.append((m.frame, m.node, m.probability))
+        self.summary.recognizing += 1
         self.console.say(recognizing_text(m, self.primitive_names))
 
     def on_prediction(self, m) -> None:
@@ -552,8 +552,8 @@ class Session:
             self.console.say(f"{next_text(m, self.primitive_names)} {after_text(m, self.primitive_names)}")
 
     def on_transition(self, m) -> None:
-        self.summary.transitions.append((m.from_node, m.to_node, m.count))
         if m.count == 1:
+            self.summary.new_transitions += 1
             self.console.say(f"*** {new_transition_text(m, self.primitive_names)}")
 
     def on_status(self, m) -> None:
