@@ -645,6 +645,17 @@ class _Events:
         raise AssertionError(f"not sent within {timeout} s; sent: {self.seen[-10:]}")
 
 
+def _view_knowing_walk_as_4():
+    """A live view started from an empty knowledge base that names primitive 4 "walk"."""
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+
+    view = LiveView(default_body(), port=0)
+    view.start_from(types.SimpleNamespace(tree=types.SimpleNamespace(nodes=[]), graph=types.SimpleNamespace(
+        edges=[]), names={4: "walk"}))
+    return view
+
+
 def _segment(number, start, end, node, learned=True):
     return types.SimpleNamespace(segment=number, start_frame=start, end_frame=end, node=node, learned=learned,
                                  recognized=bool(node), distance=1.0, decided_frame=end)
@@ -718,14 +729,10 @@ def test_live_view_keeps_a_minute_of_segments_when_the_stream_starts_again_from_
 
 
 def test_live_view_shows_the_current_primitive_large_by_its_name_while_recognizing_and_when_placed():
-    from primctl.kinematics.body import default_body
-    from primctl.view.live import LiveView
     from primctl.view.palette import primitive_colour
 
-    view = LiveView(default_body(), port=0)
+    view = _view_knowing_walk_as_4()
     try:
-        view.start_from(types.SimpleNamespace(tree=types.SimpleNamespace(nodes=[]), graph=types.SimpleNamespace(
-            edges=[]), names={4: "walk"}))
         events = _Events(view)
         view.recognizing(types.SimpleNamespace(node=4, probability=0.91, frame=120, start_frame=60))
         current = events.wait(lambda e, d: e == "current" and d["primitive"])[-1]
@@ -754,13 +761,8 @@ def test_live_view_events_give_a_named_primitives_name_beside_its_number():
     # The notices and the recognition in "current" carried the primitive's number alone (the name only inside
     # the text): a tool reading /events had to parse the text for it. "name" goes beside "node", as in the
     # timeline's segments and the current primitive: the knowledge base's name, null when it has none.
-    from primctl.kinematics.body import default_body
-    from primctl.view.live import LiveView
-
-    view = LiveView(default_body(), port=0)
+    view = _view_knowing_walk_as_4()
     try:
-        view.start_from(types.SimpleNamespace(tree=types.SimpleNamespace(nodes=[]), graph=types.SimpleNamespace(
-            edges=[]), names={4: "walk"}))
         events = _Events(view)
         view.recognizing(types.SimpleNamespace(node=4, probability=0.91, frame=120, start_frame=60))
         current = events.wait(lambda e, d: e == "current" and d["node"] == 4)[-1]
