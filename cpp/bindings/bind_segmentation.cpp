@@ -52,10 +52,13 @@ void bind_segmentation(py::module_& m) {
                 py::gil_scoped_release release;
                 StepStatus status;
                 for (py::ssize_t i = 0; i < frames.shape(0); ++i) {
-                    if (!preprocessor.step(frames.data(i, 0), static_cast<int>(frames.shape(1)), status)) continue;
-                    const Vector& out = preprocessor.processed();
-                    values.insert(values.end(), out.data(), out.data() + out.size());
-                    sources.push_back(preprocessor.source_frame());
+                    const int completed = preprocessor.step(frames.data(i, 0), static_cast<int>(frames.shape(1)),
+                                                            status);
+                    for (int j = 0; j < completed; ++j) {
+                        const Vector& out = preprocessor.processed(j);
+                        values.insert(values.end(), out.data(), out.data() + out.size());
+                        sources.push_back(preprocessor.source_frame(j));
+                    }
                 }
             }
             const py::ssize_t width = preprocessor.output_width();
@@ -65,8 +68,8 @@ void bind_segmentation(py::module_& m) {
         },
         py::arg("frames"), py::arg("settings"),
         "What the segmenter sees: frames (float64, (n, input_width)) after channel selection, scaling, the "
-        "invalid-frame policy and downsampling. Returns (processed (k, channels) float64, source frame of each "
-        "processed frame int64).");
+        "invalid-frame policy and resampling (downsampling by time averages, upsampling by interpolation). "
+        "Returns (processed (k, channels) float64, source frame of each processed frame int64).");
 
     // The counters by name, in declaration order: the attributes, the repr and the pickled state.
     static const std::pair<const char*, Index SegmenterCounters::*> counter_fields[] = {

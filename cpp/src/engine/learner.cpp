@@ -21,7 +21,10 @@ segmentation::StepStatus SegmentCutter::step(const double* frame, int width) {
     const Index processed_before = segmenter_.counters().processed_frames;
     const auto status = segmenter_.step(frame, width, output_);
     for (Index& boundary : output_.boundaries) boundary += offset_;
-    if (segmenter_.counters().processed_frames > processed_before) {
+    // The processed frames this input frame completed (several only when upsampling), oldest first.
+    const auto made = static_cast<int>(segmenter_.counters().processed_frames - processed_before);
+    const segmentation::Preprocessor& preprocessor = segmenter_.preprocessor();
+    for (int j = 0; j < made; ++j) {
         // The newest max_segment_frames of the open segment are kept: a full ring drops its oldest frame.
         const Index capacity = ring_.rows();
         if (kept_ == capacity) {
@@ -29,10 +32,11 @@ segmentation::StepStatus SegmentCutter::step(const double* frame, int width) {
             --kept_;
         }
         const Index at = (oldest_ + kept_) % capacity;
-        ring_.row(at) = segmenter_.preprocessor().processed().transpose();
-        ring_sources_[static_cast<size_t>(at)] = offset_ + segmenter_.preprocessor().source_frame();
+        ring_.row(at) = preprocessor.processed(j).transpose();
+        ring_sources_[static_cast<size_t>(at)] = offset_ + preprocessor.source_frame(j);
         ring_completed_[static_cast<size_t>(at)] = frames() - 1;
         ++kept_;
+        ++appended_;
     }
     return status;
 }
@@ -62,16 +66,6 @@ void SegmentCutter::collect(Index end, Eigen::Ref<RowMatrix> rows) const {
     require(rows.rows() >= count && rows.cols() == ring_.cols(), "collect() needs ", count, " x ", ring_.cols(),
             " rows, got ", rows.rows(), " x ", rows.cols());
     for (Index i = 0; i < count; ++i) rows.row(i) = ring_.row((oldest_ + i) % ring_.rows());
-}
-
-Index SegmentCutter::first_kept_from(Index frame) const {
-    Index low = 0, high = kept_;  // input frames increase along the ring
-    while (low < high) {
-        const Index middle = low + (high - low) / 2;
-        if (kept_source(middle) < frame) low = middle + 1;
-        else high = middle;
-    }
-    return low;
 }
 
 void SegmentCutter::close(Index end) {

@@ -176,7 +176,7 @@ bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSourc
                 full = true;
             }
         }
-        for (Index i = cutter.first_kept_from(next_); !full && i < cutter.kept(); ++i) {
+        for (Index i = cutter.first_kept_numbered(next_); !full && i < cutter.kept(); ++i) {
             if (appended_ - matched_ == rows) {
                 full = true;
                 break;
@@ -185,7 +185,7 @@ bool SegmentRecognizer::step(const SegmentCutter& cutter, RecognitionModelsSourc
             backlog_.row(row) = Eigen::Map<const Eigen::RowVectorXd>(cutter.kept_frame(i), width_);
             backlog_due_[static_cast<size_t>(row)] = cutter.kept_completed(i);
             ++appended_;
-            next_ = cutter.kept_source(i) + 1;
+            next_ = cutter.kept_number(i) + 1;
         }
         const Drained drained = drain(source, full);
         if (drained == Drained::kReport) return true;

@@ -9,6 +9,7 @@ namespace primctl::segmentation {
 namespace {
 
 // No capture is a million times faster than its processing; the bound keeps whole * denominator in range.
+// (The settings table bounds downsample tighter, to [kMinDownsample, 1000].)
 constexpr double kMaxRatio = 1e6;
 constexpr std::int64_t kMaxDenominator = 1000000;
 
@@ -31,8 +32,8 @@ const PreprocessorSettings& validated(const PreprocessorSettings& s) {
 }  // namespace
 
 DownsampleRatio downsample_ratio(double downsample) {
-    require(std::isfinite(downsample) && downsample >= 1 && downsample <= kMaxRatio,
-            "downsample must be >= 1 and <= ", kMaxRatio, ", got ", downsample);
+    require(std::isfinite(downsample) && downsample >= kMinDownsample && downsample <= kMaxRatio,
+            "downsample must be >= ", kMinDownsample, " and <= ", kMaxRatio, ", got ", downsample);
     // The continued fraction's convergents, up to the first that is the double itself (10 / 3 for 100 / 30.0)
     // or the last with a denominator up to kMaxDenominator (then less than 1 / kMaxDenominator off).
     std::int64_t p0 = 0, q0 = 1, p1 = 1, q1 = 0;
@@ -59,9 +60,15 @@ Preprocessor::Preprocessor(const PreprocessorSettings& settings)
     previous_ = Vector::Zero(channel_count_);
     piece_ = Vector::Zero(channel_count_);
     block_sum_ = Vector::Zero(channel_count_);
-    processed_ = Vector::Zero(channel_count_);
+    // Downsampling, a step completes one block at most; upsampling, the processed frames in (i - 1, i] for
+    // input frame i: ceil(1 / r) at most.
+    const std::int64_t most =
+        upsamples() ? (ratio_.denominator + ratio_.remainder - 1) / ratio_.remainder : std::int64_t(1);
+    outputs_.assign(static_cast<size_t>(most), Vector::Zero(channel_count_));
+    sources_.assign(static_cast<size_t>(most), 0);
+    // Downsampling, the first block ends at r; upsampling, the first processed frame lies at input frame 0.
     end_whole_ = ratio_.whole;
-    end_remainder_ = ratio_.remainder;
+    end_remainder_ = upsamples() ? 0 : ratio_.remainder;
 }
 
 void Preprocessor::add(double weight, const Vector& value) {
@@ -70,7 +77,7 @@ void Preprocessor::add(double weight, const Vector& value) {
     block_weight_ += weight;
 }
 
-bool Preprocessor::step(const double* frame, int width, StepStatus& status) {
+int Preprocessor::step(const double* frame, int width, StepStatus& status) {
     require(width == settings_.input_width, "frame has ", width, " values, the segmenter expects ",
             settings_.input_width);
     const Index frame_number = frames_++;
@@ -96,7 +103,20 @@ bool Preprocessor::step(const double* frame, int width, StepStatus& status) {
         have_last_valid_ = true;
     }
     const bool counts = status != StepStatus::kInvalidSkipped;
+    completed_ = 0;
+    if (upsamples()) upsample_step(frame_number, counts);
+    else downsample_step(frame_number, counts);
+    previous_ = selected_;
+    have_previous_ = counts;
+    return completed_;
+}
 
+void Preprocessor::emit(Index source) {
+    sources_[static_cast<size_t>(completed_)] = source;
+    newest_ = completed_++;
+}
+
+void Preprocessor::downsample_step(Index frame_number, bool counts) {
     // The previous frame's share past the last block's end, valued on the line from it to this frame.
     if (carried_length_ > 0) {
         if (have_previous_) {
@@ -126,13 +146,12 @@ bool Preprocessor::step(const double* frame, int width, StepStatus& status) {
         ends = true;
         next_first = frame_number;
     }
-    previous_ = selected_;
-    have_previous_ = counts;
-    if (!ends) return false;
+    if (!ends) return;
 
-    const bool complete = block_weight_ > 0;
-    if (complete) processed_ = block_sum_ / block_weight_;
-    block_first_ = open_first_;
+    if (block_weight_ > 0) {
+        outputs_[0] = block_sum_ / block_weight_;
+        emit(open_first_);
+    }
     open_first_ = next_first;
     block_sum_.setZero();
     block_weight_ = 0.0;
@@ -142,7 +161,35 @@ bool Preprocessor::step(const double* frame, int width, StepStatus& status) {
         end_remainder_ -= ratio_.denominator;
         ++end_whole_;
     }
-    return complete;
+}
+
+void Preprocessor::upsample_step(Index frame_number, bool counts) {
+    // Every processed frame at an input frame in (frame_number - 1, frame_number]: those at or before the
+    // previous frame were completed by it. end_whole_ + end_remainder_ / denominator is the next one's.
+    while (end_whole_ < frame_number || (end_whole_ == frame_number && end_remainder_ == 0)) {
+        Vector& out = outputs_[static_cast<size_t>(completed_)];
+        const Index source = end_whole_;
+        if (end_remainder_ == 0) {
+            // At this very frame: its value, none where it is skipped.
+            if (counts) {
+                out = selected_;
+                emit(source);
+            }
+        } else if (have_previous_ && counts) {
+            // Between the previous frame and this one (end_whole_ == frame_number - 1), on the line between them.
+            const double at = double(end_remainder_) / double(ratio_.denominator);
+            out = previous_ + at * (selected_ - previous_);
+            emit(source);
+        } else if (have_previous_ || counts) {
+            out = have_previous_ ? previous_ : selected_;  // one of the two skipped: the other alone
+            emit(source);
+        }
+        end_remainder_ += ratio_.remainder;
+        if (end_remainder_ >= ratio_.denominator) {
+            end_remainder_ -= ratio_.denominator;
+            ++end_whole_;
+        }
+    }
 }
 
 }  // namespace primctl::segmentation

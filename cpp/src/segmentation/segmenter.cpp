@@ -81,8 +81,9 @@ StepStatus Segmenter::step(const double* frame, int width, SegmenterOutput& outp
     require(!finished_, "the segmenter has finished; create a new one for a new stream");
     output.boundaries.clear();
     StepStatus status;
-    if (preprocessor_.step(frame, width, status))
-        accept_processed(preprocessor_.processed(), preprocessor_.source_frame(), output);
+    const int completed = preprocessor_.step(frame, width, status);
+    for (int j = 0; j < completed; ++j)  // (several only when upsampling)
+        accept_processed(preprocessor_.processed(j), preprocessor_.source_frame(j), output);
     counters_.frames = preprocessor_.frames();
     counters_.invalid_frames = preprocessor_.invalid_frames();
     output.decided_until =

@@ -291,3 +291,31 @@ TEST(SegmentRecognizer, AtAFractionalDownsamplingAReportIsDatedByTheInputFrameTh
         EXPECT_GE(r.frame, 100) << "told before the reach began";
     }
 }
+
+TEST(SegmentRecognizer, EveryProcessedFrameOfAStreamSlowerThanTheProcessingRateIsMatchedOnce) {
+    // 25 Hz processed at 30: an input frame completes one or two processed frames, and two processed frames
+    // completed by two input frames may have one source frame (the input frame at or before them: 0 for those at
+    // 0 and 5/6). Every one is matched, once, as at the other ratios. (Taking the frames from the input frame
+    // after the source of the last one taken, the recognizer left the second of such two out: 1 in 6.)
+    for (const double downsample : {25.0 / 30.0, 24.0 / 30.0, 0.5, 1.0, 100.0 / 30.0}) {
+        LearnerSettings s = settings();
+        s.segmentation.downsample = downsample;
+        SegmentCutter cutter(s);
+        SegmentRecognizer recognizer(s.recognition, cutter.width());
+        const RecognitionModels models = two_leaves();
+        Fixed source(&models);
+        const RowMatrix x = primctl::test_streams::distinct_stream(9, 200, 3);
+        Index closed = 0;
+        for (Index i = 0; i < x.rows(); ++i) {
+            cutter.step(x.row(i).data(), 3);
+            for (Index boundary : cutter.boundaries()) {
+                cutter.close(boundary);
+                ++closed;
+            }
+            while (recognizer.step(cutter, source)) {
+            }
+        }
+        EXPECT_GE(closed, 4) << downsample;
+        EXPECT_EQ(recognizer.taken(), cutter.segmenter().counters().processed_frames) << downsample;
+    }
+}

@@ -686,6 +686,20 @@ TEST(EngineNode, ALearningThreadFurtherBehindThanTheBacklogCostsTheEqualityNotTh
     EXPECT_GE(told.live.size(), told.offline.size() / 2);
 }
 
+TEST(EngineNode, AStreamSlowerThanTheProcessingRateIsToldLiveAsOffline) {
+    // 25 Hz processed at 30 (an input frame completing one or two processed frames), the learning thread a
+    // segment behind: the node tells what the offline learner tells, by the source's frame numbers.
+    EngineNodeSettings settings = joint_settings();
+    settings.learner.recognition.wait_ms = 60000;
+    settings.learner.segmentation.downsample = 25.0 / 30.0;
+    const ToldLiveAndOffline told = told_live_and_offline(settings, 1, 7);
+    const auto [waits, cut_short] = waits_in(told.summary);
+    EXPECT_GE(waits, 15) << told.summary;
+    EXPECT_EQ(cut_short, 0) << told.summary;
+    ASSERT_GE(told.offline.size(), 10u);
+    EXPECT_EQ(told.live, told.offline);
+}
+
 TEST(EngineNode, NothingIsRecognizedBeforeThereIsAPrimitive) {
     // A tree that forms no group (max_nodes: the root only): nothing is recognized, nothing predicted.
     Quiet q;
@@ -990,7 +1004,9 @@ std::vector<std::vector<std::uint8_t>> marker_packets(const primctl::kinematics:
 
 }  // namespace
 
-TEST(EngineNode, TheRealTimePathAllocatesNothingOnceWarmedUp) {
+namespace {
+// What the receiving thread allocates for joint frames once warmed up, the stream resampled by `downsample`.
+void expect_no_allocation_once_warmed_up(double downsample) {
     // Joint frames: decoding, checks, numbering, segmentation, recognition and handing closed segments over, on this
     // (the receiving) thread; the counter counts this thread's allocations only, not the learning thread's.
     // A queue the learner cannot fall behind (this thread feeds frames as fast as it can, and a full queue's
@@ -999,6 +1015,7 @@ TEST(EngineNode, TheRealTimePathAllocatesNothingOnceWarmedUp) {
     CountingPublisher out;
     EngineNodeSettings settings = joint_settings();
     settings.queue_segments = 1000;
+    settings.learner.segmentation.downsample = downsample;
     EngineNode node(settings, out, out, q.anomalies);
     const RowMatrix x = primctl::test_streams::alternating_stream(30, 240, 4);
     std::vector<std::vector<std::uint8_t>> packets;
@@ -1023,6 +1040,14 @@ TEST(EngineNode, TheRealTimePathAllocatesNothingOnceWarmedUp) {
     EXPECT_GT(out.recognitions.load(), recognized_before);  // and motions recognized
     EXPECT_EQ(seen.count, 0u) << seen.total << " bytes in " << seen.count << " allocations, the largest "
                               << seen.largest;
+}
+}  // namespace
+
+TEST(EngineNode, TheRealTimePathAllocatesNothingOnceWarmedUp) { expect_no_allocation_once_warmed_up(1.0); }
+
+TEST(EngineNode, TheRealTimePathAllocatesNothingOnceWarmedUpForAStreamSlowerThanTheProcessingRate) {
+    // 25 Hz processed at 30: an input frame completes one or two processed frames, in room allocated once.
+    expect_no_allocation_once_warmed_up(25.0 / 30.0);
 }
 
 TEST(EngineNode, TheMarkerPathAllocatesNothingOnceWarmedUpAndPublishesEveryPose) {

@@ -115,10 +115,17 @@ Processed preprocess(const RowMatrix& x, double downsample, InvalidFramePolicy p
     Processed run;
     StepStatus status;
     for (Index i = 0; i < x.rows(); ++i) {
-        if (!p.step(x.row(i).data(), static_cast<int>(x.cols()), status)) continue;
-        run.values.emplace_back(p.processed().data(), p.processed().data() + p.processed().size());
-        run.sources.push_back(p.source_frame());
-        run.completed_at.push_back(i);
+        const int completed = p.step(x.row(i).data(), static_cast<int>(x.cols()), status);
+        EXPECT_LE(completed, p.max_completed());
+        for (int j = 0; j < completed; ++j) {
+            run.values.emplace_back(p.processed(j).data(), p.processed(j).data() + p.processed(j).size());
+            run.sources.push_back(p.source_frame(j));
+            run.completed_at.push_back(i);
+        }
+        if (completed > 0) {
+            EXPECT_EQ(p.processed().data(), p.processed(completed - 1).data());  // the newest
+            EXPECT_EQ(p.source_frame(), p.source_frame(completed - 1));
+        }
     }
     return run;
 }
@@ -230,7 +237,107 @@ TEST(Preprocessor, TheRatioIsTheFractionItsDoubleStandsFor) {
     const DownsampleRatio pi = downsample_ratio(M_PI);
     EXPECT_LE(pi.denominator, 1000000);
     EXPECT_NEAR(pi.value(), M_PI, 1e-11);
-    for (double bad : {0.0, 0.5, 0.999, -4.0, kNaN, std::numeric_limits<double>::infinity(), 2e6})
+    // Below 1: a slower stream (25 Hz at 30: 5/6), whole 0.
+    check(25.0 / 30.0, 0, 5, 6);
+    check(24.0 / 30.0, 0, 4, 5);
+    check(29.97 / 30.0, 0, 999, 1000);
+    check(0.5, 0, 1, 2);
+    check(kMinDownsample, 0, 1, 100);
+    for (double bad : {0.0, 0.009, -4.0, kNaN, std::numeric_limits<double>::infinity(), 2e6})
         EXPECT_THROW(downsample_ratio(bad), Error) << bad;
-    EXPECT_THROW(Preprocessor({1, {}, {}, 0.5, InvalidFramePolicy::kSkip}), Error);
+    EXPECT_THROW(Preprocessor({1, {}, {}, 0.005, InvalidFramePolicy::kSkip}), Error);
+}
+
+TEST(Preprocessor, UpsamplingInterpolatesBetweenTheTwoInputFramesAroundEachProcessedFrame) {
+    // Processed frame k lies at input frame k r: a ramp comes out as the ramp there, a constant as itself, a
+    // curve as the chord between the two frames around it. n frames give floor((n - 1) / r) + 1; each has the
+    // frame at or before it as its source and is completed by the frame after that one (by itself when whole).
+    RowMatrix x(301, 3);
+    for (Index i = 0; i < x.rows(); ++i) x.row(i) << 2.5, 0.75 * double(i) - 4.0, std::sin(0.3 * double(i));
+    for (const auto& [numerator, denominator] : std::vector<std::pair<Index, Index>>{
+             {25, 30}, {24, 30}, {1, 2}, {29, 30}, {10, 30}, {1, 100}, {999, 1000}}) {
+        const double ratio = double(numerator) / double(denominator);
+        for (Index n : {Index(1), Index(2), Index(7), x.rows()}) {
+            const Processed run = preprocess(x.topRows(n), ratio);
+            const Index expected = (n - 1) * denominator / numerator + 1;
+            ASSERT_EQ(Index(run.values.size()), expected) << ratio << " " << n;
+            for (Index k = 0; k < expected; ++k) {
+                const auto at = static_cast<size_t>(k);
+                const Index before = k * numerator / denominator;      // floor(k r)
+                const bool whole = k * numerator % denominator == 0;
+                const double t = double(k * numerator) / double(denominator);
+                ASSERT_EQ(run.sources[at], before) << ratio << " " << k;
+                ASSERT_EQ(run.completed_at[at], whole ? before : before + 1) << ratio << " " << k;
+                EXPECT_EQ(run.values[at][0], 2.5);
+                ASSERT_NEAR(run.values[at][1], 0.75 * t - 4.0, 1e-9) << ratio << " " << k;
+                const double a = std::sin(0.3 * double(before));
+                const double b = whole ? a : std::sin(0.3 * double(before + 1));
+                ASSERT_NEAR(run.values[at][2], a + (t - double(before)) * (b - a), 1e-12) << ratio << " " << k;
+                if (whole) {
+                    ASSERT_EQ(run.values[at][2], a);
+                }
+            }
+        }
+    }
+}
+
+TEST(Preprocessor, UpsamplingCompletesAsManyProcessedFramesAsLieUpToEachInputFrame) {
+    // 25 Hz at 30: processed frames at input frames 0, 5/6, 5/3, 5/2, 10/3, 25/6, 5, ...: input frame 0
+    // completes one (at 0), 1 one, 2 one, 3 one, 4 one, 5 two (at 25/6 and at 5), and so on every five.
+    Preprocessor p({1, {}, {}, 25.0 / 30.0, InvalidFramePolicy::kSkip});
+    EXPECT_EQ(p.max_completed(), 2);
+    EXPECT_TRUE(p.upsamples());
+    StepStatus status;
+    std::vector<int> completed;
+    for (int i = 0; i < 11; ++i) {
+        const double v = 6.0 * i;
+        completed.push_back(p.step(&v, 1, status));
+    }
+    EXPECT_EQ(completed, (std::vector<int>{1, 1, 1, 1, 1, 2, 1, 1, 1, 1, 2}));
+    EXPECT_DOUBLE_EQ(p.processed(0)[0], 55.0);  // at 55/6 (processed frame 11), on the line from 54 to 60
+    EXPECT_EQ(p.processed(1)[0], 60.0);         // at 10
+    EXPECT_EQ(p.source_frame(0), 9);
+    EXPECT_EQ(p.source_frame(1), 10);
+    EXPECT_EQ(Preprocessor({1, {}, {}, kMinDownsample, InvalidFramePolicy::kSkip}).max_completed(), 100);
+    EXPECT_EQ(Preprocessor({1, {}, {}, 0.5, InvalidFramePolicy::kSkip}).max_completed(), 2);
+    EXPECT_EQ(Preprocessor({1, {}, {}, 1.0, InvalidFramePolicy::kSkip}).max_completed(), 1);
+    EXPECT_FALSE(Preprocessor({1, {}, {}, 1.0, InvalidFramePolicy::kSkip}).upsamples());
+}
+
+TEST(Preprocessor, UpsamplingLeavesASkippedFrameOutAndInterpolatesAHeldOne) {
+    // Ratio 1/2: processed frames at input frames 0, 1/2, 1, 3/2, ... Frame 2 invalid.
+    const double v[5] = {1.0, 2.0, 4.0, 8.0, 16.0};
+    RowMatrix x(5, 1);
+    for (int i = 0; i < 5; ++i) x(i, 0) = v[i];
+    Processed run = preprocess(x, 0.5);
+    ASSERT_EQ(run.values.size(), 9u);
+    EXPECT_DOUBLE_EQ(run.values[3][0], (v[1] + v[2]) / 2);
+
+    // Skipped: between frames 1 and 2, frame 1 alone; at frame 2, nothing; between 2 and 3, frame 3 alone.
+    x(2, 0) = kNaN;
+    run = preprocess(x, 0.5);
+    ASSERT_EQ(run.values.size(), 8u);
+    std::vector<double> got;
+    for (const auto& value : run.values) got.push_back(value[0]);
+    EXPECT_EQ(got, (std::vector<double>{v[0], (v[0] + v[1]) / 2, v[1], v[1], v[3], v[3], (v[3] + v[4]) / 2, v[4]}));
+    EXPECT_EQ(run.sources, (std::vector<Index>{0, 0, 1, 1, 2, 3, 3, 4}));
+    EXPECT_EQ(run.completed_at, (std::vector<Index>{0, 1, 1, 2, 3, 3, 4, 4}));
+
+    // Held: frame 2 is frame 1's value, on the lines too.
+    run = preprocess(x, 0.5, InvalidFramePolicy::kHold);
+    ASSERT_EQ(run.values.size(), 9u);
+    got.clear();
+    for (const auto& value : run.values) got.push_back(value[0]);
+    EXPECT_EQ(got, (std::vector<double>{v[0], (v[0] + v[1]) / 2, v[1], v[1], v[1], (v[1] + v[3]) / 2, v[3],
+                                        (v[3] + v[4]) / 2, v[4]}));
+
+    // Two frames in a row skipped: none of the processed frames from the first to the second; a stream that
+    // starts invalid gives nothing until its first valid frame.
+    x(0, 0) = kNaN;
+    x(3, 0) = kNaN;
+    run = preprocess(x, 0.5);
+    EXPECT_EQ(run.sources, (std::vector<Index>{0, 1, 1, 3, 4}));
+    got.clear();
+    for (const auto& value : run.values) got.push_back(value[0]);
+    EXPECT_EQ(got, (std::vector<double>{v[1], v[1], v[1], v[4], v[4]}));
 }

@@ -112,6 +112,98 @@ TEST(Segmenter, BoundariesAreInInputFramesAtAFractionalRatio) {
     for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(double(b[i]), ratio * double(a[i]), ratio) << i;
 }
 
+namespace {
+
+// Four movements in turn, every 200 frames (time in frames of a 30 Hz stream): the motion at time t.
+void four_movements(double t, double* x) {
+    const double freq[4] = {0.35, 0.2, 0.5, 0.25};  // radians per 30 Hz frame: periods of 12 to 31 frames
+    const double amp[4] = {1.0, 0.4, 1.6, 0.8};
+    const int r = (static_cast<int>(std::floor(t / 200.0)) % 4 + 4) % 4;
+    for (int c = 0; c < 3; ++c) x[c] = amp[r] * std::sin(freq[r] * t * (c + 1) / 2 + c);
+}
+
+// The motion sampled at 25 Hz: frame j at time j * 30 / 25.
+RowMatrix at_25_hz(Index frames) {
+    RowMatrix x(frames, 3);
+    for (Index j = 0; j < frames; ++j) four_movements(double(j) * 30.0 / 25.0, x.row(j).data());
+    return x;
+}
+
+}  // namespace
+
+TEST(Segmenter, BoundariesAreInInputFramesForAStreamSlowerThanTheProcessingRate) {
+    // The same motion sampled at 30 Hz and at 25 Hz, segmented with downsample = 1 and 5/6: processed frame k
+    // of the 25 Hz stream is the motion at time k interpolated between the two frames around it, and a boundary
+    // is the input frame at or before its processed frame's time.
+    const double ratio = 25.0 / 30.0;
+    RowMatrix at30(1200, 3);
+    for (Index i = 0; i < at30.rows(); ++i) four_movements(double(i), at30.row(i).data());
+    const RowMatrix at25 = at_25_hz(1000);
+    SegmenterSettings settings = small_settings(3);
+    // (At small_settings' switch cost 2, two of its 25 boundaries 12 frames apart at 30 Hz were one at 25 Hz:
+    // the interpolated frames are not the 30 Hz samples, a sinusoid of 8 frames per period 10 % off between
+    // two; at 3 every boundary of either has its match.)
+    settings.switch_cost = 3.0;
+    Segmenter plain(settings);
+    settings.downsample = ratio;
+    Segmenter upsampled(settings);
+    const std::vector<Index> a = run(plain, at30);
+    const std::vector<Index> b = run(upsampled, at25);
+    EXPECT_EQ(upsampled.counters().frames, 1000);
+    EXPECT_EQ(upsampled.counters().processed_frames, 999 * 6 / 5 + 1);  // up to time 999 * 6/5 = 1198.8
+    ASSERT_GE(a.size(), 4u);
+    ASSERT_EQ(a.size(), b.size());
+    // At the same times within an input frame of the 25 Hz stream; most (a boundary at the same processed
+    // frame) at the input frame at or before the 30 Hz one's time.
+    size_t at_or_before = 0;
+    for (size_t i = 0; i < a.size(); ++i) {
+        EXPECT_NEAR(double(b[i]), ratio * double(a[i]), 1.0) << i << ": " << a[i] << " at 30 Hz, " << b[i];
+        at_or_before += b[i] == Index(std::floor(ratio * double(a[i]) + 1e-9)) ? 1 : 0;
+    }
+    EXPECT_GE(at_or_before, a.size() * 3 / 4);
+}
+
+TEST(Segmenter, InvalidFramesOfAStreamSlowerThanTheProcessingRateAreSkippedOrHeld) {
+    // One frame in 53 of the 25 Hz stream invalid, skipped (the processed frames beside it take the other
+    // frame alone, the one at it is left out) or held: every invalid frame is counted, and the boundaries are
+    // those of the clean stream.
+    const RowMatrix clean = at_25_hz(1000);
+    RowMatrix dirty = clean;
+    Index invalid = 0;
+    for (Index j = 37; j < dirty.rows(); j += 53, ++invalid) dirty(j, 1) = std::numeric_limits<double>::quiet_NaN();
+    SegmenterSettings settings = small_settings(3);
+    settings.switch_cost = 3.0;  // as above
+    settings.downsample = 25.0 / 30.0;
+    Segmenter reference(settings);
+    const std::vector<Index> expected = run(reference, clean);
+    ASSERT_GE(expected.size(), 4u);
+    for (InvalidFramePolicy policy : {InvalidFramePolicy::kSkip, InvalidFramePolicy::kHold}) {
+        settings.invalid_frames = policy;
+        Segmenter segmenter(settings);
+        const std::vector<Index> got = run(segmenter, dirty);
+        EXPECT_EQ(segmenter.counters().invalid_frames, invalid);
+        // Skipped: the processed frame at each invalid frame (one in five lies on an input frame) is left out.
+        Index on_invalid = 0;
+        for (Index j = 37; j < dirty.rows(); j += 53) on_invalid += j % 5 == 0 ? 1 : 0;
+        EXPECT_EQ(segmenter.counters().processed_frames,
+                  reference.counters().processed_frames - (policy == InvalidFramePolicy::kSkip ? on_invalid : 0));
+        // Skipped, every boundary is the clean stream's within an input frame. Held (a frame of a sinusoid of 7
+        // frames per period repeated: up to an amplitude off), most are.
+        size_t matched = 0;
+        for (Index b : got) {
+            bool near = false;
+            for (Index e : expected) near = near || std::abs(b - e) <= 1;
+            matched += near ? 1 : 0;
+        }
+        if (policy == InvalidFramePolicy::kSkip) {
+            ASSERT_EQ(got.size(), expected.size());
+            for (size_t i = 0; i < got.size(); ++i) EXPECT_NEAR(double(got[i]), double(expected[i]), 1.0) << i;
+        } else {
+            EXPECT_GE(matched, expected.size() * 3 / 4) << got.size() << " boundaries, " << expected.size();
+        }
+    }
+}
+
 TEST(Segmenter, SkippedInvalidFramesDoNotChangeTheSegmentation) {
     const RowMatrix clean = piecewise_motion(900, 150, 3);
     std::vector<Index> inserted_before;  // clean frame index before which a NaN frame is inserted

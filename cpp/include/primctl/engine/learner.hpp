@@ -3,6 +3,7 @@
 // the live engine (primd) runs on two threads (SegmentCutter: real time; SegmentPlacer: learning) and the
 // Learner runs together, synchronously: one step() per input frame, events as the segmenter's decisions become
 // final (the offline `primctl learn` and the Python bindings).
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -95,15 +96,17 @@ public:
     void close(Index end);
     Index segment_start() const { return segment_start_; }
     // The open segment's kept processed frames, oldest first: how many, the i-th (width() values), its input
-    // frame (the first with a share in its block) and the input frame that completed its block, and the first
-    // one at or after input frame `frame` (kept() if none).
+    // frame (the first with a share in its block; upsampling, the one at or before it, which two processed
+    // frames may share) and the input frame that completed its block, and the first one numbered `number` or
+    // later (kept() if none): processed frames are numbered as the cutter keeps them, on over every stream.
     Index kept() const { return kept_; }
     const double* kept_frame(Index i) const { return ring_.row((oldest_ + i) % ring_.rows()).data(); }
     Index kept_source(Index i) const { return ring_sources_[static_cast<size_t>((oldest_ + i) % ring_.rows())]; }
     Index kept_completed(Index i) const {
         return ring_completed_[static_cast<size_t>((oldest_ + i) % ring_.rows())];
     }
-    Index first_kept_from(Index frame) const;
+    Index kept_number(Index i) const { return appended_ - kept_ + i; }
+    Index first_kept_numbered(Index number) const { return std::clamp<Index>(number - kept_number(0), 0, kept_); }
 
     int width() const { return segmenter_.preprocessor().output_width(); }
     int capacity() const { return static_cast<int>(ring_.rows()); }
@@ -117,6 +120,7 @@ private:
     std::vector<Index> ring_completed_;  // the input frame that completed each one's block
     Index oldest_ = 0;                 // ring position of the oldest kept frame
     Index kept_ = 0;
+    Index appended_ = 0;               // processed frames kept so far, over every stream
     Index segment_start_ = 0;
     Index offset_ = 0;                 // input frames of the streams before this one (segmenter_ counts its own)
     Index invalid_before_ = 0;

@@ -218,6 +218,8 @@ public:
     bool follows() const { return leaves_ > 0; }
     // Whether frames or segment starts are held back, waiting for their models.
     bool behind() const { return matched_ < appended_ || openings_size_ > 0; }
+    // Processed frames matched so far.
+    Index taken() const { return taken_; }
     // The oldest input frame a report may still name (its segment's start; none before the cutter's open
     // segment when nothing is held back): the caller keeps its frame numbers from there on.
     Index reported_from() const { return behind() ? segment_start_ : std::numeric_limits<Index>::max(); }
@@ -268,7 +270,7 @@ private:
     bool started_ = false;
     Index seen_start_ = 0;     // the cutter's open segment, as of the last step
     Index segment_start_ = 0;  // the segment being matched
-    Index next_ = 0;           // the next input frame to take (processed frames before it were taken)
+    Index next_ = 0;           // the cutter's number of the next processed frame to take (those before it were)
     // The frames held back (a ring of backlog_frames rows: sequence number s in row s % rows) with the input
     // frame a report from each is dated by; those taken and those matched; the segment starts among them.
     RowMatrix backlog_;

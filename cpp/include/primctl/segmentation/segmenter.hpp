@@ -1,6 +1,7 @@
 #pragma once
 // Streaming segmentation of a joint-angle (or any feature) stream into candidate motion primitives:
-// preprocessing (channel selection, scaling, downsampling by time averages, invalid-frame policy), time-delay
+// preprocessing (channel selection, scaling, resampling to the processing rate: downsampling by time averages,
+// upsampling by linear interpolation; invalid-frame policy), time-delay
 // embedding, Gaussian kernel densities of sliding windows, and the online Viterbi over window-states.
 // One step(frame) per input frame; a boundary is reported, in input frame numbers, once it is final.
 #include <string>
@@ -54,14 +55,16 @@ struct SegmenterSettings {  // each field's meaning and range: its table below
     InvalidFramePolicy invalid_frames = InvalidFramePolicy::kSkip;
 };
 
-// Frames are input frames at up to 1 kHz, processed frames after downsampling; windows in embedded points.
+// Frames are input frames at up to 1 kHz, processed frames after resampling; windows in embedded points.
 PRIMCTL_SETTINGS_TABLE(SegmenterSettings, "segmentation",
     // joint_frame_t::MAX_JOINTS is 1024
     PRIMCTL_SETTING(input_width, {1, 4096}, "values per input frame"),
     PRIMCTL_SETTING(channels, "input columns used, in order; empty: all of them"),
     PRIMCTL_SETTING(channel_scale, {-1e6, 1e6}, "one factor per used channel; empty: all 1"),
-    // 1 kHz to 1 Hz; whole or not (a 100 Hz capture at 30 Hz: 10 / 3), preprocessor.hpp
-    PRIMCTL_SETTING(downsample, {1, 1000}, "input frames per processed frame, whole or not"),
+    // 1 kHz to 1 Hz; whole or not (a 100 Hz capture at 30 Hz: 10 / 3); below 1 a slower stream is upsampled
+    // by linear interpolation (25 Hz at 30 Hz: 5 / 6), down to kMinDownsample; preprocessor.hpp
+    PRIMCTL_SETTING(downsample, {kMinDownsample, 1000},
+                    "input frames per processed frame, whole or not; below 1: interpolated"),
     PRIMCTL_SETTING(embedding_dimension, {1, 100}, "m"),
     PRIMCTL_SETTING(embedding_delay, {1, 10000}, "tau, in processed frames"),
     // The distance tables grow with (window_length + kept_windows)^2: 3000 + 3000 takes about 0.8 GB,
@@ -89,7 +92,7 @@ PreprocessorSettings preprocessor_settings(const SegmenterSettings& settings);
 struct SegmenterCounters {
     Index frames = 0;            // input frames given to step()
     Index invalid_frames = 0;    // of those, with a non-finite selected value
-    Index processed_frames = 0;  // after downsampling
+    Index processed_frames = 0;  // after resampling (down or up)
     Index points = 0;            // embedded points
     Index windows = 0;           // windows (and Viterbi steps)
     Index boundaries = 0;        // final boundaries reported
@@ -114,7 +117,8 @@ public:
 
     const SegmenterSettings& settings() const { return settings_; }
     const SegmenterCounters& counters() const { return counters_; }
-    // The input stage; its processed() frame is the newest one whenever counters().processed_frames grew.
+    // The input stage: the processed frames a step made (counters().processed_frames grew by that many) are its
+    // processed(j), j below its completed(), oldest first (several only when upsampling).
     const Preprocessor& preprocessor() const { return preprocessor_; }
     int point_dimension() const { return point_dimension_; }
     // sigma in use, 0 until the rule of thumb has run.
