@@ -205,7 +205,7 @@ class InputConfig:
     exclude_channels: list[str] = dataclasses.field(default_factory=list)  # "<joint>.<dof>" names
     # AMC angles are degrees; the kernels see radians.
     angle_scale: float = _ranged(math.pi / 180.0, Range(0, 1000, low_open=True))
-    # Hz after downsampling (unless segmentation.downsample is set).
+    # Hz after resampling, down or up (unless segmentation.downsample is set).
     processing_rate: float = _ranged(30.0, STREAM_RATES)
 
 

@@ -59,10 +59,13 @@ def test_a_60_hz_trial_told_its_rate_learns_into_a_120_hz_knowledge_base_and_is_
     run_primctl("learn", data.recording("86_01"), "--kb", kb)
     run_primctl("learn", take60, "--frame-rate", "60", "--kb", kb)
     assert "t60.amc" in run_primctl("kb", "info", kb).stdout
-    # Told 20 Hz (slower than input.processing_rate), it is processed at 20 Hz, which the knowledge base of 30 Hz
-    # refuses.
-    result = run_primctl("learn", take60, "--frame-rate", "20", "--kb", kb, check=False)
-    assert result.returncode == 5 and "t60.amc" in result.stderr, result.stderr
+    # Told 20 Hz and blocks of one frame, it is processed at 20 Hz, which the knowledge base of 30 Hz refuses.
+    # (Told 20 Hz alone it is upsampled to 30 Hz: slower than input.processing_rate, processed at its own rate,
+    # it was refused.)
+    own_rate = tmp_path / "own_rate.toml"
+    own_rate.write_text("[segmentation]\ndownsample = 1\n")
+    result = run_primctl("learn", take60, "--frame-rate", "20", "--kb", kb, "--config", own_rate, check=False)
+    assert result.returncode == 5 and "t60.amc" in result.stderr and "gives 20" in result.stderr, result.stderr
 
 
 def test_segment_takes_the_rate(take60, tmp_path):

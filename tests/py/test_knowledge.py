@@ -758,11 +758,15 @@ def test_a_recording_processed_at_another_rate_is_refused_by_a_grown_knowledge_b
     assert "learned at 30 processed frames per second" in refused.stderr and "gives 25" in refused.stderr
     assert "17% off in time" in refused.stderr
     assert run_primctl("kb", "info", kb).stdout.split("sessions")[0] == before.split("sessions")[0]
-    # A stream slower than the processing rate is processed at its own: 24 Hz is 20 % off.
+    # A stream slower than the processing rate was processed at its own (24 Hz, 20 % off, refused); it is
+    # upsampled to 30 Hz, unless told to average blocks of one frame.
     _takes_at(tmp_path, (24,))
-    refused = run_primctl("learn", tmp_path / "take24.c3d", "--kb", kb, check=False)
+    own_rate = tmp_path / "own_rate.toml"
+    own_rate.write_text("[segmentation]\ndownsample = 1\n")
+    refused = run_primctl("learn", tmp_path / "take24.c3d", "--kb", kb, "--config", own_rate, check=False)
     assert refused.returncode == 5 and "gives 24" in refused.stderr and "20% off in time" in refused.stderr
     assert run_primctl("kb", "info", kb).stdout.split("sessions")[0] == before.split("sessions")[0]
+    run_primctl("learn", tmp_path / "take24.c3d", "--kb", kb)
     # 60 Hz downsampled by 2 and 100 Hz by 10/3 are the same 30 Hz: accepted.
     _takes_at(tmp_path, (60,))
     run_primctl("learn", tmp_path / "take60.c3d", "--kb", kb)
@@ -796,19 +800,24 @@ def test_a_later_recording_the_knowledge_base_would_refuse_leaves_it_as_it_was(t
     # refused (exit 5 or 3), its report lost; a knowledge base that did not exist was left holding A.
     import hashlib
 
-    _takes_at(tmp_path, (120, 24))
+    # (Another rate: blocks of 4 frames, 30 Hz for the 120 Hz take and 25 Hz for the 100 Hz one; a 24 Hz take,
+    # processed at its own rate, was one until slower streams were upsampled.)
+    _takes_at(tmp_path, (120, 100))
+    blocks_of_4 = tmp_path / "blocks_of_4.toml"
+    blocks_of_4.write_text("[segmentation]\ndownsample = 4\n")
     kb = tmp_path / "kb.db"
     run_primctl("learn", tmp_path / "take120.c3d", "--kb", kb)
     digest = hashlib.sha256(kb.read_bytes()).hexdigest()
     bad = tmp_path / "bad.amc"
     bad.write_text(":FULLY-SPECIFIED\n:DEGREES\n1\nroot garbage\n")
-    for later, status in ((tmp_path / "take24.c3d", 5), (data.recording("13_30"), 5), (bad, 3)):
+    for later, status in ((tmp_path / "take100.c3d", 5), (data.recording("13_30"), 5), (bad, 3)):
         refused = run_primctl("learn", tmp_path / "take120.c3d", later, "--kb", kb, "--report", tmp_path / "r.json",
-                              check=False)
+                              "--config", blocks_of_4, check=False)
         assert refused.returncode == status, refused.stderr
         assert hashlib.sha256(kb.read_bytes()).hexdigest() == digest
     new = tmp_path / "new.db"
-    refused = run_primctl("learn", tmp_path / "take120.c3d", tmp_path / "take24.c3d", "--kb", new, check=False)
+    refused = run_primctl("learn", tmp_path / "take120.c3d", tmp_path / "take100.c3d", "--kb", new,
+                          "--config", blocks_of_4, check=False)
     assert refused.returncode == 5 and "would hold primitives of" in refused.stderr and not new.exists()
 
 

@@ -83,9 +83,9 @@ _SCHEMA = _SCHEMAS[SCHEMA_VERSION]
 
 
 # Two streams learn into one knowledge base when their processed frame rates differ by at most this share: two
-# performances of one motion differ more in tempo than that. Captures at any rate above input.processing_rate
-# are processed at it (100 Hz by 3 1/3, 120 Hz by 4); one slower than it (24 Hz), or averaged in blocks set by
-# hand (100 Hz with segmentation.downsample = 4: 25 Hz), is off by more.
+# performances of one motion differ more in tempo than that. Captures at any rate are processed at
+# input.processing_rate (100 Hz by 3 1/3, 120 Hz by 4, 25 Hz upsampled by 5/6); one averaged in blocks set by
+# hand (100 Hz with segmentation.downsample = 4: 25 Hz, or 25 Hz with downsample = 1) is off by more.
 RATE_TOLERANCE = 0.1
 
 
@@ -106,10 +106,11 @@ def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str]
     if saved_rate is not None and not _same_rate(saved_rate, processing_rate):
         raise KnowledgeBaseError(f"{holder} learned at {saved_rate:g} processed frames per second, {source} gives "
                                  f"{processing_rate:g} (its frame rate over segmentation.downsample, which is its "
-                                 f"frame rate over input.processing_rate unless set, never below 1): its motions "
+                                 f"frame rate over input.processing_rate unless set): its motions "
                                  f"would be "
                                  f"{abs(processing_rate / saved_rate - 1):.0%} off in time; learn it into another "
-                                 f"knowledge base")
+                                 f"knowledge base, or set segmentation.downsample to its frame rate over "
+                                 f"{saved_rate:g}")
     # input.angle_scale scales every kept channel, a translation too: in another angle unit its length unit is
     # another one as well, which nothing converts.
     moved = [name for name in saved_channels if _translation(name)]

@@ -240,9 +240,16 @@ def with_mirror(tree: _core.TreeSettings, names: list[str], mirror=None) -> _cor
 def downsample_for(frame_rate: float, processing_rate: float) -> float:
     """Input frames per processed frame for a stream at frame_rate to be processed at processing_rate: their
     ratio, whole or not (120 Hz: 4; 100 Hz: 3.33, each processed frame the time average over 3 1/3 input frames,
-    cpp/include/primctl/segmentation/preprocessor.hpp). A stream slower than the processing rate is not
-    upsampled: it is processed at its own rate."""
-    return max(1.0, float(frame_rate) / float(processing_rate))
+    cpp/include/primctl/segmentation/preprocessor.hpp). A stream slower than the processing rate is upsampled
+    (25 Hz at 30 Hz: 5/6, each processed frame interpolated between the two input frames around it), down to
+    the core's smallest ratio (a stream a hundred times slower): ConfigError below it."""
+    ratio = float(frame_rate) / float(processing_rate)
+    smallest = _core.setting_ranges()["segmentation"]["downsample"].min
+    if ratio < smallest:
+        raise ConfigError(f"a stream at {float(frame_rate):g} Hz cannot be processed at input.processing_rate = "
+                          f"{float(processing_rate):g} Hz: it would be upsampled by more than {1 / smallest:g} "
+                          f"times (segmentation.downsample {ratio:.6g} is below {smallest:g})")
+    return ratio
 
 
 def processed_rate(frame_rate: float, settings) -> float:
