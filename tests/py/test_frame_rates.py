@@ -135,7 +135,7 @@ def test_the_ratio_is_the_frame_rate_over_the_processing_rate_unless_set():
     # A processing rate more than a hundred times the stream's is said, with both rates.
     fast = config_from_dict({"input": {"processing_rate": 3000}})
     motion.frame_rate = 25.0
-    with pytest.raises(ConfigError, match=r"a stream at 25 Hz cannot be processed at input.processing_rate = 3000 Hz"):
+    with pytest.raises(ConfigError, match=r"13_30 at 25 Hz cannot be processed at input.processing_rate = 3000 Hz"):
         segmenter_settings(motion, fast)
 
 

@@ -73,7 +73,7 @@ def settings_for_channels(channel_names: list[str], frame_rate: float, config: C
     segmentation.channels = select_channel_indices(channel_names, config, what, root_joint)
     segmentation.channel_scale = [scale] * len(segmentation.channels)
     if "downsample" not in config.explicit.get("segmentation", set()):
-        segmentation.downsample = downsample_for(frame_rate, config.input.processing_rate)
+        segmentation.downsample = downsample_for(frame_rate, config.input.processing_rate, what)
     settings = segmentation.to_core()
     return settings if order is None else in_order_of(settings, channel_names, order, what)
 
@@ -237,7 +237,7 @@ def with_mirror(tree: _core.TreeSettings, names: list[str], mirror=None) -> _cor
     return tree
 
 
-def downsample_for(frame_rate: float, processing_rate: float) -> float:
+def downsample_for(frame_rate: float, processing_rate: float, what: str = "a stream") -> float:
     """Input frames per processed frame for a stream at frame_rate to be processed at processing_rate: their
     ratio, whole or not (120 Hz: 4; 100 Hz: 3.33, each processed frame the time average over 3 1/3 input frames,
     cpp/include/primctl/segmentation/preprocessor.hpp). A stream slower than the processing rate is upsampled
@@ -246,7 +246,7 @@ def downsample_for(frame_rate: float, processing_rate: float) -> float:
     ratio = float(frame_rate) / float(processing_rate)
     smallest = _core.setting_ranges()["segmentation"]["downsample"].min
     if ratio < smallest:
-        raise ConfigError(f"a stream at {float(frame_rate):g} Hz cannot be processed at input.processing_rate = "
+        raise ConfigError(f"{what} at {float(frame_rate):g} Hz cannot be processed at input.processing_rate = "
                           f"{float(processing_rate):g} Hz: it would be upsampled by more than {1 / smallest:g} "
                           f"times (segmentation.downsample {ratio:.6g} is below {smallest:g})")
     return ratio
