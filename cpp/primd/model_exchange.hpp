@@ -9,8 +9,11 @@
 // The snapshots are numbered by the placements before them (the start state's: 0) and stored in a ring of
 // kRing slots, each a number and a pointer written as a sequence lock (the number invalidated, the pointer,
 // the number), so that the receiving thread can tell a slot overwritten meanwhile. The receiving thread
-// announces the lowest number it may still take (it only goes up); the learning thread holds every snapshot
-// from that number on and frees the older ones.
+// announces the snapshot it uses (its floor: it only goes up) and a number no request it makes or holds is
+// below (the one it took last asked for, or with none held the segments handed so far: the requests' counts
+// never decrease). The learning thread holds the floor's snapshot, the newest, and those from that number on
+// the ring still holds (a slot overwritten is never taken again), and frees the rest: a learning thread placing
+// a backlog while no segment starts (the floor staying) holds no snapshot for those segments.
 //
 // The receiving thread asks for a number no lower than its floor (a request below it, which only a learning
 // thread kRing placements ahead can cause, takes the floor's snapshot), so that it never reads one freed.
@@ -46,7 +49,10 @@ public:
     }
 
     // Receiving thread: a segment was handed to the learning thread; how many so far.
-    void hand_over() { ++handed_; }
+    void hand_over() {
+        ++handed_;
+        announce();
+    }
     std::int64_t handed() const { return handed_; }
 
     // Learning thread: the start state's snapshot (null: no leaf), then the one after each placement (or
@@ -56,7 +62,10 @@ public:
     std::int64_t placed_count() const { return placed_.load(); }
 
     // Receiving thread: what a segment starting now asks for.
-    primctl::engine::ModelsRequest request() const override { return {handed_, now()}; }
+    primctl::engine::ModelsRequest request() override {
+        ++requested_;
+        return {handed_, now()};
+    }
 
     // Receiving thread: whether the snapshot asked for is there, or `wait` has passed since the segment started.
     bool ready(const primctl::engine::ModelsRequest& request) override {
@@ -78,6 +87,15 @@ public:
             const Models* models = slot.models.load();
             const std::int64_t stored = slot.stored.load();
             if (before == wanted && slot.placed.load() == wanted) {
+                // The newest, not the one asked for: the learning thread frees it once it placed another unless
+                // it is the floor, so it must not have placed another before the floor was raised to it.
+                if (wanted < request.placed && placed_.load() != newest) {
+                    asked = request.placed;
+                    continue;
+                }
+                ++taken_;
+                last_asked_ = request.placed;
+                announce();
                 // The wait: until the snapshot asked for was stored (the recognizer may ask only later, when no
                 // frame comes), or until now when another is taken.
                 const bool other = wanted != request.placed;
@@ -120,10 +138,16 @@ private:
         slot.stored.store(now());
         slot.placed.store(placed);
         placed_.store(placed);
-        // The receiving thread takes none numbered below its floor again (the newest is never below it).
+        // The receiving thread takes none numbered below its floor again (the newest is never below it), nor one
+        // whose slot was overwritten (read after the slot was written: a floor raised to it meanwhile finds the
+        // slot overwritten and takes the newest).
         const std::int64_t floor = followed_ ? floor_.load() : placed;
+        const std::int64_t keep = std::max(needed_.load(), placed - kRing + 1);
         while (!held_.empty() && held_.front().first < floor) held_.pop_front();
+        while (held_.size() > 1 && held_[1].first < keep && held_[1].first != placed) held_.erase(held_.begin() + 1);
     }
+
+    void announce() { needed_.store(taken_ >= requested_ ? handed_ : last_asked_); }
 
     void waited(std::int64_t since, std::int64_t until, bool cut_short) {
         waiting_ = false;
@@ -135,11 +159,13 @@ private:
     std::int64_t wait_;  // ns
     bool followed_;
     std::int64_t handed_ = 0;  // the receiving thread's
+    std::int64_t requested_ = 0, taken_ = 0, last_asked_ = 0;  // the receiving thread's
     bool waiting_ = false;     // ready() found the snapshot asked for missing
     Waits waits_;
     std::array<Slot, kRing> ring_;
     std::atomic<std::int64_t> placed_{0};
     std::atomic<std::int64_t> floor_{0};                                       // the receiving thread's
+    std::atomic<std::int64_t> needed_{0};                                      // the receiving thread's
     std::deque<std::pair<std::int64_t, std::shared_ptr<const Models>>> held_;  // the learning thread's
 };
 

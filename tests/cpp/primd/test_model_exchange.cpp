@@ -180,3 +180,79 @@ TEST(ModelExchange, WithoutRecognitionOnlyTheNewestIsHeld) {
     for (int k = 1; k <= 100; ++k) exchange.placed(models(k));
     EXPECT_EQ(exchange.held(), 1u);
 }
+
+TEST(ModelExchange, ALearningThreadCatchingUpWhileTheFloorStaysHoldsAtMostTheRingAndTheOneInUse) {
+    // No segment starts while the learning thread places a backlog: the floor stays where the last segment
+    // took its snapshot. What the receiving thread can still take is the one it uses and those the ring still
+    // holds (older slots are overwritten: a request for one takes the newest); nothing else is kept.
+    ModelExchange exchange;
+    auto first = models(0);
+    std::weak_ptr<const Models> in_use = first;
+    exchange.begin(std::move(first));
+    const Models* taken = exchange.acquire(at(0));
+    ASSERT_EQ(taken->leaves.front().node, 0);
+    constexpr int kPlaced = 10 * ModelExchange::kRing;
+    std::vector<std::weak_ptr<const Models>> watch(1);
+    for (int k = 1; k <= kPlaced; ++k) {
+        auto m = models(k);
+        watch.push_back(m);
+        exchange.placed(std::move(m));
+        EXPECT_LE(exchange.held(), static_cast<std::size_t>(ModelExchange::kRing) + 1) << "after " << k;
+    }
+    EXPECT_FALSE(in_use.expired());  // still the receiving thread's
+    EXPECT_EQ(taken->leaves.front().node, 0);
+    for (int k = 1; k <= kPlaced - ModelExchange::kRing; ++k) EXPECT_TRUE(watch[k].expired()) << k;
+    for (int k = kPlaced - ModelExchange::kRing + 1; k <= kPlaced; ++k) EXPECT_FALSE(watch[k].expired()) << k;
+    // Each of those is still taken when asked for, in order (the floor then goes up with them).
+    for (int k = kPlaced - ModelExchange::kRing + 1; k <= kPlaced; ++k)
+        EXPECT_EQ(exchange.acquire(at(k))->leaves.front().node, k);
+    EXPECT_EQ(exchange.waits().cut_short, 0);
+}
+
+TEST(ModelExchange, ABacklogPlacedAfterTheLastSegmentStartedKeepsOnlyTheSnapshotInUseAndTheNewest) {
+    // The stream's end (or a pause): the last segment took its snapshot, the segments handed over since are
+    // placed while none starts. A segment starting later asks for the snapshot after all of them (requests never
+    // decrease), so those in between are never taken: they are freed as the next is stored.
+    ModelExchange exchange;
+    auto first = models(0);
+    std::weak_ptr<const Models> in_use = first;
+    exchange.begin(std::move(first));
+    const auto opening = exchange.request();
+    const Models* taken = exchange.acquire(opening);
+    ASSERT_EQ(taken->leaves.front().node, 0);
+    constexpr int kBacklog = 30;  // about the segment queue's length
+    for (int k = 1; k <= kBacklog; ++k) exchange.hand_over();
+    std::vector<std::weak_ptr<const Models>> watch(1);
+    for (int k = 1; k <= kBacklog; ++k) {
+        auto m = models(k);
+        watch.push_back(m);
+        exchange.placed(std::move(m));
+        EXPECT_EQ(exchange.held(), 2u) << "after " << k;  // the one in use and the newest
+        EXPECT_TRUE(k == 1 || watch[k - 1].expired()) << k;
+    }
+    EXPECT_FALSE(in_use.expired());
+    EXPECT_EQ(taken->leaves.front().node, 0);
+    const auto next = exchange.request();  // a segment starts
+    EXPECT_EQ(next.placed, kBacklog);
+    EXPECT_TRUE(exchange.ready(next));
+    EXPECT_EQ(exchange.acquire(next)->leaves.front().node, kBacklog);
+    exchange.placed(models(kBacklog + 1));
+    EXPECT_TRUE(in_use.expired());
+    EXPECT_EQ(exchange.held(), 2u);
+}
+
+TEST(ModelExchange, ASnapshotASegmentWaitsForIsKeptWhileTheLearningThreadCatchesUp) {
+    // A segment started while the learning thread was behind: it waits for the snapshot after the segments
+    // handed over before it, which must survive the placements after it (no segment taking one meanwhile).
+    ModelExchange exchange(std::chrono::milliseconds(60000));
+    exchange.begin(models(0));
+    exchange.acquire(exchange.request());
+    for (int k = 1; k <= 5; ++k) exchange.hand_over();
+    const auto waiting = exchange.request();
+    EXPECT_FALSE(exchange.ready(waiting));
+    for (int k = 1; k <= 20; ++k) exchange.hand_over();
+    for (int k = 1; k <= 25; ++k) exchange.placed(models(k));
+    EXPECT_TRUE(exchange.ready(waiting));
+    EXPECT_EQ(exchange.acquire(waiting)->leaves.front().node, 5);
+    EXPECT_EQ(exchange.waits().cut_short, 0);
+}

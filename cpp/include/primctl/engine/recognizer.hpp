@@ -189,7 +189,7 @@ struct ModelsRequest {
 class RecognitionModelsSource {
 public:
     virtual ~RecognitionModelsSource() = default;
-    virtual ModelsRequest request() const { return {}; }
+    virtual ModelsRequest request() { return {}; }
     virtual bool ready(const ModelsRequest& /*request*/) { return true; }
     virtual const RecognitionModels* acquire(const ModelsRequest& request) = 0;
 };
