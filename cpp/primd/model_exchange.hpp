@@ -10,8 +10,8 @@
 // kRing slots, each a number and a pointer written as a sequence lock (the number invalidated, the pointer,
 // the number), so that the receiving thread can tell a slot overwritten meanwhile. The receiving thread
 // announces the snapshot it uses (its floor: it only goes up) and a number no request it makes or holds is
-// below (the one it took last asked for, or with none held the segments handed so far: the requests' counts
-// never decrease). The learning thread holds the floor's snapshot, the newest, and those from that number on
+// below (the oldest it has not taken, or with none the segments handed so far: the requests' counts never
+// decrease). The learning thread holds the floor's snapshot, the newest, and those from that number on
 // the ring still holds (a slot overwritten is never taken again), and frees the rest: a learning thread placing
 // a backlog while no segment starts (the floor staying) holds no snapshot for those segments.
 //
@@ -63,7 +63,7 @@ public:
 
     // Receiving thread: what a segment starting now asks for.
     primctl::engine::ModelsRequest request() override {
-        ++requested_;
+        asked_[static_cast<size_t>(requested_++ % kRing)] = handed_;
         return {handed_, now()};
     }
 
@@ -147,7 +147,11 @@ private:
         while (held_.size() > 1 && held_[1].first < keep && held_[1].first != placed) held_.erase(held_.begin() + 1);
     }
 
-    void announce() { needed_.store(taken_ >= requested_ ? handed_ : last_asked_); }
+    // The oldest request not taken yet (the recognizer holds fewer than kRing; with more, the last taken).
+    void announce() {
+        const std::int64_t open = requested_ - taken_;
+        needed_.store(open <= 0 ? handed_ : open <= kRing ? asked_[static_cast<size_t>(taken_ % kRing)] : last_asked_);
+    }
 
     void waited(std::int64_t since, std::int64_t until, bool cut_short) {
         waiting_ = false;
@@ -160,6 +164,7 @@ private:
     bool followed_;
     std::int64_t handed_ = 0;  // the receiving thread's
     std::int64_t requested_ = 0, taken_ = 0, last_asked_ = 0;  // the receiving thread's
+    std::array<std::int64_t, kRing> asked_{};                  // the receiving thread's: the requests not taken
     bool waiting_ = false;     // ready() found the snapshot asked for missing
     Waits waits_;
     std::array<Slot, kRing> ring_;

@@ -251,7 +251,14 @@ TEST(ModelExchange, ASnapshotASegmentWaitsForIsKeptWhileTheLearningThreadCatches
     const auto waiting = exchange.request();
     EXPECT_FALSE(exchange.ready(waiting));
     for (int k = 1; k <= 20; ++k) exchange.hand_over();
-    for (int k = 1; k <= 25; ++k) exchange.placed(models(k));
+    std::vector<std::weak_ptr<const Models>> watch(1);
+    for (int k = 1; k <= 25; ++k) {
+        auto m = models(k);
+        watch.push_back(m);
+        exchange.placed(std::move(m));
+    }
+    for (int k = 1; k < 5; ++k) EXPECT_TRUE(watch[k].expired()) << k;  // below the one waited for: never taken
+    EXPECT_FALSE(watch[5].expired());
     EXPECT_TRUE(exchange.ready(waiting));
     EXPECT_EQ(exchange.acquire(waiting)->leaves.front().node, 5);
     EXPECT_EQ(exchange.waits().cut_short, 0);
