@@ -7,11 +7,15 @@
 
 namespace primctl::engine {
 
-SegmentCutter::SegmentCutter(const LearnerSettings& settings) : segmenter_(settings.segmentation) {
+SegmentCutter::SegmentCutter(const LearnerSettings& settings)
+    : segmenter_(settings.segmentation), max_segment_frames_(settings.max_segment_frames) {
     validate(settings);
-    ring_.resize(settings.max_segment_frames, segmenter_.preprocessor().output_width());
-    ring_sources_.assign(static_cast<size_t>(settings.max_segment_frames), 0);
-    ring_completed_.assign(static_cast<size_t>(settings.max_segment_frames), 0);
+    // While the kernel width's rule holds its points (a still start), no boundary is decided: the segments
+    // decided when it runs reach back over them.
+    const Index capacity = settings.max_segment_frames + segmenter_.held_frames();
+    ring_.resize(capacity, segmenter_.preprocessor().output_width());
+    ring_sources_.assign(static_cast<size_t>(capacity), 0);
+    ring_completed_.assign(static_cast<size_t>(capacity), 0);
     // As many as the segmenter decides in one step at most (it reserves as much for its decided windows), so
     // that reporting boundaries never grows the vector on the real-time path.
     output_.boundaries.reserve(static_cast<size_t>(settings.segmentation.kept_windows) * 8 + 64);
@@ -19,15 +23,19 @@ SegmentCutter::SegmentCutter(const LearnerSettings& settings) : segmenter_(setti
 
 segmentation::StepStatus SegmentCutter::step(const double* frame, int width) {
     const Index processed_before = segmenter_.counters().processed_frames;
+    // Once the kernel width is fixed, the ring keeps the newest max_segment_frames; in the step that fixes it,
+    // every frame held since the stream began (the segments it decides are closed before the next step).
+    const bool width_was_fixed = segmenter_.kernel_width() > 0;
     const auto status = segmenter_.step(frame, width, output_);
     for (Index& boundary : output_.boundaries) boundary += offset_;
     // The processed frames this input frame completed (several only when upsampling), oldest first.
     const auto made = static_cast<int>(segmenter_.counters().processed_frames - processed_before);
     const segmentation::Preprocessor& preprocessor = segmenter_.preprocessor();
     for (int j = 0; j < made; ++j) {
-        // The newest max_segment_frames of the open segment are kept: a full ring drops its oldest frame.
+        // The newest frames of the open segment are kept: a full ring drops its oldest frame.
         const Index capacity = ring_.rows();
-        if (kept_ == capacity) {
+        const Index limit = width_was_fixed ? max_segment_frames_ : capacity;
+        while (kept_ >= limit) {
             oldest_ = (oldest_ + 1) % capacity;
             --kept_;
         }
@@ -55,21 +63,24 @@ void SegmentCutter::start_stream() {
     output_.boundaries.clear();
 }
 
-Index SegmentCutter::frames_before(Index end) const {
+Index SegmentCutter::kept_before(Index end) const {
     Index count = 0;
     while (count < kept_ && ring_sources_[static_cast<size_t>((oldest_ + count) % ring_.rows())] < end) ++count;
     return count;
 }
 
+Index SegmentCutter::frames_before(Index end) const { return std::min(kept_before(end), max_segment_frames_); }
+
 void SegmentCutter::collect(Index end, Eigen::Ref<RowMatrix> rows) const {
     const Index count = frames_before(end);
     require(rows.rows() >= count && rows.cols() == ring_.cols(), "collect() needs ", count, " x ", ring_.cols(),
             " rows, got ", rows.rows(), " x ", rows.cols());
-    for (Index i = 0; i < count; ++i) rows.row(i) = ring_.row((oldest_ + i) % ring_.rows());
+    const Index first = oldest_ + kept_before(end) - count;  // the newest max_segment_frames of them
+    for (Index i = 0; i < count; ++i) rows.row(i) = ring_.row((first + i) % ring_.rows());
 }
 
 void SegmentCutter::close(Index end) {
-    const Index count = frames_before(end);
+    const Index count = kept_before(end);
     oldest_ = (oldest_ + count) % ring_.rows();
     kept_ -= count;
     segment_start_ = end;

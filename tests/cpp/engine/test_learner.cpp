@@ -336,3 +336,35 @@ TEST(Learner, ASegmentPlacedInAPrimitiveIsFollowedByThePredictionOfTheNext) {
         break;
     }
 }
+
+TEST(Learner, ASegmentDecidedAfterTheStillStartIsHeldKeepsItsFrames) {
+    // A short movement between a still start and a long stand (more than max_segment_frames points, held by
+    // the kernel width's rule until it runs): its segments are decided only then, and keep their frames.
+    LearnerSettings s = settings();
+    s.segmentation.kernel_width_warmup = 200;
+    const RowMatrix motion = alternating_stream(2, 45, 3);
+    const RowMatrix later = alternating_stream(6, 100, 4);
+    RowMatrix x = RowMatrix::Zero(60 + motion.rows() + 2400 + later.rows(), 3);
+    x.middleRows(60, motion.rows()) = motion;
+    for (Index i = 60 + motion.rows(); i < x.rows(); ++i) x.row(i) = motion.row(motion.rows() - 1);
+    x.bottomRows(later.rows()) = later;
+    SegmentCutter cutter(s);
+    int early = 0;
+    for (Index i = 0; i < x.rows(); ++i) {
+        cutter.step(x.row(i).data(), 3);
+        for (Index end : cutter.boundaries()) {
+            // (one processed frame per input frame: a short segment's frames, every one)
+            if (end - cutter.segment_start() < 300)
+                EXPECT_EQ(cutter.frames_before(end), end - cutter.segment_start())
+                    << "segment " << cutter.segment_start() << "-" << end << " decided at frame " << i;
+            RowMatrix rows(cutter.frames_before(end), cutter.width());
+            cutter.collect(end, rows);
+            if (rows.rows() > 0) {
+                EXPECT_EQ(rows.row(rows.rows() - 1), x.row(end - 1));
+            }
+            early += end < 200 && i > s.max_segment_frames + end;
+            cutter.close(end);
+        }
+    }
+    EXPECT_GE(early, 1);  // a boundary of the movement decided more than max_segment_frames frames later
+}

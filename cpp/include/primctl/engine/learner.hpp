@@ -66,9 +66,11 @@ struct LearnerOutput {
 };
 
 // The real-time half of the pipeline: segmentation, and the processed frames of the open segment, kept in a
-// ring of max_segment_frames rows allocated once (nothing is allocated per frame once the segmenter's own
-// buffers have grown). A boundary closes the open segment: its frames are copied out (collect) and dropped
-// (close). The live engine runs this on its receiving thread and hands closed segments to a learning thread.
+// ring of max_segment_frames rows, and as many more as the segmenter holds back before its first decisions
+// (the segments of a movement between a still start and a long stand), allocated once (nothing is allocated
+// per frame once the segmenter's own buffers have grown). A boundary closes the open segment: its frames are
+// copied out (collect) and dropped (close). The live engine runs this on its receiving thread and hands closed
+// segments to a learning thread.
 class SegmentCutter {
 public:
     explicit SegmentCutter(const LearnerSettings& settings);
@@ -113,8 +115,12 @@ public:
     const segmentation::Segmenter& segmenter() const { return segmenter_; }
 
 private:
+    // The open segment's kept processed frames before input frame `end`, all of them.
+    Index kept_before(Index end) const;
+
     segmentation::Segmenter segmenter_;
     segmentation::SegmenterOutput output_;
+    Index max_segment_frames_;         // the newest processed frames of a segment it is placed with
     RowMatrix ring_;                   // capacity x width, the open segment's processed frames
     std::vector<Index> ring_sources_;  // the input frame of each
     std::vector<Index> ring_completed_;  // the input frame that completed each one's block

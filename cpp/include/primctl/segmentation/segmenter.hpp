@@ -128,6 +128,9 @@ public:
     // Points held at most while waiting for enough motion: the stream's start still for up to this many points
     // more than the warm-up (about 67 s at 30 Hz) is waited out; after them the rule takes what there is.
     static constexpr Index kStillPointsHeld = 2000;
+    // Processed frames before any decision at most while the rule of thumb waits: its held points and the
+    // frames the first point's delays reach back over (0 with a fixed kernel width).
+    Index held_frames() const { return warmup_.cols() > 0 ? warmup_.cols() + history_length_ - 1 : 0; }
     // Window distances after the last Viterbi step (diagnostics and tests): lag 0 .. available-1.
     const WindowDistances& window_distances() const { return distances_; }
     // Processed frames a boundary is placed before the end of the window that reveals it.
