@@ -72,10 +72,11 @@ Index SegmentCutter::kept_before(Index end) const {
 Index SegmentCutter::frames_before(Index end) const { return std::min(kept_before(end), max_segment_frames_); }
 
 void SegmentCutter::collect(Index end, Eigen::Ref<RowMatrix> rows) const {
-    const Index count = frames_before(end);
+    const Index before = kept_before(end);
+    const Index count = std::min(before, max_segment_frames_);  // (frames_before)
     require(rows.rows() >= count && rows.cols() == ring_.cols(), "collect() needs ", count, " x ", ring_.cols(),
             " rows, got ", rows.rows(), " x ", rows.cols());
-    const Index first = oldest_ + kept_before(end) - count;  // the newest max_segment_frames of them
+    const Index first = oldest_ + before - count;  // the newest max_segment_frames of them
     for (Index i = 0; i < count; ++i) rows.row(i) = ring_.row((first + i) % ring_.rows());
 }
 
