@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -283,13 +284,17 @@ def test_lcm_spy_under_xvfb_finds_every_primctl_type():
     if shutil.which("xvfb-run") is None:
         pytest.skip("needs xvfb-run (Debian's xvfb)")
     lcm_types = len(list((Path(__file__).parents[2] / "lcmtypes").glob("*.lcm")))
-    # primctl spy runs lcm-spy with the types jar; timeout ends the GUI after it has scanned its classpath.
-    script = (f"timeout 10 xvfb-run -a {sys.executable} -m primctl.cli spy --url 'udpm://239.255.76.67:7667?ttl=0' "
-              "2>&1; true")
+    # primctl spy runs lcm-spy with the types jar; the GUI is ended once it has said what it found on its
+    # classpath (a fixed 10 s ran out first on a loaded machine, the JVM still starting), or after 90 s.
+    script = (f"timeout 90 xvfb-run -a {sys.executable} -m primctl.cli spy --url 'udpm://239.255.76.67:7667?ttl=0' "
+              "> spy.out 2>&1 & SPY=$!; "
+              "while kill -0 $SPY 2>/dev/null && ! grep -q 'LCM types' spy.out; do sleep 0.2; done; "
+              "sleep 0.5; kill -TERM $SPY 2>/dev/null; wait $SPY; cat spy.out; true")
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")
-    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True,
-                            text=True, timeout=120)
+    with tempfile.TemporaryDirectory() as folder:
+        result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True, text=True, timeout=150,
+                                cwd=folder)
     assert f"Found {lcm_types} LCM types" in result.stdout, result.stdout[-2000:]
 
 

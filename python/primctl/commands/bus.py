@@ -30,11 +30,12 @@ from primctl.printable import shown
 from primctl.live.names import DEFAULT_PREFIX
 from primctl.sources import LogSource, is_bus_recording, open_source
 from primctl.sources.logs import OtherTypesError
+from primctl.live.receive_buffer import receiving_url
 
 
 def _lcm_bus(url: str):
     try:
-        return lcm.LCM(url)
+        return lcm.LCM(receiving_url(url))
     except RuntimeError as error:
         raise LiveError(f"LCM cannot use {shown(url) or 'its default URL'} ({error}; LCM says why above)") from None
 

@@ -23,6 +23,7 @@ from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import SegmentRecord, learner_settings
 from primctl.live import names
 from primctl.live.engine_process import EngineError, EngineProcess
+from primctl.live.receive_buffer import receiving_url, small_buffer_note
 from primctl.live.notices import (after_text, new_primitive_text, new_transition_text, next_text, recognized_text,
                                   recognizing_text, segment_text)
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
@@ -358,6 +359,7 @@ class Session:
                  kb_path: str | None = None, command: str = "primctl start", template=None, view=None,
                  realtime_priority: int = 0, robot=None, up_axis: str = "auto", marker_names=None):
         self.bus_url, self.config, self.recording, self.speed = bus_url, config, recording, speed
+        self.lcm_url = receiving_url(bus_url)  # what the engine and this session open: with a receive buffer
         # Listening to a lab's markers: its up axis ("auto": the stream is in the model's frame, Y up; its first
         # frames are checked).
         self.up_axis = up_axis
@@ -661,6 +663,9 @@ class Session:
 
     def _feed(self) -> None:
         recording = self.recording
+        note = small_buffer_note() if self.lcm_url.startswith("udpm://") else None
+        if note is not None:
+            self.console.say(note)
         if recording is None:
             self.console.say(f"listening for {self.kind} on {self.prefix}"
                              f"{names.MARKERS if self.kind == 'markers' else names.JOINTS_IN} "
@@ -758,7 +763,7 @@ class Session:
             rate = self.layout.frame_rate if self.layout is not None else self.rate
             if self.kb_path is not None:
                 self._fit_knowledge_base()
-            text = engine_config_text(self.settings, self.kind, self.bus_url, self.prefix, body=body,
+            text = engine_config_text(self.settings, self.kind, self.lcm_url, self.prefix, body=body,
                                       session=self.session_id,
                                       input_sessions="own" if self.recording is not None else "any",
                                       ik=self.config.ik.to_core(), robot=self.robot,
@@ -777,7 +782,7 @@ class Session:
             if self.kb_path is not None:
                 text += self._open_knowledge_base(folder)
             try:
-                self.bus = lcm.LCM(self.bus_url)
+                self.bus = lcm.LCM(self.lcm_url)
             except RuntimeError as error:  # an address LCM cannot use (LCM says why on stderr)
                 raise EngineError(f"LCM cannot use {self.bus_url or 'its default URL'} ({error})") from None
             if self.kb is not None or view is not None:

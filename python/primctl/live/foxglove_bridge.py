@@ -33,6 +33,7 @@ from primctl.live.notices import new_primitive_text, new_transition_text, recogn
 from primctl.kinematics.robots import urdf_of_model, urdf_with_file_uris
 from primctl.view.poses import JointFramePoser
 from primctl.view.robot_poses import RobotFramePoser
+from primctl.live.receive_buffer import receiving_url
 
 # Topics of the Foxglove channels (the raw LCM channels keep their LCM names).
 TRANSFORMS = "/tf"                       # foxglove.FrameTransforms: every link of the body, each frame
@@ -386,7 +387,7 @@ class FoxgloveServer:
             self.server = foxglove.start_server(name="primctl", host="127.0.0.1", port=0, context=self.context,
                                                 server_listener=listener)
         self.port = self.server.port
-        self.bus = lcm.LCM(url)
+        self.bus = lcm.LCM(receiving_url(url))
         self.bridge = FoxgloveBridge(self.bus, self.context, body, prefix, robot=robot, lab_to_model=lab_to_model)
         self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._handle, name="foxglove-bus", daemon=True)
