@@ -8,9 +8,10 @@
 3. A primitive played back in the live view (a primitive of 86_01, generated, drawn and written as a GIF): the
    drawing without supersampling (the live view's playback) against 2x, and the GIF with Pillow's fast octree
    (gif_bytes) against its default median cut, each a ratio to its reference in this process.
-4. The live session (`primctl start` on 86_01 as virtual markers, in a private network namespace) with the view
-   and with --no-view: the engine's time per frame, frames lost, what was learned, and how many poses the view
-   drew of those it was sent (it drops frames rather than lag). Needs root for the namespace.
+4. The live session (`primctl start` on 86_01 as virtual markers, in a private network namespace) with --no-view,
+   with the view and no page open (it draws nothing then) and with a page open (its event stream read as a
+   browser's): the engine's time per frame, frames lost, what was learned, the session's CPU time, and how many
+   poses the view drew of those it was sent (it drops frames rather than lag). Needs root for the namespace.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import random
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -118,7 +120,16 @@ def graph_rates() -> dict:
     return out
 
 
-def session(speed: float, view: bool) -> dict:
+def _page(url: str, stop) -> None:
+    """Reads the live view's event stream until told to stop, as an open page does."""
+    import urllib.request
+
+    stream = urllib.request.urlopen(url + "events", timeout=30)
+    while not stop.is_set() and stream.readline():
+        pass
+
+
+def session(speed: float, view: bool, page: bool = False) -> dict:
     from primctl import data
     from primctl.config import Config
     from primctl.kinematics.body import default_body
@@ -127,14 +138,18 @@ def session(speed: float, view: bool) -> dict:
 
     body = default_body()
     recording = Recording(data.recording("86_01"), MarkerOptions(virtual=True, noise_mm=1.0, seed=1), body=body)
-    live_view = None
+    live_view, stop = None, threading.Event()
     if view:
         from primctl.view.live import LiveView
         live_view = LiveView(body, port=0)
-    started = time.perf_counter()
+        if page:
+            threading.Thread(target=_page, args=(live_view.url, stop), daemon=True).start()
+    started, cpu = time.perf_counter(), time.process_time()
     summary = run_session(URL, Config(), recording=recording, body=body, speed=speed, console=Console(quiet=True),
                           view=live_view)
-    result = {"wall_s": time.perf_counter() - started, "ms_per_frame": summary.mean_step_ms,
+    stop.set()
+    result = {"wall_s": time.perf_counter() - started, "cpu_s": time.process_time() - cpu,
+              "ms_per_frame": summary.mean_step_ms,
               "max_step_ms": summary.max_step_ms, "frames": summary.frames, "lost": summary.missing,
               "segments": summary.segments, "formed": summary.formed, "recognized": summary.recognized}
     if live_view is not None:
@@ -150,12 +165,16 @@ def main() -> None:
     parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.inside:
-        off, on = session(args.speed, False), session(args.speed, True)
+        off, unwatched, on = session(args.speed, False), session(args.speed, True), session(args.speed, True, True)
         print(f"live session, 86_01 as 34 virtual markers at 120 Hz, {args.speed:g}x (IK + learning in primd):")
-        for label, r in (("--no-view", off), ("with view", on)):
-            print(f"  {label:10s}: engine {r['ms_per_frame']:.3f} ms/frame (max {r['max_step_ms']:.1f}), "
+        for label, r in (("--no-view", off), ("view, no page", unwatched), ("view + page", on)):
+            print(f"  {label:13s}: engine {r['ms_per_frame']:.3f} ms/frame (max {r['max_step_ms']:.1f}), "
                   f"{r['frames']} frames processed, {r['lost']} lost, {r['segments']} segments, "
-                  f"{len(r['formed'])} primitives formed, {len(r['recognized'])} recognitions")
+                  f"{r['formed']} primitives formed, {r['recognized']} recognitions; the controller's "
+                  f"CPU {r['cpu_s']:.1f} s in {r['wall_s']:.1f} s")
+        print(f"  the controller's CPU time with the view and no page / --no-view: "
+              f"{unwatched['cpu_s'] / off['cpu_s']:.2f}; with a page / --no-view: {on['cpu_s'] / off['cpu_s']:.2f}; "
+              f"poses drawn with no page: {unwatched['frames_drawn']}")
         print(f"  engine time per frame with the view / without: {on['ms_per_frame'] / off['ms_per_frame']:.2f}; "
               f"same primitives formed: {on['formed'] == off['formed']}, same recognitions: "
               f"{on['recognized'] == off['recognized']}")

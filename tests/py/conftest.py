@@ -49,6 +49,42 @@ cat listen.out
                           cwd=cwd)
 
 
+# A page watching a session, as the browser's: it opens the live view's event stream (the view draws only while one
+# is open) and reads it until the session ends.
+PAGE = """
+import sys, time, urllib.request
+deadline = time.time() + 120
+while True:
+    try:
+        stream = urllib.request.urlopen(f"http://127.0.0.1:{sys.argv[1]}/events", timeout=30)
+        break
+    except OSError:
+        if time.time() > deadline:
+            sys.exit("no live view came up")
+        time.sleep(0.2)
+try:
+    while stream.readline():
+        pass
+except OSError:
+    pass
+"""
+
+
+def start_with_a_page(cwd, arguments, port: int = 8765, timeout: float = 300.0):
+    """Inside a private network namespace (the caller checks it can make one): `primctl start ARGUMENTS...
+    --view-port PORT` with a page open on its live view the whole session. The result's stdout is start's."""
+    import shlex
+
+    from primctl.live.netns import in_namespace
+
+    command = " ".join(shlex.quote(str(a)) for a in [sys.executable, "-m", "primctl.cli", "start", *arguments,
+                                                      "--view-port", port])
+    script = (f"{command} > start.out 2>&1 & START=$!; {shlex.quote(sys.executable)} -c {shlex.quote(PAGE)} {port}; "
+              "wait $START; STATUS=$?; cat start.out; exit $STATUS")
+    return subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True, text=True, timeout=timeout,
+                          cwd=cwd)
+
+
 def pytest_collection_modifyitems(config, items):
     """The slow tests first, so that with -n 2 the others run beside them instead of after them."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)

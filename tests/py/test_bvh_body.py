@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import run_primctl
+from conftest import run_primctl, start_with_a_page
 from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
 from primctl.kinematics.body import MODELS, body_from_bvh, body_from_skeleton, bvh_motion_configurations, \
     forward, motion_configurations
@@ -272,19 +272,15 @@ def test_start_on_a_bvh_draws_its_joint_frames_on_the_file_s_skeleton(tmp_path, 
     name ("the skeleton view cannot pose the joint frames", nothing drawn): now on the file's skeleton."""
     import os
     import shutil
-    import sys
 
-    from primctl.live.netns import TEST_URL, in_namespace
+    from primctl.live.netns import TEST_URL
 
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         pytest.skip("needs root and unshare to make a private network namespace")
     recording = tmp_path / "figure.bvh"
     rows = "".join(f"0 90 0 0 0 {3 * k % 360 - 180}  0 0 {k % 40}  0 0 0  0 0 0  {k % 90} 0 0\n" for k in range(360))
     recording.write_text(FIGURE.split("MOTION")[0] + f"MOTION\nFrames: 360\nFrame Time: 0.0083333\n{rows}")
-    command = [sys.executable, "-m", "primctl.cli", "start", "--source", recording, "--speed", "2", "--url",
-               TEST_URL, "--quiet", "--view-port", "0"]
-    result = subprocess.run(in_namespace([str(c) for c in command]), capture_output=True, text=True, timeout=300,
-                            cwd=tmp_path)
+    result = start_with_a_page(tmp_path, ["--source", recording, "--speed", "2", "--url", TEST_URL, "--quiet"])
     assert result.returncode == 0, result.stdout + result.stderr
     assert "cannot pose" not in result.stdout + result.stderr
     drew = [line for line in result.stdout.splitlines() if line.startswith("live view: drew")]

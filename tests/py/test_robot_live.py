@@ -5,6 +5,7 @@ robot knowledge base like `learn --robot`'s; `replay --robot` for a listening en
 
 import io
 import json
+import shlex
 import os
 import shutil
 import subprocess
@@ -16,7 +17,7 @@ import urllib.request
 import numpy as np
 import pytest
 
-from conftest import listen_and_replay, run_primctl
+from conftest import listen_and_replay, run_primctl, start_with_a_page
 from primctl import data
 from primctl.live.netns import TEST_URL, in_namespace
 
@@ -193,10 +194,7 @@ def test_live_view_draws_the_robot_and_serves_its_link_frames(offline_kb):
         with pytest.raises(urllib.error.HTTPError, match="404"):
             urllib.request.urlopen(view.url + "robot.json", timeout=5)
         view.joint_frame(m.encode())
-        deadline = time.time() + 30
-        while view.versions["skeleton"] == 0 and time.time() < deadline:
-            time.sleep(0.05)
-        pose = json.loads(urllib.request.urlopen(view.url + "robot.json", timeout=5).read())
+        pose = json.loads(urllib.request.urlopen(view.url + "robot.json", timeout=60).read())  # drawn when asked
         expected, _ = _core.forward_kinematics(g1.model, motion.base_positions[t:t + 1],
                                                motion.base_rotations[t:t + 1], motion.joints[t:t + 1])
         assert pose["robot"] == g1.name and pose["frame"] == t and pose["links"] == list(g1.model.link_names)
@@ -230,13 +228,13 @@ def test_replay_robot_refuses_a_bus_recording_before_opening_the_bus(tmp_path):
 
 def test_start_on_a_robot_shows_the_live_view_the_robot_poses_it_publishes(tmp_path):
     _needs_namespace()
-    command = [sys.executable, "-m", "primctl.cli", "start", "--source", data.recording(TAKE), "--robot", ROBOT,
-               "--speed", "2", "--url", TEST_URL, "--quiet", "--view-port", "0"]
-    result = subprocess.run(in_namespace(command), capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    # A page open on the live view (it draws only while one is open).
+    result = start_with_a_page(tmp_path, ["--source", data.recording(TAKE), "--robot", ROBOT, "--speed", "2", "--url",
+                                          TEST_URL, "--quiet"])
     assert result.returncode == 0, result.stdout + result.stderr
     drew = [line for line in result.stdout.splitlines() if line.startswith("live view: drew")]
     assert drew, result.stdout
     # The poses the engine published on ROBOT reached the view (which drops what it has no time to draw; the
-    # controller's listener may miss a few on a busy machine), and it drew some on the robot's meshes.
+    # controller's listener may miss a few on a busy machine), and it drew some on the robot's meshes for the page.
     drawn, received = (int(v) for v in drew[0].split("drew ")[1].split(" poses")[0].split(" of "))
     assert received >= 0.95 * 2465 and drawn >= 1, drew[0]

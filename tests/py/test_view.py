@@ -406,16 +406,84 @@ def test_live_view_draws_the_newest_pose_with_its_markers():
         view.marker_frame(marker_message(300, 0, body.marker_names, markers))
         for _ in range(5):  # several frames in a burst: the newest is drawn, the others dropped
             view.joint_frame(m.encode())
-        deadline = time.time() + 20
-        while view.versions["skeleton"] == 0 and time.time() < deadline:
-            time.sleep(0.05)
-        picture = np.asarray(Image.open(io.BytesIO(urllib.request.urlopen(view.url + "skeleton.jpg").read())))
+        # No page is open: the pose is drawn when asked for.
+        picture = np.asarray(Image.open(io.BytesIO(urllib.request.urlopen(view.url + "skeleton.jpg",
+                                                                          timeout=60).read())))
         assert picture.shape == (360, 480, 3)
         red = ((picture[:, :, 0] > 170) & (picture[:, :, 1] < 80) & (picture[:, :, 2] < 80)).sum()
         assert red > 30  # the markers are drawn over the body
-        assert view.counters["frames_in"] == 5 and 1 <= view.counters["frames_drawn"] < 5
+        assert view.counters["frames_in"] == 5 and view.counters["frames_drawn"] == 1
         snapshot = urllib.request.urlopen(view.url + "skeleton.png").read()
         assert Image.open(io.BytesIO(snapshot)).format == "PNG"
+    finally:
+        view.close()
+
+
+def test_live_view_draws_only_while_a_page_is_open_or_a_picture_is_asked_for():
+    """Drawing a pose takes 50-90 ms of a core and the tree and graph 50-200 ms, which the engine beside the view
+    would miss: a session nobody watches (primctl start without a browser) drew every pose it could before."""
+    import primctl_msgs
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+
+    body = default_body()
+    m = primctl_msgs.joint_frame_t()
+    m.num_joints, m.names, m.positions = len(body.joint_names), body.joint_names, [0.0] * len(body.joint_names)
+    view = LiveView(body, port=0)
+    try:
+        for frame in range(10):
+            m.frame = frame
+            view.joint_frame(m.encode())
+            view.formed(types.SimpleNamespace(node=frame + 1, parent=0, num_members=2, segment=frame))
+            time.sleep(0.1)
+        time.sleep(1.0)
+        assert view.counters["frames_in"] == 10
+        assert view.counters["frames_drawn"] == 0 and view.counters["graph_draws"] == 0
+        # Asked for, the newest is drawn then.
+        assert urllib.request.urlopen(view.url + "skeleton.jpg", timeout=60).read()[:2] == b"\xff\xd8"
+        assert view.counters["frames_drawn"] == 1
+        svg = urllib.request.urlopen(view.url + "tree.svg", timeout=60).read().decode().replace("&#45;", "-")
+        assert "tree-node-10" in svg and view.counters["graph_draws"] == 1
+        # Again, with nothing new: served as drawn.
+        urllib.request.urlopen(view.url + "skeleton.jpg", timeout=60).read()
+        urllib.request.urlopen(view.url + "graph.svg", timeout=60).read()
+        assert view.counters["frames_drawn"] == 1 and view.counters["graph_draws"] == 1
+        # A page open: every change is drawn as it comes (the pose up to the view's rate).
+        stream = urllib.request.urlopen(view.url + "events", timeout=5)
+        threading.Thread(target=lambda: [stream.readline() for _ in range(1000)], daemon=True).start()
+        for frame in range(10, 13):
+            m.frame = frame
+            view.joint_frame(m.encode())
+            time.sleep(0.5)
+        view.formed(types.SimpleNamespace(node=11, parent=0, num_members=2, segment=10))
+        deadline = time.time() + 30
+        while (view.counters["frames_drawn"] < 3 or view.counters["graph_draws"] < 2) and time.time() < deadline:
+            time.sleep(0.05)
+        assert view.counters["frames_drawn"] >= 3 and view.counters["graph_draws"] >= 2
+    finally:
+        view.close()
+
+
+def test_a_pose_message_that_does_not_decode_leaves_the_live_view_drawing():
+    """The view takes its poses as raw bytes from the bus and decodes the newest in its drawing thread: one that
+    did not decode (another program's message on the channel) ended that thread, and no pose was drawn again."""
+    import primctl_msgs
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+
+    body = default_body()
+    m = primctl_msgs.joint_frame_t()
+    m.frame, m.num_joints, m.names, m.positions = 7, len(body.joint_names), body.joint_names, [0.0] * len(body.joint_names)
+    view = LiveView(body, port=0)
+    try:
+        view.joint_frame(b"\x00" * 40)
+        view.joint_frame(m.encode()[:-3])  # its type's, cut short
+        with pytest.raises(urllib.error.HTTPError, match="404"):  # nothing drawn: no pose came that decodes
+            urllib.request.urlopen(view.url + "skeleton.png", timeout=60)
+        assert "does not decode" in (view.error or "")
+        view.joint_frame(m.encode())
+        picture = urllib.request.urlopen(view.url + "skeleton.jpg", timeout=60).read()
+        assert picture[:2] == b"\xff\xd8" and view.counters["frames_drawn"] == 1
     finally:
         view.close()
 

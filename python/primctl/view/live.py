@@ -17,6 +17,7 @@ import json
 import os
 import queue
 import socket
+import struct
 import sys
 import threading
 import time
@@ -119,6 +120,14 @@ class LiveView:
         self._markers = None      # latest marker frame payload (bytes)
         self._frame_ready = threading.Event()
         self._dirty = threading.Event()
+        # Nothing is drawn while no page is open (drawing a pose takes 50-90 ms of a core, which the engine beside
+        # it would miss): a page that opens, or a request for a picture, has the newest drawn first.
+        self._skeleton_wanted = threading.Event()
+        self._graphs_wanted = threading.Event()
+        self._graphs_stale = True    # the learned state changed since the tree and graph were drawn
+        self._skeleton_drawn_at = 0  # frames_in when the pose drawn last came
+        self._drawn = threading.Condition()
+        self._attempts = {"skeleton": 0, "drawings": 0}  # drawings tried, failed ones too (fresh() waits for one)
         self._running = True
         self.error = None
         if listening_fd is not None:
@@ -351,6 +360,8 @@ class LiveView:
         self._running = False
         self._frame_ready.set()
         self._dirty.set()
+        with self._drawn:  # (a request waiting for a drawing is answered with what there is)
+            self._drawn.notify_all()
         self.server.shutdown()
         self.server.server_close()
 
@@ -392,6 +403,9 @@ class LiveView:
         with self.lock:
             backlog = list(self.notices)
             self.clients.append(q)
+        self._frame_ready.set()  # what came while no page was open is drawn now
+        if self._graphs_stale:
+            self._dirty.set()
         for notice in backlog:
             q.put_nowait(_event("notice", notice))
         for event in ("drawings", "skeleton"):
@@ -414,6 +428,33 @@ class LiveView:
             if q in self.clients:
                 self.clients.remove(q)
 
+    def fresh(self, what: str, timeout: float = 10.0) -> None:
+        """Before "skeleton" (the pose: skeleton.jpg, skeleton.png, robot.json) or "drawings" (tree.svg,
+        graph.svg) is served: draws what no open page kept up to date, waiting for it up to `timeout` s."""
+        with self._drawn:
+            if what == "skeleton":
+                if self._frame is None or self._skeleton_drawn_at == self.counters["frames_in"]:
+                    return
+                self._skeleton_wanted.set()
+                self._frame_ready.set()
+            else:
+                if not self._graphs_stale:
+                    return
+                self._graphs_wanted.set()
+                self._dirty.set()
+            tried = self._attempts[what]
+            self._drawn.wait_for(lambda: self._attempts[what] != tried or not self._running, timeout)
+
+    def _watched(self) -> bool:
+        with self.lock:
+            return bool(self.clients)
+
+    def _tried(self, what: str, drawn: bool = True) -> None:
+        with self._drawn:
+            self.versions[what] += drawn
+            self._attempts[what] += 1
+            self._drawn.notify_all()
+
     # -- workers
     def _draw_graphs(self) -> None:
         while self._running:
@@ -421,6 +462,11 @@ class LiveView:
             self._dirty.clear()
             if not self._running:
                 return
+            if not (self._watched() or self._graphs_wanted.is_set()):
+                self._graphs_stale = True
+                continue
+            self._graphs_wanted.clear()
+            self._graphs_stale = False
             with self.lock:
                 snapshot = copy.deepcopy(self.learned)
             started = time.perf_counter()
@@ -430,11 +476,12 @@ class LiveView:
             except Exception as error:  # dot failing must not end the session; the page says so
                 self.error = f"drawing the tree and graph failed: {error}"
                 self._notice("error", self.error, None)
+                self._tried("drawings", drawn=False)
                 continue
             self.counters["graph_seconds"] += time.perf_counter() - started
             self.counters["graph_draws"] += 1
             self.drawings["tree.svg"], self.drawings["graph.svg"] = tree, graph
-            self.versions["drawings"] += 1
+            self._tried("drawings")
             self._broadcast("drawings", {"version": self.versions["drawings"]})
 
     def _draw_skeletons(self) -> None:
@@ -456,8 +503,20 @@ class LiveView:
                 self._frame_ready.clear()
                 if not self._running:
                     return
+                if self._frame is None or not (self._watched() or self._skeleton_wanted.is_set()):
+                    continue
+                self._skeleton_wanted.clear()
                 started = time.perf_counter()
-                m = primctl_msgs.joint_frame_t.decode(self._frame)
+                came = self.counters["frames_in"]
+                try:
+                    m = primctl_msgs.joint_frame_t.decode(self._frame)
+                except (ValueError, struct.error) as error:  # (another program's message, a cut one: said once)
+                    if self.error is None:
+                        self.error = f"the skeleton view dropped a pose message that does not decode ({error})"
+                        self._notice("error", self.error, None)
+                    self._skeleton_drawn_at = came
+                    self._tried("skeleton", drawn=False)
+                    continue
                 base = (m.base_position, m.base_orientation) if m.base_valid else (None, None)
                 try:
                     frames = poser.link_frames(m.names, m.positions, *base)
@@ -465,6 +524,8 @@ class LiveView:
                     if self.error is None:
                         self.error = f"the skeleton view cannot pose the joint frames: {error}"
                         self._notice("error", self.error, None)
+                    self._skeleton_drawn_at = came
+                    self._tried("skeleton", drawn=False)
                     continue
                 markers = None
                 if self.robot is not None:
@@ -477,7 +538,8 @@ class LiveView:
                 self.last_picture = picture  # /skeleton.png encodes it on request (a lossless snapshot)
                 self.counters["draw_seconds"] += time.perf_counter() - started
                 self.counters["frames_drawn"] += 1
-                self.versions["skeleton"] += 1
+                self._skeleton_drawn_at = came
+                self._tried("skeleton")
                 self._broadcast("skeleton", {"version": self.versions["skeleton"], "frame": m.frame,
                                              "robot": self.robot.name if self.robot is not None else None})
                 pause = 1.0 / self.skeleton_fps - (time.perf_counter() - started)
@@ -513,6 +575,10 @@ def _handler(view: LiveView):
                 return self._send(page, "text/html; charset=utf-8")
             if path == "/events":
                 return self._events()
+            if path in ("/robot.json", "/skeleton.png", "/skeleton.jpg"):
+                view.fresh("skeleton")
+            elif path in ("/tree.svg", "/graph.svg"):
+                view.fresh("drawings")
             if path == "/robot.json":
                 if view.robot_pose is None:
                     return self.send_error(HTTPStatus.NOT_FOUND, "no robot pose drawn yet (the engine is not on a "
