@@ -484,6 +484,13 @@ def test_a_pose_message_that_does_not_decode_leaves_the_live_view_drawing():
         view.joint_frame(m.encode())
         picture = urllib.request.urlopen(view.url + "skeleton.jpg", timeout=60).read()
         assert picture[:2] == b"\xff\xd8" and view.counters["frames_drawn"] == 1
+        # The same of a marker message: the pose is drawn without markers.
+        view.error = None
+        view.marker_frame(b"\x01" * 24)
+        view.joint_frame(m.encode())
+        picture = urllib.request.urlopen(view.url + "skeleton.jpg", timeout=60).read()
+        assert picture[:2] == b"\xff\xd8" and view.counters["frames_drawn"] == 2
+        assert "marker message that does not decode" in (view.error or "")
     finally:
         view.close()
 

@@ -166,7 +166,13 @@ class LiveView:
         """The newest marker frame's positions (M, 3) in the body's frame, NaN where hidden; None before one."""
         if self._markers is None:
             return None
-        markers = marker_positions(primctl_msgs.marker_frame_t.decode(self._markers))
+        try:
+            markers = marker_positions(primctl_msgs.marker_frame_t.decode(self._markers))
+        except (ValueError, struct.error) as error:  # (not a marker frame, one cut short: the pose without them)
+            if self.error is None:
+                self.error = f"the skeleton view dropped a marker message that does not decode ({error})"
+                self._notice("error", self.error, None)
+            return None
         return markers if self.lab_to_model is None else markers @ self.lab_to_model.T
 
     def segment(self, m) -> None:
