@@ -15,7 +15,9 @@ Runs itself inside a private network namespace (UDP multicast never leaves it), 
    learning its joints (primctl start --robot): frames processed and lost, the engine's time per frame, the
    frame rate it could sustain (1 / that time) and the ratio robot / human.
 
-PRIMCTL_PRIMD=path runs another primd (e.g. an older build, for a before/after comparison).
+PRIMCTL_PRIMD=path runs another primd (e.g. an older build, for a before/after comparison). Every LCM here asks for
+the receive buffer primctl's do (live/receive_buffer.py); --kernel-buffer leaves the kernel's default (208 KB), for
+a comparison.
 """
 
 from __future__ import annotations
@@ -93,7 +95,8 @@ def latency():
                 for i in range(len(stream.positions))]
     until = time.perf_counter() + 2.0 + len(payloads) / rate + 2.0  # CLOCK_MONOTONIC, as the listener reads it
     listener = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--listen", received_path,
-                                 "--until", repr(until)] + REALTIME)
+                                 "--until", repr(until)] + REALTIME + (["--kernel-buffer"] if "recv_buf_size" not in URL
+                                                                       else []))
     time.sleep(2.0)
     sent = {}
     begin = time.perf_counter()
@@ -364,10 +367,16 @@ def main() -> None:
     parser.add_argument("--robot-speed", type=float, default=8.0, help="--robot: speed of the takes (times real time)")
     parser.add_argument("--skip-latency", action="store_true", help="the soak only")
     parser.add_argument("--skip-soak", action="store_true", help="the latency only")
+    parser.add_argument("--kernel-buffer", action="store_true",
+                        help="LCM's sockets with the kernel's default receive buffer, not primctl's")
     parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--listen", help=argparse.SUPPRESS)
     parser.add_argument("--until", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    global URL
+    if not args.kernel_buffer:
+        from primctl.live.receive_buffer import receiving_url
+        URL = receiving_url(URL)
     if args.realtime_priority:
         # The sender and the listener at the engine's priority too: their own waits for a core are not the
         # engine's latency.
@@ -384,6 +393,7 @@ def main() -> None:
         command = [sys.executable, os.path.abspath(__file__), "--inside", "--minutes", str(args.minutes),
                    "--speed", str(args.speed)] + (["--skip-latency"] if args.skip_latency else []) + (
                    ["--skip-soak"] if args.skip_soak else []) + (
+                   ["--kernel-buffer"] if args.kernel_buffer else []) + (
                    ["--input-queue", str(args.input_queue)] if args.input_queue is not None else []) + (
                    ["--realtime-priority", str(args.realtime_priority)]
                    if args.realtime_priority is not None else []) + (
