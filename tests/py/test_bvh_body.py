@@ -387,7 +387,10 @@ def test_a_z_up_bvh_is_drawn_standing_as_its_y_up_twin(tmp_path):
     z_up = tmp_path / "figure_z.bvh"
     z_up.write_text(_z_up(FIGURE))
     twin, motion = read_bvh(y_up), read_bvh(z_up)
-    assert np.allclose(motion.hierarchy.joints[4].offset, [15, 0, 40])  # (LeftArm: 40 cm up, along z)
+    # (LeftArm: written 40 cm up along z, read stood up as its twin has it, 40 cm up along y)
+    assert motion.hierarchy.stood_up_from == "z" and twin.hierarchy.stood_up_from is None
+    assert np.allclose(motion.hierarchy.joints[4].offset, [15, 40, 0])
+    assert np.allclose(twin.hierarchy.joints[4].offset, [15, 40, 0])
     bodies = [body_from_bvh(m.hierarchy) for m in (twin, motion)]
     expected, posed = (forward(b, bvh_motion_configurations(m, b))[0] for b, m in zip(bodies, (twin, motion)))
     assert np.allclose(posed[:, :, :3, 3], expected[:, :, :3, 3], atol=1e-9)

@@ -13,7 +13,7 @@ from primctl.commands.errors import CommandError
 from primctl.commands.inputs import body_options, option_inputs, refuse_unused_options
 from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
 from primctl.kinematics.body import body_from_bvh, bvh_configurations, forward, load_body
-from primctl.kinematics.bvh_urdf import LENGTH_WORDS, hierarchy_to_urdf, length_unit, up_axis
+from primctl.kinematics.bvh_urdf import LENGTH_WORDS, hierarchy_to_urdf, length_unit
 from primctl.kb.generation import robot_of
 from primctl.kb.reports import read_report_segments
 from primctl.kinematics.robots import load_robot
@@ -65,8 +65,8 @@ def cmd_model_from_bvh(args) -> int:
     progress(f"wrote {args.output}: {len(hierarchy.joints)} joints of the file, {dofs} joints + a 6-DoF floating base "
              f"= {dofs + 6} DoF; lengths read as {LENGTH_WORDS[unit]} (the unit BVH does not state that makes the "
              f"skeleton {height:.2f} m tall at rest)"
-             + ("; its axes are Z up (it is tallest along z, flat along y), its poses stood up in Y up"
-                if up_axis(hierarchy) == "z" else ""))
+             + ("; its axes are Z up (it is tallest along z, flat along y), read stood up in Y up"
+                if hierarchy.stood_up_from == "z" else ""))
     return 0
 
 

@@ -2,7 +2,7 @@
 unwrapped in time: continuous through half a turn), the frame rate from `Frame Time`. The first joint is the root
 (`Motion.root_joint`). The hierarchy (each joint's parent, OFFSET and channels, and the End Sites) comes with it
 (`Motion.hierarchy`, a BvhHierarchy): the skeleton the angles turn, which primctl.kinematics.bvh_urdf makes a
-body model of."""
+body model of. A file written Z up is read as the Y-up file it stands for (skeleton and channels turned)."""
 
 from __future__ import annotations
 
@@ -38,6 +38,7 @@ class BvhHierarchy:
 
     path: str
     joints: list[BvhJoint]
+    stood_up_from: str | None = None  # "z": the file was written Z up and is read turned into Y up (read_bvh)
 
     @property
     def root(self) -> BvhJoint:
@@ -62,13 +63,56 @@ def read_bvh(path) -> Motion:
         seen = np.isfinite(frames[:, k])
         if name.rsplit(".", 1)[1].startswith("r") and seen.sum() > 1:
             frames[seen, k] = np.unwrap(frames[seen, k], period=360.0)
+    for joint in hierarchy:
+        joint.ends = [where[0] for where in joint.ends]
+    skeleton = BvhHierarchy(path, hierarchy)
+    # A Z-up exporter's file (3ds Max, Blender, some MotionBuilder set-ups) is read as the Y-up file it stands
+    # for: its channels named by the axes of BVH's Y up, so that a joint's turn about the vertical is its `ry`
+    # whatever the exporter's up, and the same motion written Z up and Y up gives the same channels (matched by
+    # name into a knowledge base, drawn, retargeted and exported alike).
+    from primctl.kinematics.bvh_urdf import up_axis  # (the skeleton's up is told from its joints' body parts)
+    if up_axis(skeleton) == "z":
+        names = _stand_up(skeleton, names, frames)
     motion = Motion(path=path, joints=joints, joint_widths=widths, channel_names=names, frames=frames,
                     frame_rate=rate, first_frame_number=0, skeleton=None)
     motion.root_joint = joints[0] if joints else "root"
-    for joint in hierarchy:
-        joint.ends = [where[0] for where in joint.ends]
-    motion.hierarchy = BvhHierarchy(path, hierarchy)
+    motion.hierarchy = skeleton
     return motion
+
+
+# A Z-up file's axes in BVH's Y up: the quarter turn about x, (x, y, z) -> (x, z, -y) (its front, -y, then faces
+# +z as BVH's does; kinematics/bvh_urdf.py Z_UP_TO_Y_UP): each file axis is a model axis and a sign.
+_Z_UP_AXES = {"x": ("x", 1.0), "y": ("z", -1.0), "z": ("y", 1.0)}
+
+
+def _stand_up(hierarchy: BvhHierarchy, names: list[str], frames: np.ndarray) -> list[str]:
+    """A Z-up file's skeleton and motion turned into Y up, exactly: offsets and End Sites turned, each channel
+    renamed by the axis its file axis becomes and its values negated where that axis is the negative one (a
+    rotation about the file's y is one about -z: R_y(a) turned is R_z(-a)). `frames` is changed in place; the
+    channel names are returned, `hierarchy.stood_up_from` says "z"."""
+    turned = {}
+    for joint in hierarchy.joints:
+        joint.offset = _turned(joint.offset)
+        joint.ends = [_turned(end) for end in joint.ends]
+        dofs = []
+        for dof in joint.channels:
+            axis, sign = _Z_UP_AXES[dof[1]]
+            dofs.append(dof[0] + axis)
+            turned[f"{joint.name}.{dof}"] = (f"{joint.name}.{dof[0]}{axis}", sign)
+        joint.channels = dofs
+    hierarchy.stood_up_from = "z"
+    out = []
+    for k, name in enumerate(names):
+        name, sign = turned[name]
+        if sign < 0:
+            frames[:, k] = -frames[:, k]
+        out.append(name)
+    return out
+
+
+def _turned(vector: np.ndarray) -> np.ndarray:
+    x, y, z = vector
+    return np.array([x, z, -y], dtype=float)
 
 
 def _read_hierarchy(path: str, lines: list[str]):

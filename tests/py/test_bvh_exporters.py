@@ -1,0 +1,80 @@
+"""BVH files as other exporters than primctl's write them: Z up, a frame count that is not the file's, tabs."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from conftest import run_primctl
+from primctl import data
+from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
+from primctl.mocap import read_amc, read_asf, read_bvh
+from primctl.mocap.bvh import write_bvh
+
+FRAMES = 2400  # 20 s of 86_01: walking, then jumping
+
+
+@pytest.fixture(scope="module")
+def y_up(tmp_path_factory):
+    """The first 20 s of 86_01 as a BVH file of subject 86's skeleton, Y up (BVH's own), in centimetres."""
+    skeleton = read_asf(data.CMU / "86.asf")
+    motion = read_amc(data.recording("86_01"), skeleton=skeleton)
+    hierarchy = asf_hierarchy(skeleton)
+    names, frames = asf_motion_as_bvh(skeleton, hierarchy, motion.channel_names, motion.frames[:FRAMES])
+    path = tmp_path_factory.mktemp("bvh") / "take.bvh"
+    write_bvh(path, hierarchy, names, frames, 120.0)
+    return path
+
+
+def _written_z_up(text: str) -> str:
+    """A Y-up BVH file written Z up as 3ds Max or Blender write theirs: offsets and positions (x, y, z) -> (x, -z, y);
+    a rotation about y is one about z, one about z one about -y, so each channel is renamed and a z one negated,
+    each value staying in its column (its joint's rotation in the file's axes, the same Euler sequence)."""
+    out, kinds, motion = [], [], False
+    for line in text.splitlines():
+        words = line.split()
+        pad = line[:len(line) - len(line.lstrip())]
+        if words and words[0] == "OFFSET":
+            x, y, z = (float(v) for v in words[1:])
+            line = f"{pad}OFFSET {x:.6f} {-z:.6f} {y:.6f}"
+        elif words and words[0] == "CHANNELS":
+            kinds += words[2:]
+            line = pad + " ".join(words[:2] + [{"Y": "Z", "Z": "Y"}.get(k[0], k[0]) + k[1:] for k in words[2:]])
+        elif words and words[0] == "MOTION":
+            motion = True
+        elif motion and len(words) == len(kinds):
+            line = " ".join(f"{-float(v) if k[0] == 'Z' else float(v):.6f}" for v, k in zip(words, kinds))
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def _learned(report) -> list[tuple]:
+    return [(s["start"], s["end"], s["node"], s["recognized"]) for s in json.loads(report.read_text())["segments"]]
+
+
+def test_a_z_up_bvh_reads_and_learns_as_its_y_up_original(tmp_path, y_up):
+    # A Z-up file's channels were named by its own axes: its `lfemur.rz` (the turn about the vertical) was matched
+    # by name with the Y-up file's `lfemur.rz` (about the front), so the same take written Z up, learned into the
+    # knowledge base of its Y-up original, was recognised in 6 of 15 segments of 86_01 against 13 for the Y-up
+    # file again. It is read as the Y-up file it stands for.
+    z_up = tmp_path / "take_z.bvh"
+    z_up.write_text(_written_z_up(y_up.read_text()))
+    original, turned = read_bvh(y_up), read_bvh(z_up)
+    assert turned.hierarchy.stood_up_from == "z" and original.hierarchy.stood_up_from is None
+    assert sorted(turned.channel_names) == sorted(original.channel_names)
+    columns = [turned.channel_names.index(name) for name in original.channel_names]
+    np.testing.assert_allclose(turned.frames[:, columns], original.frames, rtol=0, atol=1e-6)
+    for a, b in zip(original.hierarchy.joints, turned.hierarchy.joints):
+        np.testing.assert_allclose(b.offset, a.offset, atol=1e-6)
+        assert sorted(b.channels) == sorted(a.channels)
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", y_up, "--kb", kb)
+    shutil.copy(kb, tmp_path / "twin.sqlite")
+    run_primctl("learn", y_up, "--kb", kb, "--report", tmp_path / "again.json")
+    run_primctl("learn", z_up, "--kb", tmp_path / "twin.sqlite", "--report", tmp_path / "z.json")
+    again, z = _learned(tmp_path / "again.json"), _learned(tmp_path / "z.json")
+    assert sum(recognized for *_, recognized in again) >= 3
+    assert z == again
+    result = run_primctl("model", "from-bvh", z_up, "-o", tmp_path / "z.urdf")
+    assert "Z up" in result.stderr and "read stood up in Y up" in result.stderr, result.stderr
