@@ -78,3 +78,29 @@ def test_a_z_up_bvh_reads_and_learns_as_its_y_up_original(tmp_path, y_up):
     assert z == again
     result = run_primctl("model", "from-bvh", z_up, "-o", tmp_path / "z.urdf")
     assert "Z up" in result.stderr and "read stood up in Y up" in result.stderr, result.stderr
+
+
+def test_a_frame_count_below_the_file_s_frames_is_said_and_every_frame_read(tmp_path, y_up):
+    # Frames that said fewer frames than the file has (an exporter counting its reference pose out, a file cut
+    # by hand) refused the whole take, naming its last line, where one that said more was read with a warning.
+    lines = y_up.read_text().splitlines()
+    at = next(k for k, line in enumerate(lines) if line.startswith("Frames:"))
+    lines[at] = f"Frames: {FRAMES - 10}"
+    path = tmp_path / "counted.bvh"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.warns(UserWarning, match=rf"counted.bvh:{at + 1}: Frames says {FRAMES - 10}, the file has {FRAMES} "
+                                         rf"complete frames \(lines {at + 3} to {at + 2 + FRAMES}\); read all"):
+        motion = read_bvh(path)
+    np.testing.assert_array_equal(motion.frames, read_bvh(y_up).frames)
+    result = run_primctl("segment", path, "--report", tmp_path / "seg.json")
+    assert f"counted.bvh:{at + 1}: Frames says" in result.stderr
+
+
+def test_a_motion_header_written_with_tabs_reads(tmp_path, y_up):
+    # "Frame<TAB>Time:" (a writer separating every word with tabs) was refused: "expected 'Frames: N' and 'Frame
+    # Time: T' after MOTION".
+    path = tmp_path / "tabs.bvh"
+    path.write_text(y_up.read_text().replace("Frame Time:", "Frame\tTime:\t").replace(" ", "\t"))
+    motion = read_bvh(path)
+    assert motion.frame_rate == pytest.approx(120.0)
+    np.testing.assert_allclose(motion.frames, read_bvh(y_up).frames, rtol=0, atol=0)

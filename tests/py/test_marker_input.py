@@ -90,7 +90,7 @@ def test_bvh_reads_channels_rate_and_root(tmp_path):
 
 @pytest.mark.parametrize("change, line, needle", [
     (("1 2 3 0 0 0 11 21 31", "1 2 3 0 0 0 11 21"), 20, "8 values, the hierarchy declares 9 channels"),
-    (("Frames: 3", "Frames: 2"), 21, "Frames says 2, the file has 3"),
+    (("1 2 3 0 0 0 10 20 30\n1 2 3 0 0 0 11 21 31\n1 2 3 0 0 0 12 22 32", ""), 17, "Frames says 3, the file has 0"),
     (("CHANNELS 3 Zrotation", "CHANNELS 4 Zrotation"), 9, "CHANNELS says 4 but lists 3"),
 ])
 def test_bvh_errors_name_file_and_line(tmp_path, change, line, needle):

@@ -234,7 +234,7 @@ def _read_motion(path: str, lines: list[str], number: int, names: list[str]):
         text = lines[at - 1].strip()
         if text:
             label, _, value = text.partition(":")
-            header[label.strip().lower()] = (at, value.strip())
+            header[" ".join(label.split()).lower()] = (at, value.strip())  # ("Frame\tTime:" as "Frame Time:")
         at += 1
     try:
         frame_count = int(header["frames"][1])
@@ -275,8 +275,14 @@ def _read_motion(path: str, lines: list[str], number: int, names: list[str]):
     elif len(rows) < frame_count and rows:
         warn_input(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)} (cut short?); read "
                                      f"those {len(rows)}")
-    elif len(rows) != frame_count:
-        raise MocapFormatError(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)}")
+    elif len(rows) > frame_count:
+        # An exporter that counts its frames but one (the reference pose it writes first, say), or a file edited
+        # by hand: every complete frame of the file is read, and the count its header gives is said.
+        warn_input(path, header["frames"][0], f"Frames says {frame_count}, the file has {len(rows)} complete "
+                                              f"frames (lines {row_lines[0]} to {row_lines[-1]}); read all "
+                                              f"{len(rows)}")
+    elif len(rows) != frame_count:  # (Frames says some, the file has none)
+        raise MocapFormatError(path, header["frames"][0], f"Frames says {frame_count}, the file has {len(rows)}")
     return rate, rows, row_lines
 
 
