@@ -2,6 +2,7 @@
 
 import json
 import shutil
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -9,8 +10,8 @@ import pytest
 from conftest import run_primctl
 from primctl import data
 from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
-from primctl.mocap import read_amc, read_asf, read_bvh
-from primctl.mocap.bvh import write_bvh
+from primctl.mocap import MocapFormatError, read_amc, read_asf, read_bvh
+from primctl.mocap.bvh import _read_hierarchy, _read_motion, write_bvh
 
 FRAMES = 2400  # 20 s of 86_01: walking, then jumping
 
@@ -104,3 +105,59 @@ def test_a_motion_header_written_with_tabs_reads(tmp_path, y_up):
     motion = read_bvh(path)
     assert motion.frame_rate == pytest.approx(120.0)
     np.testing.assert_allclose(motion.frames, read_bvh(y_up).frames, rtol=0, atol=0)
+
+
+def _synthetic(frames: int, joints: int = 30) -> tuple[list[str], np.ndarray]:
+    """A BVH file's lines of a ROOT and `joints` joints below it, and its frames' values (random, 6 decimals)."""
+    rng = np.random.default_rng(0)
+    lines = ["HIERARCHY", "ROOT Hips", "{", "  OFFSET 0 0 0",
+             "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"]
+    for j in range(joints):
+        lines += [f"  JOINT J{j}", "  {", "    OFFSET 0 1 0", "    CHANNELS 3 Zrotation Xrotation Yrotation",
+                  "    End Site", "    {", "      OFFSET 0 1 0", "    }", "  }"]
+    lines += ["}", "MOTION", f"Frames: {frames}", "Frame Time: 0.008333"]
+    values = np.round(rng.uniform(-180, 180, (frames, 6 + 3 * joints)), 6)
+    return lines + [" ".join(f"{v:.6f}" for v in row) for row in values], values
+
+
+def test_a_long_take_s_frames_are_read_in_little_more_memory_than_they_take(tmp_path):
+    # A list of Python floats per frame took 4.3 times the frames' own 8 bytes a value (a 91,580-frame BVH of 87 MB:
+    # 647 MB at the peak, an hour at 120 Hz some 3 GB); blocks of lines parsed at once take about twice.
+    lines, values = _synthetic(20000)
+    path = str(tmp_path / "long.bvh")
+    _, _, _, names, motion_line = _read_hierarchy(path, lines)
+    tracemalloc.start()
+    try:
+        _, rows, row_lines = _read_motion(path, lines, motion_line, names)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    np.testing.assert_array_equal(np.asarray(rows), values)
+    assert row_lines[0] == motion_line + 3 and row_lines[-1] == len(lines)
+    assert peak < 2.5 * values.nbytes, peak / values.nbytes
+
+
+@pytest.mark.parametrize("frame, edit, needle", [
+    (5000, lambda text: text + " 1.5", "97 values, the hierarchy declares 96 channels"),
+    (7000, lambda text: text.replace(".", "x", 1), "a value is not a number"),
+    (9000, lambda text: text.replace(".", ",", 1), "a value is not a number"),
+])
+def test_a_bad_line_deep_in_a_long_take_is_named(tmp_path, frame, edit, needle):
+    lines, _ = _synthetic(12000)
+    at = len(lines) - 12000 + frame  # (the frame's line, counted from 1)
+    lines[at - 1] = edit(lines[at - 1])
+    path = tmp_path / "long.bvh"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(MocapFormatError) as error:
+        read_bvh(path)
+    assert f"long.bvh:{at}: {needle}" in str(error.value)
+
+
+def test_a_long_take_cut_in_its_last_line_keeps_the_frames_before(tmp_path):
+    lines, values = _synthetic(10000)
+    path = tmp_path / "cut.bvh"
+    path.write_text("\n".join(lines)[:-30])
+    with pytest.warns(UserWarning, match=rf"cut.bvh:{len(lines)}: cut mid-frame: its last line has 9\d of 96 values; "
+                                         r"read the 9999 complete frames before it"):
+        motion = read_bvh(path)
+    assert len(motion.frames) == 9999

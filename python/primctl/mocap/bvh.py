@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 
 import numpy as np
 
@@ -250,29 +251,38 @@ def _read_motion(path: str, lines: list[str], number: int, names: list[str]):
     last = len(lines)
     while last >= at and not lines[last - 1].strip():
         last -= 1
-    rows, row_lines = [], []
+    # The frames in blocks of lines, each parsed at once (numpy's text parser: twice as fast as a float per value,
+    # 8 bytes a value where a list of floats per frame took four times that); a block it cannot parse whole, or
+    # whose lines do not all hold a value per channel, is read line by line to say where and what.
+    width = len(names)
+    numbered = [k for k in range(at, last + 1) if lines[k - 1].strip()]
+    blocks, row_lines = [], []
     truncated = None
-    for k in range(at, len(lines) + 1):
-        text = lines[k - 1].split()
-        if not text:
-            continue
-        if len(text) != len(names):
-            if k == last and rows and len(text) < len(names):
-                truncated = f"its last line has {len(text)} of {len(names)} values"
-                break
-            raise MocapFormatError(path, k, f"{len(text)} values, the hierarchy declares {len(names)} channels")
-        try:
-            rows.append([float(v) for v in text])
-            row_lines.append(k)
-        except ValueError:
-            if k == last and rows:
-                truncated = "its last line is cut short"
-                break
-            raise MocapFormatError(path, k, "a value is not a number") from None
+    for start in range(0, len(numbered), _BLOCK_LINES):
+        block = numbered[start:start + _BLOCK_LINES]
+        texts = [lines[k - 1] for k in block]
+        values = None
+        if all(len(text.split()) == width for text in texts):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("error", DeprecationWarning)  # (numpy's word for unparsed text)
+                    values = np.fromstring(" ".join(texts), dtype=np.float64, sep=" ")
+            except (ValueError, DeprecationWarning):
+                values = None
+            if values is not None and values.size != width * len(block):
+                values = None
+        if values is None:
+            values, truncated = _rows_one_by_one(path, lines, block, width, last, bool(row_lines))
+            block = block[:len(values)]
+        blocks.append(values.reshape(len(block), width))
+        row_lines += block
+        if truncated is not None:
+            break
+    rows = np.concatenate(blocks) if blocks else np.zeros((0, width))
     if truncated is not None:
         warn_input(path, last, f"cut mid-frame: {truncated}; read the {len(rows)} complete frames before it"
                    + (f" (Frames says {frame_count})" if frame_count != len(rows) else ""))
-    elif len(rows) < frame_count and rows:
+    elif len(rows) < frame_count and len(rows):
         warn_input(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)} (cut short?); read "
                                      f"those {len(rows)}")
     elif len(rows) > frame_count:
@@ -284,6 +294,30 @@ def _read_motion(path: str, lines: list[str], number: int, names: list[str]):
     elif len(rows) != frame_count:  # (Frames says some, the file has none)
         raise MocapFormatError(path, header["frames"][0], f"Frames says {frame_count}, the file has {len(rows)}")
     return rate, rows, row_lines
+
+
+_BLOCK_LINES = 4096  # the frames' lines parsed at once
+
+
+def _rows_one_by_one(path: str, lines: list[str], block: list[int], width: int, last: int, before: bool):
+    """(values (n, width), what cut the file short or None) of the lines `block`, one by one: MocapFormatError
+    naming the line of one without a value per channel or with one that is not a number, unless it is the file's
+    last (`last`) after complete frames (`before`: frames read before this block), which is left out and said."""
+    rows = []
+    for k in block:
+        text = lines[k - 1].split()
+        if len(text) != width:
+            if k == last and (rows or before) and len(text) < width:
+                return np.array(rows, dtype=np.float64).reshape(-1, width), \
+                    f"its last line has {len(text)} of {width} values"
+            raise MocapFormatError(path, k, f"{len(text)} values, the hierarchy declares {width} channels")
+        try:
+            rows.append([float(v) for v in text])
+        except ValueError:
+            if k == last and (rows or before):
+                return np.array(rows, dtype=np.float64).reshape(-1, width), "its last line is cut short"
+            raise MocapFormatError(path, k, "a value is not a number") from None
+    return np.array(rows, dtype=np.float64).reshape(-1, width), None
 
 
 def _channel_line(path: str, number: int, words: list[str], joint: str) -> list[str]:
