@@ -161,3 +161,34 @@ def test_a_long_take_cut_in_its_last_line_keeps_the_frames_before(tmp_path):
                                          r"read the 9999 complete frames before it"):
         motion = read_bvh(path)
     assert len(motion.frames) == 9999
+
+
+# Blender's (Rigify's) names of subject 86's bones: a side after a dot, a chain numbered after a dot.
+BLENDER = {"root": "hips", "lhipjoint": "pelvis.L", "rhipjoint": "pelvis.R", "lfemur": "thigh.L", "rfemur": "thigh.R",
+           "ltibia": "shin.L", "rtibia": "shin.R", "lfoot": "foot.L", "rfoot": "foot.R", "ltoes": "toe.L",
+           "rtoes": "toe.R", "lowerback": "spine", "upperback": "spine.001", "thorax": "spine.002",
+           "lowerneck": "spine.003", "upperneck": "spine.004", "head": "spine.005", "lclavicle": "shoulder.L",
+           "rclavicle": "shoulder.R", "lhumerus": "upper_arm.L", "rhumerus": "upper_arm.R", "lradius": "forearm.L",
+           "rradius": "forearm.R", "lwrist": "wrist.L", "rwrist": "wrist.R", "lhand": "hand.L", "rhand": "hand.R",
+           "lfingers": "fingers.L", "rfingers": "fingers.R", "lthumb": "thumb.L", "rthumb": "thumb.R"}
+
+
+def test_bones_named_with_dots_as_blender_names_them_learn_as_the_same_take_named_otherwise(tmp_path, y_up):
+    # A channel's joint was what came before its first dot: thigh.L.rx and thigh.R.rx were both joint 'thigh', so
+    # input.exclude_joints could not name hand.L (refused as a joint the take does not have), the mirror image was
+    # none (the dof read 'L.rx'), and kb info could not say the pairs.
+    from primctl.config import DEFAULT_EXCLUDED_JOINTS
+    text = y_up.read_text()
+    for cmu, blender in BLENDER.items():
+        text = text.replace(f"ROOT {cmu}\n", f"ROOT {blender}\n").replace(f"JOINT {cmu}\n", f"JOINT {blender}\n")
+    renamed = tmp_path / "blender.bvh"
+    renamed.write_text(text)
+    settings = tmp_path / "blender.toml"
+    excluded = ", ".join(f'"{BLENDER.get(joint, joint)}"' for joint in DEFAULT_EXCLUDED_JOINTS)
+    settings.write_text(f"[input]\nexclude_joints = [{excluded}]\n")
+    run_primctl("learn", y_up, "--kb", tmp_path / "cmu.sqlite", "--report", tmp_path / "cmu.json")
+    run_primctl("learn", renamed, "--kb", tmp_path / "blender.sqlite", "--report", tmp_path / "blender.json",
+                "--config", settings)
+    assert _learned(tmp_path / "blender.json") == _learned(tmp_path / "cmu.json")
+    info = run_primctl("kb", "info", tmp_path / "blender.sqlite").stdout
+    assert "mirror image: 8 pairs of joints exchanged" in info and "foot.L / foot.R" in info, info

@@ -122,11 +122,12 @@ def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str]
 
 
 def _joint(name: str) -> str:
-    return name.split(".")[0]
+    """The joint of a channel `<joint>.<dof>`: all before the last dot (Blender's bones are named thigh.L)."""
+    return name.rpartition(".")[0] if "." in name else name
 
 
 def _dof(name: str) -> str:
-    return name.split(".", 1)[1] if "." in name else ""
+    return name.rpartition(".")[2] if "." in name else ""
 
 
 def _translation(name: str) -> bool:

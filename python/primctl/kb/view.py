@@ -29,8 +29,9 @@ def _mirror_text(mirror, channels: list[str]) -> str:
     if not mirror:
         return "none (segments are compared as they are)"
     of, _ = mirror
-    pairs = sorted({tuple(sorted((channels[k].split(".")[0], channels[j].split(".")[0])))
-                    for k, j in enumerate(of) if channels[k].split(".")[0] != channels[j].split(".")[0]})
+    joint = lambda name: name.rpartition(".")[0] if "." in name else name  # (Blender's bones: thigh.L)
+    pairs = sorted({tuple(sorted((joint(channels[k]), joint(channels[j]))))
+                    for k, j in enumerate(of) if joint(channels[k]) != joint(channels[j])})
     shown_pairs = ", ".join(f"{a} / {b}" for a, b in pairs[:4]) + (", ..." if len(pairs) > 4 else "")
     return f"{len(pairs)} pairs of joints exchanged ({shown_pairs}); segments are also compared as their image"
 

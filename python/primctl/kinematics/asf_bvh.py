@@ -23,7 +23,7 @@ WRITTEN_ORDER = ["rz", "ry", "rx"]  # the order each bone's BVH channels are wri
 def dof_named(name: str, skeleton: AsfSkeleton) -> str:
     """`<bone>.<k>` (an AMC read without its skeleton numbers its channels) as the k-th degree of freedom of the
     bone in `skeleton`, as motion_configurations reads it; any other name as it is."""
-    bone, _, dof = name.partition(".")
+    bone, _, dof = name.rpartition(".")
     if not dof.isdigit():
         return name
     try:

@@ -34,13 +34,19 @@ class Segmentation:
         return [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
+def channel_joint(name: str) -> str:
+    """The joint of a channel `<joint>.<dof>`: all before its last dot (Blender names its bones thigh.L, spine.001)."""
+    return name.rpartition(".")[0] if "." in name else name
+
+
 def select_channel_indices(channel_names: list[str], config: Config, what: str, root_joint: str = "root") -> list[int]:
     """The channels (named `<joint>.<dof>`) the [input] table keeps; "root" in input.exclude_joints stands for
     the stream's root joint whatever its name (a BVH's Hips)."""
     excluded = set(config.input.exclude_joints)
     if "root" in excluded:
         excluded.add(root_joint)
-    joints = {name.split(".")[0] for name in channel_names}
+    # (a channel is `<joint>.<dof>`, its joint all before the last dot: Blender names its bones thigh.L, spine.001)
+    joints = {channel_joint(name) for name in channel_names}
     # A joint named by hand that the stream lacks is a typo; the default list names CMU's hands and feet, which
     # other skeletons (a BVH's) do not have.
     typos = [j for j in config.input.exclude_joints
@@ -53,7 +59,7 @@ def select_channel_indices(channel_names: list[str], config: Config, what: str, 
         raise ConfigError(f"input.exclude_channels names channels {what} does not have: {unknown} "
                           f"(it has e.g. {channel_names[:4]})")
     chosen = [k for k, name in enumerate(channel_names)
-              if name.split(".")[0] not in excluded and name not in config.input.exclude_channels]
+              if channel_joint(name) not in excluded and name not in config.input.exclude_channels]
     if not chosen:
         raise ConfigError(f"input.exclude_joints / exclude_channels leave no channel of {what}")
     return chosen
@@ -171,7 +177,7 @@ def skeleton_mirror_map(names: list[str], body, tolerance: float = 0.05,
     reflection = np.diag([-1.0 if k == lateral else 1.0 for k in range(3)])
     of, sign = [], []
     for name in names:
-        joint, _, written = name.partition(".")
+        joint, _, written = name.rpartition(".")
         dof = written
         if written.isdigit() and not isinstance(body, BvhHierarchy) and joint in frames:  # an AMC's numbered dofs
             dofs = [d.lower() for d in body.dof_names(joint)]

@@ -213,7 +213,7 @@ class JointFramePoser:
     def _channel(self, name: str) -> str:
         """`<bone>.<k>` (an AMC read without its skeleton numbers its channels) as the k-th degree of freedom of
         the bone in the CMU skeleton, as motion_configurations reads it offline; any other name as it is."""
-        if self.skeleton is None or not name.partition(".")[2].isdigit():
+        if self.skeleton is None or not name.rpartition(".")[2].isdigit():
             return name
         if name not in self._numbered:
             self._numbered[name] = dof_named(name, self.skeleton)
