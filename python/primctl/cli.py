@@ -380,6 +380,10 @@ def _add_learning_commands(sub) -> argparse.ArgumentParser:
         evaluation.add_argument("--frame-rate", type=frame_rate,
                                 help="frame rate of the recordings, 1 to 10000 Hz (default: the one the reports say, "
                                      "as learn and segment write it; else 120, CMU's)")
+        evaluation.add_argument("--labels-rate", type=frame_rate,
+                                help="the frame rate the label files count frames at, 1 to 10000 Hz, each "
+                                     "recording's labels turned into its own frames (default: they count the "
+                                     "recording's; CMU's labels count 120 Hz frames, for a 30 Hz copy give 120)")
         evaluation.add_argument("--no-baselines", action="store_true",
                                 help="skip the fixed-length and KernelCPD baselines")
         if words == "eval segments":

@@ -169,3 +169,53 @@ def test_a_report_whose_frame_rate_is_no_float_is_scored_and_drawn_as_one_withou
         drawn = run_primctl("show", "segments", report, "-o", tmp_path / "t.svg", check=False)
         assert drawn.returncode == 0, drawn.stderr
         assert "86_01: 2 segments, 4579 frames (38.2 s at 120 Hz)" in (tmp_path / "t.svg").read_text()
+
+
+def _fixed_row(output: str) -> list[str]:
+    """The 86_01 row's fixed 2 s baseline (recall, precision, count) of eval segments' table."""
+    line = next(l for l in output.splitlines() if l.startswith("86_01"))
+    return line.split()[4:7]
+
+
+def test_a_copy_of_a_trial_at_another_rate_is_scored_against_labels_that_count_the_original_s_frames(tmp_path, cmu):
+    # CMU's labels count 120 Hz frames; a 30 Hz copy of the trial (as many data sets resample CMU) was scored with
+    # them as frames of its own: every boundary four times too late, recall 0.17 and a quarter of the labels. The
+    # labels' rate is said (--labels-rate) and each recording's labels counted in its own frames; the note says so.
+    import numpy as np
+
+    from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
+    from primctl.mocap import read_amc, read_asf
+    from primctl.mocap.bvh import write_bvh
+    skeleton = read_asf(cmu / "86.asf")
+    motion = read_amc(cmu / "86_01.amc.gz", skeleton=skeleton)
+    hierarchy = asf_hierarchy(skeleton)
+    names, frames = asf_motion_as_bvh(skeleton, hierarchy, motion.channel_names, motion.frames)
+    reports = {}
+    for rate, step in ((120, 1), (30, 4)):
+        folder = tmp_path / f"at{rate}"
+        folder.mkdir()
+        write_bvh(folder / "86_01.bvh", hierarchy, names, np.unwrap(frames[::step], period=360.0, axis=0), rate)
+        reports[rate] = folder / "seg.json"
+        run_primctl("segment", folder / "86_01.bvh", "--report", reports[rate])
+    labels = cmu / "86.segments.txt"
+    original = run_primctl("eval", "segments", reports[120], "--labels", labels)
+    unsaid = run_primctl("eval", "segments", reports[30], "--labels", labels)
+    assert "give it with --labels-rate" in unsaid.stderr and "has 1145 frames" in unsaid.stderr, unsaid.stderr
+    said = run_primctl("eval", "segments", reports[30], "--labels", labels, "--labels-rate", 120)
+    assert "labels of 86_01 go to frame" not in said.stderr, said.stderr
+    # The fixed 2 s segments are the same in time at both rates: against labels in the same frames, the same score.
+    assert _fixed_row(said.stdout) == _fixed_row(original.stdout) != _fixed_row(unsaid.stdout)
+    same = run_primctl("eval", "segments", reports[120], "--labels", labels, "--labels-rate", 120)
+    assert same.stdout == original.stdout
+
+
+def test_labels_counted_at_another_rate_keep_their_segments_in_time():
+    from primctl.evaluation.labels import GroundTruth
+    import numpy as np
+    truth = GroundTruth("86_01", 4579, ["walk", "jump", "walk"], np.array([0, 550, 1150]),
+                        np.array([[500, 600], [1101, 1201]]))
+    quarter = truth.counted_at(0.25)
+    assert quarter.frame_count == 1145 and quarter.labels == truth.labels
+    np.testing.assert_array_equal(quarter.starts, [0, 138, 288])  # (550 / 4 = 137.5 and 1150 / 4 = 287.5)
+    np.testing.assert_array_equal(quarter.boundary_windows, [[125, 150], [275, 301]])
+    assert truth.counted_at(1) is truth

@@ -143,11 +143,14 @@ def _node_parents(nodes) -> dict[int, int]:
             if isinstance(n, dict) and isinstance(n.get("id"), int) and isinstance(n.get("parent"), int)}
 
 
-def _collect(reports, truths, need_nodes: bool = False):
+def _collect(reports, truths, need_nodes: bool = False, labels_rate: float | None = None,
+             frame_rate: float | None = None):
     """The labelled runs of the reports' recordings: {row name: segments}, {row name: source file}, the node ids,
     the nodes' parents, and {row name: its labels}. A recording learned twice (again into one knowledge base, or
     two files of one name) is two rows, "86_01" and "86_01 (2)", each scored against the recording's labels.
-    rates: {row name: (the frame rate its report says, or None), ...} in the 6th place."""
+    rates: {row name: (the frame rate its report says, or None), ...} in the 6th place. labels_rate: the rate the
+    label files count frames at (--labels-rate), each recording's labels turned into its own frames (at the rate its
+    report says, else `frame_rate`, else CMU's); None: they count the recording's own frames."""
     by_recording, sources, labels, node_ids, parents, rates = {}, {}, {}, set(), {}, {}
     read = {}  # (source, its segments) -> the report it was read from
     for report_path in reports:
@@ -173,17 +176,23 @@ def _collect(reports, truths, need_nodes: bool = False):
             while row in by_recording:
                 again += 1
                 row = f"{name} ({again})"
-            if truths[name].frame_count > learned_frames(spans):
-                progress(f"note: the labels of {name} go to frame {truths[name].frame_count}, {shown(source)} in "
-                         f"{shown(report_path)} has {learned_frames(spans)} frames: scored over those")
-            elif truths[name].frame_count < learned_frames(spans):
-                progress(f"note: the labels of {name} end at frame {truths[name].frame_count}, {shown(source)} in "
-                         f"{shown(report_path)} has {learned_frames(spans)} frames: the rest is not scored")
-            by_recording[row], labels[row] = spans, truths[name]
-            sources[row] = resolve_source(source, report_path)
             rate = said.get(source)
             valid = is_finite_number(rate) and rate > 0
             rates[row] = (float(rate), f"{shown(source)} ({shown(report_path)})") if valid else None
+            own = float(rate) if valid else frame_rate or CMU_FRAME_RATE
+            truth = truths[name] if labels_rate is None else truths[name].counted_at(own / labels_rate)
+            frames = learned_frames(spans)
+            if truth.frame_count > frames:
+                # (labels of a trial at another rate than this copy of it: CMU's count 120 Hz frames)
+                hint = (f"; if the labels count frames at another rate than the recording's {own:g} Hz, give it "
+                        f"with --labels-rate" if labels_rate is None and truth.frame_count > 1.5 * frames else "")
+                progress(f"note: the labels of {name} go to frame {truth.frame_count}, {shown(source)} in "
+                         f"{shown(report_path)} has {frames} frames: scored over those{hint}")
+            elif truth.frame_count < frames:
+                progress(f"note: the labels of {name} end at frame {truth.frame_count}, {shown(source)} in "
+                         f"{shown(report_path)} has {frames} frames: the rest is not scored")
+            by_recording[row], labels[row] = spans, truth
+            sources[row] = resolve_source(source, report_path)
     if not by_recording:
         raise InputError(f"no recording of the reports has labels (the labels know {', '.join(sorted(truths))})")
     return by_recording, sources, node_ids, parents, labels, rates
@@ -213,7 +222,8 @@ def _scoring_rate(given, rates) -> float:
 
 
 def cmd_eval_segments(args) -> int:
-    by_recording, sources, _, _, truths, rates = _collect(args.reports, load_truths(args.labels))
+    by_recording, sources, _, _, truths, rates = _collect(args.reports, load_truths(args.labels),
+                                                          labels_rate=args.labels_rate, frame_rate=args.frame_rate)
     rate = _scoring_rate(args.frame_rate, rates)
     predicted = {name: (sources[name], [s["start"] for s in spans[1:]]) for name, spans in by_recording.items()}
     penalty = KERNEL_CPD_PENALTY if args.kernel_cpd_penalty is None else args.kernel_cpd_penalty
@@ -227,7 +237,8 @@ def cmd_eval_primitives(args) -> int:
     if args.apply_names and not os.path.exists(args.kb):
         raise KnowledgeBaseError(f"{shown(args.kb)}: no such knowledge base")
     by_recording, sources, node_ids, parents, truths, rates = _collect(args.reports, load_truths(args.labels),
-                                                                       need_nodes=True)
+                                                                       need_nodes=True, labels_rate=args.labels_rate,
+                                                                       frame_rate=args.frame_rate)
     rate = _scoring_rate(args.frame_rate, rates)
     evaluation = evaluate_learning(by_recording, truths, rate, node_count=max(1, len(node_ids)))
     print(f"learned primitives against labels (frames labelled by the tree node of their segment; {len(node_ids)} "

@@ -45,6 +45,18 @@ class GroundTruth:
     def boundaries(self) -> np.ndarray:
         return self.starts[1:]
 
+    def counted_at(self, factor: float) -> "GroundTruth":
+        """The same labels in the frames of a recording at `factor` times the rate they count frames at (a 30 Hz
+        copy of a trial CMU's labels count at 120 Hz: 0.25): each frame number times the factor, a segment's start
+        rounded, its boundary's window widened to the frames it reaches."""
+        if factor == 1:
+            return self
+        starts = np.maximum.accumulate(np.rint(self.starts * factor).astype(np.int64))
+        windows = np.stack([np.floor(self.boundary_windows[:, 0] * factor),
+                            np.ceil(self.boundary_windows[:, 1] * factor)], axis=1).astype(np.int64).reshape(-1, 2)
+        return dataclasses.replace(self, frame_count=max(1, int(round(self.frame_count * factor))), starts=starts,
+                                   boundary_windows=windows)
+
 
 def _is_count(word: str) -> bool:
     """A plain decimal integer of sane size (not '²', not 5000 digits)."""
