@@ -311,6 +311,9 @@ def add_naming_commands(kb_actions, pictures, evaluation) -> None:
     segments.add_argument("--frame-rate", type=_number_in(1.0, 10000.0),
                           help="frame rate of the recordings, for the time axis (default: the one the report says, "
                                "as learn writes it; else 120, CMU's)")
+    segments.add_argument("--labels-rate", type=_number_in(1.0, 10000.0),
+                          help="the frame rate the label files count frames at (default: the recordings'; CMU's "
+                               "labels count 120 Hz frames, for a 30 Hz copy give 120)")
     segments.add_argument("-o", "--output", required=True, help="picture to write (.png or .svg)")
 
 

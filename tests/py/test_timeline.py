@@ -238,3 +238,18 @@ def test_a_report_of_recordings_at_two_rates_draws_each_at_its_own(tmp_path):
               if t.text and "segments" in t.text]
     assert titles == ["take100.trc: 2 segments, 1500 frames (30.0 s at 50 Hz)",
                       "take150.c3d: 2 segments, 2250 frames (45.0 s at 50 Hz)"], titles
+
+
+def test_labels_counted_at_the_original_s_rate_are_drawn_in_a_copy_s_frames(tmp_path):
+    # A 30 Hz copy of 86_01 was drawn against CMU's labels, which count 120 Hz frames, as if they counted its own:
+    # 4579 frames "152.6 s at 30 Hz", the labels four times too long beside its 38 s. --labels-rate says theirs.
+    report = tmp_path / "r.json"
+    report.write_text(json.dumps({"segments": [{"source": "86_01.bvh", "start": 0, "end": 600, "node": 1},
+                                               {"source": "86_01.bvh", "start": 600, "end": 1145, "node": 2}],
+                                  "frame_rates": {"86_01.bvh": 30.0}}))
+    labels = data.CMU / "86.segments.txt"
+    unsaid = timeline.timeline(report, [labels], {"86_01.bvh": 30.0})
+    said = timeline.timeline(report, [labels], {"86_01.bvh": 30.0}, labels_rate=120.0)
+    assert unsaid.bands[0].frames == 4579 and said.bands[0].frames == 1145
+    result = run_primctl("show", "segments", report, "--labels", labels, "--labels-rate", 120, "-o", tmp_path / "t.svg")
+    assert "1145 frames (38.2 s at 30 Hz)" in (tmp_path / "t.svg").read_text(), result.stderr

@@ -159,7 +159,7 @@ def cmd_show_segments(args) -> int:
         said = read_report_segments(args.report)[1].get("frame_rates")
         rate = {str(source): float(r) for source, r in said.items()
                 if is_finite_number(r) and r > 0} if isinstance(said, dict) else {}
-    picture = timeline.timeline(args.report, labels, rate)
+    picture = timeline.timeline(args.report, labels, rate, labels_rate=args.labels_rate)
     path = timeline.write(picture, args.output)
     labelled = sum(1 for band in picture.bands if "labels" in band.rows)
     for band in picture.bands:

@@ -107,9 +107,12 @@ def _runs(labels) -> list[tuple[int, int, object]]:
     return runs
 
 
-def timeline(report_path, label_paths=(), frame_rate: float | dict[str, float] = 120.0) -> Timeline:
+def timeline(report_path, label_paths=(), frame_rate: float | dict[str, float] = 120.0,
+             labels_rate: float | None = None) -> Timeline:
     """The timeline of every recording of a learn report (primctl learn --report, primctl kb report); the labels
-    of those the label files know drawn beneath. frame_rate: one for all, or {source: Hz} (120 for one it lacks)."""
+    of those the label files know drawn beneath. frame_rate: one for all, or {source: Hz} (120 for one it lacks).
+    labels_rate: the rate the label files count frames at (each recording's labels counted in its own frames;
+    None: they count the recording's own)."""
     rates = frame_rate if isinstance(frame_rate, dict) else {}
     default_rate = 120.0 if isinstance(frame_rate, dict) else float(frame_rate)
     by_source, whole = read_report_segments(report_path)  # (source, segments) per run
@@ -132,6 +135,8 @@ def timeline(report_path, label_paths=(), frame_rate: float | dict[str, float] =
     for source, segments in by_source:
         frame_rate = rates.get(source, default_rate)
         truth = truths.get(recording_name(source))
+        if truth is not None and labels_rate is not None:
+            truth = truth.counted_at(frame_rate / labels_rate)
         frames = max(segments[-1]["end"], truth.frame_count if truth else 0)
         first = segments[0]["start"]  # (0 but for a stream of the bus)
         span = f"{frames} frames" if first == 0 else f"frames {first} to {frames}"
