@@ -13,7 +13,7 @@ import c3d
 import numpy as np
 import pytest
 
-from c3d_bytes import rewrite
+from c3d_bytes import rewrite, with_unlabelled_points_first
 from conftest import run_primctl
 from primctl import data
 from primctl.kinematics.markerset import MARKER_SETS
@@ -239,3 +239,19 @@ def test_show_pose_says_the_file_s_own_frame_numbers(tmp_path):
 
     poses = quietly(recording_pose, f"{capture}@5")
     assert poses.label.startswith("pig_movement.c3d frame 5 (the file's 700;"), poses.label
+
+
+def test_a_take_of_more_than_255_points_reads_the_labels_beyond_them_from_labels2(tmp_path):
+    # C3D holds at most 255 labels in POINT:LABELS; a take of more points (two subjects, a lab's unlabelled
+    # reconstructions) has the rest in LABELS2, LABELS3, ...: here the take's own 41 markers are points 260 to 300.
+    original = quietly(read_c3d_points, data.capture("cmu_135_02"))
+    path = tmp_path / "many.c3d"
+    with_unlabelled_points_first(data.capture("cmu_135_02"), path, 259)
+    with open(path, "rb") as handle:
+        reader = quietly(c3d.Reader, handle)
+        assert reader.point_used == 300 and reader.get("POINT:LABELS2") is not None
+    read = quietly(read_c3d_points, path)
+    assert read.names == original.names and len(read.extra) == 259 and read.prefix == original.prefix
+    np.testing.assert_array_equal(read.positions, original.positions)
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
+    assert "41 of its 41 markers found" in result.stderr and "259 points that are not markers ignored" in result.stderr

@@ -138,3 +138,48 @@ def rewrite(source, target, processor: str = "intel", integer: bool = False, flo
     out[at + 2 + out[at + 1]:at + 4 + out[at + 1]] = encoding.ints([new_data_block])
     with open(target, "wb") as handle:
         handle.write(bytes(out))
+
+
+def with_unlabelled_points_first(source, target, extra: int) -> None:
+    """The Intel float C3D file `source` (without analog data) written to `target` with `extra` unlabelled points
+    (`*0`, `*1`, ..., every sample a gap) before its own, so that a file of more than 255 points has the labels
+    beyond the 255th in POINT:LABELS2, as C3D stores them (its own points last: those are the ones there)."""
+    raw = open(source, "rb").read()
+    points, analog_words = struct.unpack("<hh", raw[2:6])
+    first, last = struct.unpack("<HH", raw[6:10])
+    data_block, = struct.unpack("<H", raw[16:18])
+    assert analog_words == 0 and raw[512 * (raw[0] - 1) + 3] == PROCESSORS["intel"], source
+    records = _records(raw, 512 * (raw[0] - 1))
+    frames, total = last - first + 1, points + extra
+    own = np.frombuffer(raw, "<f4", count=frames * 4 * points, offset=512 * (data_block - 1))
+    body = np.zeros((frames, total, 4), "<f4")
+    body[:, :extra, 3] = -1.0
+    body[:, extra:] = own.reshape(frames, points, 4)
+    labels = _parameter(records, "POINT", "LABELS")
+    width = labels["shape"][0]
+    every = [f"*{k}".ljust(width).encode() for k in range(extra)] + [
+        labels["data"][k * width:(k + 1) * width] for k in range(labels["shape"][1])]
+    labels["shape"], labels["data"] = [width, min(total, 255)], b"".join(every[:255])
+    group = labels["group"]
+    more = [{"length": len(f"LABELS{k + 2}"), "group": group, "name": f"LABELS{k + 2}".encode(), "kind": -1,
+             "shape": [width, len(every[at:at + 255])], "data": b"".join(every[at:at + 255]), "description": b""}
+            for k, at in enumerate(range(255, total, 255))]
+    place = records.index(labels) + 1
+    records[place:place] = more
+    descriptions = _parameter(records, "POINT", "DESCRIPTIONS")
+    descriptions["shape"] = [descriptions["shape"][0], min(total, 255)]
+    descriptions["data"] = b" " * (descriptions["shape"][0] * min(total, 255))
+    _parameter(records, "POINT", "USED")["data"] = struct.pack("<h", total)
+    parameters = _encoded(records, _Encoding("intel"))
+    blocks = (4 + len(parameters) + 511) // 512
+    new_data_block = raw[0] + blocks
+    header = bytearray(raw[:512])
+    header[2:4] = struct.pack("<h", total)
+    header[16:18] = struct.pack("<H", new_data_block)
+    section = bytes([0, 0x50, blocks, PROCESSORS["intel"]]) + parameters
+    out = bytearray(header) + section + bytes(512 * blocks - len(section))
+    out += body.tobytes() + bytes(-body.nbytes % 512)
+    at = out.index(b"DATA_START", 512) + len(b"DATA_START") + 2  # POINT:DATA_START names the first data block
+    out[at + 2 + out[at + 1]:at + 4 + out[at + 1]] = struct.pack("<h", new_data_block)
+    with open(target, "wb") as handle:
+        handle.write(bytes(out))
