@@ -2,12 +2,13 @@
 unwrapped in time: continuous through half a turn), the frame rate from `Frame Time`. The first joint is the root
 (`Motion.root_joint`). The hierarchy (each joint's parent, OFFSET and channels, and the End Sites) comes with it
 (`Motion.hierarchy`, a BvhHierarchy): the skeleton the angles turn, which primctl.kinematics.bvh_urdf makes a
-body model of."""
+body model of. A file written Z up is read as the Y-up file it stands for (skeleton and channels turned)."""
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 
 import numpy as np
 
@@ -38,6 +39,7 @@ class BvhHierarchy:
 
     path: str
     joints: list[BvhJoint]
+    stood_up_from: str | None = None  # "z": the file was written Z up and is read turned into Y up (read_bvh)
 
     @property
     def root(self) -> BvhJoint:
@@ -62,13 +64,56 @@ def read_bvh(path) -> Motion:
         seen = np.isfinite(frames[:, k])
         if name.rsplit(".", 1)[1].startswith("r") and seen.sum() > 1:
             frames[seen, k] = np.unwrap(frames[seen, k], period=360.0)
+    for joint in hierarchy:
+        joint.ends = [where[0] for where in joint.ends]
+    skeleton = BvhHierarchy(path, hierarchy)
+    # A Z-up exporter's file (3ds Max, Blender, some MotionBuilder set-ups) is read as the Y-up file it stands
+    # for: its channels named by the axes of BVH's Y up, so that a joint's turn about the vertical is its `ry`
+    # whatever the exporter's up, and the same motion written Z up and Y up gives the same channels (matched by
+    # name into a knowledge base, drawn, retargeted and exported alike).
+    from primctl.kinematics.bvh_urdf import up_axis  # (the skeleton's up is told from its joints' body parts)
+    if up_axis(skeleton) == "z":
+        names = _stand_up(skeleton, names, frames)
     motion = Motion(path=path, joints=joints, joint_widths=widths, channel_names=names, frames=frames,
                     frame_rate=rate, first_frame_number=0, skeleton=None)
     motion.root_joint = joints[0] if joints else "root"
-    for joint in hierarchy:
-        joint.ends = [where[0] for where in joint.ends]
-    motion.hierarchy = BvhHierarchy(path, hierarchy)
+    motion.hierarchy = skeleton
     return motion
+
+
+# A Z-up file's axes in BVH's Y up: the quarter turn about x, (x, y, z) -> (x, z, -y) (its front, -y, then faces
+# +z as BVH's does; kinematics/bvh_urdf.py Z_UP_TO_Y_UP): each file axis is a model axis and a sign.
+_Z_UP_AXES = {"x": ("x", 1.0), "y": ("z", -1.0), "z": ("y", 1.0)}
+
+
+def _stand_up(hierarchy: BvhHierarchy, names: list[str], frames: np.ndarray) -> list[str]:
+    """A Z-up file's skeleton and motion turned into Y up, exactly: offsets and End Sites turned, each channel
+    renamed by the axis its file axis becomes and its values negated where that axis is the negative one (a
+    rotation about the file's y is one about -z: R_y(a) turned is R_z(-a)). `frames` is changed in place; the
+    channel names are returned, `hierarchy.stood_up_from` says "z"."""
+    turned = {}
+    for joint in hierarchy.joints:
+        joint.offset = _turned(joint.offset)
+        joint.ends = [_turned(end) for end in joint.ends]
+        dofs = []
+        for dof in joint.channels:
+            axis, sign = _Z_UP_AXES[dof[1]]
+            dofs.append(dof[0] + axis)
+            turned[f"{joint.name}.{dof}"] = (f"{joint.name}.{dof[0]}{axis}", sign)
+        joint.channels = dofs
+    hierarchy.stood_up_from = "z"
+    out = []
+    for k, name in enumerate(names):
+        name, sign = turned[name]
+        if sign < 0:
+            frames[:, k] = -frames[:, k]
+        out.append(name)
+    return out
+
+
+def _turned(vector: np.ndarray) -> np.ndarray:
+    x, y, z = vector
+    return np.array([x, z, -y], dtype=float)
 
 
 def _read_hierarchy(path: str, lines: list[str]):
@@ -190,7 +235,7 @@ def _read_motion(path: str, lines: list[str], number: int, names: list[str]):
         text = lines[at - 1].strip()
         if text:
             label, _, value = text.partition(":")
-            header[label.strip().lower()] = (at, value.strip())
+            header[" ".join(label.split()).lower()] = (at, value.strip())  # ("Frame\tTime:" as "Frame Time:")
         at += 1
     try:
         frame_count = int(header["frames"][1])
@@ -206,34 +251,73 @@ def _read_motion(path: str, lines: list[str], number: int, names: list[str]):
     last = len(lines)
     while last >= at and not lines[last - 1].strip():
         last -= 1
-    rows, row_lines = [], []
+    # The frames in blocks of lines, each parsed at once (numpy's text parser: twice as fast as a float per value,
+    # 8 bytes a value where a list of floats per frame took four times that); a block it cannot parse whole, or
+    # whose lines do not all hold a value per channel, is read line by line to say where and what.
+    width = len(names)
+    numbered = [k for k in range(at, last + 1) if lines[k - 1].strip()]
+    blocks, row_lines = [], []
     truncated = None
-    for k in range(at, len(lines) + 1):
-        text = lines[k - 1].split()
-        if not text:
-            continue
-        if len(text) != len(names):
-            if k == last and rows and len(text) < len(names):
-                truncated = f"its last line has {len(text)} of {len(names)} values"
-                break
-            raise MocapFormatError(path, k, f"{len(text)} values, the hierarchy declares {len(names)} channels")
-        try:
-            rows.append([float(v) for v in text])
-            row_lines.append(k)
-        except ValueError:
-            if k == last and rows:
-                truncated = "its last line is cut short"
-                break
-            raise MocapFormatError(path, k, "a value is not a number") from None
+    for start in range(0, len(numbered), _BLOCK_LINES):
+        block = numbered[start:start + _BLOCK_LINES]
+        texts = [lines[k - 1] for k in block]
+        values = None
+        if all(len(text.split()) == width for text in texts):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("error", DeprecationWarning)  # (numpy's word for unparsed text)
+                    values = np.fromstring(" ".join(texts), dtype=np.float64, sep=" ")
+            except (ValueError, DeprecationWarning):
+                values = None
+            if values is not None and values.size != width * len(block):
+                values = None
+        if values is None:
+            values, truncated = _rows_one_by_one(path, lines, block, width, last, bool(row_lines))
+            block = block[:len(values)]
+        blocks.append(values.reshape(len(block), width))
+        row_lines += block
+        if truncated is not None:
+            break
+    rows = np.concatenate(blocks) if blocks else np.zeros((0, width))
     if truncated is not None:
         warn_input(path, last, f"cut mid-frame: {truncated}; read the {len(rows)} complete frames before it"
                    + (f" (Frames says {frame_count})" if frame_count != len(rows) else ""))
-    elif len(rows) < frame_count and rows:
+    elif len(rows) < frame_count and len(rows):
         warn_input(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)} (cut short?); read "
                                      f"those {len(rows)}")
-    elif len(rows) != frame_count:
-        raise MocapFormatError(path, len(lines), f"Frames says {frame_count}, the file has {len(rows)}")
+    elif len(rows) > frame_count:
+        # An exporter that counts its frames but one (the reference pose it writes first, say), or a file edited
+        # by hand: every complete frame of the file is read, and the count its header gives is said.
+        warn_input(path, header["frames"][0], f"Frames says {frame_count}, the file has {len(rows)} complete "
+                                              f"frames (lines {row_lines[0]} to {row_lines[-1]}); read all "
+                                              f"{len(rows)}")
+    elif len(rows) != frame_count:  # (Frames says some, the file has none)
+        raise MocapFormatError(path, header["frames"][0], f"Frames says {frame_count}, the file has {len(rows)}")
     return rate, rows, row_lines
+
+
+_BLOCK_LINES = 4096  # the frames' lines parsed at once
+
+
+def _rows_one_by_one(path: str, lines: list[str], block: list[int], width: int, last: int, before: bool):
+    """(values (n, width), what cut the file short or None) of the lines `block`, one by one: MocapFormatError
+    naming the line of one without a value per channel or with one that is not a number, unless it is the file's
+    last (`last`) after complete frames (`before`: frames read before this block), which is left out and said."""
+    rows = []
+    for k in block:
+        text = lines[k - 1].split()
+        if len(text) != width:
+            if k == last and (rows or before) and len(text) < width:
+                return np.array(rows, dtype=np.float64).reshape(-1, width), \
+                    f"its last line has {len(text)} of {width} values"
+            raise MocapFormatError(path, k, f"{len(text)} values, the hierarchy declares {width} channels")
+        try:
+            rows.append([float(v) for v in text])
+        except ValueError:
+            if k == last and (rows or before):
+                return np.array(rows, dtype=np.float64).reshape(-1, width), "its last line is cut short"
+            raise MocapFormatError(path, k, "a value is not a number") from None
+    return np.array(rows, dtype=np.float64).reshape(-1, width), None
 
 
 def _channel_line(path: str, number: int, words: list[str], joint: str) -> list[str]:
