@@ -153,6 +153,10 @@ void bind_segmentation(py::module_& m) {
         .def_property_readonly("counters", &Segmenter::counters)
         .def_property_readonly("kernel_width", &Segmenter::kernel_width,
                                "sigma in use (0 before the rule of thumb ran)")
+        .def_property_readonly("kernel_width_points", &Segmenter::kernel_width_points,
+                               "points the rule of thumb took (those of motion, or all held where too few moved)")
+        .def_property_readonly("still_points_passed", &Segmenter::still_points_passed,
+                               "points of a still start longer than the held points, passed on without the rule")
         .def_property_readonly("point_dimension", &Segmenter::point_dimension)
         .def_property_readonly("boundary_shift", &Segmenter::boundary_shift);
 

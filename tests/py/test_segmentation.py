@@ -130,6 +130,28 @@ def test_a_recording_that_starts_standing_still_is_segmented_as_the_recording(cm
     assert 0.7 * len(alone.boundaries) <= len(inside) <= 1.5 * len(alone.boundaries)
 
 
+def test_a_recording_that_starts_standing_still_longer_than_the_held_points_is_segmented_as_the_recording(cmu):
+    # 86_01 after 80 s of its first pose (0.1 degree of noise): more than the segmenter holds while it waits for
+    # motion (2000 points more than the 200 of the rule, 67 s at 30 Hz). The rule then took the held points,
+    # all still: a width of 0.010 against 1.5, and no boundary in the 38 s of motion.
+    motion = read_amc(cmu / "86_01.amc.gz")
+    still = int(80 * motion.frame_rate)
+    held = copy.copy(motion)
+    noise = np.random.default_rng(0).normal(0.0, 0.1, (still, motion.frames.shape[1]))
+    held.frames = np.concatenate([np.repeat(motion.frames[:1], still, axis=0) + noise, motion.frames])
+    seven = copy.copy(motion)
+    seven.frames = held.frames[still - int(7 * motion.frame_rate):]
+    shorter = segment_motion(seven, Config())
+    result = segment_motion(held, Config())
+    assert result.kernel_width == pytest.approx(shorter.kernel_width, rel=1e-9)
+    # The same boundaries in the motion as after 7 s of standing, at the same places in it.
+    moved = still - int(7 * motion.frame_rate)
+    assert [b - moved for b in result.boundaries] == list(shorter.boundaries)
+    segmenter = _core.Segmenter(segmenter_settings(held, Config()))
+    segmenter.run(np.ascontiguousarray(held.frames))
+    assert segmenter.still_points_passed > 0 and segmenter.kernel_width_points == 200
+
+
 def test_mocap_settings_select_channels_and_rate(cmu):
     motion = read_amc(cmu / "86_01.amc.gz")
     settings = segmenter_settings(motion, Config())

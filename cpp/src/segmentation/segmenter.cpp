@@ -87,7 +87,7 @@ StepStatus Segmenter::step(const double* frame, int width, SegmenterOutput& outp
     counters_.frames = preprocessor_.frames();
     counters_.invalid_frames = preprocessor_.invalid_frames();
     output.decided_until =
-        std::max(last_boundary_, source_of_window_end(first_window_point() + viterbi_.decided_until()));
+        std::max(last_boundary_, source_of_window_end(first_window_point() + passed_ + viterbi_.decided_until()));
     return status;
 }
 
@@ -114,8 +114,31 @@ void Segmenter::accept_point(const double* point, SegmenterOutput& output) {
     warmup_.col(static_cast<int>(p)) = Eigen::Map<const Vector>(point, point_dimension_);
     mark_motion(p);
     if (moving_count_ < settings_.kernel_width_warmup && warmup_count_ < warmup_.cols()) return;
+    if (moving_count_ < settings_.kernel_width_warmup && pass_still_points()) return;
     estimate_kernel_width();
     for (Index i = 0; i < warmup_count_; ++i) run_point(warmup_.col(static_cast<int>(i)).data(), output);
+}
+
+bool Segmenter::pass_still_points() {
+    // The held points are full and too few moved: a stream standing still longer than they last. The still
+    // points before the first that moved are passed on, but for the newest of them (as many as the Viterbi
+    // looks back over, so that the change from standing to moving is found as after a shorter still start):
+    // they yield no boundary, and the rule of thumb waits for the motion in the room they leave. Where that
+    // room would be under half of the held points (the stream moved early), the rule takes what there is.
+    Index first_moving = 0;
+    while (first_moving < warmup_count_ && !moving_[static_cast<size_t>(first_moving)]) ++first_moving;
+    const Index kept_still = Index(settings_.kept_windows) + settings_.window_length;
+    const Index drop = first_moving - kept_still;
+    if (drop < kStillPointsHeld / 2 || warmup_count_ - drop < settings_.window_length) return false;
+    // Moved to the front column by column, oldest first (the source lies after the target: no overlap).
+    for (Index i = drop; i < warmup_count_; ++i) {
+        warmup_.col(static_cast<int>(i - drop)) = warmup_.col(static_cast<int>(i));
+        moving_[static_cast<size_t>(i - drop)] = moving_[static_cast<size_t>(i)];
+    }
+    std::fill(moving_.begin() + (warmup_count_ - drop), moving_.end(), char(0));
+    warmup_count_ -= drop;
+    passed_ += drop;
+    return true;
 }
 
 void Segmenter::mark_motion(Index p) {
@@ -189,7 +212,7 @@ Index Segmenter::source_of_window_end(Index point) const {
 
 void Segmenter::report(const std::vector<Index>& windows, SegmenterOutput& output) {
     for (Index w : windows) {
-        const Index frame = source_of_window_end(first_window_point() + w);
+        const Index frame = source_of_window_end(first_window_point() + passed_ + w);
         // A switch so early that its boundary falls on the first frame (or onto the previous boundary after
         // downsampling) starts no new segment.
         if (frame <= last_boundary_) continue;

@@ -313,22 +313,51 @@ TEST(Segmenter, AStreamThatStartsStandingStillTakesItsKernelWidthFromItsMotion) 
     EXPECT_LT(old.kernel_width(), 0.05 * moving.kernel_width());
 }
 
-TEST(Segmenter, AStreamThatNeverMovesIsSegmentedAfterTheHeldPoints) {
-    // Nothing moves: the points are held up to the limit, then the rule takes them all and the stream goes on.
+TEST(Segmenter, AStreamThatNeverMovesPassesItsStillPointsOnWithinTheHeldPoints) {
+    // Nothing moves: the held points fill with stillness, then the oldest still points are passed on (decided,
+    // no boundary in them) and the rule of thumb waits for motion; at the stream's end it takes what is held.
+    // (Before, the rule took the held points' noise and the stream went on at that width.)
     const RowMatrix motion = piecewise_motion(1, 10, 1);
-    const int n = 80 + int(Segmenter::kStillPointsHeld) + 500;
+    const int n = 80 + 3 * int(Segmenter::kStillPointsHeld);
     const RowMatrix frames = after_standing_still(n - 1, motion, 3);
     Segmenter segmenter(small_settings(3));
+    const Index held = segmenter.held_frames();
     SegmenterOutput output;
     Index decided = 0;
     for (Index i = 0; i < frames.rows(); ++i) {
         segmenter.step(frames.row(i).data(), 3, output);
+        EXPECT_TRUE(output.boundaries.empty()) << "frame " << i;
+        EXPECT_GE(output.decided_until, decided) << "frame " << i;
         decided = output.decided_until;
     }
+    EXPECT_EQ(segmenter.kernel_width(), 0.0);
+    EXPECT_EQ(segmenter.held_frames(), held);
+    EXPECT_GT(segmenter.still_points_passed(), 0);
+    // Decided up to the held points before the newest frame at most: decisions go on.
+    EXPECT_GE(decided, n - held) << "decisions stopped after the held points";
+    segmenter.finish(output);  // (the noise's width then: the noise may give boundaries of its own)
     EXPECT_GT(segmenter.kernel_width(), 0.0);
-    EXPECT_EQ(segmenter.kernel_width_points(), 80 + Segmenter::kStillPointsHeld);
-    EXPECT_GT(decided, Index(80 + Segmenter::kStillPointsHeld)) << "decisions stopped after the held points";
-    EXPECT_GT(segmenter.counters().windows, 400);
+    EXPECT_EQ(segmenter.kernel_width_points() + segmenter.still_points_passed(), segmenter.counters().points);
+}
+
+TEST(Segmenter, AStreamStandingStillLongerThanTheHeldPointsTakesItsKernelWidthFromItsMotion) {
+    // Standing longer than the held points: the rule took them all, the noise's width, and no boundary was found
+    // in the motion that followed.
+    const int length = 300, still = 80 + int(Segmenter::kStillPointsHeld) + 700;
+    const RowMatrix motion = piecewise_motion(1500, length, 1);
+    Segmenter moving(small_settings(3));
+    const std::vector<Index> alone = run(moving, motion);
+    Segmenter segmenter(small_settings(3));
+    const std::vector<Index> boundaries = run(segmenter, after_standing_still(still, motion, 7));
+    EXPECT_NEAR(segmenter.kernel_width(), moving.kernel_width(), 0.25 * moving.kernel_width());
+    EXPECT_EQ(segmenter.kernel_width_points(), 80);
+    for (int change = length; change < 1500; change += length) {
+        bool found = false;
+        for (Index b : boundaries) found = found || std::abs(b - (still + change)) <= 30;
+        EXPECT_TRUE(found) << "no boundary near frame " << still + change;
+    }
+    EXPECT_LE(boundaries.size(), 9u);
+    for (size_t i = 1; i < boundaries.size(); ++i) EXPECT_LT(boundaries[i - 1], boundaries[i]);
 }
 
 TEST(Segmenter, ASignalTooLargeForTheKernelWidthIsRefusedSayingSo) {

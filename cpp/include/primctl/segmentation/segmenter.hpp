@@ -125,9 +125,14 @@ public:
     double kernel_width() const { return kernel_width_; }
     // Points the rule of thumb took (those of motion; all that were held where too few moved).
     Index kernel_width_points() const { return kernel_width_points_; }
-    // Points held at most while waiting for enough motion: the stream's start still for up to this many points
-    // more than the warm-up (about 67 s at 30 Hz) is waited out; after them the rule takes what there is.
+    // Points held at most while waiting for enough motion, more than the warm-up (about 67 s at 30 Hz). Held
+    // points full of stillness pass their oldest still points on (all but kept_windows + window_length before
+    // the first that moved) and wait on; where the stream moved too early in them for that to leave room, the
+    // rule takes what there is.
     static constexpr Index kStillPointsHeld = 2000;
+    // Points of a still start passed on without the rule of thumb (decided, no boundary among them): the first
+    // window the Viterbi sees ends this many points later.
+    Index still_points_passed() const { return passed_; }
     // Processed frames before any decision at most while the rule of thumb waits: its held points and the
     // frames the first point's delays reach back over (0 with a fixed kernel width).
     Index held_frames() const { return warmup_.cols() > 0 ? warmup_.cols() + history_length_ - 1 : 0; }
@@ -141,6 +146,7 @@ private:
     void accept_point(const double* point, SegmenterOutput& output);
     void estimate_kernel_width();
     void mark_motion(Index point);
+    bool pass_still_points();
     void run_point(const double* point, SegmenterOutput& output);
     void report(const std::vector<Index>& windows, SegmenterOutput& output);
     Index source_of_window_end(Index point) const;
@@ -164,6 +170,7 @@ private:
     Index moving_count_ = 0;
     Matrix rule_points_;       // D x warmup: the points the rule of thumb takes
     Index kernel_width_points_ = 0;
+    Index passed_ = 0;         // still points dropped from the front of the held points
     Vector warmup_distances_;
     Index last_boundary_ = 0;
     std::vector<Index> source_frames_;  // ring: processed frame number -> first input frame of its block
