@@ -380,6 +380,9 @@ def _add_learning_commands(sub) -> argparse.ArgumentParser:
         evaluation.add_argument("--frame-rate", type=frame_rate,
                                 help="frame rate of the recordings, 1 to 10000 Hz (default: the one the reports say, "
                                      "as learn and segment write it; else 120, CMU's)")
+        evaluation.add_argument("--labels-rate", type=frame_rate,
+                                help="the frame rate the labels' frame numbers count at, 1 to 10000 Hz (default: "
+                                     "the recordings'); labels of a 120 Hz take for its 25 Hz copy: 120")
         evaluation.add_argument("--no-baselines", action="store_true",
                                 help="skip the fixed-length and KernelCPD baselines")
         if words == "eval segments":

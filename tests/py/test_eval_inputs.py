@@ -6,7 +6,7 @@ import re
 import subprocess
 import sys
 
-from amc_pieces import first_frames
+from amc_pieces import every_other_frame, first_frames
 from conftest import run_primctl
 
 
@@ -40,6 +40,7 @@ def test_labels_past_the_end_of_the_recording_are_not_scored(tmp_path, cmu):
     assert _v_measure(extended.stdout) == _v_measure(plain.stdout)
     assert "clap" not in extended.stdout.split("names the labels suggest")[0]
     assert re.search(r"labels of 86_01 go to frame 12000, .*86_01.amc.gz in .*r.json has 4579 frames", extended.stderr)
+    assert "--labels-rate" not in extended.stderr  # (a segment past the end fits no capture rate)
 
 
 def test_a_recording_learned_twice_is_evaluated_twice(tmp_path, cmu):
@@ -169,3 +170,31 @@ def test_a_report_whose_frame_rate_is_no_float_is_scored_and_drawn_as_one_withou
         drawn = run_primctl("show", "segments", report, "-o", tmp_path / "t.svg", check=False)
         assert drawn.returncode == 0, drawn.stderr
         assert "86_01: 2 segments, 4579 frames (38.2 s at 120 Hz)" in (tmp_path / "t.svg").read_text()
+
+
+def test_labels_of_the_original_for_a_take_at_another_rate_say_which_rates_and_what_to_give(tmp_path, cmu):
+    # A 60 Hz copy of 86_01 scored against the 120 Hz original's labels: "the labels go to frame 4579, the take
+    # has 2290 frames: scored over those", and the first half of the labels scored against the whole take.
+    folder = tmp_path / "half"
+    folder.mkdir()
+    (folder / "86_01.amc").write_text(every_other_frame(cmu / "86_01.amc.gz", 4579))
+    (folder / "86_01.asf").write_text((cmu / "86.asf").read_text())
+    report = tmp_path / "r.json"
+    run_primctl("learn", folder / "86_01.amc", "--frame-rate", "60", "--kb", tmp_path / "k.db", "--report", report)
+    labels = cmu / "86.segments.txt"
+    plain = run_primctl("eval", report, "--labels", labels)
+    note = next(line for line in plain.stderr.splitlines() if "labels of 86_01" in line)
+    assert "go to frame 4579" in note and "has 2290 frames at 60 Hz" in note, note
+    assert "at 120 Hz" in note and "--labels-rate 120" in note, note
+    given = run_primctl("eval", report, "--labels", labels, "--labels-rate", "120")
+    assert "labels of 86_01" not in given.stderr, given.stderr
+    assert _v_measure(given.stdout) > _v_measure(plain.stdout) + 0.2, (given.stdout, plain.stdout)
+    # The labels at the take's rate, written out by hand, score the same.
+    halved = tmp_path / "86.segments.txt"
+    lines = []
+    for line in labels.read_text().splitlines():
+        words = line.split()
+        lines.append(line if len(words) != 4 else " ".join([words[0]] + [str(round(int(w) / 2)) for w in words[1:]]))
+    halved.write_text("\n".join(lines) + "\n")
+    by_hand = run_primctl("eval", report, "--labels", halved)
+    assert abs(_v_measure(by_hand.stdout) - _v_measure(given.stdout)) < 0.02, (by_hand.stdout, given.stdout)

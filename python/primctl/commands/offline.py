@@ -143,11 +143,53 @@ def _node_parents(nodes) -> dict[int, int]:
             if isinstance(n, dict) and isinstance(n.get("id"), int) and isinstance(n.get("parent"), int)}
 
 
-def _collect(reports, truths, need_nodes: bool = False):
+# Labels whose frames are this share more or fewer than the take's are told they may count another rate's frames,
+# where the rate they fit is within CAPTURE_RATE_MATCH of one that captures are made at (labels going on past the
+# take's end by a segment fit no such rate).
+LABELS_RATE_TOLERANCE = 0.1
+CAPTURE_RATES = (24, 25, 30, 50, 60, 100, 120, 150, 180, 200, 240, 250, 300, 360, 400, 480, 500, 960, 1000)
+CAPTURE_RATE_MATCH = 0.02
+
+
+def _frame_count_note(name, truth, spans, where: str, take_rate, labels_rate) -> str | None:
+    """The note where a recording's labels end elsewhere than its learned frames: which frames are scored, and
+    where the two differ by more than LABELS_RATE_TOLERANCE, the rates they fit (the take's rate: its report's,
+    --frame-rate, or None when neither says) and what to give for labels of another rate's frames."""
+    labelled, learned = truth.frame_count, learned_frames(spans)
+    if labelled == learned:
+        return None
+    given = f" (at --labels-rate {labels_rate:g} Hz: {labelled} at the take's rate)" if labels_rate else ""
+    at = "" if take_rate is None else f" at {take_rate:g} Hz"
+    if labelled > learned:
+        note = (f"note: the labels of {name} go to frame {labelled}{given}, {where} has {learned} frames{at}: "
+                f"scored over those")
+    else:
+        note = (f"note: the labels of {name} end at frame {labelled}{given}, {where} has {learned} frames{at}: "
+                f"the rest is not scored")
+    ratio = labelled / max(1, learned)
+    if labels_rate or abs(ratio - 1) <= LABELS_RATE_TOLERANCE:
+        return note
+    if take_rate is None:
+        return (f"{note}. The labels have {ratio:.3g} times the take's frames: if they count the frames of a "
+                f"recording at another rate (the take's original), give the take's rate (--frame-rate HZ) and "
+                f"theirs (--labels-rate HZ)")
+    fits = take_rate * ratio
+    usual = min(CAPTURE_RATES, key=lambda rate: abs(rate - fits))
+    if abs(usual - fits) > CAPTURE_RATE_MATCH * usual:
+        return note
+    return (f"{note}. The labels' {labelled} frames fit the take's {learned / take_rate:.1f} s at {fits:.4g} Hz: "
+            f"if they count the frames of a recording at {usual:g} Hz (the take's original), give it: "
+            f"--labels-rate {usual:g}")
+
+
+def _collect(reports, truths, need_nodes: bool = False, labels_rate: float | None = None,
+             given_rate: float | None = None):
     """The labelled runs of the reports' recordings: {row name: segments}, {row name: source file}, the node ids,
     the nodes' parents, and {row name: its labels}. A recording learned twice (again into one knowledge base, or
     two files of one name) is two rows, "86_01" and "86_01 (2)", each scored against the recording's labels.
-    rates: {row name: (the frame rate its report says, or None), ...} in the 6th place."""
+    rates: {row name: (the frame rate its report says, or None), ...} in the 6th place. labels_rate: the rate the
+    labels' frames count at (--labels-rate), brought to each take's (given_rate, --frame-rate, else its report's,
+    else CMU's)."""
     by_recording, sources, labels, node_ids, parents, rates = {}, {}, {}, set(), {}, {}
     read = {}  # (source, its segments) -> the report it was read from
     for report_path in reports:
@@ -173,17 +215,19 @@ def _collect(reports, truths, need_nodes: bool = False):
             while row in by_recording:
                 again += 1
                 row = f"{name} ({again})"
-            if truths[name].frame_count > learned_frames(spans):
-                progress(f"note: the labels of {name} go to frame {truths[name].frame_count}, {shown(source)} in "
-                         f"{shown(report_path)} has {learned_frames(spans)} frames: scored over those")
-            elif truths[name].frame_count < learned_frames(spans):
-                progress(f"note: the labels of {name} end at frame {truths[name].frame_count}, {shown(source)} in "
-                         f"{shown(report_path)} has {learned_frames(spans)} frames: the rest is not scored")
-            by_recording[row], labels[row] = spans, truths[name]
-            sources[row] = resolve_source(source, report_path)
             rate = said.get(source)
             valid = is_finite_number(rate) and rate > 0
             rates[row] = (float(rate), f"{shown(source)} ({shown(report_path)})") if valid else None
+            take_rate = given_rate if given_rate is not None else float(rate) if valid else None
+            truth = truths[name]
+            if labels_rate is not None:
+                truth = truth.at_rate((take_rate or CMU_FRAME_RATE) / labels_rate)
+            note = _frame_count_note(name, truth, spans, f"{shown(source)} in {shown(report_path)}", take_rate,
+                                     labels_rate)
+            if note:
+                progress(note)
+            by_recording[row], labels[row] = spans, truth
+            sources[row] = resolve_source(source, report_path)
     if not by_recording:
         raise InputError(f"no recording of the reports has labels (the labels know {', '.join(sorted(truths))})")
     return by_recording, sources, node_ids, parents, labels, rates
@@ -213,7 +257,8 @@ def _scoring_rate(given, rates) -> float:
 
 
 def cmd_eval_segments(args) -> int:
-    by_recording, sources, _, _, truths, rates = _collect(args.reports, load_truths(args.labels))
+    by_recording, sources, _, _, truths, rates = _collect(args.reports, load_truths(args.labels),
+                                                          labels_rate=args.labels_rate, given_rate=args.frame_rate)
     rate = _scoring_rate(args.frame_rate, rates)
     predicted = {name: (sources[name], [s["start"] for s in spans[1:]]) for name, spans in by_recording.items()}
     penalty = KERNEL_CPD_PENALTY if args.kernel_cpd_penalty is None else args.kernel_cpd_penalty
@@ -227,7 +272,8 @@ def cmd_eval_primitives(args) -> int:
     if args.apply_names and not os.path.exists(args.kb):
         raise KnowledgeBaseError(f"{shown(args.kb)}: no such knowledge base")
     by_recording, sources, node_ids, parents, truths, rates = _collect(args.reports, load_truths(args.labels),
-                                                                       need_nodes=True)
+                                                                       need_nodes=True, labels_rate=args.labels_rate,
+                                                                       given_rate=args.frame_rate)
     rate = _scoring_rate(args.frame_rate, rates)
     evaluation = evaluate_learning(by_recording, truths, rate, node_count=max(1, len(node_ids)))
     print(f"learned primitives against labels (frames labelled by the tree node of their segment; {len(node_ids)} "

@@ -45,6 +45,18 @@ class GroundTruth:
     def boundaries(self) -> np.ndarray:
         return self.starts[1:]
 
+    def at_rate(self, factor: float) -> "GroundTruth":
+        """The labels of the same recording at `factor` times their frame rate (labels of a 120 Hz take for its
+        24 Hz copy: 0.2): starts and frame count rounded to the nearest frame, each boundary's window widened to
+        the frames around its ends."""
+        if factor == 1:
+            return self
+        starts = np.round(self.starts * factor).astype(np.int64)
+        windows = np.stack([np.floor(self.boundary_windows[:, 0] * factor),
+                            np.ceil(self.boundary_windows[:, 1] * factor)], axis=1).astype(np.int64).reshape(-1, 2)
+        return dataclasses.replace(self, frame_count=max(1, int(round(self.frame_count * factor))), starts=starts,
+                                   boundary_windows=windows)
+
 
 def _is_count(word: str) -> bool:
     """A plain decimal integer of sane size (not '²', not 5000 digits)."""
