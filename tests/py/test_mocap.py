@@ -74,6 +74,35 @@ def test_a_file_starting_with_a_utf8_byte_order_mark_reads_as_without(tmp_path):
     marked.write_bytes(b"\xef\xbb\xbf" + GOOD.encode())
     np.testing.assert_array_equal(read_amc(marked, find_asf=False).frames, plain.frames)
 
+def _peak_reading(path) -> tuple[int, object]:
+    """The most memory Python held while read_amc read `path`, and what it read."""
+    import tracemalloc
+    read_amc(path, find_asf=False)  # (imports and caches settled before measuring)
+    tracemalloc.start()
+    try:
+        motion = read_amc(path, find_asf=False)
+        return tracemalloc.get_traced_memory()[1], motion
+    finally:
+        tracemalloc.stop()
+
+
+def test_an_amc_file_is_read_a_line_at_a_time(tmp_path, cmu):
+    # The reader held the whole file (its bytes, reserved up to the 2 GiB limit, then every line as a string,
+    # several times the frames' size) before parsing. Now it holds a line at a time: its memory is the frames'
+    # (the values as parsed, then the array made of them and the checks over it), whatever the file's text.
+    text = first_frames(cmu / "86_01.amc.gz", 3000)
+    plain, padded = tmp_path / "plain.amc", tmp_path / "padded.amc"
+    plain.write_text(text)
+    padded.write_text("".join(line + " " * 300 + "\n" for line in text.splitlines()))  # 10 times the text
+    peak, motion = _peak_reading(plain)
+    padded_peak, padded_motion = _peak_reading(padded)
+    np.testing.assert_array_equal(padded_motion.frames, motion.frames)
+    assert len(motion) == 3000
+    frames = motion.frames.nbytes
+    assert peak < 4.5 * frames + 256 * 1024, (peak, frames, plain.stat().st_size)
+    assert padded_peak < peak + 256 * 1024, (padded_peak, peak, padded.stat().st_size)
+
+
 @pytest.mark.parametrize("text, line, needle", [
     (GOOD.replace("lhumerus 1 2 4", "lhumerus 1 2") + THIRD, 8, "joint 'lhumerus' has 2 values"),
     (GOOD.replace("lhumerus 1 2 4", "lhumerus 1 x 4"), 8, "a value is not a number"),

@@ -6,7 +6,8 @@ number of values per joint are taken from the first frame and must be the same i
 given or found beside the file (`86.asf` for `86_01.amc`), adds the names of the degrees of freedom and the
 joint limits. Angles are degrees unless the header says `:RADIANS` (without a unit line, the skeleton's `:units
 angle` decides: the header speaks for the AMC's values, the skeleton's unit for its own); a file in radians is
-read into degrees, as every Motion's frames are.
+read into degrees, as every Motion's frames are. The file is read a line at a time: beyond its frames, the reader
+holds a line (a gzip stream's damage is told as such where it made a line that is not an AMC's).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 from array import array
 import gzip
+import itertools
 import os
 import zlib
 
@@ -21,7 +23,7 @@ import numpy as np
 
 from primctl.mocap.asf import AsfSkeleton, read_asf
 from primctl.mocap.errors import MocapFormatError, frames_array, warn_input
-from primctl.mocap.textfile import checked_name, is_number, read_lines
+from primctl.mocap.textfile import checked_name, gzip_damage, is_number, iter_lines
 
 CMU_FRAME_RATE = 120.0
 
@@ -125,6 +127,22 @@ def _is_number_prefix(word: str) -> bool:
     return all(c in "0123456789+-.eE" for c in word)
 
 
+def _content_lines(path: str, total: list[int]):
+    """(line number, the line stripped, whether it is the last line with content) of each line with content,
+    read one at a time; total[0]: the lines read so far (all of the file's once it is through)."""
+    pending = None
+    for number, text in enumerate(iter_lines(path), start=1):
+        total[0] = number
+        stripped = text.strip()
+        if not stripped:
+            continue
+        if pending is not None:
+            yield pending[0], pending[1], False
+        pending = (number, stripped)
+    if pending is not None:
+        yield pending[0], pending[1], True
+
+
 def _is_frame_number(line: str) -> bool:
     return line.isascii() and line.isdigit()
 
@@ -142,22 +160,32 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         skeleton = read_asf(skeleton)
     if given and find_asf:
         _warn_of_another_layout_beside(path, skeleton)
-    lines = read_lines(path)
+    try:
+        return _read_amc_lines(path, skeleton, frame_rate)
+    except MocapFormatError as error:
+        # (a gzip stream is checked at its end: damaged data reads as text that is not an AMC's before that)
+        damage = gzip_damage(path) if error.line is not None else None
+        if damage is not None:
+            raise damage from None
+        raise
 
-    index = 0
-    declared = None  # (line, True for radians) of the header's angle unit
-    while index < len(lines):
-        stripped = lines[index].strip()
-        if stripped and not stripped.startswith("#") and not stripped.startswith(":"):
-            break
+
+def _read_amc_lines(path: str, skeleton: AsfSkeleton | None, frame_rate: float) -> Motion:
+    """read_amc's parsing, a line at a time."""
+    total_lines = [0]  # the file's lines, once they are all read
+    lines = _content_lines(path, total_lines)
+    declared = None  # (line, True for radians, its text) of the header's angle unit
+    line = next(lines, None)
+    while line is not None and line[1].startswith(("#", ":")):
+        number, stripped, _ = line
         if stripped.upper() in (":RADIANS", ":DEGREES"):
             radians = stripped.upper() == ":RADIANS"
             if declared is not None and declared[1] != radians:
-                raise MocapFormatError(path, index + 1, f"{stripped}, but line {declared[0]} says "
-                                       f"{lines[declared[0] - 1].strip()}: which is it? Keep one")
-            declared = (index + 1, radians)
-        index += 1
-    if index == len(lines):
+                raise MocapFormatError(path, number, f"{stripped}, but line {declared[0]} says "
+                                       f"{declared[2]}: which is it? Keep one")
+            declared = (number, radians, stripped)
+        line = next(lines, None)
+    if line is None:
         raise MocapFormatError(path, None, "no frames (an AMC file has a frame number, then one line per joint)")
 
     joints: list[str] = []
@@ -167,7 +195,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
     # four times that), and how many frames they are.
     flat = array("d")
     rows = 0
-    frame_lines: list[int] = []  # the line of each row's frame number
+    frame_lines = array("q")  # the line of each row's frame number
     first_number = None
     expected_number = None
     current: list[float] | None = None
@@ -180,17 +208,11 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
             raise MocapFormatError(path, at_line, f"frame {expected_number - 1} (line {frame_line}) ends after "
                                    f"{joint_position} of {len(joints)} joints; '{missing}' is missing")
 
-    # The last line with content: a frame cut there (a recording that stopped mid-write) is dropped with a
-    # warning instead of refusing the whole file.
-    last_line = len(lines)
-    while last_line > index and not lines[last_line - 1].strip():
-        last_line -= 1
+    # A frame cut on the last line with content (a recording that stopped mid-write) is dropped with a warning
+    # instead of refusing the whole file.
     truncated = None  # (line, what) of a last frame cut short
 
-    for number in range(index + 1, len(lines) + 1):
-        stripped = lines[number - 1].strip()
-        if not stripped:
-            continue
+    for number, stripped, last in itertools.chain([line], lines):
         if _is_frame_number(stripped):
             if len(stripped) > 18:
                 raise MocapFormatError(path, number, f"frame number '{stripped[:20]}...' is too large")
@@ -206,7 +228,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
                 rows += 1
                 frame_lines.append(frame_line)
             if frame_number != expected_number:
-                if rows and number == last_line and str(expected_number).startswith(stripped):
+                if rows and last and str(expected_number).startswith(stripped):
                     truncated = (number, f"its last line, frame number {expected_number}, is cut short")
                     break
                 raise MocapFormatError(path, number, f"frame number {frame_number}, expected {expected_number}")
@@ -224,7 +246,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         try:
             values = [float(w) for w in words[1:]]
         except ValueError:
-            if rows and number == last_line and _is_number_prefix(words[-1]) and all(
+            if rows and last and _is_number_prefix(words[-1]) and all(
                     is_number(w) for w in words[1:-1]):
                 truncated = (number, f"its last line (joint '{joint}') is cut short")
                 break
@@ -237,14 +259,14 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
             widths.append(len(values))
         else:
             if joint_position >= len(joints) or joints[joint_position] != joint:
-                if (number == last_line and joint_position < len(joints) and len(words) == 1
+                if (last and joint_position < len(joints) and len(words) == 1
                         and joints[joint_position].startswith(joint)):
                     truncated = (number, f"its last line (joint '{joints[joint_position]}') is cut short")
                     break
                 wanted = joints[joint_position] if joint_position < len(joints) else "a frame number"
                 raise MocapFormatError(path, number, f"expected joint '{wanted}', got '{joint}'")
             if len(values) != widths[joint_position]:
-                if number == last_line and len(values) < widths[joint_position]:
+                if last and len(values) < widths[joint_position]:
                     truncated = (number, f"its last line (joint '{joint}') has {len(values)} of "
                                          f"{widths[joint_position]} values")
                     break
@@ -258,7 +280,7 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
         if rows and joint_position < len(joints):
             truncated = (frame_line, f"frame {expected_number - 1} has {joint_position} of {len(joints)} joints")
         else:
-            close_frame(len(lines))
+            close_frame(total_lines[0])
             flat.extend(current)
             rows += 1
             frame_lines.append(frame_line)
@@ -272,12 +294,14 @@ def read_amc(path: str | os.PathLike, skeleton: AsfSkeleton | str | os.PathLike 
     joint_of = [position for position, width in enumerate(widths) for _ in range(width)]
 
     def line_of(row: int, channel: int) -> int:  # the line of a value: its joint's line in that frame
-        at, seen = frame_lines[row], -1
-        while seen < joint_of[channel]:
-            at += 1
-            text = lines[at - 1].strip()
-            seen += bool(text)
-        return at
+        # (the file read again up to it: asked only of a value a warning or an error names)
+        skipped = joint_of[channel] + 1
+        for number, _, _ in _content_lines(path, [0]):
+            if number > frame_lines[row]:
+                skipped -= 1
+                if not skipped:
+                    return number
+        return frame_lines[row]
 
     frames = frames_array(path, channel_names, np.frombuffer(flat, dtype=np.float64).reshape(rows, len(channel_names)),
                           int(first_number), line_of)

@@ -44,6 +44,61 @@ def read_lines(path: str | os.PathLike) -> list[str]:
     return raw.decode("utf-8", "surrogateescape").splitlines()
 
 
+def iter_lines(path: str | os.PathLike):
+    """The file's lines one at a time, as read_lines gives them (the same text, a leading UTF-8 byte order mark
+    left out, the same errors), holding one line of the file at a time: a line is read up to its LF, then split
+    as str.splitlines splits (CR and the other line breaks inside it)."""
+    path = os.fspath(path)
+    try:
+        handle = gzip.open(path, "rb") if path.endswith(".gz") else open(path, "rb")
+    except OSError as error:
+        raise MocapFormatError(path, None, f"cannot read: {error.strerror or error}") from error
+    with handle:
+        total, first = 0, True
+        while True:
+            try:
+                raw = handle.readline(MAX_TEXT_BYTES + 1 - total)
+            except gzip.BadGzipFile as error:
+                raise MocapFormatError(path, None, f"not a gzip file ({error})") from None
+            except EOFError:
+                raise MocapFormatError(path, None, "the gzip stream is cut short (the file is truncated)") from None
+            except zlib.error as error:
+                raise MocapFormatError(path, None, f"damaged gzip data ({error})") from None
+            except OSError as error:
+                raise MocapFormatError(path, None, f"cannot read: {error.strerror or error}") from error
+            if not raw:
+                return
+            total += len(raw)
+            if total > MAX_TEXT_BYTES:
+                raise MocapFormatError(path, None, f"larger than {MAX_TEXT_BYTES // 1024 ** 3} GiB of text")
+            if first and raw.startswith(b"\xef\xbb\xbf"):
+                raw = raw[3:]
+            first = False
+            yield from raw.decode("utf-8", "surrogateescape").splitlines()
+
+
+def gzip_damage(path: str | os.PathLike) -> MocapFormatError | None:
+    """The error of a gzip file whose stream is damaged or cut short (read through to its end, a piece at a
+    time), or None where it is whole: a reader that parses as it reads meets the damage's garbage, or a piece
+    cut mid-line, before the gzip check at the stream's end can say what is wrong."""
+    path = os.fspath(path)
+    if not path.endswith(".gz"):
+        return None
+    try:
+        with gzip.open(path, "rb") as handle:
+            while handle.read(1 << 20):
+                pass
+    except gzip.BadGzipFile as error:
+        return MocapFormatError(path, None, f"not a gzip file ({error})")
+    except EOFError:
+        return MocapFormatError(path, None, "the gzip stream is cut short (the file is truncated)")
+    except zlib.error as error:
+        return MocapFormatError(path, None, f"damaged gzip data ({error})")
+    except OSError:
+        return None  # (the reader's own error says it)
+    return None
+
+
 def is_number(word: str) -> bool:
     """A word Python reads as a float (an AMC frame's value, an ASF limit; 'inf' and 'nan' included)."""
     try:
