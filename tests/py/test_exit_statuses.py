@@ -39,6 +39,41 @@ def test_a_bad_urdf_is_an_input_error_naming_the_file(tmp_path):
     _one_line(missing, cli.EXIT_INPUT, f"{tmp_path / 'none.urdf'}: cannot read the URDF")
 
 
+def _declared_latin1(urdf: bytes, name: bytes) -> bytes:
+    """A URDF declared ISO-8859-1 whose robot is named `name` (bytes as written)."""
+    body = re.sub(rb"^<\?xml[^>]*\?>\s*", b"", urdf)
+    return b'<?xml version="1.0" encoding="ISO-8859-1"?>\n' + re.sub(rb'<robot name="[^"]*"', b'<robot name="' + name
+                                                                   + b'"', body, count=1)
+
+
+@pytest.mark.parametrize("name", ["Jos\u00e9".encode("latin-1"), "Jos\u00c3\u00a9".encode("latin-1")])
+def test_a_urdf_declared_in_another_encoding_than_utf8_is_refused_naming_the_file(tmp_path, name):
+    # Declared ISO-8859-1 with a name in Latin-1: --model and --robot said "cannot read the URDF ('utf-8' codec
+    # can't decode byte 0xe9 in position 160: invalid continuation byte)"; and where the Latin-1 bytes happen to be
+    # UTF-8 ("Ã©" is UTF-8's "é"), the file was read as UTF-8 with another name than it declares, without a word.
+    model = tmp_path / "model.urdf"
+    model.write_bytes(_declared_latin1((data.CMU.parent / "models" / "cmu86.urdf").read_bytes(), b"cmu86_" + name))
+    result = run_primctl("show", "pose", f"{data.recording('86_01')}@10", "--model", model, "-o",
+                         tmp_path / "p.png", check=False)
+    line = _one_line(result, cli.EXIT_INPUT, f"{model}:3: its XML declaration says encoding=\"ISO-8859-1\"")
+    assert "UTF-8" in line and "iconv" in line, line
+    assert not (tmp_path / "p.png").exists()
+    from primctl.kinematics.robots import load_robot
+    talos = load_robot("talos")
+    robot = tmp_path / "robot.urdf"
+    robot.write_bytes(_declared_latin1(open(talos.urdf_path, "rb").read(), b"talos_" + name))
+    (tmp_path / "robot.toml").write_text(open(talos.map_path).read().replace(
+        'urdf = "package://example-robot-data/robots/talos_data/robots/talos_reduced.urdf"', 'urdf = "robot.urdf"'))
+    result = run_primctl("retarget", data.recording("13_30"), "--robot", robot, "-o", tmp_path / "r.csv",
+                         check=False)
+    named = next(k for k, line in enumerate(robot.read_bytes().split(b"\n"), start=1) if b"<robot name=" in line)
+    _one_line(result, cli.EXIT_INPUT, f"{robot}:{named}: its XML declaration says encoding=\"ISO-8859-1\"")
+    # Declared so but ASCII throughout, it reads as it means.
+    model.write_bytes(_declared_latin1((data.CMU.parent / "models" / "cmu86.urdf").read_bytes(), b"cmu86_plain"))
+    run_primctl("show", "pose", f"{data.recording('86_01')}@10", "--model", model, "-o", tmp_path / "p.png")
+    assert (tmp_path / "p.png").stat().st_size > 0
+
+
 def test_reports_that_do_not_hold_what_eval_needs_are_input_errors(tmp_path):
     """They exited 2, as if the command line were wrong."""
     report = tmp_path / "seg.json"

@@ -14,6 +14,7 @@ from primctl.kinematics.asf_urdf import (REDUCED_EXCLUDED_BONES, axis_frame, met
 from primctl.kinematics.bvh_urdf import ROTATIONS, hierarchy_to_urdf, joint_rotation, length_unit, upright
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, default_marker_set, read_marker_set
 from primctl.kinematics.rotations import euler_angles_by_axis
+from primctl.kinematics.urdf_text import read_urdf_text
 from primctl.mocap import Motion
 from primctl.mocap.errors import MocapFormatError, warn_input
 from primctl.mocap.asf import ROOT, AsfSkeleton
@@ -67,12 +68,7 @@ def marker_set_path(name_or_path: str) -> str:
 
 def load_body(urdf_path, marker_set=None) -> Body:
     """The model of a URDF with a marker set: a shipped one's name (MARKER_SET_FILES) or a TOML file."""
-    try:
-        with open(urdf_path, encoding="utf-8") as handle:
-            urdf = handle.read()
-    except (OSError, UnicodeDecodeError) as error:
-        raise BodyModelError(f"{shown(urdf_path)}: cannot read the URDF "
-                             f"({getattr(error, 'strerror', None) or error})") from None
+    urdf = read_urdf_text(urdf_path, BodyModelError)
     text = urdf.lstrip("\ufeff \t\r\n")
     if text and not text.startswith("<"):  # (urdfdom calls any text that is not XML "document empty")
         raise BodyModelError(f"{shown(urdf_path)}: not a URDF: not XML (it begins {shown(text[:20])!r}; a URDF is "

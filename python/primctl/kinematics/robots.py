@@ -22,6 +22,7 @@ import numpy as np
 from primctl import _core
 from primctl.kinematics.bvh_names import key_links
 from primctl.kinematics.rotations import euler
+from primctl.kinematics.urdf_text import read_urdf_text
 from primctl.mocap.errors import InputWarning
 from primctl.printable import shown
 from primctl.tomlfile import is_finite_number, read_toml
@@ -402,11 +403,7 @@ def load_robot(spec: str) -> Robot:
         raise RobotError(f"{shown(map_path)}: robot.urdf {shown(table['urdf'])} is {shown(urdf_path)}, not "
                          f"{shown(spec)} (--robot); name it there (urdf = \"{os.path.basename(spec)}\"), or give "
                          f"the map as --robot")
-    try:
-        with open(urdf_path, encoding="utf-8") as handle:
-            urdf = handle.read()
-    except (OSError, UnicodeDecodeError) as error:
-        raise RobotError(f"{shown(urdf_path)}: cannot read the URDF ({error})") from None
+    urdf = read_urdf_text(urdf_path, RobotError)
     try:
         model = _core.BodyModel.from_urdf(urdf, urdf_path)
         velocity = np.asarray(_core.joint_velocity_limits(urdf, model, urdf_path))
