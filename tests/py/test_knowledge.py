@@ -1184,6 +1184,49 @@ def test_a_journal_left_by_another_knowledge_base_is_not_applied_to_this_one(tmp
     assert f"{segments} segments seen" in run_primctl("kb", "info", path).stdout
 
 
+def test_a_journal_left_beside_an_older_copy_of_the_same_knowledge_base_is_not_laid_over_it(tmp_path):
+    # A backup copy of a knowledge base put back while the newer file's -wal stayed (its writer killed): SQLite
+    # laid the journal's pages over the older file's, and kb info read the mix as whole: the killed session's
+    # file rows without their session (session_files of session 2, sessions holding only 1), every check "ok".
+    path = tmp_path / "kb.sqlite"
+    run_primctl("learn", data.recording("13_30"), "--kb", path)
+    backup = tmp_path / "backup.sqlite"
+    shutil.copy(path, backup)
+    script = ("import os, sys; from primctl.config import Config; from primctl.pipeline.runs import learn_files; "
+              "_, _, kb = learn_files([sys.argv[1]], Config(), kb_path=sys.argv[2], quiet=True); "
+              "kb.begin_session('primctl learn (killed)'); os._exit(0)")
+    subprocess.run([sys.executable, "-c", script, str(data.recording("86_09")), str(path)], check=True)
+    assert os.path.getsize(f"{path}-wal") > 0
+    newer = tmp_path / "newer"
+    newer.mkdir()
+    for suffix in ("", "-wal"):
+        shutil.copy(f"{path}{suffix}", newer / f"kb.sqlite{suffix}")
+    shutil.copy(backup, path)  # the backup put back, the journal left
+    before = {suffix: open(f"{path}{suffix}", "rb").read() for suffix in ("", "-wal")}
+    for command in (["kb", "info", path], ["learn", data.recording("13_29"), "--kb", path]):
+        result = run_primctl(*command, check=False)
+        message = result.stderr.strip().splitlines()[-1] if result.stderr.strip() else ""
+        assert result.returncode == 5, (result.stdout, result.stderr)
+        assert message.startswith(f"primctl: {path}: ") and f"{path}-wal" in message, message
+        assert "older copy" in message and "move kb.sqlite-wal away" in message, message
+        assert {suffix: open(f"{path}{suffix}", "rb").read() for suffix in ("", "-wal")} == before
+    # Nothing learned is lost: the newer file put back beside its journal reads whole, the killed session too.
+    shutil.copy(newer / "kb.sqlite", path)
+    info = run_primctl("kb", "info", path).stdout
+    backup_info = run_primctl("kb", "info", backup).stdout
+    assert "primctl learn (killed)" in info and "86_09" in info, info
+    assert "86_09" not in backup_info
+    # The journal moved away, the copy reads as it is.
+    restored = tmp_path / "restored"
+    restored.mkdir()
+    shutil.copy(backup, restored / "kb.sqlite")
+    shutil.copy(newer / "kb.sqlite-wal", restored / "kb.sqlite-wal")
+    assert run_primctl("kb", "info", restored / "kb.sqlite", check=False).returncode == 5
+    os.rename(restored / "kb.sqlite-wal", tmp_path / "moved-away.sqlite-wal")
+    info = run_primctl("kb", "info", restored / "kb.sqlite").stdout
+    assert info.splitlines()[1:] == backup_info.splitlines()[1:]
+
+
 def test_kb_info_counts_the_segments_of_many_interrupted_sessions_in_one_pass(tmp_path, learned_kb, monkeypatch):
     # Each file of an interrupted session had its saved segments counted by a scan of every segment: 1600
     # interrupted sessions of 41 000 segments took 5.3 s (quadratic).

@@ -31,6 +31,7 @@ import os
 import resource
 import shlex
 import sqlite3
+import struct
 import sys
 import time
 import urllib.parse
@@ -80,6 +81,17 @@ CREATE TABLE names (node INTEGER PRIMARY KEY, name TEXT NOT NULL, origin TEXT NO
 _SCHEMAS = {1: _SCHEMA_1, 2: _SCHEMA_1 + _NAMES_TABLE}
 _MIGRATIONS = {2: _NAMES_TABLE}
 _SCHEMA = _SCHEMAS[SCHEMA_VERSION]
+# Which save of the knowledge base the file and its journal (-wal) are at: one row, counted up by every write
+# transaction, so that the row's page is in every commit the journal holds. A journal continues the file it was
+# written over (SQLite starts a journal afresh only once the file holds every commit before it): the journal's
+# first save is the file's next, or one the file already holds (a checkpoint copied it). A file older than that
+# (a backup copy put back while the newer file's journal stayed) would have the journal's pages laid over pages
+# they were not written with; _refuse_journal_of_another refuses it. Not part of the schema's version: a writer
+# adds it to a knowledge base without one, and a primctl without it ignores it (its saves then tell nothing).
+_MARK_TABLE = "journal_mark"
+_MARK = (f"CREATE TABLE IF NOT EXISTS {_MARK_TABLE} (id INTEGER PRIMARY KEY CHECK (id = 1), "
+         f"saves INTEGER NOT NULL); INSERT OR IGNORE INTO {_MARK_TABLE} VALUES (1, 0);")
+_COUNT_SAVE = f"UPDATE {_MARK_TABLE} SET saves = saves + 1"
 
 
 # Two streams learn into one knowledge base when their processed frame rates differ by at most this share: two
@@ -573,6 +585,7 @@ class KnowledgeBase:
         try:
             with self.db:
                 yield
+                self.db.execute(_COUNT_SAVE)
         except sqlite3.Error as error:
             raise KnowledgeBaseError(f"{self.path}: could not save {what}: {_cause(error)}; everything saved before "
                                      f"is kept") from None
@@ -1105,7 +1118,7 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
         if create:
             _check_writable(path)
         if head:
-            _refuse_journal_of_another(path)
+            _refuse_journal_of_another(path, writing=lock is not None)
     db = None
     try:
         db = (sqlite3.connect(_plain_name(path), check_same_thread=not shared) if create
@@ -1134,11 +1147,13 @@ def _open(path: str, create: bool, shared: bool, lock: WriterLock | None) -> Kno
                 raise KnowledgeBaseError(f"{path}: damaged ({missing}); left untouched")
             if create and version < SCHEMA_VERSION:
                 _migrate(db, version)
+            if create:
+                db.executescript(f"BEGIN; {_MARK} COMMIT;")
         else:  # one transaction: a reader meanwhile sees an empty file or a whole new knowledge base
             created = json.dumps(_now()).replace("'", "''")
             db.executescript(f"BEGIN; {_SCHEMA} PRAGMA application_id = {APPLICATION_ID}; "
                              f"PRAGMA user_version = {SCHEMA_VERSION}; "
-                             f"INSERT INTO meta (key, value) VALUES ('created', '{created}'); COMMIT;")
+                             f"INSERT INTO meta (key, value) VALUES ('created', '{created}'); {_MARK} COMMIT;")
         if create:
             db.execute("PRAGMA journal_mode = WAL")
             db.execute("PRAGMA synchronous = NORMAL")
@@ -1178,7 +1193,7 @@ def _created(uri: str):
         db.close()
 
 
-def _refuse_journal_of_another(path: str) -> None:
+def _refuse_journal_of_another(path: str, writing: bool = False) -> None:
     """KnowledgeBaseError when <path>-wal was written to another knowledge base: SQLite ties a journal to its file
     by name only, and would apply it (a killed writer's journal, the file then replaced by another one: mv) and
     write it into the file when the last connection closes. The file alone and the file with its journal must
@@ -1195,6 +1210,7 @@ def _refuse_journal_of_another(path: str) -> None:
         return  # (the file itself is damaged, or is being made: the checks that follow say so)
     joined = _created(_read_only_uri(path))
     if joined is None or joined == alone:
+        _refuse_journal_of_another_save(path, writing)
         return
     name = os.path.basename(path)
     made = lambda value: shown(value.strip('"'), 40)
@@ -1204,6 +1220,222 @@ def _refuse_journal_of_another(path: str) -> None:
                              f"base left, which SQLite would write into this file; move {name}-wal away (beside "
                              f"the knowledge base it belongs to, named as its -wal, it completes that one); left "
                              f"untouched")
+
+
+def _files_state(path: str) -> tuple:
+    """What changes when the file or its journal is written (sizes, modification times, inodes)."""
+    state = []
+    for suffix in ("", "-wal"):
+        try:
+            status = os.stat(path + suffix)
+            state.append((status.st_ino, status.st_size, status.st_mtime_ns))
+        except OSError:
+            state.append(None)
+    return tuple(state)
+
+
+def _writer_alive(path: str) -> bool:
+    """Whether a writer holds the knowledge base's lock now (its journal is then its own, being written)."""
+    try:
+        fd = os.open(os.path.realpath(path) + LOCK_SUFFIX, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return False  # (no sidecar: nobody holds it)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    except OSError:
+        return True
+    finally:
+        os.close(fd)
+
+
+def _refuse_journal_of_another_save(path: str, writing: bool = False) -> None:
+    """KnowledgeBaseError when <path>-wal is of this knowledge base but was not written over the file as it is:
+    the file is older than the state the journal continues (a backup copy put back beside the newer file's
+    journal), or newer than the journal's last save (an old journal put back). SQLite would lay the journal's
+    pages over the file's, and the two would mix without a word: a session's files without the session, say.
+    A reader beside a live writer (it holds the lock) does not look: the journal is the writer's own, and its
+    checkpoints move the file on while it is read; one that finds a mismatch refuses only if no writer started
+    meanwhile and neither file changed while it looked. writing: the caller is the writer, holding the lock."""
+    if not writing and _writer_alive(path):
+        return
+    before = _files_state(path)
+    saves = _journal_saves(path)
+    if saves is None:
+        return  # (no mark in the journal: written by a primctl without it, or not to be told)
+    first, last = saves
+    at = _file_saves(path)
+    if first - 1 <= at <= last:
+        return
+    if not writing and (_writer_alive(path) or _files_state(path) != before):
+        return
+    name = os.path.basename(path)
+    said = "never saved with a mark" if at < 0 else f"at save {at}"
+    if at < first - 1:
+        why = (f"was written over a newer state of this knowledge base than the file holds (it continues from save "
+               f"{first - 1}, the file is {said}): the file is an older copy of it (a backup put back while the "
+               f"newer file's journal stayed?)")
+    else:
+        why = (f"is older than the file (its saves end at {last}, the file is {said}): a journal of an earlier "
+               f"state of it put back?")
+    raise KnowledgeBaseError(f"{path}: {path}-wal beside it {why}; SQLite would lay the journal over the file and "
+                             f"mix the two. Left untouched: to use the file as it is, move {name}-wal away; to go "
+                             f"on from what the journal holds, put back the file it was written over")
+
+
+def _file_saves(path: str) -> int:
+    """The saves the file alone (its journal not read) is at; -1 where it has no mark."""
+    try:
+        db = sqlite3.connect(_read_only_uri(path, immutable=True), uri=True)
+    except sqlite3.Error:
+        return -1
+    try:
+        row = db.execute(f"SELECT saves FROM {_MARK_TABLE} WHERE id = 1").fetchone()
+        return int(row[0]) if row and isinstance(row[0], int) else -1
+    except sqlite3.DatabaseError:
+        return -1
+    finally:
+        db.close()
+
+
+def _mark_page(path: str) -> int | None:
+    """The page of the mark's table (its one page) in the file alone, or None."""
+    try:
+        db = sqlite3.connect(_read_only_uri(path, immutable=True), uri=True)
+    except sqlite3.Error:
+        return None
+    try:
+        row = db.execute("SELECT rootpage FROM sqlite_master WHERE type = 'table' AND name = ?",
+                         (_MARK_TABLE,)).fetchone()
+        return int(row[0]) if row and isinstance(row[0], int) and row[0] > 1 else None
+    except sqlite3.DatabaseError:
+        return None
+    finally:
+        db.close()
+
+
+_WAL_MAGIC = (0x377F0682, 0x377F0683)  # (the low bit: the checksums' words are big-endian)
+_WAL_READ_LIMIT = 1 << 30              # a journal larger than this is not looked into
+
+
+def _journal_saves(path: str) -> tuple[int, int] | None:
+    """(first, last) saves the mark has in the journal's committed frames (those SQLite would replay: the
+    header's salts, checksums that hold, up to the last commit), or None where it cannot tell: no frame of the
+    mark's page, or a journal that does not read as one. The page is the one the file alone names; where the
+    file has no mark yet (made before it), the one frame whose page is a mark's row (no other table's row is
+    an integer key and one integer)."""
+    page_number = _mark_page(path)
+    wal = path + "-wal"
+    try:
+        size = os.path.getsize(wal)
+        if size < 32 or size > _WAL_READ_LIMIT:
+            return None
+        with open(wal, "rb") as handle:
+            header = handle.read(32)
+            magic, _, page_size, _, salt1, salt2, check1, check2 = struct.unpack(">8I", header)
+            if magic not in _WAL_MAGIC or page_size < 512 or page_size & (page_size - 1):
+                return None
+            order = ">" if magic & 1 else "<"
+            if _wal_checksum(header[:24], order, 0, 0) != (check1, check2):
+                return None
+            sums, pending, committed = (check1, check2), [], []
+            while True:
+                frame = handle.read(24 + page_size)
+                if len(frame) < 24 + page_size:
+                    break
+                number, commit, s1, s2, c1, c2 = struct.unpack(">6I", frame[:24])
+                if (s1, s2) != (salt1, salt2):
+                    break
+                sums = _wal_checksum(frame[:8] + frame[24:], order, *sums)
+                if sums != (c1, c2):
+                    break
+                if page_number is None or number == page_number:
+                    value = _mark_saves(frame[24:])
+                    if value is None and page_number is not None:
+                        return None
+                    if value is not None:
+                        page_number = number
+                        pending.append(value)
+                if commit:
+                    committed += pending
+                    pending = []
+    except (OSError, struct.error):
+        return None
+    return (committed[0], committed[-1]) if committed else None
+
+
+_CHECKSUM_POWERS: dict[int, np.ndarray] = {}
+
+
+def _checksum_powers(pairs: int) -> np.ndarray:
+    """M^(pairs - 1 - k) for k < pairs, then M^pairs (uint64, wrapping: exact modulo 2^32), M = [[1, 1], [1, 2]]:
+    the matrix of one step of the journal checksum (s0 += a + s1; s1 += b + s0)."""
+    if pairs not in _CHECKSUM_POWERS:
+        powers = np.empty((pairs + 1, 2, 2), dtype=np.uint64)
+        power = np.eye(2, dtype=np.uint64)
+        step = np.array([[1, 1], [1, 2]], dtype=np.uint64)
+        for j in range(pairs + 1):
+            powers[pairs - 1 - j if j < pairs else pairs] = power
+            power = step @ power
+        _CHECKSUM_POWERS[pairs] = np.ascontiguousarray(powers)
+    return _CHECKSUM_POWERS[pairs]
+
+
+def _wal_checksum(data: bytes, order: str, s0: int, s1: int) -> tuple[int, int]:
+    """SQLite's journal checksum, continued from (s0, s1), over data (a multiple of 8 bytes): each pair of words
+    (a, b) does s0 += a + s1, s1 += b + s0 (modulo 2^32), a linear step, summed here at once over the pairs."""
+    words = np.frombuffer(data, dtype=np.dtype(np.uint32).newbyteorder(order)).astype(np.uint64)
+    pairs = len(words) // 2
+    powers = _checksum_powers(pairs)
+    a = words[0::2]
+    both = a + words[1::2]  # each pair's own part: (a, a + b) added to (s0, s1)
+    last = powers[pairs]
+    with np.errstate(over="ignore"):
+        t0 = int(np.dot(powers[:pairs, 0, 0], a)) + int(np.dot(powers[:pairs, 0, 1], both))
+        t1 = int(np.dot(powers[:pairs, 1, 0], a)) + int(np.dot(powers[:pairs, 1, 1], both))
+    t0 += int(last[0, 0]) * s0 + int(last[0, 1]) * s1
+    t1 += int(last[1, 0]) * s0 + int(last[1, 1]) * s1
+    return t0 & 0xFFFFFFFF, t1 & 0xFFFFFFFF
+
+
+def _varint(data: bytes, at: int) -> tuple[int, int]:
+    """SQLite's variable-length integer at `at`: (value, the offset after it)."""
+    value = 0
+    for k in range(8):
+        byte = data[at + k]
+        value = (value << 7) | (byte & 0x7F)
+        if not byte & 0x80:
+            return value, at + k + 1
+    return (value << 8) | data[at + 8], at + 9
+
+
+def _mark_saves(page: bytes) -> int | None:
+    """The saves of the mark's row in an image of its table's page (a table leaf of one row: id, saves), or
+    None where the page is not that."""
+    try:
+        if page[0] != 13 or struct.unpack(">H", page[3:5])[0] != 1:
+            return None
+        at = struct.unpack(">H", page[8:10])[0]
+        _, at = _varint(page, at)  # the payload's size
+        rowid, at = _varint(page, at)
+        header_size, body = _varint(page, at)
+        body_start = at + header_size
+        types = []
+        while body < body_start:
+            kind, body = _varint(page, body)
+            types.append(kind)
+        if rowid != 1 or len(types) != 2 or types[0] != 0:
+            return None
+        kind = types[1]
+        if kind in (8, 9):
+            return kind - 8
+        width = {1: 1, 2: 2, 3: 3, 4: 4, 5: 6, 6: 8}.get(kind)
+        if width is None:
+            return None
+        return int.from_bytes(page[body_start:body_start + width], "big", signed=True)
+    except (IndexError, struct.error):
+        return None
 
 
 def _remove_unmade(path: str) -> None:
