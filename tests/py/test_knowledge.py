@@ -1227,6 +1227,25 @@ def test_a_journal_left_beside_an_older_copy_of_the_same_knowledge_base_is_not_l
     assert info.splitlines()[1:] == backup_info.splitlines()[1:]
 
 
+def test_an_older_journal_put_back_beside_a_newer_file_of_the_same_knowledge_base_is_refused(tmp_path):
+    # The other way round: a killed writer's -wal kept aside, the knowledge base then read (the journal written
+    # into it) and learned into, and the old -wal put back: its pages are older than the file's.
+    path = _killed_while_writing(tmp_path)
+    old = tmp_path / "old.sqlite-wal"
+    shutil.copy(f"{path}-wal", old)
+    run_primctl("learn", data.recording("86_09"), "--kb", path)
+    assert not os.path.exists(f"{path}-wal")
+    segments = run_primctl("kb", "info", path).stdout.splitlines()[1]
+    shutil.copy(old, f"{path}-wal")
+    before = path.read_bytes()
+    result = run_primctl("kb", "info", path, check=False)
+    message = result.stderr.strip().splitlines()[-1]
+    assert result.returncode == 5 and f"{path}-wal" in message and "older" in message, result.stderr
+    assert path.read_bytes() == before
+    os.remove(f"{path}-wal")
+    assert run_primctl("kb", "info", path).stdout.splitlines()[1] == segments
+
+
 def test_kb_info_counts_the_segments_of_many_interrupted_sessions_in_one_pass(tmp_path, learned_kb, monkeypatch):
     # Each file of an interrupted session had its saved segments counted by a scan of every segment: 1600
     # interrupted sessions of 41 000 segments took 5.3 s (quadratic).

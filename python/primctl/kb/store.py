@@ -1214,12 +1214,17 @@ def _refuse_journal_of_another(path: str, writing: bool = False) -> None:
         return
     name = os.path.basename(path)
     made = lambda value: shown(value.strip('"'), 40)
-    whose = ("does not fit it (read with it, the file is damaged; alone it is whole)" if joined == _MALFORMED
-             else f"belongs to another knowledge base (made {made(joined)}, this one {made(alone)})")
-    raise KnowledgeBaseError(f"{path}: {path}-wal beside it {whose}: what a killed writer of another knowledge "
-                             f"base left, which SQLite would write into this file; move {name}-wal away (beside "
-                             f"the knowledge base it belongs to, named as its -wal, it completes that one); left "
-                             f"untouched")
+    if joined == _MALFORMED:
+        raise KnowledgeBaseError(f"{path}: {path}-wal beside it does not fit it (read with it, the file is damaged; "
+                                 f"alone it is whole): what a killed writer of another knowledge base left, or a "
+                                 f"journal of this one at another state than the file (an older copy of the file or "
+                                 f"of the journal put back), which SQLite would write into this file; move "
+                                 f"{name}-wal away (beside the file it was written over, named as its -wal, it "
+                                 f"completes that one); left untouched")
+    raise KnowledgeBaseError(f"{path}: {path}-wal beside it belongs to another knowledge base (made {made(joined)}, "
+                             f"this one {made(alone)}): what a killed writer of another knowledge base left, which "
+                             f"SQLite would write into this file; move {name}-wal away (beside the knowledge base "
+                             f"it belongs to, named as its -wal, it completes that one); left untouched")
 
 
 def _files_state(path: str) -> tuple:
