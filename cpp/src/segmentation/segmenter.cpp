@@ -123,8 +123,9 @@ bool Segmenter::pass_still_points() {
     // The held points are full and too few moved: a stream standing still longer than they last. The still
     // points before the first that moved are passed on, but for the newest of them (as many as the Viterbi
     // looks back over, so that the change from standing to moving is found as after a shorter still start):
-    // they yield no boundary, and the rule of thumb waits for the motion in the room they leave. Where that
-    // room would be under half of the held points (the stream moved early), the rule takes what there is.
+    // they yield no boundary, and the rule of thumb waits for the motion in the room they leave. Where fewer
+    // than half of the points held beyond the warm-up would be passed on (the stream moved early in them), the
+    // rule takes what there is.
     Index first_moving = 0;
     while (first_moving < warmup_count_ && !moving_[static_cast<size_t>(first_moving)]) ++first_moving;
     const Index kept_still = Index(settings_.kept_windows) + settings_.window_length;
