@@ -6,7 +6,7 @@ import re
 import subprocess
 import sys
 
-from amc_pieces import first_frames
+from amc_pieces import every_other_frame, first_frames
 from conftest import run_primctl
 
 
@@ -40,6 +40,7 @@ def test_labels_past_the_end_of_the_recording_are_not_scored(tmp_path, cmu):
     assert _v_measure(extended.stdout) == _v_measure(plain.stdout)
     assert "clap" not in extended.stdout.split("names the labels suggest")[0]
     assert re.search(r"labels of 86_01 go to frame 12000, .*86_01.amc.gz in .*r.json has 4579 frames", extended.stderr)
+    assert "--labels-rate" not in extended.stderr  # (a segment past the end fits no capture rate)
 
 
 def test_a_recording_learned_twice_is_evaluated_twice(tmp_path, cmu):
@@ -200,7 +201,7 @@ def test_a_copy_of_a_trial_at_another_rate_is_scored_against_labels_that_count_t
     labels = cmu / "86.segments.txt"
     original = run_primctl("eval", "segments", reports[120], "--labels", labels)
     unsaid = run_primctl("eval", "segments", reports[30], "--labels", labels)
-    assert "give it with --labels-rate" in unsaid.stderr and "has 1145 frames" in unsaid.stderr, unsaid.stderr
+    assert "give it: --labels-rate 120" in unsaid.stderr and "has 1145 frames" in unsaid.stderr, unsaid.stderr
     said = run_primctl("eval", "segments", reports[30], "--labels", labels, "--labels-rate", 120)
     assert "labels of 86_01 go to frame" not in said.stderr, said.stderr
     # The fixed 2 s segments are the same in time at both rates: against labels in the same frames, the same score.
@@ -219,3 +220,31 @@ def test_labels_counted_at_another_rate_keep_their_segments_in_time():
     np.testing.assert_array_equal(quarter.starts, [0, 138, 288])  # (550 / 4 = 137.5 and 1150 / 4 = 287.5)
     np.testing.assert_array_equal(quarter.boundary_windows, [[125, 150], [275, 301]])
     assert truth.counted_at(1) is truth
+
+
+def test_labels_of_the_original_for_a_take_at_another_rate_say_which_rates_and_what_to_give(tmp_path, cmu):
+    # A 60 Hz copy of 86_01 scored against the 120 Hz original's labels: "the labels go to frame 4579, the take
+    # has 2290 frames: scored over those", and the first half of the labels scored against the whole take.
+    folder = tmp_path / "half"
+    folder.mkdir()
+    (folder / "86_01.amc").write_text(every_other_frame(cmu / "86_01.amc.gz", 4579))
+    (folder / "86_01.asf").write_text((cmu / "86.asf").read_text())
+    report = tmp_path / "r.json"
+    run_primctl("learn", folder / "86_01.amc", "--frame-rate", "60", "--kb", tmp_path / "k.db", "--report", report)
+    labels = cmu / "86.segments.txt"
+    plain = run_primctl("eval", report, "--labels", labels)
+    note = next(line for line in plain.stderr.splitlines() if "labels of 86_01" in line)
+    assert "go to frame 4579" in note and "has 2290 frames at 60 Hz" in note, note
+    assert "at 120 Hz" in note and "--labels-rate 120" in note, note
+    given = run_primctl("eval", report, "--labels", labels, "--labels-rate", "120")
+    assert "labels of 86_01" not in given.stderr, given.stderr
+    assert _v_measure(given.stdout) > _v_measure(plain.stdout) + 0.2, (given.stdout, plain.stdout)
+    # The labels at the take's rate, written out by hand, score the same.
+    halved = tmp_path / "86.segments.txt"
+    lines = []
+    for line in labels.read_text().splitlines():
+        words = line.split()
+        lines.append(line if len(words) != 4 else " ".join([words[0]] + [str(round(int(w) / 2)) for w in words[1:]]))
+    halved.write_text("\n".join(lines) + "\n")
+    by_hand = run_primctl("eval", report, "--labels", halved)
+    assert abs(_v_measure(by_hand.stdout) - _v_measure(given.stdout)) < 0.02, (by_hand.stdout, given.stdout)

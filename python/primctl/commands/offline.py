@@ -143,6 +143,45 @@ def _node_parents(nodes) -> dict[int, int]:
             if isinstance(n, dict) and isinstance(n.get("id"), int) and isinstance(n.get("parent"), int)}
 
 
+# Labels whose frames are this share more or fewer than the take's are told they may count another rate's frames,
+# where the rate they fit is within CAPTURE_RATE_MATCH of one that captures are made at (labels going on past the
+# take's end by a segment fit no such rate).
+LABELS_RATE_TOLERANCE = 0.1
+CAPTURE_RATES = (24, 25, 30, 50, 60, 100, 120, 150, 180, 200, 240, 250, 300, 360, 400, 480, 500, 960, 1000)
+CAPTURE_RATE_MATCH = 0.02
+
+
+def _frame_count_note(name, truth, spans, where: str, take_rate, labels_rate) -> str | None:
+    """The note where a recording's labels end elsewhere than its learned frames: which frames are scored, and
+    where the two differ by more than LABELS_RATE_TOLERANCE, the rates they fit (the take's rate: its report's,
+    --frame-rate, or None when neither says) and what to give for labels of another rate's frames."""
+    labelled, learned = truth.frame_count, learned_frames(spans)
+    if labelled == learned:
+        return None
+    given = f" (at --labels-rate {labels_rate:g} Hz: {labelled} at the take's rate)" if labels_rate else ""
+    at = "" if take_rate is None else f" at {take_rate:g} Hz"
+    if labelled > learned:
+        note = (f"note: the labels of {name} go to frame {labelled}{given}, {where} has {learned} frames{at}: "
+                f"scored over those")
+    else:
+        note = (f"note: the labels of {name} end at frame {labelled}{given}, {where} has {learned} frames{at}: "
+                f"the rest is not scored")
+    ratio = labelled / max(1, learned)
+    if labels_rate or abs(ratio - 1) <= LABELS_RATE_TOLERANCE:
+        return note
+    if take_rate is None:
+        return (f"{note}. The labels have {ratio:.3g} times the take's frames: if they count the frames of a "
+                f"recording at another rate (the take's original), give the take's rate (--frame-rate HZ) and "
+                f"theirs (--labels-rate HZ)")
+    fits = take_rate * ratio
+    usual = min(CAPTURE_RATES, key=lambda rate: abs(rate - fits))
+    if abs(usual - fits) > CAPTURE_RATE_MATCH * usual:
+        return note
+    return (f"{note}. The labels' {labelled} frames fit the take's {learned / take_rate:.1f} s at {fits:.4g} Hz: "
+            f"if they count the frames of a recording at {usual:g} Hz (the take's original), give it: "
+            f"--labels-rate {usual:g}")
+
+
 def _collect(reports, truths, need_nodes: bool = False, labels_rate: float | None = None,
              frame_rate: float | None = None):
     """The labelled runs of the reports' recordings: {row name: segments}, {row name: source file}, the node ids,
@@ -181,16 +220,10 @@ def _collect(reports, truths, need_nodes: bool = False, labels_rate: float | Non
             rates[row] = (float(rate), f"{shown(source)} ({shown(report_path)})") if valid else None
             own = float(rate) if valid else frame_rate or CMU_FRAME_RATE
             truth = truths[name] if labels_rate is None else truths[name].counted_at(own / labels_rate)
-            frames = learned_frames(spans)
-            if truth.frame_count > frames:
-                # (labels of a trial at another rate than this copy of it: CMU's count 120 Hz frames)
-                hint = (f"; if the labels count frames at another rate than the recording's {own:g} Hz, give it "
-                        f"with --labels-rate" if labels_rate is None and truth.frame_count > 1.5 * frames else "")
-                progress(f"note: the labels of {name} go to frame {truth.frame_count}, {shown(source)} in "
-                         f"{shown(report_path)} has {frames} frames: scored over those{hint}")
-            elif truth.frame_count < frames:
-                progress(f"note: the labels of {name} end at frame {truth.frame_count}, {shown(source)} in "
-                         f"{shown(report_path)} has {frames} frames: the rest is not scored")
+            note = _frame_count_note(name, truth, spans, f"{shown(source)} in {shown(report_path)}",
+                                     float(rate) if valid else frame_rate, labels_rate)
+            if note:
+                progress(note)
             by_recording[row], labels[row] = spans, truth
             sources[row] = resolve_source(source, report_path)
     if not by_recording:
