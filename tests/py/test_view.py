@@ -543,6 +543,25 @@ def test_live_view_in_headless_chromium_names_the_current_primitive_and_plays_a_
     assert Path(summary["clicked"]["shot"]).stat().st_size > 20000
 
 
+def test_an_open_page_shows_the_next_session_alone_once_its_view_is_served_again():
+    """A page left open while `primctl start` ends and is run again on the same port (the engine died, the
+    session was stopped) reconnects to the new view: it shows that session's tree and notices, not the old
+    session's tree (the new drawings' versions start at 1 again, below those the page had drawn) nor its notices
+    beside the new ones (a view sends every notice so far to a page that connects)."""
+    _needs_a_namespace_and_chromium()
+    helper = Path(__file__).parent / "helpers" / "view_reconnect.py"
+    result = subprocess.run(in_namespace([sys.executable, helper]), capture_output=True, text=True, timeout=300,
+                            cwd=helper.parent)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    seen = json.loads(result.stdout.strip().splitlines()[-1])
+    before, after = seen["before"], seen["after"]
+    assert before["tree"] == ["tree-node-0", "tree-node-1", "tree-node-2", "tree-node-3"], before
+    assert [t.split("  ", 1)[1] for t in before["texts"]] == [f"new primitive {n} (under 0, from 3 segments)"
+                                                              for n in (3, 2, 1)], before
+    assert after["tree"] == ["tree-node-0", "tree-node-1"], after
+    assert [t.split("  ", 1)[1] for t in after["texts"]] == ["new primitive 1 (under 0, from 3 segments)"], after
+
+
 def test_an_isolated_session_serves_its_live_view_on_this_machines_loopback():
     import re
 

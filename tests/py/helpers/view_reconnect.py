@@ -1,0 +1,89 @@
+"""Runs inside a private network namespace (Chromium's own traffic stays in it): a live view (primctl.view.live,
+no engine) shown in Debian's headless Chromium, closed and served again on the same port by a new view, as when
+`primctl start` is run again after a session ended (its engine died, or it was stopped) while the page stays
+open. Prints one JSON line: what the page showed of the first view, and of the second once its event stream
+reconnected.
+
+    view_reconnect.py
+"""
+
+import json
+import sys
+import time
+import types
+import urllib.request
+
+from live_view import DEBUG_PORT, READ_PAGE, Page
+
+from primctl.kinematics.body import default_body
+from primctl.view.live import LiveView, listening_socket
+
+import subprocess
+import tempfile
+
+TREE_NODES = "JSON.stringify([...document.querySelectorAll('#tree g.node')].map(g => g.id))"
+
+
+def formed(view, node, segment):
+    view.formed(types.SimpleNamespace(node=node, parent=0, num_members=3, segment=segment))
+
+
+def drawn(view, version, timeout=30.0):
+    deadline = time.time() + timeout
+    while view.versions["drawings"] < version and time.time() < deadline:
+        time.sleep(0.05)
+
+
+def seen_until(page, done, timeout=30.0):
+    """The page's state (READ_PAGE and its tree's nodes) once done(state) holds, or at the timeout."""
+    deadline = time.time() + timeout
+    while True:
+        value = page.evaluate(READ_PAGE)
+        seen = json.loads(value) if value else {"texts": []}
+        seen["tree"] = json.loads(page.evaluate(TREE_NODES) or "[]")
+        if done(seen) or time.time() > deadline:
+            return seen
+        time.sleep(0.1)
+
+
+def main():
+    port = listening_socket(0).getsockname()[1]  # (a free port, closed again: both views are served on it)
+    first = LiveView(default_body(), port=port)
+    for node in (1, 2, 3):  # one drawing after each, so that the first view's drawings reach version 3
+        formed(first, node, node)
+        drawn(first, node)
+    profile = tempfile.mkdtemp(prefix="chromium-")
+    browser = subprocess.Popen(["chromium", "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                                f"--user-data-dir={profile}", f"--remote-debugging-port={DEBUG_PORT}",
+                                "--window-size=1400,1000", "about:blank"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline, targets = time.time() + 30, []
+        while time.time() < deadline:
+            try:
+                targets = json.load(urllib.request.urlopen(f"http://127.0.0.1:{DEBUG_PORT}/json/list", timeout=2))
+                if any(t["type"] == "page" for t in targets):
+                    break
+            except OSError:
+                time.sleep(0.2)
+        page = Page(next(t for t in targets if t["type"] == "page")["webSocketDebuggerUrl"])
+        page.call("Page.enable")
+        page.call("Page.navigate", url=first.url)
+        before = seen_until(page, lambda s: "tree-node-3" in s["tree"] and len(s["texts"]) == 3)
+        first.close()
+        time.sleep(1.0)  # (the page's event stream broken, its reconnection pending)
+        second = LiveView(default_body(), port=port)  # the next session: one primitive so far
+        assert second.url == first.url, (second.url, first.url)
+        formed(second, 1, 1)
+        drawn(second, 1)
+        after = seen_until(page, lambda s: "tree-node-1" in s["tree"] and "tree-node-3" not in s["tree"]
+                           and len(s["texts"]) == 1, timeout=40)
+        second.close()
+    finally:
+        browser.terminate()
+        browser.wait(timeout=10)
+    print(json.dumps({"before": before, "after": after}))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
