@@ -348,6 +348,33 @@ def test_start_listens_to_joint_frames_laid_out_like_a_recording(tmp_path):
                                              f"processed" in summary, summary
 
 
+def test_joint_frames_listened_to_at_another_rate_than_their_layout_s_are_said_from_their_capture_times(tmp_path):
+    # A bridge streaming a CMU skeleton's joint angles at 60 Hz to `start --source lcm --joints-like X.amc`: the
+    # engine took them at the AMC's 120 Hz (its segments and processing rate set from that) and nothing was
+    # said, as it is for a marker stream; the frames' capture times tell their rate.
+    from amc_pieces import first_frames
+
+    from primctl import data
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    take = tmp_path / "take.amc"
+    take.write_text(first_frames(data.recording("86_01"), 480))
+    said = {}
+    for sent in (60, 120):
+        result = listen_and_replay(tmp_path, ["--joints-like", take, "--url", f"'{url}'", "--no-view"],
+                                   [take, "--frame-rate", sent, "--url", f"'{url}'", "--speed", 4], timeout=240)
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert "listener exit 0" in result.stdout, result.stdout
+        said[sent] = [line for line in result.stdout.splitlines() if "by their capture times" in line]
+    assert len(said[60]) == 1, said
+    assert said[60][0].startswith("warning: the stream's frames come at 60 Hz by their capture times, and the "
+                                  "session takes them as 120 Hz"), said
+    assert "start again with --rate 60 " in said[60][0] and "take.amc does not say" in said[60][0], said
+    assert said[120] == [], said
+
+
 def test_the_console_says_a_status_only_when_it_changed_or_a_minute_after_the_same_one():
     # An idle listening session printed "[engine] 0 frames (0/s), 0 segments, ..." every second for as long as
     # nothing came (3600 lines an hour); a running one repeats nothing either.

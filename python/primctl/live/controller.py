@@ -31,7 +31,7 @@ from primctl.pipeline.segmentation import (ik_channel_names, in_order_of, kept_n
                                            settings_for_channels, skeleton_of, with_mirror)
 from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
-from primctl.mocap import MocapFormatError
+from primctl.mocap import MocapFormatError, is_amc
 from primctl.sources import LogSource
 from primctl.sources.markers import StreamMarkerCheck, StreamMarkerWatch, StreamRate
 
@@ -610,6 +610,8 @@ class Session:
             gone, rate = StreamMarkerWatch(list(index), self.rate), StreamRate(self.rate)
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(
                 c, lambda data: self._check_stream(watch, index, told, gone, rate, data), d))
+        if self.kind == "joints" and self.recording is None:  # joint frames listened to: at the layout's rate?
+            self._watch_joint_stream_rate()
         if view is None:
             return
         # The pose: the robot's on a robot, else the engine's IK output for markers, the input itself for joint
@@ -618,6 +620,25 @@ class Session:
         self.bus.subscribe(self.prefix + pose, lambda c, d: self._guarded(c, view.joint_frame, d))
         if self.kind == "markers" and self.robot is None:
             self.bus.subscribe(self.prefix + names.MARKERS, lambda c, d: self._guarded(c, view.marker_frame, d))
+
+    def _watch_joint_stream_rate(self) -> None:
+        """Joint frames listened to (--joints-like REC) are taken at REC's rate, as marker frames at --rate: said
+        when their capture times give another (a 60 Hz or 200 Hz bridge streaming a CMU skeleton's angles was
+        segmented at 120 Hz's time scale without a word). Decodes frames only until that is told."""
+        layout = self.layout
+        again = ("start again with --rate {rate} (the rate of the joint frames listened to, which "
+                 f"{os.path.basename(layout.path)} does not say)" if is_amc(layout.path) else
+                 "start again with --joints-like a recording of the stream's layout at {rate} Hz ("
+                 f"{os.path.basename(layout.path)} is at {layout.frame_rate:g} Hz)")
+        rate = StreamRate(layout.frame_rate, again)
+
+        def check(data: bytes) -> None:
+            if rate.done:
+                return
+            m = primctl_msgs.joint_frame_t.decode(data)
+            for line in rate.frame(m.frame, m.utime):
+                self.console.say(line)
+        self.bus.subscribe(self.prefix + names.JOINTS_IN, lambda c, d: self._guarded(c, check, d))
 
     def _check_stream(self, watch: StreamUpAxis, index: dict, told: StreamMarkerCheck, gone: StreamMarkerWatch,
                       rate: StreamRate, data: bytes) -> None:

@@ -129,8 +129,9 @@ class StreamRate:
 
     SECONDS, TOLERANCE = 1.0, 0.05
 
-    def __init__(self, rate: float):
+    def __init__(self, rate: float, again: str = "start again with --rate {rate}"):
         self.rate = rate
+        self.again = again  # what to do, {rate} being the stream's
         self._first = None
         self.done = False
 
@@ -153,7 +154,7 @@ class StreamRate:
             return []
         return [f"warning: the stream's frames come at {stream:.4g} Hz by their capture times, and the session "
                 f"takes them as {self.rate:g} Hz: its segments and the engine's processing rate are set from that; "
-                f"start again with --rate {stream:.4g}"]
+                + self.again.format(rate=f"{stream:.4g}")]
 
 
 class OptionClash(ValueError):
