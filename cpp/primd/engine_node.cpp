@@ -421,6 +421,14 @@ bool EngineNode::in_order(const char* channel, std::int64_t frame) {
                                                     " after " + std::to_string(last));
         return false;
     }
+    if (v == FrameVerdict::kInterleaved) {
+        barrier_.mark_counted();  // in the clock's out_of_order
+        anomalies_.report("interleaved frame", std::string(channel) + ": frame " + std::to_string(frame) +
+                                                   " continues another stream than frame " + std::to_string(last) +
+                                                   "'s, sent at the same time (two sources on one channel?): "
+                                                   "the other source's frames are dropped (counted out of order)");
+        return false;
+    }
     if (v == FrameVerdict::kRestart) {
         anomalies_.report("stream restart", std::string(channel) + ": frame " + std::to_string(frame) + " after " +
                                                 std::to_string(last) + ": a new stream");

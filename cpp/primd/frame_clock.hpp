@@ -12,6 +12,17 @@
 //   input (the segmenter has no notion of time between its frames, lost frames simply are not there).
 // All arithmetic is on the full int64 range without overflow: a difference that does not fit is a restart,
 // counters saturate.
+//
+// Two sources on one channel (two bridges, or a replay into a session a lab's bridge feeds) send two streams at
+// once, their numbers far apart: each frame was a restart, every restart ended a segment of a frame or two
+// ("too short to learn", one a frame, a thousand a minute in the knowledge base), and nothing was learned. So
+// the clock also keeps the stream before the last restart (the other stream). A frame that continues the other
+// stream better than the current one (a smaller step after its last frame, or late for it) goes back to it, as
+// a restart, while the current stream is shorter than kShortStream frames (one absurd number, then the real
+// stream again); the second time in a row (the two take turns), the sources are interleaved: the current stream
+// is kept and the other's frames are dropped (kInterleaved, counted in out_of_order) until kShortStream of them
+// come with none of the current stream's between them (the current source stopped): the other one is the
+// stream then (a restart).
 #include <cstdint>
 #include <string>
 
@@ -33,17 +44,23 @@ struct FrameClockSettings {
 void validate(const FrameClockSettings& settings);
 
 enum class FrameVerdict {
-    kFirst,    // the first frame: used
-    kNext,     // in order, possibly after a gap (counted in missing): used
-    kLate,     // at or shortly before the last frame: dropped (counted in out_of_order)
-    kRestart,  // far back or far ahead: a new stream starts with it: used (counted in restarts)
+    kFirst,        // the first frame: used
+    kNext,         // in order, possibly after a gap (counted in missing): used
+    kLate,         // at or shortly before the last frame: dropped (counted in out_of_order)
+    kRestart,      // far back or far ahead: a new stream starts with it: used (counted in restarts)
+    kInterleaved,  // a frame of another source's stream sent at the same time: dropped (counted in out_of_order)
 };
+
+// The frames a stream is short below (one that goes back to the stream before it was a stray number), and how many
+// frames of the other source, with none of the current one's between them, make it the stream.
+constexpr std::int64_t kShortStream = 32;
 
 struct FrameClockCounters {
     std::int64_t used = 0;          // frames the engine should process (first, next, restart)
     std::int64_t out_of_order = 0;  // late frames (dropped)
     std::int64_t missing = 0;       // numbers skipped within a stream
     std::int64_t restarts = 0;      // new streams after the first
+    std::int64_t interleaved = 0;   // frames of another source's stream dropped (also in out_of_order)
 };
 
 class FrameClock {
@@ -66,11 +83,21 @@ private:
     // When `frame` is next in the stream (1 to max_gap + 1 after the last): counts the numbers skipped as missing,
     // takes it as the last and returns true.
     bool follow(std::int64_t frame);
+    // Whether `frame` continues the other stream better than the current one (see above).
+    bool continues_other(std::int64_t frame) const;
+    // The current stream becomes the other one, and a stream ending at `last` the current one.
+    void switch_to(std::int64_t last);
 
     FrameClockSettings settings_;
     FrameClockCounters counters_;
     bool started_ = false;
     std::int64_t last_ = 0;
+    std::int64_t length_ = 0;       // frames of the current stream used
+    bool has_other_ = false;
+    std::int64_t other_last_ = 0;   // the other stream's last frame
+    int returns_ = 0;               // restarts in a row that went back to the other stream from a short stream
+    bool interleaved_ = false;      // the other stream is another source's, sent at the same time
+    std::int64_t other_run_ = 0;    // the other stream's frames since the current stream's last one
 };
 
 const char* to_string(FrameVerdict verdict);

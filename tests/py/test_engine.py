@@ -3,6 +3,7 @@ multicast inside a private network namespace (never on the host's network)."""
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -373,6 +374,53 @@ def test_joint_frames_listened_to_at_another_rate_than_their_layout_s_are_said_f
                                   "session takes them as 120 Hz"), said
     assert "start again with --rate 60 " in said[60][0] and "take.amc does not say" in said[60][0], said
     assert said[120] == [], said
+
+
+def test_two_sources_on_one_channel_at_once_are_learned_as_one_stream_and_said(tmp_path):
+    # Two bridges (or a replay beside a lab's bridge) sending joint frames on one channel at once, numbered from
+    # 0 and from 3000: each frame was a new stream for the engine, each restart ended a segment of a frame or two
+    # (1019 segments "too short to learn" saved from 2,400 frames), 3 million frames counted lost, nothing
+    # learned, and nothing said why. The engine now keeps one stream, drops the other's frames and says so.
+    from primctl import data
+    from primctl.kb.store import open_knowledge_base
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    kb = tmp_path / "kb.sqlite"
+    helper = Path(__file__).parent / "helpers" / "two_sources.py"
+    primctl = f"{sys.executable} -m primctl.cli"
+    script = f"""
+{primctl} start --source lcm --joints-like {data.recording('86_01')} --url '{url}' --no-view --kb {kb} \\
+    > listen.out 2>&1 &
+LISTENER=$!
+for i in $(seq 600); do grep -q "listening for" listen.out && break; sleep 0.1; done
+{sys.executable} {helper} '{url}' {data.recording('86_01')} {data.recording('86_09')} 1200 3000 4
+sleep 2
+kill -INT $LISTENER
+wait $LISTENER
+echo "listener exit $?"
+cat listen.out
+"""
+    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True, text=True, timeout=300,
+                            cwd=tmp_path)
+    assert result.returncode == 0 and "listener exit 0" in result.stdout, result.stdout + result.stderr
+    out = result.stdout
+    assert "primd: interleaved frame: JOINTS_IN: frame " in out and "two sources on one channel" in out, out[-3000:]
+    summary = next(line for line in out.splitlines() if line.startswith("session: "))
+    restarts = int(re.search(r"(\d+) stream restarts", summary).group(1))
+    dropped = int(re.search(r"(\d+) out of order", summary).group(1))
+    assert restarts <= 3 and dropped >= 1200 - 3, summary
+    short = [line for line in out.splitlines() if line.startswith("segment ") and "too short to learn" in line]
+    assert len(short) <= 3, short
+    placed = [line for line in out.splitlines() if re.match(r"segment \d+: frames", line)]
+    assert 3 <= len(placed) <= 20, placed
+    assert not re.search(r" 0 primitives formed", summary), summary
+    store = open_knowledge_base(kb)
+    try:
+        assert len(store.segment_rows()) == len(placed)
+    finally:
+        store.close()
 
 
 def test_the_console_says_a_status_only_when_it_changed_or_a_minute_after_the_same_one():

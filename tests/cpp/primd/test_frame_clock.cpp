@@ -5,6 +5,7 @@
 
 #include <limits>
 #include <random>
+#include <vector>
 
 #include "primctl/common/error.hpp"
 
@@ -108,6 +109,53 @@ TEST(FrameClock, RandomNumbersAlwaysAddUpAndNeverOverflow) {
     }
     expect_counts_add_up(c, observed);
     EXPECT_GT(c.counters().restarts, 0);
+}
+
+TEST(FrameClock, TwoSourcesSendingAtOnceKeepOneStreamAndDropTheOthersFrames) {
+    // Two bridges (or a replay and a lab's bridge) on one channel, numbered from 0 and from 3000, frame by frame
+    // in turn: each frame was a restart (1019 in a minute of 2,400 frames, each ending a segment of a frame or
+    // two), and nothing was learned. Now a few restarts, then one stream, the other's frames dropped.
+    FrameClock c;
+    std::int64_t observed = 0;
+    for (std::int64_t k = 0; k < 1200; ++k) {
+        c.observe(k);
+        c.observe(3000 + k);
+        observed += 2;
+    }
+    EXPECT_LE(c.counters().restarts, 3);
+    EXPECT_EQ(c.counters().interleaved, c.counters().out_of_order);
+    EXPECT_GE(c.counters().interleaved, 1200 - 3);
+    EXPECT_GE(c.last(), 3000 + 1199 - 1);
+    expect_counts_add_up(c, observed);
+    // The source kept stops: after kShortStream of the other's frames alone, the other one is the stream.
+    FrameClock d;
+    for (std::int64_t k = 0; k < 100; ++k) {
+        d.observe(k);
+        d.observe(3000 + k);
+    }
+    const std::int64_t kept = d.last() >= 3000 ? 0 : 3000;  // (the source whose frames are dropped)
+    const std::int64_t restarts = d.counters().restarts;
+    std::vector<FrameVerdict> seen;
+    for (std::int64_t k = 100; k < 200; ++k) seen.push_back(d.observe(kept + k));
+    for (std::int64_t k = 0; k < kShortStream - 1; ++k) EXPECT_EQ(seen[k], FrameVerdict::kInterleaved) << k;
+    EXPECT_EQ(seen[kShortStream - 1], FrameVerdict::kRestart);
+    for (std::size_t k = kShortStream; k < seen.size(); ++k) EXPECT_EQ(seen[k], FrameVerdict::kNext) << k;
+    EXPECT_EQ(d.counters().restarts, restarts + 1);
+    EXPECT_EQ(d.last(), kept + 199);
+}
+
+TEST(FrameClock, AStreamThatReplacesAnotherIsNotTakenForASecondSource) {
+    // A second replay into a listening session after a bridge went quiet, then the bridge again and a jump:
+    // frames lost within the longest gap, as before; no frame dropped.
+    FrameClock c;
+    for (std::int64_t f = 5000; f < 6000; ++f) c.observe(f);
+    for (std::int64_t f = 0; f < 500; ++f) ASSERT_NE(c.observe(f), FrameVerdict::kInterleaved) << f;
+    EXPECT_EQ(c.counters().restarts, 1);
+    for (std::int64_t f = 6000; f < 6500; ++f) ASSERT_EQ(c.observe(f), FrameVerdict::kNext) << f;
+    EXPECT_EQ(c.observe(9000), FrameVerdict::kNext);
+    EXPECT_EQ(c.counters().restarts, 1);
+    EXPECT_EQ(c.counters().out_of_order, 0);
+    EXPECT_EQ(c.counters().interleaved, 0);
 }
 
 TEST(FrameClock, SettingsOutOfRangeAreRefusedWithTheirValue) {
