@@ -641,6 +641,26 @@ def test_a_lab_stream_at_another_rate_than_the_session_s_is_said_from_its_captur
         assert sum((watch.frame(f, utime(f)) for f in range(400)), []) == []
 
 
+def test_a_jump_of_the_senders_clock_in_the_first_second_is_not_taken_for_the_stream_s_rate():
+    # A bridge whose clock NTP steps an hour forward (or a few seconds back, then on) a quarter of a second into
+    # the stream: the rate was taken from the span since the first frame, "the stream's frames come at
+    # 0.008333 Hz ... start again with --rate 0.008333" (a rate no session takes) for a 120 Hz stream.
+    from primctl.sources.markers import StreamRate
+
+    for jump in (3600e6, 30e6, -10e6, -0.5e6):
+        for stream, session in ((120.0, 120.0), (250.0, 120.0)):
+            watch, lines = StreamRate(session), []
+            for f in range(600):
+                lines += watch.frame(f, int(5e6 + f * 1e6 / stream + (jump if f >= 30 else 0)))
+            if stream == session:
+                assert lines == [], (jump, lines)
+            else:
+                assert len(lines) == 1 and "come at 250 Hz" in lines[0] and "--rate 250" in lines[0], (jump, lines)
+    # Lost frames are not a slower stream: the capture time per frame is taken across them.
+    watch = StreamRate(120.0)
+    assert sum((watch.frame(f, int(f * 1e6 / 120)) for f in range(0, 1200, 3)), []) == []
+
+
 def test_a_lab_stream_of_another_set_than_a_calibrated_subject_s_is_told_the_set_it_names():
     # A Plug-in Gait lab's stream to an engine given a subject calibrated on the CMU set: "32 of the
     # .../markers.toml set's 41; missing: RBAC LFWT ..." and every frame a poor fit (323 of 323), the set the

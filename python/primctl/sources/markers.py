@@ -8,6 +8,8 @@ import collections
 import dataclasses
 import os
 
+import numpy as np
+
 from primctl.config import ConfigError
 from primctl.kinematics.body import MARKER_SET_FILES, default_body, load_body, marker_set_shown
 from primctl.kinematics.lab_frame import UP_AXIS_CHOICES
@@ -124,32 +126,40 @@ class StreamRate:
     """Whether a live stream's frames come at the rate the session was started for (`start --rate`, default
     120 Hz, which the engine's processing rate and every segment's time scale are set from): `frame(number, utime)`
     returns, once, a warning when the frames' own capture times (not their arrival: a replay at another speed
-    keeps them) over the first SECONDS of stream give a rate more than TOLERANCE off. Frames without capture
-    times (0, or not moving on) or numbered backwards tell nothing."""
+    keeps them) over the first SECONDS of stream give a rate more than TOLERANCE off. The rate is the median of
+    the capture time per frame between frames that follow each other, so that a jump of the sender's clock (NTP
+    stepping it, a bridge restarted) is one step among many: the span from the first frame made an hour's jump
+    within the first second a stream "at 0.008333 Hz", to be started again "with --rate 0.008333". Frames
+    without capture times (0, or not moving on) or numbered backwards tell nothing."""
 
     SECONDS, TOLERANCE = 1.0, 0.05
+    MAX_STEPS = 100000  # (a stream whose steps never add up to SECONDS: nothing said)
 
     def __init__(self, rate: float, again: str = "start again with --rate {rate}"):
         self.rate = rate
         self.again = again  # what to do, {rate} being the stream's
-        self._first = None
+        self._last = None
+        self._steps: list[float] = []  # seconds per frame, between frames that follow each other
         self.done = False
 
     def frame(self, number: int, utime: int) -> list[str]:
         if self.done:
             return []
-        if self._first is None:
-            self._first = (number, utime)
+        last, self._last = self._last, (number, utime)
+        if last is None:
             return []
-        frames, seconds = number - self._first[0], (utime - self._first[1]) / 1e6
-        if frames <= 0 or seconds <= 0:
-            if frames < 0 or seconds < 0:  # (renumbered, or the clock stepped back: start over)
-                self._first = (number, utime)
+        frames, seconds = number - last[0], (utime - last[1]) / 1e6
+        if frames <= 0 or seconds <= 0:  # (renumbered, the clock stepped back or standing still: no step)
             return []
-        if seconds < self.SECONDS:
+        self._steps.append(seconds / frames)
+        if len(self._steps) > self.MAX_STEPS:
+            self.done = True
+            return []
+        step = float(np.median(self._steps))
+        if len(self._steps) * step < self.SECONDS:
             return []
         self.done = True
-        stream = frames / seconds
+        stream = 1.0 / step
         if abs(stream - self.rate) <= self.TOLERANCE * self.rate:
             return []
         return [f"warning: the stream's frames come at {stream:.4g} Hz by their capture times, and the session "
