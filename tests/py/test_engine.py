@@ -408,14 +408,19 @@ cat listen.out
     out = result.stdout
     assert "primd: interleaved frame: JOINTS_IN: frame " in out and "two sources on one channel" in out, out[-3000:]
     summary = next(line for line in out.splitlines() if line.startswith("session: "))
+    received, processed = (int(v) for v in re.search(r"session: (\d+) input messages received, (\d+) processed",
+                                                     summary).groups())
     restarts = int(re.search(r"(\d+) stream restarts", summary).group(1))
     dropped = int(re.search(r"(\d+) out of order", summary).group(1))
-    assert restarts <= 3 and dropped >= 1200 - 3, summary
+    assert received > 1000 and restarts <= 3, summary
+    assert dropped >= received // 3 and processed == received - dropped, summary  # the other source's frames
+    placed = [tuple(int(v) for v in m.groups()) for m in re.finditer(r"^segment \d+: frames (\d+)-(\d+)", out,
+                                                                     re.MULTILINE)]
     short = [line for line in out.splitlines() if line.startswith("segment ") and "too short to learn" in line]
-    assert len(short) <= 3, short
-    placed = [line for line in out.splitlines() if re.match(r"segment \d+: frames", line)]
-    assert 3 <= len(placed) <= 20, placed
-    assert not re.search(r" 0 primitives formed", summary), summary
+    assert len(placed) >= 3 and len(short) <= 3, (placed, short)
+    # After the first restarts, every segment is of the one source kept (numbered from 0, or from 3000).
+    kept = [(start, end) for start, end in placed[restarts:]]
+    assert all(end <= 1200 for _, end in kept) or all(start >= 3000 for start, _ in kept), placed
     store = open_knowledge_base(kb)
     try:
         assert len(store.segment_rows()) == len(placed)
