@@ -699,6 +699,28 @@ def test_kb_info_counts_the_segments_an_interrupted_session_saved(tmp_path, lear
     assert saved > 0
 
 
+@pytest.mark.parametrize("marked", ["", " (markers)"])
+def test_kb_info_counts_the_segments_an_interrupted_listening_session_saved(tmp_path, learned_kb, marked):
+    # A `start --source lcm --kb` whose controller was killed (kill -9, a power cut) names its input "lcm URL"
+    # (and " (markers)" for a marker stream) in its file line, its segments' source being "lcm": kb info said
+    # "lcm udpm://...: 0 frames, 0 segments saved  (interrupted)" of a session that had saved 7 (and "0 segments
+    # so far" while it ran). The knowledge base is written here as such a session writes it.
+    path = tmp_path / "kb.sqlite"
+    shutil.copy(learned_kb, path)
+    db = sqlite3.connect(path)
+    session, source, saved = db.execute("SELECT session, source, COUNT(*) FROM segments GROUP BY session, source "
+                                        "ORDER BY session LIMIT 1").fetchone()
+    live = "lcm udpm://239.255.76.67:7667?ttl=0" + marked
+    db.execute("UPDATE sessions SET finished = NULL WHERE id = ?", (session,))
+    db.execute("UPDATE session_files SET finished = 0, segments = NULL, frames = 0, source = ? WHERE session = ? "
+               "AND source = ?", (live, session, source))
+    db.execute("UPDATE segments SET source = 'lcm' WHERE session = ? AND source = ?", (session, source))
+    db.commit()
+    db.close()
+    info = run_primctl("kb", "info", path).stdout
+    assert saved > 0 and f"      {live}: 0 frames, {saved} segments saved  (interrupted)" in info, info
+
+
 def test_kb_info_shows_the_session_being_written_in_progress_not_interrupted(tmp_path, learned_kb):
     path = tmp_path / "kb.sqlite"
     shutil.copy(learned_kb, path)

@@ -9,7 +9,7 @@ from primctl.kb.names import called
 from primctl.kb.generation import leaves_below
 from primctl.kb.store import open_knowledge_base, writer_of
 from primctl.pipeline.learning import LearningRun, SegmentRecord
-from primctl.kb.reports import learning_report
+from primctl.kb.reports import LIVE_SOURCE, learning_report
 from primctl.printable import shown
 
 
@@ -131,6 +131,8 @@ class _SavedSegments:
             self.counts = {(s, f): n for s, f, n in self.kb.db.execute(
                 "SELECT session, source, COUNT(*) FROM segments GROUP BY session, source")}
         sources = {source, str(source).removesuffix(" (markers)")}
+        # A listening session's file is "lcm URL" (start --source lcm), its segments' source "lcm".
+        sources |= {LIVE_SOURCE for s in list(sources) if str(s).startswith(LIVE_SOURCE + " ")}
         return sum(self.counts.get((session, s), 0) for s in sources)
 
 
