@@ -55,10 +55,15 @@ FrameVerdict FrameClock::observe(std::int64_t frame) {
             counters_.interleaved = saturating_add(counters_.interleaved, 1);
             return FrameVerdict::kInterleaved;
         }
-        // Back to the other stream (a stray number came between), or it is the only one left now.
+        // Back to the other stream (a stray number came between), or it is the only one left now. A frame that is
+        // also next in the current stream was next before the other stream was kept: it still is (the stream is
+        // not cut again for a late packet that made a restart).
+        std::int64_t current = 0;
+        const bool next_too = step_from(last_, frame, &current) && current >= 1 && current - 1 <= settings_.max_gap;
         switch_to(step > 0 ? frame : other_last_);
-        counters_.restarts = saturating_add(counters_.restarts, 1);
         counters_.used = saturating_add(counters_.used, 1);
+        if (next_too) return FrameVerdict::kNext;
+        counters_.restarts = saturating_add(counters_.restarts, 1);
         return FrameVerdict::kRestart;
     }
     if (follow(frame)) {

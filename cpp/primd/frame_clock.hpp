@@ -18,11 +18,11 @@
 // ("too short to learn", one a frame, a thousand a minute in the knowledge base), and nothing was learned. So
 // the clock also keeps the stream before the last restart (the other stream). A frame that continues the other
 // stream better than the current one (a smaller step after its last frame, or late for it) goes back to it, as
-// a restart, while the current stream is shorter than kShortStream frames (one absurd number, then the real
-// stream again); the second time in a row (the two take turns), the sources are interleaved: the current stream
-// is kept and the other's frames are dropped (kInterleaved, counted in out_of_order) until kShortStream of them
-// come with none of the current stream's between them (the current source stopped): the other one is the
-// stream then (a restart).
+// a restart (or as next, when it is next in the current stream too: a packet later than the tolerance), while the
+// current stream is shorter than kShortStream frames (one absurd number, then the real stream again); the second
+// time in a row (the two take turns), the sources are interleaved: the current stream is kept and the other's
+// frames are dropped (kInterleaved, counted in out_of_order) until kShortStream of them come with none of the
+// current stream's between them (the current source stopped): the other one is the stream then (a restart).
 #include <cstdint>
 #include <string>
 

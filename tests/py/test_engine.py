@@ -418,8 +418,10 @@ cat listen.out
                                                                      re.MULTILINE)]
     short = [line for line in out.splitlines() if line.startswith("segment ") and "too short to learn" in line]
     assert len(placed) >= 3 and len(short) <= 3, (placed, short)
-    # After the first restarts, every segment is of the one source kept (numbered from 0, or from 3000).
-    kept = [(start, end) for start, end in placed[restarts:]]
+    # After the first restarts (and the segment the second source's frames were first kept in, which may start
+    # with a frame of the first), every segment is of the one source kept (numbered from 0, or from 3000).
+    kept = placed[restarts + 1:]
+    assert len(kept) >= 2, placed
     assert all(end <= 1200 for _, end in kept) or all(start >= 3000 for start, _ in kept), placed
     store = open_knowledge_base(kb)
     try:

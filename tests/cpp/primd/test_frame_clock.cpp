@@ -133,15 +133,15 @@ TEST(FrameClock, TwoSourcesSendingAtOnceKeepOneStreamAndDropTheOthersFrames) {
         d.observe(k);
         d.observe(3000 + k);
     }
-    const std::int64_t kept = d.last() >= 3000 ? 0 : 3000;  // (the source whose frames are dropped)
+    const std::int64_t dropped = d.last() >= 3000 ? 0 : 3000;  // the source whose frames are dropped
     const std::int64_t restarts = d.counters().restarts;
     std::vector<FrameVerdict> seen;
-    for (std::int64_t k = 100; k < 200; ++k) seen.push_back(d.observe(kept + k));
+    for (std::int64_t k = 100; k < 200; ++k) seen.push_back(d.observe(dropped + k));
     for (std::int64_t k = 0; k < kShortStream - 1; ++k) EXPECT_EQ(seen[k], FrameVerdict::kInterleaved) << k;
     EXPECT_EQ(seen[kShortStream - 1], FrameVerdict::kRestart);
     for (std::size_t k = kShortStream; k < seen.size(); ++k) EXPECT_EQ(seen[k], FrameVerdict::kNext) << k;
     EXPECT_EQ(d.counters().restarts, restarts + 1);
-    EXPECT_EQ(d.last(), kept + 199);
+    EXPECT_EQ(d.last(), dropped + 199);
 }
 
 TEST(FrameClock, AStreamThatReplacesAnotherIsNotTakenForASecondSource) {
@@ -156,6 +156,20 @@ TEST(FrameClock, AStreamThatReplacesAnotherIsNotTakenForASecondSource) {
     EXPECT_EQ(c.counters().restarts, 1);
     EXPECT_EQ(c.counters().out_of_order, 0);
     EXPECT_EQ(c.counters().interleaved, 0);
+}
+
+TEST(FrameClock, APacketLaterThanTheToleranceCostsOneRestartAsBefore) {
+    // 40 frames late (beyond the 32 of reordering): a restart, then the stream's next frame is next again, as
+    // when the late frame was taken as the stream's last (no second restart, no 40 frames counted lost).
+    FrameClock c;
+    for (std::int64_t f = 0; f <= 100; ++f) c.observe(f);
+    EXPECT_EQ(c.observe(60), FrameVerdict::kRestart);
+    EXPECT_EQ(c.observe(101), FrameVerdict::kNext);
+    EXPECT_EQ(c.observe(102), FrameVerdict::kNext);
+    EXPECT_EQ(c.last(), 102);
+    EXPECT_EQ(c.counters().restarts, 1);
+    EXPECT_EQ(c.counters().missing, 0);
+    expect_counts_add_up(c, 104);
 }
 
 TEST(FrameClock, SettingsOutOfRangeAreRefusedWithTheirValue) {
