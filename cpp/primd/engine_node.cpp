@@ -565,7 +565,9 @@ void EngineNode::retarget(const kinematics::Configuration& human, std::int64_t u
 std::string EngineNode::human_frame_problem(const primctl_msgs::joint_frame_t& msg) const {
     if (msg.num_joints != model_->joint_count())
         return "a frame of " + std::to_string(msg.num_joints) + " joints, this engine's human body model has " +
-               std::to_string(model_->joint_count()) + " (" + settings_.model_file + ")";
+               std::to_string(model_->joint_count()) +
+               ": an engine on a robot reads the human body's configurations with their base pose, as primctl "
+               "replay FILE --robot " + settings_.robot.name + " sends them, not a recording's own joint channels";
     if (!msg.base_valid) return "no base pose (base_valid false): retargeting to the robot needs the body's base";
     const std::string problem = value_problem(msg);
     if (!problem.empty()) return problem;

@@ -1371,6 +1371,11 @@ TEST(EngineNode, OnARobotAJointFrameWithoutTheBaseOrOfAnotherBodyIsRejected) {
     std::fclose(file);
     EXPECT_NE(said.find("no base pose (base_valid false)"), std::string::npos) << said;
     EXPECT_NE(said.find("a frame of 6 joints, this engine's human body model has"), std::string::npos) << said;
+    // What to send instead (a bridge sending a recording's channels, as --joints-like lays them out, was told the
+    // path of a temporary URDF of the controller's, gone with the session).
+    EXPECT_NE(said.find("as primctl replay FILE --robot biped sends them, not a recording's own joint channels"),
+              std::string::npos) << said;
+    EXPECT_EQ(said.find("engine_node_human.urdf"), std::string::npos) << said;
 }
 
 TEST(EngineNode, OnARobotAJointItCannotLearnIsRefusedByName) {
