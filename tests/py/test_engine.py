@@ -376,6 +376,37 @@ def test_joint_frames_listened_to_at_another_rate_than_their_layout_s_are_said_f
     assert said[120] == [], said
 
 
+@pytest.mark.parametrize("kind", ["joints", "markers"])
+def test_damaged_frames_listened_to_are_counted_by_the_engine_not_said_as_a_failure_to_show_them(tmp_path, kind):
+    # The checks of a stream listened to (its rate; a marker stream's names, up axis and markers seen) decode its
+    # frames in the controller: a damaged packet was told as "showing a PRIMCTL_JOINTS_IN message failed (error:
+    # unpack requires a buffer of 28 bytes)", although the engine counts it as malformed and goes on.
+    from amc_pieces import first_frames
+
+    from primctl import data
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    take = tmp_path / "take.amc"
+    take.write_text(first_frames(data.recording("86_01"), 100))  # (under a second: the rate still checked after it)
+    junk = tmp_path / "junk.py"
+    channel, type_name = ("PRIMCTL_JOINTS_IN", "joint_frame_t") if kind == "joints" else ("PRIMCTL_MARKERS",
+                                                                                         "marker_frame_t")
+    junk.write_text(f"import lcm, primctl_msgs\nbus = lcm.LCM('{url}')\n"
+                    f"for tail in (b'', b'\\x00' * 3, b'\\xff' * 40):\n"
+                    f"    bus.publish('{channel}', primctl_msgs.{type_name}._get_packed_fingerprint() + tail)\n")
+    listen = ["--joints-like", take] if kind == "joints" else []
+    replayed = [] if kind == "joints" else ["--virtual-markers"]
+    result = listen_and_replay(tmp_path, listen + ["--url", f"'{url}'", "--no-view"],
+                               [take, *replayed, "--url", f"'{url}'", "--speed", 4, f"; {sys.executable} {junk}"],
+                               timeout=240)
+    assert result.returncode == 0 and "listener exit 0" in result.stdout, result.stdout + result.stderr
+    summary = next(line for line in result.stdout.splitlines() if line.startswith("session: "))
+    assert "3 malformed" in summary, summary
+    assert f"showing a {channel} message failed" not in result.stdout, result.stdout
+
+
 def test_two_sources_on_one_channel_at_once_are_learned_as_one_stream_and_said(tmp_path):
     # Two bridges (or a replay beside a lab's bridge) sending joint frames on one channel at once, numbered from
     # 0 and from 3000: each frame was a new stream for the engine, each restart ended a segment of a frame or two

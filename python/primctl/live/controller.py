@@ -17,7 +17,7 @@ import primctl_msgs
 from primctl import _core
 from primctl.config import Config
 from primctl.live.engine_config import DEFAULT_PREFIX, engine_config_text
-from primctl.live.lcm_messages import marker_positions
+from primctl.live.lcm_messages import decoded_or_none, marker_positions
 from primctl.kb.reports import LIVE_SOURCE
 from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
 from primctl.pipeline.learning import SegmentRecord, learner_settings
@@ -633,9 +633,9 @@ class Session:
         rate = StreamRate(layout.frame_rate, again)
 
         def check(data: bytes) -> None:
-            if rate.done:
+            m = None if rate.done else decoded_or_none(primctl_msgs.joint_frame_t, data)
+            if m is None:  # (a damaged packet: the engine counts it)
                 return
-            m = primctl_msgs.joint_frame_t.decode(data)
             for line in rate.frame(m.frame, m.utime):
                 self.console.say(line)
         self.bus.subscribe(self.prefix + names.JOINTS_IN, lambda c, d: self._guarded(c, check, d))
@@ -645,7 +645,9 @@ class Session:
         """A lab's marker frames: which of the set's markers the first that sees one names (and a better set),
         whether the body the first frames show stands up in the model's frame (and is in metres), whether they
         come at the session's rate, and which of the set's markers stop being seen mid-session."""
-        m = primctl_msgs.marker_frame_t.decode(data)
+        m = decoded_or_none(primctl_msgs.marker_frame_t, data)
+        if m is None:  # (a damaged packet: the engine counts it)
+            return
         shown = marker_positions(m)
         seen = np.isfinite(shown).all(axis=1)
         for line in told.frame(m.names, m.valid) + rate.frame(m.frame, m.utime) + gone.frame(m.names, seen):
