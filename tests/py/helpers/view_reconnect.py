@@ -8,7 +8,9 @@ reconnected.
 """
 
 import json
+import subprocess
 import sys
+import tempfile
 import time
 import types
 import urllib.request
@@ -17,9 +19,6 @@ from live_view import DEBUG_PORT, READ_PAGE, Page
 
 from primctl.kinematics.body import default_body
 from primctl.view.live import LiveView, listening_socket
-
-import subprocess
-import tempfile
 
 TREE_NODES = "JSON.stringify([...document.querySelectorAll('#tree g.node')].map(g => g.id))"
 
@@ -47,7 +46,9 @@ def seen_until(page, done, timeout=30.0):
 
 
 def main():
-    port = listening_socket(0).getsockname()[1]  # (a free port, closed again: both views are served on it)
+    probe = listening_socket(0)  # a free port, closed again: both views are served on it
+    port = probe.getsockname()[1]
+    probe.close()
     first = LiveView(default_body(), port=port)
     for node in (1, 2, 3):  # one drawing after each, so that the first view's drawings reach version 3
         formed(first, node, node)
