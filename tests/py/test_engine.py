@@ -3,6 +3,7 @@ multicast inside a private network namespace (never on the host's network)."""
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -351,6 +352,118 @@ def test_start_listens_to_joint_frames_laid_out_like_a_recording(tmp_path):
     # frames, whatever replay had sent).
     assert "frames sent" not in summary and f"session: {processed} input messages received, {processed} " \
                                              f"processed" in summary, summary
+
+
+def test_joint_frames_listened_to_at_another_rate_than_their_layout_s_are_said_from_their_capture_times(tmp_path):
+    # A bridge streaming a CMU skeleton's joint angles at 60 Hz to `start --source lcm --joints-like X.amc`: the
+    # engine took them at the AMC's 120 Hz (its segments and processing rate set from that) and nothing was
+    # said, as it is for a marker stream; the frames' capture times tell their rate.
+    from amc_pieces import first_frames
+
+    from primctl import data
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    take = tmp_path / "take.amc"
+    take.write_text(first_frames(data.recording("86_01"), 480))
+    said = {}
+    for sent in (60, 120):
+        result = listen_and_replay(tmp_path, ["--joints-like", take, "--url", f"'{url}'", "--no-view"],
+                                   [take, "--frame-rate", sent, "--url", f"'{url}'", "--speed", 4], timeout=240)
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert "listener exit 0" in result.stdout, result.stdout
+        said[sent] = [line for line in result.stdout.splitlines() if "by their capture times" in line]
+    assert len(said[60]) == 1, said
+    assert said[60][0].startswith("warning: the stream's frames come at 60 Hz by their capture times, and the "
+                                  "session takes them as 120 Hz"), said
+    assert "start again with --rate 60 " in said[60][0] and "take.amc does not say" in said[60][0], said
+    assert said[120] == [], said
+
+
+@pytest.mark.parametrize("kind", ["joints", "markers"])
+def test_damaged_frames_listened_to_are_counted_by_the_engine_not_said_as_a_failure_to_show_them(tmp_path, kind):
+    # The checks of a stream listened to (its rate; a marker stream's names, up axis and markers seen) decode its
+    # frames in the controller: a damaged packet was told as "showing a PRIMCTL_JOINTS_IN message failed (error:
+    # unpack requires a buffer of 28 bytes)", although the engine counts it as malformed and goes on.
+    from amc_pieces import first_frames
+
+    from primctl import data
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    take = tmp_path / "take.amc"
+    take.write_text(first_frames(data.recording("86_01"), 100))  # (under a second: the rate still checked after it)
+    junk = tmp_path / "junk.py"
+    channel, type_name = ("PRIMCTL_JOINTS_IN", "joint_frame_t") if kind == "joints" else ("PRIMCTL_MARKERS",
+                                                                                         "marker_frame_t")
+    junk.write_text(f"import lcm, primctl_msgs\nbus = lcm.LCM('{url}')\n"
+                    f"for tail in (b'', b'\\x00' * 3, b'\\xff' * 40):\n"
+                    f"    bus.publish('{channel}', primctl_msgs.{type_name}._get_packed_fingerprint() + tail)\n")
+    listen = ["--joints-like", take] if kind == "joints" else []
+    replayed = [] if kind == "joints" else ["--virtual-markers"]
+    result = listen_and_replay(tmp_path, listen + ["--url", f"'{url}'", "--no-view"],
+                               [take, *replayed, "--url", f"'{url}'", "--speed", 4, f"; {sys.executable} {junk}"],
+                               timeout=240)
+    assert result.returncode == 0 and "listener exit 0" in result.stdout, result.stdout + result.stderr
+    summary = next(line for line in result.stdout.splitlines() if line.startswith("session: "))
+    assert "3 malformed" in summary, summary
+    assert f"showing a {channel} message failed" not in result.stdout, result.stdout
+
+
+def test_two_sources_on_one_channel_at_once_are_learned_as_one_stream_and_said(tmp_path):
+    # Two bridges (or a replay beside a lab's bridge) sending joint frames on one channel at once, numbered from
+    # 0 and from 3000: each frame was a new stream for the engine, each restart ended a segment of a frame or two
+    # (1019 segments "too short to learn" saved from 2,400 frames), 3 million frames counted lost, nothing
+    # learned, and nothing said why. The engine now keeps one stream, drops the other's frames and says so.
+    from primctl import data
+    from primctl.kb.store import open_knowledge_base
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    kb = tmp_path / "kb.sqlite"
+    helper = Path(__file__).parent / "helpers" / "two_sources.py"
+    primctl = f"{sys.executable} -m primctl.cli"
+    script = f"""
+{primctl} start --source lcm --joints-like {data.recording('86_01')} --url '{url}' --no-view --kb {kb} \\
+    > listen.out 2>&1 &
+LISTENER=$!
+for i in $(seq 600); do grep -q "listening for" listen.out && break; sleep 0.1; done
+{sys.executable} {helper} '{url}' {data.recording('86_01')} {data.recording('86_09')} 1200 3000 4
+sleep 2
+kill -INT $LISTENER
+wait $LISTENER
+echo "listener exit $?"
+cat listen.out
+"""
+    result = subprocess.run(in_namespace(["sh", "-c", script]), capture_output=True, text=True, timeout=300,
+                            cwd=tmp_path)
+    assert result.returncode == 0 and "listener exit 0" in result.stdout, result.stdout + result.stderr
+    out = result.stdout
+    assert "primd: interleaved frame: JOINTS_IN: frame " in out and "two sources on one channel" in out, out[-3000:]
+    summary = next(line for line in out.splitlines() if line.startswith("session: "))
+    received, processed = (int(v) for v in re.search(r"session: (\d+) input messages received, (\d+) processed",
+                                                     summary).groups())
+    restarts = int(re.search(r"(\d+) stream restarts", summary).group(1))
+    dropped = int(re.search(r"(\d+) out of order", summary).group(1))
+    assert received > 1000 and restarts <= 3, summary
+    assert dropped >= received // 3 and processed == received - dropped, summary  # the other source's frames
+    placed = [tuple(int(v) for v in m.groups()) for m in re.finditer(r"^segment \d+: frames (\d+)-(\d+)", out,
+                                                                     re.MULTILINE)]
+    short = [line for line in out.splitlines() if line.startswith("segment ") and "too short to learn" in line]
+    assert len(placed) >= 3 and len(short) <= 3, (placed, short)
+    # After the first restarts (and the segment the second source's frames were first kept in, which may start
+    # with a frame of the first), every segment is of the one source kept (numbered from 0, or from 3000).
+    kept = placed[restarts + 1:]
+    assert len(kept) >= 2, placed
+    assert all(end <= 1200 for _, end in kept) or all(start >= 3000 for start, _ in kept), placed
+    store = open_knowledge_base(kb)
+    try:
+        assert len(store.segment_rows()) == len(placed)
+    finally:
+        store.close()
 
 
 def test_the_console_says_a_status_only_when_it_changed_or_a_minute_after_the_same_one():
