@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import os
 import zlib
@@ -11,6 +12,21 @@ from primctl.printable import shown
 
 # A text recording larger than this (after decompression) is refused rather than read into memory.
 MAX_TEXT_BYTES = 2 * 1024 ** 3
+
+
+@contextlib.contextmanager
+def _read_errors(path: str):
+    """Reading the file: its gzip and I/O errors as MocapFormatError naming it."""
+    try:
+        yield
+    except gzip.BadGzipFile as error:
+        raise MocapFormatError(path, None, f"not a gzip file ({error})") from None
+    except EOFError:
+        raise MocapFormatError(path, None, "the gzip stream is cut short (the file is truncated)") from None
+    except zlib.error as error:
+        raise MocapFormatError(path, None, f"damaged gzip data ({error})") from None
+    except OSError as error:
+        raise MocapFormatError(path, None, f"cannot read: {error.strerror or error}") from error
 
 
 def _read_gzip(path: str) -> bytes:
@@ -23,20 +39,12 @@ def read_lines(path: str | os.PathLike) -> list[str]:
     """The file's lines, a leading UTF-8 byte order mark left out. Bytes that are not UTF-8 are kept as surrogate
     escapes (errors show them as \\xNN; names made of them are refused by the readers, see checked_name)."""
     path = os.fspath(path)
-    try:
+    with _read_errors(path):
         if path.endswith(".gz"):
             raw = _read_gzip(path)
         else:
             with open(path, "rb") as handle:
                 raw = handle.read(MAX_TEXT_BYTES + 1)
-    except gzip.BadGzipFile as error:
-        raise MocapFormatError(path, None, f"not a gzip file ({error})") from None
-    except EOFError:
-        raise MocapFormatError(path, None, "the gzip stream is cut short (the file is truncated)") from None
-    except zlib.error as error:
-        raise MocapFormatError(path, None, f"damaged gzip data ({error})") from None
-    except OSError as error:
-        raise MocapFormatError(path, None, f"cannot read: {error.strerror or error}") from error
     if len(raw) > MAX_TEXT_BYTES:
         raise MocapFormatError(path, None, f"larger than {MAX_TEXT_BYTES // 1024 ** 3} GiB of text")
     if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark (Windows editors, "utf-8-sig" writers)
@@ -56,16 +64,8 @@ def iter_lines(path: str | os.PathLike):
     with handle:
         total, first = 0, True
         while True:
-            try:
+            with _read_errors(path):
                 raw = handle.readline(MAX_TEXT_BYTES + 1 - total)
-            except gzip.BadGzipFile as error:
-                raise MocapFormatError(path, None, f"not a gzip file ({error})") from None
-            except EOFError:
-                raise MocapFormatError(path, None, "the gzip stream is cut short (the file is truncated)") from None
-            except zlib.error as error:
-                raise MocapFormatError(path, None, f"damaged gzip data ({error})") from None
-            except OSError as error:
-                raise MocapFormatError(path, None, f"cannot read: {error.strerror or error}") from error
             if not raw:
                 return
             total += len(raw)
