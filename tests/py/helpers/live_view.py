@@ -10,6 +10,7 @@ progress every 100 ms until the GIF plays, takes a screenshot and ends the sessi
 """
 
 import base64
+import contextlib
 import json
 import os
 import re
@@ -45,6 +46,32 @@ READ_PAGE = """JSON.stringify({
                   document.getElementById('playback-gif').naturalWidth},
   next: document.getElementById('next').textContent,
   status: document.getElementById('status').textContent})"""
+
+
+@contextlib.contextmanager
+def headless_chromium():
+    """Debian's headless Chromium on DEBUG_PORT with a blank page: the page's Page (DevTools protocol); the browser
+    ends with the block."""
+    profile = tempfile.mkdtemp(prefix="chromium-")
+    browser = subprocess.Popen(["chromium", "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                                f"--user-data-dir={profile}", f"--remote-debugging-port={DEBUG_PORT}",
+                                "--window-size=1400,1000", "about:blank"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline, targets = time.time() + 30, []
+        while time.time() < deadline:
+            try:
+                targets = json.load(urllib.request.urlopen(f"http://127.0.0.1:{DEBUG_PORT}/json/list", timeout=2))
+                if any(t["type"] == "page" for t in targets):
+                    break
+            except OSError:
+                time.sleep(0.2)
+        page = Page(next(t for t in targets if t["type"] == "page")["webSocketDebuggerUrl"])
+        page.call("Page.enable")
+        yield page
+    finally:
+        browser.terminate()
+        browser.wait(timeout=10)
 
 
 class Page:
@@ -118,56 +145,38 @@ def main():
         engine.kill()
         raise SystemExit(f"no live view address in {first!r}: {engine.stderr.read()}")
     page_url = match.group(1)
-    profile = tempfile.mkdtemp(prefix="chromium-")
-    browser = subprocess.Popen(["chromium", "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
-                                f"--user-data-dir={profile}", f"--remote-debugging-port={DEBUG_PORT}",
-                                "--window-size=1400,1000", "about:blank"],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     history, shots, lines, clicked = [], [], [], None
     threading.Thread(target=_lines, args=(engine.stdout, lines), daemon=True).start()
     try:
-        deadline = time.time() + 30
-        targets = None
-        while time.time() < deadline:
-            try:
-                targets = json.load(urllib.request.urlopen(f"http://127.0.0.1:{DEBUG_PORT}/json/list", timeout=2))
-                if any(t["type"] == "page" for t in targets):
-                    break
-            except OSError:
-                time.sleep(0.2)
-        target = next(t for t in targets if t["type"] == "page")
-        page = Page(target["webSocketDebuggerUrl"])
-        page.call("Page.enable")
-        page.call("Page.navigate", url=page_url)
-        recognized_shot = named_shot = False
-        while engine.poll() is None and not any("still at" in line for line in lines):
-            time.sleep(0.1)
-            value = page.evaluate(READ_PAGE)
-            if not value:
-                continue
-            seen = json.loads(value)
-            seen["t"] = time.time()
-            history.append(seen)
-            if kb and not named_shot and seen["named"] and len(seen["timeline"]) >= 10:  # shown by its name
-                time.sleep(0.3)
-                shots.append(page.screenshot(os.path.join(artifacts, "live-view-named.png")))
-                named_shot = True
-            if not recognized_shot and "recognized" in seen["notices"] and seen["next"]:
-                time.sleep(0.3)  # let the drawings that came with it arrive
-                shots.append(page.screenshot(os.path.join(artifacts, "live-view-recognized.png")))
-                recognized_shot = True
-        time.sleep(1.0)
-        final = json.loads(page.evaluate(READ_PAGE))
-        history.append(final)
-        shots.append(page.screenshot(os.path.join(artifacts, "live-view-end.png")))
-        if kb:
-            clicked = play_back(page, artifacts, history, lines, engine)
-            engine.send_signal(signal.SIGINT)
+        with headless_chromium() as page:
+            page.call("Page.navigate", url=page_url)
+            recognized_shot = named_shot = False
+            while engine.poll() is None and not any("still at" in line for line in lines):
+                time.sleep(0.1)
+                value = page.evaluate(READ_PAGE)
+                if not value:
+                    continue
+                seen = json.loads(value)
+                seen["t"] = time.time()
+                history.append(seen)
+                if kb and not named_shot and seen["named"] and len(seen["timeline"]) >= 10:  # shown by its name
+                    time.sleep(0.3)
+                    shots.append(page.screenshot(os.path.join(artifacts, "live-view-named.png")))
+                    named_shot = True
+                if not recognized_shot and "recognized" in seen["notices"] and seen["next"]:
+                    time.sleep(0.3)  # let the drawings that came with it arrive
+                    shots.append(page.screenshot(os.path.join(artifacts, "live-view-recognized.png")))
+                    recognized_shot = True
+            time.sleep(1.0)
+            final = json.loads(page.evaluate(READ_PAGE))
+            history.append(final)
+            shots.append(page.screenshot(os.path.join(artifacts, "live-view-end.png")))
+            if kb:
+                clicked = play_back(page, artifacts, history, lines, engine)
+                engine.send_signal(signal.SIGINT)
     finally:
         if engine.poll() is None and not kb:
             engine.terminate()
-        browser.terminate()
-        browser.wait(timeout=10)
     try:
         status = engine.wait(timeout=60)
     except subprocess.TimeoutExpired:

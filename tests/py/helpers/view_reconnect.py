@@ -8,14 +8,11 @@ reconnected.
 """
 
 import json
-import subprocess
 import sys
-import tempfile
 import time
 import types
-import urllib.request
 
-from live_view import DEBUG_PORT, READ_PAGE, Page
+from live_view import READ_PAGE, headless_chromium
 
 from primctl.kinematics.body import default_body
 from primctl.view.live import LiveView, listening_socket
@@ -28,6 +25,7 @@ def formed(view, node, segment):
 
 
 def drawn(view, version, timeout=30.0):
+    view.fresh("drawings")  # (asked for, as a page would: no page is open yet)
     deadline = time.time() + timeout
     while view.versions["drawings"] < version and time.time() < deadline:
         time.sleep(0.05)
@@ -53,22 +51,7 @@ def main():
     for node in (1, 2, 3):  # one drawing after each, so that the first view's drawings reach version 3
         formed(first, node, node)
         drawn(first, node)
-    profile = tempfile.mkdtemp(prefix="chromium-")
-    browser = subprocess.Popen(["chromium", "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
-                                f"--user-data-dir={profile}", f"--remote-debugging-port={DEBUG_PORT}",
-                                "--window-size=1400,1000", "about:blank"],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline, targets = time.time() + 30, []
-        while time.time() < deadline:
-            try:
-                targets = json.load(urllib.request.urlopen(f"http://127.0.0.1:{DEBUG_PORT}/json/list", timeout=2))
-                if any(t["type"] == "page" for t in targets):
-                    break
-            except OSError:
-                time.sleep(0.2)
-        page = Page(next(t for t in targets if t["type"] == "page")["webSocketDebuggerUrl"])
-        page.call("Page.enable")
+    with headless_chromium() as page:
         page.call("Page.navigate", url=first.url)
         before = seen_until(page, lambda s: "tree-node-3" in s["tree"] and len(s["texts"]) == 3)
         first.close()
@@ -80,9 +63,6 @@ def main():
         after = seen_until(page, lambda s: "tree-node-1" in s["tree"] and "tree-node-3" not in s["tree"]
                            and len(s["texts"]) == 1, timeout=40)
         second.close()
-    finally:
-        browser.terminate()
-        browser.wait(timeout=10)
     print(json.dumps({"before": before, "after": after}))
 
 
