@@ -439,7 +439,8 @@ class LiveView:
         graph.svg) is served: draws what no open page kept up to date, waiting for it up to `timeout` s."""
         with self._drawn:
             if what == "skeleton":
-                if self._frame is None or self._skeleton_drawn_at == self.counters["frames_in"]:
+                if (self._frame is None or self._skeleton_drawn_at == self.counters["frames_in"]
+                        or not self.threads[1].is_alive()):  # (no renderer: the skeleton view is off)
                     return
                 self._skeleton_wanted.set()
                 self._frame_ready.set()
