@@ -29,8 +29,8 @@ def run_primctl(*args, cwd=None, check=True):
 def listen_and_replay(cwd, listen, replay, timeout: float = 300.0):
     """Inside a private network namespace (the caller checks it can make one): `primctl start --source lcm
     LISTEN...` in the background, `primctl replay REPLAY...` once it says it listens (its engine is up: not
-    with --quiet, which hides that), then Ctrl-C to the listener. The result's stdout is replay's, "listener exit N", then the listener's output
-    (stdout and stderr)."""
+    with --quiet, which hides that), then Ctrl-C to the listener. The result's stdout is replay's, "listener exit N",
+    then the listener's output (stdout and stderr)."""
     from primctl.live.netns import in_namespace
 
     primctl = f"{sys.executable} -m primctl.cli"

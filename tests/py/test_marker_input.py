@@ -28,7 +28,8 @@ def test_c3d_round_trip_with_prefixed_labels_and_occlusions(tmp_path, markers):
     names = body.marker_names
     path = tmp_path / "take.c3d"
     write_c3d(path, [f"Subject:{n}" for n in names[:-1]] + ["EXTRA"], stream.positions[:200], 120.0)
-    with pytest.warns(UserWarning, match=f"1 marker of the set without a position in any of the 200 frames: {names[-1]}"):
+    unseen = f"1 marker of the set without a position in any of the 200 frames: {names[-1]}"
+    with pytest.warns(UserWarning, match=unseen):
         recording = read_c3d(path, names)
     assert recording.frame_rate == pytest.approx(120.0)
     assert recording.positions.shape == (200, len(names), 3)

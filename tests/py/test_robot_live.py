@@ -188,7 +188,8 @@ def test_live_view_draws_the_robot_and_serves_its_link_frames(offline_kb):
     m = primctl_msgs.joint_frame_t()
     m.frame, m.num_joints, m.names = t, len(g1.joint_names), g1.joint_names
     m.positions, m.base_valid = list(motion.joints[t]), True
-    m.base_position, m.base_orientation = list(motion.base_positions[t]), list(quaternions(motion.base_rotations[t:t + 1])[0])
+    m.base_position = list(motion.base_positions[t])
+    m.base_orientation = list(quaternions(motion.base_rotations[t:t + 1])[0])
     view = LiveView(default_body(), port=0, robot=g1)
     try:
         with pytest.raises(urllib.error.HTTPError, match="404"):

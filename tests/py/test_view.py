@@ -473,7 +473,8 @@ def test_a_pose_message_that_does_not_decode_leaves_the_live_view_drawing():
 
     body = default_body()
     m = primctl_msgs.joint_frame_t()
-    m.frame, m.num_joints, m.names, m.positions = 7, len(body.joint_names), body.joint_names, [0.0] * len(body.joint_names)
+    m.frame, m.num_joints, m.names = 7, len(body.joint_names), body.joint_names
+    m.positions = [0.0] * len(body.joint_names)
     view = LiveView(body, port=0)
     try:
         view.joint_frame(b"\x00" * 40)
@@ -536,7 +537,8 @@ def test_live_view_in_headless_chromium_shows_notices_and_recolours_the_recogniz
     from primctl.view import graphs
 
     helper = Path(__file__).parent / "helpers" / "live_view.py"
-    result = subprocess.run(in_namespace([sys.executable, helper, ARTIFACTS]), capture_output=True, text=True, timeout=300)
+    result = subprocess.run(in_namespace([sys.executable, helper, ARTIFACTS]), capture_output=True, text=True,
+                            timeout=300)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     summary = json.loads(result.stdout.strip().splitlines()[-1])
     assert summary["exit"] == 0

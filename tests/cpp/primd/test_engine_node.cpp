@@ -967,7 +967,8 @@ EngineNodeSettings marker_settings(primctl::kinematics::BodyModel& model) {
     int k = 0;
     for (const char* link : links)
         for (int side = -1; side <= 1; side += 2)
-            s.markers.push_back({"M" + std::to_string(k++), link, Eigen::Vector3d(0.04 * side, 0.05, 0.03 * side), 1.0});
+            s.markers.push_back(
+                {"M" + std::to_string(k++), link, Eigen::Vector3d(0.04 * side, 0.05, 0.03 * side), 1.0});
     model = primctl::kinematics::BodyModel::from_urdf_file(s.model_file);
     model.set_markers(s.markers);
     s.learner = primctl::test_streams::small_learner_settings();
