@@ -133,8 +133,9 @@ def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str]
     return order
 
 
-def _joint(name: str) -> str:
-    """The joint of a channel `<joint>.<dof>`: all before the last dot (Blender's bones are named thigh.L)."""
+def channel_joint(name: str) -> str:
+    """The joint of a channel `<joint>.<dof>`: all before the last dot (Blender's bones are named thigh.L,
+    spine.001)."""
     return name.rpartition(".")[0] if "." in name else name
 
 
@@ -144,7 +145,7 @@ def _dof(name: str) -> str:
 
 def _translation(name: str) -> bool:
     """A channel that moves rather than turns: tx, ty, tz (or an AMC's root read without its ASF: root.0-2)."""
-    return _dof(name) in ("tx", "ty", "tz") or (_joint(name) == "root" and _dof(name) in ("0", "1", "2"))
+    return _dof(name) in ("tx", "ty", "tz") or (channel_joint(name) == "root" and _dof(name) in ("0", "1", "2"))
 
 
 def channel_order(holder: str, held: list[str], source: str, channels: list[str],
@@ -157,20 +158,21 @@ def channel_order(holder: str, held: list[str], source: str, channels: list[str]
     KnowledgeBaseError naming the channels where they differ: another width, a channel one side lacks."""
     theirs = "the stream's" if source.startswith("lcm ") else "the recording's"  # (start --source lcm)
     if len(held) != len(channels):
-        where = _width_difference([_joint(n) for n in held], [_joint(n) for n in channels], theirs[:-2])
+        where = _width_difference([channel_joint(n) for n in held], [channel_joint(n) for n in channels],
+                                  theirs[:-2])
         raise KnowledgeBaseError(f"{holder} of {len(held)} channels, {source} gives {len(channels)} with "
                                  f"this [input]{where}; {refusal}")
     numbered = lambda a, b: _dof(a).isdigit() or _dof(b).isdigit()
-    if [_joint(n) for n in held] == [_joint(n) for n in channels] and all(
+    if [channel_joint(n) for n in held] == [channel_joint(n) for n in channels] and all(
             a == b or numbered(a, b) for a, b in zip(held, channels)):
         return list(range(len(held)))
     index = {name: k for k, name in enumerate(channels)}
-    count = lambda names, joint: sum(1 for n in names if _joint(n) == joint)
+    count = lambda names, joint: sum(1 for n in names if channel_joint(n) == joint)
     order, missing = [], []
     for name in held:
         k = index.get(name)
-        if k is None and count(held, _joint(name)) == 1 and count(channels, _joint(name)) == 1:
-            k = next(j for j, other in enumerate(channels) if _joint(other) == _joint(name))
+        if k is None and count(held, channel_joint(name)) == 1 and count(channels, channel_joint(name)) == 1:
+            k = next(j for j, other in enumerate(channels) if channel_joint(other) == channel_joint(name))
             k = k if numbered(name, channels[k]) else None
         if k is None or k in order:
             missing.append(name)

@@ -7,7 +7,7 @@ import datetime
 from primctl.config import Config
 from primctl.kb.names import called
 from primctl.kb.generation import leaves_below
-from primctl.kb.store import open_knowledge_base, writer_of
+from primctl.kb.store import channel_joint, open_knowledge_base, writer_of
 from primctl.pipeline.learning import LearningRun, SegmentRecord
 from primctl.kb.reports import LIVE_SOURCE, learning_report
 from primctl.printable import shown
@@ -29,9 +29,8 @@ def _mirror_text(mirror, channels: list[str]) -> str:
     if not mirror:
         return "none (segments are compared as they are)"
     of, _ = mirror
-    joint = lambda name: name.rpartition(".")[0] if "." in name else name  # (Blender's bones: thigh.L)
-    pairs = sorted({tuple(sorted((joint(channels[k]), joint(channels[j]))))
-                    for k, j in enumerate(of) if joint(channels[k]) != joint(channels[j])})
+    pairs = sorted({tuple(sorted((channel_joint(channels[k]), channel_joint(channels[j]))))
+                    for k, j in enumerate(of) if channel_joint(channels[k]) != channel_joint(channels[j])})
     shown_pairs = ", ".join(f"{a} / {b}" for a, b in pairs[:4]) + (", ..." if len(pairs) > 4 else "")
     return f"{len(pairs)} pairs of joints exchanged ({shown_pairs}); segments are also compared as their image"
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.config import DEFAULT_EXCLUDED_JOINTS, Config, ConfigError
-from primctl.kb.store import channel_order
+from primctl.kb.store import channel_joint, channel_order
 from primctl.data import CMU
 from primctl.kinematics.asf_urdf import axis_frame
 from primctl.kinematics.bvh_names import SIDED_BONES, body_side
@@ -32,11 +32,6 @@ class Segmentation:
         """[start, end) pairs covering every frame of the recording."""
         edges = [0, *(int(b) for b in self.boundaries), self.frame_count]
         return [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
-
-
-def channel_joint(name: str) -> str:
-    """The joint of a channel `<joint>.<dof>`: all before its last dot (Blender names its bones thigh.L, spine.001)."""
-    return name.rpartition(".")[0] if "." in name else name
 
 
 def select_channel_indices(channel_names: list[str], config: Config, what: str, root_joint: str = "root") -> list[int]:
