@@ -1242,22 +1242,6 @@ def _files_state(path: str) -> tuple:
     return tuple(state)
 
 
-def _writer_alive(path: str) -> bool:
-    """Whether a writer holds the knowledge base's lock now (its journal is then its own, being written)."""
-    try:
-        fd = os.open(os.path.realpath(path) + LOCK_SUFFIX, os.O_RDONLY | os.O_CLOEXEC)
-    except OSError:
-        return False  # (no sidecar: nobody holds it)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        return False
-    except OSError:
-        return True
-    finally:
-        os.close(fd)
-
-
 def _refuse_journal_of_another_save(path: str, writing: bool = False) -> None:
     """KnowledgeBaseError when <path>-wal is of this knowledge base but was not written over the file as it is:
     the file is older than the state the journal continues (a backup copy put back beside the newer file's
@@ -1266,17 +1250,17 @@ def _refuse_journal_of_another_save(path: str, writing: bool = False) -> None:
     A reader beside a live writer (it holds the lock) does not look: the journal is the writer's own, and its
     checkpoints move the file on while it is read; one that finds a mismatch refuses only if no writer started
     meanwhile and neither file changed while it looked. writing: the caller is the writer, holding the lock."""
-    if not writing and _writer_alive(path):
+    if not writing and writer_of(path) is not None:
         return
     before = _files_state(path)
-    saves = _journal_saves(path)
+    page, at = _file_mark(path)
+    saves = _journal_saves(path, page)
     if saves is None:
         return  # (no mark in the journal: written by a primctl without it, or not to be told)
     first, last = saves
-    at = _file_saves(path)
     if first - 1 <= at <= last:
         return
-    if not writing and (_writer_alive(path) or _files_state(path) != before):
+    if not writing and (writer_of(path) is not None or _files_state(path) != before):
         return
     name = os.path.basename(path)
     said = "never saved with a mark" if at < 0 else f"at save {at}"
@@ -1292,33 +1276,24 @@ def _refuse_journal_of_another_save(path: str, writing: bool = False) -> None:
                              f"on from what the journal holds, put back the file it was written over")
 
 
-def _file_saves(path: str) -> int:
-    """The saves the file alone (its journal not read) is at; -1 where it has no mark."""
+def _file_mark(path: str) -> tuple[int | None, int]:
+    """(the page of the mark's table, its one page, or None; the saves it is at, -1 where it has none) of the file
+    alone (its journal not read)."""
     try:
         db = sqlite3.connect(_read_only_uri(path, immutable=True), uri=True)
     except sqlite3.Error:
-        return -1
-    try:
-        row = db.execute(f"SELECT saves FROM {_MARK_TABLE} WHERE id = 1").fetchone()
-        return int(row[0]) if row and isinstance(row[0], int) else -1
-    except sqlite3.DatabaseError:
-        return -1
-    finally:
-        db.close()
-
-
-def _mark_page(path: str) -> int | None:
-    """The page of the mark's table (its one page) in the file alone, or None."""
-    try:
-        db = sqlite3.connect(_read_only_uri(path, immutable=True), uri=True)
-    except sqlite3.Error:
-        return None
+        return None, -1
     try:
         row = db.execute("SELECT rootpage FROM sqlite_master WHERE type = 'table' AND name = ?",
                          (_MARK_TABLE,)).fetchone()
-        return int(row[0]) if row and isinstance(row[0], int) and row[0] > 1 else None
+        page = int(row[0]) if row and isinstance(row[0], int) and row[0] > 1 else None
     except sqlite3.DatabaseError:
-        return None
+        page = None
+    try:
+        row = db.execute(f"SELECT saves FROM {_MARK_TABLE} WHERE id = 1").fetchone()
+        return page, int(row[0]) if row and isinstance(row[0], int) else -1
+    except sqlite3.DatabaseError:
+        return page, -1
     finally:
         db.close()
 
@@ -1327,13 +1302,12 @@ _WAL_MAGIC = (0x377F0682, 0x377F0683)  # (the low bit: the checksums' words are 
 _WAL_READ_LIMIT = 1 << 30              # a journal larger than this is not looked into
 
 
-def _journal_saves(path: str) -> tuple[int, int] | None:
+def _journal_saves(path: str, page_number: int | None) -> tuple[int, int] | None:
     """(first, last) saves the mark has in the journal's committed frames (those SQLite would replay: the
     header's salts, checksums that hold, up to the last commit), or None where it cannot tell: no frame of the
     mark's page, or a journal that does not read as one. The page is the one the file alone names; where the
     file has no mark yet (made before it), the one frame whose page is a mark's row (no other table's row is
     an integer key and one integer)."""
-    page_number = _mark_page(path)
     wal = path + "-wal"
     try:
         size = os.path.getsize(wal)
