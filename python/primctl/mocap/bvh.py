@@ -91,10 +91,12 @@ def _stand_up(hierarchy: BvhHierarchy, names: list[str], frames: np.ndarray) -> 
     renamed by the axis its file axis becomes and its values negated where that axis is the negative one (a
     rotation about the file's y is one about -z: R_y(a) turned is R_z(-a)). `frames` is changed in place; the
     channel names are returned, `hierarchy.stood_up_from` says "z"."""
+    from primctl.kinematics.bvh_urdf import Z_UP_TO_Y_UP
+
     turned = {}
     for joint in hierarchy.joints:
-        joint.offset = _turned(joint.offset)
-        joint.ends = [_turned(end) for end in joint.ends]
+        joint.offset = Z_UP_TO_Y_UP @ np.asarray(joint.offset, dtype=float)
+        joint.ends = [Z_UP_TO_Y_UP @ np.asarray(end, dtype=float) for end in joint.ends]
         dofs = []
         for dof in joint.channels:
             axis, sign = _Z_UP_AXES[dof[1]]
@@ -109,11 +111,6 @@ def _stand_up(hierarchy: BvhHierarchy, names: list[str], frames: np.ndarray) -> 
             frames[:, k] = -frames[:, k]
         out.append(name)
     return out
-
-
-def _turned(vector: np.ndarray) -> np.ndarray:
-    x, y, z = vector
-    return np.array([x, z, -y], dtype=float)
 
 
 def _read_hierarchy(path: str, lines: list[str]):

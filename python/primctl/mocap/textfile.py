@@ -85,17 +85,12 @@ def gzip_damage(path: str | os.PathLike) -> MocapFormatError | None:
     if not path.endswith(".gz"):
         return None
     try:
-        with gzip.open(path, "rb") as handle:
+        with _read_errors(path), gzip.open(path, "rb") as handle:
             while handle.read(1 << 20):
                 pass
-    except gzip.BadGzipFile as error:
-        return MocapFormatError(path, None, f"not a gzip file ({error})")
-    except EOFError:
-        return MocapFormatError(path, None, "the gzip stream is cut short (the file is truncated)")
-    except zlib.error as error:
-        return MocapFormatError(path, None, f"damaged gzip data ({error})")
-    except OSError:
-        return None  # (the reader's own error says it)
+    except MocapFormatError as error:
+        # (a file that cannot be read, an OSError its error is made from: the reader's own error says it)
+        return None if isinstance(error.__cause__, OSError) else error
     return None
 
 
