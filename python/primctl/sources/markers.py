@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import heapq
 import os
 
-import numpy as np
 
 from primctl.config import ConfigError
 from primctl.kinematics.body import MARKER_SET_FILES, default_body, load_body, marker_set_shown
@@ -139,8 +139,25 @@ class StreamRate:
         self.rate = rate
         self.again = again  # what to do, {rate} being the stream's
         self._last = None
-        self._steps: list[float] = []  # seconds per frame, between frames that follow each other
+        # Seconds per frame, between frames that follow each other: the lower half (negated, a max-heap) and the
+        # upper half, for the median at each frame without sorting every step so far.
+        self._lower: list[float] = []
+        self._upper: list[float] = []
         self.done = False
+
+    def _add_step(self, step: float) -> float:
+        """The median of the steps so far with `step` (as numpy's: the middle two's mean for an even count)."""
+        if self._lower and step > -self._lower[0]:
+            heapq.heappush(self._upper, step)
+        else:
+            heapq.heappush(self._lower, -step)
+        if len(self._lower) > len(self._upper) + 1:
+            heapq.heappush(self._upper, -heapq.heappop(self._lower))
+        elif len(self._upper) > len(self._lower):
+            heapq.heappush(self._lower, -heapq.heappop(self._upper))
+        if len(self._lower) > len(self._upper):
+            return -self._lower[0]
+        return (-self._lower[0] + self._upper[0]) / 2
 
     def frame(self, number: int, utime: int) -> list[str]:
         if self.done:
@@ -151,12 +168,12 @@ class StreamRate:
         frames, seconds = number - last[0], (utime - last[1]) / 1e6
         if frames <= 0 or seconds <= 0:  # (renumbered, the clock stepped back or standing still: no step)
             return []
-        self._steps.append(seconds / frames)
-        if len(self._steps) > self.MAX_STEPS:
+        step = self._add_step(seconds / frames)
+        steps = len(self._lower) + len(self._upper)
+        if steps > self.MAX_STEPS:
             self.done = True
             return []
-        step = float(np.median(self._steps))
-        if len(self._steps) * step < self.SECONDS:
+        if steps * step < self.SECONDS:
             return []
         self.done = True
         stream = 1.0 / step
