@@ -169,9 +169,7 @@ class LiveView:
         try:
             markers = marker_positions(primctl_msgs.marker_frame_t.decode(self._markers))
         except (ValueError, struct.error) as error:  # (not a marker frame, one cut short: the pose without them)
-            if self.error is None:
-                self.error = f"the skeleton view dropped a marker message that does not decode ({error})"
-                self._notice("error", self.error, None)
+            self._say_once(f"the skeleton view dropped a marker message that does not decode ({error})")
             return None
         return markers if self.lab_to_model is None else markers @ self.lab_to_model.T
 
@@ -456,6 +454,19 @@ class LiveView:
         with self.lock:
             return bool(self.clients)
 
+    def _say_once(self, text: str) -> None:
+        """The view's error, said as a notice: the first one only (a stream of bad frames says it once)."""
+        if self.error is None:
+            self.error = text
+            self._notice("error", text, None)
+
+    def _not_drawn(self, came: int, text: str) -> None:
+        """The newest pose (the frames_in count `came`) cannot be drawn: said once, and a request waiting for it
+        answered with what there is."""
+        self._say_once(text)
+        self._skeleton_drawn_at = came
+        self._tried("skeleton", drawn=False)
+
     def _tried(self, what: str, drawn: bool = True) -> None:
         with self._drawn:
             self.versions[what] += drawn
@@ -518,21 +529,13 @@ class LiveView:
                 try:
                     m = primctl_msgs.joint_frame_t.decode(self._frame)
                 except (ValueError, struct.error) as error:  # (another program's message, a cut one: said once)
-                    if self.error is None:
-                        self.error = f"the skeleton view dropped a pose message that does not decode ({error})"
-                        self._notice("error", self.error, None)
-                    self._skeleton_drawn_at = came
-                    self._tried("skeleton", drawn=False)
+                    self._not_drawn(came, f"the skeleton view dropped a pose message that does not decode ({error})")
                     continue
                 base = (m.base_position, m.base_orientation) if m.base_valid else (None, None)
                 try:
                     frames = poser.link_frames(m.names, m.positions, *base)
                 except ValueError as error:  # (joints the body does not have: said once, not drawn)
-                    if self.error is None:
-                        self.error = f"the skeleton view cannot pose the joint frames: {error}"
-                        self._notice("error", self.error, None)
-                    self._skeleton_drawn_at = came
-                    self._tried("skeleton", drawn=False)
+                    self._not_drawn(came, f"the skeleton view cannot pose the joint frames: {error}")
                     continue
                 markers = None
                 if self.robot is not None:
