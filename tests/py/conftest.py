@@ -85,6 +85,28 @@ def start_with_a_page(cwd, arguments, port: int = 8765, timeout: float = 300.0):
                           cwd=cwd)
 
 
+def written_z_up(text: str) -> str:
+    """A Y-up BVH file written Z up as 3ds Max or Blender write theirs: offsets and positions (x, y, z) -> (x, -z, y);
+    a rotation about y is one about z, one about z one about -y, so each channel is renamed and a z one negated,
+    each value staying in its column (its joint's rotation in the file's axes, the same Euler sequence)."""
+    out, kinds, motion = [], [], False
+    for line in text.splitlines():
+        words = line.split()
+        pad = line[:len(line) - len(line.lstrip())]
+        if words and words[0] == "OFFSET":
+            x, y, z = (float(v) for v in words[1:])
+            line = f"{pad}OFFSET {x:.6f} {-z:.6f} {y:.6f}"
+        elif words and words[0] == "CHANNELS":
+            kinds += words[2:]
+            line = pad + " ".join(words[:2] + [{"Y": "Z", "Z": "Y"}.get(k[0], k[0]) + k[1:] for k in words[2:]])
+        elif words and words[0] == "MOTION":
+            motion = True
+        elif motion and len(words) == len(kinds):
+            line = " ".join(f"{-float(v) if k[0] == 'Z' else float(v):.6f}" for v, k in zip(words, kinds))
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
 def pytest_collection_modifyitems(config, items):
     """The slow tests first, so that with -n 2 the others run beside them instead of after them."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)

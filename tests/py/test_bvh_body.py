@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import run_primctl, start_with_a_page
+from conftest import run_primctl, start_with_a_page, written_z_up
 from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
 from primctl.kinematics.body import MODELS, body_from_bvh, body_from_skeleton, bvh_motion_configurations, \
     forward, motion_configurations
@@ -354,26 +354,6 @@ def test_ik_writes_a_capture_s_fit_as_bvh_with_the_subject_s_bone_lengths(tmp_pa
     for bone in ("lfemur", "rtibia", "lhumerus", "rradius", "head", "lfoot"):
         assert np.abs(_place(body, ours, bone) - _place(subject, theirs, bone)).max() < 1e-4, bone
 
-def _z_up(text: str) -> str:
-    """A BVH file's Y-up skeleton and motion written Z up (as some 3ds Max and MotionBuilder exports are): offsets
-    and positions (x, y, z) -> (x, -z, y), rotations about y -> about z, about z -> about -y. Each value stays in
-    its column, its channel renamed (a z one negated)."""
-    out, kinds, motion = [], [], False
-    for line in text.splitlines():
-        words = line.split()
-        if words and words[0] == "OFFSET":
-            x, y, z = (float(v) for v in words[1:])
-            line = f"OFFSET {x:g} {-z:g} {y:g}"
-        elif words and words[0] == "CHANNELS":
-            kinds += words[2:]
-            line = " ".join(words[:2] + [{"Y": "Z", "Z": "Y"}.get(k[0], k[0]) + k[1:] for k in words[2:]])
-        elif words and words[0] == "MOTION":
-            motion = True
-        elif motion and len(words) == len(kinds):
-            line = " ".join(f"{-float(v) if k[0] == 'Z' else float(v):g}" for v, k in zip(words, kinds))
-        out.append(line)
-    return "\n".join(out) + "\n"
-
 
 def test_a_z_up_bvh_is_drawn_standing_as_its_y_up_twin(tmp_path):
     # A BVH file written Z up was posed in its own axes in the model's Y-up frame: drawn lying on the floor, said
@@ -381,7 +361,7 @@ def test_a_z_up_bvh_is_drawn_standing_as_its_y_up_twin(tmp_path):
     # flat: it is turned upright, each joint where its Y-up twin puts it.
     y_up = _figure(tmp_path)
     z_up = tmp_path / "figure_z.bvh"
-    z_up.write_text(_z_up(FIGURE))
+    z_up.write_text(written_z_up(FIGURE))
     twin, motion = read_bvh(y_up), read_bvh(z_up)
     # (LeftArm: written 40 cm up along z, read stood up as its twin has it, 40 cm up along y)
     assert motion.hierarchy.stood_up_from == "z" and twin.hierarchy.stood_up_from is None

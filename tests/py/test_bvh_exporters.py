@@ -7,7 +7,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from conftest import run_primctl
+from conftest import run_primctl, written_z_up
 from primctl import data
 from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
 from primctl.mocap import MocapFormatError, read_amc, read_asf, read_bvh
@@ -28,28 +28,6 @@ def y_up(tmp_path_factory):
     return path
 
 
-def _written_z_up(text: str) -> str:
-    """A Y-up BVH file written Z up as 3ds Max or Blender write theirs: offsets and positions (x, y, z) -> (x, -z, y);
-    a rotation about y is one about z, one about z one about -y, so each channel is renamed and a z one negated,
-    each value staying in its column (its joint's rotation in the file's axes, the same Euler sequence)."""
-    out, kinds, motion = [], [], False
-    for line in text.splitlines():
-        words = line.split()
-        pad = line[:len(line) - len(line.lstrip())]
-        if words and words[0] == "OFFSET":
-            x, y, z = (float(v) for v in words[1:])
-            line = f"{pad}OFFSET {x:.6f} {-z:.6f} {y:.6f}"
-        elif words and words[0] == "CHANNELS":
-            kinds += words[2:]
-            line = pad + " ".join(words[:2] + [{"Y": "Z", "Z": "Y"}.get(k[0], k[0]) + k[1:] for k in words[2:]])
-        elif words and words[0] == "MOTION":
-            motion = True
-        elif motion and len(words) == len(kinds):
-            line = " ".join(f"{-float(v) if k[0] == 'Z' else float(v):.6f}" for v, k in zip(words, kinds))
-        out.append(line)
-    return "\n".join(out) + "\n"
-
-
 def _learned(report) -> list[tuple]:
     return [(s["start"], s["end"], s["node"], s["recognized"]) for s in json.loads(report.read_text())["segments"]]
 
@@ -60,7 +38,7 @@ def test_a_z_up_bvh_reads_and_learns_as_its_y_up_original(tmp_path, y_up):
     # knowledge base of its Y-up original, was recognised in 6 of 15 segments of 86_01 against 13 for the Y-up
     # file again. It is read as the Y-up file it stands for.
     z_up = tmp_path / "take_z.bvh"
-    z_up.write_text(_written_z_up(y_up.read_text()))
+    z_up.write_text(written_z_up(y_up.read_text()))
     original, turned = read_bvh(y_up), read_bvh(z_up)
     assert turned.hierarchy.stood_up_from == "z" and original.hierarchy.stood_up_from is None
     assert sorted(turned.channel_names) == sorted(original.channel_names)

@@ -54,6 +54,15 @@ std::vector<Index> run(Segmenter& segmenter, const RowMatrix& frames) {
     return all;
 }
 
+// A boundary within 30 frames of each change of piecewise_motion(n, length) that begins at frame `start`.
+void expect_a_boundary_near_each_change(const std::vector<Index>& boundaries, int start, int length, int n) {
+    for (int change = length; change < n; change += length) {
+        bool found = false;
+        for (Index b : boundaries) found = found || std::abs(b - (start + change)) <= 30;
+        EXPECT_TRUE(found) << "no boundary near frame " << start + change;
+    }
+}
+
 }  // namespace
 
 TEST(Segmenter, FindsEveryChangeOfMotion) {
@@ -61,11 +70,7 @@ TEST(Segmenter, FindsEveryChangeOfMotion) {
     const RowMatrix frames = piecewise_motion(1500, length, 1);
     Segmenter segmenter(small_settings(3));
     const std::vector<Index> boundaries = run(segmenter, frames);
-    for (int change = length; change < 1500; change += length) {
-        bool found = false;
-        for (Index b : boundaries) found = found || std::abs(b - change) <= 30;
-        EXPECT_TRUE(found) << "no boundary near frame " << change;
-    }
+    expect_a_boundary_near_each_change(boundaries, 0, length, 1500);
     EXPECT_LE(boundaries.size(), 8u) << "4 changes of motion; a boundary every few frames is no segmentation";
     EXPECT_GT(segmenter.kernel_width(), 0.0);
 }
@@ -299,11 +304,7 @@ TEST(Segmenter, AStreamThatStartsStandingStillTakesItsKernelWidthFromItsMotion) 
     const std::vector<Index> boundaries = run(segmenter, after_standing_still(still, motion, 7));
     EXPECT_NEAR(segmenter.kernel_width(), moving.kernel_width(), 0.25 * moving.kernel_width());
     EXPECT_EQ(segmenter.kernel_width_points(), 80);
-    for (int change = length; change < 1500; change += length) {
-        bool found = false;
-        for (Index b : boundaries) found = found || std::abs(b - (still + change)) <= 30;
-        EXPECT_TRUE(found) << "no boundary near frame " << still + change;
-    }
+    expect_a_boundary_near_each_change(boundaries, still, length, 1500);
     EXPECT_LE(boundaries.size(), 9u);
 
     SegmenterSettings every_point = small_settings(3);  // the rule over every point, as before
@@ -351,11 +352,7 @@ TEST(Segmenter, AStreamStandingStillLongerThanTheHeldPointsTakesItsKernelWidthFr
     const std::vector<Index> boundaries = run(segmenter, after_standing_still(still, motion, 7));
     EXPECT_NEAR(segmenter.kernel_width(), moving.kernel_width(), 0.25 * moving.kernel_width());
     EXPECT_EQ(segmenter.kernel_width_points(), 80);
-    for (int change = length; change < 1500; change += length) {
-        bool found = false;
-        for (Index b : boundaries) found = found || std::abs(b - (still + change)) <= 30;
-        EXPECT_TRUE(found) << "no boundary near frame " << still + change;
-    }
+    expect_a_boundary_near_each_change(boundaries, still, length, 1500);
     EXPECT_LE(boundaries.size(), 9u);
     for (size_t i = 1; i < boundaries.size(); ++i) EXPECT_LT(boundaries[i - 1], boundaries[i]);
 }
