@@ -17,18 +17,17 @@ and how well each fit holds the markers of a joint group's links: each marker's 
 its link (the median over the take of where it is in the link's frame) under the fit's poses, median over the
 group's markers and frames, for the calibrated subject and for the AMC's poses through CMU's own skeleton of the
 subject (the ASF); the thorax's frame and its bone against CMU's in the world (the two skeletons' rest geometry
-differs: a frame turned by as much describes the same thorax), the humeri's channels as fitted and relative to CMU's
-clavicle (the parent's frame convention taken out), and each fit's shoulder, elbow and wrist centres against Plug-in
-Gait's upper-body rules on the markers; and a row with the elbow joints placed at Plug-in Gait's elbow centres in
-the calibration (the landmarks of a static trial, without its standing prior); and a row with CMU's own skeleton
-of the subject (the ASF) as the model, the take's set placed on it and its segment lengths held, so that the angles
-compare in one rest geometry. Plug-in Gait: calibrated on the
-static trial, as any trial and as a static one
-(`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres and the
-elbow and wrist joints at its arm centres, from the markers alone and with the subject's measurements the file
-stores; the shoulder centres too), the IK of the movement trial. Defaults: the captures
-bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first 15 s; give the full-length files for
-the whole take's figures).
+differs: a frame turned by as much describes the same thorax), the humeri's channels as fitted, with the fit's
+clavicles at rest (CMU's fits never move theirs) and relative to CMU's clavicle (the parent's frame convention
+taken out), and each fit's shoulder, elbow and wrist centres against Plug-in Gait's upper-body rules on the markers;
+and a row with the elbow joints placed at Plug-in Gait's elbow centres in the calibration (the landmarks of a
+static trial, without its standing prior); and a row with CMU's own skeleton of the subject (the ASF) as the model,
+the take's set placed on it and its segment lengths held, so that the angles compare in one rest geometry. Plug-in
+Gait: calibrated on the static trial, as any trial and as a static one (`calibrate --static`: the standing prior,
+then also the hip joints placed at Plug-in Gait's hip centres and the elbow and wrist joints at its arm centres,
+from the markers alone and with the subject's measurements the file stores; the shoulder centres too), the IK of
+the movement trial. Defaults: the captures bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first
+15 s; give the full-length files for the whole take's figures).
 """
 
 from __future__ import annotations
@@ -124,27 +123,37 @@ def _zyx_deg(R: np.ndarray) -> np.ndarray:
                                 np.arctan2(R[:, 2, 1], R[:, 2, 2])], axis=1))
 
 
-def humeri_in_cmus_parent(ours: np.ndarray, our_links: list[str], reference: np.ndarray, reference_links: list[str],
-                          rest: np.ndarray, amc, joint_names: list[str], joints_deg: np.ndarray, lag: int) -> str:
-    """Each humerus' channels against the AMC's (angle_differences, degrees) as the fit gives them and with the
-    fit's humerus taken relative to CMU's clavicle: what the humerus' own orientation differs by once the parent's
-    frame (the thorax and clavicle, whose convention the two skeletons' rest geometry sets) is CMU's. ours and
-    reference: link frames of the aligned frames (the fit's from max(-lag, 0) on); rest: the reference's link frames
-    at its zero pose (the bones' axes, which CMU's ASFs share); joints_deg: the fit's joints over the whole take."""
-    relative = joints_deg.copy()
+def humeri_in_cmus_parent(ours: np.ndarray, our_links: list[str], our_rest: np.ndarray, reference: np.ndarray,
+                          reference_links: list[str], rest: np.ndarray, amc, joint_names: list[str],
+                          joints_deg: np.ndarray, lag: int) -> str:
+    """Each humerus' channels against the AMC's (angle_differences, degrees) as the fit gives them; with the fit's
+    clavicles taken as at rest (the humerus relative to the fit's thorax, as though its clavicle had not moved: CMU's
+    fits hold their clavicles at zero in every frame, so their humeri carry what the shoulder girdle does); and with
+    the fit's humerus taken relative to CMU's clavicle: what the humerus' own orientation differs by once the
+    parent's frame (the thorax and clavicle, whose convention the two skeletons' rest geometry sets) is CMU's. ours
+    and reference: link frames of the aligned frames (the fit's from max(-lag, 0) on); our_rest, rest: the fit's and
+    the reference's link frames at their zero pose (the bones' axes, which CMU's ASFs share); joints_deg: the fit's
+    joints over the whole take."""
     rows = slice(max(-lag, 0), max(-lag, 0) + len(ours))
-    groups = {}
-    for side in "lr":
-        humerus, clavicle = side + "humerus", side + "clavicle"
-        axes = rest[reference_links.index(humerus), :3, :3].T @ rest[reference_links.index(clavicle), :3, :3]
-        local = np.einsum("ij,nkj,nkl->nil", axes, _rotations(reference, reference_links, clavicle),
-                          _rotations(ours, our_links, humerus))
-        for k, dof in enumerate(("rz", "ry", "rx")):
-            relative[rows, joint_names.index(f"{humerus}_{dof}")] = _zyx_deg(local)[:, k]
-        groups[humerus] = (humerus,)
+    groups = {side + "humerus": (side + "humerus",) for side in "lr"}
+
+    def relative_to(parent_frames, parent_links, parent_rest, parent_of):
+        """The fit's humeri channels taken relative to the link parent_of(side) of parent_frames."""
+        joints = joints_deg.copy()
+        for side in "lr":
+            humerus, parent = side + "humerus", parent_links.index(parent_of(side))
+            axes = our_rest[our_links.index(humerus), :3, :3].T @ parent_rest[parent, :3, :3]
+            local = np.einsum("ij,nkj,nkl->nil", axes, parent_frames[:, parent, :3, :3],
+                              _rotations(ours, our_links, humerus))
+            for k, dof in enumerate(("rz", "ry", "rx")):
+                joints[rows, joint_names.index(f"{humerus}_{dof}")] = _zyx_deg(local)[:, k]
+        return angle_differences(amc.channel_names, amc.frames, joint_names, joints, groups=groups)[0]
+
     fitted = angle_differences(amc.channel_names, amc.frames, joint_names, joints_deg, groups=groups)[0]
-    taken = angle_differences(amc.channel_names, amc.frames, joint_names, relative, groups=groups)[0]
-    return ", ".join(f"{humerus} {fitted[humerus]:.1f} -> {taken[humerus]:.1f}" for humerus in groups)
+    at_rest = relative_to(ours, our_links, our_rest, lambda side: "thorax")
+    theirs = relative_to(reference, reference_links, rest, lambda side: side + "clavicle")
+    return ", ".join(f"{humerus} {fitted[humerus]:.1f} -> {at_rest[humerus]:.1f} -> {theirs[humerus]:.1f}"
+                     for humerus in groups)
 
 
 def thorax_frame_and_bone(ours: np.ndarray, our_links: list[str], our_rest: np.ndarray, reference: np.ndarray,
@@ -270,8 +279,9 @@ def cmu(args) -> None:
             our_rest, their_rest = (rest_frames(b) for b in (subject, reference_body))
             print("  " + " " * 25 + " the thorax from CMU's in the world (degrees): "
                   + thorax_frame_and_bone(ours_n, our_links, our_rest, theirs_n, their_links, their_rest))
-            print("  " + " " * 25 + " humeri's channels vs the AMC (degrees), as fitted -> relative to CMU's clavicle: "
-                  + humeri_in_cmus_parent(ours_n, our_links, theirs_n, their_links, their_rest, amc,
+            print("  " + " " * 25 + " humeri's channels vs the AMC (degrees), as fitted -> the fit's clavicles at "
+                  "rest (CMU's never move) -> relative to CMU's clavicle: "
+                  + humeri_in_cmus_parent(ours_n, our_links, our_rest, theirs_n, their_links, their_rest, amc,
                                           subject.joint_names, np.rad2deg(solved["joints"]), lag))
             print("  " + " " * 25 + " joint centres from Plug-in Gait's arm rules (adults' sizes) on the markers, "
                   "shoulder / elbow / wrist, and the upper arm / forearm directions: "

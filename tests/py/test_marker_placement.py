@@ -72,3 +72,49 @@ def test_the_elbow_marker_sits_on_the_lateral_epicondyle(subject, name):
         turn = np.stack([-up, forward, np.cross(-up, forward)], axis=1) @ np.stack(
             [distal, anterior, np.cross(distal, anterior)], axis=1).T
         assert (turn @ offset) @ outwards > 0.95 * np.linalg.norm(offset), side
+
+
+def _trunk_heights(markers: dict, up: np.ndarray) -> dict:
+    """How the trunk markers lie along the body's up direction (metres): C7 and CLAV against the acromion markers
+    (the higher and the lower of LSHO, RSHO), and STRN's distance in height from T10 and from CLAV."""
+    height = {name: float(np.asarray(markers[name]) @ up) for name in ("C7", "CLAV", "STRN", "T10", "LSHO", "RSHO")}
+    shoulders = (height["LSHO"], height["RSHO"])
+    return {"C7 above the shoulders": height["C7"] - max(shoulders),
+            "CLAV below the shoulders": min(shoulders) - height["CLAV"],
+            "C7 above CLAV": height["C7"] - height["CLAV"],
+            "STRN from T10": abs(height["STRN"] - height["T10"]), "STRN from CLAV": height["CLAV"] - height["STRN"]}
+
+
+def _like_a_real_trunk(heights: dict) -> list[str]:
+    """What of a real subject's trunk the heights miss: C7 (the vertebra prominens) above the acromions, the
+    jugular notch (CLAV) below them, the xiphoid (STRN) nearer T10's height than the notch's."""
+    misses = [name for name in ("C7 above the shoulders", "CLAV below the shoulders", "C7 above CLAV")
+              if heights[name] <= 0.0]
+    return misses + (["STRN nearer CLAV than T10"] if heights["STRN from T10"] >= heights["STRN from CLAV"] else [])
+
+
+@pytest.mark.parametrize("capture", ["cmu_135_02", "pig_static"])
+def test_real_subjects_trunks_are_what_the_placement_rule_says(capture):
+    # The rule the next test holds the generic sets to, checked on the bundled real captures of two labs, model
+    # free: the markers' median places over the first second, the lab's up axis the model's y.
+    from primctl.sources import MarkerOptions
+    from primctl.sources.files import Recording
+    recording = Recording(str(data.capture(capture)), MarkerOptions())
+    first = recording.markers[: int(recording.frame_rate)]
+    places = {name: np.nanmedian(first[:, k], axis=0) for k, name in enumerate(recording.body.marker_names)}
+    heights = _trunk_heights(places, np.array([0.0, 1.0, 0.0]))
+    assert _like_a_real_trunk(heights) == [], heights
+    assert heights["C7 above the shoulders"] < 0.10 and heights["CLAV below the shoulders"] < 0.10
+
+
+@pytest.mark.parametrize("subject", SKELETONS)
+@pytest.mark.parametrize("name", [n for n, members in MARKER_SETS.items() if {"C7", "CLAV", "STRN"} <= set(members)])
+def test_the_trunk_markers_sit_where_a_real_trunk_has_its_landmarks(subject, name):
+    # A CMU skeleton's thorax ends about 10 cm below the shoulders' markers, and the sets had C7 and CLAV there
+    # and STRN 40 % up the thorax: C7 below the acromion markers, the sternum 7 cm long; every calibration moved
+    # them 6-11 cm and bent the trunk to hold them. Now C7 and CLAV are placed from the lowerneck's top, STRN at
+    # the thorax's start (markerset._TRUNK).
+    skeleton = read_asf(SKELETONS[subject])
+    _, markers = _rest(skeleton, name)
+    heights = _trunk_heights(markers, body_axes(rest_geometry(skeleton))[1])
+    assert _like_a_real_trunk(heights) == [], heights

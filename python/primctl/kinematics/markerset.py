@@ -109,11 +109,23 @@ _SIDE = {
     "HEE": ("foot", 0.0, 0.0, -0.03, -0.07), "TOE": ("foot", 1.0, 0.0, 0.02, 0.0),
     "MT5": ("foot", 0.8, 0.045, 0.0, 0.0),
 }
-# Trunk markers: bone, where, left, up, forward (RBAK / RBAC: the marker on the right scapula).
+# Trunk markers: bone, where, left, up, forward as _SIDE, and the link the marker rides on where that is not the
+# bone its place is measured on (RBAK / RBAC: the marker on the right scapula). A CMU skeleton's neck starts low:
+# its thorax ends, and its clavicles and lowerneck start, about 10 cm below the acromion markers, where a real C7
+# (the vertebra prominens) lies above them and the jugular notch (CLAV) a little below; the xiphoid (STRN) lies
+# near T10's height. So C7 and CLAV ride on the thorax, placed from the lowerneck's end (its top, about the
+# shoulders' height), STRN at the thorax's start. Measured on the bundled real captures, model free (the markers'
+# median heights over the first second): C7 6 and 1 cm above the acromion markers (cmu_135_02, pig_static), CLAV
+# 2 and 6 cm below them, STRN 0 and 5 cm above T10; C7-CLAV 14 and 17 cm apart, CLAV-STRN 24 and 17 cm, C7-T10 33
+# and 27 cm. Placed this way on subject 86: C7 2 cm above SHO, CLAV 3 cm below, STRN 6 cm above T10; 14, 20 and
+# 30 cm apart (tests/py/test_marker_placement.py). The places these replaced (C7 and CLAV at the thorax's end, STRN
+# 40 % up the thorax: C7 10 cm below the shoulder markers, CLAV-STRN 7 cm, C7-T10 18 cm) sat 5-11 cm from where
+# every calibration moved them, and the calibration bent the trunk to hold them (thorax and neck at their scale
+# bounds, the thorax frame 12.5 degrees from CMU's fit: docs/kinematics.md, "The arms against CMU's fit").
 _TRUNK = {
-    "C7": ("thorax", 1.0, 0.0, 0.0, -0.08), "T10": ("upperback", 0.5, 0.0, 0.0, -0.11),
-    "CLAV": ("thorax", 1.0, 0.0, -0.02, 0.07), "STRN": ("thorax", 0.4, 0.0, 0.0, 0.12),
-    "RBAK": ("thorax", 0.3, -0.08, 0.0, -0.10), "RBAC": ("thorax", 0.3, -0.08, 0.0, -0.10),
+    "C7": ("lowerneck", 1.0, 0.0, 0.04, -0.08, "thorax"), "T10": ("upperback", 0.5, 0.0, 0.0, -0.11),
+    "CLAV": ("lowerneck", 1.0, 0.0, -0.02, 0.05, "thorax"), "STRN": ("thorax", 0.0, 0.0, 0.0, 0.13),
+    "RBAK": ("thorax", 0.8, -0.08, 0.0, -0.10), "RBAC": ("thorax", 0.8, -0.08, 0.0, -0.10),
 }
 # Pelvis markers on the root (L and R, mirrored), placed from the hip joint centres as Bell, Pedersen and Brand's
 # regression (J. Biomech. 23(6), 1990) puts those relative to the iliac spines: the hip centre lies 0.36 of the
@@ -281,8 +293,9 @@ def marker_set(skeleton: AsfSkeleton, name: str) -> list[_core.Marker]:
             link = "head" if bone == "head" else side.lower() + bone
             markers.append(marker(full, link, along(link, where) + sign * l * left + u * up + f * forward))
         else:
-            bone, where, l, u, f = _TRUNK[full]
-            markers.append(marker(full, bone, along(bone, where) + l * left + u * up + f * forward))
+            bone, where, l, u, f, *rides_on = _TRUNK[full]
+            markers.append(marker(full, rides_on[0] if rides_on else bone,
+                                  along(bone, where) + l * left + u * up + f * forward))
     return markers
 
 
