@@ -147,13 +147,17 @@ def humeri_in_cmus_parent(ours: np.ndarray, our_links: list[str], our_rest: np.n
                               _rotations(ours, our_links, humerus))
             for k, dof in enumerate(("rz", "ry", "rx")):
                 joints[rows, joint_names.index(f"{humerus}_{dof}")] = _zyx_deg(local)[:, k]
-        return angle_differences(amc.channel_names, amc.frames, joint_names, joints, groups=groups)[0]
+        return joints
 
-    fitted = angle_differences(amc.channel_names, amc.frames, joint_names, joints_deg, groups=groups)[0]
-    at_rest = relative_to(ours, our_links, our_rest, lambda side: "thorax")
-    theirs = relative_to(reference, reference_links, rest, lambda side: side + "clavicle")
+    def figures(joints):
+        humeri = angle_differences(amc.channel_names, amc.frames, joint_names, joints, groups=groups)[0]
+        return humeri, angle_differences(amc.channel_names, amc.frames, joint_names, joints)[0]["arm"]
+
+    (fitted, arm), (at_rest, arm_at_rest), (theirs, arm_theirs) = (
+        figures(joints_deg), figures(relative_to(ours, our_links, our_rest, lambda side: "thorax")),
+        figures(relative_to(reference, reference_links, rest, lambda side: side + "clavicle")))
     return ", ".join(f"{humerus} {fitted[humerus]:.1f} -> {at_rest[humerus]:.1f} -> {theirs[humerus]:.1f}"
-                     for humerus in groups)
+                     for humerus in groups) + f"; the arm group {arm:.2f} -> {arm_at_rest:.2f} -> {arm_theirs:.2f}"
 
 
 def thorax_frame_and_bone(ours: np.ndarray, our_links: list[str], our_rest: np.ndarray, reference: np.ndarray,
