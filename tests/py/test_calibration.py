@@ -458,10 +458,10 @@ def test_the_arm_centres_of_a_plug_in_gait_static_trial_are_vicon_s_own():
 
 def test_a_static_trial_s_elbow_and_wrist_centres_fit_the_movement_better(tmp_path):
     # pig_static with --static: the elbows and wrists placed at Plug-in Gait's centres besides the hips
-    # (docs/kinematics.md: pig_movement 17.2 -> 12.6 mm median, the forearm wands 23-25 -> 9-13 mm, the upper arm's
-    # 30-33 -> 20-22; 27-28 without the centres while the generic wrist bar sat 9 cm up the forearm). With the trunk
-    # markers' places before 2026-12-18 the forearm wands came to 8-10 mm and the upper arm's to 25-26 (13.3 mm
-    # median): where C7, CLAV and STRN hold the thorax trades the two (markerset._TRUNK).
+    # (docs/kinematics.md: pig_movement 17.1 -> 12.4 mm median, the forearm wands 23-25 -> 9-14 mm, the upper arm's
+    # 30-32 -> 19-20; 27-28 without the centres while the generic wrist bar sat 9 cm up the forearm). With the trunk
+    # and head markers' places before 2026-12-18 the forearm wands came to 8-10 mm and the upper arm's to 25-26 (13.3
+    # mm median): where C7, CLAV and STRN hold the thorax trades the two (markerset._TRUNK).
     static, movement = data.capture("pig_static"), data.capture("pig_movement")
     recording = Recording(static, MarkerOptions(marker_set="plug-in-gait"))
     settings, ik = _core.CalibrationSettings(), _core.IkSettings()

@@ -75,11 +75,15 @@ def test_the_elbow_marker_sits_on_the_lateral_epicondyle(subject, name):
 
 
 def _trunk_heights(markers: dict, up: np.ndarray) -> dict:
-    """How the trunk markers lie along the body's up direction (metres): C7 and CLAV against the acromion markers
-    (the higher and the lower of LSHO, RSHO), and STRN's distance in height from T10 and from CLAV."""
-    height = {name: float(np.asarray(markers[name]) @ up) for name in ("C7", "CLAV", "STRN", "T10", "LSHO", "RSHO")}
+    """How the trunk and head markers lie along the body's up direction (metres): C7 and CLAV against the acromion
+    markers (the higher and the lower of LSHO, RSHO), STRN's distance in height from T10 and from CLAV, the front
+    head markers' (the mean of LFHD, RFHD) above C7 and above the back ones'."""
+    height = {name: float(np.asarray(markers[name]) @ up)
+              for name in ("C7", "CLAV", "STRN", "T10", "LSHO", "RSHO", "LFHD", "RFHD", "LBHD", "RBHD")}
     shoulders = (height["LSHO"], height["RSHO"])
-    return {"C7 above the shoulders": height["C7"] - max(shoulders),
+    front, back = (height["LFHD"] + height["RFHD"]) / 2, (height["LBHD"] + height["RBHD"]) / 2
+    return {"FHD above C7": front - height["C7"], "FHD above BHD": front - back,
+            "C7 above the shoulders": height["C7"] - max(shoulders),
             "CLAV below the shoulders": min(shoulders) - height["CLAV"],
             "C7 above CLAV": height["C7"] - height["CLAV"],
             "STRN from T10": abs(height["STRN"] - height["T10"]), "STRN from CLAV": height["CLAV"] - height["STRN"]}
@@ -87,9 +91,11 @@ def _trunk_heights(markers: dict, up: np.ndarray) -> dict:
 
 def _like_a_real_trunk(heights: dict) -> list[str]:
     """What of a real subject's trunk the heights miss: C7 (the vertebra prominens) above the acromions, the
-    jugular notch (CLAV) below them, the xiphoid (STRN) nearer T10's height than the notch's."""
-    misses = [name for name in ("C7 above the shoulders", "CLAV below the shoulders", "C7 above CLAV")
+    jugular notch (CLAV) below them, the xiphoid (STRN) nearer T10's height than the notch's, the headband's front
+    markers above its back ones and a head's height above C7 (18.5 cm on both bundled captures)."""
+    misses = [name for name in ("C7 above the shoulders", "CLAV below the shoulders", "C7 above CLAV", "FHD above BHD")
               if heights[name] <= 0.0]
+    misses += ["the front head markers less than 15 cm above C7"] if heights["FHD above C7"] < 0.15 else []
     return misses + (["STRN nearer CLAV than T10"] if heights["STRN from T10"] >= heights["STRN from CLAV"] else [])
 
 
@@ -108,12 +114,15 @@ def test_real_subjects_trunks_are_what_the_placement_rule_says(capture):
 
 
 @pytest.mark.parametrize("subject", SKELETONS)
-@pytest.mark.parametrize("name", [n for n, members in MARKER_SETS.items() if {"C7", "CLAV", "STRN"} <= set(members)])
+@pytest.mark.parametrize("name", [n for n, members in MARKER_SETS.items()
+                                  if {"C7", "CLAV", "STRN", "LFHD"} <= set(members)])
 def test_the_trunk_markers_sit_where_a_real_trunk_has_its_landmarks(subject, name):
     # A CMU skeleton's thorax ends about 10 cm below the shoulders' markers, and the sets had C7 and CLAV there
     # and STRN 40 % up the thorax: C7 below the acromion markers, the sternum 7 cm long; every calibration moved
     # them 6-11 cm and bent the trunk to hold them. Now C7 and CLAV are placed from the lowerneck's top, STRN at
-    # the thorax's start (markerset._TRUNK).
+    # the thorax's start (markerset._TRUNK). The head markers sat 60 % up the head bone, the front ones 10 cm above
+    # C7 and level with the back ones, and the calibration stretched the neck to its bound; now at its end, the
+    # front ones 3 cm above it and the back ones 3 cm below (markerset._SIDE).
     skeleton = read_asf(SKELETONS[subject])
     _, markers = _rest(skeleton, name)
     heights = _trunk_heights(markers, body_axes(rest_geometry(skeleton))[1])

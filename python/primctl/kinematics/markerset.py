@@ -97,9 +97,14 @@ def rest_geometry(skeleton: AsfSkeleton) -> dict[str, tuple[np.ndarray, np.ndarr
 # 1 end), left, up, forward offsets in metres in the rest pose (arms out, palms down). The wrist bar's two
 # markers (WRA thumb side, WRB little-finger side) sit at the wrist joint, over the styloid processes: the end of
 # the CMU skeleton's `wrist` bone, which is the distal forearm (the twist segment, 9 cm long), where the hand
-# starts. The elbow marker (ELB) is placed by its own rule, on the lateral epicondyle (_lateral_epicondyle).
+# starts. The elbow marker (ELB) is placed by its own rule, on the lateral epicondyle (_lateral_epicondyle). The head
+# markers sit on a headband, the front ones (FHD, at the temples) higher than the back ones (BHD): on both bundled
+# real captures FHD is 18.5 cm above C7 and 5-6 cm above BHD (the markers' median heights over the first second). A
+# CMU skeleton's neck is short for that: at 60 % up the head bone, as they were, the front markers sat 10 cm above
+# C7 and the calibration stretched the neck to its scale bound (x1.40) on both captures; at the head bone's end, 3 cm
+# above and below it, FHD sits 16 cm above C7 on subject 86 and the neck comes to x1.31 (docs/kinematics.md).
 _SIDE = {
-    "FHD": ("head", 0.6, 0.07, 0.0, 0.08), "BHD": ("head", 0.6, 0.07, 0.0, -0.08),
+    "FHD": ("head", 1.0, 0.07, 0.03, 0.08), "BHD": ("head", 1.0, 0.07, -0.03, -0.08),
     "SHO": ("clavicle", 1.0, 0.0, 0.05, 0.0), "UPA": ("humerus", 0.5, 0.0, 0.035, -0.03),
     "FRM": ("radius", 0.5, 0.0, 0.03, -0.03),
     "WRA": ("wrist", 1.0, 0.0, 0.0, 0.035), "WRB": ("wrist", 1.0, 0.0, 0.0, -0.035),
