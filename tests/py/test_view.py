@@ -964,3 +964,33 @@ def test_the_live_view_s_status_says_how_the_ik_fits_a_marker_stream():
                                 "last_max_error_mm": 902913.0}, served
     finally:
         view.close()
+
+
+def test_a_named_primitives_pictures_are_captioned_with_its_name(learned_kb, tmp_path):
+    """`show primitive` captions every frame with the primitive; a named one (`kb name`) is called by its name
+    there, as in the tree, the graph, kb info and the live view's playback (it was "primitive 4" alone), on the
+    human body and on a robot."""
+    from primctl import data
+    from primctl.kb.generation import leaves_below
+    from primctl.kb.store import open_knowledge_base
+    from primctl.kinematics.robots import load_robot
+    from primctl.view.poses import primitive_poses
+    from primctl.view.robot_poses import robot_primitive_poses
+
+    kb_path = tmp_path / "named.sqlite"
+    shutil.copy(learned_kb, kb_path)
+    kb = open_knowledge_base(kb_path)
+    primitive = leaves_below(kb.restore().tree, 0)[0]
+    kb.close()
+    assert primitive_poses(kb_path, primitive).label == f"primitive {primitive}"
+    run_primctl("kb", "name", kb_path, primitive, "walk")
+    assert primitive_poses(kb_path, primitive).label == f'primitive {primitive} "walk"'
+
+    robot_kb = tmp_path / "talos.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--robot", "talos", "--kb", robot_kb)
+    kb = open_knowledge_base(robot_kb)
+    primitive = leaves_below(kb.restore().tree, 0)[0]
+    kb.close()
+    run_primctl("kb", "name", robot_kb, primitive, "walk")
+    poses = robot_primitive_poses(robot_kb, primitive, load_robot("talos"))
+    assert poses.label == f'talos primitive {primitive} "walk"'

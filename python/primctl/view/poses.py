@@ -10,6 +10,7 @@ import numpy as np
 
 from primctl import _core, data
 from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive, knowledge_base_body
+from primctl.kb.names import called
 from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.asf_bvh import dof_named
 from primctl.kinematics.asf_urdf import metres_per_unit
@@ -154,14 +155,16 @@ def _check_frame(path, frame, count, first_frame=None) -> None:
 
 
 def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
-    """The generated motion of a learned primitive (deterministic generation from its HMM) on the body."""
+    """The generated motion of a learned primitive (deterministic generation from its exemplars) on the body,
+    labelled with its number and name."""
     motion = generate_primitive(kb_path, primitive)
     kb = open_knowledge_base(kb_path)
     try:
         scale = float(kb.meta("angle_scale", 1.0))
     finally:
         kb.close()
-    return motion_poses(motion.channels, motion.angles(scale), motion.rate, f"primitive {primitive}",
+    return motion_poses(motion.channels, motion.angles(scale), motion.rate,
+                        f"primitive {called(primitive, motion.names)}",
                         body or knowledge_base_body(kb_path), where=str(kb_path))
 
 

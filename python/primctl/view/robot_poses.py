@@ -8,6 +8,7 @@ import numpy as np
 from primctl import _core
 from primctl.config import Config
 from primctl.kb.generation import generate_primitive
+from primctl.kb.names import called
 from primctl.kinematics.body import Body, Configurations
 from primctl.kinematics.retargeting import retarget_configurations, within_limits
 from primctl.kinematics.robots import Robot
@@ -84,7 +85,7 @@ def robot_primitive_poses(kb_path, primitive: int, robot: Robot) -> Poses:
     exports it)."""
     motion = generate_primitive(kb_path, primitive)
     joints = within_limits(robot, motion.channels, motion.frames, motion.rate)
-    return robot_motion_poses(robot, joints, motion.rate, f"{robot.name} primitive {primitive}")
+    return robot_motion_poses(robot, joints, motion.rate, f"{robot.name} primitive {called(primitive, motion.names)}")
 
 
 def robot_model_poses(robot: Robot, model, channels, rate: float, label: str) -> Poses:
