@@ -61,7 +61,7 @@ def playback_costs() -> dict:
     from primctl.config import Config
     from primctl.kinematics.body import default_body
     from primctl.pipeline.runs import learn_files
-    from primctl.view.poses import model_poses
+    from primctl.view.poses import node_poses
     from primctl.view.show import animate
     from primctl.view.skeleton import SkeletonRenderer, gif_bytes
 
@@ -72,7 +72,7 @@ def playback_costs() -> dict:
         kb.close()
     node = next(n for n in run.tree.nodes if n.id and not n.children)
     body = default_body()
-    poses = model_poses(node.model, channels, rate, f"primitive {node.id}", body)
+    poses = node_poses(node, channels, rate, f"primitive {node.id}", body)
     out = {"frames": len(poses.link_frames)}
     for supersample in (2, 1):
         renderer = SkeletonRenderer(body, 480, 360, supersample=supersample)

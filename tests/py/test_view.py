@@ -994,3 +994,34 @@ def test_a_named_primitives_pictures_are_captioned_with_its_name(learned_kb, tmp
     run_primctl("kb", "name", robot_kb, primitive, "walk")
     poses = robot_primitive_poses(robot_kb, primitive, load_robot("talos"))
     assert poses.label == f'talos primitive {primitive} "walk"'
+
+
+def test_the_live_views_playback_is_the_primitives_generated_motion(learned_kb):
+    """docs/generation.md: `generate`, `show primitive`, the live view's playback and `sequence --export` generate
+    a primitive the same way (its medoid exemplar warped to its states' mean durations). The playback drew the
+    state-means baseline instead (each state's mean held and smoothed: another length, a walk nearly still):
+    its GIF has the generated motion's frames, for every node the engine's state gives it, a group too."""
+    from PIL import Image
+
+    from primctl.kb.generation import generate_primitive
+    from primctl.kb.store import open_knowledge_base
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+
+    kb = open_knowledge_base(learned_kb)
+    restored, channels, rate = kb.restore(), kb.meta("channels"), float(kb.meta("processing_rate"))
+    kb.close()
+    leaf = next(n.id for n in restored.tree.nodes if n.id and not n.children)
+    group = next(n.id for n in restored.tree.nodes if n.id and n.children)
+    view = LiveView(default_body(), port=0)
+    try:
+        view.configure(channels, rate)
+        view.start_from(restored)
+        for node in (leaf, group):
+            gif = Image.open(io.BytesIO(urllib.request.urlopen(view.url + f"primitive/{node}.gif", timeout=60).read()))
+            generated = generate_primitive(learned_kb, node, groups=True)
+            assert generated.method == "exemplars"
+            assert gif.n_frames == len(generated.frames), node
+    finally:
+        view.close()
+

@@ -147,37 +147,55 @@ def generate_primitive(path, primitive: int, smoothing: float | None = None, met
             check_node(restored.tree, primitive, path)
         else:
             check_primitive(restored.tree, primitive, path)
-        settings = _core.GenerationSettings()
-        if smoothing is not None:
-            settings.smoothing = smoothing
         node = restored.tree.node(primitive)
         members = list(node.members)
-        if smoothing is None and method == "exemplars" and members:
-            settings.smoothing = 0.0  # a recorded motion, resampled: low-passed only when asked
         scale = float(kb.meta("angle_scale", 1.0))
         channels = list(kb.meta("channels") or [])
         rate = float(kb.meta("processing_rate", 30.0))
-        if method == "state-means" or not members:
-            frames = np.asarray(_core.hmm_generate(node.model, settings))
-            return GeneratedMotion(primitive=primitive, channels=channels, rate=rate, frames=frames / scale,
-                                   primitives=np.full(len(frames), primitive), names=restored.names,
-                                   method="state-means", note="" if members else "no exemplar kept: state means",
-                                   angle_scale=scale)
-        exemplars = [np.asarray(e.data) for e in members]
-        medoid = _core.medoid_exemplar(exemplars)
         # (a robot knowledge base's export stays in the robot's joint space; a configuration that learns the root's
         # channels has them in the exemplars already)
         learned_root = kb.meta("robot") is not None or any(name.startswith("root.") for name in channels)
-        root_channels, root, note = ([], None, "") if learned_root else _root_motion(kb, members[medoid].segment)
-        generated = _core.generate_from_exemplars(node.model, exemplars, medoid, carried=root, settings=settings)
-        frames = np.asarray(generated["frames"]) / scale
-        if root is not None:
-            frames = np.concatenate([frames, np.asarray(generated["carried"])], axis=1)
-        return GeneratedMotion(primitive=primitive, channels=channels + root_channels, rate=rate, frames=frames,
+        root = {"channels": [], "note": "" if members else "no exemplar kept: state means"}
+
+        def root_of(medoid):  # the root channels over the medoid's segment, from its source recording
+            root["channels"], values, root["note"] = _root_motion(kb, medoid.segment)
+            return values
+
+        frames, carried, method = node_motion(node, smoothing, method, None if learned_root else root_of)
+        frames = frames / scale
+        if carried is not None:
+            frames, channels = np.concatenate([frames, carried], axis=1), channels + root["channels"]
+        return GeneratedMotion(primitive=primitive, channels=channels, rate=rate, frames=frames,
                                primitives=np.full(len(frames), primitive), names=restored.names,
-                               method="exemplars", note=note, angle_scale=scale)
+                               method=method, note=root["note"], angle_scale=scale)
     finally:
         kb.close()
+
+
+def node_motion(node, smoothing: float | None = None, method: str = "exemplars", carried_for=None
+                ) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """The motion of a node of the tree (a _core node: its model and its members, as a knowledge base or the
+    engine's state gives them), in the kernels' units: (frames (T, channels), the values carried_for(medoid
+    member) gives (the root channels over the medoid's segment; None: none) warped with them, or None; the method
+    used). Exemplars: the medoid warped to the mean state durations (docs/generation.md), unsmoothed unless
+    smoothing is given; state means (method "state-means", or a node that kept no exemplar) smoothed by default.
+    One implementation for `generate`, `show primitive`, `sequence --export` and the live view's playback."""
+    if method not in METHODS:
+        raise ValueError(f"generation method must be one of {', '.join(METHODS)}, got {method!r}")
+    settings = _core.GenerationSettings()
+    if smoothing is not None:
+        settings.smoothing = check_smoothing(smoothing)
+    members = list(node.members)
+    if method == "state-means" or not members:
+        return np.asarray(_core.hmm_generate(node.model, settings)), None, "state-means"
+    if smoothing is None:
+        settings.smoothing = 0.0  # a recorded motion, resampled: low-passed only when asked
+    exemplars = [np.asarray(e.data) for e in members]
+    medoid = _core.medoid_exemplar(exemplars)
+    carried = carried_for(members[medoid]) if carried_for is not None else None
+    generated = _core.generate_from_exemplars(node.model, exemplars, medoid, carried=carried, settings=settings)
+    return (np.asarray(generated["frames"]), None if carried is None else np.asarray(generated["carried"]),
+            "exemplars")
 
 
 def _root_motion(kb, segment: int) -> tuple[list[str], np.ndarray | None, str]:

@@ -35,8 +35,8 @@ from primctl.live.notices import (after_text, new_primitive_text, new_transition
                                   recognizing_text, segment_text)
 from primctl.view import graphs
 from primctl.view.palette import primitive_colour
-from primctl.view.poses import JointFramePoser, model_poses
-from primctl.view.robot_poses import LIVE_MERGE_DIGITS, RobotFramePoser, link_pose_data, robot_model_poses, \
+from primctl.view.poses import JointFramePoser, node_poses
+from primctl.view.robot_poses import LIVE_MERGE_DIGITS, RobotFramePoser, link_pose_data, robot_node_poses, \
     robot_renderer
 from primctl.view.show import animate
 
@@ -111,11 +111,11 @@ class LiveView:
         self.versions = {"drawings": 0, "skeleton": 0}
         self.counters = {"frames_in": 0, "frames_drawn": 0, "draw_seconds": 0.0, "graph_draws": 0,
                          "graph_seconds": 0.0}
-        self.models = {}          # node -> its group HMM (for playing primitives back)
+        self.nodes = {}           # node id -> the node as the engine's state gives it: its HMM and exemplars
         self.last_picture = None  # the newest pose drawn (numpy RGB)
         self.channels, self.rate = [], 30.0
         self._playback_lock = threading.Lock()
-        self._playbacks = {}      # node -> (model, GIF bytes)
+        self._playbacks = {}      # node id -> (the node drawn, GIF bytes)
         self._frame = None        # latest joint frame payload (bytes)
         self._markers = None      # latest marker frame payload (bytes)
         self._frame_ready = threading.Event()
@@ -296,29 +296,30 @@ class LiveView:
         with self.lock:
             self.learned.apply(decoded["nodes"], decoded["edges"])
             for n in decoded["nodes"]:
-                if n.has_model:
-                    self.models[n.id] = n.model
+                if n.has_model:  # (its primitive played back: generated from its exemplars)
+                    self.nodes[n.id] = n
         self._dirty.set()
 
     def primitive_gif(self, node: int) -> bytes | None:
         """The node's generated motion on the body as a GIF (drawn on request, one at a time, kept until the
-        node's model changes); None when the node has no model yet. Drawn without supersampling: a playback is
+        node changes); None when the node has no model yet. Generated as `generate` does (kb.generation.node_motion),
+        without root motion (the engine's stream does not keep it). Drawn without supersampling: a playback is
         waited for (about 3 times faster to draw; benchmarks/bench_view.py)."""
         from primctl.view.skeleton import SkeletonRenderer, gif_bytes  # OpenGL (OSMesa): where drawing happens only
 
         with self.lock:
-            model = self.models.get(node)
-        if model is None or not self.channels:
+            learned = self.nodes.get(node)
+        if learned is None or not self.channels:
             return None
         with self._playback_lock:
             cached = self._playbacks.get(node)
-            if cached is not None and cached[0] is model:
+            if cached is not None and cached[0] is learned:
                 return cached[1]
             label = f"primitive {called(node, self.learned.names)}"
             if self.robot is not None:
-                poses = robot_model_poses(self.robot, model, self.channels, self.rate, f"{self.robot.name} {label}")
+                poses = robot_node_poses(self.robot, learned, self.channels, self.rate, f"{self.robot.name} {label}")
             else:
-                poses = model_poses(model, self.channels, self.rate, label, self.body)
+                poses = node_poses(learned, self.channels, self.rate, label, self.body)
             total = len(poses.link_frames)
             self.playback_progress[node] = {"state": "drawing", "done": 0, "total": total, "error": None}
             try:
@@ -330,7 +331,7 @@ class LiveView:
                 finally:
                     renderer.close()
                 self.playback_progress[node]["state"] = "encoding"
-                self._playbacks[node] = (model, gif_bytes(pictures, figures["rate"]))
+                self._playbacks[node] = (learned, gif_bytes(pictures, figures["rate"]))
             except Exception as error:
                 self.playback_progress[node] = {"state": "failed", "done": 0, "total": total, "error": str(error)}
                 raise
@@ -342,7 +343,7 @@ class LiveView:
         learned), "drawing", "encoding" (every frame drawn, the GIF being written), "ready" or "failed", "done" and
         "total" frames drawn, "error"}; the page shows it while the GIF is made."""
         with self.lock:
-            has_model = node in self.models
+            has_model = node in self.nodes
         progress = self.playback_progress.get(node)
         if progress is None:
             return {"state": "none" if has_model else "unknown", "done": 0, "total": 0, "error": None}

@@ -9,7 +9,7 @@ import os
 import numpy as np
 
 from primctl import _core, data
-from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive, knowledge_base_body
+from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive, knowledge_base_body, node_motion
 from primctl.kb.names import called
 from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.asf_bvh import dof_named
@@ -170,14 +170,10 @@ def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
 
 
 
-def generated_frames(model) -> np.ndarray:
-    """(T, channels) the motion an HMM generates (deterministic, the default smoothing)."""
-    return np.asarray(_core.hmm_generate(model, _core.GenerationSettings()))
-
-
-def model_poses(model, channels, rate: float, label: str, body: Body | None = None) -> Poses:
-    """The motion generated from an HMM (values in radians by channel) on the body."""
-    return motion_poses(channels, generated_frames(model), rate, label, body)
+def node_poses(node, channels, rate: float, label: str, body: Body | None = None) -> Poses:
+    """The generated motion of a node of the engine's state (its exemplars, as `generate` makes it:
+    kb.generation.node_motion; values in radians by channel, no root motion) on the body."""
+    return motion_poses(channels, node_motion(node)[0], rate, label, body)
 
 
 def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: Body | None = None,

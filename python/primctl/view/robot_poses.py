@@ -7,7 +7,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.config import Config
-from primctl.kb.generation import generate_primitive
+from primctl.kb.generation import generate_primitive, node_motion
 from primctl.kb.names import called
 from primctl.kinematics.body import Body, Configurations
 from primctl.kinematics.retargeting import retarget_configurations, within_limits
@@ -16,7 +16,7 @@ from primctl.kinematics.rotations import quaternion_rotation
 from primctl.pipeline.retarget import human_motion, retarget_settings
 from primctl.sources import MarkerOptions, Recording
 from primctl.view.meshes import link_meshes
-from primctl.view.poses import Poses, _check_frame, generated_frames, parse_frame_spec
+from primctl.view.poses import Poses, _check_frame, parse_frame_spec
 
 # The CMU body's standing height, which the renderer's camera distance is made for.
 HUMAN_HEIGHT = 1.75
@@ -88,10 +88,10 @@ def robot_primitive_poses(kb_path, primitive: int, robot: Robot) -> Poses:
     return robot_motion_poses(robot, joints, motion.rate, f"{robot.name} primitive {called(primitive, motion.names)}")
 
 
-def robot_model_poses(robot: Robot, model, channels, rate: float, label: str) -> Poses:
-    """A group HMM's generated motion (the live view's playback) of a robot's learned joints (channels, radians),
-    within the robot's limits."""
-    return robot_motion_poses(robot, within_limits(robot, channels, generated_frames(model), rate), rate, label)
+def robot_node_poses(robot: Robot, node, channels, rate: float, label: str) -> Poses:
+    """The generated motion of a node of the engine's state (the live view's playback, as `generate` makes it) of
+    a robot's learned joints (channels, radians), within the robot's limits."""
+    return robot_motion_poses(robot, within_limits(robot, channels, node_motion(node)[0], rate), rate, label)
 
 
 def robot_recording_pose(spec: str, robot: Robot, body: Body | None = None,
