@@ -1025,3 +1025,35 @@ def test_the_live_views_playback_is_the_primitives_generated_motion(learned_kb):
     finally:
         view.close()
 
+
+def test_a_primitive_that_travels_is_drawn_whole_in_every_frame(learned_kb):
+    """`show primitive` (and the live view's playback) keep the camera on the motion's mean pelvis position: a
+    walking primitive that covers a metre and a half came so close to the camera at its start that its legs left
+    the picture (3 of 6 frames of docs/images/primitive-strip.png). The camera now stands back as far as the whole
+    motion needs: every link of every frame lies within the picture, for every primitive of the knowledge base."""
+    from primctl.kb.generation import leaves_below
+    from primctl.kb.store import open_knowledge_base
+    from primctl.kinematics.body import default_body
+    from primctl.view.poses import primitive_poses
+    from primctl.view.show import animate
+    from primctl.view.skeleton import SkeletonRenderer
+
+    kb = open_knowledge_base(learned_kb)
+    leaves = leaves_below(kb.restore().tree, 0)
+    kb.close()
+    body = default_body()
+    travelled = {}
+    for primitive in leaves:
+        poses = primitive_poses(learned_kb, primitive, body)
+        pelvis = poses.link_frames[:, 0, :3, 3]
+        travelled[primitive] = float(np.ptp(pelvis[:, [0, 2]], axis=0).max())
+        renderer = SkeletonRenderer(body, 240, 180, supersample=1)
+        try:
+            animate(poses, body, renderer, frames=[0])  # (the camera is set for the whole motion)
+            points = poses.link_frames[:, :, :3, 3].reshape(-1, 3)
+            pixels = renderer.project(points)
+        finally:
+            renderer.close()
+        inside = (pixels[:, 0] >= 0) & (pixels[:, 0] < 240) & (pixels[:, 1] >= 0) & (pixels[:, 1] < 180)
+        assert inside.all(), (primitive, travelled[primitive], pixels[~inside][:5])
+    assert max(travelled.values()) > 1.0  # (one of them walks: the case that left the picture)

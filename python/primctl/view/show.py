@@ -87,12 +87,15 @@ def show_primitive(kb_path, primitive: int, output, body=None) -> tuple[str, dic
 
 
 def animate(poses, body, renderer=None, frames=None, progress=None) -> tuple[list, dict]:
-    """The frames (indices; default every one) of a motion drawn, the camera fixed on its mean pelvis position;
-    progress(frames drawn so far) is called after each (the live view shows it while a playback is made)."""
+    """The frames (indices; default every one) of a motion drawn, the camera fixed on its mean pelvis position and
+    as far back as the whole motion needs to stay in the picture (SkeletonRenderer.fit); progress(frames drawn so
+    far) is called after each (the live view shows it while a playback is made)."""
     own = renderer is None
     renderer = renderer or _renderer(body)
+    distance = renderer.distance
     try:
         target = poses.link_frames[:, 0, :3, 3].mean(axis=0)
+        renderer.fit(poses.link_frames, target)
         started = time.perf_counter()
         n = len(poses.link_frames)
         drawn = range(n) if frames is None else frames
@@ -104,6 +107,7 @@ def animate(poses, body, renderer=None, frames=None, progress=None) -> tuple[lis
                 progress(len(pictures))
         elapsed = time.perf_counter() - started
     finally:
+        renderer.distance = distance  # (a renderer drawing other motions after this one starts from its own)
         if own:
             renderer.close()
     return pictures, {"frames": n, "seconds": n / poses.rate, "render_fps": len(pictures) / max(elapsed, 1e-9),

@@ -257,6 +257,30 @@ class SkeletonRenderer:
         self.view = look_at(eye, aim)
         self.projection = perspective(40.0, self.width / self.height, 0.05, 50.0)
 
+    def fit(self, link_frames: np.ndarray, target, floor_y: float = 0.0, margin: float = 0.04,
+            farthest: float = 40.0) -> float:
+        """Stands the camera back from `target` (never nearer than its distance) until every link origin of a motion
+        (link_frames: frames, links, 4, 4) lies in front of it and within the picture, `margin` of its size from
+        each edge: a motion that travels is drawn whole in every frame (a walk that came towards the camera left
+        its legs outside the picture). Returns the distance, which render then uses."""
+        points = np.asarray(link_frames, float)[..., :3, 3].reshape(-1, 3)
+        target = np.asarray(target, float)
+        if self.world is not None:  # (as render turns them)
+            points = points @ self.world[:3, :3].T + self.world[:3, 3]
+            target = self.world[:3, :3] @ target
+        low, high = np.array([margin * self.width, margin * self.height]), np.array([(1 - margin) * self.width,
+                                                                                      (1 - margin) * self.height])
+        while True:
+            self._aim(target, floor_y)
+            depth = (np.c_[points, np.ones(len(points))] @ (self.projection @ self.view).T)[:, 3]
+            if (depth > 0.05).all():
+                pixels = self.project(points)
+                if (pixels >= low).all() and (pixels <= high).all():
+                    return self.distance
+            if self.distance >= farthest:
+                return self.distance
+            self.distance = min(farthest, self.distance * 1.1)
+
     def project(self, points: np.ndarray) -> np.ndarray:
         """Pixel (column, row) of world points (N, 3) in the last picture rendered (row 0 at the top)."""
         homogeneous = np.c_[np.asarray(points, float), np.ones(len(points))] @ (self.projection @ self.view).T
