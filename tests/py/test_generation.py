@@ -98,6 +98,35 @@ def test_root_motion_is_left_out_with_a_note_when_its_source_is_gone(learned, tm
     assert not any(name.startswith("root.") for name in motion.channels)
 
 
+def test_root_motion_left_out_of_a_bus_recordings_primitive_says_so_without_misleading_advice(learned, tmp_path):
+    """A knowledge base learned from a recording of the bus (`start --source x.mcap`): its segments' source is the
+    MCAP file, which generation does not read root motion from. The note gave the file reader's advice for the
+    command at hand ("not a motion capture file: replay it into the engine with primctl start --source"), which is
+    how the knowledge base was made, not what `generate` can do; it says what the source is and that the motion
+    goes on without the root."""
+    import shutil
+    import sqlite3
+
+    from mcap.writer import Writer
+
+    kb, _, _, primitives = learned
+    recording = tmp_path / "session.mcap"
+    with open(recording, "wb") as handle:
+        writer = Writer(handle)
+        writer.start()
+        writer.finish()
+    copy = tmp_path / "kb.sqlite"
+    shutil.copy(kb, copy)
+    db = sqlite3.connect(copy)
+    db.execute("UPDATE segments SET source = ?", (str(recording),))
+    db.commit()
+    db.close()
+    motion = generate_primitive(copy, primitives[0])
+    assert not any(name.startswith("root.") for name in motion.channels)
+    assert motion.note.startswith("no root motion: ") and "session.mcap" in motion.note, motion.note
+    assert "a recording of the bus" in motion.note and "replay it" not in motion.note, motion.note
+
+
 def test_generate_without_smoothing_does_what_its_help_says(learned, tmp_path):
     # `generate --help` said "(default 2)", where generation low-passes only when --smoothing is given
     # (docs/generation.md): leaving the option out gave the motion of --smoothing 0, not of --smoothing 2.

@@ -25,6 +25,7 @@ from primctl.mocap.amc import find_skeleton
 from primctl.mocap.bvh import write_bvh
 from primctl.mocap.asf import ROOT
 from primctl.outputs import atomic_output, exact
+from primctl.sources.logs import is_bus_recording
 
 # How a primitive is generated: "exemplars" (generate_from_exemplars in the core: the medoid exemplar warped to
 # the mean state durations, root motion included) or "state-means" (hmm_generate: the HMM's state means, the
@@ -209,6 +210,9 @@ def _root_motion(kb, segment: int) -> tuple[list[str], np.ndarray | None, str]:
     where = source if path == source else f"{source} ({path})"
     if not os.path.isfile(path) or is_marker_capture(source):
         return [], None, f"no root motion: {where} (the source of segment {segment}) is not a joint-angle file here"
+    if is_bus_recording(path):  # (a session that replayed one: its root is not read back from the bus)
+        return [], None, (f"no root motion: {where} (the source of segment {segment}) is a recording of the bus, "
+                          f"not a joint-angle file")
     try:
         names, channels = _root_channels(path, os.stat(path).st_mtime_ns)
     except (OSError, MocapFormatError) as error:
