@@ -1057,3 +1057,42 @@ def test_a_primitive_that_travels_is_drawn_whole_in_every_frame(learned_kb):
         inside = (pixels[:, 0] >= 0) & (pixels[:, 0] < 240) & (pixels[:, 1] >= 0) & (pixels[:, 1] < 180)
         assert inside.all(), (primitive, travelled[primitive], pixels[~inside][:5])
     assert max(travelled.values()) > 1.0  # (one of them walks: the case that left the picture)
+
+
+def test_a_replayed_recordings_joint_frames_carry_its_root_so_the_live_body_jumps_lands_and_travels():
+    """`start --source FILE.amc` and `replay FILE.amc` sent the recording's channels without a base pose: the live
+    view and Foxglove (JointFramePoser) then held the pelvis at the first frame's height, at the origin, so that
+    86_01's body never left the ground in its jump and landed 23 cm above the floor (frame 1100, a crouch), and it
+    walked on the spot. The frames carry the recording's root pose now, as `show pose FILE@N` places the body: the
+    pelvis within 1 cm of it, the lowest point on the floor where the recording's is."""
+    from primctl import data
+    from primctl.kinematics.body import default_body, forward, motion_configurations
+    from primctl.live.replay import replay
+    from primctl.mocap import read_asf
+    from primctl.sources import MarkerOptions, Recording
+    from primctl.view.poses import JointFramePoser
+
+    import primctl_msgs
+
+    class Bus:
+        def __init__(self):
+            self.sent = []
+
+        def publish(self, channel, data):
+            self.sent.append(primctl_msgs.joint_frame_t.decode(data))
+
+    recording = Recording(data.recording("86_01"), MarkerOptions())
+    bus = Bus()
+    replay(bus, recording, speed=1000.0, angle_scale=np.pi / 180, limit=3001)
+    body = default_body()
+    c = motion_configurations(recording.motion, body, read_asf(data.CMU / "86.asf"))
+    recorded, _ = forward(body, c)
+    poser = JointFramePoser(body)
+    for frame in (0, 1000, 1100, 3000):  # standing, in the air, landed in a crouch, walking 1.3 m away
+        m = bus.sent[frame]
+        live = poser.link_frames(list(m.names), list(m.positions), *((m.base_position, m.base_orientation)
+                                                                     if m.base_valid else (None, None)))
+        assert np.abs(live[0, :3, 3] - recorded[frame][0, :3, 3]).max() < 0.01, frame
+        assert abs(live[:, 1, 3].min() - recorded[frame][:, 1, 3].min()) < 0.01, frame
+    # (the channels as before: the recording's values in radians, which the engine learns from)
+    np.testing.assert_array_equal([m.positions for m in bus.sent[:5]], recording.motion.frames[:5] * (np.pi / 180))

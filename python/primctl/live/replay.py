@@ -60,10 +60,30 @@ def command_message(command: str, argument: str = "", session: int = 0) -> bytes
     return msg.encode()
 
 
+def root_poses(recording):
+    """For a joint-angle recording: frame -> (base position (3,) m, quaternion w, x, y, z) of its root where the
+    recording puts it, as `show pose` draws it (view.poses.recording_configurations), or (None, None) where a
+    frame's is not known (a value missing) or the recording's root cannot be placed. Its joint frames carry it
+    for the live view and Foxglove, which drew a body without one at its first frame's height, at the origin (a
+    jump that never left the ground, a crouch above it, a walk on the spot); the engine learns from the channels
+    alone."""
+    from primctl.kinematics.body import BodyModelError
+    from primctl.view.poses import default_body, drawn_body, recording_configurations
+
+    try:
+        c = recording_configurations(recording, drawn_body(recording) or default_body())
+    except (BodyModelError, ValueError, KeyError):
+        return lambda i: (None, None)
+    positions, orientations = c.base_positions, quaternions(c.base_rotations)
+    known = np.isfinite(positions).all(axis=1) & np.isfinite(orientations).all(axis=1)
+    return lambda i: (positions[i], orientations[i]) if known[i] else (None, None)
+
+
 def replay(bus, recording, prefix: str = DEFAULT_PREFIX, speed: float = 1.0, stop=None, on_frame=None,
            angle_scale: float = 1.0, limit: int | None = None, session: int = 0, human=None) -> int:
     """Publishes every frame of a sources.Recording; returns the number of frames sent. Joint angles go
-    out in radians (file values times angle_scale: pi/180 for AMC and BVH degrees). `stop()` ends it early;
+    out in radians (file values times angle_scale: pi/180 for AMC and BVH degrees), with the recording's root pose
+    (root_poses). `stop()` ends it early;
     `on_frame(i)` is called after each frame; `limit` stops after that many frames; the frames carry
     `session` (0: outside any session). `human` (pipeline.retarget.HumanMotion of a joint-angle recording): its
     body's configurations go out instead, by URDF joint with the base pose (what an engine on a robot
@@ -82,7 +102,8 @@ def replay(bus, recording, prefix: str = DEFAULT_PREFIX, speed: float = 1.0, sto
     else:
         names, channel = recording.channel_names, prefix + JOINTS_IN
         frames = recording.motion.frames * angle_scale
-        encode = lambda i: joint_message(i, int(i * 1e6 / rate), names, frames[i], session)
+        base = root_poses(recording)
+        encode = lambda i: joint_message(i, int(i * 1e6 / rate), names, frames[i], session, *base(i))
     sent = 0
     for i in range(len(frames) if limit is None else min(limit, len(frames))):
         if stop is not None and stop():

@@ -99,8 +99,7 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
         return Poses(frames, observed[-1:], recording.frame_rate, label, model_markers=model_markers, body=body,
                      notes=recording.marker_lines())
     motion = recording.motion
-    c = (bvh_motion_configurations(motion, body) if bvh
-         else motion_configurations(motion, body, motion.skeleton or default_skeleton()))
+    c = recording_configurations(recording, body)
     pick = Configurations(c.base_positions[frame:frame + 1], c.base_rotations[frame:frame + 1],
                           c.joints[frame:frame + 1])
     if not all(np.isfinite(v).all() for v in (pick.base_positions, pick.base_rotations, pick.joints)):
@@ -108,6 +107,16 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
                                            f"as the reader said): no pose to draw; choose another frame")
     frames, _ = forward(body, pick)
     return Poses(frames, None, motion.frame_rate, f"{motion.name} frame {frame}", body=body)
+
+
+def recording_configurations(recording, body: Body) -> Configurations:
+    """A joint-angle recording's (sources.Recording) configurations on `body` (the one its poses are drawn on,
+    drawn_body): a BVH file's on its own skeleton, an AMC's through its ASF (the shipped subject 86's without
+    one); the base where the recording puts its root (metres, y up), as `show pose FILE@N` draws it."""
+    motion = recording.motion
+    if motion.hierarchy is not None:
+        return bvh_motion_configurations(motion, body)
+    return motion_configurations(motion, body, motion.skeleton or default_skeleton())
 
 
 def drawn_body(recording) -> Body | None:
