@@ -345,3 +345,64 @@ def test_the_generation_benchmark_compares_primitives_and_runs_on_a_tree_with_gr
     assert any(not tree.is_leaf(n.id) and len(n.members) >= 2 for n in tree.nodes if n.id), "a group to skip"
     assert all(tree.is_leaf(int(row[0])) for row in rows), rows
     assert f"{len(rows)} primitives." in result.stdout
+
+
+def _bvh_of(name: str, folder, root: str):
+    """86_01 (or another bundled AMC recording) written as a BVH file through subject 86's ASF, its ROOT named
+    `root` (Hips in LAFAN1's, Mixamo's and CMU's own BVH conversions)."""
+    from primctl import data
+    from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
+    from primctl.mocap import read_amc, read_asf
+    from primctl.mocap.bvh import write_bvh
+
+    skeleton = read_asf(data.CMU / "86.asf")
+    motion, hierarchy = read_amc(data.recording(name)), asf_hierarchy(skeleton)
+    path = folder / f"{name}_{root}.bvh"
+    write_bvh(path, hierarchy, *asf_motion_as_bvh(skeleton, hierarchy, motion.channel_names, motion.frames), 120.0)
+    text = path.read_text()
+    assert "ROOT root\n" in text
+    path.write_text(text.replace("ROOT root\n", f"ROOT {root}\n"))
+    return path
+
+
+def test_a_bvh_knowledge_base_generates_its_root_motion_whatever_its_root_is_named(tmp_path):
+    """Generation read the root motion of a BVH recording only when its ROOT was named `root`: every BVH file of a
+    lab (LAFAN1, Mixamo, CMU's conversions: Hips) gave "no root motion: the root of X has channels ['Hips.tx',
+    ...], not root.tx, .ty, .tz", though the file has it. And `show primitive` of a BVH knowledge base held the
+    body at its ROOT's OFFSET (the generated root.tx, .ty, .tz were not given to the skeleton): a walk on the spot.
+    The same take with its ROOT named Hips now generates the same motion, root included, the BVH export writes it
+    on the Hips channels, and the walking primitive's pelvis travels on the body."""
+    from conftest import run_primctl
+    from primctl.kb.generation import write_motion_bvh
+    from primctl.mocap import read_bvh
+    from primctl.view.poses import primitive_poses
+
+    motions = {}
+    for root in ("root", "Hips"):
+        bvh = _bvh_of("86_01", tmp_path, root)
+        kb = tmp_path / f"{root}.sqlite"
+        run_primctl("learn", bvh, "--kb", kb)
+        opened = open_knowledge_base(kb)
+        restored = opened.restore()
+        opened.close()
+        leaves = [n.id for n in restored.tree.nodes if n.id and restored.tree.is_leaf(n.id)]
+        motions[root] = {leaf: generate_primitive(kb, leaf) for leaf in leaves}
+    assert motions["root"].keys() == motions["Hips"].keys()
+    for leaf, motion in motions["Hips"].items():
+        assert "no root motion" not in motion.note, motion.note
+        assert motion.channels == motions["root"][leaf].channels
+        assert all(name in motion.channels for name in ROOT_TRANSLATION)
+        np.testing.assert_array_equal(motion.frames, motions["root"][leaf].frames)
+    # The walking primitive moves through the room on the BVH file's skeleton, and its BVH export carries it.
+    kb = tmp_path / "Hips.sqlite"
+    travel = {}
+    for leaf in motions["Hips"]:
+        pelvis = primitive_poses(kb, leaf).link_frames[:, 0, :3, 3]
+        travel[leaf] = float(np.hypot(*np.ptp(pelvis[:, [0, 2]], axis=0)))
+    walk = max(travel, key=travel.get)
+    assert travel[walk] > 0.5, travel
+    write_motion_bvh(kb, motions["Hips"][walk], tmp_path / "walk.bvh")
+    exported = read_bvh(tmp_path / "walk.bvh")
+    assert exported.root_joint == "Hips"
+    x, z = (exported.frames[:, exported.channel_names.index(f"Hips.{a}")] for a in ("tx", "tz"))
+    assert np.hypot(np.ptp(x), np.ptp(z)) > 50  # centimetres: the pelvis' travel, as the skeleton's unit

@@ -244,6 +244,9 @@ def _root_channels(source: str, modified_ns: int) -> tuple[list[str], np.ndarray
     if all(name.rsplit(".", 1)[-1].isdigit() for name in names):
         # An AMC file read without its skeleton numbers its channels: the root's are named as the CMU skeleton's.
         names = [f"root.{dof.lower()}" for dof in read_asf(CMU / "86.asf").dof_names(ROOT)][:width]
+    # A BVH file's ROOT has its own name (Hips in most): its channels are the root's, root.tx ... root.rz, in a
+    # generated motion (write_motion_bvh and the pictures give them back to the skeleton's ROOT).
+    names = [f"{ROOT}.{name.rsplit('.', 1)[-1]}" for name in names]
     return names, motion.frames[:, first:first + width]
 
 
@@ -324,13 +327,21 @@ def knowledge_base_skeleton(kb_path):
     return _skeleton_beside(_recording_paths(kb_path, (".amc", ".amc.gz"))) or read_asf(CMU / "86.asf")
 
 
+def bvh_channel_names(channels, hierarchy) -> list[str]:
+    """A generated motion's channels as a BVH skeleton names them: its root's (root.tx ... root.rz) on the
+    skeleton's ROOT, whatever it is called (Hips)."""
+    prefix = f"{ROOT}."
+    return [f"{hierarchy.root.name}.{name[len(prefix):]}" if name.startswith(prefix) else name for name in channels]
+
+
 def write_motion_bvh(kb_path, motion: GeneratedMotion, output) -> str:
     """A human knowledge base's generated motion as BVH: on the skeleton of the BVH file it learned from (where
     found), else on its AMC recordings' ASF skeleton (kinematics/asf_bvh.py); returns which, for the progress
     line. The primitives of the frames are not in a BVH file (the CSV export has them)."""
     body = knowledge_base_body(kb_path)
     if body is not None and body.hierarchy is not None:
-        write_bvh(output, body.hierarchy, motion.channels, motion.degrees(), motion.rate)
+        write_bvh(output, body.hierarchy, bvh_channel_names(motion.channels, body.hierarchy), motion.degrees(),
+                  motion.rate)
         return f"on the skeleton of {body.source} (BVH)"
     skeleton = knowledge_base_skeleton(kb_path)
     hierarchy = asf_hierarchy(skeleton)

@@ -9,11 +9,13 @@ import os
 import numpy as np
 
 from primctl import _core, data
-from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive, knowledge_base_body, node_motion
+from primctl.kb.generation import ROOT_TRANSLATION, bvh_channel_names, generate_primitive, knowledge_base_body, \
+    node_motion
 from primctl.kb.names import called
 from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.asf_bvh import dof_named
 from primctl.kinematics.asf_urdf import metres_per_unit
+from primctl.kinematics.bvh_urdf import length_unit
 from primctl.kinematics.body import Body, BodyModelError, Configurations, body_from_bvh, body_from_skeleton, \
     bvh_configurations, bvh_motion_configurations, channel_configurations, default_body, forward, motion_configurations
 from primctl.kinematics.fitting import TOO_FEW
@@ -192,8 +194,16 @@ def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: B
         raise BodyModelError(f"{where}: its channels ({', '.join(list(channels)[:4])}, ...) are not joints of the "
                              f"body model {body.source}")
     channels = list(channels)
-    if body.hierarchy is not None:  # a BVH file's skeleton: turned by its channels, stood on the floor in place
-        c = on_floor(bvh_configurations(channels, radians, body), body)
+    if body.hierarchy is not None:  # a BVH file's skeleton: turned by its channels, stood on the floor
+        # (the root's channels, root.tx ... root.rz in a generated motion, are its ROOT's; its translation, in the
+        # file's unit, places it: the motion travels as recorded; without it the skeleton stays at its OFFSET)
+        channels = bvh_channel_names(channels, body.hierarchy)
+        root = body.hierarchy.root.name
+        translation = None
+        if all(f"{root}.{a}" in channels for a in ("tx", "ty", "tz")):
+            translation = radians[:, [channels.index(f"{root}.{a}") for a in ("tx", "ty", "tz")]] * \
+                length_unit(body.hierarchy)[1]
+        c = on_floor(bvh_configurations(channels, radians, body, translation), body)
         return Poses(forward(body, c)[0], None, rate, label, body=body)
     skeleton = body.skeleton or default_skeleton()
     translation = None  # the root's translation channels (generated root motion) in the skeleton's length unit
