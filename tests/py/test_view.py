@@ -964,3 +964,135 @@ def test_the_live_view_s_status_says_how_the_ik_fits_a_marker_stream():
                                 "last_max_error_mm": 902913.0}, served
     finally:
         view.close()
+
+
+def test_a_named_primitives_pictures_are_captioned_with_its_name(learned_kb, tmp_path):
+    """`show primitive` captions every frame with the primitive; a named one (`kb name`) is called by its name
+    there, as in the tree, the graph, kb info and the live view's playback (it was "primitive 4" alone), on the
+    human body and on a robot."""
+    from primctl import data
+    from primctl.kb.generation import leaves_below
+    from primctl.kb.store import open_knowledge_base
+    from primctl.kinematics.robots import load_robot
+    from primctl.view.poses import primitive_poses
+    from primctl.view.robot_poses import robot_primitive_poses
+
+    kb_path = tmp_path / "named.sqlite"
+    shutil.copy(learned_kb, kb_path)
+    kb = open_knowledge_base(kb_path)
+    primitive = leaves_below(kb.restore().tree, 0)[0]
+    kb.close()
+    assert primitive_poses(kb_path, primitive).label == f"primitive {primitive}"
+    run_primctl("kb", "name", kb_path, primitive, "walk")
+    assert primitive_poses(kb_path, primitive).label == f'primitive {primitive} "walk"'
+
+    robot_kb = tmp_path / "talos.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--robot", "talos", "--kb", robot_kb)
+    kb = open_knowledge_base(robot_kb)
+    primitive = leaves_below(kb.restore().tree, 0)[0]
+    kb.close()
+    run_primctl("kb", "name", robot_kb, primitive, "walk")
+    poses = robot_primitive_poses(robot_kb, primitive, load_robot("talos"))
+    assert poses.label == f'talos primitive {primitive} "walk"'
+
+
+def test_the_live_views_playback_is_the_primitives_generated_motion(learned_kb):
+    """docs/generation.md: `generate`, `show primitive`, the live view's playback and `sequence --export` generate
+    a primitive the same way (its medoid exemplar warped to its states' mean durations). The playback drew the
+    state-means baseline instead (each state's mean held and smoothed: another length, a walk nearly still):
+    its GIF has the generated motion's frames, for every node the engine's state gives it, a group too."""
+    from PIL import Image
+
+    from primctl.kb.generation import generate_primitive
+    from primctl.kb.store import open_knowledge_base
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+
+    kb = open_knowledge_base(learned_kb)
+    restored, channels, rate = kb.restore(), kb.meta("channels"), float(kb.meta("processing_rate"))
+    kb.close()
+    leaf = next(n.id for n in restored.tree.nodes if n.id and not n.children)
+    group = next(n.id for n in restored.tree.nodes if n.id and n.children)
+    view = LiveView(default_body(), port=0)
+    try:
+        view.configure(channels, rate)
+        view.start_from(restored)
+        for node in (leaf, group):
+            gif = Image.open(io.BytesIO(urllib.request.urlopen(view.url + f"primitive/{node}.gif", timeout=60).read()))
+            generated = generate_primitive(learned_kb, node, groups=True)
+            assert generated.method == "exemplars"
+            assert gif.n_frames == len(generated.frames), node
+    finally:
+        view.close()
+
+
+def test_a_primitive_that_travels_is_drawn_whole_in_every_frame(learned_kb):
+    """`show primitive` (and the live view's playback) keep the camera on the motion's mean pelvis position: a
+    walking primitive that covers a metre and a half came so close to the camera at its start that its legs left
+    the picture (3 of 6 frames of docs/images/primitive-strip.png). The camera now stands back as far as the whole
+    motion needs: every link of every frame lies within the picture, for every primitive of the knowledge base."""
+    from primctl.kb.generation import leaves_below
+    from primctl.kb.store import open_knowledge_base
+    from primctl.kinematics.body import default_body
+    from primctl.view.poses import primitive_poses
+    from primctl.view.show import animate
+    from primctl.view.skeleton import SkeletonRenderer
+
+    kb = open_knowledge_base(learned_kb)
+    leaves = leaves_below(kb.restore().tree, 0)
+    kb.close()
+    body = default_body()
+    travelled = {}
+    for primitive in leaves:
+        poses = primitive_poses(learned_kb, primitive, body)
+        pelvis = poses.link_frames[:, 0, :3, 3]
+        travelled[primitive] = float(np.ptp(pelvis[:, [0, 2]], axis=0).max())
+        renderer = SkeletonRenderer(body, 240, 180, supersample=1)
+        try:
+            animate(poses, body, renderer, frames=[0])  # (the camera is set for the whole motion)
+            points = poses.link_frames[:, :, :3, 3].reshape(-1, 3)
+            pixels = renderer.project(points)
+        finally:
+            renderer.close()
+        inside = (pixels[:, 0] >= 0) & (pixels[:, 0] < 240) & (pixels[:, 1] >= 0) & (pixels[:, 1] < 180)
+        assert inside.all(), (primitive, travelled[primitive], pixels[~inside][:5])
+    assert max(travelled.values()) > 1.0  # (one of them walks: the case that left the picture)
+
+
+def test_a_replayed_recordings_joint_frames_carry_its_root_so_the_live_body_jumps_lands_and_travels():
+    """`start --source FILE.amc` and `replay FILE.amc` sent the recording's channels without a base pose: the live
+    view and Foxglove (JointFramePoser) then held the pelvis at the first frame's height, at the origin, so that
+    86_01's body never left the ground in its jump and landed 23 cm above the floor (frame 1100, a crouch), and it
+    walked on the spot. The frames carry the recording's root pose now, as `show pose FILE@N` places the body: the
+    pelvis within 1 cm of it, the lowest point on the floor where the recording's is."""
+    from primctl import data
+    from primctl.kinematics.body import default_body, forward, motion_configurations
+    from primctl.live.replay import replay
+    from primctl.mocap import read_asf
+    from primctl.sources import MarkerOptions, Recording
+    from primctl.view.poses import JointFramePoser
+
+    import primctl_msgs
+
+    class Bus:
+        def __init__(self):
+            self.sent = []
+
+        def publish(self, channel, data):
+            self.sent.append(primctl_msgs.joint_frame_t.decode(data))
+
+    recording = Recording(data.recording("86_01"), MarkerOptions())
+    bus = Bus()
+    replay(bus, recording, speed=1000.0, angle_scale=np.pi / 180, limit=3001)
+    body = default_body()
+    c = motion_configurations(recording.motion, body, read_asf(data.CMU / "86.asf"))
+    recorded, _ = forward(body, c)
+    poser = JointFramePoser(body)
+    for frame in (0, 1000, 1100, 3000):  # standing, in the air, landed in a crouch, walking 1.3 m away
+        m = bus.sent[frame]
+        live = poser.link_frames(list(m.names), list(m.positions), *((m.base_position, m.base_orientation)
+                                                                     if m.base_valid else (None, None)))
+        assert np.abs(live[0, :3, 3] - recorded[frame][0, :3, 3]).max() < 0.01, frame
+        assert abs(live[:, 1, 3].min() - recorded[frame][:, 1, 3].min()) < 0.01, frame
+    # (the channels as before: the recording's values in radians, which the engine learns from)
+    np.testing.assert_array_equal([m.positions for m in bus.sent[:5]], recording.motion.frames[:5] * (np.pi / 180))

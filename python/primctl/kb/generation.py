@@ -25,6 +25,7 @@ from primctl.mocap.amc import find_skeleton
 from primctl.mocap.bvh import write_bvh
 from primctl.mocap.asf import ROOT
 from primctl.outputs import atomic_output, exact
+from primctl.sources.logs import is_bus_recording
 
 # How a primitive is generated: "exemplars" (generate_from_exemplars in the core: the medoid exemplar warped to
 # the mean state durations, root motion included) or "state-means" (hmm_generate: the HMM's state means, the
@@ -147,37 +148,55 @@ def generate_primitive(path, primitive: int, smoothing: float | None = None, met
             check_node(restored.tree, primitive, path)
         else:
             check_primitive(restored.tree, primitive, path)
-        settings = _core.GenerationSettings()
-        if smoothing is not None:
-            settings.smoothing = smoothing
         node = restored.tree.node(primitive)
         members = list(node.members)
-        if smoothing is None and method == "exemplars" and members:
-            settings.smoothing = 0.0  # a recorded motion, resampled: low-passed only when asked
         scale = float(kb.meta("angle_scale", 1.0))
         channels = list(kb.meta("channels") or [])
         rate = float(kb.meta("processing_rate", 30.0))
-        if method == "state-means" or not members:
-            frames = np.asarray(_core.hmm_generate(node.model, settings))
-            return GeneratedMotion(primitive=primitive, channels=channels, rate=rate, frames=frames / scale,
-                                   primitives=np.full(len(frames), primitive), names=restored.names,
-                                   method="state-means", note="" if members else "no exemplar kept: state means",
-                                   angle_scale=scale)
-        exemplars = [np.asarray(e.data) for e in members]
-        medoid = _core.medoid_exemplar(exemplars)
         # (a robot knowledge base's export stays in the robot's joint space; a configuration that learns the root's
         # channels has them in the exemplars already)
         learned_root = kb.meta("robot") is not None or any(name.startswith("root.") for name in channels)
-        root_channels, root, note = ([], None, "") if learned_root else _root_motion(kb, members[medoid].segment)
-        generated = _core.generate_from_exemplars(node.model, exemplars, medoid, carried=root, settings=settings)
-        frames = np.asarray(generated["frames"]) / scale
-        if root is not None:
-            frames = np.concatenate([frames, np.asarray(generated["carried"])], axis=1)
-        return GeneratedMotion(primitive=primitive, channels=channels + root_channels, rate=rate, frames=frames,
+        root = {"channels": [], "note": "" if members else "no exemplar kept: state means"}
+
+        def root_of(medoid):  # the root channels over the medoid's segment, from its source recording
+            root["channels"], values, root["note"] = _root_motion(kb, medoid.segment)
+            return values
+
+        frames, carried, method = node_motion(node, smoothing, method, None if learned_root else root_of)
+        frames = frames / scale
+        if carried is not None:
+            frames, channels = np.concatenate([frames, carried], axis=1), channels + root["channels"]
+        return GeneratedMotion(primitive=primitive, channels=channels, rate=rate, frames=frames,
                                primitives=np.full(len(frames), primitive), names=restored.names,
-                               method="exemplars", note=note, angle_scale=scale)
+                               method=method, note=root["note"], angle_scale=scale)
     finally:
         kb.close()
+
+
+def node_motion(node, smoothing: float | None = None, method: str = "exemplars", carried_for=None
+                ) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """The motion of a node of the tree (a _core node: its model and its members, as a knowledge base or the
+    engine's state gives them), in the kernels' units: (frames (T, channels), the values carried_for(medoid
+    member) gives (the root channels over the medoid's segment; None: none) warped with them, or None; the method
+    used). Exemplars: the medoid warped to the mean state durations (docs/generation.md), unsmoothed unless
+    smoothing is given; state means (method "state-means", or a node that kept no exemplar) smoothed by default.
+    One implementation for `generate`, `show primitive`, `sequence --export` and the live view's playback."""
+    if method not in METHODS:
+        raise ValueError(f"generation method must be one of {', '.join(METHODS)}, got {method!r}")
+    settings = _core.GenerationSettings()
+    if smoothing is not None:
+        settings.smoothing = check_smoothing(smoothing)
+    members = list(node.members)
+    if method == "state-means" or not members:
+        return np.asarray(_core.hmm_generate(node.model, settings)), None, "state-means"
+    if smoothing is None:
+        settings.smoothing = 0.0  # a recorded motion, resampled: low-passed only when asked
+    exemplars = [np.asarray(e.data) for e in members]
+    medoid = _core.medoid_exemplar(exemplars)
+    carried = carried_for(members[medoid]) if carried_for is not None else None
+    generated = _core.generate_from_exemplars(node.model, exemplars, medoid, carried=carried, settings=settings)
+    return (np.asarray(generated["frames"]), None if carried is None else np.asarray(generated["carried"]),
+            "exemplars")
 
 
 def _root_motion(kb, segment: int) -> tuple[list[str], np.ndarray | None, str]:
@@ -191,6 +210,9 @@ def _root_motion(kb, segment: int) -> tuple[list[str], np.ndarray | None, str]:
     where = source if path == source else f"{source} ({path})"
     if not os.path.isfile(path) or is_marker_capture(source):
         return [], None, f"no root motion: {where} (the source of segment {segment}) is not a joint-angle file here"
+    if is_bus_recording(path):  # (a session that replayed one: its root is not read back from the bus)
+        return [], None, (f"no root motion: {where} (the source of segment {segment}) is a recording of the bus, "
+                          f"not a joint-angle file")
     try:
         names, channels = _root_channels(path, os.stat(path).st_mtime_ns)
     except (OSError, MocapFormatError) as error:
@@ -222,6 +244,9 @@ def _root_channels(source: str, modified_ns: int) -> tuple[list[str], np.ndarray
     if all(name.rsplit(".", 1)[-1].isdigit() for name in names):
         # An AMC file read without its skeleton numbers its channels: the root's are named as the CMU skeleton's.
         names = [f"root.{dof.lower()}" for dof in read_asf(CMU / "86.asf").dof_names(ROOT)][:width]
+    # A BVH file's ROOT has its own name (Hips in most): its channels are the root's, root.tx ... root.rz, in a
+    # generated motion (write_motion_bvh and the pictures give them back to the skeleton's ROOT).
+    names = [f"{ROOT}.{name.rsplit('.', 1)[-1]}" for name in names]
     return names, motion.frames[:, first:first + width]
 
 
@@ -302,13 +327,21 @@ def knowledge_base_skeleton(kb_path):
     return _skeleton_beside(_recording_paths(kb_path, (".amc", ".amc.gz"))) or read_asf(CMU / "86.asf")
 
 
+def bvh_channel_names(channels, hierarchy) -> list[str]:
+    """A generated motion's channels as a BVH skeleton names them: its root's (root.tx ... root.rz) on the
+    skeleton's ROOT, whatever it is called (Hips)."""
+    prefix = f"{ROOT}."
+    return [f"{hierarchy.root.name}.{name[len(prefix):]}" if name.startswith(prefix) else name for name in channels]
+
+
 def write_motion_bvh(kb_path, motion: GeneratedMotion, output) -> str:
     """A human knowledge base's generated motion as BVH: on the skeleton of the BVH file it learned from (where
     found), else on its AMC recordings' ASF skeleton (kinematics/asf_bvh.py); returns which, for the progress
     line. The primitives of the frames are not in a BVH file (the CSV export has them)."""
     body = knowledge_base_body(kb_path)
     if body is not None and body.hierarchy is not None:
-        write_bvh(output, body.hierarchy, motion.channels, motion.degrees(), motion.rate)
+        write_bvh(output, body.hierarchy, bvh_channel_names(motion.channels, body.hierarchy), motion.degrees(),
+                  motion.rate)
         return f"on the skeleton of {body.source} (BVH)"
     skeleton = knowledge_base_skeleton(kb_path)
     hierarchy = asf_hierarchy(skeleton)

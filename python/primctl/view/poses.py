@@ -9,10 +9,13 @@ import os
 import numpy as np
 
 from primctl import _core, data
-from primctl.kb.generation import ROOT_TRANSLATION, generate_primitive, knowledge_base_body
+from primctl.kb.generation import ROOT_TRANSLATION, bvh_channel_names, generate_primitive, knowledge_base_body, \
+    node_motion
+from primctl.kb.names import called
 from primctl.kb.store import open_knowledge_base
 from primctl.kinematics.asf_bvh import dof_named
 from primctl.kinematics.asf_urdf import metres_per_unit
+from primctl.kinematics.bvh_urdf import length_unit
 from primctl.kinematics.body import Body, BodyModelError, Configurations, body_from_bvh, body_from_skeleton, \
     bvh_configurations, bvh_motion_configurations, channel_configurations, default_body, forward, motion_configurations
 from primctl.kinematics.fitting import TOO_FEW
@@ -98,8 +101,7 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
         return Poses(frames, observed[-1:], recording.frame_rate, label, model_markers=model_markers, body=body,
                      notes=recording.marker_lines())
     motion = recording.motion
-    c = (bvh_motion_configurations(motion, body) if bvh
-         else motion_configurations(motion, body, motion.skeleton or default_skeleton()))
+    c = recording_configurations(recording, body)
     pick = Configurations(c.base_positions[frame:frame + 1], c.base_rotations[frame:frame + 1],
                           c.joints[frame:frame + 1])
     if not all(np.isfinite(v).all() for v in (pick.base_positions, pick.base_rotations, pick.joints)):
@@ -107,6 +109,16 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
                                            f"as the reader said): no pose to draw; choose another frame")
     frames, _ = forward(body, pick)
     return Poses(frames, None, motion.frame_rate, f"{motion.name} frame {frame}", body=body)
+
+
+def recording_configurations(recording, body: Body) -> Configurations:
+    """A joint-angle recording's (sources.Recording) configurations on `body` (the one its poses are drawn on,
+    drawn_body): a BVH file's on its own skeleton, an AMC's through its ASF (the shipped subject 86's without
+    one); the base where the recording puts its root (metres, y up), as `show pose FILE@N` draws it."""
+    motion = recording.motion
+    if motion.hierarchy is not None:
+        return bvh_motion_configurations(motion, body)
+    return motion_configurations(motion, body, motion.skeleton or default_skeleton())
 
 
 def drawn_body(recording) -> Body | None:
@@ -154,27 +166,25 @@ def _check_frame(path, frame, count, first_frame=None) -> None:
 
 
 def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
-    """The generated motion of a learned primitive (deterministic generation from its HMM) on the body."""
+    """The generated motion of a learned primitive (deterministic generation from its exemplars) on the body,
+    labelled with its number and name."""
     motion = generate_primitive(kb_path, primitive)
     kb = open_knowledge_base(kb_path)
     try:
         scale = float(kb.meta("angle_scale", 1.0))
     finally:
         kb.close()
-    return motion_poses(motion.channels, motion.angles(scale), motion.rate, f"primitive {primitive}",
+    return motion_poses(motion.channels, motion.angles(scale), motion.rate,
+                        f"primitive {called(primitive, motion.names)}",
                         body or knowledge_base_body(kb_path), where=str(kb_path))
 
 
 
 
-def generated_frames(model) -> np.ndarray:
-    """(T, channels) the motion an HMM generates (deterministic, the default smoothing)."""
-    return np.asarray(_core.hmm_generate(model, _core.GenerationSettings()))
-
-
-def model_poses(model, channels, rate: float, label: str, body: Body | None = None) -> Poses:
-    """The motion generated from an HMM (values in radians by channel) on the body."""
-    return motion_poses(channels, generated_frames(model), rate, label, body)
+def node_poses(node, channels, rate: float, label: str, body: Body | None = None) -> Poses:
+    """The generated motion of a node of the engine's state (its exemplars, as `generate` makes it:
+    kb.generation.node_motion; values in radians by channel, no root motion) on the body."""
+    return motion_poses(channels, node_motion(node)[0], rate, label, body)
 
 
 def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: Body | None = None,
@@ -184,8 +194,16 @@ def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: B
         raise BodyModelError(f"{where}: its channels ({', '.join(list(channels)[:4])}, ...) are not joints of the "
                              f"body model {body.source}")
     channels = list(channels)
-    if body.hierarchy is not None:  # a BVH file's skeleton: turned by its channels, stood on the floor in place
-        c = on_floor(bvh_configurations(channels, radians, body), body)
+    if body.hierarchy is not None:  # a BVH file's skeleton: turned by its channels, stood on the floor
+        # (the root's channels, root.tx ... root.rz in a generated motion, are its ROOT's; its translation, in the
+        # file's unit, places it: the motion travels as recorded; without it the skeleton stays at its OFFSET)
+        channels = bvh_channel_names(channels, body.hierarchy)
+        root = body.hierarchy.root.name
+        translation = None
+        if all(f"{root}.{a}" in channels for a in ("tx", "ty", "tz")):
+            translation = radians[:, [channels.index(f"{root}.{a}") for a in ("tx", "ty", "tz")]] * \
+                length_unit(body.hierarchy)[1]
+        c = on_floor(bvh_configurations(channels, radians, body, translation), body)
         return Poses(forward(body, c)[0], None, rate, label, body=body)
     skeleton = body.skeleton or default_skeleton()
     translation = None  # the root's translation channels (generated root motion) in the skeleton's length unit
