@@ -5,6 +5,7 @@ naming the file, the line and the field (exit 3 on the command line)."""
 
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import numpy as np
@@ -223,10 +224,12 @@ def test_a_bones_translation_channels_that_move_it_are_warned_of(tmp_path, dofs)
 
 def test_the_subjects_skeleton_written_beside_an_ik_amc_scales_bones_named_with_a_comment(tmp_path):
     # (ik -o X.amc writes the ASF with the subject's lengths: a bone whose name line had a comment kept its length)
-    from primctl.kinematics.joint_files import scaled_asf_text
+    from primctl.kinematics.joint_files import asf_text
     path = _asf(tmp_path, CMU_ASF.replace("name lfemur", "name lfemur   # left thigh"))
     skeleton = read_asf(path)
-    scaled = read_asf(_asf(tmp_path, scaled_asf_text(skeleton, {"lfemur": 1.1}), "scaled.asf"))
+    longer = dataclasses.replace(skeleton.bones["lfemur"], length=skeleton.bones["lfemur"].length * 1.1)
+    scaled = read_asf(_asf(tmp_path, asf_text(dataclasses.replace(skeleton, bones={**skeleton.bones,
+                                                                                  "lfemur": longer})), "scaled.asf"))
     assert scaled.bones["lfemur"].length == pytest.approx(skeleton.bones["lfemur"].length * 1.1, rel=1e-5)
     assert scaled.bones["rfemur"].length == skeleton.bones["rfemur"].length
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 from pathlib import Path
 
 import numpy as np
@@ -152,25 +151,6 @@ def test_ik_writes_amc_that_replays_the_fit_on_its_own_skeleton(tmp_path):
                                            fit["joints"])[1]
     assert len(motion) == 480
     assert np.abs(markers_amc - markers_fit).max() < 1e-4
-
-
-def test_a_subject_whose_segment_scales_are_no_floats_is_refused_naming_its_summary(tmp_path):
-    # calibration.json's segment_scales of 400 digits (JSON integers have no bound) was an internal error
-    # (OverflowError) of ik -o FILE.amc; Infinity (Python's JSON reads it) was taken as a scale.
-    generic, subject = _subject_body()
-    trial, _ = _capture(tmp_path, subject, frames=120, name="trial.c3d")
-    run_primctl("calibrate", trial, "-o", tmp_path / "subject")
-    summary_path = tmp_path / "subject" / "calibration.json"
-    text = summary_path.read_text()
-    scale = json.loads(text)["segment_scales"]["lfemur"]
-    for value in ("9" * 400, "Infinity"):
-        summary_path.write_text(re.sub(r'("lfemur": )' + re.escape(json.dumps(scale)), r"\g<1>" + value, text, 1))
-        assert json.loads(summary_path.read_text())["segment_scales"]["lfemur"] != scale
-        result = run_primctl("ik", trial, "--subject", tmp_path / "subject", "--report", tmp_path / "ik.json",
-                             "-o", tmp_path / "fit.amc", check=False)
-        assert result.returncode == 3, result.stderr
-        assert f"{summary_path}: the calibrated subject's segment scales cannot be read" in result.stderr
-        assert not (tmp_path / "fit.amc").exists()
 
 
 @pytest.mark.parametrize("trial, take, frames", [

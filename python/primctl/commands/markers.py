@@ -14,18 +14,14 @@ from primctl.commands.errors import CommandError
 from primctl.commands.inputs import body_options, option_inputs
 from primctl.config import load_config
 from primctl.kinematics.fitting import check_solved, fit_report, solve_markers
-from primctl.kinematics.joint_files import amc_skeleton_path, check_skeleton, write_amc, write_ik_bvh, \
-    write_joint_csv
-from primctl.kinematics.markerset import MarkerSetError
-from primctl.kinematics.subject import (SUMMARY_FILE, calibrate_body, load_subject, subject_files, write_subject,
-                                        write_summary)
+from primctl.kinematics.joint_files import amc_skeleton_path, body_skeleton, write_amc, write_ik_bvh, write_joint_csv
+from primctl.kinematics.subject import calibrate_body, load_subject, subject_files, write_subject, write_summary
 from primctl.mocap.captures import is_marker_capture
 from primctl.mocap import CMU_FRAME_RATE, read_asf
 from primctl.mocap.c3d_file import read_subject_measurements
 from primctl.mocap.errors import MocapFormatError
 from primctl.outputs import atomic_output
 from primctl.printable import shown
-from primctl.tomlfile import is_finite_number
 from primctl.sources.files import Recording
 
 JOINT_OUTPUTS = (".csv", ".amc", ".bvh")
@@ -38,23 +34,6 @@ def _mm(value) -> str:
 def _worst(per_marker: dict, count: int = 3) -> str:
     ranked = sorted(((e, n) for n, e in per_marker.items() if e is not None), reverse=True)[:count]
     return ", ".join(f"{n} {e:.1f} mm" for e, n in ranked)
-
-
-def _subject_scales(subject) -> dict[str, float]:
-    """The segment scales a calibrated subject was made with (its summary), none for a plain model."""
-    if subject is None:
-        return {}
-    path = os.path.join(subject, SUMMARY_FILE)
-    try:
-        with open(path, encoding="utf-8") as handle:
-            scales = json.load(handle).get("segment_scales")
-        if not isinstance(scales, dict) or not all(is_finite_number(v) and v > 0 for v in scales.values()):
-            raise ValueError("no segment_scales table of positive numbers")
-        return {str(k): float(v) for k, v in scales.items()}
-    except (OSError, ValueError, AttributeError) as error:
-        # Without the scales the ASF written beside the AMC would have the generic bone lengths, not the subject's.
-        raise MarkerSetError(f"{path}: the calibrated subject's segment scales cannot be read "
-                             f"({getattr(error, 'strerror', None) or error}); calibrate the subject again") from None
 
 
 def _c3d_recording(path, markers) -> Recording:
@@ -84,9 +63,9 @@ def cmd_ik(args) -> int:
         if args.asf is None and body.model.name != "cmu86":
             raise CommandError(f"-o {os.path.splitext(args.output)[1]} needs --asf, the skeleton the model was made "
                                f"from")
-        skeleton = read_asf(args.asf or data.CMU / "86.asf")
-        check_skeleton(skeleton, body.joint_names)  # before the IK: a wrong --asf is said at once
-        scales = _subject_scales(args.subject)
+        # The ASF's layout and axes with the bones the IK solves with (a subject's, placed joints too); before the
+        # IK: a wrong --asf is said at once.
+        skeleton = body_skeleton(read_asf(args.asf or data.CMU / "86.asf"), body)
     ik = config.ik.to_core()
     solved = solve_markers(body, recording.markers, ik)
     held = "the AMC holds the last solved pose there" if skeleton is not None else "left empty in the CSV"
@@ -106,10 +85,10 @@ def cmd_ik(args) -> int:
              f"{error['p95']} mm; worst markers {_worst(report['per_marker_error_mm'])}")
     # The joint angles first, the report last: a report on disk means the run is whole.
     if args.output and skeleton is not None and args.output.lower().endswith(".bvh"):
-        write_ik_bvh(args.output, skeleton, body.joint_names, solved, scales, recording.frame_rate)
+        write_ik_bvh(args.output, skeleton, body.joint_names, solved, recording.frame_rate)
         progress(f"wrote {args.output} (on {shown(skeleton.path)} with the subject's bone lengths)")
     elif args.output and skeleton is not None:
-        asf = write_amc(args.output, skeleton, body.joint_names, solved, scales)
+        asf = write_amc(args.output, skeleton, body.joint_names, solved)
         progress(f"wrote {args.output} with its skeleton {asf}")
         if recording.frame_rate != CMU_FRAME_RATE:
             rate = f"{recording.frame_rate:g}"

@@ -1,6 +1,6 @@
 """The IK's joint angles as files: CSV by joint name, AMC with the ASF it reads with (the skeleton the model was
-made from, with the subject's bone lengths), so that any Acclaim tool plays the fit back, or BVH on that
-skeleton, for the tools that read BVH."""
+made from, with the body's bones: a calibrated subject's lengths and the joints its calibration placed), so that
+any Acclaim tool plays the fit back, or BVH on that skeleton, for the tools that read BVH."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import re
 
 import numpy as np
 
+from primctl import _core
 from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
 from primctl.kinematics.asf_urdf import axis_frame, metres_per_unit, rotation_order
 from primctl.kinematics.fitting import TOO_FEW
@@ -35,23 +36,80 @@ def write_joint_csv(path, joint_names: list[str], solved: dict, frame_rate: floa
         handle.write(",".join(header) + "\n" + "\n".join(rows) + "\n")
 
 
-def scaled_asf_text(skeleton: AsfSkeleton, link_scales: dict[str, float]) -> str:
-    """The ASF's text with every bone's length times its link's scale (the subject's segment lengths)."""
+def asf_text(skeleton: AsfSkeleton) -> str:
+    """The text of the ASF the skeleton was read from (skeleton.path) with every bone's length and direction the
+    skeleton's (body_skeleton's: the body's bones); every other line as the file has it."""
     with open(skeleton.path, encoding="utf-8", errors="replace") as handle:
         lines = handle.read().splitlines()
     bone = None
     out = []
     for line in lines:
-        words = line.split("#", 1)[0].split()  # (a comment after a field is not part of it)
+        words = line.split("#", 1)[0].replace(",", " ").split()  # (a comment after a field is not part of it)
         if words[:1] == ["name"] and len(words) == 2:
             bone = words[1]
         elif words[:1] == ["end"]:
             bone = None
-        elif words[:1] == ["length"] and len(words) == 2 and bone is not None and bone in link_scales:
-            length = skeleton.bones[bone].length * link_scales[bone]
-            line = re.sub(r"length\s+\S+", f"length {length:.6g}", line, count=1)
+        elif bone is not None and bone in skeleton.bones:
+            b = skeleton.bones[bone]
+            if words[:1] == ["length"] and len(words) == 2:
+                line = re.sub(r"length\s+\S+", f"length {b.length:.9g}", line, count=1)
+            elif words[:1] == ["direction"] and len(words) == 4 and \
+                    np.abs(np.array([float(w) for w in words[1:]]) - b.direction).max() > 1e-9:
+                indent = line[:len(line) - len(line.lstrip())]
+                comment = line[line.index("#"):] if "#" in line else ""
+                line = f"{indent}direction {' '.join(f'{v:.9g}' for v in b.direction)} {comment}".rstrip()
         out.append(line)
     return "\n".join(out) + "\n"
+
+
+# A bone's children begin where it ends: the body's starts of them this far apart (m) are no single end.
+_SAME_PLACE = 1e-6
+
+
+def body_skeleton(skeleton: AsfSkeleton, body) -> AsfSkeleton:
+    """The skeleton with every bone's direction and length the body model's at rest (from where the body's link of
+    the bone begins to where its children's begin, or its `<bone>_end` tip): a calibrated subject's bones as the IK
+    solved with them, scaled or with joints placed by a static trial's rules, so that the skeleton written beside
+    an AMC (or posed by a BVH file) replays the fit. MocapFormatError naming the ASF when the body's links are not
+    its bones in its axes (its angles would turn other axes than the IK's joints) or a bone's children do not
+    begin at one place (which an ASF cannot draw)."""
+    check_skeleton(skeleton, body.joint_names)
+    links = {name: k for k, name in enumerate(body.model.link_names)}
+    rest = _core.forward_kinematics(body.model, np.zeros((1, 3)), axis_frame(skeleton, ROOT)[None],
+                                    np.zeros((1, len(body.joint_names))))[0][0]
+    missing = [b for b in skeleton.bones
+               if b not in links or (not skeleton.children.get(b) and f"{b}_end" not in links)]
+    if missing:
+        raise MocapFormatError(skeleton.path, None, f"is not the skeleton of this model: the model has no link for "
+                                                    f"bone(s) {', '.join(missing[:5])} (or their tips); give the ASF "
+                                                    f"the model was made from (--asf)")
+    turned = [b for b in skeleton.bones if np.abs(rest[links[b], :3, :3] - axis_frame(skeleton, b)).max() > 1e-6]
+    if turned:
+        raise MocapFormatError(skeleton.path, None, f"is not the skeleton of this model: the axes of bone(s) "
+                                                    f"{', '.join(turned[:5])} are not the model's link frames, so its "
+                                                    f"angles would turn other axes than the IK's joints; give the ASF "
+                                                    f"the model was made from (--asf)")
+    unit = metres_per_unit(skeleton)
+    bones = {}
+    for bone, b in skeleton.bones.items():
+        start = rest[links[bone], :3, 3]
+        ends = [rest[links[c], :3, 3] for c in skeleton.children.get(bone, [])] or [rest[links[f"{bone}_end"], :3, 3]]
+        if max(np.linalg.norm(e - ends[0]) for e in ends) > _SAME_PLACE:
+            raise MocapFormatError(skeleton.path, None, f"cannot hold this model's bone {bone}: the model's joints "
+                                                        f"of {', '.join(skeleton.children[bone])} do not begin at one "
+                                                        f"place, where an ASF bone's children do")
+        vector = ends[0] - start
+        length = float(np.linalg.norm(vector))
+        direction = vector / length if length > 1e-12 else b.direction
+        if np.abs(direction - b.direction).max() < 1e-9:
+            direction = b.direction
+        bones[bone] = dataclasses.replace(b, direction=direction, length=length / unit)
+    placed = [c for c in skeleton.children.get(ROOT, []) if np.linalg.norm(rest[links[c], :3, 3]) > _SAME_PLACE]
+    if placed:
+        raise MocapFormatError(skeleton.path, None, f"cannot hold this model's bone(s) {', '.join(placed)}: the "
+                                                    f"model has them begin away from the root, where an ASF's "
+                                                    f"bones below the root begin")
+    return dataclasses.replace(skeleton, bones=bones)
 
 
 def amc_skeleton_path(path) -> str:
@@ -91,26 +149,18 @@ def amc_channels(skeleton: AsfSkeleton, joint_names: list[str], solved: dict) ->
     return names, np.array(rows, dtype=float).reshape(len(rows), len(names))
 
 
-def scaled_skeleton(skeleton: AsfSkeleton, link_scales: dict[str, float]) -> AsfSkeleton:
-    """The skeleton with every bone's length times its link's scale (scaled_asf_text's, in memory)."""
-    bones = {name: dataclasses.replace(b, length=b.length * link_scales.get(name, 1.0))
-             for name, b in skeleton.bones.items()}
-    return dataclasses.replace(skeleton, bones=bones)
-
-
-def write_ik_bvh(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict, link_scales: dict[str, float],
-                 frame_rate: float) -> None:
-    """The IK's solution as BVH (kinematics/asf_bvh.py) on the skeleton with the subject's bone lengths."""
+def write_ik_bvh(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict, frame_rate: float) -> None:
+    """The IK's solution as BVH (kinematics/asf_bvh.py) on the skeleton with the body's bones (body_skeleton)."""
     names, values = amc_channels(skeleton, joint_names, solved)
     if not skeleton.angles_in_degrees:
         values = np.where([n.rsplit(".", 1)[1].startswith("r") for n in names], np.rad2deg(values), values)
-    subject = scaled_skeleton(skeleton, link_scales)
-    hierarchy = asf_hierarchy(subject)
-    write_bvh(path, hierarchy, *asf_motion_as_bvh(subject, hierarchy, names, values), frame_rate)
+    hierarchy = asf_hierarchy(skeleton)
+    write_bvh(path, hierarchy, *asf_motion_as_bvh(skeleton, hierarchy, names, values), frame_rate)
 
 
-def write_amc(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict, link_scales: dict[str, float]) -> str:
-    """Writes the AMC at `path` and its ASF beside it (same stem, .asf); returns the ASF's path (amc_channels)."""
+def write_amc(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict) -> str:
+    """Writes the AMC at `path` and its ASF beside it (same stem, .asf: asf_text, the skeleton with the body's
+    bones, body_skeleton); returns the ASF's path (amc_channels)."""
     names, values = amc_channels(skeleton, joint_names, solved)
     asf_path = amc_skeleton_path(path)
     lines = [":FULLY-SPECIFIED", ":DEGREES" if skeleton.angles_in_degrees else ":RADIANS"]
@@ -122,7 +172,7 @@ def write_amc(path, skeleton: AsfSkeleton, joint_names: list[str], solved: dict,
             lines.append(f"{bone} " + " ".join(f"{v:.6g}" for v in row[k:k + width]))
             k += width
     with atomic_output(asf_path) as handle:
-        handle.write(scaled_asf_text(skeleton, link_scales))
+        handle.write(asf_text(skeleton))
     with atomic_output(path) as handle:
         handle.write("\n".join(lines) + "\n")
     return asf_path
