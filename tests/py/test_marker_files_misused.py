@@ -14,6 +14,8 @@ import pytest
 
 from conftest import run_primctl
 from primctl import data
+from primctl.kinematics.asf_urdf import metres_per_unit
+from primctl.mocap import read_asf
 from primctl.mocap.c3d_file import MAX_COORDINATE_M, read_c3d_points, write_c3d
 
 MOVEMENT = data.CMU.parent / "c3d" / "pig_movement.c3d"
@@ -164,14 +166,20 @@ def test_samples_no_capture_volume_holds_are_gaps_and_counted(tmp_path):
     assert json.loads((tmp_path / "r.json").read_text())["marker_error_mm"]["median"] < 100
 
 
-def test_an_unreadable_subject_summary_is_refused_rather_than_giving_a_generic_skeleton(tmp_path, subject):
+def test_an_unreadable_subject_summary_still_gives_the_subject_s_skeleton_not_a_generic_one(tmp_path, subject):
+    # The skeleton beside the AMC is the subject's model.urdf's (joint_files.body_skeleton); calibration.json, which
+    # it was once scaled from (and refused when unreadable, rather than giving the generic skeleton), is not read.
     folder = tmp_path / "pig"
     shutil.copytree(subject, folder)
     (folder / "calibration.json").write_text("{bad")
-    result = run_primctl("ik", MOVEMENT, "--subject", folder, "--report", tmp_path / "r.json", "-o", tmp_path / "j.amc",
-                         check=False)
-    assert result.returncode == 3 and "calibration.json" in result.stderr and "segment scales" in result.stderr
-    assert not (tmp_path / "j.amc").exists() and not (tmp_path / "r.json").exists()
+    run_primctl("ik", MOVEMENT, "--subject", folder, "--report", tmp_path / "r.json", "-o", tmp_path / "j.amc")
+    written, generic = read_asf(tmp_path / "j.asf"), read_asf(data.CMU / "86.asf")
+    scales = {bone: written.bones[bone].length / b.length for bone, b in generic.bones.items() if b.length > 0}
+    assert max(abs(s - 1) for s in scales.values()) > 0.05  # (the subject's bones, not subject 86's)
+    urdf = (folder / "model.urdf").read_text()
+    at = urdf.index('<joint name="ltibia_rx"')
+    tibia = np.array(urdf[urdf.index('xyz="', at) + 5:urdf.index('"', urdf.index('xyz="', at) + 5)].split(), float)
+    assert written.bones["lfemur"].length * metres_per_unit(written) == pytest.approx(np.linalg.norm(tibia), abs=1e-6)
 
 
 def test_an_asf_that_is_not_the_model_s_is_refused_before_the_ik(tmp_path):
