@@ -286,3 +286,33 @@ def test_an_amc_in_radians_that_says_degrees_is_warned_of(tmp_path):
         warnings.simplefilter("error")
         np.testing.assert_allclose(read_amc(told, skeleton=data.CMU / "86.asf").frames,
                                    read_amc(degrees, skeleton=data.CMU / "86.asf").frames, atol=1e-5)
+
+
+def _without(text: str, bones) -> str:
+    """The skeleton's text without the given leaf bones (their bonedata blocks and their places in :hierarchy), as
+    Vicon's and other exporters' skeletons come without fingers, thumbs or toes."""
+    for bone in bones:
+        name = text.index(f"name {bone}\n")
+        text = text[:text.rindex("begin", 0, name)] + text[text.index("end", name) + len("end"):]
+        text = re.sub(rf"^\s*\w+ {bone}\n", "", text, flags=re.M)  # (its own line: `lhand lfingers`)
+        text = re.sub(rf"^(\s*\w+(?: \w+)*) {bone}\b", r"\1", text, flags=re.M)  # (one of several: `lthumb`)
+    return text
+
+
+def test_a_skeleton_without_fingers_thumbs_or_toes_makes_the_reduced_model_and_poses_its_amc(tmp_path):
+    # model from-asf refused such a skeleton ("has no bone 'lfingers', which the body model leaves out ... --full"),
+    # and so did everything that builds the body of an AMC's own skeleton (show pose, retarget, generate), the advice
+    # naming an option show pose does not have: a bone the skeleton lacks is nothing to leave out.
+    lacking = ("lfingers", "rfingers", "lthumb", "rthumb", "ltoes", "rtoes")
+    text = _without(CMU_ASF, lacking)
+    skeleton = read_asf(_asf(tmp_path, text, "vicon.asf"))
+    assert read_asf(data.CMU / "86.asf").bones.keys() - skeleton.bones.keys() == set(lacking)
+    result = run_primctl("model", "from-asf", tmp_path / "vicon.asf", "-o", tmp_path / "vicon.urdf",
+                         "--markers", tmp_path / "vicon.toml", "--marker-set", "cmu41")
+    assert "48 joints + a 6-DoF floating base = 54 DoF" in result.stderr and "fixed:" not in result.stderr, \
+        result.stderr
+    amc = tmp_path / "vicon.amc"
+    amc.write_text("".join(line for line in first_frames(data.recording("86_01"), 130).splitlines(keepends=True)
+                           if line.split()[:1] not in ([b] for b in lacking)))
+    result = run_primctl("show", "pose", f"{amc}@120", "-o", tmp_path / "pose.png")
+    assert (tmp_path / "pose.png").exists() and "warning" not in result.stderr, result.stderr

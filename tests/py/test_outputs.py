@@ -189,12 +189,12 @@ def test_an_output_that_is_an_input_is_refused_before_any_work(tmp_path):
 
 def test_model_from_a_skeleton_it_cannot_convert_leaves_the_old_output_untouched(tmp_path):
     asf, urdf = tmp_path / "tiny.asf", tmp_path / "model.urdf"
-    asf.write_text(TINY_ASF)  # reads fine, but has none of the bones the reduced model fixes
+    asf.write_text(TINY_ASF)  # reads fine, but has none of the bones the marker set is placed on
     urdf.write_text("<robot name='the old one'/>")
-    result = run_primctl("model", "from-asf", asf, "-o", urdf, check=False)
-    # An input error naming the file and the missing bone (it was an internal error, exit 70).
+    result = run_primctl("model", "from-asf", asf, "-o", urdf, "--markers", tmp_path / "markers.toml", check=False)
+    # An input error naming the file and the missing bone (a missing bone was an internal error, exit 70).
     assert result.returncode == 3, result.stderr
-    assert f"{asf}: has no bone" in result.stderr and "--full" in result.stderr
+    assert f"{asf}: has no bone 'lhipjoint'" in result.stderr
     assert urdf.read_text() == "<robot name='the old one'/>"
     assert _listing(tmp_path) == ["model.urdf", "tiny.asf"]
 

@@ -11,7 +11,7 @@ import numpy as np
 from primctl.commands.common import progress, refuse_overwriting_inputs
 from primctl.commands.errors import CommandError
 from primctl.commands.inputs import body_options, option_inputs, refuse_unused_options
-from primctl.kinematics.asf_urdf import REDUCED_EXCLUDED_BONES, count_dofs, skeleton_to_urdf
+from primctl.kinematics.asf_urdf import count_dofs, fixed_bones, skeleton_to_urdf
 from primctl.kinematics.body import body_from_bvh, bvh_configurations, forward, load_body
 from primctl.kinematics.bvh_urdf import LENGTH_WORDS, hierarchy_to_urdf, length_unit
 from primctl.kb.generation import robot_of
@@ -32,7 +32,7 @@ def cmd_model_from_asf(args) -> int:
     if args.marker_set and not args.markers:
         raise CommandError("model from-asf: --marker-set names the set --markers writes; give --markers FILE.toml")
     skeleton = read_asf(args.skeleton)
-    excluded = () if args.full else REDUCED_EXCLUDED_BONES
+    excluded = [] if args.full else fixed_bones(skeleton)
     urdf = skeleton_to_urdf(skeleton, excluded, name=args.name)  # whole before anything is written
     set_name = args.marker_set or DEFAULT_MARKER_SET
     markers = marker_set(skeleton, set_name) if args.markers else None
@@ -40,7 +40,7 @@ def cmd_model_from_asf(args) -> int:
         handle.write(urdf)
     dofs = count_dofs(skeleton, excluded)
     progress(f"wrote {args.output}: {len(skeleton.bones)} bones, {dofs} joints + a 6-DoF floating base = {dofs + 6} DoF"
-             + ("" if args.full else f" (fixed: {', '.join(excluded)}; --full keeps them)"))
+             + (f" (fixed: {', '.join(excluded)}; --full keeps them)" if excluded else ""))
     if args.markers:
         write_marker_set(markers, args.markers,
                          f"{len(markers)} markers of the {set_name} set for {os.path.basename(args.output)}, placed "
