@@ -11,7 +11,7 @@ import re
 import numpy as np
 import pytest
 
-from amc_pieces import first_frames
+from amc_pieces import asf_in_radians, first_frames
 from conftest import run_primctl
 from primctl import data
 from primctl.kinematics.asf_urdf import skeleton_to_urdf
@@ -88,25 +88,10 @@ def test_a_skeleton_with_a_token_not_acclaims_is_refused_on_the_command_line(tmp
         assert "Traceback" not in result.stderr
 
 
-def _in_radians(text: str) -> str:
-    """The skeleton with `angle rad`: its axes, the root's orientation and its limits in radians."""
-    def axis(match):
-        values = [np.deg2rad(float(v)) for v in match.group(1).split()]
-        return "axis " + " ".join(f"{v:.12g}" for v in values) + " " + match.group(2)
-
-    def limit(match):
-        low, high = (w if "inf" in w else f"{np.deg2rad(float(w)):.12g}" for w in (match.group(1), match.group(2)))
-        return f"({low} {high})"
-
-    text = text.replace("angle deg", "angle rad")
-    text = re.sub(r"axis ([-\d.e+ ]+?)\s+(XYZ)", axis, text)
-    return re.sub(r"\(([-\d.e+inf]+) ([-\d.e+inf]+)\)", limit, text)
-
-
 def test_a_skeleton_in_radians_has_the_limits_and_axes_of_the_same_skeleton_in_degrees(tmp_path):
     # Its limits and axes were read as degrees: every joint held within a degree or two of its rest (the IK and
     # the virtual markers clamp to the limits), every bone's axes turned by a 57th of what the file says.
-    text = _in_radians(CMU_ASF)
+    text = asf_in_radians(CMU_ASF)
     assert "angle rad" in text and "(-2.7925268" in text
     radians = read_asf(_asf(tmp_path, text))
     degrees = read_asf(data.CMU / "86.asf")
@@ -123,7 +108,7 @@ def test_an_amc_in_radians_beside_its_radian_skeleton_is_posed_as_in_degrees(tmp
     from asf_orders import bone_positions
     folder = tmp_path / "rad"
     folder.mkdir()
-    _asf(folder, _in_radians(CMU_ASF))
+    _asf(folder, asf_in_radians(CMU_ASF))
     lines = []
     for line in first_frames(data.recording("86_01"), 20).splitlines():
         words = line.split()
@@ -316,3 +301,22 @@ def test_a_skeleton_without_fingers_thumbs_or_toes_makes_the_reduced_model_and_p
                            if line.split()[:1] not in ([b] for b in lacking)))
     result = run_primctl("show", "pose", f"{amc}@120", "-o", tmp_path / "pose.png")
     assert (tmp_path / "pose.png").exists() and "warning" not in result.stderr, result.stderr
+
+
+def test_a_skeleton_that_says_radians_but_holds_degrees_is_warned_of_naming_the_angle_line(tmp_path):
+    # `angle rad` over CMU's degrees was read without a word: lfemur's axis 0 0 20 became 20 radians (1146 degrees)
+    # and its limits (-160 20) radians, every joint of the model in effect free, its frames turned at random.
+    from primctl.mocap.errors import InputWarning
+    said = _asf(tmp_path, CMU_ASF.replace("angle deg", "angle rad"), "said.asf")
+    line = _line_of(CMU_ASF, "angle deg")
+    with pytest.warns(InputWarning, match=rf"said\.asf:{line}: the skeleton says its angles are radians, but "
+                                          r"\d+ of its axis angles and limits are beyond a turn "
+                                          r"\(bone lfemur's axis 0 0 20\)"):
+        read_asf(said)
+    result = run_primctl("model", "from-asf", said, "-o", tmp_path / "said.urdf")
+    assert f"said.asf:{line}: the skeleton says its angles are radians" in result.stderr, result.stderr
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InputWarning)  # a skeleton that is in radians is not warned of
+        read_asf(_asf(tmp_path, asf_in_radians(CMU_ASF), "radians.asf"))
+        read_asf(_asf(tmp_path, CMU_ASF, "degrees.asf"))

@@ -2,7 +2,7 @@ import gzip
 
 import numpy as np
 import pytest
-from amc_pieces import first_frames
+from amc_pieces import asf_in_radians, first_frames
 
 from primctl.mocap import MocapFormatError, read_amc, read_asf
 
@@ -149,7 +149,8 @@ def _in_radians(cmu, folder, frames: int, header: bool = True, asf_unit: str = "
             line = words[0] + " " + " ".join(repr(v) for v in values)
         out.append(line)
     (folder / "86_01.amc").write_text("\n".join(out) + "\n")
-    asf = (cmu / "86.asf").read_text().replace("angle deg", f"angle {asf_unit}")
+    asf = (cmu / "86.asf").read_text()
+    asf = asf_in_radians(asf) if asf_unit == "rad" else asf.replace("angle deg", f"angle {asf_unit}")
     (folder / "86_01.asf").write_text(asf)
     (folder / "deg.amc").write_text(degrees)
     return folder / "86_01.amc", folder / "deg.amc"

@@ -150,6 +150,28 @@ def _check_size(path, line, length_scale, bones, children) -> None:
                            f"millimetres, '2.54' centimetres, '0.0254' metres)")
 
 
+# A skeleton's own angles beyond a turn, read as radians, are degrees: an axis or a limit past 2 pi (and a hair).
+_A_TURN = 2 * np.pi + 1e-6
+
+
+def _check_angle_unit(path, line, root_orientation, bones) -> None:
+    """A warning naming the `:units angle` line where a skeleton that says radians has axis angles or limits of
+    rotations beyond a turn: CMU's degrees under `angle rad` made every axis of 20 degrees one of 20 radians and
+    every limit in effect none."""
+    angles = [("the root's orientation", list(root_orientation))]
+    angles += [(f"bone {b.name}'s axis", list(b.axis)) for b in bones.values()]
+    angles += [(f"bone {b.name}'s limits", [v for d, lim in zip(b.dofs, b.limits) if d.startswith("r") for v in lim])
+               for b in bones.values()]
+    beyond = [(what, values) for what, values in angles if any(np.isfinite(v) and abs(v) > _A_TURN for v in values)]
+    if not beyond:
+        return
+    count = sum(1 for _, values in beyond for v in values if np.isfinite(v) and abs(v) > _A_TURN)
+    what, values = beyond[0]
+    warn_input(path, line, f"the skeleton says its angles are radians, but {count} of its axis angles and limits are "
+                           f"beyond a turn ({what} {' '.join(f'{v:g}' for v in values)}): they look like degrees "
+                           f"('angle deg')")
+
+
 def _check_connected(path, bones, bone_lines, children) -> None:
     """Every bone below the root in :hierarchy: a bone it does not reach has no place in the body (its values
     would be read, then drawn nowhere)."""
@@ -208,7 +230,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
     section = None
     name = os.path.splitext(os.path.basename(path))[0]
     length_scale, length_line = 1.0, None
-    degrees = True
+    degrees, angle_line = True, None
     root_order: list[str] = []
     root_axis_order = "XYZ"
     root_position = np.zeros(3)
@@ -244,7 +266,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
                 if unit not in _ANGLE_UNITS:
                     raise MocapFormatError(path, number, f"'{shown(stripped, 60)}': the angle unit is 'angle deg' "
                                                          f"or 'angle rad' (degree(s), radian(s))")
-                degrees = _ANGLE_UNITS[unit]
+                degrees, angle_line = _ANGLE_UNITS[unit], number
         elif section == "root":
             if key == "order":
                 root_order = _tokens(path, number, words[1:], ROOT_CHANNELS, "root order channel")
@@ -320,6 +342,7 @@ def read_asf(path: str | os.PathLike) -> AsfSkeleton:
     _check_connected(path, bones, bone_lines, children)
     _check_size(path, length_line, length_scale, bones, children)
     if not degrees:  # the skeleton's own angles (axes, orientation, limits) in degrees, as AsfBone keeps them
+        _check_angle_unit(path, angle_line, root_orientation, bones)
         root_orientation = np.rad2deg(root_orientation)
         for b in bones.values():
             b.axis = np.rad2deg(b.axis)
