@@ -596,8 +596,9 @@ def _add_marker_commands(sub) -> None:
                                                     "poor_fit_frames, too_few_marker_frames, "
                                                     "marker_error_mm {median, p95}, per_marker_error_mm, "
                                                     "marker_set, markers_found, markers_missing, up_axis")
-    ik.add_argument("-o", "--output", help="joint angles: .csv (degrees, by joint name), .amc (with its .asf "
-                                           "beside it) or .bvh (on that skeleton)")
+    ik.add_argument("-o", "--output", help="joint angles: .csv (degrees, by joint name; the base in metres in the "
+                                           "model's frame, Y up: a Z-up lab's height is base_y), .amc (with its "
+                                           ".asf beside it) or .bvh (on that skeleton)")
     ik.add_argument("--asf", help="-o .amc or .bvh: the skeleton the model was made from (default: the bundled "
                                   "86.asf for the shipped model)")
 

@@ -55,3 +55,65 @@ def test_a_body_found_again_after_every_marker_hid_is_started_as_at_first_sight(
     before = np.median(rms[1300:1500])
     assert (status[1700:] == POOR_FIT).sum() <= 5, np.unique(status[1700:], return_counts=True)
     assert np.median(rms[1700:]) < 1.5 * before, (np.median(rms[1700:]), before)
+
+
+@pytest.fixture(scope="module")
+def own_skeleton_subject(tmp_path_factory):
+    """CMU's own skeleton of subject 135 as the model, with its cmu41 set, calibrated on the take's first 10 s as the
+    README says for one's own model (model from-asf --markers, calibrate --model --marker-set): (the subject's
+    folder, the take's markers on it, the take tracked by the IK from its first frame)."""
+    import warnings
+
+    from conftest import run_primctl
+    from primctl.sources import MarkerOptions, open_source
+
+    folder = tmp_path_factory.mktemp("own")
+    capture = data.capture("cmu_135_02")
+    model, markers = folder / "135.urdf", folder / "135.toml"
+    run_primctl("model", "from-asf", data.CAPTURES / "cmu_135.asf", "-o", model, "--markers", markers,
+                "--marker-set", "cmu41")
+    run_primctl("calibrate", capture, "--frames", "0:1200", "--model", model, "--marker-set", markers,
+                "-o", folder / "s135")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        source = open_source(capture, MarkerOptions(subject=str(folder / "s135")))
+    return folder / "s135", source, solve_markers(source.body, source.markers)
+
+
+def test_show_pose_fits_a_frame_as_ik_does_on_a_subject_of_one_s_own_skeleton(own_skeleton_subject):
+    # `show pose TAKE.c3d@N` started the IK afresh 120 frames before N: on CMU's own skeleton of subject 135,
+    # calibrated as the README says for one's own model, a fresh start at frame 650 settled the right arm in
+    # another pose (56 mm RMS at frame 770, RWRA 209 mm off in the picture) where `ik` tracking the take from its
+    # first frame fits it within 5 mm. The picture is now the pose `ik` gives that frame.
+    import warnings
+
+    from primctl.kinematics.body import Configurations, forward
+    from primctl.sources import MarkerOptions
+    from primctl.view.poses import recording_pose
+
+    subject, source, solved = own_skeleton_subject
+    tracked = forward(source.body, Configurations(solved["base_positions"], solved["base_rotations"],
+                                                  solved["joints"]))[1]
+    farthest = []
+    for frame in range(145, 1800, 25):  # (770 and 1345 among them)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            poses = recording_pose(f"{data.capture('cmu_135_02')}@{frame}", markers=MarkerOptions(subject=str(subject)))
+        farthest.append((float(np.linalg.norm(poses.model_markers[0] - tracked[frame], axis=1).max()), frame))
+    assert max(farthest)[0] < 1e-6, [f"@{f}: {1e3 * d:.0f} mm" for d, f in sorted(farthest)[-3:]]
+
+
+@pytest.mark.xfail(strict=True, reason="C++: MarkerIk::initialize (the rigid fit, then the two solves, at once and "
+                                       "from the trunk outwards) settles an arm in another pose on some frames of "
+                                       "this subject: a stream started there (primd, a take cut there) or found "
+                                       "again there after a gap (MarkerIk::track) starts 50-90 mm off")
+def test_a_stream_started_mid_take_is_fitted_as_the_take_tracked_from_its_start(own_skeleton_subject):
+    # Started at frames 300, 650, 700, 1200 or 1500 of the take (every 50th tried), the first frame is fitted 55-89
+    # mm RMS off where the tracked take is 6-16 mm; the generic cmu41 set on the shipped model starts well at all
+    # 36. After every marker hid for frames 600-649, the take stays ~30 mm off for 75 frames (0.6 s).
+    _, source, solved = own_skeleton_subject
+    tracked = 1e3 * np.asarray(solved["rms"])
+    started = {start: 1e3 * float(solve_markers(source.body, source.markers[start:start + 5])["rms"][0])
+               for start in range(0, 1800, 50)}
+    worst = max(started, key=lambda k: started[k] - tracked[k])
+    assert started[worst] < tracked[worst] + 10, (worst, started[worst], tracked[worst])

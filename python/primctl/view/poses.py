@@ -15,7 +15,7 @@ from primctl.kinematics.asf_bvh import dof_named
 from primctl.kinematics.asf_urdf import metres_per_unit
 from primctl.kinematics.body import Body, BodyModelError, Configurations, body_from_bvh, body_from_skeleton, \
     bvh_configurations, bvh_motion_configurations, channel_configurations, default_body, forward, motion_configurations
-from primctl.kinematics.fitting import TOO_FEW
+from primctl.kinematics.fitting import TOO_FEW, solve_markers
 from primctl.kinematics.rotations import quaternion_rotation
 from primctl.mocap.captures import is_marker_capture
 from primctl.mocap import read_asf
@@ -70,8 +70,8 @@ def parse_frame_spec(spec: str) -> tuple[str, int]:
 
 def recording_pose(spec: str, body: Body | None = None, asf=None, markers: MarkerOptions | None = None) -> Poses:
     """One frame of a recording: AMC angles directly (BVH on its own skeleton), C3D markers through the IK
-    (started by the rigid fit the live engine starts with, warm-started over the 120 frames before it), with the
-    measured markers and the fitted body's. A C3D file without `body` is solved on the body `markers` makes for
+    (of every frame from the file's first, as `ik` solves them: the pose `ik` gives that frame), with the measured
+    markers and the fitted body's. A C3D file without `body` is solved on the body `markers` makes for
     its labels; its markers come in the model's frame (upright whatever the lab's up axis)."""
     path, frame = parse_frame_spec(spec)
     if not os.path.exists(path):
@@ -90,7 +90,7 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
     body = drawn_body(recording) or markers.body()
     _check_frame(path, frame, recording.frames, recording.first_frame)
     if recording.markers is not None:
-        observed = np.ascontiguousarray(recording.markers[max(0, frame - 120):frame + 1], dtype=np.float64)
+        observed = np.ascontiguousarray(recording.markers[:frame + 1], dtype=np.float64)
         c = _fitted(body, observed, path, frame)
         frames, model_markers = forward(body, c)
         name = os.path.basename(path)
@@ -123,16 +123,16 @@ def drawn_body(recording) -> Body | None:
 
 
 def _fitted(body: Body, observed: np.ndarray, path: str, frame: int) -> Configurations:
-    """The configuration of the last of the frames (n, M, 3): the base placed by the rigid fit on the first frame
-    that allows one, then the IK warm-started frame by frame."""
-    ik = _core.MarkerIk(body.model)
-    state = body.model.neutral()
-    start = next((k for k in range(len(observed)) if ik.initialize(observed[k], state)), None)
-    if start is None:
-        raise MocapFormatError(path, None, f"fewer than 3 markers of the set {body.marker_set} are seen in frames "
-                                           f"{frame + 1 - len(observed)}..{frame}: no pose to fit")
-    solved = ik.solve_sequence(observed[start:], state)
-    if int(solved["status"][-1]) == TOO_FEW:
+    """The configuration of the last of the frames (n, M, 3), the file's from its first: the IK of them all in order
+    (solve_markers, what `ik`, `learn` and primd track a stream with), so that the pose drawn is the one `ik`
+    gives that frame. (Started afresh 120 frames before it, the IK could settle a limb in another pose that `ik`,
+    tracking the take, never took: 209 mm off.)"""
+    solved = solve_markers(body, observed)
+    status = np.asarray(solved["status"])
+    if (status == TOO_FEW).all():
+        raise MocapFormatError(path, None, f"no frame of 0..{frame} shows the {_core.IkSettings().min_markers} "
+                                           f"markers of the set {body.marker_set} the IK needs: no pose to fit")
+    if int(status[-1]) == TOO_FEW:
         seen = int(np.isfinite(observed[-1]).all(axis=1).sum())
         raise ValueError(f"{path}: frame {frame} has {seen} markers of the set {body.marker_set}, fewer than the IK "
                          f"needs: its pose cannot be fitted (choose another frame)")
