@@ -4,6 +4,7 @@ given (an AMC recording), `record --duration` took -1 and nan, `calibrate --fram
 
 from __future__ import annotations
 
+import re
 import shutil
 
 import pytest
@@ -61,3 +62,51 @@ def test_a_marker_without_a_name_is_refused_naming_the_file(tmp_path, name):
     assert result.returncode == 3 and "set.toml: marker[0]" in result.stderr and "name" in result.stderr, \
         result.stderr
     assert not (tmp_path / "r.json").exists()
+
+
+def test_calibrate_static_on_a_trial_that_moves_is_warned_of(tmp_path):
+    # `calibrate --static` on a movement (the CMU take's first 10 s of martial arts) held the legs and spine toward
+    # the standing pose through every kick without a word (11.6 mm against 9.7 without --static). A static trial's
+    # markers stay within millimetres of where they stand (pig_static's: 2 mm), this one's move a metre.
+    take = data.capture("cmu_135_02")
+    moving = run_primctl("calibrate", take, "--static", "--frames", "0:1200", "-o", tmp_path / "moving")
+    assert re.search(r"cmu_135_02\.c3d: --static, but the markers of frames 0:1200 move: half of them leave where "
+                     r"they stand by more than \d+ mm \(a static trial's stay within 50 mm\)", moving.stderr), \
+        moving.stderr
+    still = run_primctl("calibrate", STATIC, "--static", "-o", tmp_path / "still")
+    assert "--static, but" not in still.stderr, still.stderr
+    unasked = run_primctl("calibrate", take, "--frames", "0:1200", "-o", tmp_path / "unasked")
+    assert "--static, but" not in unasked.stderr
+
+
+def test_a_subject_folder_a_calibration_fails_to_write_keeps_its_old_files_together(tmp_path, monkeypatch):
+    # calibrate -o an existing subject wrote model.urdf, then markers.toml, then calibration.json, each whole: a
+    # disk that filled up on the second left the new model with the old markers, a subject no calibration made,
+    # which ik, learn and start then used without a word (exit 7 named the file left as it was, not the one replaced).
+    import errno
+    import json
+    import types
+
+    from primctl.kinematics import subject as subject_module
+    from primctl.kinematics.subject import load_subject, subject_files, write_subject
+    from primctl.outputs import OutputError
+
+    folder = tmp_path / "subject"
+    run_primctl("calibrate", STATIC, "-o", folder)
+    before = {path: open(path, "rb").read() for path in subject_files(folder)}
+    markers = [types.SimpleNamespace(name=m.name, link=m.link, offset=[v + 0.01 for v in m.offset], weight=m.weight,
+                                     prior=m.prior) for m in load_subject(folder).model.markers]
+    calibration = types.SimpleNamespace(body=types.SimpleNamespace(urdf="<robot name='new'/>\n"),
+                                        result=types.SimpleNamespace(markers=markers))
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(subject_module.json, "dump", full)
+    with pytest.raises(OutputError, match="calibration.json: cannot be written"):
+        write_subject(folder, calibration, {"trial": "new.c3d", "frames": [0, 1]})
+    assert {path: open(path, "rb").read() for path in subject_files(folder)} == before
+    monkeypatch.undo()
+    write_subject(folder, calibration, {"trial": "new.c3d", "frames": [0, 1]})  # (the same, written)
+    assert (folder / "model.urdf").read_text() == "<robot name='new'/>\n"
+    assert json.loads((folder / "calibration.json").read_text())["trial"] == "new.c3d"

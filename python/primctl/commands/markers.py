@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 
 import numpy as np
 
@@ -19,7 +20,7 @@ from primctl.kinematics.subject import calibrate_body, load_subject, subject_fil
 from primctl.mocap.captures import is_marker_capture
 from primctl.mocap import CMU_FRAME_RATE, read_asf
 from primctl.mocap.c3d_file import read_subject_measurements
-from primctl.mocap.errors import MocapFormatError
+from primctl.mocap.errors import MocapFormatError, warn_input
 from primctl.outputs import atomic_output
 from primctl.printable import shown
 from primctl.sources.files import Recording
@@ -105,6 +106,25 @@ def cmd_ik(args) -> int:
     return 0
 
 
+# A static trial's markers stay within this of where they stand (pig_static's: 2 mm at the 95th percentile; the CMU
+# take's first second of martial arts 78 mm, its first 10 s 1 m).
+STILL_MM = 50.0
+
+
+def _check_still(path, markers: np.ndarray, frames: tuple[int, int]) -> None:
+    """A warning when a trial given as static moves: half its markers farther than STILL_MM from where they stand
+    (their median place) in more than 5 % of the frames."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # (a marker never seen: all NaN)
+        away = np.linalg.norm(markers - np.nanmedian(markers, axis=0), axis=2)
+        moved = 1e3 * float(np.nanmedian(np.nanpercentile(away, 95, axis=0)))
+    if np.isfinite(moved) and moved > STILL_MM:
+        warn_input(path, None, f"--static, but the markers of frames {frames[0]}:{frames[1]} move: half of them "
+                               f"leave where they stand by more than {moved:.0f} mm (a static trial's stay within "
+                               f"{STILL_MM:g} mm); the standing prior holds the legs, spine and neck toward the "
+                               f"standing pose through the motion: calibrate a movement without --static")
+
+
 def cmd_calibrate(args) -> int:
     refuse_overwriting_inputs(option_inputs(args, [("trial", args.trial)]),
                               [("-o", path) for path in subject_files(args.output)])
@@ -119,6 +139,8 @@ def cmd_calibrate(args) -> int:
         raise CommandError(f"--frames {start}:{'' if asked is None else asked}: {args.trial} has {recording.frames} "
                            f"frames")
     ik = config.ik.to_core()
+    if args.static:
+        _check_still(args.trial, recording.markers[start:end], (start, end))
     seen = np.isfinite(recording.markers[start:end]).all(axis=2).sum(axis=1)
     if not (seen >= ik.min_markers).any():
         raise MocapFormatError(args.trial, None, f"no frame of {start}:{end} has the {ik.min_markers} markers of the "

@@ -65,14 +65,19 @@ def read_marker_set(path) -> list[_core.Marker]:
     return markers
 
 
-def write_marker_set(markers, path, comment: str = "") -> None:
+def marker_set_text(markers, comment: str = "") -> str:
     """The marker set as read_marker_set() reads it (offsets to 0.01 mm), `comment` as # lines above it."""
     table = {"marker": [{"name": m.name, "link": m.link, "offset": [round(float(v), 5) for v in m.offset],
                          "weight": float(m.weight), **({"prior": float(m.prior)} if m.prior != 1.0 else {})}
                         for m in markers]}
     heading = "".join(f"# {line}\n" for line in comment.splitlines())
+    return heading + ("\n" if heading else "") + tomli_w.dumps(table)
+
+
+def write_marker_set(markers, path, comment: str = "") -> None:
+    """Writes the marker set's file (marker_set_text)."""
     with atomic_output(path) as handle:
-        handle.write(heading + ("\n" if heading else "") + tomli_w.dumps(table))
+        handle.write(marker_set_text(markers, comment))
 
 
 def rest_geometry(skeleton: AsfSkeleton) -> dict[str, tuple[np.ndarray, np.ndarray]]:

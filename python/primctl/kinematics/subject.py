@@ -9,6 +9,7 @@ itself is the core's, _core.calibrate: cpp/include/primctl/kinematics/calibratio
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -20,7 +21,7 @@ import numpy as np
 from primctl import _core
 from primctl.kinematics.body import Body, load_body
 from primctl.kinematics.fitting import error_stats
-from primctl.kinematics.markerset import MarkerSetError, write_marker_set
+from primctl.kinematics.markerset import MarkerSetError, marker_set_text
 from primctl.mocap.errors import InputWarning
 from primctl.outputs import atomic_output
 from primctl.printable import shown
@@ -405,22 +406,30 @@ def subject_files(folder) -> list[str]:
 
 
 def write_subject(folder, calibration: Calibration, summary: dict) -> None:
-    """Writes the subject folder (made if needed; its three files replaced whole)."""
+    """Writes the subject folder (made if needed): its three files are all written before any replaces the old one,
+    so that a write that fails (a disk full) leaves the old three together, never a new model with old markers."""
     folder = os.fspath(folder)
     os.makedirs(folder, exist_ok=True)
-    with atomic_output(os.path.join(folder, MODEL_FILE)) as handle:
-        handle.write(calibration.body.urdf)
-    write_marker_set(calibration.result.markers, os.path.join(folder, MARKERS_FILE),
-                     f"Calibrated on {summary['trial']} frames {summary['frames'][0]}:{summary['frames'][1]} "
-                     f"(primctl calibrate). Offsets in link frames, metres.")
-    write_summary(folder, summary)
+    markers = marker_set_text(calibration.result.markers,
+                              f"Calibrated on {summary['trial']} frames {summary['frames'][0]}:{summary['frames'][1]} "
+                              f"(primctl calibrate). Offsets in link frames, metres.")
+    with contextlib.ExitStack() as files:
+        model, marker_file, summary_file = (files.enter_context(atomic_output(os.path.join(folder, name)))
+                                            for name in (MODEL_FILE, MARKERS_FILE, SUMMARY_FILE))
+        model.write(calibration.body.urdf)
+        marker_file.write(markers)
+        _dump_summary(summary, summary_file)
+
+
+def _dump_summary(summary: dict, handle) -> None:
+    json.dump(summary, handle, indent=1)
+    handle.write("\n")
 
 
 def write_summary(folder, summary: dict) -> None:
     """Writes (replaces) the subject folder's calibration.json."""
     with atomic_output(os.path.join(os.fspath(folder), SUMMARY_FILE)) as handle:
-        json.dump(summary, handle, indent=1)
-        handle.write("\n")
+        _dump_summary(summary, handle)
 
 
 def load_subject(folder) -> Body:
