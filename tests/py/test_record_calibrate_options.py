@@ -110,3 +110,18 @@ def test_a_subject_folder_a_calibration_fails_to_write_keeps_its_old_files_toget
     write_subject(folder, calibration, {"trial": "new.c3d", "frames": [0, 1]})  # (the same, written)
     assert (folder / "model.urdf").read_text() == "<robot name='new'/>\n"
     assert json.loads((folder / "calibration.json").read_text())["trial"] == "new.c3d"
+
+
+def test_calibrate_frames_beyond_a_trial_say_the_file_s_own_numbering(tmp_path):
+    # Vicon Nexus numbers pig_movement's frames 695 to 1017. `--frames 700:900` (Nexus' numbers) was refused as
+    # "has 323 frames" without the numbering show pose says, and `--frames 100:900` fitted 100:323 without a word.
+    movement = data.CMU.parent / "c3d" / "pig_movement.c3d"
+    refused = run_primctl("calibrate", movement, "--frames", "700:900", "-o", tmp_path / "s", check=False)
+    assert refused.returncode == 2, refused.stderr
+    assert "--frames 700:900: " in refused.stderr and "has 323 frames (0..322; the file numbers them 695 to 1017: " \
+        "its frame 700 is 5)" in refused.stderr, refused.stderr
+    cut = run_primctl("calibrate", movement, "--frames", "100:900", "-o", tmp_path / "s")
+    assert re.search(r"warning: .*pig_movement\.c3d: --frames 100:900 goes beyond its 323 frames \(0\.\.322; the "
+                     r"file numbers them 695 to 1017\): fitted on 100:323", cut.stderr), cut.stderr
+    whole = run_primctl("calibrate", STATIC, "--frames", "0:240", "-o", tmp_path / "t")
+    assert "goes beyond" not in whole.stderr

@@ -135,9 +135,12 @@ def cmd_calibrate(args) -> int:
     body = recording.body
     start, asked = args.frames or (0, None)
     end = recording.frames if asked is None else min(asked, recording.frames)
+    frames = f"--frames {start}:{'' if asked is None else asked}"
     if start >= end:
-        raise CommandError(f"--frames {start}:{'' if asked is None else asked}: {args.trial} has {recording.frames} "
-                           f"frames")
+        raise CommandError(f"{frames}: {args.trial} has {recording.frames} frames ({recording.frames_said(start)})")
+    if asked is not None and asked > end:
+        warn_input(args.trial, None, f"{frames} goes beyond its {recording.frames} frames "
+                                     f"({recording.frames_said()}): fitted on {start}:{end}")
     ik = config.ik.to_core()
     if args.static:
         _check_still(args.trial, recording.markers[start:end], (start, end))

@@ -91,6 +91,17 @@ class Recording:
             "prefix": points.prefix, "extra_points": len(points.extra), "up_axis": up_axis, "up_axis_from": told_by,
             "gap_fraction": recording.gap_fraction(), "gaps": recording.gaps}
 
+    def frames_said(self, frame: int | None = None) -> str:
+        """Its frames as messages count them, "0..N-1", with a C3D file's own numbering where it has one ("; the
+        file numbers them 695 to 1017"), and where `frame` of that numbering is (": its frame 700 is 5")."""
+        said = f"0..{self.frames - 1}"
+        if self.first_frame is not None:
+            last = self.first_frame + self.frames - 1
+            where = (f": its frame {frame} is {frame - self.first_frame}"
+                     if frame is not None and self.first_frame <= frame <= last else "")
+            said += f"; the file numbers them {self.first_frame} to {last}{where}"
+        return said
+
     def marker_lines(self) -> list[str]:
         """What a run says of a C3D file's markers: the set and how it was chosen, the lab's up axis and the
         gaps; then the set's markers found, and missing, one line each ([] for other input)."""

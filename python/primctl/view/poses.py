@@ -88,7 +88,7 @@ def recording_pose(spec: str, body: Body | None = None, asf=None, markers: Marke
         body = body or markers.body()
     recording = Recording(path, markers, asf=asf, body=body)
     body = drawn_body(recording) or markers.body()
-    _check_frame(path, frame, recording.frames, recording.first_frame)
+    _check_frame(path, frame, recording)
     if recording.markers is not None:
         observed = np.ascontiguousarray(recording.markers[:frame + 1], dtype=np.float64)
         c = _fitted(body, observed, path, frame)
@@ -139,18 +139,14 @@ def _fitted(body: Body, observed: np.ndarray, path: str, frame: int) -> Configur
     return Configurations(solved["base_positions"][-1:], solved["base_rotations"][-1:], solved["joints"][-1:])
 
 
-def _check_frame(path, frame, count, first_frame=None) -> None:
-    """ValueError for a frame beyond the recording's; a C3D file's own numbering (from first_frame) is said, and
-    where a frame of that numbering is. A recording without frames is an input error."""
-    if count == 0:
+def _check_frame(path, frame, recording) -> None:
+    """ValueError for a frame beyond the recording's; a C3D file's own numbering is said, and where a frame of that
+    numbering is (as `@N`). A recording without frames is an input error."""
+    if recording.frames == 0:
         raise MocapFormatError(path, None, "has no frames: no pose to draw")
-    if frame >= count:
-        numbered = ""
-        if first_frame is not None:
-            last = first_frame + count - 1
-            where = f": its frame {frame} is @{frame - first_frame}" if first_frame <= frame <= last else ""
-            numbered = f"; the file numbers them {first_frame} to {last}{where}"
-        raise ValueError(f"{path}: has {count} frames (0..{count - 1}{numbered}), asked for frame {frame}")
+    if frame >= recording.frames:
+        said = recording.frames_said(frame).replace(f": its frame {frame} is ", f": its frame {frame} is @")
+        raise ValueError(f"{path}: has {recording.frames} frames ({said}), asked for frame {frame}")
 
 
 def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:

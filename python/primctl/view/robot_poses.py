@@ -99,7 +99,7 @@ def robot_recording_pose(spec: str, robot: Robot, body: Body | None = None,
     is solved on `body`, by default the one `markers` makes for its labels."""
     path, frame = parse_frame_spec(spec)
     recording = Recording(path, markers or MarkerOptions(), body=body)
-    _check_frame(path, frame, recording.frames, recording.first_frame)
+    _check_frame(path, frame, recording)
     human = human_motion(recording)
     first = max(0, frame - LEAD_IN)
     c = human.configurations
