@@ -125,3 +125,21 @@ def test_calibrate_frames_beyond_a_trial_say_the_file_s_own_numbering(tmp_path):
                      r"file numbers them 695 to 1017\): fitted on 100:323", cut.stderr), cut.stderr
     whole = run_primctl("calibrate", STATIC, "--frames", "0:240", "-o", tmp_path / "t")
     assert "goes beyond" not in whole.stderr
+
+
+def test_calibrate_says_which_segment_scales_sit_at_their_bounds(tmp_path):
+    # CMU's skeleton of 135 calibrated on its take: "segments scaled most: thorax x0.70", the scale held at
+    # calibration.min_scale (the fit wanted it shorter still), said as if it were the thorax's fitted length.
+    import json
+
+    model, markers = tmp_path / "135.urdf", tmp_path / "135.toml"
+    run_primctl("model", "from-asf", data.CAPTURES / "cmu_135.asf", "-o", model, "--markers", markers,
+                "--marker-set", "cmu41")
+    result = run_primctl("calibrate", data.capture("cmu_135_02"), "--frames", "0:1200", "--model", model,
+                         "--marker-set", markers, "-o", tmp_path / "s")
+    summary = json.loads((tmp_path / "s" / "calibration.json").read_text())
+    held = {link for link, s in summary["segment_scales"].items() if s in (0.7, 1.4)}
+    assert "thorax" in held, summary["segment_scales"]
+    assert summary["scales_at_bounds"] == {link: ("calibration.min_scale" if summary["segment_scales"][link] == 0.7
+                                                  else "calibration.max_scale") for link in held}
+    assert "thorax x0.70 (held at calibration.min_scale)" in result.stderr, result.stderr

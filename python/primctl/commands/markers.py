@@ -37,6 +37,10 @@ def _worst(per_marker: dict, count: int = 3) -> str:
     return ", ".join(f"{n} {e:.1f} mm" for e, n in ranked)
 
 
+def _scale_said(link: str, scale: float, at_bounds: dict[str, str]) -> str:
+    return f"{link} x{scale:.2f}" + (f" (held at {at_bounds[link]})" if link in at_bounds else "")
+
+
 def _c3d_recording(path, markers) -> Recording:
     """A C3D capture in the model's frame, on the body the options name (or the shipped set its labels match);
     what was found of the set is said."""
@@ -154,6 +158,11 @@ def cmd_calibrate(args) -> int:
                                                if args.trial.lower().endswith(".c3d") else {}),  # (TRC: none)
                                  source=os.fspath(args.trial))
     summary = calibration.summary(os.fspath(args.trial), (start, end), body)
+    # A scale the bounds held is not the segment's fitted length: the fit wanted it beyond.
+    bounds = {"calibration.min_scale": config.calibration.min_scale,
+              "calibration.max_scale": config.calibration.max_scale}
+    summary["scales_at_bounds"] = {link: name for link, scale in calibration.link_scales.items()
+                                   for name, bound in bounds.items() if abs(scale - bound) < 1e-6}
     write_subject(args.output, calibration, summary)
     # What the written subject gives with the IK every other command runs (tracking the trial from its first
     # frame), next to the fit's own figure (its poses refined with the model over the rounds): they differ when
@@ -173,5 +182,5 @@ def cmd_calibrate(args) -> int:
              f"subject over these frames: {_mm(checked['marker_error_mm']['median'])} / "
              f"{_mm(checked['marker_error_mm']['p95'])} mm); markers moved "
              f"most: {', '.join(f'{n} {d:.0f} mm' for d, n in moved)}; segments scaled most: "
-             f"{', '.join(f'{k} x{v:.2f}' for k, v in scales)}")
+             f"{', '.join(_scale_said(k, v, summary['scales_at_bounds']) for k, v in scales)}")
     return 0
