@@ -123,3 +123,12 @@ def test_the_amc_s_skeleton_is_the_subject_s_model_as_edited_not_its_calibration
     _, fitted = _fit(take, subject)
     distance, link = _farthest(fitted, _links(replayed, posed))
     assert distance < 2e-4, f"{link} {1000 * distance:.1f} mm from the fit"
+
+
+@pytest.mark.parametrize("output", [None, "fit.csv"])
+def test_an_asf_for_no_skeleton_output_is_refused(tmp_path, output):
+    # `ik --asf` without -o, or with -o X.csv, ignored the skeleton (even one that does not exist) without a word.
+    result = run_primctl("ik", data.capture("pig_movement"), "--report", tmp_path / "r.json",
+                         *(["-o", tmp_path / output] if output else []), "--asf", tmp_path / "none.asf", check=False)
+    assert result.returncode == 2 and "--asf" in result.stderr and ".amc or .bvh" in result.stderr, result.stderr
+    assert not (tmp_path / "r.json").exists()

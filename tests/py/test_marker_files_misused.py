@@ -298,3 +298,24 @@ def test_options_of_c3d_input_that_a_picture_would_not_use_are_refused_not_ignor
                 tmp_path / "s.png")
     run_primctl("show", "pose", f"{STATIC}@10", "--up-axis", "z", "-o", tmp_path / "c.png")
     assert (tmp_path / "s.png").exists() and (tmp_path / "c.png").exists()
+
+
+def test_a_shipped_set_on_a_model_whose_link_frames_are_not_the_shipped_model_s_is_warned_of(tmp_path):
+    # A shipped set's offsets are in the shipped model's link frames (subject 86's ASF axes). On a model made by
+    # `model from-bvh` from a BVH file of CMU's bone names (its links in the world's axes at rest), `--marker-set
+    # plug-in-gait` was taken without a word: its elbow markers sat 38 cm from the elbows and the calibration moved
+    # them there. On a model of another CMU skeleton (the same axes) the set is only generic, and not warned of.
+    run_primctl("ik", MOVEMENT, "--report", tmp_path / "r.json", "-o", tmp_path / "fit.bvh")
+    run_primctl("model", "from-bvh", tmp_path / "fit.bvh", "-o", tmp_path / "bvh.urdf")
+    result = run_primctl("ik", MOVEMENT, "--model", tmp_path / "bvh.urdf", "--marker-set", "plug-in-gait",
+                         "--report", tmp_path / "b.json")
+    assert re.search(r"warning: .*bvh\.urdf: the plug-in-gait set's offsets are in the shipped model's link frames, "
+                     r"and \d+ of the links it is on are turned from them here \(up to \d+ degrees: \w+\)",
+                     result.stderr), result.stderr
+    run_primctl("model", "from-asf", data.CAPTURES / "cmu_135.asf", "-o", tmp_path / "135.urdf")
+    alike = run_primctl("ik", MOVEMENT, "--model", tmp_path / "135.urdf", "--marker-set", "plug-in-gait",
+                        "--report", tmp_path / "c.json")
+    assert "link frames" not in alike.stderr, alike.stderr
+    shipped = run_primctl("ik", MOVEMENT, "--model", data.CMU.parent / "models" / "cmu86.urdf", "--marker-set",
+                          "plug-in-gait", "--report", tmp_path / "d.json")
+    assert "link frames" not in shipped.stderr, shipped.stderr

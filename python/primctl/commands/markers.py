@@ -56,6 +56,9 @@ def cmd_ik(args) -> int:
     if args.output and not args.output.lower().endswith(JOINT_OUTPUTS):
         raise CommandError(f"-o {args.output}: joint angles are written as .csv, .amc or .bvh")
     amc = args.output is not None and args.output.lower().endswith(".amc")
+    if args.asf is not None and not (args.output and args.output.lower().endswith((".amc", ".bvh"))):
+        raise CommandError(f"--asf {args.asf}: the skeleton of -o .amc or .bvh, and "
+                           f"{'-o ' + args.output + ' is neither' if args.output else 'no -o is given'}")
     refuse_overwriting_inputs(option_inputs(args, [("recording", args.file)]),
                               [("--report", args.report), ("-o", args.output),
                                ("-o's skeleton (the .asf beside the .amc)",

@@ -18,6 +18,7 @@ from primctl.kinematics.urdf_text import read_urdf_text
 from primctl.mocap import Motion
 from primctl.mocap.errors import MocapFormatError, warn_input
 from primctl.mocap.asf import ROOT, AsfSkeleton
+from primctl.outputs import same_file
 from primctl.printable import shown
 
 MODELS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "models")
@@ -84,8 +85,38 @@ def load_body(urdf_path, marker_set=None) -> Body:
             model.set_markers(read_marker_set(path))
         except _core.CoreError as error:  # a marker on a link the model does not have, say
             raise MarkerSetError(f"{shown(path)}: {error} (on the model {shown(urdf_path)})") from None
+        if marker_set in MARKER_SET_FILES and not same_file(urdf_path, os.path.join(MODELS, "cmu86.urdf")):
+            _say_other_link_frames(model, marker_set, urdf_path)
     return Body(model=model, source=os.fspath(urdf_path), urdf=urdf,
                 marker_set="" if marker_set is None else os.fspath(marker_set))
+
+
+# A link of another model turned this far (degrees) at rest from the shipped model's holds a shipped set's offsets
+# elsewhere than they belong: another CMU skeleton's links have the same axes (0), a BVH file's the world's (20-90).
+OTHER_FRAME_DEG = 5.0
+
+
+def _say_other_link_frames(model, marker_set: str, urdf_path) -> None:
+    """A warning naming the model when the links a shipped set's markers are on are turned at rest from the shipped
+    model's (the frames its offsets are in): a BVH file's model, whose links have the world's axes."""
+    shipped = default_body(marker_set).model
+    rest = [_core.forward_kinematics(m, np.zeros((1, 3)), np.eye(3)[None], np.zeros((1, len(m.joint_names))))[0][0]
+            for m in (shipped, model)]
+    links = [list(m.link_names) for m in (shipped, model)]
+    turned = {}
+    for link in dict.fromkeys(m.link for m in model.markers):
+        if link in links[0]:
+            a, b = (r[names.index(link), :3, :3] for r, names in zip(rest, links))
+            angle = float(np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1.0, 1.0))))
+            if angle > OTHER_FRAME_DEG:
+                turned[link] = angle
+    if turned:
+        worst = max(turned, key=turned.get)
+        warn_input(urdf_path, None, f"the {marker_set} set's offsets are in the shipped model's link frames, and "
+                                    f"{len(turned)} of the links it is on are turned from them here (up to "
+                                    f"{turned[worst]:.0f} degrees: {worst}): its markers sit where they do not "
+                                    f"belong on this model; give a set made for it (model from-asf SKELETON "
+                                    f"--markers FILE.toml --marker-set {marker_set}, or one's own TOML)")
 
 
 def body_from_skeleton(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONES, markers=None) -> Body:
