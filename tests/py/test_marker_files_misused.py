@@ -319,3 +319,14 @@ def test_a_shipped_set_on_a_model_whose_link_frames_are_not_the_shipped_model_s_
     shipped = run_primctl("ik", MOVEMENT, "--model", data.CMU.parent / "models" / "cmu86.urdf", "--marker-set",
                           "plug-in-gait", "--report", tmp_path / "d.json")
     assert "link frames" not in shipped.stderr, shipped.stderr
+
+
+def test_a_marker_set_whose_every_weight_is_0_is_refused_naming_it(tmp_path):
+    # Every frame showed all 39 markers, and ik said "no frame has the 4 markers of the set the IK needs".
+    weightless = tmp_path / "weightless.toml"
+    weightless.write_text((data.CMU.parent / "models" / "cmu86_plug-in-gait.toml").read_text()
+                          .replace("weight = 1\n", "weight = 0\n"))
+    result = run_primctl("ik", MOVEMENT, "--model", data.CMU.parent / "models" / "cmu86.urdf", "--marker-set",
+                         weightless, "--report", tmp_path / "r.json", check=False)
+    assert result.returncode == 3, result.stderr
+    assert "weightless.toml: every marker has weight 0" in result.stderr and "no frame has" not in result.stderr

@@ -62,6 +62,9 @@ def read_marker_set(path) -> list[_core.Marker]:
         seen[str(entry["name"])] = k
         markers.append(_core.Marker(str(entry["name"]), str(entry["link"]), np.array(offset, dtype=float),
                                     float(entry.get("weight", 1.0)), float(entry.get("prior", 1.0))))
+    if not any(m.weight > 0 for m in markers):  # (the IK counts only markers it weighs: it would say none is seen)
+        raise MarkerSetError(f"{path}: every marker has weight 0: the IK fits none of them (1 is the usual weight, 0 "
+                             f"leaves a marker out)")
     return markers
 
 
