@@ -105,9 +105,14 @@ def rest_geometry(skeleton: AsfSkeleton) -> dict[str, tuple[np.ndarray, np.ndarr
 # 1 end), left, up, forward offsets in metres in the rest pose (arms out, palms down). The wrist bar's two
 # markers (WRA thumb side, WRB little-finger side) sit at the wrist joint, over the styloid processes: the end of
 # the CMU skeleton's `wrist` bone, which is the distal forearm (the twist segment, 9 cm long), where the hand
-# starts. The elbow marker (ELB) is placed by its own rule, on the lateral epicondyle (_lateral_epicondyle).
+# starts. The elbow marker (ELB) is placed by its own rule, on the lateral epicondyle (_lateral_epicondyle). The head
+# markers sit on a headband, the front ones (FHD, at the temples) higher than the back ones (BHD): on both bundled
+# real captures FHD is 18.5 cm above C7 and 5-6 cm above BHD (the markers' median heights over the first second). A
+# CMU skeleton's neck is short for that: at 60 % up the head bone, as they were, the front markers sat 10 cm above
+# C7 and the calibration stretched the neck to its scale bound (x1.40) on both captures; at the head bone's end, 3 cm
+# above and below it, FHD sits 16 cm above C7 on subject 86 and the neck comes to x1.31 (docs/kinematics.md).
 _SIDE = {
-    "FHD": ("head", 0.6, 0.07, 0.0, 0.08), "BHD": ("head", 0.6, 0.07, 0.0, -0.08),
+    "FHD": ("head", 1.0, 0.07, 0.03, 0.08), "BHD": ("head", 1.0, 0.07, -0.03, -0.08),
     "SHO": ("clavicle", 1.0, 0.0, 0.05, 0.0), "UPA": ("humerus", 0.5, 0.0, 0.035, -0.03),
     "FRM": ("radius", 0.5, 0.0, 0.03, -0.03),
     "WRA": ("wrist", 1.0, 0.0, 0.0, 0.035), "WRB": ("wrist", 1.0, 0.0, 0.0, -0.035),
@@ -117,11 +122,23 @@ _SIDE = {
     "HEE": ("foot", 0.0, 0.0, -0.03, -0.07), "TOE": ("foot", 1.0, 0.0, 0.02, 0.0),
     "MT5": ("foot", 0.8, 0.045, 0.0, 0.0),
 }
-# Trunk markers: bone, where, left, up, forward (RBAK / RBAC: the marker on the right scapula).
+# Trunk markers: bone, where, left, up, forward as _SIDE, and the link the marker rides on where that is not the
+# bone its place is measured on (RBAK / RBAC: the marker on the right scapula). A CMU skeleton's neck starts low:
+# its thorax ends, and its clavicles and lowerneck start, about 10 cm below the acromion markers, where a real C7
+# (the vertebra prominens) lies above them and the jugular notch (CLAV) a little below; the xiphoid (STRN) lies
+# near T10's height. So C7 and CLAV ride on the thorax, placed from the lowerneck's end (its top, about the
+# shoulders' height), STRN at the thorax's start. Measured on the bundled real captures, model free (the markers'
+# median heights over the first second): C7 6 and 1 cm above the acromion markers (cmu_135_02, pig_static), CLAV
+# 2 and 6 cm below them, STRN 0 and 5 cm above T10; C7-CLAV 14 and 17 cm apart, CLAV-STRN 24 and 17 cm, C7-T10 33
+# and 27 cm. Placed this way on subject 86: C7 2 cm above SHO, CLAV 3 cm below, STRN 6 cm above T10; 14, 20 and
+# 30 cm apart (tests/py/test_marker_placement.py). The places these replaced (C7 and CLAV at the thorax's end, STRN
+# 40 % up the thorax: C7 10 cm below the shoulder markers, CLAV-STRN 7 cm, C7-T10 18 cm) sat 5-11 cm from where
+# every calibration moved them, and the calibration bent the trunk to hold them (thorax and neck at their scale
+# bounds, the thorax frame 12.5 degrees from CMU's fit: docs/kinematics.md, "The arms against CMU's fit").
 _TRUNK = {
-    "C7": ("thorax", 1.0, 0.0, 0.0, -0.08), "T10": ("upperback", 0.5, 0.0, 0.0, -0.11),
-    "CLAV": ("thorax", 1.0, 0.0, -0.02, 0.07), "STRN": ("thorax", 0.4, 0.0, 0.0, 0.12),
-    "RBAK": ("thorax", 0.3, -0.08, 0.0, -0.10), "RBAC": ("thorax", 0.3, -0.08, 0.0, -0.10),
+    "C7": ("lowerneck", 1.0, 0.0, 0.04, -0.08, "thorax"), "T10": ("upperback", 0.5, 0.0, 0.0, -0.11),
+    "CLAV": ("lowerneck", 1.0, 0.0, -0.02, 0.05, "thorax"), "STRN": ("thorax", 0.0, 0.0, 0.0, 0.13),
+    "RBAK": ("thorax", 0.8, -0.08, 0.0, -0.10), "RBAC": ("thorax", 0.8, -0.08, 0.0, -0.10),
 }
 # Pelvis markers on the root (L and R, mirrored), placed from the hip joint centres as Bell, Pedersen and Brand's
 # regression (J. Biomech. 23(6), 1990) puts those relative to the iliac spines: the hip centre lies 0.36 of the
@@ -289,8 +306,9 @@ def marker_set(skeleton: AsfSkeleton, name: str) -> list[_core.Marker]:
             link = "head" if bone == "head" else side.lower() + bone
             markers.append(marker(full, link, along(link, where) + sign * l * left + u * up + f * forward))
         else:
-            bone, where, l, u, f = _TRUNK[full]
-            markers.append(marker(full, bone, along(bone, where) + l * left + u * up + f * forward))
+            bone, where, l, u, f, *rides_on = _TRUNK[full]
+            markers.append(marker(full, rides_on[0] if rides_on else bone,
+                                  along(bone, where) + l * left + u * up + f * forward))
     return markers
 
 
