@@ -83,8 +83,8 @@ def own_skeleton_subject(tmp_path_factory):
 def test_show_pose_fits_a_frame_as_ik_does_on_a_subject_of_one_s_own_skeleton(own_skeleton_subject):
     # `show pose TAKE.c3d@N` started the IK afresh 120 frames before N: on CMU's own skeleton of subject 135,
     # calibrated as the README says for one's own model, a fresh start at frame 650 settled the right arm in
-    # another pose (56 mm RMS at frame 770, RWRA 209 mm off in the picture) where `ik` tracking the take from its
-    # first frame fits it within 5 mm. The picture is now the pose `ik` gives that frame.
+    # another pose (55 mm RMS at frame 770, RWRA 209 mm off in the picture) where `ik` tracking the take from its
+    # first frame fits it within 6 mm. The picture is now the pose `ik` gives that frame.
     import warnings
 
     from primctl.kinematics.body import Configurations, forward
@@ -108,9 +108,9 @@ def test_show_pose_fits_a_frame_as_ik_does_on_a_subject_of_one_s_own_skeleton(ow
                                        "this subject: a stream started there (primd, a take cut there) or found "
                                        "again there after a gap (MarkerIk::track) starts 50-90 mm off")
 def test_a_stream_started_mid_take_is_fitted_as_the_take_tracked_from_its_start(own_skeleton_subject):
-    # Started at frames 300, 650, 700, 1200 or 1500 of the take (every 50th tried), the first frame is fitted 55-89
-    # mm RMS off where the tracked take is 6-16 mm; the generic cmu41 set on the shipped model starts well at all
-    # 36. After every marker hid for frames 600-649, the take stays ~30 mm off for 75 frames (0.6 s).
+    # Started at frames 300, 450, 650, 700 or 1200 of the take (every 50th tried), the first frame is fitted 33-91
+    # mm RMS off where the tracked take is 7-17 mm; the generic cmu41 set on the shipped model starts well at all
+    # 36. After every marker hid for frames 600-649, the take stayed ~30 mm off for 75 frames (0.6 s).
     _, source, solved = own_skeleton_subject
     tracked = 1e3 * np.asarray(solved["rms"])
     started = {start: 1e3 * float(solve_markers(source.body, source.markers[start:start + 5])["rms"][0])

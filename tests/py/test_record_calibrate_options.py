@@ -128,18 +128,17 @@ def test_calibrate_frames_beyond_a_trial_say_the_file_s_own_numbering(tmp_path):
 
 
 def test_calibrate_says_which_segment_scales_sit_at_their_bounds(tmp_path):
-    # CMU's skeleton of 135 calibrated on its take: "segments scaled most: thorax x0.70", the scale held at
-    # calibration.min_scale (the fit wanted it shorter still), said as if it were the thorax's fitted length.
+    # CMU's skeleton of 135 calibrated on its take (with the sets' trunk markers placed as before): "segments scaled
+    # most: thorax x0.70", the scale held at calibration.min_scale (the fit wanted it shorter still), said as if it
+    # were the thorax's fitted length. Here bounds of +-5 % hold several of pig_static's segments.
     import json
 
-    model, markers = tmp_path / "135.urdf", tmp_path / "135.toml"
-    run_primctl("model", "from-asf", data.CAPTURES / "cmu_135.asf", "-o", model, "--markers", markers,
-                "--marker-set", "cmu41")
-    result = run_primctl("calibrate", data.capture("cmu_135_02"), "--frames", "0:1200", "--model", model,
-                         "--marker-set", markers, "-o", tmp_path / "s")
+    config = tmp_path / "bounds.toml"
+    config.write_text("[calibration]\nmin_scale = 0.95\nmax_scale = 1.05\n")
+    result = run_primctl("calibrate", STATIC, "--config", config, "-o", tmp_path / "s")
     summary = json.loads((tmp_path / "s" / "calibration.json").read_text())
-    held = {link for link, s in summary["segment_scales"].items() if s in (0.7, 1.4)}
-    assert "thorax" in held, summary["segment_scales"]
-    assert summary["scales_at_bounds"] == {link: ("calibration.min_scale" if summary["segment_scales"][link] == 0.7
-                                                  else "calibration.max_scale") for link in held}
-    assert "thorax x0.70 (held at calibration.min_scale)" in result.stderr, result.stderr
+    held = {link: "calibration.min_scale" if s < 1 else "calibration.max_scale"
+            for link, s in summary["segment_scales"].items() if s in (0.95, 1.05)}
+    assert len(held) >= 2 and summary["scales_at_bounds"] == held, (summary["segment_scales"], held)
+    said = re.findall(r"(\w+) x(\d\.\d\d)( \(held at calibration\.(?:min|max)_scale\))?", result.stderr)
+    assert said and all(bool(at) == (link in held) for link, _, at in said), said
