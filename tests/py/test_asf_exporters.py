@@ -5,12 +5,13 @@ naming the file, the line and the field (exit 3 on the command line)."""
 
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import numpy as np
 import pytest
 
-from amc_pieces import first_frames
+from amc_pieces import asf_in_radians, first_frames
 from conftest import run_primctl
 from primctl import data
 from primctl.kinematics.asf_urdf import skeleton_to_urdf
@@ -87,25 +88,10 @@ def test_a_skeleton_with_a_token_not_acclaims_is_refused_on_the_command_line(tmp
         assert "Traceback" not in result.stderr
 
 
-def _in_radians(text: str) -> str:
-    """The skeleton with `angle rad`: its axes, the root's orientation and its limits in radians."""
-    def axis(match):
-        values = [np.deg2rad(float(v)) for v in match.group(1).split()]
-        return "axis " + " ".join(f"{v:.12g}" for v in values) + " " + match.group(2)
-
-    def limit(match):
-        low, high = (w if "inf" in w else f"{np.deg2rad(float(w)):.12g}" for w in (match.group(1), match.group(2)))
-        return f"({low} {high})"
-
-    text = text.replace("angle deg", "angle rad")
-    text = re.sub(r"axis ([-\d.e+ ]+?)\s+(XYZ)", axis, text)
-    return re.sub(r"\(([-\d.e+inf]+) ([-\d.e+inf]+)\)", limit, text)
-
-
 def test_a_skeleton_in_radians_has_the_limits_and_axes_of_the_same_skeleton_in_degrees(tmp_path):
     # Its limits and axes were read as degrees: every joint held within a degree or two of its rest (the IK and
     # the virtual markers clamp to the limits), every bone's axes turned by a 57th of what the file says.
-    text = _in_radians(CMU_ASF)
+    text = asf_in_radians(CMU_ASF)
     assert "angle rad" in text and "(-2.7925268" in text
     radians = read_asf(_asf(tmp_path, text))
     degrees = read_asf(data.CMU / "86.asf")
@@ -122,7 +108,7 @@ def test_an_amc_in_radians_beside_its_radian_skeleton_is_posed_as_in_degrees(tmp
     from asf_orders import bone_positions
     folder = tmp_path / "rad"
     folder.mkdir()
-    _asf(folder, _in_radians(CMU_ASF))
+    _asf(folder, asf_in_radians(CMU_ASF))
     lines = []
     for line in first_frames(data.recording("86_01"), 20).splitlines():
         words = line.split()
@@ -223,10 +209,12 @@ def test_a_bones_translation_channels_that_move_it_are_warned_of(tmp_path, dofs)
 
 def test_the_subjects_skeleton_written_beside_an_ik_amc_scales_bones_named_with_a_comment(tmp_path):
     # (ik -o X.amc writes the ASF with the subject's lengths: a bone whose name line had a comment kept its length)
-    from primctl.kinematics.joint_files import scaled_asf_text
+    from primctl.kinematics.joint_files import asf_text
     path = _asf(tmp_path, CMU_ASF.replace("name lfemur", "name lfemur   # left thigh"))
     skeleton = read_asf(path)
-    scaled = read_asf(_asf(tmp_path, scaled_asf_text(skeleton, {"lfemur": 1.1}), "scaled.asf"))
+    longer = dataclasses.replace(skeleton.bones["lfemur"], length=skeleton.bones["lfemur"].length * 1.1)
+    scaled = read_asf(_asf(tmp_path, asf_text(dataclasses.replace(skeleton, bones={**skeleton.bones,
+                                                                                  "lfemur": longer})), "scaled.asf"))
     assert scaled.bones["lfemur"].length == pytest.approx(skeleton.bones["lfemur"].length * 1.1, rel=1e-5)
     assert scaled.bones["rfemur"].length == skeleton.bones["rfemur"].length
 
@@ -283,3 +271,52 @@ def test_an_amc_in_radians_that_says_degrees_is_warned_of(tmp_path):
         warnings.simplefilter("error")
         np.testing.assert_allclose(read_amc(told, skeleton=data.CMU / "86.asf").frames,
                                    read_amc(degrees, skeleton=data.CMU / "86.asf").frames, atol=1e-5)
+
+
+def _without(text: str, bones) -> str:
+    """The skeleton's text without the given leaf bones (their bonedata blocks and their places in :hierarchy), as
+    Vicon's and other exporters' skeletons come without fingers, thumbs or toes."""
+    for bone in bones:
+        name = text.index(f"name {bone}\n")
+        text = text[:text.rindex("begin", 0, name)] + text[text.index("end", name) + len("end"):]
+        text = re.sub(rf"^\s*\w+ {bone}\n", "", text, flags=re.M)  # (its own line: `lhand lfingers`)
+        text = re.sub(rf"^(\s*\w+(?: \w+)*) {bone}\b", r"\1", text, flags=re.M)  # (one of several: `lthumb`)
+    return text
+
+
+def test_a_skeleton_without_fingers_thumbs_or_toes_makes_the_reduced_model_and_poses_its_amc(tmp_path):
+    # model from-asf refused such a skeleton ("has no bone 'lfingers', which the body model leaves out ... --full"),
+    # and so did everything that builds the body of an AMC's own skeleton (show pose, retarget, generate), the advice
+    # naming an option show pose does not have: a bone the skeleton lacks is nothing to leave out.
+    lacking = ("lfingers", "rfingers", "lthumb", "rthumb", "ltoes", "rtoes")
+    text = _without(CMU_ASF, lacking)
+    skeleton = read_asf(_asf(tmp_path, text, "vicon.asf"))
+    assert read_asf(data.CMU / "86.asf").bones.keys() - skeleton.bones.keys() == set(lacking)
+    result = run_primctl("model", "from-asf", tmp_path / "vicon.asf", "-o", tmp_path / "vicon.urdf",
+                         "--markers", tmp_path / "vicon.toml", "--marker-set", "cmu41")
+    assert "48 joints + a 6-DoF floating base = 54 DoF" in result.stderr and "fixed:" not in result.stderr, \
+        result.stderr
+    amc = tmp_path / "vicon.amc"
+    amc.write_text("".join(line for line in first_frames(data.recording("86_01"), 130).splitlines(keepends=True)
+                           if line.split()[:1] not in ([b] for b in lacking)))
+    result = run_primctl("show", "pose", f"{amc}@120", "-o", tmp_path / "pose.png")
+    assert (tmp_path / "pose.png").exists() and "warning" not in result.stderr, result.stderr
+
+
+def test_a_skeleton_that_says_radians_but_holds_degrees_is_warned_of_naming_the_angle_line(tmp_path):
+    # `angle rad` over CMU's degrees was read without a word: lfemur's axis 0 0 20 became 20 radians (1146 degrees)
+    # and its limits (-160 20) radians, every joint of the model in effect free, its frames turned at random.
+    from primctl.mocap.errors import InputWarning
+    said = _asf(tmp_path, CMU_ASF.replace("angle deg", "angle rad"), "said.asf")
+    line = _line_of(CMU_ASF, "angle deg")
+    with pytest.warns(InputWarning, match=rf"said\.asf:{line}: the skeleton says its angles are radians, but "
+                                          r"\d+ of its axis angles and limits are beyond a turn "
+                                          r"\(bone lfemur's axis 0 0 20\)"):
+        read_asf(said)
+    result = run_primctl("model", "from-asf", said, "-o", tmp_path / "said.urdf")
+    assert f"said.asf:{line}: the skeleton says its angles are radians" in result.stderr, result.stderr
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InputWarning)  # a skeleton that is in radians is not warned of
+        read_asf(_asf(tmp_path, asf_in_radians(CMU_ASF), "radians.asf"))
+        read_asf(_asf(tmp_path, CMU_ASF, "degrees.asf"))

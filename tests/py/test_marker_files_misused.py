@@ -14,6 +14,8 @@ import pytest
 
 from conftest import run_primctl
 from primctl import data
+from primctl.kinematics.asf_urdf import metres_per_unit
+from primctl.mocap import read_asf
 from primctl.mocap.c3d_file import MAX_COORDINATE_M, read_c3d_points, write_c3d
 
 MOVEMENT = data.CMU.parent / "c3d" / "pig_movement.c3d"
@@ -164,14 +166,20 @@ def test_samples_no_capture_volume_holds_are_gaps_and_counted(tmp_path):
     assert json.loads((tmp_path / "r.json").read_text())["marker_error_mm"]["median"] < 100
 
 
-def test_an_unreadable_subject_summary_is_refused_rather_than_giving_a_generic_skeleton(tmp_path, subject):
+def test_an_unreadable_subject_summary_still_gives_the_subject_s_skeleton_not_a_generic_one(tmp_path, subject):
+    # The skeleton beside the AMC is the subject's model.urdf's (joint_files.body_skeleton); calibration.json, which
+    # it was once scaled from (and refused when unreadable, rather than giving the generic skeleton), is not read.
     folder = tmp_path / "pig"
     shutil.copytree(subject, folder)
     (folder / "calibration.json").write_text("{bad")
-    result = run_primctl("ik", MOVEMENT, "--subject", folder, "--report", tmp_path / "r.json", "-o", tmp_path / "j.amc",
-                         check=False)
-    assert result.returncode == 3 and "calibration.json" in result.stderr and "segment scales" in result.stderr
-    assert not (tmp_path / "j.amc").exists() and not (tmp_path / "r.json").exists()
+    run_primctl("ik", MOVEMENT, "--subject", folder, "--report", tmp_path / "r.json", "-o", tmp_path / "j.amc")
+    written, generic = read_asf(tmp_path / "j.asf"), read_asf(data.CMU / "86.asf")
+    scales = {bone: written.bones[bone].length / b.length for bone, b in generic.bones.items() if b.length > 0}
+    assert max(abs(s - 1) for s in scales.values()) > 0.05  # (the subject's bones, not subject 86's)
+    urdf = (folder / "model.urdf").read_text()
+    at = urdf.index('<joint name="ltibia_rx"')
+    tibia = np.array(urdf[urdf.index('xyz="', at) + 5:urdf.index('"', urdf.index('xyz="', at) + 5)].split(), float)
+    assert written.bones["lfemur"].length * metres_per_unit(written) == pytest.approx(np.linalg.norm(tibia), abs=1e-6)
 
 
 def test_an_asf_that_is_not_the_model_s_is_refused_before_the_ik(tmp_path):
@@ -290,3 +298,35 @@ def test_options_of_c3d_input_that_a_picture_would_not_use_are_refused_not_ignor
                 tmp_path / "s.png")
     run_primctl("show", "pose", f"{STATIC}@10", "--up-axis", "z", "-o", tmp_path / "c.png")
     assert (tmp_path / "s.png").exists() and (tmp_path / "c.png").exists()
+
+
+def test_a_shipped_set_on_a_model_whose_link_frames_are_not_the_shipped_model_s_is_warned_of(tmp_path):
+    # A shipped set's offsets are in the shipped model's link frames (subject 86's ASF axes). On a model made by
+    # `model from-bvh` from a BVH file of CMU's bone names (its links in the world's axes at rest), `--marker-set
+    # plug-in-gait` was taken without a word: its elbow markers sat 38 cm from the elbows and the calibration moved
+    # them there. On a model of another CMU skeleton (the same axes) the set is only generic, and not warned of.
+    run_primctl("ik", MOVEMENT, "--report", tmp_path / "r.json", "-o", tmp_path / "fit.bvh")
+    run_primctl("model", "from-bvh", tmp_path / "fit.bvh", "-o", tmp_path / "bvh.urdf")
+    result = run_primctl("ik", MOVEMENT, "--model", tmp_path / "bvh.urdf", "--marker-set", "plug-in-gait",
+                         "--report", tmp_path / "b.json")
+    assert re.search(r"warning: .*bvh\.urdf: the plug-in-gait set's offsets are in the shipped model's link frames, "
+                     r"and \d+ of the links it is on are turned from them here \(up to \d+ degrees: \w+\)",
+                     result.stderr), result.stderr
+    run_primctl("model", "from-asf", data.CAPTURES / "cmu_135.asf", "-o", tmp_path / "135.urdf")
+    alike = run_primctl("ik", MOVEMENT, "--model", tmp_path / "135.urdf", "--marker-set", "plug-in-gait",
+                        "--report", tmp_path / "c.json")
+    assert "link frames" not in alike.stderr, alike.stderr
+    shipped = run_primctl("ik", MOVEMENT, "--model", data.CMU.parent / "models" / "cmu86.urdf", "--marker-set",
+                          "plug-in-gait", "--report", tmp_path / "d.json")
+    assert "link frames" not in shipped.stderr, shipped.stderr
+
+
+def test_a_marker_set_whose_every_weight_is_0_is_refused_naming_it(tmp_path):
+    # Every frame showed all 39 markers, and ik said "no frame has the 4 markers of the set the IK needs".
+    weightless = tmp_path / "weightless.toml"
+    weightless.write_text((data.CMU.parent / "models" / "cmu86_plug-in-gait.toml").read_text()
+                          .replace("weight = 1\n", "weight = 0\n"))
+    result = run_primctl("ik", MOVEMENT, "--model", data.CMU.parent / "models" / "cmu86.urdf", "--marker-set",
+                         weightless, "--report", tmp_path / "r.json", check=False)
+    assert result.returncode == 3, result.stderr
+    assert "weightless.toml: every marker has weight 0" in result.stderr and "no frame has" not in result.stderr

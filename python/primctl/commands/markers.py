@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 
 import numpy as np
 
@@ -14,18 +15,14 @@ from primctl.commands.errors import CommandError
 from primctl.commands.inputs import body_options, option_inputs
 from primctl.config import load_config
 from primctl.kinematics.fitting import check_solved, fit_report, solve_markers
-from primctl.kinematics.joint_files import amc_skeleton_path, check_skeleton, write_amc, write_ik_bvh, \
-    write_joint_csv
-from primctl.kinematics.markerset import MarkerSetError
-from primctl.kinematics.subject import (SUMMARY_FILE, calibrate_body, load_subject, subject_files, write_subject,
-                                        write_summary)
+from primctl.kinematics.joint_files import amc_skeleton_path, body_skeleton, write_amc, write_ik_bvh, write_joint_csv
+from primctl.kinematics.subject import calibrate_body, load_subject, subject_files, write_subject, write_summary
 from primctl.mocap.captures import is_marker_capture
 from primctl.mocap import CMU_FRAME_RATE, read_asf
 from primctl.mocap.c3d_file import read_subject_measurements
-from primctl.mocap.errors import MocapFormatError
+from primctl.mocap.errors import MocapFormatError, warn_input
 from primctl.outputs import atomic_output
 from primctl.printable import shown
-from primctl.tomlfile import is_finite_number
 from primctl.sources.files import Recording
 
 JOINT_OUTPUTS = (".csv", ".amc", ".bvh")
@@ -40,21 +37,8 @@ def _worst(per_marker: dict, count: int = 3) -> str:
     return ", ".join(f"{n} {e:.1f} mm" for e, n in ranked)
 
 
-def _subject_scales(subject) -> dict[str, float]:
-    """The segment scales a calibrated subject was made with (its summary), none for a plain model."""
-    if subject is None:
-        return {}
-    path = os.path.join(subject, SUMMARY_FILE)
-    try:
-        with open(path, encoding="utf-8") as handle:
-            scales = json.load(handle).get("segment_scales")
-        if not isinstance(scales, dict) or not all(is_finite_number(v) and v > 0 for v in scales.values()):
-            raise ValueError("no segment_scales table of positive numbers")
-        return {str(k): float(v) for k, v in scales.items()}
-    except (OSError, ValueError, AttributeError) as error:
-        # Without the scales the ASF written beside the AMC would have the generic bone lengths, not the subject's.
-        raise MarkerSetError(f"{path}: the calibrated subject's segment scales cannot be read "
-                             f"({getattr(error, 'strerror', None) or error}); calibrate the subject again") from None
+def _scale_said(link: str, scale: float, at_bounds: dict[str, str]) -> str:
+    return f"{link} x{scale:.2f}" + (f" (held at {at_bounds[link]})" if link in at_bounds else "")
 
 
 def _c3d_recording(path, markers) -> Recording:
@@ -72,6 +56,9 @@ def cmd_ik(args) -> int:
     if args.output and not args.output.lower().endswith(JOINT_OUTPUTS):
         raise CommandError(f"-o {args.output}: joint angles are written as .csv, .amc or .bvh")
     amc = args.output is not None and args.output.lower().endswith(".amc")
+    if args.asf is not None and not (args.output and args.output.lower().endswith((".amc", ".bvh"))):
+        raise CommandError(f"--asf {args.asf}: the skeleton of -o .amc or .bvh, and "
+                           f"{'-o ' + args.output + ' is neither' if args.output else 'no -o is given'}")
     refuse_overwriting_inputs(option_inputs(args, [("recording", args.file)]),
                               [("--report", args.report), ("-o", args.output),
                                ("-o's skeleton (the .asf beside the .amc)",
@@ -84,9 +71,9 @@ def cmd_ik(args) -> int:
         if args.asf is None and body.model.name != "cmu86":
             raise CommandError(f"-o {os.path.splitext(args.output)[1]} needs --asf, the skeleton the model was made "
                                f"from")
-        skeleton = read_asf(args.asf or data.CMU / "86.asf")
-        check_skeleton(skeleton, body.joint_names)  # before the IK: a wrong --asf is said at once
-        scales = _subject_scales(args.subject)
+        # The ASF's layout and axes with the bones the IK solves with (a subject's, placed joints too); before the
+        # IK: a wrong --asf is said at once.
+        skeleton = body_skeleton(read_asf(args.asf or data.CMU / "86.asf"), body)
     ik = config.ik.to_core()
     solved = solve_markers(body, recording.markers, ik)
     held = "the AMC holds the last solved pose there" if skeleton is not None else "left empty in the CSV"
@@ -106,10 +93,10 @@ def cmd_ik(args) -> int:
              f"{error['p95']} mm; worst markers {_worst(report['per_marker_error_mm'])}")
     # The joint angles first, the report last: a report on disk means the run is whole.
     if args.output and skeleton is not None and args.output.lower().endswith(".bvh"):
-        write_ik_bvh(args.output, skeleton, body.joint_names, solved, scales, recording.frame_rate)
+        write_ik_bvh(args.output, skeleton, body.joint_names, solved, recording.frame_rate)
         progress(f"wrote {args.output} (on {shown(skeleton.path)} with the subject's bone lengths)")
     elif args.output and skeleton is not None:
-        asf = write_amc(args.output, skeleton, body.joint_names, solved, scales)
+        asf = write_amc(args.output, skeleton, body.joint_names, solved)
         progress(f"wrote {args.output} with its skeleton {asf}")
         if recording.frame_rate != CMU_FRAME_RATE:
             rate = f"{recording.frame_rate:g}"
@@ -126,6 +113,25 @@ def cmd_ik(args) -> int:
     return 0
 
 
+# A static trial's markers stay within this of where they stand (pig_static's: 2 mm at the 95th percentile; the CMU
+# take's first second of martial arts 78 mm, its first 10 s 1 m).
+STILL_MM = 50.0
+
+
+def _check_still(path, markers: np.ndarray, frames: tuple[int, int]) -> None:
+    """A warning when a trial given as static moves: half its markers farther than STILL_MM from where they stand
+    (their median place) in more than 5 % of the frames."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # (a marker never seen: all NaN)
+        away = np.linalg.norm(markers - np.nanmedian(markers, axis=0), axis=2)
+        moved = 1e3 * float(np.nanmedian(np.nanpercentile(away, 95, axis=0)))
+    if np.isfinite(moved) and moved > STILL_MM:
+        warn_input(path, None, f"--static, but the markers of frames {frames[0]}:{frames[1]} move: half of them "
+                               f"leave where they stand by more than {moved:.0f} mm (a static trial's stay within "
+                               f"{STILL_MM:g} mm); the standing prior holds the legs, spine and neck toward the "
+                               f"standing pose through the motion: calibrate a movement without --static")
+
+
 def cmd_calibrate(args) -> int:
     refuse_overwriting_inputs(option_inputs(args, [("trial", args.trial)]),
                               [("-o", path) for path in subject_files(args.output)])
@@ -136,10 +142,15 @@ def cmd_calibrate(args) -> int:
     body = recording.body
     start, asked = args.frames or (0, None)
     end = recording.frames if asked is None else min(asked, recording.frames)
+    frames = f"--frames {start}:{'' if asked is None else asked}"
     if start >= end:
-        raise CommandError(f"--frames {start}:{'' if asked is None else asked}: {args.trial} has {recording.frames} "
-                           f"frames")
+        raise CommandError(f"{frames}: {args.trial} has {recording.frames} frames ({recording.frames_said(start)})")
+    if asked is not None and asked > end:
+        warn_input(args.trial, None, f"{frames} goes beyond its {recording.frames} frames "
+                                     f"({recording.frames_said()}): fitted on {start}:{end}")
     ik = config.ik.to_core()
+    if args.static:
+        _check_still(args.trial, recording.markers[start:end], (start, end))
     seen = np.isfinite(recording.markers[start:end]).all(axis=2).sum(axis=1)
     if not (seen >= ik.min_markers).any():
         raise MocapFormatError(args.trial, None, f"no frame of {start}:{end} has the {ik.min_markers} markers of the "
@@ -150,6 +161,11 @@ def cmd_calibrate(args) -> int:
                                                if args.trial.lower().endswith(".c3d") else {}),  # (TRC: none)
                                  source=os.fspath(args.trial))
     summary = calibration.summary(os.fspath(args.trial), (start, end), body)
+    # A scale the bounds held is not the segment's fitted length: the fit wanted it beyond.
+    bounds = {"calibration.min_scale": config.calibration.min_scale,
+              "calibration.max_scale": config.calibration.max_scale}
+    summary["scales_at_bounds"] = {link: name for link, scale in calibration.link_scales.items()
+                                   for name, bound in bounds.items() if abs(scale - bound) < 1e-6}
     write_subject(args.output, calibration, summary)
     # What the written subject gives with the IK every other command runs (tracking the trial from its first
     # frame), next to the fit's own figure (its poses refined with the model over the rounds): they differ when
@@ -169,5 +185,5 @@ def cmd_calibrate(args) -> int:
              f"subject over these frames: {_mm(checked['marker_error_mm']['median'])} / "
              f"{_mm(checked['marker_error_mm']['p95'])} mm); markers moved "
              f"most: {', '.join(f'{n} {d:.0f} mm' for d, n in moved)}; segments scaled most: "
-             f"{', '.join(f'{k} x{v:.2f}' for k, v in scales)}")
+             f"{', '.join(_scale_said(k, v, summary['scales_at_bounds']) for k, v in scales)}")
     return 0
