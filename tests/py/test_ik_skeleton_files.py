@@ -35,6 +35,19 @@ def _farthest(ours: dict, theirs: dict) -> tuple[float, str]:
     return max((float(np.linalg.norm(ours[name] - theirs[name], axis=1).max()), name) for name in theirs)
 
 
+def _assert_the_amc_replays_the_fit(take, subject, tmp_path):
+    """ik -o fit.amc of the take with the subject: the AMC read with the ASF written beside it poses every link
+    within 0.2 mm of the fit's."""
+    run_primctl("ik", take, "--subject", subject, "--report", tmp_path / "ik.json", "-o", tmp_path / "fit.amc")
+    skeleton = read_asf(tmp_path / "fit.asf")
+    replayed = body_from_skeleton(skeleton)
+    posed = forward(replayed, motion_configurations(read_amc(tmp_path / "fit.amc", skeleton=skeleton), replayed,
+                                                    skeleton))[0]
+    _, fitted = _fit(take, subject)
+    distance, link = _farthest(fitted, _links(replayed, posed))
+    assert distance < 2e-4, f"{link} {1000 * distance:.1f} mm from the fit"
+
+
 @pytest.fixture(scope="module")
 def static_subject(tmp_path_factory):
     """pig_static calibrated as a static trial: the hips placed at Plug-in Gait's centres (calibration.json's
@@ -48,14 +61,7 @@ def test_the_amc_of_a_static_trial_s_subject_replays_the_fit_where_its_hips_were
     # Before: the ASF beside the AMC took calibration.json's segment scales alone, so the hips a static trial places
     # (a joint moved, not a bone scaled) were lost: every bone of both legs replayed 38-40 mm from the fit.
     take = data.capture("pig_movement")
-    run_primctl("ik", take, "--subject", static_subject, "--report", tmp_path / "ik.json", "-o", tmp_path / "fit.amc")
-    skeleton = read_asf(tmp_path / "fit.asf")
-    replayed = body_from_skeleton(skeleton)
-    posed = forward(replayed, motion_configurations(read_amc(tmp_path / "fit.amc", skeleton=skeleton), replayed,
-                                                    skeleton))[0]
-    _, fitted = _fit(take, static_subject)
-    distance, link = _farthest(fitted, _links(replayed, posed))
-    assert distance < 2e-4, f"{link} {1000 * distance:.1f} mm from the fit"
+    _assert_the_amc_replays_the_fit(take, static_subject, tmp_path)
 
 
 def test_the_bvh_of_a_static_trial_s_subject_poses_every_bone_where_the_fit_does(tmp_path, static_subject):
@@ -115,14 +121,7 @@ def test_the_amc_s_skeleton_is_the_subject_s_model_as_edited_not_its_calibration
     longer = " ".join(f"{1.2 * float(v):.12g}" for v in urdf[origin:end].split())
     (subject / "model.urdf").write_text(urdf[:origin] + longer + urdf[end:])
     (subject / "calibration.json").unlink()
-    run_primctl("ik", take, "--subject", subject, "--report", tmp_path / "ik.json", "-o", tmp_path / "fit.amc")
-    skeleton = read_asf(tmp_path / "fit.asf")
-    replayed = body_from_skeleton(skeleton)
-    posed = forward(replayed, motion_configurations(read_amc(tmp_path / "fit.amc", skeleton=skeleton), replayed,
-                                                    skeleton))[0]
-    _, fitted = _fit(take, subject)
-    distance, link = _farthest(fitted, _links(replayed, posed))
-    assert distance < 2e-4, f"{link} {1000 * distance:.1f} mm from the fit"
+    _assert_the_amc_replays_the_fit(take, subject, tmp_path)
 
 
 @pytest.mark.parametrize("output", [None, "fit.csv"])
