@@ -127,8 +127,9 @@ def test_the_c3d_of_a_take_learns_into_the_knowledge_base_of_its_amc(amc_kb, sub
     assert scale_after == scale == pytest.approx(np.pi / 180)
     assert _history(after[:len(before)]) == _history(before)  # nothing learned is lost
     # The same take through the markers: most of its segments fall in the primitive of the AMC's segment at the
-    # same time (measured 7 of 10, 6 before the trunk markers' places; 0 of 10 with the IK's channels taken in their
-    # own order, 10 of 10 for the AMC learned again), and some are recognised into primitives the AMC formed.
+    # same time (measured 7 of 10 with the trunk and head markers' places, as with the trunk's alone, 6 before them; 0
+    # of 10 with the IK's channels taken in their own order, 10 of 10 for the AMC learned again), and some are
+    # recognised into primitives the AMC formed.
     same, recognised, added = _alike(after, before)
     assert len(added) >= 8 and 2 * same >= len(added) and recognised >= 1, (same, recognised, _history(after))
 
