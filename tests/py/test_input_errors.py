@@ -23,6 +23,7 @@ from primctl import cli
 from primctl.commands import knowledge
 from primctl.config import ConfigError, load_config
 from primctl.mocap import MocapFormatError, read_amc, read_asf, read_bvh
+from primctl.mocap.errors import InputWarning
 from primctl.printable import shown
 
 CMU = REPO / "python/primctl/data/cmu"
@@ -134,9 +135,14 @@ def test_asf_angle_unit_that_is_neither_degrees_nor_radians_is_refused(tmp_path,
 @pytest.mark.parametrize("unit, degrees", [("DEG", True), ("Degree", True), ("degrees", True), ("rad", False),
                                            ("Radian", False), ("RADIANS", False)])
 def test_asf_angle_unit_spellings(tmp_path, unit, degrees):
+    # 86.asf's angles are degrees: said to be radians, they are read as radians and warned of as degree values.
     path = tmp_path / "unit.asf"
     path.write_text((CMU / "86.asf").read_text().replace("angle deg", f"angle {unit}", 1))
-    assert read_asf(path).angles_in_degrees is degrees
+    if degrees:
+        assert read_asf(path).angles_in_degrees is True
+    else:
+        with pytest.warns(InputWarning, match=r"unit.asf:8: the skeleton says its angles are radians"):
+            assert read_asf(path).angles_in_degrees is False
 
 
 @pytest.mark.parametrize("frame_time", ["nan", "0", "-0.01", "inf", "1e-300"])
