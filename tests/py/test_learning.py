@@ -91,3 +91,44 @@ def test_recognition_while_moving_and_predictions_reach_the_segments_and_the_rep
     report = learning_report(run, run.segments)
     assert [r["recognizing"] for r in report["segments"]] == [s.recognizing for s in run.segments]
     assert [r["predicted"] for r in report["segments"]] == [s.predicted for s in run.segments]
+
+
+def test_a_recording_s_first_primitive_follows_no_other_recording_s_last():
+    # Each recording is a demonstration of its own: its first segment placed in a primitive makes no transition
+    # from the primitive the recording before ended in. Before, the run chained them (86_01's last walk to 86_09's
+    # first segment, an edge of probability 1 that `sequence` walked through), and a knowledge base continued the
+    # chain into the next session.
+    run = LearningRun(Config())
+    first = run.learn(read_amc(data.recording("86_01")), "86_01")
+    assert run.last_primitive > 0  # the first recording ends in a primitive: there is a chain to break
+    second = run.learn(read_amc(data.recording("86_09")), "86_09")
+    placed = [e["segment"] for e in second if e["kind"] == "segment" and e["node"] > 0]
+    transitions = [e for e in second if e["kind"] == "transition"]
+    assert placed and transitions  # the second recording has transitions of its own
+    assert all(e["segment"] != placed[0] for e in transitions), "the first placed segment made a transition"
+    assert sum(edge.count for edge in run.graph.edges) == sum(
+        1 for events in (first, second) for e in events if e["kind"] == "transition")
+
+
+def test_a_live_session_continuing_a_knowledge_base_follows_no_primitive_of_the_session_before(tmp_path):
+    # The state the live engine starts from (the controller's start.state): the tree and graph learned, and no last
+    # primitive, so that its first segment placed in a primitive makes no transition from where the knowledge base's
+    # last session or recording ended (before, the start state carried that primitive on).
+    from primctl.live.controller import Session
+    from primctl.pipeline.runs import learn_files
+    from primctl.sources import open_source
+
+    kb = tmp_path / "kb.sqlite"
+    _, _, handle = learn_files([data.recording("86_01")], Config(), kb_path=str(kb), quiet=True)
+    learned = handle.restore()
+    handle.close()
+    assert learned.last_primitive > 0  # the knowledge base ends in a primitive: there is a chain to break
+    session = Session("memq://", Config(), recording=open_source(data.recording("86_09")), kb_path=str(kb))
+    session._fit_knowledge_base()
+    try:
+        session._open_knowledge_base(str(tmp_path))
+        state = _core.SnapshotReader().read(session.start_state)
+    finally:
+        session.kb.close()
+    assert state["last_primitive"] == -1
+    assert state["next_segment"] == learned.next_segment and len(state["nodes"]) == len(learned.tree.nodes)

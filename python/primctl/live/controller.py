@@ -20,7 +20,7 @@ from primctl.live.engine_config import DEFAULT_PREFIX, engine_config_text
 from primctl.live.lcm_messages import decoded_or_none, marker_positions
 from primctl.kb.reports import LIVE_SOURCE
 from primctl.kb.store import check_compatible, config_dict, open_knowledge_base
-from primctl.pipeline.learning import SegmentRecord, learner_settings
+from primctl.pipeline.learning import NO_PRIMITIVE, SegmentRecord, learner_settings
 from primctl.live import names
 from primctl.live.engine_process import EngineError, EngineProcess
 from primctl.live.receive_buffer import receiving_url, small_buffer_note
@@ -445,8 +445,8 @@ class Session:
         extra = ""
         if restored is not None:
             state_path = os.path.join(folder, "start.state")
-            self.start_state = _core.write_snapshot(restored.tree, restored.graph, restored.last_primitive,
-                                                    restored.next_segment)
+            # a session is a demonstration of its own: its first primitive follows none (pipeline.learning)
+            self.start_state = _core.write_snapshot(restored.tree, restored.graph, NO_PRIMITIVE, restored.next_segment)
             with open(state_path, "wb") as handle:
                 handle.write(self.start_state)
             extra = f"state_file = {state_path}\n"

@@ -27,6 +27,13 @@ def learner_settings(motion: Motion, config: Config, segmentation=None, order=No
         tree=config.tree.to_core(), recognition=config.recognition.to_core())
 
 
+# Each recording (each file learned, each session of the live engine) is a demonstration of its own: its first
+# primitive follows none, so the graph learns no transition from the primitive the one before ended in (the end of
+# 86_01 to the start of 86_09 was an edge of probability 1, which `sequence` walked through). The run and the
+# knowledge base still record the last primitive (`last_primitive`); the next recording or session does not follow it.
+NO_PRIMITIVE = -1
+
+
 def event_dict(event: _core.Event, source: str) -> dict:
     kind = EVENT_NAMES[event.kind]
     out = {"kind": kind, "source": source, "segment": event.segment}
@@ -102,7 +109,7 @@ class LearningRun:
                                   motion.channel_names, skeleton_of(motion))
         if self.tree is None:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
-        return _core.Learner(settings, self.tree, self.graph, self.last_primitive, self.next_segment)
+        return _core.Learner(settings, self.tree, self.graph, NO_PRIMITIVE, self.next_segment)
 
     def _handler(self, source: str, on_step, new_events: list[dict]):
         by_number = {s.number: s for s in self.segments}
@@ -155,7 +162,7 @@ class LearningRun:
         settings = self._in_order(learner_settings(None, self.config, segmentation), channel_names)
         if self.tree is None:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
-        learner = _core.Learner(settings, self.tree, self.graph, self.last_primitive, self.next_segment)
+        learner = _core.Learner(settings, self.tree, self.graph, NO_PRIMITIVE, self.next_segment)
         return self._learn_frames(learner, frames, source, on_step, on_progress, chunk)
 
     def _learn_frames(self, learner, frames, source: str, on_step, on_progress, chunk: int) -> list[dict]:
@@ -181,7 +188,7 @@ class LearningRun:
         ik = ik_settings or self.config.ik.to_core()
         if self.tree is None:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
-        markers = _core.MarkerLearner(body.model, ik, settings, self.tree, self.graph, self.last_primitive,
+        markers = _core.MarkerLearner(body.model, ik, settings, self.tree, self.graph, NO_PRIMITIVE,
                                       self.next_segment)
         learner = markers.learner
         new_events: list[dict] = []
