@@ -121,8 +121,8 @@ def test_the_trunk_markers_sit_where_a_real_trunk_has_its_landmarks(subject, nam
     # and STRN 40 % up the thorax: C7 below the acromion markers, the sternum 7 cm long; every calibration moved
     # them 6-11 cm and bent the trunk to hold them. Now C7 and CLAV are placed from the lowerneck's top, STRN at
     # the thorax's start (markerset._TRUNK). The head markers sat 60 % up the head bone, the front ones 10 cm above
-    # C7 and level with the back ones, and the calibration stretched the neck to its bound; now at its end, the
-    # front ones 3 cm above it and the back ones 3 cm below (markerset._SIDE).
+    # C7 and level with the back ones, and the calibration stretched the CMU take's neck to its bound; now at its
+    # end, the front ones 3 cm above it and the back ones 3 cm below (markerset._SIDE).
     skeleton = read_asf(SKELETONS[subject])
     _, markers = _rest(skeleton, name)
     heights = _trunk_heights(markers, body_axes(rest_geometry(skeleton))[1])

@@ -108,10 +108,10 @@ def rest_geometry(skeleton: AsfSkeleton) -> dict[str, tuple[np.ndarray, np.ndarr
 # starts. The elbow marker (ELB) is placed by its own rule, on the lateral epicondyle (_lateral_epicondyle). The head
 # markers sit on a headband, the front ones (FHD, at the temples) higher than the back ones (BHD): on both bundled
 # real captures FHD is 18.5 cm above C7 and 5-6 cm above BHD (the markers' median heights over the first second). A
-# CMU skeleton's neck is short for that: at 60 % up the head bone, as they were, the front markers sat 10 cm above
-# C7 and the calibration stretched the neck to its scale bound (x1.40) on both captures; at the head bone's end, 3 cm
-# above and below it, FHD sits 16 cm above C7 on subject 86 and the neck comes to x1.25 (pig_static x1.19;
-# docs/kinematics.md).
+# CMU skeleton's neck is short for that: at 60 % up the head bone, as they were, the front markers sat 10 cm above C7
+# and the calibration stretched the neck to its scale bound on the CMU take (x1.40; pig_static x1.36); at the head
+# bone's end, 3 cm above and below it, FHD sits 16 cm above C7 on subject 86 and the neck comes to x1.25 (pig_static
+# x1.19; docs/kinematics.md).
 _SIDE = {
     "FHD": ("head", 1.0, 0.07, 0.03, 0.08), "BHD": ("head", 1.0, 0.07, -0.03, -0.08),
     "SHO": ("clavicle", 1.0, 0.0, 0.05, 0.0), "UPA": ("humerus", 0.5, 0.0, 0.035, -0.03),
