@@ -44,6 +44,7 @@ from primctl.evaluation.joint_angles import GROUPS, angle_differences
 from primctl.kinematics.body import Body, Configurations, body_from_skeleton, forward, motion_configurations
 from primctl.kinematics.fitting import fit_report, solve_markers
 from primctl.kinematics.markerset import MARKER_SETS, marker_set
+from primctl.kinematics.rotations import rotation_angle_deg
 from primctl.kinematics.subject import ARM_CENTRES, THORAX_MARKERS, arm_centre_settings, calibrate_body
 from primctl.mocap import read_amc
 from primctl.mocap.asf import read_asf
@@ -100,8 +101,7 @@ def humeri_by_elbow(ours: np.ndarray, our_links: list[str], reference: np.ndarra
     for side in "lr":
         a = ours[:, our_links.index(side + "humerus"), :3, :3]
         b = reference[:, reference_links.index(side + "humerus"), :3, :3]
-        relative = np.einsum("nji,njk->nik", a, b)
-        angle = np.rad2deg(np.arccos(np.clip((np.trace(relative, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+        angle = rotation_angle_deg(a, b)
         for label, chosen in (("straight", flexion[side] < 45), ("bent", flexion[side] >= 45)):
             if chosen.any():
                 out.append(f"{side}humerus {label} ({int(chosen.sum())} frames) {np.median(angle[chosen]):.1f}")
@@ -170,9 +170,7 @@ def thorax_frame_and_bone(ours: np.ndarray, our_links: list[str], our_rest: np.n
         at_rest = rest[k, :3, :3].T @ (rest[neck, :3, 3] - rest[k, :3, 3])
         return np.einsum("nij,j->ni", frames[:, k, :3, :3], at_rest), at_rest
     (a, rest_a), (b, rest_b) = bone(ours, our_links, our_rest), bone(reference, reference_links, reference_rest)
-    relative = np.einsum("nji,njk->nik", _rotations(ours, our_links, "thorax"),
-                         _rotations(reference, reference_links, "thorax"))
-    frame = np.rad2deg(np.arccos(np.clip((np.trace(relative, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    frame = rotation_angle_deg(_rotations(ours, our_links, "thorax"), _rotations(reference, reference_links, "thorax"))
     return (f"frame {np.median(frame):.1f}, bone {np.median(_angle(a, b)):.1f}; the skeletons' thorax bones "
             f"{_angle(rest_a[None], rest_b[None])[0]:.1f} apart at rest")
 

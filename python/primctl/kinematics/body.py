@@ -13,7 +13,7 @@ from primctl.kinematics.asf_urdf import (REDUCED_EXCLUDED_BONES, axis_frame, met
                                          rotation_order, skeleton_to_urdf)
 from primctl.kinematics.bvh_urdf import ROTATIONS, hierarchy_to_urdf, joint_rotation, length_unit, upright
 from primctl.kinematics.markerset import DEFAULT_MARKER_SET, MarkerSetError, default_marker_set, read_marker_set
-from primctl.kinematics.rotations import euler_angles_by_axis
+from primctl.kinematics.rotations import euler_angles_by_axis, rotation_angle_deg
 from primctl.kinematics.urdf_text import read_urdf_text
 from primctl.mocap import Motion
 from primctl.mocap.errors import MocapFormatError, warn_input
@@ -106,8 +106,7 @@ def _say_other_link_frames(model, marker_set: str, urdf_path) -> None:
     turned = {}
     for link in dict.fromkeys(m.link for m in model.markers):
         if link in links[0]:
-            a, b = (r[names.index(link), :3, :3] for r, names in zip(rest, links))
-            angle = float(np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1.0, 1.0))))
+            angle = float(rotation_angle_deg(*(r[names.index(link), :3, :3] for r, names in zip(rest, links))))
             if angle > OTHER_FRAME_DEG:
                 turned[link] = angle
     if turned:

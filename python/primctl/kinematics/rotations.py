@@ -74,6 +74,13 @@ def heading_about_y(rotation: np.ndarray) -> float:
     return float(2 * np.arctan2(r[0, 2] - r[2, 0], 1 + r[0, 0] + r[1, 1] + r[2, 2]))
 
 
+def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The angle (degrees) of the rotation between rotation matrices a and b (3, 3) or (..., 3, 3): how far the
+    frame b is turned from a."""
+    relative = np.einsum("...ji,...jk->...ik", np.asarray(a, float), np.asarray(b, float))
+    return np.degrees(np.arccos(np.clip((np.trace(relative, axis1=-2, axis2=-1) - 1) / 2, -1.0, 1.0)))
+
+
 def rotation_taking_z_to(v: np.ndarray) -> np.ndarray:
     """A rotation whose z axis points along v."""
     z = np.asarray(v, dtype=float) / np.linalg.norm(v)

@@ -91,13 +91,14 @@ class Recording:
             "prefix": points.prefix, "extra_points": len(points.extra), "up_axis": up_axis, "up_axis_from": told_by,
             "gap_fraction": recording.gap_fraction(), "gaps": recording.gaps}
 
-    def frames_said(self, frame: int | None = None) -> str:
+    def frames_said(self, frame: int | None = None, index: str = "") -> str:
         """Its frames as messages count them, "0..N-1", with a C3D file's own numbering where it has one ("; the
-        file numbers them 695 to 1017"), and where `frame` of that numbering is (": its frame 700 is 5")."""
+        file numbers them 695 to 1017"), and where `frame` of that numbering is (": its frame 700 is 5", the index
+        written after `index`: "@" gives "@5", as show pose takes it)."""
         said = f"0..{self.frames - 1}"
         if self.first_frame is not None:
             last = self.first_frame + self.frames - 1
-            where = (f": its frame {frame} is {frame - self.first_frame}"
+            where = (f": its frame {frame} is {index}{frame - self.first_frame}"
                      if frame is not None and self.first_frame <= frame <= last else "")
             said += f"; the file numbers them {self.first_frame} to {last}{where}"
         return said

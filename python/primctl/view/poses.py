@@ -157,8 +157,8 @@ def _check_frame(path, frame, recording) -> None:
     if recording.frames == 0:
         raise MocapFormatError(path, None, "has no frames: no pose to draw")
     if frame >= recording.frames:
-        said = recording.frames_said(frame).replace(f": its frame {frame} is ", f": its frame {frame} is @")
-        raise ValueError(f"{path}: has {recording.frames} frames ({said}), asked for frame {frame}")
+        raise ValueError(f"{path}: has {recording.frames} frames ({recording.frames_said(frame, '@')}), asked for "
+                         f"frame {frame}")
 
 
 def primitive_poses(kb_path, primitive: int, body: Body | None = None) -> Poses:
