@@ -1,4 +1,4 @@
-"""Retargeting the bundled CMU recordings to each supported robot, on one core, and learning on TALOS.
+"""Retargeting the bundled CMU recordings to each supported robot, on one core, and learning on each.
 
     .venv/bin/python benchmarks/bench_retarget.py [--robots talos,g1] [--no-learning]
 
@@ -8,8 +8,9 @@ kinematics included, the recording's reading and the human configurations not), 
 key-body position error after scaling (distance of each robot key body to its scaled human target; median,
 p95), joint values outside position limits, frame-to-frame steps beyond velocity limits, floor penetration (the
 deepest sole point below the floor) and planted-foot sliding (per contact, how far the robot foot moved while
-planted; mean, max). Then `primctl learn --robot talos` against the human model on the same recordings:
-V-measure, motion types learned, recognition (evaluation/ as primctl eval computes them).
+planted; mean, max). Then `primctl learn --robot R` for each robot against the human model on the same
+recordings, in three orders, with a segment's mirror image (the robot's: its URDF's geometry) and without: V-measure,
+motion types learned, recognition (evaluation/ as primctl eval computes them).
 """
 
 from __future__ import annotations
@@ -71,33 +72,61 @@ def bench_robot(name: str, humans: dict) -> tuple[dict, dict]:
     return figures, {recording: m for recording, m in zip(humans, motions)}
 
 
-def learning(robot_name: str | None, truths, recordings, config: Config | None = None) -> str:
-    config = config or Config()
+ORDERS = {"default": [0, 1, 2, 3], "reversed": [3, 2, 1, 0], "interleaved": [0, 2, 1, 3]}
+
+
+def learning(robot, truths, recordings, motions: dict | None = None, mirror: int = 1) -> dict:
+    """Learning the recordings in their order (primctl learn's LearningRun, default settings but tree.mirror):
+    on the human model (robot None) or in `robot`'s joint space, from `motions` (recording -> RobotMotion). Its
+    figures: V-measure, types learned and of how many, boundary recall and precision, groups, recognition."""
+    config = Config()
+    config.tree.mirror = mirror
     run = LearningRun(config)
     spans = []
-    robot = load_robot(robot_name) if robot_name else None
     joints = learned_joints(robot) if robot else None
     for name in recordings:
         first = len(run.segments)
         if robot is None:
             run.learn(read_amc(data.recording(name)), name)
         else:
-            source = Recording(data.recording(name), MarkerOptions())
-            human = human_motion(source)
-            motion = retarget_configurations(robot, human.body, human.configurations, human.frame_rate,
-                                             retarget_settings(config, human.frame_rate))
+            motion = motions[name]
             run.learn_channels(motion.joints[:, joints], [robot.joint_names[j] for j in joints], motion.frame_rate,
-                               name)
+                               name, robot=robot)
         spans.append((name, first, len(run.segments)))
     segments = [dict(report_segment(s), recording=name) for name, a, b in spans for s in run.segments[a:b]]
     by_recording: dict[str, list[dict]] = {}
     for s in segments:
         by_recording.setdefault(s["recording"], []).append(s)
     boundaries, labelling = evaluate_learning(by_recording, truths, FRAME_RATE, node_count=len(run.tree.nodes)).total
-    score = recognition_score(segments, truths)
-    return (f"V-measure {labelling.v_measure:.2f}, types learned {len(labelling.types_learned)} of "
-            f"{len(labelling.types)}, boundary recall {boundaries.recall:.2f} / precision {boundaries.precision:.2f}, "
-            f"{len(run.tree.nodes) - 1} groups; {score.text()}")
+    return {"v": labelling.v_measure, "types": len(labelling.types_learned), "of": len(labelling.types),
+            "recall": boundaries.recall, "precision": boundaries.precision, "groups": len(run.tree.nodes) - 1,
+            "score": recognition_score(segments, truths)}
+
+
+def learning_line(f: dict) -> str:
+    return (f"V-measure {f['v']:.2f}, types learned {f['types']} of {f['of']}, boundary recall {f['recall']:.2f} / "
+            f"precision {f['precision']:.2f}, {f['groups']} groups; {f['score'].text()}")
+
+
+def learning_in_orders(robot, truths, motions) -> None:
+    """The learning in the three orders of the recordings, with a segment's mirror image (a robot's: the
+    mirror map of its joints, pipeline.segmentation.robot_mirror_map) and without (tree.mirror = 0): each run's
+    figures, then the three orders together."""
+    recordings = list(data.DEMO_RECORDINGS)
+    who = robot.name if robot else "human"
+    for mirror in (1, 0):
+        runs = []
+        for order, indices in ORDERS.items():
+            f = learning(robot, truths, [recordings[k] for k in indices], motions, mirror)
+            runs.append(f)
+            print(f"  {who:<6} mirror {mirror} {order:<11} {learning_line(f)}", flush=True)
+        eligible = sum(f["score"].eligible for f in runs)
+        placed = sum(f["score"].recognized for f in runs)
+        correct = sum(f["score"].correct for f in runs)
+        print(f"  {who:<6} mirror {mirror} three orders: V mean {np.mean([f['v'] for f in runs]):.3f}, types "
+              f"{sum(f['types'] for f in runs)} of {sum(f['of'] for f in runs)}, recognition "
+              f"{correct / eligible:.2f} ({correct} of {eligible}), precision {correct / max(placed, 1):.2f} "
+              f"({correct} of {placed})", flush=True)
 
 
 def main() -> None:
@@ -112,8 +141,9 @@ def main() -> None:
     print(f"retargeting {len(humans)} recordings ({total} frames at {FRAME_RATE:g} Hz) on core {args.cpu}")
     print(f"{'robot':<7} {'joints':>6} {'moved':>5} {'frames/s':>9} {'iter':>5} {'err med':>8} {'err p95':>8} "
           f"{'pos viol':>8} {'vel viol':>8} {'floor mm':>8} {'slide mm':>13} {'contacts':>8}")
+    retargeted = {}
     for name in args.robots.split(","):
-        f, _ = bench_robot(name, humans)
+        f, retargeted[name] = bench_robot(name, humans)
         print(f"{name:<7} {f['joints']:>6} {f['active']:>5} {f['rate']:>9,.0f} {f['iterations']:>5.2f} "
               f"{1e3 * f['median']:>6.0f}mm {1e3 * f['p95']:>6.0f}mm {f['position']:>8} {f['velocity']:>8} "
               f"{1e3 * f['penetration']:>8.1f} {1e3 * f['slide_mean']:>5.1f} / {1e3 * f['slide_max']:>5.1f} "
@@ -122,9 +152,12 @@ def main() -> None:
     if args.no_learning:
         return
     truths = load_truths(data.label_files())
-    print("learning the four recordings (primctl learn, default settings)")
-    print(f"  human model (CMU angles): {learning(None, truths, data.DEMO_RECORDINGS)}", flush=True)
-    print(f"  --robot talos:            {learning('talos', truths, data.DEMO_RECORDINGS)}", flush=True)
+    print("learning the four recordings (primctl learn, default settings) in three orders, with a segment's mirror "
+          "image (tree.mirror 1, the default) and without (0): on the human model (CMU angles), then in each "
+          "robot's joint space (--robot)")
+    learning_in_orders(None, truths, None)
+    for name, motions in retargeted.items():
+        learning_in_orders(load_robot(name), truths, motions)
 
 
 if __name__ == "__main__":

@@ -9,11 +9,13 @@ import copy
 import dataclasses
 
 import numpy as np
+import pytest
 
 from conftest import run_primctl
-from primctl import data
+from primctl import _core, data
 from primctl.config import config_from_dict
 from primctl.kb.store import open_knowledge_base
+from primctl.kinematics.robots import load_robot
 from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
 from primctl.kinematics.body import (body_from_bvh, body_from_skeleton, bvh_motion_configurations, forward,
                                      motion_configurations)
@@ -21,6 +23,7 @@ from primctl.mocap.bvh import write_bvh
 from primctl.live.controller import engine_settings
 from primctl.mocap import read_motion
 from primctl.pipeline.learning import LearningRun
+from primctl.pipeline.retarget import learned_channels
 from primctl.pipeline.segmentation import joint_partner, mirror_map, with_mirror
 from primctl.sources import open_source
 
@@ -282,11 +285,74 @@ def test_a_knowledge_base_keeps_the_map_of_its_first_recordings_skeleton(tmp_pat
 def test_joints_are_paired_by_the_side_their_names_say_as_exporters_write_it():
     joints = {"LeftToeBase", "RightToeBase", "mixamorig:LeftArm", "mixamorig:RightArm", "L_Thigh", "R_Thigh",
               "Bip01 L Thigh", "Bip01 R Thigh", "thigh_l", "thigh_r", "hand.L", "hand.R", "LHipJoint", "RHipJoint",
-              "lfemur", "rfemur", "LowerBack", "Spine1", "Lumbar", "LeftHandIndex1"}
+              "lfemur", "rfemur", "LowerBack", "Spine1", "Lumbar", "LeftHandIndex1", "l_hip_pitch", "r_hip_pitch"}
     assert {name: joint_partner(name, joints) for name in sorted(joints)} == {
         "Bip01 L Thigh": "Bip01 R Thigh", "Bip01 R Thigh": "Bip01 L Thigh", "L_Thigh": "R_Thigh",
         "LHipJoint": "RHipJoint", "LeftHandIndex1": None, "LeftToeBase": "RightToeBase", "LowerBack": "LowerBack",
         "Lumbar": "Lumbar", "RHipJoint": "LHipJoint", "R_Thigh": "L_Thigh", "RightToeBase": "LeftToeBase",
         "Spine1": "Spine1", "hand.L": "hand.R", "hand.R": "hand.L", "lfemur": "rfemur",
         "mixamorig:LeftArm": "mixamorig:RightArm", "mixamorig:RightArm": "mixamorig:LeftArm", "rfemur": "lfemur",
-        "thigh_l": "thigh_r", "thigh_r": "thigh_l"}
+        "thigh_l": "thigh_r", "thigh_r": "thigh_l", "l_hip_pitch": "r_hip_pitch", "r_hip_pitch": "l_hip_pitch"}
+
+
+# -- a robot's joints: the map from its URDF's geometry
+
+def _links_symmetric_at_rest(robot, frames_at_rest, tolerance=1e-3):
+    """(link, its partner) of the robot's links whose rest places are mirror images (across y, the URDF's
+    lateral axis) within `tolerance` metres: its cameras and other sensors on one side are not."""
+    links = list(robot.model.link_names)
+    reflect = np.diag([1.0, -1.0, 1.0])
+    pairs = []
+    for k, link in enumerate(links):
+        partner = joint_partner(link, links)
+        if partner is not None and np.linalg.norm(
+                reflect @ frames_at_rest[k, :3, 3] - frames_at_rest[links.index(partner), :3, 3]) < tolerance:
+            pairs.append((k, links.index(partner)))
+    return pairs
+
+
+@pytest.mark.parametrize("name", ["talos", "romeo", "icub", "g1"])
+def test_a_robots_map_puts_the_robot_in_its_mirror_image(name):
+    """The map of the joints a robot knowledge base learns, from the robot's URDF (its joints' axes at the zero
+    pose), turns any configuration into the one whose every link is where its partner's is, reflected. Names of
+    four conventions (leg_left_1_joint, LHipPitch, l_hip_pitch, left_hip_pitch_joint)."""
+    robot = load_robot(name)
+    learned = learned_channels(robot)
+    found = mirror_map(learned, robot)
+    assert found is not None and sorted(found[0]) == list(range(len(learned)))
+    of, sign = found
+    count = len(robot.joint_names)
+    columns = [robot.joint_names.index(joint) for joint in learned]
+    q = np.zeros((1, count))
+    q[0, columns] = np.random.default_rng(3).uniform(-0.6, 0.6, len(columns))
+    mirrored = np.zeros((1, count))
+    mirrored[0, [columns[k] for k in of]] = np.asarray(sign) * q[0, columns]
+    frames = [_core.forward_kinematics(robot.model, np.zeros((1, 3)), np.eye(3)[None], c)[0][0]
+              for c in (np.zeros((1, count)), q, mirrored)]
+    pairs = _links_symmetric_at_rest(robot, frames[0])
+    assert len(pairs) > 20
+    reflect = np.diag([1.0, -1.0, 1.0])
+    worst = max(np.linalg.norm(reflect @ frames[1][a, :3, 3] - frames[2][b, :3, 3]) for a, b in pairs)
+    assert worst < 1e-4, f"{name}: a link {1e3 * worst:.2f} mm from its partner's mirror image"
+    # Without the signs (every joint's value given to its partner as it is) the image is not the robot's.
+    plain = np.zeros((1, count))
+    plain[0, [columns[k] for k in of]] = q[0, columns]
+    unsigned = _core.forward_kinematics(robot.model, np.zeros((1, 3)), np.eye(3)[None], plain)[0][0]
+    assert max(np.linalg.norm(reflect @ frames[1][a, :3, 3] - unsigned[b, :3, 3]) for a, b in pairs) > 0.05
+
+
+def test_a_robot_knowledge_base_records_the_robots_map_and_the_live_engine_is_given_it(tmp_path):
+    kb_path = tmp_path / "talos.sqlite"
+    run_primctl("learn", data.recording("13_30"), "--robot", "talos", "--kb", kb_path, cwd=tmp_path)
+    kb = open_knowledge_base(str(kb_path))
+    channels, recorded = list(kb.meta("channels")), kb.mirror()
+    kb.close()
+    assert recorded and channels[recorded[0][channels.index("leg_left_4_joint")]] == "leg_right_4_joint"
+    assert recorded[1][channels.index("leg_left_4_joint")] == 1  # the knee's flexion kept
+    assert recorded[1][channels.index("torso_1_joint")] == -1   # the waist's yaw turned the other way
+    info = run_primctl("kb", "info", kb_path).stdout
+    assert "mirror image: 13 pairs of joints exchanged (arm_left_1_joint / arm_right_1_joint" in info, info
+    talos = load_robot("talos")
+    settings, _, _ = engine_settings(open_source(data.recording("13_30"), bus=False), config_from_dict({}, "test"),
+                                     robot=talos)
+    assert list(settings.tree.mirror_of) == recorded[0]

@@ -122,6 +122,28 @@ class Robot:
         except _core.CoreError as error:
             raise RobotError(f"{shown(self.map_path)}: {error}") from None
 
+    def joint_axes_at_rest(self) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
+        """Each movable joint's kind ("r" revolute, "t" prismatic), its axis in the world and its place at the
+        model's zero pose, by name. The joint's link is the highest one a small move of the joint alone moves;
+        the axis is that link's own (BodyModel.joint_axis) turned into the world."""
+        count = len(self.joint_names)
+        rest, _ = _core.forward_kinematics(self.model, np.zeros((1, 3)), np.eye(3)[None], np.zeros((1, count)))
+        rest = rest[0]
+        found = {}
+        for j, name in enumerate(self.joint_names):
+            nudged = np.zeros((1, count))
+            nudged[0, j] = 1e-3
+            frames, _ = _core.forward_kinematics(self.model, np.zeros((1, 3)), np.eye(3)[None], nudged)
+            moved = {k for k in range(len(rest)) if np.abs(frames[0, k] - rest[k]).max() > 1e-9}
+            top = [k for k in moved if self.model.parent_link(k) not in moved]
+            if len(top) != 1:
+                continue
+            link = top[0]
+            turned = np.abs(frames[0, link, :3, :3] - rest[link, :3, :3]).max() > 1e-9
+            found[name] = ("r" if turned else "t", rest[link, :3, :3] @ np.asarray(self.model.joint_axis(link)),
+                           rest[link, :3, 3].copy())
+        return found
+
     def foot_links(self) -> list[int]:
         """The link index of each foot (left, right) in the model's link_names."""
         names = list(self.model.link_names)

@@ -145,7 +145,7 @@ def engine_settings(recording, config: Config, body=None, rate: float = 120.0, r
         channels = learned_channels(robot)
         segmentation = settings_for_channels(channels, rate, config, 1.0,
                                              recording.name if recording is not None else kind)
-        return _learner_settings(config, segmentation, channels), kind, body
+        return _learner_settings(config, segmentation, channels, robot), kind, body
     if recording is None or recording.markers is not None:
         body = body if recording is None or recording.body is None else recording.body
         rate = recording.frame_rate if recording is not None else rate
@@ -160,7 +160,7 @@ def engine_settings(recording, config: Config, body=None, rate: float = 120.0, r
 
 def _learner_settings(config: Config, segmentation, channel_names, skeleton=None):
     """The engine's learner settings for a stream of `channel_names`, its tree's mirror map by the channels kept
-    and the recording's skeleton (None: by their names; a knowledge base's order and map replace both:
+    and the recording's skeleton or the robot whose joints they are (None: by their names; a knowledge base's order and map replace both:
     Controller._fit_knowledge_base)."""
     settings = learner_settings(None, config, segmentation)
     kept = kept_names(segmentation, list(channel_names))
@@ -434,7 +434,8 @@ class Session:
                                                  list(self.kb.meta("channels")), self._source_label())
         # Its mirror map, as learn takes it (pipeline.runs): the recorded one, else the stream's skeleton's.
         order = list(self.kb.meta("channels"))
-        skeleton = skeleton_of(self.layout) if fresh and self.kind == "joints" and self.robot is None else None
+        skeleton = (self.robot if self.robot is not None else skeleton_of(self.layout) if self.kind == "joints"
+                    else None) if fresh else None
         self.settings.tree = with_mirror(self.settings.tree, order,
                                          self.kb.record_mirror(mirror_map(order, skeleton)))
 

@@ -96,7 +96,8 @@ class LearningRun:
 
     def _in_order(self, settings, channel_names: list[str], skeleton=None):
         """The learner's settings after the tree's channel order is set from them, when it is the first stream,
-        and its mirror map from the stream's skeleton (pipeline.segmentation.skeleton_of; None: by the names)."""
+        and its mirror map from the stream's skeleton (pipeline.segmentation.skeleton_of) or robot (None: by the
+        names)."""
         if self.channel_order is None:
             self.channel_order = kept_names(settings.segmentation, list(channel_names))
         if self.mirror is None:
@@ -155,11 +156,12 @@ class LearningRun:
         return self._learn_frames(self.learner_for(motion), motion.frames, source, on_step, on_progress, chunk)
 
     def learn_channels(self, frames: np.ndarray, channel_names: list[str], frame_rate: float, source: str,
-                       on_step=None, on_progress=None, chunk: int = 2000) -> list[dict]:
-        """Runs a stream of named channels in the kernels' units (a robot's joints, radians), as learn() does."""
+                       on_step=None, on_progress=None, chunk: int = 2000, robot=None) -> list[dict]:
+        """Runs a stream of named channels in the kernels' units (a robot's joints, radians), as learn() does;
+        robot: the kinematics.robots.Robot whose joints they are (their mirror map is its geometry's)."""
         segmentation = settings_for_channels(channel_names, frame_rate, self.config, 1.0, source,
                                              order=self.channel_order)
-        settings = self._in_order(learner_settings(None, self.config, segmentation), channel_names)
+        settings = self._in_order(learner_settings(None, self.config, segmentation), channel_names, robot)
         if self.tree is None:
             self.tree, self.graph = _core.PrimitiveTree(settings.tree), _core.PrimitiveGraph()
         learner = _core.Learner(settings, self.tree, self.graph, NO_PRIMITIVE, self.next_segment)

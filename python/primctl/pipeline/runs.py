@@ -174,10 +174,10 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
             fresh = kb.meta("channels") is None
             kb.record_input(source, *_input_of(recording, config, stream))
             run.channel_order = list(kb.meta("channels"))  # (the layout it recorded: each stream is taken in it)
-            # Its mirror map: the one it records, else (recorded now) the first stream's skeleton's, or, for
+            # Its mirror map: the one it records, else (recorded now) the first stream's skeleton's (a robot's: its own), or, for
             # what it learned before maps were recorded, the channels' names'.
-            run.mirror = kb.record_mirror(mirror_map(run.channel_order, skeleton_of(recording)
-                                                     if fresh and stream is None else None))
+            first_body = (robot if stream is not None else skeleton_of(recording)) if fresh else None
+            run.mirror = kb.record_mirror(mirror_map(run.channel_order, first_body))
             if kb.session is None:  # (once the first file fits: a knowledge base that refuses it is left as it was)
                 kb.begin_session(command)
             kb.begin_file(source + (" (markers)" if recording.markers is not None else ""), recording.frames)
@@ -201,7 +201,7 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
             if stream.ik_fit is not None:
                 run.ik_fit[source] = stream.ik_fit
             run.learn_channels(stream.frames, stream.channel_names, stream.frame_rate, source, on_step=on_step,
-                               on_progress=on_progress)
+                               on_progress=on_progress, robot=robot)
         elif recording.markers is not None:
             run.learn_markers(recording.body, recording.markers, recording.frame_rate, source, on_step=on_step,
                               on_progress=on_progress)

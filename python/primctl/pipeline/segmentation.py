@@ -15,6 +15,7 @@ from primctl.data import CMU
 from primctl.kinematics.asf_urdf import axis_frame
 from primctl.kinematics.bvh_names import SIDED_BONES, body_side
 from primctl.kinematics.bvh_urdf import rest_positions
+from primctl.kinematics.robots import Robot
 from primctl.mocap import Motion, read_asf
 from primctl.mocap.asf import ROOT
 from primctl.mocap.bvh import BvhHierarchy
@@ -104,11 +105,14 @@ def mirror_map(names: list[str], body=None) -> tuple[list[int], list[float]] | N
     the value it becomes and its sign (tree.mirror_of, tree.mirror_sign). None where there is none.
 
     With the recording's skeleton (`body`: an ASF skeleton or a BVH hierarchy) the map is the skeleton's own
-    (skeleton_mirror_map). Without one, the names must be CMU's bones with rotation dofs, taken to have CMU's
+    (skeleton_mirror_map); with a robot (kinematics.robots.Robot: the values its joints, named as in its URDF),
+    the robot's (robot_mirror_map). Without one, the names must be CMU's bones with rotation dofs, taken to have CMU's
     axes: the map is the shipped CMU skeleton's, whose left and right bones have mirror-image ASF axes (lfemur
     `axis 0 0 20`, rfemur `0 0 -20`), so that a rotation about x is kept and those about y and z negated, the
     spine's and the head's bones too; an AMC read without its ASF numbers its dofs, which are then that
     skeleton's. The marker path's joints are these bones' too (`<bone>_<dof>`)."""
+    if isinstance(body, Robot):
+        return robot_mirror_map(names, body)
     if body is not None:
         return skeleton_mirror_map(names, body)
     return skeleton_mirror_map(names, _cmu_skeleton(), rotations_only=True)
@@ -123,11 +127,13 @@ def _cmu_partner(bone: str) -> str | None:
 
 # Where a joint's side (kinematics.bvh_names.body_side) is written in its name, as exporters write it: Left /
 # Right anywhere (LeftUpLeg, mixamorig:LeftArm), L / R as a word or before a capital (L_Thigh, Bip01 L Thigh,
-# LHipJoint), a suffix _l / _r or .L / .R (thigh_l, thigh.L); CMU's bones (lfemur) by _cmu_partner. Each: the left
-# side's pattern, the right side's; the partner's name is the name with it exchanged.
+# LHipJoint), a prefix l_ / r_ (iCub's l_hip_pitch), a suffix _l / _r or .L / .R (thigh_l, thigh.L); CMU's bones
+# (lfemur) by _cmu_partner. Each: the left side's pattern, the right side's; the partner's name is the name with it
+# exchanged.
 _SIDES = [(re.compile(left), re.compile(right)) for left, right in (
     (r"Left", r"Right"), (r"left", r"right"), (r"LEFT", r"RIGHT"),
-    (r"(?<![A-Za-z])L(?=[A-Z_ .]|$)", r"(?<![A-Za-z])R(?=[A-Z_ .]|$)"), (r"(?<=[_.])[lL]$", r"(?<=[_.])[rR]$"))]
+    (r"(?<![A-Za-z])L(?=[A-Z_ .]|$)", r"(?<![A-Za-z])R(?=[A-Z_ .]|$)"), (r"^l(?=[_ .])", r"^r(?=[_ .])"),
+    (r"(?<=[_.])[lL]$", r"(?<=[_.])[rR]$"))]
 _OTHER_SIDE = {"Left": "Right", "left": "right", "LEFT": "RIGHT", "L": "R", "l": "r"}
 _OTHER_SIDE.update({v: k for k, v in _OTHER_SIDE.items()})
 
@@ -165,11 +171,9 @@ def skeleton_mirror_map(names: list[str], body, tolerance: float = 0.05,
     frames, places = _joint_frames(body)
     index = {name: k for k, name in enumerate(names)}
     pairs = {joint: joint_partner(joint, frames) for joint in frames}
-    sided = [(a, b) for a, b in pairs.items() if b is not None and b != a]
-    if not sided:
+    reflection = _sagittal_reflection(pairs, places)
+    if reflection is None:
         return None
-    lateral = int(np.argmax(sum((np.abs(places[a] - places[b]) for a, b in sided), np.zeros(3))))
-    reflection = np.diag([-1.0 if k == lateral else 1.0 for k in range(3)])
     of, sign = [], []
     for name in names:
         joint, _, written = name.rpartition(".")
@@ -187,6 +191,47 @@ def skeleton_mirror_map(names: list[str], body, tolerance: float = 0.05,
         kind, axis = _DOF_AXES[dof]
         of.append(index[f"{partner}.{written}"])
         sign.append(float(np.sign(m[axis, axis]) * (-1.0 if kind == "r" else 1.0)))
+    return of, sign
+
+
+def _sagittal_reflection(pairs: dict[str, str | None], places: dict[str, np.ndarray]) -> np.ndarray | None:
+    """The reflection S (3x3) across the body's sagittal plane: its normal the axis along which the rest places
+    of the sided joints (`pairs`: each joint's partner, joint_partner) differ most. None without a sided pair."""
+    sided = [(a, b) for a, b in pairs.items() if b is not None and b != a]
+    if not sided:
+        return None
+    lateral = int(np.argmax(sum((np.abs(places[a] - places[b]) for a, b in sided), np.zeros(3))))
+    return np.diag([-1.0 if k == lateral else 1.0 for k in range(3)])
+
+
+def robot_mirror_map(names: list[str], robot: Robot, tolerance: float = 0.05) -> tuple[list[int], list[float]] | None:
+    """The mirror map of a robot's joint values named `names` (its URDF's joint names) by its geometry at the
+    zero pose (Robot.joint_axes_at_rest). The joints are paired by the side their names say (joint_partner:
+    leg_left_1_joint / leg_right_1_joint, LHipPitch / RHipPitch, left_knee_joint ...); S reflects across the
+    sagittal plane (_sagittal_reflection). A turn by q about joint a's world axis u_a is, mirrored, a turn by -q
+    about S u_a (a reflection reverses the sense of turning); a slide along u_a slides along S u_a. So where its
+    partner b's axis u_b is S u_a (within `tolerance`) the value becomes b's negated (a turn) or kept (a slide),
+    where u_b is -S u_a the other way round. A joint of no side is its own partner (a waist's yaw: negated; its
+    pitch: kept). None when a joint's partner is missing or its axis is not the mirror image of the joint's
+    (a robot whose sides are not mirror images at its zero pose)."""
+    axes = robot.joint_axes_at_rest()
+    index = {name: k for k, name in enumerate(names)}
+    pairs = {joint: joint_partner(joint, axes) for joint in axes}
+    reflection = _sagittal_reflection(pairs, {joint: place for joint, (_, _, place) in axes.items()})
+    if reflection is None:
+        return None
+    of, sign = [], []
+    for name in names:
+        partner = pairs.get(name)
+        if partner is None or partner not in index:
+            return None
+        kind, axis, _ = axes[name]
+        image = reflection @ axis
+        along = float(image @ axes[partner][1])
+        if abs(abs(along) - 1.0) > tolerance or np.abs(image - np.sign(along) * axes[partner][1]).max() > tolerance:
+            return None
+        of.append(index[partner])
+        sign.append(float(np.sign(along) * (-1.0 if kind == "r" else 1.0)))
     return of, sign
 
 
