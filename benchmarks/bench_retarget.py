@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from learning_quality import ORDERS
 from primctl import data
 from primctl.config import Config
 from primctl.evaluation.evaluate import evaluate_learning, load_truths
@@ -72,9 +73,6 @@ def bench_robot(name: str, humans: dict) -> tuple[dict, dict]:
     return figures, {recording: m for recording, m in zip(humans, motions)}
 
 
-ORDERS = {"default": [0, 1, 2, 3], "reversed": [3, 2, 1, 0], "interleaved": [0, 2, 1, 3]}
-
-
 def learning(robot, truths, recordings, motions: dict | None = None, mirror: int = 1) -> dict:
     """Learning the recordings in their order (primctl learn's LearningRun, default settings but tree.mirror):
     on the human model (robot None) or in `robot`'s joint space, from `motions` (recording -> RobotMotion). Its
@@ -112,12 +110,11 @@ def learning_in_orders(robot, truths, motions) -> None:
     """The learning in the three orders of the recordings, with a segment's mirror image (a robot's: the
     mirror map of its joints, pipeline.segmentation.robot_mirror_map) and without (tree.mirror = 0): each run's
     figures, then the three orders together."""
-    recordings = list(data.DEMO_RECORDINGS)
     who = robot.name if robot else "human"
     for mirror in (1, 0):
         runs = []
-        for order, indices in ORDERS.items():
-            f = learning(robot, truths, [recordings[k] for k in indices], motions, mirror)
+        for order, recordings in ORDERS.items():  # (learning_quality.py's three orders)
+            f = learning(robot, truths, recordings, motions, mirror)
             runs.append(f)
             print(f"  {who:<6} mirror {mirror} {order:<11} {learning_line(f)}", flush=True)
         eligible = sum(f["score"].eligible for f in runs)
