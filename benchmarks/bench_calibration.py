@@ -22,11 +22,11 @@ clavicles at rest (CMU's fits never move theirs) and relative to CMU's clavicle 
 taken out), and each fit's shoulder, elbow and wrist centres against Plug-in Gait's upper-body rules on the markers;
 and a row with the elbow joints placed at Plug-in Gait's elbow centres in the calibration (the landmarks of a
 static trial, without its standing prior); and a row with CMU's own skeleton of the subject (the ASF) as the model,
-the take's set placed on it and its segment lengths held, so that the angles compare in one rest geometry. Plug-in
-Gait: calibrated on the static trial, as any trial and as a static one (`calibrate --static`: the standing prior,
-then also the hip joints placed at Plug-in Gait's hip centres and the elbow and wrist joints at its arm centres,
-from the markers alone and with the subject's measurements the file stores; the shoulder centres too), the IK of
-the movement trial. Defaults: the captures bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first
+the take's set placed on it and its segment lengths held, so that the angles compare in one rest geometry, and one
+with its lengths calibrated too. Plug-in Gait: calibrated on the static trial, as any trial and as a static one
+(`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres and the
+elbow and wrist joints at its arm centres, from the markers alone and with the subject's measurements the file
+stores; the shoulder centres too), the IK of the movement trial. Defaults: the captures bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first
 15 s; give the full-length files for the whole take's figures).
 """
 
@@ -243,6 +243,11 @@ def cmu(args) -> None:
         held.length_prior_frames = 1e6
         rows.append(("CMU's skeleton of 135",
                      calibrate_body(own_body, take.markers[:window], held, _core.IkSettings()).body))
+        # The same skeleton with its lengths calibrated too (the default settings), as `calibrate --model` of
+        # `model from-asf`'s URDF does.
+        rows.append(("CMU's skeleton, scaled",
+                     calibrate_body(own_body, take.markers[:window], _core.CalibrationSettings(),
+                                    _core.IkSettings()).body))
     turns = ", ".join(f"{link} {f.get('turned_deg', f.get('not turned'))}" for link, f in calibration.feet.items())
     reference_body = body_from_skeleton(skeleton)
     reference = forward(reference_body, motion_configurations(amc, reference_body, skeleton))[0]
