@@ -26,8 +26,9 @@ the take's set placed on it and its segment lengths held, so that the angles com
 with its lengths calibrated too. Plug-in Gait: calibrated on the static trial, as any trial and as a static one
 (`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres and the
 elbow and wrist joints at its arm centres, from the markers alone and with the subject's measurements the file
-stores; the shoulder centres too), the IK of the movement trial. Defaults: the captures bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first
-15 s; give the full-length files for the whole take's figures).
+stores; the shoulder centres too), the IK of the movement trial. Defaults: the captures bundled in
+python/primctl/data/c3d/ (the CMU take trimmed to its first 15 s; give the full-length files for the whole take's
+figures).
 """
 
 from __future__ import annotations
