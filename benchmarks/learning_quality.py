@@ -16,7 +16,9 @@ are then the given one, its reverse, and the second half interleaved with the fi
   each, mean and spread, and how many known-type segments were told while they went on (within 1 s, and the
   median over all of them; so too over the three passes).
 - Three passes over the recordings in the default order, one tree: nodes after pass 1 and pass 3,
-  recognition in pass 3 (every segment of pass 3 is of a type seen before), final V-measure after pass 1 and 3.
+  recognition in pass 3 (every segment of pass 3 is of a type seen before), final V-measure after pass 1 and 3;
+  then the same with each pass's angles given noise of their own (0.5 degrees, seeds 11, 12, 13): passes of the
+  same recordings repeat them frame for frame, which a demonstrator never does.
 - --noisy: the three orders again on the recordings with seeded noise on every angle (0.5 degrees, seeds 1 and
   2), nine runs in all with the clean ones: recognition, V-measure and types learned, mean and worst, and the
   known-type segments told within 1 s of their start (mean, worst; in how many runs the median over all of them
@@ -171,6 +173,32 @@ def separability(session: Session, truths, config: Config) -> str:
     parts = [f"within {x:g}: {np.mean(known < x):.2f} of {len(known)} known vs {np.mean(first < x):.2f} of "
              f"{len(first)} new" for x in (0.3, 0.5, 0.7)]
     return "separability (nearest earlier segment / group cutoff): " + "; ".join(parts)
+
+
+PASS_NOISE_DEGREES = 0.5
+PASS_NOISE_SEEDS = (11, 12, 13)
+
+
+def three_passes(config: Config, passes: list[dict], truths, order: list[str]) -> Session:
+    """One tree fed the recordings in `order` once per element of `passes` (each the recordings of that pass, by
+    name); prints the nodes after the first and the last pass, the last pass's recognition and the final
+    V-measure after the first and the last; returns the session."""
+    session = Session(config, passes[0])
+    session.learn_pass(order)
+    nodes_one = session.nodes()
+    v_one = evaluated(copy.deepcopy(session.segments([0])), truths, nodes_one, session.frame_rate).total[1].v_measure
+    for motions in passes[1:]:
+        session.motions = motions
+        session.learn_pass(order)
+    everything = session.segments()
+    last = len(session.segments([len(passes) - 1]))
+    final = recognition_score(everything, truths, counted=slice(len(everything) - last, None))
+    v_last = final_labelling(session.segments([len(passes) - 1]), truths, session).v_measure
+    print(f"  nodes after pass 1: {nodes_one}, after pass {len(passes)}: {session.nodes()} "
+          f"(x{session.nodes() / nodes_one:.2f})")
+    print(f"  pass {len(passes)}: {final.text()}")
+    print(f"  final V-measure after pass 1 {v_one:.2f}, after pass {len(passes)} {v_last:.2f}", flush=True)
+    return session
 
 
 def at_tempo(motions: dict, truths: dict, factor: float) -> tuple[dict, dict]:
@@ -342,23 +370,14 @@ def run(args, config: Config) -> None:
           f"max {max(types)}")
 
     print("three passes, default order")
-    session = Session(config, motions)
-    session.learn_pass(orders["default"])
-    after_one = copy.deepcopy(session.segments([0]))
-    nodes_one = session.nodes()
-    v_one = evaluated(after_one, truths, nodes_one, session.frame_rate).total[1].v_measure
-    session.learn_pass(orders["default"])
-    session.learn_pass(orders["default"])
+    session = three_passes(config, [motions] * 3, truths, orders["default"])
     everything = session.segments()
-    last = len(session.segments([2]))
-    third = recognition_score(everything, truths, counted=slice(len(everything) - last, None))
-    v_three = final_labelling(session.segments([2]), truths, session).v_measure
-    print(f"  nodes after pass 1: {nodes_one}, after pass 3: {session.nodes()} "
-          f"(x{session.nodes() / nodes_one:.2f})")
-    print(f"  pass 3: {third.text()}")
-    print(f"  final V-measure after pass 1 {v_one:.2f}, after pass 3 {v_three:.2f}")
     print(f"  over the three passes: {told_while_moving(session, truths)}")
     print(f"  over the three passes: {prediction_accuracy(everything).text()}")
+    print(f"three passes, default order, each pass with noise of its own ({PASS_NOISE_DEGREES} degrees, seeds "
+          f"{', '.join(map(str, PASS_NOISE_SEEDS))}: a demonstrator never repeats a motion exactly)")
+    three_passes(config, [with_noise(motions, PASS_NOISE_DEGREES, seed) for seed in PASS_NOISE_SEEDS], truths,
+                 orders["default"])
     if args.noisy:
         noisy_runs(config, motions, truths, orders)
     if args.tempo:
