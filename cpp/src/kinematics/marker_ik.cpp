@@ -67,6 +67,38 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
             depth += model.joint_of_link(l) >= 0 ? 1 : 0;
         marker_depth_.push_back(depth);
     }
+    // The limbs: from the root and from each child of a branching (a link with two or more children carrying
+    // markers), the links down to the next branching or the end. Found parents first, kept children first.
+    std::vector<int> carried(links, 0);  // the markers on each link and below it
+    for (Index m = 0; m < M; ++m)
+        for (int l = model.marker_links()[static_cast<size_t>(m)]; l >= 0; l = model.parent_link(l))
+            ++carried[static_cast<size_t>(l)];
+    std::vector<std::vector<int>> carrying_children(links);
+    for (size_t l = 1; l < links; ++l)
+        if (carried[l] > 0)
+            carrying_children[static_cast<size_t>(model.parent_link(static_cast<int>(l)))].push_back(static_cast<int>(l));
+    std::vector<int> starts{0};
+    while (!starts.empty()) {
+        const int first = starts.back();
+        starts.pop_back();
+        Limb limb;
+        int l = first;
+        for (;;) {
+            const int j = model.joint_of_link(l);
+            if (j >= 0 && !prismatic_[static_cast<size_t>(l)]) limb.joints.push_back(j);
+            if (carrying_children[static_cast<size_t>(l)].size() != 1) break;
+            l = carrying_children[static_cast<size_t>(l)].front();
+        }
+        for (int child : carrying_children[static_cast<size_t>(l)]) starts.push_back(child);
+        for (Index m = 0; m < M; ++m)
+            for (int k = model.marker_links()[static_cast<size_t>(m)]; k >= 0; k = model.parent_link(k))
+                if (k == first) {
+                    limb.markers.push_back(m);
+                    break;
+                }
+        if (!limb.joints.empty()) limbs_.push_back(std::move(limb));
+    }
+    std::reverse(limbs_.begin(), limbs_.end());
     std::vector<int> block_of_link(links, -1);
     for (Index m = 0; m < M; ++m) {
         const int link = model.marker_links()[static_cast<size_t>(m)];
@@ -296,11 +328,60 @@ bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Co
     for (int i = 0; i < 5; ++i) from_trunk = solve(observed, staged);
     if (from_trunk.status != IkStatus::kTooFewMarkers && from_trunk.rms < result.rms) {
         state = staged;
+        result = from_trunk;
     } else {
         has_last_ = has_previous_ = false;
-        solve(observed, state);  // the kept pose is the last solve's, for the stream that follows
+        result = solve(observed, state);  // the kept pose is the last solve's, for the stream that follows
     }
+    if (result.status != IkStatus::kTooFewMarkers) retry_limbs(observed, state, result);
     return true;
+}
+
+void MarkerIk::retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state,
+                           IkResult& result) {
+    const double far = 1e-3 * settings_.max_marker_error_mm;
+    const Vector& lower = model_.lower_limits();
+    const Vector& upper = model_.upper_limits();
+    Configuration start, tried;  // (allocated at a start only, as the staged solves' copies are)
+    for (const Limb& limb : limbs_) {
+        bool poor = false;
+        for (const Index m : limb.markers) poor = poor || marker_errors_[m] > far;  // (NaN: not used)
+        if (!poor) continue;
+        start = state;
+        double best = result.rms;
+        const auto attempt = [&](const Vector& joints) {
+            tried.base = start.base;
+            tried.joints = joints;
+            has_last_ = has_previous_ = false;  // another start of the frame, not a motion
+            const IkResult r = solve(observed, tried);
+            if (r.status != IkStatus::kTooFewMarkers && r.rms < best) {
+                best = r.rms;
+                state = tried;
+            }
+        };
+        Vector joints = start.joints;
+        for (const int j : limb.joints) {
+            const double q = start.joints[j];
+            double values[4];
+            int count = 0;
+            for (const int quarters : {-2, -1, 1, 2}) {
+                const double v = std::clamp(q + quarters * M_PI / 2, lower[j], upper[j]);
+                if (std::abs(v - q) < M_PI / 4 || std::find(values, values + count, v) != values + count) continue;
+                values[count++] = v;
+                joints[j] = v;
+                attempt(joints);
+            }
+            joints[j] = q;
+        }
+        for (const double sign : {0.0, -1.0}) {  // the limb at rest, and its joints negated
+            for (const int j : limb.joints) joints[j] = std::clamp(sign * start.joints[j], lower[j], upper[j]);
+            if (joints != start.joints) attempt(joints);
+            joints = start.joints;
+        }
+        has_last_ = has_previous_ = false;
+        // The kept start's solve, for the next limb's errors and the stream that follows.
+        result = solve(observed, state);
+    }
 }
 
 IkResult MarkerIk::track(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {

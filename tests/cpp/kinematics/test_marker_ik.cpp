@@ -364,3 +364,37 @@ TEST(MarkerTracker, ABodyFoundAgainAfterFramesItCouldNotFitIsPlacedAsAtFirstSigh
     tracker.track(none);
     EXPECT_LT(tracker.track(markers_at(model, after)).rms, 1e-3);
 }
+
+TEST(MarkerIk, AnArmStartedInAnotherBranchIsFoundAgain) {
+    // A limb started in another branch settles in a local minimum that fits the markers next to its joints and
+    // leaves the distal ones far off: on CMU's own skeleton of subject 135, a stream started at 5 of 36 frames of
+    // the bundled take fitted an arm 33-91 mm RMS off (a forearm twisted half a turn, a humerus turned the other
+    // way). initialize() tries a limb with a marker that far from other starts of its joints and keeps the best.
+    const BodyModel model = shipped_body();
+    Configuration truth = model.neutral();
+    truth.base.position = Eigen::Vector3d(0.3, 0.95, -0.2);
+    const auto joint = [&](const char* name) { return model.joint_index(name); };
+    const double deg = M_PI / 180.0;
+    truth.joints[joint("rhumerus_rz")] = -20 * deg;
+    truth.joints[joint("rhumerus_rx")] = -80 * deg;
+    truth.joints[joint("rradius_rx")] = 20 * deg;
+    truth.joints[joint("rwrist_ry")] = -120 * deg;
+    const Eigen::Matrix3Xd observed = markers_at(model, truth);
+    // The forearm half a turn the other way (22 mm RMS, its hand's markers 100 mm off, before), the humerus
+    // turned up instead of down (57 mm RMS, 203 mm), and both.
+    const std::vector<std::vector<std::pair<const char*, double>>> starts = {
+        {{"rwrist_ry", 60 * deg}}, {{"rhumerus_rx", 60 * deg}}, {{"rhumerus_rx", 60 * deg}, {"rwrist_ry", 60 * deg}}};
+    for (const auto& start : starts) {
+        MarkerIk ik(model);
+        Configuration state = truth;
+        for (const auto& [name, value] : start) state.joints[joint(name)] = value;
+        ASSERT_TRUE(ik.initialize(observed, state));
+        IkResult r;
+        for (int i = 0; i < 5; ++i) r = ik.solve(observed, state);
+        EXPECT_LT(r.rms, 1e-4) << start.front().first << ": " << 1e3 * r.rms << " mm RMS, "
+                               << model.markers()[static_cast<size_t>(r.worst_marker)].name << " "
+                               << 1e3 * r.max_error << " mm off";
+        for (const char* name : {"rhumerus_rx", "rradius_rx", "rwrist_ry"})
+            EXPECT_NEAR(state.joints[joint(name)], truth.joints[joint(name)], 1 * deg) << start.front().first << ", " << name;
+    }
+}

@@ -99,7 +99,15 @@ public:
     // marker). Solved at once, a limb far from the start (an elbow bent 100 degrees) can settle half a turn away
     // with its distal joints held at their limits, and a stream keeps that until the motion brings it back; from
     // the trunk alone, a stage that sees a limb's elbow marker but not its forearm can take the barely pinned arm
-    // to its limits. Returns false (state unchanged) when fewer than 3 markers are visible.
+    // to its limits. Last, each limb (a chain of links between the model's branchings, found from its tree: the
+    // arms, legs and neck of a human body; distal chains before the chains they hang from) with a marker of its
+    // links or of the links below them farther than max_marker_error_mm from the model's is tried from other
+    // starts: each of its joints turned by a quarter and a half turn either way (within its limits), the limb at
+    // rest and the limb's joints negated, each solved once, and the start of the lowest RMS marker error kept. A
+    // limb settled in another branch (a forearm twisted half a turn, a humerus turned about its long axis, the
+    // elbow's bend mirrored) fits the markers next to its joints and leaves the distal ones far off; the tries
+    // cost only frames that would otherwise be poor fits. Returns false (state unchanged) when fewer than 3
+    // markers are visible.
     bool initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
     // The base placed by Kabsch on the visible markers, joints as they are (initialize's first step); false, state
     // unchanged, when fewer than 3 are visible. From the zero pose, how the whole body lies in the lab: which lab
@@ -150,6 +158,9 @@ private:
     // fk_ and residual_ end as the kept state's.
     void minimize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, double cost,
                   IkResult& result);
+    // initialize()'s last step: the limbs with a marker farther than max_marker_error_mm (after `result`, the
+    // last solve of `state`) tried from the other starts, the best fit kept in `state`; `result` its solve.
+    void retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, IkResult& result);
     // The pose prior's and the joint coupling's terms at `state`, added to normal_ and gradient_.
     void add_priors(const Configuration& state);
     // One iteration: damped steps, lambda raised until one lowers `cost` (then lowered for the next iteration).
@@ -201,6 +212,14 @@ private:
     Configuration last_solution_, previous_solution_;
     Eigen::Matrix3Xd last_observed_;
     std::vector<int> marker_depth_;  // per marker: the joints between its link and the root
+    // A limb for initialize()'s tries: a chain of links below a branching of the tree (a link with two or more
+    // children that carry markers, or the root) down to the next branching or the end, with the revolute joints
+    // of its links and the markers on its links and every link below them.
+    struct Limb {
+        std::vector<int> joints;
+        std::vector<Index> markers;
+    };
+    std::vector<Limb> limbs_;  // each limb after the limbs below it
     bool has_last_ = false, has_previous_ = false;
     bool lost_ = false;           // track(): the last frame had too few markers
     Configuration found_again_;   // track(): the last pose, solved, against the start as at first sight
