@@ -74,9 +74,9 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
         for (int l = model.marker_links()[static_cast<size_t>(m)]; l >= 0; l = model.parent_link(l))
             ++carried[static_cast<size_t>(l)];
     std::vector<std::vector<int>> carrying_children(links);
-    for (size_t l = 1; l < links; ++l)
-        if (carried[l] > 0)
-            carrying_children[static_cast<size_t>(model.parent_link(static_cast<int>(l)))].push_back(static_cast<int>(l));
+    for (int l = 1; l < static_cast<int>(links); ++l)
+        if (carried[static_cast<size_t>(l)] > 0)
+            carrying_children[static_cast<size_t>(model.parent_link(l))].push_back(l);
     std::vector<int> starts{0};
     while (!starts.empty()) {
         const int first = starts.back();

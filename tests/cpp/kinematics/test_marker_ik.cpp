@@ -395,6 +395,7 @@ TEST(MarkerIk, AnArmStartedInAnotherBranchIsFoundAgain) {
                                << model.markers()[static_cast<size_t>(r.worst_marker)].name << " "
                                << 1e3 * r.max_error << " mm off";
         for (const char* name : {"rhumerus_rx", "rradius_rx", "rwrist_ry"})
-            EXPECT_NEAR(state.joints[joint(name)], truth.joints[joint(name)], 1 * deg) << start.front().first << ", " << name;
+            EXPECT_NEAR(state.joints[joint(name)], truth.joints[joint(name)], 1 * deg)
+                << start.front().first << ", " << name;
     }
 }
