@@ -103,17 +103,46 @@ def test_show_pose_fits_a_frame_as_ik_does_on_a_subject_of_one_s_own_skeleton(ow
     assert max(farthest)[0] < 1e-6, [f"@{f}: {1e3 * d:.0f} mm" for d, f in sorted(farthest)[-3:]]
 
 
-@pytest.mark.xfail(strict=True, reason="C++: MarkerIk::initialize (the rigid fit, then the two solves, at once and "
-                                       "from the trunk outwards) settles an arm in another pose on some frames of "
-                                       "this subject: a stream started there (primd, a take cut there) or found "
-                                       "again there after a gap (MarkerIk::track) starts 50-90 mm off")
 def test_a_stream_started_mid_take_is_fitted_as_the_take_tracked_from_its_start(own_skeleton_subject):
-    # Started at frames 300, 450, 650, 700 or 1200 of the take (every 50th tried), the first frame is fitted 33-91
-    # mm RMS off where the tracked take is 7-17 mm; the generic cmu41 set on the shipped model starts well at all
-    # 36. After every marker hid for frames 600-649, the take stayed ~30 mm off for 75 frames (0.6 s).
+    # Started at frames 300, 450, 650, 700 or 1200 of the take (every 50th tried), the first frame was fitted
+    # 33-91 mm RMS off where the tracked take is 7-17 mm: MarkerIk::initialize settled the right arm in another
+    # branch (the forearm half a turn away, the humerus turned the other way) and fitted the markers next to its
+    # joints. It now tries a limb with a marker that far from other starts of its joints.
     _, source, solved = own_skeleton_subject
     tracked = 1e3 * np.asarray(solved["rms"])
     started = {start: 1e3 * float(solve_markers(source.body, source.markers[start:start + 5])["rms"][0])
                for start in range(0, 1800, 50)}
     worst = max(started, key=lambda k: started[k] - tracked[k])
     assert started[worst] < tracked[worst] + 10, (worst, started[worst], tracked[worst])
+
+
+def test_a_stream_found_again_mid_take_is_fitted_as_the_take_tracked(own_skeleton_subject):
+    # Every marker hidden for frames 600-649 (the subject out of the volume for 0.4 s): the body found again at
+    # frame 650 (MarkerIk::track: the last pose against a start as at first sight) was fitted with the right arm
+    # in another branch by both, and 54 of the next 100 frames stayed over 10 mm worse than the take tracked
+    # through (71 poor fits), for 0.6 s.
+    _, source, solved = own_skeleton_subject
+    tracked = 1e3 * np.asarray(solved["rms"])
+    markers = source.markers.copy()
+    markers[600:650] = np.nan
+    rms = 1e3 * np.asarray(solve_markers(source.body, markers)["rms"])
+    worse = np.flatnonzero(rms[650:750] > tracked[650:750] + 10) + 650
+    assert len(worse) == 0, (len(worse), worse[:5])
+
+
+def test_a_stream_started_mid_take_on_the_shipped_model_starts_as_tracked():
+    # The shipped model with the generic cmu41 set, uncalibrated (every frame some 4 cm off: each limb has a
+    # marker over ik.max_marker_error_mm, so initialize tries them all): the limb tries keep a start as good as
+    # the take tracked from its first frame at all 36 starts, as it was before them.
+    import warnings
+
+    from primctl.sources import MarkerOptions, open_source
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        source = open_source(data.capture("cmu_135_02"), MarkerOptions())
+    tracked = 1e3 * np.asarray(solve_markers(source.body, source.markers)["rms"])
+    started = {start: 1e3 * float(solve_markers(source.body, source.markers[start:start + 5])["rms"][0])
+               for start in range(0, 1800, 50)}
+    worst = max(started, key=lambda k: started[k] - tracked[k])
+    assert started[worst] < tracked[worst] + 1, (worst, started[worst], tracked[worst])

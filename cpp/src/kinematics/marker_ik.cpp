@@ -343,20 +343,27 @@ void MarkerIk::retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, C
     const Vector& lower = model_.lower_limits();
     const Vector& upper = model_.upper_limits();
     Configuration start, tried;  // (allocated at a start only, as the staged solves' copies are)
+    Vector kept_errors;
     for (const Limb& limb : limbs_) {
-        bool poor = false;
-        for (const Index m : limb.markers) poor = poor || marker_errors_[m] > far;  // (NaN: not used)
-        if (!poor) continue;
+        const auto fits = [&]() {  // the limb's markers within max_marker_error_mm after the last solve
+            for (const Index m : limb.markers)
+                if (marker_errors_[m] > far) return false;  // (NaN: not used)
+            return true;
+        };
+        if (fits()) continue;
         start = state;
+        kept_errors = marker_errors_;
         double best = result.rms;
+        bool found = false;
         const auto attempt = [&](const Vector& joints) {
             tried.base = start.base;
             tried.joints = joints;
             has_last_ = has_previous_ = false;  // another start of the frame, not a motion
             const IkResult r = solve(observed, tried);
-            if (r.status != IkStatus::kTooFewMarkers && r.rms < best) {
+            if (r.status != IkStatus::kTooFewMarkers && r.rms < best && fits()) {
                 best = r.rms;
                 state = tried;
+                found = true;
             }
         };
         Vector joints = start.joints;
@@ -378,9 +385,14 @@ void MarkerIk::retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, C
             if (joints != start.joints) attempt(joints);
             joints = start.joints;
         }
-        has_last_ = has_previous_ = false;
-        // The kept start's solve, for the next limb's errors and the stream that follows.
-        result = solve(observed, state);
+        if (found) {
+            // The kept start's solve, for the next limb's errors and the stream that follows.
+            has_last_ = has_previous_ = false;
+            result = solve(observed, state);
+        } else {  // the state as it was, and the errors and the warm start's history its last solve left
+            marker_errors_ = kept_errors;
+            remember(observed, state, false);
+        }
     }
 }
 
