@@ -146,3 +146,21 @@ def test_a_stream_started_mid_take_on_the_shipped_model_starts_as_tracked():
                for start in range(0, 1800, 50)}
     worst = max(started, key=lambda k: started[k] - tracked[k])
     assert started[worst] < tracked[worst] + 1, (worst, started[worst], tracked[worst])
+
+
+def test_a_limb_of_a_body_that_does_not_fit_keeps_no_try_that_leaves_it_far():
+    # pig_static's first frame on the generic body (uncalibrated: the tibia wands 11 cm off, what a calibration
+    # starts from): a try of the legs 2 mm RMS better, every leg still far, bent the standing subject's hips 55
+    # degrees (lfemur_rx -58, rfemur_rx -53), and the calibration from there fitted pig_movement worse (95th
+    # percentile 21.4 -> 22.6 mm). A try is kept only when it brings the limb's markers within
+    # ik.max_marker_error_mm.
+    from primctl import _core
+    from primctl.sources import MarkerOptions
+    from primctl.sources.files import Recording
+
+    static = Recording(data.capture("pig_static"), MarkerOptions(marker_set="plug-in-gait"))
+    body, frame = static.body, np.ascontiguousarray(static.markers[0])
+    ik, state = _core.MarkerIk(body.model, _core.IkSettings()), body.model.neutral()
+    assert ik.initialize(frame, state)
+    hips = np.degrees(np.asarray(state.joints)[[body.joint_names.index(n) for n in ("lfemur_rx", "rfemur_rx")]])
+    assert np.abs(hips).max() < 30, hips

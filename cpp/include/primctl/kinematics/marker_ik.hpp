@@ -103,10 +103,12 @@ public:
     // arms, legs and neck of a human body; distal chains before the chains they hang from) with a marker of its
     // links or of the links below them farther than max_marker_error_mm from the model's is tried from other
     // starts: each of its joints turned by a quarter and a half turn either way (within its limits), the limb at
-    // rest and the limb's joints negated, each solved once, and the start of the lowest RMS marker error kept. A
-    // limb settled in another branch (a forearm twisted half a turn, a humerus turned about its long axis, the
-    // elbow's bend mirrored) fits the markers next to its joints and leaves the distal ones far off; the tries
-    // cost only frames that would otherwise be poor fits. Returns false (state unchanged) when fewer than 3
+    // rest and the limb's joints negated, each solved once; of the tries that bring all those markers within the
+    // distance, the one of the lowest RMS marker error is kept (none: the limb as it was). A limb settled in
+    // another branch (a forearm twisted half a turn, a humerus turned the other way) fits the markers next to its
+    // joints and leaves the distal ones far off; on a body that does not fit (uncalibrated) a try that lowers the
+    // RMS a little without fitting the limb is a worse pose as often (a standing subject's hips bent 55 degrees).
+    // Only frames that would be poor fits pay for the tries. Returns false (state unchanged) when fewer than 3
     // markers are visible.
     bool initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
     // The base placed by Kabsch on the visible markers, joints as they are (initialize's first step); false, state
@@ -159,7 +161,8 @@ private:
     void minimize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, double cost,
                   IkResult& result);
     // initialize()'s last step: the limbs with a marker farther than max_marker_error_mm (after `result`, the
-    // last solve of `state`) tried from the other starts, the best fit kept in `state`; `result` its solve.
+    // last solve of `state`) tried from the other starts, the best try that fits the limb kept in `state`;
+    // `result` its solve.
     void retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, IkResult& result);
     // The pose prior's and the joint coupling's terms at `state`, added to normal_ and gradient_.
     void add_priors(const Configuration& state);
