@@ -111,11 +111,15 @@ double PrimitiveTree::group_cutoff(const Node& parent) const {
 }
 
 double PrimitiveTree::reach(const Node& group) const {
-    // The largest distance between two members, but no less than the cutoff the group was formed with nor the
-    // one a group would be formed with below its parent now: a group formed while the tree had seen little
-    // (few, close distances in its parent's history) is judged on the scale of what has been seen since.
-    return settings_.accept_factor *
-           std::max({group.radius, group.formation_cutoff, group_cutoff(nodes_[static_cast<size_t>(group.parent)])});
+    // The cutoff the group was formed with, or the one a group would be formed with below its parent now: a group
+    // formed while the tree had seen little (few, close distances in its parent's history) is judged on the scale
+    // of what has been seen since. Not the largest distance between two members (member_reach 0): a member is
+    // admitted by its distance to the group model, and two single-segment models may be several times farther
+    // apart than either is from the group's, so a member admitted near the edge raised the radius and with it the
+    // reach, which admitted the next one farther out (a group taking whole runs of other motions). Admissions into
+    // a group do not move its parent's history, so nothing the group admits widens what it accepts.
+    const double cutoff = std::max(group.formation_cutoff, group_cutoff(nodes_[static_cast<size_t>(group.parent)]));
+    return settings_.accept_factor * (settings_.member_reach ? std::max(group.radius, cutoff) : cutoff);
 }
 
 void PrimitiveTree::grow(Matrix& distances, const std::vector<double>& to_new) {

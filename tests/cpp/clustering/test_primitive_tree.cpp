@@ -187,6 +187,34 @@ TEST(PrimitiveTree, AGroupFormedEarlyAcceptsOnTheScaleTheTreeHasSeenSince) {
     EXPECT_FALSE(tree.insert(16, movement(2, 716)).recognized);
 }
 
+// A group admits a segment by its distance to the group model; two members' own models may lie several times
+// farther apart than either lies from the group's (short fragments most), so a member admitted near the group's
+// edge gave it a radius far beyond its cutoffs. Were the radius part of the reach, the group would then accept
+// farther out, and every later admission farther still (measured: a group on Romeo's joints went from radius 94 to
+// 1408 and took 14 segments of other motions). The groups here are given such a radius: they still recognize
+// their own movements, and a third movement unlike both stays at the root; with member_reach (the radius in
+// the reach) a group takes it. (Group models alone: no recognition by neighbours.)
+TEST(PrimitiveTree, AGroupsReachDoesNotGrowWithTheSpreadOfWhatItAdmitted) {
+    TreeSettings s = settings();
+    s.nearest_factor = 0;
+    PrimitiveTree grown(s);
+    for (int i = 0; i < 12; ++i) grown.insert(i, movement(i % 2, 700 + i));
+    std::vector<Node> nodes = grown.nodes();
+    ASSERT_GE(nodes.size(), 3u);
+    for (size_t n = 1; n < nodes.size(); ++n) nodes[n].radius = 1e6;
+    PrimitiveTree tree = PrimitiveTree::restore(s, grown.dimension(), nodes);
+    for (int i = 12; i < 16; ++i) {
+        const Placement p = tree.insert(i, movement(i % 2, 700 + i));
+        ASSERT_TRUE(p.recognized) << "segment " << i;
+        for (const auto& m : tree.node(p.node).members) EXPECT_EQ(m->segment % 2, i % 2) << "node " << p.node;
+    }
+    EXPECT_FALSE(tree.insert(16, movement(2, 716)).recognized);
+
+    s.member_reach = 1;
+    PrimitiveTree drifting = PrimitiveTree::restore(s, grown.dimension(), nodes);
+    EXPECT_TRUE(drifting.insert(16, movement(2, 716)).recognized);
+}
+
 TEST(PrimitiveTree, ShortSegmentsAreNotLearned) {
     PrimitiveTree tree(settings());
     const Placement p = tree.insert(0, movement(0, 1).topRows(5));

@@ -4,11 +4,11 @@
 // patterns using adaptive hidden Markov chains", IJRR 2008).
 //
 // Every segment is encoded as a left-to-right HMM. A new segment descends the tree from the root: at each node
-// it moves to the closest child whose distance is within accept_factor x that child's intra-node distance (the
-// largest distance between two of its members, but no less than the cutoff the group was formed with, which a
-// group of three similar members would otherwise undercut, nor the cutoff a group would be formed with below its
-// parent now, so that a group formed early, from the few distances seen then, takes the scale seen since), and
-// stops where no child accepts it; it is then placed there. A segment is also recognized by its neighbours: when
+// it moves to the closest child whose distance is within accept_factor x that child's reach (the cutoff the group
+// was formed with, or the cutoff a group would be formed with below its parent now if larger, so that a group
+// formed early, from the few distances seen then, takes the scale seen since; with member_reach, also the
+// largest distance between two of its members, Kulic's intra-node distance, which grows with every member
+// admitted far from another and so lets a group's acceptance drift), and stops where no child accepts it; it is then placed there. A segment is also recognized by its neighbours: when
 // the kept segment nearest to it is within nearest_factor x the cutoff a new group at the root is formed with,
 // and it and the second nearest are members of one group, the deepest such group takes the segment whatever its
 // group model's distance (a group model averages its members; a variant close to two of them is still theirs).
@@ -58,6 +58,7 @@ struct TreeSettings {  // each field's meaning and range: its table below
     int max_kept_exemplars = 1000;
     int max_nodes = 500;
     int mirror = 1;
+    int member_reach = 0;
     // The body's mirror image, per segment value: the value mirror_of[i] of the mirrored frame is mirror_sign[i]
     // x value i (left and right exchanged). Empty: segments are compared as they are only.
     std::vector<int> mirror_of;
@@ -77,7 +78,8 @@ PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
                     "of every state's variance, data units squared (a subnormal one leaves a segment no finite "
                     "likelihood)"),
     PRIMCTL_SETTING(accept_factor, {0, 100, true},
-                    "a child accepts a segment within accept_factor x its intra-node distance"),
+                    "a group accepts a segment within accept_factor x its reach (its formation cutoff, or its "
+                    "parent's group cutoff now if larger)"),
     PRIMCTL_SETTING(nearest_factor, {0, 100},
                     "a group whose members are a segment's two nearest segments recognizes it when the nearest is "
                     "within nearest_factor x the root's group cutoff (0: only group models recognize)"),
@@ -95,6 +97,9 @@ PRIMCTL_SETTINGS_TABLE(TreeSettings, "tree",
     PRIMCTL_SETTING(mirror, {0, 1},
                     "1: a segment is also compared as its mirror image (left and right exchanged, mirror_of), and a "
                     "primitive that knows the image recognizes it; 0: as it is only"),
+    PRIMCTL_SETTING(member_reach, {0, 1},
+                    "1: a group's reach also takes the largest distance between two of its members (it grows with "
+                    "each member admitted far from another); 0: its cutoffs only"),
     PRIMCTL_SETTING(mirror_of, {0, 1000000},
                     "per segment value, the value it becomes in the body's mirror image (filled from the channels' "
                     "sides); empty: none"),
@@ -175,8 +180,8 @@ private:
     hmm::TrainingSettings training(int states, int iterations) const;
     // tightness x the median of the parent's distance history: the diameter a new group below it stays under.
     double group_cutoff(const Node& parent) const;
-    // How far a group accepts a segment: accept_factor x the largest of its radius, its formation cutoff and its
-    // parent's group cutoff now.
+    // How far a group accepts a segment: accept_factor x the larger of its formation cutoff and its parent's group
+    // cutoff now (with member_reach, or its radius if larger).
     double reach(const Node& group) const;
     void retrain(Node& node);
     void add_to_pool(Node& node, const ExemplarPtr& exemplar);
