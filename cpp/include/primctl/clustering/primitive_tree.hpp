@@ -8,7 +8,8 @@
 // was formed with, or the cutoff a group would be formed with below its parent now if larger, so that a group
 // formed early, from the few distances seen then, takes the scale seen since; with member_reach, also the
 // largest distance between two of its members, Kulic's intra-node distance, which grows with every member
-// admitted far from another and so lets a group's acceptance drift), and stops where no child accepts it; it is then placed there. A segment is also recognized by its neighbours: when
+// admitted far from another and so lets a group's acceptance drift), and stops where no child accepts it; it is
+// then placed there. A segment is also recognized by its neighbours: when
 // the kept segment nearest to it is within nearest_factor x the cutoff a new group at the root is formed with,
 // and it and the second nearest are members of one group, the deepest such group takes the segment whatever its
 // group model's distance (a group model averages its members; a variant close to two of them is still theirs).
