@@ -57,7 +57,7 @@ std::string refusal(const S& settings) {
 // A field the struct has and its table lacks is a compile error, through this count (for_each_field).
 TEST(SettingsTable, CountsTheFieldsOfAnAggregateOfEveryShape) {
     EXPECT_EQ(detail::aggregate_field_count<Sample>(), 5u);
-    EXPECT_EQ(detail::aggregate_field_count<clustering::TreeSettings>(), 19u);
+    EXPECT_EQ(detail::aggregate_field_count<clustering::TreeSettings>(), 20u);
     EXPECT_EQ(detail::aggregate_field_count<engine::LearnerSettings>(), 4u);  // nested tables count once
 }
 
