@@ -160,8 +160,8 @@ def engine_settings(recording, config: Config, body=None, rate: float = 120.0, r
 
 def _learner_settings(config: Config, segmentation, channel_names, skeleton=None):
     """The engine's learner settings for a stream of `channel_names`, its tree's mirror map by the channels kept
-    and the recording's skeleton or the robot whose joints they are (None: by their names; a knowledge base's order and map replace both:
-    Controller._fit_knowledge_base)."""
+    and the recording's skeleton or the robot whose joints they are (None: by their names; a knowledge base's
+    order and map replace both: Controller._fit_knowledge_base)."""
     settings = learner_settings(None, config, segmentation)
     kept = kept_names(segmentation, list(channel_names))
     settings.tree = with_mirror(settings.tree, kept, mirror_map(kept, skeleton) or ())
@@ -434,8 +434,10 @@ class Session:
                                                  list(self.kb.meta("channels")), self._source_label())
         # Its mirror map, as learn takes it (pipeline.runs): the recorded one, else the stream's skeleton's.
         order = list(self.kb.meta("channels"))
-        skeleton = (self.robot if self.robot is not None else skeleton_of(self.layout) if self.kind == "joints"
-                    else None) if fresh else None
+        skeleton = None
+        if fresh:
+            skeleton = self.robot if self.robot is not None else (
+                skeleton_of(self.layout) if self.kind == "joints" else None)
         self.settings.tree = with_mirror(self.settings.tree, order,
                                          self.kb.record_mirror(mirror_map(order, skeleton)))
 

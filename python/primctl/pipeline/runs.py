@@ -174,8 +174,8 @@ def _learn_files(paths, config: Config, kb: KnowledgeBase | None, command: str, 
             fresh = kb.meta("channels") is None
             kb.record_input(source, *_input_of(recording, config, stream))
             run.channel_order = list(kb.meta("channels"))  # (the layout it recorded: each stream is taken in it)
-            # Its mirror map: the one it records, else (recorded now) the first stream's skeleton's (a robot's: its own), or, for
-            # what it learned before maps were recorded, the channels' names'.
+            # Its mirror map: the one it records, else (recorded now) the first stream's skeleton's (a robot's: its
+            # own), or, for what it learned before maps were recorded, the channels' names'.
             first_body = (robot if stream is not None else skeleton_of(recording)) if fresh else None
             run.mirror = kb.record_mirror(mirror_map(run.channel_order, first_body))
             if kb.session is None:  # (once the first file fits: a knowledge base that refuses it is left as it was)

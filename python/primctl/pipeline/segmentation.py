@@ -228,7 +228,7 @@ def robot_mirror_map(names: list[str], robot: Robot, tolerance: float = 0.05) ->
         kind, axis, _ = axes[name]
         image = reflection @ axis
         along = float(image @ axes[partner][1])
-        if abs(abs(along) - 1.0) > tolerance or np.abs(image - np.sign(along) * axes[partner][1]).max() > tolerance:
+        if np.abs(image - np.sign(along) * axes[partner][1]).max() > tolerance:
             return None
         of.append(index[partner])
         sign.append(float(np.sign(along) * (-1.0 if kind == "r" else 1.0)))
