@@ -48,6 +48,25 @@ TreeSettings settings() {
     return s;
 }
 
+// The nodes of a tree of settings `s` grown from twelve repetitions of movements 0 and 1, taken alternately.
+std::vector<Node> nodes_of_two_movements(const TreeSettings& s, int& dimension) {
+    PrimitiveTree grown(s);
+    for (int i = 0; i < 12; ++i) grown.insert(i, movement(i % 2, 700 + i));
+    dimension = grown.dimension();
+    return grown.nodes();
+}
+
+// Four more repetitions of movements 0 and 1 are recognized, each by a group of its own movement's members, and
+// movement 2, unlike both, is not.
+void expect_both_movements_recognized_and_a_third_not(PrimitiveTree& tree) {
+    for (int i = 12; i < 16; ++i) {
+        const Placement p = tree.insert(i, movement(i % 2, 700 + i));
+        ASSERT_TRUE(p.recognized) << "segment " << i;
+        for (const auto& m : tree.node(p.node).members) EXPECT_EQ(m->segment % 2, i % 2) << "node " << p.node;
+    }
+    EXPECT_FALSE(tree.insert(16, movement(2, 716)).recognized);
+}
+
 }  // namespace
 
 TEST(PrimitiveTree, FormsOnePureGroupPerKindAndRecognisesLaterRepetitions) {
@@ -173,18 +192,12 @@ TEST(PrimitiveTree, ASegmentWhoseTwoNearestSegmentsAreOneGroupsMembersIsRecogniz
 TEST(PrimitiveTree, AGroupFormedEarlyAcceptsOnTheScaleTheTreeHasSeenSince) {
     TreeSettings s = settings();
     s.nearest_factor = 0;
-    PrimitiveTree grown(s);
-    for (int i = 0; i < 12; ++i) grown.insert(i, movement(i % 2, 700 + i));
-    std::vector<Node> nodes = grown.nodes();
+    int dimension = 0;
+    std::vector<Node> nodes = nodes_of_two_movements(s, dimension);
     ASSERT_GE(nodes.size(), 3u);
     for (size_t n = 1; n < nodes.size(); ++n) nodes[n].radius = nodes[n].formation_cutoff = 1e-6;
-    PrimitiveTree tree = PrimitiveTree::restore(s, grown.dimension(), nodes);
-    for (int i = 12; i < 16; ++i) {
-        const Placement p = tree.insert(i, movement(i % 2, 700 + i));
-        ASSERT_TRUE(p.recognized) << "segment " << i;
-        for (const auto& m : tree.node(p.node).members) EXPECT_EQ(m->segment % 2, i % 2) << "node " << p.node;
-    }
-    EXPECT_FALSE(tree.insert(16, movement(2, 716)).recognized);
+    PrimitiveTree tree = PrimitiveTree::restore(s, dimension, nodes);
+    expect_both_movements_recognized_and_a_third_not(tree);
 }
 
 // A group admits a segment by its distance to the group model; two members' own models may lie several times
@@ -197,21 +210,15 @@ TEST(PrimitiveTree, AGroupFormedEarlyAcceptsOnTheScaleTheTreeHasSeenSince) {
 TEST(PrimitiveTree, AGroupsReachDoesNotGrowWithTheSpreadOfWhatItAdmitted) {
     TreeSettings s = settings();
     s.nearest_factor = 0;
-    PrimitiveTree grown(s);
-    for (int i = 0; i < 12; ++i) grown.insert(i, movement(i % 2, 700 + i));
-    std::vector<Node> nodes = grown.nodes();
+    int dimension = 0;
+    std::vector<Node> nodes = nodes_of_two_movements(s, dimension);
     ASSERT_GE(nodes.size(), 3u);
     for (size_t n = 1; n < nodes.size(); ++n) nodes[n].radius = 1e6;
-    PrimitiveTree tree = PrimitiveTree::restore(s, grown.dimension(), nodes);
-    for (int i = 12; i < 16; ++i) {
-        const Placement p = tree.insert(i, movement(i % 2, 700 + i));
-        ASSERT_TRUE(p.recognized) << "segment " << i;
-        for (const auto& m : tree.node(p.node).members) EXPECT_EQ(m->segment % 2, i % 2) << "node " << p.node;
-    }
-    EXPECT_FALSE(tree.insert(16, movement(2, 716)).recognized);
+    PrimitiveTree tree = PrimitiveTree::restore(s, dimension, nodes);
+    expect_both_movements_recognized_and_a_third_not(tree);
 
     s.member_reach = 1;
-    PrimitiveTree drifting = PrimitiveTree::restore(s, grown.dimension(), nodes);
+    PrimitiveTree drifting = PrimitiveTree::restore(s, dimension, nodes);
     EXPECT_TRUE(drifting.insert(16, movement(2, 716)).recognized);
 }
 
