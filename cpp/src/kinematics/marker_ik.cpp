@@ -99,6 +99,34 @@ MarkerIk::MarkerIk(const BodyModel& model, const IkSettings& settings)
         if (!limb.joints.empty()) limbs_.push_back(std::move(limb));
     }
     std::reverse(limbs_.begin(), limbs_.end());
+    {
+        Configuration zero = model.neutral();
+        zero.joints.setZero();
+        fk_.compute(zero);
+        const auto free_all_round = [&](int j) {
+            return model.lower_limits()[j] <= -1e8 && model.upper_limits()[j] >= 1e8;  // (a continuous joint)
+        };
+        const auto world_axis = [&](int l) -> Eigen::Vector3d {
+            return fk_.link_frame(model.parent_link(l)).linear() * joint_axes_[static_cast<size_t>(l)];
+        };
+        for (int l = 1; l < static_cast<int>(links); ++l) {
+            const int p = model.parent_link(l);
+            const int g = p > 0 ? model.parent_link(p) : -1;
+            if (g < 0) continue;
+            const std::array<int, 3> chain{g, p, l};
+            bool ball = model.origin_in_parent(l).norm() < 1e-9 && model.origin_in_parent(p).norm() < 1e-9;
+            for (int k = 0; ball && k < 3; ++k) {
+                const int j = model.joint_of_link(chain[static_cast<size_t>(k)]);
+                ball = j >= 0 && !prismatic_[static_cast<size_t>(chain[static_cast<size_t>(k)])] && free_all_round(j);
+            }
+            for (int a = 0; ball && a < 3; ++a)
+                for (int b = a + 1; ball && b < 3; ++b)
+                    ball = std::abs(world_axis(chain[static_cast<size_t>(a)])
+                                        .dot(world_axis(chain[static_cast<size_t>(b)]))) < 1e-6;
+            if (ball)
+                ball_joints_.push_back({model.joint_of_link(g), model.joint_of_link(p), model.joint_of_link(l)});
+        }
+    }
     std::vector<int> block_of_link(links, -1);
     for (Index m = 0; m < M; ++m) {
         const int link = model.marker_links()[static_cast<size_t>(m)];
@@ -334,7 +362,26 @@ bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Co
         result = solve(observed, state);  // the kept pose is the last solve's, for the stream that follows
     }
     if (result.status != IkStatus::kTooFewMarkers) retry_limbs(observed, state, result);
+    take_nearer_branches(state);
     return true;
+}
+
+void MarkerIk::take_nearer_branches(Configuration& state) {
+    const auto wrapped = [](double angle) { return angle - 2 * M_PI * std::floor((angle + M_PI) / (2 * M_PI)); };
+    for (const auto& [a, b, c] : ball_joints_) {
+        double& first = state.joints[a];
+        double& middle = state.joints[b];
+        double& last = state.joints[c];
+        middle = wrapped(middle);
+        if (std::abs(middle) > M_PI / 2) {
+            first += M_PI;
+            middle = wrapped(M_PI - middle);
+            last += M_PI;
+        }
+        first = wrapped(first);
+        last = wrapped(last);
+    }
+    if (has_last_) last_solution_.joints = state.joints;  // (the same pose: the warm start goes on from it)
 }
 
 void MarkerIk::retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state,
@@ -355,13 +402,27 @@ void MarkerIk::retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, C
         kept_errors = marker_errors_;
         double best = result.rms;
         bool found = false;
+        // The limb's joints' squared distance from the zero pose: of two tries that fit alike, the one nearer it is
+        // kept. Where a limb's joints are free all round (the CMU skeleton's continuous humeri) two tries can find
+        // one pose in two branches of its Euler angles (rz + pi, pi - ry, rx + pi): the nearer one is the branch
+        // the stream's own tracking from the zero pose takes, so that a start mid-take gives the angles a take
+        // tracked from its start does.
+        const auto from_rest = [&](const Vector& q) {
+            double sum = 0;
+            for (const int j : limb.joints) sum += q[j] * q[j];
+            return sum;
+        };
+        const double alike = 1e-5;  // m RMS
         const auto attempt = [&](const Vector& joints) {
             tried.base = start.base;
             tried.joints = joints;
             has_last_ = has_previous_ = false;  // another start of the frame, not a motion
             const IkResult r = solve(observed, tried);
-            if (r.status != IkStatus::kTooFewMarkers && r.rms < best && fits()) {
-                best = r.rms;
+            if (r.status == IkStatus::kTooFewMarkers || !fits()) return;
+            const bool better = r.rms < best - alike ||
+                                (r.rms < best + alike && (!found || from_rest(tried.joints) < from_rest(state.joints)));
+            if (better) {
+                best = std::min(best, r.rms);
                 state = tried;
                 found = true;
             }

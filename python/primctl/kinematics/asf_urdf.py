@@ -35,7 +35,13 @@ ROTATION_DOFS = ("rx", "ry", "rz")
 # ASF limits that are not the body's: CMU's ASFs give the wrist twist (-180, 0) degrees, and CMU's own fits leave
 # it by up to 100 degrees (86_01; 135_02 reaches +96): an IK held there misses the wrist markers by centimetres.
 # Not the whole turn: a twist free all round lets an IK that lost a hand for a frame settle half a turn away.
-WIDENED_LIMITS = {("lwrist", "ry"): (-180.0, 100.0), ("rwrist", "ry"): (-180.0, 100.0)}
+# The humeri's three angles are a ball joint's, whose range no box of Euler angles is: CMU's ASFs give rz (the arm
+# raised and lowered from the T pose) (-90, 90), so an arm hanging a little in front of the body is already past
+# it, and CMU's own fits leave the ASF's humerus limits in 31 % of the frames of a walk (86_01's left rz, up to
+# 103) and in 40-60 % of 135_02's; an IK held at them fitted 135_02's left arm at a limit in 42 % of its frames
+# (rz) and 19 % (rx, the twist), its arm angles 6.1 degrees from CMU's (4.7 free).
+WIDENED_LIMITS = {("lwrist", "ry"): (-180.0, 100.0), ("rwrist", "ry"): (-180.0, 100.0),
+                  **{(humerus, dof): (-180.0, 180.0) for humerus in ("lhumerus", "rhumerus") for dof in ROTATION_DOFS}}
 
 
 def metres_per_unit(skeleton: AsfSkeleton) -> float:
@@ -132,12 +138,18 @@ def skeleton_to_urdf(skeleton: AsfSkeleton, excluded_bones=REDUCED_EXCLUDED_BONE
             limit_index = b.dofs.index(dof)
             low, high = b.limits[limit_index] if b.limits else (-180.0, 180.0)  # degrees
             low, high = WIDENED_LIMITS.get((bone, dof), (low, high))
+            # A range of the whole turn holds the angle nowhere: the joint is continuous. As a revolute joint at
+            # (-180, 180) an IK that reached 180 was held there, the same rotation just past it out of its reach
+            # (CMU's skeleton of 135 with free humeri: a right arm held at ry = rx = 180, 25 mm off for seconds).
+            whole_turn = high - low >= 360.0
             low, high = (np.deg2rad(v) if np.isfinite(v) else (-np.pi if v < 0 else np.pi) for v in (low, high))
             axis = {"rx": "1 0 0", "ry": "0 1 0", "rz": "0 0 1"}[dof]
             origin = urdf_origin(offset, rest) if k == 0 else urdf_origin(np.zeros(3), np.eye(3))
-            lines += [f'  <joint name="{xml_bone}_{dof}" type="revolute">', f'    <parent link="{previous}"/>',
-                      f'    <child link="{child_link}"/>', f'    {origin}', f'    <axis xyz="{axis}"/>',
-                      f'    <limit lower="{low:.12g}" upper="{high:.12g}" effort="100" velocity="20"/>', '  </joint>']
+            limit = ('    <limit effort="100" velocity="20"/>' if whole_turn else
+                     f'    <limit lower="{low:.12g}" upper="{high:.12g}" effort="100" velocity="20"/>')
+            lines += [f'  <joint name="{xml_bone}_{dof}" type="{"continuous" if whole_turn else "revolute"}">',
+                      f'    <parent link="{previous}"/>', f'    <child link="{child_link}"/>', f'    {origin}',
+                      f'    <axis xyz="{axis}"/>', limit, '  </joint>']
             previous = child_link
         if not dofs:
             lines += [f'  <joint name="{xml_bone}_fixed" type="fixed">', f'    <parent link="{xml_parent}"/>',

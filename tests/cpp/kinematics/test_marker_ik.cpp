@@ -396,6 +396,42 @@ TEST(MarkerIk, AnArmStartedInAnotherBranchIsFoundAgain) {
                                << 1e3 * r.max_error << " mm off";
         for (const char* name : {"rhumerus_rx", "rradius_rx", "rwrist_ry"})
             EXPECT_NEAR(state.joints[joint(name)], truth.joints[joint(name)], 1 * deg)
-                << start.front().first << ", " << name;
+                << start.front().first << ", " << name << " (humerus rz " << state.joints[joint("rhumerus_rz")] / deg
+                << ", ry " << state.joints[joint("rhumerus_ry")] / deg << " degrees)";
+    }
+}
+
+TEST(MarkerIk, AHumerusBeyondTheAsfsLimitsIsFittedAndAStartTakesTheNearerBranchOfItsAngles) {
+    // CMU's ASFs limit the humerus' rz (the arm raised or lowered from the T pose) to (-90, 90) degrees: an arm
+    // hanging a little in front of the body is past it, and CMU's own fits pass it in a third of a walk's frames.
+    // The shipped model's humeri are continuous; a ball joint's Euler angles then have two branches for one
+    // rotation, (a, b, c) and (a + 180, 180 - b, c + 180), and a start takes the one nearer the zero pose.
+    const BodyModel model = shipped_body();
+    const auto joint = [&](const char* name) { return model.joint_index(name); };
+    const double deg = M_PI / 180.0;
+    for (const char* name : {"lhumerus_rz", "lhumerus_ry", "lhumerus_rx", "rhumerus_rz", "rhumerus_ry", "rhumerus_rx"})
+        EXPECT_TRUE(model.lower_limits()[joint(name)] < -10 && model.upper_limits()[joint(name)] > 10) << name;
+    Configuration truth = model.neutral();
+    truth.base.position = Eigen::Vector3d(0.1, 0.95, 0.3);
+    truth.joints[joint("lhumerus_rz")] = 115 * deg;  // across the front of the body
+    truth.joints[joint("lhumerus_ry")] = -30 * deg;
+    truth.joints[joint("lhumerus_rx")] = -20 * deg;
+    truth.joints[joint("lradius_rx")] = 60 * deg;
+    const Eigen::Matrix3Xd observed = markers_at(model, truth);
+    Configuration other = truth;  // the same pose in the other branch
+    other.joints[joint("lhumerus_rz")] += M_PI;
+    other.joints[joint("lhumerus_ry")] = M_PI - other.joints[joint("lhumerus_ry")];
+    other.joints[joint("lhumerus_rx")] += M_PI;
+    for (const Configuration& start : {model.neutral(), other}) {
+        MarkerIk ik(model);
+        Configuration state = start;
+        state.base = truth.base;
+        ASSERT_TRUE(ik.initialize(observed, state));
+        IkResult r;
+        for (int i = 0; i < 5; ++i) r = ik.solve(observed, state);
+        EXPECT_LT(r.rms, 1e-4) << 1e3 * r.rms << " mm RMS, " << model.markers()[static_cast<size_t>(r.worst_marker)].name
+                               << " " << 1e3 * r.max_error << " mm off";
+        for (const char* name : {"lhumerus_rz", "lhumerus_ry", "lhumerus_rx", "lradius_rx"})
+            EXPECT_NEAR(state.joints[joint(name)], truth.joints[joint(name)], 1 * deg) << name;
     }
 }

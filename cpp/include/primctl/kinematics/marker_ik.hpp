@@ -11,6 +11,7 @@
 // Warm start: a frame that follows the last solved one starts with the base where a constant velocity from the
 // last two solutions puts it, the joints as they were, when that fits the new markers better than the last
 // solution does.
+#include <array>
 #include <cmath>
 #include <utility>
 #include <vector>
@@ -164,6 +165,9 @@ private:
     // last solve of `state`) tried from the other starts, the best try that fits the limb kept in `state`;
     // `result` its solve.
     void retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, IkResult& result);
+    // A start's ball joints in the branch of their Euler angles nearer the zero pose (the same pose): see
+    // ball_joints_.
+    void take_nearer_branches(Configuration& state);
     // The pose prior's and the joint coupling's terms at `state`, added to normal_ and gradient_.
     void add_priors(const Configuration& state);
     // One iteration: damped steps, lambda raised until one lowers `cost` (then lowered for the next iteration).
@@ -223,6 +227,11 @@ private:
         std::vector<Index> markers;
     };
     std::vector<Limb> limbs_;  // each limb after the limbs below it
+    // Three continuous joints at one point about orthogonal axes, outermost first (the CMU skeleton's humeri):
+    // a ball joint, whose angles (a, b, c) and (a + pi, pi - b, c + pi) are one rotation. Tracking keeps the branch
+    // it is in; a start (initialize) takes the one with |b| <= pi / 2, the branch a take tracked from the zero pose
+    // is in, so that a stream started mid-take gives the angles the take does.
+    std::vector<std::array<int, 3>> ball_joints_;
     bool has_last_ = false, has_previous_ = false;
     bool lost_ = false;           // track(): the last frame had too few markers
     Configuration found_again_;   // track(): the last pose, solved, against the start as at first sight

@@ -356,27 +356,27 @@
     <visual><origin xyz="0.0888981493975 0.0234051861644 -0.00634649130665" rpy="2.88477903304 1.49952665106 3.14159265359"/><geometry><cylinder radius="0.025" length="0.184293"/></geometry><material name="bone"/></visual>
   </link>
   <link name="lhumerus_rz_link"/>
-  <joint name="lhumerus_rz" type="revolute">
+  <joint name="lhumerus_rz" type="continuous">
     <parent link="lclavicle"/>
     <child link="lhumerus_rz_link"/>
     <origin xyz="0.177796298795 0.0468103723289 -0.0126929826133" rpy="3.14159265359 -0.523598775598 -1.57079632679"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="100" velocity="20"/>
+    <limit effort="100" velocity="20"/>
   </joint>
   <link name="lhumerus_ry_link"/>
-  <joint name="lhumerus_ry" type="revolute">
+  <joint name="lhumerus_ry" type="continuous">
     <parent link="lhumerus_rz_link"/>
     <child link="lhumerus_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="100" velocity="20"/>
+    <limit effort="100" velocity="20"/>
   </joint>
-  <joint name="lhumerus_rx" type="revolute">
+  <joint name="lhumerus_rx" type="continuous">
     <parent link="lhumerus_ry_link"/>
     <child link="lhumerus"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-1.0471975512" upper="1.57079632679" effort="100" velocity="20"/>
+    <limit effort="100" velocity="20"/>
   </joint>
   <link name="lhumerus">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
@@ -473,27 +473,27 @@
     <visual><origin xyz="-0.087650159897 0.0257608854081 -0.0094076788859" rpy="2.85728193623 -1.46387352719 3.14159265359"/><geometry><cylinder radius="0.025" length="0.183681"/></geometry><material name="bone"/></visual>
   </link>
   <link name="rhumerus_rz_link"/>
-  <joint name="rhumerus_rz" type="revolute">
+  <joint name="rhumerus_rz" type="continuous">
     <parent link="rclavicle"/>
     <child link="rhumerus_rz_link"/>
     <origin xyz="-0.175300319794 0.0515217708162 -0.0188153577718" rpy="3.14159265359 0.523598775598 1.57079632679"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="100" velocity="20"/>
+    <limit effort="100" velocity="20"/>
   </joint>
   <link name="rhumerus_ry_link"/>
-  <joint name="rhumerus_ry" type="revolute">
+  <joint name="rhumerus_ry" type="continuous">
     <parent link="rhumerus_rz_link"/>
     <child link="rhumerus_ry_link"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="100" velocity="20"/>
+    <limit effort="100" velocity="20"/>
   </joint>
-  <joint name="rhumerus_rx" type="revolute">
+  <joint name="rhumerus_rx" type="continuous">
     <parent link="rhumerus_ry_link"/>
     <child link="rhumerus"/>
     <origin xyz="0 0 0" rpy="0 -0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-1.57079632679" upper="1.0471975512" effort="100" velocity="20"/>
+    <limit effort="100" velocity="20"/>
   </joint>
   <link name="rhumerus">
     <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
