@@ -10,6 +10,7 @@ from conftest import run_primctl
 from primctl import data
 from primctl.kinematics.body import default_body, forward, motion_configurations
 from primctl.kinematics.fitting import solve_markers
+from primctl.kinematics.virtual import within_limits
 from primctl.mocap import read_amc, read_asf
 
 HUMERI = [f"{side}humerus_{dof}" for side in "lr" for dof in ("rz", "ry", "rx")]
@@ -42,3 +43,16 @@ def test_a_walks_arms_past_the_asfs_humerus_limits_are_fitted():
     markers = forward(body, motion_configurations(motion, body, skeleton))[1][frames]
     rms_mm = 1e3 * np.asarray(solve_markers(body, markers)["rms"])
     assert np.median(rms_mm) < 1.0 and rms_mm.max() < 2.0, (np.median(rms_mm), rms_mm.max())
+
+
+def test_an_arm_tracked_through_a_straight_elbow_into_another_branch_is_found_again():
+    # Found with the humeri free: 13_29's virtual markers (arm circles, then jumping jacks) had the left arm follow
+    # the wrong twist through a straight elbow and settle with the elbow at its limit, 10-80 mm off from 22.5 s to
+    # the end of the take. The tracking now tries a limb that fitted and no longer does from other starts. Over
+    # frames 2200-3000: 296 frames more than 10 mm RMS off before, 10 now.
+    skeleton = read_asf(data.CMU / "86.asf")
+    motion = read_amc(data.recording("13_29"), skeleton=skeleton)
+    body = default_body()
+    markers = forward(body, within_limits(body, motion_configurations(motion, body, skeleton)))[1][2200:3000]
+    rms_mm = 1e3 * np.asarray(solve_markers(body, markers)["rms"])
+    assert (rms_mm > 10).sum() < 50 and np.percentile(rms_mm, 95) < 10, ((rms_mm > 10).sum(), np.percentile(rms_mm, 95))

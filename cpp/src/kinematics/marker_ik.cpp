@@ -331,6 +331,7 @@ bool MarkerIk::rigid_fit(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
 
 bool MarkerIk::initialize(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
     IkResult result;
+    limb_armed_.clear();  // (a new start: track() arms a limb once it fits)
     if (!rigid_fit(observed, state)) return false;
     // Two starts from the rigid fit, the better kept: the pose solved at once, and the pose solved from the trunk
     // outwards. Neither is always the better: a stage without a limb's distal markers leaves its proximal joints
@@ -384,20 +385,23 @@ void MarkerIk::take_nearer_branches(Configuration& state) {
     if (has_last_) last_solution_.joints = state.joints;  // (the same pose: the warm start goes on from it)
 }
 
+bool MarkerIk::limb_fits(size_t limb, double share) const {
+    const double far = 1e-3 * settings_.max_marker_error_mm * share;
+    for (const Index m : limbs_[limb].markers)
+        if (marker_errors_[m] > far) return false;  // (NaN: not used)
+    return true;
+}
+
 void MarkerIk::retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state,
-                           IkResult& result) {
-    const double far = 1e-3 * settings_.max_marker_error_mm;
+                           IkResult& result, const std::vector<char>& only) {
     const Vector& lower = model_.lower_limits();
     const Vector& upper = model_.upper_limits();
     Configuration start, tried;  // (allocated at a start only, as the staged solves' copies are)
     Vector kept_errors;
-    for (const Limb& limb : limbs_) {
-        const auto fits = [&]() {  // the limb's markers within max_marker_error_mm after the last solve
-            for (const Index m : limb.markers)
-                if (marker_errors_[m] > far) return false;  // (NaN: not used)
-            return true;
-        };
-        if (fits()) continue;
+    for (size_t index = 0; index < limbs_.size(); ++index) {
+        const Limb& limb = limbs_[index];
+        const auto fits = [&]() { return limb_fits(index); };
+        if ((!only.empty() && !only[index]) || fits()) continue;
         start = state;
         kept_errors = marker_errors_;
         double best = result.rms;
@@ -459,8 +463,22 @@ void MarkerIk::retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, C
 
 IkResult MarkerIk::track(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state) {
     if (!lost_) {
-        const IkResult result = solve(observed, state);
+        IkResult result = solve(observed, state);
         lost_ = result.status == IkStatus::kTooFewMarkers;
+        if (lost_) return result;
+        if (limb_armed_.size() != limbs_.size()) limb_armed_.assign(limbs_.size(), 0);  // (a stream's first track)
+        limb_tried_.assign(limbs_.size(), 0);
+        bool any = false;
+        for (size_t l = 0; l < limbs_.size(); ++l) {
+            if (!limb_fits(l) && limb_armed_[l]) {
+                limb_tried_[l] = 1;
+                limb_armed_[l] = 0;
+                any = true;
+            } else if (limb_fits(l, 0.5)) {
+                limb_armed_[l] = 1;
+            }
+        }
+        if (any) retry_limbs(observed, state, result, limb_tried_);
         return result;
     }
     found_again_ = state;

@@ -401,6 +401,37 @@ TEST(MarkerIk, AnArmStartedInAnotherBranchIsFoundAgain) {
     }
 }
 
+TEST(MarkerIk, ALimbTrackedIntoAnotherBranchIsFoundAgain) {
+    // Tracked through a straight arm, where the humerus' and the forearm's twists are one, an arm can follow the
+    // wrong one and settle, as the elbow bends, into another branch: subject 13_29's virtual markers had the left
+    // arm 10-70 mm off for the last 16 s of the take. track() tries a limb that fitted and no longer fits from the
+    // starts initialize() tries; here the arm's state is put into the branches of the start test above.
+    const BodyModel model = shipped_body();
+    Configuration truth = model.neutral();
+    truth.base.position = Eigen::Vector3d(0.3, 0.95, -0.2);
+    const auto joint = [&](const char* name) { return model.joint_index(name); };
+    const double deg = M_PI / 180.0;
+    truth.joints[joint("rhumerus_rz")] = -20 * deg;
+    truth.joints[joint("rhumerus_rx")] = -80 * deg;
+    truth.joints[joint("rradius_rx")] = 20 * deg;
+    truth.joints[joint("rwrist_ry")] = -120 * deg;
+    const Eigen::Matrix3Xd observed = markers_at(model, truth);
+    const std::vector<std::vector<std::pair<const char*, double>>> branches = {
+        {{"rwrist_ry", 60 * deg}}, {{"rhumerus_rx", 60 * deg}}, {{"rhumerus_rx", 60 * deg}, {"rwrist_ry", 60 * deg}}};
+    for (const auto& branch : branches) {
+        MarkerIk ik(model);
+        Configuration state = truth;
+        ASSERT_TRUE(ik.initialize(observed, state));
+        for (int f = 0; f < 3; ++f) ASSERT_LT(ik.track(observed, state).rms, 1e-4);  // fitted: the limbs armed
+        for (const auto& [name, value] : branch) state.joints[joint(name)] = value;
+        IkResult r = ik.track(observed, state);
+        for (int f = 0; f < 5; ++f) r = ik.track(observed, state);
+        EXPECT_LT(r.rms, 1e-4) << branch.front().first << ": " << 1e3 * r.rms << " mm RMS, "
+                               << model.markers()[static_cast<size_t>(r.worst_marker)].name << " "
+                               << 1e3 * r.max_error << " mm off";
+    }
+}
+
 TEST(MarkerIk, AHumerusBeyondTheAsfsLimitsIsFittedAndAStartTakesTheNearerBranchOfItsAngles) {
     // CMU's ASFs limit the humerus' rz (the arm raised or lowered from the T pose) to (-90, 90) degrees: an arm
     // hanging a little in front of the body is past it, and CMU's own fits pass it in a third of a walk's frames.

@@ -89,7 +89,12 @@ public:
     // with enough markers after frames with too few (the body lost: the subject out of the volume, every marker
     // hidden) is also started as at first sight (initialize()), and the better fit of that and of the last pose
     // is kept. Warm-started from the pose of a second and more before, a subject back having turned and walked on
-    // was fitted 66 mm off (the CMU take) for every frame after.
+    // was fitted 66 mm off (the CMU take) for every frame after. And a limb that fitted well (every marker of it
+    // within half max_marker_error_mm) and no longer fits (one beyond it) is tried from other starts as
+    // initialize() tries it, once until it fits well again: tracked through a straight arm, where the humerus' and
+    // the forearm's twists are one, an arm can follow the wrong one and settle, as the elbow bends, into a pose
+    // with the elbow held at its limit (subject 13_29's virtual markers: the left arm 10-70 mm off for the last
+    // 16 s of the take). A body that never fits well (uncalibrated) pays nothing more than its start.
     IkResult track(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state);
     // After solve(): each marker's distance to the model's (metres), NaN for the markers it did not use.
     const Vector& marker_errors() const { return marker_errors_; }
@@ -164,7 +169,11 @@ private:
     // initialize()'s last step: the limbs with a marker farther than max_marker_error_mm (after `result`, the
     // last solve of `state`) tried from the other starts, the best try that fits the limb kept in `state`;
     // `result` its solve.
-    void retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, IkResult& result);
+    // `only`: the limbs tried (by index in limbs_), every one that does not fit when empty.
+    void retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, IkResult& result,
+                     const std::vector<char>& only = {});
+    // Whether every used marker of `limb` is within share x max_marker_error_mm after the last solve.
+    bool limb_fits(size_t limb, double share = 1.0) const;
     // A start's ball joints in the branch of their Euler angles nearer the zero pose (the same pose): see
     // ball_joints_.
     void take_nearer_branches(Configuration& state);
@@ -234,6 +243,8 @@ private:
     std::vector<std::array<int, 3>> ball_joints_;
     bool has_last_ = false, has_previous_ = false;
     bool lost_ = false;           // track(): the last frame had too few markers
+    std::vector<char> limb_armed_;  // track(): per limb, fitted well since it was last tried
+    std::vector<char> limb_tried_;  // track(): the limbs to try in this frame
     Configuration found_again_;   // track(): the last pose, solved, against the start as at first sight
 };
 
