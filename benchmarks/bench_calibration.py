@@ -1,35 +1,34 @@
 """Subject calibration on real captures: marker error and joint angles before and after, in one run.
 
     .venv/bin/python benchmarks/bench_calibration.py [--cmu-c3d F --cmu-amc F --cmu-asf F] [--pig-static F
-        --pig-movement F] [--seconds 10] [--per-joint]
+        --pig-movement F] [--seconds 10] [--per-joint] [--plot angles.png]
 
-CMU (a take with CMU's own skeleton fit of it): the shipped subject-86 model with the marker set the take's
-labels match (cmu41) is calibrated on the take's first `--seconds`, then the IK runs over the whole file with the
-generic and with the calibrated subject: marker error (per-frame RMS) median / 95th percentile, frames converged,
-IK time per frame, and the joint angles against the AMC (aligned by cross-correlating the left knee), per joint
-group (`--per-joint`: per DOF, with in brackets the constant part of the difference, its median signed value,
-and what varies with the motion once it is taken away); how far the humeri are turned from CMU's in the world
-with CMU's elbow straight and bent; the
-calibrated subject with the feet as fitted (without the rule of the feet's pitch, calibrate_body(foot_frames=False))
-and without the elbow markers' rule (calibration.hinge_marker_prior_frames 0: the elbow's centre along its flexion
-axis where the fit alone puts it), and the elbow markers' distance from the elbow's centre along the axis;
-and how well each fit holds the markers of a joint group's links: each marker's distance from its fixed point in
-its link (the median over the take of where it is in the link's frame) under the fit's poses, median over the
-group's markers and frames, for the calibrated subject and for the AMC's poses through CMU's own skeleton of the
-subject (the ASF); the thorax's frame and its bone against CMU's in the world (the two skeletons' rest geometry
-differs: a frame turned by as much describes the same thorax), the humeri's channels as fitted, with the fit's
-clavicles at rest (CMU's fits never move theirs) and relative to CMU's clavicle (the parent's frame convention
-taken out), and each fit's shoulder, elbow and wrist centres against Plug-in Gait's upper-body rules on the markers;
-and a row with the elbow joints placed at Plug-in Gait's elbow centres in the calibration (the landmarks of a
-static trial, without its standing prior); and a row with CMU's own skeleton of the subject (the ASF) as the model,
-the take's set placed on it and its segment lengths held, so that the angles compare in one rest geometry, and one
-with its lengths calibrated too. Plug-in Gait: calibrated on the static trial, as any trial and as a static one
-(`calibrate --static`: the standing prior, then also the hip joints placed at Plug-in Gait's hip centres and the
-elbow and wrist joints at its arm centres, from the markers alone and with the subject's measurements the file
-stores; the shoulder centres too), the IK of the movement trial. Defaults: the captures bundled in
-python/primctl/data/c3d/ (the CMU take trimmed to its first 15 s; give the full-length files for the whole take's
-figures).
-"""
+CMU (a take with CMU's own skeleton fit of it): the shipped subject-86 model with the marker set the take's labels
+match (cmu41) is calibrated on the take's first `--seconds`, then the IK runs over the whole file with the generic
+and with the calibrated subject: marker error (per-frame RMS) median / 95th percentile, frames converged, IK time
+per frame, and the joint angles against the AMC (aligned by cross-correlating the left knee), per joint group
+(`--per-joint`: per DOF, with in brackets the constant part of the difference, its median signed value, and what
+varies with the motion once it is taken away); how far the humeri are turned from CMU's in the world with CMU's
+elbow straight and bent; the calibrated subject with the feet as fitted (without the rule of the feet's pitch,
+calibrate_body(foot_frames=False)) and without the elbow markers' rule (calibration.hinge_marker_prior_frames 0: the
+elbow's centre along its flexion axis where the fit alone puts it), and the elbow markers' distance from the elbow's
+centre along the axis; and how well each fit holds the markers of a joint group's links: each marker's distance from
+its fixed point in its link (the median over the take of where it is in the link's frame) under the fit's poses,
+median over the group's markers and frames, for the calibrated subject and for the AMC's poses through CMU's own
+skeleton of the subject (the ASF); the thorax's frame and its bone against CMU's in the world (the two skeletons'
+rest geometry differs: a frame turned by as much describes the same thorax), the humeri's channels as fitted, with
+the fit's clavicles at rest (CMU's fits never move theirs) and relative to CMU's clavicle (the parent's frame
+convention taken out), and each fit's shoulder, elbow and wrist centres against Plug-in Gait's upper-body rules on
+the markers; and a row with the elbow joints placed at Plug-in Gait's elbow centres in the calibration (the
+landmarks of a static trial, without its standing prior); and a row with CMU's own skeleton of the subject (the ASF)
+as the model, the take's set placed on it and its segment lengths held, so that the angles compare in one rest
+geometry, and one with its lengths calibrated too (`--plot`: a picture of a few joints' angles over the take, the
+AMC's and those of the generic set, the calibrated subject and CMU's skeleton scaled). Plug-in Gait: calibrated on
+the static trial, as any trial and as a static one (`calibrate --static`: the standing prior, then also the hip
+joints placed at Plug-in Gait's hip centres and the elbow and wrist joints at its arm centres, from the markers
+alone and with the subject's measurements the file stores; the shoulder centres too), the IK of the movement trial.
+Defaults: the captures bundled in python/primctl/data/c3d/ (the CMU take trimmed to its first 15 s; give the
+full-length files for the whole take's figures)."""
 
 from __future__ import annotations
 
@@ -41,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from primctl import _core, data
-from primctl.evaluation.joint_angles import GROUPS, angle_differences
+from primctl.evaluation.joint_angles import GROUPS, angle_differences, signed_differences
 from primctl.kinematics.body import Body, Configurations, body_from_skeleton, forward, motion_configurations
 from primctl.kinematics.fitting import fit_report, solve_markers
 from primctl.kinematics.markerset import MARKER_SETS, marker_set
@@ -204,6 +203,73 @@ def arm_centres_against_the_rules(fits: dict, markers: np.ndarray, marker_names:
         out.append(f"{label} " + ", ".join(sides))
     return "; ".join(out)
 
+# The channels --plot draws: one of each group's that moves most in a take of this kind (hip and knee flexion, the
+# elbow's flexion, the humerus' raise, the lower back's bend), CMU's name and what it is.
+PLOT_COLOURS = {"generic": "#e15759", "calibrated": "#4e79a7", "CMU's skeleton, scaled": "#59a14f"}
+PLOTTED = (("lfemur.rx", "left hip flexion"), ("ltibia.rx", "left knee flexion"), ("lradius.rx", "left elbow flexion"),
+           ("lhumerus.rz", "left humerus rz"), ("lowerback.rx", "lower back bend"))
+
+
+def plot_angles(path: str, amc, fits: dict, frame_rate: float, nearest: str = "calibrated") -> None:
+    """A PNG of PLOTTED over the take: CMU's AMC (black) and each fit ({row: (legend, joint names, degrees (n,
+    joints), lag, colour)}), one panel per channel, each panel's vertical range its own (printed at its left); the
+    AMC's ball joints on the branch of their Euler angles nearest the fit of row `nearest`."""
+    from PIL import Image, ImageDraw
+
+    from primctl.view.palette import text_font
+    width, left, right, panel, gap, top = 1200, 150, 20, 120, 14, 34
+    height = top + len(PLOTTED) * (panel + gap) + 30
+    image = Image.new("RGB", (width, height), "white")
+    draw = ImageDraw.Draw(image)
+    font, small = text_font(13), text_font(11)
+    x_of = lambda k, n: left + (width - left - right) * k / max(n - 1, 1)  # noqa: E731 (one use)
+    legend = [("CMU's fit (AMC)", "#000000")] + [(label, colour) for label, _, _, _, colour in fits.values()]
+    x = left
+    for label, colour in legend:
+        draw.line([(x, 17), (x + 24, 17)], fill=colour, width=3)
+        draw.text((x + 30, 9), label, fill="#222222", font=font)
+        x += 40 + int(draw.textlength(label, font=font)) + 20
+    n = len(amc.frames)
+    for row, (channel, title) in enumerate(PLOTTED):
+        y0 = top + row * (panel + gap)
+        # The AMC's angles drawn as the rotation they are nearest the fit's (the AMC's humerus takes the other
+        # branch of its Euler angles at 24 s), the fits' unwrapped.
+        bone, dof = channel.split(".")
+        dofs = [d for d in ("rz", "ry", "rx") if f"{bone}.{d}" in amc.channel_names]
+        _, names, degrees, lag, _ = fits[nearest]
+        n_fit = min(len(amc.frames) - max(lag, 0), len(degrees) - max(-lag, 0))
+        fit = np.stack([degrees[max(-lag, 0):][:n_fit, names.index(f"{bone}_{d}")] for d in dofs], axis=1)
+        reference = np.stack([amc.frames[max(lag, 0):][:n_fit, amc.channel_names.index(f"{bone}.{d}")]
+                              for d in dofs], axis=1)
+        theirs = np.full(len(amc.frames), np.nan)
+        theirs[max(lag, 0):][:n_fit] = np.unwrap((fit + signed_differences(reference, fit))[:, dofs.index(dof)],
+                                                  period=360.0)
+        series = [(theirs, 0, "#000000")] + [
+            (np.unwrap(degrees[:, names.index(channel.replace(".", "_"))], period=360.0), lag, colour)
+            for _, names, degrees, lag, colour in fits.values()]
+        low = min(np.nanmin(v) for v, _, _ in series)
+        high = max(np.nanmax(v) for v, _, _ in series)
+        span = max(high - low, 1.0)
+        y_of = lambda v: y0 + panel - (v - low) / span * panel  # noqa: E731
+        draw.rectangle([left, y0, width - right, y0 + panel], outline="#bbbbbb")
+        draw.text((8, y0 + 4), title, fill="#222222", font=font)
+        draw.text((8, y0 + 22), f"({channel})", fill="#666666", font=small)
+        draw.text((8, y0 + panel - 30), f"{high:.0f} .. {low:.0f} deg", fill="#666666", font=small)
+        for values, lag, colour in series[::-1]:
+            # The AMC's frame k is the fit's frame k - lag (angle_differences' alignment).
+            k = np.arange(n)
+            j = k - lag
+            seen = (j >= 0) & (j < len(values))
+            points = [(x_of(a, n), y_of(values[b])) for a, b in zip(k[seen][::2], j[seen][::2])
+                      if np.isfinite(values[b])]
+            draw.line(points, fill=colour, width=1)
+    seconds = n / frame_rate
+    for t in range(0, int(seconds) + 1, 5):
+        x = x_of(t * frame_rate, n)
+        draw.line([(x, height - 28), (x, height - 24)], fill="#222222")
+        draw.text((x - 6, height - 22), f"{t} s", fill="#222222", font=small)
+    image.save(path)
+
 
 def cmu(args) -> None:
     take = Recording(args.cmu_c3d, MarkerOptions(marker_set=args.cmu_marker_set))
@@ -252,11 +318,15 @@ def cmu(args) -> None:
     turns = ", ".join(f"{link} {f.get('turned_deg', f.get('not turned'))}" for link, f in calibration.feet.items())
     reference_body = body_from_skeleton(skeleton)
     reference = forward(reference_body, motion_configurations(amc, reference_body, skeleton))[0]
+    plotted = {}
     for label, subject in rows:
         solved, report, ms = fitted(subject, take.markers)
         print(line(label, report, ms))
         groups, joints, lag, split = angle_differences(amc.channel_names, amc.frames, subject.joint_names,
                                                        np.rad2deg(solved["joints"]), together="the three together")
+        if label in PLOT_COLOURS:
+            plotted[label] = (f"{label} ({report['marker_error_mm']['median']:.1f} mm)", subject.joint_names,
+                              np.rad2deg(solved["joints"]), lag, PLOT_COLOURS[label])
         compared = min(len(amc.frames) - max(lag, 0), take.frames - max(-lag, 0))
         print("  " + " " * 25 + f" joint angles vs the AMC (median |difference| over {compared} frames, lag "
               f"{lag} frames): " + ", ".join(f"{g} {v:.1f} deg" for g, v in groups.items()))
@@ -305,6 +375,12 @@ def cmu(args) -> None:
                         print(f"              {group:<6} {bone:<10} " + ", ".join(dofs))
 
 
+    if args.plot:
+        plot_angles(args.plot, amc, plotted, take.frame_rate)
+        print(f"wrote {args.plot}: {', '.join(c for c, _ in PLOTTED)} of the AMC and of "
+              + ", ".join(legend for legend, *_ in plotted.values()))
+
+
 def pig(args) -> None:
     static = Recording(args.pig_static, MarkerOptions(marker_set=args.pig_marker_set))
     movement = Recording(args.pig_movement, MarkerOptions(marker_set=args.pig_marker_set))
@@ -345,6 +421,8 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="CMU: calibrate on the first seconds")
     parser.add_argument("--per-joint", action="store_true", help="CMU: the difference of every joint's DOF")
     parser.add_argument("--only", choices=("cmu", "pig"), help="one of the two benchmarks")
+    parser.add_argument("--plot", metavar="FILE.png",
+                        help="CMU: a picture of a few joint angles over the take, the AMC's and the fits'")
     args = parser.parse_args()
     for path in (args.cmu_c3d, args.cmu_amc, args.cmu_asf, args.pig_static, args.pig_movement):
         if not Path(path).exists():

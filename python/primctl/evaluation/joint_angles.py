@@ -31,6 +31,19 @@ def _signed(d):
     return (d + 180.0) % 360.0 - 180.0
 
 
+def signed_differences(reference: np.ndarray, fitted: np.ndarray) -> np.ndarray:
+    """reference - fitted (degrees, frames in rows, one column per DOF of one joint) within [-180, 180), a ball
+    joint's three columns (rz, ry, rx) on the reference's branch closer to the fit in each frame."""
+    signed = _signed(reference - fitted)
+    if reference.shape[1] == 3:
+        other = reference + np.array([180.0, 0.0, 180.0])
+        other[:, 1] = 180.0 - reference[:, 1]
+        signed_other = _signed(other - fitted)
+        closer = np.abs(signed_other).sum(axis=1) < np.abs(signed).sum(axis=1)
+        signed[closer] = signed_other[closer]
+    return signed
+
+
 def angle_differences(reference_channels: list[str], reference_deg: np.ndarray, joint_names: list[str],
                       fitted_deg: np.ndarray, align_channel: str = "ltibia.rx", groups=GROUPS,
                       together: str | None = None):
@@ -55,13 +68,7 @@ def angle_differences(reference_channels: list[str], reference_deg: np.ndarray, 
                 continue
             x = np.stack([A[:, column[f"{bone}.{d}"]] for d in dofs], axis=1)
             y = np.stack([B[:, joint[f"{bone}_{d}"]] for d in dofs], axis=1)
-            signed = _signed(x - y)
-            if len(dofs) == 3:
-                other = x + np.array([180.0, 0.0, 180.0])
-                other[:, 1] = 180.0 - x[:, 1]
-                signed_other = _signed(other - y)
-                closer = np.abs(signed_other).sum(axis=1) < np.abs(signed).sum(axis=1)
-                signed[closer] = signed_other[closer]
+            signed = signed_differences(x, y)
             d = np.abs(signed)
             for i, dof in enumerate(dofs):
                 per_joint[f"{bone}_{dof}"] = float(np.median(d[:, i]))

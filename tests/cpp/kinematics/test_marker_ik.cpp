@@ -460,8 +460,9 @@ TEST(MarkerIk, AHumerusBeyondTheAsfsLimitsIsFittedAndAStartTakesTheNearerBranchO
         ASSERT_TRUE(ik.initialize(observed, state));
         IkResult r;
         for (int i = 0; i < 5; ++i) r = ik.solve(observed, state);
-        EXPECT_LT(r.rms, 1e-4) << 1e3 * r.rms << " mm RMS, " << model.markers()[static_cast<size_t>(r.worst_marker)].name
-                               << " " << 1e3 * r.max_error << " mm off";
+        EXPECT_LT(r.rms, 1e-4) << 1e3 * r.rms << " mm RMS, "
+                               << model.markers()[static_cast<size_t>(r.worst_marker)].name << " "
+                               << 1e3 * r.max_error << " mm off";
         for (const char* name : {"lhumerus_rz", "lhumerus_ry", "lhumerus_rx", "lradius_rx"})
             EXPECT_NEAR(state.joints[joint(name)], truth.joints[joint(name)], 1 * deg) << name;
     }
