@@ -1,8 +1,9 @@
 """Trials of other CMU subjects learned into one knowledge base, as a researcher brings them: each subject has its
 own ASF, whose bones may list their degrees of freedom in another order or lack one, and its AMC files list the
 values in its ASF's order. A stream's channels are taken by name (joint and degree of freedom) into the knowledge
-base's order; one whose channels are not the knowledge base's by name is refused, naming where they differ, and
-so are two such recordings in one `learn` without a knowledge base (they would share one tree)."""
+base's order; one whose channels are not the knowledge base's by name, or whose bones turn their angles in
+another order (another `dof` line order: other angles under the same names), is refused, naming where they differ,
+and so are two such recordings in one `learn` without a knowledge base (they would share one tree)."""
 
 from __future__ import annotations
 
@@ -89,23 +90,20 @@ def _segments(kb_path):
         kb.close()
 
 
-def test_a_subject_whose_bone_lists_its_dofs_in_another_order_is_learned_by_name(tmp_path, subject86):
+def test_a_subject_whose_bone_lists_its_dofs_in_another_order_is_refused_naming_the_joint(tmp_path, subject86):
     # Only the joints of the channels were compared: lfemur's rz was learned as the knowledge base's rx, silently;
-    # then it was refused. Each channel is now taken by its name into the knowledge base's order: the same take
-    # with lfemur's dofs listed rz ry rx learns exactly as the take in the knowledge base's order does.
+    # then it was refused. Then each channel was taken by its name into the knowledge base's order and learned
+    # as the angle of that name: but a bone's dof line is the order it turns its angles in
+    # (test_asf_rotation_orders), so lfemur's values listed rz ry rx are other angles than 86's rx ry rz under
+    # the same names (tests/py/test_kb_hostile2.py). Refused, naming the bone and both orders, nothing written.
     other = write_subject(tmp_path, "88", dof_order="rz ry rx", count=3000)
-    again = tmp_path / "again"
-    again.mkdir()
-    same = write_subject(again, "86", count=3000)
-    kb, kb2 = tmp_path / "kb.sqlite", tmp_path / "kb2.sqlite"
+    kb = tmp_path / "kb.sqlite"
     run_primctl("learn", subject86, "--kb", kb)
-    shutil.copy(kb, kb2)
-    run_primctl("learn", same, "--kb", kb)
-    result = run_primctl("learn", other, "--kb", kb2, check=False)
-    assert result.returncode == 0, result.stderr
-    (ours, channels), (theirs, channels2) = _segments(kb2), _segments(kb)
-    assert channels2 == channels and channels.index("lfemur.rx") < channels.index("lfemur.rz")  # (86's order kept)
-    assert len(ours) >= 8 and ours == theirs, (len(ours), len(theirs))
+    before = _digest(kb)
+    result = run_primctl("learn", other, "--kb", kb, check=False)
+    assert result.returncode == 5, result.stderr
+    assert "88_01.amc" in result.stderr and "lfemur: XYZ there, ZYX in the recording" in result.stderr, result.stderr
+    assert _digest(kb) == before
 
 
 def test_a_subject_without_a_dof_is_refused_naming_the_joint(tmp_path, subject86):
@@ -128,10 +126,11 @@ def test_two_subjects_of_other_channels_in_one_learn_without_a_knowledge_base_ar
     assert "89_01.amc" in result.stderr and "86_01.amc" in result.stderr and "lclavicle" in result.stderr, \
         result.stderr
     assert "[1/2]" not in result.stderr and not report.exists()  # (nothing learned)
-    # The same channels in another order (lfemur's dofs rz ry rx) share the tree, taken by name.
+    # The same channels turned in another order (lfemur's dofs rz ry rx): other angles under the same names.
     other = write_subject(tmp_path, "89", dof_order="rz ry rx")
     result = run_primctl("learn", subject86, other, "--report", report, check=False)
-    assert result.returncode == 0 and "[2/2]" in result.stderr, result.stderr
+    assert result.returncode == 3 and "lfemur: XYZ there, ZYX in the recording" in result.stderr, result.stderr
+    assert "[1/2]" not in result.stderr and not report.exists()
 
 
 def test_a_subject_of_the_same_channels_but_other_bone_lengths_learns_into_the_knowledge_base(tmp_path, subject86):

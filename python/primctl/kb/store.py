@@ -106,15 +106,18 @@ def _same_rate(saved: float, rate: float) -> bool:
 
 
 def check_stream_fits(holder: str, held: tuple, source: str, channels: list[str], angle_scale: float,
-                      processing_rate: float, refusal: str = "it cannot be learned into it") -> list[int]:
+                      processing_rate: float, orders: dict | None = None,
+                      refusal: str = "it cannot be learned into it") -> list[int]:
     """The stream's channels in the order `held` records them (channel_order), or KnowledgeBaseError when a stream
-    (its kept channels, radians per unit of its angles, processed rate) does not fit what `held` (the same three)
-    describes: another width, channels not the same by name, a rate more than RATE_TOLERANCE off, or another
-    length unit (a translation among the channels in another angle unit). Angles in another unit are converted
-    (each stream's angles are scaled to radians before anything is learned). holder begins the message ("<kb>:
-    holds primitives"), `refusal` ends it."""
-    saved_channels, saved_scale, saved_rate = held
+    (its kept channels, radians per unit of its angles, processed rate, its joints' rotation orders or None) does
+    not fit what `held` (the same four) describes: another width, channels not the same by name, a joint turned in
+    another order (check_rotation_orders), a rate more than RATE_TOLERANCE off, or another length unit (a
+    translation among the channels in another angle unit). Angles in another unit are converted (each stream's
+    angles are scaled to radians before anything is learned). holder begins the message ("<kb>: holds
+    primitives"), `refusal` ends it."""
+    saved_channels, saved_scale, saved_rate, saved_orders = held
     order = channel_order(holder, list(saved_channels), source, list(channels), refusal)
+    check_rotation_orders(holder, saved_orders, source, orders, refusal)
     if saved_rate is not None and not _same_rate(saved_rate, processing_rate):
         raise KnowledgeBaseError(f"{holder} learned at {saved_rate:g} processed frames per second, {source} gives "
                                  f"{processing_rate:g} (its frame rate over segmentation.downsample, which is its "
@@ -190,6 +193,38 @@ def channel_order(holder: str, held: list[str], source: str, channels: list[str]
     return order
 
 
+def rotation_orders(channels: list[str], as_listed: bool) -> dict[str, str]:
+    """The order each joint of two or three rotation channels among `channels` (`<joint>.<dof>`) turns its angles
+    in, as the axes applied first to last (about fixed axes: CMU's `dof rx ry rz` is XYZ, R = Rz Ry Rx): the order
+    the channels list them in if as_listed (an ASF's dof line, its root's order line), else the reverse (a BVH's
+    CHANNELS, R = R_1 R_2 R_3; a body model's chain from its parent, which the IK's channels follow)."""
+    listed: dict[str, str] = {}
+    for name in channels:
+        if _dof(name) in ("rx", "ry", "rz"):
+            joint = channel_joint(name)
+            listed[joint] = listed.get(joint, "") + _dof(name)[1].upper()
+    return {joint: axes if as_listed else axes[::-1] for joint, axes in listed.items() if len(axes) > 1}
+
+
+def check_rotation_orders(holder: str, held: dict | None, source: str, orders: dict | None,
+                          refusal: str = "it cannot be learned into it") -> None:
+    """KnowledgeBaseError when a joint of both `held` and `orders` (rotation_orders; None: not known) turns its
+    angles in another order on each side: under the same channel names its values are other angles (the same
+    motion written by an exporter of other rotation orders)."""
+    differ = [(joint, axes, orders[joint]) for joint, axes in (held or {}).items()
+              if joint in (orders or {}) and orders[joint] != axes]
+    if differ:
+        theirs = "the stream" if source.startswith("lcm ") else "the recording"
+        pairs: dict[tuple, list[str]] = {}
+        for joint, axes, other in differ:
+            pairs.setdefault((axes, other), []).append(shown(joint, 40))
+        said = "; ".join(f"{_listed(joints, 6)}: {axes} there, {other} in {theirs}"
+                         for (axes, other), joints in pairs.items())
+        raise KnowledgeBaseError(f"{holder} of joints turned in other rotation orders than {source} turns them "
+                                 f"({said}; the axes in the order applied): under the same channel names its values "
+                                 f"are other angles (write it in the same orders); {refusal}")
+
+
 def _listed(names: list[str], count: int = 12) -> str:
     return ", ".join(names[:count]) + (f" and {len(names) - count} more" if len(names) > count else "")
 
@@ -253,6 +288,11 @@ _META_CHECKS = {
         and len(v["of"]) == len(v["sign"]) and all(_is_int(k, 0, 1_000_000) for k in v["of"])
         and all(s in (1, -1) and not isinstance(s, bool) for s in v["sign"]))),
                "{} or a map {\"of\": [...], \"sign\": [...]}"),
+    # Each joint of two or three rotations' order of turning its angles (rotation_orders: "XYZ", the axes in the
+    # order applied), recorded with the channels when the first stream says them.
+    "rotation_orders": (lambda v: isinstance(v, dict) and all(
+        isinstance(axes, str) and sorted(axes) in (["X", "Y"], ["X", "Z"], ["Y", "Z"], ["X", "Y", "Z"])
+        for axes in v.values()), "an object of each joint's axes (\"XYZ\")"),
     # The folder each session ran in (session id -> absolute path): its sources are kept as they were given.
     "session_folders": (lambda v: isinstance(v, dict) and all(isinstance(f, str) for f in v.values()),
                         "an object of folders by session"),
@@ -695,16 +735,21 @@ class KnowledgeBase:
             raise KnowledgeBaseError(f"{self.path}: holds primitives in {space(saved)} joint space, this run learns in "
                                      f"{space(wanted)}; learn into another knowledge base")
 
-    def record_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> list[int]:
+    def record_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float,
+                     orders: dict | None = None) -> list[int]:
         """Checks that a stream of these channels (`<joint>.<dof>`, the learner's input after [input]) fits what
-        the knowledge base holds (check_input); the first stream sets it. Returns the stream's channels in the
-        knowledge base's order (check_stream_fits): the knowledge base keeps the layout it recorded."""
-        order = self.check_input(source, channels, angle_scale, processing_rate)
+        the knowledge base holds (check_input); the first stream sets it, with its joints' rotation orders
+        (rotation_orders; None: not known, and none are recorded: a knowledge base that records none, or learned
+        before they were recorded, takes any). Returns the stream's channels in the knowledge base's order
+        (check_stream_fits): the knowledge base keeps the layout it recorded."""
+        order = self.check_input(source, channels, angle_scale, processing_rate, orders)
         if self.meta("channels") is None:
             with self._writing("the input's channels"):
                 self._set_meta("channels", list(channels))
                 self._set_meta("angle_scale", angle_scale)
                 self._set_meta("processing_rate", processing_rate)
+                if orders is not None:
+                    self._set_meta("rotation_orders", dict(orders))
         return order
 
     def mirror(self) -> tuple | None:
@@ -729,16 +774,18 @@ class KnowledgeBase:
                                if mirror else {})
         return self.mirror()
 
-    def check_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float) -> list[int]:
-        """Refuses a stream of another width, other channels (by name), processed rate or length unit than the
-        knowledge base holds (check_stream_fits); writes nothing. Returns the stream's channels in the knowledge
-        base's order (all of them in their own order while it holds none)."""
+    def check_input(self, source: str, channels: list[str], angle_scale: float, processing_rate: float,
+                    orders: dict | None = None) -> list[int]:
+        """Refuses a stream of another width, other channels (by name), rotation orders, processed rate or length
+        unit than the knowledge base holds (check_stream_fits); writes nothing. Returns the stream's channels in
+        the knowledge base's order (all of them in their own order while it holds none)."""
         saved = self.meta("channels")
         if saved is None:
             return list(range(len(channels)))
         return check_stream_fits(f"{self.path}: holds primitives", (saved, self.meta("angle_scale"),
-                                                                    self.meta("processing_rate")),
-                                 source, channels, angle_scale, processing_rate)
+                                                                    self.meta("processing_rate"),
+                                                                    self.meta("rotation_orders")),
+                                 source, channels, angle_scale, processing_rate, orders)
 
     # -- learning state
     def save(self, tree: _core.PrimitiveTree, graph: _core.PrimitiveGraph, last_primitive: int, next_segment: int,

@@ -29,7 +29,7 @@ from primctl.live.notices import (after_text, new_primitive_text, new_transition
 from primctl.live.replay import command_message, new_session_id, replay, replay_log
 from primctl.pipeline.retarget import human_motion, learned_channels, retarget_settings
 from primctl.pipeline.segmentation import (ik_channel_names, in_order_of, kept_names, mirror_map, processed_rate,
-                                           settings_for_channels, skeleton_of, with_mirror)
+                                           settings_for_channels, skeleton_of, stream_rotation_orders, with_mirror)
 from primctl.kinematics.body import default_body
 from primctl.kinematics.lab_frame import StreamUpAxis, lab_to_model
 from primctl.mocap import MocapFormatError, is_amc
@@ -429,7 +429,10 @@ class Session:
         channels, rate = self._learned_channels()
         radians = self.kind == "markers" or self.robot is not None
         fresh = self.kb.meta("channels") is None
-        self.kb.record_input(self._source_label(), channels, 1.0 if radians else self.config.input.angle_scale, rate)
+        orders = None if self.robot is not None else stream_rotation_orders(self.layout, channels,
+                                                                             through_ik=self.kind == "markers")
+        self.kb.record_input(self._source_label(), channels, 1.0 if radians else self.config.input.angle_scale, rate,
+                             orders)
         self.settings.segmentation = in_order_of(self.settings.segmentation, self._input_channels(),
                                                  list(self.kb.meta("channels")), self._source_label())
         # Its mirror map, as learn takes it (pipeline.runs): the recorded one, else the stream's skeleton's.

@@ -17,7 +17,7 @@ from primctl.mocap import MocapFormatError
 from primctl.printable import shown
 from primctl.pipeline.retarget import learned_joints, retarget_recording
 from primctl.pipeline.segmentation import (mirror_map, processed_rate, segmenter_settings, select_channel_indices,
-                                           settings_for_channels, skeleton_of, with_mirror)
+                                           settings_for_channels, skeleton_of, stream_rotation_orders, with_mirror)
 from primctl.sources import MarkerOptions, check_readable, needs_body, open_source
 
 
@@ -60,13 +60,15 @@ def _segmenter_settings(recording, config: Config):
     return segmenter_settings(recording.motion, config)
 
 
-def _input_of(recording, config: Config, stream=None) -> tuple[list[str], float, float]:
+def _input_of(recording, config: Config, stream=None) -> tuple[list[str], float, float, dict | None]:
     """What a knowledge base records of a stream (KnowledgeBase.record_input): its kept channels, radians per unit
-    of their angles and its processed frame rate."""
+    of their angles, its processed frame rate and its joints' rotation orders (None: not known; a robot's joints
+    turn about one axis each)."""
     settings = stream.settings if stream else _segmenter_settings(recording, config)
     names = stream.kept if stream else _kept_channels(recording, config)
     radians = recording.markers is not None or stream is not None
-    return names, 1.0 if radians else config.input.angle_scale, processed_rate(recording.frame_rate, settings)
+    orders = None if stream else stream_rotation_orders(recording, names)
+    return names, 1.0 if radians else config.input.angle_scale, processed_rate(recording.frame_rate, settings), orders
 
 
 def _others(paths, config: Config, markers, asf, body, frame_rate=None):
@@ -110,14 +112,14 @@ def learn_files(paths, config: Config, kb_path: str | None = None, command: str 
         like = (*_input_of(first, config), os.fspath(paths[0]))
         for source, spec in others:
             if kb_path is not None:
-                check_stream_fits(f"{shown(kb_path)}: would hold primitives of {shown(like[3])}", like[:3], source,
+                check_stream_fits(f"{shown(kb_path)}: would hold primitives of {shown(like[4])}", like[:4], source,
                                   *spec)
                 continue
             try:
-                check_stream_fits("one tree would hold primitives", like[:3], source, *spec,
+                check_stream_fits("one tree would hold primitives", like[:4], source, *spec,
                                   refusal="the two cannot be learned together (learn each into its own knowledge base)")
             except KnowledgeBaseError as error:
-                raise MocapFormatError(like[3], None, str(error)) from None
+                raise MocapFormatError(like[4], None, str(error)) from None
     kb = None
     if kb_path is not None:
         kb = open_knowledge_base(kb_path, create=True, fresh=command if fresh else None)

@@ -10,7 +10,7 @@ import numpy as np
 
 from primctl import _core
 from primctl.config import DEFAULT_EXCLUDED_JOINTS, Config, ConfigError
-from primctl.kb.store import channel_joint, channel_order
+from primctl.kb.store import channel_joint, channel_order, rotation_orders
 from primctl.data import CMU
 from primctl.kinematics.asf_urdf import axis_frame
 from primctl.kinematics.bvh_names import SIDED_BONES, body_side
@@ -272,6 +272,18 @@ def skeleton_of(source):
     skeleton or a BVH file's hierarchy; None otherwise (the channels' names then give the mirror map)."""
     motion = source if isinstance(source, Motion) else getattr(source, "motion", None)
     return None if motion is None else motion.skeleton or motion.hierarchy
+
+
+def stream_rotation_orders(source, channels: list[str], through_ik: bool = False) -> dict[str, str] | None:
+    """The rotation orders (kb.store.rotation_orders) of the joints of a stream's `channels`: an AMC's as its
+    skeleton lists them, a BVH file's and the IK's (through_ik, or a source of markers: the body model's chain)
+    reversed; None where nothing says them (an AMC read without its ASF, a bus recording's joint frames)."""
+    if through_ik or getattr(source, "markers", None) is not None:
+        return rotation_orders(channels, as_listed=False)
+    motion = source if isinstance(source, Motion) else getattr(source, "motion", None)
+    if motion is None or (motion.skeleton is None and motion.hierarchy is None):
+        return None
+    return rotation_orders(channels, as_listed=motion.skeleton is not None)
 
 
 def with_mirror(tree: _core.TreeSettings, names: list[str], mirror=None) -> _core.TreeSettings:

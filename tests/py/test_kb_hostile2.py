@@ -1,0 +1,119 @@
+"""A researcher's knowledge bases, continued with what other tools write. Channels are matched into a knowledge base
+by name (`lfemur.rx`), but the angles of a joint of two or three rotations are those of the order it turns them in:
+the same motion written by an exporter of other rotation orders (an ASF of `dof rz ry rx`, a BVH of `CHANNELS 3
+Xrotation Yrotation Zrotation`) gives other values under the same names. primctl learned such a take into a
+knowledge base of CMU's orders without a word: its segments fell into new primitives instead of those of the same
+motion (4 of 15 recognized, where the same take in the same orders has 15 of 16)."""
+
+from __future__ import annotations
+
+import hashlib
+
+import pytest
+
+from asf_orders import write_both
+from conftest import run_primctl
+from primctl.kb.store import open_knowledge_base
+
+
+def _digest(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def both(tmp_path_factory):
+    return write_both(tmp_path_factory.mktemp("orders"), frames=600)
+
+
+def test_a_take_in_other_rotation_orders_is_refused_by_a_knowledge_base_of_cmu_s_naming_the_joint(tmp_path, both):
+    xyz, zyx = both
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", xyz, "--kb", kb)
+    before = _digest(kb)
+    result = run_primctl("learn", zyx, "--kb", kb, check=False)
+    assert result.returncode == 5, result.stderr
+    line = result.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"primctl: {kb}: ") and str(zyx) in line, line
+    assert "lowerback" in line and "XYZ there, ZYX in the recording" in line, line
+    assert _digest(kb) == before
+    # The other way round as well, and in one run without a knowledge base (one tree for both).
+    other = tmp_path / "other.sqlite"
+    run_primctl("learn", zyx, "--kb", other)
+    result = run_primctl("learn", xyz, "--kb", other, check=False)
+    assert result.returncode == 5 and "ZYX there, XYZ in the recording" in result.stderr, result.stderr
+    result = run_primctl("learn", xyz, zyx, check=False)
+    assert result.returncode == 3 and "lowerback" in result.stderr, result.stderr
+
+
+def test_the_same_orders_continue_and_the_orders_are_recorded(tmp_path, both):
+    xyz, zyx = both
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", zyx, "--kb", kb)
+    run_primctl("learn", zyx, "--kb", kb)
+    base = open_knowledge_base(kb)
+    try:
+        orders = base.meta("rotation_orders")
+        assert len(base.sessions()) == 2
+    finally:
+        base.close()
+    assert orders["lfemur"] == "ZYX" and orders["lowerback"] == "ZYX", orders
+
+
+def _bvh(path, order: str) -> None:
+    """A two-joint BVH whose joints list their rotations in `order` (e.g. "ZXY": CHANNELS Zrotation Xrotation
+    Yrotation), moving enough to learn."""
+    import math
+    rotations = " ".join(f"{axis}rotation" for axis in order)
+    rows = []
+    for i in range(600):
+        values = {"X": 30 * math.sin(i / 10), "Y": 20 * math.sin(i / 7), "Z": 10 * math.cos(i / 13)}
+        turn = " ".join(f"{values[axis]:.3f}" for axis in order)
+        rows.append(f"0 90 0 {turn} {turn}")
+    path.write_text(f"""HIERARCHY
+ROOT Hips
+{{
+\tOFFSET 0 0 0
+\tCHANNELS 6 Xposition Yposition Zposition {rotations}
+\tJOINT Spine
+\t{{
+\t\tOFFSET 0 10 0
+\t\tCHANNELS 3 {rotations}
+\t\tEnd Site
+\t\t{{
+\t\t\tOFFSET 0 10 0
+\t\t}}
+\t}}
+}}
+MOTION
+Frames: 600
+Frame Time: 0.0333333
+""" + "\n".join(rows) + "\n")
+
+
+def test_a_bvh_of_other_channel_orders_is_refused_by_a_knowledge_base_of_a_bvh(tmp_path):
+    zxy, xyz = tmp_path / "zxy.bvh", tmp_path / "xyz.bvh"
+    _bvh(zxy, "ZXY")
+    _bvh(xyz, "XYZ")
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", zxy, "--kb", kb)
+    before = _digest(kb)
+    result = run_primctl("learn", xyz, "--kb", kb, check=False)
+    assert result.returncode == 5, result.stderr
+    assert "Spine" in result.stderr and "YXZ" in result.stderr and "ZYX" in result.stderr, result.stderr
+    assert _digest(kb) == before
+    run_primctl("learn", zxy, "--kb", kb)  # the same orders: continued
+
+
+def test_a_damaged_record_of_the_rotation_orders_is_said_and_left_untouched(tmp_path, both):
+    import sqlite3
+    xyz, _ = both
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", xyz, "--kb", kb)
+    with sqlite3.connect(kb) as db:
+        db.execute("UPDATE meta SET value = '[1, 2]' WHERE key = 'rotation_orders'")
+    db.close()
+    before = _digest(kb)
+    result = run_primctl("learn", xyz, "--kb", kb, check=False)
+    assert result.returncode == 5, result.stderr
+    assert "damaged" in result.stderr and "rotation_orders" in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr and _digest(kb) == before
