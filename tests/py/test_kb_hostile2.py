@@ -117,3 +117,45 @@ def test_a_damaged_record_of_the_rotation_orders_is_said_and_left_untouched(tmp_
     assert result.returncode == 5, result.stderr
     assert "damaged" in result.stderr and "rotation_orders" in result.stderr, result.stderr
     assert "Traceback" not in result.stderr and _digest(kb) == before
+
+
+def _as_user(uid: int, folder, *args):
+    """primctl run as another user (uid, its own group), as a colleague in a shared lab folder would."""
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, HOME=str(folder), XDG_STATE_HOME=str(folder / f"state{uid}"))
+    return subprocess.run([sys.executable, "-m", "primctl.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=folder, env=env, user=uid, group=uid, extra_groups=[])
+
+
+@pytest.mark.skipif(__import__("os").geteuid() != 0, reason="runs primctl as two other users")
+def test_a_colleague_reading_a_knowledge_base_leaves_nothing_that_stops_its_owner_learning(both):
+    # Another user's `kb info` of a knowledge base they cannot write (in a folder they can: a shared lab folder)
+    # left kb.sqlite-wal and kb.sqlite-shm beside it, theirs, which SQLite made for its read-only connection; the
+    # owner's next learn was refused: "kb.sqlite: read-only (attempt to write a readonly database)".
+    import os
+    import shutil
+    import tempfile
+    from pathlib import Path
+    xyz, _ = both
+    folder = Path(tempfile.mkdtemp(prefix="primctl-shared-"))
+    try:
+        folder.chmod(0o777)
+        owner, colleague = 1001, 65534
+        take = folder / "take"
+        shutil.copytree(xyz.parent, take)
+        kb = folder / "kb.sqlite"
+        result = _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb)
+        assert result.returncode == 0, result.stderr
+        listed = sorted(p.name for p in folder.iterdir())
+        result = _as_user(colleague, folder, "kb", "info", kb)
+        assert result.returncode == 0 and "sessions:" in result.stdout, result.stderr
+        assert sorted(p.name for p in folder.iterdir() if not p.name.startswith("state")) == listed
+        result = _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb)
+        assert result.returncode == 0, result.stderr
+        assert len(open_knowledge_base(kb).sessions()) == 2
+        assert os.stat(kb).st_uid == owner
+    finally:
+        shutil.rmtree(folder)
+

@@ -1061,9 +1061,14 @@ def _connect_reader(path: str, shared: bool) -> sqlite3.Connection:
     and its folder can be written it is an ordinary one, so that the last connection to close tidies the
     journal files away as usual. Otherwise it is read-only; and in a folder that cannot be written (so no -shm
     can be made there) with no journal left beside the file, the file is read as immutable: nobody can be
-    writing it there."""
+    writing it there. A file this reader cannot write, with no journal beside it and no writer holding its lock,
+    is read as immutable too: all it holds is in the file, and a read-only connection would leave a -wal and a
+    -shm of this reader's beside it (SQLite makes them and only a writer removes them), through which the
+    file's owner could not write it afterwards."""
     if os.access(path, os.W_OK) and os.access(os.path.dirname(os.path.abspath(path)), os.W_OK):
         return sqlite3.connect(_plain_name(path), check_same_thread=not shared)
+    if not any(os.path.exists(path + suffix) for suffix in ("-wal", "-shm")) and writer_of(path) is None:
+        return sqlite3.connect(_read_only_uri(path, immutable=True), uri=True, check_same_thread=not shared)
     db = sqlite3.connect(_read_only_uri(path), uri=True, check_same_thread=not shared)
     try:
         db.execute("PRAGMA schema_version").fetchone()
