@@ -159,3 +159,39 @@ def test_a_colleague_reading_a_knowledge_base_leaves_nothing_that_stops_its_owne
     finally:
         shutil.rmtree(folder)
 
+
+@pytest.mark.skipif(__import__("os").geteuid() != 0, reason="runs primctl as two other users")
+def test_journal_files_another_user_left_are_named_with_what_to_do(both):
+    # What an older primctl's reader (or the sqlite3 shell) of another user leaves: the owner's learn said only
+    # "kb.sqlite: read-only (attempt to write a readonly database)" of a file it can write.
+    import shutil
+    import sqlite3
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+    xyz, _ = both
+    folder = Path(tempfile.mkdtemp(prefix="primctl-shared-"))
+    try:
+        folder.chmod(0o777)
+        owner, colleague = 1001, 65534
+        take = folder / "take"
+        shutil.copytree(xyz.parent, take)
+        kb = folder / "kb.sqlite"
+        assert _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb).returncode == 0
+        read = (f"import sqlite3; db = sqlite3.connect('file:{kb}?mode=ro', uri=True); "
+                f"db.execute('SELECT COUNT(*) FROM meta').fetchone(); db.close()")
+        subprocess.run([sys.executable, "-c", read], check=True, user=colleague, group=colleague, extra_groups=[])
+        assert (folder / "kb.sqlite-shm").exists() and (folder / "kb.sqlite-wal").stat().st_size == 0
+        before = _digest(kb)
+        result = _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb)
+        assert result.returncode == 5, result.stderr
+        line = result.stderr.strip().splitlines()[-1]
+        assert line.startswith(f"primctl: {kb}: ") and "kb.sqlite-wal" in line and "uid 65534" in line, line
+        assert "remove" in line and "nothing is lost" in line, line
+        assert _digest(kb) == before
+        (folder / "kb.sqlite-wal").unlink()
+        (folder / "kb.sqlite-shm").unlink()
+        assert _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb).returncode == 0
+    finally:
+        shutil.rmtree(folder)

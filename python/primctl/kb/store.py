@@ -28,6 +28,7 @@ import fcntl
 import json
 import math
 import os
+import pwd
 import resource
 import shlex
 import sqlite3
@@ -1099,6 +1100,30 @@ def _check_writable(path: str) -> None:
         if error.errno in _READ_ONLY_ERRNOS:
             raise KnowledgeBaseError(f"{path}: read-only ({error.strerror}); primctl cannot write to it") from None
         raise KnowledgeBaseError(f"{path}: cannot be written ({error.strerror or error})") from None
+    # SQLite writes the file through its -wal and -shm: ones this user cannot write (left by another user's
+    # read-only connection: an older primctl's reader, the sqlite3 shell) make it read-only.
+    for suffix in ("-wal", "-shm"):
+        try:
+            status = os.stat(path + suffix)
+        except OSError:
+            continue
+        if not os.access(path + suffix, os.W_OK):
+            name = os.path.basename(path)
+            empty = os.path.getsize(path + "-wal") == 0 if os.path.exists(path + "-wal") else True
+            advice = (f"with nobody reading or writing it, remove {name}-wal (it is empty: nothing is lost) and "
+                      f"{name}-shm" if empty else
+                      f"{name}-wal holds saves not yet in the file: open it as that user first (primctl kb info), "
+                      f"which writes them into it")
+            raise KnowledgeBaseError(f"{path}: read-only for this user through {name}{suffix} beside it, which "
+                                     f"user {_user(status.st_uid)} made and this one cannot write (SQLite writes the "
+                                     f"knowledge base through it); {advice}; left untouched")
+
+
+def _user(uid: int) -> str:
+    try:
+        return f"{pwd.getpwuid(uid).pw_name} (uid {uid})"
+    except KeyError:
+        return f"uid {uid}"
 
 
 def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: bool = False,
