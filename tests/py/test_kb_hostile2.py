@@ -195,3 +195,24 @@ def test_journal_files_another_user_left_are_named_with_what_to_do(both):
         assert _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb).returncode == 0
     finally:
         shutil.rmtree(folder)
+
+
+def test_show_primitive_draws_a_knowledge_base_first_learned_from_an_amc_without_its_asf(tmp_path):
+    # The bundled 13_29 has no 13.asf beside it: read without its skeleton, its channels are numbered
+    # (lowerback.0), and a knowledge base it began records them so. generate -o .bvh and the live view name them
+    # as the CMU skeleton's dofs; show primitive refused: "its channels (lowerback.0, ...) are not joints of the
+    # body model .../86.asf" (exit 3).
+    from primctl import data
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", data.recording("13_29"), "--kb", kb)
+    base = open_knowledge_base(kb)
+    try:
+        assert base.meta("channels")[0] == "lowerback.0"
+    finally:
+        base.close()
+    info = run_primctl("kb", "info", kb).stdout
+    leaf = next(int(line.split("*")[1].split(":")[0]) for line in info.splitlines() if line.strip().startswith("*"))
+    picture = tmp_path / "primitive.png"
+    result = run_primctl("show", "primitive", leaf, "--kb", kb, "-o", picture, check=False)
+    assert result.returncode == 0, result.stderr
+    assert picture.stat().st_size > 1000

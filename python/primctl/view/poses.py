@@ -186,10 +186,12 @@ def node_poses(node, channels, rate: float, label: str, body: Body | None = None
 def motion_poses(channels, radians: np.ndarray, rate: float, label: str, body: Body | None = None,
                  where: str = "the engine") -> Poses:
     body = body or default_body()
+    channels = list(channels)
+    if body.hierarchy is None:  # (an AMC read without its skeleton numbers its channels: as JointFramePoser)
+        channels = [dof_named(name, body.skeleton or default_skeleton()) for name in channels]
     if not {".".join(j.rsplit("_", 1)) for j in body.joint_names}.intersection(channels):
         raise BodyModelError(f"{where}: its channels ({', '.join(list(channels)[:4])}, ...) are not joints of the "
                              f"body model {body.source}")
-    channels = list(channels)
     if body.hierarchy is not None:  # a BVH file's skeleton: turned by its channels, stood on the floor
         # (the root's channels, root.tx ... root.rz in a generated motion, are its ROOT's; its translation, in the
         # file's unit, places it: the motion travels as recorded; without it the skeleton stays at its OFFSET)
