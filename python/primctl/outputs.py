@@ -171,8 +171,15 @@ def _write_in_place(path: str, destination: str, mode: str | None, open_options)
         handle = open(destination, mode, **open_options)
     except OSError as error:
         raise OutputError(path, error) from None
-    with handle:
-        yield handle
+    ours = False  # (as in atomic_output: the close, which writes what is buffered, is the output's own step)
+    try:
+        with handle:
+            yield handle
+            ours = True
+    except OSError as error:
+        if not isinstance(error, OutputError) and (ours or error.errno in _WRITE_ERRNOS):
+            raise OutputError(path, error) from None
+        raise
 
 
 def _remove_folders(made: list[str]) -> None:

@@ -216,3 +216,18 @@ def test_show_primitive_draws_a_knowledge_base_first_learned_from_an_amc_without
     result = run_primctl("show", "primitive", leaf, "--kb", kb, "-o", picture, check=False)
     assert result.returncode == 0, result.stderr
     assert picture.stat().st_size > 1000
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="needs /dev/full")
+def test_an_output_device_that_is_full_is_named(tmp_path, both):
+    # A device is written in place (not replaced by a file); a write to it that fails (a full disk behind
+    # /dev/stdout, /dev/full) said only "primctl: No space left on device (the disk is full: ...)", naming no file.
+    xyz, _ = both
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", xyz, "--kb", kb)
+    for args in (("kb", "report", kb, "-o", "/dev/full"), ("learn", xyz, "--kb", kb, "--report", "/dev/full"),
+                 ("segment", xyz, "--report", "/dev/full")):
+        result = run_primctl(*args, check=False)
+        assert result.returncode == 7, (args, result.stderr)
+        line = result.stderr.strip().splitlines()[-1]
+        assert line.startswith("primctl: /dev/full: cannot be written (No space left on device)"), (args, line)
