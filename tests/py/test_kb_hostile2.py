@@ -231,3 +231,22 @@ def test_an_output_device_that_is_full_is_named(tmp_path, both):
         assert result.returncode == 7, (args, result.stderr)
         line = result.stderr.strip().splitlines()[-1]
         assert line.startswith("primctl: /dev/full: cannot be written (No space left on device)"), (args, line)
+
+
+def test_a_knowledge_base_named_with_a_trailing_slash_is_refused_as_a_folder_s_name(tmp_path, both):
+    # `--kb kb.sqlite/` (a knowledge base there): the checks took it for missing, SQLite opened kb.sqlite, and the
+    # writer's making of new tables failed: "kb.sqlite/: cannot be made: table meta already exists; nothing was
+    # left there" (exit 5). `--kb new/` made a knowledge base file named new.
+    xyz, _ = both
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", xyz, "--kb", kb)
+    before = _digest(kb)
+    for args in (("learn", xyz, "--kb", f"{kb}/"), ("kb", "info", f"{kb}/")):
+        result = run_primctl(*args, check=False)
+        assert result.returncode == 5, (args, result.stderr)
+        assert f"{kb} is one, name it without the '/'" in result.stderr, (args, result.stderr)
+    assert run_primctl("kb", "name", f"{kb}/", "1", "x", check=False).returncode == 5
+    assert _digest(kb) == before
+    result = run_primctl("learn", xyz, "--kb", f"{tmp_path}/new/", check=False)
+    assert result.returncode == 5 and "a knowledge base is a file" in result.stderr, result.stderr
+    assert not (tmp_path / "new").exists()

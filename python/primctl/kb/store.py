@@ -1137,6 +1137,13 @@ def open_knowledge_base(path: str | os.PathLike, create: bool = False, shared: b
     special = special_file(path)
     if special is not None:
         raise KnowledgeBaseError(f"{path}: {special}, not a knowledge base file; left untouched")
+    if path.endswith(os.sep) and not os.path.isdir(path):
+        # (SQLite opens "kb.sqlite/" as kb.sqlite, which the checks here would take for missing: a writer made its
+        # tables again over a knowledge base, "table meta already exists", or made a file named as the folder)
+        there = path.rstrip(os.sep)
+        raise KnowledgeBaseError(f"{path}: a folder's name (it ends with '{os.sep}'), but a knowledge base is a file"
+                                 + (f": {there} is one, name it without the '{os.sep}'" if os.path.isfile(there)
+                                    else f" (such as {path}kb.sqlite)") + "; nothing was written")
     lock = None
     if create:
         folder = os.path.dirname(os.path.abspath(path))
