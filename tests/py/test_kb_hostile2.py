@@ -250,3 +250,27 @@ def test_a_knowledge_base_named_with_a_trailing_slash_is_refused_as_a_folder_s_n
     result = run_primctl("learn", xyz, "--kb", f"{tmp_path}/new/", check=False)
     assert result.returncode == 5 and "a knowledge base is a file" in result.stderr, result.stderr
     assert not (tmp_path / "new").exists()
+
+
+def test_a_knowledge_base_another_program_holds_locked_is_said_to_be_in_use_not_unusable(tmp_path, both):
+    # A program that is not primctl (the sqlite3 shell in a transaction, a backup) holding the file's lock:
+    # learn said "kb.sqlite: not a usable knowledge base (database is locked); left untouched", as of a damaged file.
+    import subprocess
+    import sys
+    xyz, _ = both
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", xyz, "--kb", kb)
+    before = _digest(kb)
+    holder = subprocess.Popen([sys.executable, "-c", f"import sqlite3, sys, time; db = sqlite3.connect({str(kb)!r}, "
+                               f"isolation_level=None); db.execute('BEGIN EXCLUSIVE'); print('held', flush=True); "
+                               f"sys.stdin.read()"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        result = run_primctl("learn", xyz, "--kb", kb, check=False)
+    finally:
+        holder.communicate("")
+    assert result.returncode == 5, result.stderr
+    line = result.stderr.strip().splitlines()[-1]
+    assert "in use by another program" in line and "locked" in line and "not a usable" not in line, line
+    assert _digest(kb) == before
+    run_primctl("learn", xyz, "--kb", kb)  # once it lets go

@@ -1553,6 +1553,10 @@ def _explained(path: str, error: sqlite3.DatabaseError, writing: bool) -> Knowle
         if "full" in text or "i/o" in text.lower():
             return KnowledgeBaseError(f"{path}: cannot be {'written' if writing else 'read'}: {_cause(error)}; left "
                                       f"as it was")
+        if "locked" in text or "busy" in text:  # (primctl's own writers are told by the lock, WriterLock)
+            return KnowledgeBaseError(f"{path}: in use by another program ({text}: one that is not primctl, such as "
+                                      f"the sqlite3 shell or a backup, holds it); run the command again when it has "
+                                      f"done; left untouched")
     return KnowledgeBaseError(f"{path}: not a usable knowledge base ({text}); left untouched")
 
 
