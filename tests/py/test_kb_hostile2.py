@@ -274,3 +274,20 @@ def test_a_knowledge_base_another_program_holds_locked_is_said_to_be_in_use_not_
     assert "in use by another program" in line and "locked" in line and "not a usable" not in line, line
     assert _digest(kb) == before
     run_primctl("learn", xyz, "--kb", kb)  # once it lets go
+
+
+def test_asf_given_with_no_amc_file_is_refused_not_ignored(tmp_path):
+    # `learn take.bvh --asf 86.asf` learned the BVH on its own skeleton and said nothing of --asf, where every
+    # other option that would change nothing (--frame-rate with a BVH, --noise-mm without --virtual-markers, ...)
+    # is refused.
+    from primctl import data
+    take = tmp_path / "take.bvh"
+    _bvh(take, "ZXY")
+    asf = data.CMU / "86.asf"
+    for args in (("learn", take, "--asf", asf), ("segment", take, "--asf", asf, "--report", tmp_path / "s.json"),
+                 ("retarget", take, "--asf", asf, "--robot", "g1", "-o", tmp_path / "g1.csv")):
+        result = run_primctl(*args, check=False)
+        assert result.returncode == 2, (args, result.stderr)
+        assert result.stderr.startswith("primctl: --asf: the skeleton of AMC files") and "take.bvh" in result.stderr, \
+            (args, result.stderr)
+    assert not (tmp_path / "s.json").exists() and not (tmp_path / "g1.csv").exists()

@@ -119,6 +119,16 @@ def refuse_up_axis_without_captures(args, paths) -> None:
                               leave_out=True)
 
 
+def refuse_asf_without_amc(args, paths) -> None:
+    """--asf (the skeleton of AMC files, which may not have theirs beside them) where none of the recordings is an
+    AMC file would change nothing (a BVH file has its own skeleton, a capture the body model's): refused."""
+    if not any(is_amc(path) for path in paths):
+        one = len(paths) == 1
+        refuse_unused_options(args, ("--asf",), f"the skeleton of AMC files; {' and '.join(shown(p) for p in paths)} "
+                              f"{'is' if one else 'are'} not AMC (a BVH file has its own skeleton, markers the body "
+                              f"model's)", leave_out=True)
+
+
 def refuse_body_options_for_joint_files(args, paths) -> None:
     """refuse_body_options_without_markers for commands given recording files (AMC, BVH, C3D): the options are
     taken when one of them is marker input."""

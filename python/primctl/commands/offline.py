@@ -12,7 +12,8 @@ from primctl.commands.common import command_line, progress, refuse_overwriting_i
     terminating_as_interrupted
 from primctl.commands.errors import CommandError, InputError, Interrupted, ignore_further_interrupts
 from primctl.commands.inputs import amc_frame_rate, marker_options, note_assumed_rate, option_inputs, \
-    refuse_body_options_for_joint_files, refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
+    refuse_asf_without_amc, refuse_body_options_for_joint_files, refuse_up_axis_without_captures, \
+    refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.evaluation.baselines import KERNEL_CPD_PENALTY
 from primctl.evaluation.evaluate import (evaluate_learning, evaluate_segmentations, learned_frames, load_truths,
@@ -70,6 +71,7 @@ def _segment_files(paths, config, asf=None, frame_rate=None):
 
 def cmd_segment(args) -> int:
     refuse_overwriting_inputs(option_inputs(args, [("recording", f) for f in args.files]), [("--report", args.report)])
+    refuse_asf_without_amc(args, args.files)
     config = load_config(args.config)
     rate = amc_frame_rate(args, args.files)
     results, rates = _segment_files(args.files, config, asf=args.asf, frame_rate=rate)
@@ -84,6 +86,7 @@ def cmd_learn(args) -> int:
     refuse_virtual_markers_of_markers(args, args.files)
     refuse_body_options_for_joint_files(args, args.files)
     refuse_up_axis_without_captures(args, args.files)
+    refuse_asf_without_amc(args, args.files)
     refuse_overwriting_inputs(option_inputs(args, [("recording", f) for f in args.files]),
                               [("--report", args.report), ("--kb", args.kb)])
     config = load_config(args.config)

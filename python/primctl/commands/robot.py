@@ -8,7 +8,8 @@ import time
 
 from primctl.commands.common import check_robot_output, progress, refuse_overwriting_inputs
 from primctl.commands.inputs import amc_frame_rate, marker_options, note_assumed_rate, option_inputs, \
-    refuse_body_options_without_markers, refuse_up_axis_without_captures, refuse_virtual_markers_of_markers
+    refuse_asf_without_amc, refuse_body_options_without_markers, refuse_up_axis_without_captures, \
+    refuse_virtual_markers_of_markers
 from primctl.config import load_config
 from primctl.kinematics.fitting import fit_lines
 from primctl.kinematics.retargeting import quality, write_robot_trajectory
@@ -20,6 +21,7 @@ from primctl.sources import open_source
 def cmd_retarget(args) -> int:
     refuse_virtual_markers_of_markers(args, [args.source])
     refuse_up_axis_without_captures(args, [args.source])
+    refuse_asf_without_amc(args, [args.source])
     check_robot_output(args.output)
     refuse_overwriting_inputs(option_inputs(args, [("recording", args.source)]), [("-o", args.output)])
     config = load_config(args.config)
