@@ -291,3 +291,27 @@ def test_asf_given_with_no_amc_file_is_refused_not_ignored(tmp_path):
         assert result.stderr.startswith("primctl: --asf: the skeleton of AMC files") and "take.bvh" in result.stderr, \
             (args, result.stderr)
     assert not (tmp_path / "s.json").exists() and not (tmp_path / "g1.csv").exists()
+
+
+def test_generate_bvh_of_a_bvh_knowledge_base_whose_file_is_gone_is_refused_not_written_on_cmu_s_skeleton(tmp_path):
+    # The skeleton a BVH knowledge base's motion is written on is read from the BVH file it learned; with that file
+    # moved away, generate -o .bvh (and sequence --export .bvh) fell back to CMU's 86.asf, none of whose bones the
+    # motion turns: a file of CMU's skeleton standing still, "wrote x.bvh: primitive 1 ... on the skeleton of
+    # 86.asf", exit 0 (show primitive refuses it, exit 3).
+    take = tmp_path / "take.bvh"
+    _bvh(take, "ZXY")
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", take, "--kb", kb)
+    info = run_primctl("kb", "info", kb).stdout
+    leaf = next(int(line.split("*")[1].split(":")[0]) for line in info.splitlines() if line.strip().startswith("*"))
+    assert run_primctl("generate", "--kb", kb, "--primitive", leaf, "-o", tmp_path / "here.bvh").returncode == 0
+    assert "JOINT Spine" in (tmp_path / "here.bvh").read_text()
+    take.rename(tmp_path / "moved.bvh")
+    out = tmp_path / "gone.bvh"
+    for args in (("generate", "--kb", kb, "--primitive", leaf, "-o", out),
+                 ("sequence", "--kb", kb, "--from", leaf, "--sample", "1", "--export", out)):
+        result = run_primctl(*args, check=False)
+        assert result.returncode == 3, (args, result.stderr)
+        assert "Spine" in result.stderr and "86.asf" in result.stderr and str(take) in result.stderr, result.stderr
+        assert not out.exists()
+    assert run_primctl("generate", "--kb", kb, "--primitive", leaf, "-o", tmp_path / "gone.csv").returncode == 0

@@ -14,8 +14,8 @@ import numpy as np
 from primctl import _core
 from primctl.data import CMU
 from primctl.kb.names import called
-from primctl.kb.store import KnowledgeBaseError, open_knowledge_base
-from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh
+from primctl.kb.store import KnowledgeBaseError, channel_joint, open_knowledge_base
+from primctl.kinematics.asf_bvh import asf_hierarchy, asf_motion_as_bvh, dof_named
 from primctl.kinematics.body import BodyModelError, body_from_bvh, body_from_skeleton, root_angles, root_rotations
 from primctl.kinematics.robots import RobotError, load_robot
 from primctl.kinematics.rotations import heading_about_y, ry
@@ -344,6 +344,13 @@ def write_motion_bvh(kb_path, motion: GeneratedMotion, output) -> str:
                   motion.rate)
         return f"on the skeleton of {body.source} (BVH)"
     skeleton = knowledge_base_skeleton(kb_path)
+    if not {channel_joint(dof_named(name, skeleton)) for name in motion.channels} & set(skeleton.bones):
+        # (none of its joints is a bone of the skeleton: written on it, the motion would be its rest pose)
+        gone = [path for path in _recording_paths(kb_path, (".bvh",)) if not os.path.isfile(path)]
+        raise BodyModelError(f"{kb_path}: its channels ({', '.join(motion.channels[:4])}, ...) are not joints of "
+                             f"{skeleton.path}, the skeleton a BVH would be written on"
+                             + (f": the BVH file it learned from is not here ({gone[0]}; the skeleton is read from "
+                                f"it)" if gone else "") + "; write the motion as .csv")
     hierarchy = asf_hierarchy(skeleton)
     write_bvh(output, hierarchy, *asf_motion_as_bvh(skeleton, hierarchy, motion.channels, motion.degrees()),
               motion.rate)
