@@ -315,3 +315,25 @@ def test_generate_bvh_of_a_bvh_knowledge_base_whose_file_is_gone_is_refused_not_
         assert "Spine" in result.stderr and "86.asf" in result.stderr and str(take) in result.stderr, result.stderr
         assert not out.exists()
     assert run_primctl("generate", "--kb", kb, "--primitive", leaf, "-o", tmp_path / "gone.csv").returncode == 0
+
+
+def test_a_knowledge_base_of_two_names_hard_links_is_not_written(tmp_path, both):
+    # SQLite keeps a database's journal beside it by its name: through two names of one file (ln, cp -l) two
+    # writers held two locks (the lock is by name too) and wrote two journals, and the knowledge base was damaged
+    # ("On tree page 316 cell 0: 2nd reference to page 376"), everything it held unreadable. A writer now refuses a
+    # knowledge base of more than one name; a reader reads it.
+    import os
+    xyz, zyx = both
+    kb, other = tmp_path / "kb.sqlite", tmp_path / "other.sqlite"
+    run_primctl("learn", xyz, "--kb", kb)
+    os.link(kb, other)
+    before = _digest(kb)
+    for name in (kb, other):
+        result = run_primctl("learn", xyz, "--kb", name, check=False)
+        assert result.returncode == 5, result.stderr
+        line = result.stderr.strip().splitlines()[-1]
+        assert line.startswith(f"primctl: {name}: ") and "2 names" in line and "hard link" in line, line
+        assert "sessions:" in run_primctl("kb", "info", name).stdout
+    assert _digest(kb) == before
+    other.unlink()
+    run_primctl("learn", xyz, "--kb", kb)

@@ -1100,6 +1100,14 @@ def _check_writable(path: str) -> None:
         if error.errno in _READ_ONLY_ERRNOS:
             raise KnowledgeBaseError(f"{path}: read-only ({error.strerror}); primctl cannot write to it") from None
         raise KnowledgeBaseError(f"{path}: cannot be written ({error.strerror or error})") from None
+    names = os.stat(path).st_nlink
+    if names > 1:
+        # SQLite keeps the journal beside the file by the name it was opened by, and the writer lock is by name:
+        # writers through two names would write two journals of one file, which damages it.
+        raise KnowledgeBaseError(f"{path}: a file of {names} names (hard links: ln, cp -l, a snapshot tool's), "
+                                 f"which SQLite cannot write safely (it keeps the journal by name: writers through "
+                                 f"two names damage it); learn into a copy of it (cp), or remove its other "
+                                 f"names; left untouched")
     # SQLite writes the file through its -wal and -shm: ones this user cannot write (left by another user's
     # read-only connection: an older primctl's reader, the sqlite3 shell) make it read-only.
     for suffix in ("-wal", "-shm"):
