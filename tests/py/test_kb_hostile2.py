@@ -337,3 +337,22 @@ def test_a_knowledge_base_of_two_names_hard_links_is_not_written(tmp_path, both)
     assert _digest(kb) == before
     other.unlink()
     run_primctl("learn", xyz, "--kb", kb)
+
+
+def test_start_refuses_a_take_in_other_rotation_orders_before_the_engine_learns_it(tmp_path, both):
+    # The live session checks the stream against the knowledge base as learn does (live/controller.py).
+    import os
+    import shutil
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare for a private network namespace (--isolated)")
+    xyz, zyx = both
+    kb = tmp_path / "kb.sqlite"
+    run_primctl("learn", xyz, "--kb", kb)
+    before = _digest(kb)
+    result = run_primctl("start", "--isolated", "--no-view", "--quiet", "--speed", "0", "--source", zyx, "--kb", kb,
+                         check=False)
+    assert result.returncode == 5, result.stdout + result.stderr
+    assert "lowerback" in result.stderr and "XYZ there, ZYX in the recording" in result.stderr, result.stderr
+    assert _digest(kb) == before
+    result = run_primctl("start", "--isolated", "--no-view", "--quiet", "--speed", "0", "--source", xyz, "--kb", kb)
+    assert "segments saved in" in result.stdout + result.stderr
