@@ -119,6 +119,25 @@ def test_a_damaged_record_of_the_rotation_orders_is_said_and_left_untouched(tmp_
     assert "Traceback" not in result.stderr and _digest(kb) == before
 
 
+def _runnable_by_others() -> bool:
+    """Whether another user can run this interpreter: every folder on its real path searchable by others (a venv
+    made from an interpreter in root's home, pyenv's, is not)."""
+    import os
+    import sys
+    path = os.path.realpath(sys.executable)
+    if not os.stat(path).st_mode & 0o001:
+        return False
+    folder = os.path.dirname(path)
+    while folder != os.path.dirname(folder):
+        if not os.stat(folder).st_mode & 0o001:
+            return False
+        folder = os.path.dirname(folder)
+    return True
+
+
+OTHER_USERS = "runs primctl as two other users: as root, with an interpreter they can run"
+
+
 def _as_user(uid: int, folder, *args):
     """primctl run as another user (uid, its own group), as a colleague in a shared lab folder would."""
     import os
@@ -129,7 +148,7 @@ def _as_user(uid: int, folder, *args):
                           cwd=folder, env=env, user=uid, group=uid, extra_groups=[])
 
 
-@pytest.mark.skipif(__import__("os").geteuid() != 0, reason="runs primctl as two other users")
+@pytest.mark.skipif(__import__("os").geteuid() != 0 or not _runnable_by_others(), reason=OTHER_USERS)
 def test_a_colleague_reading_a_knowledge_base_leaves_nothing_that_stops_its_owner_learning(both):
     # Another user's `kb info` of a knowledge base they cannot write (in a folder they can: a shared lab folder)
     # left kb.sqlite-wal and kb.sqlite-shm beside it, theirs, which SQLite made for its read-only connection; the
@@ -160,7 +179,7 @@ def test_a_colleague_reading_a_knowledge_base_leaves_nothing_that_stops_its_owne
         shutil.rmtree(folder)
 
 
-@pytest.mark.skipif(__import__("os").geteuid() != 0, reason="runs primctl as two other users")
+@pytest.mark.skipif(__import__("os").geteuid() != 0 or not _runnable_by_others(), reason=OTHER_USERS)
 def test_journal_files_another_user_left_are_named_with_what_to_do(both):
     # What an older primctl's reader (or the sqlite3 shell) of another user leaves: the owner's learn said only
     # "kb.sqlite: read-only (attempt to write a readonly database)" of a file it can write.
