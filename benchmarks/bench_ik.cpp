@@ -59,7 +59,8 @@ int main(int argc, char** argv) {
         data.read(reinterpret_cast<char*>(truth[i].joints.data()), static_cast<std::streamsize>(sizeof(double) * J));
     }
 
-    // primctl: warm-started marker IK, first frame placed by the rigid fit.
+    // primctl: warm-started marker IK, first frame placed by the rigid fit, tracked as every stream is (a limb
+    // that stops fitting tried again, MarkerIk::track).
     MarkerIk ik(model);
     Configuration state = model.neutral();
     ik.initialize(observed[0], state);
@@ -68,7 +69,7 @@ int main(int argc, char** argv) {
     Index iterations = 0;
     auto start = Clock::now();
     for (Index i = 0; i < n; ++i) {
-        const IkResult r = ik.solve(observed[i], state);
+        const IkResult r = ik.track(observed[i], state);
         rms[i] = r.rms;
         iterations += r.iterations;
     }
