@@ -212,18 +212,27 @@ def robot_mirror_map(names: list[str], robot: Robot, tolerance: float = 0.05) ->
     about S u_a (a reflection reverses the sense of turning); a slide along u_a slides along S u_a. So where its
     partner b's axis u_b is S u_a (within `tolerance`) the value becomes b's negated (a turn) or kept (a slide),
     where u_b is -S u_a the other way round. A joint of no side is its own partner (a waist's yaw: negated; its
-    pitch: kept). None when a joint's partner is missing or its axis is not the mirror image of the joint's
-    (a robot whose sides are not mirror images at its zero pose)."""
+    pitch: kept). None when a joint's partner is missing, its axis is not the mirror image of the joint's (a robot
+    whose sides are not mirror images at its zero pose), or a joint of no side is off the sagittal plane (by more
+    than `tolerance` times the sided pairs' mean distance apart: a knee named without a side read, genou_gauche,
+    which is its own partner by its name and not by its place)."""
     axes = robot.joint_axes_at_rest()
     index = {name: k for k, name in enumerate(names)}
     pairs = {joint: joint_partner(joint, axes) for joint in axes}
-    reflection = _sagittal_reflection(pairs, {joint: place for joint, (_, _, place) in axes.items()})
+    places = {joint: place for joint, (_, _, place) in axes.items()}
+    reflection = _sagittal_reflection(pairs, places)
     if reflection is None:
         return None
+    sided = [(places[a], places[b]) for a, b in pairs.items() if b is not None and b != a]
+    width = float(np.mean([np.linalg.norm(a - b) for a, b in sided]))
+    middle = np.mean([(a + b) / 2 for a, b in sided], axis=0)
     of, sign = [], []
     for name in names:
         partner = pairs.get(name)
         if partner is None or partner not in index:
+            return None
+        if partner == name and np.linalg.norm(reflection @ (places[name] - middle) - (places[name] - middle)) > \
+                tolerance * width:
             return None
         kind, axis, _ = axes[name]
         image = reflection @ axis

@@ -1,0 +1,71 @@
+"""Robots as a researcher brings them: the shipped robots' URDFs (example-robot-data) edited as one's own robot
+is written (joints renamed in another language, ...), each used as `--robot FILE.urdf` with the shipped map
+copied beside it, and the results checked against the URDF's own geometry."""
+
+import pathlib
+import re
+
+import numpy as np
+
+from primctl import _core
+from primctl.kinematics.robots import ROBOT_MAPS, load_robot, resolve_uri
+from primctl.pipeline.retarget import learned_channels
+from primctl.pipeline.segmentation import joint_partner, mirror_map
+
+
+def robot_copy(folder, robot: str, name: str, edit=lambda urdf: urdf, edit_map=lambda text: text):
+    """The shipped robot's URDF written as FOLDER/NAME.urdf after `edit`, its map beside it naming it."""
+    text = (pathlib.Path(ROBOT_MAPS) / f"{robot}.toml").read_text()
+    urdf = re.search(r'^urdf = "(.*)"', text, re.M).group(1)
+    source = resolve_uri(urdf, ROBOT_MAPS)
+    (folder / f"{name}.urdf").write_text(edit(open(source, encoding="utf-8").read()))
+    (folder / f"{name}.toml").write_text(edit_map(text.replace(f'urdf = "{urdf}"', f'urdf = "{name}.urdf"')))
+    return folder / f"{name}.urdf"
+
+
+def renamed(names: dict):
+    """An edit renaming joints (or links) wherever the URDF quotes their names."""
+    def edit(urdf):
+        for old, new in names.items():
+            urdf = urdf.replace(f'"{old}"', f'"{new}"')
+        return urdf
+    return edit
+
+
+def mirror_puts_the_robot_in_its_mirror_image(robot, of, sign) -> float:
+    """The largest distance (m) of a link of a random pose, mirrored by the map, from where its partner link's
+    mirror image is (links paired by their places at rest: mirror images across the URDF's y)."""
+    learned = learned_channels(robot)
+    count = len(robot.joint_names)
+    columns = [robot.joint_names.index(joint) for joint in learned]
+    q = np.zeros((1, count))
+    q[0, columns] = np.random.default_rng(5).uniform(-0.5, 0.5, len(columns))
+    mirrored = np.zeros((1, count))
+    mirrored[0, [columns[k] for k in of]] = np.asarray(sign) * q[0, columns]
+    rest, posed, image = (_core.forward_kinematics(robot.model, np.zeros((1, 3)), np.eye(3)[None], c)[0][0]
+                          for c in (np.zeros((1, count)), q, mirrored))
+    reflect = np.diag([1.0, -1.0, 1.0])
+    worst = 0.0
+    for a in range(len(rest)):
+        partners = [b for b in range(len(rest)) if np.linalg.norm(reflect @ rest[a, :3, 3] - rest[b, :3, 3]) < 1e-4]
+        if len(partners) == 1 and abs(rest[a, 1, 3]) > 0.02:  # (a link of one side, with one partner)
+            worst = max(worst, float(np.linalg.norm(reflect @ posed[a, :3, 3] - image[partners[0], :3, 3])))
+    return worst
+
+
+def test_a_robot_whose_knees_and_elbows_are_named_without_a_side_gets_no_wrong_mirror_image(tmp_path):
+    """iCub with its knees and elbows named in French and Chinese (genou_gauche, 左肘): their names say no side
+    primctl reads, so each was taken as a joint of no side, its own partner, though it is off the sagittal plane:
+    the mirror image exchanged the hips but left each knee on its own side, a pose that is no mirror image, and
+    the tree compared segments with it silently. The map is either the robot's mirror image or none."""
+    urdf = robot_copy(tmp_path, "icub", "icub_fr", renamed(
+        {"l_knee": "genou_gauche_é", "r_knee": "genou_droit_é", "l_elbow": "左肘", "r_elbow": "右肘"}))
+    robot = load_robot(str(urdf))
+    assert joint_partner("genou_gauche_é", robot.joint_names) == "genou_gauche_é"  # (no side read in the name)
+    found = mirror_map(learned_channels(robot), robot)
+    if found is not None:
+        worst = mirror_puts_the_robot_in_its_mirror_image(robot, *found)
+        assert worst < 1e-4, f"a link {1e3 * worst:.0f} mm from its partner's mirror image"
+    # The shipped iCub's map is its mirror image (the check above can tell).
+    icub = load_robot("icub")
+    assert mirror_puts_the_robot_in_its_mirror_image(icub, *mirror_map(learned_channels(icub), icub)) < 1e-4
