@@ -7,7 +7,8 @@ import re
 
 import numpy as np
 
-from primctl import _core
+from conftest import run_primctl
+from primctl import KnowledgeBase, _core, data
 from primctl.kinematics.robots import ROBOT_MAPS, load_robot, resolve_uri
 from primctl.pipeline.retarget import learned_channels
 from primctl.pipeline.segmentation import joint_partner, mirror_map
@@ -69,3 +70,22 @@ def test_a_robot_whose_knees_and_elbows_are_named_without_a_side_gets_no_wrong_m
     # The shipped iCub's map is its mirror image (the check above can tell).
     icub = load_robot("icub")
     assert mirror_puts_the_robot_in_its_mirror_image(icub, *mirror_map(learned_channels(icub), icub)) < 1e-4
+
+
+def test_a_robot_knowledge_base_whose_urdf_lost_a_joint_it_learned_says_which_files_when_generating(tmp_path):
+    """A robot knowledge base learned on one's own URDF, which was edited afterwards (a joint renamed): generate,
+    sequence --export and show primitive said "robot icub has no joint(s) ['l_elbow']" without the knowledge base
+    or the URDF; now the line names both, as learn's refusal does."""
+    urdf = robot_copy(tmp_path, "icub", "mine")
+    kb = tmp_path / "mine.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--robot", urdf, "--kb", kb, cwd=tmp_path)
+    node = next(n for n in KnowledgeBase(kb).primitives)
+    urdf.write_text(renamed({"l_elbow": "l_elbow_joint"})(urdf.read_text()))
+    for command in (["generate", "--kb", kb, "--primitive", node, "-o", tmp_path / "p.csv"],
+                    ["sequence", "--kb", kb, "--from", node, "--sample", "1", "--export", tmp_path / "s.json"],
+                    ["show", "primitive", node, "--kb", kb, "-o", tmp_path / "p.gif"]):
+        result = run_primctl(*command, cwd=tmp_path, check=False)
+        assert result.returncode == 3, result.stderr
+        line = result.stderr.strip()
+        assert line.startswith(f"primctl: {kb}: ") and str(urdf) in line and "l_elbow" in line, line
+        assert "Traceback" not in result.stderr and not (tmp_path / "p.csv").exists()

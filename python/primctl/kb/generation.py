@@ -251,19 +251,26 @@ def _root_channels(source: str, modified_ns: int) -> tuple[list[str], np.ndarray
 
 
 def robot_of(path):
-    """The robot a knowledge base learned in the joint space of (kinematics.robots.Robot), or None."""
+    """The robot a knowledge base learned in the joint space of (kinematics.robots.Robot), or None. RobotError
+    naming the knowledge base when the robot cannot be loaded or its URDF lacks a joint learned (edited since)."""
     kb = open_knowledge_base(path)
     try:
-        saved = kb.meta("robot")
+        saved, channels = kb.meta("robot"), kb.meta("channels") or []
     finally:
         kb.close()
     if saved is None:
         return None
+    learned_in = f"{path}: learned in robot {saved['name']}'s joint space ({saved['spec']})"
     try:
-        return load_robot(saved["spec"])
+        robot = load_robot(saved["spec"])
     except RobotError as error:
-        raise RobotError(f"{path}: learned in robot {saved['name']}'s joint space ({saved['spec']}), which cannot be "
-                         f"loaded here: {error}") from None
+        raise RobotError(f"{learned_in}, which cannot be loaded here: {error}") from None
+    missing = [name for name in channels if name not in robot.joint_names]
+    if missing:
+        raise RobotError(f"{learned_in}, whose URDF {robot.urdf_path} has no joint {', '.join(missing[:5])}"
+                         f"{f' and {len(missing) - 5} more' if len(missing) > 5 else ''} now (renamed or removed "
+                         f"since it was learned)")
+    return robot
 
 
 # The exports' last two columns: the primitive each frame comes from and its name ("" when it has none).
