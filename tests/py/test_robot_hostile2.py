@@ -7,6 +7,7 @@ import re
 
 import numpy as np
 
+from amc_pieces import first_frames
 from conftest import run_primctl
 from primctl import KnowledgeBase, _core, data
 from primctl.kinematics.robots import ROBOT_MAPS, load_robot, resolve_uri
@@ -89,3 +90,36 @@ def test_a_robot_knowledge_base_whose_urdf_lost_a_joint_it_learned_says_which_fi
         line = result.stderr.strip()
         assert line.startswith(f"primctl: {kb}: ") and str(urdf) in line and "l_elbow" in line, line
         assert "Traceback" not in result.stderr and not (tmp_path / "p.csv").exists()
+
+
+def _human_sides_exchanged(text: str) -> str:
+    """A map's human links of the left and right limbs exchanged (lfemur <-> rfemur, ...)."""
+    return re.sub(r'human = "([lr])(humerus|radius|wrist|femur|tibia|foot)"',
+                  lambda m: f'human = "{"r" if m.group(1) == "l" else "l"}{m.group(2)}"', text)
+
+
+def _feet_listed_right_first(text: str) -> str:
+    head, left, right = text.split("\n[[foot]]")
+    return f"{head}\n[[foot]]{right.rstrip()}\n\n[[foot]]{left}"
+
+
+def test_a_map_whose_left_foot_follows_the_humans_right_one_is_refused_naming_the_foot(tmp_path):
+    """A map whose every key body of a side follows the human's other side (the robot's left leg and arm on the
+    human's rfemur, rhumerus ...), or whose feet are listed right then left: the core reads left and right from the
+    feet, so every side check it makes was met and the take was retargeted as a mirror image, the robot's left limbs
+    following the human's right ones (key-body error 40 mm median against 7 on iCub), exit 0. The feet are listed
+    left, then right (docs/retargeting.md): a first foot following a human right foot is refused, naming it."""
+    take = tmp_path / "86_01.amc"
+    take.write_text(first_frames(data.recording("86_01"), 240))
+    (tmp_path / "86.asf").write_text((data.CMU / "86.asf").read_text())
+    for name, edit in (("mirrored", _human_sides_exchanged), ("feet", _feet_listed_right_first)):
+        urdf = robot_copy(tmp_path, "icub", name, edit_map=edit)
+        result = run_primctl("retarget", take, "--robot", urdf, "-o", tmp_path / f"{name}.csv", cwd=tmp_path,
+                             check=False)
+        assert result.returncode == 3, (name, result.stderr)
+        assert result.stderr.startswith(f"primctl: {tmp_path / name}.toml: foot[0]") and "rfoot" in result.stderr, \
+            result.stderr
+        assert not (tmp_path / f"{name}.csv").exists()
+    # The map as shipped, copied, retargets.
+    run_primctl("retarget", take, "--robot", robot_copy(tmp_path, "icub", "as_shipped"), "-o", tmp_path / "ok.csv",
+                cwd=tmp_path)

@@ -20,7 +20,7 @@ from xml.sax.saxutils import escape, unescape
 import numpy as np
 
 from primctl import _core
-from primctl.kinematics.bvh_names import key_links
+from primctl.kinematics.bvh_names import body_side, key_links
 from primctl.kinematics.rotations import euler
 from primctl.kinematics.urdf_text import read_urdf_text
 from primctl.mocap.errors import InputWarning
@@ -378,7 +378,22 @@ def _read_map(path: str) -> tuple[dict, list, list]:
         _require(ok, path, f"{where}.sole must be a list of [x, y, z] points (finite numbers: metres, in the foot "
                            f"link's frame)")
         soles.append(_core.Foot(foot["body"], [np.array(p, dtype=float) for p in sole]))
+    _check_feet_sides(key_bodies, soles, path)
     return robot, key_bodies, soles
+
+
+def _check_feet_sides(bodies, feet, path: str) -> None:
+    """The feet are listed left, then right: the core reads the body's left and right from them, so that a map
+    whose first foot follows the human's right foot (the feet listed the other way, or every side's key bodies on
+    the human's other side) meets every side check and retargets the take as its mirror image. Refused where the
+    human link's name says its side (CMU's lfoot, a BVH's LeftFoot)."""
+    human = {b.name: b.human_link for b in bodies}
+    for k, (foot, side) in enumerate(zip(feet, ("left", "right"))):
+        said = body_side(human.get(foot.body, ""))
+        _require(said in (None, side), path,
+                 f"foot[{k}] ({foot.body}) is the {side} foot (the feet are listed left, then right), but its key "
+                 f"body follows the human's {human[foot.body]}, a {said} one: list the left foot first, and the "
+                 f"robot's left key bodies on the human's left links")
 
 
 def _urdf_of(table: dict, map_path: str) -> str | None:
