@@ -123,3 +123,34 @@ def test_a_map_whose_left_foot_follows_the_humans_right_one_is_refused_naming_th
     # The map as shipped, copied, retargets.
     run_primctl("retarget", take, "--robot", robot_copy(tmp_path, "icub", "as_shipped"), "-o", tmp_path / "ok.csv",
                 cwd=tmp_path)
+
+
+def _first_visual_mesh(urdf: str, filename: str) -> str:
+    """The URDF with its first visual's mesh file replaced by `filename`."""
+    return re.sub(r'(<visual>.*?<mesh filename=")[^"]*(")', lambda m: m.group(1) + filename + m.group(2), urdf,
+                  count=1, flags=re.S)
+
+
+def _show_pose(folder, urdf):
+    take = folder / "86_01.amc"
+    if not take.exists():
+        take.write_text(first_frames(data.recording("86_01"), 120))
+        (folder / "86.asf").write_text((data.CMU / "86.asf").read_text())
+    output = folder / f"{urdf.stem}.png"
+    return run_primctl("show", "pose", f"{take}@100", "--robot", urdf, "-o", output, cwd=folder, check=False), output
+
+
+def test_a_mesh_file_that_cannot_be_read_is_drawn_without_and_said_naming_it(tmp_path):
+    """A visual's mesh that exists but cannot be read (an empty COLLADA file, a VRML file trimesh has no loader of)
+    ended `show pose --robot` in an internal error (DaeMalformedError, NotImplementedError; exit 70). Its link is
+    now drawn without it, as for a mesh not found, with a warning naming the file."""
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "empty.dae").write_text("")
+    (tmp_path / "meshes" / "chest.wrl").write_text("#VRML V2.0 utf8\n")
+    for name, mesh in (("empty_dae", "meshes/empty.dae"), ("vrml", "meshes/chest.wrl")):
+        urdf = robot_copy(tmp_path, "icub", name, lambda text: _first_visual_mesh(text, mesh))
+        result, output = _show_pose(tmp_path, urdf)
+        assert result.returncode == 0, result.stderr
+        assert "internal error" not in result.stderr and "warning" in result.stderr
+        assert mesh.split("/")[1] in result.stderr and output.exists(), result.stderr
+

@@ -7,9 +7,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import re
+import warnings
 
 import numpy as np
 import trimesh
+
+from primctl.mocap.errors import InputWarning
+from primctl.printable import shown
 
 # Y_UP -> Z_UP: (x, y, z) -> (x, -z, y).
 _Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -52,9 +56,13 @@ def link_meshes(visuals, default_color=(0.75, 0.76, 0.80), merge_digits: int | N
     poses a second (the live view), vertices merged where they agree to that many decimals of a metre (2: a 1 cm
     grid, trimesh's merge_vertices) and the faces that collapsed dropped (the G1's 290,000 triangles become
     34,000, TALOS's 159,000 75,000)."""
-    out = []
+    out, unreadable = [], []
     for visual in visuals:
-        vertices, faces = _mesh_file(visual.path)
+        try:
+            vertices, faces = _mesh_file(visual.path)
+        except Exception as error:  # noqa: BLE001 - any failure of trimesh's loaders on the file's bytes
+            unreadable.append(f"{shown(visual.path)} ({type(error).__name__}: {shown(str(error), 120)})")
+            continue
         placed = (vertices * visual.scale) @ visual.origin[:3, :3].T + visual.origin[:3, 3]
         if merge_digits is not None and len(faces):
             mesh = trimesh.Trimesh(placed, faces, process=False)
@@ -72,4 +80,9 @@ def link_meshes(visuals, default_color=(0.75, 0.76, 0.80), merge_digits: int | N
         color = visual.color if visual.color is not None and max(visual.color) > 0.05 else default_color
         out.append(LinkMesh(visual.link, corners.reshape(-1, 3), np.repeat(normal, 3, axis=0),
                             np.arange(3 * len(faces), dtype=np.int32).reshape(-1, 3), tuple(color)))
+    if unreadable:
+        warnings.warn(InputWarning(
+            f"{len(unreadable)} mesh file{'s' if len(unreadable) > 1 else ''} cannot be read (e.g. {unreadable[0]}): "
+            f"{'their links are drawn without them' if len(unreadable) > 1 else 'its link is drawn without it'} "
+            f"(trimesh reads STL, DAE, OBJ)"), stacklevel=2)
     return out
