@@ -154,3 +154,21 @@ def test_a_mesh_file_that_cannot_be_read_is_drawn_without_and_said_naming_it(tmp
         assert "internal error" not in result.stderr and "warning" in result.stderr
         assert mesh.split("/")[1] in result.stderr and output.exists(), result.stderr
 
+
+def test_a_visual_whose_numbers_do_not_parse_is_refused_naming_the_urdf_and_attribute(tmp_path):
+    """A visual's mesh scale written with commas, a material's colour as a word, an origin with two numbers: `show
+    pose --robot` said "could not convert string to float: '1,1,1'" (or "could not broadcast ...") with exit
+    status 2, as for bad options, naming neither the URDF nor the attribute. Now exit 3 naming both."""
+    edits = {"scale": (lambda text: text.replace('scale="1 1 1"', 'scale="1,1,1"', 1), 'scale="1,1,1"'),
+             "rgba": (lambda text: text.replace("<link ", '<material name="painted"><color rgba="red"/></material>'
+                                                "<link ", 1), 'rgba="red"'),
+             "xyz": (lambda text: re.sub(r'(<visual>\s*<origin xyz=")[^"]*(")', r"\g<1>0 0\g<2>", text, count=1),
+                     '<visual>\n            <origin xyz="0 0"')}
+    for attribute, (edit, written) in edits.items():
+        urdf = robot_copy(tmp_path, "icub", f"bad_{attribute}", edit)
+        assert written in urdf.read_text()
+        result, output = _show_pose(tmp_path, urdf)
+        assert result.returncode == 3, (attribute, result.stderr)
+        assert str(urdf) in result.stderr and attribute in result.stderr and "Traceback" not in result.stderr, \
+            result.stderr
+        assert not output.exists()

@@ -228,11 +228,25 @@ def missing_meshes_note(robot, missing: list[str]) -> str:
             f"is looked for in $PRIMCTL_PACKAGE_PATH, $ROS_PACKAGE_PATH and the installed cmeel packages)")
 
 
-def _origin(element) -> np.ndarray:
+def _numbers(element, attribute: str, default: str, count: int, source: str, where: str) -> list[float]:
+    """An attribute's `count` numbers (a mesh's scale, a colour's rgba, an origin's xyz); RobotError naming the
+    URDF, where the element is and the attribute when it holds anything else."""
+    text = element.get(attribute, default)
+    try:
+        values = [float(v) for v in text.split()]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(np.isfinite(values)):
+        raise RobotError(f"{shown(source)}: {where}: {attribute}=\"{shown(text, 60)}\" must be {count} numbers "
+                         f"separated by spaces")
+    return values
+
+
+def _origin(element, source: str, where: str) -> np.ndarray:
     origin = np.eye(4)
     if element is not None:
-        origin[:3, 3] = [float(v) for v in element.get("xyz", "0 0 0").split()]
-        origin[:3, :3] = euler([float(v) for v in element.get("rpy", "0 0 0").split()], "XYZ")  # URDF rpy
+        origin[:3, 3] = _numbers(element, "xyz", "0 0 0", 3, source, f"{where} <origin>")
+        origin[:3, :3] = euler(_numbers(element, "rpy", "0 0 0", 3, source, f"{where} <origin>"), "XYZ")  # URDF rpy
     return origin
 
 
@@ -243,7 +257,8 @@ def mesh_visuals(urdf: str, link_names, base: str, source: str = "the URDF") -> 
     for material in root.findall("material"):
         color = material.find("color")
         if color is not None and material.get("name"):
-            colors[material.get("name")] = tuple(float(v) for v in color.get("rgba", "0.7 0.7 0.7 1").split()[:3])
+            colors[material.get("name")] = tuple(_numbers(color, "rgba", "0.7 0.7 0.7 1", 4, source,
+                                                          f"material {material.get('name')!r} <color>")[:3])
     index = {name: k for k, name in enumerate(link_names)}
     out, missing = [], []
     for link in root.iter("link"):
@@ -258,14 +273,15 @@ def mesh_visuals(urdf: str, link_names, base: str, source: str = "the URDF") -> 
             if path is None:
                 missing.append(mesh.get("filename", ""))
                 continue
-            scale = np.array([float(v) for v in mesh.get("scale", "1 1 1").split()])
+            where = f"link {link.get('name')!r} <visual>"
+            scale = np.array(_numbers(mesh, "scale", "1 1 1", 3, source, f"{where} <mesh>"))
             material = visual.find("material")
             color = None
             if material is not None:
                 rgba = material.find("color")
-                color = (tuple(float(v) for v in rgba.get("rgba").split()[:3]) if rgba is not None
-                         else colors.get(material.get("name")))
-            out.append(MeshVisual(k, _origin(visual.find("origin")), path, scale, color))
+                color = (tuple(_numbers(rgba, "rgba", "0.7 0.7 0.7 1", 4, source, f"{where} <material> <color>")[:3])
+                         if rgba is not None else colors.get(material.get("name")))
+            out.append(MeshVisual(k, _origin(visual.find("origin"), source, where), path, scale, color))
     if missing:
         warnings.warn(InputWarning(
             f"{shown(source)}: {len(missing)} of its {len(missing) + len(out)} meshes are not found here (e.g. "
