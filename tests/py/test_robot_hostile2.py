@@ -172,3 +172,19 @@ def test_a_visual_whose_numbers_do_not_parse_is_refused_naming_the_urdf_and_attr
         assert str(urdf) in result.stderr and attribute in result.stderr and "Traceback" not in result.stderr, \
             result.stderr
         assert not output.exists()
+
+
+def test_a_robot_standing_along_y_is_said_to_lie_not_to_be_in_another_unit(tmp_path):
+    """A URDF exported Y-up (the whole iCub under a root turned -90 degrees about x): the warning said its pelvis
+    was 2.2e-06 m above its feet and asked whether the file was in another unit, with the core's refusal after it;
+    its lengths are right, the robot lies along y. The warning says so, naming the axis, and the run is refused
+    (exit 3) as before."""
+    def lying(urdf):
+        return urdf.replace('<robot name="iCub">', '<robot name="iCub"><link name="y_up_root"/><joint name="y_up" '
+                            'type="fixed"><parent link="y_up_root"/><child link="base_link"/><origin xyz="0 0 0" '
+                            'rpy="-1.5707963 0 0"/></joint>', 1)
+    urdf = robot_copy(tmp_path, "icub", "lying", lying)
+    result, _ = _show_pose(tmp_path, urdf)
+    assert result.returncode == 3, result.stderr
+    warning = [line for line in result.stderr.splitlines() if "warning" in line and "lying.urdf" in line]
+    assert len(warning) == 1 and "along y" in warning[0] and "another unit" not in warning[0], result.stderr

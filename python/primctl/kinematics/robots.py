@@ -494,9 +494,17 @@ def _warn_of_its_measures(robot: Robot) -> None:
     rest = robot.model.neutral()
     frames, _ = _core.forward_kinematics(robot.model, rest.base_position[None], rest.base_rotation[None],
                                          np.asarray(rest.joints)[None])
-    legs = float(np.mean([frames[0, links[root], 2, 3] - frames[0, links[f.body], 2, 3] for f in robot.map.feet]))
+    apart = np.mean([frames[0, links[root], :3, 3] - frames[0, links[f.body], :3, 3] for f in robot.map.feet], axis=0)
+    legs = float(apart[2])
     low, high = LEG_LENGTHS
-    if not low <= legs <= high:
+    along = int(np.argmax(np.abs(apart)))
+    if along != 2 and low <= abs(apart[along]) <= high:  # (a URDF exported with another axis up: Y-up from CAD)
+        warnings.warn(InputWarning(
+            f"{shown(robot.urdf_path)}: at rest its {robot.map.bodies[0].robot_link} is {apart[along]:.3g} m from "
+            f"its feet along {'xyz'[along]} and {legs:.3g} m above them: the robot lies along {'xyz'[along]}, and a "
+            f"URDF's up is z (its root turned, e.g. a fixed joint to it from a new root link with rpy)"),
+            stacklevel=3)
+    elif not low <= legs <= high:
         warnings.warn(InputWarning(
             f"{shown(robot.urdf_path)}: at rest its {robot.map.bodies[0].robot_link} is {legs:.3g} m above its feet "
             f"(a humanoid's: {low:g} to {high:g} m); URDF lengths are metres: is the file in another unit?"),
