@@ -6,11 +6,13 @@ import pathlib
 import re
 
 import numpy as np
+import pytest
 
 from amc_pieces import first_frames
 from conftest import run_primctl
 from primctl import KnowledgeBase, _core, data
-from primctl.kinematics.robots import ROBOT_MAPS, load_robot, resolve_uri
+from primctl.kinematics.robots import ROBOT_MAPS, RobotError, load_robot, resolve_uri
+from primctl.live.engine_config import robot_config_lines
 from primctl.pipeline.retarget import learned_channels
 from primctl.pipeline.segmentation import joint_partner, mirror_map
 
@@ -188,3 +190,19 @@ def test_a_robot_standing_along_y_is_said_to_lie_not_to_be_in_another_unit(tmp_p
     assert result.returncode == 3, result.stderr
     warning = [line for line in result.stderr.splitlines() if "warning" in line and "lying.urdf" in line]
     assert len(warning) == 1 and "along y" in warning[0] and "another unit" not in warning[0], result.stderr
+
+
+def test_a_robot_named_blank_is_refused_or_named_after_its_urdf_and_the_live_engine_knows_it_is_on_a_robot(tmp_path):
+    """A map whose robot.name is " " (or a URDF <robot name=" "> with the map naming none): the live engine reads
+    its configuration's values trimmed, took `robot.name = ` for an engine on no robot and stopped at once, "joints:
+    48 names for joints input of 32 joints" (exit 6). A blank map name is refused naming the field; a blank URDF
+    name gives way to the URDF file's name."""
+    urdf = robot_copy(tmp_path, "icub", "blank", edit_map=lambda text: text.replace('name = "icub"', 'name = " "', 1))
+    with pytest.raises(RobotError, match="robot.name"):
+        load_robot(str(urdf))
+    urdf = robot_copy(tmp_path, "icub", "unnamed", lambda text: text.replace('<robot name="iCub">', '<robot name=" ">'),
+                      lambda text: text.replace('name = "icub"\n', "", 1))
+    robot = load_robot(str(urdf))
+    assert robot.name == "unnamed"
+    line = next(line for line in robot_config_lines(robot) if line.startswith("robot.name ="))
+    assert line.partition("=")[2].strip() == "unnamed"

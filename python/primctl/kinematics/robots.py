@@ -361,8 +361,8 @@ def _read_map(path: str) -> tuple[dict, list, list]:
     _require(isinstance(robot, dict) and isinstance(robot.get("urdf"), str), path,
              "needs a [robot] table with urdf = \"package://...\" or a path to the URDF")
     name = robot.get("name", "")
-    _require(isinstance(name, str) and name.isprintable(), path,
-             f"robot.name must be a name on one line, got {name!r}")
+    _require(isinstance(name, str) and name.isprintable() and name == name.strip(), path,
+             f"robot.name must be a name on one line, without spaces around it, got {name!r}")
     unknown = set(data) - {"robot", "body", "foot"}
     _require(not unknown, path, f"unknown table(s) {sorted(unknown)} (known: robot, body, foot)")
     bodies, feet = data.get("body"), data.get("foot")
@@ -462,7 +462,8 @@ def load_robot(spec: str) -> Robot:
         velocity = np.asarray(_core.joint_velocity_limits(urdf, model, urdf_path))
     except _core.CoreError as error:
         raise RobotError(f"{error}") from None
-    name = table.get("name") or model.name
+    # (a URDF's <robot name=" ">: the engine reads its configuration's values trimmed, a blank name as no robot)
+    name = table.get("name") or model.name.strip() or os.path.splitext(os.path.basename(urdf_path))[0]
     mimics = mimic_joints(model)
     spec = spec if spec in KNOWN_ROBOTS else os.path.abspath(map_path)
     robot = Robot(name=str(name), spec=spec, urdf_path=urdf_path, urdf=urdf, map_path=map_path, model=model,
