@@ -206,3 +206,41 @@ def test_a_robot_named_blank_is_refused_or_named_after_its_urdf_and_the_live_eng
     assert robot.name == "unnamed"
     line = next(line for line in robot_config_lines(robot) if line.startswith("robot.name ="))
     assert line.partition("=")[2].strip() == "unnamed"
+
+
+BOLT_MAP = """[robot]
+name = "bolt"
+urdf = "bolt.urdf"
+""" + "".join(f"""
+[[body]]
+name = "{name}"
+human = "{human}"
+robot = "{link}"
+{f'parent = "{parent}"' if parent else 'position_weight = 2.0'}
+""" for name, human, link, parent in [("pelvis", "root", "base_link", "")] + [
+    (f"{side}_{part}", f"{side[0]}{bone}", f"F{side[0].upper()}_{link}", parent.format(side=side))
+    for side in ("left", "right") for part, bone, link, parent in [
+        ("thigh", "femur", "UPPER_LEG", "pelvis"), ("shin", "tibia", "LOWER_LEG", "{side}_thigh"),
+        ("foot", "foot", "FOOT", "{side}_shin")]]) + "".join(
+    f'\n[[foot]]\nbody = "{side}_foot"\nsole = [[0.0, 0.0, 0.0]]\n' for side in ("left", "right"))
+
+
+def test_a_robot_without_a_torso_is_drawn_whole_in_a_pose(tmp_path):
+    """Bolt (example-robot-data: two legs under a base, no torso, arms or head), its meshes painted red: `show pose
+    --robot` set its camera for the robot's height, its highest link origin above its soles (the base, 0.5 m),
+    and drew it from so near that its legs left the picture's bottom edge. The pose's camera now stands back as
+    `show primitive`'s does until every link is in the picture: no red on the picture's edges."""
+    from PIL import Image
+
+    bolt = resolve_uri("package://example-robot-data/robots/bolt_description/robots/bolt.urdf", ".")
+    urdf = open(bolt, encoding="utf-8").read().replace("package://example-robot-data/", pathlib.Path(
+        resolve_uri("package://example-robot-data/robots", ".")).parent.as_uri() + "/")
+    (tmp_path / "bolt.urdf").write_text(re.sub(r'<color rgba="[^"]*"/>', '<color rgba="1 0 0 1"/>', urdf))
+    (tmp_path / "bolt.toml").write_text(BOLT_MAP)
+    result, output = _show_pose(tmp_path, tmp_path / "bolt.urdf")
+    assert result.returncode == 0 and "not found" not in result.stderr, result.stderr
+    picture = np.asarray(Image.open(output).convert("RGB")).astype(int)
+    painted = (picture[..., 0] > 100) & (picture[..., 1] < 60) & (picture[..., 2] < 60)
+    assert painted.mean() > 0.01  # (the robot is drawn)
+    edges = np.concatenate([painted[0], painted[-1], painted[:, 0], painted[:, -1]])
+    assert not edges.any(), f"{edges.sum()} red pixels on the picture's edges (bottom row: {painted[-1].sum()})"
