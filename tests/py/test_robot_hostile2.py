@@ -227,10 +227,12 @@ robot = "{link}"
 
 def test_a_robot_without_a_torso_is_drawn_whole_in_a_pose(tmp_path):
     """Bolt (example-robot-data: two legs under a base, no torso, arms or head), its meshes painted red: `show pose
-    --robot` set its camera for the robot's height, its highest link origin above its soles (the base, 0.5 m),
-    and drew it from so near that its legs left the picture's bottom edge. The pose's camera now stands back as
-    `show primitive`'s does until every link is in the picture: no red on the picture's edges."""
+    --robot` and the live view set its camera for the robot's height, its highest link origin above its soles
+    (the base, 0.5 m), and drew it from so near that its legs left the picture's bottom edge. The robot's camera
+    now stands back until the robot at rest is in the picture: no red on the picture's edges."""
     from PIL import Image
+
+    from primctl.view.robot_poses import LIVE_MERGE_DIGITS, robot_motion_poses, robot_renderer
 
     bolt = resolve_uri("package://example-robot-data/robots/bolt_description/robots/bolt.urdf", ".")
     urdf = open(bolt, encoding="utf-8").read().replace("package://example-robot-data/", pathlib.Path(
@@ -244,3 +246,13 @@ def test_a_robot_without_a_torso_is_drawn_whole_in_a_pose(tmp_path):
     assert painted.mean() > 0.01  # (the robot is drawn)
     edges = np.concatenate([painted[0], painted[-1], painted[:, 0], painted[:, -1]])
     assert not edges.any(), f"{edges.sum()} red pixels on the picture's edges (bottom row: {painted[-1].sum()})"
+    # The live view's renderer (its meshes simplified, no supersampling), the robot at rest.
+    robot = load_robot(str(tmp_path / "bolt.urdf"))
+    rest = robot_motion_poses(robot, np.zeros((1, len(robot.joint_names))), 30.0, "rest")
+    renderer = robot_renderer(robot, LIVE_MERGE_DIGITS, supersample=1)
+    try:
+        picture = renderer.render(rest.link_frames[0]).astype(int)
+    finally:
+        renderer.close()
+    painted = (picture[..., 0] > 100) & (picture[..., 1] < 60) & (picture[..., 2] < 60)
+    assert painted.mean() > 0.01 and not np.concatenate([painted[0], painted[-1], painted[:, 0], painted[:, -1]]).any()

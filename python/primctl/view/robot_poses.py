@@ -30,9 +30,13 @@ def robot_height(robot: Robot) -> float:
     return float(frames[:, 2, 3].max() - robot.lowest_sole(frames[None])[0])
 
 
+def _rest_joints(robot: Robot) -> np.ndarray:
+    """(1, J) the robot's rest: every joint at zero, within its limits."""
+    return np.clip(np.zeros((1, len(robot.joint_names))), robot.lower_limits, robot.upper_limits)
+
+
 def _rest_frames(robot: Robot) -> np.ndarray:
-    rest = np.clip(np.zeros((1, len(robot.joint_names))), robot.lower_limits, robot.upper_limits)
-    frames, _ = _core.forward_kinematics(robot.model, np.zeros((1, 3)), np.eye(3)[None], rest)
+    frames, _ = _core.forward_kinematics(robot.model, np.zeros((1, 3)), np.eye(3)[None], _rest_joints(robot))
     return frames[0]
 
 
@@ -50,8 +54,13 @@ def robot_renderer(robot: Robot, merge_digits: int | None = None, **options):
     body = Body(model=robot.model, source=robot.urdf_path, urdf="")
     options.setdefault("distance", 3.2 * size)
     options.setdefault("aim_height", 0.9 * size)
-    return SkeletonRenderer(body, meshes=link_meshes(robot.visuals(), merge_digits=merge_digits),
-                            world=z_up_view(robot_heading(robot)), **options)
+    renderer = SkeletonRenderer(body, meshes=link_meshes(robot.visuals(), merge_digits=merge_digits),
+                                world=z_up_view(robot_heading(robot)), **options)
+    # Stood back until the robot at rest is in the picture: its height is its highest link origin's, and a robot
+    # without a torso or head (two legs under a base, Bolt) was drawn from so near that its legs left the picture.
+    rest = robot_motion_poses(robot, _rest_joints(robot), 1.0, "rest").link_frames
+    renderer.fit(rest, rest[0, 0, :3, 3])
+    return renderer
 
 
 def robot_heading(robot: Robot) -> float:

@@ -121,19 +121,14 @@ def show_pose(spec: str, output, body=None, markers=None, robot=None) -> tuple[s
     from primctl.view.skeleton import save_png  # OpenGL (OSMesa): as in _renderer
 
     _require(output, ("png",), "a pose")
-    target = None
     if robot is not None:
         poses, renderer = robot_recording_pose(spec, robot, body, markers), robot_renderer(robot)
-        # (its camera is set for its height, its highest link origin over its soles: a robot without a torso or
-        # head, two legs under a base, was drawn from so near that its legs left the picture)
-        target = poses.link_frames[0, 0, :3, 3]
-        renderer.fit(poses.link_frames[:1], target)
     else:
         poses = recording_pose(spec, body, markers=markers)
         renderer = _renderer(poses.body)
     try:
         picture = renderer.render(poses.link_frames[0], None if poses.markers is None else poses.markers[0],
-                                  target=target, caption=poses.label,
+                                  caption=poses.label,
                                   model_markers=None if poses.model_markers is None else poses.model_markers[0])
     finally:
         renderer.close()
