@@ -2,6 +2,7 @@
 is written (joints renamed in another language, ...), each used as `--robot FILE.urdf` with the shipped map
 copied beside it, and the results checked against the URDF's own geometry."""
 
+import os
 import pathlib
 import re
 
@@ -256,3 +257,19 @@ def test_a_robot_without_a_torso_is_drawn_whole_in_a_pose(tmp_path):
         renderer.close()
     painted = (picture[..., 0] > 100) & (picture[..., 1] < 60) & (picture[..., 2] < 60)
     assert painted.mean() > 0.01 and not np.concatenate([painted[0], painted[-1], painted[:, 0], painted[:, -1]]).any()
+
+
+def test_a_package_uri_is_found_in_a_ros_package_path_naming_the_package_itself(tmp_path, monkeypatch):
+    """ROS_PACKAGE_PATH lists packages or folders holding them (ROS 1: `export ROS_PACKAGE_PATH=~/mine_description:
+    $ROS_PACKAGE_PATH`): a mesh package://mine_description/meshes/foot.stl was looked for in
+    ~/mine_description/mine_description/... only, not found, and the robot drawn without its meshes."""
+    package = tmp_path / "src" / "mine_description"
+    (package / "meshes").mkdir(parents=True)
+    (package / "meshes" / "foot.stl").write_text("solid foot\nendsolid foot\n")
+    (package / "package.xml").write_text("<package><name>mine_description</name></package>\n")
+    monkeypatch.delenv("PRIMCTL_PACKAGE_PATH", raising=False)
+    for listed in (package, tmp_path / "src"):
+        monkeypatch.setenv("ROS_PACKAGE_PATH", f"{tmp_path / 'elsewhere'}{os.pathsep}{listed}")
+        found = resolve_uri("package://mine_description/meshes/foot.stl", str(tmp_path))
+        assert found is not None and os.path.samefile(found, package / "meshes" / "foot.stl"), (listed, found)
+    assert resolve_uri("package://other_description/meshes/foot.stl", str(tmp_path)) is None

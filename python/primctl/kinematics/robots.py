@@ -165,7 +165,8 @@ class Robot:
 
 
 def package_roots() -> list[str]:
-    """Folders that hold packages named in package:// URIs, in the order they are searched."""
+    """Folders that hold packages named in package:// URIs (or are such a package's own), in the order they are
+    searched."""
     roots = []
     for variable in ("PRIMCTL_PACKAGE_PATH", "ROS_PACKAGE_PATH"):
         roots += [p for p in os.environ.get(variable, "").split(os.pathsep) if p]
@@ -178,10 +179,13 @@ def resolve_uri(uri: str, base: str) -> str | None:
     path relative to `base`; None if it is not found."""
     if uri.startswith("package://"):
         rest = uri[len("package://"):].lstrip("/")
+        package, _, inside = rest.partition("/")
         for root in package_roots():
-            candidate = os.path.join(root, rest)
-            if os.path.exists(candidate):
-                return candidate
+            # (a root holding the package, or, as ROS_PACKAGE_PATH may list it, the package's own folder)
+            for candidate in (os.path.join(root, rest), os.path.join(root, inside)
+                              if os.path.basename(os.path.normpath(root)) == package else ""):
+                if candidate and os.path.exists(candidate):
+                    return candidate
         return None
     if uri.startswith("file://"):
         uri = uri[len("file://"):]
