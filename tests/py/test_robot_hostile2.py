@@ -273,3 +273,26 @@ def test_a_package_uri_is_found_in_a_ros_package_path_naming_the_package_itself(
         found = resolve_uri("package://mine_description/meshes/foot.stl", str(tmp_path))
         assert found is not None and os.path.samefile(found, package / "meshes" / "foot.stl"), (listed, found)
     assert resolve_uri("package://other_description/meshes/foot.stl", str(tmp_path)) is None
+
+
+def test_a_live_view_that_cannot_draw_the_robot_says_why_at_the_end_of_the_session(tmp_path):
+    """`start --robot` on a URDF whose visual the view refuses (a mesh scale written with commas), a page open: the
+    view's drawing thread stopped on it, and the session ended on "live view: drew 0 of 1200 poses" with no word
+    of why (only the page's notices had it). The line now says why."""
+    import shutil
+
+    from conftest import start_with_a_page
+    from primctl.live.netns import TEST_URL
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare to make a private network namespace")
+    urdf = robot_copy(tmp_path, "icub", "commas", lambda text: text.replace('scale="1 1 1"', 'scale="1,1,1"', 1))
+    take = tmp_path / "86_01.amc"
+    take.write_text(first_frames(data.recording("86_01"), 600))
+    (tmp_path / "86.asf").write_text((data.CMU / "86.asf").read_text())
+    result = start_with_a_page(tmp_path, ["--source", take, "--robot", urdf, "--speed", "4", "--url", TEST_URL,
+                                          "--quiet"], port=8791)
+    assert result.returncode == 0, result.stdout + result.stderr
+    drew = [line for line in result.stdout.splitlines() if line.startswith("live view: drew")]
+    assert len(drew) == 1 and "drew 0 of" in drew[0], result.stdout
+    assert "the skeleton view is off" in drew[0] and "commas.urdf" in drew[0] and "scale" in drew[0], drew[0]

@@ -227,13 +227,14 @@ def cmd_start(args) -> int:
         if server is not None:
             server.close()
         if view is not None:
-            rates = view.rates()
+            rates, view_error = view.rates(), view.error
             view.close()
     if view is not None:
         print(f"live view: drew {rates['frames_drawn']} of {rates['frames_in']} poses ({rates['skeleton_ms']:.1f} ms "
               f"each), the tree and graph {rates['graph_draws']} times ({rates['graph_ms']:.0f} ms each), while a "
               f"page was open or asked"
-              + (f"; {rates['disconnects']} requests of pages closed early" if rates.get("disconnects") else ""))
+              + (f"; {rates['disconnects']} requests of pages closed early" if rates.get("disconnects") else "")
+              + (f"; {view_error}" if view_error else ""))
     print(session_report(summary, args.kb))
     if summary.failure is not None:  # exit status 5 when saving failed, 6 when the engine or the bus did
         held = (f"; {args.kb} holds {summary.saved_segments} of the session's {summary.segments} segments and the "
