@@ -296,3 +296,31 @@ def test_a_live_view_that_cannot_draw_the_robot_says_why_at_the_end_of_the_sessi
     drew = [line for line in result.stdout.splitlines() if line.startswith("live view: drew")]
     assert len(drew) == 1 and "drew 0 of" in drew[0], result.stdout
     assert "the skeleton view is off" in drew[0] and "commas.urdf" in drew[0] and "scale" in drew[0], drew[0]
+
+
+def test_a_live_view_refusal_naming_a_joint_in_another_script_is_answered(tmp_path):
+    """The live view asked for a robot primitive's playback whose channels name a joint the robot lacks, 左肘: the
+    refusal (400, naming the joint) failed to encode in the HTTP status line (Latin-1), and the request was dropped
+    without an answer ("a request failed (UnicodeEncodeError ...)"). It is answered, the name in the body."""
+    import urllib.error
+    import urllib.request
+
+    from primctl.kb.store import open_knowledge_base
+    from primctl.kinematics.body import default_body
+    from primctl.view.live import LiveView
+
+    kb_path = tmp_path / "g1.sqlite"
+    run_primctl("learn", data.recording("86_01"), "--robot", "g1", "--kb", kb_path, cwd=tmp_path)
+    kb = open_knowledge_base(kb_path)
+    restored, channels, rate = kb.restore(), kb.meta("channels"), float(kb.meta("processing_rate"))
+    node = KnowledgeBase(kb_path).primitives[0]
+    kb.close()
+    view = LiveView(default_body(), port=0, robot=load_robot("g1"))
+    try:
+        view.configure(["左肘"] + channels[1:], rate)
+        view.start_from(restored)
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(view.url + f"primitive/{node}.gif", timeout=120)
+        assert refused.value.code == 400 and "左肘" in refused.value.read().decode()
+    finally:
+        view.close()

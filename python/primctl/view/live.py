@@ -572,6 +572,12 @@ def _handler(view: LiveView):
         def log_message(self, *args):  # the console belongs to the notices
             pass
 
+        def send_error(self, code, message=None, explain=None):
+            # (the status line is Latin-1: a message naming a joint or a file in another script, a robot's 左肘,
+            # failed to encode and the request was dropped without an answer; its text is kept whole in the body)
+            line = None if message is None else message.encode("latin-1", "backslashreplace").decode("latin-1")
+            super().send_error(code, line, explain if explain is not None or message == line else message)
+
         def _send(self, body: bytes, content_type: str) -> None:
             self.send_response(HTTPStatus.OK)
             self.send_header("Content-Type", content_type)
