@@ -324,3 +324,21 @@ def test_a_live_view_refusal_naming_a_joint_in_another_script_is_answered(tmp_pa
         assert refused.value.code == 400 and "左肘" in refused.value.read().decode()
     finally:
         view.close()
+
+
+def test_a_urdf_in_the_urdf_namespace_is_drawn_on_its_meshes(tmp_path):
+    """`<robot name="iCub" xmlns="http://www.ros.org/wiki/urdf">`: urdfdom loads it by its tags' local names and it
+    retargets, but primctl's own reading of its visuals (ElementTree: "{namespace}link") found no link, and
+    `show pose --robot` drew it as sticks, without a word of its meshes. It is drawn as the same URDF without the
+    namespace is."""
+    from PIL import Image
+
+    pictures = []
+    for name, edit in (("plain", lambda text: text), ("namespaced", lambda text: text.replace(
+            '<robot name="iCub">', '<robot name="iCub" xmlns="http://www.ros.org/wiki/urdf">', 1))):
+        urdf = robot_copy(tmp_path, "icub", name, edit)
+        result, output = _show_pose(tmp_path, urdf)
+        assert result.returncode == 0 and "warning" not in result.stderr, result.stderr
+        pictures.append(np.asarray(Image.open(output).convert("RGB")).astype(int))
+    assert 'xmlns="http://www.ros.org/wiki/urdf"' in (tmp_path / "namespaced.urdf").read_text()
+    assert np.abs(pictures[0] - pictures[1]).max() == 0

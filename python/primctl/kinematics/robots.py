@@ -22,7 +22,7 @@ import numpy as np
 from primctl import _core
 from primctl.kinematics.bvh_names import body_side, key_links
 from primctl.kinematics.rotations import euler
-from primctl.kinematics.urdf_text import read_urdf_text
+from primctl.kinematics.urdf_text import parse_urdf, read_urdf_text
 from primctl.mocap.errors import InputWarning
 from primctl.printable import shown
 from primctl.tomlfile import is_finite_number, read_toml
@@ -213,7 +213,7 @@ def urdf_with_file_uris(urdf: str, base: str, missing: list | None = None) -> st
 def urdf_of_model(urdf: str, model) -> str:
     """The URDF as the core's model has it: a root link it left out (a `world` link floating the body) removed
     with its joint, the text kept as it is otherwise."""
-    root = ET.fromstring(urdf)
+    root = parse_urdf(urdf)
     links = set(model.link_names)
     out_links = [link for link in root.findall("link") if link.get("name") not in links]
     if not out_links:
@@ -256,7 +256,7 @@ def _origin(element, source: str, where: str) -> np.ndarray:
 
 def mesh_visuals(urdf: str, link_names, base: str, source: str = "the URDF") -> list[MeshVisual]:
     """The mesh visuals of the links named (a mesh not found is left out, warned of naming `source`)."""
-    root = ET.fromstring(urdf)
+    root = parse_urdf(urdf)
     colors = {}
     for material in root.findall("material"):
         color = material.find("color")

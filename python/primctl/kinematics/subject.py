@@ -22,6 +22,7 @@ from primctl import _core
 from primctl.kinematics.body import Body, load_body
 from primctl.kinematics.fitting import error_stats
 from primctl.kinematics.markerset import MarkerSetError, marker_set_text
+from primctl.kinematics.urdf_text import parse_urdf
 from primctl.mocap.errors import InputWarning
 from primctl.outputs import atomic_output
 from primctl.printable import shown
@@ -45,7 +46,7 @@ def scaled_urdf(urdf: str, link_scales: dict[str, float], origins: dict[str, np.
     joints of the links in `origins` (child link -> xyz in the parent's frame, metres: the joints a calibration
     placed, BodyModel.with_origins) moved there, and the joints in `limits` (joint -> (lower, upper), radians: a
     foot's joint whose markers the calibration turned) given those limits."""
-    root = ET.fromstring(urdf)
+    root = parse_urdf(urdf)
     origins = origins or {}
     for joint in root.iter("joint"):
         if joint.get("name") in (limits or {}) and joint.find("limit") is not None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import codecs
 import os
 import re
+import xml.etree.ElementTree as ET
 
 # The XML declaration's encoding pseudo-attribute (XML 1.0, EncName), at the file's very start.
 _DECLARED = re.compile(rb"<\?xml\s[^>]*?\bencoding\s*=\s*([\"'])([A-Za-z][A-Za-z0-9._-]*)\1")
@@ -59,3 +60,14 @@ def read_urdf_text(path: str | os.PathLike, error_class) -> str:
     if problem is not None:
         raise error_class(problem)
     return raw.decode("utf-8")
+
+
+def parse_urdf(text: str) -> ET.Element:
+    """The URDF's XML tree, its tags without a namespace: urdfdom reads `<robot xmlns="http://www.ros.org/wiki/urdf">`
+    by its tags' local names, and so must every reading here (ElementTree names them "{namespace}link", and a
+    search for "link" found none: the robot's meshes were left out without a word, a subject's bones not scaled)."""
+    root = ET.fromstring(text)
+    for element in root.iter():
+        if isinstance(element.tag, str) and element.tag.startswith("{"):
+            element.tag = element.tag.split("}", 1)[1]
+    return root

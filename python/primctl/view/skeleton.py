@@ -7,7 +7,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import os
-import xml.etree.ElementTree as ET
 
 import numpy as np
 from PIL import Image, ImageDraw
@@ -20,6 +19,7 @@ from OpenGL import GL, arrays, osmesa  # noqa: E402
 
 from primctl.kinematics.bvh_names import body_side  # noqa: E402
 from primctl.kinematics.rotations import euler  # noqa: E402
+from primctl.kinematics.urdf_text import parse_urdf  # noqa: E402
 from primctl.outputs import atomic_output  # noqa: E402
 from primctl.view.palette import text_font  # noqa: E402
 
@@ -59,7 +59,7 @@ def urdf_visuals(urdf: str, link_names) -> list[Visual]:
     """The visuals of the links the model has (URDF text)."""
     index = {name: k for k, name in enumerate(link_names)}
     out = []
-    for link in ET.fromstring(urdf).iter("link"):
+    for link in parse_urdf(urdf).iter("link"):
         k = index.get(link.get("name"))
         if k is None:
             continue
