@@ -48,7 +48,8 @@ def test_each_robot_loads_from_its_package_with_meshes_and_limits(robot):
     assert np.all(robot.velocity_limits >= 0) and np.count_nonzero(robot.velocity_limits) >= 29
     visuals = robot.visuals()
     assert len(visuals) >= 20
-    assert {v.path.lower().rsplit(".", 1)[1] for v in visuals} <= {"stl", "dae", "obj"}
+    assert {v.path.lower().rsplit(".", 1)[1] for v in visuals if v.shape is None} <= {"stl", "dae", "obj"}
+    assert {v.shape[0] for v in visuals if v.shape is not None} <= {"box", "cylinder", "sphere"}  # (TALOS's sensors)
     assert len({v.link for v in visuals}) >= 15
 
 

@@ -2,6 +2,7 @@
 is written (joints renamed in another language, ...), each used as `--robot FILE.urdf` with the shipped map
 copied beside it, and the results checked against the URDF's own geometry."""
 
+import itertools
 import os
 import pathlib
 import re
@@ -342,3 +343,27 @@ def test_a_urdf_in_the_urdf_namespace_is_drawn_on_its_meshes(tmp_path):
         pictures.append(np.asarray(Image.open(output).convert("RGB")).astype(int))
     assert 'xmlns="http://www.ros.org/wiki/urdf"' in (tmp_path / "namespaced.urdf").read_text()
     assert np.abs(pictures[0] - pictures[1]).max() == 0
+
+
+def test_a_robots_boxes_cylinders_and_spheres_are_drawn(tmp_path):
+    """A URDF of one's own whose visuals are shapes (a box for the chest, cylinders for the limbs: the URDF's
+    <box>, <cylinder>, <sphere>): the robot was drawn on its meshes only, so a link with a box was not drawn at all
+    and a robot of shapes alone was drawn as sticks, without a word. Painted red, every shape shows."""
+    from PIL import Image
+
+    red = '<material name="painted"><color rgba="1 0 0 1"/></material>'
+    visual = r"<visual>(.*?)<geometry>\s*<mesh[^>]*/>\s*</geometry>(.*?)</visual>"
+
+    def shaped(urdf, count=1):
+        shapes = itertools.cycle(['<box size="0.12 0.1 0.1"/>', '<cylinder radius="0.03" length="0.15"/>',
+                                  '<sphere radius="0.05"/>'])
+        return re.sub(visual, lambda m: f"<visual>{m.group(1)}<geometry>{next(shapes)}</geometry>{red}</visual>",
+                      urdf, count=count, flags=re.S)
+    for name, edit in (("one_box", shaped), ("all_shapes", lambda urdf: shaped(urdf, count=0))):
+        urdf = robot_copy(tmp_path, "icub", name, edit)
+        assert red in urdf.read_text()
+        result, output = _show_pose(tmp_path, urdf)
+        assert result.returncode == 0, result.stderr
+        picture = np.asarray(Image.open(output).convert("RGB")).astype(int)
+        painted = (picture[..., 0] > 100) & (picture[..., 1] < 60) & (picture[..., 2] < 60)
+        assert painted.sum() > 200, (name, painted.sum())

@@ -48,9 +48,15 @@ class UnknownRobot(RobotError):
 class MeshVisual:
     link: int             # index into the model's link_names
     origin: np.ndarray    # 4 x 4 in the link's frame
-    path: str             # mesh file (STL, DAE, OBJ)
+    path: str             # mesh file (STL, DAE, OBJ); "" for a shape
     scale: np.ndarray     # (3,)
     color: tuple | None   # RGB of the URDF material, if any
+    shape: tuple | None = None  # a URDF shape instead of a file: ("box", (x, y, z)), ("cylinder", (radius, length)),
+    #                             ("sphere", (radius,)), metres
+
+
+# A URDF shape's numbers: its attributes, each of how many numbers.
+SHAPES = {"box": (("size", 3),), "cylinder": (("radius", 1), ("length", 1)), "sphere": (("radius", 1),)}
 
 
 @dataclasses.dataclass
@@ -255,7 +261,8 @@ def _origin(element, source: str, where: str) -> np.ndarray:
 
 
 def mesh_visuals(urdf: str, link_names, base: str, source: str = "the URDF") -> list[MeshVisual]:
-    """The mesh visuals of the links named (a mesh not found is left out, warned of naming `source`)."""
+    """The mesh visuals of the links named, and their boxes, cylinders and spheres (a mesh not found is left out,
+    warned of naming `source`)."""
     root = parse_urdf(urdf)
     colors = {}
     for material in root.findall("material"):
@@ -270,22 +277,28 @@ def mesh_visuals(urdf: str, link_names, base: str, source: str = "the URDF") -> 
         if k is None:
             continue
         for visual in link.findall("visual"):
-            mesh = visual.find("geometry/mesh")
-            if mesh is None:
-                continue
-            path = resolve_uri(mesh.get("filename", ""), base)
-            if path is None:
-                missing.append(mesh.get("filename", ""))
-                continue
             where = f"link {link.get('name')!r} <visual>"
-            scale = np.array(_numbers(mesh, "scale", "1 1 1", 3, source, f"{where} <mesh>"))
+            mesh, shape = visual.find("geometry/mesh"), None
+            if mesh is None:
+                found = next((g for g in visual.findall("geometry/*") if g.tag in SHAPES), None)
+                if found is None:
+                    continue
+                shape = (found.tag, tuple(v for attribute, count in SHAPES[found.tag] for v in
+                                          _numbers(found, attribute, "", count, source, f"{where} <{found.tag}>")))
+                path, scale = "", np.ones(3)
+            else:
+                path = resolve_uri(mesh.get("filename", ""), base)
+                if path is None:
+                    missing.append(mesh.get("filename", ""))
+                    continue
+                scale = np.array(_numbers(mesh, "scale", "1 1 1", 3, source, f"{where} <mesh>"))
             material = visual.find("material")
             color = None
             if material is not None:
                 rgba = material.find("color")
                 color = (tuple(_numbers(rgba, "rgba", "0.7 0.7 0.7 1", 4, source, f"{where} <material> <color>")[:3])
                          if rgba is not None else colors.get(material.get("name")))
-            out.append(MeshVisual(k, _origin(visual.find("origin"), source, where), path, scale, color))
+            out.append(MeshVisual(k, _origin(visual.find("origin"), source, where), path, scale, color, shape))
     if missing:
         warnings.warn(InputWarning(
             f"{shown(source)}: {len(missing)} of its {len(missing) + len(out)} meshes are not found here (e.g. "

@@ -1,6 +1,7 @@
-"""A robot's visual meshes (STL, DAE, OBJ through trimesh) as triangle arrays in their link frames, cached per
-file. COLLADA files say which axis is up and what a unit is; trimesh's loader applies neither, so they are
-applied here (a Y_UP file is turned so that its Y becomes Z, as ROS viewers do)."""
+"""A robot's visual meshes (STL, DAE, OBJ through trimesh; the URDF's boxes, cylinders, spheres) as triangle
+arrays in their link frames, cached per file. COLLADA files say which axis is up and what a unit is; trimesh's
+loader applies neither, so they are applied here (a Y_UP file is turned so that its Y becomes Z, as ROS viewers
+do)."""
 
 from __future__ import annotations
 
@@ -50,6 +51,18 @@ def _mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
     return vertices, faces
 
 
+@functools.lru_cache(maxsize=512)
+def _shape(kind: str, size: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3), faces (F, 3)) of a URDF shape (robots.SHAPES), centred on its frame, a cylinder along z."""
+    if kind == "box":
+        made = trimesh.creation.box(extents=size)
+    elif kind == "cylinder":
+        made = trimesh.creation.cylinder(radius=size[0], height=size[1], sections=24)
+    else:
+        made = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
+    return np.asarray(made.vertices, dtype=np.float64), np.asarray(made.faces, dtype=np.int32)
+
+
 def link_meshes(visuals, default_color=(0.75, 0.76, 0.80), merge_digits: int | None = None) -> list[LinkMesh]:
     """The meshes of robot visuals (primctl.kinematics.robots.MeshVisual), placed in their link frames with
     per-vertex normals (faces flattened, so that edges stay sharp). merge_digits: simplified for drawing many
@@ -59,7 +72,7 @@ def link_meshes(visuals, default_color=(0.75, 0.76, 0.80), merge_digits: int | N
     out, unreadable = [], []
     for visual in visuals:
         try:
-            vertices, faces = _mesh_file(visual.path)
+            vertices, faces = _shape(*visual.shape) if visual.shape is not None else _mesh_file(visual.path)
         except Exception as error:  # noqa: BLE001 - any failure of trimesh's loaders on the file's bytes
             unreadable.append(f"{shown(visual.path)} ({type(error).__name__}: {shown(str(error), 120)})")
             continue
