@@ -1,6 +1,8 @@
 """Robots as a researcher brings them: the shipped robots' URDFs (example-robot-data) edited as one's own robot
-is written (joints renamed in another language, ...), each used as `--robot FILE.urdf` with the shipped map
-copied beside it, and the results checked against the URDF's own geometry."""
+is written (joints named in another language, visuals of shapes or in a namespace, meshes that do not read, a Y-up
+export, a blank name), other robots of the package (Bolt: two legs and no torso), maps written wrong (the feet the
+other way), knowledge bases whose URDF changed since; each used as `--robot FILE.urdf` with the shipped map copied
+beside it, and checked against the URDF's own geometry, the pictures' pixels or the messages' files and fields."""
 
 import itertools
 import os
