@@ -20,9 +20,9 @@ from xml.sax.saxutils import escape, unescape
 import numpy as np
 
 from primctl import _core
-from primctl.kinematics.bvh_names import key_links
+from primctl.kinematics.bvh_names import body_side, key_links
 from primctl.kinematics.rotations import euler
-from primctl.kinematics.urdf_text import read_urdf_text
+from primctl.kinematics.urdf_text import parse_urdf, read_urdf_text
 from primctl.mocap.errors import InputWarning
 from primctl.printable import shown
 from primctl.tomlfile import is_finite_number, read_toml
@@ -48,9 +48,15 @@ class UnknownRobot(RobotError):
 class MeshVisual:
     link: int             # index into the model's link_names
     origin: np.ndarray    # 4 x 4 in the link's frame
-    path: str             # mesh file (STL, DAE, OBJ)
+    path: str             # mesh file (STL, DAE, OBJ); "" for a shape
     scale: np.ndarray     # (3,)
     color: tuple | None   # RGB of the URDF material, if any
+    shape: tuple | None = None  # a URDF shape instead of a file: ("box", (x, y, z)), ("cylinder", (radius, length)),
+    #                             ("sphere", (radius,)), metres
+
+
+# A URDF shape's numbers: its attributes, each of how many numbers.
+SHAPES = {"box": (("size", 3),), "cylinder": (("radius", 1), ("length", 1)), "sphere": (("radius", 1),)}
 
 
 @dataclasses.dataclass
@@ -165,7 +171,8 @@ class Robot:
 
 
 def package_roots() -> list[str]:
-    """Folders that hold packages named in package:// URIs, in the order they are searched."""
+    """Folders that hold packages named in package:// URIs (or are such a package's own), in the order they are
+    searched."""
     roots = []
     for variable in ("PRIMCTL_PACKAGE_PATH", "ROS_PACKAGE_PATH"):
         roots += [p for p in os.environ.get(variable, "").split(os.pathsep) if p]
@@ -178,10 +185,13 @@ def resolve_uri(uri: str, base: str) -> str | None:
     path relative to `base`; None if it is not found."""
     if uri.startswith("package://"):
         rest = uri[len("package://"):].lstrip("/")
+        package, _, inside = rest.partition("/")
         for root in package_roots():
-            candidate = os.path.join(root, rest)
-            if os.path.exists(candidate):
-                return candidate
+            # (a root holding the package, or, as ROS_PACKAGE_PATH may list it, the package's own folder)
+            for candidate in (os.path.join(root, rest), os.path.join(root, inside)
+                              if os.path.basename(os.path.normpath(root)) == package else ""):
+                if candidate and os.path.exists(candidate):
+                    return candidate
         return None
     if uri.startswith("file://"):
         uri = uri[len("file://"):]
@@ -209,7 +219,7 @@ def urdf_with_file_uris(urdf: str, base: str, missing: list | None = None) -> st
 def urdf_of_model(urdf: str, model) -> str:
     """The URDF as the core's model has it: a root link it left out (a `world` link floating the body) removed
     with its joint, the text kept as it is otherwise."""
-    root = ET.fromstring(urdf)
+    root = parse_urdf(urdf)
     links = set(model.link_names)
     out_links = [link for link in root.findall("link") if link.get("name") not in links]
     if not out_links:
@@ -228,22 +238,38 @@ def missing_meshes_note(robot, missing: list[str]) -> str:
             f"is looked for in $PRIMCTL_PACKAGE_PATH, $ROS_PACKAGE_PATH and the installed cmeel packages)")
 
 
-def _origin(element) -> np.ndarray:
+def _numbers(element, attribute: str, default: str, count: int, source: str, where: str) -> list[float]:
+    """An attribute's `count` numbers (a mesh's scale, a colour's rgba, an origin's xyz); RobotError naming the
+    URDF, where the element is and the attribute when it holds anything else."""
+    text = element.get(attribute, default)
+    try:
+        values = [float(v) for v in text.split()]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(np.isfinite(values)):
+        raise RobotError(f"{shown(source)}: {where}: {attribute}=\"{shown(text, 60)}\" must be {count} numbers "
+                         f"separated by spaces")
+    return values
+
+
+def _origin(element, source: str, where: str) -> np.ndarray:
     origin = np.eye(4)
     if element is not None:
-        origin[:3, 3] = [float(v) for v in element.get("xyz", "0 0 0").split()]
-        origin[:3, :3] = euler([float(v) for v in element.get("rpy", "0 0 0").split()], "XYZ")  # URDF rpy
+        origin[:3, 3] = _numbers(element, "xyz", "0 0 0", 3, source, f"{where} <origin>")
+        origin[:3, :3] = euler(_numbers(element, "rpy", "0 0 0", 3, source, f"{where} <origin>"), "XYZ")  # URDF rpy
     return origin
 
 
 def mesh_visuals(urdf: str, link_names, base: str, source: str = "the URDF") -> list[MeshVisual]:
-    """The mesh visuals of the links named (a mesh not found is left out, warned of naming `source`)."""
-    root = ET.fromstring(urdf)
+    """The mesh visuals of the links named, and their boxes, cylinders and spheres (a mesh not found is left out,
+    warned of naming `source`)."""
+    root = parse_urdf(urdf)
     colors = {}
     for material in root.findall("material"):
         color = material.find("color")
         if color is not None and material.get("name"):
-            colors[material.get("name")] = tuple(float(v) for v in color.get("rgba", "0.7 0.7 0.7 1").split()[:3])
+            colors[material.get("name")] = tuple(_numbers(color, "rgba", "0.7 0.7 0.7 1", 4, source,
+                                                          f"material {material.get('name')!r} <color>")[:3])
     index = {name: k for k, name in enumerate(link_names)}
     out, missing = [], []
     for link in root.iter("link"):
@@ -251,21 +277,28 @@ def mesh_visuals(urdf: str, link_names, base: str, source: str = "the URDF") -> 
         if k is None:
             continue
         for visual in link.findall("visual"):
-            mesh = visual.find("geometry/mesh")
+            where = f"link {link.get('name')!r} <visual>"
+            mesh, shape = visual.find("geometry/mesh"), None
             if mesh is None:
-                continue
-            path = resolve_uri(mesh.get("filename", ""), base)
-            if path is None:
-                missing.append(mesh.get("filename", ""))
-                continue
-            scale = np.array([float(v) for v in mesh.get("scale", "1 1 1").split()])
+                found = next((g for g in visual.findall("geometry/*") if g.tag in SHAPES), None)
+                if found is None:
+                    continue
+                shape = (found.tag, tuple(v for attribute, count in SHAPES[found.tag] for v in
+                                          _numbers(found, attribute, "", count, source, f"{where} <{found.tag}>")))
+                path, scale = "", np.ones(3)
+            else:
+                path = resolve_uri(mesh.get("filename", ""), base)
+                if path is None:
+                    missing.append(mesh.get("filename", ""))
+                    continue
+                scale = np.array(_numbers(mesh, "scale", "1 1 1", 3, source, f"{where} <mesh>"))
             material = visual.find("material")
             color = None
             if material is not None:
                 rgba = material.find("color")
-                color = (tuple(float(v) for v in rgba.get("rgba").split()[:3]) if rgba is not None
-                         else colors.get(material.get("name")))
-            out.append(MeshVisual(k, _origin(visual.find("origin")), path, scale, color))
+                color = (tuple(_numbers(rgba, "rgba", "0.7 0.7 0.7 1", 4, source, f"{where} <material> <color>")[:3])
+                         if rgba is not None else colors.get(material.get("name")))
+            out.append(MeshVisual(k, _origin(visual.find("origin"), source, where), path, scale, color, shape))
     if missing:
         warnings.warn(InputWarning(
             f"{shown(source)}: {len(missing)} of its {len(missing) + len(out)} meshes are not found here (e.g. "
@@ -345,8 +378,8 @@ def _read_map(path: str) -> tuple[dict, list, list]:
     _require(isinstance(robot, dict) and isinstance(robot.get("urdf"), str), path,
              "needs a [robot] table with urdf = \"package://...\" or a path to the URDF")
     name = robot.get("name", "")
-    _require(isinstance(name, str) and name.isprintable(), path,
-             f"robot.name must be a name on one line, got {name!r}")
+    _require(isinstance(name, str) and name.isprintable() and name == name.strip(), path,
+             f"robot.name must be a name on one line, without spaces around it, got {name!r}")
     unknown = set(data) - {"robot", "body", "foot"}
     _require(not unknown, path, f"unknown table(s) {sorted(unknown)} (known: robot, body, foot)")
     bodies, feet = data.get("body"), data.get("foot")
@@ -378,7 +411,22 @@ def _read_map(path: str) -> tuple[dict, list, list]:
         _require(ok, path, f"{where}.sole must be a list of [x, y, z] points (finite numbers: metres, in the foot "
                            f"link's frame)")
         soles.append(_core.Foot(foot["body"], [np.array(p, dtype=float) for p in sole]))
+    _check_feet_sides(key_bodies, soles, path)
     return robot, key_bodies, soles
+
+
+def _check_feet_sides(bodies, feet, path: str) -> None:
+    """The feet are listed left, then right: the core reads the body's left and right from them, so that a map
+    whose first foot follows the human's right foot (the feet listed the other way, or every side's key bodies on
+    the human's other side) meets every side check and retargets the take as its mirror image. Refused where the
+    human link's name says its side (CMU's lfoot, a BVH's LeftFoot)."""
+    human = {b.name: b.human_link for b in bodies}
+    for k, (foot, side) in enumerate(zip(feet, ("left", "right"))):
+        said = body_side(human.get(foot.body, ""))
+        _require(said in (None, side), path,
+                 f"foot[{k}] ({foot.body}) is the {side} foot (the feet are listed left, then right), but its key "
+                 f"body follows the human's {human[foot.body]}, a {said} one: list the left foot first, and the "
+                 f"robot's left key bodies on the human's left links")
 
 
 def _urdf_of(table: dict, map_path: str) -> str | None:
@@ -431,7 +479,8 @@ def load_robot(spec: str) -> Robot:
         velocity = np.asarray(_core.joint_velocity_limits(urdf, model, urdf_path))
     except _core.CoreError as error:
         raise RobotError(f"{error}") from None
-    name = table.get("name") or model.name
+    # (a URDF's <robot name=" ">: the engine reads its configuration's values trimmed, a blank name as no robot)
+    name = table.get("name") or model.name.strip() or os.path.splitext(os.path.basename(urdf_path))[0]
     mimics = mimic_joints(model)
     spec = spec if spec in KNOWN_ROBOTS else os.path.abspath(map_path)
     robot = Robot(name=str(name), spec=spec, urdf_path=urdf_path, urdf=urdf, map_path=map_path, model=model,
@@ -463,9 +512,17 @@ def _warn_of_its_measures(robot: Robot) -> None:
     rest = robot.model.neutral()
     frames, _ = _core.forward_kinematics(robot.model, rest.base_position[None], rest.base_rotation[None],
                                          np.asarray(rest.joints)[None])
-    legs = float(np.mean([frames[0, links[root], 2, 3] - frames[0, links[f.body], 2, 3] for f in robot.map.feet]))
+    apart = np.mean([frames[0, links[root], :3, 3] - frames[0, links[f.body], :3, 3] for f in robot.map.feet], axis=0)
+    legs = float(apart[2])
     low, high = LEG_LENGTHS
-    if not low <= legs <= high:
+    along = int(np.argmax(np.abs(apart)))
+    if along != 2 and low <= abs(apart[along]) <= high:  # (a URDF exported with another axis up: Y-up from CAD)
+        warnings.warn(InputWarning(
+            f"{shown(robot.urdf_path)}: at rest its {robot.map.bodies[0].robot_link} is {apart[along]:.3g} m from "
+            f"its feet along {'xyz'[along]} and {legs:.3g} m above them: the robot lies along {'xyz'[along]}, and a "
+            f"URDF's up is z (its root turned, e.g. a fixed joint to it from a new root link with rpy)"),
+            stacklevel=3)
+    elif not low <= legs <= high:
         warnings.warn(InputWarning(
             f"{shown(robot.urdf_path)}: at rest its {robot.map.bodies[0].robot_link} is {legs:.3g} m above its feet "
             f"(a humanoid's: {low:g} to {high:g} m); URDF lengths are metres: is the file in another unit?"),

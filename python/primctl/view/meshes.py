@@ -1,15 +1,20 @@
-"""A robot's visual meshes (STL, DAE, OBJ through trimesh) as triangle arrays in their link frames, cached per
-file. COLLADA files say which axis is up and what a unit is; trimesh's loader applies neither, so they are
-applied here (a Y_UP file is turned so that its Y becomes Z, as ROS viewers do)."""
+"""A robot's visual meshes (STL, DAE, OBJ through trimesh; the URDF's boxes, cylinders, spheres) as triangle
+arrays in their link frames, cached per file. COLLADA files say which axis is up and what a unit is; trimesh's
+loader applies neither, so they are applied here (a Y_UP file is turned so that its Y becomes Z, as ROS viewers
+do)."""
 
 from __future__ import annotations
 
 import dataclasses
 import functools
 import re
+import warnings
 
 import numpy as np
 import trimesh
+
+from primctl.mocap.errors import InputWarning
+from primctl.printable import shown
 
 # Y_UP -> Z_UP: (x, y, z) -> (x, -z, y).
 _Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -46,15 +51,31 @@ def _mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
     return vertices, faces
 
 
+@functools.lru_cache(maxsize=512)
+def _shape(kind: str, size: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3), faces (F, 3)) of a URDF shape (robots.SHAPES), centred on its frame, a cylinder along z."""
+    if kind == "box":
+        made = trimesh.creation.box(extents=size)
+    elif kind == "cylinder":
+        made = trimesh.creation.cylinder(radius=size[0], height=size[1], sections=24)
+    else:
+        made = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
+    return np.asarray(made.vertices, dtype=np.float64), np.asarray(made.faces, dtype=np.int32)
+
+
 def link_meshes(visuals, default_color=(0.75, 0.76, 0.80), merge_digits: int | None = None) -> list[LinkMesh]:
     """The meshes of robot visuals (primctl.kinematics.robots.MeshVisual), placed in their link frames with
     per-vertex normals (faces flattened, so that edges stay sharp). merge_digits: simplified for drawing many
     poses a second (the live view), vertices merged where they agree to that many decimals of a metre (2: a 1 cm
     grid, trimesh's merge_vertices) and the faces that collapsed dropped (the G1's 290,000 triangles become
     34,000, TALOS's 159,000 75,000)."""
-    out = []
+    out, unreadable = [], []
     for visual in visuals:
-        vertices, faces = _mesh_file(visual.path)
+        try:
+            vertices, faces = _shape(*visual.shape) if visual.shape is not None else _mesh_file(visual.path)
+        except Exception as error:  # noqa: BLE001 - any failure of trimesh's loaders on the file's bytes
+            unreadable.append(f"{shown(visual.path)} ({type(error).__name__}: {shown(str(error), 120)})")
+            continue
         placed = (vertices * visual.scale) @ visual.origin[:3, :3].T + visual.origin[:3, 3]
         if merge_digits is not None and len(faces):
             mesh = trimesh.Trimesh(placed, faces, process=False)
@@ -72,4 +93,9 @@ def link_meshes(visuals, default_color=(0.75, 0.76, 0.80), merge_digits: int | N
         color = visual.color if visual.color is not None and max(visual.color) > 0.05 else default_color
         out.append(LinkMesh(visual.link, corners.reshape(-1, 3), np.repeat(normal, 3, axis=0),
                             np.arange(3 * len(faces), dtype=np.int32).reshape(-1, 3), tuple(color)))
+    if unreadable:
+        warnings.warn(InputWarning(
+            f"{len(unreadable)} mesh file{'s' if len(unreadable) > 1 else ''} cannot be read (e.g. {unreadable[0]}): "
+            f"{'their links are drawn without them' if len(unreadable) > 1 else 'its link is drawn without it'} "
+            f"(trimesh reads STL, DAE, OBJ)"), stacklevel=2)
     return out
