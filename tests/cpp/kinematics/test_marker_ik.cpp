@@ -365,38 +365,56 @@ TEST(MarkerTracker, ABodyFoundAgainAfterFramesItCouldNotFitIsPlacedAsAtFirstSigh
     EXPECT_LT(tracker.track(markers_at(model, after)).rms, 1e-3);
 }
 
+// The shipped body's right arm bent and twisted, and the joint values that put it in another branch: the forearm
+// half a turn the other way (22 mm RMS, its hand's markers 100 mm off), the humerus turned up instead of down (57 mm
+// RMS, 203 mm), and both.
+namespace {
+
+struct ArmInAnotherBranch {
+    Configuration truth;
+    std::vector<std::vector<std::pair<int, double>>> branches;  // (joint, value) put into the truth
+};
+
+ArmInAnotherBranch arm_in_another_branch(const BodyModel& model) {
+    const auto joint = [&](const char* name) { return model.joint_index(name); };
+    const double deg = M_PI / 180.0;
+    ArmInAnotherBranch out{model.neutral(), {}};
+    out.truth.base.position = Eigen::Vector3d(0.3, 0.95, -0.2);
+    out.truth.joints[joint("rhumerus_rz")] = -20 * deg;
+    out.truth.joints[joint("rhumerus_rx")] = -80 * deg;
+    out.truth.joints[joint("rradius_rx")] = 20 * deg;
+    out.truth.joints[joint("rwrist_ry")] = -120 * deg;
+    const int wrist = joint("rwrist_ry"), humerus = joint("rhumerus_rx");
+    out.branches = {{{wrist, 60 * deg}}, {{humerus, 60 * deg}}, {{humerus, 60 * deg}, {wrist, 60 * deg}}};
+    return out;
+}
+
+}  // namespace
+
 TEST(MarkerIk, AnArmStartedInAnotherBranchIsFoundAgain) {
     // A limb started in another branch settles in a local minimum that fits the markers next to its joints and
     // leaves the distal ones far off: on CMU's own skeleton of subject 135, a stream started at 5 of 36 frames of
     // the bundled take fitted an arm 33-91 mm RMS off (a forearm twisted half a turn, a humerus turned the other
     // way). initialize() tries a limb with a marker that far from other starts of its joints and keeps the best.
     const BodyModel model = shipped_body();
-    Configuration truth = model.neutral();
-    truth.base.position = Eigen::Vector3d(0.3, 0.95, -0.2);
     const auto joint = [&](const char* name) { return model.joint_index(name); };
     const double deg = M_PI / 180.0;
-    truth.joints[joint("rhumerus_rz")] = -20 * deg;
-    truth.joints[joint("rhumerus_rx")] = -80 * deg;
-    truth.joints[joint("rradius_rx")] = 20 * deg;
-    truth.joints[joint("rwrist_ry")] = -120 * deg;
+    const auto [truth, branches] = arm_in_another_branch(model);
     const Eigen::Matrix3Xd observed = markers_at(model, truth);
-    // The forearm half a turn the other way (22 mm RMS, its hand's markers 100 mm off, before), the humerus
-    // turned up instead of down (57 mm RMS, 203 mm), and both.
-    const std::vector<std::vector<std::pair<const char*, double>>> starts = {
-        {{"rwrist_ry", 60 * deg}}, {{"rhumerus_rx", 60 * deg}}, {{"rhumerus_rx", 60 * deg}, {"rwrist_ry", 60 * deg}}};
-    for (const auto& start : starts) {
+    for (const auto& start : branches) {
         MarkerIk ik(model);
         Configuration state = truth;
-        for (const auto& [name, value] : start) state.joints[joint(name)] = value;
+        for (const auto& [j, value] : start) state.joints[j] = value;
         ASSERT_TRUE(ik.initialize(observed, state));
         IkResult r;
         for (int i = 0; i < 5; ++i) r = ik.solve(observed, state);
-        EXPECT_LT(r.rms, 1e-4) << start.front().first << ": " << 1e3 * r.rms << " mm RMS, "
+        const std::string started = model.joint_names()[static_cast<size_t>(start.front().first)];
+        EXPECT_LT(r.rms, 1e-4) << started << ": " << 1e3 * r.rms << " mm RMS, "
                                << model.markers()[static_cast<size_t>(r.worst_marker)].name << " "
                                << 1e3 * r.max_error << " mm off";
         for (const char* name : {"rhumerus_rx", "rradius_rx", "rwrist_ry"})
             EXPECT_NEAR(state.joints[joint(name)], truth.joints[joint(name)], 1 * deg)
-                << start.front().first << ", " << name << " (humerus rz " << state.joints[joint("rhumerus_rz")] / deg
+                << started << ", " << name << " (humerus rz " << state.joints[joint("rhumerus_rz")] / deg
                 << ", ry " << state.joints[joint("rhumerus_ry")] / deg << " degrees)";
     }
 }
@@ -407,26 +425,18 @@ TEST(MarkerIk, ALimbTrackedIntoAnotherBranchIsFoundAgain) {
     // arm 10-70 mm off for the last 16 s of the take. track() tries a limb that fitted and no longer fits from the
     // starts initialize() tries; here the arm's state is put into the branches of the start test above.
     const BodyModel model = shipped_body();
-    Configuration truth = model.neutral();
-    truth.base.position = Eigen::Vector3d(0.3, 0.95, -0.2);
-    const auto joint = [&](const char* name) { return model.joint_index(name); };
-    const double deg = M_PI / 180.0;
-    truth.joints[joint("rhumerus_rz")] = -20 * deg;
-    truth.joints[joint("rhumerus_rx")] = -80 * deg;
-    truth.joints[joint("rradius_rx")] = 20 * deg;
-    truth.joints[joint("rwrist_ry")] = -120 * deg;
+    const auto [truth, branches] = arm_in_another_branch(model);
     const Eigen::Matrix3Xd observed = markers_at(model, truth);
-    const std::vector<std::vector<std::pair<const char*, double>>> branches = {
-        {{"rwrist_ry", 60 * deg}}, {{"rhumerus_rx", 60 * deg}}, {{"rhumerus_rx", 60 * deg}, {"rwrist_ry", 60 * deg}}};
     for (const auto& branch : branches) {
         MarkerIk ik(model);
         Configuration state = truth;
         ASSERT_TRUE(ik.initialize(observed, state));
         for (int f = 0; f < 3; ++f) ASSERT_LT(ik.track(observed, state).rms, 1e-4);  // fitted: the limbs armed
-        for (const auto& [name, value] : branch) state.joints[joint(name)] = value;
+        for (const auto& [j, value] : branch) state.joints[j] = value;
         IkResult r = ik.track(observed, state);
         for (int f = 0; f < 5; ++f) r = ik.track(observed, state);
-        EXPECT_LT(r.rms, 1e-4) << branch.front().first << ": " << 1e3 * r.rms << " mm RMS, "
+        EXPECT_LT(r.rms, 1e-4) << model.joint_names()[static_cast<size_t>(branch.front().first)] << ": "
+                               << 1e3 * r.rms << " mm RMS, "
                                << model.markers()[static_cast<size_t>(r.worst_marker)].name << " "
                                << 1e3 * r.max_error << " mm off";
     }
