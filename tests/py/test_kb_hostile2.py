@@ -148,72 +148,68 @@ def _as_user(uid: int, folder, *args):
                           cwd=folder, env=env, user=uid, group=uid, extra_groups=[])
 
 
+OWNER, COLLEAGUE = 1001, 65534
+
+
+@pytest.fixture
+def shared_folder(both):
+    """(folder, take, kb): a folder every user may write (a shared lab folder) with a take of `both` copied into it
+    and a knowledge base the owner (uid OWNER) learned it into."""
+    import shutil
+    import tempfile
+    from pathlib import Path
+    xyz, _ = both
+    folder = Path(tempfile.mkdtemp(prefix="primctl-shared-"))
+    try:
+        folder.chmod(0o777)
+        take = folder / "take"
+        shutil.copytree(xyz.parent, take)
+        kb = folder / "kb.sqlite"
+        result = _as_user(OWNER, folder, "learn", take / xyz.name, "--kb", kb)
+        assert result.returncode == 0, result.stderr
+        yield folder, take / xyz.name, kb
+    finally:
+        shutil.rmtree(folder)
+
+
 @pytest.mark.skipif(__import__("os").geteuid() != 0 or not _runnable_by_others(), reason=OTHER_USERS)
-def test_a_colleague_reading_a_knowledge_base_leaves_nothing_that_stops_its_owner_learning(both):
+def test_a_colleague_reading_a_knowledge_base_leaves_nothing_that_stops_its_owner_learning(shared_folder):
     # Another user's `kb info` of a knowledge base they cannot write (in a folder they can: a shared lab folder)
     # left kb.sqlite-wal and kb.sqlite-shm beside it, theirs, which SQLite made for its read-only connection; the
     # owner's next learn was refused: "kb.sqlite: read-only (attempt to write a readonly database)".
     import os
-    import shutil
-    import tempfile
-    from pathlib import Path
-    xyz, _ = both
-    folder = Path(tempfile.mkdtemp(prefix="primctl-shared-"))
-    try:
-        folder.chmod(0o777)
-        owner, colleague = 1001, 65534
-        take = folder / "take"
-        shutil.copytree(xyz.parent, take)
-        kb = folder / "kb.sqlite"
-        result = _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb)
-        assert result.returncode == 0, result.stderr
-        listed = sorted(p.name for p in folder.iterdir())
-        result = _as_user(colleague, folder, "kb", "info", kb)
-        assert result.returncode == 0 and "sessions:" in result.stdout, result.stderr
-        assert sorted(p.name for p in folder.iterdir() if not p.name.startswith("state")) == listed
-        result = _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb)
-        assert result.returncode == 0, result.stderr
-        assert len(open_knowledge_base(kb).sessions()) == 2
-        assert os.stat(kb).st_uid == owner
-    finally:
-        shutil.rmtree(folder)
+    folder, take, kb = shared_folder
+    listed = sorted(p.name for p in folder.iterdir())
+    result = _as_user(COLLEAGUE, folder, "kb", "info", kb)
+    assert result.returncode == 0 and "sessions:" in result.stdout, result.stderr
+    assert sorted(p.name for p in folder.iterdir() if not p.name.startswith("state")) == listed
+    result = _as_user(OWNER, folder, "learn", take, "--kb", kb)
+    assert result.returncode == 0, result.stderr
+    assert len(open_knowledge_base(kb).sessions()) == 2
+    assert os.stat(kb).st_uid == OWNER
 
 
 @pytest.mark.skipif(__import__("os").geteuid() != 0 or not _runnable_by_others(), reason=OTHER_USERS)
-def test_journal_files_another_user_left_are_named_with_what_to_do(both):
+def test_journal_files_another_user_left_are_named_with_what_to_do(shared_folder):
     # What an older primctl's reader (or the sqlite3 shell) of another user leaves: the owner's learn said only
     # "kb.sqlite: read-only (attempt to write a readonly database)" of a file it can write.
-    import shutil
-    import sqlite3
     import subprocess
     import sys
-    import tempfile
-    from pathlib import Path
-    xyz, _ = both
-    folder = Path(tempfile.mkdtemp(prefix="primctl-shared-"))
-    try:
-        folder.chmod(0o777)
-        owner, colleague = 1001, 65534
-        take = folder / "take"
-        shutil.copytree(xyz.parent, take)
-        kb = folder / "kb.sqlite"
-        assert _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb).returncode == 0
-        read = (f"import sqlite3; db = sqlite3.connect('file:{kb}?mode=ro', uri=True); "
-                f"db.execute('SELECT COUNT(*) FROM meta').fetchone(); db.close()")
-        subprocess.run([sys.executable, "-c", read], check=True, user=colleague, group=colleague, extra_groups=[])
-        assert (folder / "kb.sqlite-shm").exists() and (folder / "kb.sqlite-wal").stat().st_size == 0
-        before = _digest(kb)
-        result = _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb)
-        assert result.returncode == 5, result.stderr
-        line = result.stderr.strip().splitlines()[-1]
-        assert line.startswith(f"primctl: {kb}: ") and "kb.sqlite-wal" in line and "uid 65534" in line, line
-        assert "remove" in line and "nothing is lost" in line, line
-        assert _digest(kb) == before
-        (folder / "kb.sqlite-wal").unlink()
-        (folder / "kb.sqlite-shm").unlink()
-        assert _as_user(owner, folder, "learn", take / xyz.name, "--kb", kb).returncode == 0
-    finally:
-        shutil.rmtree(folder)
+    folder, take, kb = shared_folder
+    read = (f"import sqlite3; db = sqlite3.connect('file:{kb}?mode=ro', uri=True); "
+            f"db.execute('SELECT COUNT(*) FROM meta').fetchone(); db.close()")
+    subprocess.run([sys.executable, "-c", read], check=True, user=COLLEAGUE, group=COLLEAGUE, extra_groups=[])
+    assert (folder / "kb.sqlite-shm").exists() and (folder / "kb.sqlite-wal").stat().st_size == 0
+    before = _digest(kb)
+    result = _as_user(OWNER, folder, "learn", take, "--kb", kb)
+    assert result.returncode == 5, result.stderr
+    line = result.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"primctl: {kb}: ") and "kb.sqlite-wal" in line and "uid 65534" in line, line
+    assert "remove" in line and "nothing is lost" in line, line
+    assert _digest(kb) == before
+    (folder / "kb.sqlite-wal").unlink()
+    (folder / "kb.sqlite-shm").unlink()
+    assert _as_user(OWNER, folder, "learn", take, "--kb", kb).returncode == 0
 
 
 def test_show_primitive_draws_a_knowledge_base_first_learned_from_an_amc_without_its_asf(tmp_path):
