@@ -369,3 +369,21 @@ def test_a_robots_boxes_cylinders_and_spheres_are_drawn(tmp_path):
         picture = np.asarray(Image.open(output).convert("RGB")).astype(int)
         painted = (picture[..., 0] > 100) & (picture[..., 1] < 60) & (picture[..., 2] < 60)
         assert painted.sum() > 200, (name, painted.sum())
+
+
+def test_a_map_whose_hand_follows_the_humans_foot_is_refused_naming_the_key_body(tmp_path):
+    """A map with the left hand on the human's lfoot (a copy-paste slip) retargeted with exit 0, the robot's hand
+    chasing the human's foot: the core checked that each key body's robot link hangs below its parent's in the
+    URDF, not that its human link hangs below its parent's human link. Now refused (exit 3) naming the key body."""
+    take = tmp_path / "86_01.amc"
+    take.write_text(first_frames(data.recording("86_01"), 120))
+    (tmp_path / "86.asf").write_text((data.CMU / "86.asf").read_text())
+    def hand_on_foot(text):
+        assert 'human = "lwrist"' in text
+        return text.replace('human = "lwrist"', 'human = "lfoot"', 1)
+    urdf = robot_copy(tmp_path, "icub", "hand_on_foot", edit_map=hand_on_foot)
+    result = run_primctl("retarget", take, "--robot", urdf, "-o", tmp_path / "out.csv", cwd=tmp_path, check=False)
+    assert result.returncode == 3, result.stderr
+    assert "left_hand" in result.stderr and "lfoot" in result.stderr and "Traceback" not in result.stderr, \
+        result.stderr
+    assert not (tmp_path / "out.csv").exists()

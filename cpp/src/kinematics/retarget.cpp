@@ -231,8 +231,9 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
 
     // A map following the human's left with the robot's right, or a limb with a link of another limb, makes a
     // robot move nothing like the human, with every check met: refused. Each key body's robot link hangs below
-    // its parent key body's in the URDF's tree, two key bodies follow two links, and a key body clearly to one
-    // side of the pelvis at rest (5 % of the legs' length) is on that side on both bodies.
+    // its parent key body's in the URDF's tree and its human link below its parent's in the human model (a hand
+    // on lfoot was retargeted, the hand chasing the foot), two key bodies follow two links, and a key body
+    // clearly to one side of the pelvis at rest (5 % of the legs' length) is on that side on both bodies.
     for (size_t k = 0; k < B; ++k) {
         for (size_t p = 0; p < k; ++p)
             require(robot_links_[p] != robot_links_[k], "key bodies '", map.bodies[p].name, "' and '",
@@ -245,6 +246,13 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
                 "' does not hang below '", map.bodies[static_cast<size_t>(parents_[k])].robot_link,
                 "' (the link of its parent, '", map.bodies[static_cast<size_t>(parents_[k])].name,
                 "') in the URDF: a limb followed by another's link?");
+        const int human_above = human_links_[static_cast<size_t>(parents_[k])];
+        int h = human_links_[k];
+        while (h > 0 && h != human_above) h = human.parent_link(h);
+        require(h == human_above, "key body '", map.bodies[k].name, "': human link '", map.bodies[k].human_link,
+                "' does not hang below '", map.bodies[static_cast<size_t>(parents_[k])].human_link,
+                "' (the human link of its parent, '", map.bodies[static_cast<size_t>(parents_[k])].name,
+                "') in model '", human.name(), "': a limb following another's link (a hand on lfoot)?");
     }
     {
         double human_legs = 0.0, robot_legs = 0.0;
