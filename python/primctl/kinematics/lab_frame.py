@@ -17,8 +17,10 @@ from primctl.mocap.c3d_file import AXES, axis_name
 from primctl.mocap.errors import warn_input
 
 # The extent of a person's markers (metres: a child's lower body to a tall adult's raised arms) is far inside
-# these; a median span beyond them is positions in another unit than said (metres under "mm", a stream in mm).
-BODY_SPAN_RANGE_M = (0.2, 20.0)
+# these; a median span beyond them is positions in another unit than said (metres under "mm", a stream in mm,
+# millimetres under "cm": a standing body 17 m across, a lower body 10 m; a skeleton is held to 5 m too, asf.py).
+BODY_SPAN_RANGE_M = (0.2, 5.0)
+MILLIMETRES_SPAN_M = 200.0  # beyond: a body's millimetres (a lower body's 1000 m) more likely than ten times it
 
 
 def marker_span(positions: np.ndarray) -> float | None:
@@ -136,7 +138,7 @@ class StreamUpAxis:
         low, high = BODY_SPAN_RANGE_M
         if span is not None and not low <= span <= high:  # (no up axis to tell from them either)
             unit = ("these look like positions in millimetres (a Vicon or NatNet SDK's unit): the bridge divides "
-                    "them by 1000" if span > high else "these are not in metres")
+                    "them by 1000" if span > MILLIMETRES_SPAN_M else "these are not in metres")
             return (f"the markers span {shown_span(span)} (the median over the first {self.FRAMES} frames), a "
                     f"person's 1 to 2.5 m: marker_frame_t positions are metres, and {unit}; no fit of a body to "
                     f"them means anything")

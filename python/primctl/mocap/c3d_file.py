@@ -54,6 +54,7 @@ def axis_name(text: str) -> str | None:
 
 # Farther from the lab's origin than any capture volume reaches (metres): such a sample is damaged, a gap.
 MAX_COORDINATE_M = 100.0
+BEYOND = f"beyond {MAX_COORDINATE_M:g} m"  # the kind of gap such samples are counted as
 
 
 @dataclasses.dataclass
@@ -356,7 +357,7 @@ def read_c3d_points(path) -> C3dPoints:
     return C3dPoints(path=path, labels=[labels[k] for k in kept], names=names, positions=positions,
                      frame_rate=rate, prefix=prefix, extra=[labels[k] for k in sorted(skipped)], up_axis=up_axis,
                      gaps={"negative residual": negative.sum(axis=0), "zero position": zero.sum(axis=0),
-                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)},
+                           BEYOND: wild.sum(axis=0)},
                      units=[units[k] for k in kept], first_frame=first_frame)
 
 

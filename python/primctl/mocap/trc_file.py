@@ -22,7 +22,7 @@ import os
 
 import numpy as np
 
-from primctl.mocap.c3d_file import MAX_COORDINATE_M, UNIT_SCALE, C3dPoints, marker_names
+from primctl.mocap.c3d_file import BEYOND, MAX_COORDINATE_M, UNIT_SCALE, C3dPoints, marker_names
 from primctl.mocap.errors import MocapFormatError, check_frame_rate, warn_input
 from primctl.mocap.textfile import read_lines
 
@@ -144,6 +144,6 @@ def read_trc_points(path) -> C3dPoints:
     return C3dPoints(path=path, labels=labels, names=names, positions=positions, frame_rate=rate, prefix=prefix,
                      extra=[], up_axis=None,
                      gaps={"empty field": empty.sum(axis=0), "zero position": zero.sum(axis=0),
-                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)},
+                           BEYOND: wild.sum(axis=0)},
                      units=[unit] * count, first_frame=int(frame_numbers[0]))
 

@@ -12,24 +12,31 @@ from primctl.kinematics.body import marker_set_shown, motion_configurations
 from primctl.kinematics.lab_frame import BODY_SPAN_RANGE_M, marker_span, resolve_up_axis, shown_span, to_model_frame
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import MocapFormatError, read_asf, read_motion
-from primctl.mocap.c3d_file import check_label_map, mapped_names, match_markers
+from primctl.mocap.c3d_file import BEYOND, MAX_COORDINATE_M, check_label_map, mapped_names, match_markers
 from primctl.mocap.captures import is_marker_capture, read_marker_points, units_field
 from primctl.mocap.errors import warn_input
 from primctl.pipeline.segmentation import ik_channel_names
 from primctl.sources.markers import MarkerOptions
 
 
-def _check_body_size(path: str, positions: np.ndarray, units: list[str]) -> None:
-    """A warning naming the file and its unit (C3D's POINT:UNITS, TRC's Units) when its set's markers (n, M, 3
-    metres) span less than or more than a person can (lab_frame.marker_span, BODY_SPAN_RANGE_M)."""
-    span = marker_span(positions)
-    low, high = BODY_SPAN_RANGE_M
-    if span is None or low <= span <= high:
+def _check_body_size(path: str, recording, units: list[str]) -> None:
+    """A warning naming the file and its unit (C3D's POINT:UNITS, TRC's Units) when its set's markers (a
+    MarkerRecording, metres) span less than or more than a person can (lab_frame.marker_span, BODY_SPAN_RANGE_M),
+    or when most of their samples lie beyond MAX_COORDINATE_M of the lab's origin (read as gaps: millimetres under
+    "m" leave no frame to take a span of)."""
+    stated = f"{units_field(path)} is '{', '.join(sorted(set(units))) or 'mm'}'"
+    unit = "its positions are likely in another unit than the file says, and no fit of a body to them means anything"
+    samples = len(recording) * len(recording.found)
+    beyond = recording.gaps.get(BEYOND, 0)
+    if 2 * beyond > samples - sum(recording.gaps.values()) + beyond:  # most of the samples the file gives
+        warn_input(path, None, f"{beyond} of the set's {samples} marker samples lie beyond {MAX_COORDINATE_M:g} m of "
+                               f"the lab's origin and are read as gaps ({stated}): {unit}")
         return
-    stated = ", ".join(sorted(set(units))) or "mm"
-    warn_input(path, None, f"the set's markers span {shown_span(span)} (the median over its frames; "
-                           f"{units_field(path)} is '{stated}'), a person's 1 to 2.5 m: its positions are likely in "
-                           f"another unit than the file says, and no fit of a body to them means anything")
+    span = marker_span(recording.positions)
+    low, high = BODY_SPAN_RANGE_M
+    if span is not None and not low <= span <= high:
+        warn_input(path, None, f"the set's markers span {shown_span(span)} (the median over its frames; {stated}), a "
+                               f"person's 1 to 2.5 m: {unit}")
 
 
 class Recording:
@@ -77,7 +84,7 @@ class Recording:
         if label_map:
             check_label_map(points, self.body.marker_names, label_map, markers.label_map)
         recording = match_markers(points, self.body.marker_names, label_map)
-        _check_body_size(self.path, recording.positions, points.units)
+        _check_body_size(self.path, recording, points.units)
         up_axis, told_by = resolve_up_axis(markers.up_axis, recording.up_axis, self.body.model, recording.positions,
                                            self.path)
         self.markers = to_model_frame(recording.positions, up_axis)

@@ -1,0 +1,75 @@
+"""The marker path as a new user with other labs' captures meets it: variants of the bundled real captures
+(python/primctl/data/c3d/) written as other labs' tools write them, through the commands a user runs."""
+
+import re
+import sys
+import warnings
+from pathlib import Path
+
+import c3d
+import numpy as np
+import pytest
+
+from conftest import run_primctl
+from primctl import data
+from primctl.mocap.c3d_file import read_c3d_points
+
+sys.path.insert(0, str(Path(__file__).parent / "helpers"))
+from trc_text import write_trc  # noqa: E402
+
+
+def quietly(function, *args, **kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return function(*args, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def cmu():
+    return quietly(read_c3d_points, data.capture("cmu_135_02"))
+
+
+def _write(path, labels, positions, rate, units="mm"):
+    """A C3D file of these points (lab frame, NaN: a gap) written as they are, in floats, under POINT:UNITS
+    `units` (whatever unit the numbers are in)."""
+    writer = c3d.Writer(point_rate=rate)
+    width = max(len(label) for label in labels)
+    writer.point_group.add_str("LABELS", "", "".join(label.ljust(width) for label in labels), width, len(labels))
+    writer.point_group.add_str("UNITS", "", units.ljust(4), 4)
+    frames = []
+    for frame in positions:
+        points = np.zeros((len(labels), 5), dtype=np.float32)
+        seen = np.isfinite(frame).all(axis=1)
+        points[seen, :3] = frame[seen]
+        points[~seen, 3] = -1.0
+        frames.append((points, np.zeros((0, 0), dtype=np.float32)))
+    writer.add_frames(frames)
+    with open(path, "wb") as handle:
+        writer.write(handle)
+    return path
+
+
+@pytest.mark.parametrize("unit, factor", [("cm", 10), ("dm", 100), ("m", 1000)])
+def test_millimetres_under_a_larger_unit_are_said_to_be_in_another_unit(tmp_path, cmu, unit, factor):
+    # A lab's export writing millimetres under POINT:UNITS "cm", "dm" or "m": the body 17 m, 170 m or 1.7 km
+    # across. Under "cm" nothing was said (the rule warned beyond 20 m) and the IK reported 5 m errors; under "dm"
+    # and "m" the samples beyond 100 m of the lab's origin were counted as damaged samples, gaps ("gaps 100.0 %
+    # ... beyond 100 m"), and the run ended with "no frame has the 4 markers": no word of the unit.
+    path = _write(tmp_path / f"mm_as_{unit}.c3d", cmu.names, 1e3 * cmu.positions[:240], cmu.frame_rate, unit)
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json", check=False)
+    said = [line for line in result.stderr.splitlines() if line.startswith(f"primctl: warning: {path}:")
+            and f"POINT:UNITS is '{unit}'" in line and "another unit" in line]
+    assert said, result.stderr
+    # The file as it should be, and the bundled files, are said nothing of.
+    right = _write(tmp_path / "right.c3d", cmu.names, 1e3 * cmu.positions[:240], cmu.frame_rate, "mm")
+    assert "another unit" not in run_primctl("ik", right, "--report", tmp_path / "ik.json").stderr
+    for capture in data.REAL_CAPTURES:
+        assert "another unit" not in run_primctl("ik", data.capture(capture), "--report", tmp_path / "r.json").stderr
+
+
+def test_a_trc_file_in_millimetres_under_metres_names_its_units_field(tmp_path, cmu):
+    path = tmp_path / "mm_as_m.trc"
+    write_trc(path, cmu.names, 1e3 * cmu.positions[:240], cmu.frame_rate, units="m")
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json", check=False)
+    assert re.search(rf"primctl: warning: {re.escape(str(path))}: .*Units is 'm'.*another unit", result.stderr), \
+        result.stderr
