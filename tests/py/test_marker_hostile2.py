@@ -73,3 +73,12 @@ def test_a_trc_file_in_millimetres_under_metres_names_its_units_field(tmp_path, 
     result = run_primctl("ik", path, "--report", tmp_path / "ik.json", check=False)
     assert re.search(rf"primctl: warning: {re.escape(str(path))}: .*Units is 'm'.*another unit", result.stderr), \
         result.stderr
+
+
+def test_a_pose_asked_for_in_another_format_is_told_the_one_it_is_written_in(tmp_path):
+    # "out/pose.svg: a pose is written as  or .png": the list of one format said as a list of two.
+    result = run_primctl("show", "pose", f"{data.capture('pig_movement')}@5", "-o", tmp_path / "pose.svg",
+                         check=False)
+    assert result.returncode == 2
+    assert result.stderr.strip().endswith(f"{tmp_path / 'pose.svg'}: a pose is written as .png"), result.stderr
+    assert not (tmp_path / "pose.svg").exists()

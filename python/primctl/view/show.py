@@ -21,7 +21,8 @@ def _require(output, allowed, what) -> str:
     ext = _extension(output)
     if ext not in allowed:
         listed = [f".{a}" for a in allowed]
-        raise ValueError(f"{output}: {what} is written as {', '.join(listed[:-1])} or {listed[-1]}")
+        formats = f"{', '.join(listed[:-1])} or {listed[-1]}" if len(listed) > 1 else listed[0]
+        raise ValueError(f"{output}: {what} is written as {formats}")
     return ext
 
 
