@@ -13,6 +13,8 @@ import pytest
 from conftest import run_primctl
 from primctl import data
 from primctl.mocap.c3d_file import read_c3d_points
+from primctl.mocap.errors import InputWarning
+from primctl.mocap.trc_file import read_trc_points
 
 sys.path.insert(0, str(Path(__file__).parent / "helpers"))
 from trc_text import write_trc  # noqa: E402
@@ -82,3 +84,27 @@ def test_a_pose_asked_for_in_another_format_is_told_the_one_it_is_written_in(tmp
     assert result.returncode == 2
     assert result.stderr.strip().endswith(f"{tmp_path / 'pose.svg'}: a pose is written as .png"), result.stderr
     assert not (tmp_path / "pose.svg").exists()
+
+
+@pytest.mark.parametrize("cut", ["after a minus sign", "inside a number", "after the frame number"])
+def test_a_trc_file_cut_mid_row_is_read_up_to_its_last_whole_frame(tmp_path, cmu, cut):
+    # An export that stopped while writing (a full disk, a crash): cut after the '-' of a value the file was
+    # refused ("X of RUPA is not a number: '-'"), cut after the frame number refused too ("1 fields, a frame of 41
+    # markers has 125"), and cut inside a number its first digits were read as the value (-11 mm for -1177.5),
+    # where a BVH or AMC file cut so reads its whole frames and says it.
+    whole = tmp_path / "whole.trc"
+    write_trc(whole, cmu.names, cmu.positions[:20], cmu.frame_rate)
+    text = whole.read_text()
+    row = text.splitlines()[6 + 10]  # frame 11 (the header's five lines, then a blank one)
+    fields = row.split("\t")
+    value = next(k for k, field in enumerate(fields) if k > 40 and field.startswith("-") and len(field) > 4)
+    kept = {"after a minus sign": "\t".join(fields[:value]) + "\t-",
+            "inside a number": "\t".join(fields[:value]) + "\t" + fields[value][:3],
+            "after the frame number": fields[0]}[cut]
+    path = tmp_path / "cut.trc"
+    path.write_text(text[:text.index(row)] + kept)
+    with pytest.warns(InputWarning, match=r"cut mid-frame: its last line .*; read the 10 whole frames before it"):
+        points = read_trc_points(path)
+    np.testing.assert_array_equal(points.positions, read_trc_points(whole).positions[:10])
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
+    assert f"{path}:17: cut mid-frame" in result.stderr, result.stderr

@@ -25,6 +25,7 @@ class MocapFormatError(ValueError):
     def __init__(self, path: str | os.PathLike, line: int | None, message: str):
         self.path = os.fspath(path)
         self.line = line
+        self.message = message  # what is wrong, without the file and line
         where = f"{shown(self.path)}:{line}" if line is not None else shown(self.path)
         super().__init__(f"{where}: {shown(message)}")
 

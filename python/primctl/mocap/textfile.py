@@ -38,6 +38,12 @@ def _read_gzip(path: str) -> bytes:
 def read_lines(path: str | os.PathLike) -> list[str]:
     """The file's lines, a leading UTF-8 byte order mark left out. Bytes that are not UTF-8 are kept as surrogate
     escapes (errors show them as \\xNN; names made of them are refused by the readers, see checked_name)."""
+    return read_lines_ended(path)[0]
+
+
+def read_lines_ended(path: str | os.PathLike) -> tuple[list[str], bool]:
+    """read_lines, and whether the file's text ends with a line break (or is empty): a file cut while it was
+    written ends inside its last line."""
     path = os.fspath(path)
     with _read_errors(path):
         if path.endswith(".gz"):
@@ -49,7 +55,7 @@ def read_lines(path: str | os.PathLike) -> list[str]:
         raise MocapFormatError(path, None, f"larger than {MAX_TEXT_BYTES // 1024 ** 3} GiB of text")
     if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark (Windows editors, "utf-8-sig" writers)
         raw = raw[3:]
-    return raw.decode("utf-8", "surrogateescape").splitlines()
+    return raw.decode("utf-8", "surrogateescape").splitlines(), not raw or raw.endswith((b"\n", b"\r"))
 
 
 def iter_lines(path: str | os.PathLike):

@@ -11,7 +11,8 @@ capture takes a TRC one.
     1       0.000 123.4 ...
 
 Fields are separated by tabs (by white space in a file without tabs). A gap is an empty field or NaN (-nan too); a
-marker with all three coordinates 0 is a gap too, as in C3D. TRC states no up axis: it is found from the markers
+marker with all three coordinates 0 is a gap too, as in C3D. A last line cut short (the export stopped mid-write) is
+left out, with a warning. TRC states no up axis: it is found from the markers
 (`--up-axis auto`), as for a C3D file that does not say.
 """
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from primctl.mocap.c3d_file import BEYOND, MAX_COORDINATE_M, UNIT_SCALE, C3dPoints, marker_names
 from primctl.mocap.errors import MocapFormatError, check_frame_rate, warn_input
-from primctl.mocap.textfile import read_lines
+from primctl.mocap.textfile import read_lines_ended
 
 # The header's lines (1-based): the file type, the names of the values, the values, the markers, the axes.
 _KEYS_LINE, _VALUES_LINE, _NAMES_LINE, _AXES_LINE = 2, 3, 4, 5
@@ -48,7 +49,7 @@ def read_trc_points(path) -> C3dPoints:
     """The marker points of a TRC file (every frame), or MocapFormatError naming the file, the line and what is
     wrong."""
     path = os.fspath(path)
-    lines = read_lines(path)
+    lines, ended = read_lines_ended(path)
     if not lines or not lines[0].startswith("PathFileType"):
         raise MocapFormatError(path, 1, "a TRC file starts with PathFileType (the header of Motion Analysis's and "
                                         "OpenSim's marker files)")
@@ -98,24 +99,43 @@ def read_trc_points(path) -> C3dPoints:
         start = _AXES_LINE
     except ValueError:
         start = _AXES_LINE + 1
+    last = max((k for k, line in enumerate(lines, start=1) if line.strip()), default=0)
+    truncated = None  # what cut the file's last line short
     for number, line in enumerate(lines[start - 1:], start=start):
         if not line.strip():
             continue
         fields = _fields(line)
         while len(fields) > width and not fields[-1]:
             fields.pop()  # a trailing tab
-        if len(fields) > width or len(fields) < 2:
+        if len(fields) > width:
             raise MocapFormatError(path, number, f"{len(fields)} fields, a frame of {count} markers has {width} "
                                                  f"(Frame#, Time, X Y Z of each)")
-        frame_numbers.append(_number(path, number, fields[0], "Frame#"))
+        try:
+            if len(fields) < 2:
+                raise MocapFormatError(path, number, f"{len(fields)} field, a frame of {count} markers has {width} "
+                                                     f"(Frame#, Time, X Y Z of each)")
+            if number == last and rows and not ended and len(fields) < width:  # (a whole row without its line break)
+                truncated = f"its last line has {len(fields)} of {width} fields and no line break"
+                break
+            frame_number = _number(path, number, fields[0], "Frame#")
+            row = np.full(3 * count, np.nan)
+            for k, text in enumerate(fields[2:]):
+                if text and text.lower().lstrip("+-") != "nan":  # (C prints the NaN of 0.0 / 0.0 as -nan)
+                    row[k] = _number(path, number, text, f"{'XYZ'[k % 3]} of {labels[k // 3]}")
+        except MocapFormatError as error:
+            if number != last or not rows:
+                raise
+            truncated = f"its last line is cut short ({error.message})"
+            break
+        frame_numbers.append(frame_number)
         frame_lines.append(number)
-        row = np.full(3 * count, np.nan)
-        for k, text in enumerate(fields[2:]):
-            if text and text.lower().lstrip("+-") != "nan":  # (C prints the NaN of 0.0 / 0.0 as -nan)
-                row[k] = _number(path, number, text, f"{'XYZ'[k % 3]} of {labels[k // 3]}")
         rows.append(row)  # a row cut short (a writer leaving a gap's fields off at the end): gaps
     if not rows:
         raise MocapFormatError(path, len(lines), "no frames after the header")
+    if truncated is not None:
+        warn_input(path, last, f"cut mid-frame: {truncated}; read the {len(rows)} whole frames before it"
+                   + (f" (NumFrames says {announced})" if announced is not None else ""))
+        announced = None  # (said)
     if announced is not None:
         try:
             expected = float(announced)  # (only for the warning below: a NumFrames that is no count says nothing)
