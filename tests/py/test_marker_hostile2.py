@@ -108,3 +108,27 @@ def test_a_trc_file_cut_mid_row_is_read_up_to_its_last_whole_frame(tmp_path, cmu
     np.testing.assert_array_equal(points.positions, read_trc_points(whole).positions[:10])
     result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
     assert f"{path}:17: cut mid-frame" in result.stderr, result.stderr
+
+
+LOWER_BODY = ["LASI", "RASI", "LPSI", "RPSI", "LTHI", "RTHI", "LKNE", "RKNE", "LTIB", "RTIB", "LANK", "RANK", "LHEE",
+              "RHEE", "LTOE", "RTOE"]
+
+
+def test_a_set_whose_names_share_a_side_s_prefix_finds_them_in_a_file_missing_a_marker_of_the_other_side(tmp_path):
+    # A lab's own set naming its markers L_ASI, R_ASI, ... (a TOML marker set) and a trial whose R_TOE was not
+    # labelled: "L_" is then the prefix of most labels (8 of 15), was stripped as a subject's prefix ("label prefix
+    # 'L_' stripped"), and the whole left side was missing (7 of the 16 markers found), though every label is a name
+    # of the set.
+    side = lambda name: f"{name[0]}_{name[1:]}"  # noqa: E731
+    text = (Path(data.__file__).parent / "models" / "cmu86_plug-in-gait-lower.toml").read_text()
+    for name in LOWER_BODY:
+        text = text.replace(f'name = "{name}"', f'name = "{side(name)}"')
+    marker_set = tmp_path / "lab_lower.toml"
+    marker_set.write_text(text)
+    points = quietly(read_c3d_points, data.capture("pig_movement"))
+    kept = [name for name in LOWER_BODY if name != "RTOE"]
+    path = _write(tmp_path / "no_rtoe.c3d", [side(name) for name in kept],
+                  1e3 * points.positions[:, [points.names.index(name) for name in kept]], points.frame_rate)
+    result = run_primctl("ik", path, "--marker-set", marker_set, "--report", tmp_path / "ik.json")
+    assert "15 of its 16 markers found" in result.stderr and "stripped" not in result.stderr, result.stderr
+    assert re.search(r"missing: R_TOE\n", result.stderr), result.stderr

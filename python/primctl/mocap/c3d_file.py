@@ -93,6 +93,8 @@ class MarkerRecording:
     missing: list[str]        # the set's markers it lacks
     up_axis: str | None       # as C3dPoints.up_axis
     gaps: dict[str, int]      # as C3dPoints.gaps, over the set's markers
+    prefix: str = ""          # what was stripped before the found markers' labels (C3dPoints.prefix, or its part
+                              # up to the ':' where the set's names are the labels with the shared prefix kept)
 
     @property
     def name(self) -> str:
@@ -430,8 +432,15 @@ def match_markers(points: C3dPoints, marker_names_: list[str], label_map: dict[s
     keys = {label.strip().casefold() for label in (label_map or {})}
     candidates: dict[int, list[tuple[int, int, int]]] = {}  # marker -> (rank, frames with data, point)
     unmatched = []
+    prefix = points.prefix
     for k, (label, target) in enumerate(zip(points.labels, mapped_names(points, label_map))):
         m = by_name.get(target.casefold())
+        whole = label.rpartition(":")[2].strip()  # the label with the prefix most labels share kept
+        if m is None and target == points.names[k] and whole != target and whole.casefold() in by_name:
+            # A set whose names have that prefix's form (L_ASI, L_KNE, ... beside R_ASI, R_KNE of a file missing a
+            # right marker: "L_" is most of the labels' prefix): the name is the label.
+            m = by_name[whole.casefold()]
+            prefix = points.prefix[:len(points.prefix) - len(whole) + len(target)]
         if m is None:
             unmatched.append(points.names[k])
             continue
@@ -471,7 +480,7 @@ def match_markers(points: C3dPoints, marker_names_: list[str], label_map: dict[s
     gaps = {kind: int(counts[columns].sum()) for kind, counts in points.gaps.items()}
     return MarkerRecording(path=points.path, names=list(marker_names_), positions=positions,
                            frame_rate=points.frame_rate, unmatched_labels=unmatched, found=found, missing=missing,
-                           up_axis=points.up_axis, gaps=gaps)
+                           up_axis=points.up_axis, gaps=gaps, prefix=prefix)
 
 
 def read_c3d(path, marker_names_: list[str], label_map: dict[str, str] | None = None) -> MarkerRecording:

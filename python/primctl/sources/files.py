@@ -95,7 +95,7 @@ class Recording:
             "marker_set": marker_set_shown(self.body.marker_set), "chosen": "by its labels" if chosen else
             f"calibrated subject {markers.subject}" if markers.subject else "named",
             "found": recording.found, "missing": recording.missing, "not_in_set": recording.unmatched_labels,
-            "prefix": points.prefix, "extra_points": len(points.extra), "up_axis": up_axis, "up_axis_from": told_by,
+            "prefix": recording.prefix, "extra_points": len(points.extra), "up_axis": up_axis, "up_axis_from": told_by,
             "gap_fraction": recording.gap_fraction(), "gaps": recording.gaps}
 
     def frames_said(self, frame: int | None = None, index: str = "") -> str:
