@@ -132,3 +132,18 @@ def test_a_set_whose_names_share_a_side_s_prefix_finds_them_in_a_file_missing_a_
     result = run_primctl("ik", path, "--marker-set", marker_set, "--report", tmp_path / "ik.json")
     assert "15 of its 16 markers found" in result.stderr and "stripped" not in result.stderr, result.stderr
     assert re.search(r"missing: R_TOE\n", result.stderr), result.stderr
+
+
+def test_two_points_of_one_label_are_not_told_to_be_chosen_by_a_label_map(tmp_path, cmu):
+    # Two points both labelled C7 (a file merged from two exports): the warning advised "a label map naming whole
+    # labels chooses", which it cannot (both points have the whole label C7; the map's entry gives both).
+    labels = list(cmu.names)
+    positions = cmu.positions[:120].copy()
+    positions[:30, labels.index("C7")] = np.nan  # the first C7 has data in fewer frames: the second is used
+    labels[labels.index("T10")] = "C7"
+    path = _write(tmp_path / "two_c7.c3d", labels, 1e3 * positions, cmu.frame_rate)
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
+    said = [line for line in result.stderr.splitlines() if "are both marker C7" in line]
+    assert len(said) == 1 and "the one with data in 120 of 120 frames is used, the other (90)" in said[0], said
+    assert "label map naming whole labels chooses" not in said[0]
+    assert "cannot tell points of one label apart (the later of the two in the file is used)" in said[0], said

@@ -458,9 +458,13 @@ def match_markers(points: C3dPoints, marker_names_: list[str], label_map: dict[s
                 why = (f"the label map gives marker {marker_names_[m]} the point {points.labels[best[2]]}, so the "
                        f"file's point {points.labels[k]} is left out")
             else:
+                same = points.labels[best[2]].strip().casefold() == points.labels[k].strip().casefold()
+                order = "first" if best[2] < k else "later"
                 why = (f"points {points.labels[best[2]]} and {points.labels[k]} are both marker {marker_names_[m]}: "
                        f"the one with data in {best[1]} of {len(points)} frames is used, the other ({frames}) left "
-                       f"out; a label map naming whole labels chooses")
+                       f"out; " + (f"a label map cannot tell points of one label apart (the {order} of the two in "
+                                   f"the file is used): relabel one in the file" if same else
+                                   "a label map naming whole labels chooses"))
             warn_input(points.path, None, why)
     if not column:
         raise MocapFormatError(points.path, None, f"none of its {len(points.names)} labels "
