@@ -147,3 +147,30 @@ def test_two_points_of_one_label_are_not_told_to_be_chosen_by_a_label_map(tmp_pa
     assert len(said) == 1 and "the one with data in 120 of 120 frames is used, the other (90)" in said[0], said
     assert "label map naming whole labels chooses" not in said[0]
     assert "cannot tell points of one label apart (the later of the two in the file is used)" in said[0], said
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf])
+def test_a_sample_that_is_not_a_number_is_counted_as_damaged_not_as_a_negative_residual(tmp_path, cmu, value):
+    # A float file whose samples of five markers in 50 frames are NaN (or infinite) with a valid residual: they
+    # were counted as "negative residual" gaps, which the file's residuals are not (the docs: a sample not a
+    # number is a damaged sample, counted "beyond 100 m").
+    positions = 1e3 * cmu.positions[:100].copy()
+    positions[:50, :5] = value
+    writer = c3d.Writer(point_rate=cmu.frame_rate)
+    width = max(len(name) for name in cmu.names)
+    writer.point_group.add_str("LABELS", "", "".join(name.ljust(width) for name in cmu.names), width, len(cmu.names))
+    frames = []
+    for frame in positions:
+        points = np.zeros((len(cmu.names), 5), dtype=np.float32)
+        points[:, :3] = frame  # the residual word 0: a valid sample
+        frames.append((points, np.zeros((0, 0), dtype=np.float32)))
+    writer.add_frames(frames)
+    path = tmp_path / "damaged.c3d"
+    with open(path, "wb") as handle:
+        writer.write(handle)
+    read = quietly(read_c3d_points, path)
+    assert int(read.gaps["negative residual"].sum()) == 0
+    assert int(read.gaps["beyond 100 m"].sum()) == 250
+    assert np.isnan(read.positions[:50, :5]).all() and np.isfinite(read.positions[50:]).all()
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
+    assert "(0 negative residual, 0 zero position, 250 beyond 100 m)" in result.stderr, result.stderr

@@ -240,8 +240,8 @@ def _dec_floats(words: np.ndarray) -> np.ndarray:
 
 def _point_samples(reader, handle, count: int, kept: list[int], expected: int) -> tuple[np.ndarray, np.ndarray]:
     """The kept points' samples from the data section: (n, kept, 3) coordinates (float32, the file's unit; the
-    integer format scaled by POINT:SCALE) and (n, kept) whether each is a gap by its residual word (negative; or
-    a coordinate that is not a number). Read in blocks of frames, whatever the processor (Intel, DEC, SGI/MIPS);
+    integer format scaled by POINT:SCALE) and (n, kept) whether each is a gap by its residual word (negative; a
+    coordinate that is not a number with a valid residual is a damaged sample, read_c3d_points' to count). Read in blocks of frames, whatever the processor (Intel, DEC, SGI/MIPS);
     n is at most `expected`, fewer when the file is cut short."""
     header = reader.header
     handle.seek(512 * (int(header.parameter_block) - 1) + 3)
@@ -274,7 +274,7 @@ def _point_samples(reader, handle, count: int, kept: list[int], expected: int) -
         residual = values[:, :, 3].astype(np.float32)
         xyz[first:first + n] = samples
         with np.errstate(invalid="ignore"):
-            gap[first:first + n] = ~(residual > -1.0 if real else residual >= 0) | ~np.isfinite(samples).all(axis=2)
+            gap[first:first + n] = ~(residual > -1.0 if real else residual >= 0)
     return xyz, gap
 
 
