@@ -174,3 +174,16 @@ def test_a_sample_that_is_not_a_number_is_counted_as_damaged_not_as_a_negative_r
     assert np.isnan(read.positions[:50, :5]).all() and np.isfinite(read.positions[50:]).all()
     result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
     assert "(0 negative residual, 0 zero position, 250 beyond 100 m)" in result.stderr, result.stderr
+
+
+@pytest.mark.parametrize("size", [0, 300, 512, 600, 2000])
+def test_a_c3d_file_cut_before_its_point_data_is_said_to_be_cut_short(tmp_path, size):
+    # A copy that stopped inside the header or the parameters: "not a readable C3D file (error: unpack requires a
+    # buffer of 512 bytes)", "... of 2 bytes", or, cut inside the parameters after the labels, "no point frames".
+    raw = data.capture("pig_movement").read_bytes()
+    path = tmp_path / "cut.c3d"
+    path.write_bytes(raw[:size])
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json", check=False)
+    assert result.returncode == 3, result.stderr
+    assert result.stderr.startswith(f"primctl: {path}: cut short before its point data: "), result.stderr
+    assert "unpack" not in result.stderr and not (tmp_path / "ik.json").exists()

@@ -295,11 +295,41 @@ def _frames_announced(reader) -> int:
     return max(0, int(reader.last_frame) - _first_frame(reader) + 1)
 
 
+C3D_MARKER = 0x50  # the second byte of every C3D file
+
+
+def _cut_before_data(handle) -> str | None:
+    """What a C3D file that ends before its point data begin holds (a copy or download that stopped: the package's
+    errors on it, "unpack requires a buffer of 512 bytes", say nothing of it), or None. A file whose second byte is
+    not C3D's is left to the package to refuse."""
+    handle.seek(0, os.SEEK_END)
+    size = handle.tell()
+    handle.seek(0)
+    head = handle.read(512)
+    if size < 2 or head[1] != C3D_MARKER:
+        return "empty (0 bytes)" if size == 0 else None
+    if size < 512:
+        return f"{size} bytes, less than the 512 of a C3D header"
+    parameters = 512 * (head[0] - 1)
+    handle.seek(parameters + 3)
+    processor = handle.read(1)
+    order = "big" if processor == bytes([PROCESSOR_MIPS]) else "little"
+    data = 512 * (int.from_bytes(head[16:18], order) - 1)
+    if size <= parameters + 3 or size < data:
+        return f"{size} bytes, where its header puts the point data at byte {data}"
+    return None
+
+
 def read_c3d_points(path) -> C3dPoints:
     """The marker points of a C3D file (every frame), or MocapFormatError naming the file and what is wrong."""
     path = os.fspath(path)
     try:
         with open(path, "rb") as handle, warnings.catch_warnings(record=True) as noted:
+            cut = _cut_before_data(handle)
+            if cut is not None:
+                raise MocapFormatError(path, None, f"cut short before its point data: {cut} (a copy or download "
+                                                   f"that did not finish?)")
+            handle.seek(0)
             warnings.simplefilter("always")  # the package's own warnings: said once, below, in our words
             reader = _reader_class()(handle)
             count = int(reader.point_used)
