@@ -187,3 +187,36 @@ def test_a_c3d_file_cut_before_its_point_data_is_said_to_be_cut_short(tmp_path, 
     assert result.returncode == 3, result.stderr
     assert result.stderr.startswith(f"primctl: {path}: cut short before its point data: "), result.stderr
     assert "unpack" not in result.stderr and not (tmp_path / "ik.json").exists()
+
+
+def _with_header_rate(path, rate, decimals=5):
+    """The TRC file at `path` with its header's DataRate and CameraRate said as `rate`, its Time column as it was
+    (printed with `decimals` decimals)."""
+    lines = path.read_text().splitlines()
+    values = lines[2].split("\t")
+    values[0] = values[1] = f"{rate:.2f}"
+    lines[2] = "\t".join(values)
+    for k in range(6, len(lines)):
+        fields = lines[k].split("\t")
+        fields[1] = f"{float(fields[1]):.{decimals}f}"
+        lines[k] = "\t".join(fields)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_a_trc_header_whose_rate_its_time_column_contradicts_is_said(tmp_path, cmu):
+    # A TRC file whose header says 60 Hz (a script that copied another take's header) over rows timed 1/120 s
+    # apart: read at 60 Hz without a word, every segment twice as long in time as it was.
+    path = tmp_path / "rate.trc"
+    write_trc(path, cmu.names, cmu.positions[:240], cmu.frame_rate)
+    _with_header_rate(path, 60.0)
+    with pytest.warns(InputWarning, match=r"its Time column runs 1.99167 s from frame 1 to 240, 120 Hz, where "
+                                          r"DataRate says 60 Hz: the frames are read at 60 Hz"):
+        assert read_trc_points(path).frame_rate == 60.0
+    # The rate as it is, with the times printed to the millisecond (0.008, 0.017, ...), is said nothing of.
+    right = tmp_path / "right.trc"
+    write_trc(right, cmu.names, cmu.positions[:240], cmu.frame_rate)
+    _with_header_rate(right, 120.0, decimals=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert read_trc_points(right).frame_rate == 120.0

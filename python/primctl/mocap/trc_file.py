@@ -45,6 +45,38 @@ def _number(path: str, line: int, text: str, what: str) -> float:
     return value
 
 
+def _time(text: str) -> float:
+    """A row's Time field, NaN when it is empty or no number (the Time column is only checked, never used)."""
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+# A Time column whose rate is farther than this share from the header's says the header (or the column) is wrong.
+RATE_TOLERANCE = 0.05
+
+
+def _check_times(path: str, frame_numbers: list[float], times: list[float], lines: list[int], rate: float,
+                 rate_key: str) -> None:
+    """A warning naming the file when its Time column runs at another rate than its header's DataRate (the frames'
+    rate, which every segment's time scale is taken from): the time from its first to its last timed row over their
+    frame numbers (printed times' rounding, 0.008 0.017 ..., averages out)."""
+    timed = [k for k, time in enumerate(times) if math.isfinite(time)]
+    if len(timed) < 2:
+        return
+    first, last = timed[0], timed[-1]
+    frames, seconds = frame_numbers[last] - frame_numbers[first], times[last] - times[first]
+    if frames <= 0 or seconds <= 0:
+        return
+    column = frames / seconds
+    if abs(column - rate) > RATE_TOLERANCE * rate:
+        warn_input(path, lines[first], f"its Time column runs {seconds:g} s from frame {frame_numbers[first]:g} to "
+                                       f"{frame_numbers[last]:g}, {column:.4g} Hz, where {rate_key} says {rate:g} Hz: "
+                                       f"the frames are read at {rate:g} Hz (the segments' time scale); if the Time "
+                                       f"column is right, the header is not")
+
+
 def read_trc_points(path) -> C3dPoints:
     """The marker points of a TRC file (every frame), or MocapFormatError naming the file, the line and what is
     wrong."""
@@ -90,7 +122,7 @@ def read_trc_points(path) -> C3dPoints:
         twice = sorted({label for label in labels if labels.count(label) > 1})
         raise MocapFormatError(path, _NAMES_LINE, f"names a marker twice: {', '.join(twice)}")
     width = 2 + 3 * count
-    rows, frame_numbers, frame_lines = [], [], []
+    rows, frame_numbers, frame_lines, times = [], [], [], []
     # The frames follow the axes line (X1 Y1 Z1 ...), which some writers leave out: a fifth line that starts with
     # a frame number is the first frame.
     first = (_fields(lines[_AXES_LINE - 1]) or [""])[0]
@@ -129,6 +161,7 @@ def read_trc_points(path) -> C3dPoints:
             break
         frame_numbers.append(frame_number)
         frame_lines.append(number)
+        times.append(_time(fields[1]))
         rows.append(row)  # a row cut short (a writer leaving a gap's fields off at the end): gaps
     if not rows:
         raise MocapFormatError(path, len(lines), "no frames after the header")
@@ -154,6 +187,7 @@ def read_trc_points(path) -> C3dPoints:
         warn_input(path, frame_lines[k + 1], f"frame numbers jump from {frame_numbers[k]:g} to "
                                              f"{frame_numbers[k + 1]:g} ({len(jumps)} jump{plural}, {missing} frames "
                                              f"missing); the {len(rows)} frames are read as consecutive")
+    _check_times(path, frame_numbers, times, frame_lines, rate, rate_key)
     positions = np.stack(rows).reshape(len(rows), count, 3) * UNIT_SCALE[unit]
     empty = np.isnan(positions).any(axis=2)
     zero = ~empty & np.all(positions == 0.0, axis=2)
