@@ -220,3 +220,17 @@ def test_a_trc_header_whose_rate_its_time_column_contradicts_is_said(tmp_path, c
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert read_trc_points(right).frame_rate == 120.0
+
+
+def test_a_file_of_no_shipped_set_s_labels_is_not_refused_naming_a_set_it_never_asked_for(tmp_path, cmu):
+    # Labels of a lab's own naming (l_asis, r_asis, ...) and no --marker-set: the smallest shipped set was taken,
+    # and the refusal said "none of its 16 labels ... is a marker of the set (LASI, RASI, SACR, LTHI, LKNE,
+    # LTIB...)", a set the user never chose, without naming it or the others.
+    labels = ["l_asis", "r_asis", "l_knee", "r_knee", "l_ankle", "r_ankle", "l_heel", "r_heel"]
+    path = _write(tmp_path / "own_names.c3d", labels, 1e3 * cmu.positions[:60, :len(labels)], cmu.frame_rate)
+    for command in (["ik", path, "--report", tmp_path / "ik.json"], ["show", "pose", f"{path}@3", "-o",
+                                                                        tmp_path / "p.png"]):
+        result = run_primctl(*command, check=False)
+        assert result.returncode == 3, result.stderr
+        assert "is a marker of a shipped marker set (standard34, cmu41, plug-in-gait" in result.stderr, result.stderr
+        assert "--label-map" in result.stderr and "(LASI, RASI, SACR" not in result.stderr

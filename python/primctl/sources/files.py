@@ -8,7 +8,7 @@ import os
 import numpy as np
 
 from primctl.data import CMU
-from primctl.kinematics.body import marker_set_shown, motion_configurations
+from primctl.kinematics.body import MARKER_SET_FILES, marker_set_shown, motion_configurations
 from primctl.kinematics.lab_frame import BODY_SPAN_RANGE_M, marker_span, resolve_up_axis, shown_span, to_model_frame
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import MocapFormatError, read_asf, read_motion
@@ -79,8 +79,16 @@ class Recording:
         points = read_marker_points(self.path)
         label_map = markers.labels()
         chosen = self.body is None and markers.chooses_marker_set
+        mapped = mapped_names(points, label_map)
         if self.body is None:
-            self.body = markers.body(mapped_names(points, label_map))
+            self.body = markers.body(mapped)
+        if chosen and not {name.casefold() for name in mapped} & {name.casefold() for name in self.body.marker_names}:
+            # (the set chosen is then the smallest, which the file never asked for)
+            names = ", ".join(points.names[:6]) + ("..." if len(points.names) > 6 else "")
+            raise MocapFormatError(self.path, None, f"none of its {len(points.names)} labels ({names}) is a marker "
+                                                    f"of a shipped marker set ({', '.join(MARKER_SET_FILES)}): give "
+                                                    f"a label map naming a set's markers (--label-map), or a model "
+                                                    f"and a marker set of your own (--model, --marker-set)")
         if label_map:
             check_label_map(points, self.body.marker_names, label_map, markers.label_map)
         recording = match_markers(points, self.body.marker_names, label_map)
