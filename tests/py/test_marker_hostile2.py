@@ -234,3 +234,14 @@ def test_a_file_of_no_shipped_set_s_labels_is_not_refused_naming_a_set_it_never_
         assert result.returncode == 3, result.stderr
         assert "is a marker of a shipped marker set (standard34, cmu41, plug-in-gait" in result.stderr, result.stderr
         assert "--label-map" in result.stderr and "(LASI, RASI, SACR" not in result.stderr
+
+
+def test_frames_without_markers_in_a_bvh_output_are_said_to_be_held_in_the_bvh(tmp_path, cmu):
+    # ik -o X.bvh of a take whose markers all hide for 2 s said "the AMC holds the last solved pose there".
+    positions = cmu.positions[:480].copy()
+    positions[200:440] = np.nan
+    path = _write(tmp_path / "hidden.c3d", cmu.names, 1e3 * positions, cmu.frame_rate)
+    for output, said in (("j.bvh", "the BVH holds the last solved pose there"),
+                         ("j.amc", "the AMC holds the last solved pose there"), ("j.csv", "left empty in the CSV")):
+        result = run_primctl("ik", path, "--report", tmp_path / "r.json", "-o", tmp_path / output)
+        assert f"240 of 480 frames have fewer than 4 markers and were not solved: {said}" in result.stderr, output

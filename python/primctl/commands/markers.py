@@ -76,7 +76,8 @@ def cmd_ik(args) -> int:
         skeleton = body_skeleton(read_asf(args.asf or data.CMU / "86.asf"), body)
     ik = config.ik.to_core()
     solved = solve_markers(body, recording.markers, ik)
-    held = "the AMC holds the last solved pose there" if skeleton is not None else "left empty in the CSV"
+    kind = os.path.splitext(args.output or "")[1][1:].upper()
+    held = f"the {kind} holds the last solved pose there" if skeleton is not None else "left empty in the CSV"
     check_solved(args.file, solved, ik, "nothing could be solved, nothing was written",
                  f"{held} (the report counts them as too_few_marker_frames)")
     report = fit_report(body.marker_names, recording.markers, solved)
