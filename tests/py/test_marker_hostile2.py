@@ -245,3 +245,37 @@ def test_frames_without_markers_in_a_bvh_output_are_said_to_be_held_in_the_bvh(t
                          ("j.amc", "the AMC holds the last solved pose there"), ("j.csv", "left empty in the CSV")):
         result = run_primctl("ik", path, "--report", tmp_path / "r.json", "-o", tmp_path / output)
         assert f"240 of 480 frames have fewer than 4 markers and were not solved: {said}" in result.stderr, output
+
+
+def _side_swapped(name):
+    return {"L": "R", "R": "L"}.get(name[:1], "") + name[1:] if name[:1] in "LR" else name
+
+
+@pytest.mark.parametrize("how", ["lab frame mirrored", "left and right labelled the other way"])
+def test_a_capture_whose_body_is_a_mirror_image_is_said_to_be_one(tmp_path, cmu, how):
+    # A lab frame with one axis negated (a left-handed export) or a take labelled from the other side (LASI on the
+    # right hip): the body was fitted 13 cm off without a word but the advice to calibrate, which made the mirror
+    # image a body (61 mm).
+    positions = 1e3 * cmu.positions[:240].copy()
+    labels = list(cmu.names)
+    if how == "lab frame mirrored":
+        positions[:, :, 0] *= -1
+    else:
+        labels = [_side_swapped(name) for name in labels]
+    path = _write(tmp_path / "mirror.c3d", labels, positions, cmu.frame_rate)
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
+    said = re.search(rf"primctl: warning: {re.escape(str(path))}: its markers fit the body far better with left "
+                     rf"and right swapped \(([0-9]+) mm RMS against ([0-9]+) mm\)", result.stderr)
+    assert said and 1.5 * float(said.group(1)) < float(said.group(2)), result.stderr
+    # The label map it advises sets it right (for the labels; for the frame, the lab's axis, as the fit tells).
+    table = tmp_path / "sides.toml"
+    table.write_text("[labels]\n" + "".join(f'"{name}" = "{_side_swapped(name)}"\n' for name in labels))
+    if how != "lab frame mirrored":
+        result = run_primctl("ik", path, "--label-map", table, "--report", tmp_path / "ik.json")
+        assert "far better with left and right swapped" not in result.stderr
+
+
+def test_the_bundled_captures_are_not_said_to_be_mirror_images(tmp_path):
+    for capture in data.REAL_CAPTURES:
+        result = run_primctl("ik", data.capture(capture), "--report", tmp_path / "r.json")
+        assert "left and right swapped" not in result.stderr, capture

@@ -120,3 +120,43 @@ def fit_report(names: list[str], positions: np.ndarray, solved: dict) -> dict:
             "converged_fraction": counts["converged_fraction"], "poor_fit_frames": counts["poor_fit_frames"],
             "too_few_marker_frames": counts["too_few_marker_frames"], "marker_error_mm": counts["marker_error_mm"],
             "per_marker_error_mm": per_marker}
+
+
+def side_swapped(names: list[str]) -> list[int]:
+    """For each marker of a set, the index of its other side's namesake (LASI's RASI, LShoulder's RShoulder: the
+    first letter L or R, either case, swapped), itself when the set has none."""
+    index = {name: k for k, name in enumerate(names)}
+    other = {"L": "R", "R": "L", "l": "r", "r": "l"}
+    return [index.get(other.get(name[:1], "") + name[1:], k) for k, name in enumerate(names)]
+
+
+# A first fit this many times worse than the fit with left and right swapped is the other side's (a file's own fit
+# is 2.5-3.6 times better than its swapped one: the bundled captures, generic sets).
+MIRRORED_RATIO = 1.5
+
+
+def mirrored_fit(body, positions: np.ndarray, ik: _core.IkSettings | None = None) -> tuple[float, float] | None:
+    """(the fit's RMS, the fit's with every marker's left and right swapped; mm, the median of three frames spread
+    over those that show ik.min_markers markers), when the fit of the middle one is beyond ik.max_marker_error_mm
+    and the swapped one MIRRORED_RATIO times better: the file's L and R labels are the other side's, or its lab frame
+    is mirrored (a left-handed one), and the body is fitted as a mirror image (the CMU take mirrored: 133 mm against
+    43). None otherwise, or without such frames."""
+    ik = ik if ik is not None else _core.IkSettings()
+    visible = np.flatnonzero(np.isfinite(positions).all(axis=2).sum(axis=1) >= max(3, ik.min_markers))
+    if not len(visible):
+        return None
+    frames = [positions[visible[int(round(q * (len(visible) - 1)))]] for q in (0.5, 0.25, 0.75)]
+    solver = _core.MarkerIk(body.model, ik)
+
+    def fitted(observed):
+        observed = np.ascontiguousarray(observed, dtype=np.float64)
+        state = body.model.neutral()
+        solver.initialize(observed, state)
+        return 1e3 * solver.solve(observed, state).rms
+
+    if not fitted(frames[0]) > ik.max_marker_error_mm:
+        return None
+    swap = side_swapped(body.marker_names)
+    given = float(np.median([fitted(frame) for frame in frames]))
+    swapped = float(np.median([fitted(frame[swap]) for frame in frames]))
+    return (given, swapped) if MIRRORED_RATIO * swapped < given else None

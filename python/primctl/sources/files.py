@@ -9,6 +9,7 @@ import numpy as np
 
 from primctl.data import CMU
 from primctl.kinematics.body import MARKER_SET_FILES, marker_set_shown, motion_configurations
+from primctl.kinematics.fitting import mirrored_fit
 from primctl.kinematics.lab_frame import BODY_SPAN_RANGE_M, marker_span, resolve_up_axis, shown_span, to_model_frame
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import MocapFormatError, read_asf, read_motion
@@ -96,6 +97,13 @@ class Recording:
         up_axis, told_by = resolve_up_axis(markers.up_axis, recording.up_axis, self.body.model, recording.positions,
                                            self.path)
         self.markers = to_model_frame(recording.positions, up_axis)
+        mirrored = mirrored_fit(self.body, self.markers)
+        if mirrored is not None:
+            warn_input(self.path, None, f"its markers fit the body far better with left and right swapped "
+                                        f"({mirrored[1]:.0f} mm RMS against {mirrored[0]:.0f} mm): its L and R labels "
+                                        f"name the other side (a label map swapping them, \"LASI\" = \"RASI\", ... "
+                                        f"sets that right), or its lab frame is mirrored (left-handed, an axis "
+                                        f"negated)")
         self.frame_rate, self.frames, self.name = recording.frame_rate, len(recording), recording.name
         self.first_frame = points.first_frame
         self.channel_names = ik_channel_names(self.body.joint_names)
