@@ -279,3 +279,18 @@ def test_the_bundled_captures_are_not_said_to_be_mirror_images(tmp_path):
     for capture in data.REAL_CAPTURES:
         result = run_primctl("ik", data.capture(capture), "--report", tmp_path / "r.json")
         assert "left and right swapped" not in result.stderr, capture
+
+
+def test_a_trc_file_of_more_frames_than_its_header_announces_says_so(tmp_path, cmu):
+    # NumFrames 10 over 240 rows (a header copied from another take): read without a word, where fewer rows than
+    # announced are said, and a BVH file's Frames count is said either way.
+    path = tmp_path / "more.trc"
+    write_trc(path, cmu.names, cmu.positions[:240], cmu.frame_rate)
+    lines = path.read_text().splitlines()
+    values = lines[2].split("\t")
+    values[2] = "10"
+    lines[2] = "\t".join(values)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.warns(InputWarning, match=r"more.trc:3: NumFrames says 10, the file holds 240 frames \(lines 7 to "
+                                          r"246\); read all 240"):
+        assert len(read_trc_points(path)) == 240

@@ -178,6 +178,10 @@ def read_trc_points(path) -> C3dPoints:
             expected = int(expected)
             warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds {len(rows)}; "
                                    f"read those {len(rows)}")
+        elif expected is not None and math.isfinite(expected) and len(rows) > expected:
+            # (a header copied from another take, or rows appended: every whole row is read, and the count said)
+            warn_input(path, _VALUES_LINE, f"NumFrames says {announced}, the file holds {len(rows)} frames (lines "
+                                           f"{frame_lines[0]} to {frame_lines[-1]}); read all {len(rows)}")
     steps = np.diff(frame_numbers)
     jumps = np.flatnonzero(steps != 1)
     if len(jumps):  # rows left out of an export: what follows comes early
