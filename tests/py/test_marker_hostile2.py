@@ -1,6 +1,7 @@
 """The marker path as a new user with other labs' captures meets it: variants of the bundled real captures
 (python/primctl/data/c3d/) written as other labs' tools write them, through the commands a user runs."""
 
+import json
 import re
 import sys
 import warnings
@@ -294,3 +295,28 @@ def test_a_trc_file_of_more_frames_than_its_header_announces_says_so(tmp_path, c
     with pytest.warns(InputWarning, match=r"more.trc:3: NumFrames says 10, the file holds 240 frames \(lines 7 to "
                                           r"246\); read all 240"):
         assert len(read_trc_points(path)) == 240
+
+
+def test_a_capture_of_two_subjects_fits_one_subject_s_markers_not_a_body_of_both(tmp_path, cmu):
+    # Bob and Ann in one take (Bob:LFHD ..., Ann:LFHD ..., Ann 2 m away) and Bob's RFHD hidden for 30 frames: each
+    # marker took the point with data in the most frames, so the body was Bob's with Ann's RFHD, fitted 285 mm off
+    # at the median (RFHD 1.7 m), with one warning per marker.
+    bob = 1e3 * cmu.positions[:240].copy()
+    ann = bob + np.array([2000.0, 0.0, 0.0])
+    bob[100:130, cmu.names.index("RFHD")] = np.nan
+    labels = [f"Bob:{name}" for name in cmu.names] + [f"Ann:{name}" for name in cmu.names]
+    path = _write(tmp_path / "two.c3d", labels, np.concatenate([bob, ann], axis=1), cmu.frame_rate)
+    result = run_primctl("ik", path, "--report", tmp_path / "ik.json")
+    said = [line for line in result.stderr.splitlines()
+            if line.startswith("primctl: warning:") and ("subjects" in line or "both marker" in line)]
+    assert len(said) == 1 and "the labels of 2 subjects, Bob (41 of the set's markers), Ann (41" in said[0], said
+    assert "Ann's markers are used, the 41 points of the others left out" in said[0]
+    report = json.loads((tmp_path / "ik.json").read_text())
+    assert report["marker_error_mm"]["median"] < 60 and max(report["per_marker_error_mm"].values()) < 150
+    # A label map naming Bob's whole labels takes his, hidden RFHD and all.
+    table = tmp_path / "bob.toml"
+    table.write_text("[labels]\n" + "".join(f'"Bob:{name}" = "{name}"\n' for name in cmu.names))
+    result = run_primctl("ik", path, "--label-map", table, "--report", tmp_path / "ik.json")
+    report = json.loads((tmp_path / "ik.json").read_text())
+    assert report["occluded_fraction"] == pytest.approx(30 / (240 * 41), abs=1e-6)  # (the report rounds to 6)
+    assert report["marker_error_mm"]["median"] < 60

@@ -241,8 +241,9 @@ def _dec_floats(words: np.ndarray) -> np.ndarray:
 def _point_samples(reader, handle, count: int, kept: list[int], expected: int) -> tuple[np.ndarray, np.ndarray]:
     """The kept points' samples from the data section: (n, kept, 3) coordinates (float32, the file's unit; the
     integer format scaled by POINT:SCALE) and (n, kept) whether each is a gap by its residual word (negative; a
-    coordinate that is not a number with a valid residual is a damaged sample, read_c3d_points' to count). Read in blocks of frames, whatever the processor (Intel, DEC, SGI/MIPS);
-    n is at most `expected`, fewer when the file is cut short."""
+    coordinate that is not a number with a valid residual is a damaged sample, read_c3d_points' to count). Read in
+    blocks of frames, whatever the processor (Intel, DEC, SGI/MIPS); n is at most `expected`, fewer when the file
+    is cut short."""
     header = reader.header
     handle.seek(512 * (int(header.parameter_block) - 1) + 3)
     processor = handle.read(1)[0]
@@ -477,12 +478,29 @@ def match_markers(points: C3dPoints, marker_names_: list[str], label_map: dict[s
         # A label map entry for the point's whole label outranks one for its name, which outranks the name alone.
         rank = 2 if label.strip().casefold() in keys else 1 if points.names[k].casefold() in keys else 0
         candidates.setdefault(m, []).append((rank, int(np.isfinite(points.positions[:, k, 0]).sum()), k))
+    # Points of one marker under two subjects' prefixes (Bob:LFHD, Ann:LFHD): one subject's markers for the whole
+    # body, the one with the most of the set's (then the most data, then the first in the file), unless the label
+    # map names another's; by the data of each marker alone, a gap in Bob's RFHD took Ann's, 2 m away.
+    def subject_of(k: int) -> str:
+        return points.labels[k].rpartition(":")[0].strip()
+
+    tally: dict[str, list[int]] = {}  # subject -> [markers, frames with data]
+    for found_points in candidates.values():
+        for _, frames, k in found_points:
+            counts = tally.setdefault(subject_of(k), [0, 0])
+            counts[0], counts[1] = counts[0] + 1, counts[1] + frames
+    shared = any(len({subject_of(k) for _, _, k in found_points}) > 1 for found_points in candidates.values())
+    preferred = max(tally, key=lambda subject: tally[subject]) if shared else None
+    others: list[str] = []  # the points of other subjects left out
     column = {}
     for m, found_points in candidates.items():
-        best = max(found_points, key=lambda c: (c[0], c[1], -c[2]))
+        best = max(found_points, key=lambda c: (c[0], subject_of(c[2]) == preferred, c[1], -c[2]))
         column[m] = best[2]
         for rank, frames, k in found_points:
             if k == best[2]:
+                continue
+            if rank == best[0] and subject_of(k) != subject_of(best[2]):
+                others.append(points.labels[k])
                 continue
             if rank < best[0]:
                 why = (f"the label map gives marker {marker_names_[m]} the point {points.labels[best[2]]}, so the "
@@ -496,6 +514,14 @@ def match_markers(points: C3dPoints, marker_names_: list[str], label_map: dict[s
                                    f"the file is used): relabel one in the file" if same else
                                    "a label map naming whole labels chooses"))
             warn_input(points.path, None, why)
+    if others:
+        subjects = ", ".join(f"{subject or 'no prefix'} ({counts[0]} of the set's markers)"
+                             for subject, counts in tally.items())
+        other = next(subject for subject in tally if subject != preferred)
+        warn_input(points.path, None, f"the labels of {len(tally)} subjects, {subjects}: {preferred or 'no prefix'}'s "
+                                      f"markers are used, the {len(others)} points of the others left out; a label "
+                                      f"map naming another's whole labels (\"{other}:{points.names[0]}\" = "
+                                      f"\"{points.names[0]}\", ...) takes theirs")
     if not column:
         raise MocapFormatError(points.path, None, f"none of its {len(points.names)} labels "
                                                   f"({', '.join(points.names[:6])}...) is a marker of the set "
