@@ -3,7 +3,6 @@
 
 import json
 import re
-import sys
 import warnings
 from pathlib import Path
 
@@ -16,9 +15,7 @@ from primctl import data
 from primctl.mocap.c3d_file import read_c3d_points
 from primctl.mocap.errors import InputWarning
 from primctl.mocap.trc_file import read_trc_points
-
-sys.path.insert(0, str(Path(__file__).parent / "helpers"))
-from trc_text import write_trc  # noqa: E402
+from trc_text import write_trc
 
 
 def quietly(function, *args, **kwargs):
