@@ -54,6 +54,7 @@ def axis_name(text: str) -> str | None:
 
 # Farther from the lab's origin than any capture volume reaches (metres): such a sample is damaged, a gap.
 MAX_COORDINATE_M = 100.0
+BEYOND = f"beyond {MAX_COORDINATE_M:g} m"  # the kind of gap such samples are counted as
 
 
 @dataclasses.dataclass
@@ -92,6 +93,8 @@ class MarkerRecording:
     missing: list[str]        # the set's markers it lacks
     up_axis: str | None       # as C3dPoints.up_axis
     gaps: dict[str, int]      # as C3dPoints.gaps, over the set's markers
+    prefix: str = ""          # what was stripped before the found markers' labels (C3dPoints.prefix, or its part
+                              # up to the ':' where the set's names are the labels with the shared prefix kept)
 
     @property
     def name(self) -> str:
@@ -237,9 +240,10 @@ def _dec_floats(words: np.ndarray) -> np.ndarray:
 
 def _point_samples(reader, handle, count: int, kept: list[int], expected: int) -> tuple[np.ndarray, np.ndarray]:
     """The kept points' samples from the data section: (n, kept, 3) coordinates (float32, the file's unit; the
-    integer format scaled by POINT:SCALE) and (n, kept) whether each is a gap by its residual word (negative; or
-    a coordinate that is not a number). Read in blocks of frames, whatever the processor (Intel, DEC, SGI/MIPS);
-    n is at most `expected`, fewer when the file is cut short."""
+    integer format scaled by POINT:SCALE) and (n, kept) whether each is a gap by its residual word (negative; a
+    coordinate that is not a number with a valid residual is a damaged sample, read_c3d_points' to count). Read in
+    blocks of frames, whatever the processor (Intel, DEC, SGI/MIPS); n is at most `expected`, fewer when the file
+    is cut short."""
     header = reader.header
     handle.seek(512 * (int(header.parameter_block) - 1) + 3)
     processor = handle.read(1)[0]
@@ -271,7 +275,7 @@ def _point_samples(reader, handle, count: int, kept: list[int], expected: int) -
         residual = values[:, :, 3].astype(np.float32)
         xyz[first:first + n] = samples
         with np.errstate(invalid="ignore"):
-            gap[first:first + n] = ~(residual > -1.0 if real else residual >= 0) | ~np.isfinite(samples).all(axis=2)
+            gap[first:first + n] = ~(residual > -1.0 if real else residual >= 0)
     return xyz, gap
 
 
@@ -292,11 +296,41 @@ def _frames_announced(reader) -> int:
     return max(0, int(reader.last_frame) - _first_frame(reader) + 1)
 
 
+C3D_MARKER = 0x50  # the second byte of every C3D file
+
+
+def _cut_before_data(handle) -> str | None:
+    """What a C3D file that ends before its point data begin holds (a copy or download that stopped: the package's
+    errors on it, "unpack requires a buffer of 512 bytes", say nothing of it), or None. A file whose second byte is
+    not C3D's is left to the package to refuse."""
+    handle.seek(0, os.SEEK_END)
+    size = handle.tell()
+    handle.seek(0)
+    head = handle.read(512)
+    if size < 2 or head[1] != C3D_MARKER:
+        return "empty (0 bytes)" if size == 0 else None
+    if size < 512:
+        return f"{size} bytes, less than the 512 of a C3D header"
+    parameters = 512 * (head[0] - 1)
+    handle.seek(parameters + 3)
+    processor = handle.read(1)
+    order = "big" if processor == bytes([PROCESSOR_MIPS]) else "little"
+    data = 512 * (int.from_bytes(head[16:18], order) - 1)
+    if size <= parameters + 3 or size < data:
+        return f"{size} bytes, where its header puts the point data at byte {data}"
+    return None
+
+
 def read_c3d_points(path) -> C3dPoints:
     """The marker points of a C3D file (every frame), or MocapFormatError naming the file and what is wrong."""
     path = os.fspath(path)
     try:
         with open(path, "rb") as handle, warnings.catch_warnings(record=True) as noted:
+            cut = _cut_before_data(handle)
+            if cut is not None:
+                raise MocapFormatError(path, None, f"cut short before its point data: {cut} (a copy or download "
+                                                   f"that did not finish?)")
+            handle.seek(0)
             warnings.simplefilter("always")  # the package's own warnings: said once, below, in our words
             reader = _reader_class()(handle)
             count = int(reader.point_used)
@@ -356,7 +390,7 @@ def read_c3d_points(path) -> C3dPoints:
     return C3dPoints(path=path, labels=[labels[k] for k in kept], names=names, positions=positions,
                      frame_rate=rate, prefix=prefix, extra=[labels[k] for k in sorted(skipped)], up_axis=up_axis,
                      gaps={"negative residual": negative.sum(axis=0), "zero position": zero.sum(axis=0),
-                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)},
+                           BEYOND: wild.sum(axis=0)},
                      units=[units[k] for k in kept], first_frame=first_frame)
 
 
@@ -429,29 +463,65 @@ def match_markers(points: C3dPoints, marker_names_: list[str], label_map: dict[s
     keys = {label.strip().casefold() for label in (label_map or {})}
     candidates: dict[int, list[tuple[int, int, int]]] = {}  # marker -> (rank, frames with data, point)
     unmatched = []
+    prefix = points.prefix
     for k, (label, target) in enumerate(zip(points.labels, mapped_names(points, label_map))):
         m = by_name.get(target.casefold())
+        whole = label.rpartition(":")[2].strip()  # the label with the prefix most labels share kept
+        if m is None and target == points.names[k] and whole != target and whole.casefold() in by_name:
+            # A set whose names have that prefix's form (L_ASI, L_KNE, ... beside R_ASI, R_KNE of a file missing a
+            # right marker: "L_" is most of the labels' prefix): the name is the label.
+            m = by_name[whole.casefold()]
+            prefix = points.prefix[:len(points.prefix) - len(whole) + len(target)]
         if m is None:
             unmatched.append(points.names[k])
             continue
         # A label map entry for the point's whole label outranks one for its name, which outranks the name alone.
         rank = 2 if label.strip().casefold() in keys else 1 if points.names[k].casefold() in keys else 0
         candidates.setdefault(m, []).append((rank, int(np.isfinite(points.positions[:, k, 0]).sum()), k))
+    # Points of one marker under two subjects' prefixes (Bob:LFHD, Ann:LFHD): one subject's markers for the whole
+    # body, the one with the most of the set's (then the most data, then the first in the file), unless the label
+    # map names another's; by the data of each marker alone, a gap in Bob's RFHD took Ann's, 2 m away.
+    def subject_of(k: int) -> str:
+        return points.labels[k].rpartition(":")[0].strip()
+
+    tally: dict[str, list[int]] = {}  # subject -> [markers, frames with data]
+    for found_points in candidates.values():
+        for _, frames, k in found_points:
+            counts = tally.setdefault(subject_of(k), [0, 0])
+            counts[0], counts[1] = counts[0] + 1, counts[1] + frames
+    shared = any(len({subject_of(k) for _, _, k in found_points}) > 1 for found_points in candidates.values())
+    preferred = max(tally, key=lambda subject: tally[subject]) if shared else None
+    others: list[str] = []  # the points of other subjects left out
     column = {}
     for m, found_points in candidates.items():
-        best = max(found_points, key=lambda c: (c[0], c[1], -c[2]))
+        best = max(found_points, key=lambda c: (c[0], subject_of(c[2]) == preferred, c[1], -c[2]))
         column[m] = best[2]
         for rank, frames, k in found_points:
             if k == best[2]:
+                continue
+            if rank == best[0] and subject_of(k) != subject_of(best[2]):
+                others.append(points.labels[k])
                 continue
             if rank < best[0]:
                 why = (f"the label map gives marker {marker_names_[m]} the point {points.labels[best[2]]}, so the "
                        f"file's point {points.labels[k]} is left out")
             else:
+                same = points.labels[best[2]].strip().casefold() == points.labels[k].strip().casefold()
+                order = "first" if best[2] < k else "later"
                 why = (f"points {points.labels[best[2]]} and {points.labels[k]} are both marker {marker_names_[m]}: "
                        f"the one with data in {best[1]} of {len(points)} frames is used, the other ({frames}) left "
-                       f"out; a label map naming whole labels chooses")
+                       f"out; " + (f"a label map cannot tell points of one label apart (the {order} of the two in "
+                                   f"the file is used): relabel one in the file" if same else
+                                   "a label map naming whole labels chooses"))
             warn_input(points.path, None, why)
+    if others:
+        subjects = ", ".join(f"{subject or 'no prefix'} ({counts[0]} of the set's markers)"
+                             for subject, counts in tally.items())
+        other = next(subject for subject in tally if subject != preferred)
+        warn_input(points.path, None, f"the labels of {len(tally)} subjects, {subjects}: {preferred or 'no prefix'}'s "
+                                      f"markers are used, the {len(others)} points of the others left out; a label "
+                                      f"map naming another's whole labels (\"{other}:{points.names[0]}\" = "
+                                      f"\"{points.names[0]}\", ...) takes theirs")
     if not column:
         raise MocapFormatError(points.path, None, f"none of its {len(points.names)} labels "
                                                   f"({', '.join(points.names[:6])}...) is a marker of the set "
@@ -470,7 +540,7 @@ def match_markers(points: C3dPoints, marker_names_: list[str], label_map: dict[s
     gaps = {kind: int(counts[columns].sum()) for kind, counts in points.gaps.items()}
     return MarkerRecording(path=points.path, names=list(marker_names_), positions=positions,
                            frame_rate=points.frame_rate, unmatched_labels=unmatched, found=found, missing=missing,
-                           up_axis=points.up_axis, gaps=gaps)
+                           up_axis=points.up_axis, gaps=gaps, prefix=prefix)
 
 
 def read_c3d(path, marker_names_: list[str], label_map: dict[str, str] | None = None) -> MarkerRecording:

@@ -11,7 +11,8 @@ capture takes a TRC one.
     1       0.000 123.4 ...
 
 Fields are separated by tabs (by white space in a file without tabs). A gap is an empty field or NaN (-nan too); a
-marker with all three coordinates 0 is a gap too, as in C3D. TRC states no up axis: it is found from the markers
+marker with all three coordinates 0 is a gap too, as in C3D. A last line cut short (the export stopped mid-write) is
+left out, with a warning. TRC states no up axis: it is found from the markers
 (`--up-axis auto`), as for a C3D file that does not say.
 """
 
@@ -22,9 +23,9 @@ import os
 
 import numpy as np
 
-from primctl.mocap.c3d_file import MAX_COORDINATE_M, UNIT_SCALE, C3dPoints, marker_names
+from primctl.mocap.c3d_file import BEYOND, MAX_COORDINATE_M, UNIT_SCALE, C3dPoints, marker_names
 from primctl.mocap.errors import MocapFormatError, check_frame_rate, warn_input
-from primctl.mocap.textfile import read_lines
+from primctl.mocap.textfile import read_lines_ended
 
 # The header's lines (1-based): the file type, the names of the values, the values, the markers, the axes.
 _KEYS_LINE, _VALUES_LINE, _NAMES_LINE, _AXES_LINE = 2, 3, 4, 5
@@ -44,11 +45,43 @@ def _number(path: str, line: int, text: str, what: str) -> float:
     return value
 
 
+def _time(text: str) -> float:
+    """A row's Time field, NaN when it is empty or no number (the Time column is only checked, never used)."""
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+# A Time column whose rate is farther than this share from the header's says the header (or the column) is wrong.
+RATE_TOLERANCE = 0.05
+
+
+def _check_times(path: str, frame_numbers: list[float], times: list[float], lines: list[int], rate: float,
+                 rate_key: str) -> None:
+    """A warning naming the file when its Time column runs at another rate than its header's DataRate (the frames'
+    rate, which every segment's time scale is taken from): the time from its first to its last timed row over their
+    frame numbers (printed times' rounding, 0.008 0.017 ..., averages out)."""
+    timed = [k for k, time in enumerate(times) if math.isfinite(time)]
+    if len(timed) < 2:
+        return
+    first, last = timed[0], timed[-1]
+    frames, seconds = frame_numbers[last] - frame_numbers[first], times[last] - times[first]
+    if frames <= 0 or seconds <= 0:
+        return
+    column = frames / seconds
+    if abs(column - rate) > RATE_TOLERANCE * rate:
+        warn_input(path, lines[first], f"its Time column runs {seconds:g} s from frame {frame_numbers[first]:g} to "
+                                       f"{frame_numbers[last]:g}, {column:.4g} Hz, where {rate_key} says {rate:g} Hz: "
+                                       f"the frames are read at {rate:g} Hz (the segments' time scale); if the Time "
+                                       f"column is right, the header is not")
+
+
 def read_trc_points(path) -> C3dPoints:
     """The marker points of a TRC file (every frame), or MocapFormatError naming the file, the line and what is
     wrong."""
     path = os.fspath(path)
-    lines = read_lines(path)
+    lines, ended = read_lines_ended(path)
     if not lines or not lines[0].startswith("PathFileType"):
         raise MocapFormatError(path, 1, "a TRC file starts with PathFileType (the header of Motion Analysis's and "
                                         "OpenSim's marker files)")
@@ -89,7 +122,7 @@ def read_trc_points(path) -> C3dPoints:
         twice = sorted({label for label in labels if labels.count(label) > 1})
         raise MocapFormatError(path, _NAMES_LINE, f"names a marker twice: {', '.join(twice)}")
     width = 2 + 3 * count
-    rows, frame_numbers, frame_lines = [], [], []
+    rows, frame_numbers, frame_lines, times = [], [], [], []
     # The frames follow the axes line (X1 Y1 Z1 ...), which some writers leave out: a fifth line that starts with
     # a frame number is the first frame.
     first = (_fields(lines[_AXES_LINE - 1]) or [""])[0]
@@ -98,24 +131,44 @@ def read_trc_points(path) -> C3dPoints:
         start = _AXES_LINE
     except ValueError:
         start = _AXES_LINE + 1
+    last = max((k for k, line in enumerate(lines, start=1) if line.strip()), default=0)
+    truncated = None  # what cut the file's last line short
     for number, line in enumerate(lines[start - 1:], start=start):
         if not line.strip():
             continue
         fields = _fields(line)
         while len(fields) > width and not fields[-1]:
             fields.pop()  # a trailing tab
-        if len(fields) > width or len(fields) < 2:
+        if len(fields) > width:
             raise MocapFormatError(path, number, f"{len(fields)} fields, a frame of {count} markers has {width} "
                                                  f"(Frame#, Time, X Y Z of each)")
-        frame_numbers.append(_number(path, number, fields[0], "Frame#"))
+        try:
+            if len(fields) < 2:
+                raise MocapFormatError(path, number, f"{len(fields)} field, a frame of {count} markers has {width} "
+                                                     f"(Frame#, Time, X Y Z of each)")
+            if number == last and rows and not ended and len(fields) < width:  # (a whole row without its line break)
+                truncated = f"its last line has {len(fields)} of {width} fields and no line break"
+                break
+            frame_number = _number(path, number, fields[0], "Frame#")
+            row = np.full(3 * count, np.nan)
+            for k, text in enumerate(fields[2:]):
+                if text and text.lower().lstrip("+-") != "nan":  # (C prints the NaN of 0.0 / 0.0 as -nan)
+                    row[k] = _number(path, number, text, f"{'XYZ'[k % 3]} of {labels[k // 3]}")
+        except MocapFormatError as error:
+            if number != last or not rows:
+                raise
+            truncated = f"its last line is cut short ({error.message})"
+            break
+        frame_numbers.append(frame_number)
         frame_lines.append(number)
-        row = np.full(3 * count, np.nan)
-        for k, text in enumerate(fields[2:]):
-            if text and text.lower().lstrip("+-") != "nan":  # (C prints the NaN of 0.0 / 0.0 as -nan)
-                row[k] = _number(path, number, text, f"{'XYZ'[k % 3]} of {labels[k // 3]}")
+        times.append(_time(fields[1]))
         rows.append(row)  # a row cut short (a writer leaving a gap's fields off at the end): gaps
     if not rows:
         raise MocapFormatError(path, len(lines), "no frames after the header")
+    if truncated is not None:
+        warn_input(path, last, f"cut mid-frame: {truncated}; read the {len(rows)} whole frames before it"
+                   + (f" (NumFrames says {announced})" if announced is not None else ""))
+        announced = None  # (said)
     if announced is not None:
         try:
             expected = float(announced)  # (only for the warning below: a NumFrames that is no count says nothing)
@@ -125,6 +178,10 @@ def read_trc_points(path) -> C3dPoints:
             expected = int(expected)
             warn_input(path, None, f"cut short: the header announces {expected} frames, the file holds {len(rows)}; "
                                    f"read those {len(rows)}")
+        elif expected is not None and math.isfinite(expected) and len(rows) > expected:
+            # (a header copied from another take, or rows appended: every whole row is read, and the count said)
+            warn_input(path, _VALUES_LINE, f"NumFrames says {announced}, the file holds {len(rows)} frames (lines "
+                                           f"{frame_lines[0]} to {frame_lines[-1]}); read all {len(rows)}")
     steps = np.diff(frame_numbers)
     jumps = np.flatnonzero(steps != 1)
     if len(jumps):  # rows left out of an export: what follows comes early
@@ -134,6 +191,7 @@ def read_trc_points(path) -> C3dPoints:
         warn_input(path, frame_lines[k + 1], f"frame numbers jump from {frame_numbers[k]:g} to "
                                              f"{frame_numbers[k + 1]:g} ({len(jumps)} jump{plural}, {missing} frames "
                                              f"missing); the {len(rows)} frames are read as consecutive")
+    _check_times(path, frame_numbers, times, frame_lines, rate, rate_key)
     positions = np.stack(rows).reshape(len(rows), count, 3) * UNIT_SCALE[unit]
     empty = np.isnan(positions).any(axis=2)
     zero = ~empty & np.all(positions == 0.0, axis=2)
@@ -144,6 +202,6 @@ def read_trc_points(path) -> C3dPoints:
     return C3dPoints(path=path, labels=labels, names=names, positions=positions, frame_rate=rate, prefix=prefix,
                      extra=[], up_axis=None,
                      gaps={"empty field": empty.sum(axis=0), "zero position": zero.sum(axis=0),
-                           f"beyond {MAX_COORDINATE_M:g} m": wild.sum(axis=0)},
+                           BEYOND: wild.sum(axis=0)},
                      units=[unit] * count, first_frame=int(frame_numbers[0]))
 

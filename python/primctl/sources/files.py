@@ -8,28 +8,36 @@ import os
 import numpy as np
 
 from primctl.data import CMU
-from primctl.kinematics.body import marker_set_shown, motion_configurations
+from primctl.kinematics.body import MARKER_SET_FILES, marker_set_shown, motion_configurations
+from primctl.kinematics.fitting import mirrored_fit
 from primctl.kinematics.lab_frame import BODY_SPAN_RANGE_M, marker_span, resolve_up_axis, shown_span, to_model_frame
 from primctl.kinematics.virtual import Imperfections, virtual_markers
 from primctl.mocap import MocapFormatError, read_asf, read_motion
-from primctl.mocap.c3d_file import check_label_map, mapped_names, match_markers
+from primctl.mocap.c3d_file import BEYOND, MAX_COORDINATE_M, check_label_map, mapped_names, match_markers
 from primctl.mocap.captures import is_marker_capture, read_marker_points, units_field
 from primctl.mocap.errors import warn_input
 from primctl.pipeline.segmentation import ik_channel_names
 from primctl.sources.markers import MarkerOptions
 
 
-def _check_body_size(path: str, positions: np.ndarray, units: list[str]) -> None:
-    """A warning naming the file and its unit (C3D's POINT:UNITS, TRC's Units) when its set's markers (n, M, 3
-    metres) span less than or more than a person can (lab_frame.marker_span, BODY_SPAN_RANGE_M)."""
-    span = marker_span(positions)
-    low, high = BODY_SPAN_RANGE_M
-    if span is None or low <= span <= high:
+def _check_body_size(path: str, recording, units: list[str]) -> None:
+    """A warning naming the file and its unit (C3D's POINT:UNITS, TRC's Units) when its set's markers (a
+    MarkerRecording, metres) span less than or more than a person can (lab_frame.marker_span, BODY_SPAN_RANGE_M),
+    or when most of their samples lie beyond MAX_COORDINATE_M of the lab's origin (read as gaps: millimetres under
+    "m" leave no frame to take a span of)."""
+    stated = f"{units_field(path)} is '{', '.join(sorted(set(units))) or 'mm'}'"
+    unit = "its positions are likely in another unit than the file says, and no fit of a body to them means anything"
+    samples = len(recording) * len(recording.found)
+    beyond = recording.gaps.get(BEYOND, 0)
+    if 2 * beyond > samples - sum(recording.gaps.values()) + beyond:  # most of the samples the file gives
+        warn_input(path, None, f"{beyond} of the set's {samples} marker samples lie beyond {MAX_COORDINATE_M:g} m of "
+                               f"the lab's origin and are read as gaps ({stated}): {unit}")
         return
-    stated = ", ".join(sorted(set(units))) or "mm"
-    warn_input(path, None, f"the set's markers span {shown_span(span)} (the median over its frames; "
-                           f"{units_field(path)} is '{stated}'), a person's 1 to 2.5 m: its positions are likely in "
-                           f"another unit than the file says, and no fit of a body to them means anything")
+    span = marker_span(recording.positions)
+    low, high = BODY_SPAN_RANGE_M
+    if span is not None and not low <= span <= high:
+        warn_input(path, None, f"the set's markers span {shown_span(span)} (the median over its frames; {stated}), a "
+                               f"person's 1 to 2.5 m: {unit}")
 
 
 class Recording:
@@ -72,15 +80,30 @@ class Recording:
         points = read_marker_points(self.path)
         label_map = markers.labels()
         chosen = self.body is None and markers.chooses_marker_set
+        mapped = mapped_names(points, label_map)
         if self.body is None:
-            self.body = markers.body(mapped_names(points, label_map))
+            self.body = markers.body(mapped)
+        if chosen and not {name.casefold() for name in mapped} & {name.casefold() for name in self.body.marker_names}:
+            # (the set chosen is then the smallest, which the file never asked for)
+            names = ", ".join(points.names[:6]) + ("..." if len(points.names) > 6 else "")
+            raise MocapFormatError(self.path, None, f"none of its {len(points.names)} labels ({names}) is a marker "
+                                                    f"of a shipped marker set ({', '.join(MARKER_SET_FILES)}): give "
+                                                    f"a label map naming a set's markers (--label-map), or a model "
+                                                    f"and a marker set of your own (--model, --marker-set)")
         if label_map:
             check_label_map(points, self.body.marker_names, label_map, markers.label_map)
         recording = match_markers(points, self.body.marker_names, label_map)
-        _check_body_size(self.path, recording.positions, points.units)
+        _check_body_size(self.path, recording, points.units)
         up_axis, told_by = resolve_up_axis(markers.up_axis, recording.up_axis, self.body.model, recording.positions,
                                            self.path)
         self.markers = to_model_frame(recording.positions, up_axis)
+        mirrored = mirrored_fit(self.body, self.markers)
+        if mirrored is not None:
+            warn_input(self.path, None, f"its markers fit the body far better with left and right swapped "
+                                        f"({mirrored[1]:.0f} mm RMS against {mirrored[0]:.0f} mm): its L and R labels "
+                                        f"name the other side (a label map swapping them, \"LASI\" = \"RASI\", ... "
+                                        f"sets that right), or its lab frame is mirrored (left-handed, an axis "
+                                        f"negated)")
         self.frame_rate, self.frames, self.name = recording.frame_rate, len(recording), recording.name
         self.first_frame = points.first_frame
         self.channel_names = ik_channel_names(self.body.joint_names)
@@ -88,7 +111,7 @@ class Recording:
             "marker_set": marker_set_shown(self.body.marker_set), "chosen": "by its labels" if chosen else
             f"calibrated subject {markers.subject}" if markers.subject else "named",
             "found": recording.found, "missing": recording.missing, "not_in_set": recording.unmatched_labels,
-            "prefix": points.prefix, "extra_points": len(points.extra), "up_axis": up_axis, "up_axis_from": told_by,
+            "prefix": recording.prefix, "extra_points": len(points.extra), "up_axis": up_axis, "up_axis_from": told_by,
             "gap_fraction": recording.gap_fraction(), "gaps": recording.gaps}
 
     def frames_said(self, frame: int | None = None, index: str = "") -> str:
