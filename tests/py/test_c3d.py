@@ -8,7 +8,6 @@ import shutil
 import struct
 import subprocess
 import sys
-import warnings
 
 import c3d
 import numpy as np
@@ -23,16 +22,11 @@ from primctl.live.netns import in_namespace
 from primctl.mocap import MocapFormatError, read_amc, read_asf
 from primctl.mocap.c3d_file import common_prefix, read_c3d, read_c3d_points, write_c3d
 from primctl.sources import MarkerOptions, open_source
+from quiet import quietly
 
 HEAD = ["LFHD", "RFHD", "LBHD", "RBHD"]
 FEET = ["LHEE", "RHEE", "LTOE", "RTOE"]
 EXPECTED_SET = {"cmu_135_02": "cmu41", "pig_static": "plug-in-gait", "pig_movement": "plug-in-gait"}
-
-
-def quietly(function, *args, **kwargs):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return function(*args, **kwargs)
 
 
 @pytest.fixture(scope="module")

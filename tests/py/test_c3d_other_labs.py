@@ -19,12 +19,7 @@ from primctl import data
 from primctl.kinematics.markerset import MARKER_SETS
 from primctl.mocap.c3d_file import common_prefix, read_c3d_points, read_subject_measurements
 from primctl.sources import open_source
-
-
-def quietly(function, *args, **kwargs):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return function(*args, **kwargs)
+from quiet import quietly
 
 
 @pytest.fixture(scope="module")

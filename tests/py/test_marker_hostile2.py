@@ -16,12 +16,7 @@ from primctl.mocap.c3d_file import read_c3d_points
 from primctl.mocap.errors import InputWarning
 from primctl.mocap.trc_file import read_trc_points
 from trc_text import write_trc
-
-
-def quietly(function, *args, **kwargs):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return function(*args, **kwargs)
+from quiet import quietly
 
 
 @pytest.fixture(scope="module")
