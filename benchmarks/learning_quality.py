@@ -55,7 +55,7 @@ from primctl.kb.reports import report_segment
 from primctl.kb.store import check_stream_fits
 from primctl.mocap import read_amc, read_motion
 from primctl.pipeline.learning import LearningRun
-from primctl.pipeline.segmentation import processed_rate, segmenter_settings
+from primctl.pipeline.segmentation import processed_rate, segmenter_settings, stream_rotation_orders
 
 
 
@@ -284,12 +284,13 @@ def main() -> None:
         raise SystemExit(f"--set: {error}") from None
 
 
-def stream_of(motion, config: Config) -> tuple[list[str], float, float]:
-    """What a knowledge base records of a recording (kept channels, radians per unit, processed rate), as learn
-    checks it: recordings that do not share it cannot share one tree."""
+def stream_of(motion, config: Config) -> tuple[list[str], float, float, dict | None]:
+    """What a knowledge base records of a recording (kept channels, radians per unit, processed rate, its joints'
+    rotation orders), as learn checks it: recordings that do not share it cannot share one tree."""
     settings = segmenter_settings(motion, config)
-    return ([motion.channel_names[k] for k in settings.channels], config.input.angle_scale,
-            processed_rate(motion.frame_rate, settings))
+    channels = [motion.channel_names[k] for k in settings.channels]
+    return (channels, config.input.angle_scale, processed_rate(motion.frame_rate, settings),
+            stream_rotation_orders(motion, channels))
 
 
 def recordings_of(args, config: Config) -> tuple[dict, dict, dict]:

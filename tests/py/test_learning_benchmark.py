@@ -119,7 +119,10 @@ def test_recordings_of_subjects_whose_channels_differ_are_named_not_a_traceback(
     assert "87_01.amc" in result.stderr and "86_01.amc.gz" in result.stderr and "lclavicle" in result.stderr
     reordered = write_subject(tmp_path, "88", dof_order="rz ry rx", count=1200)
     labels.write_text("88 1\nwalk 500 550 600\njump 1100 1150 1200\n")
-    # The same channels in another order (lfemur's dofs rz ry rx) share the tree, taken by name (it was refused).
+    # A subject whose lfemur turns in other orders (dof rz ry rx): under the same channel names its values are other
+    # angles, which one tree would learn as another motion (learn refuses it too); named, not measured together.
     result = quality("--recordings", str(data.recording("86_01")), str(reordered), "--labels", str(labels),
                      *map(str, data.label_files()))
-    assert result.returncode == 0 and "one pass, default order (86_01, 88_01" in result.stdout, result.stderr
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    assert "88_01.amc" in result.stderr and "lfemur" in result.stderr and "rotation orders" in result.stderr, \
+        result.stderr

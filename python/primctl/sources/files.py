@@ -83,6 +83,8 @@ class Recording:
         mapped = mapped_names(points, label_map)
         if self.body is None:
             self.body = markers.body(mapped)
+        if label_map:  # (first: a label map's entry naming a label the file lacks is refused listing its labels)
+            check_label_map(points, self.body.marker_names, label_map, markers.label_map)
         if chosen and not {name.casefold() for name in mapped} & {name.casefold() for name in self.body.marker_names}:
             # (the set chosen is then the smallest, which the file never asked for)
             names = ", ".join(points.names[:6]) + ("..." if len(points.names) > 6 else "")
@@ -90,8 +92,6 @@ class Recording:
                                                     f"of a shipped marker set ({', '.join(MARKER_SET_FILES)}): give "
                                                     f"a label map naming a set's markers (--label-map), or a model "
                                                     f"and a marker set of your own (--model, --marker-set)")
-        if label_map:
-            check_label_map(points, self.body.marker_names, label_map, markers.label_map)
         recording = match_markers(points, self.body.marker_names, label_map)
         _check_body_size(self.path, recording, points.units)
         up_axis, told_by = resolve_up_axis(markers.up_axis, recording.up_axis, self.body.model, recording.positions,
