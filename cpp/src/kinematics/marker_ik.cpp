@@ -385,11 +385,11 @@ void MarkerIk::take_nearer_branches(Configuration& state) {
     if (has_last_) last_solution_.joints = state.joints;  // (the same pose: the warm start goes on from it)
 }
 
-bool MarkerIk::limb_fits(size_t limb, double share) const {
-    const double far = 1e-3 * settings_.max_marker_error_mm * share;
+double MarkerIk::limb_error(size_t limb) const {
+    double worst = 0.0;
     for (const Index m : limbs_[limb].markers)
-        if (marker_errors_[m] > far) return false;  // (NaN: not used)
-    return true;
+        if (marker_errors_[m] > worst) worst = marker_errors_[m];  // (NaN: not used)
+    return worst;
 }
 
 void MarkerIk::retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state,
@@ -469,12 +469,14 @@ IkResult MarkerIk::track(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Con
         if (limb_armed_.size() != limbs_.size()) limb_armed_.assign(limbs_.size(), 0);  // (a stream's first track)
         limb_tried_.assign(limbs_.size(), 0);
         bool any = false;
+        const double far = 1e-3 * settings_.max_marker_error_mm;
         for (size_t l = 0; l < limbs_.size(); ++l) {
-            if (!limb_fits(l) && limb_armed_[l]) {
+            const double error = limb_error(l);
+            if (error > far && limb_armed_[l]) {
                 limb_tried_[l] = 1;
                 limb_armed_[l] = 0;
                 any = true;
-            } else if (limb_fits(l, 0.5)) {
+            } else if (error <= 0.5 * far) {
                 limb_armed_[l] = 1;
             }
         }

@@ -234,25 +234,24 @@ Retargeter::Retargeter(const BodyModel& human, const BodyModel& robot, const Ret
     // its parent key body's in the URDF's tree and its human link below its parent's in the human model (a hand
     // on lfoot was retargeted, the hand chasing the foot), two key bodies follow two links, and a key body
     // clearly to one side of the pelvis at rest (5 % of the legs' length) is on that side on both bodies.
+    const auto hangs_below = [](const BodyModel& model, int link, int above) {
+        while (link > 0 && link != above) link = model.parent_link(link);
+        return link == above;
+    };
     for (size_t k = 0; k < B; ++k) {
         for (size_t p = 0; p < k; ++p)
             require(robot_links_[p] != robot_links_[k], "key bodies '", map.bodies[p].name, "' and '",
                     map.bodies[k].name, "' both follow robot link '", map.bodies[k].robot_link, "'");
         if (k == 0) continue;
-        const int above = robot_links_[static_cast<size_t>(parents_[k])];
-        int l = robot_links_[k];
-        while (l > 0 && l != above) l = robot.parent_link(l);
-        require(l == above, "key body '", map.bodies[k].name, "': robot link '", map.bodies[k].robot_link,
-                "' does not hang below '", map.bodies[static_cast<size_t>(parents_[k])].robot_link,
-                "' (the link of its parent, '", map.bodies[static_cast<size_t>(parents_[k])].name,
-                "') in the URDF: a limb followed by another's link?");
-        const int human_above = human_links_[static_cast<size_t>(parents_[k])];
-        int h = human_links_[k];
-        while (h > 0 && h != human_above) h = human.parent_link(h);
-        require(h == human_above, "key body '", map.bodies[k].name, "': human link '", map.bodies[k].human_link,
-                "' does not hang below '", map.bodies[static_cast<size_t>(parents_[k])].human_link,
-                "' (the human link of its parent, '", map.bodies[static_cast<size_t>(parents_[k])].name,
-                "') in model '", human.name(), "': a limb following another's link (a hand on lfoot)?");
+        const size_t parent = static_cast<size_t>(parents_[k]);
+        const KeyBody& body = map.bodies[k];
+        const KeyBody& above = map.bodies[parent];
+        require(hangs_below(robot, robot_links_[k], robot_links_[parent]), "key body '", body.name, "': robot link '",
+                body.robot_link, "' does not hang below '", above.robot_link, "' (the link of its parent, '",
+                above.name, "') in the URDF: a limb followed by another's link?");
+        require(hangs_below(human, human_links_[k], human_links_[parent]), "key body '", body.name, "': human link '",
+                body.human_link, "' does not hang below '", above.human_link, "' (the human link of its parent, '",
+                above.name, "') in model '", human.name(), "': a limb following another's link (a hand on lfoot)?");
     }
     {
         double human_legs = 0.0, robot_legs = 0.0;

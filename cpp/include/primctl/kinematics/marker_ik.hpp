@@ -172,8 +172,10 @@ private:
     // `only`: the limbs tried (by index in limbs_), every one that does not fit when empty.
     void retry_limbs(const Eigen::Ref<const Eigen::Matrix3Xd>& observed, Configuration& state, IkResult& result,
                      const std::vector<char>& only = {});
-    // Whether every used marker of `limb` is within share x max_marker_error_mm after the last solve.
-    bool limb_fits(size_t limb, double share = 1.0) const;
+    // The largest distance (metres) of a used marker of `limb` from the model's after the last solve (0: none
+    // used); the limb fits when it is within max_marker_error_mm (limb_fits).
+    double limb_error(size_t limb) const;
+    bool limb_fits(size_t limb) const { return limb_error(limb) <= 1e-3 * settings_.max_marker_error_mm; }
     // A start's ball joints in the branch of their Euler angles nearer the zero pose (the same pose): see
     // ball_joints_.
     void take_nearer_branches(Configuration& state);
