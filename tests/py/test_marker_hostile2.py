@@ -12,7 +12,7 @@ import pytest
 
 from conftest import run_primctl
 from primctl import data
-from primctl.mocap.c3d_file import read_c3d_points
+from primctl.mocap.c3d_file import read_c3d_points, write_c3d
 from primctl.mocap.errors import InputWarning
 from primctl.mocap.trc_file import read_trc_points
 from trc_text import write_trc
@@ -25,22 +25,9 @@ def cmu():
 
 
 def _write(path, labels, positions, rate, units="mm"):
-    """A C3D file of these points (lab frame, NaN: a gap) written as they are, in floats, under POINT:UNITS
-    `units` (whatever unit the numbers are in)."""
-    writer = c3d.Writer(point_rate=rate)
-    width = max(len(label) for label in labels)
-    writer.point_group.add_str("LABELS", "", "".join(label.ljust(width) for label in labels), width, len(labels))
-    writer.point_group.add_str("UNITS", "", units.ljust(4), 4)
-    frames = []
-    for frame in positions:
-        points = np.zeros((len(labels), 5), dtype=np.float32)
-        seen = np.isfinite(frame).all(axis=1)
-        points[seen, :3] = frame[seen]
-        points[~seen, 3] = -1.0
-        frames.append((points, np.zeros((0, 0), dtype=np.float32)))
-    writer.add_frames(frames)
-    with open(path, "wb") as handle:
-        writer.write(handle)
+    """A C3D file of these points (lab frame, millimetres; NaN: a gap) under POINT:UNITS `units` (whatever unit the
+    numbers are in), saying no up axis."""
+    write_c3d(path, labels, np.asarray(positions) * 1e-3, rate, up_axis=None, units=units)
     return path
 
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import run_primctl
+from mirror_poses import posed_and_mirrored
 from primctl import _core, data
 from primctl.config import config_from_dict
 from primctl.kb.store import open_knowledge_base
@@ -321,14 +322,8 @@ def test_a_robots_map_puts_the_robot_in_its_mirror_image(name):
     found = mirror_map(learned, robot)
     assert found is not None and sorted(found[0]) == list(range(len(learned)))
     of, sign = found
+    *frames, q, columns = posed_and_mirrored(robot, of, sign, seed=3, spread=0.6)
     count = len(robot.joint_names)
-    columns = [robot.joint_names.index(joint) for joint in learned]
-    q = np.zeros((1, count))
-    q[0, columns] = np.random.default_rng(3).uniform(-0.6, 0.6, len(columns))
-    mirrored = np.zeros((1, count))
-    mirrored[0, [columns[k] for k in of]] = np.asarray(sign) * q[0, columns]
-    frames = [_core.forward_kinematics(robot.model, np.zeros((1, 3)), np.eye(3)[None], c)[0][0]
-              for c in (np.zeros((1, count)), q, mirrored)]
     pairs = _links_symmetric_at_rest(robot, frames[0])
     assert len(pairs) > 20
     reflect = np.diag([1.0, -1.0, 1.0])

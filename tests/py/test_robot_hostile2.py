@@ -14,7 +14,8 @@ import pytest
 
 from amc_pieces import first_frames
 from conftest import run_primctl
-from primctl import KnowledgeBase, _core, data
+from mirror_poses import posed_and_mirrored
+from primctl import KnowledgeBase, data
 from primctl.kinematics.robots import ROBOT_MAPS, RobotError, load_robot, resolve_uri
 from primctl.live.engine_config import robot_config_lines
 from primctl.pipeline.retarget import learned_channels
@@ -43,15 +44,7 @@ def renamed(names: dict):
 def mirror_puts_the_robot_in_its_mirror_image(robot, of, sign) -> float:
     """The largest distance (m) of a link of a random pose, mirrored by the map, from where its partner link's
     mirror image is (links paired by their places at rest: mirror images across the URDF's y)."""
-    learned = learned_channels(robot)
-    count = len(robot.joint_names)
-    columns = [robot.joint_names.index(joint) for joint in learned]
-    q = np.zeros((1, count))
-    q[0, columns] = np.random.default_rng(5).uniform(-0.5, 0.5, len(columns))
-    mirrored = np.zeros((1, count))
-    mirrored[0, [columns[k] for k in of]] = np.asarray(sign) * q[0, columns]
-    rest, posed, image = (_core.forward_kinematics(robot.model, np.zeros((1, 3)), np.eye(3)[None], c)[0][0]
-                          for c in (np.zeros((1, count)), q, mirrored))
+    rest, posed, image, _, _ = posed_and_mirrored(robot, of, sign, seed=5, spread=0.5)
     reflect = np.diag([1.0, -1.0, 1.0])
     worst = 0.0
     for a in range(len(rest)):

@@ -549,12 +549,14 @@ def read_c3d(path, marker_names_: list[str], label_map: dict[str, str] | None = 
 
 
 def write_c3d(path, names: list[str], positions_m: np.ndarray, frame_rate: float,
-              up_axis: str | None = "+y") -> None:
+              up_axis: str | None = "+y", units: str = "mm") -> None:
     """Writes markers (n, M, 3 metres, NaN = occluded) as a C3D file in millimetres (for tests and exports),
-    saying which axis points up (POINT:Y_SCREEN; primctl's model frame is Y up), or not saying (None)."""
+    saying which axis points up (POINT:Y_SCREEN; primctl's model frame is Y up), or not saying (None). units: what
+    POINT:UNITS says, the numbers millimetres whatever it says (another: a lab export's wrong unit, as tests write
+    one)."""
     import c3d  # heavy (about 0.4 s): imported by C3D output only
 
-    writer = c3d.Writer(point_rate=float(frame_rate), point_units="mm  ")
+    writer = c3d.Writer(point_rate=float(frame_rate), point_units=units.ljust(4))
     writer.set_point_labels(names)
     if up_axis is not None:
         writer.set_screen_axis(X="+X" if up_axis[1] != "x" else "+Y", Y=up_axis.upper())
